@@ -1,0 +1,112 @@
+"""The one protocol every scripted patrol policy follows, and its shared base class.
+
+A policy drives the whole team through the environment's public API::
+
+    policy = baselines.make("CR")
+    obs, infos = env.reset(seed=s)
+    policy.reset(env, seed=s)
+    while env.agents:
+        obs, rew, term, trunc, infos = env.step(policy.act(obs, infos))
+
+``reset(env, seed)`` binds the policy to an episode: it reads only ``env.unwrapped.view`` (the
+read-only coordination channel of SPEC 3, :mod:`patrol_env.view`) plus its own memory, and draws
+randomness only from ``self.rng``, a generator seeded by the episode seed (independent of the
+environment's own generator, so the sensor noise of a seed is the same for every algorithm).
+
+``act(observations, infos)`` returns one action per live agent: for a robot that is not deciding
+its current goal ("keep going"), for each deciding robot, in id order, ``decide(i)``.  While one
+``act`` call decides several robots at the same instant, ``self.intentions()`` already shows the
+goals chosen earlier in the same call (the broadcast is instantaneous).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+AgentID = str
+
+
+def policy_rng(seed: int | None) -> np.random.Generator:
+    """The policy's generator for an episode seed (a stream separate from the env's)."""
+    if seed is None:
+        return np.random.default_rng()
+    return np.random.default_rng([int(seed), 0x9A7401])
+
+
+class ScriptedPolicy:
+    """Base class: subclasses set ``name`` and implement :meth:`decide` (and optionally
+    :meth:`on_reset`).  Constructor keyword arguments are the algorithm's documented parameters;
+    an unknown one raises TypeError naming it."""
+
+    name = "BASE"
+    #: the env ``action_mode`` the algorithm needs ("any" for goals reached by shortest path)
+    action_mode = "neighbors"
+    #: documented, overridable parameters and their defaults
+    defaults: dict[str, Any] = {}
+
+    def __init__(self, **params: Any) -> None:
+        unknown = sorted(set(params) - set(self.defaults))
+        if unknown:
+            raise TypeError(f"{self.name}: unknown parameter(s) {unknown}; "
+                            f"known: {sorted(self.defaults)}")
+        self.params = {**self.defaults, **params}
+        for k, v in self.params.items():
+            setattr(self, k, v)
+        self.view = None
+        self.rng = policy_rng(None)
+
+    # -- protocol ------------------------------------------------------------------------------
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        """Bind to ``env`` (a PatrolEnv or a wrapper of one) for a new episode."""
+        mode = env.unwrapped.config.action_mode
+        if self.action_mode == "any" and mode != "any":
+            raise ValueError(f"{self.name} chooses goals anywhere on the graph: build the env "
+                             f"with action_mode='any' (it has action_mode={mode!r})")
+        self.env = env
+        self.view = env.unwrapped.view
+        self.graph = self.view.graph
+        self.n = self.view.n_robots
+        self.m = self.view.n_vertices
+        self.rng = policy_rng(seed)
+        self._chosen: dict[int, int] = {}
+        self.on_reset()
+
+    def act(self, observations: dict[AgentID, Any], infos: dict[AgentID, dict]) -> dict[AgentID, int]:
+        """One action per agent (see the module docstring)."""
+        self._chosen = {}
+        actions: dict[AgentID, int] = {}
+        deciding = []
+        for agent, info in infos.items():
+            if info["decision"]:
+                deciding.append(int(agent.rsplit("_", 1)[1]))
+            else:
+                actions[agent] = int(info["goal"])
+        for i in sorted(deciding):
+            g = int(self.decide(i))
+            self._chosen[i] = g
+            actions[f"robot_{i}"] = g
+        return actions
+
+    # -- for subclasses ------------------------------------------------------------------------
+    def on_reset(self) -> None:
+        """Initialise private memory for a new episode (called by :meth:`reset`)."""
+
+    def decide(self, i: int) -> int:  # pragma: no cover - abstract
+        """The goal vertex for deciding robot i (at ``self.view.vertex[i]``)."""
+        raise NotImplementedError
+
+    def intentions(self) -> list[int]:
+        """Every robot's announced goal, including goals chosen earlier in this ``act`` call."""
+        g = list(self.view.goal)
+        for i, v in self._chosen.items():
+            g[i] = v
+        return g
+
+    def argmax_random(self, values: np.ndarray | list[float], candidates: list[int]) -> int:
+        """The candidate with the largest value, ties broken at random with ``self.rng``."""
+        vals = np.asarray(values, dtype=np.float64)
+        best = np.flatnonzero(vals >= vals.max() - 1e-12 * max(1.0, abs(vals.max())))
+        k = best[0] if len(best) == 1 else best[int(self.rng.integers(len(best)))]
+        return int(candidates[int(k)])

@@ -1,0 +1,16 @@
+"""RAND: a uniformly random neighbour, the previous vertex included; no communication."""
+
+from __future__ import annotations
+
+from baselines.base import ScriptedPolicy
+
+
+class RandomPolicy(ScriptedPolicy):
+    """RAND (SPEC 6): each deciding robot picks a neighbour of its vertex uniformly at random."""
+
+    name = "RAND"
+    defaults: dict = {}
+
+    def decide(self, i: int) -> int:
+        nb = self.graph.neighbors[self.view.vertex[i]]
+        return int(nb[int(self.rng.integers(len(nb)))])

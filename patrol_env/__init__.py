@@ -1,0 +1,43 @@
+"""patrol_env: multi-robot patrol with collective anomaly perception.
+
+An exact event-driven simulator core (:mod:`patrol_env.core`), a PettingZoo parallel environment
+(:func:`make`), maps (:mod:`patrol_env.maps`) and metrics (:mod:`patrol_env.metrics`).
+"""
+
+from __future__ import annotations
+
+from patrol_env.config import PatrolConfig
+from patrol_env.core import PatrolSim, SimError
+from patrol_env.env import PatrolEnv, env, make
+from patrol_env.maps import (
+    BUILTIN_MAPS,
+    DEFAULT_MAP,
+    MapError,
+    PatrolGraph,
+    builtin_map,
+    load_graph,
+    resolve_map,
+)
+from patrol_env.rollout import rollout
+from patrol_env.view import CoordinationView
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BUILTIN_MAPS",
+    "DEFAULT_MAP",
+    "CoordinationView",
+    "MapError",
+    "PatrolConfig",
+    "PatrolEnv",
+    "PatrolGraph",
+    "PatrolSim",
+    "SimError",
+    "builtin_map",
+    "env",
+    "load_graph",
+    "make",
+    "resolve_map",
+    "rollout",
+    "__version__",
+]

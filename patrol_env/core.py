@@ -1,0 +1,477 @@
+"""The event-driven simulator core: plain numpy/python, no PettingZoo.
+
+Time is continuous.  Events sit in a heap of ``(time, priority, seq, kind, a, b, version)``; the
+``itertools.count`` sequence makes equal-time events deterministic (SimPy's scheme).  Kinds, in
+the order they are applied at equal times:
+
+1. ``TRUTH``  the ground truth changes (an anomaly appears);
+2. ``ARRIVE`` robot ``a`` reaches its goal: visit, measurement, the robot must decide;
+3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
+4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
+   ``b`` first, since they are pushed in that order by the search of a refresh);
+5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range.
+
+Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.motion`) known up to its next
+arrival ``T_i``.  For each pair the first contact after the pair's timeout is searched exactly on
+``[now, min(T_i, T_j)]``; whenever a robot's plan changes (a decision or an interference pause),
+its pairs are searched again from the current time, so each pair's timeline is covered exactly
+once and stale events are dropped by a version number.
+
+Usage::
+
+    sim = PatrolSim(graph, config)
+    sim.reset(seed=0)
+    while not sim.done:
+        for i in sim.pending:              # robots at a decision point
+            sim.decide(i, goal)
+        sim.advance()                      # to the next decision point or the end
+    sim.summary()
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+
+import numpy as np
+
+from patrol_env import metrics as M
+from patrol_env.config import PatrolConfig
+from patrol_env.motion import (
+    INF,
+    bbox,
+    first_contact,
+    insert_pause,
+    path_pieces,
+    position,
+    travel_time,
+    turn_angle,
+)
+from patrol_env.perception import Sensor, effective_flip, fuse, fuse_vectors
+
+TRUTH, ARRIVE, PASS, EXCH, INTF = range(5)
+
+
+class SimError(RuntimeError):
+    """Misuse of the simulator (deciding for a robot that is not at a decision point, ...)."""
+
+
+class PatrolSim:
+    """One patrol episode at a time on a fixed graph and config (see module docstring)."""
+
+    def __init__(self, graph, config: PatrolConfig, start_vertices: tuple[int, ...],
+                 anomalies: tuple[int, ...] | None) -> None:
+        self.graph = graph
+        self.cfg = config
+        self.n = config.n_robots
+        self.m = graph.n_vertices
+        self.q = config.quorum
+        self.start_vertices = tuple(int(v) for v in start_vertices)
+        self.fixed_anomalies = anomalies  # None: drawn at reset ("random")
+        self.xy = [(float(x), float(y)) for x, y in graph.pos]
+        self._paths: dict[tuple[int, int], tuple[list[int], list, list[float], float]] = {}
+        p = config.noise
+        rn = config.robot_noise or (0.0,) * self.n
+        self.flip = [effective_flip(p, r) for r in rn]
+        self.r2 = config.comm_range ** 2
+        self.d2 = config.interference_distance ** 2
+        self.done = True
+
+    # ------------------------------------------------------------------------------------------
+    def route(self, u: int, v: int) -> tuple[list[int], list, list[float], float]:
+        """Shortest path u -> v: (vertices, positions, cumulative lengths, travel time)."""
+        key = (u, v)
+        r = self._paths.get(key)
+        if r is None:
+            verts = self.graph.path(u, v)
+            cum = [0.0]
+            for a, b in zip(verts, verts[1:]):
+                cum.append(cum[-1] + float(self.graph.cost[a, b]))
+            tt = travel_time(cum[-1], self.cfg.speed, self.cfg.accel)
+            r = (verts, [self.xy[w] for w in verts], cum, tt)
+            self._paths[key] = r
+        return r
+
+    # ------------------------------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start a new episode at t = 0 with the episode generator ``rng``."""
+        cfg, n, m = self.cfg, self.n, self.m
+        self.rng = rng
+        self.now = 0.0
+        self.done = False
+        self._heap: list = []
+        self._seq = itertools.count()
+        if self.fixed_anomalies is None:
+            anomalies = tuple(sorted(int(v) for v in rng.choice(m, cfg.n_anomalies, replace=False)))
+        else:
+            anomalies = self.fixed_anomalies
+        self.anomalies = anomalies
+        self.truth_target = np.zeros(m, dtype=np.int8)
+        self.truth_target[list(anomalies)] = 1
+        self.truth = np.zeros(m, dtype=np.int8)
+        if cfg.anomaly_appear_time <= 0.0:
+            self.truth[:] = self.truth_target
+        elif cfg.anomaly_appear_time < cfg.duration:
+            self._push(cfg.anomaly_appear_time, TRUTH, 0, 0, 0)
+        self.sensor = Sensor(self.flip, rng)
+        self.beliefs = np.zeros((n, m), dtype=np.int8)
+        self.tracker = M.BeliefTracker(self.beliefs, self.truth, self.q, 0.0, cfg.record_series)
+        # robots
+        self.vertex = list(self.start_vertices)
+        self.prev: list[int] = [-1] * n
+        self.goal = list(self.start_vertices)
+        self.plan: list[list] = [[(0.0, INF, *self.xy[v], 0.0, 0.0)] for v in self.vertex]
+        self.arrival = [0.0] * n
+        self.depart = [0.0] * n
+        self.travel = [0.0] * n  # path length of the current leg
+        self.leg: list[tuple[list[int], list[float]]] = [([v], [0.0]) for v in self.vertex]
+        self.version = [0] * n
+        self.boxes = [bbox(p) for p in self.plan]
+        self.last_pause = [-INF] * n
+        self.interference = [0] * n
+        self.distance = [0.0] * n
+        self.decisions = [0] * n
+        self.pending: list[int] = list(range(n))
+        self._dirty: set[int] = set()
+        # pairs
+        self.pair_version = [[0] * n for _ in range(n)]
+        self.last_exchange = [[-INF] * n for _ in range(n)]
+        self.W = np.zeros((n, n), dtype=np.int64)
+        self.exchange_log: list[tuple[float, int, int]] = []
+        self._ac_cache: tuple[float, float] | None = (0.0, 0.0)
+        # visits and idleness
+        self.last_visit = np.zeros(m)
+        self.last_visit_by = np.zeros((n, m))
+        self.visit_count = np.zeros(m, dtype=np.int64)
+        self.visit_count_by = np.zeros((n, m), dtype=np.int64)
+        self.visit_log: list[tuple[float, int, int]] = []
+        self.route_log: list[tuple[float, int, int]] = [(0.0, i, v) for i, v in enumerate(self.vertex)]
+        self._seen = [False] * m
+        self._isum = [0.0] * m
+        self._icnt = [0] * m
+        self._worst = 0.0
+        self._psum = 0.0
+        self._psq = 0.0
+        self._nint = 0
+        self._slast = 0.0  # sum of last_visit
+        self._idle_int = 0.0
+        self._t_idle = 0.0
+        self.visit_reward = [0.0] * n  # idleness collected by each robot's visits
+        self.invalid_actions = 0
+        for i, v in enumerate(self.vertex):
+            self._visit(i, v, 0.0)
+
+    # ------------------------------------------------------------------------------------------
+    def _push(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
+        heapq.heappush(self._heap, (t, kind, next(self._seq), a, b, ver))
+
+    def _idle_advance(self, t: float) -> None:
+        dt = t - self._t_idle
+        if dt > 0.0:
+            self._idle_int += dt * (self.m * (t + self._t_idle) * 0.5 - self._slast)
+            self._t_idle = t
+
+    def idleness_integral(self, t: float | None = None) -> float:
+        """Integral over [0, t] of the summed instantaneous idleness of all vertices."""
+        t = self.now if t is None else t
+        dt = t - self._t_idle
+        return self._idle_int + dt * (self.m * (t + self._t_idle) * 0.5 - self._slast)
+
+    def _visit(self, i: int, v: int, t: float) -> None:
+        """Register a visit of robot i to vertex v at time t, and its measurement."""
+        self._idle_advance(t)
+        last = self.last_visit[v]
+        if self._seen[v]:
+            iv = t - last
+            self._isum[v] += iv
+            self._icnt[v] += 1
+            self._psum += iv
+            self._psq += iv * iv
+            self._nint += 1
+            if iv > self._worst:
+                self._worst = iv
+        else:
+            self._seen[v] = True
+        self.visit_reward[i] += t - last
+        self._slast += t - last
+        self.last_visit[v] = t
+        self.last_visit_by[i, v] = t
+        self.visit_count[v] += 1
+        self.visit_count_by[i, v] += 1
+        self.visit_log.append((t, i, v))
+        reading = self.sensor.read(i, int(self.truth[v]))
+        old = int(self.beliefs[i, v])
+        new = fuse(old, 1 if reading else -1)
+        if new != old:
+            self.beliefs[i, v] = new
+            self.tracker.changed_one(i, v, old, t)
+
+    # ------------------------------------------------------------------------------------------
+    def decide(self, i: int, goal: int) -> None:
+        """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
+        if i not in self.pending:
+            raise SimError(f"robot_{i} is not at a decision point at t={self.now:.3f}")
+        cur = self.vertex[i]
+        if not (0 <= goal < self.m) or goal == cur:
+            raise SimError(f"robot_{i}: goal {goal} is not another vertex of the map "
+                           f"(current vertex {cur}, vertices 0..{self.m - 1})")
+        cfg = self.cfg
+        verts, xys, cum, tt = self.route(cur, goal)
+        prev = self.prev[i]
+        turn = turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur], xys[1])
+        t = self.now
+        t_dep = t + turn / cfg.turn_rate + cfg.goal_wait + cfg.decision_delay
+        pieces, times = path_pieces(t_dep, tt, xys, cum)
+        x, y = self.xy[cur]
+        plan = [(t, t_dep, x, y, 0.0, 0.0)] if t_dep > t else []
+        plan += pieces
+        plan.append((times[-1], INF, *xys[-1], 0.0, 0.0))
+        self.plan[i] = plan
+        self.boxes[i] = bbox(plan)
+        self.depart[i] = t_dep
+        self.arrival[i] = times[-1]
+        self.travel[i] = cum[-1]
+        self.leg[i] = (verts, cum)
+        self.goal[i] = goal
+        self.version[i] += 1
+        ver = self.version[i]
+        for k in range(1, len(verts) - 1):
+            self._push(times[k], PASS, i, verts[k], ver)
+        self._push(times[-1], ARRIVE, i, goal, ver)
+        self.decisions[i] += 1
+        self.pending.remove(i)
+        self._dirty.add(i)
+
+    # ------------------------------------------------------------------------------------------
+    def _search_pair(self, i: int, j: int) -> None:
+        """(Re)search the first exchange and interference of pair i < j from now on."""
+        cfg = self.cfg
+        pv = self.pair_version[i][j] + 1
+        self.pair_version[i][j] = pv
+        hi = min(self.arrival[i], self.arrival[j], cfg.duration)
+        now = self.now
+        if hi < now:
+            return
+        bi, bj = self.boxes[i], self.boxes[j]
+        gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
+        r = cfg.comm_range
+        if gap <= r:
+            lo = max(now, self.last_exchange[i][j] + cfg.comm_timeout)
+            if lo <= hi:
+                tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
+                if tc is not None:
+                    self._push(tc, EXCH, i, j, pv)
+        if cfg.interference and gap <= cfg.interference_distance:
+            lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
+            if lo <= hi:
+                tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
+                if tc is not None:
+                    self._push(tc, INTF, j, i, pv)
+
+    def _refresh(self) -> None:
+        dirty = self._dirty
+        if not dirty:
+            return
+        n = self.n
+        done: set[tuple[int, int]] = set()
+        for d in sorted(dirty):
+            for k in range(n):
+                if k != d:
+                    pair = (d, k) if d < k else (k, d)
+                    if pair not in done:
+                        done.add(pair)
+        for i, j in sorted(done):
+            self._search_pair(i, j)
+        dirty.clear()
+
+    # ------------------------------------------------------------------------------------------
+    def advance(self) -> None:
+        """Run events until some robot must decide (``pending``) or the episode ends (``done``)."""
+        if self.done:
+            raise SimError("the episode is over; call reset()")
+        if self.pending:
+            raise SimError(f"robots {self.pending} must decide before advance()")
+        heap = self._heap
+        dur = self.cfg.duration
+        while True:
+            self._refresh()
+            if self.pending and (not heap or heap[0][0] > self.now):
+                return
+            if not heap or heap[0][0] > dur:
+                self._finish(dur)
+                return
+            t, kind, _, a, b, ver = heapq.heappop(heap)
+            self.now = t
+            if kind == ARRIVE:
+                if ver == self.version[a]:
+                    self._arrive(a, b, t)
+            elif kind == EXCH:
+                if ver == self.pair_version[a][b]:
+                    self._exchange(a, b, t)
+            elif kind == PASS:
+                if ver == self.version[a]:
+                    self.prev[a] = self.vertex[a]
+                    self.vertex[a] = b
+                    self.route_log.append((t, a, b))
+                    if self.cfg.visit_on_pass:
+                        self._visit(a, b, t)
+            elif kind == INTF:
+                lo, hi = (b, a)
+                if ver == self.pair_version[lo][hi]:
+                    self._pause(a, t)
+            else:  # TRUTH
+                self.truth[:] = self.truth_target
+                self.tracker.retruth(self.truth, t)
+                self.tracker.consensus_time = None
+                self.tracker._after(t)
+
+    def _arrive(self, i: int, g: int, t: float) -> None:
+        self.prev[i] = self.vertex[i]
+        self.vertex[i] = g
+        self.distance[i] += self.travel[i]
+        self.travel[i] = 0.0
+        self.route_log.append((t, i, g))
+        self._visit(i, g, t)
+        self.pending.append(i)
+        self.pending.sort()
+
+    def _exchange(self, i: int, j: int, t: float) -> None:
+        b = self.beliefs
+        if not np.array_equal(b[i], b[j]):
+            oi, oj = b[i].copy(), b[j].copy()
+            fused = fuse_vectors(oi, oj)
+            b[i] = fused
+            b[j] = fused
+            self.tracker.changed(i, oi, t)
+            self.tracker.changed(j, oj, t)
+        self.W[i, j] += 1
+        self.W[j, i] += 1
+        self._ac_cache = None
+        self.exchange_log.append((t, i, j))
+        self.last_exchange[i][j] = t
+        self._search_pair(i, j)
+
+    def _pause(self, h: int, t: float) -> None:
+        """Interference: robot h stops for ``interference_pause`` seconds at time t."""
+        if t >= self.arrival[h] or t < self.depart[h]:
+            return
+        pause = self.cfg.interference_pause
+        self.plan[h] = insert_pause(self.plan[h], t, pause)
+        self.boxes[h] = bbox(self.plan[h])
+        self.arrival[h] += pause
+        self.last_pause[h] = t
+        self.interference[h] += 1
+        self.version[h] += 1
+        ver = self.version[h]
+        # re-issue the remaining pass events and the arrival with the shifted times
+        verts, cum = self.leg[h]
+        for k in range(1, len(verts) - 1):
+            tk = self._reach_time(h, cum[k])
+            if tk > t:
+                self._push(tk, PASS, h, verts[k], ver)
+        self._push(self.arrival[h], ARRIVE, h, self.goal[h], ver)
+        self._dirty.add(h)
+
+    def _reach_time(self, i: int, arc: float) -> float:
+        """Time robot i reaches arc length ``arc`` of its current leg (pauses included)."""
+        total = self.travel[i]
+        moving = [p for p in self.plan[i] if (p[4] != 0.0 or p[5] != 0.0) and p[1] < INF]
+        span = sum(p[1] - p[0] for p in moving)
+        if total <= 0 or span <= 0:
+            return self.arrival[i]
+        need = span * arc / total
+        for p in moving:
+            d = p[1] - p[0]
+            if need <= d + 1e-12:
+                return p[0] + min(need, d)
+            need -= d
+        return self.arrival[i]
+
+    def _finish(self, t: float) -> None:
+        self.now = t
+        self._idle_advance(t)
+        self.tracker._integrate(t)
+        self.done = True
+
+    # ------------------------------------------------------------------------------------------
+    def position(self, i: int) -> tuple[float, float]:
+        """Robot i's position (metres) now."""
+        return position(self.plan[i], self.now)
+
+    def moving(self, i: int) -> bool:
+        """Whether robot i is travelling now (not dwelling at a vertex)."""
+        return self.depart[i] <= self.now < self.arrival[i]
+
+    def algebraic_connectivity(self) -> tuple[float, float]:
+        """(unnormalised, normalised) algebraic connectivity of the exchange network so far."""
+        if self._ac_cache is None:
+            self._ac_cache = (M.algebraic_connectivity(self.W),
+                              M.algebraic_connectivity(self.W, normalized=True))
+        return self._ac_cache
+
+    def leg_distance_done(self, i: int) -> float:
+        """Path length covered so far on robot i's current leg."""
+        if self.travel[i] <= 0 or self.now <= self.depart[i]:
+            return 0.0
+        moving = [p for p in self.plan[i] if (p[4] != 0.0 or p[5] != 0.0) and p[1] < INF]
+        span = sum(p[1] - p[0] for p in moving)
+        done = sum(max(0.0, min(self.now, p[1]) - p[0]) for p in moving)
+        return self.travel[i] * (done / span if span > 0 else 0.0)
+
+    def metrics(self) -> dict:
+        """Live team metrics of SPEC section 4 at the current time."""
+        t = self.now
+        tr = self.tracker
+        idle = M.summarize_intervals(self._isum, self._icnt, self._worst, self._psum, self._psq,
+                                     self._nint)
+        ac, acn = self.algebraic_connectivity()
+        tp, tn, fp, fn, u = tr.totals()
+        out = {
+            "time": t,
+            **idle,
+            "time_avg_idleness": (self.idleness_integral(t) / (self.m * t)) if t > 0 else 0.0,
+            "instant_idleness": float(t - self._slast / self.m),
+            "complete_cycles": int(self.visit_count.min()),
+            "system_error": tr.system_error,
+            "time_avg_system_error": tr.time_avg_error(t),
+            "f_score": f_score_counts(tp, tn, fp, fn, u),
+            "f_score_quorum": tr.f_score_quorum(),
+            "belief_counts": {"tp": tp, "tn": tn, "fp": fp, "fn": fn, "u": u},
+            "robots_in_consensus": tr.robots_in_consensus,
+            "consensus_time": tr.consensus_time,
+            "tp_consensus": tr.tp_consensus(),
+            "fp_consensus": tr.fp_consensus(),
+            "algebraic_connectivity": ac,
+            "algebraic_connectivity_normalized": acn,
+            "exchanges": len(self.exchange_log),
+            "interference": int(sum(self.interference)),
+            "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
+            "distance": float(sum(self.distance) + sum(self.leg_distance_done(i)
+                                                        for i in range(self.n))),
+            "decisions": int(sum(self.decisions)),
+            "visits": len(self.visit_log),
+            "invalid_actions": self.invalid_actions,
+        }
+        return out
+
+    def summary(self) -> dict:
+        """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
+        out = self.metrics()
+        tr = self.tracker
+        fpt = tr.first_positive
+        out["anomalies"] = list(self.anomalies)
+        out["tp_consensus_time"] = (min((float(fpt[v]) for v in self.anomalies
+                                         if not np.isnan(fpt[v])), default=None))
+        out["fp_consensus_first_times"] = {int(v): float(fpt[v]) for v in range(self.m)
+                                           if self.truth[v] == 0 and not np.isnan(fpt[v])}
+        out["interference_per_robot"] = list(self.interference)
+        out["decisions_per_robot"] = list(self.decisions)
+        out["vertex_mean_interval"] = [(s / c if c else None) for s, c in
+                                       zip(self._isum, self._icnt)]
+        out["quorum"] = self.q
+        return out
+
+
+def f_score_counts(tp: int, tn: int, fp: int, fn: int, u: int) -> float:
+    """Pooled F-score from belief counts (see :func:`patrol_env.metrics.f_score_from_counts`)."""
+    return M.f_score_from_counts(tp, tn, fp, fn, u)

@@ -1,0 +1,341 @@
+"""PettingZoo parallel environment for multi-robot patrol with collective anomaly perception.
+
+=====================  ============================================================
+Import                 ``import patrol_env; env = patrol_env.make("office")``
+Actions                Discrete(m): the goal vertex
+Parallel API           Yes (``patrol_env.env(...)`` gives the AEC form)
+Agents                 ``robot_0`` .. ``robot_{n-1}`` (default n = 8)
+Action shape           ()
+Action values          0 .. m-1, masked
+Observation shape      dict: ``observation`` (5m+1,) float32, ``action_mask`` (m,) int8
+Observation values     see the table below
+Version                ``patrol_v0``
+=====================  ============================================================
+
+Description
+-----------
+n robots patrol an undirected graph (a built-in map, a patrolling_sim ``.graph`` file or a
+networkx graph) to keep every vertex's idleness low.  Each registered visit takes a noisy binary
+reading of an anomaly; each robot keeps a ternary belief (0, 1/2, 1) per vertex and fuses it
+pairwise with every robot it meets within ``comm_range`` (at most once per ``comm_timeout`` per
+pair).  Time is continuous and event-driven: ``step(actions)`` applies the goals of the robots at
+a decision point, then advances simulated time to the next moment some robot reaches its goal and
+must decide (several robots may decide at the same instant), or to the end of the episode.  The
+model is specified in ``docs/model.md`` (SPEC sections 1-5).
+
+Action Space
+------------
+``Discrete(m)``: the goal vertex, reached along the shortest path without stopping in between.
+A deciding robot's ``action_mask`` allows the neighbours of its vertex (``action_mode="neighbors"``,
+the default) or every other vertex (``action_mode="any"``).  A robot that is not deciding has
+exactly one valid action, its current goal ("keep going"); its action is ignored.  An invalid
+action of a deciding robot raises ``ValueError`` naming the robot, the action and the valid set
+(``invalid_action="keep"`` instead replaces it by the lowest valid action and counts it).
+
+Observation Space
+-----------------
+``{"observation": Box(5m+1,) float32, "action_mask": Box(0, 1, (m,), int8)}``; ``observation``:
+
+=============  ==========  ================================================================
+Slice          Range       Field
+=============  ==========  ================================================================
+[0, m)         {0, 1}      one-hot of the robot's vertex (the last vertex it reached)
+[m, 2m)        {0, 1}      one-hot of the robot's current goal (its vertex while deciding)
+[2m, 3m)       [0, inf)    shared idleness ``t - last_visit(v)`` / ``idleness_scale``
+[3m, 4m)       {-1, 0, 1}  the robot's own beliefs as codes (-1 = 0, 0 = 1/2, +1 = 1)
+[4m, 5m)       [0, n-1]    number of OTHER robots whose goal (intention) is v
+5m             [0, 1]        episode time / ``duration``
+=============  ==========  ================================================================
+
+Rewards
+-------
+``reward="idleness"`` (default, a team reward given to every robot): minus the time integral over
+the step of the mean instantaneous idleness, divided by ``idleness_scale**2`` (so the episode
+return is ``-duration * time_avg_idleness / idleness_scale**2``).  ``reward="visit"``: each robot
+gets the idleness (/ ``idleness_scale``) of every vertex it visits.  ``"none"``: 0.  Optional
+team terms: ``reward_f_weight * (F(t) - F(t_prev))`` and ``reward_consensus_bonus`` once, when
+consensus is first reached.
+
+Starting State
+--------------
+Robots stand at their start vertices (given, from patrolling_sim ``initial_poses.txt``, or spread
+by farthest-point sampling from vertex 0), each start vertex is the first visit at t = 0 and is
+measured then; all beliefs start at 1/2; every robot decides at t = 0.
+
+Episode End
+-----------
+* Termination: never.
+* Truncation: simulated time reaches ``duration`` (default 3600 s); ``agents`` becomes empty.
+
+Arguments
+---------
+``patrol_env.make(map="office", render_mode=None, **options)``; options are the fields of
+:class:`patrol_env.config.PatrolConfig` (all validated at construction):
+
+======================  =========  ==========================================================
+Option                  Default    Meaning
+======================  =========  ==========================================================
+n_robots                8          team size
+start_vertices          None       one per robot, or the default rule
+anomalies               None       vertices; None = farthest from vertex 0; "random"
+noise                   0.0        sensor flip probability
+comm_range              5.0        belief exchange range (m)
+comm_timeout            30.0       per-pair time between exchanges (s)
+duration                3600.0     episode length (s)
+speed / accel           1.0 / 0.5  trapezoidal profile (m/s, m/s^2)
+turn_rate               1.0        rad/s at each goal
+goal_wait               0.0        wait at each goal (s)
+decision_delay          0.2        coordination delay at each goal (s)
+interference            True       patrolling_sim interference pauses (2 m, 0.5 s, 10 s)
+visit_on_pass           False      vertices passed on the way register visits
+action_mode             neighbors  "neighbors" or "any"
+reward                  idleness   "idleness", "visit", "none"
+======================  =========  ==========================================================
+
+``infos[agent]``: ``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this
+step), ``vertex``, ``goal`` and ``metrics``, one dict shared by all agents with the live team
+metrics (``avg_idleness``, ``worst_idleness``, ``system_error``, ``f_score``, ``f_score_quorum``,
+``consensus_time``, ``tp_consensus``, ``fp_consensus``, ``algebraic_connectivity``,
+``exchanges``, ... see ``docs/metrics.md``).  ``env.unwrapped.view`` is the read-only
+coordination view for scripted policies (:mod:`patrol_env.view`).
+
+Version History
+---------------
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from patrol_env.config import PatrolConfig
+from patrol_env.core import PatrolSim
+from patrol_env.maps import PatrolGraph, resolve_map
+from patrol_env.setup import default_anomalies, default_start_vertices
+from patrol_env.view import CoordinationView
+
+AgentID = str
+
+
+class PatrolEnv(ParallelEnv):
+    """Multi-robot patrol with collective perception (see the module docstring)."""
+
+    metadata = {"name": "patrol_v0", "render_modes": ["rgb_array", "human"], "render_fps": 4,
+                "is_parallelizable": True}
+
+    def __init__(self, graph: PatrolGraph, config: PatrolConfig,
+                 render_mode: str | None = None) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r}: must be None or one of "
+                             f"{self.metadata['render_modes']}")
+        config.check_against(graph.n_vertices, graph.name)
+        self.graph = graph
+        self.config = config
+        self.render_mode = render_mode
+        n, m = config.n_robots, graph.n_vertices
+        self.n_vertices = m
+        starts = config.start_vertices or default_start_vertices(graph, n)
+        anomalies = None if config.anomalies == "random" else (
+            config.anomalies if config.anomalies is not None else default_anomalies(graph))
+        self.sim = PatrolSim(graph, config, starts, anomalies)
+        self.view = CoordinationView(self.sim)
+        self.possible_agents = [f"robot_{i}" for i in range(n)]
+        self.agents: list[AgentID] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        inf = np.float32(np.inf)
+        low = np.concatenate([np.zeros(2 * m), np.zeros(m), -np.ones(m), np.zeros(m), [0.0]])
+        high = np.concatenate([np.ones(2 * m), np.full(m, inf), np.ones(m), np.full(m, n - 1),
+                               [1.0]])
+        obs_space = spaces.Dict({
+            "observation": spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                      dtype=np.float32),
+            "action_mask": spaces.Box(0, 1, (m,), dtype=np.int8),
+        })
+        self._obs_spaces = {a: obs_space for a in self.possible_agents}
+        self._act_spaces = {a: spaces.Discrete(m) for a in self.possible_agents}
+        # masks, built once, read-only: choice masks per vertex and "keep going" one-hots
+        eye = np.eye(m, dtype=np.int8)
+        if config.action_mode == "neighbors":
+            choice = np.zeros((m, m), dtype=np.int8)
+            for v, nb in enumerate(graph.neighbors):
+                choice[v, list(nb)] = 1
+        else:
+            choice = 1 - eye
+        choice.flags.writeable = False
+        eye.flags.writeable = False
+        self._choice = choice
+        self._keep = eye
+        self._valid = [tuple(int(x) for x in np.flatnonzero(row)) for row in choice]
+        self._obs_dim = 5 * m + 1
+        self._renderer = None
+        self.np_random, _ = seeding.np_random(None)
+
+    # ---- spaces ---------------------------------------------------------------------------
+    def observation_space(self, agent: AgentID) -> spaces.Space:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: AgentID) -> spaces.Space:
+        return self._act_spaces[agent]
+
+    # ---- episode --------------------------------------------------------------------------
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        """Start an episode; the same seed and config give identical episodes."""
+        if seed is not None or not hasattr(self, "_seeded"):
+            self.np_random, _ = seeding.np_random(seed)
+            self._seeded = True
+        self.sim.reset(self.np_random)
+        self.agents = list(self.possible_agents)
+        self._t_prev = 0.0
+        self._f_prev = self.sim.tracker.f_score
+        self._paid_consensus = self.sim.tracker.consensus_time is not None
+        self._visit_prev = list(self.sim.visit_reward)
+        metrics = self.sim.metrics()
+        obs = self._observations()
+        infos = self._infos(metrics, 0.0)
+        return obs, infos
+
+    def step(self, actions: dict[AgentID, int]):
+        """Apply the deciding robots' goals, then advance to the next decision point."""
+        if not self.agents:
+            raise RuntimeError("step() called on a finished episode; call reset()")
+        sim = self.sim
+        for i in list(sim.pending):
+            agent = self.possible_agents[i]
+            if agent not in actions or actions[agent] is None:
+                raise ValueError(f"{agent} must decide at t={sim.now:.3f} but got no action")
+            act = int(actions[agent])
+            v = sim.vertex[i]
+            if not (0 <= act < self.n_vertices) or not self._choice[v, act]:
+                if self.config.invalid_action == "raise":
+                    raise ValueError(f"{agent} at vertex {v}, t={sim.now:.3f}: action {act} is "
+                                     f"not valid; valid actions: {list(self._valid[v])}")
+                act = self._valid[v][0]
+                sim.invalid_actions += 1
+            sim.decide(i, act)
+        t_prev = sim.now
+        i_prev = sim.idleness_integral()
+        sim.advance()
+        elapsed = sim.now - t_prev
+        metrics = sim.metrics()
+        rewards = self._rewards(i_prev, metrics)
+        obs = self._observations()
+        infos = self._infos(metrics, elapsed)
+        done = sim.done
+        terms = dict.fromkeys(self.agents, False)
+        truncs = dict.fromkeys(self.agents, done)
+        if done:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terms, truncs, infos
+
+    # ---- helpers --------------------------------------------------------------------------
+    def _rewards(self, i_prev: float, metrics: dict) -> dict[AgentID, float]:
+        cfg, sim = self.config, self.sim
+        team = 0.0
+        if cfg.reward == "idleness":
+            team -= (sim.idleness_integral() - i_prev) / (self.n_vertices * cfg.idleness_scale ** 2)
+        if cfg.reward_f_weight:
+            f = metrics["f_score"]
+            team += cfg.reward_f_weight * (f - self._f_prev)
+            self._f_prev = f
+        if cfg.reward_consensus_bonus and not self._paid_consensus and \
+                metrics["consensus_time"] is not None:
+            team += cfg.reward_consensus_bonus
+            self._paid_consensus = True
+        out = {}
+        for i, a in enumerate(self.possible_agents):
+            r = team
+            if cfg.reward == "visit":
+                r += (sim.visit_reward[i] - self._visit_prev[i]) / cfg.idleness_scale
+            out[a] = float(r)
+        if cfg.reward == "visit":
+            self._visit_prev = list(sim.visit_reward)
+        return out
+
+    def _observations(self) -> dict[AgentID, dict]:
+        sim, m, n = self.sim, self.n_vertices, self.config.n_robots
+        o = np.zeros((n, self._obs_dim), dtype=np.float32)
+        rows = np.arange(n)
+        o[rows, sim.vertex] = 1.0
+        o[rows, np.asarray(sim.goal) + m] = 1.0
+        o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
+        o[:, 3 * m:4 * m] = sim.beliefs
+        counts = np.bincount(sim.goal, minlength=m)
+        o[:, 4 * m:5 * m] = counts[None, :]
+        o[rows, 4 * m + np.asarray(sim.goal)] -= 1.0
+        o[:, -1] = sim.now / self.config.duration
+        pending = set(sim.pending)
+        out = {}
+        for i, a in enumerate(self.possible_agents):
+            mask = self._choice[sim.vertex[i]] if i in pending else self._keep[sim.goal[i]]
+            out[a] = {"observation": o[i], "action_mask": mask}
+        return out
+
+    def _infos(self, metrics: dict, elapsed: float) -> dict[AgentID, dict]:
+        sim = self.sim
+        pending = set(sim.pending)
+        return {a: {"decision": i in pending, "time": sim.now, "elapsed": elapsed,
+                    "vertex": sim.vertex[i], "goal": sim.goal[i], "metrics": metrics}
+                for i, a in enumerate(self.possible_agents)}
+
+    def summary(self) -> dict:
+        """End-of-episode (or current) summary metrics, including per-robot detail."""
+        return self.sim.summary()
+
+    def record(self) -> dict:
+        """The episode's logs for plots (copies): ``series`` [(t, system error, robots in
+        consensus)] (needs ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
+        [(t, robot, vertex)] every vertex reached (``record_trajectories=True`` keeps it; always
+        collected in this version), ``visits`` [(t, robot, vertex)] registered visits, plus
+        ``start_vertices`` and ``anomalies``."""
+        sim = self.sim
+        return {"series": list(sim.tracker.series), "exchanges": list(sim.exchange_log),
+                "routes": list(sim.route_log), "visits": list(sim.visit_log),
+                "start_vertices": list(sim.start_vertices), "anomalies": list(sim.anomalies)}
+
+    # ---- rendering ------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from patrol_env.render import Renderer
+        if self._renderer is None:
+            self._renderer = Renderer(self.graph, self.config)
+        img = self._renderer.draw(self.sim)
+        if self.render_mode == "rgb_array":
+            return img
+        self._renderer.show()
+        return None
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def make(map: str | PatrolGraph | object = "office", render_mode: str | None = None,
+         **options) -> PatrolEnv:
+    """Build the parallel env on ``map`` (built-in name, ``.graph`` path or graph object).
+
+    ``options`` are :class:`~patrol_env.config.PatrolConfig` fields; a misspelt option raises
+    ``TypeError`` naming it and an out-of-range value raises ``ValueError``.
+    """
+    config = options.pop("config", None)
+    graph = resolve_map(map)
+    label = map if isinstance(map, str) else (str(map) if hasattr(map, "__fspath__")
+                                              else graph.name)
+    base = config if config is not None else PatrolConfig(map=str(label))
+    if config is not None and "map" not in options and isinstance(map, str):
+        options["map"] = map
+    cfg = base.replace(**options)
+    return PatrolEnv(graph, cfg, render_mode=render_mode)
+
+
+def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None, **options):
+    """The AEC form of :func:`make` (PettingZoo's ``parallel_to_aec`` conversion)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+    return parallel_to_aec(make(map, render_mode=render_mode, **options))
+

@@ -1,0 +1,266 @@
+"""Metrics of SPEC section 4: exact reference functions and the incremental trackers.
+
+The reference functions take whole arrays and are what the tests compute by hand against.  The
+trackers keep the same quantities up to date as beliefs change and visits happen, so that every
+metric is available live at every step at small cost; the tests check tracker == reference.
+
+Belief arrays hold int8 codes (-1 = 0, 0 = 1/2, +1 = 1); ``truth`` is a 0/1 vector over vertices.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+# ---------------------------------------------------------------------------------------------
+# reference functions
+
+
+def belief_counts(beliefs: np.ndarray, truth: np.ndarray) -> tuple[int, int, int, int, int]:
+    """(tp, tn, fp, fn, u) pooled over all robot-vertex beliefs."""
+    b = np.asarray(beliefs)
+    t = np.asarray(truth).astype(bool)
+    t2 = np.broadcast_to(t, b.shape)
+    tp = int(np.count_nonzero((b == 1) & t2))
+    fp = int(np.count_nonzero((b == 1) & ~t2))
+    tn = int(np.count_nonzero((b == -1) & ~t2))
+    fn = int(np.count_nonzero((b == -1) & t2))
+    u = int(np.count_nonzero(b == 0))
+    return tp, tn, fp, fn, u
+
+
+def f_score_from_counts(tp: int, tn: int, fp: int, fn: int, u: int) -> float:
+    """``F = 2(tp+tn) / (2(tp+tn) + fp + fn + u/2)``."""
+    num = 2.0 * (tp + tn)
+    den = num + fp + fn + u / 2.0
+    return num / den if den > 0 else 0.0
+
+
+def f_score(beliefs: np.ndarray, truth: np.ndarray) -> float:
+    """Pooled F-score over the n*m robot-vertex beliefs."""
+    return f_score_from_counts(*belief_counts(beliefs, truth))
+
+
+def quorum_labels(beliefs: np.ndarray, q: int) -> np.ndarray:
+    """Per-vertex team label code: +1 / -1 where >= q robots hold 1 / 0, else 0 (uncertain)."""
+    b = np.asarray(beliefs)
+    ones = np.count_nonzero(b == 1, axis=0)
+    zeros = np.count_nonzero(b == -1, axis=0)
+    out = np.zeros(b.shape[1], dtype=np.int8)
+    out[zeros >= q] = -1
+    out[ones >= q] = 1  # q > n/2 makes the two exclusive; with a small q "1" wins
+    return out
+
+
+def f_score_quorum(beliefs: np.ndarray, truth: np.ndarray, q: int) -> float:
+    """F-score over the m quorum labels."""
+    return f_score(quorum_labels(beliefs, q)[None, :], truth)
+
+
+def system_error(beliefs: np.ndarray, truth: np.ndarray) -> float:
+    """``E = (1/(n m)) sum_i sum_v |B_i(v) - S*(v)|`` with beliefs in {0, 1/2, 1}."""
+    b = (np.asarray(beliefs, dtype=np.float64) + 1.0) / 2.0
+    return float(np.mean(np.abs(b - np.asarray(truth, dtype=np.float64)[None, :])))
+
+
+def robots_in_consensus(beliefs: np.ndarray, truth: np.ndarray) -> int:
+    """Number of robots whose whole belief vector equals S*."""
+    code = np.where(np.asarray(truth).astype(bool), 1, -1).astype(np.int8)
+    return int(np.count_nonzero(np.all(np.asarray(beliefs) == code[None, :], axis=1)))
+
+
+def positive_consensus(beliefs: np.ndarray, q: int) -> np.ndarray:
+    """Boolean per vertex: >= q robots hold belief 1 there."""
+    return np.count_nonzero(np.asarray(beliefs) == 1, axis=0) >= q
+
+
+def laplacian(weights: np.ndarray, normalized: bool = False) -> np.ndarray:
+    """``L = D - W`` (or ``I - D^-1/2 W D^-1/2``, rows of isolated robots all zero)."""
+    w = np.asarray(weights, dtype=np.float64)
+    w = w - np.diag(np.diag(w))
+    deg = w.sum(axis=1)
+    if not normalized:
+        return np.diag(deg) - w
+    inv = np.zeros_like(deg)
+    nz = deg > 0
+    inv[nz] = 1.0 / np.sqrt(deg[nz])
+    lap = -(inv[:, None] * w * inv[None, :])
+    lap[np.diag_indices_from(lap)] = nz.astype(np.float64)
+    return lap
+
+
+def _connected(w: np.ndarray) -> bool:
+    n = w.shape[0]
+    seen = {0}
+    stack = [0]
+    while stack:
+        i = stack.pop()
+        for j in np.flatnonzero(w[i] > 0):
+            if int(j) not in seen:
+                seen.add(int(j))
+                stack.append(int(j))
+    return len(seen) == n
+
+
+def algebraic_connectivity(weights: np.ndarray, normalized: bool = False) -> float:
+    """Second-smallest Laplacian eigenvalue of the exchange-count network; 0 when disconnected.
+
+    Every robot is a vertex of the network, including one that never exchanged (which makes it
+    disconnected).  A team of one robot has connectivity 0.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape[0] < 2 or not _connected(w):
+        return 0.0
+    ev = np.linalg.eigvalsh(laplacian(w, normalized))
+    return float(max(0.0, ev[1]))
+
+
+# ---------------------------------------------------------------------------------------------
+# incremental trackers
+
+
+class BeliefTracker:
+    """Keeps F-score counts, system error, consensus and positive-consensus counts up to date.
+
+    Call :meth:`changed` after a robot's belief vector changed (or :meth:`changed_one` after one
+    entry changed), with the time; :meth:`retruth` after the ground truth changed.
+    """
+
+    def __init__(self, beliefs: np.ndarray, truth: np.ndarray, q: int, t: float,
+                 record: bool = False) -> None:
+        self.b = beliefs
+        self.n, self.m = beliefs.shape
+        self.q = q
+        self.record = record
+        self.series: list[tuple[float, float, int]] = []  # (t, system error, robots in consensus)
+        self.e_integral = 0.0
+        self.t_last = t
+        self.consensus_time: float | None = None
+        self.first_positive = np.full(self.m, np.nan)
+        self.retruth(truth, t)
+
+    # -- bookkeeping -----------------------------------------------------------------------
+    def retruth(self, truth: np.ndarray, t: float) -> None:
+        """Recount everything for a new ground truth vector."""
+        self._integrate(t)
+        self.truth = np.asarray(truth, dtype=np.int8).copy()
+        self.anomalous = [int(v) for v in np.flatnonzero(self.truth)]
+        self.cnt = [[0] * 5 for _ in range(self.n)]  # per robot tp, tn, fp, fn, u
+        for i in range(self.n):
+            self._recount(i)
+        self.pos = np.count_nonzero(self.b == 1, axis=0).astype(np.int64)
+        self._after(t)
+
+    def _recount(self, i: int) -> None:
+        row = self.b[i]
+        ones = int(np.count_nonzero(row == 1))
+        zeros = int(np.count_nonzero(row == -1))
+        tp = sum(1 for v in self.anomalous if row[v] == 1)
+        fn = sum(1 for v in self.anomalous if row[v] == -1)
+        c = self.cnt[i]
+        c[0], c[1], c[2], c[3], c[4] = tp, zeros - fn, ones - tp, fn, self.m - ones - zeros
+
+    def _integrate(self, t: float) -> None:
+        if t > self.t_last and hasattr(self, "cnt"):
+            self.e_integral += self.system_error * (t - self.t_last)
+        self.t_last = max(self.t_last, t)
+
+    def _after(self, t: float) -> None:
+        if self.consensus_time is None and self.robots_in_consensus >= self.q:
+            self.consensus_time = t
+        if self.record:
+            self.series.append((t, self.system_error, self.robots_in_consensus))
+
+    def changed(self, i: int, old: np.ndarray, t: float) -> None:
+        """Robot i's belief row changed from ``old`` (a copy) to ``self.b[i]`` at time t."""
+        self._integrate(t)
+        self._recount(i)
+        new = self.b[i]
+        d = (new == 1).astype(np.int64) - (old == 1)
+        if d.any():
+            self.pos += d
+            self._mark_positive(t)
+        self._after(t)
+
+    def changed_one(self, i: int, v: int, old: int, t: float) -> None:
+        """Entry (i, v) changed from code ``old`` to ``self.b[i, v]`` at time t."""
+        new = int(self.b[i, v])
+        if new == old:
+            return
+        self._integrate(t)
+        c = self.cnt[i]
+        anom = self.truth[v] == 1
+        for code, sign in ((old, -1), (new, 1)):
+            if code == 0:
+                c[4] += sign
+            elif code == 1:
+                c[0 if anom else 2] += sign
+            else:
+                c[3 if anom else 1] += sign
+        if old == 1 or new == 1:
+            self.pos[v] += 1 if new == 1 else -1
+            self._mark_positive(t)
+        self._after(t)
+
+    def _mark_positive(self, t: float) -> None:
+        hit = np.flatnonzero((self.pos >= self.q) & np.isnan(self.first_positive))
+        if hit.size:
+            self.first_positive[hit] = t
+
+    # -- read-outs -------------------------------------------------------------------------
+    def totals(self) -> tuple[int, int, int, int, int]:
+        s = [0, 0, 0, 0, 0]
+        for c in self.cnt:
+            for k in range(5):
+                s[k] += c[k]
+        return s[0], s[1], s[2], s[3], s[4]
+
+    @property
+    def f_score(self) -> float:
+        return f_score_from_counts(*self.totals())
+
+    @property
+    def system_error(self) -> float:
+        _, _, fp, fn, u = self.totals()
+        return (fp + fn + 0.5 * u) / (self.n * self.m)
+
+    @property
+    def robots_in_consensus(self) -> int:
+        return sum(1 for c in self.cnt if c[2] == 0 and c[3] == 0 and c[4] == 0)
+
+    def f_score_quorum(self) -> float:
+        return f_score_quorum(self.b, self.truth, self.q)
+
+    def positive_vertices(self) -> np.ndarray:
+        return np.flatnonzero(self.pos >= self.q)
+
+    def tp_consensus(self) -> int:
+        """Anomalous vertices with positive consensus now."""
+        return int(sum(1 for v in self.anomalous if self.pos[v] >= self.q))
+
+    def fp_consensus(self) -> int:
+        """Non-anomalous vertices with positive consensus now."""
+        return int(np.count_nonzero((self.pos >= self.q) & (self.truth == 0)))
+
+    def time_avg_error(self, t: float) -> float:
+        self._integrate(t)
+        return self.e_integral / t if t > 0 else self.system_error
+
+
+def summarize_intervals(sums: list[float], counts: list[int], worst: float, pooled_sum: float,
+                        pooled_sq: float, n_intervals: int) -> dict[str, float | int | None]:
+    """Idleness figures from per-vertex interval sums and counts (patrolling_sim convention)."""
+    means = [s / c for s, c in zip(sums, counts) if c > 0]
+    missing = sum(1 for c in counts if c == 0)
+    pooled_mean = pooled_sum / n_intervals if n_intervals else None
+    pooled_std = (math.sqrt(max(0.0, pooled_sq / n_intervals - pooled_mean ** 2))
+                  if n_intervals else None)
+    return {
+        "avg_idleness": (sum(means) / len(means)) if means else None,
+        "worst_idleness": worst if n_intervals else None,
+        "pooled_idleness_mean": pooled_mean,
+        "pooled_idleness_std": pooled_std,
+        "vertices_not_revisited": missing,
+        "n_intervals": n_intervals,
+    }

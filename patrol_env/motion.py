@@ -1,0 +1,160 @@
+"""Robot motion: travel time, turns, motion plans, and exact contact detection between plans.
+
+A robot's *plan* is a list of linear pieces ``(t0, t1, x0, y0, vx, vy)``: on ``[t0, t1]`` the robot
+is at ``(x0 + vx (t - t0), y0 + vy (t - t0))``.  A dwell at a vertex is a piece with zero
+velocity.  A travel of path length ``L`` takes ``travel_time(L)`` (trapezoidal speed profile from
+rest to rest, SPEC 1.2) and the position is interpolated linearly *in time* along the path: the
+robot covers arc length at the constant rate ``L / T``.  Along an edge of length ``c`` (which may
+exceed the Euclidean distance of its end points: a curved corridor) the robot moves on the
+straight segment between the two vertex positions, at the point a fraction ``s / c`` of the way.
+This keeps every piece linear, so two plans are in range exactly where a quadratic is <= 0:
+:func:`first_contact` finds the earliest such time in closed form, with no sampling step, so no
+contact is missed and none is invented whatever the speeds.
+"""
+
+from __future__ import annotations
+
+import math
+
+Piece = tuple[float, float, float, float, float, float]  # t0, t1, x0, y0, vx, vy
+
+INF = math.inf
+
+
+def travel_time(length: float, speed: float, accel: float) -> float:
+    """Rest-to-rest time over ``length`` metres: ``L/v + v/a`` if ``L >= v^2/a``, else ``2 sqrt(L/a)``."""
+    if length <= 0.0:
+        return 0.0
+    if length >= speed * speed / accel:
+        return length / speed + speed / accel
+    return 2.0 * math.sqrt(length / accel)
+
+
+def turn_angle(prev_xy: tuple[float, float] | None, cur_xy: tuple[float, float],
+               next_xy: tuple[float, float]) -> float:
+    """Absolute heading change in [0, pi] at ``cur`` between the arrival and departure edges.
+
+    ``prev_xy`` None (first departure from the start vertex) means no turn.  A reversal onto the
+    edge the robot came by is a turn of pi.
+    """
+    if prev_xy is None:
+        return 0.0
+    ax, ay = cur_xy[0] - prev_xy[0], cur_xy[1] - prev_xy[1]
+    bx, by = next_xy[0] - cur_xy[0], next_xy[1] - cur_xy[1]
+    if (ax == 0.0 and ay == 0.0) or (bx == 0.0 and by == 0.0):
+        return 0.0
+    d = math.atan2(by, bx) - math.atan2(ay, ax)
+    d = (d + math.pi) % (2.0 * math.pi) - math.pi
+    return abs(d) if d != -math.pi else math.pi
+
+
+def path_pieces(t_dep: float, duration: float, xys: list[tuple[float, float]],
+                cum: list[float]) -> tuple[list[Piece], list[float]]:
+    """Linear pieces of a travel departing at ``t_dep`` along vertex positions ``xys``.
+
+    ``cum[k]`` is the path length from the first vertex to vertex ``k`` (cum[0] = 0, cum[-1] = L).
+    Returns the pieces and the time each vertex of the path is reached.
+    """
+    total = cum[-1]
+    times = [t_dep + duration * (c / total) for c in cum] if total > 0 else [t_dep] * len(cum)
+    times[-1] = t_dep + duration
+    pieces: list[Piece] = []
+    for k in range(1, len(xys)):
+        t0, t1 = times[k - 1], times[k]
+        (x0, y0), (x1, y1) = xys[k - 1], xys[k]
+        dt = t1 - t0
+        if dt > 0.0:
+            pieces.append((t0, t1, x0, y0, (x1 - x0) / dt, (y1 - y0) / dt))
+    return pieces, times
+
+
+def position(plan: list[Piece], t: float) -> tuple[float, float]:
+    """Position on ``plan`` at time ``t`` (clamped to the plan's first and last piece)."""
+    for p in plan:
+        if t <= p[1]:
+            dt = max(0.0, t - p[0])
+            return p[2] + p[4] * dt, p[3] + p[5] * dt
+    p = plan[-1]
+    dt = p[1] - p[0]
+    return p[2] + p[4] * dt, p[3] + p[5] * dt
+
+
+def bbox(plan: list[Piece]) -> tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) of every position the plan passes through."""
+    xs: list[float] = []
+    ys: list[float] = []
+    for t0, t1, x0, y0, vx, vy in plan:
+        dt = (t1 - t0) if t1 < INF else 0.0
+        xs += (x0, x0 + vx * dt)
+        ys += (y0, y0 + vy * dt)
+    return min(xs), max(xs), min(ys), max(ys)
+
+
+def first_contact(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: float,
+                  moving_only: bool = False) -> float | None:
+    """Earliest t in [lo, hi] with |pa(t) - pb(t)|^2 <= r2, or None.
+
+    With ``moving_only`` only the instants where robot A is travelling (non-zero velocity piece)
+    count.  Exact: on each overlap of two linear pieces the squared distance is a quadratic in t
+    and its first root is computed in closed form (no sampling).
+    """
+    na, nb = len(pa), len(pb)
+    ia = ib = 0
+    while ia < na and pa[ia][1] < lo:
+        ia += 1
+    while ib < nb and pb[ib][1] < lo:
+        ib += 1
+    while ia < na and ib < nb:
+        a = pa[ia]
+        b = pb[ib]
+        s = a[0] if a[0] > b[0] else b[0]
+        if s < lo:
+            s = lo
+        e = a[1] if a[1] < b[1] else b[1]
+        if e > hi:
+            e = hi
+        if s <= e and (not moving_only or a[4] != 0.0 or a[5] != 0.0):
+            dx = (a[2] + a[4] * (s - a[0])) - (b[2] + b[4] * (s - b[0]))
+            dy = (a[3] + a[5] * (s - a[0])) - (b[3] + b[5] * (s - b[0]))
+            c = dx * dx + dy * dy - r2
+            if c <= 0.0:
+                return s
+            dvx = a[4] - b[4]
+            dvy = a[5] - b[5]
+            qa = dvx * dvx + dvy * dvy
+            qb = dx * dvx + dy * dvy
+            if qa > 0.0 and qb < 0.0:
+                disc = qb * qb - qa * c
+                if disc >= 0.0:
+                    tau = c / (-qb + math.sqrt(disc))  # first root, no cancellation
+                    if s + tau <= e:
+                        return s + tau
+        if e >= hi:
+            return None
+        if a[1] <= b[1]:
+            ia += 1
+        else:
+            ib += 1
+    return None
+
+
+def insert_pause(plan: list[Piece], t: float, pause: float) -> list[Piece]:
+    """The plan with a stop of ``pause`` seconds inserted at ``t`` (everything after shifts)."""
+    out: list[Piece] = []
+    inserted = False
+    for p in plan:
+        t0, t1, x0, y0, vx, vy = p
+        if t1 <= t:
+            out.append(p)
+        elif t0 >= t:
+            if not inserted:
+                out.append((t, t + pause, x0 + vx * (t - t0), y0 + vy * (t - t0), 0.0, 0.0))
+                inserted = True
+            out.append((t0 + pause, t1 + pause, x0, y0, vx, vy))
+        else:  # t inside this piece: split it
+            xt, yt = x0 + vx * (t - t0), y0 + vy * (t - t0)
+            out.append((t0, t, x0, y0, vx, vy))
+            out.append((t, t + pause, xt, yt, 0.0, 0.0))
+            out.append((t + pause, t1 + pause, xt, yt, vx, vy))
+            inserted = True
+    return out

@@ -1,0 +1,71 @@
+"""Ternary beliefs, their fusion, and the noisy binary sensor (SPEC 2).
+
+Beliefs are stored as int8 *codes*: ``-1`` = belief 0 (no anomaly), ``0`` = belief 1/2
+(uncertain), ``+1`` = belief 1 (anomaly).  Fusion ``x (.) y`` is ``clip(x + y, -1, 1)`` on codes:
+equal values stay, 1/2 with x gives x, 0 with 1 gives 1/2.  It is symmetric and commutative.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BELIEF_ZERO = -1
+BELIEF_UNCERTAIN = 0
+BELIEF_ONE = 1
+CODES = (BELIEF_ZERO, BELIEF_UNCERTAIN, BELIEF_ONE)
+
+
+def fuse(x: int, y: int) -> int:
+    """Fuse two belief codes: ``clip(x + y, -1, 1)``."""
+    s = x + y
+    return 1 if s > 1 else (-1 if s < -1 else s)
+
+
+def fuse_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Element-wise fusion of two int8 code vectors (a new int8 array)."""
+    out = a + b  # int8 + int8 in [-2, 2]: no overflow
+    np.clip(out, -1, 1, out=out)
+    return out
+
+
+def code_to_value(codes: np.ndarray) -> np.ndarray:
+    """Belief values in {0, 0.5, 1} from codes."""
+    return (np.asarray(codes, dtype=np.float64) + 1.0) / 2.0
+
+
+def value_to_code(values: np.ndarray) -> np.ndarray:
+    """Codes from belief values in {0, 0.5, 1}."""
+    return np.rint(np.asarray(values, dtype=np.float64) * 2.0 - 1.0).astype(np.int8)
+
+
+def effective_flip(p_vertex: float, p_robot: float) -> float:
+    """Flip probability of two independent flips: ``p_w + p_r - 2 p_w p_r``."""
+    return p_vertex + p_robot - 2.0 * p_vertex * p_robot
+
+
+class Sensor:
+    """Noisy binary reading: ``S*(v)`` flipped with the robot's flip probability.
+
+    Uniform draws come from the episode generator in blocks (a block of 1024 values is drawn
+    when the previous one is used up), so the stream of readings is a pure function of the seed.
+    """
+
+    BLOCK = 1024
+
+    def __init__(self, flip: list[float], rng: np.random.Generator) -> None:
+        self.flip = list(flip)
+        self.rng = rng
+        self._buf = rng.random(self.BLOCK).tolist()
+        self._k = 0
+
+    def read(self, robot: int, truth: int) -> int:
+        """One reading (0 or 1) by ``robot`` of a vertex whose ground truth is ``truth``."""
+        p = self.flip[robot]
+        if p <= 0.0:
+            return truth
+        if self._k >= self.BLOCK:
+            self._buf = self.rng.random(self.BLOCK).tolist()
+            self._k = 0
+        u = self._buf[self._k]
+        self._k += 1
+        return 1 - truth if u < p else truth

@@ -1,0 +1,123 @@
+"""The read-only coordination view (SPEC 3): what the global broadcast channel carries.
+
+The classic patrol algorithms coordinate over an instantaneous, global channel (visits,
+intentions).  Scripted policies may read exactly this view plus their own memory; they never see
+the ground truth or any robot's beliefs, and they act only through ``env.step``.  Every array
+returned here is a read-only view of the simulator's live state (it changes as the episode runs;
+copy it to keep a snapshot).
+
+=====================  ==========================================================================
+``time``               current simulated time (s)
+``n_robots``           team size n
+``graph``              the :class:`~patrol_env.maps.PatrolGraph`: ``pos``, ``neighbors``, ``cost``
+                       (metres), ``dist`` / ``hops`` / ``next_hop`` (all-pairs shortest paths),
+                       ``units_per_metre`` (native cost units, e.g. pixels of a ``.graph`` map)
+``deciding``           tuple of robots that must choose a goal now
+``vertex``             (n,) last vertex each robot reached (its current vertex when at one)
+``prev_vertex``        (n,) the vertex reached before ``vertex`` (-1 before the first move)
+``goal``               (n,) each robot's current goal: its announced intention (equal to
+                       ``vertex`` while deciding)
+``start_vertex``       (n,) start vertices
+``position(i)``        robot i's (x, y) in metres now
+``moving(i)``          whether robot i is travelling now
+``last_visit``         (m,) time of the latest registered visit of each vertex by any robot
+                       (0.0 when never visited: idleness counts from t = 0)
+``last_visit_by``      (n, m) the same per robot (0.0 when never visited by that robot)
+``visit_count``        (m,) registered visits per vertex (start vertices count 1 at t = 0)
+``visit_count_by``     (n, m) the same per robot
+``visit_log``          list of every registered visit ``(time, robot, vertex)`` in time order
+``idleness()``         (m,) ``time - last_visit`` (shared idleness)
+``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
+=====================  ==========================================================================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from patrol_env.core import PatrolSim
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    v = a.view()
+    v.flags.writeable = False
+    return v
+
+
+class CoordinationView:
+    """Read-only window on a :class:`~patrol_env.core.PatrolSim` (see the module docstring)."""
+
+    def __init__(self, sim: PatrolSim) -> None:
+        self._sim = sim
+
+    @property
+    def time(self) -> float:
+        return self._sim.now
+
+    @property
+    def n_robots(self) -> int:
+        return self._sim.n
+
+    @property
+    def n_vertices(self) -> int:
+        return self._sim.m
+
+    @property
+    def graph(self):
+        return self._sim.graph
+
+    @property
+    def config(self):
+        return self._sim.cfg
+
+    @property
+    def deciding(self) -> tuple[int, ...]:
+        return tuple(self._sim.pending)
+
+    @property
+    def vertex(self) -> tuple[int, ...]:
+        return tuple(self._sim.vertex)
+
+    @property
+    def prev_vertex(self) -> tuple[int, ...]:
+        return tuple(self._sim.prev)
+
+    @property
+    def goal(self) -> tuple[int, ...]:
+        return tuple(self._sim.goal)
+
+    @property
+    def start_vertex(self) -> tuple[int, ...]:
+        return self._sim.start_vertices
+
+    def position(self, i: int) -> tuple[float, float]:
+        return self._sim.position(i)
+
+    def moving(self, i: int) -> bool:
+        return self._sim.moving(i)
+
+    @property
+    def last_visit(self) -> np.ndarray:
+        return _ro(self._sim.last_visit)
+
+    @property
+    def last_visit_by(self) -> np.ndarray:
+        return _ro(self._sim.last_visit_by)
+
+    @property
+    def visit_count(self) -> np.ndarray:
+        return _ro(self._sim.visit_count)
+
+    @property
+    def visit_count_by(self) -> np.ndarray:
+        return _ro(self._sim.visit_count_by)
+
+    @property
+    def visit_log(self) -> tuple[tuple[float, int, int], ...]:
+        return tuple(self._sim.visit_log)
+
+    def idleness(self) -> np.ndarray:
+        return self._sim.now - self._sim.last_visit
+
+    def own_idleness(self, i: int) -> np.ndarray:
+        return self._sim.now - self._sim.last_visit_by[i]
