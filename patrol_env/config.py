@@ -54,7 +54,8 @@ class PatrolConfig:
             ``p + p_r - 2 p p_r``.
     Communication (belief exchange)
         comm_range: exchange range in metres (> 0).
-        comm_timeout: minimum time between two exchanges of the same pair (>= 0).
+        comm_timeout: minimum time between two exchanges of the same pair (> 0: robots that
+            stay in range exchange again every timeout).
     Motion
         duration: episode length (truncation), > 0.
         speed, accel: trapezoidal profile v (m/s) and a (m/s^2).
@@ -144,12 +145,12 @@ class PatrolConfig:
             _check(len(rn) == self.n_robots and all(0.0 <= x <= 1.0 for x in rn),
                    "robot_noise", self.robot_noise, f"{self.n_robots} numbers in [0, 1]")
             set_(self, "robot_noise", rn)
-        for name in ("comm_range", "duration", "speed", "accel", "turn_rate", "idleness_scale",
-                     "interference_distance"):
+        for name in ("comm_range", "comm_timeout", "duration", "speed", "accel", "turn_rate",
+                     "idleness_scale", "interference_distance", "interference_cooldown"):
             v = getattr(self, name)
             _check(_finite(v) and v > 0, name, v, "a finite number > 0")
-        for name in ("comm_timeout", "goal_wait", "decision_delay", "interference_pause",
-                     "interference_cooldown", "anomaly_appear_time", "reward_consensus_bonus"):
+        for name in ("goal_wait", "decision_delay", "interference_pause", "anomaly_appear_time",
+                     "reward_consensus_bonus"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
         _check(_finite(self.reward_f_weight), "reward_f_weight", self.reward_f_weight,

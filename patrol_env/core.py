@@ -125,6 +125,8 @@ class PatrolSim:
         self.depart = [0.0] * n
         self.travel = [0.0] * n  # path length of the current leg
         self.leg: list[tuple[list[int], list[float]]] = [([v], [0.0]) for v in self.vertex]
+        self.leg_tt = [0.0] * n  # travel time of the current leg without pauses
+        self.leg_pauses: list[list[float]] = [[] for _ in range(n)]  # pause start times
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         self.last_pause = [-INF] * n
@@ -141,6 +143,7 @@ class PatrolSim:
         self._ac_cache: tuple[float, float] | None = (0.0, 0.0)
         # visits and idleness
         self.last_visit = np.zeros(m)
+        self._lastv = [0.0] * m  # python mirror of last_visit (fast scalar access)
         self.last_visit_by = np.zeros((n, m))
         self.visit_count = np.zeros(m, dtype=np.int64)
         self.visit_count_by = np.zeros((n, m), dtype=np.int64)
@@ -153,6 +156,10 @@ class PatrolSim:
         self._psum = 0.0
         self._psq = 0.0
         self._nint = 0
+        self._mean_sum = 0.0  # sum over vertices with an interval of their mean interval
+        self._n_with = 0
+        self._comp = list(range(n))  # union-find over the exchange network
+        self._n_comp = n
         self._slast = 0.0  # sum of last_visit
         self._idle_int = 0.0
         self._t_idle = 0.0
@@ -180,11 +187,17 @@ class PatrolSim:
     def _visit(self, i: int, v: int, t: float) -> None:
         """Register a visit of robot i to vertex v at time t, and its measurement."""
         self._idle_advance(t)
-        last = self.last_visit[v]
+        last = self._lastv[v]
         if self._seen[v]:
             iv = t - last
+            c = self._icnt[v]
+            if c:
+                self._mean_sum -= self._isum[v] / c
+            else:
+                self._n_with += 1
             self._isum[v] += iv
-            self._icnt[v] += 1
+            self._icnt[v] = c + 1
+            self._mean_sum += self._isum[v] / (c + 1)
             self._psum += iv
             self._psq += iv * iv
             self._nint += 1
@@ -195,6 +208,7 @@ class PatrolSim:
         self.visit_reward[i] += t - last
         self._slast += t - last
         self.last_visit[v] = t
+        self._lastv[v] = t
         self.last_visit_by[i, v] = t
         self.visit_count[v] += 1
         self.visit_count_by[i, v] += 1
@@ -232,6 +246,8 @@ class PatrolSim:
         self.arrival[i] = times[-1]
         self.travel[i] = cum[-1]
         self.leg[i] = (verts, cum)
+        self.leg_tt[i] = tt
+        self.leg_pauses[i] = []
         self.goal[i] = goal
         self.version[i] += 1
         ver = self.version[i]
@@ -347,9 +363,20 @@ class PatrolSim:
         self.W[i, j] += 1
         self.W[j, i] += 1
         self._ac_cache = None
+        ri, rj = self._find(i), self._find(j)
+        if ri != rj:
+            self._comp[max(ri, rj)] = min(ri, rj)
+            self._n_comp -= 1
         self.exchange_log.append((t, i, j))
         self.last_exchange[i][j] = t
         self._search_pair(i, j)
+
+    def _find(self, i: int) -> int:
+        comp = self._comp
+        while comp[i] != i:
+            comp[i] = comp[comp[i]]
+            i = comp[i]
+        return i
 
     def _pause(self, h: int, t: float) -> None:
         """Interference: robot h stops for ``interference_pause`` seconds at time t."""
@@ -360,6 +387,7 @@ class PatrolSim:
         self.boxes[h] = bbox(self.plan[h])
         self.arrival[h] += pause
         self.last_pause[h] = t
+        self.leg_pauses[h].append(t)
         self.interference[h] += 1
         self.version[h] += 1
         ver = self.version[h]
@@ -404,26 +432,41 @@ class PatrolSim:
 
     def algebraic_connectivity(self) -> tuple[float, float]:
         """(unnormalised, normalised) algebraic connectivity of the exchange network so far."""
+        if self._ac_cache is None and self._n_comp > 1:
+            self._ac_cache = (0.0, 0.0)  # disconnected network
         if self._ac_cache is None:
-            self._ac_cache = (M.algebraic_connectivity(self.W),
-                              M.algebraic_connectivity(self.W, normalized=True))
+            self._ac_cache = (M.algebraic_connectivity(self.W, connected=True),
+                              M.algebraic_connectivity(self.W, normalized=True, connected=True))
         return self._ac_cache
 
     def leg_distance_done(self, i: int) -> float:
-        """Path length covered so far on robot i's current leg."""
-        if self.travel[i] <= 0 or self.now <= self.depart[i]:
+        """Path length covered so far on robot i's current leg (pauses do not cover any)."""
+        now = self.now
+        if self.travel[i] <= 0 or now <= self.depart[i]:
             return 0.0
-        moving = [p for p in self.plan[i] if (p[4] != 0.0 or p[5] != 0.0) and p[1] < INF]
-        span = sum(p[1] - p[0] for p in moving)
-        done = sum(max(0.0, min(self.now, p[1]) - p[0]) for p in moving)
-        return self.travel[i] * (done / span if span > 0 else 0.0)
+        if now >= self.arrival[i]:
+            return self.travel[i]
+        moving = now - self.depart[i]
+        pause = self.cfg.interference_pause
+        for tp in self.leg_pauses[i]:
+            moving -= min(pause, max(0.0, now - tp))
+        return self.travel[i] * min(1.0, max(0.0, moving / self.leg_tt[i]))
 
     def metrics(self) -> dict:
         """Live team metrics of SPEC section 4 at the current time."""
         t = self.now
         tr = self.tracker
-        idle = M.summarize_intervals(self._isum, self._icnt, self._worst, self._psum, self._psq,
-                                     self._nint)
+        n_int = self._nint
+        pooled = self._psum / n_int if n_int else None
+        idle = {
+            "avg_idleness": self._mean_sum / self._n_with if self._n_with else None,
+            "worst_idleness": self._worst if n_int else None,
+            "pooled_idleness_mean": pooled,
+            "pooled_idleness_std": (max(0.0, self._psq / n_int - pooled * pooled) ** 0.5
+                                    if n_int else None),
+            "vertices_not_revisited": self.m - self._n_with,
+            "n_intervals": n_int,
+        }
         ac, acn = self.algebraic_connectivity()
         tp, tn, fp, fn, u = tr.totals()
         out = {
@@ -446,8 +489,8 @@ class PatrolSim:
             "exchanges": len(self.exchange_log),
             "interference": int(sum(self.interference)),
             "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
-            "distance": float(sum(self.distance) + sum(self.leg_distance_done(i)
-                                                        for i in range(self.n))),
+            "distance": sum(self.distance) + sum(self.leg_distance_done(i) for i in range(self.n)
+                                                 if self.depart[i] < t < self.arrival[i]),
             "decisions": int(sum(self.decisions)),
             "visits": len(self.visit_log),
             "invalid_actions": self.invalid_actions,
@@ -457,6 +500,8 @@ class PatrolSim:
     def summary(self) -> dict:
         """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
         out = self.metrics()
+        out.update(M.summarize_intervals(self._isum, self._icnt, self._worst, self._psum,
+                                         self._psq, self._nint))
         tr = self.tracker
         fpt = tr.first_positive
         out["anomalies"] = list(self.anomalies)

@@ -103,14 +103,18 @@ def _connected(w: np.ndarray) -> bool:
     return len(seen) == n
 
 
-def algebraic_connectivity(weights: np.ndarray, normalized: bool = False) -> float:
+def algebraic_connectivity(weights: np.ndarray, normalized: bool = False,
+                           connected: bool | None = None) -> float:
     """Second-smallest Laplacian eigenvalue of the exchange-count network; 0 when disconnected.
 
     Every robot is a vertex of the network, including one that never exchanged (which makes it
-    disconnected).  A team of one robot has connectivity 0.
+    disconnected).  A team of one robot has connectivity 0.  ``connected`` skips the
+    connectivity check when the caller already knows the answer.
     """
     w = np.asarray(weights, dtype=np.float64)
-    if w.shape[0] < 2 or not _connected(w):
+    if connected is None:
+        connected = _connected(w)
+    if w.shape[0] < 2 or not connected:
         return 0.0
     ev = np.linalg.eigvalsh(laplacian(w, normalized))
     return float(max(0.0, ev[1]))
@@ -124,7 +128,9 @@ class BeliefTracker:
     """Keeps F-score counts, system error, consensus and positive-consensus counts up to date.
 
     Call :meth:`changed` after a robot's belief vector changed (or :meth:`changed_one` after one
-    entry changed), with the time; :meth:`retruth` after the ground truth changed.
+    entry changed), with the time; :meth:`retruth` after the ground truth changed.  Team totals
+    are kept as plain integers so every read-out is O(1) (the quorum F-score is cached until the
+    beliefs change).
     """
 
     def __init__(self, beliefs: np.ndarray, truth: np.ndarray, q: int, t: float,
@@ -138,18 +144,24 @@ class BeliefTracker:
         self.t_last = t
         self.consensus_time: float | None = None
         self.first_positive = np.full(self.m, np.nan)
+        self.version = 0
         self.retruth(truth, t)
 
     # -- bookkeeping -----------------------------------------------------------------------
     def retruth(self, truth: np.ndarray, t: float) -> None:
         """Recount everything for a new ground truth vector."""
-        self._integrate(t)
+        if hasattr(self, "tot"):
+            self._integrate(t)
         self.truth = np.asarray(truth, dtype=np.int8).copy()
         self.anomalous = [int(v) for v in np.flatnonzero(self.truth)]
         self.cnt = [[0] * 5 for _ in range(self.n)]  # per robot tp, tn, fp, fn, u
         for i in range(self.n):
             self._recount(i)
+        self.tot = [sum(c[k] for c in self.cnt) for k in range(5)]
+        self.n_consensus = sum(1 for c in self.cnt if c[2] == 0 and c[3] == 0 and c[4] == 0)
         self.pos = np.count_nonzero(self.b == 1, axis=0).astype(np.int64)
+        self.neg = np.count_nonzero(self.b == -1, axis=0).astype(np.int64)
+        self.version += 1
         self._after(t)
 
     def _recount(self, i: int) -> None:
@@ -162,22 +174,35 @@ class BeliefTracker:
         c[0], c[1], c[2], c[3], c[4] = tp, zeros - fn, ones - tp, fn, self.m - ones - zeros
 
     def _integrate(self, t: float) -> None:
-        if t > self.t_last and hasattr(self, "cnt"):
+        if t > self.t_last:
             self.e_integral += self.system_error * (t - self.t_last)
-        self.t_last = max(self.t_last, t)
+            self.t_last = t
 
     def _after(self, t: float) -> None:
-        if self.consensus_time is None and self.robots_in_consensus >= self.q:
+        if self.consensus_time is None and self.n_consensus >= self.q:
             self.consensus_time = t
         if self.record:
-            self.series.append((t, self.system_error, self.robots_in_consensus))
+            self.series.append((t, self.system_error, self.n_consensus))
+
+    def _swap_robot(self, i: int, before: list[int]) -> None:
+        c = self.cnt[i]
+        tot = self.tot
+        for k in range(5):
+            tot[k] += c[k] - before[k]
+        was = before[2] == 0 and before[3] == 0 and before[4] == 0
+        now = c[2] == 0 and c[3] == 0 and c[4] == 0
+        self.n_consensus += int(now) - int(was)
 
     def changed(self, i: int, old: np.ndarray, t: float) -> None:
         """Robot i's belief row changed from ``old`` (a copy) to ``self.b[i]`` at time t."""
         self._integrate(t)
+        before = list(self.cnt[i])
         self._recount(i)
+        self._swap_robot(i, before)
         new = self.b[i]
         d = (new == 1).astype(np.int64) - (old == 1)
+        self.neg += (new == -1).astype(np.int64) - (old == -1)
+        self.version += 1
         if d.any():
             self.pos += d
             self._mark_positive(t)
@@ -190,6 +215,7 @@ class BeliefTracker:
             return
         self._integrate(t)
         c = self.cnt[i]
+        before = list(c)
         anom = self.truth[v] == 1
         for code, sign in ((old, -1), (new, 1)):
             if code == 0:
@@ -198,6 +224,12 @@ class BeliefTracker:
                 c[0 if anom else 2] += sign
             else:
                 c[3 if anom else 1] += sign
+        self._swap_robot(i, before)
+        self.version += 1
+        if old == -1:
+            self.neg[v] -= 1
+        elif new == -1:
+            self.neg[v] += 1
         if old == 1 or new == 1:
             self.pos[v] += 1 if new == 1 else -1
             self._mark_positive(t)
@@ -210,27 +242,33 @@ class BeliefTracker:
 
     # -- read-outs -------------------------------------------------------------------------
     def totals(self) -> tuple[int, int, int, int, int]:
-        s = [0, 0, 0, 0, 0]
-        for c in self.cnt:
-            for k in range(5):
-                s[k] += c[k]
-        return s[0], s[1], s[2], s[3], s[4]
+        t = self.tot
+        return t[0], t[1], t[2], t[3], t[4]
 
     @property
     def f_score(self) -> float:
-        return f_score_from_counts(*self.totals())
+        return f_score_from_counts(*self.tot)
 
     @property
     def system_error(self) -> float:
-        _, _, fp, fn, u = self.totals()
-        return (fp + fn + 0.5 * u) / (self.n * self.m)
+        t = self.tot
+        return (t[2] + t[3] + 0.5 * t[4]) / (self.n * self.m)
 
     @property
     def robots_in_consensus(self) -> int:
-        return sum(1 for c in self.cnt if c[2] == 0 and c[3] == 0 and c[4] == 0)
+        return self.n_consensus
 
     def f_score_quorum(self) -> float:
-        return f_score_quorum(self.b, self.truth, self.q)
+        """Quorum-level F-score from the per-vertex counts (cached until beliefs change)."""
+        cache = getattr(self, "_fq", None)
+        if cache is not None and cache[0] == self.version:
+            return cache[1]
+        labels = np.zeros(self.m, dtype=np.int8)
+        labels[self.neg >= self.q] = -1
+        labels[self.pos >= self.q] = 1
+        val = f_score(labels[None, :], self.truth)
+        self._fq = (self.version, val)
+        return val
 
     def positive_vertices(self) -> np.ndarray:
         return np.flatnonzero(self.pos >= self.q)
@@ -241,7 +279,12 @@ class BeliefTracker:
 
     def fp_consensus(self) -> int:
         """Non-anomalous vertices with positive consensus now."""
-        return int(np.count_nonzero((self.pos >= self.q) & (self.truth == 0)))
+        cache = getattr(self, "_fp", None)
+        if cache is not None and cache[0] == self.version:
+            return cache[1]
+        val = int(np.count_nonzero((self.pos >= self.q) & (self.truth == 0)))
+        self._fp = (self.version, val)
+        return val
 
     def time_avg_error(self, t: float) -> float:
         self._integrate(t)

@@ -1,0 +1,239 @@
+"""The single-agent decision view of the patrol team, for shared-parameter learning.
+
+=====================  ============================================================
+Import                 ``gymnasium.make("patrol_env/PatrolDecision-v0", map="office")``
+                       or ``agents.PatrolDecisionEnv(map, **options)``
+Actions                Discrete(m): the goal vertex of the robot being served
+Action masks           ``env.action_masks()`` (bool, (m,)): that robot's valid goals
+Observation            Box((5m+1,) float32), or (5m+1+n,) with ``robot_id=True``
+Episode end            Truncation when the parallel env truncates (``duration``)
+=====================  ============================================================
+
+Description
+-----------
+Wraps one :func:`patrol_env.make` parallel env.  One ``step`` is ONE robot's decision.  The
+robots that must decide at the current simulated instant (``infos[a]["decision"]``) are served
+one after another in id order; their actions are collected and the parallel env's ``step`` is
+called once the last of them has chosen, which advances simulated time to the next instant
+where some robot decides.  So decisions are served exactly once each, in event order, and SB3's
+``make_vec_env`` / ``SubprocVecEnv`` and sb3-contrib ``MaskablePPO`` work unchanged.
+
+Observation Space
+-----------------
+The observation returned by ``reset`` and ``step`` is that of the NEXT robot to decide: the
+parallel env's ``obs[robot]["observation"]`` (fields documented in :mod:`patrol_env.env`:
+own vertex and goal one-hots, shared idleness / ``idleness_scale``, own belief codes, number of
+other robots heading for each vertex, time / ``duration``), with one change: the intention
+counts ``[4m, 5m)`` include the goals chosen earlier at the same instant by robots served
+before it (the broadcast is instantaneous, as for the scripted policies' ``intentions()``).
+``robot_id=True`` appends a one-hot of the robot's id (n entries).  After the last step of an
+episode (truncation) the observation is the final one of the lowest-id pending robot, else of
+robot 0.
+
+Rewards and attribution
+-----------------------
+Rewards come from the parallel env (``reward``, ``reward_f_weight``, ``reward_consensus_bonus``
+and ``idleness_scale`` of :class:`patrol_env.PatrolConfig`).  Parallel step k covers simulated
+time (t_{k-1}, t_k] and gives robot i the reward r_{k,i} (the same team reward for every robot
+except with ``reward="visit"``).  With ``gamma_t = time_gamma`` (per simulated second, default
+1: no discount):
+
+``attribution="robot"`` (default)
+    each robot i keeps an accumulator A_i = sum over parallel steps k since its previous
+    decision (at time tau_i) of r_{k,i} * gamma_t ** (t_k - tau_i).  The step that serves robot
+    i's decision returns A_i and resets it (tau_i := now): the reward returned for a decision is
+    the team reward accumulated since that robot's previous decision (0 for its first decision).
+    At the end of the episode the final step's reward also includes every robot's leftover
+    A_j (rewards accumulated after its last decision).  With gamma_t = 1 the episode's rewards
+    sum to sum_k sum_i r_{k,i} (n times the team return).
+``attribution="event"``
+    the step that triggers parallel step k returns sum_i r_{k,i} * gamma_t ** (t_k - t_{k-1})
+    (the reward that follows the decisions just taken); the other steps (robots served earlier
+    at the same instant) return 0.  Same undiscounted episode total as ``"robot"``.
+
+Episode End
+-----------
+* Termination: never.
+* Truncation: when the parallel env truncates (simulated time reaches ``duration``).
+
+``info``: ``robot`` (id of the robot whose observation is returned), ``time`` (simulated s);
+at truncation also ``episode_metrics`` (the scalar entries of ``env.summary()``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from patrol_env.env import PatrolEnv, make
+
+ATTRIBUTIONS = ("robot", "event")
+
+
+def patch_intentions(vec: np.ndarray, m: int, moves: list[tuple[int, int, int]],
+                     own: int) -> None:
+    """Update the intention counts ``vec[4m:5m]`` in place with goals chosen at this instant.
+
+    ``moves`` lists ``(robot, old_goal, new_goal)`` of robots served earlier at the same instant;
+    the robot ``own`` does not count itself.
+    """
+    for r, old, new in moves:
+        if r != own:
+            vec[4 * m + old] -= 1.0
+            vec[4 * m + new] += 1.0
+
+
+def scalar_metrics(summary: dict[str, Any]) -> dict[str, Any]:
+    """The scalar (number or None) entries of an env summary."""
+    return {k: v for k, v in summary.items()
+            if v is None or isinstance(v, (int, float, np.integer, np.floating))}
+
+
+class PatrolDecisionEnv(gym.Env):
+    """Single-agent Gymnasium view: one step = one robot's decision (see the module docstring).
+
+    Args:
+        map: built-in map name, ``.graph`` path or graph object (as :func:`patrol_env.make`).
+        attribution: ``"robot"`` or ``"event"`` (see Rewards and attribution).
+        time_gamma: discount per simulated second applied inside a returned reward (0 < g <= 1).
+        robot_id: append a one-hot of the robot id to the observation.
+        render_mode: passed to the parallel env.
+        config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
+
+    def __init__(self, map: Any = "office", *, attribution: str = "robot",
+                 time_gamma: float = 1.0, robot_id: bool = False,
+                 render_mode: str | None = None, config: Any = None, **options: Any) -> None:
+        if attribution not in ATTRIBUTIONS:
+            raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
+        if not (isinstance(time_gamma, (int, float)) and 0.0 < time_gamma <= 1.0):
+            raise ValueError(f"time_gamma={time_gamma!r}: must be a number in (0, 1]")
+        if config is not None:
+            options["config"] = config
+        self.par: PatrolEnv = make(map, render_mode=render_mode, **options)
+        self.config = self.par.config
+        self.render_mode = render_mode
+        self.attribution = attribution
+        self.time_gamma = float(time_gamma)
+        self.robot_id = bool(robot_id)
+        self.n = self.config.n_robots
+        self.m = self.par.n_vertices
+        self._agents = list(self.par.possible_agents)
+        box = self.par.observation_space(self._agents[0])["observation"]
+        low, high = box.low, box.high
+        if self.robot_id:
+            low = np.concatenate([low, np.zeros(self.n, np.float32)])
+            high = np.concatenate([high, np.ones(self.n, np.float32)])
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = spaces.Discrete(self.m)
+        self._raise = self.config.invalid_action == "raise"
+        self._eye = np.eye(self.n, dtype=np.float32)
+        self._acc = np.zeros(self.n)
+        self._tau = np.zeros(self.n)
+        self.decision_counts = np.zeros(self.n, dtype=np.int64)
+        self._done = True
+
+    # ---- gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset the parallel env (same seed, same episode) and serve the first decision."""
+        super().reset(seed=seed)
+        obs, infos = self.par.reset(seed=seed, options=options)
+        self._acc[:] = 0.0
+        self._tau[:] = 0.0
+        self.decision_counts[:] = 0
+        self._done = False
+        self._new_instant(obs, infos)
+        return self._observation(), {"robot": self._current, "time": self._time}
+
+    def step(self, action: Any):
+        """Serve the current robot's decision; returns the next deciding robot's observation."""
+        if self._done:
+            raise RuntimeError("step() called on a finished episode; call reset()")
+        i = self._current
+        act = int(action)
+        mask = self._obs[self._agents[i]]["action_mask"]
+        eff = act
+        if not (0 <= act < self.m) or not mask[act]:
+            if self._raise:
+                raise ValueError(f"{self._agents[i]} at t={self._time:.3f}: action {act} is not "
+                                 f"valid; valid actions: {np.flatnonzero(mask).tolist()}")
+            eff = int(np.flatnonzero(mask)[0])
+        self._chosen[self._agents[i]] = act
+        self._moves.append((i, self._vertex[i], eff))
+        self.decision_counts[i] += 1
+        reward = 0.0
+        if self.attribution == "robot":
+            reward = float(self._acc[i])
+            self._acc[i] = 0.0
+            self._tau[i] = self._time
+        self._pos += 1
+        truncated = False
+        info: dict[str, Any] = {}
+        if self._pos == len(self._queue):
+            reward += self._advance()
+            truncated = self._done
+            if truncated:
+                info["episode_metrics"] = scalar_metrics(self.par.summary())
+        else:
+            self._current = self._queue[self._pos]
+        info["robot"] = self._current
+        info["time"] = self._time
+        return self._observation(), reward, False, truncated, info
+
+    def action_masks(self) -> np.ndarray:
+        """The valid goals (bool, (m,)) of the robot being served (sb3-contrib protocol)."""
+        return self._obs[self._agents[self._current]]["action_mask"].astype(bool)
+
+    def render(self):
+        return self.par.render()
+
+    def close(self) -> None:
+        self.par.close()
+
+    # ---- bookkeeping --------------------------------------------------------------------------
+    def _new_instant(self, obs: dict, infos: dict) -> None:
+        self._obs = obs
+        self._time = float(infos[self._agents[0]]["time"])
+        self._vertex = [int(infos[a]["vertex"]) for a in self._agents]
+        self._queue = [i for i, a in enumerate(self._agents) if infos[a]["decision"]]
+        self._pos = 0
+        self._chosen: dict[str, int] = {}
+        self._moves: list[tuple[int, int, int]] = []
+        self._current = self._queue[0] if self._queue else 0
+
+    def _advance(self) -> float:
+        """Step the parallel env with the collected actions; return the "event" reward."""
+        t_dec = self._time
+        obs, rewards, _, truncs, infos = self.par.step(self._chosen)
+        t = float(infos[self._agents[0]]["time"])
+        r = np.fromiter((rewards[a] for a in self._agents), dtype=np.float64, count=self.n)
+        out = 0.0
+        if self.attribution == "robot":
+            if self.time_gamma == 1.0:
+                self._acc += r
+            else:
+                self._acc += r * self.time_gamma ** (t - self._tau)
+        else:
+            out = float(r.sum()) * (self.time_gamma ** (t - t_dec) if self.time_gamma != 1.0
+                                    else 1.0)
+        self._new_instant(obs, infos)
+        if any(truncs.values()) or not self.par.agents:
+            self._done = True
+            if self.attribution == "robot":
+                out += float(self._acc.sum())
+                self._acc[:] = 0.0
+        return out
+
+    def _observation(self) -> np.ndarray:
+        j = self._current
+        vec = np.array(self._obs[self._agents[j]]["observation"], dtype=np.float32)
+        if self._moves:
+            patch_intentions(vec, self.m, self._moves, j)
+        if self.robot_id:
+            vec = np.concatenate([vec, self._eye[j]])
+        return vec

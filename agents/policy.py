@@ -1,0 +1,181 @@
+"""A trained model wrapped in the :mod:`baselines.base` policy protocol.
+
+``LearnedPolicy`` drives the whole team of a :func:`patrol_env.make` env exactly as the
+:class:`~agents.decision_env.PatrolDecisionEnv` it was trained in presents decisions: the robots
+deciding at an instant are served in id order, each one sees its own observation with the
+intention counts updated by the goals chosen earlier at that instant, and picks a goal among its
+masked actions.  So ``patrol_env.rollout(env, policy, seed)`` and the study runner treat it like
+any scripted baseline.  It reads only the observations the env gives its robots (no simulator
+state), and its only randomness (``deterministic=False``) is ``self.rng``, seeded per episode.
+
+If the env's ``idleness_scale`` differs from the training one, the idleness slice of the
+observation is rescaled to the training convention; the map size must match the model.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.decision_env import patch_intentions
+from baselines.base import policy_rng
+
+AgentID = str
+MODEL_FILE = "model.zip"
+META_FILE = "env_config.json"
+RL_HINT = "install the RL extras: pip install 'patrol_env[rl]' (torch, stable-baselines3, sb3-contrib)"
+
+
+def require_rl() -> None:
+    """Raise ImportError with an install hint when torch / sb3-contrib are missing."""
+    try:
+        import sb3_contrib  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError as e:
+        raise ImportError(f"{e}; {RL_HINT}") from e
+
+
+def model_paths(path: str | Path) -> tuple[Path, Path]:
+    """(model zip, env-config JSON) for a training directory or a model ``.zip`` path."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / MODEL_FILE
+    elif p.suffix != ".zip" and not p.exists() and p.with_suffix(".zip").exists():
+        p = p.with_suffix(".zip")
+    if not p.is_file():
+        raise FileNotFoundError(f"no trained model at {path} (expected a directory with "
+                                f"{MODEL_FILE} or a .zip file)")
+    meta = p.with_name(META_FILE)
+    if not meta.is_file():  # a checkpoint: the JSON sits in the training directory above
+        meta = p.parent.parent / META_FILE
+    return p, meta
+
+
+def read_meta(path: str | Path) -> dict[str, Any]:
+    """The training metadata saved beside a model (``{}`` when there is none)."""
+    _, meta = model_paths(path)
+    return json.loads(meta.read_text()) if meta.is_file() else {}
+
+
+class LearnedPolicy:
+    """A MaskablePPO model as a team policy (``name``, ``action_mode``, ``reset``, ``act``).
+
+    Args:
+        model: a loaded sb3-contrib ``MaskablePPO`` (or any SB3 model with a categorical policy).
+        name: the algorithm name shown in summaries and tables.
+        deterministic: pick the most probable action (ties: lowest id) instead of sampling.
+        robot_id: the model was trained with ``robot_id=True`` observations.
+        action_mode: the env ``action_mode`` the model was trained with.
+        idleness_scale: the training ``idleness_scale`` (None: whatever the env uses).
+    """
+
+    def __init__(self, model: Any, name: str = "PPO", deterministic: bool = True,
+                 robot_id: bool = False, action_mode: str = "neighbors",
+                 idleness_scale: float | None = None) -> None:
+        self.model = model
+        self.name = name
+        self.deterministic = bool(deterministic)
+        self.robot_id = bool(robot_id)
+        self.action_mode = action_mode
+        self.idleness_scale = idleness_scale
+        self.rng = policy_rng(None)
+        self.params = {"deterministic": self.deterministic}
+
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        """Bind to ``env`` for a new episode (checks that the model fits the map)."""
+        import torch
+
+        torch.set_num_threads(1)
+        u = env.unwrapped
+        cfg = u.config
+        if cfg.action_mode != self.action_mode:
+            raise ValueError(f"{self.name} was trained with action_mode={self.action_mode!r}; "
+                             f"the env has action_mode={cfg.action_mode!r}")
+        self.m = u.n_vertices
+        self.n = cfg.n_robots
+        dim = 5 * self.m + 1 + (self.n if self.robot_id else 0)
+        shape = self.model.observation_space.shape
+        if shape != (dim,):
+            raise ValueError(f"{self.name}: the model expects observations of shape {shape}, "
+                             f"this env gives ({dim},) (m={self.m} vertices, n={self.n} robots);"
+                             f" evaluate on the map (and team size with robot_id) it was "
+                             f"trained on")
+        scale = self.idleness_scale
+        self._rescale = 1.0 if scale is None else cfg.idleness_scale / scale
+        self._eye = np.eye(self.n, dtype=np.float32)
+        self.rng = policy_rng(seed)
+
+    def act(self, observations: dict[AgentID, Any],
+            infos: dict[AgentID, dict]) -> dict[AgentID, int]:
+        """One action per agent: the current goal for the others, a model choice for deciders."""
+        actions: dict[AgentID, int] = {}
+        deciding = []
+        for agent, info in infos.items():
+            if info["decision"]:
+                deciding.append(int(agent.rsplit("_", 1)[1]))
+            else:
+                actions[agent] = int(info["goal"])
+        moves: list[tuple[int, int, int]] = []
+        for i in sorted(deciding):
+            agent = f"robot_{i}"
+            vec = np.array(observations[agent]["observation"], dtype=np.float32)
+            patch_intentions(vec, self.m, moves, i)
+            if self._rescale != 1.0:
+                vec[2 * self.m:3 * self.m] *= self._rescale
+            if self.robot_id:
+                vec = np.concatenate([vec, self._eye[i]])
+            mask = np.asarray(observations[agent]["action_mask"], dtype=bool)
+            g = self.choose(vec, mask)
+            moves.append((i, int(infos[agent]["vertex"]), g))
+            actions[agent] = g
+        return actions
+
+    def action_probabilities(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The model's masked action distribution for one observation."""
+        import torch
+
+        policy = self.model.policy
+        with torch.no_grad():
+            t, _ = policy.obs_to_tensor(obs)
+            dist = policy.get_distribution(t, action_masks=mask[None, :])
+            return dist.distribution.probs[0].cpu().numpy().astype(np.float64)
+
+    def choose(self, obs: np.ndarray, mask: np.ndarray) -> int:
+        """A valid goal for one observation (argmax or a draw from ``self.rng``)."""
+        p = self.action_probabilities(obs, mask) * mask
+        if self.deterministic or p.sum() <= 0:
+            valid = np.flatnonzero(mask)
+            return int(valid[np.argmax(p[valid])])
+        p = p / p.sum()
+        return int(self.rng.choice(len(p), p=p))
+
+
+def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
+    """A saved model as a team policy: ``kind`` "ppo" / "maskable_ppo" (sb3-contrib MaskablePPO).
+
+    ``path`` is a training directory (``model.zip`` + ``env_config.json``) or a model ``.zip``
+    (checkpoints find the JSON in the training directory).  ``params``: ``name``,
+    ``deterministic``.
+    """
+    key = kind.lower().replace("-", "_")
+    if key not in ("ppo", "maskable_ppo", "maskableppo"):
+        raise ValueError(f"unknown learned-model kind {kind!r}; known: ppo, maskable_ppo")
+    unknown = sorted(set(params) - {"name", "deterministic"})
+    if unknown:
+        raise TypeError(f"load_policy: unknown parameter(s) {unknown}; known: name, deterministic")
+    require_rl()
+    from sb3_contrib import MaskablePPO
+
+    zip_path, _ = model_paths(path)
+    meta = read_meta(zip_path)
+    view = meta.get("view", {})
+    cfg = meta.get("patrol_config", {})
+    model = MaskablePPO.load(str(zip_path), device="cpu")
+    return LearnedPolicy(model, name=params.get("name", "PPO"),
+                         deterministic=params.get("deterministic", True),
+                         robot_id=bool(view.get("robot_id", False)),
+                         action_mode=cfg.get("action_mode", "neighbors"),
+                         idleness_scale=cfg.get("idleness_scale"))

@@ -1,0 +1,343 @@
+"""The definition of a study: a validated grid of episodes, and the jobs it expands to.
+
+A :class:`StudySpec` is a grid over algorithms x seeds x any :class:`~patrol_env.config.PatrolConfig`
+field (``map``, ``noise``, ``n_robots``, ``comm_range``, ...), plus fixed config overrides and
+per-algorithm parameters.  It comes from Python, a TOML file (:func:`load_toml`) or a named
+preset (:func:`preset`)::
+
+    spec = StudySpec(name="small", algorithms=("RAND", "CR"), seeds=(0, 1),
+                     grid={"noise": (0.0, 0.1)}, config={"duration": 600.0})
+    jobs = spec.jobs()          # every check passes here or a StudyError is raised
+
+Each :class:`Job` is one episode ``(map, config, algorithm, params, seed)``; its ``job_id`` is
+a stable hash of the canonical JSON of those values (the map by content, not by path), so the
+same episode always has the same id and a re-run study skips what is already stored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from patrol_env.config import PatrolConfig
+from patrol_env.maps import BUILTIN_MAPS, resolve_map
+
+#: fields a study may not set: recording is the runner's business, the action mode the algorithm's
+RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
+CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESERVED_FIELDS)
+_FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig) if f.type == "float")
+
+#: the reference study of SPEC section 7 (the map path is given by the user)
+REFERENCE = {
+    "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
+    "comm_range": 5.0, "comm_timeout": 30.0, "duration": 3600.0,
+}
+REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
+#: the demo's preferred algorithms; those not importable yet are left out
+DEMO_ALGORITHMS = ("RAND", "CR", "SEBS", "CGG")
+
+
+class StudyError(ValueError):
+    """An invalid study definition (raised before any episode runs)."""
+
+
+def canonical_json(obj: Any) -> str:
+    """Sorted-key, compact JSON: the same value always gives the same text."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Normalise numbers so ``3600`` and ``3600.0`` give the same job (float-typed fields)."""
+    out = {}
+    for k, v in cfg.items():
+        if k in _FLOAT_FIELDS and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        out[k] = list(v) if isinstance(v, tuple) else v
+    return out
+
+
+def map_identity(spec: str) -> str:
+    """``builtin:NAME`` or ``file:BASENAME:SHA256[:16]`` of the file's bytes (path-independent)."""
+    if spec in BUILTIN_MAPS:
+        return f"builtin:{spec}"
+    data = Path(spec).read_bytes()
+    return f"file:{Path(spec).name}:{hashlib.sha256(data).hexdigest()[:16]}"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode of a study.  ``config`` holds every PatrolConfig field (start vertices and
+    anomalies resolved, action mode set by the algorithm); ``record_routes`` asks the runner to
+    keep the robots' trajectories."""
+
+    map: str
+    config: dict[str, Any]
+    algorithm: str
+    params: dict[str, Any]
+    seed: int
+    map_id: str
+    record_routes: bool = False
+
+    @property
+    def key(self) -> dict[str, Any]:
+        """The values that identify the episode (the map by content)."""
+        cfg = {k: v for k, v in self.config.items() if k not in ("map", "record_series",
+                                                                   "record_trajectories")}
+        return {"map": self.map_id, "config": cfg, "algorithm": self.algorithm,
+                "params": self.params, "seed": self.seed}
+
+    @property
+    def job_id(self) -> str:
+        """A stable 20-hex-digit hash of :attr:`key` as canonical JSON."""
+        return hashlib.sha256(canonical_json(self.key).encode()).hexdigest()[:20]
+
+
+def _tuple(values: Any, what: str) -> tuple:
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        values = (values,)
+    out = tuple(tuple(v) if isinstance(v, list) else v for v in values)
+    if not out:
+        raise StudyError(f"{what}: needs at least one value")
+    if len(set(map(repr, out))) != len(out):
+        raise StudyError(f"{what}: duplicate values in {list(out)}")
+    return out
+
+
+def _is_model(alg: str) -> bool:
+    return ":" in alg
+
+
+def _check_algorithm(alg: str) -> None:
+    import baselines
+
+    if not isinstance(alg, str) or not alg:
+        raise StudyError(f"algorithm {alg!r}: must be a non-empty string")
+    if _is_model(alg):
+        kind, path = alg.split(":", 1)
+        if not kind or not Path(path).exists():
+            raise StudyError(f"algorithm {alg!r}: expected KIND:PATH of an existing model file")
+        return
+    if alg.upper() not in baselines.ALGORITHMS:
+        raise StudyError(f"unknown algorithm {alg!r}; known: {', '.join(baselines.ALGORITHMS)}"
+                         " or KIND:PATH of a learned model")
+
+
+def _check_map(spec: Any) -> None:
+    if not isinstance(spec, str) or not (spec in BUILTIN_MAPS or Path(spec).is_file()):
+        raise StudyError(f"unknown map {spec!r}: neither a built-in map "
+                         f"({', '.join(sorted(BUILTIN_MAPS))}) nor an existing .graph file")
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A study: every combination of ``grid`` values x ``algorithms`` x ``seeds``.
+
+    name: label stored with the results.
+    algorithms: baseline names (``baselines.ALGORITHMS``) or ``KIND:PATH`` learned models.
+    seeds: episode seeds (each algorithm sees the same seeds).
+    grid: PatrolConfig field -> values to vary (``map`` and ``noise`` included).
+    config: PatrolConfig field -> fixed value for every run.
+    params: algorithm -> its parameter overrides.
+    trajectory_seeds: runs with these seeds keep their trajectories (for the trajectory plot).
+    """
+
+    name: str = "study"
+    algorithms: tuple[str, ...] = ("RAND",)
+    seeds: tuple[int, ...] = (0,)
+    grid: dict[str, tuple] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    trajectory_seeds: tuple[int, ...] = (0,)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise StudyError(f"study name {self.name!r}: must be a non-empty string")
+        set_(self, "algorithms", _tuple(self.algorithms, "algorithms"))
+        for alg in self.algorithms:
+            _check_algorithm(alg)
+        seeds = _tuple(self.seeds, "seeds")
+        if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+            raise StudyError(f"seeds {list(seeds)}: must be non-negative integers")
+        set_(self, "seeds", seeds)
+        set_(self, "trajectory_seeds", tuple(self.trajectory_seeds or ()))
+        grid = {k: _tuple(v, f"grid.{k}") for k, v in dict(self.grid).items()}
+        grid.setdefault("map", (self.config.get("map", "office"),))
+        config = {k: v for k, v in dict(self.config).items() if k != "map"}
+        for k in list(grid) + list(config):
+            if k in RESERVED_FIELDS:
+                raise StudyError(f"config field {k!r} is set by the study runner, not the study")
+            if k not in CONFIG_FIELDS:
+                raise StudyError(f"unknown config field {k!r}; known: {', '.join(CONFIG_FIELDS)}")
+        both = sorted(set(grid) & set(config))
+        if both:
+            raise StudyError(f"field(s) {both} are both fixed (config) and varied (grid)")
+        for m in grid["map"]:
+            _check_map(m)
+        set_(self, "grid", grid)
+        set_(self, "config", config)
+        params = {str(a): dict(p) for a, p in dict(self.params).items()}
+        extra = sorted(set(params) - set(self.algorithms))
+        if extra:
+            raise StudyError(f"params given for algorithm(s) {extra} not in the study")
+        set_(self, "params", params)
+        for combo in self.combinations():
+            try:
+                PatrolConfig(**combo)
+            except (ValueError, TypeError) as e:
+                raise StudyError(f"invalid configuration {combo}: {e}") from None
+
+    # ---- expansion ------------------------------------------------------------------------
+    def combinations(self) -> list[dict[str, Any]]:
+        """Every grid point as a PatrolConfig keyword dict (fixed config included)."""
+        keys = list(self.grid)
+        return [{**self.config, **dict(zip(keys, vals))}
+                for vals in itertools.product(*(self.grid[k] for k in keys))]
+
+    @property
+    def n_jobs(self) -> int:
+        """Number of episodes: grid points x algorithms x seeds."""
+        return math.prod(len(v) for v in self.grid.values()) * len(self.algorithms) * len(
+            self.seeds)
+
+    def jobs(self) -> list[Job]:
+        """Every episode, seeds outermost (a partial study covers every algorithm and grid
+        point).  Loads each map and builds each policy once, so a bad vertex id, an algorithm
+        that does not import or a bad parameter raises :class:`StudyError` here."""
+        from patrol_env.cli import resolve_policy
+        from patrol_env.setup import default_anomalies, default_start_vertices
+
+        modes = {}
+        for alg in self.algorithms:
+            try:
+                policy = resolve_policy(alg, **self.params.get(alg, {}))
+            except Exception as e:  # import errors, unknown params, unreadable models
+                raise StudyError(f"algorithm {alg!r} cannot be built: "
+                                 f"{type(e).__name__}: {e}") from None
+            modes[alg] = getattr(policy, "action_mode", "neighbors")
+        points = []
+        graphs: dict[str, Any] = {}
+        for combo in self.combinations():
+            m = combo["map"]
+            if m not in graphs:
+                graphs[m] = (resolve_map(m), map_identity(m))
+            g, mid = graphs[m]
+            cfg = PatrolConfig(**combo)
+            if cfg.start_vertices is None:
+                cfg = cfg.replace(start_vertices=default_start_vertices(g, cfg.n_robots))
+            if cfg.anomalies is None:
+                cfg = cfg.replace(anomalies=default_anomalies(g))
+            try:
+                cfg.check_against(g.n_vertices, m)
+            except ValueError as e:
+                raise StudyError(str(e)) from None
+            points.append((m, mid, cfg))
+        out = []
+        for seed in self.seeds:
+            for m, mid, cfg in points:
+                for alg in self.algorithms:
+                    c = _canon_config(cfg.replace(action_mode=modes[alg]).to_dict())
+                    out.append(Job(map=m, config=c, algorithm=alg,
+                                   params=dict(self.params.get(alg, {})), seed=seed,
+                                   map_id=mid, record_routes=seed in self.trajectory_seeds))
+        return out
+
+    # ---- serialisation --------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict; :meth:`from_dict` rebuilds the same spec."""
+        d = dataclasses.asdict(self)
+        d["grid"] = {k: [list(x) if isinstance(x, tuple) else x for x in v]
+                     for k, v in self.grid.items()}
+        d["config"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.config.items()}
+        return d
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], base: Path | None = None) -> StudySpec:
+        """Build from a plain dict (TOML or JSON); ``seeds`` may be a count; relative map paths
+        are resolved against ``base`` when given.  Unknown keys raise :class:`StudyError`."""
+        data = dict(data.get("study", data))
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise StudyError(f"unknown study key(s) {unknown}; known: {sorted(known)}")
+        if isinstance(data.get("seeds"), int):
+            data["seeds"] = tuple(range(data["seeds"]))
+        grid = {k: v for k, v in dict(data.get("grid", {})).items()}
+        config = dict(data.get("config", {}))
+        for d in (grid, config):
+            for k, v in list(d.items()):
+                if k == "map" and base is not None:
+                    d[k] = [_rebase(x, base) for x in v] if isinstance(v, list) else _rebase(v, base)
+                if k != "map" and isinstance(v, list) and d is config:
+                    d[k] = tuple(v)
+        data["grid"], data["config"] = grid, config
+        for k in ("algorithms", "seeds", "trajectory_seeds"):
+            if k in data and isinstance(data[k], list):
+                data[k] = tuple(data[k])
+        return cls(**data)
+
+
+def _rebase(spec: Any, base: Path) -> Any:
+    if not isinstance(spec, str) or spec in BUILTIN_MAPS or Path(spec).is_absolute():
+        return spec
+    cand = base / spec
+    return str(cand) if cand.exists() else spec
+
+
+def load_toml(path: str | Path) -> StudySpec:
+    """A study from a TOML file (keys at top level or under ``[study]``; see docs/study.md)."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise StudyError(f"cannot read study file {str(p)!r}: {e}") from None
+    return StudySpec.from_dict(data, base=p.resolve().parent)
+
+
+def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...]:
+    """The registered baselines (or ``names``) whose module imports now, in registry order."""
+    import baselines
+
+    out = []
+    for name in names or tuple(baselines.ALGORITHMS):
+        try:
+            baselines.policy_class(name)
+        except (ImportError, AttributeError, ValueError):
+            continue
+        out.append(name)
+    return tuple(out)
+
+
+def preset(name: str, **overrides: Any) -> dict[str, Any]:
+    """The study dict of a named preset (``reference`` or ``demo``), updated by ``overrides``
+    (e.g. ``map=PATH`` for the reference study); pass it to :meth:`StudySpec.from_dict`."""
+    import baselines
+
+    if name == "reference":
+        d = {"name": "reference", "algorithms": tuple(baselines.ALGORITHMS),
+             "seeds": tuple(range(20)), "grid": {"noise": REFERENCE_NOISE},
+             "config": dict(REFERENCE), "trajectory_seeds": (0,)}
+        if "map" not in overrides:
+            raise StudyError("the reference preset needs the map path, e.g. "
+                             "--map ../shared/maps/patrolling_sim/cumberland.graph")
+    elif name == "demo":
+        d = {"name": "demo", "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
+             "seeds": (0, 1, 2), "grid": {"noise": (0.0, 0.10)},
+             "config": {"n_robots": 8, "duration": 3600.0}, "trajectory_seeds": (0,)}
+    else:
+        raise StudyError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    if "map" in overrides:
+        m = overrides.pop("map")
+        d["grid"]["map"] = tuple(m) if isinstance(m, (list, tuple)) else (m,)
+    d.update(overrides)
+    return d
+
+
+PRESETS = ("reference", "demo")

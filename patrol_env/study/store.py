@@ -1,0 +1,262 @@
+"""Durable study results: one SQLite file (standard library ``sqlite3``, WAL journal).
+
+Schema (``SCHEMA_VERSION`` 1; see docs/study.md)::
+
+    meta(key PRIMARY KEY, value)                     -- schema_version, created
+    studies(name PRIMARY KEY, spec, n_jobs, updated) -- spec = the StudySpec as JSON
+    study_jobs(study, job_id, PRIMARY KEY(study, job_id))
+    runs(job_id PRIMARY KEY, map, map_id, algorithm, params, seed, config, status, attempts,
+         error, started, finished, wall_time, worker, version, summary, <one column per scalar
+         summary metric: avg_idleness, f_score, consensus_time, ...>)
+    series(job_id, kind, data, PRIMARY KEY(job_id, kind))  -- zlib-compressed .npy float32
+
+``runs.status`` is ``done`` or ``failed`` (``error`` then holds the traceback); ``attempts``
+counts the executions that reached the database.  Metric columns are added when a summary first
+reports them, so new metrics need no migration.  Each finished run is committed at once: a crash
+loses at most the runs in flight.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+import sqlite3
+import time
+import zlib
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+FIXED_COLUMNS = ("job_id", "map", "map_id", "algorithm", "params", "seed", "config", "status",
+                 "attempts", "error", "started", "finished", "wall_time", "worker", "version",
+                 "summary")
+SERIES_KINDS = ("series", "exchanges", "routes")
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
+CREATE TABLE IF NOT EXISTS studies (name TEXT PRIMARY KEY, spec TEXT, n_jobs INTEGER,
+                                    updated REAL);
+CREATE TABLE IF NOT EXISTS study_jobs (study TEXT, job_id TEXT, PRIMARY KEY (study, job_id));
+CREATE TABLE IF NOT EXISTS runs (
+    job_id TEXT PRIMARY KEY, map TEXT, map_id TEXT, algorithm TEXT, params TEXT,
+    seed INTEGER, config TEXT, status TEXT, attempts INTEGER DEFAULT 0, error TEXT,
+    started REAL, finished REAL, wall_time REAL, worker TEXT, version TEXT, summary TEXT);
+CREATE TABLE IF NOT EXISTS series (job_id TEXT, kind TEXT, data BLOB,
+                                   PRIMARY KEY (job_id, kind));
+"""
+
+
+def encode_array(a: np.ndarray) -> bytes:
+    """A 2-D float32 array as zlib-compressed ``.npy`` bytes (no pickle)."""
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(a, dtype=np.float32), allow_pickle=False)
+    return zlib.compress(buf.getvalue(), 6)
+
+
+def decode_array(data: bytes) -> np.ndarray:
+    """Inverse of :func:`encode_array`."""
+    return np.load(io.BytesIO(zlib.decompress(data)), allow_pickle=False)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def scalar_metrics(summary: dict[str, Any]) -> dict[str, Any]:
+    """The summary's scalar entries (numbers, bools, None) that become SQL columns."""
+    out = {}
+    for k, v in summary.items():
+        if k in FIXED_COLUMNS or not _IDENT.match(k):
+            continue
+        if isinstance(v, np.generic):
+            v = v.item()
+        if v is None or isinstance(v, (bool, int, float)):
+            out[k] = int(v) if isinstance(v, bool) else v
+    return out
+
+
+class ResultStore:
+    """A study database; open with ``ResultStore(path)`` (created when missing)."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if self.path.parent and not self.path.parent.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.db = sqlite3.connect(str(self.path), timeout=60.0)
+        self.db.execute("PRAGMA journal_mode=WAL")
+        self.db.execute("PRAGMA synchronous=NORMAL")
+        self.db.executescript(_SCHEMA)
+        self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
+                        (str(SCHEMA_VERSION),))
+        self.db.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (str(time.time()),))
+        self.db.commit()
+        self._columns = self._read_columns()
+
+    def _read_columns(self) -> set[str]:
+        return {r[1] for r in self.db.execute("PRAGMA table_info(runs)")}
+
+    def close(self) -> None:
+        """Close the connection (the file stays consistent at any point)."""
+        self.db.close()
+
+    def __enter__(self) -> ResultStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- studies --------------------------------------------------------------------------
+    def register_study(self, name: str, spec: dict[str, Any], job_ids: Iterable[str]) -> None:
+        """Record the study's definition and which runs belong to it (replacing an older
+        definition under the same name; stored runs are kept and reused by id)."""
+        ids = list(job_ids)
+        with self.db:
+            self.db.execute("INSERT OR REPLACE INTO studies VALUES (?, ?, ?, ?)",
+                            (name, json.dumps(_jsonable(spec), sort_keys=True), len(ids),
+                             time.time()))
+            self.db.execute("DELETE FROM study_jobs WHERE study = ?", (name,))
+            self.db.executemany("INSERT INTO study_jobs VALUES (?, ?)",
+                                [(name, i) for i in ids])
+
+    def studies(self) -> dict[str, dict[str, Any]]:
+        """Stored study definitions by name."""
+        return {n: json.loads(s) for n, s in self.db.execute("SELECT name, spec FROM studies")}
+
+    # ---- runs -----------------------------------------------------------------------------
+    def statuses(self) -> dict[str, str]:
+        """job_id -> status of every stored run."""
+        return dict(self.db.execute("SELECT job_id, status FROM runs"))
+
+    def attempts(self, job_id: str) -> int:
+        """How many executions of ``job_id`` reached the database (0 when none)."""
+        row = self.db.execute("SELECT attempts FROM runs WHERE job_id = ?", (job_id,)).fetchone()
+        return int(row[0]) if row else 0
+
+    def _ensure_columns(self, names: Iterable[str]) -> None:
+        missing = [n for n in names if n not in self._columns]
+        for n in missing:
+            self.db.execute(f'ALTER TABLE runs ADD COLUMN "{n}"')
+        if missing:
+            self._columns = self._read_columns()
+
+    def write(self, job: Any, result: dict[str, Any]) -> None:
+        """Store one finished run (``result`` from :func:`patrol_env.study.runner.run_job`)
+        with its series, and commit."""
+        summary = result.get("summary") or {}
+        metrics = scalar_metrics(summary) if result["status"] == "done" else {}
+        row = {"job_id": job.job_id, "map": job.map, "map_id": job.map_id,
+               "algorithm": job.algorithm, "params": json.dumps(job.params, sort_keys=True),
+               "seed": job.seed, "config": json.dumps(job.config, sort_keys=True),
+               "status": result["status"], "attempts": self.attempts(job.job_id) + 1,
+               "error": result.get("error"), "started": result.get("started"),
+               "finished": result.get("finished"), "wall_time": result.get("wall_time"),
+               "worker": result.get("worker"), "version": result.get("version"),
+               "summary": json.dumps(_jsonable(summary), sort_keys=True) if summary else None}
+        with self.db:
+            self._ensure_columns(metrics)
+            self.db.execute("DELETE FROM runs WHERE job_id = ?", (job.job_id,))
+            self.db.execute("DELETE FROM series WHERE job_id = ?", (job.job_id,))
+            cols = {**row, **{k: _jsonable(v) for k, v in metrics.items()}}
+            names = ", ".join(f'"{c}"' for c in cols)
+            marks = ", ".join("?" for _ in cols)
+            self.db.execute(f"INSERT INTO runs ({names}) VALUES ({marks})", list(cols.values()))
+            for kind, blob in (result.get("series") or {}).items():
+                self.db.execute("INSERT INTO series VALUES (?, ?, ?)", (job.job_id, kind, blob))
+
+    def series(self, job_id: str, kind: str) -> np.ndarray | None:
+        """A stored array of a run (``series`` (t, error, robots in consensus), ``exchanges``
+        (t, i, j), ``routes`` (t, robot, vertex)), or None when not stored."""
+        row = self.db.execute("SELECT data FROM series WHERE job_id = ? AND kind = ?",
+                              (job_id, kind)).fetchone()
+        return decode_array(row[0]) if row else None
+
+    def series_kinds(self) -> dict[str, set[str]]:
+        """job_id -> the kinds of series stored for it."""
+        out: dict[str, set[str]] = {}
+        for jid, kind in self.db.execute("SELECT job_id, kind FROM series"):
+            out.setdefault(jid, set()).add(kind)
+        return out
+
+
+def load_results(db: str | Path, study: str | None = None, status: str | None = None):
+    """One pandas row per run: identity columns, every config field, every scalar metric.
+
+    ``study`` keeps the runs of that study's latest definition; ``status`` ("done" or
+    "failed") filters.  Tuple-valued config fields (``start_vertices``) appear as text
+    ``"30,0,12"``.
+    """
+    import pandas as pd
+
+    path = Path(db)
+    if not path.is_file():
+        raise FileNotFoundError(f"no results database at {str(path)!r}")
+    con = sqlite3.connect(str(path), timeout=60.0)
+    try:
+        q, args = "SELECT * FROM runs", []
+        if study is not None:
+            if con.execute("SELECT 1 FROM studies WHERE name = ?", (study,)).fetchone() is None:
+                names = [r[0] for r in con.execute("SELECT name FROM studies")]
+                raise ValueError(f"no study {study!r} in {str(path)!r}; stored: {names}")
+            q += " WHERE job_id IN (SELECT job_id FROM study_jobs WHERE study = ?)"
+            args.append(study)
+        df = pd.read_sql_query(q + " ORDER BY seed, algorithm, job_id", con, params=args)
+    finally:
+        con.close()
+    if status is not None:
+        df = df[df["status"] == status].reset_index(drop=True)
+    return expand_config(df)
+
+
+def expand_config(df):
+    """Replace the JSON ``config`` column by one column per PatrolConfig field."""
+    import pandas as pd
+
+    if df.empty or "config" not in df:
+        return df.drop(columns=["config"], errors="ignore")
+    cfgs = [json.loads(c) for c in df["config"]]
+    keys = [k for k in cfgs[0] if k not in df.columns or k == "map"]
+    def cell(v: Any) -> Any:
+        return ",".join(str(x) for x in v) if isinstance(v, list) else v
+    cols = pd.DataFrame({k: [cell(c.get(k)) for c in cfgs] for k in keys if k != "map"},
+                        index=df.index)
+    head = [c for c in FIXED_COLUMNS if c in df.columns and c not in ("config", "summary")]
+    rest = [c for c in df.columns if c not in FIXED_COLUMNS]
+    return pd.concat([df[head], cols, df[rest], df[["summary"]]], axis=1)
+
+
+def export(db: str | Path, out: str | Path, study: str | None = None) -> Path:
+    """Write :func:`load_results` to ``out`` (``.csv`` or ``.parquet``, chosen by suffix)."""
+    df = load_results(db, study=study)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.suffix == ".csv":
+        df.to_csv(out, index=False)
+    elif out.suffix in (".parquet", ".pq"):
+        df.to_parquet(out, index=False)
+    else:
+        raise ValueError(f"export {str(out)!r}: use a .csv or .parquet file name")
+    return out
+
+
+def read_table(path: str | Path):
+    """Load a CSV or Parquet export (or a database) back into a DataFrame."""
+    import pandas as pd
+
+    p = Path(path)
+    if p.suffix == ".csv":
+        return pd.read_csv(p)
+    if p.suffix in (".parquet", ".pq"):
+        return pd.read_parquet(p)
+    return load_results(p)

@@ -1,0 +1,45 @@
+"""Shared helpers for the tests: small hand-made graphs and the shared map folder."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import networkx as nx
+import pytest
+
+from patrol_env.maps import from_networkx
+
+MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
+
+
+def shared_map(name: str) -> Path:
+    """Path of a patrolling_sim map in ../shared, or skip the test with the reason."""
+    p = MAPS_DIR / f"{name}.graph"
+    if not p.is_file():
+        pytest.skip(f"patrolling_sim map {p} not present (../shared/maps/patrolling_sim)")
+    return p
+
+
+def line_graph(lengths: list[float], name: str = "line"):
+    """Vertices 0..k on the x axis, consecutive edges of the given lengths (metres)."""
+    G = nx.Graph()
+    x = 0.0
+    G.add_node(0, pos=(0.0, 0.0))
+    for k, L in enumerate(lengths):
+        x += L
+        G.add_node(k + 1, pos=(x, 0.0))
+        G.add_edge(k, k + 1, length=L)
+    return from_networkx(G, name=name)
+
+
+def star_graph(arms: list[float], name: str = "star"):
+    """Centre 0 and one leaf per arm, leaves spread around the centre."""
+    import math
+
+    G = nx.Graph()
+    G.add_node(0, pos=(0.0, 0.0))
+    for k, L in enumerate(arms):
+        a = 2 * math.pi * k / len(arms)
+        G.add_node(k + 1, pos=(L * math.cos(a), L * math.sin(a)))
+        G.add_edge(0, k + 1, length=L)
+    return from_networkx(G, name=name)

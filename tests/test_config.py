@@ -1,0 +1,54 @@
+"""The frozen, validated, serialisable config (one object per run)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from patrol_env.config import PatrolConfig
+
+
+def test_defaults_are_the_reference_study_setting():
+    """Defaults mirror SPEC: 5 m range, 30 s timeout, 3600 s, v=1, a=0.5, 0.2 s delay, q=7/8."""
+    c = PatrolConfig()
+    assert (c.comm_range, c.comm_timeout, c.duration, c.speed, c.accel, c.decision_delay,
+            c.goal_wait, c.turn_rate, c.interference, c.visit_on_pass) == \
+        (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, True, False)
+    assert c.quorum == 7
+
+
+def test_frozen():
+    """A config cannot be mutated in place."""
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        PatrolConfig().noise = 0.5  # type: ignore[misc]
+
+
+def test_json_round_trip():
+    """to_json / from_json give back an equal config, tuples included."""
+    c = PatrolConfig(n_robots=3, start_vertices=(1, 2, 3), anomalies=(4, 5), noise=0.1,
+                     robot_noise=(0.0, 0.1, 0.2))
+    assert PatrolConfig.from_json(c.to_json()) == c
+
+
+def test_replace_rejects_unknown_option():
+    """replace() names a misspelt option instead of ignoring it."""
+    with pytest.raises(TypeError, match="penalise_by_tim"):
+        PatrolConfig().replace(penalise_by_tim=True)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("noise", 1.5), ("noise", -0.01), ("comm_range", -1.0), ("comm_timeout", 0.0),
+    ("duration", 0.0), ("speed", float("inf")), ("n_robots", 1.5), ("interference", 1),
+    ("reward", "fun"), ("anomalies", "everywhere"), ("anomalies", (1, 1)),
+])
+def test_invalid_values(field, value):
+    """Each out-of-range value raises ValueError naming the field."""
+    with pytest.raises(ValueError, match=field):
+        PatrolConfig(**{field: value})
+
+
+def test_start_vertices_must_match_team():
+    """start_vertices needs exactly one vertex per robot."""
+    with pytest.raises(ValueError, match="one vertex per robot"):
+        PatrolConfig(n_robots=3, start_vertices=(0, 1))

@@ -1,0 +1,163 @@
+"""Known answers of the event-driven core, computed by hand on tiny graphs (SPEC 1-4)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+import patrol_env
+from patrol_env.core import SimError
+from tests.helpers import line_graph
+
+
+def run(env, plan: dict[str, list[int]], seed: int = 0):
+    """Drive env with fixed goal sequences per robot; return the list of infos per step."""
+    obs, infos = env.reset(seed=seed)
+    queues = {a: list(g) for a, g in plan.items()}
+    while env.agents:
+        actions = {}
+        for a, inf in infos.items():
+            if inf["decision"]:
+                if not queues[a]:
+                    return infos
+                actions[a] = queues[a].pop(0)
+            else:
+                actions[a] = inf["goal"]
+        obs, rew, term, trunc, infos = env.step(actions)
+    return infos
+
+
+def test_timing_turns_and_idleness_convention():
+    """0->1->0->1 on a 10 m edge: arrivals 12.2, 24.4+pi, 36.6+2pi; the start is the first visit."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), interference=False)
+    run(env, {"robot_0": [1, 0, 1]})
+    times = [t for t, _, _ in env.unwrapped.view.visit_log]
+    want = [0.0, 12.2, 24.4 + math.pi, 36.6 + 2 * math.pi]
+    assert times == pytest.approx(want, abs=1e-9)
+    m = env.unwrapped.summary()
+    # vertex 0: one interval 24.4+pi (from the start visit at t=0); vertex 1: 24.4+2pi
+    assert m["vertex_mean_interval"] == pytest.approx([24.4 + math.pi, 24.4 + 2 * math.pi])
+    assert m["avg_idleness"] == pytest.approx(24.4 + 1.5 * math.pi)
+    assert m["worst_idleness"] == pytest.approx(24.4 + 2 * math.pi)
+    assert m["vertices_not_revisited"] == 0
+
+
+def test_goal_wait_and_short_leg_profile():
+    """A 1 m leg takes 2 sqrt(1/0.5) s and departs after goal_wait + decision_delay."""
+    env = patrol_env.make(line_graph([1.0]), n_robots=1, start_vertices=(0,), goal_wait=2.0,
+                          interference=False)
+    run(env, {"robot_0": [1]})
+    t = env.unwrapped.view.visit_log[-1][0]
+    assert t == pytest.approx(2.2 + 2 * math.sqrt(2.0))
+
+
+def head_on(**kw):
+    g = line_graph([100.0])
+    opts = dict(n_robots=2, start_vertices=(0, 1), speed=10.0, accel=1000.0, decision_delay=0.0,
+                duration=20.0, anomalies=(0,))
+    opts.update(kw)
+    return patrol_env.make(g, **opts)
+
+
+@pytest.mark.parametrize("interference", [False, True])
+def test_head_on_crossing_at_10_mps_exchanges_exactly_once(interference):
+    """Two robots crossing head-on at 10 m/s on a 100 m edge exchange once, at the exact time."""
+    env = head_on(interference=interference)
+    run(env, {"robot_0": [1, 0, 1], "robot_1": [0, 1, 0]})
+    log = env.unwrapped.sim.exchange_log
+    assert len(log) == 1
+    v = 100.0 / (10.0 + 10.0 / 1000.0)  # average speed L / T
+    assert log[0][0] == pytest.approx(95.0 / (2 * v), abs=1e-9)
+    assert log[0][1:] == (0, 1)
+
+
+def test_interference_pauses_the_higher_id_robot_once():
+    """Robot 1 pauses 0.5 s when 2 m from robot 0: its arrival moves by exactly 0.5 s."""
+    env = head_on(interference=True)
+    run(env, {"robot_0": [1, 0], "robot_1": [0, 1]})
+    arrivals = {}
+    for t, r, _ in env.unwrapped.view.visit_log:
+        if t > 0:
+            arrivals.setdefault(r, t)
+    T = 100.0 / 10.0 + 10.0 / 1000.0
+    assert arrivals[0] == pytest.approx(T)
+    assert arrivals[1] == pytest.approx(T + 0.5)
+    assert env.unwrapped.sim.interference[0] == 0
+    assert env.unwrapped.sim.interference[1] >= 1
+
+
+def test_pair_timeout_repeats_exchanges_while_in_range():
+    """Two robots dwelling 3 m apart exchange at t = 0, 30, 60 and 90 (timeout 30 s)."""
+    env = patrol_env.make(line_graph([3.0, 100.0]), n_robots=2, start_vertices=(0, 1),
+                          goal_wait=200.0, duration=95.0, interference=False)
+    run(env, {"robot_0": [1], "robot_1": [2]})
+    assert [t for t, _, _ in env.unwrapped.sim.exchange_log] == pytest.approx([0, 30, 60, 90])
+    assert env.unwrapped.summary()["algebraic_connectivity"] == pytest.approx(8.0)
+
+
+def test_consensus_time_at_the_exchange():
+    """Each robot measures its start vertex; they agree on S* at the exchange at t = 3.2."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=2, start_vertices=(0, 1), anomalies=(1,),
+                          interference=False, duration=10.0)
+    run(env, {"robot_0": [1], "robot_1": [0]})
+    s = env.unwrapped.summary()
+    assert env.unwrapped.sim.exchange_log[0][0] == pytest.approx(3.2)
+    assert s["consensus_time"] == pytest.approx(3.2)
+    assert s["f_score"] == 1.0 and s["system_error"] == 0.0
+    assert s["tp_consensus"] == 1 and s["fp_consensus"] == 0
+    assert s["tp_consensus_time"] == pytest.approx(3.2)
+
+
+def test_start_vertex_measured_at_t0():
+    """The start vertex is measured at t = 0: belief 1 at the anomaly with no noise."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(1,), anomalies=(1,))
+    env.reset(seed=0)
+    assert env.unwrapped.sim.beliefs[0].tolist() == [0, 1]
+    assert env.unwrapped.summary()["system_error"] == pytest.approx(0.25)
+
+
+@pytest.mark.parametrize("on_pass", [False, True])
+def test_visit_on_pass(on_pass):
+    """Passing vertex 1 on the way 0 -> 2 registers a visit only with visit_on_pass."""
+    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,),
+                          action_mode="any", visit_on_pass=on_pass)
+    run(env, {"robot_0": [2]})
+    view = env.unwrapped.view
+    assert view.visit_count[1] == (1 if on_pass else 0)
+    assert view.vertex[0] == 2 and view.prev_vertex[0] == 1
+    # one travel of 10 m: 0.2 + 10/1 + 1/0.5 = 12.2 s, no stop at vertex 1
+    assert view.visit_log[-1][0] == pytest.approx(12.2)
+
+
+def test_anomaly_appear_time():
+    """Before the anomaly appears S* = 0: a reading of the vertex then gives belief 0."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(1,), anomalies=(1,),
+                          anomaly_appear_time=5.0, duration=40.0)
+    run(env, {"robot_0": [0, 1]})
+    sim = env.unwrapped.sim
+    assert sim.truth.tolist() == [0, 1]
+    # t=0 reading 0 (belief 0), t=24.4+pi reading 1 -> fused to 1/2
+    assert sim.beliefs[0].tolist() == [-1, 0]
+
+
+def test_decide_rejects_robot_not_at_decision_point():
+    """The core refuses a decision for a travelling robot and a goal equal to the vertex."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,))
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    with pytest.raises(SimError, match="not another vertex"):
+        sim.decide(0, 0)
+    sim.decide(0, 1)
+    with pytest.raises(SimError, match="not at a decision point"):
+        sim.decide(0, 0)
+
+
+def test_distance_travelled():
+    """Distance is the path length of completed legs plus the covered part of the current one."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), duration=18.4,
+                          interference=False)
+    run(env, {"robot_0": [1, 0]})
+    # leg 2 departs at 12.4 + pi ~ 15.54 s; at 18.4 s it has covered (18.4 - 15.54)/12 of 10 m
+    covered = (18.4 - (12.4 + math.pi)) / 12.0 * 10.0
+    assert env.unwrapped.summary()["distance"] == pytest.approx(10.0 + covered)
