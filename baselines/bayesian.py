@@ -12,8 +12,8 @@ GBS (Greedy Bayesian Strategy)
     parameters ``G2`` / ``edge_min``, from ``map_tables[graph.name]`` (the reference's per-map
     values; cumberland by default) and from ``base_G2 = 100`` / ``base_edge_min = 1``.  A team
     size missing from a map's ``G2`` table gets ``base_G2`` when ``table_fallback="default"``
-    (the reference looks the team size up exactly and otherwise keeps G2 = 100), or the value of
-    the nearest listed team size (ties to the smaller team) when ``table_fallback="nearest"``;
+    (our reading of the reference: G2 is set only for the listed sizes, else it keeps 100), or
+    the value of the nearest listed size (ties to the smaller team) with ``"nearest"``;
     the map's ``edge_min`` applies in both cases (:func:`resolve_gbs_constants`).
 SEBS (State Exchange Bayesian Strategy)
     GBS's P with ``G2 = 100`` and ``edge_min = 1`` on every map (no per-map table); when k >= 1
@@ -31,8 +31,7 @@ CBLS (Concurrent Bayesian Learning Strategy)
     incrementally (an index of the entries already folded in), never rescanned.
     ``A(v) = (a_v n_v + I(v)) / (n_v + 1)``.  (The intervals telescope: ``a_v n_v`` is the time
     of v's latest visit, so ``A(v) = t / (n_v + 1)``; the running mean is kept as specified.)
-    Private: a weight ``w(u -> v)`` per directed arc,
-    initially 1, one table per robot.
+    Private: a weight ``w(u -> v)`` per directed arc, initially 1, one table per robot.
     Decision at c: the candidates C are the neighbours not intended by another robot (all
     neighbours if none is free); ``|C| = 1`` -> take it (nothing is stored, so nothing is learnt
     at the next arrival).  Prior ``p(v) = A(v)`` if deg(v) = 1; else ``m(v) = max A(u)`` over
@@ -229,15 +228,15 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
     # -- shared state --------------------------------------------------------------------------
     def _sync(self) -> None:
         """Fold the visit_log entries not seen yet into n_v and a_v."""
-        log = self.view.visit_log
-        if len(log) == self._k:
+        if self.view.n_visits == self._k:
             return
+        new = self.view.visit_log_since(self._k)
         n, a, last = self.n_visits, self.mean_idleness, self._last
-        for t, _, v in log[self._k:]:
+        for t, _, v in new:
             a[v] = (a[v] * n[v] + (t - last[v])) / (n[v] + 1.0)
             n[v] += 1.0
             last[v] = t
-        self._k = len(log)
+        self._k += len(new)
 
     def expected_idleness(self) -> np.ndarray:
         """A(v) = (a_v n_v + I(v)) / (n_v + 1) for every vertex, with the current idleness."""

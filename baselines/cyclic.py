@@ -139,8 +139,8 @@ def _with_detours(nbrs: Sequence[Sequence[int]], main: list[int], k: int,
                   rng: np.random.Generator) -> tuple[list[int], bool]:
     """Main route plus detours of at most k new edges each; and whether every edge is covered."""
     m = len(nbrs)
-    key = rng.random((m, m))
-    order = [sorted(row, key=lambda w, u=u: key[u, w]) for u, row in enumerate(nbrs)]
+    key = iter(rng.random(sum(len(row) for row in nbrs)).tolist())  # one key per arc
+    order = [[w for _, w in sorted((next(key), w) for w in row)] for row in nbrs]
     used = [set() for _ in range(m)]
     for a, b in zip(main, main[1:], strict=False):
         used[a].add(b)

@@ -452,6 +452,18 @@ class PatrolSim:
             moving -= min(pause, max(0.0, now - tp))
         return self.travel[i] * min(1.0, max(0.0, moving / self.leg_tt[i]))
 
+    def total_distance(self) -> float:
+        """Path length travelled by the whole team so far (completed legs + covered parts)."""
+        total = sum(self.distance)
+        now = self.now
+        for i in range(self.n):
+            if self.depart[i] < now < self.arrival[i]:
+                if self.leg_pauses[i]:
+                    total += self.leg_distance_done(i)
+                else:
+                    total += self.travel[i] * min(1.0, (now - self.depart[i]) / self.leg_tt[i])
+        return total
+
     def metrics(self) -> dict:
         """Live team metrics of SPEC section 4 at the current time."""
         t = self.now
@@ -489,8 +501,7 @@ class PatrolSim:
             "exchanges": len(self.exchange_log),
             "interference": int(sum(self.interference)),
             "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
-            "distance": sum(self.distance) + sum(self.leg_distance_done(i) for i in range(self.n)
-                                                 if self.depart[i] < t < self.arrival[i]),
+            "distance": self.total_distance(),
             "decisions": int(sum(self.decisions)),
             "visits": len(self.visit_log),
             "invalid_actions": self.invalid_actions,

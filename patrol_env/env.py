@@ -170,6 +170,7 @@ class PatrolEnv(ParallelEnv):
         self._keep = eye
         self._valid = [tuple(int(x) for x in np.flatnonzero(row)) for row in choice]
         self._obs_dim = 5 * m + 1
+        self._rows = np.arange(n)
         self._renderer = None
         self.np_random, _ = seeding.np_random(None)
 
@@ -191,7 +192,7 @@ class PatrolEnv(ParallelEnv):
         self._t_prev = 0.0
         self._f_prev = self.sim.tracker.f_score
         self._paid_consensus = self.sim.tracker.consensus_time is not None
-        self._visit_prev = list(self.sim.visit_reward)
+        self._visit_prev = np.asarray(self.sim.visit_reward)
         metrics = self.sim.metrics()
         obs = self._observations()
         infos = self._infos(metrics, 0.0)
@@ -202,25 +203,16 @@ class PatrolEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset()")
         sim = self.sim
-        for i in list(sim.pending):
+        goals = {}
+        for i in sim.pending:
             agent = self.possible_agents[i]
             if agent not in actions or actions[agent] is None:
                 raise ValueError(f"{agent} must decide at t={sim.now:.3f} but got no action")
-            act = int(actions[agent])
-            v = sim.vertex[i]
-            if not (0 <= act < self.n_vertices) or not self._choice[v, act]:
-                if self.config.invalid_action == "raise":
-                    raise ValueError(f"{agent} at vertex {v}, t={sim.now:.3f}: action {act} is "
-                                     f"not valid; valid actions: {list(self._valid[v])}")
-                act = self._valid[v][0]
-                sim.invalid_actions += 1
-            sim.decide(i, act)
-        t_prev = sim.now
-        i_prev = sim.idleness_integral()
-        sim.advance()
-        elapsed = sim.now - t_prev
+            goals[i] = actions[agent]
+        self.apply_goals(goals)
+        elapsed, rew = self.advance()
         metrics = sim.metrics()
-        rewards = self._rewards(i_prev, metrics)
+        rewards = dict(zip(self.possible_agents, rew.tolist()))
         obs = self._observations()
         infos = self._infos(metrics, elapsed)
         done = sim.done
@@ -232,48 +224,81 @@ class PatrolEnv(ParallelEnv):
             self.render()
         return obs, rewards, terms, truncs, infos
 
-    # ---- helpers --------------------------------------------------------------------------
-    def _rewards(self, i_prev: float, metrics: dict) -> dict[AgentID, float]:
+    # ---- the thin layer over the core (also used by agents.PatrolDecisionEnv) ---------------
+    def apply_goals(self, goals: dict[int, int]) -> None:
+        """Validate and apply the goals of deciding robots (robot id -> vertex)."""
+        sim = self.sim
+        for i, act in goals.items():
+            act = int(act)
+            v = sim.vertex[i]
+            if not (0 <= act < self.n_vertices) or not self._choice[v, act]:
+                if self.config.invalid_action == "raise":
+                    raise ValueError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {act} "
+                                     f"is not valid; valid actions: {list(self._valid[v])}")
+                act = self._valid[v][0]
+                sim.invalid_actions += 1
+            sim.decide(i, act)
+
+    def advance(self) -> tuple[float, np.ndarray]:
+        """Advance the core to the next decision point; (elapsed seconds, rewards (n,))."""
         cfg, sim = self.config, self.sim
+        t_prev = sim.now
+        i_prev = sim.idleness_integral()
+        sim.advance()
         team = 0.0
         if cfg.reward == "idleness":
             team -= (sim.idleness_integral() - i_prev) / (self.n_vertices * cfg.idleness_scale ** 2)
         if cfg.reward_f_weight:
-            f = metrics["f_score"]
+            f = sim.tracker.f_score
             team += cfg.reward_f_weight * (f - self._f_prev)
             self._f_prev = f
         if cfg.reward_consensus_bonus and not self._paid_consensus and \
-                metrics["consensus_time"] is not None:
+                sim.tracker.consensus_time is not None:
             team += cfg.reward_consensus_bonus
             self._paid_consensus = True
-        out = {}
-        for i, a in enumerate(self.possible_agents):
-            r = team
-            if cfg.reward == "visit":
-                r += (sim.visit_reward[i] - self._visit_prev[i]) / cfg.idleness_scale
-            out[a] = float(r)
+        rew = np.full(cfg.n_robots, team)
         if cfg.reward == "visit":
-            self._visit_prev = list(sim.visit_reward)
-        return out
+            vr = np.asarray(sim.visit_reward)
+            rew += (vr - self._visit_prev) / cfg.idleness_scale
+            self._visit_prev = vr
+        return sim.now - t_prev, rew
+
+    def observe(self, i: int) -> np.ndarray:
+        """Robot i's ``observation`` vector (see the table in the module docstring)."""
+        sim, m = self.sim, self.n_vertices
+        o = np.zeros(self._obs_dim, dtype=np.float32)
+        o[sim.vertex[i]] = 1.0
+        o[m + sim.goal[i]] = 1.0
+        o[2 * m:3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
+        o[3 * m:4 * m] = sim.beliefs[i]
+        o[4 * m:5 * m] = np.bincount(sim.goal, minlength=m)
+        o[4 * m + sim.goal[i]] -= 1.0
+        o[-1] = sim.now / self.config.duration
+        return o
+
+    def action_mask(self, i: int) -> np.ndarray:
+        """Robot i's int8 action mask (read-only)."""
+        sim = self.sim
+        return self._choice[sim.vertex[i]] if i in sim.pending else self._keep[sim.goal[i]]
 
     def _observations(self) -> dict[AgentID, dict]:
         sim, m, n = self.sim, self.n_vertices, self.config.n_robots
-        o = np.zeros((n, self._obs_dim), dtype=np.float32)
-        rows = np.arange(n)
-        o[rows, sim.vertex] = 1.0
-        o[rows, np.asarray(sim.goal) + m] = 1.0
+        o = np.empty((n, self._obs_dim), dtype=np.float32)
+        o[:, :2 * m] = 0.0
         o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
         o[:, 3 * m:4 * m] = sim.beliefs
-        counts = np.bincount(sim.goal, minlength=m)
-        o[:, 4 * m:5 * m] = counts[None, :]
-        o[rows, 4 * m + np.asarray(sim.goal)] -= 1.0
+        o[:, 4 * m:5 * m] = np.bincount(sim.goal, minlength=m)
         o[:, -1] = sim.now / self.config.duration
-        pending = set(sim.pending)
-        out = {}
-        for i, a in enumerate(self.possible_agents):
-            mask = self._choice[sim.vertex[i]] if i in pending else self._keep[sim.goal[i]]
-            out[a] = {"observation": o[i], "action_mask": mask}
-        return out
+        goal = np.asarray(sim.goal)
+        rows = self._rows
+        o[rows, sim.vertex] = 1.0
+        o[rows, goal + m] = 1.0
+        o[rows, goal + 4 * m] -= 1.0
+        pending = sim.pending
+        choice, keep = self._choice, self._keep
+        return {a: {"observation": o[i],
+                    "action_mask": choice[sim.vertex[i]] if i in pending else keep[sim.goal[i]]}
+                for i, a in enumerate(self.possible_agents)}
 
     def _infos(self, metrics: dict, elapsed: float) -> dict[AgentID, dict]:
         sim = self.sim

@@ -25,7 +25,8 @@ copy it to keep a snapshot).
 ``last_visit_by``      (n, m) the same per robot (0.0 when never visited by that robot)
 ``visit_count``        (m,) registered visits per vertex (start vertices count 1 at t = 0)
 ``visit_count_by``     (n, m) the same per robot
-``visit_log``          list of every registered visit ``(time, robot, vertex)`` in time order
+``visit_log``          tuple of every registered visit ``(time, robot, vertex)`` in time order
+``visit_log_since(k)`` the visits with index >= k (cheap incremental reading); ``n_visits``
 ``idleness()``         (m,) ``time - last_visit`` (shared idleness)
 ``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
 =====================  ==========================================================================
@@ -114,7 +115,17 @@ class CoordinationView:
 
     @property
     def visit_log(self) -> tuple[tuple[float, int, int], ...]:
+        """A copy of the whole log (O(length)); prefer :meth:`visit_log_since` in a loop."""
         return tuple(self._sim.visit_log)
+
+    @property
+    def n_visits(self) -> int:
+        """Number of registered visits so far (the length of the visit log)."""
+        return len(self._sim.visit_log)
+
+    def visit_log_since(self, k: int) -> list[tuple[float, int, int]]:
+        """The visits with log index >= k, in time order (a copy of just those entries)."""
+        return self._sim.visit_log[k:]
 
     def idleness(self) -> np.ndarray:
         return self._sim.now - self._sim.last_visit

@@ -54,6 +54,13 @@ class StubView:
     def idleness(self):
         return self.time - self.last_visit
 
+    @property
+    def n_visits(self):
+        return len(self.visit_log)
+
+    def visit_log_since(self, k):
+        return list(self.visit_log[k:])
+
 
 def bind(policy, view, seed=0):
     """Reset ``policy`` on a stub env that exposes ``view``; return the policy."""
@@ -251,6 +258,19 @@ def test_cbls_learning_moves_arc_weights():
     assert pol.learn_log == [(0, 0, pytest.approx(delta))]
 
 
+def test_cbls_learning_min_wins_on_equal_idleness():
+    """When every candidate has the same current I (all just visited) each arc gets -delta."""
+    view = cbls_view()
+    pol = bind(ConcurrentBayesianLearning(), view)
+    pol.decide(0)
+    arrive_at_3(view)
+    view.visit_log = view.visit_log + ((150.0, 0, 1), (150.0, 0, 2))
+    pol.decide(0)
+    delta = 1 - entropy2(2 / 11, 3 / 11, 6 / 11) / math.log2(3)
+    for v in (1, 2, 3):
+        assert pol.arc_weight(0, 0, v) == pytest.approx(1 - delta)
+
+
 def test_cbls_learning_clamps_weights():
     """With w in [0.95, 1.05] the +-0.094 steps stop at the bounds."""
     view = cbls_view()
@@ -359,3 +379,14 @@ def test_cbls_weights_stay_clamped_on_cumberland(cumberland_runs):
     assert len(pol.learn_log) > 100
     assert 0.5 <= min(w) and max(w) <= 2.0
     assert any(x != 1.0 for x in w)
+
+
+def test_cbls_weights_stay_clamped_on_builtin_office():
+    """Every learnt arc weight of a 3600 s office episode (tight clamp 0.9..1.1) stays in bounds."""
+    env = patrol_env.make("office", n_robots=4, duration=3600.0)
+    pol = ConcurrentBayesianLearning(w_min=0.9, w_max=1.1)
+    patrol_env.rollout(env, pol, seed=1)
+    w = [pol.arc_weight(i, u, v) for i in range(4) for u in range(pol.m)
+         for v in pol.graph.neighbors[u]]
+    assert 0.9 <= min(w) and max(w) <= 1.1
+    assert min(w) == 0.9 or max(w) == 1.1   # the clamp was actually reached

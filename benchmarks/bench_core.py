@@ -1,0 +1,115 @@
+"""Benchmark: one 3600 s cumberland episode, 8 robots, random-neighbour policy.
+
+Measures the median wall time per episode through ``env.step`` (PettingZoo layer) and driven
+directly on the simulator core, decisions per second, and peak memory (tracemalloc of one
+episode, plus the process's max RSS).  With ``--algorithms`` it also times every baseline.
+
+    python benchmarks/bench_core.py [--map PATH] [--episodes 7] [--algorithms]
+
+Targets on the 2-core reference machine: <= 100 ms per episode through env.step, <= 30 ms on
+the core; every baseline within 2x of RAND.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+import patrol_env
+
+DEFAULT_MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
+
+
+def env_episode(env, seed: int) -> tuple[float, int]:
+    """Random neighbour for each deciding robot via env.step; (seconds, decisions)."""
+    rng = np.random.default_rng(seed)
+    nb = env.unwrapped.graph.neighbors
+    t0 = time.perf_counter()
+    obs, infos = env.reset(seed=seed)
+    while env.agents:
+        acts = {}
+        for a, inf in infos.items():
+            if inf["decision"]:
+                n = nb[inf["vertex"]]
+                acts[a] = n[int(rng.random() * len(n))]
+            else:
+                acts[a] = inf["goal"]
+        obs, _, _, _, infos = env.step(acts)
+    dt = time.perf_counter() - t0
+    return dt, env.unwrapped.sim.metrics()["decisions"]
+
+
+def core_episode(env, seed: int) -> tuple[float, int]:
+    """The same policy on the bare simulator core (no observations, infos or rewards)."""
+    rng = np.random.default_rng(seed)
+    sim = env.unwrapped.sim
+    nb = env.unwrapped.graph.neighbors
+    t0 = time.perf_counter()
+    sim.reset(np.random.default_rng(seed))
+    while not sim.done:
+        for i in list(sim.pending):
+            n = nb[sim.vertex[i]]
+            sim.decide(i, n[int(rng.random() * len(n))])
+        sim.advance()
+    dt = time.perf_counter() - t0
+    return dt, sum(sim.decisions)
+
+
+def median_run(fn, env, episodes: int) -> tuple[float, float]:
+    fn(env, 10_000)  # warm-up: path cache, imports
+    times, decisions = [], []
+    for s in range(episodes):
+        dt, d = fn(env, s)
+        times.append(dt)
+        decisions.append(d / dt)
+    return statistics.median(times), statistics.median(decisions)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--map", default=str(DEFAULT_MAP))
+    ap.add_argument("--episodes", type=int, default=7)
+    ap.add_argument("--algorithms", action="store_true", help="also time every baseline")
+    args = ap.parse_args()
+    if not Path(args.map).exists() and args.map not in patrol_env.BUILTIN_MAPS:
+        raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
+                         "../shared/maps/patrolling_sim)")
+    env = patrol_env.make(args.map, n_robots=8, anomalies=(30,) if "cumberland" in args.map
+                          else None)
+    t_env, d_env = median_run(env_episode, env, args.episodes)
+    t_core, d_core = median_run(core_episode, env, args.episodes)
+    tracemalloc.start()
+    env_episode(env, 0)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
+          f"median of {args.episodes} episodes")
+    print(f"  env.step : {t_env * 1000:7.1f} ms/episode  {d_env:9.0f} decisions/s")
+    print(f"  core     : {t_core * 1000:7.1f} ms/episode  {d_core:9.0f} decisions/s")
+    print(f"  peak traced memory of one episode {peak / 2**20:.1f} MiB; process max RSS "
+          f"{rss:.0f} MiB")
+    if args.algorithms:
+        import baselines
+
+        print("  per algorithm (patrol_env.rollout, median wall time per episode):")
+        base = None
+        for name in baselines.ALGORITHMS:
+            pol = baselines.make(name)
+            e = patrol_env.make(args.map, n_robots=8, action_mode=pol.action_mode,
+                                anomalies=(30,) if "cumberland" in args.map else None)
+            patrol_env.rollout(e, pol, seed=10_000)
+            ts = [patrol_env.rollout(e, pol, seed=s)["wall_time"] for s in range(args.episodes)]
+            med = statistics.median(ts)
+            base = base or med
+            print(f"    {name:<5} {med * 1000:7.1f} ms  ({med / base:4.2f} x RAND)")
+
+
+if __name__ == "__main__":
+    main()
