@@ -65,33 +65,42 @@ class ConscientiousBase(ScriptedPolicy):
     def _build_tables(self) -> None:
         g = self.graph
         ncost = np.array(g.native_cost)
-        self._nbr = [np.array(nb, dtype=np.int64) for nb in g.neighbors]
-        self._nbr_cost = [ncost[v, nb] for v, nb in enumerate(self._nbr)]
-        self._all = np.arange(self.m, dtype=np.int64)
+        self._nbr = [list(nb) for nb in g.neighbors]
+        self._nbr_cost = [[float(ncost[v, w]) for w in nb] for v, nb in enumerate(self._nbr)]
+        self._all = list(range(self.m))
 
     # -- helpers -------------------------------------------------------------------------------
-    def own_idleness(self, i: int, idx: np.ndarray | None = None) -> np.ndarray:
-        """Robot i's own idleness (s) of every vertex, or of the vertices ``idx`` (new array)."""
+    def own_idleness(self, i: int) -> np.ndarray:
+        """Robot i's own idleness (s) of every vertex, as a new (m,) array."""
         t = self.view.time
         lv = self.view.last_visit_by[i]
-        idle = t - (lv if idx is None else lv[idx])
+        idle = t - lv
         s = self.view.start_vertex[i]
-        if lv[s] < self.start_last_visit:  # start vertex not revisited yet
-            if idx is None:
-                idle[s] = t - self.start_last_visit
-            else:
-                idle[idx == s] = t - self.start_last_visit
+        idle[s] = t - max(float(lv[s]), self.start_last_visit)
         np.maximum(idle, 0.0, out=idle)
         return idle
 
-    def pick(self, values: np.ndarray, candidates: np.ndarray) -> int:
+    def _own_idleness_at(self, i: int, verts: list[int]) -> list[float]:
+        """:meth:`own_idleness` of the few vertices ``verts`` only (a list, same values)."""
+        t = self.view.time
+        lv = self.view.last_visit_by[i]
+        s = self.view.start_vertex[i]
+        out = []
+        for v in verts:
+            x = t - (max(float(lv[s]), self.start_last_visit) if v == s else float(lv[v]))
+            out.append(x if x > 0.0 else 0.0)
+        return out
+
+    def pick(self, values: np.ndarray | list[float], candidates: list[int]) -> int:
         """The candidate with the largest value; ties per ``tie_break`` / ``tie_rtol``."""
-        top = float(values.max())
-        best = np.flatnonzero(values >= top - self.tie_rtol * max(1.0, abs(top)))
+        vals = values.tolist() if isinstance(values, np.ndarray) else values
+        top = max(vals)
+        thr = top - self.tie_rtol * max(1.0, abs(top))
+        best = [k for k, x in enumerate(vals) if x >= thr]
         if len(best) == 1:
             return int(candidates[best[0]])
         if self.tie_break == "lowest":
-            return int(candidates[best].min())
+            return int(min(candidates[k] for k in best))
         return int(candidates[best[int(self.rng.integers(len(best)))]])
 
 
@@ -108,7 +117,7 @@ class ConscientiousReactive(ConscientiousBase):
     def decide(self, i: int) -> int:
         """The stalest neighbour of robot i's vertex by its own visits."""
         nb = self._nbr[self.view.vertex[i]]
-        return self.pick(self.own_idleness(i, nb), nb)
+        return self.pick(self._own_idleness_at(i, nb), nb)
 
 
 class HeuristicConscientiousReactive(ConscientiousBase):
@@ -127,21 +136,26 @@ class HeuristicConscientiousReactive(ConscientiousBase):
     name = "HCR"
     defaults: dict[str, Any] = dict(_COMMON_DEFAULTS)
 
-    def scores(self, cur: int, idleness: np.ndarray) -> np.ndarray:
+    def _build_tables(self) -> None:
+        super()._build_tables()
+        self._dterm = []  # (dmax - c) / dmax per neighbour of each vertex
+        for costs in self._nbr_cost:
+            dmax = max(costs)
+            self._dterm.append([(dmax - c) / dmax for c in costs])
+
+    def scores(self, cur: int, idleness: np.ndarray | list[float]) -> list[float]:
         """HCR scores of ``cur``'s neighbours (sorted ids) given their idleness ``idleness``."""
-        cost = self._nbr_cost[cur]
-        dmax = float(cost.max())
-        s = (dmax - cost) / dmax
-        imax = float(idleness.max())
+        dterm = self._dterm[cur]
+        imax = float(max(idleness))
         if imax > 0.0:
-            s = s + idleness / imax
-        return s
+            return [d + float(x) / imax for d, x in zip(dterm, idleness)]
+        return list(dterm)
 
     def decide(self, i: int) -> int:
         """The neighbour with the best distance + idleness score."""
         cur = self.view.vertex[i]
         nb = self._nbr[cur]
-        return self.pick(self.scores(cur, self.own_idleness(i, nb)), nb)
+        return self.pick(self.scores(cur, self._own_idleness_at(i, nb)), nb)
 
 
 class HeuristicPathfinderCC(ConscientiousBase):
@@ -183,11 +197,11 @@ class HeuristicPathfinderCC(ConscientiousBase):
             D[u, nb] = ncost[u, nb]
         np.fill_diagonal(D, 0.0)
         self._D = D
-        costs = np.concatenate(self._nbr_cost)
-        cmin, cmax = float(costs.min()), float(costs.max())
+        cmin = min(min(c) for c in self._nbr_cost)
+        cmax = max(max(c) for c in self._nbr_cost)
         span = cmax - cmin
-        self._arcs = [[(int(j), (float(ncost[u, j]) - cmin) / span if span > 0 else 0.0)
-                       for j in self._nbr[u]] for u in range(m)]
+        self._arcs = [[(j, (c - cmin) / span if span > 0 else 0.0)
+                       for j, c in zip(self._nbr[u], self._nbr_cost[u])] for u in range(m)]
 
     def on_reset(self) -> None:
         """Clear the planned paths (and build the graph tables when the graph changed)."""
@@ -225,7 +239,7 @@ class HeuristicPathfinderCC(ConscientiousBase):
             if u == goal:
                 break
             for j, cterm in self._arcs[u]:
-                nd = d + head[j] + cterm
+                nd = d + (head[j] + cterm)  # distance + arc weight
                 if nd < dist[j]:
                     dist[j] = nd
                     prev[j] = u

@@ -208,15 +208,16 @@ class PatrolGraph:
         """Read-only (m,) int64 array of vertex degrees."""
         return self._degree  # type: ignore[attr-defined]
 
-    @property
+    @functools.cached_property
     def native_cost(self) -> np.ndarray:
-        """Edge costs in the source's native unit (pixels for ``.graph`` files)."""
-        return self.cost * self.units_per_metre
+        """Edge costs in the source's native unit (pixels for ``.graph`` files); read-only,
+        computed once."""
+        return _readonly(self.cost * self.units_per_metre)
 
-    @property
+    @functools.cached_property
     def native_dist(self) -> np.ndarray:
-        """Shortest-path lengths in the source's native unit."""
-        return self.dist * self.units_per_metre
+        """Shortest-path lengths in the source's native unit; read-only, computed once."""
+        return _readonly(self.dist * self.units_per_metre)
 
     def path(self, u: int, v: int) -> list[int]:
         """Vertices of the chosen shortest path from ``u`` to ``v``, both inclusive."""
