@@ -1,14 +1,14 @@
 """The event-driven simulator core: plain numpy/python, no PettingZoo.
 
-Time is continuous.  Events sit in a heap of ``(time, priority, seq, kind, a, b, version)``; the
-``itertools.count`` sequence makes equal-time events deterministic (SimPy's scheme).  Kinds, in
-the order they are applied at equal times:
+Time is continuous.  Events sit in a heap of ``(time, kind, a, b, seq, version)``: at equal times events are applied
+by kind, then by the robot ids ``a``, ``b``, and the ``itertools.count`` sequence makes the rest
+deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal times:
 
 1. ``TRUTH``  the ground truth changes (an anomaly appears);
 2. ``ARRIVE`` robot ``a`` reaches its goal: visit, measurement, the robot must decide;
 3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
 4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
-   ``b`` first, since they are pushed in that order by the search of a refresh);
+   ``b`` first);
 5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range.
 
 Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.motion`) known up to its next
@@ -170,7 +170,7 @@ class PatrolSim:
 
     # ------------------------------------------------------------------------------------------
     def _push(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
-        heapq.heappush(self._heap, (t, kind, next(self._seq), a, b, ver))
+        heapq.heappush(self._heap, (t, kind, a, b, next(self._seq), ver))
 
     def _idle_advance(self, t: float) -> None:
         dt = t - self._t_idle
@@ -285,18 +285,21 @@ class PatrolSim:
                     self._push(tc, INTF, j, i, pv)
 
     def _refresh(self) -> None:
+        """Search again every pair that involves a robot whose plan changed."""
         dirty = self._dirty
         if not dirty:
             return
         n = self.n
-        done: set[tuple[int, int]] = set()
-        for d in sorted(dirty):
+        if len(dirty) == 1:
+            d = dirty.pop()
             for k in range(n):
-                if k != d:
-                    pair = (d, k) if d < k else (k, d)
-                    if pair not in done:
-                        done.add(pair)
-        for i, j in sorted(done):
+                if k < d:
+                    self._search_pair(k, d)
+                elif k > d:
+                    self._search_pair(d, k)
+            return
+        pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
+        for i, j in pairs:
             self._search_pair(i, j)
         dirty.clear()
 
@@ -316,7 +319,7 @@ class PatrolSim:
             if not heap or heap[0][0] > dur:
                 self._finish(dur)
                 return
-            t, kind, _, a, b, ver = heapq.heappop(heap)
+            t, kind, a, b, _, ver = heapq.heappop(heap)
             self.now = t
             if kind == ARRIVE:
                 if ver == self.version[a]:

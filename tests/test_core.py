@@ -161,3 +161,22 @@ def test_distance_travelled():
     # leg 2 departs at 12.4 + pi ~ 15.54 s; at 18.4 s it has covered (18.4 - 15.54)/12 of 10 m
     covered = (18.4 - (12.4 + math.pi)) / 12.0 * 10.0
     assert env.unwrapped.summary()["distance"] == pytest.approx(10.0 + covered)
+
+
+def test_simultaneous_exchanges_in_id_order():
+    """Three robots in mutual range at t = 0 exchange (0,1), (0,2), (1,2) in that order."""
+    import networkx as nx
+
+    from patrol_env.maps import from_networkx
+
+    G = nx.Graph()
+    for v, xy in enumerate([(0, 0), (2, 0), (1, 1.5), (50, 0)]):
+        G.add_node(v, pos=xy)
+    G.add_edges_from([(0, 3), (1, 3), (2, 3)])
+    env = patrol_env.make(from_networkx(G), n_robots=3, start_vertices=(0, 1, 2),
+                          anomalies=(2,), goal_wait=5.0, duration=4.0, interference=False)
+    run(env, {"robot_0": [3], "robot_1": [3], "robot_2": [3]})
+    sim = env.unwrapped.sim
+    assert [(i, j) for _, i, j in sim.exchange_log] == [(0, 1), (0, 2), (1, 2)]
+    # after the chain every robot knows all three start vertices
+    assert sim.beliefs.tolist() == [[-1, -1, 1, 0]] * 3
