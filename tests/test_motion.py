@@ -127,3 +127,40 @@ def test_exact_contact_matches_brute_force(seed, na, nb, r):
         assert math.hypot(xa - xb, ya - yb) <= r + 1e-6
         before = ts < tc - 1e-6
         assert np.all(d[before] > r - 1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.3, 10.0), st.floats(1.0, 6.0))
+def test_env_contacts_match_brute_force_on_random_graphs(seed, speed, comm_range):
+    """On random geometric graphs, the env's first exchange of each pair matches sampling."""
+    import patrol_env
+    from patrol_env.maps import builtin_map
+
+    g = builtin_map("random_geometric", n=12, seed=seed % 50, size=25.0)
+    rng = np.random.default_rng(seed)
+    n = 3
+    starts = tuple(int(v) for v in rng.choice(g.n_vertices, n, replace=False))
+    env = patrol_env.make(g, n_robots=n, start_vertices=starts, speed=speed, accel=2.0,
+                          comm_range=comm_range, comm_timeout=1e6, interference=False,
+                          action_mode="any", duration=200.0)
+    env.reset(seed=seed)
+    sim = env.unwrapped.sim
+    goals = {i: int(rng.choice([v for v in range(g.n_vertices) if v != starts[i]]))
+             for i in range(n)}
+    env.unwrapped.apply_goals(goals)
+    plans = [list(p) for p in sim.plan]
+    ends = list(sim.arrival)
+    sim.advance()  # runs to the first arrival: the exchanges before it are in the log
+    t_stop = sim.now
+    logged = {(i, j): t for t, i, j in sim.exchange_log}
+    ts = np.linspace(0.0, t_stop, 4001)
+    for i in range(n):
+        for j in range(i + 1, n):
+            hi = min(ends[i], ends[j], t_stop)
+            d = np.array([math.dist(position(plans[i], t), position(plans[j], t)) for t in ts])
+            inside = np.flatnonzero((d <= comm_range - 1e-9) & (ts <= hi))
+            if inside.size:
+                assert (i, j) in logged and logged[(i, j)] <= ts[inside[0]] + 1e-9
+            if (i, j) in logged:
+                tc = logged[(i, j)]
+                assert math.dist(position(plans[i], tc), position(plans[j], tc)) <= comm_range + 1e-6
