@@ -1,0 +1,237 @@
+"""DTAG and DTAP (SPEC 6): characteristic decisions on small hand-made graphs, cumberland runs."""
+
+from __future__ import annotations
+
+import networkx as nx
+import numpy as np
+import pytest
+
+import baselines
+import patrol_env
+from baselines.task_assignment import DynamicTaskAssignmentAuction, DynamicTaskAssignmentGreedy
+from tests.helpers import shared_map
+
+
+def hand_graph(pos: dict[int, tuple[float, float]], edges: dict[tuple[int, int], float]):
+    """A networkx graph with vertex positions and edge lengths in metres."""
+    G = nx.Graph()
+    for v, p in pos.items():
+        G.add_node(v, pos=p)
+    for (u, v), L in edges.items():
+        G.add_edge(u, v, length=L)
+    return G
+
+
+def line(xs: list[float]):
+    """Vertices 0..k on the x axis at ``xs``, consecutive ones joined by straight edges."""
+    return hand_graph({k: (x, 0.0) for k, x in enumerate(xs)},
+                      {(k, k + 1): xs[k + 1] - xs[k] for k in range(len(xs) - 1)})
+
+
+def grid(a: int, b: int, s: float = 5.0):
+    """An a x b grid of spacing s metres; vertex x*b + y at (s x, s y)."""
+    G = nx.Graph()
+    for x in range(a):
+        for y in range(b):
+            G.add_node(x * b + y, pos=(s * x, s * y))
+            if x > 0:
+                G.add_edge((x - 1) * b + y, x * b + y, length=s)
+            if y > 0:
+                G.add_edge(x * b + y - 1, x * b + y, length=s)
+    return G
+
+
+def start(G, starts, policy, **options):
+    """Build the env (action_mode="any", no interference), reset env and policy at seed 0."""
+    env = patrol_env.make(G, n_robots=len(starts), start_vertices=tuple(starts),
+                          action_mode="any", interference=False, **options)
+    obs, infos = env.reset(seed=0)
+    policy.reset(env, seed=0)
+    return env, obs, infos
+
+
+# ---- registry ------------------------------------------------------------------------------
+@pytest.mark.parametrize("name, cls", [("DTAG", DynamicTaskAssignmentGreedy),
+                                       ("DTAP", DynamicTaskAssignmentAuction)])
+def test_registry_and_action_mode(name, cls):
+    """The registry builds the class, and an env with neighbour-only actions is refused."""
+    pol = baselines.make(name)
+    assert type(pol) is cls and pol.name == name and pol.action_mode == "any"
+    env = patrol_env.make(line([0.0, 4.0, 8.0]), n_robots=1, start_vertices=(0,))
+    with pytest.raises(ValueError, match="action_mode='any'"):
+        pol.reset(env, seed=0)
+
+
+# ---- DTAG ----------------------------------------------------------------------------------
+# T graph: 0 (0,0); 1 (4,0) and 2 (0,4) at 4 m from 0; 3 (8,0) behind 1 by a 6 m curved edge.
+# pathcost from 0: 4, 4, 10; |v - start| (start 0): 4, 4, 8.  U = G - 0.75 cost - 5 |v - start|:
+# U1 = G1 - 23, U2 = G2 - 23, U3 = G3 - 47.5.
+T_GRAPH = hand_graph({0: (0, 0), 1: (4, 0), 2: (0, 4), 3: (8, 0)},
+                     {(0, 1): 4.0, (0, 2): 4.0, (1, 3): 6.0})
+
+
+@pytest.mark.parametrize("table, goal", [
+    (None, 1),  # all 100: U = 77, 77, 52.5 -> tie between 1 and 2, lowest id
+    ([0, 10, 20, 60], 3),  # U = -13, -3, 12.5
+    ([0, 30, 30, 50], 1),  # U = 7, 7, 2.5 -> tie, lowest id
+    ([0, 30, 31, 50], 2),  # U = 7, 8, 2.5
+])
+def test_dtag_utility_argmax(table, goal):
+    """DTAG goes to the hand-computed argmax of U (path cost, start distance), ties lowest id."""
+    pol = DynamicTaskAssignmentGreedy()
+    env, obs, infos = start(T_GRAPH, [0], pol)
+    if table is not None:
+        pol.tables[0].g[:] = table
+    assert pol.act(obs, infos) == {"robot_0": goal}
+
+
+# Line 0 (x=0) - 1 (4) - 2 (8) - 3 (14); robots at 0 and 2, both deciding at t = 0.
+LINE4 = line([0.0, 4.0, 8.0, 14.0])
+
+
+def test_dtag_broadcast_steers_the_next_robot_away():
+    """Robot 1 would take robot 0's announced vertex 1 (U 77 > 65.5) but the zeroed G sends it to 3."""
+    pol = DynamicTaskAssignmentGreedy()
+    env, obs, infos = start(LINE4, [0, 2], pol)
+    # robot 0: U(1) = 100 - 3 - 20 = 77, U(2) = 54, U(3) = 19.5 -> 1; broadcasts G(0) = G(1) = 0
+    # robot 1 (start 2): U(1) = 0 - 3 - 20 = -23, U(3) = 100 - 4.5 - 30 = 65.5 -> 3
+    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 3}
+    assert pol.tables[1].g.tolist() == [0.0, 0.0, 0.0, 100.0]
+    assert pol.redecisions == 0
+
+
+def test_dtag_tables_age_and_merge_by_min():
+    """At robot 0's arrival (t = 6.2) robot 1's aged table [6.2, 6.2, 6.2, 106.2] meets
+    robot 0's message [0, 0, 6.2, 6.2] and keeps the element-wise min."""
+    pol = DynamicTaskAssignmentGreedy()
+    env, obs, infos = start(LINE4, [0, 2], pol)
+    obs, _, _, _, infos = env.step(pol.act(obs, infos))
+    view = env.unwrapped.view
+    assert view.time == pytest.approx(6.2) and view.deciding == (0,)  # 0.2 + 4/1 + 1/0.5
+    acts = pol.act(obs, infos)
+    # robot 0: its table [0, 0, 0, 0] at t = 0 aged to 6.2, G(1) = 0; U(0) = 6.2 - 3 = 3.2 wins
+    assert acts["robot_0"] == 0
+    np.testing.assert_allclose(pol.tables[0].g, [6.2, 0.0, 6.2, 6.2])
+    np.testing.assert_allclose(pol.tables[1].g, [0.0, 0.0, 6.2, 6.2])
+    assert pol.tables[1].stamp == pytest.approx(6.2)
+
+
+def test_dtag_conflict_replans_as_if_at_the_goal():
+    """When robot 1 announces robot 0's goal 1, robot 0 plans its next goal from 1 (-> 0, not 2)."""
+    pol = DynamicTaskAssignmentGreedy()
+    env, obs, infos = start(line([0.0, 4.0, 8.0]), [0, 2], pol)
+    # robot 0 -> 1 (U 77 vs 54); robot 1 sees G = [0, 0, 0]: U(0) = -46, U(1) = -23 -> 1.
+    # robot 0 re-decides from 1 with G = [0, 0, 0]: U(0) = -3, U(2) = -3 - 40 (from its current
+    # vertex 0 it would have been 2: U(2) = -6 - 40).
+    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 1}
+    assert pol.plan == [0, None] and pol.redecisions == 1
+    obs, _, _, _, infos = env.step(pol.act(obs, infos))
+    assert env.unwrapped.view.deciding == (0, 1)
+    assert pol.act(obs, infos)["robot_0"] == 0
+    assert pol.plan == [None, None]
+
+
+def test_dtag_never_heads_for_an_announced_vertex():
+    """On a 4x4 grid with 3 robots, no decision picks a vertex another robot is heading for."""
+    pol = DynamicTaskAssignmentGreedy()
+    env, obs, infos = start(grid(4, 4), [0, 15, 5], pol, duration=1800.0)
+    view = env.unwrapped.view
+    decisions = 0
+    while env.agents:
+        acts = pol.act(obs, infos)
+        deciding = set(view.deciding)
+        taken = {view.goal[k] for k in range(3) if k not in deciding}
+        for i in sorted(deciding):
+            assert acts[f"robot_{i}"] not in taken, (view.time, i, acts[f"robot_{i}"])
+            taken.add(acts[f"robot_{i}"])
+            decisions += 1
+        obs, _, _, _, infos = env.step(acts)
+    assert decisions > 300 and pol.redecisions == 0
+
+
+# ---- DTAP ----------------------------------------------------------------------------------
+def test_dtap_bid_and_centre():
+    """Tasks {2, 3, 4} on a line at x = 0, 2, 5, 6, 10: centre 3 (sums 21, 6, 5, 9), bid(1) = 4 * 4."""
+    pol = DynamicTaskAssignmentAuction()
+    start(line([0.0, 2.0, 5.0, 6.0, 10.0]), [0, 4], pol)
+    for v in (2, 3, 4):
+        pol.broadcast_bid(0, v, 1.0)
+    assert pol.tasks(0) == [2, 3, 4] and pol.tasks(1) == []
+    assert pol.centre(0) == 3 and pol.bid(0, 1) == pytest.approx(16.0)
+    assert pol.centre(1) == 4 and pol.bid(1, 1) == pytest.approx(8.0)  # no tasks: from cur
+    pol.nxt[0], pol.nn[1] = 1, 1
+    assert pol.bid(0, 1) == 0.0 and pol.bid(1, 1) == 0.0  # its next / next-next vertex
+
+
+def test_dtap_lower_bid_wins_ties_to_the_newer():
+    """Recorded bids decide ownership in every robot's records: lower wins, an equal newer bid wins."""
+    pol = DynamicTaskAssignmentAuction()
+    start(line([0.0, 4.0, 8.0]), [0, 2], pol)
+    steps = [(0, 5.0, 0), (1, 3.0, 1), (0, 3.0, 0), (0, 4.0, 1), (1, 4.0, 1), (1, 4.5, 0)]
+    for sender, value, owner in steps:  # the last two: a tie to the newer, the owner's bid rises
+        pol.broadcast_bid(sender, 1, value)
+        assert [pol.owner[h][1] for h in range(2)] == [owner, owner]
+    assert pol.tasks(0) == [1] and pol.tasks(1) == []
+
+
+def test_dtap_first_auctions_by_hand():
+    """At t = 0 robot 0 loses vertex 2 on a tied bid (8 = 8, the reply is newer) and takes 0."""
+    pol = DynamicTaskAssignmentAuction()
+    env, obs, infos = start(line([0.0, 4.0, 8.0, 12.0, 16.0]), [0, 4], pol)
+    # G = 2N = 4, starts zeroed: [0, 4, 4, 4, 0]; U = G - 4 hops.
+    # robot 0, from 0: U = [., 0, -4, -8, -16] -> 1: bids 4 vs 12 -> takes 1 (owns {1}).
+    # from 1: U = [-4, ., 0, -4, -12] -> 2: bid d(2, centre 1) * 2 = 8 vs robot 1's d(2, 4) = 8:
+    #   lost (not stale: 4 < 2.4 + 2 * 1.96); -> 0: 4 * 2 = 8 vs robot 1 (owns {2}) 8 * 2 = 16.
+    # robot 1, from 4: U = [-16, -8, -4, 0, .] -> 3: 4 * 2 = 8 vs robot 0 (centre 0: tie with 1
+    #   goes to cur) 12 * 3 = 36 -> 3; from 3: -> 2: centre 2 (tie with 3), bid 0 vs 24 -> 2.
+    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 3}
+    assert pol.nxt == [1, 3] and pol.nn == [0, 2]
+    assert pol.owner[0] == [0, 0, 1, 1, -1] and pol.owner[1] == pol.owner[0]
+
+
+@pytest.mark.parametrize("robot1_next, taken", [(None, 1), (1, 4)])
+def test_dtap_stale_neighbour_override(robot1_next, taken):
+    """Robot 0 takes its very stale neighbour 1 though robot 1 bids lower (4 < 48), unless
+    robot 1 bids 0 (heading there); then it loses 1, 2, 3 and wins 4 with bid 0."""
+    pol = DynamicTaskAssignmentAuction()
+    start(line([0.0, 4.0, 8.0, 12.0, 16.0, 20.0]), [0, 2], pol)
+    for v in (3, 4, 5):
+        pol.broadcast_bid(0, v, 0.5)  # robot 0 owns {3, 4, 5}: centre 4
+    pol.tables[0].g[:] = [0.0, 100.0, 0.0, 0.0, 0.0, 0.0]  # 100 > 16.7 + 2 * 37.3
+    pol.nxt[1] = robot1_next
+    assert pol.auction(0, 0) == taken
+
+
+def test_dtap_partition_covers_every_vertex():
+    """After 600 s on cumberland with 8 robots every vertex is owned by exactly one robot."""
+    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any",
+                          duration=600.0)
+    pol = DynamicTaskAssignmentAuction()
+    patrol_env.rollout(env, pol, seed=0)
+    owned = [sorted(k for k in range(8) if v in pol.tasks(k)) for v in range(40)]
+    assert all(len(o) == 1 for o in owned), owned
+    assert all(pol.owner[h] == pol.owner[0] for h in range(8))  # the records agree
+    assert len({o[0] for o in owned}) == 8
+
+
+# ---- both ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["DTAG", "DTAP"])
+def test_determinism(name):
+    """Two runs with the same seed give identical visit logs and summaries."""
+    runs = []
+    for _ in range(2):
+        env = patrol_env.make(grid(4, 4), n_robots=3, start_vertices=(0, 15, 5),
+                              action_mode="any", noise=0.1, duration=900.0)
+        out = patrol_env.rollout(env, baselines.make(name), seed=3)
+        out.pop("wall_time")
+        runs.append((out, env.unwrapped.view.visit_log))
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("name", ["DTAG", "DTAP"])
+def test_cumberland_episode_visits_every_vertex(name):
+    """A 3600 s cumberland episode with 8 robots visits every vertex at least twice."""
+    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any")
+    out = patrol_env.rollout(env, baselines.make(name), seed=0)
+    assert out["complete_cycles"] >= 2
+    assert None not in out["vertex_mean_interval"]
