@@ -1,0 +1,77 @@
+"""The baselines registry: matches the modules on disk, and every entry follows the protocol."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import baselines
+import patrol_env
+
+ALGS = list(baselines.ALGORITHMS)
+
+
+def test_registry_matches_disk():
+    """Every algorithm module on disk is registered, and every registered module exists."""
+    pkg = Path(baselines.__file__).parent
+    on_disk = {p.stem for p in pkg.glob("*.py")} - {"__init__", "base"}
+    registered = {spec.split(":")[0].split(".")[1] for spec in baselines.ALGORITHMS.values()}
+    assert on_disk == registered
+    assert len(ALGS) == 10
+
+
+@pytest.mark.parametrize("name", ALGS)
+def test_entry_builds_with_its_name(name):
+    """make(name) returns a ScriptedPolicy whose name is the registry key."""
+    pol = baselines.make(name)
+    assert isinstance(pol, baselines.ScriptedPolicy) and pol.name == name
+    assert pol.action_mode in ("neighbors", "any")
+
+
+@pytest.mark.parametrize("name", ALGS)
+def test_unknown_parameter_is_rejected(name):
+    """A misspelt algorithm parameter raises TypeError naming it."""
+    with pytest.raises(TypeError, match="no_such_param"):
+        baselines.make(name, no_such_param=1)
+
+
+def test_unknown_algorithm_lists_the_names():
+    """An unknown name is a ValueError listing the ten algorithms."""
+    with pytest.raises(ValueError, match="RAND, CR, HCR"):
+        baselines.make("XYZ")
+
+
+@pytest.mark.parametrize("name", ALGS)
+def test_deterministic_and_covers_office(name):
+    """Same seed -> identical summary; a 1200 s office episode with 4 robots visits every vertex."""
+    pol = baselines.make(name)
+    runs = []
+    for _ in range(2):
+        env = patrol_env.make("office", n_robots=4, noise=0.1, duration=1200.0,
+                              action_mode=pol.action_mode)
+        s = patrol_env.rollout(env, baselines.make(name), seed=5)
+        s.pop("wall_time")
+        runs.append(s)
+    assert runs[0] == runs[1]
+    assert min(env.unwrapped.view.visit_count) >= 1
+
+
+@pytest.mark.parametrize("name", ALGS)
+def test_policy_never_reads_hidden_state(name, monkeypatch):
+    """Policies run with the ground truth and beliefs made unreadable through the view's sim."""
+    pol = baselines.make(name)
+    env = patrol_env.make("office", n_robots=3, duration=300.0, action_mode=pol.action_mode)
+    obs, infos = env.reset(seed=0)
+    pol.reset(env, seed=0)
+    sim = env.unwrapped.sim
+
+    class Guard:
+        def __getattr__(self, item):
+            if item in ("truth", "beliefs", "tracker", "truth_target", "anomalies", "sensor"):
+                raise AssertionError(f"{name} read sim.{item}")
+            return getattr(sim, item)
+
+    env.unwrapped.view._sim = Guard()
+    while env.agents:
+        obs, _, _, _, infos = env.step(pol.act(obs, infos))
