@@ -148,7 +148,9 @@ class PatrolSim:
         self.visit_count = np.zeros(m, dtype=np.int64)
         self.visit_count_by = np.zeros((n, m), dtype=np.int64)
         self.visit_log: list[tuple[float, int, int]] = []
-        self.route_log: list[tuple[float, int, int]] = [(0.0, i, v) for i, v in enumerate(self.vertex)]
+        self._routes = cfg.record_trajectories
+        self.route_log: list[tuple[float, int, int]] = (
+            [(0.0, i, v) for i, v in enumerate(self.vertex)] if self._routes else [])
         self._seen = [False] * m
         self._isum = [0.0] * m
         self._icnt = [0] * m
@@ -331,7 +333,8 @@ class PatrolSim:
                 if ver == self.version[a]:
                     self.prev[a] = self.vertex[a]
                     self.vertex[a] = b
-                    self.route_log.append((t, a, b))
+                    if self._routes:
+                        self.route_log.append((t, a, b))
                     if self.cfg.visit_on_pass:
                         self._visit(a, b, t)
             elif kind == INTF:
@@ -349,7 +352,8 @@ class PatrolSim:
         self.vertex[i] = g
         self.distance[i] += self.travel[i]
         self.travel[i] = 0.0
-        self.route_log.append((t, i, g))
+        if self._routes:
+            self.route_log.append((t, i, g))
         self._visit(i, g, t)
         self.pending.append(i)
         self.pending.sort()

@@ -314,8 +314,8 @@ class PatrolEnv(ParallelEnv):
     def record(self) -> dict:
         """The episode's logs for plots (copies): ``series`` [(t, system error, robots in
         consensus)] (needs ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
-        [(t, robot, vertex)] every vertex reached (``record_trajectories=True`` keeps it; always
-        collected in this version), ``visits`` [(t, robot, vertex)] registered visits, plus
+        [(t, robot, vertex)] every vertex reached, passed vertices included (needs
+        ``record_trajectories=True``), ``visits`` [(t, robot, vertex)] registered visits, plus
         ``start_vertices`` and ``anomalies``."""
         sim = self.sim
         return {"series": list(sim.tracker.series), "exchanges": list(sim.exchange_log),
