@@ -137,6 +137,8 @@ class PatrolSim:
         self._dirty: set[int] = set()
         # pairs
         self.pair_version = [[0] * n for _ in range(n)]
+        self._pair_pending = [[0] * n for _ in range(n)]  # live events of pair (i<j)
+        self._reach = max(cfg.comm_range, cfg.interference_distance if cfg.interference else 0.0)
         self.last_exchange = [[-INF] * n for _ in range(n)]
         self.W = np.zeros((n, n), dtype=np.int64)
         self.exchange_log: list[tuple[float, int, int]] = []
@@ -262,29 +264,42 @@ class PatrolSim:
 
     # ------------------------------------------------------------------------------------------
     def _search_pair(self, i: int, j: int) -> None:
-        """(Re)search the first exchange and interference of pair i < j from now on."""
+        """(Re)search the first exchange and interference of pair i < j from now on.
+
+        Pending events of the pair are invalidated (version bump).  A pair whose plans' bounding
+        boxes are farther apart than both ranges cannot meet before either robot re-plans, so it
+        is skipped after the bump (and the bump itself is skipped when nothing is pending).
+        """
         cfg = self.cfg
-        pv = self.pair_version[i][j] + 1
-        self.pair_version[i][j] = pv
-        hi = min(self.arrival[i], self.arrival[j], cfg.duration)
-        now = self.now
-        if hi < now:
-            return
         bi, bj = self.boxes[i], self.boxes[j]
         gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
-        r = cfg.comm_range
-        if gap <= r:
+        pending = self._pair_pending[i]
+        if gap > self._reach:
+            if pending[j]:
+                self.pair_version[i][j] += 1
+                pending[j] = 0
+            return
+        pv = self.pair_version[i][j] + 1
+        self.pair_version[i][j] = pv
+        pending[j] = 0
+        now = self.now
+        hi = min(self.arrival[i], self.arrival[j], cfg.duration)
+        if hi < now:
+            return
+        if gap <= cfg.comm_range:
             lo = max(now, self.last_exchange[i][j] + cfg.comm_timeout)
             if lo <= hi:
                 tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
                 if tc is not None:
                     self._push(tc, EXCH, i, j, pv)
+                    pending[j] += 1
         if cfg.interference and gap <= cfg.interference_distance:
             lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
             if lo <= hi:
                 tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
                     self._push(tc, INTF, j, i, pv)
+                    pending[j] += 1
 
     def _refresh(self) -> None:
         """Search again every pair that involves a robot whose plan changed."""
@@ -292,17 +307,17 @@ class PatrolSim:
         if not dirty:
             return
         n = self.n
+        search = self._search_pair
         if len(dirty) == 1:
             d = dirty.pop()
-            for k in range(n):
-                if k < d:
-                    self._search_pair(k, d)
-                elif k > d:
-                    self._search_pair(d, k)
+            for k in range(d):
+                search(k, d)
+            for k in range(d + 1, n):
+                search(d, k)
             return
         pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
         for i, j in pairs:
-            self._search_pair(i, j)
+            search(i, j)
         dirty.clear()
 
     # ------------------------------------------------------------------------------------------
@@ -328,6 +343,7 @@ class PatrolSim:
                     self._arrive(a, b, t)
             elif kind == EXCH:
                 if ver == self.pair_version[a][b]:
+                    self._pair_pending[a][b] -= 1
                     self._exchange(a, b, t)
             elif kind == PASS:
                 if ver == self.version[a]:
@@ -338,8 +354,8 @@ class PatrolSim:
                     if self.cfg.visit_on_pass:
                         self._visit(a, b, t)
             elif kind == INTF:
-                lo, hi = (b, a)
-                if ver == self.pair_version[lo][hi]:
+                if ver == self.pair_version[b][a]:
+                    self._pair_pending[b][a] -= 1
                     self._pause(a, t)
             else:  # TRUTH
                 self.truth[:] = self.truth_target
