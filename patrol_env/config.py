@@ -49,6 +49,9 @@ class PatrolConfig:
             from the episode generator at reset.
         n_anomalies: how many vertices ``anomalies="random"`` draws.
         anomaly_appear_time: the anomalies are present from this time on (S* = 0 before).
+        anomaly_on_time, anomaly_off_time: intermittent anomalies: from their appearance they
+            stay on for ``anomaly_on_time`` s, then off for ``anomaly_off_time`` s, and so on
+            (``anomaly_on_time = 0``, the default, means static).
         noise: sensor flip probability p in [0, 1].
         robot_noise: optional per-robot flip probability p_r; the effective flip of robot r is
             ``p + p_r - 2 p p_r``.
@@ -88,6 +91,8 @@ class PatrolConfig:
     anomalies: tuple[int, ...] | str | None = None
     n_anomalies: int = 1
     anomaly_appear_time: float = 0.0
+    anomaly_on_time: float = 0.0
+    anomaly_off_time: float = 0.0
     noise: float = 0.0
     robot_noise: tuple[float, ...] | None = None
     comm_range: float = 5.0
@@ -150,9 +155,11 @@ class PatrolConfig:
             v = getattr(self, name)
             _check(_finite(v) and v > 0, name, v, "a finite number > 0")
         for name in ("goal_wait", "decision_delay", "interference_pause", "anomaly_appear_time",
-                     "reward_consensus_bonus"):
+                     "anomaly_on_time", "anomaly_off_time", "reward_consensus_bonus"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
+        _check(self.anomaly_on_time == 0.0 or self.anomaly_off_time > 0.0, "anomaly_off_time",
+               self.anomaly_off_time, "> 0 when anomaly_on_time > 0 (intermittent anomalies)")
         _check(_finite(self.reward_f_weight), "reward_f_weight", self.reward_f_weight,
                "a finite number")
         for name in ("interference", "visit_on_pass", "record_series", "record_trajectories"):

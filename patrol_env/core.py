@@ -111,8 +111,9 @@ class PatrolSim:
         self.truth = np.zeros(m, dtype=np.int8)
         if cfg.anomaly_appear_time <= 0.0:
             self.truth[:] = self.truth_target
+            self._schedule_switch(0.0, on=True)
         elif cfg.anomaly_appear_time < cfg.duration:
-            self._push(cfg.anomaly_appear_time, TRUTH, 0, 0, 0)
+            self._push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
         self.sensor = Sensor(self.flip, rng)
         self.beliefs = np.zeros((n, m), dtype=np.int8)
         self.tracker = M.BeliefTracker(self.beliefs, self.truth, self.q, 0.0, cfg.record_series)
@@ -357,11 +358,21 @@ class PatrolSim:
                 if ver == self.pair_version[b][a]:
                     self._pair_pending[b][a] -= 1
                     self._pause(a, t)
-            else:  # TRUTH
-                self.truth[:] = self.truth_target
+            else:  # TRUTH: a = 1 switches the anomalies on, 0 off
+                self.truth[:] = self.truth_target if a else 0
                 self.tracker.retruth(self.truth, t)
                 self.tracker.consensus_time = None
                 self.tracker._after(t)
+                self._schedule_switch(t, on=bool(a))
+
+    def _schedule_switch(self, t: float, on: bool) -> None:
+        """Intermittent anomalies: the next on/off switch after the one at time t."""
+        cfg = self.cfg
+        if cfg.anomaly_on_time <= 0.0:
+            return
+        nxt = t + (cfg.anomaly_on_time if on else cfg.anomaly_off_time)
+        if nxt < cfg.duration:
+            self._push(nxt, TRUTH, 0 if on else 1, 0, 0)
 
     def _arrive(self, i: int, g: int, t: float) -> None:
         self.prev[i] = self.vertex[i]

@@ -180,3 +180,17 @@ def test_simultaneous_exchanges_in_id_order():
     assert [(i, j) for _, i, j in sim.exchange_log] == [(0, 1), (0, 2), (1, 2)]
     # after the chain every robot knows all three start vertices
     assert sim.beliefs.tolist() == [[-1, -1, 1, 0]] * 3
+
+
+def test_intermittent_anomaly_switches_truth():
+    """An anomaly on for 10 s, off for 5 s: S* switches at 10, 15, 25, 30 and is on at 40."""
+    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), anomalies=(1,),
+                          anomaly_on_time=10.0, anomaly_off_time=5.0, duration=40.0,
+                          record_series=True)
+    run(env, {"robot_0": [1, 0, 1, 0]})
+    sim = env.unwrapped.sim
+    switch_times = [t for t, _, _ in sim.tracker.series if t in (10.0, 15.0, 25.0, 30.0)]
+    assert sorted(set(switch_times)) == [10.0, 15.0, 25.0, 30.0]
+    assert sim.truth.tolist() == [0, 1]
+    # the robot saw vertex 1 at 12.2 s, while the anomaly was off: it believes 0 there
+    assert sim.beliefs[0, 1] == -1
