@@ -43,6 +43,8 @@ class ScriptedPolicy:
     name = "BASE"
     #: the env ``action_mode`` the algorithm needs ("any" for goals reached by shortest path)
     action_mode = "neighbors"
+    #: scripted policies read the view, not the observation vectors (see patrol_env.rollout)
+    needs_observations = False
     #: documented, overridable parameters and their defaults
     defaults: dict[str, Any] = {}
 

@@ -132,9 +132,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from patrol_env.config import UnknownOptionError
+
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as e:  # MapError is a ValueError
+    except (ValueError, FileNotFoundError, UnknownOptionError) as e:  # MapError: a ValueError
         print(f"patrol-env {args.command}: error: {e}", file=sys.stderr)
         return 2
 

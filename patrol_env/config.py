@@ -23,6 +23,10 @@ REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
 
 
+class UnknownOptionError(TypeError):
+    """A config option that does not exist (a typo): names the option and the known ones."""
+
+
 def _check(cond: bool, name: str, value: Any, must: str) -> None:
     if not cond:
         raise ValueError(f"PatrolConfig.{name} = {value!r}: must be {must}")
@@ -197,7 +201,8 @@ class PatrolConfig:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
-            raise TypeError(f"unknown PatrolConfig option(s) {unknown}; known: {sorted(known)}")
+            raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}; "
+                                     f"known: {sorted(known)}")
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -214,7 +219,7 @@ class PatrolConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise TypeError(f"unknown PatrolConfig option(s) {unknown}")
+            raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}")
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
         return cls(**kw)
 

@@ -172,6 +172,10 @@ class PatrolEnv(ParallelEnv):
         self._obs_dim = 5 * m + 1
         self._rows = np.arange(n)
         self._renderer = None
+        #: "full" (default): every step builds observations and the live metrics dict.
+        #: "light": observations are None and infos carry ``metrics`` only at the last step;
+        #: used by :func:`patrol_env.rollout` for policies that read only the view.
+        self.step_mode = "full"
         self.np_random, _ = seeding.np_random(None)
 
     # ---- spaces ---------------------------------------------------------------------------
@@ -211,11 +215,14 @@ class PatrolEnv(ParallelEnv):
             goals[i] = actions[agent]
         self.apply_goals(goals)
         elapsed, rew = self.advance()
-        metrics = sim.metrics()
-        rewards = dict(zip(self.possible_agents, rew.tolist()))
-        obs = self._observations()
-        infos = self._infos(metrics, elapsed)
         done = sim.done
+        rewards = dict(zip(self.possible_agents, rew.tolist()))
+        if self.step_mode == "light":
+            obs = dict.fromkeys(self.possible_agents)
+            infos = self._infos(sim.metrics() if done else None, elapsed)
+        else:
+            obs = self._observations()
+            infos = self._infos(sim.metrics(), elapsed)
         terms = dict.fromkeys(self.agents, False)
         truncs = dict.fromkeys(self.agents, done)
         if done:
@@ -300,7 +307,7 @@ class PatrolEnv(ParallelEnv):
                     "action_mask": choice[sim.vertex[i]] if i in pending else keep[sim.goal[i]]}
                 for i, a in enumerate(self.possible_agents)}
 
-    def _infos(self, metrics: dict, elapsed: float) -> dict[AgentID, dict]:
+    def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
         sim = self.sim
         pending = set(sim.pending)
         return {a: {"decision": i in pending, "time": sim.now, "elapsed": elapsed,
@@ -312,6 +319,11 @@ class PatrolEnv(ParallelEnv):
         return self.sim.summary()
 
     def record(self) -> dict:
+        if not hasattr(self.sim, "tracker"):
+            raise RuntimeError("record() needs an episode: call reset() first")
+        return self._record()
+
+    def _record(self) -> dict:
         """The episode's logs for plots (copies): ``series`` [(t, system error, robots in
         consensus)] (needs ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
         [(t, robot, vertex)] every vertex reached, passed vertices included (needs

@@ -287,8 +287,11 @@ class BeliefTracker:
         return val
 
     def time_avg_error(self, t: float) -> float:
-        self._integrate(t)
-        return self.e_integral / t if t > 0 else self.system_error
+        """Time average of E over [0, t] (read-only: querying never changes the integral)."""
+        if t <= 0:
+            return self.system_error
+        extra = self.system_error * (t - self.t_last) if t > self.t_last else 0.0
+        return (self.e_integral + extra) / t
 
 
 def summarize_intervals(sums: list[float], counts: list[int], worst: float, pooled_sum: float,

@@ -216,3 +216,25 @@ def test_cumberland_start_vertices_and_episode():
     assert s["time"] == 3600.0
     assert s["vertices_not_revisited"] == 0
     assert s["algebraic_connectivity"] > 0
+
+
+def test_light_step_mode_gives_the_same_episode():
+    """rollout's light mode (no observations, end-only metrics) changes nothing in the result."""
+    import baselines
+
+    summaries = []
+    for mode in ("full", "light"):
+        env = small_env(noise=0.1, duration=600.0)
+        pol = baselines.make("SEBS")
+        if mode == "full":
+            pol.needs_observations = True  # forces the full path
+        s = patrol_env.rollout(env, pol, seed=4)
+        s.pop("wall_time")
+        summaries.append(s)
+    assert summaries[0] == summaries[1]
+
+
+def test_record_before_reset_is_a_clear_error():
+    """record() before any episode says to call reset()."""
+    with pytest.raises(RuntimeError, match="reset"):
+        small_env().record()

@@ -21,7 +21,6 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ from typing import Any
 from patrol_env.config import PatrolConfig
 from patrol_env.maps import BUILTIN_MAPS, resolve_map
 
-#: fields a study may not set: recording is the runner's business, the action mode the algorithm's
+#: fields a study may not set: recording is the runner's job, the action mode the algorithm's
 RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
 CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESERVED_FIELDS)
 _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig) if f.type == "float")
@@ -54,9 +53,12 @@ def canonical_json(obj: Any) -> str:
 
 
 def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Normalise numbers so ``3600`` and ``3600.0`` give the same job (float-typed fields)."""
+    """Normalise numbers so ``3600`` and ``3600.0`` give the same job (float-typed fields);
+    drop the recording flags (the runner sets them; they do not change the episode)."""
     out = {}
     for k, v in cfg.items():
+        if k in ("record_series", "record_trajectories"):
+            continue
         if k in _FLOAT_FIELDS and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
         out[k] = list(v) if isinstance(v, tuple) else v
@@ -64,11 +66,12 @@ def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
 
 
 def map_identity(spec: str) -> str:
-    """``builtin:NAME`` or ``file:BASENAME:SHA256[:16]`` of the file's bytes (path-independent)."""
+    """``builtin:NAME``, or ``file:`` + SHA-256 of the file's bytes: the same map under another
+    path or name is the same map (jobs store resolved start vertices, so the poses file that
+    the default rule reads beside the map does not enter the identity)."""
     if spec in BUILTIN_MAPS:
         return f"builtin:{spec}"
-    data = Path(spec).read_bytes()
-    return f"file:{Path(spec).name}:{hashlib.sha256(data).hexdigest()[:16]}"
+    return f"file:{hashlib.sha256(Path(spec).read_bytes()).hexdigest()[:24]}"
 
 
 @dataclass(frozen=True)
@@ -84,19 +87,36 @@ class Job:
     seed: int
     map_id: str
     record_routes: bool = False
+    algorithm_id: str | None = None
 
     @property
     def key(self) -> dict[str, Any]:
-        """The values that identify the episode (the map by content)."""
-        cfg = {k: v for k, v in self.config.items() if k not in ("map", "record_series",
-                                                                   "record_trajectories")}
-        return {"map": self.map_id, "config": cfg, "algorithm": self.algorithm,
-                "params": self.params, "seed": self.seed}
+        """The values that identify the episode (the map and a learned model by content)."""
+        cfg = {k: v for k, v in self.config.items() if k != "map"}
+        return {"map": self.map_id, "config": cfg,
+                "algorithm": self.algorithm_id or self.algorithm, "params": self.params,
+                "seed": self.seed}
 
     @property
     def job_id(self) -> str:
         """A stable 20-hex-digit hash of :attr:`key` as canonical JSON."""
         return hashlib.sha256(canonical_json(self.key).encode()).hexdigest()[:20]
+
+
+def model_identity(alg: str) -> str:
+    """``KIND:`` + SHA-256 of a learned model: the file, or for a training directory its
+    ``model.zip`` and ``env_config.json`` (all ``.zip``/``.json`` files when those are absent)."""
+    kind, path = alg.split(":", 1)
+    p = Path(path)
+    h = hashlib.sha256()
+    if p.is_dir():
+        files = [p / n for n in ("model.zip", "env_config.json") if (p / n).is_file()]
+        files = files or sorted(f for f in p.rglob("*") if f.suffix in (".zip", ".json"))
+        for f in files:
+            h.update(str(f.relative_to(p)).encode() + b"\0" + f.read_bytes())
+    else:
+        h.update(p.read_bytes())
+    return f"{kind.lower()}:{h.hexdigest()[:24]}"
 
 
 def _tuple(values: Any, what: str) -> tuple:
@@ -160,9 +180,12 @@ class StudySpec:
         set_ = object.__setattr__
         if not isinstance(self.name, str) or not self.name.strip():
             raise StudyError(f"study name {self.name!r}: must be a non-empty string")
-        set_(self, "algorithms", _tuple(self.algorithms, "algorithms"))
-        for alg in self.algorithms:
+        algs = _tuple(self.algorithms, "algorithms")
+        for alg in algs:
             _check_algorithm(alg)
+        # baselines by their registry name (case-insensitive lookup, one spelling per job id)
+        set_(self, "algorithms", _tuple(tuple(a if _is_model(a) else a.upper() for a in algs),
+                                        "algorithms"))
         seeds = _tuple(self.seeds, "seeds")
         if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
             raise StudyError(f"seeds {list(seeds)}: must be non-negative integers")
@@ -183,7 +206,8 @@ class StudySpec:
             _check_map(m)
         set_(self, "grid", grid)
         set_(self, "config", config)
-        params = {str(a): dict(p) for a, p in dict(self.params).items()}
+        params = {(str(a) if _is_model(str(a)) else str(a).upper()): dict(p)
+                  for a, p in dict(self.params).items()}
         extra = sorted(set(params) - set(self.algorithms))
         if extra:
             raise StudyError(f"params given for algorithm(s) {extra} not in the study")
@@ -214,8 +238,9 @@ class StudySpec:
         from patrol_env.cli import resolve_policy
         from patrol_env.setup import default_anomalies, default_start_vertices
 
-        modes = {}
+        modes, ids = {}, {}
         for alg in self.algorithms:
+            ids[alg] = model_identity(alg) if _is_model(alg) else None
             try:
                 policy = resolve_policy(alg, **self.params.get(alg, {}))
             except Exception as e:  # import errors, unknown params, unreadable models
@@ -246,7 +271,8 @@ class StudySpec:
                     c = _canon_config(cfg.replace(action_mode=modes[alg]).to_dict())
                     out.append(Job(map=m, config=c, algorithm=alg,
                                    params=dict(self.params.get(alg, {})), seed=seed,
-                                   map_id=mid, record_routes=seed in self.trajectory_seeds))
+                                   map_id=mid, record_routes=seed in self.trajectory_seeds,
+                                   algorithm_id=ids[alg]))
         return out
 
     # ---- serialisation --------------------------------------------------------------------
@@ -293,6 +319,11 @@ def _rebase(spec: Any, base: Path) -> Any:
 
 def load_toml(path: str | Path) -> StudySpec:
     """A study from a TOML file (keys at top level or under ``[study]``; see docs/study.md)."""
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
     p = Path(path)
     try:
         data = tomllib.loads(p.read_text())

@@ -6,7 +6,8 @@ Schema (``SCHEMA_VERSION`` 1; see docs/study.md)::
     studies(name PRIMARY KEY, spec, n_jobs, updated) -- spec = the StudySpec as JSON
     study_jobs(study, job_id, PRIMARY KEY(study, job_id))
     runs(job_id PRIMARY KEY, map, map_id, algorithm, params, seed, config, status, attempts,
-         error, started, finished, wall_time, worker, version, summary, <one column per scalar
+         error, started, finished, wall_time, cpu_time, worker, version, summary, <one column
+         per scalar
          summary metric: avg_idleness, f_score, consensus_time, ...>)
     series(job_id, kind, data, PRIMARY KEY(job_id, kind))  -- zlib-compressed .npy float32
 
@@ -32,8 +33,8 @@ import numpy as np
 
 SCHEMA_VERSION = 1
 FIXED_COLUMNS = ("job_id", "map", "map_id", "algorithm", "params", "seed", "config", "status",
-                 "attempts", "error", "started", "finished", "wall_time", "worker", "version",
-                 "summary")
+                 "attempts", "error", "started", "finished", "wall_time", "cpu_time", "worker",
+                 "version", "summary")
 SERIES_KINDS = ("series", "exchanges", "routes")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SCHEMA = """
@@ -44,7 +45,8 @@ CREATE TABLE IF NOT EXISTS study_jobs (study TEXT, job_id TEXT, PRIMARY KEY (stu
 CREATE TABLE IF NOT EXISTS runs (
     job_id TEXT PRIMARY KEY, map TEXT, map_id TEXT, algorithm TEXT, params TEXT,
     seed INTEGER, config TEXT, status TEXT, attempts INTEGER DEFAULT 0, error TEXT,
-    started REAL, finished REAL, wall_time REAL, worker TEXT, version TEXT, summary TEXT);
+    started REAL, finished REAL, wall_time REAL, cpu_time REAL, worker TEXT, version TEXT,
+    summary TEXT);
 CREATE TABLE IF NOT EXISTS series (job_id TEXT, kind TEXT, data BLOB,
                                    PRIMARY KEY (job_id, kind));
 """
@@ -88,12 +90,19 @@ def scalar_metrics(summary: dict[str, Any]) -> dict[str, Any]:
 
 
 class ResultStore:
-    """A study database; open with ``ResultStore(path)`` (created when missing)."""
+    """A study database; ``ResultStore(path)`` opens it for writing (created when missing),
+    ``ResultStore(path, readonly=True)`` for reading only."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, readonly: bool = False) -> None:
         self.path = Path(path)
-        if self.path.parent and not self.path.parent.exists():
-            self.path.parent.mkdir(parents=True, exist_ok=True)
+        if readonly:  # for reports: never creates or alters the file
+            if not self.path.is_file():
+                raise FileNotFoundError(f"no results database at {str(self.path)!r}")
+            self.db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True,
+                                      timeout=60.0)
+            self._columns = self._read_columns()
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.db = sqlite3.connect(str(self.path), timeout=60.0)
         self.db.execute("PRAGMA journal_mode=WAL")
         self.db.execute("PRAGMA synchronous=NORMAL")
@@ -103,6 +112,8 @@ class ResultStore:
         self.db.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (str(time.time()),))
         self.db.commit()
         self._columns = self._read_columns()
+        self._ensure_columns(FIXED_COLUMNS)  # databases written by an older version
+        self.db.commit()
 
     def _read_columns(self) -> set[str]:
         return {r[1] for r in self.db.execute("PRAGMA table_info(runs)")}
@@ -162,6 +173,7 @@ class ResultStore:
                "status": result["status"], "attempts": self.attempts(job.job_id) + 1,
                "error": result.get("error"), "started": result.get("started"),
                "finished": result.get("finished"), "wall_time": result.get("wall_time"),
+               "cpu_time": result.get("cpu_time"),
                "worker": result.get("worker"), "version": result.get("version"),
                "summary": json.dumps(_jsonable(summary), sort_keys=True) if summary else None}
         with self.db:
@@ -220,20 +232,26 @@ def load_results(db: str | Path, study: str | None = None, status: str | None = 
 
 
 def expand_config(df):
-    """Replace the JSON ``config`` column by one column per PatrolConfig field."""
+    """Replace the JSON ``config`` column by one column per PatrolConfig field (a field that
+    shares its name with a metric, such as ``interference``, becomes ``cfg_interference``) and
+    make the metric columns numeric."""
     import pandas as pd
 
     if df.empty or "config" not in df:
         return df.drop(columns=["config"], errors="ignore")
     cfgs = [json.loads(c) for c in df["config"]]
-    keys = [k for k in cfgs[0] if k not in df.columns or k == "map"]
+    keys = [k for k in cfgs[0] if k != "map"]
+
     def cell(v: Any) -> Any:
         return ",".join(str(x) for x in v) if isinstance(v, list) else v
-    cols = pd.DataFrame({k: [cell(c.get(k)) for c in cfgs] for k in keys if k != "map"},
-                        index=df.index)
+
+    cols = pd.DataFrame({(f"cfg_{k}" if k in df.columns else k): [cell(c.get(k)) for c in cfgs]
+                         for k in keys}, index=df.index)
     head = [c for c in FIXED_COLUMNS if c in df.columns and c not in ("config", "summary")]
     rest = [c for c in df.columns if c not in FIXED_COLUMNS]
-    return pd.concat([df[head], cols, df[rest], df[["summary"]]], axis=1)
+    metrics = df[rest].apply(lambda col: pd.to_numeric(col, errors="coerce")
+                             if col.dtype == object else col)
+    return pd.concat([df[head], cols, metrics, df[["summary"]]], axis=1)
 
 
 def export(db: str | Path, out: str | Path, study: str | None = None) -> Path:

@@ -1,0 +1,298 @@
+"""``patrol-env study | report | export | demo``: the study subcommands (see docs/study.md).
+
+::
+
+    patrol-env study --preset reference --map ../shared/maps/patrolling_sim/cumberland.graph \\
+        --db results/ref.sqlite --workers 2 --report results/ref
+    patrol-env study --alg RAND --alg CR --noise 0,0.1 --seeds 5 --set duration=600 --db x.sqlite
+    patrol-env study --config study.toml --db x.sqlite --executor dask --scheduler tcp://h:8786
+    patrol-env report results/ref.sqlite --out results/ref
+    patrol-env export results/ref.sqlite results/ref.parquet
+    patrol-env demo --out results/demo
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from patrol_env.study.spec import PRESETS, StudyError, StudySpec, available_algorithms, preset
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: none, true/false, an int, a float, a comma list (a tuple) or text."""
+    t = text.strip()
+    low = t.lower()
+    if low in ("none", "null"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    if "," in t:
+        return tuple(parse_value(x) for x in t.split(",") if x.strip())
+    for conv in (int, float):
+        try:
+            return conv(t)
+        except ValueError:
+            pass
+    return t
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.replace(" ", ",").split(",") if x)
+    except ValueError:
+        raise StudyError(f"expected numbers like '0,0.05,0.1', got {text!r}") from None
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``20`` (seeds 0..19), ``5-9`` (5..9) or ``1,4,7``."""
+    try:
+        if "," in text:
+            return tuple(int(x) for x in text.split(",") if x.strip())
+        if "-" in text.strip("-"):
+            a, b = text.split("-", 1)
+            return tuple(range(int(a), int(b) + 1))
+        return tuple(range(int(text)))
+    except ValueError:
+        raise StudyError(f"--seeds: expected N, A-B or a comma list, got {text!r}") from None
+
+
+def _pair(text: str, flag: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise StudyError(f"{flag} expects KEY=VALUE, got {text!r}")
+    k, v = text.split("=", 1)
+    return k.strip(), v
+
+
+def _algorithms(values: list[str]) -> tuple[str, ...]:
+    import baselines
+
+    out: list[str] = []
+    for v in values:
+        for name in [x.strip() for x in v.split(",") if x.strip()] if ":" not in v else [v]:
+            if name.lower() == "all":
+                out += list(baselines.ALGORITHMS)
+            elif name.lower() == "available":
+                out += list(available_algorithms())
+            else:
+                out.append(name)
+    return tuple(dict.fromkeys(out))
+
+
+def spec_from_args(args: argparse.Namespace) -> StudySpec:
+    """The study of the command line: a preset or TOML file, then the flags on top."""
+    from patrol_env.study.spec import load_toml
+
+    if args.preset and args.config:
+        raise StudyError("use either --preset or --config, not both")
+    if args.config:
+        d = load_toml(args.config).to_dict()
+    elif args.preset:
+        d = preset(args.preset, **({"map": args.map} if args.map else {}))
+    else:
+        d = {"name": "study", "config": {}, "grid": {}}
+    d.setdefault("grid", {})
+    d.setdefault("config", {})
+    grid, config = dict(d["grid"]), dict(d["config"])
+
+    def fix(k: str, v: Any) -> None:
+        grid.pop(k, None)
+        config[k] = v
+
+    def vary(k: str, vs: tuple) -> None:
+        config.pop(k, None)
+        grid[k] = vs
+
+    if args.map and not args.preset:
+        vary("map", tuple(args.map))
+    if args.noise is not None:
+        vary("noise", _floats(args.noise))
+    for flag, key in (("robots", "n_robots"), ("duration", "duration"),
+                      ("comm_range", "comm_range"), ("comm_timeout", "comm_timeout")):
+        if getattr(args, flag) is not None:
+            fix(key, getattr(args, flag))
+    for item in args.set or []:
+        k, v = _pair(item, "--set")
+        fix(k, parse_value(v))
+    for item in args.grid or []:
+        k, v = _pair(item, "--grid")
+        vals = parse_value(v)
+        vary(k, vals if isinstance(vals, tuple) else (vals,))
+    d["grid"], d["config"] = grid, config
+    if args.alg:
+        d["algorithms"] = _algorithms(args.alg)
+        d["params"] = {a: p for a, p in d.get("params", {}).items() if a in d["algorithms"]}
+    for item in args.param or []:
+        k, v = _pair(item, "--param")
+        if "." not in k:
+            raise StudyError(f"--param expects ALG.NAME=VALUE, got {item!r}")
+        alg, name = k.rsplit(".", 1)
+        d.setdefault("params", {}).setdefault(alg, {})[name] = parse_value(v)
+    if args.seeds:
+        d["seeds"] = parse_seeds(args.seeds)
+    if args.trajectory_seeds is not None:
+        d["trajectory_seeds"] = tuple(int(x) for x in args.trajectory_seeds.split(",") if x)
+    if args.name:
+        d["name"] = args.name
+    return StudySpec.from_dict(d)
+
+
+def _add_grid_flags(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("study definition (flags override the preset / TOML file)")
+    g.add_argument("--preset", choices=PRESETS, help="a named study (reference needs --map)")
+    g.add_argument("--config", metavar="FILE.toml", help="study definition file")
+    g.add_argument("--name", help="study name stored with the results")
+    g.add_argument("--map", action="append", help="map name or .graph path (repeat to vary)")
+    g.add_argument("--alg", action="append",
+                   help="algorithm(s): RAND,CR,... or KIND:PATH; 'all' / 'available'")
+    g.add_argument("--noise", help="noise levels, e.g. 0,0.05,0.1,0.2")
+    g.add_argument("--seeds", help="N (0..N-1), A-B or a comma list")
+    g.add_argument("--robots", type=int, help="n_robots")
+    g.add_argument("--duration", type=float, help="episode length (s)")
+    g.add_argument("--comm-range", type=float)
+    g.add_argument("--comm-timeout", type=float)
+    g.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="fix any PatrolConfig field (lists as 30,0,12)")
+    g.add_argument("--grid", action="append", metavar="FIELD=V1,V2",
+                   help="vary any PatrolConfig field over values")
+    g.add_argument("--param", action="append", metavar="ALG.NAME=VALUE",
+                   help="an algorithm parameter")
+    g.add_argument("--trajectory-seeds", help="seeds whose runs keep trajectories (default 0)")
+
+
+def _add_run_flags(p: argparse.ArgumentParser, db_required: bool) -> None:
+    p.add_argument("--db", required=db_required, help="results database (SQLite)")
+    p.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--scheduler", help="Dask scheduler address (with --executor dask)")
+    p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _run(spec: StudySpec, args: argparse.Namespace, db: str) -> int:
+    from patrol_env.study.runner import run_study
+
+    res = run_study(spec, db, workers=args.workers, executor=args.executor,
+                    scheduler=args.scheduler, quiet=args.quiet, retry_failed=args.retry_failed)
+    print(res.line(), file=sys.stderr)
+    if res.interrupted:
+        print("interrupted: re-run the same command to resume", file=sys.stderr)
+        return 130
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    """Run (or resume) a study; optionally write its report and exports."""
+    spec = spec_from_args(args)
+    if args.dry_run:
+        jobs = spec.jobs()
+        print(f"study {spec.name!r}: {len(jobs)} jobs ({len(spec.algorithms)} algorithms x "
+              f"{len(spec.combinations())} grid points x {len(spec.seeds)} seeds); valid")
+        return 0
+    rc = _run(spec, args, args.db)
+    if rc == 0 and args.report:
+        from patrol_env.study.report import write_report
+
+        out = write_report(args.db, args.report, study=spec.name)
+        print(f"report: {out['html']}", file=sys.stderr)
+    if rc == 0:
+        from patrol_env.study.store import export
+
+        for path in args.export or []:
+            print(f"exported {export(args.db, path, study=spec.name)}", file=sys.stderr)
+    return rc
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Write the Markdown/HTML report of a results database or export."""
+    from patrol_env.study.report import summary_text, write_report
+
+    out = write_report(args.results, args.out, study=args.study, run=args.run,
+                       window=None if args.window == 0 else args.window)
+    if not args.quiet:
+        print(summary_text(args.results, study=args.study))
+    for note in out["notes"]:
+        print(f"note: {note}", file=sys.stderr)
+    print(f"report: {out['markdown']} and {out['html']} ({len(out['figures'])} figures)",
+          file=sys.stderr)
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Export one row per run to CSV or Parquet."""
+    from patrol_env.study.store import export
+
+    path = export(args.db, args.out, study=args.study)
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """A short study on the built-in map, its summary table and report."""
+    from patrol_env.study.report import summary_text, write_report
+
+    d = preset("demo", map=args.map)
+    if args.seeds:
+        d["seeds"] = parse_seeds(args.seeds)
+    spec = StudySpec.from_dict(d)
+    out = Path(args.out)
+    db = args.db or str(out / "demo.sqlite")
+    if not args.quiet:
+        print(f"demo: {', '.join(spec.algorithms)} on {args.map}, noise "
+              f"{', '.join(f'{p:g}' for p in spec.grid['noise'])}, {len(spec.seeds)} seeds, "
+              f"{spec.config['duration']:g} s", file=sys.stderr)
+    rc = _run(spec, args, db)
+    if rc:
+        return rc
+    print(summary_text(db, study=spec.name))
+    rep = write_report(db, out, study=spec.name)
+    print(f"report: {rep['html']}", file=sys.stderr)
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """Add ``study``, ``report``, ``export`` and ``demo`` to the ``patrol-env`` subparsers."""
+    s = sub.add_parser("study", help="run or resume a grid of episodes into a results database",
+                       description=cmd_study.__doc__)
+    _add_grid_flags(s)
+    _add_run_flags(s, db_required=False)
+    s.add_argument("--report", metavar="DIR", help="write the report here when finished")
+    s.add_argument("--export", action="append", metavar="FILE",
+                   help="also export the study's rows (.csv or .parquet; repeatable)")
+    s.add_argument("--dry-run", action="store_true", help="validate and count jobs only")
+    s.set_defaults(func=_needs_db(cmd_study))
+    r = sub.add_parser("report", help="Markdown + HTML report with figures of a study",
+                       description=cmd_report.__doc__)
+    r.add_argument("results", help="results database (.sqlite) or a .csv/.parquet export")
+    r.add_argument("--out", required=True, help="output directory")
+    r.add_argument("--study", help="only the runs of this study")
+    r.add_argument("--run", help="job id (prefix) of the trajectory/network run")
+    r.add_argument("--window", type=float, default=300.0,
+                   help="seconds of trajectory drawn (0: the whole episode)")
+    r.add_argument("--quiet", action="store_true", help="do not print the tables")
+    r.set_defaults(func=cmd_report)
+    e = sub.add_parser("export", help="export study results to CSV or Parquet",
+                       description=cmd_export.__doc__)
+    e.add_argument("db")
+    e.add_argument("out", help="file name ending in .csv or .parquet")
+    e.add_argument("--study")
+    e.set_defaults(func=cmd_export)
+    d = sub.add_parser("demo", help="a short study on the default map: table + report",
+                       description=cmd_demo.__doc__)
+    d.add_argument("--out", default="results/demo", help="report directory")
+    d.add_argument("--map", default="office")
+    d.add_argument("--seeds", help="N, A-B or a comma list (default 3)")
+    _add_run_flags(d, db_required=False)
+    d.set_defaults(func=cmd_demo)
+
+
+def _needs_db(fn):
+    def run(args: argparse.Namespace) -> int:
+        if not args.db and not args.dry_run:
+            raise StudyError("patrol-env study needs --db PATH (the results database)")
+        return fn(args)
+
+    run.__doc__ = fn.__doc__
+    return run

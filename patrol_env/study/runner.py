@@ -1,0 +1,298 @@
+"""Run a study: every pending job on a local process pool or a Dask cluster, stored as it ends.
+
+:func:`run_job` runs one :class:`~patrol_env.study.spec.Job` and never raises: a failing episode
+comes back with ``status="failed"`` and its traceback.  :func:`run_study` validates the whole
+study first (nothing runs when anything is wrong), skips the jobs already stored, dispatches the
+rest and writes each result from this process as soon as it arrives (one commit per run)::
+
+    run_study(spec, "results/x.sqlite", workers=2)                       # process pool
+    run_study(spec, "results/x.sqlite", executor="dask", scheduler="tcp://host:8786")
+
+A job's metrics depend only on the job (seeded env and policy), never on the executor, worker or
+order, so a resumed or distributed study gives the same numbers as a fresh local one.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patrol_env.study.spec import Job, StudySpec
+from patrol_env.study.store import ResultStore, encode_array
+
+#: longest system-error series stored as is; longer ones are resampled (sample-and-hold)
+MAX_SERIES_POINTS = 5000
+EXECUTORS = ("local", "dask")
+
+
+def compact_series(rows: list, max_points: int = MAX_SERIES_POINTS) -> np.ndarray:
+    """(t, system error, robots in consensus) rows as a (k, 3) array of at most ``max_points``
+    rows: longer series are resampled on a uniform time grid, each sample holding the last
+    value at or before its time (the series is piecewise constant between events)."""
+    a = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+    if len(a) <= max_points:
+        return a
+    ts = np.linspace(a[0, 0], a[-1, 0], max_points)
+    idx = np.searchsorted(a[:, 0], ts, side="right") - 1
+    out = a[np.clip(idx, 0, len(a) - 1)].copy()
+    out[:, 0] = ts
+    out[-1] = a[-1]
+    return out
+
+
+def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """Run the episode of ``job``: its summary and its encoded series (may raise)."""
+    from patrol_env.cli import resolve_policy
+    from patrol_env.env import make
+    from patrol_env.rollout import rollout
+
+    policy = resolve_policy(job.algorithm, **job.params)
+    options = {k: v for k, v in job.config.items() if k != "map"}
+    options.update(record_series=True, record_trajectories=bool(job.record_routes))
+    env = make(job.map, **options)
+    summary = rollout(env, policy, seed=job.seed)
+    rec = env.unwrapped.record()
+    series = {"series": encode_array(compact_series(rec["series"])),
+              "exchanges": encode_array(np.asarray(rec["exchanges"]).reshape(-1, 3))}
+    if job.record_routes:
+        series["routes"] = encode_array(np.asarray(rec["routes"]).reshape(-1, 3))
+    env.close()
+    return summary, series
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run ``job`` and return a result dict (``status`` "done" or "failed" with ``error``)."""
+    import patrol_env
+
+    started, cpu0 = time.time(), time.process_time()
+    out: dict[str, Any] = {"job_id": job.job_id, "started": started,
+                           "worker": f"{socket.gethostname()}:{os.getpid()}",
+                           "version": patrol_env.__version__}
+    try:
+        summary, series = execute(job)
+        out.update(status="done", summary=summary, series=series,
+                   wall_time=summary.get("wall_time"))
+    except Exception:  # the study goes on; the traceback is stored
+        out.update(status="failed", error=traceback.format_exc(), summary=None, series={})
+    out["finished"] = time.time()
+    out["cpu_time"] = time.process_time() - cpu0
+    if out.get("wall_time") is None:
+        out["wall_time"] = out["finished"] - started
+    return out
+
+
+@dataclass
+class StudyRun:
+    """What :func:`run_study` did: totals and this invocation's counts."""
+
+    name: str
+    db: Path
+    total: int
+    skipped: int
+    ran: int = 0
+    done: int = 0
+    failed: int = 0
+    wall_time: float = 0.0
+    interrupted: bool = False
+
+    def line(self) -> str:
+        """A one-line account for the terminal."""
+        state = "interrupted" if self.interrupted else "finished"
+        return (f"study {self.name!r} {state}: {self.ran} run(s) this time ({self.done} done, "
+                f"{self.failed} failed) in {self.wall_time:.1f} s; {self.skipped} already "
+                f"stored; {self.total} jobs in all -> {self.db}")
+
+
+def default_workers() -> int:
+    """Every core available to this process."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def _worker_init() -> None:
+    """Pool worker setup: Ctrl-C is the parent's business, and a worker whose parent died
+    (kill -9) exits instead of lingering (its siblings keep the task pipe open)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _run_local(jobs: list[Job], workers: int, on_result: Callable[[Job, dict], None]) -> None:
+    if workers <= 1:
+        for job in jobs:
+            on_result(job, run_job(job))
+        return
+    todo = iter(jobs)
+    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+        inflight: dict[Any, Job] = {}
+
+        def fill() -> None:
+            while len(inflight) < 2 * workers:
+                job = next(todo, None)
+                if job is None:
+                    return
+                inflight[pool.submit(run_job, job)] = job
+
+        fill()
+        try:
+            while inflight:
+                finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    on_result(inflight.pop(fut), fut.result())
+                fill()
+        except KeyboardInterrupt:
+            # drop the jobs not started; keep the ones running (a second Ctrl-C abandons them)
+            running = [f for f in inflight if not f.cancel()]
+            try:
+                for fut in as_completed(running):
+                    if fut.exception() is None:
+                        on_result(inflight[fut], fut.result())
+            except KeyboardInterrupt:
+                pass
+            raise
+        except BaseException:
+            for fut in inflight:
+                fut.cancel()
+            raise
+
+
+def _run_dask(jobs: list[Job], scheduler: Any, on_result: Callable[[Job, dict], None]) -> None:
+    from distributed import Client, as_completed
+
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    futures = []
+    try:
+        by_key = {}
+        for job in jobs:
+            fut = client.submit(run_job, job, key=f"patrol-run-{job.job_id}", pure=False)
+            by_key[fut.key] = job
+            futures.append(fut)
+        for fut in as_completed(futures):
+            job = by_key[fut.key]
+            if fut.status == "error":  # e.g. the task killed its workers
+                exc = fut.exception()
+                res = {"job_id": job.job_id, "status": "failed", "summary": None, "series": {},
+                       "error": "".join(traceback.format_exception(exc)),
+                       "started": None, "finished": time.time(), "worker": "dask"}
+            else:
+                res = fut.result()
+            on_result(job, res)
+            fut.release()
+    except BaseException:
+        client.cancel(futures)
+        raise
+    finally:
+        if own:
+            client.close()
+
+
+def pending_jobs(jobs: Iterable[Job], statuses: dict[str, str],
+                 retry_failed: bool = False) -> list[Job]:
+    """The jobs with no stored result (failed ones too when ``retry_failed``), deduplicated."""
+    keep = ("failed",) if retry_failed else ()
+    seen, out = set(), []
+    for job in jobs:
+        jid = job.job_id
+        if jid in seen or (jid in statuses and statuses[jid] not in keep):
+            continue
+        seen.add(jid)
+        out.append(job)
+    return out
+
+
+def run_study(spec: StudySpec, db: str | Path, workers: int | None = None,
+              executor: str = "local", scheduler: Any = None, quiet: bool = False,
+              retry_failed: bool = False, limit: int | None = None) -> StudyRun:
+    """Validate ``spec``, then run every job not yet stored in ``db`` and store each result.
+
+    ``workers``: local processes (default all cores; 1 runs in this process).  ``executor``
+    "dask" sends the jobs to ``scheduler`` (an address, a ``distributed.Client`` or a
+    cluster).  ``limit`` runs at most that many of the pending jobs (in job order: seeds
+    outermost, so a prefix covers every algorithm and grid point; for benchmarks and smoke
+    tests).  A KeyboardInterrupt stops the study after storing what has finished (the
+    returned :class:`StudyRun` has ``interrupted=True``); re-running resumes.
+    """
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor {executor!r}: must be one of {EXECUTORS}")
+    if executor == "dask" and scheduler is None:
+        raise ValueError("the dask executor needs a scheduler address (--scheduler tcp://...)")
+    jobs = spec.jobs()  # raises StudyError before anything runs
+    workers = default_workers() if workers is None else int(workers)
+    if workers < 1:
+        raise ValueError(f"workers = {workers}: must be >= 1")
+    store = ResultStore(db)
+    try:
+        store.register_study(spec.name, spec.to_dict(), [j.job_id for j in jobs])
+        statuses = store.statuses()
+        todo = pending_jobs(jobs, statuses, retry_failed)
+        if limit is not None:
+            todo = todo[:max(0, int(limit))]
+        n_unique = len({j.job_id for j in jobs})
+        n_stored = sum(1 for j in {j.job_id for j in jobs} if j in statuses
+                       and (statuses[j] == "done" or not retry_failed))
+        run = StudyRun(spec.name, Path(db), n_unique, n_stored)
+        bar = _progress(len(todo), spec.name, quiet)
+        if not quiet:
+            where = f"dask {scheduler}" if executor == "dask" else f"{workers} worker(s)"
+            old_failed = sum(1 for j in jobs if statuses.get(j.job_id) == "failed")
+            extra = (f"; {old_failed} failed earlier (--retry-failed reruns them)"
+                     if old_failed and not retry_failed else "")
+            bar.write(f"study {spec.name!r}: {n_unique} jobs, {run.skipped} already stored"
+                      f"{extra}; running {len(todo)} on {where}")
+
+        def on_result(job: Job, result: dict) -> None:
+            store.write(job, result)
+            run.ran += 1
+            if result["status"] == "done":
+                run.done += 1
+            else:
+                run.failed += 1
+                if not quiet:
+                    last = (result.get("error") or "").strip().splitlines()[-1:]
+                    bar.write(f"run failed: {job.algorithm} seed {job.seed} ({job.job_id}): "
+                              f"{last[0] if last else '?'}")
+            bar.update(1)
+            bar.set_postfix(failed=run.failed, refresh=False)
+
+        t0 = time.perf_counter()
+        try:
+            if executor == "dask":
+                _run_dask(todo, scheduler, on_result)
+            else:
+                _run_local(todo, workers, on_result)
+        except KeyboardInterrupt:
+            run.interrupted = True
+        finally:
+            run.wall_time = time.perf_counter() - t0
+            bar.close()
+    finally:
+        store.close()
+    return run
+
+
+def _progress(total: int, name: str, quiet: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=name, unit="run", disable=quiet, dynamic_ncols=True,
+                leave=not quiet)
