@@ -84,9 +84,10 @@ def test_summary_table_has_a_row_per_algorithm_and_f_per_noise(report, study_db)
 
 
 def test_best_two_marks_with_ties():
-    """best_two marks the best value 1 and the next distinct value 2; ties share a mark."""
+    """Competition ranking: ties share a rank; a tie for best leaves no "second" mark."""
     assert best_two([3.0, 1.0, 2.0, None], higher=False) == {1: 1, 2: 2}
-    assert best_two([0.9, 0.95, 0.95, 0.5], higher=True) == {1: 1, 2: 1, 0: 2}
+    assert best_two([0.9, 0.95, 0.95, 0.5], higher=True) == {1: 1, 2: 1}
+    assert best_two([0.9, 0.95, 0.8, 0.9], higher=True) == {1: 1, 0: 2, 3: 2}
     assert best_two([float("nan"), None], higher=True) == {}
 
 

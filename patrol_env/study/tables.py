@@ -56,10 +56,18 @@ def fmt_num(x: Any, digits: int = 4) -> str:
 
 
 def best_two(values: list[float], higher: bool) -> dict[int, int]:
-    """Row -> mark (1 best, 2 second best) among the finite values; ties share a mark."""
-    finite = sorted({v for v in values if v is not None and math.isfinite(v)}, reverse=higher)
-    rank = {v: k + 1 for k, v in enumerate(finite[:2])}
-    return {i: rank[v] for i, v in enumerate(values) if v in rank}
+    """Row -> mark (1 best, 2 second best) among the finite values, by competition ranking:
+    a row's rank is 1 + the number of strictly better rows, and ranks 1 and 2 are marked.  Ties
+    share a rank, so when several rows tie for best no worse row is marked "second"."""
+    finite = [v for v in values if v is not None and math.isfinite(v)]
+    out = {}
+    for i, v in enumerate(values):
+        if v is None or not math.isfinite(v):
+            continue
+        rank = 1 + sum(1 for w in finite if (w > v if higher else w < v))
+        if rank <= 2:
+            out[i] = rank
+    return out
 
 
 _CSS = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
