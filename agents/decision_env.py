@@ -51,6 +51,13 @@ except with ``reward="visit"``).  With ``gamma_t = time_gamma`` (per simulated s
     (the reward that follows the decisions just taken); the other steps (robots served earlier
     at the same instant) return 0.  Same undiscounted episode total as ``"robot"``.
 
+``average_reward=True`` (default False) makes the rewards differential, as in average-reward
+semi-MDPs: before attribution, r_{k,i} becomes r_{k,i} - rho * (t_k - t_{k-1}), where rho is
+the mean reward per robot per simulated second of this env's previous episodes (an exponential
+average with weight 1/2; rho = 0 during the first episode).  Without it a per-decision discount
+makes decisions that come sooner cost less (see docs/agents.md); with it a step's expected
+reward no longer scales with its duration.  ``reward_rate`` reads rho.
+
 Episode End
 -----------
 * Termination: never.
@@ -99,6 +106,7 @@ class PatrolDecisionEnv(gym.Env):
         map: built-in map name, ``.graph`` path or graph object (as :func:`patrol_env.make`).
         attribution: ``"robot"`` or ``"event"`` (see Rewards and attribution).
         time_gamma: discount per simulated second applied inside a returned reward (0 < g <= 1).
+        average_reward: subtract the running reward rate times the step duration.
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -107,7 +115,7 @@ class PatrolDecisionEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
-                 time_gamma: float = 1.0, robot_id: bool = False,
+                 time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
                  render_mode: str | None = None, config: Any = None, **options: Any) -> None:
         if attribution not in ATTRIBUTIONS:
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
@@ -120,6 +128,10 @@ class PatrolDecisionEnv(gym.Env):
         self.render_mode = render_mode
         self.attribution = attribution
         self.time_gamma = float(time_gamma)
+        self.average_reward = bool(average_reward)
+        self.reward_rate = 0.0
+        self._episodes = 0
+        self._ep_reward = 0.0
         self.robot_id = bool(robot_id)
         self.n = self.config.n_robots
         self.m = self.par.n_vertices
@@ -142,12 +154,13 @@ class PatrolDecisionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset the parallel env (same seed, same episode) and serve the first decision."""
         super().reset(seed=seed)
-        obs, infos = self.par.reset(seed=seed, options=options)
+        self.par.reset(seed=seed, options=options)
         self._acc[:] = 0.0
         self._tau[:] = 0.0
         self.decision_counts[:] = 0
         self._done = False
-        self._new_instant(obs, infos)
+        self._ep_reward = 0.0
+        self._new_instant()
         return self._observation(), {"robot": self._current, "time": self._time}
 
     def step(self, action: Any):
@@ -156,14 +169,14 @@ class PatrolDecisionEnv(gym.Env):
             raise RuntimeError("step() called on a finished episode; call reset()")
         i = self._current
         act = int(action)
-        mask = self._obs[self._agents[i]]["action_mask"]
+        mask = self.par.action_mask(i)
         eff = act
         if not (0 <= act < self.m) or not mask[act]:
             if self._raise:
                 raise ValueError(f"{self._agents[i]} at t={self._time:.3f}: action {act} is not "
                                  f"valid; valid actions: {np.flatnonzero(mask).tolist()}")
             eff = int(np.flatnonzero(mask)[0])
-        self._chosen[self._agents[i]] = act
+        self._goals[i] = act
         self._moves.append((i, self._vertex[i], eff))
         self.decision_counts[i] += 1
         reward = 0.0
@@ -186,8 +199,9 @@ class PatrolDecisionEnv(gym.Env):
         return self._observation(), reward, False, truncated, info
 
     def action_masks(self) -> np.ndarray:
-        """The valid goals (bool, (m,)) of the robot being served (sb3-contrib protocol)."""
-        return self._obs[self._agents[self._current]]["action_mask"].astype(bool)
+        """The valid goals (bool, (m,), read-only) of the robot being served (sb3-contrib's
+        protocol)."""
+        return self.par.action_mask(self._current).view(np.bool_)
 
     def render(self):
         return self.par.render()
@@ -196,22 +210,28 @@ class PatrolDecisionEnv(gym.Env):
         self.par.close()
 
     # ---- bookkeeping --------------------------------------------------------------------------
-    def _new_instant(self, obs: dict, infos: dict) -> None:
-        self._obs = obs
-        self._time = float(infos[self._agents[0]]["time"])
-        self._vertex = [int(infos[a]["vertex"]) for a in self._agents]
-        self._queue = [i for i, a in enumerate(self._agents) if infos[a]["decision"]]
+    def _new_instant(self) -> None:
+        view = self.par.view
+        self._time = float(view.time)
+        self._vertex = view.vertex
+        self._queue = list(view.deciding)  # in id order
         self._pos = 0
-        self._chosen: dict[str, int] = {}
+        self._goals: dict[int, int] = {}
         self._moves: list[tuple[int, int, int]] = []
         self._current = self._queue[0] if self._queue else 0
 
     def _advance(self) -> float:
-        """Step the parallel env with the collected actions; return the "event" reward."""
+        """Apply the collected goals and advance the parallel env's core to the next decision
+        instant (its ``apply_goals`` / ``advance`` layer: no per-step dicts or live metrics);
+        return the "event" reward."""
+        par = self.par
         t_dec = self._time
-        obs, rewards, _, truncs, infos = self.par.step(self._chosen)
-        t = float(infos[self._agents[0]]["time"])
-        r = np.fromiter((rewards[a] for a in self._agents), dtype=np.float64, count=self.n)
+        par.apply_goals(self._goals)
+        dt, r = par.advance()
+        t = float(par.view.time)
+        if self.average_reward:
+            self._ep_reward += float(r.sum())
+            r = r - self.reward_rate * dt
         out = 0.0
         if self.attribution == "robot":
             if self.time_gamma == 1.0:
@@ -221,17 +241,23 @@ class PatrolDecisionEnv(gym.Env):
         else:
             out = float(r.sum()) * (self.time_gamma ** (t - t_dec) if self.time_gamma != 1.0
                                     else 1.0)
-        self._new_instant(obs, infos)
-        if any(truncs.values()) or not self.par.agents:
+        self._new_instant()
+        if par.done:
             self._done = True
+            par.agents = []  # as PatrolEnv.step does at truncation
             if self.attribution == "robot":
                 out += float(self._acc.sum())
                 self._acc[:] = 0.0
+            if self.average_reward:
+                rate = self._ep_reward / (self.n * t) if t > 0 else 0.0
+                self.reward_rate = rate if self._episodes == 0 else 0.5 * (self.reward_rate
+                                                                           + rate)
+                self._episodes += 1
         return out
 
     def _observation(self) -> np.ndarray:
         j = self._current
-        vec = np.array(self._obs[self._agents[j]]["observation"], dtype=np.float32)
+        vec = self.par.observe(j)  # a fresh float32 array
         if self._moves:
             patch_intentions(vec, self.m, self._moves, j)
         if self.robot_id:

@@ -140,7 +140,7 @@ class LearnedPolicy:
         policy = self.model.policy
         with torch.no_grad():
             t, _ = policy.obs_to_tensor(obs)
-            dist = policy.get_distribution(t, action_masks=mask[None, :])
+            dist = policy.get_distribution(t, action_masks=np.array(mask, dtype=bool)[None, :])
             return dist.distribution.probs[0].cpu().numpy().astype(np.float64)
 
     def choose(self, obs: np.ndarray, mask: np.ndarray) -> int:
@@ -151,6 +151,9 @@ class LearnedPolicy:
             return int(valid[np.argmax(p[valid])])
         p = p / p.sum()
         return int(self.rng.choice(len(p), p=p))
+
+
+_MODELS: dict[tuple[str, int], Any] = {}
 
 
 def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
@@ -173,7 +176,13 @@ def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
     meta = read_meta(zip_path)
     view = meta.get("view", {})
     cfg = meta.get("patrol_config", {})
-    model = MaskablePPO.load(str(zip_path), device="cpu")
+    key = (str(zip_path.resolve()), zip_path.stat().st_mtime_ns)
+    model = _MODELS.get(key)
+    if model is None:  # a study loads the same model for every episode: once per process
+        model = MaskablePPO.load(str(zip_path), device="cpu")
+        if len(_MODELS) >= 4:
+            _MODELS.pop(next(iter(_MODELS)))
+        _MODELS[key] = model
     return LearnedPolicy(model, name=params.get("name", "PPO"),
                          deterministic=params.get("deterministic", True),
                          robot_id=bool(view.get("robot_id", False)),

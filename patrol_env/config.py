@@ -78,7 +78,7 @@ class PatrolConfig:
             (lenient mode for tools that sample without masks: the invalid action is replaced by
             the lowest valid one and counted in the metrics as ``invalid_actions``).
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
-            divided by ``idleness_scale``), "visit" (own: idleness of each vertex the robot
+            divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
         reward_f_weight: added team term ``w * (F(t) - F(t_prev))`` (pooled F-score change).
         reward_consensus_bonus: added team term, paid once when consensus is first reached.

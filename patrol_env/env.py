@@ -231,6 +231,11 @@ class PatrolEnv(ParallelEnv):
             self.render()
         return obs, rewards, terms, truncs, infos
 
+    @property
+    def done(self) -> bool:
+        """Whether the episode has reached its end (truncation at ``duration``)."""
+        return self.sim.done
+
     # ---- the thin layer over the core (also used by agents.PatrolDecisionEnv) ---------------
     def apply_goals(self, goals: dict[int, int]) -> None:
         """Validate and apply the goals of deciding robots (robot id -> vertex)."""

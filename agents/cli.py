@@ -1,0 +1,118 @@
+"""``patrol-env train`` and ``patrol-env evaluate`` (added by :func:`add_parsers`).
+
+::
+
+    patrol-env train --map office --robots 4 --timesteps 100000 --out runs/office4
+    patrol-env evaluate runs/office4 --seeds 0 1 2 --baselines RAND CR
+    patrol-env run --alg ppo:runs/office4 --map office --robots 4
+
+Importing this module needs neither torch nor stable-baselines3; the commands do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+
+def _env_options(args: argparse.Namespace) -> dict[str, Any]:
+    opts: dict[str, Any] = {}
+    for key in ("duration", "reward", "reward_f_weight", "reward_consensus_bonus",
+                "idleness_scale", "action_mode"):
+        v = getattr(args, key, None)
+        if v is not None:
+            opts[key] = v
+    return opts
+
+
+def _rl_missing(e: ImportError, command: str) -> int:
+    print(f"patrol-env {command}: error: {e}", file=sys.stderr)
+    return 2
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    try:
+        from agents.policy import require_rl
+
+        require_rl()
+    except ImportError as e:
+        return _rl_missing(e, "train")
+    from agents.train import train
+
+    res = train(args.map, args.robots, args.timesteps, args.out, noise=args.noise,
+                seed=args.seed, n_envs=args.n_envs, vec_env=args.vec_env,
+                env_options=_env_options(args), attribution=args.attribution,
+                time_gamma=args.time_gamma, robot_id=args.robot_id,
+                average_reward=not args.no_average_reward,
+                checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
+                max_seconds=args.max_minutes * 60.0 if args.max_minutes else None)
+    print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
+          f" env config {res.config_path}")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    try:
+        from agents.policy import require_rl
+
+        require_rl()
+    except ImportError as e:
+        return _rl_missing(e, "evaluate")
+    from agents.evaluate import compare, comparison_table, evaluate
+
+    overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),
+                                   ("n_robots", args.robots)) if v is not None}
+    if args.json:
+        summaries = evaluate(args.model, args.map, args.seeds,
+                             deterministic=not args.stochastic, **overrides)
+        for s in summaries:
+            print(json.dumps(s, default=float))
+        return 0
+    results = compare(args.model, args.map, args.seeds, baselines=args.baselines,
+                      best=args.best, deterministic=not args.stochastic, **overrides)
+    print(comparison_table(results), file=sys.stdout)
+    return 0
+
+
+def add_parsers(sub: Any) -> None:
+    """Add ``train`` and ``evaluate`` to the ``patrol-env`` subcommands."""
+    t = sub.add_parser("train", help="train MaskablePPO on the single-agent decision view")
+    t.add_argument("--map", default="office", help="built-in name or .graph path")
+    t.add_argument("--robots", type=int, default=8)
+    t.add_argument("--timesteps", type=int, default=100_000, help="total decisions")
+    t.add_argument("--noise", type=float, default=0.0)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", required=True, help="training directory (model.zip, logs, ...)")
+    t.add_argument("--n-envs", type=int, default=1, help="parallel envs (<= cores)")
+    t.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
+    t.add_argument("--duration", type=float, help="episode length (s), default 3600")
+    t.add_argument("--reward", choices=("idleness", "visit", "none"))
+    t.add_argument("--reward-f-weight", type=float)
+    t.add_argument("--reward-consensus-bonus", type=float)
+    t.add_argument("--idleness-scale", type=float)
+    t.add_argument("--action-mode", choices=("neighbors", "any"))
+    t.add_argument("--attribution", choices=("robot", "event"), default="robot")
+    t.add_argument("--time-gamma", type=float, default=1.0,
+                   help="discount per simulated second inside a decision's reward")
+    t.add_argument("--robot-id", action="store_true", help="append a robot-id one-hot")
+    t.add_argument("--no-average-reward", action="store_true",
+                   help="plain rewards (default: differential, minus the running reward rate)")
+    t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
+    t.add_argument("--max-minutes", type=float, help="stop after this much wall time")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(func=cmd_train)
+
+    e = sub.add_parser("evaluate", help="evaluate a trained model against baselines")
+    e.add_argument("model", help="training directory or model .zip")
+    e.add_argument("--map", help="map (default: the training map)")
+    e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    e.add_argument("--robots", type=int, help="team size (default: the training one)")
+    e.add_argument("--noise", type=float)
+    e.add_argument("--duration", type=float)
+    e.add_argument("--baselines", nargs="*", default=["RAND", "CR"])
+    e.add_argument("--best", action="store_true", help="also the best of all baselines")
+    e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
+    e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")
+    e.set_defaults(func=cmd_evaluate)

@@ -1,0 +1,152 @@
+"""Evaluate a trained model on the baselines' summary metrics and compare it with baselines.
+
+::
+
+    from agents.evaluate import compare, comparison_table, evaluate
+    summaries = evaluate("runs/office4", seeds=[0, 1, 2])         # like patrol_env.rollout
+    results = compare("runs/office4", seeds=[0, 1, 2], baselines=["RAND", "CR"], best=True)
+    print(comparison_table(results))
+
+The env is rebuilt from the ``env_config.json`` saved beside the model (same map, team,
+duration, sensing, action mode...); keyword overrides change PatrolConfig fields (e.g.
+``duration=3600.0``).  A baseline that cannot be imported (not written yet) is skipped and
+listed under ``results.missing``; results are computed, never hard-coded.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import patrol_env
+from agents.policy import load_policy, read_meta
+from patrol_env.config import PatrolConfig
+
+#: default metrics of the comparison table (lower is better except f_score)
+TABLE_METRICS = ("avg_idleness", "time_avg_idleness", "worst_idleness", "f_score",
+                 "vertices_not_revisited")
+
+
+class Results(dict):
+    """``{algorithm: [summary per seed]}`` plus ``missing`` (baselines that were skipped)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.missing: dict[str, str] = {}
+        self.best: str | None = None
+        self.metric = "avg_idleness"
+
+
+def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any, PatrolConfig]:
+    """The map and config a model was trained with, with ``overrides`` applied."""
+    meta = read_meta(model_path)
+    if "patrol_config" not in meta:
+        raise FileNotFoundError(f"no env_config.json beside {model_path}: cannot rebuild the "
+                                f"training env")
+    cfg = PatrolConfig.from_dict(meta["patrol_config"])
+    if map is not None and isinstance(map, str):
+        overrides.setdefault("map", map)
+    cfg = cfg.replace(**overrides)
+    return (map if map is not None else cfg.map), cfg
+
+
+def evaluate(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...] = (0,),
+             deterministic: bool = True, name: str = "PPO",
+             **overrides: Any) -> list[dict[str, Any]]:
+    """Run the model on the training env (or ``map`` / ``overrides``) once per seed.
+
+    Returns one :func:`patrol_env.rollout` summary per seed (the baselines' metrics).
+    """
+    the_map, cfg = eval_config(model_path, map, **overrides)
+    return run_model(model_path, the_map, cfg, seeds, deterministic=deterministic, name=name)
+
+
+def run_model(model_path: str, map: Any, config: PatrolConfig,
+              seeds: list[int] | tuple[int, ...], deterministic: bool = True,
+              name: str = "PPO") -> list[dict[str, Any]]:
+    """Summaries of the model on ``map`` with ``config``, one per seed."""
+    policy = load_policy("ppo", model_path, name=name, deterministic=deterministic)
+    env = patrol_env.make(map, config=config.replace(action_mode=policy.action_mode))
+    return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
+
+
+def evaluate_baseline(name: str, map: Any, config: PatrolConfig,
+                      seeds: list[int] | tuple[int, ...]) -> list[dict[str, Any]]:
+    """Summaries of baseline ``name`` on ``map`` with ``config`` (its own action mode)."""
+    import baselines
+
+    policy = baselines.make(name)
+    env = patrol_env.make(map, config=config.replace(action_mode=policy.action_mode))
+    return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
+
+
+def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...] = (0, 1, 2),
+            baselines: list[str] | tuple[str, ...] = ("RAND", "CR"), best: bool = False,
+            metric: str = "avg_idleness", name: str = "PPO", deterministic: bool = True,
+            **overrides: Any) -> Results:
+    """The model and the named baselines on the same env and seeds.
+
+    ``best=True`` also runs every other registered baseline and keeps the one with the lowest
+    mean ``metric`` (its name is ``results.best``).  Baselines that cannot be imported are
+    skipped and listed in ``results.missing`` with the reason.
+    """
+    import baselines as B
+
+    the_map, cfg = eval_config(model_path, map, **overrides)
+    out = Results()
+    out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic,
+                          name=name)
+    names = list(dict.fromkeys(n.upper() for n in baselines))
+    others = [n for n in B.ALGORITHMS if n not in names] if best else []
+    extra: dict[str, list[dict[str, Any]]] = {}
+    for n in names + others:
+        try:
+            res = evaluate_baseline(n, the_map, cfg, seeds)
+        except (ImportError, AttributeError) as e:  # a baseline module not written yet
+            out.missing[n] = f"{type(e).__name__}: {e}"
+            continue
+        (out if n in names else extra)[n] = res
+    out.best, out.metric = None, metric
+    pool = {**{n: out[n] for n in names if n in out}, **extra}
+    if best and pool:
+        out.best = min(pool, key=lambda k: _mean([s.get(metric) for s in pool[k]]))
+        if out.best not in out:
+            out[out.best] = pool[out.best]
+    return out
+
+
+def _mean(values: list[Any]) -> float:
+    vals = [float(v) for v in values if v is not None]
+    return sum(vals) / len(vals) if vals else math.inf
+
+
+def _std(values: list[Any]) -> float:
+    vals = [float(v) for v in values if v is not None]
+    if len(vals) < 2:
+        return 0.0
+    mu = sum(vals) / len(vals)
+    return math.sqrt(sum((v - mu) ** 2 for v in vals) / (len(vals) - 1))
+
+
+def comparison_table(results: dict[str, list[dict[str, Any]]],
+                     metrics: tuple[str, ...] = TABLE_METRICS) -> str:
+    """A plain-text table: one row per algorithm, mean (std) over seeds of each metric."""
+    head = ["algorithm", "seeds", *metrics]
+    rows = []
+    for alg, summaries in results.items():
+        cells = [alg, str(len(summaries))]
+        for k in metrics:
+            vals = [s.get(k) for s in summaries]
+            mu = _mean(vals)
+            cells.append("-" if math.isinf(mu) else f"{mu:.4g} ({_std(vals):.2g})")
+        rows.append(cells)
+    widths = [max(len(r[c]) for r in [head, *rows]) for c in range(len(head))]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    best = getattr(results, "best", None)
+    if best:
+        lines.append(f"best baseline by {getattr(results, 'metric', 'avg_idleness')}: {best}")
+    for n, why in getattr(results, "missing", {}).items():
+        lines.append(f"skipped {n}: {why}")
+    return "\n".join(lines)

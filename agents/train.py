@@ -1,0 +1,213 @@
+"""Train a shared-parameter patrol policy with sb3-contrib MaskablePPO on the decision view.
+
+::
+
+    from agents.train import train
+    result = train("office", n_robots=4, timesteps=100_000, out_dir="runs/office4", n_envs=2)
+    result.model_path            # runs/office4/model.zip
+
+The training directory holds ``model.zip`` (the final model), ``env_config.json`` (the
+:class:`patrol_env.PatrolConfig` and decision-view options, so evaluation rebuilds the same
+env), ``checkpoints/model_<steps>_steps.zip`` (periodic checkpoints), ``logs/progress.csv``
+(SB3's CSV logger: losses, ``rollout/ep_rew_mean`` and the episode metrics
+``patrol/avg_idleness``, ``patrol/worst_idleness``, ``patrol/f_score``) and TensorBoard event
+files when ``tensorboard`` is installed.  One torch thread per process (a 2-core machine).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from agents.decision_env import PatrolDecisionEnv
+from agents.policy import META_FILE, MODEL_FILE, require_rl
+
+#: MaskablePPO settings used unless overridden with ``ppo_kwargs`` (``gamma`` is per decision
+#: of the chain, not per simulated second: see docs/agents.md on the choice of reward)
+PPO_DEFAULTS: dict[str, Any] = {
+    "learning_rate": 3e-4,
+    "n_steps": 1024,
+    "batch_size": 256,
+    "n_epochs": 5,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "ent_coef": 0.01,
+    "policy_kwargs": {"net_arch": [128, 128]},
+}
+#: episode metrics logged under ``patrol/`` when an episode ends
+LOGGED_METRICS = ("avg_idleness", "worst_idleness", "time_avg_idleness", "f_score")
+
+
+@dataclass
+class TrainResult:
+    """Where a training run saved its files, and how long it took."""
+
+    out_dir: str
+    model_path: str
+    config_path: str
+    timesteps: int
+    wall_time: float
+
+
+def make_env_factory(map: Any, env_options: dict[str, Any], view_options: dict[str, Any]):
+    """A picklable zero-argument constructor of the decision view (for make_vec_env)."""
+    return _Factory(map, dict(env_options), dict(view_options))
+
+
+class _Factory:
+    def __init__(self, map: Any, env_options: dict, view_options: dict) -> None:
+        self.map, self.env_options, self.view_options = map, env_options, view_options
+
+    def __call__(self) -> PatrolDecisionEnv:
+        import torch
+
+        torch.set_num_threads(1)
+        return PatrolDecisionEnv(self.map, **self.view_options, **self.env_options)
+
+
+def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, ckpt_dir: Path,
+               max_seconds: float | None):
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    class WallClockCallback(BaseCallback):
+        """Stop training once ``max_seconds`` of wall time have passed."""
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.t0 < max_seconds
+
+    class TqdmCallback(BaseCallback):
+        """A plain tqdm progress bar over the timesteps (SB3's needs ``rich``)."""
+
+        def _on_training_start(self) -> None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="step", dynamic_ncols=True, mininterval=2.0)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    class EpisodeMetricsCallback(BaseCallback):
+        """Log the patrol metrics of every finished episode (means per rollout)."""
+
+        def _on_step(self) -> bool:
+            for info in self.locals.get("infos", ()):
+                em = info.get("episode_metrics")
+                if em:
+                    for k in LOGGED_METRICS:
+                        if em.get(k) is not None:
+                            self.logger.record_mean(f"patrol/{k}", float(em[k]))
+            return True
+
+    cbs: list[Any] = [EpisodeMetricsCallback()]
+    if checkpoint_every > 0:
+        cbs.append(CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1),
+                                      save_path=str(ckpt_dir), name_prefix="model"))
+    if progress:
+        cbs.append(TqdmCallback())
+    if max_seconds is not None:
+        cbs.append(WallClockCallback())
+    return cbs
+
+
+def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: float = 0.0,
+          seed: int = 0, n_envs: int = 1, vec_env: str = "dummy",
+          env_options: dict[str, Any] | None = None, attribution: str = "robot",
+          time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = True,
+          ppo_kwargs: dict[str, Any] | None = None, checkpoint_every: int = 50_000,
+          progress: bool = True, tensorboard: bool | None = None, init_model: str | None = None,
+          max_seconds: float | None = None, verbose: int = 0) -> TrainResult:
+    """Train MaskablePPO on ``map`` with ``n_robots`` for ``timesteps`` decisions.
+
+    Args:
+        map: built-in name, ``.graph`` path or graph object.
+        n_robots, noise: the team size and sensor noise of the env.
+        timesteps: total decisions (summed over the ``n_envs`` parallel envs).
+        out_dir: the training directory (created).
+        seed: seeds the model and the envs (env k gets ``seed + k``).
+        n_envs: parallel envs; ``vec_env`` "dummy" (same process) or "subproc" (one process
+            each; on this 2-core machine use at most 2).
+        env_options: further :class:`patrol_env.PatrolConfig` fields (``duration``, ``reward``,
+            ``reward_f_weight``, ``reward_consensus_bonus``, ``idleness_scale``, ...).
+        attribution, time_gamma, robot_id, average_reward: decision-view options
+            (:class:`agents.PatrolDecisionEnv`).  ``average_reward`` is on by default here: with
+            SB3's per-decision discount the plain idleness reward makes short, frequent moves
+            look cheap and training degrades (docs/agents.md).
+        ppo_kwargs: overrides of :data:`PPO_DEFAULTS` (MaskablePPO arguments).
+        checkpoint_every: save a checkpoint every this many timesteps (0: never).
+        progress: show a tqdm progress bar.
+        tensorboard: also write TensorBoard logs (None: when the package is installed).
+        init_model: continue training from this saved model instead of a fresh one.
+        max_seconds: stop early after this much wall time (the model so far is saved).
+    """
+    require_rl()
+    import torch
+    from sb3_contrib import MaskablePPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if vec_env not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env={vec_env!r}: must be 'dummy' or 'subproc'")
+    if timesteps < 1 or n_envs < 1:
+        raise ValueError("timesteps and n_envs must be >= 1")
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    env_opts = {"n_robots": n_robots, "noise": noise, **(env_options or {})}
+    view_opts = {"attribution": attribution, "time_gamma": time_gamma, "robot_id": robot_id,
+                 "average_reward": average_reward}
+    probe = PatrolDecisionEnv(map, **view_opts, **env_opts)  # validates everything up front
+    ppo = {**PPO_DEFAULTS, **(ppo_kwargs or {})}
+    meta = {"algorithm": "MaskablePPO", "patrol_config": probe.config.to_dict(),
+            "view": view_opts, "timesteps": int(timesteps), "seed": int(seed),
+            "n_envs": int(n_envs), "ppo": ppo, "finished": False}
+    config_path = out / META_FILE
+    config_path.write_text(json.dumps(meta, indent=2, default=str))
+    probe.close()
+
+    venv = make_vec_env(make_env_factory(map, env_opts, view_opts), n_envs=n_envs, seed=seed,
+                        vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv)
+    if init_model:
+        model = MaskablePPO.load(init_model, env=venv, device="cpu")
+    else:
+        model = MaskablePPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=verbose, **ppo)
+    formats = ["csv"]
+    if tensorboard or (tensorboard is None and _has_tensorboard()):
+        formats.append("tensorboard")
+    model.set_logger(configure(str(out / "logs"), formats))
+    t0 = time.perf_counter()
+    try:
+        model.learn(total_timesteps=int(timesteps),
+                    callback=_callbacks(int(timesteps), progress, int(checkpoint_every), n_envs,
+                                        out / "checkpoints", max_seconds))
+    finally:
+        venv.close()
+    wall = time.perf_counter() - t0
+    model_path = out / MODEL_FILE
+    model.save(str(model_path))
+    meta.update(finished=True, wall_time=wall, trained_timesteps=int(model.num_timesteps))
+    config_path.write_text(json.dumps(meta, indent=2, default=str))
+    return TrainResult(str(out), str(model_path), str(config_path), int(model.num_timesteps), wall)
+
+
+def _has_tensorboard() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def result_dict(result: TrainResult) -> dict[str, Any]:
+    """The result as a JSON-ready dict."""
+    return asdict(result)

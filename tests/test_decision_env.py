@@ -1,0 +1,247 @@
+"""The single-agent decision view: serving order, reward attribution, masks, Gymnasium API."""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import agents
+import patrol_env
+from agents import PatrolDecisionEnv
+from tests.helpers import line_graph, star_graph
+
+OPTS = {"n_robots": 3, "duration": 300.0}
+
+
+def star():
+    return star_graph([5.0, 5.0, 8.0, 12.0])
+
+
+def run_view(env: PatrolDecisionEnv, seed: int = 0, action_seed: int = 1):
+    """One episode with random masked actions; a record per served decision."""
+    rng = np.random.default_rng(action_seed)
+    obs, info = env.reset(seed=seed)
+    rec = []
+    while True:
+        mask = env.action_masks()
+        a = int(rng.choice(np.flatnonzero(mask)))
+        robot, t = info["robot"], info["time"]
+        obs2, r, term, trunc, info = env.step(a)
+        rec.append({"robot": robot, "time": t, "action": a, "reward": r, "obs": obs,
+                    "mask": mask, "term": term, "trunc": trunc})
+        obs = obs2
+        if term or trunc:
+            return rec, info
+
+
+def replay(graph, opts, seed, rec, gamma=1.0, attribution="robot", rate=0.0):
+    """Replay the served actions on a parallel env; the expected reward of each decision,
+    computed from the parallel env's per-step rewards, plus the parallel observations/masks."""
+    par = patrol_env.make(graph, **opts)
+    n = par.config.n_robots
+    obs, infos = par.reset(seed=seed)
+    acc, tau = [0.0] * n, [0.0] * n
+    expected, seen, k = [], [], 0
+    team_total = 0.0
+    while par.agents:
+        deciding = sorted(int(a.rsplit("_", 1)[1]) for a, inf in infos.items() if inf["decision"])
+        t_dec = infos["robot_0"]["time"]
+        actions = {}
+        for i in deciding:
+            d = rec[k]
+            assert d["robot"] == i and d["time"] == t_dec
+            seen.append((obs[f"robot_{i}"]["observation"].copy(),
+                         obs[f"robot_{i}"]["action_mask"].copy()))
+            expected.append(acc[i] if attribution == "robot" else 0.0)
+            acc[i], tau[i] = 0.0, t_dec
+            actions[f"robot_{i}"] = d["action"]
+            k += 1
+        obs, rew, _, _, infos = par.step(actions)
+        t = infos["robot_0"]["time"]
+        r = [rew[f"robot_{i}"] for i in range(n)]
+        team_total += sum(r)
+        r = [x - rate * (t - t_dec) for x in r]
+        if attribution == "robot":
+            for i in range(n):
+                acc[i] += r[i] * gamma ** (t - tau[i])
+        else:
+            expected[-1] += sum(r) * gamma ** (t - t_dec)
+    expected[-1] += sum(acc)
+    return expected, seen, team_total, par.summary()
+
+
+def test_check_env_passes():
+    """gymnasium's env checker accepts the view (lenient invalid actions, as it samples)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(PatrolDecisionEnv(star(), invalid_action="keep", **OPTS))
+
+
+def test_registered_id_builds_the_view():
+    """gymnasium.make with the registered id gives the view, with action_masks reachable."""
+    env = gymnasium.make(agents.ENV_ID, map="ring", n_robots=2, duration=60.0)
+    obs, _ = env.reset(seed=0)
+    assert isinstance(env.unwrapped, PatrolDecisionEnv)
+    assert obs.shape == env.observation_space.shape == (5 * 20 + 1,)
+    assert env.get_wrapper_attr("action_masks")().sum() == 2
+
+
+def test_each_decision_is_served_exactly_once():
+    """Decisions served per robot equal the parallel env's decision counts."""
+    env = PatrolDecisionEnv(star(), **OPTS)
+    rec, info = run_view(env)
+    s = env.par.summary()
+    assert env.decision_counts.tolist() == s["decisions_per_robot"]
+    assert len(rec) == s["decisions"] == info["episode_metrics"]["decisions"]
+
+
+def test_decisions_are_served_in_event_order_then_id_order():
+    """Served decisions have non-decreasing times, and increasing ids at equal times."""
+    rec, _ = run_view(PatrolDecisionEnv(star(), **OPTS))
+    keys = [(d["time"], d["robot"]) for d in rec]
+    assert all(a < b for a, b in zip(keys, keys[1:]))
+    assert [d["robot"] for d in rec[:3]] == [0, 1, 2]  # all decide at t = 0
+
+
+def test_robot_attribution_sums_team_reward_since_previous_decision():
+    """Each decision's reward is the team reward since that robot's previous decision."""
+    env = PatrolDecisionEnv(star(), **OPTS)
+    rec, _ = run_view(env)
+    expected, _, _, _ = replay(star(), OPTS, 0, rec)
+    assert [d["reward"] for d in rec] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert [d["reward"] for d in rec[:3]] == [0.0, 0.0, 0.0]  # first decisions: nothing yet
+
+
+def test_discounted_attribution_uses_simulated_time():
+    """With time_gamma g the reward is sum_k r_k * g**(t_k - t_previous_decision)."""
+    env = PatrolDecisionEnv(star(), time_gamma=0.97, **OPTS)
+    rec, _ = run_view(env)
+    expected, _, _, _ = replay(star(), OPTS, 0, rec, gamma=0.97)
+    assert [d["reward"] for d in rec] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_event_attribution_gives_each_step_reward_to_the_decision_that_triggers_it():
+    """attribution="event": the last decider of an instant gets the following step's reward."""
+    env = PatrolDecisionEnv(star(), attribution="event", **OPTS)
+    rec, _ = run_view(env)
+    expected, _, _, _ = replay(star(), OPTS, 0, rec, attribution="event")
+    assert [d["reward"] for d in rec] == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert rec[0]["reward"] == rec[1]["reward"] == 0.0  # robots 0, 1 served before robot 2
+
+
+@pytest.mark.parametrize("attribution", ["robot", "event"])
+def test_episode_rewards_sum_to_every_robots_team_return(attribution):
+    """Leftovers are paid at the end: view rewards sum to the parallel rewards of all robots."""
+    env = PatrolDecisionEnv(star(), attribution=attribution, **OPTS)
+    rec, _ = run_view(env)
+    _, _, team_total, s = replay(star(), OPTS, 0, rec)
+    total = sum(d["reward"] for d in rec)
+    assert total == pytest.approx(team_total, rel=1e-12)
+    # the env's documented identity: the team return is -duration * time_avg_idleness / scale^2
+    assert total == pytest.approx(-3 * 300.0 * s["time_avg_idleness"] / 100.0 ** 2, rel=1e-9)
+
+
+def test_average_reward_subtracts_the_previous_episodes_reward_rate():
+    """average_reward=True: the second episode's rewards are r - rho * dt, rho from the first."""
+    env = PatrolDecisionEnv(star(), average_reward=True, **OPTS)
+    first, _ = run_view(env)
+    _, _, team_total, _ = replay(star(), OPTS, 0, first)
+    assert [d["reward"] for d in first] == pytest.approx(
+        replay(star(), OPTS, 0, first)[0], rel=1e-12, abs=1e-12)  # rho = 0 in episode 1
+    rho = team_total / (3 * 300.0)
+    assert env.reward_rate == pytest.approx(rho, rel=1e-12)
+    second, _ = run_view(env)
+    expected, _, _, _ = replay(star(), OPTS, 0, second, rate=rho)
+    assert [d["reward"] for d in second] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert sum(d["reward"] for d in second) == pytest.approx(0.0, abs=1e-9)  # same episode
+
+
+def test_single_robot_reward_is_the_previous_step_reward():
+    """With one robot each decision gets exactly the parallel step that led to it."""
+    g, opts = line_graph([5.0, 5.0, 5.0]), {"n_robots": 1, "duration": 100.0}
+    rec, _ = run_view(PatrolDecisionEnv(g, **opts))
+    par = patrol_env.make(g, **opts)
+    par.reset(seed=0)
+    rewards = [par.step({"robot_0": d["action"]})[1]["robot_0"] for d in rec]
+    assert [d["reward"] for d in rec[1:-1]] == pytest.approx(rewards[:-2], rel=1e-12)
+    assert rec[-1]["reward"] == pytest.approx(rewards[-2] + rewards[-1], rel=1e-12)
+
+
+def test_masks_and_observations_pass_through():
+    """The served robot's mask is the parallel env's; so is its observation (first decider)."""
+    env = PatrolDecisionEnv(star(), **OPTS)
+    rec, _ = run_view(env)
+    _, seen, _, _ = replay(star(), OPTS, 0, rec)
+    graph = env.par.graph
+    for d, (o, mask) in zip(rec, seen):
+        assert d["mask"].dtype == bool
+        assert np.array_equal(d["mask"], mask.astype(bool))
+        v = int(np.argmax(o[:graph.n_vertices]))
+        assert np.flatnonzero(d["mask"]).tolist() == list(graph.neighbors[v])
+    first = [k for k, d in enumerate(rec) if k == 0 or d["time"] != rec[k - 1]["time"]]
+    for k in first:
+        assert np.array_equal(rec[k]["obs"], seen[k][0])
+
+
+def test_intentions_include_goals_chosen_earlier_at_the_same_instant():
+    """Robot 1 at t = 0 sees robot 0's new goal in its intention counts."""
+    env = PatrolDecisionEnv(star(), n_robots=2, start_vertices=(0, 1), duration=100.0)
+    m = env.m
+    env.reset(seed=0)
+    par_obs = env.par.observe(1).copy()
+    obs, *_ = env.step(3)  # robot 0: centre -> leaf 3
+    assert obs[4 * m + 3] == par_obs[4 * m + 3] + 1
+    assert obs[4 * m + 0] == par_obs[4 * m + 0] - 1
+    assert np.array_equal(np.delete(obs, [4 * m, 4 * m + 3]),
+                          np.delete(par_obs, [4 * m, 4 * m + 3]))
+
+
+def test_robot_id_option_appends_a_one_hot():
+    """robot_id=True appends the served robot's one-hot to the observation."""
+    env = PatrolDecisionEnv(star(), robot_id=True, **OPTS)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.shape == (5 * 5 + 1 + 3,)
+    assert obs[-3:].tolist() == [1.0, 0.0, 0.0]
+    obs, *_ = env.step(int(np.flatnonzero(env.action_masks())[0]))
+    assert obs[-3:].tolist() == [0.0, 1.0, 0.0]
+
+
+def test_invalid_action_names_robot_and_valid_set():
+    """A masked-out action raises ValueError naming the robot and the valid actions."""
+    env = PatrolDecisionEnv(star(), n_robots=1, start_vertices=(1,), duration=50.0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"robot_0 .*action 2 .*valid actions: \[0\]"):
+        env.step(2)
+
+
+def test_episode_ends_by_truncation_only():
+    """The last step truncates (never terminates) and stepping further raises."""
+    env = PatrolDecisionEnv(star(), **OPTS)
+    rec, info = run_view(env)
+    assert rec[-1]["trunc"] and not any(d["term"] for d in rec)
+    assert not any(d["trunc"] for d in rec[:-1])
+    assert info["time"] == 300.0
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(0)
+
+
+def test_same_seed_same_episode():
+    """Two runs with the same seeds give identical observations and rewards."""
+    a, _ = run_view(PatrolDecisionEnv(star(), noise=0.2, **OPTS), seed=3)
+    b, _ = run_view(PatrolDecisionEnv(star(), noise=0.2, **OPTS), seed=3)
+    assert [d["reward"] for d in a] == [d["reward"] for d in b]
+    assert all(np.array_equal(x["obs"], y["obs"]) for x, y in zip(a, b))
+
+
+def test_bad_view_options_raise():
+    """Unknown attribution, out-of-range time_gamma and misspelt env options raise."""
+    with pytest.raises(ValueError, match="attribution"):
+        PatrolDecisionEnv(star(), attribution="team")
+    with pytest.raises(ValueError, match="time_gamma"):
+        PatrolDecisionEnv(star(), time_gamma=0.0)
+    with pytest.raises(TypeError, match="n_robot"):
+        PatrolDecisionEnv(star(), n_robot=2)
