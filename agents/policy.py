@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from agents.decision_env import patch_intentions
-from baselines.base import policy_rng
+from baselines.base import keep_going, policy_rng
 
 AgentID = str
 MODEL_FILE = "model.zip"
@@ -111,15 +111,9 @@ class LearnedPolicy:
     def act(self, observations: dict[AgentID, Any],
             infos: dict[AgentID, dict]) -> dict[AgentID, int]:
         """One action per agent: the current goal for the others, a model choice for deciders."""
-        actions: dict[AgentID, int] = {}
-        deciding = []
-        for agent, info in infos.items():
-            if info["decision"]:
-                deciding.append(int(agent.rsplit("_", 1)[1]))
-            else:
-                actions[agent] = int(info["goal"])
+        actions, deciding = keep_going(infos)
         moves: list[tuple[int, int, int]] = []
-        for i in sorted(deciding):
+        for i in deciding:
             agent = f"robot_{i}"
             vec = np.array(observations[agent]["observation"], dtype=np.float32)
             patch_intentions(vec, self.m, moves, i)

@@ -28,6 +28,19 @@ import numpy as np
 AgentID = str
 
 
+def keep_going(infos: dict[AgentID, dict]) -> tuple[dict[AgentID, int], list[int]]:
+    """Split a step's infos: the "keep going" actions of the robots that are not deciding
+    (their current goal) and the ids of the deciding robots, ascending."""
+    actions: dict[AgentID, int] = {}
+    deciding = []
+    for agent, info in infos.items():
+        if info["decision"]:
+            deciding.append(int(agent.rsplit("_", 1)[1]))
+        else:
+            actions[agent] = int(info["goal"])
+    return actions, sorted(deciding)
+
+
 def policy_rng(seed: int | None) -> np.random.Generator:
     """The policy's generator for an episode seed (a stream separate from the env's)."""
     if seed is None:
@@ -78,14 +91,8 @@ class ScriptedPolicy:
     def act(self, observations: dict[AgentID, Any], infos: dict[AgentID, dict]) -> dict[AgentID, int]:
         """One action per agent (see the module docstring)."""
         self._chosen = {}
-        actions: dict[AgentID, int] = {}
-        deciding = []
-        for agent, info in infos.items():
-            if info["decision"]:
-                deciding.append(int(agent.rsplit("_", 1)[1]))
-            else:
-                actions[agent] = int(info["goal"])
-        for i in sorted(deciding):
+        actions, deciding = keep_going(infos)
+        for i in deciding:
             g = int(self.decide(i))
             self._chosen[i] = g
             actions[f"robot_{i}"] = g
