@@ -238,3 +238,18 @@ def test_record_before_reset_is_a_clear_error():
     """record() before any episode says to call reset()."""
     with pytest.raises(RuntimeError, match="reset"):
         small_env().record()
+
+
+def test_replay_from_saved_config_and_seed():
+    """A run rebuilt from its saved config JSON and seed reproduces the same summary."""
+    import baselines
+    from patrol_env.config import PatrolConfig
+
+    env = patrol_env.make("office", n_robots=4, noise=0.2, duration=900.0)
+    first = patrol_env.rollout(env, baselines.make("CR"), seed=11)
+    saved = env.unwrapped.config.to_json()
+    cfg = PatrolConfig.from_json(saved)
+    again = patrol_env.rollout(patrol_env.make(cfg.map, config=cfg), baselines.make("CR"), seed=11)
+    first.pop("wall_time")
+    again.pop("wall_time")
+    assert first == again
