@@ -142,6 +142,7 @@ class PatrolSim:
         self._reach = max(cfg.comm_range, cfg.interference_distance if cfg.interference else 0.0)
         self.last_exchange = [[-INF] * n for _ in range(n)]
         self.W = np.zeros((n, n), dtype=np.int64)
+        self._diag = np.diag_indices(n)
         self.exchange_log: list[tuple[float, int, int]] = []
         self._ac_cache: tuple[float, float] | None = (0.0, 0.0)
         # visits and idleness
@@ -151,6 +152,8 @@ class PatrolSim:
         self.visit_count = np.zeros(m, dtype=np.int64)
         self.visit_count_by = np.zeros((n, m), dtype=np.int64)
         self.visit_log: list[tuple[float, int, int]] = []
+        self._cycles_at = -1
+        self._cycles = 0
         self._routes = cfg.record_trajectories
         self.route_log: list[tuple[float, int, int]] = (
             [(0.0, i, v) for i, v in enumerate(self.vertex)] if self._routes else [])
@@ -469,8 +472,16 @@ class PatrolSim:
         if self._ac_cache is None and self._n_comp > 1:
             self._ac_cache = (0.0, 0.0)  # disconnected network
         if self._ac_cache is None:
-            self._ac_cache = (M.algebraic_connectivity(self.W, connected=True),
-                              M.algebraic_connectivity(self.W, normalized=True, connected=True))
+            # connected (union-find above): both Laplacians directly, no connectivity search
+            w = self.W.astype(np.float64)
+            deg = w.sum(axis=1)
+            lap = -w
+            lap[self._diag] = deg
+            inv = 1.0 / np.sqrt(deg)
+            lap_n = lap * inv[:, None] * inv[None, :]
+            ev = np.linalg.eigvalsh(lap)
+            ev_n = np.linalg.eigvalsh(lap_n)
+            self._ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
         return self._ac_cache
 
     def leg_distance_done(self, i: int) -> float:
@@ -485,6 +496,14 @@ class PatrolSim:
         for tp in self.leg_pauses[i]:
             moving -= min(pause, max(0.0, now - tp))
         return self.travel[i] * min(1.0, max(0.0, moving / self.leg_tt[i]))
+
+    def _complete_cycles(self) -> int:
+        """min visit count over vertices (recomputed only after new visits)."""
+        k = len(self.visit_log)
+        if self._cycles_at != k:
+            self._cycles = int(self.visit_count.min())
+            self._cycles_at = k
+        return self._cycles
 
     def total_distance(self) -> float:
         """Path length travelled by the whole team so far (completed legs + covered parts)."""
@@ -520,7 +539,7 @@ class PatrolSim:
             **idle,
             "time_avg_idleness": (self.idleness_integral(t) / (self.m * t)) if t > 0 else 0.0,
             "instant_idleness": float(t - self._slast / self.m),
-            "complete_cycles": int(self.visit_count.min()),
+            "complete_cycles": self._complete_cycles(),
             "system_error": tr.system_error,
             "time_avg_system_error": tr.time_avg_error(t),
             "f_score": f_score_counts(tp, tn, fp, fn, u),

@@ -171,6 +171,8 @@ class PatrolEnv(ParallelEnv):
         self._valid = [tuple(int(x) for x in np.flatnonzero(row)) for row in choice]
         self._obs_dim = 5 * m + 1
         self._rows = np.arange(n)
+        self._row_base = self._rows * (5 * m + 1)
+        self._inv_scale = 1.0 / config.idleness_scale
         self._renderer = None
         #: "full" (default): every step builds observations and the live metrics dict.
         #: "light": observations are None and infos carry ``metrics`` only at the last step;
@@ -294,22 +296,22 @@ class PatrolEnv(ParallelEnv):
         return self._choice[sim.vertex[i]] if i in sim.pending else self._keep[sim.goal[i]]
 
     def _observations(self) -> dict[AgentID, dict]:
-        sim, m, n = self.sim, self.n_vertices, self.config.n_robots
-        o = np.empty((n, self._obs_dim), dtype=np.float32)
-        o[:, :2 * m] = 0.0
-        o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
+        sim, m = self.sim, self.n_vertices
+        goal = np.array(sim.goal)
+        o = np.zeros((self.config.n_robots, self._obs_dim), dtype=np.float32)
+        o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) * self._inv_scale
         o[:, 3 * m:4 * m] = sim.beliefs
-        o[:, 4 * m:5 * m] = np.bincount(sim.goal, minlength=m)
+        o[:, 4 * m:5 * m] = np.bincount(goal, minlength=m)
         o[:, -1] = sim.now / self.config.duration
-        goal = np.asarray(sim.goal)
-        rows = self._rows
-        o[rows, sim.vertex] = 1.0
-        o[rows, goal + m] = 1.0
-        o[rows, goal + 4 * m] -= 1.0
+        flat = o.reshape(-1)  # one-hots and "minus my own intention" by flat index
+        base = self._row_base
+        flat[base + np.array(sim.vertex)] = 1.0
+        flat[base + m + goal] = 1.0
+        flat[base + 4 * m + goal] -= 1.0
         pending = sim.pending
-        choice, keep = self._choice, self._keep
+        choice, keep, vertex, goals = self._choice, self._keep, sim.vertex, sim.goal
         return {a: {"observation": o[i],
-                    "action_mask": choice[sim.vertex[i]] if i in pending else keep[sim.goal[i]]}
+                    "action_mask": choice[vertex[i]] if i in pending else keep[goals[i]]}
                 for i, a in enumerate(self.possible_agents)}
 
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:

@@ -127,3 +127,23 @@ def test_tracker_consensus_time_and_error_integral():
     assert tr.consensus_time == 4.0
     # E: 0.5 on [0,1), 0.375 on [1,2), 0.25 on [2,3), 0.125 on [3,4), 0 after
     assert abs(tr.time_avg_error(8.0) - (0.5 + 0.375 + 0.25 + 0.125) / 8.0) < 1e-12
+
+
+def test_live_connectivity_matches_reference():
+    """The simulator's live algebraic connectivity equals the reference function on its W."""
+    import patrol_env
+
+    env = patrol_env.make("office", n_robots=5, duration=1500.0)
+    obs, infos = env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    sim = env.unwrapped.sim
+    checked = 0
+    while env.agents:
+        acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+        obs, _, _, _, infos = env.step(acts)
+        ac, acn = infos["robot_0"]["metrics"]["algebraic_connectivity"], \
+            infos["robot_0"]["metrics"]["algebraic_connectivity_normalized"]
+        assert abs(ac - M.algebraic_connectivity(sim.W)) < 1e-9
+        assert abs(acn - M.algebraic_connectivity(sim.W, normalized=True)) < 1e-9
+        checked += ac > 0
+    assert checked > 0
