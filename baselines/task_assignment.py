@@ -206,10 +206,16 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self._hop_pen = self.hop_factor * self._N * self._hops.astype(np.float64)
         self._ids = np.arange(m)
         self.tables = [_Table(m, self.initial_factor * self._N) for _ in range(n)]
-        # bid records, one private copy per holder h: bids[h][v][k], stamps[h][v][k]
-        self.bids = [[[INF] * n for _ in range(m)] for _ in range(n)]
-        self.stamps = [[[-1] * n for _ in range(m)] for _ in range(n)]
-        self.owner = [[-1] * m for _ in range(n)]  # owner[h][v] as h's records say
+        # bid records of holder h: bids[h][v][k], stamps[h][v][k], owner[h][v].  Every robot
+        # receives every BID message (the sender included), so all holders' records are equal
+        # at all times; one set of lists serves as every holder's copy (updated once per
+        # message instead of n times).  Each robot still reads only its own entry, owner[k].
+        bids = [[INF] * n for _ in range(m)]
+        stamps = [[-1] * n for _ in range(m)]
+        owner = [-1] * m
+        self.bids = [bids] * n
+        self.stamps = [stamps] * n
+        self.owner = [owner] * n
         self.n_tasks = [0] * n
         self._centre: list[int | None] = [None] * n
         self.cur = [int(s) for s in self.view.start_vertex]
@@ -224,59 +230,53 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def broadcast_bid(self, sender: int, v: int, value: float) -> None:
         """Deliver ``BID(sender, v, value)`` to every robot (the sender included)."""
         stamp = next(self._seq)
-        n = self.n
-        for h, recs, sts, own in zip(range(n), self.bids, self.stamps, self.owner):
-            row = recs[v]
-            st = sts[v]
-            row[sender] = value
-            st[sender] = stamp
-            old = own[v]
-            if old == sender:  # the owner bid again: rescan (lower wins, ties to the newer)
-                new, bb, bs = sender, value, stamp
-                for k in range(n):
-                    b = row[k]
-                    if b < bb or (b == bb and st[k] > bs):
-                        new, bb, bs = k, b, st[k]
-                if new == old:
-                    continue
-            elif old < 0 or value <= row[old]:
-                new = sender  # lower wins, ties to the newer (this message)
-            else:
-                continue
-            own[v] = new
-            if old == h:
-                self.n_tasks[h] -= 1
-                self._centre[h] = None
-            if new == h:
-                self.n_tasks[h] += 1
-                self._centre[h] = None
+        row = self.bids[0][v]
+        st = self.stamps[0][v]
+        row[sender] = value
+        st[sender] = stamp
+        old = self.owner[0][v]
+        if old == sender:  # the owner bid again: rescan (lower wins, ties to the newer)
+            new, bb, bs = sender, value, stamp
+            for k in range(self.n):
+                b = row[k]
+                if b < bb or (b == bb and st[k] > bs):
+                    new, bb, bs = k, b, st[k]
+            if new == old:
+                return
+        elif old < 0 or value <= row[old]:
+            new = sender  # lower wins, ties to the newer (this message)
+        else:
+            return
+        self._set_owner(v, old, new)
 
     def _deliver_replies(self, v: int, values: list[float | None]) -> None:
         """Deliver the replies ``BID(k, v, values[k])`` (k in id order, None = no reply) to
         every robot; the same records as one :meth:`broadcast_bid` per reply, in one pass."""
-        n = self.n
-        senders = [k for k in range(n) if values[k] is not None]
-        stamps = {k: next(self._seq) for k in senders}
-        for h, recs, sts, own in zip(range(n), self.bids, self.stamps, self.owner):
-            row = recs[v]
-            st = sts[v]
-            for k in senders:
+        row = self.bids[0][v]
+        st = self.stamps[0][v]
+        for k in range(self.n):
+            if values[k] is not None:
                 row[k] = values[k]
-                st[k] = stamps[k]
-            new, bb, bs = -1, INF, -1
-            for k in range(n):
-                b = row[k]
-                if b < bb or (b == bb and b < INF and st[k] > bs):
-                    new, bb, bs = k, b, st[k]
-            old = own[v]
-            if new != old:
-                own[v] = new
-                if old == h:
-                    self.n_tasks[h] -= 1
-                    self._centre[h] = None
-                if new == h:
-                    self.n_tasks[h] += 1
-                    self._centre[h] = None
+                st[k] = next(self._seq)
+        new, bb, bs = -1, INF, -1
+        for k in range(self.n):
+            b = row[k]
+            if b < bb or (b == bb and b < INF and st[k] > bs):
+                new, bb, bs = k, b, st[k]
+        old = self.owner[0][v]
+        if new != old:
+            self._set_owner(v, old, new)
+
+    def _set_owner(self, v: int, old: int, new: int) -> None:
+        """Every holder's records now give v to ``new``: the old and new owners' task counts
+        (as each holds them for itself) and centres change."""
+        self.owner[0][v] = new
+        if old >= 0:
+            self.n_tasks[old] -= 1
+            self._centre[old] = None
+        if new >= 0:
+            self.n_tasks[new] += 1
+            self._centre[new] = None
 
     def _deliver_visit(self, k: int, v: int, t: float) -> None:
         """Deliver ``VISIT(k, v)`` sent at time t to every robot."""
