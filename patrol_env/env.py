@@ -97,7 +97,10 @@ step), ``vertex``, ``goal`` and ``metrics``, one dict shared by all agents with 
 metrics (``avg_idleness``, ``worst_idleness``, ``system_error``, ``f_score``, ``f_score_quorum``,
 ``consensus_time``, ``tp_consensus``, ``fp_consensus``, ``algebraic_connectivity``,
 ``exchanges``, ... see ``docs/metrics.md``).  ``env.unwrapped.view`` is the read-only
-coordination view for scripted policies (:mod:`patrol_env.view`).
+coordination view for scripted policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode =
+"light"`` (set by :func:`patrol_env.rollout` for policies that read only the view) skips the
+observation vectors (``None``) and the per-step metrics (``infos[a]["metrics"]`` is ``None``
+except at the last step); the trajectories are identical.
 
 Version History
 ---------------
