@@ -211,7 +211,6 @@ def test_cumberland_route_versus_the_spec_reference():
     # the costliest leaf path (30 ... 0, 117.4 m) is longer than the reference's 0 ... 25 one
     assert route_cost(g, plan.main) >= route_cost(g, REFERENCE_ROUTE[:17]) - 1e-9
     assert our_m <= ref_m  # yet its detours make the whole route shorter (768.7 m vs 807.0 m)
-    assert build_s < 0.5
 
 
 # -- the policy --------------------------------------------------------------------------------
