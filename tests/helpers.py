@@ -10,6 +10,9 @@ import pytest
 from patrol_env.maps import from_networkx
 
 MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
+NO_MAPS = f"patrolling_sim reference maps not found at {MAPS_DIR}"
+#: every shared .graph file (empty when the folder is absent: parametrized tests then skip)
+GRAPH_FILES = sorted(MAPS_DIR.glob("*.graph")) if MAPS_DIR.is_dir() else []
 
 
 def shared_map(name: str) -> Path:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from pathlib import Path
 from types import SimpleNamespace
 
 import networkx as nx
@@ -20,10 +19,8 @@ from baselines.cyclic import (
     validate_route,
 )
 from patrol_env.maps import BUILTIN_MAPS, from_networkx, load_graph
+from tests.helpers import GRAPH_FILES, MAPS_DIR, NO_MAPS
 
-MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
-NO_MAPS = f"patrolling_sim reference maps not found at {MAPS_DIR}"
-GRAPH_FILES = sorted(MAPS_DIR.glob("*.graph")) if MAPS_DIR.is_dir() else []
 CUMBERLAND = MAPS_DIR / "cumberland.graph"
 CUMBERLAND_STARTS = [30, 0, 12, 22, 33, 4, 26, 6]
 REFERENCE_ROUTE = [int(v) for v in (

@@ -30,10 +30,7 @@ from patrol_env.maps import (
     start_vertices_from_poses,
     to_networkx,
 )
-
-MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
-NO_MAPS = f"patrolling_sim reference maps not found at {MAPS_DIR}"
-GRAPH_FILES = sorted(MAPS_DIR.glob("*.graph")) if MAPS_DIR.is_dir() else []
+from tests.helpers import GRAPH_FILES, MAPS_DIR, NO_MAPS
 
 
 def _maps_dir() -> Path:
