@@ -70,6 +70,8 @@ class PatrolSim:
         self.fixed_anomalies = anomalies  # None: drawn at reset ("random")
         self.xy = [(float(x), float(y)) for x, y in graph.pos]
         self._paths: dict[tuple[int, int], tuple[list[int], list, list[float], float]] = {}
+        self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
+        self._turns: dict[tuple[int, int, int], float] = {}
         p = config.noise
         rn = config.robot_noise or (0.0,) * self.n
         self.flip = [effective_flip(p, r) for r in rn]
@@ -88,9 +90,23 @@ class PatrolSim:
             for a, b in zip(verts, verts[1:]):
                 cum.append(cum[-1] + float(self.graph.cost[a, b]))
             tt = travel_time(cum[-1], self.cfg.speed, self.cfg.accel)
-            r = (verts, [self.xy[w] for w in verts], cum, tt)
+            xys = [self.xy[w] for w in verts]
+            r = (verts, xys, cum, tt)
             self._paths[key] = r
+            xs = [p[0] for p in xys]
+            ys = [p[1] for p in xys]
+            self._boxes[key] = (min(xs), max(xs), min(ys), max(ys))
         return r
+
+    def _turn_time(self, prev: int, cur: int, nxt: int) -> float:
+        """Seconds to turn at ``cur`` from the edge prev->cur onto cur->nxt (cached)."""
+        key = (prev, cur, nxt)
+        t = self._turns.get(key)
+        if t is None:
+            t = turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur],
+                           self.xy[nxt]) / self.cfg.turn_rate
+            self._turns[key] = t
+        return t
 
     # ------------------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> None:
@@ -239,17 +255,16 @@ class PatrolSim:
                            f"(current vertex {cur}, vertices 0..{self.m - 1})")
         cfg = self.cfg
         verts, xys, cum, tt = self.route(cur, goal)
-        prev = self.prev[i]
-        turn = turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur], xys[1])
         t = self.now
-        t_dep = t + turn / cfg.turn_rate + cfg.goal_wait + cfg.decision_delay
+        t_dep = t + self._turn_time(self.prev[i], cur, verts[1]) + cfg.goal_wait + \
+            cfg.decision_delay
         pieces, times = path_pieces(t_dep, tt, xys, cum)
         x, y = self.xy[cur]
         plan = [(t, t_dep, x, y, 0.0, 0.0)] if t_dep > t else []
         plan += pieces
         plan.append((times[-1], INF, *xys[-1], 0.0, 0.0))
         self.plan[i] = plan
-        self.boxes[i] = bbox(plan)
+        self.boxes[i] = self._boxes[(cur, goal)]  # the path's vertices bound the whole plan
         self.depart[i] = t_dep
         self.arrival[i] = times[-1]
         self.travel[i] = cum[-1]
