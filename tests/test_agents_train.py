@@ -171,3 +171,19 @@ def test_agents_import_without_torch():
                        env={"PYTHONPATH": str(REPO), "PATH": ""}, timeout=60)
     assert r.returncode == 0, r.stderr
     assert "HINT True" in r.stdout
+
+
+def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
+    """A study with --alg ppo:PATH stores its runs and the report's tables list it."""
+    from patrol_env.study import StudySpec, load_results, run_study, write_report
+
+    spec = StudySpec(name="with_ppo", algorithms=("RAND", f"ppo:{smoke_run.out_dir}"),
+                     seeds=(0, 1), grid={"noise": (0.0,)},
+                     config={"map": "ring", "n_robots": 2, "duration": 200.0})
+    db = tmp_path / "ppo.sqlite"
+    run_study(spec, db, workers=1, quiet=True)
+    df = load_results(db)
+    assert len(df) == 4 and set(df["status"]) == {"done"}
+    out = write_report(db, tmp_path / "report")
+    md = Path(out["markdown"]).read_text()
+    assert f"| ppo:{smoke_run.out_dir} |" in md and "| RAND |" in md
