@@ -27,18 +27,21 @@ def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     return opts
 
 
-def _rl_missing(e: ImportError, command: str) -> int:
-    print(f"patrol-env {command}: error: {e}", file=sys.stderr)
-    return 2
+def _rl_missing(command: str) -> int | None:
+    """2 (after printing why) when the RL extras are not installed, else None."""
+    from agents.policy import require_rl
+
+    try:
+        require_rl()
+    except ImportError as e:
+        print(f"patrol-env {command}: error: {e}", file=sys.stderr)
+        return 2
+    return None
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    try:
-        from agents.policy import require_rl
-
-        require_rl()
-    except ImportError as e:
-        return _rl_missing(e, "train")
+    if (rc := _rl_missing("train")) is not None:
+        return rc
     from agents.train import train
 
     res = train(args.map, args.robots, args.timesteps, args.out, noise=args.noise,
@@ -54,12 +57,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    try:
-        from agents.policy import require_rl
-
-        require_rl()
-    except ImportError as e:
-        return _rl_missing(e, "evaluate")
+    if (rc := _rl_missing("evaluate")) is not None:
+        return rc
     from agents.evaluate import compare, comparison_table, evaluate
 
     overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),

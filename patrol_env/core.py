@@ -436,7 +436,6 @@ class PatrolSim:
             return
         pause = self.cfg.interference_pause
         self.plan[h] = insert_pause(self.plan[h], t, pause)
-        self.boxes[h] = bbox(self.plan[h])
         self.arrival[h] += pause
         self.last_pause[h] = t
         self.leg_pauses[h].append(t)
@@ -557,7 +556,7 @@ class PatrolSim:
             "complete_cycles": self._complete_cycles(),
             "system_error": tr.system_error,
             "time_avg_system_error": tr.time_avg_error(t),
-            "f_score": f_score_counts(tp, tn, fp, fn, u),
+            "f_score": M.f_score_from_counts(tp, tn, fp, fn, u),
             "f_score_quorum": tr.f_score_quorum(),
             "belief_counts": {"tp": tp, "tn": tn, "fp": fp, "fn": fn, "u": u},
             "robots_in_consensus": tr.robots_in_consensus,
@@ -594,8 +593,3 @@ class PatrolSim:
                                        zip(self._isum, self._icnt)]
         out["quorum"] = self.q
         return out
-
-
-def f_score_counts(tp: int, tn: int, fp: int, fn: int, u: int) -> float:
-    """Pooled F-score from belief counts (see :func:`patrol_env.metrics.f_score_from_counts`)."""
-    return M.f_score_from_counts(tp, tn, fp, fn, u)

@@ -270,9 +270,6 @@ class BeliefTracker:
         self._fq = (self.version, val)
         return val
 
-    def positive_vertices(self) -> np.ndarray:
-        return np.flatnonzero(self.pos >= self.q)
-
     def tp_consensus(self) -> int:
         """Anomalous vertices with positive consensus now."""
         return int(sum(1 for v in self.anomalous if self.pos[v] >= self.q))
