@@ -3,6 +3,7 @@
 ``ALGORITHMS`` maps each algorithm's name to ``"module:Class"``; :func:`make` builds one::
 
     policy = baselines.make("SEBS", G2=100.0)
+    policy = baselines.resolve_policy("ppo:runs/model")   # a learned model, same protocol
 """
 
 from __future__ import annotations
@@ -40,4 +41,17 @@ def make(name: str, **params: Any) -> ScriptedPolicy:
     return policy_class(name)(**params)
 
 
-__all__ = ["ALGORITHMS", "ScriptedPolicy", "make", "policy_class", "policy_rng"]
+def resolve_policy(spec: str, **params: Any):
+    """A policy from its spec: a baseline name (``"CR"``) or ``"KIND:PATH"`` of a learned model.
+
+    Learned models are loaded by :func:`agents.load_policy` (imported only when asked for, so the
+    baselines need no RL extras).  The CLI and the study runner both resolve policies here.
+    """
+    if ":" in spec:
+        kind, path = spec.split(":", 1)
+        agents = importlib.import_module("agents")
+        return agents.load_policy(kind, path, **params)
+    return make(spec, **params)
+
+
+__all__ = ["ALGORITHMS", "ScriptedPolicy", "make", "policy_class", "policy_rng", "resolve_policy"]

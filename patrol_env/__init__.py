@@ -1,13 +1,12 @@
 """patrol_env: multi-robot patrol with collective anomaly perception.
 
-An exact event-driven simulator core (:mod:`patrol_env.core`), a PettingZoo parallel environment
-(:func:`make`), maps (:mod:`patrol_env.maps`) and metrics (:mod:`patrol_env.metrics`).
+An exact event-driven simulator core (:mod:`patrol_env.sim.core`), a PettingZoo parallel environment
+(:func:`make`), maps (:mod:`patrol_env.maps`) and metrics (:mod:`patrol_env.sim.metrics`).
 """
 
 from __future__ import annotations
 
 from patrol_env.config import PatrolConfig
-from patrol_env.core import PatrolSim, SimError
 from patrol_env.env import PatrolEnv, env, make
 from patrol_env.maps import (
     BUILTIN_MAPS,
@@ -19,6 +18,7 @@ from patrol_env.maps import (
     resolve_map,
 )
 from patrol_env.rollout import rollout
+from patrol_env.sim.core import PatrolSim, SimError
 from patrol_env.view import CoordinationView
 
 __version__ = "0.1.0"

@@ -69,6 +69,7 @@ def parse_vertices(text: str | None) -> tuple[int, ...] | None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from baselines import resolve_policy
     from patrol_env.env import make
     from patrol_env.rollout import rollout
 
@@ -88,17 +89,6 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         print_summary(summary)
     return 0
-
-
-def resolve_policy(spec: str, **params: Any):
-    """A policy from a name: a baseline (``CR``) or ``KIND:PATH`` of a learned model."""
-    if ":" in spec:
-        kind, path = spec.split(":", 1)
-        agents = importlib.import_module("agents")
-        return agents.load_policy(kind, path, **params)
-    import baselines
-
-    return baselines.make(spec, **params)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -115,9 +115,9 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from patrol_env.config import PatrolConfig
-from patrol_env.core import PatrolSim
 from patrol_env.maps import PatrolGraph, resolve_map
-from patrol_env.setup import default_anomalies, default_start_vertices
+from patrol_env.sim.core import PatrolSim
+from patrol_env.sim.placement import default_anomalies, default_start_vertices
 from patrol_env.view import CoordinationView
 
 AgentID = str

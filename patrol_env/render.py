@@ -11,7 +11,7 @@ import numpy as np
 
 
 class Renderer:
-    """Draws a :class:`~patrol_env.core.PatrolSim` to an HxWx3 uint8 array."""
+    """Draws a :class:`~patrol_env.sim.core.PatrolSim` to an HxWx3 uint8 array."""
 
     def __init__(self, graph, config, size_px: tuple[int, int] = (640, 480)) -> None:
         import matplotlib

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from patrol_env.core import PatrolSim
+from patrol_env.sim.core import PatrolSim
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -46,7 +46,7 @@ def _ro(a: np.ndarray) -> np.ndarray:
 
 
 class CoordinationView:
-    """Read-only window on a :class:`~patrol_env.core.PatrolSim` (see the module docstring)."""
+    """Read-only window on a :class:`~patrol_env.sim.core.PatrolSim` (see the module docstring)."""
 
     def __init__(self, sim: PatrolSim) -> None:
         self._sim = sim

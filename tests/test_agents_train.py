@@ -17,8 +17,8 @@ import patrol_env  # noqa: E402
 from agents import LearnedPolicy, PatrolDecisionEnv, load_policy  # noqa: E402
 from agents.evaluate import compare, comparison_table, evaluate  # noqa: E402
 from agents.train import train  # noqa: E402
+from baselines import resolve_policy  # noqa: E402
 from patrol_env.cli import main as cli_main  # noqa: E402
-from patrol_env.cli import resolve_policy  # noqa: E402
 from tests.helpers import line_graph  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -80,7 +80,7 @@ def test_idleness_scale_is_rescaled_to_the_training_convention(smoke_run):
 
 
 def test_resolve_policy_accepts_ppo_path(smoke_run):
-    """The CLI's resolve_policy turns ppo:PATH (dir or zip) into the learned policy."""
+    """The registry's resolve_policy turns ppo:PATH (dir or zip) into the learned policy."""
     assert isinstance(resolve_policy(f"ppo:{smoke_run.out_dir}"), LearnedPolicy)
     assert resolve_policy(f"maskable_ppo:{smoke_run.model_path}").name == "PPO"
 

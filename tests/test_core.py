@@ -7,7 +7,7 @@ import math
 import pytest
 
 import patrol_env
-from patrol_env.core import SimError
+from patrol_env.sim.core import SimError
 from tests.helpers import line_graph
 
 

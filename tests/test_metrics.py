@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from patrol_env import metrics as M
+from patrol_env.sim import metrics as M
 
 # 3 robots x 4 vertices; anomaly at vertex 1.  Codes: -1 = 0, 0 = 1/2, +1 = 1.
 TRUTH = np.array([0, 1, 0, 0], dtype=np.int8)

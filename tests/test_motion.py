@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from patrol_env.motion import (
+from patrol_env.sim.motion import (
     first_contact,
     insert_pause,
     path_pieces,

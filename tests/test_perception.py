@@ -6,7 +6,7 @@ import itertools
 
 import numpy as np
 
-from patrol_env.perception import (
+from patrol_env.sim.perception import (
     Sensor,
     code_to_value,
     effective_flip,

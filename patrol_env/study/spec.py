@@ -235,8 +235,8 @@ class StudySpec:
         """Every episode, seeds outermost (a partial study covers every algorithm and grid
         point).  Loads each map and builds each policy once, so a bad vertex id, an algorithm
         that does not import or a bad parameter raises :class:`StudyError` here."""
-        from patrol_env.cli import resolve_policy
-        from patrol_env.setup import default_anomalies, default_start_vertices
+        from baselines import resolve_policy
+        from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
         modes, ids = {}, {}
         for alg in self.algorithms:

@@ -2,7 +2,7 @@
 
 Each generator (``office``, ``grid``, ...) returns a raw :class:`MapSpec` -- vertex positions in
 metres and ``(u, v, length_m)`` edges. :data:`BUILTIN_MAPS` maps a name to a callable that takes
-the generator's keyword arguments and returns a validated :class:`~patrol_env.maps.PatrolGraph`;
+the generator's keyword arguments and returns a validated :class:`~patrol_env.maps.graph.PatrolGraph`;
 use it (or :func:`builtin_map`, both re-exported by :mod:`patrol_env.maps`).
 """
 
@@ -12,12 +12,10 @@ import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from patrol_env.maps import PatrolGraph
+from patrol_env.maps.graph import MapError, PatrolGraph, _from_edges
 
 __all__ = [
     "BUILTIN_MAPS",
@@ -245,8 +243,6 @@ def random_geometric(
 def _builtin(name: str, gen: Callable[..., MapSpec]) -> Callable[..., PatrolGraph]:
     @functools.wraps(gen)
     def make(**kw: object) -> PatrolGraph:
-        from patrol_env.maps import MapError, _from_edges  # lazy: patrol_env.maps imports us
-
         try:
             spec = gen(**kw)
         except ValueError as exc:
@@ -270,8 +266,6 @@ BUILTIN_MAPS: dict[str, Callable[..., PatrolGraph]] = {
 def builtin_map(name: str, **kw: object) -> PatrolGraph:
     """Build the built-in map ``name`` (a key of :data:`BUILTIN_MAPS`) with generator kwargs."""
     if name not in BUILTIN_MAPS:
-        from patrol_env.maps import MapError
-
         known = ", ".join(sorted(BUILTIN_MAPS))
         raise MapError(f"unknown built-in map {name!r}; known maps: {known}")
     return BUILTIN_MAPS[name](**kw)

@@ -11,11 +11,13 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
    ``b`` first);
 5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range.
 
-Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.motion`) known up to its next
+Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.sim.motion`) known up to its next
 arrival ``T_i``.  For each pair the first contact after the pair's timeout is searched exactly on
 ``[now, min(T_i, T_j)]``; whenever a robot's plan changes (a decision or an interference pause),
 its pairs are searched again from the current time, so each pair's timeline is covered exactly
-once and stale events are dropped by a version number.
+once and stale events are dropped by a version number.  The pair search and the interference
+pause live in :mod:`patrol_env.sim.contacts`, the live metrics and the summary in
+:mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
 
 Usage::
 
@@ -32,31 +34,24 @@ from __future__ import annotations
 
 import heapq
 import itertools
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from patrol_env import metrics as M
-from patrol_env.config import PatrolConfig
-from patrol_env.motion import (
-    INF,
-    bbox,
-    first_contact,
-    insert_pause,
-    path_pieces,
-    position,
-    travel_time,
-    turn_angle,
-)
-from patrol_env.perception import Sensor, effective_flip, fuse, fuse_vectors
+from patrol_env.sim import metrics as M
+from patrol_env.sim.contacts import ContactSearch
+from patrol_env.sim.events import ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
+from patrol_env.sim.motion import INF, bbox, path_pieces, position, travel_time, turn_angle
+from patrol_env.sim.perception import Sensor, effective_flip, fuse, fuse_vectors
+from patrol_env.sim.readout import Readout
 
-TRUTH, ARRIVE, PASS, EXCH, INTF = range(5)
+if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
+    from patrol_env.config import PatrolConfig
+
+__all__ = ["PatrolSim", "SimError"]
 
 
-class SimError(RuntimeError):
-    """Misuse of the simulator (deciding for a robot that is not at a decision point, ...)."""
-
-
-class PatrolSim:
+class PatrolSim(ContactSearch, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     def __init__(self, graph, config: PatrolConfig, start_vertices: tuple[int, ...],
@@ -282,63 +277,6 @@ class PatrolSim:
         self._dirty.add(i)
 
     # ------------------------------------------------------------------------------------------
-    def _search_pair(self, i: int, j: int) -> None:
-        """(Re)search the first exchange and interference of pair i < j from now on.
-
-        Pending events of the pair are invalidated (version bump).  A pair whose plans' bounding
-        boxes are farther apart than both ranges cannot meet before either robot re-plans, so it
-        is skipped after the bump (and the bump itself is skipped when nothing is pending).
-        """
-        cfg = self.cfg
-        bi, bj = self.boxes[i], self.boxes[j]
-        gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
-        pending = self._pair_pending[i]
-        if gap > self._reach:
-            if pending[j]:
-                self.pair_version[i][j] += 1
-                pending[j] = 0
-            return
-        pv = self.pair_version[i][j] + 1
-        self.pair_version[i][j] = pv
-        pending[j] = 0
-        now = self.now
-        hi = min(self.arrival[i], self.arrival[j], cfg.duration)
-        if hi < now:
-            return
-        if gap <= cfg.comm_range:
-            lo = max(now, self.last_exchange[i][j] + cfg.comm_timeout)
-            if lo <= hi:
-                tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
-                if tc is not None:
-                    self._push(tc, EXCH, i, j, pv)
-                    pending[j] += 1
-        if cfg.interference and gap <= cfg.interference_distance:
-            lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
-            if lo <= hi:
-                tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
-                if tc is not None:
-                    self._push(tc, INTF, j, i, pv)
-                    pending[j] += 1
-
-    def _refresh(self) -> None:
-        """Search again every pair that involves a robot whose plan changed."""
-        dirty = self._dirty
-        if not dirty:
-            return
-        n = self.n
-        search = self._search_pair
-        if len(dirty) == 1:
-            d = dirty.pop()
-            for k in range(d):
-                search(k, d)
-            for k in range(d + 1, n):
-                search(d, k)
-            return
-        pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
-        for i, j in pairs:
-            search(i, j)
-        dirty.clear()
-
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:
         """Run events until some robot must decide (``pending``) or the episode ends (``done``)."""
@@ -430,42 +368,6 @@ class PatrolSim:
             i = comp[i]
         return i
 
-    def _pause(self, h: int, t: float) -> None:
-        """Interference: robot h stops for ``interference_pause`` seconds at time t."""
-        if t >= self.arrival[h] or t < self.depart[h]:
-            return
-        pause = self.cfg.interference_pause
-        self.plan[h] = insert_pause(self.plan[h], t, pause)
-        self.arrival[h] += pause
-        self.last_pause[h] = t
-        self.leg_pauses[h].append(t)
-        self.interference[h] += 1
-        self.version[h] += 1
-        ver = self.version[h]
-        # re-issue the remaining pass events and the arrival with the shifted times
-        verts, cum = self.leg[h]
-        for k in range(1, len(verts) - 1):
-            tk = self._reach_time(h, cum[k])
-            if tk > t:
-                self._push(tk, PASS, h, verts[k], ver)
-        self._push(self.arrival[h], ARRIVE, h, self.goal[h], ver)
-        self._dirty.add(h)
-
-    def _reach_time(self, i: int, arc: float) -> float:
-        """Time robot i reaches arc length ``arc`` of its current leg (pauses included)."""
-        total = self.travel[i]
-        moving = [p for p in self.plan[i] if (p[4] != 0.0 or p[5] != 0.0) and p[1] < INF]
-        span = sum(p[1] - p[0] for p in moving)
-        if total <= 0 or span <= 0:
-            return self.arrival[i]
-        need = span * arc / total
-        for p in moving:
-            d = p[1] - p[0]
-            if need <= d + 1e-12:
-                return p[0] + min(need, d)
-            need -= d
-        return self.arrival[i]
-
     def _finish(self, t: float) -> None:
         self.now = t
         self._idle_advance(t)
@@ -480,116 +382,3 @@ class PatrolSim:
     def moving(self, i: int) -> bool:
         """Whether robot i is travelling now (not dwelling at a vertex)."""
         return self.depart[i] <= self.now < self.arrival[i]
-
-    def algebraic_connectivity(self) -> tuple[float, float]:
-        """(unnormalised, normalised) algebraic connectivity of the exchange network so far."""
-        if self._ac_cache is None and self._n_comp > 1:
-            self._ac_cache = (0.0, 0.0)  # disconnected network
-        if self._ac_cache is None:
-            # connected (union-find above): both Laplacians directly, no connectivity search
-            w = self.W.astype(np.float64)
-            deg = w.sum(axis=1)
-            lap = -w
-            lap[self._diag] = deg
-            inv = 1.0 / np.sqrt(deg)
-            lap_n = lap * inv[:, None] * inv[None, :]
-            ev = np.linalg.eigvalsh(lap)
-            ev_n = np.linalg.eigvalsh(lap_n)
-            self._ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
-        return self._ac_cache
-
-    def leg_distance_done(self, i: int) -> float:
-        """Path length covered so far on robot i's current leg (pauses do not cover any)."""
-        now = self.now
-        if self.travel[i] <= 0 or now <= self.depart[i]:
-            return 0.0
-        if now >= self.arrival[i]:
-            return self.travel[i]
-        moving = now - self.depart[i]
-        pause = self.cfg.interference_pause
-        for tp in self.leg_pauses[i]:
-            moving -= min(pause, max(0.0, now - tp))
-        return self.travel[i] * min(1.0, max(0.0, moving / self.leg_tt[i]))
-
-    def _complete_cycles(self) -> int:
-        """min visit count over vertices (recomputed only after new visits)."""
-        k = len(self.visit_log)
-        if self._cycles_at != k:
-            self._cycles = int(self.visit_count.min())
-            self._cycles_at = k
-        return self._cycles
-
-    def total_distance(self) -> float:
-        """Path length travelled by the whole team so far (completed legs + covered parts)."""
-        total = sum(self.distance)
-        now = self.now
-        for i in range(self.n):
-            if self.depart[i] < now < self.arrival[i]:
-                if self.leg_pauses[i]:
-                    total += self.leg_distance_done(i)
-                else:
-                    total += self.travel[i] * min(1.0, (now - self.depart[i]) / self.leg_tt[i])
-        return total
-
-    def metrics(self) -> dict:
-        """Live team metrics of SPEC section 4 at the current time."""
-        t = self.now
-        tr = self.tracker
-        n_int = self._nint
-        pooled = self._psum / n_int if n_int else None
-        idle = {
-            "avg_idleness": self._mean_sum / self._n_with if self._n_with else None,
-            "worst_idleness": self._worst if n_int else None,
-            "pooled_idleness_mean": pooled,
-            "pooled_idleness_std": (max(0.0, self._psq / n_int - pooled * pooled) ** 0.5
-                                    if n_int else None),
-            "vertices_not_revisited": self.m - self._n_with,
-            "n_intervals": n_int,
-        }
-        ac, acn = self.algebraic_connectivity()
-        tp, tn, fp, fn, u = tr.totals()
-        out = {
-            "time": t,
-            **idle,
-            "time_avg_idleness": (self.idleness_integral(t) / (self.m * t)) if t > 0 else 0.0,
-            "instant_idleness": float(t - self._slast / self.m),
-            "complete_cycles": self._complete_cycles(),
-            "system_error": tr.system_error,
-            "time_avg_system_error": tr.time_avg_error(t),
-            "f_score": M.f_score_from_counts(tp, tn, fp, fn, u),
-            "f_score_quorum": tr.f_score_quorum(),
-            "belief_counts": {"tp": tp, "tn": tn, "fp": fp, "fn": fn, "u": u},
-            "robots_in_consensus": tr.robots_in_consensus,
-            "consensus_time": tr.consensus_time,
-            "tp_consensus": tr.tp_consensus(),
-            "fp_consensus": tr.fp_consensus(),
-            "algebraic_connectivity": ac,
-            "algebraic_connectivity_normalized": acn,
-            "exchanges": len(self.exchange_log),
-            "interference": int(sum(self.interference)),
-            "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
-            "distance": self.total_distance(),
-            "decisions": int(sum(self.decisions)),
-            "visits": len(self.visit_log),
-            "invalid_actions": self.invalid_actions,
-        }
-        return out
-
-    def summary(self) -> dict:
-        """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
-        out = self.metrics()
-        out.update(M.summarize_intervals(self._isum, self._icnt, self._worst, self._psum,
-                                         self._psq, self._nint))
-        tr = self.tracker
-        fpt = tr.first_positive
-        out["anomalies"] = list(self.anomalies)
-        out["tp_consensus_time"] = (min((float(fpt[v]) for v in self.anomalies
-                                         if not np.isnan(fpt[v])), default=None))
-        out["fp_consensus_first_times"] = {int(v): float(fpt[v]) for v in range(self.m)
-                                           if self.truth[v] == 0 and not np.isnan(fpt[v])}
-        out["interference_per_robot"] = list(self.interference)
-        out["decisions_per_robot"] = list(self.decisions)
-        out["vertex_mean_interval"] = [(s / c if c else None) for s, c in
-                                       zip(self._isum, self._icnt)]
-        out["quorum"] = self.q
-        return out

@@ -1,0 +1,17 @@
+"""The simulator core: plain numpy/python, no PettingZoo or Gymnasium, nothing of the env layer.
+
+- :mod:`~patrol_env.sim.core`: episode state and the event loop (:class:`PatrolSim`);
+- :mod:`~patrol_env.sim.contacts`: exact pair contact search and interference pauses;
+- :mod:`~patrol_env.sim.motion`: travel times, turns, motion plans, closed-form first contact;
+- :mod:`~patrol_env.sim.perception`: ternary beliefs, fusion, the noisy sensor;
+- :mod:`~patrol_env.sim.metrics`: exact metric functions and incremental trackers;
+- :mod:`~patrol_env.sim.readout`: live metrics and the end-of-episode summary;
+- :mod:`~patrol_env.sim.placement`: default start vertices and anomaly placement.
+"""
+
+from __future__ import annotations
+
+from patrol_env.sim.core import PatrolSim
+from patrol_env.sim.events import SimError
+
+__all__ = ["PatrolSim", "SimError"]

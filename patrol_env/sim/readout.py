@@ -1,0 +1,124 @@
+"""Live team metrics and the end-of-episode summary of a PatrolSim (a mixin; SPEC section 4)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from patrol_env.sim import metrics as M
+
+
+class Readout:
+    """Read-outs of the episode state: connectivity, distance, metrics(), summary()."""
+
+    def algebraic_connectivity(self) -> tuple[float, float]:
+        """(unnormalised, normalised) algebraic connectivity of the exchange network so far."""
+        if self._ac_cache is None and self._n_comp > 1:
+            self._ac_cache = (0.0, 0.0)  # disconnected network
+        if self._ac_cache is None:
+            # connected (union-find above): both Laplacians directly, no connectivity search
+            w = self.W.astype(np.float64)
+            deg = w.sum(axis=1)
+            lap = -w
+            lap[self._diag] = deg
+            inv = 1.0 / np.sqrt(deg)
+            lap_n = lap * inv[:, None] * inv[None, :]
+            ev = np.linalg.eigvalsh(lap)
+            ev_n = np.linalg.eigvalsh(lap_n)
+            self._ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
+        return self._ac_cache
+
+    def leg_distance_done(self, i: int) -> float:
+        """Path length covered so far on robot i's current leg (pauses do not cover any)."""
+        now = self.now
+        if self.travel[i] <= 0 or now <= self.depart[i]:
+            return 0.0
+        if now >= self.arrival[i]:
+            return self.travel[i]
+        moving = now - self.depart[i]
+        pause = self.cfg.interference_pause
+        for tp in self.leg_pauses[i]:
+            moving -= min(pause, max(0.0, now - tp))
+        return self.travel[i] * min(1.0, max(0.0, moving / self.leg_tt[i]))
+
+    def _complete_cycles(self) -> int:
+        """min visit count over vertices (recomputed only after new visits)."""
+        k = len(self.visit_log)
+        if self._cycles_at != k:
+            self._cycles = int(self.visit_count.min())
+            self._cycles_at = k
+        return self._cycles
+
+    def total_distance(self) -> float:
+        """Path length travelled by the whole team so far (completed legs + covered parts)."""
+        total = sum(self.distance)
+        now = self.now
+        for i in range(self.n):
+            if self.depart[i] < now < self.arrival[i]:
+                if self.leg_pauses[i]:
+                    total += self.leg_distance_done(i)
+                else:
+                    total += self.travel[i] * min(1.0, (now - self.depart[i]) / self.leg_tt[i])
+        return total
+
+    def metrics(self) -> dict:
+        """Live team metrics of SPEC section 4 at the current time."""
+        t = self.now
+        tr = self.tracker
+        n_int = self._nint
+        pooled = self._psum / n_int if n_int else None
+        idle = {
+            "avg_idleness": self._mean_sum / self._n_with if self._n_with else None,
+            "worst_idleness": self._worst if n_int else None,
+            "pooled_idleness_mean": pooled,
+            "pooled_idleness_std": (max(0.0, self._psq / n_int - pooled * pooled) ** 0.5
+                                    if n_int else None),
+            "vertices_not_revisited": self.m - self._n_with,
+            "n_intervals": n_int,
+        }
+        ac, acn = self.algebraic_connectivity()
+        tp, tn, fp, fn, u = tr.totals()
+        out = {
+            "time": t,
+            **idle,
+            "time_avg_idleness": (self.idleness_integral(t) / (self.m * t)) if t > 0 else 0.0,
+            "instant_idleness": float(t - self._slast / self.m),
+            "complete_cycles": self._complete_cycles(),
+            "system_error": tr.system_error,
+            "time_avg_system_error": tr.time_avg_error(t),
+            "f_score": M.f_score_from_counts(tp, tn, fp, fn, u),
+            "f_score_quorum": tr.f_score_quorum(),
+            "belief_counts": {"tp": tp, "tn": tn, "fp": fp, "fn": fn, "u": u},
+            "robots_in_consensus": tr.robots_in_consensus,
+            "consensus_time": tr.consensus_time,
+            "tp_consensus": tr.tp_consensus(),
+            "fp_consensus": tr.fp_consensus(),
+            "algebraic_connectivity": ac,
+            "algebraic_connectivity_normalized": acn,
+            "exchanges": len(self.exchange_log),
+            "interference": int(sum(self.interference)),
+            "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
+            "distance": self.total_distance(),
+            "decisions": int(sum(self.decisions)),
+            "visits": len(self.visit_log),
+            "invalid_actions": self.invalid_actions,
+        }
+        return out
+
+    def summary(self) -> dict:
+        """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
+        out = self.metrics()
+        out.update(M.summarize_intervals(self._isum, self._icnt, self._worst, self._psum,
+                                         self._psq, self._nint))
+        tr = self.tracker
+        fpt = tr.first_positive
+        out["anomalies"] = list(self.anomalies)
+        out["tp_consensus_time"] = (min((float(fpt[v]) for v in self.anomalies
+                                         if not np.isnan(fpt[v])), default=None))
+        out["fp_consensus_first_times"] = {int(v): float(fpt[v]) for v in range(self.m)
+                                           if self.truth[v] == 0 and not np.isnan(fpt[v])}
+        out["interference_per_robot"] = list(self.interference)
+        out["decisions_per_robot"] = list(self.decisions)
+        out["vertex_mean_interval"] = [(s / c if c else None) for s, c in
+                                       zip(self._isum, self._icnt)]
+        out["quorum"] = self.q
+        return out
