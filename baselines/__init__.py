@@ -1,4 +1,5 @@
-"""The ten classic patrol algorithms as scripted policies (SPEC section 6).
+"""The ten classic patrol algorithms as scripted policies (SPEC section 6), and the
+belief-aware ones of issue 14 (``baselines/perceptive.py``, docs/perception.md).
 
 ``ALGORITHMS`` maps each algorithm's name to ``"module:Class"``; :func:`make` builds one::
 
@@ -24,7 +25,17 @@ ALGORITHMS: dict[str, str] = {
     "CBLS": "baselines.bayesian:ConcurrentBayesianLearning",
     "DTAG": "baselines.task_assignment:DynamicTaskAssignmentGreedy",
     "DTAP": "baselines.task_assignment:DynamicTaskAssignmentAuction",
+    # belief-aware (issue 14): HPCC + perception term, latent-inhibition teams
+    "PHPCC": "baselines.perceptive:PerceptiveHPCC",
+    "LIH": "baselines.perceptive:LatentInhibitionHigh",
+    "LIL": "baselines.perceptive:LatentInhibitionLow",
+    "LIM": "baselines.perceptive:LatentInhibitionMixed",
 }
+#: the ten classic algorithms of SPEC 6 (the reference study and the fingerprints)
+CLASSIC: tuple[str, ...] = ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG",
+                            "DTAP")
+#: the belief-aware policies (read their robot's own belief through ``view.own_belief``)
+PERCEPTIVE: tuple[str, ...] = ("PHPCC", "LIH", "LIL", "LIM")
 
 
 def policy_class(name: str) -> type[ScriptedPolicy]:
@@ -54,4 +65,4 @@ def resolve_policy(spec: str, **params: Any):
     return make(spec, **params)
 
 
-__all__ = ["ALGORITHMS", "ScriptedPolicy", "make", "policy_class", "policy_rng", "resolve_policy"]
+__all__ = ["ALGORITHMS", "CLASSIC", "PERCEPTIVE", "ScriptedPolicy", "make", "policy_class", "policy_rng", "resolve_policy"]

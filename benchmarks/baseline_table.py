@@ -39,7 +39,7 @@ def main() -> None:
     ap.add_argument("--noise", type=float, default=0.0)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    jobs = [(args.map, a, args.noise, s) for a in baselines.ALGORITHMS for s in range(args.seeds)]
+    jobs = [(args.map, a, args.noise, s) for a in baselines.CLASSIC for s in range(args.seeds)]
     with ProcessPoolExecutor(args.workers) as ex:
         rows = list(ex.map(one, jobs, chunksize=4))
     print(f"map {Path(args.map).stem}, 8 robots, 3600 s, noise {args.noise}, "
@@ -48,7 +48,7 @@ def main() -> None:
           "algebraic connectivity mean | exchanges mean | interference mean | "
           "wall time / episode (s) |")
     print("|---|---|---|---|---|---|---|---|")
-    for a in baselines.ALGORITHMS:
+    for a in baselines.CLASSIC:
         r = [x for x in rows if x["algorithm"] == a]
         idle = [x["avg_idleness"] for x in r]
         print(f"| {a} | {statistics.mean(idle):.2f} | {statistics.pstdev(idle):.2f} | "

@@ -2,7 +2,9 @@
 
 The classic patrol algorithms coordinate over an instantaneous, global channel (visits,
 intentions).  Scripted policies may read exactly this view plus their own memory; they never see
-the ground truth or any robot's beliefs, and they act only through ``env.step``.  Every array
+the ground truth or another robot's beliefs, and they act only through ``env.step``.  The one
+perception accessor, ``own_belief(i)``, is for the robot a policy is deciding for: robot i's own
+belief vector (what its sensor and its exchanges told it), never another robot's.  Every array
 returned here is a read-only view of the simulator's live state (it changes as the episode runs;
 copy it to keep a snapshot).
 
@@ -29,6 +31,8 @@ copy it to keep a snapshot).
 ``visit_log_since(k)`` the visits with index >= k (cheap incremental reading); ``n_visits``
 ``idleness()``         (m,) ``time - last_visit`` (shared idleness)
 ``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
+``own_belief(i)``      (m,) int8 robot i's OWN ternary belief codes (-1 = 0, 0 = 1/2, +1 = 1);
+                       call it only for the robot being decided (tests guard this)
 =====================  ==========================================================================
 """
 
@@ -132,3 +136,7 @@ class CoordinationView:
 
     def own_idleness(self, i: int) -> np.ndarray:
         return self._sim.now - self._sim.last_visit_by[i]
+
+    def own_belief(self, i: int) -> np.ndarray:
+        """Robot i's own belief vector (read-only live view of its row; SPEC 2.3 codes)."""
+        return _ro(self._sim.beliefs[i])

@@ -18,7 +18,8 @@ def test_registry_matches_disk():
     on_disk = {p.stem for p in pkg.glob("*.py")} - {"__init__", "base"}
     registered = {spec.split(":")[0].split(".")[1] for spec in baselines.ALGORITHMS.values()}
     assert on_disk == registered
-    assert len(ALGS) == 10
+    assert len(baselines.CLASSIC) == 10 and set(baselines.CLASSIC) <= set(ALGS)
+    assert set(baselines.CLASSIC) | set(baselines.PERCEPTIVE) == set(ALGS)
 
 
 @pytest.mark.parametrize("name", ALGS)
@@ -59,19 +60,43 @@ def test_deterministic_and_covers_office(name):
 
 @pytest.mark.parametrize("name", ALGS)
 def test_policy_never_reads_hidden_state(name, monkeypatch):
-    """Policies run with the ground truth and beliefs made unreadable through the view's sim."""
+    """Policies run with the ground truth made unreadable through the view's sim, and the
+    beliefs readable only as the row of the robot being decided (``view.own_belief(i)`` inside
+    ``decide(i)``); the belief-aware policies must actually read their own row."""
     pol = baselines.make(name)
     env = patrol_env.make("office", n_robots=3, duration=300.0, action_mode=pol.action_mode)
     obs, infos = env.reset(seed=0)
     pol.reset(env, seed=0)
     sim = env.unwrapped.sim
+    deciding = []
+    rows_read = []
+
+    class OwnRowOnly:
+        def __getitem__(self, i):
+            if not isinstance(i, int) or not deciding or i != deciding[-1]:
+                raise AssertionError(f"{name} read beliefs[{i!r}] while deciding {deciding}")
+            rows_read.append(i)
+            return sim.beliefs[i]
 
     class Guard:
         def __getattr__(self, item):
-            if item in ("truth", "beliefs", "tracker", "truth_target", "anomalies", "sensor"):
+            if item in ("truth", "tracker", "truth_target", "anomalies", "sensor"):
                 raise AssertionError(f"{name} read sim.{item}")
+            if item == "beliefs":
+                return OwnRowOnly()
             return getattr(sim, item)
 
+    decide = pol.decide
+
+    def guarded_decide(i):
+        deciding.append(i)
+        try:
+            return decide(i)
+        finally:
+            deciding.pop()
+
+    monkeypatch.setattr(pol, "decide", guarded_decide)
     env.unwrapped.view._sim = Guard()
     while env.agents:
         obs, _, _, _, infos = env.step(pol.act(obs, infos))
+    assert bool(rows_read) == (name in baselines.PERCEPTIVE)

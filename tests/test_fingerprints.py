@@ -27,11 +27,12 @@ FINGERPRINTS = {
 
 
 def test_every_algorithm_is_pinned():
-    """The fingerprint table covers the registry exactly."""
-    assert set(FINGERPRINTS) == set(baselines.ALGORITHMS)
+    """The fingerprint table covers the ten classic algorithms exactly (the belief-aware ones
+    are pinned in tests/test_perceptive.py)."""
+    assert set(FINGERPRINTS) == set(baselines.CLASSIC)
 
 
-@pytest.mark.parametrize("alg", list(baselines.ALGORITHMS))
+@pytest.mark.parametrize("alg", list(baselines.CLASSIC))
 def test_summary_fingerprint(alg):
     """The algorithm's office episode gives exactly the pinned summary figures."""
     pol = baselines.make(alg)

@@ -268,7 +268,7 @@ def test_cli_reference_preset_dry_run(capsys):
     path = shared_map("cumberland")
     assert cli_main(["study", "--preset", "reference", "--map", str(path), "--dry-run"]) == 0
     out = capsys.readouterr().out
-    assert f"{len(baselines.ALGORITHMS) * 4 * 20} jobs" in out
+    assert f"{len(baselines.CLASSIC) * 4 * 20} jobs" in out
 
 
 def test_learned_model_is_one_more_algorithm_identified_by_content(tmp_path, monkeypatch):

@@ -352,7 +352,7 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
     import baselines
 
     if name == "reference":
-        d = {"name": "reference", "algorithms": tuple(baselines.ALGORITHMS),
+        d = {"name": "reference", "algorithms": tuple(baselines.CLASSIC),
              "seeds": tuple(range(20)), "grid": {"noise": REFERENCE_NOISE},
              "config": dict(REFERENCE), "trajectory_seeds": (0,)}
         if "map" not in overrides:
