@@ -56,6 +56,12 @@ class PatrolConfig:
         anomaly_on_time, anomaly_off_time: intermittent anomalies: from their appearance they
             stay on for ``anomaly_on_time`` s, then off for ``anomaly_off_time`` s, and so on
             (``anomaly_on_time = 0``, the default, means static).
+        anomaly_schedule, anomaly_appear_rate, anomaly_vanish_rate, anomaly_move_rate:
+            dynamic anomalies (:mod:`patrol_env.sim.anomalies`): explicit changes
+            ``((time, vertex, on), ...)`` with time > 0 and on in {0, 1}, or random rates per
+            hour (new anomalies appear at random vertices; each anomaly vanishes / moves to a
+            random neighbour).  Either the schedule or the rates; not with intermittent
+            anomalies or an appear time.  The initial anomalies are ``anomalies``.
         noise: sensor flip probability p in [0, 1].
         robot_noise: optional per-robot flip probability p_r; the effective flip of robot r is
             ``p + p_r - 2 p p_r``.
@@ -97,6 +103,10 @@ class PatrolConfig:
     anomaly_appear_time: float = 0.0
     anomaly_on_time: float = 0.0
     anomaly_off_time: float = 0.0
+    anomaly_schedule: tuple[tuple[float, int, int], ...] | None = None  # dynamic anomalies
+    anomaly_appear_rate: float = 0.0
+    anomaly_vanish_rate: float = 0.0
+    anomaly_move_rate: float = 0.0
     noise: float = 0.0
     robot_noise: tuple[float, ...] | None = None
     comm_range: float = 5.0
@@ -164,6 +174,7 @@ class PatrolConfig:
             _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
         _check(self.anomaly_on_time == 0.0 or self.anomaly_off_time > 0.0, "anomaly_off_time",
                self.anomaly_off_time, "> 0 when anomaly_on_time > 0 (intermittent anomalies)")
+        self._check_dynamic_anomalies()
         _check(_finite(self.reward_f_weight), "reward_f_weight", self.reward_f_weight,
                "a finite number")
         for name in ("interference", "visit_on_pass", "record_series", "record_trajectories"):
@@ -174,6 +185,30 @@ class PatrolConfig:
         _check(self.reward in REWARD_MODES, "reward", self.reward, f"one of {REWARD_MODES}")
         _check(self.invalid_action in INVALID_ACTION_MODES, "invalid_action",
                self.invalid_action, f"one of {INVALID_ACTION_MODES}")
+
+    def _check_dynamic_anomalies(self) -> None:
+        """Validate (and normalise) the dynamic-anomaly fields (sim/anomalies.py)."""
+        rates = ("anomaly_appear_rate", "anomaly_vanish_rate", "anomaly_move_rate")
+        for name in rates:
+            v = getattr(self, name)
+            _check(_finite(v) and v >= 0, name, v, "a finite number >= 0 (per hour)")
+        sch = self.anomaly_schedule
+        if sch is not None:
+            ok = isinstance(sch, (list, tuple)) and all(
+                isinstance(c, (list, tuple)) and len(c) == 3 and _finite(c[0]) and c[0] > 0
+                and isinstance(c[1], int) and not isinstance(c[1], bool) and c[1] >= 0
+                and c[2] in (0, 1) and not isinstance(c[2], bool) for c in sch)
+            _check(ok, "anomaly_schedule", sch,
+                   "a sequence of (time > 0, vertex id >= 0, on in {0, 1}) changes")
+            sch = tuple((float(c[0]), int(c[1]), int(c[2])) for c in sch) or None
+            object.__setattr__(self, "anomaly_schedule", sch)
+        rated = any(getattr(self, r) > 0 for r in rates)
+        _check(not (sch and rated), "anomaly_schedule", sch,
+               "None when a random anomaly rate is set (use one or the other)")
+        if sch or rated:
+            for name in ("anomaly_on_time", "anomaly_appear_time"):
+                _check(getattr(self, name) == 0.0, name, getattr(self, name),
+                       "0 with dynamic anomalies (anomaly_schedule or a rate)")
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -191,6 +226,10 @@ class PatrolConfig:
                     raise ValueError(
                         f"PatrolConfig.{name} = {vs!r}: vertex {bad[0]} is not a vertex of "
                         f"{source} (vertices 0..{n_vertices - 1})")
+        bad = [c for c in self.anomaly_schedule or () if c[1] >= n_vertices]
+        if bad:
+            raise ValueError(f"PatrolConfig.anomaly_schedule: vertex {bad[0][1]} (change "
+                             f"{bad[0]}) is not a vertex of {source} (vertices 0..{n_vertices - 1})")
         if self.anomalies == "random" and self.n_anomalies > n_vertices:
             raise ValueError(f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has only "
                              f"{n_vertices} vertices")

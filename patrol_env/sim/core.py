@@ -39,7 +39,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from patrol_env.sim import metrics as M
+from patrol_env.sim.anomalies import build_schedule
 from patrol_env.sim.contacts import ContactSearch
+from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
 from patrol_env.sim.motion import INF, bbox, path_pieces, position, travel_time, turn_angle
 from patrol_env.sim.perception import Sensor, effective_flip, fuse, fuse_vectors
@@ -125,9 +127,15 @@ class PatrolSim(ContactSearch, Readout):
             self._schedule_switch(0.0, on=True)
         elif cfg.anomaly_appear_time < cfg.duration:
             self._push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
+        # dynamic anomalies (sim/anomalies.py): one TRUTH event (a = 2, b = index) per change
+        self.schedule = build_schedule(cfg, self.graph.neighbors, anomalies, rng)
+        for k, change in enumerate(self.schedule):
+            self._push(change[0], TRUTH, 2, k, 0)
         self.sensor = Sensor(self.flip, rng)
         self.beliefs = np.zeros((n, m), dtype=np.int8)
         self.tracker = M.BeliefTracker(self.beliefs, self.truth, self.q, 0.0, cfg.record_series)
+        self.detection = DetectionTracker(self.truth, 0.0)  # sim/detection.py
+        self.tracker.listener = self.detection.consensus
         # robots
         self.vertex = list(self.start_vertices)
         self.prev: list[int] = [-1] * n
@@ -233,6 +241,7 @@ class PatrolSim(ContactSearch, Readout):
         self.visit_count_by[i, v] += 1
         self.visit_log.append((t, i, v))
         reading = self.sensor.read(i, int(self.truth[v]))
+        self.detection.reading(t, v, reading)
         old = int(self.beliefs[i, v])
         new = fuse(old, 1 if reading else -1)
         if new != old:
@@ -314,12 +323,18 @@ class PatrolSim(ContactSearch, Readout):
                 if ver == self.pair_version[b][a]:
                     self._pair_pending[b][a] -= 1
                     self._pause(a, t)
-            else:  # TRUTH: a = 1 switches the anomalies on, 0 off
-                self.truth[:] = self.truth_target if a else 0
+            else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
+                if a == 2:
+                    _, v, on = self.schedule[b]
+                    self.truth[v] = on
+                else:
+                    self.truth[:] = self.truth_target if a else 0
                 self.tracker.retruth(self.truth, t)
                 self.tracker.consensus_time = None
                 self.tracker._after(t)
-                self._schedule_switch(t, on=bool(a))
+                self.detection.truth(t, self.truth)
+                if a != 2:
+                    self._schedule_switch(t, on=bool(a))
 
     def _schedule_switch(self, t: float, on: bool) -> None:
         """Intermittent anomalies: the next on/off switch after the one at time t."""

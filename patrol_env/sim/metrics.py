@@ -144,6 +144,8 @@ class BeliefTracker:
         self.t_last = t
         self.consensus_time: float | None = None
         self.first_positive = np.full(self.m, np.nan)
+        #: optional ``listener(t, v, up)`` told of every start (up) / end of positive consensus
+        self.listener = None
         self.version = 0
         self.retruth(truth, t)
 
@@ -206,6 +208,8 @@ class BeliefTracker:
         if d.any():
             self.pos += d
             self._mark_positive(t)
+            if self.listener is not None:
+                self._tell(t, d)
         self._after(t)
 
     def changed_one(self, i: int, v: int, old: int, t: float) -> None:
@@ -233,7 +237,16 @@ class BeliefTracker:
         if old == 1 or new == 1:
             self.pos[v] += 1 if new == 1 else -1
             self._mark_positive(t)
+            if self.listener is not None and self.pos[v] == (self.q if new == 1 else self.q - 1):
+                self.listener(t, v, new == 1)
         self._after(t)
+
+    def _tell(self, t: float, d: np.ndarray) -> None:
+        """Tell the listener which vertices crossed the quorum after ``pos += d``."""
+        was = (self.pos - d) >= self.q
+        now = self.pos >= self.q
+        for v in np.flatnonzero(was != now):
+            self.listener(t, int(v), bool(now[v]))
 
     def _mark_positive(self, t: float) -> None:
         hit = np.flatnonzero((self.pos >= self.q) & np.isnan(self.first_positive))

@@ -101,6 +101,7 @@ class Readout:
             "decisions": int(sum(self.decisions)),
             "visits": len(self.visit_log),
             "invalid_actions": self.invalid_actions,
+            **self.detection.live(),  # sim/detection.py
         }
         return out
 
@@ -121,4 +122,5 @@ class Readout:
         out["vertex_mean_interval"] = [(s / c if c else None) for s, c in
                                        zip(self._isum, self._icnt)]
         out["quorum"] = self.q
+        out.update(self.detection.summary(self.now))  # detection metrics (sim/detection.py)
         return out

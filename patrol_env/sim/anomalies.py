@@ -1,0 +1,103 @@
+"""Dynamic anomalies: a schedule of ground-truth changes drawn at reset (SPEC 2.1, issue 14).
+
+The schedule is a list of changes ``(time, vertex, on)`` (``on`` = 1: the anomaly appears at
+``vertex``, 0: it disappears), sorted by time; equal times keep their list order (a move is its
+"off" then its "on").  The simulator pushes one ``TRUTH`` event per change
+(:mod:`patrol_env.sim.core`), so changes happen at exact times between the other events.  Two
+sources, from the config (mutually exclusive, checked there):
+
+``anomaly_schedule``
+    explicit changes, used as given (times > 0; the initial anomalies are ``anomalies``).
+``anomaly_appear_rate``, ``anomaly_vanish_rate``, ``anomaly_move_rate`` (per hour)
+    a continuous-time Markov process started at t = 0 from the initial anomalies, simulated
+    exactly (Gillespie) with the episode generator up to ``duration``.  With A the set of
+    anomalous vertices and m the number of vertices, the next event comes after an exponential
+    time of total rate ``R = a [|A| < m] + (v + k) |A|`` (a, v, k the three rates in 1/s):
+
+    * appear (rate a): a uniformly random vertex not in A becomes anomalous;
+    * vanish (rate v per anomaly): a uniformly random anomaly disappears;
+    * move (rate k per anomaly): a uniformly random anomaly moves to a uniformly random
+      neighbour not in A (two changes at the same time: off, then on); with no such neighbour
+      nothing changes.
+
+    Draw order per event: the waiting time (``rng.exponential``), the event type
+    (``rng.random``), then the vertices (``rng.integers`` over sorted candidate lists).
+
+Nothing is drawn when every rate is 0 and no schedule is given, so static and intermittent
+anomalies keep their random streams (and trajectories) unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+Change = tuple[float, int, int]
+
+
+def is_dynamic(cfg: Any) -> bool:
+    """Whether the config asks for dynamic anomalies (a schedule or a positive rate)."""
+    return bool(cfg.anomaly_schedule) or any(
+        r > 0 for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate, cfg.anomaly_move_rate))
+
+
+def build_schedule(cfg: Any, neighbors: Sequence[Sequence[int]], initial: Sequence[int],
+                   rng: np.random.Generator) -> list[Change]:
+    """The episode's changes after t = 0 (see the module docstring); [] for static anomalies."""
+    if cfg.anomaly_schedule:
+        order = sorted(range(len(cfg.anomaly_schedule)), key=lambda k: cfg.anomaly_schedule[k][0])
+        return [tuple(cfg.anomaly_schedule[k]) for k in order]
+    if not is_dynamic(cfg):
+        return []
+    m = len(neighbors)
+    a, v, k = (r / 3600.0 for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate,
+                                    cfg.anomaly_move_rate))
+    active = set(int(x) for x in initial)
+    out: list[Change] = []
+    t = 0.0
+    while True:
+        ra = a if len(active) < m else 0.0
+        rv, rk = v * len(active), k * len(active)
+        total = ra + rv + rk
+        if total <= 0.0:
+            return out
+        t += float(rng.exponential(1.0 / total))
+        if t >= cfg.duration:
+            return out
+        u = float(rng.random()) * total
+        if u < ra:
+            free = [x for x in range(m) if x not in active]
+            x = free[int(rng.integers(len(free)))]
+            active.add(x)
+            out.append((t, x, 1))
+            continue
+        cur = sorted(active)
+        x = cur[int(rng.integers(len(cur)))]
+        if u < ra + rv:
+            active.discard(x)
+            out.append((t, x, 0))
+            continue
+        dest = [int(w) for w in sorted(neighbors[x]) if int(w) not in active]
+        if not dest:
+            continue
+        w = dest[int(rng.integers(len(dest)))]
+        active.discard(x)
+        active.add(w)
+        out += [(t, x, 0), (t, w, 1)]
+
+
+def truth_at(initial: Sequence[int], changes: Sequence[Change], m: int, t: float) -> np.ndarray:
+    """The 0/1 ground truth at time t (changes at exactly t applied) from the initial anomalies
+    and a change list: the reference the tests check the simulator against."""
+    s = np.zeros(m, dtype=np.int8)
+    s[list(initial)] = 1
+    for tc, x, on in changes:
+        if tc > t:
+            break
+        s[x] = on
+    return s
+
+
+__all__ = ["Change", "build_schedule", "is_dynamic", "truth_at"]
