@@ -13,6 +13,9 @@ other than noise and seed; most studies have one):
   how many did.
 * Pearson r and p between time to 85 % consensus and algebraic connectivity per noise level
   ("n/a" with the reason when there are fewer than 3 points or an input is constant).
+* Detection (when the runs carry the detection metrics, :mod:`patrol_env.study.tradeoff`):
+  per algorithm and noise level, idleness, F-score and the detection times, and the
+  coverage/perception trade-off figure.
 * Figures: algebraic connectivity boxplot, consensus time vs connectivity, TP/FP bars, mean
   system error over time, one run's trajectory plot and its communication network plot.
 
@@ -30,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from patrol_env.study import plots
+from patrol_env.study import plots, tradeoff
 from patrol_env.study.tables import Table, best_two, fmt_num, page
 
 #: seconds of trajectory drawn by default (a whole hour of patrol is an unreadable tangle)
@@ -312,6 +315,11 @@ def _render(df_all, out: Path, store, run, source: str, study, window) -> dict[s
                                                          stem("consensus_vs_connectivity"))))
         sec_figs.append(("TP consensus proportion and FP consensus count",
                          plots.tp_fp_bars(cf, algs, noises, stem("tp_fp"))))
+        if tradeoff.has_detection(df):  # detection metrics (issue 14): study/tradeoff.py
+            sec_tables.append(tradeoff.detection_table(df, algs, noises))
+            sec_figs.append(("Coverage/perception trade-off: idleness against F-score and "
+                             "time to TP consensus", tradeoff.figure(df, algs, noises,
+                                                                     stem("tradeoff"))))
         if store is not None:
             grid = np.linspace(0.0, float(df["duration"].max()), 361)
             curves = mean_error_curves(store, df, grid)

@@ -41,6 +41,10 @@ REFERENCE = {
 REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
 #: the demo's preferred algorithms; those not importable yet are left out
 DEMO_ALGORITHMS = ("RAND", "CR", "SEBS", "CGG")
+#: the perception study (issue 14, docs/perception.md): idleness-only against belief-aware
+#: policies and latent-inhibition teams, static vs moving anomaly, noise 0-20 %
+PERCEPTION_ALGORITHMS = ("CR", "HPCC", "SEBS", "PHPCC", "LIH", "LIL", "LIM")
+PERCEPTION_GRID = {"noise": (0.0, 0.10, 0.20), "anomaly_move_rate": (0.0, 6.0)}
 
 
 class StudyError(ValueError):
@@ -347,8 +351,9 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
 
 
 def preset(name: str, **overrides: Any) -> dict[str, Any]:
-    """The study dict of a named preset (``reference`` or ``demo``), updated by ``overrides``
-    (e.g. ``map=PATH`` for the reference study); pass it to :meth:`StudySpec.from_dict`."""
+    """The study dict of a named preset (``reference``, ``demo`` or ``perception``), updated
+    by ``overrides`` (e.g. ``map=PATH`` for the reference study; ``map=("office", PATH)`` adds
+    cumberland to the perception study); pass it to :meth:`StudySpec.from_dict`."""
     import baselines
 
     if name == "reference":
@@ -362,6 +367,11 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
         d = {"name": "demo", "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
              "seeds": (0, 1, 2), "grid": {"noise": (0.0, 0.10)},
              "config": {"n_robots": 8, "duration": 3600.0}, "trajectory_seeds": (0,)}
+    elif name == "perception":  # add cumberland with --map office --map PATH (docs/perception.md)
+        d = {"name": "perception", "algorithms": PERCEPTION_ALGORITHMS,
+             "seeds": tuple(range(5)),
+             "grid": dict(PERCEPTION_GRID), "config": {"n_robots": 8, "duration": 3600.0},
+             "trajectory_seeds": (0,)}
     else:
         raise StudyError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
     if "map" in overrides:
@@ -371,4 +381,4 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
     return d
 
 
-PRESETS = ("reference", "demo")
+PRESETS = ("reference", "demo", "perception")
