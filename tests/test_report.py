@@ -16,7 +16,7 @@ from patrol_env.study.store import ResultStore, encode_array
 from patrol_env.study.tables import best_two
 
 FIGURES = ("connectivity_boxplot", "consensus_vs_connectivity", "tp_fp", "system_error",
-           "trajectory", "network")
+           "trajectory", "network", "tradeoff")  # tradeoff: detection metrics (issue 14)
 TABLES = ("Summary: average graph idleness and F-score",
           "Consensus on the anomaly: TP proportion and FP count", "Time to 85 % consensus",
           "Consensus time vs algebraic connectivity (Pearson)")
