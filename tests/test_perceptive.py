@@ -141,3 +141,32 @@ def test_perception_and_inhibition_change_trajectories():
     ref = trajectory("HPCC")[0]
     assert trajectory("PHPCC")[0] != ref
     assert trajectory("LIH")[0] != ref
+
+
+# ---- fingerprints (as tests/test_fingerprints.py for the classic ten) --------------------------
+# (avg_idleness, exchanges, interference, f_score, decisions, algebraic connectivity) of one
+# office episode (8 robots, 3600 s, noise 0.1, seed 3).  Re-pin only for an intended change.
+FINGERPRINTS = {
+    "PHPCC": (69.200416418, 761, 563, 0.984860558, 2989, 176.964891),
+    "LIH": (75.695278383, 598, 455, 0.971567831, 3102, 144.933141),
+    "LIL": (59.453780181, 547, 415, 0.975060338, 3013, 130.742016),
+    "LIM": (73.782035861, 697, 499, 0.985691574, 3094, 167.566115),
+}
+
+
+def test_every_perceptive_policy_is_pinned():
+    assert set(FINGERPRINTS) == set(baselines.PERCEPTIVE)
+
+
+@pytest.mark.parametrize("alg", list(baselines.PERCEPTIVE))
+def test_perceptive_fingerprint(alg):
+    pol = baselines.make(alg)
+    env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode)
+    s = patrol_env.rollout(env, pol, seed=3)
+    got = (s["avg_idleness"], s["exchanges"], s["interference"], s["f_score"], s["decisions"],
+           s["algebraic_connectivity"])
+    want = FINGERPRINTS[alg]
+    assert got[1:3] == want[1:3] and got[4] == want[4], (alg, got)
+    assert got[0] == pytest.approx(want[0], abs=1e-8)
+    assert got[3] == pytest.approx(want[3], abs=1e-8)
+    assert got[5] == pytest.approx(want[5], abs=1e-5)
