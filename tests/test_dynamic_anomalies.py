@@ -110,6 +110,11 @@ def test_truth_follows_the_schedule_and_is_recorded():
     want = [[0.0, v, 1] for v in init] + [list(c) for c in sim.schedule]
     assert s["truth_changes"] == want
     assert s["anomaly_onsets"] == sum(1 for c in want if c[2] == 1)
+    for e in s["anomaly_episodes"]:  # every detection time lies inside its episode
+        span = (e["end"] if e["end"] is not None else s["time"]) - e["onset"]
+        for key in ("reading", "consensus"):
+            assert e[key] is None or 0.0 <= e[key] <= span
+        assert (e["lost"] is not None) <= bool(e["held_at_end"])
     other = patrol_env.make("office", **kw)
     patrol_env.rollout(other, baselines.make("CR"), seed=4)
     assert other.unwrapped.sim.schedule == sim.schedule
@@ -143,6 +148,18 @@ def test_detection_times_by_hand():
     assert s["consensus_loss_time"] == pytest.approx(16.6 + 2 * math.pi)
     assert (s["stale_consensus_episodes"], s["consensus_loss_pending"]) == (1, 0)
     assert s["false_alarms"] == 0 and s["false_alarm_rate"] == 0.0
+
+
+def test_intermittent_anomalies_make_one_episode_per_on_period():
+    """on 100 s / off 50 s from t = 0 over 400 s: episodes [0, 100), [150, 250), [300, end)."""
+    env = patrol_env.make("office", n_robots=3, duration=400.0, anomaly_on_time=100.0,
+                          anomaly_off_time=50.0)
+    s = patrol_env.rollout(env, baselines.make("CR"), seed=0)
+    v = s["anomalies"][0]
+    assert [(e["vertex"], e["onset"], e["end"]) for e in s["anomaly_episodes"]] == [
+        (v, 0.0, 100.0), (v, 150.0, 250.0), (v, 300.0, None)]
+    assert s["truth_changes"] == [[0.0, v, 1], [100.0, v, 0], [150.0, v, 1], [250.0, v, 0],
+                                  [300.0, v, 1]]
 
 
 def test_false_alarm_by_hand():
