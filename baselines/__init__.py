@@ -23,7 +23,7 @@ ALGORITHMS: dict[str, str] = {
     "SEBS": "baselines.bayesian:StateExchangeBayesian",
     "CBLS": "baselines.bayesian:ConcurrentBayesianLearning",
     "DTAG": "baselines.task_assignment:DynamicTaskAssignmentGreedy",
-    "DTAP": "baselines.task_assignment:DynamicTaskAssignmentAuction",
+    "DTAP": "baselines.auction:DynamicTaskAssignmentAuction",
 }
 
 

@@ -1,4 +1,5 @@
-"""DTAG and DTAP (SPEC 6): characteristic decisions on small hand-made graphs, cumberland runs."""
+"""DTAG and DTAP (SPEC 6): DTAG's characteristic decisions on small hand-made graphs, both on
+cumberland (DTAP's own decisions: tests/test_auction.py)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,8 @@ import pytest
 
 import baselines
 import patrol_env
-from baselines.task_assignment import DynamicTaskAssignmentAuction, DynamicTaskAssignmentGreedy
+from baselines.auction import DynamicTaskAssignmentAuction
+from baselines.task_assignment import DynamicTaskAssignmentGreedy
 from tests.helpers import shared_map
 
 
@@ -147,71 +149,6 @@ def test_dtag_never_heads_for_an_announced_vertex():
             decisions += 1
         obs, _, _, _, infos = env.step(acts)
     assert decisions > 300 and pol.redecisions == 0
-
-
-# ---- DTAP ----------------------------------------------------------------------------------
-def test_dtap_bid_and_centre():
-    """Tasks {2, 3, 4} on a line at x = 0, 2, 5, 6, 10: centre 3 (sums 21, 6, 5, 9), bid(1) = 4 * 4."""
-    pol = DynamicTaskAssignmentAuction()
-    start(line([0.0, 2.0, 5.0, 6.0, 10.0]), [0, 4], pol)
-    for v in (2, 3, 4):
-        pol.broadcast_bid(0, v, 1.0)
-    assert pol.tasks(0) == [2, 3, 4] and pol.tasks(1) == []
-    assert pol.centre(0) == 3 and pol.bid(0, 1) == pytest.approx(16.0)
-    assert pol.centre(1) == 4 and pol.bid(1, 1) == pytest.approx(8.0)  # no tasks: from cur
-    pol.nxt[0], pol.nn[1] = 1, 1
-    assert pol.bid(0, 1) == 0.0 and pol.bid(1, 1) == 0.0  # its next / next-next vertex
-
-
-def test_dtap_lower_bid_wins_ties_to_the_newer():
-    """Recorded bids decide ownership in every robot's records: lower wins, an equal newer bid wins."""
-    pol = DynamicTaskAssignmentAuction()
-    start(line([0.0, 4.0, 8.0]), [0, 2], pol)
-    steps = [(0, 5.0, 0), (1, 3.0, 1), (0, 3.0, 0), (0, 4.0, 1), (1, 4.0, 1), (1, 4.5, 0)]
-    for sender, value, owner in steps:  # the last two: a tie to the newer, the owner's bid rises
-        pol.broadcast_bid(sender, 1, value)
-        assert [pol.owner[h][1] for h in range(2)] == [owner, owner]
-    assert pol.tasks(0) == [1] and pol.tasks(1) == []
-
-
-def test_dtap_first_auctions_by_hand():
-    """At t = 0 robot 0 loses vertex 2 on a tied bid (8 = 8, the reply is newer) and takes 0."""
-    pol = DynamicTaskAssignmentAuction()
-    env, obs, infos = start(line([0.0, 4.0, 8.0, 12.0, 16.0]), [0, 4], pol)
-    # G = 2N = 4, starts zeroed: [0, 4, 4, 4, 0]; U = G - 4 hops.
-    # robot 0, from 0: U = [., 0, -4, -8, -16] -> 1: bids 4 vs 12 -> takes 1 (owns {1}).
-    # from 1: U = [-4, ., 0, -4, -12] -> 2: bid d(2, centre 1) * 2 = 8 vs robot 1's d(2, 4) = 8:
-    #   lost (not stale: 4 < 2.4 + 2 * 1.96); -> 0: 4 * 2 = 8 vs robot 1 (owns {2}) 8 * 2 = 16.
-    # robot 1, from 4: U = [-16, -8, -4, 0, .] -> 3: 4 * 2 = 8 vs robot 0 (centre 0: tie with 1
-    #   goes to cur) 12 * 3 = 36 -> 3; from 3: -> 2: centre 2 (tie with 3), bid 0 vs 24 -> 2.
-    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 3}
-    assert pol.nxt == [1, 3] and pol.nn == [0, 2]
-    assert pol.owner[0] == [0, 0, 1, 1, -1] and pol.owner[1] == pol.owner[0]
-
-
-@pytest.mark.parametrize("robot1_next, taken", [(None, 1), (1, 4)])
-def test_dtap_stale_neighbour_override(robot1_next, taken):
-    """Robot 0 takes its very stale neighbour 1 though robot 1 bids lower (4 < 48), unless
-    robot 1 bids 0 (heading there); then it loses 1, 2, 3 and wins 4 with bid 0."""
-    pol = DynamicTaskAssignmentAuction()
-    start(line([0.0, 4.0, 8.0, 12.0, 16.0, 20.0]), [0, 2], pol)
-    for v in (3, 4, 5):
-        pol.broadcast_bid(0, v, 0.5)  # robot 0 owns {3, 4, 5}: centre 4
-    pol.tables[0].g[:] = [0.0, 100.0, 0.0, 0.0, 0.0, 0.0]  # 100 > 16.7 + 2 * 37.3
-    pol.nxt[1] = robot1_next
-    assert pol.auction(0, 0) == taken
-
-
-def test_dtap_partition_covers_every_vertex():
-    """After 600 s on cumberland with 8 robots every vertex is owned by exactly one robot."""
-    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any",
-                          duration=600.0)
-    pol = DynamicTaskAssignmentAuction()
-    patrol_env.rollout(env, pol, seed=0)
-    owned = [sorted(k for k in range(8) if v in pol.tasks(k)) for v in range(40)]
-    assert all(len(o) == 1 for o in owned), owned
-    assert all(pol.owner[h] == pol.owner[0] for h in range(8))  # the records agree
-    assert len({o[0] for o in owned}) == 8
 
 
 # ---- both ----------------------------------------------------------------------------------

@@ -1,0 +1,292 @@
+"""DTAP (Dynamic Task Assignment with partitioning, auctions), as the reference code runs it.
+
+SPEC 6 after ROS patrolling_sim ``DTASSIPart_Agent.cpp`` on top of ``SSIPatrolAgent.cpp``
+(Morphdust/patrolling_sim d643153; the same files as davidbsp/patrolling_sim).  Line numbers
+below are those files' (``SSI:`` / ``Part:``); docs/baselines.md lists where the published
+description differs.  Goals are travelled by the shortest path without intermediate visits
+(``action_mode = "any"``); path costs are ``graph.native_dist`` (pixels for ``.graph`` maps, the
+reference's Dijkstra over the file costs; ``native_cost=False``: metres).  No random numbers.
+
+Private state of every robot k (one policy object drives the team; robots learn about each other
+ONLY through the messages below, delivered at the sending instant, each robot ignoring its own):
+
+* ``G_k`` (m,): idleness estimates, every entry ``initial_factor * N`` at t = 0 (SSI:188) with
+  N = ``scale_n`` or the NUMBER OF VERTICES (the reference's ``dimension``), growing by
+  ``growth_rate`` per simulated second (ageing = adding the time since the last update).
+* bid records ``(value_k[v], owner_k[v])``, initially (inf, none) (SSI:182; the reference's
+  999999 is never reached).  ``update_bids`` (SSI:795): a bid b from s replaces the record only
+  when ``value >= b`` (``hist = 0``, DTASSI.params); records are never reset.  ``force`` (SSI:490)
+  sets the auctioneer's own bid unconditionally and does NOT refresh its tasks.
+* tasks ``{v : owner_k[v] = k}``, refreshed by ``update_tasks`` (Part:177) after every received
+  bid and when the auctioneer wins; ``n_active`` = their number (Part:206).  The centre is
+  recomputed only when the tasks changed (Part:209): start from ``cur_k`` and its summed path
+  cost to the tasks, then each task v in id order EXCEPT the previous centre replaces it when
+  its sum is strictly lower (Part:139-155).  Initially the centre is the start vertex (Part:88).
+* ``bid_k(v) = pathcost(v, centre_k) * (1 + n_tasks_k)``, 0 when v is k's next or next-next
+  vertex (Part:100-131).
+
+Messages (:attr:`msg_count` counts those sent in the current decision, ``messages`` the totals):
+
+* ``TABLE(i, G_i)``: receivers age their table and take the element-wise min (SSI:807).
+* ``REQUEST(i, v, b)``: receiver k records it (``update_bids``), computes its own bid, records
+  that too, and replies ``BID(k, v, value_k[v])`` only if it then owns v (SSI:857-882): its
+  record's value, which may be an older, lower bid than the one just computed.
+* ``BID(k, v, b)``: receivers record it (SSI:890).
+  Values travel as the reference's Int16 fields (``quantize_messages``): a bid as ``int(b)``, an
+  idleness as ``int(10 G) / 10``; a field above 32767 is sent as 32000 (SSI:645, 676, 771).
+  All robots receive a request before any reply is sent; replies go out in robot id order.
+
+Decision of robot i (``onGoalComplete``, SSI:50-95), at t = 0 and at each arrival:
+
+* t = 0: ``nxt = auction(cur)``; send TABLE; ``nn = auction(nxt)``; go to nxt.
+* arrival at nxt: age ``G_i`` and zero ``G_i`` at the vertex it LEFT (``update_global_idleness``
+  still has the old current vertex, SSI:62, 354); ``cur = nxt, nxt = nn``; ``G_i(nxt) = 0``;
+  send TABLE (the reached vertex is not zeroed in it); ``nn = auction(nxt)``; go to nxt.  When
+  nxt is the vertex just reached (an auction can return its own start, below), the reference's
+  goal is reached at once and the step repeats.
+
+``auction(cv)`` (``compute_next_vertex``, SSI:528-609): age ``G_i`` and zero ``G_i(cur)``;
+exclude cur and cv; repeat: if every vertex is excluded, clear the exclusions except cur (SSI:400,
+109: cv becomes a candidate again, and its bid is 0 when it is the next vertex); take the
+non-excluded v with the largest ``U = G_i(v) - hop_factor hops(cv, v) N`` (SSI:327; ties the
+lowest id) and exclude it; force the own bid, send REQUEST, wait ``min(timeout, 1 + 0.1
+n_active)`` s (SSI:498); take v if ``owner_i[v] = i`` (then update_tasks), or if ``hops(cv, v) <=
+stale_hops``, ``G_i(v) > mean(G_i) + stale_sigmas std(G_i)`` (population) and ``value_i[v] !=
+0`` (a record of 0 is a robot heading there: it locks v, SSI:694-732); else go on.  Messages are
+instantaneous here, so nothing changes while the reference would wait: when one whole pass over
+the candidates leaves every record and centre as the previous pass did, the reference would loop
+forever; then (and after ``max_passes`` passes) the robot takes the pass's first candidate,
+counted in ``deadlocks``.
+
+Not modelled (the env has no per-decision wait): the waits delay nothing here.  In the
+reference the first auction delays the departure at t = 0, and the next-next auction runs while
+the robot travels, delaying its next departure only when it outlasts the leg.  Each decision's
+reference wait is kept in ``last_wait[i]`` (seconds) for a future env hook.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from baselines.base import ScriptedPolicy
+
+INF = math.inf
+INT16_MAX = 32767
+INT16_OVERFLOW = 32000  # what the reference sends instead of a value above INT16_MAX
+
+
+def int16_field(x: float) -> int:
+    """The reference's ``(int)x`` into an Int16 message field (C truncation, 32000 on overflow)."""
+    v = int(x)
+    return INT16_OVERFLOW if v > INT16_MAX else v
+
+
+class DynamicTaskAssignmentAuction(ScriptedPolicy):
+    """DTAP (SPEC 6): sequential single-item auctions with a dynamic partition (module docstring)."""
+
+    name = "DTAP"
+    action_mode = "any"
+    defaults = {
+        "initial_factor": 2.0,  # G(v) starts at initial_factor * N
+        "hop_factor": 2.0,  # U = G - hop_factor * hops * N  (theta_hop = -2)
+        "scale_n": None,  # the N of those two formulas; None = number of vertices
+        "growth_rate": 1.0,  # G grows by this much per second of simulated time
+        "stale_hops": 1,  # override rule: hops(cv, v) <= stale_hops ...
+        "stale_sigmas": 2.0,  # ... and G(v) > mean(G) + stale_sigmas * std(G) ...
+        "timeout": 3.0,  # an auction round waits min(timeout, 1 + 0.1 * n_active) s
+        "quantize_messages": True,  # Int16 message fields as in the reference
+        "max_passes": 50,  # bound on passes over all candidates (see deadlocks)
+        "native_cost": True,  # pathcost in native units (pixels for .graph maps)
+    }
+
+    def on_reset(self) -> None:
+        n, m, g = self.n, self.m, self.graph
+        self._N = float(self.scale_n if self.scale_n is not None else m)
+        cost = np.asarray(g.native_dist if self.native_cost else g.dist)
+        self._cost = cost
+        self._cost_l = cost.tolist()
+        self._hops = np.asarray(g.hops)
+        self._hop_pen = self.hop_factor * self._N * self._hops.astype(np.float64)
+        self._ids = np.arange(m)
+        self.tables = [np.full(m, self.initial_factor * self._N) for _ in range(n)]
+        self._stamp = [0.0] * n
+        self.value = [[INF] * m for _ in range(n)]  # value[k][v]: k's bid record on v
+        self.owner = [[-1] * m for _ in range(n)]  # owner[k][v]: its robot (-1 = none)
+        self._is_task = [[False] * m for _ in range(n)]  # tasks as of the last update_tasks
+        self._dirty: list[set[int]] = [set() for _ in range(n)]
+        self.n_active = [0] * n
+        self.centre = [int(s) for s in self.view.start_vertex]
+        self.cur = [int(s) for s in self.view.start_vertex]
+        self.nxt: list[int | None] = [None] * n
+        self.nn: list[int | None] = [None] * n
+        self._first = [True] * n
+        self.msg_count = 0  # messages sent during the current decision
+        self.messages = {"table": 0, "request": 0, "bid": 0}
+        self.last_wait = [0.0] * n  # the reference's total auction wait of the last decision
+        self.auction_rounds = 0
+        self.deadlocks = 0
+
+    # -- idleness table --------------------------------------------------------------------
+    def age(self, k: int) -> np.ndarray:
+        """Robot k's table aged to now."""
+        t = self.view.time
+        if t != self._stamp[k]:
+            self.tables[k] += self.growth_rate * (t - self._stamp[k])
+            self._stamp[k] = t
+        return self.tables[k]
+
+    def send_table(self, i: int) -> None:
+        """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
+        g = self.tables[i]
+        if self.quantize_messages:  # int(10 G) / 10, G >= 0: truncation is the floor
+            q = np.floor(10.0 * g)
+            g = np.where(q > INT16_MAX, float(INT16_OVERFLOW), q) / 10.0
+        for k in range(self.n):
+            if k != i:
+                np.minimum(self.age(k), g, out=self.tables[k])
+        self._sent("table")
+
+    def _sent(self, kind: str) -> None:
+        self.messages[kind] += 1
+        self.msg_count += 1
+
+    # -- bid records -----------------------------------------------------------------------
+    def record(self, k: int, v: int, b: float, sender: int) -> None:
+        """``update_bids``: robot k records bid b of ``sender`` on v if it is at most the record."""
+        if self.value[k][v] >= b:
+            self.value[k][v] = b
+            if self.owner[k][v] != sender:
+                self.owner[k][v] = sender
+                self._dirty[k].add(v)
+        self.update_tasks(k)
+
+    def force(self, k: int, v: int, b: float) -> None:
+        """``force_bid``: robot k sets its own bid on v (its tasks are not refreshed)."""
+        self.value[k][v] = b
+        if self.owner[k][v] != k:
+            self.owner[k][v] = k
+            self._dirty[k].add(v)
+
+    def update_tasks(self, k: int) -> None:
+        """Tasks from the records; the centre is recomputed only when they changed."""
+        dirty = self._dirty[k]
+        if not dirty:
+            return
+        own, is_task = self.owner[k], self._is_task[k]
+        changed = False
+        for v in dirty:
+            now = own[v] == k
+            if now != is_task[v]:
+                is_task[v] = now
+                self.n_active[k] += 1 if now else -1
+                changed = True
+        dirty.clear()
+        if changed:
+            self._recentre(k)
+
+    def _recentre(self, k: int) -> None:
+        tasks = self.tasks(k)
+        best = self.cur[k]
+        if tasks:
+            cand = [best] + [v for v in tasks if v != self.centre[k]]
+            sums = self._cost[np.ix_(cand, tasks)].sum(axis=1)
+            best = cand[int(np.argmin(sums))]  # the first minimum: strict improvement only
+        self.centre[k] = best
+
+    def tasks(self, k: int) -> list[int]:
+        """Robot k's tasks as of its last update_tasks (ascending)."""
+        return [v for v, t in enumerate(self._is_task[k]) if t]
+
+    def bid(self, k: int, v: int) -> float:
+        """Robot k's bid on v: pathcost(v, centre) (1 + tasks), 0 for its next / next-next."""
+        if v == self.nxt[k] or v == self.nn[k]:
+            return 0.0
+        return self._cost_l[v][self.centre[k]] * (1 + self.n_active[k])
+
+    def _field(self, b: float) -> float:
+        return float(int16_field(b)) if self.quantize_messages else b
+
+    def request(self, i: int, v: int, b: float) -> None:
+        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order."""
+        self._sent("request")
+        sent = self._field(b)
+        replies = []
+        for k in range(self.n):
+            if k == i:
+                continue
+            self.record(k, v, sent, i)
+            self.record(k, v, self.bid(k, v), k)
+            if self.owner[k][v] == k:
+                replies.append((k, self._field(self.value[k][v])))
+        for k, r in replies:
+            self._sent("bid")
+            for j in range(self.n):
+                if j != k:
+                    self.record(j, v, r, k)
+
+    # -- auction ---------------------------------------------------------------------------
+    def utility(self, i: int, cv: int) -> np.ndarray:
+        """Robot i's U(cv, v) = G(v) - hop_factor hops(cv, v) N for every v."""
+        return self.tables[i] - self._hop_pen[cv]
+
+    def auction(self, i: int, cv: int) -> int:
+        """``compute_next_vertex(cv)`` of robot i: the vertex it takes (module docstring)."""
+        g = self.age(i)
+        cur = self.cur[i]
+        g[cur] = 0.0
+        order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
+        mean = float(g.sum()) / self.m
+        stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
+        hops = self._hops[cv]
+        excluded = {cur, cv}
+        first = None
+        before = None
+        for _ in range(self.max_passes):
+            for v in order:
+                if v in excluded:
+                    continue
+                if first is None:
+                    first = v
+                self.auction_rounds += 1
+                self.last_wait[i] += min(self.timeout, 1.0 + 0.1 * self.n_active[i])
+                self.force(i, v, self.bid(i, v))
+                self.request(i, v, self.value[i][v])
+                if self.owner[i][v] == i:
+                    self.update_tasks(i)
+                    return v
+                if hops[v] <= self.stale_hops and g[v] > stale and self.value[i][v] != 0.0:
+                    return v
+            snap = repr((self.value, self.owner, self._is_task, self.n_active, self.centre))
+            if snap == before:
+                break  # this pass repeated the last one: the reference would loop forever
+            before = snap
+            excluded = {cur}
+        self.deadlocks += 1
+        return int(first)
+
+    def _goal_complete(self, i: int) -> None:
+        """``onGoalComplete`` after the first: the robot has reached ``nxt``."""
+        g = self.age(i)
+        g[self.cur[i]] = 0.0
+        self.cur[i] = int(self.nxt[i])
+        self.nxt[i] = self.nn[i]
+        self.nn[i] = None
+        g[self.nxt[i]] = 0.0
+        self.send_table(i)
+        self.nn[i] = self.auction(i, self.nxt[i])
+
+    def decide(self, i: int) -> int:
+        self.msg_count = 0
+        self.last_wait[i] = 0.0
+        if self._first[i]:
+            self._first[i] = False
+            self.nxt[i] = self.auction(i, self.cur[i])
+            self.send_table(i)
+            self.nn[i] = self.auction(i, self.nxt[i])
+        else:
+            self._goal_complete(i)
+            while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
+                self._goal_complete(i)
+        return int(self.nxt[i])

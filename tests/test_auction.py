@@ -1,0 +1,195 @@
+"""DTAP as the reference code runs it (baselines/auction.py): hand-computed decisions on lines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import patrol_env
+from baselines.auction import DynamicTaskAssignmentAuction, int16_field
+from tests.helpers import shared_map
+from tests.test_task_assignment import line, start
+
+INF = float("inf")
+# Line 0 (x=0) - 1 (4) - 2 (8) - 3 (12) - 4 (16): m = 5, so N = 5, G starts at 10 and
+# U(cv, v) = G(v) - 2 hops(cv, v) 5.
+LINE5 = line([0.0, 4.0, 8.0, 12.0, 16.0])
+
+
+def test_scale_is_the_number_of_vertices():
+    """G starts at 2N and U charges 2 hops N with N = 5 vertices (not the 2 robots)."""
+    pol = DynamicTaskAssignmentAuction()
+    start(LINE5, [0, 4], pol)
+    assert pol.tables[0].tolist() == [10.0] * 5
+    assert pol.utility(0, 0).tolist() == [10.0, 0.0, -10.0, -20.0, -30.0]
+    pol = DynamicTaskAssignmentAuction(scale_n=2)  # overridable
+    start(LINE5, [0, 4], pol)
+    assert pol.tables[1].tolist() == [4.0] * 5 and pol.utility(1, 4)[0] == 4.0 - 16.0
+
+
+def test_records_are_sticky_and_forced():
+    """A record changes only for a bid at most its value (an equal bid takes it over); the
+    auctioneer's own bid is forced; records of different robots may differ."""
+    pol = DynamicTaskAssignmentAuction()
+    start(LINE5, [0, 4], pol)
+    steps = [(5.0, 0, 5.0, 0), (6.0, 1, 5.0, 0), (5.0, 1, 5.0, 1), (0.0, 0, 0.0, 0),
+             (0.0, 1, 0.0, 1), (3.0, 0, 0.0, 1)]  # a record of 0 yields only to another 0
+    for b, sender, value, owner in steps:
+        pol.record(1, 2, b, sender)
+        assert (pol.value[1][2], pol.owner[1][2]) == (value, owner)
+    pol.force(1, 2, 9.0)
+    assert (pol.value[1][2], pol.owner[1][2]) == (9.0, 1)
+    assert (pol.value[0][2], pol.owner[0][2]) == (INF, -1)  # robot 0's records are its own
+
+
+def test_reply_is_the_record_and_only_by_its_owner():
+    """Robot 1 owns vertex 2 with an old bid of 3: to robot 0's request (5) it replies 3, not its
+    fresh bid (8 from its start 4); robot 0 records 3 and loses.  A non-owner does not reply."""
+    pol = DynamicTaskAssignmentAuction()
+    start(LINE5, [0, 4], pol)
+    pol.record(1, 2, 3.0, 1)
+    pol.centre[1] = 4
+    assert pol.bid(1, 2) == 8.0 * (1 + 1)  # it owns {2}: 8 px from its centre, times 2
+    pol.force(0, 2, 5.0)
+    pol.request(0, 2, 5.0)
+    assert (pol.value[1][2], pol.owner[1][2]) == (3.0, 1)
+    assert (pol.value[0][2], pol.owner[0][2]) == (3.0, 1)
+    assert pol.messages == {"table": 0, "request": 1, "bid": 1}
+    pol.record(1, 3, 1.0, 0)  # robot 1 holds robot 0's bid 1 on vertex 3: no reply to 2
+    pol.force(0, 3, 2.0)
+    pol.request(0, 3, 2.0)
+    assert pol.messages["bid"] == 1 and pol.owner[0][3] == 0
+
+
+def test_centre_recomputed_on_task_change_and_skips_the_previous():
+    """Line at x = 0, 2, 5, 6, 10, robot 0 at 0; tasks added one by one (summed path costs):
+    {2}: cur 0: 5, 2: 0 -> 2.  {2, 3}: cur 11, 3: 1 (2, the previous centre, is skipped: it
+    would tie at 1 and come first) -> 3.  {2, 3, 4}: cur 21, 2: 6, 4: 9 (3 skipped: it would
+    win with 5) -> 2.  A record that changes no task leaves the centre alone."""
+    pol = DynamicTaskAssignmentAuction()
+    start(line([0.0, 2.0, 5.0, 6.0, 10.0]), [0, 4], pol)
+    centres = []
+    for v in (2, 3, 4):
+        pol.record(0, v, 1.0, 0)
+        centres.append(pol.centre[0])
+    assert centres == [2, 3, 2] and pol.tasks(0) == [2, 3, 4] and pol.n_active[0] == 3
+    assert pol.bid(0, 1) == 3.0 * 4
+    pol.cur[0] = 4
+    pol.record(0, 1, 7.0, 1)  # not a task of robot 0: no recomputation from the new cur
+    assert pol.centre[0] == 2
+
+
+def test_first_decisions_by_hand():
+    """At t = 0 on LINE5 with robots at 0 and 4 (comments: the hand computation)."""
+    pol = DynamicTaskAssignmentAuction()
+    env, obs, infos = start(LINE5, [0, 4], pol)
+    # Robot 0, G0 = [0, 10, 10, 10, 10].  Auction from 0: U = [., 0, -10, -20, -30].
+    #   1: bid 4 (from centre 0); robot 1 bids 12, records (4, 0), no reply -> won; tasks {1},
+    #   centre 1 (sums 4, 0).  TABLE [0, 10, 10, 10, 10].
+    # Auction from 1 (cur 0, 1 excluded): U = [-10, ., 0, -10, -20].
+    #   2: bid 4 * 2 = 8; robot 1 bids 8 * 1 = 8 (equal: it takes the record), replies 8 ->
+    #      lost; not stale (10 < 8 + 2 * 4).  Robot 1: tasks {2}, centre 2.
+    #   3: bid 8 * 2 = 16; robot 1: 4 * 2 = 8, replies 8 -> lost.  Robot 1: tasks {2, 3}:
+    #      centre 3 (cur 4: 12; 2 is the previous centre, skipped; 3: 4).
+    #   4: bid 12 * 2 = 24; robot 1: 4 * 3 = 12, replies 12 -> lost.  Robot 1: {2, 3, 4},
+    #      centre 4 (cur 4: 12; 2: 12 is not lower; 3 skipped).
+    #   all lost: the exclusions are cleared but for cur 0; 1 (U = 10) comes first, its bid is
+    #   0 (its next vertex) -> won: nn = 1 = nxt.  5 rounds: waits 1.0 + 4 * 1.1 = 5.4 s.
+    # Robot 1, G1 = min([10, 10, 10, 10, 0], TABLE) = [0, 10, 10, 10, 0]; centre 4, 3 tasks.
+    #   From 4: 3 (U 0): forced 4 * 4 = 16; robot 0 holds (8, 1) and bids 8 * 2 = 16 -> no
+    #   reply -> won.  TABLE.  From 3: U = [-30, -10, 0, ., .]:
+    #   2: 8 * 4 = 32; robot 0 bids 4 * 2 = 8 <= its record 8 -> replies 8 -> lost (robot 1
+    #      loses task 2); robot 0: tasks {1, 2}, centre 2 (cur 0: 12; 1 skipped; 2: 4).
+    #   1: 12 * 3 = 36; robot 0 bids 0 (its next) -> replies 0 -> lost, locked (record 0).
+    #   0: 16 * 3 = 48; robot 0 bids 8 * 3 = 24 -> lost.  Pass 2: 3 (U 10) with bid 0 -> won.
+    #   Waits 1.3 + 1.3 + 3 * 1.2 = 6.2 s.
+    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 3}
+    assert pol.nxt == [1, 3] and pol.nn == [1, 3] and pol.centre == [1, 4]
+    assert pol.tasks(0) == [0, 1, 2] and pol.tasks(1) == [3, 4]
+    assert pol.value[0] == [24.0, 0.0, 8.0, 0.0, 12.0] and pol.owner[0] == [0, 0, 0, 1, 1]
+    assert pol.last_wait == pytest.approx([5.4, 6.2])
+    assert pol.auction_rounds == 10 and pol.deadlocks == 0
+    assert pol.messages == {"table": 2, "request": 10, "bid": 6}
+    assert pol.tables[0].tolist() == [0.0, 10.0, 10.0, 10.0, 0.0]
+
+
+def test_table_shared_at_departure():
+    """On arrival robot 0 zeroes the vertex it LEFT and its next vertex, not the one reached, in
+    the table it sends; robot 1 ages its own and keeps the element-wise minimum."""
+    pol = DynamicTaskAssignmentAuction()
+    env, obs, infos = start(LINE5, [0, 4], pol)
+    pol.act(obs, infos)
+    pol.cur[0], pol.nxt[0], pol.nn[0] = 0, 1, 2  # as if it had left 0 for 1, then 2
+    pol.tables[0][:] = [5.0, 3.0, 7.0, 8.0, 1.25]
+    pol.tables[1][:] = [9.0, 9.0, 9.0, 2.0, 0.0]
+    sent = []
+    pol.send_table = lambda i: sent.append(pol.tables[i].copy()) or \
+        DynamicTaskAssignmentAuction.send_table(pol, i)
+    pol._goal_complete(0)
+    assert sent[0].tolist() == [0.0, 3.0, 0.0, 8.0, 1.25]
+    assert pol.tables[1].tolist() == [0.0, 3.0, 0.0, 2.0, 0.0]
+    assert pol.cur[0] == 1 and pol.nxt[0] == 2
+
+
+def test_int16_message_fields():
+    """Bids travel as C ints, idleness in tenths; a field above 32767 is sent as 32000."""
+    assert [int16_field(x) for x in (12.9, 32767.5, 32768.0, 45000.7)] == [12, 32767, 32000,
+                                                                             32000]
+    pol = DynamicTaskAssignmentAuction()
+    start(LINE5, [0, 4], pol)
+    pol.tables[0][:] = [0.26, 3276.79, 3276.8, 4000.0, 10.0]
+    pol.tables[1][:] = 5000.0
+    pol.send_table(0)
+    assert pol.tables[1].tolist() == [0.2, 3276.7, 3200.0, 3200.0, 10.0]
+
+
+@pytest.mark.parametrize("robot1_next, taken", [(None, 1), (1, 4)])
+def test_stale_neighbour_override_and_zero_lock(robot1_next, taken):
+    """Robot 0 (centre 4, 3 tasks) takes its very stale neighbour 1 though robot 1 bids lower
+    (4 < 48), unless robot 1 bids 0 (heading there): its record 0 locks 1; robot 0 then loses
+    2 (32 vs 8) and 3 (16 vs 12) and wins 4 with bid 0."""
+    pol = DynamicTaskAssignmentAuction()
+    start(line([0.0, 4.0, 8.0, 12.0, 16.0, 20.0]), [0, 2], pol)
+    for v in (3, 4, 5):
+        pol.record(0, v, 0.5, 0)  # robot 0 owns {3, 4, 5}
+    pol.centre[0] = 4
+    pol.tables[0][:] = [0.0, 100.0, 0.0, 0.0, 0.0, 0.0]  # 100 > 16.7 + 2 * 37.3
+    pol.nxt[1] = robot1_next
+    assert pol.auction(0, 0) == taken
+
+
+def test_all_lost_keeps_looping_until_a_pass_repeats():
+    """Robot 1 holds sticky low records on every vertex: robot 0's first auction loses every
+    candidate in every pass; the second pass repeats the first, so it takes the best-U one."""
+    pol = DynamicTaskAssignmentAuction()
+    start(LINE5, [0, 4], pol)
+    for k in (0, 1):
+        for v in range(5):
+            pol.record(k, v, 0.25, 1)
+    assert pol.auction(0, 0) == 1
+    assert pol.deadlocks == 1 and pol.auction_rounds == 8  # two passes over 1, 2, 3, 4
+    assert pol.last_wait[0] == pytest.approx(8.0)
+
+
+def test_round_wait_grows_with_tasks_up_to_the_timeout():
+    """A lone robot wins every first round: waits 1.0 (no task) then 1.1 (one task); with
+    timeout 1.05 the second round waits 1.05."""
+    for timeout, wait in ((3.0, 2.1), (1.05, 2.05)):
+        pol = DynamicTaskAssignmentAuction(timeout=timeout)
+        env, obs, infos = start(LINE5, [0], pol)
+        assert pol.act(obs, infos) == {"robot_0": 1}
+        assert pol.nn == [2] and pol.last_wait == [pytest.approx(wait)]
+        assert pol.msg_count == 3  # request, table, request
+
+
+def test_goal_stays_valid_over_an_episode():
+    """A cumberland episode: every goal is another vertex (the env raises otherwise), the records
+    diverge between robots, and every vertex is some robot's task."""
+    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any",
+                          duration=600.0)
+    pol = DynamicTaskAssignmentAuction()
+    patrol_env.rollout(env, pol, seed=0)
+    owned = {v for k in range(8) for v in pol.tasks(k)}
+    assert owned == set(range(40))
+    assert any(pol.value[k] != pol.value[0] for k in range(1, 8))
+    assert np.isfinite(pol.tables[0]).all()
