@@ -31,6 +31,13 @@ graph neighbours (so no vertex repeats consecutively, and the wrap-around ``rout
 route[0]`` is an edge too).  The reference cumberland route of SPEC 6 is the out-and-back of the
 path 0 ... 25 with K = 5.
 
+Randomness: the reference seeds its route search with ``srand(1000)`` (algorithms.cpp: UHC
+line 1091; ``seed = 1000`` for the cycle and longest-path searches, lines 2556-2564, 1210, 1612), so
+every robot computes the same route in every run.  Here the search draws from
+``numpy.random.default_rng(route_seed)`` (``route_seed = 1000``), never from the episode seed:
+the same route in every run too, though not the reference's route (its rand() sequence and its
+search are not reproduced; SPEC 6 accepts any valid route).
+
 Rotation rule: robot i starts at the first occurrence of its start vertex in ``route[:-1]`` and
 moves to the next entry at every decision.  Robots sharing a start vertex share that occurrence
 (they leave together, as in the reference), unless ``shared_start="spread"``: then the k-th of
@@ -290,8 +297,10 @@ class CyclicGenericGraph(ScriptedPolicy):
     ``hamilton_walks`` (walks per source, 1), ``walk_rule`` ("random" | "warnsdorff"),
     ``search_budget`` (DFS path extensions per source vertex in step 2, 2000),
     ``detour_tries`` (random detour orders tried per K, 1), ``shared_start`` ("same" |
-    "spread": rotation of robots sharing a start vertex).  The route is rebuilt with
-    ``self.rng`` at every reset (reproducible per seed) and kept in ``self.plan``.
+    "spread": rotation of robots sharing a start vertex), ``route_seed`` (1000: the route
+    search draws from its own generator ``default_rng(route_seed)``, so every run on a map and
+    team gets the same route, as the reference's ``srand(1000)`` does; None: from the episode's
+    ``self.rng``, a route per seed).  The route is built at every reset, kept in ``self.plan``.
     """
 
     name = "CGG"
@@ -302,13 +311,15 @@ class CyclicGenericGraph(ScriptedPolicy):
         "search_budget": 2000,
         "detour_tries": 1,
         "shared_start": "same",
+        "route_seed": 1000,
     }
 
     def on_reset(self) -> None:
         if self.shared_start not in SHARED_START:
             raise ValueError(f"CGG: shared_start={self.shared_start!r}; one of {SHARED_START}")
-        build = {k: v for k, v in self.params.items() if k != "shared_start"}
-        self.plan = plan_route(self.graph, self.view.start_vertex, self.rng, **build)
+        build = {k: v for k, v in self.params.items() if k not in ("shared_start", "route_seed")}
+        rng = self.rng if self.route_seed is None else np.random.default_rng(self.route_seed)
+        self.plan = plan_route(self.graph, self.view.start_vertex, rng, **build)
         self._cycle = self.plan.route[:-1]
         occ: dict[int, list[int]] = {}
         for idx, v in enumerate(self._cycle):

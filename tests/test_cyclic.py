@@ -283,6 +283,28 @@ def test_same_seed_same_route_and_metrics():
         assert sa[key] == sb[key]
 
 
+def test_route_is_the_same_in_every_run():
+    """The route search uses its own fixed seed (route_seed = 1000, the reference's srand(1000)):
+    every episode seed gives the same route; route_seed=None draws it from the episode seed."""
+    g = _cumberland()
+    routes = set()
+    for seed in (0, 1, 2, 3):
+        pol = CyclicGenericGraph()
+        env = patrol_env.make(g, n_robots=8, start_vertices=list(CUMBERLAND_STARTS))
+        env.reset(seed=seed)
+        pol.reset(env, seed=seed)
+        routes.add(tuple(pol.plan.route))
+    assert len(routes) == 1
+    assert list(routes.pop()) == build_route(g, CUMBERLAND_STARTS, np.random.default_rng(1000))
+    per_seed = set()
+    for seed in (0, 1, 2, 3):
+        env.reset(seed=seed)
+        pol = CyclicGenericGraph(route_seed=None)
+        pol.reset(env, seed=seed)
+        per_seed.add(tuple(pol.plan.route))
+    assert len(per_seed) > 1
+
+
 def test_full_cumberland_episode_visits_every_vertex():
     """A 3600 s cumberland episode with 8 robots revisits every vertex."""
     g = _cumberland()
