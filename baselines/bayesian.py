@@ -18,7 +18,9 @@ GBS (Greedy Bayesian Strategy)
 SEBS (State Exchange Bayesian Strategy)
     GBS's P with ``G2 = 100`` and ``edge_min = 1`` on every map (no per-map table); when k >= 1
     OTHER robots intend v (their announced goal, :meth:`ScriptedPolicy.intentions`, which includes
-    the goals chosen earlier in the same ``act`` call), P(v) is multiplied by
+    the goals chosen earlier in the same ``act`` call; a robot that has not decided yet at t = 0
+    announces nothing, as the reference's ``tab_intention`` starts at -1, SEBS_Agent.cpp:128-131),
+    P(v) is multiplied by
     ``base ** (N - k) / (base ** N - 1)`` with ``base = factor_base = 2`` (:func:`sebs_factor`).
     Argmax, ties at random.
 CBLS (Concurrent Bayesian Learning Strategy)
@@ -28,17 +30,26 @@ CBLS (Concurrent Bayesian Learning Strategy)
     ``a_v <- (a_v n_v + (t - last_v)) / (n_v + 1); n_v <- n_v + 1; last_v <- t`` (``last_v``
     starts at 0).  The start visits at t = 0 are the first log entries, so a start vertex begins
     with ``n_v = 1, a_v = 0`` and any other vertex with ``n_v = 0, a_v = 0``.  The log is read
-    incrementally (an index of the entries already folded in), never rescanned.
+    incrementally (an index of the entries already folded in), never rescanned.  At t = 0 a
+    robot knows only its own start visit and those of the robots that have already decided
+    (:meth:`visit_counts`; the reference sets ``node_count = 1`` at the own start only,
+    CBLS_Agent.cpp:134-139, and counts another robot's start when its first message arrives).
+    A(v) is 0 everywhere at t = 0, so this changes no decision while messages are instantaneous.
     ``A(v) = (a_v n_v + I(v)) / (n_v + 1)``.  (The intervals telescope: ``a_v n_v`` is the time
     of v's latest visit, so ``A(v) = t / (n_v + 1)``; the running mean is kept as specified.)
     Private: a weight ``w(u -> v)`` per directed arc, initially 1, one table per robot.
-    Decision at c: the candidates C are the neighbours not intended by another robot (all
-    neighbours if none is free); ``|C| = 1`` -> take it (nothing is stored, so nothing is learnt
+    Decision at c: the candidates C are the neighbours not intended by another robot (intentions
+    as for SEBS: none from robots that have not decided at t = 0), in the ``.graph`` file's
+    neighbour order (``meta["file_neighbors"]``; id order for graphs without a file), or all
+    neighbours if none is free; ``|C| = 1`` -> take it (nothing is stored, so nothing is learnt
     at the next arrival).  Prior ``p(v) = A(v)`` if deg(v) = 1; else ``m(v) = max A(u)`` over
-    v's neighbours u not intended by others (0 if none; c itself is one of them) and
+    v's neighbours u not intended by others (0 if none, and 0 when no neighbour of c was free:
+    algorithms.cpp:3771, ``all_neigh_occupied``; c itself is one of them) and
     ``p(v) = A(v)`` if ``m(v) <= m_threshold`` else ``prior_self A(v) + prior_neighbor m(v)``
     (0.75 / 0.25); normalised, uniform if the sum is ``<= prior_sum_threshold`` (0.001).
-    Posterior ``q(v) ∝ p(v) w(c -> v)``; argmax, ties to the smallest edge cost, then at random.
+    Posterior ``q(v) ∝ p(v) w(c -> v)``; argmax; ties (within 1e-12 relative) go to the LAST of
+    the candidates with the smallest edge cost in C's order (the ``<=`` scan of
+    algorithms.cpp:3901-3940).  No random numbers.
     Stored: (c, C, H) with ``H = min(1, -sum q log2 q / log2 |C|)`` (0 log 0 = 0).
     Learning, at the robot's next own arrival (its next decision), if (c, C, H) was stored:
     ``delta = 1 - H``; the current shared idleness of the stored candidates C is read (the vertex
@@ -103,17 +114,38 @@ def resolve_gbs_constants(graph_name: str, n: int, G2: float | None, edge_min: f
     return float(G2), float(edge_min)
 
 
+def file_neighbour_order(graph) -> list[tuple[int, ...]]:
+    """Each vertex's neighbours in the ``.graph`` file's order (``meta["file_neighbors"]``, a
+    repeated neighbour kept once), or in id order for graphs without a file."""
+    rows = graph.meta.get("file_neighbors")
+    if rows is None:
+        return [tuple(int(u) for u in nb) for nb in graph.neighbors]
+    return [tuple(dict.fromkeys(int(u) for u in row)) for row in rows]
+
+
 class _NeighbourPolicy(ScriptedPolicy):
-    """Shared helpers: neighbour lists and native edge costs per vertex, precomputed per episode."""
+    """Shared helpers: neighbour lists and native edge costs per vertex, precomputed per episode,
+    and the intentions the other robots have announced."""
 
     def _setup_arcs(self) -> None:
         cost = self.graph.native_cost
         self._nb = [tuple(int(u) for u in nb) for nb in self.graph.neighbors]
         self._nb_arr = [np.asarray(nb, dtype=np.intp) for nb in self._nb]
         self._nb_cost = [cost[c, self._nb_arr[c]].astype(np.float64) for c in range(self.m)]
+        # robots that have not announced an intention yet: all of them at t = 0
+        self._silent = set(range(self.n)) if self.view.time == 0.0 else set()
+
+    def act(self, observations, infos):
+        actions = super().act(observations, infos)
+        self._silent.difference_update(self._chosen)  # their decisions are announced now
+        return actions
 
     def _others_intend(self, i: int) -> list[int]:
-        return [g for j, g in enumerate(self.intentions()) if j != i]
+        """The goals other robots announced (one entry per robot); a robot that has not decided
+        since t = 0 announces nothing (the reference's ``tab_intention`` starts at -1)."""
+        chosen = self._chosen
+        return [g for j, g in enumerate(self.intentions())
+                if j != i and (j not in self._silent or j in chosen)]
 
 
 class GreedyBayesian(_NeighbourPolicy):
@@ -223,6 +255,7 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         self._w: list[dict[tuple[int, int], float]] = [{} for _ in range(self.n)]
         self._pending: list[tuple[int, tuple[int, ...], float] | None] = [None] * self.n
         self.learn_log: list[tuple[int, int, float]] = []  # (robot, decision vertex, delta)
+        self._order = file_neighbour_order(self.graph)
         self._sync()
 
     # -- shared state --------------------------------------------------------------------------
@@ -238,10 +271,25 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
             last[v] = t
         self._k += len(new)
 
-    def expected_idleness(self) -> np.ndarray:
-        """A(v) = (a_v n_v + I(v)) / (n_v + 1) for every vertex, with the current idleness."""
+    def visit_counts(self, i: int | None = None) -> np.ndarray:
+        """n_v as robot i knows it: the start visit (t = 0) of a robot that has not announced
+        yet is unknown to the others (the reference counts only its own start vertex at init);
+        ``i=None``: every registered visit."""
         self._sync()
         n = self.n_visits
+        silent = [j for j in self._silent if j != i and j not in self._chosen]
+        if i is None or not silent:
+            return n
+        n = n.copy()
+        starts = self.view.start_vertex
+        for j in silent:
+            n[starts[j]] -= 1.0
+        return n
+
+    def expected_idleness(self, i: int | None = None) -> np.ndarray:
+        """A(v) = (a_v n_v + I(v)) / (n_v + 1) for every vertex, with the current idleness and
+        robot i's counts (:meth:`visit_counts`)."""
+        n = self.visit_counts(i)
         return (self.mean_idleness * n + self.view.idleness()) / (n + 1.0)
 
     def arc_weight(self, i: int, u: int, v: int) -> float:
@@ -275,17 +323,19 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         """(candidates C, posterior over C) for robot i at its current vertex (|C| >= 1)."""
         c = self.view.vertex[i]
         others = set(self._others_intend(i))
-        nb = self._nb[c]
-        cand = tuple(v for v in nb if v not in others) or nb
+        nb = self._order[c]
+        cand = tuple(v for v in nb if v not in others)
+        occupied = not cand  # every neighbour intended by others: all are candidates
+        cand = cand or nb
         if len(cand) == 1:
             return cand, np.ones(1)
-        A = self.expected_idleness()
+        A = self.expected_idleness(i)
         prior = np.empty(len(cand))
         for k, v in enumerate(cand):
             if self._deg[v] == 1:
                 prior[k] = A[v]
                 continue
-            free = [A[u] for u in self._nb[v] if u not in others]
+            free = [] if occupied else [A[u] for u in self._nb[v] if u not in others]
             mv = max(free) if free else 0.0
             prior[k] = A[v] if mv <= self.m_threshold else (
                 self.prior_self * A[v] + self.prior_neighbor * mv)
@@ -305,9 +355,6 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         self._pending[i] = (c, cand, h)
         top = post.max()
         best = [k for k in range(len(cand)) if post[k] >= top - 1e-12 * top]
-        if len(best) > 1:
-            cost = self.graph.native_cost[c]
-            cmin = min(cost[cand[k]] for k in best)
-            best = [k for k in best if cost[cand[k]] <= cmin * (1 + 1e-12)]
-        k = best[0] if len(best) == 1 else best[int(self.rng.integers(len(best)))]
-        return int(cand[k])
+        cost = self.graph.native_cost[c]
+        cmin = min(cost[cand[k]] for k in best)
+        return int(cand[[k for k in best if cost[cand[k]] <= cmin * (1 + 1e-12)][-1]])

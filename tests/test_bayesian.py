@@ -390,3 +390,77 @@ def test_cbls_weights_stay_clamped_on_builtin_office():
          for v in pol.graph.neighbors[u]]
     assert 0.9 <= min(w) and max(w) <= 1.1
     assert min(w) == 0.9 or max(w) == 1.1   # the clamp was actually reached
+
+
+# -- the reference's details (issue 15 items 6 and 7) --------------------------------------------
+def two_robot_env(edges, starts):
+    env = patrol_env.make(graph(edges, env=True), n_robots=len(starts),
+                          start_vertices=list(starts), interference=False)
+    obs, infos = env.reset(seed=0)
+    return env, obs, infos
+
+
+@pytest.mark.parametrize("cls", [StateExchangeBayesian, ConcurrentBayesianLearning])
+def test_undecided_robots_announce_nothing_at_start(cls):
+    """At t = 0 robot 1 (standing at 1) has announced nothing, so robot 0 sees no intention on
+    1; once robot 0 has decided in the same call, robot 1 sees robot 0's goal."""
+    env, obs, infos = two_robot_env({(0, 1): 10.0, (0, 2): 10.0, (1, 3): 10.0}, [0, 1])
+    pol = cls()
+    pol.reset(env, seed=0)
+    assert pol._others_intend(0) == [] and pol._others_intend(1) == []
+    if cls is StateExchangeBayesian:
+        p = pol.probabilities(0)[1]
+        assert p[0] == p[1]  # no SEBS factor on vertex 1 (it was 2/3 when starts counted)
+    pol._chosen = {0: 2}
+    assert pol._others_intend(1) == [2]
+    acts = pol.act(obs, infos)
+    assert pol._others_intend(0) == [acts["robot_1"]]
+
+
+def test_cbls_counts_only_its_own_start_until_the_others_announce():
+    """At t = 0 robot i's visit counts hold only its own start (and the starts of robots that
+    have already decided); after the first decisions every start counts once."""
+    env, obs, infos = two_robot_env(STAR3, [0, 1])
+    pol = ConcurrentBayesianLearning()
+    pol.reset(env, seed=0)
+    assert pol.visit_counts(0).tolist() == [1, 0, 0, 0]
+    assert pol.visit_counts(1).tolist() == [0, 1, 0, 0]
+    assert pol.visit_counts().tolist() == [1, 1, 0, 0]  # every registered visit
+    pol._chosen = {0: 3}
+    assert pol.visit_counts(1).tolist() == [1, 1, 0, 0]
+    pol.act(obs, infos)
+    assert pol.visit_counts(0).tolist() == [1, 1, 0, 0]
+
+
+def test_cbls_all_intended_drops_the_lookahead():
+    """On 3-1-0-2 with both neighbours of 0 intended by others, p(v) = A(v): (20, 60) / 80
+    (with the look-ahead it would be (0.75 * 20 + 0.25 * 30, 60) / 82.5)."""
+    g = graph({(0, 1): 10.0, (0, 2): 10.0, (1, 3): 10.0})
+    log = [(0.0, 0, 0), (5.0, 0, 1), (10.0, 0, 0), (15.0, 0, 1), (20.0, 0, 0), (30.0, 0, 3)]
+    view = StubView(g, [0, 3, 3], goal=[0, 1, 2], time=60.0, log=log)
+    pol = bind(ConcurrentBayesianLearning(), view)
+    cand, post = pol.posterior(0)
+    assert cand == (1, 2)
+    np.testing.assert_allclose(post, [0.25, 0.75])
+
+
+def test_cbls_ties_go_to_the_last_cheapest_in_file_order(tmp_path):
+    """Vertex 0 lists its neighbours as 3 (10 px), 1 (10 px), 2 (20 px): at t = 0 the posterior
+    is uniform and the tie goes to the last of the cheapest in that order, vertex 1 (id order
+    would give 3)."""
+    blocks = {0: (50, 50, [(3, 10), (1, 10), (2, 20)]), 1: (60, 50, [(0, 10)]),
+              2: (50, 70, [(0, 20)]), 3: (40, 50, [(0, 10)])}
+    lines = ["4", "100", "100", "1.0", "0", "0", ""]
+    for v, (x, y, nbrs) in blocks.items():
+        lines += [str(v), str(x), str(y), str(len(nbrs))]
+        for w, c in nbrs:
+            lines += [str(w), "N", str(c)]
+        lines.append("")
+    path = tmp_path / "tie.graph"
+    path.write_text("\n".join(lines) + "\n")
+    env = patrol_env.make(str(path), n_robots=1, start_vertices=[0], interference=False)
+    obs, infos = env.reset(seed=0)
+    pol = ConcurrentBayesianLearning()
+    pol.reset(env, seed=0)
+    assert pol.posterior(0)[0] == (3, 1, 2)
+    assert pol.act(obs, infos) == {"robot_0": 1}
