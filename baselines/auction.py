@@ -58,10 +58,16 @@ the candidates leaves every record and centre as the previous pass did, the refe
 forever; then (and after ``max_passes`` passes) the robot takes the pass's first candidate,
 counted in ``deadlocks``.
 
-Not modelled (the env has no per-decision wait): the waits delay nothing here.  In the
-reference the first auction delays the departure at t = 0, and the next-next auction runs while
-the robot travels, delaying its next departure only when it outlasts the leg.  Each decision's
-reference wait is kept in ``last_wait[i]`` (seconds) for a future env hook.
+Not modelled (the env has no per-decision wait and its simulator is not ours to change): the
+waits delay nothing here.  In the reference the first auction delays the departure at t = 0, and
+the next-next auction runs while the robot travels, delaying its next departure only when it
+outlasts the leg.  For a future env hook each decision records ``last_wait[i]`` (the summed
+waits of its auction rounds) and ``departure_wait[i]``: how long the reference robot would stay
+at the vertex before leaving, from the reference's timeline (its goal-complete step starts when
+it has arrived and its previous auction has ended; it departs after every auction of the
+decision but the last).  What is missing is the env applying ``departure_wait[i]`` as an extra
+delay before robot i departs (the simulator's departure time is ``turn + goal_wait +
+decision_delay`` after the decision, with no per-decision term).
 """
 
 from __future__ import annotations
@@ -125,6 +131,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self.msg_count = 0  # messages sent during the current decision
         self.messages = {"table": 0, "request": 0, "bid": 0}
         self.last_wait = [0.0] * n  # the reference's total auction wait of the last decision
+        self.departure_wait = [0.0] * n  # how long the reference robot would still wait here
+        self._busy_until = [0.0] * n  # when its last auction would end in the reference
+        self.auction_waits: list[float] = []  # the wait of each auction of the current decision
         self.auction_rounds = 0
         self.deadlocks = 0
 
@@ -236,6 +245,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         g = self.age(i)
         cur = self.cur[i]
         g[cur] = 0.0
+        self.auction_waits.append(0.0)
         order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
@@ -250,7 +260,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                 if first is None:
                     first = v
                 self.auction_rounds += 1
-                self.last_wait[i] += min(self.timeout, 1.0 + 0.1 * self.n_active[i])
+                self.auction_waits[-1] += min(self.timeout, 1.0 + 0.1 * self.n_active[i])
                 self.force(i, v, self.bid(i, v))
                 self.request(i, v, self.value[i][v])
                 if self.owner[i][v] == i:
@@ -279,7 +289,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
 
     def decide(self, i: int) -> int:
         self.msg_count = 0
-        self.last_wait[i] = 0.0
+        self.auction_waits = []
         if self._first[i]:
             self._first[i] = False
             self.nxt[i] = self.auction(i, self.cur[i])
@@ -289,4 +299,16 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             self._goal_complete(i)
             while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
                 self._goal_complete(i)
+        self._account_waits(i)
         return int(self.nxt[i])
+
+    def _account_waits(self, i: int) -> None:
+        """The reference's timing of this decision (not applied: see the module docstring).
+        Its goal-complete step starts when the robot has arrived AND its previous auction has
+        ended; it departs after every auction of this decision but the last (at t = 0: after
+        the first; after a "stay", after the auction that returned the vertex it stands on)."""
+        t = self.view.time
+        begin = max(t, self._busy_until[i])
+        self.last_wait[i] = sum(self.auction_waits)
+        self.departure_wait[i] = begin - t + sum(self.auction_waits[:-1])
+        self._busy_until[i] = begin + self.last_wait[i]

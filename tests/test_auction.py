@@ -163,12 +163,13 @@ def test_all_lost_keeps_looping_until_a_pass_repeats():
     candidate in every pass; the second pass repeats the first, so it takes the best-U one."""
     pol = DynamicTaskAssignmentAuction()
     start(LINE5, [0, 4], pol)
+    pol.auction_waits = []
     for k in (0, 1):
         for v in range(5):
             pol.record(k, v, 0.25, 1)
     assert pol.auction(0, 0) == 1
     assert pol.deadlocks == 1 and pol.auction_rounds == 8  # two passes over 1, 2, 3, 4
-    assert pol.last_wait[0] == pytest.approx(8.0)
+    assert pol.auction_waits == [pytest.approx(8.0)]
 
 
 def test_round_wait_grows_with_tasks_up_to_the_timeout():
@@ -180,6 +181,22 @@ def test_round_wait_grows_with_tasks_up_to_the_timeout():
         assert pol.act(obs, infos) == {"robot_0": 1}
         assert pol.nn == [2] and pol.last_wait == [pytest.approx(wait)]
         assert pol.msg_count == 3  # request, table, request
+        assert pol.departure_wait == [pytest.approx(1.0)]  # the first auction, before leaving
+
+
+def test_departure_wait_follows_the_reference_timeline():
+    """At its arrival (t = 6.2) a lone robot departs at once (its next-next auction ran while it
+    travelled, 2.1 s in all); had that auction lasted until t = 10, it would wait 3.8 s."""
+    for busy, wait in ((None, 0.0), (10.0, 3.8)):
+        pol = DynamicTaskAssignmentAuction()
+        env, obs, infos = start(LINE5, [0], pol)
+        obs, _, _, _, infos = env.step(pol.act(obs, infos))
+        assert env.unwrapped.view.time == pytest.approx(6.2)
+        if busy is not None:
+            pol._busy_until[0] = busy
+        assert pol.act(obs, infos) == {"robot_0": 2}
+        assert pol.departure_wait[0] == pytest.approx(wait)
+        assert pol.last_wait[0] == pytest.approx(1.2)  # one round, 2 tasks
 
 
 def test_goal_stays_valid_over_an_episode():
