@@ -218,22 +218,49 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         return float(int16_field(b)) if self.quantize_messages else b
 
     def request(self, i: int, v: int, b: float) -> None:
-        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order."""
+        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order.
+
+        Each delivery is exactly :meth:`record`, each bid :meth:`bid` (inlined here: this is
+        DTAP's inner loop)."""
         self._sent("request")
         sent = self._field(b)
+        value, owner, dirty, n = self.value, self.owner, self._dirty, self.n
+        nxt, nn, centre, active, cost_v = self.nxt, self.nn, self.centre, self.n_active, \
+            self._cost_l[v]
         replies = []
-        for k in range(self.n):
+        for k in range(n):
             if k == i:
                 continue
-            self.record(k, v, sent, i)
-            self.record(k, v, self.bid(k, v), k)
-            if self.owner[k][v] == k:
-                replies.append((k, self._field(self.value[k][v])))
+            vk, ok, dk = value[k], owner[k], dirty[k]
+            if vk[v] >= sent:  # record(k, v, sent, i)
+                vk[v] = sent
+                if ok[v] != i:
+                    ok[v] = i
+                    dk.add(v)
+            if dk:
+                self.update_tasks(k)
+            my = 0.0 if v == nxt[k] or v == nn[k] else cost_v[centre[k]] * (1 + active[k])
+            if vk[v] >= my:  # record(k, v, my, k)
+                vk[v] = my
+                if ok[v] != k:
+                    ok[v] = k
+                    dk.add(v)
+            if dk:
+                self.update_tasks(k)
+            if ok[v] == k:
+                replies.append((k, self._field(vk[v])))
         for k, r in replies:
             self._sent("bid")
-            for j in range(self.n):
+            for j in range(n):
                 if j != k:
-                    self.record(j, v, r, k)
+                    vj, dj = value[j], dirty[j]
+                    if vj[v] >= r:  # record(j, v, r, k)
+                        vj[v] = r
+                        if owner[j][v] != k:
+                            owner[j][v] = k
+                            dj.add(v)
+                    if dj:
+                        self.update_tasks(j)
 
     # -- auction ---------------------------------------------------------------------------
     def utility(self, i: int, cv: int) -> np.ndarray:
