@@ -17,8 +17,8 @@ ONLY through the messages below, delivered at the sending instant, each robot ig
   999999 is never reached).  ``update_bids`` (SSI:795): a bid b from s replaces the record only
   when ``value >= b`` (``hist = 0``, DTASSI.params); records are never reset.  ``force`` (SSI:490)
   sets the auctioneer's own bid unconditionally and does NOT refresh its tasks.
-* tasks ``{v : owner_k[v] = k}``, refreshed by ``update_tasks`` (Part:177) after every received
-  bid and when the auctioneer wins; ``n_active`` = their number (Part:206).  The centre is
+* tasks ``{v : owner_k[v] = k}``, refreshed by ``update_tasks`` (Part:177) after every recorded
+  bid (SSI:800) and when the auctioneer wins (SSI:570); ``n_active`` = their number (Part:206).  The centre is
   recomputed only when the tasks changed (Part:209): start from ``cur_k`` and its summed path
   cost to the tasks, then each task v in id order EXCEPT the previous centre replaces it when
   its sum is strictly lower (Part:139-155).  Initially the centre is the start vertex (Part:88).
@@ -42,8 +42,8 @@ Decision of robot i (``onGoalComplete``, SSI:50-95), at t = 0 and at each arriva
 * arrival at nxt: age ``G_i`` and zero ``G_i`` at the vertex it LEFT (``update_global_idleness``
   still has the old current vertex, SSI:62, 354); ``cur = nxt, nxt = nn``; ``G_i(nxt) = 0``;
   send TABLE (the reached vertex is not zeroed in it); ``nn = auction(nxt)``; go to nxt.  When
-  nxt is the vertex just reached (an auction can return its own start, below), the reference's
-  goal is reached at once and the step repeats.
+  nxt is the vertex just reached (an auction may take back its own cv in its second pass,
+  below), the reference's goal is reached at once and the step repeats.
 
 ``auction(cv)`` (``compute_next_vertex``, SSI:528-609): age ``G_i`` and zero ``G_i(cur)``;
 exclude cur and cv; repeat: if every vertex is excluded, clear the exclusions except cur (SSI:400,
@@ -55,8 +55,8 @@ stale_hops``, ``G_i(v) > mean(G_i) + stale_sigmas std(G_i)`` (population) and ``
 0`` (a record of 0 is a robot heading there: it locks v, SSI:694-732); else go on.  Messages are
 instantaneous here, so nothing changes while the reference would wait: when one whole pass over
 the candidates leaves every record and centre as the previous pass did, the reference would loop
-forever; then (and after ``max_passes`` passes) the robot takes the pass's first candidate,
-counted in ``deadlocks``.
+forever; then (and after ``max_passes`` passes) the robot takes the first candidate of the
+first pass (the best U), counted in ``deadlocks``.
 
 Not modelled (the env has no per-decision wait and its simulator is not ours to change): the
 waits delay nothing here.  In the reference the first auction delays the departure at t = 0, and
@@ -108,6 +108,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     }
 
     def on_reset(self) -> None:
+        if isinstance(self.max_passes, bool) or not isinstance(self.max_passes, int) or \
+                self.max_passes < 1:
+            raise ValueError(f"DTAP: max_passes must be an integer >= 1, got {self.max_passes!r}")
         n, m, g = self.n, self.m, self.graph
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)

@@ -103,7 +103,8 @@ def test_first_decisions_by_hand():
     #   1: 12 * 3 = 36; robot 0 bids 0 (its next) -> replies 0 -> lost, locked (record 0).
     #   0: 16 * 3 = 48; robot 0 bids 8 * 3 = 24 -> lost.  Pass 2: 3 (U 10) with bid 0 -> won.
     #   Waits 1.3 + 1.3 + 3 * 1.2 = 6.2 s.
-    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 3}
+    first = pol.act(obs, infos)
+    assert first == {"robot_0": 1, "robot_1": 3}
     assert pol.nxt == [1, 3] and pol.nn == [1, 3] and pol.centre == [1, 4]
     assert pol.tasks(0) == [0, 1, 2] and pol.tasks(1) == [3, 4]
     assert pol.value[0] == [24.0, 0.0, 8.0, 0.0, 12.0] and pol.owner[0] == [0, 0, 0, 1, 1]
@@ -111,6 +112,13 @@ def test_first_decisions_by_hand():
     assert pol.auction_rounds == 10 and pol.deadlocks == 0
     assert pol.messages == {"table": 2, "request": 10, "bid": 6}
     assert pol.tables[0].tolist() == [0.0, 10.0, 10.0, 10.0, 0.0]
+    # both arrive at t = 6.2 where their next vertex is the one reached: each completes that
+    # goal at once (a second table) and heads for the vertex of a new auction
+    obs, _, _, _, infos = env.step(first)
+    assert env.unwrapped.view.time == pytest.approx(6.2)
+    acts = pol.act(obs, infos)
+    assert pol.cur == [1, 3] and acts == {"robot_0": pol.nxt[0], "robot_1": pol.nxt[1]}
+    assert 1 not in (pol.nxt[0], pol.nn[0]) and pol.messages["table"] == 2 + 2 * 2
 
 
 def test_table_shared_at_departure():
@@ -210,3 +218,9 @@ def test_goal_stays_valid_over_an_episode():
     assert owned == set(range(40))
     assert any(pol.value[k] != pol.value[0] for k in range(1, 8))
     assert np.isfinite(pol.tables[0]).all()
+
+
+def test_max_passes_is_checked():
+    """A pass bound below 1 is refused at reset, naming the parameter."""
+    with pytest.raises(ValueError, match="max_passes"):
+        start(LINE5, [0], DynamicTaskAssignmentAuction(max_passes=0))
