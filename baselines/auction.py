@@ -1,8 +1,8 @@
 """DTAP (Dynamic Task Assignment with partitioning, auctions), as the reference code runs it.
 
 SPEC 6 after ROS patrolling_sim ``DTASSIPart_Agent.cpp`` on top of ``SSIPatrolAgent.cpp``
-(Morphdust/patrolling_sim d643153; the same files as davidbsp/patrolling_sim).  Line numbers
-below are those files' (``SSI:`` / ``Part:``); docs/baselines.md lists where the published
+(Morphdust/patrolling_sim d643153; the same code as davidbsp/patrolling_sim, with other
+comments).  Line numbers below are Morphdust's (``SSI:`` / ``Part:``); docs/baselines.md lists where the published
 description differs.  Goals are travelled by the shortest path without intermediate visits
 (``action_mode = "any"``); path costs are ``graph.native_dist`` (pixels for ``.graph`` maps, the
 reference's Dijkstra over the file costs; ``native_cost=False``: metres).  No random numbers.
