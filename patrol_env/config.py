@@ -15,25 +15,153 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
+
+import numpy as np
 
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
+
+#: Smallest allowed value (s) of every option that sets how often an event repeats
+#: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
+#: ``anomaly_off_time``): a smaller one would let events pile up without simulated time
+#: advancing.  Documented in docs/robustness.md.
+MIN_REPEAT_TIME = 1e-3
+#: Largest time (s) of any option (duration, timeouts, waits): 1e9 s is about 31 years.
+MAX_TIME = 1e9
+#: Largest length (m) of any option (comm_range, interference_distance).
+MAX_LENGTH = 1e6
+#: Speed, acceleration and turn rate lie in [MIN_RATE, MAX_RATE] (m/s, m/s^2, rad/s).
+MIN_RATE, MAX_RATE = 1e-6, 1e6
+#: idleness_scale lies in [MIN_SCALE, MAX_SCALE] s (its square divides the idleness reward).
+MIN_SCALE, MAX_SCALE = 1e-3, 1e9
+#: Largest team and largest vertex id or anomaly count a config may name.
+MAX_ROBOTS = 1024
+MAX_VERTEX_ID = 2**31 - 1
+#: Largest magnitude of a reward weight or bonus.
+MAX_WEIGHT = 1e9
+
+
+class ConfigError(ValueError):
+    """A PatrolConfig value of the wrong type or out of range: names the field, the value and
+    what would be valid."""
 
 
 class UnknownOptionError(TypeError):
     """A config option that does not exist (a typo): names the option and the known ones."""
 
 
+# ---- small reusable checks: each returns the clean value or raises ConfigError ----------------
+
+
+def _fail(name: str, value: Any, must: str) -> ConfigError:
+    return ConfigError(f"PatrolConfig.{name} = {value!r}: must be {must}")
+
+
 def _check(cond: bool, name: str, value: Any, must: str) -> None:
     if not cond:
-        raise ValueError(f"PatrolConfig.{name} = {value!r}: must be {must}")
+        raise _fail(name, value, must)
+
+
+def _is_int(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _is_real(x: Any) -> bool:
+    return _is_int(x) or isinstance(x, (float, np.floating))
 
 
 def _finite(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+    return _is_real(x) and math.isfinite(x)
+
+
+def _plain(x: Any) -> Any:
+    """numpy scalars as the equal Python int / float (JSON-ready); others unchanged."""
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def _number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
+            zero: bool = False) -> float:
+    """A real number (not a bool or string) in [lo, hi] ((lo, hi] when ``lo_open``); ``zero``
+    also allows exactly 0 below ``lo`` (e.g. "0 = off")."""
+    left = "(" if lo_open else "["
+    must = f"a number in {left}{lo:g}, {hi:g}]" + (" or 0" if zero else "")
+    if not _finite(value):
+        raise _fail(name, value, must)
+    if zero and value == 0:
+        return _plain(value)
+    if not ((value > lo if lo_open else value >= lo) and value <= hi):
+        raise _fail(name, value, must)
+    return _plain(value)
+
+
+def _integer(name: str, value: Any, lo: int, hi: int) -> int:
+    """An integer (Python or numpy, not a bool, not a float) in [lo, hi]."""
+    if not (_is_int(value) and lo <= value <= hi):
+        raise _fail(name, value, f"an integer in [{lo}, {hi}]")
+    return int(value)
+
+
+def _flag(name: str, value: Any) -> bool:
+    """True or False (numpy bools accepted; 0, 1 and strings are not)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise _fail(name, value, "True or False")
+    return bool(value)
+
+
+def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
+    """One of the strings ``options``."""
+    if not (isinstance(value, str) and value in options):
+        raise _fail(name, value, f"one of {options}")
+    return value
+
+
+def _sequence(name: str, value: Any, what: str) -> tuple:
+    """A list, tuple or 1-d array as a tuple; strings, bytes, mappings, sets and scalars raise
+    (``'01'`` is not a sequence of two numbers)."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        return tuple(value.tolist())
+    if not isinstance(value, (list, tuple)):
+        raise _fail(name, value, f"a list or tuple of {what}")
+    return tuple(value)
+
+
+def _vertex_ids(name: str, value: Any) -> tuple[int, ...]:
+    """A sequence of vertex ids (integers in [0, MAX_VERTEX_ID])."""
+    seq = _sequence(name, value, "vertex ids")
+    for v in seq:
+        if not (_is_int(v) and 0 <= v <= MAX_VERTEX_ID):
+            raise _fail(name, value, f"vertex ids (integers >= 0), not {v!r}")
+    return tuple(int(v) for v in seq)
+
+
+#: Every plain number option: name -> (lo, hi, lo_open, zero allowed); see docs/robustness.md.
+_NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
+    "anomaly_appear_time": (0.0, MAX_TIME, False, False),
+    "anomaly_on_time": (MIN_REPEAT_TIME, MAX_TIME, False, True),  # 0 = static
+    "anomaly_off_time": (0.0, MAX_TIME, False, False),  # >= MIN_REPEAT_TIME when on_time > 0
+    "noise": (0.0, 1.0, False, False),
+    "comm_range": (0.0, MAX_LENGTH, True, False),
+    "comm_timeout": (MIN_REPEAT_TIME, MAX_TIME, False, False),
+    "duration": (0.0, MAX_TIME, True, False),
+    "speed": (MIN_RATE, MAX_RATE, False, False),
+    "accel": (MIN_RATE, MAX_RATE, False, False),
+    "turn_rate": (MIN_RATE, MAX_RATE, False, False),
+    "goal_wait": (0.0, MAX_TIME, False, False),
+    "decision_delay": (0.0, MAX_TIME, False, False),
+    "interference_distance": (0.0, MAX_LENGTH, True, False),
+    "interference_pause": (0.0, MAX_TIME, False, False),
+    "interference_cooldown": (MIN_REPEAT_TIME, MAX_TIME, False, False),
+    "reward_f_weight": (-MAX_WEIGHT, MAX_WEIGHT, False, False),
+    "reward_consensus_bonus": (0.0, MAX_WEIGHT, False, False),
+    "idleness_scale": (MIN_SCALE, MAX_SCALE, False, False),
+    "quorum_fraction": (0.0, 1.0, True, False),
+}
+#: Every True/False option.
+_FLAGS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
 
 
 @dataclass(frozen=True)
@@ -125,55 +253,38 @@ class PatrolConfig:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
-        _check(isinstance(self.n_robots, int) and not isinstance(self.n_robots, bool)
-               and self.n_robots >= 1, "n_robots", self.n_robots, "an integer >= 1")
+        n = _integer("n_robots", self.n_robots, 1, MAX_ROBOTS)
+        set_(self, "n_robots", n)
         if self.start_vertices is not None:
-            sv = tuple(self.start_vertices)
-            _check(all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in sv),
-                   "start_vertices", self.start_vertices, "non-negative integer vertex ids")
-            _check(len(sv) == self.n_robots, "start_vertices", self.start_vertices,
-                   f"one vertex per robot ({self.n_robots} robots, got {len(sv)})")
+            sv = _vertex_ids("start_vertices", self.start_vertices)
+            _check(len(sv) == n, "start_vertices", self.start_vertices,
+                   f"one vertex per robot ({n} robots, got {len(sv)})")
             set_(self, "start_vertices", sv)
         if isinstance(self.anomalies, str):
             _check(self.anomalies == "random", "anomalies", self.anomalies,
                    'None, "random" or a tuple of vertex ids')
         elif self.anomalies is not None:
-            an = tuple(self.anomalies)
-            _check(all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in an),
-                   "anomalies", self.anomalies, "non-negative integer vertex ids")
+            an = _vertex_ids("anomalies", self.anomalies)
             _check(len(set(an)) == len(an), "anomalies", self.anomalies, "distinct vertices")
             set_(self, "anomalies", an)
-        _check(isinstance(self.n_anomalies, int) and self.n_anomalies >= 1, "n_anomalies",
-               self.n_anomalies, "an integer >= 1")
-        for name in ("noise", "quorum_fraction"):
-            v = getattr(self, name)
-            _check(_finite(v) and 0.0 <= v <= 1.0, name, v, "a number in [0, 1]")
-        _check(self.quorum_fraction > 0, "quorum_fraction", self.quorum_fraction, "> 0")
+        set_(self, "n_anomalies", _integer("n_anomalies", self.n_anomalies, 1, MAX_VERTEX_ID))
+        for name, (lo, hi, lo_open, zero) in _NUMBERS.items():
+            set_(self, name, _number(name, getattr(self, name), lo, hi, lo_open=lo_open,
+                                     zero=zero))
+        if self.anomaly_on_time > 0:
+            set_(self, "anomaly_off_time", _number(
+                "anomaly_off_time", self.anomaly_off_time, MIN_REPEAT_TIME, MAX_TIME))
         if self.robot_noise is not None:
-            rn = tuple(float(x) for x in self.robot_noise)
-            _check(len(rn) == self.n_robots and all(0.0 <= x <= 1.0 for x in rn),
-                   "robot_noise", self.robot_noise, f"{self.n_robots} numbers in [0, 1]")
-            set_(self, "robot_noise", rn)
-        for name in ("comm_range", "comm_timeout", "duration", "speed", "accel", "turn_rate",
-                     "idleness_scale", "interference_distance", "interference_cooldown"):
-            v = getattr(self, name)
-            _check(_finite(v) and v > 0, name, v, "a finite number > 0")
-        for name in ("goal_wait", "decision_delay", "interference_pause", "anomaly_appear_time",
-                     "anomaly_on_time", "anomaly_off_time", "reward_consensus_bonus"):
-            v = getattr(self, name)
-            _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
-        _check(self.anomaly_on_time == 0.0 or self.anomaly_off_time > 0.0, "anomaly_off_time",
-               self.anomaly_off_time, "> 0 when anomaly_on_time > 0 (intermittent anomalies)")
-        _check(_finite(self.reward_f_weight), "reward_f_weight", self.reward_f_weight,
-               "a finite number")
-        for name in ("interference", "visit_on_pass", "record_series", "record_trajectories"):
-            v = getattr(self, name)
-            _check(isinstance(v, bool), name, v, "True or False")
-        _check(self.action_mode in ACTION_MODES, "action_mode", self.action_mode,
-               f"one of {ACTION_MODES}")
-        _check(self.reward in REWARD_MODES, "reward", self.reward, f"one of {REWARD_MODES}")
-        _check(self.invalid_action in INVALID_ACTION_MODES, "invalid_action",
-               self.invalid_action, f"one of {INVALID_ACTION_MODES}")
+            rn = _sequence("robot_noise", self.robot_noise, f"{n} numbers in [0, 1]")
+            _check(len(rn) == n, "robot_noise", self.robot_noise,
+                   f"{n} numbers in [0, 1] (one per robot, got {len(rn)})")
+            set_(self, "robot_noise", tuple(
+                float(_number(f"robot_noise[{r}]", x, 0.0, 1.0)) for r, x in enumerate(rn)))
+        for name in _FLAGS:
+            set_(self, name, _flag(name, getattr(self, name)))
+        _choice("action_mode", self.action_mode, ACTION_MODES)
+        _choice("reward", self.reward, REWARD_MODES)
+        _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -182,18 +293,25 @@ class PatrolConfig:
         return max(1, math.ceil(self.quorum_fraction * self.n_robots - 1e-9))
 
     def check_against(self, n_vertices: int, source: str = "map") -> None:
-        """Raise ValueError when a vertex id in the config is not a vertex of the map."""
+        """Raise ConfigError when a vertex id in the config is not a vertex of the map, or when
+        the default start rule would have to stack robots (``n_robots`` > vertices and no
+        ``start_vertices``: give them explicitly to share vertices on purpose)."""
         for name in ("start_vertices", "anomalies"):
             vs = getattr(self, name)
             if isinstance(vs, tuple):
                 bad = [v for v in vs if v >= n_vertices]
                 if bad:
-                    raise ValueError(
+                    raise ConfigError(
                         f"PatrolConfig.{name} = {vs!r}: vertex {bad[0]} is not a vertex of "
                         f"{source} (vertices 0..{n_vertices - 1})")
+        if self.start_vertices is None and self.n_robots > n_vertices:
+            raise ConfigError(
+                f"PatrolConfig.n_robots = {self.n_robots}: {source} has only {n_vertices} "
+                f"vertices, so the default start rule cannot give each robot its own vertex; "
+                f"use at most {n_vertices} robots or pass start_vertices explicitly")
         if self.anomalies == "random" and self.n_anomalies > n_vertices:
-            raise ValueError(f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has only "
-                             f"{n_vertices} vertices")
+            raise ConfigError(f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has "
+                              f"only {n_vertices} vertices")
 
     # ---- overrides and serialisation -------------------------------------------------------
     def replace(self, **changes: Any) -> PatrolConfig:
@@ -216,6 +334,9 @@ class PatrolConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PatrolConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise TypeError naming them."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"PatrolConfig.from_dict needs a mapping of options, got "
+                              f"{type(data).__name__}: {data!r}"[:300])
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
@@ -228,4 +349,8 @@ class PatrolConfig:
 
     @classmethod
     def from_json(cls, text: str) -> PatrolConfig:
-        return cls.from_dict(json.loads(text))
+        try:
+            data = json.loads(text)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"PatrolConfig.from_json: not a JSON object: {exc}") from None
+        return cls.from_dict(data)

@@ -109,6 +109,8 @@ Version History
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -121,6 +123,26 @@ from patrol_env.sim.placement import default_anomalies, default_start_vertices
 from patrol_env.view import CoordinationView
 
 AgentID = str
+
+
+class ActionError(ValueError):
+    """An action ``step`` cannot use: names the robot, the action and what would be valid."""
+
+
+def _short(x: object, limit: int = 80) -> str:
+    r = repr(x)
+    return r if len(r) <= limit else r[:limit] + "..."
+
+
+def _as_action(agent: str, act: object, now: float) -> int:
+    """``act`` as a Python int: Python and numpy integers and 0-d integer arrays; anything else
+    (floats even when integral, strings, bytes, bools, None, sequences, complex) raises."""
+    if isinstance(act, np.ndarray) and act.ndim == 0 and act.dtype.kind in "iu":
+        act = act.item()
+    if isinstance(act, (int, np.integer)) and not isinstance(act, (bool, np.bool_)):
+        return int(act)
+    raise ActionError(f"{agent} at t={now:.3f}: action {_short(act)} ({type(act).__name__}) "
+                      f"is not an integer vertex id (use a Python or numpy integer)")
 
 
 class PatrolEnv(ParallelEnv):
@@ -208,16 +230,31 @@ class PatrolEnv(ParallelEnv):
         return obs, infos
 
     def step(self, actions: dict[AgentID, int]):
-        """Apply the deciding robots' goals, then advance to the next decision point."""
+        """Apply the deciding robots' goals, then advance to the next decision point.
+
+        Every action is checked before any is applied (a rejected step changes nothing, so a
+        retry with other actions works): ``actions`` must map agent names to integer vertex ids
+        (Python or numpy integers, 0-d integer arrays); an unknown agent name, a non-integer
+        action (2.7, "3", True, None, ...) or a missing action of a deciding robot raises
+        :class:`ActionError`.  Actions of robots that are not deciding are ignored.
+        """
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset()")
         sim = self.sim
+        if not isinstance(actions, Mapping):
+            raise ActionError(f"step() needs a dict agent -> action, got "
+                              f"{type(actions).__name__}: {_short(actions)}")
+        unknown = [a for a in actions if a not in self._index]
+        if unknown:
+            raise ActionError(f"step(): unknown agent(s) {_short(unknown)}; the agents are "
+                              f"robot_0 .. robot_{len(self.possible_agents) - 1}")
+        values = {a: _as_action(a, x, sim.now) for a, x in actions.items()}
         goals = {}
         for i in sim.pending:
             agent = self.possible_agents[i]
-            if agent not in actions or actions[agent] is None:
-                raise ValueError(f"{agent} must decide at t={sim.now:.3f} but got no action")
-            goals[i] = actions[agent]
+            if agent not in values:
+                raise ActionError(f"{agent} must decide at t={sim.now:.3f} but got no action")
+            goals[i] = values[agent]
         self.apply_goals(goals)
         elapsed, rew = self.advance()
         done = sim.done
@@ -243,16 +280,31 @@ class PatrolEnv(ParallelEnv):
 
     # ---- the thin layer over the core (also used by agents.PatrolDecisionEnv) ---------------
     def apply_goals(self, goals: dict[int, int]) -> None:
-        """Validate and apply the goals of deciding robots (robot id -> vertex)."""
+        """Validate, then apply, the goals of deciding robots (robot id -> vertex).
+
+        All goals are checked first; on an error none is applied.  With
+        ``invalid_action="keep"`` an integer that is not a valid goal is replaced by the lowest
+        valid one and counted; a non-integer always raises."""
         sim = self.sim
+        pending = set(sim.pending)
+        checked: list[tuple[int, int, bool]] = []
         for i, act in goals.items():
-            act = int(act)
+            if i not in pending:
+                raise ActionError(f"robot_{i} is not at a decision point at t={sim.now:.3f} "
+                                  f"(deciding: {sorted(pending)})")
+            act = _as_action(f"robot_{i}", act, sim.now)
             v = sim.vertex[i]
-            if not (0 <= act < self.n_vertices) or not self._choice[v, act]:
-                if self.config.invalid_action == "raise":
-                    raise ValueError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {act} "
-                                     f"is not valid; valid actions: {list(self._valid[v])}")
-                act = self._valid[v][0]
+            if 0 <= act < self.n_vertices and self._choice[v, act]:
+                checked.append((i, act, False))
+            elif self.config.invalid_action == "raise":
+                raise ActionError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {act} "
+                                  f"is not valid; valid actions: {list(self._valid[v])} "
+                                  f"(make(..., invalid_action=\"keep\") replaces an invalid "
+                                  f"action by the lowest valid one instead)")
+            else:
+                checked.append((i, self._valid[v][0], True))
+        for i, act, replaced in checked:
+            if replaced:
                 sim.invalid_actions += 1
             sim.decide(i, act)
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import networkx as nx
@@ -9,7 +10,11 @@ import pytest
 
 from patrol_env.maps import from_networkx
 
+#: the shared maps: ``../shared/maps/patrolling_sim`` beside the project, or the first entry of
+#: ``PATROL_ENV_MAPS`` when set (e.g. for a git worktree elsewhere)
 MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
+if os.environ.get("PATROL_ENV_MAPS"):
+    MAPS_DIR = Path(os.environ["PATROL_ENV_MAPS"].split(os.pathsep)[0])
 NO_MAPS = f"patrolling_sim reference maps not found at {MAPS_DIR}"
 #: every shared .graph file (empty when the folder is absent: parametrized tests then skip)
 GRAPH_FILES = sorted(MAPS_DIR.glob("*.graph")) if MAPS_DIR.is_dir() else []

@@ -26,6 +26,9 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 _TIE_RTOL = 1e-9
+#: Largest |coordinate| and edge cost (metres) of a PatrolGraph: sums of up to millions of such
+#: costs and squared distances stay far from float overflow.
+MAX_MAGNITUDE = 1e18
 
 
 class MapError(ValueError):
@@ -39,6 +42,11 @@ class MapWarning(UserWarning):
 def _listing(items: Sequence[object], limit: int = 10) -> str:
     shown = ", ".join(str(x) for x in items[:limit])
     return shown + (f", ... ({len(items)} in total)" if len(items) > limit else "")
+
+
+def _is_real(x: object) -> bool:
+    """A real number (Python or numpy int/float), not a bool or a string."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -88,6 +96,10 @@ class PatrolGraph:
         bad = np.flatnonzero(~np.isfinite(pos).all(axis=1))
         if bad.size:
             raise fail(f"vertex {bad[0]}: non-finite position {tuple(pos[bad[0]])}")
+        bad = np.flatnonzero((np.abs(pos) > MAX_MAGNITUDE).any(axis=1))
+        if bad.size:
+            raise fail(f"vertex {bad[0]}: position {tuple(pos[bad[0]])} is absurd: coordinates "
+                       f"must be within +-{MAX_MAGNITUDE:g} m")
         cost = np.array(self.cost, dtype=np.float64)
         if cost.shape != (m, m):
             raise fail(f"cost must have shape ({m}, {m}), got {cost.shape}")
@@ -99,11 +111,13 @@ class PatrolGraph:
         if diag.size:
             raise fail(f"vertex {diag[0]}: cost[{diag[0]}, {diag[0]}] must be 0")
         off = ~np.eye(m, dtype=bool)
-        bad_c = off & ~((cost > 0) & (cost < np.inf) | (cost == np.inf))
+        tiny = np.finfo(np.float64).tiny  # subnormal costs are rejected too
+        bad_c = off & ~((cost >= tiny) & (cost <= MAX_MAGNITUDE) | (cost == np.inf))
         if bad_c.any():
             u, v = map(int, np.argwhere(bad_c)[0])
             raise fail(
-                f"vertex {u}: edge {u}-{v} cost {cost[u, v]} is not a positive finite number"
+                f"vertex {u}: edge {u}-{v} cost {cost[u, v]} is not a positive finite number "
+                f"in [{tiny:g}, {MAX_MAGNITUDE:g}] m"
             )
         asym = np.argwhere(cost != cost.T)
         if asym.size:
@@ -250,8 +264,9 @@ def _all_pairs(
                     key = (hcol[w] + 1, w)
                     if best is None or key < best:
                         best = key
-            if best is None:  # pragma: no cover - cannot happen for positive costs
-                raise RuntimeError(f"shortest-path reconstruction failed at {u}->{t}")
+            if best is None:  # pragma: no cover - cannot happen within the cost bounds
+                raise MapError(f"shortest-path reconstruction failed at {u}->{t}: edge costs "
+                               f"too far apart for float arithmetic")
             hcol[u], ncol[u] = best
         hops[:, t] = hcol
         nh[:, t] = ncol
@@ -311,8 +326,10 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
     for i, lab in enumerate(labels):
         p = G.nodes[lab].get("pos")
         try:
+            if isinstance(p, (str, bytes)) or not all(_is_real(x) for x in p):
+                raise TypeError("not a pair of numbers")
             pos[i] = [float(x) for x in p]  # ValueError unless exactly two numbers
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             msg = f"missing or invalid 'pos' attribute (x, y) in metres: {p!r}"
             raise MapError(f"{src}: node {lab!r}: {msg}") from None
     edges = []
@@ -321,9 +338,11 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
         if u == v:
             raise MapError(f"{src}: node {a!r}: self-loop")
         c = data.get("length", data.get("weight"))
+        if c is None:
+            c = float(np.hypot(*(pos[u] - pos[v])))
         try:
-            c = float(np.hypot(*(pos[u] - pos[v])) if c is None else c)
-        except (TypeError, ValueError):
+            c = float(c) if _is_real(c) else math.nan
+        except OverflowError:  # an int beyond float range
             c = math.nan
         if not (math.isfinite(c) and c > 0):
             msg = f"edge {a!r}-{b!r} length must be positive and finite, got {c}"

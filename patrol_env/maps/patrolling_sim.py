@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 import warnings
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -21,49 +22,89 @@ from patrol_env.maps.graph import MapError, MapWarning, PatrolGraph, _from_edges
 # ----------------------------------------------------------------------------------------------
 
 
+#: Bounds of the ``.graph`` reader (see docs/robustness.md).  The reference C++ reader
+#: (patrolling_sim src/getgraph.cpp, GetGraphDimension / GetGraphInfo) reads the counts, ids,
+#: image size and costs with ``%u`` (unsigned 32-bit) and coordinates with ``%f`` (float).
+MAX_UINT = 2**32 - 1
+#: an edge cost lies in [MIN_COST_PX, MAX_UINT] px (the writer may write fractional costs)
+MIN_COST_PX = 1e-3
+#: the resolution lies in [MIN_RESOLUTION, MAX_RESOLUTION] m/px
+MIN_RESOLUTION, MAX_RESOLUTION = 1e-9, 1e6
+#: |x_px|, |y_px| and |offset| (m) are at most MAX_COORD
+MAX_COORD = 1e9
+#: tokens of the smallest vertex block (id, x, y, k): N is checked against the file size
+#: before anything is allocated
+_MIN_BLOCK = 4
+_WS = re.compile(r"[ \t\n\v\f\r]+")  # C isspace() in the "C" locale: ASCII only
+_UINT = re.compile(r"[0-9]{1,10}")
+_REAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]{1,3})?")
+
+
 class _Tokens:
-    """Whitespace token stream with error messages that name the file and the field."""
+    """ASCII-whitespace token stream with error messages that name the file, line and field."""
 
     def __init__(self, path: Path):
         self.path = path
         try:
-            self.toks = path.read_text().split()
+            text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise MapError(f"{path}: cannot read map file: {exc}") from exc
+        self.toks: list[str] = []
+        self.lines: list[int] = []
+        for ln, line in enumerate(text.split("\n"), start=1):
+            for tok in _WS.split(line):
+                if tok:
+                    self.toks.append(tok)
+                    self.lines.append(ln)
         self.i = 0
 
-    def err(self, where: str, msg: str) -> MapError:
-        return MapError(f"{self.path}: {where}: {msg}")
+    def err(self, where: str, msg: str, at: int | None = None) -> MapError:
+        k = self.i - 1 if at is None else at
+        line = f"line {self.lines[k]}: " if 0 <= k < len(self.lines) else ""
+        return MapError(f"{self.path}: {line}{where}: {msg}")
+
+    def left(self) -> int:
+        return len(self.toks) - self.i
 
     def take(self, where: str, what: str) -> str:
         if self.i >= len(self.toks):
             raise self.err(
-                where, f"file is truncated: it ends before {what} ({len(self.toks)} tokens)"
+                where, f"file is truncated: it ends before {what} ({len(self.toks)} tokens)",
+                at=len(self.toks) - 1,
             )
         tok = self.toks[self.i]
         self.i += 1
         return tok
 
-    def num(self, where: str, what: str, positive: bool = False) -> float:
+    def num(self, where: str, what: str, lo: float, hi: float, lo_open: bool = False) -> float:
+        """A decimal number (ASCII digits, optional sign, fraction and exponent) in [lo, hi]."""
         tok = self.take(where, what)
-        try:
-            x = float(tok)
-        except ValueError:
-            raise self.err(where, f"{what} is not a number: {tok!r}") from None
-        if not math.isfinite(x):
-            raise self.err(where, f"{what} is not finite: {tok!r}")
-        if positive and x <= 0:
-            raise self.err(where, f"{what} must be positive, got {tok!r}")
+        left = "(" if lo_open else "["
+        valid = f"a decimal number in {left}{lo:g}, {hi:g}]"
+        if tok.lstrip("+-").lower() in ("nan", "inf", "infinity"):
+            raise self.err(where, f"{what} is not finite: {tok!r} (expected {valid})")
+        if not _REAL.fullmatch(tok):
+            raise self.err(where, f"{what} is not a number: {tok[:40]!r} (expected {valid})")
+        x = float(tok)
+        if x != 0 and abs(x) < sys.float_info.min:
+            raise self.err(where, f"{what} {tok[:40]!r} is subnormal (expected {valid})")
+        if lo > 0 and x <= 0:
+            raise self.err(where, f"{what} must be positive, got {tok[:40]!r} (expected {valid})")
+        if not ((x > lo if lo_open else x >= lo) and x <= hi):
+            raise self.err(where, f"{what} {tok[:40]!r} is out of range (expected {valid})")
         return x
 
-    def integer(self, where: str, what: str, minimum: int | None = None) -> int:
+    def integer(self, where: str, what: str, lo: int = 0, hi: int = MAX_UINT) -> int:
+        """An unsigned decimal integer (ASCII digits only, as C ``%u``) in [lo, hi]."""
         tok = self.take(where, what)
-        if not re.fullmatch(r"[+-]?\d+(\.0*)?", tok):
-            raise self.err(where, f"{what} is not an integer: {tok!r}")
-        x = float(tok)
-        if minimum is not None and x < minimum:
-            raise self.err(where, f"{what} must be >= {minimum}, got {tok!r}")
-        return int(x)
+        if not _UINT.fullmatch(tok):
+            raise self.err(
+                where, f"{what} is not an unsigned integer: {tok[:40]!r} (expected digits 0-9, "
+                f"a whole number in [{lo}, {hi}])")
+        x = int(tok)
+        if not lo <= x <= hi:
+            raise self.err(where, f"{what} must be in [{lo}, {hi}], got {tok!r}")
+        return x
 
 
 def load_graph(path: str | Path) -> PatrolGraph:
@@ -71,22 +112,28 @@ def load_graph(path: str | Path) -> PatrolGraph:
 
     Positions: ``px * resolution + offset`` metres; edge cost: ``cost_px * resolution`` metres;
     ``units_per_metre = 1 / resolution``. Malformed input raises :class:`MapError` naming the file,
-    the vertex and the problem. An edge listed from both ends with two different costs is accepted
-    with a :class:`MapWarning` and gets the MINIMUM of the two costs. A neighbour listed twice by
-    the same vertex (a parallel edge; real data: example.graph 8-12 and 14-16) is merged into one
-    edge with the minimum cost, also with a :class:`MapWarning`. ``meta`` keeps the raw per-vertex
-    neighbour lists in file order (``file_neighbors``, duplicates included) and the merged
-    duplicates (``parallel_edges``: ``(u, v) -> costs px``).
+    the line, the vertex and the problem: tokens follow the reference reader (ASCII whitespace;
+    counts, ids and the image size are unsigned 32-bit integers; coordinates and costs are ASCII
+    decimal numbers within the bounds above). An edge listed from both ends with two different
+    costs is accepted with a :class:`MapWarning` and gets the MINIMUM of the two costs. A
+    neighbour listed twice by the same vertex (a parallel edge; real data: example.graph 8-12 and
+    14-16) is merged into one edge with the minimum cost, also with a :class:`MapWarning`.
+    ``meta`` keeps the raw per-vertex neighbour lists in file order (``file_neighbors``,
+    duplicates included) and the merged duplicates (``parallel_edges``: ``(u, v) -> costs px``).
     """
     path = Path(path)
     tk = _Tokens(path)
     h = "header"
-    n = tk.integer(h, "the vertex count N", minimum=1)
-    width = tk.num(h, "the image width (px)")
-    height = tk.num(h, "the image height (px)")
-    res = tk.num(h, "the resolution (m/px)", positive=True)
-    ox = tk.num(h, "offset_x (m)")
-    oy = tk.num(h, "offset_y (m)")
+    n = tk.integer(h, "the vertex count N", lo=2)
+    fit = max(0, (len(tk.toks) - 6) // _MIN_BLOCK)
+    if n > fit:
+        raise tk.err(h, f"file is truncated or N is wrong: vertex count N = {n} but the file has only {len(tk.toks)} tokens: at "
+                     f"most {fit} vertex blocks fit (each needs >= {_MIN_BLOCK} tokens)")
+    width = tk.integer(h, "the image width (px)")
+    height = tk.integer(h, "the image height (px)")
+    res = tk.num(h, "the resolution (m/px)", MIN_RESOLUTION, MAX_RESOLUTION)
+    ox = tk.num(h, "offset_x (m)", -MAX_COORD, MAX_COORD)
+    oy = tk.num(h, "offset_y (m)", -MAX_COORD, MAX_COORD)
     px = np.zeros((n, 2))
     listed: list[dict[int, float]] = []
     directions: dict[tuple[int, int], str] = {}
@@ -98,11 +145,14 @@ def load_graph(path: str | Path) -> PatrolGraph:
         if vid != b:
             msg = f"block {b} has id {vid} (expected ids 0..{n - 1} in file order)"
             raise tk.err(where, f"vertex ids out of order: {msg}")
-        px[b, 0] = tk.num(where, "x_px")
-        px[b, 1] = tk.num(where, "y_px")
-        k = tk.integer(where, "the neighbour count k", minimum=0)
+        px[b, 0] = tk.num(where, "x_px", -MAX_COORD, MAX_COORD)
+        px[b, 1] = tk.num(where, "y_px", -MAX_COORD, MAX_COORD)
+        k = tk.integer(where, "the neighbour count k")
         if k == 0:
             raise tk.err(where, "degree 0: the vertex has no neighbours (k = 0)")
+        if 3 * k > tk.left():
+            raise tk.err(where, f"neighbour count k = {k} needs {3 * k} more tokens but the "
+                         f"file has only {tk.left()} left (file truncated or k wrong)")
         row: dict[int, float] = {}
         order: list[int] = []
         for j in range(k):
@@ -113,7 +163,7 @@ def load_graph(path: str | Path) -> PatrolGraph:
             if w == b:
                 raise tk.err(where, "self-loop: the vertex lists itself as a neighbour")
             d = tk.take(where, f"the direction of {what} (vertex {w})")
-            c = tk.num(where, f"the cost (px) to neighbour {w}", positive=True)
+            c = tk.num(where, f"the cost (px) to neighbour {w}", MIN_COST_PX, MAX_UINT)
             order.append(w)
             if w in row:  # parallel edge (real data: example.graph 8-12, 14-16): merge, keep min
                 dup.setdefault((b, w), [row[w]]).append(c)
@@ -124,10 +174,11 @@ def load_graph(path: str | Path) -> PatrolGraph:
         listed.append(row)
         file_nbrs.append(tuple(order))
     if tk.i < len(tk.toks):
-        extra = tk.toks[tk.i : tk.i + 5]
+        extra = [t[:20] for t in tk.toks[tk.i : tk.i + 5]]
         raise tk.err(
             f"after vertex {n - 1}",
             f"{len(tk.toks) - tk.i} extra trailing token(s) after the last vertex block: {extra}",
+            at=tk.i,
         )
     for (u, w), cs in dup.items():
         if (w, u) in dup and w < u:
@@ -158,8 +209,8 @@ def load_graph(path: str | Path) -> PatrolGraph:
                 edges.append((u, w, min(c, cw) * res))
     meta = {
         "source": str(path),
-        "width_px": int(width) if width.is_integer() else width,
-        "height_px": int(height) if height.is_integer() else height,
+        "width_px": width,
+        "height_px": height,
         "resolution": res,
         "offset": (ox, oy),
         "pos_px": _readonly(px.copy()),
