@@ -8,6 +8,8 @@ them together and resolves a map spec (a graph, a built-in name or a path).
 
 from __future__ import annotations
 
+import difflib
+import os
 from pathlib import Path
 
 import networkx as nx
@@ -31,6 +33,8 @@ __all__ = [
     "builtin_map",
     "from_networkx",
     "load_graph",
+    "locate_map",
+    "map_search_path",
     "nearest_vertex",
     "read_initial_poses",
     "resolve_map",
@@ -40,10 +44,64 @@ __all__ = [
 ]
 
 
+#: environment variable: folders searched for ``NAME.graph`` (os.pathsep-separated)
+MAPS_ENV = "PATROL_ENV_MAPS"
+#: searched after ``PATROL_ENV_MAPS``, relative to the working folder
+DEFAULT_MAP_DIR = Path("..") / "shared" / "maps" / "patrolling_sim"
+
+
+def map_search_path() -> list[Path]:
+    """Folders searched for a map name: each entry of ``PATROL_ENV_MAPS`` (os.pathsep-separated,
+    in order), then ``../shared/maps/patrolling_sim`` relative to the working folder."""
+    dirs = [Path(d) for d in os.environ.get(MAPS_ENV, "").split(os.pathsep) if d.strip()]
+    return dirs + [DEFAULT_MAP_DIR]
+
+
+def _known_names() -> list[str]:
+    names = list(BUILTIN_MAPS)
+    for d in map_search_path():
+        try:
+            names += sorted(p.stem for p in d.glob("*.graph") if p.is_file())
+        except OSError:
+            continue
+    return list(dict.fromkeys(names))
+
+
+def locate_map(spec: str | Path) -> Path:
+    """The ``.graph`` file of a map path or name (not a built-in name): the path itself when it
+    is a file, else ``NAME.graph`` (or ``NAME`` when it ends in ``.graph``) in the first folder
+    of :func:`map_search_path` that has it.  Raises :class:`MapError` with "did you mean"
+    suggestions, or pointing to the ``.graph`` beside a ``.yaml`` given as the map."""
+    p = Path(spec)
+    text = str(spec)
+    if p.suffix.lower() in (".yaml", ".yml"):
+        beside = p.with_suffix(".graph")
+        there = "" if beside.is_file() else " (not found there either)"
+        raise MapError(f"map {text!r} is a map image description (.yaml), not a patrol graph; "
+                       f"give the .graph file beside it: {str(beside)!r}{there}")
+    if p.is_file():
+        return p
+    if p.is_dir():
+        raise MapError(f"map {text!r} is a folder, not a .graph file")
+    if p.parent == Path(".") and text:  # a bare name: search the map folders
+        fname = p.name if p.suffix == ".graph" else f"{p.name}.graph"
+        for d in map_search_path():
+            cand = d / fname
+            if cand.is_file():
+                return cand
+    known = _known_names()
+    close = difflib.get_close_matches(p.stem if p.suffix == ".graph" else text, known, n=3,
+                                      cutoff=0.6)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+    where = ", ".join(str(d) for d in map_search_path())
+    raise MapError(f"map {text!r} is neither a built-in map name ({', '.join(sorted(BUILTIN_MAPS))})"
+                   f", nor an existing .graph file, nor a NAME.graph in the map folders ({where}; "
+                   f"set {MAPS_ENV} to add folders){hint}")
 
 
 def resolve_map(spec: PatrolGraph | nx.Graph | str | Path) -> PatrolGraph:
-    """Return a PatrolGraph for a PatrolGraph (as is), networkx graph, built-in name or path."""
+    """Return a PatrolGraph for a PatrolGraph (as is), networkx graph, built-in name, path, or
+    the name of a ``.graph`` file in the map folders (:func:`locate_map`; built-in names first)."""
     if isinstance(spec, PatrolGraph):
         return spec
     if isinstance(spec, nx.Graph):
@@ -51,9 +109,5 @@ def resolve_map(spec: PatrolGraph | nx.Graph | str | Path) -> PatrolGraph:
     if isinstance(spec, str) and spec in BUILTIN_MAPS:
         return builtin_map(spec)
     if isinstance(spec, (str, Path)):
-        if Path(spec).is_file():
-            return load_graph(spec)
-        known = ", ".join(sorted(BUILTIN_MAPS))
-        msg = f"is neither a built-in map name (known: {known}) nor an existing .graph file"
-        raise MapError(f"map {str(spec)!r} {msg}")
-    raise MapError(f"cannot make a patrol graph from {type(spec).__name__}: {spec!r}")
+        return load_graph(locate_map(spec))
+    raise MapError(f"cannot make a patrol graph from {type(spec).__name__}: {spec!r}"[:300])

@@ -20,8 +20,10 @@ import socket
 import threading
 import time
 import traceback
+from collections import deque
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, as_completed, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -137,29 +139,58 @@ def _worker_init() -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def _run_local(jobs: list[Job], workers: int, on_result: Callable[[Job, dict], None]) -> None:
-    if workers <= 1:
-        for job in jobs:
-            on_result(job, run_job(job))
-        return
-    todo = iter(jobs)
+#: A job whose worker process dies this many times while running alone in its pool is stored
+#: as failed (docs/study.md).  Worker deaths in the shared pool only make the jobs in flight
+#: suspects: each is rerun alone, so a job that kills its worker is told apart from the
+#: innocent jobs that were running beside it.
+MAX_WORKER_DEATHS = 2
+
+
+def _worker_died(job: Job, deaths: int) -> dict[str, Any]:
+    """The stored result of a job whose worker process kept dying (signal, os._exit, OOM)."""
+    import patrol_env
+
+    now = time.time()
+    return {"job_id": job.job_id, "status": "failed", "summary": None, "series": {},
+            "error": f"WorkerDied: the worker process running this job died {deaths} times "
+                     f"while running it alone (killed by a signal, os._exit or out of memory); "
+                     f"stored as failed after MAX_WORKER_DEATHS = {MAX_WORKER_DEATHS}",
+            "started": None, "finished": now, "wall_time": None, "cpu_time": None,
+            "worker": f"{socket.gethostname()}:pool", "version": patrol_env.__version__}
+
+
+def _pool_pass(queue: deque[Job], workers: int,
+               on_result: Callable[[Job, dict], None]) -> list[Job]:
+    """Run jobs from ``queue`` on one process pool until the queue is empty (return []) or a
+    worker dies (return the jobs that were in flight without a result; the rest stay queued)."""
     with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
         inflight: dict[Any, Job] = {}
 
         def fill() -> None:
-            while len(inflight) < 2 * workers:
-                job = next(todo, None)
-                if job is None:
-                    return
-                inflight[pool.submit(run_job, job)] = job
+            while len(inflight) < 2 * workers and queue:
+                job = queue.popleft()
+                try:
+                    inflight[pool.submit(run_job, job)] = job
+                except BrokenProcessPool:
+                    queue.appendleft(job)
+                    raise
 
-        fill()
         try:
+            fill()
             while inflight:
                 finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    on_result(inflight.pop(fut), fut.result())
+                    result = fut.result()  # BrokenProcessPool when a worker died
+                    on_result(inflight.pop(fut), result)
                 fill()
+        except BrokenProcessPool:
+            suspects = []
+            for fut, job in inflight.items():
+                if fut.done() and not fut.cancelled() and fut.exception() is None:
+                    on_result(job, fut.result())  # finished before the pool broke
+                else:
+                    suspects.append(job)
+            return suspects
         except KeyboardInterrupt:
             # drop the jobs not started; keep the ones running (a second Ctrl-C abandons them)
             running = [f for f in inflight if not f.cancel()]
@@ -174,6 +205,27 @@ def _run_local(jobs: list[Job], workers: int, on_result: Callable[[Job, dict], N
             for fut in inflight:
                 fut.cancel()
             raise
+    return []
+
+
+def _run_local(jobs: list[Job], workers: int, on_result: Callable[[Job, dict], None]) -> None:
+    """Run ``jobs`` with ``workers`` processes (1: in this process, no protection against a
+    job that kills its process).  When a worker dies the pool is replaced; the jobs that were
+    in flight are rerun one at a time on a one-worker pool, and a job whose worker dies
+    ``MAX_WORKER_DEATHS`` times there is stored as failed while the other runs go on."""
+    if workers <= 1:
+        for job in jobs:
+            on_result(job, run_job(job))
+        return
+    queue = deque(jobs)
+    while queue:
+        for job in _pool_pass(queue, workers, on_result):
+            deaths = 0
+            while _pool_pass(deque([job]), 1, on_result):
+                deaths += 1
+                if deaths >= MAX_WORKER_DEATHS:
+                    on_result(job, _worker_died(job, deaths))
+                    break
 
 
 def _run_dask(jobs: list[Job], scheduler: Any, on_result: Callable[[Job, dict], None]) -> None:
@@ -231,7 +283,8 @@ def run_study(spec: StudySpec, db: str | Path, workers: int | None = None,
     cluster).  ``limit`` runs at most that many of the pending jobs (in job order: seeds
     outermost, so a prefix covers every algorithm and grid point; for benchmarks and smoke
     tests).  A KeyboardInterrupt stops the study after storing what has finished (the
-    returned :class:`StudyRun` has ``interrupted=True``); re-running resumes.
+    returned :class:`StudyRun` has ``interrupted=True``); re-running resumes.  A local worker
+    process that dies is replaced and its job retried (:data:`MAX_WORKER_DEATHS`).
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor {executor!r}: must be one of {EXECUTORS}")

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from patrol_env.config import PatrolConfig
-from patrol_env.maps import BUILTIN_MAPS, resolve_map
+from patrol_env.maps import BUILTIN_MAPS, MapError, locate_map, resolve_map
 
 #: fields a study may not set: recording is the runner's job, the action mode the algorithm's
 RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
@@ -71,7 +71,7 @@ def map_identity(spec: str) -> str:
     the default rule reads beside the map does not enter the identity)."""
     if spec in BUILTIN_MAPS:
         return f"builtin:{spec}"
-    return f"file:{hashlib.sha256(Path(spec).read_bytes()).hexdigest()[:24]}"
+    return f"file:{hashlib.sha256(locate_map(spec).read_bytes()).hexdigest()[:24]}"
 
 
 @dataclass(frozen=True)
@@ -150,9 +150,14 @@ def _check_algorithm(alg: str) -> None:
 
 
 def _check_map(spec: Any) -> None:
-    if not isinstance(spec, str) or not (spec in BUILTIN_MAPS or Path(spec).is_file()):
-        raise StudyError(f"unknown map {spec!r}: neither a built-in map "
-                         f"({', '.join(sorted(BUILTIN_MAPS))}) nor an existing .graph file")
+    if not isinstance(spec, str):
+        raise StudyError(f"unknown map {spec!r}: a map is a built-in name, a .graph path or the "
+                         f"name of a .graph file in the map folders")
+    if spec not in BUILTIN_MAPS:
+        try:
+            locate_map(spec)
+        except MapError as exc:
+            raise StudyError(f"unknown map: {exc}") from None
 
 
 @dataclass(frozen=True)

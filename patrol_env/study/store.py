@@ -15,10 +15,17 @@ Schema (``SCHEMA_VERSION`` 1; see docs/study.md)::
 counts the executions that reached the database.  Metric columns are added when a summary first
 reports them, so new metrics need no migration.  Each finished run is committed at once: a crash
 loses at most the runs in flight.
+
+Several processes may write one database at once (two studies, or a study and a resumed copy):
+every write is one ``BEGIN IMMEDIATE`` transaction (writers queue on SQLite's lock, waiting up
+to ``BUSY_TIMEOUT`` s) that re-reads the column list inside the lock before adding metric
+columns, so no writer works from a stale schema.  A path that cannot hold a database (a folder,
+a file that is not SQLite, a read-only file) raises :class:`StoreError` naming it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import re
@@ -32,6 +39,8 @@ from typing import Any
 import numpy as np
 
 SCHEMA_VERSION = 1
+#: seconds a writer waits for another process's write lock before giving up
+BUSY_TIMEOUT = 120.0
 FIXED_COLUMNS = ("job_id", "map", "map_id", "algorithm", "params", "seed", "config", "status",
                  "attempts", "error", "started", "finished", "wall_time", "cpu_time", "worker",
                  "version", "summary")
@@ -50,6 +59,22 @@ CREATE TABLE IF NOT EXISTS runs (
 CREATE TABLE IF NOT EXISTS series (job_id TEXT, kind TEXT, data BLOB,
                                    PRIMARY KEY (job_id, kind));
 """
+
+
+class StoreError(ValueError):
+    """A results database that cannot be opened, read or written: names the path and why."""
+
+
+def _store_error(path: Path, exc: BaseException, doing: str) -> StoreError:
+    why = str(exc)
+    hint = ""
+    if "not a database" in why:
+        hint = " (the file exists but is not an SQLite results database)"
+    elif "readonly" in why or "read-only" in why or isinstance(exc, PermissionError):
+        hint = " (check the permissions of the file and its folder)"
+    elif "unable to open" in why:
+        hint = " (the folder may not exist or not be writable)"
+    return StoreError(f"results database {str(path)!r}: cannot {doing}: {why}{hint}")
 
 
 def encode_array(a: np.ndarray) -> bytes:
@@ -95,28 +120,68 @@ class ResultStore:
 
     def __init__(self, path: str | Path, readonly: bool = False) -> None:
         self.path = Path(path)
+        if self.path.is_dir():
+            raise StoreError(f"results database {str(self.path)!r} is a folder, not a file")
         if readonly:  # for reports: never creates or alters the file
             if not self.path.is_file():
                 raise FileNotFoundError(f"no results database at {str(self.path)!r}")
-            self.db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True,
-                                      timeout=60.0)
-            self._columns = self._read_columns()
+            try:
+                self.db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True,
+                                          timeout=BUSY_TIMEOUT)
+                self._columns = self._read_columns()
+            except sqlite3.Error as exc:
+                raise _store_error(self.path, exc, "read it") from None
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.db = sqlite3.connect(str(self.path), timeout=60.0)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=NORMAL")
-        self.db.executescript(_SCHEMA)
-        self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
-                        (str(SCHEMA_VERSION),))
-        self.db.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (str(time.time()),))
-        self.db.commit()
-        self._columns = self._read_columns()
-        self._ensure_columns(FIXED_COLUMNS)  # databases written by an older version
-        self.db.commit()
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise _store_error(self.path, exc, "create its folder") from None
+        try:
+            self.db = sqlite3.connect(str(self.path), timeout=BUSY_TIMEOUT, isolation_level=None)
+            self._init_schema()
+        except sqlite3.Error as exc:
+            raise _store_error(self.path, exc, "open it for writing") from None
+
+    def _init_schema(self) -> None:
+        """WAL journal and the tables, safe when several processes open a fresh file at once
+        (switching to WAL can report "locked" without waiting: retried)."""
+        db = self.db
+        db.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT * 1000)}")
+        deadline = time.monotonic() + BUSY_TIMEOUT
+        while True:
+            try:
+                db.execute("PRAGMA journal_mode=WAL")
+                break
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) and "busy" not in str(exc) or \
+                        time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
+        db.execute("PRAGMA synchronous=NORMAL")
+        self._columns: set[str] = set()
+        with self._write():
+            for stmt in _SCHEMA.split(";"):
+                if stmt.strip():
+                    db.execute(stmt)
+            db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
+                       (str(SCHEMA_VERSION),))
+            db.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (str(time.time()),))
+            self._ensure_columns(FIXED_COLUMNS)  # databases written by an older version
 
     def _read_columns(self) -> set[str]:
         return {r[1] for r in self.db.execute("PRAGMA table_info(runs)")}
+
+    @contextlib.contextmanager
+    def _write(self):
+        """One write transaction holding SQLite's write lock from its start (BEGIN IMMEDIATE:
+        other writers wait), committed on success, rolled back on any error."""
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.db.execute("ROLLBACK")
+            raise
+        self.db.execute("COMMIT")
 
     def close(self) -> None:
         """Close the connection (the file stays consistent at any point)."""
@@ -132,14 +197,17 @@ class ResultStore:
     def register_study(self, name: str, spec: dict[str, Any], job_ids: Iterable[str]) -> None:
         """Record the study's definition and which runs belong to it (replacing an older
         definition under the same name; stored runs are kept and reused by id)."""
-        ids = list(job_ids)
-        with self.db:
-            self.db.execute("INSERT OR REPLACE INTO studies VALUES (?, ?, ?, ?)",
-                            (name, json.dumps(_jsonable(spec), sort_keys=True), len(ids),
-                             time.time()))
-            self.db.execute("DELETE FROM study_jobs WHERE study = ?", (name,))
-            self.db.executemany("INSERT INTO study_jobs VALUES (?, ?)",
-                                [(name, i) for i in ids])
+        ids = list(dict.fromkeys(job_ids))
+        try:
+            with self._write():
+                self.db.execute("INSERT OR REPLACE INTO studies VALUES (?, ?, ?, ?)",
+                                (name, json.dumps(_jsonable(spec), sort_keys=True), len(ids),
+                                 time.time()))
+                self.db.execute("DELETE FROM study_jobs WHERE study = ?", (name,))
+                self.db.executemany("INSERT INTO study_jobs VALUES (?, ?)",
+                                    [(name, i) for i in ids])
+        except sqlite3.Error as exc:
+            raise _store_error(self.path, exc, f"register study {name!r}") from None
 
     def studies(self) -> dict[str, dict[str, Any]]:
         """Stored study definitions by name."""
@@ -156,36 +224,47 @@ class ResultStore:
         return int(row[0]) if row else 0
 
     def _ensure_columns(self, names: Iterable[str]) -> None:
-        missing = [n for n in names if n not in self._columns]
-        for n in missing:
-            self.db.execute(f'ALTER TABLE runs ADD COLUMN "{n}"')
-        if missing:
-            self._columns = self._read_columns()
+        """Add the missing metric columns; call inside :meth:`_write` (the column list is
+        re-read under the write lock, so another process's new columns are seen)."""
+        want = list(names)
+        if all(n in self._columns for n in want):
+            return
+        self._columns = self._read_columns()
+        for n in want:
+            if n not in self._columns:
+                self.db.execute(f'ALTER TABLE runs ADD COLUMN "{n}"')
+                self._columns.add(n)
 
     def write(self, job: Any, result: dict[str, Any]) -> None:
         """Store one finished run (``result`` from :func:`patrol_env.study.runner.run_job`)
-        with its series, and commit."""
+        with its series, and commit (one transaction; safe with concurrent writers)."""
         summary = result.get("summary") or {}
         metrics = scalar_metrics(summary) if result["status"] == "done" else {}
         row = {"job_id": job.job_id, "map": job.map, "map_id": job.map_id,
                "algorithm": job.algorithm, "params": json.dumps(job.params, sort_keys=True),
                "seed": job.seed, "config": json.dumps(job.config, sort_keys=True),
-               "status": result["status"], "attempts": self.attempts(job.job_id) + 1,
+               "status": result["status"], "attempts": 1,
                "error": result.get("error"), "started": result.get("started"),
                "finished": result.get("finished"), "wall_time": result.get("wall_time"),
                "cpu_time": result.get("cpu_time"),
                "worker": result.get("worker"), "version": result.get("version"),
                "summary": json.dumps(_jsonable(summary), sort_keys=True) if summary else None}
-        with self.db:
-            self._ensure_columns(metrics)
-            self.db.execute("DELETE FROM runs WHERE job_id = ?", (job.job_id,))
-            self.db.execute("DELETE FROM series WHERE job_id = ?", (job.job_id,))
-            cols = {**row, **{k: _jsonable(v) for k, v in metrics.items()}}
-            names = ", ".join(f'"{c}"' for c in cols)
-            marks = ", ".join("?" for _ in cols)
-            self.db.execute(f"INSERT INTO runs ({names}) VALUES ({marks})", list(cols.values()))
-            for kind, blob in (result.get("series") or {}).items():
-                self.db.execute("INSERT INTO series VALUES (?, ?, ?)", (job.job_id, kind, blob))
+        try:
+            with self._write():
+                self._ensure_columns(metrics)
+                row["attempts"] = self.attempts(job.job_id) + 1
+                self.db.execute("DELETE FROM runs WHERE job_id = ?", (job.job_id,))
+                self.db.execute("DELETE FROM series WHERE job_id = ?", (job.job_id,))
+                cols = {**row, **{k: _jsonable(v) for k, v in metrics.items()}}
+                names = ", ".join(f'"{c}"' for c in cols)
+                marks = ", ".join("?" for _ in cols)
+                self.db.execute(f"INSERT INTO runs ({names}) VALUES ({marks})",
+                                list(cols.values()))
+                for kind, blob in (result.get("series") or {}).items():
+                    self.db.execute("INSERT INTO series VALUES (?, ?, ?)",
+                                    (job.job_id, kind, blob))
+        except sqlite3.Error as exc:
+            raise _store_error(self.path, exc, f"store run {job.job_id}") from None
 
     def series(self, job_id: str, kind: str) -> np.ndarray | None:
         """A stored array of a run (``series`` (t, error, robots in consensus), ``exchanges``
@@ -214,7 +293,11 @@ def load_results(db: str | Path, study: str | None = None, status: str | None = 
     path = Path(db)
     if not path.is_file():
         raise FileNotFoundError(f"no results database at {str(path)!r}")
-    con = sqlite3.connect(str(path), timeout=60.0)
+    try:
+        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True,
+                              timeout=BUSY_TIMEOUT)
+    except sqlite3.Error as exc:
+        raise _store_error(path, exc, "read it") from None
     try:
         q, args = "SELECT * FROM runs", []
         if study is not None:
@@ -224,6 +307,8 @@ def load_results(db: str | Path, study: str | None = None, status: str | None = 
             q += " WHERE job_id IN (SELECT job_id FROM study_jobs WHERE study = ?)"
             args.append(study)
         df = pd.read_sql_query(q + " ORDER BY seed, algorithm, job_id", con, params=args)
+    except (sqlite3.Error, pd.errors.DatabaseError) as exc:
+        raise _store_error(path, exc, "read its runs") from None
     finally:
         con.close()
     if status is not None:
