@@ -57,8 +57,17 @@ class UnknownOptionError(TypeError):
 # ---- small reusable checks: each returns the clean value or raises ConfigError ----------------
 
 
+def _show(value: Any, limit: int = 80) -> str:
+    """repr() cut to ``limit`` characters (and safe for ints beyond Python's str limit)."""
+    try:
+        r = repr(value)
+    except ValueError:  # an int with more than sys.get_int_max_str_digits() digits
+        return f"<{type(value).__name__} of {value.bit_length()} bits>"
+    return r if len(r) <= limit else r[:limit] + "..."
+
+
 def _fail(name: str, value: Any, must: str) -> ConfigError:
-    return ConfigError(f"PatrolConfig.{name} = {value!r}: must be {must}")
+    return ConfigError(f"PatrolConfig.{name} = {_show(value)}: must be {must}")
 
 
 def _check(cond: bool, name: str, value: Any, must: str) -> None:
@@ -75,7 +84,8 @@ def _is_real(x: Any) -> bool:
 
 
 def _finite(x: Any) -> bool:
-    return _is_real(x) and math.isfinite(x)
+    """A real number that is not inf or nan (ints of any size count: they compare exactly)."""
+    return _is_int(x) or (isinstance(x, (float, np.floating)) and math.isfinite(x))
 
 
 def _plain(x: Any) -> Any:

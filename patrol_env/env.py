@@ -130,7 +130,10 @@ class ActionError(ValueError):
 
 
 def _short(x: object, limit: int = 80) -> str:
-    r = repr(x)
+    try:
+        r = repr(x)
+    except ValueError:  # an int beyond Python's str-conversion limit
+        return f"<int of {x.bit_length()} bits>"  # type: ignore[attr-defined]
     return r if len(r) <= limit else r[:limit] + "..."
 
 
@@ -297,7 +300,7 @@ class PatrolEnv(ParallelEnv):
             if 0 <= act < self.n_vertices and self._choice[v, act]:
                 checked.append((i, act, False))
             elif self.config.invalid_action == "raise":
-                raise ActionError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {act} "
+                raise ActionError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
                                   f"is not valid; valid actions: {list(self._valid[v])} "
                                   f"(make(..., invalid_action=\"keep\") replaces an invalid "
                                   f"action by the lowest valid one instead)")

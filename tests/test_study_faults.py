@@ -93,7 +93,7 @@ def test_two_studies_write_one_fresh_database_at_once(tmp_path):
                               cwd=tmp_path)
              for name, algs in (("a", "RAND,CR"), ("b", "RAND,HCR"))]
     outs = [p.communicate(timeout=300) for p in procs]
-    for p, (out, err) in zip(procs, outs):
+    for p, (_out, err) in zip(procs, outs):
         assert p.returncode == 0, err
     wanted = set()
     for out, _ in outs:

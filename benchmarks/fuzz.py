@@ -1,0 +1,404 @@
+"""Mutation fuzzing of the three input surfaces (issue 11): ``.graph`` files, config values and
+``env.step`` actions.  Every case ends in exactly one class:
+
+``accepted``   the input was taken and an independent oracle found it well-formed
+``own``        the package's own error type (MapError, ConfigError, UnknownOptionError,
+               ActionError) -- the wanted outcome for bad input
+``foreign``    any other exception (a bug: counted with its type and a sample message)
+``hang``       the case did not finish within ``--timeout`` seconds (SIGALRM)
+``coerced``    the input was taken although the oracle says it is malformed (a bug)
+
+Maps: random mutations (token replaced by a hostile token, deleted, duplicated, swapped, digits
+changed, Unicode whitespace, truncation, huge counts, ...) of the real patrolling_sim maps; an
+accepted map also runs 20 env steps.  Config: 1-3 fields set to values from a pool of valid,
+boundary and hostile values (wrong types, strings and mappings for sequences, bools for numbers,
+tiny and huge magnitudes, inf/nan, 400-digit ints); an accepted config runs up to 30 steps.
+Actions: a dict of hostile or valid actions per step (unknown keys, missing keys, non-integers,
+numpy scalars and 0-d arrays, out-of-range ints) in both ``invalid_action`` modes; a rejected
+step must leave the state unchanged and a retry with valid actions must work.
+
+    python benchmarks/fuzz.py [--cases 10000] [--surface all|maps|config|actions]
+                              [--maps-dir ../shared/maps/patrolling_sim] [--timeout 5] [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import math
+import os
+import re
+import signal
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import patrol_env
+from patrol_env.config import ConfigError, PatrolConfig, UnknownOptionError
+from patrol_env.env import ActionError
+from patrol_env.maps import MapError, builtin_map, load_graph
+
+OWN = (MapError, ConfigError, UnknownOptionError, ActionError)
+DEFAULT_MAPS = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim"
+
+
+class Hang(Exception):
+    """Raised by the alarm when a case runs past its time limit."""
+
+
+def _alarm(signum, frame):
+    raise Hang()
+
+
+class Tally:
+    def __init__(self, surface: str) -> None:
+        self.surface = surface
+        self.counts = collections.Counter()
+        self.samples: dict[str, list[str]] = collections.defaultdict(list)
+
+    def add(self, kind: str, note: str = "") -> None:
+        self.counts[kind] += 1
+        if kind in ("foreign", "hang", "coerced") and len(self.samples[kind]) < 5:
+            self.samples[kind].append(note[:300])
+
+    def line(self) -> str:
+        c = self.counts
+        return (f"{self.surface:8s} cases {sum(c.values()):6d}  accepted {c['accepted']:6d}  "
+                f"own-type errors {c['own']:6d}  foreign-type crashes {c['foreign']:3d}  "
+                f"hangs {c['hang']:3d}  silent coercions {c['coerced']:3d}")
+
+
+def run_case(tally: Tally, timeout: float, fn) -> None:
+    """Run one case under the alarm and classify it (``fn`` returns None or a coercion note)."""
+    signal.setitimer(signal.ITIMER_REAL, timeout)
+    try:
+        note = fn()
+    except Hang:
+        tally.add("hang", repr(getattr(fn, "desc", "")))
+        return
+    except OWN:
+        tally.add("own")
+        return
+    except Exception as exc:  # noqa: BLE001 - the point is to count them
+        tally.add("foreign", f"{type(exc).__name__}: {exc} <- {getattr(fn, 'desc', '')!r}")
+        return
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+    if note:
+        tally.add("coerced", f"{note} <- {getattr(fn, 'desc', '')!r}")
+    else:
+        tally.add("accepted")
+
+
+def random_steps(env, rng: np.random.Generator, steps: int) -> None:
+    """Reset and take up to ``steps`` steps with random valid actions."""
+    obs, infos = env.reset(seed=int(rng.integers(1 << 30)))
+    for _ in range(steps):
+        if not env.agents:
+            break
+        acts = {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+        obs, _, _, _, infos = env.step(acts)
+
+
+# ---- maps ------------------------------------------------------------------------------------
+HOSTILE_TOKENS = [
+    "-1", "0", "-0", "+5", "1e308", "1e-320", "4.9e-324", "nan", "inf", "-inf", "1_0", "١٢",
+    "１２", "12.0", "3.5", "4294967295", "4294967296", "9" * 400, "abc", "0x10", "1e5", "99999999",
+    "2147483648", ".5", "5.", "1e", "--3", "\u00a012", "12\u2003", "0.0001", "1e-5", "1e10",
+    "0b11", "१", "½", "1,5", "NaN", "Infinity", "1e400", "-1e308", "\x00", "3\u20094",
+]
+UNICODE_WS = ["\u00a0", "\u2003", "\u2009", "\u3000", "\u0085", "\u2028", "\x1c", "\x1f"]
+ASCII_WS = re.compile(r"[ \t\n\v\f\r]+")
+UINT = re.compile(r"[0-9]+")
+REAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+
+
+def mutate(text: str, rng: np.random.Generator) -> str:
+    """One to three random mutations of a ``.graph`` text."""
+    for _ in range(int(rng.integers(1, 4))):
+        toks = [t for t in ASCII_WS.split(text) if t]
+        if not toks:
+            return text
+        i = int(rng.integers(len(toks)))
+        op = int(rng.integers(10))
+        if op == 0:
+            toks[i] = HOSTILE_TOKENS[int(rng.integers(len(HOSTILE_TOKENS)))]
+        elif op == 1:
+            del toks[i]
+        elif op == 2:
+            toks.insert(i, toks[i])
+        elif op == 3:
+            j = int(rng.integers(len(toks)))
+            toks[i], toks[j] = toks[j], toks[i]
+        elif op == 4:  # change one character to a random digit or symbol
+            t = toks[i]
+            k = int(rng.integers(len(t)))
+            toks[i] = t[:k] + "0123456789.-+eE_"[int(rng.integers(16))] + t[k + 1:]
+        elif op == 5:  # glue two tokens with Unicode whitespace
+            if i + 1 < len(toks):
+                toks[i:i + 2] = [toks[i] + UNICODE_WS[int(rng.integers(len(UNICODE_WS)))]
+                                 + toks[i + 1]]
+        elif op == 6:  # huge or off-by-one vertex count
+            toks[0] = str(rng.choice([int(toks[0]) + 1 if toks[0].isdigit() else 3,
+                                      10**9, 4294967295, 10**12, 2]))
+        elif op == 7:  # scale a number by a power of ten
+            if REAL.fullmatch(toks[i]):
+                toks[i] = repr(float(f"{toks[i]}e{int(rng.integers(-320, 310))}"
+                                     if "e" not in toks[i].lower() else toks[i]))
+        elif op == 8:  # truncate
+            toks = toks[:i]
+        else:
+            toks[i] = toks[i] + "x" if rng.random() < 0.5 else "-" + toks[i]
+        text = " ".join(toks) + "\n"
+    return text
+
+
+def graph_oracle(text: str, g) -> str | None:
+    """Independent check of an accepted file: every numeric token in the strict grammar (ASCII
+    digits; unsigned integers where the reference reads %u) and the values read back."""
+    toks = [t for t in ASCII_WS.split(text) if t]
+    if len(toks) < 6:
+        return "accepted a file with fewer than 6 tokens"
+    for k in (0, 1, 2):
+        if not UINT.fullmatch(toks[k]):
+            return f"header token {k} {toks[k]!r} is not an unsigned integer"
+    for k in (3, 4, 5):
+        if not REAL.fullmatch(toks[k]):
+            return f"header token {k} {toks[k]!r} is not a decimal number"
+    if int(toks[0]) != g.n_vertices:
+        return f"N {toks[0]} != {g.n_vertices} vertices"
+    i = 6
+    pos_px = g.meta["pos_px"]
+    for b in range(g.n_vertices):
+        vid, x, y, k = toks[i:i + 4]
+        if not (UINT.fullmatch(vid) and UINT.fullmatch(k) and REAL.fullmatch(x)
+                and REAL.fullmatch(y)):
+            return f"vertex {b}: malformed block head {toks[i:i + 4]}"
+        if (float(x), float(y)) != tuple(pos_px[b]):
+            return f"vertex {b}: position {x} {y} read as {tuple(pos_px[b])}"
+        i += 4
+        for _ in range(int(k)):
+            w, _d, c = toks[i:i + 3]
+            if not (UINT.fullmatch(w) and REAL.fullmatch(c)):
+                return f"vertex {b}: malformed neighbour triple {toks[i:i + 3]}"
+            if not (float(c) > 0 and math.isfinite(float(c))):
+                return f"vertex {b}: cost {c} accepted"
+            i += 3
+    if i != len(toks):
+        return f"{len(toks) - i} trailing tokens accepted"
+    return None
+
+
+def fuzz_maps(n: int, rng, timeout: float, maps_dir: Path) -> Tally:
+    tally = Tally("maps")
+    files = sorted(maps_dir.glob("*.graph"))
+    if not files:
+        raise SystemExit(f"fuzz: no .graph files in {maps_dir} (use --maps-dir)")
+    texts = [f.read_text() for f in files]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "case.graph"
+        for _ in range(n):
+            text = mutate(texts[int(rng.integers(len(texts)))], rng)
+            path.write_text(text, encoding="utf-8")
+
+            def case(text=text):
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    g = load_graph(path)
+                note = graph_oracle(text, g)
+                if note is None:
+                    env = patrol_env.make(g, n_robots=min(2, g.n_vertices), duration=60.0)
+                    random_steps(env, rng, 20)
+                return note
+
+            case.desc = text[:200]
+            run_case(tally, timeout, case)
+    return tally
+
+
+# ---- config ----------------------------------------------------------------------------------
+HOSTILE_VALUES = [
+    None, True, False, 0, 1, -1, 2, 3, 7, 0.0, -0.0, 0.5, 1.0, 1.5, 2.5, 5.0, 30.0, 1e-300,
+    5e-324, 1e-9, 1e-4, 1e-3, 0.999e-3, 1e6, 1e9, 1.1e9, 1e200, 1e308, float("inf"),
+    float("-inf"), float("nan"), 10**400, -(10**400), "", "0", "01", "1.0", "office", "random",
+    "any", "neighbors", "keep", "raise", "idleness", "visit", "none", b"1", [0, 1], [0.1, 0.2],
+    (0, 1, 2), [], {"a": 1}, {0: 0.1}, {0, 1}, 1 + 0j, np.int64(3), np.float64(0.5),
+    np.bool_(True), np.array([0, 1]), np.array(2), np.float32("nan"), [0.0] * 8, list(range(8)),
+    [0] * 8, [0.1] * 8, ["0"] * 8, [True] * 8, [float("nan")] * 8, "0,1,2,3,4,5,6,7",
+]
+SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise")
+STR_FIELDS = ("map", "action_mode", "reward", "invalid_action")
+FLAG_FIELDS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
+
+
+def _same(stored, given) -> bool:
+    if isinstance(given, np.ndarray):
+        given = given.tolist()
+    if isinstance(given, (list, tuple)):
+        return isinstance(stored, tuple) and len(stored) == len(given) and all(
+            _same(s, g) for s, g in zip(stored, given))
+    if isinstance(given, np.generic):
+        given = given.item()
+    return type(stored) in (type(given), float) and stored == given
+
+
+def config_oracle(cfg: PatrolConfig, kw: dict) -> str | None:
+    """An accepted value must be of the field's kind and stored unchanged."""
+    for k, v in kw.items():
+        stored = getattr(cfg, k)
+        if k in FLAG_FIELDS:
+            ok = isinstance(v, (bool, np.bool_))
+        elif k in STR_FIELDS:
+            ok = isinstance(v, str)
+        elif k in SEQ_FIELDS:
+            ok = v is None or (k == "anomalies" and v == "random") or \
+                isinstance(v, (list, tuple, np.ndarray))
+        else:
+            ok = not isinstance(v, (bool, np.bool_, str, bytes)) and not isinstance(
+                v, (list, tuple, dict, set, np.ndarray, complex))
+        if not ok:
+            return f"{k}={v!r} accepted as {stored!r}"
+        if not (v is None or isinstance(v, str) or _same(stored, v)):
+            return f"{k}={v!r} stored as {stored!r}"
+    return None
+
+
+def fuzz_config(n: int, rng, timeout: float) -> Tally:
+    tally = Tally("config")
+    graph = builtin_map("office")
+    names = [f.name for f in PatrolConfig.__dataclass_fields__.values()]
+    for _ in range(n):
+        kw = {}
+        for _ in range(int(rng.integers(1, 4))):
+            name = names[int(rng.integers(len(names)))]
+            if rng.random() < 0.02:
+                name = name + "_typo"
+            if rng.random() < 0.5:
+                kw[name] = HOSTILE_VALUES[int(rng.integers(len(HOSTILE_VALUES)))]
+            else:  # a magnitude from 1e-6 to 1e11, either side of the documented bounds
+                x = float(10.0 ** rng.uniform(-6, 11))
+                kw[name] = x if rng.random() < 0.8 else int(x)
+        n_robots = int(rng.integers(1, 9))
+
+        def case(kw=kw, n_robots=n_robots):
+            cfg = PatrolConfig(n_robots=n_robots).replace(**kw)  # the path make() takes
+            env = patrol_env.make(graph, config=cfg)
+            note = config_oracle(env.config, kw)
+            if note is None:
+                random_steps(env, rng, 30)
+            return note
+
+        case.desc = {k: (v if not isinstance(v, int) or abs(v) < 10**20 else "<huge int>")
+                     for k, v in kw.items()}
+        run_case(tally, timeout, case)
+    return tally
+
+
+# ---- actions ---------------------------------------------------------------------------------
+HOSTILE_ACTIONS = [
+    2.7, 3.0, "3", "", True, False, b"1", None, float("inf"), float("nan"), [1], (1,), 1 + 0j,
+    -1, 40, 10**20, 10**400, np.float64(1.0), np.bool_(True), np.array([1]), np.array(1.5),
+    np.array("1"), {"v": 1}, object(), np.uint8(1), np.int8(-1), np.array(3, dtype=np.int16),
+]
+
+
+def snapshot(env) -> tuple:
+    sim = env.unwrapped.sim
+    return (sim.now, tuple(sim.vertex), tuple(sim.goal), tuple(sim.pending),
+            sim.invalid_actions, tuple(sim.depart), tuple(sim.arrival))
+
+
+def fuzz_actions(n: int, rng, timeout: float) -> Tally:
+    tally = Tally("actions")
+    envs = [patrol_env.make("office", n_robots=4, duration=600.0),
+            patrol_env.make("office", n_robots=4, duration=600.0, invalid_action="keep",
+                            action_mode="any")]
+    for _ in range(n):
+        env = envs[int(rng.integers(2))]
+        if not env.agents or rng.random() < 0.05:
+            env.reset(seed=int(rng.integers(1 << 30)))
+        base = env.unwrapped
+        deciding = list(base.sim.pending)
+        valid = {f"robot_{i}": int(rng.choice(np.flatnonzero(base.action_mask(i))))
+                 for i in range(base.config.n_robots)}
+        acts: object = dict(valid)
+        r = rng.random()
+        if r < 0.7:
+            who = f"robot_{deciding[int(rng.integers(len(deciding)))]}" if deciding and \
+                rng.random() < 0.8 else f"robot_{int(rng.integers(4))}"
+            acts[who] = HOSTILE_ACTIONS[int(rng.integers(len(HOSTILE_ACTIONS)))] \
+                if rng.random() < 0.7 else int(rng.integers(-2, 42))
+        elif r < 0.8:
+            acts[["robot_9", "robot-0", 0, "ROBOT_0", None][int(rng.integers(5))]] = 1
+        elif r < 0.9 and deciding:
+            del acts[f"robot_{deciding[0]}"]
+        elif r < 0.95:
+            acts = [list(valid.values()), "robot_0", None, 3][int(rng.integers(4))]
+
+        def case(env=env, acts=acts, valid=valid, base=base):
+            before = snapshot(env)
+            inv0 = env.unwrapped.sim.invalid_actions
+            pend = set(env.unwrapped.sim.pending)
+            try:
+                env.step(acts)
+            except OWN:
+                if snapshot(env) != before:
+                    raise RuntimeError("a rejected step changed the state") from None
+                env.step(valid)  # the retry with valid actions works
+                raise
+            for a, x in acts.items():  # accepted: every action was an integer
+                if not (isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+                        or isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iu"):
+                    return f"{a}={x!r} accepted"
+            expected = 0  # invalid integers of deciding robots ("keep" mode replaces them)
+            for a, x in acts.items():
+                i = int(a.split("_")[1])
+                v, x = before[1][i], int(x)
+                if i in pend and not (0 <= x < base.n_vertices and base._choice[v, x]):
+                    expected += 1
+            counted = base.sim.invalid_actions - inv0
+            if counted != expected:
+                return f"{counted} invalid actions counted, {expected} expected"
+            return None
+
+        case.desc = acts
+        run_case(tally, timeout, case)
+    return tally
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", type=int, default=10000, help="cases per surface")
+    ap.add_argument("--surface", default="all", choices=("all", "maps", "config", "actions"))
+    ap.add_argument("--maps-dir", type=Path,
+                    default=Path(os.environ.get("PATROL_ENV_MAPS", "").split(os.pathsep)[0]
+                                 or DEFAULT_MAPS))
+    ap.add_argument("--timeout", type=float, default=5.0, help="seconds per case")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    signal.signal(signal.SIGALRM, _alarm)
+    rng = np.random.default_rng(args.seed)
+    surfaces = ("maps", "config", "actions") if args.surface == "all" else (args.surface,)
+    failures = 0
+    for s in surfaces:
+        t0 = time.perf_counter()
+        if s == "maps":
+            tally = fuzz_maps(args.cases, rng, args.timeout, args.maps_dir)
+        elif s == "config":
+            tally = fuzz_config(args.cases, rng, args.timeout)
+        else:
+            tally = fuzz_actions(args.cases, rng, args.timeout)
+        print(f"{tally.line()}  ({time.perf_counter() - t0:.0f} s)", flush=True)
+        for kind, notes in tally.samples.items():
+            for note in notes:
+                print(f"    {kind}: {note}")
+        failures += tally.counts["foreign"] + tally.counts["hang"] + tally.counts["coerced"]
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
