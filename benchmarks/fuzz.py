@@ -255,7 +255,7 @@ def config_oracle(cfg: PatrolConfig, kw: dict) -> str | None:
         elif k in STR_FIELDS:
             ok = isinstance(v, str)
         elif k in SEQ_FIELDS:
-            ok = v is None or (k == "anomalies" and v == "random") or \
+            ok = v is None or (k == "anomalies" and isinstance(v, str) and v == "random") or \
                 isinstance(v, (list, tuple, np.ndarray))
         else:
             ok = not isinstance(v, (bool, np.bool_, str, bytes)) and not isinstance(
