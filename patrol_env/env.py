@@ -29,8 +29,10 @@ Action Space
 A deciding robot's ``action_mask`` allows the neighbours of its vertex (``action_mode="neighbors"``,
 the default) or every other vertex (``action_mode="any"``).  A robot that is not deciding has
 exactly one valid action, its current goal ("keep going"); its action is ignored.  An invalid
-action of a deciding robot raises ``ValueError`` naming the robot, the action and the valid set
-(``invalid_action="keep"`` instead replaces it by the lowest valid action and counts it).
+action of a deciding robot raises :class:`ActionError` (a ``ValueError``) naming the robot, the
+action and the valid set (``invalid_action="keep"`` instead replaces an invalid integer by the
+lowest valid action and counts it); non-integers and unknown agent names always raise, and a
+rejected step changes nothing (``docs/robustness.md``).
 
 Observation Space
 -----------------

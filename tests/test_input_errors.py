@@ -165,7 +165,9 @@ def test_smallest_repeat_times_finish_an_episode():
                           interference_cooldown=MIN_REPEAT_TIME, anomaly_on_time=MIN_REPEAT_TIME,
                           anomaly_off_time=MIN_REPEAT_TIME, anomalies=(3,))
     s = patrol_env.rollout(env, baselines.make("RAND"), seed=0)
-    assert s["time"] == 5.0 and s["exchanges"] > 100
+    # the map is 3 m long, so the pair is always within the 5 m range: one exchange every
+    # 1e-3 s at t = 0, 0.001, ..., 4.999
+    assert s["time"] == 5.0 and s["exchanges"] == 5000
 
 
 def test_more_robots_than_vertices_needs_explicit_starts():
