@@ -32,6 +32,11 @@ INVALID_ACTION_MODES = ("raise", "keep")
 MIN_REPEAT_TIME = 1e-3
 #: Largest time (s) of any option (duration, timeouts, waits): 1e9 s is about 31 years.
 MAX_TIME = 1e9
+#: Largest ``duration / period`` of each repeating event (``comm_timeout``,
+#: ``interference_cooldown`` when interference is on, the anomaly on/off times when
+#: intermittent): at most a million exchanges per pair in an episode, so an accepted config
+#: cannot ask for an episode that runs for hours of CPU time.
+MAX_REPEATS = 1e6
 #: Largest length (m) of any option (comm_range, interference_distance).
 MAX_LENGTH = 1e6
 #: Speed, acceleration and turn rate lie in [MIN_RATE, MAX_RATE] (m/s, m/s^2, rad/s).
@@ -292,9 +297,25 @@ class PatrolConfig:
                 float(_number(f"robot_noise[{r}]", x, 0.0, 1.0)) for r, x in enumerate(rn)))
         for name in _FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
+        self._check_repeats()
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("reward", self.reward, REWARD_MODES)
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
+
+    def _check_repeats(self) -> None:
+        """``duration / period`` <= MAX_REPEATS for every repeating event that is in use."""
+        periods = ["comm_timeout"]
+        if self.interference:
+            periods.append("interference_cooldown")
+        if self.anomaly_on_time > 0:
+            periods += ["anomaly_on_time", "anomaly_off_time"]
+        for name in periods:
+            period = getattr(self, name)
+            if self.duration / period > MAX_REPEATS:
+                raise ConfigError(
+                    f"PatrolConfig.{name} = {period!r} with duration = {self.duration!r}: an "
+                    f"episode may repeat it at most {MAX_REPEATS:g} times (duration / {name}); "
+                    f"use {name} >= {self.duration / MAX_REPEATS:g} s or a shorter duration")
 
     # ---- derived values -------------------------------------------------------------------
     @property

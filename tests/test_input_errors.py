@@ -139,6 +139,15 @@ def test_intermittent_off_time_needs_the_minimum():
         PatrolConfig(anomaly_on_time=5.0, anomaly_off_time=1e-9)
 
 
+def test_duration_over_period_is_bounded():
+    """At most MAX_REPEATS repeats per episode: the message gives the smallest period."""
+    with pytest.raises(ConfigError, match=r"comm_timeout = 0.001 with duration = 3600.0: .*"
+                                          r"use comm_timeout >= 0.0036 s"):
+        PatrolConfig(comm_timeout=1e-3, duration=3600.0)
+    PatrolConfig(comm_timeout=0.0036, duration=3600.0)
+    PatrolConfig(interference=False, interference_cooldown=1e-3, duration=3600.0)
+
+
 def test_error_types_keep_their_bases():
     """ConfigError is a ValueError, UnknownOptionError a TypeError (callers catch those)."""
     assert issubclass(ConfigError, ValueError) and issubclass(UnknownOptionError, TypeError)
