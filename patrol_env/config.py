@@ -84,10 +84,6 @@ def _is_int(x: Any) -> bool:
     return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
 
 
-def _is_real(x: Any) -> bool:
-    return _is_int(x) or isinstance(x, (float, np.floating))
-
-
 def _finite(x: Any) -> bool:
     """A real number that is not inf or nan (ints of any size count: they compare exactly)."""
     return _is_int(x) or (isinstance(x, (float, np.floating)) and math.isfinite(x))
@@ -149,7 +145,7 @@ def _vertex_ids(name: str, value: Any) -> tuple[int, ...]:
     seq = _sequence(name, value, "vertex ids")
     for v in seq:
         if not (_is_int(v) and 0 <= v <= MAX_VERTEX_ID):
-            raise _fail(name, value, f"vertex ids (integers >= 0), not {v!r}")
+            raise _fail(name, value, f"vertex ids (integers >= 0), not {_show(v)}")
     return tuple(int(v) for v in seq)
 
 

@@ -72,11 +72,23 @@ def locate_map(spec: str | Path) -> Path:
     is a file, else ``NAME.graph`` (or ``NAME`` when it ends in ``.graph``) in the first folder
     of :func:`map_search_path` that has it.  Raises :class:`MapError` with "did you mean"
     suggestions, or pointing to the ``.graph`` beside a ``.yaml`` given as the map."""
-    p = Path(spec)
     text = str(spec)
+    if not text.strip() or "\x00" in text:
+        raise MapError(f"map {text!r}: a map name or path must be a non-empty string without NUL")
+    try:
+        return _locate(Path(spec), text)
+    except OSError as exc:  # e.g. a name too long for the file system
+        raise MapError(f"map {text[:100]!r}: cannot look it up: {exc.strerror}") from None
+
+
+def _locate(p: Path, text: str) -> Path:
     if p.suffix.lower() in (".yaml", ".yml"):
         beside = p.with_suffix(".graph")
         there = "" if beside.is_file() else " (not found there either)"
+        if not beside.is_file() and p.parent == Path("."):
+            found = [d / beside.name for d in map_search_path() if (d / beside.name).is_file()]
+            if found:
+                there = f" (found on the map search path: {str(found[0])!r}, or give {p.stem!r})"
         raise MapError(f"map {text!r} is a map image description (.yaml), not a patrol graph; "
                        f"give the .graph file beside it: {str(beside)!r}{there}")
     if p.is_file():
