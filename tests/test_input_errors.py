@@ -20,6 +20,7 @@ from patrol_env.maps import (
     builtin_map,
     from_networkx,
     load_graph,
+    read_initial_poses,
     resolve_map,
     save_graph,
 )
@@ -73,6 +74,14 @@ def test_counts_beyond_uint32_are_rejected(tmp_path):
     with pytest.raises(MapError, match=re.escape("line 2: vertex 0: the id of neighbour 1 of 2 "
                                                  "must be in [0, 4294967295]")):
         load_graph(p)
+
+
+@pytest.mark.parametrize("token", ["1_0", "١٢", "0x10", "nan", "1e400"])
+def test_initial_poses_take_ascii_decimals_only(tmp_path, token):
+    p = tmp_path / "initial_poses.txt"
+    p.write_text(f"# poses\nmymap_1: [{token}, 2.5]\n", encoding="utf-8")
+    with pytest.raises(MapError, match=rf"line 2: entry 'mymap_1': bad number '{token}'"):
+        read_initial_poses(p, "mymap_1")
 
 
 def test_real_maps_still_load():

@@ -325,10 +325,7 @@ def read_initial_poses(path: str | Path, key: str) -> list[tuple[float, float]]:
         toks.pop()
     vals = []
     for t in toks:
-        try:
-            x = float(t)
-        except ValueError:
-            x = math.nan
+        x = float(t) if _REAL.fullmatch(t) else math.nan  # ASCII decimals only, as the header
         if not math.isfinite(x):
             raise MapError(f"{path}: line {ln}: entry {key!r}: bad number {t!r}")
         vals.append(x)
