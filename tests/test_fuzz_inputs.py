@@ -172,3 +172,25 @@ def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, ac
         assert a in env.possible_agents
         assert isinstance(x, (int, np.integer)) and not isinstance(x, bool) or \
             isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iu", (a, x)
+
+
+# ---- the long fuzz script stays runnable -------------------------------------------------------
+def test_fuzz_script_small_run_counts_no_bugs(capsys):
+    """benchmarks/fuzz.py with 40 cases per surface (config and actions; maps when the shared
+    maps are present): it prints one count line per surface and exits 0 (no foreign crash, hang
+    or silent coercion)."""
+    import importlib.util
+    from pathlib import Path
+
+    from tests.helpers import MAPS_DIR
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "fuzz.py"
+    spec = importlib.util.spec_from_file_location("patrol_fuzz", path)
+    fuzz = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fuzz)
+    surfaces = ["config", "actions"] + (["maps"] if list(MAPS_DIR.glob("*.graph")) else [])
+    for s in surfaces:
+        assert fuzz.main(["--cases", "40", "--surface", s, "--maps-dir", str(MAPS_DIR)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert [ln.split()[0] for ln in lines] == surfaces
+    assert all("cases     40" in ln and "foreign-type crashes   0" in ln for ln in lines)
