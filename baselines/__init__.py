@@ -24,7 +24,7 @@ ALGORITHMS: dict[str, str] = {
     "SEBS": "baselines.bayesian:StateExchangeBayesian",
     "CBLS": "baselines.bayesian:ConcurrentBayesianLearning",
     "DTAG": "baselines.task_assignment:DynamicTaskAssignmentGreedy",
-    "DTAP": "baselines.task_assignment:DynamicTaskAssignmentAuction",
+    "DTAP": "baselines.auction:DynamicTaskAssignmentAuction",
     # belief-aware (issue 14): HPCC + perception term, latent-inhibition teams
     "PHPCC": "baselines.perceptive:PerceptiveHPCC",
     "LIH": "baselines.perceptive:LatentInhibitionHigh",

@@ -39,7 +39,7 @@ def test_schedule_round_trip_and_map_check():
     assert cfg.anomaly_schedule == ((5.0, 1, 0), (7.5, 2, 1))
     assert PatrolConfig.from_json(cfg.to_json()) == cfg
     with pytest.raises(ValueError, match="vertex 9"):
-        PatrolConfig(anomaly_schedule=((5.0, 9, 1),)).check_against(4, "line")
+        PatrolConfig(n_robots=2, anomaly_schedule=((5.0, 9, 1),)).check_against(4, "line")
 
 
 # ---- the random process ------------------------------------------------------------------------
