@@ -58,6 +58,11 @@ class ScriptedPolicy:
     action_mode = "neighbors"
     #: scripted policies read the view, not the observation vectors (see patrol_env.rollout)
     needs_observations = False
+    #: coordination messages the algorithm sends with each decision (each delays the robot's
+    #: departure by ``message_delay``; none after an abandoned leg, as the reference's
+    #: ``PatrolAgent::onGoalNotComplete`` sends none).  A policy that sends a variable number
+    #: calls ``self.view.send(i, count)`` in :meth:`decide` instead or as well.
+    messages_per_decision = 0
     #: documented, overridable parameters and their defaults
     defaults: dict[str, Any] = {}
 
@@ -94,6 +99,8 @@ class ScriptedPolicy:
         actions, deciding = keep_going(infos)
         for i in deciding:
             g = int(self.decide(i))
+            if self.messages_per_decision and not self.view.leg_abandoned(i):
+                self.view.send(i, self.messages_per_decision)
             self._chosen[i] = g
             actions[f"robot_{i}"] = g
         return actions

@@ -129,6 +129,7 @@ class GreedyBayesian(_NeighbourPolicy):
     """
 
     name = "GBS"
+    messages_per_decision = 1  # GBS_Agent::send_results, one do_send_message (GBS_Agent.cpp:155)
     defaults: dict[str, Any] = {
         "G1": 0.1,
         "G2": None,
@@ -174,6 +175,7 @@ class StateExchangeBayesian(GreedyBayesian):
     """
 
     name = "SEBS"
+    messages_per_decision = 1  # SEBS_Agent::send_results (SEBS_Agent.cpp:181)
     defaults: dict[str, Any] = {"G1": 0.1, "G2": 100.0, "edge_min": 1.0, "factor_base": 2.0}
 
     def _constants(self) -> tuple[float, float]:
@@ -203,6 +205,7 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
     """
 
     name = "CBLS"
+    messages_per_decision = 1  # CBLS_Agent::send_results (CBLS_Agent.cpp:268)
     defaults: dict[str, Any] = {
         "prior_self": 0.75,
         "prior_neighbor": 0.25,

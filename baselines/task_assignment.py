@@ -117,6 +117,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
     """DTAG (SPEC 6): greedy utility over a shared, ageing idleness table (module docstring)."""
 
     name = "DTAG"
+    messages_per_decision = 1  # DTAGreedy_Agent::send_results (DTAGreedy_Agent.cpp:220)
     action_mode = "any"
     defaults = {
         "initial_idleness": 100.0,  # G(v) at t = 0
@@ -185,6 +186,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     """DTAP (SPEC 6): sequential single-item auctions with a dynamic partition (module docstring)."""
 
     name = "DTAP"
+    #: the idleness message sent before each goal (SSIPatrolAgent.cpp:683); the first
+    #: auction's task requests also precede the first goal (decide)
+    messages_per_decision = 1
     action_mode = "any"
     defaults = {
         "initial_factor": 2.0,  # G(v) starts at initial_factor * N
@@ -355,6 +359,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def decide(self, i: int) -> int:
         self._process_arrivals(self.view.time)
         if self.nxt[i] is None:
+            rounds = self.auction_rounds
             self.nxt[i] = self.auction(i, self.cur[i])
+            # one task request per round before the first goal (SSIPatrolAgent.cpp:53, 473, 519)
+            self.view.send(i, self.auction_rounds - rounds)
         self.nn[i] = self.auction(i, self.nxt[i])
         return int(self.nxt[i])

@@ -21,6 +21,18 @@ from typing import Any
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
+INTERFERENCE_MODES = ("pause", "ros")
+
+#: the fidelity presets (docs/model.md, "Fidelity"): the values they give to the fields below
+#: when those are not set explicitly.  "graph" is the graph-level model; "ros" adds the
+#: mechanisms of the reference ROS/Stage simulator with its constants (patrolling_sim
+#: params/move_base/base_local_planner_params.yaml: acc_lim_th 0.75, xy_goal_tolerance 0.40;
+#: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference).
+FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
+    "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause"},
+    "ros": {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros"},
+}
+PRESET_FIELDS = ("turn_accel", "goal_tolerance", "interference_mode")
 
 
 class UnknownOptionError(TypeError):
@@ -40,6 +52,10 @@ def _finite(x: Any) -> bool:
 class PatrolConfig:
     """All options of a patrol episode (SPEC sections 1-5).  Times in seconds, lengths in metres.
 
+    Fidelity
+        fidelity: "graph" or "ros": the preset for ``turn_accel``, ``goal_tolerance`` and
+            ``interference_mode`` (fields left None take the preset's value; explicit values
+            win).  The resolved values are stored, so a config replays exactly from JSON.
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -67,9 +83,25 @@ class PatrolConfig:
         duration: episode length (truncation), > 0.
         speed, accel: trapezoidal profile v (m/s) and a (m/s^2).
         turn_rate: w in rad/s for the turn at a goal.
-        goal_wait: extra wait at each goal.  decision_delay: coordination delay at each goal.
-        interference: mirror patrolling_sim's interference pauses.
+        turn_accel: angular acceleration limit (rad/s^2) of the turn at a goal: the turn takes
+            the triangle/trapezoid time of the angle under ``turn_rate`` and ``turn_accel``;
+            0 = no limit (the turn takes ``angle / turn_rate``).  Preset: graph 0, ros 0.75.
+        goal_tolerance: a goal counts as reached once the robot is within this path length of
+            it; the robot stops there, on the last edge, and its next leg starts from that
+            point.  Preset: graph 0, ros 0.40.
+        start_jitter: robot i's first departure waits U(0, start_jitter) s, drawn from the
+            episode generator at reset (0 draws nothing).
+        message_delay: departure waits this long per coordination message the policy sends
+            with the decision (``CoordinationView.send``).
+        goal_wait: extra wait at each goal.  decision_delay: plain extra wait at each goal.
+        interference: mirror patrolling_sim's interference behaviour.
+        interference_mode: "pause" (the higher-id robot stops in place for
+            ``interference_pause`` and resumes) or "ros" (it cancels its goal, decelerates to
+            rest at ``accel``, waits ``interference_pause`` and re-accelerates toward the same
+            goal; after ``interference_resend_limit`` resends on one leg it abandons the leg and
+            decides again, no visit registered).  Preset: graph "pause", ros "ros".
         interference_distance, interference_pause, interference_cooldown: 2.0 m, 0.5 s, 10 s.
+        interference_resend_limit: resends per leg before the leg is abandoned ("ros"; 3).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
@@ -89,6 +121,7 @@ class PatrolConfig:
         record_trajectories: keep every robot's vertex-arrival log.
     """
 
+    fidelity: str = "graph"
     map: str = "office"
     n_robots: int = 8
     start_vertices: tuple[int, ...] | None = None
@@ -105,9 +138,15 @@ class PatrolConfig:
     speed: float = 1.0
     accel: float = 0.5
     turn_rate: float = 1.0
+    turn_accel: float | None = None
+    goal_tolerance: float | None = None
+    start_jitter: float = 1.0
+    message_delay: float = 0.2
     goal_wait: float = 0.0
-    decision_delay: float = 0.2
+    decision_delay: float = 0.0
     interference: bool = True
+    interference_mode: str | None = None
+    interference_resend_limit: int = 3
     interference_distance: float = 2.0
     interference_pause: float = 0.5
     interference_cooldown: float = 10.0
@@ -124,6 +163,21 @@ class PatrolConfig:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        _check(self.fidelity in FIDELITY_PRESETS, "fidelity", self.fidelity,
+               f"one of {tuple(FIDELITY_PRESETS)}")
+        for name, value in FIDELITY_PRESETS[self.fidelity].items():
+            if getattr(self, name) is None:
+                set_(self, name, value)
+        for name in ("turn_accel", "goal_tolerance"):
+            v = getattr(self, name)
+            _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
+            set_(self, name, float(v))
+        _check(self.interference_mode in INTERFERENCE_MODES, "interference_mode",
+               self.interference_mode, f"one of {INTERFERENCE_MODES}")
+        _check(isinstance(self.interference_resend_limit, int)
+               and not isinstance(self.interference_resend_limit, bool)
+               and self.interference_resend_limit >= 0, "interference_resend_limit",
+               self.interference_resend_limit, "an integer >= 0")
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
         _check(isinstance(self.n_robots, int) and not isinstance(self.n_robots, bool)
                and self.n_robots >= 1, "n_robots", self.n_robots, "an integer >= 1")
@@ -158,7 +212,8 @@ class PatrolConfig:
                      "idleness_scale", "interference_distance", "interference_cooldown"):
             v = getattr(self, name)
             _check(_finite(v) and v > 0, name, v, "a finite number > 0")
-        for name in ("goal_wait", "decision_delay", "interference_pause", "anomaly_appear_time",
+        for name in ("goal_wait", "decision_delay", "interference_pause", "start_jitter",
+                     "message_delay", "anomaly_appear_time",
                      "anomaly_on_time", "anomaly_off_time", "reward_consensus_bonus"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
@@ -197,12 +252,17 @@ class PatrolConfig:
 
     # ---- overrides and serialisation -------------------------------------------------------
     def replace(self, **changes: Any) -> PatrolConfig:
-        """A copy with ``changes`` applied; an unknown option raises TypeError naming it."""
+        """A copy with ``changes`` applied; an unknown option raises TypeError naming it.
+
+        Changing ``fidelity`` re-applies the preset to every preset field not in ``changes``.
+        """
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
             raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}; "
                                      f"known: {sorted(known)}")
+        if "fidelity" in changes:
+            changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

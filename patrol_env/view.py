@@ -29,7 +29,14 @@ copy it to keep a snapshot).
 ``visit_log_since(k)`` the visits with index >= k (cheap incremental reading); ``n_visits``
 ``idleness()``         (m,) ``time - last_visit`` (shared idleness)
 ``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
+``leg_abandoned(i)``   whether deciding robot i gave up its last leg (``interference_mode="ros"``)
 =====================  ==========================================================================
+
+The one thing a policy may *do* through the view is declare the coordination messages it
+sends: ``send(i, count=1)`` while robot i is deciding records ``count`` messages with its
+pending decision, and the robot's departure then waits ``message_delay`` per message (the
+reference blocks before each message it sends, ``PatrolAgent::do_send_message``).  Scripted
+policies declare a per-decision count with ``ScriptedPolicy.messages_per_decision``.
 """
 
 from __future__ import annotations
@@ -132,3 +139,11 @@ class CoordinationView:
 
     def own_idleness(self, i: int) -> np.ndarray:
         return self._sim.now - self._sim.last_visit_by[i]
+
+    def leg_abandoned(self, i: int) -> bool:
+        """Whether robot i decides because it abandoned its leg (no goal reached)."""
+        return self._sim.abandoned[i]
+
+    def send(self, i: int, count: int = 1) -> None:
+        """Robot i (deciding) sends ``count`` messages with its pending decision (see above)."""
+        self._sim.send(i, count)

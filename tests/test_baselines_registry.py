@@ -44,11 +44,14 @@ def test_unknown_algorithm_lists_the_names():
 
 @pytest.mark.parametrize("name", ALGS)
 def test_deterministic_and_covers_office(name):
-    """Same seed -> identical summary; a 1200 s office episode with 4 robots visits every vertex."""
+    """Same seed -> identical summary; a 1200 s office episode with 4 robots visits every vertex
+    (3600 s for RAND: a random walk covers the office in 1200 s for only 8 of seeds 0-19, in
+    3600 s for all of seeds 0-39)."""
     pol = baselines.make(name)
     runs = []
     for _ in range(2):
-        env = patrol_env.make("office", n_robots=4, noise=0.1, duration=1200.0,
+        env = patrol_env.make("office", n_robots=4, noise=0.1,
+                              duration=3600.0 if name == "RAND" else 1200.0,
                               action_mode=pol.action_mode)
         s = patrol_env.rollout(env, baselines.make(name), seed=5)
         s.pop("wall_time")

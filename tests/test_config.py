@@ -10,12 +10,36 @@ from patrol_env.config import PatrolConfig
 
 
 def test_defaults_are_the_reference_study_setting():
-    """Defaults mirror SPEC: 5 m range, 30 s timeout, 3600 s, v=1, a=0.5, 0.2 s delay, q=7/8."""
+    """Defaults mirror SPEC: 5 m range, 30 s timeout, 3600 s, v=1, a=0.5, 0.2 s per message,
+    no plain decision delay, 1 s start jitter, q=7/8; fidelity "graph"."""
     c = PatrolConfig()
-    assert (c.comm_range, c.comm_timeout, c.duration, c.speed, c.accel, c.decision_delay,
-            c.goal_wait, c.turn_rate, c.interference, c.visit_on_pass) == \
-        (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, True, False)
+    assert (c.comm_range, c.comm_timeout, c.duration, c.speed, c.accel, c.message_delay,
+            c.decision_delay, c.start_jitter, c.goal_wait, c.turn_rate, c.interference,
+            c.visit_on_pass) == \
+        (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, 0.0, 1.0, True, False)
     assert c.quorum == 7
+    assert (c.fidelity, c.turn_accel, c.goal_tolerance, c.interference_mode) == \
+        ("graph", 0.0, 0.0, "pause")
+
+
+def test_fidelity_preset_resolves_and_explicit_fields_win():
+    """"ros" sets the reference constants; an explicit field overrides; JSON keeps the
+    resolved values so the config replays exactly; changing fidelity re-applies the preset."""
+    r = PatrolConfig(fidelity="ros")
+    assert (r.turn_accel, r.goal_tolerance, r.interference_mode) == (0.75, 0.40, "ros")
+    o = PatrolConfig(fidelity="ros", turn_accel=2.0)
+    assert (o.turn_accel, o.goal_tolerance) == (2.0, 0.40)
+    assert PatrolConfig.from_json(o.to_json()) == o
+    assert PatrolConfig().replace(fidelity="ros") == r
+    assert r.replace(fidelity="graph") == PatrolConfig()
+    assert r.replace(fidelity="graph", goal_tolerance=0.1).goal_tolerance == 0.1
+    assert r.replace(noise=0.1).interference_mode == "ros"  # other changes keep the values
+    with pytest.raises(ValueError, match="fidelity"):
+        PatrolConfig(fidelity="stage")
+    with pytest.raises(ValueError, match="interference_mode"):
+        PatrolConfig(interference_mode="stop")
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        PatrolConfig(goal_tolerance=-1.0)
 
 
 def test_frozen():

@@ -1,7 +1,8 @@
 """Summary fingerprints of all ten baselines: a refactor or speed-up must not move a trajectory.
 
 Each entry is (avg_idleness, exchanges, interference, f_score, decisions, algebraic
-connectivity) of one episode on the built-in office map (8 robots, 3600 s, noise 0.1, seed 3).
+connectivity) of one episode on the built-in office map (8 robots, 3600 s, noise 0.1, seed 3),
+under the "graph" and the "ros" fidelity presets.
 Re-pin these only when a change of the model is intended, and name the mechanism in the commit.
 """
 
@@ -13,33 +14,48 @@ import baselines
 import patrol_env
 
 FINGERPRINTS = {
-    "RAND": (64.909663365, 411, 344, 0.996845426, 2766, 69.568965),
-    "CR": (59.387224864, 479, 336, 0.971659919, 2993, 94.507389),
-    "HCR": (60.96614406, 539, 411, 0.958162428, 3041, 91.222218),
-    "HPCC": (58.492265405, 562, 416, 0.974817222, 3003, 127.526985),
-    "CGG": (58.822217028, 250, 148, 0.997639654, 2861, 4.994729),
-    "GBS": (58.417682463, 885, 1009, 1.0, 2910, 204.957531),
-    "SEBS": (56.715113307, 153, 1, 0.996845426, 2857, 21.808052),
-    "CBLS": (54.972078994, 147, 9, 0.976706827, 2647, 18.764155),
-    "DTAG": (91.446240662, 180, 78, 0.946843854, 1767, 6.666336),
-    "DTAP": (71.466234432, 134, 8, 0.844748858, 2129, 0.947507),
+    "RAND": (69.689470074, 475, 402, 0.998430141, 2825, 88.351432),
+    "CR": (58.156702479, 445, 333, 0.975060338, 3058, 78.559899),
+    "HCR": (60.390422265, 615, 431, 0.983186549, 3101, 96.790281),
+    "HPCC": (55.915441184, 589, 470, 0.985691574, 3033, 109.465926),
+    "CGG": (57.658329104, 240, 147, 0.99044586, 2917, 4.958117),
+    "GBS": (58.622335692, 811, 928, 0.986518636, 2899, 168.931362),
+    "SEBS": (56.740570886, 146, 0, 0.98481215, 2863, 24.693055),
+    "CBLS": (54.909434711, 145, 8, 0.996047431, 2643, 16.620776),
+    "DTAG": (91.555691516, 190, 64, 0.989657916, 1771, 6.010686),
+    "DTAP": (71.473937145, 115, 6, 0.918347743, 2135, 1.432439),
+}
+#: the same episodes under ``fidelity="ros"``
+FINGERPRINTS_ROS = {
+    "RAND": (65.738988565, 461, 391, 0.984860558, 2595, 69.423572),
+    "CR": (64.169099012, 485, 328, 0.996047431, 2783, 92.534528),
+    "HCR": (65.021681328, 493, 306, 0.971287941, 2837, 92.865718),
+    "HPCC": (61.442752219, 576, 411, 0.973493976, 2758, 132.711049),
+    "CGG": (62.953654383, 173, 77, 0.991178829, 2676, 5.21644),
+    "GBS": (64.14156776, 515, 614, 0.985645933, 2619, 99.295807),
+    "SEBS": (61.593045804, 102, 6, 0.991262907, 2638, 13.370408),
+    "CBLS": (58.420812122, 110, 14, 0.994440032, 2485, 8.338715),
+    "DTAG": (96.189348165, 168, 92, 0.980645161, 1674, 3.483532),
+    "DTAP": (75.878645184, 90, 9, 0.870310825, 1989, 0.441658),
 }
 
 
 def test_every_algorithm_is_pinned():
     """The fingerprint table covers the registry exactly."""
-    assert set(FINGERPRINTS) == set(baselines.ALGORITHMS)
+    assert set(FINGERPRINTS) == set(FINGERPRINTS_ROS) == set(baselines.ALGORITHMS)
 
 
+@pytest.mark.parametrize("fidelity", ["graph", "ros"])
 @pytest.mark.parametrize("alg", list(baselines.ALGORITHMS))
-def test_summary_fingerprint(alg):
+def test_summary_fingerprint(alg, fidelity):
     """The algorithm's office episode gives exactly the pinned summary figures."""
     pol = baselines.make(alg)
-    env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode)
+    env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode,
+                          fidelity=fidelity)
     s = patrol_env.rollout(env, pol, seed=3)
     got = (s["avg_idleness"], s["exchanges"], s["interference"], s["f_score"], s["decisions"],
            s["algebraic_connectivity"])
-    want = FINGERPRINTS[alg]
+    want = (FINGERPRINTS if fidelity == "graph" else FINGERPRINTS_ROS)[alg]
     assert got[1:3] == want[1:3] and got[4] == want[4], (alg, got)
     assert got[0] == pytest.approx(want[0], abs=1e-8)
     assert got[3] == pytest.approx(want[3], abs=1e-8)

@@ -9,8 +9,18 @@ changes; pending events of the pair are invalidated by a version number.
 
 from __future__ import annotations
 
-from patrol_env.sim.events import ARRIVE, EXCH, INTF, PASS
-from patrol_env.sim.motion import INF, first_contact, insert_pause
+from patrol_env.sim.events import ABORT, ARRIVE, EXCH, INTF, PASS
+from patrol_env.sim.motion import (
+    INF,
+    arc_at,
+    arc_plan,
+    arc_time,
+    first_contact,
+    insert_pause,
+    point_at,
+    speed_at,
+    travel_time,
+)
 
 
 class ContactSearch:
@@ -74,37 +84,97 @@ class ContactSearch:
         dirty.clear()
 
     def _pause(self, h: int, t: float) -> None:
-        """Interference: robot h stops for ``interference_pause`` seconds at time t."""
+        """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""
         if t >= self.arrival[h] or t < self.depart[h]:
             return
         pause = self.cfg.interference_pause
         self.plan[h] = insert_pause(self.plan[h], t, pause)
+        self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
         self.arrival[h] += pause
+        self._replanned(h, t, self.leg_end[h], ARRIVE)
+
+    def _ros_stop(self, h: int, t: float) -> None:
+        """Interference ("ros", PatrolAgent::do_interference_behavior): robot h cancels its
+        goal, decelerates to rest at ``accel``, waits ``interference_pause``, then re-accelerates
+        toward the same goal from rest (a new trapezoid over the remaining path); after
+        ``interference_resend_limit`` resends on this leg it abandons the leg instead (ABORT).
+
+        The braking covers ``v^2 / (2 accel)`` of path in ``v / accel`` seconds (``v`` the true
+        trapezoid speed at t), at a constant rate like every other piece of motion.
+        """
+        if t >= self.arrival[h] or t < self.depart[h]:
+            return
+        cfg = self.cfg
+        arcs = self.leg_arcs[h]
+        s = arc_at(arcs, t)
+        t_s, s_s, seg_len, seg_t = self.seg[h]
+        v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
+        end = self.leg_end[h]
+        brake = min(v * v / (2.0 * cfg.accel), end - s)
+        tb = v / cfg.accel
+        kept = [p for p in arcs if p[1] <= t]
+        for p in arcs:
+            if p[0] < t < p[1]:
+                kept.append((p[0], t, p[2], s))
+        if tb > 0.0:
+            kept.append((t, t + tb, s, s + brake))
+        s_stop = s + brake
+        t2 = t + tb + cfg.interference_pause
+        if t2 > t + tb:
+            kept.append((t + tb, t2, s_stop, s_stop))
+        self.leg_stops[h] += 1
+        if self.leg_stops[h] > cfg.interference_resend_limit:
+            kind, reach = ABORT, s_stop
+            self.arrival[h] = t2
+        else:
+            kind, reach = ARRIVE, end
+            tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
+            if tt > 0.0:
+                kept.append((t2, t2 + tt, s_stop, end))
+            self.seg[h] = (t2, s_stop, end - s_stop, tt)
+            self.arrival[h] = t2 + tt
+        self.leg_arcs[h] = kept
+        xys, cum = self.leg_xys[h], self.leg[h][1]
+        plan = arc_plan(kept, xys, cum)
+        plan.append((self.arrival[h], INF, *point_at(xys, cum, kept[-1][3]), 0.0, 0.0))
+        self.plan[h] = plan
+        self._replanned(h, t, reach, kind)
+
+    def _replanned(self, h: int, t: float, reach: float, kind: int) -> None:
+        """Book an interference of robot h at t and re-issue its pass events (path points in
+        (arc now, ``reach``)) and its end event (ARRIVE or ABORT) for the new plan."""
         self.last_pause[h] = t
-        self.leg_pauses[h].append(t)
         self.interference[h] += 1
         self.version[h] += 1
         ver = self.version[h]
-        # re-issue the remaining pass events and the arrival with the shifted times
         verts, cum = self.leg[h]
+        arcs = self.leg_arcs[h]
         for k in range(1, len(verts) - 1):
-            tk = self._reach_time(h, cum[k])
-            if tk > t:
-                self._push(tk, PASS, h, verts[k], ver)
-        self._push(self.arrival[h], ARRIVE, h, self.goal[h], ver)
+            if cum[k] < reach or (kind == ABORT and cum[k] == reach):
+                tk = arc_time(arcs, cum[k])
+                if tk > t:
+                    self._push(tk, PASS, h, verts[k], ver)
+        self._push(self.arrival[h], kind, h, self.goal[h], ver)
         self._dirty.add(h)
 
-    def _reach_time(self, i: int, arc: float) -> float:
-        """Time robot i reaches arc length ``arc`` of its current leg (pauses included)."""
-        total = self.travel[i]
-        moving = [p for p in self.plan[i] if (p[4] != 0.0 or p[5] != 0.0) and p[1] < INF]
-        span = sum(p[1] - p[0] for p in moving)
-        if total <= 0 or span <= 0:
-            return self.arrival[i]
-        need = span * arc / total
-        for p in moving:
-            d = p[1] - p[0]
-            if need <= d + 1e-12:
-                return p[0] + min(need, d)
-            need -= d
-        return self.arrival[i]
+
+def _arc_pause(arcs: list[tuple[float, float, float, float]], t: float,
+               pause: float) -> list[tuple[float, float, float, float]]:
+    """Arc pieces with a stop of ``pause`` s inserted at t (everything after shifts)."""
+    out = []
+    inserted = False
+    for p in arcs:
+        t0, t1, s0, s1 = p
+        if t1 <= t:
+            out.append(p)
+            continue
+        if t0 >= t:
+            if not inserted:
+                out.append((t, t + pause, s0, s0))
+                inserted = True
+            out.append((t0 + pause, t1 + pause, s0, s1))
+            continue
+        st = s0 + (s1 - s0) * (t - t0) / (t1 - t0)
+        out += [(t0, t, s0, st), (t, t + pause, st, st), (t + pause, t1 + pause, st, s1)]
+        inserted = True
+    return out

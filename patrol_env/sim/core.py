@@ -9,7 +9,15 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
 4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
    ``b`` first);
-5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range.
+5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range;
+6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up) and
+   must decide again, no visit registered.
+
+A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
+abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
+a -> b); its next leg starts there and leaves the edge by the nearer end (shortest path).
+Each leg's motion is kept as *arc pieces* ``(t0, t1, s0, s1)`` (path length s0 -> s1 covered at a
+constant rate on [t0, t1]); the plan's linear pieces are derived from them (motion.arc_plan).
 
 Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.sim.motion`) known up to its next
 arrival ``T_i``.  For each pair the first contact after the pair's timeout is searched exactly on
@@ -40,8 +48,13 @@ import numpy as np
 
 from patrol_env.sim import metrics as M
 from patrol_env.sim.contacts import ContactSearch
-from patrol_env.sim.events import ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
-from patrol_env.sim.motion import INF, bbox, path_pieces, position, travel_time, turn_angle
+from patrol_env.sim.events import ABORT, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
+from patrol_env.sim.legs import LegPlanner
+from patrol_env.sim.motion import (
+    INF,
+    bbox,
+    position,
+)
 from patrol_env.sim.perception import Sensor, effective_flip, fuse, fuse_vectors
 from patrol_env.sim.readout import Readout
 
@@ -51,7 +64,7 @@ if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the 
 __all__ = ["PatrolSim", "SimError"]
 
 
-class PatrolSim(ContactSearch, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     def __init__(self, graph, config: PatrolConfig, start_vertices: tuple[int, ...],
@@ -75,34 +88,6 @@ class PatrolSim(ContactSearch, Readout):
         self.done = True
 
     # ------------------------------------------------------------------------------------------
-    def route(self, u: int, v: int) -> tuple[list[int], list, list[float], float]:
-        """Shortest path u -> v: (vertices, positions, cumulative lengths, travel time)."""
-        key = (u, v)
-        r = self._paths.get(key)
-        if r is None:
-            verts = self.graph.path(u, v)
-            cum = [0.0]
-            for a, b in zip(verts, verts[1:]):
-                cum.append(cum[-1] + float(self.graph.cost[a, b]))
-            tt = travel_time(cum[-1], self.cfg.speed, self.cfg.accel)
-            xys = [self.xy[w] for w in verts]
-            r = (verts, xys, cum, tt)
-            self._paths[key] = r
-            xs = [p[0] for p in xys]
-            ys = [p[1] for p in xys]
-            self._boxes[key] = (min(xs), max(xs), min(ys), max(ys))
-        return r
-
-    def _turn_time(self, prev: int, cur: int, nxt: int) -> float:
-        """Seconds to turn at ``cur`` from the edge prev->cur onto cur->nxt (cached)."""
-        key = (prev, cur, nxt)
-        t = self._turns.get(key)
-        if t is None:
-            t = turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur],
-                           self.xy[nxt]) / self.cfg.turn_rate
-            self._turns[key] = t
-        return t
-
     # ------------------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> None:
         """Start a new episode at t = 0 with the episode generator ``rng``."""
@@ -125,6 +110,9 @@ class PatrolSim(ContactSearch, Readout):
             self._schedule_switch(0.0, on=True)
         elif cfg.anomaly_appear_time < cfg.duration:
             self._push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
+        # start jitter: drawn before the sensor's first block (nothing drawn when it is 0)
+        self.start_wait = (rng.uniform(0.0, cfg.start_jitter, n).tolist()
+                           if cfg.start_jitter > 0.0 else [0.0] * n)
         self.sensor = Sensor(self.flip, rng)
         self.beliefs = np.zeros((n, m), dtype=np.int8)
         self.tracker = M.BeliefTracker(self.beliefs, self.truth, self.q, 0.0, cfg.record_series)
@@ -137,8 +125,17 @@ class PatrolSim(ContactSearch, Readout):
         self.depart = [0.0] * n
         self.travel = [0.0] * n  # path length of the current leg
         self.leg: list[tuple[list[int], list[float]]] = [([v], [0.0]) for v in self.vertex]
-        self.leg_tt = [0.0] * n  # travel time of the current leg without pauses
-        self.leg_pauses: list[list[float]] = [[] for _ in range(n)]  # pause start times
+        self.leg_arcs: list[list[tuple[float, float, float, float]]] = [[] for _ in range(n)]
+        self.leg_xys: list[list] = [[self.xy[v]] for v in self.vertex]
+        self.leg_edge0: list[tuple[int, int, float]] = [(v, v, 0.0) for v in self.vertex]
+        self.leg_end = [0.0] * n  # path length at which the goal counts as reached
+        self.seg = [(0.0, 0.0, 0.0, 0.0)] * n  # current trapezoid: (t, s, length, duration)
+        self.leg_stops = [0] * n  # "ros" interference stops on the current leg
+        self.rest: list[tuple[int, int, float] | None] = [None] * n
+        self.messages = [0] * n  # coordination messages sent with the pending decision
+        self.messages_sent = [0] * n
+        self.aborted = [0] * n  # legs abandoned
+        self.abandoned = [False] * n  # the pending decision follows an abandoned leg
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         self.last_pause = [-INF] * n
@@ -156,6 +153,7 @@ class PatrolSim(ContactSearch, Readout):
         self._diag = np.diag_indices(n)
         self.exchange_log: list[tuple[float, int, int]] = []
         self._ac_cache: tuple[float, float] | None = (0.0, 0.0)
+        self._acb_cache: float | None = None
         # visits and idleness
         self.last_visit = np.zeros(m)
         self._lastv = [0.0] * m  # python mirror of last_visit (fast scalar access)
@@ -240,42 +238,6 @@ class PatrolSim(ContactSearch, Readout):
             self.tracker.changed_one(i, v, old, t)
 
     # ------------------------------------------------------------------------------------------
-    def decide(self, i: int, goal: int) -> None:
-        """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
-        if i not in self.pending:
-            raise SimError(f"robot_{i} is not at a decision point at t={self.now:.3f}")
-        cur = self.vertex[i]
-        if not (0 <= goal < self.m) or goal == cur:
-            raise SimError(f"robot_{i}: goal {goal} is not another vertex of the map "
-                           f"(current vertex {cur}, vertices 0..{self.m - 1})")
-        cfg = self.cfg
-        verts, xys, cum, tt = self.route(cur, goal)
-        t = self.now
-        t_dep = t + self._turn_time(self.prev[i], cur, verts[1]) + cfg.goal_wait + \
-            cfg.decision_delay
-        pieces, times = path_pieces(t_dep, tt, xys, cum)
-        x, y = self.xy[cur]
-        plan = [(t, t_dep, x, y, 0.0, 0.0)] if t_dep > t else []
-        plan += pieces
-        plan.append((times[-1], INF, *xys[-1], 0.0, 0.0))
-        self.plan[i] = plan
-        self.boxes[i] = self._boxes[(cur, goal)]  # the path's vertices bound the whole plan
-        self.depart[i] = t_dep
-        self.arrival[i] = times[-1]
-        self.travel[i] = cum[-1]
-        self.leg[i] = (verts, cum)
-        self.leg_tt[i] = tt
-        self.leg_pauses[i] = []
-        self.goal[i] = goal
-        self.version[i] += 1
-        ver = self.version[i]
-        for k in range(1, len(verts) - 1):
-            self._push(times[k], PASS, i, verts[k], ver)
-        self._push(times[-1], ARRIVE, i, goal, ver)
-        self.decisions[i] += 1
-        self.pending.remove(i)
-        self._dirty.add(i)
-
     # ------------------------------------------------------------------------------------------
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:
@@ -313,7 +275,13 @@ class PatrolSim(ContactSearch, Readout):
             elif kind == INTF:
                 if ver == self.pair_version[b][a]:
                     self._pair_pending[b][a] -= 1
-                    self._pause(a, t)
+                    if self.cfg.interference_mode == "ros":
+                        self._ros_stop(a, t)
+                    else:
+                        self._pause(a, t)
+            elif kind == ABORT:
+                if ver == self.version[a]:
+                    self._abort(a, t)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off
                 self.truth[:] = self.truth_target if a else 0
                 self.tracker.retruth(self.truth, t)
@@ -331,6 +299,13 @@ class PatrolSim(ContactSearch, Readout):
             self._push(nxt, TRUTH, 0 if on else 1, 0, 0)
 
     def _arrive(self, i: int, g: int, t: float) -> None:
+        end = self.leg_end[i]
+        self.rest[i] = None
+        self.abandoned[i] = False
+        if end < self.leg[i][1][-1]:  # reached within goal_tolerance: stopped on the last edge
+            a, b, d = self.rest_at(i, end)
+            if d < float(self.graph.cost[a, b]) - 1e-9:
+                self.rest[i] = (a, b, d)
         self.prev[i] = self.vertex[i]
         self.vertex[i] = g
         self.distance[i] += self.travel[i]
@@ -353,6 +328,8 @@ class PatrolSim(ContactSearch, Readout):
         self.W[i, j] += 1
         self.W[j, i] += 1
         self._ac_cache = None
+        if self.W[i, j] == 1:  # a new pair: the 0/1 network changed
+            self._acb_cache = None
         ri, rj = self._find(i), self._find(j)
         if ri != rj:
             self._comp[max(ri, rj)] = min(ri, rj)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-TRUTH, ARRIVE, PASS, EXCH, INTF = range(5)
+TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT = range(6)
 
 
 class SimError(RuntimeError):

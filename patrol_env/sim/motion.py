@@ -30,6 +30,89 @@ def travel_time(length: float, speed: float, accel: float) -> float:
     return 2.0 * math.sqrt(length / accel)
 
 
+def turn_time(angle: float, rate: float, accel: float) -> float:
+    """Seconds to turn by ``angle`` rad at most ``rate`` rad/s from rest to rest.
+
+    ``accel`` > 0 is the angular acceleration limit: the triangle/trapezoid profile of
+    :func:`travel_time` on the angle (``angle/rate + rate/accel`` when ``angle >= rate^2/accel``,
+    else ``2 sqrt(angle/accel)``); ``accel`` = 0 means no limit (``angle / rate``).
+    """
+    if accel <= 0.0:
+        return angle / rate
+    return travel_time(angle, rate, accel)
+
+
+def speed_at(tau: float, length: float, duration: float, speed: float, accel: float) -> float:
+    """True speed, ``tau`` s into a rest-to-rest trapezoid of ``length`` m and ``duration`` s.
+
+    The profile accelerates at ``accel`` to its peak (``speed``, or ``sqrt(accel L)`` for a
+    triangle), cruises, and decelerates at ``accel`` to rest at ``duration``.
+    """
+    if length <= 0.0 or tau <= 0.0 or tau >= duration:
+        return 0.0
+    peak = min(speed, math.sqrt(accel * length))
+    return min(accel * tau, peak, accel * (duration - tau))
+
+
+def arc_plan(arcs: list[tuple[float, float, float, float]], xys: list[tuple[float, float]],
+             cum: list[float]) -> list[Piece]:
+    """Linear pieces of a leg given as *arc pieces* ``(t0, t1, s0, s1)``.
+
+    On ``[t0, t1]`` the robot covers path length ``s0 -> s1`` at a constant rate (``s0 == s1``
+    is a stop); ``xys``/``cum`` are the path's points and their cumulative lengths.  Each arc
+    piece is split where it passes a path point, so every piece is linear in time.
+    """
+    out: list[Piece] = []
+    for t0, t1, s0, s1 in arcs:
+        if t1 <= t0:
+            continue
+        if s1 <= s0:
+            x, y = point_at(xys, cum, s0)
+            out.append((t0, t1, x, y, 0.0, 0.0))
+            continue
+        rate = (t1 - t0) / (s1 - s0)
+        marks = [s0] + [c for c in cum if s0 < c < s1] + [s1]
+        xa, ya = point_at(xys, cum, s0)
+        ta = t0
+        for e in marks[1:]:
+            tb = t1 if e >= s1 else t0 + (e - s0) * rate
+            xb, yb = point_at(xys, cum, e)
+            if tb > ta:
+                out.append((ta, tb, xa, ya, (xb - xa) / (tb - ta), (yb - ya) / (tb - ta)))
+            ta, xa, ya = tb, xb, yb
+    return out
+
+
+def point_at(xys: list[tuple[float, float]], cum: list[float], s: float) -> tuple[float, float]:
+    """The point at path length ``s`` of the path ``xys``/``cum`` (clamped to its ends)."""
+    last = len(cum) - 1
+    k = 0
+    while k < last - 1 and cum[k + 1] < s:
+        k += 1
+    c0, c1 = cum[k], cum[k + 1]
+    (x0, y0), (x1, y1) = xys[k], xys[k + 1]
+    f = 0.0 if c1 <= c0 else min(1.0, max(0.0, (s - c0) / (c1 - c0)))
+    return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+
+
+def arc_time(arcs: list[tuple[float, float, float, float]], s: float) -> float:
+    """The first time the arc pieces reach path length ``s`` (the last time if never)."""
+    for t0, t1, s0, s1 in arcs:
+        if s1 > s0 and s0 <= s <= s1:
+            return t0 + (t1 - t0) * (s - s0) / (s1 - s0)
+    return arcs[-1][1]
+
+
+def arc_at(arcs: list[tuple[float, float, float, float]], t: float) -> float:
+    """Path length covered at time ``t`` by the arc pieces (0 before, all after)."""
+    if not arcs or t <= arcs[0][0]:
+        return arcs[0][2] if arcs else 0.0
+    for t0, t1, s0, s1 in arcs:
+        if t <= t1:
+            return s0 + (s1 - s0) * ((t - t0) / (t1 - t0) if t1 > t0 else 1.0)
+    return arcs[-1][3]
+
+
 def turn_angle(prev_xy: tuple[float, float] | None, cur_xy: tuple[float, float],
                next_xy: tuple[float, float]) -> float:
     """Absolute heading change in [0, pi] at ``cur`` between the arrival and departure edges.

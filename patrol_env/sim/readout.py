@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from patrol_env.sim import metrics as M
+from patrol_env.sim.motion import arc_at
 
 
 class Readout:
@@ -27,18 +28,25 @@ class Readout:
             self._ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
         return self._ac_cache
 
+    def algebraic_connectivity_binary(self) -> float:
+        """Algebraic connectivity of the exchange network with 0/1 weights (pair met or not)."""
+        if self._n_comp > 1 or self.n < 2:
+            return 0.0
+        if self._acb_cache is None:
+            a = (self.W > 0).astype(np.float64)
+            lap = -a
+            lap[self._diag] = a.sum(axis=1)
+            self._acb_cache = max(0.0, float(np.linalg.eigvalsh(lap)[1]))
+        return self._acb_cache
+
     def leg_distance_done(self, i: int) -> float:
-        """Path length covered so far on robot i's current leg (pauses do not cover any)."""
+        """Path length covered so far on robot i's current leg (stops cover none)."""
         now = self.now
         if self.travel[i] <= 0 or now <= self.depart[i]:
             return 0.0
         if now >= self.arrival[i]:
             return self.travel[i]
-        moving = now - self.depart[i]
-        pause = self.cfg.interference_pause
-        for tp in self.leg_pauses[i]:
-            moving -= min(pause, max(0.0, now - tp))
-        return self.travel[i] * min(1.0, max(0.0, moving / self.leg_tt[i]))
+        return arc_at(self.leg_arcs[i], now)
 
     def _complete_cycles(self) -> int:
         """min visit count over vertices (recomputed only after new visits)."""
@@ -54,10 +62,7 @@ class Readout:
         now = self.now
         for i in range(self.n):
             if self.depart[i] < now < self.arrival[i]:
-                if self.leg_pauses[i]:
-                    total += self.leg_distance_done(i)
-                else:
-                    total += self.travel[i] * min(1.0, (now - self.depart[i]) / self.leg_tt[i])
+                total += arc_at(self.leg_arcs[i], now)
         return total
 
     def metrics(self) -> dict:
@@ -68,6 +73,8 @@ class Readout:
         pooled = self._psum / n_int if n_int else None
         idle = {
             "avg_idleness": self._mean_sum / self._n_with if self._n_with else None,
+            # patrolling_sim monitor.cpp: a vertex never revisited counts 0 in the graph mean
+            "avg_idleness_monitor": self._mean_sum / self.m,
             "worst_idleness": self._worst if n_int else None,
             "pooled_idleness_mean": pooled,
             "pooled_idleness_std": (max(0.0, self._psq / n_int - pooled * pooled) ** 0.5
@@ -94,9 +101,12 @@ class Readout:
             "fp_consensus": tr.fp_consensus(),
             "algebraic_connectivity": ac,
             "algebraic_connectivity_normalized": acn,
+            "algebraic_connectivity_binary": self.algebraic_connectivity_binary(),
             "exchanges": len(self.exchange_log),
             "interference": int(sum(self.interference)),
             "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
+            "legs_abandoned": int(sum(self.aborted)),
+            "messages": int(sum(self.messages_sent)),
             "distance": self.total_distance(),
             "decisions": int(sum(self.decisions)),
             "visits": len(self.visit_log),

@@ -1,0 +1,183 @@
+"""Legs of robot motion: routes, turns, departure waits, rest points (a mixin of PatrolSim).
+
+A decision gives robot i a *leg*: the shortest path from where it stands (a vertex, or a rest
+point ``(a, b, d)`` on edge (a, b), ``d`` metres from a) to its goal.  The departure waits for
+the turn (``turn_rate`` / ``turn_accel``), ``goal_wait``, ``decision_delay``, ``message_delay``
+per coordination message sent with the decision, and, at the first decision, the robot's start
+jitter.  With ``goal_tolerance`` > 0 the goal counts as reached ``goal_tolerance`` metres of path
+before it (never before the last vertex passed): the robot stops there, on the last edge.
+"""
+
+from __future__ import annotations
+
+from patrol_env.sim.events import ARRIVE, PASS, SimError
+from patrol_env.sim.motion import (
+    INF,
+    arc_plan,
+    arc_time,
+    path_pieces,
+    point_at,
+    travel_time,
+    turn_angle,
+    turn_time,
+)
+
+
+class LegPlanner:
+    """Routes and legs (state lives on PatrolSim)."""
+
+    def route(self, u: int, v: int) -> tuple[list[int], list, list[float], float]:
+        """Shortest path u -> v: (vertices, positions, cumulative lengths, travel time)."""
+        key = (u, v)
+        r = self._paths.get(key)
+        if r is None:
+            verts = self.graph.path(u, v)
+            cum = [0.0]
+            for a, b in zip(verts, verts[1:]):
+                cum.append(cum[-1] + float(self.graph.cost[a, b]))
+            tt = travel_time(cum[-1], self.cfg.speed, self.cfg.accel)
+            xys = [self.xy[w] for w in verts]
+            r = (verts, xys, cum, tt)
+            self._paths[key] = r
+            xs = [p[0] for p in xys]
+            ys = [p[1] for p in xys]
+            self._boxes[key] = (min(xs), max(xs), min(ys), max(ys))
+        return r
+
+    def _turn_time(self, prev: int, cur: int, nxt: int) -> float:
+        """Seconds to turn at ``cur`` from the edge prev->cur onto cur->nxt (cached)."""
+        key = (prev, cur, nxt)
+        t = self._turns.get(key)
+        if t is None:
+            t = turn_time(turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur],
+                                     self.xy[nxt]), self.cfg.turn_rate, self.cfg.turn_accel)
+            self._turns[key] = t
+        return t
+
+    def send(self, i: int, count: int = 1) -> None:
+        """Robot i (deciding) sends ``count`` coordination messages with its pending decision:
+        its departure waits ``message_delay`` per message (the reference blocks before each)."""
+        if i not in self.pending:
+            raise SimError(f"robot_{i} sends a message at t={self.now:.3f} but is not deciding")
+        if not isinstance(count, int) or count < 0:
+            raise SimError(f"robot_{i}: message count {count!r} must be an integer >= 0")
+        self.messages[i] += count
+
+    def _route_from_rest(self, rest: tuple[int, int, float], goal: int):
+        """The shortest leg from rest point ``(a, b, d)`` to ``goal``: (verts, xys, cum,
+        first edge, turn seconds); ``verts[0]`` is -1 (the rest point is no vertex)."""
+        a, b, d = rest
+        g = self.graph
+        c = float(g.cost[a, b])
+        fwd = (c - d) + (float(g.dist[b, goal]) if b != goal else 0.0)
+        back = d + (float(g.dist[a, goal]) if a != goal else 0.0)
+        (xa, ya), (xb, yb) = self.xy[a], self.xy[b]
+        f = d / c if c > 0 else 0.0
+        p = (xa + f * (xb - xa), ya + f * (yb - ya))
+        if fwd <= back:
+            first, off, edge0 = b, c - d, (a, b, d)
+        else:
+            first, off, edge0 = a, d, (b, a, c - d)
+        if first == goal:
+            tv, txy, tcum = [goal], [self.xy[goal]], [0.0]
+        else:
+            tv, txy, tcum, _ = self.route(first, goal)
+        verts = [-1, *tv]
+        xys = [p, *txy]
+        cum = [0.0] + [off + x for x in tcum]
+        if first == a:
+            turn = self._turn_time(a, b, a)  # reversal on the edge
+        else:
+            turn = self._turn_time(a, b, verts[2]) if len(verts) > 2 else 0.0
+        return verts, xys, cum, edge0, turn
+
+    def decide(self, i: int, goal: int) -> None:
+        """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
+        if i not in self.pending:
+            raise SimError(f"robot_{i} is not at a decision point at t={self.now:.3f}")
+        cur = self.vertex[i]
+        if not (0 <= goal < self.m) or goal == cur:
+            raise SimError(f"robot_{i}: goal {goal} is not another vertex of the map "
+                           f"(current vertex {cur}, vertices 0..{self.m - 1})")
+        cfg = self.cfg
+        rest = self.rest[i]
+        if rest is None:
+            verts, xys, cum, tt = self.route(cur, goal)
+            box = self._boxes[(cur, goal)]  # the path's vertices bound the whole plan
+            turn = self._turn_time(self.prev[i], cur, verts[1])
+            edge0 = (cur, verts[1], 0.0)
+        else:
+            verts, xys, cum, edge0, turn = self._route_from_rest(rest, goal)
+            xs = [q[0] for q in xys]
+            ys = [q[1] for q in xys]
+            box = (min(xs), max(xs), min(ys), max(ys))
+            tt = None
+        total = cum[-1]
+        end = total
+        if cfg.goal_tolerance > 0.0:
+            end = max(total - cfg.goal_tolerance, cum[-2])
+            tt = None
+        if tt is None:
+            tt = travel_time(end, cfg.speed, cfg.accel)
+        t = self.now
+        wait = turn + cfg.goal_wait + cfg.decision_delay + cfg.message_delay * self.messages[i]
+        if self.decisions[i] == 0:
+            wait += self.start_wait[i]
+        self.messages_sent[i] += self.messages[i]
+        self.messages[i] = 0
+        t_dep = t + wait
+        t_arr = t_dep + tt
+        arcs = [(t_dep, t_arr, 0.0, end)]
+        x, y = xys[0]
+        plan = [(t, t_dep, x, y, 0.0, 0.0)] if t_dep > t else []
+        if end == total:
+            pieces, times = path_pieces(t_dep, tt, xys, cum)
+            plan += pieces
+            plan.append((times[-1], INF, *xys[-1], 0.0, 0.0))
+            passes = times[1:-1]
+        else:
+            plan += arc_plan(arcs, xys, cum)
+            plan.append((t_arr, INF, *point_at(xys, cum, end), 0.0, 0.0))
+            passes = [arc_time(arcs, cum[k]) for k in range(1, len(cum) - 1) if cum[k] < end]
+        self.plan[i] = plan
+        self.boxes[i] = box
+        self.depart[i] = t_dep
+        self.arrival[i] = t_arr
+        self.travel[i] = end
+        self.leg[i] = (verts, cum)
+        self.leg_xys[i] = xys
+        self.leg_edge0[i] = edge0
+        self.leg_end[i] = end
+        self.leg_arcs[i] = arcs
+        self.seg[i] = (t_dep, 0.0, end, tt)
+        self.leg_stops[i] = 0
+        self.goal[i] = goal
+        self.version[i] += 1
+        ver = self.version[i]
+        for k, tk in enumerate(passes, start=1):
+            self._push(tk, PASS, i, verts[k], ver)
+        self._push(t_arr, ARRIVE, i, goal, ver)
+        self.decisions[i] += 1
+        self.pending.remove(i)
+        self._dirty.add(i)
+
+    def rest_at(self, i: int, s: float) -> tuple[int, int, float]:
+        """The rest point ``(a, b, d)`` at path length ``s`` of robot i's current leg."""
+        verts, cum = self.leg[i]
+        k = 0
+        while k < len(cum) - 2 and cum[k + 1] <= s:
+            k += 1
+        a, b, d0 = self.leg_edge0[i] if k == 0 else (verts[k], verts[k + 1], 0.0)
+        return a, b, d0 + (s - cum[k])
+
+    def _abort(self, i: int, t: float) -> None:
+        """Robot i abandons its leg where it stopped: it decides again, no visit registered."""
+        s = self.leg_arcs[i][-1][3]
+        self.rest[i] = self.rest_at(i, s)
+        self.distance[i] += s
+        self.travel[i] = 0.0
+        self.aborted[i] += 1
+        self.abandoned[i] = True
+        self.pending.append(i)
+        self.pending.sort()
+

@@ -1,0 +1,215 @@
+"""Known answers of the fidelity mechanisms (issue 9), computed by hand on a straight line.
+
+Every leg is rest to rest at v = 1 m/s, a = 0.5 m/s^2: a leg of L >= 2 m takes L + 2 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from gymnasium.utils import seeding
+
+import baselines
+import patrol_env
+from patrol_env.sim.core import SimError
+from patrol_env.sim.motion import speed_at, turn_time
+from tests.helpers import line_graph
+
+
+def run(env, plan: dict[str, list[int]], seed: int = 0, before_step=None):
+    """Drive env with fixed goal sequences per robot (see tests/test_core.py)."""
+    obs, infos = env.reset(seed=seed)
+    queues = {a: list(g) for a, g in plan.items()}
+    while env.agents:
+        actions = {}
+        for a, inf in infos.items():
+            if inf["decision"]:
+                if not queues[a]:
+                    return infos
+                actions[a] = queues[a].pop(0)
+            else:
+                actions[a] = inf["goal"]
+        if before_step is not None:
+            before_step(env)
+        obs, rew, term, trunc, infos = env.step(actions)
+    return infos
+
+
+def arrivals(env) -> list[float]:
+    return [t for t, _, _ in env.unwrapped.view.visit_log if t > 0]
+
+
+def one_robot(lengths=(10.0,), **kw):
+    opts = dict(n_robots=1, start_vertices=(0,), interference=False, start_jitter=0.0)
+    opts.update(kw)
+    return patrol_env.make(line_graph(list(lengths)), **opts)
+
+
+def test_start_jitter_is_drawn_from_the_episode_generator():
+    """Robot i's first departure waits U(0, start_jitter)_i: the episode generator's first
+    draws (no other draw precedes them here); later legs do not wait."""
+    for seed in (0, 1, 7):
+        env = one_robot(start_jitter=1.0, n_robots=2, start_vertices=(0, 1), duration=30.0)
+        run(env, {"robot_0": [1, 0, 1], "robot_1": [0, 1, 0]}, seed=seed)
+        rng, _ = seeding.np_random(seed)
+        jit = rng.uniform(0.0, 1.0, 2)
+        log = [(t, r) for t, r, _ in env.unwrapped.view.visit_log if t > 0]
+        first = {r: t for t, r in reversed(log)}
+        assert first[0] == pytest.approx(jit[0] + 12.0, abs=1e-9)
+        assert first[1] == pytest.approx(jit[1] + 12.0, abs=1e-9)
+        second = [t for t, r in log if r == 0][1]
+        assert second == pytest.approx(jit[0] + 24.0 + math.pi, abs=1e-9)  # turn of pi at 1 rad/s
+    env = one_robot()
+    run(env, {"robot_0": [1]})
+    assert arrivals(env) == pytest.approx([12.0])
+
+
+def test_message_delay_per_message_sent():
+    """Three messages declared with robot 0's decision delay its departure by 3 x 0.2 s; a
+    plain decision_delay adds on top; a robot that is not deciding cannot send."""
+    env = one_robot(decision_delay=0.5)
+
+    def send(e):
+        if e.unwrapped.view.deciding:
+            e.unwrapped.view.send(0, 3)
+
+    run(env, {"robot_0": [1, 0]}, before_step=send)
+    a = arrivals(env)
+    assert a[0] == pytest.approx(0.6 + 0.5 + 12.0)
+    assert a[1] == pytest.approx(a[0] + math.pi + 0.6 + 0.5 + 12.0)
+    assert env.unwrapped.summary()["messages"] == 6
+    env.reset(seed=0)
+    env.unwrapped.sim.decide(0, 1)
+    with pytest.raises(SimError, match="not deciding"):
+        env.unwrapped.view.send(0)
+
+
+def test_message_counts_per_algorithm():
+    """GBS, SEBS, CBLS, DTAG and DTAP send one message with each goal; the others none."""
+    counts = {a: baselines.policy_class(a).messages_per_decision for a in baselines.ALGORITHMS}
+    assert counts == {"RAND": 0, "CR": 0, "HCR": 0, "HPCC": 0, "CGG": 0,
+                      "GBS": 1, "SEBS": 1, "CBLS": 1, "DTAG": 1, "DTAP": 1}
+
+
+def test_message_delay_in_a_cr_and_gbs_run():
+    """On one 10 m edge a robot just shuttles: CR arrives at 12.0, GBS 0.2 s later."""
+    for alg, first in (("CR", 12.0), ("GBS", 12.2)):
+        env = one_robot(duration=13.0)
+        patrol_env.rollout(env, baselines.make(alg), seed=0)
+        assert arrivals(env) == pytest.approx([first])
+
+
+def test_turn_with_angular_acceleration():
+    """A reversal (pi) at w = 1 rad/s, alpha = 0.75 rad/s^2: pi/1 + 1/0.75 (trapezoid); at
+    w = 2, alpha = 1 the turn is a triangle: 2 sqrt(pi)."""
+    assert turn_time(math.pi, 1.0, 0.75) == pytest.approx(math.pi + 4.0 / 3.0)
+    assert turn_time(math.pi, 2.0, 1.0) == pytest.approx(2.0 * math.sqrt(math.pi))
+    assert turn_time(math.pi, 1.0, 0.0) == pytest.approx(math.pi)
+    env = one_robot(turn_accel=0.75)
+    run(env, {"robot_0": [1, 0]})
+    assert arrivals(env) == pytest.approx([12.0, 24.0 + math.pi + 4.0 / 3.0])
+
+
+def test_goal_tolerance_reversal_and_straight_on():
+    """Tolerance 0.4 m: 0 -> 1 stops at x = 9.6 (11.6 s); back to 0 covers 9.6 - 0.4 m after
+    a turn of pi; straight on to vertex 2 covers 0.4 + 10 - 0.4 m with no turn."""
+    env = one_robot(goal_tolerance=0.4)
+    run(env, {"robot_0": [1, 0]})
+    a = arrivals(env)
+    assert a == pytest.approx([11.6, 11.6 + math.pi + 11.2])
+    sim = env.unwrapped.sim
+    assert sim.position(0) == pytest.approx((0.4, 0.0))
+    assert env.unwrapped.summary()["distance"] == pytest.approx(9.6 + 9.2)
+    env = one_robot((10.0, 10.0), goal_tolerance=0.4)
+    run(env, {"robot_0": [1, 2]})
+    assert arrivals(env) == pytest.approx([11.6, 11.6 + 12.0])
+    assert env.unwrapped.sim.position(0) == pytest.approx((19.6, 0.0))
+
+
+def head_on(**kw):
+    opts = dict(n_robots=2, start_vertices=(0, 1), start_jitter=0.0, interference_mode="ros",
+                anomalies=(0,), duration=106.0)
+    opts.update(kw)
+    return patrol_env.make(line_graph([100.0]), **opts)
+
+
+def test_ros_interference_brakes_waits_and_resends():
+    """Head-on on 100 m: both cover 100/102 m/s; 2 m apart at t* = 49.98 (arc 49); robot 1,
+    cruising at 1 m/s, brakes over 1 m in 2 s, waits 0.5 s, then 50 m from rest (52 s)."""
+    env = head_on()
+    run(env, {"robot_0": [1, 0], "robot_1": [0, 1]})
+    log = {r: t for t, r, _ in reversed(env.unwrapped.view.visit_log) if t > 0}
+    assert log[0] == pytest.approx(102.0)
+    assert log[1] == pytest.approx(49.98 + 2.0 + 0.5 + 52.0)
+    s = env.unwrapped.summary()
+    assert s["interference_per_robot"] == [0, 1]
+    assert s["legs_abandoned"] == 0
+    assert s["distance"] == pytest.approx(200.0 + (106.0 - 102.0 - math.pi) * 100.0 / 102.0)
+
+
+def test_ros_interference_abandons_the_leg_after_the_resends():
+    """With no resend allowed robot 1 abandons at its stop (t = 52.48, 50 m from vertex 1):
+    it decides again from vertex 1 with no visit; going on to 0 leaves 50 m (52 s)."""
+    env = head_on(interference_resend_limit=0)
+    seen = []
+
+    def watch(e):
+        v = e.unwrapped.view
+        if 1 in v.deciding and 0 < v.time < 100:
+            seen.append((v.time, v.vertex[1], v.leg_abandoned(1), v.position(1)))
+
+    run(env, {"robot_0": [1, 0], "robot_1": [0, 0, 1]}, before_step=watch)
+    assert len(seen) == 1
+    t, vtx, abandoned, pos = seen[0]
+    assert t == pytest.approx(52.48) and vtx == 1 and abandoned
+    assert pos == pytest.approx((50.0, 0.0))
+    log = [(t, r) for t, r, _ in env.unwrapped.view.visit_log if t > 0]
+    assert [r for _, r in log] == [0, 1]  # robot 0 at 102, robot 1 at 104.48
+    assert log[1][0] == pytest.approx(52.48 + 52.0)
+    assert env.unwrapped.summary()["legs_abandoned"] == 1
+
+
+def test_trapezoid_speed():
+    """Speed of a 10 m / 12 s leg: 0.25 m/s at 0.5 s, cruise 1 m/s, 0.5 m/s 1 s before the end;
+    a 1 m leg is a triangle with peak sqrt(0.5)."""
+    assert speed_at(0.5, 10.0, 12.0, 1.0, 0.5) == pytest.approx(0.25)
+    assert speed_at(6.0, 10.0, 12.0, 1.0, 0.5) == pytest.approx(1.0)
+    assert speed_at(11.0, 10.0, 12.0, 1.0, 0.5) == pytest.approx(0.5)
+    T = 2 * math.sqrt(2.0)
+    assert speed_at(T / 2, 1.0, T, 1.0, 0.5) == pytest.approx(math.sqrt(0.5))
+
+
+def test_monitor_average_counts_unrevisited_vertices_as_zero():
+    """0 -> 1 -> 0 on one edge: vertex 0 has one interval (24 + pi), vertex 1 none: the
+    monitor's graph average is (24 + pi + 0) / 2, ours is 24 + pi."""
+    env = one_robot()
+    run(env, {"robot_0": [1, 0]})
+    s = env.unwrapped.summary()
+    assert s["avg_idleness"] == pytest.approx(24.0 + math.pi)
+    assert s["avg_idleness_monitor"] == pytest.approx((24.0 + math.pi) / 2)
+
+
+def test_binary_connectivity_ignores_exchange_counts():
+    """Two robots dwelling 3 m apart exchange 4 times: weighted lambda2 = 8, binary 2."""
+    env = patrol_env.make(line_graph([3.0, 100.0]), n_robots=2, start_vertices=(0, 1),
+                          goal_wait=200.0, duration=95.0, interference=False, start_jitter=0.0)
+    run(env, {"robot_0": [1], "robot_1": [2]})
+    s = env.unwrapped.summary()
+    assert s["algebraic_connectivity"] == pytest.approx(8.0)
+    assert s["algebraic_connectivity_binary"] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("fidelity", ["graph", "ros"])
+def test_presets_replicate_and_vary_over_seeds(fidelity):
+    """Same seed, same episode; different seeds, different idleness (start jitter), for an
+    algorithm that is deterministic given its start (CGG)."""
+    def once(seed):
+        env = patrol_env.make("office", fidelity=fidelity, duration=600.0)
+        s = patrol_env.rollout(env, baselines.make("CGG"), seed=seed)
+        return s["avg_idleness"], s["exchanges"], s["interference"]
+
+    assert once(4) == once(4)
+    assert len({once(s)[0] for s in range(4)}) == 4
+    assert np.isfinite(once(0)[0])
