@@ -5,6 +5,11 @@ directly on the simulator core, decisions per second, and peak memory (tracemall
 episode, plus the process's max RSS).  With ``--algorithms`` it also times every baseline.
 
     python benchmarks/bench_core.py [--map PATH] [--episodes 7] [--algorithms]
+                                    [--fidelity graph,ros]
+
+With several ``--fidelity`` presets the episodes of the presets are interleaved (episode s of
+every preset, then s + 1, ...) so machine load hits them alike, and the ratio to the first
+preset is printed.
 
 Targets on the 2-core reference machine: <= 100 ms per episode through env.step, <= 30 ms on
 the core; every baseline within 2x of RAND.
@@ -71,28 +76,54 @@ def median_run(fn, env, episodes: int) -> tuple[float, float]:
     return statistics.median(times), statistics.median(decisions)
 
 
+def interleaved(envs: dict[str, object], episodes: int) -> dict[str, tuple[float, ...]]:
+    """Median (env ms, env decisions/s, core ms, core decisions/s) per preset, interleaved."""
+    runs: dict[str, list[list[float]]] = {k: [[], [], [], []] for k in envs}
+    for env in envs.values():
+        env_episode(env, 10_000)
+        core_episode(env, 10_000)
+    for s in range(episodes):
+        for k, env in envs.items():
+            dt, d = env_episode(env, s)
+            ct, cd = core_episode(env, s)
+            for lst, x in zip(runs[k], (dt, d / dt, ct, cd / ct)):
+                lst.append(x)
+    return {k: tuple(statistics.median(x) for x in v) for k, v in runs.items()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--map", default=str(DEFAULT_MAP))
     ap.add_argument("--episodes", type=int, default=7)
     ap.add_argument("--algorithms", action="store_true", help="also time every baseline")
+    ap.add_argument("--fidelity", default="graph", help="preset(s), e.g. graph,ros")
     args = ap.parse_args()
     if not Path(args.map).exists() and args.map not in patrol_env.BUILTIN_MAPS:
         raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
                          "../shared/maps/patrolling_sim)")
-    env = patrol_env.make(args.map, n_robots=8, anomalies=(30,) if "cumberland" in args.map
-                          else None)
-    t_env, d_env = median_run(env_episode, env, args.episodes)
-    t_core, d_core = median_run(core_episode, env, args.episodes)
+    fids = [f.strip() for f in args.fidelity.split(",") if f.strip()]
+    envs = {f: patrol_env.make(args.map, n_robots=8, fidelity=f,
+                               anomalies=(30,) if "cumberland" in args.map else None)
+            for f in fids}
+    res = interleaved(envs, args.episodes)
+    print(f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
+          f"median of {args.episodes} episodes" + (", presets interleaved" if len(fids) > 1
+                                                   else ""))
+    for f in fids:
+        t_env, d_env, t_core, d_core = res[f]
+        r_env, r_core = res[f][0] / res[fids[0]][0], res[f][2] / res[fids[0]][2]
+        tag = f"  [{f}]" if len(fids) > 1 else ""
+        print(f"{tag}")
+        print(f"  env.step : {t_env * 1000:7.1f} ms/episode  {d_env:9.0f} decisions/s"
+              + (f"  ({r_env:4.2f} x {fids[0]})" if len(fids) > 1 else ""))
+        print(f"  core     : {t_core * 1000:7.1f} ms/episode  {d_core:9.0f} decisions/s"
+              + (f"  ({r_core:4.2f} x {fids[0]})" if len(fids) > 1 else ""))
+    env = envs[fids[0]]
     tracemalloc.start()
     env_episode(env, 0)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
-          f"median of {args.episodes} episodes")
-    print(f"  env.step : {t_env * 1000:7.1f} ms/episode  {d_env:9.0f} decisions/s")
-    print(f"  core     : {t_core * 1000:7.1f} ms/episode  {d_core:9.0f} decisions/s")
     print(f"  peak traced memory of one episode {peak / 2**20:.1f} MiB; process max RSS "
           f"{rss:.0f} MiB")
     if args.algorithms:
@@ -103,6 +134,7 @@ def main() -> None:
         for name in baselines.ALGORITHMS:
             pol = baselines.make(name)
             e = patrol_env.make(args.map, n_robots=8, action_mode=pol.action_mode,
+                                fidelity=fids[0],
                                 anomalies=(30,) if "cumberland" in args.map else None)
             patrol_env.rollout(e, pol, seed=10_000)
             ts = [patrol_env.rollout(e, pol, seed=s)["wall_time"] for s in range(args.episodes)]

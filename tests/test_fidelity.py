@@ -213,3 +213,16 @@ def test_presets_replicate_and_vary_over_seeds(fidelity):
     assert once(4) == once(4)
     assert len({once(s)[0] for s in range(4)}) == 4
     assert np.isfinite(once(0)[0])
+
+
+def test_study_grid_over_fidelity_and_reference_runs_ros():
+    """``--grid fidelity=graph,ros`` gives jobs with the resolved preset fields; the reference
+    preset runs "ros"."""
+    from patrol_env.study.spec import REFERENCE, StudySpec, preset
+
+    d = preset("demo")
+    d["grid"]["fidelity"] = ("graph", "ros")
+    modes = {(j.config["fidelity"], j.config["interference_mode"], j.config["goal_tolerance"])
+             for j in StudySpec.from_dict(d).jobs()}
+    assert modes == {("graph", "pause", 0.0), ("ros", "ros", 0.4)}
+    assert REFERENCE["fidelity"] == "ros"

@@ -80,6 +80,7 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         self._paths: dict[tuple[int, int], tuple[list[int], list, list[float], float]] = {}
         self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
         self._turns: dict[tuple[int, int, int], float] = {}
+        self._shapes: dict[tuple, tuple] = {}
         p = config.noise
         rn = config.robot_noise or (0.0,) * self.n
         self.flip = [effective_flip(p, r) for r in rn]
@@ -302,7 +303,7 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         end = self.leg_end[i]
         self.rest[i] = None
         self.abandoned[i] = False
-        if end < self.leg[i][1][-1]:  # reached within goal_tolerance: stopped on the last edge
+        if self.cfg.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
             a, b, d = self.rest_at(i, end)
             if d < float(self.graph.cost[a, b]) - 1e-9:
                 self.rest[i] = (a, b, d)

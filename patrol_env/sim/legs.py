@@ -13,8 +13,6 @@ from __future__ import annotations
 from patrol_env.sim.events import ARRIVE, PASS, SimError
 from patrol_env.sim.motion import (
     INF,
-    arc_plan,
-    arc_time,
     path_pieces,
     point_at,
     travel_time,
@@ -91,6 +89,39 @@ class LegPlanner:
             turn = self._turn_time(a, b, verts[2]) if len(verts) > 2 else 0.0
         return verts, xys, cum, edge0, turn
 
+    def _shape(self, rest: tuple[int, int, float] | None, cur: int, goal: int) -> tuple:
+        """The leg from ``rest`` (or vertex ``cur``) to ``goal``, cut where the goal counts as
+        reached: (verts, xys, cum, first edge, turn or None, bbox, end, travel time); cached.
+
+        ``xys``/``cum`` end at path length ``end`` (``verts`` keeps the goal as last entry).
+        The turn from a vertex depends on the previous vertex, so it is None there.
+        """
+        key = (cur, goal) if rest is None else (*rest, goal)
+        shape = self._shapes.get(key)
+        if shape is not None:
+            return shape
+        cfg = self.cfg
+        if rest is None:
+            verts, xys, cum, tt = self.route(cur, goal)
+            box = self._boxes[(cur, goal)]  # the path's vertices bound the whole plan
+            edge0, turn = (cur, verts[1], 0.0), None
+        else:
+            verts, xys, cum, edge0, turn = self._route_from_rest(rest, goal)
+            xs = [q[0] for q in xys]
+            ys = [q[1] for q in xys]
+            box = (min(xs), max(xs), min(ys), max(ys))
+            tt = travel_time(cum[-1], cfg.speed, cfg.accel)
+        end = cum[-1]
+        if cfg.goal_tolerance > 0.0:
+            end = max(cum[-1] - cfg.goal_tolerance, cum[-2])
+            if end < cum[-1]:
+                xys = [*xys[:-1], point_at(xys, cum, end)]
+                cum = [*cum[:-1], end]
+                tt = travel_time(end, cfg.speed, cfg.accel)
+        shape = (verts, xys, cum, edge0, turn, box, end, tt)
+        self._shapes[key] = shape
+        return shape
+
     def decide(self, i: int, goal: int) -> None:
         """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
         if i not in self.pending:
@@ -100,25 +131,9 @@ class LegPlanner:
             raise SimError(f"robot_{i}: goal {goal} is not another vertex of the map "
                            f"(current vertex {cur}, vertices 0..{self.m - 1})")
         cfg = self.cfg
-        rest = self.rest[i]
-        if rest is None:
-            verts, xys, cum, tt = self.route(cur, goal)
-            box = self._boxes[(cur, goal)]  # the path's vertices bound the whole plan
+        verts, xys, cum, edge0, turn, box, end, tt = self._shape(self.rest[i], cur, goal)
+        if turn is None:
             turn = self._turn_time(self.prev[i], cur, verts[1])
-            edge0 = (cur, verts[1], 0.0)
-        else:
-            verts, xys, cum, edge0, turn = self._route_from_rest(rest, goal)
-            xs = [q[0] for q in xys]
-            ys = [q[1] for q in xys]
-            box = (min(xs), max(xs), min(ys), max(ys))
-            tt = None
-        total = cum[-1]
-        end = total
-        if cfg.goal_tolerance > 0.0:
-            end = max(total - cfg.goal_tolerance, cum[-2])
-            tt = None
-        if tt is None:
-            tt = travel_time(end, cfg.speed, cfg.accel)
         t = self.now
         wait = turn + cfg.goal_wait + cfg.decision_delay + cfg.message_delay * self.messages[i]
         if self.decisions[i] == 0:
@@ -126,19 +141,12 @@ class LegPlanner:
         self.messages_sent[i] += self.messages[i]
         self.messages[i] = 0
         t_dep = t + wait
-        t_arr = t_dep + tt
-        arcs = [(t_dep, t_arr, 0.0, end)]
+        pieces, times = path_pieces(t_dep, tt, xys, cum)
+        t_arr = times[-1]
         x, y = xys[0]
         plan = [(t, t_dep, x, y, 0.0, 0.0)] if t_dep > t else []
-        if end == total:
-            pieces, times = path_pieces(t_dep, tt, xys, cum)
-            plan += pieces
-            plan.append((times[-1], INF, *xys[-1], 0.0, 0.0))
-            passes = times[1:-1]
-        else:
-            plan += arc_plan(arcs, xys, cum)
-            plan.append((t_arr, INF, *point_at(xys, cum, end), 0.0, 0.0))
-            passes = [arc_time(arcs, cum[k]) for k in range(1, len(cum) - 1) if cum[k] < end]
+        plan += pieces
+        plan.append((t_arr, INF, *xys[-1], 0.0, 0.0))
         self.plan[i] = plan
         self.boxes[i] = box
         self.depart[i] = t_dep
@@ -148,14 +156,15 @@ class LegPlanner:
         self.leg_xys[i] = xys
         self.leg_edge0[i] = edge0
         self.leg_end[i] = end
-        self.leg_arcs[i] = arcs
+        self.leg_arcs[i] = [(t_dep, t_arr, 0.0, end)]
         self.seg[i] = (t_dep, 0.0, end, tt)
         self.leg_stops[i] = 0
         self.goal[i] = goal
         self.version[i] += 1
         ver = self.version[i]
-        for k, tk in enumerate(passes, start=1):
-            self._push(tk, PASS, i, verts[k], ver)
+        for k in range(1, len(verts) - 1):
+            if cum[k] < end:  # a vertex at the cut point is superseded by the arrival
+                self._push(times[k], PASS, i, verts[k], ver)
         self._push(t_arr, ARRIVE, i, goal, ver)
         self.decisions[i] += 1
         self.pending.remove(i)

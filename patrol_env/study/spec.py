@@ -33,9 +33,10 @@ RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
 CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESERVED_FIELDS)
 _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig) if f.type == "float")
 
-#: the reference study of SPEC section 7 (the map path is given by the user)
+#: the reference study of SPEC section 7 (the map path is given by the user); it runs the
+#: mechanisms of the reference ROS simulator (``fidelity="ros"``, issue 9)
 REFERENCE = {
-    "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
+    "fidelity": "ros", "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
     "comm_range": 5.0, "comm_timeout": 30.0, "duration": 3600.0,
 }
 REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
