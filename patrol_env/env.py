@@ -85,7 +85,13 @@ duration                3600.0     episode length (s)
 speed / accel           1.0 / 0.5  trapezoidal profile (m/s, m/s^2)
 turn_rate               1.0        rad/s at each goal
 goal_wait               0.0        wait at each goal (s)
-decision_delay          0.2        coordination delay at each goal (s)
+fidelity                graph      preset: "graph" or "ros" (reference simulator mechanisms)
+start_jitter            1.0        first departure waits U(0, start_jitter) (s)
+message_delay           0.2        departure wait per coordination message sent (s)
+decision_delay          0.0        plain extra wait at each goal (s)
+turn_accel              0 / 0.75   angular acceleration limit (graph / ros; 0 = none)
+goal_tolerance          0 / 0.40   goal reached this far before it along the path (m)
+interference_mode       pause/ros  "pause" in place, or the ROS cancel-brake-resend behaviour
 interference            True       patrolling_sim interference pauses (2 m, 0.5 s, 10 s)
 visit_on_pass           False      vertices passed on the way register visits
 action_mode             neighbors  "neighbors" or "any"
