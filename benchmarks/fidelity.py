@@ -6,7 +6,7 @@
 Runs the reference study (SPEC 7: cumberland, 8 robots, 3600 s, noise 0 / 5 / 10 / 20 %) under
 ``fidelity="graph"`` and ``"ros"``, and an ablation: ``ros`` minus one mechanism at a time
 (start jitter, per-message delay, turn acceleration, goal tolerance, ROS interference
-behaviour), on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
+behaviour, robots as obstacles), on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
 (and its number of distinct values over the seeds at 0 % noise), mean algebraic connectivity,
 interference count, F-score per noise level, share of runs reaching consensus; and per variant
 and noise level the Pearson r and p of consensus time against connectivity (runs that reach
@@ -32,6 +32,7 @@ VARIANTS = {
     "ros-turn": {"fidelity": "ros", "turn_accel": 0.0},
     "ros-tol": {"fidelity": "ros", "goal_tolerance": 0.0},
     "ros-intf": {"fidelity": "ros", "interference_mode": "pause"},
+    "ros-block": {"fidelity": "ros", "blocking": "none"},
 }
 ABLATIONS = tuple(k for k in VARIANTS if k.startswith("ros-"))
 

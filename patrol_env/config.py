@@ -22,6 +22,7 @@ ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
 INTERFERENCE_MODES = ("pause", "ros")
+BLOCKING_MODES = ("none", "yield")
 
 #: the fidelity presets (docs/model.md, "Fidelity"): the values they give to the fields below
 #: when those are not set explicitly.  "graph" is the graph-level model; "ros" adds the
@@ -29,10 +30,12 @@ INTERFERENCE_MODES = ("pause", "ros")
 #: params/move_base/base_local_planner_params.yaml: acc_lim_th 0.75, xy_goal_tolerance 0.40;
 #: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference).
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
-    "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause"},
-    "ros": {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros"},
+    "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause",
+              "blocking": "none"},
+    "ros": {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
+            "blocking": "yield"},
 }
-PRESET_FIELDS = ("turn_accel", "goal_tolerance", "interference_mode")
+PRESET_FIELDS = ("turn_accel", "goal_tolerance", "interference_mode", "blocking")
 
 
 class UnknownOptionError(TypeError):
@@ -53,9 +56,9 @@ class PatrolConfig:
     """All options of a patrol episode (SPEC sections 1-5).  Times in seconds, lengths in metres.
 
     Fidelity
-        fidelity: "graph" or "ros": the preset for ``turn_accel``, ``goal_tolerance`` and
-            ``interference_mode`` (fields left None take the preset's value; explicit values
-            win).  The resolved values are stored, so a config replays exactly from JSON.
+        fidelity: "graph" or "ros": the preset for ``turn_accel``, ``goal_tolerance``,
+            ``interference_mode`` and ``blocking`` (fields left None take the preset's value;
+            explicit values win).  The resolved values are stored, so a config replays exactly from JSON.
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -102,6 +105,13 @@ class PatrolConfig:
             decides again, no visit registered).  Preset: graph "pause", ros "ros".
         interference_distance, interference_pause, interference_cooldown: 2.0 m, 0.5 s, 10 s.
         interference_resend_limit: resends per leg before the leg is abandoned ("ros"; 3).
+        blocking: "none" (robots pass through each other) or "yield" (robots as obstacles: a
+            moving robot whose centre comes within ``blocking_clearance`` of a lower-id robot
+            stops there and waits until that robot is farther than the clearance, then
+            ``blocking_resume_delay`` more, and re-accelerates from rest toward its goal).
+            Preset: graph "none", ros "yield".
+        blocking_clearance: 0.66 m = two reference robot radii (costmap robot_radius 0.33).
+        blocking_resume_delay: 0.2 s = one period of the reference local planner (5 Hz).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
@@ -147,6 +157,9 @@ class PatrolConfig:
     interference: bool = True
     interference_mode: str | None = None
     interference_resend_limit: int = 3
+    blocking: str | None = None
+    blocking_clearance: float = 0.66
+    blocking_resume_delay: float = 0.2
     interference_distance: float = 2.0
     interference_pause: float = 0.5
     interference_cooldown: float = 10.0
@@ -172,6 +185,8 @@ class PatrolConfig:
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")
             set_(self, name, float(v))
+        _check(self.blocking in BLOCKING_MODES, "blocking", self.blocking,
+               f"one of {BLOCKING_MODES}")
         _check(self.interference_mode in INTERFERENCE_MODES, "interference_mode",
                self.interference_mode, f"one of {INTERFERENCE_MODES}")
         _check(isinstance(self.interference_resend_limit, int)
@@ -209,11 +224,12 @@ class PatrolConfig:
                    "robot_noise", self.robot_noise, f"{self.n_robots} numbers in [0, 1]")
             set_(self, "robot_noise", rn)
         for name in ("comm_range", "comm_timeout", "duration", "speed", "accel", "turn_rate",
-                     "idleness_scale", "interference_distance", "interference_cooldown"):
+                     "idleness_scale", "interference_distance", "interference_cooldown",
+                     "blocking_clearance"):
             v = getattr(self, name)
             _check(_finite(v) and v > 0, name, v, "a finite number > 0")
         for name in ("goal_wait", "decision_delay", "interference_pause", "start_jitter",
-                     "message_delay", "anomaly_appear_time",
+                     "message_delay", "blocking_resume_delay", "anomaly_appear_time",
                      "anomaly_on_time", "anomaly_off_time", "reward_consensus_bonus"):
             v = getattr(self, name)
             _check(_finite(v) and v >= 0, name, v, "a finite number >= 0")

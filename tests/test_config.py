@@ -18,15 +18,16 @@ def test_defaults_are_the_reference_study_setting():
             c.visit_on_pass) == \
         (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, 0.0, 1.0, True, False)
     assert c.quorum == 7
-    assert (c.fidelity, c.turn_accel, c.goal_tolerance, c.interference_mode) == \
-        ("graph", 0.0, 0.0, "pause")
+    assert (c.fidelity, c.turn_accel, c.goal_tolerance, c.interference_mode, c.blocking) == \
+        ("graph", 0.0, 0.0, "pause", "none")
 
 
 def test_fidelity_preset_resolves_and_explicit_fields_win():
     """"ros" sets the reference constants; an explicit field overrides; JSON keeps the
     resolved values so the config replays exactly; changing fidelity re-applies the preset."""
     r = PatrolConfig(fidelity="ros")
-    assert (r.turn_accel, r.goal_tolerance, r.interference_mode) == (0.75, 0.40, "ros")
+    assert (r.turn_accel, r.goal_tolerance, r.interference_mode, r.blocking) == \
+        (0.75, 0.40, "ros", "yield")
     o = PatrolConfig(fidelity="ros", turn_accel=2.0)
     assert (o.turn_accel, o.goal_tolerance) == (2.0, 0.40)
     assert PatrolConfig.from_json(o.to_json()) == o

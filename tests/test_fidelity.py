@@ -226,3 +226,73 @@ def test_study_grid_over_fidelity_and_reference_runs_ros():
              for j in StudySpec.from_dict(d).jobs()}
     assert modes == {("graph", "pause", 0.0), ("ros", "ros", 0.4)}
     assert REFERENCE["fidelity"] == "ros"
+
+
+def yield_line(duration):
+    """Robot 0 waits at vertex 1 (x = 10) until t = 20 (100 messages), then goes to x = 30;
+    robot 1 goes 0 -> 2 (x = 0 -> 20, through robot 0)."""
+    env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=2, start_vertices=(1, 0),
+                          start_jitter=0.0, interference=False, blocking="yield",
+                          action_mode="any", duration=duration, anomalies=(0,))
+
+    def hold(e):
+        v = e.unwrapped.view
+        if v.time == 0.0:
+            v.send(0, 100)
+
+    run(env, {"robot_0": [3], "robot_1": [2]}, before_step=hold)
+    return env
+
+
+def test_blocking_waits_behind_a_lower_id_robot_then_reaccelerates():
+    """Robot 1 (20 m in 22 s) stops 0.66 m before robot 0, at x = 9.34, t = 9.34 * 22/20;
+    robot 0 leaves at t = 20 so robot 1 is clear at once and resumes at 20.2 with 10.66 m from
+    rest (12.66 s): it arrives at 32.86 and passes vertex 1 at 20.2 + 0.66 * 12.66/10.66."""
+    env = yield_line(15.0)
+    sim = env.unwrapped.sim
+    assert sim.position(1) == pytest.approx((9.34, 0.0))
+    assert sim.blocked_by == [-1, 0] and sim.blocks == [0, 1]
+    env = yield_line(40.0)
+    visits = [(t, r, v) for t, r, v in env.unwrapped.view.visit_log if t > 0]
+    assert visits == [(pytest.approx(32.86), 1, 2)]
+    sim = env.unwrapped.sim
+    assert sim.blocks == [0, 1] and sim.blocked_by == [-1, -1]
+    # the run stops at robot 1's arrival (its queue is empty): robot 0 is 12.86 s into its leg
+    assert env.unwrapped.summary()["distance"] == pytest.approx(20.0 + 12.86 * 20.0 / 22.0)
+
+
+def test_blocking_exit_time_in_closed_form():
+    """A robot passing x = 0 at 1 m/s leaves the 0.66 m disc around (0, 0) at t = 0.66."""
+    from patrol_env.sim.motion import first_exit
+
+    plan = [(-5.0, 5.0, -5.0, 0.0, 1.0, 0.0)]
+    assert first_exit(plan, 0.0, 0.0, -5.0, 5.0, 0.66 ** 2) == -5.0  # outside at the start
+    assert first_exit(plan, 0.0, 0.0, -0.5, 5.0, 0.66 ** 2) == pytest.approx(0.66)
+    assert first_exit([(0.0, 9.0, 0.0, 0.0, 0.0, 0.0)], 0.1, 0.0, 0.0, 9.0, 0.66 ** 2) is None
+
+
+def test_blocking_chain_unwinds():
+    """Robot 2 starts with robot 1 at x = 0: blocked at once, it resumes 0.2 s after robot 1 is
+    0.66 m ahead (t = 0.726 + 0.2), then stops 0.66 m behind the stopped robot 1 (x = 8.68);
+    when robot 1 goes on at 20.2 it is clear at once, so robot 2 resumes at 20.4 (11.32 m from
+    rest, 13.32 s)."""
+    def chain(duration):
+        env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=3,
+                              start_vertices=(1, 0, 0), start_jitter=0.0, interference=False,
+                              blocking="yield", action_mode="any", duration=duration,
+                              anomalies=(0,))
+
+        def hold(e):
+            if e.unwrapped.view.time == 0.0:
+                e.unwrapped.view.send(0, 100)
+
+        run(env, {"robot_0": [3], "robot_1": [2], "robot_2": [2]}, before_step=hold)
+        return env.unwrapped.sim
+
+    sim = chain(15.0)
+    assert sim.position(1) == pytest.approx((9.34, 0.0))
+    assert sim.position(2) == pytest.approx((8.68, 0.0))
+    assert sim.blocked_by == [-1, 0, 1] and sim.blocks == [0, 1, 2]
+    sim = chain(32.5)
+    assert sim.blocked_by == [-1, -1, -1]
+    assert sim.position(2) == pytest.approx((8.68 + 12.1 * 11.32 / 13.32, 0.0))

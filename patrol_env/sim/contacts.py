@@ -9,15 +9,17 @@ changes; pending events of the pair are invalidated by a version number.
 
 from __future__ import annotations
 
-from patrol_env.sim.events import ABORT, ARRIVE, EXCH, INTF, PASS
+from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
 from patrol_env.sim.motion import (
     INF,
     arc_at,
     arc_plan,
     arc_time,
     first_contact,
+    first_exit,
     insert_pause,
     point_at,
+    position,
     speed_at,
     travel_time,
 )
@@ -34,6 +36,8 @@ class ContactSearch:
         is skipped after the bump (and the bump itself is skipped when nothing is pending).
         """
         cfg = self.cfg
+        if self.blocked_by[j] == i:
+            self._schedule_unblock(j)
         bi, bj = self.boxes[i], self.boxes[j]
         gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
         pending = self._pair_pending[i]
@@ -56,6 +60,7 @@ class ContactSearch:
                 if tc is not None:
                     self._push(tc, EXCH, i, j, pv)
                     pending[j] += 1
+        lo_block = now
         if cfg.interference and gap <= cfg.interference_distance:
             lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
             if lo <= hi:
@@ -63,6 +68,17 @@ class ContactSearch:
                 if tc is not None:
                     self._push(tc, INTF, j, i, pv)
                     pending[j] += 1
+                if lo == now and self._block_within_intf:
+                    # the first moving contact within the clearance is no earlier than the
+                    # first within the (larger) interference distance
+                    lo_block = INF if tc is None else tc
+        if self._blocking and gap <= cfg.blocking_clearance and self.blocked_by[j] < 0 \
+                and lo_block <= hi:
+            tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2,
+                               moving_only=True)
+            if tc is not None:
+                self._push(tc, BLOCK, j, i, pv)
+                pending[j] += 1
 
     def _refresh(self) -> None:
         """Search again every pair that involves a robot whose plan changed."""
@@ -112,10 +128,7 @@ class ContactSearch:
         end = self.leg_end[h]
         brake = min(v * v / (2.0 * cfg.accel), end - s)
         tb = v / cfg.accel
-        kept = [p for p in arcs if p[1] <= t]
-        for p in arcs:
-            if p[0] < t < p[1]:
-                kept.append((p[0], t, p[2], s))
+        kept = []  # the plan and arc pieces only need to cover [t, ...) from now on
         if tb > 0.0:
             kept.append((t, t + tb, s, s + brake))
         s_stop = s + brake
@@ -149,12 +162,75 @@ class ContactSearch:
         ver = self.version[h]
         verts, cum = self.leg[h]
         arcs = self.leg_arcs[h]
+        s_now = arc_at(arcs, t)  # the arc pieces may start at t: earlier vertices are passed
         for k in range(1, len(verts) - 1):
-            if cum[k] < reach or (kind == ABORT and cum[k] == reach):
+            if s_now < cum[k] < reach or (kind == ABORT and cum[k] == reach > s_now):
                 tk = arc_time(arcs, cum[k])
                 if tk > t:
                     self._push(tk, PASS, h, verts[k], ver)
         self._push(self.arrival[h], kind, h, self.goal[h], ver)
+        self._dirty.add(h)
+
+
+class Blocking:
+    """Robots as obstacles (``blocking="yield"``; a mixin of PatrolSim, state on PatrolSim).
+
+    A moving robot h whose centre comes within ``blocking_clearance`` of a lower-id robot l
+    (exact first contact, as for exchanges) stops where it is (``BLOCK``).  Its plan becomes a
+    stop with no end; whenever l's plan is (re)searched against h, the first time l is farther
+    than the clearance from h's stop is found in closed form (``first_exit``) and h resumes
+    ``blocking_resume_delay`` later (``UNBLOCK``), re-planning the rest of its leg as a new
+    trapezoid from rest.  Only lower ids block higher ids, so waits never form a cycle; a chain
+    (k waits for h, which waits for l) unwinds through the same searches as h's plan changes.
+    """
+
+    def _block(self, h: int, l_: int, t: float) -> None:
+        if t < self.depart[h] or t >= self.arrival[h]:
+            return
+        s = arc_at(self.leg_arcs[h], t)
+        self.leg_arcs[h] = [(t, INF, s, s)]  # pieces from now on suffice
+        self.plan[h] = [(t, INF, *position(self.plan[h], t), 0.0, 0.0)]
+        self.arrival[h] = INF
+        self.blocked_by[h] = l_
+        self.blocks[h] += 1
+        self.version[h] += 1
+        self._dirty.add(h)
+
+    def _schedule_unblock(self, h: int) -> None:
+        """(Re)compute when blocked robot h may go on, from its blocker's current plan."""
+        cfg = self.cfg
+        l_ = self.blocked_by[h]
+        x, y = self.plan[h][-1][2], self.plan[h][-1][3]
+        hi = min(self.arrival[l_], cfg.duration)
+        self.block_version[h] += 1
+        # the stop is at the clearance (up to rounding): the blocker must get strictly farther
+        r2 = self._c2 * (1.0 + 1e-9)
+        te = first_exit(self.plan[l_], x, y, self.now, hi, r2) if hi >= self.now else None
+        if te is not None:
+            self._push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, self.block_version[h])
+
+    def _unblock(self, h: int, t: float) -> None:
+        cfg = self.cfg
+        self.blocked_by[h] = -1
+        arcs = self.leg_arcs[h]
+        s = arcs[-1][2]
+        end = self.leg_end[h]
+        tt = travel_time(end - s, cfg.speed, cfg.accel)
+        kept = [(t, t + tt, s, end)] if tt > 0.0 else [(t, t, s, s)]
+        self.leg_arcs[h] = kept
+        self.seg[h] = (t, s, end - s, tt)
+        self.arrival[h] = t + tt
+        xys, cum = self.leg_xys[h], self.leg[h][1]
+        plan = arc_plan(kept, xys, cum)
+        plan.append((self.arrival[h], INF, *point_at(xys, cum, end), 0.0, 0.0))
+        self.plan[h] = plan
+        self.version[h] += 1
+        ver = self.version[h]
+        verts = self.leg[h][0]
+        for k in range(1, len(verts) - 1):
+            if s < cum[k] < end:
+                self._push(arc_time(kept, cum[k]), PASS, h, verts[k], ver)
+        self._push(self.arrival[h], ARRIVE, h, self.goal[h], ver)
         self._dirty.add(h)
 
 

@@ -11,7 +11,9 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
    ``b`` first);
 5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range;
 6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up) and
-   must decide again, no visit registered.
+   must decide again, no visit registered;
+7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
+8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``.
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -47,8 +49,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from patrol_env.sim import metrics as M
-from patrol_env.sim.contacts import ContactSearch
-from patrol_env.sim.events import ABORT, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
+from patrol_env.sim.contacts import Blocking, ContactSearch
+from patrol_env.sim.events import (
+    ABORT,
+    ARRIVE,
+    BLOCK,
+    EXCH,
+    INTF,
+    PASS,
+    TRUTH,
+    UNBLOCK,
+    SimError,
+)
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import (
     INF,
@@ -64,7 +76,7 @@ if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the 
 __all__ = ["PatrolSim", "SimError"]
 
 
-class PatrolSim(LegPlanner, ContactSearch, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     def __init__(self, graph, config: PatrolConfig, start_vertices: tuple[int, ...],
@@ -86,6 +98,9 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         self.flip = [effective_flip(p, r) for r in rn]
         self.r2 = config.comm_range ** 2
         self.d2 = config.interference_distance ** 2
+        self._blocking = config.blocking == "yield"
+        self._c2 = config.blocking_clearance ** 2
+        self._block_within_intf = config.blocking_clearance <= config.interference_distance
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -137,6 +152,9 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         self.messages_sent = [0] * n
         self.aborted = [0] * n  # legs abandoned
         self.abandoned = [False] * n  # the pending decision follows an abandoned leg
+        self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for
+        self.block_version = [0] * n
+        self.blocks = [0] * n
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         self.last_pause = [-INF] * n
@@ -148,7 +166,8 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         # pairs
         self.pair_version = [[0] * n for _ in range(n)]
         self._pair_pending = [[0] * n for _ in range(n)]  # live events of pair (i<j)
-        self._reach = max(cfg.comm_range, cfg.interference_distance if cfg.interference else 0.0)
+        self._reach = max(cfg.comm_range, cfg.interference_distance if cfg.interference else 0.0,
+                          cfg.blocking_clearance if self._blocking else 0.0)
         self.last_exchange = [[-INF] * n for _ in range(n)]
         self.W = np.zeros((n, n), dtype=np.int64)
         self._diag = np.diag_indices(n)
@@ -283,6 +302,13 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
             elif kind == ABORT:
                 if ver == self.version[a]:
                     self._abort(a, t)
+            elif kind == BLOCK:
+                if ver == self.pair_version[b][a]:
+                    self._pair_pending[b][a] -= 1
+                    self._block(a, b, t)
+            elif kind == UNBLOCK:
+                if ver == self.block_version[a] and self.blocked_by[a] == b:
+                    self._unblock(a, t)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off
                 self.truth[:] = self.truth_target if a else 0
                 self.tracker.retruth(self.truth, t)

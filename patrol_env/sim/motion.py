@@ -221,6 +221,34 @@ def first_contact(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: fl
     return None
 
 
+def first_exit(plan: list[Piece], x: float, y: float, lo: float, hi: float,
+               r2: float) -> float | None:
+    """Earliest t in [lo, hi] from which the plan is farther than ``sqrt(r2)`` from (x, y)
+    (the instant the distance reaches the radius on the way out), or None.  Closed form: the
+    larger root of the squared-distance quadratic on each piece."""
+    for t0, t1, x0, y0, vx, vy in plan:
+        if t1 < lo:
+            continue
+        s = t0 if t0 > lo else lo
+        e = t1 if t1 < hi else hi
+        if s > e:
+            break
+        dx = x0 + vx * (s - t0) - x
+        dy = y0 + vy * (s - t0) - y
+        c = dx * dx + dy * dy - r2
+        if c > 0.0:
+            return s
+        qa = vx * vx + vy * vy
+        if qa > 0.0:
+            qb = dx * vx + dy * vy
+            tau = (-qb + math.sqrt(max(0.0, qb * qb - qa * c))) / qa
+            if s + tau < e:
+                return s + tau
+        if e >= hi:
+            break
+    return None
+
+
 def insert_pause(plan: list[Piece], t: float, pause: float) -> list[Piece]:
     """The plan with a stop of ``pause`` seconds inserted at ``t`` (everything after shifts)."""
     out: list[Piece] = []
