@@ -292,6 +292,12 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             if self._arrived[k] != t:
                 self._arrived[k] = t
                 v = int(self.view.vertex[k])
+                if self.view.leg_abandoned(k):
+                    # no goal reached: auction a new one from the last vertex, as the
+                    # reference's onGoalNotComplete -> compute_next_vertex (PatrolAgent.cpp:370)
+                    self.cur[k] = v
+                    self.nxt[k] = self.nn[k] = self._centre[k] = None
+                    continue
                 self._deliver_visit(k, v, t)
                 self.cur[k] = v
                 self.nxt[k] = self.nn[k]

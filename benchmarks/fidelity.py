@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -118,8 +119,13 @@ def main() -> None:
     jobs = [(args.map, v, a, p, s) for v in variants for a in algs for p in NOISE
             for s in range(args.ablation_seeds if v in ABLATIONS else args.seeds)]
     t0 = time.perf_counter()
+    rows = []
     with ProcessPoolExecutor(args.workers) as ex:
-        rows = list(ex.map(one, jobs, chunksize=4))
+        for k, row in enumerate(ex.map(one, jobs, chunksize=4), start=1):
+            rows.append(row)
+            if k % 200 == 0:
+                print(f"  {k}/{len(jobs)} episodes, {time.perf_counter() - t0:.0f} s",
+                      file=sys.stderr, flush=True)
     wall = time.perf_counter() - t0
     print(f"{len(jobs)} episodes on {Path(args.map).stem} in {wall:.0f} s wall "
           f"({args.workers} workers, shared machine)")

@@ -296,3 +296,15 @@ def test_blocking_chain_unwinds():
     sim = chain(32.5)
     assert sim.blocked_by == [-1, -1, -1]
     assert sim.position(2) == pytest.approx((8.68 + 12.1 * 11.32 / 13.32, 0.0))
+
+
+@pytest.mark.parametrize("alg", list(baselines.ALGORITHMS))
+def test_every_baseline_decides_again_after_abandoned_legs(alg):
+    """With no resend allowed every interference abandons a leg: each algorithm keeps giving
+    valid goals from the rest point (and DTAP re-auctions from its last vertex)."""
+    pol = baselines.make(alg)
+    env = patrol_env.make("office", fidelity="ros", interference_resend_limit=0,
+                          action_mode=pol.action_mode, duration=900.0)
+    s = patrol_env.rollout(env, pol, seed=2)
+    assert s["legs_abandoned"] == s["interference"]
+    assert s["visits"] > 8

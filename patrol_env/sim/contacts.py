@@ -214,6 +214,14 @@ class Blocking:
         self.blocked_by[h] = -1
         arcs = self.leg_arcs[h]
         s = arcs[-1][2]
+        if self.leg_stops[h] > cfg.interference_resend_limit:
+            # blocked while stopping for an interference that abandons the leg: abandon now
+            self.leg_arcs[h] = [(t, t, s, s)]
+            self.arrival[h] = t
+            self.version[h] += 1
+            self._push(t, ABORT, h, self.goal[h], self.version[h])
+            self._dirty.add(h)
+            return
         end = self.leg_end[h]
         tt = travel_time(end - s, cfg.speed, cfg.accel)
         kept = [(t, t + tt, s, end)] if tt > 0.0 else [(t, t, s, s)]
