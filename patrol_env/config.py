@@ -58,7 +58,8 @@ class PatrolConfig:
     Fidelity
         fidelity: "graph" or "ros": the preset for ``turn_accel``, ``goal_tolerance``,
             ``interference_mode`` and ``blocking`` (fields left None take the preset's value;
-            explicit values win).  The resolved values are stored, so a config replays exactly from JSON.
+            explicit values win).  The resolved values are stored, so a config replays
+            exactly from JSON.
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).

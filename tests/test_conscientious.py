@@ -63,7 +63,8 @@ def star(lengths: list[float], duration: float = 5.0, **kw):
         a = k * PI / 2
         pos[k + 1] = (L * math.cos(a), L * math.sin(a))
     G = graph(pos, [(0, k + 1) for k in range(len(lengths))])
-    return patrol_env.make(G, start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=[0], interference=False,
+    return patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
+                           n_robots=1, start_vertices=[0], interference=False,
                            duration=duration, **kw)
 
 
@@ -99,7 +100,8 @@ def test_cr_goes_to_neighbour_stalest_by_its_own_visits():
     """
     G = graph({0: (-20.0, 0.0), 1: (0.0, 0.0), 2: (10.0, 0.0), 3: (20.0, 0.0), 4: (30.0, 0.0)},
               [(0, 1), (1, 2), (2, 3), (3, 4)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2, n_robots=2, start_vertices=[4, 0], interference=False,
+    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
+                          n_robots=2, start_vertices=[4, 0], interference=False,
                           duration=30.0)
     policy = baselines.make("CR")
     obs, infos = env.reset(seed=0)
@@ -134,7 +136,8 @@ def test_cr_lowest_tie_break_takes_the_lowest_id():
 def test_cr_prefers_unvisited_neighbour_over_its_start_vertex():
     """The start vertex's own last visit of 0.1 s makes CR at vertex 1 always go on to 2."""
     G = graph({0: (0.0, 0.0), 1: (5.0, 0.0), 2: (10.0, 0.0)}, [(0, 1), (1, 2)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=[0], interference=False, duration=8.0)
+    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=[0], interference=False, duration=8.0)
     goals = {decisions(env, baselines.make("CR"), seed=s)[1][3] for s in range(8)}
     assert goals == {2}
     no_offset = {decisions(env, baselines.make("CR", start_last_visit=0.0), seed=s)[1][3]
@@ -190,7 +193,8 @@ def test_hpcc_goal_and_path_match_the_hand_computation():
     (10.4-4.2)/10.4 + 0.25 + 0 + 0.375 = 1.221, via U 0 + 1 + 0 + 0 = 1.0 -> X, U, G although
     X, F, G is the cost-shortest path (4.5 m against 6 m).
     """
-    env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=[0], interference=False,
+    env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=[0], interference=False,
                           duration=30.0)
     policy = baselines.make("HPCC")
     obs, infos = env.reset(seed=0)
@@ -215,7 +219,8 @@ def test_hpcc_goal_and_path_match_the_hand_computation():
 
 def test_hpcc_stops_and_visits_every_vertex_of_its_path():
     """After planning X, U, G the robot stops at U (a visit, no re-plan) and then at G."""
-    env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=[0], interference=False,
+    env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=[0], interference=False,
                           duration=30.0)
     policy = baselines.make("HPCC")
     log = decisions(env, policy, seed=0)
@@ -260,7 +265,8 @@ class RecordingHPCC(HeuristicPathfinderCC):
 
 def test_hpcc_visit_sequence_is_the_concatenation_of_its_plans():
     """On the office map every robot's visits are exactly its planned paths, one after another."""
-    env = patrol_env.make("office", start_jitter=0.0, decision_delay=0.2, n_robots=4, duration=400.0)
+    env = patrol_env.make("office", start_jitter=0.0, decision_delay=0.2,
+                          n_robots=4, duration=400.0)
     policy = RecordingHPCC()
     patrol_env.rollout(env, policy, seed=3)
     view = env.unwrapped.view
@@ -286,7 +292,8 @@ def test_hpcc_distance_of_a_neighbour_is_its_edge_cost():
     """
     G = graph({0: (0.0, 0.0), 1: (4.0, 0.0), 2: (2.0, 2.0)}, [(0, 1, 10.0), (0, 2, 3.0),
                                                               (1, 2, 3.0)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=[0], interference=False)
+    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=[0], interference=False)
     env.reset(seed=0)
     policy = baselines.make("HPCC")
     policy.reset(env, seed=0)
@@ -298,7 +305,8 @@ def test_hpcc_dijkstra_ties_go_to_the_lowest_index_first():
     """On a diamond with equal arc weights the path goes through 1 (expanded before 2)."""
     G = graph({0: (0.0, 0.0), 1: (1.0, 1.0), 2: (1.0, -1.0), 3: (2.0, 0.0)},
               [(0, 1), (0, 2), (1, 3), (2, 3)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=[0], interference=False)
+    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=[0], interference=False)
     env.reset(seed=0)
     policy = baselines.make("HPCC")
     policy.reset(env, seed=0)
@@ -310,7 +318,8 @@ def test_hpcc_dijkstra_ties_go_to_the_lowest_index_first():
 @pytest.mark.parametrize("name", FAMILY)
 def test_same_seed_gives_identical_summaries(name):
     """Two episodes with the same seed give identical summaries (wall time aside)."""
-    env = patrol_env.make("office", start_jitter=0.0, decision_delay=0.2, n_robots=4, duration=600.0, noise=0.1)
+    env = patrol_env.make("office", start_jitter=0.0, decision_delay=0.2,
+                          n_robots=4, duration=600.0, noise=0.1)
     a = patrol_env.rollout(env, baselines.make(name), seed=7)
     b = patrol_env.rollout(env, baselines.make(name), seed=7)
     a.pop("wall_time")

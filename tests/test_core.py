@@ -30,7 +30,8 @@ def run(env, plan: dict[str, list[int]], seed: int = 0):
 
 def test_timing_turns_and_idleness_convention():
     """0->1->0->1 on a 10 m edge: arrivals 12.2, 24.4+pi, 36.6+2pi; the start is the first visit."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,), interference=False)
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(0,), interference=False)
     run(env, {"robot_0": [1, 0, 1]})
     times = [t for t, _, _ in env.unwrapped.view.visit_log]
     want = [0.0, 12.2, 24.4 + math.pi, 36.6 + 2 * math.pi]
@@ -45,7 +46,8 @@ def test_timing_turns_and_idleness_convention():
 
 def test_goal_wait_and_short_leg_profile():
     """A 1 m leg takes 2 sqrt(1/0.5) s and departs after goal_wait + decision_delay."""
-    env = patrol_env.make(line_graph([1.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,), goal_wait=2.0,
+    env = patrol_env.make(line_graph([1.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(0,), goal_wait=2.0,
                           interference=False)
     run(env, {"robot_0": [1]})
     t = env.unwrapped.view.visit_log[-1][0]
@@ -90,7 +92,8 @@ def test_interference_pauses_the_higher_id_robot_once():
 
 def test_pair_timeout_repeats_exchanges_while_in_range():
     """Two robots dwelling 3 m apart exchange at t = 0, 30, 60 and 90 (timeout 30 s)."""
-    env = patrol_env.make(line_graph([3.0, 100.0]), start_jitter=0.0, decision_delay=0.2, n_robots=2, start_vertices=(0, 1),
+    env = patrol_env.make(line_graph([3.0, 100.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=2, start_vertices=(0, 1),
                           goal_wait=200.0, duration=95.0, interference=False)
     run(env, {"robot_0": [1], "robot_1": [2]})
     assert [t for t, _, _ in env.unwrapped.sim.exchange_log] == pytest.approx([0, 30, 60, 90])
@@ -99,7 +102,8 @@ def test_pair_timeout_repeats_exchanges_while_in_range():
 
 def test_consensus_time_at_the_exchange():
     """Each robot measures its start vertex; they agree on S* at the exchange at t = 3.2."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=2, start_vertices=(0, 1), anomalies=(1,),
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=2, start_vertices=(0, 1), anomalies=(1,),
                           interference=False, duration=10.0)
     run(env, {"robot_0": [1], "robot_1": [0]})
     s = env.unwrapped.summary()
@@ -112,7 +116,8 @@ def test_consensus_time_at_the_exchange():
 
 def test_start_vertex_measured_at_t0():
     """The start vertex is measured at t = 0: belief 1 at the anomaly with no noise."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(1,), anomalies=(1,))
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(1,), anomalies=(1,))
     env.reset(seed=0)
     assert env.unwrapped.sim.beliefs[0].tolist() == [0, 1]
     assert env.unwrapped.summary()["system_error"] == pytest.approx(0.25)
@@ -121,7 +126,8 @@ def test_start_vertex_measured_at_t0():
 @pytest.mark.parametrize("on_pass", [False, True])
 def test_visit_on_pass(on_pass):
     """Passing vertex 1 on the way 0 -> 2 registers a visit only with visit_on_pass."""
-    env = patrol_env.make(line_graph([5.0, 5.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,),
+    env = patrol_env.make(line_graph([5.0, 5.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(0,),
                           action_mode="any", visit_on_pass=on_pass)
     run(env, {"robot_0": [2]})
     view = env.unwrapped.view
@@ -133,7 +139,8 @@ def test_visit_on_pass(on_pass):
 
 def test_anomaly_appear_time():
     """Before the anomaly appears S* = 0: a reading of the vertex then gives belief 0."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(1,), anomalies=(1,),
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(1,), anomalies=(1,),
                           anomaly_appear_time=5.0, duration=40.0)
     run(env, {"robot_0": [0, 1]})
     sim = env.unwrapped.sim
@@ -144,7 +151,8 @@ def test_anomaly_appear_time():
 
 def test_decide_rejects_robot_not_at_decision_point():
     """The core refuses a decision for a travelling robot and a goal equal to the vertex."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,))
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(0,))
     env.reset(seed=0)
     sim = env.unwrapped.sim
     with pytest.raises(SimError, match="not another vertex"):
@@ -156,7 +164,8 @@ def test_decide_rejects_robot_not_at_decision_point():
 
 def test_distance_travelled():
     """Distance is the path length of completed legs plus the covered part of the current one."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,), duration=18.4,
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(0,), duration=18.4,
                           interference=False)
     run(env, {"robot_0": [1, 0]})
     # leg 2 departs at 12.4 + pi ~ 15.54 s; at 18.4 s it has covered (18.4 - 15.54)/12 of 10 m
@@ -174,7 +183,8 @@ def test_simultaneous_exchanges_in_id_order():
     for v, xy in enumerate([(0, 0), (2, 0), (1, 1.5), (50, 0)]):
         G.add_node(v, pos=xy)
     G.add_edges_from([(0, 3), (1, 3), (2, 3)])
-    env = patrol_env.make(from_networkx(G), start_jitter=0.0, decision_delay=0.2, n_robots=3, start_vertices=(0, 1, 2),
+    env = patrol_env.make(from_networkx(G), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=3, start_vertices=(0, 1, 2),
                           anomalies=(2,), goal_wait=5.0, duration=4.0, interference=False)
     run(env, {"robot_0": [3], "robot_1": [3], "robot_2": [3]})
     sim = env.unwrapped.sim
@@ -185,7 +195,8 @@ def test_simultaneous_exchanges_in_id_order():
 
 def test_intermittent_anomaly_switches_truth():
     """An anomaly on for 10 s, off for 5 s: S* switches at 10, 15, 25, 30 and is on at 40."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,), anomalies=(1,),
+    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
+                          n_robots=1, start_vertices=(0,), anomalies=(1,),
                           anomaly_on_time=10.0, anomaly_off_time=5.0, duration=40.0,
                           record_series=True)
     run(env, {"robot_0": [1, 0, 1, 0]})
