@@ -132,6 +132,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self.nn: list[int | None] = [None] * n
         self._first = [True] * n
         self.msg_count = 0  # messages sent during the current decision
+        self.own_count = 0  # of those, the messages robot i itself sent (TABLE, REQUEST)
         self.messages = {"table": 0, "request": 0, "bid": 0}
         self.last_wait = [0.0] * n  # the reference's total auction wait of the last decision
         self.departure_wait = [0.0] * n  # how long the reference robot would still wait here
@@ -163,6 +164,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def _sent(self, kind: str) -> None:
         self.messages[kind] += 1
         self.msg_count += 1
+        if kind != "bid":  # TABLE and REQUEST are the decider's own; replies block their senders
+            self.own_count += 1
 
     # -- bid records -----------------------------------------------------------------------
     def record(self, k: int, v: int, b: float, sender: int) -> None:
@@ -319,6 +322,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
 
     def decide(self, i: int) -> int:
         self.msg_count = 0
+        self.own_count = 0
         self.auction_waits = []
         if self._first[i]:
             self._first[i] = False
@@ -330,6 +334,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
                 self._goal_complete(i)
         self._account_waits(i)
+        # each of its own messages (TABLE, one REQUEST per auction round) delays the departure
+        # by message_delay (PatrolAgent::do_send_message blocks the sender)
+        self.view.send(i, self.own_count)
         return int(self.nxt[i])
 
     def _account_waits(self, i: int) -> None:

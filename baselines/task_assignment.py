@@ -92,6 +92,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
     """DTAG (SPEC 6): greedy utility over a shared, ageing idleness table (module docstring)."""
 
     name = "DTAG"
+    messages_per_decision = 1  # DTAGreedy_Agent::send_results (DTAGreedy_Agent.cpp:220)
     action_mode = "any"
     defaults = {
         "initial_idleness": 100.0,  # G(v) at t = 0

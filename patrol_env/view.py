@@ -33,7 +33,14 @@ copy it to keep a snapshot).
 ``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
 ``own_belief(i)``      (m,) int8 robot i's OWN ternary belief codes (-1 = 0, 0 = 1/2, +1 = 1);
                        call it only for the robot being decided (tests guard this)
+``leg_abandoned(i)``   whether deciding robot i gave up its last leg (``interference_mode="ros"``)
 =====================  ==========================================================================
+
+The one thing a policy may *do* through the view is declare the coordination messages it
+sends: ``send(i, count=1)`` while robot i is deciding records ``count`` messages with its
+pending decision, and the robot's departure then waits ``message_delay`` per message (the
+reference blocks before each message it sends, ``PatrolAgent::do_send_message``).  Scripted
+policies declare a per-decision count with ``ScriptedPolicy.messages_per_decision``.
 """
 
 from __future__ import annotations
@@ -140,3 +147,10 @@ class CoordinationView:
     def own_belief(self, i: int) -> np.ndarray:
         """Robot i's own belief vector (read-only live view of its row; SPEC 2.3 codes)."""
         return _ro(self._sim.beliefs[i])
+    def leg_abandoned(self, i: int) -> bool:
+        """Whether robot i decides because it abandoned its leg (no goal reached)."""
+        return self._sim.abandoned[i]
+
+    def send(self, i: int, count: int = 1) -> None:
+        """Robot i (deciding) sends ``count`` messages with its pending decision (see above)."""
+        self._sim.send(i, count)

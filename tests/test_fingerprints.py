@@ -1,7 +1,8 @@
 """Summary fingerprints of all ten baselines: a refactor or speed-up must not move a trajectory.
 
 Each entry is (avg_idleness, exchanges, interference, f_score, decisions, algebraic
-connectivity) of one episode on the built-in office map (8 robots, 3600 s, noise 0.1, seed 3).
+connectivity) of one episode on the built-in office map (8 robots, 3600 s, noise 0.1, seed 3),
+under the "graph" and the "ros" fidelity presets.
 Re-pin these only when a change of the model is intended, and name the mechanism in the commit.
 """
 
@@ -13,34 +14,49 @@ import baselines
 import patrol_env
 
 FINGERPRINTS = {
-    "RAND": (64.909663365, 411, 344, 0.996845426, 2766, 69.568965),
-    "CR": (59.387224864, 479, 336, 0.971659919, 2993, 94.507389),
-    "HCR": (60.96614406, 539, 411, 0.958162428, 3041, 91.222218),
-    "HPCC": (58.492265405, 562, 416, 0.974817222, 3003, 127.526985),
-    "CGG": (59.267810341, 230, 123, 0.989524577, 2854, 1.112921),
-    "GBS": (58.417682463, 885, 1009, 1.0, 2910, 204.957531),
-    "SEBS": (56.715113307, 153, 1, 0.996845426, 2857, 21.808052),
-    "CBLS": (55.651601479, 123, 13, 0.994440032, 2651, 10.781542),
-    "DTAG": (91.446240662, 180, 78, 0.946843854, 1767, 6.666336),
-    "DTAP": (72.075208568, 168, 37, 0.975767367, 2179, 5.392176),
+    "RAND": (69.689470074, 475, 402, 0.998430141, 2825, 88.351432),
+    "CR": (58.156702479, 445, 333, 0.975060338, 3058, 78.559899),
+    "HCR": (60.390422265, 615, 431, 0.983186549, 3101, 96.790281),
+    "HPCC": (55.915441184, 589, 470, 0.985691574, 3033, 109.465926),
+    "CGG": (58.098418599, 217, 124, 0.98630137, 2909, 1.108251),
+    "GBS": (58.622335692, 811, 928, 0.986518636, 2899, 168.931362),
+    "SEBS": (56.740570886, 146, 0, 0.98481215, 2863, 24.693055),
+    "CBLS": (55.078559362, 149, 9, 0.986475736, 2647, 15.919645),
+    "DTAG": (91.555691516, 190, 64, 0.989657916, 1771, 6.010686),
+    "DTAP": (71.373590016, 132, 29, 0.974817222, 2165, 2.332802),
+}
+#: the same episodes under ``fidelity="ros"``
+FINGERPRINTS_ROS = {
+    "RAND": (70.012747953, 422, 363, 0.996845426, 2537, 85.580848),
+    "CR": (64.909850964, 458, 322, 0.975922953, 2727, 83.625504),
+    "HCR": (66.769830502, 452, 314, 0.960526316, 2773, 102.679013),
+    "HPCC": (63.889105049, 504, 364, 0.971659919, 2704, 102.448364),
+    "CGG": (63.772063032, 169, 73, 0.988691438, 2648, 2.174296),
+    "GBS": (66.077115783, 382, 366, 0.985645933, 2563, 80.439519),
+    "SEBS": (61.411718637, 103, 5, 0.992840095, 2639, 19.475835),
+    "CBLS": (58.067473745, 101, 7, 0.996047431, 2479, 8.360311),
+    "DTAG": (95.038681904, 163, 76, 0.987971131, 1695, 3.047234),
+    "DTAP": (75.161290014, 98, 16, 0.793060719, 2062, 0.0),
 }
 
 
 def test_every_algorithm_is_pinned():
-    """The fingerprint table covers the ten classic algorithms exactly (the belief-aware ones
+    """The fingerprint tables cover the ten classic algorithms exactly (the belief-aware ones
     are pinned in tests/test_perceptive.py)."""
-    assert set(FINGERPRINTS) == set(baselines.CLASSIC)
+    assert set(FINGERPRINTS) == set(FINGERPRINTS_ROS) == set(baselines.CLASSIC)
 
 
+@pytest.mark.parametrize("fidelity", ["graph", "ros"])
 @pytest.mark.parametrize("alg", list(baselines.CLASSIC))
-def test_summary_fingerprint(alg):
+def test_summary_fingerprint(alg, fidelity):
     """The algorithm's office episode gives exactly the pinned summary figures."""
     pol = baselines.make(alg)
-    env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode)
+    env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode,
+                          fidelity=fidelity)
     s = patrol_env.rollout(env, pol, seed=3)
     got = (s["avg_idleness"], s["exchanges"], s["interference"], s["f_score"], s["decisions"],
            s["algebraic_connectivity"])
-    want = FINGERPRINTS[alg]
+    want = (FINGERPRINTS if fidelity == "graph" else FINGERPRINTS_ROS)[alg]
     assert got[1:3] == want[1:3] and got[4] == want[4], (alg, got)
     assert got[0] == pytest.approx(want[0], abs=1e-8)
     assert got[3] == pytest.approx(want[3], abs=1e-8)

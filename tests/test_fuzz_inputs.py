@@ -15,7 +15,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import patrol_env
-from patrol_env.config import ConfigError, PatrolConfig, UnknownOptionError
+from patrol_env.config import (
+    FIDELITY_PRESETS,
+    PRESET_FIELDS,
+    ConfigError,
+    PatrolConfig,
+    UnknownOptionError,
+)
 from patrol_env.env import ActionError
 from patrol_env.maps import MapError, builtin_map, load_graph, save_graph
 
@@ -104,10 +110,13 @@ value = st.one_of(
 NUMBER_KINDS = (int, float)
 
 
-def _kind_ok(name: str, given, stored) -> bool:
+def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
+    if given is None and name in PRESET_FIELDS:  # None = the fidelity preset's value
+        return stored == FIDELITY_PRESETS[fidelity][name]
     if name in ("interference", "visit_on_pass", "record_series", "record_trajectories"):
         return isinstance(given, bool) and stored is given
-    if name in ("action_mode", "reward", "invalid_action"):
+    if name in ("action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
+                "blocking"):
         return isinstance(given, str) and stored == given
     if name in ("start_vertices", "anomalies", "robot_noise"):
         if given is None or given == "random":
@@ -128,7 +137,8 @@ def test_config_values_are_taken_exactly_or_raise_config_error(kw):
         assert "PatrolConfig" in str(exc)
         return
     for k, v in kw.items():
-        assert _kind_ok(k, v, getattr(env.config, k)), (k, v, getattr(env.config, k))
+        assert _kind_ok(k, v, getattr(env.config, k), env.config.fidelity), \
+            (k, v, getattr(env.config, k))
     env.reset(seed=0)
     for _ in range(10):  # an accepted config runs (no hang, no crash)
         if not env.agents:

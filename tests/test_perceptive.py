@@ -147,10 +147,10 @@ def test_perception_and_inhibition_change_trajectories():
 # (avg_idleness, exchanges, interference, f_score, decisions, algebraic connectivity) of one
 # office episode (8 robots, 3600 s, noise 0.1, seed 3).  Re-pin only for an intended change.
 FINGERPRINTS = {
-    "PHPCC": (69.200416418, 761, 563, 0.984860558, 2989, 176.964891),
-    "LIH": (75.695278383, 598, 455, 0.971567831, 3102, 144.933141),
-    "LIL": (59.453780181, 547, 415, 0.975060338, 3013, 130.742016),
-    "LIM": (73.782035861, 697, 499, 0.985691574, 3094, 167.566115),
+    "PHPCC": (70.361198472, 772, 595, 0.998430141, 3088, 166.682496),
+    "LIH": (72.735041306, 605, 433, 0.984763432, 3193, 144.591581),
+    "LIL": (57.695753224, 583, 444, 0.999216915, 3063, 126.174194),
+    "LIM": (71.431275543, 630, 457, 0.986475736, 3161, 142.127623),
 }
 
 
