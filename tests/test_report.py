@@ -15,10 +15,11 @@ from patrol_env.study.spec import available_algorithms
 from patrol_env.study.store import ResultStore, encode_array
 from patrol_env.study.tables import best_two
 
-FIGURES = ("connectivity_boxplot", "consensus_vs_connectivity", "tp_fp", "system_error",
-           "trajectory", "network")
-TABLES = ("Summary: average graph idleness and F-score",
-          "Consensus on the anomaly: TP proportion and FP count", "Time to 85 % consensus",
+FIGURES = ("idleness", "idleness_over_time", "connectivity_boxplot",
+           "consensus_vs_connectivity", "tp_fp", "system_error", "trajectory", "network")
+TABLES = ("Study", "Configuration fixed for every run", "Configuration that varies",
+          "Summary: idleness and F-score per noise level",
+          "Consensus on the anomaly per noise level",
           "Consensus time vs algebraic connectivity (Pearson)")
 
 
@@ -75,12 +76,13 @@ def test_html_is_self_contained_with_every_table_and_figure(report):
     assert not re.search(r"src=['\"](?!data:)", page)
 
 
-def test_summary_table_has_a_row_per_algorithm_and_f_per_noise(report, study_db):
-    """The summary table lists each algorithm once with an F column pair per noise level."""
-    table = report["tables"][0]
-    algs = [r[0] for r in table.rows]
-    assert algs[0] == "RAND" and len(algs) == len(set(algs))
-    assert "F mean (noise 0)" in table.columns and "F σ (noise 0.1)" in table.columns
+def test_summary_table_has_a_row_per_noise_and_algorithm(report, study_db):
+    """The summary table has one row per (noise, algorithm) with its run count (3 seeds)."""
+    table = next(t for t in report["tables"] if t.title.startswith("Summary"))
+    keys = [(r[0], r[1]) for r in table.rows]
+    assert keys[0] == ("0", "RAND") and len(keys) == len(set(keys))
+    assert {r[0] for r in table.rows} == {"0", "0.1"} and {r[2] for r in table.rows} == {"3"}
+    assert "time-avg idleness (s)" in table.columns and "F-score" in table.columns
 
 
 def test_best_two_marks_with_ties():
@@ -92,20 +94,40 @@ def test_best_two_marks_with_ties():
 
 
 def test_summary_table_marks_lowest_idleness_and_highest_f():
-    """Idleness 10/20/30 marks A best, B second; F 0.9/0.8/0.95 marks C best, A second."""
+    """Idleness 10/20/30 marks A best, B second; F 0.9/0.8/0.95 marks C best, A second; one
+    run per cell gives "± n/a" and one precision per column (3 significant digits of 30)."""
     df = frame([("A", 0.0, 10.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None),
                 ("C", 0.0, 30.0, 0.95, None)])
     t = summary_table(df, ["A", "B", "C"], [0.0])
-    idl, f = t.columns.index("avg idleness mean (s)"), t.columns.index("F mean (noise 0)")
+    idl, f = t.columns.index("avg idleness (s)"), t.columns.index("F-score")
     assert {(i, j): m for (i, j), m in t.marks.items() if j == idl} == {(0, idl): 1, (1, idl): 2}
     assert {(i, j): m for (i, j), m in t.marks.items() if j == f} == {(2, f): 1, (0, f): 2}
-    assert t.rows[0][idl] == "10" and "**10**" in t.markdown() and "_20_" in t.markdown()
+    assert t.rows[0][idl] == "10.0 ± n/a" and t.rows[1][f] == "0.800 ± n/a"
+    assert "**10.0 ± n/a**" in t.markdown() and "_20.0 ± n/a_" in t.markdown()
+
+
+def test_summary_cells_are_mean_and_t_interval_per_noise_level():
+    """Runs 10, 12, 14 of A: mean 12, half-width t(0.975, 2) * 2 / sqrt(3) = 4.97; the rows
+    are per noise level and the best two are marked within each level."""
+    df = frame([("A", 0.0, 10.0, 0.9, None), ("A", 0.0, 12.0, 0.9, None),
+                ("A", 0.0, 14.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None),
+                ("A", 0.1, 50.0, 0.5, None), ("B", 0.1, 40.0, 0.6, None)])
+    t = summary_table(df, ["A", "B"], [0.0, 0.1])
+    idl = t.columns.index("avg idleness (s)")
+    assert [r[:3] for r in t.rows] == [["0", "A", "3"], ["0", "B", "1"], ["0.1", "A", "1"],
+                                       ["0.1", "B", "1"]]
+    assert t.rows[0][idl] == "12.0 ± 5.0"
+    assert t.marks[(0, idl)] == 1 and t.marks[(3, idl)] == 1 and t.marks[(2, idl)] == 2
 
 
 def test_pearson_known_answer_and_degenerate_inputs():
     """A perfect line gives r = 1; two points or a constant input give n/a with the reason."""
     st = pearson(np.array([1.0, 2.0, 3.0, 4.0]), np.array([3.0, 5.0, 7.0, 9.0]))
-    assert st["r"] == pytest.approx(1.0) and st["p"] < 1e-6 and st["n"] == 4
+    assert st["r"] == pytest.approx(1.0) and st["p"] is None and st["n"] == 4
+    assert "p omitted: 4 points" in st["why"]
+    x = np.arange(10.0)
+    ten = pearson(x, 2 * x + 1)
+    assert ten["r"] == pytest.approx(1.0) and ten["p"] < 1e-6 and ten["why"] == ""
     two = pearson(np.array([1.0, 2.0]), np.array([1.0, 2.0]))
     assert two["r"] is None and "needs at least 3" in two["why"]
     const = pearson(np.array([1.0, 1.0, 1.0]), np.array([1.0, 2.0, 3.0]))
@@ -131,7 +153,8 @@ def test_report_without_consensus_or_series_says_so(tmp_path):
                 ("B", 0.1, 12.0, 0.7, None)])
     out = write_report(df, tmp_path)
     md = out["markdown"].read_text()
-    assert "not reached (0/2)" in md and "n/a: 0 run(s) reached consensus" in md
+    assert "| 0 | A | 2 |" in md and "not reached | 0/2 |" in md
+    assert "n/a: 0 run(s) reached consensus" in md
     assert any("needs the results database" in n for n in out["notes"])
     assert (tmp_path / "figures" / "consensus_vs_connectivity.png").is_file()
 
@@ -149,7 +172,7 @@ def test_report_command_on_a_csv_export(study_db, tmp_path, capsys):
     """`patrol-env report X.csv --out DIR` renders the tables and the figures without series."""
     csv = export(study_db, tmp_path / "r.csv")
     assert cli_main(["report", str(csv), "--out", str(tmp_path / "rep")]) == 0
-    assert "Summary: average graph idleness" in capsys.readouterr().out
+    assert "Summary: idleness and F-score" in capsys.readouterr().out
     assert (tmp_path / "rep" / "figures" / "tp_fp.svg").is_file()
     assert "needs the results database" in (tmp_path / "rep" / "report.md").read_text()
 
@@ -158,6 +181,6 @@ def test_demo_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     """`patrol-env demo` (1 seed here) prints the summary table and writes report.html."""
     rc = cli_main(["demo", "--out", str(tmp_path / "demo"), "--seeds", "1", "--quiet"])
     assert rc == 0
-    assert "| algorithm | runs | avg idleness mean (s)" in capsys.readouterr().out
+    assert "| noise | algorithm | runs | avg idleness (s)" in capsys.readouterr().out
     assert (tmp_path / "demo" / "report.html").is_file()
     assert (tmp_path / "demo" / "demo.sqlite").is_file()

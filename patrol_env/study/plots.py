@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch
 
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
            "#222222", "#bcbd22", "#17becf")
@@ -48,45 +50,136 @@ def _panels(n: int, width: float = 4.0, height: float = 3.2):
     return fig, axes[:n]
 
 
-def connectivity_boxplot(df, algorithms: list[str], stem: Path) -> dict[str, Path]:
-    """Algebraic connectivity of each run's communication network, a box per algorithm."""
-    fig = Figure(figsize=(max(5.0, 0.7 * len(algorithms) + 2), 3.6), layout="constrained")
-    ax = fig.subplots()
-    data = [df.loc[df["algorithm"] == a, "algebraic_connectivity"].dropna().to_numpy()
-            for a in algorithms]
-    if any(len(d) for d in data):
-        ax.boxplot([d if len(d) else [np.nan] for d in data], tick_labels=algorithms)
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+
+
+def marker(k: int) -> str:
+    """The k-th marker shape (cycled), paired with :func:`colour` for algorithms."""
+    return MARKERS[k % len(MARKERS)]
+
+
+def _spread(values: np.ndarray, width: float) -> np.ndarray:
+    """Horizontal offsets in [-width, width] for a strip of points, assigned in value order
+    (deterministic: equal values become a visible row instead of one dot)."""
+    n = len(values)
+    if n <= 1:
+        return np.zeros(n)
+    off = np.empty(n)
+    off[np.argsort(values, kind="stable")] = np.linspace(-width, width, n)
+    return off
+
+
+def _box_with_points(ax, data: list[np.ndarray], positions: np.ndarray, width: float,
+                     colours: list[str]) -> None:
+    """Box plots (median, quartiles, 1.5 IQR whiskers) with every run drawn over them;
+    "n/a" where a group has no value."""
+    have = [k for k, d in enumerate(data) if len(d)]
+    if have:
+        bp = ax.boxplot([data[k] for k in have], positions=positions[have], widths=width,
+                        patch_artist=True, showfliers=False, manage_ticks=False,
+                        medianprops={"color": "k"})
+        for patch, k in zip(bp["boxes"], have):
+            patch.set(facecolor=colours[k], alpha=0.25, edgecolor=colours[k])
+    for k, d in enumerate(data):
+        if len(d):
+            ax.scatter(positions[k] + _spread(d, width * 0.35), d, s=9, color=colours[k],
+                       edgecolor="k", linewidth=0.3, zorder=3)
+        else:
+            ax.text(positions[k], 0.02, "n/a", transform=ax.get_xaxis_transform(),
+                    ha="center", fontsize=7, color="0.3")
+
+
+def _algorithm_axis(ax, algorithms: list[str]) -> None:
+    ax.set_xticks(np.arange(len(algorithms)), algorithms,
+                  rotation=45 if len(algorithms) > 6 else 0,
+                  ha="right" if len(algorithms) > 6 else "center")
+    ax.set_xlim(-0.6, len(algorithms) - 0.4)
+
+
+def connectivity_boxplot(df, algorithms: list[str], noises: list[float],
+                         stem: Path) -> dict[str, Path]:
+    """Algebraic connectivity of each run's communication network: a panel per noise level,
+    a box per algorithm with every run as a point."""
+    fig, axes = _panels(max(1, len(noises)), width=max(4.0, 0.45 * len(algorithms) + 1.5))
+    for ax, p in zip(axes, noises):
+        s = df[df["noise"] == p]
+        data = [s.loc[s["algorithm"] == a, "algebraic_connectivity"].dropna().to_numpy(float)
+                for a in algorithms]
+        _box_with_points(ax, data, np.arange(len(algorithms), dtype=float), 0.6,
+                         [colour(k) for k in range(len(algorithms))])
+        _algorithm_axis(ax, algorithms)
+        ax.set_title(f"noise {p:g}", fontsize=10)
         ax.set_ylabel("algebraic connectivity λ2(L)")
-        ax.tick_params(axis="x", rotation=45 if len(algorithms) > 6 else 0)
-    else:
-        _empty(ax, "no algebraic connectivity values")
-    ax.set_title("Communication network: algebraic connectivity per run")
+        ax.set_ylim(bottom=0)
     return save(fig, stem)
 
 
-def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
-                              stats: dict[float, dict], stem: Path) -> dict[str, Path]:
-    """Time to 85 % consensus against algebraic connectivity, a panel per noise level, with
-    the Pearson r and p (or why they are not available) in each title."""
-    fig, axes = _panels(len(noises))
-    for ax, p in zip(axes, noises):
-        sub = df[(df["noise"] == p) & df["consensus_time"].notna()]
-        st = stats[p]
-        head = f"noise {p:g}: " + (f"r = {st['r']:.3f}, p = {st['p']:.3g}" if st["r"] is not None
-                                   else "r n/a")
-        ax.set_title(head, fontsize=10)
-        if sub.empty:
-            _empty(ax, "no run reached consensus")
-            continue
-        for k, a in enumerate(algorithms):
-            s = sub[sub["algorithm"] == a]
-            if len(s):
-                ax.scatter(s["algebraic_connectivity"], s["consensus_time"], s=18,
-                           color=colour(k), label=a, alpha=0.8)
-        ax.set_xlabel("algebraic connectivity")
-        ax.set_ylabel("time to consensus (s)")
-        if st["r"] is None:
-            ax.text(0.02, 0.98, st["why"], transform=ax.transAxes, va="top", fontsize=7)
+def idleness_distributions(df, algorithms: list[str], noises: list[float],
+                           metrics: tuple[tuple[str, str], ...], stem: Path) -> dict[str, Path]:
+    """A panel per idleness measure: per algorithm, one box per noise level (colour) with
+    every run as a point."""
+    nb = len(noises)
+    w = 0.8 / max(1, nb)
+    width = min(13.0, max(6.5, 0.32 * len(algorithms) * nb + 2.0))
+    fig = Figure(figsize=(width, 2.7 * len(metrics) + 0.5), layout="constrained")
+    axes = fig.subplots(len(metrics), 1, squeeze=False).ravel()
+    for ax, (col, label) in zip(axes, metrics):
+        data, pos, cols = [], [], []
+        for i, a in enumerate(algorithms):
+            for j, p in enumerate(noises):
+                s = df[(df["algorithm"] == a) & (df["noise"] == p)]
+                data.append(s[col].dropna().to_numpy(float) if col in s else np.array([]))
+                pos.append(i + (j - (nb - 1) / 2) * w)
+                cols.append(colour(j))
+        _box_with_points(ax, data, np.array(pos), w * 0.8, cols)
+        _algorithm_axis(ax, algorithms)
+        ax.set_ylabel(label, fontsize=9)
+        ax.set_ylim(bottom=0)
+        ax.grid(axis="y", alpha=0.3)
+    handles = [Patch(facecolor=colour(j), alpha=0.5, edgecolor=colour(j), label=f"noise {p:g}")
+               for j, p in enumerate(noises)]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(6, len(noises)),
+               fontsize=8)
+    return save(fig, stem)
+
+
+def idleness_over_time(mean: dict[float, dict[str, np.ndarray]],
+                       worst: dict[float, dict[str, np.ndarray]], grid: np.ndarray,
+                       algorithms: list[str], stem: Path) -> dict[str, Path]:
+    """Mean (top row) and maximum (bottom row) instantaneous idleness over the vertices
+    against time: per algorithm the mean over runs, shaded between the 25th and 75th
+    percentile of the runs; a column per noise level."""
+    noises = sorted(mean)
+    nc = max(1, len(noises))
+    fig = Figure(figsize=(min(16.0, 3.6 * nc + 1.0), 5.8), layout="constrained")
+    axes = fig.subplots(2, nc, squeeze=False, sharex=True)
+    if not noises:
+        _empty(axes[0, 0], "no idleness series stored")
+        _empty(axes[1, 0], "no idleness series stored")
+    for c, p in enumerate(noises):
+        for r, (curves, what) in enumerate(((mean, "mean"), (worst, "max"))):
+            ax = axes[r, c]
+            for k, a in enumerate(algorithms):
+                runs = curves.get(p, {}).get(a)
+                if runs is None:
+                    continue
+                ax.plot(grid, runs.mean(axis=0), color=colour(k), lw=1.2, label=a)
+                if len(runs) > 1:
+                    lo, hi = np.percentile(runs, [25, 75], axis=0)
+                    ax.fill_between(grid, lo, hi, color=colour(k), alpha=0.15, lw=0)
+            ax.set_ylim(bottom=0)
+            ax.grid(alpha=0.3)
+            if r == 0:
+                ax.set_title(f"noise {p:g}", fontsize=10)
+            else:
+                ax.set_xlabel("time (s)")
+            if c == 0:
+                ax.set_ylabel(f"{what} instantaneous\nidleness (s)", fontsize=9)
+    _shared_legend(fig, axes.ravel(), ncol=min(10, len(algorithms)))
+    return save(fig, stem)
+
+
+def _shared_legend(fig, axes, ncol: int, loc: str = "outside lower center") -> None:
     handles, labels = [], []
     for ax in axes:
         for h, lab in zip(*ax.get_legend_handles_labels()):
@@ -94,31 +187,102 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
                 handles.append(h)
                 labels.append(lab)
     if handles:
-        fig.legend(handles, labels, loc="outside right upper", fontsize=8)
+        fig.legend(handles, labels, loc=loc, ncol=max(1, ncol), fontsize=8)
+
+
+def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
+                              stats: dict[float, dict], stem: Path) -> dict[str, Path]:
+    """Time to 85 % consensus against algebraic connectivity, a panel per noise level (a
+    marker and colour per algorithm), with r (and p when reported) in each title and the
+    algorithms with no run reaching consensus named in the panel."""
+    fig, axes = _panels(max(1, len(noises)), width=4.2, height=3.6)
+    for ax, p in zip(axes, noises):
+        at = df[df["noise"] == p]
+        sub = at[at["consensus_time"].notna()]
+        st = stats[p]
+        if st["r"] is None:
+            head = "r n/a"
+        elif st["p"] is None:
+            head = f"r = {st['r']:.2f} (n = {st['n']}, p omitted)"
+        else:
+            head = f"r = {st['r']:.2f}, p = {st['p']:.2g} (n = {st['n']})"
+        ax.set_title(f"noise {p:g}: {head}", fontsize=9)
+        never = [a for a in algorithms if len(at[at["algorithm"] == a])
+                 and not len(sub[sub["algorithm"] == a])]
+        if sub.empty:
+            _empty(ax, "no run reached consensus")
+            continue
+        for k, a in enumerate(algorithms):
+            s = sub[sub["algorithm"] == a]
+            if len(s):
+                ax.scatter(s["algebraic_connectivity"], s["consensus_time"], s=22,
+                           color=colour(k), marker=marker(k), label=a, alpha=0.85,
+                           edgecolor="k", linewidth=0.3)
+        ax.set_xlabel("algebraic connectivity λ2(L)")
+        ax.set_ylabel("time to consensus (s)")
+        ax.grid(alpha=0.3)
+        if never:
+            ax.text(0.02, 0.98, "never reached consensus:\n" + ", ".join(never),
+                    transform=ax.transAxes, va="top", fontsize=7, color="0.25",
+                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"})
+    _shared_legend(fig, axes, ncol=min(10, len(algorithms)))
     return save(fig, stem)
 
 
 def tp_fp_bars(table, algorithms: list[str], noises: list[float], stem: Path) -> dict[str, Path]:
-    """Proportion of runs with TP consensus and mean FP consensus count, bars per algorithm
-    grouped by noise level (``table`` indexed by (algorithm, noise) with ``tp``, ``fp``)."""
-    fig = Figure(figsize=(max(7.0, 0.9 * len(algorithms) * 2), 3.6), layout="constrained")
+    """Proportion of runs with TP consensus (95 % Wilson interval) and mean FP consensus count
+    (95 % t interval), bars per algorithm grouped by noise level.  A zero bar is drawn as a
+    short dash with "0" above it; a missing bar (no runs) as "n/a"."""
+    from patrol_env.study.tables import wilson
+
+    fig = Figure(figsize=(min(14.0, max(7.0, 0.7 * len(algorithms) * 2)), 3.8),
+                 layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
     x = np.arange(len(algorithms))
     w = 0.8 / max(1, len(noises))
     for j, p in enumerate(noises):
-        tp = [table.loc[(a, p), "tp"] if (a, p) in table.index else np.nan for a in algorithms]
-        fp = [table.loc[(a, p), "fp"] if (a, p) in table.index else np.nan for a in algorithms]
-        ax1.bar(x + j * w, tp, w, color=colour(j), label=f"noise {p:g}")
-        ax2.bar(x + j * w, fp, w, color=colour(j), label=f"noise {p:g}")
+        xs = x + (j - (len(noises) - 1) / 2) * w
+        for ax, key in ((ax1, "tp"), (ax2, "fp")):
+            vals, lo, hi = [], [], []
+            for a in algorithms:
+                if (a, p) not in table.index:
+                    vals.append(np.nan)
+                    lo.append(0.0)
+                    hi.append(0.0)
+                    continue
+                r = table.loc[(a, p)]
+                v = float(r[key])
+                if key == "tp":
+                    a_lo, a_hi = wilson(int(r["tp_runs"]), int(r["runs"]))
+                else:
+                    h = r["fp_ci"]
+                    h = 0.0 if h is None or not np.isfinite(h) else float(h)
+                    a_lo, a_hi = max(0.0, v - h), v + h
+                vals.append(v)
+                lo.append(v - a_lo)
+                hi.append(a_hi - v)
+            vals = np.array(vals)
+            ax.bar(xs, np.nan_to_num(vals), w, color=colour(j), label=f"noise {p:g}",
+                   yerr=[lo, hi], error_kw={"elinewidth": 0.8, "capsize": 2, "ecolor": "0.2"})
+            for xi, v in zip(xs, vals):
+                if np.isnan(v):
+                    ax.text(xi, 0.01, "n/a", transform=ax.get_xaxis_transform(), ha="center",
+                            fontsize=6, color="0.3", rotation=90)
+                elif v == 0:
+                    ax.plot([xi - w / 2.5, xi + w / 2.5], [0, 0], color=colour(j), lw=2.5,
+                            solid_capstyle="butt", clip_on=False)
+                    ax.text(xi, 0.012, "0", transform=ax.get_xaxis_transform(), ha="center",
+                            fontsize=6, color=colour(j))
     for ax, title in ((ax1, "runs with TP consensus on the anomaly"),
                       (ax2, "mean FP consensus count per run")):
-        ax.set_xticks(x + w * (len(noises) - 1) / 2, algorithms,
-                      rotation=45 if len(algorithms) > 5 else 0)
+        _algorithm_axis(ax, algorithms)
         ax.set_title(title, fontsize=10)
-    ax1.set_ylim(0, 1.05)
-    ax1.set_ylabel("proportion")
+        ax.grid(axis="y", alpha=0.3)
+    ax1.set_ylim(0, 1.08)
+    ax1.set_ylabel("proportion of runs")
     ax2.set_ylabel("vertices")
-    ax1.legend(fontsize=8)
+    ax2.set_ylim(bottom=0)
+    _shared_legend(fig, [ax1], ncol=min(6, len(noises)))
     return save(fig, stem)
 
 
@@ -138,51 +302,75 @@ def system_error(curves: dict[float, dict[str, np.ndarray]], grid: np.ndarray,
         ax.set_xlabel("time (s)")
         ax.set_ylabel("mean system error E(t)")
         ax.set_ylim(bottom=0)
-    if noises:
-        axes[0].legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    _shared_legend(fig, axes, ncol=min(10, len(algorithms)))
     return save(fig, stem)
 
 
-def _graph_edges(ax, graph) -> None:
+def _graph_edges(ax, graph, width: float = 3.0) -> None:
     segs = [(graph.pos[u], graph.pos[v]) for u, v in graph.edges]
-    ax.add_collection(LineCollection(segs, colors="#bbbbbb", linewidths=3, zorder=1))
-    ax.scatter(graph.pos[:, 0], graph.pos[:, 1], s=10, color="#888888", zorder=2)
+    ax.add_collection(LineCollection(segs, colors="#cccccc", linewidths=width, zorder=1))
+    ax.scatter(graph.pos[:, 0], graph.pos[:, 1], s=6, color="#999999", zorder=2)
+
+
+def route_vertices(graph, seq: list[int]) -> list[int]:
+    """The vertex sequence of a route log, consecutive reached vertices joined by their
+    shortest path (a robot passes the vertices between two goals)."""
+    if not seq:
+        return []
+    verts = [seq[0]]
+    for v in seq[1:]:
+        if v != verts[-1]:
+            verts.extend(graph.path(verts[-1], v)[1:])
+    return verts
 
 
 def trajectory(graph, routes: np.ndarray, n_robots: int, anomalies: list[int], title: str,
                stem: Path, window: float | None = None) -> dict[str, Path]:
-    """Each robot's route on the map in its own colour (graph edges grey; small per-robot
-    offsets keep overlapping routes visible) over the first ``window`` seconds (None: all);
-    start vertices as squares, anomalies as stars."""
-    fig = Figure(figsize=(7.5, 6.0), layout="constrained")
-    ax = fig.subplots()
-    _graph_edges(ax, graph)
-    span = float(np.ptp(graph.pos, axis=0).max()) or 1.0
+    """Small multiples: a panel per robot with its route over the first ``window`` seconds
+    (None: all) on the map (edges grey), its start vertex as a square and its position at the
+    end of the window as a circle, anomalies as stars; one legend below explains the markers."""
     if window is not None:
         routes = routes[routes[:, 0] <= window]
-    for r in range(n_robots):
-        seq = [int(v) for v in routes[routes[:, 1] == r][:, 2]]
-        if not seq:
-            continue
-        verts = [seq[0]]
-        for v in seq[1:]:
-            if v != verts[-1]:
-                verts.extend(graph.path(verts[-1], v)[1:])
-        ang = 2 * np.pi * r / n_robots
-        off = 0.006 * span * np.array([np.cos(ang), np.sin(ang)])
-        xy = graph.pos[verts] + off
-        ax.plot(xy[:, 0], xy[:, 1], color=colour(r), lw=1.2, alpha=0.7, zorder=3,
-                label=f"robot {r}")
-        ax.scatter(*xy[0], marker="s", s=50, color=colour(r), edgecolor="k", zorder=5)
-    if anomalies:
-        a = graph.pos[list(anomalies)]
-        ax.scatter(a[:, 0], a[:, 1], marker="*", s=260, color="gold", edgecolor="k", zorder=6,
-                   label="anomaly")
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_title(title, fontsize=10)
-    fig.legend(fontsize=7, loc="outside right upper")
+    cols = min(4, max(1, n_robots))
+    rows = int(np.ceil(n_robots / cols))
+    span = np.ptp(graph.pos, axis=0)
+    aspect = float(span[1] / span[0]) if span[0] > 0 else 1.0
+    pw = 12.0 / cols
+    fig = Figure(figsize=(12.0, min(40.0, rows * pw * min(1.5, max(0.4, aspect)) + 0.9)),
+                 layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax in axes[n_robots:]:
+        ax.set_visible(False)
+    an = graph.pos[list(anomalies)] if anomalies else np.zeros((0, 2))
+    for r, ax in enumerate(axes[:n_robots]):
+        _graph_edges(ax, graph, width=2.0)
+        verts = route_vertices(graph, [int(v) for v in routes[routes[:, 1] == r][:, 2]])
+        if verts:
+            xy = graph.pos[verts]
+            ax.plot(xy[:, 0], xy[:, 1], color=colour(r), lw=1.6, alpha=0.85, zorder=3)
+            ax.scatter(*xy[0], marker="s", s=55, color=colour(r), edgecolor="k", zorder=5)
+            ax.scatter(*xy[-1], marker="o", s=28, color="white", edgecolor=colour(r), lw=1.8,
+                       zorder=6)
+        else:
+            ax.text(0.5, 0.5, "no route stored", transform=ax.transAxes, ha="center")
+        if len(an):
+            ax.scatter(an[:, 0], an[:, 1], marker="*", s=160, color="gold", edgecolor="k",
+                       zorder=6)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"robot {r}: {len(verts)} vertices passed", fontsize=9, color=colour(r))
+    handles = [Line2D([], [], color="0.3", lw=1.6, label="route (robot's colour)"),
+               Line2D([], [], marker="s", ls="", color="0.6", markeredgecolor="k",
+                      label="start vertex"),
+               Line2D([], [], marker="o", ls="", color="white", markeredgecolor="0.3", mew=2,
+                      label="position at the end of the window"),
+               Line2D([], [], marker="*", ls="", color="gold", markeredgecolor="k",
+                      markersize=12, label="anomalous vertex"),
+               Line2D([], [], color="#cccccc", lw=3, label="map edge")]
+    fig.suptitle(title, fontsize=10)
+    fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize=8)
     return save(fig, stem)
 
 

@@ -2,28 +2,32 @@
 
 ``write_report(RESULTS, OUT)`` reads a results database (or a CSV/Parquet export: tables and
 the figures that need no time series) and writes ``OUT/report.md``, ``OUT/report.html`` and
-``OUT/figures/*.png|svg``.  Contents, per scenario (a combination of the config fields that vary
-other than noise and seed; most studies have one):
+``OUT/figures/*.png|svg``.  Everything is written into a temporary folder first and moved into
+place at the end, so a report killed mid-write leaves the previous report (or nothing) behind,
+never a half-written one.  Contents:
 
-* Summary: per algorithm, mean and sigma of the average graph idleness (all noise levels), and
-  F-score mean and sigma per noise level.  Best two per mean column marked (lower idleness,
-  higher F).
-* Consensus: per noise level, the proportion of runs with TP consensus on the anomalous vertex,
-  the mean FP consensus count per run, the mean consensus time over the runs that reached it and
-  how many did.
-* Pearson r and p between time to 85 % consensus and algebraic connectivity per noise level
-  ("n/a" with the reason when there are fewer than 3 points or an input is constant).
-* Figures: algebraic connectivity boxplot, consensus time vs connectivity, TP/FP bars, mean
-  system error over time, one run's trajectory plot and its communication network plot.
+* Setup: where the results come from (database, study, package version), the algorithms and
+  seeds, every PatrolConfig field that is the same in every run and the ones that vary.
+* Per scenario (a combination of the config fields that vary other than noise and seed; most
+  studies have one): the summary table (idleness measures and F-score per noise level and
+  algorithm, mean ± 95 % CI, run counts), the consensus table (TP proportion with its Wilson
+  interval, FP count, time to 85 % consensus), Pearson r (and p from 10 points) of consensus
+  time vs algebraic connectivity, and the figures: idleness distributions, idleness over time,
+  connectivity, consensus time vs connectivity, TP/FP bars, system error over time, one run's
+  trajectories and its communication network.  Each figure has a caption saying what it shows,
+  what to look for and what it leaves out.
 
-Missing data (no run reached consensus, no stored trajectories, a map file that moved) never
-stops the report: the affected table cell, panel or figure says what is missing.
+Missing data (no run reached consensus, no stored series, a map file that moved) never stops
+the report: the affected cell, panel or figure says what is missing, and the Notes list it.
 """
 
 from __future__ import annotations
 
 import base64
 import html
+import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -31,31 +35,32 @@ from typing import Any
 import numpy as np
 
 from patrol_env.study import plots
-from patrol_env.study.tables import Table, best_two, fmt_num, page
+from patrol_env.study.analysis import (
+    IDLENESS,
+    MIN_P_POINTS,
+    algorithm_order,
+    consensus_frame,
+    consensus_tables,
+    curves,
+    mean_error_curves,
+    pearson,
+    pearson_table,
+    setup_tables,
+    summary_table,
+)
+from patrol_env.study.tables import Table, fmt_num, page
+
+__all__ = ["algorithm_order", "mean_error_curves", "pearson", "scenarios", "summary_table",
+           "summary_text", "write_report"]
 
 #: seconds of trajectory drawn by default (a whole hour of patrol is an unreadable tangle)
 TRAJECTORY_WINDOW = 300.0
+#: points of the time grid of the curves over time
+CURVE_POINTS = 361
 #: config columns that never define a scenario (they vary by design)
 _NOT_SCENARIO = {"noise", "action_mode", "seed"}
 #: config columns left out of a scenario label when the other varying columns determine them
 _DERIVED = ("start_vertices", "anomalies", "robot_noise")
-
-
-def pearson(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
-    """Pearson r and p of two samples, or r = p = None with the reason (fewer than 3 points,
-    constant input)."""
-    from scipy.stats import pearsonr
-
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    n = len(x)
-    if n < 3:
-        return {"r": None, "p": None, "n": n, "why": f"n/a: {n} run(s) reached consensus "
-                                                     "(needs at least 3)"}
-    for name, v in (("algebraic connectivity", x), ("consensus time", y)):
-        if np.ptp(v) == 0:
-            return {"r": None, "p": None, "n": n, "why": f"n/a: {name} is constant"}
-    r, p = pearsonr(x, y)
-    return {"r": float(r), "p": float(p), "n": n, "why": ""}
 
 
 def scenarios(df) -> list[tuple[str, Any]]:
@@ -83,126 +88,6 @@ def _groups(df, cols: list[str]) -> int:
     return len(df[cols].astype(str).drop_duplicates())
 
 
-def algorithm_order(names) -> list[str]:
-    """Distinct algorithm names: registry order (``baselines.ALGORITHMS``), then the rest
-    (learned models) alphabetically."""
-    import baselines
-
-    reg = {a: k for k, a in enumerate(baselines.ALGORITHMS)}
-    uniq = list(dict.fromkeys(names))
-    return sorted(uniq, key=lambda a: (reg.get(a.upper(), len(reg)), a))
-
-
-def summary_table(df, algs: list[str], noises: list[float]) -> Table:
-    """Per algorithm: idleness mean/sigma, F-score mean/sigma per noise level, run count."""
-    cols = ["algorithm", "runs", "avg idleness mean (s)", "avg idleness σ"]
-    for p in noises:
-        cols += [f"F mean (noise {p:g})", f"F σ (noise {p:g})"]
-    rows, vals = [], {}
-    for a in algs:
-        s = df[df["algorithm"] == a]
-        idl = s["avg_idleness"].dropna()
-        row = [a, str(len(s)), fmt_num(idl.mean()), fmt_num(idl.std(ddof=0))]
-        vals.setdefault(2, []).append(idl.mean() if len(idl) else None)
-        for k, p in enumerate(noises):
-            f = s.loc[s["noise"] == p, "f_score"].dropna()
-            row += [fmt_num(f.mean()), fmt_num(f.std(ddof=0))]
-            vals.setdefault(4 + 2 * k, []).append(f.mean() if len(f) else None)
-        rows.append(row)
-    marks = {}
-    for j, v in vals.items():
-        marks.update({(i, j): m for i, m in best_two(v, higher=j != 2).items()})
-    return Table("Summary: average graph idleness and F-score", cols, rows, marks,
-                 "Idleness over every run of the algorithm; F-score per noise level; σ is the "
-                 "population standard deviation over runs. Best two per mean column: bold, "
-                 "italic (lower idleness, higher F is better).")
-
-
-def consensus_frame(df, algs: list[str], noises: list[float]):
-    """Per (algorithm, noise): TP proportion, mean FP count, consensus time mean and counts."""
-    import pandas as pd
-
-    recs = []
-    for a in algs:
-        for p in noises:
-            s = df[(df["algorithm"] == a) & (df["noise"] == p)]
-            if s.empty:
-                continue
-            ct = s["consensus_time"].dropna()
-            recs.append({"algorithm": a, "noise": p, "runs": len(s),
-                         "tp": float((s["tp_consensus"] > 0).mean()),
-                         "fp": float(s["fp_consensus"].mean()),
-                         "ct": float(ct.mean()) if len(ct) else None, "reached": len(ct)})
-    return pd.DataFrame(recs, columns=["algorithm", "noise", "runs", "tp", "fp", "ct",
-                                       "reached"]).set_index(["algorithm", "noise"])
-
-
-def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
-    """The TP/FP table and the consensus-time table (best two marked per column)."""
-    def get(a, p, k):
-        return cf.loc[(a, p), k] if (a, p) in cf.index else None
-
-    cols = ["algorithm"] + [f"{w} (noise {p:g})" for p in noises for w in ("TP runs", "FP mean")]
-    rows, marks = [], {}
-    for a in algs:
-        row = [a]
-        for p in noises:
-            row += [fmt_num(get(a, p, "tp"), 3), fmt_num(get(a, p, "fp"), 3)]
-        rows.append(row)
-    for k, p in enumerate(noises):
-        for j, key, hi in ((1 + 2 * k, "tp", True), (2 + 2 * k, "fp", False)):
-            col = [get(a, p, key) for a in algs]
-            marks.update({(i, j): m for i, m in best_two(col, hi).items()})
-    t1 = Table("Consensus on the anomaly: TP proportion and FP count", cols, rows, marks,
-               "TP runs: proportion of runs ending with positive consensus (>= q robots hold 1) "
-               "on an anomalous vertex. FP mean: non-anomalous vertices with positive consensus "
-               "at the end, mean per run.")
-    cols2 = ["algorithm"] + [f"consensus time (noise {p:g})" for p in noises]
-    rows2, marks2, vals = [], {}, {}
-    for a in algs:
-        row = [a]
-        for k, p in enumerate(noises):
-            ct, n, reached = get(a, p, "ct"), get(a, p, "runs"), get(a, p, "reached")
-            row.append("-" if n is None else
-                       f"{fmt_num(ct)} s ({reached}/{n})" if reached else f"not reached (0/{n})")
-            vals.setdefault(1 + k, []).append(ct)
-        rows2.append(row)
-    for j, v in vals.items():
-        marks2.update({(i, j): m for i, m in best_two(v, higher=False).items()})
-    t2 = Table("Time to 85 % consensus", cols2, rows2, marks2,
-               "Mean over the runs that reached consensus (>= q robots with every belief "
-               "correct); in brackets: runs that reached it / runs. Lower is better.")
-    return [t1, t2]
-
-
-def pearson_table(df, noises: list[float]) -> tuple[Table, dict[float, dict]]:
-    """Pearson r, p of consensus time vs algebraic connectivity per noise level."""
-    stats, rows = {}, []
-    for p in noises:
-        s = df[(df["noise"] == p) & df["consensus_time"].notna()]
-        st = pearson(s["algebraic_connectivity"].to_numpy(), s["consensus_time"].to_numpy())
-        stats[p] = st
-        rows.append([f"{p:g}", str(st["n"]), fmt_num(st["r"], 3), fmt_num(st["p"], 3),
-                     st["why"] or "-"])
-    return Table("Consensus time vs algebraic connectivity (Pearson)",
-                 ["noise", "runs reaching consensus", "r", "p", "note"], rows), stats
-
-
-def mean_error_curves(store, df, grid: np.ndarray) -> dict[float, dict[str, np.ndarray]]:
-    """Mean system error per (noise, algorithm) on ``grid`` (sample-and-hold of each run)."""
-    acc: dict[tuple[float, str], list[np.ndarray]] = {}
-    for jid, a, p in zip(df["job_id"], df["algorithm"], df["noise"]):
-        s = store.series(jid, "series")
-        if s is None or len(s) == 0:
-            continue
-        idx = np.clip(np.searchsorted(s[:, 0], grid, side="right") - 1, 0, len(s) - 1)
-        acc.setdefault((p, a), []).append(s[idx, 1])
-    out: dict[float, dict[str, np.ndarray]] = {}
-    for (p, a), runs in acc.items():
-        out.setdefault(p, {})[a] = np.mean(runs, axis=0)
-    return out
-
-
 def _pick_run(store, df, run: str | None):
     kinds = store.series_kinds() if store is not None else {}
     if run is not None:
@@ -215,7 +100,7 @@ def _pick_run(store, df, run: str | None):
     return (with_routes.iloc[0] if len(with_routes) else None), kinds
 
 
-def _figure_runs(store, df, run, stem, figs, notes, window) -> None:
+def _figure_runs(store, df, run, add, notes, window) -> None:
     from patrol_env.maps import resolve_map
 
     if store is None:
@@ -238,17 +123,125 @@ def _figure_runs(store, df, run, stem, figs, notes, window) -> None:
     if graph is not None and routes is not None:
         anomalies = [int(v) for v in str(row.get("anomalies", "")).split(",") if v.strip()]
         span = f"first {window:g} s" if window else "whole episode"
-        figs.append((f"Trajectories ({span}), {what}", plots.trajectory(
-            graph, routes, n, anomalies, f"Trajectories ({span}): {what}",
-            stem("trajectory"), window=window)))
+        add("trajectory", f"Trajectories ({span}) of one run: {what}",
+            f"A panel per robot: its route over the {span} on the map (grey edges), from its "
+            "start vertex (square) to where it is at the end of the window (white circle); "
+            "anomalous vertices are gold stars. Look for how the team splits the map (routes "
+            "that overlap waste visits), parts of the map no robot reaches in the window, and "
+            "whether the anomaly lies on frequently travelled routes. `--run JOB_ID` picks "
+            "another run, `--window` another span.",
+            plots.trajectory(graph, routes, n, anomalies, f"Trajectories ({span}): {what}",
+                             add.stem("trajectory"), window=window))
     elif graph is not None:
         notes.append(f"Trajectory plot skipped: no trajectory stored for {what}.")
     ex = store.series(row["job_id"], "exchanges")
     if ex is None:
         notes.append(f"Network plot skipped: no exchange log stored for {what}.")
     else:
-        figs.append((f"Communication network, {what}", plots.network(
-            ex, n, f"Communication network: {what}", stem("network"))))
+        add("network", f"Communication network of the same run: {what}",
+            f"Robots on a circle; a line joins every pair that exchanged beliefs during the "
+            f"episode, its width and shade growing with the number of exchanges "
+            f"({len(ex)} in all). Look for isolated robots or separate cliques: beliefs "
+            "spread slowly across weak links, which shows as low algebraic connectivity.",
+            plots.network(ex, n, f"Communication network: {what}", add.stem("network")))
+
+
+class _Figures:
+    """Collects a section's figures: (name, title, caption, paths)."""
+
+    def __init__(self, out: Path, suffix: str) -> None:
+        self.out, self.suffix = out, suffix
+        self.items: list[tuple[str, str, str, dict]] = []
+
+    def stem(self, name: str) -> Path:
+        return self.out / "figures" / f"{name}{self.suffix}"
+
+    def __call__(self, name: str, title: str, caption: str, paths: dict) -> None:
+        self.items.append((name + self.suffix, title, caption, paths))
+
+
+def _listing(missing: dict[float, list[str]]) -> str:
+    return "; ".join(f"noise {p:g}: {', '.join(a)}" for p, a in missing.items() if a)
+
+
+def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes) -> None:
+    def absent(col: str) -> dict[float, list[str]]:
+        return {p: [a for a in algs if col in df and df[(df["algorithm"] == a)
+                                                      & (df["noise"] == p)][col].notna().sum()
+                    == 0] for p in noises}
+
+    miss = {c: _listing(absent(c)) for c, _ in IDLENESS}
+    gaps = "; ".join(f"{lab.split(' (')[0]}: {m}" for (c, lab), m in zip(IDLENESS, miss.values())
+                     if m)
+    add("idleness", "Idleness per run: average, time-averaged and worst",
+        "For each algorithm one box per noise level (median, quartiles, whiskers to 1.5 IQR) "
+        "with every run drawn as a point. Average: mean over vertices of each vertex's mean "
+        "revisit interval; time-averaged: time average of the mean instantaneous idleness; "
+        "worst: the longest revisit interval of the run. Lower is better. Look for the "
+        "algorithms with low and tight boxes, and whether noise moves them (it should not for "
+        "algorithms that ignore beliefs)." + (f" Not shown (no value): {gaps}." if gaps else ""),
+        plots.idleness_distributions(df, algs, noises, IDLENESS, add.stem("idleness")))
+    grid = np.linspace(0.0, float(df["duration"].max()), CURVE_POINTS)
+    if store is not None:
+        idl_mean = curves(store, df, grid, "idleness", 1, hold=False)
+        idl_max = curves(store, df, grid, "idleness", 2, hold=False)
+        lacking = {p: [a for a in algs if a not in idl_mean.get(p, {})] for p in noises}
+        if not idl_mean:
+            notes.append("Idleness over time: no idleness series stored for these runs (they "
+                         "were stored by a version before the series existed).")
+        add("idleness_over_time", "Instantaneous idleness over time",
+            "Top: mean over vertices of the instantaneous idleness (time since the last "
+            "visit); bottom: its maximum (the most neglected vertex). Lines: mean over the "
+            "runs of each algorithm; shading: 25th to 75th percentile of the runs. A column "
+            "per noise level. Look for the level each curve settles at (the steady patrol "
+            "quality), how fast it gets there, and saw-teeth in the maximum: the most "
+            "neglected vertex waiting for its next visit."
+            + (f" No series stored for: {_listing(lacking)}." if _listing(lacking) else ""),
+            plots.idleness_over_time(idl_mean, idl_max, grid, algs,
+                                     add.stem("idleness_over_time")))
+    else:
+        notes.append("Idleness and system error over time: each needs the results database "
+                     "(the time series are not in CSV/Parquet exports).")
+    conn_gaps = _listing(absent("algebraic_connectivity"))
+    add("connectivity_boxplot", "Algebraic connectivity of the communication network",
+        "λ2 of the Laplacian of each run's exchange network (pairs weighted by their exchange "
+        "counts), a panel per noise level, a box per algorithm with every run as a point (a "
+        "row of equal points: runs with the same network). Higher means a better-connected "
+        "team, which should spread beliefs faster; 0 means some robots never linked up."
+        + (f" Not shown (no value): {conn_gaps}." if conn_gaps else ""),
+        plots.connectivity_boxplot(df, algs, noises, add.stem("connectivity_boxplot")))
+    never = {p: [a for a in algs if len(df[(df["algorithm"] == a) & (df["noise"] == p)])
+                 and df[(df["algorithm"] == a) & (df["noise"] == p)]["consensus_time"]
+                 .notna().sum() == 0] for p in noises}
+    add("consensus_vs_connectivity", "Time to 85 % consensus vs algebraic connectivity",
+        "Each point is a run that reached consensus (>= q robots with every belief correct), "
+        "a marker per algorithm, a panel per noise level; the title gives Pearson r over the "
+        f"panel's points, and p only from {MIN_P_POINTS} points. Look for a falling cloud: "
+        "better-connected teams should agree sooner. "
+        + (f"Not shown, no run reached consensus: {_listing(never)} (also named in each "
+           "panel)." if _listing(never) else "Every algorithm reached consensus in some run."),
+        plots.consensus_vs_connectivity(df, algs, noises, stats,
+                                        add.stem("consensus_vs_connectivity")))
+    add("tp_fp", "True- and false-positive consensus",
+        "Left: proportion of runs ending with positive consensus on the anomaly (error bars: "
+        "95 % Wilson interval); right: mean number of non-anomalous vertices with positive "
+        "consensus per run (95 % t interval). A short dash with '0' is a measured zero, 'n/a' "
+        "a combination with no runs. Look for high bars on the left and low ones on the right, "
+        "and how both degrade with noise.",
+        plots.tp_fp_bars(cf, algs, noises, add.stem("tp_fp")))
+    if store is not None:
+        err = mean_error_curves(store, df, grid)
+        if not err:
+            notes.append("System error over time: no series stored for these runs.")
+        lacking = {p: [a for a in algs if a not in err.get(p, {})] for p in noises}
+        add("system_error", "System error over time",
+            "Mean over runs of the team's belief error E(t) = mean over robots and vertices of "
+            "|belief - truth| (0.5 before any measurement; docs/metrics.md), sample-and-hold "
+            "between events, a panel per noise level. Look for how fast the error falls (belief "
+            "spreading) and where it settles (noise keeps it above 0)."
+            + (f" No series stored for: {_listing(lacking)}." if _listing(lacking) else ""),
+            plots.system_error(err, grid, algs, add.stem("system_error")))
+    _figure_runs(store, df, run, add, notes, window)
 
 
 def write_report(results, out: str | Path, study: str | None = None, run: str | None = None,
@@ -263,8 +256,7 @@ def write_report(results, out: str | Path, study: str | None = None, run: str | 
     from patrol_env.study.store import ResultStore, load_results, read_table
 
     out = Path(out)
-    (out / "figures").mkdir(parents=True, exist_ok=True)
-    store = None
+    store, specs = None, {}
     if isinstance(results, pd.DataFrame):
         df_all, source = results, "DataFrame"
     else:
@@ -274,70 +266,103 @@ def write_report(results, out: str | Path, study: str | None = None, run: str | 
         else:
             df_all = load_results(p, study=study)
             store = ResultStore(p, readonly=True)
-        source = str(p)
+            specs = store.studies()
+        source = str(p.resolve())
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"report folder {str(out)!r} exists and is not a folder")
+    fresh = not out.exists()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-" if fresh else ".partial-",
+                                dir=out.parent if fresh else out))
     try:
-        return _render(df_all, out, store, run, source, study, window)
+        res = _render(df_all, tmp, store, run, source, study, window, specs)
+        _publish(tmp, out, fresh)
     finally:
         if store is not None:
             store.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+    def moved(p: Path) -> Path:
+        return out / p.relative_to(tmp)
+
+    res["markdown"], res["html"] = moved(res["markdown"]), moved(res["html"])
+    res["figures"] = [{k: moved(v) for k, v in f.items()} for f in res["figures"]]
+    return res
 
 
-def _render(df_all, out: Path, store, run, source: str, study, window) -> dict[str, Any]:
+def _publish(tmp: Path, out: Path, fresh: bool) -> None:
+    """Move the finished report from ``tmp`` into ``out``: one rename of the whole folder when
+    ``out`` is new, else the figures folder, then report.md, then report.html, each by an
+    atomic rename (files beside the report in ``out``, such as the demo's database, stay)."""
+    if fresh:
+        os.replace(tmp, out)
+        return
+    figs, old = out / "figures", None
+    if figs.exists():
+        old = Path(tempfile.mkdtemp(prefix=".figures-old-", dir=out))
+        os.replace(figs, old / "figures")
+    os.replace(tmp / "figures", figs)
+    os.replace(tmp / "report.md", out / "report.md")
+    os.replace(tmp / "report.html", out / "report.html")
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _figure_html(num: int, fid: str, title: str, caption: str, paths: dict) -> str:
+    data = base64.b64encode(paths["png"].read_bytes()).decode()
+    return (f"<figure id='fig-{fid}'><img alt='{html.escape(title)}' "
+            f"src='data:image/png;base64,{data}'/><figcaption><strong>Figure {num}. "
+            f"{html.escape(title)}.</strong> {html.escape(caption)}</figcaption></figure>")
+
+
+def _render(df_all, out: Path, store, run, source: str, study, window,
+            specs: dict) -> dict[str, Any]:
+    (out / "figures").mkdir(parents=True, exist_ok=True)
     done = df_all[df_all["status"] == "done"] if "status" in df_all else df_all
     failed = df_all[df_all["status"] == "failed"] if "status" in df_all else df_all.iloc[:0]
     title = f"Study report{f': {study}' if study else ''}"
-    md = [f"# {title}", "", f"Results: `{source}`; {len(done)} finished run(s), "
-          f"{len(failed)} failed; generated {time.strftime('%Y-%m-%d %H:%M:%S')}.", ""]
-    parts_html = [f"<h1>{html.escape(title)}</h1><p>{html.escape(md[2])}</p>"]
-    tables, figs, notes = [], [], []
+    when = time.strftime("%Y-%m-%d %H:%M:%S")
+    intro = (f"{len(done)} finished run(s), {len(failed)} failed; generated {when}. Results: ")
+    md = [f"# {title}", "", f"{intro}`{source}`.", ""]
+    body = [f"<h1>{html.escape(title)}</h1><p>{html.escape(intro)}<code>"
+            f"{html.escape(source)}</code>.</p>"]
+    toc: list[tuple[str, str]] = [("setup", "Setup")]
+    sections: list[str] = []
+    tables: list[Table] = []
+    figs: list[dict] = []
+    notes: list[str] = []
+    setup = setup_tables(df_all, source, study, specs) if not df_all.empty else []
+    md += ["## Setup", ""] + [t.markdown() for t in setup]
+    sections.append("<section id='setup'><h2>Setup</h2>" + "".join(t.html() for t in setup)
+                    + "</section>")
+    tables += setup
     if done.empty:
         notes.append("No finished runs: nothing to tabulate or plot.")
+    num = 0
     for k_sc, (label, df) in enumerate(scenarios(done) if not done.empty else []):
         algs = algorithm_order(df["algorithm"])
         noises = sorted(df["noise"].unique())
-        suffix = f"_{k_sc}" if label else ""
-
-        def stem(name: str, suffix=suffix) -> Path:
-            return out / "figures" / f"{name}{suffix}"
-
-        sec_figs: list[tuple[str, dict]] = []
+        add = _Figures(out, f"_{k_sc}" if label else "")
         sec_notes: list[str] = []
         cf = consensus_frame(df, algs, noises)
         ptab, stats = pearson_table(df, noises)
         sec_tables = [summary_table(df, algs, noises), *consensus_tables(cf, algs, noises), ptab]
-        sec_figs.append(("Algebraic connectivity per algorithm",
-                         plots.connectivity_boxplot(df, algs, stem("connectivity_boxplot"))))
-        sec_figs.append(("Time to 85 % consensus vs algebraic connectivity",
-                         plots.consensus_vs_connectivity(df, algs, noises, stats,
-                                                         stem("consensus_vs_connectivity"))))
-        sec_figs.append(("TP consensus proportion and FP consensus count",
-                         plots.tp_fp_bars(cf, algs, noises, stem("tp_fp"))))
-        if store is not None:
-            grid = np.linspace(0.0, float(df["duration"].max()), 361)
-            curves = mean_error_curves(store, df, grid)
-            if not curves:
-                sec_notes.append("System error over time: no series stored for these runs.")
-            sec_figs.append(("Mean system error over time",
-                             plots.system_error(curves, grid, algs, stem("system_error"))))
-        else:
-            sec_notes.append("System error over time needs the results database.")
-        _figure_runs(store, df, run, stem, sec_figs, sec_notes, window)
-        head = f"## Scenario: {label}" if label else "## Results"
-        md += [head, ""] + [t.markdown() for t in sec_tables]
-        parts_html.append(f"<h2>{html.escape(head[3:])}</h2>" +
-                          "".join(t.html() for t in sec_tables))
-        md += ["### Figures", ""]
-        parts_html.append("<h3>Figures</h3>")
-        for cap, paths in sec_figs:
-            rel = paths["png"].relative_to(out)
-            md += [f"![{cap}]({rel.as_posix()})", "",
-                   f"*{cap}* ([SVG]({paths['svg'].relative_to(out).as_posix()}))", ""]
-            data = base64.b64encode(paths["png"].read_bytes()).decode()
-            parts_html.append(f"<figure><img alt='{html.escape(cap)}' "
-                              f"src='data:image/png;base64,{data}'/>"
-                              f"<figcaption>{html.escape(cap)}</figcaption></figure>")
+        _section_figures(df, algs, noises, cf, stats, store, run, window, add, sec_notes)
+        head = f"Scenario: {label}" if label else "Results"
+        sid = f"results-{k_sc}" if label else "results"
+        toc.append((sid, head))
+        md += [f"## {head}", ""] + [t.markdown() for t in sec_tables] + ["### Figures", ""]
+        parts = [f"<section id='{sid}'><h2>{html.escape(head)}</h2>",
+                 *[t.html() for t in sec_tables], "<h3>Figures</h3>"]
+        for fid, ftitle, cap, paths in add.items:
+            num += 1
+            rel, svg = paths["png"].relative_to(out), paths["svg"].relative_to(out)
+            md += [f"![{ftitle}]({rel.as_posix()})", "",
+                   f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))", ""]
+            parts.append(_figure_html(num, fid, ftitle, cap, paths))
+            figs.append(paths)
+        sections.append("".join(parts) + "</section>")
         tables += sec_tables
-        figs += sec_figs
         notes += sec_notes
     if len(failed):
         rows = [[r["algorithm"], str(r["seed"]), fmt_num(r.get("noise")), r["job_id"],
@@ -345,18 +370,22 @@ def _render(df_all, out: Path, store, run, source: str, study, window) -> dict[s
                 for _, r in failed.iterrows()]
         ft = Table("Failed runs", ["algorithm", "seed", "noise", "job", "error"], rows,
                    note="Full tracebacks are in the runs.error column of the database.")
-        md.append(ft.markdown())
-        parts_html.append(ft.html())
+        md += ["## Failed runs", "", ft.markdown()]
+        toc.append(("failed", "Failed runs"))
+        sections.append(f"<section id='failed'><h2>Failed runs</h2>{ft.html()}</section>")
         tables.append(ft)
     if notes:
         md += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
-        parts_html.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(n)}</li>"
-                                                          for n in notes) + "</ul>")
+        toc.append(("notes", "Notes"))
+        sections.append("<section id='notes'><h2>Notes</h2><ul>" + "".join(
+            f"<li>{html.escape(n)}</li>" for n in notes) + "</ul></section>")
+    body.append("<nav><ul>" + "".join(f"<li><a href='#{i}'>{html.escape(t)}</a></li>"
+                                      for i, t in toc) + "</ul></nav>")
     md_path, html_path = out / "report.md", out / "report.html"
     md_path.write_text("\n".join(md))
-    html_path.write_text(page(title, "".join(parts_html)))
-    return {"markdown": md_path, "html": html_path, "figures": [f for _, f in figs],
-            "tables": tables, "notes": notes}
+    html_path.write_text(page(title, "".join(body + sections)))
+    return {"markdown": md_path, "html": html_path, "figures": figs, "tables": tables,
+            "notes": notes, "sections": [i for i, _ in toc]}
 
 
 def summary_text(results, study: str | None = None) -> str:

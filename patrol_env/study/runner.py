@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from patrol_env.study.series import idleness_series
 from patrol_env.study.spec import Job, StudySpec
 from patrol_env.study.store import ResultStore, encode_array
 
@@ -65,6 +66,8 @@ def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     rec = env.unwrapped.record()
     series = {"series": encode_array(compact_series(rec["series"])),
               "exchanges": encode_array(np.asarray(rec["exchanges"]).reshape(-1, 3))}
+    series["idleness"] = encode_array(idleness_series(
+        rec["visits"], env.unwrapped.n_vertices, env.unwrapped.config.duration))
     if job.record_routes:
         series["routes"] = encode_array(np.asarray(rec["routes"]).reshape(-1, 3))
     env.close()

@@ -35,7 +35,7 @@ SCHEMA_VERSION = 1
 FIXED_COLUMNS = ("job_id", "map", "map_id", "algorithm", "params", "seed", "config", "status",
                  "attempts", "error", "started", "finished", "wall_time", "cpu_time", "worker",
                  "version", "summary")
-SERIES_KINDS = ("series", "exchanges", "routes")
+SERIES_KINDS = ("series", "exchanges", "routes", "idleness")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
@@ -189,7 +189,8 @@ class ResultStore:
 
     def series(self, job_id: str, kind: str) -> np.ndarray | None:
         """A stored array of a run (``series`` (t, error, robots in consensus), ``exchanges``
-        (t, i, j), ``routes`` (t, robot, vertex)), or None when not stored."""
+        (t, i, j), ``routes`` (t, robot, vertex), ``idleness`` (t, mean, max instantaneous
+        idleness)), or None when not stored (``idleness``: runs stored before it existed)."""
         row = self.db.execute("SELECT data FROM series WHERE job_id = ? AND kind = ?",
                               (job_id, kind)).fetchone()
         return decode_array(row[0]) if row else None

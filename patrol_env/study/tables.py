@@ -44,8 +44,8 @@ class Table:
                              f"<td><em>{t}</em></td>" if m == 2 else f"<td>{t}</td>")
             body.append("<tr>" + "".join(cells) + "</tr>")
         note = f"<p class='note'>{html.escape(self.note)}</p>" if self.note else ""
-        return (f"<h3>{html.escape(self.title)}</h3><table><thead><tr>{head}</tr></thead>"
-                f"<tbody>{''.join(body)}</tbody></table>{note}")
+        return (f"<h3>{html.escape(self.title)}</h3><div class='scroll'><table><thead><tr>"
+                f"{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div>{note}")
 
 
 def fmt_num(x: Any, digits: int = 4) -> str:
@@ -53,6 +53,58 @@ def fmt_num(x: Any, digits: int = 4) -> str:
     if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "n/a"
     return f"{x:.{digits}g}"
+
+
+def t_interval(values: Any, level: float = 0.95) -> tuple[float | None, float | None, int]:
+    """(mean, half-width of the ``level`` Student-t confidence interval, n) of the finite
+    values; the half-width is None with fewer than 2 values, the mean None with none."""
+    from scipy.stats import t as student
+
+    x = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    n = len(x)
+    if n == 0:
+        return None, None, 0
+    mean = math.fsum(x) / n
+    if n < 2:
+        return mean, None, 1
+    sd = math.sqrt(math.fsum((v - mean) ** 2 for v in x) / (n - 1))
+    return mean, float(student.ppf(0.5 + level / 2, n - 1)) * sd / math.sqrt(n), n
+
+
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float] | None:
+    """The Wilson score interval of a proportion k/n (95 % by default); None when n = 0."""
+    if n <= 0:
+        return None
+    p = k / n
+    den = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return max(0.0, mid - half), min(1.0, mid + half)
+
+
+def decimals(values: Any, sig: int = 3) -> int:
+    """Decimal places that give the largest finite magnitude among ``values`` ``sig``
+    significant digits (0 for values >= 10**(sig-1), at most 6): one precision per column."""
+    mags = [abs(float(v)) for v in values if v is not None and math.isfinite(float(v))
+            and float(v) != 0]
+    if not mags:
+        return 0
+    return int(min(6, max(0, sig - 1 - math.floor(math.log10(max(mags))))))
+
+
+def fmt_fixed(x: Any, places: int) -> str:
+    """``x`` with ``places`` decimals; "n/a" for None, NaN and infinities."""
+    if x is None or not math.isfinite(float(x)):
+        return "n/a"
+    return f"{float(x):.{places}f}"
+
+
+def fmt_ci(mean: Any, half: Any, places: int) -> str:
+    """"mean ± half" with ``places`` decimals ("mean ± n/a" with no interval, "n/a" with no
+    mean)."""
+    if mean is None or not math.isfinite(float(mean)):
+        return "n/a"
+    return f"{fmt_fixed(mean, places)} ± {fmt_fixed(half, places)}"
 
 
 def best_two(values: list[float], higher: bool) -> dict[int, int]:
@@ -70,11 +122,14 @@ def best_two(values: list[float], higher: bool) -> dict[int, int]:
     return out
 
 
-_CSS = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em}"
+_CSS = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;"
+        "line-height:1.4}.scroll{overflow-x:auto;max-width:100%}"
         "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;"
-        "padding:3px 8px;text-align:right}td:first-child,th:first-child{text-align:left}"
-        "th{background:#f2f2f2}img{max-width:100%}figure{margin:1em 0}"
-        ".note{color:#555;font-size:90%}")
+        "padding:3px 8px;text-align:right;white-space:nowrap}td:first-child,th:first-child"
+        "{text-align:left}th{background:#f2f2f2}img{max-width:100%;height:auto}"
+        "figure{margin:1.5em 0}figcaption{font-size:92%;color:#333;max-width:60em}"
+        "code{overflow-wrap:anywhere}p,li{overflow-wrap:anywhere}"
+        ".note{color:#555;font-size:90%;max-width:60em}nav ul{columns:2}")
 
 
 def page(title: str, body: str) -> str:

@@ -1,0 +1,296 @@
+"""The report's numbers: setup, summary and consensus tables, Pearson, curves over time.
+
+Every table cell is computed from the runs (pandas rows of :func:`~patrol_env.study.store.
+load_results`); means come with the half-width of their 95 % Student-t confidence interval and
+proportions with their 95 % Wilson interval; each column has one precision (three significant
+digits of its largest value, :func:`~patrol_env.study.tables.decimals`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from patrol_env.study.tables import (
+    Table,
+    best_two,
+    decimals,
+    fmt_ci,
+    fmt_fixed,
+    t_interval,
+    wilson,
+)
+
+#: fewest points for which a Pearson p-value is reported (r is given from 3 points on)
+MIN_P_POINTS = 10
+#: idleness metrics of the summary table and figures: (column, label)
+IDLENESS = (("avg_idleness", "avg idleness (s)"), ("time_avg_idleness", "time-avg idleness (s)"),
+            ("worst_idleness", "worst idleness (s)"))
+#: config fields never shown in the setup (the runner sets them, they do not change a run)
+_HIDDEN = ("record_series", "record_trajectories")
+
+
+def algorithm_order(names) -> list[str]:
+    """Distinct algorithm names: registry order (``baselines.ALGORITHMS``), then the rest
+    (learned models) alphabetically."""
+    import baselines
+
+    reg = {a: k for k, a in enumerate(baselines.ALGORITHMS)}
+    uniq = list(dict.fromkeys(names))
+    return sorted(uniq, key=lambda a: (reg.get(a.upper(), len(reg)), a))
+
+
+def pearson(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
+    """Pearson r and p of two samples.  r needs 3 points and non-constant inputs (else r = p =
+    None and ``why`` says so); p is reported from ``MIN_P_POINTS`` points on (``why`` names
+    the omission below that)."""
+    from scipy.stats import pearsonr
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n = len(x)
+    if n < 3:
+        return {"r": None, "p": None, "n": n, "why": f"n/a: {n} run(s) reached consensus "
+                                                     "(needs at least 3)"}
+    for name, v in (("algebraic connectivity", x), ("consensus time", y)):
+        if np.ptp(v) == 0:
+            return {"r": None, "p": None, "n": n, "why": f"n/a: {name} is constant"}
+    r, p = pearsonr(x, y)
+    if n < MIN_P_POINTS:
+        return {"r": float(r), "p": None, "n": n,
+                "why": f"p omitted: {n} points (reported from {MIN_P_POINTS})"}
+    return {"r": float(r), "p": float(p), "n": n, "why": ""}
+
+
+def config_columns(df) -> list[tuple[str, str]]:
+    """(PatrolConfig field, its column in ``df``) for every field present as a column."""
+    from patrol_env.config import PatrolConfig
+
+    out = []
+    for f in fields(PatrolConfig):
+        if f.name in _HIDDEN:
+            continue
+        col = f"cfg_{f.name}" if f"cfg_{f.name}" in df.columns else f.name
+        if col in df.columns:
+            out.append((f.name, col))
+    return out
+
+
+def _text(v: Any) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "None"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def _seeds_text(seeds) -> str:
+    s = sorted({int(x) for x in seeds})
+    if s and s == list(range(s[0], s[-1] + 1)) and len(s) > 2:
+        return f"{s[0]}..{s[-1]} ({len(s)} seeds)"
+    return f"{', '.join(map(str, s))} ({len(s)} seed{'s' if len(s) != 1 else ''})"
+
+
+def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> list[Table]:
+    """The study's setup: what produced the results, every config field that is the same in
+    every run, and the ones that vary (with their values).  Generic over PatrolConfig fields:
+    a field added to the config shows up here as soon as runs store it."""
+    import patrol_env
+
+    rows = [["results", source]]
+    if study:
+        rows.append(["study", study])
+    algs = algorithm_order(df["algorithm"]) if "algorithm" in df else []
+    rows.append(["algorithms", ", ".join(algs) or "none"])
+    if "params" in df:
+        ps = sorted({(a, p) for a, p in zip(df["algorithm"], df["params"])
+                     if isinstance(p, str) and p not in ("{}", "")})
+        for a, p in ps:
+            rows.append([f"parameters of {a}", ", ".join(f"{k}={_text(v)}" for k, v in
+                                                          json.loads(p).items())])
+    if "seed" in df:
+        rows.append(["seeds", _seeds_text(df["seed"])])
+    rows.append(["runs", str(len(df))])
+    if "version" in df:
+        vs = sorted({str(v) for v in df["version"].dropna()})
+        rows.append(["patrol_env version of the runs", ", ".join(vs) or "unknown"])
+    rows.append(["report written by", f"patrol_env {patrol_env.__version__}"])
+    if study and study in specs:
+        tr = specs[study].get("trajectory_seeds")
+        if tr is not None:
+            rows.append(["trajectories kept for seeds", ", ".join(map(str, tr)) or "none"])
+    what = Table("Study", ["item", "value"], rows)
+    fixed, varied = [], []
+    for name, col in config_columns(df):
+        vals = sorted({_text(v) for v in df[col]}, key=_natural)
+        if name == "action_mode" and "algorithm" in df and len(vals) > 1:
+            per = {a: _text(m) for a, m in zip(df["algorithm"], df[col])}
+            varied.append([name, "per algorithm: " + ", ".join(f"{a} {per[a]}" for a in algs)])
+        elif len(vals) == 1:
+            fixed.append([name, vals[0]])
+        else:
+            varied.append([name, ", ".join(vals)])
+    if "map" in df:
+        paths = sorted({str(m) for m in df["map"]})
+        fixed = [r if r[0] != "map" else ["map", ", ".join(paths)] for r in fixed]
+    out = [what, Table("Configuration fixed for every run", ["field", "value"], fixed,
+                       note="Every PatrolConfig field stored with the runs (docs/model.md "
+                            "explains each); times in s, lengths in m.")]
+    out.append(Table("Configuration that varies", ["field", "values"],
+                     varied or [["(none)", "every run has the same configuration"]],
+                     note="Each combination of the varying fields other than noise and seed "
+                          "is a section of its own below."))
+    return out
+
+
+def _natural(s: str):
+    try:
+        return (0, float(s), s)
+    except ValueError:
+        return (1, 0.0, s)
+
+
+def _cells(df, col: str) -> list[float]:
+    return df[col].dropna().astype(float).tolist() if col in df else []
+
+
+def summary_table(df, algs: list[str], noises: list[float]) -> Table:
+    """Per noise level and algorithm: runs, the three idleness measures and the F-score, each
+    as mean ± 95 % CI half-width; best two per noise level and column marked (lower idleness,
+    higher F)."""
+    metrics = [*IDLENESS, ("f_score", "F-score")]
+    cols = ["noise", "algorithm", "runs", *[lab for _, lab in metrics]]
+    cells: list[list[tuple]] = []
+    keys: list[tuple[float, str]] = []
+    for p in noises:
+        for a in algs:
+            s = df[(df["algorithm"] == a) & (df["noise"] == p)]
+            if s.empty:
+                continue
+            keys.append((p, a))
+            cells.append([t_interval(_cells(s, c)) for c, _ in metrics])
+    places = [decimals([c[k][0] for c in cells] + [c[k][1] for c in cells])
+              for k in range(len(metrics))]
+    rows = [[f"{p:g}", a, str(max(c[k][2] for k in range(len(metrics)))),
+             *[fmt_ci(c[k][0], c[k][1], places[k]) for k in range(len(metrics))]]
+            for (p, a), c in zip(keys, cells)]
+    marks: dict[tuple[int, int], int] = {}
+    for p in noises:
+        idx = [i for i, (q, _) in enumerate(keys) if q == p]
+        for k, (col, _) in enumerate(metrics):
+            best = best_two([cells[i][k][0] for i in idx], higher=col == "f_score")
+            marks.update({(idx[i], 3 + k): m for i, m in best.items()})
+    return Table("Summary: idleness and F-score per noise level", cols, rows, marks,
+                 "Each cell: mean ± half-width of the 95 % Student-t confidence interval over "
+                 "the runs of the row ('± n/a': a single run). Avg idleness: mean over vertices "
+                 "of each vertex's mean revisit interval; time-avg: time average of the mean "
+                 "instantaneous idleness; worst: longest revisit interval. F-score of the team's "
+                 "beliefs at the end. Best two per noise level and column: bold, italic (lower "
+                 "idleness, higher F is better).")
+
+
+def consensus_frame(df, algs: list[str], noises: list[float]):
+    """Per (algorithm, noise): runs, TP runs and proportion, FP mean and CI half-width,
+    consensus-time mean, CI half-width and how many runs reached consensus."""
+    import pandas as pd
+
+    recs = []
+    for a in algs:
+        for p in noises:
+            s = df[(df["algorithm"] == a) & (df["noise"] == p)]
+            if s.empty:
+                continue
+            k = int((s["tp_consensus"] > 0).sum())
+            fp, fph, _ = t_interval(_cells(s, "fp_consensus"))
+            ct, cth, reached = t_interval(_cells(s, "consensus_time"))
+            recs.append({"algorithm": a, "noise": p, "runs": len(s), "tp_runs": k,
+                         "tp": k / len(s), "fp": fp, "fp_ci": fph, "ct": ct, "ct_ci": cth,
+                         "reached": reached})
+    return pd.DataFrame(recs, columns=["algorithm", "noise", "runs", "tp_runs", "tp", "fp",
+                                       "fp_ci", "ct", "ct_ci", "reached"]
+                        ).set_index(["algorithm", "noise"])
+
+
+def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
+    """One table per (noise, algorithm): TP consensus proportion with its Wilson interval, FP
+    consensus count and time to 85 % consensus (mean ± CI, over the runs that reached it)."""
+    keys = [(p, a) for p in noises for a in algs if (a, p) in cf.index]
+    recs = [cf.loc[(a, p)] for p, a in keys]
+    dfp = decimals([r["fp"] for r in recs] + [r["fp_ci"] for r in recs])
+    dct = decimals([r["ct"] for r in recs] + [r["ct_ci"] for r in recs])
+    rows, marks = [], {}
+    for (p, a), r in zip(keys, recs):
+        lo, hi = wilson(int(r["tp_runs"]), int(r["runs"]))
+        reached = int(r["reached"])
+        rows.append([f"{p:g}", a, str(int(r["runs"])),
+                     f"{r['tp']:.2f} [{lo:.2f}, {hi:.2f}]", fmt_ci(r["fp"], r["fp_ci"], dfp),
+                     fmt_ci(r["ct"], r["ct_ci"], dct) if reached else "not reached",
+                     f"{reached}/{int(r['runs'])}"])
+    for p in noises:
+        idx = [i for i, (q, _) in enumerate(keys) if q == p]
+        for j, key, hi in ((3, "tp", True), (4, "fp", False), (5, "ct", False)):
+            vals = [recs[i][key] for i in idx]
+            vals = [None if v is None or (isinstance(v, float) and math.isnan(v)) else v
+                    for v in vals]
+            marks.update({(idx[i], j): m for i, m in best_two(vals, hi).items()})
+    return [Table("Consensus on the anomaly per noise level",
+                  ["noise", "algorithm", "runs", "TP consensus [95 % CI]", "FP consensus",
+                   "time to 85 % consensus (s)", "reached"], rows, marks,
+                  "TP consensus: proportion of runs ending with positive consensus (>= q robots "
+                  "hold 1) on an anomalous vertex, with its 95 % Wilson interval. FP consensus: "
+                  "non-anomalous vertices with positive consensus at the end, mean ± 95 % CI "
+                  "per run. Time to 85 % consensus (>= q robots with every belief correct): "
+                  "mean ± 95 % CI over the runs that reached it ('reached' counts them). Best "
+                  "two per noise level: bold, italic (higher TP, lower FP and time).")]
+
+
+def pearson_table(df, noises: list[float]) -> tuple[Table, dict[float, dict]]:
+    """Pearson r, p of consensus time vs algebraic connectivity per noise level."""
+    stats, rows = {}, []
+    for p in noises:
+        s = df[(df["noise"] == p) & df["consensus_time"].notna()]
+        st = pearson(s["algebraic_connectivity"].to_numpy(), s["consensus_time"].to_numpy())
+        stats[p] = st
+        rows.append([f"{p:g}", str(st["n"]), fmt_fixed(st["r"], 2),
+                     "n/a" if st["p"] is None else f"{st['p']:.2g}", st["why"] or "-"])
+    return Table("Consensus time vs algebraic connectivity (Pearson)",
+                 ["noise", "runs reaching consensus", "r", "p", "note"], rows,
+                 note=f"Over every run of the noise level that reached consensus (all "
+                      f"algorithms pooled). r needs 3 points; p is given only from "
+                      f"{MIN_P_POINTS} points (it assumes bivariate normality, which a few "
+                      f"points cannot support).") , stats
+
+
+def curves(store, df, grid: np.ndarray, kind: str, column: int,
+           hold: bool) -> dict[float, dict[str, np.ndarray]]:
+    """Per (noise, algorithm) the runs' values of ``kind`` column ``column`` on ``grid``
+    (an (runs, len(grid)) array): sample-and-hold (``hold``) or linear interpolation."""
+    acc: dict[tuple[float, str], list[np.ndarray]] = {}
+    for jid, a, p in zip(df["job_id"], df["algorithm"], df["noise"]):
+        s = store.series(jid, kind)
+        if s is None or len(s) == 0:
+            continue
+        if hold:
+            idx = np.clip(np.searchsorted(s[:, 0], grid, side="right") - 1, 0, len(s) - 1)
+            acc.setdefault((p, a), []).append(s[idx, column])
+        else:
+            acc.setdefault((p, a), []).append(np.interp(grid, s[:, 0], s[:, column]))
+    out: dict[float, dict[str, np.ndarray]] = {}
+    for (p, a), runs in acc.items():
+        out.setdefault(p, {})[a] = np.asarray(runs, dtype=np.float64)
+    return out
+
+
+def mean_error_curves(store, df, grid: np.ndarray) -> dict[float, dict[str, np.ndarray]]:
+    """Mean system error per (noise, algorithm) on ``grid`` (sample-and-hold of each run)."""
+    return {p: {a: r.mean(axis=0) for a, r in d.items()}
+            for p, d in curves(store, df, grid, "series", 1, hold=True).items()}
+
+
+def map_label(spec: Any) -> str:
+    """A map's short name (a file's stem)."""
+    return Path(str(spec)).name
