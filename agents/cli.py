@@ -3,7 +3,7 @@
 ::
 
     patrol-env train --map office --robots 4 --timesteps 100000 --out runs/office4
-    patrol-env evaluate runs/office4 --seeds 0 1 2 --baselines RAND CR
+    patrol-env evaluate runs/office4 --seeds 3 --baselines RAND,CR
     patrol-env run --alg ppo:runs/office4 --map office --robots 4
 
 Importing this module needs neither torch nor stable-baselines3; the commands do.
@@ -60,16 +60,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if (rc := _rl_missing("evaluate")) is not None:
         return rc
     from agents.evaluate import compare, comparison_table, evaluate
+    from patrol_env.cliargs import parse_seeds, split_names
 
+    seeds = parse_seeds(args.seeds)
     overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),
                                    ("n_robots", args.robots)) if v is not None}
     if args.json:
-        summaries = evaluate(args.model, args.map, args.seeds,
+        summaries = evaluate(args.model, args.map, seeds,
                              deterministic=not args.stochastic, **overrides)
         for s in summaries:
             print(json.dumps(s, default=float))
         return 0
-    results = compare(args.model, args.map, args.seeds, baselines=args.baselines,
+    results = compare(args.model, args.map, seeds, baselines=split_names(args.baselines or ["RAND,CR"]),
                       best=args.best, deterministic=not args.stochastic, **overrides)
     print(comparison_table(results), file=sys.stdout)
     return 0
@@ -77,22 +79,31 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def add_parsers(sub: Any) -> None:
     """Add ``train`` and ``evaluate`` to the ``patrol-env`` subcommands."""
-    t = sub.add_parser("train", help="train MaskablePPO on the single-agent decision view")
+    t = sub.add_parser("train", help="train MaskablePPO on the single-agent decision view",
+                       description="Train MaskablePPO on the single-agent decision view; the "
+                                   "model and its env config go to --out.")
     t.add_argument("--map", default="office", help="built-in name or .graph path")
-    t.add_argument("--robots", type=int, default=8)
+    t.add_argument("--robots", type=int, default=8, help="team size")
     t.add_argument("--timesteps", type=int, default=100_000, help="total decisions")
-    t.add_argument("--noise", type=float, default=0.0)
-    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--noise", type=float, default=0.0, help="sensor flip probability")
+    t.add_argument("--seed", type=int, default=0, help="training seed")
     t.add_argument("--out", required=True, help="training directory (model.zip, logs, ...)")
     t.add_argument("--n-envs", type=int, default=1, help="parallel envs (<= cores)")
-    t.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy")
-    t.add_argument("--duration", type=float, help="episode length (s), default 3600")
-    t.add_argument("--reward", choices=("idleness", "visit", "none"))
-    t.add_argument("--reward-f-weight", type=float)
-    t.add_argument("--reward-consensus-bonus", type=float)
-    t.add_argument("--idleness-scale", type=float)
-    t.add_argument("--action-mode", choices=("neighbors", "any"))
-    t.add_argument("--attribution", choices=("robot", "event"), default="robot")
+    t.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy",
+                   help="vectorised env kind (subproc: one process per env)")
+    t.add_argument("--duration", type=float, help="episode length (s) (default: 3600)")
+    t.add_argument("--reward", choices=("idleness", "visit", "none"),
+                   help="PatrolConfig.reward (default: idleness)")
+    t.add_argument("--reward-f-weight", type=float, help="PatrolConfig.reward_f_weight "
+                                                         "(default: 0)")
+    t.add_argument("--reward-consensus-bonus", type=float,
+                   help="PatrolConfig.reward_consensus_bonus (default: 0)")
+    t.add_argument("--idleness-scale", type=float, help="PatrolConfig.idleness_scale "
+                                                        "(default: 100)")
+    t.add_argument("--action-mode", choices=("neighbors", "any"),
+                   help="PatrolConfig.action_mode (default: neighbors)")
+    t.add_argument("--attribution", choices=("robot", "event"), default="robot",
+                   help="which decision a reward is credited to")
     t.add_argument("--time-gamma", type=float, default=1.0,
                    help="discount per simulated second inside a decision's reward")
     t.add_argument("--robot-id", action="store_true", help="append a robot-id one-hot")
@@ -103,14 +114,22 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train)
 
-    e = sub.add_parser("evaluate", help="evaluate a trained model against baselines")
+    e = sub.add_parser("evaluate", help="evaluate a trained model against baselines",
+                       description="Evaluate a trained model on its training env (flags "
+                                   "override it) and compare it with baselines on the same "
+                                   "seeds.")
     e.add_argument("model", help="training directory or model .zip")
     e.add_argument("--map", help="map (default: the training map)")
-    e.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    e.add_argument("--seeds", default="3",
+                   help="N (seeds 0..N-1), A-B (A..B) or a comma list, as in study")
     e.add_argument("--robots", type=int, help="team size (default: the training one)")
-    e.add_argument("--noise", type=float)
-    e.add_argument("--duration", type=float)
-    e.add_argument("--baselines", nargs="*", default=["RAND", "CR"])
+    e.add_argument("--noise", type=float, help="sensor flip probability (default: the "
+                                               "training one)")
+    e.add_argument("--duration", type=float, help="episode length in s (default: the "
+                                                  "training one)")
+    e.add_argument("--baselines", action="append", metavar="A[,B...]",
+                   help="baselines to compare with, comma-separated and/or repeated "
+                        "(default: RAND,CR)")
     e.add_argument("--best", action="store_true", help="also the best of all baselines")
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
     e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from typing import Any
 
 
-def rollout(env: Any, policy: Any, seed: int | None = None) -> dict[str, Any]:
+def rollout(env: Any, policy: Any, seed: int | None = None,
+            on_step: Callable[[Any], None] | None = None) -> dict[str, Any]:
     """Reset ``env`` and ``policy`` with ``seed``, run to the end, return ``env.summary()``.
 
     ``policy`` follows the :mod:`baselines.base` protocol (``reset(env, seed)`` and
@@ -16,6 +18,9 @@ def rollout(env: Any, policy: Any, seed: int | None = None) -> dict[str, Any]:
     A policy whose ``needs_observations`` attribute is False (every scripted baseline) runs with
     the env's ``step_mode = "light"``: no observation vectors and no per-step metrics dict are
     built, which roughly halves the episode time; the trajectories are the same.
+
+    ``on_step(env)``, when given, is called after the reset and after every step (e.g. to draw
+    frames: :func:`patrol_env.render.record_episode`); it must not change the episode.
     """
     t0 = time.perf_counter()
     base = env.unwrapped
@@ -23,11 +28,15 @@ def rollout(env: Any, policy: Any, seed: int | None = None) -> dict[str, Any]:
     mode = base.step_mode
     obs, infos = env.reset(seed=seed)
     policy.reset(env, seed=seed)
+    if on_step is not None:
+        on_step(env)
     try:
         if light:  # the policy reads only the view and infos' decision/goal flags
             base.step_mode = "light"
         while env.agents:
             obs, _, _, _, infos = env.step(policy.act(obs, infos))
+            if on_step is not None:
+                on_step(env)
     finally:
         base.step_mode = mode
     out = base.summary()

@@ -133,7 +133,7 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
                      "--duration", "100", "--out", str(out), "--no-progress",
                      "--checkpoint-every", "0"]) == 0
     assert (out / "model.zip").is_file()
-    assert cli_main(["evaluate", str(out), "--seeds", "0", "--baselines", "RAND"]) == 0
+    assert cli_main(["evaluate", str(out), "--seeds", "1", "--baselines", "RAND"]) == 0
     text = capsys.readouterr().out
     assert "PPO" in text and "RAND" in text and "avg_idleness" in text
 
@@ -187,3 +187,17 @@ def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     out = write_report(db, tmp_path / "report")
     md = Path(out["markdown"]).read_text()
     assert f"| ppo:{smoke_run.out_dir} |" in md and "| RAND |" in md
+
+
+def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):
+    """`patrol-env run --alg ppo:DIR` runs the training env (ring, 2 robots, 200 s) without
+    any flag; a flag overrides one field and the setup says so."""
+    assert cli_main(["run", "--alg", f"ppo:{smoke_run.out_dir}"]) == 0
+    out = capsys.readouterr().out
+    assert "ring (" in out and "training config" in out
+    assert any(line.split()[:2] == ["robots", "2"] for line in out.splitlines())
+    assert any(line.split() == ["time", "200"] for line in out.splitlines())
+    assert cli_main(["run", "--alg", f"ppo:{smoke_run.out_dir}", "--duration", "100"]) == 0
+    out = capsys.readouterr().out
+    assert "from the command line: duration" in out
+    assert any(line.split() == ["time", "100"] for line in out.splitlines())

@@ -18,7 +18,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from patrol_env.cliargs import parse_seeds, split_names
 from patrol_env.study.spec import PRESETS, StudyError, StudySpec, available_algorithms, preset
+
+__all__ = ["add_parsers", "parse_seeds", "parse_value", "spec_from_args"]
 
 
 def parse_value(text: str) -> Any:
@@ -46,19 +49,6 @@ def _floats(text: str) -> tuple[float, ...]:
         raise StudyError(f"expected numbers like '0,0.05,0.1', got {text!r}") from None
 
 
-def parse_seeds(text: str) -> tuple[int, ...]:
-    """``20`` (seeds 0..19), ``5-9`` (5..9) or ``1,4,7``."""
-    try:
-        if "," in text:
-            return tuple(int(x) for x in text.split(",") if x.strip())
-        if "-" in text.strip("-"):
-            a, b = text.split("-", 1)
-            return tuple(range(int(a), int(b) + 1))
-        return tuple(range(int(text)))
-    except ValueError:
-        raise StudyError(f"--seeds: expected N, A-B or a comma list, got {text!r}") from None
-
-
 def _pair(text: str, flag: str) -> tuple[str, str]:
     if "=" not in text:
         raise StudyError(f"{flag} expects KEY=VALUE, got {text!r}")
@@ -70,14 +60,13 @@ def _algorithms(values: list[str]) -> tuple[str, ...]:
     import baselines
 
     out: list[str] = []
-    for v in values:
-        for name in [x.strip() for x in v.split(",") if x.strip()] if ":" not in v else [v]:
-            if name.lower() == "all":
-                out += list(baselines.ALGORITHMS)
-            elif name.lower() == "available":
-                out += list(available_algorithms())
-            else:
-                out.append(name)
+    for name in split_names(values):  # baselines and KIND:PATH models, mixed
+        if name.lower() == "all":
+            out += list(baselines.ALGORITHMS)
+        elif name.lower() == "available":
+            out += list(available_algorithms())
+        else:
+            out.append(name)
     return tuple(dict.fromkeys(out))
 
 
@@ -133,7 +122,11 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
     if args.seeds:
         d["seeds"] = parse_seeds(args.seeds)
     if args.trajectory_seeds is not None:
-        d["trajectory_seeds"] = tuple(int(x) for x in args.trajectory_seeds.split(",") if x)
+        try:
+            d["trajectory_seeds"] = tuple(int(x) for x in args.trajectory_seeds.split(",") if x)
+        except ValueError:
+            raise StudyError(f"--trajectory-seeds: expected a comma list of seeds like 0,1, "
+                             f"got {args.trajectory_seeds!r}") from None
     if args.name:
         d["name"] = args.name
     return StudySpec.from_dict(d)
@@ -143,29 +136,37 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("study definition (flags override the preset / TOML file)")
     g.add_argument("--preset", choices=PRESETS, help="a named study (reference needs --map)")
     g.add_argument("--config", metavar="FILE.toml", help="study definition file")
-    g.add_argument("--name", help="study name stored with the results")
+    g.add_argument("--name", help="study name stored with the results (default: study, or "
+                                  "the preset's)")
     g.add_argument("--map", action="append", help="map name or .graph path (repeat to vary)")
-    g.add_argument("--alg", action="append",
-                   help="algorithm(s): RAND,CR,... or KIND:PATH; 'all' / 'available'")
-    g.add_argument("--noise", help="noise levels, e.g. 0,0.05,0.1,0.2")
-    g.add_argument("--seeds", help="N (0..N-1), A-B or a comma list")
-    g.add_argument("--robots", type=int, help="n_robots")
-    g.add_argument("--duration", type=float, help="episode length (s)")
-    g.add_argument("--comm-range", type=float)
-    g.add_argument("--comm-timeout", type=float)
+    g.add_argument("--alg", action="append", metavar="A[,B...]",
+                   help="algorithms, comma-separated and/or repeated: baseline names, "
+                        "KIND:PATH of learned models (--alg CR,ppo:runs/x), 'all' or "
+                        "'available' (default: the preset's, else RAND)")
+    g.add_argument("--noise", metavar="P[,P...]",
+                   help="noise levels, e.g. 0,0.05,0.1,0.2 (default: the preset's, else 0)")
+    g.add_argument("--seeds", help="N (seeds 0..N-1), A-B (A..B) or a comma list (default: "
+                                   "the preset's, else 0)")
+    g.add_argument("--robots", type=int, help="fix n_robots")
+    g.add_argument("--duration", type=float, help="fix the episode length (s)")
+    g.add_argument("--comm-range", type=float, help="fix comm_range (m)")
+    g.add_argument("--comm-timeout", type=float, help="fix comm_timeout (s)")
     g.add_argument("--set", action="append", metavar="FIELD=VALUE",
                    help="fix any PatrolConfig field (lists as 30,0,12)")
     g.add_argument("--grid", action="append", metavar="FIELD=V1,V2",
                    help="vary any PatrolConfig field over values")
     g.add_argument("--param", action="append", metavar="ALG.NAME=VALUE",
                    help="an algorithm parameter")
-    g.add_argument("--trajectory-seeds", help="seeds whose runs keep trajectories (default 0)")
+    g.add_argument("--trajectory-seeds", metavar="S[,S...]",
+                   help="comma list of the seeds whose runs keep trajectories (default: 0)")
 
 
 def _add_run_flags(p: argparse.ArgumentParser, db_required: bool) -> None:
     p.add_argument("--db", required=db_required, help="results database (SQLite)")
-    p.add_argument("--workers", type=int, help="local processes (default: all cores)")
-    p.add_argument("--executor", choices=("local", "dask"), default="local")
+    p.add_argument("--workers", type=int, help="local processes (default: all cores; 1 runs "
+                                               "in this process)")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="where the runs execute")
     p.add_argument("--scheduler", help="Dask scheduler address (with --executor dask)")
     p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -262,28 +263,31 @@ def add_parsers(sub: Any) -> None:
     s.add_argument("--export", action="append", metavar="FILE",
                    help="also export the study's rows (.csv or .parquet; repeatable)")
     s.add_argument("--dry-run", action="store_true", help="validate and count jobs only")
+    s.epilog = "--db is required unless --dry-run is given."
     s.set_defaults(func=_needs_db(cmd_study))
     r = sub.add_parser("report", help="Markdown + HTML report with figures of a study",
                        description=cmd_report.__doc__)
     r.add_argument("results", help="results database (.sqlite) or a .csv/.parquet export")
     r.add_argument("--out", required=True, help="output directory")
-    r.add_argument("--study", help="only the runs of this study")
-    r.add_argument("--run", help="job id (prefix) of the trajectory/network run")
+    r.add_argument("--study", help="only the runs of this study (default: every run)")
+    r.add_argument("--run", help="job id (prefix) of the trajectory/network run (default: "
+                                 "lowest seed, first algorithm, lowest noise)")
     r.add_argument("--window", type=float, default=300.0,
                    help="seconds of trajectory drawn (0: the whole episode)")
     r.add_argument("--quiet", action="store_true", help="do not print the tables")
     r.set_defaults(func=cmd_report)
     e = sub.add_parser("export", help="export study results to CSV or Parquet",
                        description=cmd_export.__doc__)
-    e.add_argument("db")
+    e.add_argument("db", help="results database (.sqlite)")
     e.add_argument("out", help="file name ending in .csv or .parquet")
-    e.add_argument("--study")
+    e.add_argument("--study", help="only the runs of this study (default: every run)")
     e.set_defaults(func=cmd_export)
     d = sub.add_parser("demo", help="a short study on the default map: table + report",
                        description=cmd_demo.__doc__)
     d.add_argument("--out", default="results/demo", help="report directory")
-    d.add_argument("--map", default="office")
-    d.add_argument("--seeds", help="N, A-B or a comma list (default 3)")
+    d.add_argument("--map", default="office", help="built-in map name or .graph path")
+    d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, "
+                                   "seeds 0..2)")
     _add_run_flags(d, db_required=False)
     d.set_defaults(func=cmd_demo)
 

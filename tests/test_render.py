@@ -1,0 +1,80 @@
+"""Rendering: frames, a robot palette apart from the belief colours, animation export."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib import colormaps
+from matplotlib.colors import to_rgb
+
+import baselines
+import patrol_env
+from patrol_env.render import (
+    BELIEF_CMAP,
+    ROBOT_COLOURS,
+    UNDECIDED,
+    Renderer,
+    animation_writer,
+    belief_scores,
+    record_episode,
+)
+
+
+def test_robot_colours_are_apart_from_the_belief_colours():
+    """Every robot colour is >= 0.3 (RGB distance) from every colour of the belief map and
+    from the undecided grey, and the robot colours differ from each other."""
+    ref = np.vstack([colormaps[BELIEF_CMAP](np.linspace(0, 1, 256))[:, :3], [UNDECIDED[:3]]])
+    for c in ROBOT_COLOURS:
+        assert np.linalg.norm(ref - np.array(to_rgb(c)), axis=1).min() >= 0.3, c
+    assert len(set(ROBOT_COLOURS)) == len(ROBOT_COLOURS)
+
+
+def test_belief_scores_by_hand():
+    """Beliefs of 4 robots on 3 vertices: all 1 -> 1; two 1 and two -1 -> 0.5; three 0 ->
+    undecided."""
+    b = np.array([[1, 1, 0], [1, 1, 0], [1, -1, 0], [1, -1, -1]])
+    score, unsure = belief_scores(b)
+    np.testing.assert_allclose(score, [1.0, 0.5, 0.375])
+    assert unsure.tolist() == [False, False, True]
+
+
+def test_frame_with_ids_and_radio_range_fits_the_map():
+    """A frame is an HxWx3 uint8 image as wide as asked, its height following the map's
+    aspect (no wide empty margins); options draw without error."""
+    env = patrol_env.make("office", n_robots=3, duration=50.0)
+    patrol_env.rollout(env, baselines.make("CR"), seed=0)
+    u = env.unwrapped
+    img = Renderer(u.graph, u.config, (800, 600), vertex_ids=True, radio_range=True).draw(u.sim)
+    assert img.dtype == np.uint8 and img.shape[1] == 800 and img.shape[2] == 3
+    assert img.shape[0] <= 600
+    assert (img < 250).any(axis=2).mean() > 0.05  # something is drawn
+
+
+def test_record_episode_writes_a_gif_of_the_same_episode(tmp_path):
+    """A 5-frame GIF of a short episode; drawing does not change the summary."""
+    from PIL import Image
+
+    def episode():
+        return patrol_env.make("office", n_robots=3, duration=60.0, noise=0.1)
+
+    plain = patrol_env.rollout(episode(), baselines.make("CR"), seed=2)
+    out = tmp_path / "a" / "ep.gif"
+    drawn = record_episode(episode(), baselines.make("CR"), 2, out, frames=5, fps=5)
+    assert drawn["animation"]["frames"] == 5
+    with Image.open(out) as im:
+        assert im.n_frames == 5
+    for k in ("avg_idleness", "f_score", "exchanges", "decisions", "time_avg_idleness"):
+        assert drawn[k] == plain[k], k
+
+
+def test_animation_file_names_are_checked(tmp_path):
+    """Only .gif and .mp4; .mp4 names ffmpeg when it is missing; fps must be >= 1."""
+    from matplotlib import animation
+
+    with pytest.raises(ValueError, match=".gif or .mp4"):
+        animation_writer(tmp_path / "x.avi", 10)
+    with pytest.raises(ValueError, match="fps"):
+        animation_writer(tmp_path / "x.gif", 0)
+    if not animation.writers.is_available("ffmpeg"):
+        with pytest.raises(ValueError, match="ffmpeg"):
+            animation_writer(tmp_path / "x.mp4", 10)
