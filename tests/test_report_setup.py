@@ -76,10 +76,11 @@ def test_setup_lists_every_config_field_fixed_or_varied():
     noise is varied with its two values, the version and source are named."""
     df = _runs()
     what, fixed, varied = setup_tables(df, "/x/r.sqlite", None, {})
-    shown = {r[0] for r in fixed.rows} | {r[0] for r in varied.rows}
+    pairs = [r[k:k + 2] for r in fixed.rows for k in range(0, len(r), 2) if r[k]]
+    shown = {p[0] for p in pairs} | {r[0] for r in varied.rows}
     expected = {f.name for f in fields(PatrolConfig)} - {"record_series", "record_trajectories"}
     assert expected <= shown
-    assert ["noise", "0, 0.1"] in varied.rows and ["duration", "3600"] in fixed.rows
+    assert ["noise", "0, 0.1"] in varied.rows and ["duration", "3600"] in pairs
     items = dict(what.rows)
     assert items["results"] == "/x/r.sqlite" and items["patrol_env version of the runs"] == "0.1.0"
     assert items["seeds"] == "0, 1 (2 seeds)" and items["algorithms"] == "RAND, CR"
@@ -95,7 +96,7 @@ def test_setup_shows_a_field_the_config_gains(monkeypatch):
 
     monkeypatch.setattr("patrol_env.config.PatrolConfig", Wider)
     _, fixed, _ = setup_tables(_runs(fidelity="exact"), "db", None, {})
-    assert ["fidelity", "exact"] in fixed.rows
+    assert ["fidelity", "exact"] in [r[k:k + 2] for r in fixed.rows for k in range(0, len(r), 2)]
 
 
 def test_report_killed_mid_write_keeps_the_previous_one(tmp_path, monkeypatch):

@@ -31,6 +31,8 @@ MIN_P_POINTS = 10
 #: idleness metrics of the summary table and figures: (column, label)
 IDLENESS = (("avg_idleness", "avg idleness (s)"), ("time_avg_idleness", "time-avg idleness (s)"),
             ("worst_idleness", "worst idleness (s)"))
+#: field/value pairs per row of the fixed-configuration table (a compact block)
+SETUP_PAIRS_PER_ROW = 3
 #: config fields never shown in the setup (the runner sets them, they do not change a run)
 _HIDDEN = ("record_series", "record_trajectories")
 
@@ -123,7 +125,7 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
         tr = specs[study].get("trajectory_seeds")
         if tr is not None:
             rows.append(["trajectories kept for seeds", ", ".join(map(str, tr)) or "none"])
-    what = Table("Study", ["item", "value"], rows)
+    what = Table("Study", ["item", "value"], rows, text_columns=(0, 1))
     fixed, varied = [], []
     for name, col in config_columns(df):
         vals = sorted({_text(v) for v in df[col]}, key=_natural)
@@ -137,13 +139,18 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
     if "map" in df:
         paths = sorted({str(m) for m in df["map"]})
         fixed = [r if r[0] != "map" else ["map", ", ".join(paths)] for r in fixed]
-    out = [what, Table("Configuration fixed for every run", ["field", "value"], fixed,
-                       note="Every PatrolConfig field stored with the runs (docs/model.md "
-                            "explains each); times in s, lengths in m.")]
+    per = SETUP_PAIRS_PER_ROW
+    wide = [sum(fixed[k:k + per], []) for k in range(0, len(fixed), per)]
+    if wide and len(wide[-1]) < 2 * per:
+        wide[-1] += [""] * (2 * per - len(wide[-1]))
+    out = [what, Table("Configuration fixed for every run", ["field", "value"] * per, wide,
+                       note="Every PatrolConfig field stored with the runs, read across "
+                            "(docs/model.md explains each); times in s, lengths in m.",
+                       text_columns=tuple(range(2 * per)))]
     out.append(Table("Configuration that varies", ["field", "values"],
                      varied or [["(none)", "every run has the same configuration"]],
                      note="Each combination of the varying fields other than noise and seed "
-                          "is a section of its own below."))
+                          "is a section of its own below.", text_columns=(0, 1)))
     return out
 
 
@@ -184,13 +191,13 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
         for k, (col, _) in enumerate(metrics):
             best = best_two([cells[i][k][0] for i in idx], higher=col == "f_score")
             marks.update({(idx[i], 3 + k): m for i, m in best.items()})
-    return Table("Summary: idleness and F-score per noise level", cols, rows, marks,
+    return Table("Summary: idleness and F-score per noise level", cols, rows, marks, note=
                  "Each cell: mean ± half-width of the 95 % Student-t confidence interval over "
                  "the runs of the row ('± n/a': a single run). Avg idleness: mean over vertices "
                  "of each vertex's mean revisit interval; time-avg: time average of the mean "
                  "instantaneous idleness; worst: longest revisit interval. F-score of the team's "
                  "beliefs at the end. Best two per noise level and column: bold, italic (lower "
-                 "idleness, higher F is better).")
+                 "idleness, higher F is better).", text_columns=(0, 1))
 
 
 def consensus_frame(df, algs: list[str], noises: list[float]):
@@ -245,7 +252,8 @@ def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
                   "non-anomalous vertices with positive consensus at the end, mean ± 95 % CI "
                   "per run. Time to 85 % consensus (>= q robots with every belief correct): "
                   "mean ± 95 % CI over the runs that reached it ('reached' counts them). Best "
-                  "two per noise level: bold, italic (higher TP, lower FP and time).")]
+                  "two per noise level: bold, italic (higher TP, lower FP and time).",
+                  text_columns=(0, 1))]
 
 
 def pearson_table(df, noises: list[float]) -> tuple[Table, dict[float, dict]]:
@@ -258,7 +266,7 @@ def pearson_table(df, noises: list[float]) -> tuple[Table, dict[float, dict]]:
         rows.append([f"{p:g}", str(st["n"]), fmt_fixed(st["r"], 2),
                      "n/a" if st["p"] is None else f"{st['p']:.2g}", st["why"] or "-"])
     return Table("Consensus time vs algebraic connectivity (Pearson)",
-                 ["noise", "runs reaching consensus", "r", "p", "note"], rows,
+                 ["noise", "runs reaching consensus", "r", "p", "note"], rows, text_columns=(0, 4),
                  note=f"Over every run of the noise level that reached consensus (all "
                       f"algorithms pooled). r needs 3 points; p is given only from "
                       f"{MIN_P_POINTS} points (it assumes bivariate normality, which a few "

@@ -24,6 +24,14 @@ def colour(k: int) -> str:
     return PALETTE[k % len(PALETTE)]
 
 
+def _ink(background: str) -> str:
+    """Black or white, whichever reads on ``background``."""
+    from matplotlib.colors import to_rgb
+
+    r, g, b = to_rgb(background)
+    return "k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w"
+
+
 def save(fig: Figure, stem: Path) -> dict[str, Path]:
     """Write ``stem.png`` (120 dpi) and ``stem.svg``; return both paths."""
     stem.parent.mkdir(parents=True, exist_ok=True)
@@ -399,7 +407,8 @@ def network(exchanges: np.ndarray, n_robots: int, title: str, stem: Path) -> dic
         ax.text(0, 0, "no exchanges", ha="center", va="center")
     for r in range(n_robots):
         ax.scatter(*xy[r], s=420, color=colour(r), edgecolor="k", zorder=2)
-        ax.text(*xy[r], str(r), ha="center", va="center", fontsize=9, zorder=3)
+        ax.text(*xy[r], str(r), ha="center", va="center", fontsize=9, zorder=3,
+                color=_ink(colour(r)))
     ax.set_xlim(-1.3, 1.3)
     ax.set_ylim(-1.3, 1.3)
     ax.set_aspect("equal")

@@ -128,8 +128,8 @@ def _figure_runs(store, df, run, add, notes, window) -> None:
             "start vertex (square) to where it is at the end of the window (white circle); "
             "anomalous vertices are gold stars. Look for how the team splits the map (routes "
             "that overlap waste visits), parts of the map no robot reaches in the window, and "
-            "whether the anomaly lies on frequently travelled routes. `--run JOB_ID` picks "
-            "another run, `--window` another span.",
+            "whether the anomaly lies on frequently travelled routes. The report options "
+            "--run JOB_ID and --window SECONDS pick another run and span.",
             plots.trajectory(graph, routes, n, anomalies, f"Trajectories ({span}): {what}",
                              add.stem("trajectory"), window=window))
     elif graph is not None:
@@ -369,7 +369,8 @@ def _render(df_all, out: Path, store, run, source: str, study, window,
                  (str(r.get("error") or "").strip().splitlines() or ["?"])[-1][:120]]
                 for _, r in failed.iterrows()]
         ft = Table("Failed runs", ["algorithm", "seed", "noise", "job", "error"], rows,
-                   note="Full tracebacks are in the runs.error column of the database.")
+                   note="Full tracebacks are in the runs.error column of the database.",
+                   text_columns=(0, 3, 4))
         md += ["## Failed runs", "", ft.markdown()]
         toc.append(("failed", "Failed runs"))
         sections.append(f"<section id='failed'><h2>Failed runs</h2>{ft.html()}</section>")

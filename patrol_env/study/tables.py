@@ -17,6 +17,8 @@ class Table:
     rows: list[list[str]]
     marks: dict[tuple[int, int], int] = field(default_factory=dict)
     note: str = ""
+    #: columns of text, aligned left in HTML (the others are numbers, aligned right)
+    text_columns: tuple[int, ...] = (0,)
 
     def markdown(self) -> str:
         """GitHub-flavoured Markdown (best in bold, second best in italics)."""
@@ -34,14 +36,17 @@ class Table:
 
     def html(self) -> str:
         """An HTML table (best in bold, second best in italics)."""
-        head = "".join(f"<th>{html.escape(c)}</th>" for c in self.columns)
+        def td(j: int, tag: str = "td") -> str:
+            return f"<{tag} class='t'>" if j in self.text_columns else f"<{tag}>"
+
+        head = "".join(f"{td(j, 'th')}{html.escape(c)}</th>" for j, c in enumerate(self.columns))
         body = []
         for i, row in enumerate(self.rows):
             cells = []
             for j, c in enumerate(row):
                 m, t = self.marks.get((i, j)), html.escape(c)
-                cells.append(f"<td><strong>{t}</strong></td>" if m == 1 else
-                             f"<td><em>{t}</em></td>" if m == 2 else f"<td>{t}</td>")
+                cells.append(f"{td(j)}<strong>{t}</strong></td>" if m == 1 else
+                             f"{td(j)}<em>{t}</em></td>" if m == 2 else f"{td(j)}{t}</td>")
             body.append("<tr>" + "".join(cells) + "</tr>")
         note = f"<p class='note'>{html.escape(self.note)}</p>" if self.note else ""
         return (f"<h3>{html.escape(self.title)}</h3><div class='scroll'><table><thead><tr>"
@@ -125,11 +130,12 @@ def best_two(values: list[float], higher: bool) -> dict[int, int]:
 _CSS = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;"
         "line-height:1.4}.scroll{overflow-x:auto;max-width:100%}"
         "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;"
-        "padding:3px 8px;text-align:right;white-space:nowrap}td:first-child,th:first-child"
-        "{text-align:left}th{background:#f2f2f2}img{max-width:100%;height:auto}"
+        "padding:3px 8px;text-align:right;white-space:nowrap}td.t,th.t{text-align:left}"
+        "th{background:#f2f2f2}img{max-width:100%;height:auto}"
         "figure{margin:1.5em 0}figcaption{font-size:92%;color:#333;max-width:60em}"
         "code{overflow-wrap:anywhere}p,li{overflow-wrap:anywhere}"
-        ".note{color:#555;font-size:90%;max-width:60em}nav ul{columns:2}")
+        ".note{color:#555;font-size:90%;max-width:60em}nav ul{padding:0}nav li{display:inline;"
+        "margin-right:1.5em}")
 
 
 def page(title: str, body: str) -> str:
