@@ -33,11 +33,12 @@ def _ink(background: str) -> str:
 
 
 def save(fig: Figure, stem: Path) -> dict[str, Path]:
-    """Write ``stem.png`` (120 dpi) and ``stem.svg``; return both paths."""
+    """Write ``stem.png`` (120 dpi) and ``stem.svg``; return both paths (no tight bounding
+    box: the figures use constrained layout, and a tight box costs one more draw per file)."""
     stem.parent.mkdir(parents=True, exist_ok=True)
     out = {"png": stem.with_suffix(".png"), "svg": stem.with_suffix(".svg")}
-    fig.savefig(out["png"], dpi=120, bbox_inches="tight")
-    fig.savefig(out["svg"], bbox_inches="tight")
+    fig.savefig(out["png"], dpi=120)  # constrained layout already fits the figure
+    fig.savefig(out["svg"])
     return out
 
 

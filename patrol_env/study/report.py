@@ -143,7 +143,7 @@ def _figure_runs(store, df, run, add, notes, window) -> None:
             f"episode, its width and shade growing with the number of exchanges "
             f"({len(ex)} in all). Look for isolated robots or separate cliques: beliefs "
             "spread slowly across weak links, which shows as low algebraic connectivity.",
-            plots.network(ex, n, f"Communication network: {what}", add.stem("network")))
+            plots.network(ex, n, f"Communication network\n{what}", add.stem("network")))
 
 
 class _Figures:
