@@ -191,8 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=cmd_info)
     r = sub.add_parser("run", help="run one episode of an algorithm and print its summary",
                        description="Run one episode of an algorithm and print the setup it ran "
-                                   "and its summary.\nWith --alg KIND:PATH the model's training "
-                                   "config is used; the flags given override it.")
+                                   "and its summary.\n\nWith --alg KIND:PATH the model's "
+                                   "training config is used; the flags given override it.")
     r.add_argument("--alg", default="RAND",
                    help="baseline name (RAND, CR, ...) or KIND:PATH of a learned model "
                         "(ppo:runs/x)")

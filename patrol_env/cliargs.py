@@ -14,9 +14,24 @@ import argparse
 from collections.abc import Iterable
 
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+class HelpFormatter(argparse.HelpFormatter):
     """Appends "(default: X)" to an option's help when it has a default worth showing
-    (not None, not False) and "(required)" to required options."""
+    (not None, not False) and "(required)" to required options.  Descriptions are wrapped
+    paragraph by paragraph (blank lines separate them); a paragraph with indented lines, such
+    as a list of examples, is kept as written."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        import textwrap
+
+        out = []
+        for para in text.strip("\n").split("\n\n"):
+            lines = para.splitlines()
+            if any(line[:1].isspace() for line in lines):
+                out.append("\n".join(indent + line for line in lines))
+            else:
+                out.append(textwrap.fill(" ".join(x.strip() for x in lines), width,
+                                         initial_indent=indent, subsequent_indent=indent))
+        return "\n\n".join(out)
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""

@@ -133,3 +133,14 @@ def test_run_config_of_a_model_comes_from_its_training(tmp_path):
     got, note = run_config(args, "neighbors")
     assert (got.map, got.n_robots, got.noise) == ("grid", 2, 0.0)
     assert got.start_vertices is None and note.endswith("command line: n_robots, noise")
+
+
+def test_run_animate_writes_the_file(tmp_path, capsys):
+    """`run --animate FILE.gif` writes the animation and still prints setup and summary."""
+    out = tmp_path / "ep.gif"
+    assert main(["run", "--alg", "CR", "--robots", "2", "--duration", "30", "--animate",
+                 str(out), "--frames", "3", "--vertex-ids", "--radio-range"]) == 0
+    assert out.is_file() and out.stat().st_size > 1000
+    assert "avg_idleness" in capsys.readouterr().out
+    assert main(["run", "--duration", "30", "--animate", str(tmp_path / "x.avi")]) == 2
+    assert ".gif or .mp4" in capsys.readouterr().err

@@ -161,8 +161,9 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
                    help="comma list of the seeds whose runs keep trajectories (default: 0)")
 
 
-def _add_run_flags(p: argparse.ArgumentParser, db_required: bool) -> None:
-    p.add_argument("--db", required=db_required, help="results database (SQLite)")
+def _add_run_flags(p: argparse.ArgumentParser, db_required: bool,
+                   db_help: str = "results database (SQLite)") -> None:
+    p.add_argument("--db", required=db_required, help=db_help)
     p.add_argument("--workers", type=int, help="local processes (default: all cores; 1 runs "
                                                "in this process)")
     p.add_argument("--executor", choices=("local", "dask"), default="local",
@@ -258,12 +259,12 @@ def add_parsers(sub: Any) -> None:
     s = sub.add_parser("study", help="run or resume a grid of episodes into a results database",
                        description=cmd_study.__doc__)
     _add_grid_flags(s)
-    _add_run_flags(s, db_required=False)
+    _add_run_flags(s, db_required=False,
+                   db_help="results database (SQLite); required unless --dry-run")
     s.add_argument("--report", metavar="DIR", help="write the report here when finished")
     s.add_argument("--export", action="append", metavar="FILE",
                    help="also export the study's rows (.csv or .parquet; repeatable)")
     s.add_argument("--dry-run", action="store_true", help="validate and count jobs only")
-    s.epilog = "--db is required unless --dry-run is given."
     s.set_defaults(func=_needs_db(cmd_study))
     r = sub.add_parser("report", help="Markdown + HTML report with figures of a study",
                        description=cmd_report.__doc__)
@@ -288,7 +289,8 @@ def add_parsers(sub: Any) -> None:
     d.add_argument("--map", default="office", help="built-in map name or .graph path")
     d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, "
                                    "seeds 0..2)")
-    _add_run_flags(d, db_required=False)
+    _add_run_flags(d, db_required=False,
+                   db_help="results database (SQLite) (default: OUT/demo.sqlite)")
     d.set_defaults(func=cmd_demo)
 
 
