@@ -48,6 +48,20 @@ def test_t_interval_and_wilson_known_answers():
     assert lo == pytest.approx(0.43850, abs=1e-4) and hi == 1.0
     lo, hi = wilson(1, 2)
     assert lo == pytest.approx(1 - hi) and wilson(0, 0) is None
+    for n in range(1, 41):  # exact ends (rounding gave 0.9999999999999999 at n = 10)
+        assert wilson(n, n)[1] == 1.0 and wilson(0, n)[0] == 0.0
+        assert wilson(n, n)[0] <= 1.0 and wilson(0, n)[1] >= 0.0
+
+
+def test_tp_fp_bars_with_every_run_positive(tmp_path):
+    """10 of 10 runs with TP consensus, none with FP: the bars draw (no negative error bar)."""
+    from patrol_env.study.analysis import consensus_frame
+
+    df = pd.DataFrame({"algorithm": "A", "noise": 0.0, "tp_consensus": [1] * 10,
+                       "fp_consensus": [0] * 10, "consensus_time": [5.0] * 10})
+    cf = consensus_frame(df, ["A"], [0.0])
+    out = plots.tp_fp_bars(cf, ["A"], [0.0], tmp_path / "tp_fp")
+    assert out["png"].is_file() and cf.loc[("A", 0.0), "tp"] == 1.0
 
 
 def test_one_precision_per_column():

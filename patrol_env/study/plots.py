@@ -268,8 +268,8 @@ def tp_fp_bars(table, algorithms: list[str], noises: list[float], stem: Path) ->
                     h = 0.0 if h is None or not np.isfinite(h) else float(h)
                     a_lo, a_hi = max(0.0, v - h), v + h
                 vals.append(v)
-                lo.append(v - a_lo)
-                hi.append(a_hi - v)
+                lo.append(max(0.0, v - a_lo))  # rounding may put v a hair outside
+                hi.append(max(0.0, a_hi - v))
             vals = np.array(vals)
             ax.bar(xs, np.nan_to_num(vals), w, color=colour(j), label=f"noise {p:g}",
                    yerr=[lo, hi], error_kw={"elinewidth": 0.8, "capsize": 2, "ecolor": "0.2"})
