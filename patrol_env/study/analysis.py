@@ -131,7 +131,10 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
         vals = sorted({_text(v) for v in df[col]}, key=_natural)
         if name == "action_mode" and "algorithm" in df and len(vals) > 1:
             per = {a: _text(m) for a, m in zip(df["algorithm"], df[col])}
-            varied.append([name, "per algorithm: " + ", ".join(f"{a} {per[a]}" for a in algs)])
+            groups = {m: [a for a in algs if per[a] == m] for m in dict.fromkeys(per[a]
+                                                                              for a in algs)}
+            varied.append([name, "per algorithm: " + "; ".join(
+                f"{m} ({', '.join(a)})" for m, a in groups.items())])
         elif len(vals) == 1:
             fixed.append([name, vals[0]])
         else:

@@ -49,8 +49,10 @@ def _empty(ax, text: str) -> None:
     ax.set_yticks([])
 
 
-def _panels(n: int, width: float = 4.0, height: float = 3.2):
-    cols = min(n, 4)
+def _panels(n: int, width: float = 4.0, height: float = 3.2, max_width: float = 16.0):
+    """n panels of ``width`` x ``height`` inches, at most 4 a row and at most ``max_width``
+    inches wide (wide panels wrap to more rows instead of shrinking in the page)."""
+    cols = max(1, min(n, 4, int(max_width // width)))
     rows = int(np.ceil(n / cols))
     fig = Figure(figsize=(width * cols, height * rows), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
@@ -109,7 +111,8 @@ def connectivity_boxplot(df, algorithms: list[str], noises: list[float],
                          stem: Path) -> dict[str, Path]:
     """Algebraic connectivity of each run's communication network: a panel per noise level,
     a box per algorithm with every run as a point."""
-    fig, axes = _panels(max(1, len(noises)), width=max(4.0, 0.45 * len(algorithms) + 1.5))
+    fig, axes = _panels(max(1, len(noises)), width=max(4.0, 0.45 * len(algorithms) + 1.5),
+                        max_width=13.0)
     for ax, p in zip(axes, noises):
         s = df[df["noise"] == p]
         data = [s.loc[s["algorithm"] == a, "algebraic_connectivity"].dropna().to_numpy(float)
@@ -143,7 +146,7 @@ def idleness_distributions(df, algorithms: list[str], noises: list[float],
         _box_with_points(ax, data, np.array(pos), w * 0.8, cols)
         _algorithm_axis(ax, algorithms)
         ax.set_ylabel(label, fontsize=9)
-        ax.set_ylim(bottom=0)
+        ax.set_ylim(0, ax.get_ylim()[1] * 1.04)  # room above the highest whisker
         ax.grid(axis="y", alpha=0.3)
     handles = [Patch(facecolor=colour(j), alpha=0.5, edgecolor=colour(j), label=f"noise {p:g}")
                for j, p in enumerate(noises)]
@@ -358,7 +361,8 @@ def trajectory(graph, routes: np.ndarray, n_robots: int, anomalies: list[int], t
         if verts:
             xy = graph.pos[verts]
             ax.plot(xy[:, 0], xy[:, 1], color=colour(r), lw=1.6, alpha=0.85, zorder=3)
-            ax.scatter(*xy[0], marker="s", s=55, color=colour(r), edgecolor="k", zorder=5)
+            ax.scatter(*xy[0], marker="s", s=55, color=colour(r), edgecolor="k",
+                       zorder=7)  # above the star: a robot may start on the anomaly
             ax.scatter(*xy[-1], marker="o", s=28, color="white", edgecolor=colour(r), lw=1.8,
                        zorder=6)
         else:

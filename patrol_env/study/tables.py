@@ -131,7 +131,7 @@ def best_two(values: list[float], higher: bool) -> dict[int, int]:
 _CSS = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;"
         "line-height:1.4}.scroll{overflow-x:auto;max-width:100%}"
         "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;"
-        "padding:3px 8px;text-align:right;white-space:nowrap}td.t,th.t{text-align:left}"
+        "padding:3px 8px;text-align:right;white-space:nowrap}td.t,th.t{text-align:left}td.t{white-space:normal;max-width:40em}"
         "th{background:#f2f2f2}img{max-width:100%;height:auto}"
         "figure{margin:1.5em 0}figcaption{font-size:92%;color:#333;max-width:60em}"
         "code{overflow-wrap:anywhere}p,li{overflow-wrap:anywhere}"
