@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from patrol_env.cli import main as cli_main
-from patrol_env.study import StudySpec, export, run_study, write_report
+from patrol_env.study import StudySpec, export, load_results, run_study, write_report
 from patrol_env.study.report import mean_error_curves, pearson, summary_table
 from patrol_env.study.spec import available_algorithms
 from patrol_env.study.store import ResultStore, encode_array
@@ -184,3 +184,15 @@ def test_demo_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert "| noise | algorithm | runs | avg idleness (s)" in capsys.readouterr().out
     assert (tmp_path / "demo" / "report.html").is_file()
     assert (tmp_path / "demo" / "demo.sqlite").is_file()
+
+
+def test_every_run_stores_its_idleness_series(study_db, report):
+    """Each run of a study has an `idleness` series: 361 samples from 0 to the duration, the
+    last one the run's final mean instantaneous idleness; the report draws it without a note."""
+    df = load_results(study_db)
+    with ResultStore(study_db, readonly=True) as store:
+        for jid, final in zip(df["job_id"], df["instant_idleness"]):
+            s = store.series(jid, "idleness")
+            assert s.shape == (361, 3) and s[0, 0] == 0.0 and s[-1, 0] == 900.0
+            assert s[-1, 1] == pytest.approx(final, rel=1e-5)  # float32 storage
+    assert not any("idleness series" in n for n in report["notes"])
