@@ -7,6 +7,7 @@ Panels without data say so in the figure instead of failing.
 
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -207,7 +208,7 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
     """Time to 85 % consensus against algebraic connectivity, a panel per noise level (a
     marker and colour per algorithm), with r (and p when reported) in each title and the
     algorithms with no run reaching consensus named in the panel."""
-    fig, axes = _panels(max(1, len(noises)), width=4.2, height=3.6)
+    fig, axes = _panels(max(1, len(noises)), width=4.2, height=3.6, max_width=17.0)
     for ax, p in zip(axes, noises):
         at = df[df["noise"] == p]
         sub = at[at["consensus_time"].notna()]
@@ -218,9 +219,11 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
             head = f"r = {st['r']:.2f} (n = {st['n']}, p omitted)"
         else:
             head = f"r = {st['r']:.2f}, p = {st['p']:.2g} (n = {st['n']})"
-        ax.set_title(f"noise {p:g}: {head}", fontsize=9)
         never = [a for a in algorithms if len(at[at["algorithm"] == a])
                  and not len(sub[sub["algorithm"] == a])]
+        # the omission goes under the title, where it cannot hide a point
+        lost = textwrap.fill("never reached consensus: " + ", ".join(never), 48)
+        ax.set_title(f"noise {p:g}: {head}" + (f"\n{lost}" if never else ""), fontsize=9)
         if sub.empty:
             _empty(ax, "no run reached consensus")
             continue
@@ -233,10 +236,6 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
         ax.set_xlabel("algebraic connectivity λ2(L)")
         ax.set_ylabel("time to consensus (s)")
         ax.grid(alpha=0.3)
-        if never:
-            ax.text(0.02, 0.98, "never reached consensus:\n" + ", ".join(never),
-                    transform=ax.transAxes, va="top", fontsize=7, color="0.25",
-                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.7"})
     _shared_legend(fig, axes, ncol=min(10, len(algorithms)))
     return save(fig, stem)
 

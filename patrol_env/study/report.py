@@ -218,8 +218,8 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
         "a marker per algorithm, a panel per noise level; the title gives Pearson r over the "
         f"panel's points, and p only from {MIN_P_POINTS} points. Look for a falling cloud: "
         "better-connected teams should agree sooner. "
-        + (f"Not shown, no run reached consensus: {_listing(never)} (also named in each "
-           "panel)." if _listing(never) else "Every algorithm reached consensus in some run."),
+        + (f"Not shown, no run reached consensus: {_listing(never)} (also named under "
+           "each panel's title)." if _listing(never) else "Every algorithm reached consensus in some run."),
         plots.consensus_vs_connectivity(df, algs, noises, stats,
                                         add.stem("consensus_vs_connectivity")))
     add("tp_fp", "True- and false-positive consensus",
