@@ -196,3 +196,21 @@ def test_every_run_stores_its_idleness_series(study_db, report):
             assert s.shape == (361, 3) and s[0, 0] == 0.0 and s[-1, 0] == 900.0
             assert s[-1, 1] == pytest.approx(final, rel=1e-5)  # float32 storage
     assert not any("idleness series" in n for n in report["notes"])
+
+
+def test_report_of_runs_stored_without_idleness_series(study_db, tmp_path):
+    """Runs stored before the idleness series existed: the figure says "no idleness series
+    stored" and the Notes explain why; everything else is drawn."""
+    import shutil
+    import sqlite3
+
+    db = tmp_path / "old.sqlite"
+    shutil.copy(study_db, db)
+    con = sqlite3.connect(db)
+    con.execute("DELETE FROM series WHERE kind = 'idleness'")
+    con.commit()
+    con.close()
+    out = write_report(db, tmp_path / "rep")
+    assert any("no idleness series stored" in n for n in out["notes"])
+    assert (tmp_path / "rep" / "figures" / "idleness_over_time.png").is_file()
+    assert len(out["figures"]) == len(FIGURES)
