@@ -165,14 +165,16 @@ def _listing(missing: dict[float, list[str]]) -> str:
 
 
 def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes) -> None:
-    def absent(col: str) -> dict[float, list[str]]:
-        return {p: [a for a in algs if col in df and df[(df["algorithm"] == a)
-                                                      & (df["noise"] == p)][col].notna().sum()
-                    == 0] for p in noises}
+    def cell(a: str, p: float):
+        return df[(df["algorithm"] == a) & (df["noise"] == p)]
 
-    miss = {c: _listing(absent(c)) for c, _ in IDLENESS}
-    gaps = "; ".join(f"{lab.split(' (')[0]}: {m}" for (c, lab), m in zip(IDLENESS, miss.values())
-                     if m)
+    def absent(col: str) -> dict[float, list[str]]:
+        """Per noise level, the algorithms without a single value of ``col``."""
+        return {p: [a for a in algs if col not in df or cell(a, p)[col].notna().sum() == 0]
+                for p in noises}
+
+    gaps = "; ".join(f"{lab.split(' (')[0]}: {m}" for c, lab in IDLENESS
+                     if (m := _listing(absent(c))))
     add("idleness", "Idleness per run: average, time-averaged and worst",
         "For each algorithm one box per noise level (median, quartiles, whiskers to 1.5 IQR) "
         "with every run drawn as a point. Average: mean over vertices of each vertex's mean "
@@ -210,16 +212,15 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
         "team, which should spread beliefs faster; 0 means some robots never linked up."
         + (f" Not shown (no value): {conn_gaps}." if conn_gaps else ""),
         plots.connectivity_boxplot(df, algs, noises, add.stem("connectivity_boxplot")))
-    never = {p: [a for a in algs if len(df[(df["algorithm"] == a) & (df["noise"] == p)])
-                 and df[(df["algorithm"] == a) & (df["noise"] == p)]["consensus_time"]
-                 .notna().sum() == 0] for p in noises}
+    never = _listing({p: [a for a in algs if len(cell(a, p))
+                          and cell(a, p)["consensus_time"].notna().sum() == 0] for p in noises})
     add("consensus_vs_connectivity", "Time to 85 % consensus vs algebraic connectivity",
         "Each point is a run that reached consensus (>= q robots with every belief correct), "
         "a marker per algorithm, a panel per noise level; the title gives Pearson r over the "
         f"panel's points, and p only from {MIN_P_POINTS} points. Look for a falling cloud: "
         "better-connected teams should agree sooner. "
-        + (f"Not shown, no run reached consensus: {_listing(never)} (also named under "
-           "each panel's title)." if _listing(never) else "Every algorithm reached consensus in some run."),
+        + (f"Not shown, no run reached consensus: {never} (also named under each panel's "
+           "title)." if never else "Every algorithm reached consensus in some run."),
         plots.consensus_vs_connectivity(df, algs, noises, stats,
                                         add.stem("consensus_vs_connectivity")))
     add("tp_fp", "True- and false-positive consensus",
