@@ -101,7 +101,7 @@ def run_config(args: argparse.Namespace, action_mode: str):
     return base.replace(**given, action_mode=action_mode), note
 
 
-def setup_lines(env, config, algorithm: str, seed: int, note: str) -> list[tuple[str, str]]:
+def setup_lines(env, config, algorithm: str, note: str) -> list[tuple[str, str]]:
     """(label, value) lines of what ``patrol-env run`` ran (resolved start vertices and
     anomalies; every field beyond the usual ones that differs from its default, such as a
     fidelity setting, too)."""
@@ -156,7 +156,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, default=float))
     else:
-        for label, value in setup_lines(env, config, summary["algorithm"], args.seed, note):
+        for label, value in setup_lines(env, config, args.alg, note):
             print(f"{label:<34} {value}")
         print()
         print_summary(summary)
