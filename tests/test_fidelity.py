@@ -308,3 +308,33 @@ def test_every_baseline_decides_again_after_abandoned_legs(alg):
     s = patrol_env.rollout(env, pol, seed=2)
     assert s["legs_abandoned"] == s["interference"]
     assert s["visits"] > 8
+
+
+@pytest.mark.parametrize("alg", ["RAND", "GBS", "HPCC", "DTAP"])
+def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
+    """Every re-plan (decision, ros stop, block, release, abandon) starts where the robot is:
+    the new plan and the old one give the same position at the instant of the change."""
+    from patrol_env.sim.contacts import ContactSearch
+    from patrol_env.sim.motion import position
+
+    saved: dict[int, list] = {}
+    checked = [0]
+    orig = ContactSearch._refresh
+
+    def refresh(self):
+        for d in self._dirty:
+            if d in saved and self.now > 0:
+                old = position(saved[d], self.now)
+                assert position(self.plan[d], self.now) == pytest.approx(old, abs=1e-6), \
+                    (d, self.now)
+                checked[0] += 1
+        orig(self)
+        saved.clear()
+        saved.update({i: list(p) for i, p in enumerate(self.plan)})
+
+    monkeypatch.setattr(ContactSearch, "_refresh", refresh)
+    pol = baselines.make(alg)
+    env = patrol_env.make("office", fidelity="ros", interference_resend_limit=1,
+                          action_mode=pol.action_mode, duration=600.0)
+    s = patrol_env.rollout(env, pol, seed=1)
+    assert checked[0] > s["decisions"] // 2
