@@ -101,8 +101,9 @@ reward                  idleness   "idleness", "visit", "none"
 ======================  =========  ==========================================================
 
 ``infos[agent]``: ``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this
-step), ``vertex``, ``goal`` and ``metrics``, one dict shared by all agents with the live team
-metrics (``avg_idleness``, ``worst_idleness``, ``system_error``, ``f_score``, ``f_score_quorum``,
+step), ``vertex``, ``goal`` and ``metrics``, one read-only mapping shared by all agents with
+the live team metrics, computed when first read (read it before the next step, or copy it:
+:mod:`patrol_env.livemetrics`) (``avg_idleness``, ``worst_idleness``, ``system_error``, ``f_score``, ``f_score_quorum``,
 ``consensus_time``, ``tp_consensus``, ``fp_consensus``, ``algebraic_connectivity``,
 ``exchanges``, ... see ``docs/metrics.md``).  ``env.unwrapped.view`` is the read-only
 coordination view for scripted policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode =
@@ -125,6 +126,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from patrol_env.config import PatrolConfig
+from patrol_env.livemetrics import LiveMetrics
 from patrol_env.maps import PatrolGraph, resolve_map
 from patrol_env.sim.core import PatrolSim
 from patrol_env.sim.placement import default_anomalies, default_start_vertices
@@ -214,6 +216,9 @@ class PatrolEnv(ParallelEnv):
         #: "light": observations are None and infos carry ``metrics`` only at the last step;
         #: used by :func:`patrol_env.rollout` for policies that read only the view.
         self.step_mode = "full"
+        #: bumped whenever the simulator state changes (reset, goals applied, advance): the
+        #: lazy ``infos[a]["metrics"]`` of a step is computable only while it is unchanged
+        self._step_id = 0
         self.np_random, _ = seeding.np_random(None)
 
     # ---- spaces ---------------------------------------------------------------------------
@@ -229,15 +234,15 @@ class PatrolEnv(ParallelEnv):
         if seed is not None or not hasattr(self, "_seeded"):
             self.np_random, _ = seeding.np_random(seed)
             self._seeded = True
+        self._step_id += 1
         self.sim.reset(self.np_random)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
         self._f_prev = self.sim.tracker.f_score
         self._paid_consensus = self.sim.tracker.consensus_time is not None
         self._visit_prev = np.asarray(self.sim.visit_reward)
-        metrics = self.sim.metrics()
         obs = self._observations()
-        infos = self._infos(metrics, 0.0)
+        infos = self._infos(LiveMetrics(self, self._step_id), 0.0)
         return obs, infos
 
     def step(self, actions: dict[AgentID, int]):
@@ -270,12 +275,13 @@ class PatrolEnv(ParallelEnv):
         elapsed, rew = self.advance()
         done = sim.done
         rewards = dict(zip(self.possible_agents, rew.tolist()))
+        metrics = LiveMetrics(self, self._step_id)  # computed when first read
         if self.step_mode == "light":
             obs = dict.fromkeys(self.possible_agents)
-            infos = self._infos(sim.metrics() if done else None, elapsed)
+            infos = self._infos(metrics if done else None, elapsed)
         else:
             obs = self._observations()
-            infos = self._infos(sim.metrics(), elapsed)
+            infos = self._infos(metrics, elapsed)
         terms = dict.fromkeys(self.agents, False)
         truncs = dict.fromkeys(self.agents, done)
         if done:
@@ -297,6 +303,7 @@ class PatrolEnv(ParallelEnv):
         ``invalid_action="keep"`` an integer that is not a valid goal is replaced by the lowest
         valid one and counted; a non-integer always raises."""
         sim = self.sim
+        self._step_id += 1
         pending = set(sim.pending)
         checked: list[tuple[int, int, bool]] = []
         for i, act in goals.items():
@@ -322,6 +329,7 @@ class PatrolEnv(ParallelEnv):
     def advance(self) -> tuple[float, np.ndarray]:
         """Advance the core to the next decision point; (elapsed seconds, rewards (n,))."""
         cfg, sim = self.config, self.sim
+        self._step_id += 1
         t_prev = sim.now
         i_prev = sim.idleness_integral()
         sim.advance()

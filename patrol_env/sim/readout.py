@@ -2,10 +2,39 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 
 from patrol_env.sim import metrics as M
 from patrol_env.sim.motion import arc_at
+
+#: matrices at least this large are decomposed with BLAS limited to one thread: on a loaded
+#: 2-core machine OpenBLAS's threads made a 128 x 128 eigvalsh ~10x slower in wall time
+_SINGLE_THREAD_FROM = 16
+_controller = None
+
+
+def _one_thread():
+    """A context limiting BLAS to one thread (threadpoolctl), or a no-op without it."""
+    global _controller
+    if _controller is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # optional: without it numpy's default threading stays
+            _controller = False
+        else:
+            _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas") if _controller else \
+        contextlib.nullcontext()
+
+
+def eigvalsh(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.eigvalsh`` (stacked matrices too), single-threaded for large matrices."""
+    if a.shape[-1] < _SINGLE_THREAD_FROM:
+        return np.linalg.eigvalsh(a)
+    with _one_thread():
+        return np.linalg.eigvalsh(a)
 
 
 class Readout:
@@ -23,8 +52,8 @@ class Readout:
             lap[self._diag] = deg
             inv = 1.0 / np.sqrt(deg)
             lap_n = lap * inv[:, None] * inv[None, :]
-            ev = np.linalg.eigvalsh(lap)
-            ev_n = np.linalg.eigvalsh(lap_n)
+            ev = eigvalsh(lap)
+            ev_n = eigvalsh(lap_n)
             self._ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
         return self._ac_cache
 
@@ -36,7 +65,7 @@ class Readout:
             a = (self.W > 0).astype(np.float64)
             lap = -a
             lap[self._diag] = a.sum(axis=1)
-            self._acb_cache = max(0.0, float(np.linalg.eigvalsh(lap)[1]))
+            self._acb_cache = max(0.0, float(eigvalsh(lap)[1]))
         return self._acb_cache
 
     def leg_distance_done(self, i: int) -> float:
