@@ -9,6 +9,8 @@ changes; pending events of the pair are invalidated by a version number.
 
 from __future__ import annotations
 
+import numpy as np
+
 from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
 from patrol_env.sim.motion import (
     INF,
@@ -23,6 +25,9 @@ from patrol_env.sim.motion import (
     speed_at,
     travel_time,
 )
+
+#: team size from which :meth:`ContactSearch._refresh` visits only the pairs that can change
+INDEX_FROM = 16
 
 
 class ContactSearch:
@@ -60,6 +65,7 @@ class ContactSearch:
                 if tc is not None:
                     self._push(tc, EXCH, i, j, pv)
                     pending[j] += 1
+                    self._link(i, j)
         lo_block = now
         if cfg.interference and gap <= cfg.interference_distance:
             lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
@@ -68,6 +74,7 @@ class ContactSearch:
                 if tc is not None:
                     self._push(tc, INTF, j, i, pv)
                     pending[j] += 1
+                    self._link(i, j)
                 if lo == now and self._block_within_intf:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
@@ -79,14 +86,39 @@ class ContactSearch:
             if tc is not None:
                 self._push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
+                self._link(i, j)
 
     def _refresh(self) -> None:
-        """Search again every pair that involves a robot whose plan changed."""
+        """Search again every pair that involves a robot whose plan changed.
+
+        From ``INDEX_FROM`` robots on, only the pairs a search can affect are visited (the
+        result is the same as searching all of them, which the smaller teams do): robots whose
+        plan boxes are within reach of the changed robot's box (a vectorised box test over all
+        robots, :meth:`_near`), plus its *linked* partners, i.e. those with pending pair events
+        (to invalidate) or in a blocking relation with it (to re-time the unblock).  Any other
+        pair's search is a no-op (see :meth:`_search_pair`).
+        """
         dirty = self._dirty
         if not dirty:
             return
         n = self.n
         search = self._search_pair
+        if self._links is not None:
+            pairs = set()
+            for d in dirty:
+                for k in self._near(d):
+                    if k != d:
+                        pairs.add((k, d) if k < d else (d, k))
+                for k in self._links[d]:
+                    pairs.add((k, d) if k < d else (d, k))
+            dirty.clear()
+            links, pend, blocked = self._links, self._pair_pending, self.blocked_by
+            for i, j in sorted(pairs):
+                search(i, j)
+                if not pend[i][j] and blocked[j] != i:
+                    links[i].discard(j)
+                    links[j].discard(i)
+            return
         if len(dirty) == 1:
             d = dirty.pop()
             for k in range(d):
@@ -98,6 +130,21 @@ class ContactSearch:
         for i, j in pairs:
             search(i, j)
         dirty.clear()
+
+    def _near(self, d: int) -> list[int]:
+        """Robots whose plan box is within ``_reach`` of robot d's box (d included): the
+        same box gap as :meth:`_search_pair`, for all robots at once."""
+        x0, x1, y0, y1 = self._box_cols
+        b = self.boxes[d]
+        gap = np.maximum(np.maximum(x0 - b[1], b[0] - x1), np.maximum(y0 - b[3], b[2] - y1))
+        return np.flatnonzero(gap <= self._reach).tolist()
+
+    def _link(self, i: int, j: int) -> None:
+        """Pair i, j has pending events or a blocking relation: search it when either changes."""
+        links = self._links
+        if links is not None:
+            links[i].add(j)
+            links[j].add(i)
 
     def _pause(self, h: int, t: float) -> None:
         """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""
@@ -192,6 +239,7 @@ class Blocking:
         self.plan[h] = [(t, INF, *position(self.plan[h], t), 0.0, 0.0)]
         self.arrival[h] = INF
         self.blocked_by[h] = l_
+        self._link(l_, h)
         self.blocks[h] += 1
         self.version[h] += 1
         self._dirty.add(h)

@@ -50,7 +50,7 @@ import numpy as np
 
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
-from patrol_env.sim.contacts import Blocking, ContactSearch
+from patrol_env.sim.contacts import INDEX_FROM, Blocking, ContactSearch
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import (
     ABORT,
@@ -76,6 +76,9 @@ __all__ = ["PatrolSim", "SimError"]
 
 class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
+
+    #: team size from which the pair search visits only the pairs that can change (same result)
+    index_from = INDEX_FROM
 
     def __init__(self, graph, config: PatrolConfig, start_vertices: tuple[int, ...],
                  anomalies: tuple[int, ...] | None) -> None:
@@ -161,6 +164,10 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.blocks = [0] * n
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
+        # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
+        indexed = n >= self.index_from
+        self._box_cols = np.array(self.boxes).T.copy() if indexed else None
+        self._links: list[set[int]] | None = [set() for _ in range(n)] if indexed else None
         self.last_pause = [-INF] * n
         self.interference = [0] * n
         self.distance = [0.0] * n

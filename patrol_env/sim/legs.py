@@ -149,6 +149,8 @@ class LegPlanner:
         plan.append((t_arr, INF, *xys[-1], 0.0, 0.0))
         self.plan[i] = plan
         self.boxes[i] = box
+        if self._box_cols is not None:
+            self._box_cols[:, i] = box
         self.depart[i] = t_dep
         self.arrival[i] = t_arr
         self.travel[i] = end
