@@ -283,6 +283,8 @@ class PatrolConfig:
     Recording (for plots; off keeps episodes fast)
         record_series: keep the system-error and consensus-progress time series.
         record_trajectories: keep every robot's vertex-arrival log.
+        Either flag also keeps the whole visit and exchange logs; with neither they keep only
+        their latest entries (``patrol_env.sim.core.LOG_WINDOW``), so memory stays flat.
     """
 
     fidelity: str = "graph"

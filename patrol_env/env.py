@@ -409,7 +409,9 @@ class PatrolEnv(ParallelEnv):
         consensus)] (needs ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
         [(t, robot, vertex)] every vertex reached, passed vertices included (needs
         ``record_trajectories=True``), ``visits`` [(t, robot, vertex)] registered visits, plus
-        ``start_vertices`` and ``anomalies``."""
+        ``start_vertices`` and ``anomalies``.  ``exchanges`` and ``visits`` are complete with
+        ``record_series`` or ``record_trajectories``; otherwise they hold the latest entries
+        only (``patrol_env.sim.core.LOG_WINDOW``: long episodes run in flat memory)."""
         sim = self.sim
         return {"series": list(sim.tracker.series), "exchanges": list(sim.exchange_log),
                 "routes": list(sim.route_log), "visits": list(sim.visit_log),

@@ -27,8 +27,12 @@ copy it to keep a snapshot).
 ``last_visit_by``      (n, m) the same per robot (0.0 when never visited by that robot)
 ``visit_count``        (m,) registered visits per vertex (start vertices count 1 at t = 0)
 ``visit_count_by``     (n, m) the same per robot
-``visit_log``          tuple of every registered visit ``(time, robot, vertex)`` in time order
-``visit_log_since(k)`` the visits with index >= k (cheap incremental reading); ``n_visits``
+``visit_log``          tuple of the registered visits ``(time, robot, vertex)`` in time order:
+                       every visit with ``record_series`` or ``record_trajectories``, else the
+                       latest ones (at least ``sim.core.LOG_WINDOW``, and more than one step
+                       adds; long episodes run in flat memory)
+``visit_log_since(k)`` the visits with episode index >= k (a cursor feed: read every step, it
+                       never misses one); ``n_visits`` the number of visits so far
 ``idleness()``         (m,) ``time - last_visit`` (shared idleness)
 ``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
 ``own_belief(i)``      (m,) int8 robot i's OWN ternary belief codes (-1 = 0, 0 = 1/2, +1 = 1);
@@ -126,17 +130,27 @@ class CoordinationView:
 
     @property
     def visit_log(self) -> tuple[tuple[float, int, int], ...]:
-        """A copy of the whole log (O(length)); prefer :meth:`visit_log_since` in a loop."""
+        """A copy of the kept log (O(length)); prefer :meth:`visit_log_since` in a loop.  All
+        visits with ``record_series``/``record_trajectories``, else the latest ones."""
         return tuple(self._sim.visit_log)
 
     @property
     def n_visits(self) -> int:
-        """Number of registered visits so far (the length of the visit log)."""
-        return len(self._sim.visit_log)
+        """Number of registered visits so far (episode indices run 0 .. n_visits - 1)."""
+        return self._sim.n_visits
 
     def visit_log_since(self, k: int) -> list[tuple[float, int, int]]:
-        """The visits with log index >= k, in time order (a copy of just those entries)."""
-        return self._sim.visit_log[k:]
+        """The visits with episode index >= k, in time order (a copy of just those entries).
+
+        Raises ``ValueError`` if visit k is no longer kept (only the latest visits are kept
+        without ``record_series``/``record_trajectories``; reading every step never hits it)."""
+        sim = self._sim
+        base = sim.visit_base
+        if k < base:
+            raise ValueError(f"visit_log_since({k}): visits before index {base} are no longer "
+                             f"kept (read the feed every step, or make the env with "
+                             f"record_series=True to keep the whole log)")
+        return sim.visit_log[k - base:]
 
     def idleness(self) -> np.ndarray:
         return self._sim.now - self._sim.last_visit

@@ -71,7 +71,20 @@ from patrol_env.sim.readout import Readout
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
     from patrol_env.config import PatrolConfig
 
-__all__ = ["PatrolSim", "SimError"]
+__all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
+
+#: Without ``record_series`` or ``record_trajectories`` the visit and exchange logs keep only
+#: their latest entries (at least this many, and at least n * (m + 1): more than one step can
+#: add, so a policy reading ``view.visit_log_since`` every step never misses one), so long
+#: episodes run in flat memory; the counters (``n_visits``, ``n_exchanges``) stay exact.
+LOG_WINDOW = 1024
+
+
+def _trim(log: list, keep: int) -> int:
+    """Drop all but the last ``keep`` entries of ``log`` (in place); the number dropped."""
+    drop = len(log) - keep
+    del log[:drop]
+    return drop
 
 
 class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
@@ -182,7 +195,12 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.last_exchange = [[-INF] * n for _ in range(n)]
         self.W = np.zeros((n, n), dtype=np.int64)
         self._diag = np.diag_indices(n)
+        # logs (see _trim): complete with record_series / record_trajectories, else a window
+        self._keep_logs = cfg.record_series or cfg.record_trajectories
+        self._log_window = max(LOG_WINDOW, n * m + n)
         self.exchange_log: list[tuple[float, int, int]] = []
+        self.exchange_base = 0  # episode index of exchange_log[0]
+        self.n_exchanges = 0
         self._ac_cache: tuple[float, float] | None = (0.0, 0.0)
         self._acb_cache: float | None = None
         # visits and idleness
@@ -192,6 +210,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.visit_count = np.zeros(m, dtype=np.int64)
         self.visit_count_by = np.zeros((n, m), dtype=np.int64)
         self.visit_log: list[tuple[float, int, int]] = []
+        self.visit_base = 0  # episode index of visit_log[0]
+        self.n_visits = 0
         self._cycles_at = -1
         self._cycles = 0
         self._routes = cfg.record_trajectories
@@ -261,6 +281,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.visit_count[v] += 1
         self.visit_count_by[i, v] += 1
         self.visit_log.append((t, i, v))
+        self.n_visits += 1
+        if not self._keep_logs and len(self.visit_log) > 2 * self._log_window:
+            self.visit_base += _trim(self.visit_log, self._log_window)
         reading = self.sensor.read(i, int(self.truth[v]))
         self.detection.reading(t, v, reading)
         old = int(self.beliefs[i, v])
@@ -380,6 +403,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             self._comp[max(ri, rj)] = min(ri, rj)
             self._n_comp -= 1
         self.exchange_log.append((t, i, j))
+        self.n_exchanges += 1
+        if not self._keep_logs and len(self.exchange_log) > 2 * self._log_window:
+            self.exchange_base += _trim(self.exchange_log, self._log_window)
         self.last_exchange[i][j] = t
         self._search_pair(i, j)
 

@@ -79,7 +79,7 @@ class Readout:
 
     def _complete_cycles(self) -> int:
         """min visit count over vertices (recomputed only after new visits)."""
-        k = len(self.visit_log)
+        k = self.n_visits
         if self._cycles_at != k:
             self._cycles = int(self.visit_count.min())
             self._cycles_at = k
@@ -131,14 +131,14 @@ class Readout:
             "algebraic_connectivity": ac,
             "algebraic_connectivity_normalized": acn,
             "algebraic_connectivity_binary": self.algebraic_connectivity_binary(),
-            "exchanges": len(self.exchange_log),
+            "exchanges": self.n_exchanges,
             "interference": int(sum(self.interference)),
             "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
             "legs_abandoned": int(sum(self.aborted)),
             "messages": int(sum(self.messages_sent)),
             "distance": self.total_distance(),
             "decisions": int(sum(self.decisions)),
-            "visits": len(self.visit_log),
+            "visits": self.n_visits,
             "invalid_actions": self.invalid_actions,
             **self.detection.live(),  # sim/detection.py
         }
