@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import difflib
 import os
+import sys
 from pathlib import Path
-
-import networkx as nx
+from typing import TYPE_CHECKING
 
 from patrol_env.maps.builtin import BUILTIN_MAPS, DEFAULT_MAP, builtin_map
 from patrol_env.maps.graph import MapError, MapWarning, PatrolGraph, from_networkx, to_networkx
@@ -23,6 +23,9 @@ from patrol_env.maps.patrolling_sim import (
     save_graph,
     start_vertices_from_poses,
 )
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = [
     "BUILTIN_MAPS",
@@ -116,7 +119,8 @@ def resolve_map(spec: PatrolGraph | nx.Graph | str | Path) -> PatrolGraph:
     the name of a ``.graph`` file in the map folders (:func:`locate_map`; built-in names first)."""
     if isinstance(spec, PatrolGraph):
         return spec
-    if isinstance(spec, nx.Graph):
+    nx_ = sys.modules.get("networkx")  # a networkx graph exists only once networkx is imported
+    if nx_ is not None and isinstance(spec, nx_.Graph):
         return from_networkx(spec, name=str(spec.graph.get("name") or "graph"))
     if isinstance(spec, str) and spec in BUILTIN_MAPS:
         return builtin_map(spec)

@@ -19,11 +19,12 @@ import functools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+
+if TYPE_CHECKING:  # networkx and scipy are imported where used (import patrol_env stays fast)
+    import networkx as nx
 
 _TIE_RTOL = 1e-9
 #: Largest |coordinate| and edge cost (metres) of a PatrolGraph: sums of up to millions of such
@@ -241,6 +242,9 @@ def _all_pairs(
     cost: np.ndarray, nbrs: list[tuple[int, ...]]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """All-pairs shortest paths with the documented deterministic tie rule."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
     m = cost.shape[0]
     finite = np.where(np.isfinite(cost), cost, 0.0)
     dist = dijkstra(csr_matrix(finite), directed=True)
@@ -356,6 +360,8 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
 
 def to_networkx(graph: PatrolGraph) -> nx.Graph:
     """Convert to ``nx.Graph`` with node ``pos`` and edge ``length`` = ``weight`` (metres)."""
+    import networkx as nx
+
     G = nx.Graph(name=graph.name, units_per_metre=graph.units_per_metre)
     for u in range(graph.n_vertices):
         G.add_node(u, pos=(float(graph.pos[u, 0]), float(graph.pos[u, 1])))
