@@ -150,6 +150,8 @@ def _short(x: object, limit: int = 80) -> str:
 def _as_action(agent: str, act: object, now: float) -> int:
     """``act`` as a Python int: Python and numpy integers and 0-d integer arrays; anything else
     (floats even when integral, strings, bytes, bools, None, sequences, complex) raises."""
+    if type(act) is int:  # the common case first (bool is a subclass, not this type)
+        return act
     if isinstance(act, np.ndarray) and act.ndim == 0 and act.dtype.kind in "iu":
         act = act.item()
     if isinstance(act, (int, np.integer)) and not isinstance(act, (bool, np.bool_)):

@@ -119,12 +119,20 @@ class ContactSearch:
                     links[i].discard(j)
                     links[j].discard(i)
             return
-        if len(dirty) == 1:
+        if len(dirty) == 1:  # the box test of _search_pair inlined: skip its no-op calls
             d = dirty.pop()
-            for k in range(d):
-                search(k, d)
-            for k in range(d + 1, n):
-                search(d, k)
+            boxes, reach = self.boxes, self._reach
+            pend, blocked = self._pair_pending, self.blocked_by
+            x0, x1, y0, y1 = boxes[d]
+            for k in range(n):
+                if k == d:
+                    continue
+                i, j = (k, d) if k < d else (d, k)
+                b = boxes[k]
+                if (b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach
+                        or y0 - b[3] > reach) and not pend[i][j] and blocked[j] != i:
+                    continue
+                search(i, j)
             return
         pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
         for i, j in pairs:

@@ -304,7 +304,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         heap = self._heap
         dur = self.cfg.duration
         while True:
-            self._refresh()
+            if self._dirty:
+                self._refresh()
             if self.pending and (not heap or heap[0][0] > self.now):
                 return
             if not heap or heap[0][0] > dur:
