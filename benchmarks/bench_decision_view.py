@@ -9,8 +9,9 @@ Prints three rates on the same episodes (same seeds, same action stream), each t
 ``view``   :class:`agents.PatrolDecisionEnv` used directly (what SB3's vec envs call);
 ``gym``    the same through ``gymnasium.make`` (adds the passive checker / order wrappers).
 The share of the view's time not spent in the core is the cost of the decision layer.
-``--profile`` prints the top functions of the ``view`` run (cProfile).  Target: >= 20,000
-decisions/s on cumberland with 8 robots.
+``--profile`` prints the top functions of the ``view`` run (cProfile).  Target: >= 40,000
+decisions/s on cumberland with 8 robots; ``--vec N`` adds
+``agents.vec_env.PatrolVecEnv`` (N episodes in one process), target within 1.3x per decision.
 """
 
 from __future__ import annotations
@@ -66,6 +67,31 @@ def run_core(par, episodes: int) -> int:
     return k
 
 
+def run_vec(venv, episodes: int) -> int:
+    """Random masked actions through ``agents.vec_env.PatrolVecEnv`` (n_envs episodes side by
+    side in this process) for as many decisions as ``episodes`` episodes of one env take."""
+    rng = np.random.default_rng(0)
+    venv.seed(0)
+    venv.reset()
+    target = episodes * _decisions_per_episode(venv)
+    k = 0
+    while k < target:
+        masks = venv.action_masks()
+        acts = np.array([int(nz[rng.integers(len(nz))]) for nz in
+                         (np.flatnonzero(m) for m in masks)])
+        venv.step(acts)
+        k += venv.num_envs
+    return k
+
+
+def _decisions_per_episode(venv) -> int:
+    if not hasattr(venv, "_per_episode"):
+        env = agents.PatrolDecisionEnv(venv.envs[0].unwrapped.par.config.map,
+                                       n_robots=venv.envs[0].unwrapped.n)
+        venv._per_episode = run_view(env, 1)
+    return venv._per_episode
+
+
 def rate(fn, *args) -> tuple[float, int, float]:
     t = time.perf_counter()
     k = fn(*args)
@@ -80,16 +106,22 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=2, help="3600 s episodes per measurement")
     p.add_argument("--rounds", type=int, default=3,
                    help="interleaved repetitions; the best rate of each is kept (shared CPU)")
+    p.add_argument("--vec", type=int, default=4,
+                   help="also time agents.vec_env.PatrolVecEnv with this many envs (0: skip)")
     p.add_argument("--profile", action="store_true")
     args = p.parse_args()
     opts = {"n_robots": args.robots}
     par = patrol_env.make(args.map, **opts)
     view = agents.PatrolDecisionEnv(args.map, **opts)
     gym = gymnasium.make(agents.ENV_ID, map=args.map, **opts)
+    runs = [("core", run_core, par), ("view", run_view, view), ("gym", run_view, gym)]
+    if args.vec:
+        from agents.vec_env import PatrolVecEnv
+
+        runs.append((f"vec{args.vec}", run_vec, PatrolVecEnv(args.vec, map=args.map, **opts)))
     results: dict[str, tuple[float, int, float]] = {}
     for _ in range(args.rounds):
-        for name, fn, env in (("core", run_core, par), ("view", run_view, view),
-                              ("gym", run_view, gym)):
+        for name, fn, env in runs:
             res = rate(fn, env, args.episodes)
             if name not in results or res[0] > results[name][0]:
                 results[name] = res
@@ -98,7 +130,11 @@ def main() -> None:
               f"{args.rounds})")
     core, v = results["core"][0], results["view"][0]
     print(f"decision-layer share of the view's time: {1 - v / core:.0%} "
-          f"(target 20,000 decisions/s: {'met' if v >= 20_000 else 'not met'})")
+          f"(target 40,000 decisions/s: {'met' if v >= 40_000 else 'not met'})")
+    if args.vec:
+        vr = results[f"vec{args.vec}"][0]
+        print(f"vec env ({args.vec} envs) per decision: {v / vr:.2f}x the view's time "
+              f"(target <= 1.3x)")
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()

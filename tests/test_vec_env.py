@@ -1,0 +1,54 @@
+"""agents.vec_env.PatrolVecEnv: the same transitions as SB3's DummyVecEnv, masks batched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+
+from agents.decision_env import PatrolDecisionEnv  # noqa: E402
+from agents.vec_env import PatrolVecEnv  # noqa: E402
+
+KW = dict(map="office", n_robots=3, duration=120.0)
+
+
+def test_same_transitions_as_dummy_vec_env():
+    ours = PatrolVecEnv(3, seed=5, **KW)
+    ref = DummyVecEnv([lambda: PatrolDecisionEnv(**KW) for _ in range(3)])
+    ref.seed(5)
+    o1, o2 = ours.reset(), ref.reset()
+    rng = np.random.default_rng(0)
+    dones_seen = 0
+    for _ in range(400):
+        masks = ours.action_masks()
+        ref_masks = np.stack(ref.env_method("action_masks"))
+        assert np.array_equal(masks, ref_masks)
+        assert np.array_equal(np.stack(ours.env_method("action_masks")), masks)
+        np.testing.assert_array_equal(o1, o2)
+        acts = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+        o1, r1, d1, i1 = ours.step(acts)
+        o2, r2, d2, i2 = ref.step(acts)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(d1, d2)
+        for a, b in zip(i1, i2):
+            assert a.keys() == b.keys() and a["robot"] == b["robot"]
+            if "terminal_observation" in a:
+                np.testing.assert_array_equal(a["terminal_observation"],
+                                              b["terminal_observation"])
+        dones_seen += int(d1.sum())
+    assert dones_seen > 0  # auto-reset was exercised
+
+
+def test_bad_size_and_maskable_ppo_accepts_it():
+    with pytest.raises(ValueError, match="n_envs"):
+        PatrolVecEnv(0, **KW)
+    sb3c = pytest.importorskip("sb3_contrib")
+    venv = PatrolVecEnv(2, seed=0, **KW)
+    model = sb3c.MaskablePPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1,
+                             seed=0, device="cpu")
+    model.learn(total_timesteps=32)
+    obs = venv.reset()
+    act, _ = model.predict(obs, action_masks=venv.action_masks())
+    assert all(venv.action_masks()[k, a] for k, a in enumerate(act))
