@@ -12,7 +12,7 @@ deep-copying and pickling give the computed plain dict.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 
@@ -23,12 +23,15 @@ class StaleMetricsError(RuntimeError):
 class LiveMetrics(Mapping):
     """Lazy read-only view of the live metrics of one env step (see the module docstring)."""
 
-    __slots__ = ("_env", "_stamp", "_data")
+    __slots__ = ("_env", "_stamp", "_data", "_compute")
 
-    def __init__(self, env: Any, stamp: int) -> None:
+    def __init__(self, env: Any, stamp: int, compute: Callable[[], dict] | None = None) -> None:
+        """``env`` has ``_step_id`` (the stamp of its current state) and ``sim``; ``compute``
+        builds the dict (default ``env.sim.metrics``)."""
         self._env = env
         self._stamp = stamp
         self._data: dict | None = None
+        self._compute = compute
 
     def _get(self) -> dict:
         data = self._data
@@ -39,7 +42,7 @@ class LiveMetrics(Mapping):
                     "stepped again (or was reset), so the state it describes is gone: read it "
                     "(or copy it with dict(...)) before the next step, or call "
                     "env.unwrapped.sim.metrics() for the metrics now")
-            data = self._data = self._env.sim.metrics()
+            data = self._data = (self._compute or self._env.sim.metrics)()
         return data
 
     def __getitem__(self, key: str) -> Any:
