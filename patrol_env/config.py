@@ -21,6 +21,7 @@ from typing import Any
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
+OBS_MODES = ("flat", "graph")
 
 
 class UnknownOptionError(TypeError):
@@ -46,7 +47,8 @@ class PatrolConfig:
         n_robots: team size n >= 1.
         start_vertices: one vertex per robot, or None for the default rule (patrolling_sim
             ``initial_poses.txt`` entry beside the map when there is one, else farthest-point
-            spreading from vertex 0, ties to the lowest id).
+            spreading from vertex 0, ties to the lowest id), or "random": distinct vertices
+            (with repetition only when n > m) drawn from the episode generator at each reset.
     Ground truth and sensing
         anomalies: anomalous vertices; None = one anomaly at the vertex farthest (path length)
             from vertex 0 (ties lowest id); "random" = ``n_anomalies`` distinct vertices drawn
@@ -77,6 +79,11 @@ class PatrolConfig:
         invalid_action: "raise" (an invalid action of a deciding robot is an error) or "keep"
             (lenient mode for tools that sample without masks: the invalid action is replaced by
             the lowest valid one and counted in the metrics as ``invalid_actions``).
+        obs_mode: "flat" (default: the (5m+1,) vector) or "graph" (per-vertex features, edge
+            lengths, validity mask and the robot's index, padded to ``max_vertices``; see
+            :mod:`patrol_env.env`).
+        max_vertices: padding size of the graph observation and of the action space in graph
+            mode (None: the map's m; must be >= m), so one policy fits maps of several sizes.
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
             divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
@@ -91,7 +98,7 @@ class PatrolConfig:
 
     map: str = "office"
     n_robots: int = 8
-    start_vertices: tuple[int, ...] | None = None
+    start_vertices: tuple[int, ...] | str | None = None
     anomalies: tuple[int, ...] | str | None = None
     n_anomalies: int = 1
     anomaly_appear_time: float = 0.0
@@ -114,6 +121,8 @@ class PatrolConfig:
     visit_on_pass: bool = False
     action_mode: str = "neighbors"
     invalid_action: str = "raise"
+    obs_mode: str = "flat"
+    max_vertices: int | None = None
     reward: str = "idleness"
     reward_f_weight: float = 0.0
     reward_consensus_bonus: float = 0.0
@@ -127,7 +136,10 @@ class PatrolConfig:
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
         _check(isinstance(self.n_robots, int) and not isinstance(self.n_robots, bool)
                and self.n_robots >= 1, "n_robots", self.n_robots, "an integer >= 1")
-        if self.start_vertices is not None:
+        if isinstance(self.start_vertices, str):
+            _check(self.start_vertices == "random", "start_vertices", self.start_vertices,
+                   'None, "random" or one vertex id per robot')
+        elif self.start_vertices is not None:
             sv = tuple(self.start_vertices)
             _check(all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in sv),
                    "start_vertices", self.start_vertices, "non-negative integer vertex ids")
@@ -172,6 +184,11 @@ class PatrolConfig:
         _check(self.action_mode in ACTION_MODES, "action_mode", self.action_mode,
                f"one of {ACTION_MODES}")
         _check(self.reward in REWARD_MODES, "reward", self.reward, f"one of {REWARD_MODES}")
+        _check(self.obs_mode in OBS_MODES, "obs_mode", self.obs_mode, f"one of {OBS_MODES}")
+        if self.max_vertices is not None:
+            _check(isinstance(self.max_vertices, int) and not isinstance(self.max_vertices, bool)
+                   and self.max_vertices >= 1, "max_vertices", self.max_vertices,
+                   "None or an integer >= 1")
         _check(self.invalid_action in INVALID_ACTION_MODES, "invalid_action",
                self.invalid_action, f"one of {INVALID_ACTION_MODES}")
 
@@ -191,6 +208,10 @@ class PatrolConfig:
                     raise ValueError(
                         f"PatrolConfig.{name} = {vs!r}: vertex {bad[0]} is not a vertex of "
                         f"{source} (vertices 0..{n_vertices - 1})")
+        if self.max_vertices is not None and self.max_vertices < n_vertices:
+            raise ValueError(f"PatrolConfig.max_vertices = {self.max_vertices}: {source} has "
+                             f"{n_vertices} vertices (the graph observation pads up to "
+                             f"max_vertices, so it must be >= {n_vertices})")
         if self.anomalies == "random" and self.n_anomalies > n_vertices:
             raise ValueError(f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has only "
                              f"{n_vertices} vertices")

@@ -109,18 +109,36 @@ Version History
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from patrol_env.config import PatrolConfig
+from patrol_env.graph_obs import GraphObservation
 from patrol_env.maps import PatrolGraph, resolve_map
 from patrol_env.sim.core import PatrolSim
 from patrol_env.sim.placement import default_anomalies, default_start_vertices
+from patrol_env.state import build_state, state_space
 from patrol_env.view import CoordinationView
 
 AgentID = str
+#: keys of ``reset(options=...)``
+RESET_OPTIONS = ("start_vertices", "anomalies")
+
+
+def info_scalars(metrics: dict) -> dict[str, float]:
+    """The numeric entries of a metrics dict as floats (None becomes NaN; nested dicts and
+    lists are left out: the full dict comes from ``env.metrics()``)."""
+    out = {}
+    for k, v in metrics.items():
+        if v is None:
+            out[k] = float("nan")
+        elif isinstance(v, (bool, int, float, np.integer, np.floating)):
+            out[k] = float(v)
+    return out
 
 
 class PatrolEnv(ParallelEnv):
@@ -140,9 +158,14 @@ class PatrolEnv(ParallelEnv):
         self.render_mode = render_mode
         n, m = config.n_robots, graph.n_vertices
         self.n_vertices = m
-        starts = config.start_vertices or default_start_vertices(graph, n)
+        fixed = isinstance(config.start_vertices, tuple)
+        starts = config.start_vertices if fixed else default_start_vertices(graph, n)
         anomalies = None if config.anomalies == "random" else (
             config.anomalies if config.anomalies is not None else default_anomalies(graph))
+        #: the config's start vertices and anomalies (None: drawn at reset), restored by every
+        #: reset without options
+        self._default_starts = starts if config.start_vertices != "random" else None
+        self._default_anomalies = anomalies
         self.sim = PatrolSim(graph, config, starts, anomalies)
         self.view = CoordinationView(self.sim)
         self.possible_agents = [f"robot_{i}" for i in range(n)]
@@ -152,13 +175,18 @@ class PatrolEnv(ParallelEnv):
         low = np.concatenate([np.zeros(2 * m), np.zeros(m), -np.ones(m), np.zeros(m), [0.0]])
         high = np.concatenate([np.ones(2 * m), np.full(m, inf), np.ones(m), np.full(m, n - 1),
                                [1.0]])
+        self._graph_obs = GraphObservation(graph, config) if config.obs_mode == "graph" else None
+        n_act = self._graph_obs.V if self._graph_obs is not None else m
         obs_space = spaces.Dict({
-            "observation": spaces.Box(low.astype(np.float32), high.astype(np.float32),
-                                      dtype=np.float32),
-            "action_mask": spaces.Box(0, 1, (m,), dtype=np.int8),
+            "observation": (self._graph_obs.space if self._graph_obs is not None else
+                            spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                       dtype=np.float32)),
+            "action_mask": spaces.Box(0, 1, (n_act,), dtype=np.int8),
         })
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
-        self._act_spaces = {a: spaces.Discrete(m) for a in self.possible_agents}
+        self._act_spaces = {a: spaces.Discrete(n_act) for a in self.possible_agents}
+        #: the centralised state's space (see :mod:`patrol_env.state`)
+        self.state_space = state_space(m, n, config.duration, config.idleness_scale)
         # masks, built once, read-only: choice masks per vertex and "keep going" one-hots
         eye = np.eye(m, dtype=np.int8)
         if config.action_mode == "neighbors":
@@ -167,6 +195,9 @@ class PatrolEnv(ParallelEnv):
                 choice[v, list(nb)] = 1
         else:
             choice = 1 - eye
+        if n_act > m:  # graph mode padded to max_vertices: padding vertices are never valid
+            choice = np.pad(choice, ((0, n_act - m), (0, n_act - m)))
+            eye = np.pad(eye, ((0, n_act - m), (0, n_act - m)))
         choice.flags.writeable = False
         eye.flags.writeable = False
         self._choice = choice
@@ -192,10 +223,24 @@ class PatrolEnv(ParallelEnv):
 
     # ---- episode --------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start an episode; the same seed and config give identical episodes."""
+        """Start an episode; the same seed, config and options give identical episodes.
+
+        ``options`` (for this episode only): ``start_vertices`` (one vertex per robot, or
+        ``"random"``: distinct vertices drawn from the episode generator) and ``anomalies``
+        (vertex ids, or ``"random"``: ``n_anomalies`` vertices drawn at reset).
+        """
         if seed is not None or not hasattr(self, "_seeded"):
             self.np_random, _ = seeding.np_random(seed)
             self._seeded = True
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - set(RESET_OPTIONS))
+        if unknown:  # PettingZoo's API test passes arbitrary options: warn, do not fail
+            warnings.warn(f"reset(options=...): ignoring unknown key(s) {unknown}; known: "
+                          f"{list(RESET_OPTIONS)}", stacklevel=2)
+        sim = self.sim
+        sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
+        sim.fixed_anomalies = self._reset_anomalies(opts["anomalies"]) if "anomalies" in opts \
+            else self._default_anomalies
         self.sim.reset(self.np_random)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
@@ -236,6 +281,43 @@ class PatrolEnv(ParallelEnv):
             self.render()
         return obs, rewards, terms, truncs, infos
 
+    def _reset_starts(self, value) -> tuple[int, ...]:
+        """The start vertices of the next episode (option, config value or default)."""
+        n, m = self.config.n_robots, self.n_vertices
+        if value is None:
+            if self._default_starts is not None:
+                return self._default_starts
+            value = "random"
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"reset option start_vertices={value!r}: must be 'random' or "
+                                 f"one vertex id per robot")
+            draw = self.np_random.choice(m, n, replace=n > m)
+            return tuple(int(v) for v in draw)
+        sv = tuple(int(v) for v in value)
+        if len(sv) != n or any(not 0 <= v < m for v in sv):
+            raise ValueError(f"reset option start_vertices={value!r}: must be {n} vertex ids "
+                             f"in 0..{m - 1}")
+        return sv
+
+    def _reset_anomalies(self, value) -> tuple[int, ...] | None:
+        """The anomalies of the next episode from a reset option (None: drawn by the sim)."""
+        m = self.n_vertices
+        if value is None:
+            return self._default_anomalies
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"reset option anomalies={value!r}: must be 'random' or "
+                                 f"vertex ids")
+            if self.config.n_anomalies > m:
+                raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
+            return None
+        an = tuple(sorted(int(v) for v in value))
+        if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
+            raise ValueError(f"reset option anomalies={value!r}: must be distinct vertex ids "
+                             f"in 0..{m - 1}")
+        return an
+
     @property
     def done(self) -> bool:
         """Whether the episode has reached its end (truncation at ``duration``)."""
@@ -251,7 +333,9 @@ class PatrolEnv(ParallelEnv):
             if not (0 <= act < self.n_vertices) or not self._choice[v, act]:
                 if self.config.invalid_action == "raise":
                     raise ValueError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {act} "
-                                     f"is not valid; valid actions: {list(self._valid[v])}")
+                                     f"is not valid; valid actions: {list(self._valid[v])} "
+                                     f"(for tools that sample without masks use "
+                                     f'invalid_action="keep")')
                 act = self._valid[v][0]
                 sim.invalid_actions += 1
             sim.decide(i, act)
@@ -280,8 +364,11 @@ class PatrolEnv(ParallelEnv):
             self._visit_prev = vr
         return sim.now - t_prev, rew
 
-    def observe(self, i: int) -> np.ndarray:
-        """Robot i's ``observation`` vector (see the table in the module docstring)."""
+    def observe(self, i: int):
+        """Robot i's ``observation``: the vector of the module docstring's table, or in graph
+        mode the dict of :mod:`patrol_env.graph_obs`."""
+        if self._graph_obs is not None:
+            return self._graph_obs.observe(self.sim, i)
         sim, m = self.sim, self.n_vertices
         o = np.zeros(self._obs_dim, dtype=np.float32)
         o[sim.vertex[i]] = 1.0
@@ -300,6 +387,10 @@ class PatrolEnv(ParallelEnv):
 
     def _observations(self) -> dict[AgentID, dict]:
         sim, m = self.sim, self.n_vertices
+        if self._graph_obs is not None:
+            obs = self._graph_obs.observe_all(sim)
+            return {a: {"observation": obs[i], "action_mask": self.action_mask(i)}
+                    for i, a in enumerate(self.possible_agents)}
         goal = np.array(sim.goal)
         o = np.zeros((self.config.n_robots, self._obs_dim), dtype=np.float32)
         o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) * self._inv_scale
@@ -320,13 +411,34 @@ class PatrolEnv(ParallelEnv):
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
         sim = self.sim
         pending = set(sim.pending)
+        flat = info_scalars(self._with_coverage(metrics)) if metrics is not None else {}
         return {a: {"decision": i in pending, "time": sim.now, "elapsed": elapsed,
-                    "vertex": sim.vertex[i], "goal": sim.goal[i], "metrics": metrics}
+                    "vertex": sim.vertex[i], "goal": sim.goal[i], **flat}
                 for i, a in enumerate(self.possible_agents)}
 
+    def _with_coverage(self, out: dict) -> dict:
+        """Add ``longest_gap``: the longest time any vertex went unvisited so far, counting the
+        gaps still open now (a never-revisited vertex counts from its last visit)."""
+        sim = self.sim
+        worst = out.get("worst_idleness") or 0.0
+        out["longest_gap"] = float(max(worst, float(np.max(sim.now - sim.last_visit))))
+        return out
+
+    def metrics(self) -> dict:
+        """The live team metrics now (the full dict, nested entries included; ``infos`` hold
+        its numeric entries), plus ``longest_gap``."""
+        return self._with_coverage(self.sim.metrics())
+
+    def state(self) -> np.ndarray:
+        """The centralised state now (see :mod:`patrol_env.state`); needs an episode."""
+        if not hasattr(self.sim, "tracker"):
+            raise RuntimeError("state() needs an episode: call reset() first")
+        return build_state(self.sim, self.config.duration, self.config.idleness_scale)
+
     def summary(self) -> dict:
-        """End-of-episode (or current) summary metrics, including per-robot detail."""
-        return self.sim.summary()
+        """End-of-episode (or current) summary metrics, including per-robot detail, plus
+        ``longest_gap`` (see :meth:`metrics`)."""
+        return self._with_coverage(self.sim.summary())
 
     def record(self) -> dict:
         if not hasattr(self.sim, "tracker"):

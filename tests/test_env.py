@@ -58,7 +58,7 @@ def random_rollout(env, seed, steps=None):
         trace.append((infos[a0]["time"], tuple(sorted(rew.items())),
                       tuple(o["observation"].tobytes() for o in obs.values()),
                       tuple(i["decision"] for i in infos.values()),
-                      infos[a0]["metrics"]["f_score"], infos[a0]["metrics"]["exchanges"]))
+                      infos[a0]["f_score"], infos[a0]["exchanges"]))
         k += 1
     return trace
 
@@ -124,21 +124,28 @@ def test_lenient_mode_replaces_and_counts():
     env.reset(seed=0)
     _, _, _, _, infos = env.step({"robot_0": 2})
     assert infos["robot_0"]["goal"] == 1
-    assert infos["robot_0"]["metrics"]["invalid_actions"] == 1
+    assert infos["robot_0"]["invalid_actions"] == 1
 
 
 def test_infos_carry_live_metrics():
-    """Every agent's info has the decision flag and the live team metrics of SPEC 4."""
+    """Every agent's info has the decision flag and the live team metrics of SPEC 4 as flat
+    floats (NaN where undefined); env.metrics() gives the full dict."""
     env = small_env()
     obs, infos = env.reset(seed=0)
     keys = {"time", "avg_idleness", "worst_idleness", "system_error", "f_score",
             "f_score_quorum", "consensus_time", "tp_consensus", "fp_consensus",
-            "algebraic_connectivity", "exchanges"}
+            "algebraic_connectivity", "exchanges", "longest_gap"}
     for a in env.possible_agents:
-        assert keys <= set(infos[a]["metrics"])
+        assert keys <= set(infos[a])
         assert infos[a]["decision"] is True
-    assert infos["robot_0"]["metrics"]["system_error"] == pytest.approx(
+        assert all(isinstance(v, (bool, int, float)) for v in infos[a].values())
+    assert infos["robot_0"]["system_error"] == pytest.approx(
         0.5 - 0.5 * 3 / (3 * env.unwrapped.n_vertices))
+    assert np.isnan(infos["robot_0"]["avg_idleness"])  # no revisit yet at t = 0
+    assert np.isnan(infos["robot_0"]["consensus_time"])
+    full = env.unwrapped.metrics()
+    assert full["avg_idleness"] is None and set(full["belief_counts"]) == {"tp", "tn", "fp",
+                                                                           "fn", "u"}
 
 
 def test_idleness_reward_integrates_to_time_avg_idleness():

@@ -141,8 +141,8 @@ def test_live_connectivity_matches_reference():
     while env.agents:
         acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
         obs, _, _, _, infos = env.step(acts)
-        ac, acn = infos["robot_0"]["metrics"]["algebraic_connectivity"], \
-            infos["robot_0"]["metrics"]["algebraic_connectivity_normalized"]
+        ac, acn = infos["robot_0"]["algebraic_connectivity"], \
+            infos["robot_0"]["algebraic_connectivity_normalized"]
         assert abs(ac - M.algebraic_connectivity(sim.W)) < 1e-9
         assert abs(acn - M.algebraic_connectivity(sim.W, normalized=True)) < 1e-9
         checked += ac > 0

@@ -1,0 +1,118 @@
+"""The graph observation (``obs_mode="graph"``): per-vertex features, edge lengths, a validity
+mask and the robot's index, padded to ``max_vertices`` so one policy fits maps of several sizes.
+
+For robot i at time t, with V = ``max_vertices`` (default m) and rows m..V-1 all zero:
+
+==============  ===========  ==================================================================
+key             shape        content
+==============  ===========  ==================================================================
+``nodes``       (V, 6)       per vertex v: [0] shared idleness ``t - last_visit(v)`` /
+                             ``idleness_scale`` (what the broadcast channel tells every robot);
+                             [1] robot i's belief code (-1 = 0, 0 = 1/2, +1 = 1); [2] number of
+                             OTHER robots standing at v (not travelling); [3] number of OTHER
+                             robots whose goal (announced intention) is v; [4] 1 at robot i's
+                             vertex; [5] 1 at robot i's goal (= its vertex while deciding)
+``edges``       (V, V)       edge length / (``speed`` * ``idleness_scale``): the cruise-speed
+                             travel time of the edge in idleness units; 0 = no edge (symmetric,
+                             zero diagonal, constant over an episode)
+``node_mask``   (V,) int8    1 for the map's m vertices, 0 for padding
+``robot``       (2,)         (robot index i, team size n)
+``time``        (1,)         t / ``duration``
+==============  ===========  ==================================================================
+
+A ``Dict`` of ``Box`` spaces: SB3 (``MultiInputPolicy`` or a custom features extractor) and
+TorchRL accept it as it is.  The padding choice (a fixed V with a mask, rather than variable-size
+graphs) keeps every batch a dense tensor; the action space is ``Discrete(V)`` and the action
+mask is 0 on padding rows.  Built straightforwardly per robot (a later optimisation may batch it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+NODE_FEATURES = ("idleness", "belief", "robots_present", "intentions", "own_vertex", "own_goal")
+#: column of the intention counts in ``nodes`` (the decision view patches it within an instant)
+INTENTION_COL = 3
+
+
+class GraphObservation:
+    """Builds graph observations of one env (its graph and config are fixed)."""
+
+    def __init__(self, graph, config) -> None:
+        m, n = graph.n_vertices, config.n_robots
+        V = config.max_vertices or m
+        self.m, self.n, self.V = m, n, V
+        self.scale = float(config.idleness_scale)
+        self.duration = float(config.duration)
+        edges = np.zeros((V, V), dtype=np.float32)
+        cost = np.asarray(graph.cost, dtype=np.float64)
+        for v, nb in enumerate(graph.neighbors):
+            for u in nb:
+                edges[v, u] = cost[v, u] / (config.speed * config.idleness_scale)
+        mask = np.zeros(V, dtype=np.int8)
+        mask[:m] = 1
+        edges.flags.writeable = False
+        mask.flags.writeable = False
+        self.edges, self.node_mask = edges, mask
+        inf = np.inf
+        low = np.zeros((V, len(NODE_FEATURES)), dtype=np.float32)
+        high = np.zeros((V, len(NODE_FEATURES)), dtype=np.float32)
+        low[:, 1] = -1.0
+        high[:, 0] = inf
+        high[:, 1] = 1.0
+        high[:, 2:4] = max(n - 1, 0)
+        high[:, 4:6] = 1.0
+        self.space = spaces.Dict({
+            "nodes": spaces.Box(low, high, dtype=np.float32),
+            "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
+            "node_mask": spaces.Box(0, 1, (V,), dtype=np.int8),
+            "robot": spaces.Box(0.0, float(max(n, 1)), (2,), dtype=np.float32),
+            "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+        })
+
+    def _shared(self, sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(idleness, standing count per vertex, goal count per vertex) of the whole team."""
+        m, now = self.m, sim.now
+        idle = (now - np.asarray(sim.last_visit)) / self.scale
+        standing = np.array([not (sim.depart[j] <= now < sim.arrival[j]) for j in range(self.n)])
+        vertex = np.asarray(sim.vertex)
+        present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
+        goals = np.bincount(np.asarray(sim.goal), minlength=m).astype(np.float32)
+        return idle, (present, standing), goals
+
+    def observe(self, sim, i: int, shared=None) -> dict[str, np.ndarray]:
+        """Robot i's observation (fresh arrays except the shared read-only ``edges`` and
+        ``node_mask``)."""
+        idle, (present, standing), goals = shared if shared is not None else self._shared(sim)
+        m = self.m
+        v, g = sim.vertex[i], sim.goal[i]
+        nodes = np.zeros((self.V, len(NODE_FEATURES)), dtype=np.float32)
+        nodes[:m, 0] = idle
+        nodes[:m, 1] = sim.beliefs[i]
+        nodes[:m, 2] = present
+        if standing[i]:
+            nodes[v, 2] -= 1.0
+        nodes[:m, 3] = goals
+        nodes[g, 3] -= 1.0
+        nodes[v, 4] = 1.0
+        nodes[g, 5] = 1.0
+        return {"nodes": nodes, "edges": self.edges, "node_mask": self.node_mask,
+                "robot": np.array([i, self.n], dtype=np.float32),
+                "time": np.array([sim.now / self.duration], dtype=np.float32)}
+
+    def observe_all(self, sim) -> list[dict[str, np.ndarray]]:
+        """Every robot's observation, in id order."""
+        shared = self._shared(sim)
+        return [self.observe(sim, i, shared) for i in range(self.n)]
+
+
+def patch_graph_intentions(obs: dict[str, np.ndarray], moves: list[tuple[int, int, int]],
+                           own: int) -> None:
+    """Update the intention column of ``obs["nodes"]`` in place with goals chosen earlier at
+    this instant (``moves``: (robot, old goal, new goal)); robot ``own`` does not count itself."""
+    nodes = obs["nodes"]
+    for r, old, new in moves:
+        if r != own:
+            nodes[old, INTENTION_COL] -= 1.0
+            nodes[new, INTENTION_COL] += 1.0
