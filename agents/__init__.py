@@ -20,15 +20,12 @@ importing this package, :mod:`agents.cli` and the decision view works without th
 
 from __future__ import annotations
 
-import gymnasium
-
 from agents.decision_env import ATTRIBUTIONS, PatrolDecisionEnv
 from agents.policy import LearnedPolicy, load_policy
+from patrol_env.registration import DECISION_ENV_ID as ENV_ID
+from patrol_env.registration import register_envs
 
-ENV_ID = "patrol_env/PatrolDecision-v0"
-
-if ENV_ID not in gymnasium.registry:
-    gymnasium.register(id=ENV_ID, entry_point="agents.decision_env:PatrolDecisionEnv")
+register_envs()  # also done by ``import patrol_env``
 
 
 __all__ = ["ATTRIBUTIONS", "ENV_ID", "LearnedPolicy", "PatrolDecisionEnv", "load_policy"]

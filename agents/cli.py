@@ -16,6 +16,8 @@ import json
 import sys
 from typing import Any
 
+from agents.evaluate import RANK_METRICS  # no RL extras needed to import it
+
 
 def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {}
@@ -24,7 +26,42 @@ def _env_options(args: argparse.Namespace) -> dict[str, Any]:
         v = getattr(args, key, None)
         if v is not None:
             opts[key] = v
+    sv = _start_vertices(getattr(args, "start_vertices", None))
+    if sv is not _UNSET:
+        opts["start_vertices"] = sv
     return opts
+
+
+_UNSET = object()
+
+
+def _start_vertices(values: list[str] | None) -> Any:
+    """--start-vertices: ``default`` (None: the map's rule), ``random`` or vertex ids."""
+    if not values:
+        return _UNSET
+    if values == ["default"]:
+        return None
+    if values == ["random"]:
+        return "random"
+    try:
+        return tuple(int(v) for v in values)
+    except ValueError:
+        raise SystemExit(f"--start-vertices {' '.join(values)}: give 'default', 'random' or "
+                         f"vertex ids") from None
+
+
+def _maps(values: list[str] | None) -> list[tuple[str, int]] | None:
+    """--maps MAP[:N] ...: maps with optional team sizes (default --robots)."""
+    if not values:
+        return None
+    out = []
+    for v in values:
+        head, sep, tail = v.rpartition(":")
+        if sep and tail.isdigit():
+            out.append((head, int(tail)))
+        else:
+            out.append((v, None))
+    return out
 
 
 def _rl_missing(command: str) -> int | None:
@@ -44,15 +81,28 @@ def cmd_train(args: argparse.Namespace) -> int:
         return rc
     from agents.train import train
 
+    maps = _maps(args.maps)
+    if maps is not None:
+        maps = [(m, k if k is not None else args.robots) for m, k in maps]
     res = train(args.map, args.robots, args.timesteps, args.out, noise=args.noise,
                 seed=args.seed, n_envs=args.n_envs, vec_env=args.vec_env,
                 env_options=_env_options(args), attribution=args.attribution,
                 time_gamma=args.time_gamma, robot_id=args.robot_id,
                 average_reward=not args.no_average_reward,
                 checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
-                max_seconds=args.max_minutes * 60.0 if args.max_minutes else None)
+                max_seconds=args.max_minutes * 60.0 if args.max_minutes else None,
+                policy=args.policy, maps=maps, max_vertices=args.max_vertices,
+                metric=args.metric)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
+    if res.last_metrics:
+        last = res.last_metrics
+        parts = [f"{k} {last[k]:.4g}" for k in last]
+        print(f"latest training episode (stochastic policy, ranked by {res.metric}): "
+              + ", ".join(parts))
+        if last.get("vertices_not_revisited", 0) > 0:
+            print(f"NEGLECT: {int(last['vertices_not_revisited'])} vertices never revisited in "
+                  f"that episode; avg_idleness and worst_idleness ignore them")
     return 0
 
 
@@ -63,6 +113,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),
                                    ("n_robots", args.robots)) if v is not None}
+    sv = _start_vertices(args.start_vertices)
+    if sv is not _UNSET:
+        overrides["start_vertices"] = sv
+    if args.anomalies:
+        overrides["anomalies"] = tuple(args.anomalies)
     if args.json:
         summaries = evaluate(args.model, args.map, args.seeds,
                              deterministic=not args.stochastic, **overrides)
@@ -70,7 +125,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             print(json.dumps(s, default=float))
         return 0
     results = compare(args.model, args.map, args.seeds, baselines=args.baselines,
-                      best=args.best, deterministic=not args.stochastic, **overrides)
+                      best=args.best, metric=args.metric, deterministic=not args.stochastic,
+                      **overrides)
     print(comparison_table(results), file=sys.stdout)
     return 0
 
@@ -101,6 +157,15 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
     t.add_argument("--max-minutes", type=float, help="stop after this much wall time")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--metric", default="time_avg_idleness", choices=RANK_METRICS,
+                   help="episode metric shown while training (default time_avg_idleness)")
+    t.add_argument("--policy", choices=("mlp", "graph"), default="mlp",
+                   help="mlp: flat observation, one map; graph: message passing, any maps")
+    t.add_argument("--maps", nargs="+", metavar="MAP[:N]",
+                   help="train across these maps (team size N, default --robots); --policy graph")
+    t.add_argument("--max-vertices", type=int, help="graph padding size (default: largest map)")
+    t.add_argument("--start-vertices", nargs="+", metavar="V",
+                   help="'random' (drawn per episode), 'default' or one vertex id per robot")
     t.set_defaults(func=cmd_train)
 
     e = sub.add_parser("evaluate", help="evaluate a trained model against baselines")
@@ -111,7 +176,13 @@ def add_parsers(sub: Any) -> None:
     e.add_argument("--noise", type=float)
     e.add_argument("--duration", type=float)
     e.add_argument("--baselines", nargs="*", default=["RAND", "CR"])
-    e.add_argument("--best", action="store_true", help="also the best of all baselines")
+    e.add_argument("--best", action="store_true",
+                   help="also the best of all baselines by --metric")
+    e.add_argument("--metric", default="time_avg_idleness", choices=RANK_METRICS,
+                   help="ranks the table and picks --best (default time_avg_idleness)")
+    e.add_argument("--start-vertices", nargs="+", metavar="V",
+                   help="'default' (the map's rule), 'random' or one vertex id per robot")
+    e.add_argument("--anomalies", type=int, nargs="+", metavar="V", help="anomalous vertices")
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
     e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")
     e.set_defaults(func=cmd_evaluate)

@@ -63,8 +63,19 @@ Episode End
 * Termination: never.
 * Truncation: when the parallel env truncates (simulated time reaches ``duration``).
 
-``info``: ``robot`` (id of the robot whose observation is returned), ``time`` (simulated s);
-at truncation also ``episode_metrics`` (the scalar entries of ``env.summary()``).
+``info``: ``robot`` (id of the robot whose observation is returned), ``time`` (simulated s),
+``action_mask`` (that robot's valid goals, bool; a copy of ``action_masks()``); at
+truncation also ``episode_metrics`` (the scalar entries of ``env.summary()``).
+
+Graph observations and several maps
+-----------------------------------
+With ``obs_mode="graph"`` the observation is the parallel env's graph dict
+(:mod:`patrol_env.graph_obs`), the intention column of its ``nodes`` patched as above, and the
+action space is ``Discrete(max_vertices)``.  ``maps=[...]`` (entries: a map, or ``(map,
+n_robots)``) or ``maps=callable(rng) -> map or (map, n_robots)`` makes every reset draw the
+episode's map and team size from the view's generator (one cached parallel env per entry), so
+one policy trains across maps and team sizes; all of them must give the same observation space
+(graph mode with one ``max_vertices``: pass it as an option).
 """
 
 from __future__ import annotations
@@ -76,6 +87,7 @@ import numpy as np
 from gymnasium import spaces
 
 from patrol_env.env import PatrolEnv, make
+from patrol_env.graph_obs import patch_graph_intentions
 
 ATTRIBUTIONS = ("robot", "event")
 
@@ -116,14 +128,23 @@ class PatrolDecisionEnv(gym.Env):
 
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
                  time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
-                 render_mode: str | None = None, config: Any = None, **options: Any) -> None:
+                 render_mode: str | None = None, config: Any = None, maps: Any = None,
+                 **options: Any) -> None:
         if attribution not in ATTRIBUTIONS:
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
         if not (isinstance(time_gamma, (int, float)) and 0.0 < time_gamma <= 1.0):
             raise ValueError(f"time_gamma={time_gamma!r}: must be a number in (0, 1]")
         if config is not None:
             options["config"] = config
-        self.par: PatrolEnv = make(map, render_mode=render_mode, **options)
+        self._options = dict(options)
+        self._render = render_mode
+        self._maps = maps
+        self._envs: dict[Any, PatrolEnv] = {}
+        if maps is not None and not callable(maps):
+            if len(maps) == 0:
+                raise ValueError("maps: give at least one map")
+            map = maps[0]
+        self.par: PatrolEnv = self._env_for(map)
         self.config = self.par.config
         self.render_mode = render_mode
         self.attribution = attribution
@@ -133,27 +154,73 @@ class PatrolDecisionEnv(gym.Env):
         self._episodes = 0
         self._ep_reward = 0.0
         self.robot_id = bool(robot_id)
-        self.n = self.config.n_robots
-        self.m = self.par.n_vertices
-        self._agents = list(self.par.possible_agents)
-        box = self.par.observation_space(self._agents[0])["observation"]
-        low, high = box.low, box.high
-        if self.robot_id:
-            low = np.concatenate([low, np.zeros(self.n, np.float32)])
-            high = np.concatenate([high, np.ones(self.n, np.float32)])
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = spaces.Discrete(self.m)
-        self._raise = self.config.invalid_action == "raise"
+        self.graph_mode = self.config.obs_mode == "graph"
+        if self.graph_mode and self.robot_id:
+            raise ValueError("robot_id=True is for the flat observation; the graph observation "
+                             "already holds the robot's index")
+        self._bind(self.par)
+        space = self.par.observation_space(self._agents[0])["observation"]
+        if self.graph_mode:
+            self.observation_space = space
+        else:
+            low, high = space.low, space.high
+            if self.robot_id:
+                low = np.concatenate([low, np.zeros(self.n, np.float32)])
+                high = np.concatenate([high, np.ones(self.n, np.float32)])
+            self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = self.par.action_space(self._agents[0])
+        self._done = True
+
+    def _env_for(self, entry: Any) -> PatrolEnv:
+        """The (cached) parallel env of a map entry: a map, or (map, n_robots)."""
+        if isinstance(entry, list):
+            entry = tuple(entry)
+        key = entry if isinstance(entry, (str, tuple)) else id(entry)
+        env = self._envs.get(key)
+        if env is None:
+            opts = dict(self._options)
+            the_map = entry
+            if isinstance(entry, tuple):
+                the_map, opts["n_robots"] = entry
+            env = make(the_map, render_mode=self._render, **opts)
+            if self._envs:
+                first = next(iter(self._envs.values()))
+                a, b = first.possible_agents[0], env.possible_agents[0]
+                if env.observation_space(b) != first.observation_space(a) or \
+                        env.action_space(b) != first.action_space(a):
+                    raise ValueError(f"maps: {entry!r} gives other observation/action spaces "
+                                     f"than the first map (use obs_mode='graph' with one "
+                                     f"max_vertices for maps of different sizes)")
+            self._envs[key] = env
+        return env
+
+    def _bind(self, par: PatrolEnv) -> None:
+        """Serve ``par`` from now on (its team size and map)."""
+        self.par = par
+        self.config = par.config
+        self.n = par.config.n_robots
+        self.m = par.n_vertices
+        self._agents = list(par.possible_agents)
+        self._raise = par.config.invalid_action == "raise"
         self._eye = np.eye(self.n, dtype=np.float32)
         self._acc = np.zeros(self.n)
         self._tau = np.zeros(self.n)
         self.decision_counts = np.zeros(self.n, dtype=np.int64)
-        self._done = True
+
+    def _draw_map(self) -> Any:
+        maps = self._maps
+        if callable(maps):
+            return maps(self.np_random)
+        return maps[int(self.np_random.integers(len(maps)))]
 
     # ---- gymnasium API ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset the parallel env (same seed, same episode) and serve the first decision."""
         super().reset(seed=seed)
+        if self._maps is not None:
+            self._bind(self._env_for(self._draw_map()))
+            if seed is None:  # a fresh episode seed from the view's generator
+                seed = int(self.np_random.integers(2 ** 31))
         self.par.reset(seed=seed, options=options)
         self._acc[:] = 0.0
         self._tau[:] = 0.0
@@ -161,7 +228,8 @@ class PatrolDecisionEnv(gym.Env):
         self._done = False
         self._ep_reward = 0.0
         self._new_instant()
-        return self._observation(), {"robot": self._current, "time": self._time}
+        return self._observation(), {"robot": self._current, "time": self._time,
+                                     "action_mask": self.action_masks().copy()}
 
     def step(self, action: Any):
         """Serve the current robot's decision; returns the next deciding robot's observation."""
@@ -174,7 +242,9 @@ class PatrolDecisionEnv(gym.Env):
         if not (0 <= act < self.m) or not mask[act]:
             if self._raise:
                 raise ValueError(f"{self._agents[i]} at t={self._time:.3f}: action {act} is not "
-                                 f"valid; valid actions: {np.flatnonzero(mask).tolist()}")
+                                 f"valid; valid actions: {np.flatnonzero(mask).tolist()} (mask "
+                                 f"with action_masks() / info['action_mask'], or pass "
+                                 f'invalid_action="keep" for tools that sample without masks)')
             eff = int(np.flatnonzero(mask)[0])
         self._goals[i] = act
         self._moves.append((i, self._vertex[i], eff))
@@ -196,6 +266,7 @@ class PatrolDecisionEnv(gym.Env):
             self._current = self._queue[self._pos]
         info["robot"] = self._current
         info["time"] = self._time
+        info["action_mask"] = self.action_masks().copy()
         return self._observation(), reward, False, truncated, info
 
     def action_masks(self) -> np.ndarray:
@@ -257,7 +328,11 @@ class PatrolDecisionEnv(gym.Env):
 
     def _observation(self) -> np.ndarray:
         j = self._current
-        vec = self.par.observe(j)  # a fresh float32 array
+        vec = self.par.observe(j)  # fresh arrays
+        if self.graph_mode:
+            if self._moves:
+                patch_graph_intentions(vec, self._moves, j)
+            return vec
         if self._moves:
             patch_intentions(vec, self.m, self._moves, j)
         if self.robot_id:

@@ -22,19 +22,49 @@ import patrol_env
 from agents.policy import load_policy, read_meta
 from patrol_env.config import PatrolConfig
 
-#: default metrics of the comparison table (lower is better except f_score)
-TABLE_METRICS = ("avg_idleness", "time_avg_idleness", "worst_idleness", "f_score",
-                 "vertices_not_revisited")
+#: the headline metrics of learned policies, in table order (lower is better except f_score).
+#: ``time_avg_idleness`` (mean over vertices and time of the instantaneous idleness) cannot be
+#: gamed by neglect; ``avg_idleness`` (mean over revisited vertices of their mean interval, the
+#: paper's metric) can: a policy that never revisits some vertices scores well on it.
+TABLE_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
+                 "vertices_not_revisited", "f_score")
+#: metrics that rank algorithms (``metric=``), with higher-is-better ones listed separately
+RANK_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
+                "vertices_not_revisited", "f_score", "system_error")
+HIGHER_IS_BETTER = frozenset({"f_score"})
+DEFAULT_METRIC = "time_avg_idleness"
+
+
+def check_metric(metric: str) -> str:
+    if metric not in RANK_METRICS:
+        raise ValueError(f"metric={metric!r}: must be one of {RANK_METRICS}")
+    return metric
+
+
+def rank_key(metric: str):
+    """Sort key of a list of summaries by its mean ``metric`` (best first)."""
+    sign = -1.0 if metric in HIGHER_IS_BETTER else 1.0
+
+    def key(summaries: list[dict[str, Any]]) -> float:
+        mu = _mean([s.get(metric) for s in summaries])
+        return math.inf if math.isinf(mu) or math.isnan(mu) else sign * mu
+    return key
+
+
+def neglect(summaries: list[dict[str, Any]]) -> int:
+    """The largest number of vertices left without a revisit in any of the episodes."""
+    return max((int(s.get("vertices_not_revisited") or 0) for s in summaries), default=0)
 
 
 class Results(dict):
-    """``{algorithm: [summary per seed]}`` plus ``missing`` (baselines that were skipped)."""
+    """``{algorithm: [summary per seed]}`` plus ``missing`` (baselines that were skipped),
+    ``best`` (the best baseline by ``metric`` when asked for) and ``metric``."""
 
     def __init__(self) -> None:
         super().__init__()
         self.missing: dict[str, str] = {}
         self.best: str | None = None
-        self.metric = "avg_idleness"
+        self.metric = DEFAULT_METRIC
 
 
 def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any, PatrolConfig]:
@@ -82,16 +112,17 @@ def evaluate_baseline(name: str, map: Any, config: PatrolConfig,
 
 def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...] = (0, 1, 2),
             baselines: list[str] | tuple[str, ...] = ("RAND", "CR"), best: bool = False,
-            metric: str = "avg_idleness", name: str = "PPO", deterministic: bool = True,
+            metric: str = DEFAULT_METRIC, name: str = "PPO", deterministic: bool = True,
             **overrides: Any) -> Results:
     """The model and the named baselines on the same env and seeds.
 
-    ``best=True`` also runs every other registered baseline and keeps the one with the lowest
-    mean ``metric`` (its name is ``results.best``).  Baselines that cannot be imported are
-    skipped and listed in ``results.missing`` with the reason.
+    ``best=True`` also runs every other registered baseline and keeps the best one by mean
+    ``metric`` (default time-averaged idleness; its name is ``results.best``).  Baselines that
+    cannot be imported are skipped and listed in ``results.missing`` with the reason.
     """
     import baselines as B
 
+    check_metric(metric)
     the_map, cfg = eval_config(model_path, map, **overrides)
     out = Results()
     out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic,
@@ -109,7 +140,8 @@ def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...]
     out.best, out.metric = None, metric
     pool = {**{n: out[n] for n in names if n in out}, **extra}
     if best and pool:
-        out.best = min(pool, key=lambda k: _mean([s.get(metric) for s in pool[k]]))
+        key = rank_key(metric)
+        out.best = min(pool, key=lambda k: key(pool[k]))
         if out.best not in out:
             out[out.best] = pool[out.best]
     return out
@@ -129,24 +161,37 @@ def _std(values: list[Any]) -> float:
 
 
 def comparison_table(results: dict[str, list[dict[str, Any]]],
-                     metrics: tuple[str, ...] = TABLE_METRICS) -> str:
-    """A plain-text table: one row per algorithm, mean (std) over seeds of each metric."""
-    head = ["algorithm", "seeds", *metrics]
+                     metrics: tuple[str, ...] = TABLE_METRICS, metric: str | None = None) -> str:
+    """A plain-text table: one row per algorithm, ranked by mean ``metric`` (default: the
+    results' own, else time-averaged idleness), with the mean (std) over seeds of each metric.
+
+    A row whose policy left any vertex without a revisit in some episode is flagged: its
+    ``avg_idleness`` and ``worst_idleness`` ignore those vertices.
+    """
+    metric = check_metric(metric or getattr(results, "metric", DEFAULT_METRIC))
+    key = rank_key(metric)
+    head = ["rank", "algorithm", "seeds", *metrics, "flag"]
     rows = []
-    for alg, summaries in results.items():
-        cells = [alg, str(len(summaries))]
+    order = sorted(results, key=lambda a: key(results[a]))
+    for rank, alg in enumerate(order, 1):
+        summaries = results[alg]
+        cells = [str(rank), alg, str(len(summaries))]
         for k in metrics:
             vals = [s.get(k) for s in summaries]
             mu = _mean(vals)
             cells.append("-" if math.isinf(mu) else f"{mu:.4g} ({_std(vals):.2g})")
+        k = neglect(summaries)
+        cells.append(f"NEGLECT: {k} vertices never revisited" if k else "")
         rows.append(cells)
     widths = [max(len(r[c]) for r in [head, *rows]) for c in range(len(head))]
     lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
     lines.append("  ".join("-" * w for w in widths))
-    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)) for r in rows]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.append(f"ranked by {metric} ({'higher' if metric in HIGHER_IS_BETTER else 'lower'} "
+                 f"is better)")
     best = getattr(results, "best", None)
     if best:
-        lines.append(f"best baseline by {getattr(results, 'metric', 'avg_idleness')}: {best}")
+        lines.append(f"best baseline by {getattr(results, 'metric', metric)}: {best}")
     for n, why in getattr(results, "missing", {}).items():
         lines.append(f"skipped {n}: {why}")
     return "\n".join(lines)

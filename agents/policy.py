@@ -19,9 +19,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from agents.decision_env import patch_intentions
 from baselines.base import keep_going, policy_rng
+from patrol_env.graph_obs import patch_graph_intentions
 
 AgentID = str
 MODEL_FILE = "model.zip"
@@ -96,6 +98,18 @@ class LearnedPolicy:
                              f"the env has action_mode={cfg.action_mode!r}")
         self.m = u.n_vertices
         self.n = cfg.n_robots
+        scale = self.idleness_scale
+        self._rescale = 1.0 if scale is None else cfg.idleness_scale / scale
+        self.rng = policy_rng(seed)
+        self.graph = isinstance(self.model.observation_space, spaces.Dict)
+        if self.graph:  # any map and team size, as long as the padded graph space matches
+            env_space = u.observation_space(u.possible_agents[0])["observation"]
+            if cfg.obs_mode != "graph" or env_space != self.model.observation_space:
+                raise ValueError(
+                    f"{self.name}: a graph policy needs the env's obs_mode='graph' with "
+                    f"max_vertices={self.model.observation_space['nodes'].shape[0]} (the env "
+                    f"has obs_mode={cfg.obs_mode!r}, max_vertices={cfg.max_vertices})")
+            return
         dim = 5 * self.m + 1 + (self.n if self.robot_id else 0)
         shape = self.model.observation_space.shape
         if shape != (dim,):
@@ -103,10 +117,7 @@ class LearnedPolicy:
                              f"this env gives ({dim},) (m={self.m} vertices, n={self.n} robots);"
                              f" evaluate on the map (and team size with robot_id) it was "
                              f"trained on")
-        scale = self.idleness_scale
-        self._rescale = 1.0 if scale is None else cfg.idleness_scale / scale
         self._eye = np.eye(self.n, dtype=np.float32)
-        self.rng = policy_rng(seed)
 
     def act(self, observations: dict[AgentID, Any],
             infos: dict[AgentID, dict]) -> dict[AgentID, int]:
@@ -115,19 +126,26 @@ class LearnedPolicy:
         moves: list[tuple[int, int, int]] = []
         for i in deciding:
             agent = f"robot_{i}"
-            vec = np.array(observations[agent]["observation"], dtype=np.float32)
-            patch_intentions(vec, self.m, moves, i)
-            if self._rescale != 1.0:
-                vec[2 * self.m:3 * self.m] *= self._rescale
-            if self.robot_id:
-                vec = np.concatenate([vec, self._eye[i]])
+            if self.graph:
+                vec = {k: np.array(v) for k, v in observations[agent]["observation"].items()}
+                patch_graph_intentions(vec, moves, i)
+                if self._rescale != 1.0:  # idleness and edge lengths are in idleness units
+                    vec["nodes"][:, 0] *= self._rescale
+                    vec["edges"] *= self._rescale
+            else:
+                vec = np.array(observations[agent]["observation"], dtype=np.float32)
+                patch_intentions(vec, self.m, moves, i)
+                if self._rescale != 1.0:
+                    vec[2 * self.m:3 * self.m] *= self._rescale
+                if self.robot_id:
+                    vec = np.concatenate([vec, self._eye[i]])
             mask = np.asarray(observations[agent]["action_mask"], dtype=bool)
             g = self.choose(vec, mask)
             moves.append((i, int(infos[agent]["vertex"]), g))
             actions[agent] = g
         return actions
 
-    def action_probabilities(self, obs: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def action_probabilities(self, obs: Any, mask: np.ndarray) -> np.ndarray:
         """The model's masked action distribution for one observation."""
         import torch
 
@@ -137,7 +155,7 @@ class LearnedPolicy:
             dist = policy.get_distribution(t, action_masks=np.array(mask, dtype=bool)[None, :])
             return dist.distribution.probs[0].cpu().numpy().astype(np.float64)
 
-    def choose(self, obs: np.ndarray, mask: np.ndarray) -> int:
+    def choose(self, obs: Any, mask: np.ndarray) -> int:
         """A valid goal for one observation (argmax or a draw from ``self.rng``)."""
         p = self.action_probabilities(obs, mask) * mask
         if self.deterministic or p.sum() <= 0:

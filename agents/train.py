@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +37,10 @@ PPO_DEFAULTS: dict[str, Any] = {
     "ent_coef": 0.01,
     "policy_kwargs": {"net_arch": [128, 128]},
 }
-#: episode metrics logged under ``patrol/`` when an episode ends
-LOGGED_METRICS = ("avg_idleness", "worst_idleness", "time_avg_idleness", "f_score")
+#: episode metrics logged under ``patrol/`` when an episode ends (the headline metrics of
+#: learned policies first: see agents.evaluate.TABLE_METRICS)
+LOGGED_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
+                  "vertices_not_revisited", "f_score")
 
 
 @dataclass
@@ -50,6 +52,9 @@ class TrainResult:
     config_path: str
     timesteps: int
     wall_time: float
+    #: the latest finished training episode's values of LOGGED_METRICS (empty if none ended)
+    last_metrics: dict[str, float] = field(default_factory=dict)
+    metric: str = "time_avg_idleness"
 
 
 def make_env_factory(map: Any, env_options: dict[str, Any], view_options: dict[str, Any]):
@@ -68,8 +73,37 @@ class _Factory:
         return PatrolDecisionEnv(self.map, **self.view_options, **self.env_options)
 
 
+#: policies of :func:`train`: "mlp" (the flat observation, one map) or "graph"
+#: (:class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps)
+POLICIES = ("mlp", "graph")
+#: MaskablePPO settings of the graph policy (replacing the MLP's ``policy_kwargs``)
+GRAPH_POLICY_KWARGS: dict[str, Any] = {"features_extractor_kwargs": {"hidden": 64, "rounds": 3}}
+
+
+def map_entries(maps: Any, n_robots: int) -> list[tuple[Any, int]]:
+    """``maps`` (a list of maps or of (map, n_robots)) as a list of (map, n_robots)."""
+    out = []
+    for e in maps:
+        if isinstance(e, (tuple, list)):
+            if len(e) != 2:
+                raise ValueError(f"maps: entry {e!r} must be a map or (map, n_robots)")
+            out.append((e[0], int(e[1])))
+        else:
+            out.append((e, int(n_robots)))
+    return out
+
+
+def budget_fraction(steps: int, total: int, elapsed: float, max_seconds: float | None) -> float:
+    """How much of the budget in force is used: the larger of the step and wall-time
+    fractions (training stops at whichever runs out first), in [0, 1]."""
+    frac = steps / total if total > 0 else 0.0
+    if max_seconds is not None and max_seconds > 0:
+        frac = max(frac, elapsed / max_seconds)
+    return min(1.0, frac)
+
+
 def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, ckpt_dir: Path,
-               max_seconds: float | None):
+               max_seconds: float | None, metric: str):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     class WallClockCallback(BaseCallback):
@@ -81,23 +115,13 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
         def _on_step(self) -> bool:
             return time.perf_counter() - self.t0 < max_seconds
 
-    class TqdmCallback(BaseCallback):
-        """A plain tqdm progress bar over the timesteps (SB3's needs ``rich``)."""
-
-        def _on_training_start(self) -> None:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, unit="step", dynamic_ncols=True, mininterval=2.0)
-
-        def _on_step(self) -> bool:
-            self.bar.update(self.training_env.num_envs)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
     class EpisodeMetricsCallback(BaseCallback):
-        """Log the patrol metrics of every finished episode (means per rollout)."""
+        """Log the patrol metrics of every finished episode (means per rollout) and keep the
+        latest value of the ranking ``metric`` and of the unrevisited-vertex count."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.last: dict[str, float] = {}
 
         def _on_step(self) -> bool:
             for info in self.locals.get("infos", ()):
@@ -106,9 +130,45 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
                     for k in LOGGED_METRICS:
                         if em.get(k) is not None:
                             self.logger.record_mean(f"patrol/{k}", float(em[k]))
+                            self.last[k] = float(em[k])
             return True
 
-    cbs: list[Any] = [EpisodeMetricsCallback()]
+    episodes = EpisodeMetricsCallback()
+
+    class TqdmCallback(BaseCallback):
+        """A plain tqdm bar (SB3's needs ``rich``) over the budget in force: the percentage is
+        the larger of the step and wall-time fractions, so the ETA follows ``max_seconds``
+        when time runs out first; the postfix shows decisions and the latest episode's
+        ranking metric."""
+
+        def _on_training_start(self) -> None:
+            from tqdm import tqdm
+
+            self.t0 = time.perf_counter()
+            self.bar = tqdm(total=100.0, unit="%", dynamic_ncols=True, mininterval=2.0,
+                            bar_format="{l_bar}{bar}| {n:.1f}/100% [{elapsed}<{remaining}]"
+                                       "{postfix}", desc="training")
+            self._shown = 0.0
+
+        def _on_step(self) -> bool:
+            frac = budget_fraction(self.num_timesteps, total, time.perf_counter() - self.t0,
+                                   max_seconds)
+            pct = 100.0 * frac
+            if pct - self._shown >= 0.1:
+                self.bar.update(pct - self._shown)
+                self._shown = pct
+                post = {"steps": self.num_timesteps}
+                if metric in episodes.last:
+                    post[metric] = f"{episodes.last[metric]:.4g}"
+                if "vertices_not_revisited" in episodes.last:
+                    post["not_revisited"] = int(episodes.last["vertices_not_revisited"])
+                self.bar.set_postfix(post, refresh=False)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    cbs: list[Any] = [episodes]
     if checkpoint_every > 0:
         cbs.append(CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1),
                                       save_path=str(ckpt_dir), name_prefix="model"))
@@ -125,7 +185,9 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
           time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = True,
           ppo_kwargs: dict[str, Any] | None = None, checkpoint_every: int = 50_000,
           progress: bool = True, tensorboard: bool | None = None, init_model: str | None = None,
-          max_seconds: float | None = None, verbose: int = 0) -> TrainResult:
+          max_seconds: float | None = None, verbose: int = 0, policy: str = "mlp",
+          maps: Any = None, max_vertices: int | None = None,
+          metric: str = "time_avg_idleness") -> TrainResult:
     """Train MaskablePPO on ``map`` with ``n_robots`` for ``timesteps`` decisions.
 
     Args:
@@ -148,6 +210,14 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
         tensorboard: also write TensorBoard logs (None: when the package is installed).
         init_model: continue training from this saved model instead of a fresh one.
         max_seconds: stop early after this much wall time (the model so far is saved).
+        policy: "mlp" (flat observation) or "graph" (graph observation and the
+            message-passing :class:`agents.graph_policy.GraphPolicy`).
+        maps: train across maps and team sizes (graph policy): a list of maps or of
+            ``(map, n_robots)``, one drawn per episode (``map`` is then ignored for training;
+            it names the env saved as the evaluation default).  Needs ``max_vertices``.
+        max_vertices: the graph observation's padding size (default: the largest map's m).
+        metric: the episode metric shown on the progress bar and saved as the headline of
+            the run (see :data:`agents.evaluate.RANK_METRICS`).
     """
     require_rl()
     import torch
@@ -163,14 +233,37 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    if policy not in POLICIES:
+        raise ValueError(f"policy={policy!r}: must be one of {POLICIES}")
+    from agents.evaluate import check_metric
+
+    check_metric(metric)
+    entries = map_entries(maps, n_robots) if maps is not None else None
+    if entries is not None and policy != "graph":
+        raise ValueError("maps=[...] needs policy='graph' (the flat observation fits one map)")
     env_opts = {"n_robots": n_robots, "noise": noise, **(env_options or {})}
+    if policy == "graph":
+        if max_vertices is None:
+            from patrol_env.maps import resolve_map
+
+            max_vertices = max(resolve_map(m).n_vertices
+                               for m, _ in (entries or [(map, n_robots)]))
+        env_opts.update(obs_mode="graph", max_vertices=int(max_vertices))
     view_opts = {"attribution": attribution, "time_gamma": time_gamma, "robot_id": robot_id,
                  "average_reward": average_reward}
+    if entries is not None:
+        view_opts["maps"] = [(str(m) if not isinstance(m, str) else m, k) for m, k in entries]
     probe = PatrolDecisionEnv(map, **view_opts, **env_opts)  # validates everything up front
+    if entries is not None:  # every map must build (and give the same spaces)
+        for e in view_opts["maps"]:
+            probe._env_for(tuple(e))
     ppo = {**PPO_DEFAULTS, **(ppo_kwargs or {})}
-    meta = {"algorithm": "MaskablePPO", "patrol_config": probe.config.to_dict(),
+    if policy == "graph" and "policy_kwargs" not in (ppo_kwargs or {}):
+        ppo["policy_kwargs"] = GRAPH_POLICY_KWARGS
+    cfg = probe.config if entries is None else probe._env_for(tuple(view_opts["maps"][0])).config
+    meta = {"algorithm": "MaskablePPO", "policy": policy, "patrol_config": cfg.to_dict(),
             "view": view_opts, "timesteps": int(timesteps), "seed": int(seed),
-            "n_envs": int(n_envs), "ppo": ppo, "finished": False}
+            "n_envs": int(n_envs), "ppo": ppo, "metric": metric, "finished": False}
     config_path = out / META_FILE
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     probe.close()
@@ -180,24 +273,33 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     if init_model:
         model = MaskablePPO.load(init_model, env=venv, device="cpu")
     else:
-        model = MaskablePPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=verbose, **ppo)
+        if policy == "graph":
+            from agents.graph_policy import GraphPolicy
+
+            policy_cls: Any = GraphPolicy
+        else:
+            policy_cls = "MlpPolicy"
+        model = MaskablePPO(policy_cls, venv, seed=seed, device="cpu", verbose=verbose, **ppo)
     formats = ["csv"]
     if tensorboard or (tensorboard is None and _has_tensorboard()):
         formats.append("tensorboard")
     model.set_logger(configure(str(out / "logs"), formats))
     t0 = time.perf_counter()
+    cbs = _callbacks(int(timesteps), progress, int(checkpoint_every), n_envs,
+                     out / "checkpoints", max_seconds, metric)
     try:
-        model.learn(total_timesteps=int(timesteps),
-                    callback=_callbacks(int(timesteps), progress, int(checkpoint_every), n_envs,
-                                        out / "checkpoints", max_seconds))
+        model.learn(total_timesteps=int(timesteps), callback=cbs)
     finally:
         venv.close()
     wall = time.perf_counter() - t0
     model_path = out / MODEL_FILE
     model.save(str(model_path))
-    meta.update(finished=True, wall_time=wall, trained_timesteps=int(model.num_timesteps))
+    last = dict(cbs[0].last)
+    meta.update(finished=True, wall_time=wall, trained_timesteps=int(model.num_timesteps),
+                last_episode_metrics=last)
     config_path.write_text(json.dumps(meta, indent=2, default=str))
-    return TrainResult(str(out), str(model_path), str(config_path), int(model.num_timesteps), wall)
+    return TrainResult(str(out), str(model_path), str(config_path), int(model.num_timesteps), wall,
+                       last, metric)
 
 
 def _has_tensorboard() -> bool:

@@ -17,16 +17,20 @@ from patrol_env.maps import (
     load_graph,
     resolve_map,
 )
+from patrol_env.registration import DECISION_ENV_ID, register_envs
 from patrol_env.rollout import rollout
 from patrol_env.sim.core import PatrolSim, SimError
 from patrol_env.view import CoordinationView
 
 __version__ = "0.1.0"
 
+register_envs()  # gymnasium.make("patrol_env/PatrolDecision-v0") without importing agents
+
 __all__ = [
     "BUILTIN_MAPS",
     "DEFAULT_MAP",
     "CoordinationView",
+    "DECISION_ENV_ID",
     "MapError",
     "PatrolConfig",
     "PatrolEnv",

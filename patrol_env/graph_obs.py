@@ -20,7 +20,8 @@ key             shape        content
 ``time``        (1,)         t / ``duration``
 ==============  ===========  ==================================================================
 
-A ``Dict`` of ``Box`` spaces: SB3 (``MultiInputPolicy`` or a custom features extractor) and
+The space depends only on V (robot counts are bounded by +inf, not n - 1), so envs with
+different maps and team sizes but one ``max_vertices`` share it.  A ``Dict`` of ``Box`` spaces: SB3 (``MultiInputPolicy`` or a custom features extractor) and
 TorchRL accept it as it is.  The padding choice (a fixed V with a mask, rather than variable-size
 graphs) keeps every batch a dense tensor; the action space is ``Discrete(V)`` and the action
 mask is 0 on padding rows.  Built straightforwardly per robot (a later optimisation may batch it).
@@ -61,13 +62,13 @@ class GraphObservation:
         low[:, 1] = -1.0
         high[:, 0] = inf
         high[:, 1] = 1.0
-        high[:, 2:4] = max(n - 1, 0)
+        high[:, 2:4] = inf  # robot counts: unbounded so the space is the same for every n
         high[:, 4:6] = 1.0
         self.space = spaces.Dict({
             "nodes": spaces.Box(low, high, dtype=np.float32),
             "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
             "node_mask": spaces.Box(0, 1, (V,), dtype=np.int8),
-            "robot": spaces.Box(0.0, float(max(n, 1)), (2,), dtype=np.float32),
+            "robot": spaces.Box(0.0, inf, (2,), dtype=np.float32),
             "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
         })
 
@@ -82,8 +83,7 @@ class GraphObservation:
         return idle, (present, standing), goals
 
     def observe(self, sim, i: int, shared=None) -> dict[str, np.ndarray]:
-        """Robot i's observation (fresh arrays except the shared read-only ``edges`` and
-        ``node_mask``)."""
+        """Robot i's observation (all fresh arrays: callers may keep or modify them)."""
         idle, (present, standing), goals = shared if shared is not None else self._shared(sim)
         m = self.m
         v, g = sim.vertex[i], sim.goal[i]
@@ -97,7 +97,7 @@ class GraphObservation:
         nodes[g, 3] -= 1.0
         nodes[v, 4] = 1.0
         nodes[g, 5] = 1.0
-        return {"nodes": nodes, "edges": self.edges, "node_mask": self.node_mask,
+        return {"nodes": nodes, "edges": self.edges.copy(), "node_mask": self.node_mask.copy(),
                 "robot": np.array([i, self.n], dtype=np.float32),
                 "time": np.array([sim.now / self.duration], dtype=np.float32)}
 
