@@ -75,7 +75,8 @@ action space is ``Discrete(max_vertices)``.  ``maps=[...]`` (entries: a map, or 
 n_robots)``) or ``maps=callable(rng) -> map or (map, n_robots)`` makes every reset draw the
 episode's map and team size from the view's generator (one cached parallel env per entry), so
 one policy trains across maps and team sizes; all of them must give the same observation space
-(graph mode with one ``max_vertices``: pass it as an option).
+(graph mode with one ``max_vertices``: pass it as an option).  With ``average_reward`` each
+map entry keeps its own reward rate rho (the rates of different maps and team sizes differ).
 """
 
 from __future__ import annotations
@@ -152,6 +153,7 @@ class PatrolDecisionEnv(gym.Env):
         self.average_reward = bool(average_reward)
         self.reward_rate = 0.0
         self._episodes = 0
+        self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
         self._ep_reward = 0.0
         self.robot_id = bool(robot_id)
         self.graph_mode = self.config.obs_mode == "graph"
@@ -195,7 +197,10 @@ class PatrolDecisionEnv(gym.Env):
         return env
 
     def _bind(self, par: PatrolEnv) -> None:
-        """Serve ``par`` from now on (its team size and map)."""
+        """Serve ``par`` from now on (its team size and map; each has its own reward rate)."""
+        if getattr(self, "par", None) is not None and hasattr(self, "_rates"):
+            self._rates[id(self.par)] = (self.reward_rate, self._episodes)
+            self.reward_rate, self._episodes = self._rates.get(id(par), (0.0, 0))
         self.par = par
         self.config = par.config
         self.n = par.config.n_robots

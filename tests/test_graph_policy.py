@@ -1,0 +1,104 @@
+"""The message-passing graph policy, training across maps, and the honest yardsticks of
+evaluation (needs the RL extras)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("sb3_contrib", reason="the RL extras (patrol_env[rl]) are not installed")
+
+import torch  # noqa: E402
+
+import patrol_env  # noqa: E402
+from agents import load_policy  # noqa: E402
+from agents.evaluate import Results, compare, comparison_table  # noqa: E402
+from agents.graph_policy import GraphExtractor  # noqa: E402
+from agents.train import budget_fraction, train  # noqa: E402
+
+SMALL = {"n_steps": 256, "batch_size": 128, "n_epochs": 2}
+
+
+def _tensors(obs):
+    return {k: torch.as_tensor(np.asarray(v, dtype=np.float32))[None] for k, v in obs.items()}
+
+
+def test_extractor_is_equivariant_to_vertex_relabelling():
+    """Renumbering the vertices renumbers the goal logits the same way and leaves the value
+    features unchanged: the network does not depend on a vertex numbering."""
+    torch.manual_seed(0)
+    env = patrol_env.make("office", n_robots=3, obs_mode="graph", max_vertices=44)
+    obs, _ = env.reset(seed=0)
+    o = obs["robot_1"]["observation"]
+    ext = GraphExtractor(env.observation_space("robot_1")["observation"], hidden=16, rounds=2)
+    perm = np.concatenate([np.random.default_rng(1).permutation(40), np.arange(40, 44)])
+    p = {"nodes": o["nodes"][perm], "edges": o["edges"][np.ix_(perm, perm)],
+         "node_mask": o["node_mask"][perm], "robot": o["robot"], "time": o["time"]}
+    with torch.no_grad():
+        a, b = ext(_tensors(o))[0].numpy(), ext(_tensors(p))[0].numpy()
+    np.testing.assert_allclose(b[:44], a[:44][perm], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(b[44:], a[44:], rtol=1e-4, atol=1e-5)
+
+
+@pytest.fixture(scope="module")
+def graph_run(tmp_path_factory):
+    """A brief graph-policy run on two small maps with two team sizes, random starts."""
+    out = tmp_path_factory.mktemp("graph")
+    return train("ring", 2, 1024, out, env_options={"duration": 150.0,
+                                                     "start_vertices": "random"},
+                 ppo_kwargs=SMALL, checkpoint_every=0, progress=False, policy="graph",
+                 maps=[("ring", 2), ("grid", 3)], max_vertices=30)
+
+
+def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
+    """Trained on ring/2 and grid/3, the policy drives corridor with 4 robots."""
+    pol = load_policy("ppo", graph_run.out_dir)
+    env = patrol_env.make("corridor", n_robots=4, duration=150.0, obs_mode="graph",
+                          max_vertices=30)
+    s = patrol_env.rollout(env, pol, seed=0)  # an invalid action would raise
+    assert s["decisions"] > 0 and s["invalid_actions"] == 0
+    res = compare(graph_run.out_dir, map="corridor", n_robots=4, start_vertices=None,
+                  seeds=[0], baselines=["CR"])
+    assert set(res) == {"PPO", "CR"}
+    assert res["PPO"][0]["decisions"] == s["decisions"]  # compare runs the same episode
+    with pytest.raises(ValueError, match="max_vertices"):
+        pol.reset(patrol_env.make("corridor", obs_mode="graph", max_vertices=12), seed=0)
+
+
+def test_training_logs_the_headline_metrics(graph_run):
+    text = (__import__("pathlib").Path(graph_run.out_dir) / "logs" / "progress.csv").read_text()
+    for k in ("time_avg_idleness", "longest_gap", "vertices_not_revisited"):
+        assert f"patrol/{k}" in text.splitlines()[0]
+    assert graph_run.metric == "time_avg_idleness" and graph_run.last_metrics
+
+
+def _fake(alg_values):
+    res = Results()
+    for alg, (tai, avg, nr, f) in alg_values.items():
+        res[alg] = [{"time_avg_idleness": tai, "avg_idleness": avg, "worst_idleness": 10.0,
+                     "longest_gap": 20.0, "vertices_not_revisited": nr, "f_score": f}]
+    return res
+
+
+def test_table_ranks_by_the_metric_and_flags_neglect():
+    """A neglectful policy with the best avg_idleness ranks last on time-averaged idleness."""
+    res = _fake({"PPO": (120.0, 10.0, 16, 0.5), "CR": (60.0, 59.0, 0, 0.9),
+                 "CBLS": (80.0, 54.0, 0, 1.0)})
+    rows = [line.split()[:2] for line in comparison_table(res).splitlines()[2:5]]
+    assert rows == [["1", "CR"], ["2", "CBLS"], ["3", "PPO"]]
+    assert "NEGLECT: 16 vertices never revisited" in comparison_table(res)
+    rows = [line.split()[1] for line in comparison_table(res, metric="avg_idleness")
+            .splitlines()[2:5]]
+    assert rows == ["PPO", "CBLS", "CR"]
+    rows = [line.split()[1] for line in comparison_table(res, metric="f_score")
+            .splitlines()[2:5]]
+    assert rows == ["CBLS", "CR", "PPO"]  # higher is better
+    with pytest.raises(ValueError, match="metric"):
+        comparison_table(res, metric="speed")
+
+
+def test_budget_fraction_follows_whichever_budget_binds():
+    assert budget_fraction(100, 1000, 30.0, 60.0) == 0.5  # time binds
+    assert budget_fraction(900, 1000, 30.0, 60.0) == 0.9  # steps bind
+    assert budget_fraction(100, 1000, 5.0, None) == 0.1
+    assert budget_fraction(2000, 1000, 0.0, None) == 1.0
