@@ -10,9 +10,10 @@ The graph observation (:mod:`patrol_env.graph_obs`) gives per-vertex features ``
    (dense (V, V) batched matmuls; padding vertices have no edges and are masked out);
 3. a readout: ``g`` = mean of ``h`` over the valid vertices, ``h_own`` = ``h`` at the robot's
    vertex (feature ``own_vertex``);
-4. the logit of goal v is ``MLP([h_v, h_own, g])``: one shared scorer per vertex, so the same
-   weights serve every map size and numbering (invalid goals are masked by MaskablePPO); the
-   value is ``Linear(MLP([g, h_own]))``.
+4. the logit of goal v is ``w . relu(W_v h_v + W_c [h_own, g])`` (an MLP on ``[h_v, h_own,
+   g]`` with its first layer split, so the context is projected once, not once per vertex): one
+   shared scorer per vertex, so the same weights serve every map size and numbering (invalid
+   goals are masked by MaskablePPO); the value is ``Linear(MLP([g, h_own]))``.
 
 :class:`GraphExtractor` is the SB3 features extractor (it outputs ``[V logits, value
 features]``); :class:`GraphPolicy` is ``MaskableActorCriticPolicy`` with an empty MLP between
@@ -50,14 +51,15 @@ class MessagePassing(nn.Module):
 class GraphExtractor(BaseFeaturesExtractor):
     """Per-vertex goal logits and value features from the graph observation (module doc)."""
 
-    def __init__(self, observation_space: spaces.Dict, hidden: int = 64, rounds: int = 3) -> None:
+    def __init__(self, observation_space: spaces.Dict, hidden: int = 32, rounds: int = 3) -> None:
         V, F = observation_space["nodes"].shape
         super().__init__(observation_space, features_dim=V + hidden)
         self.V, self.hidden = V, hidden
         self.inp = nn.Linear(F + 1, hidden)
         self.layers = nn.ModuleList(MessagePassing(hidden) for _ in range(rounds))
-        self.score = nn.Sequential(nn.Linear(3 * hidden, hidden), nn.ReLU(),
-                                   nn.Linear(hidden, 1))
+        self.score_v = nn.Linear(hidden, hidden)
+        self.score_c = nn.Linear(2 * hidden, hidden, bias=False)
+        self.score_out = nn.Linear(hidden, 1)
         self.value = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU())
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -73,8 +75,9 @@ class GraphExtractor(BaseFeaturesExtractor):
         g = h.sum(1) / valid.sum(1).clamp(min=1.0)  # (B, H)
         own = (h * x[..., OWN_VERTEX:OWN_VERTEX + 1]).sum(1)  # (B, H)
         ctx = torch.cat([own, g], dim=-1)
-        logits = self.score(torch.cat([h, ctx.unsqueeze(1).expand(-1, self.V, -1)], dim=-1))
-        return torch.cat([logits.squeeze(-1), self.value(ctx)], dim=-1)
+        z = torch.relu(self.score_v(h) + self.score_c(ctx).unsqueeze(1))
+        logits = self.score_out(z).squeeze(-1)
+        return torch.cat([logits, self.value(ctx)], dim=-1)
 
 
 class _Slice(nn.Module):

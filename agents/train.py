@@ -77,7 +77,7 @@ class _Factory:
 #: (:class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps)
 POLICIES = ("mlp", "graph")
 #: MaskablePPO settings of the graph policy (replacing the MLP's ``policy_kwargs``)
-GRAPH_POLICY_KWARGS: dict[str, Any] = {"features_extractor_kwargs": {"hidden": 64, "rounds": 3}}
+GRAPH_POLICY_KWARGS: dict[str, Any] = {"features_extractor_kwargs": {"hidden": 32, "rounds": 3}}
 
 
 def map_entries(maps: Any, n_robots: int) -> list[tuple[Any, int]]:

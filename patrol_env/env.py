@@ -6,9 +6,11 @@ Actions                Discrete(m): the goal vertex
 Parallel API           Yes (``patrol_env.env(...)`` gives the AEC form)
 Agents                 ``robot_0`` .. ``robot_{n-1}`` (default n = 8)
 Action shape           ()
-Action values          0 .. m-1, masked
-Observation shape      dict: ``observation`` (5m+1,) float32, ``action_mask`` (m,) int8
+Action values          0 .. m-1, masked (0 .. max_vertices-1 with ``obs_mode="graph"``)
+Observation shape      dict: ``observation`` (5m+1,) float32, ``action_mask`` (m,) int8;
+                       ``obs_mode="graph"``: ``observation`` a dict (see below)
 Observation values     see the table below
+State                  ``env.state()`` in ``env.state_space`` (centralised critics)
 Version                ``patrol_v0``
 =====================  ============================================================
 
@@ -47,6 +49,21 @@ Slice          Range       Field
 5m             [0, 1]        episode time / ``duration``
 =============  ==========  ================================================================
 
+``obs_mode="graph"`` (default ``"flat"``): ``observation`` is instead a dict of ``Box`` spaces,
+padded to ``max_vertices`` (default m) with a validity mask so that one policy fits several maps
+(:mod:`patrol_env.graph_obs`): ``nodes`` (V, 6) per-vertex features (shared idleness, own belief,
+other robots standing there, other robots' goals there, own vertex, own goal), ``edges`` (V, V)
+edge lengths as cruise-speed travel times in idleness units (0 = no edge), ``node_mask`` (V,),
+``robot`` (robot index, team size) and ``time`` (t / duration).  The action space is then
+``Discrete(max_vertices)``; padding vertices are never valid.
+
+State
+-----
+``env.state()`` (a float32 vector in ``env.state_space``, finite bounds) holds what no robot
+sees: every vertex's true idleness, every robot's position as (edge start, edge end, progress)
+one-hots and fraction (start = end while standing), its goal and its beliefs, and the time
+(:mod:`patrol_env.state`).  TorchRL's ``PettingZooWrapper(..., return_state=True)`` reads it.
+
 Rewards
 -------
 ``reward="idleness"`` (default, a team reward given to every robot): minus the time integral over
@@ -59,8 +76,13 @@ consensus is first reached.
 Starting State
 --------------
 Robots stand at their start vertices (given, from patrolling_sim ``initial_poses.txt``, or spread
-by farthest-point sampling from vertex 0), each start vertex is the first visit at t = 0 and is
+by farthest-point sampling from vertex 0, or ``start_vertices="random"``: distinct vertices drawn
+from the episode generator at every reset), each start vertex is the first visit at t = 0 and is
 measured then; all beliefs start at 1/2; every robot decides at t = 0.
+
+``reset(seed, options={"start_vertices": [...] or "random", "anomalies": [...] or "random"})``
+overrides them for that episode only (the next reset without options uses the config again);
+other option keys are ignored with a warning (PettingZoo's API test passes one).
 
 Episode End
 -----------
@@ -76,7 +98,7 @@ Arguments
 Option                  Default    Meaning
 ======================  =========  ==========================================================
 n_robots                8          team size
-start_vertices          None       one per robot, or the default rule
+start_vertices          None       one per robot, the default rule, or "random"
 anomalies               None       vertices; None = farthest from vertex 0; "random"
 noise                   0.0        sensor flip probability
 comm_range              5.0        belief exchange range (m)
@@ -90,21 +112,30 @@ interference            True       patrolling_sim interference pauses (2 m, 0.5 
 visit_on_pass           False      vertices passed on the way register visits
 action_mode             neighbors  "neighbors" or "any"
 reward                  idleness   "idleness", "visit", "none"
+obs_mode                flat       "flat" or "graph"
+max_vertices            None       graph padding size (>= m; None = m)
 ======================  =========  ==========================================================
 
-``infos[agent]``: ``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this
-step), ``vertex``, ``goal`` and ``metrics``, one dict shared by all agents with the live team
-metrics (``avg_idleness``, ``worst_idleness``, ``system_error``, ``f_score``, ``f_score_quorum``,
-``consensus_time``, ``tp_consensus``, ``fp_consensus``, ``algebraic_connectivity``,
-``exchanges``, ... see ``docs/metrics.md``).  ``env.unwrapped.view`` is the read-only
-coordination view for scripted policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode =
-"light"`` (set by :func:`patrol_env.rollout` for policies that read only the view) skips the
-observation vectors (``None``) and the per-step metrics (``infos[a]["metrics"]`` is ``None``
-except at the last step); the trajectories are identical.
+``infos[agent]`` holds flat numbers only (so that TorchRL and other wrappers can stack them):
+``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this step), ``vertex``,
+``goal``, and every numeric live team metric as a float, NaN where undefined (``avg_idleness``,
+``worst_idleness``, ``time_avg_idleness``, ``longest_gap``, ``vertices_not_revisited``,
+``system_error``, ``f_score``, ``f_score_quorum``, ``consensus_time``, ``tp_consensus``,
+``fp_consensus``, ``algebraic_connectivity``, ``exchanges``, ... see ``docs/metrics.md``).
+``env.unwrapped.metrics()`` returns the full dict (None where undefined, nested entries such as
+``belief_counts``).  ``env.unwrapped.view`` is the read-only coordination view for scripted
+policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode = "light"`` (set by
+:func:`patrol_env.rollout` for policies that read only the view) skips the observation vectors
+(``None``) and the per-step metrics (the infos carry them only at the last step); the
+trajectories are identical.
 
 Version History
 ---------------
 * v0: initial release.
+* v0, issue 10 (no trajectory changes): infos hold flat numeric scalars instead of a nested
+  ``metrics`` dict (``env.metrics()`` gives the dict), ``longest_gap`` metric, ``state()`` /
+  ``state_space``, ``reset(options=...)`` and ``start_vertices="random"``, ``obs_mode="graph"``
+  with ``max_vertices``; the invalid-action error names ``invalid_action="keep"``.
 """
 
 from __future__ import annotations
