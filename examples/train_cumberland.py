@@ -1,10 +1,14 @@
-"""Train MaskablePPO on cumberland with 8 robots, then compare it with RAND, CR and the best
-available baseline on the same env and seeds.
+"""Train MaskablePPO on cumberland with 8 robots, then compare it with every baseline at the
+reference settings (anomaly at vertex 30, start vertices from initial_poses, 3600 s, 20 seeds).
 
     python examples/train_cumberland.py [MAP.graph] [--minutes 20] [--n-envs 2] [--out DIR]
+    python examples/train_cumberland.py --evaluate-only --out DIR     # an existing run
 
 Training stops at ``--timesteps`` decisions or after ``--minutes`` of wall time, whichever
-comes first; the model, its env config, checkpoints and CSV logs go to ``--out``.
+comes first; the model, its env config, checkpoints and CSV logs go to ``--out``.  The
+evaluation prints two tables, ranked by time-averaged idleness: noise 0 and noise 0.1, and for
+each headline metric whether the model beats the best baseline on it (time-averaged, average
+and worst idleness at noise 0: lower is better; F-score at noise 0.1: at least as high).
 Needs the RL extras (``pip install 'patrol_env[rl]'``).
 """
 
@@ -23,6 +27,23 @@ def _mean(summaries: list[dict], key: str) -> float:
     return sum(vals) / len(vals) if vals else float("inf")
 
 
+def verdicts(results: dict, noisy: dict) -> list[str]:
+    """One line per headline metric: the model against the best baseline on that metric."""
+    lines = []
+    for key, res, higher in (("time_avg_idleness", results, False),
+                             ("avg_idleness", results, False),
+                             ("worst_idleness", results, False),
+                             ("f_score", noisy, True)):
+        sign = -1.0 if higher else 1.0
+        best = min((k for k in res if k != "PPO"), key=lambda k: sign * _mean(res[k], key))
+        a, b = _mean(res["PPO"], key), _mean(res[best], key)
+        ok = a >= b if higher else a < b
+        lines.append(f"{key}{' (noise 0.1)' if res is noisy else ''}: PPO {a:.4g} vs best "
+                     f"baseline {best} {b:.4g}: {'beats' if ok else 'does not beat'}"
+                     f"{' (or matches)' if higher and ok else ''}")
+    return lines
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("map", nargs="?", default=str(DEFAULT_MAP), help="a .graph file")
@@ -37,41 +58,40 @@ def main() -> None:
     p.add_argument("--no-average-reward", action="store_true",
                    help="plain rewards (default: differential, minus the running reward rate)")
     p.add_argument("--gamma", type=float, default=0.99, help="PPO discount per decision")
+    p.add_argument("--anomaly", type=int, default=30, help="the reference anomaly vertex")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4],
+    p.add_argument("--seeds", type=int, nargs="+", default=list(range(20)),
                    help="evaluation seeds")
     p.add_argument("--out", default="runs/cumberland8")
+    p.add_argument("--evaluate-only", action="store_true", help="evaluate the model in --out")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args()
     if not Path(args.map).is_file():
         raise SystemExit(f"map {args.map} not found (pass the path of cumberland.graph)")
 
+    import baselines
     from agents.evaluate import compare, comparison_table
     from agents.train import train
 
     t0 = time.perf_counter()
-    res = train(args.map, args.robots, args.timesteps, args.out, seed=args.seed,
-                n_envs=args.n_envs, vec_env=args.vec_env, attribution=args.attribution,
-                env_options={"reward": args.reward}, average_reward=not args.no_average_reward,
-                ppo_kwargs={"gamma": args.gamma}, max_seconds=args.minutes * 60.0,
-                progress=not args.no_progress)
-    print(f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
-          f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}")
-    results = compare(res.model_path, seeds=args.seeds, baselines=["RAND", "CR"], best=True)
+    if not args.evaluate_only:
+        res = train(args.map, args.robots, args.timesteps, args.out, seed=args.seed,
+                    n_envs=args.n_envs, vec_env=args.vec_env, attribution=args.attribution,
+                    env_options={"reward": args.reward, "anomalies": (args.anomaly,)},
+                    average_reward=not args.no_average_reward,
+                    ppo_kwargs={"gamma": args.gamma}, max_seconds=args.minutes * 60.0,
+                    progress=not args.no_progress)
+        print(f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
+              f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}")
+    ref = {"anomalies": (args.anomaly,), "start_vertices": None, "duration": 3600.0}
+    every = list(baselines.ALGORITHMS)
+    results = compare(args.out, seeds=args.seeds, baselines=every, best=True, **ref)
     print(comparison_table(results))
-    # avg_idleness averages only the vertices that were revisited: a policy that neglects
-    # vertices can look good on it, so a win also needs no more unrevisited vertices
-    ppo = results["PPO"]
-    for name in dict.fromkeys(["RAND", "CR", results.best]):
-        if name and name in results:
-            a, b = _mean(ppo, "avg_idleness"), _mean(results[name], "avg_idleness")
-            ua, ub = (_mean(ppo, "vertices_not_revisited"),
-                      _mean(results[name], "vertices_not_revisited"))
-            verdict = "beats" if a < b and ua <= ub else "does not beat"
-            print(f"PPO {verdict} {name} on avg_idleness: {a:.2f} vs {b:.2f} "
-                  f"(vertices not revisited {ua:g} vs {ub:g}; time-averaged idleness "
-                  f"{_mean(ppo, 'time_avg_idleness'):.2f} vs "
-                  f"{_mean(results[name], 'time_avg_idleness'):.2f})")
+    noisy = compare(args.out, seeds=args.seeds, baselines=every, best=True, noise=0.1, **ref)
+    print("noise 0.1:")
+    print(comparison_table(noisy))
+    for line in verdicts(results, noisy):
+        print(line)
     print(f"total time {(time.perf_counter() - t0) / 60:.1f} min")
 
 
