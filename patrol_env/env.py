@@ -312,43 +312,6 @@ class PatrolEnv(ParallelEnv):
             self.render()
         return obs, rewards, terms, truncs, infos
 
-    def _reset_starts(self, value) -> tuple[int, ...]:
-        """The start vertices of the next episode (option, config value or default)."""
-        n, m = self.config.n_robots, self.n_vertices
-        if value is None:
-            if self._default_starts is not None:
-                return self._default_starts
-            value = "random"
-        if isinstance(value, str):
-            if value != "random":
-                raise ValueError(f"reset option start_vertices={value!r}: must be 'random' or "
-                                 f"one vertex id per robot")
-            draw = self.np_random.choice(m, n, replace=n > m)
-            return tuple(int(v) for v in draw)
-        sv = tuple(int(v) for v in value)
-        if len(sv) != n or any(not 0 <= v < m for v in sv):
-            raise ValueError(f"reset option start_vertices={value!r}: must be {n} vertex ids "
-                             f"in 0..{m - 1}")
-        return sv
-
-    def _reset_anomalies(self, value) -> tuple[int, ...] | None:
-        """The anomalies of the next episode from a reset option (None: drawn by the sim)."""
-        m = self.n_vertices
-        if value is None:
-            return self._default_anomalies
-        if isinstance(value, str):
-            if value != "random":
-                raise ValueError(f"reset option anomalies={value!r}: must be 'random' or "
-                                 f"vertex ids")
-            if self.config.n_anomalies > m:
-                raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
-            return None
-        an = tuple(sorted(int(v) for v in value))
-        if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
-            raise ValueError(f"reset option anomalies={value!r}: must be distinct vertex ids "
-                             f"in 0..{m - 1}")
-        return an
-
     @property
     def done(self) -> bool:
         """Whether the episode has reached its end (truncation at ``duration``)."""
@@ -465,6 +428,43 @@ class PatrolEnv(ParallelEnv):
         if not hasattr(self.sim, "tracker"):
             raise RuntimeError("state() needs an episode: call reset() first")
         return build_state(self.sim, self.config.duration, self.config.idleness_scale)
+
+    def _reset_starts(self, value) -> tuple[int, ...]:
+        """The start vertices of the next episode (option, config value or default)."""
+        n, m = self.config.n_robots, self.n_vertices
+        if value is None:
+            if self._default_starts is not None:
+                return self._default_starts
+            value = "random"
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"reset option start_vertices={value!r}: must be 'random' or "
+                                 f"one vertex id per robot")
+            draw = self.np_random.choice(m, n, replace=n > m)
+            return tuple(int(v) for v in draw)
+        sv = tuple(int(v) for v in value)
+        if len(sv) != n or any(not 0 <= v < m for v in sv):
+            raise ValueError(f"reset option start_vertices={value!r}: must be {n} vertex ids "
+                             f"in 0..{m - 1}")
+        return sv
+
+    def _reset_anomalies(self, value) -> tuple[int, ...] | None:
+        """The anomalies of the next episode from a reset option (None: drawn by the sim)."""
+        m = self.n_vertices
+        if value is None:
+            return self._default_anomalies
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"reset option anomalies={value!r}: must be 'random' or "
+                                 f"vertex ids")
+            if self.config.n_anomalies > m:
+                raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
+            return None
+        an = tuple(sorted(int(v) for v in value))
+        if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
+            raise ValueError(f"reset option anomalies={value!r}: must be distinct vertex ids "
+                             f"in 0..{m - 1}")
+        return an
 
     def summary(self) -> dict:
         """End-of-episode (or current) summary metrics, including per-robot detail, plus
