@@ -157,7 +157,8 @@ def _std(values: list[Any]) -> float:
     if len(vals) < 2:
         return 0.0
     mu = sum(vals) / len(vals)
-    return math.sqrt(sum((v - mu) ** 2 for v in vals) / (len(vals) - 1))
+    sd = math.sqrt(sum((v - mu) ** 2 for v in vals) / (len(vals) - 1))
+    return 0.0 if sd <= 1e-9 * max(1.0, abs(mu)) else sd  # equal values up to rounding
 
 
 def comparison_table(results: dict[str, list[dict[str, Any]]],
