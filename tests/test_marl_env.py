@@ -221,3 +221,24 @@ def test_state_space_is_finite():
     assert np.all(np.isfinite(env.state_space.high))
     assert env.state_space.high[0] == pytest.approx(5.0)
     assert not math.isinf(float(env.state_space.low.min()))
+
+
+def test_cli_parses_maps_start_vertices_and_metric():
+    """--maps MAP[:N], --start-vertices default|random|ids and --metric choices."""
+    import argparse
+
+    from agents import cli
+
+    assert cli._maps(["office:8", "../x/cumberland.graph:4", "ring"]) == [
+        ("office", 8), ("../x/cumberland.graph", 4), ("ring", None)]
+    assert cli._start_vertices(["default"]) is None
+    assert cli._start_vertices(["random"]) == "random"
+    assert cli._start_vertices(["3", "4"]) == (3, 4)
+    assert cli._start_vertices(None) is cli._UNSET
+    p = argparse.ArgumentParser()
+    cli.add_parsers(p.add_subparsers())
+    args = p.parse_args(["evaluate", "runs/x", "--best", "--start-vertices", "default",
+                         "--anomalies", "30"])
+    assert args.metric == "time_avg_idleness" and args.anomalies == [30]
+    with pytest.raises(SystemExit):
+        p.parse_args(["evaluate", "runs/x", "--metric", "speed"])
