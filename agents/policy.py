@@ -85,6 +85,13 @@ class LearnedPolicy:
         self.idleness_scale = idleness_scale
         self.rng = policy_rng(None)
         self.params = {"deterministic": self.deterministic}
+        space = getattr(model, "observation_space", None)
+        #: PatrolConfig fields an env needs to run this policy (besides ``action_mode``): a
+        #: graph model needs the graph observation padded to its size (``patrol-env run``
+        #: applies them)
+        self.env_options: dict[str, Any] = (
+            {"obs_mode": "graph", "max_vertices": int(space["nodes"].shape[0])}
+            if isinstance(space, spaces.Dict) else {})
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` for a new episode (checks that the model fits the map)."""

@@ -76,7 +76,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     policy = resolve_policy(args.alg)
     options: dict[str, Any] = {"n_robots": args.robots, "noise": args.noise,
                                "duration": args.duration,
-                               "action_mode": getattr(policy, "action_mode", "neighbors")}
+                               "action_mode": getattr(policy, "action_mode", "neighbors"),
+                               **getattr(policy, "env_options", {})}
     if args.start_vertices:
         options["start_vertices"] = parse_vertices(args.start_vertices)
     if args.anomalies:

@@ -65,6 +65,19 @@ def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
         pol.reset(patrol_env.make("corridor", obs_mode="graph", max_vertices=12), seed=0)
 
 
+def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys):
+    """``patrol-env run --alg ppo:DIR`` applies the model's env options (graph observation)."""
+    import json
+
+    from patrol_env.cli import main
+
+    assert main(["run", "--alg", f"ppo:{graph_run.out_dir}", "--map", "corridor", "--robots",
+                 "3", "--duration", "100", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["config"]["obs_mode"] == "graph" and out["config"]["max_vertices"] == 30
+    assert out["invalid_actions"] == 0
+
+
 def test_training_logs_the_headline_metrics(graph_run):
     text = (__import__("pathlib").Path(graph_run.out_dir) / "logs" / "progress.csv").read_text()
     for k in ("time_avg_idleness", "longest_gap", "vertices_not_revisited"):
