@@ -242,3 +242,16 @@ def test_cli_parses_maps_start_vertices_and_metric():
     assert args.metric == "time_avg_idleness" and args.anomalies == [30]
     with pytest.raises(SystemExit):
         p.parse_args(["evaluate", "runs/x", "--metric", "speed"])
+
+
+def test_checkers_accept_the_graph_view():
+    """gymnasium's and SB3's env checkers accept the graph-mode decision view."""
+    from gymnasium.utils.env_checker import check_env
+
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker",
+                                      reason="stable-baselines3 not installed")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for checker in (check_env, sb3_checker.check_env):
+            checker(PatrolDecisionEnv("ring", n_robots=2, duration=60.0, obs_mode="graph",
+                                      max_vertices=24, invalid_action="keep"))
