@@ -31,8 +31,10 @@ Action Space
 A deciding robot's ``action_mask`` allows the neighbours of its vertex (``action_mode="neighbors"``,
 the default) or every other vertex (``action_mode="any"``).  A robot that is not deciding has
 exactly one valid action, its current goal ("keep going"); its action is ignored.  An invalid
-action of a deciding robot raises ``ValueError`` naming the robot, the action and the valid set
-(``invalid_action="keep"`` instead replaces it by the lowest valid action and counts it).
+action of a deciding robot raises :class:`ActionError` (a ``ValueError``) naming the robot, the
+action and the valid set (``invalid_action="keep"`` instead replaces an invalid integer by the
+lowest valid action and counts it); non-integers and unknown agent names always raise, and a
+rejected step changes nothing (``docs/robustness.md``).
 
 Observation Space
 -----------------
@@ -141,6 +143,7 @@ Version History
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 
 import numpy as np
 from gymnasium import spaces
@@ -170,6 +173,29 @@ def info_scalars(metrics: dict) -> dict[str, float]:
         elif isinstance(v, (bool, int, float, np.integer, np.floating)):
             out[k] = float(v)
     return out
+
+
+class ActionError(ValueError):
+    """An action ``step`` cannot use: names the robot, the action and what would be valid."""
+
+
+def _short(x: object, limit: int = 80) -> str:
+    try:
+        r = repr(x)
+    except ValueError:  # an int beyond Python's str-conversion limit
+        return f"<int of {x.bit_length()} bits>"  # type: ignore[attr-defined]
+    return r if len(r) <= limit else r[:limit] + "..."
+
+
+def _as_action(agent: str, act: object, now: float) -> int:
+    """``act`` as a Python int: Python and numpy integers and 0-d integer arrays; anything else
+    (floats even when integral, strings, bytes, bools, None, sequences, complex) raises."""
+    if isinstance(act, np.ndarray) and act.ndim == 0 and act.dtype.kind in "iu":
+        act = act.item()
+    if isinstance(act, (int, np.integer)) and not isinstance(act, (bool, np.bool_)):
+        return int(act)
+    raise ActionError(f"{agent} at t={now:.3f}: action {_short(act)} ({type(act).__name__}) "
+                      f"is not an integer vertex id (use a Python or numpy integer)")
 
 
 class PatrolEnv(ParallelEnv):
@@ -284,16 +310,31 @@ class PatrolEnv(ParallelEnv):
         return obs, infos
 
     def step(self, actions: dict[AgentID, int]):
-        """Apply the deciding robots' goals, then advance to the next decision point."""
+        """Apply the deciding robots' goals, then advance to the next decision point.
+
+        Every action is checked before any is applied (a rejected step changes nothing, so a
+        retry with other actions works): ``actions`` must map agent names to integer vertex ids
+        (Python or numpy integers, 0-d integer arrays); an unknown agent name, a non-integer
+        action (2.7, "3", True, None, ...) or a missing action of a deciding robot raises
+        :class:`ActionError`.  Actions of robots that are not deciding are ignored.
+        """
         if not self.agents:
             raise RuntimeError("step() called on a finished episode; call reset()")
         sim = self.sim
+        if not isinstance(actions, Mapping):
+            raise ActionError(f"step() needs a dict agent -> action, got "
+                              f"{type(actions).__name__}: {_short(actions)}")
+        unknown = [a for a in actions if a not in self._index]
+        if unknown:
+            raise ActionError(f"step(): unknown agent(s) {_short(unknown)}; the agents are "
+                              f"robot_0 .. robot_{len(self.possible_agents) - 1}")
+        values = {a: _as_action(a, x, sim.now) for a, x in actions.items()}
         goals = {}
         for i in sim.pending:
             agent = self.possible_agents[i]
-            if agent not in actions or actions[agent] is None:
-                raise ValueError(f"{agent} must decide at t={sim.now:.3f} but got no action")
-            goals[i] = actions[agent]
+            if agent not in values:
+                raise ActionError(f"{agent} must decide at t={sim.now:.3f} but got no action")
+            goals[i] = values[agent]
         self.apply_goals(goals)
         elapsed, rew = self.advance()
         done = sim.done
@@ -319,18 +360,31 @@ class PatrolEnv(ParallelEnv):
 
     # ---- the thin layer over the core (also used by agents.PatrolDecisionEnv) ---------------
     def apply_goals(self, goals: dict[int, int]) -> None:
-        """Validate and apply the goals of deciding robots (robot id -> vertex)."""
+        """Validate, then apply, the goals of deciding robots (robot id -> vertex).
+
+        All goals are checked first; on an error none is applied.  With
+        ``invalid_action="keep"`` an integer that is not a valid goal is replaced by the lowest
+        valid one and counted; a non-integer always raises."""
         sim = self.sim
+        pending = set(sim.pending)
+        checked: list[tuple[int, int, bool]] = []
         for i, act in goals.items():
-            act = int(act)
+            if i not in pending:
+                raise ActionError(f"robot_{i} is not at a decision point at t={sim.now:.3f} "
+                                  f"(deciding: {sorted(pending)})")
+            act = _as_action(f"robot_{i}", act, sim.now)
             v = sim.vertex[i]
-            if not (0 <= act < self.n_vertices) or not self._choice[v, act]:
-                if self.config.invalid_action == "raise":
-                    raise ValueError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {act} "
-                                     f"is not valid; valid actions: {list(self._valid[v])} "
-                                     f"(for tools that sample without masks use "
-                                     f'invalid_action="keep")')
-                act = self._valid[v][0]
+            if 0 <= act < self.n_vertices and self._choice[v, act]:
+                checked.append((i, act, False))
+            elif self.config.invalid_action == "raise":
+                raise ActionError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
+                                  f"is not valid; valid actions: {list(self._valid[v])} "
+                                  f"(make(..., invalid_action=\"keep\") replaces an invalid "
+                                  f"action by the lowest valid one instead)")
+            else:
+                checked.append((i, self._valid[v][0], True))
+        for i, act, replaced in checked:
+            if replaced:
                 sim.invalid_actions += 1
             sim.decide(i, act)
 
@@ -440,8 +494,10 @@ class PatrolEnv(ParallelEnv):
             if value != "random":
                 raise ValueError(f"reset option start_vertices={value!r}: must be 'random' or "
                                  f"one vertex id per robot")
-            draw = self.np_random.choice(m, n, replace=n > m)
-            return tuple(int(v) for v in draw)
+            if n > m:
+                raise ValueError(f"reset option start_vertices='random': {n} robots cannot get "
+                                 f"distinct vertices of a map with {m}; give them explicitly")
+            return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
         sv = tuple(int(v) for v in value)
         if len(sv) != n or any(not 0 <= v < m for v in sv):
             raise ValueError(f"reset option start_vertices={value!r}: must be {n} vertex ids "

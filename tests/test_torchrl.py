@@ -2,17 +2,32 @@
 
 from __future__ import annotations
 
+import importlib.util
+import multiprocessing
+
 import pytest
 
 import patrol_env
 
-pettingzoo_lib = pytest.importorskip(
-    "torchrl.envs.libs.pettingzoo",
-    reason="torchrl not installed (optional: pip install 'patrol_env[marl]')")
+if importlib.util.find_spec("torchrl") is None:
+    pytest.skip("torchrl not installed (optional: pip install 'patrol_env[marl]')",
+                allow_module_level=True)
+
+
+@pytest.fixture
+def pettingzoo_lib():
+    """torchrl.envs.libs.pettingzoo, imported here (not at collection): importing torchrl sets
+    multiprocessing's global start method to "spawn" (torchrl/__init__.py), which would change
+    how every later test's process pools start; the previous setting is restored after."""
+    before = multiprocessing.get_start_method(allow_none=True)
+    from torchrl.envs.libs import pettingzoo
+
+    yield pettingzoo
+    multiprocessing.set_start_method(before, force=True)
 
 
 @pytest.mark.parametrize("obs_mode", ["flat", "graph"])
-def test_pettingzoo_wrapper_with_masks_and_state(obs_mode):
+def test_pettingzoo_wrapper_with_masks_and_state(obs_mode, pettingzoo_lib):
     """check_env_specs passes and a rollout keeps masked actions, flat infos and the state."""
     import torch
     from torchrl.envs.utils import check_env_specs
