@@ -133,6 +133,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self._first = [True] * n
         self.msg_count = 0  # messages sent during the current decision
         self.own_count = 0  # of those, the messages robot i itself sent (TABLE, REQUEST)
+        self._own_before = 0  # own messages sent before the decision's last auction began
         self.messages = {"table": 0, "request": 0, "bid": 0}
         self.last_wait = [0.0] * n  # the reference's total auction wait of the last decision
         self.departure_wait = [0.0] * n  # how long the reference robot would still wait here
@@ -279,6 +280,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         cur = self.cur[i]
         g[cur] = 0.0
         self.auction_waits.append(0.0)
+        self._own_before = self.own_count  # own messages sent before this auction began
         order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
@@ -334,9 +336,11 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
                 self._goal_complete(i)
         self._account_waits(i)
-        # each of its own messages (TABLE, one REQUEST per auction round) delays the departure
-        # by message_delay (PatrolAgent::do_send_message blocks the sender)
-        self.view.send(i, self.own_count)
+        # each own message (TABLE, one REQUEST per auction round) sent before the goal delays
+        # the departure by message_delay (PatrolAgent::do_send_message blocks the sender); the
+        # last auction of a decision (the next-next vertex) runs after sendGoal
+        # (SSIPatrolAgent.cpp:82-89), so its requests overlap the travel
+        self.view.send(i, self._own_before)
         return int(self.nxt[i])
 
     def _account_waits(self, i: int) -> None:

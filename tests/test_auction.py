@@ -228,9 +228,10 @@ def test_max_passes_is_checked():
 
 
 def test_own_messages_delay_the_departure():
-    """Each TABLE and REQUEST the deciding robot sends delays its departure by message_delay
-    (replies block their senders); a lone robot's first decision sends request, table,
-    request: it arrives 3 * 0.2 s later than without the delay."""
+    """Each TABLE and REQUEST the deciding robot sends before its goal delays the departure by
+    message_delay (replies block their senders; the next-next auction runs after the goal is
+    sent): a lone robot's first decision sends request, table (then request while it
+    travels), so it arrives 2 * 0.2 s later than without the delay."""
     times = []
     for delay in (0.0, 0.2):
         pol = DynamicTaskAssignmentAuction()
@@ -238,4 +239,4 @@ def test_own_messages_delay_the_departure():
         env.step(pol.act(obs, infos))
         assert pol.own_count == 3
         times.append(env.unwrapped.view.time)
-    assert times[1] - times[0] == pytest.approx(3 * 0.2)
+    assert times[1] - times[0] == pytest.approx(2 * 0.2)
