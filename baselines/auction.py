@@ -331,6 +331,12 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             self.nxt[i] = self.auction(i, self.cur[i])
             self.send_table(i)
             self.nn[i] = self.auction(i, self.nxt[i])
+        elif self.view.leg_abandoned(i):
+            # no goal reached (interference_mode="ros"): onGoalNotComplete auctions a new next
+            # vertex from the last vertex reached, and sends no table (PatrolAgent.cpp:370)
+            self.cur[i] = int(self.view.vertex[i])
+            self.nxt[i] = self.auction(i, self.cur[i])
+            self.nn[i] = self.auction(i, self.nxt[i])
         else:
             self._goal_complete(i)
             while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
