@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 import patrol_env
-from patrol_env.config import ConfigError, PatrolConfig, UnknownOptionError
+from patrol_env.config import PRESET_FIELDS, ConfigError, PatrolConfig, UnknownOptionError
 from patrol_env.env import ActionError
 from patrol_env.maps import MapError, builtin_map, load_graph
 
@@ -231,7 +231,8 @@ HOSTILE_VALUES = [
     [0] * 8, [0.1] * 8, ["0"] * 8, [True] * 8, [float("nan")] * 8, "0,1,2,3,4,5,6,7",
 ]
 SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise")
-STR_FIELDS = ("map", "action_mode", "reward", "invalid_action", "obs_mode")
+STR_FIELDS = ("map", "action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
+              "blocking", "obs_mode")
 FLAG_FIELDS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
 
 
@@ -253,7 +254,7 @@ def config_oracle(cfg: PatrolConfig, kw: dict) -> str | None:
         if k in FLAG_FIELDS:
             ok = isinstance(v, (bool, np.bool_))
         elif k in STR_FIELDS:
-            ok = isinstance(v, str)
+            ok = isinstance(v, str) or (v is None and k in PRESET_FIELDS)
         elif k in SEQ_FIELDS:
             ok = v is None or (k in ("anomalies", "start_vertices") and isinstance(v, str)
                                and v == "random") or \

@@ -25,6 +25,21 @@ ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
 OBS_MODES = ("flat", "graph")
+INTERFERENCE_MODES = ("pause", "ros")
+BLOCKING_MODES = ("none", "yield")
+
+#: the fidelity presets (docs/model.md, "Fidelity"): the values they give to the fields below
+#: when those are not set explicitly.  "graph" is the graph-level model; "ros" adds the
+#: mechanisms of the reference ROS/Stage simulator with its constants (patrolling_sim
+#: params/move_base/base_local_planner_params.yaml: acc_lim_th 0.75, xy_goal_tolerance 0.40;
+#: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference).
+FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
+    "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause",
+              "blocking": "none"},
+    "ros": {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
+            "blocking": "yield"},
+}
+PRESET_FIELDS = ("turn_accel", "goal_tolerance", "interference_mode", "blocking")
 
 #: Smallest allowed value (s) of every option that sets how often an event repeats
 #: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
@@ -49,6 +64,8 @@ MAX_ROBOTS = 1024
 MAX_VERTEX_ID = 2**31 - 1
 #: Largest padding size of the graph observation (its (V, V) edge matrix is built per robot).
 MAX_GRAPH_VERTICES = 4096
+#: interference_resend_limit lies in [0, MAX_RESENDS].
+MAX_RESENDS = 10**6
 #: Largest magnitude of a reward weight or bonus.
 MAX_WEIGHT = 1e9
 
@@ -173,6 +190,12 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "reward_consensus_bonus": (0.0, MAX_WEIGHT, False, False),
     "idleness_scale": (MIN_SCALE, MAX_SCALE, False, False),
     "quorum_fraction": (0.0, 1.0, True, False),
+    "turn_accel": (MIN_RATE, MAX_RATE, False, True),  # 0 = no angular acceleration limit
+    "goal_tolerance": (0.0, MAX_LENGTH, False, False),
+    "start_jitter": (0.0, MAX_TIME, False, False),
+    "message_delay": (0.0, MAX_TIME, False, False),
+    "blocking_clearance": (0.0, MAX_LENGTH, True, False),
+    "blocking_resume_delay": (0.0, MAX_TIME, False, False),
 }
 #: Every True/False option.
 _FLAGS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
@@ -182,6 +205,11 @@ _FLAGS = ("interference", "visit_on_pass", "record_series", "record_trajectories
 class PatrolConfig:
     """All options of a patrol episode (SPEC sections 1-5).  Times in seconds, lengths in metres.
 
+    Fidelity
+        fidelity: "graph" or "ros": the preset for ``turn_accel``, ``goal_tolerance``,
+            ``interference_mode`` and ``blocking`` (fields left None take the preset's value;
+            explicit values win).  The resolved values are stored, so a config replays
+            exactly from JSON.
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -199,6 +227,12 @@ class PatrolConfig:
         anomaly_on_time, anomaly_off_time: intermittent anomalies: from their appearance they
             stay on for ``anomaly_on_time`` s, then off for ``anomaly_off_time`` s, and so on
             (``anomaly_on_time = 0``, the default, means static).
+        anomaly_schedule, anomaly_appear_rate, anomaly_vanish_rate, anomaly_move_rate:
+            dynamic anomalies (:mod:`patrol_env.sim.anomalies`): explicit changes
+            ``((time, vertex, on), ...)`` with time > 0 and on in {0, 1}, or random rates per
+            hour (new anomalies appear at random vertices; each anomaly vanishes / moves to a
+            random neighbour).  Either the schedule or the rates; not with intermittent
+            anomalies or an appear time.  The initial anomalies are ``anomalies``.
         noise: sensor flip probability p in [0, 1].
         robot_noise: optional per-robot flip probability p_r; the effective flip of robot r is
             ``p + p_r - 2 p p_r``.
@@ -210,9 +244,32 @@ class PatrolConfig:
         duration: episode length (truncation), > 0.
         speed, accel: trapezoidal profile v (m/s) and a (m/s^2).
         turn_rate: w in rad/s for the turn at a goal.
-        goal_wait: extra wait at each goal.  decision_delay: coordination delay at each goal.
-        interference: mirror patrolling_sim's interference pauses.
+        turn_accel: angular acceleration limit (rad/s^2) of the turn at a goal: the turn takes
+            the triangle/trapezoid time of the angle under ``turn_rate`` and ``turn_accel``;
+            0 = no limit (the turn takes ``angle / turn_rate``).  Preset: graph 0, ros 0.75.
+        goal_tolerance: a goal counts as reached once the robot is within this path length of
+            it; the robot stops there, on the last edge, and its next leg starts from that
+            point.  Preset: graph 0, ros 0.40.
+        start_jitter: robot i's first departure waits U(0, start_jitter) s, drawn from the
+            episode generator at reset (0 draws nothing).
+        message_delay: departure waits this long per coordination message the policy sends
+            with the decision (``CoordinationView.send``).
+        goal_wait: extra wait at each goal.  decision_delay: plain extra wait at each goal.
+        interference: mirror patrolling_sim's interference behaviour.
+        interference_mode: "pause" (the higher-id robot stops in place for
+            ``interference_pause`` and resumes) or "ros" (it cancels its goal, decelerates to
+            rest at ``accel``, waits ``interference_pause`` and re-accelerates toward the same
+            goal; after ``interference_resend_limit`` resends on one leg it abandons the leg and
+            decides again, no visit registered).  Preset: graph "pause", ros "ros".
         interference_distance, interference_pause, interference_cooldown: 2.0 m, 0.5 s, 10 s.
+        interference_resend_limit: resends per leg before the leg is abandoned ("ros"; 3).
+        blocking: "none" (robots pass through each other) or "yield" (robots as obstacles: a
+            moving robot whose centre comes within ``blocking_clearance`` of a lower-id robot
+            stops there and waits until that robot is farther than the clearance, then
+            ``blocking_resume_delay`` more, and re-accelerates from rest toward its goal).
+            Preset: graph "none", ros "yield".
+        blocking_clearance: 0.66 m = two reference robot radii (costmap robot_radius 0.33).
+        blocking_resume_delay: 0.2 s = one period of the reference local planner (5 Hz).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
@@ -238,6 +295,7 @@ class PatrolConfig:
         record_trajectories: keep every robot's vertex-arrival log.
     """
 
+    fidelity: str = "graph"
     map: str = "office"
     n_robots: int = 8
     start_vertices: tuple[int, ...] | str | None = None
@@ -246,6 +304,10 @@ class PatrolConfig:
     anomaly_appear_time: float = 0.0
     anomaly_on_time: float = 0.0
     anomaly_off_time: float = 0.0
+    anomaly_schedule: tuple[tuple[float, int, int], ...] | None = None  # dynamic anomalies
+    anomaly_appear_rate: float = 0.0
+    anomaly_vanish_rate: float = 0.0
+    anomaly_move_rate: float = 0.0
     noise: float = 0.0
     robot_noise: tuple[float, ...] | None = None
     comm_range: float = 5.0
@@ -254,9 +316,18 @@ class PatrolConfig:
     speed: float = 1.0
     accel: float = 0.5
     turn_rate: float = 1.0
+    turn_accel: float | None = None
+    goal_tolerance: float | None = None
+    start_jitter: float = 1.0
+    message_delay: float = 0.2
     goal_wait: float = 0.0
-    decision_delay: float = 0.2
+    decision_delay: float = 0.0
     interference: bool = True
+    interference_mode: str | None = None
+    interference_resend_limit: int = 3
+    blocking: str | None = None
+    blocking_clearance: float = 0.66
+    blocking_resume_delay: float = 0.2
     interference_distance: float = 2.0
     interference_pause: float = 0.5
     interference_cooldown: float = 10.0
@@ -275,6 +346,14 @@ class PatrolConfig:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        _choice("fidelity", self.fidelity, tuple(FIDELITY_PRESETS))
+        for name, value in FIDELITY_PRESETS[self.fidelity].items():
+            if getattr(self, name) is None:
+                set_(self, name, value)
+        _choice("blocking", self.blocking, BLOCKING_MODES)
+        _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)
+        set_(self, "interference_resend_limit", _integer(
+            "interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS))
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
         n = _integer("n_robots", self.n_robots, 1, MAX_ROBOTS)
         set_(self, "n_robots", n)
@@ -309,6 +388,7 @@ class PatrolConfig:
         for name in _FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
         self._check_repeats()
+        self._check_dynamic_anomalies()
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("reward", self.reward, REWARD_MODES)
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
@@ -331,6 +411,41 @@ class PatrolConfig:
                     f"PatrolConfig.{name} = {period!r} with duration = {self.duration!r}: an "
                     f"episode may repeat it at most {MAX_REPEATS:g} times (duration / {name}); "
                     f"use {name} >= {self.duration / MAX_REPEATS:g} s or a shorter duration")
+
+    def _check_dynamic_anomalies(self) -> None:
+        """Validate (and normalise) the dynamic-anomaly fields (sim/anomalies.py): rates per
+        hour in [0, MAX_RATE] with at most MAX_REPEATS expected changes per anomaly in an
+        episode; a schedule of at most MAX_REPEATS ``(time, vertex, on)`` changes."""
+        set_ = object.__setattr__
+        rates = ("anomaly_appear_rate", "anomaly_vanish_rate", "anomaly_move_rate")
+        for name in rates:
+            r = _number(name, getattr(self, name), 0.0, MAX_RATE)
+            _check(r * self.duration / 3600.0 <= MAX_REPEATS, name, r,
+                   f"at most {MAX_REPEATS:g} expected changes per anomaly in the episode "
+                   f"(rate per hour * duration / 3600 with duration = {self.duration!r})")
+            set_(self, name, r)
+        sch = self.anomaly_schedule
+        if sch is not None:
+            seq = _sequence("anomaly_schedule", sch, "(time, vertex, on) changes")
+            _check(len(seq) <= MAX_REPEATS, "anomaly_schedule", sch,
+                   f"at most {MAX_REPEATS:g} changes")
+            out = []
+            for k, c in enumerate(seq):
+                c = _sequence(f"anomaly_schedule[{k}]", c, "(time, vertex, on)")
+                _check(len(c) == 3, f"anomaly_schedule[{k}]", c, "(time > 0, vertex, on in {0, 1})")
+                out.append((float(_number(f"anomaly_schedule[{k}][0]", c[0], 0.0, MAX_TIME,
+                                          lo_open=True)),
+                            _integer(f"anomaly_schedule[{k}][1]", c[1], 0, MAX_VERTEX_ID),
+                            _integer(f"anomaly_schedule[{k}][2]", c[2], 0, 1)))
+            sch = tuple(out) or None
+            set_(self, "anomaly_schedule", sch)
+        rated = any(getattr(self, r) > 0 for r in rates)
+        _check(not (sch and rated), "anomaly_schedule", sch,
+               "None when a random anomaly rate is set (use one or the other)")
+        if sch or rated:
+            for name in ("anomaly_on_time", "anomaly_appear_time"):
+                _check(getattr(self, name) == 0.0, name, getattr(self, name),
+                       "0 with dynamic anomalies (anomaly_schedule or a rate)")
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -360,18 +475,27 @@ class PatrolConfig:
                 f"vertices, so the default (or random) start rule cannot give each robot its "
                 f"own vertex; "
                 f"use at most {n_vertices} robots or pass start_vertices explicitly")
+        bad = [c for c in self.anomaly_schedule or () if c[1] >= n_vertices]
+        if bad:
+            raise ConfigError(f"PatrolConfig.anomaly_schedule: vertex {bad[0][1]} (change "
+                             f"{bad[0]}) is not a vertex of {source} (vertices 0..{n_vertices - 1})")
         if self.anomalies == "random" and self.n_anomalies > n_vertices:
             raise ConfigError(f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has "
                               f"only {n_vertices} vertices")
 
     # ---- overrides and serialisation -------------------------------------------------------
     def replace(self, **changes: Any) -> PatrolConfig:
-        """A copy with ``changes`` applied; an unknown option raises TypeError naming it."""
+        """A copy with ``changes`` applied; an unknown option raises TypeError naming it.
+
+        Changing ``fidelity`` re-applies the preset to every preset field not in ``changes``.
+        """
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
             raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}; "
                                      f"known: {sorted(known)}")
+        if "fidelity" in changes:
+            changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

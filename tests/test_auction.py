@@ -82,7 +82,8 @@ def test_centre_recomputed_on_task_change_and_skips_the_previous():
 def test_first_decisions_by_hand():
     """At t = 0 on LINE5 with robots at 0 and 4 (comments: the hand computation)."""
     pol = DynamicTaskAssignmentAuction()
-    env, obs, infos = start(LINE5, [0, 4], pol)
+    env, obs, infos = start(LINE5, [0, 4], pol, message_delay=0.0,
+                             decision_delay=0.2)  # the arrival times by hand
     # Robot 0, G0 = [0, 10, 10, 10, 10].  Auction from 0: U = [., 0, -10, -20, -30].
     #   1: bid 4 (from centre 0); robot 1 bids 12, records (4, 0), no reply -> won; tasks {1},
     #   centre 1 (sums 4, 0).  TABLE [0, 10, 10, 10, 10].
@@ -197,7 +198,7 @@ def test_departure_wait_follows_the_reference_timeline():
     travelled, 2.1 s in all); had that auction lasted until t = 10, it would wait 3.8 s."""
     for busy, wait in ((None, 0.0), (10.0, 3.8)):
         pol = DynamicTaskAssignmentAuction()
-        env, obs, infos = start(LINE5, [0], pol)
+        env, obs, infos = start(LINE5, [0], pol, message_delay=0.0, decision_delay=0.2)
         obs, _, _, _, infos = env.step(pol.act(obs, infos))
         assert env.unwrapped.view.time == pytest.approx(6.2)
         if busy is not None:
@@ -224,3 +225,18 @@ def test_max_passes_is_checked():
     """A pass bound below 1 is refused at reset, naming the parameter."""
     with pytest.raises(ValueError, match="max_passes"):
         start(LINE5, [0], DynamicTaskAssignmentAuction(max_passes=0))
+
+
+def test_own_messages_delay_the_departure():
+    """Each TABLE and REQUEST the deciding robot sends before its goal delays the departure by
+    message_delay (replies block their senders; the next-next auction runs after the goal is
+    sent): a lone robot's first decision sends request, table (then request while it
+    travels), so it arrives 2 * 0.2 s later than without the delay."""
+    times = []
+    for delay in (0.0, 0.2):
+        pol = DynamicTaskAssignmentAuction()
+        env, obs, infos = start(LINE5, [0], pol, message_delay=delay)
+        env.step(pol.act(obs, infos))
+        assert pol.own_count == 3
+        times.append(env.unwrapped.view.time)
+    assert times[1] - times[0] == pytest.approx(2 * 0.2)

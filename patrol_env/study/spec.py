@@ -33,14 +33,19 @@ RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
 CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESERVED_FIELDS)
 _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig) if f.type == "float")
 
-#: the reference study of SPEC section 7 (the map path is given by the user)
+#: the reference study of SPEC section 7 (the map path is given by the user); it runs the
+#: mechanisms of the reference ROS simulator (``fidelity="ros"``, issue 9)
 REFERENCE = {
-    "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
+    "fidelity": "ros", "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
     "comm_range": 5.0, "comm_timeout": 30.0, "duration": 3600.0,
 }
 REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
 #: the demo's preferred algorithms; those not importable yet are left out
 DEMO_ALGORITHMS = ("RAND", "CR", "SEBS", "CGG")
+#: the perception study (issue 14, docs/perception.md): idleness-only against belief-aware
+#: policies and latent-inhibition teams, static vs moving anomaly, noise 0-20 %
+PERCEPTION_ALGORITHMS = ("CR", "HPCC", "SEBS", "PHPCC", "LIH", "LIL", "LIM")
+PERCEPTION_GRID = {"noise": (0.0, 0.10, 0.20), "anomaly_move_rate": (0.0, 6.0)}
 
 
 class StudyError(ValueError):
@@ -352,12 +357,13 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
 
 
 def preset(name: str, **overrides: Any) -> dict[str, Any]:
-    """The study dict of a named preset (``reference`` or ``demo``), updated by ``overrides``
-    (e.g. ``map=PATH`` for the reference study); pass it to :meth:`StudySpec.from_dict`."""
+    """The study dict of a named preset (``reference``, ``demo`` or ``perception``), updated
+    by ``overrides`` (e.g. ``map=PATH`` for the reference study; ``map=("office", PATH)`` adds
+    cumberland to the perception study); pass it to :meth:`StudySpec.from_dict`."""
     import baselines
 
     if name == "reference":
-        d = {"name": "reference", "algorithms": tuple(baselines.ALGORITHMS),
+        d = {"name": "reference", "algorithms": tuple(baselines.CLASSIC),
              "seeds": tuple(range(20)), "grid": {"noise": REFERENCE_NOISE},
              "config": dict(REFERENCE), "trajectory_seeds": (0,)}
         if "map" not in overrides:
@@ -367,6 +373,11 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
         d = {"name": "demo", "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
              "seeds": (0, 1, 2), "grid": {"noise": (0.0, 0.10)},
              "config": {"n_robots": 8, "duration": 3600.0}, "trajectory_seeds": (0,)}
+    elif name == "perception":  # add cumberland with --map office --map PATH (docs/perception.md)
+        d = {"name": "perception", "algorithms": PERCEPTION_ALGORITHMS,
+             "seeds": tuple(range(5)),
+             "grid": dict(PERCEPTION_GRID), "config": {"n_robots": 8, "duration": 3600.0},
+             "trajectory_seeds": (0,)}
     else:
         raise StudyError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
     if "map" in overrides:
@@ -376,4 +387,4 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
     return d
 
 
-PRESETS = ("reference", "demo")
+PRESETS = ("reference", "demo", "perception")
