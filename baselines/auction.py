@@ -58,16 +58,16 @@ the candidates leaves every record and centre as the previous pass did, the refe
 forever; then (and after ``max_passes`` passes) the robot takes the first candidate of the
 first pass (the best U), counted in ``deadlocks``.
 
-Not modelled (the env has no per-decision wait and its simulator is not ours to change): the
-waits delay nothing here.  In the reference the first auction delays the departure at t = 0, and
+The reference's waits.  In the reference the first auction delays the departure at t = 0, and
 the next-next auction runs while the robot travels, delaying its next departure only when it
-outlasts the leg.  For a future env hook each decision records ``last_wait[i]`` (the summed
-waits of its auction rounds) and ``departure_wait[i]``: how long the reference robot would stay
-at the vertex before leaving, from the reference's timeline (its goal-complete step starts when
-it has arrived and its previous auction has ended; it departs after every auction of the
-decision but the last).  What is missing is the env applying ``departure_wait[i]`` as an extra
-delay before robot i departs (the simulator's departure time is ``turn + goal_wait +
-decision_delay`` after the decision, with no per-decision term).
+outlasts the leg.  Each decision records ``last_wait[i]`` (the summed waits of its auction
+rounds) and ``departure_wait[i]``: how long the reference robot would stay at the vertex before
+leaving, from the reference's timeline (its goal-complete step starts when it has arrived and
+its previous auction has ended; it departs after every auction of the decision but the last).
+With ``apply_waits`` (default: on under ``fidelity="ros"``, off under ``"graph"``) the robot's
+departure waits ``departure_wait[i]`` (``view.wait``) on top of the simulator's ``turn +
+goal_wait + decision_delay + message_delay * messages``.  Messages are still instantaneous
+(nothing changes while a robot waits), so the waits move the robots, not the auctions' outcomes.
 """
 
 from __future__ import annotations
@@ -105,6 +105,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         "quantize_messages": True,  # Int16 message fields as in the reference
         "max_passes": 50,  # bound on passes over all candidates (see deadlocks)
         "native_cost": True,  # pathcost in native units (pixels for .graph maps)
+        # the departure waits departure_wait[i] (view.wait); None: only under fidelity "ros"
+        "apply_waits": None,
     }
 
     def on_reset(self) -> None:
@@ -112,6 +114,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                 self.max_passes < 1:
             raise ValueError(f"DTAP: max_passes must be an integer >= 1, got {self.max_passes!r}")
         n, m, g = self.n, self.m, self.graph
+        self._apply_waits = (self.view.config.fidelity == "ros" if self.apply_waits is None
+                             else bool(self.apply_waits))
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         self._cost = cost
@@ -337,6 +341,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         # each of its own messages (TABLE, one REQUEST per auction round) delays the departure
         # by message_delay (PatrolAgent::do_send_message blocks the sender)
         self.view.send(i, self.own_count)
+        if self._apply_waits and self.departure_wait[i] > 0.0:
+            self.view.wait(i, self.departure_wait[i])
         return int(self.nxt[i])
 
     def _account_waits(self, i: int) -> None:

@@ -41,6 +41,8 @@ sends: ``send(i, count=1)`` while robot i is deciding records ``count`` messages
 pending decision, and the robot's departure then waits ``message_delay`` per message (the
 reference blocks before each message it sends, ``PatrolAgent::do_send_message``).  Scripted
 policies declare a per-decision count with ``ScriptedPolicy.messages_per_decision``.
+``wait(i, seconds)`` adds a plain extra wait to robot i's pending departure (the policy's own
+processing time: DTAP's auction rounds under ``fidelity="ros"``); both are reset at departure.
 """
 
 from __future__ import annotations
@@ -154,3 +156,7 @@ class CoordinationView:
     def send(self, i: int, count: int = 1) -> None:
         """Robot i (deciding) sends ``count`` messages with its pending decision (see above)."""
         self._sim.send(i, count)
+
+    def wait(self, i: int, seconds: float) -> None:
+        """Robot i (deciding) waits ``seconds`` (>= 0) more before departing (see above)."""
+        self._sim.wait(i, seconds)

@@ -239,3 +239,22 @@ def test_own_messages_delay_the_departure():
         assert pol.own_count == 3
         times.append(env.unwrapped.view.time)
     assert times[1] - times[0] == pytest.approx(3 * 0.2)
+
+
+def test_auction_waits_delay_the_departure():
+    """With apply_waits the lone robot's first departure waits its first auction's rounds
+    (departure_wait, recorded before the departure) on top of the messages; the default
+    follows the env's fidelity: on under "ros", off under "graph"."""
+    times, waits = [], []
+    for apply in (False, True):
+        pol = DynamicTaskAssignmentAuction(apply_waits=apply)
+        env, obs, infos = start(LINE5, [0], pol)
+        env.step(pol.act(obs, infos))
+        times.append(env.unwrapped.view.time)
+        waits.append(pol.departure_wait[0])
+    assert waits[0] == waits[1] == pytest.approx(1.0)  # one round, no task yet: 1 + 0.1 * 0
+    assert times[1] - times[0] == pytest.approx(waits[1])
+    for fidelity, applied in (("graph", False), ("ros", True)):
+        pol = DynamicTaskAssignmentAuction()
+        start(LINE5, [0], pol, fidelity=fidelity)
+        assert pol._apply_waits is applied

@@ -343,3 +343,28 @@ def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
                           action_mode=pol.action_mode, duration=600.0)
     s = patrol_env.rollout(env, pol, seed=1)
     assert checked[0] > s["decisions"] // 2
+
+
+def test_plain_wait_delays_the_pending_departure():
+    """view.wait(i, s) adds s seconds to robot i's pending departure, on top of its messages'
+    delay, once (the next leg does not wait); bad waits and non-deciding robots are refused."""
+    env = one_robot()
+
+    def wait(e):
+        v = e.unwrapped.view
+        if v.deciding and v.time == 0.0:
+            v.wait(0, 1.5)
+            v.wait(0, 0.25)
+            v.send(0, 1)
+
+    run(env, {"robot_0": [1, 0]}, before_step=wait)
+    a = arrivals(env)
+    assert a[0] == pytest.approx(1.75 + 0.2 + 12.0)
+    assert a[1] == pytest.approx(a[0] + math.pi + 12.0)
+    env.reset(seed=0)
+    for bad in (-1.0, math.inf, math.nan, "1"):
+        with pytest.raises(SimError, match="wait"):
+            env.unwrapped.view.wait(0, bad)
+    env.unwrapped.sim.decide(0, 1)
+    with pytest.raises(SimError, match="not deciding"):
+        env.unwrapped.view.wait(0, 1.0)

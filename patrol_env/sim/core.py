@@ -154,6 +154,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.rest: list[tuple[int, int, float] | None] = [None] * n
         self.messages = [0] * n  # coordination messages sent with the pending decision
         self.messages_sent = [0] * n
+        self.extra_wait = [0.0] * n  # plain extra departure wait of the pending decision (s)
         self.aborted = [0] * n  # legs abandoned
         self.abandoned = [False] * n  # the pending decision follows an abandoned leg
         self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for

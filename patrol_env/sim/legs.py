@@ -61,6 +61,15 @@ class LegPlanner:
             raise SimError(f"robot_{i}: message count {count!r} must be an integer >= 0")
         self.messages[i] += count
 
+    def wait(self, i: int, seconds: float) -> None:
+        """Robot i (deciding) waits ``seconds`` more before departing on its pending decision (a
+        policy's own processing time, e.g. DTAP's auction rounds); added to the departure wait."""
+        if i not in self.pending:
+            raise SimError(f"robot_{i} asks to wait at t={self.now:.3f} but is not deciding")
+        if not (isinstance(seconds, (int, float)) and 0.0 <= seconds < float("inf")):
+            raise SimError(f"robot_{i}: wait {seconds!r} must be a finite number of seconds >= 0")
+        self.extra_wait[i] += float(seconds)
+
     def _route_from_rest(self, rest: tuple[int, int, float], goal: int):
         """The shortest leg from rest point ``(a, b, d)`` to ``goal``: (verts, xys, cum,
         first edge, turn seconds); ``verts[0]`` is -1 (the rest point is no vertex)."""
@@ -135,11 +144,13 @@ class LegPlanner:
         if turn is None:
             turn = self._turn_time(self.prev[i], cur, verts[1])
         t = self.now
-        wait = turn + cfg.goal_wait + cfg.decision_delay + cfg.message_delay * self.messages[i]
+        wait = (turn + cfg.goal_wait + cfg.decision_delay + cfg.message_delay * self.messages[i]
+                + self.extra_wait[i])
         if self.decisions[i] == 0:
             wait += self.start_wait[i]
         self.messages_sent[i] += self.messages[i]
         self.messages[i] = 0
+        self.extra_wait[i] = 0.0
         t_dep = t + wait
         pieces, times = path_pieces(t_dep, tt, xys, cum)
         t_arr = times[-1]
