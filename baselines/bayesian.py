@@ -58,6 +58,23 @@ CBLS (Concurrent Bayesian Learning Strategy)
     candidate that is both, i.e. all equal, counts as min); each w is clamped to
     ``[w_min, w_max] = [0.5, 2.0]``.
 
+Delivery (``delivery``, ``poll_period``; issue 15 item 5)
+    ``delivery="global"``: every robot reads the exact shared idleness (``view.idleness()``) and
+    the announced goals, as above.  ``delivery="tables"``: every robot keeps the reference's
+    private tables (``last_seen`` = its ``last_visit``, ``inst`` = its
+    ``instantaneous_idleness`` as of its last update, ``tab_intention``; CBLS also
+    ``node_count`` and ``avg_idleness``), changed only by its own arrivals
+    (``update_idleness``, PatrolAgent.cpp:465-476; CBLS_Agent.cpp:148-164; none at the first
+    decision and none after an abandoned leg) and by the messages ``(vertex reached,
+    intention)`` that each decision sends, applied as :mod:`baselines.delivery` models the
+    reference's polling (after the sender's ``message_delay``; one per poll of
+    ``poll_period`` = 1/30 s; a visit is recorded at the poll instant).  The decision then
+    reads ``inst`` (the idleness of the robot's last table update, which at a decision is
+    the decision instant), and the CBLS running mean folds a visit with the idleness of the
+    previous update (CBLS_Agent.cpp:158, 231).  A robot's own start vertex starts with
+    last_visit 0.1 (PatrolAgent.cpp:180).  ``delivery=None`` (default): "tables" under
+    ``fidelity="ros"``, else "global".
+
 All three are neighbour-to-neighbour policies (``action_mode = "neighbors"``).
 """
 
@@ -71,8 +88,14 @@ from typing import Any
 import numpy as np
 
 from baselines.base import ScriptedPolicy
+from baselines.delivery import POLL_PERIOD, Mailbox, resolve_delivery
 
 #: the reference's per-map GBS constants (G2 per team size, edge_min in pixels)
+#: a robot's own start vertex starts with last_visit 0.1 s (PatrolAgent.cpp:180, CBLS_Agent.cpp:137)
+START_LAST_VISIT = 0.1
+#: the message-delivery parameters every Bayesian policy takes (module docstring, "Delivery")
+DELIVERY_DEFAULTS: dict[str, Any] = {"delivery": None, "poll_period": POLL_PERIOD}
+
 CUMBERLAND_TABLE: dict[str, Any] = {
     "edge_min": 50.0,
     "G2": {1: 152.0, 2: 100.4, 4: 80.74, 6: 77.0, 8: 63.5, 12: 63.5},
@@ -135,6 +158,60 @@ class _NeighbourPolicy(ScriptedPolicy):
         # robots that have not announced an intention yet: all of them at t = 0
         self._silent = set(range(self.n)) if self.view.time == 0.0 else set()
 
+    def _setup_delivery(self) -> None:
+        """``delivery`` resolved against the env's fidelity; the private tables when "tables"."""
+        cfg = self.view.config
+        self.delivery_used = resolve_delivery(self.delivery, cfg.fidelity)
+        self._tables = self.delivery_used == "tables"
+        self.mailbox = None
+        if not self._tables:
+            return
+        n, m = self.n, self.m
+        self.mailbox = Mailbox(n, cfg.message_delay, self.poll_period)
+        self.last_seen = np.zeros((n, m))  # robot k's last_visit table
+        for k, v in enumerate(self.view.start_vertex):
+            self.last_seen[k, v] = START_LAST_VISIT
+        self.inst = np.zeros((n, m))  # robot k's instantaneous_idleness (as of its last update)
+        self.tab_intention = np.full((n, n), -1, dtype=np.intp)
+        self._decided = [False] * n
+
+    def idleness_of(self, i: int) -> np.ndarray:
+        """The idleness robot i decides with: its own table, or the exact shared idleness."""
+        return self.inst[i] if self._tables else self.view.idleness()
+
+    def _on_message(self, k: int, t: float, sender: int, payload: tuple[int, int]) -> None:
+        """Robot k's poll at t applies ``(vertex, intention)`` from ``sender``."""
+        v, goal = payload
+        self.last_seen[k, v] = t
+        np.subtract(t, self.last_seen[k], out=self.inst[k])
+        self.tab_intention[k, sender] = goal
+
+    def _own_visit(self, k: int, t: float) -> None:
+        """``update_idleness`` at robot k's arrival (PatrolAgent.cpp:465-476)."""
+        self.last_seen[k, self.view.vertex[k]] = t
+        np.subtract(t, self.last_seen[k], out=self.inst[k])
+
+    def decide(self, i: int) -> int:
+        if not self._tables:
+            return self.choose(i)
+        t = self.view.time
+        for p, sender, payload in self.mailbox.collect(i, t):
+            self._on_message(i, p, sender, payload)
+        abandoned = self.view.leg_abandoned(i)
+        if self._decided[i] and not abandoned:  # the first decision (t = 0) updates nothing
+            self._own_visit(i, t)
+        goal = int(self.choose(i))
+        sends = 0 if abandoned else self.messages_per_decision
+        if sends:
+            self.mailbox.send(t, i, (int(self.view.vertex[i]), goal))
+        self.mailbox.restart(i, t, self.view.config.message_delay * sends)
+        self._decided[i] = True
+        return goal
+
+    def choose(self, i: int) -> int:  # pragma: no cover - abstract
+        """The algorithm's choice for robot i (with the tables already updated)."""
+        raise NotImplementedError
+
     def act(self, observations, infos):
         actions = super().act(observations, infos)
         self._silent.difference_update(self._chosen)  # their decisions are announced now
@@ -142,7 +219,10 @@ class _NeighbourPolicy(ScriptedPolicy):
 
     def _others_intend(self, i: int) -> list[int]:
         """The goals other robots announced (one entry per robot); a robot that has not decided
-        since t = 0 announces nothing (the reference's ``tab_intention`` starts at -1)."""
+        since t = 0 announces nothing (the reference's ``tab_intention`` starts at -1).  With
+        private tables: robot i's ``tab_intention`` (the last intention applied per robot)."""
+        if self._tables:
+            return [int(g) for j, g in enumerate(self.tab_intention[i]) if j != i and g >= 0]
         chosen = self._chosen
         return [g for j, g in enumerate(self.intentions())
                 if j != i and (j not in self._silent or j in chosen)]
@@ -170,6 +250,7 @@ class GreedyBayesian(_NeighbourPolicy):
         "base_edge_min": 1.0,
         "map_tables": {"cumberland": CUMBERLAND_TABLE},
         "table_fallback": "default",
+        **DELIVERY_DEFAULTS,
     }
 
     def __init__(self, **params: Any) -> None:
@@ -186,15 +267,17 @@ class GreedyBayesian(_NeighbourPolicy):
     def on_reset(self) -> None:
         self.G2_used, self.edge_min_used = self._constants()
         self._setup_arcs()
+        self._setup_delivery()
         self._den = [np.maximum(c, self.edge_min_used) for c in self._nb_cost]
 
     def probabilities(self, i: int) -> tuple[tuple[int, ...], np.ndarray]:
-        """(neighbours of robot i's vertex, their GBS P) with the current shared idleness."""
+        """(neighbours of robot i's vertex, their GBS P) with robot i's idleness (shared or
+        its own table, :meth:`idleness_of`)."""
         c = self.view.vertex[i]
-        idle = self.view.idleness()[self._nb_arr[c]]
+        idle = self.idleness_of(i)[self._nb_arr[c]]
         return self._nb[c], gbs_probability(idle / self._den[c], self.G1, self.G2_used)
 
-    def decide(self, i: int) -> int:
+    def choose(self, i: int) -> int:
         nb, p = self.probabilities(i)
         return self.argmax_random(p, list(nb))
 
@@ -208,7 +291,8 @@ class StateExchangeBayesian(GreedyBayesian):
 
     name = "SEBS"
     messages_per_decision = 1  # SEBS_Agent::send_results (SEBS_Agent.cpp:181)
-    defaults: dict[str, Any] = {"G1": 0.1, "G2": 100.0, "edge_min": 1.0, "factor_base": 2.0}
+    defaults: dict[str, Any] = {"G1": 0.1, "G2": 100.0, "edge_min": 1.0, "factor_base": 2.0,
+                                **DELIVERY_DEFAULTS}
 
     def _constants(self) -> tuple[float, float]:
         return resolve_gbs_constants(self.graph.name, self.n, self.G2, self.edge_min, {},
@@ -246,10 +330,17 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         "w_init": 1.0,
         "w_min": 0.5,
         "w_max": 2.0,
+        **DELIVERY_DEFAULTS,
     }
 
     def on_reset(self) -> None:
         self._setup_arcs()
+        self._setup_delivery()
+        if self._tables:  # node_count, avg_idleness per robot (CBLS_Agent.cpp:127-139)
+            self.node_count = np.zeros((self.n, self.m))
+            for k, v in enumerate(self.view.start_vertex):
+                self.node_count[k, v] = 1.0
+            self.avg_idleness = np.zeros((self.n, self.m))
         self._deg = [len(nb) for nb in self._nb]
         self.n_visits = np.zeros(self.m)          # n_v
         self.mean_idleness = np.zeros(self.m)     # a_v
@@ -274,10 +365,30 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
             last[v] = t
         self._k += len(new)
 
+    def _fold(self, k: int, v: int, t: float) -> None:
+        """Robot k's table counts a visit of v at t: the running mean takes the idleness of
+        k's previous update (CBLS_Agent.cpp:153-164, 224-235)."""
+        n = self.node_count[k]
+        n[v] += 1.0
+        self.avg_idleness[k, v] = (self.avg_idleness[k, v] * (n[v] - 1.0)
+                                   + self.inst[k, v]) / n[v]
+        self.last_seen[k, v] = t
+        np.subtract(t, self.last_seen[k], out=self.inst[k])
+
+    def _on_message(self, k: int, t: float, sender: int, payload: tuple[int, int]) -> None:
+        v, goal = payload
+        self._fold(k, v, t)
+        self.tab_intention[k, sender] = goal
+
+    def _own_visit(self, k: int, t: float) -> None:
+        self._fold(k, int(self.view.vertex[k]), t)
+
     def visit_counts(self, i: int | None = None) -> np.ndarray:
         """n_v as robot i knows it: the start visit (t = 0) of a robot that has not announced
         yet is unknown to the others (the reference counts only its own start vertex at init);
-        ``i=None``: every registered visit."""
+        ``i=None``: every registered visit.  With private tables: robot i's own counts."""
+        if self._tables and i is not None:
+            return self.node_count[i]
         self._sync()
         n = self.n_visits
         silent = [j for j in self._silent if j != i and j not in self._chosen]
@@ -292,6 +403,9 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
     def expected_idleness(self, i: int | None = None) -> np.ndarray:
         """A(v) = (a_v n_v + I(v)) / (n_v + 1) for every vertex, with the current idleness and
         robot i's counts (:meth:`visit_counts`)."""
+        if self._tables and i is not None:
+            n = self.node_count[i]
+            return (self.avg_idleness[i] * n + self.inst[i]) / (n + 1.0)
         n = self.visit_counts(i)
         return (self.mean_idleness * n + self.view.idleness()) / (n + 1.0)
 
@@ -307,7 +421,7 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
             return
         c, cand, h = rec
         delta = 1.0 - h
-        idle = self.view.idleness()
+        idle = self.idleness_of(i)
         vals = [float(idle[v]) for v in cand]
         hi, lo = max(vals), min(vals)
         w = self._w[i]
@@ -347,7 +461,7 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         post = prior * np.array([self.arc_weight(i, c, v) for v in cand])
         return cand, post / post.sum()
 
-    def decide(self, i: int) -> int:
+    def choose(self, i: int) -> int:
         self._learn(i)
         cand, post = self.posterior(i)
         if len(cand) == 1:
