@@ -47,6 +47,15 @@ DTAG (Dynamic Task Assignment, Greedy)
 DTAP (Dynamic Task Assignment with partitioning, auctions)
     In :mod:`baselines.auction` (re-exported here).
 
+Delivery (DTAG's ``delivery``; issue 15 item 5).  ``"global"`` as above.  ``"tables"``
+(default under ``fidelity="ros"``): a TABLE sent with a decision at t reaches every other robot
+at ``t + message_delay`` (``do_send_message`` sleeps before publishing, PatrolAgent.cpp:893);
+the receiver ages its table to that instant, takes the minimum and re-plans on a conflict as
+above, all at the delivery instant (applied, in time order, before the decisions of the next
+``act`` call, which are at or after it).  DTAG applies each message inside its callback
+(``DTAGreedy_Agent::receive_results``, DTAGreedy_Agent.cpp:259-303), not through a polled flag,
+so no message is lost.  No TABLE is sent after an abandoned leg (``onGoalNotComplete``).
+
 Neither algorithm draws random numbers, so with the env's deterministic motion the trajectories
 (and idleness) do not depend on the seed; the seed changes only the sensor noise.
 
@@ -56,11 +65,13 @@ Counters for diagnostics: DTAG ``redecisions``; DTAP: see :mod:`baselines.auctio
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
 from baselines.auction import DynamicTaskAssignmentAuction
 from baselines.base import ScriptedPolicy
+from baselines.delivery import resolve_delivery
 
 INF = math.inf
 
@@ -101,6 +112,9 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         "cost_weight": 0.75,  # weight of pathcost(cur, v) in U
         "start_weight": 5.0,  # weight of |pos(v) - pos(own start)| (metres) in U
         "native_cost": True,  # pathcost in the map's native units (SPEC 6 notation); else metres
+        # "global": a TABLE reaches the others at once; "tables": after the sender's
+        # message_delay; None: "tables" under fidelity "ros" (module docstring, "Delivery")
+        "delivery": None,
     }
 
     def on_reset(self) -> None:
@@ -114,6 +128,20 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.plan: list[int | None] = [None] * self.n
         self.announcements: list[tuple[float, int, int]] = []  # (t, sender, goal) sent
         self.redecisions = 0
+        self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
+        self._tables = self.delivery_used == "tables"
+        self._delay = float(self.view.config.message_delay)
+        self._queue: deque[tuple[float, int, np.ndarray, int]] = deque()  # sent, not delivered
+
+    def act(self, observations, infos):
+        if self._tables:  # deliver, in time order, every TABLE due by now (before deciding)
+            t = self.view.time
+            while self._queue and self._queue[0][0] <= t:
+                d, sender, msg, goal = self._queue.popleft()
+                for k in range(self.n):
+                    if k != sender:
+                        self.receive(k, d, sender, msg, goal)
+        return super().act(observations, infos)
 
     def utility(self, i: int, cv: int) -> np.ndarray:
         """Robot i's U(cv, v) for every v from its own table (U(cv, cv) = -inf)."""
@@ -136,6 +164,10 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         msg = tab.g.copy()
         msg[goal] = 0.0
         self.announcements.append((t, i, goal))
+        if self._tables:
+            if not self.view.leg_abandoned(i):  # no message after an abandoned leg
+                self._queue.append((t + self._delay, i, msg, goal))
+            return goal
         for k in range(self.n):
             if k != i:
                 self.receive(k, t, i, msg, goal)
@@ -145,7 +177,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         """Deliver ``TABLE(sender, table, goal)`` sent at time t to robot k."""
         tab = self.tables[k]
         np.minimum(tab.age(t, self.growth_rate), table, out=tab.g)
-        waiting = k in self.view.deciding and k not in self._chosen
+        waiting = t == self.view.time and k in self.view.deciding and k not in self._chosen
         if waiting and self.plan[k] is None:
             return
         effective = self.plan[k] if self.plan[k] is not None else self.heading[k]

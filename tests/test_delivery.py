@@ -126,3 +126,31 @@ def test_cbls_running_mean_takes_the_previous_updates_idleness():
     assert pol.tab_intention[0].tolist() == [-1, 0]
     # A(v) = (a n + I) / (n + 1) from robot 0's own table
     assert pol.expected_idleness(0).tolist() == pytest.approx([8.9 / 2, 5.0 / 2, 9.0])
+
+
+def test_dtag_tables_arrive_after_the_message_delay():
+    """DTAG with delivery="tables" on the line 0-1-2-3-4 (4 m apart), robots at 0 and 4: at
+    t = 0 robot 0 heads for 1 and robot 1 for 3 (U = 100 - 0.75 c - 5 d), neither seeing the
+    other's table, which arrives at 0.2 s: robot 0's table then ages to 0.2 (100.2 each, 0.2
+    at its start) and takes the min with robot 1's table of t = 0 (100 each, 0 at its goal 3 and
+    its start 4).  Both arrive at 0.2 + 6 = 6.2 s, where robot 0 ages its table by 6 s and zeroes
+    its vertex 1: [6.2, 0, 106, 6, 6] (with instant delivery it would be 106.2 at 2)."""
+    from tests.test_auction import LINE5
+    from tests.test_task_assignment import start
+
+    pol = baselines.make("DTAG", delivery="tables")
+    env, obs, infos = start(LINE5, [0, 4], pol)
+    actions = pol.act(obs, infos)
+    assert actions == {"robot_0": 1, "robot_1": 3}
+    assert pol.tables[1].g.tolist() == [100.0, 100.0, 100.0, 100.0, 0.0]  # nothing received
+    obs, _, _, _, infos = env.step(actions)
+    assert env.unwrapped.view.time == pytest.approx(6.2)
+    pol.act(obs, infos)
+    assert pol.tables[0].g.tolist() == pytest.approx([6.2, 0.0, 106.0, 6.0, 6.0])
+    assert pol.tables[1].g.tolist() == pytest.approx([6.0, 6.0, 106.0, 0.0, 6.2])
+    assert len(pol._queue) == 2  # the two TABLEs of t = 6.2, due at 6.4
+    pol = baselines.make("DTAG")  # graph fidelity: instant delivery, as before
+    env, obs, infos = start(LINE5, [0, 4], pol)
+    pol.act(obs, infos)
+    assert pol.delivery_used == "global"
+    assert pol.tables[1].g.tolist() == [0.0, 0.0, 100.0, 100.0, 0.0]
