@@ -113,6 +113,8 @@ NUMBER_KINDS = (int, float)
 def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
     if given is None and name in PRESET_FIELDS:  # None = the fidelity preset's value
         return stored == FIDELITY_PRESETS[fidelity][name]
+    if given is None and PatrolConfig.__dataclass_fields__[name].default is None:
+        return stored is None  # a field whose default is None (e.g. anomaly_schedule)
     if name in ("interference", "visit_on_pass", "record_series", "record_trajectories"):
         return isinstance(given, bool) and stored is given
     if name in ("action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
