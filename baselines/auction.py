@@ -137,6 +137,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self._first = [True] * n
         self.msg_count = 0  # messages sent during the current decision
         self.own_count = 0  # of those, the messages robot i itself sent (TABLE, REQUEST)
+        self._own_before = 0  # own messages sent before the decision's last auction began
         self.messages = {"table": 0, "request": 0, "bid": 0}
         self.last_wait = [0.0] * n  # the reference's total auction wait of the last decision
         self.departure_wait = [0.0] * n  # how long the reference robot would still wait here
@@ -283,6 +284,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         cur = self.cur[i]
         g[cur] = 0.0
         self.auction_waits.append(0.0)
+        self._own_before = self.own_count  # own messages sent before this auction began
         order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
@@ -333,20 +335,28 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             self.nxt[i] = self.auction(i, self.cur[i])
             self.send_table(i)
             self.nn[i] = self.auction(i, self.nxt[i])
+        elif self.view.leg_abandoned(i):
+            # no goal reached (interference_mode="ros"): onGoalNotComplete auctions a new next
+            # vertex from the last vertex reached, and sends no table (PatrolAgent.cpp:370)
+            self.cur[i] = int(self.view.vertex[i])
+            self.nxt[i] = self.auction(i, self.cur[i])
+            self.nn[i] = self.auction(i, self.nxt[i])
         else:
             self._goal_complete(i)
             while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
                 self._goal_complete(i)
         self._account_waits(i)
-        # each of its own messages (TABLE, one REQUEST per auction round) delays the departure
-        # by message_delay (PatrolAgent::do_send_message blocks the sender)
-        self.view.send(i, self.own_count)
+        # each own message (TABLE, one REQUEST per auction round) sent before the goal delays
+        # the departure by message_delay (PatrolAgent::do_send_message blocks the sender); the
+        # last auction of a decision (the next-next vertex) runs after sendGoal
+        # (SSIPatrolAgent.cpp:82-89), so its requests overlap the travel
+        self.view.send(i, self._own_before)
         if self._apply_waits and self.departure_wait[i] > 0.0:
             self.view.wait(i, self.departure_wait[i])
         return int(self.nxt[i])
 
     def _account_waits(self, i: int) -> None:
-        """The reference's timing of this decision (not applied: see the module docstring).
+        """The reference's timing of this decision (applied with ``apply_waits``, module docstring).
         Its goal-complete step starts when the robot has arrived AND its previous auction has
         ended; it departs after every auction of this decision but the last (at t = 0: after
         the first; after a "stay", after the auction that returned the vertex it stands on)."""
