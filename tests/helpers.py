@@ -51,3 +51,24 @@ def star_graph(arms: list[float], name: str = "star"):
         G.add_node(k + 1, pos=(L * math.cos(a), L * math.sin(a)))
         G.add_edge(0, k + 1, length=L)
     return from_networkx(G, name=name)
+
+
+def run(env, plan: dict[str, list[int]], seed: int = 0, before_step=None):
+    """Drive env with fixed goal sequences per robot (each deciding robot takes the next goal
+    of its list; a robot whose list is used up ends the run); ``before_step(env)`` is called
+    before every step.  Returns the last infos."""
+    obs, infos = env.reset(seed=seed)
+    queues = {a: list(g) for a, g in plan.items()}
+    while env.agents:
+        actions = {}
+        for a, inf in infos.items():
+            if inf["decision"]:
+                if not queues[a]:
+                    return infos
+                actions[a] = queues[a].pop(0)
+            else:
+                actions[a] = inf["goal"]
+        if before_step is not None:
+            before_step(env)
+        obs, rew, term, trunc, infos = env.step(actions)
+    return infos

@@ -8,24 +8,7 @@ import pytest
 
 import patrol_env
 from patrol_env.sim.core import SimError
-from tests.helpers import line_graph
-
-
-def run(env, plan: dict[str, list[int]], seed: int = 0):
-    """Drive env with fixed goal sequences per robot; return the list of infos per step."""
-    obs, infos = env.reset(seed=seed)
-    queues = {a: list(g) for a, g in plan.items()}
-    while env.agents:
-        actions = {}
-        for a, inf in infos.items():
-            if inf["decision"]:
-                if not queues[a]:
-                    return infos
-                actions[a] = queues[a].pop(0)
-            else:
-                actions[a] = inf["goal"]
-        obs, rew, term, trunc, infos = env.step(actions)
-    return infos
+from tests.helpers import line_graph, run
 
 
 def test_timing_turns_and_idleness_convention():

@@ -12,8 +12,7 @@ import patrol_env
 from patrol_env.config import PatrolConfig
 from patrol_env.sim.anomalies import build_schedule, truth_at
 from patrol_env.sim.detection import DetectionTracker
-from tests.helpers import line_graph
-from tests.test_core import run
+from tests.helpers import line_graph, run
 
 RING = [[(v - 1) % 10, (v + 1) % 10] for v in range(10)]
 

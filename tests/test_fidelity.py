@@ -15,26 +15,7 @@ import baselines
 import patrol_env
 from patrol_env.sim.core import SimError
 from patrol_env.sim.motion import speed_at, turn_time
-from tests.helpers import line_graph
-
-
-def run(env, plan: dict[str, list[int]], seed: int = 0, before_step=None):
-    """Drive env with fixed goal sequences per robot (see tests/test_core.py)."""
-    obs, infos = env.reset(seed=seed)
-    queues = {a: list(g) for a, g in plan.items()}
-    while env.agents:
-        actions = {}
-        for a, inf in infos.items():
-            if inf["decision"]:
-                if not queues[a]:
-                    return infos
-                actions[a] = queues[a].pop(0)
-            else:
-                actions[a] = inf["goal"]
-        if before_step is not None:
-            before_step(env)
-        obs, rew, term, trunc, infos = env.step(actions)
-    return infos
+from tests.helpers import line_graph, run
 
 
 def arrivals(env) -> list[float]:
