@@ -15,26 +15,7 @@ import baselines
 import patrol_env
 from patrol_env.sim.core import SimError
 from patrol_env.sim.motion import speed_at, turn_time
-from tests.helpers import line_graph
-
-
-def run(env, plan: dict[str, list[int]], seed: int = 0, before_step=None):
-    """Drive env with fixed goal sequences per robot (see tests/test_core.py)."""
-    obs, infos = env.reset(seed=seed)
-    queues = {a: list(g) for a, g in plan.items()}
-    while env.agents:
-        actions = {}
-        for a, inf in infos.items():
-            if inf["decision"]:
-                if not queues[a]:
-                    return infos
-                actions[a] = queues[a].pop(0)
-            else:
-                actions[a] = inf["goal"]
-        if before_step is not None:
-            before_step(env)
-        obs, rew, term, trunc, infos = env.step(actions)
-    return infos
+from tests.helpers import line_graph, run
 
 
 def arrivals(env) -> list[float]:
@@ -343,3 +324,28 @@ def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
                           action_mode=pol.action_mode, duration=600.0)
     s = patrol_env.rollout(env, pol, seed=1)
     assert checked[0] > s["decisions"] // 2
+
+
+def test_plain_wait_delays_the_pending_departure():
+    """view.wait(i, s) adds s seconds to robot i's pending departure, on top of its messages'
+    delay, once (the next leg does not wait); bad waits and non-deciding robots are refused."""
+    env = one_robot()
+
+    def wait(e):
+        v = e.unwrapped.view
+        if v.deciding and v.time == 0.0:
+            v.wait(0, 1.5)
+            v.wait(0, 0.25)
+            v.send(0, 1)
+
+    run(env, {"robot_0": [1, 0]}, before_step=wait)
+    a = arrivals(env)
+    assert a[0] == pytest.approx(1.75 + 0.2 + 12.0)
+    assert a[1] == pytest.approx(a[0] + math.pi + 12.0)
+    env.reset(seed=0)
+    for bad in (-1.0, math.inf, math.nan, "1"):
+        with pytest.raises(SimError, match="wait"):
+            env.unwrapped.view.wait(0, bad)
+    env.unwrapped.sim.decide(0, 1)
+    with pytest.raises(SimError, match="not deciding"):
+        env.unwrapped.view.wait(0, 1.0)
