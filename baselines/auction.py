@@ -58,16 +58,16 @@ the candidates leaves every record and centre as the previous pass did, the refe
 forever; then (and after ``max_passes`` passes) the robot takes the first candidate of the
 first pass (the best U), counted in ``deadlocks``.
 
-Not modelled (the env has no per-decision wait and its simulator is not ours to change): the
-waits delay nothing here.  In the reference the first auction delays the departure at t = 0, and
+The reference's waits.  In the reference the first auction delays the departure at t = 0, and
 the next-next auction runs while the robot travels, delaying its next departure only when it
-outlasts the leg.  For a future env hook each decision records ``last_wait[i]`` (the summed
-waits of its auction rounds) and ``departure_wait[i]``: how long the reference robot would stay
-at the vertex before leaving, from the reference's timeline (its goal-complete step starts when
-it has arrived and its previous auction has ended; it departs after every auction of the
-decision but the last).  What is missing is the env applying ``departure_wait[i]`` as an extra
-delay before robot i departs (the simulator's departure time is ``turn + goal_wait +
-decision_delay`` after the decision, with no per-decision term).
+outlasts the leg.  Each decision records ``last_wait[i]`` (the summed waits of its auction
+rounds) and ``departure_wait[i]``: how long the reference robot would stay at the vertex before
+leaving, from the reference's timeline (its goal-complete step starts when it has arrived and
+its previous auction has ended; it departs after every auction of the decision but the last).
+With ``apply_waits`` (default: on under ``fidelity="ros"``, off under ``"graph"``) the robot's
+departure waits ``departure_wait[i]`` (``view.wait``) on top of the simulator's ``turn +
+goal_wait + decision_delay + message_delay * messages``.  Messages are still instantaneous
+(nothing changes while a robot waits), so the waits move the robots, not the auctions' outcomes.
 """
 
 from __future__ import annotations
@@ -105,6 +105,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         "quantize_messages": True,  # Int16 message fields as in the reference
         "max_passes": 50,  # bound on passes over all candidates (see deadlocks)
         "native_cost": True,  # pathcost in native units (pixels for .graph maps)
+        # the departure waits departure_wait[i] (view.wait); None: only under fidelity "ros"
+        "apply_waits": None,
     }
 
     def on_reset(self) -> None:
@@ -112,6 +114,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                 self.max_passes < 1:
             raise ValueError(f"DTAP: max_passes must be an integer >= 1, got {self.max_passes!r}")
         n, m, g = self.n, self.m, self.graph
+        self._apply_waits = (self.view.config.fidelity == "ros" if self.apply_waits is None
+                             else bool(self.apply_waits))
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         self._cost = cost
@@ -133,6 +137,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self._first = [True] * n
         self.msg_count = 0  # messages sent during the current decision
         self.own_count = 0  # of those, the messages robot i itself sent (TABLE, REQUEST)
+        self._own_before = 0  # own messages sent before the decision's last auction began
         self.messages = {"table": 0, "request": 0, "bid": 0}
         self.last_wait = [0.0] * n  # the reference's total auction wait of the last decision
         self.departure_wait = [0.0] * n  # how long the reference robot would still wait here
@@ -279,6 +284,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         cur = self.cur[i]
         g[cur] = 0.0
         self.auction_waits.append(0.0)
+        self._own_before = self.own_count  # own messages sent before this auction began
         order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
@@ -329,18 +335,28 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             self.nxt[i] = self.auction(i, self.cur[i])
             self.send_table(i)
             self.nn[i] = self.auction(i, self.nxt[i])
+        elif self.view.leg_abandoned(i):
+            # no goal reached (interference_mode="ros"): onGoalNotComplete auctions a new next
+            # vertex from the last vertex reached, and sends no table (PatrolAgent.cpp:370)
+            self.cur[i] = int(self.view.vertex[i])
+            self.nxt[i] = self.auction(i, self.cur[i])
+            self.nn[i] = self.auction(i, self.nxt[i])
         else:
             self._goal_complete(i)
             while self.nxt[i] == self.cur[i]:  # its next vertex is where it stands
                 self._goal_complete(i)
         self._account_waits(i)
-        # each of its own messages (TABLE, one REQUEST per auction round) delays the departure
-        # by message_delay (PatrolAgent::do_send_message blocks the sender)
-        self.view.send(i, self.own_count)
+        # each own message (TABLE, one REQUEST per auction round) sent before the goal delays
+        # the departure by message_delay (PatrolAgent::do_send_message blocks the sender); the
+        # last auction of a decision (the next-next vertex) runs after sendGoal
+        # (SSIPatrolAgent.cpp:82-89), so its requests overlap the travel
+        self.view.send(i, self._own_before)
+        if self._apply_waits and self.departure_wait[i] > 0.0:
+            self.view.wait(i, self.departure_wait[i])
         return int(self.nxt[i])
 
     def _account_waits(self, i: int) -> None:
-        """The reference's timing of this decision (not applied: see the module docstring).
+        """The reference's timing of this decision (applied with ``apply_waits``, module docstring).
         Its goal-complete step starts when the robot has arrived AND its previous auction has
         ended; it departs after every auction of this decision but the last (at t = 0: after
         the first; after a "stay", after the auction that returned the vertex it stands on)."""

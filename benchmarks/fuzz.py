@@ -232,7 +232,7 @@ HOSTILE_VALUES = [
 ]
 SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise")
 STR_FIELDS = ("map", "action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
-              "blocking")
+              "blocking", "obs_mode")
 FLAG_FIELDS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
 
 
@@ -256,7 +256,8 @@ def config_oracle(cfg: PatrolConfig, kw: dict) -> str | None:
         elif k in STR_FIELDS:
             ok = isinstance(v, str) or (v is None and k in PRESET_FIELDS)
         elif k in SEQ_FIELDS:
-            ok = v is None or (k == "anomalies" and isinstance(v, str) and v == "random") or \
+            ok = v is None or (k in ("anomalies", "start_vertices") and isinstance(v, str)
+                               and v == "random") or \
                 isinstance(v, (list, tuple, np.ndarray))
         else:
             ok = not isinstance(v, (bool, np.bool_, str, bytes)) and not isinstance(

@@ -143,6 +143,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         raise ArgumentError(f"--seed {args.seed}: must be a non-negative integer")
     policy = resolve_policy(args.alg)
     config, note = run_config(args, getattr(policy, "action_mode", "neighbors"))
+    config = config.replace(**getattr(policy, "env_options", {}))  # e.g. a graph model's
     env = make(config.map, config=config)
     if args.animate:
         from patrol_env.render import record_episode

@@ -24,6 +24,7 @@ import numpy as np
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
+OBS_MODES = ("flat", "graph")
 INTERFERENCE_MODES = ("pause", "ros")
 BLOCKING_MODES = ("none", "yield")
 
@@ -61,6 +62,8 @@ MIN_SCALE, MAX_SCALE = 1e-3, 1e9
 #: Largest team and largest vertex id or anomaly count a config may name.
 MAX_ROBOTS = 1024
 MAX_VERTEX_ID = 2**31 - 1
+#: Largest padding size of the graph observation (its (V, V) edge matrix is built per robot).
+MAX_GRAPH_VERTICES = 4096
 #: interference_resend_limit lies in [0, MAX_RESENDS].
 MAX_RESENDS = 10**6
 #: Largest magnitude of a reward weight or bonus.
@@ -213,7 +216,8 @@ class PatrolConfig:
         n_robots: team size n >= 1.
         start_vertices: one vertex per robot, or None for the default rule (patrolling_sim
             ``initial_poses.txt`` entry beside the map when there is one, else farthest-point
-            spreading from vertex 0, ties to the lowest id).
+            spreading from vertex 0, ties to the lowest id), or "random": distinct vertices
+            drawn from the episode generator at each reset.
     Ground truth and sensing
         anomalies: anomalous vertices; None = one anomaly at the vertex farthest (path length)
             from vertex 0 (ties lowest id); "random" = ``n_anomalies`` distinct vertices drawn
@@ -273,6 +277,12 @@ class PatrolConfig:
         invalid_action: "raise" (an invalid action of a deciding robot is an error) or "keep"
             (lenient mode for tools that sample without masks: the invalid action is replaced by
             the lowest valid one and counted in the metrics as ``invalid_actions``).
+        obs_mode: "flat" (default: the (5m+1,) vector) or "graph" (per-vertex features, edge
+            lengths, validity mask and the robot's index, padded to ``max_vertices``; see
+            :mod:`patrol_env.env`).
+        max_vertices: padding size of the graph observation and of the action space in graph
+            mode (None: the map's m; must be >= m and <= 4096), so one policy fits maps of
+            several sizes.
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
             divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
@@ -290,7 +300,7 @@ class PatrolConfig:
     fidelity: str = "graph"
     map: str = "office"
     n_robots: int = 8
-    start_vertices: tuple[int, ...] | None = None
+    start_vertices: tuple[int, ...] | str | None = None
     anomalies: tuple[int, ...] | str | None = None
     n_anomalies: int = 1
     anomaly_appear_time: float = 0.0
@@ -326,6 +336,8 @@ class PatrolConfig:
     visit_on_pass: bool = False
     action_mode: str = "neighbors"
     invalid_action: str = "raise"
+    obs_mode: str = "flat"
+    max_vertices: int | None = None
     reward: str = "idleness"
     reward_f_weight: float = 0.0
     reward_consensus_bonus: float = 0.0
@@ -347,7 +359,10 @@ class PatrolConfig:
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
         n = _integer("n_robots", self.n_robots, 1, MAX_ROBOTS)
         set_(self, "n_robots", n)
-        if self.start_vertices is not None:
+        if isinstance(self.start_vertices, str):
+            _check(self.start_vertices == "random", "start_vertices", self.start_vertices,
+                   'None, "random" or a list or tuple of vertex ids (one per robot)')
+        elif self.start_vertices is not None:
             sv = _vertex_ids("start_vertices", self.start_vertices)
             _check(len(sv) == n, "start_vertices", self.start_vertices,
                    f"one vertex per robot ({n} robots, got {len(sv)})")
@@ -379,6 +394,10 @@ class PatrolConfig:
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("reward", self.reward, REWARD_MODES)
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
+        _choice("obs_mode", self.obs_mode, OBS_MODES)
+        if self.max_vertices is not None:
+            set_(self, "max_vertices", _integer("max_vertices", self.max_vertices, 1,
+                                                MAX_GRAPH_VERTICES))
 
     def _check_repeats(self) -> None:
         """``duration / period`` <= MAX_REPEATS for every repeating event that is in use."""
@@ -448,10 +467,15 @@ class PatrolConfig:
                     raise ConfigError(
                         f"PatrolConfig.{name} = {vs!r}: vertex {bad[0]} is not a vertex of "
                         f"{source} (vertices 0..{n_vertices - 1})")
-        if self.start_vertices is None and self.n_robots > n_vertices:
+        if self.max_vertices is not None and self.max_vertices < n_vertices:
+            raise ConfigError(f"PatrolConfig.max_vertices = {self.max_vertices}: {source} has "
+                              f"{n_vertices} vertices (the graph observation pads up to "
+                              f"max_vertices, so it must be >= {n_vertices})")
+        if self.start_vertices in (None, "random") and self.n_robots > n_vertices:
             raise ConfigError(
                 f"PatrolConfig.n_robots = {self.n_robots}: {source} has only {n_vertices} "
-                f"vertices, so the default start rule cannot give each robot its own vertex; "
+                f"vertices, so the default (or random) start rule cannot give each robot its "
+                f"own vertex; "
                 f"use at most {n_vertices} robots or pass start_vertices explicitly")
         bad = [c for c in self.anomaly_schedule or () if c[1] >= n_vertices]
         if bad:

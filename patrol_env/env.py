@@ -6,9 +6,11 @@ Actions                Discrete(m): the goal vertex
 Parallel API           Yes (``patrol_env.env(...)`` gives the AEC form)
 Agents                 ``robot_0`` .. ``robot_{n-1}`` (default n = 8)
 Action shape           ()
-Action values          0 .. m-1, masked
-Observation shape      dict: ``observation`` (5m+1,) float32, ``action_mask`` (m,) int8
+Action values          0 .. m-1, masked (0 .. max_vertices-1 with ``obs_mode="graph"``)
+Observation shape      dict: ``observation`` (5m+1,) float32, ``action_mask`` (m,) int8;
+                       ``obs_mode="graph"``: ``observation`` a dict (see below)
 Observation values     see the table below
+State                  ``env.state()`` in ``env.state_space`` (centralised critics)
 Version                ``patrol_v0``
 =====================  ============================================================
 
@@ -49,6 +51,21 @@ Slice          Range       Field
 5m             [0, 1]        episode time / ``duration``
 =============  ==========  ================================================================
 
+``obs_mode="graph"`` (default ``"flat"``): ``observation`` is instead a dict of ``Box`` spaces,
+padded to ``max_vertices`` (default m) with a validity mask so that one policy fits several maps
+(:mod:`patrol_env.graph_obs`): ``nodes`` (V, 6) per-vertex features (shared idleness, own belief,
+other robots standing there, other robots' goals there, own vertex, own goal), ``edges`` (V, V)
+edge lengths as cruise-speed travel times in idleness units (0 = no edge), ``node_mask`` (V,),
+``robot`` (robot index, team size) and ``time`` (t / duration).  The action space is then
+``Discrete(max_vertices)``; padding vertices are never valid.
+
+State
+-----
+``env.state()`` (a float32 vector in ``env.state_space``, finite bounds) holds what no robot
+sees: every vertex's true idleness, every robot's position as (edge start, edge end, progress)
+one-hots and fraction (start = end while standing), its goal and its beliefs, and the time
+(:mod:`patrol_env.state`).  TorchRL's ``PettingZooWrapper(..., return_state=True)`` reads it.
+
 Rewards
 -------
 ``reward="idleness"`` (default, a team reward given to every robot): minus the time integral over
@@ -61,8 +78,13 @@ consensus is first reached.
 Starting State
 --------------
 Robots stand at their start vertices (given, from patrolling_sim ``initial_poses.txt``, or spread
-by farthest-point sampling from vertex 0), each start vertex is the first visit at t = 0 and is
+by farthest-point sampling from vertex 0, or ``start_vertices="random"``: distinct vertices drawn
+from the episode generator at every reset), each start vertex is the first visit at t = 0 and is
 measured then; all beliefs start at 1/2; every robot decides at t = 0.
+
+``reset(seed, options={"start_vertices": [...] or "random", "anomalies": [...] or "random"})``
+overrides them for that episode only (the next reset without options uses the config again);
+other option keys are ignored with a warning (PettingZoo's API test passes one).
 
 Episode End
 -----------
@@ -78,7 +100,7 @@ Arguments
 Option                  Default    Meaning
 ======================  =========  ==========================================================
 n_robots                8          team size
-start_vertices          None       one per robot, or the default rule
+start_vertices          None       one per robot, the default rule, or "random"
 anomalies               None       vertices; None = farthest from vertex 0; "random"
 noise                   0.0        sensor flip probability
 comm_range              5.0        belief exchange range (m)
@@ -98,26 +120,35 @@ interference            True       patrolling_sim interference pauses (2 m, 0.5 
 visit_on_pass           False      vertices passed on the way register visits
 action_mode             neighbors  "neighbors" or "any"
 reward                  idleness   "idleness", "visit", "none"
+obs_mode                flat       "flat" or "graph"
+max_vertices            None       graph padding size (>= m; None = m)
 ======================  =========  ==========================================================
 
-``infos[agent]``: ``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this
-step), ``vertex``, ``goal`` and ``metrics``, one read-only mapping shared by all agents with
-the live team metrics, computed when first read (read it before the next step, or copy it:
-:mod:`patrol_env.livemetrics`) (``avg_idleness``, ``worst_idleness``, ``system_error``, ``f_score``, ``f_score_quorum``,
-``consensus_time``, ``tp_consensus``, ``fp_consensus``, ``algebraic_connectivity``,
-``exchanges``, ... see ``docs/metrics.md``).  ``env.unwrapped.view`` is the read-only
-coordination view for scripted policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode =
-"light"`` (set by :func:`patrol_env.rollout` for policies that read only the view) skips the
-observation vectors (``None``) and the per-step metrics (``infos[a]["metrics"]`` is ``None``
-except at the last step); the trajectories are identical.
+``infos[agent]`` holds flat numbers only (so that TorchRL and other wrappers can stack them):
+``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this step), ``vertex``,
+``goal``, and every numeric live team metric as a float, NaN where undefined (``avg_idleness``,
+``worst_idleness``, ``time_avg_idleness``, ``longest_gap``, ``vertices_not_revisited``,
+``system_error``, ``f_score``, ``f_score_quorum``, ``consensus_time``, ``tp_consensus``,
+``fp_consensus``, ``algebraic_connectivity``, ``exchanges``, ... see ``docs/metrics.md``).
+``env.unwrapped.metrics()`` returns the full dict (None where undefined, nested entries such as
+``belief_counts``).  ``env.unwrapped.view`` is the read-only coordination view for scripted
+policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode = "light"`` (set by
+:func:`patrol_env.rollout` for policies that read only the view) skips the observation vectors
+(``None``) and the per-step metrics (the infos carry them only at the last step); the
+trajectories are identical.
 
 Version History
 ---------------
 * v0: initial release.
+* v0, issue 10 (no trajectory changes): infos hold flat numeric scalars instead of a nested
+  ``metrics`` dict (``env.metrics()`` gives the dict), ``longest_gap`` metric, ``state()`` /
+  ``state_space``, ``reset(options=...)`` and ``start_vertices="random"``, ``obs_mode="graph"``
+  with ``max_vertices``; the invalid-action error names ``invalid_action="keep"``.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 
 import numpy as np
@@ -126,13 +157,28 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from patrol_env.config import PatrolConfig
-from patrol_env.livemetrics import LiveMetrics
+from patrol_env.graph_obs import GraphObservation
 from patrol_env.maps import PatrolGraph, resolve_map
 from patrol_env.sim.core import PatrolSim
 from patrol_env.sim.placement import default_anomalies, default_start_vertices
+from patrol_env.state import build_state, state_space
 from patrol_env.view import CoordinationView
 
 AgentID = str
+#: keys of ``reset(options=...)``
+RESET_OPTIONS = ("start_vertices", "anomalies")
+
+
+def info_scalars(metrics: dict) -> dict[str, float]:
+    """The numeric entries of a metrics dict as floats (None becomes NaN; nested dicts and
+    lists are left out: the full dict comes from ``env.metrics()``)."""
+    out = {}
+    for k, v in metrics.items():
+        if v is None:
+            out[k] = float("nan")
+        elif isinstance(v, (bool, int, float, np.integer, np.floating)):
+            out[k] = float(v)
+    return out
 
 
 class ActionError(ValueError):
@@ -177,9 +223,14 @@ class PatrolEnv(ParallelEnv):
         self.render_mode = render_mode
         n, m = config.n_robots, graph.n_vertices
         self.n_vertices = m
-        starts = config.start_vertices or default_start_vertices(graph, n)
+        fixed = isinstance(config.start_vertices, tuple)
+        starts = config.start_vertices if fixed else default_start_vertices(graph, n)
         anomalies = None if config.anomalies == "random" else (
             config.anomalies if config.anomalies is not None else default_anomalies(graph))
+        #: the config's start vertices and anomalies (None: drawn at reset), restored by every
+        #: reset without options
+        self._default_starts = starts if config.start_vertices != "random" else None
+        self._default_anomalies = anomalies
         self.sim = PatrolSim(graph, config, starts, anomalies)
         self.view = CoordinationView(self.sim)
         self.possible_agents = [f"robot_{i}" for i in range(n)]
@@ -189,13 +240,18 @@ class PatrolEnv(ParallelEnv):
         low = np.concatenate([np.zeros(2 * m), np.zeros(m), -np.ones(m), np.zeros(m), [0.0]])
         high = np.concatenate([np.ones(2 * m), np.full(m, inf), np.ones(m), np.full(m, n - 1),
                                [1.0]])
+        self._graph_obs = GraphObservation(graph, config) if config.obs_mode == "graph" else None
+        n_act = self._graph_obs.V if self._graph_obs is not None else m
         obs_space = spaces.Dict({
-            "observation": spaces.Box(low.astype(np.float32), high.astype(np.float32),
-                                      dtype=np.float32),
-            "action_mask": spaces.Box(0, 1, (m,), dtype=np.int8),
+            "observation": (self._graph_obs.space if self._graph_obs is not None else
+                            spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                       dtype=np.float32)),
+            "action_mask": spaces.Box(0, 1, (n_act,), dtype=np.int8),
         })
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
-        self._act_spaces = {a: spaces.Discrete(m) for a in self.possible_agents}
+        self._act_spaces = {a: spaces.Discrete(n_act) for a in self.possible_agents}
+        #: the centralised state's space (see :mod:`patrol_env.state`)
+        self.state_space = state_space(m, n, config.duration, config.idleness_scale)
         # masks, built once, read-only: choice masks per vertex and "keep going" one-hots
         eye = np.eye(m, dtype=np.int8)
         if config.action_mode == "neighbors":
@@ -204,6 +260,9 @@ class PatrolEnv(ParallelEnv):
                 choice[v, list(nb)] = 1
         else:
             choice = 1 - eye
+        if n_act > m:  # graph mode padded to max_vertices: padding vertices are never valid
+            choice = np.pad(choice, ((0, n_act - m), (0, n_act - m)))
+            eye = np.pad(eye, ((0, n_act - m), (0, n_act - m)))
         choice.flags.writeable = False
         eye.flags.writeable = False
         self._choice = choice
@@ -218,9 +277,6 @@ class PatrolEnv(ParallelEnv):
         #: "light": observations are None and infos carry ``metrics`` only at the last step;
         #: used by :func:`patrol_env.rollout` for policies that read only the view.
         self.step_mode = "full"
-        #: bumped whenever the simulator state changes (reset, goals applied, advance): the
-        #: lazy ``infos[a]["metrics"]`` of a step is computable only while it is unchanged
-        self._step_id = 0
         self.np_random, _ = seeding.np_random(None)
 
     # ---- spaces ---------------------------------------------------------------------------
@@ -232,19 +288,33 @@ class PatrolEnv(ParallelEnv):
 
     # ---- episode --------------------------------------------------------------------------
     def reset(self, seed: int | None = None, options: dict | None = None):
-        """Start an episode; the same seed and config give identical episodes."""
+        """Start an episode; the same seed, config and options give identical episodes.
+
+        ``options`` (for this episode only): ``start_vertices`` (one vertex per robot, or
+        ``"random"``: distinct vertices drawn from the episode generator) and ``anomalies``
+        (vertex ids, or ``"random"``: ``n_anomalies`` vertices drawn at reset).
+        """
         if seed is not None or not hasattr(self, "_seeded"):
             self.np_random, _ = seeding.np_random(seed)
             self._seeded = True
-        self._step_id += 1
+        opts = dict(options or {})
+        unknown = sorted(set(opts) - set(RESET_OPTIONS))
+        if unknown:  # PettingZoo's API test passes arbitrary options: warn, do not fail
+            warnings.warn(f"reset(options=...): ignoring unknown key(s) {unknown}; known: "
+                          f"{list(RESET_OPTIONS)}", stacklevel=2)
+        sim = self.sim
+        sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
+        sim.fixed_anomalies = self._reset_anomalies(opts["anomalies"]) if "anomalies" in opts \
+            else self._default_anomalies
         self.sim.reset(self.np_random)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
         self._f_prev = self.sim.tracker.f_score
         self._paid_consensus = self.sim.tracker.consensus_time is not None
         self._visit_prev = np.asarray(self.sim.visit_reward)
+        metrics = self.sim.metrics()
         obs = self._observations()
-        infos = self._infos(LiveMetrics(self, self._step_id), 0.0)
+        infos = self._infos(metrics, 0.0)
         return obs, infos
 
     def step(self, actions: dict[AgentID, int]):
@@ -277,13 +347,12 @@ class PatrolEnv(ParallelEnv):
         elapsed, rew = self.advance()
         done = sim.done
         rewards = dict(zip(self.possible_agents, rew.tolist()))
-        metrics = LiveMetrics(self, self._step_id)  # computed when first read
         if self.step_mode == "light":
             obs = dict.fromkeys(self.possible_agents)
-            infos = self._infos(metrics if done else None, elapsed)
+            infos = self._infos(sim.metrics() if done else None, elapsed)
         else:
             obs = self._observations()
-            infos = self._infos(metrics, elapsed)
+            infos = self._infos(sim.metrics(), elapsed)
         terms = dict.fromkeys(self.agents, False)
         truncs = dict.fromkeys(self.agents, done)
         if done:
@@ -305,7 +374,6 @@ class PatrolEnv(ParallelEnv):
         ``invalid_action="keep"`` an integer that is not a valid goal is replaced by the lowest
         valid one and counted; a non-integer always raises."""
         sim = self.sim
-        self._step_id += 1
         pending = set(sim.pending)
         checked: list[tuple[int, int, bool]] = []
         for i, act in goals.items():
@@ -331,7 +399,6 @@ class PatrolEnv(ParallelEnv):
     def advance(self) -> tuple[float, np.ndarray]:
         """Advance the core to the next decision point; (elapsed seconds, rewards (n,))."""
         cfg, sim = self.config, self.sim
-        self._step_id += 1
         t_prev = sim.now
         i_prev = sim.idleness_integral()
         sim.advance()
@@ -353,8 +420,11 @@ class PatrolEnv(ParallelEnv):
             self._visit_prev = vr
         return sim.now - t_prev, rew
 
-    def observe(self, i: int) -> np.ndarray:
-        """Robot i's ``observation`` vector (see the table in the module docstring)."""
+    def observe(self, i: int):
+        """Robot i's ``observation``: the vector of the module docstring's table, or in graph
+        mode the dict of :mod:`patrol_env.graph_obs`."""
+        if self._graph_obs is not None:
+            return self._graph_obs.observe(self.sim, i)
         sim, m = self.sim, self.n_vertices
         o = np.zeros(self._obs_dim, dtype=np.float32)
         o[sim.vertex[i]] = 1.0
@@ -373,6 +443,10 @@ class PatrolEnv(ParallelEnv):
 
     def _observations(self) -> dict[AgentID, dict]:
         sim, m = self.sim, self.n_vertices
+        if self._graph_obs is not None:
+            obs = self._graph_obs.observe_all(sim)
+            return {a: {"observation": obs[i], "action_mask": self.action_mask(i)}
+                    for i, a in enumerate(self.possible_agents)}
         goal = np.array(sim.goal)
         o = np.zeros((self.config.n_robots, self._obs_dim), dtype=np.float32)
         o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) * self._inv_scale
@@ -393,13 +467,73 @@ class PatrolEnv(ParallelEnv):
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
         sim = self.sim
         pending = set(sim.pending)
+        flat = info_scalars(self._with_coverage(metrics)) if metrics is not None else {}
         return {a: {"decision": i in pending, "time": sim.now, "elapsed": elapsed,
-                    "vertex": sim.vertex[i], "goal": sim.goal[i], "metrics": metrics}
+                    "vertex": sim.vertex[i], "goal": sim.goal[i], **flat}
                 for i, a in enumerate(self.possible_agents)}
 
+    def _with_coverage(self, out: dict) -> dict:
+        """Add ``longest_gap``: the longest time any vertex went unvisited so far, counting the
+        gaps still open now (a never-revisited vertex counts from its last visit)."""
+        sim = self.sim
+        worst = out.get("worst_idleness") or 0.0
+        out["longest_gap"] = float(max(worst, float(np.max(sim.now - sim.last_visit))))
+        return out
+
+    def metrics(self) -> dict:
+        """The live team metrics now (the full dict, nested entries included; ``infos`` hold
+        its numeric entries), plus ``longest_gap``."""
+        return self._with_coverage(self.sim.metrics())
+
+    def state(self) -> np.ndarray:
+        """The centralised state now (see :mod:`patrol_env.state`); needs an episode."""
+        if not hasattr(self.sim, "tracker"):
+            raise RuntimeError("state() needs an episode: call reset() first")
+        return build_state(self.sim, self.config.duration, self.config.idleness_scale)
+
+    def _reset_starts(self, value) -> tuple[int, ...]:
+        """The start vertices of the next episode (option, config value or default)."""
+        n, m = self.config.n_robots, self.n_vertices
+        if value is None:
+            if self._default_starts is not None:
+                return self._default_starts
+            value = "random"
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"reset option start_vertices={value!r}: must be 'random' or "
+                                 f"one vertex id per robot")
+            if n > m:
+                raise ValueError(f"reset option start_vertices='random': {n} robots cannot get "
+                                 f"distinct vertices of a map with {m}; give them explicitly")
+            return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
+        sv = tuple(int(v) for v in value)
+        if len(sv) != n or any(not 0 <= v < m for v in sv):
+            raise ValueError(f"reset option start_vertices={value!r}: must be {n} vertex ids "
+                             f"in 0..{m - 1}")
+        return sv
+
+    def _reset_anomalies(self, value) -> tuple[int, ...] | None:
+        """The anomalies of the next episode from a reset option (None: drawn by the sim)."""
+        m = self.n_vertices
+        if value is None:
+            return self._default_anomalies
+        if isinstance(value, str):
+            if value != "random":
+                raise ValueError(f"reset option anomalies={value!r}: must be 'random' or "
+                                 f"vertex ids")
+            if self.config.n_anomalies > m:
+                raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
+            return None
+        an = tuple(sorted(int(v) for v in value))
+        if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
+            raise ValueError(f"reset option anomalies={value!r}: must be distinct vertex ids "
+                             f"in 0..{m - 1}")
+        return an
+
     def summary(self) -> dict:
-        """End-of-episode (or current) summary metrics, including per-robot detail."""
-        return self.sim.summary()
+        """End-of-episode (or current) summary metrics, including per-robot detail, plus
+        ``longest_gap`` (see :meth:`metrics`)."""
+        return self._with_coverage(self.sim.summary())
 
     def record(self) -> dict:
         if not hasattr(self.sim, "tracker"):
@@ -411,9 +545,7 @@ class PatrolEnv(ParallelEnv):
         consensus)] (needs ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
         [(t, robot, vertex)] every vertex reached, passed vertices included (needs
         ``record_trajectories=True``), ``visits`` [(t, robot, vertex)] registered visits, plus
-        ``start_vertices`` and ``anomalies``.  ``exchanges`` and ``visits`` are complete with
-        ``record_series`` or ``record_trajectories``; otherwise they hold the latest entries
-        only (``patrol_env.sim.core.LOG_WINDOW``: long episodes run in flat memory)."""
+        ``start_vertices`` and ``anomalies``."""
         sim = self.sim
         return {"series": list(sim.tracker.series), "exchanges": list(sim.exchange_log),
                 "routes": list(sim.route_log), "visits": list(sim.visit_log),

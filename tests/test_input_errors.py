@@ -258,7 +258,7 @@ def test_keep_mode_replaces_invalid_integers_only():
     env = _env(invalid_action="keep")
     _, _, _, _, infos = env.step({"robot_0": 10**30, "robot_1": -1})
     assert (infos["robot_0"]["goal"], infos["robot_1"]["goal"]) == (0, 1)
-    assert infos["robot_0"]["metrics"]["invalid_actions"] == 2
+    assert infos["robot_0"]["invalid_actions"] == 2
 
 
 # ---- map names ---------------------------------------------------------------------------------
