@@ -174,7 +174,12 @@ def info_scalars(metrics: dict) -> dict[str, float]:
     lists are left out: the full dict comes from ``env.metrics()``)."""
     out = {}
     for k, v in metrics.items():
-        if v is None:
+        t = type(v)
+        if t is float:  # the common cases first (exact types; bool is not int here)
+            out[k] = v
+        elif t is int:
+            out[k] = float(v)
+        elif v is None:
             out[k] = float("nan")
         elif isinstance(v, (bool, int, float, np.integer, np.floating)):
             out[k] = float(v)
