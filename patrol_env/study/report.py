@@ -67,7 +67,8 @@ def scenarios(df) -> list[tuple[str, Any]]:
     """(label, sub-frame) per combination of the config columns that vary (besides noise)."""
     from patrol_env.study.spec import CONFIG_FIELDS
 
-    cols = [f"cfg_{f}" if f"cfg_{f}" in df.columns else f for f in ("map", *CONFIG_FIELDS)]
+    fields = dict.fromkeys(("map", *CONFIG_FIELDS))  # "map" is a config field too: once
+    cols = [f"cfg_{f}" if f"cfg_{f}" in df.columns else f for f in fields]
     cand = [c for c in cols if c in df.columns and c not in _NOT_SCENARIO]
     varying = [c for c in cand if df[c].astype(str).nunique() > 1]
     for c in _DERIVED:  # e.g. default start vertices follow n_robots: not worth a label
