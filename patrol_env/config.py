@@ -439,7 +439,7 @@ class PatrolConfig:
                                           lo_open=True)),
                             _integer(f"anomaly_schedule[{k}][1]", c[1], 0, MAX_VERTEX_ID),
                             _integer(f"anomaly_schedule[{k}][2]", c[2], 0, 1)))
-            sch = tuple(out) or None
+            sch = tuple(out)  # () = no change (kept as given: no silent coercion to None)
             set_(self, "anomaly_schedule", sch)
         rated = any(getattr(self, r) > 0 for r in rates)
         _check(not (sch and rated), "anomaly_schedule", sch,
