@@ -230,7 +230,7 @@ HOSTILE_VALUES = [
     np.bool_(True), np.array([0, 1]), np.array(2), np.float32("nan"), [0.0] * 8, list(range(8)),
     [0] * 8, [0.1] * 8, ["0"] * 8, [True] * 8, [float("nan")] * 8, "0,1,2,3,4,5,6,7",
 ]
-SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise")
+SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise", "anomaly_schedule")
 STR_FIELDS = ("map", "action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
               "blocking", "obs_mode")
 FLAG_FIELDS = ("interference", "visit_on_pass", "record_series", "record_trajectories")

@@ -66,6 +66,9 @@ MAX_VERTEX_ID = 2**31 - 1
 MAX_GRAPH_VERTICES = 4096
 #: interference_resend_limit lies in [0, MAX_RESENDS].
 MAX_RESENDS = 10**6
+#: Dynamic anomalies change the ground truth at most this many times per episode (expected,
+#: per anomaly, for the random rates): each change re-scores every robot's beliefs (O(n m)).
+MAX_ANOMALY_CHANGES = 1e4
 #: Largest magnitude of a reward weight or bonus.
 MAX_WEIGHT = 1e9
 
@@ -416,21 +419,22 @@ class PatrolConfig:
 
     def _check_dynamic_anomalies(self) -> None:
         """Validate (and normalise) the dynamic-anomaly fields (sim/anomalies.py): rates per
-        hour in [0, MAX_RATE] with at most MAX_REPEATS expected changes per anomaly in an
-        episode; a schedule of at most MAX_REPEATS ``(time, vertex, on)`` changes."""
+        hour in [0, MAX_RATE] with at most MAX_ANOMALY_CHANGES expected changes per anomaly in an
+        episode; a schedule of at most MAX_ANOMALY_CHANGES ``(time, vertex, on)`` changes."""
         set_ = object.__setattr__
         rates = ("anomaly_appear_rate", "anomaly_vanish_rate", "anomaly_move_rate")
         for name in rates:
             r = _number(name, getattr(self, name), 0.0, MAX_RATE)
-            _check(r * self.duration / 3600.0 <= MAX_REPEATS, name, r,
-                   f"at most {MAX_REPEATS:g} expected changes per anomaly in the episode "
-                   f"(rate per hour * duration / 3600 with duration = {self.duration!r})")
+            _check(r * self.duration / 3600.0 <= MAX_ANOMALY_CHANGES, name, r,
+                   f"at most {MAX_ANOMALY_CHANGES:g} expected changes per anomaly in the "
+                   f"episode (rate per hour * duration / 3600 with duration = "
+                   f"{self.duration!r}; each change re-scores every robot's beliefs)")
             set_(self, name, r)
         sch = self.anomaly_schedule
         if sch is not None:
             seq = _sequence("anomaly_schedule", sch, "(time, vertex, on) changes")
-            _check(len(seq) <= MAX_REPEATS, "anomaly_schedule", sch,
-                   f"at most {MAX_REPEATS:g} changes")
+            _check(len(seq) <= MAX_ANOMALY_CHANGES, "anomaly_schedule", sch,
+                   f"at most {MAX_ANOMALY_CHANGES:g} changes")
             out = []
             for k, c in enumerate(seq):
                 c = _sequence(f"anomaly_schedule[{k}]", c, "(time, vertex, on)")

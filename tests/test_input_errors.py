@@ -311,3 +311,15 @@ def test_cli_info_finds_a_name_and_reports_a_typo(map_folder, capsys):
     assert cli_main(["info", "hexrin"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "did you mean 'hexring'" in err[0]
+
+
+def test_dynamic_anomaly_rates_are_bounded_by_the_change_budget():
+    """A random anomaly rate whose expected changes exceed MAX_ANOMALY_CHANGES per episode is a
+    ConfigError naming the field (such episodes would re-score every belief ~1e5+ times)."""
+    from patrol_env.config import MAX_ANOMALY_CHANGES
+
+    PatrolConfig(anomaly_move_rate=MAX_ANOMALY_CHANGES)  # 1e4 per hour over 3600 s: allowed
+    with pytest.raises(ConfigError, match="anomaly_move_rate"):
+        PatrolConfig(anomaly_move_rate=2 * MAX_ANOMALY_CHANGES)
+    with pytest.raises(ConfigError, match="anomaly_schedule"):
+        PatrolConfig(anomaly_schedule=[(1.0 + k, 0, k % 2) for k in range(int(MAX_ANOMALY_CHANGES) + 1)])
