@@ -20,7 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from patrol_env.study.plots import colour, save
-from patrol_env.study.tables import Table, best_two, fmt_num
+from patrol_env.study.tables import Table, best_two, decimals, fmt_fixed
 
 #: the per-run detection columns the trade-off needs
 DETECTION_COLUMNS = ("detect_reading_time", "detect_consensus_time", "detect_consensus_fraction",
@@ -76,10 +76,15 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
             ("false_alarm_rate", False, "false alarms / h")]
     cols = ["algorithm", "noise", "runs"] + [k[2] for k in keys]
     rows, marks = [], {}
+
+    def value(r, k):
+        return r[k] if r[k] is not None and r[k] == r[k] else None
+
+    # one precision per column: 3 significant digits of its largest value (as the other tables)
+    places = {k: decimals([value(r, k) for _, r in fr.iterrows()]) for k, _, _ in keys}
     for _, r in fr.iterrows():
         rows.append([r["algorithm"], f"{r['noise']:g}", str(int(r["runs"]))] +
-                    [fmt_num(r[k] if r[k] is not None and r[k] == r[k] else None)
-                     for k, _, _ in keys])
+                    [fmt_fixed(value(r, k), places[k]) for k, _, _ in keys])
     for p in noises:
         idx = [i for i, q in enumerate(fr["noise"]) if q == p]
         for j, (k, hi, _) in enumerate(keys):
