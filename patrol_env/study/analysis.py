@@ -203,23 +203,28 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
                  "idleness, higher F is better).", text_columns=(0, 1))
 
 
+def cells(df, algs: list[str], noises: list[float]):
+    """``(algorithm, noise, runs)`` for every combination with at least one run, in order."""
+    for a in algs:
+        for p in noises:
+            s = df[(df["algorithm"] == a) & (df["noise"] == p)]
+            if not s.empty:
+                yield a, p, s
+
+
 def consensus_frame(df, algs: list[str], noises: list[float]):
     """Per (algorithm, noise): runs, TP runs and proportion, FP mean and CI half-width,
     consensus-time mean, CI half-width and how many runs reached consensus."""
     import pandas as pd
 
     recs = []
-    for a in algs:
-        for p in noises:
-            s = df[(df["algorithm"] == a) & (df["noise"] == p)]
-            if s.empty:
-                continue
-            k = int((s["tp_consensus"] > 0).sum())
-            fp, fph, _ = t_interval(_cells(s, "fp_consensus"))
-            ct, cth, reached = t_interval(_cells(s, "consensus_time"))
-            recs.append({"algorithm": a, "noise": p, "runs": len(s), "tp_runs": k,
-                         "tp": k / len(s), "fp": fp, "fp_ci": fph, "ct": ct, "ct_ci": cth,
-                         "reached": reached})
+    for a, p, s in cells(df, algs, noises):
+        k = int((s["tp_consensus"] > 0).sum())
+        fp, fph, _ = t_interval(_cells(s, "fp_consensus"))
+        ct, cth, reached = t_interval(_cells(s, "consensus_time"))
+        recs.append({"algorithm": a, "noise": p, "runs": len(s), "tp_runs": k,
+                     "tp": k / len(s), "fp": fp, "fp_ci": fph, "ct": ct, "ct_ci": cth,
+                     "reached": reached})
     return pd.DataFrame(recs, columns=["algorithm", "noise", "runs", "tp_runs", "tp", "fp",
                                        "fp_ci", "ct", "ct_ci", "reached"]
                         ).set_index(["algorithm", "noise"])

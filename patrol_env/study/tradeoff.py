@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from patrol_env.study.analysis import cells
 from patrol_env.study.plots import colour, save
 from patrol_env.study.tables import Table, best_two, decimals, fmt_fixed
 
@@ -44,24 +45,20 @@ def frame(df, algs: list[str], noises: list[float]):
     import pandas as pd
 
     recs = []
-    for a in algs:
-        for p in noises:
-            s = df[(df["algorithm"] == a) & (df["noise"] == p)]
-            if s.empty:
-                continue
-            onsets = float(s["anomaly_onsets"].sum())
-            recs.append({
-                "algorithm": a, "noise": p, "runs": len(s),
-                "avg_idleness": _mean(s["avg_idleness"]),
-                "time_avg_idleness": _mean(s["time_avg_idleness"]),
-                "f_score": _mean(s["f_score"]),
-                "reading_time": _mean(s["detect_reading_time"]),
-                "consensus_time": _mean(s["detect_consensus_time"]),
-                "consensus_fraction": (float(s["detected_by_consensus"].sum()) / onsets
-                                       if onsets else None),
-                "loss_time": _mean(s["consensus_loss_time"]),
-                "false_alarm_rate": _mean(s["false_alarm_rate"]),
-            })
+    for a, p, s in cells(df, algs, noises):
+        onsets = float(s["anomaly_onsets"].sum())
+        recs.append({
+            "algorithm": a, "noise": p, "runs": len(s),
+            "avg_idleness": _mean(s["avg_idleness"]),
+            "time_avg_idleness": _mean(s["time_avg_idleness"]),
+            "f_score": _mean(s["f_score"]),
+            "reading_time": _mean(s["detect_reading_time"]),
+            "consensus_time": _mean(s["detect_consensus_time"]),
+            "consensus_fraction": (float(s["detected_by_consensus"].sum()) / onsets
+                                   if onsets else None),
+            "loss_time": _mean(s["consensus_loss_time"]),
+            "false_alarm_rate": _mean(s["false_alarm_rate"]),
+        })
     return pd.DataFrame(recs)
 
 
