@@ -273,9 +273,17 @@ class PatrolEnv(ParallelEnv):
         self._choice = choice
         self._keep = eye
         self._valid = [tuple(int(x) for x in np.flatnonzero(row)) for row in choice]
+        self._choice_rows = list(choice)  # row views, indexed by vertex without numpy calls
+        self._keep_rows = list(eye)
         self._obs_dim = 5 * m + 1
         self._rows = np.arange(n)
         self._row_base = self._rows * (5 * m + 1)
+        # the flat observation's buffers: one-hot indices (vertex, goal, own intention) and
+        # their row offsets, and the idleness row (float64, as the arithmetic is done)
+        self._hot = np.zeros(3 * n, dtype=np.intp)
+        self._hot_base = np.concatenate([self._row_base, self._row_base + m,
+                                         self._row_base + 4 * m])
+        self._idle = np.zeros(m)
         self._inv_scale = 1.0 / config.idleness_scale
         self._renderer = None
         #: "full" (default): every step builds observations and the live metrics dict.
@@ -447,42 +455,63 @@ class PatrolEnv(ParallelEnv):
         return self._choice[sim.vertex[i]] if i in sim.pending else self._keep[sim.goal[i]]
 
     def _observations(self) -> dict[AgentID, dict]:
+        """Every robot's observation dict: one fresh (n, 5m+1) array per step (its rows are
+        the observations, so a caller may keep them), filled block by block; the masks are
+        rows of the read-only tables built in ``__init__``."""
         sim, m = self.sim, self.n_vertices
+        pending = sim.pending
+        choice, keep, vertex, goals = self._choice_rows, self._keep_rows, sim.vertex, sim.goal
         if self._graph_obs is not None:
             obs = self._graph_obs.observe_all(sim)
-            return {a: {"observation": obs[i], "action_mask": self.action_mask(i)}
+            return {a: {"observation": obs[i],
+                        "action_mask": choice[vertex[i]] if i in pending else keep[goals[i]]}
                     for i, a in enumerate(self.possible_agents)}
-        goal = np.array(sim.goal)
-        o = np.zeros((self.config.n_robots, self._obs_dim), dtype=np.float32)
-        o[:, 2 * m:3 * m] = (sim.now - sim.last_visit) * self._inv_scale
+        hot = self._hot  # flat indices of the one-hots: vertex, goal, own intention
+        n = self.config.n_robots
+        hot[:n] = vertex
+        hot[n:2 * n] = goals
+        counts = np.bincount(hot[n:2 * n], minlength=m)
+        hot[2 * n:] = hot[n:2 * n]
+        hot += self._hot_base
+        idle = np.subtract(sim.now, sim.last_visit, out=self._idle)
+        idle *= self._inv_scale
+        o = np.zeros((n, self._obs_dim), dtype=np.float32)
+        o[:, 2 * m:3 * m] = idle
         o[:, 3 * m:4 * m] = sim.beliefs
-        o[:, 4 * m:5 * m] = np.bincount(goal, minlength=m)
+        o[:, 4 * m:5 * m] = counts
         o[:, -1] = sim.now / self.config.duration
-        flat = o.reshape(-1)  # one-hots and "minus my own intention" by flat index
-        base = self._row_base
-        flat[base + np.array(sim.vertex)] = 1.0
-        flat[base + m + goal] = 1.0
-        flat[base + 4 * m + goal] -= 1.0
-        pending = sim.pending
-        choice, keep, vertex, goals = self._choice, self._keep, sim.vertex, sim.goal
-        return {a: {"observation": o[i],
+        flat = o.reshape(-1)
+        flat[hot[:2 * n]] = 1.0
+        flat[hot[2 * n:]] -= 1.0  # minus my own intention
+        return {a: {"observation": row,
                     "action_mask": choice[vertex[i]] if i in pending else keep[goals[i]]}
-                for i, a in enumerate(self.possible_agents)}
+                for (i, a), row in zip(enumerate(self.possible_agents), o)}
 
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
+        """Every agent's info: the per-robot entries, then the team metrics' numeric entries
+        (converted once per step into a template that each agent's dict copies)."""
         sim = self.sim
-        pending = set(sim.pending)
-        flat = info_scalars(self._with_coverage(metrics)) if metrics is not None else {}
-        return {a: {"decision": i in pending, "time": sim.now, "elapsed": elapsed,
-                    "vertex": sim.vertex[i], "goal": sim.goal[i], **flat}
-                for i, a in enumerate(self.possible_agents)}
+        pending = sim.pending
+        base = {"decision": False, "time": sim.now, "elapsed": elapsed, "vertex": 0, "goal": 0}
+        if metrics is not None:
+            base.update(info_scalars(self._with_coverage(metrics)))
+        out = {}
+        vertex, goal = sim.vertex, sim.goal
+        for i, a in enumerate(self.possible_agents):
+            d = base.copy()
+            d["decision"] = i in pending
+            d["vertex"] = vertex[i]
+            d["goal"] = goal[i]
+            out[a] = d
+        return out
 
     def _with_coverage(self, out: dict) -> dict:
         """Add ``longest_gap``: the longest time any vertex went unvisited so far, counting the
         gaps still open now (a never-revisited vertex counts from its last visit)."""
         sim = self.sim
         worst = out.get("worst_idleness") or 0.0
-        out["longest_gap"] = float(max(worst, float(np.max(sim.now - sim.last_visit))))
+        # now - min(last visit) is max(now - last visit) exactly (rounding is monotone)
+        out["longest_gap"] = float(max(worst, sim.now - float(sim.last_visit.min())))
         return out
 
     def metrics(self) -> dict:

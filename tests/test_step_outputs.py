@@ -1,0 +1,71 @@
+"""The full step's outputs are exact read-outs of the state at the step's end (issue 12 built
+them faster: one metrics conversion per step copied into every agent's info, the flat
+observations block by block into one fresh array)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import patrol_env
+
+
+def _drive(env, seed):
+    """Random masked actions; yield (obs, infos) of the reset and of every step."""
+    obs, infos = env.reset(seed=seed)
+    yield obs, infos
+    rng = np.random.default_rng(seed)
+    while env.agents:
+        acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+        obs, _, _, _, infos = env.step(acts)
+        yield obs, infos
+
+
+def _same(a, b) -> bool:
+    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a)
+                      and math.isnan(b))
+
+
+@pytest.mark.parametrize("fidelity", ["graph", "ros"])
+def test_infos_equal_the_metrics_at_the_same_time(fidelity):
+    """At the reset and after every step, every agent's info holds exactly the numeric entries
+    of env.metrics() read at that moment (None as NaN), plus its own decision flag, vertex and
+    goal; exchanges, visits and consensus changes happen during the episode."""
+    env = patrol_env.make("office", n_robots=4, noise=0.1, duration=900.0, fidelity=fidelity)
+    u = env.unwrapped
+    steps = 0
+    for _obs, infos in _drive(env, seed=5):
+        full = u.metrics()
+        expect = {k: (math.nan if v is None else float(v)) for k, v in full.items()
+                  if v is None or isinstance(v, (int, float))}
+        assert "longest_gap" in expect and "algebraic_connectivity" in expect
+        pending = set(u.sim.pending)
+        for i, a in enumerate(u.possible_agents):
+            info = infos[a]
+            assert set(info) == set(expect) | {"decision", "elapsed", "vertex", "goal"}
+            bad = [k for k, v in expect.items() if not _same(info[k], v)]
+            assert not bad, (steps, a, {k: (info[k], expect[k]) for k in bad})
+            assert info["decision"] is (i in pending)
+            assert info["vertex"] == u.sim.vertex[i] and info["goal"] == u.sim.goal[i]
+        assert len({id(d) for d in infos.values()}) == len(infos)  # one dict per agent
+        steps += 1
+    assert full["exchanges"] > 0 and full["visits"] > 20 and steps > 50
+
+
+def test_flat_observations_match_the_single_robot_read_and_are_not_reused():
+    """Every row equals observe(i) (built independently, robot by robot), the masks equal
+    action_mask(i), and an observation kept from one step is not changed by the next."""
+    env = patrol_env.make("office", n_robots=5, noise=0.2, duration=600.0)
+    u = env.unwrapped
+    kept = []
+    for obs, _infos in _drive(env, seed=2):
+        for i, a in enumerate(u.possible_agents):
+            np.testing.assert_array_equal(obs[a]["observation"], u.observe(i))
+            np.testing.assert_array_equal(obs[a]["action_mask"], u.action_mask(i))
+            assert obs[a]["observation"].dtype == np.float32
+        kept.append((obs["robot_1"]["observation"], obs["robot_1"]["observation"].copy()))
+    assert len(kept) > 20
+    for held, snapshot in kept:
+        np.testing.assert_array_equal(held, snapshot)
