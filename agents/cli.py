@@ -144,9 +144,12 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--noise", type=float, default=0.0, help="sensor flip probability")
     t.add_argument("--seed", type=int, default=0, help="training seed")
     t.add_argument("--out", required=True, help="training directory (model.zip, logs, ...)")
-    t.add_argument("--n-envs", type=int, default=1, help="parallel envs (<= cores)")
-    t.add_argument("--vec-env", choices=("dummy", "subproc"), default="dummy",
-                   help="vectorised env kind (subproc: one process per env)")
+    t.add_argument("--n-envs", type=int, default=1,
+                   help="episodes stepped side by side (the vec env of --vec-env)")
+    t.add_argument("--vec-env", choices=("patrol", "dummy", "subproc"), default="patrol",
+                   help="vectorised env kind: patrol (agents.vec_env.PatrolVecEnv, one "
+                        "process; graph observations use dummy), dummy (SB3 DummyVecEnv) or "
+                        "subproc (one process per env, <= cores)")
     t.add_argument("--duration", type=float, help="episode length (s) (default: 3600)")
     t.add_argument("--reward", choices=("idleness", "visit", "none"),
                    help="PatrolConfig.reward (default: idleness)")

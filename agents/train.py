@@ -73,6 +73,34 @@ class _Factory:
         return PatrolDecisionEnv(self.map, **self.view_options, **self.env_options)
 
 
+#: vectorised env kinds of :func:`train`
+VEC_ENVS = ("patrol", "dummy", "subproc")
+
+
+def make_venv(map: Any, env_options: dict[str, Any], view_options: dict[str, Any], n_envs: int,
+              seed: int, vec_env: str = "patrol"):
+    """The training vec env: ``n_envs`` decision views, env k seeded ``seed + k``, with episode
+    statistics (SB3's Monitor / VecMonitor give ``rollout/ep_rew_mean``).  "patrol" is
+    :class:`agents.vec_env.PatrolVecEnv` (flat observations only); "dummy" / "subproc" are
+    SB3's ``make_vec_env`` with ``DummyVecEnv`` / ``SubprocVecEnv``."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    if vec_env == "patrol":
+        import torch
+
+        from agents.vec_env import PatrolVecEnv
+
+        torch.set_num_threads(1)
+        return VecMonitor(PatrolVecEnv(n_envs, seed=seed, map=map, **view_options,
+                                       **env_options))
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    return make_vec_env(make_env_factory(map, env_options, view_options), n_envs=n_envs,
+                        seed=seed,
+                        vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv)
+
+
 #: policies of :func:`train`: "mlp" (the flat observation, one map) or "graph"
 #: (:class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps)
 POLICIES = ("mlp", "graph")
@@ -180,7 +208,7 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
 
 
 def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: float = 0.0,
-          seed: int = 0, n_envs: int = 1, vec_env: str = "dummy",
+          seed: int = 0, n_envs: int = 1, vec_env: str = "patrol",
           env_options: dict[str, Any] | None = None, attribution: str = "robot",
           time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = True,
           ppo_kwargs: dict[str, Any] | None = None, checkpoint_every: int = 50_000,
@@ -196,8 +224,12 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
         timesteps: total decisions (summed over the ``n_envs`` parallel envs).
         out_dir: the training directory (created).
         seed: seeds the model and the envs (env k gets ``seed + k``).
-        n_envs: parallel envs; ``vec_env`` "dummy" (same process) or "subproc" (one process
-            each; on this 2-core machine use at most 2).
+        n_envs: episodes stepped side by side; ``vec_env`` "patrol" (default:
+            :class:`agents.vec_env.PatrolVecEnv`, all of them in this process with one
+            observation buffer; the graph observation, a dict, falls back to "dummy"),
+            "dummy" (SB3's ``DummyVecEnv``, same process) or "subproc" (one process each; on
+            this 2-core machine use at most 2; a process round trip per decision costs more
+            than the decision).
         env_options: further :class:`patrol_env.PatrolConfig` fields (``duration``, ``reward``,
             ``reward_f_weight``, ``reward_consensus_bonus``, ``idleness_scale``, ...).
         attribution, time_gamma, robot_id, average_reward: decision-view options
@@ -222,12 +254,10 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     require_rl()
     import torch
     from sb3_contrib import MaskablePPO
-    from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if vec_env not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env={vec_env!r}: must be 'dummy' or 'subproc'")
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env={vec_env!r}: must be one of {VEC_ENVS}")
     if timesteps < 1 or n_envs < 1:
         raise ValueError("timesteps and n_envs must be >= 1")
     torch.set_num_threads(1)
@@ -268,8 +298,8 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     probe.close()
 
-    venv = make_vec_env(make_env_factory(map, env_opts, view_opts), n_envs=n_envs, seed=seed,
-                        vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv)
+    venv = make_venv(map, env_opts, view_opts, n_envs, seed,
+                     "dummy" if vec_env == "patrol" and policy == "graph" else vec_env)
     if init_model:
         model = MaskablePPO.load(init_model, env=venv, device="cpu")
     else:

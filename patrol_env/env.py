@@ -131,7 +131,11 @@ max_vertices            None       graph padding size (>= m; None = m)
 ``system_error``, ``f_score``, ``f_score_quorum``, ``consensus_time``, ``tp_consensus``,
 ``fp_consensus``, ``algebraic_connectivity``, ``exchanges``, ... see ``docs/metrics.md``).
 ``env.unwrapped.metrics()`` returns the full dict (None where undefined, nested entries such as
-``belief_counts``).  ``env.unwrapped.view`` is the read-only coordination view for scripted
+``belief_counts``).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
+metrics only in the infos of ``reset`` and of the episode's last step; the other steps' infos
+hold the five per-robot entries (their keys differ, so stacking wrappers such as TorchRL's
+need the default).  Observations and trajectories are the same; the metrics stay exact
+whenever ``env.unwrapped.metrics()`` is read.  ``env.unwrapped.view`` is the read-only coordination view for scripted
 policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode = "light"`` (set by
 :func:`patrol_env.rollout` for policies that read only the view) skips the observation vectors
 (``None``) and the per-step metrics (the infos carry them only at the last step); the
@@ -144,6 +148,9 @@ Version History
   ``metrics`` dict (``env.metrics()`` gives the dict), ``longest_gap`` metric, ``state()`` /
   ``state_space``, ``reset(options=...)`` and ``start_vertices="random"``, ``obs_mode="graph"``
   with ``max_vertices``; the invalid-action error names ``invalid_action="keep"``.
+* v0, issue 12 (no trajectory or value changes): ``make(..., info_metrics="step"|"end")``;
+  the full step builds each agent's info by copying one converted metrics template and the
+  flat observations with fewer array operations (same values, tests/test_step_outputs.py).
 """
 
 from __future__ import annotations
@@ -167,6 +174,8 @@ from patrol_env.view import CoordinationView
 AgentID = str
 #: keys of ``reset(options=...)``
 RESET_OPTIONS = ("start_vertices", "anomalies")
+#: values of ``make(..., info_metrics=...)``: when the infos carry the live team metrics
+INFO_METRICS = ("step", "end")
 
 
 def info_scalars(metrics: dict) -> dict[str, float]:
@@ -218,10 +227,16 @@ class PatrolEnv(ParallelEnv):
                 "is_parallelizable": True}
 
     def __init__(self, graph: PatrolGraph, config: PatrolConfig,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, info_metrics: str = "step") -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode={render_mode!r}: must be None or one of "
                              f"{self.metadata['render_modes']}")
+        if info_metrics not in INFO_METRICS:
+            raise ValueError(f"info_metrics={info_metrics!r}: must be one of {INFO_METRICS} "
+                             f"(\"step\": the team metrics in every step's infos; \"end\": "
+                             f"only in the reset's and the last step's)")
+        #: "step" (default) or "end": which infos carry the live team metrics
+        self.info_metrics = info_metrics
         config.check_against(graph.n_vertices, graph.name)
         self.graph = graph
         self.config = config
@@ -365,7 +380,8 @@ class PatrolEnv(ParallelEnv):
             infos = self._infos(sim.metrics() if done else None, elapsed)
         else:
             obs = self._observations()
-            infos = self._infos(sim.metrics(), elapsed)
+            infos = self._infos(sim.metrics() if done or self.info_metrics == "step" else None,
+                                elapsed)
         terms = dict.fromkeys(self.agents, False)
         truncs = dict.fromkeys(self.agents, done)
         if done:
@@ -605,11 +621,13 @@ class PatrolEnv(ParallelEnv):
 
 
 def make(map: str | PatrolGraph | object = "office", render_mode: str | None = None,
-         **options) -> PatrolEnv:
+         info_metrics: str = "step", **options) -> PatrolEnv:
     """Build the parallel env on ``map`` (built-in name, ``.graph`` path or graph object).
 
     ``options`` are :class:`~patrol_env.config.PatrolConfig` fields; a misspelt option raises
     ``TypeError`` naming it and an out-of-range value raises ``ValueError``.
+    ``info_metrics`` ("step" or "end") says which infos carry the live team metrics (see the
+    module docstring); it is not a config field because it does not change the episode.
     """
     config = options.pop("config", None)
     graph = resolve_map(map)
@@ -619,10 +637,11 @@ def make(map: str | PatrolGraph | object = "office", render_mode: str | None = N
     if config is not None and "map" not in options and isinstance(map, str):
         options["map"] = map
     cfg = base.replace(**options)
-    return PatrolEnv(graph, cfg, render_mode=render_mode)
+    return PatrolEnv(graph, cfg, render_mode=render_mode, info_metrics=info_metrics)
 
 
-def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None, **options):
+def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None,
+        **options):
     """The AEC form of :func:`make` (PettingZoo's ``parallel_to_aec`` conversion)."""
     from pettingzoo.utils.conversions import parallel_to_aec
     return parallel_to_aec(make(map, render_mode=render_mode, **options))

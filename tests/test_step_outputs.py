@@ -28,6 +28,11 @@ def _same(a, b) -> bool:
                       and math.isnan(b))
 
 
+def _equal_infos(x: dict, y: dict) -> bool:
+    """Equal info dicts, NaN equal to NaN."""
+    return x.keys() == y.keys() and all(_same(x[k], y[k]) for k in x)
+
+
 @pytest.mark.parametrize("fidelity", ["graph", "ros"])
 def test_infos_equal_the_metrics_at_the_same_time(fidelity):
     """At the reset and after every step, every agent's info holds exactly the numeric entries
@@ -69,3 +74,31 @@ def test_flat_observations_match_the_single_robot_read_and_are_not_reused():
     assert len(kept) > 20
     for held, snapshot in kept:
         np.testing.assert_array_equal(held, snapshot)
+
+
+def test_info_metrics_end_leaves_them_out_between_reset_and_the_last_step():
+    """make(info_metrics="end"): the same observations, rewards and per-robot infos as the
+    default, the team metrics only at the reset and the last step (then exact)."""
+    a = patrol_env.make("office", n_robots=3, noise=0.1, duration=400.0)
+    b = patrol_env.make("office", n_robots=3, noise=0.1, duration=400.0, info_metrics="end")
+    per_robot = {"decision", "time", "elapsed", "vertex", "goal"}
+    rng = np.random.default_rng(1)
+    (oa, ia), (ob, ib) = a.reset(seed=4), b.reset(seed=4)
+    assert all(_equal_infos(ia[x], ib[x]) for x in ia)
+    steps = 0
+    while a.agents:
+        acts = {x: int(rng.choice(np.flatnonzero(oa[x]["action_mask"]))) for x in a.agents}
+        oa, ra, _, ta, ia = a.step(acts)
+        ob, rb, _, tb, ib = b.step(acts)
+        assert ra == rb and ta == tb
+        for x in a.possible_agents:
+            np.testing.assert_array_equal(oa[x]["observation"], ob[x]["observation"])
+            if a.agents:
+                assert set(ib[x]) == per_robot
+                assert ib[x] == {k: ia[x][k] for k in per_robot}
+            else:
+                assert _equal_infos(ib[x], ia[x])
+        steps += 1
+    assert steps > 20 and not b.agents and "f_score" in ib["robot_0"]
+    with pytest.raises(ValueError, match="info_metrics"):
+        patrol_env.make("office", info_metrics="never")

@@ -52,3 +52,35 @@ def test_bad_size_and_maskable_ppo_accepts_it():
     obs = venv.reset()
     act, _ = model.predict(obs, action_masks=venv.action_masks())
     assert all(venv.action_masks()[k, a] for k, a in enumerate(act))
+
+
+def test_train_uses_it_and_learns_what_dummy_vec_env_learns(tmp_path):
+    """train(n_envs=2) runs MaskablePPO through PatrolVecEnv (the default vec env) for a few
+    hundred decisions on a small map: the same transitions and seeds as SB3's DummyVecEnv give
+    the same network weights and the same episode statistics."""
+    pytest.importorskip("sb3_contrib")
+    import torch
+
+    from agents.train import make_venv, train
+
+    venv = make_venv("ring", {"n_robots": 2, "duration": 60.0}, {}, 2, 0)
+    assert isinstance(venv.venv, PatrolVecEnv)
+    venv.close()
+    small = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "policy_kwargs": {"net_arch": [16]}}
+    runs = {}
+    for kind in ("patrol", "dummy"):
+        res = train("ring", 2, 256, tmp_path / kind, n_envs=2, vec_env=kind,
+                    env_options={"duration": 60.0}, ppo_kwargs=small, checkpoint_every=0,
+                    progress=False, tensorboard=False)
+        assert res.timesteps == 256
+        runs[kind] = res
+    import sb3_contrib
+
+    a, b = (sb3_contrib.MaskablePPO.load(runs[k].model_path, device="cpu").policy.state_dict()
+            for k in ("patrol", "dummy"))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    logs = [(tmp_path / k / "logs" / "progress.csv").read_text() for k in ("patrol", "dummy")]
+    assert "rollout/ep_rew_mean" in logs[0].splitlines()[0]
+    assert runs["patrol"].last_metrics == runs["dummy"].last_metrics != {}
+    with pytest.raises(ValueError, match="vec_env"):
+        train("ring", 2, 64, tmp_path / "bad", vec_env="threads", progress=False)
