@@ -5,7 +5,7 @@ directly on the simulator core, decisions per second, and peak memory (tracemall
 episode, plus the process's max RSS).  With ``--algorithms`` it also times every baseline.
 
     python benchmarks/bench_core.py [--map PATH] [--episodes 7] [--algorithms]
-                                    [--fidelity graph,ros]
+                                    [--fidelity graph,ros] [--info-metrics step|end]
 
 With several ``--fidelity`` presets the episodes of the presets are interleaved (episode s of
 every preset, then s + 1, ...) so machine load hits them alike, and the ratio to the first
@@ -97,17 +97,21 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=7)
     ap.add_argument("--algorithms", action="store_true", help="also time every baseline")
     ap.add_argument("--fidelity", default="graph", help="preset(s), e.g. graph,ros")
+    ap.add_argument("--info-metrics", default="step", choices=("step", "end"),
+                    help="make(info_metrics=...): team metrics in every step's infos or at the "
+                         "end only")
     args = ap.parse_args()
     if not Path(args.map).exists() and args.map not in patrol_env.BUILTIN_MAPS:
         raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
                          "../shared/maps/patrolling_sim)")
     fids = [f.strip() for f in args.fidelity.split(",") if f.strip()]
     envs = {f: patrol_env.make(args.map, n_robots=8, fidelity=f,
-                               anomalies=(30,) if "cumberland" in args.map else None)
+                               anomalies=(30,) if "cumberland" in args.map else None,
+                               info_metrics=args.info_metrics)
             for f in fids}
     res = interleaved(envs, args.episodes)
     print(f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
-          f"median of {args.episodes} episodes" + (", presets interleaved" if len(fids) > 1
+          f"info_metrics={args.info_metrics!r}, median of {args.episodes} episodes" + (", presets interleaved" if len(fids) > 1
                                                    else ""))
     for f in fids:
         t_env, d_env, t_core, d_core = res[f]

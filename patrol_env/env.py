@@ -364,7 +364,8 @@ class PatrolEnv(ParallelEnv):
         if unknown:
             raise ActionError(f"step(): unknown agent(s) {_short(unknown)}; the agents are "
                               f"robot_0 .. robot_{len(self.possible_agents) - 1}")
-        values = {a: _as_action(a, x, sim.now) for a, x in actions.items()}
+        now = sim.now  # Python ints pass as they are; anything else is converted or refused
+        values = {a: x if type(x) is int else _as_action(a, x, now) for a, x in actions.items()}
         goals = {}
         for i in sim.pending:
             agent = self.possible_agents[i]
@@ -442,7 +443,8 @@ class PatrolEnv(ParallelEnv):
                 sim.tracker.consensus_time is not None:
             team += cfg.reward_consensus_bonus
             self._paid_consensus = True
-        rew = np.full(cfg.n_robots, team)
+        rew = np.empty(cfg.n_robots)  # np.full's Python wrapper costs more than this
+        rew.fill(team)
         if cfg.reward == "visit":
             vr = np.asarray(sim.visit_reward)
             rew += (vr - self._visit_prev) / cfg.idleness_scale
