@@ -76,7 +76,9 @@ import math
 
 import numpy as np
 
-from baselines.base import ScriptedPolicy
+from baselines.auction_events import AuctionTimeline
+from baselines.base import ScriptedPolicy, keep_going
+from baselines.delivery import resolve_delivery
 
 INF = math.inf
 INT16_MAX = 32767
@@ -107,6 +109,10 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         "native_cost": True,  # pathcost in native units (pixels for .graph maps)
         # the departure waits departure_wait[i] (view.wait); None: only under fidelity "ros"
         "apply_waits": None,
+        # "global": messages delivered at once; "tables": on the reference's timeline, each
+        # after the sender's message_delay (baselines/auction_events.py); None: "tables"
+        # under fidelity "ros" (baselines.delivery.resolve_delivery)
+        "delivery": None,
     }
 
     def on_reset(self) -> None:
@@ -116,6 +122,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         n, m, g = self.n, self.m, self.graph
         self._apply_waits = (self.view.config.fidelity == "ros" if self.apply_waits is None
                              else bool(self.apply_waits))
+        self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
+        self.timeline = (AuctionTimeline(self, self.view.config.message_delay)
+                         if self.delivery_used == "tables" else None)
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         self._cost = cost
@@ -147,20 +156,26 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self.deadlocks = 0
 
     # -- idleness table --------------------------------------------------------------------
-    def age(self, k: int) -> np.ndarray:
-        """Robot k's table aged to now."""
-        t = self.view.time
+    def age(self, k: int, t: float | None = None) -> np.ndarray:
+        """Robot k's table aged to t (default: now)."""
+        if t is None:
+            t = self.view.time
         if t != self._stamp[k]:
             self.tables[k] += self.growth_rate * (t - self._stamp[k])
             self._stamp[k] = t
         return self.tables[k]
 
-    def send_table(self, i: int) -> None:
-        """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
+    def table_message(self, i: int) -> np.ndarray:
+        """The idleness values of ``TABLE(i, G_i)`` as sent (a copy)."""
         g = self.tables[i]
         if self.quantize_messages:  # int(10 G) / 10, G >= 0: truncation is the floor
             q = np.floor(10.0 * g)
-            g = np.where(q > INT16_MAX, float(INT16_OVERFLOW), q) / 10.0
+            return np.where(q > INT16_MAX, float(INT16_OVERFLOW), q) / 10.0
+        return g.copy()
+
+    def send_table(self, i: int) -> None:
+        """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
+        g = self.table_message(i)
         for k in range(self.n):
             if k != i:
                 np.minimum(self.age(k), g, out=self.tables[k])
@@ -229,12 +244,17 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         return float(int16_field(b)) if self.quantize_messages else b
 
     def request(self, i: int, v: int, b: float) -> None:
-        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order.
-
-        Each delivery is exactly :meth:`record`, each bid :meth:`bid` (inlined here: this is
-        DTAP's inner loop)."""
+        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order,
+        all at once (``delivery="global"``)."""
         self._sent("request")
-        sent = self._field(b)
+        for k, r in self.receive_request(i, v, self._field(b)):
+            self._sent("bid")
+            self.receive_bid(k, v, r)
+
+    def receive_request(self, i: int, v: int, sent: float) -> list[tuple[int, float]]:
+        """Every other robot handles ``REQUEST(i, v, sent)``: the replies ``(k, value)`` it
+        sends, in id order.  Each delivery is exactly :meth:`record`, each bid :meth:`bid`
+        (inlined here: this is DTAP's inner loop)."""
         value, owner, dirty, n = self.value, self.owner, self._dirty, self.n
         nxt, nn, centre, active, cost_v = self.nxt, self.nn, self.centre, self.n_active, \
             self._cost_l[v]
@@ -260,18 +280,21 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                 self.update_tasks(k)
             if ok[v] == k:
                 replies.append((k, self._field(vk[v])))
-        for k, r in replies:
-            self._sent("bid")
-            for j in range(n):
-                if j != k:
-                    vj, dj = value[j], dirty[j]
-                    if vj[v] >= r:  # record(j, v, r, k)
-                        vj[v] = r
-                        if owner[j][v] != k:
-                            owner[j][v] = k
-                            dj.add(v)
-                    if dj:
-                        self.update_tasks(j)
+        return replies
+
+    def receive_bid(self, k: int, v: int, r: float) -> None:
+        """Every robot but k records ``BID(k, v, r)``."""
+        value, owner, dirty = self.value, self.owner, self._dirty
+        for j in range(self.n):
+            if j != k:
+                vj, dj = value[j], dirty[j]
+                if vj[v] >= r:  # record(j, v, r, k)
+                    vj[v] = r
+                    if owner[j][v] != k:
+                        owner[j][v] = k
+                        dj.add(v)
+                if dj:
+                    self.update_tasks(j)
 
     # -- auction ---------------------------------------------------------------------------
     def utility(self, i: int, cv: int) -> np.ndarray:
@@ -325,6 +348,26 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         g[self.nxt[i]] = 0.0
         self.send_table(i)
         self.nn[i] = self.auction(i, self.nxt[i])
+
+    def act(self, observations, infos):
+        if self.timeline is None:
+            return super().act(observations, infos)
+        self._chosen = {}
+        actions, deciding = keep_going(infos)
+        t = self.view.time
+        view = self.view
+        goals = self.timeline.decide(deciding, t, [view.leg_abandoned(i) for i in deciding],
+                                     [int(view.vertex[i]) for i in deciding])
+        for i, (goal, at, own) in zip(deciding, goals):
+            # the own sends before sendGoal block the robot (view.send); the rest of the time
+            # until sendGoal is the round waits and the wait for the previous auction
+            self.view.send(i, own)
+            self.departure_wait[i] = max(0.0, at - t - own * self.timeline.d)
+            if self._apply_waits and self.departure_wait[i] > 0.0:
+                self.view.wait(i, self.departure_wait[i])
+            self._chosen[i] = goal
+            actions[f"robot_{i}"] = goal
+        return actions
 
     def decide(self, i: int) -> int:
         self.msg_count = 0

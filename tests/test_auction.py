@@ -7,6 +7,7 @@ import pytest
 
 import patrol_env
 from baselines.auction import DynamicTaskAssignmentAuction, int16_field
+from baselines.auction_events import ARRIVAL
 from tests.helpers import shared_map
 from tests.test_task_assignment import line, start
 
@@ -259,3 +260,81 @@ def test_auction_waits_delay_the_departure():
         pol = DynamicTaskAssignmentAuction()
         start(LINE5, [0], pol, fidelity=fidelity)
         assert pol._apply_waits is applied
+
+
+# ---- delivery="tables": messages on the reference's timeline (baselines/auction_events.py) ----
+def _timeline(timeout: float, delay: float = 0.5):
+    """Robots at 0 and 4 on LINE5, delivery on the timeline; robot 0 stands at 0 with next
+    vertex 2 and a table that makes 3 its first candidate."""
+    pol = DynamicTaskAssignmentAuction(delivery="tables", timeout=timeout)
+    start(LINE5, [0, 4], pol, message_delay=delay)
+    pol.nxt[0] = 2
+    pol.tables[0][3] = 20.0
+    return pol, pol.timeline
+
+
+def _run(tl, i, body):
+    """Run ``body`` (a generator of the timeline) as robot i's thread, from t = 0."""
+    out = []
+
+    def thread():
+        out.append((yield from body))
+        yield ARRIVAL
+
+    tl.threads[i] = thread()
+    tl._step(i, None)
+    return out
+
+
+@pytest.mark.parametrize("timeout, taken, rounds", [(3.0, 1, 2), (0.4, 3, 1)])
+def test_a_bid_after_the_round_end_is_not_counted(timeout, taken, rounds):
+    """Robot 0's auction from cv = 2: candidate 3 (U = 20 - 10), own bid 12 * 1; its REQUEST is
+    published at d = 0.5; robot 1 bids 4 * 1 < 12 there and replies, published at 2d = 1.0.
+    With W = min(3, 1 + 0) = 1 the round ends at 1.5: the bid counts, 3 is lost (not greedy:
+    20 < mean 10 + 2 std 6.32), the next candidate 1 (bid 4 vs robot 1's 8 * 2) is won at
+    1.5 + 0.5 + 1 = 3.0.  With timeout 0.4 the round ends at 0.9, before the bid: 3 is taken;
+    the late bid is still recorded by robot 0 when it arrives, at 1.0."""
+    pol, tl = _timeline(timeout)
+    out = _run(tl, 0, tl._auction(0, 2))
+    tl.run_until(0.95)
+    assert out == ([3] if timeout < 0.5 else [])
+    assert pol.owner[0][3] == 0
+    tl.run_until(10.0)
+    assert out == [taken] and pol.auction_rounds == rounds
+    assert pol.owner[0][3] == 1 and pol.value[0][3] == 4.0  # robot 1's bid, recorded at 1.0
+    assert pol.messages == {"table": 0, "request": rounds, "bid": 1}
+
+
+def test_a_delayed_table_is_merged_at_its_arrival():
+    """Robot 0's TABLE is filled when it is sent (t = 0) and reaches robot 1 at d = 0.5: until
+    then robot 1's table is its own (10 everywhere); at 0.5 it ages to 10.5 and takes the
+    minimum with the message, whatever robot 0's table became in between."""
+    pol, tl = _timeline(3.0)
+    pol.tables[0][:] = [0.0, 1.0, 2.0, 3.0, 4.0]
+    _run(tl, 0, tl._send_table(0))
+    pol.tables[0][:] = 100.0  # changed after the message was filled
+    tl.run_until(0.49)
+    assert pol.tables[1].tolist() == [10.0] * 5 and pol.messages["table"] == 0
+    tl.run_until(0.5)
+    assert pol.tables[1].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0] and pol._stamp[1] == 0.5
+    tl.run_until(5.0)
+    assert pol.age(1, 5.0).tolist() == [4.5, 5.5, 6.5, 7.5, 8.5]
+
+
+def test_delivery_follows_the_fidelity():
+    """The timeline is on under "ros" (the switch of GBS/SEBS/CBLS/DTAG), off under "graph";
+    the usual decision's goal is the next-next vertex, sent after its TABLE (departure wait
+    0 besides that message), and a decision that needs a fresh auction is forced."""
+    for fidelity, on in (("graph", False), ("ros", True)):
+        pol = DynamicTaskAssignmentAuction()
+        start(LINE5, [0], pol, fidelity=fidelity)
+        assert (pol.timeline is not None) is on
+    with pytest.raises(ValueError, match="delivery"):
+        start(LINE5, [0], DynamicTaskAssignmentAuction(delivery="instant"))
+    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any",
+                          duration=300.0, fidelity="ros")
+    pol = DynamicTaskAssignmentAuction()
+    s = patrol_env.rollout(env, pol, seed=0)
+    tl = pol.timeline
+    assert 8 <= tl.forced_decisions < s["decisions"] / 4
+    assert 0 < tl.forced_rounds < pol.auction_rounds
