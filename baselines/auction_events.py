@@ -11,7 +11,7 @@ sampled.  With ``d = message_delay``:
 * every message waits ``d`` in the sender before it is published (``do_send_message``,
   PatrolAgent.cpp:893-905) and then reaches every other robot at that instant; its content is
   fixed before the sleep (``send_target`` / ``send_bid`` / ``send_results`` fill the message,
-  SSIPatrolAgent.cpp 632-649, 661-680, 757-787).
+  SSIPatrolAgent.cpp 629-649, 661-680, 757-787).
 * an auction round of robot i (SSIPatrolAgent.cpp 528-609) starting at s: select the candidate
   with i's table as it is at s, force the own bid, REQUEST published at ``s + d``; then
   ``wait()`` sleeps ``W = min(timeout, 1 + 0.1 n_active)`` (n_active at ``s + d``), so the
