@@ -14,9 +14,9 @@ ALGS = list(baselines.ALGORITHMS)
 
 def test_registry_matches_disk():
     """Every algorithm module on disk is registered, and every registered module exists (base
-    and delivery are shared helpers, no algorithm)."""
+    and delivery are shared helpers, auction_events DTAP's message timeline: no algorithm)."""
     pkg = Path(baselines.__file__).parent
-    on_disk = {p.stem for p in pkg.glob("*.py")} - {"__init__", "base", "delivery"}
+    on_disk = {p.stem for p in pkg.glob("*.py")} - {"__init__", "base", "delivery", "auction_events"}
     registered = {spec.split(":")[0].split(".")[1] for spec in baselines.ALGORITHMS.values()}
     assert on_disk == registered
     assert len(baselines.CLASSIC) == 10 and set(baselines.CLASSIC) <= set(ALGS)
