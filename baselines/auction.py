@@ -133,9 +133,12 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self._cost = cost
         self._cost_l = cost.tolist()
         self._hops = np.asarray(g.hops)
+        self._hops_l = self._hops.tolist()
         self._hop_pen = self.hop_factor * self._N * self._hops.astype(np.float64)
         self._ids = np.arange(m)
-        self.tables = [np.full(m, self.initial_factor * self._N) for _ in range(n)]
+        # one (n, m) array; tables[k] is a view of its row k
+        self._table_array = np.full((n, m), self.initial_factor * self._N)
+        self.tables = list(self._table_array)
         self._stamp = [0.0] * n
         self.value = [[INF] * m for _ in range(n)]  # value[k][v]: k's bid record on v
         self.owner = [[-1] * m for _ in range(n)]  # owner[k][v]: its robot (-1 = none)
@@ -178,11 +181,24 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
 
     def send_table(self, i: int) -> None:
         """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
-        g = self.table_message(i)
+        self.merge_table(i, self.table_message(i), self.view.time)
+        self._sent("table")
+
+    def merge_table(self, i: int, msg: np.ndarray, t: float) -> None:
+        """Every robot but i ages its table to t and keeps the element-wise min with ``msg``:
+        :meth:`age` then ``np.minimum`` per robot, on all rows at once (the same operations;
+        a row with nothing to age gets + 0.0)."""
+        stamp = self._stamp
+        dt = np.array([self.growth_rate * (t - stamp[k]) if k != i and t != stamp[k] else 0.0
+                       for k in range(self.n)])
+        arr = self._table_array
+        arr += dt[:, None]
+        others = np.ones((self.n, 1), dtype=bool)
+        others[i] = False
+        np.minimum(arr, msg, out=arr, where=others)
         for k in range(self.n):
             if k != i:
-                np.minimum(self.age(k), g, out=self.tables[k])
-        self._sent("table")
+                stamp[k] = t
 
     def _sent(self, kind: str) -> None:
         self.messages[kind] += 1
@@ -282,7 +298,11 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             if dk:
                 self.update_tasks(k)
             if ok[v] == k:
-                replies.append((k, self._field(vk[v])))
+                r = vk[v]
+                if self.quantize_messages:  # _field
+                    x = int(r)
+                    r = float(INT16_OVERFLOW if x > INT16_MAX else x)
+                replies.append((k, r))
         return replies
 
     def receive_bid(self, k: int, v: int, r: float) -> None:
@@ -314,32 +334,66 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
-        hops = self._hops[cv]
+        hops = self._hops_l[cv]
         excluded = {cur, cv}
         first = None
         before = None
+        # the round below is force(i, v, bid(i, v)) then request(i, v, bid), inlined (DTAP's
+        # inner loop; tests pin those methods on their own)
+        value_i, owner_i, dirty_i = self.value[i], self.owner[i], self._dirty[i]
+        centre, active, nxt, nn, cost_l = self.centre, self.n_active, self.nxt[i], self.nn[i], \
+            self._cost_l
+        messages, quantize, timeout = self.messages, self.quantize_messages, self.timeout
+        stale_hops = self.stale_hops
+        rounds = 0
+        wait = 0.0
         for _ in range(self.max_passes):
             for v in order:
                 if v in excluded:
                     continue
                 if first is None:
                     first = v
-                self.auction_rounds += 1
-                self.auction_waits[-1] += min(self.timeout, 1.0 + 0.1 * self.n_active[i])
-                self.force(i, v, self.bid(i, v))
-                self.request(i, v, self.value[i][v])
-                if self.owner[i][v] == i:
+                rounds += 1
+                wait += min(timeout, 1.0 + 0.1 * active[i])
+                b = 0.0 if v == nxt or v == nn else cost_l[v][centre[i]] * (1 + active[i])
+                value_i[v] = b
+                if owner_i[v] != i:
+                    owner_i[v] = i
+                    dirty_i.add(v)
+                messages["request"] += 1
+                if quantize:
+                    x = int(b)
+                    b = float(INT16_OVERFLOW if x > INT16_MAX else x)
+                replies = self.receive_request(i, v, b)
+                messages["bid"] += len(replies)
+                for k, r in replies:
+                    self.receive_bid(k, v, r)
+                self.msg_count += 1 + len(replies)
+                self.own_count += 1
+                if owner_i[v] == i:
                     self.update_tasks(i)
+                    self.auction_rounds += rounds
+                    self.auction_waits[-1] += wait
                     return v
-                if hops[v] <= self.stale_hops and g[v] > stale and self.value[i][v] != 0.0:
+                if hops[v] <= stale_hops and g[v] > stale and value_i[v] != 0.0:
+                    self.auction_rounds += rounds
+                    self.auction_waits[-1] += wait
                     return v
-            snap = repr((self.value, self.owner, self._is_task, self.n_active, self.centre))
+            snap = self._snapshot()
             if snap == before:
                 break  # this pass repeated the last one: the reference would loop forever
             before = snap
             excluded = {cur}
+        self.auction_rounds += rounds
+        self.auction_waits[-1] += wait
         self.deadlocks += 1
         return int(first)
+
+    def _snapshot(self) -> tuple:
+        """Every robot's records, tasks and centre (copies: compared by ``==`` after a pass;
+        the values are never NaN or -0.0, so ``==`` is the identity of their repr)."""
+        return ([r[:] for r in self.value], [r[:] for r in self.owner],
+                [r[:] for r in self._is_task], self.n_active[:], self.centre[:])
 
     def _goal_complete(self, i: int) -> None:
         """``onGoalComplete`` after the first: the robot has reached ``nxt``."""

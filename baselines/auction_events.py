@@ -214,9 +214,7 @@ class AuctionTimeline:
         self.own[i] += 1
         yield from self._sleep(i, self.d)
         p.messages["table"] += 1
-        for k in range(p.n):
-            if k != i:
-                np.minimum(p.age(k, self.now), msg, out=p.tables[k])
+        p.merge_table(i, msg, self.now)
 
     def _auction(self, i: int, cv: int):
         """``compute_next_vertex(cv)`` on the timeline (module docstring of baselines.auction
@@ -234,7 +232,7 @@ class AuctionTimeline:
         passes = 1
         while True:
             if excluded.all():  # a pass is over: reset_selected_vertices (SSI:400, 109)
-                snap = repr((p.value, p.owner, p._is_task, p.n_active, p.centre))
+                snap = p._snapshot()
                 if snap == before or passes >= p.max_passes:
                     p.deadlocks += 1
                     return int(first)
