@@ -136,6 +136,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self._hops_l = self._hops.tolist()
         self._hop_pen = self.hop_factor * self._N * self._hops.astype(np.float64)
         self._ids = np.arange(m)
+        self._others = [[k for k in range(n) if k != i] for i in range(n)]
         # one (n, m) array; tables[k] is a view of its row k
         self._table_array = np.full((n, m), self.initial_factor * self._N)
         self.tables = list(self._table_array)
@@ -176,7 +177,10 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         g = self.tables[i]
         if self.quantize_messages:  # int(10 G) / 10, G >= 0: truncation is the floor
             q = np.floor(10.0 * g)
-            return np.where(q > INT16_MAX, float(INT16_OVERFLOW), q) / 10.0
+            if q.max() > INT16_MAX:
+                q[q > INT16_MAX] = INT16_OVERFLOW
+            q /= 10.0
+            return q
         return g.copy()
 
     def send_table(self, i: int) -> None:
@@ -187,18 +191,18 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def merge_table(self, i: int, msg: np.ndarray, t: float) -> None:
         """Every robot but i ages its table to t and keeps the element-wise min with ``msg``:
         :meth:`age` then ``np.minimum`` per robot, on all rows at once (the same operations;
-        a row with nothing to age gets + 0.0)."""
+        a row with nothing to age gets + 0.0; the sender's row is put back)."""
         stamp = self._stamp
-        dt = np.array([self.growth_rate * (t - stamp[k]) if k != i and t != stamp[k] else 0.0
-                       for k in range(self.n)])
+        dt = self.growth_rate * (t - np.array(stamp))  # 0.0 where t equals the stamp
+        dt[i] = 0.0
         arr = self._table_array
         arr += dt[:, None]
-        others = np.ones((self.n, 1), dtype=bool)
-        others[i] = False
-        np.minimum(arr, msg, out=arr, where=others)
-        for k in range(self.n):
-            if k != i:
-                stamp[k] = t
+        row = arr[i].copy()  # the sender keeps its own table
+        np.minimum(arr, msg, out=arr)
+        arr[i] = row
+        own = stamp[i]
+        stamp[:] = [t] * self.n
+        stamp[i] = own
 
     def _sent(self, kind: str) -> None:
         self.messages[kind] += 1
@@ -274,13 +278,12 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         """Every other robot handles ``REQUEST(i, v, sent)``: the replies ``(k, value)`` it
         sends, in id order.  Each delivery is exactly :meth:`record`, each bid :meth:`bid`
         (inlined here: this is DTAP's inner loop)."""
-        value, owner, dirty, n = self.value, self.owner, self._dirty, self.n
+        value, owner, dirty, update = self.value, self.owner, self._dirty, self.update_tasks
         nxt, nn, centre, active, cost_v = self.nxt, self.nn, self.centre, self.n_active, \
             self._cost_l[v]
+        quantize = self.quantize_messages
         replies = []
-        for k in range(n):
-            if k == i:
-                continue
+        for k in self._others[i]:
             vk, ok, dk = value[k], owner[k], dirty[k]
             if vk[v] >= sent:  # record(k, v, sent, i)
                 vk[v] = sent
@@ -288,7 +291,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                     ok[v] = i
                     dk.add(v)
             if dk:
-                self.update_tasks(k)
+                update(k)
             my = 0.0 if v == nxt[k] or v == nn[k] else cost_v[centre[k]] * (1 + active[k])
             if vk[v] >= my:  # record(k, v, my, k)
                 vk[v] = my
@@ -296,10 +299,10 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                     ok[v] = k
                     dk.add(v)
             if dk:
-                self.update_tasks(k)
+                update(k)
             if ok[v] == k:
                 r = vk[v]
-                if self.quantize_messages:  # _field
+                if quantize:  # _field
                     x = int(r)
                     r = float(INT16_OVERFLOW if x > INT16_MAX else x)
                 replies.append((k, r))
