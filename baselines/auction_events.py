@@ -227,11 +227,12 @@ class AuctionTimeline:
         hops = p._hops[cv]
         excluded = np.zeros(p.m, dtype=bool)
         excluded[cur] = excluded[cv] = True
+        n_excluded = 1 if cur == cv else 2
         first = None
         before = None
         passes = 1
         while True:
-            if excluded.all():  # a pass is over: reset_selected_vertices (SSI:400, 109)
+            if n_excluded == p.m:  # a pass is over: reset_selected_vertices (SSI:400, 109)
                 snap = p._snapshot()
                 if snap == before or passes >= p.max_passes:
                     p.deadlocks += 1
@@ -240,10 +241,12 @@ class AuctionTimeline:
                 passes += 1
                 excluded[:] = False
                 excluded[cur] = True
+                n_excluded = 1
             u = p.tables[i] - pen
             u[excluded] = -math.inf
             v = int(np.argmax(u))  # the first maximum: ties to the lowest id
             excluded[v] = True
+            n_excluded += 1
             if first is None:
                 first = v
             p.auction_rounds += 1
