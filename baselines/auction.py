@@ -285,42 +285,42 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         replies = []
         for k in self._others[i]:
             vk, ok, dk = value[k], owner[k], dirty[k]
-            if vk[v] >= sent:  # record(k, v, sent, i)
-                vk[v] = sent
-                if ok[v] != i:
-                    ok[v] = i
+            x, o = vk[v], ok[v]  # update_tasks changes neither
+            if x >= sent:  # record(k, v, sent, i)
+                vk[v] = x = sent
+                if o != i:
+                    ok[v] = o = i
                     dk.add(v)
             if dk:
                 update(k)
             my = 0.0 if v == nxt[k] or v == nn[k] else cost_v[centre[k]] * (1 + active[k])
-            if vk[v] >= my:  # record(k, v, my, k)
-                vk[v] = my
-                if ok[v] != k:
-                    ok[v] = k
+            if x >= my:  # record(k, v, my, k)
+                vk[v] = x = my
+                if o != k:
+                    ok[v] = o = k
                     dk.add(v)
             if dk:
                 update(k)
-            if ok[v] == k:
-                r = vk[v]
+            if o == k:
                 if quantize:  # _field
-                    x = int(r)
-                    r = float(INT16_OVERFLOW if x > INT16_MAX else x)
-                replies.append((k, r))
+                    y = int(x)
+                    x = float(INT16_OVERFLOW if y > INT16_MAX else y)
+                replies.append((k, x))
         return replies
 
     def receive_bid(self, k: int, v: int, r: float) -> None:
         """Every robot but k records ``BID(k, v, r)``."""
-        value, owner, dirty = self.value, self.owner, self._dirty
-        for j in range(self.n):
-            if j != k:
-                vj, dj = value[j], dirty[j]
-                if vj[v] >= r:  # record(j, v, r, k)
-                    vj[v] = r
-                    if owner[j][v] != k:
-                        owner[j][v] = k
-                        dj.add(v)
-                if dj:
-                    self.update_tasks(j)
+        value, owner, dirty, update = self.value, self.owner, self._dirty, self.update_tasks
+        for j in self._others[k]:
+            vj, dj = value[j], dirty[j]
+            if vj[v] >= r:  # record(j, v, r, k)
+                vj[v] = r
+                oj = owner[j]
+                if oj[v] != k:
+                    oj[v] = k
+                    dj.add(v)
+            if dj:
+                update(j)
 
     # -- auction ---------------------------------------------------------------------------
     def utility(self, i: int, cv: int) -> np.ndarray:
@@ -334,7 +334,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         g[cur] = 0.0
         self.auction_waits.append(0.0)
         self._own_before = self.own_count  # own messages sent before this auction began
-        order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
+        # U descending, ties to the lowest id (a stable sort of -U = pen - G)
+        order = np.argsort(self._hop_pen[cv] - self.tables[i], kind="stable").tolist()
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
         hops = self._hops_l[cv]
