@@ -66,8 +66,11 @@ leaving, from the reference's timeline (its goal-complete step starts when it ha
 its previous auction has ended; it departs after every auction of the decision but the last).
 With ``apply_waits`` (default: on under ``fidelity="ros"``, off under ``"graph"``) the robot's
 departure waits ``departure_wait[i]`` (``view.wait``) on top of the simulator's ``turn +
-goal_wait + decision_delay + message_delay * messages``.  Messages are still instantaneous
-(nothing changes while a robot waits), so the waits move the robots, not the auctions' outcomes.
+goal_wait + decision_delay + message_delay * messages``.  With ``delivery="global"`` (default
+under ``"graph"``) messages are instantaneous as above, so the waits move the robots, not the
+auctions' outcomes.  With ``delivery="tables"`` (default under ``"ros"``, the switch of
+:func:`baselines.delivery.resolve_delivery`) every REQUEST, BID and TABLE travels on the
+reference's timeline: :mod:`baselines.auction_events`.
 """
 
 from __future__ import annotations
@@ -76,7 +79,9 @@ import math
 
 import numpy as np
 
-from baselines.base import ScriptedPolicy
+from baselines.auction_events import AuctionTimeline
+from baselines.base import ScriptedPolicy, keep_going
+from baselines.delivery import resolve_delivery
 
 INF = math.inf
 INT16_MAX = 32767
@@ -107,6 +112,10 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         "native_cost": True,  # pathcost in native units (pixels for .graph maps)
         # the departure waits departure_wait[i] (view.wait); None: only under fidelity "ros"
         "apply_waits": None,
+        # "global": messages delivered at once; "tables": on the reference's timeline, each
+        # after the sender's message_delay (baselines/auction_events.py); None: "tables"
+        # under fidelity "ros" (baselines.delivery.resolve_delivery)
+        "delivery": None,
     }
 
     def on_reset(self) -> None:
@@ -116,14 +125,21 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         n, m, g = self.n, self.m, self.graph
         self._apply_waits = (self.view.config.fidelity == "ros" if self.apply_waits is None
                              else bool(self.apply_waits))
+        self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
+        self.timeline = (AuctionTimeline(self, self.view.config.message_delay)
+                         if self.delivery_used == "tables" else None)
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         self._cost = cost
         self._cost_l = cost.tolist()
         self._hops = np.asarray(g.hops)
+        self._hops_l = self._hops.tolist()
         self._hop_pen = self.hop_factor * self._N * self._hops.astype(np.float64)
         self._ids = np.arange(m)
-        self.tables = [np.full(m, self.initial_factor * self._N) for _ in range(n)]
+        self._others = [[k for k in range(n) if k != i] for i in range(n)]
+        # one (n, m) array; tables[k] is a view of its row k
+        self._table_array = np.full((n, m), self.initial_factor * self._N)
+        self.tables = list(self._table_array)
         self._stamp = [0.0] * n
         self.value = [[INF] * m for _ in range(n)]  # value[k][v]: k's bid record on v
         self.owner = [[-1] * m for _ in range(n)]  # owner[k][v]: its robot (-1 = none)
@@ -147,24 +163,46 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self.deadlocks = 0
 
     # -- idleness table --------------------------------------------------------------------
-    def age(self, k: int) -> np.ndarray:
-        """Robot k's table aged to now."""
-        t = self.view.time
+    def age(self, k: int, t: float | None = None) -> np.ndarray:
+        """Robot k's table aged to t (default: now)."""
+        if t is None:
+            t = self.view.time
         if t != self._stamp[k]:
             self.tables[k] += self.growth_rate * (t - self._stamp[k])
             self._stamp[k] = t
         return self.tables[k]
 
-    def send_table(self, i: int) -> None:
-        """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
+    def table_message(self, i: int) -> np.ndarray:
+        """The idleness values of ``TABLE(i, G_i)`` as sent (a copy)."""
         g = self.tables[i]
         if self.quantize_messages:  # int(10 G) / 10, G >= 0: truncation is the floor
             q = np.floor(10.0 * g)
-            g = np.where(q > INT16_MAX, float(INT16_OVERFLOW), q) / 10.0
-        for k in range(self.n):
-            if k != i:
-                np.minimum(self.age(k), g, out=self.tables[k])
+            if q.max() > INT16_MAX:
+                q[q > INT16_MAX] = INT16_OVERFLOW
+            q /= 10.0
+            return q
+        return g.copy()
+
+    def send_table(self, i: int) -> None:
+        """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
+        self.merge_table(i, self.table_message(i), self.view.time)
         self._sent("table")
+
+    def merge_table(self, i: int, msg: np.ndarray, t: float) -> None:
+        """Every robot but i ages its table to t and keeps the element-wise min with ``msg``:
+        :meth:`age` then ``np.minimum`` per robot, on all rows at once (the same operations;
+        a row with nothing to age gets + 0.0; the sender's row is put back)."""
+        stamp = self._stamp
+        dt = self.growth_rate * (t - np.array(stamp))  # 0.0 where t equals the stamp
+        dt[i] = 0.0
+        arr = self._table_array
+        arr += dt[:, None]
+        row = arr[i].copy()  # the sender keeps its own table
+        np.minimum(arr, msg, out=arr)
+        arr[i] = row
+        own = stamp[i]
+        stamp[:] = [t] * self.n
+        stamp[i] = own
 
     def _sent(self, kind: str) -> None:
         self.messages[kind] += 1
@@ -229,49 +267,60 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         return float(int16_field(b)) if self.quantize_messages else b
 
     def request(self, i: int, v: int, b: float) -> None:
-        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order.
-
-        Each delivery is exactly :meth:`record`, each bid :meth:`bid` (inlined here: this is
-        DTAP's inner loop)."""
+        """``REQUEST(i, v, b)`` to every other robot, then their replies ``BID`` in id order,
+        all at once (``delivery="global"``)."""
         self._sent("request")
-        sent = self._field(b)
-        value, owner, dirty, n = self.value, self.owner, self._dirty, self.n
+        for k, r in self.receive_request(i, v, self._field(b)):
+            self._sent("bid")
+            self.receive_bid(k, v, r)
+
+    def receive_request(self, i: int, v: int, sent: float) -> list[tuple[int, float]]:
+        """Every other robot handles ``REQUEST(i, v, sent)``: the replies ``(k, value)`` it
+        sends, in id order.  Each delivery is exactly :meth:`record`, each bid :meth:`bid`
+        (inlined here: this is DTAP's inner loop)."""
+        value, owner, dirty, update = self.value, self.owner, self._dirty, self.update_tasks
         nxt, nn, centre, active, cost_v = self.nxt, self.nn, self.centre, self.n_active, \
             self._cost_l[v]
+        quantize = self.quantize_messages
         replies = []
-        for k in range(n):
-            if k == i:
-                continue
+        for k in self._others[i]:
             vk, ok, dk = value[k], owner[k], dirty[k]
-            if vk[v] >= sent:  # record(k, v, sent, i)
-                vk[v] = sent
-                if ok[v] != i:
-                    ok[v] = i
+            x, o = vk[v], ok[v]  # update_tasks changes neither
+            if x >= sent:  # record(k, v, sent, i)
+                vk[v] = x = sent
+                if o != i:
+                    ok[v] = o = i
                     dk.add(v)
             if dk:
-                self.update_tasks(k)
+                update(k)
             my = 0.0 if v == nxt[k] or v == nn[k] else cost_v[centre[k]] * (1 + active[k])
-            if vk[v] >= my:  # record(k, v, my, k)
-                vk[v] = my
-                if ok[v] != k:
-                    ok[v] = k
+            if x >= my:  # record(k, v, my, k)
+                vk[v] = x = my
+                if o != k:
+                    ok[v] = o = k
                     dk.add(v)
             if dk:
-                self.update_tasks(k)
-            if ok[v] == k:
-                replies.append((k, self._field(vk[v])))
-        for k, r in replies:
-            self._sent("bid")
-            for j in range(n):
-                if j != k:
-                    vj, dj = value[j], dirty[j]
-                    if vj[v] >= r:  # record(j, v, r, k)
-                        vj[v] = r
-                        if owner[j][v] != k:
-                            owner[j][v] = k
-                            dj.add(v)
-                    if dj:
-                        self.update_tasks(j)
+                update(k)
+            if o == k:
+                if quantize:  # _field
+                    y = int(x)
+                    x = float(INT16_OVERFLOW if y > INT16_MAX else y)
+                replies.append((k, x))
+        return replies
+
+    def receive_bid(self, k: int, v: int, r: float) -> None:
+        """Every robot but k records ``BID(k, v, r)``."""
+        value, owner, dirty, update = self.value, self.owner, self._dirty, self.update_tasks
+        for j in self._others[k]:
+            vj, dj = value[j], dirty[j]
+            if vj[v] >= r:  # record(j, v, r, k)
+                vj[v] = r
+                oj = owner[j]
+                if oj[v] != k:
+                    oj[v] = k
+                    dj.add(v)
+            if dj:
+                update(j)
 
     # -- auction ---------------------------------------------------------------------------
     def utility(self, i: int, cv: int) -> np.ndarray:
@@ -285,35 +334,70 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         g[cur] = 0.0
         self.auction_waits.append(0.0)
         self._own_before = self.own_count  # own messages sent before this auction began
-        order = np.lexsort((self._ids, -self.utility(i, cv))).tolist()  # U desc, ties low id
+        # U descending, ties to the lowest id (a stable sort of -U = pen - G)
+        order = np.argsort(self._hop_pen[cv] - self.tables[i], kind="stable").tolist()
         mean = float(g.sum()) / self.m
         stale = mean + self.stale_sigmas * math.sqrt(max(0.0, float(g @ g) / self.m - mean * mean))
-        hops = self._hops[cv]
+        hops = self._hops_l[cv]
         excluded = {cur, cv}
         first = None
         before = None
+        # the round below is force(i, v, bid(i, v)) then request(i, v, bid), inlined (DTAP's
+        # inner loop; tests pin those methods on their own)
+        value_i, owner_i, dirty_i = self.value[i], self.owner[i], self._dirty[i]
+        centre, active, nxt, nn, cost_l = self.centre, self.n_active, self.nxt[i], self.nn[i], \
+            self._cost_l
+        messages, quantize, timeout = self.messages, self.quantize_messages, self.timeout
+        stale_hops = self.stale_hops
+        rounds = 0
+        wait = 0.0
         for _ in range(self.max_passes):
             for v in order:
                 if v in excluded:
                     continue
                 if first is None:
                     first = v
-                self.auction_rounds += 1
-                self.auction_waits[-1] += min(self.timeout, 1.0 + 0.1 * self.n_active[i])
-                self.force(i, v, self.bid(i, v))
-                self.request(i, v, self.value[i][v])
-                if self.owner[i][v] == i:
+                rounds += 1
+                wait += min(timeout, 1.0 + 0.1 * active[i])
+                b = 0.0 if v == nxt or v == nn else cost_l[v][centre[i]] * (1 + active[i])
+                value_i[v] = b
+                if owner_i[v] != i:
+                    owner_i[v] = i
+                    dirty_i.add(v)
+                messages["request"] += 1
+                if quantize:
+                    x = int(b)
+                    b = float(INT16_OVERFLOW if x > INT16_MAX else x)
+                replies = self.receive_request(i, v, b)
+                messages["bid"] += len(replies)
+                for k, r in replies:
+                    self.receive_bid(k, v, r)
+                self.msg_count += 1 + len(replies)
+                self.own_count += 1
+                if owner_i[v] == i:
                     self.update_tasks(i)
+                    self.auction_rounds += rounds
+                    self.auction_waits[-1] += wait
                     return v
-                if hops[v] <= self.stale_hops and g[v] > stale and self.value[i][v] != 0.0:
+                if hops[v] <= stale_hops and g[v] > stale and value_i[v] != 0.0:
+                    self.auction_rounds += rounds
+                    self.auction_waits[-1] += wait
                     return v
-            snap = repr((self.value, self.owner, self._is_task, self.n_active, self.centre))
+            snap = self._snapshot()
             if snap == before:
                 break  # this pass repeated the last one: the reference would loop forever
             before = snap
             excluded = {cur}
+        self.auction_rounds += rounds
+        self.auction_waits[-1] += wait
         self.deadlocks += 1
         return int(first)
+
+    def _snapshot(self) -> tuple:
+        """Every robot's records, tasks and centre (copies: compared by ``==`` after a pass;
+        the values are never NaN or -0.0, so ``==`` is the identity of their repr)."""
+        return ([r[:] for r in self.value], [r[:] for r in self.owner],
+                [r[:] for r in self._is_task], self.n_active[:], self.centre[:])
 
     def _goal_complete(self, i: int) -> None:
         """``onGoalComplete`` after the first: the robot has reached ``nxt``."""
@@ -325,6 +409,26 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         g[self.nxt[i]] = 0.0
         self.send_table(i)
         self.nn[i] = self.auction(i, self.nxt[i])
+
+    def act(self, observations, infos):
+        if self.timeline is None:
+            return super().act(observations, infos)
+        self._chosen = {}
+        actions, deciding = keep_going(infos)
+        t = self.view.time
+        view = self.view
+        goals = self.timeline.decide(deciding, t, [view.leg_abandoned(i) for i in deciding],
+                                     [int(view.vertex[i]) for i in deciding])
+        for i, (goal, at, own) in zip(deciding, goals):
+            # the own sends before sendGoal block the robot (view.send); the rest of the time
+            # until sendGoal is the round waits and the wait for the previous auction
+            self.view.send(i, own)
+            self.departure_wait[i] = max(0.0, at - t - own * self.timeline.d)
+            if self._apply_waits and self.departure_wait[i] > 0.0:
+                self.view.wait(i, self.departure_wait[i])
+            self._chosen[i] = goal
+            actions[f"robot_{i}"] = goal
+        return actions
 
     def decide(self, i: int) -> int:
         self.msg_count = 0
