@@ -28,18 +28,33 @@ OBS_MODES = ("flat", "graph")
 INTERFERENCE_MODES = ("pause", "ros")
 BLOCKING_MODES = ("none", "yield")
 
+EXCHANGE_TIMERS = ("pair", "robot")
+SENSE_AT = ("arrival", "next_goal")
+MEASUREMENT_UPDATES = ("fuse", "overwrite")
+FUSIONS = ("clip", "fork")
+
 #: the fidelity presets (docs/model.md, "Fidelity"): the values they give to the fields below
 #: when those are not set explicitly.  "graph" is the graph-level model; "ros" adds the
 #: mechanisms of the reference ROS/Stage simulator with its constants (patrolling_sim
 #: params/move_base/base_local_planner_params.yaml: acc_lim_th 0.75, xy_goal_tolerance 0.40;
-#: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference).
+#: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference); "fork" is "ros" plus
+#: the belief and sensing code of the study authors' fork (Morphdust/patrolling_sim d643153:
+#: 4 m / 5 s exchanges with one-sided per-robot timers, the next goal measured, a measurement
+#: overwrites, its fusion, the anomaly from 50 s; docs/model.md cites file:line for each).
+_GRAPH_BELIEFS = {"comm_range": 5.0, "comm_timeout": 30.0, "exchange_timers": "pair",
+                  "sense_at": "arrival", "measurement_update": "fuse", "fusion": "clip",
+                  "anomaly_appear_time": 0.0}
+_ROS_MOTION = {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
+               "blocking": "yield"}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause",
-              "blocking": "none"},
-    "ros": {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
-            "blocking": "yield"},
+              "blocking": "none", **_GRAPH_BELIEFS},
+    "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
+    "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
+             "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
+             "anomaly_appear_time": 50.0},
 }
-PRESET_FIELDS = ("turn_accel", "goal_tolerance", "interference_mode", "blocking")
+PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
 
 #: Smallest allowed value (s) of every option that sets how often an event repeats
 #: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
@@ -209,10 +224,12 @@ class PatrolConfig:
     """All options of a patrol episode (SPEC sections 1-5).  Times in seconds, lengths in metres.
 
     Fidelity
-        fidelity: "graph" or "ros": the preset for ``turn_accel``, ``goal_tolerance``,
-            ``interference_mode`` and ``blocking`` (fields left None take the preset's value;
+        fidelity: "graph", "ros" or "fork": the preset for ``PRESET_FIELDS`` (``turn_accel``,
+            ``goal_tolerance``, ``interference_mode``, ``blocking``, ``comm_range``,
+            ``comm_timeout``, ``exchange_timers``, ``sense_at``, ``measurement_update``,
+            ``fusion``, ``anomaly_appear_time``; fields left None take the preset's value,
             explicit values win).  The resolved values are stored, so a config replays
-            exactly from JSON.
+            exactly from JSON.  docs/model.md tabulates the three presets.
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -227,6 +244,7 @@ class PatrolConfig:
             from the episode generator at reset.
         n_anomalies: how many vertices ``anomalies="random"`` draws.
         anomaly_appear_time: the anomalies are present from this time on (S* = 0 before).
+            Preset: graph and ros 0, fork 50 (the fork's params/anomaly/anomaly_params.txt).
         anomaly_on_time, anomaly_off_time: intermittent anomalies: from their appearance they
             stay on for ``anomaly_on_time`` s, then off for ``anomaly_off_time`` s, and so on
             (``anomaly_on_time = 0``, the default, means static).
@@ -239,10 +257,32 @@ class PatrolConfig:
         noise: sensor flip probability p in [0, 1].
         robot_noise: optional per-robot flip probability p_r; the effective flip of robot r is
             ``p + p_r - 2 p p_r``.
+        vertex_noise: optional per-vertex flip probability w_v (one per vertex of the map): a
+            third independent flip, so the reading is truth XOR flip(p) XOR flip(w_v) XOR
+            flip(p_r) (the fork's per-vertex ``graph_weightings.txt`` combined with the
+            robot's ``agent_weightings.txt``).  None (every preset) = no per-vertex flip.
+        sense_at: "arrival" (a robot measures the vertex it reaches) or "next_goal" (it
+            measures the goal it chooses, at the moment it chooses it, as the fork's
+            ``call_anomaly_service(next_vertex)``; the start vertex is then not measured at
+            t = 0, and no measurement follows an abandoned leg).  Preset: fork "next_goal".
+        measurement_update: "fuse" (the reading is fused into the belief with ``fusion``) or
+            "overwrite" (the belief becomes the reading, as the fork).  Preset: fork
+            "overwrite".
+        fusion: belief fusion in exchanges (and measurements under "fuse"): "clip" =
+            ``clip(x + y, -1, 1)`` on codes (symmetric; 0 with 1 gives 1/2); "fork" = the
+            fork's ``three_val_pairwise_comp``: the other robot's decided value wins, the
+            initiator's own value stays only where the other's is 1/2 (so 0 with 1 gives 1
+            when the initiator holds 0, and 0 when it holds 1).  Preset: fork "fork".
     Communication (belief exchange)
-        comm_range: exchange range in metres (> 0).
+        comm_range: exchange range in metres (> 0).  Preset: graph and ros 5, fork 4.
         comm_timeout: minimum time between two exchanges of the same pair (> 0: robots that
-            stay in range exchange again every timeout).
+            stay in range exchange again every timeout).  Preset: graph and ros 30, fork 5.
+        exchange_timers: "pair" (one timer per pair; both robots end with the fused vector)
+            or "robot" (the fork's one-sided exchange: each robot keeps its own clock per
+            other robot; when its clock has run ``comm_timeout`` and the other is in range it
+            initiates an exchange, both robots end with the fused vector and only the
+            initiator's clock restarts; each initiated exchange counts).  Preset: fork
+            "robot".
     Motion
         duration: episode length (truncation), > 0.
         speed, accel: trapezoidal profile v (m/s) and a (m/s^2).
@@ -306,7 +346,7 @@ class PatrolConfig:
     start_vertices: tuple[int, ...] | str | None = None
     anomalies: tuple[int, ...] | str | None = None
     n_anomalies: int = 1
-    anomaly_appear_time: float = 0.0
+    anomaly_appear_time: float | None = None
     anomaly_on_time: float = 0.0
     anomaly_off_time: float = 0.0
     anomaly_schedule: tuple[tuple[float, int, int], ...] | None = None  # dynamic anomalies
@@ -315,8 +355,13 @@ class PatrolConfig:
     anomaly_move_rate: float = 0.0
     noise: float = 0.0
     robot_noise: tuple[float, ...] | None = None
-    comm_range: float = 5.0
-    comm_timeout: float = 30.0
+    vertex_noise: tuple[float, ...] | None = None
+    sense_at: str | None = None
+    measurement_update: str | None = None
+    fusion: str | None = None
+    comm_range: float | None = None
+    comm_timeout: float | None = None
+    exchange_timers: str | None = None
     duration: float = 3600.0
     speed: float = 1.0
     accel: float = 0.5
@@ -356,6 +401,10 @@ class PatrolConfig:
             if getattr(self, name) is None:
                 set_(self, name, value)
         _choice("blocking", self.blocking, BLOCKING_MODES)
+        _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)
+        _choice("sense_at", self.sense_at, SENSE_AT)
+        _choice("measurement_update", self.measurement_update, MEASUREMENT_UPDATES)
+        _choice("fusion", self.fusion, FUSIONS)
         _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)
         set_(self, "interference_resend_limit", _integer(
             "interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS))
@@ -390,6 +439,10 @@ class PatrolConfig:
                    f"{n} numbers in [0, 1] (one per robot, got {len(rn)})")
             set_(self, "robot_noise", tuple(
                 float(_number(f"robot_noise[{r}]", x, 0.0, 1.0)) for r, x in enumerate(rn)))
+        if self.vertex_noise is not None:
+            vn = _sequence("vertex_noise", self.vertex_noise, "numbers in [0, 1] (one per vertex)")
+            set_(self, "vertex_noise", tuple(
+                float(_number(f"vertex_noise[{v}]", x, 0.0, 1.0)) for v, x in enumerate(vn)))
         for name in _FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
         self._check_repeats()
@@ -451,7 +504,8 @@ class PatrolConfig:
         if sch or rated:
             for name in ("anomaly_on_time", "anomaly_appear_time"):
                 _check(getattr(self, name) == 0.0, name, getattr(self, name),
-                       "0 with dynamic anomalies (anomaly_schedule or a rate)")
+                       "0 with dynamic anomalies (anomaly_schedule or a rate; the fidelity "
+                       "preset \"fork\" sets anomaly_appear_time = 50: pass 0 explicitly)")
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -481,6 +535,10 @@ class PatrolConfig:
                 f"vertices, so the default (or random) start rule cannot give each robot its "
                 f"own vertex; "
                 f"use at most {n_vertices} robots or pass start_vertices explicitly")
+        if self.vertex_noise is not None and len(self.vertex_noise) != n_vertices:
+            raise ConfigError(f"PatrolConfig.vertex_noise has {len(self.vertex_noise)} values: "
+                              f"{source} has {n_vertices} vertices (give one flip probability "
+                              f"per vertex)")
         bad = [c for c in self.anomaly_schedule or () if c[1] >= n_vertices]
         if bad:
             raise ConfigError(f"PatrolConfig.anomaly_schedule: vertex {bad[0][1]} (change "

@@ -115,6 +115,47 @@ def test_tracker_matches_reference(seed):
         assert tr.fp_consensus() == int(np.count_nonzero(M.positive_consensus(b, q) & (truth == 0)))
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.sampled_from(["fuse", "overwrite"]),
+       st.sampled_from(["clip", "fork"]))
+def test_tracker_matches_reference_under_every_belief_rule(seed, update, fusion):
+    """The incremental tracker stays exact under the fork's rules too: a measurement that
+    overwrites (a jump from 1 to 0 in one step) and the fork's asymmetric fusion (only one
+    robot's row may change), the rules the simulator applies (patrol_env.sim.perception)."""
+    from patrol_env.sim.perception import fuse, fuse_vectors, fuse_vectors_fork
+
+    rng = np.random.default_rng(seed)
+    n, m, q = 5, 7, 3
+    truth = (rng.random(m) < 0.3).astype(np.int8)
+    b = np.zeros((n, m), dtype=np.int8)
+    tr = M.BeliefTracker(b, truth, q, 0.0)
+    fuse_vec = fuse_vectors_fork if fusion == "fork" else fuse_vectors
+    t = 0.0
+    for _ in range(40):
+        t += float(rng.random())
+        if rng.random() < 0.6:
+            i, v = int(rng.integers(n)), int(rng.integers(m))
+            old = int(b[i, v])
+            code = int(rng.choice([-1, 1]))
+            b[i, v] = code if update == "overwrite" or fusion == "fork" else fuse(old, code)
+            tr.changed_one(i, v, old, t)
+        else:
+            a, c = (int(x) for x in rng.choice(n, 2, replace=False))  # a initiates
+            oa, oc = b[a].copy(), b[c].copy()
+            f = fuse_vec(oa, oc)
+            b[a] = f
+            b[c] = f
+            tr.changed(a, oa, t)
+            tr.changed(c, oc, t)
+        assert tr.totals() == M.belief_counts(b, truth)
+        assert abs(tr.f_score - M.f_score(b, truth)) < 1e-12
+        assert abs(tr.system_error - M.system_error(b, truth)) < 1e-12
+        assert tr.robots_in_consensus == M.robots_in_consensus(b, truth)
+        assert abs(tr.f_score_quorum() - M.f_score_quorum(b, truth, q)) < 1e-12
+        assert tr.fp_consensus() == int(np.count_nonzero(M.positive_consensus(b, q) & (truth == 0)))
+        assert (tr.pos == np.count_nonzero(b == 1, axis=0)).all()
+
+
 def test_tracker_consensus_time_and_error_integral():
     """Consensus time is the first time q robots equal S*; E is integrated sample-and-hold."""
     truth = np.array([1, 0], dtype=np.int8)

@@ -30,6 +30,13 @@ from patrol_env.sim.motion import (
 INDEX_FROM = 16
 
 
+def trim_log(log: list, keep: int) -> int:
+    """Drop all but the last ``keep`` entries of ``log`` (in place); the number dropped."""
+    drop = len(log) - keep
+    del log[:drop]
+    return drop
+
+
 class ContactSearch:
     """Pair search, refresh of changed plans, interference pauses (state lives on PatrolSim)."""
 
@@ -59,7 +66,9 @@ class ContactSearch:
         if hi < now:
             return
         if gap <= cfg.comm_range:
-            lo = max(now, self.last_exchange[i][j] + cfg.comm_timeout)
+            le = self.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
+            last = min(le[i][j], le[j][i]) if self._one_sided else le[i][j]
+            lo = max(now, last + cfg.comm_timeout)
             if lo <= hi:
                 tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
                 if tc is not None:
@@ -87,6 +96,59 @@ class ContactSearch:
                 self._push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
                 self._link(i, j)
+
+    def _exchange(self, i: int, j: int, t: float) -> None:
+        """Pair i < j is in range at t with a timer run out: exchange, then search again.
+
+        ``exchange_timers="pair"``: one exchange, the pair's timer restarts.  ``"robot"`` (the
+        fork's ``check_comparison_range``, src/PatrolAgent.cpp:1007-1037): each robot whose own
+        clock for the other has run ``comm_timeout`` initiates one exchange (lower id first)
+        and restarts only its own clock; both robots end with the fused vector either way.
+        """
+        le = self.last_exchange
+        if self._one_sided:
+            to = self.cfg.comm_timeout
+            for a, b in ((i, j), (j, i)):
+                if le[a][b] + to <= t:
+                    self._exchange_once(a, b, t)
+                    le[a][b] = t
+        else:
+            self._exchange_once(i, j, t)
+            le[i][j] = t
+        self._search_pair(i, j)
+
+    def _exchange_once(self, a: int, b: int, t: float) -> None:
+        """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""
+        bel = self.beliefs
+        if not np.array_equal(bel[a], bel[b]):
+            oa, ob = bel[a].copy(), bel[b].copy()
+            fused = self._fuse_vec(oa, ob)
+            bel[a] = fused
+            bel[b] = fused
+            i, j = min(a, b), max(a, b)  # the tracker is told in id order (as before)
+            self.tracker.changed(i, oa if i == a else ob, t)
+            self.tracker.changed(j, ob if j == b else oa, t)
+        i, j = min(a, b), max(a, b)
+        self.W[i, j] += 1
+        self.W[j, i] += 1
+        self._ac_cache = None
+        if self.W[i, j] == 1:  # a new pair: the 0/1 network changed
+            self._acb_cache = None
+        ri, rj = self._find(i), self._find(j)
+        if ri != rj:
+            self._comp[max(ri, rj)] = min(ri, rj)
+            self._n_comp -= 1
+        self.exchange_log.append((t, i, j))
+        self.n_exchanges += 1
+        if not self._keep_logs and len(self.exchange_log) > 2 * self._log_window:
+            self.exchange_base += trim_log(self.exchange_log, self._log_window)
+
+    def _find(self, i: int) -> int:
+        comp = self._comp
+        while comp[i] != i:
+            comp[i] = comp[comp[i]]
+            i = comp[i]
+        return i
 
     def _refresh(self) -> None:
         """Search again every pair that involves a robot whose plan changed.

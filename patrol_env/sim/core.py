@@ -51,6 +51,7 @@ import numpy as np
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
 from patrol_env.sim.contacts import INDEX_FROM, Blocking, ContactSearch
+from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import (
     ABORT,
@@ -65,7 +66,7 @@ from patrol_env.sim.events import (
 )
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import INF, bbox, position
-from patrol_env.sim.perception import Sensor, effective_flip, fuse, fuse_vectors
+from patrol_env.sim.perception import Sensor, flip_table, fuse, fuse_vectors, fuse_vectors_fork
 from patrol_env.sim.readout import Readout
 
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
@@ -78,13 +79,6 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 #: add, so a policy reading ``view.visit_log_since`` every step never misses one), so long
 #: episodes run in flat memory; the counters (``n_visits``, ``n_exchanges``) stay exact.
 LOG_WINDOW = 1024
-
-
-def _trim(log: list, keep: int) -> int:
-    """Drop all but the last ``keep`` entries of ``log`` (in place); the number dropped."""
-    drop = len(log) - keep
-    del log[:drop]
-    return drop
 
 
 class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
@@ -107,9 +101,13 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
         self._turns: dict[tuple[int, int, int], float] = {}
         self._shapes: dict[tuple, tuple] = {}
-        p = config.noise
-        rn = config.robot_noise or (0.0,) * self.n
-        self.flip = [effective_flip(p, r) for r in rn]
+        self.flip = flip_table(config.noise, config.robot_noise or (0.0,) * self.n,
+                               config.vertex_noise)
+        self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
+        self._one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
+        self._sense_next = config.sense_at == "next_goal"
+        # the reading replaces the belief (the fork's fusion with a decided reading does too)
+        self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
         self.r2 = config.comm_range ** 2
         self.d2 = config.interference_distance ** 2
         self._blocking = config.blocking == "yield"
@@ -285,10 +283,16 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.n_visits += 1
         if not self._keep_logs and len(self.visit_log) > 2 * self._log_window:
             self.visit_base += _trim(self.visit_log, self._log_window)
-        reading = self.sensor.read(i, int(self.truth[v]))
+        if not self._sense_next:
+            self._measure(i, v, t)
+
+    def _measure(self, i: int, v: int, t: float) -> None:
+        """Robot i measures vertex v at time t (``sense_at``) and updates its belief."""
+        reading = self.sensor.read(i, int(self.truth[v]), v)
         self.detection.reading(t, v, reading)
         old = int(self.beliefs[i, v])
-        new = fuse(old, 1 if reading else -1)
+        code = 1 if reading else -1
+        new = code if self._overwrite else fuse(old, code)
         if new != old:
             self.beliefs[i, v] = new
             self.tracker.changed_one(i, v, old, t)
@@ -385,38 +389,6 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._visit(i, g, t)
         self.pending.append(i)
         self.pending.sort()
-
-    def _exchange(self, i: int, j: int, t: float) -> None:
-        b = self.beliefs
-        if not np.array_equal(b[i], b[j]):
-            oi, oj = b[i].copy(), b[j].copy()
-            fused = fuse_vectors(oi, oj)
-            b[i] = fused
-            b[j] = fused
-            self.tracker.changed(i, oi, t)
-            self.tracker.changed(j, oj, t)
-        self.W[i, j] += 1
-        self.W[j, i] += 1
-        self._ac_cache = None
-        if self.W[i, j] == 1:  # a new pair: the 0/1 network changed
-            self._acb_cache = None
-        ri, rj = self._find(i), self._find(j)
-        if ri != rj:
-            self._comp[max(ri, rj)] = min(ri, rj)
-            self._n_comp -= 1
-        self.exchange_log.append((t, i, j))
-        self.n_exchanges += 1
-        if not self._keep_logs and len(self.exchange_log) > 2 * self._log_window:
-            self.exchange_base += _trim(self.exchange_log, self._log_window)
-        self.last_exchange[i][j] = t
-        self._search_pair(i, j)
-
-    def _find(self, i: int) -> int:
-        comp = self._comp
-        while comp[i] != i:
-            comp[i] = comp[comp[i]]
-            i = comp[i]
-        return i
 
     def _finish(self, t: float) -> None:
         self.now = t

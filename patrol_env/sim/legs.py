@@ -139,6 +139,8 @@ class LegPlanner:
         if not (0 <= goal < self.m) or goal == cur:
             raise SimError(f"robot_{i}: goal {goal} is not another vertex of the map "
                            f"(current vertex {cur}, vertices 0..{self.m - 1})")
+        if self._sense_next and not self.abandoned[i]:  # the fork measures its next goal
+            self._measure(i, goal, self.now)
         cfg = self.cfg
         verts, xys, cum, edge0, turn, box, end, tt = self._shape(self.rest[i], cur, goal)
         if turn is None:

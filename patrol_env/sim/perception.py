@@ -3,6 +3,13 @@
 Beliefs are stored as int8 *codes*: ``-1`` = belief 0 (no anomaly), ``0`` = belief 1/2
 (uncertain), ``+1`` = belief 1 (anomaly).  Fusion ``x (.) y`` is ``clip(x + y, -1, 1)`` on codes:
 equal values stay, 1/2 with x gives x, 0 with 1 gives 1/2.  It is symmetric and commutative.
+
+``fusion="fork"`` is the study authors' ``three_val_pairwise_comp`` (Morphdust/patrolling_sim
+``src/PatrolAgent.cpp:1087-1107``), called by the initiating robot as ``(own, other)``: where
+the two differ and both are decided, own becomes 1/2 and is then replaced by 1 if either *still*
+is 1 (only the other can be), else by 0; so the other's decided value wins and own's value
+stays only where the other holds 1/2: ``fuse_fork(own, other) = other if other != 1/2 else
+own``.  Not symmetric: 0 with 1 gives 1 when the initiator holds 0, and 0 when it holds 1.
 """
 
 from __future__ import annotations
@@ -28,6 +35,16 @@ def fuse_vectors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def fuse_fork(own: int, other: int) -> int:
+    """The fork's fusion of one entry, initiator's code ``own`` with the other's ``other``."""
+    return other if other != 0 else own
+
+
+def fuse_vectors_fork(own: np.ndarray, other: np.ndarray) -> np.ndarray:
+    """Element-wise :func:`fuse_fork` (a new int8 array)."""
+    return np.where(other != 0, other, own).astype(np.int8)
+
+
 def code_to_value(codes: np.ndarray) -> np.ndarray:
     """Belief values in {0, 0.5, 1} from codes."""
     return (np.asarray(codes, dtype=np.float64) + 1.0) / 2.0
@@ -43,24 +60,38 @@ def effective_flip(p_vertex: float, p_robot: float) -> float:
     return p_vertex + p_robot - 2.0 * p_vertex * p_robot
 
 
-class Sensor:
-    """Noisy binary reading: ``S*(v)`` flipped with the robot's flip probability.
+def flip_table(noise: float, robot_noise, vertex_noise) -> list:
+    """Flip probability per robot (a list of floats), or per robot and vertex (a list of
+    lists) when ``vertex_noise`` is given: three independent flips, the sensor's ``noise`` p,
+    the vertex's w_v and the robot's p_r, combine as ``effective_flip(effective_flip(p, w_v),
+    p_r)`` (the fork's ``truth ^ vertex flip ^ robot flip``, with p as one more flip)."""
+    if vertex_noise is None:
+        return [effective_flip(noise, r) for r in robot_noise]
+    pv = [effective_flip(noise, w) for w in vertex_noise]
+    return [[effective_flip(p, r) for p in pv] for r in robot_noise]
 
-    Uniform draws come from the episode generator in blocks (a block of 1024 values is drawn
-    when the previous one is used up), so the stream of readings is a pure function of the seed.
+
+class Sensor:
+    """Noisy binary reading: ``S*(v)`` flipped with the robot's (and vertex's) flip probability.
+
+    ``flip`` is :func:`flip_table`'s result.  Uniform draws come from the episode generator in
+    blocks (a block of 1024 values is drawn when the previous one is used up), and only readings
+    with a positive flip probability draw, so the stream of readings is a pure function of the
+    seed.
     """
 
     BLOCK = 1024
 
-    def __init__(self, flip: list[float], rng: np.random.Generator) -> None:
+    def __init__(self, flip: list, rng: np.random.Generator) -> None:
         self.flip = list(flip)
+        self.per_vertex = bool(self.flip) and isinstance(self.flip[0], list)
         self.rng = rng
         self._buf = rng.random(self.BLOCK).tolist()
         self._k = 0
 
-    def read(self, robot: int, truth: int) -> int:
-        """One reading (0 or 1) by ``robot`` of a vertex whose ground truth is ``truth``."""
-        p = self.flip[robot]
+    def read(self, robot: int, truth: int, vertex: int = 0) -> int:
+        """One reading (0 or 1) by ``robot`` of ``vertex`` whose ground truth is ``truth``."""
+        p = self.flip[robot][vertex] if self.per_vertex else self.flip[robot]
         if p <= 0.0:
             return truth
         if self._k >= self.BLOCK:

@@ -31,13 +31,16 @@ from patrol_env.maps import BUILTIN_MAPS, MapError, locate_map, resolve_map
 #: fields a study may not set: recording is the runner's job, the action mode the algorithm's
 RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
 CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESERVED_FIELDS)
-_FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig) if f.type == "float")
+_FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig)
+                          if f.type in ("float", "float | None"))
 
 #: the reference study of SPEC section 7 (the map path is given by the user); it runs the
-#: mechanisms of the reference ROS simulator (``fidelity="ros"``, issue 9)
+#: mechanisms of the reference ROS simulator (``fidelity="ros"``, issue 9).  comm_range and
+#: comm_timeout come from the preset (5 m / 30 s under graph and ros, 4 m / 5 s under fork),
+#: so ``--set fidelity=fork`` runs the fork's exchanges
 REFERENCE = {
     "fidelity": "ros", "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
-    "comm_range": 5.0, "comm_timeout": 30.0, "duration": 3600.0,
+    "duration": 3600.0,
 }
 REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
 #: the demo's preferred algorithms; those not importable yet are left out
