@@ -2,7 +2,7 @@
 
 Each entry is (avg_idleness, exchanges, interference, f_score, decisions, algebraic
 connectivity) of one episode on the built-in office map (8 robots, 3600 s, noise 0.1, seed 3),
-under the "graph" and the "ros" fidelity presets.
+under the "graph", "ros" and "fork" fidelity presets.
 Re-pin these only when a change of the model is intended, and name the mechanism in the commit.
 """
 
@@ -39,14 +39,32 @@ FINGERPRINTS_ROS = {
     "DTAP": (76.505173048, 54, 8, 0.699259259, 2127, 0.000000),
 }
 
+#: the same episodes under ``fidelity="fork"`` (pinned 2026-12-17 when the preset was built):
+#: the ros motion (CGG, whose routes ignore beliefs and exchanges, keeps its ros idleness and
+#: interference), many more exchanges (4 m / 5 s, every contact counted by both robots),
+#: lower F-scores (a reading overwrites the belief, the other robot's value wins an exchange)
+FINGERPRINTS_FORK = {
+    "RAND": (72.012313675, 1872, 316, 0.947368421, 2563, 329.824436),
+    "CR": (64.937541239, 1920, 322, 0.926174497, 2726, 333.624340),
+    "HCR": (66.554874828, 1910, 298, 0.918918919, 2779, 403.492393),
+    "HPCC": (63.997982193, 2158, 360, 0.942148760, 2711, 377.980406),
+    "CGG": (63.772063032, 496, 73, 0.931552588, 2648, 0.000000),
+    "GBS": (66.077115598, 2278, 366, 0.935108153, 2563, 449.759138),
+    "SEBS": (61.411718637, 24, 5, 0.903342367, 2639, 0.000000),
+    "CBLS": (58.067683531, 72, 7, 0.849256900, 2479, 0.000000),
+    "DTAG": (95.039063268, 440, 76, 0.926174497, 1695, 10.294223),
+    "DTAP": (72.282432358, 56, 8, 0.640746501, 2129, 0.000000),
+}
+TABLES = {"graph": FINGERPRINTS, "ros": FINGERPRINTS_ROS, "fork": FINGERPRINTS_FORK}
+
 
 def test_every_algorithm_is_pinned():
     """The fingerprint tables cover the ten classic algorithms exactly (the belief-aware ones
     are pinned in tests/test_perceptive.py)."""
-    assert set(FINGERPRINTS) == set(FINGERPRINTS_ROS) == set(baselines.CLASSIC)
+    assert all(set(t) == set(baselines.CLASSIC) for t in TABLES.values())
 
 
-@pytest.mark.parametrize("fidelity", ["graph", "ros"])
+@pytest.mark.parametrize("fidelity", list(TABLES))
 @pytest.mark.parametrize("alg", list(baselines.CLASSIC))
 def test_summary_fingerprint(alg, fidelity):
     """The algorithm's office episode gives exactly the pinned summary figures."""
@@ -56,7 +74,7 @@ def test_summary_fingerprint(alg, fidelity):
     s = patrol_env.rollout(env, pol, seed=3)
     got = (s["avg_idleness"], s["exchanges"], s["interference"], s["f_score"], s["decisions"],
            s["algebraic_connectivity"])
-    want = (FINGERPRINTS if fidelity == "graph" else FINGERPRINTS_ROS)[alg]
+    want = TABLES[fidelity][alg]
     assert got[1:3] == want[1:3] and got[4] == want[4], (alg, got)
     assert got[0] == pytest.approx(want[0], abs=1e-8)
     assert got[3] == pytest.approx(want[3], abs=1e-8)

@@ -222,3 +222,19 @@ def test_fork_episode_replicates_per_seed(rules):
         return s["avg_idleness"], s["exchanges"], s["f_score"]
 
     assert once(2) == once(2)
+
+
+def test_live_metrics_stay_exact_in_a_fork_episode():
+    """Overwrites, one-sided exchanges and the fork's fusion keep the incremental tracker equal
+    to the reference functions on the final beliefs (noise 0.2, office, 600 s)."""
+    from patrol_env.sim import metrics as M
+
+    env = patrol_env.make("office", fidelity="fork", noise=0.2, duration=600.0)
+    patrol_env.rollout(env, baselines.make("GBS"), seed=1)
+    sim = env.unwrapped.sim
+    b, truth, q = sim.beliefs, sim.truth, sim.q
+    assert sim.tracker.totals() == M.belief_counts(b, truth)
+    assert sim.tracker.f_score == pytest.approx(M.f_score(b, truth), abs=1e-12)
+    assert sim.tracker.f_score_quorum() == pytest.approx(M.f_score_quorum(b, truth, q), abs=1e-12)
+    assert sim.tracker.robots_in_consensus == M.robots_in_consensus(b, truth)
+    assert sim.n_exchanges > 0 and truth.any()
