@@ -4,7 +4,7 @@
                                   [--algorithms all] [--variants graph,ros,...]
 
 Runs the reference study (SPEC 7: cumberland, 8 robots, 3600 s, noise 0 / 5 / 10 / 20 %) under
-``fidelity="graph"`` and ``"ros"``, and an ablation: ``ros`` minus one mechanism at a time
+``fidelity="graph"``, ``"ros"`` and ``"fork"`` (the study authors' code), and an ablation: ``ros`` minus one mechanism at a time
 (start jitter, per-message delay, turn acceleration, goal tolerance, ROS interference
 behaviour, robots as obstacles), on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
 (and its number of distinct values over the seeds at 0 % noise), mean algebraic connectivity,
@@ -28,6 +28,7 @@ NOISE = (0.0, 0.05, 0.10, 0.20)
 VARIANTS = {
     "graph": {"fidelity": "graph"},
     "ros": {"fidelity": "ros"},
+    "fork": {"fidelity": "fork"},
     "ros-jitter": {"fidelity": "ros", "start_jitter": 0.0},
     "ros-msg": {"fidelity": "ros", "message_delay": 0.0},
     "ros-turn": {"fidelity": "ros", "turn_accel": 0.0},

@@ -30,6 +30,7 @@ BLOCKING_MODES = ("none", "yield")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
+READINGS_BEFORE_APPEAR = ("sensor", "zero")
 MEASUREMENT_UPDATES = ("fuse", "overwrite")
 FUSIONS = ("clip", "fork")
 
@@ -43,7 +44,7 @@ FUSIONS = ("clip", "fork")
 #: overwrites, its fusion, the anomaly from 50 s; docs/model.md cites file:line for each).
 _GRAPH_BELIEFS = {"comm_range": 5.0, "comm_timeout": 30.0, "exchange_timers": "pair",
                   "sense_at": "arrival", "measurement_update": "fuse", "fusion": "clip",
-                  "anomaly_appear_time": 0.0}
+                  "anomaly_appear_time": 0.0, "reading_before_appear": "sensor"}
 _ROS_MOTION = {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
                "blocking": "yield"}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
@@ -52,7 +53,7 @@ FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
     "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
              "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
-             "anomaly_appear_time": 50.0},
+             "anomaly_appear_time": 50.0, "reading_before_appear": "zero"},
 }
 PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
 
@@ -227,7 +228,7 @@ class PatrolConfig:
         fidelity: "graph", "ros" or "fork": the preset for ``PRESET_FIELDS`` (``turn_accel``,
             ``goal_tolerance``, ``interference_mode``, ``blocking``, ``comm_range``,
             ``comm_timeout``, ``exchange_timers``, ``sense_at``, ``measurement_update``,
-            ``fusion``, ``anomaly_appear_time``; fields left None take the preset's value,
+            ``fusion``, ``anomaly_appear_time``, ``reading_before_appear``; fields left None take the preset's value,
             explicit values win).  The resolved values are stored, so a config replays
             exactly from JSON.  docs/model.md tabulates the three presets.
     Team and map
@@ -265,6 +266,10 @@ class PatrolConfig:
             measures the goal it chooses, at the moment it chooses it, as the fork's
             ``call_anomaly_service(next_vertex)``; the start vertex is then not measured at
             t = 0, and no measurement follows an abandoned leg).  Preset: fork "next_goal".
+        reading_before_appear: "sensor" (before ``anomaly_appear_time`` the sensor reads
+            S* = 0 with its noise) or "zero" (every reading before it is 0, noise-free and
+            drawing nothing: the fork's anomaly service leaves its response at the default
+            false until the appearance time).  Preset: fork "zero".
         measurement_update: "fuse" (the reading is fused into the belief with ``fusion``) or
             "overwrite" (the belief becomes the reading, as the fork).  Preset: fork
             "overwrite".
@@ -357,6 +362,7 @@ class PatrolConfig:
     robot_noise: tuple[float, ...] | None = None
     vertex_noise: tuple[float, ...] | None = None
     sense_at: str | None = None
+    reading_before_appear: str | None = None
     measurement_update: str | None = None
     fusion: str | None = None
     comm_range: float | None = None
@@ -403,6 +409,7 @@ class PatrolConfig:
         _choice("blocking", self.blocking, BLOCKING_MODES)
         _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)
         _choice("sense_at", self.sense_at, SENSE_AT)
+        _choice("reading_before_appear", self.reading_before_appear, READINGS_BEFORE_APPEAR)
         _choice("measurement_update", self.measurement_update, MEASUREMENT_UPDATES)
         _choice("fusion", self.fusion, FUSIONS)
         _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)

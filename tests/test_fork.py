@@ -35,6 +35,7 @@ def test_fork_preset_values_and_overrides():
     assert (c.comm_range, c.comm_timeout, c.anomaly_appear_time) == (4.0, 5.0, 50.0)
     assert (c.exchange_timers, c.sense_at, c.measurement_update, c.fusion) == (
         "robot", "next_goal", "overwrite", "fork")
+    assert c.reading_before_appear == "zero"
     ros = PatrolConfig(fidelity="ros")
     assert all(getattr(c, k) == getattr(ros, k)
                for k in ("turn_accel", "goal_tolerance", "interference_mode", "blocking"))
@@ -193,6 +194,22 @@ def test_next_goal_is_not_measured_after_an_abandoned_leg():
     sim = env.unwrapped.sim
     assert sim.aborted == [0, 1]
     assert sim.sensor._k == 4
+
+
+def test_readings_before_the_appearance_are_zero_under_fork():
+    """noise 1: at t = 0 the robot measures its goal 1 (truth 0 before 50 s).  "zero" (fork)
+    reads 0 without a draw (belief 0, code -1); "sensor" flips it (belief 1)."""
+    def first(rule):
+        env = patrol_env.make(line_graph([10.0]), fidelity="fork", n_robots=1,
+                              start_vertices=(0,), anomalies=(1,), noise=1.0,
+                              reading_before_appear=rule, duration=1.0, **PLAIN)
+        run(env, {"robot_0": [1]})
+        return env.unwrapped.sim.beliefs[0].tolist(), env.unwrapped.sim.sensor._k
+
+    assert first("zero") == ([0, -1], 0)
+    assert first("sensor") == ([0, 1], 1)
+    assert PatrolConfig(fidelity="fork").reading_before_appear == "zero"
+    assert PatrolConfig(fidelity="ros").reading_before_appear == "sensor"
 
 
 def test_fork_anomaly_appears_at_50_s():

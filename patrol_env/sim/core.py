@@ -106,6 +106,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
         self._one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
         self._sense_next = config.sense_at == "next_goal"
+        self._zero_until = (config.anomaly_appear_time
+                            if config.reading_before_appear == "zero" else 0.0)
         # the reading replaces the belief (the fork's fusion with a decided reading does too)
         self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
         self.r2 = config.comm_range ** 2
@@ -288,7 +290,10 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
 
     def _measure(self, i: int, v: int, t: float) -> None:
         """Robot i measures vertex v at time t (``sense_at``) and updates its belief."""
-        reading = self.sensor.read(i, int(self.truth[v]), v)
+        if t < self._zero_until:  # the fork's service answers "no" until the appearance
+            reading = 0
+        else:
+            reading = self.sensor.read(i, int(self.truth[v]), v)
         self.detection.reading(t, v, reading)
         old = int(self.beliefs[i, v])
         code = 1 if reading else -1
