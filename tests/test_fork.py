@@ -255,3 +255,19 @@ def test_live_metrics_stay_exact_in_a_fork_episode():
     assert sim.tracker.f_score_quorum() == pytest.approx(M.f_score_quorum(b, truth, q), abs=1e-12)
     assert sim.tracker.robots_in_consensus == M.robots_in_consensus(b, truth)
     assert sim.n_exchanges > 0 and truth.any()
+
+
+def test_study_grid_runs_the_fork_exchanges():
+    """``--grid fidelity=graph,ros,fork``: the jobs carry each preset's resolved exchange
+    fields (the reference study no longer pins comm_range / comm_timeout, so ros stays 5 m /
+    30 s and fork gets 4 m / 5 s)."""
+    from patrol_env.study.spec import REFERENCE, StudySpec, preset
+
+    d = preset("demo")
+    d["grid"]["fidelity"] = ("graph", "ros", "fork")
+    got = {(j.config["fidelity"], j.config["comm_range"], j.config["comm_timeout"],
+            j.config["exchange_timers"], j.config["anomaly_appear_time"])
+           for j in StudySpec.from_dict(d).jobs()}
+    assert got == {("graph", 5.0, 30.0, "pair", 0.0), ("ros", 5.0, 30.0, "pair", 0.0),
+                   ("fork", 4.0, 5.0, "robot", 50.0)}
+    assert "comm_range" not in REFERENCE and "comm_timeout" not in REFERENCE
