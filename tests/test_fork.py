@@ -18,6 +18,7 @@ from patrol_env.config import FIDELITY_PRESETS, PRESET_FIELDS, ConfigError, Patr
 from patrol_env.sim.perception import (
     Sensor,
     flip_table,
+    fork_vertex_noise,
     fuse_fork,
     fuse_vectors_fork,
 )
@@ -271,3 +272,15 @@ def test_study_grid_runs_the_fork_exchanges():
     assert got == {("graph", 5.0, 30.0, "pair", 0.0), ("ros", 5.0, 30.0, "pair", 0.0),
                    ("fork", 4.0, 5.0, "robot", 50.0)}
     assert "comm_range" not in REFERENCE and "comm_timeout" not in REFERENCE
+
+
+def test_fork_weight_files_as_vertex_noise():
+    """cumberland has 40 vertices: 0.05 everywhere, 0.2 at vertex 16, 0.4 at vertex 36; the
+    reading of vertex 36 by a robot with the files' 0.05 flips with 0.4 + 0.05 - 2 * 0.02."""
+    w = fork_vertex_noise(40)
+    assert len(w) == 40 and w[16] == 0.2 and w[36] == 0.4
+    assert sorted(set(w)) == [0.05, 0.2, 0.4] and w.count(0.05) == 38
+    assert fork_vertex_noise(10) == (0.05,) * 10
+    assert flip_table(0.0, (0.05,), w)[0][36] == pytest.approx(0.41)
+    env = patrol_env.make("office", vertex_noise=fork_vertex_noise(40), robot_noise=(0.05,) * 8)
+    assert env.unwrapped.config.vertex_noise[36] == 0.4

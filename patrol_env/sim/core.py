@@ -8,7 +8,8 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 2. ``ARRIVE`` robot ``a`` reaches its goal: visit, measurement, the robot must decide;
 3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
 4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
-   ``b`` first);
+   ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
+   initiates one, ``a`` first: :meth:`ContactSearch._exchange`);
 5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range;
 6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up) and
    must decide again, no visit registered;

@@ -60,6 +60,19 @@ def effective_flip(p_vertex: float, p_robot: float) -> float:
     return p_vertex + p_robot - 2.0 * p_vertex * p_robot
 
 
+#: the fork's params/anomaly/graph_weightings.txt (Morphdust/patrolling_sim d643153): a flip of
+#: 0.05 for every vertex except these (vertex id -> weight; the file lists 200 vertices)
+FORK_NOISIER_VERTICES = {16: 0.2, 36: 0.4}
+FORK_DEFAULT_WEIGHT = 0.05
+
+
+def fork_vertex_noise(n_vertices: int) -> tuple[float, ...]:
+    """The fork's per-vertex flip weights for a map of ``n_vertices`` vertices (the agents read
+    the file's first ``dimension`` lines), for ``PatrolConfig.vertex_noise``; with
+    ``robot_noise=(0.05,) * n`` and ``noise=0`` it reproduces the fork's weight files."""
+    return tuple(FORK_NOISIER_VERTICES.get(v, FORK_DEFAULT_WEIGHT) for v in range(n_vertices))
+
+
 def flip_table(noise: float, robot_noise, vertex_noise) -> list:
     """Flip probability per robot (a list of floats), or per robot and vertex (a list of
     lists) when ``vertex_noise`` is given: three independent flips, the sensor's ``noise`` p,
