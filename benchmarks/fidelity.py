@@ -6,7 +6,7 @@
 Runs the reference study (SPEC 7: cumberland, 8 robots, 3600 s, noise 0 / 5 / 10 / 20 %) under
 ``fidelity="graph"``, ``"ros"`` and ``"fork"`` (the study authors' code), and an ablation: ``ros`` minus one mechanism at a time
 (start jitter, per-message delay, turn acceleration, goal tolerance, ROS interference
-behaviour, robots as obstacles), on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
+behaviour, robots as obstacles) and ``fork`` minus one of its quirks, on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
 (and its number of distinct values over the seeds at 0 % noise), mean algebraic connectivity,
 interference count, F-score per noise level, share of runs reaching consensus; and per variant
 and noise level the Pearson r and p of consensus time against connectivity (runs that reach
@@ -35,8 +35,15 @@ VARIANTS = {
     "ros-tol": {"fidelity": "ros", "goal_tolerance": 0.0},
     "ros-intf": {"fidelity": "ros", "interference_mode": "pause"},
     "ros-block": {"fidelity": "ros", "blocking": "none"},
+    # fork minus one of its quirks (back to the ros value)
+    "fork-exch": {"fidelity": "fork", "comm_range": 5.0, "comm_timeout": 30.0},
+    "fork-timers": {"fidelity": "fork", "exchange_timers": "pair"},
+    "fork-fusion": {"fidelity": "fork", "fusion": "clip"},
+    "fork-sense": {"fidelity": "fork", "sense_at": "arrival"},
+    "fork-overwrite": {"fidelity": "fork", "measurement_update": "fuse", "fusion": "clip"},
+    "fork-appear": {"fidelity": "fork", "anomaly_appear_time": 0.0},
 }
-ABLATIONS = tuple(k for k in VARIANTS if k.startswith("ros-"))
+ABLATIONS = tuple(k for k in VARIANTS if k.startswith(("ros-", "fork-")))
 
 
 def one(job: tuple[str, str, str, float, int]) -> dict:
