@@ -40,9 +40,10 @@ POLL_PERIOD = 1.0 / 30.0
 
 
 def resolve_delivery(delivery: str | None, fidelity: str) -> str:
-    """``delivery`` as given ("global" or "tables"), or None: "tables" under fidelity "ros"."""
+    """``delivery`` as given ("global" or "tables"), or None: "tables" under fidelity "ros" and
+    "fork" (the study authors' fork keeps the reference's messaging code)."""
     if delivery is None:
-        return "tables" if fidelity == "ros" else "global"
+        return "tables" if fidelity in ("ros", "fork") else "global"
     if delivery not in ("global", "tables"):
         raise ValueError(f"delivery must be 'global', 'tables' or None, got {delivery!r}")
     return delivery

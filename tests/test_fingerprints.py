@@ -40,7 +40,7 @@ FINGERPRINTS_ROS = {
 }
 
 #: the same episodes under ``fidelity="fork"`` (pinned 2026-12-17 when the preset was built):
-#: the ros motion (CGG, whose routes ignore beliefs and exchanges, keeps its ros idleness and
+#: the ros motion and messaging (CGG, SEBS, CBLS, DTAG keep their ros idleness and
 #: interference), many more exchanges (4 m / 5 s, every contact counted by both robots),
 #: lower F-scores (a reading overwrites the belief, the other robot's value wins an exchange)
 FINGERPRINTS_FORK = {
@@ -49,10 +49,10 @@ FINGERPRINTS_FORK = {
     "HCR": (66.554874828, 1910, 298, 0.949096880, 2779, 403.492393),
     "HPCC": (63.997982193, 2158, 360, 0.949096880, 2711, 377.980406),
     "CGG": (63.772063032, 496, 73, 0.940397351, 2648, 0.000000),
-    "GBS": (66.077115598, 2278, 366, 0.942148760, 2563, 449.759138),
-    "SEBS": (61.411718637, 24, 5, 0.922803904, 2639, 0.000000),
-    "CBLS": (58.067683531, 72, 7, 0.846808511, 2479, 0.000000),
-    "DTAG": (95.039063268, 440, 76, 0.987341772, 1695, 10.294223),
+    "GBS": (65.893198267, 2426, 392, 0.949096880, 2559, 462.575811),
+    "SEBS": (61.602123176, 76, 12, 0.935108153, 2646, 3.327497),
+    "CBLS": (58.577271305, 70, 8, 0.858895706, 2485, 0.000000),
+    "DTAG": (96.538152763, 370, 64, 0.950819672, 1691, 4.070136),
     "DTAP": (72.282432358, 56, 8, 0.649149923, 2129, 0.000000),
 }
 TABLES = {"graph": FINGERPRINTS, "ros": FINGERPRINTS_ROS, "fork": FINGERPRINTS_FORK}
