@@ -4,9 +4,9 @@
                                   [--algorithms all] [--variants graph,ros,...]
 
 Runs the reference study (SPEC 7: cumberland, 8 robots, 3600 s, noise 0 / 5 / 10 / 20 %) under
-``fidelity="graph"`` and ``"ros"``, and an ablation: ``ros`` minus one mechanism at a time
+``fidelity="graph"``, ``"ros"`` and ``"fork"`` (the study authors' code), and an ablation: ``ros`` minus one mechanism at a time
 (start jitter, per-message delay, turn acceleration, goal tolerance, ROS interference
-behaviour, robots as obstacles), on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
+behaviour, robots as obstacles) and ``fork`` minus one of its quirks, on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
 (and its number of distinct values over the seeds at 0 % noise), mean algebraic connectivity,
 interference count, F-score per noise level, share of runs reaching consensus; and per variant
 and noise level the Pearson r and p of consensus time against connectivity (runs that reach
@@ -28,14 +28,22 @@ NOISE = (0.0, 0.05, 0.10, 0.20)
 VARIANTS = {
     "graph": {"fidelity": "graph"},
     "ros": {"fidelity": "ros"},
+    "fork": {"fidelity": "fork"},
     "ros-jitter": {"fidelity": "ros", "start_jitter": 0.0},
     "ros-msg": {"fidelity": "ros", "message_delay": 0.0},
     "ros-turn": {"fidelity": "ros", "turn_accel": 0.0},
     "ros-tol": {"fidelity": "ros", "goal_tolerance": 0.0},
     "ros-intf": {"fidelity": "ros", "interference_mode": "pause"},
     "ros-block": {"fidelity": "ros", "blocking": "none"},
+    # fork minus one of its quirks (back to the ros value)
+    "fork-exch": {"fidelity": "fork", "comm_range": 5.0, "comm_timeout": 30.0},
+    "fork-timers": {"fidelity": "fork", "exchange_timers": "pair"},
+    "fork-fusion": {"fidelity": "fork", "fusion": "clip"},
+    "fork-sense": {"fidelity": "fork", "sense_at": "arrival"},
+    "fork-overwrite": {"fidelity": "fork", "measurement_update": "fuse", "fusion": "clip"},
+    "fork-appear": {"fidelity": "fork", "anomaly_appear_time": 0.0},
 }
-ABLATIONS = tuple(k for k in VARIANTS if k.startswith("ros-"))
+ABLATIONS = tuple(k for k in VARIANTS if k.startswith(("ros-", "fork-")))
 
 
 def one(job: tuple[str, str, str, float, int]) -> dict:
