@@ -73,7 +73,7 @@ Delivery (``delivery``, ``poll_period``; issue 15 item 5)
     the decision instant), and the CBLS running mean folds a visit with the idleness of the
     previous update (CBLS_Agent.cpp:158, 231).  A robot's own start vertex starts with
     last_visit 0.1 (PatrolAgent.cpp:180).  ``delivery=None`` (default): "tables" under
-    ``fidelity="ros"``, else "global".
+    ``fidelity="ros"`` or ``"fork"``, else "global".
 
 All three are neighbour-to-neighbour policies (``action_mode = "neighbors"``).
 """

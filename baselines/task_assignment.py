@@ -48,7 +48,7 @@ DTAP (Dynamic Task Assignment with partitioning, auctions)
     In :mod:`baselines.auction` (re-exported here).
 
 Delivery (DTAG's ``delivery``; issue 15 item 5).  ``"global"`` as above.  ``"tables"``
-(default under ``fidelity="ros"``): a TABLE sent with a decision at t reaches every other robot
+(default under ``fidelity="ros"`` and ``"fork"``): a TABLE sent with a decision at t reaches every other robot
 at ``t + message_delay`` (``do_send_message`` sleeps before publishing, PatrolAgent.cpp:893);
 the receiver ages its table to that instant, takes the minimum and re-plans on a conflict as
 above, all at the delivery instant (applied, in time order, before the decisions of the next
@@ -113,7 +113,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         "start_weight": 5.0,  # weight of |pos(v) - pos(own start)| (metres) in U
         "native_cost": True,  # pathcost in the map's native units (SPEC 6 notation); else metres
         # "global": a TABLE reaches the others at once; "tables": after the sender's
-        # message_delay; None: "tables" under fidelity "ros" (module docstring, "Delivery")
+        # message_delay; None: "tables" under fidelity "ros"/"fork" (module docstring, "Delivery")
         "delivery": None,
     }
 
