@@ -28,7 +28,7 @@ from patrol_env.study import StudySpec, load_results, preset, run_study  # noqa:
 from patrol_env.study.spec import available_algorithms  # noqa: E402
 
 DEFAULT_MAP = ROOT.parent / "shared" / "maps" / "patrolling_sim" / "cumberland.graph"
-TARGET_S = 120.0
+TARGET_S = 60.0  # issue 12: the 800 runs on 2 workers
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,12 +42,13 @@ def main(argv: list[str] | None = None) -> int:
     if not Path(args.map).is_file():
         print(f"map {args.map} not found; pass --map PATH to cumberland.graph", file=sys.stderr)
         return 2
-    import baselines
 
-    algs = available_algorithms()
-    missing = [a for a in baselines.ALGORITHMS if a not in algs]
+    # the preset's algorithms (the ten classic ones), minus any whose module does not import
     d = preset("reference", map=args.map)
-    d["algorithms"] = algs
+    ok = set(available_algorithms())
+    algs = [a for a in d["algorithms"] if a in ok]
+    missing = [a for a in d["algorithms"] if a not in ok]
+    d["algorithms"] = tuple(algs)
     spec = StudySpec.from_dict(d)
     total = spec.n_jobs
     n = min(total, args.subset) if args.subset else total
