@@ -22,7 +22,7 @@ from agents.evaluate import RANK_METRICS  # no RL extras needed to import it
 def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {}
     for key in ("duration", "reward", "reward_f_weight", "reward_consensus_bonus",
-                "idleness_scale", "action_mode"):
+                "idleness_scale", "action_mode", "fidelity"):
         v = getattr(args, key, None)
         if v is not None:
             opts[key] = v
@@ -92,7 +92,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
                 max_seconds=args.max_minutes * 60.0 if args.max_minutes else None,
                 policy=args.policy, maps=maps, max_vertices=args.max_vertices,
-                metric=args.metric)
+                metric=args.metric,
+                view_options={"reward_sq_weight": args.reward_sq_weight}
+                if args.reward_sq_weight else None)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
     if res.last_metrics:
@@ -114,7 +116,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     seeds = parse_seeds(args.seeds)
     overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),
-                                   ("n_robots", args.robots)) if v is not None}
+                                   ("n_robots", args.robots),
+                                   ("fidelity", args.fidelity)) if v is not None}
     sv = _start_vertices(args.start_vertices)
     if sv is not _UNSET:
         overrides["start_vertices"] = sv
@@ -158,6 +161,11 @@ def add_parsers(sub: Any) -> None:
                                                         "(default: 100)")
     t.add_argument("--action-mode", choices=("neighbors", "any"),
                    help="PatrolConfig.action_mode (default: neighbors)")
+    t.add_argument("--reward-sq-weight", type=float, default=0.0,
+                   help="decision-view term: minus this weight times the squared-idleness "
+                        "integral")
+    t.add_argument("--fidelity", choices=("graph", "ros"),
+                   help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",
                    help="which decision a reward is credited to")
     t.add_argument("--time-gamma", type=float, default=1.0,
@@ -201,6 +209,8 @@ def add_parsers(sub: Any) -> None:
                    help="ranks the table and picks --best (default time_avg_idleness)")
     e.add_argument("--start-vertices", nargs="+", metavar="V",
                    help="'default' (the map's rule), 'random' or one vertex id per robot")
+    e.add_argument("--fidelity", choices=("graph", "ros"),
+                   help="PatrolConfig.fidelity (default: the training one)")
     e.add_argument("--anomalies", type=int, nargs="+", metavar="V", help="anomalous vertices")
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
     e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")

@@ -58,6 +58,15 @@ average with weight 1/2; rho = 0 during the first episode).  Without it a per-de
 makes decisions that come sooner cost less (see docs/agents.md); with it a step's expected
 reward no longer scales with its duration.  ``reward_rate`` reads rho.
 
+``reward_sq_weight=w`` (default 0) adds a team term of the view, before the reward rate and
+the attribution: minus ``w`` times the time integral over the step of the mean over vertices
+of the *squared* instantaneous idleness, in units of ``idleness_scale`` (``-w / (m s^3) *
+integral of sum_v (t - last_visit_v)^2 dt``, s = ``idleness_scale``).  It weighs a vertex's
+neglect by its length, so long gaps cost more than under the plain idleness integral (a
+research choice aimed at the worst interval, not a metric of the paper).  Computed from the
+last-visit times before and after the step: exact when every vertex is visited at most once
+inside a step (in the neighbour action mode a visit is an arrival, which ends the step).
+
 Episode End
 -----------
 * Termination: never.
@@ -106,6 +115,18 @@ def patch_intentions(vec: np.ndarray, m: int, moves: list[tuple[int, int, int]],
             vec[4 * m + new] += 1.0
 
 
+def squared_idleness_integral(lv0: np.ndarray, lv1: np.ndarray, t0: float, t1: float) -> float:
+    """Integral over [t0, t1] of sum_v (t - last_visit_v)^2, given the last-visit times
+    ``lv0`` at t0 and ``lv1`` at t1 (at most one visit per vertex inside the interval; a vertex
+    visited at time u in (t0, t1] has lv1 = u)."""
+    a = t0 - lv0
+    u = np.minimum(np.maximum(lv1, t0), t1)  # the visit time, or t1 for an unvisited vertex
+    u = np.where(lv1 > lv0, u, t1)
+    before = ((u - lv0) ** 3 - a ** 3) / 3.0
+    after = (t1 - u) ** 3 / 3.0
+    return float(before.sum() + after.sum())
+
+
 def scalar_metrics(summary: dict[str, Any]) -> dict[str, Any]:
     """The scalar (number or None) entries of an env summary."""
     return {k: v for k, v in summary.items()
@@ -120,6 +141,7 @@ class PatrolDecisionEnv(gym.Env):
         attribution: ``"robot"`` or ``"event"`` (see Rewards and attribution).
         time_gamma: discount per simulated second applied inside a returned reward (0 < g <= 1).
         average_reward: subtract the running reward rate times the step duration.
+        reward_sq_weight: weight of the squared-idleness team term (see Rewards).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -129,7 +151,7 @@ class PatrolDecisionEnv(gym.Env):
 
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
                  time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
-                 render_mode: str | None = None, config: Any = None, maps: Any = None,
+                 reward_sq_weight: float = 0.0, render_mode: str | None = None, config: Any = None, maps: Any = None,
                  **options: Any) -> None:
         if attribution not in ATTRIBUTIONS:
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
@@ -151,6 +173,11 @@ class PatrolDecisionEnv(gym.Env):
         self.attribution = attribution
         self.time_gamma = float(time_gamma)
         self.average_reward = bool(average_reward)
+        if not (isinstance(reward_sq_weight, (int, float)) and np.isfinite(reward_sq_weight)
+                and reward_sq_weight >= 0):
+            raise ValueError(f"reward_sq_weight={reward_sq_weight!r}: must be a finite number "
+                             f">= 0")
+        self.reward_sq_weight = float(reward_sq_weight)
         self.reward_rate = 0.0
         self._episodes = 0
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
@@ -303,8 +330,14 @@ class PatrolDecisionEnv(gym.Env):
         par = self.par
         t_dec = self._time
         par.apply_goals(self._goals)
+        if self.reward_sq_weight:
+            t0, lv0 = float(par.sim.now), np.array(par.sim.last_visit, dtype=float)
         dt, r = par.advance()
         t = float(par.view.time)
+        if self.reward_sq_weight:
+            r = r - self.reward_sq_weight * squared_idleness_integral(
+                lv0, np.asarray(par.sim.last_visit, dtype=float), t0, float(par.sim.now)) / (
+                self.m * self.config.idleness_scale ** 3)
         if self.average_reward:
             self._ep_reward += float(r.sum())
             r = r - self.reward_rate * dt

@@ -187,7 +187,8 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
           progress: bool = True, tensorboard: bool | None = None, init_model: str | None = None,
           max_seconds: float | None = None, verbose: int = 0, policy: str = "mlp",
           maps: Any = None, max_vertices: int | None = None,
-          metric: str = "time_avg_idleness") -> TrainResult:
+          metric: str = "time_avg_idleness",
+          view_options: dict[str, Any] | None = None) -> TrainResult:
     """Train MaskablePPO on ``map`` with ``n_robots`` for ``timesteps`` decisions.
 
     Args:
@@ -218,6 +219,8 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
         max_vertices: the graph observation's padding size (default: the largest map's m).
         metric: the episode metric shown on the progress bar and saved as the headline of
             the run (see :data:`agents.evaluate.RANK_METRICS`).
+        view_options: further decision-view options (e.g. ``reward_sq_weight``), saved in
+            ``env_config.json`` with the others.
     """
     require_rl()
     import torch
@@ -250,7 +253,7 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
                                for m, _ in (entries or [(map, n_robots)]))
         env_opts.update(obs_mode="graph", max_vertices=int(max_vertices))
     view_opts = {"attribution": attribution, "time_gamma": time_gamma, "robot_id": robot_id,
-                 "average_reward": average_reward}
+                 "average_reward": average_reward, **(view_options or {})}
     if entries is not None:
         view_opts["maps"] = [(str(m) if not isinstance(m, str) else m, k) for m, k in entries]
     probe = PatrolDecisionEnv(map, **view_opts, **env_opts)  # validates everything up front

@@ -1,5 +1,7 @@
-"""Train MaskablePPO on cumberland with 8 robots, then compare it with every baseline at the
-reference settings (anomaly at vertex 30, start vertices from initial_poses, 3600 s, 20 seeds).
+"""Train MaskablePPO on cumberland with 8 robots, then compare it with the ten classic baselines
+at the reference settings (the study's ``reference`` preset, ``patrol_env.study.spec.REFERENCE``:
+fidelity "ros", anomaly at vertex 30, start vertices from initial_poses, comm range 5 m,
+timeout 30 s, 3600 s; 20 seeds).
 
     python examples/train_cumberland.py [MAP.graph] [--minutes 20] [--n-envs 2] [--out DIR]
     python examples/train_cumberland.py --evaluate-only --out DIR     # an existing run
@@ -9,6 +11,8 @@ comes first; the model, its env config, checkpoints and CSV logs go to ``--out``
 evaluation prints two tables, ranked by time-averaged idleness: noise 0 and noise 0.1, and for
 each headline metric whether the model beats the best baseline on it (time-averaged, average
 and worst idleness at noise 0: lower is better; F-score at noise 0.1: at least as high).
+Training uses the same reference config (at noise 0); ``--baselines all`` compares with every
+registered baseline (the perceptive ones too) instead of ``baselines.CLASSIC``.
 Needs the RL extras (``pip install 'patrol_env[rl]'``).
 """
 
@@ -58,7 +62,10 @@ def main() -> None:
     p.add_argument("--no-average-reward", action="store_true",
                    help="plain rewards (default: differential, minus the running reward rate)")
     p.add_argument("--gamma", type=float, default=0.99, help="PPO discount per decision")
-    p.add_argument("--anomaly", type=int, default=30, help="the reference anomaly vertex")
+    p.add_argument("--reward-sq-weight", type=float, default=0.0,
+                   help="decision-view term: minus this weight times the squared-idleness "
+                        "integral (agents.PatrolDecisionEnv reward_sq_weight)")
+    p.add_argument("--baselines", choices=("classic", "all"), default="classic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seeds", type=int, nargs="+", default=list(range(20)),
                    help="evaluation seeds")
@@ -72,22 +79,25 @@ def main() -> None:
     import baselines
     from agents.evaluate import compare, comparison_table
     from agents.train import train
+    from patrol_env.study.spec import REFERENCE
 
+    ref = {**REFERENCE, "n_robots": args.robots}
     t0 = time.perf_counter()
     if not args.evaluate_only:
+        env_options = {k: v for k, v in ref.items() if k != "n_robots"}
         res = train(args.map, args.robots, args.timesteps, args.out, seed=args.seed,
                     n_envs=args.n_envs, vec_env=args.vec_env, attribution=args.attribution,
-                    env_options={"reward": args.reward, "anomalies": (args.anomaly,)},
+                    env_options={**env_options, "reward": args.reward},
                     average_reward=not args.no_average_reward,
+                    view_options={"reward_sq_weight": args.reward_sq_weight},
                     ppo_kwargs={"gamma": args.gamma}, max_seconds=args.minutes * 60.0,
                     progress=not args.no_progress)
         print(f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
               f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}")
-    ref = {"anomalies": (args.anomaly,), "start_vertices": None, "duration": 3600.0}
-    every = list(baselines.ALGORITHMS)
-    results = compare(args.out, seeds=args.seeds, baselines=every, best=True, **ref)
+    every = list(baselines.ALGORITHMS if args.baselines == "all" else baselines.CLASSIC)
+    results = compare(args.out, seeds=args.seeds, baselines=every, **ref)
     print(comparison_table(results))
-    noisy = compare(args.out, seeds=args.seeds, baselines=every, best=True, noise=0.1, **ref)
+    noisy = compare(args.out, seeds=args.seeds, baselines=every, noise=0.1, **ref)
     print("noise 0.1:")
     print(comparison_table(noisy))
     for line in verdicts(results, noisy):
