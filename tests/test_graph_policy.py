@@ -115,3 +115,35 @@ def test_budget_fraction_follows_whichever_budget_binds():
     assert budget_fraction(900, 1000, 30.0, 60.0) == 0.9  # steps bind
     assert budget_fraction(100, 1000, 5.0, None) == 0.1
     assert budget_fraction(2000, 1000, 0.0, None) == 1.0
+
+
+def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
+    """The study gives a graph model's jobs the model's obs_mode and max_vertices (the
+    baselines' jobs keep the flat default), its episodes are those of a direct rollout, the
+    report keeps one scenario, and a map larger than the model's padding is refused."""
+    from patrol_env.study import StudyError, StudySpec, load_results, run_study
+    from patrol_env.study.report import scenarios
+
+    alg = f"ppo:{graph_run.out_dir}"
+    spec = StudySpec(name="graph_ppo", algorithms=("CR", alg), seeds=(0, 1),
+                     grid={"noise": (0.0,)},
+                     config={"map": "corridor", "n_robots": 3, "duration": 150.0})
+    jobs = spec.jobs()
+    by_alg = {j.algorithm: j.config for j in jobs}
+    assert (by_alg[alg]["obs_mode"], by_alg[alg]["max_vertices"]) == ("graph", 30)
+    assert (by_alg["CR"]["obs_mode"], by_alg["CR"]["max_vertices"]) == ("flat", None)
+    db = tmp_path / "g.sqlite"
+    run_study(spec, db, workers=1, quiet=True)
+    df = load_results(db)
+    assert len(df) == 4 and set(df["status"]) == {"done"}
+    env = patrol_env.make("corridor", n_robots=3, duration=150.0, obs_mode="graph",
+                          max_vertices=30)
+    direct = patrol_env.rollout(env, load_policy("ppo", graph_run.out_dir), seed=1)
+    row = df[(df["algorithm"] == alg) & (df["seed"] == 1)].iloc[0]
+    assert row["decisions"] == direct["decisions"]
+    assert row["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
+    assert len(scenarios(df)) == 1
+    big = StudySpec(name="too_big", algorithms=(alg,), seeds=(0,), grid={"noise": (0.0,)},
+                    config={"map": "office", "n_robots": 3, "duration": 100.0})
+    with pytest.raises(StudyError, match="max_vertices"):
+        big.jobs()

@@ -248,7 +248,7 @@ class StudySpec:
         from baselines import resolve_policy
         from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
-        modes, ids = {}, {}
+        modes, ids, needs = {}, {}, {}
         for alg in self.algorithms:
             ids[alg] = model_identity(alg) if _is_model(alg) else None
             try:
@@ -257,6 +257,9 @@ class StudySpec:
                 raise StudyError(f"algorithm {alg!r} cannot be built: "
                                  f"{type(e).__name__}: {e}") from None
             modes[alg] = getattr(policy, "action_mode", "neighbors")
+            # PatrolConfig fields the policy needs to run (a graph model: obs_mode="graph" and
+            # its max_vertices); observation fields only, so the study's dynamics stay its own
+            needs[alg] = dict(getattr(policy, "env_options", {}) or {})
         points = []
         graphs: dict[str, Any] = {}
         for combo in self.combinations():
@@ -273,12 +276,22 @@ class StudySpec:
                 cfg.check_against(g.n_vertices, m)
             except ValueError as e:
                 raise StudyError(str(e)) from None
-            points.append((m, mid, cfg))
+            points.append((m, mid, cfg, g.n_vertices))
+        configs: dict[tuple[int, str], PatrolConfig] = {}
+        for k, (m, _, cfg, nv) in enumerate(points):
+            for alg in self.algorithms:
+                c = cfg.replace(action_mode=modes[alg], **needs[alg])
+                if needs[alg]:
+                    try:
+                        c.check_against(nv, m)
+                    except ValueError as e:
+                        raise StudyError(f"algorithm {alg!r} on map {m!r}: {e}") from None
+                configs[k, alg] = c
         out = []
         for seed in self.seeds:
-            for m, mid, cfg in points:
+            for k, (m, mid, _, _) in enumerate(points):
                 for alg in self.algorithms:
-                    c = _canon_config(cfg.replace(action_mode=modes[alg]).to_dict())
+                    c = _canon_config(configs[k, alg].to_dict())
                     out.append(Job(map=m, config=c, algorithm=alg,
                                    params=dict(self.params.get(alg, {})), seed=seed,
                                    map_id=mid, record_routes=seed in self.trajectory_seeds,
