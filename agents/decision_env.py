@@ -157,6 +157,10 @@ class PatrolDecisionEnv(gym.Env):
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
         if not (isinstance(time_gamma, (int, float)) and 0.0 < time_gamma <= 1.0):
             raise ValueError(f"time_gamma={time_gamma!r}: must be a number in (0, 1]")
+        if not (isinstance(reward_sq_weight, (int, float)) and np.isfinite(reward_sq_weight)
+                and reward_sq_weight >= 0):
+            raise ValueError(f"reward_sq_weight={reward_sq_weight!r}: must be a finite number "
+                             f">= 0")
         if config is not None:
             options["config"] = config
         self._options = dict(options)
@@ -173,10 +177,6 @@ class PatrolDecisionEnv(gym.Env):
         self.attribution = attribution
         self.time_gamma = float(time_gamma)
         self.average_reward = bool(average_reward)
-        if not (isinstance(reward_sq_weight, (int, float)) and np.isfinite(reward_sq_weight)
-                and reward_sq_weight >= 0):
-            raise ValueError(f"reward_sq_weight={reward_sq_weight!r}: must be a finite number "
-                             f">= 0")
         self.reward_sq_weight = float(reward_sq_weight)
         self.reward_rate = 0.0
         self._episodes = 0

@@ -13,6 +13,23 @@ per robot.  Loss: ``ClipPPOLoss`` with GAE, the standard TorchRL multi-agent rec
 (``torchrl/tutorials/multiagent_ppo.py`` in pytorch/rl).  One step of the TorchRL env is one
 step of the parallel env (the next instant some robot decides), so the discount is per event.
 
+Three choices make it learn (docs/agents.md, "MAPPO with TorchRL"; the first version had none
+of them and stayed at random-policy level):
+
+* **Only deciding robots train the actor.**  At most steps most robots are travelling; their
+  one-hot mask forces the action (log-probability 0, no gradient), but a loss averaged over
+  every (step, robot) entry divides the actor's gradient by the number of entries and lets the
+  forced entries dominate the advantage normalisation.  The loss is computed per entry
+  (``reduction="none"``); advantages are normalised over the deciding entries (a robot with at
+  least two valid goals) and the clipped objective and the entropy bonus are averaged over
+  them only.  The critic still fits every entry.
+* **Differential rewards** (as the decision view's ``average_reward``): the reward of a step
+  becomes r - rho * dt, rho the mean team reward per simulated second of the previous batches.
+  The discount is per event, and without this a step that ends sooner (a short move) looks
+  cheaper.
+* **Lean infos.**  ``LeanInfos`` keeps two of the env's ~40 info scalars per robot (``time``
+  and ``time_avg_idleness``), which the wrapper otherwise converts to tensors every step.
+
 Needs ``pip install 'patrol_env[marl]'`` (torch, torchrl, tensordict).  Prints one line per
 batch (frames, mean reward per step, time-averaged idleness of the finished episodes) and, at
 the end, the greedy policy's summary on the evaluation seeds.
@@ -25,6 +42,32 @@ import json
 import time
 from pathlib import Path
 
+#: the info scalars kept for TorchRL (the time for the differential reward, and the metric)
+KEPT_INFOS = ("time", "time_avg_idleness")
+
+
+def lean_infos(par):
+    """The parallel env with only :data:`KEPT_INFOS` in its infos (state() passes through)."""
+    from pettingzoo.utils import BaseParallelWrapper
+
+    class LeanInfos(BaseParallelWrapper):
+        def _lean(self, infos):
+            return {a: {k: float(i[k]) for k in KEPT_INFOS} for a, i in infos.items()}
+
+        def reset(self, seed=None, options=None):
+            obs, infos = self.env.reset(seed=seed, options=options)
+            return obs, self._lean(infos)
+
+        def step(self, actions):
+            obs, rew, term, trunc, infos = self.env.step(actions)
+            return obs, rew, term, trunc, self._lean(infos)
+
+        @property
+        def state_space(self):
+            return self.env.state_space
+
+    return LeanInfos(par)
+
 
 def build(map_name: str, robots: int, duration: float, hidden: int):
     import torch
@@ -36,7 +79,8 @@ def build(map_name: str, robots: int, duration: float, hidden: int):
     import patrol_env
 
     par = patrol_env.make(map_name, n_robots=robots, duration=duration)
-    env = PettingZooWrapper(par, use_mask=True, categorical_actions=True, return_state=True)
+    env = PettingZooWrapper(lean_infos(par), use_mask=True, categorical_actions=True,
+                            return_state=True)
     obs_dim = par.observation_space("robot_0")["observation"].shape[0]
     n_act = par.action_space("robot_0").n
     state_dim = par.state_space.shape[0]
@@ -100,6 +144,11 @@ def main() -> None:
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--gamma", type=float, default=0.99, help="discount per env step (event)")
+    p.add_argument("--no-average-reward", dest="average_reward", action="store_false",
+                   help="plain rewards (default: differential, minus the running reward rate)")
+    p.add_argument("--no-normalize-advantage", dest="normalize_advantage",
+                   action="store_false", help="raw advantages (default: normalised over the "
+                                              "deciding entries)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-seeds", type=int, nargs="+", default=[0, 1, 2])
     p.add_argument("--out", default="runs/mappo", help="log (JSON lines) and final summary")
@@ -116,7 +165,7 @@ def main() -> None:
     collector = Collector(env, actor, frames_per_batch=args.frames, total_frames=-1,
                           auto_register_policy_transforms=False)
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, entropy_coeff=0.01,
-                       normalize_advantage=True)
+                       normalize_advantage=False, reduction="none")
     loss.set_keys(reward=("robot", "reward"), action=("robot", "action"),
                   sample_log_prob=("robot", "sample_log_prob"), value=("robot", "state_value"),
                   done=("robot", "done"), terminated=("robot", "terminated"))
@@ -127,20 +176,42 @@ def main() -> None:
     log = (out / "log.jsonl").open("w")
     t0 = time.perf_counter()
     frames = 0
+    rho, sum_r, sum_dt = 0.0, 0.0, 0.0  # reward rate per simulated second (previous batches)
     for batch in collector:
         # the team's done/terminated flags, expanded to every robot (as the reward is)
         for key in ("done", "terminated"):
             flag = batch.get(("next", key))
             batch.set(("next", "robot", key),
                       flag.unsqueeze(-2).expand(*flag.shape[:-1], args.robots, 1))
+        raw = batch.get(("next", "robot", "reward"))
+        team_r = raw[..., 0, 0]  # the same team reward for every robot
+        dt = (batch.get(("next", "robot", "info", "time"))
+              - batch.get(("robot", "info", "time")))[..., 0]
+        if args.average_reward:
+            batch.set(("next", "robot", "reward"), raw - rho * dt[..., None, None])
+            sum_r, sum_dt = sum_r + float(team_r.sum()), sum_dt + float(dt.sum())
+            rho = sum_r / sum_dt if sum_dt > 0 else 0.0
         with torch.no_grad():
             loss.value_estimator(batch, params=loss.critic_network_params,
                                  target_params=loss.target_critic_network_params)
+        # deciding entries: a robot choosing among at least two goals
+        deciding = batch.get(("robot", "action_mask")).sum(-1) > 1  # (T, robots)
+        adv_key = loss.tensor_keys.advantage
+        adv = batch.get(adv_key)
+        sel = adv[deciding]
+        if args.normalize_advantage and sel.numel() > 1:
+            batch.set(adv_key, (adv - sel.mean()) / (sel.std() + 1e-8))
+        batch.set(("robot", "deciding"), deciding.unsqueeze(-1).float())
         flat = batch.reshape(-1)
         for _ in range(4):
             for idx in torch.randperm(flat.numel()).split(500):
-                parts = loss(flat[idx])
-                total = parts["loss_objective"] + parts["loss_critic"] + parts["loss_entropy"]
+                mb = flat[idx]
+                parts = loss(mb)
+                w = mb.get(("robot", "deciding")).reshape(-1)
+                n_dec = w.sum().clamp(min=1.0)
+                obj = (parts["loss_objective"].reshape(-1) * w).sum() / n_dec
+                ent = (parts["loss_entropy"].reshape(-1) * w).sum() / n_dec
+                total = obj + ent + parts["loss_critic"].mean()
                 optim.zero_grad()
                 total.backward()
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
@@ -150,7 +221,8 @@ def main() -> None:
         done = batch.get(("next", "done")).squeeze(-1)
         tai = batch.get(("next", "robot", "info", "time_avg_idleness"))[..., 0][done]
         row = {"frames": frames, "seconds": round(time.perf_counter() - t0, 1),
-               "reward_per_step": float(batch.get(("next", "robot", "reward")).mean()),
+               "reward_per_step": float(team_r.mean()), "reward_rate": rho,
+               "decisions": int(deciding.sum()),
                "episodes": int(done.sum()),
                "time_avg_idleness": float(tai.mean()) if tai.numel() else None}
         print(json.dumps(row), flush=True)

@@ -245,3 +245,27 @@ def test_bad_view_options_raise():
         PatrolDecisionEnv(star(), time_gamma=0.0)
     with pytest.raises(TypeError, match="n_robot"):
         PatrolDecisionEnv(star(), n_robot=2)
+
+
+def test_squared_idleness_term_integrates_the_squared_idleness_of_the_visit_log():
+    """reward_sq_weight: the episode's rewards sum to -w * n * integral of sum_v idleness^2
+    / (m * scale^3), the integral computed from the visit log (each gap of length g adds
+    g^3 / 3)."""
+    from agents.decision_env import squared_idleness_integral
+
+    w = 2.0
+    env = PatrolDecisionEnv(star(), reward="none", reward_sq_weight=w, record_series=True,
+                            **OPTS)
+    rec, _ = run_view(env)
+    visits = np.asarray(env.par.record()["visits"], dtype=float).reshape(-1, 3)
+    integral = 0.0
+    for v in range(env.m):
+        times = np.concatenate([[0.0], np.sort(visits[visits[:, 2] == v, 0]), [300.0]])
+        integral += float((np.diff(times) ** 3).sum()) / 3.0
+    total = sum(d["reward"] for d in rec)
+    assert total == pytest.approx(-w * 3 * integral / (env.m * 100.0 ** 3), rel=1e-9)
+    # one step by hand: last visits 0 and 0 at t0 = 10; vertex 1 visited at 15; t1 = 20
+    got = squared_idleness_integral(np.zeros(2), np.array([0.0, 15.0]), 10.0, 20.0)
+    assert got == pytest.approx((20 ** 3 - 10 ** 3) / 3 + (15 ** 3 - 10 ** 3) / 3 + 5 ** 3 / 3)
+    with pytest.raises(ValueError, match="reward_sq_weight"):
+        PatrolDecisionEnv(star(), reward_sq_weight=-1.0)
