@@ -32,7 +32,7 @@ of them and stayed at random-policy level):
 
 Needs ``pip install 'patrol_env[marl]'`` (torch, torchrl, tensordict).  Prints one line per
 batch (frames, mean reward per step, time-averaged idleness of the finished episodes) and, at
-the end, the greedy policy's summary on the evaluation seeds.
+the end, the policy's summaries on the evaluation seeds (greedy and sampled).
 """
 
 from __future__ import annotations
@@ -112,13 +112,16 @@ def build(map_name: str, robots: int, duration: float, hidden: int):
     return env, par, actor, critic
 
 
-def greedy_summary(par, actor_net, seeds):
-    """Roll the greedy actor out on the plain parallel env (the baselines' metrics)."""
+def policy_summary(par, actor_net, seeds, sample: bool = False):
+    """Roll the actor out on the plain parallel env (the baselines' metrics): the most probable
+    valid goal (greedy), or with ``sample`` a draw from the masked softmax (the policy as it
+    was trained; numpy generator seeded by the episode seed)."""
     import numpy as np
     import torch
 
     out = []
     for seed in seeds:
+        rng = np.random.default_rng(seed)
         obs, infos = par.reset(seed=seed)
         while par.agents:
             acts = {}
@@ -126,7 +129,13 @@ def greedy_summary(par, actor_net, seeds):
                 mask = obs[a]["action_mask"].astype(bool)
                 with torch.no_grad():
                     logits = actor_net(torch.as_tensor(obs[a]["observation"])).numpy()
-                acts[a] = int(np.flatnonzero(mask)[np.argmax(logits[mask])])
+                valid = np.flatnonzero(mask)
+                if sample:
+                    z = logits[valid].astype(np.float64)
+                    p = np.exp(z - z.max())
+                    acts[a] = int(rng.choice(valid, p=p / p.sum()))
+                else:
+                    acts[a] = int(valid[np.argmax(logits[mask])])
             obs, _, _, _, infos = par.step(acts)
         s = par.summary()
         out.append({k: s[k] for k in ("time_avg_idleness", "avg_idleness", "worst_idleness",
@@ -143,6 +152,8 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=2000, help="env steps per batch")
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--epochs", type=int, default=4, help="passes over each batch")
+    p.add_argument("--minibatch", type=int, default=500, help="env steps per gradient step")
     p.add_argument("--gamma", type=float, default=0.99, help="discount per env step (event)")
     p.add_argument("--no-average-reward", dest="average_reward", action="store_false",
                    help="plain rewards (default: differential, minus the running reward rate)")
@@ -177,7 +188,9 @@ def main() -> None:
     t0 = time.perf_counter()
     frames = 0
     rho, sum_r, sum_dt = 0.0, 0.0, 0.0  # reward rate per simulated second (previous batches)
+    t_batch = time.perf_counter()
     for batch in collector:
+        t_collected = time.perf_counter()
         # the team's done/terminated flags, expanded to every robot (as the reward is)
         for key in ("done", "terminated"):
             flag = batch.get(("next", key))
@@ -203,8 +216,8 @@ def main() -> None:
             batch.set(adv_key, (adv - sel.mean()) / (sel.std() + 1e-8))
         batch.set(("robot", "deciding"), deciding.unsqueeze(-1).float())
         flat = batch.reshape(-1)
-        for _ in range(4):
-            for idx in torch.randperm(flat.numel()).split(500):
+        for _ in range(args.epochs):
+            for idx in torch.randperm(flat.numel()).split(args.minibatch):
                 mb = flat[idx]
                 parts = loss(mb)
                 w = mb.get(("robot", "deciding")).reshape(-1)
@@ -223,19 +236,24 @@ def main() -> None:
         row = {"frames": frames, "seconds": round(time.perf_counter() - t0, 1),
                "reward_per_step": float(team_r.mean()), "reward_rate": rho,
                "decisions": int(deciding.sum()),
+               "collect_s": round(t_collected - t_batch, 1),
+               "update_s": round(time.perf_counter() - t_collected, 1),
                "episodes": int(done.sum()),
                "time_avg_idleness": float(tai.mean()) if tai.numel() else None}
         print(json.dumps(row), flush=True)
         log.write(json.dumps(row) + "\n")
         if time.perf_counter() - t0 > args.minutes * 60.0:
             break
+        t_batch = time.perf_counter()
     collector.shutdown()
     log.close()
     actor_net = actor.module[0].module
-    summary = greedy_summary(par, actor_net, args.eval_seeds)
+    summary = {"greedy": policy_summary(par, actor_net, args.eval_seeds),
+               "sampled": policy_summary(par, actor_net, args.eval_seeds, sample=True)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    for s in summary:
-        print(json.dumps(s))
+    for mode, rows in summary.items():
+        for s in rows:
+            print(mode, json.dumps(s))
 
 
 if __name__ == "__main__":
