@@ -94,7 +94,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 policy=args.policy, maps=maps, max_vertices=args.max_vertices,
                 metric=args.metric,
                 view_options={"reward_sq_weight": args.reward_sq_weight}
-                if args.reward_sq_weight else None)
+                if args.reward_sq_weight else None, init_model=args.init_model)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
     if res.last_metrics:
@@ -173,6 +173,8 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--robot-id", action="store_true", help="append a robot-id one-hot")
     t.add_argument("--no-average-reward", action="store_true",
                    help="plain rewards (default: differential, minus the running reward rate)")
+    t.add_argument("--init-model", metavar="ZIP",
+                   help="continue training this saved model (same observation space)")
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
     t.add_argument("--max-minutes", type=float, help="stop after this much wall time")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
