@@ -138,6 +138,44 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
     assert "PPO" in text and "RAND" in text and "avg_idleness" in text
 
 
+def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
+    """--fidelity and --reward-sq-weight reach the saved env config; --init-model continues
+    the saved model (its weights, not a fresh network); evaluate --fidelity overrides it."""
+    import torch
+    from sb3_contrib import MaskablePPO
+
+    first, second = tmp_path / "a", tmp_path / "b"
+    common = ["train", "--map", "ring", "--robots", "2", "--timesteps", "256", "--duration",
+              "100", "--no-progress", "--checkpoint-every", "0"]
+    assert cli_main([*common, "--fidelity", "ros", "--reward-sq-weight", "0.5",
+                     "--out", str(first)]) == 0
+    meta = json.loads((first / "env_config.json").read_text())
+    assert meta["patrol_config"]["fidelity"] == "ros"
+    assert meta["view"]["reward_sq_weight"] == 0.5
+    assert cli_main([*common, "--fidelity", "ros", "--init-model", str(first / "model.zip"),
+                     "--seed", "1", "--out", str(second)]) == 0
+    a = MaskablePPO.load(str(first / "model.zip"), device="cpu").policy.state_dict()
+    b = MaskablePPO.load(str(second / "model.zip"), device="cpu").policy.state_dict()
+    from agents.train import PPO_DEFAULTS
+
+    fresh = MaskablePPO("MlpPolicy", PatrolDecisionEnv("ring", n_robots=2, duration=100.0),
+                        seed=1, device="cpu",
+                        policy_kwargs=PPO_DEFAULTS["policy_kwargs"]).policy.state_dict()
+    key = next(k for k in a if k.endswith("weight"))
+    # continued: moved from the first model by a few gradient steps, far less than a fresh
+    # initialisation with the second run's seed differs from it
+    assert float(torch.norm(b[key] - a[key])) < 0.5 * float(torch.norm(fresh[key] - a[key]))
+    capsys.readouterr()
+    rows = {}
+    for fid in ("graph", "ros"):
+        assert cli_main(["evaluate", str(first), "--seeds", "1", "--fidelity", fid,
+                         "--json"]) == 0
+        rows[fid] = json.loads(capsys.readouterr().out.splitlines()[0])
+        direct = evaluate(str(first), seeds=[0], fidelity=fid)[0]
+        assert rows[fid]["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
+    assert rows["graph"]["time_avg_idleness"] != rows["ros"]["time_avg_idleness"]
+
+
 def test_maskable_ppo_beats_rand_on_a_line(tmp_path):
     """On a 7-vertex line with dead ends, a short MaskablePPO run beats RAND's avg idleness."""
     g = line_graph([5.0] * 6)
