@@ -22,7 +22,7 @@ from agents.evaluate import RANK_METRICS  # no RL extras needed to import it
 def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {}
     for key in ("duration", "reward", "reward_f_weight", "reward_consensus_bonus",
-                "idleness_scale", "action_mode"):
+                "idleness_scale", "action_mode", "fidelity"):
         v = getattr(args, key, None)
         if v is not None:
             opts[key] = v
@@ -92,7 +92,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
                 max_seconds=args.max_minutes * 60.0 if args.max_minutes else None,
                 policy=args.policy, maps=maps, max_vertices=args.max_vertices,
-                metric=args.metric)
+                metric=args.metric,
+                view_options={"reward_sq_weight": args.reward_sq_weight}
+                if args.reward_sq_weight else None, init_model=args.init_model)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
     if res.last_metrics:
@@ -114,7 +116,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     seeds = parse_seeds(args.seeds)
     overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),
-                                   ("n_robots", args.robots)) if v is not None}
+                                   ("n_robots", args.robots),
+                                   ("fidelity", args.fidelity)) if v is not None}
     sv = _start_vertices(args.start_vertices)
     if sv is not _UNSET:
         overrides["start_vertices"] = sv
@@ -161,6 +164,11 @@ def add_parsers(sub: Any) -> None:
                                                         "(default: 100)")
     t.add_argument("--action-mode", choices=("neighbors", "any"),
                    help="PatrolConfig.action_mode (default: neighbors)")
+    t.add_argument("--reward-sq-weight", type=float, default=0.0,
+                   help="decision-view term: minus this weight times the squared-idleness "
+                        "integral")
+    t.add_argument("--fidelity", choices=("graph", "ros"),
+                   help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",
                    help="which decision a reward is credited to")
     t.add_argument("--time-gamma", type=float, default=1.0,
@@ -168,6 +176,8 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--robot-id", action="store_true", help="append a robot-id one-hot")
     t.add_argument("--no-average-reward", action="store_true",
                    help="plain rewards (default: differential, minus the running reward rate)")
+    t.add_argument("--init-model", metavar="ZIP",
+                   help="continue training this saved model (same observation space)")
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
     t.add_argument("--max-minutes", type=float, help="stop after this much wall time")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -204,6 +214,8 @@ def add_parsers(sub: Any) -> None:
                    help="ranks the table and picks --best (default time_avg_idleness)")
     e.add_argument("--start-vertices", nargs="+", metavar="V",
                    help="'default' (the map's rule), 'random' or one vertex id per robot")
+    e.add_argument("--fidelity", choices=("graph", "ros"),
+                   help="PatrolConfig.fidelity (default: the training one)")
     e.add_argument("--anomalies", type=int, nargs="+", metavar="V", help="anomalous vertices")
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
     e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")
