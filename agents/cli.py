@@ -17,6 +17,7 @@ import sys
 from typing import Any
 
 from agents.evaluate import RANK_METRICS  # no RL extras needed to import it
+from patrol_env.config import FIDELITY_PRESETS
 
 
 def _env_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -167,7 +168,7 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--reward-sq-weight", type=float, default=0.0,
                    help="decision-view term: minus this weight times the squared-idleness "
                         "integral")
-    t.add_argument("--fidelity", choices=("graph", "ros"),
+    t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",
                    help="which decision a reward is credited to")
@@ -214,7 +215,7 @@ def add_parsers(sub: Any) -> None:
                    help="ranks the table and picks --best (default time_avg_idleness)")
     e.add_argument("--start-vertices", nargs="+", metavar="V",
                    help="'default' (the map's rule), 'random' or one vertex id per robot")
-    e.add_argument("--fidelity", choices=("graph", "ros"),
+    e.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: the training one)")
     e.add_argument("--anomalies", type=int, nargs="+", metavar="V", help="anomalous vertices")
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
