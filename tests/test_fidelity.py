@@ -282,6 +282,59 @@ def test_blocking_chain_unwinds():
     assert sim.position(2) == pytest.approx((8.68 + 12.1 * 11.32 / 13.32, 0.0))
 
 
+def passing_line(comm_timeout):
+    """Robot 0 goes x = 0 -> 30 (30 m in 32 s), robot 1 x = 20 -> 0 (20 m in 22 s), both
+    leaving at t = 0 at constant arc rates 30/32 and 20/22 m/s; resume delay 2 s."""
+    env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=2, start_vertices=(0, 2),
+                          start_jitter=0.0, interference=False, blocking="yield",
+                          blocking_resume_delay=2.0, comm_timeout=comm_timeout,
+                          action_mode="any", duration=60.0, anomalies=(0,))
+    run(env, {"robot_0": [3], "robot_1": [0]})
+    return env.unwrapped.sim
+
+
+def test_blocking_resume_is_not_postponed_by_a_later_search():
+    """Robot 1 stops when the gap closes to 0.66 m: tb = 19.34 / (20/22 + 30/32), at
+    x_h = 20 - tb 20/22; robot 0 passes through and is 0.66 m past the stop at
+    te = tb + 1.32 / (30/32), so robot 1 resumes at te + 2 and covers x_h m from rest
+    (x_h + 2 s).  The first exchange is at 5 m (t1 = 15 / (20/22 + 30/32)); with a 4.5 s
+    timeout the second falls in (te, te + 2) and searches the pair again: the resume stays."""
+    closing = 20.0 / 22.0 + 30.0 / 32.0
+    tb = 19.34 / closing
+    x_h = 20.0 - tb * 20.0 / 22.0
+    te = tb + 1.32 / (30.0 / 32.0)
+    t1 = 15.0 / closing
+    want = te + 2.0 + x_h + 2.0
+    sim = passing_line(4.5)
+    assert [t for t, _, _ in sim.exchange_log] == pytest.approx([t1, t1 + 4.5])
+    assert te < t1 + 4.5 < te + 2.0
+    assert sim.blocks == [0, 1]
+    arrivals = [(t, v) for t, r, v in sim.visit_log if r == 1 and t > 0]
+    assert arrivals == [(pytest.approx(want, abs=1e-9), 0)]
+    far = passing_line(1000.0)  # one exchange only
+    assert len(far.exchange_log) == 1
+    assert [(t, v) for t, r, v in far.visit_log if r == 1 and t > 0] == arrivals
+
+
+@pytest.mark.parametrize("fidelity", ["ros", "fork"])
+def test_blocking_routes_do_not_depend_on_the_exchange_schedule(fidelity):
+    """Without interference nothing of the motion reads the beliefs or the exchanges: RAND's
+    routes and visit times under robots as obstacles are the same for a 30 s and a 5 s
+    comm_timeout (up to rounding: contact roots are computed from the search time)."""
+    logs = []
+    for timeout in (30.0, 5.0):
+        pol = baselines.make("RAND")
+        env = patrol_env.make("office", fidelity=fidelity, interference=False,
+                              comm_timeout=timeout, action_mode=pol.action_mode, duration=1800.0)
+        patrol_env.rollout(env, pol, seed=3)
+        sim = env.unwrapped.sim
+        logs.append((sim.visit_base, list(sim.visit_log), sim.n_exchanges, sum(sim.blocks)))
+    (b30, v30, x30, k30), (b5, v5, x5, k5) = logs
+    assert x5 > x30 and k30 == k5 > 0
+    assert b30 == b5 and [e[1:] for e in v30] == [e[1:] for e in v5]
+    assert [e[0] for e in v30] == pytest.approx([e[0] for e in v5], abs=1e-9)
+
+
 @pytest.mark.parametrize("alg", list(baselines.ALGORITHMS))
 def test_every_baseline_decides_again_after_abandoned_legs(alg):
     """With no resend allowed every interference abandons a leg: each algorithm keeps giving

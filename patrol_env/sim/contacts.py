@@ -309,13 +309,21 @@ class Blocking:
         self.plan[h] = [(t, INF, *position(self.plan[h], t), 0.0, 0.0)]
         self.arrival[h] = INF
         self.blocked_by[h] = l_
+        self.block_exit[h] = INF  # not known yet: the pair search below finds it
         self._link(l_, h)
         self.blocks[h] += 1
         self.version[h] += 1
         self._dirty.add(h)
 
     def _schedule_unblock(self, h: int) -> None:
-        """(Re)compute when blocked robot h may go on, from its blocker's current plan."""
+        """(Re)compute when blocked robot h may go on, from its blocker's current plan.
+
+        Once the exit time is found and has passed, the blocker has cleared h's stop: the
+        pending ``UNBLOCK`` stands whatever the blocker does next (a new search from now would
+        find a later exit and postpone h's resume).
+        """
+        if self.block_exit[h] <= self.now:
+            return
         cfg = self.cfg
         l_ = self.blocked_by[h]
         x, y = self.plan[h][-1][2], self.plan[h][-1][3]
@@ -324,6 +332,7 @@ class Blocking:
         # the stop is at the clearance (up to rounding): the blocker must get strictly farther
         r2 = self._c2 * (1.0 + 1e-9)
         te = first_exit(self.plan[l_], x, y, self.now, hi, r2) if hi >= self.now else None
+        self.block_exit[h] = INF if te is None else te
         if te is not None:
             self._push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, self.block_version[h])
 

@@ -176,6 +176,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.abandoned = [False] * n  # the pending decision follows an abandoned leg
         self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for
         self.block_version = [0] * n
+        self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
         self.blocks = [0] * n
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
