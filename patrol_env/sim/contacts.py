@@ -9,6 +9,8 @@ changes; pending events of the pair are invalidated by a version number.
 
 from __future__ import annotations
 
+from heapq import heappush
+
 import numpy as np
 
 from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
@@ -40,50 +42,66 @@ def trim_log(log: list, keep: int) -> int:
 class ContactSearch:
     """Pair search, refresh of changed plans, interference pauses (state lives on PatrolSim)."""
 
-    def _search_pair(self, i: int, j: int) -> None:
+    def _search_pair(self, i: int, j: int, gap: float | None = None) -> None:
         """(Re)search the first exchange and interference of pair i < j from now on.
 
         Pending events of the pair are invalidated (version bump).  A pair whose plans' bounding
         boxes are farther apart than both ranges cannot meet before either robot re-plans, so it
         is skipped after the bump (and the bump itself is skipped when nothing is pending).
+        ``gap`` is that box gap when the caller has it (any value above the reach if it only
+        knows the boxes are out of reach).
         """
         cfg = self.cfg
         if self.blocked_by[j] == i:
             self._schedule_unblock(j)
-        bi, bj = self.boxes[i], self.boxes[j]
-        gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
+        if gap is None:
+            bi, bj = self.boxes[i], self.boxes[j]
+            gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
         pending = self._pair_pending[i]
+        versions = self.pair_version[i]
         if gap > self._reach:
             if pending[j]:
-                self.pair_version[i][j] += 1
+                versions[j] += 1
                 pending[j] = 0
             return
-        pv = self.pair_version[i][j] + 1
-        self.pair_version[i][j] = pv
+        pv = versions[j] + 1
+        versions[j] = pv
         pending[j] = 0
         now = self.now
-        hi = min(self.arrival[i], self.arrival[j], cfg.duration)
+        arrival = self.arrival
+        hi = arrival[i]  # min(T_i, T_j, duration)
+        if arrival[j] < hi:
+            hi = arrival[j]
+        if cfg.duration < hi:
+            hi = cfg.duration
         if hi < now:
             return
+        heap, seq, links = self._heap, self._seq, self._links
         if gap <= cfg.comm_range:
             le = self.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
             last = min(le[i][j], le[j][i]) if self._one_sided else le[i][j]
-            lo = max(now, last + cfg.comm_timeout)
+            lo = last + cfg.comm_timeout
+            if lo < now:
+                lo = now
             if lo <= hi:
                 tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
                 if tc is not None:
-                    self._push(tc, EXCH, i, j, pv)
+                    heappush(heap, (tc, EXCH, i, j, next(seq), pv))
                     pending[j] += 1
-                    self._link(i, j)
+                    if links is not None:
+                        self._link(i, j)
         lo_block = now
         if cfg.interference and gap <= cfg.interference_distance:
-            lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
+            lo = self.last_pause[j] + cfg.interference_cooldown
+            if lo < now:
+                lo = now
             if lo <= hi:
                 tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
-                    self._push(tc, INTF, j, i, pv)
+                    heappush(heap, (tc, INTF, j, i, next(seq), pv))
                     pending[j] += 1
-                    self._link(i, j)
+                    if links is not None:
+                        self._link(i, j)
                 if lo == now and self._block_within_intf:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
@@ -189,12 +207,17 @@ class ContactSearch:
             for k in range(n):
                 if k == d:
                     continue
-                i, j = (k, d) if k < d else (d, k)
+                if k < d:
+                    i, j = k, d
+                else:
+                    i, j = d, k
                 b = boxes[k]
                 if (b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach
-                        or y0 - b[3] > reach) and not pend[i][j] and blocked[j] != i:
+                        or y0 - b[3] > reach):
+                    if pend[i][j] or blocked[j] == i:
+                        search(i, j, INF)
                     continue
-                search(i, j)
+                search(i, j, max(b[0] - x1, x0 - b[1], b[2] - y1, y0 - b[3]))
             return
         pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
         for i, j in pairs:

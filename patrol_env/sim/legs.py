@@ -10,10 +10,11 @@ before it (never before the last vertex passed): the robot stops there, on the l
 
 from __future__ import annotations
 
+from heapq import heappush
+
 from patrol_env.sim.events import ARRIVE, PASS, SimError
 from patrol_env.sim.motion import (
     INF,
-    path_pieces,
     point_at,
     travel_time,
     turn_angle,
@@ -127,7 +128,15 @@ class LegPlanner:
                 xys = [*xys[:-1], point_at(xys, cum, end)]
                 cum = [*cum[:-1], end]
                 tt = travel_time(end, cfg.speed, cfg.accel)
-        shape = (verts, xys, cum, edge0, turn, box, end, tt)
+        # the departure-independent parts of motion.path_pieces: offsets of the vertex times
+        # (the same floats: t_dep + tt * (c / L)), each segment's start and displacement, and
+        # the pass events (a vertex at the cut point is superseded by the arrival)
+        total = cum[-1]
+        rel = [tt * (c / total) for c in cum[:-1]] if total > 0 else [0.0] * (len(cum) - 1)
+        segs = [(*xys[k - 1], xys[k][0] - xys[k - 1][0], xys[k][1] - xys[k - 1][1])
+                for k in range(1, len(xys))]
+        passes = [(k, verts[k]) for k in range(1, len(verts) - 1) if cum[k] < end]
+        shape = (verts, xys, cum, edge0, turn, box, end, tt, rel, segs, passes)
         self._shapes[key] = shape
         return shape
 
@@ -142,7 +151,10 @@ class LegPlanner:
         if self._sense_next and not self.abandoned[i]:  # the fork measures its next goal
             self._measure(i, goal, self.now)
         cfg = self.cfg
-        verts, xys, cum, edge0, turn, box, end, tt = self._shape(self.rest[i], cur, goal)
+        shape = self._shapes.get((cur, goal) if self.rest[i] is None else (*self.rest[i], goal))
+        if shape is None:
+            shape = self._shape(self.rest[i], cur, goal)
+        verts, xys, cum, edge0, turn, box, end, tt, rel, segs, passes = shape
         if turn is None:
             turn = self._turn_time(self.prev[i], cur, verts[1])
         t = self.now
@@ -154,11 +166,18 @@ class LegPlanner:
         self.messages[i] = 0
         self.extra_wait[i] = 0.0
         t_dep = t + wait
-        pieces, times = path_pieces(t_dep, tt, xys, cum)
-        t_arr = times[-1]
+        # motion.path_pieces from the cached template (identical floats)
+        times = [t_dep + r for r in rel]
+        t_arr = t_dep + tt
+        times.append(t_arr)
         x, y = xys[0]
         plan = [(t, t_dep, x, y, 0.0, 0.0)] if t_dep > t else []
-        plan += pieces
+        t0 = times[0]
+        for t1, (x0, y0, dx, dy) in zip(times[1:], segs):
+            dt = t1 - t0
+            if dt > 0.0:
+                plan.append((t0, t1, x0, y0, dx / dt, dy / dt))
+            t0 = t1
         plan.append((t_arr, INF, *xys[-1], 0.0, 0.0))
         self.plan[i] = plan
         self.boxes[i] = box
@@ -175,12 +194,12 @@ class LegPlanner:
         self.seg[i] = (t_dep, 0.0, end, tt)
         self.leg_stops[i] = 0
         self.goal[i] = goal
-        self.version[i] += 1
-        ver = self.version[i]
-        for k in range(1, len(verts) - 1):
-            if cum[k] < end:  # a vertex at the cut point is superseded by the arrival
-                self._push(times[k], PASS, i, verts[k], ver)
-        self._push(t_arr, ARRIVE, i, goal, ver)
+        ver = self.version[i] + 1
+        self.version[i] = ver
+        heap, seq = self._heap, self._seq
+        for k, v in passes:
+            heappush(heap, (times[k], PASS, i, v, next(seq), ver))
+        heappush(heap, (t_arr, ARRIVE, i, goal, next(seq), ver))
         self.decisions[i] += 1
         self.pending.remove(i)
         self._dirty.add(i)

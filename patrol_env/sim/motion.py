@@ -187,38 +187,46 @@ def first_contact(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: fl
         ia += 1
     while ib < nb and pb[ib][1] < lo:
         ib += 1
-    while ia < na and ib < nb:
-        a = pa[ia]
-        b = pb[ib]
-        s = a[0] if a[0] > b[0] else b[0]
+    if ia >= na or ib >= nb:
+        return None
+    a0, a1, ax, ay, avx, avy = pa[ia]
+    b0, b1, bx, by, bvx, bvy = pb[ib]
+    sqrt = math.sqrt
+    while True:
+        s = a0 if a0 > b0 else b0
         if s < lo:
             s = lo
-        e = a[1] if a[1] < b[1] else b[1]
+        e = a1 if a1 < b1 else b1
         if e > hi:
             e = hi
-        if s <= e and (not moving_only or a[4] != 0.0 or a[5] != 0.0):
-            dx = (a[2] + a[4] * (s - a[0])) - (b[2] + b[4] * (s - b[0]))
-            dy = (a[3] + a[5] * (s - a[0])) - (b[3] + b[5] * (s - b[0]))
+        if s <= e and (not moving_only or avx != 0.0 or avy != 0.0):
+            dx = (ax + avx * (s - a0)) - (bx + bvx * (s - b0))
+            dy = (ay + avy * (s - a0)) - (by + bvy * (s - b0))
             c = dx * dx + dy * dy - r2
             if c <= 0.0:
                 return s
-            dvx = a[4] - b[4]
-            dvy = a[5] - b[5]
+            dvx = avx - bvx
+            dvy = avy - bvy
             qa = dvx * dvx + dvy * dvy
             qb = dx * dvx + dy * dvy
             if qa > 0.0 and qb < 0.0:
                 disc = qb * qb - qa * c
                 if disc >= 0.0:
-                    tau = c / (-qb + math.sqrt(disc))  # first root, no cancellation
+                    tau = c / (-qb + sqrt(disc))  # first root, no cancellation
                     if s + tau <= e:
                         return s + tau
         if e >= hi:
             return None
-        if a[1] <= b[1]:
+        if a1 <= b1:
             ia += 1
+            if ia >= na:
+                return None
+            a0, a1, ax, ay, avx, avy = pa[ia]
         else:
             ib += 1
-    return None
+            if ib >= nb:
+                return None
+            b0, b1, bx, by, bvx, bvy = pb[ib]
 
 
 def first_exit(plan: list[Piece], x: float, y: float, lo: float, hi: float,
