@@ -138,7 +138,7 @@ class ContactSearch:
     def _exchange_once(self, a: int, b: int, t: float) -> None:
         """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""
         bel = self.beliefs
-        if not np.array_equal(bel[a], bel[b]):
+        if bel[a].tobytes() != bel[b].tobytes():  # the same int8 rows: equal bytes, equal values
             oa, ob = bel[a].copy(), bel[b].copy()
             fused = self._fuse_vec(oa, ob)
             bel[a] = fused
@@ -146,11 +146,13 @@ class ContactSearch:
             i, j = min(a, b), max(a, b)  # the tracker is told in id order (as before)
             self.tracker.changed(i, oa if i == a else ob, t)
             self.tracker.changed(j, ob if j == b else oa, t)
-        i, j = min(a, b), max(a, b)
-        self.W[i, j] += 1
-        self.W[j, i] += 1
+        i, j = (a, b) if a < b else (b, a)
+        w = self.W
+        c = int(w[i, j]) + 1
+        w[i, j] = c
+        w[j, i] = c
         self._ac_cache = None
-        if self.W[i, j] == 1:  # a new pair: the 0/1 network changed
+        if c == 1:  # a new pair: the 0/1 network changed
             self._acb_cache = None
         ri, rj = self._find(i), self._find(j)
         if ri != rj:

@@ -257,18 +257,23 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
 
     def _visit(self, i: int, v: int, t: float) -> None:
         """Register a visit of robot i to vertex v at time t, and its measurement."""
-        self._idle_advance(t)
+        dt = t - self._t_idle  # _idle_advance(t), inlined
+        if dt > 0.0:
+            self._idle_int += dt * (self.m * (t + self._t_idle) * 0.5 - self._slast)
+            self._t_idle = t
         last = self._lastv[v]
         if self._seen[v]:
             iv = t - last
-            c = self._icnt[v]
+            icnt, isum = self._icnt, self._isum
+            c = icnt[v]
             if c:
-                self._mean_sum -= self._isum[v] / c
+                self._mean_sum -= isum[v] / c
             else:
                 self._n_with += 1
-            self._isum[v] += iv
-            self._icnt[v] = c + 1
-            self._mean_sum += self._isum[v] / (c + 1)
+            total = isum[v] + iv
+            isum[v] = total
+            icnt[v] = c + 1
+            self._mean_sum += total / (c + 1)
             self._psum += iv
             self._psq += iv * iv
             self._nint += 1
@@ -276,17 +281,19 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
                 self._worst = iv
         else:
             self._seen[v] = True
-        self.visit_reward[i] += t - last
-        self._slast += t - last
+        gain = t - last
+        self.visit_reward[i] += gain
+        self._slast += gain
         self.last_visit[v] = t
         self._lastv[v] = t
         self.last_visit_by[i, v] = t
         self.visit_count[v] += 1
         self.visit_count_by[i, v] += 1
-        self.visit_log.append((t, i, v))
+        log = self.visit_log
+        log.append((t, i, v))
         self.n_visits += 1
-        if not self._keep_logs and len(self.visit_log) > 2 * self._log_window:
-            self.visit_base += _trim(self.visit_log, self._log_window)
+        if len(log) > 2 * self._log_window and not self._keep_logs:
+            self.visit_base += _trim(log, self._log_window)
         if not self._sense_next:
             self._measure(i, v, t)
 
@@ -296,7 +303,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             reading = 0
         else:
             reading = self.sensor.read(i, int(self.truth[v]), v)
-        self.detection.reading(t, v, reading)
+        if reading:  # a 0 reading opens nothing in the detection tracker
+            self.detection.reading(t, v, reading)
         old = int(self.beliefs[i, v])
         code = 1 if reading else -1
         new = code if self._overwrite else fuse(old, code)
@@ -315,25 +323,28 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             raise SimError(f"robots {self.pending} must decide before advance()")
         heap = self._heap
         dur = self.cfg.duration
+        dirty, pending, version = self._dirty, self.pending, self.version
+        pair_version, pair_pending = self.pair_version, self._pair_pending
+        pop = heapq.heappop
         while True:
-            if self._dirty:
+            if dirty:
                 self._refresh()
-            if self.pending and (not heap or heap[0][0] > self.now):
+            if pending and (not heap or heap[0][0] > self.now):
                 return
             if not heap or heap[0][0] > dur:
                 self._finish(dur)
                 return
-            t, kind, a, b, _, ver = heapq.heappop(heap)
+            t, kind, a, b, _, ver = pop(heap)
             self.now = t
             if kind == ARRIVE:
-                if ver == self.version[a]:
+                if ver == version[a]:
                     self._arrive(a, b, t)
             elif kind == EXCH:
-                if ver == self.pair_version[a][b]:
-                    self._pair_pending[a][b] -= 1
+                if ver == pair_version[a][b]:
+                    pair_pending[a][b] -= 1
                     self._exchange(a, b, t)
             elif kind == PASS:
-                if ver == self.version[a]:
+                if ver == version[a]:
                     self.prev[a] = self.vertex[a]
                     self.vertex[a] = b
                     if self._routes:
