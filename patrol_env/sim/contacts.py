@@ -76,7 +76,7 @@ class ContactSearch:
             hi = cfg.duration
         if hi < now:
             return
-        heap, seq, links = self._heap, self._seq, self._links
+        links = self._links
         if gap <= cfg.comm_range:
             le = self.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
             last = min(le[i][j], le[j][i]) if self._one_sided else le[i][j]
@@ -86,7 +86,7 @@ class ContactSearch:
             if lo <= hi:
                 tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
                 if tc is not None:
-                    heappush(heap, (tc, EXCH, i, j, next(seq), pv))
+                    heappush(self._heap, (tc, EXCH, i, j, next(self._seq), pv))
                     pending[j] += 1
                     if links is not None:
                         self._link(i, j)
@@ -98,7 +98,7 @@ class ContactSearch:
             if lo <= hi:
                 tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
-                    heappush(heap, (tc, INTF, j, i, next(seq), pv))
+                    heappush(self._heap, (tc, INTF, j, i, next(self._seq), pv))
                     pending[j] += 1
                     if links is not None:
                         self._link(i, j)
@@ -206,20 +206,19 @@ class ContactSearch:
             boxes, reach = self.boxes, self._reach
             pend, blocked = self._pair_pending, self.blocked_by
             x0, x1, y0, y1 = boxes[d]
-            for k in range(n):
-                if k == d:
-                    continue
-                if k < d:
-                    i, j = k, d
-                else:
-                    i, j = d, k
-                b = boxes[k]
+            for k, b in enumerate(boxes):  # d's own box always passes the test
                 if (b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach
                         or y0 - b[3] > reach):
-                    if pend[i][j] or blocked[j] == i:
-                        search(i, j, INF)
+                    if k < d:
+                        if pend[k][d] or blocked[d] == k:
+                            search(k, d, INF)
+                    elif pend[d][k] or blocked[k] == d:
+                        search(d, k, INF)
                     continue
-                search(i, j, max(b[0] - x1, x0 - b[1], b[2] - y1, y0 - b[3]))
+                if k < d:
+                    search(k, d, max(b[0] - x1, x0 - b[1], b[2] - y1, y0 - b[3]))
+                elif k > d:
+                    search(d, k, max(b[0] - x1, x0 - b[1], b[2] - y1, y0 - b[3]))
             return
         pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
         for i, j in pairs:

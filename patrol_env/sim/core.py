@@ -67,7 +67,7 @@ from patrol_env.sim.events import (
 )
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import INF, bbox, position
-from patrol_env.sim.perception import Sensor, flip_table, fuse, fuse_vectors, fuse_vectors_fork
+from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
 from patrol_env.sim.readout import Readout
 
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
@@ -307,7 +307,11 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             self.detection.reading(t, v, reading)
         old = int(self.beliefs[i, v])
         code = 1 if reading else -1
-        new = code if self._overwrite else fuse(old, code)
+        if self._overwrite:
+            new = code
+        else:  # perception.fuse(old, code), inlined
+            s = old + code
+            new = 1 if s > 1 else (-1 if s < -1 else s)
         if new != old:
             self.beliefs[i, v] = new
             self.tracker.changed_one(i, v, old, t)

@@ -156,7 +156,9 @@ class LegPlanner:
             shape = self._shape(self.rest[i], cur, goal)
         verts, xys, cum, edge0, turn, box, end, tt, rel, segs, passes = shape
         if turn is None:
-            turn = self._turn_time(self.prev[i], cur, verts[1])
+            turn = self._turns.get((self.prev[i], cur, verts[1]))
+            if turn is None:
+                turn = self._turn_time(self.prev[i], cur, verts[1])
         t = self.now
         wait = (turn + cfg.goal_wait + cfg.decision_delay + cfg.message_delay * self.messages[i]
                 + self.extra_wait[i])
