@@ -186,17 +186,18 @@ class ContactSearch:
         n = self.n
         search = self._search_pair
         if self._links is not None:
-            pairs = set()
+            pairs: dict[tuple[int, int], float] = {}  # pair -> its box gap (INF: out of reach)
             for d in dirty:
-                for k in self._near(d):
+                near, gaps = self._near(d)
+                for k, g in zip(near, gaps):
                     if k != d:
-                        pairs.add((k, d) if k < d else (d, k))
+                        pairs[(k, d) if k < d else (d, k)] = g
                 for k in self._links[d]:
-                    pairs.add((k, d) if k < d else (d, k))
+                    pairs.setdefault((k, d) if k < d else (d, k), INF)
             dirty.clear()
             links, pend, blocked = self._links, self._pair_pending, self.blocked_by
             for i, j in sorted(pairs):
-                search(i, j)
+                search(i, j, pairs[i, j])
                 if not pend[i][j] and blocked[j] != i:
                     links[i].discard(j)
                     links[j].discard(i)
@@ -225,13 +226,15 @@ class ContactSearch:
             search(i, j)
         dirty.clear()
 
-    def _near(self, d: int) -> list[int]:
-        """Robots whose plan box is within ``_reach`` of robot d's box (d included): the
-        same box gap as :meth:`_search_pair`, for all robots at once."""
+    def _near(self, d: int) -> tuple[list[int], list[float]]:
+        """Robots whose plan box is within ``_reach`` of robot d's box (d included), and their
+        gaps: the same box gap as :meth:`_search_pair` (the same float operations), for all
+        robots at once."""
         x0, x1, y0, y1 = self._box_cols
         b = self.boxes[d]
         gap = np.maximum(np.maximum(x0 - b[1], b[0] - x1), np.maximum(y0 - b[3], b[2] - y1))
-        return np.flatnonzero(gap <= self._reach).tolist()
+        near = np.flatnonzero(gap <= self._reach)
+        return near.tolist(), gap[near].tolist()
 
     def _link(self, i: int, j: int) -> None:
         """Pair i, j has pending events or a blocking relation: search it when either changes."""
