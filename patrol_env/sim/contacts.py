@@ -9,6 +9,8 @@ changes; pending events of the pair are invalidated by a version number.
 
 from __future__ import annotations
 
+from heapq import heappush
+
 import numpy as np
 
 from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
@@ -40,50 +42,66 @@ def trim_log(log: list, keep: int) -> int:
 class ContactSearch:
     """Pair search, refresh of changed plans, interference pauses (state lives on PatrolSim)."""
 
-    def _search_pair(self, i: int, j: int) -> None:
+    def _search_pair(self, i: int, j: int, gap: float | None = None) -> None:
         """(Re)search the first exchange and interference of pair i < j from now on.
 
         Pending events of the pair are invalidated (version bump).  A pair whose plans' bounding
         boxes are farther apart than both ranges cannot meet before either robot re-plans, so it
         is skipped after the bump (and the bump itself is skipped when nothing is pending).
+        ``gap`` is that box gap when the caller has it (any value above the reach if it only
+        knows the boxes are out of reach).
         """
         cfg = self.cfg
         if self.blocked_by[j] == i:
             self._schedule_unblock(j)
-        bi, bj = self.boxes[i], self.boxes[j]
-        gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
+        if gap is None:
+            bi, bj = self.boxes[i], self.boxes[j]
+            gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
         pending = self._pair_pending[i]
+        versions = self.pair_version[i]
         if gap > self._reach:
             if pending[j]:
-                self.pair_version[i][j] += 1
+                versions[j] += 1
                 pending[j] = 0
             return
-        pv = self.pair_version[i][j] + 1
-        self.pair_version[i][j] = pv
+        pv = versions[j] + 1
+        versions[j] = pv
         pending[j] = 0
         now = self.now
-        hi = min(self.arrival[i], self.arrival[j], cfg.duration)
+        arrival = self.arrival
+        hi = arrival[i]  # min(T_i, T_j, duration)
+        if arrival[j] < hi:
+            hi = arrival[j]
+        if cfg.duration < hi:
+            hi = cfg.duration
         if hi < now:
             return
+        links = self._links
         if gap <= cfg.comm_range:
             le = self.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
             last = min(le[i][j], le[j][i]) if self._one_sided else le[i][j]
-            lo = max(now, last + cfg.comm_timeout)
+            lo = last + cfg.comm_timeout
+            if lo < now:
+                lo = now
             if lo <= hi:
                 tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
                 if tc is not None:
-                    self._push(tc, EXCH, i, j, pv)
+                    heappush(self._heap, (tc, EXCH, i, j, next(self._seq), pv))
                     pending[j] += 1
-                    self._link(i, j)
+                    if links is not None:
+                        self._link(i, j)
         lo_block = now
         if cfg.interference and gap <= cfg.interference_distance:
-            lo = max(now, self.last_pause[j] + cfg.interference_cooldown)
+            lo = self.last_pause[j] + cfg.interference_cooldown
+            if lo < now:
+                lo = now
             if lo <= hi:
                 tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
-                    self._push(tc, INTF, j, i, pv)
+                    heappush(self._heap, (tc, INTF, j, i, next(self._seq), pv))
                     pending[j] += 1
-                    self._link(i, j)
+                    if links is not None:
+                        self._link(i, j)
                 if lo == now and self._block_within_intf:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
@@ -120,7 +138,7 @@ class ContactSearch:
     def _exchange_once(self, a: int, b: int, t: float) -> None:
         """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""
         bel = self.beliefs
-        if not np.array_equal(bel[a], bel[b]):
+        if bel[a].tobytes() != bel[b].tobytes():  # the same int8 rows: equal bytes, equal values
             oa, ob = bel[a].copy(), bel[b].copy()
             fused = self._fuse_vec(oa, ob)
             bel[a] = fused
@@ -128,11 +146,13 @@ class ContactSearch:
             i, j = min(a, b), max(a, b)  # the tracker is told in id order (as before)
             self.tracker.changed(i, oa if i == a else ob, t)
             self.tracker.changed(j, ob if j == b else oa, t)
-        i, j = min(a, b), max(a, b)
-        self.W[i, j] += 1
-        self.W[j, i] += 1
+        i, j = (a, b) if a < b else (b, a)
+        w = self.W
+        c = int(w[i, j]) + 1
+        w[i, j] = c
+        w[j, i] = c
         self._ac_cache = None
-        if self.W[i, j] == 1:  # a new pair: the 0/1 network changed
+        if c == 1:  # a new pair: the 0/1 network changed
             self._acb_cache = None
         ri, rj = self._find(i), self._find(j)
         if ri != rj:
@@ -166,17 +186,18 @@ class ContactSearch:
         n = self.n
         search = self._search_pair
         if self._links is not None:
-            pairs = set()
+            pairs: dict[tuple[int, int], float] = {}  # pair -> its box gap (INF: out of reach)
             for d in dirty:
-                for k in self._near(d):
+                near, gaps = self._near(d)
+                for k, g in zip(near, gaps):
                     if k != d:
-                        pairs.add((k, d) if k < d else (d, k))
+                        pairs[(k, d) if k < d else (d, k)] = g
                 for k in self._links[d]:
-                    pairs.add((k, d) if k < d else (d, k))
+                    pairs.setdefault((k, d) if k < d else (d, k), INF)
             dirty.clear()
             links, pend, blocked = self._links, self._pair_pending, self.blocked_by
             for i, j in sorted(pairs):
-                search(i, j)
+                search(i, j, pairs[i, j])
                 if not pend[i][j] and blocked[j] != i:
                     links[i].discard(j)
                     links[j].discard(i)
@@ -186,28 +207,34 @@ class ContactSearch:
             boxes, reach = self.boxes, self._reach
             pend, blocked = self._pair_pending, self.blocked_by
             x0, x1, y0, y1 = boxes[d]
-            for k in range(n):
-                if k == d:
-                    continue
-                i, j = (k, d) if k < d else (d, k)
-                b = boxes[k]
+            for k, b in enumerate(boxes):  # d's own box always passes the test
                 if (b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach
-                        or y0 - b[3] > reach) and not pend[i][j] and blocked[j] != i:
+                        or y0 - b[3] > reach):
+                    if k < d:
+                        if pend[k][d] or blocked[d] == k:
+                            search(k, d, INF)
+                    elif pend[d][k] or blocked[k] == d:
+                        search(d, k, INF)
                     continue
-                search(i, j)
+                if k < d:
+                    search(k, d, max(b[0] - x1, x0 - b[1], b[2] - y1, y0 - b[3]))
+                elif k > d:
+                    search(d, k, max(b[0] - x1, x0 - b[1], b[2] - y1, y0 - b[3]))
             return
         pairs = sorted({(min(d, k), max(d, k)) for d in dirty for k in range(n) if k != d})
         for i, j in pairs:
             search(i, j)
         dirty.clear()
 
-    def _near(self, d: int) -> list[int]:
-        """Robots whose plan box is within ``_reach`` of robot d's box (d included): the
-        same box gap as :meth:`_search_pair`, for all robots at once."""
+    def _near(self, d: int) -> tuple[list[int], list[float]]:
+        """Robots whose plan box is within ``_reach`` of robot d's box (d included), and their
+        gaps: the same box gap as :meth:`_search_pair` (the same float operations), for all
+        robots at once."""
         x0, x1, y0, y1 = self._box_cols
         b = self.boxes[d]
         gap = np.maximum(np.maximum(x0 - b[1], b[0] - x1), np.maximum(y0 - b[3], b[2] - y1))
-        return np.flatnonzero(gap <= self._reach).tolist()
+        near = np.flatnonzero(gap <= self._reach)
+        return near.tolist(), gap[near].tolist()
 
     def _link(self, i: int, j: int) -> None:
         """Pair i, j has pending events or a blocking relation: search it when either changes."""
@@ -309,13 +336,21 @@ class Blocking:
         self.plan[h] = [(t, INF, *position(self.plan[h], t), 0.0, 0.0)]
         self.arrival[h] = INF
         self.blocked_by[h] = l_
+        self.block_exit[h] = INF  # not known yet: the pair search below finds it
         self._link(l_, h)
         self.blocks[h] += 1
         self.version[h] += 1
         self._dirty.add(h)
 
     def _schedule_unblock(self, h: int) -> None:
-        """(Re)compute when blocked robot h may go on, from its blocker's current plan."""
+        """(Re)compute when blocked robot h may go on, from its blocker's current plan.
+
+        Once the exit time is found and has passed, the blocker has cleared h's stop: the
+        pending ``UNBLOCK`` stands whatever the blocker does next (a new search from now would
+        find a later exit and postpone h's resume).
+        """
+        if self.block_exit[h] <= self.now:
+            return
         cfg = self.cfg
         l_ = self.blocked_by[h]
         x, y = self.plan[h][-1][2], self.plan[h][-1][3]
@@ -324,6 +359,7 @@ class Blocking:
         # the stop is at the clearance (up to rounding): the blocker must get strictly farther
         r2 = self._c2 * (1.0 + 1e-9)
         te = first_exit(self.plan[l_], x, y, self.now, hi, r2) if hi >= self.now else None
+        self.block_exit[h] = INF if te is None else te
         if te is not None:
             self._push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, self.block_version[h])
 
