@@ -82,6 +82,16 @@ def test_complete_graph_connectivity():
     assert abs(M.algebraic_connectivity(W, normalized=True) - 4 / 3) < 1e-12
 
 
+def assert_tracker_exact(tr, b, truth, q):
+    """The incremental tracker's values equal the reference functions on beliefs b."""
+    assert tr.totals() == M.belief_counts(b, truth)
+    assert abs(tr.f_score - M.f_score(b, truth)) < 1e-12
+    assert abs(tr.system_error - M.system_error(b, truth)) < 1e-12
+    assert tr.robots_in_consensus == M.robots_in_consensus(b, truth)
+    assert abs(tr.f_score_quorum() - M.f_score_quorum(b, truth, q)) < 1e-12
+    assert tr.fp_consensus() == int(np.count_nonzero(M.positive_consensus(b, q) & (truth == 0)))
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**31 - 1))
 def test_tracker_matches_reference(seed):
@@ -107,12 +117,7 @@ def test_tracker_matches_reference(seed):
             b[j] = f
             tr.changed(int(i), oi, t)
             tr.changed(int(j), oj, t)
-        assert tr.totals() == M.belief_counts(b, truth)
-        assert abs(tr.f_score - M.f_score(b, truth)) < 1e-12
-        assert abs(tr.system_error - M.system_error(b, truth)) < 1e-12
-        assert tr.robots_in_consensus == M.robots_in_consensus(b, truth)
-        assert abs(tr.f_score_quorum() - M.f_score_quorum(b, truth, q)) < 1e-12
-        assert tr.fp_consensus() == int(np.count_nonzero(M.positive_consensus(b, q) & (truth == 0)))
+        assert_tracker_exact(tr, b, truth, q)
 
 
 @settings(max_examples=40, deadline=None)
@@ -147,12 +152,7 @@ def test_tracker_matches_reference_under_every_belief_rule(seed, update, fusion)
             b[c] = f
             tr.changed(a, oa, t)
             tr.changed(c, oc, t)
-        assert tr.totals() == M.belief_counts(b, truth)
-        assert abs(tr.f_score - M.f_score(b, truth)) < 1e-12
-        assert abs(tr.system_error - M.system_error(b, truth)) < 1e-12
-        assert tr.robots_in_consensus == M.robots_in_consensus(b, truth)
-        assert abs(tr.f_score_quorum() - M.f_score_quorum(b, truth, q)) < 1e-12
-        assert tr.fp_consensus() == int(np.count_nonzero(M.positive_consensus(b, q) & (truth == 0)))
+        assert_tracker_exact(tr, b, truth, q)
         assert (tr.pos == np.count_nonzero(b == 1, axis=0)).all()
 
 
