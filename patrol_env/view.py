@@ -37,7 +37,8 @@ copy it to keep a snapshot).
 ``own_idleness(i)``    (m,) ``time - last_visit_by[i]`` (robot i's own idleness)
 ``own_belief(i)``      (m,) int8 robot i's OWN ternary belief codes (-1 = 0, 0 = 1/2, +1 = 1);
                        call it only for the robot being decided (tests guard this)
-``leg_abandoned(i)``   whether deciding robot i gave up its last leg (``interference_mode="ros"``)
+``leg_abandoned(i)``   whether deciding robot i gave up its last leg (``interference_mode="ros"``,
+                       or a ``cancel``)
 =====================  ==========================================================================
 
 The one thing a policy may *do* through the view is declare the coordination messages it
@@ -47,6 +48,9 @@ reference blocks before each message it sends, ``PatrolAgent::do_send_message``)
 policies declare a per-decision count with ``ScriptedPolicy.messages_per_decision``.
 ``wait(i, seconds)`` adds a plain extra wait to robot i's pending departure (the policy's own
 processing time: DTAP's auction rounds under ``fidelity="ros"``); both are reset at departure.
+``cancel(i)`` stops a *travelling* robot i (not deciding, goal not reached; else an error): it
+brakes at ``accel`` to rest (``v^2 / (2 accel)`` of path), registers no visit and decides again
+from its rest point with ``leg_abandoned(i)`` true (``PatrolSim.cancel``; DTAG's re-target).
 """
 
 from __future__ import annotations
@@ -166,6 +170,10 @@ class CoordinationView:
     def leg_abandoned(self, i: int) -> bool:
         """Whether robot i decides because it abandoned its leg (no goal reached)."""
         return self._sim.abandoned[i]
+
+    def cancel(self, i: int) -> None:
+        """Travelling robot i cancels its goal: brakes to rest, then decides again (see above)."""
+        self._sim.cancel(i)
 
     def send(self, i: int, count: int = 1) -> None:
         """Robot i (deciding) sends ``count`` messages with its pending decision (see above)."""

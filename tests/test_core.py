@@ -189,3 +189,73 @@ def test_intermittent_anomaly_switches_truth():
     assert sim.truth.tolist() == [0, 1]
     # the robot saw vertex 1 at 12.2 s, while the anomaly was off: it believes 0 there
     assert sim.beliefs[0, 1] == -1
+
+
+def _cancel_setup(**kw):
+    """Line 0 -10- 1 -100- 2; robot 0 at 0 -> 1 (arrives 12), robot 1 at 2 -> 0 (110 m, 112 s)."""
+    env = patrol_env.make(line_graph([10.0, 100.0]), start_jitter=0.0, decision_delay=0.0,
+                          n_robots=2, start_vertices=(0, 2), interference=False, **kw)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    sim.decide(0, 1)
+    sim.decide(1, 0)
+    sim.advance()
+    return sim
+
+
+def test_cancel_brakes_to_rest_and_decides_from_the_rest_point():
+    """At t = 12 robot 1 cruises at 1 m/s, 110 * 12/112 m along its leg: braking at 0.5 m/s^2
+    covers v^2 / (2 accel) = 1 m in 2 s, so it rests at d = 1320/112 + 1 m from vertex 2 at
+    t = 14 and decides again there (no visit).  Going on to vertex 1 leaves 100 - d m: a
+    trapezoid of 100 - d + 2 s, no turn (straight on)."""
+    sim = _cancel_setup()
+    assert sim.now == pytest.approx(12.0) and sim.pending == [0]
+    sim.cancel(1)
+    sim.decide(0, 0)
+    sim.advance()
+    d = 1320.0 / 112.0 + 1.0
+    assert sim.now == pytest.approx(14.0) and sim.pending == [1]
+    assert sim.position(1) == pytest.approx((110.0 - d, 0.0))
+    assert sim.rest[1] == pytest.approx((2, 1, d)) and sim.abandoned[1]
+    assert sim.visit_count_by[1].tolist() == [0, 0, 1]  # only its start
+    assert sim.distance[1] == pytest.approx(d)
+    assert sim.cancels == [0, 1] and sim.aborted == [0, 0] and sim.interference == [0, 0]
+    sim.decide(1, 1)
+    while 1 not in sim.pending:
+        for i in sim.pending:
+            sim.decide(i, 1 if sim.vertex[i] == 0 else 0)
+        sim.advance()
+    assert sim.now == pytest.approx(14.0 + (100.0 - d) + 2.0)
+    assert sim.visit_log[-1][1:] == (1, 1) and sim.distance[1] == pytest.approx(100.0)
+
+
+def test_cancel_in_the_departure_wait_decides_again_at_once():
+    """Robot 1 waits 20 s before departing; cancelled at t = 12 it decides again at once from
+    vertex 2, having moved nowhere."""
+    env = patrol_env.make(line_graph([10.0, 100.0]), start_jitter=0.0, decision_delay=0.0,
+                          n_robots=2, start_vertices=(0, 2), interference=False)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    sim.decide(0, 1)
+    sim.wait(1, 20.0)
+    sim.decide(1, 0)
+    sim.advance()
+    assert sim.now == pytest.approx(12.0)
+    sim.cancel(1)
+    sim.decide(0, 0)
+    sim.advance()
+    assert sim.now == pytest.approx(12.0) and sim.pending == [1]
+    assert sim.rest[1] is None and sim.vertex[1] == 2 and sim.position(1) == (110.0, 0.0)
+    assert sim.distance[1] == 0.0 and sim.cancels == [0, 1]
+    sim.decide(1, 1)  # 100 m from rest: arrives 102 s later
+    while 1 not in sim.pending:
+        for i in sim.pending:
+            sim.decide(i, 1 if sim.vertex[i] == 0 else 0)
+        sim.advance()
+    assert sim.now == pytest.approx(114.0) and sim.visit_log[-1][1:] == (1, 1)
+
+
+def test_cancel_of_a_robot_that_is_not_travelling_is_an_error():
+    sim = _cancel_setup()
+    with pytest.raises(SimError, match="robot_0 cannot cancel at t=12.000: it is not travelling"):
+        sim.cancel(0)

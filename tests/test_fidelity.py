@@ -402,3 +402,48 @@ def test_plain_wait_delays_the_pending_departure():
     env.unwrapped.sim.decide(0, 1)
     with pytest.raises(SimError, match="not deciding"):
         env.unwrapped.view.wait(0, 1.0)
+
+
+def test_cancel_while_braking_for_a_ros_interference_finishes_the_braking():
+    """The head-on run plus robot 2 arriving at vertex 1 from 49 m at t = 51 (49 + 2 s): robot 1
+    brakes on [49.98, 51.98] from arc 49 to 50; cancelled at 51 it ends that braking at 50 m
+    from vertex 1 (x = 50) at 51.98 and decides there at once (no 0.5 s pause, no resend)."""
+    env = patrol_env.make(line_graph([100.0, 49.0]), n_robots=3, start_vertices=(0, 1, 2),
+                          start_jitter=0.0, interference_mode="ros", anomalies=(0,),
+                          duration=106.0)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    for i, g in enumerate((1, 0, 1)):
+        sim.decide(i, g)
+    sim.advance()
+    assert sim.now == pytest.approx(51.0) and sim.pending == [2]
+    assert sim.interference == [0, 1, 0]
+    sim.cancel(1)
+    sim.decide(2, 2)
+    sim.advance()
+    assert sim.now == pytest.approx(51.98) and sim.pending == [1]
+    assert sim.position(1) == pytest.approx((50.0, 0.0)) and sim.rest[1] == pytest.approx((1, 0, 50.0))
+    assert sim.interference == [0, 1, 0] and sim.cancels == [0, 1, 0] and sim.aborted == [0, 0, 0]
+
+
+def test_cancel_of_a_blocked_robot_abandons_at_once():
+    """As in yield_line robot 1 stops behind robot 0 at x = 9.34 (t = 10.274); robot 2 arrives
+    at vertex 3 from 15 m at t = 17, when robot 1 is cancelled: it decides at once where it
+    stands (no visit), no longer blocked."""
+    env = patrol_env.make(line_graph([10.0, 10.0, 10.0, 15.0]), n_robots=3,
+                          start_vertices=(1, 0, 4), start_jitter=0.0, interference=False,
+                          blocking="yield", action_mode="any", duration=60.0, anomalies=(0,))
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    sim.wait(0, 20.0)
+    for i, g in enumerate((3, 2, 3)):
+        sim.decide(i, g)
+    sim.advance()
+    assert sim.now == pytest.approx(17.0) and sim.pending == [2]
+    assert sim.blocked_by == [-1, 0, -1] and sim.position(1) == pytest.approx((9.34, 0.0))
+    sim.cancel(1)
+    sim.decide(2, 4)
+    sim.advance()
+    assert sim.now == pytest.approx(17.0) and sim.pending == [1]
+    assert sim.blocked_by == [-1, -1, -1] and sim.rest[1] == pytest.approx((0, 1, 9.34))
+    assert sim.cancels == [0, 1, 0] and [v for _, r, v in sim.visit_log if r == 1] == [0]

@@ -245,12 +245,15 @@ class ContactSearch:
 
     def _pause(self, h: int, t: float) -> None:
         """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""
-        if t >= self.arrival[h] or t < self.depart[h]:
+        if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
             return
         pause = self.cfg.interference_pause
         self.plan[h] = insert_pause(self.plan[h], t, pause)
         self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
         self.arrival[h] += pause
+        t_s, s_s, seg_len, seg_t = self.seg[h]
+        if t >= t_s:  # the rest of the trapezoid runs ``pause`` s later (for cancel's speed)
+            self.seg[h] = (t_s + pause, s_s, seg_len, seg_t)
         self._replanned(h, t, self.leg_end[h], ARRIVE)
 
     def _ros_stop(self, h: int, t: float) -> None:
@@ -262,7 +265,7 @@ class ContactSearch:
         The braking covers ``v^2 / (2 accel)`` of path in ``v / accel`` seconds (``v`` the true
         trapezoid speed at t), at a constant rate like every other piece of motion.
         """
-        if t >= self.arrival[h] or t < self.depart[h]:
+        if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
             return
         cfg = self.cfg
         arcs = self.leg_arcs[h]
@@ -275,6 +278,7 @@ class ContactSearch:
         kept = []  # the plan and arc pieces only need to cover [t, ...) from now on
         if tb > 0.0:
             kept.append((t, t + tb, s, s + brake))
+            self.braking[h] = kept[0]
         s_stop = s + brake
         t2 = t + tb + cfg.interference_pause
         if t2 > t + tb:
@@ -302,6 +306,11 @@ class ContactSearch:
         (arc now, ``reach``)) and its end event (ARRIVE or ABORT) for the new plan."""
         self.last_pause[h] = t
         self.interference[h] += 1
+        self._reissue(h, t, reach, kind)
+
+    def _reissue(self, h: int, t: float, reach: float, kind: int) -> None:
+        """Re-issue robot h's pass events (path points in (arc now, ``reach``)) and its end
+        event (ARRIVE or ABORT) for its new plan."""
         self.version[h] += 1
         ver = self.version[h]
         verts, cum = self.leg[h]
@@ -368,8 +377,9 @@ class Blocking:
         self.blocked_by[h] = -1
         arcs = self.leg_arcs[h]
         s = arcs[-1][2]
-        if self.leg_stops[h] > cfg.interference_resend_limit:
-            # blocked while stopping for an interference that abandons the leg: abandon now
+        if self.leg_stops[h] > cfg.interference_resend_limit or self.cancelling[h]:
+            # blocked while stopping for an interference that abandons the leg, or while
+            # braking after a cancel: abandon now
             self.leg_arcs[h] = [(t, t, s, s)]
             self.arrival[h] = t
             self.version[h] += 1

@@ -174,6 +174,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.extra_wait = [0.0] * n  # plain extra departure wait of the pending decision (s)
         self.aborted = [0] * n  # legs abandoned
         self.abandoned = [False] * n  # the pending decision follows an abandoned leg
+        self.cancelling = [False] * n  # cancelled (sim.cancel), braking to rest: ABORT next
+        self.cancels = [0] * n  # legs cancelled by sim.cancel
+        self.braking: list[tuple | None] = [None] * n  # the latest braking arc piece
         self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for
         self.block_version = [0] * n
         self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)

@@ -12,10 +12,13 @@ from __future__ import annotations
 
 from heapq import heappush
 
-from patrol_env.sim.events import ARRIVE, PASS, SimError
+from patrol_env.sim.events import ABORT, ARRIVE, PASS, SimError
 from patrol_env.sim.motion import (
     INF,
+    arc_at,
+    arc_plan,
     point_at,
+    speed_at,
     travel_time,
     turn_angle,
     turn_time,
@@ -215,14 +218,75 @@ class LegPlanner:
         a, b, d0 = self.leg_edge0[i] if k == 0 else (verts[k], verts[k + 1], 0.0)
         return a, b, d0 + (s - cum[k])
 
+    def cancel(self, i: int) -> None:
+        """Robot i (travelling) cancels its goal: it brakes at ``accel`` to rest (``v^2 / (2
+        accel)`` of path in ``v / accel`` s at a constant rate, ``v`` its true trapezoid speed
+        now, at most to where the goal counts as reached), then decides again from that rest
+        point like after an abandoned leg (ABORT; no visit, no interference counted).
+
+        Already at rest (an interference pause or stop, blocked) it decides again at once;
+        braking (a "ros" interference stop) it finishes that braking first; still in its
+        departure wait it decides again at once from where it stands.  While braking after a
+        cancel it ignores interference; a block on the way abandons at the block's end.
+        """
+        t = self.now
+        if i in self.pending or t >= self.arrival[i]:
+            raise SimError(f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
+                           f"(it is deciding or has reached its goal)")
+        if self.cancelling[i]:
+            return  # already stopping for a cancel
+        cfg = self.cfg
+        self.cancelling[i] = True
+        if self.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
+            self.blocked_by[i] = -1
+            self.block_version[i] += 1
+        x, y = self.position(i)
+        if t < self.depart[i]:  # departure wait: decide again from the same place
+            self.leg_arcs[i] = []
+            self.arrival[i] = t
+            self.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
+            self._reissue(i, t, 0.0, ABORT)
+            return
+        arcs = self.leg_arcs[i]
+        s = arc_at(arcs, t)
+        piece = next((p for p in arcs if p[0] <= t < p[1]), None)
+        if piece is None or piece[2] == piece[3]:
+            kept = [(t, t, s, s)]  # at rest
+        elif piece == self.braking[i]:
+            kept = [(t, piece[1], s, piece[3])]  # already braking: finish it
+        else:
+            t_s, _, seg_len, seg_t = self.seg[i]
+            v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
+            tb = v / cfg.accel
+            brake = min(v * v / (2.0 * cfg.accel), self.leg_end[i] - s)
+            kept = [(t, t + tb, s, s + brake)] if tb > 0.0 else [(t, t, s, s)]
+            self.braking[i] = kept[0]
+        s_stop = kept[-1][3]
+        self.leg_arcs[i] = kept
+        self.arrival[i] = kept[-1][1]
+        xys, cum = self.leg_xys[i], self.leg[i][1]
+        plan = arc_plan(kept, xys, cum)
+        plan.append((self.arrival[i], INF, *point_at(xys, cum, s_stop), 0.0, 0.0))
+        self.plan[i] = plan
+        self._reissue(i, t, s_stop, ABORT)
+
     def _abort(self, i: int, t: float) -> None:
         """Robot i abandons its leg where it stopped: it decides again, no visit registered."""
+        self.abandoned[i] = True
+        if self.cancelling[i]:
+            self.cancelling[i] = False
+            self.cancels[i] += 1
+            if not self.leg_arcs[i]:  # cancelled in its departure wait: stands where it was
+                self.travel[i] = 0.0
+                self.pending.append(i)
+                self.pending.sort()
+                return
+        else:
+            self.aborted[i] += 1
         s = self.leg_arcs[i][-1][3]
         self.rest[i] = self.rest_at(i, s)
         self.distance[i] += s
         self.travel[i] = 0.0
-        self.aborted[i] += 1
-        self.abandoned[i] = True
         self.pending.append(i)
         self.pending.sort()
 
