@@ -29,15 +29,18 @@ DTAG (Dynamic Task Assignment, Greedy)
     ``TABLE(i, G_i with G(goal) = 0, goal)`` (its own table keeps ``G_i(goal)``).  Every other
     robot k receives it: ages ``G_k`` to now and takes the element-wise min.  Conflict: if the
     announced goal equals k's effective goal (its plan, else the goal it is travelling to), k
-    re-decides "as if at that goal".  In patrolling_sim the receiver recomputes its next vertex
-    from its current goal and is sent there at once (it changes goal mid-travel); here a robot
-    acts only at arrivals, so k computes, at the instant of the message, the argmax of U with
-    ``cur`` = the vertex it is travelling to (excluding that vertex and the announced one) and
-    stores it as its *plan*: at its arrival (where the env makes it visit the conflicted vertex,
-    which the reference robot would skip) it heads for the plan without re-deciding, unless a
-    later announcement conflicts with the plan, which re-plans again.  The re-decision is not
-    broadcast (a choice: tables go out only at decisions; the plan is announced, zeroed, when
-    the robot departs for it).  A robot that is waiting to decide at this instant, without a
+    re-decides "as if at that goal" (``DTAGreedy_Agent.cpp:295-302``): it computes, at the
+    instant of the message, the argmax of U with ``cur`` = the contested vertex (excluding it)
+    from its own table.  With ``retarget=True`` (default) a travelling k cancels its leg at
+    once (``view.cancel``: it brakes to rest, no visit) and, at rest, heads for that goal from
+    its rest point without re-deciding and without a TABLE or a declared message (the
+    reference sends no broadcast at a re-target); a conflict on the new goal while it brakes
+    re-plans again.  A k that is deciding at this instant (already chosen), or, with
+    ``retarget=False``, any k, stores the goal as its *plan*: at its arrival (where the env
+    makes it visit the contested vertex, which the reference robot would skip) it heads for
+    the plan without re-deciding, unless a later announcement conflicts with the plan, which
+    re-plans again (from the vertex it travels to).  The plan is announced, zeroed, when the
+    robot departs for it.  A robot that is waiting to decide at this instant, without a
     plan, does not re-plan (its own decision will see the zero).  At t = 0 every robot decides
     in id order, each knowing only the announcements of the lower ids.
     Zeroing makes an announced vertex unattractive but does not forbid it: when every other
@@ -55,6 +58,9 @@ above, all at the delivery instant (applied, in time order, before the decisions
 ``act`` call, which are at or after it).  DTAG applies each message inside its callback
 (``DTAGreedy_Agent::receive_results``, DTAGreedy_Agent.cpp:259-303), not through a polled flag,
 so no message is lost.  No TABLE is sent after an abandoned leg (``onGoalNotComplete``).
+A re-target on a delayed TABLE cancels the receiver's leg at the ``act`` call that applies
+the TABLE (the first decision instant at or after the delivery: the env wakes the policy only
+at decisions), with the new goal computed from the table as of the delivery.
 
 Neither algorithm draws random numbers, so with the env's deterministic motion the trajectories
 (and idleness) do not depend on the seed; the seed changes only the sensor noise.
@@ -115,6 +121,10 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         # "global": a TABLE reaches the others at once; "tables": after the sender's
         # message_delay; None: "tables" under fidelity "ros"/"fork" (module docstring, "Delivery")
         "delivery": None,
+        # a conflict on a travelling robot's goal cancels its leg (view.cancel) and sends it to
+        # the re-planned goal from its rest point (DTAGreedy_Agent.cpp:295-302); False: it
+        # travels on to the contested vertex and leaves for the plan on arrival
+        "retarget": True,
     }
 
     def on_reset(self) -> None:
@@ -128,6 +138,8 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.plan: list[int | None] = [None] * self.n
         self.announcements: list[tuple[float, int, int]] = []  # (t, sender, goal) sent
         self.redecisions = 0
+        self.retargets = 0  # legs cancelled on a conflict (retarget)
+        self._cancelled = [False] * self.n  # cancelled: the next decision takes the plan
         self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
         self._tables = self.delivery_used == "tables"
         self._delay = float(self.view.config.message_delay)
@@ -155,6 +167,14 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         cur = int(self.view.vertex[i])
         tab = self.tables[i]
         tab.age(t, self.growth_rate)
+        if self._cancelled[i]:  # at rest after a re-target: head for the plan, no TABLE
+            self._cancelled[i] = False
+            goal = self.plan[i]
+            self.plan[i] = None
+            if goal is None or goal == cur:
+                goal = _first_max(self.utility(i, cur))
+            self.heading[i] = goal
+            return goal
         tab.g[cur] = 0.0
         goal = self.plan[i]
         if goal is None or goal == cur:
@@ -181,12 +201,24 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         if waiting and self.plan[k] is None:
             return
         effective = self.plan[k] if self.plan[k] is not None else self.heading[k]
-        if effective == goal:
-            at = self.heading[k]  # where k stands at its next decision
-            u = self.utility(k, at)
-            u[goal] = -INF
+        if effective != goal:
+            return
+        self.redecisions += 1
+        travelling = k not in self.view.deciding
+        if self.retarget and (self._cancelled[k] or travelling):
+            # DTAGreedy_Agent.cpp:295-302: cancelGoal, current_vertex = the contested vertex,
+            # next_vertex from it (compute_next_vertex zeroes it: the TABLE already did)
+            u = self.utility(k, goal)
             self.plan[k] = _first_max(u) if np.isfinite(u.max()) else None
-            self.redecisions += 1
+            if not self._cancelled[k]:
+                self._cancelled[k] = True
+                self.retargets += 1
+                self.view.cancel(k)
+            return
+        at = self.heading[k]  # where k stands at its next decision
+        u = self.utility(k, at)
+        u[goal] = -INF
+        self.plan[k] = _first_max(u) if np.isfinite(u.max()) else None
 
 
 __all__ = ["DynamicTaskAssignmentAuction", "DynamicTaskAssignmentGreedy"]

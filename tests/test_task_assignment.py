@@ -173,3 +173,44 @@ def test_cumberland_episode_visits_every_vertex(name):
     out = patrol_env.rollout(env, baselines.make(name), seed=0)
     assert out["complete_cycles"] >= 2
     assert None not in out["vertex_mean_interval"]
+
+
+@pytest.mark.parametrize("retarget", [True, False])
+def test_dtag_retarget_cancels_the_leg_to_the_contested_vertex(retarget):
+    """Line 0, 41, 44, 48 m; robot 0 at vertex 0, robot 1 at vertex 3, start_weight 0.
+
+    t = 0: robot 0 U(1) = 100 - 0.75 * 41 = 69.25 > U(2) = 67 -> 1; robot 1 (G(1) = 0 from
+    robot 0's TABLE) U(2) = 100 - 3 = 97 -> 2.  t = 6.2 (0.2 + 4 + 2): robot 1 at 2, G = [6.2,
+    6.2, 0, 6.2]: U(1) = 6.2 - 2.25 = 3.95 > U(3) = 3.2 -> 1, robot 0's goal.  Robot 0 (G =
+    [6.2, 0, 0, 6.2] after the TABLE) re-plans from 1: U(0) = 6.2 - 30.75, U(2) = -2.25,
+    U(3) = 6.2 - 5.25 = 0.95 -> 3.  With retarget it cancels at once: cruising at 1 m/s at arc
+    41 * 6/43 m (departed 0.2, 43 s leg), it brakes 1 m in 2 s and decides at t = 8.2 there,
+    heading for 3, sending no TABLE; it never reaches vertex 1.  Without, it visits 1 at 43.2.
+    """
+    pol = DynamicTaskAssignmentGreedy(start_weight=0.0, retarget=retarget)
+    env, obs, infos = start(line([0.0, 41.0, 44.0, 48.0]), [0, 3], pol, duration=60.0)
+    view = env.unwrapped.view
+    assert pol.act(obs, infos) == {"robot_0": 1, "robot_1": 2}
+    obs, _, _, _, infos = env.step({"robot_0": 1, "robot_1": 2})
+    assert view.time == pytest.approx(6.2) and view.deciding == (1,)
+    acts = pol.act(obs, infos)
+    assert acts["robot_1"] == 1 and pol.plan[0] == 3
+    obs, _, _, _, infos = env.step(acts)
+    if retarget:
+        assert view.time == pytest.approx(8.2) and view.deciding == (0,)
+        assert view.leg_abandoned(0)
+        assert view.position(0) == pytest.approx((41.0 * 6.0 / 43.0 + 1.0, 0.0))
+        n_sent = len(pol.announcements)
+        acts = pol.act(obs, infos)
+        assert acts["robot_0"] == 3
+        assert len(pol.announcements) == n_sent and pol.retargets == 1
+        obs, _, _, _, infos = env.step(acts)
+    while env.agents:
+        obs, _, _, _, infos = env.step(pol.act(obs, infos))
+    visits0 = [(t, v) for t, r, v in view.visit_log if r == 0]
+    if retarget:
+        assert all(v != 1 for _, v in visits0)
+        assert env.unwrapped.sim.cancels[0] == pol.retargets >= 1
+    else:
+        assert (pytest.approx(43.2), 1) in [(t, v) for t, v in visits0]
+        assert env.unwrapped.sim.cancels == [0, 0]
