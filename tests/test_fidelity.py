@@ -447,3 +447,46 @@ def test_cancel_of_a_blocked_robot_abandons_at_once():
     assert sim.now == pytest.approx(17.0) and sim.pending == [1]
     assert sim.blocked_by == [-1, -1, -1] and sim.rest[1] == pytest.approx((0, 1, 9.34))
     assert sim.cancels == [0, 1, 0] and [v for _, r, v in sim.visit_log if r == 1] == [0]
+
+
+@pytest.mark.parametrize("options", [dict(fidelity="ros", blocking="yield"),
+                                     dict(fidelity="graph", interference_mode="pause")])
+def test_no_cancel_teleports_a_robot(options, monkeypatch):
+    """Random walks with a random travelling robot's leg cancelled at every decision instant:
+    every plan change (cancel, abandon, the new leg from the rest point) starts where the
+    robot is."""
+    import numpy as np
+
+    from patrol_env.sim.contacts import ContactSearch
+    from patrol_env.sim.motion import position
+
+    saved: dict[int, list] = {}
+    checked = [0]
+    orig = ContactSearch._refresh
+
+    def refresh(self):
+        for d in self._dirty:
+            if d in saved and self.now > 0:
+                old = position(saved[d], self.now)
+                assert position(self.plan[d], self.now) == pytest.approx(old, abs=1e-6), \
+                    (d, self.now)
+                checked[0] += 1
+        orig(self)
+        saved.clear()
+        saved.update({i: list(p) for i, p in enumerate(self.plan)})
+
+    monkeypatch.setattr(ContactSearch, "_refresh", refresh)
+    env = patrol_env.make("office", n_robots=8, duration=900.0, **options)
+    sim = env.unwrapped.sim
+    nb = env.unwrapped.graph.neighbors
+    rng = np.random.default_rng(5)
+    sim.reset(np.random.default_rng(5))
+    while not sim.done:
+        k = int(rng.integers(sim.n))
+        if k not in sim.pending and sim.now < sim.arrival[k] and not sim.cancelling[k]:
+            sim.cancel(k)
+        for i in list(sim.pending):
+            n = nb[sim.vertex[i]]
+            sim.decide(i, n[int(rng.integers(len(n)))])
+        sim.advance()
+    assert sum(sim.cancels) > 50 and checked[0] > 100

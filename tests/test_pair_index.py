@@ -8,7 +8,7 @@ import pytest
 import patrol_env
 
 
-def _episode(index: bool, seed: int, **options) -> tuple[dict, list, int]:
+def _episode(index: bool, seed: int, cancel: bool = False, **options) -> tuple[dict, list, int]:
     env = patrol_env.make("grid", **options)
     sim = env.unwrapped.sim
     sim.index_from = 2 if index else 10**9
@@ -17,11 +17,15 @@ def _episode(index: bool, seed: int, **options) -> tuple[dict, list, int]:
     sim.reset(np.random.default_rng(seed))
     assert (sim._links is not None) == index
     while not sim.done:
+        if cancel:  # at every decision instant, cancel one random travelling robot's leg
+            k = int(rng.integers(sim.n))
+            if k not in sim.pending and sim.now < sim.arrival[k] and not sim.cancelling[k]:
+                sim.cancel(k)
         for i in list(sim.pending):
             n = nb[sim.vertex[i]]
             sim.decide(i, n[int(rng.integers(len(n)))])
         sim.advance()
-    return sim.summary(), list(sim.exchange_log), sum(sim.blocks)
+    return sim.summary(), list(sim.exchange_log), sum(sim.blocks) + 1000 * sum(sim.cancels)
 
 
 @pytest.mark.parametrize("options", [
@@ -37,3 +41,18 @@ def test_index_matches_full_search(options):
         assert a == b
         assert a[0]["exchanges"] > 0 and a[0]["interference"] > 0
         assert a[2] > 0 or options.get("blocking") != "yield"
+
+
+@pytest.mark.parametrize("options", [
+    dict(fidelity="graph"),
+    dict(fidelity="ros", blocking="yield", comm_range=3.0),
+    dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
+])
+def test_index_matches_full_search_with_cancels(options):
+    """Legs cancelled at random (sim.cancel: braking, then a new leg from the rest point) keep
+    the pair index and the full search in step: the same episode either way."""
+    for seed in range(2):
+        a = _episode(True, seed, cancel=True, n_robots=24, duration=600.0, **options)
+        b = _episode(False, seed, cancel=True, n_robots=24, duration=600.0, **options)
+        assert a == b
+        assert a[2] >= 1000 * 50 and a[0]["exchanges"] > 0
