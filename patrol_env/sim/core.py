@@ -11,8 +11,8 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
    ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
    initiates one, ``a`` first: :meth:`ContactSearch._exchange`);
 5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range;
-6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up) and
-   must decide again, no visit registered;
+6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
+   at rest after :meth:`LegPlanner.cancel`) and must decide again, no visit registered;
 7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
 8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``.
 
