@@ -11,8 +11,8 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
    ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
    initiates one, ``a`` first: :meth:`ContactSearch._exchange`);
 5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range;
-6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up) and
-   must decide again, no visit registered;
+6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
+   at rest after :meth:`LegPlanner.cancel`) and must decide again, no visit registered;
 7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
 8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``.
 
@@ -174,6 +174,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.extra_wait = [0.0] * n  # plain extra departure wait of the pending decision (s)
         self.aborted = [0] * n  # legs abandoned
         self.abandoned = [False] * n  # the pending decision follows an abandoned leg
+        self.cancelling = [False] * n  # cancelled (sim.cancel), braking to rest: ABORT next
+        self.cancels = [0] * n  # legs cancelled by sim.cancel
+        self.braking: list[tuple | None] = [None] * n  # the latest braking arc piece
         self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for
         self.block_version = [0] * n
         self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
