@@ -94,8 +94,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 max_seconds=args.max_minutes * 60.0 if args.max_minutes else None,
                 policy=args.policy, maps=maps, max_vertices=args.max_vertices,
                 metric=args.metric,
-                view_options={"reward_sq_weight": args.reward_sq_weight}
-                if args.reward_sq_weight else None, init_model=args.init_model)
+                view_options={k: v for k, v in (("reward_sq_weight", args.reward_sq_weight),
+                                                ("reward_visit_bonus", args.reward_visit_bonus))
+                              if v} or None, init_model=args.init_model)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
     if res.last_metrics:
@@ -168,6 +169,9 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--reward-sq-weight", type=float, default=0.0,
                    help="decision-view term: minus this weight times the squared-idleness "
                         "integral")
+    t.add_argument("--reward-visit-bonus", type=float, default=0.0,
+                   help="decision-view term: + this many s^2 of idleness integral per visit "
+                        "(agents.PatrolDecisionEnv reward_visit_bonus)")
     t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",

@@ -67,6 +67,18 @@ research choice aimed at the worst interval, not a metric of the paper).  Comput
 last-visit times before and after the step: exact when every vertex is visited at most once
 inside a step (in the neighbour action mode a visit is an arrival, which ends the step).
 
+``reward_visit_bonus=b`` (default 0; b in s^2) adds a second team term of the view, at the same
+place: ``+ b / (m s^2)`` per visit the simulator registers in the step (``sim.n_visits``), i.e.
+each visit is credited as ``b`` s^2 of one vertex's idleness integral, the unit of the plain
+``reward="idleness"`` term (``-1/(m s^2) * integral of sum_v idleness dt``).  It aims at the
+paper's average idleness (the mean over vertices of each vertex's mean revisit interval, about
+``T / k_v`` for ``k_v`` visits in ``T`` s), which falls as visits get more frequent and which the
+time-averaged integral does not target.  Choice of ``b`` (docs/agents.md): near a regime with
+time-averaged idleness ``TAI`` and average idleness ``AI``, one more visit lowers ``AI`` by about
+``AI^2 / (m T)``, so with ``b = TAI * AI`` a 1 % drop of the average idleness earns as much as a
+1 % drop of the time-averaged idleness (the two terms have equal weight on relative changes).
+A research option, not a metric of the paper.
+
 Episode End
 -----------
 * Termination: never.
@@ -142,6 +154,7 @@ class PatrolDecisionEnv(gym.Env):
         time_gamma: discount per simulated second applied inside a returned reward (0 < g <= 1).
         average_reward: subtract the running reward rate times the step duration.
         reward_sq_weight: weight of the squared-idleness team term (see Rewards).
+        reward_visit_bonus: per-visit team term, in s^2 of idleness integral (see Rewards).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -151,7 +164,8 @@ class PatrolDecisionEnv(gym.Env):
 
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
                  time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
-                 reward_sq_weight: float = 0.0, render_mode: str | None = None, config: Any = None, maps: Any = None,
+                 reward_sq_weight: float = 0.0, reward_visit_bonus: float = 0.0,
+                 render_mode: str | None = None, config: Any = None, maps: Any = None,
                  **options: Any) -> None:
         if attribution not in ATTRIBUTIONS:
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
@@ -161,6 +175,10 @@ class PatrolDecisionEnv(gym.Env):
                 and reward_sq_weight >= 0):
             raise ValueError(f"reward_sq_weight={reward_sq_weight!r}: must be a finite number "
                              f">= 0")
+        if not (isinstance(reward_visit_bonus, (int, float)) and np.isfinite(reward_visit_bonus)
+                and reward_visit_bonus >= 0):
+            raise ValueError(f"reward_visit_bonus={reward_visit_bonus!r}: must be a finite "
+                             f"number >= 0 (s^2 of idleness integral per visit)")
         if config is not None:
             options["config"] = config
         self._options = dict(options)
@@ -178,6 +196,7 @@ class PatrolDecisionEnv(gym.Env):
         self.time_gamma = float(time_gamma)
         self.average_reward = bool(average_reward)
         self.reward_sq_weight = float(reward_sq_weight)
+        self.reward_visit_bonus = float(reward_visit_bonus)
         self.reward_rate = 0.0
         self._episodes = 0
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
@@ -332,12 +351,16 @@ class PatrolDecisionEnv(gym.Env):
         par.apply_goals(self._goals)
         if self.reward_sq_weight:
             t0, lv0 = float(par.sim.now), np.array(par.sim.last_visit, dtype=float)
+        visits0 = par.sim.n_visits
         dt, r = par.advance()
         t = float(par.view.time)
         if self.reward_sq_weight:
             r = r - self.reward_sq_weight * squared_idleness_integral(
                 lv0, np.asarray(par.sim.last_visit, dtype=float), t0, float(par.sim.now)) / (
                 self.m * self.config.idleness_scale ** 3)
+        if self.reward_visit_bonus:
+            r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
+                self.m * self.config.idleness_scale ** 2)
         if self.average_reward:
             self._ep_reward += float(r.sum())
             r = r - self.reward_rate * dt

@@ -139,8 +139,9 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
 
 
 def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
-    """--fidelity and --reward-sq-weight reach the saved env config; --init-model continues
-    the saved model (its weights, not a fresh network); evaluate --fidelity overrides it."""
+    """--fidelity, --reward-sq-weight and --reward-visit-bonus reach the saved env config;
+    --init-model continues the saved model (its weights, not a fresh network); evaluate
+    --fidelity overrides it."""
     import torch
     from sb3_contrib import MaskablePPO
 
@@ -148,10 +149,11 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
     common = ["train", "--map", "ring", "--robots", "2", "--timesteps", "256", "--duration",
               "100", "--no-progress", "--checkpoint-every", "0"]
     assert cli_main([*common, "--fidelity", "ros", "--reward-sq-weight", "0.5",
-                     "--out", str(first)]) == 0
+                     "--reward-visit-bonus", "30", "--out", str(first)]) == 0
     meta = json.loads((first / "env_config.json").read_text())
     assert meta["patrol_config"]["fidelity"] == "ros"
     assert meta["view"]["reward_sq_weight"] == 0.5
+    assert meta["view"]["reward_visit_bonus"] == 30.0
     assert cli_main([*common, "--fidelity", "ros", "--init-model", str(first / "model.zip"),
                      "--seed", "1", "--out", str(second)]) == 0
     a = MaskablePPO.load(str(first / "model.zip"), device="cpu").policy.state_dict()

@@ -269,3 +269,40 @@ def test_squared_idleness_term_integrates_the_squared_idleness_of_the_visit_log(
     assert got == pytest.approx((20 ** 3 - 10 ** 3) / 3 + (15 ** 3 - 10 ** 3) / 3 + 5 ** 3 / 3)
     with pytest.raises(ValueError, match="reward_sq_weight"):
         PatrolDecisionEnv(star(), reward_sq_weight=-1.0)
+
+
+def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
+    """reward_visit_bonus=b: + b / (m * scale^2) per visit, a team term (every robot gets it).
+    By hand: one robot shuttles on a single 10 m edge (m = 2, scale 100, b = 100, so c =
+    0.005 per visit), reward "none", 35 s: it decides at 0, then at each arrival (a visit;
+    about 12.6 s per leg with the graph fidelity's acceleration), so the served rewards are
+    0 (first decision), then c per decision (the visit that ended the previous leg)."""
+    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_visit_bonus=100.0,
+                            n_robots=1, duration=35.0, start_vertices=[0])
+    _, info = env.reset(seed=0)
+    visits0 = env.par.sim.n_visits
+    rewards, times = [], []
+    while True:
+        times.append(info["time"])
+        (goal,) = np.flatnonzero(env.action_masks())  # the other end of the edge
+        _, r, _, trunc, info = env.step(goal)
+        rewards.append(r)
+        if trunc:
+            break
+    c = 100.0 / (2 * 100.0 ** 2)
+    assert len(times) == 3 and times[0] == 0.0 and 10.0 < times[1] < times[2] < 35.0
+    assert env.par.sim.n_visits - visits0 == 2
+    assert rewards == pytest.approx([0.0, c, c], abs=1e-12)
+    # a random episode with three robots on the star: the rewards sum to n * c * (visits
+    # registered after t = 0), counted from the visit log
+    b = 250.0
+    env = PatrolDecisionEnv(star(), reward="none", reward_visit_bonus=b, record_series=True,
+                            **OPTS)
+    rec, _ = run_view(env)
+    visits = np.asarray(env.par.record()["visits"], dtype=float).reshape(-1, 3)
+    later = int((visits[:, 0] > 0).sum())
+    assert later > 10
+    total = sum(d["reward"] for d in rec)
+    assert total == pytest.approx(3 * later * b / (env.m * 100.0 ** 2), rel=1e-12)
+    with pytest.raises(ValueError, match="reward_visit_bonus"):
+        PatrolDecisionEnv(star(), reward_visit_bonus=-1.0)
