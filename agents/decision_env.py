@@ -74,10 +74,12 @@ each visit is credited as ``b`` s^2 of one vertex's idleness integral, the unit 
 paper's average idleness (the mean over vertices of each vertex's mean revisit interval, about
 ``T / k_v`` for ``k_v`` visits in ``T`` s), which falls as visits get more frequent and which the
 time-averaged integral does not target.  Choice of ``b`` (docs/agents.md): near a regime with
-time-averaged idleness ``TAI`` and average idleness ``AI``, one more visit lowers ``AI`` by about
-``AI^2 / (m T)``, so with ``b = TAI * AI`` a 1 % drop of the average idleness earns as much as a
-1 % drop of the time-averaged idleness (the two terms have equal weight on relative changes).
-A research option, not a metric of the paper.
+time-averaged idleness ``TAI`` and average idleness ``AI`` where every vertex is visited about
+equally often, one more visit lowers ``AI`` by about ``AI^2 / (m T)``, so with ``b = TAI * AI``
+a 1 % drop of the average idleness earns as much as a 1 % drop of the time-averaged idleness.
+The bonus is the same for every visit, while the metric's gain from a visit to v grows with v's
+mean interval squared (measured on cumberland: more visits, a higher average idleness;
+docs/agents.md).  A research option, not a metric of the paper.
 
 Episode End
 -----------
