@@ -95,7 +95,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 policy=args.policy, maps=maps, max_vertices=args.max_vertices,
                 metric=args.metric,
                 view_options={k: v for k, v in (("reward_sq_weight", args.reward_sq_weight),
-                                                ("reward_visit_bonus", args.reward_visit_bonus))
+                                                ("reward_visit_bonus", args.reward_visit_bonus),
+                                                ("reward_interval_weight",
+                                                 args.reward_interval_weight))
                               if v} or None, init_model=args.init_model)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
@@ -172,6 +174,10 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--reward-visit-bonus", type=float, default=0.0,
                    help="decision-view term: + this many s^2 of idleness integral per visit "
                         "(agents.PatrolDecisionEnv reward_visit_bonus)")
+    t.add_argument("--reward-interval-weight", type=float, default=0.0,
+                   help="decision-view term: minus this weight times T/s^2 times the average "
+                        "idleness, paid per visit as the change of the vertex's mean interval "
+                        "(agents.PatrolDecisionEnv reward_interval_weight)")
     t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",

@@ -81,6 +81,26 @@ The bonus is the same for every visit, while the metric's gain from a visit to v
 mean interval squared (measured on cumberland: more visits, a higher average idleness;
 docs/agents.md).  A research option, not a metric of the paper.
 
+``reward_interval_weight=w`` (default 0; dimensionless) is the metric-matched replacement: a
+team term whose episode sum is exactly ``-w * T / s^2`` times the code's average idleness
+(T = ``duration``; ``summarize_intervals``: the mean over vertices of each vertex's mean revisit
+interval, a vertex with no interval yet counting 0 instead of being left out), the same scale
+as the plain term, whose episode sum is ``-T / s^2`` times the time-averaged idleness.  Each
+visit of v that closes an interval ``iv`` changes v's running mean interval ``g_v = S_v / c_v``
+(S_v the sum of its c_v intervals) by ``(iv - g_v) / (c_v + 1)`` (by ``iv`` for its first
+interval), and the term pays ``-w * T / (m s^2)`` times that change: a visit that comes before
+v's mean interval has elapsed earns, a late one costs, and the changes telescope to the final
+per-vertex means.  Why not a per-visit bonus of the metric's marginal ``g_v^2 / (m T)``: that
+marginal holds for one extra visit with everything else fixed, but summed over an episode a
+steady policy that revisits v every g s collects ``(T / g) * g^2 / (m T) = g / m``, which *grows*
+with g (the same holds with the just-completed interval in place of g_v, and it also pays for
+uneven gaps); an RL return built from it rewards longer intervals.  Choice of ``w``
+(docs/agents.md): the return is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant,
+so a 1 % change of AI weighs as much as a 1 % change of TAI when ``w = TAI / AI``; with the two
+targets, SEBS's TAI and CBLS's AI on cumberland, ``w = 39.26 / 58.34 = 0.673``.  Exact for the
+visits the simulator registers (each step reads them from ``sim.visit_log``).  A research
+option, not a metric of the paper.
+
 Episode End
 -----------
 * Termination: never.
@@ -157,6 +177,7 @@ class PatrolDecisionEnv(gym.Env):
         average_reward: subtract the running reward rate times the step duration.
         reward_sq_weight: weight of the squared-idleness team term (see Rewards).
         reward_visit_bonus: per-visit team term, in s^2 of idleness integral (see Rewards).
+        reward_interval_weight: weight of the average-idleness team term (see Rewards).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -167,7 +188,8 @@ class PatrolDecisionEnv(gym.Env):
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
                  time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
                  reward_sq_weight: float = 0.0, reward_visit_bonus: float = 0.0,
-                 render_mode: str | None = None, config: Any = None, maps: Any = None,
+                 reward_interval_weight: float = 0.0, render_mode: str | None = None,
+                 config: Any = None, maps: Any = None,
                  **options: Any) -> None:
         if attribution not in ATTRIBUTIONS:
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
@@ -181,6 +203,10 @@ class PatrolDecisionEnv(gym.Env):
                 and reward_visit_bonus >= 0):
             raise ValueError(f"reward_visit_bonus={reward_visit_bonus!r}: must be a finite "
                              f"number >= 0 (s^2 of idleness integral per visit)")
+        if not (isinstance(reward_interval_weight, (int, float))
+                and np.isfinite(reward_interval_weight) and reward_interval_weight >= 0):
+            raise ValueError(f"reward_interval_weight={reward_interval_weight!r}: must be a "
+                             f"finite number >= 0 (dimensionless)")
         if config is not None:
             options["config"] = config
         self._options = dict(options)
@@ -199,6 +225,7 @@ class PatrolDecisionEnv(gym.Env):
         self.average_reward = bool(average_reward)
         self.reward_sq_weight = float(reward_sq_weight)
         self.reward_visit_bonus = float(reward_visit_bonus)
+        self.reward_interval_weight = float(reward_interval_weight)
         self.reward_rate = 0.0
         self._episodes = 0
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
@@ -280,6 +307,8 @@ class PatrolDecisionEnv(gym.Env):
         self.decision_counts[:] = 0
         self._done = False
         self._ep_reward = 0.0
+        if self.reward_interval_weight:
+            self._reset_intervals()
         self._new_instant()
         return self._observation(), {"robot": self._current, "time": self._time,
                                      "action_mask": self.action_masks().copy()}
@@ -363,6 +392,9 @@ class PatrolDecisionEnv(gym.Env):
         if self.reward_visit_bonus:
             r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
                 self.m * self.config.idleness_scale ** 2)
+        if self.reward_interval_weight:
+            r = r - self.reward_interval_weight * self.config.duration * self._interval_change(
+                par.sim.n_visits - visits0) / (self.m * self.config.idleness_scale ** 2)
         if self.average_reward:
             self._ep_reward += float(r.sum())
             r = r - self.reward_rate * dt
@@ -388,6 +420,37 @@ class PatrolDecisionEnv(gym.Env):
                                                                            + rate)
                 self._episodes += 1
         return out
+
+    def _reset_intervals(self) -> None:
+        """Start the per-vertex interval sums of ``reward_interval_weight`` (after a reset)."""
+        sim = self.par.sim
+        self._iv_last = [float(x) for x in sim.last_visit]
+        self._iv_seen = [bool(c) for c in sim.visit_count]
+        self._iv_sum = [0.0] * self.m
+        self._iv_cnt = [0] * self.m
+
+    def _interval_change(self, k: int) -> float:
+        """Change of the sum over vertices of the mean revisit interval (0 for a vertex with
+        no interval) over the last ``k`` registered visits (see Rewards)."""
+        if k <= 0:
+            return 0.0
+        log = self.par.sim.visit_log
+        if k > len(log):
+            raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
+                               f"log keeps {len(log)}")
+        last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
+        change = 0.0
+        for t, _, v in log[len(log) - k:]:
+            if seen[v]:
+                c = icnt[v]
+                total = isum[v] + (t - last[v])
+                change += total / (c + 1) - (isum[v] / c if c else 0.0)
+                isum[v] = total
+                icnt[v] = c + 1
+            else:
+                seen[v] = True
+            last[v] = t
+        return change
 
     def _observation(self) -> np.ndarray:
         j = self._current

@@ -139,7 +139,7 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
 
 
 def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
-    """--fidelity, --reward-sq-weight and --reward-visit-bonus reach the saved env config;
+    """--fidelity, --reward-sq-weight, --reward-visit-bonus and --reward-interval-weight reach the saved env config;
     --init-model continues the saved model (its weights, not a fresh network); evaluate
     --fidelity overrides it."""
     import torch
@@ -149,11 +149,13 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
     common = ["train", "--map", "ring", "--robots", "2", "--timesteps", "256", "--duration",
               "100", "--no-progress", "--checkpoint-every", "0"]
     assert cli_main([*common, "--fidelity", "ros", "--reward-sq-weight", "0.5",
-                     "--reward-visit-bonus", "30", "--out", str(first)]) == 0
+                     "--reward-visit-bonus", "30", "--reward-interval-weight", "0.25",
+                     "--out", str(first)]) == 0
     meta = json.loads((first / "env_config.json").read_text())
     assert meta["patrol_config"]["fidelity"] == "ros"
     assert meta["view"]["reward_sq_weight"] == 0.5
     assert meta["view"]["reward_visit_bonus"] == 30.0
+    assert meta["view"]["reward_interval_weight"] == 0.25
     assert cli_main([*common, "--fidelity", "ros", "--init-model", str(first / "model.zip"),
                      "--seed", "1", "--out", str(second)]) == 0
     a = MaskablePPO.load(str(first / "model.zip"), device="cpu").policy.state_dict()

@@ -306,3 +306,44 @@ def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
     assert total == pytest.approx(3 * later * b / (env.m * 100.0 ** 2), rel=1e-12)
     with pytest.raises(ValueError, match="reward_visit_bonus"):
         PatrolDecisionEnv(star(), reward_visit_bonus=-1.0)
+
+
+def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
+    """reward_interval_weight=w: per visit of v closing an interval iv, -w * T / (m s^2) times
+    the change of v's mean interval (iv for its first interval, (iv - g_v) / (c_v + 1) after).
+    By hand: one robot shuttles on a single 10 m edge (m = 2, scale 100, T = 95 s, w = 2),
+    starting at vertex 0 (a visit at t = 0); it decides at 0 and at each arrival t1 < ... < t6
+    (a visit each; 12.6 s for the first leg, 15.1 s for the others, so the 7th arrival is
+    after 95 s).  Visits: 1 at t1 (its
+    first, no interval), 0 at t2 (first interval: + t2), 1 at t3 (+ t3 - t1), 0 at t4 (mean
+    t2 -> t4 / 2), 1 at t5 (mean t3 - t1 -> (t5 - t1) / 2), 0 at t6 (mean t4 / 2 -> t6 / 3).
+    The reward served at the decision at t_k is the term of the visit at t_k."""
+    w, T = 2.0, 95.0
+    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
+                            n_robots=1, duration=T, start_vertices=[0])
+    _, info = env.reset(seed=0)
+    rewards, times = [], []
+    while True:
+        times.append(info["time"])
+        (goal,) = np.flatnonzero(env.action_masks())
+        _, r, _, trunc, info = env.step(goal)
+        rewards.append(r)
+        if trunc:
+            break
+    assert len(times) == 7 and times[0] == 0.0 and times[6] < T < times[6] + 15.0
+    _, t1, t2, t3, t4, t5, t6 = times
+    changes = [0.0, 0.0, t2, t3 - t1, t4 / 2 - t2, (t5 - t1) / 2 - (t3 - t1), t6 / 3 - t4 / 2]
+    c = w * T / (2 * 100.0 ** 2)
+    assert rewards == pytest.approx([-c * d for d in changes], abs=1e-12)
+    assert sum(rewards) == pytest.approx(-c * (t6 / 3 + (t5 - t1) / 2), abs=1e-12)
+    # a random episode with three robots on the star, every vertex revisited: the rewards sum
+    # to -n * w * T / s^2 times the simulator's average idleness (a team term, n robots)
+    env = PatrolDecisionEnv(star(), reward="none", reward_interval_weight=0.5, **OPTS)
+    rec, _ = run_view(env)
+    s = env.par.summary()
+    assert s["vertices_not_revisited"] == 0
+    total = sum(d["reward"] for d in rec)
+    assert total == pytest.approx(-3 * 0.5 * env.config.duration * s["avg_idleness"]
+                                  / 100.0 ** 2, rel=1e-9)
+    with pytest.raises(ValueError, match="reward_interval_weight"):
+        PatrolDecisionEnv(star(), reward_interval_weight=float("nan"))
