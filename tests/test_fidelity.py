@@ -349,10 +349,9 @@ def test_every_baseline_decides_again_after_abandoned_legs(alg):
     assert s["visits"] > 8
 
 
-@pytest.mark.parametrize("alg", ["RAND", "GBS", "HPCC", "DTAP"])
-def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
-    """Every re-plan (decision, ros stop, block, release, abandon) starts where the robot is:
-    the new plan and the old one give the same position at the instant of the change."""
+def watch_plan_continuity(monkeypatch) -> list[int]:
+    """Patch the contact refresh so every plan change asserts that the new plan starts where
+    the old one had the robot at that instant; returns the one-element counter of checks."""
     from patrol_env.sim.contacts import ContactSearch
     from patrol_env.sim.motion import position
 
@@ -372,6 +371,14 @@ def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
         saved.update({i: list(p) for i, p in enumerate(self.plan)})
 
     monkeypatch.setattr(ContactSearch, "_refresh", refresh)
+    return checked
+
+
+@pytest.mark.parametrize("alg", ["RAND", "GBS", "HPCC", "DTAP"])
+def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
+    """Every re-plan (decision, ros stop, block, release, abandon) starts where the robot is:
+    the new plan and the old one give the same position at the instant of the change."""
+    checked = watch_plan_continuity(monkeypatch)
     pol = baselines.make(alg)
     env = patrol_env.make("office", fidelity="ros", interference_resend_limit=1,
                           action_mode=pol.action_mode, duration=600.0)
@@ -457,25 +464,7 @@ def test_no_cancel_teleports_a_robot(options, monkeypatch):
     robot is."""
     import numpy as np
 
-    from patrol_env.sim.contacts import ContactSearch
-    from patrol_env.sim.motion import position
-
-    saved: dict[int, list] = {}
-    checked = [0]
-    orig = ContactSearch._refresh
-
-    def refresh(self):
-        for d in self._dirty:
-            if d in saved and self.now > 0:
-                old = position(saved[d], self.now)
-                assert position(self.plan[d], self.now) == pytest.approx(old, abs=1e-6), \
-                    (d, self.now)
-                checked[0] += 1
-        orig(self)
-        saved.clear()
-        saved.update({i: list(p) for i, p in enumerate(self.plan)})
-
-    monkeypatch.setattr(ContactSearch, "_refresh", refresh)
+    checked = watch_plan_continuity(monkeypatch)
     env = patrol_env.make("office", n_robots=8, duration=900.0, **options)
     sim = env.unwrapped.sim
     nb = env.unwrapped.graph.neighbors
