@@ -72,3 +72,25 @@ def run(env, plan: dict[str, list[int]], seed: int = 0, before_step=None):
             before_step(env)
         obs, rew, term, trunc, infos = env.step(actions)
     return infos
+
+
+def random_walk(env, seed: int, cancel: bool = False):
+    """Drive ``env``'s simulator core with random neighbour goals until the episode ends; with
+    ``cancel``, at every decision instant also cancel one random travelling robot's leg.
+    Returns the simulator (one generator of ``seed`` for the choices, one for the episode)."""
+    import numpy as np
+
+    sim = env.unwrapped.sim
+    nb = env.unwrapped.graph.neighbors
+    rng = np.random.default_rng(seed)
+    sim.reset(np.random.default_rng(seed))
+    while not sim.done:
+        if cancel:
+            k = int(rng.integers(sim.n))
+            if k not in sim.pending and sim.now < sim.arrival[k] and not sim.cancelling[k]:
+                sim.cancel(k)
+        for i in list(sim.pending):
+            n = nb[sim.vertex[i]]
+            sim.decide(i, n[int(rng.integers(len(n)))])
+        sim.advance()
+    return sim

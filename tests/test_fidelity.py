@@ -15,7 +15,7 @@ import baselines
 import patrol_env
 from patrol_env.sim.core import SimError
 from patrol_env.sim.motion import speed_at, turn_time
-from tests.helpers import line_graph, run
+from tests.helpers import line_graph, random_walk, run
 
 
 def arrivals(env) -> list[float]:
@@ -462,20 +462,7 @@ def test_no_cancel_teleports_a_robot(options, monkeypatch):
     """Random walks with a random travelling robot's leg cancelled at every decision instant:
     every plan change (cancel, abandon, the new leg from the rest point) starts where the
     robot is."""
-    import numpy as np
-
     checked = watch_plan_continuity(monkeypatch)
     env = patrol_env.make("office", n_robots=8, duration=900.0, **options)
-    sim = env.unwrapped.sim
-    nb = env.unwrapped.graph.neighbors
-    rng = np.random.default_rng(5)
-    sim.reset(np.random.default_rng(5))
-    while not sim.done:
-        k = int(rng.integers(sim.n))
-        if k not in sim.pending and sim.now < sim.arrival[k] and not sim.cancelling[k]:
-            sim.cancel(k)
-        for i in list(sim.pending):
-            n = nb[sim.vertex[i]]
-            sim.decide(i, n[int(rng.integers(len(n)))])
-        sim.advance()
+    sim = random_walk(env, 5, cancel=True)
     assert sum(sim.cancels) > 50 and checked[0] > 100

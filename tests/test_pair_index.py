@@ -2,29 +2,18 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 import patrol_env
+from tests.helpers import random_walk
 
 
 def _episode(index: bool, seed: int, cancel: bool = False, **options) -> tuple[dict, list, int]:
     env = patrol_env.make("grid", **options)
     sim = env.unwrapped.sim
     sim.index_from = 2 if index else 10**9
-    rng = np.random.default_rng(seed)
-    nb = env.unwrapped.graph.neighbors
-    sim.reset(np.random.default_rng(seed))
+    random_walk(env, seed, cancel)
     assert (sim._links is not None) == index
-    while not sim.done:
-        if cancel:  # at every decision instant, cancel one random travelling robot's leg
-            k = int(rng.integers(sim.n))
-            if k not in sim.pending and sim.now < sim.arrival[k] and not sim.cancelling[k]:
-                sim.cancel(k)
-        for i in list(sim.pending):
-            n = nb[sim.vertex[i]]
-            sim.decide(i, n[int(rng.integers(len(n)))])
-        sim.advance()
     return sim.summary(), list(sim.exchange_log), sum(sim.blocks) + 1000 * sum(sim.cancels)
 
 
