@@ -24,7 +24,6 @@ from patrol_env.sim.motion import (
     insert_pause,
     point_at,
     position,
-    speed_at,
     travel_time,
 )
 
@@ -270,11 +269,8 @@ class ContactSearch:
         cfg = self.cfg
         arcs = self.leg_arcs[h]
         s = arc_at(arcs, t)
-        t_s, s_s, seg_len, seg_t = self.seg[h]
-        v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
+        tb, brake = self._brake(h, t, s)
         end = self.leg_end[h]
-        brake = min(v * v / (2.0 * cfg.accel), end - s)
-        tb = v / cfg.accel
         kept = []  # the plan and arc pieces only need to cover [t, ...) from now on
         if tb > 0.0:
             kept.append((t, t + tb, s, s + brake))

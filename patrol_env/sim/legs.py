@@ -235,7 +235,6 @@ class LegPlanner:
                            f"(it is deciding or has reached its goal)")
         if self.cancelling[i]:
             return  # already stopping for a cancel
-        cfg = self.cfg
         self.cancelling[i] = True
         if self.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
             self.blocked_by[i] = -1
@@ -255,10 +254,7 @@ class LegPlanner:
         elif piece == self.braking[i]:
             kept = [(t, piece[1], s, piece[3])]  # already braking: finish it
         else:
-            t_s, _, seg_len, seg_t = self.seg[i]
-            v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
-            tb = v / cfg.accel
-            brake = min(v * v / (2.0 * cfg.accel), self.leg_end[i] - s)
+            tb, brake = self._brake(i, t, s)
             kept = [(t, t + tb, s, s + brake)] if tb > 0.0 else [(t, t, s, s)]
             self.braking[i] = kept[0]
         s_stop = kept[-1][3]
@@ -269,6 +265,15 @@ class LegPlanner:
         plan.append((self.arrival[i], INF, *point_at(xys, cum, s_stop), 0.0, 0.0))
         self.plan[i] = plan
         self._reissue(i, t, s_stop, ABORT)
+
+    def _brake(self, i: int, t: float, s: float) -> tuple[float, float]:
+        """Braking of robot i from path length s at time t, at ``accel`` from its true
+        trapezoid speed v: (``v / accel`` s, ``v^2 / (2 accel)`` m of path, at most to where
+        its goal counts as reached).  Shared by the ros interference stop and the cancel."""
+        cfg = self.cfg
+        t_s, _, seg_len, seg_t = self.seg[i]
+        v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
+        return v / cfg.accel, min(v * v / (2.0 * cfg.accel), self.leg_end[i] - s)
 
     def _abort(self, i: int, t: float) -> None:
         """Robot i abandons its leg where it stopped: it decides again, no visit registered."""
