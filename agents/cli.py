@@ -27,6 +27,8 @@ def _env_options(args: argparse.Namespace) -> dict[str, Any]:
         v = getattr(args, key, None)
         if v is not None:
             opts[key] = v
+    if getattr(args, "obs_visit_stats", False):
+        opts["obs_visit_stats"] = True
     sv = _start_vertices(getattr(args, "start_vertices", None))
     if sv is not _UNSET:
         opts["start_vertices"] = sv
@@ -199,6 +201,10 @@ def add_parsers(sub: Any) -> None:
     t.add_argument("--maps", nargs="+", metavar="MAP[:N]",
                    help="train across these maps (team size N, default --robots); --policy graph")
     t.add_argument("--max-vertices", type=int, help="graph padding size (default: largest map)")
+    t.add_argument("--obs-visit-stats", action="store_true",
+                   help="graph policy: two more vertex columns, the mean revisit interval so far "
+                        "and 1/(c+1) (PatrolConfig.obs_visit_stats); an --init-model trained "
+                        "without them is widened")
     t.add_argument("--start-vertices", nargs="+", metavar="V",
                    help="'random' (drawn per episode), 'default' or one vertex id per robot")
     t.set_defaults(func=cmd_train)

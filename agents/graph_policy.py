@@ -108,3 +108,33 @@ class GraphPolicy(MaskableActorCriticPolicy):
         self.value_net = nn.Sequential(_Slice(V, None), nn.Linear(hidden, 1))
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
                                               **self.optimizer_kwargs)
+
+
+def widen_input(old_state: dict[str, torch.Tensor], policy: nn.Module, n_old: int) -> list[str]:
+    """Load a trained graph policy's parameters ``old_state`` into ``policy``, whose
+    observation has more per-vertex feature columns: the first ``n_old`` columns of every input
+    layer ``...inp.weight`` keep their trained weights, the time column (the last) too, and the
+    new columns start at 0, so the widened network computes exactly what the old one did until
+    training moves them.  Every other parameter must match in shape.  Returns the widened keys.
+    """
+    new_state = policy.state_dict()
+    widened = []
+    for key, old in old_state.items():
+        if key not in new_state:
+            raise ValueError(f"widen_input: {key!r} of the trained model is not in the policy")
+        new = new_state[key]
+        if old.shape == new.shape:
+            new_state[key] = old
+        elif key.endswith("inp.weight") and old.shape[0] == new.shape[0] \
+                and old.shape[1] == n_old + 1 and new.shape[1] > old.shape[1]:
+            w = torch.zeros_like(new)
+            w[:, :n_old] = old[:, :n_old]
+            w[:, -1] = old[:, -1]  # the time column comes after the features
+            new_state[key] = w
+            widened.append(key)
+        else:
+            raise ValueError(f"widen_input: {key!r} has shape {tuple(old.shape)} in the trained "
+                             f"model and {tuple(new.shape)} in the policy (only the input "
+                             f"layer may gain feature columns)")
+    policy.load_state_dict(new_state)
+    return widened

@@ -23,7 +23,7 @@ from gymnasium import spaces
 
 from agents.decision_env import patch_intentions
 from baselines.base import keep_going, policy_rng
-from patrol_env.graph_obs import patch_graph_intentions
+from patrol_env.graph_obs import NODE_FEATURES, VISIT_STAT_FEATURES, patch_graph_intentions
 
 AgentID = str
 MODEL_FILE = "model.zip"
@@ -89,9 +89,12 @@ class LearnedPolicy:
         #: PatrolConfig fields an env needs to run this policy (besides ``action_mode``): a
         #: graph model needs the graph observation padded to its size (``patrol-env run``
         #: applies them)
-        self.env_options: dict[str, Any] = (
-            {"obs_mode": "graph", "max_vertices": int(space["nodes"].shape[0])}
-            if isinstance(space, spaces.Dict) else {})
+        self.env_options: dict[str, Any] = {}
+        if isinstance(space, spaces.Dict):
+            V, F = space["nodes"].shape
+            self.env_options = {"obs_mode": "graph", "max_vertices": int(V)}
+            if F == len(NODE_FEATURES) + len(VISIT_STAT_FEATURES):
+                self.env_options["obs_visit_stats"] = True
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` for a new episode (checks that the model fits the map)."""
@@ -114,8 +117,10 @@ class LearnedPolicy:
             if cfg.obs_mode != "graph" or env_space != self.model.observation_space:
                 raise ValueError(
                     f"{self.name}: a graph policy needs the env's obs_mode='graph' with "
-                    f"max_vertices={self.model.observation_space['nodes'].shape[0]} (the env "
-                    f"has obs_mode={cfg.obs_mode!r}, max_vertices={cfg.max_vertices})")
+                    f"max_vertices={self.model.observation_space['nodes'].shape[0]} and "
+                    f"obs_visit_stats={self.env_options.get('obs_visit_stats', False)} (the env "
+                    f"has obs_mode={cfg.obs_mode!r}, max_vertices={cfg.max_vertices}, "
+                    f"obs_visit_stats={cfg.obs_visit_stats})")
             return
         dim = 5 * self.m + 1 + (self.n if self.robot_id else 0)
         shape = self.model.observation_space.shape

@@ -303,9 +303,8 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
 
     venv = make_venv(map, env_opts, view_opts, n_envs, seed,
                      "dummy" if vec_env == "patrol" and policy == "graph" else vec_env)
-    if init_model:
-        model = MaskablePPO.load(init_model, env=venv, device="cpu")
-    else:
+    model = _load_init(init_model, venv, policy, seed, verbose, ppo) if init_model else None
+    if model is None:
         if policy == "graph":
             from agents.graph_policy import GraphPolicy
 
@@ -333,6 +332,32 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     return TrainResult(str(out), str(model_path), str(config_path), int(model.num_timesteps), wall,
                        last, metric)
+
+
+def _load_init(path: str, venv, policy: str, seed: int, verbose: int, ppo: dict[str, Any]):
+    """The model of ``init_model``: loaded as saved when its observation space is the env's;
+    a graph model whose ``nodes`` have fewer columns (e.g. trained without
+    ``obs_visit_stats``) is widened into a fresh model with ``ppo`` (new columns start at 0:
+    :func:`agents.graph_policy.widen_input`)."""
+    from sb3_contrib import MaskablePPO
+
+    saved = MaskablePPO.load(path, device="cpu")
+    space = venv.observation_space
+    if saved.observation_space == space:
+        return MaskablePPO.load(path, env=venv, device="cpu")
+    old_nodes = getattr(saved.observation_space, "spaces", {}).get("nodes")
+    new_nodes = getattr(space, "spaces", {}).get("nodes")
+    if policy != "graph" or old_nodes is None or new_nodes is None \
+            or old_nodes.shape[0] != new_nodes.shape[0] \
+            or old_nodes.shape[1] >= new_nodes.shape[1]:
+        raise ValueError(f"init_model={path!r}: its observation space {saved.observation_space} "
+                         f"is not the env's {space} (only a graph model with fewer node "
+                         f"feature columns can be widened)")
+    from agents.graph_policy import GraphPolicy, widen_input
+
+    model = MaskablePPO(GraphPolicy, venv, seed=seed, device="cpu", verbose=verbose, **ppo)
+    widen_input(saved.policy.state_dict(), model.policy, old_nodes.shape[1])
+    return model
 
 
 def _has_tensorboard() -> bool:

@@ -217,7 +217,8 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "blocking_resume_delay": (0.0, MAX_TIME, False, False),
 }
 #: Every True/False option.
-_FLAGS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
+_FLAGS = ("interference", "visit_on_pass", "obs_visit_stats", "record_series",
+          "record_trajectories")
 
 
 @dataclass(frozen=True)
@@ -331,6 +332,11 @@ class PatrolConfig:
         max_vertices: padding size of the graph observation and of the action space in graph
             mode (None: the map's m; must be >= m and <= 4096), so one policy fits maps of
             several sizes.
+        obs_visit_stats: graph mode only: two more per-vertex columns, the mean of v's completed
+            revisit intervals so far / ``idleness_scale`` (0 before the first) and ``1 / (c_v +
+            1)`` for its c_v completed intervals (the weight of v's next interval in that mean),
+            from the broadcast visits; the state that the paper's average idleness (and the
+            decision view's ``reward_interval_weight``) depends on.
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
             divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
@@ -392,6 +398,7 @@ class PatrolConfig:
     invalid_action: str = "raise"
     obs_mode: str = "flat"
     max_vertices: int | None = None
+    obs_visit_stats: bool = False
     reward: str = "idleness"
     reward_f_weight: float = 0.0
     reward_consensus_bonus: float = 0.0
@@ -461,6 +468,10 @@ class PatrolConfig:
         if self.max_vertices is not None:
             set_(self, "max_vertices", _integer("max_vertices", self.max_vertices, 1,
                                                 MAX_GRAPH_VERTICES))
+        if self.obs_visit_stats and self.obs_mode != "graph":
+            raise ConfigError(f"PatrolConfig.obs_visit_stats = True: the visit-statistics "
+                              f"columns belong to the graph observation, but obs_mode = "
+                              f"{self.obs_mode!r} (set obs_mode='graph')")
 
     def _check_repeats(self) -> None:
         """``duration / period`` <= MAX_REPEATS for every repeating event that is in use."""

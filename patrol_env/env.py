@@ -56,8 +56,10 @@ padded to ``max_vertices`` (default m) with a validity mask so that one policy f
 (:mod:`patrol_env.graph_obs`): ``nodes`` (V, 6) per-vertex features (shared idleness, own belief,
 other robots standing there, other robots' goals there, own vertex, own goal), ``edges`` (V, V)
 edge lengths as cruise-speed travel times in idleness units (0 = no edge), ``node_mask`` (V,),
-``robot`` (robot index, team size) and ``time`` (t / duration).  The action space is then
-``Discrete(max_vertices)``; padding vertices are never valid.
+``robot`` (robot index, team size) and ``time`` (t / duration); ``obs_visit_stats=True`` adds
+two columns to ``nodes`` (each vertex's mean completed revisit interval so far and the weight
+``1/(c+1)`` of its next one).  The action space is then ``Discrete(max_vertices)``; padding
+vertices are never valid.
 
 State
 -----
@@ -151,6 +153,8 @@ Version History
 * v0, issue 12 (no trajectory or value changes): ``make(..., info_metrics="step"|"end")``;
   the full step builds each agent's info by copying one converted metrics template and the
   flat observations with fewer array operations (same values, tests/test_step_outputs.py).
+* v0, issue 10 (opt-in, no trajectory changes): ``obs_visit_stats`` (two graph-observation
+  columns of revisit-interval statistics).
 """
 
 from __future__ import annotations

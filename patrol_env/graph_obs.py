@@ -11,7 +11,11 @@ key             shape        content
                              [1] robot i's belief code (-1 = 0, 0 = 1/2, +1 = 1); [2] number of
                              OTHER robots standing at v (not travelling); [3] number of OTHER
                              robots whose goal (announced intention) is v; [4] 1 at robot i's
-                             vertex; [5] 1 at robot i's goal (= its vertex while deciding)
+                             vertex; [5] 1 at robot i's goal (= its vertex while deciding);
+                             with ``obs_visit_stats=True`` (V, 8): [6] the mean of v's
+                             completed revisit intervals so far / ``idleness_scale`` (0 before
+                             its first), [7] ``1 / (c_v + 1)`` for its c_v completed intervals
+                             (both from the broadcast visits, like [0])
 ``edges``       (V, V)       edge length / (``speed`` * ``idleness_scale``): the cruise-speed
                              travel time of the edge in idleness units; 0 = no edge (symmetric,
                              zero diagonal, constant over an episode)
@@ -33,6 +37,8 @@ import numpy as np
 from gymnasium import spaces
 
 NODE_FEATURES = ("idleness", "belief", "robots_present", "intentions", "own_vertex", "own_goal")
+#: the two further columns of ``obs_visit_stats=True`` (after NODE_FEATURES)
+VISIT_STAT_FEATURES = ("mean_interval", "interval_weight")
 #: column of the intention counts in ``nodes`` (the decision view patches it within an instant)
 INTENTION_COL = 3
 
@@ -46,6 +52,9 @@ class GraphObservation:
         self.m, self.n, self.V = m, n, V
         self.scale = float(config.idleness_scale)
         self.duration = float(config.duration)
+        self.visit_stats = bool(config.obs_visit_stats)
+        self.features = NODE_FEATURES + (VISIT_STAT_FEATURES if self.visit_stats else ())
+        F = len(self.features)
         edges = np.zeros((V, V), dtype=np.float32)
         cost = np.asarray(graph.cost, dtype=np.float64)
         for v, nb in enumerate(graph.neighbors):
@@ -57,13 +66,16 @@ class GraphObservation:
         mask.flags.writeable = False
         self.edges, self.node_mask = edges, mask
         inf = np.inf
-        low = np.zeros((V, len(NODE_FEATURES)), dtype=np.float32)
-        high = np.zeros((V, len(NODE_FEATURES)), dtype=np.float32)
+        low = np.zeros((V, F), dtype=np.float32)
+        high = np.zeros((V, F), dtype=np.float32)
         low[:, 1] = -1.0
         high[:, 0] = inf
         high[:, 1] = 1.0
         high[:, 2:4] = inf  # robot counts: unbounded so the space is the same for every n
         high[:, 4:6] = 1.0
+        if self.visit_stats:
+            high[:, 6] = inf
+            high[:, 7] = 1.0
         self.space = spaces.Dict({
             "nodes": spaces.Box(low, high, dtype=np.float32),
             "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
@@ -72,22 +84,28 @@ class GraphObservation:
             "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
         })
 
-    def _shared(self, sim) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(idleness, standing count per vertex, goal count per vertex) of the whole team."""
+    def _shared(self, sim) -> tuple:
+        """(idleness, (standing count per vertex, standing flags), goal count per vertex,
+        visit-statistics columns or None) of the whole team."""
         m, now = self.m, sim.now
         idle = (now - np.asarray(sim.last_visit)) / self.scale
         standing = np.array([not (sim.depart[j] <= now < sim.arrival[j]) for j in range(self.n)])
         vertex = np.asarray(sim.vertex)
         present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
         goals = np.bincount(np.asarray(sim.goal), minlength=m).astype(np.float32)
-        return idle, (present, standing), goals
+        stats = None
+        if self.visit_stats:
+            total, count = sim.interval_stats()
+            stats = (total / np.maximum(count, 1.0) / self.scale, 1.0 / (count + 1.0))
+        return idle, (present, standing), goals, stats
 
     def observe(self, sim, i: int, shared=None) -> dict[str, np.ndarray]:
         """Robot i's observation (all fresh arrays: callers may keep or modify them)."""
-        idle, (present, standing), goals = shared if shared is not None else self._shared(sim)
+        idle, (present, standing), goals, stats = (shared if shared is not None
+                                                   else self._shared(sim))
         m = self.m
         v, g = sim.vertex[i], sim.goal[i]
-        nodes = np.zeros((self.V, len(NODE_FEATURES)), dtype=np.float32)
+        nodes = np.zeros((self.V, len(self.features)), dtype=np.float32)
         nodes[:m, 0] = idle
         nodes[:m, 1] = sim.beliefs[i]
         nodes[:m, 2] = present
@@ -97,6 +115,8 @@ class GraphObservation:
         nodes[g, 3] -= 1.0
         nodes[v, 4] = 1.0
         nodes[g, 5] = 1.0
+        if stats is not None:
+            nodes[:m, 6], nodes[:m, 7] = stats
         return {"nodes": nodes, "edges": self.edges.copy(), "node_mask": self.node_mask.copy(),
                 "robot": np.array([i, self.n], dtype=np.float32),
                 "time": np.array([sim.now / self.duration], dtype=np.float32)}

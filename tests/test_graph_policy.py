@@ -147,3 +147,36 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
                     config={"map": "office", "n_robots": 3, "duration": 100.0})
     with pytest.raises(StudyError, match="max_vertices"):
         big.jobs()
+
+
+def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
+    """--init-model of a graph model trained without obs_visit_stats, into an env with them:
+    the new columns start with zero weights, so every logit and value is the old model's."""
+    from sb3_contrib import MaskablePPO
+
+    from agents.train import PPO_DEFAULTS, GRAPH_POLICY_KWARGS, _load_init, make_venv
+
+    opts = {"n_robots": 2, "duration": 150.0, "obs_mode": "graph", "max_vertices": 30}
+    venv = make_venv("ring", {**opts, "obs_visit_stats": True}, {}, 1, 0, "dummy")
+    new = _load_init(graph_run.model_path, venv, "graph", 0, 0,
+                     {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS})
+    old = MaskablePPO.load(graph_run.model_path, device="cpu")
+    env = patrol_env.make("ring", **opts, obs_visit_stats=True)
+    obs, _ = env.reset(seed=1)
+    for _ in range(5):  # a few steps, so that the visit-stat columns are not all trivial
+        obs, *_ = env.step({a: int(np.flatnonzero(obs[a]["action_mask"])[0]) for a in obs})
+    o = obs["robot_0"]["observation"]
+    assert o["nodes"][:, 6].any()
+    plain = {**o, "nodes": o["nodes"][:, :6]}
+    with torch.no_grad():
+        a = new.policy.features_extractor(_tensors(o)).numpy()
+        b = old.policy.features_extractor(_tensors(plain)).numpy()
+        va = new.policy.predict_values(_tensors(o)).numpy()
+        vb = old.policy.predict_values(_tensors(plain)).numpy()
+    np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(va, vb, rtol=1e-6, atol=1e-6)
+    venv.close()
+    flat = make_venv("ring", {"n_robots": 2, "duration": 150.0}, {}, 1, 0, "dummy")
+    with pytest.raises(ValueError, match="observation space"):
+        _load_init(graph_run.model_path, flat, "mlp", 0, 0, dict(PPO_DEFAULTS))
+    flat.close()

@@ -14,7 +14,7 @@ from pettingzoo.test.state_test import state_test
 
 import patrol_env
 from agents import PatrolDecisionEnv
-from patrol_env.graph_obs import NODE_FEATURES
+from patrol_env.graph_obs import NODE_FEATURES, VISIT_STAT_FEATURES
 from patrol_env.state import robot_edge
 from tests.helpers import line_graph
 
@@ -175,6 +175,48 @@ def test_graph_observation_by_hand_on_a_line():
     assert o1[1, col["idleness"]] == 0.0  # just visited
     assert o1[1, col["intentions"]] == 1.0  # robot 1's goal
     assert o1[:, col["robots_present"]].sum() == 0.0  # robot 1 is on the way
+
+
+def test_visit_stat_columns_by_hand_on_one_edge():
+    """One robot shuttling 0 -> 1 -> 0 -> 1 on one 4 m edge: the mean completed interval and
+    the weight 1/(c+1) of each vertex after each arrival (the start at t = 0 is a visit)."""
+    env = patrol_env.make(line_graph([4.0]), n_robots=1, start_vertices=(0,), obs_mode="graph",
+                          obs_visit_stats=True, idleness_scale=10.0)
+    col = {f: i for i, f in enumerate(NODE_FEATURES + VISIT_STAT_FEATURES)}
+    obs, _ = env.reset(seed=0)
+    nodes = obs["robot_0"]["observation"]["nodes"]
+    assert nodes.shape == (2, 8)
+    np.testing.assert_array_equal(nodes[:, col["mean_interval"]], [0.0, 0.0])
+    np.testing.assert_array_equal(nodes[:, col["interval_weight"]], [1.0, 1.0])
+    times = []
+    for goal in (1, 0, 1):
+        obs, _, _, _, infos = env.step({"robot_0": goal})
+        times.append(infos["robot_0"]["time"])
+        assert env.observation_space("robot_0")["observation"].contains(
+            obs["robot_0"]["observation"])
+    t1, t2, t3 = times
+    nodes = obs["robot_0"]["observation"]["nodes"]
+    # vertex 0: one interval (0 -> t2); vertex 1: one interval (t1 -> t3)
+    np.testing.assert_allclose(nodes[:, col["mean_interval"]], [t2 / 10.0, (t3 - t1) / 10.0],
+                               rtol=1e-6)
+    np.testing.assert_array_equal(nodes[:, col["interval_weight"]], [0.5, 0.5])
+    # the other columns are those of the plain graph observation
+    plain = patrol_env.make(line_graph([4.0]), n_robots=1, start_vertices=(0,),
+                            obs_mode="graph", idleness_scale=10.0)
+    plain.reset(seed=0)
+    for goal in (1, 0, 1):
+        p_obs, *_ = plain.step({"robot_0": goal})
+    np.testing.assert_array_equal(p_obs["robot_0"]["observation"]["nodes"], nodes[:, :6])
+
+
+def test_visit_stats_need_the_graph_observation():
+    with pytest.raises(ValueError, match="obs_visit_stats.*obs_mode"):
+        patrol_env.make("office", obs_visit_stats=True)
+
+
+def test_graph_mode_with_visit_stats_passes_the_parallel_api_test():
+    parallel_api_test(patrol_env.make("office", n_robots=3, duration=200.0, obs_mode="graph",
+                                      obs_visit_stats=True), num_cycles=300)
 
 
 def test_graph_mode_passes_the_parallel_api_test():

@@ -77,6 +77,11 @@ class Readout:
             return self.travel[i]
         return arc_at(self.leg_arcs[i], now)
 
+    def interval_stats(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per vertex, the sum (s) and the number of the completed revisit intervals so far
+        (fresh float arrays; the start vertices' t = 0 counts as a first visit)."""
+        return np.array(self._isum, dtype=float), np.array(self._icnt, dtype=float)
+
     def _complete_cycles(self) -> int:
         """min visit count over vertices (recomputed only after new visits)."""
         k = self.n_visits

@@ -129,7 +129,7 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
     fixed, varied = [], []
     for name, col in config_columns(df):
         vals = sorted({_text(v) for v in df[col]}, key=_natural)
-        if name in ("action_mode", "obs_mode", "max_vertices") and "algorithm" in df and \
+        if name in ("action_mode", "obs_mode", "max_vertices", "obs_visit_stats") and "algorithm" in df and \
                 len(vals) > 1:
             per = {a: _text(m) for a, m in zip(df["algorithm"], df[col])}
             groups = {m: [a for a in algs if per[a] == m] for m in dict.fromkeys(per[a]

@@ -59,7 +59,8 @@ TRAJECTORY_WINDOW = 300.0
 CURVE_POINTS = 361
 #: config columns that never define a scenario (they vary by design; the observation fields
 #: are set per algorithm, e.g. a graph model's obs_mode and max_vertices)
-_NOT_SCENARIO = {"noise", "action_mode", "seed", "obs_mode", "max_vertices"}
+_NOT_SCENARIO = {"noise", "action_mode", "seed", "obs_mode", "max_vertices",
+                 "obs_visit_stats"}
 #: config columns left out of a scenario label when the other varying columns determine them
 _DERIVED = ("start_vertices", "anomalies", "robot_noise")
 
