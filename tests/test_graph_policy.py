@@ -154,7 +154,7 @@ def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     the new columns start with zero weights, so every logit and value is the old model's."""
     from sb3_contrib import MaskablePPO
 
-    from agents.train import PPO_DEFAULTS, GRAPH_POLICY_KWARGS, _load_init, make_venv
+    from agents.train import GRAPH_POLICY_KWARGS, PPO_DEFAULTS, _load_init, make_venv
 
     opts = {"n_robots": 2, "duration": 150.0, "obs_mode": "graph", "max_vertices": 30}
     venv = make_venv("ring", {**opts, "obs_visit_stats": True}, {}, 1, 0, "dummy")
