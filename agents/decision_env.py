@@ -98,8 +98,10 @@ uneven gaps); an RL return built from it rewards longer intervals.  Choice of ``
 (docs/agents.md): the return is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant,
 so a 1 % change of AI weighs as much as a 1 % change of TAI when ``w = TAI / AI``; with the two
 targets, SEBS's TAI and CBLS's AI on cumberland, ``w = 39.26 / 58.34 = 0.673``.  Exact for the
-visits the simulator registers (each step reads them from ``sim.visit_log``).  A research
-option, not a metric of the paper.
+visits the simulator registers (each step reads them from ``sim.visit_log``).  The term
+depends on each vertex's interval count and mean, which the plain observations do not show;
+``obs_visit_stats=True`` (graph mode) adds them (docs/agents.md: with them the same recipe
+improved on all four metrics).  A research option, not a metric of the paper.
 
 Episode End
 -----------
