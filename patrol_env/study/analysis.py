@@ -26,6 +26,10 @@ from patrol_env.study.tables import (
     wilson,
 )
 
+#: config fields set per algorithm, not per scenario: the action mode and a graph model's
+#: observation fields (``LearnedPolicy.env_options``; study/spec.py applies them per job)
+PER_ALGORITHM_FIELDS = ("action_mode", "obs_mode", "max_vertices", "obs_visit_stats")
+
 #: fewest points for which a Pearson p-value is reported (r is given from 3 points on)
 MIN_P_POINTS = 10
 #: idleness metrics of the summary table and figures: (column, label)
@@ -129,8 +133,7 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
     fixed, varied = [], []
     for name, col in config_columns(df):
         vals = sorted({_text(v) for v in df[col]}, key=_natural)
-        if name in ("action_mode", "obs_mode", "max_vertices", "obs_visit_stats") and "algorithm" in df and \
-                len(vals) > 1:
+        if name in PER_ALGORITHM_FIELDS and "algorithm" in df and len(vals) > 1:
             per = {a: _text(m) for a, m in zip(df["algorithm"], df[col])}
             groups = {m: [a for a in algs if per[a] == m] for m in dict.fromkeys(per[a]
                                                                               for a in algs)}

@@ -38,6 +38,7 @@ from patrol_env.study import plots, tradeoff
 from patrol_env.study.analysis import (
     IDLENESS,
     MIN_P_POINTS,
+    PER_ALGORITHM_FIELDS,
     algorithm_order,
     consensus_frame,
     consensus_tables,
@@ -59,8 +60,7 @@ TRAJECTORY_WINDOW = 300.0
 CURVE_POINTS = 361
 #: config columns that never define a scenario (they vary by design; the observation fields
 #: are set per algorithm, e.g. a graph model's obs_mode and max_vertices)
-_NOT_SCENARIO = {"noise", "action_mode", "seed", "obs_mode", "max_vertices",
-                 "obs_visit_stats"}
+_NOT_SCENARIO = {"noise", "seed", *PER_ALGORITHM_FIELDS}
 #: config columns left out of a scenario label when the other varying columns determine them
 _DERIVED = ("start_vertices", "anomalies", "robot_noise")
 
