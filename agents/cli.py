@@ -99,7 +99,11 @@ def cmd_train(args: argparse.Namespace) -> int:
                 view_options={k: v for k, v in (("reward_sq_weight", args.reward_sq_weight),
                                                 ("reward_visit_bonus", args.reward_visit_bonus),
                                                 ("reward_interval_weight",
-                                                 args.reward_interval_weight))
+                                                 args.reward_interval_weight),
+                                                ("reward_interval_form",
+                                                 args.reward_interval_form
+                                                 if args.reward_interval_form != "exact"
+                                                 else None))
                               if v} or None, init_model=args.init_model)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
@@ -180,6 +184,9 @@ def add_parsers(sub: Any) -> None:
                    help="decision-view term: minus this weight times T/s^2 times the average "
                         "idleness, paid per visit as the change of the vertex's mean interval "
                         "(agents.PatrolDecisionEnv reward_interval_weight)")
+    t.add_argument("--reward-interval-form", choices=("exact", "uniform"), default="exact",
+                   help="how the interval term is paid: exact (the change of the mean, front-"
+                        "loaded) or uniform (interval times running mean, even over the episode)")
     t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",

@@ -103,6 +103,17 @@ depends on each vertex's interval count and mean, which the plain observations d
 ``obs_visit_stats=True`` (graph mode) adds them (docs/agents.md: with them the same recipe
 improved on all four metrics).  A research option, not a metric of the paper.
 
+``reward_interval_form="uniform"`` pays the same target evenly over the episode instead: the
+exact form's change of v's mean is ``iv`` for v's first interval and shrinks as ``1/c_v``
+after it, so most of its signal comes in an episode's first minutes.  The uniform form
+pays, per visit closing an interval ``iv``, ``-w / (m s^2)`` times ``iv * g_v'`` (``g_v'`` v's
+running mean interval including ``iv``).  A vertex revisited steadily every g s pays
+``(T / g) * g * g = T * g`` over the episode, so the sum is about ``-w * T / s^2`` times the
+average idleness as before (not exactly: ``sum_j iv_j * g_v,j`` equals ``g_v`` times the time
+between v's first and last visits only while the running mean stays at its final value, and
+an early long interval weighs more).  A late visit costs more than an early one, as in the
+exact form, but at every point of the episode alike.
+
 Episode End
 -----------
 * Termination: never.
@@ -135,6 +146,7 @@ from gymnasium import spaces
 from patrol_env.env import PatrolEnv, make
 from patrol_env.graph_obs import patch_graph_intentions
 
+INTERVAL_FORMS = ("exact", "uniform")
 ATTRIBUTIONS = ("robot", "event")
 
 
@@ -180,6 +192,7 @@ class PatrolDecisionEnv(gym.Env):
         reward_sq_weight: weight of the squared-idleness team term (see Rewards).
         reward_visit_bonus: per-visit team term, in s^2 of idleness integral (see Rewards).
         reward_interval_weight: weight of the average-idleness team term (see Rewards).
+        reward_interval_form: ``"exact"`` or ``"uniform"``, how that term is paid (see Rewards).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -190,7 +203,8 @@ class PatrolDecisionEnv(gym.Env):
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
                  time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
                  reward_sq_weight: float = 0.0, reward_visit_bonus: float = 0.0,
-                 reward_interval_weight: float = 0.0, render_mode: str | None = None,
+                 reward_interval_weight: float = 0.0, reward_interval_form: str = "exact",
+                 render_mode: str | None = None,
                  config: Any = None, maps: Any = None,
                  **options: Any) -> None:
         if attribution not in ATTRIBUTIONS:
@@ -209,6 +223,9 @@ class PatrolDecisionEnv(gym.Env):
                 and np.isfinite(reward_interval_weight) and reward_interval_weight >= 0):
             raise ValueError(f"reward_interval_weight={reward_interval_weight!r}: must be a "
                              f"finite number >= 0 (dimensionless)")
+        if reward_interval_form not in INTERVAL_FORMS:
+            raise ValueError(f"reward_interval_form={reward_interval_form!r}: must be one of "
+                             f"{INTERVAL_FORMS}")
         if config is not None:
             options["config"] = config
         self._options = dict(options)
@@ -228,6 +245,7 @@ class PatrolDecisionEnv(gym.Env):
         self.reward_sq_weight = float(reward_sq_weight)
         self.reward_visit_bonus = float(reward_visit_bonus)
         self.reward_interval_weight = float(reward_interval_weight)
+        self.reward_interval_form = reward_interval_form
         self.reward_rate = 0.0
         self._episodes = 0
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
@@ -441,12 +459,17 @@ class PatrolDecisionEnv(gym.Env):
             raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
                                f"log keeps {len(log)}")
         last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
+        uniform = self.reward_interval_form == "uniform"
         change = 0.0
         for t, _, v in log[len(log) - k:]:
             if seen[v]:
                 c = icnt[v]
-                total = isum[v] + (t - last[v])
-                change += total / (c + 1) - (isum[v] / c if c else 0.0)
+                iv = t - last[v]
+                total = isum[v] + iv
+                if uniform:
+                    change += iv * total / ((c + 1) * self.config.duration)
+                else:
+                    change += total / (c + 1) - (isum[v] / c if c else 0.0)
                 isum[v] = total
                 icnt[v] = c + 1
             else:

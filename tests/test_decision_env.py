@@ -347,3 +347,40 @@ def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
                                   / 100.0 ** 2, rel=1e-9)
     with pytest.raises(ValueError, match="reward_interval_weight"):
         PatrolDecisionEnv(star(), reward_interval_weight=float("nan"))
+
+
+def test_uniform_interval_term_pays_each_interval_times_the_running_mean():
+    """reward_interval_form="uniform": per visit of v closing an interval iv, -w / (m s^2) times
+    iv * g_v' (v's running mean interval including iv).  By hand, the shuttle of the test
+    above (same times t1..t6): 0 at t2 closes t2 (mean t2), 1 at t3 closes t3 - t1 (mean the
+    same), 0 at t4 closes t4 - t2 (mean t4 / 2), 1 at t5 closes t5 - t3 (mean (t5 - t1) / 2),
+    0 at t6 closes t6 - t4 (mean t6 / 3)."""
+    w, T = 2.0, 95.0
+    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
+                            reward_interval_form="uniform", n_robots=1, duration=T,
+                            start_vertices=[0])
+    _, info = env.reset(seed=0)
+    rewards, times = [], []
+    while True:
+        times.append(info["time"])
+        (goal,) = np.flatnonzero(env.action_masks())
+        _, r, _, trunc, info = env.step(goal)
+        rewards.append(r)
+        if trunc:
+            break
+    assert len(times) == 7
+    _, t1, t2, t3, t4, t5, t6 = times
+    paid = [0.0, 0.0, t2 * t2, (t3 - t1) ** 2, (t4 - t2) * t4 / 2,
+            (t5 - t3) * (t5 - t1) / 2, (t6 - t4) * t6 / 3]
+    c = w / (2 * 100.0 ** 2)
+    assert rewards == pytest.approx([-c * d for d in paid], abs=1e-12)
+    # a steady patrol pays about -n * w * T / s^2 times the average idleness, as the exact form
+    env = PatrolDecisionEnv(star(), reward="none", reward_interval_weight=0.5,
+                            reward_interval_form="uniform", **OPTS)
+    rec, _ = run_view(env)
+    s = env.par.summary()
+    total = sum(d["reward"] for d in rec)
+    exact = -3 * 0.5 * env.config.duration * s["avg_idleness"] / 100.0 ** 2
+    assert total == pytest.approx(exact, rel=0.05) and total != pytest.approx(exact, rel=1e-6)
+    with pytest.raises(ValueError, match="reward_interval_form"):
+        PatrolDecisionEnv(star(), reward_interval_weight=1.0, reward_interval_form="even")
