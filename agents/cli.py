@@ -184,9 +184,11 @@ def add_parsers(sub: Any) -> None:
                    help="decision-view term: minus this weight times T/s^2 times the average "
                         "idleness, paid per visit as the change of the vertex's mean interval "
                         "(agents.PatrolDecisionEnv reward_interval_weight)")
-    t.add_argument("--reward-interval-form", choices=("exact", "uniform"), default="exact",
-                   help="how the interval term is paid: exact (the change of the mean, front-"
-                        "loaded) or uniform (interval times running mean, even over the episode)")
+    t.add_argument("--reward-interval-form", choices=("exact", "continuous"),
+                   default="exact",
+                   help="how the interval term is paid: exact (per visit, the change of the "
+                        "vertex's mean interval) or continuous (per second, the mean interval "
+                        "each vertex would have if visited now)")
     t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",

@@ -103,16 +103,16 @@ depends on each vertex's interval count and mean, which the plain observations d
 ``obs_visit_stats=True`` (graph mode) adds them (docs/agents.md: with them the same recipe
 improved on all four metrics).  A research option, not a metric of the paper.
 
-``reward_interval_form="uniform"`` pays the same target evenly over the episode instead: the
-exact form's change of v's mean is ``iv`` for v's first interval and shrinks as ``1/c_v``
-after it, so most of its signal comes in an episode's first minutes.  The uniform form
-pays, per visit closing an interval ``iv``, ``-w / (m s^2)`` times ``iv * g_v'`` (``g_v'`` v's
-running mean interval including ``iv``).  A vertex revisited steadily every g s pays
-``(T / g) * g * g = T * g`` over the episode, so the sum is about ``-w * T / s^2`` times the
-average idleness as before (not exactly: ``sum_j iv_j * g_v,j`` equals ``g_v`` times the time
-between v's first and last visits only while the running mean stays at its final value, and
-an early long interval weighs more).  A late visit costs more than an early one, as in the
-exact form, but at every point of the episode alike.
+``reward_interval_form="continuous"`` pays the same target as a cost per second instead of
+per visit: minus ``w / (m s^2)`` times the time integral over the step of ``sum_v h_v(t)``, with
+``h_v(t) = (S_v + t - last_v) / (c_v + 1)`` the mean revisit interval v would have if it were
+visited now (its idleness for a vertex with no interval yet), the counterpart of the plain
+term's ``sum_v (t - last_v)``.  A vertex revisited steadily every g s has ``h_v`` about g, so
+the episode sum is about ``-w * T / s^2`` times the average idleness (not exactly: ``h_v``
+rises between visits and drops at each).  Paid as time passes, a neglected vertex costs more
+each second, while the exact form charges a late interval only when the visit that closes it
+comes (so never closing it costs that term nothing).  Computed exactly, piecewise between the
+visits of the step.
 
 Episode End
 -----------
@@ -146,7 +146,7 @@ from gymnasium import spaces
 from patrol_env.env import PatrolEnv, make
 from patrol_env.graph_obs import patch_graph_intentions
 
-INTERVAL_FORMS = ("exact", "uniform")
+INTERVAL_FORMS = ("exact", "continuous")
 ATTRIBUTIONS = ("robot", "event")
 
 
@@ -192,7 +192,8 @@ class PatrolDecisionEnv(gym.Env):
         reward_sq_weight: weight of the squared-idleness team term (see Rewards).
         reward_visit_bonus: per-visit team term, in s^2 of idleness integral (see Rewards).
         reward_interval_weight: weight of the average-idleness team term (see Rewards).
-        reward_interval_form: ``"exact"`` or ``"uniform"``, how that term is paid (see Rewards).
+        reward_interval_form: ``"exact"`` (per visit) or ``"continuous"`` (per second), how that
+            term is paid (see Rewards).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -412,7 +413,11 @@ class PatrolDecisionEnv(gym.Env):
         if self.reward_visit_bonus:
             r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
                 self.m * self.config.idleness_scale ** 2)
-        if self.reward_interval_weight:
+        if self.reward_interval_weight and self.reward_interval_form == "continuous":
+            r = r - self.reward_interval_weight * self._interval_integral(
+                par.sim.n_visits - visits0, float(par.sim.now)) / (
+                self.m * self.config.idleness_scale ** 2)
+        elif self.reward_interval_weight:
             r = r - self.reward_interval_weight * self.config.duration * self._interval_change(
                 par.sim.n_visits - visits0) / (self.m * self.config.idleness_scale ** 2)
         if self.average_reward:
@@ -448,6 +453,7 @@ class PatrolDecisionEnv(gym.Env):
         self._iv_seen = [bool(c) for c in sim.visit_count]
         self._iv_sum = [0.0] * self.m
         self._iv_cnt = [0] * self.m
+        self._iv_from = [float(sim.now)] * self.m  # continuous form: integrated up to here
 
     def _interval_change(self, k: int) -> float:
         """Change of the sum over vertices of the mean revisit interval (0 for a vertex with
@@ -459,23 +465,45 @@ class PatrolDecisionEnv(gym.Env):
             raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
                                f"log keeps {len(log)}")
         last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
-        uniform = self.reward_interval_form == "uniform"
         change = 0.0
         for t, _, v in log[len(log) - k:]:
             if seen[v]:
                 c = icnt[v]
-                iv = t - last[v]
-                total = isum[v] + iv
-                if uniform:
-                    change += iv * total / ((c + 1) * self.config.duration)
-                else:
-                    change += total / (c + 1) - (isum[v] / c if c else 0.0)
+                total = isum[v] + (t - last[v])
+                change += total / (c + 1) - (isum[v] / c if c else 0.0)
                 isum[v] = total
                 icnt[v] = c + 1
             else:
                 seen[v] = True
             last[v] = t
         return change
+
+    def _interval_integral(self, k: int, t1: float) -> float:
+        """Integral from the previous step's end to ``t1`` of ``sum_v h_v(t)``,
+        ``h_v = (S_v + t - last_v) / (c_v + 1)`` (the continuous form, see Rewards), updating
+        the sums at the step's last ``k`` registered visits."""
+        log = self.par.sim.visit_log
+        if k > len(log):
+            raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
+                               f"log keeps {len(log)}")
+        last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
+        start = self._iv_from
+        total = 0.0
+        for t, _, v in (log[len(log) - k:] if k > 0 else ()):
+            a, lv, c = start[v], last[v], icnt[v]
+            total += (isum[v] * (t - a) + 0.5 * ((t - lv) ** 2 - (a - lv) ** 2)) / (c + 1)
+            if seen[v]:
+                isum[v] += t - lv
+                icnt[v] = c + 1
+            else:
+                seen[v] = True
+            last[v] = t
+            start[v] = t
+        for v in range(self.m):
+            a, lv = start[v], last[v]
+            total += (isum[v] * (t1 - a) + 0.5 * ((t1 - lv) ** 2 - (a - lv) ** 2)) / (icnt[v] + 1)
+            start[v] = t1
+        return total
 
     def _observation(self) -> np.ndarray:
         j = self._current

@@ -150,13 +150,13 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
               "100", "--no-progress", "--checkpoint-every", "0"]
     assert cli_main([*common, "--fidelity", "ros", "--reward-sq-weight", "0.5",
                      "--reward-visit-bonus", "30", "--reward-interval-weight", "0.25",
-                     "--reward-interval-form", "uniform", "--out", str(first)]) == 0
+                     "--reward-interval-form", "continuous", "--out", str(first)]) == 0
     meta = json.loads((first / "env_config.json").read_text())
     assert meta["patrol_config"]["fidelity"] == "ros"
     assert meta["view"]["reward_sq_weight"] == 0.5
     assert meta["view"]["reward_visit_bonus"] == 30.0
     assert meta["view"]["reward_interval_weight"] == 0.25
-    assert meta["view"]["reward_interval_form"] == "uniform"
+    assert meta["view"]["reward_interval_form"] == "continuous"
     assert cli_main([*common, "--fidelity", "ros", "--init-model", str(first / "model.zip"),
                      "--seed", "1", "--out", str(second)]) == 0
     a = MaskablePPO.load(str(first / "model.zip"), device="cpu").policy.state_dict()

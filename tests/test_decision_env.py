@@ -349,15 +349,17 @@ def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
         PatrolDecisionEnv(star(), reward_interval_weight=float("nan"))
 
 
-def test_uniform_interval_term_pays_each_interval_times_the_running_mean():
-    """reward_interval_form="uniform": per visit of v closing an interval iv, -w / (m s^2) times
-    iv * g_v' (v's running mean interval including iv).  By hand, the shuttle of the test
-    above (same times t1..t6): 0 at t2 closes t2 (mean t2), 1 at t3 closes t3 - t1 (mean the
-    same), 0 at t4 closes t4 - t2 (mean t4 / 2), 1 at t5 closes t5 - t3 (mean (t5 - t1) / 2),
-    0 at t6 closes t6 - t4 (mean t6 / 3)."""
+def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
+    """reward_interval_form="continuous": minus w / (m s^2) times the integral of
+    sum_v h_v(t), h_v = (S_v + t - last_v) / (c_v + 1).  By hand, the shuttle of the test above
+    (same times t1..t6; vertex 0 visited at 0, t2, t4, t6; vertex 1 first at t1, then t3, t5):
+    h_0 = t, t/2, t/3, t/4 after 0, t2, t4, t6 (its interval sum is its last visit time);
+    h_1 = t (its idleness, no visit yet), then t - t1, (t - t1) / 2, (t - t1) / 3 after t1, t3,
+    t5.  The decision at t_k is served the integral over [t_(k-1), t_k]; the last one also gets
+    [t6, T]."""
     w, T = 2.0, 95.0
     env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
-                            reward_interval_form="uniform", n_robots=1, duration=T,
+                            reward_interval_form="continuous", n_robots=1, duration=T,
                             start_vertices=[0])
     _, info = env.reset(seed=0)
     rewards, times = [], []
@@ -370,17 +372,27 @@ def test_uniform_interval_term_pays_each_interval_times_the_running_mean():
             break
     assert len(times) == 7
     _, t1, t2, t3, t4, t5, t6 = times
-    paid = [0.0, 0.0, t2 * t2, (t3 - t1) ** 2, (t4 - t2) * t4 / 2,
-            (t5 - t3) * (t5 - t1) / 2, (t6 - t4) * t6 / 3]
+
+    def sq(a, b, at=0.0):  # integral of (t - at) over [a, b]
+        return ((b - at) ** 2 - (a - at) ** 2) / 2
+
+    steps = [sq(0, t1) * 2,
+             sq(t1, t2) + sq(t1, t2, t1),
+             sq(t2, t3) / 2 + sq(t2, t3, t1),
+             sq(t3, t4) / 2 + sq(t3, t4, t1) / 2,
+             sq(t4, t5) / 3 + sq(t4, t5, t1) / 2,
+             sq(t5, t6) / 3 + sq(t5, t6, t1) / 3,
+             sq(t6, T) / 4 + sq(t6, T, t1) / 3]
     c = w / (2 * 100.0 ** 2)
-    assert rewards == pytest.approx([-c * d for d in paid], abs=1e-12)
-    # a steady patrol pays about -n * w * T / s^2 times the average idleness, as the exact form
+    expected = [0.0, *steps[:5], steps[5] + steps[6]]
+    assert rewards == pytest.approx([-c * d for d in expected], abs=1e-12)
+    # a steady patrol: the sum is close to -n * w * T / s^2 times the average idleness
     env = PatrolDecisionEnv(star(), reward="none", reward_interval_weight=0.5,
-                            reward_interval_form="uniform", **OPTS)
+                            reward_interval_form="continuous", **OPTS)
     rec, _ = run_view(env)
     s = env.par.summary()
     total = sum(d["reward"] for d in rec)
     exact = -3 * 0.5 * env.config.duration * s["avg_idleness"] / 100.0 ** 2
-    assert total == pytest.approx(exact, rel=0.05) and total != pytest.approx(exact, rel=1e-6)
+    assert total == pytest.approx(exact, rel=0.15) and total != pytest.approx(exact, rel=1e-6)
     with pytest.raises(ValueError, match="reward_interval_form"):
-        PatrolDecisionEnv(star(), reward_interval_weight=1.0, reward_interval_form="even")
+        PatrolDecisionEnv(star(), reward_interval_weight=1.0, reward_interval_form="uniform")
