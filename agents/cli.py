@@ -104,7 +104,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                                                  args.reward_interval_form
                                                  if args.reward_interval_form != "exact"
                                                  else None))
-                              if v} or None, init_model=args.init_model)
+                              if v} or None, init_model=args.init_model,
+                interval_target=args.interval_target, interval_step=args.interval_step)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
     if res.last_metrics:
@@ -189,6 +190,13 @@ def add_parsers(sub: Any) -> None:
                    help="how the interval term is paid: exact (per visit, the change of the "
                         "vertex's mean interval) or continuous (per second, the mean interval "
                         "each vertex would have if visited now)")
+    t.add_argument("--interval-target", type=float, metavar="SECONDS",
+                   help="hold the training episodes' average idleness at or below this by dual "
+                        "ascent on --reward-interval-weight (its starting value; agents.train "
+                        "interval_target)")
+    t.add_argument("--interval-step", type=float, default=1.0,
+                   help="dual step: the weight changes by this times the relative excess of "
+                        "each finished episode's average idleness over --interval-target")
     t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",

@@ -247,6 +247,7 @@ class PatrolDecisionEnv(gym.Env):
         self.reward_visit_bonus = float(reward_visit_bonus)
         self.reward_interval_weight = float(reward_interval_weight)
         self.reward_interval_form = reward_interval_form
+        self._track_intervals = self.reward_interval_weight > 0
         self.reward_rate = 0.0
         self._episodes = 0
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
@@ -328,7 +329,7 @@ class PatrolDecisionEnv(gym.Env):
         self.decision_counts[:] = 0
         self._done = False
         self._ep_reward = 0.0
-        if self.reward_interval_weight:
+        if self._track_intervals:
             self._reset_intervals()
         self._new_instant()
         return self._observation(), {"robot": self._current, "time": self._time,
@@ -372,6 +373,17 @@ class PatrolDecisionEnv(gym.Env):
         info["action_mask"] = self.action_masks().copy()
         return self._observation(), reward, False, truncated, info
 
+    def set_interval_weight(self, weight: float) -> None:
+        """Change ``reward_interval_weight`` from the next step on (a training loop's dual
+        update, :func:`agents.train.train` ``interval_target``); the env must have been built
+        with a weight > 0, so that it keeps the interval sums the term reads."""
+        if not self._track_intervals:
+            raise ValueError("set_interval_weight: build the env with reward_interval_weight > 0 "
+                             "(the interval sums are kept only then)")
+        if not (isinstance(weight, (int, float)) and np.isfinite(weight) and weight >= 0):
+            raise ValueError(f"set_interval_weight({weight!r}): must be a finite number >= 0")
+        self.reward_interval_weight = float(weight)
+
     def action_masks(self) -> np.ndarray:
         """The valid goals (bool, (m,), read-only) of the robot being served (sb3-contrib's
         protocol)."""
@@ -413,11 +425,11 @@ class PatrolDecisionEnv(gym.Env):
         if self.reward_visit_bonus:
             r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
                 self.m * self.config.idleness_scale ** 2)
-        if self.reward_interval_weight and self.reward_interval_form == "continuous":
+        if self._track_intervals and self.reward_interval_form == "continuous":
             r = r - self.reward_interval_weight * self._interval_integral(
                 par.sim.n_visits - visits0, float(par.sim.now)) / (
                 self.m * self.config.idleness_scale ** 2)
-        elif self.reward_interval_weight:
+        elif self._track_intervals:
             r = r - self.reward_interval_weight * self.config.duration * self._interval_change(
                 par.sim.n_visits - visits0) / (self.m * self.config.idleness_scale ** 2)
         if self.average_reward:

@@ -17,6 +17,7 @@ files when ``tensorboard`` is installed.  One torch thread per process (a 2-core
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -130,8 +131,15 @@ def budget_fraction(steps: int, total: int, elapsed: float, max_seconds: float |
     return min(1.0, frac)
 
 
+def dual_update(weight: float, value: float, target: float, step: float) -> float:
+    """One dual-ascent step of the interval weight (``train(..., interval_target=...)``):
+    ``max(0, weight + step * (value - target) / target)``; the weight grows while a finished
+    episode's average idleness ``value`` is above ``target`` and shrinks while it is below."""
+    return max(0.0, weight + step * (value - target) / target)
+
+
 def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, ckpt_dir: Path,
-               max_seconds: float | None, metric: str):
+               max_seconds: float | None, metric: str, dual: dict[str, Any] | None = None):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     class WallClockCallback(BaseCallback):
@@ -159,7 +167,17 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
                         if em.get(k) is not None:
                             self.logger.record_mean(f"patrol/{k}", float(em[k]))
                             self.last[k] = float(em[k])
+                    ai = em.get("avg_idleness")
+                    if dual is not None and ai is not None and math.isfinite(ai):
+                        self._dual_step(float(ai))
             return True
+
+        def _dual_step(self, value: float) -> None:
+            w = dual_update(dual["weight"], value, dual["target"], dual["step"])
+            dual["weight"] = w
+            dual["history"].append([round(value, 6), round(w, 6)])
+            self.training_env.env_method("set_interval_weight", w)
+            self.logger.record("patrol/interval_weight", w)
 
     episodes = EpisodeMetricsCallback()
 
@@ -216,7 +234,8 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
           max_seconds: float | None = None, verbose: int = 0, policy: str = "mlp",
           maps: Any = None, max_vertices: int | None = None,
           metric: str = "time_avg_idleness",
-          view_options: dict[str, Any] | None = None) -> TrainResult:
+          view_options: dict[str, Any] | None = None,
+          interval_target: float | None = None, interval_step: float = 1.0) -> TrainResult:
     """Train MaskablePPO on ``map`` with ``n_robots`` for ``timesteps`` decisions.
 
     Args:
@@ -253,6 +272,14 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
             the run (see :data:`agents.evaluate.RANK_METRICS`).
         view_options: further decision-view options (e.g. ``reward_sq_weight``), saved in
             ``env_config.json`` with the others.
+        interval_target: hold the training episodes' average idleness at or below this many
+            seconds by dual ascent on ``reward_interval_weight`` (a Lagrangian relaxation of
+            "minimise the reward's cost subject to average idleness <= target"): after every
+            finished episode the weight becomes :func:`dual_update` of its value, the episode's
+            average idleness, the target and ``interval_step``, in every env.  The view options
+            must give a ``reward_interval_weight`` > 0 (the starting weight).  The weights
+            are saved in ``env_config.json`` (``dual``: one ``[avg_idleness, new weight]`` per
+            episode).
     """
     require_rl()
     import torch
@@ -286,6 +313,16 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
                  "average_reward": average_reward, **(view_options or {})}
     if entries is not None:
         view_opts["maps"] = [(str(m) if not isinstance(m, str) else m, k) for m, k in entries]
+    dual = None
+    if interval_target is not None:
+        w0 = float(view_opts.get("reward_interval_weight", 0.0))
+        if not (isinstance(interval_target, (int, float)) and interval_target > 0
+                and interval_step > 0 and w0 > 0):
+            raise ValueError(f"interval_target={interval_target!r}, interval_step="
+                             f"{interval_step!r}: need a target > 0 s, a step > 0 and a starting "
+                             f"reward_interval_weight > 0 in view_options (got {w0})")
+        dual = {"target": float(interval_target), "step": float(interval_step), "weight": w0,
+                "history": []}
     probe = PatrolDecisionEnv(map, **view_opts, **env_opts)  # validates everything up front
     if entries is not None:  # every map must build (and give the same spaces)
         for e in view_opts["maps"]:
@@ -297,6 +334,8 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     meta = {"algorithm": "MaskablePPO", "policy": policy, "patrol_config": cfg.to_dict(),
             "view": view_opts, "timesteps": int(timesteps), "seed": int(seed),
             "n_envs": int(n_envs), "ppo": ppo, "metric": metric, "finished": False}
+    if dual is not None:
+        meta["dual"] = dual  # the same dict the callback updates
     config_path = out / META_FILE
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     probe.close()
@@ -318,7 +357,7 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     model.set_logger(configure(str(out / "logs"), formats))
     t0 = time.perf_counter()
     cbs = _callbacks(int(timesteps), progress, int(checkpoint_every), n_envs,
-                     out / "checkpoints", max_seconds, metric)
+                     out / "checkpoints", max_seconds, metric, dual)
     try:
         model.learn(total_timesteps=int(timesteps), callback=cbs)
     finally:

@@ -16,7 +16,7 @@ import baselines  # noqa: E402
 import patrol_env  # noqa: E402
 from agents import LearnedPolicy, PatrolDecisionEnv, load_policy  # noqa: E402
 from agents.evaluate import compare, comparison_table, evaluate  # noqa: E402
-from agents.train import train  # noqa: E402
+from agents.train import dual_update, train  # noqa: E402
 from baselines import resolve_policy  # noqa: E402
 from patrol_env.cli import main as cli_main  # noqa: E402
 from tests.helpers import line_graph  # noqa: E402
@@ -179,6 +179,46 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
         direct = evaluate(str(first), seeds=[0], fidelity=fid)[0]
         assert rows[fid]["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
     assert rows["graph"]["time_avg_idleness"] != rows["ros"]["time_avg_idleness"]
+
+
+def test_dual_update_by_hand():
+    """w + step * (value - target) / target, never below 0."""
+    assert dual_update(0.5, 66.0, 60.0, 1.0) == pytest.approx(0.6)
+    assert dual_update(0.5, 54.0, 60.0, 2.0) == pytest.approx(0.3)
+    assert dual_update(0.05, 30.0, 60.0, 1.0) == 0.0
+
+
+def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
+    """train(..., interval_target=T): each finished episode's average idleness moves the weight
+    by dual_update, in order from the starting weight, and the envs use it (a weight of 0
+    makes the interval term vanish; the set-up errors name what is missing)."""
+    out = tmp_path / "dual"
+    train("office", 3, 1200, out, n_envs=2, progress=False, checkpoint_every=0,
+          env_options={"duration": 150.0},
+          view_options={"reward_interval_weight": 0.5, "reward_interval_form": "continuous"},
+          interval_target=20.0, interval_step=0.5)
+    dual = json.loads((out / "env_config.json").read_text())["dual"]
+    assert dual["target"] == 20.0 and dual["step"] == 0.5 and len(dual["history"]) >= 4
+    w = 0.5
+    for value, new in dual["history"]:
+        w = dual_update(w, value, 20.0, 0.5)
+        assert new == pytest.approx(w, abs=1e-5)
+    assert dual["weight"] == pytest.approx(w, abs=1e-5)
+    with pytest.raises(ValueError, match="reward_interval_weight > 0"):
+        train("office", 3, 100, tmp_path / "bad", progress=False, interval_target=20.0)
+    env = PatrolDecisionEnv("office", n_robots=3, duration=150.0, reward="none",
+                            reward_interval_weight=0.5, reward_interval_form="continuous")
+    env.set_interval_weight(0.0)
+    env.reset(seed=0)
+    total = 0.0
+    while True:
+        _, r, _, trunc, _ = env.step(int(np.flatnonzero(env.action_masks())[0]))
+        total += r
+        if trunc:
+            break
+    assert total == 0.0
+    with pytest.raises(ValueError, match="reward_interval_weight > 0"):
+        PatrolDecisionEnv("office", n_robots=3).set_interval_weight(1.0)
 
 
 def test_maskable_ppo_beats_rand_on_a_line(tmp_path):
