@@ -112,7 +112,9 @@ the episode sum is about ``-w * T / s^2`` times the average idleness (not exactl
 rises between visits and drops at each).  Paid as time passes, a neglected vertex costs more
 each second, while the exact form charges a late interval only when the visit that closes it
 comes (so never closing it costs that term nothing).  Computed exactly, piecewise between the
-visits of the step.
+visits of the step.  Measured on cumberland (docs/agents.md): it trains stably but adds little
+pressure on average idleness (``h_v`` grows only at ``1 / (c_v + 1)`` per second), and its
+policy stays close to the plain reward's.
 
 Episode End
 -----------
