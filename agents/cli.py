@@ -185,11 +185,12 @@ def add_parsers(sub: Any) -> None:
                    help="decision-view term: minus this weight times T/s^2 times the average "
                         "idleness, paid per visit as the change of the vertex's mean interval "
                         "(agents.PatrolDecisionEnv reward_interval_weight)")
-    t.add_argument("--reward-interval-form", choices=("exact", "continuous"),
+    t.add_argument("--reward-interval-form", choices=("exact", "continuous", "linear"),
                    default="exact",
                    help="how the interval term is paid: exact (per visit, the change of the "
-                        "vertex's mean interval) or continuous (per second, the mean interval "
-                        "each vertex would have if visited now)")
+                        "vertex's mean interval), continuous (per second, the mean interval "
+                        "each vertex would have if visited now) or linear (per revisit of v, "
+                        "v's reference mean interval squared, from earlier episodes)")
     t.add_argument("--interval-target", type=float, metavar="SECONDS",
                    help="hold the training episodes' average idleness at or below this by dual "
                         "ascent on --reward-interval-weight (its starting value; agents.train "

@@ -116,6 +116,21 @@ visits of the step.  Measured on cumberland (docs/agents.md): it trains stably b
 pressure on average idleness (``h_v`` grows only at ``1 / (c_v + 1)`` per second), and its
 policy stays close to the plain reward's.
 
+``reward_interval_form="linear"`` pays the first-order change of the same target instead, evenly
+over the episode: average idleness is about the mean over vertices of ``T / c_v`` (c_v revisit
+intervals), so one more interval at v lowers it by about ``g_v^2 / (m T)``, g_v = ``T / c_v``,
+and each visit that closes an interval of v pays ``+ w / (m s^2) * g_v^2``.  The exact form's
+changes of a running mean weigh a vertex's j-th interval by ``1 / (j + 1)``, so its signal comes
+early in an episode; this one is the same at every time.  Using the policy's *current* mean
+interval for g_v would not do (a steady revisit every g s would collect ``(T / g) g^2``, which
+grows with g), so g_v is a reference frozen within an episode: the per-vertex ``t / max(c_v, 1)``
+at the end of the previous episodes of the same map entry (an average with weight 1/2, like the
+reward rate; ``interval_reference()`` reads it); during the first episode, ``t / c_v`` at the
+visit.  At a fixed point (the reference equal to the policy's own intervals) the bonuses are the
+gradient of ``w`` times the average idleness in the visit counts, so a policy maximising the
+return is a stationary point of ``TAI + w * AI``.  A vertex never revisited gets the largest
+reference, T, so visiting it pays most.  A research option, not a metric of the paper.
+
 Episode End
 -----------
 * Termination: never.
@@ -148,7 +163,7 @@ from gymnasium import spaces
 from patrol_env.env import PatrolEnv, make
 from patrol_env.graph_obs import patch_graph_intentions
 
-INTERVAL_FORMS = ("exact", "continuous")
+INTERVAL_FORMS = ("exact", "continuous", "linear")
 ATTRIBUTIONS = ("robot", "event")
 
 
@@ -194,8 +209,8 @@ class PatrolDecisionEnv(gym.Env):
         reward_sq_weight: weight of the squared-idleness team term (see Rewards).
         reward_visit_bonus: per-visit team term, in s^2 of idleness integral (see Rewards).
         reward_interval_weight: weight of the average-idleness team term (see Rewards).
-        reward_interval_form: ``"exact"`` (per visit) or ``"continuous"`` (per second), how that
-            term is paid (see Rewards).
+        reward_interval_form: ``"exact"`` (per visit), ``"continuous"`` (per second) or
+            ``"linear"`` (per revisit, a frozen reference), how that term is paid (see Rewards).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -250,6 +265,7 @@ class PatrolDecisionEnv(gym.Env):
         self.reward_interval_weight = float(reward_interval_weight)
         self.reward_interval_form = reward_interval_form
         self._track_intervals = self.reward_interval_weight > 0
+        self._reference: dict[int, np.ndarray] = {}  # linear form: per parallel env
         self.reward_rate = 0.0
         self._episodes = 0
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
@@ -427,7 +443,10 @@ class PatrolDecisionEnv(gym.Env):
         if self.reward_visit_bonus:
             r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
                 self.m * self.config.idleness_scale ** 2)
-        if self._track_intervals and self.reward_interval_form == "continuous":
+        if self._track_intervals and self.reward_interval_form == "linear":
+            r = r + self.reward_interval_weight * self._linear_bonus(
+                par.sim.n_visits - visits0) / (self.m * self.config.idleness_scale ** 2)
+        elif self._track_intervals and self.reward_interval_form == "continuous":
             r = r - self.reward_interval_weight * self._interval_integral(
                 par.sim.n_visits - visits0, float(par.sim.now)) / (
                 self.m * self.config.idleness_scale ** 2)
@@ -450,6 +469,8 @@ class PatrolDecisionEnv(gym.Env):
         if par.done:
             self._done = True
             par.agents = []  # as PatrolEnv.step does at truncation
+            if self._track_intervals and self.reward_interval_form == "linear":
+                self._update_reference(t)
             if self.attribution == "robot":
                 out += float(self._acc.sum())
                 self._acc[:] = 0.0
@@ -491,6 +512,42 @@ class PatrolDecisionEnv(gym.Env):
                 seen[v] = True
             last[v] = t
         return change
+
+    def _linear_bonus(self, k: int) -> float:
+        """Sum of ``g_v^2`` over the last ``k`` registered visits that close an interval, with
+        ``g_v`` the reference mean interval of v (the linear form, see Rewards), updating the
+        interval counts."""
+        if k <= 0:
+            return 0.0
+        log = self.par.sim.visit_log
+        if k > len(log):
+            raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
+                               f"log keeps {len(log)}")
+        last, seen, icnt = self._iv_last, self._iv_seen, self._iv_cnt
+        ref = self._reference.get(id(self.par))
+        total = 0.0
+        for t, _, v in log[len(log) - k:]:
+            if seen[v]:
+                icnt[v] += 1
+                g = ref[v] if ref is not None else t / icnt[v]
+                total += g * g
+            else:
+                seen[v] = True
+            last[v] = t
+        return total
+
+    def _update_reference(self, t: float) -> None:
+        """End of an episode of the linear form: the reference mean intervals become the
+        average (weight 1/2) of the previous ones and this episode's ``t / max(c_v, 1)``."""
+        g = t / np.maximum(np.asarray(self._iv_cnt, dtype=float), 1.0)
+        ref = self._reference.get(id(self.par))
+        self._reference[id(self.par)] = g if ref is None else 0.5 * (ref + g)
+
+    def interval_reference(self) -> np.ndarray | None:
+        """The linear form's reference mean interval per vertex (s) for the current map entry,
+        or None before the first finished episode (a copy)."""
+        ref = self._reference.get(id(self.par))
+        return None if ref is None else ref.copy()
 
     def _interval_integral(self, k: int, t1: float) -> float:
         """Integral from the previous step's end to ``t1`` of ``sum_v h_v(t)``,

@@ -396,3 +396,35 @@ def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
     assert total == pytest.approx(exact, rel=0.15) and total != pytest.approx(exact, rel=1e-6)
     with pytest.raises(ValueError, match="reward_interval_form"):
         PatrolDecisionEnv(star(), reward_interval_weight=1.0, reward_interval_form="uniform")
+
+
+def test_linear_interval_term_pays_the_reference_interval_squared_per_revisit():
+    """reward_interval_form="linear": each visit that closes an interval of v pays
+    ``+ w / (m s^2) * g_v^2``.  The first episode has no reference, so g_v = t / c_v (c_v
+    counting the interval just closed); at its end the reference becomes T / c_v per vertex
+    (the shuttle of the tests above: vertex 0 closes 3 intervals, vertex 1 two), and the next
+    episodes pay those.  With the same episode again, the average with weight 1/2 keeps it."""
+    w, T = 2.0, 95.0
+    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
+                            reward_interval_form="linear", n_robots=1, duration=T,
+                            start_vertices=[0])
+    c = w / (2 * 100.0 ** 2)
+    assert env.interval_reference() is None
+    for episode in range(3):
+        _, info = env.reset(seed=0)
+        rewards, times = [], []
+        while True:
+            times.append(info["time"])
+            (goal,) = np.flatnonzero(env.action_masks())
+            _, r, _, trunc, info = env.step(goal)
+            rewards.append(r)
+            if trunc:
+                break
+        assert len(times) == 7
+        _, t1, t2, t3, t4, t5, t6 = times
+        if episode == 0:
+            g = [t2, t3, t4 / 2, t5 / 2, t6 / 3]
+        else:
+            g = [T / 3, T / 2, T / 3, T / 2, T / 3]
+        assert rewards == pytest.approx([0.0, 0.0, *(c * x * x for x in g)], abs=1e-12)
+        assert env.interval_reference() == pytest.approx([T / 3, T / 2], abs=1e-12)
