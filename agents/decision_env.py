@@ -129,7 +129,10 @@ reward rate; ``interval_reference()`` reads it); during the first episode, ``t /
 visit.  At a fixed point (the reference equal to the policy's own intervals) the bonuses are the
 gradient of ``w`` times the average idleness in the visit counts, so a policy maximising the
 return is a stationary point of ``TAI + w * AI``.  A vertex never revisited gets the largest
-reference, T, so visiting it pays most.  A research option, not a metric of the paper.
+reference, T, so visiting it pays most.  Measured on cumberland (docs/agents.md, validation
+seeds): the first term to bring average idleness below CBLS's while keeping time-averaged
+idleness at the plain reward's level; worst idleness and F at 10 % noise stayed behind the best
+baseline.  A research option, not a metric of the paper.
 
 Episode End
 -----------

@@ -105,9 +105,11 @@ def main() -> None:
         raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
                          "../shared/maps/patrolling_sim)")
     fids = [f.strip() for f in args.fidelity.split(",") if f.strip()]
+    # info_metrics only when not the default, so the script also runs on checkouts older
+    # than the option (before/after comparisons with PYTHONPATH=CHECKOUT)
+    extra = {"info_metrics": args.info_metrics} if args.info_metrics != "step" else {}
     envs = {f: patrol_env.make(args.map, n_robots=8, fidelity=f,
-                               anomalies=(30,) if "cumberland" in args.map else None,
-                               info_metrics=args.info_metrics)
+                               anomalies=(30,) if "cumberland" in args.map else None, **extra)
             for f in fids}
     res = interleaved(envs, args.episodes)
     print(f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
