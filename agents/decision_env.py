@@ -493,18 +493,23 @@ class PatrolDecisionEnv(gym.Env):
         self._iv_cnt = [0] * self.m
         self._iv_from = [float(sim.now)] * self.m  # continuous form: integrated up to here
 
-    def _interval_change(self, k: int) -> float:
-        """Change of the sum over vertices of the mean revisit interval (0 for a vertex with
-        no interval) over the last ``k`` registered visits (see Rewards)."""
+    def _new_visits(self, k: int) -> list:
+        """The last ``k`` entries ``(t, robot, vertex)`` of the simulator's visit log (the
+        visits registered in the step just taken; none for k <= 0)."""
         if k <= 0:
-            return 0.0
+            return []
         log = self.par.sim.visit_log
         if k > len(log):
             raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
                                f"log keeps {len(log)}")
+        return log[len(log) - k:]
+
+    def _interval_change(self, k: int) -> float:
+        """Change of the sum over vertices of the mean revisit interval (0 for a vertex with
+        no interval) over the last ``k`` registered visits (see Rewards)."""
         last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
         change = 0.0
-        for t, _, v in log[len(log) - k:]:
+        for t, _, v in self._new_visits(k):
             if seen[v]:
                 c = icnt[v]
                 total = isum[v] + (t - last[v])
@@ -520,16 +525,10 @@ class PatrolDecisionEnv(gym.Env):
         """Sum of ``g_v^2`` over the last ``k`` registered visits that close an interval, with
         ``g_v`` the reference mean interval of v (the linear form, see Rewards), updating the
         interval counts."""
-        if k <= 0:
-            return 0.0
-        log = self.par.sim.visit_log
-        if k > len(log):
-            raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
-                               f"log keeps {len(log)}")
         last, seen, icnt = self._iv_last, self._iv_seen, self._iv_cnt
         ref = self._reference.get(id(self.par))
         total = 0.0
-        for t, _, v in log[len(log) - k:]:
+        for t, _, v in self._new_visits(k):
             if seen[v]:
                 icnt[v] += 1
                 g = ref[v] if ref is not None else t / icnt[v]
@@ -556,14 +555,10 @@ class PatrolDecisionEnv(gym.Env):
         """Integral from the previous step's end to ``t1`` of ``sum_v h_v(t)``,
         ``h_v = (S_v + t - last_v) / (c_v + 1)`` (the continuous form, see Rewards), updating
         the sums at the step's last ``k`` registered visits."""
-        log = self.par.sim.visit_log
-        if k > len(log):
-            raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
-                               f"log keeps {len(log)}")
         last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
         start = self._iv_from
         total = 0.0
-        for t, _, v in (log[len(log) - k:] if k > 0 else ()):
+        for t, _, v in self._new_visits(k):
             a, lv, c = start[v], last[v], icnt[v]
             total += (isum[v] * (t - a) + 0.5 * ((t - lv) ** 2 - (a - lv) ** 2)) / (c + 1)
             if seen[v]:

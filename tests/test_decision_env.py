@@ -38,6 +38,20 @@ def run_view(env: PatrolDecisionEnv, seed: int = 0, action_seed: int = 1):
             return rec, info
 
 
+def shuttle(env: PatrolDecisionEnv) -> tuple[list[float], list[float]]:
+    """One episode (seed 0) of a robot with a single valid goal per decision (a shuttle on
+    one edge): the rewards served and the decision times."""
+    _, info = env.reset(seed=0)
+    rewards, times = [], []
+    while True:
+        times.append(info["time"])
+        (goal,) = np.flatnonzero(env.action_masks())
+        _, r, _, trunc, info = env.step(goal)
+        rewards.append(r)
+        if trunc:
+            return rewards, times
+
+
 def replay(graph, opts, seed, rec, gamma=1.0, attribution="robot", rate=0.0):
     """Replay the served actions on a parallel env; the expected reward of each decision,
     computed from the parallel env's per-step rewards, plus the parallel observations/masks."""
@@ -279,19 +293,10 @@ def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
     0 (first decision), then c per decision (the visit that ended the previous leg)."""
     env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_visit_bonus=100.0,
                             n_robots=1, duration=35.0, start_vertices=[0])
-    _, info = env.reset(seed=0)
-    visits0 = env.par.sim.n_visits
-    rewards, times = [], []
-    while True:
-        times.append(info["time"])
-        (goal,) = np.flatnonzero(env.action_masks())  # the other end of the edge
-        _, r, _, trunc, info = env.step(goal)
-        rewards.append(r)
-        if trunc:
-            break
+    rewards, times = shuttle(env)  # the other end of the edge each time
     c = 100.0 / (2 * 100.0 ** 2)
     assert len(times) == 3 and times[0] == 0.0 and 10.0 < times[1] < times[2] < 35.0
-    assert env.par.sim.n_visits - visits0 == 2
+    assert env.par.sim.n_visits == 1 + 2  # the start vertex at t = 0, then two arrivals
     assert rewards == pytest.approx([0.0, c, c], abs=1e-12)
     # a random episode with three robots on the star: the rewards sum to n * c * (visits
     # registered after t = 0), counted from the visit log
@@ -321,15 +326,7 @@ def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
     w, T = 2.0, 95.0
     env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
                             n_robots=1, duration=T, start_vertices=[0])
-    _, info = env.reset(seed=0)
-    rewards, times = [], []
-    while True:
-        times.append(info["time"])
-        (goal,) = np.flatnonzero(env.action_masks())
-        _, r, _, trunc, info = env.step(goal)
-        rewards.append(r)
-        if trunc:
-            break
+    rewards, times = shuttle(env)
     assert len(times) == 7 and times[0] == 0.0 and times[6] < T < times[6] + 15.0
     _, t1, t2, t3, t4, t5, t6 = times
     changes = [0.0, 0.0, t2, t3 - t1, t4 / 2 - t2, (t5 - t1) / 2 - (t3 - t1), t6 / 3 - t4 / 2]
@@ -361,15 +358,7 @@ def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
     env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
                             reward_interval_form="continuous", n_robots=1, duration=T,
                             start_vertices=[0])
-    _, info = env.reset(seed=0)
-    rewards, times = [], []
-    while True:
-        times.append(info["time"])
-        (goal,) = np.flatnonzero(env.action_masks())
-        _, r, _, trunc, info = env.step(goal)
-        rewards.append(r)
-        if trunc:
-            break
+    rewards, times = shuttle(env)
     assert len(times) == 7
     _, t1, t2, t3, t4, t5, t6 = times
 
@@ -411,15 +400,7 @@ def test_linear_interval_term_pays_the_reference_interval_squared_per_revisit():
     c = w / (2 * 100.0 ** 2)
     assert env.interval_reference() is None
     for episode in range(3):
-        _, info = env.reset(seed=0)
-        rewards, times = [], []
-        while True:
-            times.append(info["time"])
-            (goal,) = np.flatnonzero(env.action_masks())
-            _, r, _, trunc, info = env.step(goal)
-            rewards.append(r)
-            if trunc:
-                break
+        rewards, times = shuttle(env)
         assert len(times) == 7
         _, t1, t2, t3, t4, t5, t6 = times
         if episode == 0:
