@@ -446,16 +446,8 @@ class PatrolDecisionEnv(gym.Env):
         if self.reward_visit_bonus:
             r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
                 self.m * self.config.idleness_scale ** 2)
-        if self._track_intervals and self.reward_interval_form == "linear":
-            r = r + self.reward_interval_weight * self._linear_bonus(
-                par.sim.n_visits - visits0) / (self.m * self.config.idleness_scale ** 2)
-        elif self._track_intervals and self.reward_interval_form == "continuous":
-            r = r - self.reward_interval_weight * self._interval_integral(
-                par.sim.n_visits - visits0, float(par.sim.now)) / (
-                self.m * self.config.idleness_scale ** 2)
-        elif self._track_intervals:
-            r = r - self.reward_interval_weight * self.config.duration * self._interval_change(
-                par.sim.n_visits - visits0) / (self.m * self.config.idleness_scale ** 2)
+        if self._track_intervals:
+            r = r + self._interval_term(par.sim.n_visits - visits0, float(par.sim.now))
         if self.average_reward:
             self._ep_reward += float(r.sum())
             r = r - self.reward_rate * dt
@@ -493,6 +485,17 @@ class PatrolDecisionEnv(gym.Env):
         self._iv_cnt = [0] * self.m
         self._iv_from = [float(sim.now)] * self.m  # continuous form: integrated up to here
 
+    def _interval_term(self, k: int, t1: float) -> float:
+        """The average-idleness team term of a step that registered ``k`` visits and ended at
+        ``t1``, in the form ``reward_interval_form`` (see Rewards)."""
+        scale = self.reward_interval_weight / (self.m * self.config.idleness_scale ** 2)
+        form = self.reward_interval_form
+        if form == "linear":
+            return scale * self._linear_bonus(k)
+        if form == "continuous":
+            return -scale * self._interval_integral(k, t1)
+        return -scale * self.config.duration * self._interval_change(k)
+
     def _new_visits(self, k: int) -> list:
         """The last ``k`` entries ``(t, robot, vertex)`` of the simulator's visit log (the
         visits registered in the step just taken; none for k <= 0)."""
@@ -525,7 +528,7 @@ class PatrolDecisionEnv(gym.Env):
         """Sum of ``g_v^2`` over the last ``k`` registered visits that close an interval, with
         ``g_v`` the reference mean interval of v (the linear form, see Rewards), updating the
         interval counts."""
-        last, seen, icnt = self._iv_last, self._iv_seen, self._iv_cnt
+        seen, icnt = self._iv_seen, self._iv_cnt
         ref = self._reference.get(id(self.par))
         total = 0.0
         for t, _, v in self._new_visits(k):
@@ -535,7 +538,6 @@ class PatrolDecisionEnv(gym.Env):
                 total += g * g
             else:
                 seen[v] = True
-            last[v] = t
         return total
 
     def _update_reference(self, t: float) -> None:
