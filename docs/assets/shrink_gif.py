@@ -12,10 +12,12 @@ and belief colours (``patrol_env.render``), so the file stays a few hundred KB.
 """
 
 import sys
+
 from matplotlib import colormaps
 from matplotlib.colors import to_rgb
 from PIL import Image, ImageSequence
-from patrol_env.render import ROBOT_COLOURS, LINK, BELIEF_CMAP
+
+from patrol_env.render import BELIEF_CMAP, LINK, ROBOT_COLOURS
 
 src, dst, W = sys.argv[1], sys.argv[2], int(sys.argv[3]) if len(sys.argv) > 3 else 640
 im = Image.open(src)
