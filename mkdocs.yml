@@ -1,0 +1,85 @@
+site_name: patrol_env
+site_description: Multi-robot patrol with collective anomaly perception
+docs_dir: docs
+strict: true
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    - scheme: default
+      toggle: { icon: material/brightness-7, name: Dark mode }
+    - scheme: slate
+      toggle: { icon: material/brightness-4, name: Light mode }
+
+markdown_extensions:
+  - admonition
+  - tables
+  - toc: { permalink: true }
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 2
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            merge_init_into_class: true
+            filters: ["!^_"]
+
+not_in_nav: |
+  assets/*
+
+nav:
+  - Home: index.md
+  - Guide:
+      - Environment API: env.md
+      - Model: model.md
+      - Metrics: metrics.md
+      - Baselines: baselines.md
+      - Perception: perception.md
+      - Studies: study.md
+      - Learned patrollers: agents.md
+      - Robustness: robustness.md
+      - Architecture: architecture.md
+      - Performance: performance.md
+  - Results:
+      - results/index.md
+      - Reference study: results/reference-study.md
+      - Fidelity presets and ablations: results/fidelity-presets.md
+      - Baselines as the reference code runs them: results/baselines-reference-code.md
+      - Perception study: results/perception-study.md
+      - Learned patrollers at the reference settings: results/learned-reference.md
+      - Reward designs for average idleness: results/reward-designs.md
+      - MAPPO with TorchRL: results/mappo-ring.md
+      - "Performance: first pass": results/perf-first-pass.md
+      - "Performance: env layer pass": results/perf-env-layer.md
+      - "Performance: simulator core pass": results/perf-core-pass.md
+      - "Performance: before and after in one sitting": results/perf-before-after.md
+  - API reference:
+      - patrol_env: api/patrol_env.md
+      - Simulator: api/sim.md
+      - baselines: api/baselines.md
+      - agents: api/agents.md
+      - Studies: api/study.md
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
