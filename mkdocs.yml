@@ -49,6 +49,7 @@ nav:
   - Home: index.md
   - Guide:
       - Environment API: env.md
+      - Command line: cli.md
       - Model: model.md
       - Metrics: metrics.md
       - Baselines: baselines.md
