@@ -31,6 +31,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/assets/griffe_sphinx_roles.py:SphinxRoles
             docstring_style: google
             show_source: false
             show_root_heading: true
