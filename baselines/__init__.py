@@ -1,5 +1,5 @@
-"""The ten classic patrol algorithms as scripted policies (SPEC section 6), and the
-belief-aware ones of issue 14 (``baselines/perceptive.py``, docs/perception.md).
+"""The ten classic patrol algorithms as scripted policies (docs/baselines.md), and the
+belief-aware ones (``baselines/perceptive.py``, docs/perception.md).
 
 ``ALGORITHMS`` maps each algorithm's name to ``"module:Class"``; :func:`make` builds one::
 
@@ -25,13 +25,13 @@ ALGORITHMS: dict[str, str] = {
     "CBLS": "baselines.bayesian:ConcurrentBayesianLearning",
     "DTAG": "baselines.task_assignment:DynamicTaskAssignmentGreedy",
     "DTAP": "baselines.auction:DynamicTaskAssignmentAuction",
-    # belief-aware (issue 14): HPCC + perception term, latent-inhibition teams
+    # belief-aware (docs/perception.md): HPCC + perception term, latent-inhibition teams
     "PHPCC": "baselines.perceptive:PerceptiveHPCC",
     "LIH": "baselines.perceptive:LatentInhibitionHigh",
     "LIL": "baselines.perceptive:LatentInhibitionLow",
     "LIM": "baselines.perceptive:LatentInhibitionMixed",
 }
-#: the ten classic algorithms of SPEC 6 (the reference study and the fingerprints)
+#: the ten classic algorithms of docs/baselines.md (the reference study and the fingerprints)
 CLASSIC: tuple[str, ...] = ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG",
                             "DTAP")
 #: the belief-aware policies (read their robot's own belief through ``view.own_belief``)

@@ -1,6 +1,6 @@
 """DTAP (Dynamic Task Assignment with partitioning, auctions), as the reference code runs it.
 
-SPEC 6 after ROS patrolling_sim ``DTASSIPart_Agent.cpp`` on top of ``SSIPatrolAgent.cpp``
+docs/baselines.md, after ROS patrolling_sim ``DTASSIPart_Agent.cpp`` on top of ``SSIPatrolAgent.cpp``
 (Morphdust/patrolling_sim d643153; the same code as davidbsp/patrolling_sim, with other
 comments).  Line numbers below are Morphdust's (``SSI:`` / ``Part:``); docs/baselines.md lists where the published
 description differs.  Goals are travelled by the shortest path without intermediate visits
@@ -95,7 +95,7 @@ def int16_field(x: float) -> int:
 
 
 class DynamicTaskAssignmentAuction(ScriptedPolicy):
-    """DTAP (SPEC 6): sequential single-item auctions with a dynamic partition (module docstring)."""
+    """DTAP (docs/baselines.md): sequential single-item auctions with a dynamic partition (module docstring)."""
 
     name = "DTAP"
     action_mode = "any"

@@ -9,7 +9,7 @@ A policy drives the whole team through the environment's public API::
         obs, rew, term, trunc, infos = env.step(policy.act(obs, infos))
 
 ``reset(env, seed)`` binds the policy to an episode: it reads only ``env.unwrapped.view`` (the
-read-only coordination channel of SPEC 3, :mod:`patrol_env.view`) plus its own memory, and draws
+read-only coordination channel of docs/model.md, :mod:`patrol_env.view`) plus its own memory, and draws
 randomness only from ``self.rng``, a generator seeded by the episode seed (independent of the
 environment's own generator, so the sensor noise of a seed is the same for every algorithm).
 

@@ -1,4 +1,4 @@
-"""The Bayesian family (SPEC 6): GBS, SEBS and CBLS, as in ROS patrolling_sim.
+"""The Bayesian family (docs/baselines.md): GBS, SEBS and CBLS, as in ROS patrolling_sim.
 
 Notation: ``I(v)`` is the shared idleness in seconds (``view.idleness()``: every robot's visits,
 over the coordination channel); ``c`` is the edge cost in the reference simulator's units,
@@ -58,7 +58,7 @@ CBLS (Concurrent Bayesian Learning Strategy)
     candidate that is both, i.e. all equal, counts as min); each w is clamped to
     ``[w_min, w_max] = [0.5, 2.0]``.
 
-Delivery (``delivery``, ``poll_period``; issue 15 item 5)
+Delivery (``delivery``, ``poll_period``; docs/baselines.md, As the reference code runs them)
     ``delivery="global"``: every robot reads the exact shared idleness (``view.idleness()``) and
     the announced goals, as above.  ``delivery="tables"``: every robot keeps the reference's
     private tables (``last_seen`` = its ``last_visit``, ``inst`` = its
@@ -229,7 +229,7 @@ class _NeighbourPolicy(ScriptedPolicy):
 
 
 class GreedyBayesian(_NeighbourPolicy):
-    """GBS (SPEC 6): the neighbour with the largest ``P = G1 ** (1 - g/G2)``, g = I / max(c, edge_min).
+    """GBS (docs/baselines.md): the neighbour with the largest ``P = G1 ** (1 - g/G2)``, g = I / max(c, edge_min).
 
     Parameters (``defaults``): ``G1`` (0.1); ``G2`` and ``edge_min`` (None: from ``map_tables``
     for ``graph.name`` and the team size, else ``base_G2`` = 100 / ``base_edge_min`` = 1; a
@@ -283,7 +283,7 @@ class GreedyBayesian(_NeighbourPolicy):
 
 
 class StateExchangeBayesian(GreedyBayesian):
-    """SEBS (SPEC 6): GBS's P (G2 = 100, edge_min = 1 on every map) times the intention factor.
+    """SEBS (docs/baselines.md): GBS's P (G2 = 100, edge_min = 1 on every map) times the intention factor.
 
     Parameters: ``G1`` (0.1), ``G2`` (100), ``edge_min`` (1, native units), ``factor_base`` (2:
     a vertex intended by k >= 1 other robots is weighted ``2**(N-k) / (2**N - 1)``).
@@ -311,7 +311,7 @@ class StateExchangeBayesian(GreedyBayesian):
 
 
 class ConcurrentBayesianLearning(_NeighbourPolicy):
-    """CBLS (SPEC 6): Bayesian choice over arc weights learnt from the idleness after each move.
+    """CBLS (docs/baselines.md): Bayesian choice over arc weights learnt from the idleness after each move.
 
     Parameters (``defaults``): ``prior_self`` / ``prior_neighbor`` (0.75 / 0.25, the mix of
     A(v) and m(v)), ``m_threshold`` (0.001: m(v) at or below it leaves p(v) = A(v)),

@@ -1,4 +1,4 @@
-"""The conscientious family (SPEC 6): CR, HCR and HPCC, driven by each robot's OWN idleness.
+"""The conscientious family (docs/baselines.md): CR, HCR and HPCC, driven by each robot's OWN idleness.
 
 These three patrolling_sim algorithms use no communication: a robot's idleness table holds only
 its own visits.  Here that table is ``view.last_visit_by[i]`` (registered visits of robot i), read
@@ -105,7 +105,7 @@ class ConscientiousBase(ScriptedPolicy):
 
 
 class ConscientiousReactive(ConscientiousBase):
-    """CR (SPEC 6): go to the neighbour with the largest own idleness (ties per ``tie_break``).
+    """CR (docs/baselines.md): go to the neighbour with the largest own idleness (ties per ``tie_break``).
 
     Parameters: ``tie_break`` ("random"), ``tie_rtol`` (1e-12), ``start_last_visit`` (0.1 s);
     see the module docstring.
@@ -121,7 +121,7 @@ class ConscientiousReactive(ConscientiousBase):
 
 
 class HeuristicConscientiousReactive(ConscientiousBase):
-    """HCR (SPEC 6): trade edge cost against own idleness over the current vertex's neighbours.
+    """HCR (docs/baselines.md): trade edge cost against own idleness over the current vertex's neighbours.
 
     Score of neighbour v of the current vertex c::
 
@@ -159,7 +159,7 @@ class HeuristicConscientiousReactive(ConscientiousBase):
 
 
 class HeuristicPathfinderCC(ConscientiousBase):
-    """HPCC (SPEC 6): pick a goal anywhere by distance + own idleness, walk an idleness-aware path.
+    """HPCC (docs/baselines.md): pick a goal anywhere by distance + own idleness, walk an idleness-aware path.
 
     On a re-plan at vertex c, with I the robot's own idleness of every vertex:
 

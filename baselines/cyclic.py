@@ -1,6 +1,6 @@
 """CGG (Cyclic, Generic Graphs): one shared closed route, every robot on its own rotation.
 
-SPEC 6, after the Cyclic algorithm of ROS patrolling_sim.  No communication: every robot follows
+docs/baselines.md, after the Cyclic algorithm of ROS patrolling_sim.  No communication: every robot follows
 the same closed route in the same direction, starting from the first occurrence of its own start
 vertex (spacing comes only from the start vertices).  :func:`plan_route` builds the route:
 
@@ -28,7 +28,7 @@ vertex (spacing comes only from the start vertices).  :func:`plan_route` builds 
 
 Route convention: a closed vertex list, ``route[0] == route[-1]``; consecutive entries are
 graph neighbours (so no vertex repeats consecutively, and the wrap-around ``route[-2] ->
-route[0]`` is an edge too).  The reference cumberland route of SPEC 6 is the out-and-back of the
+route[0]`` is an edge too).  The reference cumberland route (docs/baselines.md, CGG's reference route) is the out-and-back of the
 path 0 ... 25 with K = 5.
 
 Randomness: the reference seeds its route search with ``srand(1000)`` (algorithms.cpp: UHC
@@ -36,7 +36,7 @@ line 1091; ``seed = 1000`` for the cycle and longest-path searches, lines 2556-2
 every robot computes the same route in every run.  Here the search draws from
 ``numpy.random.default_rng(route_seed)`` (``route_seed = 1000``), never from the episode seed:
 the same route in every run too, though not the reference's route (its rand() sequence and its
-search are not reproduced; SPEC 6 accepts any valid route).
+search are not reproduced; any valid route will do, docs/baselines.md, CGG's reference route).
 
 Rotation rule: robot i starts at the first occurrence of its start vertex in ``route[:-1]`` and
 moves to the next entry at every decision.  Robots sharing a start vertex share that occurrence
@@ -291,7 +291,7 @@ def route_cost(graph, route: Sequence[int]) -> float:
 
 
 class CyclicGenericGraph(ScriptedPolicy):
-    """CGG (SPEC 6): every robot walks the shared closed route from its own start vertex.
+    """CGG (docs/baselines.md): every robot walks the shared closed route from its own start vertex.
 
     Parameters (see the module docstring): ``hamilton_sources`` ("vertices" | "robots"),
     ``hamilton_walks`` (walks per source, 1), ``walk_rule`` ("random" | "warnsdorff"),

@@ -1,4 +1,4 @@
-"""Message delivery as the reference's robots see it (issue 15 item 5; ``delivery="tables"``).
+"""Message delivery as the reference's robots see it (``delivery="tables"``; docs/baselines.md, As the reference code runs them).
 
 In ROS patrolling_sim a robot's algorithm state changes only when a message reaches it, and
 only when its main loop polls: ``PatrolAgent::run`` (PatrolAgent.cpp:359-397) ticks at

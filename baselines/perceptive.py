@@ -1,6 +1,6 @@
-"""Belief-aware patrol: HPCC with a perception term, and latent inhibition (issue 14).
+"""Belief-aware patrol: HPCC with a perception term, and latent inhibition (docs/perception.md).
 
-Both policies extend HPCC (:class:`~baselines.conscientious.HeuristicPathfinderCC`, SPEC 6) and
+Both policies extend HPCC (:class:`~baselines.conscientious.HeuristicPathfinderCC`, docs/baselines.md) and
 keep its information limits: a robot uses its OWN idleness (its own visits) and its OWN ternary
 belief vector, read through :meth:`patrol_env.view.CoordinationView.own_belief` for the robot
 being decided only (never another robot's beliefs, never the ground truth).  HPCC is the base

@@ -6,7 +6,7 @@ from baselines.base import ScriptedPolicy
 
 
 class RandomPolicy(ScriptedPolicy):
-    """RAND (SPEC 6): each deciding robot picks a neighbour of its vertex uniformly at random."""
+    """RAND (docs/baselines.md): each deciding robot picks a neighbour of its vertex uniformly at random."""
 
     name = "RAND"
     defaults: dict = {}

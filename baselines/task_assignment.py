@@ -1,9 +1,9 @@
-"""The task-assignment family (SPEC 6): DTAG and DTAP, as in ROS patrolling_sim (DTAGreedy,
+"""The task-assignment family (docs/baselines.md): DTAG and DTAP, as in ROS patrolling_sim (DTAGreedy,
 DTASSIPart).
 
 Both choose a goal anywhere on the graph and travel to it by the shortest path without stopping
 in between (``action_mode = "any"``).  Path costs are in the reference simulator's native
-units (``graph.native_dist``: pixels for ``.graph`` maps), following SPEC 6's notation rule that
+units (``graph.native_dist``: pixels for ``.graph`` maps), following the rule of docs/baselines.md that
 edge costs keep those units inside formulas that mix units (DTAG's U mixes G in seconds, the path
 cost and the start distance in metres); ``native_cost=False`` switches to metres.  Hops are
 ``graph.hops``; a decision never searches the graph.  Ties go to the lowest vertex id; neither
@@ -11,7 +11,7 @@ algorithm draws random numbers.
 
 Messages.  One policy object drives the whole team, but every robot keeps its own private state
 (its table ``G``, its bid records, its plan) and learns about the others ONLY through messages
-that the policy delivers explicitly on the instantaneous global channel of SPEC 3 (delivery at
+that the policy delivers explicitly on the instantaneous global channel of docs/model.md (delivery at
 the sending instant; the sender's state is copied into the message).  Robots that reach goals at
 the same instant decide in id order (:meth:`ScriptedPolicy.act`), so a later robot has already
 received the earlier robots' messages of that instant.  Message code: DTAG sends in ``decide``
@@ -45,12 +45,12 @@ DTAG (Dynamic Task Assignment, Greedy)
     in id order, each knowing only the announcements of the lower ids.
     Zeroing makes an announced vertex unattractive but does not forbid it: when every other
     vertex is also fresh or far, a robot may still choose it (then the announcer re-plans;
-    measured: 3 of 1657 decisions in a 3600 s cumberland run with 8 robots, 0 on small grids).
+    docs/baselines.md says how often on cumberland).
 
 DTAP (Dynamic Task Assignment with partitioning, auctions)
     In :mod:`baselines.auction` (re-exported here).
 
-Delivery (DTAG's ``delivery``; issue 15 item 5).  ``"global"`` as above.  ``"tables"``
+Delivery (DTAG's ``delivery``; docs/baselines.md).  ``"global"`` as above.  ``"tables"``
 (default under ``fidelity="ros"`` and ``"fork"``): a TABLE sent with a decision at t reaches every other robot
 at ``t + message_delay`` (``do_send_message`` sleeps before publishing, PatrolAgent.cpp:893);
 the receiver ages its table to that instant, takes the minimum and re-plans on a conflict as
@@ -106,7 +106,7 @@ def _first_max(u: np.ndarray) -> int:
 
 
 class DynamicTaskAssignmentGreedy(ScriptedPolicy):
-    """DTAG (SPEC 6): greedy utility over a shared, ageing idleness table (module docstring)."""
+    """DTAG (docs/baselines.md): greedy utility over a shared, ageing idleness table (module docstring)."""
 
     name = "DTAG"
     messages_per_decision = 1  # DTAGreedy_Agent::send_results (DTAGreedy_Agent.cpp:220)
@@ -117,7 +117,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         "idleness_weight": 1.0,  # weight of G(v) in U
         "cost_weight": 0.75,  # weight of pathcost(cur, v) in U
         "start_weight": 5.0,  # weight of |pos(v) - pos(own start)| (metres) in U
-        "native_cost": True,  # pathcost in the map's native units (SPEC 6 notation); else metres
+        "native_cost": True,  # pathcost in the map's native units (docs/baselines.md); else metres
         # "global": a TABLE reaches the others at once; "tables": after the sender's
         # message_delay; None: "tables" under fidelity "ros"/"fork" (module docstring, "Delivery")
         "delivery": None,

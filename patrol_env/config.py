@@ -223,7 +223,7 @@ _FLAGS = ("interference", "visit_on_pass", "obs_visit_stats", "record_series",
 
 @dataclass(frozen=True)
 class PatrolConfig:
-    """All options of a patrol episode (SPEC sections 1-5).  Times in seconds, lengths in metres.
+    """All options of a patrol episode (docs/model.md, docs/env.md).  Times in seconds, lengths in metres.
 
     Fidelity
         fidelity: "graph", "ros" or "fork": the preset for ``PRESET_FIELDS`` (``turn_accel``,

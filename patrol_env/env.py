@@ -23,7 +23,7 @@ pairwise with every robot it meets within ``comm_range`` (at most once per ``com
 pair).  Time is continuous and event-driven: ``step(actions)`` applies the goals of the robots at
 a decision point, then advances simulated time to the next moment some robot reaches its goal and
 must decide (several robots may decide at the same instant), or to the end of the episode.  The
-model is specified in ``docs/model.md`` (SPEC sections 1-5).
+model is specified in ``docs/model.md`` and ``docs/metrics.md``.
 
 Action Space
 ------------
@@ -146,14 +146,14 @@ trajectories are identical.
 Version History
 ---------------
 * v0: initial release.
-* v0, issue 10 (no trajectory changes): infos hold flat numeric scalars instead of a nested
+* v0 (no trajectory changes): infos hold flat numeric scalars instead of a nested
   ``metrics`` dict (``env.metrics()`` gives the dict), ``longest_gap`` metric, ``state()`` /
   ``state_space``, ``reset(options=...)`` and ``start_vertices="random"``, ``obs_mode="graph"``
   with ``max_vertices``; the invalid-action error names ``invalid_action="keep"``.
-* v0, issue 12 (no trajectory or value changes): ``make(..., info_metrics="step"|"end")``;
+* v0 (no trajectory or value changes): ``make(..., info_metrics="step"|"end")``;
   the full step builds each agent's info by copying one converted metrics template and the
   flat observations with fewer array operations (same values, tests/test_step_outputs.py).
-* v0, issue 10 (opt-in, no trajectory changes): ``obs_visit_stats`` (two graph-observation
+* v0 (opt-in, no trajectory changes): ``obs_visit_stats`` (two graph-observation
   columns of revisit-interval statistics).
 """
 

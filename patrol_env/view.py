@@ -1,4 +1,4 @@
-"""The read-only coordination view (SPEC 3): what the global broadcast channel carries.
+"""The read-only coordination view (docs/model.md, Coordination channel): what the global broadcast channel carries.
 
 The classic patrol algorithms coordinate over an instantaneous, global channel (visits,
 intentions).  Scripted policies may read exactly this view plus their own memory; they never see
@@ -165,7 +165,7 @@ class CoordinationView:
         return self._sim.now - self._sim.last_visit_by[i]
 
     def own_belief(self, i: int) -> np.ndarray:
-        """Robot i's own belief vector (read-only live view of its row; SPEC 2.3 codes)."""
+        """Robot i's own belief vector (read-only live view of its row; codes of docs/model.md, Perception)."""
         return _ro(self._sim.beliefs[i])
     def leg_abandoned(self, i: int) -> bool:
         """Whether robot i decides because it abandoned its leg (no goal reached)."""

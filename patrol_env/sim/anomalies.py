@@ -1,4 +1,4 @@
-"""Dynamic anomalies: a schedule of ground-truth changes drawn at reset (SPEC 2.1, issue 14).
+"""Dynamic anomalies: a schedule of ground-truth changes drawn at reset (docs/perception.md, Dynamic anomalies).
 
 The schedule is a list of changes ``(time, vertex, on)`` (``on`` = 1: the anomaly appears at
 ``vertex``, 0: it disappears), sorted by time; equal times keep their list order (a move is its

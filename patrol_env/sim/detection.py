@@ -1,4 +1,4 @@
-"""Detection metrics per anomaly episode (issue 14; docs/metrics.md "Detection").
+"""Detection metrics per anomaly episode (docs/metrics.md, Detection).
 
 An *anomaly episode* is a maximal interval during which one vertex is anomalous (S*(v) = 1): it
 starts at the onset (t = 0 for an anomaly present from the start) and ends when the anomaly

@@ -1,4 +1,4 @@
-"""Metrics of SPEC section 4: exact reference functions and the incremental trackers.
+"""Metrics of docs/metrics.md: exact reference functions and the incremental trackers.
 
 The reference functions take whole arrays and are what the tests compute by hand against.  The
 trackers keep the same quantities up to date as beliefs change and visits happen, so that every

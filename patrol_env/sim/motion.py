@@ -3,7 +3,7 @@
 A robot's *plan* is a list of linear pieces ``(t0, t1, x0, y0, vx, vy)``: on ``[t0, t1]`` the robot
 is at ``(x0 + vx (t - t0), y0 + vy (t - t0))``.  A dwell at a vertex is a piece with zero
 velocity.  A travel of path length ``L`` takes ``travel_time(L)`` (trapezoidal speed profile from
-rest to rest, SPEC 1.2) and the position is interpolated linearly *in time* along the path: the
+rest to rest, docs/model.md, Motion) and the position is interpolated linearly *in time* along the path: the
 robot covers arc length at the constant rate ``L / T``.  Along an edge of length ``c`` (which may
 exceed the Euclidean distance of its end points: a curved corridor) the robot moves on the
 straight segment between the two vertex positions, at the point a fraction ``s / c`` of the way.

@@ -1,4 +1,4 @@
-"""Ternary beliefs, their fusion, and the noisy binary sensor (SPEC 2).
+"""Ternary beliefs, their fusion, and the noisy binary sensor (docs/model.md, Perception).
 
 Beliefs are stored as int8 *codes*: ``-1`` = belief 0 (no anomaly), ``0`` = belief 1/2
 (uncertain), ``+1`` = belief 1 (anomaly).  Fusion ``x (.) y`` is ``clip(x + y, -1, 1)`` on codes:

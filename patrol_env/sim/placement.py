@@ -1,4 +1,4 @@
-"""Default start vertices and anomaly placement (SPEC 1.5 and 2.1), as documented rules."""
+"""Default start vertices and anomaly placement (docs/env.md, Making an environment), as documented rules."""
 
 from __future__ import annotations
 

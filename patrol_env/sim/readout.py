@@ -1,4 +1,4 @@
-"""Live team metrics and the end-of-episode summary of a PatrolSim (a mixin; SPEC section 4)."""
+"""Live team metrics and the end-of-episode summary of a PatrolSim (a mixin; docs/metrics.md)."""
 
 from __future__ import annotations
 
@@ -100,7 +100,7 @@ class Readout:
         return total
 
     def metrics(self) -> dict:
-        """Live team metrics of SPEC section 4 at the current time."""
+        """Live team metrics (docs/metrics.md) at the current time."""
         t = self.now
         tr = self.tracker
         n_int = self._nint

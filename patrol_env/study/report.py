@@ -233,7 +233,7 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
         "a combination with no runs. Look for high bars on the left and low ones on the right, "
         "and how both degrade with noise.",
         plots.tp_fp_bars(cf, algs, noises, add.stem("tp_fp")))
-    if tradeoff.has_detection(df):  # detection metrics (issue 14): study/tradeoff.py
+    if tradeoff.has_detection(df):  # detection metrics: study/tradeoff.py
         add("tradeoff", "Coverage/perception trade-off",
             "Each point is one algorithm at one noise level (mean over its runs): time-averaged "
             "idleness against the F-score (left) and against the time from an anomaly's onset "

@@ -34,8 +34,8 @@ CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESE
 _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig)
                           if f.type in ("float", "float | None"))
 
-#: the reference study of SPEC section 7 (the map path is given by the user); it runs the
-#: mechanisms of the reference ROS simulator (``fidelity="ros"``, issue 9).  comm_range and
+#: the reference study of docs/study.md, The reference preset (the map path is given by the user); it runs the
+#: mechanisms of the reference ROS simulator (``fidelity="ros"``, docs/model.md, Fidelity).  comm_range and
 #: comm_timeout come from the preset (5 m / 30 s under graph and ros, 4 m / 5 s under fork),
 #: so ``--set fidelity=fork`` runs the fork's exchanges
 REFERENCE = {
@@ -45,7 +45,7 @@ REFERENCE = {
 REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
 #: the demo's preferred algorithms; those not importable yet are left out
 DEMO_ALGORITHMS = ("RAND", "CR", "SEBS", "CGG")
-#: the perception study (issue 14, docs/perception.md): idleness-only against belief-aware
+#: the perception study (docs/perception.md, The study): idleness-only against belief-aware
 #: policies and latent-inhibition teams, static vs moving anomaly, noise 0-20 %
 PERCEPTION_ALGORITHMS = ("CR", "HPCC", "SEBS", "PHPCC", "LIH", "LIL", "LIM")
 PERCEPTION_GRID = {"noise": (0.0, 0.10, 0.20), "anomaly_move_rate": (0.0, 6.0)}

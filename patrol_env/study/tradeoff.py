@@ -1,4 +1,4 @@
-"""The coverage/perception trade-off of a study (issue 14): a detection table and one figure.
+"""The coverage/perception trade-off of a study (docs/perception.md): a detection table and one figure.
 
 Both need the detection metrics of :mod:`patrol_env.sim.detection` (results stored before they
 existed have none; :func:`has_detection` says so and the report then leaves them out).  One
@@ -31,7 +31,7 @@ MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
 def has_detection(df) -> bool:
-    """Whether the results carry the detection metrics (runs stored after issue 14)."""
+    """Whether the results carry the detection metrics (older stored runs have none)."""
     return all(c in df.columns for c in DETECTION_COLUMNS) and df["anomaly_onsets"].notna().any()
 
 
