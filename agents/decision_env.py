@@ -55,7 +55,7 @@ except with ``reward="visit"``).  With ``gamma_t = time_gamma`` (per simulated s
 semi-MDPs: before attribution, r_{k,i} becomes r_{k,i} - rho * (t_k - t_{k-1}), where rho is
 the mean reward per robot per simulated second of this env's previous episodes (an exponential
 average with weight 1/2; rho = 0 during the first episode).  Without it a per-decision discount
-makes decisions that come sooner cost less (see docs/agents.md); with it a step's expected
+makes decisions that come sooner cost less (docs/agents.md, Choosing the reward and the discount); with it a step's expected
 reward no longer scales with its duration.  ``reward_rate`` reads rho.
 
 ``reward_sq_weight=w`` (default 0) adds a team term of the view, before the reward rate and
@@ -73,13 +73,13 @@ each visit is credited as ``b`` s^2 of one vertex's idleness integral, the unit 
 ``reward="idleness"`` term (``-1/(m s^2) * integral of sum_v idleness dt``).  It aims at the
 paper's average idleness (the mean over vertices of each vertex's mean revisit interval, about
 ``T / k_v`` for ``k_v`` visits in ``T`` s), which falls as visits get more frequent and which the
-time-averaged integral does not target.  Choice of ``b`` (docs/agents.md): near a regime with
+time-averaged integral does not target.  Choice of ``b`` (docs/results/reward-designs.md): near a regime with
 time-averaged idleness ``TAI`` and average idleness ``AI`` where every vertex is visited about
 equally often, one more visit lowers ``AI`` by about ``AI^2 / (m T)``, so with ``b = TAI * AI``
 a 1 % drop of the average idleness earns as much as a 1 % drop of the time-averaged idleness.
 The bonus is the same for every visit, while the metric's gain from a visit to v grows with v's
-mean interval squared (measured on cumberland: more visits, a higher average idleness;
-docs/agents.md).  A research option, not a metric of the paper.
+mean interval squared (how it fared on cumberland: docs/results/reward-designs.md, the
+per-visit bonus).  A research option, not a metric of the paper.
 
 ``reward_interval_weight=w`` (default 0; dimensionless) is the metric-matched replacement: a
 team term whose episode sum is exactly ``-w * T / s^2`` times the code's average idleness
@@ -95,13 +95,13 @@ marginal holds for one extra visit with everything else fixed, but summed over a
 steady policy that revisits v every g s collects ``(T / g) * g^2 / (m T) = g / m``, which *grows*
 with g (the same holds with the just-completed interval in place of g_v, and it also pays for
 uneven gaps); an RL return built from it rewards longer intervals.  Choice of ``w``
-(docs/agents.md): the return is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant,
+(docs/results/reward-designs.md): the return is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant,
 so a 1 % change of AI weighs as much as a 1 % change of TAI when ``w = TAI / AI``; with the two
-targets, SEBS's TAI and CBLS's AI on cumberland, ``w = 39.26 / 58.34 = 0.673``.  Exact for the
+targets, SEBS's TAI and CBLS's AI on cumberland, ``w`` is their ratio.  Exact for the
 visits the simulator registers (each step reads them from ``sim.visit_log``).  The term
 depends on each vertex's interval count and mean, which the plain observations do not show;
-``obs_visit_stats=True`` (graph mode) adds them (docs/agents.md: with them the same recipe
-improved on all four metrics).  A research option, not a metric of the paper.
+``obs_visit_stats=True`` (graph mode) adds them (docs/results/reward-designs.md, the third
+attempt).  A research option, not a metric of the paper.
 
 ``reward_interval_form="continuous"`` pays the same target as a cost per second instead of
 per visit: minus ``w / (m s^2)`` times the time integral over the step of ``sum_v h_v(t)``, with
@@ -112,9 +112,9 @@ the episode sum is about ``-w * T / s^2`` times the average idleness (not exactl
 rises between visits and drops at each).  Paid as time passes, a neglected vertex costs more
 each second, while the exact form charges a late interval only when the visit that closes it
 comes (so never closing it costs that term nothing).  Computed exactly, piecewise between the
-visits of the step.  Measured on cumberland (docs/agents.md): it trains stably but adds little
-pressure on average idleness (``h_v`` grows only at ``1 / (c_v + 1)`` per second), and its
-policy stays close to the plain reward's.
+visits of the step.  By design it adds little
+pressure on average idleness (``h_v`` grows only at ``1 / (c_v + 1)`` per second); how it
+fared on cumberland: docs/results/reward-designs.md.
 
 ``reward_interval_form="linear"`` pays the first-order change of the same target instead, evenly
 over the episode: average idleness is about the mean over vertices of ``T / c_v`` (c_v revisit
@@ -129,10 +129,9 @@ reward rate; ``interval_reference()`` reads it); during the first episode, ``t /
 visit.  At a fixed point (the reference equal to the policy's own intervals) the bonuses are the
 gradient of ``w`` times the average idleness in the visit counts, so a policy maximising the
 return is a stationary point of ``TAI + w * AI``.  A vertex never revisited gets the largest
-reference, T, so visiting it pays most.  Measured on cumberland (docs/agents.md, validation
-seeds): the first term to bring average idleness below CBLS's while keeping time-averaged
-idleness at the plain reward's level; worst idleness and F at 10 % noise stayed behind the best
-baseline.  A research option, not a metric of the paper.
+reference, T, so visiting it pays most.  How it fared on cumberland:
+docs/results/reward-designs.md (the linear form of the interval term).
+A research option, not a metric of the paper.
 
 Episode End
 -----------

@@ -27,7 +27,7 @@ from agents.decision_env import PatrolDecisionEnv
 from agents.policy import META_FILE, MODEL_FILE, require_rl
 
 #: MaskablePPO settings used unless overridden with ``ppo_kwargs`` (``gamma`` is per decision
-#: of the chain, not per simulated second: see docs/agents.md on the choice of reward)
+#: of the chain, not per simulated second: see docs/agents.md, Choosing the reward and the discount)
 PPO_DEFAULTS: dict[str, Any] = {
     "learning_rate": 3e-4,
     "n_steps": 1024,
@@ -255,7 +255,7 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
         attribution, time_gamma, robot_id, average_reward: decision-view options
             (:class:`agents.PatrolDecisionEnv`).  ``average_reward`` is on by default here: with
             SB3's per-decision discount the plain idleness reward makes short, frequent moves
-            look cheap and training degrades (docs/agents.md).
+            look cheap and training degrades (docs/agents.md, Choosing the reward and the discount).
         ppo_kwargs: overrides of :data:`PPO_DEFAULTS` (MaskablePPO arguments).
         checkpoint_every: save a checkpoint every this many timesteps (0: never).
         progress: show a tqdm progress bar.

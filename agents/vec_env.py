@@ -1,8 +1,8 @@
 """Several decision-view episodes stepped in one process: an SB3 ``VecEnv`` with action masks.
 
 A decision of :class:`agents.PatrolDecisionEnv` costs tens of microseconds, so
-``SubprocVecEnv``'s process round trip per step costs more than the step (2.8-3.7k decisions/s
-against 25k for one env, issue 12).  :class:`PatrolVecEnv` keeps ``n_envs`` decision views in
+``SubprocVecEnv``'s process round trip per step costs more than the step (docs/performance.md,
+Where the time goes).  :class:`PatrolVecEnv` keeps ``n_envs`` decision views in
 the calling process and steps them one after the other, like SB3's ``DummyVecEnv`` (which it
 extends: seeding, ``get_attr``/``env_method``, auto-reset with ``terminal_observation`` and
 ``TimeLimit.truncated`` infos are the same), but

@@ -13,8 +13,8 @@ per robot.  Loss: ``ClipPPOLoss`` with GAE, the standard TorchRL multi-agent rec
 (``torchrl/tutorials/multiagent_ppo.py`` in pytorch/rl).  One step of the TorchRL env is one
 step of the parallel env (the next instant some robot decides), so the discount is per event.
 
-Three choices make it learn (docs/agents.md, "MAPPO with TorchRL"; the first version had none
-of them and stayed at random-policy level):
+Three choices make it learn (docs/agents.md, Multi-agent training on the parallel env; their
+effect on ring: docs/results/mappo-ring.md):
 
 * **Only deciding robots train the actor.**  At most steps most robots are travelling; their
   one-hot mask forces the action (log-probability 0, no gradient), but a loss averaged over
