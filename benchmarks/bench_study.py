@@ -1,4 +1,4 @@
-"""Benchmark: the reference study (SPEC 7: 10 algorithms x 4 noise levels x 20 seeds = 800 runs
+"""Benchmark: the reference study (docs/study.md, The reference preset: 10 algorithms x 4 noise levels x 20 seeds = 800 runs
 of 3600 s on cumberland, 8 robots) on the local process pool.
 
     python benchmarks/bench_study.py                     # the full 800 runs, 2 workers
@@ -28,7 +28,7 @@ from patrol_env.study import StudySpec, load_results, preset, run_study  # noqa:
 from patrol_env.study.spec import available_algorithms  # noqa: E402
 
 DEFAULT_MAP = ROOT.parent / "shared" / "maps" / "patrolling_sim" / "cumberland.graph"
-TARGET_S = 60.0  # issue 12: the 800 runs on 2 workers
+TARGET_S = 60.0  # target for the 800 runs on 2 workers (docs/performance.md, Current figures)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,16 +1,16 @@
-"""Measure (not tune) what the fidelity mechanisms do to the reference study (issue 9).
+"""Measure (not tune) what the fidelity mechanisms do to the reference study (docs/model.md, Fidelity).
 
     python benchmarks/fidelity.py [--map PATH] [--seeds 20] [--ablation-seeds 5] [--workers 2]
                                   [--algorithms all] [--variants graph,ros,...]
 
-Runs the reference study (SPEC 7: cumberland, 8 robots, 3600 s, noise 0 / 5 / 10 / 20 %) under
+Runs the reference study (docs/study.md, The reference preset: cumberland, 8 robots, 3600 s, noise 0 / 5 / 10 / 20 %) under
 ``fidelity="graph"``, ``"ros"`` and ``"fork"`` (the study authors' code), and an ablation: ``ros`` minus one mechanism at a time
 (start jitter, per-message delay, turn acceleration, goal tolerance, ROS interference
 behaviour, robots as obstacles) and ``fork`` minus one of its quirks, on fewer seeds.  Prints Markdown tables, per variant and algorithm: average idleness
 (and its number of distinct values over the seeds at 0 % noise), mean algebraic connectivity,
 interference count, F-score per noise level, share of runs reaching consensus; and per variant
 and noise level the Pearson r and p of consensus time against connectivity (runs that reach
-consensus, all algorithms pooled).  The output goes into docs/model.md.
+consensus, all algorithms pooled).  The output goes into docs/results/fidelity-presets.md.
 """
 
 from __future__ import annotations

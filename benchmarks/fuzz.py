@@ -1,4 +1,4 @@
-"""Mutation fuzzing of the three input surfaces (issue 11): ``.graph`` files, config values and
+"""Mutation fuzzing of the three input surfaces (docs/robustness.md, Fuzzing): ``.graph`` files, config values and
 ``env.step`` actions.  Every case ends in exactly one class:
 
 ``accepted``   the input was taken and an independent oracle found it well-formed

@@ -1,4 +1,4 @@
-"""GBS, SEBS and CBLS (SPEC 6): characteristic decisions on small hand-made graphs."""
+"""GBS, SEBS and CBLS (docs/baselines.md): characteristic decisions on small hand-made graphs."""
 
 from __future__ import annotations
 
@@ -393,7 +393,7 @@ def test_cbls_weights_stay_clamped_on_builtin_office():
     assert min(w) == 0.9 or max(w) == 1.1   # the clamp was actually reached
 
 
-# -- the reference's details (issue 15 items 6 and 7) --------------------------------------------
+# -- the reference's details (docs/baselines.md, As the reference code runs them) -------------
 def two_robot_env(edges, starts):
     env = patrol_env.make(graph(edges, env=True), n_robots=len(starts),
                           start_vertices=list(starts), interference=False)

@@ -10,7 +10,7 @@ from patrol_env.config import PatrolConfig
 
 
 def test_defaults_are_the_reference_study_setting():
-    """Defaults mirror SPEC: 5 m range, 30 s timeout, 3600 s, v=1, a=0.5, 0.2 s per message,
+    """Defaults mirror docs/model.md: 5 m range, 30 s timeout, 3600 s, v=1, a=0.5, 0.2 s per message,
     no plain decision delay, 1 s start jitter, q=7/8; fidelity "graph"."""
     c = PatrolConfig()
     assert (c.comm_range, c.comm_timeout, c.duration, c.speed, c.accel, c.message_delay,

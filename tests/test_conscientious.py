@@ -1,4 +1,4 @@
-"""Tests for baselines.conscientious: CR, HCR and HPCC pinned on hand-made graphs (SPEC 6).
+"""Tests for baselines.conscientious: CR, HCR and HPCC pinned on hand-made graphs (docs/baselines.md).
 
 Hand-computed times use the default motion model: travel over L >= 2 m takes L + 2 s, every goal
 adds the 0.2 s decision delay, a reversal costs pi s of turning and a straight pass none.

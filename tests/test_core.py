@@ -1,4 +1,4 @@
-"""Known answers of the event-driven core, computed by hand on tiny graphs (SPEC 1-4)."""
+"""Known answers of the event-driven core, computed by hand on tiny graphs (docs/model.md, docs/metrics.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests for baselines.cyclic: the CGG route construction (SPEC 6) and the CGG policy."""
+"""Tests for baselines.cyclic: the CGG route construction (docs/baselines.md) and the CGG policy."""
 
 from __future__ import annotations
 
@@ -190,8 +190,8 @@ def test_route_is_valid_on_every_builtin_map(name, rule):
         validate_route(g, build_route(g, [0], np.random.default_rng(seed), walk_rule=rule))
 
 
-def test_cumberland_route_versus_the_spec_reference():
-    """The SPEC reference route passes the validator; ours is also an out-and-back leaf path."""
+def test_cumberland_route_versus_the_reference_route():
+    """The reference route (docs/baselines.md, CGG's reference route) passes the validator; ours is also an out-and-back leaf path."""
     g = _cumberland()
     validate_route(g, REFERENCE_ROUTE)
     t0 = time.perf_counter()

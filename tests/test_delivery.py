@@ -1,5 +1,5 @@
 """Message delivery through private tables with the reference's polling loss
-(baselines/delivery.py; issue 15 item 5): hand-computed times."""
+(baselines/delivery.py; docs/baselines.md): hand-computed times."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The PettingZoo environment contract (SPEC 5)."""
+"""The PettingZoo environment contract (docs/env.md)."""
 
 from __future__ import annotations
 
@@ -128,7 +128,7 @@ def test_lenient_mode_replaces_and_counts():
 
 
 def test_infos_carry_live_metrics():
-    """Every agent's info has the decision flag and the live team metrics of SPEC 4 as flat
+    """Every agent's info has the decision flag and the live team metrics of docs/metrics.md as flat
     floats (NaN where undefined); env.metrics() gives the full dict."""
     env = small_env()
     obs, infos = env.reset(seed=0)

@@ -1,4 +1,4 @@
-"""Known answers of the fidelity mechanisms (issue 9), computed by hand on a straight line.
+"""Known answers of the fidelity mechanisms (docs/model.md, Fidelity), computed by hand on a straight line.
 
 Every leg is rest to rest at v = 1 m/s, a = 0.5 m/s^2: a leg of L >= 2 m takes L + 2 s.
 """

@@ -25,8 +25,8 @@ FINGERPRINTS = {
     "DTAG": (91.555691516, 190, 64, 0.989657916, 1771, 6.010686),
     "DTAP": (69.472424627, 176, 49, 0.970873786, 2212, 4.641216),
 }
-#: the same episodes under ``fidelity="ros"`` (RAND, CR, HCR, HPCC, GBS re-pinned 2026-12-17 by
-#: the blocking fix: a blocked robot's resume is no longer postponed by a later pair search)
+#: the same episodes under ``fidelity="ros"`` (docs/model.md, Fidelity; a blocked robot's
+#: resume is not postponed by a later pair search)
 FINGERPRINTS_ROS = {
     "RAND": (71.977742214, 369, 308, 0.996059890, 2561, 57.420449),
     "CR": (64.769012308, 450, 316, 0.975060338, 2728, 82.652527),
@@ -36,12 +36,12 @@ FINGERPRINTS_ROS = {
     "GBS": (66.561622164, 391, 395, 0.998430141, 2561, 88.165992),
     "SEBS": (61.602123176, 101, 12, 0.994440032, 2646, 14.748654),
     "CBLS": (58.577271305, 107, 8, 0.990384615, 2485, 12.840758),
-    "DTAG": (97.123539070, 161, 83, 0.970684039, 1685, 3.508493),  # re-target (issue 15 item 8)
+    "DTAG": (97.123539070, 161, 83, 0.970684039, 1685, 3.508493),  # with the mid-travel re-target
     "DTAP": (73.088775809, 99, 17, 0.976092333, 2116, 2.300999),
 }
 
-#: the same episodes under ``fidelity="fork"`` (pinned 2026-12-17 when the preset was built;
-#: RAND, CR, HCR, HPCC, CGG, GBS re-pinned with the blocking fix, see the ros table):
+#: the same episodes under ``fidelity="fork"`` (docs/model.md, The fork preset;
+#: what differs from the ros table):
 #: the ros motion and messaging (all ten keep their ros idleness, interference, decisions), many more exchanges (4 m / 5 s, every contact counted by both robots),
 #: lower F-scores (a reading overwrites the belief, the other robot's value wins an exchange)
 FINGERPRINTS_FORK = {
@@ -53,7 +53,7 @@ FINGERPRINTS_FORK = {
     "GBS": (66.561622164, 2460, 395, 0.950819672, 2561, 533.996157),
     "SEBS": (61.602123176, 76, 12, 0.935108153, 2646, 3.327497),
     "CBLS": (58.577271305, 70, 8, 0.858895706, 2485, 0.000000),
-    "DTAG": (97.123539070, 426, 83, 0.968801314, 1685, 4.347429),  # re-target (issue 15 item 8)
+    "DTAG": (97.123539070, 426, 83, 0.968801314, 1685, 4.347429),  # with the mid-travel re-target
     "DTAP": (73.088775809, 122, 17, 0.915921288, 2116, 6.517958),
 }
 TABLES = {"graph": FINGERPRINTS, "ros": FINGERPRINTS_ROS, "fork": FINGERPRINTS_FORK}

@@ -1,4 +1,4 @@
-"""Known answers of the ``fidelity="fork"`` quirks (issue 9 item 7), computed by hand.
+"""Known answers of the ``fidelity="fork"`` quirks (docs/model.md, The fork preset), computed by hand.
 
 The fork is Morphdust/patrolling_sim d643153 (docs/model.md, "The fork preset").  Legs are rest
 to rest at v = 1 m/s, a = 0.5 m/s^2: a leg of L >= 2 m takes L + 2 s.

@@ -1,4 +1,4 @@
-"""Property-based fuzzing of the input surfaces (issue 11; the long run is benchmarks/fuzz.py).
+"""Property-based fuzzing of the input surfaces (docs/robustness.md; the long run is benchmarks/fuzz.py).
 
 Each property: any input either works and was well-formed, or raises the package's own error
 type -- never another exception, never a silent coercion.

@@ -1,4 +1,4 @@
-"""Bad input gets the package's own error naming what and where (issue 11): the .graph reader,
+"""Bad input gets the package's own error naming what and where (docs/robustness.md): the .graph reader,
 config values, env.step actions and map names."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """The MARL-facing env surface: centralised state, reset options, graph observations, flat
-infos, registration and the decision view's info mask (issue 10)."""
+infos, registration and the decision view's info mask (docs/env.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Metric definitions of SPEC 4: hand-computed answers and tracker == reference."""
+"""Metric definitions of docs/metrics.md: hand-computed answers and tracker == reference."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Motion model and exact contact detection (SPEC 1.2-1.3, 2.4)."""
+"""Motion model and exact contact detection (docs/model.md, Motion and Belief exchange)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Ternary beliefs, fusion and the noisy sensor (SPEC 2)."""
+"""Ternary beliefs, fusion and the noisy sensor (docs/model.md, Perception)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from patrol_env.sim.perception import (
     value_to_code,
 )
 
-# SPEC 2.3 in belief values: equal stay; 1/2 with x gives x; 0 with 1 gives 1/2.
+# the fusion of docs/model.md, Perception, in belief values: equal stay; 1/2 with x gives x; 0 with 1 gives 1/2.
 TABLE = {
     (0.0, 0.0): 0.0, (0.0, 0.5): 0.0, (0.0, 1.0): 0.5,
     (0.5, 0.0): 0.0, (0.5, 0.5): 0.5, (0.5, 1.0): 1.0,
@@ -24,7 +24,7 @@ TABLE = {
 
 
 def test_fusion_table_exhaustive():
-    """Every pair of belief values fuses as the SPEC's table says."""
+    """Every pair of belief values fuses as docs/model.md, Perception, says."""
     for (x, y), want in TABLE.items():
         cx, cy = (int(c) for c in value_to_code(np.array([x, y])))
         assert code_to_value(np.array([fuse(cx, cy)]))[0] == want, (x, y)

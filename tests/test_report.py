@@ -17,7 +17,7 @@ from patrol_env.study.tables import best_two
 
 FIGURES = ("idleness", "idleness_over_time", "connectivity_boxplot",
            "consensus_vs_connectivity", "tp_fp", "tradeoff", "system_error", "trajectory",
-           "network")  # tradeoff: detection metrics (issue 14)
+           "network")  # tradeoff: detection metrics (docs/metrics.md, Detection)
 TABLES = ("Study", "Configuration fixed for every run", "Configuration that varies",
           "Summary: idleness and F-score per noise level",
           "Consensus on the anomaly per noise level",

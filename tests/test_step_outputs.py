@@ -1,5 +1,5 @@
-"""The full step's outputs are exact read-outs of the state at the step's end (issue 12 built
-them faster: one metrics conversion per step copied into every agent's info, the flat
+"""The full step's outputs are exact read-outs of the state at the step's end (they are built
+fast: one metrics conversion per step copied into every agent's info, the flat
 observations block by block into one fresh array)."""
 
 from __future__ import annotations

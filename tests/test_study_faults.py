@@ -1,4 +1,4 @@
-"""Faults lose nothing: concurrent writers, dying workers, bad database paths (issue 11)."""
+"""Faults lose nothing: concurrent writers, dying workers, bad database paths (docs/robustness.md, Study runner faults)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""DTAG and DTAP (SPEC 6): DTAG's characteristic decisions on small hand-made graphs, both on
+"""DTAG and DTAP (docs/baselines.md): DTAG's characteristic decisions on small hand-made graphs, both on
 cumberland (DTAP's own decisions: tests/test_auction.py)."""
 
 from __future__ import annotations
