@@ -1,4 +1,4 @@
-"""Default start vertices and anomaly placement (docs/env.md, Making an environment), as documented rules."""
+"""Default start vertices and anomaly placement (docs/model.md, Start vertices and anomaly placement)."""
 
 from __future__ import annotations
 
