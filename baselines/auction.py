@@ -66,7 +66,7 @@ leaving, from the reference's timeline (its goal-complete step starts when it ha
 its previous auction has ended; it departs after every auction of the decision but the last).
 With ``apply_waits`` (default: on under ``fidelity="ros"`` and ``"fork"``, off under ``"graph"``) the robot's
 departure waits ``departure_wait[i]`` (``view.wait``) on top of the simulator's ``turn +
-goal_wait + decision_delay + message_delay * messages``.  With ``delivery="global"`` (default
+decision_delay + message_delay * messages``.  With ``delivery="global"`` (default
 under ``"graph"``) messages are instantaneous as above, so the waits move the robots, not the
 auctions' outcomes.  With ``delivery="tables"`` (default under ``"ros"`` and ``"fork"``, the switch of
 :func:`baselines.delivery.resolve_delivery`) every REQUEST, BID and TABLE travels on the

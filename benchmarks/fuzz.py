@@ -233,7 +233,7 @@ HOSTILE_VALUES = [
 SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise", "anomaly_schedule")
 STR_FIELDS = ("map", "action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
               "blocking", "obs_mode")
-FLAG_FIELDS = ("interference", "visit_on_pass", "record_series", "record_trajectories")
+FLAG_FIELDS = ("visit_on_pass", "record_series", "record_trajectories")
 
 
 def _same(stored, given) -> bool:

@@ -25,7 +25,7 @@ ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
 OBS_MODES = ("flat", "graph")
-INTERFERENCE_MODES = ("pause", "ros")
+INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
 
 EXCHANGE_TIMERS = ("pair", "robot")
@@ -41,21 +41,45 @@ FUSIONS = ("clip", "fork")
 #: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference); "fork" is "ros" plus
 #: the belief and sensing code of the study authors' fork (Morphdust/patrolling_sim d643153:
 #: 4 m / 5 s exchanges with one-sided per-robot timers, the next goal measured, a measurement
-#: overwrites, its fusion, the anomaly from 50 s; docs/model.md cites file:line for each).
+#: overwrites, its fusion, the anomaly from 50 s; docs/model.md cites file:line for each);
+#: "ros_2014" is the 2014 version of the reference (patrolling_sim 5eb6f95, docs/model.md
+#: "The ros_2014 preset"): its move_base parameters (robot_radius 0.16), no message delay, no
+#: resend limit, and its interference rule ("until_apart": counted, no stop).  Every preset
+#: gives every field of ``PRESET_FIELDS``.
 _GRAPH_BELIEFS = {"comm_range": 5.0, "comm_timeout": 30.0, "exchange_timers": "pair",
                   "sense_at": "arrival", "measurement_update": "fuse", "fusion": "clip",
                   "anomaly_appear_time": 0.0, "reading_before_appear": "sensor"}
-_ROS_MOTION = {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
-               "blocking": "yield"}
+#: the motion and timing constants every preset shares (max_vel_x 1.0, acc_lim_x 0.5,
+#: max_rot_vel 1.0; INTERFERENCE_DISTANCE 2 m)
+_COMMON_MOTION = {"speed": 1.0, "accel": 0.5, "turn_rate": 1.0, "start_jitter": 1.0,
+                  "decision_delay": 0.0, "interference_distance": 2.0,
+                  "interference_pause": 0.5, "interference_cooldown": 10.0,
+                  "blocking_resume_delay": 0.2}
+_ROS_MOTION = {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
+               "interference_mode": "ros", "interference_resend_limit": 3,
+               "message_delay": 0.2, "blocking": "yield", "blocking_clearance": 0.66}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
-    "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause",
-              "blocking": "none", **_GRAPH_BELIEFS},
+    "graph": {**_COMMON_MOTION, "turn_accel": 0.0, "goal_tolerance": 0.0,
+              "interference_mode": "pause", "interference_resend_limit": 3,
+              "message_delay": 0.2, "blocking": "none", "blocking_clearance": 0.66,
+              **_GRAPH_BELIEFS},
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
     "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
              "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
              "anomaly_appear_time": 50.0, "reading_before_appear": "zero"},
+    "ros_2014": {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
+                 "interference_mode": "until_apart", "interference_resend_limit": 10**6,
+                 "message_delay": 0.0, "blocking": "yield", "blocking_clearance": 0.32,
+                 **_GRAPH_BELIEFS},
 }
 PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
+assert all(set(p) == set(PRESET_FIELDS) for p in FIDELITY_PRESETS.values())
+#: options of older versions, kept loadable by :meth:`PatrolConfig.from_dict`: ``goal_wait``
+#: was summed with ``decision_delay`` at every departure; ``interference_mode="none"`` switched the
+#: interference mechanism off (now ``interference_mode="none"``)
+LEGACY_OPTIONS = {"goal_wait": "merged into decision_delay (the two were summed)",
+                  "interference": 'replaced by interference_mode="none" (False) or any other '
+                                  'interference_mode (True)'}
 
 #: Smallest allowed value (s) of every option that sets how often an event repeats
 #: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
@@ -65,7 +89,7 @@ MIN_REPEAT_TIME = 1e-3
 #: Largest time (s) of any option (duration, timeouts, waits): 1e9 s is about 31 years.
 MAX_TIME = 1e9
 #: Largest ``duration / period`` of each repeating event (``comm_timeout``,
-#: ``interference_cooldown`` when interference is on, the anomaly on/off times when
+#: ``interference_cooldown`` under "pause" and "ros", the anomaly on/off times when
 #: intermittent): at most a million exchanges per pair in an episode, so an accepted config
 #: cannot ask for an episode that runs for hours of CPU time.
 MAX_REPEATS = 1e6
@@ -200,7 +224,6 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "speed": (MIN_RATE, MAX_RATE, False, False),
     "accel": (MIN_RATE, MAX_RATE, False, False),
     "turn_rate": (MIN_RATE, MAX_RATE, False, False),
-    "goal_wait": (0.0, MAX_TIME, False, False),
     "decision_delay": (0.0, MAX_TIME, False, False),
     "interference_distance": (0.0, MAX_LENGTH, True, False),
     "interference_pause": (0.0, MAX_TIME, False, False),
@@ -217,7 +240,7 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "blocking_resume_delay": (0.0, MAX_TIME, False, False),
 }
 #: Every True/False option.
-_FLAGS = ("interference", "visit_on_pass", "obs_visit_stats", "record_series",
+_FLAGS = ("visit_on_pass", "obs_visit_stats", "record_series",
           "record_trajectories")
 
 
@@ -226,12 +249,11 @@ class PatrolConfig:
     """All options of a patrol episode (SPEC sections 1-5).  Times in seconds, lengths in metres.
 
     Fidelity
-        fidelity: "graph", "ros" or "fork": the preset for ``PRESET_FIELDS`` (``turn_accel``,
-            ``goal_tolerance``, ``interference_mode``, ``blocking``, ``comm_range``,
-            ``comm_timeout``, ``exchange_timers``, ``sense_at``, ``measurement_update``,
-            ``fusion``, ``anomaly_appear_time``, ``reading_before_appear``; fields left None take the preset's value,
-            explicit values win).  The resolved values are stored, so a config replays
-            exactly from JSON.  docs/model.md tabulates the three presets.
+        fidelity: "graph", "ros", "fork" or "ros_2014": the preset for ``PRESET_FIELDS``
+            (the motion, timing, interference and blocking constants and the belief-exchange
+            and sensing options; fields left None take the preset's value, explicit values
+            win).  The resolved values are stored, so a config replays exactly from JSON.
+            docs/model.md tabulates the presets.
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -303,21 +325,28 @@ class PatrolConfig:
             episode generator at reset (0 draws nothing).
         message_delay: departure waits this long per coordination message the policy sends
             with the decision (``CoordinationView.send``).
-        goal_wait: extra wait at each goal.  decision_delay: plain extra wait at each goal.
-        interference: mirror patrolling_sim's interference behaviour.
-        interference_mode: "pause" (the higher-id robot stops in place for
-            ``interference_pause`` and resumes) or "ros" (it cancels its goal, decelerates to
-            rest at ``accel``, waits ``interference_pause`` and re-accelerates toward the same
-            goal; after ``interference_resend_limit`` resends on one leg it abandons the leg and
-            decides again, no visit registered).  Preset: graph "pause", ros "ros".
+        decision_delay: plain extra wait at each goal (a saved config's ``goal_wait`` is
+            added to it: the two were summed).
+        interference_mode: "none" (no interference), "pause" (the higher-id robot stops in
+            place for ``interference_pause`` and resumes), "ros" (it cancels its goal,
+            decelerates to rest at ``accel``, waits ``interference_pause`` and re-accelerates
+            toward the same goal; after ``interference_resend_limit`` resends on one leg it
+            abandons the leg and decides again, no visit registered) or "until_apart" (the
+            2014 rule: one interference is counted when the robot, with a goal, comes within
+            ``interference_distance`` of a lower-id robot, and none again until it is farther
+            than that from every lower-id robot or has a new goal; its motion is unchanged).
+            Preset: graph "pause", ros and fork "ros", ros_2014 "until_apart".  A saved
+            config's ``interference_mode="none"`` loads as "none".
         interference_distance, interference_pause, interference_cooldown: 2.0 m, 0.5 s, 10 s.
-        interference_resend_limit: resends per leg before the leg is abandoned ("ros"; 3).
+        interference_resend_limit: resends per leg before the leg is abandoned ("ros"; 3;
+            ros_2014 ``MAX_RESENDS``: that version resends an aborted goal without limit).
         blocking: "none" (robots pass through each other) or "yield" (robots as obstacles: a
             moving robot whose centre comes within ``blocking_clearance`` of a lower-id robot
             stops there and waits until that robot is farther than the clearance, then
             ``blocking_resume_delay`` more, and re-accelerates from rest toward its goal).
             Preset: graph "none", ros "yield".
-        blocking_clearance: 0.66 m = two reference robot radii (costmap robot_radius 0.33).
+        blocking_clearance: 0.66 m = two reference robot radii (costmap robot_radius 0.33);
+            ros_2014 0.32 (that version's robot_radius 0.16).
         blocking_resume_delay: 0.2 s = one period of the reference local planner (5 Hz).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
@@ -375,24 +404,22 @@ class PatrolConfig:
     comm_timeout: float | None = None
     exchange_timers: str | None = None
     duration: float = 3600.0
-    speed: float = 1.0
-    accel: float = 0.5
-    turn_rate: float = 1.0
+    speed: float | None = None
+    accel: float | None = None
+    turn_rate: float | None = None
     turn_accel: float | None = None
     goal_tolerance: float | None = None
-    start_jitter: float = 1.0
-    message_delay: float = 0.2
-    goal_wait: float = 0.0
-    decision_delay: float = 0.0
-    interference: bool = True
+    start_jitter: float | None = None
+    message_delay: float | None = None
+    decision_delay: float | None = None
     interference_mode: str | None = None
-    interference_resend_limit: int = 3
+    interference_resend_limit: int | None = None
     blocking: str | None = None
-    blocking_clearance: float = 0.66
-    blocking_resume_delay: float = 0.2
-    interference_distance: float = 2.0
-    interference_pause: float = 0.5
-    interference_cooldown: float = 10.0
+    blocking_clearance: float | None = None
+    blocking_resume_delay: float | None = None
+    interference_distance: float | None = None
+    interference_pause: float | None = None
+    interference_cooldown: float | None = None
     visit_on_pass: bool = False
     action_mode: str = "neighbors"
     invalid_action: str = "raise"
@@ -476,7 +503,7 @@ class PatrolConfig:
     def _check_repeats(self) -> None:
         """``duration / period`` <= MAX_REPEATS for every repeating event that is in use."""
         periods = ["comm_timeout"]
-        if self.interference:
+        if self.interference_mode in ("pause", "ros"):  # the modes with a cooldown
             periods.append("interference_cooldown")
         if self.anomaly_on_time > 0:
             periods += ["anomaly_on_time", "anomaly_off_time"]
@@ -574,8 +601,10 @@ class PatrolConfig:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
+            old = [f"{k}: {LEGACY_OPTIONS[k]}" for k in unknown if k in LEGACY_OPTIONS]
             raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}; "
-                                     f"known: {sorted(known)}")
+                                     + (f"{'; '.join(old)}; " if old else "")
+                                     + f"known: {sorted(known)}")
         if "fidelity" in changes:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         return dataclasses.replace(self, **changes)
@@ -595,11 +624,11 @@ class PatrolConfig:
             raise ConfigError(f"PatrolConfig.from_dict needs a mapping of options, got "
                               f"{type(data).__name__}: {data!r}"[:300])
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+        unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
         if unknown:
             raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}")
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
-        return cls(**kw)
+        return cls(**_from_legacy(kw))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -611,3 +640,25 @@ class PatrolConfig:
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"PatrolConfig.from_json: not a JSON object: {exc}") from None
         return cls.from_dict(data)
+
+
+def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:
+    """Options of a config saved by an older version in today's fields (``LEGACY_OPTIONS``):
+    ``goal_wait`` is added to ``decision_delay``; ``interference_mode="none"`` becomes
+    ``interference_mode="none"`` (``True`` keeps the saved mode).  Others pass unchanged."""
+    if "goal_wait" not in kw and "interference" not in kw:
+        return kw
+    kw = dict(kw)
+    gw = kw.pop("goal_wait", 0.0)
+    if gw is None:
+        gw = 0.0
+    on = kw.pop("interference", True)
+    _flag("interference", on)
+    if gw != 0.0:
+        _number("goal_wait", gw, 0.0, MAX_TIME)
+        dd = kw.get("decision_delay")
+        # the departure summed goal_wait + decision_delay; a preset's 0 counts when unset
+        kw["decision_delay"] = gw + (0.0 if dd is None else dd)
+    if not on:
+        kw["interference_mode"] = "none"
+    return kw

@@ -110,15 +110,14 @@ comm_timeout            30.0       per-pair time between exchanges (s)
 duration                3600.0     episode length (s)
 speed / accel           1.0 / 0.5  trapezoidal profile (m/s, m/s^2)
 turn_rate               1.0        rad/s at each goal
-goal_wait               0.0        wait at each goal (s)
-fidelity                graph      preset: "graph" or "ros" (reference simulator mechanisms)
+fidelity                graph      preset: "graph", "ros", "fork" or "ros_2014"
 start_jitter            1.0        first departure waits U(0, start_jitter) (s)
 message_delay           0.2        departure wait per coordination message sent (s)
 decision_delay          0.0        plain extra wait at each goal (s)
 turn_accel              0 / 0.75   angular acceleration limit (graph / ros; 0 = none)
 goal_tolerance          0 / 0.40   goal reached this far before it along the path (m)
-interference_mode       pause/ros  "pause" in place, or the ROS cancel-brake-resend behaviour
-interference            True       patrolling_sim interference pauses (2 m, 0.5 s, 10 s)
+interference_mode       pause/ros  "none", "pause" in place (2 m, 0.5 s, 10 s), the ROS
+                                   cancel-brake-resend, or the 2014 count "until_apart"
 visit_on_pass           False      vertices passed on the way register visits
 action_mode             neighbors  "neighbors" or "any"
 reward                  idleness   "idleness", "visit", "none"

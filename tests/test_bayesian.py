@@ -117,7 +117,7 @@ def test_gbs_uses_native_cost_units():
 def test_gbs_cumberland_table_for_8_robots():
     """A map named cumberland with 8 robots uses G2 = 63.5 and edge_min = 50."""
     G = graph({(0, 1): 3.0, (0, 2): 3.0}, name="cumberland", env=True)
-    env = patrol_env.make(G, n_robots=8, start_vertices=[0] * 8, interference=False)
+    env = patrol_env.make(G, n_robots=8, start_vertices=[0] * 8, interference_mode="none")
     env.reset(seed=0)
     pol = GreedyBayesian()
     pol.reset(env, seed=0)
@@ -199,7 +199,7 @@ def test_sebs_ignores_cumberland_table():
 def test_sebs_team_splits_at_start(seed):
     """Two robots at the centre of a line at t = 0 (all P equal) leave in opposite directions."""
     G = graph({(0, 1): 5.0, (0, 2): 5.0}, env=True)
-    env = patrol_env.make(G, n_robots=2, start_vertices=[0, 0], interference=False)
+    env = patrol_env.make(G, n_robots=2, start_vertices=[0, 0], interference_mode="none")
     obs, infos = env.reset(seed=seed)
     pol = StateExchangeBayesian()
     pol.reset(env, seed=seed)
@@ -396,7 +396,7 @@ def test_cbls_weights_stay_clamped_on_builtin_office():
 # -- the reference's details (issue 15 items 6 and 7) --------------------------------------------
 def two_robot_env(edges, starts):
     env = patrol_env.make(graph(edges, env=True), n_robots=len(starts),
-                          start_vertices=list(starts), interference=False)
+                          start_vertices=list(starts), interference_mode="none")
     obs, infos = env.reset(seed=0)
     return env, obs, infos
 
@@ -459,7 +459,7 @@ def test_cbls_ties_go_to_the_last_cheapest_in_file_order(tmp_path):
         lines.append("")
     path = tmp_path / "tie.graph"
     path.write_text("\n".join(lines) + "\n")
-    env = patrol_env.make(str(path), n_robots=1, start_vertices=[0], interference=False)
+    env = patrol_env.make(str(path), n_robots=1, start_vertices=[0], interference_mode="none")
     obs, infos = env.reset(seed=0)
     pol = ConcurrentBayesianLearning()
     pol.reset(env, seed=0)

@@ -14,9 +14,8 @@ def test_defaults_are_the_reference_study_setting():
     no plain decision delay, 1 s start jitter, q=7/8; fidelity "graph"."""
     c = PatrolConfig()
     assert (c.comm_range, c.comm_timeout, c.duration, c.speed, c.accel, c.message_delay,
-            c.decision_delay, c.start_jitter, c.goal_wait, c.turn_rate, c.interference,
-            c.visit_on_pass) == \
-        (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, 0.0, 1.0, True, False)
+            c.decision_delay, c.start_jitter, c.turn_rate, c.visit_on_pass) == \
+        (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, 1.0, False)
     assert c.quorum == 7
     assert (c.fidelity, c.turn_accel, c.goal_tolerance, c.interference_mode, c.blocking) == \
         ("graph", 0.0, 0.0, "pause", "none")
@@ -64,7 +63,7 @@ def test_replace_rejects_unknown_option():
 
 @pytest.mark.parametrize("field, value", [
     ("noise", 1.5), ("noise", -0.01), ("comm_range", -1.0), ("comm_timeout", 0.0),
-    ("duration", 0.0), ("speed", float("inf")), ("n_robots", 1.5), ("interference", 1),
+    ("duration", 0.0), ("speed", float("inf")), ("n_robots", 1.5), ("visit_on_pass", 1),
     ("reward", "fun"), ("anomalies", "everywhere"), ("anomalies", (1, 1)),
 ])
 def test_invalid_values(field, value):

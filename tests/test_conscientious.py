@@ -64,7 +64,7 @@ def star(lengths: list[float], duration: float = 5.0, **kw):
         pos[k + 1] = (L * math.cos(a), L * math.sin(a))
     G = graph(pos, [(0, k + 1) for k in range(len(lengths))])
     return patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                           n_robots=1, start_vertices=[0], interference=False,
+                           n_robots=1, start_vertices=[0], interference_mode="none",
                            duration=duration, **kw)
 
 
@@ -101,7 +101,7 @@ def test_cr_goes_to_neighbour_stalest_by_its_own_visits():
     G = graph({0: (-20.0, 0.0), 1: (0.0, 0.0), 2: (10.0, 0.0), 3: (20.0, 0.0), 4: (30.0, 0.0)},
               [(0, 1), (1, 2), (2, 3), (3, 4)])
     env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=2, start_vertices=[4, 0], interference=False,
+                          n_robots=2, start_vertices=[4, 0], interference_mode="none",
                           duration=30.0)
     policy = baselines.make("CR")
     obs, infos = env.reset(seed=0)
@@ -137,7 +137,7 @@ def test_cr_prefers_unvisited_neighbour_over_its_start_vertex():
     """The start vertex's own last visit of 0.1 s makes CR at vertex 1 always go on to 2."""
     G = graph({0: (0.0, 0.0), 1: (5.0, 0.0), 2: (10.0, 0.0)}, [(0, 1), (1, 2)])
     env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference=False, duration=8.0)
+                          n_robots=1, start_vertices=[0], interference_mode="none", duration=8.0)
     goals = {decisions(env, baselines.make("CR"), seed=s)[1][3] for s in range(8)}
     assert goals == {2}
     no_offset = {decisions(env, baselines.make("CR", start_last_visit=0.0), seed=s)[1][3]
@@ -194,7 +194,7 @@ def test_hpcc_goal_and_path_match_the_hand_computation():
     X, F, G is the cost-shortest path (4.5 m against 6 m).
     """
     env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference=False,
+                          n_robots=1, start_vertices=[0], interference_mode="none",
                           duration=30.0)
     policy = baselines.make("HPCC")
     obs, infos = env.reset(seed=0)
@@ -220,7 +220,7 @@ def test_hpcc_goal_and_path_match_the_hand_computation():
 def test_hpcc_stops_and_visits_every_vertex_of_its_path():
     """After planning X, U, G the robot stops at U (a visit, no re-plan) and then at G."""
     env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference=False,
+                          n_robots=1, start_vertices=[0], interference_mode="none",
                           duration=30.0)
     policy = baselines.make("HPCC")
     log = decisions(env, policy, seed=0)
@@ -293,7 +293,7 @@ def test_hpcc_distance_of_a_neighbour_is_its_edge_cost():
     G = graph({0: (0.0, 0.0), 1: (4.0, 0.0), 2: (2.0, 2.0)}, [(0, 1, 10.0), (0, 2, 3.0),
                                                               (1, 2, 3.0)])
     env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference=False)
+                          n_robots=1, start_vertices=[0], interference_mode="none")
     env.reset(seed=0)
     policy = baselines.make("HPCC")
     policy.reset(env, seed=0)
@@ -306,7 +306,7 @@ def test_hpcc_dijkstra_ties_go_to_the_lowest_index_first():
     G = graph({0: (0.0, 0.0), 1: (1.0, 1.0), 2: (1.0, -1.0), 3: (2.0, 0.0)},
               [(0, 1), (0, 2), (1, 3), (2, 3)])
     env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference=False)
+                          n_robots=1, start_vertices=[0], interference_mode="none")
     env.reset(seed=0)
     policy = baselines.make("HPCC")
     policy.reset(env, seed=0)

@@ -14,7 +14,7 @@ from tests.helpers import line_graph, run
 def test_timing_turns_and_idleness_convention():
     """0->1->0->1 on a 10 m edge: arrivals 12.2, 24.4+pi, 36.6+2pi; the start is the first visit."""
     env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,), interference=False)
+                          n_robots=1, start_vertices=(0,), interference_mode="none")
     run(env, {"robot_0": [1, 0, 1]})
     times = [t for t, _, _ in env.unwrapped.view.visit_log]
     want = [0.0, 12.2, 24.4 + math.pi, 36.6 + 2 * math.pi]
@@ -27,11 +27,10 @@ def test_timing_turns_and_idleness_convention():
     assert m["vertices_not_revisited"] == 0
 
 
-def test_goal_wait_and_short_leg_profile():
-    """A 1 m leg takes 2 sqrt(1/0.5) s and departs after goal_wait + decision_delay."""
-    env = patrol_env.make(line_graph([1.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,), goal_wait=2.0,
-                          interference=False)
+def test_decision_delay_and_short_leg_profile():
+    """A 1 m leg takes 2 sqrt(1/0.5) s and departs after decision_delay."""
+    env = patrol_env.make(line_graph([1.0]), start_jitter=0.0, decision_delay=2.2,
+                          n_robots=1, start_vertices=(0,), interference_mode="none")
     run(env, {"robot_0": [1]})
     t = env.unwrapped.view.visit_log[-1][0]
     assert t == pytest.approx(2.2 + 2 * math.sqrt(2.0))
@@ -46,10 +45,10 @@ def head_on(**kw):
     return patrol_env.make(g, **opts)
 
 
-@pytest.mark.parametrize("interference", [False, True])
-def test_head_on_crossing_at_10_mps_exchanges_exactly_once(interference):
+@pytest.mark.parametrize("mode", ["none", "pause"])
+def test_head_on_crossing_at_10_mps_exchanges_exactly_once(mode):
     """Two robots crossing head-on at 10 m/s on a 100 m edge exchange once, at the exact time."""
-    env = head_on(interference=interference)
+    env = head_on(interference_mode=mode)
     run(env, {"robot_0": [1, 0, 1], "robot_1": [0, 1, 0]})
     log = env.unwrapped.sim.exchange_log
     assert len(log) == 1
@@ -60,7 +59,7 @@ def test_head_on_crossing_at_10_mps_exchanges_exactly_once(interference):
 
 def test_interference_pauses_the_higher_id_robot_once():
     """Robot 1 pauses 0.5 s when 2 m from robot 0: its arrival moves by exactly 0.5 s."""
-    env = head_on(interference=True)
+    env = head_on()
     run(env, {"robot_0": [1, 0], "robot_1": [0, 1]})
     arrivals = {}
     for t, r, _ in env.unwrapped.view.visit_log:
@@ -75,9 +74,9 @@ def test_interference_pauses_the_higher_id_robot_once():
 
 def test_pair_timeout_repeats_exchanges_while_in_range():
     """Two robots dwelling 3 m apart exchange at t = 0, 30, 60 and 90 (timeout 30 s)."""
-    env = patrol_env.make(line_graph([3.0, 100.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=2, start_vertices=(0, 1),
-                          goal_wait=200.0, duration=95.0, interference=False)
+    env = patrol_env.make(line_graph([3.0, 100.0]), start_jitter=0.0, decision_delay=200.2,
+                          n_robots=2, start_vertices=(0, 1), duration=95.0,
+                          interference_mode="none")
     run(env, {"robot_0": [1], "robot_1": [2]})
     assert [t for t, _, _ in env.unwrapped.sim.exchange_log] == pytest.approx([0, 30, 60, 90])
     assert env.unwrapped.summary()["algebraic_connectivity"] == pytest.approx(8.0)
@@ -87,7 +86,7 @@ def test_consensus_time_at_the_exchange():
     """Each robot measures its start vertex; they agree on S* at the exchange at t = 3.2."""
     env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
                           n_robots=2, start_vertices=(0, 1), anomalies=(1,),
-                          interference=False, duration=10.0)
+                          interference_mode="none", duration=10.0)
     run(env, {"robot_0": [1], "robot_1": [0]})
     s = env.unwrapped.summary()
     assert env.unwrapped.sim.exchange_log[0][0] == pytest.approx(3.2)
@@ -149,7 +148,7 @@ def test_distance_travelled():
     """Distance is the path length of completed legs plus the covered part of the current one."""
     env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
                           n_robots=1, start_vertices=(0,), duration=18.4,
-                          interference=False)
+                          interference_mode="none")
     run(env, {"robot_0": [1, 0]})
     # leg 2 departs at 12.4 + pi ~ 15.54 s; at 18.4 s it has covered (18.4 - 15.54)/12 of 10 m
     covered = (18.4 - (12.4 + math.pi)) / 12.0 * 10.0
@@ -166,9 +165,9 @@ def test_simultaneous_exchanges_in_id_order():
     for v, xy in enumerate([(0, 0), (2, 0), (1, 1.5), (50, 0)]):
         G.add_node(v, pos=xy)
     G.add_edges_from([(0, 3), (1, 3), (2, 3)])
-    env = patrol_env.make(from_networkx(G), start_jitter=0.0, decision_delay=0.2,
+    env = patrol_env.make(from_networkx(G), start_jitter=0.0, decision_delay=5.2,
                           n_robots=3, start_vertices=(0, 1, 2),
-                          anomalies=(2,), goal_wait=5.0, duration=4.0, interference=False)
+                          anomalies=(2,), duration=4.0, interference_mode="none")
     run(env, {"robot_0": [3], "robot_1": [3], "robot_2": [3]})
     sim = env.unwrapped.sim
     assert [(i, j) for _, i, j in sim.exchange_log] == [(0, 1), (0, 2), (1, 2)]
@@ -194,7 +193,7 @@ def test_intermittent_anomaly_switches_truth():
 def _cancel_setup(**kw):
     """Line 0 -10- 1 -100- 2; robot 0 at 0 -> 1 (arrives 12), robot 1 at 2 -> 0 (110 m, 112 s)."""
     env = patrol_env.make(line_graph([10.0, 100.0]), start_jitter=0.0, decision_delay=0.0,
-                          n_robots=2, start_vertices=(0, 2), interference=False, **kw)
+                          n_robots=2, start_vertices=(0, 2), interference_mode="none", **kw)
     env.reset(seed=0)
     sim = env.unwrapped.sim
     sim.decide(0, 1)
@@ -233,7 +232,7 @@ def test_cancel_in_the_departure_wait_decides_again_at_once():
     """Robot 1 waits 20 s before departing; cancelled at t = 12 it decides again at once from
     vertex 2, having moved nowhere."""
     env = patrol_env.make(line_graph([10.0, 100.0]), start_jitter=0.0, decision_delay=0.0,
-                          n_robots=2, start_vertices=(0, 2), interference=False)
+                          n_robots=2, start_vertices=(0, 2), interference_mode="none")
     env.reset(seed=0)
     sim = env.unwrapped.sim
     sim.decide(0, 1)

@@ -64,7 +64,7 @@ def test_delivery_default_follows_fidelity():
 def sebs_on_a_line():
     """SEBS with private tables on the line 0-1-2-3-4 (10 m edges), robots at 0, 2, 4."""
     env = patrol_env.make(line_graph([10.0] * 4), n_robots=3, start_vertices=(0, 2, 4),
-                          interference=False, start_jitter=0.0)
+                          interference_mode="none", start_jitter=0.0)
     pol = baselines.make("SEBS", delivery="tables")
     obs, infos = env.reset(seed=0)
     pol.reset(env, seed=0)
@@ -98,7 +98,7 @@ def test_global_delivery_reads_the_exact_shared_table():
     """The same start with delivery="global": intentions of the lower ids decided in the
     same instant are known at once, and no mailbox exists."""
     env = patrol_env.make(line_graph([10.0] * 4), n_robots=3, start_vertices=(0, 2, 4),
-                          interference=False, start_jitter=0.0)
+                          interference_mode="none", start_jitter=0.0)
     pol = baselines.make("SEBS")
     obs, infos = env.reset(seed=0)
     pol.reset(env, seed=0)
@@ -112,7 +112,7 @@ def test_cbls_running_mean_takes_the_previous_updates_idleness():
     (CBLS_Agent.cpp:153-164): robot k's inst at v is 5 (updated at t = 5), a visit of v
     polled at t = 9 gives avg = (0 * 0 + 5) / 1 = 5, not 9; afterwards inst = t - last."""
     env = patrol_env.make(line_graph([10.0, 10.0]), n_robots=2, start_vertices=(0, 2),
-                          interference=False, start_jitter=0.0)
+                          interference_mode="none", start_jitter=0.0)
     pol = baselines.make("CBLS", delivery="tables")
     env.reset(seed=0)
     pol.reset(env, seed=0)

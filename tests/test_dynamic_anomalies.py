@@ -125,7 +125,7 @@ def test_truth_follows_the_schedule_and_is_recorded():
 
 def test_detection_times_by_hand():
     env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), anomalies=(1,),
-                          interference=False, duration=70.0, start_jitter=0.0, decision_delay=0.2,
+                          interference_mode="none", duration=70.0, start_jitter=0.0, decision_delay=0.2,
                           anomaly_schedule=((20.0, 1, 0), (50.0, 0, 1)))
     run(env, {"robot_0": [1, 0, 1, 0, 1]})
     s = env.unwrapped.summary()
@@ -165,7 +165,7 @@ def test_false_alarm_by_hand():
     """Noise 1 (every reading flipped): the start reading of free vertex 0 is a positive belief
     of the only robot, a false-alarm consensus at t = 0; the anomaly at 1 is read as 0."""
     env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), anomalies=(1,),
-                          interference=False, duration=1800.0, noise=1.0, start_jitter=0.0,
+                          interference_mode="none", duration=1800.0, noise=1.0, start_jitter=0.0,
                           decision_delay=0.2)
     run(env, {"robot_0": [1]})
     s = env.unwrapped.summary()

@@ -23,7 +23,7 @@ def arrivals(env) -> list[float]:
 
 
 def one_robot(lengths=(10.0,), **kw):
-    opts = dict(n_robots=1, start_vertices=(0,), interference=False, start_jitter=0.0)
+    opts = dict(n_robots=1, start_vertices=(0,), interference_mode="none", start_jitter=0.0)
     opts.update(kw)
     return patrol_env.make(line_graph(list(lengths)), **opts)
 
@@ -178,7 +178,8 @@ def test_monitor_average_counts_unrevisited_vertices_as_zero():
 def test_binary_connectivity_ignores_exchange_counts():
     """Two robots dwelling 3 m apart exchange 4 times: weighted lambda2 = 8, binary 2."""
     env = patrol_env.make(line_graph([3.0, 100.0]), n_robots=2, start_vertices=(0, 1),
-                          goal_wait=200.0, duration=95.0, interference=False, start_jitter=0.0)
+                          decision_delay=200.0, duration=95.0, interference_mode="none",
+                          start_jitter=0.0)
     run(env, {"robot_0": [1], "robot_1": [2]})
     s = env.unwrapped.summary()
     assert s["algebraic_connectivity"] == pytest.approx(8.0)
@@ -216,7 +217,7 @@ def yield_line(duration):
     """Robot 0 waits at vertex 1 (x = 10) until t = 20 (100 messages), then goes to x = 30;
     robot 1 goes 0 -> 2 (x = 0 -> 20, through robot 0)."""
     env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=2, start_vertices=(1, 0),
-                          start_jitter=0.0, interference=False, blocking="yield",
+                          start_jitter=0.0, interference_mode="none", blocking="yield",
                           action_mode="any", duration=duration, anomalies=(0,))
 
     def hold(e):
@@ -262,7 +263,7 @@ def test_blocking_chain_unwinds():
     rest, 13.32 s)."""
     def chain(duration):
         env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=3,
-                              start_vertices=(1, 0, 0), start_jitter=0.0, interference=False,
+                              start_vertices=(1, 0, 0), start_jitter=0.0, interference_mode="none",
                               blocking="yield", action_mode="any", duration=duration,
                               anomalies=(0,))
 
@@ -286,7 +287,7 @@ def passing_line(comm_timeout):
     """Robot 0 goes x = 0 -> 30 (30 m in 32 s), robot 1 x = 20 -> 0 (20 m in 22 s), both
     leaving at t = 0 at constant arc rates 30/32 and 20/22 m/s; resume delay 2 s."""
     env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=2, start_vertices=(0, 2),
-                          start_jitter=0.0, interference=False, blocking="yield",
+                          start_jitter=0.0, interference_mode="none", blocking="yield",
                           blocking_resume_delay=2.0, comm_timeout=comm_timeout,
                           action_mode="any", duration=60.0, anomalies=(0,))
     run(env, {"robot_0": [3], "robot_1": [0]})
@@ -324,7 +325,7 @@ def test_blocking_routes_do_not_depend_on_the_exchange_schedule(fidelity):
     logs = []
     for timeout in (30.0, 5.0):
         pol = baselines.make("RAND")
-        env = patrol_env.make("office", fidelity=fidelity, interference=False,
+        env = patrol_env.make("office", fidelity=fidelity, interference_mode="none",
                               comm_timeout=timeout, action_mode=pol.action_mode, duration=1800.0)
         patrol_env.rollout(env, pol, seed=3)
         sim = env.unwrapped.sim
@@ -438,7 +439,7 @@ def test_cancel_of_a_blocked_robot_abandons_at_once():
     at vertex 3 from 15 m at t = 17, when robot 1 is cancelled: it decides at once where it
     stands (no visit), no longer blocked."""
     env = patrol_env.make(line_graph([10.0, 10.0, 10.0, 15.0]), n_robots=3,
-                          start_vertices=(1, 0, 4), start_jitter=0.0, interference=False,
+                          start_vertices=(1, 0, 4), start_jitter=0.0, interference_mode="none",
                           blocking="yield", action_mode="any", duration=60.0, anomalies=(0,))
     env.reset(seed=0)
     sim = env.unwrapped.sim

@@ -25,7 +25,7 @@ from patrol_env.sim.perception import (
 from tests.helpers import line_graph, run
 
 #: the fork's motion is the ros preset's; hand-computed scenes switch it off explicitly
-PLAIN = dict(turn_accel=0.0, goal_tolerance=0.0, interference=False, blocking="none",
+PLAIN = dict(turn_accel=0.0, goal_tolerance=0.0, interference_mode="none", blocking="none",
              start_jitter=0.0, message_delay=0.0)
 
 

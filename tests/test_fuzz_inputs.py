@@ -115,7 +115,7 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
         return stored == FIDELITY_PRESETS[fidelity][name]
     if given is None and PatrolConfig.__dataclass_fields__[name].default is None:
         return stored is None  # a field whose default is None (e.g. anomaly_schedule)
-    if name in ("interference", "visit_on_pass", "record_series", "record_trajectories"):
+    if name in ("visit_on_pass", "record_series", "record_trajectories"):
         return isinstance(given, bool) and stored is given
     if name in ("action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
                 "blocking", "obs_mode"):
@@ -172,7 +172,7 @@ def ring():
        mode=st.sampled_from(["raise", "keep"]))
 def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, acts, mode):
     env = patrol_env.make(ring, n_robots=3, start_vertices=(0, 2, 4), invalid_action=mode,
-                          interference=False)
+                          interference_mode="none")
     env.reset(seed=0)
     sim = env.unwrapped.sim
     before = (sim.now, tuple(sim.goal), tuple(sim.pending), sim.invalid_actions)

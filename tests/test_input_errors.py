@@ -133,7 +133,7 @@ def test_graph_with_absurd_costs_is_a_map_error():
     ("n_robots", 3.0, "an integer"),
     ("n_robots", True, "an integer"),
     ("n_robots", 10**6, "[1, 1024]"),
-    ("interference", 1, "True or False"),
+    ("visit_on_pass", 1, "True or False"),
     ("action_mode", ["any"], "one of"),
 ])
 def test_config_rejects_with_field_and_valid_range(field, value, must):
@@ -154,7 +154,7 @@ def test_duration_over_period_is_bounded():
                                           r"use comm_timeout >= 0.0036 s"):
         PatrolConfig(comm_timeout=1e-3, duration=3600.0)
     PatrolConfig(comm_timeout=0.0036, duration=3600.0)
-    PatrolConfig(interference=False, interference_cooldown=1e-3, duration=3600.0)
+    PatrolConfig(interference_mode="none", interference_cooldown=1e-3, duration=3600.0)
 
 
 def test_error_types_keep_their_bases():
@@ -201,7 +201,7 @@ def test_more_robots_than_vertices_needs_explicit_starts():
 # ---- env.step actions --------------------------------------------------------------------------
 def _env(**kw):
     env = patrol_env.make(line_graph([5.0, 5.0, 5.0]), n_robots=2, start_vertices=(1, 2),
-                          interference=False, **kw)
+                          interference_mode="none", **kw)
     env.reset(seed=0)
     return env
 

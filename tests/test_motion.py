@@ -141,7 +141,7 @@ def test_env_contacts_match_brute_force_on_random_graphs(seed, speed, comm_range
     n = 3
     starts = tuple(int(v) for v in rng.choice(g.n_vertices, n, replace=False))
     env = patrol_env.make(g, n_robots=n, start_vertices=starts, speed=speed, accel=2.0,
-                          comm_range=comm_range, comm_timeout=1e6, interference=False,
+                          comm_range=comm_range, comm_timeout=1e6, interference_mode="none",
                           action_mode="any", duration=200.0)
     env.reset(seed=seed)
     sim = env.unwrapped.sim

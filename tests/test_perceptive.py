@@ -15,7 +15,7 @@ def star_env(n_robots: int = 1, **kw):
     """Centre 0, leaves 1, 2, 3 at 1, 2, 3 m; every robot at the centre; anomaly at leaf 3."""
     return patrol_env.make(star_graph([1.0, 2.0, 3.0]), n_robots=n_robots,
                            start_vertices=(0,) * n_robots, anomalies=(3,), duration=60.0,
-                           interference=False, **kw)
+                           interference_mode="none", **kw)
 
 
 def bound(name: str, beliefs: list[list[int]], n_robots: int = 1, **params):

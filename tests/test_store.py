@@ -15,7 +15,8 @@ from patrol_env.study.store import ResultStore, decode_array, encode_array, scal
 def fake_result(job, status="done", **metrics):
     """A result dict as run_job returns it, without running an episode."""
     summary = {"avg_idleness": 10.0 + job.seed, "f_score": 0.9, "consensus_time": None,
-               "interference": 3, "anomalies": [5], "seed": job.seed, **metrics}
+               "interference": 3, "blocking": 2, "anomalies": [5], "seed": job.seed,
+               **metrics}
     out = {"status": status, "started": 1.0, "finished": 2.0, "wall_time": 1.0,
            "worker": "test:0", "version": "0"}
     if status == "done":
@@ -103,7 +104,8 @@ def test_load_results_has_config_fields_and_metrics_as_columns(tmp_path, jobs):
     assert len(df) == 4
     assert sorted(df["noise"].unique()) == [0.0, 0.2] and set(df["duration"]) == {60.0}
     assert df["start_vertices"].str.count(",").eq(7).all()  # 8 robots as text "a,b,..."
-    assert df["cfg_interference"].all() and set(df["interference"]) == {3}  # name clash
+    assert set(df["interference"]) == {3}
+    assert df["cfg_blocking"].eq("none").all() and set(df["blocking"]) == {2}  # name clash
     assert df["consensus_time"].isna().all() and df["consensus_time"].dtype == float
 
 

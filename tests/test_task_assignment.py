@@ -46,7 +46,7 @@ def grid(a: int, b: int, s: float = 5.0):
 def start(G, starts, policy, **options):
     """Build the env (action_mode="any", no interference), reset env and policy at seed 0."""
     env = patrol_env.make(G, n_robots=len(starts), start_vertices=tuple(starts),
-                          action_mode="any", interference=False,
+                          action_mode="any", interference_mode="none",
                           **{"start_jitter": 0.0, **options})
     obs, infos = env.reset(seed=0)
     policy.reset(env, seed=0)

@@ -10,11 +10,14 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
    ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
    initiates one, ``a`` first: :meth:`ContactSearch._exchange`);
-5. ``INTF``   robot ``a`` (higher id) pauses because robot ``b`` (lower id) is within range;
+5. ``INTF``   robot ``a`` (higher id) comes within ``interference_distance`` of robot ``b``
+   (lower id): it pauses, stops (``"ros"``) or counts an interference (``"until_apart"``);
 6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
    at rest after :meth:`LegPlanner.cancel`) and must decide again, no visit registered;
 7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
-8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``.
+8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
+9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
+   again (``interference_mode="until_apart"``: :meth:`ContactSearch._apart_exit`).
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -56,6 +59,7 @@ from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import (
     ABORT,
+    APART,
     ARRIVE,
     BLOCK,
     EXCH,
@@ -113,9 +117,14 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
         self.r2 = config.comm_range ** 2
         self.d2 = config.interference_distance ** 2
+        # a pair leaving the distance is at it (up to rounding) when it is searched for its
+        # next contact: the separation is taken just beyond it, as for the blocking exit
+        self._d2_out = self.d2 * (1.0 + 1e-9)
         self._blocking = config.blocking == "yield"
         self._c2 = config.blocking_clearance ** 2
         self._block_within_intf = config.blocking_clearance <= config.interference_distance
+        self._intf = config.interference_mode != "none"
+        self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -189,6 +198,11 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._links: list[set[int]] | None = [set() for _ in range(n)] if indexed else None
         self.last_pause = [-INF] * n
         self.interference = [0] * n
+        # interference_mode="until_apart": pairs (i < j) within the distance, per robot the
+        # number of lower-id robots within it, and whether its current leg has counted
+        self._inside = [[False] * n for _ in range(n)] if self._apart else None
+        self._near_lower = [0] * n
+        self._counted = [False] * n
         self.distance = [0.0] * n
         self.decisions = [0] * n
         self.pending: list[int] = list(range(n))
@@ -196,7 +210,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         # pairs
         self.pair_version = [[0] * n for _ in range(n)]
         self._pair_pending = [[0] * n for _ in range(n)]  # live events of pair (i<j)
-        self._reach = max(cfg.comm_range, cfg.interference_distance if cfg.interference else 0.0,
+        self._reach = max(cfg.comm_range, cfg.interference_distance if self._intf else 0.0,
                           cfg.blocking_clearance if self._blocking else 0.0)
         self.last_exchange = [[-INF] * n for _ in range(n)]
         self.W = np.zeros((n, n), dtype=np.int64)
@@ -361,7 +375,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             elif kind == INTF:
                 if ver == self.pair_version[b][a]:
                     self._pair_pending[b][a] -= 1
-                    if self.cfg.interference_mode == "ros":
+                    if self._apart:
+                        self._apart_enter(a, b, t)
+                    elif self.cfg.interference_mode == "ros":
                         self._ros_stop(a, t)
                     else:
                         self._pause(a, t)
@@ -375,6 +391,10 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             elif kind == UNBLOCK:
                 if ver == self.block_version[a] and self.blocked_by[a] == b:
                     self._unblock(a, t)
+            elif kind == APART:
+                if ver == pair_version[b][a]:
+                    pair_pending[b][a] -= 1
+                    self._apart_exit(a, b, t)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
                 if a == 2:
                     _, v, on = self.schedule[b]

@@ -2,7 +2,7 @@
 
 A decision gives robot i a *leg*: the shortest path from where it stands (a vertex, or a rest
 point ``(a, b, d)`` on edge (a, b), ``d`` metres from a) to its goal.  The departure waits for
-the turn (``turn_rate`` / ``turn_accel``), ``goal_wait``, ``decision_delay``, ``message_delay``
+the turn (``turn_rate`` / ``turn_accel``), ``decision_delay``, ``message_delay``
 per coordination message sent with the decision, and, at the first decision, the robot's start
 jitter.  With ``goal_tolerance`` > 0 the goal counts as reached ``goal_tolerance`` metres of path
 before it (never before the last vertex passed): the robot stops there, on the last edge.
@@ -163,7 +163,7 @@ class LegPlanner:
             if turn is None:
                 turn = self._turn_time(self.prev[i], cur, verts[1])
         t = self.now
-        wait = (turn + cfg.goal_wait + cfg.decision_delay + cfg.message_delay * self.messages[i]
+        wait = (turn + cfg.decision_delay + cfg.message_delay * self.messages[i]
                 + self.extra_wait[i])
         if self.decisions[i] == 0:
             wait += self.start_wait[i]
@@ -208,6 +208,8 @@ class LegPlanner:
         self.decisions[i] += 1
         self.pending.remove(i)
         self._dirty.add(i)
+        if self._apart:
+            self._apart_leg(i)
 
     def rest_at(self, i: int, s: float) -> tuple[int, int, float]:
         """The rest point ``(a, b, d)`` at path length ``s`` of robot i's current leg."""

@@ -10,6 +10,7 @@ Belief arrays hold int8 codes (-1 = 0, 0 = 1/2, +1 = 1); ``truth`` is a 0/1 vect
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -320,3 +321,100 @@ def summarize_intervals(sums: list[float], counts: list[int], worst: float, pool
         "vertices_not_revisited": missing,
         "n_intervals": n_intervals,
     }
+
+
+# ---------------------------------------------------------------------------------------------
+# the 2014 reference monitor: its idleness figures and its convergence rule
+
+
+def monitor_2014_idleness(visits, n_vertices: int) -> dict[str, Any]:
+    """The idleness figures of the 2014 reference monitor (patrolling_sim 5eb6f95,
+    ``src/monitor.cpp``; docs/metrics.md, "The 2014 monitor") from ``(t, v)`` goal arrivals in
+    time order, the time origin being the start of the patrol.
+
+    Per vertex the mean of its visit-to-visit intervals (the first visit opens the series and
+    is not an interval); ``avg`` is the mean of those means over *all* vertices (a vertex
+    without an interval counts 0), ``median`` their median, ``worst_avg`` the largest;
+    ``worst`` is the largest idleness found at any visit, the first visits' time since the
+    start included (the monitor compares every ``current_idleness`` with it).
+    """
+    return MonitorCycles(n_vertices, min_cycles=None).feed(visits).figures()
+
+
+class MonitorCycles:
+    """The 2014 reference monitor as a tracker: feed it goal arrivals ``visit(t, v)`` in time
+    order (not the start placements at t = 0: the reference reports only goals reached).
+
+    A *block* is written whenever a patrol cycle completes, i.e. the minimum over vertices of
+    the number of intervals (visits minus one) rises to the next integer; the block holds the
+    figures of :func:`monitor_2014_idleness` at that visit.  The run has *converged* at the
+    first block with ``cycle >= min_cycles`` whose average differs from the previous block's by
+    at most ``tolerance`` times its own average.  With ``truncate`` (the default) the
+    difference is truncated to whole seconds first, as the reference's ``abs()`` of an int
+    does (``abs(previous_avg_graph_idl - avg_graph_idl)``, ``monitor.cpp``): the recorded 2014
+    runs stop where only the truncated rule allows it (docs/metrics.md).  ``min_cycles=None``
+    never converges (the figures alone).
+    """
+
+    def __init__(self, n_vertices: int, min_cycles: int | None = 10, tolerance: float = 0.025,
+                 truncate: bool = True) -> None:
+        self.m = int(n_vertices)
+        self.min_cycles = min_cycles
+        self.tolerance = float(tolerance)
+        self.truncate = bool(truncate)
+        self.intervals = [-1] * self.m  # the monitor's number_of_visits: -1 before the first
+        self.last = [0.0] * self.m
+        self.sums = [0.0] * self.m
+        self.worst = 0.0
+        self.time = 0.0
+        self.cycles = 0
+        self.blocks: list[dict[str, Any]] = []
+        self.converged_at: dict[str, Any] | None = None
+
+    @property
+    def converged(self) -> bool:
+        return self.converged_at is not None
+
+    def feed(self, visits) -> MonitorCycles:
+        """:meth:`visit` for every ``(t, v)`` of ``visits``; returns self."""
+        for t, v in visits:
+            self.visit(t, v)
+        return self
+
+    def visit(self, t: float, v: int) -> dict[str, Any] | None:
+        """Vertex v reached at time t; the block written at this visit, or None."""
+        if t < self.time:
+            raise ValueError(f"visit at t={t!r} before the previous one at t={self.time!r}")
+        self.time = float(t)
+        idle = t - self.last[v]
+        if idle > self.worst:
+            self.worst = idle
+        self.intervals[v] += 1
+        if self.intervals[v] > 0:
+            self.sums[v] += idle
+        self.last[v] = t
+        if self.intervals[v] - 1 != self.cycles or min(self.intervals) <= self.cycles:
+            return None
+        self.cycles += 1
+        block = {"cycle": self.cycles, **self.figures()}
+        prev = self.blocks[-1]["avg"] if self.blocks else None
+        self.blocks.append(block)
+        if (self.converged_at is None and self.min_cycles is not None and prev is not None
+                and self.cycles >= self.min_cycles):
+            diff = abs(prev - block["avg"])
+            if self.truncate:
+                diff = float(math.trunc(diff))
+            if diff <= self.tolerance * block["avg"]:
+                self.converged_at = block
+        return block
+
+    def figures(self) -> dict[str, Any]:
+        """The monitor's figures now: per-vertex means and their avg, median, worst_avg, std;
+        worst (largest single idleness), the time of the last visit."""
+        means = [s / c if c > 0 else 0.0 for s, c in zip(self.sums, self.intervals)]
+        return {"time": self.time, "vertex_means": means,
+                "avg": float(np.mean(means)) if means else 0.0,
+                "median": float(np.median(means)) if means else 0.0,
+                "worst_avg": max(means, default=0.0),
+                "std": float(np.std(means)) if means else 0.0,
+                "worst": self.worst}

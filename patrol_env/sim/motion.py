@@ -257,6 +257,57 @@ def first_exit(plan: list[Piece], x: float, y: float, lo: float, hi: float,
     return None
 
 
+def first_apart(pa: list[Piece], pb: list[Piece], lo: float, hi: float,
+                r2: float) -> float | None:
+    """Earliest t in [lo, hi] from which two plans are farther apart than ``sqrt(r2)`` (the
+    instant their distance reaches the radius on the way out, or ``lo`` when they are already
+    farther), or None.  Closed form like :func:`first_exit`, on the relative motion of each
+    overlap of two linear pieces (the larger root of the squared-distance quadratic)."""
+    na, nb = len(pa), len(pb)
+    ia = ib = 0
+    while ia < na and pa[ia][1] < lo:
+        ia += 1
+    while ib < nb and pb[ib][1] < lo:
+        ib += 1
+    if ia >= na or ib >= nb:
+        return None
+    a0, a1, ax, ay, avx, avy = pa[ia]
+    b0, b1, bx, by, bvx, bvy = pb[ib]
+    while True:
+        s = a0 if a0 > b0 else b0
+        if s < lo:
+            s = lo
+        e = a1 if a1 < b1 else b1
+        if e > hi:
+            e = hi
+        if s <= e:
+            dx = (ax + avx * (s - a0)) - (bx + bvx * (s - b0))
+            dy = (ay + avy * (s - a0)) - (by + bvy * (s - b0))
+            c = dx * dx + dy * dy - r2
+            if c > 0.0:
+                return s
+            dvx = avx - bvx
+            dvy = avy - bvy
+            qa = dvx * dvx + dvy * dvy
+            if qa > 0.0:
+                qb = dx * dvx + dy * dvy
+                tau = (-qb + math.sqrt(max(0.0, qb * qb - qa * c))) / qa
+                if s + tau < e:
+                    return s + tau
+        if e >= hi:
+            return None
+        if a1 <= b1:
+            ia += 1
+            if ia >= na:
+                return None
+            a0, a1, ax, ay, avx, avy = pa[ia]
+        else:
+            ib += 1
+            if ib >= nb:
+                return None
+            b0, b1, bx, by, bvx, bvy = pb[ib]
+
+
 def insert_pause(plan: list[Piece], t: float, pause: float) -> list[Piece]:
     """The plan with a stop of ``pause`` seconds inserted at ``t`` (everything after shifts)."""
     out: list[Piece] = []

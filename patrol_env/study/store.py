@@ -319,7 +319,7 @@ def load_results(db: str | Path, study: str | None = None, status: str | None = 
 
 def expand_config(df):
     """Replace the JSON ``config`` column by one column per PatrolConfig field (a field that
-    shares its name with a metric, such as ``interference``, becomes ``cfg_interference``) and
+    shares its name with a metric becomes ``cfg_<field>``) and
     make the metric columns numeric."""
     import pandas as pd
 
