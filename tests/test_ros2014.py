@@ -12,6 +12,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import baselines
@@ -223,3 +224,65 @@ def test_monitor_convergence_truncates_the_difference_to_whole_seconds():
     assert not MonitorCycles(1, min_cycles=2, truncate=False).feed(visits).converged
     with pytest.raises(ValueError, match="before"):
         MonitorCycles(1).feed([(5.0, 0), (4.0, 0)])
+
+
+def sampled_count(segments, decisions, n, duration, d, dt=1e-3):
+    """The until_apart count from positions sampled every ``dt``: per robot h, a count when
+    it gets a goal within ``d`` of a lower-id robot, or when it comes within ``d`` of one
+    while its current interference has ended."""
+    ts = np.arange(0.0, duration + dt / 2, dt)
+    pos = np.zeros((n, len(ts), 2))
+    for i in range(n):
+        for k, (t_from, plan) in enumerate(segments[i]):
+            t_to = segments[i][k + 1][0] if k + 1 < len(segments[i]) else np.inf
+            for t0, t1, x, y, vx, vy in plan:
+                a, b = max(t0, t_from), min(t1, t_to)
+                sel = (ts >= a) & (ts < b) if b > a else np.zeros(len(ts), bool)
+                tau = ts[sel] - t0
+                pos[i, sel, 0] = x + vx * tau
+                pos[i, sel, 1] = y + vy * tau
+    counts = [0] * n
+    for h in range(1, n):
+        dist = np.sqrt(((pos[:h] - pos[h][None]) ** 2).sum(axis=2)).min(axis=0)
+        near = dist <= d
+        dec = sorted(decisions[h])
+        counted, j = False, 0
+        for k, t in enumerate(ts):
+            while j < len(dec) and dec[j] <= t:
+                counted = bool(near[k])  # the goal's first feedback (decisions on the grid)
+                counts[h] += counted
+                j += 1
+            if near[k] != counted:
+                if near[k]:
+                    counts[h] += 1
+                counted = bool(near[k])
+    return counts
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_until_apart_matches_a_sampled_reference(seed):
+    """Three robots on random walks over a 2-d star: the exact count equals the count on
+    positions sampled every 1 ms (the motion does not depend on the rule, so the plans taken
+    at the decisions give every position)."""
+    from tests.helpers import star_graph
+
+    env = patrol_env.make(star_graph([6.0, 8.0, 10.0, 7.0]), n_robots=3,
+                          start_vertices=(1, 2, 3), interference_mode="until_apart",
+                          start_jitter=0.5, duration=150.0, anomalies=(0,), action_mode="any")
+    sim = env.unwrapped.sim
+    rng = np.random.default_rng(seed)
+    sim.reset(np.random.default_rng(seed))
+    segments = [[] for _ in range(3)]
+    decisions = [[] for _ in range(3)]
+    while not sim.done:
+        for i in list(sim.pending):
+            goals = [v for v in range(sim.m) if v != sim.vertex[i]]
+            sim.decide(i, goals[int(rng.integers(len(goals)))])
+            segments[i].append((sim.now, list(sim.plan[i])))
+            decisions[i].append(sim.now)
+        sim.advance()
+    # decisions falling on a sample instant are taken on the 1 ms grid
+    dec = [[round(t, 3) for t in ds] for ds in decisions]
+    counts = sampled_count(segments, dec, 3, 150.0, 2.0)
+    assert sum(sim.interference) > 5
+    assert sim.interference == counts
