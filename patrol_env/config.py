@@ -324,7 +324,7 @@ class PatrolConfig:
         start_jitter: robot i's first departure waits U(0, start_jitter) s, drawn from the
             episode generator at reset (0 draws nothing).
         message_delay: departure waits this long per coordination message the policy sends
-            with the decision (``CoordinationView.send``).
+            with the decision (``CoordinationView.send``).  Preset: 0.2, ros_2014 0.
         decision_delay: plain extra wait at each goal (a saved config's ``goal_wait`` is
             added to it: the two were summed).
         interference_mode: "none" (no interference), "pause" (the higher-id robot stops in

@@ -2,6 +2,7 @@
 
 - :mod:`~patrol_env.sim.core`: episode state and the event loop (:class:`PatrolSim`);
 - :mod:`~patrol_env.sim.contacts`: exact pair contact search and interference pauses;
+- :mod:`~patrol_env.sim.apart`: the 2014 interference count (``"until_apart"``);
 - :mod:`~patrol_env.sim.motion`: travel times, turns, motion plans, closed-form first contact;
 - :mod:`~patrol_env.sim.perception`: ternary beliefs, fusion, the noisy sensor;
 - :mod:`~patrol_env.sim.metrics`: exact metric functions and incremental trackers;

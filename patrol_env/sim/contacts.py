@@ -92,25 +92,18 @@ class ContactSearch:
                     if links is not None:
                         self._link(i, j)
         lo_block = now
-        if inside:  # "until_apart", within the distance: when do they separate?
-            te = first_apart(self.plan[j], self.plan[i], now, hi, self._d2_out)
-            if te is not None:
-                heappush(self._heap, (te, APART, j, i, next(self._seq), pv))
-                pending[j] += 1
-                if links is not None:
-                    self._link(i, j)
-        elif self._apart and gap <= cfg.interference_distance:
-            # "until_apart": the first instant within the distance, moving or not (the
-            # reference checks in move_base's feedback, i.e. whenever the robot has a goal)
-            tc = first_contact(self.plan[j], self.plan[i], now, hi, self.d2)
+        if self._apart and (inside or gap <= cfg.interference_distance):
+            # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
+            # contact, moving or not (the reference checks whenever the robot has a goal)
+            tc = (first_apart(self.plan[j], self.plan[i], now, hi, self._d2_out) if inside
+                  else first_contact(self.plan[j], self.plan[i], now, hi, self.d2))
             if tc is not None:
-                heappush(self._heap, (tc, INTF, j, i, next(self._seq), pv))
+                heappush(self._heap, (tc, APART if inside else INTF, j, i, next(self._seq), pv))
                 pending[j] += 1
                 if links is not None:
                     self._link(i, j)
-            if self._block_within_intf:
-                # a moving contact within the (smaller) clearance is no earlier
-                lo_block = INF if tc is None else tc
+            if not inside and self._block_within_intf:  # a moving contact within the
+                lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
         elif self._intf and gap <= cfg.interference_distance:
             lo = self.last_pause[j] + cfg.interference_cooldown
             if lo < now:
@@ -262,39 +255,6 @@ class ContactSearch:
         if links is not None:
             links[i].add(j)
             links[j].add(i)
-
-    def _apart_enter(self, h: int, l_: int, t: float) -> None:
-        """``interference_mode="until_apart"``: robot h comes within the interference distance
-        of lower-id robot l at t.  h counts one interference unless its current leg has
-        already counted one that has not ended (h still within the distance of some lower-id
-        robot); a robot deciding at t counts when it gets its goal (:meth:`_apart_leg`).  The
-        motion is unchanged (the 2014 agent waits in its own loop while move_base drives on:
-        docs/model.md, "The ros_2014 preset").  Then the pair's separation is searched."""
-        self._inside[l_][h] = True
-        self._near_lower[h] += 1
-        if not self._counted[h] and h not in self.pending:
-            self._counted[h] = True
-            self.interference[h] += 1
-        self._search_pair(l_, h)
-
-    def _apart_exit(self, h: int, l_: int, t: float) -> None:
-        """Robots h and l (lower id) are farther than the interference distance again: once h
-        is clear of every lower-id robot its interference has ended.  Then the pair's next
-        contact is searched."""
-        self._inside[l_][h] = False
-        self._near_lower[h] -= 1
-        if self._near_lower[h] == 0:
-            self._counted[h] = False
-        self._search_pair(l_, h)
-
-    def _apart_leg(self, h: int) -> None:
-        """Robot h gets a new goal ("until_apart"): the reference's wait ends with the goal,
-        and the new goal's first feedback finds h still within the distance of a lower-id
-        robot, if it is: one more interference."""
-        counted = self._near_lower[h] > 0
-        self._counted[h] = counted
-        if counted:
-            self.interference[h] += 1
 
     def _pause(self, h: int, t: float) -> None:
         """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""

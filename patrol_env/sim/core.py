@@ -17,7 +17,7 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
 8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
 9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
-   again (``interference_mode="until_apart"``: :meth:`ContactSearch._apart_exit`).
+   again (``interference_mode="until_apart"``: :meth:`UntilApart._apart_exit`).
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -54,6 +54,7 @@ import numpy as np
 
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
+from patrol_env.sim.apart import UntilApart
 from patrol_env.sim.contacts import INDEX_FROM, Blocking, ContactSearch
 from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
@@ -86,7 +87,7 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 LOG_WINDOW = 1024
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
