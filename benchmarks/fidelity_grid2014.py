@@ -3,6 +3,7 @@
 
     python benchmarks/fidelity_grid2014.py [--seeds 20] [--workers 2] [--fidelity ros_2014]
                                            [--set FIELD=VALUE ...] [--pairs CR:4,HCR:8]
+                                           [--variant NAME:FIELD=VALUE[,FIELD=VALUE] ...]
                                            [--max-duration 7200] [--data DIR] [--check]
 
 Runs every recorded algorithm/team pair (CGG, CR, HCR, HPCC, GBS, SEBS with 4 robots; CR, HCR,
@@ -18,7 +19,9 @@ The recorded runs are read at run time from ``../shared/reference-data/
 patrolling_sim_grid_2014/cycles.csv`` (never copied into the repository); without it the
 benchmark says so and stops.  ``--check`` compares cycles.csv with the raw monitor files in
 ``raw/`` and the README's table first.  ``--set`` changes any PatrolConfig field on top of the
-preset (repeatable), e.g. for an ablation of one mechanism: ``--set blocking=none``.
+preset (repeatable); ``--variant`` runs the pairs again with more fields (repeatable) and
+prints a summary of all, e.g. an ablation: ``--variant no-block:blocking=none --variant
+ros-rule:interference_mode=ros``.
 """
 
 from __future__ import annotations
@@ -26,10 +29,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import re
 import statistics
-import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -228,6 +229,22 @@ def table(rows: list[dict], recorded: dict, pairs) -> str:
     return "\n".join(out)
 
 
+def summary(results: dict[str, list[dict]], recorded: dict, pairs) -> str:
+    """One row per pair: recorded, then each variant's mean average idleness / rate."""
+    head = "| pair | recorded | " + " | ".join(f"`{k}`" for k in results) + " |"
+    out = [head, "|" + "---|" * (head.count("|") - 1)]
+    for alg, n in pairs:
+        rec = recorded.get((alg, n), [])
+        cells = [f"{statistics.mean(b['avg_graph_idl'] for b in rec):.1f} / "
+                 f"{statistics.mean(b['per_minute'] for b in rec):.1f}" if rec else "-"]
+        for rows in results.values():
+            rs = [r for r in rows if r["alg"] == alg and r["n"] == n and "avg" in r]
+            cells.append(f"{statistics.mean(r['avg'] for r in rs):.1f} / "
+                         f"{statistics.mean(r['per_minute'] for r in rs):.1f}" if rs else "-")
+        out.append(f"| {alg} {n} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
@@ -242,6 +259,11 @@ def main() -> None:
     ap.add_argument("--data", default=str(DATA))
     ap.add_argument("--check", action="store_true",
                     help="check cycles.csv against raw/ and the README's table first")
+    ap.add_argument("--variant", action="append", default=[],
+                    metavar="NAME:FIELD=VALUE[,FIELD=VALUE...]",
+                    help="also run the pairs with these fields on top of --set (repeatable; "
+                         "an ablation: each mechanism alone, all together); prints each "
+                         "variant's table and one summary of all")
     args = ap.parse_args()
     data = Path(args.data)
     if not (data / "cycles.csv").is_file():
@@ -260,27 +282,37 @@ def main() -> None:
         a, n = item.strip().split(":")
         pairs.append((a, int(n)))
     sets = parse_sets(args.set)
+    variants = {args.fidelity: sets}
+    for v in args.variant:
+        name, _, body = v.partition(":")
+        if not name or not body:
+            raise SystemExit(f"--variant expects NAME:FIELD=VALUE[,...], got {v!r}")
+        variants[name] = {**sets, **parse_sets(body.split(","))}
     from patrol_env.config import PatrolConfig
 
-    PatrolConfig(fidelity=args.fidelity, **sets)  # a misspelt field or bad value stops here
+    for vs in variants.values():  # a misspelt field or bad value stops here
+        PatrolConfig(**{"fidelity": args.fidelity, **vs})
     recorded = recorded_runs(data)
     if args.check:
         for line in check_data(data, recorded):
             print(line)
-    jobs = [(a, n, s, args.fidelity, sets, args.max_duration, poses)
-            for a, n in pairs for s in range(args.seeds)]
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(args.workers) as ex:
-        rows = list(ex.map(one, jobs))
-    wall = time.perf_counter() - t0
-    print(f"\n{len(jobs)} runs on grid, fidelity {args.fidelity}"
-          + (f", set {sets}" if sets else "") + f", {args.seeds} seeds, {wall:.0f} s wall "
-          f"({args.workers} workers, shared machine); not converged within "
-          f"{args.max_duration:g} s: {sum(not r['converged'] for r in rows)}\n",
-          file=sys.stdout)
-    print(table(rows, recorded, pairs))
-    if any(math.isnan(r.get("avg", 0.0)) for r in rows):
-        print("warning: a run has no block (no completed patrol cycle)")
+    results = {}
+    for name, vs in variants.items():
+        jobs = [(a, n, s, args.fidelity, vs, args.max_duration, poses)
+                for a, n in pairs for s in range(args.seeds)]
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(args.workers) as ex:
+            rows = list(ex.map(one, jobs))
+        wall = time.perf_counter() - t0
+        results[name] = rows
+        print(f"\n{len(jobs)} runs on grid ({name}), fidelity {args.fidelity}"
+              + (f", set {vs}" if vs else "") + f", {args.seeds} seeds, {wall:.0f} s wall "
+              f"({args.workers} workers, shared machine); not converged within "
+              f"{args.max_duration:g} s: {sum(not r['converged'] for r in rows)}\n")
+        print(table(rows, recorded, pairs))
+    if len(results) > 1:
+        print("\nsimulated average idleness (s) / interferences per minute\n")
+        print(summary(results, recorded, pairs))
 
 
 if __name__ == "__main__":
