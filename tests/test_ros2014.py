@@ -286,3 +286,44 @@ def test_until_apart_matches_a_sampled_reference(seed):
     counts = sampled_count(segments, dec, 3, 150.0, 2.0)
     assert sum(sim.interference) > 5
     assert sim.interference == counts
+
+
+# ---- benchmarks/fidelity_grid2014.py's reading of the recorded runs ----------------------------
+
+
+def _grid2014():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "fidelity_grid2014.py"
+    spec = importlib.util.spec_from_file_location("patrol_grid2014", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_grid2014_recorded_runs_start_anew_where_the_cycle_does_not_rise(tmp_path):
+    """A file with a one-block run numbered together with the next (cycle 1 twice), a complete
+    run of 10 cycles and one stopped at 4: two runs reach 10 cycles; their final blocks give
+    the interferences per minute (30 in 600 s = 3.0, 40 in 480 s = 5.0)."""
+    head = ("file,run,cycle,worst_avg_node_idl,avg_graph_idl,median_graph_idl,std_graph_idl,"
+            "worst_idl,interferences,time_elapsed,n_vertices\n")
+    lines = [f"grid_CR_4,1,{c},1,{50 + c},{40 + c},1,1,{3 * c},{60 * c},25" for c in
+             range(1, 11)]
+    lines += ["grid_CR_4,2,1,1,70,60,1,1,2,100,25"]  # stopped after one block
+    lines += [f"grid_CR_4,2,{c},1,{60 - c},{50 - c},1,1,{4 * c},{48 * c},25" for c in
+              range(1, 11)]
+    lines += [f"grid_CR_4,3,{c},1,55,45,1,1,1,{50 * c},25" for c in range(1, 5)]
+    (tmp_path / "cycles.csv").write_text(head + "\n".join(lines) + "\n")
+    rec = _grid2014().recorded_runs(tmp_path)
+    finals = rec[("CR", 4)]
+    assert [(b["avg_graph_idl"], b["median_graph_idl"]) for b in finals] == [(60, 50), (50, 40)]
+    assert [b["per_minute"] for b in finals] == pytest.approx([3.0, 5.0])
+
+
+def test_grid2014_benchmark_skips_without_the_recorded_runs(tmp_path, monkeypatch, capsys):
+    """Without cycles.csv the benchmark says where it looked and runs nothing."""
+    import sys
+
+    monkeypatch.setattr(sys, "argv", ["fidelity_grid2014.py", "--data", str(tmp_path)])
+    _grid2014().main()
+    assert "skipped: the recorded 2014 runs are not at" in capsys.readouterr().out
