@@ -22,6 +22,7 @@ def _episode(index: bool, seed: int, cancel: bool = False, **options) -> tuple[d
     dict(fidelity="ros"),
     dict(fidelity="ros", blocking="yield", comm_range=3.0),
     dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
+    dict(fidelity="ros_2014"),
 ])
 def test_index_matches_full_search(options):
     for seed in range(2):
@@ -36,6 +37,7 @@ def test_index_matches_full_search(options):
     dict(fidelity="graph"),
     dict(fidelity="ros", blocking="yield", comm_range=3.0),
     dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
+    dict(fidelity="ros_2014"),
 ])
 def test_index_matches_full_search_with_cancels(options):
     """Legs cancelled at random (sim.cancel: braking, then a new leg from the rest point) keep
