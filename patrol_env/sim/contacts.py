@@ -13,12 +13,13 @@ from heapq import heappush
 
 import numpy as np
 
-from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
+from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
 from patrol_env.sim.motion import (
     INF,
     arc_at,
     arc_plan,
     arc_time,
+    first_apart,
     first_contact,
     first_exit,
     insert_pause,
@@ -58,7 +59,8 @@ class ContactSearch:
             gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
         pending = self._pair_pending[i]
         versions = self.pair_version[i]
-        if gap > self._reach:
+        inside = self._inside is not None and self._inside[i][j]
+        if gap > self._reach and not inside:
             if pending[j]:
                 versions[j] += 1
                 pending[j] = 0
@@ -90,7 +92,19 @@ class ContactSearch:
                     if links is not None:
                         self._link(i, j)
         lo_block = now
-        if cfg.interference and gap <= cfg.interference_distance:
+        if self._apart and (inside or gap <= cfg.interference_distance):
+            # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
+            # contact, moving or not (the reference checks whenever the robot has a goal)
+            tc = (first_apart(self.plan[j], self.plan[i], now, hi, self._d2_out) if inside
+                  else first_contact(self.plan[j], self.plan[i], now, hi, self.d2))
+            if tc is not None:
+                heappush(self._heap, (tc, APART if inside else INTF, j, i, next(self._seq), pv))
+                pending[j] += 1
+                if links is not None:
+                    self._link(i, j)
+            if not inside and self._block_within_intf:  # a moving contact within the
+                lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
+        elif self._intf and gap <= cfg.interference_distance:
             lo = self.last_pause[j] + cfg.interference_cooldown
             if lo < now:
                 lo = now
