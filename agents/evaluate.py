@@ -68,7 +68,11 @@ class Results(dict):
 
 
 def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any, PatrolConfig]:
-    """The map and config a model was trained with, with ``overrides`` applied."""
+    """The map and config a model was trained with, with ``overrides`` applied.
+
+    The training padding of a graph observation (``max_vertices``) is not kept unless given:
+    a graph model fits any map size (:func:`agents.policy.fit_graph_policy`), and the
+    baselines compared with it run on the same config."""
     meta = read_meta(model_path)
     if "patrol_config" not in meta:
         raise FileNotFoundError(f"no env_config.json beside {model_path}: cannot rebuild the "
@@ -76,6 +80,8 @@ def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any
     cfg = PatrolConfig.from_dict(meta["patrol_config"])
     if map is not None and isinstance(map, str):
         overrides.setdefault("map", map)
+    if cfg.obs_mode == "graph":
+        overrides.setdefault("max_vertices", None)
     cfg = cfg.replace(**overrides)
     return (map if map is not None else cfg.map), cfg
 
@@ -96,7 +102,8 @@ def run_model(model_path: str, map: Any, config: PatrolConfig,
               name: str = "PPO") -> list[dict[str, Any]]:
     """Summaries of the model on ``map`` with ``config``, one per seed."""
     policy = load_policy("ppo", model_path, name=name, deterministic=deterministic)
-    env = patrol_env.make(map, config=config.replace(action_mode=policy.action_mode))
+    env = patrol_env.make(map, config=config.replace(action_mode=policy.action_mode,
+                                                     **policy.env_options))
     return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
 
 

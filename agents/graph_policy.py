@@ -15,6 +15,12 @@ The graph observation (:mod:`patrol_env.graph_obs`) gives per-vertex features ``
    shared scorer per vertex, so the same weights serve every map size and numbering (invalid
    goals are masked by MaskablePPO); the value is ``Linear(MLP([g, h_own]))``.
 
+No parameter depends on the number of vertices V: padding vertices carry no edges, are left
+out of every mean and get masked logits, so the same weights give the same logits on the m map
+vertices and the same value at any padding V >= m (up to float rounding).  SB3 still builds a
+policy for one ``Discrete(V)`` action space; :func:`agents.policy.fit_graph_policy` rebuilds
+a saved policy for another V with the same weights.
+
 :class:`GraphExtractor` is the SB3 features extractor (it outputs ``[V logits, value
 features]``); :class:`GraphPolicy` is ``MaskableActorCriticPolicy`` with an empty MLP between
 them and heads that read those two parts directly (``MaskablePPO(GraphPolicy, env)``).
@@ -102,10 +108,11 @@ class GraphPolicy(MaskableActorCriticPolicy):
 
     def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)
-        V = self.action_space.n
-        hidden = self.features_dim - V
-        self.action_net = _Slice(0, V)
-        self.value_net = nn.Sequential(_Slice(V, None), nn.Linear(hidden, 1))
+        hidden = self.features_extractor.hidden
+        # the logits are everything before the last ``hidden`` features: no parameter or
+        # slice depends on the number of vertices V (agents.policy.fit_graph_policy)
+        self.action_net = _Slice(0, -hidden)
+        self.value_net = nn.Sequential(_Slice(-hidden, None), nn.Linear(hidden, 1))
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
                                               **self.optimizer_kwargs)
 

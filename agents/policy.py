@@ -9,7 +9,11 @@ any scripted baseline.  It reads only the observations the env gives its robots 
 state), and its only randomness (``deterministic=False``) is ``self.rng``, seeded per episode.
 
 If the env's ``idleness_scale`` differs from the training one, the idleness slice of the
-observation is rescaled to the training convention; the map size must match the model.
+observation is rescaled to the training convention.  A flat (MLP) model fits the map size it
+was trained on; a graph model fits any map and team size: its weights do not depend on the
+number of vertices, and :meth:`LearnedPolicy.reset` re-pads it to the env's graph observation
+(:func:`fit_graph_policy`), whatever ``max_vertices`` the env uses (``env_options`` asks for
+none: each map its own size).
 """
 
 from __future__ import annotations
@@ -23,7 +27,12 @@ from gymnasium import spaces
 
 from agents.decision_env import patch_intentions
 from baselines.base import keep_going, policy_rng
-from patrol_env.graph_obs import NODE_FEATURES, VISIT_STAT_FEATURES, patch_graph_intentions
+from patrol_env.graph_obs import (
+    NODE_FEATURES,
+    VISIT_STAT_FEATURES,
+    graph_observation_space,
+    patch_graph_intentions,
+)
 
 AgentID = str
 MODEL_FILE = "model.zip"
@@ -56,6 +65,44 @@ def model_paths(path: str | Path) -> tuple[Path, Path]:
     return p, meta
 
 
+def graph_padding(model: Any) -> tuple[int, bool] | None:
+    """(padded vertex count V, ``obs_visit_stats``) of a graph model's observation space, or
+    None for a flat model (ValueError for a dict space that is not a graph observation)."""
+    space = getattr(model, "observation_space", None)
+    if not isinstance(space, spaces.Dict):
+        return None
+    V, F = space["nodes"].shape
+    stats = F == len(NODE_FEATURES) + len(VISIT_STAT_FEATURES)
+    if space != graph_observation_space(V, stats):
+        raise ValueError(f"the model's observation space {space} is not a graph observation "
+                         f"(patrol_env.graph_obs)")
+    return int(V), stats
+
+
+def fit_graph_policy(model: Any, n_vertices: int) -> Any:
+    """The policy network of a saved graph ``model`` (MaskablePPO with
+    :class:`agents.graph_policy.GraphPolicy`) for graph observations padded to ``n_vertices``:
+    the model's own ``model.policy`` when that is its padding, else a new policy of the same
+    class and keyword arguments for the re-padded observation and ``Discrete(n_vertices)``
+    action spaces, holding the same weights (none of them depends on V, so the state dict
+    loads strictly).  Nothing is retrained; the result is in evaluation mode."""
+    padding = graph_padding(model)
+    if padding is None:
+        raise ValueError("fit_graph_policy: not a graph model (flat observation)")
+    V, stats = padding
+    if int(n_vertices) == V:
+        return model.policy
+    if n_vertices < 1:
+        raise ValueError(f"fit_graph_policy: n_vertices={n_vertices!r} must be >= 1")
+    old = model.policy
+    policy = type(old)(graph_observation_space(int(n_vertices), stats),
+                       spaces.Discrete(int(n_vertices)), lambda _: 0.0,
+                       **(model.policy_kwargs or {}))
+    policy.load_state_dict(old.state_dict())
+    policy.set_training_mode(False)
+    return policy.to(old.device)
+
+
 def read_meta(path: str | Path) -> dict[str, Any]:
     """The training metadata saved beside a model (``{}`` when there is none)."""
     _, meta = model_paths(path)
@@ -85,16 +132,20 @@ class LearnedPolicy:
         self.idleness_scale = idleness_scale
         self.rng = policy_rng(None)
         self.params = {"deterministic": self.deterministic}
-        space = getattr(model, "observation_space", None)
-        #: PatrolConfig fields an env needs to run this policy (besides ``action_mode``): a
-        #: graph model needs the graph observation padded to its size (``patrol-env run``
-        #: applies them)
+        padding = graph_padding(model)
+        self.graph = padding is not None
+        #: the network that acts: ``model.policy``, or for a graph model that network
+        #: re-padded to the bound env's graph observation (:meth:`reset`)
+        self.policy = model.policy
+        self._fitted: dict[int, Any] = {}
+        #: PatrolConfig fields an env needs to run this policy (besides ``action_mode``;
+        #: ``patrol-env run``, ``evaluate`` and the study apply them): a graph model needs the
+        #: graph observation (with its visit-statistics columns or without), at no padding:
+        #: each map its own size, since the policy is re-padded to whatever the env uses
         self.env_options: dict[str, Any] = {}
-        if isinstance(space, spaces.Dict):
-            V, F = space["nodes"].shape
-            self.env_options = {"obs_mode": "graph", "max_vertices": int(V)}
-            if F == len(NODE_FEATURES) + len(VISIT_STAT_FEATURES):
-                self.env_options["obs_visit_stats"] = True
+        if padding is not None:
+            self.env_options = {"obs_mode": "graph", "max_vertices": None,
+                                "obs_visit_stats": padding[1]}
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` for a new episode (checks that the model fits the map)."""
@@ -111,16 +162,19 @@ class LearnedPolicy:
         scale = self.idleness_scale
         self._rescale = 1.0 if scale is None else cfg.idleness_scale / scale
         self.rng = policy_rng(seed)
-        self.graph = isinstance(self.model.observation_space, spaces.Dict)
-        if self.graph:  # any map and team size, as long as the padded graph space matches
+        if self.graph:  # any map, team size and padding: re-pad the network to the env's
             env_space = u.observation_space(u.possible_agents[0])["observation"]
-            if cfg.obs_mode != "graph" or env_space != self.model.observation_space:
+            stats = self.env_options["obs_visit_stats"]
+            V = env_space["nodes"].shape[0] if cfg.obs_mode == "graph" else 0
+            if cfg.obs_mode != "graph" or env_space != graph_observation_space(V, stats):
                 raise ValueError(
                     f"{self.name}: a graph policy needs the env's obs_mode='graph' with "
-                    f"max_vertices={self.model.observation_space['nodes'].shape[0]} and "
-                    f"obs_visit_stats={self.env_options.get('obs_visit_stats', False)} (the env "
-                    f"has obs_mode={cfg.obs_mode!r}, max_vertices={cfg.max_vertices}, "
-                    f"obs_visit_stats={cfg.obs_visit_stats})")
+                    f"obs_visit_stats={stats} (the env has obs_mode={cfg.obs_mode!r}, "
+                    f"obs_visit_stats={cfg.obs_visit_stats}); any max_vertices >= the map's "
+                    f"vertex count fits it")
+            if V not in self._fitted:
+                self._fitted[V] = fit_graph_policy(self.model, V)
+            self.policy = self._fitted[V]
             return
         dim = 5 * self.m + 1 + (self.n if self.robot_id else 0)
         shape = self.model.observation_space.shape
@@ -161,7 +215,7 @@ class LearnedPolicy:
         """The model's masked action distribution for one observation."""
         import torch
 
-        policy = self.model.policy
+        policy = self.policy
         with torch.no_grad():
             t, _ = policy.obs_to_tensor(obs)
             dist = policy.get_distribution(t, action_masks=np.array(mask, dtype=bool)[None, :])

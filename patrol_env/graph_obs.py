@@ -25,10 +25,15 @@ key             shape        content
 ==============  ===========  ==================================================================
 
 The space depends only on V (robot counts are bounded by +inf, not n - 1), so envs with
-different maps and team sizes but one ``max_vertices`` share it.  A ``Dict`` of ``Box`` spaces: SB3 (``MultiInputPolicy`` or a custom features extractor) and
-TorchRL accept it as it is.  The padding choice (a fixed V with a mask, rather than variable-size
-graphs) keeps every batch a dense tensor; the action space is ``Discrete(V)`` and the action
-mask is 0 on padding rows.  Built straightforwardly per robot (a later optimisation may batch it).
+different maps and team sizes but one ``max_vertices`` share it (:func:`graph_observation_space`).
+A ``Dict`` of ``Box`` spaces: SB3 (``MultiInputPolicy`` or a custom features extractor) and
+TorchRL accept it as it is.  The padding (a fixed V with a mask, rather than variable-size
+graphs) keeps every training batch of several maps a dense tensor; the action space is
+``Discrete(V)`` and the action mask is 0 on padding rows.  Padding is a batching device, not
+part of a policy: a policy whose weights do not depend on V (``agents.graph_policy``) runs on
+any padding, and a saved one is re-padded to the env's V when it is bound to an env
+(``agents.policy.fit_graph_policy``), so ``max_vertices=None`` (each map its own m) is the
+right choice outside training.  Built straightforwardly per robot.
 """
 
 from __future__ import annotations
@@ -43,6 +48,32 @@ VISIT_STAT_FEATURES = ("mean_interval", "interval_weight")
 INTENTION_COL = 3
 
 
+def graph_observation_space(n_vertices: int, visit_stats: bool = False) -> spaces.Dict:
+    """The graph observation space padded to ``n_vertices`` rows (with or without the
+    ``obs_visit_stats`` columns): the only thing in it that depends on the map is the padding,
+    so a policy that fits one padding fits any other (``agents.policy.fit_graph_policy``)."""
+    V = int(n_vertices)
+    F = len(NODE_FEATURES) + (len(VISIT_STAT_FEATURES) if visit_stats else 0)
+    inf = np.inf
+    low = np.zeros((V, F), dtype=np.float32)
+    high = np.zeros((V, F), dtype=np.float32)
+    low[:, 1] = -1.0
+    high[:, 0] = inf
+    high[:, 1] = 1.0
+    high[:, 2:4] = inf  # robot counts: unbounded so the space is the same for every n
+    high[:, 4:6] = 1.0
+    if visit_stats:
+        high[:, 6] = inf
+        high[:, 7] = 1.0
+    return spaces.Dict({
+        "nodes": spaces.Box(low, high, dtype=np.float32),
+        "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
+        "node_mask": spaces.Box(0, 1, (V,), dtype=np.int8),
+        "robot": spaces.Box(0.0, inf, (2,), dtype=np.float32),
+        "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+    })
+
+
 class GraphObservation:
     """Builds graph observations of one env (its graph and config are fixed)."""
 
@@ -54,7 +85,6 @@ class GraphObservation:
         self.duration = float(config.duration)
         self.visit_stats = bool(config.obs_visit_stats)
         self.features = NODE_FEATURES + (VISIT_STAT_FEATURES if self.visit_stats else ())
-        F = len(self.features)
         edges = np.zeros((V, V), dtype=np.float32)
         cost = np.asarray(graph.cost, dtype=np.float64)
         for v, nb in enumerate(graph.neighbors):
@@ -65,24 +95,7 @@ class GraphObservation:
         edges.flags.writeable = False
         mask.flags.writeable = False
         self.edges, self.node_mask = edges, mask
-        inf = np.inf
-        low = np.zeros((V, F), dtype=np.float32)
-        high = np.zeros((V, F), dtype=np.float32)
-        low[:, 1] = -1.0
-        high[:, 0] = inf
-        high[:, 1] = 1.0
-        high[:, 2:4] = inf  # robot counts: unbounded so the space is the same for every n
-        high[:, 4:6] = 1.0
-        if self.visit_stats:
-            high[:, 6] = inf
-            high[:, 7] = 1.0
-        self.space = spaces.Dict({
-            "nodes": spaces.Box(low, high, dtype=np.float32),
-            "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
-            "node_mask": spaces.Box(0, 1, (V,), dtype=np.int8),
-            "robot": spaces.Box(0.0, inf, (2,), dtype=np.float32),
-            "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
-        })
+        self.space = graph_observation_space(V, self.visit_stats)
 
     def _shared(self, sim) -> tuple:
         """(idleness, (standing count per vertex, standing flags), goal count per vertex,

@@ -3,6 +3,8 @@ evaluation (needs the RL extras)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -61,8 +63,74 @@ def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
                   seeds=[0], baselines=["CR"])
     assert set(res) == {"PPO", "CR"}
     assert res["PPO"][0]["decisions"] == s["decisions"]  # compare runs the same episode
-    with pytest.raises(ValueError, match="max_vertices"):
-        pol.reset(patrol_env.make("corridor", obs_mode="graph", max_vertices=12), seed=0)
+    with pytest.raises(ValueError, match="obs_mode='graph'"):
+        pol.reset(patrol_env.make("corridor"), seed=0)
+    with pytest.raises(ValueError, match="obs_visit_stats=False"):
+        pol.reset(patrol_env.make("corridor", obs_mode="graph", obs_visit_stats=True), seed=0)
+
+
+def test_a_model_trained_on_small_maps_drives_a_larger_map_for_a_whole_episode(graph_run):
+    """Trained only on maps of at most 30 vertices (padding 30), the saved model drives
+    office (40 vertices) for a whole episode, re-padded at load time without retraining:
+    every goal it picks is masked valid and a neighbour of the robot's vertex; evaluate,
+    compare and ``patrol-env run`` accept the larger map too."""
+    from agents.policy import read_meta
+    from patrol_env.maps import resolve_map
+
+    meta = read_meta(graph_run.out_dir)
+    sizes = [resolve_map(m).n_vertices for m, _ in meta["view"]["maps"]]
+    assert max(sizes) <= 30 and meta["patrol_config"]["max_vertices"] == 30
+    pol = load_policy("ppo", graph_run.out_dir)
+    env = patrol_env.make("office", n_robots=5, duration=300.0, **pol.env_options)
+    graph = env.unwrapped.graph
+    assert graph.n_vertices > max(sizes)
+    obs, infos = env.reset(seed=3)
+    pol.reset(env, seed=3)
+    checked = 0
+    while env.agents:
+        actions = pol.act(obs, infos)
+        for a, info in infos.items():
+            if info["decision"]:
+                g = actions[a]
+                assert obs[a]["action_mask"][g] and g in graph.neighbors[info["vertex"]]
+                checked += 1
+        obs, _, _, _, infos = env.step(actions)
+    s = env.unwrapped.summary()
+    assert checked == s["decisions"] > 50 and s["invalid_actions"] == 0
+    assert s["vertices_not_revisited"] < graph.n_vertices  # it moved around the map
+    res = compare(graph_run.out_dir, map="office", n_robots=5, duration=300.0,
+                  start_vertices=None, seeds=[0], baselines=["CR"])
+    assert set(res) == {"PPO", "CR"} and res["PPO"][0]["invalid_actions"] == 0
+
+
+def test_padding_does_not_change_the_policy(graph_run):
+    """The same episode at three paddings (none, 30 and 64 rows on a 25-vertex map): the
+    re-padded network gives the same action probabilities on the map's vertices, so the
+    trajectories are identical."""
+    from sb3_contrib import MaskablePPO
+
+    from agents.policy import fit_graph_policy
+
+    model = MaskablePPO.load(graph_run.model_path, device="cpu")
+    assert fit_graph_policy(model, 30) is model.policy
+    envs = {V: patrol_env.make("grid", n_robots=3, duration=150.0, obs_mode="graph",
+                               max_vertices=V) for V in (None, 30, 64)}
+    probs = {}
+    for V, e in envs.items():
+        first = e.reset(seed=2)[0]["robot_1"]
+        o, mask = first["observation"], np.asarray(first["action_mask"], dtype=bool)
+        net = fit_graph_policy(model, o["nodes"].shape[0])
+        with torch.no_grad():
+            t, _ = net.obs_to_tensor(o)
+            dist = net.get_distribution(t, action_masks=mask[None])
+            probs[V] = dist.distribution.probs[0].numpy()
+    assert probs[None].shape == (25,) and probs[64].shape == (64,)
+    for V in (30, 64):
+        np.testing.assert_allclose(probs[V][:25], probs[None], rtol=1e-5, atol=1e-7)
+        assert not probs[V][25:].any()  # padding vertices are masked
+    pol = load_policy("ppo", graph_run.out_dir)
+    runs = [patrol_env.rollout(e, pol, seed=2) for e in envs.values()]
+    assert len({(r["decisions"], r["distance"], r["time_avg_idleness"]) for r in runs}) == 1
 
 
 def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys):
@@ -74,8 +142,12 @@ def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys
     assert main(["run", "--alg", f"ppo:{graph_run.out_dir}", "--map", "corridor", "--robots",
                  "3", "--duration", "100", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["config"]["obs_mode"] == "graph" and out["config"]["max_vertices"] == 30
+    assert out["config"]["obs_mode"] == "graph" and out["config"]["max_vertices"] is None
     assert out["invalid_actions"] == 0
+    assert main(["run", "--alg", f"ppo:{graph_run.out_dir}", "--map", "office", "--robots",
+                 "3", "--duration", "100", "--json"]) == 0  # more vertices than its padding
+    out = json.loads(capsys.readouterr().out)
+    assert out["invalid_actions"] == 0 and out["decisions"] > 0
 
 
 def test_training_logs_the_headline_metrics(graph_run):
@@ -118,10 +190,10 @@ def test_budget_fraction_follows_whichever_budget_binds():
 
 
 def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
-    """The study gives a graph model's jobs the model's obs_mode and max_vertices (the
+    """The study gives a graph model's jobs the graph observation at no padding (the
     baselines' jobs keep the flat default), its episodes are those of a direct rollout, the
-    report keeps one scenario, and a map larger than the model's padding is refused."""
-    from patrol_env.study import StudyError, StudySpec, load_results, run_study
+    report keeps one scenario, and a map larger than the model's training padding runs."""
+    from patrol_env.study import StudySpec, load_results, run_study
     from patrol_env.study.report import scenarios
 
     alg = f"ppo:{graph_run.out_dir}"
@@ -130,23 +202,23 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
                      config={"map": "corridor", "n_robots": 3, "duration": 150.0})
     jobs = spec.jobs()
     by_alg = {j.algorithm: j.config for j in jobs}
-    assert (by_alg[alg]["obs_mode"], by_alg[alg]["max_vertices"]) == ("graph", 30)
+    assert (by_alg[alg]["obs_mode"], by_alg[alg]["max_vertices"]) == ("graph", None)
     assert (by_alg["CR"]["obs_mode"], by_alg["CR"]["max_vertices"]) == ("flat", None)
     db = tmp_path / "g.sqlite"
     run_study(spec, db, workers=1, quiet=True)
     df = load_results(db)
     assert len(df) == 4 and set(df["status"]) == {"done"}
-    env = patrol_env.make("corridor", n_robots=3, duration=150.0, obs_mode="graph",
-                          max_vertices=30)
+    env = patrol_env.make("corridor", n_robots=3, duration=150.0, obs_mode="graph")
     direct = patrol_env.rollout(env, load_policy("ppo", graph_run.out_dir), seed=1)
     row = df[(df["algorithm"] == alg) & (df["seed"] == 1)].iloc[0]
     assert row["decisions"] == direct["decisions"]
     assert row["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
     assert len(scenarios(df)) == 1
-    big = StudySpec(name="too_big", algorithms=(alg,), seeds=(0,), grid={"noise": (0.0,)},
+    big = StudySpec(name="bigger", algorithms=(alg,), seeds=(0,), grid={"noise": (0.0,)},
                     config={"map": "office", "n_robots": 3, "duration": 100.0})
-    with pytest.raises(StudyError, match="max_vertices"):
-        big.jobs()
+    run_study(big, tmp_path / "big.sqlite", workers=1, quiet=True)
+    df = load_results(tmp_path / "big.sqlite")
+    assert list(df["status"]) == ["done"] and df["invalid_actions"].iloc[0] == 0
 
 
 def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
@@ -180,3 +252,29 @@ def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     with pytest.raises(ValueError, match="observation space"):
         _load_init(graph_run.model_path, flat, "mlp", 0, 0, dict(PPO_DEFAULTS))
     flat.close()
+
+
+MODELS = sorted((Path(__file__).resolve().parents[1] / "examples" / "models").glob("*/model.zip"))
+
+
+@pytest.mark.parametrize("zip_path", MODELS, ids=lambda p: p.parent.name)
+def test_committed_models_act_the_same_at_their_padding_and_at_none(zip_path):
+    """Every committed graph model drives cumberland the same way with the env padded to its
+    training padding (its own network) and with the env unpadded (the re-padded network)
+    and also with a larger padding; on a map larger than its padding it gives valid goals."""
+    from patrol_env.maps import MapError, builtin_map, resolve_map
+
+    try:
+        resolve_map("cumberland")
+    except MapError:
+        pytest.skip("cumberland.graph is not available")
+    pol = load_policy("ppo", zip_path)
+    pad = pol.model.observation_space["nodes"].shape[0]
+    opts = {**pol.env_options, "n_robots": 8, "fidelity": "ros", "duration": 300.0}
+    runs = [patrol_env.rollout(patrol_env.make("cumberland", **{**opts, "max_vertices": V}),
+                               pol, seed=0) for V in (pad, None, pad + 24)]
+    assert len({(r["decisions"], r["distance"], r["time_avg_idleness"]) for r in runs}) == 1
+    grid = builtin_map("grid", rows=8, cols=8)  # 64 vertices, more than the padding
+    assert grid.n_vertices > pad
+    s = patrol_env.rollout(patrol_env.make(grid, **opts), pol, seed=0)  # invalid goals raise
+    assert s["decisions"] > 0 and s["invalid_actions"] == 0
