@@ -79,33 +79,42 @@ def _rl_missing(command: str) -> int | None:
     return None
 
 
-def cmd_train(args: argparse.Namespace) -> int:
-    if (rc := _rl_missing("train")) is not None:
-        return rc
-    from agents.train import train
+def train_config(args: argparse.Namespace):
+    """The :class:`agents.train.TrainConfig` of ``patrol-env train``'s flags."""
+    from agents.train import TrainConfig
 
     maps = _maps(args.maps)
     if maps is not None:
-        maps = [(m, k if k is not None else args.robots) for m, k in maps]
-    res = train(args.map, args.robots, args.timesteps, args.out, noise=args.noise,
-                seed=args.seed, n_envs=args.n_envs, vec_env=args.vec_env,
-                env_options=_env_options(args), attribution=args.attribution,
-                time_gamma=args.time_gamma, robot_id=args.robot_id,
-                average_reward=not args.no_average_reward,
-                checkpoint_every=args.checkpoint_every, progress=not args.no_progress,
-                max_seconds=args.max_minutes * 60.0 if args.max_minutes else None,
-                policy=args.policy, maps=maps, max_vertices=args.max_vertices,
-                metric=args.metric,
-                view_options={k: v for k, v in (("reward_sq_weight", args.reward_sq_weight),
-                                                ("reward_visit_bonus", args.reward_visit_bonus),
-                                                ("reward_interval_weight",
-                                                 args.reward_interval_weight),
-                                                ("reward_interval_form",
-                                                 args.reward_interval_form
-                                                 if args.reward_interval_form != "exact"
-                                                 else None))
-                              if v} or None, init_model=args.init_model,
-                interval_target=args.interval_target, interval_step=args.interval_step)
+        maps = tuple((m, k if k is not None else args.robots) for m, k in maps)
+    experimental = {k: v for k, v in (("sq_weight", args.reward_sq_weight),
+                                      ("visit_bonus", args.reward_visit_bonus),
+                                      ("interval_form", args.reward_interval_form),
+                                      ("interval_target", args.interval_target),
+                                      ("interval_step", args.interval_step))
+                    if v is not None}
+    return TrainConfig(
+        map=args.map, n_robots=args.robots, noise=args.noise, env_options=_env_options(args),
+        attribution=args.attribution, time_gamma=args.time_gamma, robot_id=args.robot_id,
+        average_reward=not args.no_average_reward,
+        reward_interval_weight=args.reward_interval_weight, experimental=experimental,
+        policy=args.policy, maps=maps, max_vertices=args.max_vertices, init_model=args.init_model,
+        timesteps=args.timesteps,
+        max_seconds=args.max_minutes * 60.0 if args.max_minutes else None, seed=args.seed,
+        n_envs=args.n_envs, vec_env=args.vec_env, checkpoint_every=args.checkpoint_every,
+        metric=args.metric)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    if (rc := _rl_missing("train")) is not None:
+        return rc
+    from agents.train import TrainConfigError, train
+
+    try:
+        config = train_config(args)
+    except TrainConfigError as e:
+        print(f"patrol-env train: error: {e}", file=sys.stderr)
+        return 2
+    res = train(config, args.out, progress=not args.no_progress)
     print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
           f" env config {res.config_path}")
     if res.last_metrics:
@@ -175,29 +184,30 @@ def add_parsers(sub: Any) -> None:
                                                         "(default: 100)")
     t.add_argument("--action-mode", choices=("neighbors", "any"),
                    help="PatrolConfig.action_mode (default: neighbors)")
-    t.add_argument("--reward-sq-weight", type=float, default=0.0,
-                   help="decision-view term: minus this weight times the squared-idleness "
-                        "integral")
-    t.add_argument("--reward-visit-bonus", type=float, default=0.0,
-                   help="decision-view term: + this many s^2 of idleness integral per visit "
-                        "(agents.PatrolDecisionEnv reward_visit_bonus)")
     t.add_argument("--reward-interval-weight", type=float, default=0.0,
                    help="decision-view term: minus this weight times T/s^2 times the average "
                         "idleness, paid per visit as the change of the vertex's mean interval "
                         "(agents.PatrolDecisionEnv reward_interval_weight)")
+    t.add_argument("--reward-sq-weight", type=float,
+                   help="experimental (agents.ExperimentalReward sq_weight): minus this weight "
+                        "times the squared-idleness integral")
+    t.add_argument("--reward-visit-bonus", type=float,
+                   help="experimental (agents.ExperimentalReward visit_bonus): + this many s^2 "
+                        "of idleness integral per visit")
     t.add_argument("--reward-interval-form", choices=("exact", "continuous", "linear"),
-                   default="exact",
-                   help="how the interval term is paid: exact (per visit, the change of the "
+                   help="experimental (agents.ExperimentalReward interval_form): how the "
+                        "interval term is paid: exact (default: per visit, the change of the "
                         "vertex's mean interval), continuous (per second, the mean interval "
                         "each vertex would have if visited now) or linear (per revisit of v, "
                         "v's reference mean interval squared, from earlier episodes)")
     t.add_argument("--interval-target", type=float, metavar="SECONDS",
-                   help="hold the training episodes' average idleness at or below this by dual "
-                        "ascent on --reward-interval-weight (its starting value; agents.train "
-                        "interval_target)")
-    t.add_argument("--interval-step", type=float, default=1.0,
-                   help="dual step: the weight changes by this times the relative excess of "
-                        "each finished episode's average idleness over --interval-target")
+                   help="experimental (agents.ExperimentalReward interval_target): hold the "
+                        "training episodes' average idleness at or below this by dual ascent "
+                        "on --reward-interval-weight (its starting value)")
+    t.add_argument("--interval-step", type=float,
+                   help="experimental: dual step (default 1): the weight changes by this times "
+                        "the relative excess of each finished episode's average idleness over "
+                        "--interval-target")
     t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
                    help="PatrolConfig.fidelity (default: graph)")
     t.add_argument("--attribution", choices=("robot", "event"), default="robot",

@@ -58,81 +58,63 @@ average with weight 1/2; rho = 0 during the first episode).  Without it a per-de
 makes decisions that come sooner cost less (see docs/agents.md); with it a step's expected
 reward no longer scales with its duration.  ``reward_rate`` reads rho.
 
-``reward_sq_weight=w`` (default 0) adds a team term of the view, before the reward rate and
-the attribution: minus ``w`` times the time integral over the step of the mean over vertices
-of the *squared* instantaneous idleness, in units of ``idleness_scale`` (``-w / (m s^3) *
-integral of sum_v (t - last_visit_v)^2 dt``, s = ``idleness_scale``).  It weighs a vertex's
-neglect by its length, so long gaps cost more than under the plain idleness integral (a
-research choice aimed at the worst interval, not a metric of the paper).  Computed from the
+``reward_interval_weight=w`` (default 0; dimensionless) adds a team term of the view, before
+the reward rate and the attribution, whose episode sum is exactly ``-w * T / s^2`` times the
+code's average idleness (T = ``duration``, s = ``idleness_scale``; ``summarize_intervals``: the
+mean over vertices of each vertex's mean revisit interval, a vertex with no interval yet
+counting 0 instead of being left out), the same scale as the plain term, whose episode sum is
+``-T / s^2`` times the time-averaged idleness.  Each visit of v that closes an interval ``iv``
+changes v's running mean interval ``g_v = S_v / c_v`` (S_v the sum of its c_v intervals) by
+``(iv - g_v) / (c_v + 1)`` (by ``iv`` for its first interval), and the term pays
+``-w * T / (m s^2)`` times that change: a visit that comes before v's mean interval has elapsed
+earns, a late one costs, and the changes telescope to the final per-vertex means.  The return
+is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant, so a 1 % change of AI weighs as much
+as a 1 % change of TAI when ``w = TAI / AI`` (docs/agents.md, "Choosing the reward and the
+discount").  Exact for the visits the simulator registers (each step reads them from
+``sim.visit_log``).  The term depends on each vertex's interval count and mean, which the
+plain observations do not show; ``obs_visit_stats=True`` (graph mode) adds them.
+
+Experimental reward terms
+-------------------------
+``experimental=ExperimentalReward(...)`` (:class:`ExperimentalReward`; default: none of them)
+holds the research terms that no shipped model uses, documented with what was measured in
+docs/agents.md ("Experimental reward terms").  They are added at the same place as
+``reward_interval_weight``:
+
+``sq_weight=w`` (default 0): minus ``w`` times the time integral over the step of the mean over
+vertices of the *squared* instantaneous idleness, in units of ``idleness_scale``
+(``-w / (m s^3) * integral of sum_v (t - last_visit_v)^2 dt``).  It weighs a vertex's neglect by
+its length, so long gaps cost more than under the plain idleness integral.  Computed from the
 last-visit times before and after the step: exact when every vertex is visited at most once
 inside a step (in the neighbour action mode a visit is an arrival, which ends the step).
 
-``reward_visit_bonus=b`` (default 0; b in s^2) adds a second team term of the view, at the same
-place: ``+ b / (m s^2)`` per visit the simulator registers in the step (``sim.n_visits``), i.e.
-each visit is credited as ``b`` s^2 of one vertex's idleness integral, the unit of the plain
-``reward="idleness"`` term (``-1/(m s^2) * integral of sum_v idleness dt``).  It aims at the
-paper's average idleness (the mean over vertices of each vertex's mean revisit interval, about
-``T / k_v`` for ``k_v`` visits in ``T`` s), which falls as visits get more frequent and which the
-time-averaged integral does not target.  Choice of ``b`` (docs/agents.md): near a regime with
-time-averaged idleness ``TAI`` and average idleness ``AI`` where every vertex is visited about
-equally often, one more visit lowers ``AI`` by about ``AI^2 / (m T)``, so with ``b = TAI * AI``
-a 1 % drop of the average idleness earns as much as a 1 % drop of the time-averaged idleness.
-The bonus is the same for every visit, while the metric's gain from a visit to v grows with v's
-mean interval squared (measured on cumberland: more visits, a higher average idleness;
-docs/agents.md).  A research option, not a metric of the paper.
+``visit_bonus=b`` (default 0; b in s^2): ``+ b / (m s^2)`` per visit the simulator registers in
+the step (``sim.n_visits``), i.e. each visit is credited as ``b`` s^2 of one vertex's idleness
+integral, the unit of the plain ``reward="idleness"`` term.  Near a regime with time-averaged
+idleness ``TAI`` and average idleness ``AI`` where every vertex is visited about equally often,
+one more visit lowers ``AI`` by about ``AI^2 / (m T)``, so with ``b = TAI * AI`` a 1 % drop of
+the average idleness earns as much as a 1 % drop of the time-averaged idleness.  The bonus is
+the same for every visit, while the metric's gain from a visit to v grows with v's mean
+interval squared.
 
-``reward_interval_weight=w`` (default 0; dimensionless) is the metric-matched replacement: a
-team term whose episode sum is exactly ``-w * T / s^2`` times the code's average idleness
-(T = ``duration``; ``summarize_intervals``: the mean over vertices of each vertex's mean revisit
-interval, a vertex with no interval yet counting 0 instead of being left out), the same scale
-as the plain term, whose episode sum is ``-T / s^2`` times the time-averaged idleness.  Each
-visit of v that closes an interval ``iv`` changes v's running mean interval ``g_v = S_v / c_v``
-(S_v the sum of its c_v intervals) by ``(iv - g_v) / (c_v + 1)`` (by ``iv`` for its first
-interval), and the term pays ``-w * T / (m s^2)`` times that change: a visit that comes before
-v's mean interval has elapsed earns, a late one costs, and the changes telescope to the final
-per-vertex means.  Why not a per-visit bonus of the metric's marginal ``g_v^2 / (m T)``: that
-marginal holds for one extra visit with everything else fixed, but summed over an episode a
-steady policy that revisits v every g s collects ``(T / g) * g^2 / (m T) = g / m``, which *grows*
-with g (the same holds with the just-completed interval in place of g_v, and it also pays for
-uneven gaps); an RL return built from it rewards longer intervals.  Choice of ``w``
-(docs/agents.md): the return is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant,
-so a 1 % change of AI weighs as much as a 1 % change of TAI when ``w = TAI / AI``; with the two
-targets, SEBS's TAI and CBLS's AI on cumberland, ``w = 39.26 / 58.34 = 0.673``.  Exact for the
-visits the simulator registers (each step reads them from ``sim.visit_log``).  The term
-depends on each vertex's interval count and mean, which the plain observations do not show;
-``obs_visit_stats=True`` (graph mode) adds them (docs/agents.md: with them the same recipe
-improved on all four metrics).  A research option, not a metric of the paper.
+``interval_form`` (default ``"exact"``: as above) changes how ``reward_interval_weight`` is paid.
+``"continuous"`` pays the same target as a cost per second: minus ``w / (m s^2)`` times the time
+integral over the step of ``sum_v h_v(t)``, with ``h_v(t) = (S_v + t - last_v) / (c_v + 1)`` the
+mean revisit interval v would have if it were visited now (its idleness for a vertex with no
+interval yet).  A vertex revisited steadily every g s has ``h_v`` about g, so the episode sum is
+about ``-w * T / s^2`` times the average idleness (``h_v`` rises between visits and drops at
+each).  Computed exactly, piecewise between the visits of the step.  ``"linear"`` pays the
+first-order change of the target, evenly over the episode: each visit that closes an interval of
+v pays ``+ w / (m s^2) * g_v^2``, with ``g_v`` a reference mean interval frozen within an
+episode: the per-vertex ``t / max(c_v, 1)`` at the end of the previous episodes of the same map
+entry (an average with weight 1/2, like the reward rate; ``interval_reference()`` reads it);
+during the first episode, ``t / c_v`` at the visit.  (Using the policy's *current* mean interval
+would reward longer intervals: a steady revisit every g s would collect ``(T / g) g^2``.)  At a
+fixed point the bonuses are the gradient of ``w`` times the average idleness in the visit
+counts, so a policy maximising the return is a stationary point of ``TAI + w * AI``.
 
-``reward_interval_form="continuous"`` pays the same target as a cost per second instead of
-per visit: minus ``w / (m s^2)`` times the time integral over the step of ``sum_v h_v(t)``, with
-``h_v(t) = (S_v + t - last_v) / (c_v + 1)`` the mean revisit interval v would have if it were
-visited now (its idleness for a vertex with no interval yet), the counterpart of the plain
-term's ``sum_v (t - last_v)``.  A vertex revisited steadily every g s has ``h_v`` about g, so
-the episode sum is about ``-w * T / s^2`` times the average idleness (not exactly: ``h_v``
-rises between visits and drops at each).  Paid as time passes, a neglected vertex costs more
-each second, while the exact form charges a late interval only when the visit that closes it
-comes (so never closing it costs that term nothing).  Computed exactly, piecewise between the
-visits of the step.  Measured on cumberland (docs/agents.md): it trains stably but adds little
-pressure on average idleness (``h_v`` grows only at ``1 / (c_v + 1)`` per second), and its
-policy stays close to the plain reward's.
-
-``reward_interval_form="linear"`` pays the first-order change of the same target instead, evenly
-over the episode: average idleness is about the mean over vertices of ``T / c_v`` (c_v revisit
-intervals), so one more interval at v lowers it by about ``g_v^2 / (m T)``, g_v = ``T / c_v``,
-and each visit that closes an interval of v pays ``+ w / (m s^2) * g_v^2``.  The exact form's
-changes of a running mean weigh a vertex's j-th interval by ``1 / (j + 1)``, so its signal comes
-early in an episode; this one is the same at every time.  Using the policy's *current* mean
-interval for g_v would not do (a steady revisit every g s would collect ``(T / g) g^2``, which
-grows with g), so g_v is a reference frozen within an episode: the per-vertex ``t / max(c_v, 1)``
-at the end of the previous episodes of the same map entry (an average with weight 1/2, like the
-reward rate; ``interval_reference()`` reads it); during the first episode, ``t / c_v`` at the
-visit.  At a fixed point (the reference equal to the policy's own intervals) the bonuses are the
-gradient of ``w`` times the average idleness in the visit counts, so a policy maximising the
-return is a stationary point of ``TAI + w * AI``.  A vertex never revisited gets the largest
-reference, T, so visiting it pays most.  Measured on cumberland (docs/agents.md, validation
-seeds): the first term to bring average idleness below CBLS's while keeping time-averaged
-idleness at the plain reward's level; worst idleness and F at 10 % noise stayed behind the best
-baseline.  A research option, not a metric of the paper.
+``interval_target`` / ``interval_step`` are read by :func:`agents.train.train` only (dual ascent
+on ``reward_interval_weight``, see :class:`agents.train.TrainConfig`); the view ignores them.
 
 Episode End
 -----------
@@ -157,6 +139,10 @@ map entry keeps its own reward rate rho (the rates of different maps and team si
 
 from __future__ import annotations
 
+import difflib
+import math
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import gymnasium as gym
@@ -168,6 +154,99 @@ from patrol_env.graph_obs import patch_graph_intentions
 
 INTERVAL_FORMS = ("exact", "continuous", "linear")
 ATTRIBUTIONS = ("robot", "event")
+
+
+def _number(name: str, value: Any, minimum: float = 0.0) -> float:
+    """``value`` as a finite float >= ``minimum`` (ValueError naming ``name`` otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value < minimum:
+        raise ValueError(f"{name}={value!r}: must be a finite number >= {minimum:g}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class ExperimentalReward:
+    """Research reward terms of the decision view that no shipped model uses (module doc,
+    "Experimental reward terms"; docs/agents.md records what they gave).  Experimental: they
+    may change or go.  Passed as ``PatrolDecisionEnv(experimental=...)`` and
+    ``TrainConfig(experimental=...)``; the defaults add nothing.
+
+    Args:
+        sq_weight: weight of the squared-idleness team term (>= 0).
+        visit_bonus: per-visit team term, in s^2 of idleness integral (>= 0).
+        interval_form: how ``reward_interval_weight`` is paid: ``"exact"`` (per visit, the
+            change of the vertex's mean interval), ``"continuous"`` (per second) or
+            ``"linear"`` (per revisit, a frozen reference).
+        interval_target: train only: hold the training episodes' average idleness at or below
+            this many seconds by dual ascent on ``reward_interval_weight`` (None: off).
+        interval_step: train only: the dual step (> 0).
+    """
+
+    sq_weight: float = 0.0
+    visit_bonus: float = 0.0
+    interval_form: str = "exact"
+    interval_target: float | None = None
+    interval_step: float = 1.0
+
+    #: the decision-view keyword of each field before it moved here (saved configs use them)
+    LEGACY = {"reward_sq_weight": "sq_weight", "reward_visit_bonus": "visit_bonus",
+              "reward_interval_form": "interval_form"}
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "sq_weight", _number("ExperimentalReward.sq_weight",
+                                                      self.sq_weight))
+        object.__setattr__(self, "visit_bonus", _number("ExperimentalReward.visit_bonus",
+                                                        self.visit_bonus))
+        if self.interval_form not in INTERVAL_FORMS:
+            raise ValueError(f"ExperimentalReward.interval_form={self.interval_form!r}: must be "
+                             f"one of {INTERVAL_FORMS}")
+        if self.interval_target is not None:
+            t = _number("ExperimentalReward.interval_target", self.interval_target)
+            if t <= 0:
+                raise ValueError(f"ExperimentalReward.interval_target={t!r}: must be > 0 s "
+                                 f"(or None)")
+            object.__setattr__(self, "interval_target", t)
+        step = _number("ExperimentalReward.interval_step", self.interval_step)
+        if step <= 0:
+            raise ValueError(f"ExperimentalReward.interval_step={step!r}: must be > 0")
+        object.__setattr__(self, "interval_step", step)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields that differ from their defaults (``{}``: no experimental term)."""
+        default = ExperimentalReward()
+        return {k: v for k, v in asdict(self).items() if v != getattr(default, k)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None) -> ExperimentalReward:
+        """From :meth:`to_dict` (``None``: the defaults); unknown keys raise with a hint."""
+        if isinstance(data, ExperimentalReward):
+            return data
+        if data is None:
+            return cls()
+        if not isinstance(data, Mapping):
+            raise ValueError(f"experimental={data!r}: must be an ExperimentalReward or a mapping "
+                             f"of its fields")
+        known = [f.name for f in fields(cls)]
+        for k in data:
+            if k not in known:
+                near = difflib.get_close_matches(str(k), known + list(cls.LEGACY), n=1)
+                hint = f"; did you mean {near[0]!r}?" if near else ""
+                raise ValueError(f"ExperimentalReward: unknown field {k!r} (known: "
+                                 f"{', '.join(known)}){hint}")
+        return cls(**data)
+
+    @classmethod
+    def split_legacy(cls, view: Mapping[str, Any]) -> tuple[dict[str, Any], ExperimentalReward]:
+        """A saved decision-view options dict as (main options, experimental terms): the
+        options saved before the experimental terms moved here (``reward_sq_weight``,
+        ``reward_visit_bonus``, ``reward_interval_form``) and an ``experimental`` entry are
+        merged into one :class:`ExperimentalReward`."""
+        main = dict(view)
+        exp = dict(cls.from_dict(main.pop("experimental", None)).to_dict())
+        for old, new in cls.LEGACY.items():
+            if old in main:
+                exp[new] = main.pop(old)
+        return main, cls.from_dict(exp)
 
 
 def patch_intentions(vec: np.ndarray, m: int, moves: list[tuple[int, int, int]],
@@ -209,11 +288,9 @@ class PatrolDecisionEnv(gym.Env):
         attribution: ``"robot"`` or ``"event"`` (see Rewards and attribution).
         time_gamma: discount per simulated second applied inside a returned reward (0 < g <= 1).
         average_reward: subtract the running reward rate times the step duration.
-        reward_sq_weight: weight of the squared-idleness team term (see Rewards).
-        reward_visit_bonus: per-visit team term, in s^2 of idleness integral (see Rewards).
         reward_interval_weight: weight of the average-idleness team term (see Rewards).
-        reward_interval_form: ``"exact"`` (per visit), ``"continuous"`` (per second) or
-            ``"linear"`` (per revisit, a frozen reference), how that term is paid (see Rewards).
+        experimental: an :class:`ExperimentalReward` (or a mapping of its fields): research
+            terms no shipped model uses (see Experimental reward terms).
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
@@ -223,8 +300,8 @@ class PatrolDecisionEnv(gym.Env):
 
     def __init__(self, map: Any = "office", *, attribution: str = "robot",
                  time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
-                 reward_sq_weight: float = 0.0, reward_visit_bonus: float = 0.0,
-                 reward_interval_weight: float = 0.0, reward_interval_form: str = "exact",
+                 reward_interval_weight: float = 0.0,
+                 experimental: ExperimentalReward | Mapping[str, Any] | None = None,
                  render_mode: str | None = None,
                  config: Any = None, maps: Any = None,
                  **options: Any) -> None:
@@ -232,21 +309,13 @@ class PatrolDecisionEnv(gym.Env):
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
         if not (isinstance(time_gamma, (int, float)) and 0.0 < time_gamma <= 1.0):
             raise ValueError(f"time_gamma={time_gamma!r}: must be a number in (0, 1]")
-        if not (isinstance(reward_sq_weight, (int, float)) and np.isfinite(reward_sq_weight)
-                and reward_sq_weight >= 0):
-            raise ValueError(f"reward_sq_weight={reward_sq_weight!r}: must be a finite number "
-                             f">= 0")
-        if not (isinstance(reward_visit_bonus, (int, float)) and np.isfinite(reward_visit_bonus)
-                and reward_visit_bonus >= 0):
-            raise ValueError(f"reward_visit_bonus={reward_visit_bonus!r}: must be a finite "
-                             f"number >= 0 (s^2 of idleness integral per visit)")
-        if not (isinstance(reward_interval_weight, (int, float))
-                and np.isfinite(reward_interval_weight) and reward_interval_weight >= 0):
-            raise ValueError(f"reward_interval_weight={reward_interval_weight!r}: must be a "
-                             f"finite number >= 0 (dimensionless)")
-        if reward_interval_form not in INTERVAL_FORMS:
-            raise ValueError(f"reward_interval_form={reward_interval_form!r}: must be one of "
-                             f"{INTERVAL_FORMS}")
+        reward_interval_weight = _number("reward_interval_weight", reward_interval_weight)
+        for old, new in ExperimentalReward.LEGACY.items():
+            if old in options:
+                raise TypeError(f"PatrolDecisionEnv: {old} is an experimental reward term: pass "
+                                f"experimental=ExperimentalReward({new}=...) (saved view "
+                                f"options: ExperimentalReward.split_legacy)")
+        exp = ExperimentalReward.from_dict(experimental)
         if config is not None:
             options["config"] = config
         self._options = dict(options)
@@ -263,10 +332,11 @@ class PatrolDecisionEnv(gym.Env):
         self.attribution = attribution
         self.time_gamma = float(time_gamma)
         self.average_reward = bool(average_reward)
-        self.reward_sq_weight = float(reward_sq_weight)
-        self.reward_visit_bonus = float(reward_visit_bonus)
-        self.reward_interval_weight = float(reward_interval_weight)
-        self.reward_interval_form = reward_interval_form
+        self.experimental = exp
+        self._sq_weight = exp.sq_weight
+        self._visit_bonus = exp.visit_bonus
+        self._interval_form = exp.interval_form
+        self.reward_interval_weight = reward_interval_weight
         self._track_intervals = self.reward_interval_weight > 0
         self._reference: dict[int, np.ndarray] = {}  # linear form: per parallel env
         self.reward_rate = 0.0
@@ -434,17 +504,17 @@ class PatrolDecisionEnv(gym.Env):
         par = self.par
         t_dec = self._time
         par.apply_goals(self._goals)
-        if self.reward_sq_weight:
+        if self._sq_weight:
             t0, lv0 = float(par.sim.now), np.array(par.sim.last_visit, dtype=float)
         visits0 = par.sim.n_visits
         dt, r = par.advance()
         t = float(par.view.time)
-        if self.reward_sq_weight:
-            r = r - self.reward_sq_weight * squared_idleness_integral(
+        if self._sq_weight:
+            r = r - self._sq_weight * squared_idleness_integral(
                 lv0, np.asarray(par.sim.last_visit, dtype=float), t0, float(par.sim.now)) / (
                 self.m * self.config.idleness_scale ** 3)
-        if self.reward_visit_bonus:
-            r = r + self.reward_visit_bonus * (par.sim.n_visits - visits0) / (
+        if self._visit_bonus:
+            r = r + self._visit_bonus * (par.sim.n_visits - visits0) / (
                 self.m * self.config.idleness_scale ** 2)
         if self._track_intervals:
             r = r + self._interval_term(par.sim.n_visits - visits0, float(par.sim.now))
@@ -464,7 +534,7 @@ class PatrolDecisionEnv(gym.Env):
         if par.done:
             self._done = True
             par.agents = []  # as PatrolEnv.step does at truncation
-            if self._track_intervals and self.reward_interval_form == "linear":
+            if self._track_intervals and self._interval_form == "linear":
                 self._update_reference(t)
             if self.attribution == "robot":
                 out += float(self._acc.sum())
@@ -487,9 +557,9 @@ class PatrolDecisionEnv(gym.Env):
 
     def _interval_term(self, k: int, t1: float) -> float:
         """The average-idleness team term of a step that registered ``k`` visits and ended at
-        ``t1``, in the form ``reward_interval_form`` (see Rewards)."""
+        ``t1``, in the experimental ``interval_form`` (see Rewards)."""
         scale = self.reward_interval_weight / (self.m * self.config.idleness_scale ** 2)
-        form = self.reward_interval_form
+        form = self._interval_form
         if form == "linear":
             return scale * self._linear_bonus(k)
         if form == "continuous":

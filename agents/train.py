@@ -2,13 +2,15 @@
 
 ::
 
-    from agents.train import train
-    result = train("office", n_robots=4, timesteps=100_000, out_dir="runs/office4", n_envs=2)
+    from agents.train import TrainConfig, train
+    config = TrainConfig(map="office", n_robots=4, timesteps=100_000, n_envs=2)
+    result = train(config, "runs/office4")
     result.model_path            # runs/office4/model.zip
+    TrainConfig.load("runs/office4") == config
 
-The training directory holds ``model.zip`` (the final model), ``env_config.json`` (the
-:class:`patrol_env.PatrolConfig` and decision-view options, so evaluation rebuilds the same
-env), ``checkpoints/model_<steps>_steps.zip`` (periodic checkpoints), ``logs/progress.csv``
+The training directory holds ``model.zip`` (the final model), ``train_config.json`` (the
+:class:`TrainConfig`), ``env_config.json`` (the resolved :class:`patrol_env.PatrolConfig` and
+decision-view options, so evaluation rebuilds the same env), ``checkpoints/model_<steps>_steps.zip`` (periodic checkpoints), ``logs/progress.csv``
 (SB3's CSV logger: losses, ``rollout/ep_rew_mean`` and the episode metrics
 ``patrol/avg_idleness``, ``patrol/worst_idleness``, ``patrol/f_score``) and TensorBoard event
 files when ``tensorboard`` is installed.  One torch thread per process (a 2-core machine).
@@ -16,15 +18,21 @@ files when ``tensorboard`` is installed.  One torch thread per process (a 2-core
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
-from agents.decision_env import PatrolDecisionEnv
+from agents.decision_env import ATTRIBUTIONS, ExperimentalReward, PatrolDecisionEnv
 from agents.policy import META_FILE, MODEL_FILE, require_rl
+
+#: the :class:`TrainConfig` file of a training directory
+TRAIN_CONFIG_FILE = "train_config.json"
 
 #: MaskablePPO settings used unless overridden with ``ppo_kwargs`` (``gamma`` is per decision
 #: of the chain, not per simulated second: see docs/agents.md on the choice of reward)
@@ -76,6 +84,9 @@ class _Factory:
 
 #: vectorised env kinds of :func:`train`
 VEC_ENVS = ("patrol", "dummy", "subproc")
+#: policies of :func:`train`: "mlp" (the flat observation, one map) or "graph"
+#: (:class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps)
+POLICIES = ("mlp", "graph")
 
 
 def make_venv(map: Any, env_options: dict[str, Any], view_options: dict[str, Any], n_envs: int,
@@ -102,24 +113,302 @@ def make_venv(map: Any, env_options: dict[str, Any], view_options: dict[str, Any
                         vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv)
 
 
-#: policies of :func:`train`: "mlp" (the flat observation, one map) or "graph"
-#: (:class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps)
-POLICIES = ("mlp", "graph")
 #: MaskablePPO settings of the graph policy (replacing the MLP's ``policy_kwargs``)
 GRAPH_POLICY_KWARGS: dict[str, Any] = {"features_extractor_kwargs": {"hidden": 32, "rounds": 3}}
 
 
-def map_entries(maps: Any, n_robots: int) -> list[tuple[Any, int]]:
-    """``maps`` (a list of maps or of (map, n_robots)) as a list of (map, n_robots)."""
-    out = []
-    for e in maps:
-        if isinstance(e, (tuple, list)):
-            if len(e) != 2:
-                raise ValueError(f"maps: entry {e!r} must be a map or (map, n_robots)")
-            out.append((e[0], int(e[1])))
-        else:
-            out.append((e, int(n_robots)))
-    return out
+class TrainConfigError(ValueError):
+    """A :class:`TrainConfig` value of the wrong type or out of range: names the field, the
+    value and what would be valid."""
+
+
+def _bad(name: str, value: Any, what: str) -> TrainConfigError:
+    return TrainConfigError(f"TrainConfig.{name} = {value!r}: must be {what}")
+
+
+def _int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise _bad(name, value, f"an integer >= {minimum}")
+    return int(value)
+
+
+def _float(name: str, value: Any, low: float, high: float = math.inf,
+           low_open: bool = False) -> float:
+    ok = not isinstance(value, bool) and isinstance(value, (int, float)) \
+        and math.isfinite(value) and (value > low if low_open else value >= low) \
+        and value <= high
+    if not ok:
+        bounds = f"{'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}"
+                                                           if high < math.inf else "")
+        raise _bad(name, value, f"a finite number {bounds}")
+    return float(value)
+
+
+def _json_copy(name: str, value: Any) -> Any:
+    """A JSON-normal deep copy (tuples become lists), or a clear error if not serialisable."""
+    try:
+        return json.loads(json.dumps(value))
+    except (TypeError, ValueError) as e:
+        raise _bad(name, value, f"JSON-serialisable ({e})") from None
+
+
+def _map_name(name: str, value: Any) -> str:
+    if isinstance(value, Path):
+        value = str(value)
+    if not isinstance(value, str) or not value:
+        raise _bad(name, value, "a built-in map name or a .graph path (a graph object: save it "
+                                "with patrol_env.maps.save_graph and pass the path)")
+    return value
+
+
+#: PatrolConfig fields that are TrainConfig fields of their own or follow from ``policy``
+_OWN_FIELDS = {"map": "map", "n_robots": "n_robots", "noise": "noise", "obs_mode": "policy",
+               "max_vertices": "max_vertices"}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run of :func:`train` depends on: frozen, validated (a
+    :class:`TrainConfigError` naming the field), serialisable (:meth:`to_dict` /
+    :meth:`from_dict`, :meth:`to_json` / :meth:`from_json`); :func:`train` saves it as
+    ``train_config.json`` beside the model and :meth:`load` reads it back (or rebuilds it from
+    the ``env_config.json`` of a run saved before this file existed).
+
+    The env:
+        map: built-in map name or ``.graph`` path (with ``maps``: the env saved as the
+            evaluation default).
+        n_robots, noise: the team size and sensor flip probability.
+        env_options: further :class:`patrol_env.PatrolConfig` fields (``duration``,
+            ``reward``, ``fidelity``, ``start_vertices``, ``obs_visit_stats``, ...); not the
+            fields above, ``obs_mode`` (set by ``policy``) or ``max_vertices``.
+    The decision view (:class:`agents.PatrolDecisionEnv`):
+        attribution, time_gamma, robot_id, reward_interval_weight: as there.
+        average_reward: on by default here: with SB3's per-decision discount the plain
+            idleness reward makes short, frequent moves look cheap and training degrades
+            (docs/agents.md).
+        experimental: an :class:`agents.ExperimentalReward` (or a mapping of its fields):
+            research reward terms no shipped model uses, and the dual ascent of
+            ``interval_target``: hold the training episodes' average idleness at or below
+            that many seconds by adjusting ``reward_interval_weight`` (its starting value, > 0)
+            after every finished episode by :func:`dual_update` with ``interval_step``; the
+            weights are saved in ``env_config.json`` (``dual``).
+    The policy:
+        policy: "mlp" (flat observation, one map) or "graph" (the message-passing
+            :class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps).
+        maps: train across maps and team sizes (graph policy): map names or paths, or
+            ``(map, n_robots)`` pairs (a bare map gets ``n_robots``), one drawn per episode.
+        max_vertices: the graph observation's training padding (default: the largest map's
+            vertex count); a saved graph model runs on any map size.
+        ppo: overrides of :data:`PPO_DEFAULTS` (MaskablePPO arguments, JSON values).
+        init_model: continue training from this saved model instead of a fresh one.
+    The budget and bookkeeping:
+        timesteps: total decisions (summed over the ``n_envs`` parallel envs).
+        max_seconds: stop early after this much wall time (the model so far is saved).
+        seed: seeds the model and the envs (env k gets ``seed + k``).
+        n_envs, vec_env: episodes stepped side by side, in "patrol"
+            (:class:`agents.vec_env.PatrolVecEnv`, one process; the graph observation falls
+            back to "dummy"), "dummy" (SB3's ``DummyVecEnv``) or "subproc" (one process each;
+            on a 2-core machine at most 2).
+        checkpoint_every: save a checkpoint every this many timesteps (0: never).
+        metric: the episode metric shown while training and saved as the run's headline
+            (:data:`agents.evaluate.RANK_METRICS`).
+    """
+
+    map: str = "office"
+    n_robots: int = 8
+    noise: float = 0.0
+    env_options: Mapping[str, Any] = field(default_factory=dict)
+    attribution: str = "robot"
+    time_gamma: float = 1.0
+    robot_id: bool = False
+    average_reward: bool = True
+    reward_interval_weight: float = 0.0
+    experimental: ExperimentalReward = field(default_factory=ExperimentalReward)
+    policy: str = "mlp"
+    maps: tuple[tuple[str, int], ...] | None = None
+    max_vertices: int | None = None
+    ppo: Mapping[str, Any] = field(default_factory=dict)
+    init_model: str | None = None
+    timesteps: int = 100_000
+    max_seconds: float | None = None
+    seed: int = 0
+    n_envs: int = 1
+    vec_env: str = "patrol"
+    checkpoint_every: int = 50_000
+    metric: str = "time_avg_idleness"
+
+    def __post_init__(self) -> None:
+        from agents.evaluate import RANK_METRICS
+        from patrol_env.config import PatrolConfig
+
+        def put(name: str, value: Any) -> None:
+            object.__setattr__(self, name, value)
+
+        put("map", _map_name("map", self.map))
+        put("n_robots", _int("n_robots", self.n_robots, 1))
+        put("noise", _float("noise", self.noise, 0.0, 1.0))
+        if not isinstance(self.env_options, Mapping):
+            raise _bad("env_options", self.env_options, "a mapping of PatrolConfig fields")
+        opts = _json_copy("env_options", dict(self.env_options))
+        known = {f.name for f in fields(PatrolConfig)}
+        for k in opts:
+            if k in _OWN_FIELDS:
+                raise TrainConfigError(f"TrainConfig.env_options: {k!r} is set by "
+                                       f"TrainConfig.{_OWN_FIELDS[k]}, not in env_options")
+            if k not in known:
+                near = difflib.get_close_matches(str(k), sorted(known), n=1)
+                raise TrainConfigError(f"TrainConfig.env_options: {k!r} is not a PatrolConfig "
+                                       f"field" + (f"; did you mean {near[0]!r}?" if near else ""))
+        try:  # the checks that need no map
+            PatrolConfig(n_robots=self.n_robots, noise=self.noise,
+                         obs_mode="graph" if self.policy == "graph" else "flat", **opts)
+        except ValueError as e:
+            raise TrainConfigError(f"TrainConfig.env_options: {e}") from None
+        put("env_options", MappingProxyType(opts))
+        if self.attribution not in ATTRIBUTIONS:
+            raise _bad("attribution", self.attribution, f"one of {ATTRIBUTIONS}")
+        put("time_gamma", _float("time_gamma", self.time_gamma, 0.0, 1.0, low_open=True))
+        for name in ("robot_id", "average_reward"):
+            if not isinstance(getattr(self, name), bool):
+                raise _bad(name, getattr(self, name), "True or False")
+        put("reward_interval_weight", _float("reward_interval_weight",
+                                             self.reward_interval_weight, 0.0))
+        try:
+            exp = ExperimentalReward.from_dict(self.experimental)
+        except ValueError as e:
+            raise TrainConfigError(f"TrainConfig.experimental: {e}") from None
+        put("experimental", exp)
+        if exp.interval_target is not None and self.reward_interval_weight <= 0:
+            raise TrainConfigError(
+                f"TrainConfig.experimental.interval_target = {exp.interval_target!r}: the dual "
+                f"ascent needs a starting reward_interval_weight > 0 (got "
+                f"{self.reward_interval_weight})")
+        if self.policy not in POLICIES:
+            raise _bad("policy", self.policy, f"one of {POLICIES}")
+        if self.maps is not None:
+            if self.policy != "graph":
+                raise _bad("maps", self.maps, "None unless policy='graph' (the flat observation "
+                                              "fits one map)")
+            if isinstance(self.maps, (str, Path)) or not hasattr(self.maps, "__iter__"):
+                raise _bad("maps", self.maps, "a list of maps or of (map, n_robots)")
+            entries = []
+            for e in self.maps:
+                if isinstance(e, (tuple, list)):
+                    if len(e) != 2:
+                        raise _bad("maps", e, "a map or (map, n_robots)")
+                    entries.append((_map_name("maps", e[0]), _int("maps", e[1], 1)))
+                else:
+                    entries.append((_map_name("maps", e), self.n_robots))
+            if not entries:
+                raise _bad("maps", self.maps, "a non-empty list (or None)")
+            put("maps", tuple(entries))
+        if self.max_vertices is not None:
+            if self.policy != "graph":
+                raise _bad("max_vertices", self.max_vertices, "None unless policy='graph'")
+            put("max_vertices", _int("max_vertices", self.max_vertices, 1))
+        if not isinstance(self.ppo, Mapping) or not all(isinstance(k, str) for k in self.ppo):
+            raise _bad("ppo", self.ppo, "a mapping of MaskablePPO argument names to values")
+        put("ppo", MappingProxyType(_json_copy("ppo", dict(self.ppo))))
+        if self.init_model is not None:
+            put("init_model", _map_name("init_model", self.init_model))
+        put("timesteps", _int("timesteps", self.timesteps, 1))
+        if self.max_seconds is not None:
+            put("max_seconds", _float("max_seconds", self.max_seconds, 0.0, low_open=True))
+        put("seed", _int("seed", self.seed, 0))
+        put("n_envs", _int("n_envs", self.n_envs, 1))
+        if self.vec_env not in VEC_ENVS:
+            raise _bad("vec_env", self.vec_env, f"one of {VEC_ENVS}")
+        put("checkpoint_every", _int("checkpoint_every", self.checkpoint_every, 0))
+        if self.metric not in RANK_METRICS:
+            raise _bad("metric", self.metric, f"one of {RANK_METRICS}")
+
+    # ---- serialisation ---------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        """Every field as plain JSON values (``experimental``: its non-default fields)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        out["env_options"] = dict(self.env_options)
+        out["ppo"] = dict(self.ppo)
+        out["experimental"] = self.experimental.to_dict()
+        out["maps"] = None if self.maps is None else [list(e) for e in self.maps]
+        return _json_copy("config", out)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
+        """From :meth:`to_dict`; unknown keys raise a :class:`TrainConfigError` with a hint."""
+        if not isinstance(data, Mapping):
+            raise TrainConfigError(f"TrainConfig.from_dict needs a mapping, got "
+                                   f"{type(data).__name__}")
+        known = [f.name for f in fields(cls)]
+        for k in data:
+            if k not in known:
+                near = difflib.get_close_matches(str(k), known, n=1)
+                raise TrainConfigError(f"TrainConfig: unknown field {k!r}"
+                                       + (f"; did you mean {near[0]!r}?" if near else "")
+                                       + f" (known: {', '.join(known)})")
+        return cls(**data)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrainConfig:
+        return cls.from_dict(json.loads(text))
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        """A copy with ``changes`` applied (validated)."""
+        return TrainConfig.from_dict({**self.to_dict(), **changes})
+
+    @classmethod
+    def load(cls, path: str | Path) -> TrainConfig:
+        """The config of a training directory (or of a model ``.zip`` in it, or a JSON file):
+        its ``train_config.json``, or, for a run saved before that file existed, one rebuilt
+        from its ``env_config.json`` (:meth:`from_saved_meta`)."""
+        p = Path(path)
+        if p.is_file() and p.suffix == ".json":
+            data = json.loads(p.read_text())
+            return cls.from_dict(data) if "patrol_config" not in data \
+                else cls.from_saved_meta(data)
+        from agents.policy import model_paths
+
+        zip_path, meta_path = model_paths(p)
+        own = meta_path.with_name(TRAIN_CONFIG_FILE)
+        if own.is_file():
+            return cls.from_json(own.read_text())
+        if not meta_path.is_file():
+            raise FileNotFoundError(f"no {TRAIN_CONFIG_FILE} or {META_FILE} beside {zip_path}")
+        return cls.from_saved_meta(json.loads(meta_path.read_text()))
+
+    @classmethod
+    def from_saved_meta(cls, meta: Mapping[str, Any]) -> TrainConfig:
+        """The config of a run from its ``env_config.json`` alone (runs saved before
+        ``train_config.json``): the resolved PatrolConfig's fields that differ from the
+        defaults become ``env_options``, the view options (including the experimental terms
+        saved under their old names) and the PPO settings are read back, the dual ascent
+        from ``dual``; fields that file did not record (``vec_env``, ``checkpoint_every``,
+        ``max_seconds``, ``init_model``) take their defaults."""
+        from patrol_env.config import PatrolConfig
+
+        saved = PatrolConfig.from_dict(dict(meta["patrol_config"])).to_dict()
+        default = PatrolConfig().to_dict()
+        policy = meta.get("policy", "mlp")
+        opts = {k: v for k, v in saved.items()
+                if k not in _OWN_FIELDS and v != default.get(k)}
+        view, exp = ExperimentalReward.split_legacy(meta.get("view", {}))
+        dual = meta.get("dual")
+        if dual:
+            exp = ExperimentalReward(**{**asdict(exp), "interval_target": dual["target"],
+                                        "interval_step": dual["step"]})
+        maps = view.pop("maps", None)
+        return cls(map=saved["map"], n_robots=saved["n_robots"], noise=saved["noise"],
+                   env_options=opts, experimental=exp, policy=policy,
+                   maps=None if maps is None else tuple(tuple(e) for e in maps),
+                   max_vertices=saved["max_vertices"] if policy == "graph" else None,
+                   ppo=dict(meta.get("ppo", {})), timesteps=int(meta.get("timesteps", 1)),
+                   seed=int(meta.get("seed", 0)), n_envs=int(meta.get("n_envs", 1)),
+                   metric=meta.get("metric", "time_avg_idleness"),
+                   **{k: view[k] for k in ("attribution", "time_gamma", "robot_id",
+                                           "average_reward", "reward_interval_weight")
+                      if k in view})
 
 
 def budget_fraction(steps: int, total: int, elapsed: float, max_seconds: float | None) -> float:
@@ -225,141 +514,90 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
     return cbs
 
 
-def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: float = 0.0,
-          seed: int = 0, n_envs: int = 1, vec_env: str = "patrol",
-          env_options: dict[str, Any] | None = None, attribution: str = "robot",
-          time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = True,
-          ppo_kwargs: dict[str, Any] | None = None, checkpoint_every: int = 50_000,
-          progress: bool = True, tensorboard: bool | None = None, init_model: str | None = None,
-          max_seconds: float | None = None, verbose: int = 0, policy: str = "mlp",
-          maps: Any = None, max_vertices: int | None = None,
-          metric: str = "time_avg_idleness",
-          view_options: dict[str, Any] | None = None,
-          interval_target: float | None = None, interval_step: float = 1.0) -> TrainResult:
-    """Train MaskablePPO on ``map`` with ``n_robots`` for ``timesteps`` decisions.
+def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
+          tensorboard: bool | None = None, verbose: int = 0) -> TrainResult:
+    """Train MaskablePPO as ``config`` says (:class:`TrainConfig`) into ``out_dir``.
 
-    Args:
-        map: built-in name, ``.graph`` path or graph object.
-        n_robots, noise: the team size and sensor noise of the env.
-        timesteps: total decisions (summed over the ``n_envs`` parallel envs).
-        out_dir: the training directory (created).
-        seed: seeds the model and the envs (env k gets ``seed + k``).
-        n_envs: episodes stepped side by side; ``vec_env`` "patrol" (default:
-            :class:`agents.vec_env.PatrolVecEnv`, all of them in this process with one
-            observation buffer; the graph observation, a dict, falls back to "dummy"),
-            "dummy" (SB3's ``DummyVecEnv``, same process) or "subproc" (one process each; on
-            this 2-core machine use at most 2; a process round trip per decision costs more
-            than the decision).
-        env_options: further :class:`patrol_env.PatrolConfig` fields (``duration``, ``reward``,
-            ``reward_f_weight``, ``reward_consensus_bonus``, ``idleness_scale``, ...).
-        attribution, time_gamma, robot_id, average_reward: decision-view options
-            (:class:`agents.PatrolDecisionEnv`).  ``average_reward`` is on by default here: with
-            SB3's per-decision discount the plain idleness reward makes short, frequent moves
-            look cheap and training degrades (docs/agents.md).
-        ppo_kwargs: overrides of :data:`PPO_DEFAULTS` (MaskablePPO arguments).
-        checkpoint_every: save a checkpoint every this many timesteps (0: never).
-        progress: show a tqdm progress bar.
-        tensorboard: also write TensorBoard logs (None: when the package is installed).
-        init_model: continue training from this saved model instead of a fresh one.
-        max_seconds: stop early after this much wall time (the model so far is saved).
-        policy: "mlp" (flat observation) or "graph" (graph observation and the
-            message-passing :class:`agents.graph_policy.GraphPolicy`).
-        maps: train across maps and team sizes (graph policy): a list of maps or of
-            ``(map, n_robots)``, one drawn per episode (``map`` is then ignored for training;
-            it names the env saved as the evaluation default).  Needs ``max_vertices``.
-        max_vertices: the graph observation's padding size (default: the largest map's m).
-        metric: the episode metric shown on the progress bar and saved as the headline of
-            the run (see :data:`agents.evaluate.RANK_METRICS`).
-        view_options: further decision-view options (e.g. ``reward_sq_weight``), saved in
-            ``env_config.json`` with the others.
-        interval_target: hold the training episodes' average idleness at or below this many
-            seconds by dual ascent on ``reward_interval_weight`` (a Lagrangian relaxation of
-            "minimise the reward's cost subject to average idleness <= target"): after every
-            finished episode the weight becomes :func:`dual_update` of its value, the episode's
-            average idleness, the target and ``interval_step``, in every env.  The view options
-            must give a ``reward_interval_weight`` > 0 (the starting weight).  The weights
-            are saved in ``env_config.json`` (``dual``: one ``[avg_idleness, new weight]`` per
-            episode).
+    ``out_dir`` (created) gets ``model.zip``, ``train_config.json`` (``config``),
+    ``env_config.json`` (the resolved env and view options), checkpoints and logs (module
+    doc).  ``progress``: show a tqdm bar; ``tensorboard``: also write TensorBoard logs (None:
+    when the package is installed); ``verbose``: SB3's verbosity.  None of them changes what
+    is trained.
     """
+    if not isinstance(config, TrainConfig):
+        raise TypeError(f"train() takes a TrainConfig, got {type(config).__name__}: "
+                        f"train(TrainConfig(map=..., n_robots=..., timesteps=...), out_dir)")
     require_rl()
     import torch
     from sb3_contrib import MaskablePPO
     from stable_baselines3.common.logger import configure
 
-    if vec_env not in VEC_ENVS:
-        raise ValueError(f"vec_env={vec_env!r}: must be one of {VEC_ENVS}")
-    if timesteps < 1 or n_envs < 1:
-        raise ValueError("timesteps and n_envs must be >= 1")
+    c = config
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    if policy not in POLICIES:
-        raise ValueError(f"policy={policy!r}: must be one of {POLICIES}")
-    from agents.evaluate import check_metric
-
-    check_metric(metric)
-    entries = map_entries(maps, n_robots) if maps is not None else None
-    if entries is not None and policy != "graph":
-        raise ValueError("maps=[...] needs policy='graph' (the flat observation fits one map)")
-    env_opts = {"n_robots": n_robots, "noise": noise, **(env_options or {})}
-    if policy == "graph":
+    env_opts = {"n_robots": c.n_robots, "noise": c.noise, **c.env_options}
+    if c.policy == "graph":
+        max_vertices = c.max_vertices
         if max_vertices is None:
             from patrol_env.maps import resolve_map
 
             max_vertices = max(resolve_map(m).n_vertices
-                               for m, _ in (entries or [(map, n_robots)]))
+                               for m, _ in (c.maps or [(c.map, c.n_robots)]))
         env_opts.update(obs_mode="graph", max_vertices=int(max_vertices))
-    view_opts = {"attribution": attribution, "time_gamma": time_gamma, "robot_id": robot_id,
-                 "average_reward": average_reward, **(view_options or {})}
-    if entries is not None:
-        view_opts["maps"] = [(str(m) if not isinstance(m, str) else m, k) for m, k in entries]
+    view_opts: dict[str, Any] = {"attribution": c.attribution, "time_gamma": c.time_gamma,
+                                 "robot_id": c.robot_id, "average_reward": c.average_reward}
+    if c.reward_interval_weight > 0:
+        view_opts["reward_interval_weight"] = c.reward_interval_weight
+    saved_view = dict(view_opts)
+    if c.experimental.to_dict():
+        view_opts["experimental"] = c.experimental
+        saved_view["experimental"] = c.experimental.to_dict()
+    if c.maps is not None:
+        view_opts["maps"] = saved_view["maps"] = [list(e) for e in c.maps]
     dual = None
-    if interval_target is not None:
-        w0 = float(view_opts.get("reward_interval_weight", 0.0))
-        if not (isinstance(interval_target, (int, float)) and interval_target > 0
-                and interval_step > 0 and w0 > 0):
-            raise ValueError(f"interval_target={interval_target!r}, interval_step="
-                             f"{interval_step!r}: need a target > 0 s, a step > 0 and a starting "
-                             f"reward_interval_weight > 0 in view_options (got {w0})")
-        dual = {"target": float(interval_target), "step": float(interval_step), "weight": w0,
-                "history": []}
-    probe = PatrolDecisionEnv(map, **view_opts, **env_opts)  # validates everything up front
-    if entries is not None:  # every map must build (and give the same spaces)
-        for e in view_opts["maps"]:
+    if c.experimental.interval_target is not None:
+        dual = {"target": c.experimental.interval_target, "step": c.experimental.interval_step,
+                "weight": c.reward_interval_weight, "history": []}
+    probe = PatrolDecisionEnv(c.map, **view_opts, **env_opts)  # validates everything up front
+    if c.maps is not None:  # every map must build (and give the same spaces)
+        for e in c.maps:
             probe._env_for(tuple(e))
-    ppo = {**PPO_DEFAULTS, **(ppo_kwargs or {})}
-    if policy == "graph" and "policy_kwargs" not in (ppo_kwargs or {}):
+    ppo = {**PPO_DEFAULTS, **c.ppo}
+    if c.policy == "graph" and "policy_kwargs" not in c.ppo:
         ppo["policy_kwargs"] = GRAPH_POLICY_KWARGS
-    cfg = probe.config if entries is None else probe._env_for(tuple(view_opts["maps"][0])).config
-    meta = {"algorithm": "MaskablePPO", "policy": policy, "patrol_config": cfg.to_dict(),
-            "view": view_opts, "timesteps": int(timesteps), "seed": int(seed),
-            "n_envs": int(n_envs), "ppo": ppo, "metric": metric, "finished": False}
+    cfg = probe.config if c.maps is None else probe._env_for(tuple(c.maps[0])).config
+    meta = {"algorithm": "MaskablePPO", "policy": c.policy, "patrol_config": cfg.to_dict(),
+            "view": saved_view, "timesteps": c.timesteps, "seed": c.seed,
+            "n_envs": c.n_envs, "ppo": ppo, "metric": c.metric, "finished": False}
     if dual is not None:
         meta["dual"] = dual  # the same dict the callback updates
+    (out / TRAIN_CONFIG_FILE).write_text(c.to_json())
     config_path = out / META_FILE
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     probe.close()
 
-    venv = make_venv(map, env_opts, view_opts, n_envs, seed,
-                     "dummy" if vec_env == "patrol" and policy == "graph" else vec_env)
-    model = _load_init(init_model, venv, policy, seed, verbose, ppo) if init_model else None
+    venv = make_venv(c.map, env_opts, view_opts, c.n_envs, c.seed,
+                     "dummy" if c.vec_env == "patrol" and c.policy == "graph" else c.vec_env)
+    model = (_load_init(c.init_model, venv, c.policy, c.seed, verbose, ppo)
+             if c.init_model else None)
     if model is None:
-        if policy == "graph":
+        if c.policy == "graph":
             from agents.graph_policy import GraphPolicy
 
             policy_cls: Any = GraphPolicy
         else:
             policy_cls = "MlpPolicy"
-        model = MaskablePPO(policy_cls, venv, seed=seed, device="cpu", verbose=verbose, **ppo)
+        model = MaskablePPO(policy_cls, venv, seed=c.seed, device="cpu", verbose=verbose, **ppo)
     formats = ["csv"]
     if tensorboard or (tensorboard is None and _has_tensorboard()):
         formats.append("tensorboard")
     model.set_logger(configure(str(out / "logs"), formats))
     t0 = time.perf_counter()
-    cbs = _callbacks(int(timesteps), progress, int(checkpoint_every), n_envs,
-                     out / "checkpoints", max_seconds, metric, dual)
+    cbs = _callbacks(c.timesteps, progress, c.checkpoint_every, c.n_envs,
+                     out / "checkpoints", c.max_seconds, c.metric, dual)
     try:
-        model.learn(total_timesteps=int(timesteps), callback=cbs)
+        model.learn(total_timesteps=c.timesteps, callback=cbs)
     finally:
         venv.close()
     wall = time.perf_counter() - t0
@@ -370,7 +608,7 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
                 last_episode_metrics=last)
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     return TrainResult(str(out), str(model_path), str(config_path), int(model.num_timesteps), wall,
-                       last, metric)
+                       last, c.metric)
 
 
 def _load_init(path: str, venv, policy: str, seed: int, verbose: int, ppo: dict[str, Any]):

@@ -63,8 +63,8 @@ def main() -> None:
                    help="plain rewards (default: differential, minus the running reward rate)")
     p.add_argument("--gamma", type=float, default=0.99, help="PPO discount per decision")
     p.add_argument("--reward-sq-weight", type=float, default=0.0,
-                   help="decision-view term: minus this weight times the squared-idleness "
-                        "integral (agents.PatrolDecisionEnv reward_sq_weight)")
+                   help="experimental decision-view term: minus this weight times the "
+                        "squared-idleness integral (agents.ExperimentalReward sq_weight)")
     p.add_argument("--baselines", choices=("classic", "all"), default="classic")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--seeds", type=int, nargs="+", default=list(range(20)),
@@ -78,20 +78,21 @@ def main() -> None:
 
     import baselines
     from agents.evaluate import compare, comparison_table
-    from agents.train import train
+    from agents.train import TrainConfig, train
     from patrol_env.study.spec import REFERENCE
 
     ref = {**REFERENCE, "n_robots": args.robots}
     t0 = time.perf_counter()
     if not args.evaluate_only:
         env_options = {k: v for k, v in ref.items() if k != "n_robots"}
-        res = train(args.map, args.robots, args.timesteps, args.out, seed=args.seed,
-                    n_envs=args.n_envs, vec_env=args.vec_env, attribution=args.attribution,
-                    env_options={**env_options, "reward": args.reward},
-                    average_reward=not args.no_average_reward,
-                    view_options={"reward_sq_weight": args.reward_sq_weight},
-                    ppo_kwargs={"gamma": args.gamma}, max_seconds=args.minutes * 60.0,
-                    progress=not args.no_progress)
+        config = TrainConfig(
+            map=args.map, n_robots=args.robots, timesteps=args.timesteps, seed=args.seed,
+            n_envs=args.n_envs, vec_env=args.vec_env, attribution=args.attribution,
+            env_options={**env_options, "reward": args.reward},
+            average_reward=not args.no_average_reward,
+            experimental={"sq_weight": args.reward_sq_weight}, ppo={"gamma": args.gamma},
+            max_seconds=args.minutes * 60.0)
+        res = train(config, args.out, progress=not args.no_progress)
         print(f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
               f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}")
     every = list(baselines.ALGORITHMS if args.baselines == "all" else baselines.CLASSIC)

@@ -15,8 +15,9 @@ pytest.importorskip("sb3_contrib", reason="the RL extras (patrol_env[rl]) are no
 import baselines  # noqa: E402
 import patrol_env  # noqa: E402
 from agents import LearnedPolicy, PatrolDecisionEnv, load_policy  # noqa: E402
+from agents.decision_env import ExperimentalReward  # noqa: E402
 from agents.evaluate import compare, comparison_table, evaluate  # noqa: E402
-from agents.train import dual_update, train  # noqa: E402
+from agents.train import TrainConfig, TrainConfigError, dual_update, train  # noqa: E402
 from baselines import resolve_policy  # noqa: E402
 from patrol_env.cli import main as cli_main  # noqa: E402
 from tests.helpers import line_graph  # noqa: E402
@@ -30,8 +31,9 @@ SMALL_PPO = {"n_steps": 512, "batch_size": 128, "n_epochs": 4, "gamma": 0.95,
 def smoke_run(tmp_path_factory):
     """A 2048-decision run on the built-in ring with 2 robots and 2 envs."""
     out = tmp_path_factory.mktemp("smoke")
-    res = train("ring", 2, 2048, out, n_envs=2, env_options={"duration": 200.0},
-                ppo_kwargs=SMALL_PPO, checkpoint_every=1024, progress=False)
+    cfg = TrainConfig(map="ring", n_robots=2, timesteps=2048, n_envs=2,
+                      env_options={"duration": 200.0}, ppo=SMALL_PPO, checkpoint_every=1024)
+    res = train(cfg, out, progress=False)
     return res
 
 
@@ -153,10 +155,14 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
                      "--reward-interval-form", "continuous", "--out", str(first)]) == 0
     meta = json.loads((first / "env_config.json").read_text())
     assert meta["patrol_config"]["fidelity"] == "ros"
-    assert meta["view"]["reward_sq_weight"] == 0.5
-    assert meta["view"]["reward_visit_bonus"] == 30.0
+    assert meta["view"]["experimental"] == {"sq_weight": 0.5, "visit_bonus": 30.0,
+                                            "interval_form": "continuous"}
     assert meta["view"]["reward_interval_weight"] == 0.25
-    assert meta["view"]["reward_interval_form"] == "continuous"
+    saved = TrainConfig.load(first)
+    assert saved.experimental == ExperimentalReward(sq_weight=0.5, visit_bonus=30.0,
+                                                    interval_form="continuous")
+    assert (saved.map, saved.n_robots, saved.timesteps, saved.env_options["fidelity"]) == (
+        "ring", 2, 256, "ros")
     assert cli_main([*common, "--fidelity", "ros", "--init-model", str(first / "model.zip"),
                      "--seed", "1", "--out", str(second)]) == 0
     a = MaskablePPO.load(str(first / "model.zip"), device="cpu").policy.state_dict()
@@ -193,10 +199,11 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
     by dual_update, in order from the starting weight, and the envs use it (a weight of 0
     makes the interval term vanish; the set-up errors name what is missing)."""
     out = tmp_path / "dual"
-    train("office", 3, 1200, out, n_envs=2, progress=False, checkpoint_every=0,
-          env_options={"duration": 150.0},
-          view_options={"reward_interval_weight": 0.5, "reward_interval_form": "continuous"},
-          interval_target=20.0, interval_step=0.5)
+    cfg = TrainConfig(map="office", n_robots=3, timesteps=1200, n_envs=2, checkpoint_every=0,
+                      env_options={"duration": 150.0}, reward_interval_weight=0.5,
+                      experimental=ExperimentalReward(interval_form="continuous",
+                                                      interval_target=20.0, interval_step=0.5))
+    train(cfg, out, progress=False)
     dual = json.loads((out / "env_config.json").read_text())["dual"]
     assert dual["target"] == 20.0 and dual["step"] == 0.5 and len(dual["history"]) >= 4
     w = 0.5
@@ -204,10 +211,11 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
         w = dual_update(w, value, 20.0, 0.5)
         assert new == pytest.approx(w, abs=1e-5)
     assert dual["weight"] == pytest.approx(w, abs=1e-5)
-    with pytest.raises(ValueError, match="reward_interval_weight > 0"):
-        train("office", 3, 100, tmp_path / "bad", progress=False, interval_target=20.0)
+    with pytest.raises(TrainConfigError, match="reward_interval_weight > 0"):
+        TrainConfig(map="office", n_robots=3, experimental={"interval_target": 20.0})
     env = PatrolDecisionEnv("office", n_robots=3, duration=150.0, reward="none",
-                            reward_interval_weight=0.5, reward_interval_form="continuous")
+                            reward_interval_weight=0.5,
+                            experimental=ExperimentalReward(interval_form="continuous"))
     env.set_interval_weight(0.0)
     env.reset(seed=0)
     total = 0.0
@@ -224,9 +232,13 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
 def test_maskable_ppo_beats_rand_on_a_line(tmp_path):
     """On a 7-vertex line with dead ends, a short MaskablePPO run beats RAND's avg idleness."""
     g = line_graph([5.0] * 6)
-    res = train(g, 1, 8192, tmp_path, seed=0,
-                env_options={"duration": 600.0}, ppo_kwargs=SMALL_PPO, checkpoint_every=0,
-                progress=False)
+    from patrol_env.maps import save_graph
+
+    path = tmp_path / "line.graph"
+    save_graph(g, path)
+    res = train(TrainConfig(map=str(path), n_robots=1, timesteps=8192, seed=0,
+                            env_options={"duration": 600.0}, ppo=SMALL_PPO, checkpoint_every=0),
+                tmp_path / "run", progress=False)
     env = patrol_env.make(g, n_robots=1, duration=2000.0)
     ppo = [patrol_env.rollout(env, load_policy("ppo", res.out_dir), seed=s) for s in range(5)]
     rand = [patrol_env.rollout(env, baselines.make("RAND"), seed=s) for s in range(5)]
@@ -284,3 +296,74 @@ def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):
     out = capsys.readouterr().out
     assert "from the command line: duration" in out
     assert any(line.split() == ["time", "100"] for line in out.splitlines())
+
+
+def test_train_config_is_frozen_validated_and_round_trips():
+    """TrainConfig: JSON round trip to an equal config, frozen, and each bad value a
+    TrainConfigError naming the field (train() refuses anything else)."""
+    import dataclasses
+
+    cfg = TrainConfig(map="grid", n_robots=3, timesteps=500, env_options={
+        "duration": 150.0, "start_vertices": (0, 5, 9)}, policy="graph",
+        maps=["ring", ("grid", 4)], reward_interval_weight=0.5,
+        experimental={"interval_form": "linear"}, ppo={"policy_kwargs": {"net_arch": (8,)}})
+    assert cfg.maps == (("ring", 3), ("grid", 4))  # a bare map gets n_robots
+    assert cfg.experimental == ExperimentalReward(interval_form="linear")
+    back = TrainConfig.from_json(cfg.to_json())
+    assert back == cfg and back.to_dict() == cfg.to_dict()
+    assert back.env_options["start_vertices"] == [0, 5, 9]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.seed = 3
+    with pytest.raises(TypeError):
+        cfg.env_options["duration"] = 10.0  # read-only mapping
+    assert cfg.replace(seed=4).seed == 4 and cfg.seed == 0
+    bad = [({"timesteps": 0}, "timesteps"), ({"time_gamma": 0.0}, "time_gamma"),
+           ({"noise": 1.5}, "noise"), ({"vec_env": "threads"}, "vec_env"),
+           ({"maps": ["ring"]}, "maps"), ({"max_vertices": 40}, "max_vertices"),
+           ({"env_options": {"n_robots": 3}}, "set by TrainConfig.n_robots"),
+           ({"env_options": {"durration": 9.0}}, "did you mean 'duration'"),
+           ({"env_options": {"duration": -1.0}}, "duration"),
+           ({"experimental": {"sq_weight": -1}}, "sq_weight"),
+           ({"metric": "speed"}, "metric"), ({"map": ""}, "map"),
+           ({"ppo": {"lr": object()}}, "JSON-serialisable")]
+    for changes, match in bad:
+        with pytest.raises(TrainConfigError, match=match):
+            TrainConfig(**changes)
+    with pytest.raises(TrainConfigError, match="did you mean 'timesteps'"):
+        TrainConfig.from_dict({"time_steps": 100})
+    with pytest.raises(TypeError, match="takes a TrainConfig"):
+        train("ring", "out")
+
+
+def test_the_config_is_saved_beside_the_model(smoke_run):
+    """train_config.json beside the model is the TrainConfig the run was given."""
+    cfg = TrainConfig(map="ring", n_robots=2, timesteps=2048, n_envs=2,
+                      env_options={"duration": 200.0}, ppo=SMALL_PPO, checkpoint_every=1024)
+    assert (Path(smoke_run.out_dir) / "train_config.json").is_file()
+    assert TrainConfig.load(smoke_run.out_dir) == cfg
+    assert TrainConfig.load(smoke_run.model_path) == cfg
+
+
+@pytest.mark.parametrize("name", ["graph_cumberland_ft", "graph_cumberland_vs", "graph_ros"])
+def test_old_saved_training_configs_load(name):
+    """The committed models' env_config.json (saved before train_config.json) give their
+    TrainConfig: the graph policy, its padding, the view options, the maps of the multi-map
+    run, the interval weight of the visit-stats run; an old-style experimental term moves into
+    ExperimentalReward."""
+    cfg = TrainConfig.load(REPO / "examples" / "models" / name)
+    meta = json.loads((REPO / "examples" / "models" / name / "env_config.json").read_text())
+    assert cfg.policy == "graph" and cfg.max_vertices == 40 and cfg.average_reward
+    assert (cfg.n_robots, cfg.env_options["fidelity"], cfg.timesteps) == (8, "ros", 5_000_000)
+    assert cfg.reward_interval_weight == meta["view"].get("reward_interval_weight", 0.0)
+    assert cfg.experimental == ExperimentalReward()
+    assert cfg.ppo["policy_kwargs"] == {"features_extractor_kwargs": {"hidden": 32, "rounds": 3}}
+    if name == "graph_ros":
+        assert cfg.maps[0] == ("office", 8) and len(cfg.maps) == len(meta["view"]["maps"])
+    assert TrainConfig.from_json(cfg.to_json()) == cfg
+    old = {**meta, "view": {**meta["view"], "reward_sq_weight": 0.5,
+                            "reward_interval_form": "linear"}, "dual": {"target": 60.0,
+                                                                       "step": 0.5}}
+    exp = TrainConfig.from_saved_meta({**old, "view": {**old["view"],
+                                                       "reward_interval_weight": 0.7}})
+    assert exp.experimental == ExperimentalReward(sq_weight=0.5, interval_form="linear",
+                                                  interval_target=60.0, interval_step=0.5)

@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import agents
 import patrol_env
-from agents import PatrolDecisionEnv
+from agents import ExperimentalReward, PatrolDecisionEnv
 from tests.helpers import line_graph, star_graph
 
 OPTS = {"n_robots": 3, "duration": 300.0}
@@ -262,14 +262,14 @@ def test_bad_view_options_raise():
 
 
 def test_squared_idleness_term_integrates_the_squared_idleness_of_the_visit_log():
-    """reward_sq_weight: the episode's rewards sum to -w * n * integral of sum_v idleness^2
-    / (m * scale^3), the integral computed from the visit log (each gap of length g adds
+    """ExperimentalReward(sq_weight=w): the episode's rewards sum to -w * n * integral of
+    sum_v idleness^2 / (m * scale^3), the integral computed from the visit log (each gap of length g adds
     g^3 / 3)."""
     from agents.decision_env import squared_idleness_integral
 
     w = 2.0
-    env = PatrolDecisionEnv(star(), reward="none", reward_sq_weight=w, record_series=True,
-                            **OPTS)
+    env = PatrolDecisionEnv(star(), reward="none", experimental=ExperimentalReward(sq_weight=w),
+                            record_series=True, **OPTS)
     rec, _ = run_view(env)
     visits = np.asarray(env.par.record()["visits"], dtype=float).reshape(-1, 3)
     integral = 0.0
@@ -281,17 +281,20 @@ def test_squared_idleness_term_integrates_the_squared_idleness_of_the_visit_log(
     # one step by hand: last visits 0 and 0 at t0 = 10; vertex 1 visited at 15; t1 = 20
     got = squared_idleness_integral(np.zeros(2), np.array([0.0, 15.0]), 10.0, 20.0)
     assert got == pytest.approx((20 ** 3 - 10 ** 3) / 3 + (15 ** 3 - 10 ** 3) / 3 + 5 ** 3 / 3)
-    with pytest.raises(ValueError, match="reward_sq_weight"):
-        PatrolDecisionEnv(star(), reward_sq_weight=-1.0)
+    with pytest.raises(ValueError, match="sq_weight"):
+        PatrolDecisionEnv(star(), experimental={"sq_weight": -1.0})
+    with pytest.raises(TypeError, match=r"experimental=ExperimentalReward\(sq_weight"):
+        PatrolDecisionEnv(star(), reward_sq_weight=1.0)
 
 
 def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
-    """reward_visit_bonus=b: + b / (m * scale^2) per visit, a team term (every robot gets it).
-    By hand: one robot shuttles on a single 10 m edge (m = 2, scale 100, b = 100, so c =
+    """ExperimentalReward(visit_bonus=b): + b / (m * scale^2) per visit, a team term (every
+    robot gets it).  By hand: one robot shuttles on a single 10 m edge (m = 2, scale 100, b = 100, so c =
     0.005 per visit), reward "none", 35 s: it decides at 0, then at each arrival (a visit;
     about 12.6 s per leg with the graph fidelity's acceleration), so the served rewards are
     0 (first decision), then c per decision (the visit that ended the previous leg)."""
-    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_visit_bonus=100.0,
+    env = PatrolDecisionEnv(line_graph([10.0]), reward="none",
+                            experimental=ExperimentalReward(visit_bonus=100.0),
                             n_robots=1, duration=35.0, start_vertices=[0])
     rewards, times = shuttle(env)  # the other end of the edge each time
     c = 100.0 / (2 * 100.0 ** 2)
@@ -301,7 +304,8 @@ def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
     # a random episode with three robots on the star: the rewards sum to n * c * (visits
     # registered after t = 0), counted from the visit log
     b = 250.0
-    env = PatrolDecisionEnv(star(), reward="none", reward_visit_bonus=b, record_series=True,
+    env = PatrolDecisionEnv(star(), reward="none",
+                            experimental=ExperimentalReward(visit_bonus=b), record_series=True,
                             **OPTS)
     rec, _ = run_view(env)
     visits = np.asarray(env.par.record()["visits"], dtype=float).reshape(-1, 3)
@@ -309,8 +313,8 @@ def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
     assert later > 10
     total = sum(d["reward"] for d in rec)
     assert total == pytest.approx(3 * later * b / (env.m * 100.0 ** 2), rel=1e-12)
-    with pytest.raises(ValueError, match="reward_visit_bonus"):
-        PatrolDecisionEnv(star(), reward_visit_bonus=-1.0)
+    with pytest.raises(ValueError, match="visit_bonus"):
+        PatrolDecisionEnv(star(), experimental=ExperimentalReward(visit_bonus=-1.0))
 
 
 def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
@@ -347,7 +351,7 @@ def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
 
 
 def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
-    """reward_interval_form="continuous": minus w / (m s^2) times the integral of
+    """ExperimentalReward(interval_form="continuous"): minus w / (m s^2) times the integral of
     sum_v h_v(t), h_v = (S_v + t - last_v) / (c_v + 1).  By hand, the shuttle of the test above
     (same times t1..t6; vertex 0 visited at 0, t2, t4, t6; vertex 1 first at t1, then t3, t5):
     h_0 = t, t/2, t/3, t/4 after 0, t2, t4, t6 (its interval sum is its last visit time);
@@ -356,7 +360,8 @@ def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
     [t6, T]."""
     w, T = 2.0, 95.0
     env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
-                            reward_interval_form="continuous", n_robots=1, duration=T,
+                            experimental=ExperimentalReward(interval_form="continuous"),
+                            n_robots=1, duration=T,
                             start_vertices=[0])
     rewards, times = shuttle(env)
     assert len(times) == 7
@@ -377,25 +382,29 @@ def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
     assert rewards == pytest.approx([-c * d for d in expected], abs=1e-12)
     # a steady patrol: the sum is close to -n * w * T / s^2 times the average idleness
     env = PatrolDecisionEnv(star(), reward="none", reward_interval_weight=0.5,
-                            reward_interval_form="continuous", **OPTS)
+                            experimental=ExperimentalReward(interval_form="continuous"), **OPTS)
     rec, _ = run_view(env)
     s = env.par.summary()
     total = sum(d["reward"] for d in rec)
     exact = -3 * 0.5 * env.config.duration * s["avg_idleness"] / 100.0 ** 2
     assert total == pytest.approx(exact, rel=0.15) and total != pytest.approx(exact, rel=1e-6)
-    with pytest.raises(ValueError, match="reward_interval_form"):
-        PatrolDecisionEnv(star(), reward_interval_weight=1.0, reward_interval_form="uniform")
+    with pytest.raises(ValueError, match="interval_form"):
+        PatrolDecisionEnv(star(), reward_interval_weight=1.0,
+                          experimental={"interval_form": "uniform"})
+    with pytest.raises(ValueError, match="did you mean 'interval_form'"):
+        ExperimentalReward.from_dict({"interval_forms": "linear"})
 
 
 def test_linear_interval_term_pays_the_reference_interval_squared_per_revisit():
-    """reward_interval_form="linear": each visit that closes an interval of v pays
+    """ExperimentalReward(interval_form="linear"): each visit that closes an interval of v pays
     ``+ w / (m s^2) * g_v^2``.  The first episode has no reference, so g_v = t / c_v (c_v
     counting the interval just closed); at its end the reference becomes T / c_v per vertex
     (the shuttle of the tests above: vertex 0 closes 3 intervals, vertex 1 two), and the next
     episodes pay those.  With the same episode again, the average with weight 1/2 keeps it."""
     w, T = 2.0, 95.0
     env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
-                            reward_interval_form="linear", n_robots=1, duration=T,
+                            experimental=ExperimentalReward(interval_form="linear"),
+                            n_robots=1, duration=T,
                             start_vertices=[0])
     c = w / (2 * 100.0 ** 2)
     assert env.interval_reference() is None

@@ -16,7 +16,7 @@ import patrol_env  # noqa: E402
 from agents import load_policy  # noqa: E402
 from agents.evaluate import Results, compare, comparison_table  # noqa: E402
 from agents.graph_policy import GraphExtractor  # noqa: E402
-from agents.train import budget_fraction, train  # noqa: E402
+from agents.train import TrainConfig, budget_fraction, train  # noqa: E402
 
 SMALL = {"n_steps": 256, "batch_size": 128, "n_epochs": 2}
 
@@ -46,10 +46,11 @@ def test_extractor_is_equivariant_to_vertex_relabelling():
 def graph_run(tmp_path_factory):
     """A brief graph-policy run on two small maps with two team sizes, random starts."""
     out = tmp_path_factory.mktemp("graph")
-    return train("ring", 2, 1024, out, env_options={"duration": 150.0,
-                                                     "start_vertices": "random"},
-                 ppo_kwargs=SMALL, checkpoint_every=0, progress=False, policy="graph",
-                 maps=[("ring", 2), ("grid", 3)], max_vertices=30)
+    cfg = TrainConfig(map="ring", n_robots=2, timesteps=1024,
+                      env_options={"duration": 150.0, "start_vertices": "random"}, ppo=SMALL,
+                      checkpoint_every=0, policy="graph", maps=[("ring", 2), ("grid", 3)],
+                      max_vertices=30)
+    return train(cfg, out, progress=False)
 
 
 def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):

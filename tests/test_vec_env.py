@@ -61,7 +61,7 @@ def test_train_uses_it_and_learns_what_dummy_vec_env_learns(tmp_path):
     pytest.importorskip("sb3_contrib")
     import torch
 
-    from agents.train import make_venv, train
+    from agents.train import TrainConfig, make_venv, train
 
     venv = make_venv("ring", {"n_robots": 2, "duration": 60.0}, {}, 2, 0)
     assert isinstance(venv.venv, PatrolVecEnv)
@@ -69,9 +69,9 @@ def test_train_uses_it_and_learns_what_dummy_vec_env_learns(tmp_path):
     small = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "policy_kwargs": {"net_arch": [16]}}
     runs = {}
     for kind in ("patrol", "dummy"):
-        res = train("ring", 2, 256, tmp_path / kind, n_envs=2, vec_env=kind,
-                    env_options={"duration": 60.0}, ppo_kwargs=small, checkpoint_every=0,
-                    progress=False, tensorboard=False)
+        cfg = TrainConfig(map="ring", n_robots=2, timesteps=256, n_envs=2, vec_env=kind,
+                          env_options={"duration": 60.0}, ppo=small, checkpoint_every=0)
+        res = train(cfg, tmp_path / kind, progress=False, tensorboard=False)
         assert res.timesteps == 256
         runs[kind] = res
     import sb3_contrib
@@ -83,4 +83,4 @@ def test_train_uses_it_and_learns_what_dummy_vec_env_learns(tmp_path):
     assert "rollout/ep_rew_mean" in logs[0].splitlines()[0]
     assert runs["patrol"].last_metrics == runs["dummy"].last_metrics != {}
     with pytest.raises(ValueError, match="vec_env"):
-        train("ring", 2, 64, tmp_path / "bad", vec_env="threads", progress=False)
+        TrainConfig(map="ring", n_robots=2, timesteps=64, vec_env="threads")
