@@ -335,6 +335,14 @@ def test_train_config_is_frozen_validated_and_round_trips():
         train("ring", "out")
 
 
+def test_cli_train_reports_a_bad_config(tmp_path, capsys):
+    """patrol-env train checks its TrainConfig before anything runs: exit 2, the field named."""
+    assert cli_main(["train", "--map", "ring", "--timesteps", "0", "--out",
+                     str(tmp_path / "x")]) == 2
+    assert "TrainConfig.timesteps = 0" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
 def test_the_config_is_saved_beside_the_model(smoke_run):
     """train_config.json beside the model is the TrainConfig the run was given."""
     cfg = TrainConfig(map="ring", n_robots=2, timesteps=2048, n_envs=2,
