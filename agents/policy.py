@@ -24,6 +24,7 @@ from gymnasium import spaces
 from agents.decision_env import patch_intentions
 from baselines.base import keep_going, policy_rng
 from patrol_env.graph_obs import NODE_FEATURES, VISIT_STAT_FEATURES, patch_graph_intentions
+from patrol_env.maps import portable_map_spec, saved_map_spec
 
 AgentID = str
 MODEL_FILE = "model.zip"
@@ -57,9 +58,33 @@ def model_paths(path: str | Path) -> tuple[Path, Path]:
 
 
 def read_meta(path: str | Path) -> dict[str, Any]:
-    """The training metadata saved beside a model (``{}`` when there is none)."""
+    """The training metadata saved beside a model (``{}`` when there is none); map paths saved
+    relative to the model's folder come back as paths from the working folder."""
     _, meta = model_paths(path)
-    return json.loads(meta.read_text()) if meta.is_file() else {}
+    if not meta.is_file():
+        return {}
+    data = json.loads(meta.read_text())
+    return _with_maps(data, lambda spec: saved_map_spec(spec, meta.parent))
+
+
+def portable_meta(meta: dict[str, Any], base: str | Path) -> dict[str, Any]:
+    """``meta`` with its map specs (``patrol_config.map``, ``view.maps``) in the form to save
+    beside a model in folder ``base``: map names, or paths relative to ``base``
+    (:func:`patrol_env.maps.portable_map_spec`), so the model works from any folder."""
+    return _with_maps(meta, lambda spec: portable_map_spec(spec, base))
+
+
+def _with_maps(meta: dict[str, Any], fn) -> dict[str, Any]:
+    """A shallow copy of ``meta`` with ``fn`` applied to every map spec string in it."""
+    out = dict(meta)
+    cfg = out.get("patrol_config")
+    if isinstance(cfg, dict) and isinstance(cfg.get("map"), str):
+        out["patrol_config"] = {**cfg, "map": fn(cfg["map"])}
+    view = out.get("view")
+    if isinstance(view, dict) and isinstance(view.get("maps"), list):
+        out["view"] = {**view, "maps": [[fn(e[0]), *e[1:]] if isinstance(e, (list, tuple)) and e
+                                        and isinstance(e[0], str) else e for e in view["maps"]]}
+    return out
 
 
 class LearnedPolicy:

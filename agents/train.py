@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.decision_env import PatrolDecisionEnv
-from agents.policy import META_FILE, MODEL_FILE, require_rl
+from agents.policy import META_FILE, MODEL_FILE, portable_meta, require_rl
 
 #: MaskablePPO settings used unless overridden with ``ppo_kwargs`` (``gamma`` is per decision
 #: of the chain, not per simulated second: see docs/agents.md on the choice of reward)
@@ -331,9 +331,10 @@ def train(map: Any, n_robots: int, timesteps: int, out_dir: str | Path, noise: f
     if policy == "graph" and "policy_kwargs" not in (ppo_kwargs or {}):
         ppo["policy_kwargs"] = GRAPH_POLICY_KWARGS
     cfg = probe.config if entries is None else probe._env_for(tuple(view_opts["maps"][0])).config
-    meta = {"algorithm": "MaskablePPO", "policy": policy, "patrol_config": cfg.to_dict(),
-            "view": view_opts, "timesteps": int(timesteps), "seed": int(seed),
-            "n_envs": int(n_envs), "ppo": ppo, "metric": metric, "finished": False}
+    meta = portable_meta({"algorithm": "MaskablePPO", "policy": policy,
+                          "patrol_config": cfg.to_dict(), "view": view_opts,
+                          "timesteps": int(timesteps), "seed": int(seed), "n_envs": int(n_envs),
+                          "ppo": ppo, "metric": metric, "finished": False}, out)
     if dual is not None:
         meta["dual"] = dual  # the same dict the callback updates
     config_path = out / META_FILE

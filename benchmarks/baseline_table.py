@@ -14,7 +14,7 @@ import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-DEFAULT_MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 
 
 def one(job: tuple[str, str, float, int, str | None]) -> dict:

@@ -28,7 +28,7 @@ import numpy as np
 
 import patrol_env
 
-DEFAULT_MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 
 
 def env_episode(env, seed: int) -> tuple[float, int]:
@@ -101,9 +101,6 @@ def main() -> None:
                     help="make(info_metrics=...): team metrics in every step's infos or at the "
                          "end only")
     args = ap.parse_args()
-    if not Path(args.map).exists() and args.map not in patrol_env.BUILTIN_MAPS:
-        raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
-                         "../shared/maps/patrolling_sim)")
     fids = [f.strip() for f in args.fidelity.split(",") if f.strip()]
     # info_metrics only when not the default, so the script also runs on checkouts older
     # than the option (before/after comparisons with PYTHONPATH=CHECKOUT)

@@ -20,7 +20,6 @@ import argparse
 import cProfile
 import pstats
 import time
-from pathlib import Path
 
 import gymnasium
 import numpy as np
@@ -28,8 +27,7 @@ import numpy as np
 import agents
 import patrol_env
 
-DEFAULT_MAP = (Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
-               / "cumberland.graph")
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 
 
 def run_view(env, episodes: int) -> int:

@@ -17,7 +17,7 @@ import numpy as np
 
 import patrol_env
 
-DEFAULT_MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 
 
 def episode(env, seed: int) -> None:

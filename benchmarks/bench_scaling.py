@@ -4,7 +4,7 @@ For each map and team size, one random-neighbour episode is timed on the simulat
 (``core``) and through the full ``env.step`` (``step``: observations, infos, rewards), and
 the cost is given per robot-second of simulated time (wall seconds / (robots x duration)),
 so a flat column means cost linear in team size.  Maps: broughton (163 vertices, from
-``../shared/maps/patrolling_sim``) and the built-in 20 x 20 ``grid`` (400 vertices).
+the packaged patrolling_sim maps) and the built-in 20 x 20 ``grid`` (400 vertices).
 
     python benchmarks/bench_scaling.py [--robots 8,16,32,64,128] [--duration 600]
                                        [--repeats 3] [--fidelity graph] [--code PATH ...]
@@ -25,8 +25,10 @@ import sys
 import time
 from pathlib import Path
 
+from patrol_env.maps import PACKAGED_MAP_DIR
+
 HERE = Path(__file__).resolve()
-BROUGHTON = HERE.parents[1].parent / "shared/maps/patrolling_sim/broughton.graph"
+BROUGHTON = PACKAGED_MAP_DIR / "broughton.graph"
 
 
 def _maps() -> dict[str, tuple[str, dict]]:

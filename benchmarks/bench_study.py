@@ -27,13 +27,13 @@ sys.path.insert(0, str(ROOT))
 from patrol_env.study import StudySpec, load_results, preset, run_study  # noqa: E402
 from patrol_env.study.spec import available_algorithms  # noqa: E402
 
-DEFAULT_MAP = ROOT.parent / "shared" / "maps" / "patrolling_sim" / "cumberland.graph"
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 TARGET_S = 60.0  # issue 12: the 800 runs on 2 workers
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--map", default=str(DEFAULT_MAP), help="cumberland.graph path")
+    p.add_argument("--map", default=str(DEFAULT_MAP), help="map name or .graph path")
     p.add_argument("--subset", type=int, help="run only the first N jobs and extrapolate")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--db", help="results database (default: a temporary file)")

@@ -22,7 +22,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-DEFAULT_MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 NOISE = (0.0, 0.05, 0.10, 0.20)
 #: the variants: config overrides on top of the reference study
 VARIANTS = {

@@ -18,7 +18,7 @@ numpy scalars and 0-d arrays, out-of-range ints) in both ``invalid_action`` mode
 step must leave the state unchanged and a retry with valid actions must work.
 
     python benchmarks/fuzz.py [--cases 10000] [--surface all|maps|config|actions]
-                              [--maps-dir ../shared/maps/patrolling_sim] [--timeout 5] [--seed 0]
+                              [--maps-dir DIR] [--timeout 5] [--seed 0]
 """
 
 from __future__ import annotations
@@ -40,10 +40,10 @@ import numpy as np
 import patrol_env
 from patrol_env.config import PRESET_FIELDS, ConfigError, PatrolConfig, UnknownOptionError
 from patrol_env.env import ActionError
-from patrol_env.maps import MapError, builtin_map, load_graph
+from patrol_env.maps import PACKAGED_MAP_DIR, MapError, builtin_map, load_graph
 
 OWN = (MapError, ConfigError, UnknownOptionError, ActionError)
-DEFAULT_MAPS = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim"
+DEFAULT_MAPS = PACKAGED_MAP_DIR
 
 
 class Hang(Exception):

@@ -2,8 +2,8 @@
 
     python examples/compare_baselines.py [MAP] [--seeds 5] [--noise 0.1]
 
-MAP is a built-in name (default "office") or a patrolling_sim .graph path, e.g.
-../shared/maps/patrolling_sim/cumberland.graph.
+MAP is a built-in name (default "office"), a packaged patrolling_sim map name (e.g.
+"cumberland") or a .graph path.
 """
 
 from __future__ import annotations

@@ -18,8 +18,7 @@ evaluation; only validation seeds are read.
 Example (cumberland at the reference settings; validation seeds 100-109, the final evaluation
 uses 0-19)::
 
-    M=../shared/maps/patrolling_sim
-    python examples/select_checkpoint.py runs/graph_cumberland_vs --map $M/cumberland.graph \\
+    python examples/select_checkpoint.py runs/graph_cumberland_vs --map cumberland \\
         --robots 8 --fidelity ros --start-vertices 30 0 12 22 33 4 26 6 --anomalies 30 \\
         --duration 3600 --seeds 100-109
 """

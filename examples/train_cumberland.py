@@ -20,10 +20,8 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
-DEFAULT_MAP = (Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
-               / "cumberland.graph")
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 
 
 def _mean(summaries: list[dict], key: str) -> float:
@@ -50,7 +48,7 @@ def verdicts(results: dict, noisy: dict) -> list[str]:
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("map", nargs="?", default=str(DEFAULT_MAP), help="a .graph file")
+    p.add_argument("map", nargs="?", default=str(DEFAULT_MAP), help="map name or .graph file")
     p.add_argument("--robots", type=int, default=8)
     p.add_argument("--timesteps", type=int, default=5_000_000)
     p.add_argument("--minutes", type=float, default=20.0, help="wall-time budget of training")
@@ -73,8 +71,6 @@ def main() -> None:
     p.add_argument("--evaluate-only", action="store_true", help="evaluate the model in --out")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args()
-    if not Path(args.map).is_file():
-        raise SystemExit(f"map {args.map} not found (pass the path of cumberland.graph)")
 
     import baselines
     from agents.evaluate import compare, comparison_table

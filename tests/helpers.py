@@ -1,30 +1,23 @@
-"""Shared helpers for the tests: small hand-made graphs and the shared map folder."""
+"""Shared helpers for the tests: small hand-made graphs and the packaged patrolling_sim maps."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import networkx as nx
-import pytest
 
-from patrol_env.maps import from_networkx
+from patrol_env.maps import PACKAGED_MAP_DIR, from_networkx
 
-#: the shared maps: ``../shared/maps/patrolling_sim`` beside the project, or the first entry of
-#: ``PATROL_ENV_MAPS`` when set (e.g. for a git worktree elsewhere)
-MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
-if os.environ.get("PATROL_ENV_MAPS"):
-    MAPS_DIR = Path(os.environ["PATROL_ENV_MAPS"].split(os.pathsep)[0])
-NO_MAPS = f"patrolling_sim reference maps not found at {MAPS_DIR}"
-#: every shared .graph file (empty when the folder is absent: parametrized tests then skip)
-GRAPH_FILES = sorted(MAPS_DIR.glob("*.graph")) if MAPS_DIR.is_dir() else []
+#: the patrolling_sim maps installed with the package (the tests never depend on ../shared)
+MAPS_DIR = PACKAGED_MAP_DIR
+#: every packaged .graph file
+GRAPH_FILES = sorted(MAPS_DIR.glob("*.graph"))
 
 
-def shared_map(name: str) -> Path:
-    """Path of a patrolling_sim map in ../shared, or skip the test with the reason."""
+def patrolling_sim_map(name: str) -> Path:
+    """Path of a packaged patrolling_sim map (AssertionError when the package lacks it)."""
     p = MAPS_DIR / f"{name}.graph"
-    if not p.is_file():
-        pytest.skip(f"patrolling_sim map {p} not present (../shared/maps/patrolling_sim)")
+    assert p.is_file(), f"patrolling_sim map {name!r} is not packaged ({MAPS_DIR})"
     return p
 
 

@@ -8,7 +8,7 @@ import pytest
 import patrol_env
 from baselines.auction import DynamicTaskAssignmentAuction, int16_field
 from baselines.auction_events import ARRIVAL
-from tests.helpers import shared_map
+from tests.helpers import patrolling_sim_map
 from tests.test_task_assignment import line, start
 
 INF = float("inf")
@@ -212,7 +212,7 @@ def test_departure_wait_follows_the_reference_timeline():
 def test_goal_stays_valid_over_an_episode():
     """A cumberland episode: every goal is another vertex (the env raises otherwise), the records
     diverge between robots, and every vertex is some robot's task."""
-    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any",
+    env = patrol_env.make(patrolling_sim_map("cumberland"), n_robots=8, action_mode="any",
                           duration=600.0)
     pol = DynamicTaskAssignmentAuction()
     patrol_env.rollout(env, pol, seed=0)
@@ -331,7 +331,7 @@ def test_delivery_follows_the_fidelity():
         assert (pol.timeline is not None) is on
     with pytest.raises(ValueError, match="delivery"):
         start(LINE5, [0], DynamicTaskAssignmentAuction(delivery="instant"))
-    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any",
+    env = patrol_env.make(patrolling_sim_map("cumberland"), n_robots=8, action_mode="any",
                           duration=300.0, fidelity="ros")
     pol = DynamicTaskAssignmentAuction()
     s = patrol_env.rollout(env, pol, seed=0)

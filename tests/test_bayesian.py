@@ -20,7 +20,7 @@ from baselines.bayesian import (
     sebs_factor,
 )
 from patrol_env.maps import from_networkx
-from tests.helpers import shared_map
+from tests.helpers import patrolling_sim_map
 
 
 def graph(edges: dict[tuple[int, int], float], name: str = "hand", upm: float = 1.0,
@@ -356,7 +356,7 @@ def test_same_seed_same_episode(name):
 
 @pytest.fixture(scope="module")
 def cumberland_runs():
-    path = shared_map("cumberland")
+    path = patrolling_sim_map("cumberland")
     out = {}
     for name in ALGOS:
         env = patrol_env.make(str(path), n_robots=8, duration=3600.0)

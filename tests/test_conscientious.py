@@ -7,7 +7,6 @@ adds the 0.2 s decision delay, a reversal costs pi s of turning and a straight p
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import networkx as nx
 import numpy as np
@@ -20,9 +19,9 @@ from baselines.conscientious import (
     HeuristicConscientiousReactive,
     HeuristicPathfinderCC,
 )
+from tests.helpers import patrolling_sim_map
 
-MAPS_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "maps" / "patrolling_sim"
-CUMBERLAND = MAPS_DIR / "cumberland.graph"
+CUMBERLAND = patrolling_sim_map("cumberland")
 FAMILY = sorted(k for k, v in baselines.ALGORITHMS.items()
                 if v.startswith("baselines.conscientious:"))
 PI = math.pi
@@ -330,8 +329,6 @@ def test_same_seed_gives_identical_summaries(name):
 @pytest.mark.parametrize("name", FAMILY)
 def test_cumberland_episode_visits_every_vertex(name):
     """A 3600 s cumberland episode with 8 robots (default starts) visits every vertex."""
-    if not CUMBERLAND.is_file():
-        pytest.skip(f"patrolling_sim cumberland map not found at {CUMBERLAND}")
     env = patrol_env.make(str(CUMBERLAND), start_jitter=0.0, decision_delay=0.2, n_robots=8)
     assert env.unwrapped.view.start_vertex == (30, 0, 12, 22, 33, 4, 26, 6)
     out = patrol_env.rollout(env, baselines.make(name), seed=0)

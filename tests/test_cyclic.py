@@ -19,7 +19,7 @@ from baselines.cyclic import (
     validate_route,
 )
 from patrol_env.maps import BUILTIN_MAPS, from_networkx, load_graph
-from tests.helpers import GRAPH_FILES, MAPS_DIR, NO_MAPS
+from tests.helpers import GRAPH_FILES, MAPS_DIR
 
 CUMBERLAND = MAPS_DIR / "cumberland.graph"
 CUMBERLAND_STARTS = [30, 0, 12, 22, 33, 4, 26, 6]
@@ -51,8 +51,6 @@ def _corridor(m: int):
 
 
 def _cumberland():
-    if not CUMBERLAND.is_file():
-        pytest.skip(NO_MAPS)
     return load_graph(CUMBERLAND)
 
 
@@ -171,7 +169,6 @@ def test_bad_parameter_is_rejected():
 # -- every map ---------------------------------------------------------------------------------
 
 
-@pytest.mark.skipif(not GRAPH_FILES, reason=NO_MAPS)
 @pytest.mark.filterwarnings("ignore::patrol_env.maps.MapWarning")
 @pytest.mark.parametrize("path", GRAPH_FILES, ids=lambda p: p.stem)
 def test_route_is_valid_on_every_patrolling_sim_map(path):

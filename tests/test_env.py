@@ -10,7 +10,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test, render_test
 
 import patrol_env
-from tests.helpers import line_graph, shared_map
+from tests.helpers import line_graph, patrolling_sim_map
 
 
 def small_env(**kw):
@@ -216,7 +216,7 @@ def test_misspelt_option_raises():
 
 def test_cumberland_start_vertices_and_episode():
     """Cumberland with 8 robots starts at 30, 0, 12, 22, 33, 4, 26, 6 and runs to 3600 s."""
-    env = patrol_env.make(shared_map("cumberland"), anomalies=(30,))
+    env = patrol_env.make(patrolling_sim_map("cumberland"), anomalies=(30,))
     assert env.unwrapped.sim.start_vertices == (30, 0, 12, 22, 33, 4, 26, 6)
     random_rollout(env, seed=0)
     s = env.unwrapped.summary()

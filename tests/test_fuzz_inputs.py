@@ -190,8 +190,8 @@ def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, ac
 
 # ---- the long fuzz script stays runnable -------------------------------------------------------
 def test_fuzz_script_small_run_counts_no_bugs(capsys):
-    """benchmarks/fuzz.py with 40 cases per surface (config and actions; maps when the shared
-    maps are present): it prints one count line per surface and exits 0 (no foreign crash, hang
+    """benchmarks/fuzz.py with 40 cases per surface (config, actions, and maps on the packaged
+    patrolling_sim maps): it prints one count line per surface and exits 0 (no foreign crash, hang
     or silent coercion)."""
     import importlib.util
     from pathlib import Path
@@ -202,7 +202,7 @@ def test_fuzz_script_small_run_counts_no_bugs(capsys):
     spec = importlib.util.spec_from_file_location("patrol_fuzz", path)
     fuzz = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(fuzz)
-    surfaces = ["config", "actions"] + (["maps"] if list(MAPS_DIR.glob("*.graph")) else [])
+    surfaces = ["config", "actions", "maps"]
     for s in surfaces:
         assert fuzz.main(["--cases", "40", "--surface", s, "--maps-dir", str(MAPS_DIR)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()

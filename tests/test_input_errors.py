@@ -24,7 +24,7 @@ from patrol_env.maps import (
     resolve_map,
     save_graph,
 )
-from tests.helpers import line_graph, shared_map
+from tests.helpers import line_graph, patrolling_sim_map
 
 GOOD = """3 100 100 0.1 0 0
 0 10 10 2 1 E 10 2 N 10
@@ -85,7 +85,7 @@ def test_initial_poses_take_ascii_decimals_only(tmp_path, token):
 
 
 def test_real_maps_still_load():
-    g = load_graph(shared_map("cumberland"))
+    g = load_graph(patrolling_sim_map("cumberland"))
     assert (g.n_vertices, g.n_edges, g.meta["width_px"]) == (40, 44, 688)
 
 
@@ -281,7 +281,11 @@ def test_names_resolve_on_the_search_path(map_folder):
     assert resolve_map("office").meta["builtin"] == "office"  # built-in names keep priority
 
 
-def test_default_folder_is_relative_to_the_working_folder(tmp_path, monkeypatch):
+def test_default_folder_is_the_packaged_maps_not_the_working_folder(tmp_path, monkeypatch):
+    """Without PATROL_ENV_MAPS a name is looked up in the packaged maps only: a ``../shared``
+    beside the working folder is not searched."""
+    from patrol_env.maps import PACKAGED_MAP_DIR
+
     work = tmp_path / "project"
     shared = tmp_path / "shared" / "maps" / "patrolling_sim"
     work.mkdir()
@@ -289,7 +293,9 @@ def test_default_folder_is_relative_to_the_working_folder(tmp_path, monkeypatch)
     save_graph(builtin_map("ring", n=5), shared / "pentagon.graph")
     monkeypatch.delenv("PATROL_ENV_MAPS", raising=False)
     monkeypatch.chdir(work)
-    assert resolve_map("pentagon").n_vertices == 5
+    with pytest.raises(MapError, match="pentagon"):
+        resolve_map("pentagon")
+    assert resolve_map("cumberland").meta["source"] == str(PACKAGED_MAP_DIR / "cumberland.graph")
 
 
 def test_near_misses_get_suggestions(map_folder):

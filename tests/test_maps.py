@@ -30,12 +30,10 @@ from patrol_env.maps import (
     start_vertices_from_poses,
     to_networkx,
 )
-from tests.helpers import GRAPH_FILES, MAPS_DIR, NO_MAPS
+from tests.helpers import GRAPH_FILES, MAPS_DIR
 
 
 def _maps_dir() -> Path:
-    if not MAPS_DIR.is_dir():
-        pytest.skip(NO_MAPS)
     return MAPS_DIR
 
 
@@ -63,13 +61,9 @@ def _graph(pos, edges, name="hand") -> PatrolGraph:
 # ---------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(
-    "path",
-    GRAPH_FILES or [pytest.param(None, marks=pytest.mark.skip(reason=NO_MAPS))],
-    ids=lambda p: p.name if p else "no-maps",
-)
+@pytest.mark.parametrize("path", GRAPH_FILES, ids=lambda p: p.name)
 def test_every_reference_graph_loads(path):
-    """Every .graph file in the shared folder loads into a connected, validated graph."""
+    """Every packaged .graph file loads into a connected, validated graph."""
     g = _load_quiet(path)
     assert g.name == path.stem
     assert g.n_vertices == int(path.read_text().split()[0])

@@ -15,7 +15,7 @@ from patrol_env.study import StudyError, StudySpec, load_results, load_toml, run
 from patrol_env.study import runner as runner_mod
 from patrol_env.study.runner import compact_series, run_job
 from patrol_env.study.spec import available_algorithms
-from tests.helpers import shared_map
+from tests.helpers import patrolling_sim_map
 
 SHORT = {"duration": 300.0, "n_robots": 4}
 
@@ -66,7 +66,7 @@ def test_job_id_ignores_int_float_spelling():
 
 def test_job_id_identifies_a_map_file_by_content(tmp_path):
     """A copy of a .graph file under another path yields the same job id."""
-    src = shared_map("cumberland")
+    src = patrolling_sim_map("cumberland")
     dst = tmp_path / "copy.graph"
     shutil.copy(src, dst)
     cfg = {"anomalies": (30,), "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6)}
@@ -265,7 +265,7 @@ def test_cli_study_runs_and_rejects_bad_input(tmp_path, capsys):
 
 def test_cli_reference_preset_dry_run(capsys):
     """The reference preset on cumberland expands to 10 x 4 x 20 = 800 jobs."""
-    path = shared_map("cumberland")
+    path = patrolling_sim_map("cumberland")
     assert cli_main(["study", "--preset", "reference", "--map", str(path), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert f"{len(baselines.CLASSIC) * 4 * 20} jobs" in out

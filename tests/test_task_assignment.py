@@ -11,7 +11,7 @@ import baselines
 import patrol_env
 from baselines.auction import DynamicTaskAssignmentAuction
 from baselines.task_assignment import DynamicTaskAssignmentGreedy
-from tests.helpers import shared_map
+from tests.helpers import patrolling_sim_map
 
 
 def hand_graph(pos: dict[int, tuple[float, float]], edges: dict[tuple[int, int], float]):
@@ -169,7 +169,7 @@ def test_determinism(name):
 @pytest.mark.parametrize("name", ["DTAG", "DTAP"])
 def test_cumberland_episode_visits_every_vertex(name):
     """A 3600 s cumberland episode with 8 robots visits every vertex at least twice."""
-    env = patrol_env.make(shared_map("cumberland"), n_robots=8, action_mode="any")
+    env = patrol_env.make(patrolling_sim_map("cumberland"), n_robots=8, action_mode="any")
     out = patrol_env.rollout(env, baselines.make(name), seed=0)
     assert out["complete_cycles"] >= 2
     assert None not in out["vertex_mean_interval"]

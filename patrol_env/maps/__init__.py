@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -30,6 +31,8 @@ if TYPE_CHECKING:
 __all__ = [
     "BUILTIN_MAPS",
     "DEFAULT_MAP",
+    "PACKAGED_MAPS",
+    "PACKAGED_MAP_DIR",
     "MapError",
     "MapWarning",
     "PatrolGraph",
@@ -39,9 +42,11 @@ __all__ = [
     "locate_map",
     "map_search_path",
     "nearest_vertex",
+    "portable_map_spec",
     "read_initial_poses",
     "resolve_map",
     "save_graph",
+    "saved_map_spec",
     "start_vertices_from_poses",
     "to_networkx",
 ]
@@ -49,15 +54,58 @@ __all__ = [
 
 #: environment variable: folders searched for ``NAME.graph`` (os.pathsep-separated)
 MAPS_ENV = "PATROL_ENV_MAPS"
-#: searched after ``PATROL_ENV_MAPS``, relative to the working folder
-DEFAULT_MAP_DIR = Path("..") / "shared" / "maps" / "patrolling_sim"
+#: the patrolling_sim maps installed with the package (``.graph`` files and
+#: ``params/initial_poses.txt``; licence in ``LICENSE`` there), searched after ``PATROL_ENV_MAPS``
+PACKAGED_MAP_DIR = Path(__file__).resolve().parent / "data" / "patrolling_sim"
+#: the names of the packaged maps
+PACKAGED_MAPS: tuple[str, ...] = tuple(sorted(p.stem for p in PACKAGED_MAP_DIR.glob("*.graph")))
 
 
 def map_search_path() -> list[Path]:
     """Folders searched for a map name: each entry of ``PATROL_ENV_MAPS`` (os.pathsep-separated,
-    in order), then ``../shared/maps/patrolling_sim`` relative to the working folder."""
+    in order), then the maps installed with the package (:data:`PACKAGED_MAP_DIR`)."""
     dirs = [Path(d) for d in os.environ.get(MAPS_ENV, "").split(os.pathsep) if d.strip()]
-    return dirs + [DEFAULT_MAP_DIR]
+    return dirs + [PACKAGED_MAP_DIR]
+
+
+def _by_name(fname: str) -> Path | None:
+    for d in map_search_path():
+        cand = d / fname
+        if cand.is_file():
+            return cand
+    return None
+
+
+def portable_map_spec(spec: str | Path, base: str | Path | None = None) -> str:
+    """The form of a map spec to store in a saved config: the map's name when the name finds the
+    same file (a built-in, packaged or ``PATROL_ENV_MAPS`` map), else the path relative to
+    ``base`` (a model's folder) when the file lies inside it, else the absolute path."""
+    text = str(spec)
+    if text in BUILTIN_MAPS:
+        return text
+    try:
+        path = locate_map(text).resolve()
+    except MapError:
+        return text
+    found = _by_name(path.name)
+    if found is not None and found.resolve() == path:
+        return path.stem
+    if base is not None:
+        try:
+            return path.relative_to(Path(base).resolve()).as_posix()
+        except ValueError:
+            pass
+    return str(path)
+
+
+def saved_map_spec(spec: str, base: str | Path) -> str:
+    """A map spec read from a saved config beside ``base`` (a model's folder): a relative path
+    that names a file inside ``base`` becomes that file's path; anything else is kept (a name,
+    or an old saved ``.../patrolling_sim/NAME.graph`` that :func:`locate_map` finds by name)."""
+    p = Path(spec)
+    if spec not in BUILTIN_MAPS and not p.is_absolute() and (Path(base) / p).is_file():
+        return str(Path(base) / p)
+    return spec
 
 
 def _known_names() -> list[str]:
@@ -99,11 +147,14 @@ def _locate(p: Path, text: str) -> Path:
     if p.is_dir():
         raise MapError(f"map {text!r} is a folder, not a .graph file")
     if p.parent == Path(".") and text:  # a bare name: search the map folders
-        fname = p.name if p.suffix == ".graph" else f"{p.name}.graph"
-        for d in map_search_path():
-            cand = d / fname
-            if cand.is_file():
-                return cand
+        found = _by_name(p.name if p.suffix == ".graph" else f"{p.name}.graph")
+        if found is not None:
+            return found
+    if p.suffix == ".graph" and p.parent.name == "patrolling_sim":
+        # an absent copy of a patrolling_sim map (configs saved with ../shared/... paths)
+        found = _by_name(p.name)
+        if found is not None:
+            return found
     known = _known_names()
     close = difflib.get_close_matches(p.stem if p.suffix == ".graph" else text, known, n=3,
                                       cutoff=0.6)
@@ -116,7 +167,8 @@ def _locate(p: Path, text: str) -> Path:
 
 def resolve_map(spec: PatrolGraph | nx.Graph | str | Path) -> PatrolGraph:
     """Return a PatrolGraph for a PatrolGraph (as is), networkx graph, built-in name, path, or
-    the name of a ``.graph`` file in the map folders (:func:`locate_map`; built-in names first)."""
+    the name of a ``.graph`` file in the map folders (:func:`locate_map`; built-in names first).
+    A packaged map loads without :class:`MapWarning` (its quirks are known and documented)."""
     if isinstance(spec, PatrolGraph):
         return spec
     nx_ = sys.modules.get("networkx")  # a networkx graph exists only once networkx is imported
@@ -125,5 +177,12 @@ def resolve_map(spec: PatrolGraph | nx.Graph | str | Path) -> PatrolGraph:
     if isinstance(spec, str) and spec in BUILTIN_MAPS:
         return builtin_map(spec)
     if isinstance(spec, (str, Path)):
-        return load_graph(locate_map(spec))
+        path = locate_map(spec)
+        if path.parent.resolve() == PACKAGED_MAP_DIR:
+            # the packaged maps' known quirks (example's repeated edges, move_base_arena's
+            # asymmetric cost; docs/model.md) are merged as load_graph says, without a warning
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", MapWarning)
+                return load_graph(path)
+        return load_graph(path)
     raise MapError(f"cannot make a patrol graph from {type(spec).__name__}: {spec!r}"[:300])

@@ -1,7 +1,12 @@
 """patrolling_sim map files: the ``.graph`` reader and writer, and ``initial_poses.txt``.
 
-The ``.graph`` format is described in ``shared/maps/patrolling_sim/README.md``; start vertices
-come from an ``initial_poses.txt`` entry by nearest vertex (L1 distance, ties to the lowest id).
+The ``.graph`` format (whitespace separated, read token by token): a header N, image width px,
+image height px, resolution m/px, offset_x m, offset_y m; then N vertex blocks: id, x_px, y_px, k,
+and k triples (neighbour id, compass direction, cost px).  Metres are ``px * resolution +
+offset`` (y axis up); every edge is listed from both ends; direction strings are unused.  Start
+vertices come from an ``initial_poses.txt`` entry (``<map>_<team size>: [x0, y0, x1, y1, ...]``
+in metres) by nearest vertex (L1 distance, ties to the lowest id).  The patrolling_sim maps ship
+in ``patrol_env/maps/data/patrolling_sim/``.
 """
 
 from __future__ import annotations

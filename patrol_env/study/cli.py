@@ -2,7 +2,7 @@
 
 ::
 
-    patrol-env study --preset reference --map ../shared/maps/patrolling_sim/cumberland.graph \\
+    patrol-env study --preset reference --map cumberland \\
         --db results/ref.sqlite --workers 2 --report results/ref
     patrol-env study --alg RAND --alg CR --noise 0,0.1 --seeds 5 --set duration=600 --db x.sqlite
     patrol-env study --config study.toml --db x.sqlite --executor dask --scheduler tcp://h:8786

@@ -34,7 +34,8 @@ CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESE
 _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig)
                           if f.type in ("float", "float | None"))
 
-#: the reference study of SPEC section 7 (the map path is given by the user); it runs the
+#: the reference study of SPEC section 7 (on the packaged cumberland map unless a map is
+#: given); it runs the
 #: mechanisms of the reference ROS simulator (``fidelity="ros"``, issue 9).  comm_range and
 #: comm_timeout come from the preset (5 m / 30 s under graph and ros, 4 m / 5 s under fork),
 #: so ``--set fidelity=fork`` runs the fork's exchanges
@@ -374,7 +375,7 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
 
 def preset(name: str, **overrides: Any) -> dict[str, Any]:
     """The study dict of a named preset (``reference``, ``demo`` or ``perception``), updated
-    by ``overrides`` (e.g. ``map=PATH`` for the reference study; ``map=("office", PATH)`` adds
+    by ``overrides`` (e.g. ``map=PATH`` instead of the reference study's cumberland; ``map=("office", PATH)`` adds
     cumberland to the perception study); pass it to :meth:`StudySpec.from_dict`."""
     import baselines
 
@@ -382,9 +383,7 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
         d = {"name": "reference", "algorithms": tuple(baselines.CLASSIC),
              "seeds": tuple(range(20)), "grid": {"noise": REFERENCE_NOISE},
              "config": dict(REFERENCE), "trajectory_seeds": (0,)}
-        if "map" not in overrides:
-            raise StudyError("the reference preset needs the map path, e.g. "
-                             "--map ../shared/maps/patrolling_sim/cumberland.graph")
+        overrides.setdefault("map", "cumberland")
     elif name == "demo":
         d = {"name": "demo", "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
              "seeds": (0, 1, 2), "grid": {"noise": (0.0, 0.10)},
