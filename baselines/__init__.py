@@ -1,10 +1,13 @@
-"""The ten classic patrol algorithms as scripted policies (SPEC section 6), and the
-belief-aware ones of issue 14 (``baselines/perceptive.py``, docs/perception.md).
+"""The ten classic patrol algorithms as scripted policies (docs/baselines.md), and the
+belief-aware policies beside them (``baselines/perceptive.py``, docs/perception.md).
 
-``ALGORITHMS`` maps each algorithm's name to ``"module:Class"``; :func:`make` builds one::
+``ALGORITHMS`` maps each of the ten classic algorithms' names to ``"module:Class"``;
+``PERCEPTIVE_ALGORITHMS`` does the same for the belief-aware ones; :func:`make` builds either::
 
     policy = baselines.make("SEBS", G2=100.0)
-    policy = baselines.resolve_policy("ppo:runs/model")   # a learned model, same protocol
+
+Learned models (``"ppo:PATH"``) and group names (``classic``, ``perceptive``, ``all``) are
+resolved one layer up, by :mod:`patrol_env.policies` (this package imports nothing above it).
 """
 
 from __future__ import annotations
@@ -12,8 +15,9 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from baselines.base import ScriptedPolicy, policy_rng
+from baselines.base import Policy, ScriptedPolicy, policy_rng
 
+#: the ten classic algorithms (the reference study and the fingerprints)
 ALGORITHMS: dict[str, str] = {
     "RAND": "baselines.random_walk:RandomPolicy",
     "CR": "baselines.conscientious:ConscientiousReactive",
@@ -25,25 +29,33 @@ ALGORITHMS: dict[str, str] = {
     "CBLS": "baselines.bayesian:ConcurrentBayesianLearning",
     "DTAG": "baselines.task_assignment:DynamicTaskAssignmentGreedy",
     "DTAP": "baselines.auction:DynamicTaskAssignmentAuction",
-    # belief-aware (issue 14): HPCC + perception term, latent-inhibition teams
+}
+#: the belief-aware policies beyond the ten (they read their robot's own belief through
+#: ``view.own_belief``): HPCC with a perception term, and latent-inhibition teams
+PERCEPTIVE_ALGORITHMS: dict[str, str] = {
     "PHPCC": "baselines.perceptive:PerceptiveHPCC",
     "LIH": "baselines.perceptive:LatentInhibitionHigh",
     "LIL": "baselines.perceptive:LatentInhibitionLow",
     "LIM": "baselines.perceptive:LatentInhibitionMixed",
 }
-#: the ten classic algorithms of SPEC 6 (the reference study and the fingerprints)
-CLASSIC: tuple[str, ...] = ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG",
-                            "DTAP")
-#: the belief-aware policies (read their robot's own belief through ``view.own_belief``)
-PERCEPTIVE: tuple[str, ...] = ("PHPCC", "LIH", "LIL", "LIM")
+#: the ten classic algorithms' names, in table order
+CLASSIC: tuple[str, ...] = tuple(ALGORITHMS)
+#: the belief-aware policies' names
+PERCEPTIVE: tuple[str, ...] = tuple(PERCEPTIVE_ALGORITHMS)
+
+
+def registered() -> dict[str, str]:
+    """Every scripted policy: the ten classics, then the belief-aware ones (``name: module:Class``)."""
+    return {**ALGORITHMS, **PERCEPTIVE_ALGORITHMS}
 
 
 def policy_class(name: str) -> type[ScriptedPolicy]:
     """The class registered under ``name`` (case-insensitive); ValueError listing the names."""
     key = name.upper()
-    if key not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {name!r}; known: {', '.join(ALGORITHMS)}")
-    mod, cls = ALGORITHMS[key].split(":")
+    table = registered()
+    if key not in table:
+        raise ValueError(f"unknown algorithm {name!r}; known: {', '.join(table)}")
+    mod, cls = table[key].split(":")
     return getattr(importlib.import_module(mod), cls)
 
 
@@ -52,17 +64,14 @@ def make(name: str, **params: Any) -> ScriptedPolicy:
     return policy_class(name)(**params)
 
 
-def resolve_policy(spec: str, **params: Any):
-    """A policy from its spec: a baseline name (``"CR"``) or ``"KIND:PATH"`` of a learned model.
-
-    Learned models are loaded by :func:`agents.load_policy` (imported only when asked for, so the
-    baselines need no RL extras).  The CLI and the study runner both resolve policies here.
-    """
+def resolve_policy(spec: str, **params: Any) -> Policy:
+    """A scripted policy from its name (``"CR"``).  ``"KIND:PATH"`` of a learned model is
+    resolved by :func:`patrol_env.policies.resolve_policy` (which also accepts names)."""
     if ":" in spec:
-        kind, path = spec.split(":", 1)
-        agents = importlib.import_module("agents")
-        return agents.load_policy(kind, path, **params)
+        raise ValueError(f"{spec!r} names a learned model: resolve it with "
+                         f"patrol_env.policies.resolve_policy")
     return make(spec, **params)
 
 
-__all__ = ["ALGORITHMS", "CLASSIC", "PERCEPTIVE", "ScriptedPolicy", "make", "policy_class", "policy_rng", "resolve_policy"]
+__all__ = ["ALGORITHMS", "CLASSIC", "PERCEPTIVE", "PERCEPTIVE_ALGORITHMS", "Policy",
+           "ScriptedPolicy", "make", "policy_class", "policy_rng", "registered", "resolve_policy"]

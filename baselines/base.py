@@ -1,4 +1,5 @@
-"""The one protocol every scripted patrol policy follows, and its shared base class.
+"""The one protocol every patrol policy follows (:class:`Policy`), and the scripted
+policies' shared base class.
 
 A policy drives the whole team through the environment's public API::
 
@@ -21,11 +22,33 @@ goals chosen earlier in the same call (the broadcast is instantaneous).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 AgentID = str
+
+
+@runtime_checkable
+class Policy(Protocol):
+    """What every team policy (scripted baseline or learned model) provides.
+
+    ``name`` is the algorithm name shown in summaries; ``action_mode`` the env ``action_mode``
+    it needs ("neighbors" or "any").  Optional attributes read with a default:
+    ``needs_observations`` (True; False lets :func:`patrol_env.rollout` skip building
+    observation vectors) and ``env_options`` (``{}``; PatrolConfig fields an env needs to run
+    the policy, e.g. a graph model's padded observation size).
+    """
+
+    name: str
+    action_mode: str
+
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        """Bind to ``env`` (a PatrolEnv or a wrapper of one) for a new episode."""
+
+    def act(self, observations: dict[AgentID, Any],
+            infos: dict[AgentID, dict]) -> dict[AgentID, int]:
+        """One action per live agent (its goal vertex)."""
 
 
 def keep_going(infos: dict[AgentID, dict]) -> tuple[dict[AgentID, int], list[int]]:

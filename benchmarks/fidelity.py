@@ -118,7 +118,7 @@ def main() -> None:
     if not Path(args.map).is_file():
         raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
                          "../shared/maps/patrolling_sim)")
-    algs = (list(baselines.ALGORITHMS) if args.algorithms == "all"
+    algs = (list(baselines.registered()) if args.algorithms == "all"
             else [a.strip() for a in args.algorithms.split(",")])
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = sorted(set(variants) - set(VARIANTS))

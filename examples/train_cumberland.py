@@ -90,7 +90,7 @@ def main() -> None:
                     progress=not args.no_progress)
         print(f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
               f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}")
-    every = list(baselines.ALGORITHMS if args.baselines == "all" else baselines.CLASSIC)
+    every = list(baselines.registered() if args.baselines == "all" else baselines.CLASSIC)
     results = compare(args.out, seeds=args.seeds, baselines=every, **ref)
     print(comparison_table(results))
     noisy = compare(args.out, seeds=args.seeds, baselines=every, noise=0.1, **ref)

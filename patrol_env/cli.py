@@ -135,8 +135,8 @@ def setup_lines(env, config, algorithm: str, note: str) -> list[tuple[str, str]]
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one episode of an algorithm and print the setup it ran and its summary."""
-    from baselines import resolve_policy
     from patrol_env.env import make
+    from patrol_env.policies import resolve_policy
     from patrol_env.rollout import rollout
 
     if args.seed < 0:

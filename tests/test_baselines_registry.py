@@ -9,7 +9,7 @@ import pytest
 import baselines
 import patrol_env
 
-ALGS = list(baselines.ALGORITHMS)
+ALGS = list(baselines.registered())
 
 
 def test_registry_matches_disk():
@@ -17,10 +17,12 @@ def test_registry_matches_disk():
     and delivery are shared helpers, auction_events DTAP's message timeline: no algorithm)."""
     pkg = Path(baselines.__file__).parent
     on_disk = {p.stem for p in pkg.glob("*.py")} - {"__init__", "base", "delivery", "auction_events"}
-    registered = {spec.split(":")[0].split(".")[1] for spec in baselines.ALGORITHMS.values()}
+    registered = {spec.split(":")[0].split(".")[1] for spec in baselines.registered().values()}
     assert on_disk == registered
-    assert len(baselines.CLASSIC) == 10 and set(baselines.CLASSIC) <= set(ALGS)
-    assert set(baselines.CLASSIC) | set(baselines.PERCEPTIVE) == set(ALGS)
+    assert baselines.CLASSIC == ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS",
+                                 "DTAG", "DTAP") == tuple(baselines.ALGORITHMS)
+    assert baselines.PERCEPTIVE == ("PHPCC", "LIH", "LIL", "LIM")
+    assert ALGS == list(baselines.CLASSIC + baselines.PERCEPTIVE)
 
 
 @pytest.mark.parametrize("name", ALGS)
@@ -104,3 +106,51 @@ def test_policy_never_reads_hidden_state(name, monkeypatch):
     while env.agents:
         obs, _, _, _, infos = env.step(pol.act(obs, infos))
     assert bool(rows_read) == (name in baselines.PERCEPTIVE)
+
+
+# ---- the policy registry (patrol_env.policies) ---------------------------------------------------
+def test_groups_expand_to_their_members_in_order():
+    from patrol_env.policies import expand
+
+    assert expand(["classic"]) == baselines.CLASSIC
+    assert expand(["perceptive"]) == baselines.PERCEPTIVE
+    assert expand(["ALL"]) == baselines.CLASSIC + baselines.PERCEPTIVE
+    assert expand(["CR", "classic", "ppo:runs/x", "CR"]) == (
+        ("CR",) + tuple(a for a in baselines.CLASSIC if a != "CR") + ("ppo:runs/x",))
+
+
+def test_resolve_policy_builds_names_and_follows_the_protocol():
+    from patrol_env.policies import check_name, resolve_policy
+
+    for name in ALGS:
+        pol = resolve_policy(name)
+        assert isinstance(pol, baselines.Policy) and pol.name == name
+    with pytest.raises(ValueError, match="unknown learned-model kind 'dqn'"):
+        resolve_policy("dqn:runs/x")
+    with pytest.raises(ValueError, match="the groups classic"):
+        check_name("CRR")
+    check_name("ppo:anything")
+
+
+def test_baselines_leave_learned_models_to_the_registry():
+    """baselines.resolve_policy resolves names only (the package imports nothing above it)."""
+    assert baselines.resolve_policy("CR").name == "CR"
+    with pytest.raises(ValueError, match="patrol_env.policies.resolve_policy"):
+        baselines.resolve_policy("ppo:runs/x")
+
+
+def test_saved_model_resolves_through_the_registry():
+    pytest.importorskip("sb3_contrib")
+    from agents.policy import LearnedPolicy
+    from patrol_env.policies import resolve_policy
+
+    root = Path(__file__).resolve().parents[1]
+    pol = resolve_policy(f"ppo:{root / 'examples' / 'models' / 'graph_ros'}")
+    assert isinstance(pol, LearnedPolicy) and isinstance(pol, baselines.Policy)
+
+
+def test_study_cli_accepts_the_classic_group():
+    from patrol_env.study.cli import _algorithms
+
+    assert _algorithms(["classic"]) == baselines.CLASSIC
+    assert _algorithms(["all"]) == baselines.CLASSIC + baselines.PERCEPTIVE

@@ -71,7 +71,7 @@ def test_message_counts_per_algorithm():
     """GBS, SEBS, CBLS and DTAG send one message with each goal; DTAP declares its own count
     per decision through the view (TABLE and REQUESTs, tests/test_auction.py); the others and
     the belief-aware policies (own information only) send none."""
-    counts = {a: baselines.policy_class(a).messages_per_decision for a in baselines.ALGORITHMS}
+    counts = {a: baselines.policy_class(a).messages_per_decision for a in baselines.registered()}
     assert counts == {"RAND": 0, "CR": 0, "HCR": 0, "HPCC": 0, "CGG": 0,
                       "GBS": 1, "SEBS": 1, "CBLS": 1, "DTAG": 1, "DTAP": 0,
                       **{a: 0 for a in baselines.PERCEPTIVE}}
@@ -335,7 +335,7 @@ def test_blocking_routes_do_not_depend_on_the_exchange_schedule(fidelity):
     assert [e[0] for e in v30] == pytest.approx([e[0] for e in v5], abs=1e-9)
 
 
-@pytest.mark.parametrize("alg", list(baselines.ALGORITHMS))
+@pytest.mark.parametrize("alg", list(baselines.registered()))
 def test_every_baseline_decides_again_after_abandoned_legs(alg):
     """With no resend allowed every interference abandons a leg: each algorithm keeps giving
     valid goals from the rest point (and DTAP re-auctions from its last vertex)."""

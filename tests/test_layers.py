@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -19,9 +20,15 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
+#: a string naming a module of the package, alone or as ``module:attribute`` (registry entries,
+#: plugin lists, entry points: modules loaded through importlib)
+_MODULE_STRING = re.compile(r"^(?:patrol_env|baselines|agents)(?:\.\w+)*(?::\w+)?$")
+
+
 def _runtime_imports(path: Path) -> set[str]:
     """Absolute module names imported by ``path`` anywhere (functions too), except in
-    ``if TYPE_CHECKING:`` blocks (annotations only, never executed)."""
+    ``if TYPE_CHECKING:`` blocks (annotations only, never executed); :func:`_loaded_imports`
+    adds the modules it loads by name."""
     tree = ast.parse(path.read_text(), str(path))
     skip: set[int] = set()
     for node in ast.walk(tree):
@@ -36,6 +43,26 @@ def _runtime_imports(path: Path) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
             out.add(node.module)
             out.update(f"{node.module}.{a.name}" for a in node.names)
+    return out | _loaded_imports(tree)
+
+
+def _loaded_imports(tree: ast.AST) -> set[str]:
+    """Modules loaded by name: the string argument of ``importlib.import_module(...)``,
+    ``__import__(...)`` or ``importlib.util.find_spec(...)``, and every string constant that
+    names a module of the package (``"baselines.cyclic:CyclicGenericGraph"``)."""
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and node.args:
+            fn = ast.unparse(node.func)
+            arg = node.args[0]
+            if (fn.endswith(("import_module", "find_spec")) or fn == "__import__") and \
+                    isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                out.add(arg.value.split(":")[0])
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and \
+                _MODULE_STRING.match(node.value):
+            name = node.value.split(":")[0]
+            if name in MODULES:
+                out.add(name)
     return out
 
 
@@ -80,11 +107,53 @@ def test_study_and_env_layer_never_import_the_cli():
 
 
 def test_baselines_import_no_env_internals():
-    """Baselines use the env's public API: no simulator, env or study modules."""
+    """Baselines use the env's public API: no simulator, env or study modules, and nothing of
+    the agents (learned models are resolved by patrol_env.policies), by import or by name."""
     for mod, imps in _imports_of("baselines").items():
         for name in imps:
-            if _top(name) == "patrol_env":
+            if _top(name) in ("patrol_env", "agents"):
                 pytest.fail(f"{mod} imports {name}")
+
+
+def _layer(mod: str) -> int:
+    """The layer of a module (docs/architecture.md), bottom 0 to top 7."""
+    if mod.endswith(".cli") or mod == "patrol_env.cliargs":
+        return 7
+    for prefix, rank in (("patrol_env.maps", 0), ("patrol_env.sim", 1), ("patrol_env.study", 6),
+                         ("patrol_env.policies", 5), ("agents", 4), ("baselines", 3),
+                         ("patrol_env", 2)):
+        if mod == prefix or mod.startswith(prefix + "."):
+            return rank
+    raise AssertionError(f"no layer for {mod}")
+
+
+#: upward references by name that are part of a documented mechanism, not imports: the
+#: Gymnasium entry point of the decision view (loaded by gymnasium.make) and the CLI plugins
+UPWARD_BY_NAME = {("patrol_env.registration", "agents.decision_env")}
+
+
+def test_every_import_points_down_or_sideways():
+    """No module imports (statically, through importlib, or by a registry string) a module of
+    a higher layer: maps < sim < env layer < baselines < agents < policy registry < study <
+    command line.  So no import loop can hide behind importlib."""
+    bad = []
+    for mod, path in MODULES.items():
+        for name in _runtime_imports(path):
+            target = next((m for m in (name, name.rsplit(".", 1)[0]) if m in MODULES), None)
+            if target is None or (mod, target) in UPWARD_BY_NAME:
+                continue
+            if _layer(target) > _layer(mod):
+                bad.append(f"{mod} (layer {_layer(mod)}) imports {target} (layer "
+                           f"{_layer(target)})")
+    assert not bad, "\n".join(bad)
+
+
+def test_loaded_imports_are_seen():
+    """The scanner sees modules loaded by importlib and named in registry strings."""
+    tree = ast.parse("import importlib\n"
+                     "def f():\n    return importlib.import_module('agents')\n"
+                     "T = {'X': 'baselines.cyclic:CyclicGenericGraph'}\n")
+    assert _loaded_imports(tree) == {"agents", "baselines.cyclic"}
 
 
 def test_no_import_cycle_at_module_level():

@@ -42,11 +42,11 @@ _HIDDEN = ("record_series", "record_trajectories")
 
 
 def algorithm_order(names) -> list[str]:
-    """Distinct algorithm names: registry order (``baselines.ALGORITHMS``), then the rest
+    """Distinct algorithm names: registry order (``baselines.registered()``), then the rest
     (learned models) alphabetically."""
     import baselines
 
-    reg = {a: k for k, a in enumerate(baselines.ALGORITHMS)}
+    reg = {a: k for k, a in enumerate(baselines.registered())}
     uniq = list(dict.fromkeys(names))
     return sorted(uniq, key=lambda a: (reg.get(a.upper(), len(reg)), a))
 

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from patrol_env.cliargs import parse_seeds, split_names
-from patrol_env.study.spec import PRESETS, StudyError, StudySpec, available_algorithms, preset
+from patrol_env.study.spec import PRESETS, StudyError, StudySpec, preset
 
 __all__ = ["add_parsers", "parse_seeds", "parse_value", "spec_from_args"]
 
@@ -57,17 +57,10 @@ def _pair(text: str, flag: str) -> tuple[str, str]:
 
 
 def _algorithms(values: list[str]) -> tuple[str, ...]:
-    import baselines
+    from patrol_env.policies import expand
 
-    out: list[str] = []
-    for name in split_names(values):  # baselines and KIND:PATH models, mixed
-        if name.lower() == "all":
-            out += list(baselines.ALGORITHMS)
-        elif name.lower() == "available":
-            out += list(available_algorithms())
-        else:
-            out.append(name)
-    return tuple(dict.fromkeys(out))
+    # baselines, groups (classic, perceptive, all, available) and KIND:PATH models, mixed
+    return expand(split_names(values))
 
 
 def spec_from_args(args: argparse.Namespace) -> StudySpec:
@@ -141,8 +134,10 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--map", action="append", help="map name or .graph path (repeat to vary)")
     g.add_argument("--alg", action="append", metavar="A[,B...]",
                    help="algorithms, comma-separated and/or repeated: baseline names, "
-                        "KIND:PATH of learned models (--alg CR,ppo:runs/x), 'all' or "
-                        "'available' (default: the preset's, else RAND)")
+                        "KIND:PATH of learned models (--alg CR,ppo:runs/x), or a group: "
+                        "'classic' (the ten classic algorithms), 'perceptive' (the four "
+                        "belief-aware policies), 'all' (classic + perceptive), 'available' "
+                        "(those that import here) (default: the preset's, else RAND)")
     g.add_argument("--noise", metavar="P[,P...]",
                    help="noise levels, e.g. 0,0.05,0.1,0.2 (default: the preset's, else 0)")
     g.add_argument("--seeds", help="N (seeds 0..N-1), A-B (A..B) or a comma list (default: "

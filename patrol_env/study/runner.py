@@ -56,8 +56,8 @@ def compact_series(rows: list, max_points: int = MAX_SERIES_POINTS) -> np.ndarra
 
 def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     """Run the episode of ``job``: its summary and its encoded series (may raise)."""
-    from baselines import resolve_policy
     from patrol_env.env import make
+    from patrol_env.policies import resolve_policy
     from patrol_env.rollout import rollout
 
     policy = resolve_policy(job.algorithm, **job.params)

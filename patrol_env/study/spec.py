@@ -153,8 +153,8 @@ def _check_algorithm(alg: str) -> None:
         if not kind or not Path(path).exists():
             raise StudyError(f"algorithm {alg!r}: expected KIND:PATH of an existing model file")
         return
-    if alg.upper() not in baselines.ALGORITHMS:
-        raise StudyError(f"unknown algorithm {alg!r}; known: {', '.join(baselines.ALGORITHMS)}"
+    if alg.upper() not in baselines.registered():
+        raise StudyError(f"unknown algorithm {alg!r}; known: {', '.join(baselines.registered())}"
                          " or KIND:PATH of a learned model")
 
 
@@ -249,7 +249,7 @@ class StudySpec:
         """Every episode, seeds outermost (a partial study covers every algorithm and grid
         point).  Loads each map and builds each policy once, so a bad vertex id, an algorithm
         that does not import or a bad parameter raises :class:`StudyError` here."""
-        from baselines import resolve_policy
+        from patrol_env.policies import resolve_policy
         from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
         modes, ids, needs = {}, {}, {}
@@ -364,7 +364,7 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
     import baselines
 
     out = []
-    for name in names or tuple(baselines.ALGORITHMS):
+    for name in names or tuple(baselines.registered()):
         try:
             baselines.policy_class(name)
         except (ImportError, AttributeError, ValueError):
