@@ -143,6 +143,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     results = compare(args.model, args.map, seeds,
                       baselines=split_names(args.baselines or ["RAND,CR"]), best=args.best,
                       metric=args.metric, deterministic=not args.stochastic, **overrides)
+    if getattr(results, "config", None) is not None:
+        from agents.evaluate import evaluation_setup
+
+        given = ", ".join(k for k in ("map", *overrides) if k != "map" or args.map)
+        print(f"{'config':<16} the model's training config"
+              + (f"; from the command line: {given}" if given else ""))
+        for label, value in evaluation_setup(results):
+            print(f"{label:<16} {value}")
+        print()
     print(comparison_table(results), file=sys.stdout)
     return 0
 

@@ -21,17 +21,19 @@ from typing import Any
 import patrol_env
 from agents.policy import load_policy, read_meta
 from patrol_env.config import PatrolConfig
+from patrol_env.sim.registry import METRICS, RANKABLE, heading
 
-#: the headline metrics of learned policies, in table order (lower is better except f_score).
-#: ``time_avg_idleness`` (mean over vertices and time of the instantaneous idleness) cannot be
-#: gamed by neglect; ``avg_idleness`` (mean over revisited vertices of their mean interval, the
-#: paper's metric) can: a policy that never revisits some vertices scores well on it.
+#: the headline metrics of learned policies, in table order (names, units and directions from
+#: the metrics registry, :mod:`patrol_env.sim.registry`).  ``time_avg_idleness`` (mean over
+#: vertices and time of the instantaneous idleness) cannot be gamed by neglect;
+#: ``avg_idleness`` (mean over revisited vertices of their mean interval, the paper's metric)
+#: can: a policy that never revisits some vertices scores well on it.
 TABLE_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
                  "vertices_not_revisited", "f_score")
-#: metrics that rank algorithms (``metric=``), with higher-is-better ones listed separately
-RANK_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
-                "vertices_not_revisited", "f_score", "system_error")
-HIGHER_IS_BETTER = frozenset({"f_score"})
+#: metrics that rank algorithms (``metric=``): every registered metric with a direction
+RANK_METRICS = RANKABLE
+#: the rankable metrics where higher is better
+HIGHER_IS_BETTER = frozenset(k for k in RANKABLE if METRICS[k].higher_is_better)
 DEFAULT_METRIC = "time_avg_idleness"
 
 
@@ -65,6 +67,10 @@ class Results(dict):
         self.missing: dict[str, str] = {}
         self.best: str | None = None
         self.metric = DEFAULT_METRIC
+        #: the map and config every algorithm ran, and the seeds (set by :func:`compare`)
+        self.map: Any = None
+        self.config: PatrolConfig | None = None
+        self.seeds: tuple[int, ...] = ()
 
 
 def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any, PatrolConfig]:
@@ -125,6 +131,7 @@ def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...]
     check_metric(metric)
     the_map, cfg = eval_config(model_path, map, **overrides)
     out = Results()
+    out.map, out.config, out.seeds = the_map, cfg, tuple(int(s) for s in seeds)
     out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic,
                           name=name)
     names = list(dict.fromkeys(n.upper() for n in baselines))
@@ -147,6 +154,41 @@ def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...]
     return out
 
 
+def evaluation_setup(results: Results) -> list[tuple[str, str]]:
+    """(label, value) lines of the setup every algorithm of ``results`` ran: map, robots,
+    fidelity, duration, start vertices, anomalies, noise and seeds (start vertices and anomalies
+    resolved when the config leaves them to the map's rule)."""
+    from patrol_env.maps import resolve_map
+    from patrol_env.sim.placement import default_anomalies, default_start_vertices
+
+    cfg = results.config
+    if cfg is None:
+        return []
+    graph = resolve_map(results.map)
+
+    def ids(vs) -> str:
+        return ",".join(str(int(v)) for v in vs)
+
+    if cfg.start_vertices is None:
+        starts = f"{ids(default_start_vertices(graph, cfg.n_robots))} (the map's rule)"
+    elif isinstance(cfg.start_vertices, str):
+        starts = f"{cfg.start_vertices} (drawn per episode)"
+    else:
+        starts = ids(cfg.start_vertices)
+    if cfg.anomalies is None:
+        anomalies = f"{ids(default_anomalies(graph))} (the map's rule)"
+    elif isinstance(cfg.anomalies, str):
+        anomalies = f"{cfg.anomalies} (drawn per episode)"
+    else:
+        anomalies = ids(cfg.anomalies) or "none"
+    seeds = results.seeds
+    return [("map", f"{cfg.map} ({graph.n_vertices} vertices)"),
+            ("robots", str(cfg.n_robots)), ("fidelity", cfg.fidelity),
+            ("duration", f"{cfg.duration:g} s"), ("start vertices", starts),
+            ("anomalies", anomalies), ("noise", f"{cfg.noise:g}"),
+            ("seeds", f"{ids(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})")]
+
+
 def _mean(values: list[Any]) -> float:
     vals = [float(v) for v in values if v is not None]
     return sum(vals) / len(vals) if vals else math.inf
@@ -164,30 +206,36 @@ def _std(values: list[Any]) -> float:
 def comparison_table(results: dict[str, list[dict[str, Any]]],
                      metrics: tuple[str, ...] = TABLE_METRICS, metric: str | None = None) -> str:
     """A plain-text table: one row per algorithm, ranked by mean ``metric`` (default: the
-    results' own, else time-averaged idleness), with the mean (std) over seeds of each metric.
+    results' own, else time-averaged idleness), with the mean ± sd over seeds of each metric
+    (headings with units from the metrics registry).
 
-    A row whose policy left any vertex without a revisit in some episode is flagged: its
-    ``avg_idleness`` and ``worst_idleness`` ignore those vertices.
+    When a policy left some vertex without a revisit in some episode, a ``warning`` column
+    says so on its row: its ``avg_idleness`` and ``worst_idleness`` ignore those vertices.
     """
     metric = check_metric(metric or getattr(results, "metric", DEFAULT_METRIC))
     key = rank_key(metric)
-    head = ["rank", "algorithm", "seeds", *metrics, "flag"]
-    rows = []
     order = sorted(results, key=lambda a: key(results[a]))
+    warned = {a: neglect(results[a]) for a in order}
+    head = ["rank", "algorithm", "seeds", *(heading(k) for k in metrics)]
+    if any(warned.values()):
+        head.append("warning")
+    rows = []
     for rank, alg in enumerate(order, 1):
         summaries = results[alg]
         cells = [str(rank), alg, str(len(summaries))]
         for k in metrics:
             vals = [s.get(k) for s in summaries]
             mu = _mean(vals)
-            cells.append("-" if math.isinf(mu) else f"{mu:.4g} ({_std(vals):.2g})")
-        k = neglect(summaries)
-        cells.append(f"NEGLECT: {k} vertices never revisited" if k else "")
+            cells.append("-" if math.isinf(mu) else f"{mu:.4g} ± {_std(vals):.2g}")
+        if any(warned.values()):
+            k = warned[alg]
+            cells.append(f"NEGLECT: {k} vertices never revisited" if k else "")
         rows.append(cells)
     widths = [max(len(r[c]) for r in [head, *rows]) for c in range(len(head))]
     lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
     lines.append("  ".join("-" * w for w in widths))
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+    lines.append("cells: mean ± sd over the seeds (sample standard deviation; 0 for one seed)")
     lines.append(f"ranked by {metric} ({'higher' if metric in HIGHER_IS_BETTER else 'lower'} "
                  f"is better)")
     best = getattr(results, "best", None)

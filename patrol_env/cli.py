@@ -46,21 +46,27 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-SUMMARY_KEYS = (
-    "algorithm", "seed", "time", "avg_idleness", "worst_idleness", "pooled_idleness_mean",
-    "pooled_idleness_std", "time_avg_idleness", "vertices_not_revisited", "complete_cycles",
-    "f_score", "f_score_quorum", "system_error", "time_avg_system_error", "consensus_time",
-    "tp_consensus", "fp_consensus", "algebraic_connectivity", "algebraic_connectivity_normalized",
-    "exchanges", "interference", "distance", "decisions", "wall_time",
-)
+def summary_keys() -> tuple[str, ...]:
+    """The keys ``patrol-env run`` prints: algorithm and seed, the registry's brief metrics
+    (:data:`patrol_env.sim.registry.BRIEF`, in registry order), the wall time."""
+    from patrol_env.sim.registry import BRIEF
+
+    return ("algorithm", "seed", *BRIEF, "wall_time")
 
 
 def print_summary(summary: dict[str, Any], file=None) -> None:
-    """Aligned ``key value`` lines of the main summary figures."""
+    """Aligned ``key value unit`` lines of the main summary figures (units from the metrics
+    registry)."""
+    from patrol_env.sim.registry import METRICS
+
     file = file or sys.stdout
-    for k in SUMMARY_KEYS:
+    units = {k: m.unit for k, m in METRICS.items()}
+    units["wall_time"] = "s"
+    for k in summary_keys():
         if k in summary:
-            print(f"{k:<34} {_fmt(summary[k])}", file=file)
+            unit = units.get(k, "")
+            print(f"{k:<34} {_fmt(summary[k])}{' ' + unit if unit and summary[k] is not None else ''}"
+                  .rstrip(), file=file)
 
 
 def parse_vertices(text: str | None) -> tuple[int, ...] | None:

@@ -279,8 +279,8 @@ def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):
     out = capsys.readouterr().out
     assert "ring (" in out and "training config" in out
     assert any(line.split()[:2] == ["robots", "2"] for line in out.splitlines())
-    assert any(line.split() == ["time", "200"] for line in out.splitlines())
+    assert any(line.split()[:2] == ["time", "200"] for line in out.splitlines())
     assert cli_main(["run", "--alg", f"ppo:{smoke_run.out_dir}", "--duration", "100"]) == 0
     out = capsys.readouterr().out
     assert "from the command line: duration" in out
-    assert any(line.split() == ["time", "100"] for line in out.splitlines())
+    assert any(line.split()[:2] == ["time", "100"] for line in out.splitlines())

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from patrol_env.sim.registry import metric
 from patrol_env.study.tables import (
     Table,
     best_two,
@@ -33,8 +34,8 @@ PER_ALGORITHM_FIELDS = ("action_mode", "obs_mode", "max_vertices", "obs_visit_st
 #: fewest points for which a Pearson p-value is reported (r is given from 3 points on)
 MIN_P_POINTS = 10
 #: idleness metrics of the summary table and figures: (column, label)
-IDLENESS = (("avg_idleness", "avg idleness (s)"), ("time_avg_idleness", "time-avg idleness (s)"),
-            ("worst_idleness", "worst idleness (s)"))
+IDLENESS = tuple((k, metric(k).heading)
+                 for k in ("avg_idleness", "time_avg_idleness", "worst_idleness"))
 #: field/value pairs per row of the fixed-configuration table (a compact block)
 SETUP_PAIRS_PER_ROW = 3
 #: config fields never shown in the setup (the runner sets them, they do not change a run)
@@ -176,7 +177,7 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
     """Per noise level and algorithm: runs, the three idleness measures and the F-score, each
     as mean ± 95 % CI half-width; best two per noise level and column marked (lower idleness,
     higher F)."""
-    metrics = [*IDLENESS, ("f_score", "F-score")]
+    metrics = [*IDLENESS, ("f_score", metric("f_score").heading)]
     cols = ["noise", "algorithm", "runs", *[lab for _, lab in metrics]]
     cells: list[list[tuple]] = []
     keys: list[tuple[float, str]] = []
@@ -196,7 +197,7 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
     for p in noises:
         idx = [i for i, (q, _) in enumerate(keys) if q == p]
         for k, (col, _) in enumerate(metrics):
-            best = best_two([cells[i][k][0] for i in idx], higher=col == "f_score")
+            best = best_two([cells[i][k][0] for i in idx], higher=metric(col).higher_is_better)
             marks.update({(idx[i], 3 + k): m for i, m in best.items()})
     return Table("Summary: idleness and F-score per noise level", cols, rows, marks, note=
                  "Each cell: mean ± half-width of the 95 % Student-t confidence interval over "
@@ -236,7 +237,7 @@ def consensus_frame(df, algs: list[str], noises: list[float]):
 
 def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
     """One table per (noise, algorithm): TP consensus proportion with its Wilson interval, FP
-    consensus count and time to 85 % consensus (mean ± CI, over the runs that reached it)."""
+    consensus count and time to full consensus (mean ± CI, over the runs that reached it)."""
     keys = [(p, a) for p in noises for a in algs if (a, p) in cf.index]
     recs = [cf.loc[(a, p)] for p, a in keys]
     dfp = decimals([r["fp"] for r in recs] + [r["fp_ci"] for r in recs])
@@ -258,12 +259,14 @@ def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
             marks.update({(idx[i], j): m for i, m in best_two(vals, hi).items()})
     return [Table("Consensus on the anomaly per noise level",
                   ["noise", "algorithm", "runs", "TP consensus [95 % CI]", "FP consensus",
-                   "time to 85 % consensus (s)", "reached"], rows, marks,
+                   metric("consensus_time").heading, "reached"], rows, marks,
                   "TP consensus: proportion of runs ending with positive consensus (>= q robots "
                   "hold 1) on an anomalous vertex, with its 95 % Wilson interval. FP consensus: "
                   "non-anomalous vertices with positive consensus at the end, mean ± 95 % CI "
-                  "per run. Time to 85 % consensus (>= q robots with every belief correct): "
-                  "mean ± 95 % CI over the runs that reached it ('reached' counts them). Best "
+                  "per run. Time to full consensus (the first time >= q robots, 85 % of the "
+                  "team by default, hold the true state on every vertex; not the time to TP consensus on "
+                  "the anomaly): mean ± 95 % CI over the runs that reached it ('reached' counts "
+                  "them). Best "
                   "two per noise level: bold, italic (higher TP, lower FP and time).",
                   text_columns=(0, 1))]
 

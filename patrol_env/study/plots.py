@@ -16,12 +16,17 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
+from patrol_env.sim.registry import metric
+
+#: 16 colours, pairwise at least 25 apart in CIELAB (Delta E 1976), none too light for white paper:
+#: the first ten are matplotlib's tab10 (grey darkened), the other six chosen to stay apart
 PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
-           "#222222", "#bcbd22", "#17becf")
+           "#222222", "#bcbd22", "#17becf", "#0000ff", "#ff00ff", "#556b2f", "#a9a9a9",
+           "#ff1493", "#9932cc")
 
 
 def colour(k: int) -> str:
-    """The k-th colour of the report's palette (cycled)."""
+    """The k-th colour of the report's palette (distinct up to 16 algorithms, then cycled)."""
     return PALETTE[k % len(PALETTE)]
 
 
@@ -62,7 +67,7 @@ def _panels(n: int, width: float = 4.0, height: float = 3.2, max_width: float = 
     return fig, axes[:n]
 
 
-MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h")
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "<", ">", "h", "*", "p", "d", "H", "8", "x")
 
 
 def marker(k: int) -> str:
@@ -205,7 +210,7 @@ def _shared_legend(fig, axes, ncol: int, loc: str = "outside lower center") -> N
 
 def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
                               stats: dict[float, dict], stem: Path) -> dict[str, Path]:
-    """Time to 85 % consensus against algebraic connectivity, a panel per noise level (a
+    """Time to full consensus against algebraic connectivity, a panel per noise level (a
     marker and colour per algorithm), with r (and p when reported) in each title and the
     algorithms with no run reaching consensus named in the panel."""
     fig, axes = _panels(max(1, len(noises)), width=4.2, height=3.6, max_width=17.0)
@@ -234,7 +239,7 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
                            color=colour(k), marker=marker(k), label=a, alpha=0.85,
                            edgecolor="k", linewidth=0.3)
         ax.set_xlabel("algebraic connectivity λ2(L)")
-        ax.set_ylabel("time to consensus (s)")
+        ax.set_ylabel(metric("consensus_time").heading)
         ax.grid(alpha=0.3)
     _shared_legend(fig, axes, ncol=min(10, len(algorithms)))
     return save(fig, stem)

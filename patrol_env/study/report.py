@@ -11,7 +11,7 @@ never a half-written one.  Contents:
 * Per scenario (a combination of the config fields that vary other than noise and seed; most
   studies have one): the summary table (idleness measures and F-score per noise level and
   algorithm, mean ± 95 % CI, run counts), the consensus table (TP proportion with its Wilson
-  interval, FP count, time to 85 % consensus), Pearson r (and p from 10 points) of consensus
+  interval, FP count, time to full consensus), Pearson r (and p from 10 points) of consensus
   time vs algebraic connectivity, and the figures: idleness distributions, idleness over time,
   connectivity, consensus time vs connectivity, TP/FP bars, system error over time, one run's
   trajectories and its communication network.  Each figure has a caption saying what it shows,
@@ -217,8 +217,9 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
         plots.connectivity_boxplot(df, algs, noises, add.stem("connectivity_boxplot")))
     never = _listing({p: [a for a in algs if len(cell(a, p))
                           and cell(a, p)["consensus_time"].notna().sum() == 0] for p in noises})
-    add("consensus_vs_connectivity", "Time to 85 % consensus vs algebraic connectivity",
-        "Each point is a run that reached consensus (>= q robots with every belief correct), "
+    add("consensus_vs_connectivity", "Time to full consensus vs algebraic connectivity",
+        "Each point is a run that reached full consensus (>= q robots, quorum_fraction of the team, with "
+        "every belief correct), "
         "a marker per algorithm, a panel per noise level; the title gives Pearson r over the "
         f"panel's points, and p only from {MIN_P_POINTS} points. Look for a falling cloud: "
         "better-connected teams should agree sooner. "
@@ -236,8 +237,8 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
     if tradeoff.has_detection(df):  # detection metrics (issue 14): study/tradeoff.py
         add("tradeoff", "Coverage/perception trade-off",
             "Each point is one algorithm at one noise level (mean over its runs): time-averaged "
-            "idleness against the F-score (left) and against the time from an anomaly's onset "
-            "to TP consensus (right). Look for the frontier: algorithms that buy perception "
+            "idleness against the F-score (left) and against the time to detect by consensus "
+            "(from an anomaly's onset to TP consensus on it; right). Look for the frontier: algorithms that buy perception "
             "(higher F, faster detection) with idleness, and those that get both.",
             tradeoff.figure(df, algs, noises, add.stem("tradeoff")))
     if store is not None:

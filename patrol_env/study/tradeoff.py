@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from patrol_env.sim.registry import metric
 from patrol_env.study.analysis import cells
 from patrol_env.study.plots import colour, save
 from patrol_env.study.tables import Table, best_two, decimals, fmt_fixed
@@ -65,12 +66,12 @@ def frame(df, algs: list[str], noises: list[float]):
 def detection_table(df, algs: list[str], noises: list[float]) -> Table:
     """One row per algorithm and noise level; best two per column marked."""
     fr = frame(df, algs, noises)
-    keys = [("time_avg_idleness", False, "time-avg idleness (s)"), ("f_score", True, "F"),
-            ("reading_time", False, "to first reading (s)"),
-            ("consensus_time", False, "to TP consensus (s)"),
-            ("consensus_fraction", True, "episodes with TP consensus"),
-            ("loss_time", False, "consensus lost after end (s)"),
-            ("false_alarm_rate", False, "false alarms / h")]
+    # (frame column, higher is better, heading): the registry's, by the metric each averages
+    by_metric = {"time_avg_idleness": "time_avg_idleness", "f_score": "f_score",
+                 "reading_time": "detect_reading_time", "consensus_time": "detect_consensus_time",
+                 "consensus_fraction": "detect_consensus_fraction",
+                 "loss_time": "consensus_loss_time", "false_alarm_rate": "false_alarm_rate"}
+    keys = [(k, metric(m).higher_is_better, metric(m).heading) for k, m in by_metric.items()]
     cols = ["algorithm", "noise", "runs"] + [k[2] for k in keys]
     rows, marks = [], {}
 
@@ -90,19 +91,19 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
             marks.update({(idx[i], 3 + j): m for i, m in best_two(vals, hi).items()})
     return Table("Detection and the coverage/perception trade-off", cols, rows, marks,
                  "Per algorithm and noise level, means over runs. Detection times are from an "
-                 "anomaly episode's onset (its end for 'consensus lost'), over the episodes "
-                 "that reached them; 'episodes with TP consensus' pools all episodes of the "
-                 "runs. Best two per column within a noise level: bold, italic.")
+                 "anomaly episode's onset (its end for the time to lose stale consensus), over the episodes "
+                 "that reached them; 'episodes detected' (with TP consensus) pools all episodes "
+                 "of the runs. Best two per column within a noise level: bold, italic.")
 
 
 def figure(df, algs: list[str], noises: list[float], stem: Path) -> dict[str, Path]:
-    """Idleness against F-score and against time to TP consensus: one point per algorithm
+    """Idleness against F-score and against the time to detect by consensus: one point per algorithm
     (colour) and noise level (marker)."""
     fr = frame(df, algs, noises)
     fig = Figure(figsize=(10.0, 4.0), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, key, label in ((axes[0], "f_score", "F-score (pooled, end of episode)"),
-                           (axes[1], "consensus_time", "time to TP consensus (s)")):
+                           (axes[1], "consensus_time", metric("detect_consensus_time").heading)):
         for k, a in enumerate(algs):
             for q, p in enumerate(noises):
                 r = fr[(fr["algorithm"] == a) & (fr["noise"] == p)]
