@@ -17,8 +17,8 @@ import patrol_env  # noqa: E402
 from agents import LearnedPolicy, PatrolDecisionEnv, load_policy  # noqa: E402
 from agents.evaluate import compare, comparison_table, evaluate  # noqa: E402
 from agents.train import dual_update, train  # noqa: E402
-from patrol_env.policies import resolve_policy  # noqa: E402
 from patrol_env.cli import main as cli_main  # noqa: E402
+from patrol_env.policies import resolve_policy  # noqa: E402
 from tests.helpers import line_graph  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]

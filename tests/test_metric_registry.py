@@ -98,3 +98,25 @@ def test_study_tables_use_the_registry_headings():
     from patrol_env.study.analysis import IDLENESS
 
     assert dict(IDLENESS)["time_avg_idleness"] == heading("time_avg_idleness")
+
+
+def test_report_palette_and_markers_stay_distinct_for_16_algorithms():
+    """16 colours pairwise at least 25 apart in CIELAB (Delta E 1976) and 16 marker shapes."""
+    import numpy as np
+    from matplotlib.colors import to_rgb
+
+    from patrol_env.study.plots import colour, marker
+
+    def lab(c):
+        rgb = np.array(to_rgb(c))
+        rgb = np.where(rgb > 0.04045, ((rgb + 0.055) / 1.055) ** 2.4, rgb / 12.92)
+        xyz = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722],
+                        [0.0193, 0.1192, 0.9505]]) @ rgb / np.array([0.95047, 1.0, 1.08883])
+        f = np.where(xyz > 0.008856, np.cbrt(xyz), 7.787 * xyz + 16 / 116)
+        return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
+
+    cols = [lab(colour(k)) for k in range(16)]
+    gaps = [np.linalg.norm(a - b) for i, a in enumerate(cols) for b in cols[i + 1:]]
+    assert min(gaps) >= 25
+    assert all(c[0] <= 80 for c in cols)  # none too light on white paper (CIELAB L)
+    assert len({marker(k) for k in range(16)}) == 16
