@@ -16,7 +16,7 @@ import os
 import sys
 from typing import Any
 
-from patrol_env.cliargs import ArgumentError, Parser
+from patrol_env.cliargs import ArgumentError, Parser, parse_value
 
 PLUGINS = ("patrol_env.study.cli", "agents.cli")
 
@@ -95,8 +95,16 @@ def run_config(args: argparse.Namespace, action_mode: str):
             note = f"the model's training config ({model_paths(path)[1]})"
     flags = {"map": args.map, "n_robots": args.robots, "noise": args.noise,
              "duration": args.duration, "start_vertices": parse_vertices(args.start_vertices),
-             "anomalies": parse_vertices(args.anomalies)}
+             "anomalies": parse_vertices(args.anomalies), "fidelity": args.fidelity}
     given = {k: v for k, v in flags.items() if v is not None}
+    for item in args.set or []:
+        if "=" not in item:
+            raise ArgumentError(f"--set expects FIELD=VALUE, got {item!r}")
+        k, v = (x.strip() for x in item.split("=", 1))
+        if k in given:
+            raise ArgumentError(f"--set {item}: {k} is given twice")
+        given[k] = parse_value(v)
+        flags[k] = given[k]
     if ("map" in given or "n_robots" in given) and "start_vertices" not in given:
         given["start_vertices"] = None  # the saved ones belong to the saved map and team
     if "map" in given and "anomalies" not in given and base.anomalies != "random":
@@ -187,6 +195,7 @@ examples:
 
 def build_parser() -> argparse.ArgumentParser:
     import patrol_env
+    from patrol_env.config import FIDELITY_PRESETS
 
     p = Parser(prog="patrol-env", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"patrol-env {patrol_env.__version__}")
@@ -215,6 +224,10 @@ def build_parser() -> argparse.ArgumentParser:
                                             "map's rule)")
     r.add_argument("--anomalies", help="comma-separated anomalous vertices (default: the vertex "
                                        "farthest from 0)")
+    r.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
+                   help="the simulator preset (default: graph, or the model's)")
+    r.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="any PatrolConfig field (lists as 30,0,12; repeat the flag for more)")
     r.add_argument("--json", action="store_true", help="print the full summary as JSON")
     a = r.add_argument_group("animation")
     a.add_argument("--animate", metavar="FILE",

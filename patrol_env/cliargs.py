@@ -4,6 +4,7 @@
   the required ones; descriptions keep their line breaks.
 * :func:`parse_seeds`: the one meaning of ``--seeds``: ``N`` (seeds 0..N-1), ``A-B`` (A..B
   inclusive) or a comma list ``1,4,7``.
+* :func:`parse_value`: the value of a ``--set FIELD=VALUE`` flag (``run`` and ``study``).
 * :func:`split_names`: comma lists of algorithm names that may mix baselines and learned
   models (``--alg CR,ppo:runs/x``), repeated flags concatenated.
 """
@@ -46,11 +47,78 @@ class HelpFormatter(argparse.HelpFormatter):
 
 
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose help uses :class:`HelpFormatter` (and so do its subparsers)."""
+    """An ArgumentParser whose help uses :class:`HelpFormatter` (and so do its subparsers).
+
+    An unknown option is reported by the subcommand it was given to (with that subcommand's
+    usage), with "did you mean" suggestions from its options; an invalid choice suggests the
+    close choices."""
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
+
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:
+            target = self._subcommand_parser(ns)
+            target.error(target.unrecognized_message(extras))
+        return ns
+
+    def _subcommand_parser(self, ns: argparse.Namespace) -> Parser:
+        """The parser of the subcommand ``ns`` ran (nested ones too), else this one."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                sub = action.choices.get(getattr(ns, action.dest, None) or "")
+                if isinstance(sub, Parser):
+                    return sub._subcommand_parser(ns)
+        return self
+
+    def unrecognized_message(self, extras: list[str]) -> str:
+        """"unrecognized arguments: ..." with the close option names of this parser."""
+        import difflib
+
+        options = [o for o in self._option_string_actions if o.startswith("--")]
+        hints = []
+        for x in extras:
+            if x.startswith("-"):
+                close = difflib.get_close_matches(x.split("=", 1)[0], options, n=2, cutoff=0.6)
+                if close:
+                    hints.append(f"{x.split('=', 1)[0]}: did you mean "
+                                 f"{' or '.join(close)}?")
+        return f"unrecognized arguments: {' '.join(extras)}" + (
+            f" ({'; '.join(hints)})" if hints else "")
+
+    def _check_value(self, action: argparse.Action, value) -> None:
+        if action.choices is not None and value not in action.choices and \
+                isinstance(value, str) and not isinstance(action, argparse._SubParsersAction):
+            import difflib
+
+            close = difflib.get_close_matches(value, [str(c) for c in action.choices], n=2)
+            if close:
+                choices = ", ".join(map(repr, action.choices))
+                raise argparse.ArgumentError(action, f"invalid choice: {value!r}; did you mean "
+                                                     f"{' or '.join(map(repr, close))}? "
+                                                     f"(choose from {choices})")
+        super()._check_value(action, value)
+
+
+def parse_value(text: str):
+    """A ``--set FIELD=VALUE`` value: none, true/false, an int, a float, a comma list (a tuple)
+    or text."""
+    t = text.strip()
+    low = t.lower()
+    if low in ("none", "null"):
+        return None
+    if low in ("true", "false"):
+        return low == "true"
+    if "," in t:
+        return tuple(parse_value(x) for x in t.split(",") if x.strip())
+    for conv in (int, float):
+        try:
+            return conv(t)
+        except ValueError:
+            pass
+    return t
 
 
 class ArgumentError(ValueError):

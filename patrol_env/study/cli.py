@@ -7,7 +7,7 @@
     patrol-env study --alg RAND --alg CR --noise 0,0.1 --seeds 5 --set duration=600 --db x.sqlite
     patrol-env study --config study.toml --db x.sqlite --executor dask --scheduler tcp://h:8786
     patrol-env report results/ref.sqlite --out results/ref
-    patrol-env export results/ref.sqlite results/ref.parquet
+    patrol-env export results/ref.sqlite --out results/ref.parquet
     patrol-env demo --out results/demo
 """
 
@@ -18,28 +18,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from patrol_env.cliargs import parse_seeds, split_names
+from patrol_env.cliargs import parse_seeds, parse_value, split_names
 from patrol_env.study.spec import PRESETS, StudyError, StudySpec, preset
 
 __all__ = ["add_parsers", "parse_seeds", "parse_value", "spec_from_args"]
-
-
-def parse_value(text: str) -> Any:
-    """A ``--set`` value: none, true/false, an int, a float, a comma list (a tuple) or text."""
-    t = text.strip()
-    low = t.lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
-    if "," in t:
-        return tuple(parse_value(x) for x in t.split(",") if x.strip())
-    for conv in (int, float):
-        try:
-            return conv(t)
-        except ValueError:
-            pass
-    return t
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -218,10 +200,19 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """Export one row per run to CSV or Parquet."""
+    """Export one row per run to CSV or Parquet (the file is --out; the older positional
+    form ``export DB FILE`` still works, with a note)."""
     from patrol_env.study.store import export
 
-    path = export(args.db, args.out, study=args.study)
+    if args.out and args.old_out:
+        raise StudyError(f"export: give the file once, as --out (got {args.old_out!r} and "
+                         f"--out {args.out!r})")
+    if not (args.out or args.old_out):
+        raise StudyError("export: give the file to write with --out FILE (.csv or .parquet)")
+    if args.old_out:
+        print(f"patrol-env export: note: the positional file is deprecated; use "
+              f"--out {args.old_out}", file=sys.stderr)
+    path = export(args.db, args.out or args.old_out, study=args.study)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -275,7 +266,8 @@ def add_parsers(sub: Any) -> None:
     e = sub.add_parser("export", help="export study results to CSV or Parquet",
                        description=cmd_export.__doc__)
     e.add_argument("db", help="results database (.sqlite)")
-    e.add_argument("out", help="file name ending in .csv or .parquet")
+    e.add_argument("old_out", nargs="?", metavar="FILE", help=argparse.SUPPRESS)
+    e.add_argument("--out", help="file to write, ending in .csv or .parquet (required)")
     e.add_argument("--study", help="only the runs of this study (default: every run)")
     e.set_defaults(func=cmd_export)
     d = sub.add_parser("demo", help="a short study on the default map: table + report",
