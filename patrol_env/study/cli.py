@@ -200,8 +200,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """Export one row per run to CSV or Parquet (the file is --out; the older positional
-    form ``export DB FILE`` still works, with a note)."""
+    """Export one row per run to CSV or Parquet, to the file given as --out."""
     from patrol_env.study.store import export
 
     if args.out and args.old_out:
