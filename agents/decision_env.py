@@ -354,7 +354,7 @@ class PatrolDecisionEnv(gym.Env):
             self._reset_intervals()
         self._new_instant()
         return self._observation(), {"robot": self._current, "time": self._time,
-                                     "action_mask": self.action_masks().copy()}
+                                     "action_mask": self.action_masks()}
 
     def step(self, action: Any):
         """Serve the current robot's decision; returns the next deciding robot's observation."""
@@ -391,7 +391,7 @@ class PatrolDecisionEnv(gym.Env):
             self._current = self._queue[self._pos]
         info["robot"] = self._current
         info["time"] = self._time
-        info["action_mask"] = self.action_masks().copy()
+        info["action_mask"] = self.action_masks()
         return self._observation(), reward, False, truncated, info
 
     def set_interval_weight(self, weight: float) -> None:
@@ -406,9 +406,9 @@ class PatrolDecisionEnv(gym.Env):
         self.reward_interval_weight = float(weight)
 
     def action_masks(self) -> np.ndarray:
-        """The valid goals (bool, (m,), read-only) of the robot being served (sb3-contrib's
-        protocol)."""
-        return self.par.action_mask(self._current).view(np.bool_)
+        """The valid goals (bool, (m,), a fresh writable copy, as torch needs one) of the robot
+        being served (sb3-contrib's protocol)."""
+        return self.par.action_mask(self._current).astype(np.bool_)
 
     def render(self):
         return self.par.render()

@@ -159,7 +159,7 @@ Version History
 
 from __future__ import annotations
 
-import warnings
+import difflib
 from collections.abc import Mapping
 
 import numpy as np
@@ -324,16 +324,20 @@ class PatrolEnv(ParallelEnv):
 
         ``options`` (for this episode only): ``start_vertices`` (one vertex per robot, or
         ``"random"``: distinct vertices drawn from the episode generator) and ``anomalies``
-        (vertex ids, or ``"random"``: ``n_anomalies`` vertices drawn at reset).
+        (vertex ids, or ``"random"``: ``n_anomalies`` vertices drawn at reset).  A key close to
+        one of these (a typo) is a ValueError; other keys are ignored.
         """
         if seed is not None or not hasattr(self, "_seeded"):
             self.np_random, _ = seeding.np_random(seed)
             self._seeded = True
         opts = dict(options or {})
-        unknown = sorted(set(opts) - set(RESET_OPTIONS))
-        if unknown:  # PettingZoo's API test passes arbitrary options: warn, do not fail
-            warnings.warn(f"reset(options=...): ignoring unknown key(s) {unknown}; known: "
-                          f"{list(RESET_OPTIONS)}", stacklevel=2)
+        for key in set(opts) - set(RESET_OPTIONS):
+            # a near miss of a known key is a typo: an error; other keys (PettingZoo's API
+            # test passes arbitrary ones) are ignored
+            close = difflib.get_close_matches(str(key), RESET_OPTIONS, n=1, cutoff=0.75)
+            if close:
+                raise ValueError(f"reset(options=...): unknown key {key!r}; did you mean "
+                                 f"{close[0]!r}? (known: {list(RESET_OPTIONS)})")
         sim = self.sim
         sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
         sim.fixed_anomalies = self._reset_anomalies(opts["anomalies"]) if "anomalies" in opts \
