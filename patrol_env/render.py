@@ -6,7 +6,9 @@ says no anomaly) to red (every robot says anomaly); grey where most robots are u
 size grows with its instantaneous idleness (time since the last visit; the largest vertex is
 the most neglected one, its idleness in the legend).  True anomalies get a black ring.  Robots
 are squares with their id, in a palette chosen away from the belief colours (no robot looks
-like a vertex belief); a green line joins every pair currently within ``comm_range``.
+like a vertex belief); a green line joins every pair currently within ``comm_range``; the
+patrol graph's edges are light grey.  The title names the run (algorithm, map, seed, fidelity)
+and gives the time and the team's figures; the legend explains every symbol.
 Optional: vertex ids and each robot's radio-range circle.  :func:`record_episode` writes an
 episode as a GIF (Pillow, a matplotlib dependency) or MP4 (ffmpeg, when installed).
 """
@@ -51,11 +53,12 @@ class Renderer:
     """Draws a :class:`~patrol_env.sim.core.PatrolSim` to an HxWx3 uint8 array.
 
     ``vertex_ids`` labels the vertices; ``radio_range`` draws each robot's ``comm_range``
-    circle.
+    circle; ``algorithm`` and ``seed`` join the map and fidelity in the frame's title.
     """
 
     def __init__(self, graph, config, size_px: tuple[int, int] = (640, 480),
-                 vertex_ids: bool = False, radio_range: bool = False) -> None:
+                 vertex_ids: bool = False, radio_range: bool = False,
+                 algorithm: str | None = None, seed: int | None = None) -> None:
         from matplotlib import colormaps
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.cm import ScalarMappable
@@ -66,6 +69,13 @@ class Renderer:
         self.config = config
         self.vertex_ids = bool(vertex_ids)
         self.radio_range = bool(radio_range)
+        run = [algorithm] if algorithm else []
+        run.append(f"map {graph.name}")
+        if seed is not None:
+            run.append(f"seed {seed}")
+        run.append(f"fidelity {config.fidelity}")
+        #: the first title line: what ran
+        self.title = ", ".join(run)
         self.dpi = 80
         pos = graph.pos
         lo, hi = pos.min(axis=0), pos.max(axis=0)
@@ -75,7 +85,7 @@ class Renderer:
         self._limits = ((lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad))
         # tight layout: the map box takes the map's aspect inside size_px, bands (in pixels)
         # for the title above, the legend below and the colour bar on the right
-        right, bottom, top, left = 115, 50, 26, 6
+        right, bottom, top, left = 115, 62, 40, 6
         aspect = (hi[1] - lo[1] + 2 * pad) / (hi[0] - lo[0] + 2 * pad)
         mw, mh = size_px[0] - right - left, size_px[1] - bottom - top
         if mh / mw > aspect:
@@ -108,7 +118,8 @@ class Renderer:
                     label=f"size: idleness (largest {worst:.0f} s)"),
              Line2D([], [], marker="s", ls="", color=ROBOT_COLOURS[1], markeredgecolor="k",
                     label="robot (id)"),
-             Line2D([], [], color=LINK, lw=2, label="in radio range")]
+             Line2D([], [], color=LINK, lw=2, label="pair in radio range"),
+             Line2D([], [], color="0.8", lw=1.5, label="patrol graph edge")]
         if self.radio_range:
             h.append(Line2D([], [], color="0.3", ls=":", label=f"radio range "
                                                               f"{self.config.comm_range:g} m"))
@@ -164,9 +175,11 @@ class Renderer:
         m = sim.metrics() if not sim.done else sim.summary()
         ct = m["consensus_time"]
         self.fig.suptitle(
-            f"t = {sim.now:7.1f} s   F = {m['f_score']:.3f}   E = {m['system_error']:.3f}   "
-            f"consensus = {'-' if ct is None else f'{ct:.0f} s'}   exchanges = {m['exchanges']}",
-            fontsize=9, x=self._legend_x, y=0.99, va="top")
+            f"{self.title}\n"
+            f"t = {sim.now:.1f} s   F-score {m['f_score']:.3f}   system error "
+            f"{m['system_error']:.3f}   full consensus "
+            f"{'not yet' if ct is None else f'at {ct:.0f} s'}   exchanges {m['exchanges']}",
+            fontsize=9, x=self._legend_x, y=0.995, va="top")
         self.canvas.draw()
         img = np.asarray(self.canvas.buffer_rgba())[:, :, :3].copy()
         self._last = img
@@ -222,7 +235,8 @@ def record_episode(env: Any, policy: Any, seed: int | None, path: str | Path,
     writer = animation_writer(path, fps)
     u = env.unwrapped
     renderer = Renderer(u.graph, u.config, size_px, vertex_ids=vertex_ids,
-                        radio_range=radio_range)
+                        radio_range=radio_range, algorithm=getattr(policy, "name", None),
+                        seed=seed)
     times = np.linspace(0.0, float(u.config.duration), int(frames))
     state = {"next": 0}
     Path(path).parent.mkdir(parents=True, exist_ok=True)

@@ -78,3 +78,23 @@ def test_animation_file_names_are_checked(tmp_path):
     if not animation.writers.is_available("ffmpeg"):
         with pytest.raises(ValueError, match="ffmpeg"):
             animation_writer(tmp_path / "x.mp4", 10)
+
+
+def test_frame_title_names_the_run_and_the_legend_every_symbol():
+    """The title carries algorithm, map, seed and fidelity; the legend names each mark drawn
+    (the colour bar explains the belief colours)."""
+    env = patrol_env.make("office", n_robots=3, fidelity="ros", duration=60.0)
+    env.reset(seed=4)
+    u = env.unwrapped
+    r = Renderer(u.graph, u.config, algorithm="CR", seed=4, radio_range=True)
+    r.draw(u.sim)
+    title = r.fig._suptitle.get_text()
+    assert title.splitlines()[0] == "CR, map office, seed 4, fidelity ros"
+    assert "F-score" in title and "system error" in title and "full consensus not yet" in title
+    labels = [t.get_text() for t in r.fig.legends[0].get_texts()]
+    for word in ("undecided", "true anomaly", "idleness", "robot", "radio range",
+                 "patrol graph edge"):
+        assert any(word in lab for lab in labels), word
+    plain = Renderer(u.graph, u.config)
+    plain.draw(u.sim)
+    assert plain.fig._suptitle.get_text().splitlines()[0] == "map office, fidelity ros"
