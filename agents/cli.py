@@ -253,7 +253,7 @@ def add_parsers(sub: Any) -> None:
                    help="baselines to compare with, comma-separated and/or repeated "
                         "(default: RAND,CR)")
     e.add_argument("--best", action="store_true",
-                   help="also the best of all baselines by --metric")
+                   help="also the best of the ten classic algorithms by --metric")
     e.add_argument("--metric", default="time_avg_idleness", choices=RANK_METRICS,
                    help="ranks the table and picks --best (default time_avg_idleness)")
     e.add_argument("--start-vertices", nargs="+", metavar="V",

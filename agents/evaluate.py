@@ -122,8 +122,9 @@ def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...]
             **overrides: Any) -> Results:
     """The model and the named baselines on the same env and seeds.
 
-    ``best=True`` also runs every other registered baseline and keeps the best one by mean
-    ``metric`` (default time-averaged idleness; its name is ``results.best``).  Baselines that
+    ``best=True`` also runs the other classic algorithms (``baselines.ALGORITHMS``) and keeps
+    the best one by mean ``metric`` (default time-averaged idleness; its name is
+    ``results.best``).  Baselines that
     cannot be imported are skipped and listed in ``results.missing`` with the reason.
     """
     import baselines as B
