@@ -54,11 +54,10 @@ def test_patrol_env_maps_folders_come_before_the_packaged_maps(elsewhere, tmp_pa
                                                                monkeypatch):
     own = tmp_path / "mine"
     own.mkdir()
-    (own / "cumberland.graph").write_text((PACKAGED_MAP_DIR / "example.graph").read_text())
+    (own / "cumberland.graph").write_text((PACKAGED_MAP_DIR / "grid.graph").read_text())
     monkeypatch.setenv("PATROL_ENV_MAPS", str(own))
     assert locate_map("cumberland") == own / "cumberland.graph"
-    assert resolve_map("cumberland").n_vertices == resolve_map(
-        PACKAGED_MAP_DIR / "example.graph").n_vertices
+    assert resolve_map("cumberland").n_vertices == resolve_map("grid.graph").n_vertices != 40
 
 
 def test_old_saved_shared_paths_resolve_by_name(elsewhere):
@@ -132,3 +131,24 @@ def test_the_wheel_ships_every_packaged_map_file():
     assert files
     for f in files:
         assert any(fnmatch(f, g) for g in globs), f"{f} is not in the wheel's package data"
+
+
+def test_a_model_saved_with_an_old_shared_path_still_evaluates_anywhere(elsewhere, tmp_path):
+    """env_config.json written before the maps were packaged (``../shared/...`` paths in the
+    config and in the view's map list) rebuilds its env from any folder."""
+    from agents.evaluate import eval_config
+    from agents.policy import read_meta
+
+    model = tmp_path / "old"
+    model.mkdir()
+    (model / "model.zip").write_bytes(b"")
+    old = "../shared/maps/patrolling_sim/"
+    (model / "env_config.json").write_text(json.dumps({
+        "patrol_config": {"map": old + "cumberland.graph", "n_robots": 8},
+        "view": {"maps": [[old + "ctcv.graph", 4], ["office", 8]]}}))
+    the_map, cfg = eval_config(str(model))
+    env = patrol_env.make(the_map, config=cfg)
+    assert env.unwrapped.n_vertices == 40
+    assert env.unwrapped.view.start_vertex == (30, 0, 12, 22, 33, 4, 26, 6)
+    spec = read_meta(model)["view"]["maps"][0][0]
+    assert resolve_map(spec).name == "ctcv"
