@@ -88,3 +88,13 @@ def test_evaluate_prints_the_setup_it_ran(tmp_path, monkeypatch, capsys):
     assert ["start", "vertices", "30,0,12,22,33,4,26,6"] in lines
     assert ["seeds", "0", "(1", "seed)"] in lines
     assert "from the command line: duration" in out and "mean ± sd" in out
+
+
+def test_reference_preset_runs_on_the_packaged_cumberland_by_default(tmp_path, monkeypatch,
+                                                                     capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["study", "--preset", "reference", "--db", "x.sqlite", "--dry-run"]) == 0
+    assert "800 jobs" in capsys.readouterr().out
+    from patrol_env.study.spec import preset
+
+    assert preset("reference")["grid"]["map"] == ("cumberland",)
