@@ -408,7 +408,12 @@ class PatrolDecisionEnv(gym.Env):
     def action_masks(self) -> np.ndarray:
         """The valid goals (bool, (m,), a fresh writable copy, as torch needs one) of the robot
         being served (sb3-contrib's protocol)."""
-        return self.par.action_mask(self._current).astype(np.bool_)
+        return self.mask_view().astype(np.bool_)
+
+    def mask_view(self) -> np.ndarray:
+        """The same valid goals as a read-only view, no copy (for callers that copy it into
+        their own buffer, such as :class:`agents.vec_env.PatrolVecEnv`)."""
+        return self.par.action_mask(self._current).view(np.bool_)
 
     def render(self):
         return self.par.render()

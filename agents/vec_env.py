@@ -50,7 +50,7 @@ class PatrolVecEnv(DummyVecEnv):
 
     def _save(self, k: int, obs: np.ndarray) -> None:
         self._obs[k] = obs
-        self._masks[k] = self.envs[k].unwrapped.action_masks()
+        self._masks[k] = self.envs[k].unwrapped.mask_view()
 
     def reset(self) -> np.ndarray:
         for k, env in enumerate(self.envs):

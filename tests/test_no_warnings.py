@@ -3,6 +3,7 @@ passed by generic tools, and action masks handed to torch."""
 
 from __future__ import annotations
 
+import gc
 import warnings
 from pathlib import Path
 
@@ -16,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_cli_runs_without_a_warning(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
+    gc.collect()  # objects other tests left behind are not this test's warnings
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert main(["run", "--alg", "SEBS", "--map", "cumberland", "--robots", "8",
