@@ -161,7 +161,8 @@ def add_parsers(sub: Any) -> None:
     t = sub.add_parser("train", help="train MaskablePPO on the single-agent decision view",
                        description="Train MaskablePPO on the single-agent decision view; the "
                                    "model and its env config go to --out.")
-    t.add_argument("--map", default="office", help="map name (e.g. office, cumberland) or .graph path")
+    t.add_argument("--map", default="office",
+                   help="map name (e.g. office, cumberland) or .graph path")
     t.add_argument("--robots", type=int, default=8, help="team size")
     t.add_argument("--timesteps", type=int, default=100_000, help="total decisions")
     t.add_argument("--noise", type=float, default=0.0, help="sensor flip probability")

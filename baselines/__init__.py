@@ -45,7 +45,8 @@ PERCEPTIVE: tuple[str, ...] = tuple(PERCEPTIVE_ALGORITHMS)
 
 
 def registered() -> dict[str, str]:
-    """Every scripted policy: the ten classics, then the belief-aware ones (``name: module:Class``)."""
+    """Every scripted policy, ``{name: "module:Class"}``: the ten classics, then the
+    belief-aware ones."""
     return {**ALGORITHMS, **PERCEPTIVE_ALGORITHMS}
 
 

@@ -65,8 +65,8 @@ def print_summary(summary: dict[str, Any], file=None) -> None:
     for k in summary_keys():
         if k in summary:
             unit = units.get(k, "")
-            print(f"{k:<34} {_fmt(summary[k])}{' ' + unit if unit and summary[k] is not None else ''}"
-                  .rstrip(), file=file)
+            shown = f" {unit}" if unit and summary[k] is not None else ""
+            print(f"{k:<34} {_fmt(summary[k])}{shown}", file=file)
 
 
 def parse_vertices(text: str | None) -> tuple[int, ...] | None:
@@ -202,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     q = sub.add_parser("info", help="print a map's vertices, edges, degree, length, diameter",
                        description="Print a map's vertices, edges, degree, length, diameter.")
-    q.add_argument("map", help="map name (built-in, or a packaged patrolling_sim map such as cumberland) or path of a .graph file")
+    q.add_argument("map", help="map name (built-in, or a packaged patrolling_sim map such as "
+                               "cumberland) or path of a .graph file")
     q.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     q.set_defaults(func=cmd_info)
     r = sub.add_parser("run", help="run one episode of an algorithm and print its summary",
@@ -212,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--alg", default="RAND",
                    help="baseline name (RAND, CR, ...) or KIND:PATH of a learned model "
                         "(ppo:runs/x)")
-    r.add_argument("--map", help="map name (e.g. office, cumberland) or .graph path (default: office, or the "
+    r.add_argument("--map", help="map name (e.g. office, cumberland) or .graph path "
+                                 "(default: office, or the "
                                  "model's training map)")
     r.add_argument("--robots", type=int, help="team size (default: 8, or the model's)")
     r.add_argument("--noise", type=float, help="sensor flip probability (default: 0, or the "

@@ -264,10 +264,10 @@ def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
                   "hold 1) on an anomalous vertex, with its 95 % Wilson interval. FP consensus: "
                   "non-anomalous vertices with positive consensus at the end, mean ± 95 % CI "
                   "per run. Time to full consensus (the first time >= q robots, 85 % of the "
-                  "team by default, hold the true state on every vertex; not the time to TP consensus on "
-                  "the anomaly): mean ± 95 % CI over the runs that reached it ('reached' counts "
-                  "them). Best "
-                  "two per noise level: bold, italic (higher TP, lower FP and time).",
+                  "team by default, hold the true state on every vertex; not the time to TP "
+                  "consensus on the anomaly): mean ± 95 % CI over the runs that reached it "
+                  "('reached' counts them). Best two per noise level: bold, italic (higher TP, "
+                  "lower FP and time).",
                   text_columns=(0, 1))]
 
 

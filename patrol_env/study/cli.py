@@ -272,7 +272,8 @@ def add_parsers(sub: Any) -> None:
     d = sub.add_parser("demo", help="a short study on the default map: table + report",
                        description=cmd_demo.__doc__)
     d.add_argument("--out", default="results/demo", help="report directory")
-    d.add_argument("--map", default="office", help="map name (e.g. office, cumberland) or .graph path")
+    d.add_argument("--map", default="office",
+                   help="map name (e.g. office, cumberland) or .graph path")
     d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, "
                                    "seeds 0..2)")
     _add_run_flags(d, db_required=False,

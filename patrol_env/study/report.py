@@ -218,8 +218,8 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
     never = _listing({p: [a for a in algs if len(cell(a, p))
                           and cell(a, p)["consensus_time"].notna().sum() == 0] for p in noises})
     add("consensus_vs_connectivity", "Time to full consensus vs algebraic connectivity",
-        "Each point is a run that reached full consensus (>= q robots, quorum_fraction of the team, with "
-        "every belief correct), "
+        "Each point is a run that reached full consensus (>= q robots, quorum_fraction of "
+        "the team, with every belief correct), "
         "a marker per algorithm, a panel per noise level; the title gives Pearson r over the "
         f"panel's points, and p only from {MIN_P_POINTS} points. Look for a falling cloud: "
         "better-connected teams should agree sooner. "
@@ -238,7 +238,8 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
         add("tradeoff", "Coverage/perception trade-off",
             "Each point is one algorithm at one noise level (mean over its runs): time-averaged "
             "idleness against the F-score (left) and against the time to detect by consensus "
-            "(from an anomaly's onset to TP consensus on it; right). Look for the frontier: algorithms that buy perception "
+            "(from an anomaly's onset to TP consensus on it; right). Look for the frontier: "
+            "algorithms that buy perception "
             "(higher F, faster detection) with idleness, and those that get both.",
             tradeoff.figure(df, algs, noises, add.stem("tradeoff")))
     if store is not None:

@@ -375,7 +375,8 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
 
 def preset(name: str, **overrides: Any) -> dict[str, Any]:
     """The study dict of a named preset (``reference``, ``demo`` or ``perception``), updated
-    by ``overrides`` (e.g. ``map=PATH`` instead of the reference study's cumberland; ``map=("office", PATH)`` adds
+    by ``overrides`` (e.g. ``map=PATH`` instead of the reference study's cumberland;
+    ``map=("office", PATH)`` adds
     cumberland to the perception study); pass it to :meth:`StudySpec.from_dict`."""
     import baselines
 

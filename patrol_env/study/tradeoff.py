@@ -91,9 +91,10 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
             marks.update({(idx[i], 3 + j): m for i, m in best_two(vals, hi).items()})
     return Table("Detection and the coverage/perception trade-off", cols, rows, marks,
                  "Per algorithm and noise level, means over runs. Detection times are from an "
-                 "anomaly episode's onset (its end for the time to lose stale consensus), over the episodes "
-                 "that reached them; 'episodes detected' (with TP consensus) pools all episodes "
-                 "of the runs. Best two per column within a noise level: bold, italic.")
+                 "anomaly episode's onset (its end for the time to lose stale consensus), over "
+                 "the episodes that reached them; 'episodes detected' (with TP consensus) pools "
+                 "all episodes of the runs. Best two per column within a noise level: bold, "
+                 "italic.")
 
 
 def figure(df, algs: list[str], noises: list[float], stem: Path) -> dict[str, Path]:
