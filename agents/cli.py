@@ -152,6 +152,15 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     results = compare(args.model, args.map, seeds,
                       baselines=split_names(args.baselines or ["RAND,CR"]), best=args.best,
                       metric=args.metric, deterministic=not args.stochastic, **overrides)
+    if getattr(results, "config", None) is not None:
+        from agents.evaluate import evaluation_setup
+
+        given = ", ".join(k for k in ("map", *overrides) if k != "map" or args.map)
+        print(f"{'config':<16} the model's training config"
+              + (f"; from the command line: {given}" if given else ""))
+        for label, value in evaluation_setup(results):
+            print(f"{label:<16} {value}")
+        print()
     print(comparison_table(results), file=sys.stdout)
     return 0
 
@@ -161,7 +170,8 @@ def add_parsers(sub: Any) -> None:
     t = sub.add_parser("train", help="train MaskablePPO on the single-agent decision view",
                        description="Train MaskablePPO on the single-agent decision view; the "
                                    "model and its env config go to --out.")
-    t.add_argument("--map", default="office", help="built-in name or .graph path")
+    t.add_argument("--map", default="office",
+                   help="map name (e.g. office, cumberland) or .graph path")
     t.add_argument("--robots", type=int, default=8, help="team size")
     t.add_argument("--timesteps", type=int, default=100_000, help="total decisions")
     t.add_argument("--noise", type=float, default=0.0, help="sensor flip probability")
@@ -254,7 +264,7 @@ def add_parsers(sub: Any) -> None:
                    help="baselines to compare with, comma-separated and/or repeated "
                         "(default: RAND,CR)")
     e.add_argument("--best", action="store_true",
-                   help="also the best of all baselines by --metric")
+                   help="also the best of the ten classic algorithms by --metric")
     e.add_argument("--metric", default="time_avg_idleness", choices=RANK_METRICS,
                    help="ranks the table and picks --best (default time_avg_idleness)")
     e.add_argument("--start-vertices", nargs="+", metavar="V",

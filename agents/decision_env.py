@@ -424,7 +424,7 @@ class PatrolDecisionEnv(gym.Env):
             self._reset_intervals()
         self._new_instant()
         return self._observation(), {"robot": self._current, "time": self._time,
-                                     "action_mask": self.action_masks().copy()}
+                                     "action_mask": self.action_masks()}
 
     def step(self, action: Any):
         """Serve the current robot's decision; returns the next deciding robot's observation."""
@@ -461,7 +461,7 @@ class PatrolDecisionEnv(gym.Env):
             self._current = self._queue[self._pos]
         info["robot"] = self._current
         info["time"] = self._time
-        info["action_mask"] = self.action_masks().copy()
+        info["action_mask"] = self.action_masks()
         return self._observation(), reward, False, truncated, info
 
     def set_interval_weight(self, weight: float) -> None:
@@ -476,8 +476,13 @@ class PatrolDecisionEnv(gym.Env):
         self.reward_interval_weight = float(weight)
 
     def action_masks(self) -> np.ndarray:
-        """The valid goals (bool, (m,), read-only) of the robot being served (sb3-contrib's
-        protocol)."""
+        """The valid goals (bool, (m,), a fresh writable copy, as torch needs one) of the robot
+        being served (sb3-contrib's protocol)."""
+        return self.mask_view().astype(np.bool_)
+
+    def mask_view(self) -> np.ndarray:
+        """The same valid goals as a read-only view, no copy (for callers that copy it into
+        their own buffer, such as :class:`agents.vec_env.PatrolVecEnv`)."""
         return self.par.action_mask(self._current).view(np.bool_)
 
     def render(self):

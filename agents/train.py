@@ -29,7 +29,7 @@ from types import MappingProxyType
 from typing import Any
 
 from agents.decision_env import ATTRIBUTIONS, ExperimentalReward, PatrolDecisionEnv
-from agents.policy import META_FILE, MODEL_FILE, require_rl
+from agents.policy import META_FILE, MODEL_FILE, portable_meta, require_rl
 
 #: the :class:`TrainConfig` file of a training directory
 TRAIN_CONFIG_FILE = "train_config.json"
@@ -567,9 +567,10 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
     if c.policy == "graph" and "policy_kwargs" not in c.ppo:
         ppo["policy_kwargs"] = GRAPH_POLICY_KWARGS
     cfg = probe.config if c.maps is None else probe._env_for(tuple(c.maps[0])).config
-    meta = {"algorithm": "MaskablePPO", "policy": c.policy, "patrol_config": cfg.to_dict(),
-            "view": saved_view, "timesteps": c.timesteps, "seed": c.seed,
-            "n_envs": c.n_envs, "ppo": ppo, "metric": c.metric, "finished": False}
+    meta = portable_meta({"algorithm": "MaskablePPO", "policy": c.policy,
+                          "patrol_config": cfg.to_dict(), "view": saved_view,
+                          "timesteps": c.timesteps, "seed": c.seed, "n_envs": c.n_envs,
+                          "ppo": ppo, "metric": c.metric, "finished": False}, out)
     if dual is not None:
         meta["dual"] = dual  # the same dict the callback updates
     (out / TRAIN_CONFIG_FILE).write_text(c.to_json())

@@ -22,7 +22,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-DEFAULT_MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
+DEFAULT_MAP = "cumberland"  # a packaged patrolling_sim map
 NOISE = (0.0, 0.05, 0.10, 0.20)
 #: the variants: config overrides on top of the reference study
 VARIANTS = {
@@ -118,7 +118,7 @@ def main() -> None:
     if not Path(args.map).is_file():
         raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
                          "../shared/maps/patrolling_sim)")
-    algs = (list(baselines.ALGORITHMS) if args.algorithms == "all"
+    algs = (list(baselines.registered()) if args.algorithms == "all"
             else [a.strip() for a in args.algorithms.split(",")])
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = sorted(set(variants) - set(VARIANTS))

@@ -35,9 +35,12 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from patrol_env.maps import PACKAGED_MAP_DIR
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT.parent / "shared" / "reference-data" / "patrolling_sim_grid_2014"
-MAP = ROOT.parent / "shared" / "maps" / "patrolling_sim" / "grid.graph"
+#: the patrolling_sim grid (packaged with patrol_env; not the built-in `grid` map)
+MAP = PACKAGED_MAP_DIR / "grid.graph"
 #: the recorded pairs the project has algorithms for (MSP is not one of them)
 PAIRS = (("CGG", 4), ("CR", 4), ("HCR", 4), ("HPCC", 4), ("GBS", 4), ("SEBS", 4),
          ("CR", 8), ("HCR", 8), ("HPCC", 8))

@@ -16,7 +16,7 @@ import os
 import sys
 from typing import Any
 
-from patrol_env.cliargs import ArgumentError, Parser
+from patrol_env.cliargs import ArgumentError, Parser, parse_value
 
 PLUGINS = ("patrol_env.study.cli", "agents.cli")
 
@@ -46,21 +46,27 @@ def cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
-SUMMARY_KEYS = (
-    "algorithm", "seed", "time", "avg_idleness", "worst_idleness", "pooled_idleness_mean",
-    "pooled_idleness_std", "time_avg_idleness", "vertices_not_revisited", "complete_cycles",
-    "f_score", "f_score_quorum", "system_error", "time_avg_system_error", "consensus_time",
-    "tp_consensus", "fp_consensus", "algebraic_connectivity", "algebraic_connectivity_normalized",
-    "exchanges", "interference", "distance", "decisions", "wall_time",
-)
+def summary_keys() -> tuple[str, ...]:
+    """The keys ``patrol-env run`` prints: algorithm and seed, the registry's brief metrics
+    (:data:`patrol_env.sim.registry.BRIEF`, in registry order), the wall time."""
+    from patrol_env.sim.registry import BRIEF
+
+    return ("algorithm", "seed", *BRIEF, "wall_time")
 
 
 def print_summary(summary: dict[str, Any], file=None) -> None:
-    """Aligned ``key value`` lines of the main summary figures."""
+    """Aligned ``key value unit`` lines of the main summary figures (units from the metrics
+    registry)."""
+    from patrol_env.sim.registry import METRICS
+
     file = file or sys.stdout
-    for k in SUMMARY_KEYS:
+    units = {k: m.unit for k, m in METRICS.items()}
+    units["wall_time"] = "s"
+    for k in summary_keys():
         if k in summary:
-            print(f"{k:<34} {_fmt(summary[k])}", file=file)
+            unit = units.get(k, "")
+            shown = f" {unit}" if unit and summary[k] is not None else ""
+            print(f"{k:<34} {_fmt(summary[k])}{shown}", file=file)
 
 
 def parse_vertices(text: str | None) -> tuple[int, ...] | None:
@@ -89,8 +95,16 @@ def run_config(args: argparse.Namespace, action_mode: str):
             note = f"the model's training config ({model_paths(path)[1]})"
     flags = {"map": args.map, "n_robots": args.robots, "noise": args.noise,
              "duration": args.duration, "start_vertices": parse_vertices(args.start_vertices),
-             "anomalies": parse_vertices(args.anomalies)}
+             "anomalies": parse_vertices(args.anomalies), "fidelity": args.fidelity}
     given = {k: v for k, v in flags.items() if v is not None}
+    for item in args.set or []:
+        if "=" not in item:
+            raise ArgumentError(f"--set expects FIELD=VALUE, got {item!r}")
+        k, v = (x.strip() for x in item.split("=", 1))
+        if k in given:
+            raise ArgumentError(f"--set {item}: {k} is given twice")
+        given[k] = parse_value(v)
+        flags[k] = given[k]
     if ("map" in given or "n_robots" in given) and "start_vertices" not in given:
         given["start_vertices"] = None  # the saved ones belong to the saved map and team
     if "map" in given and "anomalies" not in given and base.anomalies != "random":
@@ -135,8 +149,8 @@ def setup_lines(env, config, algorithm: str, note: str) -> list[tuple[str, str]]
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one episode of an algorithm and print the setup it ran and its summary."""
-    from baselines import resolve_policy
     from patrol_env.env import make
+    from patrol_env.policies import resolve_policy
     from patrol_env.rollout import rollout
 
     if args.seed < 0:
@@ -181,13 +195,15 @@ examples:
 
 def build_parser() -> argparse.ArgumentParser:
     import patrol_env
+    from patrol_env.config import FIDELITY_PRESETS
 
     p = Parser(prog="patrol-env", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"patrol-env {patrol_env.__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     q = sub.add_parser("info", help="print a map's vertices, edges, degree, length, diameter",
                        description="Print a map's vertices, edges, degree, length, diameter.")
-    q.add_argument("map", help="built-in map name or path of a .graph file")
+    q.add_argument("map", help="map name (built-in, or a packaged patrolling_sim map such as "
+                               "cumberland) or path of a .graph file")
     q.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     q.set_defaults(func=cmd_info)
     r = sub.add_parser("run", help="run one episode of an algorithm and print its summary",
@@ -197,7 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--alg", default="RAND",
                    help="baseline name (RAND, CR, ...) or KIND:PATH of a learned model "
                         "(ppo:runs/x)")
-    r.add_argument("--map", help="built-in map name or .graph path (default: office, or the "
+    r.add_argument("--map", help="map name (e.g. office, cumberland) or .graph path "
+                                 "(default: office, or the "
                                  "model's training map)")
     r.add_argument("--robots", type=int, help="team size (default: 8, or the model's)")
     r.add_argument("--noise", type=float, help="sensor flip probability (default: 0, or the "
@@ -209,6 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
                                             "map's rule)")
     r.add_argument("--anomalies", help="comma-separated anomalous vertices (default: the vertex "
                                        "farthest from 0)")
+    r.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
+                   help="the simulator preset (default: graph, or the model's)")
+    r.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="any PatrolConfig field (lists as 30,0,12; repeat the flag for more)")
     r.add_argument("--json", action="store_true", help="print the full summary as JSON")
     a = r.add_argument_group("animation")
     a.add_argument("--animate", metavar="FILE",

@@ -18,8 +18,8 @@ from agents import LearnedPolicy, PatrolDecisionEnv, load_policy  # noqa: E402
 from agents.decision_env import ExperimentalReward  # noqa: E402
 from agents.evaluate import compare, comparison_table, evaluate  # noqa: E402
 from agents.train import TrainConfig, TrainConfigError, dual_update, train  # noqa: E402
-from baselines import resolve_policy  # noqa: E402
 from patrol_env.cli import main as cli_main  # noqa: E402
+from patrol_env.policies import resolve_policy  # noqa: E402
 from tests.helpers import line_graph  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -291,11 +291,11 @@ def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):
     out = capsys.readouterr().out
     assert "ring (" in out and "training config" in out
     assert any(line.split()[:2] == ["robots", "2"] for line in out.splitlines())
-    assert any(line.split() == ["time", "200"] for line in out.splitlines())
+    assert any(line.split()[:2] == ["time", "200"] for line in out.splitlines())
     assert cli_main(["run", "--alg", f"ppo:{smoke_run.out_dir}", "--duration", "100"]) == 0
     out = capsys.readouterr().out
     assert "from the command line: duration" in out
-    assert any(line.split() == ["time", "100"] for line in out.splitlines())
+    assert any(line.split()[:2] == ["time", "100"] for line in out.splitlines())
 
 
 def test_train_config_is_frozen_validated_and_round_trips():

@@ -2,12 +2,12 @@
 
 ::
 
-    patrol-env study --preset reference --map ../shared/maps/patrolling_sim/cumberland.graph \\
+    patrol-env study --preset reference --map cumberland \\
         --db results/ref.sqlite --workers 2 --report results/ref
     patrol-env study --alg RAND --alg CR --noise 0,0.1 --seeds 5 --set duration=600 --db x.sqlite
     patrol-env study --config study.toml --db x.sqlite --executor dask --scheduler tcp://h:8786
     patrol-env report results/ref.sqlite --out results/ref
-    patrol-env export results/ref.sqlite results/ref.parquet
+    patrol-env export results/ref.sqlite --out results/ref.parquet
     patrol-env demo --out results/demo
 """
 
@@ -18,28 +18,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from patrol_env.cliargs import parse_seeds, split_names
-from patrol_env.study.spec import PRESETS, StudyError, StudySpec, available_algorithms, preset
+from patrol_env.cliargs import parse_seeds, parse_value, split_names
+from patrol_env.study.spec import PRESETS, StudyError, StudySpec, preset
 
 __all__ = ["add_parsers", "parse_seeds", "parse_value", "spec_from_args"]
-
-
-def parse_value(text: str) -> Any:
-    """A ``--set`` value: none, true/false, an int, a float, a comma list (a tuple) or text."""
-    t = text.strip()
-    low = t.lower()
-    if low in ("none", "null"):
-        return None
-    if low in ("true", "false"):
-        return low == "true"
-    if "," in t:
-        return tuple(parse_value(x) for x in t.split(",") if x.strip())
-    for conv in (int, float):
-        try:
-            return conv(t)
-        except ValueError:
-            pass
-    return t
 
 
 def _floats(text: str) -> tuple[float, ...]:
@@ -57,17 +39,10 @@ def _pair(text: str, flag: str) -> tuple[str, str]:
 
 
 def _algorithms(values: list[str]) -> tuple[str, ...]:
-    import baselines
+    from patrol_env.policies import expand
 
-    out: list[str] = []
-    for name in split_names(values):  # baselines and KIND:PATH models, mixed
-        if name.lower() == "all":
-            out += list(baselines.ALGORITHMS)
-        elif name.lower() == "available":
-            out += list(available_algorithms())
-        else:
-            out.append(name)
-    return tuple(dict.fromkeys(out))
+    # baselines, groups (classic, perceptive, all, available) and KIND:PATH models, mixed
+    return expand(split_names(values))
 
 
 def spec_from_args(args: argparse.Namespace) -> StudySpec:
@@ -141,8 +116,10 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument("--map", action="append", help="map name or .graph path (repeat to vary)")
     g.add_argument("--alg", action="append", metavar="A[,B...]",
                    help="algorithms, comma-separated and/or repeated: baseline names, "
-                        "KIND:PATH of learned models (--alg CR,ppo:runs/x), 'all' or "
-                        "'available' (default: the preset's, else RAND)")
+                        "KIND:PATH of learned models (--alg CR,ppo:runs/x), or a group: "
+                        "'classic' (the ten classic algorithms), 'perceptive' (the four "
+                        "belief-aware policies), 'all' (classic + perceptive), 'available' "
+                        "(those that import here) (default: the preset's, else RAND)")
     g.add_argument("--noise", metavar="P[,P...]",
                    help="noise levels, e.g. 0,0.05,0.1,0.2 (default: the preset's, else 0)")
     g.add_argument("--seeds", help="N (seeds 0..N-1), A-B (A..B) or a comma list (default: "
@@ -223,10 +200,18 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    """Export one row per run to CSV or Parquet."""
+    """Export one row per run to CSV or Parquet, to the file given as --out."""
     from patrol_env.study.store import export
 
-    path = export(args.db, args.out, study=args.study)
+    if args.out and args.old_out:
+        raise StudyError(f"export: give the file once, as --out (got {args.old_out!r} and "
+                         f"--out {args.out!r})")
+    if not (args.out or args.old_out):
+        raise StudyError("export: give the file to write with --out FILE (.csv or .parquet)")
+    if args.old_out:
+        print(f"patrol-env export: note: the positional file is deprecated; use "
+              f"--out {args.old_out}", file=sys.stderr)
+    path = export(args.db, args.out or args.old_out, study=args.study)
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -280,13 +265,15 @@ def add_parsers(sub: Any) -> None:
     e = sub.add_parser("export", help="export study results to CSV or Parquet",
                        description=cmd_export.__doc__)
     e.add_argument("db", help="results database (.sqlite)")
-    e.add_argument("out", help="file name ending in .csv or .parquet")
+    e.add_argument("old_out", nargs="?", metavar="FILE", help=argparse.SUPPRESS)
+    e.add_argument("--out", help="file to write, ending in .csv or .parquet (required)")
     e.add_argument("--study", help="only the runs of this study (default: every run)")
     e.set_defaults(func=cmd_export)
     d = sub.add_parser("demo", help="a short study on the default map: table + report",
                        description=cmd_demo.__doc__)
     d.add_argument("--out", default="results/demo", help="report directory")
-    d.add_argument("--map", default="office", help="built-in map name or .graph path")
+    d.add_argument("--map", default="office",
+                   help="map name (e.g. office, cumberland) or .graph path")
     d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, "
                                    "seeds 0..2)")
     _add_run_flags(d, db_required=False,

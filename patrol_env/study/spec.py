@@ -34,8 +34,9 @@ CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESE
 _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig)
                           if f.type in ("float", "float | None"))
 
-#: the reference study of docs/study.md, The reference preset (the map path is given by the user); it runs the
-#: mechanisms of the reference ROS simulator (``fidelity="ros"``, docs/model.md, Fidelity).  comm_range and
+#: the reference study of docs/study.md, The reference preset (on the packaged cumberland map
+#: unless a map is given); it runs the mechanisms of the reference ROS simulator
+#: (``fidelity="ros"``, docs/model.md, Fidelity).  comm_range and
 #: comm_timeout come from the preset (5 m / 30 s under graph and ros, 4 m / 5 s under fork),
 #: so ``--set fidelity=fork`` runs the fork's exchanges
 REFERENCE = {
@@ -152,8 +153,8 @@ def _check_algorithm(alg: str) -> None:
         if not kind or not Path(path).exists():
             raise StudyError(f"algorithm {alg!r}: expected KIND:PATH of an existing model file")
         return
-    if alg.upper() not in baselines.ALGORITHMS:
-        raise StudyError(f"unknown algorithm {alg!r}; known: {', '.join(baselines.ALGORITHMS)}"
+    if alg.upper() not in baselines.registered():
+        raise StudyError(f"unknown algorithm {alg!r}; known: {', '.join(baselines.registered())}"
                          " or KIND:PATH of a learned model")
 
 
@@ -248,7 +249,7 @@ class StudySpec:
         """Every episode, seeds outermost (a partial study covers every algorithm and grid
         point).  Loads each map and builds each policy once, so a bad vertex id, an algorithm
         that does not import or a bad parameter raises :class:`StudyError` here."""
-        from baselines import resolve_policy
+        from patrol_env.policies import resolve_policy
         from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
         modes, ids, needs = {}, {}, {}
@@ -363,7 +364,7 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
     import baselines
 
     out = []
-    for name in names or tuple(baselines.ALGORITHMS):
+    for name in names or tuple(baselines.registered()):
         try:
             baselines.policy_class(name)
         except (ImportError, AttributeError, ValueError):
@@ -374,7 +375,8 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
 
 def preset(name: str, **overrides: Any) -> dict[str, Any]:
     """The study dict of a named preset (``reference``, ``demo`` or ``perception``), updated
-    by ``overrides`` (e.g. ``map=PATH`` for the reference study; ``map=("office", PATH)`` adds
+    by ``overrides`` (e.g. ``map=PATH`` instead of the reference study's cumberland;
+    ``map=("office", PATH)`` adds
     cumberland to the perception study); pass it to :meth:`StudySpec.from_dict`."""
     import baselines
 
@@ -382,9 +384,7 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
         d = {"name": "reference", "algorithms": tuple(baselines.CLASSIC),
              "seeds": tuple(range(20)), "grid": {"noise": REFERENCE_NOISE},
              "config": dict(REFERENCE), "trajectory_seeds": (0,)}
-        if "map" not in overrides:
-            raise StudyError("the reference preset needs the map path, e.g. "
-                             "--map ../shared/maps/patrolling_sim/cumberland.graph")
+        overrides.setdefault("map", "cumberland")
     elif name == "demo":
         d = {"name": "demo", "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
              "seeds": (0, 1, 2), "grid": {"noise": (0.0, 0.10)},
