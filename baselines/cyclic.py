@@ -31,12 +31,15 @@ graph neighbours (so no vertex repeats consecutively, and the wrap-around ``rout
 route[0]`` is an edge too).  The reference cumberland route of SPEC 6 is the out-and-back of the
 path 0 ... 25 with K = 5.
 
-Randomness: the reference seeds its route search with ``srand(1000)`` (algorithms.cpp: UHC
-line 1091; ``seed = 1000`` for the cycle and longest-path searches, lines 2556-2564, 1210, 1612), so
-every robot computes the same route in every run.  Here the search draws from
-``numpy.random.default_rng(route_seed)`` (``route_seed = 1000``), never from the episode seed:
-the same route in every run too, though not the reference's route (its rand() sequence and its
-search are not reproduced; SPEC 6 accepts any valid route).
+Route source (``route``): "reference" (default) is the reference's own ``cyclic()`` route,
+ported with glibc's ``rand()`` after ``srand(1000)`` (:mod:`baselines.cgg_reference`): the
+same route entry for entry, on every run (on cumberland 145 entries, 807.0 m).  Where the
+reference's result is undefined (its loops do not end, or read memory they never wrote: only
+on some user graphs) CGG falls back to the search above, and ``plan.source`` says "search".
+On a graph with a Hamiltonian cycle or path the reference's route is that cycle (or the path
+out and back) and need not traverse every edge.  ``route="search"``: the randomized search
+above, drawing from ``numpy.random.default_rng(route_seed)`` (``route_seed = 1000``), never
+from the episode seed.
 
 Rotation rule: robot i starts at the first occurrence of its start vertex in ``route[:-1]`` and
 moves to the next entry at every decision.  Robots sharing a start vertex share that occurrence
@@ -52,10 +55,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from baselines.base import ScriptedPolicy
+from baselines.cgg_reference import ReferenceRouteUndefined
+from baselines.cgg_reference import reference_plan as _reference_plan
 
-__all__ = ["CyclicGenericGraph", "RoutePlan", "build_route", "plan_route", "route_cost",
-           "validate_route"]
+__all__ = ["CyclicGenericGraph", "RoutePlan", "build_route", "plan_route", "reference_plan",
+           "route_cost", "validate_route"]
 
+ROUTES = ("reference", "search")
 HAMILTON_SOURCES = ("vertices", "robots")
 WALK_RULES = ("random", "warnsdorff")
 SHARED_START = ("same", "spread")
@@ -68,13 +74,22 @@ class RoutePlan:
 
     ``route``: closed walk (``route[0] == route[-1]``); ``kind``: "hamiltonian_cycle",
     "hamiltonian_path", "cycle", "path" or "vertex" (the main route's type); ``main``: the main
-    route before detours (closed for cycles); ``k``: the detour bound K (0 when none needed).
+    route before detours (closed for cycles); ``k``: the detour bound K (0 when none needed);
+    ``source``: "search" (:func:`plan_route`) or "reference" (:func:`reference_plan`).
     """
 
     route: list[int]
     kind: str
     main: list[int]
     k: int
+    source: str = "search"
+
+
+def reference_plan(graph) -> RoutePlan:
+    """The reference's route (:func:`baselines.cgg_reference.reference_plan`) as a RoutePlan;
+    raises :class:`baselines.cgg_reference.ReferenceRouteUndefined` where it is undefined."""
+    route, kind, main, k = _reference_plan(graph)
+    return RoutePlan(route=route, kind=kind, main=main, k=k, source="reference")
 
 
 def _greedy_walk(nbrs: Sequence[Sequence[int]], s: int, rng: np.random.Generator,
@@ -260,9 +275,9 @@ def build_route(graph, start_vertices: Sequence[int], rng: np.random.Generator,
     return plan_route(graph, start_vertices, rng, **params).route
 
 
-def validate_route(graph, route: Sequence[int]) -> None:
-    """Raise ValueError unless ``route`` is a closed walk over graph edges covering every edge
-    and every vertex (consecutive entries must be neighbours, hence never equal)."""
+def validate_route(graph, route: Sequence[int], *, edges: bool = True) -> None:
+    """Raise ValueError unless ``route`` is a closed walk over graph edges covering every vertex
+    and (``edges``) every edge (consecutive entries must be neighbours, hence never equal)."""
     r = [int(v) for v in route]
     m = graph.n_vertices
     if len(r) < 3:
@@ -280,7 +295,7 @@ def validate_route(graph, route: Sequence[int]) -> None:
     missing_v = sorted(set(range(m)) - set(r))
     if missing_v:
         raise ValueError(f"route misses vertices {missing_v}")
-    missing_e = [e for e in graph.edges if e not in seen]
+    missing_e = [e for e in graph.edges if e not in seen] if edges else []
     if missing_e:
         raise ValueError(f"route misses edges {missing_e}")
 
@@ -293,7 +308,9 @@ def route_cost(graph, route: Sequence[int]) -> float:
 class CyclicGenericGraph(ScriptedPolicy):
     """CGG (SPEC 6): every robot walks the shared closed route from its own start vertex.
 
-    Parameters (see the module docstring): ``hamilton_sources`` ("vertices" | "robots"),
+    Parameters (see the module docstring): ``route`` ("reference": the reference's route,
+    falling back to the search where it is undefined; "search"), and for the search
+    ``hamilton_sources`` ("vertices" | "robots"),
     ``hamilton_walks`` (walks per source, 1), ``walk_rule`` ("random" | "warnsdorff"),
     ``search_budget`` (DFS path extensions per source vertex in step 2, 2000),
     ``detour_tries`` (random detour orders tried per K, 1), ``shared_start`` ("same" |
@@ -305,6 +322,7 @@ class CyclicGenericGraph(ScriptedPolicy):
 
     name = "CGG"
     defaults = {
+        "route": "reference",
         "hamilton_sources": "vertices",
         "hamilton_walks": 1,
         "walk_rule": "random",
@@ -317,9 +335,24 @@ class CyclicGenericGraph(ScriptedPolicy):
     def on_reset(self) -> None:
         if self.shared_start not in SHARED_START:
             raise ValueError(f"CGG: shared_start={self.shared_start!r}; one of {SHARED_START}")
-        build = {k: v for k, v in self.params.items() if k not in ("shared_start", "route_seed")}
-        rng = self.rng if self.route_seed is None else np.random.default_rng(self.route_seed)
-        self.plan = plan_route(self.graph, self.view.start_vertex, rng, **build)
+        if self.route not in ROUTES:
+            raise ValueError(f"CGG: route={self.route!r}; one of {ROUTES}")
+        self.plan = None
+        if self.route == "reference":
+            cached = getattr(self, "_reference", None)  # a graph's route is fixed: build it once
+            if cached is not None and cached[0] is self.graph:
+                self.plan = cached[1]
+            else:
+                try:
+                    self.plan = reference_plan(self.graph)
+                except ReferenceRouteUndefined:
+                    self.plan = None
+                self._reference = (self.graph, self.plan)
+        if self.plan is None:
+            build = {k: v for k, v in self.params.items()
+                     if k not in ("shared_start", "route_seed", "route")}
+            rng = self.rng if self.route_seed is None else np.random.default_rng(self.route_seed)
+            self.plan = plan_route(self.graph, self.view.start_vertex, rng, **build)
         self._cycle = self.plan.route[:-1]
         occ: dict[int, list[int]] = {}
         for idx, v in enumerate(self._cycle):

@@ -15,6 +15,7 @@ from baselines.cyclic import (
     CyclicGenericGraph,
     build_route,
     plan_route,
+    reference_plan,
     route_cost,
     validate_route,
 )
@@ -289,7 +290,7 @@ def test_route_is_the_same_in_every_run():
     g = _cumberland()
     routes = set()
     for seed in (0, 1, 2, 3):
-        pol = CyclicGenericGraph()
+        pol = CyclicGenericGraph(route="search")
         env = patrol_env.make(g, n_robots=8, start_vertices=list(CUMBERLAND_STARTS))
         env.reset(seed=seed)
         pol.reset(env, seed=seed)
@@ -299,7 +300,7 @@ def test_route_is_the_same_in_every_run():
     per_seed = set()
     for seed in (0, 1, 2, 3):
         env.reset(seed=seed)
-        pol = CyclicGenericGraph(route_seed=None)
+        pol = CyclicGenericGraph(route="search", route_seed=None)
         pol.reset(env, seed=seed)
         per_seed.add(tuple(pol.plan.route))
     assert len(per_seed) > 1
@@ -312,3 +313,86 @@ def test_full_cumberland_episode_visits_every_vertex():
     assert (env.unwrapped.view.visit_count >= 2).all()
     assert summary["vertices_not_revisited"] == 0
     print(f"\ncumberland CGG 8 robots 3600 s seed 0: avg_idleness {summary['avg_idleness']:.2f} s")
+
+
+# -- the reference's route (baselines.cgg_reference) --------------------------------------------
+
+
+def test_reference_route_on_cumberland_is_the_spec_route():
+    """The ported cyclic() gives the SPEC's cumberland route entry for entry: 145 entries,
+    807.0 m, the out-and-back of a leaf path with detours; the policy uses it by default."""
+    if not CUMBERLAND.exists():
+        pytest.skip(f"cumberland.graph not found at {CUMBERLAND}: {NO_MAPS}")
+    g = _cumberland()
+    plan = reference_plan(g)
+    assert plan.route == REFERENCE_ROUTE
+    assert len(plan.route) == 145
+    assert route_cost(g, plan.route) == pytest.approx(807.0, abs=1e-6)
+    assert plan.kind == "path" and plan.source == "reference"
+    assert plan.route == plan.route[::-1]
+    pol = CyclicGenericGraph()
+    env = patrol_env.make(g, n_robots=8, start_vertices=list(CUMBERLAND_STARTS))
+    env.reset(seed=0)
+    pol.reset(env, seed=0)
+    assert pol.plan.route == REFERENCE_ROUTE
+    # robot 0 starts at vertex 30: the reference's shift_cyclic_path starts at its first
+    # occurrence (index 69) and the first goal is the entry after it
+    assert pol.start_index(0) == REFERENCE_ROUTE.index(30) == 69
+    assert pol.decide(0) == REFERENCE_ROUTE[70] == 29
+
+
+def test_reference_route_hand_cases():
+    """Hand-traced on small graphs (file order = id order here).  Ring 0-1-2-3: UHC from 0 with
+    srand(1000) takes neighbour rand() % 2 of (1, 3): 766020790 % 2 = 0 -> 1, then 2, 3 (one
+    choice each); 3 neighbours 0, so the route is the Hamiltonian cycle 0 1 2 3 0.  Corridor
+    0-1-2: the walks from 0 and from 2 have one choice per step and reach every vertex (paths,
+    not cycles); from 1 the first draw 766020790 % 2 = 0 picks 0 and the walk is stuck.  The
+    last path found, 2 1 0, goes out and back: 2 1 0 1 2."""
+    ring = _ring(4)
+    plan = reference_plan(ring)
+    assert plan.route == [0, 1, 2, 3, 0] and plan.kind == "hamiltonian_cycle"
+    plan = reference_plan(_corridor(3))
+    assert plan.route == [2, 1, 0, 1, 2] and plan.kind == "hamiltonian_path"
+
+
+def test_reference_route_skips_edges_on_a_hamiltonian_graph():
+    """The reference stops at a Hamiltonian cycle, which on a ring with a chord leaves the chord
+    out: the route covers every vertex, not every edge (validate_route(edges=False)).  By hand:
+    from 0 (neighbours 1 2 3) 766020790 % 3 = 1 -> 2, then 1182770779 % 2 = 1 -> 3, stuck;
+    from 1 (neighbours 0 2) 766020790 % 2 = 0 -> 0, then (2 3)[1] = 3, then 2, next to 1."""
+    g = _graph([(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0), (3, 0, 1.0), (0, 2, 1.0)])
+    plan = reference_plan(g)
+    assert plan.kind == "hamiltonian_cycle" and plan.route == [1, 0, 3, 2, 1]
+    validate_route(g, plan.route, edges=False)
+    with pytest.raises(ValueError, match="misses edges"):
+        validate_route(g, plan.route)
+
+
+@pytest.mark.skipif(not GRAPH_FILES, reason=NO_MAPS)
+@pytest.mark.filterwarnings("ignore::patrol_env.maps.MapWarning")
+@pytest.mark.parametrize("path", GRAPH_FILES, ids=lambda p: p.stem)
+def test_reference_route_is_defined_and_valid_on_every_patrolling_sim_map(path):
+    """On every patrolling_sim map the reference's route is defined, closed and on graph edges;
+    it covers every edge unless it is a Hamiltonian cycle or path."""
+    g = load_graph(path)
+    plan = reference_plan(g)
+    validate_route(g, plan.route, edges=not plan.kind.startswith("hamiltonian"))
+
+
+def test_cgg_falls_back_to_the_search_where_the_reference_is_undefined(monkeypatch):
+    """Where the reference's route is undefined the policy uses the search (plan.source)."""
+    import baselines.cgg_reference as ref
+
+    def undefined(graph):
+        raise ref.ReferenceRouteUndefined("no route")
+
+    monkeypatch.setattr("baselines.cyclic._reference_plan", undefined)
+    g = _ring(6)
+    env = patrol_env.make(g, n_robots=2)
+    env.reset(seed=0)
+    pol = CyclicGenericGraph()
+    pol.reset(env, seed=0)
+    assert pol.plan.source == "search"
+    validate_route(g, pol.plan.route)
+    with pytest.raises(ValueError, match="route="):
+        CyclicGenericGraph(route="spec").reset(env, seed=0)
