@@ -14,9 +14,11 @@ ALGS = list(baselines.ALGORITHMS)
 
 def test_registry_matches_disk():
     """Every algorithm module on disk is registered, and every registered module exists (base
-    and delivery are shared helpers, auction_events DTAP's message timeline: no algorithm)."""
+    and delivery are shared helpers, auction_events DTAP's message timeline, cgg_reference and
+    crand CGG's reference route: no algorithm)."""
     pkg = Path(baselines.__file__).parent
-    on_disk = {p.stem for p in pkg.glob("*.py")} - {"__init__", "base", "delivery", "auction_events"}
+    helpers = {"__init__", "base", "delivery", "auction_events", "cgg_reference", "crand"}
+    on_disk = {p.stem for p in pkg.glob("*.py")} - helpers
     registered = {spec.split(":")[0].split(".")[1] for spec in baselines.ALGORITHMS.values()}
     assert on_disk == registered
     assert len(baselines.CLASSIC) == 10 and set(baselines.CLASSIC) <= set(ALGS)
