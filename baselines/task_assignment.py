@@ -24,8 +24,11 @@ DTAG (Dynamic Task Assignment, Greedy)
     table's last update, done before every read or write).  Decision of robot i at vertex
     ``cur`` (arrival, or t = 0): age, ``G_i(cur) = 0``, goal = its plan if it has one (below),
     else the argmax over ``v != cur`` of ``U = idleness_weight G_i(v) - cost_weight
-    pathcost(cur, v) - start_weight |pos(v) - pos(start_i)|`` (1.0, 0.75, 5.0; the last term is
-    the Euclidean distance in metres from the robot's own start vertex).  Then i broadcasts
+    pathcost(cur, v) - start_weight |pos(v) - origin_i|`` (1.0, 0.75, 5.0; the last term is
+    the Euclidean distance in metres from the robot's initial pose ``origin_i``,
+    ``view.initial_pose``: its ``initial_poses.txt`` pose on a patrolling_sim map, as the
+    reference's ``getRobotPose`` at init and ``distanceFromOrigin``, DTAGreedy_Agent.cpp:106,
+    133-136; the start vertex's position elsewhere, or with ``origin="vertex"``).  Then i broadcasts
     ``TABLE(i, G_i with G(goal) = 0, goal)`` (its own table keeps ``G_i(goal)``).  Every other
     robot k receives it: ages ``G_k`` to now and takes the element-wise min.  Conflict: if the
     announced goal equals k's effective goal (its plan, else the goal it is travelling to), k
@@ -116,7 +119,10 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         "growth_rate": 1.0,  # G grows by this much per second of simulated time
         "idleness_weight": 1.0,  # weight of G(v) in U
         "cost_weight": 0.75,  # weight of pathcost(cur, v) in U
-        "start_weight": 5.0,  # weight of |pos(v) - pos(own start)| (metres) in U
+        "start_weight": 5.0,  # weight of |pos(v) - origin| (metres) in U
+        # origin of that distance: "pose" (view.initial_pose, DTAGreedy_Agent.cpp:106) or
+        # "vertex" (the robot's start vertex)
+        "origin": "pose",
         "native_cost": True,  # pathcost in the map's native units (SPEC 6 notation); else metres
         # "global": a TABLE reaches the others at once; "tables": after the sender's
         # message_delay; None: "tables" under fidelity "ros"/"fork" (module docstring, "Delivery")
@@ -132,7 +138,12 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self._cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         pos = np.asarray(g.pos)
         starts = self.view.start_vertex
-        self._start_term = [self.start_weight * np.hypot(*(pos - pos[s]).T) for s in starts]
+        if self.origin not in ("pose", "vertex"):
+            raise ValueError(f"DTAG: origin={self.origin!r}; one of ('pose', 'vertex')")
+        origins = (self.view.initial_pose if self.origin == "pose"
+                   else [tuple(pos[s]) for s in starts])
+        self._start_term = [self.start_weight * np.hypot(*(pos - np.asarray(o)).T)
+                            for o in origins]
         self.tables = [_Table(self.m, self.initial_idleness) for _ in range(self.n)]
         self.heading = [int(s) for s in starts]  # private: the goal each robot travels to
         self.plan: list[int | None] = [None] * self.n

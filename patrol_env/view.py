@@ -20,6 +20,9 @@ copy it to keep a snapshot).
 ``goal``               (n,) each robot's current goal: its announced intention (equal to
                        ``vertex`` while deciding)
 ``start_vertex``       (n,) start vertices
+``initial_pose``       (n,) each robot's initial (x, y) in metres: its patrolling_sim
+                       ``initial_poses.txt`` pose where it was placed by one, else the position
+                       of its start vertex (DTAG's distance from origin)
 ``position(i)``        robot i's (x, y) in metres now
 ``moving(i)``          whether robot i is travelling now
 ``last_visit``         (m,) time of the latest registered visit of each vertex by any robot
@@ -60,6 +63,25 @@ import numpy as np
 from patrol_env.sim.core import PatrolSim
 
 
+def _initial_poses(graph, starts) -> tuple[tuple[float, float], ...]:
+    """See :attr:`CoordinationView.initial_pose`."""
+    from patrol_env.maps import MapError, nearest_vertex, read_initial_poses
+    from patrol_env.sim.placement import poses_file_for
+
+    pos = [(float(graph.pos[s][0]), float(graph.pos[s][1])) for s in starts]
+    path = poses_file_for(graph)
+    if path is None:
+        return tuple(pos)
+    try:
+        poses = read_initial_poses(path, f"{graph.name}_{len(starts)}")
+    except MapError:
+        return tuple(pos)
+    if len(poses) != len(starts):
+        return tuple(pos)
+    return tuple((float(p[0]), float(p[1])) if nearest_vertex(graph, p) == int(s) else q
+                 for p, s, q in zip(poses, starts, pos, strict=True))
+
+
 def _ro(a: np.ndarray) -> np.ndarray:
     v = a.view()
     v.flags.writeable = False
@@ -71,6 +93,7 @@ class CoordinationView:
 
     def __init__(self, sim: PatrolSim) -> None:
         self._sim = sim
+        self._poses: tuple[tuple, tuple[tuple[float, float], ...]] | None = None
 
     @property
     def time(self) -> float:
@@ -111,6 +134,17 @@ class CoordinationView:
     @property
     def start_vertex(self) -> tuple[int, ...]:
         return self._sim.start_vertices
+
+    @property
+    def initial_pose(self) -> tuple[tuple[float, float], ...]:
+        """Robot i's initial (x, y): the map's ``initial_poses.txt`` entry ``<map>_<n>`` pose i
+        when the map has one for this team size and robot i's start vertex is that pose's
+        nearest vertex (the default placement, or the same vertices given explicitly), else
+        the position of robot i's start vertex.  Read once per set of start vertices."""
+        key = (id(self._sim.graph), tuple(self._sim.start_vertices))
+        if self._poses is None or self._poses[0] != key:
+            self._poses = (key, _initial_poses(self._sim.graph, self._sim.start_vertices))
+        return self._poses[1]
 
     def position(self, i: int) -> tuple[float, float]:
         return self._sim.position(i)

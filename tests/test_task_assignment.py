@@ -214,3 +214,52 @@ def test_dtag_retarget_cancels_the_leg_to_the_contested_vertex(retarget):
     else:
         assert (pytest.approx(43.2), 1) in [(t, v) for t, v in visits0]
         assert env.unwrapped.sim.cancels == [0, 0]
+
+
+def _posed_corridor(tmp_path, poses: str):
+    """A 3-vertex .graph corridor at x = 0, 10, 20 m (1 px = 1 m) with ``params/
+    initial_poses.txt`` beside it holding ``poses``."""
+    lines = ["3", "30", "10", "1.0", "0.0", "0.0", "",
+             "0", "0", "0", "1", "1", "E", "10", "",
+             "1", "10", "0", "2", "0", "W", "10", "2", "E", "10", "",
+             "2", "20", "0", "1", "1", "W", "10", ""]
+    path = tmp_path / "posed.graph"
+    path.write_text("\n".join(lines) + "\n")
+    (tmp_path / "params").mkdir()
+    (tmp_path / "params" / "initial_poses.txt").write_text(poses + "\n")
+    return path
+
+
+def test_dtag_start_distance_is_from_the_initial_pose(tmp_path):
+    """DTAGreedy_Agent.cpp:106,133-136: the distance term is from the robot's initial pose.
+    Robot 0's pose (1, 3) is nearest vertex 0 (L1 4 < 12); robot 1's (19, 0) nearest vertex 2:
+    start terms 5 |pos(v) - pose| = 5 sqrt(1 + 9), 5 sqrt(81 + 9), 5 sqrt(361 + 9) for robot 0
+    and 5 * 19, 5 * 9, 5 * 1 for robot 1; with origin="vertex" 0, 50, 100 and 100, 50, 0."""
+    path = _posed_corridor(tmp_path, "posed_2: [1.0, 3.0, 19.0, 0.0]")
+    env = patrol_env.make(str(path), n_robots=2, action_mode="any")
+    env.reset(seed=0)
+    view = env.unwrapped.view
+    assert view.start_vertex == (0, 2)
+    assert view.initial_pose == ((1.0, 3.0), (19.0, 0.0))
+    pol = DynamicTaskAssignmentGreedy()
+    pol.reset(env, seed=0)
+    np.testing.assert_allclose(pol._start_term[0], 5 * np.sqrt([10.0, 90.0, 370.0]))
+    np.testing.assert_allclose(pol._start_term[1], [95.0, 45.0, 5.0])
+    pol = DynamicTaskAssignmentGreedy(origin="vertex")
+    pol.reset(env, seed=0)
+    np.testing.assert_allclose(pol._start_term[0], [0.0, 50.0, 100.0])
+    np.testing.assert_allclose(pol._start_term[1], [100.0, 50.0, 0.0])
+
+
+def test_initial_pose_falls_back_to_the_start_vertex(tmp_path):
+    """A robot placed elsewhere than its pose's nearest vertex, or a team size without an
+    entry, starts at its start vertex's position."""
+    path = _posed_corridor(tmp_path, "posed_2: [1.0, 3.0, 19.0, 0.0]")
+    env = patrol_env.make(str(path), n_robots=2, start_vertices=[0, 1])
+    env.reset(seed=0)
+    assert env.unwrapped.view.initial_pose == ((1.0, 3.0), (10.0, 0.0))
+    env = patrol_env.make(str(path), n_robots=3, start_vertices=[0, 1, 2], action_mode="any")
+    env.reset(seed=0)
+    assert env.unwrapped.view.initial_pose == ((0.0, 0.0), (10.0, 0.0), (20.0, 0.0))
+    with pytest.raises(ValueError, match="origin"):
+        DynamicTaskAssignmentGreedy(origin="start").reset(env, seed=0)
