@@ -64,11 +64,13 @@ outlasts the leg.  Each decision records ``last_wait[i]`` (the summed waits of i
 rounds) and ``departure_wait[i]``: how long the reference robot would stay at the vertex before
 leaving, from the reference's timeline (its goal-complete step starts when it has arrived and
 its previous auction has ended; it departs after every auction of the decision but the last).
-With ``apply_waits`` (default: on under ``fidelity="ros"`` and ``"fork"``, off under ``"graph"``) the robot's
+With ``apply_waits`` (default: on when the config models the reference agent's loop,
+:func:`baselines.delivery.reference_agent_loop`: the ``ros`` and ``fork`` presets; off under
+``"graph"``) the robot's
 departure waits ``departure_wait[i]`` (``view.wait``) on top of the simulator's ``turn +
 goal_wait + decision_delay + message_delay * messages``.  With ``delivery="global"`` (default
-under ``"graph"``) messages are instantaneous as above, so the waits move the robots, not the
-auctions' outcomes.  With ``delivery="tables"`` (default under ``"ros"`` and ``"fork"``, the switch of
+without that loop, as under ``"graph"``) messages are instantaneous as above, so the waits move the robots, not the
+auctions' outcomes.  With ``delivery="tables"`` (default with that loop, the switch of
 :func:`baselines.delivery.resolve_delivery`) every REQUEST, BID and TABLE travels on the
 reference's timeline: :mod:`baselines.auction_events`.
 """
@@ -81,7 +83,7 @@ import numpy as np
 
 from baselines.auction_events import AuctionTimeline
 from baselines.base import ScriptedPolicy, keep_going
-from baselines.delivery import resolve_delivery
+from baselines.delivery import reference_agent_loop, resolve_delivery
 
 INF = math.inf
 INT16_MAX = 32767
@@ -110,11 +112,12 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         "quantize_messages": True,  # Int16 message fields as in the reference
         "max_passes": 50,  # bound on passes over all candidates (see deadlocks)
         "native_cost": True,  # pathcost in native units (pixels for .graph maps)
-        # the departure waits departure_wait[i] (view.wait); None: only under fidelity "ros"/"fork"
+        # the departure waits departure_wait[i] (view.wait); None: only with the reference
+        # agent's loop (baselines.delivery.reference_agent_loop)
         "apply_waits": None,
         # "global": messages delivered at once; "tables": on the reference's timeline, each
         # after the sender's message_delay (baselines/auction_events.py); None: "tables"
-        # under fidelity "ros" (baselines.delivery.resolve_delivery)
+        # with the reference agent's loop (baselines.delivery.resolve_delivery)
         "delivery": None,
     }
 
@@ -123,9 +126,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
                 self.max_passes < 1:
             raise ValueError(f"DTAP: max_passes must be an integer >= 1, got {self.max_passes!r}")
         n, m, g = self.n, self.m, self.graph
-        self._apply_waits = (self.view.config.fidelity in ("ros", "fork") if self.apply_waits is None
+        self._apply_waits = (reference_agent_loop(self.view.config) if self.apply_waits is None
                              else bool(self.apply_waits))
-        self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
+        self.delivery_used = resolve_delivery(self.delivery, self.view.config)
         self.timeline = (AuctionTimeline(self, self.view.config.message_delay)
                          if self.delivery_used == "tables" else None)
         self._N = float(self.scale_n if self.scale_n is not None else m)

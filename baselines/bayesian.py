@@ -72,8 +72,9 @@ Delivery (``delivery``, ``poll_period``; issue 15 item 5)
     reads ``inst`` (the idleness of the robot's last table update, which at a decision is
     the decision instant), and the CBLS running mean folds a visit with the idleness of the
     previous update (CBLS_Agent.cpp:158, 231).  A robot's own start vertex starts with
-    last_visit 0.1 (PatrolAgent.cpp:180).  ``delivery=None`` (default): "tables" under
-    ``fidelity="ros"`` or ``"fork"``, else "global".
+    last_visit 0.1 (PatrolAgent.cpp:180).  ``delivery=None`` (default): "tables" when the
+    config models the reference agent's loop (``baselines.delivery.reference_agent_loop``:
+    the ``ros`` and ``fork`` presets), else "global".
 
 All three are neighbour-to-neighbour policies (``action_mode = "neighbors"``).
 """
@@ -159,9 +160,9 @@ class _NeighbourPolicy(ScriptedPolicy):
         self._silent = set(range(self.n)) if self.view.time == 0.0 else set()
 
     def _setup_delivery(self) -> None:
-        """``delivery`` resolved against the env's fidelity; the private tables when "tables"."""
+        """``delivery`` resolved against the env's config; the private tables when "tables"."""
         cfg = self.view.config
-        self.delivery_used = resolve_delivery(self.delivery, cfg.fidelity)
+        self.delivery_used = resolve_delivery(self.delivery, cfg)
         self._tables = self.delivery_used == "tables"
         self.mailbox = None
         if not self._tables:

@@ -39,11 +39,25 @@ from typing import Any
 POLL_PERIOD = 1.0 / 30.0
 
 
-def resolve_delivery(delivery: str | None, fidelity: str) -> str:
-    """``delivery`` as given ("global" or "tables"), or None: "tables" under fidelity "ros" and
-    "fork" (the study authors' fork keeps the reference's messaging code)."""
+#: ``interference_mode`` values of the graph-level model: every other mode runs the reference
+#: agent's loop (``PatrolAgent::run``, PatrolAgent.cpp:359-397: cancel, wait, resend), the loop
+#: that also polls the messages (docs/baselines.md "Mechanisms, not preset names")
+GRAPH_LEVEL_MODES = ("pause", "none")
+
+
+def reference_agent_loop(config) -> bool:
+    """Whether ``config`` (a PatrolConfig) models the reference agent's main loop: its
+    ``interference_mode`` is not a graph-level one.  The policies' message delivery and DTAP's
+    auction waits follow this mechanism, never the preset's name."""
+    return getattr(config, "interference_mode", None) not in GRAPH_LEVEL_MODES
+
+
+def resolve_delivery(delivery: str | None, config) -> str:
+    """``delivery`` as given ("global" or "tables"), or None: "tables" when ``config`` models the
+    reference agent's loop (:func:`reference_agent_loop`: the ``ros`` and ``fork`` presets, or
+    ``interference_mode="ros"`` set by hand), else "global"."""
     if delivery is None:
-        return "tables" if fidelity in ("ros", "fork") else "global"
+        return "tables" if reference_agent_loop(config) else "global"
     if delivery not in ("global", "tables"):
         raise ValueError(f"delivery must be 'global', 'tables' or None, got {delivery!r}")
     return delivery

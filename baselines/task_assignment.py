@@ -54,7 +54,8 @@ DTAP (Dynamic Task Assignment with partitioning, auctions)
     In :mod:`baselines.auction` (re-exported here).
 
 Delivery (DTAG's ``delivery``; issue 15 item 5).  ``"global"`` as above.  ``"tables"``
-(default under ``fidelity="ros"`` and ``"fork"``): a TABLE sent with a decision at t reaches every other robot
+(default when the config models the reference agent's loop, ``baselines.delivery.
+reference_agent_loop``: the ``ros`` and ``fork`` presets): a TABLE sent with a decision at t reaches every other robot
 at ``t + message_delay`` (``do_send_message`` sleeps before publishing, PatrolAgent.cpp:893);
 the receiver ages its table to that instant, takes the minimum and re-plans on a conflict as
 above, all at the delivery instant (applied, in time order, before the decisions of the next
@@ -125,7 +126,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         "origin": "pose",
         "native_cost": True,  # pathcost in the map's native units (SPEC 6 notation); else metres
         # "global": a TABLE reaches the others at once; "tables": after the sender's
-        # message_delay; None: "tables" under fidelity "ros"/"fork" (module docstring, "Delivery")
+        # message_delay; None: "tables" with the reference agent's loop (module docstring)
         "delivery": None,
         # a conflict on a travelling robot's goal cancels its leg (view.cancel) and sends it to
         # the re-planned goal from its rest point (DTAGreedy_Agent.cpp:295-302); False: it
@@ -151,7 +152,7 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.redecisions = 0
         self.retargets = 0  # legs cancelled on a conflict (retarget)
         self._cancelled = [False] * self.n  # cancelled: the next decision takes the plan
-        self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
+        self.delivery_used = resolve_delivery(self.delivery, self.view.config)
         self._tables = self.delivery_used == "tables"
         self._delay = float(self.view.config.message_delay)
         self._queue: deque[tuple[float, int, np.ndarray, int]] = deque()  # sent, not delivered

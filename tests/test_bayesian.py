@@ -43,7 +43,8 @@ class StubView:
         self.graph, self.n_robots, self.n_vertices = g, len(vertex), g.n_vertices
         self.vertex, self.goal = tuple(vertex), tuple(vertex if goal is None else goal)
         self.time, self.visit_log = float(time), tuple(log)
-        self.config = SimpleNamespace(fidelity="graph", message_delay=0.2)  # exact global table
+        self.config = SimpleNamespace(fidelity="graph", interference_mode="pause",
+                                      message_delay=0.2)  # exact global table
 
     @property
     def last_visit(self):

@@ -8,7 +8,8 @@ import pytest
 
 import baselines
 import patrol_env
-from baselines.delivery import POLL_PERIOD, Mailbox, resolve_delivery
+from baselines.delivery import POLL_PERIOD, Mailbox, reference_agent_loop, resolve_delivery
+from patrol_env.config import FIDELITY_PRESETS, PatrolConfig
 from tests.helpers import line_graph
 
 
@@ -46,12 +47,18 @@ def test_mailbox_applies_the_last_message_of_each_poll():
         Mailbox(2, 0.2, poll_period=0.0)
 
 
-def test_delivery_default_follows_fidelity():
-    assert resolve_delivery(None, "ros") == "tables"
-    assert resolve_delivery(None, "graph") == "global"
-    assert resolve_delivery("global", "ros") == "global"
+def test_delivery_default_follows_the_mechanism_not_the_preset_name():
+    """The default delivery is "tables" exactly when the config runs the reference agent's
+    interference loop (interference_mode not "pause"/"none"), whatever the preset's name."""
+    ros, graph = PatrolConfig(fidelity="ros"), PatrolConfig(fidelity="graph")
+    assert resolve_delivery(None, ros) == "tables"
+    assert resolve_delivery(None, graph) == "global"
+    assert resolve_delivery(None, graph.replace(interference_mode="ros")) == "tables"
+    assert resolve_delivery(None, ros.replace(interference_mode="pause")) == "global"
+    assert reference_agent_loop(PatrolConfig(fidelity="fork"))
+    assert resolve_delivery("global", ros) == "global"
     with pytest.raises(ValueError, match="delivery"):
-        resolve_delivery("instant", "graph")
+        resolve_delivery("instant", graph)
     for fidelity, used in (("graph", "global"), ("ros", "tables")):
         for name in ("GBS", "SEBS", "CBLS"):
             pol = baselines.make(name)
@@ -59,6 +66,21 @@ def test_delivery_default_follows_fidelity():
             env.reset(seed=0)
             pol.reset(env, seed=0)
             assert pol.delivery_used == used
+
+
+@pytest.mark.parametrize("alg", ["GBS", "SEBS", "CBLS", "DTAG", "DTAP"])
+def test_the_ros_mechanisms_set_by_hand_give_the_ros_episode(alg):
+    """A user who sets the ros preset's fields by hand under fidelity="graph" gets exactly the
+    ros episode: the policies read the mechanisms (delivery, DTAP's waits), not the name."""
+    pol = baselines.make(alg)
+    kw = {"n_robots": 4, "duration": 300.0, "action_mode": pol.action_mode}
+    by_name = patrol_env.rollout(patrol_env.make("office", fidelity="ros", **kw), pol, seed=1)
+    by_hand = patrol_env.make("office", fidelity="graph", **FIDELITY_PRESETS["ros"], **kw)
+    assert pol.delivery_used == "tables"
+    got = patrol_env.rollout(by_hand, pol, seed=1)
+    assert pol.delivery_used == "tables"
+    for key in ("avg_idleness", "decisions", "interference", "worst_idleness"):
+        assert got[key] == by_name[key], key
 
 
 def sebs_on_a_line():
