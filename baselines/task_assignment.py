@@ -80,7 +80,7 @@ from collections import deque
 import numpy as np
 
 from baselines.auction import DynamicTaskAssignmentAuction
-from baselines.base import ScriptedPolicy
+from baselines.base import ScriptedPolicy, keep_going
 from baselines.delivery import resolve_delivery
 
 INF = math.inf
@@ -132,6 +132,9 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         # the re-planned goal from its rest point (DTAGreedy_Agent.cpp:295-302); False: it
         # travels on to the contested vertex and leaves for the plan on arrival
         "retarget": True,
+        # the first decisions at each robot's start jitter time (view.start_wait), in that
+        # order, as the reference; False: all at t = 0 in id order
+        "first_at_jitter": True,
     }
 
     def on_reset(self) -> None:
@@ -156,15 +159,17 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self._tables = self.delivery_used == "tables"
         self._delay = float(self.view.config.message_delay)
         self._queue: deque[tuple[float, int, np.ndarray, int]] = deque()  # sent, not delivered
+        self._first = True  # the next act is the t = 0 one
+        self._undecided: set[int] = set()  # robots whose first decision is still to come
 
     def act(self, observations, infos):
+        self._chosen = {}
+        if self.first_at_jitter and self._first:
+            self._first = False
+            return self._first_act(infos)
+        self._first = False
         if self._tables:  # deliver, in time order, every TABLE due by now (before deciding)
-            t = self.view.time
-            while self._queue and self._queue[0][0] <= t:
-                d, sender, msg, goal = self._queue.popleft()
-                for k in range(self.n):
-                    if k != sender:
-                        self.receive(k, d, sender, msg, goal)
+            self._deliver(self.view.time)
         return super().act(observations, infos)
 
     def utility(self, i: int, cv: int) -> np.ndarray:
@@ -174,8 +179,41 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         u[cv] = -INF
         return u
 
+    def _first_act(self, infos):
+        """t = 0: every robot's first decision at its start jitter time ``view.start_wait[i]``
+        (the reference's agent sleeps it before its first ``compute_next_vertex``,
+        PatrolAgent.cpp:836-846), in time order (ties: id order): its table aged to that time
+        from the simulator's start, the TABLEs delivered by then applied first, its own TABLE
+        sent then."""
+        actions, deciding = keep_going(infos)
+        waits = self.view.start_wait
+        self._undecided = set(deciding)
+        for i in sorted(deciding, key=lambda r: (waits[r], r)):
+            t = float(waits[i])
+            if self._tables:
+                self._deliver(t)
+            self._undecided.discard(i)
+            g = self._decide_at(i, t)
+            if not self.view.leg_abandoned(i):
+                self.view.send(i, self.messages_per_decision)
+            self._chosen[i] = g
+            actions[f"robot_{i}"] = g
+        self._undecided = set()
+        return actions
+
+    def _deliver(self, t: float) -> None:
+        """Apply, in time order, every queued TABLE delivered by time t."""
+        while self._queue and self._queue[0][0] <= t:
+            d, sender, msg, goal = self._queue.popleft()
+            for k in range(self.n):
+                if k != sender:
+                    self.receive(k, d, sender, msg, goal)
+
     def decide(self, i: int) -> int:
-        t = self.view.time
+        return self._decide_at(i, self.view.time)
+
+    def _decide_at(self, i: int, t: float) -> int:
+        """Robot i's decision at time t (the current time, or its jitter time at t = 0)."""
         cur = int(self.view.vertex[i])
         tab = self.tables[i]
         tab.age(t, self.growth_rate)
@@ -209,7 +247,8 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         """Deliver ``TABLE(sender, table, goal)`` sent at time t to robot k."""
         tab = self.tables[k]
         np.minimum(tab.age(t, self.growth_rate), table, out=tab.g)
-        waiting = t == self.view.time and k in self.view.deciding and k not in self._chosen
+        waiting = ((t == self.view.time and k in self.view.deciding and k not in self._chosen)
+                   or k in self._undecided)
         if waiting and self.plan[k] is None:
             return
         effective = self.plan[k] if self.plan[k] is not None else self.heading[k]

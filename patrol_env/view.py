@@ -23,6 +23,8 @@ copy it to keep a snapshot).
 ``initial_pose``       (n,) each robot's initial (x, y) in metres: its patrolling_sim
                        ``initial_poses.txt`` pose where it was placed by one, else the position
                        of its start vertex (DTAG's distance from origin)
+``start_wait``         (n,) each robot's start jitter: the wait before its first departure
+                       (s), drawn at reset (``start_jitter``)
 ``position(i)``        robot i's (x, y) in metres now
 ``moving(i)``          whether robot i is travelling now
 ``last_visit``         (m,) time of the latest registered visit of each vertex by any robot
@@ -134,6 +136,12 @@ class CoordinationView:
     @property
     def start_vertex(self) -> tuple[int, ...]:
         return self._sim.start_vertices
+
+    @property
+    def start_wait(self) -> tuple[float, ...]:
+        """Robot i's start jitter (s): its first departure waits this long (docs/model.md,
+        "Start jitter"); the reference's agents take their first decision then."""
+        return tuple(self._sim.start_wait)
 
     @property
     def initial_pose(self) -> tuple[tuple[float, float], ...]:

@@ -11,7 +11,7 @@ import baselines
 import patrol_env
 from baselines.auction import DynamicTaskAssignmentAuction
 from baselines.task_assignment import DynamicTaskAssignmentGreedy
-from tests.helpers import shared_map
+from tests.helpers import line_graph, shared_map
 
 
 def hand_graph(pos: dict[int, tuple[float, float]], edges: dict[tuple[int, int], float]):
@@ -263,3 +263,51 @@ def test_initial_pose_falls_back_to_the_start_vertex(tmp_path):
     assert env.unwrapped.view.initial_pose == ((0.0, 0.0), (10.0, 0.0), (20.0, 0.0))
     with pytest.raises(ValueError, match="origin"):
         DynamicTaskAssignmentGreedy(origin="start").reset(env, seed=0)
+
+
+def _dtag_first_goals(seed: int, **cfg):
+    """DTAG's first goals on the line 0-1-2-3 (10 m edges), robots at 0 and 2, start_weight 0,
+    path costs in metres: from 0, U = 100 - 7.5 hops (vertex 1 best); from 2, U(1) = U(3) =
+    92.5 (tie: lowest id, 1) unless robot 0's TABLE (G(0) = G(1) = 0) has reached it (then 3);
+    symmetrically robot 0 takes 3 once robot 1's TABLE (G(1) = G(2) = 0) has reached it."""
+    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2),
+                          action_mode="any", start_jitter=1.0, **cfg)
+    obs, infos = env.reset(seed=seed)
+    pol = DynamicTaskAssignmentGreedy(start_weight=0.0, native_cost=False)
+    pol.reset(env, seed=seed)
+    actions = pol.act(obs, infos)
+    return env.unwrapped.view.start_wait, pol, {k: int(v) for k, v in actions.items()}
+
+
+def test_dtag_first_decisions_at_the_start_jitter_times():
+    """PatrolAgent.cpp:836-846: each agent sleeps its jitter, then decides.  Seed 0: waits
+    (0.637, 0.270): robot 1 decides first and robot 0 (global delivery, the graph preset) sees
+    its TABLE; seed 1: waits (0.512, 0.950): robot 0 first.  The tables age from the start:
+    at its decision robot 0's G(3) = 100 + 0.637.  first_at_jitter=False: all at t = 0 in
+    id order (robot 0 first whatever the waits)."""
+    waits, pol, acts = _dtag_first_goals(0)
+    assert waits[1] < waits[0]
+    assert acts == {"robot_0": 3, "robot_1": 1}
+    assert [(round(t, 3), i, g) for t, i, g in pol.announcements] == [(0.270, 1, 1),
+                                                                     (0.637, 0, 3)]
+    assert pol.tables[0].stamp == waits[0]
+    assert pol.tables[0].g[3] == pytest.approx(100 + waits[0])
+    waits, pol, acts = _dtag_first_goals(1)
+    assert waits[0] < waits[1] and acts == {"robot_0": 1, "robot_1": 3}
+    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2), action_mode="any")
+    obs, infos = env.reset(seed=0)
+    pol = DynamicTaskAssignmentGreedy(start_weight=0.0, native_cost=False, first_at_jitter=False)
+    pol.reset(env, seed=0)
+    assert {k: int(v) for k, v in pol.act(obs, infos).items()} == {"robot_0": 1, "robot_1": 3}
+
+
+def test_dtag_first_tables_arrive_message_delay_after_the_jitter():
+    """With the reference agent's loop (delivery "tables", message_delay 0.2): seed 0, robot 1
+    decides at 0.270, its TABLE reaches robot 0 at 0.470 <= 0.637: robot 0 takes 3.  Seed 2:
+    waits (0.262, 0.298): robot 0's TABLE arrives at 0.462, after robot 1 decided: both take 1."""
+    _, pol, acts = _dtag_first_goals(0, interference_mode="ros")
+    assert pol.delivery_used == "tables" and acts == {"robot_0": 3, "robot_1": 1}
+    waits, pol, acts = _dtag_first_goals(2, interference_mode="ros")
+    assert waits[0] < waits[1] < waits[0] + 0.2
+    assert acts == {"robot_0": 1, "robot_1": 1}
+
