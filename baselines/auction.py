@@ -119,6 +119,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         # after the sender's message_delay (baselines/auction_events.py); None: "tables"
         # with the reference agent's loop (baselines.delivery.resolve_delivery)
         "delivery": None,
+        # the first decisions at each robot's start jitter time (view.start_wait), in that
+        # order, as the reference (PatrolAgent.cpp:836-846); False: all at t = 0 in id order
+        "first_at_jitter": True,
     }
 
     def on_reset(self) -> None:
@@ -154,6 +157,8 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self.nxt: list[int | None] = [None] * n
         self.nn: list[int | None] = [None] * n
         self._first = [True] * n
+        self._first_act = True  # the next act is the t = 0 one
+        self._vt: float | None = None  # the clock while a first decision runs at its jitter
         self.msg_count = 0  # messages sent during the current decision
         self.own_count = 0  # of those, the messages robot i itself sent (TABLE, REQUEST)
         self._own_before = 0  # own messages sent before the decision's last auction began
@@ -169,7 +174,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def age(self, k: int, t: float | None = None) -> np.ndarray:
         """Robot k's table aged to t (default: now)."""
         if t is None:
-            t = self.view.time
+            t = self._now()
         if t != self._stamp[k]:
             self.tables[k] += self.growth_rate * (t - self._stamp[k])
             self._stamp[k] = t
@@ -188,7 +193,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
 
     def send_table(self, i: int) -> None:
         """``TABLE(i, G_i)``: every other robot ages its table and keeps the element-wise min."""
-        self.merge_table(i, self.table_message(i), self.view.time)
+        self.merge_table(i, self.table_message(i), self._now())
         self._sent("table")
 
     def merge_table(self, i: int, msg: np.ndarray, t: float) -> None:
@@ -413,20 +418,44 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         self.send_table(i)
         self.nn[i] = self.auction(i, self.nxt[i])
 
+    def _now(self) -> float:
+        """The policy's clock: the simulator's time, or a robot's start jitter time while its
+        first decision runs (``first_at_jitter``)."""
+        return self.view.time if self._vt is None else self._vt
+
+    def _first_order(self, deciding: list[int]) -> tuple[list[int], dict[int, float]]:
+        """At the first act with ``first_at_jitter``: the robots in the order of their start
+        jitter times (``view.start_wait``; ties: id order) and those times; else as given."""
+        if not (self.first_at_jitter and self._first_act):
+            return deciding, {}
+        self._first_act = False
+        waits = self.view.start_wait
+        order = sorted(deciding, key=lambda r: (waits[r], r))
+        return order, {i: float(waits[i]) for i in order}
+
     def act(self, observations, infos):
-        if self.timeline is None:
-            return super().act(observations, infos)
         self._chosen = {}
         actions, deciding = keep_going(infos)
+        deciding, starts = self._first_order(deciding)
+        if self.timeline is None:
+            for i in deciding:  # ScriptedPolicy.act, at each robot's own first-decision time
+                self._vt = starts.get(i)
+                g = int(self.decide(i))
+                self._chosen[i] = g
+                actions[f"robot_{i}"] = g
+            self._vt = None
+            return actions
         t = self.view.time
         view = self.view
         goals = self.timeline.decide(deciding, t, [view.leg_abandoned(i) for i in deciding],
-                                     [int(view.vertex[i]) for i in deciding])
+                                     [int(view.vertex[i]) for i in deciding], starts)
         for i, (goal, at, own) in zip(deciding, goals):
             # the own sends before sendGoal block the robot (view.send); the rest of the time
-            # until sendGoal is the round waits and the wait for the previous auction
+            # until sendGoal is the round waits and the wait for the previous auction (the
+            # simulator adds the start jitter to the first departure itself)
             self.view.send(i, own)
-            self.departure_wait[i] = max(0.0, at - t - own * self.timeline.d)
+            self.departure_wait[i] = max(0.0, at - t - starts.get(i, 0.0)
+                                         - own * self.timeline.d)
             if self._apply_waits and self.departure_wait[i] > 0.0:
                 self.view.wait(i, self.departure_wait[i])
             self._chosen[i] = goal
@@ -467,7 +496,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         Its goal-complete step starts when the robot has arrived AND its previous auction has
         ended; it departs after every auction of this decision but the last (at t = 0: after
         the first; after a "stay", after the auction that returned the vertex it stands on)."""
-        t = self.view.time
+        t = self._now()
         begin = max(t, self._busy_until[i])
         self.last_wait[i] = sum(self.auction_waits)
         self.departure_wait[i] = begin - t + sum(self.auction_waits[:-1])

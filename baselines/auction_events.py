@@ -98,16 +98,20 @@ class AuctionTimeline:
             fn(*args)
         self.now = max(self.now, t)
 
-    def decide(self, robots: list[int], t: float, abandoned: list[bool], vertex: list[int]):
+    def decide(self, robots: list[int], t: float, abandoned: list[bool], vertex: list[int],
+               starts: dict[int, float] | None = None):
         """The simulator's decision instant t for ``robots``: each one's ``(goal, time of its
-        sendGoal, own messages before it)``, in order."""
+        sendGoal, own messages before it)``, in order.  ``starts``: the time each first
+        decision starts at (its start jitter; the events up to it run first), default t."""
         self.run_until(t)
         p = self.pol
+        starts = starts or {}
         for i, ab, v in zip(robots, abandoned, vertex):
             self.own[i] = 0
             self.round_waits[i] = 0.0
             if not self.started[i]:
                 self.started[i] = True
+                self.run_until(starts.get(i, t))
                 self._force(i, None, 0.0)
             elif self.waiting[i] and not ab and p.nn[i] != p.nxt[i]:
                 # the usual case: its goal is the next-next vertex, sent after one TABLE

@@ -8,7 +8,7 @@ import pytest
 import patrol_env
 from baselines.auction import DynamicTaskAssignmentAuction, int16_field
 from baselines.auction_events import ARRIVAL
-from tests.helpers import shared_map
+from tests.helpers import line_graph, shared_map
 from tests.test_task_assignment import line, start
 
 INF = float("inf")
@@ -338,3 +338,53 @@ def test_delivery_follows_the_fidelity():
     tl = pol.timeline
     assert 8 <= tl.forced_decisions < s["decisions"] / 4
     assert 0 < tl.forced_rounds < pol.auction_rounds
+
+
+def _dtap_first(seed: int, **cfg):
+    """DTAP's t = 0 act on the line 0-1-2-3 (10 m edges), robots at 0 and 2, start jitter on;
+    the auctions (global) or forced threads (tables) recorded with the policy's clock."""
+    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2),
+                          action_mode="any", start_jitter=1.0, **cfg)
+    obs, infos = env.reset(seed=seed)
+    pol = DynamicTaskAssignmentAuction()
+    pol.reset(env, seed=seed)
+    calls = []
+    if pol.timeline is None:
+        auction = pol.auction
+        pol.auction = lambda i, cv: calls.append((i, round(pol._now(), 4))) or auction(i, cv)
+    else:
+        force = pol.timeline._force
+        pol.timeline._force = lambda i, *a: calls.append((i, round(pol.timeline.now, 4))) \
+            or force(i, *a)
+    pol.act(obs, infos)
+    return env.unwrapped.view.start_wait, pol, calls
+
+
+def test_dtap_first_decisions_at_the_start_jitter_times():
+    """Seed 0: start waits (0.6370, 0.2698): robot 1's two first auctions (next, next-next)
+    run at 0.2698, then robot 0's at 0.6370 (its table aged to then from the simulator's
+    start).  With the reference agent's loop
+    (tables), the forced first threads run in the same order at the same times, and the
+    departure wait is the first auction's rounds alone (the simulator adds the jitter)."""
+    waits, pol, calls = _dtap_first(0)
+    assert [round(w, 4) for w in waits] == [0.6370, 0.2698]
+    assert calls == [(1, 0.2698), (1, 0.2698), (0, 0.6370), (0, 0.6370)]
+    waits, pol, calls = _dtap_first(0, interference_mode="ros")
+    assert pol.delivery_used == "tables"
+    assert calls == [(1, 0.2698), (0, 0.6370)]
+    for i in (0, 1):
+        assert pol.departure_wait[i] == pytest.approx(pol.last_wait[i])
+        assert pol.last_wait[i] > 0.0
+
+
+def test_dtap_first_at_jitter_off_decides_all_at_zero_in_id_order():
+    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2),
+                          action_mode="any", start_jitter=1.0)
+    obs, infos = env.reset(seed=0)
+    pol = DynamicTaskAssignmentAuction(first_at_jitter=False)
+    pol.reset(env, seed=0)
+    calls = []
+    auction = pol.auction
+    pol.auction = lambda i, cv: calls.append((i, pol._now())) or auction(i, cv)
+    pol.act(obs, infos)
+    assert calls == [(0, 0.0), (0, 0.0), (1, 0.0), (1, 0.0)]
