@@ -28,8 +28,8 @@ DTAG (Dynamic Task Assignment, Greedy)
     the Euclidean distance in metres from the robot's initial pose ``origin_i``,
     ``view.initial_pose``: its ``initial_poses.txt`` pose on a patrolling_sim map, as the
     reference's ``getRobotPose`` at init and ``distanceFromOrigin``, DTAGreedy_Agent.cpp:106,
-    133-136; the start vertex's position elsewhere, or with ``origin="vertex"``).  Then i broadcasts
-    ``TABLE(i, G_i with G(goal) = 0, goal)`` (its own table keeps ``G_i(goal)``).  Every other
+    131-134, 139-142; the start vertex's position elsewhere, or with ``origin="vertex"``).
+    Then i broadcasts ``TABLE(i, G_i with G(goal) = 0, goal)`` (its own table keeps ``G_i(goal)``).  Every other
     robot k receives it: ages ``G_k`` to now and takes the element-wise min.  Conflict: if the
     announced goal equals k's effective goal (its plan, else the goal it is travelling to), k
     re-decides "as if at that goal" (``DTAGreedy_Agent.cpp:295-302``): it computes, at the

@@ -231,7 +231,7 @@ def _posed_corridor(tmp_path, poses: str):
 
 
 def test_dtag_start_distance_is_from_the_initial_pose(tmp_path):
-    """DTAGreedy_Agent.cpp:106,133-136: the distance term is from the robot's initial pose.
+    """DTAGreedy_Agent.cpp:106, 131-134, 139-142: the distance term is from the robot's initial pose.
     Robot 0's pose (1, 3) is nearest vertex 0 (L1 4 < 12); robot 1's (19, 0) nearest vertex 2:
     start terms 5 |pos(v) - pose| = 5 sqrt(1 + 9), 5 sqrt(81 + 9), 5 sqrt(361 + 9) for robot 0
     and 5 * 19, 5 * 9, 5 * 1 for robot 1; with origin="vertex" 0, 50, 100 and 100, 50, 0."""
