@@ -28,8 +28,7 @@ vertex (spacing comes only from the start vertices).  :func:`plan_route` builds 
 
 Route convention: a closed vertex list, ``route[0] == route[-1]``; consecutive entries are
 graph neighbours (so no vertex repeats consecutively, and the wrap-around ``route[-2] ->
-route[0]`` is an edge too).  The reference cumberland route of SPEC 6 is the out-and-back of the
-path 0 ... 25 with K = 5.
+route[0]`` is an edge too).
 
 Route source (``route``): "reference" (default) is the reference's own ``cyclic()`` route,
 ported with glibc's ``rand()`` after ``srand(1000)`` (:mod:`baselines.cgg_reference`): the
