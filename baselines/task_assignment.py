@@ -24,9 +24,12 @@ DTAG (Dynamic Task Assignment, Greedy)
     table's last update, done before every read or write).  Decision of robot i at vertex
     ``cur`` (arrival, or t = 0): age, ``G_i(cur) = 0``, goal = its plan if it has one (below),
     else the argmax over ``v != cur`` of ``U = idleness_weight G_i(v) - cost_weight
-    pathcost(cur, v) - start_weight |pos(v) - pos(start_i)|`` (1.0, 0.75, 5.0; the last term is
-    the Euclidean distance in metres from the robot's own start vertex).  Then i broadcasts
-    ``TABLE(i, G_i with G(goal) = 0, goal)`` (its own table keeps ``G_i(goal)``).  Every other
+    pathcost(cur, v) - start_weight |pos(v) - origin_i|`` (1.0, 0.75, 5.0; the last term is
+    the Euclidean distance in metres from the robot's initial pose ``origin_i``,
+    ``view.initial_pose``: its ``initial_poses.txt`` pose on a patrolling_sim map, as the
+    reference's ``getRobotPose`` at init and ``distanceFromOrigin``, DTAGreedy_Agent.cpp:106,
+    131-134, 139-142; the start vertex's position elsewhere, or with ``origin="vertex"``).
+    Then i broadcasts ``TABLE(i, G_i with G(goal) = 0, goal)`` (its own table keeps ``G_i(goal)``).  Every other
     robot k receives it: ages ``G_k`` to now and takes the element-wise min.  Conflict: if the
     announced goal equals k's effective goal (its plan, else the goal it is travelling to), k
     re-decides "as if at that goal" (``DTAGreedy_Agent.cpp:295-302``): it computes, at the
@@ -51,7 +54,8 @@ DTAP (Dynamic Task Assignment with partitioning, auctions)
     In :mod:`baselines.auction` (re-exported here).
 
 Delivery (DTAG's ``delivery``; docs/baselines.md).  ``"global"`` as above.  ``"tables"``
-(default under ``fidelity="ros"`` and ``"fork"``): a TABLE sent with a decision at t reaches every other robot
+(default when the config models the reference agent's loop, ``baselines.delivery.
+reference_agent_loop``: the ``ros`` and ``fork`` presets): a TABLE sent with a decision at t reaches every other robot
 at ``t + message_delay`` (``do_send_message`` sleeps before publishing, PatrolAgent.cpp:893);
 the receiver ages its table to that instant, takes the minimum and re-plans on a conflict as
 above, all at the delivery instant (applied, in time order, before the decisions of the next
@@ -76,7 +80,7 @@ from collections import deque
 import numpy as np
 
 from baselines.auction import DynamicTaskAssignmentAuction
-from baselines.base import ScriptedPolicy
+from baselines.base import ScriptedPolicy, keep_going
 from baselines.delivery import resolve_delivery
 
 INF = math.inf
@@ -116,15 +120,21 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         "growth_rate": 1.0,  # G grows by this much per second of simulated time
         "idleness_weight": 1.0,  # weight of G(v) in U
         "cost_weight": 0.75,  # weight of pathcost(cur, v) in U
-        "start_weight": 5.0,  # weight of |pos(v) - pos(own start)| (metres) in U
+        "start_weight": 5.0,  # weight of |pos(v) - origin| (metres) in U
+        # origin of that distance: "pose" (view.initial_pose, DTAGreedy_Agent.cpp:106) or
+        # "vertex" (the robot's start vertex)
+        "origin": "pose",
         "native_cost": True,  # pathcost in the map's native units (docs/baselines.md); else metres
         # "global": a TABLE reaches the others at once; "tables": after the sender's
-        # message_delay; None: "tables" under fidelity "ros"/"fork" (module docstring, "Delivery")
+        # message_delay; None: "tables" with the reference agent's loop (module docstring)
         "delivery": None,
         # a conflict on a travelling robot's goal cancels its leg (view.cancel) and sends it to
         # the re-planned goal from its rest point (DTAGreedy_Agent.cpp:295-302); False: it
         # travels on to the contested vertex and leaves for the plan on arrival
         "retarget": True,
+        # the first decisions at each robot's start jitter time (view.start_wait), in that
+        # order, as the reference; False: all at t = 0 in id order
+        "first_at_jitter": True,
     }
 
     def on_reset(self) -> None:
@@ -132,7 +142,12 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self._cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         pos = np.asarray(g.pos)
         starts = self.view.start_vertex
-        self._start_term = [self.start_weight * np.hypot(*(pos - pos[s]).T) for s in starts]
+        if self.origin not in ("pose", "vertex"):
+            raise ValueError(f"DTAG: origin={self.origin!r}; one of ('pose', 'vertex')")
+        origins = (self.view.initial_pose if self.origin == "pose"
+                   else [tuple(pos[s]) for s in starts])
+        self._start_term = [self.start_weight * np.hypot(*(pos - np.asarray(o)).T)
+                            for o in origins]
         self.tables = [_Table(self.m, self.initial_idleness) for _ in range(self.n)]
         self.heading = [int(s) for s in starts]  # private: the goal each robot travels to
         self.plan: list[int | None] = [None] * self.n
@@ -140,19 +155,21 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.redecisions = 0
         self.retargets = 0  # legs cancelled on a conflict (retarget)
         self._cancelled = [False] * self.n  # cancelled: the next decision takes the plan
-        self.delivery_used = resolve_delivery(self.delivery, self.view.config.fidelity)
+        self.delivery_used = resolve_delivery(self.delivery, self.view.config)
         self._tables = self.delivery_used == "tables"
         self._delay = float(self.view.config.message_delay)
         self._queue: deque[tuple[float, int, np.ndarray, int]] = deque()  # sent, not delivered
+        self._first = True  # the next act is the t = 0 one
+        self._undecided: set[int] = set()  # robots whose first decision is still to come
 
     def act(self, observations, infos):
+        self._chosen = {}
+        if self.first_at_jitter and self._first:
+            self._first = False
+            return self._first_act(infos)
+        self._first = False
         if self._tables:  # deliver, in time order, every TABLE due by now (before deciding)
-            t = self.view.time
-            while self._queue and self._queue[0][0] <= t:
-                d, sender, msg, goal = self._queue.popleft()
-                for k in range(self.n):
-                    if k != sender:
-                        self.receive(k, d, sender, msg, goal)
+            self._deliver(self.view.time)
         return super().act(observations, infos)
 
     def utility(self, i: int, cv: int) -> np.ndarray:
@@ -162,8 +179,41 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         u[cv] = -INF
         return u
 
+    def _first_act(self, infos):
+        """t = 0: every robot's first decision at its start jitter time ``view.start_wait[i]``
+        (the reference's agent sleeps it before its first ``compute_next_vertex``,
+        PatrolAgent.cpp:836-846), in time order (ties: id order): its table aged to that time
+        from the simulator's start, the TABLEs delivered by then applied first, its own TABLE
+        sent then."""
+        actions, deciding = keep_going(infos)
+        waits = self.view.start_wait
+        self._undecided = set(deciding)
+        for i in sorted(deciding, key=lambda r: (waits[r], r)):
+            t = float(waits[i])
+            if self._tables:
+                self._deliver(t)
+            self._undecided.discard(i)
+            g = self._decide_at(i, t)
+            if not self.view.leg_abandoned(i):
+                self.view.send(i, self.messages_per_decision)
+            self._chosen[i] = g
+            actions[f"robot_{i}"] = g
+        self._undecided = set()
+        return actions
+
+    def _deliver(self, t: float) -> None:
+        """Apply, in time order, every queued TABLE delivered by time t."""
+        while self._queue and self._queue[0][0] <= t:
+            d, sender, msg, goal = self._queue.popleft()
+            for k in range(self.n):
+                if k != sender:
+                    self.receive(k, d, sender, msg, goal)
+
     def decide(self, i: int) -> int:
-        t = self.view.time
+        return self._decide_at(i, self.view.time)
+
+    def _decide_at(self, i: int, t: float) -> int:
+        """Robot i's decision at time t (the current time, or its jitter time at t = 0)."""
         cur = int(self.view.vertex[i])
         tab = self.tables[i]
         tab.age(t, self.growth_rate)
@@ -197,7 +247,8 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         """Deliver ``TABLE(sender, table, goal)`` sent at time t to robot k."""
         tab = self.tables[k]
         np.minimum(tab.age(t, self.growth_rate), table, out=tab.g)
-        waiting = t == self.view.time and k in self.view.deciding and k not in self._chosen
+        waiting = ((t == self.view.time and k in self.view.deciding and k not in self._chosen)
+                   or k in self._undecided)
         if waiting and self.plan[k] is None:
             return
         effective = self.plan[k] if self.plan[k] is not None else self.heading[k]
