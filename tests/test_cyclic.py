@@ -315,11 +315,9 @@ def test_full_cumberland_episode_visits_every_vertex():
 # -- the reference's route (baselines.cgg_reference) --------------------------------------------
 
 
-def test_reference_route_on_cumberland_is_the_spec_route():
+def test_reference_route_on_cumberland_is_the_reference_route():
     """The ported cyclic() gives the reference's cumberland route (docs/baselines.md) entry for entry: 145 entries,
     807.0 m, the out-and-back of a leaf path with detours; the policy uses it by default."""
-    if not CUMBERLAND.exists():
-        pytest.skip(f"cumberland.graph not found at {CUMBERLAND}: {NO_MAPS}")
     g = _cumberland()
     plan = reference_plan(g)
     assert plan.route == REFERENCE_ROUTE
@@ -365,7 +363,6 @@ def test_reference_route_skips_edges_on_a_hamiltonian_graph():
         validate_route(g, plan.route)
 
 
-@pytest.mark.skipif(not GRAPH_FILES, reason=NO_MAPS)
 @pytest.mark.filterwarnings("ignore::patrol_env.maps.MapWarning")
 @pytest.mark.parametrize("path", GRAPH_FILES, ids=lambda p: p.stem)
 def test_reference_route_is_defined_and_valid_on_every_patrolling_sim_map(path):

@@ -263,12 +263,8 @@ def test_committed_models_act_the_same_at_their_padding_and_at_none(zip_path):
     """Every committed graph model drives cumberland the same way with the env padded to its
     training padding (its own network) and with the env unpadded (the re-padded network)
     and also with a larger padding; on a map larger than its padding it gives valid goals."""
-    from patrol_env.maps import MapError, builtin_map, resolve_map
+    from patrol_env.maps import builtin_map
 
-    try:
-        resolve_map("cumberland")
-    except MapError:
-        pytest.skip("cumberland.graph is not available")
     pol = load_policy("ppo", zip_path)
     pad = pol.model.observation_space["nodes"].shape[0]
     opts = {**pol.env_options, "n_robots": 8, "fidelity": "ros", "duration": 300.0}
