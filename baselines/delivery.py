@@ -39,23 +39,19 @@ from typing import Any
 POLL_PERIOD = 1.0 / 30.0
 
 
-#: ``interference_mode`` values of the graph-level model: every other mode runs the reference
-#: agent's loop (``PatrolAgent::run``, PatrolAgent.cpp:359-397: cancel, wait, resend), the loop
-#: that also polls the messages (docs/baselines.md "Mechanisms, not preset names")
-GRAPH_LEVEL_MODES = ("pause", "none")
-
-
 def reference_agent_loop(config) -> bool:
-    """Whether ``config`` (a PatrolConfig) models the reference agent's main loop: its
-    ``interference_mode`` is not a graph-level one.  The policies' message delivery and DTAP's
-    auction waits follow this mechanism, never the preset's name."""
-    return getattr(config, "interference_mode", None) not in GRAPH_LEVEL_MODES
+    """Whether ``config`` (a PatrolConfig) sends the coordination messages through the reference
+    agent's loop (``message_channel="agent_loop"``: per-robot tables, polled by
+    ``PatrolAgent::run``, PatrolAgent.cpp:359-397).  The policies' message delivery and DTAP's
+    auction waits follow this field, never the preset's name (docs/baselines.md "Mechanisms,
+    not preset names")."""
+    return getattr(config, "message_channel", None) == "agent_loop"
 
 
 def resolve_delivery(delivery: str | None, config) -> str:
     """``delivery`` as given ("global" or "tables"), or None: "tables" when ``config`` models the
-    reference agent's loop (:func:`reference_agent_loop`: the ``ros`` and ``fork`` presets, or
-    ``interference_mode="ros"`` set by hand), else "global"."""
+    reference agent's loop (:func:`reference_agent_loop`: every preset but ``graph``, or
+    ``message_channel="agent_loop"`` set by hand), else "global"."""
     if delivery is None:
         return "tables" if reference_agent_loop(config) else "global"
     if delivery not in ("global", "tables"):

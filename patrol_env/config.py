@@ -27,6 +27,7 @@ INVALID_ACTION_MODES = ("raise", "keep")
 OBS_MODES = ("flat", "graph")
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
+MESSAGE_CHANNELS = ("global", "agent_loop")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
@@ -57,11 +58,13 @@ _COMMON_MOTION = {"speed": 1.0, "accel": 0.5, "turn_rate": 1.0, "start_jitter": 
                   "blocking_resume_delay": 0.2}
 _ROS_MOTION = {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
                "interference_mode": "ros", "interference_resend_limit": 3,
-               "message_delay": 0.2, "blocking": "yield", "blocking_clearance": 0.66}
+               "message_delay": 0.2, "message_channel": "agent_loop", "blocking": "yield",
+               "blocking_clearance": 0.66}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "graph": {**_COMMON_MOTION, "turn_accel": 0.0, "goal_tolerance": 0.0,
               "interference_mode": "pause", "interference_resend_limit": 3,
-              "message_delay": 0.2, "blocking": "none", "blocking_clearance": 0.66,
+              "message_delay": 0.2, "message_channel": "global", "blocking": "none",
+              "blocking_clearance": 0.66,
               **_GRAPH_BELIEFS},
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
     "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
@@ -69,7 +72,8 @@ FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
              "anomaly_appear_time": 50.0, "reading_before_appear": "zero"},
     "ros_2014": {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
                  "interference_mode": "until_apart", "interference_resend_limit": 10**6,
-                 "message_delay": 0.0, "blocking": "yield", "blocking_clearance": 0.32,
+                 "message_delay": 0.0, "message_channel": "agent_loop", "blocking": "yield",
+                 "blocking_clearance": 0.32,
                  **_GRAPH_BELIEFS},
 }
 PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
@@ -325,6 +329,12 @@ class PatrolConfig:
             episode generator at reset (0 draws nothing).
         message_delay: departure waits this long per coordination message the policy sends
             with the decision (``CoordinationView.send``).  Preset: 0.2, ros_2014 0.
+        message_channel: how the scripted policies' coordination messages travel (read by
+            ``baselines.delivery``): "global" (every robot reads every message at once) or
+            "agent_loop" (as in the reference agent: each robot keeps its own tables, updated
+            when a message reaches it ``message_delay`` after it was sent, and DTAP's
+            departures wait its auction rounds).  Preset: graph "global", the others
+            "agent_loop".
         decision_delay: plain extra wait at each goal (a saved config's ``goal_wait`` is
             added to it: the two were summed).
         interference_mode: "none" (no interference), "pause" (the higher-id robot stops in
@@ -411,6 +421,7 @@ class PatrolConfig:
     goal_tolerance: float | None = None
     start_jitter: float | None = None
     message_delay: float | None = None
+    message_channel: str | None = None
     decision_delay: float | None = None
     interference_mode: str | None = None
     interference_resend_limit: int | None = None
@@ -441,6 +452,7 @@ class PatrolConfig:
             if getattr(self, name) is None:
                 set_(self, name, value)
         _choice("blocking", self.blocking, BLOCKING_MODES)
+        _choice("message_channel", self.message_channel, MESSAGE_CHANNELS)
         _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)
         _choice("sense_at", self.sense_at, SENSE_AT)
         _choice("reading_before_appear", self.reading_before_appear, READINGS_BEFORE_APPEAR)

@@ -369,7 +369,7 @@ def test_dtap_first_decisions_at_the_start_jitter_times():
     waits, pol, calls = _dtap_first(0)
     assert [round(w, 4) for w in waits] == [0.6370, 0.2698]
     assert calls == [(1, 0.2698), (1, 0.2698), (0, 0.6370), (0, 0.6370)]
-    waits, pol, calls = _dtap_first(0, interference_mode="ros")
+    waits, pol, calls = _dtap_first(0, interference_mode="ros", message_channel="agent_loop")
     assert pol.delivery_used == "tables"
     assert calls == [(1, 0.2698), (0, 0.6370)]
     for i in (0, 1):

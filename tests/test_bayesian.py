@@ -44,7 +44,7 @@ class StubView:
         self.vertex, self.goal = tuple(vertex), tuple(vertex if goal is None else goal)
         self.time, self.visit_log = float(time), tuple(log)
         self.config = SimpleNamespace(fidelity="graph", interference_mode="pause",
-                                      message_delay=0.2)  # exact global table
+                                      message_channel="global", message_delay=0.2)  # exact global table
 
     @property
     def last_visit(self):

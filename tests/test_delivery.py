@@ -48,14 +48,17 @@ def test_mailbox_applies_the_last_message_of_each_poll():
 
 
 def test_delivery_default_follows_the_mechanism_not_the_preset_name():
-    """The default delivery is "tables" exactly when the config runs the reference agent's
-    interference loop (interference_mode not "pause"/"none"), whatever the preset's name."""
+    """The default delivery is "tables" exactly when the config sends messages through the
+    reference agent's loop (``message_channel="agent_loop"``), whatever the preset's name and
+    whatever the interference mode."""
     ros, graph = PatrolConfig(fidelity="ros"), PatrolConfig(fidelity="graph")
     assert resolve_delivery(None, ros) == "tables"
     assert resolve_delivery(None, graph) == "global"
-    assert resolve_delivery(None, graph.replace(interference_mode="ros")) == "tables"
-    assert resolve_delivery(None, ros.replace(interference_mode="pause")) == "global"
+    assert resolve_delivery(None, graph.replace(message_channel="agent_loop")) == "tables"
+    assert resolve_delivery(None, ros.replace(message_channel="global")) == "global"
+    assert resolve_delivery(None, ros.replace(interference_mode="none")) == "tables"
     assert reference_agent_loop(PatrolConfig(fidelity="fork"))
+    assert reference_agent_loop(PatrolConfig(fidelity="ros_2014"))
     assert resolve_delivery("global", ros) == "global"
     with pytest.raises(ValueError, match="delivery"):
         resolve_delivery("instant", graph)

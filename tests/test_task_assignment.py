@@ -305,9 +305,9 @@ def test_dtag_first_tables_arrive_message_delay_after_the_jitter():
     """With the reference agent's loop (delivery "tables", message_delay 0.2): seed 0, robot 1
     decides at 0.270, its TABLE reaches robot 0 at 0.470 <= 0.637: robot 0 takes 3.  Seed 2:
     waits (0.262, 0.298): robot 0's TABLE arrives at 0.462, after robot 1 decided: both take 1."""
-    _, pol, acts = _dtag_first_goals(0, interference_mode="ros")
+    _, pol, acts = _dtag_first_goals(0, interference_mode="ros", message_channel="agent_loop")
     assert pol.delivery_used == "tables" and acts == {"robot_0": 3, "robot_1": 1}
-    waits, pol, acts = _dtag_first_goals(2, interference_mode="ros")
+    waits, pol, acts = _dtag_first_goals(2, interference_mode="ros", message_channel="agent_loop")
     assert waits[0] < waits[1] < waits[0] + 0.2
     assert acts == {"robot_0": 1, "robot_1": 1}
 
