@@ -27,6 +27,7 @@ INVALID_ACTION_MODES = ("raise", "keep")
 OBS_MODES = ("flat", "graph")
 INTERFERENCE_MODES = ("pause", "ros")
 BLOCKING_MODES = ("none", "yield")
+STALL_MODES = ("recover", "dead_robot")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
@@ -46,10 +47,11 @@ _GRAPH_BELIEFS = {"comm_range": 5.0, "comm_timeout": 30.0, "exchange_timers": "p
                   "sense_at": "arrival", "measurement_update": "fuse", "fusion": "clip",
                   "anomaly_appear_time": 0.0, "reading_before_appear": "sensor"}
 _ROS_MOTION = {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
-               "blocking": "yield"}
+               "blocking": "yield", "narrow_passages": True, "recovery": True}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause",
-              "blocking": "none", **_GRAPH_BELIEFS},
+              "blocking": "none", "narrow_passages": False, "recovery": False,
+              **_GRAPH_BELIEFS},
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
     "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
              "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
@@ -215,9 +217,16 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "message_delay": (0.0, MAX_TIME, False, False),
     "blocking_clearance": (0.0, MAX_LENGTH, True, False),
     "blocking_resume_delay": (0.0, MAX_TIME, False, False),
+    "costmap_robot_radius": (0.0, MAX_LENGTH, True, False),
+    "robot_radius": (0.0, MAX_LENGTH, True, False),
+    "planner_patience": (0.0, MAX_TIME, False, False),
+    "recovery_rotate_time": (0.0, MAX_TIME, False, False),
+    "backup_time": (0.0, MAX_TIME, False, False),
+    "stall_probability": (0.0, 1.0, False, False),
+    "dead_robot_time": (0.0, MAX_TIME, True, False),
 }
 #: Every True/False option.
-_FLAGS = ("interference", "visit_on_pass", "obs_visit_stats", "record_series",
+_FLAGS = ("interference", "narrow_passages", "recovery", "visit_on_pass", "obs_visit_stats", "record_series",
           "record_trajectories")
 
 
@@ -229,7 +238,8 @@ class PatrolConfig:
         fidelity: "graph", "ros" or "fork": the preset for ``PRESET_FIELDS`` (``turn_accel``,
             ``goal_tolerance``, ``interference_mode``, ``blocking``, ``comm_range``,
             ``comm_timeout``, ``exchange_timers``, ``sense_at``, ``measurement_update``,
-            ``fusion``, ``anomaly_appear_time``, ``reading_before_appear``; fields left None take the preset's value,
+            ``fusion``, ``anomaly_appear_time``, ``reading_before_appear``, ``narrow_passages``,
+            ``recovery``; fields left None take the preset's value,
             explicit values win).  The resolved values are stored, so a config replays
             exactly from JSON.  docs/model.md tabulates the three presets.
     Team and map
@@ -319,6 +329,31 @@ class PatrolConfig:
             Preset: graph "none", ros "yield".
         blocking_clearance: 0.66 m = two reference robot radii (costmap robot_radius 0.33).
         blocking_resume_delay: 0.2 s = one period of the reference local planner (5 Hz).
+        narrow_passages: robots as obstacles in single-lane passages (docs/model.md,
+            "Meetings in narrow passages"): an edge whose passage width (from the map's
+            occupancy image, :mod:`patrol_env.maps.passages`; wide when unknown) is below
+            ``3 costmap_robot_radius + robot_radius`` is single-lane; on a head-on meeting there
+            the robot nearer the passage end behind it (ties: the higher id) turns, drives back
+            to that end, waits until the other has passed it, turns and goes on; the other
+            waits where it met it until the yielder is out.  Needs ``blocking="yield"``.
+            Preset: graph False, ros True.
+        costmap_robot_radius: 0.33 m (move_base costmap_common_params robot_radius).
+        robot_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this.
+        recovery: move_base's recovery on a blocked path: a robot blocked for
+            ``5 planner_patience + 2 recovery_rotate_time`` (four recovery behaviours, each
+            after the planner's patience, then the abort) backs up for ``backup_time`` and
+            resends its goal (one of ``interference_resend_limit`` resends on the leg; after
+            them it abandons the leg and decides again).  Preset: graph False, ros True.
+        planner_patience: 5 s (move_base default).  recovery_rotate_time: 0.05 s (one 20 Hz
+            cycle of rotate_recovery, which stops at once under yaw_goal_tolerance 6.28).
+        backup_time: 1.01 s (PatrolAgent::backup(): 101 cycles at 100 Hz).
+        stall_probability: chance that a collision (a robot moving closer than
+            ``2 robot_radius`` to one it blocked) stalls both, drawn from the episode's own
+            stall stream; 0 (default) = never.  No reference pins it.
+        stall_mode: "recover" (both robots stay put for one recovery cycle, the abort and the
+            backup, then abandon their legs) or "dead_robot" (they stay put for
+            ``dead_robot_time``, then abandon their legs).
+        dead_robot_time: 300 s (the monitor's DEAD_ROBOT_TIME).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
@@ -390,6 +425,16 @@ class PatrolConfig:
     blocking: str | None = None
     blocking_clearance: float = 0.66
     blocking_resume_delay: float = 0.2
+    narrow_passages: bool | None = None
+    costmap_robot_radius: float = 0.33
+    robot_radius: float = 0.225
+    recovery: bool | None = None
+    planner_patience: float = 5.0
+    recovery_rotate_time: float = 0.05
+    backup_time: float = 1.01
+    stall_probability: float = 0.0
+    stall_mode: str = "recover"
+    dead_robot_time: float = 300.0
     interference_distance: float = 2.0
     interference_pause: float = 0.5
     interference_cooldown: float = 10.0
@@ -420,6 +465,7 @@ class PatrolConfig:
         _choice("measurement_update", self.measurement_update, MEASUREMENT_UPDATES)
         _choice("fusion", self.fusion, FUSIONS)
         _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)
+        _choice("stall_mode", self.stall_mode, STALL_MODES)
         set_(self, "interference_resend_limit", _integer(
             "interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS))
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")

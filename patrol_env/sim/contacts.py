@@ -13,7 +13,17 @@ from heapq import heappush
 
 import numpy as np
 
-from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
+from patrol_env.sim.events import (
+    ABORT,
+    ARRIVE,
+    BLOCK,
+    EXCH,
+    INTF,
+    PASS,
+    RECOVER,
+    STALL,
+    UNBLOCK,
+)
 from patrol_env.sim.motion import (
     INF,
     arc_at,
@@ -90,10 +100,13 @@ class ContactSearch:
                     if links is not None:
                         self._link(i, j)
         lo_block = now
+        yu = self.yield_until
         if cfg.interference and gap <= cfg.interference_distance:
             lo = self.last_pause[j] + cfg.interference_cooldown
             if lo < now:
                 lo = now
+            if yu[j] > lo:  # a robot yielding in a narrow passage ignores interference
+                lo = yu[j]
             if lo <= hi:
                 tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
@@ -105,12 +118,22 @@ class ContactSearch:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
                     lo_block = INF if tc is None else tc
+        if yu[i] > lo_block or yu[j] > lo_block:  # no blocks while one yields
+            lo_block = max(yu[i], yu[j])
         if self._blocking and gap <= cfg.blocking_clearance and self.blocked_by[j] < 0 \
                 and lo_block <= hi:
             tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2,
                                moving_only=True)
             if tc is not None:
                 self._push(tc, BLOCK, j, i, pv)
+                pending[j] += 1
+                self._link(i, j)
+        if self._stall_p and self.blocked_by[j] == i and self._stall_drawn[j] != self.blocks[j]:
+            # a collision: i moves closer than the two Stage discs to j, which it blocked
+            tc = first_contact(self.plan[i], self.plan[j], now, hi, self._stall_d2,
+                               moving_only=True)
+            if tc is not None:
+                self._push(tc, STALL, i, j, pv)
                 pending[j] += 1
                 self._link(i, j)
 
@@ -247,6 +270,7 @@ class ContactSearch:
         if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
             return
         pause = self.cfg.interference_pause
+        self.lost[h] += pause
         self.plan[h] = insert_pause(self.plan[h], t, pause)
         self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
         self.arrival[h] += pause
@@ -280,9 +304,11 @@ class ContactSearch:
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
         self.leg_stops[h] += 1
+        before = self.arrival[h]
         if self.leg_stops[h] > cfg.interference_resend_limit:
             kind, reach = ABORT, s_stop
             self.arrival[h] = t2
+            self.lost[h] += t2 - t
         else:
             kind, reach = ARRIVE, end
             tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
@@ -290,6 +316,7 @@ class ContactSearch:
                 kept.append((t2, t2 + tt, s_stop, end))
             self.seg[h] = (t2, s_stop, end - s_stop, tt)
             self.arrival[h] = t2 + tt
+            self.lost[h] += max(0.0, self.arrival[h] - before)
         self.leg_arcs[h] = kept
         xys, cum = self.leg_xys[h], self.leg[h][1]
         plan = arc_plan(kept, xys, cum)
@@ -336,16 +363,139 @@ class Blocking:
     def _block(self, h: int, l_: int, t: float) -> None:
         if t < self.depart[h] or t >= self.arrival[h]:
             return
+        if self._narrow and self._head_on(h, l_, t):
+            return
+        self._stop_blocked(h, l_, t)
+
+    def _stop_blocked(self, h: int, l_: int, t: float) -> None:
+        """Robot h stops where it is at t, blocked by robot l_ (any id order)."""
         s = arc_at(self.leg_arcs[h], t)
         self.leg_arcs[h] = [(t, INF, s, s)]  # pieces from now on suffice
         self.plan[h] = [(t, INF, *position(self.plan[h], t), 0.0, 0.0)]
+        self._arr_before[h] = self.arrival[h]
         self.arrival[h] = INF
         self.blocked_by[h] = l_
         self.block_exit[h] = INF  # not known yet: the pair search below finds it
+        self.block_fixed[h] = False
+        self.block_since[h] = t
         self._link(l_, h)
         self.blocks[h] += 1
         self.version[h] += 1
         self._dirty.add(h)
+        if self._recovery:
+            self._push(t + self._abort_after, RECOVER, h, l_, self.blocks[h])
+
+    def _moving_at(self, i: int, t: float) -> bool:
+        for p in self.plan[i]:
+            if p[0] <= t < p[1]:
+                return p[4] != 0.0 or p[5] != 0.0
+        return False
+
+    def _head_on(self, h: int, l_: int, t: float) -> bool:
+        """Robots h and l_ meet head-on on a single-lane edge at t: one yields (True), else
+        False (the ordinary block applies).
+
+        The yielder is the one nearer the passage end behind it (ties: h, the higher id);
+        :meth:`_yield` plans its way back, the other waits where it is until the yielder is out.
+        """
+        if self.yield_until[l_] > t or self.blocked_by[l_] >= 0 or not self._moving_at(l_, t):
+            return False
+        ah, bh, dh = self.rest_at(h, arc_at(self.leg_arcs[h], t))
+        if (min(ah, bh), max(ah, bh)) not in self.lane_edges:
+            return False
+        al, bl, dl = self.rest_at(l_, arc_at(self.leg_arcs[l_], t))
+        if (al, bl) != (bh, ah):
+            return False
+        if dh <= dl:
+            self._yield(h, l_, t, dh, dl)
+        else:
+            self._yield(l_, h, t, dl, dh)
+        return True
+
+    def _yield(self, y: int, o: int, t: float, dy: float, do: float) -> None:
+        """Robot y turns (half a turn), drives back ``dy`` to the passage end behind it,
+        waits there until robot o has passed that end by the clearance (plus the resume delay),
+        turns again and goes on to its goal; o stops now and goes on once y is out."""
+        cfg = self.cfg
+        arcs = self.leg_arcs[y]
+        s = arc_at(arcs, t)
+        s_u = s - dy if s - dy > 0.0 else 0.0  # a leg from a rest point backs to its start
+        t1 = t + self._half_turn
+        t2 = t1 + travel_time(s - s_u, cfg.speed, cfg.accel)
+        # o waits, then re-plans from rest (Blocking._unblock) at t_o
+        self._stop_blocked(o, y, t)
+        self.block_fixed[o] = True
+        t_o = t2 + cfg.blocking_resume_delay
+        self.block_exit[o] = t2
+        self.block_version[o] += 1
+        self._push(t_o, UNBLOCK, o, y, self.block_version[o])
+        so = self.leg_arcs[o][0][2]
+        rest_o = self.leg_end[o] - so
+        ahead = (self._edge_len(o, t) - do) + cfg.blocking_clearance  # to pass y's end
+        tt_o = travel_time(rest_o, cfg.speed, cfg.accel)
+        t_pass = t_o + (tt_o * min(1.0, ahead / rest_o) if rest_o > 0.0 else 0.0)
+        t3 = max(t2, t_pass) + cfg.blocking_resume_delay
+        t4 = t3 + self._half_turn
+        end = self.leg_end[y]
+        tt = travel_time(end - s_u, cfg.speed, cfg.accel)
+        xys, cum = self.leg_xys[y], self.leg[y][1]
+        kept = [(t, t1, s, s), (t1, t2, s, s_u), (t2, t4, s_u, s_u), (t4, t4 + tt, s_u, end)]
+        p, pu = point_at(xys, cum, s), point_at(xys, cum, s_u)
+        plan = arc_plan(kept[:1], xys, cum)
+        if t2 > t1:
+            plan.append((t1, t2, *p, (pu[0] - p[0]) / (t2 - t1), (pu[1] - p[1]) / (t2 - t1)))
+        plan += arc_plan(kept[2:], xys, cum)
+        before = self.arrival[y]
+        self.arrival[y] = t4 + tt
+        plan.append((self.arrival[y], INF, *point_at(xys, cum, end), 0.0, 0.0))
+        self.plan[y] = plan
+        self.leg_arcs[y] = kept
+        self.seg[y] = (t4, s_u, end - s_u, tt)
+        self.braking[y] = None
+        self.yield_until[y] = t4
+        self.yields[y] += 1
+        self.lost[y] += max(0.0, self.arrival[y] - before)
+        self._reissue(y, t, end, ARRIVE)
+
+    def _edge_len(self, i: int, t: float) -> float:
+        a, b, _ = self.rest_at(i, arc_at(self.leg_arcs[i], t))
+        return float(self.graph.cost[a, b])
+
+    def _recover(self, h: int, t: float) -> None:
+        """Blocked robot h has run move_base's recovery behaviours without a way through: the
+        goal is aborted, PatrolAgent backs up (``backup_time``) and resends it, one of the
+        leg's ``interference_resend_limit`` resends; past them it abandons the leg
+        (Blocking._unblock)."""
+        self.recoveries[h] += 1
+        self.leg_stops[h] += 1
+        self.block_fixed[h] = True
+        self.block_exit[h] = t + self.cfg.backup_time
+        self.block_version[h] += 1
+        self._push(t + self.cfg.backup_time, UNBLOCK, h, self.blocked_by[h],
+                   self.block_version[h])
+
+    def _stall(self, i: int, j: int, t: float) -> None:
+        """Robot i collides with robot j (blocked by i) at t: with ``stall_probability``
+        both stall where they are for the stall time, then abandon their legs."""
+        if self.blocked_by[j] != i or self._stall_drawn[j] == self.blocks[j]:
+            return
+        self._stall_drawn[j] = self.blocks[j]
+        self.stall_draws += 1
+        if self._stall_rng.random() >= self._stall_p:
+            return
+        self.stalls += 1
+        until = t + self._stall_for
+        self.lost[j] += until - self.block_since[j]
+        self.lost[i] += self._stall_for
+        self.blocked_by[j] = -1
+        self.block_version[j] += 1
+        for r in (i, j):
+            s = arc_at(self.leg_arcs[r], t)
+            self.leg_arcs[r] = [(t, until, s, s)]
+            self.plan[r] = [(t, INF, *position(self.plan[r], t), 0.0, 0.0)]
+            self.arrival[r] = until
+            self.leg_stops[r] = self.cfg.interference_resend_limit + 1
+            self._reissue(r, t, s, ABORT)
 
     def _schedule_unblock(self, h: int) -> None:
         """(Re)compute when blocked robot h may go on, from its blocker's current plan.
@@ -354,7 +504,7 @@ class Blocking:
         pending ``UNBLOCK`` stands whatever the blocker does next (a new search from now would
         find a later exit and postpone h's resume).
         """
-        if self.block_exit[h] <= self.now:
+        if self.block_exit[h] <= self.now or self.block_fixed[h]:
             return
         cfg = self.cfg
         l_ = self.blocked_by[h]
@@ -373,9 +523,11 @@ class Blocking:
         self.blocked_by[h] = -1
         arcs = self.leg_arcs[h]
         s = arcs[-1][2]
+        self.block_fixed[h] = False
         if self.leg_stops[h] > cfg.interference_resend_limit or self.cancelling[h]:
             # blocked while stopping for an interference that abandons the leg, or while
-            # braking after a cancel: abandon now
+            # braking after a cancel, or past the resends after recoveries: abandon now
+            self.lost[h] += t - self.block_since[h]
             self.leg_arcs[h] = [(t, t, s, s)]
             self.arrival[h] = t
             self.version[h] += 1
@@ -388,6 +540,7 @@ class Blocking:
         self.leg_arcs[h] = kept
         self.seg[h] = (t, s, end - s, tt)
         self.arrival[h] = t + tt
+        self.lost[h] += max(0.0, self.arrival[h] - self._arr_before[h])
         xys, cum = self.leg_xys[h], self.leg[h][1]
         plan = arc_plan(kept, xys, cum)
         plan.append((self.arrival[h], INF, *point_at(xys, cum, end), 0.0, 0.0))

@@ -14,7 +14,10 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
    at rest after :meth:`LegPlanner.cancel`) and must decide again, no visit registered;
 7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
-8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``.
+8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
+9. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
+   and resends its goal (``recovery``; docs/model.md, "Meetings in narrow passages");
+10. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn.
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -45,10 +48,12 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from patrol_env.maps.passages import edge_widths
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
 from patrol_env.sim.contacts import INDEX_FROM, Blocking, ContactSearch
@@ -61,12 +66,14 @@ from patrol_env.sim.events import (
     EXCH,
     INTF,
     PASS,
+    RECOVER,
+    STALL,
     TRUTH,
     UNBLOCK,
     SimError,
 )
 from patrol_env.sim.legs import LegPlanner
-from patrol_env.sim.motion import INF, bbox, position
+from patrol_env.sim.motion import INF, bbox, position, turn_time
 from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
 from patrol_env.sim.readout import Readout
 
@@ -116,6 +123,20 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._blocking = config.blocking == "yield"
         self._c2 = config.blocking_clearance ** 2
         self._block_within_intf = config.blocking_clearance <= config.interference_distance
+        # meetings in narrow passages (docs/model.md, "Meetings in narrow passages")
+        lane = 3.0 * config.costmap_robot_radius + config.robot_radius
+        self.lane_width = lane
+        self.lane_edges = frozenset(
+            e for e, w in edge_widths(graph).items() if w < lane
+        ) if config.narrow_passages and self._blocking else frozenset()
+        self._narrow = bool(self.lane_edges)
+        self._recovery = config.recovery and self._blocking
+        self._abort_after = 5.0 * config.planner_patience + 2.0 * config.recovery_rotate_time
+        self._half_turn = turn_time(math.pi, config.turn_rate, config.turn_accel)
+        self._stall_p = config.stall_probability if self._blocking else 0.0
+        self._stall_d2 = (2.0 * config.robot_radius) ** 2
+        self._stall_for = (config.dead_robot_time if config.stall_mode == "dead_robot"
+                           else self._abort_after + config.backup_time)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -181,6 +202,17 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.block_version = [0] * n
         self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
         self.blocks = [0] * n
+        self.block_fixed = [False] * n  # the resume time is set (yield, backup), not searched
+        self.block_since = [0.0] * n
+        self._arr_before = [0.0] * n  # arrival before the current block
+        self.yield_until = [-INF] * n  # narrow passage: yielding (no blocks) until then
+        self.yields = [0] * n
+        self.recoveries = [0] * n  # move_base aborts after the recovery behaviours
+        self.lost = [0.0] * n  # seconds of arrival delay from meetings
+        self.stalls = 0
+        self.stall_draws = 0
+        self._stall_drawn = [-1] * n  # the block (blocks[j]) whose collision was drawn
+        self._stall_rng = rng.spawn(1)[0] if self._stall_p > 0.0 else None
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
@@ -375,6 +407,13 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
             elif kind == UNBLOCK:
                 if ver == self.block_version[a] and self.blocked_by[a] == b:
                     self._unblock(a, t)
+            elif kind == RECOVER:
+                if ver == self.blocks[a] and self.blocked_by[a] == b:
+                    self._recover(a, t)
+            elif kind == STALL:
+                if ver == self.pair_version[a][b]:
+                    self._pair_pending[a][b] -= 1
+                    self._stall(a, b, t)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
                 if a == 2:
                     _, v, on = self.schedule[b]

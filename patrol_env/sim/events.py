@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK = range(8)
+TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK, RECOVER, STALL = range(10)
 
 
 class SimError(RuntimeError):

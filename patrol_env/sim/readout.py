@@ -140,6 +140,12 @@ class Readout:
             "interference": int(sum(self.interference)),
             "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
             "legs_abandoned": int(sum(self.aborted)),
+            "meeting_time": self.meeting_time(),
+            "meeting_time_per_robot_hour": (self.meeting_time() * 3600.0 / (self.n * t)
+                                            if t > 0 else 0.0),
+            "narrow_yields": int(sum(self.yields)),
+            "recoveries": int(sum(self.recoveries)),
+            "stalls": self.stalls,
             "messages": int(sum(self.messages_sent)),
             "distance": self.total_distance(),
             "decisions": int(sum(self.decisions)),
@@ -148,6 +154,16 @@ class Readout:
             **self.detection.live(),  # sim/detection.py
         }
         return out
+
+    def meeting_time(self) -> float:
+        """Seconds of arrival delay the meetings caused so far, summed over the robots: the
+        interference stops, the waits behind a blocking robot (a wait still running counts up
+        to now), the yields in narrow passages, the recoveries and the stalls (docs/model.md,
+        "Meetings in narrow passages")."""
+        now = self.now
+        running = sum(now - self.block_since[i] for i in range(self.n)
+                      if self.blocked_by[i] >= 0)
+        return float(sum(self.lost) + running)
 
     def summary(self) -> dict:
         """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
