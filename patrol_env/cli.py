@@ -32,9 +32,17 @@ def _fmt(v: Any) -> str:
 def cmd_info(args: argparse.Namespace) -> int:
     from patrol_env.maps import resolve_map
 
+    from patrol_env.config import PatrolConfig
+    from patrol_env.maps.passages import narrow_edges
+
     g = resolve_map(args.map)
     s = g.summary()
+    cfg = PatrolConfig()
+    lane = 3.0 * cfg.costmap_robot_radius + cfg.robot_radius  # docs/model.md
+    narrow = narrow_edges(g, lane)
     if args.json:
+        s["narrow_passages"] = [{"edge": [u, v], "width_m": w, "length_m": L}
+                                for u, v, w, L in narrow]
         print(json.dumps({"name": g.name, **s}, default=float))
         return 0
     print(f"map            {g.name}")
@@ -43,6 +51,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"average degree {s['average_degree']:.3f}")
     print(f"total length   {s['total_edge_length_m']:.2f} m")
     print(f"diameter       {s['diameter_m']:.2f} m ({s['diameter_hops']} hops)")
+    length = sum(r[3] for r in narrow)
+    print(f"narrow passages {len(narrow)} edges ({length:.1f} m) narrower than {lane:.3f} m "
+          f"(single-lane)")
+    for u, v, w, L in narrow:
+        print(f"  {u:>4}-{v:<4} width {w:.2f} m, length {L:.1f} m")
     return 0
 
 

@@ -30,7 +30,8 @@ arrival ``T_i``.  For each pair the first contact after the pair's timeout is se
 ``[now, min(T_i, T_j)]``; whenever a robot's plan changes (a decision or an interference pause),
 its pairs are searched again from the current time, so each pair's timeline is covered exactly
 once and stale events are dropped by a version number.  The pair search and the interference
-pause live in :mod:`patrol_env.sim.contacts`, the live metrics and the summary in
+pause live in :mod:`patrol_env.sim.contacts`, robots as obstacles and the meetings in
+narrow passages in :mod:`patrol_env.sim.blocking`, the live metrics and the summary in
 :mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
 
 Usage::
@@ -48,15 +49,14 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from patrol_env.maps.passages import edge_widths
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
-from patrol_env.sim.contacts import INDEX_FROM, Blocking, ContactSearch
+from patrol_env.sim.blocking import Blocking
+from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import (
@@ -73,7 +73,7 @@ from patrol_env.sim.events import (
     SimError,
 )
 from patrol_env.sim.legs import LegPlanner
-from patrol_env.sim.motion import INF, bbox, position, turn_time
+from patrol_env.sim.motion import INF, bbox, position
 from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
 from patrol_env.sim.readout import Readout
 
@@ -123,20 +123,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._blocking = config.blocking == "yield"
         self._c2 = config.blocking_clearance ** 2
         self._block_within_intf = config.blocking_clearance <= config.interference_distance
-        # meetings in narrow passages (docs/model.md, "Meetings in narrow passages")
-        lane = 3.0 * config.costmap_robot_radius + config.robot_radius
-        self.lane_width = lane
-        self.lane_edges = frozenset(
-            e for e, w in edge_widths(graph).items() if w < lane
-        ) if config.narrow_passages and self._blocking else frozenset()
-        self._narrow = bool(self.lane_edges)
-        self._recovery = config.recovery and self._blocking
-        self._abort_after = 5.0 * config.planner_patience + 2.0 * config.recovery_rotate_time
-        self._half_turn = turn_time(math.pi, config.turn_rate, config.turn_accel)
-        self._stall_p = config.stall_probability if self._blocking else 0.0
-        self._stall_d2 = (2.0 * config.robot_radius) ** 2
-        self._stall_for = (config.dead_robot_time if config.stall_mode == "dead_robot"
-                           else self._abort_after + config.backup_time)
+        self._init_passages(graph, config)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -202,17 +189,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.block_version = [0] * n
         self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
         self.blocks = [0] * n
-        self.block_fixed = [False] * n  # the resume time is set (yield, backup), not searched
-        self.block_since = [0.0] * n
-        self._arr_before = [0.0] * n  # arrival before the current block
-        self.yield_until = [-INF] * n  # narrow passage: yielding (no blocks) until then
-        self.yields = [0] * n
-        self.recoveries = [0] * n  # move_base aborts after the recovery behaviours
-        self.lost = [0.0] * n  # seconds of arrival delay from meetings
-        self.stalls = 0
-        self.stall_draws = 0
-        self._stall_drawn = [-1] * n  # the block (blocks[j]) whose collision was drawn
-        self._stall_rng = rng.spawn(1)[0] if self._stall_p > 0.0 else None
+        self._reset_passages(rng)
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
