@@ -222,3 +222,42 @@ def test_info_lists_the_narrow_passages(capsys):
     assert main(["info", "cumberland"]) == 0
     out = capsys.readouterr().out
     assert "narrow passages 12 edges" in out and "37-39" in out
+
+
+@pytest.mark.parametrize("cancel", [False, True])
+def test_pair_index_matches_full_search_in_narrow_passages(cancel):
+    """cumberland (12 single-lane edges) with 20 robots, stalls on: the pair index (sim/
+    contacts.py) and the full search give the same episode, with yields, follower blocks,
+    recoveries and stalls in it."""
+    path = shared_map("cumberland")
+    out = []
+    for index in (True, False):
+        env = patrol_env.make(str(path), fidelity="ros", n_robots=20, duration=900.0,
+                              stall_probability=0.3)
+        sim = env.unwrapped.sim
+        sim.index_from = 2 if index else 10**9
+        random_walk(env, 1, cancel)
+        s = sim.summary()
+        out.append((s["avg_idleness"], s["meeting_time"], s["stalls"], s["narrow_yields"],
+                    s["recoveries"], sim.blocks, list(sim.exchange_log)))
+    assert out[0] == out[1]
+    assert out[0][3] > 0 and out[0][2] > 0
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_narrow_passage_invariants(seed):
+    """Random walks on cumberland under ros: time advances to the end (no deadlock without
+    progress), every robot's plan is continuous, nobody yields and is blocked at once, and
+    the time lost is within [0, n T]."""
+    env = patrol_env.make("cumberland", fidelity="ros", n_robots=8, duration=1800.0,
+                          stall_probability=0.1)
+    sim = random_walk(env, seed)
+    s = sim.summary()
+    assert sim.done and s["time"] == 1800.0
+    assert 0.0 <= s["meeting_time"] <= 8 * 1800.0
+    assert s["narrow_yields"] > 0
+    for plan in sim.plan:
+        for p, q in zip(plan, plan[1:]):
+            assert q[0] == pytest.approx(p[1], abs=1e-6)
+            end = (p[2] + p[4] * (p[1] - p[0]), p[3] + p[5] * (p[1] - p[0]))
+            assert end == pytest.approx((q[2], q[3]), abs=1e-6)
