@@ -7,7 +7,9 @@ knobs no reference pins.
         [--sweep]                          # the before/after and sensitivity table
 
 Per algorithm: average idleness (s), interferences per run, time lost to meetings (s per
-robot-hour), stalls per run, narrow-passage yields per run, recoveries per run.  "before"
+robot-hour), stalls per run, narrow-passage yields per run, recoveries per run, the
+time-averaged idleness (s) and the vertices never revisited (the average idleness counts only
+revisited vertices, so it can fall when robots stall).  "before"
 switches the passage mechanisms off (``narrow_passages=False, recovery=False``), which is the
 ``ros`` preset's episode without them.
 """
@@ -28,10 +30,11 @@ from patrol_env.study.spec import REFERENCE
 MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
 CLASSIC = ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG", "DTAP")
 COLS = ("avg_idleness", "interference", "meeting_time_per_robot_hour", "stalls",
-        "narrow_yields", "recoveries")
+        "narrow_yields", "recoveries", "time_avg_idleness", "vertices_not_revisited")
 SWEEP = {
     "before": {"narrow_passages": False, "recovery": False},
     "after": {},
+    "no recovery": {"recovery": False},
     "stall_p=0.05": {"stall_probability": 0.05},
     "stall_p=0.2": {"stall_probability": 0.2},
     "stall_p=1": {"stall_probability": 1.0},
@@ -57,11 +60,11 @@ def run(map_path: str, seeds: int, overrides: dict) -> dict[str, tuple[float, ..
 def show(tag: str, res: dict) -> None:
     print(f"## {tag}")
     print("| alg | avg idleness s | interferences/run | lost s/robot-h | stalls/run | "
-          "yields/run | recoveries/run |")
-    print("|---|---|---|---|---|---|---|")
+          "yields/run | recoveries/run | time-avg idleness s | vertices not revisited |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for alg, v in res.items():
         print(f"| {alg} | {v[0]:.1f} | {v[1]:.0f} | {v[2]:.0f} | {v[3]:.1f} | {v[4]:.1f} | "
-              f"{v[5]:.1f} |")
+              f"{v[5]:.1f} | {v[6]:.1f} | {v[7]:.1f} |")
 
 
 def main() -> int:
