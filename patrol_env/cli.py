@@ -30,9 +30,8 @@ def _fmt(v: Any) -> str:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from patrol_env.maps import resolve_map
-
     from patrol_env.config import PatrolConfig
+    from patrol_env.maps import resolve_map
     from patrol_env.maps.passages import narrow_edges
 
     g = resolve_map(args.map)

@@ -53,6 +53,20 @@ def test_width_table_and_defaults(tmp_path):
     assert edge_widths(g) == {}
     g.meta["passage_widths"] = {(1, 0): 0.8}
     assert edge_widths(g) == {(0, 1): 0.8}
+    import networkx as nx
+
+    from patrol_env.maps import MapError, from_networkx
+
+    G = nx.Graph()
+    G.add_node("a", pos=(0.0, 0.0))
+    G.add_node("b", pos=(3.0, 4.0))
+    G.add_node("c", pos=(3.0, 0.0))
+    G.add_edge("a", "b", width=0.7)
+    G.add_edge("b", "c")
+    assert edge_widths(from_networkx(G)) == {(0, 1): 0.7}
+    G.edges["b", "c"]["width"] = -1.0
+    with pytest.raises(MapError, match="width must be a positive"):
+        from_networkx(G)
     cum = load_graph(shared_map("cumberland"))
     table = edge_widths(cum)
     assert len(table) == cum.n_edges

@@ -311,6 +311,8 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
     (``meta["node_labels"][i]`` is the original label of vertex i). Node attribute ``pos``
     (x, y) in metres is required; edge length is the ``length`` attribute, else ``weight``, else
     the Euclidean distance. ``G.graph["units_per_metre"]`` is used when present (default 1).
+    An edge attribute ``width`` (metres, > 0) is the passage width of that edge
+    (``meta["passage_widths"]``, :mod:`patrol_env.maps.passages`); edges without one are wide.
     """
     src = f"networkx graph {name!r}"
     if G.is_directed() or G.is_multigraph():
@@ -337,6 +339,7 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
             msg = f"missing or invalid 'pos' attribute (x, y) in metres: {p!r}"
             raise MapError(f"{src}: node {lab!r}: {msg}") from None
     edges = []
+    widths: dict[tuple[int, int], float] = {}
     for a, b, data in G.edges(data=True):
         u, v = index[a], index[b]
         if u == v:
@@ -352,7 +355,16 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
             msg = f"edge {a!r}-{b!r} length must be positive and finite, got {c}"
             raise MapError(f"{src}: node {a!r}: {msg}")
         edges.append((u, v, c))
+        w = data.get("width")
+        if w is not None:
+            w = float(w) if _is_real(w) else math.nan
+            if not w > 0:
+                raise MapError(f"{src}: node {a!r}: edge {a!r}-{b!r} width must be a positive "
+                               f"number of metres, got {data.get('width')!r}")
+            widths[(min(u, v), max(u, v))] = w
     meta: dict = {"origin": "networkx"}  # no "source": that key is a file path when present
+    if widths:
+        meta["passage_widths"] = widths
     if labels != list(range(len(labels))):
         meta["node_labels"] = labels
     return _from_edges(name, pos, edges, float(G.graph.get("units_per_metre", 1.0)), meta)
