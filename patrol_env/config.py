@@ -47,11 +47,12 @@ _GRAPH_BELIEFS = {"comm_range": 5.0, "comm_timeout": 30.0, "exchange_timers": "p
                   "sense_at": "arrival", "measurement_update": "fuse", "fusion": "clip",
                   "anomaly_appear_time": 0.0, "reading_before_appear": "sensor"}
 _ROS_MOTION = {"turn_accel": 0.75, "goal_tolerance": 0.40, "interference_mode": "ros",
-               "blocking": "yield", "narrow_passages": True, "recovery": True}
+               "blocking": "yield", "narrow_passages": True, "recovery": True,
+               "costmap_robot_radius": 0.33}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "graph": {"turn_accel": 0.0, "goal_tolerance": 0.0, "interference_mode": "pause",
               "blocking": "none", "narrow_passages": False, "recovery": False,
-              **_GRAPH_BELIEFS},
+              "costmap_robot_radius": 0.33, **_GRAPH_BELIEFS},
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
     "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
              "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
@@ -239,7 +240,7 @@ class PatrolConfig:
             ``goal_tolerance``, ``interference_mode``, ``blocking``, ``comm_range``,
             ``comm_timeout``, ``exchange_timers``, ``sense_at``, ``measurement_update``,
             ``fusion``, ``anomaly_appear_time``, ``reading_before_appear``, ``narrow_passages``,
-            ``recovery``; fields left None take the preset's value,
+            ``recovery``, ``costmap_robot_radius``; fields left None take the preset's value,
             explicit values win).  The resolved values are stored, so a config replays
             exactly from JSON.  docs/model.md tabulates the three presets.
     Team and map
@@ -337,7 +338,8 @@ class PatrolConfig:
             to that end, waits until the other has passed it, turns and goes on; the other
             waits where it met it until the yielder is out.  Needs ``blocking="yield"``.
             Preset: graph False, ros True.
-        costmap_robot_radius: 0.33 m (move_base costmap_common_params robot_radius).
+        costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
+            single-lane threshold above.  Preset: 0.33 m in graph, ros and fork.
         robot_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this.
         recovery: move_base's recovery on a blocked path: a robot blocked for
             ``5 planner_patience + 2 recovery_rotate_time`` (four recovery behaviours, each
@@ -426,7 +428,7 @@ class PatrolConfig:
     blocking_clearance: float = 0.66
     blocking_resume_delay: float = 0.2
     narrow_passages: bool | None = None
-    costmap_robot_radius: float = 0.33
+    costmap_robot_radius: float | None = None
     robot_radius: float = 0.225
     recovery: bool | None = None
     planner_patience: float = 5.0
