@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import patrol_env
 from patrol_env.config import ConfigError, PatrolConfig
@@ -275,3 +277,26 @@ def test_narrow_passage_invariants(seed):
             assert q[0] == pytest.approx(p[1], abs=1e-6)
             end = (p[2] + p[4] * (p[1] - p[0]), p[3] + p[5] * (p[1] - p[0]))
             assert end == pytest.approx((q[2], q[3]), abs=1e-6)
+
+
+@settings(max_examples=40, deadline=None, database=None)
+@given(lengths=st.lists(st.floats(1.0, 12.0), min_size=2, max_size=5),
+       narrow=st.lists(st.booleans(), min_size=5, max_size=5),
+       n=st.integers(2, 4), p=st.sampled_from([0.0, 0.5, 1.0]), seed=st.integers(0, 99),
+       cancel=st.booleans())
+def test_lane_episodes_always_finish(lengths, narrow, n, p, seed, cancel):
+    """Any line of single-lane and wide edges, any team, stalls or not, cancels or not: the
+    episode reaches its end, the time lost is within [0, n T] and each plan is continuous."""
+    if n > len(lengths) + 1:
+        n = len(lengths) + 1
+    g = line_graph(lengths)
+    g.meta["passage_widths"] = {(k, k + 1): 0.8 for k in range(len(lengths)) if narrow[k]}
+    env = patrol_env.make(g, fidelity="ros", n_robots=n, duration=400.0, stall_probability=p,
+                          anomalies=(0,))
+    sim = random_walk(env, seed, cancel)
+    s = sim.summary()
+    assert sim.done and s["time"] == 400.0
+    assert 0.0 <= s["meeting_time"] <= n * 400.0 + 1e-6
+    for plan in sim.plan:
+        for a, b in zip(plan, plan[1:]):
+            assert b[0] == pytest.approx(a[1], abs=1e-6)

@@ -92,6 +92,14 @@ class Blocking:
         if self._recovery:
             self._push(t + self._abort_after, RECOVER, h, l_, self.blocks[h])
 
+    def _lose(self, i: int, old: float, new: float) -> None:
+        """Robot i's arrival moves from ``old`` to ``new`` because of a meeting: the time lost
+        within the episode, ``min(new, T) - min(old, T)`` (never negative)."""
+        d = self.cfg.duration
+        lost = (new if new < d else d) - (old if old < d else d)
+        if lost > 0.0:
+            self.lost[i] += lost
+
     def _moving_at(self, i: int, t: float) -> bool:
         for p in self.plan[i]:
             if p[0] <= t < p[1]:
@@ -169,7 +177,7 @@ class Blocking:
         self.braking[y] = None
         self.yield_until[y] = t4
         self.yields[y] += 1
-        self.lost[y] += max(0.0, self.arrival[y] - before)
+        self._lose(y, before, self.arrival[y])
         self._reissue(y, t, end, ARRIVE)
 
     def _edge_len(self, i: int, t: float) -> float:
@@ -200,8 +208,8 @@ class Blocking:
             return
         self.stalls += 1
         until = t + self._stall_for
-        self.lost[j] += until - self.block_since[j]
-        self.lost[i] += self._stall_for
+        self._lose(j, self.block_since[j], until)
+        self._lose(i, t, until)
         self.blocked_by[j] = -1
         self.block_version[j] += 1
         for r in (i, j):
@@ -242,7 +250,7 @@ class Blocking:
         if self.leg_stops[h] > cfg.interference_resend_limit or self.cancelling[h]:
             # blocked while stopping for an interference that abandons the leg, or while
             # braking after a cancel, or past the resends after recoveries: abandon now
-            self.lost[h] += t - self.block_since[h]
+            self._lose(h, self.block_since[h], t)
             self.leg_arcs[h] = [(t, t, s, s)]
             self.arrival[h] = t
             self.version[h] += 1
@@ -255,7 +263,7 @@ class Blocking:
         self.leg_arcs[h] = kept
         self.seg[h] = (t, s, end - s, tt)
         self.arrival[h] = t + tt
-        self.lost[h] += max(0.0, self.arrival[h] - self._arr_before[h])
+        self._lose(h, self._arr_before[h], self.arrival[h])
         xys, cum = self.leg_xys[h], self.leg[h][1]
         plan = arc_plan(kept, xys, cum)
         plan.append((self.arrival[h], INF, *point_at(xys, cum, end), 0.0, 0.0))

@@ -268,7 +268,7 @@ class ContactSearch:
         if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
             return
         pause = self.cfg.interference_pause
-        self.lost[h] += pause
+        self._lose(h, t, t + pause)
         self.plan[h] = insert_pause(self.plan[h], t, pause)
         self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
         self.arrival[h] += pause
@@ -306,7 +306,7 @@ class ContactSearch:
         if self.leg_stops[h] > cfg.interference_resend_limit:
             kind, reach = ABORT, s_stop
             self.arrival[h] = t2
-            self.lost[h] += t2 - t
+            self._lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
             tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
@@ -314,7 +314,7 @@ class ContactSearch:
                 kept.append((t2, t2 + tt, s_stop, end))
             self.seg[h] = (t2, s_stop, end - s_stop, tt)
             self.arrival[h] = t2 + tt
-            self.lost[h] += max(0.0, self.arrival[h] - before)
+            self._lose(h, before, self.arrival[h])
         self.leg_arcs[h] = kept
         xys, cum = self.leg_xys[h], self.leg[h][1]
         plan = arc_plan(kept, xys, cum)
