@@ -28,6 +28,7 @@ OBS_MODES = ("flat", "graph")
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
 MESSAGE_CHANNELS = ("global", "agent_loop")
+STALL_MODES = ("recover", "dead_robot")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
@@ -59,13 +60,14 @@ _COMMON_MOTION = {"speed": 1.0, "accel": 0.5, "turn_rate": 1.0, "start_jitter": 
 _ROS_MOTION = {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
                "interference_mode": "ros", "interference_resend_limit": 3,
                "message_delay": 0.2, "message_channel": "agent_loop", "blocking": "yield",
-               "blocking_clearance": 0.66}
+               "blocking_clearance": 0.66, "narrow_passages": True, "recovery": True,
+               "costmap_robot_radius": 0.33}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "graph": {**_COMMON_MOTION, "turn_accel": 0.0, "goal_tolerance": 0.0,
               "interference_mode": "pause", "interference_resend_limit": 3,
               "message_delay": 0.2, "message_channel": "global", "blocking": "none",
-              "blocking_clearance": 0.66,
-              **_GRAPH_BELIEFS},
+              "blocking_clearance": 0.66, "narrow_passages": False, "recovery": False,
+              "costmap_robot_radius": 0.33, **_GRAPH_BELIEFS},
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
     "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
              "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
@@ -73,13 +75,13 @@ FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
     "ros_2014": {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
                  "interference_mode": "until_apart", "interference_resend_limit": 10**6,
                  "message_delay": 0.0, "message_channel": "agent_loop", "blocking": "yield",
-                 "blocking_clearance": 0.32,
-                 **_GRAPH_BELIEFS},
+                 "blocking_clearance": 0.32, "narrow_passages": True, "recovery": True,
+                 "costmap_robot_radius": 0.16, **_GRAPH_BELIEFS},
 }
 PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
 assert all(set(p) == set(PRESET_FIELDS) for p in FIDELITY_PRESETS.values())
 #: options of older versions, kept loadable by :meth:`PatrolConfig.from_dict`: ``goal_wait``
-#: was summed with ``decision_delay`` at every departure; ``interference_mode="none"`` switched the
+#: was summed with ``decision_delay`` at every departure; ``interference=False`` switched the
 #: interference mechanism off (now ``interference_mode="none"``)
 LEGACY_OPTIONS = {"goal_wait": "merged into decision_delay (the two were summed)",
                   "interference": 'replaced by interference_mode="none" (False) or any other '
@@ -242,9 +244,16 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "message_delay": (0.0, MAX_TIME, False, False),
     "blocking_clearance": (0.0, MAX_LENGTH, True, False),
     "blocking_resume_delay": (0.0, MAX_TIME, False, False),
+    "costmap_robot_radius": (0.0, MAX_LENGTH, True, False),
+    "robot_radius": (0.0, MAX_LENGTH, True, False),
+    "planner_patience": (0.0, MAX_TIME, False, False),
+    "recovery_rotate_time": (0.0, MAX_TIME, False, False),
+    "backup_time": (0.0, MAX_TIME, False, False),
+    "stall_probability": (0.0, 1.0, False, False),
+    "dead_robot_time": (0.0, MAX_TIME, True, False),
 }
 #: Every True/False option.
-_FLAGS = ("visit_on_pass", "obs_visit_stats", "record_series",
+_FLAGS = ("narrow_passages", "recovery", "visit_on_pass", "obs_visit_stats", "record_series",
           "record_trajectories")
 
 
@@ -358,6 +367,33 @@ class PatrolConfig:
         blocking_clearance: 0.66 m = two reference robot radii (costmap robot_radius 0.33);
             ros_2014 0.32 (that version's robot_radius 0.16).
         blocking_resume_delay: 0.2 s = one period of the reference local planner (5 Hz).
+        narrow_passages: robots as obstacles in single-lane passages (docs/model.md,
+            "Meetings in narrow passages"): an edge whose passage width (from the map's
+            occupancy image, :mod:`patrol_env.maps.passages`; wide when unknown) is below
+            ``3 costmap_robot_radius + robot_radius`` is single-lane; on a head-on meeting there
+            the robot nearer the passage end behind it (ties: the higher id) turns, drives back
+            to that end, waits until the other has passed it, turns and goes on; the other
+            waits where it met it until the yielder is out.  Needs ``blocking="yield"``.
+            Preset: graph False, ros True.
+        costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
+            single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
+            costmap_common_params).
+        robot_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this.
+        recovery: move_base's recovery on a blocked path: a robot blocked for
+            ``5 planner_patience + 2 recovery_rotate_time`` (four recovery behaviours, each
+            after the planner's patience, then the abort) backs up for ``backup_time`` and
+            resends its goal (one of ``interference_resend_limit`` resends on the leg; after
+            them it abandons the leg and decides again).  Preset: graph False, ros True.
+        planner_patience: 5 s (move_base default).  recovery_rotate_time: 0.05 s (one 20 Hz
+            cycle of rotate_recovery, which stops at once under yaw_goal_tolerance 6.28).
+        backup_time: 1.01 s (PatrolAgent::backup(): 101 cycles at 100 Hz).
+        stall_probability: chance that a collision (a robot moving closer than
+            ``2 robot_radius`` to one it blocked) stalls both, drawn from the episode's own
+            stall stream; 0 (default) = never.  No reference pins it.
+        stall_mode: "recover" (both robots stay put for one recovery cycle, the abort and the
+            backup, then abandon their legs) or "dead_robot" (they stay put for
+            ``dead_robot_time``, then abandon their legs).
+        dead_robot_time: 300 s (the monitor's DEAD_ROBOT_TIME).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
@@ -431,6 +467,16 @@ class PatrolConfig:
     interference_distance: float | None = None
     interference_pause: float | None = None
     interference_cooldown: float | None = None
+    narrow_passages: bool | None = None
+    costmap_robot_radius: float | None = None
+    robot_radius: float = 0.225
+    recovery: bool | None = None
+    planner_patience: float = 5.0
+    recovery_rotate_time: float = 0.05
+    backup_time: float = 1.01
+    stall_probability: float = 0.0
+    stall_mode: str = "recover"
+    dead_robot_time: float = 300.0
     visit_on_pass: bool = False
     action_mode: str = "neighbors"
     invalid_action: str = "raise"
@@ -459,6 +505,7 @@ class PatrolConfig:
         _choice("measurement_update", self.measurement_update, MEASUREMENT_UPDATES)
         _choice("fusion", self.fusion, FUSIONS)
         _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)
+        _choice("stall_mode", self.stall_mode, STALL_MODES)
         set_(self, "interference_resend_limit", _integer(
             "interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS))
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
@@ -656,7 +703,7 @@ class PatrolConfig:
 
 def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:
     """Options of a config saved by an older version in today's fields (``LEGACY_OPTIONS``):
-    ``goal_wait`` is added to ``decision_delay``; ``interference_mode="none"`` becomes
+    ``goal_wait`` is added to ``decision_delay``; ``interference=False`` becomes
     ``interference_mode="none"`` (``True`` keeps the saved mode).  Others pass unchanged."""
     if "goal_wait" not in kw and "interference" not in kw:
         return kw

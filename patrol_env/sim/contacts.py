@@ -13,7 +13,7 @@ from heapq import heappush
 
 import numpy as np
 
-from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, PASS, UNBLOCK
+from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, PASS, STALL
 from patrol_env.sim.motion import (
     INF,
     arc_at,
@@ -21,10 +21,8 @@ from patrol_env.sim.motion import (
     arc_time,
     first_apart,
     first_contact,
-    first_exit,
     insert_pause,
     point_at,
-    position,
     travel_time,
 )
 
@@ -54,6 +52,8 @@ class ContactSearch:
         cfg = self.cfg
         if self.blocked_by[j] == i:
             self._schedule_unblock(j)
+        elif self.blocked_by[i] == j:  # a follower in a single-lane passage (Blocking)
+            self._schedule_unblock(i)
         if gap is None:
             bi, bj = self.boxes[i], self.boxes[j]
             gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
@@ -92,6 +92,7 @@ class ContactSearch:
                     if links is not None:
                         self._link(i, j)
         lo_block = now
+        yu = self.yield_until
         if self._apart and (inside or gap <= cfg.interference_distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
@@ -108,6 +109,8 @@ class ContactSearch:
             lo = self.last_pause[j] + cfg.interference_cooldown
             if lo < now:
                 lo = now
+            if yu[j] > lo:  # a robot yielding in a narrow passage ignores interference
+                lo = yu[j]
             if lo <= hi:
                 tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
@@ -119,12 +122,22 @@ class ContactSearch:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
                     lo_block = INF if tc is None else tc
+        if yu[i] > lo_block or yu[j] > lo_block:  # no blocks while one yields
+            lo_block = max(yu[i], yu[j])
         if self._blocking and gap <= cfg.blocking_clearance and self.blocked_by[j] < 0 \
                 and lo_block <= hi:
             tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2,
                                moving_only=True)
             if tc is not None:
                 self._push(tc, BLOCK, j, i, pv)
+                pending[j] += 1
+                self._link(i, j)
+        if self._stall_p and self.blocked_by[j] == i and self._stall_drawn[j] != self.blocks[j]:
+            # a collision: i moves closer than the two Stage discs to j, which it blocked
+            tc = first_contact(self.plan[i], self.plan[j], now, hi, self._stall_d2,
+                               moving_only=True)
+            if tc is not None:
+                self._push(tc, STALL, i, j, pv)
                 pending[j] += 1
                 self._link(i, j)
 
@@ -211,7 +224,7 @@ class ContactSearch:
             links, pend, blocked = self._links, self._pair_pending, self.blocked_by
             for i, j in sorted(pairs):
                 search(i, j, pairs[i, j])
-                if not pend[i][j] and blocked[j] != i:
+                if not pend[i][j] and blocked[j] != i and blocked[i] != j:
                     links[i].discard(j)
                     links[j].discard(i)
             return
@@ -224,9 +237,9 @@ class ContactSearch:
                 if (b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach
                         or y0 - b[3] > reach):
                     if k < d:
-                        if pend[k][d] or blocked[d] == k:
+                        if pend[k][d] or blocked[d] == k or blocked[k] == d:
                             search(k, d, INF)
-                    elif pend[d][k] or blocked[k] == d:
+                    elif pend[d][k] or blocked[k] == d or blocked[d] == k:
                         search(d, k, INF)
                     continue
                 if k < d:
@@ -261,6 +274,7 @@ class ContactSearch:
         if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
             return
         pause = self.cfg.interference_pause
+        self._lose(h, t, t + pause)
         self.plan[h] = insert_pause(self.plan[h], t, pause)
         self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
         self.arrival[h] += pause
@@ -294,9 +308,11 @@ class ContactSearch:
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
         self.leg_stops[h] += 1
+        before = self.arrival[h]
         if self.leg_stops[h] > cfg.interference_resend_limit:
             kind, reach = ABORT, s_stop
             self.arrival[h] = t2
+            self._lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
             tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
@@ -304,6 +320,7 @@ class ContactSearch:
                 kept.append((t2, t2 + tt, s_stop, end))
             self.seg[h] = (t2, s_stop, end - s_stop, tt)
             self.arrival[h] = t2 + tt
+            self._lose(h, before, self.arrival[h])
         self.leg_arcs[h] = kept
         xys, cum = self.leg_xys[h], self.leg[h][1]
         plan = arc_plan(kept, xys, cum)
@@ -332,87 +349,6 @@ class ContactSearch:
                 if tk > t:
                     self._push(tk, PASS, h, verts[k], ver)
         self._push(self.arrival[h], kind, h, self.goal[h], ver)
-        self._dirty.add(h)
-
-
-class Blocking:
-    """Robots as obstacles (``blocking="yield"``; a mixin of PatrolSim, state on PatrolSim).
-
-    A moving robot h whose centre comes within ``blocking_clearance`` of a lower-id robot l
-    (exact first contact, as for exchanges) stops where it is (``BLOCK``).  Its plan becomes a
-    stop with no end; whenever l's plan is (re)searched against h, the first time l is farther
-    than the clearance from h's stop is found in closed form (``first_exit``) and h resumes
-    ``blocking_resume_delay`` later (``UNBLOCK``), re-planning the rest of its leg as a new
-    trapezoid from rest.  Only lower ids block higher ids, so waits never form a cycle; a chain
-    (k waits for h, which waits for l) unwinds through the same searches as h's plan changes.
-    """
-
-    def _block(self, h: int, l_: int, t: float) -> None:
-        if t < self.depart[h] or t >= self.arrival[h]:
-            return
-        s = arc_at(self.leg_arcs[h], t)
-        self.leg_arcs[h] = [(t, INF, s, s)]  # pieces from now on suffice
-        self.plan[h] = [(t, INF, *position(self.plan[h], t), 0.0, 0.0)]
-        self.arrival[h] = INF
-        self.blocked_by[h] = l_
-        self.block_exit[h] = INF  # not known yet: the pair search below finds it
-        self._link(l_, h)
-        self.blocks[h] += 1
-        self.version[h] += 1
-        self._dirty.add(h)
-
-    def _schedule_unblock(self, h: int) -> None:
-        """(Re)compute when blocked robot h may go on, from its blocker's current plan.
-
-        Once the exit time is found and has passed, the blocker has cleared h's stop: the
-        pending ``UNBLOCK`` stands whatever the blocker does next (a new search from now would
-        find a later exit and postpone h's resume).
-        """
-        if self.block_exit[h] <= self.now:
-            return
-        cfg = self.cfg
-        l_ = self.blocked_by[h]
-        x, y = self.plan[h][-1][2], self.plan[h][-1][3]
-        hi = min(self.arrival[l_], cfg.duration)
-        self.block_version[h] += 1
-        # the stop is at the clearance (up to rounding): the blocker must get strictly farther
-        r2 = self._c2 * (1.0 + 1e-9)
-        te = first_exit(self.plan[l_], x, y, self.now, hi, r2) if hi >= self.now else None
-        self.block_exit[h] = INF if te is None else te
-        if te is not None:
-            self._push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, self.block_version[h])
-
-    def _unblock(self, h: int, t: float) -> None:
-        cfg = self.cfg
-        self.blocked_by[h] = -1
-        arcs = self.leg_arcs[h]
-        s = arcs[-1][2]
-        if self.leg_stops[h] > cfg.interference_resend_limit or self.cancelling[h]:
-            # blocked while stopping for an interference that abandons the leg, or while
-            # braking after a cancel: abandon now
-            self.leg_arcs[h] = [(t, t, s, s)]
-            self.arrival[h] = t
-            self.version[h] += 1
-            self._push(t, ABORT, h, self.goal[h], self.version[h])
-            self._dirty.add(h)
-            return
-        end = self.leg_end[h]
-        tt = travel_time(end - s, cfg.speed, cfg.accel)
-        kept = [(t, t + tt, s, end)] if tt > 0.0 else [(t, t, s, s)]
-        self.leg_arcs[h] = kept
-        self.seg[h] = (t, s, end - s, tt)
-        self.arrival[h] = t + tt
-        xys, cum = self.leg_xys[h], self.leg[h][1]
-        plan = arc_plan(kept, xys, cum)
-        plan.append((self.arrival[h], INF, *point_at(xys, cum, end), 0.0, 0.0))
-        self.plan[h] = plan
-        self.version[h] += 1
-        ver = self.version[h]
-        verts = self.leg[h][0]
-        for k in range(1, len(verts) - 1):
-            if s < cum[k] < end:
-                self._push(arc_time(kept, cum[k]), PASS, h, verts[k], ver)
-        self._push(self.arrival[h], ARRIVE, h, self.goal[h], ver)
         self._dirty.add(h)
 
 

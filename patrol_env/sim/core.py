@@ -18,6 +18,9 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
 9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
    again (``interference_mode="until_apart"``: :meth:`UntilApart._apart_exit`).
+10. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
+   and resends its goal (``recovery``; docs/model.md, "Meetings in narrow passages");
+11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn.
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -30,7 +33,8 @@ arrival ``T_i``.  For each pair the first contact after the pair's timeout is se
 ``[now, min(T_i, T_j)]``; whenever a robot's plan changes (a decision or an interference pause),
 its pairs are searched again from the current time, so each pair's timeline is covered exactly
 once and stale events are dropped by a version number.  The pair search and the interference
-pause live in :mod:`patrol_env.sim.contacts`, the live metrics and the summary in
+pause live in :mod:`patrol_env.sim.contacts`, robots as obstacles and the meetings in
+narrow passages in :mod:`patrol_env.sim.blocking`, the live metrics and the summary in
 :mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
 
 Usage::
@@ -55,7 +59,8 @@ import numpy as np
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
 from patrol_env.sim.apart import UntilApart
-from patrol_env.sim.contacts import INDEX_FROM, Blocking, ContactSearch
+from patrol_env.sim.blocking import Blocking
+from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import (
@@ -66,6 +71,8 @@ from patrol_env.sim.events import (
     EXCH,
     INTF,
     PASS,
+    RECOVER,
+    STALL,
     TRUTH,
     UNBLOCK,
     SimError,
@@ -126,6 +133,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self._block_within_intf = config.blocking_clearance <= config.interference_distance
         self._intf = config.interference_mode != "none"
         self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
+        self._init_passages(graph, config)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -191,6 +199,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self.block_version = [0] * n
         self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
         self.blocks = [0] * n
+        self._reset_passages(rng)
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
@@ -396,6 +405,13 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
                     self._apart_exit(a, b, t)
+            elif kind == RECOVER:
+                if ver == self.blocks[a] and self.blocked_by[a] == b:
+                    self._recover(a, t)
+            elif kind == STALL:
+                if ver == self.pair_version[a][b]:
+                    self._pair_pending[a][b] -= 1
+                    self._stall(a, b, t)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
                 if a == 2:
                     _, v, on = self.schedule[b]

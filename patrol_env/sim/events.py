@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK, APART = range(9)
+TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK, APART, RECOVER, STALL = range(11)
 
 
 class SimError(RuntimeError):
