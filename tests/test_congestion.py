@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +16,10 @@ import patrol_env
 from patrol_env.config import ConfigError, PatrolConfig
 from patrol_env.maps import builtin_map, load_graph
 from patrol_env.maps.passages import edge_widths, narrow_edges, widths_from_image
-from tests.helpers import line_graph, random_walk, shared_map
+from tests.helpers import line_graph, patrolling_sim_map, random_walk
+
+#: the reference material beside the repository (occupancy images are not shipped)
+REFERENCE_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps" / "patrolling_sim"
 
 HALF_TURN = math.pi / 1.0 + 1.0 / 0.75  # pi rad at 1 rad/s, 0.75 rad/s^2 (the ros preset)
 
@@ -69,17 +73,17 @@ def test_width_table_and_defaults(tmp_path):
     G.edges["b", "c"]["width"] = -1.0
     with pytest.raises(MapError, match="width must be a positive"):
         from_networkx(G)
-    cum = load_graph(shared_map("cumberland"))
+    cum = load_graph(patrolling_sim_map("cumberland"))
     table = edge_widths(cum)
     assert len(table) == cum.n_edges
     assert len(narrow_edges(cum, 1.215)) == 12
-    assert len(narrow_edges(load_graph(shared_map("grid")), 1.215)) == 0
+    assert len(narrow_edges(load_graph(patrolling_sim_map("grid")), 1.215)) == 0
     # the shipped table and the image agree
     from patrol_env.maps.passages import image_of
 
-    found = image_of(shared_map("cumberland"))
+    found = image_of(REFERENCE_MAPS / "cumberland.graph")
     if found is None:
-        pytest.skip("cumberland's occupancy image is absent")
+        pytest.skip(f"cumberland's occupancy image is absent ({REFERENCE_MAPS}/occupancy: reference material, not shipped)")
     img = widths_from_image(cum, *found)
     assert all(table[e] == pytest.approx(w, abs=1e-4) or (w == table[e] == math.inf)
                for e, w in img.items())
@@ -234,7 +238,6 @@ def test_config_fields_and_presets():
 def test_info_lists_the_narrow_passages(capsys):
     from patrol_env.cli import main
 
-    shared_map("cumberland")
     assert main(["info", "cumberland"]) == 0
     out = capsys.readouterr().out
     assert "narrow passages 12 edges" in out and "37-39" in out
@@ -245,7 +248,7 @@ def test_pair_index_matches_full_search_in_narrow_passages(cancel):
     """cumberland (12 single-lane edges) with 20 robots, stalls on: the pair index (sim/
     contacts.py) and the full search give the same episode, with yields, follower blocks,
     recoveries and stalls in it."""
-    path = shared_map("cumberland")
+    path = patrolling_sim_map("cumberland")
     out = []
     for index in (True, False):
         env = patrol_env.make(str(path), fidelity="ros", n_robots=20, duration=900.0,
