@@ -6,6 +6,7 @@ An exact event-driven simulator core (:mod:`patrol_env.sim.core`), a PettingZoo 
 
 from __future__ import annotations
 
+from patrol_env.batch import PatrolBatchEnv, make_batch
 from patrol_env.config import PatrolConfig
 from patrol_env.env import PatrolEnv, env, make
 from patrol_env.maps import (
@@ -32,6 +33,7 @@ __all__ = [
     "CoordinationView",
     "DECISION_ENV_ID",
     "MapError",
+    "PatrolBatchEnv",
     "PatrolConfig",
     "PatrolEnv",
     "PatrolGraph",
@@ -41,6 +43,7 @@ __all__ = [
     "env",
     "load_graph",
     "make",
+    "make_batch",
     "resolve_map",
     "rollout",
     "__version__",

@@ -326,6 +326,14 @@ class PatrolEnv(ParallelEnv):
         ``"random"``: distinct vertices drawn from the episode generator) and ``anomalies``
         (vertex ids, or ``"random"``: ``n_anomalies`` vertices drawn at reset).
         """
+        self.start_episode(seed, options)
+        metrics = self.sim.metrics()
+        obs = self._observations()
+        infos = self._infos(metrics, 0.0)
+        return obs, infos
+
+    def start_episode(self, seed: int | None = None, options: dict | None = None) -> None:
+        """``reset`` without building observations and infos (the batched env's reset)."""
         if seed is not None or not hasattr(self, "_seeded"):
             self.np_random, _ = seeding.np_random(seed)
             self._seeded = True
@@ -333,7 +341,7 @@ class PatrolEnv(ParallelEnv):
         unknown = sorted(set(opts) - set(RESET_OPTIONS))
         if unknown:  # PettingZoo's API test passes arbitrary options: warn, do not fail
             warnings.warn(f"reset(options=...): ignoring unknown key(s) {unknown}; known: "
-                          f"{list(RESET_OPTIONS)}", stacklevel=2)
+                          f"{list(RESET_OPTIONS)}", stacklevel=3)
         sim = self.sim
         sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
         sim.fixed_anomalies = self._reset_anomalies(opts["anomalies"]) if "anomalies" in opts \
@@ -344,10 +352,6 @@ class PatrolEnv(ParallelEnv):
         self._f_prev = self.sim.tracker.f_score
         self._paid_consensus = self.sim.tracker.consensus_time is not None
         self._visit_prev = np.asarray(self.sim.visit_reward)
-        metrics = self.sim.metrics()
-        obs = self._observations()
-        infos = self._infos(metrics, 0.0)
-        return obs, infos
 
     def step(self, actions: dict[AgentID, int]):
         """Apply the deciding robots' goals, then advance to the next decision point.
@@ -407,8 +411,13 @@ class PatrolEnv(ParallelEnv):
         All goals are checked first; on an error none is applied.  With
         ``invalid_action="keep"`` an integer that is not a valid goal is replaced by the lowest
         valid one and counted; a non-integer always raises."""
+        self.apply_checked(self.check_goals(goals))
+
+    def check_goals(self, goals: dict[int, int]) -> list[tuple[int, int, bool]]:
+        """The checks of :meth:`apply_goals`, changing nothing: (robot, goal, replaced) per
+        goal, for :meth:`apply_checked` (the batched env checks every episode first)."""
         sim = self.sim
-        pending = set(sim.pending)
+        pending = sim.pending if len(goals) < 2 else set(sim.pending)
         checked: list[tuple[int, int, bool]] = []
         for i, act in goals.items():
             if i not in pending:
@@ -425,6 +434,11 @@ class PatrolEnv(ParallelEnv):
                                   f"action by the lowest valid one instead)")
             else:
                 checked.append((i, self._valid[v][0], True))
+        return checked
+
+    def apply_checked(self, checked: list[tuple[int, int, bool]]) -> None:
+        """Apply goals returned by :meth:`check_goals` (in that order)."""
+        sim = self.sim
         for i, act, replaced in checked:
             if replaced:
                 sim.invalid_actions += 1

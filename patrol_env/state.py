@@ -20,7 +20,11 @@ last entry                               t / ``duration``
 =======================================  =====================================================
 
 Positions come from the simulator's current leg (path vertices and cumulative lengths) and the
-distance covered on it, so a robot paused by interference keeps its place on the edge.
+distance covered on it, so a robot paused by interference keeps its place on the edge; a leg
+that starts at a rest point on an edge (``goal_tolerance``, an abandoned leg) covers the rest
+of that edge first, given as the edge (its end towards the goal) and the fraction from its
+other end; progress is always a fraction of the whole edge (also on a last edge that a goal
+tolerance cuts short).
 """
 
 from __future__ import annotations
@@ -56,9 +60,15 @@ def robot_edge(sim, i: int) -> tuple[int, int, float]:
     verts, cum = sim.leg[i]
     d = sim.leg_distance_done(i)
     k = min(max(bisect.bisect_right(cum, d) - 1, 0), len(verts) - 2)
-    seg = cum[k + 1] - cum[k]
+    if k == 0 and verts[0] < 0:  # a leg from a rest point: its first stretch is on edge0
+        a, b, d0 = sim.leg_edge0[i]
+        c = float(sim.graph.cost[a, b])
+        prog = (d0 + d - cum[0]) / c if c > 0 else 0.0
+        return int(a), int(b), float(min(1.0, max(0.0, prog)))
+    a, b = int(verts[k]), int(verts[k + 1])
+    seg = float(sim.graph.cost[a, b])  # the edge (a goal tolerance cuts the last stretch)
     prog = (d - cum[k]) / seg if seg > 0 else 0.0
-    return int(verts[k]), int(verts[k + 1]), float(min(1.0, max(0.0, prog)))
+    return a, b, float(min(1.0, max(0.0, prog)))
 
 
 def build_state(sim, duration: float, idleness_scale: float) -> np.ndarray:

@@ -67,6 +67,25 @@ def test_state_holds_true_idleness_positions_goals_and_beliefs():
     assert moving_seen > 0  # the episode did catch robots on edges
 
 
+@pytest.mark.parametrize("fidelity", ["ros", "fork"])
+def test_state_positions_from_rest_points(fidelity):
+    """With goal tolerance and abandoned legs robots start legs from rest points on edges:
+    the state still gives one real edge per robot (no vertex -1) where the simulator puts it."""
+    env = patrol_env.make("office", n_robots=4, duration=600.0, fidelity=fidelity)
+    sim, m = env.sim, env.n_vertices
+    xy = np.asarray(env.graph.pos, dtype=float)
+    from_rest = 0
+    for _ in random_steps(env, seed=2):
+        for i in range(4):
+            if not (sim.depart[i] <= sim.now < sim.arrival[i]) or sim.travel[i] <= 0:
+                continue
+            a, z, prog = robot_edge(sim, i)
+            assert 0 <= a < m and 0 <= z < m and 0.0 <= prog <= 1.0
+            from_rest += sim.leg[i][0][0] < 0 and a == sim.leg_edge0[i][0]
+            assert np.allclose(xy[a] + prog * (xy[z] - xy[a]), sim.position(i), atol=1e-3)
+    assert from_rest > 0  # the episode did catch robots leaving rest points
+
+
 def test_robot_edge_while_standing_is_its_vertex():
     env = patrol_env.make("office", n_robots=2)
     env.reset(seed=0)

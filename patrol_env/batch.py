@@ -1,0 +1,565 @@
+"""Many patrol episodes stepped in one call, arrays in and out (a Gymnasium vector env).
+
+    import patrol_env
+    benv = patrol_env.make_batch("cumberland", 16, n_robots=8)
+    obs, info = benv.reset(seed=0)
+    while True:
+        actions = policy(obs)                       # int array (B, N)
+        obs, rewards, terminated, truncated, info = benv.step(actions)
+
+``make_batch(map, num_envs, maps=None, **options)`` builds a :class:`PatrolBatchEnv` of
+``num_envs`` (B) independent episodes, each run by its own :class:`patrol_env.env.PatrolEnv`
+(``options`` are :class:`~patrol_env.config.PatrolConfig` fields, as for :func:`patrol_env.make`)
+driven through its thin layer (``check_goals`` / ``apply_checked`` / ``advance``): the same
+validation, rewards and trajectories as ``PatrolEnv.step``, without per-agent dicts.
+
+Shapes
+------
+With N the largest team and V the largest map (or ``max_vertices`` in graph mode) over the map
+entries:
+
+==================  ======================  ==================================================
+``obs`` key         shape, dtype            content
+==================  ======================  ==================================================
+``observation``     (B, N, 5V+1) float32    flat mode: the parallel env's observation, each of
+                                            its five m-blocks padded to V (identical when
+                                            m = V); graph mode: a dict of the
+                                            :mod:`patrol_env.graph_obs` arrays with a leading
+                                            (B, N)
+``action_mask``     (B, N, V) int8          the parallel env's masks (padding vertices 0); a
+                                            padding robot has the one-hot of action 0
+``deciding``        (B, N) bool             the robots whose action this step reads
+``robot_mask``      (B, N) bool             the robots that exist (False: padding)
+``state``           (B, V + N(4V+1) + 1)    ``env.state()`` (:mod:`patrol_env.state`) with
+                    float32                 every block padded to V and N
+==================  ======================  ==================================================
+
+``step(actions)``: ``actions`` an integer array (B, N); only the deciding robots' entries are
+read (checked for every episode before any is applied, so a rejected step changes nothing).
+Returns ``obs``, ``rewards`` (B, N) float64 (the parallel env's rewards; 0 for padding),
+``terminated`` (B,) (always False), ``truncated`` (B,) (time reached ``duration``) and ``info``.
+
+``info``: ``time`` and ``elapsed`` (B,) float64, and every numeric live team metric of
+``PatrolEnv.metrics()`` as a (B,) float64 array by name (NaN where undefined), computed for all
+episodes when the first of them is read, once per step; read them before the next ``step`` or
+``reset`` (a later read raises instead of returning another step's values).
+
+Autoreset
+---------
+``autoreset_mode="same_step"`` (default; Gymnasium's ``AutoresetMode.SAME_STEP``): an episode
+that ends in a step is reset within that step; the returned ``obs`` row is the new episode's
+first observation, and ``info["final_obs"]`` (the same dict layout, rows valid where
+``info["_final_obs"]``) and ``info["final_info"]`` (team metrics by name, (B,) arrays, NaN
+elsewhere; mask ``info["_final_info"]``) keep the finished episodes' last observation and final
+metrics.  ``autoreset_mode="disabled"``: finished episodes stay finished (their rows are frozen,
+stepping them raises) until ``reset(options={"reset_mask": mask})`` resets the masked ones.
+
+Seeds and map sampling
+----------------------
+``reset(seed=s)`` sets the base seed s (an int; None at the first reset draws one from the OS).
+Episode j (0, 1, ... counted per env since that reset) of env k uses
+``ss = numpy.random.SeedSequence(s, spawn_key=(k, j)).generate_state(2)``: its parallel env is
+reset with ``seed=int(ss[0])`` (:meth:`PatrolBatchEnv.episode_seed`), and with ``maps=[...]``
+its map entry is drawn by ``numpy.random.default_rng(int(ss[1]))`` (uniformly over the list, or
+``maps(rng)`` for a callable).  ``maps`` entries are a map or ``(map, n_robots)``, as in the
+decision view; a callable needs ``max_robots`` and (flat mode) ``max_vertices`` so the padding
+is known in advance.
+
+Cost
+----
+Buffers are preallocated; per episode and step the Python work is the deciding robots' goals,
+the simulator's events and a fixed number of whole-array numpy operations (no per-robot Python
+loop except the state's positions of the travelling robots).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from patrol_env.env import ActionError, PatrolEnv, info_scalars, make
+from patrol_env.state import robot_edge
+
+AUTORESET_MODES = ("same_step", "disabled")
+
+
+class StaleInfoError(RuntimeError):
+    """Lazy team metrics read after the env stepped or reset again."""
+
+
+class BatchInfo(Mapping):
+    """A step's info: eager entries plus the team metrics of every episode, computed as (B,)
+    arrays when the first one is read (see the module docstring)."""
+
+    def __init__(self, owner: PatrolBatchEnv, eager: dict[str, Any]) -> None:
+        self._owner = owner
+        self._token = owner._token
+        self._eager = eager
+        self._team: dict[str, np.ndarray] | None = None
+
+    def _metrics(self) -> dict[str, np.ndarray]:
+        if self._team is None:
+            if self._token != self._owner._token:
+                raise StaleInfoError("team metrics of an earlier step read after the batched "
+                                     "env stepped or reset; read them (or dict(info)) first")
+            self._team = self._owner._team_arrays(range(self._owner.num_envs))
+        return self._team
+
+    def __getitem__(self, key: str):
+        if key in self._eager:
+            return self._eager[key]
+        return self._metrics()[key]
+
+    def __contains__(self, key: object) -> bool:
+        return key in self._eager or key in self._metrics()
+
+    def __iter__(self):
+        yield from self._eager
+        yield from (k for k in self._metrics() if k not in self._eager)
+
+    def __len__(self) -> int:
+        return len(set(self._eager) | set(self._metrics()))
+
+    def __repr__(self) -> str:
+        return f"BatchInfo({dict(self)!r})"
+
+
+class _Slot:
+    """One map entry's parallel env in one batch position, with its padded tables."""
+
+    def __init__(self, env: PatrolEnv, V: int) -> None:
+        self.env = env
+        self.sim = env.sim
+        m, n = env.n_vertices, env.config.n_robots
+        self.m, self.n = m, n
+        choice = np.zeros((V, V), dtype=np.int8)
+        keep = np.zeros((V, V), dtype=np.int8)
+        k = env._choice.shape[0]
+        choice[:k, :k] = env._choice
+        keep[:k, :k] = env._keep
+        self.choice, self.keep = choice, keep
+        self.rows = np.arange(n)
+        self.inv_scale = 1.0 / env.config.idleness_scale
+        self.scale = float(env.config.idleness_scale)
+        self.duration = float(env.config.duration)
+        self.graph_obs = env._graph_obs
+
+
+def _entry_key(entry: Any) -> Any:
+    if isinstance(entry, list):
+        entry = tuple(entry)
+    return entry if isinstance(entry, (str, tuple)) else id(entry)
+
+
+class PatrolBatchEnv(VectorEnv):
+    """``num_envs`` patrol episodes stepped together (see the module docstring)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
+
+    def __init__(self, map: Any = "office", num_envs: int = 1, *, maps: Any = None,
+                 autoreset_mode: str = "same_step", copy: bool = True,
+                 max_robots: int | None = None, **options: Any) -> None:
+        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
+            raise ValueError(f"make_batch: num_envs={num_envs!r} must be an integer >= 1")
+        if autoreset_mode not in AUTORESET_MODES:
+            raise ValueError(f"autoreset_mode={autoreset_mode!r}: must be one of "
+                             f"{AUTORESET_MODES}")
+        if "render_mode" in options or "info_metrics" in options:
+            raise TypeError("make_batch: render_mode and info_metrics are options of the "
+                            "parallel env only")
+        self.autoreset_mode = autoreset_mode
+        self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP if autoreset_mode ==
+                         "same_step" else AutoresetMode.DISABLED}
+        self.copy = bool(copy)
+        self.num_envs = num_envs
+        self._options = dict(options)
+        if maps is None:
+            maps = [map]
+        if not callable(maps) and len(maps) == 0:
+            raise ValueError("maps: give at least one map")
+        self._maps = maps
+        if callable(maps):
+            if max_robots is None or options.get("max_vertices") is None:
+                raise ValueError("maps=callable needs max_robots and max_vertices (the padding "
+                                 "must be known before the first draw)")
+            self._entries: list[Any] = []
+            first = maps(np.random.default_rng(0))
+            probe = [self._make(first)]
+        else:
+            self._entries = list(maps)
+            first = self._entries[0]
+            probe = [self._make(e) for e in self._entries]
+        self.graph_mode = probe[0].config.obs_mode == "graph"
+        N = max_robots if max_robots is not None else max(e.config.n_robots for e in probe)
+        V = options.get("max_vertices") or max(e.n_vertices for e in probe)
+        self.N, self.V = int(N), int(V)
+        if self.graph_mode:  # every entry's graph observation padded to the same V
+            self._options["max_vertices"] = self.V
+        self._cache: list[dict[Any, _Slot]] = [{} for _ in range(num_envs)]
+        # every position serves the first entry until its first reset
+        self._slots: list[_Slot] = [self._slot(k, first) for k in range(num_envs)]
+        B, N, V = num_envs, self.N, self.V
+        self.state_size = V + N * (4 * V + 1) + 1
+        self._build_buffers()
+        self.single_action_space = spaces.MultiDiscrete(np.full(N, V))
+        self.action_space = spaces.MultiDiscrete(np.full((B, N), V))
+        self.single_observation_space = self._single_space()
+        self.observation_space = batch_space(self.single_observation_space, B)
+        self._base_seed: int | None = None
+        self._episode = np.zeros(B, dtype=np.int64)
+        self._done = np.ones(B, dtype=bool)
+        self._token = 0
+        self._started = False
+
+    # ---- construction ---------------------------------------------------------------------
+    def _make(self, entry: Any) -> PatrolEnv:
+        opts = dict(self._options)
+        the_map = entry
+        if isinstance(entry, (tuple, list)):
+            the_map, opts["n_robots"] = entry
+        return make(the_map, **opts)
+
+    def _slot(self, k: int, entry: Any) -> _Slot:
+        key = _entry_key(entry)
+        slot = self._cache[k].get(key)
+        if slot is None:
+            env = self._make(entry)
+            if env.config.n_robots > self.N or env.n_vertices > self.V:
+                raise ValueError(f"maps: {entry!r} has {env.config.n_robots} robots and "
+                                 f"{env.n_vertices} vertices, more than the padding "
+                                 f"({self.N} robots, {self.V} vertices)")
+            slot = _Slot(env, self.V)
+            self._cache[k][key] = slot
+        return slot
+
+    def _single_space(self) -> spaces.Dict:
+        N, V = self.N, self.V
+        inf = np.inf
+        if self.graph_mode:
+            first = next(iter(self._cache[0].values())).env
+            g = first._graph_obs.space
+            obs_space = spaces.Dict({key: spaces.Box(np.broadcast_to(s.low, (N, *s.shape)),
+                                                     np.broadcast_to(s.high, (N, *s.shape)),
+                                                     dtype=s.dtype)
+                                     for key, s in g.spaces.items()})
+        else:
+            low = np.zeros((N, 5 * V + 1), dtype=np.float32)
+            high = np.ones((N, 5 * V + 1), dtype=np.float32)
+            high[:, 2 * V:3 * V] = inf
+            low[:, 3 * V:4 * V] = -1.0
+            high[:, 4 * V:5 * V] = inf
+            obs_space = spaces.Box(low, high, dtype=np.float32)
+        s_low = np.zeros(self.state_size, dtype=np.float32)
+        s_high = np.ones(self.state_size, dtype=np.float32)
+        s_high[:V] = inf
+        robots = s_low[V:V + N * (4 * V + 1)].reshape(N, 4 * V + 1)
+        robots[:, 3 * V + 1:] = -1.0
+        return spaces.Dict({
+            "observation": obs_space,
+            "action_mask": spaces.Box(0, 1, (N, V), dtype=np.int8),
+            "deciding": spaces.Box(0, 1, (N,), dtype=np.bool_),
+            "robot_mask": spaces.Box(0, 1, (N,), dtype=np.bool_),
+            "state": spaces.Box(s_low, s_high, dtype=np.float32),
+        })
+
+    def _build_buffers(self) -> None:
+        B, N, V = self.num_envs, self.N, self.V
+        if self.graph_mode:
+            first = next(iter(self._cache[0].values())).env
+            F = len(first._graph_obs.features)
+            self._obs = {"nodes": np.zeros((B, N, V, F), dtype=np.float32),
+                         "edges": np.zeros((B, N, V, V), dtype=np.float32),
+                         "node_mask": np.zeros((B, N, V), dtype=np.int8),
+                         "robot": np.zeros((B, N, 2), dtype=np.float32),
+                         "time": np.zeros((B, N, 1), dtype=np.float32)}
+        else:
+            self._obs = np.zeros((B, N, 5 * V + 1), dtype=np.float32)
+        self._mask = np.zeros((B, N, V), dtype=np.int8)
+        self._deciding = np.zeros((B, N), dtype=bool)
+        self._robot_mask = np.zeros((B, N), dtype=bool)
+        self._state = np.zeros((B, self.state_size), dtype=np.float32)
+        self._rewards = np.zeros((B, N))
+        self._time = np.zeros(B)
+        self._elapsed = np.zeros(B)
+        # previous one-hot positions of the flat observation (vertex, goal), per env
+        self._prev_v: list[list[int]] = [[] for _ in range(B)]
+        self._prev_g: list[list[int]] = [[] for _ in range(B)]
+
+    # ---- seeds ----------------------------------------------------------------------------
+    @staticmethod
+    def episode_seeds(base_seed: int, k: int, j: int) -> tuple[int, int]:
+        """(parallel env seed, map draw seed) of episode j of env k (module docstring)."""
+        ss = np.random.SeedSequence(base_seed, spawn_key=(k, j)).generate_state(2)
+        return int(ss[0]), int(ss[1])
+
+    def episode_seed(self, k: int, j: int) -> int:
+        """The parallel env seed of episode j of env k under the current base seed."""
+        if self._base_seed is None:
+            raise RuntimeError("episode_seed() needs a reset first")
+        return self.episode_seeds(self._base_seed, k, j)[0]
+
+    # ---- API ------------------------------------------------------------------------------
+    @property
+    def envs(self) -> list[PatrolEnv]:
+        """The parallel env currently serving each position (read-only use)."""
+        return [s.env for s in self._slots]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Reset every episode (or those of ``options["reset_mask"]``, shape (B,))."""
+        opts = dict(options or {})
+        mask = opts.pop("reset_mask", None)
+        if opts:
+            raise ValueError(f"reset(options=...): unknown key(s) {sorted(opts)}; known: "
+                             f"['reset_mask']")
+        if seed is not None:
+            if isinstance(seed, (list, tuple, np.ndarray)):
+                raise ValueError("reset(seed=...): one base seed (int); the episodes' seeds "
+                                 "derive from it (see the module docstring)")
+            self._base_seed = int(seed)
+            self._episode[:] = 0
+        elif self._base_seed is None:
+            self._base_seed = int(np.random.SeedSequence().entropy % 2 ** 63)
+        if mask is None:
+            which = range(self.num_envs)
+        else:
+            mask = np.asarray(mask, dtype=bool)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"reset_mask: shape {mask.shape}, expected ({self.num_envs},)")
+            if not self._started and not mask.all():
+                raise ValueError("the first reset must reset every episode")
+            which = np.flatnonzero(mask).tolist()
+        self._token += 1
+        for k in which:
+            self._start(k)
+        self._started = True
+        self._elapsed[list(which)] = 0.0
+        return self._out_obs(), BatchInfo(self, self._eager_info())
+
+    def step(self, actions):
+        """Step every episode once (see the module docstring)."""
+        if not self._started:
+            raise RuntimeError("step() before reset()")
+        acts = np.asarray(actions)
+        B, N = self.num_envs, self.N
+        if acts.shape != (B, N) or acts.dtype.kind not in "iu":
+            raise ActionError(f"step(): actions must be an integer array of shape ({B}, {N}), "
+                              f"got {acts.dtype} {acts.shape}")
+        if self.autoreset_mode == "disabled" and self._done.any():
+            raise RuntimeError(f"step(): episodes {np.flatnonzero(self._done).tolist()} are "
+                               f"finished; reset them (options={{'reset_mask': ...}})")
+        rows = acts.tolist()
+        checked = []
+        for k, slot in enumerate(self._slots):  # check every episode before applying any
+            pending = slot.sim.pending
+            row = rows[k]
+            if len(pending) == 1:
+                i = pending[0]
+                checked.append(slot.env.check_goals({i: row[i]}))
+            else:
+                checked.append(slot.env.check_goals({i: row[i] for i in pending}))
+        self._token += 1
+        rewards = self._rewards
+        done_any = False
+        for k, slot in enumerate(self._slots):
+            env = slot.env
+            env.apply_checked(checked[k])
+            elapsed, rew = env.advance()
+            rewards[k, :slot.n] = rew
+            self._elapsed[k] = elapsed
+            self._write(k)
+            if slot.sim.done:
+                self._done[k] = True
+                done_any = True
+        out_rewards = rewards.copy()  # the finished episodes' last rewards, before resets
+        truncated = self._done.copy()
+        terminated = np.zeros(B, dtype=bool)
+        eager: dict[str, Any] = {}
+        if done_any:
+            done = np.flatnonzero(truncated).tolist()
+            final_obs = self._out_obs(force_copy=True)
+            final_info = self._team_arrays(done, fill=True)
+            if self.autoreset_mode == "same_step":
+                for k in done:
+                    self._start(k)
+                eager["final_obs"] = final_obs
+                eager["_final_obs"] = truncated.copy()
+                eager["final_info"] = final_info
+                eager["_final_info"] = truncated.copy()
+            else:
+                eager["final_info"] = final_info
+                eager["_final_info"] = truncated.copy()
+        eager.update(self._eager_info())
+        return (self._out_obs(), out_rewards, terminated, truncated,
+                BatchInfo(self, eager))
+
+    def metrics(self, k: int) -> dict:
+        """Episode k's live team metrics (``PatrolEnv.metrics()``, the full dict)."""
+        return self._slots[k].env.metrics()
+
+    def summary(self, k: int) -> dict:
+        """Episode k's summary (``PatrolEnv.summary()``)."""
+        return self._slots[k].env.summary()
+
+    def close(self, **kwargs) -> None:
+        for cache in self._cache:
+            for slot in cache.values():
+                slot.env.close()
+
+    # ---- internals ------------------------------------------------------------------------
+    def _start(self, k: int) -> None:
+        """Start env k's next episode (its seed and map from the base seed)."""
+        j = int(self._episode[k])
+        seed, draw = self.episode_seeds(self._base_seed, k, j)
+        self._episode[k] = j + 1
+        if callable(self._maps):
+            entry = self._maps(np.random.default_rng(draw))
+        elif len(self._entries) > 1:
+            entry = self._entries[int(np.random.default_rng(draw).integers(len(self._entries)))]
+        else:
+            entry = self._entries[0]
+        slot = self._slot(k, entry)
+        self._slots[k] = slot
+        slot.env.start_episode(seed)
+        self._done[k] = False
+        n = slot.n
+        # clear the episode's rows (a new entry may have another team size or map)
+        if self.graph_mode:
+            for buf in self._obs.values():
+                buf[k] = 0
+            g = slot.graph_obs
+            self._obs["edges"][k, :n] = g.edges
+            self._obs["node_mask"][k, :n] = g.node_mask
+            self._obs["robot"][k, :n, 0] = slot.rows
+            self._obs["robot"][k, :n, 1] = n
+        else:
+            self._obs[k] = 0
+        self._prev_v[k] = []
+        self._prev_g[k] = []
+        self._mask[k] = 0
+        self._mask[k, n:, 0] = 1  # padding robots: one valid action (never read)
+        self._robot_mask[k] = False
+        self._robot_mask[k, :n] = True
+        self._state[k] = 0
+        self._rewards[k] = 0.0
+        self._write(k)
+
+    def _write(self, k: int) -> None:
+        """Write episode k's observations, masks, deciding flags and state into the buffers."""
+        slot = self._slots[k]
+        sim = slot.sim
+        n, m, V = slot.n, slot.m, self.V
+        now = sim.now
+        vertex, goal, pending = sim.vertex, sim.goal, sim.pending
+        rows = slot.rows
+        self._time[k] = now
+        # masks and deciding flags
+        mk = self._mask[k, :n]
+        mk[:] = slot.keep[goal]
+        dk = self._deciding[k]
+        dk[:] = False
+        if pending:
+            mk[pending] = slot.choice[[vertex[i] for i in pending]]
+            dk[pending] = True
+        idle = np.subtract(now, sim.last_visit)
+        if self.graph_mode:
+            self._write_graph(k, slot, idle)
+        else:
+            o = self._obs[k, :n]
+            pv, pg = self._prev_v[k], self._prev_g[k]
+            if pv:
+                o[rows, pv] = 0.0
+                o[rows, [V + g for g in pg]] = 0.0
+            o[rows, vertex] = 1.0
+            o[rows, [V + g for g in goal]] = 1.0
+            self._prev_v[k], self._prev_g[k] = list(vertex), list(goal)
+            scaled = idle * slot.inv_scale
+            o[:, 2 * V:2 * V + m] = scaled
+            o[:, 3 * V:3 * V + m] = sim.beliefs
+            o[:, 4 * V:4 * V + m] = np.bincount(goal, minlength=m)
+            o[rows, [4 * V + g for g in goal]] -= 1.0
+            o[:, 5 * V] = now / slot.duration
+        # state (patrol_env.state, padded)
+        s = self._state[k]
+        s[:m] = np.minimum(idle, slot.duration) / slot.scale
+        robots = s[V:V + self.N * (4 * V + 1)].reshape(self.N, 4 * V + 1)[:n]
+        robots[:] = 0.0
+        starts, ends, progs = list(vertex), list(vertex), [0.0] * n
+        depart, arrival, travel = sim.depart, sim.arrival, sim.travel
+        for i in range(n):
+            if depart[i] <= now < arrival[i] and travel[i] > 0:
+                starts[i], ends[i], progs[i] = robot_edge(sim, i)
+        robots[rows, starts] = 1.0
+        robots[rows, [V + z for z in ends]] = 1.0
+        robots[:, 2 * V] = progs
+        robots[rows, [2 * V + 1 + g for g in goal]] = 1.0
+        robots[:, 3 * V + 1:3 * V + 1 + m] = sim.beliefs
+        s[-1] = now / slot.duration
+
+    def _write_graph(self, k: int, slot: _Slot, idle: np.ndarray) -> None:
+        sim = slot.sim
+        n, m = slot.n, slot.m
+        now = sim.now
+        rows = slot.rows
+        vertex, goal = sim.vertex, sim.goal
+        nodes = self._obs["nodes"][k, :n]
+        nodes[:, :m, 0] = idle / slot.scale
+        nodes[:, :m, 1] = sim.beliefs
+        depart, arrival = sim.depart, sim.arrival
+        standing = [not (depart[j] <= now < arrival[j]) for j in range(n)]
+        present = np.bincount(np.asarray(vertex)[standing], minlength=m).astype(np.float32)
+        nodes[:, :m, 2] = present
+        nodes[rows, vertex, 2] -= np.asarray(standing, dtype=np.float32)
+        nodes[:, :m, 3] = np.bincount(goal, minlength=m).astype(np.float32)
+        nodes[rows, goal, 3] -= 1.0
+        nodes[:, :, 4:6] = 0.0
+        nodes[rows, vertex, 4] = 1.0
+        nodes[rows, goal, 5] = 1.0
+        if slot.graph_obs.visit_stats:
+            total, count = sim.interval_stats()
+            nodes[:, :m, 6] = total / np.maximum(count, 1.0) / slot.scale
+            nodes[:, :m, 7] = 1.0 / (count + 1.0)
+        self._obs["time"][k, :n, 0] = now / slot.duration
+
+    def _out_obs(self, force_copy: bool = False) -> dict:
+        cp = self.copy or force_copy
+        if self.graph_mode:
+            o = {key: (buf.copy() if cp else buf) for key, buf in self._obs.items()}
+        else:
+            o = self._obs.copy() if cp else self._obs
+        return {"observation": o,
+                "action_mask": self._mask.copy() if cp else self._mask,
+                "deciding": self._deciding.copy() if cp else self._deciding,
+                "robot_mask": self._robot_mask.copy() if cp else self._robot_mask,
+                "state": self._state.copy() if cp else self._state}
+
+    def _eager_info(self) -> dict[str, np.ndarray]:
+        return {"time": self._time.copy(), "elapsed": self._elapsed.copy()}
+
+    def _team_arrays(self, which, fill: bool = False) -> dict[str, np.ndarray]:
+        """The numeric team metrics of the episodes ``which`` as (B,) arrays (NaN elsewhere)."""
+        out: dict[str, np.ndarray] = {}
+        B = self.num_envs
+        for k in which:
+            for key, v in info_scalars(self._slots[k].env.metrics()).items():
+                arr = out.get(key)
+                if arr is None:
+                    arr = out[key] = np.full(B, np.nan)
+                arr[k] = v
+        return out
+
+
+def make_batch(map: Any = "office", num_envs: int = 1, *,
+               maps: list | Callable | None = None, **options: Any) -> PatrolBatchEnv:
+    """``num_envs`` patrol episodes stepped together (:class:`PatrolBatchEnv`).
+
+    ``map`` and ``options`` as for :func:`patrol_env.make`; ``maps=[...]`` (entries: a map or
+    ``(map, n_robots)``) draws each episode's map and team size (module docstring);
+    ``autoreset_mode`` ("same_step" or "disabled"), ``copy`` (False: the returned arrays are
+    the env's buffers, overwritten by the next step) and ``max_robots``.
+    """
+    return PatrolBatchEnv(map, num_envs, maps=maps, **options)
