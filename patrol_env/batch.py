@@ -148,6 +148,14 @@ class _Slot:
         self.scale = float(env.config.idleness_scale)
         self.duration = float(env.config.duration)
         self.graph_obs = env._graph_obs
+        # flat indices of the one-hots: observation rows (D = 5V+1), state robot blocks
+        D, R = 5 * V + 1, 4 * V + 1
+        rows = self.rows.astype(np.intp)
+        self.base_v, self.base_g, self.base_c = rows * D, rows * D + V, rows * D + 4 * V
+        self.sb_start = V + rows * R
+        self.sb_end = self.sb_start + V
+        self.sb_prog = self.sb_start + 2 * V
+        self.sb_goal = self.sb_start + 2 * V + 1
 
 
 def _entry_key(entry: Any) -> Any:
@@ -286,9 +294,12 @@ class PatrolBatchEnv(VectorEnv):
         self._rewards = np.zeros((B, N))
         self._time = np.zeros(B)
         self._elapsed = np.zeros(B)
-        # previous one-hot positions of the flat observation (vertex, goal), per env
-        self._prev_v: list[list[int]] = [[] for _ in range(B)]
-        self._prev_g: list[list[int]] = [[] for _ in range(B)]
+        if not self.graph_mode:
+            self._obs_flat = self._obs.reshape(B, -1)
+        self._robots = self._state[:, V:V + N * (4 * V + 1)].reshape(B, N, 4 * V + 1)
+        # flat indices of the one-hots set by the previous write, per env (None: all clear)
+        self._prev_hot: list[np.ndarray | None] = [None] * B
+        self._prev_state_hot: list[np.ndarray | None] = [None] * B
 
     # ---- seeds ----------------------------------------------------------------------------
     @staticmethod
@@ -438,8 +449,8 @@ class PatrolBatchEnv(VectorEnv):
             self._obs["robot"][k, :n, 1] = n
         else:
             self._obs[k] = 0
-        self._prev_v[k] = []
-        self._prev_g[k] = []
+        self._prev_hot[k] = None
+        self._prev_state_hot[k] = None
         self._mask[k] = 0
         self._mask[k, n:, 0] = 1  # padding robots: one valid action (never read)
         self._robot_mask[k] = False
@@ -449,69 +460,73 @@ class PatrolBatchEnv(VectorEnv):
         self._write(k)
 
     def _write(self, k: int) -> None:
-        """Write episode k's observations, masks, deciding flags and state into the buffers."""
+        """Write episode k's observations, masks, deciding flags and state into the buffers
+        (one-hots through flat indices: the previous ones cleared, the new ones set)."""
         slot = self._slots[k]
         sim = slot.sim
         n, m, V = slot.n, slot.m, self.V
         now = sim.now
-        vertex, goal, pending = sim.vertex, sim.goal, sim.pending
-        rows = slot.rows
+        pending = sim.pending
+        v = np.array(sim.vertex, dtype=np.intp)
+        g = np.array(sim.goal, dtype=np.intp)
         self._time[k] = now
-        # masks and deciding flags
         mk = self._mask[k, :n]
-        mk[:] = slot.keep[goal]
+        np.take(slot.keep, g, axis=0, out=mk)
         dk = self._deciding[k]
         dk[:] = False
         if pending:
-            mk[pending] = slot.choice[[vertex[i] for i in pending]]
+            mk[pending] = slot.choice[v[pending]]
             dk[pending] = True
         idle = np.subtract(now, sim.last_visit)
         if self.graph_mode:
-            self._write_graph(k, slot, idle)
+            self._write_graph(k, slot, idle, v, g)
         else:
+            flat = self._obs_flat[k]
+            prev = self._prev_hot[k]
+            if prev is not None:
+                flat[prev] = 0.0
+            hot = np.concatenate((v + slot.base_v, g + slot.base_g))
+            flat[hot] = 1.0
+            self._prev_hot[k] = hot
             o = self._obs[k, :n]
-            pv, pg = self._prev_v[k], self._prev_g[k]
-            if pv:
-                o[rows, pv] = 0.0
-                o[rows, [V + g for g in pg]] = 0.0
-            o[rows, vertex] = 1.0
-            o[rows, [V + g for g in goal]] = 1.0
-            self._prev_v[k], self._prev_g[k] = list(vertex), list(goal)
-            scaled = idle * slot.inv_scale
-            o[:, 2 * V:2 * V + m] = scaled
+            o[:, 2 * V:2 * V + m] = idle * slot.inv_scale
             o[:, 3 * V:3 * V + m] = sim.beliefs
-            o[:, 4 * V:4 * V + m] = np.bincount(goal, minlength=m)
-            o[rows, [4 * V + g for g in goal]] -= 1.0
+            o[:, 4 * V:4 * V + m] = np.bincount(g, minlength=m)
+            flat[g + slot.base_c] -= 1.0  # minus the robot's own intention
             o[:, 5 * V] = now / slot.duration
-        # state (patrol_env.state, padded)
+        # state (patrol_env.state, padded): positions of the travelling robots from their legs
         s = self._state[k]
         s[:m] = np.minimum(idle, slot.duration) / slot.scale
-        robots = s[V:V + self.N * (4 * V + 1)].reshape(self.N, 4 * V + 1)[:n]
-        robots[:] = 0.0
-        starts, ends, progs = list(vertex), list(vertex), [0.0] * n
         depart, arrival, travel = sim.depart, sim.arrival, sim.travel
-        for i in range(n):
-            if depart[i] <= now < arrival[i] and travel[i] > 0:
+        moving = [i for i in range(n) if depart[i] <= now < arrival[i] and travel[i] > 0]
+        starts, ends = v, v
+        progs = 0.0
+        if moving:
+            starts, ends, progs = v.copy(), v.copy(), np.zeros(n)
+            for i in moving:
                 starts[i], ends[i], progs[i] = robot_edge(sim, i)
-        robots[rows, starts] = 1.0
-        robots[rows, [V + z for z in ends]] = 1.0
-        robots[:, 2 * V] = progs
-        robots[rows, [2 * V + 1 + g for g in goal]] = 1.0
-        robots[:, 3 * V + 1:3 * V + 1 + m] = sim.beliefs
+        prev = self._prev_state_hot[k]
+        if prev is not None:
+            s[prev] = 0.0
+        hot = np.concatenate((starts + slot.sb_start, ends + slot.sb_end, g + slot.sb_goal))
+        s[hot] = 1.0
+        self._prev_state_hot[k] = hot
+        s[slot.sb_prog] = progs
+        self._robots[k, :n, 3 * V + 1:3 * V + 1 + m] = sim.beliefs
         s[-1] = now / slot.duration
 
-    def _write_graph(self, k: int, slot: _Slot, idle: np.ndarray) -> None:
+    def _write_graph(self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray,
+                     goal: np.ndarray) -> None:
         sim = slot.sim
         n, m = slot.n, slot.m
         now = sim.now
         rows = slot.rows
-        vertex, goal = sim.vertex, sim.goal
         nodes = self._obs["nodes"][k, :n]
         nodes[:, :m, 0] = idle / slot.scale
         nodes[:, :m, 1] = sim.beliefs
         depart, arrival = sim.depart, sim.arrival
         standing = [not (depart[j] <= now < arrival[j]) for j in range(n)]
-        present = np.bincount(np.asarray(vertex)[standing], minlength=m).astype(np.float32)
+        present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
         nodes[:, :m, 2] = present
         nodes[rows, vertex, 2] -= np.asarray(standing, dtype=np.float32)
         nodes[:, :m, 3] = np.bincount(goal, minlength=m).astype(np.float32)

@@ -120,7 +120,7 @@ def test_mixed_maps_and_team_sizes_are_padded_with_masks():
         teams = [env.config.n_robots for env in benv.envs]  # before an automatic reset
         obs, rew, _, _, _ = benv.step(masked_random(rng, obs["action_mask"]))
         for k, n in enumerate(teams):
-            assert not rew[k, n:].any() and rew[k, :n].all()
+            assert not rew[k, n:].any() and len(set(rew[k, :n].tolist())) == 1
     assert len(seen) == 2  # both entries were drawn
 
 
