@@ -1,0 +1,1 @@
+"""Adapters of the patrol envs to learning libraries (optional dependencies, imported on use)."""

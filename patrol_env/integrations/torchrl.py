@@ -1,0 +1,200 @@
+"""A native TorchRL env over the batched env (:mod:`patrol_env.batch`): TensorDicts in and out.
+
+    from patrol_env.integrations.torchrl import PatrolTorchRLEnv
+    env = PatrolTorchRLEnv("cumberland", num_envs=16, n_robots=8)
+    env.set_seed(0)
+    td = env.rollout(100)          # batch size [16, 100]
+
+Needs the optional ``marl`` extra (``pip install 'patrol_env[marl]'``: torch, torchrl,
+tensordict).  Batch size ``[B]``; the robots form the group ``"robot"`` (TorchRL's multi-agent
+convention, :class:`torchrl.envs.utils.MarlGroupMapType.ALL_IN_ONE_GROUP`), N robots padded as
+in the batched env:
+
+==================================  ==================  ======================================
+key                                 shape               content
+==================================  ==================  ======================================
+``("robot", "observation")``        (B, N, 5V+1)        float32; graph mode: a nested entry of
+                                                        the graph arrays (``nodes``, ``edges``,
+                                                        ``node_mask``, ``robot``, ``time``)
+``("robot", "action_mask")``        (B, N, V) bool      the valid goals (padding: action 0)
+``("robot", "deciding")``           (B, N, 1) bool      the robots whose action is read
+``("robot", "robot_mask")``         (B, N, 1) bool      the robots that exist (not padding)
+``"state"``                         (B, S) float32      the centralised state
+``"time"``, ``"elapsed"``           (B, 1) float32      simulated time and the step's seconds
+``("robot", "action")``             (B, N) int64        input: the goal vertex (Categorical V,
+                                                        its mask updated every step)
+``("robot", "reward")``             (B, N, 1) float32   the parallel env's rewards
+``"done"``, ``"terminated"``,       (B, 1) bool         the episode ended (truncation at
+``"truncated"``                                         ``duration``; never terminated)
+``("robot", "done")`` etc.          (B, N, 1) bool      the same per robot (for losses keyed
+                                                        by the group)
+``("episode", name)``               (B, 1) float32      with ``episode_metrics=(name, ...)``:
+                                                        the team metric at the last step of
+                                                        an episode ending now, NaN elsewhere
+==================================  ==================  ======================================
+
+TorchRL drives the resets (the batched env runs with ``autoreset_mode="disabled"``): a done
+episode is reset by ``env.reset`` with a ``"_reset"`` mask, as collectors do.  ``set_seed(s)``
+sets the base seed of the next full reset; episode seeds derive from it as documented in
+:mod:`patrol_env.batch`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+try:
+    import torch
+    from tensordict import TensorDict, TensorDictBase
+    from torchrl.data import Categorical, Composite, Unbounded
+    from torchrl.envs import EnvBase
+except ImportError as exc:  # the optional "marl" extra
+    raise ImportError("patrol_env.integrations.torchrl needs torch, torchrl and tensordict: "
+                      "pip install 'patrol_env[marl]'") from exc
+
+from patrol_env.batch import PatrolBatchEnv
+
+GROUP = "robot"
+
+
+def _bool_spec(shape) -> Categorical:
+    return Categorical(2, shape=torch.Size(shape), dtype=torch.bool)
+
+
+class PatrolTorchRLEnv(EnvBase):
+    """TorchRL env of ``num_envs`` patrol episodes (see the module docstring).
+
+    Args:
+        map, num_envs, maps, max_robots, **options: as for :func:`patrol_env.make_batch`.
+        episode_metrics: team metric names reported as ``("episode", name)`` when an episode
+            ends (e.g. ``("time_avg_idleness",)``).
+        device: torch device of the outputs (default CPU).
+    """
+
+    batch_locked = True
+
+    def __init__(self, map: Any = "office", num_envs: int = 1, *, maps: Any = None,
+                 episode_metrics: tuple[str, ...] = (), device: Any = "cpu",
+                 max_robots: int | None = None, **options: Any) -> None:
+        self.batch = PatrolBatchEnv(map, num_envs, maps=maps, autoreset_mode="disabled",
+                                    copy=True, max_robots=max_robots, **options)
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.episode_metrics = tuple(episode_metrics)
+        self._seed: int | None = None
+        self._make_specs()
+
+    # ---- specs ----------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        b = self.batch
+        B, N, V = b.num_envs, b.N, b.V
+        space = b.single_observation_space
+        if b.graph_mode:
+            obs = Composite({key: Unbounded(shape=(B, N, *s.shape[1:]),
+                                            dtype=torch.int8 if s.dtype == np.int8
+                                            else torch.float32)
+                             for key, s in space["observation"].spaces.items()},
+                            shape=(B, N))
+        else:
+            obs = Unbounded(shape=(B, N, space["observation"].shape[-1]), dtype=torch.float32)
+        self.observation_spec = Composite({
+            GROUP: Composite({"observation": obs,
+                              "action_mask": _bool_spec((B, N, V)),
+                              "deciding": _bool_spec((B, N, 1)),
+                              "robot_mask": _bool_spec((B, N, 1))}, shape=(B, N)),
+            "state": Unbounded(shape=(B, b.state_size), dtype=torch.float32),
+            "time": Unbounded(shape=(B, 1), dtype=torch.float32),
+            "elapsed": Unbounded(shape=(B, 1), dtype=torch.float32),
+            **({"episode": Composite({k: Unbounded(shape=(B, 1), dtype=torch.float32)
+                                      for k in self.episode_metrics}, shape=(B,))}
+               if self.episode_metrics else {}),
+        }, shape=(B,))
+        self.action_spec = Composite({GROUP: Composite(
+            {"action": Categorical(V, shape=(B, N), dtype=torch.int64)}, shape=(B, N))},
+            shape=(B,))
+        self.reward_spec = Composite({GROUP: Composite(
+            {"reward": Unbounded(shape=(B, N, 1), dtype=torch.float32)}, shape=(B, N))},
+            shape=(B,))
+        self.done_spec = Composite({
+            "done": _bool_spec((B, 1)), "terminated": _bool_spec((B, 1)),
+            "truncated": _bool_spec((B, 1)),
+            GROUP: Composite({"done": _bool_spec((B, N, 1)), "terminated": _bool_spec((B, N, 1)),
+                              "truncated": _bool_spec((B, N, 1))}, shape=(B, N)),
+        }, shape=(B,))
+
+    # ---- conversion -----------------------------------------------------------------------
+    def _obs_td(self, obs: dict, info) -> dict:
+        b = self.batch
+        N = b.N
+        B = b.num_envs
+        mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
+        self.action_spec[GROUP, "action"].update_mask(mask.clone())
+        o = obs["observation"]
+        ob = ({k: torch.from_numpy(v) for k, v in o.items()} if b.graph_mode
+              else torch.from_numpy(o))
+        out = {GROUP: TensorDict({"observation": ob if not b.graph_mode else
+                                  TensorDict(ob, batch_size=(B, N)),
+                                  "action_mask": mask,
+                                  "deciding": torch.from_numpy(obs["deciding"]).unsqueeze(-1),
+                                  "robot_mask": torch.from_numpy(obs["robot_mask"])
+                                  .unsqueeze(-1)}, batch_size=(B, N)),
+               "state": torch.from_numpy(obs["state"]),
+               "time": torch.from_numpy(info["time"].astype(np.float32)).unsqueeze(-1),
+               "elapsed": torch.from_numpy(info["elapsed"].astype(np.float32)).unsqueeze(-1)}
+        return out
+
+    def _set_done(self, out: dict, done: np.ndarray) -> None:
+        """The root and per-robot done, terminated (always False) and truncated entries."""
+        b = self.batch
+        d = torch.from_numpy(done).unsqueeze(-1)
+        per = d.unsqueeze(-1).expand(b.num_envs, b.N, 1)
+        out["done"], out["terminated"], out["truncated"] = d, torch.zeros_like(d), d.clone()
+        group = out[GROUP]
+        group["done"], group["terminated"] = per.clone(), torch.zeros_like(per)
+        group["truncated"] = per.clone()
+
+    # ---- EnvBase --------------------------------------------------------------------------
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        b = self.batch
+        mask = None
+        if tensordict is not None:
+            r = tensordict.get("_reset", None)
+            if r is not None:
+                mask = r.reshape(b.num_envs, -1).any(-1)
+            rg = tensordict.get((GROUP, "_reset"), None)
+            if rg is not None:
+                g = rg.reshape(b.num_envs, -1).any(-1)
+                mask = g if mask is None else mask | g
+        if mask is not None and not b._started:
+            mask = None
+        if mask is None or bool(mask.all()):
+            obs, info = b.reset(seed=self._seed)
+            self._seed = None
+        else:
+            obs, info = b.reset(options={"reset_mask": mask.cpu().numpy()})
+        out = self._obs_td(obs, info)
+        self._set_done(out, np.zeros(b.num_envs, dtype=bool))
+        if self.episode_metrics:
+            out["episode"] = TensorDict({k: torch.full((b.num_envs, 1), float("nan"))
+                                         for k in self.episode_metrics},
+                                        batch_size=(b.num_envs,))
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        b = self.batch
+        acts = tensordict.get((GROUP, "action")).cpu().numpy()
+        obs, rew, term, trunc, info = b.step(acts)
+        out = self._obs_td(obs, info)
+        out[GROUP]["reward"] = torch.from_numpy(rew.astype(np.float32)).unsqueeze(-1)
+        self._set_done(out, trunc | term)
+        if self.episode_metrics:
+            final = info.get("final_info", {}) if trunc.any() else {}
+            out["episode"] = TensorDict(
+                {k: torch.from_numpy(np.asarray(final.get(k, np.full(b.num_envs, np.nan)),
+                                                dtype=np.float32)).unsqueeze(-1)
+                 for k in self.episode_metrics}, batch_size=(b.num_envs,))
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self._seed = None if seed is None else int(seed)

@@ -1,0 +1,91 @@
+"""The native TorchRL env over the batched env: specs, masks and the batched env's data."""
+
+from __future__ import annotations
+
+import importlib.util
+import multiprocessing
+
+import numpy as np
+import pytest
+
+import patrol_env
+
+if importlib.util.find_spec("torchrl") is None:
+    pytest.skip("torchrl not installed (optional: pip install 'patrol_env[marl]')",
+                allow_module_level=True)
+
+
+@pytest.fixture
+def trl():
+    """patrol_env.integrations.torchrl, imported here: importing torchrl sets multiprocessing's
+    start method to "spawn" (torchrl/__init__.py); the previous setting is restored after."""
+    before = multiprocessing.get_start_method(allow_none=True)
+    from patrol_env.integrations import torchrl as mod
+
+    yield mod
+    multiprocessing.set_start_method(before, force=True)
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_check_env_specs_passes(trl, obs_mode):
+    from torchrl.envs.utils import check_env_specs
+
+    env = trl.PatrolTorchRLEnv("ring", 3, n_robots=2, duration=60.0, obs_mode=obs_mode,
+                               episode_metrics=("time_avg_idleness",))
+    check_env_specs(env)
+    assert env.batch_size == (3,)
+    assert env.full_action_spec["robot", "action"].shape == (3, 2)
+
+
+def test_rollout_matches_the_batched_env_across_resets(trl):
+    """A random masked rollout with TorchRL's own partial resets gives, step by step, the
+    rewards, observations, state and deciding flags of the batched env stepped with the same
+    actions; chosen actions respect the masks; finished episodes report their metric."""
+    import torch
+
+    opts = dict(n_robots=3, duration=80.0, noise=0.1)
+    env = trl.PatrolTorchRLEnv("office", 2, episode_metrics=("time_avg_idleness",), **opts)
+    env.set_seed(3)
+    torch.manual_seed(0)
+    td = env.rollout(150, break_when_any_done=False)
+    ref = patrol_env.make_batch("office", 2, **opts)  # same-step autoreset: same episodes
+    obs, _ = ref.reset(seed=3)
+    acts = td["robot", "action"].numpy()
+    mask = td["robot", "action_mask"]
+    chosen = mask.gather(-1, td["robot", "action"].unsqueeze(-1)).squeeze(-1)
+    assert bool(chosen.all())
+    ended = 0
+    for t in range(acts.shape[1]):
+        np.testing.assert_array_equal(td["robot", "observation"][:, t].numpy(),
+                                      obs["observation"])
+        np.testing.assert_array_equal(td["state"][:, t].numpy(), obs["state"])
+        np.testing.assert_array_equal(td["robot", "deciding"][:, t, :, 0].numpy(),
+                                      obs["deciding"])
+        obs, rew, _, trunc, info = ref.step(acts[:, t])
+        np.testing.assert_array_equal(td["next", "robot", "reward"][:, t, :, 0].numpy(),
+                                      rew.astype(np.float32))
+        assert td["next", "done"][:, t, 0].numpy().tolist() == trunc.tolist()
+        tai = td["next", "episode", "time_avg_idleness"][:, t, 0].numpy()
+        if trunc.any():
+            ended += int(trunc.sum())
+            np.testing.assert_array_equal(
+                tai[trunc], info["final_info"]["time_avg_idleness"][trunc].astype(np.float32))
+        assert np.isnan(tai[~trunc]).all()
+    assert ended >= 2
+
+
+def test_missing_extra_gives_a_clear_error(monkeypatch):
+    import builtins
+    import sys
+
+    real = builtins.__import__
+
+    def no_torchrl(name, *args, **kwargs):
+        if name.startswith(("torchrl", "tensordict")):
+            raise ImportError(f"No module named {name!r}")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "patrol_env.integrations.torchrl", raising=False)
+    monkeypatch.setattr(builtins, "__import__", no_torchrl)
+    with pytest.raises(ImportError, match=r"patrol_env\[marl\]"):
+        importlib.import_module("patrol_env.integrations.torchrl")
