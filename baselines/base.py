@@ -31,6 +31,13 @@ AgentID = str
 def keep_going(infos: dict[AgentID, dict]) -> tuple[dict[AgentID, int], list[int]]:
     """Split a step's infos: the "keep going" actions of the robots that are not deciding
     (their current goal) and the ids of the deciding robots, ascending."""
+    deciding = getattr(infos, "deciding", None)
+    if deciding is not None:  # the env's own infos: no per-agent lookups
+        names = infos.agents
+        actions = dict(zip(names, infos.goals))
+        for i in deciding:
+            del actions[names[i]]
+        return actions, deciding
     actions: dict[AgentID, int] = {}
     deciding = []
     for agent, info in infos.items():

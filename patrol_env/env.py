@@ -137,7 +137,18 @@ max_vertices            None       graph padding size (>= m; None = m)
 metrics only in the infos of ``reset`` and of the episode's last step; the other steps' infos
 hold the five per-robot entries (their keys differ, so stacking wrappers such as TorchRL's
 need the default).  Observations and trajectories are the same; the metrics stay exact
-whenever ``env.unwrapped.metrics()`` is read.  ``env.unwrapped.view`` is the read-only coordination view for scripted
+whenever ``env.unwrapped.metrics()`` is read.
+
+The infos and observations are made when read (``docs/performance.md``, "Batched env"): both
+are dicts (:class:`StepInfos`, :class:`StepObservations`) whose per-agent entries are created
+on first lookup, each agent's info a dict (:class:`AgentInfo`) whose five per-robot entries are
+snapshots taken with the step and whose team metrics are converted once per step, for all
+agents, on the first read of one of them.  So a step costs the same whatever the team size
+when a caller reads only the deciding robots (``infos.deciding`` lists them; ``infos.goals``
+every robot's goal).  Read the team metrics before the next ``step``/``reset``: a later read
+raises :class:`StaleInfoError` instead of returning another step's values (copy an info with
+``dict(info)`` to keep it; the per-robot entries and the observation arrays stay readable).
+``env.unwrapped.view`` is the read-only coordination view for scripted
 policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode = "light"`` (set by
 :func:`patrol_env.rollout` for policies that read only the view) skips the observation vectors
 (``None``) and the per-step metrics (the infos carry them only at the last step); the
@@ -153,6 +164,10 @@ Version History
 * v0, issue 12 (no trajectory or value changes): ``make(..., info_metrics="step"|"end")``;
   the full step builds each agent's info by copying one converted metrics template and the
   flat observations with fewer array operations (same values, tests/test_step_outputs.py).
+* v0 (no trajectory or value changes): infos and observations made when read (lazy dicts,
+  team metrics converted once per step on first read; :class:`StaleInfoError` for a read after
+  the next step); ``state()`` positions on legs from rest points fixed (no vertex -1, progress
+  a fraction of the whole edge).
 * v0, issue 10 (opt-in, no trajectory changes): ``obs_visit_stats`` (two graph-observation
   columns of revisit-interval statistics).
 """
@@ -222,6 +237,269 @@ def _as_action(agent: str, act: object, now: float) -> int:
         return int(act)
     raise ActionError(f"{agent} at t={now:.3f}: action {_short(act)} ({type(act).__name__}) "
                       f"is not an integer vertex id (use a Python or numpy integer)")
+
+
+class StaleInfoError(RuntimeError):
+    """Team metrics of an earlier step's infos read after the env stepped or reset again."""
+
+
+#: the per-robot entries of every agent's info (the team metrics follow them)
+ROBOT_INFO_KEYS = ("decision", "time", "elapsed", "vertex", "goal")
+
+
+class _StepRecord:
+    """What one step's infos read: a snapshot of the per-robot entries, and the team metrics
+    converted once, on the first read, while the env is still at that step."""
+
+    __slots__ = ("env", "token", "pending", "vertex", "goal", "time", "elapsed", "with_team",
+                 "_team", "possible", "index")
+
+    def __init__(self, env: PatrolEnv, elapsed: float, with_team: bool) -> None:
+        sim = env.sim
+        self.env = env
+        self.token = env._step_token
+        self.pending = frozenset(sim.pending)
+        self.vertex = list(sim.vertex)
+        self.goal = list(sim.goal)
+        self.time = sim.now
+        self.elapsed = elapsed
+        self.with_team = with_team
+        self._team: dict[str, float] | None = None
+        self.possible = env.possible_agents
+        self.index = env._index
+
+    def team(self) -> dict[str, float]:
+        if not self.with_team:
+            return {}
+        if self._team is None:
+            if self.token != self.env._step_token:
+                raise StaleInfoError(
+                    "team metrics of an earlier step's infos read after the env stepped or "
+                    "reset: they are computed when first read, so read them (or copy an "
+                    "info with dict(info)) before the next step")
+            self._team = info_scalars(self.env.metrics())
+        return self._team
+
+
+class _LazyDict(dict):
+    """A dict whose entries are made when first needed: a lookup of one key goes through
+    :meth:`_get` (the fast path); any other use fills every entry first (:meth:`_fill`),
+    after which it is a plain dict (mutations included)."""
+
+    __slots__ = ("_full",)
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._full = False
+
+    def _entries(self):  # pragma: no cover - every subclass defines it
+        raise NotImplementedError
+
+    def _get(self, key):
+        """The value of ``key`` without filling (KeyError when there is none)."""
+        raise NotImplementedError  # pragma: no cover
+
+    def _fill(self) -> _LazyDict:
+        if not self._full:
+            entries = self._entries()  # may raise (StaleInfoError): then stay lazy
+            dict.update(self, entries)
+            self._full = True
+        return self
+
+    def __getitem__(self, key):
+        if self._full:
+            return dict.__getitem__(self, key)
+        return self._get(key)
+
+    def get(self, key, default=None):
+        try:
+            return self[key]
+        except KeyError:
+            return default
+
+    def __iter__(self):
+        return dict.__iter__(self._fill())
+
+    def __reversed__(self):
+        return dict.__reversed__(self._fill())
+
+    def __len__(self) -> int:
+        return dict.__len__(self._fill())
+
+    def __contains__(self, key: object) -> bool:
+        return dict.__contains__(self._fill(), key)
+
+    def keys(self):
+        return dict.keys(self._fill())
+
+    def items(self):
+        return dict.items(self._fill())
+
+    def values(self):
+        return dict.values(self._fill())
+
+    def copy(self) -> dict:
+        return dict(dict.items(self._fill()))
+
+    def __eq__(self, other) -> bool:
+        return dict.__eq__(self._fill(), other)
+
+    def __ne__(self, other) -> bool:
+        return dict.__ne__(self._fill(), other)
+
+    __hash__ = None
+
+    def __repr__(self) -> str:
+        return dict.__repr__(self._fill())
+
+    def __reduce__(self):
+        return (dict, (self.copy(),))
+
+    def __deepcopy__(self, memo) -> dict:
+        import copy
+        return {k: copy.deepcopy(v, memo) for k, v in dict.items(self._fill())}
+
+    def __or__(self, other):
+        return self.copy() | other
+
+    def __ror__(self, other):
+        return other | self.copy()
+
+    def _mutating(name):  # noqa: N805 - a helper building the methods below
+        base = getattr(dict, name)
+
+        def method(self, *args, **kwargs):
+            return base(self._fill(), *args, **kwargs)
+
+        method.__name__ = name
+        return method
+
+    __setitem__ = _mutating("__setitem__")
+    __delitem__ = _mutating("__delitem__")
+    __ior__ = _mutating("__ior__")
+    pop = _mutating("pop")
+    popitem = _mutating("popitem")
+    setdefault = _mutating("setdefault")
+    update = _mutating("update")
+    clear = _mutating("clear")
+    del _mutating
+
+
+class AgentInfo(_LazyDict):
+    """One agent's info of one step (a dict): ``decision``, ``time``, ``elapsed``, ``vertex``,
+    ``goal`` (snapshots), then the team metrics' numeric entries, shared by the step's infos
+    and converted on the first read of one of them (see the module docstring)."""
+
+    __slots__ = ("_rec", "_i")
+
+    def __init__(self, rec: _StepRecord, i: int) -> None:
+        super().__init__()
+        self._rec = rec
+        self._i = i
+
+    def _get(self, key):
+        rec = self._rec
+        if key == "decision":
+            return self._i in rec.pending
+        if key == "vertex":
+            return rec.vertex[self._i]
+        if key == "goal":
+            return rec.goal[self._i]
+        if key == "time":
+            return rec.time
+        if key == "elapsed":
+            return rec.elapsed
+        return rec.team()[key]
+
+    def __contains__(self, key: object) -> bool:
+        if not self._full and key in ROBOT_INFO_KEYS:
+            return True
+        return dict.__contains__(self._fill(), key)
+
+    def _entries(self) -> dict:
+        rec, i = self._rec, self._i
+        out = {"decision": i in rec.pending, "time": rec.time, "elapsed": rec.elapsed,
+               "vertex": rec.vertex[i], "goal": rec.goal[i]}
+        out.update(rec.team())
+        return out
+
+
+class _AgentDict(_LazyDict):
+    """A dict agent -> entry whose entries are made when first looked up."""
+
+    __slots__ = ("_index", "_possible")
+
+    def __init__(self, env: PatrolEnv) -> None:
+        super().__init__()
+        self._index, self._possible = env._index, env.possible_agents
+
+    def _make(self, i: int):  # pragma: no cover - subclasses
+        raise NotImplementedError
+
+    def _get(self, agent):
+        if dict.__contains__(self, agent):
+            return dict.__getitem__(self, agent)
+        i = self._index.get(agent)
+        if i is None:
+            raise KeyError(agent)
+        entry = self._make(i)
+        dict.__setitem__(self, agent, entry)
+        return entry
+
+    def __contains__(self, agent: object) -> bool:
+        if not self._full:
+            return agent in self._index
+        return dict.__contains__(self, agent)
+
+    def __len__(self) -> int:
+        return len(self._possible) if not self._full else dict.__len__(self)
+
+    def _entries(self) -> dict:
+        return {a: self._get(a) for a in self._possible}
+
+
+class StepInfos(_AgentDict):
+    """A step's ``infos``: a dict agent -> :class:`AgentInfo` whose entries are made when first
+    looked up, so a step costs the same whatever the team size (iteration and the views cover
+    every agent)."""
+
+    __slots__ = ("_rec",)
+
+    def __init__(self, rec: _StepRecord) -> None:
+        super().__init__(rec.env)
+        self._rec = rec
+
+    def _make(self, i: int) -> AgentInfo:
+        return AgentInfo(self._rec, i)
+
+    @property
+    def deciding(self) -> list[int]:
+        """The deciding robots' ids, ascending (no per-agent lookups)."""
+        return sorted(self._rec.pending)
+
+    @property
+    def agents(self) -> list[str]:
+        """Every agent's name, by robot id (the keys, without making entries)."""
+        return self._rec.possible
+
+    @property
+    def goals(self) -> list[int]:
+        """Every robot's goal at this step, by id (a copy)."""
+        return list(self._rec.goal)
+
+
+class StepObservations(_AgentDict):
+    """A step's observations: a dict agent -> ``{"observation", "action_mask"}`` whose entries
+    are made when first looked up (the arrays are built with the step; see ``_observations``)."""
+
+    __slots__ = ("_rows", "_env", "_rec")
+
+    def __init__(self, rows, env: PatrolEnv, rec: _StepRecord) -> None:
+        super().__init__(env)
+        self._rows, self._env, self._rec = rows, env, rec
+
+    def _make(self, i: int) -> dict:
+        return {"observation": self._rows[i], "action_mask": self._env._mask_of(self._rec, i)}
 
 
 class PatrolEnv(ParallelEnv):
@@ -309,6 +587,8 @@ class PatrolEnv(ParallelEnv):
         #: "light": observations are None and infos carry ``metrics`` only at the last step;
         #: used by :func:`patrol_env.rollout` for policies that read only the view.
         self.step_mode = "full"
+        #: counts steps and resets: lazy team metrics check that the env has not moved on
+        self._step_token = 0
         self.np_random, _ = seeding.np_random(None)
 
     # ---- spaces ---------------------------------------------------------------------------
@@ -327,13 +607,12 @@ class PatrolEnv(ParallelEnv):
         (vertex ids, or ``"random"``: ``n_anomalies`` vertices drawn at reset).
         """
         self.start_episode(seed, options)
-        metrics = self.sim.metrics()
-        obs = self._observations()
-        infos = self._infos(metrics, 0.0)
-        return obs, infos
+        rec = _StepRecord(self, 0.0, True)
+        return self._observations(rec), StepInfos(rec)
 
     def start_episode(self, seed: int | None = None, options: dict | None = None) -> None:
         """``reset`` without building observations and infos (the batched env's reset)."""
+        self._step_token += 1
         if seed is not None or not hasattr(self, "_seeded"):
             self.np_random, _ = seeding.np_random(seed)
             self._seeded = True
@@ -368,12 +647,18 @@ class PatrolEnv(ParallelEnv):
         if not isinstance(actions, Mapping):
             raise ActionError(f"step() needs a dict agent -> action, got "
                               f"{type(actions).__name__}: {_short(actions)}")
-        unknown = [a for a in actions if a not in self._index]
-        if unknown:
-            raise ActionError(f"step(): unknown agent(s) {_short(unknown)}; the agents are "
-                              f"robot_0 .. robot_{len(self.possible_agents) - 1}")
+        # whole-dict checks at C speed; the per-action Python work is the deciding robots'
+        if not isinstance(actions, dict) or actions.keys() - self._index.keys():
+            unknown = [a for a in actions if a not in self._index]
+            if unknown:
+                raise ActionError(f"step(): unknown agent(s) {_short(unknown)}; the agents "
+                                  f"are robot_0 .. robot_{len(self.possible_agents) - 1}")
         now = sim.now  # Python ints pass as they are; anything else is converted or refused
-        values = {a: x if type(x) is int else _as_action(a, x, now) for a, x in actions.items()}
+        if set(map(type, actions.values())) <= {int}:
+            values = actions
+        else:
+            values = {a: x if type(x) is int else _as_action(a, x, now)
+                      for a, x in actions.items()}
         goals = {}
         for i in sim.pending:
             agent = self.possible_agents[i]
@@ -381,16 +666,17 @@ class PatrolEnv(ParallelEnv):
                 raise ActionError(f"{agent} must decide at t={sim.now:.3f} but got no action")
             goals[i] = values[agent]
         self.apply_goals(goals)
+        self._step_token += 1
         elapsed, rew = self.advance()
         done = sim.done
         rewards = dict(zip(self.possible_agents, rew.tolist()))
         if self.step_mode == "light":
             obs = dict.fromkeys(self.possible_agents)
-            infos = self._infos(sim.metrics() if done else None, elapsed)
+            infos = StepInfos(_StepRecord(self, elapsed, done))
         else:
-            obs = self._observations()
-            infos = self._infos(sim.metrics() if done or self.info_metrics == "step" else None,
-                                elapsed)
+            rec = _StepRecord(self, elapsed, done or self.info_metrics == "step")
+            obs = self._observations(rec)
+            infos = StepInfos(rec)
         terms = dict.fromkeys(self.agents, False)
         truncs = dict.fromkeys(self.agents, done)
         if done:
@@ -490,22 +776,20 @@ class PatrolEnv(ParallelEnv):
         sim = self.sim
         return self._choice[sim.vertex[i]] if i in sim.pending else self._keep[sim.goal[i]]
 
-    def _observations(self) -> dict[AgentID, dict]:
-        """Every robot's observation dict: one fresh (n, 5m+1) array per step (its rows are
-        the observations, so a caller may keep them), filled block by block; the masks are
-        rows of the read-only tables built in ``__init__``."""
+    def _observations(self, rec: _StepRecord | None = None) -> dict[AgentID, dict]:
+        """Every robot's observation dict (:class:`StepObservations`): one fresh (n, 5m+1)
+        array per step (its rows are the observations, so a caller may keep them), filled
+        block by block; the masks are rows of the read-only tables built in ``__init__``,
+        picked when an agent's entry is first looked up."""
         sim, m = self.sim, self.n_vertices
-        pending = sim.pending
-        choice, keep, vertex, goals = self._choice_rows, self._keep_rows, sim.vertex, sim.goal
+        if rec is None:
+            rec = _StepRecord(self, 0.0, False)
         if self._graph_obs is not None:
-            obs = self._graph_obs.observe_all(sim)
-            return {a: {"observation": obs[i],
-                        "action_mask": choice[vertex[i]] if i in pending else keep[goals[i]]}
-                    for i, a in enumerate(self.possible_agents)}
+            return StepObservations(self._graph_obs.observe_all(sim), self, rec)
         hot = self._hot  # flat indices of the one-hots: vertex, goal, own intention
         n = self.config.n_robots
-        hot[:n] = vertex
-        hot[n:2 * n] = goals
+        hot[:n] = rec.vertex
+        hot[n:2 * n] = rec.goal
         counts = np.bincount(hot[n:2 * n], minlength=m)
         hot[2 * n:] = hot[n:2 * n]
         hot += self._hot_base
@@ -519,27 +803,17 @@ class PatrolEnv(ParallelEnv):
         flat = o.reshape(-1)
         flat[hot[:2 * n]] = 1.0
         flat[hot[2 * n:]] -= 1.0  # minus my own intention
-        return {a: {"observation": row,
-                    "action_mask": choice[vertex[i]] if i in pending else keep[goals[i]]}
-                for (i, a), row in zip(enumerate(self.possible_agents), o)}
+        return StepObservations(o, self, rec)
+
+    def _mask_of(self, rec: _StepRecord, i: int) -> np.ndarray:
+        """Robot i's action mask at the step of ``rec`` (a read-only table row)."""
+        return (self._choice_rows[rec.vertex[i]] if i in rec.pending
+                else self._keep_rows[rec.goal[i]])
 
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
-        """Every agent's info: the per-robot entries, then the team metrics' numeric entries
-        (converted once per step into a template that each agent's dict copies)."""
-        sim = self.sim
-        pending = sim.pending
-        base = {"decision": False, "time": sim.now, "elapsed": elapsed, "vertex": 0, "goal": 0}
-        if metrics is not None:
-            base.update(info_scalars(self._with_coverage(metrics)))
-        out = {}
-        vertex, goal = sim.vertex, sim.goal
-        for i, a in enumerate(self.possible_agents):
-            d = base.copy()
-            d["decision"] = i in pending
-            d["vertex"] = vertex[i]
-            d["goal"] = goal[i]
-            out[a] = d
-        return out
+        """Every agent's info as plain dicts (the step returns the lazy :class:`StepInfos`)."""
+        rec = _StepRecord(self, elapsed, metrics is not None)
+        return {a: AgentInfo(rec, i).copy() for i, a in enumerate(self.possible_agents)}
 
     def _with_coverage(self, out: dict) -> dict:
         """Add ``longest_gap``: the longest time any vertex went unvisited so far, counting the
