@@ -1,38 +1,42 @@
-"""MAPPO on the parallel env with TorchRL: a shared masked actor per robot, a centralised critic
-reading ``env.state()``.
+"""MAPPO with TorchRL on the patrol env: a shared masked actor per robot, a centralised critic
+reading the state.
 
-    python examples/mappo_torchrl.py [--map office] [--robots 4] [--minutes 3] [--out DIR]
+    python examples/mappo_torchrl.py [--map office] [--robots 4] [--envs 16] [--minutes 3]
+                                     [--backend native|pettingzoo] [--out DIR]
 
-TorchRL's ``PettingZooWrapper(..., use_mask=True, return_state=True)`` turns the parallel env
-into a TensorDict env: the robots form one group ``"robot"``; each robot's action is drawn from
-a ``MaskedCategorical`` over its ``action_mask`` (a robot that is not deciding has the one-hot
-mask of its current goal, so its action is forced and its log-probability is 0).  The actor
-(shared parameters) reads the robot's flat observation; the critic reads the global ``state``
-(every vertex's true idleness, every robot's position, goal and beliefs) and predicts one value
-per robot.  Loss: ``ClipPPOLoss`` with GAE, the standard TorchRL multi-agent recipe
-(``torchrl/tutorials/multiagent_ppo.py`` in pytorch/rl).  One step of the TorchRL env is one
-step of the parallel env (the next instant some robot decides), so the discount is per event.
+Two ways to give TorchRL the env:
 
-Three choices make it learn (docs/agents.md, "MAPPO with TorchRL"; the first version had none
-of them and stayed at random-policy level):
+``--backend native`` (default)
+    :class:`patrol_env.integrations.torchrl.PatrolTorchRLEnv`: ``--envs`` episodes stepped
+    together by the batched env (:func:`patrol_env.make_batch`), TensorDicts of batch size
+    ``[envs]``; the robots form the group ``"robot"`` with ``action_mask``, ``deciding`` and
+    per-robot ``done``; ``state`` and ``time`` at the root.
+``--backend pettingzoo``
+    TorchRL's ``PettingZooWrapper(..., use_mask=True, return_state=True)`` over one parallel
+    env (:func:`patrol_env.make`), with only two info scalars kept (``time`` and
+    ``time_avg_idleness``; the wrapper otherwise converts all ~40 to tensors every step).
+    The same training, about an order of magnitude slower to collect (``docs/performance.md``).
 
-* **Only deciding robots train the actor.**  At most steps most robots are travelling; their
-  one-hot mask forces the action (log-probability 0, no gradient), but a loss averaged over
-  every (step, robot) entry divides the actor's gradient by the number of entries and lets the
-  forced entries dominate the advantage normalisation.  The loss is computed per entry
-  (``reduction="none"``); advantages are normalised over the deciding entries (a robot with at
-  least two valid goals) and the clipped objective and the entropy bonus are averaged over
-  them only.  The critic still fits every entry.
+Each robot's action is drawn from a ``MaskedCategorical`` over its ``action_mask`` (a robot
+that is not deciding has the one-hot mask of its current goal, so its action is forced and its
+log-probability is 0).  The actor (shared parameters) reads the robot's flat observation; the
+critic reads the global ``state`` (every vertex's true idleness, every robot's position, goal
+and beliefs) and gives one value per robot.  Loss: ``ClipPPOLoss`` with GAE, the standard
+TorchRL multi-agent recipe (``torchrl/tutorials/multiagent_ppo.py`` in pytorch/rl).  One step
+of the TorchRL env is one step of the parallel env (the next instant some robot decides), so
+the discount is per event.  Three choices (docs/agents.md, "MAPPO with TorchRL"):
+
+* **Only deciding robots train the actor.**  The loss is computed per (step, robot) entry
+  (``reduction="none"``); advantages are normalised over the deciding entries and the clipped
+  objective and the entropy bonus are averaged over them only.  The critic fits every entry of
+  a robot that exists.
 * **Differential rewards** (as the decision view's ``average_reward``): the reward of a step
   becomes r - rho * dt, rho the mean team reward per simulated second of the previous batches.
-  The discount is per event, and without this a step that ends sooner (a short move) looks
-  cheaper.
-* **Lean infos.**  ``LeanInfos`` keeps two of the env's ~40 info scalars per robot (``time``
-  and ``time_avg_idleness``), which the wrapper otherwise converts to tensors every step.
+* **One value head per robot** on a shared critic body (the state already holds every robot).
 
 Needs ``pip install 'patrol_env[marl]'`` (torch, torchrl, tensordict).  Prints one line per
-batch (frames, mean reward per step, time-averaged idleness of the finished episodes) and, at
-the end, the policy's summaries on the evaluation seeds (greedy and sampled).
+batch (frames, frames/s, mean reward per step, time-averaged idleness of the finished
+episodes) and, at the end, the policy's summaries on the evaluation seeds (greedy and sampled).
 """
 
 from __future__ import annotations
@@ -42,7 +46,8 @@ import json
 import time
 from pathlib import Path
 
-#: the info scalars kept for TorchRL (the time for the differential reward, and the metric)
+#: the info scalars kept for TorchRL's PettingZooWrapper (the time for the differential reward,
+#: and the metric)
 KEPT_INFOS = ("time", "time_avg_idleness")
 
 
@@ -52,7 +57,7 @@ def lean_infos(par):
 
     class LeanInfos(BaseParallelWrapper):
         def _lean(self, infos):
-            return {a: {k: float(i[k]) for k in KEPT_INFOS} for a, i in infos.items()}
+            return {a: {k: float(infos[a][k]) for k in KEPT_INFOS} for a in infos}
 
         def reset(self, seed=None, options=None):
             obs, infos = self.env.reset(seed=seed, options=options)
@@ -69,18 +74,41 @@ def lean_infos(par):
     return LeanInfos(par)
 
 
-def build(map_name: str, robots: int, duration: float, hidden: int):
+class Keys:
+    """Where each backend puts what the loop reads."""
+
+    def __init__(self, backend: str) -> None:
+        native = backend == "native"
+        self.obs = ("robot", "observation") if native else ("robot", "observation",
+                                                            "observation")
+        self.time = ("time",) if native else ("robot", "info", "time")
+        self.tai = ("episode", "time_avg_idleness") if native else ("robot", "info",
+                                                                    "time_avg_idleness")
+        self.native = native
+
+
+def build(map_name: str, robots: int, duration: float, hidden: int, backend: str = "native",
+          envs: int = 16, **options):
+    """(TorchRL env, parallel env for evaluation, actor, critic, keys)."""
     import torch
     from tensordict.nn import TensorDictModule
     from torch import nn
-    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
     from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
     import patrol_env
 
-    par = patrol_env.make(map_name, n_robots=robots, duration=duration)
-    env = PettingZooWrapper(lean_infos(par), use_mask=True, categorical_actions=True,
-                            return_state=True)
+    par = patrol_env.make(map_name, n_robots=robots, duration=duration, **options)
+    keys = Keys(backend)
+    if keys.native:
+        from patrol_env.integrations.torchrl import PatrolTorchRLEnv
+
+        env = PatrolTorchRLEnv(map_name, envs, n_robots=robots, duration=duration,
+                               episode_metrics=("time_avg_idleness",), **options)
+    else:
+        from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+        env = PettingZooWrapper(lean_infos(par), use_mask=True, categorical_actions=True,
+                                return_state=True)
     obs_dim = par.observation_space("robot_0")["observation"].shape[0]
     n_act = par.action_space("robot_0").n
     state_dim = par.state_space.shape[0]
@@ -88,28 +116,25 @@ def build(map_name: str, robots: int, duration: float, hidden: int):
     actor_net = nn.Sequential(nn.Linear(obs_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden),
                               nn.Tanh(), nn.Linear(hidden, n_act))
     actor = ProbabilisticActor(
-        TensorDictModule(actor_net, in_keys=[("robot", "observation", "observation")],
-                         out_keys=[("robot", "logits")]),
+        TensorDictModule(actor_net, in_keys=[keys.obs], out_keys=[("robot", "logits")]),
         in_keys={"logits": ("robot", "logits"), "mask": ("robot", "action_mask")},
         out_keys=[("robot", "action")], distribution_class=MaskedCategorical,
         return_log_prob=True, log_prob_key=("robot", "sample_log_prob"))
 
     class Critic(nn.Module):
-        """V(state) for each robot: the state plus the robot's one-hot id."""
+        """V(state) of each robot: a shared body, one output per robot."""
 
         def __init__(self) -> None:
             super().__init__()
-            self.net = nn.Sequential(nn.Linear(state_dim + robots, hidden), nn.Tanh(),
-                                     nn.Linear(hidden, hidden), nn.Tanh(), nn.Linear(hidden, 1))
-            self.register_buffer("eye", torch.eye(robots))
+            self.net = nn.Sequential(nn.Linear(state_dim, hidden), nn.Tanh(),
+                                     nn.Linear(hidden, hidden), nn.Tanh(),
+                                     nn.Linear(hidden, robots))
 
         def forward(self, state: torch.Tensor) -> torch.Tensor:
-            s = state.unsqueeze(-2).expand(*state.shape[:-1], robots, state.shape[-1])
-            ids = self.eye.expand(*state.shape[:-1], robots, robots)
-            return self.net(torch.cat([s, ids], dim=-1))
+            return self.net(state).unsqueeze(-1)
 
     critic = TensorDictModule(Critic(), in_keys=["state"], out_keys=[("robot", "state_value")])
-    return env, par, actor, critic
+    return env, par, actor, critic, keys
 
 
 def policy_summary(par, actor_net, seeds, sample: bool = False):
@@ -124,8 +149,9 @@ def policy_summary(par, actor_net, seeds, sample: bool = False):
         rng = np.random.default_rng(seed)
         obs, infos = par.reset(seed=seed)
         while par.agents:
-            acts = {}
-            for a in par.agents:
+            acts = dict(zip(infos.agents, infos.goals))
+            for i in infos.deciding:
+                a = infos.agents[i]
                 mask = obs[a]["action_mask"].astype(bool)
                 with torch.no_grad():
                     logits = actor_net(torch.as_tensor(obs[a]["observation"])).numpy()
@@ -143,17 +169,22 @@ def policy_summary(par, actor_net, seeds, sample: bool = False):
     return out
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--map", default="office")
     p.add_argument("--robots", type=int, default=4)
+    p.add_argument("--backend", choices=("native", "pettingzoo"), default="native",
+                   help="the batched TorchRL env (default) or PettingZooWrapper over one "
+                        "parallel env")
+    p.add_argument("--envs", type=int, default=16, help="episodes stepped together (native)")
     p.add_argument("--duration", type=float, default=1200.0, help="episode length (s)")
     p.add_argument("--minutes", type=float, default=3.0, help="wall-time budget")
-    p.add_argument("--frames", type=int, default=2000, help="env steps per batch")
+    p.add_argument("--max-frames", type=int, default=None, help="frame budget (optional)")
+    p.add_argument("--frames", type=int, default=4096, help="env steps per batch")
     p.add_argument("--hidden", type=int, default=128)
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--epochs", type=int, default=4, help="passes over each batch")
-    p.add_argument("--minibatch", type=int, default=500, help="env steps per gradient step")
+    p.add_argument("--minibatch", type=int, default=1024, help="env steps per gradient step")
     p.add_argument("--gamma", type=float, default=0.99, help="discount per env step (event)")
     p.add_argument("--no-average-reward", dest="average_reward", action="store_false",
                    help="plain rewards (default: differential, minus the running reward rate)")
@@ -161,19 +192,26 @@ def main() -> None:
                    action="store_false", help="raw advantages (default: normalised over the "
                                               "deciding entries)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-seeds", type=int, nargs="+", default=[0, 1, 2])
+    p.add_argument("--eval-seeds", type=int, nargs="*", default=[0, 1, 2])
     p.add_argument("--out", default="runs/mappo", help="log (JSON lines) and final summary")
-    args = p.parse_args()
+    return p
 
+
+def train(args) -> dict:
+    """Train as ``args`` say; returns {"frames", "seconds", "rows", "summary"}."""
     import torch
     from torchrl.collectors import Collector
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
-    env, par, actor, critic = build(args.map, args.robots, args.duration, args.hidden)
+    env, par, actor, critic, keys = build(args.map, args.robots, args.duration, args.hidden,
+                                          args.backend, args.envs)
     env.set_seed(args.seed)
-    collector = Collector(env, actor, frames_per_batch=args.frames, total_frames=-1,
+    frames_per_batch = args.frames
+    if keys.native:  # whole rollouts of every episode slot
+        frames_per_batch = max(args.envs, frames_per_batch // args.envs * args.envs)
+    collector = Collector(env, actor, frames_per_batch=frames_per_batch, total_frames=-1,
                           auto_register_policy_transforms=False)
     loss = ClipPPOLoss(actor_network=actor, critic_network=critic, entropy_coeff=0.01,
                        normalize_advantage=False, reduction="none")
@@ -187,19 +225,21 @@ def main() -> None:
     log = (out / "log.jsonl").open("w")
     t0 = time.perf_counter()
     frames = 0
+    rows = []
     rho, sum_r, sum_dt = 0.0, 0.0, 0.0  # reward rate per simulated second (previous batches)
     t_batch = time.perf_counter()
     for batch in collector:
         t_collected = time.perf_counter()
-        # the team's done/terminated flags, expanded to every robot (as the reward is)
-        for key in ("done", "terminated"):
-            flag = batch.get(("next", key))
-            batch.set(("next", "robot", key),
-                      flag.unsqueeze(-2).expand(*flag.shape[:-1], args.robots, 1))
+        if not keys.native:  # the team's done flags, expanded to every robot
+            for key in ("done", "terminated"):
+                flag = batch.get(("next", key))
+                batch.set(("next", "robot", key),
+                          flag.unsqueeze(-2).expand(*flag.shape[:-1], args.robots, 1))
         raw = batch.get(("next", "robot", "reward"))
         team_r = raw[..., 0, 0]  # the same team reward for every robot
-        dt = (batch.get(("next", "robot", "info", "time"))
-              - batch.get(("robot", "info", "time")))[..., 0]
+        t_next, t_now = batch.get(("next", *keys.time)), batch.get(keys.time)
+        dt = (t_next - t_now)[..., 0]  # native: (B, T, 1) at the root; PettingZoo: (T, robots)
+        done = batch.get(("next", "done")).squeeze(-1)
         if args.average_reward:
             batch.set(("next", "robot", "reward"), raw - rho * dt[..., None, None])
             sum_r, sum_dt = sum_r + float(team_r.sum()), sum_dt + float(dt.sum())
@@ -207,42 +247,52 @@ def main() -> None:
         with torch.no_grad():
             loss.value_estimator(batch, params=loss.critic_network_params,
                                  target_params=loss.target_critic_network_params)
-        # deciding entries: a robot choosing among at least two goals
-        deciding = batch.get(("robot", "action_mask")).sum(-1) > 1  # (T, robots)
+        if keys.native:
+            deciding = batch.get(("robot", "deciding"))[..., 0]
+            exists = batch.get(("robot", "robot_mask"))[..., 0]
+        else:  # a deciding robot chooses among at least two goals
+            deciding = batch.get(("robot", "action_mask")).sum(-1) > 1
+            exists = torch.ones_like(deciding)
         adv_key = loss.tensor_keys.advantage
         adv = batch.get(adv_key)
         sel = adv[deciding]
         if args.normalize_advantage and sel.numel() > 1:
             batch.set(adv_key, (adv - sel.mean()) / (sel.std() + 1e-8))
-        batch.set(("robot", "deciding"), deciding.unsqueeze(-1).float())
+        batch.set(("robot", "w_actor"), deciding.unsqueeze(-1).float())
+        batch.set(("robot", "w_critic"), exists.unsqueeze(-1).float())
         flat = batch.reshape(-1)
         for _ in range(args.epochs):
             for idx in torch.randperm(flat.numel()).split(args.minibatch):
                 mb = flat[idx]
                 parts = loss(mb)
-                w = mb.get(("robot", "deciding")).reshape(-1)
+                w = mb.get(("robot", "w_actor")).reshape(-1)
+                wc = mb.get(("robot", "w_critic")).reshape(-1)
                 n_dec = w.sum().clamp(min=1.0)
                 obj = (parts["loss_objective"].reshape(-1) * w).sum() / n_dec
                 ent = (parts["loss_entropy"].reshape(-1) * w).sum() / n_dec
-                total = obj + ent + parts["loss_critic"].mean()
+                crit = (parts["loss_critic"].reshape(-1) * wc).sum() / wc.sum().clamp(min=1.0)
+                total = obj + ent + crit
                 optim.zero_grad()
                 total.backward()
                 torch.nn.utils.clip_grad_norm_(loss.parameters(), 1.0)
                 optim.step()
         collector.update_policy_weights_()
         frames += batch.numel()
-        done = batch.get(("next", "done")).squeeze(-1)
-        tai = batch.get(("next", "robot", "info", "time_avg_idleness"))[..., 0][done]
-        row = {"frames": frames, "seconds": round(time.perf_counter() - t0, 1),
+        tai = batch.get(("next", *keys.tai))
+        tai = tai[..., 0][done]
+        seconds = time.perf_counter() - t0
+        row = {"frames": frames, "seconds": round(seconds, 2),
+               "frames_per_s": round(frames / seconds, 1),
                "reward_per_step": float(team_r.mean()), "reward_rate": rho,
                "decisions": int(deciding.sum()),
-               "collect_s": round(t_collected - t_batch, 1),
-               "update_s": round(time.perf_counter() - t_collected, 1),
+               "collect_s": round(t_collected - t_batch, 2),
+               "update_s": round(time.perf_counter() - t_collected, 2),
                "episodes": int(done.sum()),
                "time_avg_idleness": float(tai.mean()) if tai.numel() else None}
+        rows.append(row)
         print(json.dumps(row), flush=True)
         log.write(json.dumps(row) + "\n")
-        if time.perf_counter() - t0 > args.minutes * 60.0:
+        if seconds > args.minutes * 60.0 or (args.max_frames and frames >= args.max_frames):
             break
         t_batch = time.perf_counter()
     collector.shutdown()
@@ -251,7 +301,14 @@ def main() -> None:
     summary = {"greedy": policy_summary(par, actor_net, args.eval_seeds),
                "sampled": policy_summary(par, actor_net, args.eval_seeds, sample=True)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    for mode, rows in summary.items():
+    return {"frames": frames, "seconds": rows[-1]["seconds"] if rows else 0.0, "rows": rows,
+            "summary": summary}
+
+
+def main() -> None:
+    args = parser().parse_args()
+    result = train(args)
+    for mode, rows in result["summary"].items():
         for s in rows:
             print(mode, json.dumps(s))
 

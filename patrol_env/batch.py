@@ -132,8 +132,9 @@ class BatchInfo(Mapping):
 class _Slot:
     """One map entry's parallel env in one batch position, with its padded tables."""
 
-    def __init__(self, env: PatrolEnv, V: int) -> None:
+    def __init__(self, env: PatrolEnv, V: int, key: Any) -> None:
         self.env = env
+        self.key = key  # the map entry (slots of one entry have equal tables)
         self.sim = env.sim
         m, n = env.n_vertices, env.config.n_robots
         self.m, self.n = m, n
@@ -241,7 +242,7 @@ class PatrolBatchEnv(VectorEnv):
                 raise ValueError(f"maps: {entry!r} has {env.config.n_robots} robots and "
                                  f"{env.n_vertices} vertices, more than the padding "
                                  f"({self.N} robots, {self.V} vertices)")
-            slot = _Slot(env, self.V)
+            slot = _Slot(env, self.V, key)
             self._cache[k][key] = slot
         return slot
 
@@ -296,10 +297,12 @@ class PatrolBatchEnv(VectorEnv):
         self._elapsed = np.zeros(B)
         if not self.graph_mode:
             self._obs_flat = self._obs.reshape(B, -1)
+        # whole-batch flat offsets: observation rows, state robot blocks, per-env vertex ranges
+        D, R, S = 5 * V + 1, 4 * V + 1, self.state_size
+        self._rowbase = (np.arange(B)[:, None] * N + np.arange(N)[None, :]) * D
+        self._statebase = np.arange(B)[:, None] * S + V + np.arange(N)[None, :] * R
+        self._envbase_m = np.arange(B)[:, None] * V
         self._robots = self._state[:, V:V + N * (4 * V + 1)].reshape(B, N, 4 * V + 1)
-        # flat indices of the one-hots set by the previous write, per env (None: all clear)
-        self._prev_hot: list[np.ndarray | None] = [None] * B
-        self._prev_state_hot: list[np.ndarray | None] = [None] * B
 
     # ---- seeds ----------------------------------------------------------------------------
     @staticmethod
@@ -376,16 +379,20 @@ class PatrolBatchEnv(VectorEnv):
         self._token += 1
         rewards = self._rewards
         done_any = False
+        uniform = self._uniform()
         for k, slot in enumerate(self._slots):
             env = slot.env
             env.apply_checked(checked[k])
             elapsed, rew = env.advance()
             rewards[k, :slot.n] = rew
             self._elapsed[k] = elapsed
-            self._write(k)
+            if not uniform:
+                self._write(k)
             if slot.sim.done:
                 self._done[k] = True
                 done_any = True
+        if uniform:
+            self._write_all()
         out_rewards = rewards.copy()  # the finished episodes' last rewards, before resets
         truncated = self._done.copy()
         terminated = np.zeros(B, dtype=bool)
@@ -449,8 +456,6 @@ class PatrolBatchEnv(VectorEnv):
             self._obs["robot"][k, :n, 1] = n
         else:
             self._obs[k] = 0
-        self._prev_hot[k] = None
-        self._prev_state_hot[k] = None
         self._mask[k] = 0
         self._mask[k, n:, 0] = 1  # padding robots: one valid action (never read)
         self._robot_mask[k] = False
@@ -461,7 +466,7 @@ class PatrolBatchEnv(VectorEnv):
 
     def _write(self, k: int) -> None:
         """Write episode k's observations, masks, deciding flags and state into the buffers
-        (one-hots through flat indices: the previous ones cleared, the new ones set)."""
+        (one-hot blocks cleared, then set through flat indices)."""
         slot = self._slots[k]
         sim = slot.sim
         n, m, V = slot.n, slot.m, self.V
@@ -482,13 +487,10 @@ class PatrolBatchEnv(VectorEnv):
             self._write_graph(k, slot, idle, v, g)
         else:
             flat = self._obs_flat[k]
-            prev = self._prev_hot[k]
-            if prev is not None:
-                flat[prev] = 0.0
-            hot = np.concatenate((v + slot.base_v, g + slot.base_g))
-            flat[hot] = 1.0
-            self._prev_hot[k] = hot
             o = self._obs[k, :n]
+            o[:, :2 * V] = 0.0  # the vertex and goal one-hots
+            flat[v + slot.base_v] = 1.0
+            flat[g + slot.base_g] = 1.0
             o[:, 2 * V:2 * V + m] = idle * slot.inv_scale
             o[:, 3 * V:3 * V + m] = sim.beliefs
             o[:, 4 * V:4 * V + m] = np.bincount(g, minlength=m)
@@ -505,15 +507,94 @@ class PatrolBatchEnv(VectorEnv):
             starts, ends, progs = v.copy(), v.copy(), np.zeros(n)
             for i in moving:
                 starts[i], ends[i], progs[i] = robot_edge(sim, i)
-        prev = self._prev_state_hot[k]
-        if prev is not None:
-            s[prev] = 0.0
-        hot = np.concatenate((starts + slot.sb_start, ends + slot.sb_end, g + slot.sb_goal))
-        s[hot] = 1.0
-        self._prev_state_hot[k] = hot
+        rb = self._robots[k, :n]
+        rb[:, :3 * V + 1] = 0.0  # the edge and goal one-hots and the progress
+        s[starts + slot.sb_start] = 1.0
+        s[ends + slot.sb_end] = 1.0
+        s[g + slot.sb_goal] = 1.0
         s[slot.sb_prog] = progs
-        self._robots[k, :n, 3 * V + 1:3 * V + 1 + m] = sim.beliefs
+        rb[:, 3 * V + 1:3 * V + 1 + m] = sim.beliefs
         s[-1] = now / slot.duration
+
+    def _uniform(self) -> bool:
+        """Whether every position serves a full-size flat episode (one whole-batch write)."""
+        if self.graph_mode:
+            return False
+        N, V = self.N, self.V
+        return all(sl.n == N and sl.m == V for sl in self._slots)
+
+    def _write_all(self) -> None:
+        """:meth:`_write` for every episode at once (all of them n = N robots on m = V
+        vertices): the same values, a fixed number of whole-batch numpy operations."""
+        slots = self._slots
+        sims = [sl.sim for sl in slots]
+        B, N, V = self.num_envs, self.N, self.V
+        m = V
+        now = np.array([sim.now for sim in sims])
+        v = np.array([sim.vertex for sim in sims], dtype=np.intp)  # (B, N)
+        g = np.array([sim.goal for sim in sims], dtype=np.intp)
+        self._time[:] = now
+        keep, choice = slots[0].keep, slots[0].choice
+        uniform_tables = all(sl.key == slots[0].key for sl in slots)  # one map entry
+        ks, rs = [], []
+        for k, sim in enumerate(sims):  # the deciding robots
+            for i in sim.pending:
+                ks.append(k)
+                rs.append(i)
+        if uniform_tables:
+            np.take(keep, g, axis=0, out=self._mask)
+            if ks:
+                self._mask[ks, rs] = choice[v[ks, rs]]
+        else:
+            for k, sl in enumerate(slots):
+                np.take(sl.keep, g[k], axis=0, out=self._mask[k])
+                pend = sims[k].pending
+                if pend:
+                    self._mask[k, pend] = sl.choice[v[k, pend]]
+        self._deciding[:] = False
+        if ks:
+            self._deciding[ks, rs] = True
+        last = np.array([sim.last_visit for sim in sims])  # (B, m)
+        idle = now[:, None] - last
+        beliefs = np.array([sim.beliefs for sim in sims])  # (B, N, m)
+        inv_scale = np.array([sl.inv_scale for sl in slots])
+        scale = np.array([sl.scale for sl in slots])
+        duration = np.array([sl.duration for sl in slots])
+        o = self._obs
+        flat = o.reshape(-1)
+        rowbase = self._rowbase
+        o[:, :, :2 * V] = 0.0
+        flat[(v + rowbase).ravel()] = 1.0
+        flat[(g + rowbase + V).ravel()] = 1.0
+        o[:, :, 2 * V:3 * V] = (idle * inv_scale[:, None])[:, None, :]
+        o[:, :, 3 * V:4 * V] = beliefs
+        counts = np.bincount((g + self._envbase_m).ravel(), minlength=B * m).reshape(B, m)
+        o[:, :, 4 * V:5 * V] = counts[:, None, :]
+        flat[(g + rowbase + 4 * V).ravel()] -= 1.0
+        o[:, :, 5 * V] = (now / duration)[:, None]
+        # state
+        st = self._state
+        st[:, :m] = np.minimum(idle, duration[:, None]) / scale[:, None]
+        rb = self._robots
+        rb[:, :, :3 * V + 1] = 0.0
+        starts, ends = v.copy(), v.copy()
+        depart = np.array([sim.depart for sim in sims])
+        arrival = np.array([sim.arrival for sim in sims])
+        travel = np.array([sim.travel for sim in sims])
+        moving = (depart <= now[:, None]) & (now[:, None] < arrival) & (travel > 0)
+        mk, mi = np.nonzero(moving)
+        if len(mk):
+            progs = np.zeros((B, N))
+            for k, i in zip(mk.tolist(), mi.tolist()):
+                starts[k, i], ends[k, i], progs[k, i] = robot_edge(sims[k], i)
+            rb[:, :, 2 * V] = progs
+        sflat = st.reshape(-1)
+        sbase = self._statebase
+        sflat[(starts + sbase).ravel()] = 1.0
+        sflat[(ends + sbase + V).ravel()] = 1.0
+        sflat[(g + sbase + 2 * V + 1).ravel()] = 1.0
+        rb[:, :, 3 * V + 1:] = beliefs
+        st[:, -1] = now / duration
 
     def _write_graph(self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray,
                      goal: np.ndarray) -> None:

@@ -83,6 +83,7 @@ class PatrolTorchRLEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.episode_metrics = tuple(episode_metrics)
         self._seed: int | None = None
+        self._cpu = torch.device("cpu")
         self._make_specs()
 
     # ---- specs ----------------------------------------------------------------------------
@@ -124,35 +125,42 @@ class PatrolTorchRLEnv(EnvBase):
         }, shape=(B,))
 
     # ---- conversion -----------------------------------------------------------------------
-    def _obs_td(self, obs: dict, info) -> dict:
+    # TensorDict._new_unsafe: the tensors come with the shapes of the specs (built above), so
+    # the per-step validation of the public constructor is skipped
+    def _obs_td(self, obs: dict, info, rew=None, done=None) -> TensorDict:
         b = self.batch
-        N = b.N
-        B = b.num_envs
+        B, N = b.num_envs, b.N
         mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
-        self.action_spec[GROUP, "action"].update_mask(mask.clone())
+        self.action_spec[GROUP, "action"].update_mask(mask)
         o = obs["observation"]
-        ob = ({k: torch.from_numpy(v) for k, v in o.items()} if b.graph_mode
-              else torch.from_numpy(o))
-        out = {GROUP: TensorDict({"observation": ob if not b.graph_mode else
-                                  TensorDict(ob, batch_size=(B, N)),
-                                  "action_mask": mask,
-                                  "deciding": torch.from_numpy(obs["deciding"]).unsqueeze(-1),
-                                  "robot_mask": torch.from_numpy(obs["robot_mask"])
-                                  .unsqueeze(-1)}, batch_size=(B, N)),
+        if b.graph_mode:
+            ob = TensorDict._new_unsafe({k: torch.from_numpy(v) for k, v in o.items()},
+                                        batch_size=(B, N), device=self._cpu)
+        else:
+            ob = torch.from_numpy(o)
+        d = torch.from_numpy(done if done is not None else np.zeros(B, dtype=bool))[:, None]
+        per = d[:, None, :].expand(B, N, 1)
+        group = {"observation": ob, "action_mask": mask,
+                 "deciding": torch.from_numpy(obs["deciding"])[..., None],
+                 "robot_mask": torch.from_numpy(obs["robot_mask"])[..., None],
+                 "done": per.clone(), "terminated": torch.zeros((B, N, 1), dtype=torch.bool),
+                 "truncated": per.clone()}
+        if rew is not None:
+            group["reward"] = torch.from_numpy(rew.astype(np.float32))[..., None]
+        out = {GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=self._cpu),
                "state": torch.from_numpy(obs["state"]),
-               "time": torch.from_numpy(info["time"].astype(np.float32)).unsqueeze(-1),
-               "elapsed": torch.from_numpy(info["elapsed"].astype(np.float32)).unsqueeze(-1)}
-        return out
-
-    def _set_done(self, out: dict, done: np.ndarray) -> None:
-        """The root and per-robot done, terminated (always False) and truncated entries."""
-        b = self.batch
-        d = torch.from_numpy(done).unsqueeze(-1)
-        per = d.unsqueeze(-1).expand(b.num_envs, b.N, 1)
-        out["done"], out["terminated"], out["truncated"] = d, torch.zeros_like(d), d.clone()
-        group = out[GROUP]
-        group["done"], group["terminated"] = per.clone(), torch.zeros_like(per)
-        group["truncated"] = per.clone()
+               "time": torch.from_numpy(info["time"].astype(np.float32))[:, None],
+               "elapsed": torch.from_numpy(info["elapsed"].astype(np.float32))[:, None],
+               "done": d, "terminated": torch.zeros((B, 1), dtype=torch.bool),
+               "truncated": d.clone()}
+        if self.episode_metrics:
+            final = info.get("final_info", {}) if done is not None and done.any() else {}
+            nan = np.full(B, np.nan)
+            out["episode"] = TensorDict._new_unsafe(
+                {k: torch.from_numpy(np.asarray(final.get(k, nan), dtype=np.float32))[:, None]
+                 for k in self.episode_metrics}, batch_size=(B,), device=self._cpu)
+        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self._cpu)
+        return td if self.device == self._cpu else td.to(self.device)
 
     # ---- EnvBase --------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -173,28 +181,12 @@ class PatrolTorchRLEnv(EnvBase):
             self._seed = None
         else:
             obs, info = b.reset(options={"reset_mask": mask.cpu().numpy()})
-        out = self._obs_td(obs, info)
-        self._set_done(out, np.zeros(b.num_envs, dtype=bool))
-        if self.episode_metrics:
-            out["episode"] = TensorDict({k: torch.full((b.num_envs, 1), float("nan"))
-                                         for k in self.episode_metrics},
-                                        batch_size=(b.num_envs,))
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        return self._obs_td(obs, info)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        b = self.batch
         acts = tensordict.get((GROUP, "action")).cpu().numpy()
-        obs, rew, term, trunc, info = b.step(acts)
-        out = self._obs_td(obs, info)
-        out[GROUP]["reward"] = torch.from_numpy(rew.astype(np.float32)).unsqueeze(-1)
-        self._set_done(out, trunc | term)
-        if self.episode_metrics:
-            final = info.get("final_info", {}) if trunc.any() else {}
-            out["episode"] = TensorDict(
-                {k: torch.from_numpy(np.asarray(final.get(k, np.full(b.num_envs, np.nan)),
-                                                dtype=np.float32)).unsqueeze(-1)
-                 for k in self.episode_metrics}, batch_size=(b.num_envs,))
-        return TensorDict(out, batch_size=self.batch_size, device=self.device)
+        obs, rew, term, trunc, info = self.batch.step(acts)
+        return self._obs_td(obs, info, rew, trunc | term)
 
     def _set_seed(self, seed: int | None) -> None:
         self._seed = None if seed is None else int(seed)
