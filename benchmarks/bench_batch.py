@@ -120,7 +120,7 @@ def m_pettingzoo(B: int, seconds: float):
 
     env = make() if B == 1 else SerialEnv(B, make)
     env.set_seed(0)
-    return _collect(env, B * 16, seconds)
+    return _collect(env, B * 4 if B > 4 else 16, seconds)
 
 
 def m_step(episodes: int):
