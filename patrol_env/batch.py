@@ -62,8 +62,8 @@ Episode j (0, 1, ... counted per env since that reset) of env k uses
 reset with ``seed=int(ss[0])`` (:meth:`PatrolBatchEnv.episode_seed`), and with ``maps=[...]``
 its map entry is drawn by ``numpy.random.default_rng(int(ss[1]))`` (uniformly over the list, or
 ``maps(rng)`` for a callable).  ``maps`` entries are a map or ``(map, n_robots)``, as in the
-decision view; a callable needs ``max_robots`` and (flat mode) ``max_vertices`` so the padding
-is known in advance.
+decision view; a callable needs ``max_robots`` and ``max_vertices`` so the padding is known in
+advance.
 
 Cost
 ----

@@ -164,3 +164,25 @@ def test_team_metrics_of_an_earlier_step_are_not_served_stale():
     assert (info0["time"] == 0.0).all()  # eager entries stay readable
     with pytest.raises(StaleInfoError):
         info0["avg_idleness"]
+
+
+def test_callable_maps_draw_from_the_documented_generator():
+    """maps=callable(rng) gets numpy.random.default_rng(second seed word) per episode."""
+    m_office = patrol_env.make("office").n_vertices
+    drawn = []
+
+    def sampler(rng):
+        n = int(rng.integers(1, 4))
+        drawn.append(n)
+        return ("office", n)
+
+    benv = patrol_env.make_batch("office", 3, maps=sampler, max_robots=3,
+                                 max_vertices=m_office, duration=30.0)
+    drawn.clear()
+    benv.reset(seed=4)
+    expect = [int(np.random.default_rng(benv.episode_seeds(4, k, 0)[1]).integers(1, 4))
+              for k in range(3)]
+    assert drawn == expect
+    assert [e.config.n_robots for e in benv.envs] == expect
+    with pytest.raises(ValueError, match="max_robots"):
+        patrol_env.make_batch("office", 2, maps=sampler)
