@@ -169,6 +169,20 @@ def policy_summary(par, actor_net, seeds, sample: bool = False):
     return out
 
 
+def weighted_losses(loss, mb):
+    """(clipped objective, entropy bonus, critic loss) of a minibatch: the first two averaged
+    over the deciding robots' entries only (``("robot", "w_actor")``), the critic's over the
+    robots that exist (``("robot", "w_critic")``)."""
+    parts = loss(mb)
+    w = mb.get(("robot", "w_actor")).reshape(-1)
+    wc = mb.get(("robot", "w_critic")).reshape(-1)
+    n_dec = w.sum().clamp(min=1.0)
+    obj = (parts["loss_objective"].reshape(-1) * w).sum() / n_dec
+    ent = (parts["loss_entropy"].reshape(-1) * w).sum() / n_dec
+    crit = (parts["loss_critic"].reshape(-1) * wc).sum() / wc.sum().clamp(min=1.0)
+    return obj, ent, crit
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--map", default="office")
@@ -263,14 +277,7 @@ def train(args) -> dict:
         flat = batch.reshape(-1)
         for _ in range(args.epochs):
             for idx in torch.randperm(flat.numel()).split(args.minibatch):
-                mb = flat[idx]
-                parts = loss(mb)
-                w = mb.get(("robot", "w_actor")).reshape(-1)
-                wc = mb.get(("robot", "w_critic")).reshape(-1)
-                n_dec = w.sum().clamp(min=1.0)
-                obj = (parts["loss_objective"].reshape(-1) * w).sum() / n_dec
-                ent = (parts["loss_entropy"].reshape(-1) * w).sum() / n_dec
-                crit = (parts["loss_critic"].reshape(-1) * wc).sum() / wc.sum().clamp(min=1.0)
+                obj, ent, crit = weighted_losses(loss, flat[idx])
                 total = obj + ent + crit
                 optim.zero_grad()
                 total.backward()
@@ -302,7 +309,7 @@ def train(args) -> dict:
                "sampled": policy_summary(par, actor_net, args.eval_seeds, sample=True)}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return {"frames": frames, "seconds": rows[-1]["seconds"] if rows else 0.0, "rows": rows,
-            "summary": summary}
+            "summary": summary, "loss": loss, "batch": batch}
 
 
 def main() -> None:
