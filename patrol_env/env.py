@@ -416,6 +416,12 @@ class AgentInfo(_LazyDict):
             return True
         return dict.__contains__(self._fill(), key)
 
+    def __deepcopy__(self, memo) -> dict:
+        import copy
+        atomic = (float, int, bool)  # the env's entries; a caller's own ones are copied deeply
+        return {k: v if type(v) in atomic else copy.deepcopy(v, memo)
+                for k, v in dict.items(self._fill())}
+
     def _entries(self) -> dict:
         rec, i = self._rec, self._i
         out = {"decision": i in rec.pending, "time": rec.time, "elapsed": rec.elapsed,
