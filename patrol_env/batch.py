@@ -47,8 +47,8 @@ episodes when the first of them is read, once per step; read them before the nex
 Autoreset
 ---------
 ``autoreset_mode="same_step"`` (default; Gymnasium's ``AutoresetMode.SAME_STEP``): an episode
-that ends in a step is reset within that step; the returned ``obs`` row is the new episode's
-first observation, and ``info["final_obs"]`` (the same dict layout, rows valid where
+that ends in a step is reset within that step; the returned ``obs`` and ``info`` rows are the
+new episode's first (its ``rewards`` row and ``truncated`` are the finished episode's), and ``info["final_obs"]`` (the same dict layout, rows valid where
 ``info["_final_obs"]``) and ``info["final_info"]`` (team metrics by name, (B,) arrays, NaN
 elsewhere; mask ``info["_final_info"]``) keep the finished episodes' last observation and final
 metrics.  ``autoreset_mode="disabled"``: finished episodes stay finished (their rows are frozen,
