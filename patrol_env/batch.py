@@ -86,6 +86,8 @@ from patrol_env.env import ActionError, PatrolEnv, info_scalars, make
 from patrol_env.state import robot_edge
 
 AUTORESET_MODES = ("same_step", "disabled")
+#: the simulator's per-map route caches (path, bounding box, turn and leg-shape tables)
+_ROUTE_CACHES = ("_paths", "_boxes", "_turns", "_shapes")
 
 
 class StaleInfoError(RuntimeError):
@@ -243,8 +245,23 @@ class PatrolBatchEnv(VectorEnv):
                                  f"{env.n_vertices} vertices, more than the padding "
                                  f"({self.N} robots, {self.V} vertices)")
             slot = _Slot(env, self.V, key)
+            self._share_caches(slot, key)
             self._cache[k][key] = slot
         return slot
+
+    def _share_caches(self, slot: _Slot, key: Any) -> None:
+        """Let the positions serving one map entry share the simulator's route caches (pure
+        functions of the graph and config, filled on first use), so that B episodes warm
+        them once instead of B times."""
+        for cache in self._cache:
+            other = cache.get(key)
+            if other is not None:
+                for name in _ROUTE_CACHES:
+                    shared = getattr(other.sim, name, None)
+                    if isinstance(shared, dict) and isinstance(getattr(slot.sim, name, None),
+                                                               dict):
+                        setattr(slot.sim, name, shared)
+                return
 
     def _single_space(self) -> spaces.Dict:
         N, V = self.N, self.V
