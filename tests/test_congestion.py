@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import patrol_env
@@ -173,9 +173,10 @@ def test_recovery_abort_backup_resend_then_abandon():
     t_b = 9.34 * 22.0 / 20.0
     assert sim.pending == [1] and sim.now == pytest.approx(t_b + 4 * (25.0 + 0.1 + 1.01))
     assert sim.recoveries == [0, 4] and sim.aborted == [0, 1] and sim.blocks == [0, 4]
-    # four cycles, and the first restart from rest (12.66 s for the last 10.66 m, which the
-    # unhindered leg covered in 22 - t_b s)
-    assert sim.metrics()["meeting_time"] == pytest.approx(4 * 26.11 + 12.66 - (22.0 - t_b))
+    # the arrival moves from 22 s to the first restart's t_b + 26.11 + 12.66 (12.66 s from
+    # rest for the last 10.66 m); each restart is blocked again at once, so those 12.66 s lie
+    # within the next block and count once: the seconds lost are [22, abandon]
+    assert sim.metrics()["meeting_time"] == pytest.approx(t_b + 4 * 26.11 - 22.0)
     sim2 = _lane_sim([10.0, 10.0, 10.0], [], start_vertices=(1, 0), duration=300.0,
                      recovery=False)
     sim2.send(0, 1000)
@@ -198,6 +199,8 @@ def test_a_collision_stalls_both_robots(mode, hold):
     sim.advance()
     t_s = 20.0 + 0.21 * 1.2
     assert sim.pending == [0, 1] and sim.now == pytest.approx(t_s + hold)
+    t_b = 9.34 * 22.0 / 20.0  # robot 1's wait from then on is part of its stall
+    assert sim.lost == pytest.approx([hold, t_s + hold - t_b])
     assert sim.stalls == 1 and sim.stall_draws == 1
     assert sim.aborted == [1, 1]
 
@@ -282,7 +285,29 @@ def test_narrow_passage_invariants(seed):
             assert end == pytest.approx((q[2], q[3]), abs=1e-6)
 
 
+def test_a_stall_after_a_restart_counts_each_second_once():
+    """Robot 1 is blocked at t_b (as above), recovers and restarts at t_r = t_b + 26.11 (its
+    arrival moves from 22 s to t_r + 12.66) and is blocked again at once; robot 0 leaves at
+    t = 40 into it and both stall at t_s = 40 + 0.21 * 1.2 for 26.11 s.  Robot 1's seconds
+    lost are [22, t_r + 12.66] and then the stall's [t_b2 = t_r, t_s + 26.11] without the
+    12.66 s already counted: [22, t_s + 26.11]; robot 0's are the stall's 26.11 s."""
+    sim = _lane_sim([10.0, 10.0, 10.0], [], start_vertices=(1, 0), stall_probability=1.0)
+    sim.send(0, 200)
+    sim.decide(0, 0)
+    sim.decide(1, 2)
+    sim.advance()
+    t_b = 9.34 * 22.0 / 20.0
+    t_r = t_b + 25.1 + 1.01
+    t_s = 40.0 + 0.21 * 1.2
+    assert sim.recoveries == [0, 1] and sim.blocks == [0, 2] and sim.stalls == 1
+    assert sim.block_since[1] == pytest.approx(t_r)
+    assert sim.pending == [0, 1] and sim.now == pytest.approx(t_s + 26.11)
+    assert sim.lost == pytest.approx([26.11, t_s + 26.11 - 22.0])
+    assert sim.metrics()["meeting_time"] == pytest.approx(t_s + 2 * 26.11 - 22.0)
+
+
 @settings(max_examples=40, deadline=None, database=None)
+@example(lengths=[1.0, 1.5], narrow=[False] * 5, n=3, p=1.0, seed=1, cancel=True)
 @given(lengths=st.lists(st.floats(1.0, 12.0), min_size=2, max_size=5),
        narrow=st.lists(st.booleans(), min_size=5, max_size=5),
        n=st.integers(2, 4), p=st.sampled_from([0.0, 0.5, 1.0]), seed=st.integers(0, 99),
@@ -300,6 +325,7 @@ def test_lane_episodes_always_finish(lengths, narrow, n, p, seed, cancel):
     s = sim.summary()
     assert sim.done and s["time"] == 400.0
     assert 0.0 <= s["meeting_time"] <= n * 400.0 + 1e-6
+    assert all(0.0 <= x <= 400.0 + 1e-6 for x in sim.lost)  # disjoint seconds of [0, T]
     for plan in sim.plan:
         for a, b in zip(plan, plan[1:]):
             assert b[0] == pytest.approx(a[1], abs=1e-6)

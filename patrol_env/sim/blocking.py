@@ -60,6 +60,7 @@ class Blocking:
         self.yields = [0] * n
         self.recoveries = [0] * n  # move_base aborts after the recovery behaviours
         self.lost = [0.0] * n  # seconds of arrival delay from meetings
+        self.lost_to = [0.0] * n  # the seconds lost are counted up to here (Blocking._lose)
         self.stalls = 0
         self.stall_draws = 0
         self._stall_drawn = [-1] * n  # the block (blocks[j]) whose collision was drawn
@@ -92,13 +93,22 @@ class Blocking:
         if self._recovery:
             self._push(t + self._abort_after, RECOVER, h, l_, self.blocks[h])
 
-    def _lose(self, i: int, old: float, new: float) -> None:
-        """Robot i's arrival moves from ``old`` to ``new`` because of a meeting: the time lost
-        within the episode, ``min(new, T) - min(old, T)`` (never negative)."""
+    def _lose(self, i: int, a: float, b: float) -> None:
+        """Robot i loses the seconds [a, b] to a meeting (an arrival that moves from a to b, or
+        a stop from a to b): the part within the episode not counted yet is added.  The seconds
+        counted so far end at ``lost_to[i]``, so only ``[max(a, lost_to[i]), min(b, T)]`` is new:
+        each robot's time lost is a union of disjoint intervals of [0, T] even where mechanisms
+        overlap (a blocked robot that stalls, a restart after a recovery that is blocked again,
+        a cancel during a stall)."""
+        lo = self.lost_to[i]
+        if a < lo:
+            a = lo
         d = self.cfg.duration
-        lost = (new if new < d else d) - (old if old < d else d)
-        if lost > 0.0:
-            self.lost[i] += lost
+        if b > d:
+            b = d
+        if b > a:
+            self.lost[i] += b - a
+            self.lost_to[i] = b
 
     def _moving_at(self, i: int, t: float) -> bool:
         for p in self.plan[i]:

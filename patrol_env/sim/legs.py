@@ -239,6 +239,7 @@ class LegPlanner:
             return  # already stopping for a cancel
         self.cancelling[i] = True
         if self.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
+            self._lose(i, self.block_since[i], t)  # the wait so far (Blocking._lose)
             self.blocked_by[i] = -1
             self.block_version[i] += 1
         x, y = self.position(i)

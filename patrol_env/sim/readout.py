@@ -161,8 +161,12 @@ class Readout:
         to now), the yields in narrow passages, the recoveries and the stalls (docs/model.md,
         "Meetings in narrow passages")."""
         now = self.now
-        running = sum(now - self.block_since[i] for i in range(self.n)
-                      if self.blocked_by[i] >= 0)
+        running = 0.0
+        for i in range(self.n):  # a running wait counts from where the seconds lost end
+            if self.blocked_by[i] >= 0:
+                since = max(self.block_since[i], self.lost_to[i])
+                if now > since:
+                    running += now - since
         return float(sum(self.lost) + running)
 
     def summary(self) -> dict:

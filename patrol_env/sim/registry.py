@@ -105,6 +105,17 @@ _ENTRIES = (
        "interference pauses per hour of simulated time"),
     _m("legs_abandoned", "legs abandoned", "", "lower",
        "legs abandoned after the interference resends"),
+    # meetings in narrow passages (docs/model.md, "Meetings in narrow passages")
+    _m("meeting_time", "time lost to meetings", "s", "lower",
+       "seconds of the robots' arrival delay caused by meetings within the episode, each "
+       "second of a robot once"),
+    _m("meeting_time_per_robot_hour", "time lost per robot-hour", "s", "lower",
+       "meeting_time * 3600 / (n t): seconds lost per robot-hour"),
+    _m("narrow_yields", "narrow-passage yields", "", "lower",
+       "head-on meetings in a single-lane passage where one robot backed out"),
+    _m("recoveries", "recoveries", "", "lower",
+       "goals aborted by move_base's recovery behaviours on a long block"),
+    _m("stalls", "stalls", "", "lower", "collisions that stalled both robots"),
     _m("messages", "messages", "", None, "coordination messages declared by the policy"),
     _m("distance", "distance", "m", None, "path length travelled by the team", brief=True),
     _m("decisions", "decisions", "", None, "goal decisions", brief=True),
