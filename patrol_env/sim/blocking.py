@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 from patrol_env.maps.passages import edge_widths
-from patrol_env.sim.events import ABORT, ARRIVE, PASS, RECOVER, UNBLOCK
+from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK
 from patrol_env.sim.motion import (
     INF,
     arc_at,
@@ -19,6 +19,9 @@ from patrol_env.sim.motion import (
     travel_time,
     turn_time,
 )
+
+#: the event kinds :meth:`Blocking._blocking_event` applies
+BLOCKING_EVENTS = frozenset((BLOCK, UNBLOCK, RECOVER, STALL))
 
 
 class Blocking:
@@ -34,8 +37,11 @@ class Blocking:
     """
 
     def _init_passages(self, graph, config) -> None:
-        """Setup: the single-lane edges (passage width below ``3 costmap_robot_radius +
-        robot_radius``), the recovery cycle and the stall constants."""
+        """Setup: robots as obstacles, the single-lane edges (passage width below
+        ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
+        self._blocking = config.blocking == "yield"
+        self._c2 = config.blocking_clearance ** 2
+        self._block_within_intf = config.blocking_clearance <= config.interference_distance
         lane = 3.0 * config.costmap_robot_radius + config.robot_radius
         self.lane_width = lane
         self.lane_edges = frozenset(
@@ -53,6 +59,10 @@ class Blocking:
     def _reset_passages(self, rng) -> None:
         """Episode state of the blocking and narrow-passage mechanisms."""
         n = self.n
+        self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for
+        self.block_version = [0] * n
+        self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
+        self.blocks = [0] * n
         self.block_fixed = [False] * n  # the resume time is set (yield, backup), not searched
         self.block_since = [0.0] * n
         self._arr_before = [0.0] * n  # arrival before the current block
@@ -65,6 +75,23 @@ class Blocking:
         self.stall_draws = 0
         self._stall_drawn = [-1] * n  # the block (blocks[j]) whose collision was drawn
         self._stall_rng = rng.spawn(1)[0] if self._stall_p > 0.0 else None
+
+    def _blocking_event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
+        """Apply a BLOCK, UNBLOCK, RECOVER or STALL event popped by ``PatrolSim.advance`` (a
+        stale one, by its version or the current blocker, is dropped)."""
+        if kind == BLOCK:
+            if ver == self.pair_version[b][a]:
+                self._pair_pending[b][a] -= 1
+                self._block(a, b, t)
+        elif kind == UNBLOCK:
+            if ver == self.block_version[a] and self.blocked_by[a] == b:
+                self._unblock(a, t)
+        elif kind == RECOVER:
+            if ver == self.blocks[a] and self.blocked_by[a] == b:
+                self._recover(a, t)
+        elif ver == self.pair_version[a][b]:  # STALL
+            self._pair_pending[a][b] -= 1
+            self._stall(a, b, t)
 
     def _block(self, h: int, l_: int, t: float) -> None:
         if t < self.depart[h] or t >= self.arrival[h]:

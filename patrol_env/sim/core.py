@@ -34,7 +34,8 @@ arrival ``T_i``.  For each pair the first contact after the pair's timeout is se
 its pairs are searched again from the current time, so each pair's timeline is covered exactly
 once and stale events are dropped by a version number.  The pair search and the interference
 pause live in :mod:`patrol_env.sim.contacts`, robots as obstacles and the meetings in
-narrow passages in :mod:`patrol_env.sim.blocking`, the live metrics and the summary in
+narrow passages (their state and their events, kinds 7, 8, 10 and 11) in
+:mod:`patrol_env.sim.blocking`, the live metrics and the summary in
 :mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
 
 Usage::
@@ -59,24 +60,11 @@ import numpy as np
 from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
 from patrol_env.sim.apart import UntilApart
-from patrol_env.sim.blocking import Blocking
+from patrol_env.sim.blocking import BLOCKING_EVENTS, Blocking
 from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
-from patrol_env.sim.events import (
-    ABORT,
-    APART,
-    ARRIVE,
-    BLOCK,
-    EXCH,
-    INTF,
-    PASS,
-    RECOVER,
-    STALL,
-    TRUTH,
-    UNBLOCK,
-    SimError,
-)
+from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import INF, bbox, position
 from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
@@ -128,12 +116,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         # a pair leaving the distance is at it (up to rounding) when it is searched for its
         # next contact: the separation is taken just beyond it, as for the blocking exit
         self._d2_out = self.d2 * (1.0 + 1e-9)
-        self._blocking = config.blocking == "yield"
-        self._c2 = config.blocking_clearance ** 2
-        self._block_within_intf = config.blocking_clearance <= config.interference_distance
         self._intf = config.interference_mode != "none"
         self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
-        self._init_passages(graph, config)
+        self._init_passages(graph, config)  # sim/blocking.py
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -195,11 +180,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self.cancelling = [False] * n  # cancelled (sim.cancel), braking to rest: ABORT next
         self.cancels = [0] * n  # legs cancelled by sim.cancel
         self.braking: list[tuple | None] = [None] * n  # the latest braking arc piece
-        self.blocked_by = [-1] * n  # blocking="yield": the lower-id robot robot i waits for
-        self.block_version = [0] * n
-        self.block_exit = [INF] * n  # when the blocker clears the stop (INF: not yet known)
-        self.blocks = [0] * n
-        self._reset_passages(rng)
+        self._reset_passages(rng)  # sim/blocking.py: blocks, yields, recoveries, stalls
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
@@ -394,24 +375,12 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
             elif kind == ABORT:
                 if ver == self.version[a]:
                     self._abort(a, t)
-            elif kind == BLOCK:
-                if ver == self.pair_version[b][a]:
-                    self._pair_pending[b][a] -= 1
-                    self._block(a, b, t)
-            elif kind == UNBLOCK:
-                if ver == self.block_version[a] and self.blocked_by[a] == b:
-                    self._unblock(a, t)
             elif kind == APART:
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
                     self._apart_exit(a, b, t)
-            elif kind == RECOVER:
-                if ver == self.blocks[a] and self.blocked_by[a] == b:
-                    self._recover(a, t)
-            elif kind == STALL:
-                if ver == self.pair_version[a][b]:
-                    self._pair_pending[a][b] -= 1
-                    self._stall(a, b, t)
+            elif kind in BLOCKING_EVENTS:  # BLOCK, UNBLOCK, RECOVER, STALL (sim/blocking.py)
+                self._blocking_event(kind, a, b, t, ver)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
                 if a == 2:
                     _, v, on = self.schedule[b]
