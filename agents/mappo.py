@@ -1,0 +1,514 @@
+"""MAPPO on the batched TorchRL env: a shared actor for every robot, a centralised critic on the
+state, only the deciding robots' choices in the policy loss.
+
+    from agents.mappo import MappoConfig, train_mappo
+    cfg = MappoConfig(map="office", n_robots=4, obs="graph", minutes=5)
+    result = train_mappo(cfg, "runs/mappo_office")
+    policy = agents.load_policy("ppo", "runs/mappo_office")      # baselines protocol
+
+Needs the ``marl`` extra (torch, torchrl, tensordict) and, to save the model in the format
+``agents.load_policy`` / ``patrol-env evaluate`` read, sb3-contrib (the ``rl`` extra).
+
+Collection steps :class:`patrol_env.integrations.torchrl.PatrolTorchRLEnv` (``num_envs``
+episodes at once, ``step_and_maybe_reset`` as TorchRL's collectors do).  At each step the actor
+runs on the deciding robots' observations only (a robot that is not deciding keeps its goal:
+its mask is the one-hot of that goal); their observation, mask, action and log-probability are
+stored, and for every episode the state, the team reward and the step's simulated seconds.
+The update (docs/agents.md, "MAPPO on the batched TorchRL env"):
+
+* **critic**: one value ``V(state)`` per episode and step (the team reward is the same for
+  every robot), an MLP on ``state``; GAE per env step (one step = the next instant some robot
+  decides), finished episodes not bootstrapped;
+* **differential rewards**: the team reward of a step becomes ``(r - rho * dt) * reward_scale``,
+  ``rho`` the reward per simulated second (the first batch's, then an average with weight 1/2
+  per batch), so a step's expected reward does not scale with its duration;
+* **actor**: the clipped PPO objective and an entropy bonus averaged over the deciding
+  entries only, each with the advantage of its step (normalised over those entries); masked
+  goals get probability 0 (logits filled with a large negative number);
+* ``critic_warmup`` first batches update the critic only (useful with ``init_model``).
+
+Actors: ``obs="graph"``: :class:`agents.graph_policy.GraphExtractor`'s goal scores (the
+decision view's graph policy; ``init_model`` loads a saved graph model's weights);
+``obs="flat"``: an MLP (two tanh layers) on the flat observation.  :func:`save_model` writes
+the actor into a MaskablePPO ``model.zip`` (its value head untrained: it is not used to act)
+with ``env_config.json``, so ``agents.load_policy``, ``patrol-env evaluate`` and the study
+runner treat a MAPPO model like a decision-view one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+OBS_MODES = ("graph", "flat")
+#: team metrics reported by the env when an episode ends (logged per batch)
+EPISODE_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness")
+_NEG = -1e9  # logit of a masked goal
+
+
+@dataclasses.dataclass(frozen=True)
+class MappoConfig:
+    """Everything a MAPPO run depends on (saved as ``mappo`` in ``env_config.json``).
+
+    ``env_options`` are :class:`patrol_env.config.PatrolConfig` fields (``fidelity``,
+    ``start_vertices``, ``anomalies``, ``duration``, ...); ``obs`` sets ``obs_mode`` (graph:
+    padded to ``max_vertices``, default the map's size).  Budget: ``minutes`` of wall time and/or
+    ``max_frames`` env frames (episode steps, ``num_envs`` per batched step).
+    """
+
+    map: str = "office"
+    n_robots: int = 4
+    env_options: dict = dataclasses.field(default_factory=dict)
+    obs: str = "graph"
+    max_vertices: int | None = None
+    num_envs: int = 16
+    steps: int = 128            # batched steps per batch (frames per batch = steps * num_envs)
+    epochs: int = 4
+    minibatch: int = 512        # deciding entries per gradient step
+    lr: float = 3e-4
+    critic_lr: float = 1e-3
+    gamma: float = 0.99         # per env step (event)
+    lam: float = 0.95
+    clip: float = 0.2
+    ent_coef: float = 0.01
+    max_grad_norm: float = 1.0
+    reward_scale: float = 100.0
+    hidden: int = 32            # graph actor width (flat actor: 4x)
+    rounds: int = 3
+    critic_hidden: int = 256
+    critic_warmup: int = 0
+    init_model: str | None = None
+    seed: int = 0
+    minutes: float | None = 5.0
+    max_frames: int | None = None
+    checkpoint_minutes: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.obs not in OBS_MODES:
+            raise ValueError(f"obs={self.obs!r}; known: {', '.join(OBS_MODES)}")
+        for name in ("num_envs", "steps", "epochs", "minibatch", "n_robots", "hidden",
+                     "rounds", "critic_hidden"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1 (got {getattr(self, name)!r})")
+        for name in ("lr", "critic_lr", "clip", "reward_scale"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"{name} must be > 0 (got {getattr(self, name)!r})")
+        if not (0 <= self.gamma <= 1 and 0 <= self.lam <= 1):
+            raise ValueError(f"gamma and lam must be in [0, 1] (got {self.gamma}, {self.lam})")
+        if self.minutes is None and self.max_frames is None:
+            raise ValueError("give a budget: minutes and/or max_frames")
+        if self.init_model is not None and self.obs != "graph":
+            raise ValueError("init_model loads a graph model: needs obs='graph'")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+# ---- networks -------------------------------------------------------------------------------
+def _nets(cfg: MappoConfig, obs_space, state_dim: int, n_act: int):
+    import torch
+    from torch import nn
+
+    class GraphActor(nn.Module):
+        """The graph policy's goal scores (``GraphExtractor``'s first V outputs)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            from agents.graph_policy import GraphExtractor
+
+            self.ext = GraphExtractor(obs_space, hidden=cfg.hidden, rounds=cfg.rounds)
+
+        def forward(self, obs: dict) -> torch.Tensor:
+            return self.ext(obs)[..., :self.ext.V]
+
+    class Critic(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            h = cfg.critic_hidden
+            self.net = nn.Sequential(nn.Linear(state_dim, h), nn.Tanh(), nn.Linear(h, h),
+                                     nn.Tanh(), nn.Linear(h, 1))
+
+        def forward(self, state: torch.Tensor) -> torch.Tensor:
+            return self.net(state).squeeze(-1)
+
+    if cfg.obs == "graph":
+        actor = GraphActor()
+    else:
+        d, h = obs_space.shape[0], 4 * cfg.hidden
+        actor = nn.Sequential(nn.Linear(d, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(),
+                              nn.Linear(h, n_act))
+    return actor, Critic()
+
+
+def _env_options(cfg: MappoConfig) -> dict[str, Any]:
+    opts = {"n_robots": cfg.n_robots, **cfg.env_options, "obs_mode": cfg.obs}
+    if cfg.obs == "graph":
+        if cfg.max_vertices is None:
+            from patrol_env.maps import resolve_map
+
+            opts["max_vertices"] = int(resolve_map(cfg.map).n_vertices)
+        else:
+            opts["max_vertices"] = int(cfg.max_vertices)
+    return opts
+
+
+def load_graph_weights(actor, path: str | Path) -> None:
+    """Load the features-extractor weights of a saved graph model (``model.zip`` or its
+    directory) into a graph actor."""
+    import torch
+
+    from agents.policy import model_paths
+
+    zip_path, _ = model_paths(path)
+    import zipfile
+
+    with zipfile.ZipFile(zip_path) as z, z.open("policy.pth") as f:
+        state = torch.load(f, map_location="cpu", weights_only=True)
+    pre = "features_extractor."
+    actor.ext.load_state_dict({k[len(pre):]: v for k, v in state.items() if k.startswith(pre)})
+
+
+# ---- the rollout buffer ---------------------------------------------------------------------
+def _select(obs, b, i, graph: bool):
+    """The observations of robots (b, i) (copies)."""
+    if graph:
+        return {k: obs.get(k)[b, i] for k in ("nodes", "edges", "node_mask", "time")}
+    return obs[b, i]
+
+
+def _cat_obs(parts: list, graph: bool):
+    import torch
+
+    if graph:
+        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+    return torch.cat(parts)
+
+
+def _index_obs(obs, idx, graph: bool):
+    if graph:
+        return {k: v[idx] for k, v in obs.items()}
+    return obs[idx]
+
+
+def _masked_logits(actor, obs, mask):
+    import torch
+
+    if isinstance(obs, dict):
+        obs = {**obs, "node_mask": obs["node_mask"].float()}
+    return torch.where(mask, actor(obs), torch.full_like(mask, _NEG, dtype=torch.float32))
+
+
+def gae(rewards, values, last_value, dones, gamma: float, lam: float):
+    """Advantages and returns, (T, B) tensors; ``dones[t]`` ends the episode after step t
+    (no bootstrap through it)."""
+    import torch
+
+    T = rewards.shape[0]
+    adv = torch.zeros_like(rewards)
+    last = torch.zeros_like(last_value)
+    for t in reversed(range(T)):
+        nxt = last_value if t == T - 1 else values[t + 1]
+        keep = 1.0 - dones[t].float()
+        delta = rewards[t] + gamma * nxt * keep - values[t]
+        last = delta + gamma * lam * keep * last
+        adv[t] = last
+    return adv, adv + values
+
+
+# ---- training -------------------------------------------------------------------------------
+def make_env(cfg: MappoConfig):
+    """The TorchRL env ``cfg`` trains on."""
+    from patrol_env.integrations.torchrl import PatrolTorchRLEnv
+
+    return PatrolTorchRLEnv(cfg.map, cfg.num_envs, episode_metrics=EPISODE_METRICS,
+                            **_env_options(cfg))
+
+
+def build_nets(cfg: MappoConfig, env):
+    """(actor, critic) for ``env`` (a :func:`make_env` env); ``cfg.init_model`` loaded."""
+    from gymnasium import spaces
+
+    space = env.batch.single_observation_space["observation"]  # (N, ...) per episode
+    if cfg.obs == "graph":
+        space = spaces.Dict({k: spaces.Box(-np.inf, np.inf, s.shape[1:], np.float32)
+                             for k, s in space.spaces.items()})
+    else:
+        space = spaces.Box(-np.inf, np.inf, space.shape[1:], np.float32)
+    actor, critic = _nets(cfg, space, env.batch.state_size, env.batch.V)
+    if cfg.init_model is not None:
+        load_graph_weights(actor, cfg.init_model)
+    return actor, critic
+
+
+def train_mappo(cfg: MappoConfig, out_dir: str | Path,
+                log: Callable[[dict], None] | None = None, actor=None,
+                critic=None) -> dict[str, Any]:
+    """Train as ``cfg`` says (``actor`` / ``critic``: networks to continue, default new ones
+    from :func:`build_nets`); write ``mappo_config.json``, ``log.jsonl`` and ``mappo.pt`` (both
+    networks' weights) in ``out_dir`` and return ``{"frames", "seconds", "rows", "actor",
+    "critic", "last_batch"}``; ``last_batch`` holds the final batch's actor entries
+    (``mask``, ``action``, ``logp``, ``step``, ``env``, ``robot``) and ``deciding`` (T, B, N),
+    the robots that were deciding at each step."""
+    import torch
+
+    from patrol_env.integrations.torchrl import GROUP
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(1)
+    graph = cfg.obs == "graph"
+    env = make_env(cfg)
+    B = cfg.num_envs
+    if actor is None or critic is None:
+        a0, c0 = build_nets(cfg, env)
+        actor = a0 if actor is None else actor
+        critic = c0 if critic is None else critic
+    optim = torch.optim.Adam([{"params": actor.parameters(), "lr": cfg.lr},
+                              {"params": critic.parameters(), "lr": cfg.critic_lr}])
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mappo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
+    logf = (out / "log.jsonl").open("w")
+    env.set_seed(cfg.seed)
+    td = env.reset()
+    rho = None
+    frames, batch_no, rows = 0, 0, []
+    t0 = time.perf_counter()
+    next_ckpt = cfg.checkpoint_minutes
+    while True:
+        tb = time.perf_counter()
+        # ---- collect ----
+        obs_parts, mask_parts, act_parts, logp_parts, where_parts = [], [], [], [], []
+        robot_parts, dec_steps = [], []
+        states, rewards, dts, dones = [], [], [], []
+        finished = {k: [] for k in EPISODE_METRICS}
+        with torch.no_grad():
+            for t in range(cfg.steps):
+                r = td.get(GROUP)
+                mask = r.get("action_mask")
+                dec = (r.get("deciding") & r.get("robot_mask"))[..., 0]
+                action = mask.to(torch.uint8).argmax(-1)  # the forced goal (one-hot mask)
+                b, i = dec.nonzero(as_tuple=True)
+                dec_steps.append(dec)
+                if b.numel():
+                    o = _select(r.get("observation"), b, i, graph)
+                    m = mask[b, i]
+                    logits = _masked_logits(actor, o, m)
+                    dist = torch.distributions.Categorical(logits=logits)
+                    a = dist.sample()
+                    action[b, i] = a
+                    obs_parts.append(o)
+                    mask_parts.append(m)
+                    act_parts.append(a)
+                    logp_parts.append(dist.log_prob(a))
+                    where_parts.append(t * B + b)
+                    robot_parts.append(i)
+                states.append(td.get("state"))
+                r.set("action", action)
+                step, td = env.step_and_maybe_reset(td)
+                nxt = step.get("next")
+                rewards.append(nxt.get((GROUP, "reward"))[:, 0, 0])
+                dts.append(nxt.get("elapsed")[:, 0])
+                done = nxt.get("done")[:, 0]
+                dones.append(done)
+                if done.any():
+                    for k in EPISODE_METRICS:
+                        finished[k].extend(nxt.get(("episode", k))[done, 0].tolist())
+        t_collected = time.perf_counter()
+        frames += cfg.steps * B
+        # ---- advantages ----
+        states_t = torch.stack(states)                # (T, B, S)
+        rew = torch.stack(rewards).double()           # (T, B)
+        dt = torch.stack(dts).double()
+        done_t = torch.stack(dones)
+        rate = float(rew.sum() / dt.sum().clamp(min=1e-9))
+        rho = rate if rho is None else 0.5 * rho + 0.5 * rate
+        r_diff = ((rew - rho * dt) * cfg.reward_scale).float()
+        with torch.no_grad():
+            values = critic(states_t)
+            last_value = critic(td.get("state"))
+        adv, ret = gae(r_diff, values, last_value, done_t, cfg.gamma, cfg.lam)
+        obs_a = _cat_obs(obs_parts, graph) if obs_parts else None
+        n_dec = int(sum(len(a) for a in act_parts))
+        actor_on = batch_no >= cfg.critic_warmup and n_dec > 0
+        stats = {"loss_actor": 0.0, "loss_critic": 0.0, "entropy": 0.0, "clip_frac": 0.0}
+        n_updates = 0
+        if n_dec:
+            mask_a, act_a = torch.cat(mask_parts), torch.cat(act_parts)
+            logp_old, where = torch.cat(logp_parts), torch.cat(where_parts)
+            adv_a = adv.reshape(-1)[where]
+            adv_a = (adv_a - adv_a.mean()) / (adv_a.std() + 1e-8) if n_dec > 1 else adv_a
+        flat_states, flat_ret = states_t.reshape(-1, states_t.shape[-1]), ret.reshape(-1)
+        n_c = flat_ret.numel()
+        n_mb = max(1, (n_dec or n_c) // cfg.minibatch)
+        for _ in range(cfg.epochs):
+            perm_c = torch.randperm(n_c).chunk(n_mb)
+            perm_a = torch.randperm(n_dec).chunk(n_mb) if n_dec else [None] * n_mb
+            for ia, ic in zip(perm_a, perm_c):
+                v = critic(flat_states[ic])
+                loss_c = ((v - flat_ret[ic]) ** 2).mean()
+                loss = loss_c
+                if actor_on and ia is not None:
+                    logits = _masked_logits(actor, _index_obs(obs_a, ia, graph), mask_a[ia])
+                    logp_all = torch.log_softmax(logits, -1)
+                    logp = logp_all.gather(-1, act_a[ia, None])[:, 0]
+                    ratio = torch.exp(logp - logp_old[ia])
+                    adv_b = adv_a[ia]
+                    obj = torch.min(ratio * adv_b,
+                                    ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv_b).mean()
+                    ent = -(logp_all.exp() * logp_all).sum(-1).mean()
+                    loss = loss - obj - cfg.ent_coef * ent
+                    stats["loss_actor"] -= obj.item()
+                    stats["entropy"] += ent.item()
+                    stats["clip_frac"] += float(((ratio - 1).abs() > cfg.clip).float().mean())
+                stats["loss_critic"] += loss_c.item()
+                n_updates += 1
+                optim.zero_grad()
+                loss.backward()
+                torch.nn.utils.clip_grad_norm_(actor.parameters(), cfg.max_grad_norm)
+                torch.nn.utils.clip_grad_norm_(critic.parameters(), cfg.max_grad_norm)
+                optim.step()
+        batch_no += 1
+        seconds = time.perf_counter() - t0
+        row = {"batch": batch_no, "frames": frames, "seconds": round(seconds, 2),
+               "frames_per_s": round(frames / seconds, 1),
+               "collect_s": round(t_collected - tb, 3),
+               "update_s": round(time.perf_counter() - t_collected, 3),
+               "decisions": n_dec, "reward_rate": rho, "actor_trained": bool(actor_on),
+               **{k: round(v / max(n_updates, 1), 5) for k, v in stats.items()},
+               "episodes": len(finished[EPISODE_METRICS[0]]),
+               **{k: (round(float(np.mean(v)), 3) if v else None)
+                  for k, v in finished.items()}}
+        rows.append(row)
+        logf.write(json.dumps(row) + "\n")
+        logf.flush()
+        if log is not None:
+            log(row)
+        if next_ckpt is not None and seconds >= next_ckpt * 60.0:
+            torch.save(actor.state_dict(), out / f"actor_{int(seconds)}s.pt")
+            next_ckpt += cfg.checkpoint_minutes
+        if (cfg.minutes is not None and seconds >= cfg.minutes * 60.0) or \
+                (cfg.max_frames is not None and frames >= cfg.max_frames):
+            break
+    logf.close()
+    env.close()
+    last = {"deciding": torch.stack(dec_steps)}
+    if n_dec:
+        last.update(mask=mask_a, action=act_a, logp=logp_old, step=where // B, env=where % B,
+                    robot=torch.cat(robot_parts))
+    torch.save({"actor": actor.state_dict(), "critic": critic.state_dict()}, out / "mappo.pt")
+    return {"frames": frames, "seconds": rows[-1]["seconds"], "rows": rows, "actor": actor,
+            "critic": critic, "last_batch": last}
+
+
+# ---- saving as a policy ---------------------------------------------------------------------
+def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None = None) -> Path:
+    """Write ``actor`` as a MaskablePPO ``model.zip`` (graph: ``GraphPolicy`` with the actor's
+    extractor weights; flat: ``MlpPolicy`` whose policy net and action head are the actor's
+    layers) and ``env_config.json`` (the env config, view defaults, ``mappo`` = ``cfg``), so
+    ``agents.load_policy("ppo", out_dir)`` acts with it.  Returns the zip path."""
+    import torch
+    from sb3_contrib import MaskablePPO
+
+    from agents.decision_env import PatrolDecisionEnv
+    from agents.graph_policy import GraphPolicy
+    from agents.policy import META_FILE, MODEL_FILE
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    env = PatrolDecisionEnv(cfg.map, **_env_options(cfg))
+    if cfg.obs == "graph":
+        kw = {"features_extractor_kwargs": {"hidden": cfg.hidden, "rounds": cfg.rounds}}
+        model = MaskablePPO(GraphPolicy, env, policy_kwargs=kw, device="cpu", seed=cfg.seed)
+        model.policy.features_extractor.load_state_dict(actor.ext.state_dict())
+    else:
+        h = 4 * cfg.hidden
+        kw = {"net_arch": {"pi": [h, h], "vf": [h, h]}, "activation_fn": torch.nn.Tanh}
+        model = MaskablePPO("MlpPolicy", env, policy_kwargs=kw, device="cpu", seed=cfg.seed)
+        pol = model.policy
+        with torch.no_grad():
+            for dst, src in ((pol.mlp_extractor.policy_net[0], actor[0]),
+                             (pol.mlp_extractor.policy_net[2], actor[2]),
+                             (pol.action_net, actor[4])):
+                dst.weight.copy_(src.weight)
+                dst.bias.copy_(src.bias)
+    model.save(str(out / MODEL_FILE))
+    meta = {"algorithm": "MAPPO", "policy": cfg.obs, "patrol_config": env.config.to_dict(),
+            "view": {"robot_id": False}, "mappo": cfg.to_dict(), **(extra or {})}
+    (out / META_FILE).write_text(json.dumps(meta, indent=2, default=str))
+    env.close()
+    return out / MODEL_FILE
+
+
+# ---- command line ---------------------------------------------------------------------------
+REFERENCE_OPTIONS = ("fidelity", "start_vertices", "anomalies", "duration", "noise")
+
+
+def parser():
+    import argparse
+
+    d = MappoConfig()
+    p = argparse.ArgumentParser(prog="python -m agents.mappo",
+                                description="MAPPO on the batched TorchRL env "
+                                            "(docs/agents.md, 'MAPPO on the batched TorchRL env')")
+    p.add_argument("--map", default=d.map)
+    p.add_argument("--robots", type=int, default=d.n_robots)
+    p.add_argument("--obs", choices=OBS_MODES, default=d.obs)
+    p.add_argument("--max-vertices", type=int, default=None)
+    p.add_argument("--fidelity", default=None)
+    p.add_argument("--start-vertices", type=int, nargs="+", default=None)
+    p.add_argument("--anomalies", type=int, nargs="+", default=None)
+    p.add_argument("--duration", type=float, default=None, help="episode length (s)")
+    p.add_argument("--noise", type=float, default=None)
+    p.add_argument("--envs", type=int, default=d.num_envs, help="episodes stepped together")
+    p.add_argument("--steps", type=int, default=d.steps, help="batched steps per batch")
+    p.add_argument("--epochs", type=int, default=d.epochs)
+    p.add_argument("--minibatch", type=int, default=d.minibatch)
+    p.add_argument("--lr", type=float, default=d.lr)
+    p.add_argument("--critic-lr", type=float, default=d.critic_lr)
+    p.add_argument("--gamma", type=float, default=d.gamma)
+    p.add_argument("--lam", type=float, default=d.lam)
+    p.add_argument("--ent-coef", type=float, default=d.ent_coef)
+    p.add_argument("--hidden", type=int, default=d.hidden)
+    p.add_argument("--critic-warmup", type=int, default=d.critic_warmup,
+                   help="first batches that train the critic only")
+    p.add_argument("--init-model", default=None, help="a saved graph model to start the actor")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--minutes", type=float, default=d.minutes, help="wall-time budget")
+    p.add_argument("--max-frames", type=int, default=None)
+    p.add_argument("--checkpoint-minutes", type=float, default=None)
+    p.add_argument("--out", default="runs/mappo")
+    return p
+
+
+def config_from_args(a) -> MappoConfig:
+    opts = {}
+    for name in REFERENCE_OPTIONS:
+        v = getattr(a, name)
+        if v is not None:
+            opts[name] = tuple(v) if isinstance(v, list) else v
+    return MappoConfig(map=a.map, n_robots=a.robots, env_options=opts, obs=a.obs,
+                       max_vertices=a.max_vertices, num_envs=a.envs, steps=a.steps,
+                       epochs=a.epochs, minibatch=a.minibatch, lr=a.lr, critic_lr=a.critic_lr,
+                       gamma=a.gamma, lam=a.lam, ent_coef=a.ent_coef, hidden=a.hidden,
+                       critic_warmup=a.critic_warmup, init_model=a.init_model, seed=a.seed,
+                       minutes=a.minutes, max_frames=a.max_frames,
+                       checkpoint_minutes=a.checkpoint_minutes)
+
+
+def main(argv=None) -> dict[str, Any]:
+    a = parser().parse_args(argv)
+    cfg = config_from_args(a)
+    res = train_mappo(cfg, a.out, log=lambda row: print(json.dumps(row), flush=True))
+    save_model(cfg, res["actor"], a.out, extra={"frames": res["frames"],
+                                                "wall_time": res["seconds"]})
+    return res
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,128 @@
+"""MAPPO on the batched TorchRL env (agents/mappo.py): learning mechanics on a small map."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import multiprocessing
+
+import numpy as np
+import pytest
+
+import patrol_env
+
+if importlib.util.find_spec("torchrl") is None or importlib.util.find_spec("sb3_contrib") is None:
+    pytest.skip("torchrl / sb3-contrib not installed (pip install 'patrol_env[marl,rl]')",
+                allow_module_level=True)
+
+
+@pytest.fixture
+def mappo():
+    """agents.mappo with torchrl imported; torchrl sets multiprocessing's start method to
+    "spawn" (torchrl/__init__.py), restored after."""
+    before = multiprocessing.get_start_method(allow_none=True)
+    import patrol_env.integrations.torchrl  # noqa: F401
+    from agents import mappo as mod
+
+    yield mod
+    multiprocessing.set_start_method(before, force=True)
+
+
+def small(mod, obs, **kw):
+    base = dict(map="ring", n_robots=3, env_options={"duration": 120.0}, obs=obs, num_envs=2,
+                steps=48, epochs=2, minibatch=16, hidden=8, rounds=1, critic_hidden=16,
+                minutes=None, max_frames=3 * 2 * 48, seed=1)
+    base.update(kw)
+    return mod.MappoConfig(**base)
+
+
+def params(net):
+    return {k: v.detach().clone() for k, v in net.state_dict().items()}
+
+
+def test_gae_by_hand(mappo):
+    import torch
+
+    rew = torch.tensor([[1.0], [2.0], [3.0]])
+    val = torch.full((3, 1), 0.5)
+    done = torch.tensor([[False], [True], [False]])
+    adv, ret = mappo.gae(rew, val, torch.tensor([1.0]), done, gamma=0.9, lam=0.5)
+    # t=2: 3 + 0.9*1.0 - 0.5 = 3.4; t=1 ends its episode: 2 - 0.5 = 1.5;
+    # t=0: (1 + 0.9*0.5 - 0.5) + 0.9*0.5*1.5 = 1.625
+    assert adv[:, 0].tolist() == pytest.approx([1.625, 1.5, 3.4])
+    assert ret[:, 0].tolist() == pytest.approx([2.125, 2.0, 3.9])
+
+
+@pytest.mark.parametrize("obs", ["graph", "flat"])
+def test_training_mechanics(mappo, tmp_path, obs):
+    import torch
+
+    cfg = small(mappo, obs)
+    env = mappo.make_env(cfg)
+    torch.manual_seed(0)
+    actor, critic = mappo.build_nets(cfg, env)
+    env.close()
+    a0, c0 = params(actor), params(critic)
+    res = mappo.train_mappo(cfg, tmp_path, actor=actor, critic=critic)
+    assert res["frames"] == cfg.max_frames and len(res["rows"]) == 3
+    for row in res["rows"]:
+        assert math.isfinite(row["loss_actor"]) and math.isfinite(row["loss_critic"])
+        assert math.isfinite(row["entropy"]) and row["actor_trained"]
+    assert any(not torch.equal(a0[k], v) for k, v in actor.state_dict().items())
+    assert any(not torch.equal(c0[k], v) for k, v in critic.state_dict().items())
+    last = res["last_batch"]
+    # every sampled goal was allowed by its mask (the env would also reject it)
+    assert last["mask"][torch.arange(len(last["action"])), last["action"]].all()
+    # the actor's entries are exactly the deciding robots of each step, no others
+    dec = last["deciding"]
+    assert dec.shape == (cfg.steps, cfg.num_envs, cfg.n_robots)
+    entries = set(zip(last["step"].tolist(), last["env"].tolist(), last["robot"].tolist()))
+    assert entries == set(map(tuple, dec.nonzero().tolist()))
+    assert len(entries) == len(last["action"])
+    assert 0 < dec.sum() < dec.numel()  # some robots were not deciding at some steps
+    assert all((tmp_path / f).is_file() for f in ("log.jsonl", "mappo.pt", "mappo_config.json"))
+
+
+def test_critic_warmup_leaves_the_actor_alone(mappo, tmp_path):
+    import torch
+
+    cfg = small(mappo, "graph", critic_warmup=3)
+    env = mappo.make_env(cfg)
+    actor, critic = mappo.build_nets(cfg, env)
+    env.close()
+    a0, c0 = params(actor), params(critic)
+    res = mappo.train_mappo(cfg, tmp_path, actor=actor, critic=critic)
+    assert not any(r["actor_trained"] for r in res["rows"])
+    assert all(torch.equal(a0[k], v) for k, v in actor.state_dict().items())
+    assert any(not torch.equal(c0[k], v) for k, v in critic.state_dict().items())
+
+
+@pytest.mark.parametrize("obs", ["graph", "flat"])
+def test_saved_model_is_the_actor(mappo, tmp_path, obs):
+    """save_model gives a model.zip that agents.load_policy runs: its action probabilities are
+    the actor's masked softmax, and an episode with it keeps every goal valid."""
+    import torch
+
+    import agents
+
+    cfg = small(mappo, obs, max_frames=2 * 48)
+    res = mappo.train_mappo(cfg, tmp_path)
+    mappo.save_model(cfg, res["actor"], tmp_path)
+    policy = agents.load_policy("ppo", tmp_path, name="MAPPO")
+    env = patrol_env.make("ring", n_robots=3, duration=120.0, obs_mode=obs,
+                          **({"max_vertices": 20} if obs == "graph" else {}))
+    obs_d, _ = env.reset(seed=3)
+    o = obs_d["robot_0"]
+    mask = np.asarray(o["action_mask"], dtype=bool)
+    p = policy.action_probabilities(o["observation"], mask)
+    if obs == "graph":
+        t = {k: torch.as_tensor(np.asarray(v, dtype=np.float32))[None]
+             for k, v in o["observation"].items()}
+    else:
+        t = torch.as_tensor(np.asarray(o["observation"], dtype=np.float32))[None]
+    with torch.no_grad():
+        q = torch.softmax(mappo._masked_logits(res["actor"], t, torch.as_tensor(mask)[None]),
+                          -1)[0].numpy()
+    assert np.allclose(p, q, atol=1e-5)
+    assert p[~mask].max(initial=0.0) < 1e-6
+    patrol_env.rollout(env, policy, seed=3)  # invalid_action="raise": a masked goal raises
