@@ -2,22 +2,24 @@
 reading the state.
 
     python examples/mappo_torchrl.py [--map office] [--robots 4] [--envs 16] [--minutes 3]
-                                     [--backend native|pettingzoo] [--out DIR]
+                                     [--obs flat|graph] [--backend native|pettingzoo] [--out DIR]
 
 Two ways to give TorchRL the env:
 
 ``--backend native`` (default)
     :class:`patrol_env.integrations.torchrl.PatrolTorchRLEnv`: ``--envs`` episodes stepped
-    together by the batched env (:func:`patrol_env.make_batch`), TensorDicts of batch size
-    ``[envs]``; the robots form the group ``"robot"`` with ``action_mask``, ``deciding`` and
-    per-robot ``done``; ``state`` and ``time`` at the root.
+    together by the batched env (:func:`patrol_env.make_batch`), trained by
+    :func:`agents.mappo.train_mappo` (the reusable trainer: the actor runs on the deciding
+    robots only, one critic value per episode and step; ``python -m agents.mappo --help`` has
+    all its options, e.g. the graph actor and a warm start).  The model is saved as
+    ``OUT/model.zip`` + ``env_config.json``, which ``patrol-env evaluate OUT`` reads.
 ``--backend pettingzoo``
     TorchRL's ``PettingZooWrapper(..., use_mask=True, return_state=True)`` over one parallel
     env (:func:`patrol_env.make`), with only two info scalars kept (``time`` and
     ``time_avg_idleness``; the wrapper otherwise converts all ~40 to tensors every step).
     The same training, about an order of magnitude slower to collect (``docs/performance.md``).
 
-Each robot's action is drawn from a ``MaskedCategorical`` over its ``action_mask`` (a robot
+The pettingzoo backend's loop (below) is TorchRL's own recipe; each robot's action is drawn from a ``MaskedCategorical`` over its ``action_mask`` (a robot
 that is not deciding has the one-hot mask of its current goal, so its action is forced and its
 log-probability is 0).  The actor (shared parameters) reads the robot's flat observation; the
 critic reads the global ``state`` (every vertex's true idleness, every robot's position, goal
@@ -177,6 +179,8 @@ def parser() -> argparse.ArgumentParser:
                    help="the batched TorchRL env (default) or PettingZooWrapper over one "
                         "parallel env")
     p.add_argument("--envs", type=int, default=16, help="episodes stepped together (native)")
+    p.add_argument("--obs", choices=("flat", "graph"), default="flat",
+                   help="native: the actor's observation (flat MLP or the graph policy)")
     p.add_argument("--duration", type=float, default=1200.0, help="episode length (s)")
     p.add_argument("--minutes", type=float, default=3.0, help="wall-time budget")
     p.add_argument("--max-frames", type=int, default=None, help="frame budget (optional)")
@@ -197,8 +201,39 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def train_native(args) -> dict:
+    """The native backend: :func:`agents.mappo.train_mappo`, then the saved model's greedy
+    summaries on the evaluation seeds (``agents.load_policy``, the baselines' metrics)."""
+    import agents
+    import patrol_env
+    from agents import mappo
+
+    cfg = mappo.MappoConfig(
+        map=args.map, n_robots=args.robots, env_options={"duration": args.duration},
+        obs=args.obs, num_envs=args.envs, steps=max(1, args.frames // args.envs),
+        epochs=args.epochs, minibatch=args.minibatch, lr=args.lr, gamma=args.gamma,
+        hidden=max(1, args.hidden // 4) if args.obs == "flat" else 32, seed=args.seed,
+        minutes=args.minutes, max_frames=args.max_frames)
+    res = mappo.train_mappo(cfg, args.out, log=lambda row: print(json.dumps(row), flush=True))
+    mappo.save_model(cfg, res["actor"], args.out)
+    policy = agents.load_policy("ppo", args.out, name="MAPPO")
+    env = patrol_env.make(args.map, **mappo._env_options(cfg))
+    keys = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
+            "vertices_not_revisited", "f_score")
+    greedy = []
+    for seed in args.eval_seeds:
+        s = patrol_env.rollout(env, policy, seed=seed)
+        greedy.append({k: s[k] for k in keys})
+    summary = {"greedy": greedy}
+    (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
+    return {"frames": res["frames"], "seconds": res["seconds"], "rows": res["rows"],
+            "summary": summary}
+
+
 def train(args) -> dict:
     """Train as ``args`` say; returns {"frames", "seconds", "rows", "summary"}."""
+    if args.backend == "native":
+        return train_native(args)
     import torch
     from torchrl.collectors import Collector
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
