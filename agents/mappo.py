@@ -445,6 +445,95 @@ def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None 
     return out / MODEL_FILE
 
 
+# ---- evaluation -----------------------------------------------------------------------------
+def evaluate_actor(actor, map: Any, seeds, obs: str = "graph", **options: Any) -> list[dict]:
+    """``env.summary()`` of one greedy episode per seed, the episodes stepped in lockstep so
+    that the actor runs once per round on all of them (``options``: PatrolConfig fields, with
+    the actor's ``obs_mode`` / ``max_vertices``).  Acts exactly as ``agents.load_policy`` of the
+    model :func:`save_model` writes (``LearnedPolicy``, deterministic): the robots deciding at
+    an instant are served in id order, each seeing the goals chosen before it at that instant
+    in its intention counts, and take the most probable valid goal."""
+    import torch
+
+    import patrol_env
+    from agents.decision_env import patch_intentions
+    from baselines.base import keep_going
+    from patrol_env.graph_obs import patch_graph_intentions
+
+    graph = obs == "graph"
+    envs = [patrol_env.make(map, **options) for _ in seeds]
+    m = envs[0].unwrapped.n_vertices
+    cur = [env.reset(seed=int(s)) for env, s in zip(envs, seeds)]
+    out: list[dict | None] = [None] * len(envs)
+    live = list(range(len(envs)))
+    torch.set_num_threads(1)
+    while live:
+        todo = {}
+        for e in live:
+            acts, dec = keep_going(cur[e][1])
+            todo[e] = (acts, list(dec), [])
+        while any(d for _, d, _ in todo.values()):
+            rows = []
+            for e, (_acts, dec, moves) in todo.items():
+                if not dec:
+                    continue
+                i = dec.pop(0)
+                o = cur[e][0][f"robot_{i}"]
+                if graph:
+                    vec = {k: np.array(v, dtype=np.float32) for k, v in o["observation"].items()}
+                    patch_graph_intentions(vec, moves, i)
+                else:
+                    vec = np.array(o["observation"], dtype=np.float32)
+                    patch_intentions(vec, m, moves, i)
+                rows.append((e, i, vec, np.asarray(o["action_mask"], dtype=bool)))
+            if graph:
+                x = {k: torch.from_numpy(np.stack([r[2][k] for r in rows])) for k in rows[0][2]}
+            else:
+                x = torch.from_numpy(np.stack([r[2] for r in rows]))
+            mask = torch.from_numpy(np.stack([r[3] for r in rows]))
+            with torch.no_grad():
+                goals = _masked_logits(actor, x, mask).argmax(-1).tolist()
+            for (e, i, _, _), g in zip(rows, goals):
+                acts, _, moves = todo[e]
+                agent = f"robot_{i}"
+                moves.append((i, int(cur[e][1][agent]["vertex"]), g))
+                acts[agent] = g
+        for e in list(live):
+            o, _, _, _, infos = envs[e].step(todo[e][0])
+            cur[e] = (o, infos)
+            if not envs[e].agents:
+                out[e] = envs[e].summary()
+                live.remove(e)
+    return out
+
+
+def actor_from_model(path: str | Path, obs: str = "graph"):
+    """The greedy actor of a saved model (a MAPPO run's ``mappo.pt`` directory, or any saved
+    graph MaskablePPO model: its extractor's goal scores)."""
+    import torch
+
+    p = Path(path)
+    meta = json.loads((p / "env_config.json").read_text())
+    if "mappo" in meta and (p / "mappo.pt").is_file():
+        cfg = MappoConfig(**{**meta["mappo"], "env_options": meta["mappo"]["env_options"]})
+        env = make_env(dataclasses.replace(cfg, num_envs=1, init_model=None))
+        actor, _ = build_nets(dataclasses.replace(cfg, init_model=None), env)
+        env.close()
+        actor.load_state_dict(torch.load(p / "mappo.pt", weights_only=True)["actor"])
+        return actor
+    if obs != "graph":
+        raise ValueError("actor_from_model reads graph MaskablePPO models or MAPPO runs")
+    ext = meta["ppo"].get("policy_kwargs", {}).get("features_extractor_kwargs", {})
+    pc = meta["patrol_config"]
+    cfg = MappoConfig(map=pc["map"], n_robots=pc["n_robots"], obs="graph",
+                      max_vertices=pc["max_vertices"], hidden=ext.get("hidden", 32),
+                      rounds=ext.get("rounds", 3), minutes=1.0, init_model=str(p))
+    env = make_env(dataclasses.replace(cfg, num_envs=1))
+    actor, _ = build_nets(cfg, env)
+    env.close()
+    return actor
+
+
 # ---- command line ---------------------------------------------------------------------------
 REFERENCE_OPTIONS = ("fidelity", "start_vertices", "anomalies", "duration", "noise")
 

@@ -125,4 +125,11 @@ def test_saved_model_is_the_actor(mappo, tmp_path, obs):
                           -1)[0].numpy()
     assert np.allclose(p, q, atol=1e-5)
     assert p[~mask].max(initial=0.0) < 1e-6
-    patrol_env.rollout(env, policy, seed=3)  # invalid_action="raise": a masked goal raises
+    opts = {"n_robots": 3, "duration": 120.0, "obs_mode": obs,
+            **({"max_vertices": 20} if obs == "graph" else {})}
+    # invalid_action="raise": a masked goal would raise
+    ref = [patrol_env.rollout(env, policy, seed=s) for s in (3, 4)]
+    fast = mappo.evaluate_actor(res["actor"], "ring", [3, 4], obs=obs, **opts)
+    for a, b in zip(ref, fast):
+        for k in ("time_avg_idleness", "avg_idleness", "worst_idleness", "f_score"):
+            assert a[k] == b[k] or (math.isnan(a[k]) and math.isnan(b[k]))
