@@ -508,18 +508,24 @@ def evaluate_actor(actor, map: Any, seeds, obs: str = "graph", **options: Any) -
 
 
 def actor_from_model(path: str | Path, obs: str = "graph"):
-    """The greedy actor of a saved model (a MAPPO run's ``mappo.pt`` directory, or any saved
-    graph MaskablePPO model: its extractor's goal scores)."""
+    """The actor of a saved model: a MAPPO run's directory (``mappo.pt``, or for a graph actor
+    the ``model.zip`` alone) or any saved graph MaskablePPO model (its extractor's goal
+    scores)."""
     import torch
 
     p = Path(path)
     meta = json.loads((p / "env_config.json").read_text())
-    if "mappo" in meta and (p / "mappo.pt").is_file():
-        cfg = MappoConfig(**{**meta["mappo"], "env_options": meta["mappo"]["env_options"]})
-        env = make_env(dataclasses.replace(cfg, num_envs=1, init_model=None))
-        actor, _ = build_nets(dataclasses.replace(cfg, init_model=None), env)
+    if "mappo" in meta:  # a MAPPO run: its actor (mappo.pt, else the graph model.zip)
+        cfg = MappoConfig(**{**meta["mappo"], "num_envs": 1, "init_model": None})
+        env = make_env(cfg)
+        actor, _ = build_nets(cfg, env)
         env.close()
-        actor.load_state_dict(torch.load(p / "mappo.pt", weights_only=True)["actor"])
+        if (p / "mappo.pt").is_file():
+            actor.load_state_dict(torch.load(p / "mappo.pt", weights_only=True)["actor"])
+        elif cfg.obs == "graph":
+            load_graph_weights(actor, p)
+        else:
+            raise FileNotFoundError(f"{p}: a flat MAPPO actor is read from mappo.pt")
         return actor
     if obs != "graph":
         raise ValueError("actor_from_model reads graph MaskablePPO models or MAPPO runs")

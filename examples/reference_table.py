@@ -9,7 +9,8 @@ Every algorithm runs the reference preset (``patrol_env.study.spec.REFERENCE``: 
 "ros"``, 8 robots, starts 30 0 12 22 33 4 26 6, anomaly at 30, 3600 s) on each seed at noise
 0 (time-averaged, average and worst idleness, vertices not revisited) and at ``--f-noise``
 (F-score).  A model runs with the fields it needs (``obs_mode``, ``max_vertices``; its
-``LearnedPolicy.env_options``), greedy.  Prints a markdown table, mean (std) over the seeds,
+``LearnedPolicy.env_options``), greedy, through ``agents.mappo.evaluate_actor`` (all seeds
+in lockstep; the same actions as ``agents.load_policy``, tested in ``tests/test_mappo.py``).  Prints a markdown table, mean (std) over the seeds,
 ranked by time-averaged idleness, and writes every summary to ``--out``.
 """
 
@@ -33,14 +34,18 @@ def episodes(job):
 
     name, path, map_, seeds, noise = job
     cfg = dict(REFERENCE, noise=noise)
+    keep = (*IDLE, "f_score")
     if path is None:
         policy = baselines.make(name)
-    else:
-        policy = agents.load_policy("ppo", path, name=name)
-        cfg.update(policy.env_options)
-    env = patrol_env.make(map_, **cfg)
-    keep = (*IDLE, "f_score")
-    return [{k: patrol_env.rollout(env, policy, seed=s)[k] for k in keep} for s in seeds]
+        env = patrol_env.make(map_, **cfg, action_mode=policy.action_mode)
+        return [{k: patrol_env.rollout(env, policy, seed=s)[k] for k in keep} for s in seeds]
+    from agents.mappo import actor_from_model, evaluate_actor
+
+    opts = agents.load_policy("ppo", path, name=name).env_options
+    obs = opts.get("obs_mode", "flat")
+    actor = actor_from_model(path, obs=obs)
+    out = evaluate_actor(actor, map_, seeds, obs=obs, **cfg, **opts)
+    return [{k: s[k] for k in keep} for s in out]
 
 
 def fmt(values, digits=4):
@@ -67,11 +72,13 @@ def main() -> None:
     if not a.no_baselines:
         algs += [(b, None) for b in CLASSIC]
     jobs = [(n, p, a.map, seeds, noise) for n, p in algs for noise in (0.0, a.f_noise)]
-    with ProcessPoolExecutor(a.workers) as pool:
-        done = list(pool.map(episodes, jobs))
     res = {}
-    for (n, _p, _m, _s, noise), rows in zip(jobs, done):
-        res.setdefault(n, {})["noise_0" if noise == 0.0 else "noise_f"] = rows
+    with ProcessPoolExecutor(a.workers) as pool:
+        for (n, _p, _m, _s, noise), rows in zip(jobs, pool.map(episodes, jobs)):
+            res.setdefault(n, {})["noise_0" if noise == 0.0 else "noise_f"] = rows
+            if a.out:  # as they come
+                Path(a.out).write_text(json.dumps({"seeds": seeds, "f_noise": a.f_noise,
+                                                   "results": res}, indent=1))
     order = sorted(res, key=lambda n: statistics.fmean(r["time_avg_idleness"]
                                                        for r in res[n]["noise_0"]))
     print(f"seeds {a.seeds}; F at noise {a.f_noise}")
@@ -84,9 +91,6 @@ def main() -> None:
         nr = statistics.fmean(r["vertices_not_revisited"] for r in r0)
         print(f"| {k} | {n} | " + " | ".join(cols) + f" | {nr:g} | "
               + fmt([r["f_score"] for r in rf]) + " |")
-    if a.out:
-        Path(a.out).write_text(json.dumps({"seeds": seeds, "f_noise": a.f_noise,
-                                           "results": res}, indent=1))
 
 
 if __name__ == "__main__":
