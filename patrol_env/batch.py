@@ -47,8 +47,8 @@ episodes when the first of them is read, once per step; read them before the nex
 Autoreset
 ---------
 ``autoreset_mode="same_step"`` (default; Gymnasium's ``AutoresetMode.SAME_STEP``): an episode
-that ends in a step is reset within that step; the returned ``obs`` row is the new episode's
-first observation, and ``info["final_obs"]`` (the same dict layout, rows valid where
+that ends in a step is reset within that step; the returned ``obs`` and ``info`` rows are the
+new episode's first (its ``rewards`` row and ``truncated`` are the finished episode's), and ``info["final_obs"]`` (the same dict layout, rows valid where
 ``info["_final_obs"]``) and ``info["final_info"]`` (team metrics by name, (B,) arrays, NaN
 elsewhere; mask ``info["_final_info"]``) keep the finished episodes' last observation and final
 metrics.  ``autoreset_mode="disabled"``: finished episodes stay finished (their rows are frozen,
@@ -62,8 +62,8 @@ Episode j (0, 1, ... counted per env since that reset) of env k uses
 reset with ``seed=int(ss[0])`` (:meth:`PatrolBatchEnv.episode_seed`), and with ``maps=[...]``
 its map entry is drawn by ``numpy.random.default_rng(int(ss[1]))`` (uniformly over the list, or
 ``maps(rng)`` for a callable).  ``maps`` entries are a map or ``(map, n_robots)``, as in the
-decision view; a callable needs ``max_robots`` and (flat mode) ``max_vertices`` so the padding
-is known in advance.
+decision view; a callable needs ``max_robots`` and ``max_vertices`` so the padding is known in
+advance.
 
 Cost
 ----
@@ -86,6 +86,8 @@ from patrol_env.env import ActionError, PatrolEnv, info_scalars, make
 from patrol_env.state import robot_edge
 
 AUTORESET_MODES = ("same_step", "disabled")
+#: the simulator's per-map route caches (path, bounding box, turn and leg-shape tables)
+_ROUTE_CACHES = ("_paths", "_boxes", "_turns", "_shapes")
 
 
 class StaleInfoError(RuntimeError):
@@ -243,8 +245,23 @@ class PatrolBatchEnv(VectorEnv):
                                  f"{env.n_vertices} vertices, more than the padding "
                                  f"({self.N} robots, {self.V} vertices)")
             slot = _Slot(env, self.V, key)
+            self._share_caches(slot, key)
             self._cache[k][key] = slot
         return slot
+
+    def _share_caches(self, slot: _Slot, key: Any) -> None:
+        """Let the positions serving one map entry share the simulator's route caches (pure
+        functions of the graph and config, filled on first use), so that B episodes warm
+        them once instead of B times."""
+        for cache in self._cache:
+            other = cache.get(key)
+            if other is not None:
+                for name in _ROUTE_CACHES:
+                    shared = getattr(other.sim, name, None)
+                    if isinstance(shared, dict) and isinstance(getattr(slot.sim, name, None),
+                                                               dict):
+                        setattr(slot.sim, name, shared)
+                return
 
     def _single_space(self) -> spaces.Dict:
         N, V = self.N, self.V
