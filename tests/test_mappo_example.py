@@ -38,6 +38,10 @@ def test_trains_briefly_and_evaluates(example, backend, tmp_path):
     assert result["frames"] >= 512 and len(result["rows"]) >= 2
     assert all(r["decisions"] > 0 for r in result["rows"])
     assert (tmp_path / "log.jsonl").exists() and (tmp_path / "summary.json").exists()
+    if backend == "native":  # agents.mappo (its mechanics: tests/test_mappo.py); saved model
+        (s,) = result["summary"]["greedy"]
+        assert s["time_avg_idleness"] > 0 and (tmp_path / "model.zip").exists()
+        return
     for mode in ("greedy", "sampled"):  # the trained policy runs the parallel env to its end
         (s,) = result["summary"][mode]
         assert s["time_avg_idleness"] > 0
