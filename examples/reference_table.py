@@ -1,7 +1,6 @@
 """The decision-view table at the reference settings: saved models beside the ten classics.
 
-    M=../shared/maps/patrolling_sim
-    python examples/reference_table.py $M/cumberland.graph --seeds 0-19 \\
+    python examples/reference_table.py cumberland --seeds 0-19 \\
         --models MAPPO=examples/models/mappo_cumberland \\
                  graph_ft=examples/models/graph_cumberland_ft --out runs/reference_table.json
 
