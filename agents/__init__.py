@@ -28,5 +28,11 @@ from patrol_env.registration import register_envs
 register_envs()  # also done by ``import patrol_env``
 
 
-__all__ = ["ATTRIBUTIONS", "ENV_ID", "ExperimentalReward", "LearnedPolicy", "PatrolDecisionEnv",
-           "load_policy"]
+__all__ = [
+    "ATTRIBUTIONS",
+    "ENV_ID",
+    "ExperimentalReward",
+    "LearnedPolicy",
+    "PatrolDecisionEnv",
+    "load_policy",
+]

@@ -22,8 +22,15 @@ from patrol_env.config import FIDELITY_PRESETS
 
 def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     opts: dict[str, Any] = {}
-    for key in ("duration", "reward", "reward_f_weight", "reward_consensus_bonus",
-                "idleness_scale", "action_mode", "fidelity"):
+    for key in (
+        "duration",
+        "reward",
+        "reward_f_weight",
+        "reward_consensus_bonus",
+        "idleness_scale",
+        "action_mode",
+        "fidelity",
+    ):
         v = getattr(args, key, None)
         if v is not None:
             opts[key] = v
@@ -49,8 +56,9 @@ def _start_vertices(values: list[str] | None) -> Any:
     try:
         return tuple(int(v) for v in values)
     except ValueError:
-        raise SystemExit(f"--start-vertices {' '.join(values)}: give 'default', 'random' or "
-                         f"vertex ids") from None
+        raise SystemExit(
+            f"--start-vertices {' '.join(values)}: give 'default', 'random' or vertex ids"
+        ) from None
 
 
 def _maps(values: list[str] | None) -> list[tuple[str, int]] | None:
@@ -86,22 +94,40 @@ def train_config(args: argparse.Namespace):
     maps = _maps(args.maps)
     if maps is not None:
         maps = tuple((m, k if k is not None else args.robots) for m, k in maps)
-    experimental = {k: v for k, v in (("sq_weight", args.reward_sq_weight),
-                                      ("visit_bonus", args.reward_visit_bonus),
-                                      ("interval_form", args.reward_interval_form),
-                                      ("interval_target", args.interval_target),
-                                      ("interval_step", args.interval_step))
-                    if v is not None}
+    experimental = {
+        k: v
+        for k, v in (
+            ("sq_weight", args.reward_sq_weight),
+            ("visit_bonus", args.reward_visit_bonus),
+            ("interval_form", args.reward_interval_form),
+            ("interval_target", args.interval_target),
+            ("interval_step", args.interval_step),
+        )
+        if v is not None
+    }
     return TrainConfig(
-        map=args.map, n_robots=args.robots, noise=args.noise, env_options=_env_options(args),
-        attribution=args.attribution, time_gamma=args.time_gamma, robot_id=args.robot_id,
+        map=args.map,
+        n_robots=args.robots,
+        noise=args.noise,
+        env_options=_env_options(args),
+        attribution=args.attribution,
+        time_gamma=args.time_gamma,
+        robot_id=args.robot_id,
         average_reward=not args.no_average_reward,
-        reward_interval_weight=args.reward_interval_weight, experimental=experimental,
-        policy=args.policy, maps=maps, max_vertices=args.max_vertices, init_model=args.init_model,
+        reward_interval_weight=args.reward_interval_weight,
+        experimental=experimental,
+        policy=args.policy,
+        maps=maps,
+        max_vertices=args.max_vertices,
+        init_model=args.init_model,
         timesteps=args.timesteps,
-        max_seconds=args.max_minutes * 60.0 if args.max_minutes else None, seed=args.seed,
-        n_envs=args.n_envs, vec_env=args.vec_env, checkpoint_every=args.checkpoint_every,
-        metric=args.metric)
+        max_seconds=args.max_minutes * 60.0 if args.max_minutes else None,
+        seed=args.seed,
+        n_envs=args.n_envs,
+        vec_env=args.vec_env,
+        checkpoint_every=args.checkpoint_every,
+        metric=args.metric,
+    )
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -115,16 +141,22 @@ def cmd_train(args: argparse.Namespace) -> int:
         print(f"patrol-env train: error: {e}", file=sys.stderr)
         return 2
     res = train(config, args.out, progress=not args.no_progress)
-    print(f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
-          f" env config {res.config_path}")
+    print(
+        f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
+        f" env config {res.config_path}"
+    )
     if res.last_metrics:
         last = res.last_metrics
         parts = [f"{k} {last[k]:.4g}" for k in last]
-        print(f"latest training episode (stochastic policy, ranked by {res.metric}): "
-              + ", ".join(parts))
+        print(
+            f"latest training episode (stochastic policy, ranked by {res.metric}): "
+            + ", ".join(parts)
+        )
         if last.get("vertices_not_revisited", 0) > 0:
-            print(f"NEGLECT: {int(last['vertices_not_revisited'])} vertices never revisited in "
-                  f"that episode; avg_idleness and worst_idleness ignore them")
+            print(
+                f"NEGLECT: {int(last['vertices_not_revisited'])} vertices never revisited in "
+                f"that episode; avg_idleness and worst_idleness ignore them"
+            )
     return 0
 
 
@@ -135,29 +167,46 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from patrol_env.cliargs import parse_seeds, split_names
 
     seeds = parse_seeds(args.seeds)
-    overrides = {k: v for k, v in (("duration", args.duration), ("noise", args.noise),
-                                   ("n_robots", args.robots),
-                                   ("fidelity", args.fidelity)) if v is not None}
+    overrides = {
+        k: v
+        for k, v in (
+            ("duration", args.duration),
+            ("noise", args.noise),
+            ("n_robots", args.robots),
+            ("fidelity", args.fidelity),
+        )
+        if v is not None
+    }
     sv = _start_vertices(args.start_vertices)
     if sv is not _UNSET:
         overrides["start_vertices"] = sv
     if args.anomalies:
         overrides["anomalies"] = tuple(args.anomalies)
     if args.json:
-        summaries = evaluate(args.model, args.map, seeds,
-                             deterministic=not args.stochastic, **overrides)
+        summaries = evaluate(
+            args.model, args.map, seeds, deterministic=not args.stochastic, **overrides
+        )
         for s in summaries:
             print(json.dumps(s, default=float))
         return 0
-    results = compare(args.model, args.map, seeds,
-                      baselines=split_names(args.baselines or ["RAND,CR"]), best=args.best,
-                      metric=args.metric, deterministic=not args.stochastic, **overrides)
+    results = compare(
+        args.model,
+        args.map,
+        seeds,
+        baselines=split_names(args.baselines or ["RAND,CR"]),
+        best=args.best,
+        metric=args.metric,
+        deterministic=not args.stochastic,
+        **overrides,
+    )
     if getattr(results, "config", None) is not None:
         from agents.evaluate import evaluation_setup
 
         given = ", ".join(k for k in ("map", *overrides) if k != "map" or args.map)
-        print(f"{'config':<16} the model's training config"
-              + (f"; from the command line: {given}" if given else ""))
+        print(
+            f"{'config':<16} the model's training config"
+            + (f"; from the command line: {given}" if given else "")
+        )
         for label, value in evaluation_setup(results):
             print(f"{label:<16} {value}")
         print()
@@ -167,110 +216,208 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def add_parsers(sub: Any) -> None:
     """Add ``train`` and ``evaluate`` to the ``patrol-env`` subcommands."""
-    t = sub.add_parser("train", help="train MaskablePPO on the single-agent decision view",
-                       description="Train MaskablePPO on the single-agent decision view; the "
-                                   "model and its env config go to --out.")
-    t.add_argument("--map", default="office",
-                   help="map name (e.g. office, cumberland) or .graph path")
+    t = sub.add_parser(
+        "train",
+        help="train MaskablePPO on the single-agent decision view",
+        description="Train MaskablePPO on the single-agent decision view; the "
+        "model and its env config go to --out.",
+    )
+    t.add_argument(
+        "--map", default="office", help="map name (e.g. office, cumberland) or .graph path"
+    )
     t.add_argument("--robots", type=int, default=8, help="team size")
     t.add_argument("--timesteps", type=int, default=100_000, help="total decisions")
     t.add_argument("--noise", type=float, default=0.0, help="sensor flip probability")
     t.add_argument("--seed", type=int, default=0, help="training seed")
     t.add_argument("--out", required=True, help="training directory (model.zip, logs, ...)")
-    t.add_argument("--n-envs", type=int, default=1,
-                   help="episodes stepped side by side (the vec env of --vec-env)")
-    t.add_argument("--vec-env", choices=("patrol", "dummy", "subproc"), default="patrol",
-                   help="vectorised env kind: patrol (agents.vec_env.PatrolVecEnv, one "
-                        "process; graph observations use dummy), dummy (SB3 DummyVecEnv) or "
-                        "subproc (one process per env, <= cores)")
+    t.add_argument(
+        "--n-envs",
+        type=int,
+        default=1,
+        help="episodes stepped side by side (the vec env of --vec-env)",
+    )
+    t.add_argument(
+        "--vec-env",
+        choices=("patrol", "dummy", "subproc"),
+        default="patrol",
+        help="vectorised env kind: patrol (agents.vec_env.PatrolVecEnv, one "
+        "process; graph observations use dummy), dummy (SB3 DummyVecEnv) or "
+        "subproc (one process per env, <= cores)",
+    )
     t.add_argument("--duration", type=float, help="episode length (s) (default: 3600)")
-    t.add_argument("--reward", choices=("idleness", "visit", "none"),
-                   help="PatrolConfig.reward (default: idleness)")
-    t.add_argument("--reward-f-weight", type=float, help="PatrolConfig.reward_f_weight "
-                                                         "(default: 0)")
-    t.add_argument("--reward-consensus-bonus", type=float,
-                   help="PatrolConfig.reward_consensus_bonus (default: 0)")
-    t.add_argument("--idleness-scale", type=float, help="PatrolConfig.idleness_scale "
-                                                        "(default: 100)")
-    t.add_argument("--action-mode", choices=("neighbors", "any"),
-                   help="PatrolConfig.action_mode (default: neighbors)")
-    t.add_argument("--reward-interval-weight", type=float, default=0.0,
-                   help="decision-view term: minus this weight times T/s^2 times the average "
-                        "idleness, paid per visit as the change of the vertex's mean interval "
-                        "(agents.PatrolDecisionEnv reward_interval_weight)")
-    t.add_argument("--reward-sq-weight", type=float,
-                   help="experimental (agents.ExperimentalReward sq_weight): minus this weight "
-                        "times the squared-idleness integral")
-    t.add_argument("--reward-visit-bonus", type=float,
-                   help="experimental (agents.ExperimentalReward visit_bonus): + this many s^2 "
-                        "of idleness integral per visit")
-    t.add_argument("--reward-interval-form", choices=("exact", "continuous", "linear"),
-                   help="experimental (agents.ExperimentalReward interval_form): how the "
-                        "interval term is paid: exact (default: per visit, the change of the "
-                        "vertex's mean interval), continuous (per second, the mean interval "
-                        "each vertex would have if visited now) or linear (per revisit of v, "
-                        "v's reference mean interval squared, from earlier episodes)")
-    t.add_argument("--interval-target", type=float, metavar="SECONDS",
-                   help="experimental (agents.ExperimentalReward interval_target): hold the "
-                        "training episodes' average idleness at or below this by dual ascent "
-                        "on --reward-interval-weight (its starting value)")
-    t.add_argument("--interval-step", type=float,
-                   help="experimental: dual step (default 1): the weight changes by this times "
-                        "the relative excess of each finished episode's average idleness over "
-                        "--interval-target")
-    t.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
-                   help="PatrolConfig.fidelity (default: graph)")
-    t.add_argument("--attribution", choices=("robot", "event"), default="robot",
-                   help="which decision a reward is credited to")
-    t.add_argument("--time-gamma", type=float, default=1.0,
-                   help="discount per simulated second inside a decision's reward")
+    t.add_argument(
+        "--reward",
+        choices=("idleness", "visit", "none"),
+        help="PatrolConfig.reward (default: idleness)",
+    )
+    t.add_argument(
+        "--reward-f-weight", type=float, help="PatrolConfig.reward_f_weight (default: 0)"
+    )
+    t.add_argument(
+        "--reward-consensus-bonus",
+        type=float,
+        help="PatrolConfig.reward_consensus_bonus (default: 0)",
+    )
+    t.add_argument(
+        "--idleness-scale", type=float, help="PatrolConfig.idleness_scale (default: 100)"
+    )
+    t.add_argument(
+        "--action-mode",
+        choices=("neighbors", "any"),
+        help="PatrolConfig.action_mode (default: neighbors)",
+    )
+    t.add_argument(
+        "--reward-interval-weight",
+        type=float,
+        default=0.0,
+        help="decision-view term: minus this weight times T/s^2 times the average "
+        "idleness, paid per visit as the change of the vertex's mean interval "
+        "(agents.PatrolDecisionEnv reward_interval_weight)",
+    )
+    t.add_argument(
+        "--reward-sq-weight",
+        type=float,
+        help="experimental (agents.ExperimentalReward sq_weight): minus this weight "
+        "times the squared-idleness integral",
+    )
+    t.add_argument(
+        "--reward-visit-bonus",
+        type=float,
+        help="experimental (agents.ExperimentalReward visit_bonus): + this many s^2 "
+        "of idleness integral per visit",
+    )
+    t.add_argument(
+        "--reward-interval-form",
+        choices=("exact", "continuous", "linear"),
+        help="experimental (agents.ExperimentalReward interval_form): how the "
+        "interval term is paid: exact (default: per visit, the change of the "
+        "vertex's mean interval), continuous (per second, the mean interval "
+        "each vertex would have if visited now) or linear (per revisit of v, "
+        "v's reference mean interval squared, from earlier episodes)",
+    )
+    t.add_argument(
+        "--interval-target",
+        type=float,
+        metavar="SECONDS",
+        help="experimental (agents.ExperimentalReward interval_target): hold the "
+        "training episodes' average idleness at or below this by dual ascent "
+        "on --reward-interval-weight (its starting value)",
+    )
+    t.add_argument(
+        "--interval-step",
+        type=float,
+        help="experimental: dual step (default 1): the weight changes by this times "
+        "the relative excess of each finished episode's average idleness over "
+        "--interval-target",
+    )
+    t.add_argument(
+        "--fidelity", choices=tuple(FIDELITY_PRESETS), help="PatrolConfig.fidelity (default: graph)"
+    )
+    t.add_argument(
+        "--attribution",
+        choices=("robot", "event"),
+        default="robot",
+        help="which decision a reward is credited to",
+    )
+    t.add_argument(
+        "--time-gamma",
+        type=float,
+        default=1.0,
+        help="discount per simulated second inside a decision's reward",
+    )
     t.add_argument("--robot-id", action="store_true", help="append a robot-id one-hot")
-    t.add_argument("--no-average-reward", action="store_true",
-                   help="plain rewards (default: differential, minus the running reward rate)")
-    t.add_argument("--init-model", metavar="ZIP",
-                   help="continue training this saved model (same observation space)")
+    t.add_argument(
+        "--no-average-reward",
+        action="store_true",
+        help="plain rewards (default: differential, minus the running reward rate)",
+    )
+    t.add_argument(
+        "--init-model",
+        metavar="ZIP",
+        help="continue training this saved model (same observation space)",
+    )
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
     t.add_argument("--max-minutes", type=float, help="stop after this much wall time")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
-    t.add_argument("--metric", default="time_avg_idleness", choices=RANK_METRICS,
-                   help="episode metric shown while training (default time_avg_idleness)")
-    t.add_argument("--policy", choices=("mlp", "graph"), default="mlp",
-                   help="mlp: flat observation, one map; graph: message passing, any maps")
-    t.add_argument("--maps", nargs="+", metavar="MAP[:N]",
-                   help="train across these maps (team size N, default --robots); --policy graph")
+    t.add_argument(
+        "--metric",
+        default="time_avg_idleness",
+        choices=RANK_METRICS,
+        help="episode metric shown while training (default time_avg_idleness)",
+    )
+    t.add_argument(
+        "--policy",
+        choices=("mlp", "graph"),
+        default="mlp",
+        help="mlp: flat observation, one map; graph: message passing, any maps",
+    )
+    t.add_argument(
+        "--maps",
+        nargs="+",
+        metavar="MAP[:N]",
+        help="train across these maps (team size N, default --robots); --policy graph",
+    )
     t.add_argument("--max-vertices", type=int, help="graph padding size (default: largest map)")
-    t.add_argument("--obs-visit-stats", action="store_true",
-                   help="graph policy: two more vertex columns, the mean revisit interval so far "
-                        "and 1/(c+1) (PatrolConfig.obs_visit_stats); an --init-model trained "
-                        "without them is widened")
-    t.add_argument("--start-vertices", nargs="+", metavar="V",
-                   help="'random' (drawn per episode), 'default' or one vertex id per robot")
+    t.add_argument(
+        "--obs-visit-stats",
+        action="store_true",
+        help="graph policy: two more vertex columns, the mean revisit interval so far "
+        "and 1/(c+1) (PatrolConfig.obs_visit_stats); an --init-model trained "
+        "without them is widened",
+    )
+    t.add_argument(
+        "--start-vertices",
+        nargs="+",
+        metavar="V",
+        help="'random' (drawn per episode), 'default' or one vertex id per robot",
+    )
     t.set_defaults(func=cmd_train)
 
-    e = sub.add_parser("evaluate", help="evaluate a trained model against baselines",
-                       description="Evaluate a trained model on its training env (flags "
-                                   "override it) and compare it with baselines on the same "
-                                   "seeds.")
+    e = sub.add_parser(
+        "evaluate",
+        help="evaluate a trained model against baselines",
+        description="Evaluate a trained model on its training env (flags "
+        "override it) and compare it with baselines on the same "
+        "seeds.",
+    )
     e.add_argument("model", help="training directory or model .zip")
     e.add_argument("--map", help="map (default: the training map)")
-    e.add_argument("--seeds", default="3",
-                   help="N (seeds 0..N-1), A-B (A..B) or a comma list, as in study")
+    e.add_argument(
+        "--seeds", default="3", help="N (seeds 0..N-1), A-B (A..B) or a comma list, as in study"
+    )
     e.add_argument("--robots", type=int, help="team size (default: the training one)")
-    e.add_argument("--noise", type=float, help="sensor flip probability (default: the "
-                                               "training one)")
-    e.add_argument("--duration", type=float, help="episode length in s (default: the "
-                                                  "training one)")
-    e.add_argument("--baselines", action="append", metavar="A[,B...]",
-                   help="baselines to compare with, comma-separated and/or repeated "
-                        "(default: RAND,CR)")
-    e.add_argument("--best", action="store_true",
-                   help="also the best of the ten classic algorithms by --metric")
-    e.add_argument("--metric", default="time_avg_idleness", choices=RANK_METRICS,
-                   help="ranks the table and picks --best (default time_avg_idleness)")
-    e.add_argument("--start-vertices", nargs="+", metavar="V",
-                   help="'default' (the map's rule), 'random' or one vertex id per robot")
-    e.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
-                   help="PatrolConfig.fidelity (default: the training one)")
+    e.add_argument(
+        "--noise", type=float, help="sensor flip probability (default: the training one)"
+    )
+    e.add_argument("--duration", type=float, help="episode length in s (default: the training one)")
+    e.add_argument(
+        "--baselines",
+        action="append",
+        metavar="A[,B...]",
+        help="baselines to compare with, comma-separated and/or repeated (default: RAND,CR)",
+    )
+    e.add_argument(
+        "--best",
+        action="store_true",
+        help="also the best of the ten classic algorithms by --metric",
+    )
+    e.add_argument(
+        "--metric",
+        default="time_avg_idleness",
+        choices=RANK_METRICS,
+        help="ranks the table and picks --best (default time_avg_idleness)",
+    )
+    e.add_argument(
+        "--start-vertices",
+        nargs="+",
+        metavar="V",
+        help="'default' (the map's rule), 'random' or one vertex id per robot",
+    )
+    e.add_argument(
+        "--fidelity",
+        choices=tuple(FIDELITY_PRESETS),
+        help="PatrolConfig.fidelity (default: the training one)",
+    )
     e.add_argument("--anomalies", type=int, nargs="+", metavar="V", help="anomalous vertices")
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
     e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")

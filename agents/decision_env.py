@@ -158,8 +158,12 @@ ATTRIBUTIONS = ("robot", "event")
 
 def _number(name: str, value: Any, minimum: float = 0.0) -> float:
     """``value`` as a finite float >= ``minimum`` (ValueError naming ``name`` otherwise)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value < minimum:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value < minimum
+    ):
         raise ValueError(f"{name}={value!r}: must be a finite number >= {minimum:g}")
     return float(value)
 
@@ -189,22 +193,30 @@ class ExperimentalReward:
     interval_step: float = 1.0
 
     #: the decision-view keyword of each field before it moved here (saved configs use them)
-    LEGACY = {"reward_sq_weight": "sq_weight", "reward_visit_bonus": "visit_bonus",
-              "reward_interval_form": "interval_form"}
+    LEGACY = {
+        "reward_sq_weight": "sq_weight",
+        "reward_visit_bonus": "visit_bonus",
+        "reward_interval_form": "interval_form",
+    }
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "sq_weight", _number("ExperimentalReward.sq_weight",
-                                                      self.sq_weight))
-        object.__setattr__(self, "visit_bonus", _number("ExperimentalReward.visit_bonus",
-                                                        self.visit_bonus))
+        object.__setattr__(
+            self, "sq_weight", _number("ExperimentalReward.sq_weight", self.sq_weight)
+        )
+        object.__setattr__(
+            self, "visit_bonus", _number("ExperimentalReward.visit_bonus", self.visit_bonus)
+        )
         if self.interval_form not in INTERVAL_FORMS:
-            raise ValueError(f"ExperimentalReward.interval_form={self.interval_form!r}: must be "
-                             f"one of {INTERVAL_FORMS}")
+            raise ValueError(
+                f"ExperimentalReward.interval_form={self.interval_form!r}: must be "
+                f"one of {INTERVAL_FORMS}"
+            )
         if self.interval_target is not None:
             t = _number("ExperimentalReward.interval_target", self.interval_target)
             if t <= 0:
-                raise ValueError(f"ExperimentalReward.interval_target={t!r}: must be > 0 s "
-                                 f"(or None)")
+                raise ValueError(
+                    f"ExperimentalReward.interval_target={t!r}: must be > 0 s (or None)"
+                )
             object.__setattr__(self, "interval_target", t)
         step = _number("ExperimentalReward.interval_step", self.interval_step)
         if step <= 0:
@@ -224,15 +236,17 @@ class ExperimentalReward:
         if data is None:
             return cls()
         if not isinstance(data, Mapping):
-            raise ValueError(f"experimental={data!r}: must be an ExperimentalReward or a mapping "
-                             f"of its fields")
+            raise ValueError(
+                f"experimental={data!r}: must be an ExperimentalReward or a mapping of its fields"
+            )
         known = [f.name for f in fields(cls)]
         for k in data:
             if k not in known:
                 near = difflib.get_close_matches(str(k), known + list(cls.LEGACY), n=1)
                 hint = f"; did you mean {near[0]!r}?" if near else ""
-                raise ValueError(f"ExperimentalReward: unknown field {k!r} (known: "
-                                 f"{', '.join(known)}){hint}")
+                raise ValueError(
+                    f"ExperimentalReward: unknown field {k!r} (known: {', '.join(known)}){hint}"
+                )
         return cls(**data)
 
     @classmethod
@@ -249,8 +263,7 @@ class ExperimentalReward:
         return main, cls.from_dict(exp)
 
 
-def patch_intentions(vec: np.ndarray, m: int, moves: list[tuple[int, int, int]],
-                     own: int) -> None:
+def patch_intentions(vec: np.ndarray, m: int, moves: list[tuple[int, int, int]], own: int) -> None:
     """Update the intention counts ``vec[4m:5m]`` in place with goals chosen at this instant.
 
     ``moves`` lists ``(robot, old_goal, new_goal)`` of robots served earlier at the same instant;
@@ -269,15 +282,18 @@ def squared_idleness_integral(lv0: np.ndarray, lv1: np.ndarray, t0: float, t1: f
     a = t0 - lv0
     u = np.minimum(np.maximum(lv1, t0), t1)  # the visit time, or t1 for an unvisited vertex
     u = np.where(lv1 > lv0, u, t1)
-    before = ((u - lv0) ** 3 - a ** 3) / 3.0
+    before = ((u - lv0) ** 3 - a**3) / 3.0
     after = (t1 - u) ** 3 / 3.0
     return float(before.sum() + after.sum())
 
 
 def scalar_metrics(summary: dict[str, Any]) -> dict[str, Any]:
     """The scalar (number or None) entries of an env summary."""
-    return {k: v for k, v in summary.items()
-            if v is None or isinstance(v, (int, float, np.integer, np.floating))}
+    return {
+        k: v
+        for k, v in summary.items()
+        if v is None or isinstance(v, (int, float, np.integer, np.floating))
+    }
 
 
 class PatrolDecisionEnv(gym.Env):
@@ -298,13 +314,21 @@ class PatrolDecisionEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
 
-    def __init__(self, map: Any = "office", *, attribution: str = "robot",
-                 time_gamma: float = 1.0, robot_id: bool = False, average_reward: bool = False,
-                 reward_interval_weight: float = 0.0,
-                 experimental: ExperimentalReward | Mapping[str, Any] | None = None,
-                 render_mode: str | None = None,
-                 config: Any = None, maps: Any = None,
-                 **options: Any) -> None:
+    def __init__(
+        self,
+        map: Any = "office",
+        *,
+        attribution: str = "robot",
+        time_gamma: float = 1.0,
+        robot_id: bool = False,
+        average_reward: bool = False,
+        reward_interval_weight: float = 0.0,
+        experimental: ExperimentalReward | Mapping[str, Any] | None = None,
+        render_mode: str | None = None,
+        config: Any = None,
+        maps: Any = None,
+        **options: Any,
+    ) -> None:
         if attribution not in ATTRIBUTIONS:
             raise ValueError(f"attribution={attribution!r}: must be one of {ATTRIBUTIONS}")
         if not (isinstance(time_gamma, (int, float)) and 0.0 < time_gamma <= 1.0):
@@ -312,9 +336,11 @@ class PatrolDecisionEnv(gym.Env):
         reward_interval_weight = _number("reward_interval_weight", reward_interval_weight)
         for old, new in ExperimentalReward.LEGACY.items():
             if old in options:
-                raise TypeError(f"PatrolDecisionEnv: {old} is an experimental reward term: pass "
-                                f"experimental=ExperimentalReward({new}=...) (saved view "
-                                f"options: ExperimentalReward.split_legacy)")
+                raise TypeError(
+                    f"PatrolDecisionEnv: {old} is an experimental reward term: pass "
+                    f"experimental=ExperimentalReward({new}=...) (saved view "
+                    f"options: ExperimentalReward.split_legacy)"
+                )
         exp = ExperimentalReward.from_dict(experimental)
         if config is not None:
             options["config"] = config
@@ -346,8 +372,10 @@ class PatrolDecisionEnv(gym.Env):
         self.robot_id = bool(robot_id)
         self.graph_mode = self.config.obs_mode == "graph"
         if self.graph_mode and self.robot_id:
-            raise ValueError("robot_id=True is for the flat observation; the graph observation "
-                             "already holds the robot's index")
+            raise ValueError(
+                "robot_id=True is for the flat observation; the graph observation "
+                "already holds the robot's index"
+            )
         self._bind(self.par)
         space = self.par.observation_space(self._agents[0])["observation"]
         if self.graph_mode:
@@ -376,11 +404,14 @@ class PatrolDecisionEnv(gym.Env):
             if self._envs:
                 first = next(iter(self._envs.values()))
                 a, b = first.possible_agents[0], env.possible_agents[0]
-                if env.observation_space(b) != first.observation_space(a) or \
-                        env.action_space(b) != first.action_space(a):
-                    raise ValueError(f"maps: {entry!r} gives other observation/action spaces "
-                                     f"than the first map (use obs_mode='graph' with one "
-                                     f"max_vertices for maps of different sizes)")
+                if env.observation_space(b) != first.observation_space(a) or env.action_space(
+                    b
+                ) != first.action_space(a):
+                    raise ValueError(
+                        f"maps: {entry!r} gives other observation/action spaces "
+                        f"than the first map (use obs_mode='graph' with one "
+                        f"max_vertices for maps of different sizes)"
+                    )
             self._envs[key] = env
         return env
 
@@ -413,7 +444,7 @@ class PatrolDecisionEnv(gym.Env):
         if self._maps is not None:
             self._bind(self._env_for(self._draw_map()))
             if seed is None:  # a fresh episode seed from the view's generator
-                seed = int(self.np_random.integers(2 ** 31))
+                seed = int(self.np_random.integers(2**31))
         self.par.reset(seed=seed, options=options)
         self._acc[:] = 0.0
         self._tau[:] = 0.0
@@ -423,8 +454,11 @@ class PatrolDecisionEnv(gym.Env):
         if self._track_intervals:
             self._reset_intervals()
         self._new_instant()
-        return self._observation(), {"robot": self._current, "time": self._time,
-                                     "action_mask": self.action_masks()}
+        return self._observation(), {
+            "robot": self._current,
+            "time": self._time,
+            "action_mask": self.action_masks(),
+        }
 
     def step(self, action: Any):
         """Serve the current robot's decision; returns the next deciding robot's observation."""
@@ -436,10 +470,12 @@ class PatrolDecisionEnv(gym.Env):
         eff = act
         if not (0 <= act < self.m) or not mask[act]:
             if self._raise:
-                raise ValueError(f"{self._agents[i]} at t={self._time:.3f}: action {act} is not "
-                                 f"valid; valid actions: {np.flatnonzero(mask).tolist()} (mask "
-                                 f"with action_masks() / info['action_mask'], or pass "
-                                 f'invalid_action="keep" for tools that sample without masks)')
+                raise ValueError(
+                    f"{self._agents[i]} at t={self._time:.3f}: action {act} is not "
+                    f"valid; valid actions: {np.flatnonzero(mask).tolist()} (mask "
+                    f"with action_masks() / info['action_mask'], or pass "
+                    f'invalid_action="keep" for tools that sample without masks)'
+                )
             eff = int(np.flatnonzero(mask)[0])
         self._goals[i] = act
         self._moves.append((i, self._vertex[i], eff))
@@ -469,8 +505,10 @@ class PatrolDecisionEnv(gym.Env):
         update, :func:`agents.train.train` ``interval_target``); the env must have been built
         with a weight > 0, so that it keeps the interval sums the term reads."""
         if not self._track_intervals:
-            raise ValueError("set_interval_weight: build the env with reward_interval_weight > 0 "
-                             "(the interval sums are kept only then)")
+            raise ValueError(
+                "set_interval_weight: build the env with reward_interval_weight > 0 "
+                "(the interval sums are kept only then)"
+            )
         if not (isinstance(weight, (int, float)) and np.isfinite(weight) and weight >= 0):
             raise ValueError(f"set_interval_weight({weight!r}): must be a finite number >= 0")
         self.reward_interval_weight = float(weight)
@@ -516,11 +554,12 @@ class PatrolDecisionEnv(gym.Env):
         t = float(par.view.time)
         if self._sq_weight:
             r = r - self._sq_weight * squared_idleness_integral(
-                lv0, np.asarray(par.sim.last_visit, dtype=float), t0, float(par.sim.now)) / (
-                self.m * self.config.idleness_scale ** 3)
+                lv0, np.asarray(par.sim.last_visit, dtype=float), t0, float(par.sim.now)
+            ) / (self.m * self.config.idleness_scale**3)
         if self._visit_bonus:
             r = r + self._visit_bonus * (par.sim.n_visits - visits0) / (
-                self.m * self.config.idleness_scale ** 2)
+                self.m * self.config.idleness_scale**2
+            )
         if self._track_intervals:
             r = r + self._interval_term(par.sim.n_visits - visits0, float(par.sim.now))
         if self.average_reward:
@@ -533,8 +572,9 @@ class PatrolDecisionEnv(gym.Env):
             else:
                 self._acc += r * self.time_gamma ** (t - self._tau)
         else:
-            out = float(r.sum()) * (self.time_gamma ** (t - t_dec) if self.time_gamma != 1.0
-                                    else 1.0)
+            out = float(r.sum()) * (
+                self.time_gamma ** (t - t_dec) if self.time_gamma != 1.0 else 1.0
+            )
         self._new_instant()
         if par.done:
             self._done = True
@@ -546,8 +586,7 @@ class PatrolDecisionEnv(gym.Env):
                 self._acc[:] = 0.0
             if self.average_reward:
                 rate = self._ep_reward / (self.n * t) if t > 0 else 0.0
-                self.reward_rate = rate if self._episodes == 0 else 0.5 * (self.reward_rate
-                                                                           + rate)
+                self.reward_rate = rate if self._episodes == 0 else 0.5 * (self.reward_rate + rate)
                 self._episodes += 1
         return out
 
@@ -563,7 +602,7 @@ class PatrolDecisionEnv(gym.Env):
     def _interval_term(self, k: int, t1: float) -> float:
         """The average-idleness team term of a step that registered ``k`` visits and ended at
         ``t1``, in the experimental ``interval_form`` (see Rewards)."""
-        scale = self.reward_interval_weight / (self.m * self.config.idleness_scale ** 2)
+        scale = self.reward_interval_weight / (self.m * self.config.idleness_scale**2)
         form = self._interval_form
         if form == "linear":
             return scale * self._linear_bonus(k)
@@ -578,9 +617,10 @@ class PatrolDecisionEnv(gym.Env):
             return []
         log = self.par.sim.visit_log
         if k > len(log):
-            raise RuntimeError(f"reward_interval_weight: {k} visits in one step but the visit "
-                               f"log keeps {len(log)}")
-        return log[len(log) - k:]
+            raise RuntimeError(
+                f"reward_interval_weight: {k} visits in one step but the visit log keeps {len(log)}"
+            )
+        return log[len(log) - k :]
 
     def _interval_change(self, k: int) -> float:
         """Change of the sum over vertices of the mean revisit interval (0 for a vertex with

@@ -28,8 +28,14 @@ from patrol_env.sim.registry import METRICS, RANKABLE, heading
 #: vertices and time of the instantaneous idleness) cannot be gamed by neglect;
 #: ``avg_idleness`` (mean over revisited vertices of their mean interval, the paper's metric)
 #: can: a policy that never revisits some vertices scores well on it.
-TABLE_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
-                 "vertices_not_revisited", "f_score")
+TABLE_METRICS = (
+    "time_avg_idleness",
+    "avg_idleness",
+    "worst_idleness",
+    "longest_gap",
+    "vertices_not_revisited",
+    "f_score",
+)
 #: metrics that rank algorithms (``metric=``): every registered metric with a direction
 RANK_METRICS = RANKABLE
 #: the rankable metrics where higher is better
@@ -50,6 +56,7 @@ def rank_key(metric: str):
     def key(summaries: list[dict[str, Any]]) -> float:
         mu = _mean([s.get(metric) for s in summaries])
         return math.inf if math.isinf(mu) or math.isnan(mu) else sign * mu
+
     return key
 
 
@@ -81,8 +88,9 @@ def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any
     baselines compared with it run on the same config."""
     meta = read_meta(model_path)
     if "patrol_config" not in meta:
-        raise FileNotFoundError(f"no env_config.json beside {model_path}: cannot rebuild the "
-                                f"training env")
+        raise FileNotFoundError(
+            f"no env_config.json beside {model_path}: cannot rebuild the training env"
+        )
     cfg = PatrolConfig.from_dict(meta["patrol_config"])
     if map is not None and isinstance(map, str):
         overrides.setdefault("map", map)
@@ -92,9 +100,14 @@ def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any
     return (map if map is not None else cfg.map), cfg
 
 
-def evaluate(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...] = (0,),
-             deterministic: bool = True, name: str = "PPO",
-             **overrides: Any) -> list[dict[str, Any]]:
+def evaluate(
+    model_path: str,
+    map: Any = None,
+    seeds: list[int] | tuple[int, ...] = (0,),
+    deterministic: bool = True,
+    name: str = "PPO",
+    **overrides: Any,
+) -> list[dict[str, Any]]:
     """Run the model on the training env (or ``map`` / ``overrides``) once per seed.
 
     Returns one :func:`patrol_env.rollout` summary per seed (the baselines' metrics).
@@ -103,18 +116,25 @@ def evaluate(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...
     return run_model(model_path, the_map, cfg, seeds, deterministic=deterministic, name=name)
 
 
-def run_model(model_path: str, map: Any, config: PatrolConfig,
-              seeds: list[int] | tuple[int, ...], deterministic: bool = True,
-              name: str = "PPO") -> list[dict[str, Any]]:
+def run_model(
+    model_path: str,
+    map: Any,
+    config: PatrolConfig,
+    seeds: list[int] | tuple[int, ...],
+    deterministic: bool = True,
+    name: str = "PPO",
+) -> list[dict[str, Any]]:
     """Summaries of the model on ``map`` with ``config``, one per seed."""
     policy = load_policy("ppo", model_path, name=name, deterministic=deterministic)
-    env = patrol_env.make(map, config=config.replace(action_mode=policy.action_mode,
-                                                     **policy.env_options))
+    env = patrol_env.make(
+        map, config=config.replace(action_mode=policy.action_mode, **policy.env_options)
+    )
     return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
 
 
-def evaluate_baseline(name: str, map: Any, config: PatrolConfig,
-                      seeds: list[int] | tuple[int, ...]) -> list[dict[str, Any]]:
+def evaluate_baseline(
+    name: str, map: Any, config: PatrolConfig, seeds: list[int] | tuple[int, ...]
+) -> list[dict[str, Any]]:
     """Summaries of baseline ``name`` on ``map`` with ``config`` (its own action mode)."""
     import baselines
 
@@ -123,10 +143,17 @@ def evaluate_baseline(name: str, map: Any, config: PatrolConfig,
     return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
 
 
-def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...] = (0, 1, 2),
-            baselines: list[str] | tuple[str, ...] = ("RAND", "CR"), best: bool = False,
-            metric: str = DEFAULT_METRIC, name: str = "PPO", deterministic: bool = True,
-            **overrides: Any) -> Results:
+def compare(
+    model_path: str,
+    map: Any = None,
+    seeds: list[int] | tuple[int, ...] = (0, 1, 2),
+    baselines: list[str] | tuple[str, ...] = ("RAND", "CR"),
+    best: bool = False,
+    metric: str = DEFAULT_METRIC,
+    name: str = "PPO",
+    deterministic: bool = True,
+    **overrides: Any,
+) -> Results:
     """The model and the named baselines on the same env and seeds.
 
     ``best=True`` also runs the other classic algorithms (``baselines.ALGORITHMS``) and keeps
@@ -140,8 +167,7 @@ def compare(model_path: str, map: Any = None, seeds: list[int] | tuple[int, ...]
     the_map, cfg = eval_config(model_path, map, **overrides)
     out = Results()
     out.map, out.config, out.seeds = the_map, cfg, tuple(int(s) for s in seeds)
-    out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic,
-                          name=name)
+    out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic, name=name)
     names = list(dict.fromkeys(n.upper() for n in baselines))
     others = [n for n in B.ALGORITHMS if n not in names] if best else []
     extra: dict[str, list[dict[str, Any]]] = {}
@@ -190,11 +216,16 @@ def evaluation_setup(results: Results) -> list[tuple[str, str]]:
     else:
         anomalies = ids(cfg.anomalies) or "none"
     seeds = results.seeds
-    return [("map", f"{cfg.map} ({graph.n_vertices} vertices)"),
-            ("robots", str(cfg.n_robots)), ("fidelity", cfg.fidelity),
-            ("duration", f"{cfg.duration:g} s"), ("start vertices", starts),
-            ("anomalies", anomalies), ("noise", f"{cfg.noise:g}"),
-            ("seeds", f"{ids(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})")]
+    return [
+        ("map", f"{cfg.map} ({graph.n_vertices} vertices)"),
+        ("robots", str(cfg.n_robots)),
+        ("fidelity", cfg.fidelity),
+        ("duration", f"{cfg.duration:g} s"),
+        ("start vertices", starts),
+        ("anomalies", anomalies),
+        ("noise", f"{cfg.noise:g}"),
+        ("seeds", f"{ids(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})"),
+    ]
 
 
 def _mean(values: list[Any]) -> float:
@@ -211,8 +242,11 @@ def _std(values: list[Any]) -> float:
     return 0.0 if sd <= 1e-9 * max(1.0, abs(mu)) else sd  # equal values up to rounding
 
 
-def comparison_table(results: dict[str, list[dict[str, Any]]],
-                     metrics: tuple[str, ...] = TABLE_METRICS, metric: str | None = None) -> str:
+def comparison_table(
+    results: dict[str, list[dict[str, Any]]],
+    metrics: tuple[str, ...] = TABLE_METRICS,
+    metric: str | None = None,
+) -> str:
     """A plain-text table: one row per algorithm, ranked by mean ``metric`` (default: the
     results' own, else time-averaged idleness), with the mean ± sd over seeds of each metric
     (headings with units from the metrics registry).
@@ -244,8 +278,9 @@ def comparison_table(results: dict[str, list[dict[str, Any]]],
     lines.append("  ".join("-" * w for w in widths))
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
     lines.append("cells: mean ± sd over the seeds (sample standard deviation; 0 for one seed)")
-    lines.append(f"ranked by {metric} ({'higher' if metric in HIGHER_IS_BETTER else 'lower'} "
-                 f"is better)")
+    lines.append(
+        f"ranked by {metric} ({'higher' if metric in HIGHER_IS_BETTER else 'lower'} is better)"
+    )
     best = getattr(results, "best", None)
     if best:
         lines.append(f"best baseline by {getattr(results, 'metric', metric)}: {best}")

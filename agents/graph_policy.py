@@ -48,8 +48,9 @@ class MessagePassing(nn.Module):
         self.nb = nn.Linear(hidden, hidden, bias=False)
         self.len = nn.Linear(hidden, hidden, bias=False)
 
-    def forward(self, h: torch.Tensor, a_mean: torch.Tensor, l_mean: torch.Tensor,
-                valid: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, h: torch.Tensor, a_mean: torch.Tensor, l_mean: torch.Tensor, valid: torch.Tensor
+    ) -> torch.Tensor:
         out = self.self_(h) + self.nb(a_mean @ h) + self.len(l_mean @ h)
         return h + torch.relu(out) * valid
 
@@ -79,7 +80,7 @@ class GraphExtractor(BaseFeaturesExtractor):
         for layer in self.layers:
             h = layer(h, a_mean, l_mean, valid)
         g = h.sum(1) / valid.sum(1).clamp(min=1.0)  # (B, H)
-        own = (h * x[..., OWN_VERTEX:OWN_VERTEX + 1]).sum(1)  # (B, H)
+        own = (h * x[..., OWN_VERTEX : OWN_VERTEX + 1]).sum(1)  # (B, H)
         ctx = torch.cat([own, g], dim=-1)
         z = torch.relu(self.score_v(h) + self.score_c(ctx).unsqueeze(1))
         logits = self.score_out(z).squeeze(-1)
@@ -92,7 +93,7 @@ class _Slice(nn.Module):
         self.start, self.stop = start, stop
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return x[..., self.start:self.stop]
+        return x[..., self.start : self.stop]
 
 
 class GraphPolicy(MaskableActorCriticPolicy):
@@ -113,8 +114,9 @@ class GraphPolicy(MaskableActorCriticPolicy):
         # slice depends on the number of vertices V (agents.policy.fit_graph_policy)
         self.action_net = _Slice(0, -hidden)
         self.value_net = nn.Sequential(_Slice(-hidden, None), nn.Linear(hidden, 1))
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1),
-                                              **self.optimizer_kwargs)
+        self.optimizer = self.optimizer_class(
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
 
 
 def widen_input(old_state: dict[str, torch.Tensor], policy: nn.Module, n_old: int) -> list[str]:
@@ -132,16 +134,22 @@ def widen_input(old_state: dict[str, torch.Tensor], policy: nn.Module, n_old: in
         new = new_state[key]
         if old.shape == new.shape:
             new_state[key] = old
-        elif key.endswith("inp.weight") and old.shape[0] == new.shape[0] \
-                and old.shape[1] == n_old + 1 and new.shape[1] > old.shape[1]:
+        elif (
+            key.endswith("inp.weight")
+            and old.shape[0] == new.shape[0]
+            and old.shape[1] == n_old + 1
+            and new.shape[1] > old.shape[1]
+        ):
             w = torch.zeros_like(new)
             w[:, :n_old] = old[:, :n_old]
             w[:, -1] = old[:, -1]  # the time column comes after the features
             new_state[key] = w
             widened.append(key)
         else:
-            raise ValueError(f"widen_input: {key!r} has shape {tuple(old.shape)} in the trained "
-                             f"model and {tuple(new.shape)} in the policy (only the input "
-                             f"layer may gain feature columns)")
+            raise ValueError(
+                f"widen_input: {key!r} has shape {tuple(old.shape)} in the trained "
+                f"model and {tuple(new.shape)} in the policy (only the input "
+                f"layer may gain feature columns)"
+            )
     policy.load_state_dict(new_state)
     return widened

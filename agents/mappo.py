@@ -68,18 +68,18 @@ class MappoConfig:
     obs: str = "graph"
     max_vertices: int | None = None
     num_envs: int = 16
-    steps: int = 128            # batched steps per batch (frames per batch = steps * num_envs)
+    steps: int = 128  # batched steps per batch (frames per batch = steps * num_envs)
     epochs: int = 4
-    minibatch: int = 512        # deciding entries per gradient step
+    minibatch: int = 512  # deciding entries per gradient step
     lr: float = 3e-4
     critic_lr: float = 1e-3
-    gamma: float = 0.99         # per env step (event)
+    gamma: float = 0.99  # per env step (event)
     lam: float = 0.95
     clip: float = 0.2
     ent_coef: float = 0.01
     max_grad_norm: float = 1.0
     reward_scale: float = 100.0
-    hidden: int = 32            # graph actor width (flat actor: 4x)
+    hidden: int = 32  # graph actor width (flat actor: 4x)
     rounds: int = 3
     critic_hidden: int = 256
     critic_warmup: int = 0
@@ -92,8 +92,16 @@ class MappoConfig:
     def __post_init__(self) -> None:
         if self.obs not in OBS_MODES:
             raise ValueError(f"obs={self.obs!r}; known: {', '.join(OBS_MODES)}")
-        for name in ("num_envs", "steps", "epochs", "minibatch", "n_robots", "hidden",
-                     "rounds", "critic_hidden"):
+        for name in (
+            "num_envs",
+            "steps",
+            "epochs",
+            "minibatch",
+            "n_robots",
+            "hidden",
+            "rounds",
+            "critic_hidden",
+        ):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be >= 1 (got {getattr(self, name)!r})")
         for name in ("lr", "critic_lr", "clip", "reward_scale"):
@@ -125,14 +133,15 @@ def _nets(cfg: MappoConfig, obs_space, state_dim: int, n_act: int):
             self.ext = GraphExtractor(obs_space, hidden=cfg.hidden, rounds=cfg.rounds)
 
         def forward(self, obs: dict) -> torch.Tensor:
-            return self.ext(obs)[..., :self.ext.V]
+            return self.ext(obs)[..., : self.ext.V]
 
     class Critic(nn.Module):
         def __init__(self) -> None:
             super().__init__()
             h = cfg.critic_hidden
-            self.net = nn.Sequential(nn.Linear(state_dim, h), nn.Tanh(), nn.Linear(h, h),
-                                     nn.Tanh(), nn.Linear(h, 1))
+            self.net = nn.Sequential(
+                nn.Linear(state_dim, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(), nn.Linear(h, 1)
+            )
 
         def forward(self, state: torch.Tensor) -> torch.Tensor:
             return self.net(state).squeeze(-1)
@@ -141,8 +150,9 @@ def _nets(cfg: MappoConfig, obs_space, state_dim: int, n_act: int):
         actor = GraphActor()
     else:
         d, h = obs_space.shape[0], 4 * cfg.hidden
-        actor = nn.Sequential(nn.Linear(d, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(),
-                              nn.Linear(h, n_act))
+        actor = nn.Sequential(
+            nn.Linear(d, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(), nn.Linear(h, n_act)
+        )
     return actor, Critic()
 
 
@@ -171,7 +181,7 @@ def load_graph_weights(actor, path: str | Path) -> None:
     with zipfile.ZipFile(zip_path) as z, z.open("policy.pth") as f:
         state = torch.load(f, map_location="cpu", weights_only=True)
     pre = "features_extractor."
-    actor.ext.load_state_dict({k[len(pre):]: v for k, v in state.items() if k.startswith(pre)})
+    actor.ext.load_state_dict({k[len(pre) :]: v for k, v in state.items() if k.startswith(pre)})
 
 
 # ---- the rollout buffer ---------------------------------------------------------------------
@@ -226,8 +236,9 @@ def make_env(cfg: MappoConfig):
     """The TorchRL env ``cfg`` trains on."""
     from patrol_env.integrations.torchrl import PatrolTorchRLEnv
 
-    return PatrolTorchRLEnv(cfg.map, cfg.num_envs, episode_metrics=EPISODE_METRICS,
-                            **_env_options(cfg))
+    return PatrolTorchRLEnv(
+        cfg.map, cfg.num_envs, episode_metrics=EPISODE_METRICS, **_env_options(cfg)
+    )
 
 
 def build_nets(cfg: MappoConfig, env):
@@ -236,8 +247,12 @@ def build_nets(cfg: MappoConfig, env):
 
     space = env.batch.single_observation_space["observation"]  # (N, ...) per episode
     if cfg.obs == "graph":
-        space = spaces.Dict({k: spaces.Box(-np.inf, np.inf, s.shape[1:], np.float32)
-                             for k, s in space.spaces.items()})
+        space = spaces.Dict(
+            {
+                k: spaces.Box(-np.inf, np.inf, s.shape[1:], np.float32)
+                for k, s in space.spaces.items()
+            }
+        )
     else:
         space = spaces.Box(-np.inf, np.inf, space.shape[1:], np.float32)
     actor, critic = _nets(cfg, space, env.batch.state_size, env.batch.V)
@@ -246,9 +261,13 @@ def build_nets(cfg: MappoConfig, env):
     return actor, critic
 
 
-def train_mappo(cfg: MappoConfig, out_dir: str | Path,
-                log: Callable[[dict], None] | None = None, actor=None,
-                critic=None) -> dict[str, Any]:
+def train_mappo(
+    cfg: MappoConfig,
+    out_dir: str | Path,
+    log: Callable[[dict], None] | None = None,
+    actor=None,
+    critic=None,
+) -> dict[str, Any]:
     """Train as ``cfg`` says (``actor`` / ``critic``: networks to continue, default new ones
     from :func:`build_nets`); write ``mappo_config.json``, ``log.jsonl`` and ``mappo.pt`` (both
     networks' weights) in ``out_dir`` and return ``{"frames", "seconds", "rows", "actor",
@@ -268,8 +287,12 @@ def train_mappo(cfg: MappoConfig, out_dir: str | Path,
         a0, c0 = build_nets(cfg, env)
         actor = a0 if actor is None else actor
         critic = c0 if critic is None else critic
-    optim = torch.optim.Adam([{"params": actor.parameters(), "lr": cfg.lr},
-                              {"params": critic.parameters(), "lr": cfg.critic_lr}])
+    optim = torch.optim.Adam(
+        [
+            {"params": actor.parameters(), "lr": cfg.lr},
+            {"params": critic.parameters(), "lr": cfg.critic_lr},
+        ]
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "mappo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
@@ -322,8 +345,8 @@ def train_mappo(cfg: MappoConfig, out_dir: str | Path,
         t_collected = time.perf_counter()
         frames += cfg.steps * B
         # ---- advantages ----
-        states_t = torch.stack(states)                # (T, B, S)
-        rew = torch.stack(rewards).double()           # (T, B)
+        states_t = torch.stack(states)  # (T, B, S)
+        rew = torch.stack(rewards).double()  # (T, B)
         dt = torch.stack(dts).double()
         done_t = torch.stack(dones)
         rate = float(rew.sum() / dt.sum().clamp(min=1e-9))
@@ -359,8 +382,9 @@ def train_mappo(cfg: MappoConfig, out_dir: str | Path,
                     logp = logp_all.gather(-1, act_a[ia, None])[:, 0]
                     ratio = torch.exp(logp - logp_old[ia])
                     adv_b = adv_a[ia]
-                    obj = torch.min(ratio * adv_b,
-                                    ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv_b).mean()
+                    obj = torch.min(
+                        ratio * adv_b, ratio.clamp(1 - cfg.clip, 1 + cfg.clip) * adv_b
+                    ).mean()
                     ent = -(logp_all.exp() * logp_all).sum(-1).mean()
                     loss = loss - obj - cfg.ent_coef * ent
                     stats["loss_actor"] -= obj.item()
@@ -375,15 +399,20 @@ def train_mappo(cfg: MappoConfig, out_dir: str | Path,
                 optim.step()
         batch_no += 1
         seconds = time.perf_counter() - t0
-        row = {"batch": batch_no, "frames": frames, "seconds": round(seconds, 2),
-               "frames_per_s": round(frames / seconds, 1),
-               "collect_s": round(t_collected - tb, 3),
-               "update_s": round(time.perf_counter() - t_collected, 3),
-               "decisions": n_dec, "reward_rate": rho, "actor_trained": bool(actor_on),
-               **{k: round(v / max(n_updates, 1), 5) for k, v in stats.items()},
-               "episodes": len(finished[EPISODE_METRICS[0]]),
-               **{k: (round(float(np.mean(v)), 3) if v else None)
-                  for k, v in finished.items()}}
+        row = {
+            "batch": batch_no,
+            "frames": frames,
+            "seconds": round(seconds, 2),
+            "frames_per_s": round(frames / seconds, 1),
+            "collect_s": round(t_collected - tb, 3),
+            "update_s": round(time.perf_counter() - t_collected, 3),
+            "decisions": n_dec,
+            "reward_rate": rho,
+            "actor_trained": bool(actor_on),
+            **{k: round(v / max(n_updates, 1), 5) for k, v in stats.items()},
+            "episodes": len(finished[EPISODE_METRICS[0]]),
+            **{k: (round(float(np.mean(v)), 3) if v else None) for k, v in finished.items()},
+        }
         rows.append(row)
         logf.write(json.dumps(row) + "\n")
         logf.flush()
@@ -392,18 +421,31 @@ def train_mappo(cfg: MappoConfig, out_dir: str | Path,
         if next_ckpt is not None and seconds >= next_ckpt * 60.0:
             torch.save(actor.state_dict(), out / f"actor_{int(seconds)}s.pt")
             next_ckpt += cfg.checkpoint_minutes
-        if (cfg.minutes is not None and seconds >= cfg.minutes * 60.0) or \
-                (cfg.max_frames is not None and frames >= cfg.max_frames):
+        if (cfg.minutes is not None and seconds >= cfg.minutes * 60.0) or (
+            cfg.max_frames is not None and frames >= cfg.max_frames
+        ):
             break
     logf.close()
     env.close()
     last = {"deciding": torch.stack(dec_steps)}
     if n_dec:
-        last.update(mask=mask_a, action=act_a, logp=logp_old, step=where // B, env=where % B,
-                    robot=torch.cat(robot_parts))
+        last.update(
+            mask=mask_a,
+            action=act_a,
+            logp=logp_old,
+            step=where // B,
+            env=where % B,
+            robot=torch.cat(robot_parts),
+        )
     torch.save({"actor": actor.state_dict(), "critic": critic.state_dict()}, out / "mappo.pt")
-    return {"frames": frames, "seconds": rows[-1]["seconds"], "rows": rows, "actor": actor,
-            "critic": critic, "last_batch": last}
+    return {
+        "frames": frames,
+        "seconds": rows[-1]["seconds"],
+        "rows": rows,
+        "actor": actor,
+        "critic": critic,
+        "last_batch": last,
+    }
 
 
 # ---- saving as a policy ---------------------------------------------------------------------
@@ -432,14 +474,22 @@ def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None 
         model = MaskablePPO("MlpPolicy", env, policy_kwargs=kw, device="cpu", seed=cfg.seed)
         pol = model.policy
         with torch.no_grad():
-            for dst, src in ((pol.mlp_extractor.policy_net[0], actor[0]),
-                             (pol.mlp_extractor.policy_net[2], actor[2]),
-                             (pol.action_net, actor[4])):
+            for dst, src in (
+                (pol.mlp_extractor.policy_net[0], actor[0]),
+                (pol.mlp_extractor.policy_net[2], actor[2]),
+                (pol.action_net, actor[4]),
+            ):
                 dst.weight.copy_(src.weight)
                 dst.bias.copy_(src.bias)
     model.save(str(out / MODEL_FILE))
-    meta = {"algorithm": "MAPPO", "policy": cfg.obs, "patrol_config": env.config.to_dict(),
-            "view": {"robot_id": False}, "mappo": cfg.to_dict(), **(extra or {})}
+    meta = {
+        "algorithm": "MAPPO",
+        "policy": cfg.obs,
+        "patrol_config": env.config.to_dict(),
+        "view": {"robot_id": False},
+        "mappo": cfg.to_dict(),
+        **(extra or {}),
+    }
     (out / META_FILE).write_text(json.dumps(meta, indent=2, default=str))
     env.close()
     return out / MODEL_FILE
@@ -531,9 +581,16 @@ def actor_from_model(path: str | Path, obs: str = "graph"):
         raise ValueError("actor_from_model reads graph MaskablePPO models or MAPPO runs")
     ext = meta["ppo"].get("policy_kwargs", {}).get("features_extractor_kwargs", {})
     pc = meta["patrol_config"]
-    cfg = MappoConfig(map=pc["map"], n_robots=pc["n_robots"], obs="graph",
-                      max_vertices=pc["max_vertices"], hidden=ext.get("hidden", 32),
-                      rounds=ext.get("rounds", 3), minutes=1.0, init_model=str(p))
+    cfg = MappoConfig(
+        map=pc["map"],
+        n_robots=pc["n_robots"],
+        obs="graph",
+        max_vertices=pc["max_vertices"],
+        hidden=ext.get("hidden", 32),
+        rounds=ext.get("rounds", 3),
+        minutes=1.0,
+        init_model=str(p),
+    )
     env = make_env(dataclasses.replace(cfg, num_envs=1))
     actor, _ = build_nets(cfg, env)
     env.close()
@@ -548,9 +605,11 @@ def parser():
     import argparse
 
     d = MappoConfig()
-    p = argparse.ArgumentParser(prog="python -m agents.mappo",
-                                description="MAPPO on the batched TorchRL env "
-                                            "(docs/agents.md, 'MAPPO on the batched TorchRL env')")
+    p = argparse.ArgumentParser(
+        prog="python -m agents.mappo",
+        description="MAPPO on the batched TorchRL env "
+        "(docs/agents.md, 'MAPPO on the batched TorchRL env')",
+    )
     p.add_argument("--map", default=d.map)
     p.add_argument("--robots", type=int, default=d.n_robots)
     p.add_argument("--obs", choices=OBS_MODES, default=d.obs)
@@ -570,8 +629,12 @@ def parser():
     p.add_argument("--lam", type=float, default=d.lam)
     p.add_argument("--ent-coef", type=float, default=d.ent_coef)
     p.add_argument("--hidden", type=int, default=d.hidden)
-    p.add_argument("--critic-warmup", type=int, default=d.critic_warmup,
-                   help="first batches that train the critic only")
+    p.add_argument(
+        "--critic-warmup",
+        type=int,
+        default=d.critic_warmup,
+        help="first batches that train the critic only",
+    )
     p.add_argument("--init-model", default=None, help="a saved graph model to start the actor")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-time budget")
@@ -587,21 +650,38 @@ def config_from_args(a) -> MappoConfig:
         v = getattr(a, name)
         if v is not None:
             opts[name] = tuple(v) if isinstance(v, list) else v
-    return MappoConfig(map=a.map, n_robots=a.robots, env_options=opts, obs=a.obs,
-                       max_vertices=a.max_vertices, num_envs=a.envs, steps=a.steps,
-                       epochs=a.epochs, minibatch=a.minibatch, lr=a.lr, critic_lr=a.critic_lr,
-                       gamma=a.gamma, lam=a.lam, ent_coef=a.ent_coef, hidden=a.hidden,
-                       critic_warmup=a.critic_warmup, init_model=a.init_model, seed=a.seed,
-                       minutes=a.minutes, max_frames=a.max_frames,
-                       checkpoint_minutes=a.checkpoint_minutes)
+    return MappoConfig(
+        map=a.map,
+        n_robots=a.robots,
+        env_options=opts,
+        obs=a.obs,
+        max_vertices=a.max_vertices,
+        num_envs=a.envs,
+        steps=a.steps,
+        epochs=a.epochs,
+        minibatch=a.minibatch,
+        lr=a.lr,
+        critic_lr=a.critic_lr,
+        gamma=a.gamma,
+        lam=a.lam,
+        ent_coef=a.ent_coef,
+        hidden=a.hidden,
+        critic_warmup=a.critic_warmup,
+        init_model=a.init_model,
+        seed=a.seed,
+        minutes=a.minutes,
+        max_frames=a.max_frames,
+        checkpoint_minutes=a.checkpoint_minutes,
+    )
 
 
 def main(argv=None) -> dict[str, Any]:
     a = parser().parse_args(argv)
     cfg = config_from_args(a)
     res = train_mappo(cfg, a.out, log=lambda row: print(json.dumps(row), flush=True))
-    save_model(cfg, res["actor"], a.out, extra={"frames": res["frames"],
-                                                "wall_time": res["seconds"]})
+    save_model(
+        cfg, res["actor"], a.out, extra={"frames": res["frames"], "wall_time": res["seconds"]}
+    )
     return res
 
 

@@ -38,7 +38,9 @@ from patrol_env.maps import portable_map_spec, saved_map_spec
 AgentID = str
 MODEL_FILE = "model.zip"
 META_FILE = "env_config.json"
-RL_HINT = "install the RL extras: pip install 'patrol_env[rl]' (torch, stable-baselines3, sb3-contrib)"
+RL_HINT = (
+    "install the RL extras: pip install 'patrol_env[rl]' (torch, stable-baselines3, sb3-contrib)"
+)
 
 
 def require_rl() -> None:
@@ -58,8 +60,9 @@ def model_paths(path: str | Path) -> tuple[Path, Path]:
     elif p.suffix != ".zip" and not p.exists() and p.with_suffix(".zip").exists():
         p = p.with_suffix(".zip")
     if not p.is_file():
-        raise FileNotFoundError(f"no trained model at {path} (expected a directory with "
-                                f"{MODEL_FILE} or a .zip file)")
+        raise FileNotFoundError(
+            f"no trained model at {path} (expected a directory with {MODEL_FILE} or a .zip file)"
+        )
     meta = p.with_name(META_FILE)
     if not meta.is_file():  # a checkpoint: the JSON sits in the training directory above
         meta = p.parent.parent / META_FILE
@@ -75,8 +78,10 @@ def graph_padding(model: Any) -> tuple[int, bool] | None:
     V, F = space["nodes"].shape
     stats = F == len(NODE_FEATURES) + len(VISIT_STAT_FEATURES)
     if space != graph_observation_space(V, stats):
-        raise ValueError(f"the model's observation space {space} is not a graph observation "
-                         f"(patrol_env.graph_obs)")
+        raise ValueError(
+            f"the model's observation space {space} is not a graph observation "
+            f"(patrol_env.graph_obs)"
+        )
     return int(V), stats
 
 
@@ -96,9 +101,12 @@ def fit_graph_policy(model: Any, n_vertices: int) -> Any:
     if n_vertices < 1:
         raise ValueError(f"fit_graph_policy: n_vertices={n_vertices!r} must be >= 1")
     old = model.policy
-    policy = type(old)(graph_observation_space(int(n_vertices), stats),
-                       spaces.Discrete(int(n_vertices)), lambda _: 0.0,
-                       **(model.policy_kwargs or {}))
+    policy = type(old)(
+        graph_observation_space(int(n_vertices), stats),
+        spaces.Discrete(int(n_vertices)),
+        lambda _: 0.0,
+        **(model.policy_kwargs or {}),
+    )
     policy.load_state_dict(old.state_dict())
     policy.set_training_mode(False)
     return policy.to(old.device)
@@ -129,8 +137,15 @@ def _with_maps(meta: dict[str, Any], fn) -> dict[str, Any]:
         out["patrol_config"] = {**cfg, "map": fn(cfg["map"])}
     view = out.get("view")
     if isinstance(view, dict) and isinstance(view.get("maps"), list):
-        out["view"] = {**view, "maps": [[fn(e[0]), *e[1:]] if isinstance(e, (list, tuple)) and e
-                                        and isinstance(e[0], str) else e for e in view["maps"]]}
+        out["view"] = {
+            **view,
+            "maps": [
+                [fn(e[0]), *e[1:]]
+                if isinstance(e, (list, tuple)) and e and isinstance(e[0], str)
+                else e
+                for e in view["maps"]
+            ],
+        }
     return out
 
 
@@ -146,9 +161,15 @@ class LearnedPolicy:
         idleness_scale: the training ``idleness_scale`` (None: whatever the env uses).
     """
 
-    def __init__(self, model: Any, name: str = "PPO", deterministic: bool = True,
-                 robot_id: bool = False, action_mode: str = "neighbors",
-                 idleness_scale: float | None = None) -> None:
+    def __init__(
+        self,
+        model: Any,
+        name: str = "PPO",
+        deterministic: bool = True,
+        robot_id: bool = False,
+        action_mode: str = "neighbors",
+        idleness_scale: float | None = None,
+    ) -> None:
         self.model = model
         self.name = name
         self.deterministic = bool(deterministic)
@@ -169,8 +190,11 @@ class LearnedPolicy:
         #: each map its own size, since the policy is re-padded to whatever the env uses
         self.env_options: dict[str, Any] = {}
         if padding is not None:
-            self.env_options = {"obs_mode": "graph", "max_vertices": None,
-                                "obs_visit_stats": padding[1]}
+            self.env_options = {
+                "obs_mode": "graph",
+                "max_vertices": None,
+                "obs_visit_stats": padding[1],
+            }
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` for a new episode (checks that the model fits the map)."""
@@ -180,8 +204,10 @@ class LearnedPolicy:
         u = env.unwrapped
         cfg = u.config
         if cfg.action_mode != self.action_mode:
-            raise ValueError(f"{self.name} was trained with action_mode={self.action_mode!r}; "
-                             f"the env has action_mode={cfg.action_mode!r}")
+            raise ValueError(
+                f"{self.name} was trained with action_mode={self.action_mode!r}; "
+                f"the env has action_mode={cfg.action_mode!r}"
+            )
         self.m = u.n_vertices
         self.n = cfg.n_robots
         scale = self.idleness_scale
@@ -196,7 +222,8 @@ class LearnedPolicy:
                     f"{self.name}: a graph policy needs the env's obs_mode='graph' with "
                     f"obs_visit_stats={stats} (the env has obs_mode={cfg.obs_mode!r}, "
                     f"obs_visit_stats={cfg.obs_visit_stats}); any max_vertices >= the map's "
-                    f"vertex count fits it")
+                    f"vertex count fits it"
+                )
             if V not in self._fitted:
                 self._fitted[V] = fit_graph_policy(self.model, V)
             self.policy = self._fitted[V]
@@ -204,14 +231,17 @@ class LearnedPolicy:
         dim = 5 * self.m + 1 + (self.n if self.robot_id else 0)
         shape = self.model.observation_space.shape
         if shape != (dim,):
-            raise ValueError(f"{self.name}: the model expects observations of shape {shape}, "
-                             f"this env gives ({dim},) (m={self.m} vertices, n={self.n} robots);"
-                             f" evaluate on the map (and team size with robot_id) it was "
-                             f"trained on")
+            raise ValueError(
+                f"{self.name}: the model expects observations of shape {shape}, "
+                f"this env gives ({dim},) (m={self.m} vertices, n={self.n} robots);"
+                f" evaluate on the map (and team size with robot_id) it was "
+                f"trained on"
+            )
         self._eye = np.eye(self.n, dtype=np.float32)
 
-    def act(self, observations: dict[AgentID, Any],
-            infos: dict[AgentID, dict]) -> dict[AgentID, int]:
+    def act(
+        self, observations: dict[AgentID, Any], infos: dict[AgentID, dict]
+    ) -> dict[AgentID, int]:
         """One action per agent: the current goal for the others, a model choice for deciders."""
         actions, deciding = keep_going(infos)
         moves: list[tuple[int, int, int]] = []
@@ -227,7 +257,7 @@ class LearnedPolicy:
                 vec = np.array(observations[agent]["observation"], dtype=np.float32)
                 patch_intentions(vec, self.m, moves, i)
                 if self._rescale != 1.0:
-                    vec[2 * self.m:3 * self.m] *= self._rescale
+                    vec[2 * self.m : 3 * self.m] *= self._rescale
                 if self.robot_id:
                     vec = np.concatenate([vec, self._eye[i]])
             mask = np.asarray(observations[agent]["action_mask"], dtype=bool)
@@ -286,8 +316,11 @@ def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
         if len(_MODELS) >= 4:
             _MODELS.pop(next(iter(_MODELS)))
         _MODELS[key] = model
-    return LearnedPolicy(model, name=params.get("name", "PPO"),
-                         deterministic=params.get("deterministic", True),
-                         robot_id=bool(view.get("robot_id", False)),
-                         action_mode=cfg.get("action_mode", "neighbors"),
-                         idleness_scale=cfg.get("idleness_scale"))
+    return LearnedPolicy(
+        model,
+        name=params.get("name", "PPO"),
+        deterministic=params.get("deterministic", True),
+        robot_id=bool(view.get("robot_id", False)),
+        action_mode=cfg.get("action_mode", "neighbors"),
+        idleness_scale=cfg.get("idleness_scale"),
+    )

@@ -48,8 +48,14 @@ PPO_DEFAULTS: dict[str, Any] = {
 }
 #: episode metrics logged under ``patrol/`` when an episode ends (the headline metrics of
 #: learned policies first: see agents.evaluate.TABLE_METRICS)
-LOGGED_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
-                  "vertices_not_revisited", "f_score")
+LOGGED_METRICS = (
+    "time_avg_idleness",
+    "avg_idleness",
+    "worst_idleness",
+    "longest_gap",
+    "vertices_not_revisited",
+    "f_score",
+)
 
 
 @dataclass
@@ -89,8 +95,14 @@ VEC_ENVS = ("patrol", "dummy", "subproc")
 POLICIES = ("mlp", "graph")
 
 
-def make_venv(map: Any, env_options: dict[str, Any], view_options: dict[str, Any], n_envs: int,
-              seed: int, vec_env: str = "patrol"):
+def make_venv(
+    map: Any,
+    env_options: dict[str, Any],
+    view_options: dict[str, Any],
+    n_envs: int,
+    seed: int,
+    vec_env: str = "patrol",
+):
     """The training vec env: ``n_envs`` decision views, env k seeded ``seed + k``, with episode
     statistics (SB3's Monitor / VecMonitor give ``rollout/ep_rew_mean``).  "patrol" is
     :class:`agents.vec_env.PatrolVecEnv` (flat observations only); "dummy" / "subproc" are
@@ -103,14 +115,16 @@ def make_venv(map: Any, env_options: dict[str, Any], view_options: dict[str, Any
         from agents.vec_env import PatrolVecEnv
 
         torch.set_num_threads(1)
-        return VecMonitor(PatrolVecEnv(n_envs, seed=seed, map=map, **view_options,
-                                       **env_options))
+        return VecMonitor(PatrolVecEnv(n_envs, seed=seed, map=map, **view_options, **env_options))
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    return make_vec_env(make_env_factory(map, env_options, view_options), n_envs=n_envs,
-                        seed=seed,
-                        vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv)
+    return make_vec_env(
+        make_env_factory(map, env_options, view_options),
+        n_envs=n_envs,
+        seed=seed,
+        vec_env_cls=SubprocVecEnv if vec_env == "subproc" else DummyVecEnv,
+    )
 
 
 #: MaskablePPO settings of the graph policy (replacing the MLP's ``policy_kwargs``)
@@ -132,14 +146,20 @@ def _int(name: str, value: Any, minimum: int) -> int:
     return int(value)
 
 
-def _float(name: str, value: Any, low: float, high: float = math.inf,
-           low_open: bool = False) -> float:
-    ok = not isinstance(value, bool) and isinstance(value, (int, float)) \
-        and math.isfinite(value) and (value > low if low_open else value >= low) \
+def _float(
+    name: str, value: Any, low: float, high: float = math.inf, low_open: bool = False
+) -> float:
+    ok = (
+        not isinstance(value, bool)
+        and isinstance(value, (int, float))
+        and math.isfinite(value)
+        and (value > low if low_open else value >= low)
         and value <= high
+    )
     if not ok:
-        bounds = f"{'>' if low_open else '>='} {low:g}" + (f" and <= {high:g}"
-                                                           if high < math.inf else "")
+        bounds = f"{'>' if low_open else '>='} {low:g}" + (
+            f" and <= {high:g}" if high < math.inf else ""
+        )
         raise _bad(name, value, f"a finite number {bounds}")
     return float(value)
 
@@ -156,14 +176,23 @@ def _map_name(name: str, value: Any) -> str:
     if isinstance(value, Path):
         value = str(value)
     if not isinstance(value, str) or not value:
-        raise _bad(name, value, "a built-in map name or a .graph path (a graph object: save it "
-                                "with patrol_env.maps.save_graph and pass the path)")
+        raise _bad(
+            name,
+            value,
+            "a built-in map name or a .graph path (a graph object: save it "
+            "with patrol_env.maps.save_graph and pass the path)",
+        )
     return value
 
 
 #: PatrolConfig fields that are TrainConfig fields of their own or follow from ``policy``
-_OWN_FIELDS = {"map": "map", "n_robots": "n_robots", "noise": "noise", "obs_mode": "policy",
-               "max_vertices": "max_vertices"}
+_OWN_FIELDS = {
+    "map": "map",
+    "n_robots": "n_robots",
+    "noise": "noise",
+    "obs_mode": "policy",
+    "max_vertices": "max_vertices",
+}
 
 
 @dataclass(frozen=True)
@@ -253,15 +282,23 @@ class TrainConfig:
         known = {f.name for f in fields(PatrolConfig)}
         for k in opts:
             if k in _OWN_FIELDS:
-                raise TrainConfigError(f"TrainConfig.env_options: {k!r} is set by "
-                                       f"TrainConfig.{_OWN_FIELDS[k]}, not in env_options")
+                raise TrainConfigError(
+                    f"TrainConfig.env_options: {k!r} is set by "
+                    f"TrainConfig.{_OWN_FIELDS[k]}, not in env_options"
+                )
             if k not in known:
                 near = difflib.get_close_matches(str(k), sorted(known), n=1)
-                raise TrainConfigError(f"TrainConfig.env_options: {k!r} is not a PatrolConfig "
-                                       f"field" + (f"; did you mean {near[0]!r}?" if near else ""))
+                raise TrainConfigError(
+                    f"TrainConfig.env_options: {k!r} is not a PatrolConfig "
+                    f"field" + (f"; did you mean {near[0]!r}?" if near else "")
+                )
         try:  # the checks that need no map
-            PatrolConfig(n_robots=self.n_robots, noise=self.noise,
-                         obs_mode="graph" if self.policy == "graph" else "flat", **opts)
+            PatrolConfig(
+                n_robots=self.n_robots,
+                noise=self.noise,
+                obs_mode="graph" if self.policy == "graph" else "flat",
+                **opts,
+            )
         except ValueError as e:
             raise TrainConfigError(f"TrainConfig.env_options: {e}") from None
         put("env_options", MappingProxyType(opts))
@@ -271,8 +308,10 @@ class TrainConfig:
         for name in ("robot_id", "average_reward"):
             if not isinstance(getattr(self, name), bool):
                 raise _bad(name, getattr(self, name), "True or False")
-        put("reward_interval_weight", _float("reward_interval_weight",
-                                             self.reward_interval_weight, 0.0))
+        put(
+            "reward_interval_weight",
+            _float("reward_interval_weight", self.reward_interval_weight, 0.0),
+        )
         try:
             exp = ExperimentalReward.from_dict(self.experimental)
         except ValueError as e:
@@ -282,13 +321,17 @@ class TrainConfig:
             raise TrainConfigError(
                 f"TrainConfig.experimental.interval_target = {exp.interval_target!r}: the dual "
                 f"ascent needs a starting reward_interval_weight > 0 (got "
-                f"{self.reward_interval_weight})")
+                f"{self.reward_interval_weight})"
+            )
         if self.policy not in POLICIES:
             raise _bad("policy", self.policy, f"one of {POLICIES}")
         if self.maps is not None:
             if self.policy != "graph":
-                raise _bad("maps", self.maps, "None unless policy='graph' (the flat observation "
-                                              "fits one map)")
+                raise _bad(
+                    "maps",
+                    self.maps,
+                    "None unless policy='graph' (the flat observation fits one map)",
+                )
             if isinstance(self.maps, (str, Path)) or not hasattr(self.maps, "__iter__"):
                 raise _bad("maps", self.maps, "a list of maps or of (map, n_robots)")
             entries = []
@@ -336,15 +379,18 @@ class TrainConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> TrainConfig:
         """From :meth:`to_dict`; unknown keys raise a :class:`TrainConfigError` with a hint."""
         if not isinstance(data, Mapping):
-            raise TrainConfigError(f"TrainConfig.from_dict needs a mapping, got "
-                                   f"{type(data).__name__}")
+            raise TrainConfigError(
+                f"TrainConfig.from_dict needs a mapping, got {type(data).__name__}"
+            )
         known = [f.name for f in fields(cls)]
         for k in data:
             if k not in known:
                 near = difflib.get_close_matches(str(k), known, n=1)
-                raise TrainConfigError(f"TrainConfig: unknown field {k!r}"
-                                       + (f"; did you mean {near[0]!r}?" if near else "")
-                                       + f" (known: {', '.join(known)})")
+                raise TrainConfigError(
+                    f"TrainConfig: unknown field {k!r}"
+                    + (f"; did you mean {near[0]!r}?" if near else "")
+                    + f" (known: {', '.join(known)})"
+                )
         return cls(**data)
 
     def to_json(self) -> str:
@@ -366,8 +412,7 @@ class TrainConfig:
         p = Path(path)
         if p.is_file() and p.suffix == ".json":
             data = json.loads(p.read_text())
-            return cls.from_dict(data) if "patrol_config" not in data \
-                else cls.from_saved_meta(data)
+            return cls.from_dict(data) if "patrol_config" not in data else cls.from_saved_meta(data)
         from agents.policy import model_paths
 
         zip_path, meta_path = model_paths(p)
@@ -391,24 +436,40 @@ class TrainConfig:
         saved = PatrolConfig.from_dict(dict(meta["patrol_config"])).to_dict()
         default = PatrolConfig().to_dict()
         policy = meta.get("policy", "mlp")
-        opts = {k: v for k, v in saved.items()
-                if k not in _OWN_FIELDS and v != default.get(k)}
+        opts = {k: v for k, v in saved.items() if k not in _OWN_FIELDS and v != default.get(k)}
         view, exp = ExperimentalReward.split_legacy(meta.get("view", {}))
         dual = meta.get("dual")
         if dual:
-            exp = ExperimentalReward(**{**asdict(exp), "interval_target": dual["target"],
-                                        "interval_step": dual["step"]})
+            exp = ExperimentalReward(
+                **{**asdict(exp), "interval_target": dual["target"], "interval_step": dual["step"]}
+            )
         maps = view.pop("maps", None)
-        return cls(map=saved["map"], n_robots=saved["n_robots"], noise=saved["noise"],
-                   env_options=opts, experimental=exp, policy=policy,
-                   maps=None if maps is None else tuple(tuple(e) for e in maps),
-                   max_vertices=saved["max_vertices"] if policy == "graph" else None,
-                   ppo=dict(meta.get("ppo", {})), timesteps=int(meta.get("timesteps", 1)),
-                   seed=int(meta.get("seed", 0)), n_envs=int(meta.get("n_envs", 1)),
-                   metric=meta.get("metric", "time_avg_idleness"),
-                   **{k: view[k] for k in ("attribution", "time_gamma", "robot_id",
-                                           "average_reward", "reward_interval_weight")
-                      if k in view})
+        return cls(
+            map=saved["map"],
+            n_robots=saved["n_robots"],
+            noise=saved["noise"],
+            env_options=opts,
+            experimental=exp,
+            policy=policy,
+            maps=None if maps is None else tuple(tuple(e) for e in maps),
+            max_vertices=saved["max_vertices"] if policy == "graph" else None,
+            ppo=dict(meta.get("ppo", {})),
+            timesteps=int(meta.get("timesteps", 1)),
+            seed=int(meta.get("seed", 0)),
+            n_envs=int(meta.get("n_envs", 1)),
+            metric=meta.get("metric", "time_avg_idleness"),
+            **{
+                k: view[k]
+                for k in (
+                    "attribution",
+                    "time_gamma",
+                    "robot_id",
+                    "average_reward",
+                    "reward_interval_weight",
+                )
+                if k in view
+            },
+        )
 
 
 def budget_fraction(steps: int, total: int, elapsed: float, max_seconds: float | None) -> float:
@@ -427,8 +488,16 @@ def dual_update(weight: float, value: float, target: float, step: float) -> floa
     return max(0.0, weight + step * (value - target) / target)
 
 
-def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, ckpt_dir: Path,
-               max_seconds: float | None, metric: str, dual: dict[str, Any] | None = None):
+def _callbacks(
+    total: int,
+    progress: bool,
+    checkpoint_every: int,
+    n_envs: int,
+    ckpt_dir: Path,
+    max_seconds: float | None,
+    metric: str,
+    dual: dict[str, Any] | None = None,
+):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     class WallClockCallback(BaseCallback):
@@ -480,14 +549,20 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
             from tqdm import tqdm
 
             self.t0 = time.perf_counter()
-            self.bar = tqdm(total=100.0, unit="%", dynamic_ncols=True, mininterval=2.0,
-                            bar_format="{l_bar}{bar}| {n:.1f}/100% [{elapsed}<{remaining}]"
-                                       "{postfix}", desc="training")
+            self.bar = tqdm(
+                total=100.0,
+                unit="%",
+                dynamic_ncols=True,
+                mininterval=2.0,
+                bar_format="{l_bar}{bar}| {n:.1f}/100% [{elapsed}<{remaining}]{postfix}",
+                desc="training",
+            )
             self._shown = 0.0
 
         def _on_step(self) -> bool:
-            frac = budget_fraction(self.num_timesteps, total, time.perf_counter() - self.t0,
-                                   max_seconds)
+            frac = budget_fraction(
+                self.num_timesteps, total, time.perf_counter() - self.t0, max_seconds
+            )
             pct = 100.0 * frac
             if pct - self._shown >= 0.1:
                 self.bar.update(pct - self._shown)
@@ -505,8 +580,13 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
 
     cbs: list[Any] = [episodes]
     if checkpoint_every > 0:
-        cbs.append(CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1),
-                                      save_path=str(ckpt_dir), name_prefix="model"))
+        cbs.append(
+            CheckpointCallback(
+                save_freq=max(checkpoint_every // n_envs, 1),
+                save_path=str(ckpt_dir),
+                name_prefix="model",
+            )
+        )
     if progress:
         cbs.append(TqdmCallback())
     if max_seconds is not None:
@@ -514,8 +594,14 @@ def _callbacks(total: int, progress: bool, checkpoint_every: int, n_envs: int, c
     return cbs
 
 
-def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
-          tensorboard: bool | None = None, verbose: int = 0) -> TrainResult:
+def train(
+    config: TrainConfig,
+    out_dir: str | Path,
+    *,
+    progress: bool = True,
+    tensorboard: bool | None = None,
+    verbose: int = 0,
+) -> TrainResult:
     """Train MaskablePPO as ``config`` says (:class:`TrainConfig`) into ``out_dir``.
 
     ``out_dir`` (created) gets ``model.zip``, ``train_config.json`` (``config``),
@@ -525,8 +611,10 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
     is trained.
     """
     if not isinstance(config, TrainConfig):
-        raise TypeError(f"train() takes a TrainConfig, got {type(config).__name__}: "
-                        f"train(TrainConfig(map=..., n_robots=..., timesteps=...), out_dir)")
+        raise TypeError(
+            f"train() takes a TrainConfig, got {type(config).__name__}: "
+            f"train(TrainConfig(map=..., n_robots=..., timesteps=...), out_dir)"
+        )
     require_rl()
     import torch
     from sb3_contrib import MaskablePPO
@@ -542,11 +630,16 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
         if max_vertices is None:
             from patrol_env.maps import resolve_map
 
-            max_vertices = max(resolve_map(m).n_vertices
-                               for m, _ in (c.maps or [(c.map, c.n_robots)]))
+            max_vertices = max(
+                resolve_map(m).n_vertices for m, _ in (c.maps or [(c.map, c.n_robots)])
+            )
         env_opts.update(obs_mode="graph", max_vertices=int(max_vertices))
-    view_opts: dict[str, Any] = {"attribution": c.attribution, "time_gamma": c.time_gamma,
-                                 "robot_id": c.robot_id, "average_reward": c.average_reward}
+    view_opts: dict[str, Any] = {
+        "attribution": c.attribution,
+        "time_gamma": c.time_gamma,
+        "robot_id": c.robot_id,
+        "average_reward": c.average_reward,
+    }
     if c.reward_interval_weight > 0:
         view_opts["reward_interval_weight"] = c.reward_interval_weight
     saved_view = dict(view_opts)
@@ -557,8 +650,12 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
         view_opts["maps"] = saved_view["maps"] = [list(e) for e in c.maps]
     dual = None
     if c.experimental.interval_target is not None:
-        dual = {"target": c.experimental.interval_target, "step": c.experimental.interval_step,
-                "weight": c.reward_interval_weight, "history": []}
+        dual = {
+            "target": c.experimental.interval_target,
+            "step": c.experimental.interval_step,
+            "weight": c.reward_interval_weight,
+            "history": [],
+        }
     probe = PatrolDecisionEnv(c.map, **view_opts, **env_opts)  # validates everything up front
     if c.maps is not None:  # every map must build (and give the same spaces)
         for e in c.maps:
@@ -567,10 +664,21 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
     if c.policy == "graph" and "policy_kwargs" not in c.ppo:
         ppo["policy_kwargs"] = GRAPH_POLICY_KWARGS
     cfg = probe.config if c.maps is None else probe._env_for(tuple(c.maps[0])).config
-    meta = portable_meta({"algorithm": "MaskablePPO", "policy": c.policy,
-                          "patrol_config": cfg.to_dict(), "view": saved_view,
-                          "timesteps": c.timesteps, "seed": c.seed, "n_envs": c.n_envs,
-                          "ppo": ppo, "metric": c.metric, "finished": False}, out)
+    meta = portable_meta(
+        {
+            "algorithm": "MaskablePPO",
+            "policy": c.policy,
+            "patrol_config": cfg.to_dict(),
+            "view": saved_view,
+            "timesteps": c.timesteps,
+            "seed": c.seed,
+            "n_envs": c.n_envs,
+            "ppo": ppo,
+            "metric": c.metric,
+            "finished": False,
+        },
+        out,
+    )
     if dual is not None:
         meta["dual"] = dual  # the same dict the callback updates
     (out / TRAIN_CONFIG_FILE).write_text(c.to_json())
@@ -578,10 +686,15 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
     config_path.write_text(json.dumps(meta, indent=2, default=str))
     probe.close()
 
-    venv = make_venv(c.map, env_opts, view_opts, c.n_envs, c.seed,
-                     "dummy" if c.vec_env == "patrol" and c.policy == "graph" else c.vec_env)
-    model = (_load_init(c.init_model, venv, c.policy, c.seed, verbose, ppo)
-             if c.init_model else None)
+    venv = make_venv(
+        c.map,
+        env_opts,
+        view_opts,
+        c.n_envs,
+        c.seed,
+        "dummy" if c.vec_env == "patrol" and c.policy == "graph" else c.vec_env,
+    )
+    model = _load_init(c.init_model, venv, c.policy, c.seed, verbose, ppo) if c.init_model else None
     if model is None:
         if c.policy == "graph":
             from agents.graph_policy import GraphPolicy
@@ -595,8 +708,16 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
         formats.append("tensorboard")
     model.set_logger(configure(str(out / "logs"), formats))
     t0 = time.perf_counter()
-    cbs = _callbacks(c.timesteps, progress, c.checkpoint_every, c.n_envs,
-                     out / "checkpoints", c.max_seconds, c.metric, dual)
+    cbs = _callbacks(
+        c.timesteps,
+        progress,
+        c.checkpoint_every,
+        c.n_envs,
+        out / "checkpoints",
+        c.max_seconds,
+        c.metric,
+        dual,
+    )
     try:
         model.learn(total_timesteps=c.timesteps, callback=cbs)
     finally:
@@ -605,11 +726,16 @@ def train(config: TrainConfig, out_dir: str | Path, *, progress: bool = True,
     model_path = out / MODEL_FILE
     model.save(str(model_path))
     last = dict(cbs[0].last)
-    meta.update(finished=True, wall_time=wall, trained_timesteps=int(model.num_timesteps),
-                last_episode_metrics=last)
+    meta.update(
+        finished=True,
+        wall_time=wall,
+        trained_timesteps=int(model.num_timesteps),
+        last_episode_metrics=last,
+    )
     config_path.write_text(json.dumps(meta, indent=2, default=str))
-    return TrainResult(str(out), str(model_path), str(config_path), int(model.num_timesteps), wall,
-                       last, c.metric)
+    return TrainResult(
+        str(out), str(model_path), str(config_path), int(model.num_timesteps), wall, last, c.metric
+    )
 
 
 def _load_init(path: str, venv, policy: str, seed: int, verbose: int, ppo: dict[str, Any]):
@@ -625,12 +751,18 @@ def _load_init(path: str, venv, policy: str, seed: int, verbose: int, ppo: dict[
         return MaskablePPO.load(path, env=venv, device="cpu")
     old_nodes = getattr(saved.observation_space, "spaces", {}).get("nodes")
     new_nodes = getattr(space, "spaces", {}).get("nodes")
-    if policy != "graph" or old_nodes is None or new_nodes is None \
-            or old_nodes.shape[0] != new_nodes.shape[0] \
-            or old_nodes.shape[1] >= new_nodes.shape[1]:
-        raise ValueError(f"init_model={path!r}: its observation space {saved.observation_space} "
-                         f"is not the env's {space} (only a graph model with fewer node "
-                         f"feature columns can be widened)")
+    if (
+        policy != "graph"
+        or old_nodes is None
+        or new_nodes is None
+        or old_nodes.shape[0] != new_nodes.shape[0]
+        or old_nodes.shape[1] >= new_nodes.shape[1]
+    ):
+        raise ValueError(
+            f"init_model={path!r}: its observation space {saved.observation_space} "
+            f"is not the env's {space} (only a graph model with fewer node "
+            f"feature columns can be widened)"
+        )
     from agents.graph_policy import GraphPolicy, widen_input
 
     model = MaskablePPO(GraphPolicy, venv, seed=seed, device="cpu", verbose=verbose, **ppo)

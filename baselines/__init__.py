@@ -69,10 +69,22 @@ def resolve_policy(spec: str, **params: Any) -> Policy:
     """A scripted policy from its name (``"CR"``).  ``"KIND:PATH"`` of a learned model is
     resolved by :func:`patrol_env.policies.resolve_policy` (which also accepts names)."""
     if ":" in spec:
-        raise ValueError(f"{spec!r} names a learned model: resolve it with "
-                         f"patrol_env.policies.resolve_policy")
+        raise ValueError(
+            f"{spec!r} names a learned model: resolve it with patrol_env.policies.resolve_policy"
+        )
     return make(spec, **params)
 
 
-__all__ = ["ALGORITHMS", "CLASSIC", "PERCEPTIVE", "PERCEPTIVE_ALGORITHMS", "Policy",
-           "ScriptedPolicy", "make", "policy_class", "policy_rng", "registered", "resolve_policy"]
+__all__ = [
+    "ALGORITHMS",
+    "CLASSIC",
+    "PERCEPTIVE",
+    "PERCEPTIVE_ALGORITHMS",
+    "Policy",
+    "ScriptedPolicy",
+    "make",
+    "policy_class",
+    "policy_rng",
+    "registered",
+    "resolve_policy",
+]

@@ -125,15 +125,24 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     }
 
     def on_reset(self) -> None:
-        if isinstance(self.max_passes, bool) or not isinstance(self.max_passes, int) or \
-                self.max_passes < 1:
+        if (
+            isinstance(self.max_passes, bool)
+            or not isinstance(self.max_passes, int)
+            or self.max_passes < 1
+        ):
             raise ValueError(f"DTAP: max_passes must be an integer >= 1, got {self.max_passes!r}")
         n, m, g = self.n, self.m, self.graph
-        self._apply_waits = (reference_agent_loop(self.view.config) if self.apply_waits is None
-                             else bool(self.apply_waits))
+        self._apply_waits = (
+            reference_agent_loop(self.view.config)
+            if self.apply_waits is None
+            else bool(self.apply_waits)
+        )
         self.delivery_used = resolve_delivery(self.delivery, self.view.config)
-        self.timeline = (AuctionTimeline(self, self.view.config.message_delay)
-                         if self.delivery_used == "tables" else None)
+        self.timeline = (
+            AuctionTimeline(self, self.view.config.message_delay)
+            if self.delivery_used == "tables"
+            else None
+        )
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         self._cost = cost
@@ -287,8 +296,13 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         sends, in id order.  Each delivery is exactly :meth:`record`, each bid :meth:`bid`
         (inlined here: this is DTAP's inner loop)."""
         value, owner, dirty, update = self.value, self.owner, self._dirty, self.update_tasks
-        nxt, nn, centre, active, cost_v = self.nxt, self.nn, self.centre, self.n_active, \
-            self._cost_l[v]
+        nxt, nn, centre, active, cost_v = (
+            self.nxt,
+            self.nn,
+            self.centre,
+            self.n_active,
+            self._cost_l[v],
+        )
         quantize = self.quantize_messages
         replies = []
         for k in self._others[i]:
@@ -353,8 +367,13 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         # the round below is force(i, v, bid(i, v)) then request(i, v, bid), inlined (DTAP's
         # inner loop; tests pin those methods on their own)
         value_i, owner_i, dirty_i = self.value[i], self.owner[i], self._dirty[i]
-        centre, active, nxt, nn, cost_l = self.centre, self.n_active, self.nxt[i], self.nn[i], \
-            self._cost_l
+        centre, active, nxt, nn, cost_l = (
+            self.centre,
+            self.n_active,
+            self.nxt[i],
+            self.nn[i],
+            self._cost_l,
+        )
         messages, quantize, timeout = self.messages, self.quantize_messages, self.timeout
         stale_hops = self.stale_hops
         rounds = 0
@@ -404,8 +423,13 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def _snapshot(self) -> tuple:
         """Every robot's records, tasks and centre (copies: compared by ``==`` after a pass;
         the values are never NaN or -0.0, so ``==`` is the identity of their repr)."""
-        return ([r[:] for r in self.value], [r[:] for r in self.owner],
-                [r[:] for r in self._is_task], self.n_active[:], self.centre[:])
+        return (
+            [r[:] for r in self.value],
+            [r[:] for r in self.owner],
+            [r[:] for r in self._is_task],
+            self.n_active[:],
+            self.centre[:],
+        )
 
     def _goal_complete(self, i: int) -> None:
         """``onGoalComplete`` after the first: the robot has reached ``nxt``."""
@@ -447,15 +471,19 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             return actions
         t = self.view.time
         view = self.view
-        goals = self.timeline.decide(deciding, t, [view.leg_abandoned(i) for i in deciding],
-                                     [int(view.vertex[i]) for i in deciding], starts)
+        goals = self.timeline.decide(
+            deciding,
+            t,
+            [view.leg_abandoned(i) for i in deciding],
+            [int(view.vertex[i]) for i in deciding],
+            starts,
+        )
         for i, (goal, at, own) in zip(deciding, goals):
             # the own sends before sendGoal block the robot (view.send); the rest of the time
             # until sendGoal is the round waits and the wait for the previous auction (the
             # simulator adds the start jitter to the first departure itself)
             self.view.send(i, own)
-            self.departure_wait[i] = max(0.0, at - t - starts.get(i, 0.0)
-                                         - own * self.timeline.d)
+            self.departure_wait[i] = max(0.0, at - t - starts.get(i, 0.0) - own * self.timeline.d)
             if self._apply_waits and self.departure_wait[i] > 0.0:
                 self.view.wait(i, self.departure_wait[i])
             self._chosen[i] = goal

@@ -98,8 +98,14 @@ class AuctionTimeline:
             fn(*args)
         self.now = max(self.now, t)
 
-    def decide(self, robots: list[int], t: float, abandoned: list[bool], vertex: list[int],
-               starts: dict[int, float] | None = None):
+    def decide(
+        self,
+        robots: list[int],
+        t: float,
+        abandoned: list[bool],
+        vertex: list[int],
+        starts: dict[int, float] | None = None,
+    ):
         """The simulator's decision instant t for ``robots``: each one's ``(goal, time of its
         sendGoal, own messages before it)``, in order.  ``starts``: the time each first
         decision starts at (its start jitter; the events up to it run first), default t."""
@@ -171,8 +177,10 @@ class AuctionTimeline:
         if self.predicted[i]:
             self.predicted[i] = False
             if (self.goal_time[i], self.pol.nxt[i]) != (at, self.goal_taken[i]):
-                raise RuntimeError(f"DTAP: robot_{i}'s goal at t={at} differs from the one "
-                                   f"predicted at its decision")  # pragma: no cover
+                raise RuntimeError(
+                    f"DTAP: robot_{i}'s goal at t={at} differs from the one "
+                    f"predicted at its decision"
+                )  # pragma: no cover
         else:
             self.goal[i] = int(self.pol.nxt[i])
             self.goal_time[i] = at

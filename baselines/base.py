@@ -46,8 +46,9 @@ class Policy(Protocol):
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` (a PatrolEnv or a wrapper of one) for a new episode."""
 
-    def act(self, observations: dict[AgentID, Any],
-            infos: dict[AgentID, dict]) -> dict[AgentID, int]:
+    def act(
+        self, observations: dict[AgentID, Any], infos: dict[AgentID, dict]
+    ) -> dict[AgentID, int]:
         """One action per live agent (its goal vertex)."""
 
 
@@ -99,8 +100,9 @@ class ScriptedPolicy:
     def __init__(self, **params: Any) -> None:
         unknown = sorted(set(params) - set(self.defaults))
         if unknown:
-            raise TypeError(f"{self.name}: unknown parameter(s) {unknown}; "
-                            f"known: {sorted(self.defaults)}")
+            raise TypeError(
+                f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.defaults)}"
+            )
         self.params = {**self.defaults, **params}
         for k, v in self.params.items():
             setattr(self, k, v)
@@ -112,8 +114,10 @@ class ScriptedPolicy:
         """Bind to ``env`` (a PatrolEnv or a wrapper of one) for a new episode."""
         mode = env.unwrapped.config.action_mode
         if self.action_mode == "any" and mode != "any":
-            raise ValueError(f"{self.name} chooses goals anywhere on the graph: build the env "
-                             f"with action_mode='any' (it has action_mode={mode!r})")
+            raise ValueError(
+                f"{self.name} chooses goals anywhere on the graph: build the env "
+                f"with action_mode='any' (it has action_mode={mode!r})"
+            )
         self.env = env
         self.view = env.unwrapped.view
         self.graph = self.view.graph
@@ -123,7 +127,9 @@ class ScriptedPolicy:
         self._chosen: dict[int, int] = {}
         self.on_reset()
 
-    def act(self, observations: dict[AgentID, Any], infos: dict[AgentID, dict]) -> dict[AgentID, int]:
+    def act(
+        self, observations: dict[AgentID, Any], infos: dict[AgentID, dict]
+    ) -> dict[AgentID, int]:
         """One action per agent (see the module docstring)."""
         self._chosen = {}
         actions, deciding = keep_going(infos)

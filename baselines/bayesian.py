@@ -116,9 +116,16 @@ def sebs_factor(n: int, k: int, base: float = 2.0) -> float:
     return base ** (n - k) / (base**n - 1.0)
 
 
-def resolve_gbs_constants(graph_name: str, n: int, G2: float | None, edge_min: float | None,
-                          map_tables: Mapping[str, Mapping[str, Any]], base_G2: float,
-                          base_edge_min: float, table_fallback: str = "default") -> tuple[float, float]:
+def resolve_gbs_constants(
+    graph_name: str,
+    n: int,
+    G2: float | None,
+    edge_min: float | None,
+    map_tables: Mapping[str, Mapping[str, Any]],
+    base_G2: float,
+    base_edge_min: float,
+    table_fallback: str = "default",
+) -> tuple[float, float]:
     """(G2, edge_min) for a map and team size n (the precedence rules of the module docstring)."""
     if table_fallback not in ("default", "nearest"):
         raise ValueError(f"table_fallback must be 'default' or 'nearest', got {table_fallback!r}")
@@ -225,8 +232,11 @@ class _NeighbourPolicy(ScriptedPolicy):
         if self._tables:
             return [int(g) for j, g in enumerate(self.tab_intention[i]) if j != i and g >= 0]
         chosen = self._chosen
-        return [g for j, g in enumerate(self.intentions())
-                if j != i and (j not in self._silent or j in chosen)]
+        return [
+            g
+            for j, g in enumerate(self.intentions())
+            if j != i and (j not in self._silent or j in chosen)
+        ]
 
 
 class GreedyBayesian(_NeighbourPolicy):
@@ -261,9 +271,16 @@ class GreedyBayesian(_NeighbourPolicy):
             self.params["map_tables"] = self.map_tables
 
     def _constants(self) -> tuple[float, float]:
-        return resolve_gbs_constants(self.graph.name, self.n, self.G2, self.edge_min,
-                                     self.map_tables, self.base_G2, self.base_edge_min,
-                                     self.table_fallback)
+        return resolve_gbs_constants(
+            self.graph.name,
+            self.n,
+            self.G2,
+            self.edge_min,
+            self.map_tables,
+            self.base_G2,
+            self.base_edge_min,
+            self.table_fallback,
+        )
 
     def on_reset(self) -> None:
         self.G2_used, self.edge_min_used = self._constants()
@@ -292,12 +309,18 @@ class StateExchangeBayesian(GreedyBayesian):
 
     name = "SEBS"
     messages_per_decision = 1  # SEBS_Agent::send_results (SEBS_Agent.cpp:181)
-    defaults: dict[str, Any] = {"G1": 0.1, "G2": 100.0, "edge_min": 1.0, "factor_base": 2.0,
-                                **DELIVERY_DEFAULTS}
+    defaults: dict[str, Any] = {
+        "G1": 0.1,
+        "G2": 100.0,
+        "edge_min": 1.0,
+        "factor_base": 2.0,
+        **DELIVERY_DEFAULTS,
+    }
 
     def _constants(self) -> tuple[float, float]:
-        return resolve_gbs_constants(self.graph.name, self.n, self.G2, self.edge_min, {},
-                                     100.0, 1.0)
+        return resolve_gbs_constants(
+            self.graph.name, self.n, self.G2, self.edge_min, {}, 100.0, 1.0
+        )
 
     def probabilities(self, i: int) -> tuple[tuple[int, ...], np.ndarray]:
         """(neighbours, GBS P times the SEBS factor for the vertices other robots intend)."""
@@ -343,10 +366,10 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
                 self.node_count[k, v] = 1.0
             self.avg_idleness = np.zeros((self.n, self.m))
         self._deg = [len(nb) for nb in self._nb]
-        self.n_visits = np.zeros(self.m)          # n_v
-        self.mean_idleness = np.zeros(self.m)     # a_v
-        self._last = np.zeros(self.m)             # last visit time as folded in from the log
-        self._k = 0                               # visit_log entries folded in so far
+        self.n_visits = np.zeros(self.m)  # n_v
+        self.mean_idleness = np.zeros(self.m)  # a_v
+        self._last = np.zeros(self.m)  # last visit time as folded in from the log
+        self._k = 0  # visit_log entries folded in so far
         self._w: list[dict[tuple[int, int], float]] = [{} for _ in range(self.n)]
         self._pending: list[tuple[int, tuple[int, ...], float] | None] = [None] * self.n
         self.learn_log: list[tuple[int, int, float]] = []  # (robot, decision vertex, delta)
@@ -371,8 +394,7 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         k's previous update (CBLS_Agent.cpp:153-164, 224-235)."""
         n = self.node_count[k]
         n[v] += 1.0
-        self.avg_idleness[k, v] = (self.avg_idleness[k, v] * (n[v] - 1.0)
-                                   + self.inst[k, v]) / n[v]
+        self.avg_idleness[k, v] = (self.avg_idleness[k, v] * (n[v] - 1.0) + self.inst[k, v]) / n[v]
         self.last_seen[k, v] = t
         np.subtract(t, self.last_seen[k], out=self.inst[k])
 
@@ -455,8 +477,11 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
                 continue
             free = [] if occupied else [A[u] for u in self._nb[v] if u not in others]
             mv = max(free) if free else 0.0
-            prior[k] = A[v] if mv <= self.m_threshold else (
-                self.prior_self * A[v] + self.prior_neighbor * mv)
+            prior[k] = (
+                A[v]
+                if mv <= self.m_threshold
+                else (self.prior_self * A[v] + self.prior_neighbor * mv)
+            )
         s = prior.sum()
         prior = np.full(len(cand), 1.0 / len(cand)) if s <= self.prior_sum_threshold else prior / s
         post = prior * np.array([self.arc_weight(i, c, v) for v in cand])

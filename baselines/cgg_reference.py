@@ -147,8 +147,7 @@ def _close_leaves(web: _Web, leaves: Sequence[int], keep: Sequence[int] = ()) ->
         web.mark_back(v, web.nb[v][0], val)
 
 
-def _walk_to(web: _Web, origin: int, dest: int, rng: GlibcRand, closing: bool
-             ) -> list[int] | None:
+def _walk_to(web: _Web, origin: int, dest: int, rng: GlibcRand, closing: bool) -> list[int] | None:
     """The walk of ``procurar_ciclo`` (``closing``: back to origin) and ``longest_path``
     (to ``dest``); None when it backs off to its start."""
     cp = [origin]
@@ -158,8 +157,9 @@ def _walk_to(web: _Web, origin: int, dest: int, rng: GlibcRand, closing: bool
     while (last != origin or len(cp) > 1) if closing else last != dest:
         steps += 1
         if steps > STEP_LIMIT:
-            raise ReferenceRouteUndefined(f"the reference's walk from {origin} does not end "
-                                          f"(more than {STEP_LIMIT} steps)")
+            raise ReferenceRouteUndefined(
+                f"the reference's walk from {origin} does not end (more than {STEP_LIMIT} steps)"
+            )
         last = cp[-1]
         viz = [w for i, w in enumerate(web.nb[last]) if not web.vis[last][i]]
         if not viz:
@@ -217,7 +217,7 @@ def _best_leaf_path(web: _Web, rng: GlibcRand, m: int) -> list[int] | None:
         return None
     best, best_cost = None, 0
     for i, a in enumerate(leaves):
-        for b in leaves[i + 1:]:
+        for b in leaves[i + 1 :]:
             web.clear()
             _close_leaves(web, leaves, keep=(a, b))
             rng.srand(_SEED)
@@ -456,12 +456,14 @@ def reference_plan(graph) -> tuple[list[int], str, list[int], int]:
     if main is None:
         raise ReferenceRouteUndefined(
             f"{graph.name}: the reference's cyclic() has no route here (no Hamiltonian "
-            f"path, no cycle of >= {m // 2} entries, no leaf-to-leaf path)")
+            f"path, no cycle of >= {m // 2} entries, no leaf-to-leaf path)"
+        )
     try:
         ida, k = _detours(web, main)
     except IndexError:  # the C arrays (desvio[5m], regresso[m]) would overflow here
-        raise ReferenceRouteUndefined(f"{graph.name}: the reference's detour search writes "
-                                      f"past its arrays") from None
+        raise ReferenceRouteUndefined(
+            f"{graph.name}: the reference's detour search writes past its arrays"
+        ) from None
     return _closed(ida, cycle), kind, list(main), k
 
 

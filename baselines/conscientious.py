@@ -48,8 +48,9 @@ class ConscientiousBase(ScriptedPolicy):
     def __init__(self, **params: Any) -> None:
         super().__init__(**params)
         if self.tie_break not in TIE_BREAKS:
-            raise ValueError(f"{self.name}: tie_break={self.tie_break!r}; must be one of "
-                             f"{TIE_BREAKS}")
+            raise ValueError(
+                f"{self.name}: tie_break={self.tie_break!r}; must be one of {TIE_BREAKS}"
+            )
         for key in ("tie_rtol", "start_last_visit"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -200,8 +201,13 @@ class HeuristicPathfinderCC(ConscientiousBase):
         cmin = min(min(c) for c in self._nbr_cost)
         cmax = max(max(c) for c in self._nbr_cost)
         span = cmax - cmin
-        self._arcs = [[(j, (c - cmin) / span if span > 0 else 0.0)
-                       for j, c in zip(self._nbr[u], self._nbr_cost[u])] for u in range(m)]
+        self._arcs = [
+            [
+                (j, (c - cmin) / span if span > 0 else 0.0)
+                for j, c in zip(self._nbr[u], self._nbr_cost[u])
+            ]
+            for u in range(m)
+        ]
 
     def on_reset(self) -> None:
         """Clear the planned paths (and build the graph tables when the graph changed)."""

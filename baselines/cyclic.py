@@ -57,8 +57,15 @@ from baselines.base import ScriptedPolicy
 from baselines.cgg_reference import ReferenceRouteUndefined
 from baselines.cgg_reference import reference_plan as _reference_plan
 
-__all__ = ["CyclicGenericGraph", "RoutePlan", "build_route", "plan_route", "reference_plan",
-           "route_cost", "validate_route"]
+__all__ = [
+    "CyclicGenericGraph",
+    "RoutePlan",
+    "build_route",
+    "plan_route",
+    "reference_plan",
+    "route_cost",
+    "validate_route",
+]
 
 ROUTES = ("reference", "search")
 HAMILTON_SOURCES = ("vertices", "robots")
@@ -91,8 +98,9 @@ def reference_plan(graph) -> RoutePlan:
     return RoutePlan(route=route, kind=kind, main=main, k=k, source="reference")
 
 
-def _greedy_walk(nbrs: Sequence[Sequence[int]], s: int, rng: np.random.Generator,
-                 rule: str) -> list[int]:
+def _greedy_walk(
+    nbrs: Sequence[Sequence[int]], s: int, rng: np.random.Generator, rule: str
+) -> list[int]:
     """A walk from s that never revisits a vertex and stops when stuck (step 1)."""
     seen = [False] * len(nbrs)
     seen[s] = True
@@ -116,8 +124,14 @@ def _better(c: float, best: tuple[float, list[int]] | None) -> bool:
     return best is None or c > best[0] * (1.0 + _TIE_RTOL)
 
 
-def _search(nbrs: Sequence[Sequence[int]], cost: np.ndarray, src: int, rng: np.random.Generator,
-            budget: int, want: str) -> tuple[float, list[int]] | None:
+def _search(
+    nbrs: Sequence[Sequence[int]],
+    cost: np.ndarray,
+    src: int,
+    rng: np.random.Generator,
+    budget: int,
+    want: str,
+) -> tuple[float, list[int]] | None:
     """Randomized, budgeted DFS of simple paths from ``src`` (step 2).
 
     ``want="cycle"``: the costliest cycle through src, as a closed list; ``want="leaf"``: the
@@ -156,8 +170,9 @@ def _search(nbrs: Sequence[Sequence[int]], cost: np.ndarray, src: int, rng: np.r
     return best
 
 
-def _with_detours(nbrs: Sequence[Sequence[int]], main: list[int], k: int,
-                  rng: np.random.Generator) -> tuple[list[int], bool]:
+def _with_detours(
+    nbrs: Sequence[Sequence[int]], main: list[int], k: int, rng: np.random.Generator
+) -> tuple[list[int], bool]:
     """Main route plus detours of at most k new edges each; and whether every edge is covered."""
     m = len(nbrs)
     key = iter(rng.random(sum(len(row) for row in nbrs)).tolist())  # one key per arc
@@ -196,10 +211,17 @@ def _with_detours(nbrs: Sequence[Sequence[int]], main: list[int], k: int,
     return out, covered
 
 
-def plan_route(graph, start_vertices: Sequence[int], rng: np.random.Generator, *,
-               hamilton_sources: str = "vertices", hamilton_walks: int = 1,
-               walk_rule: str = "random", search_budget: int = 2000,
-               detour_tries: int = 1) -> RoutePlan:
+def plan_route(
+    graph,
+    start_vertices: Sequence[int],
+    rng: np.random.Generator,
+    *,
+    hamilton_sources: str = "vertices",
+    hamilton_walks: int = 1,
+    walk_rule: str = "random",
+    search_budget: int = 2000,
+    detour_tries: int = 1,
+) -> RoutePlan:
     """Build the CGG route of ``graph`` (a PatrolGraph) with the module docstring's steps 1-4.
 
     Draws only from ``rng``.  Work is bounded: at most ``sources * hamilton_walks`` walks of at
@@ -209,8 +231,11 @@ def plan_route(graph, start_vertices: Sequence[int], rng: np.random.Generator, *
         raise ValueError(f"CGG: hamilton_sources={hamilton_sources!r}; one of {HAMILTON_SOURCES}")
     if walk_rule not in WALK_RULES:
         raise ValueError(f"CGG: walk_rule={walk_rule!r}; one of {WALK_RULES}")
-    for pname, val in (("hamilton_walks", hamilton_walks), ("search_budget", search_budget),
-                       ("detour_tries", detour_tries)):
+    for pname, val in (
+        ("hamilton_walks", hamilton_walks),
+        ("search_budget", search_budget),
+        ("detour_tries", detour_tries),
+    ):
         if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
             raise ValueError(f"CGG: {pname} must be an integer >= 1, got {val!r}")
     nbrs, cost = graph.neighbors, graph.cost
@@ -268,8 +293,9 @@ def plan_route(graph, start_vertices: Sequence[int], rng: np.random.Generator, *
     return RoutePlan(route=[int(v) for v in walk], kind=kind, main=list(main), k=k)
 
 
-def build_route(graph, start_vertices: Sequence[int], rng: np.random.Generator,
-                **params) -> list[int]:
+def build_route(
+    graph, start_vertices: Sequence[int], rng: np.random.Generator, **params
+) -> list[int]:
     """The CGG route as a closed vertex list (``route[0] == route[-1]``); see :func:`plan_route`."""
     return plan_route(graph, start_vertices, rng, **params).route
 
@@ -348,8 +374,11 @@ class CyclicGenericGraph(ScriptedPolicy):
                     self.plan = None
                 self._reference = (self.graph, self.plan)
         if self.plan is None:
-            build = {k: v for k, v in self.params.items()
-                     if k not in ("shared_start", "route_seed", "route")}
+            build = {
+                k: v
+                for k, v in self.params.items()
+                if k not in ("shared_start", "route_seed", "route")
+            }
             rng = self.rng if self.route_seed is None else np.random.default_rng(self.route_seed)
             self.plan = plan_route(self.graph, self.view.start_vertex, rng, **build)
         self._cycle = self.plan.route[:-1]

@@ -64,8 +64,9 @@ class Mailbox:
 
     def __init__(self, n: int, message_delay: float, poll_period: float = POLL_PERIOD) -> None:
         if not (isinstance(poll_period, (int, float)) and 0.0 < poll_period < math.inf):
-            raise ValueError(f"poll_period must be a positive number of seconds, "
-                             f"got {poll_period!r}")
+            raise ValueError(
+                f"poll_period must be a positive number of seconds, got {poll_period!r}"
+            )
         self.n = n
         self.delay = float(message_delay)
         self.period = float(poll_period)
@@ -80,8 +81,10 @@ class Mailbox:
         """Robot ``sender``'s k-th message of its decision at t (delivered after k delays)."""
         entry = (t + self.delay * k, self._seq, sender, payload)
         if self.log and entry[0] < self.log[-1][0]:
-            raise ValueError(f"robot_{sender}'s message at t={t} would be delivered before "
-                             f"one sent earlier: messages must be sent in delivery order")
+            raise ValueError(
+                f"robot_{sender}'s message at t={t} would be delivered before "
+                f"one sent earlier: messages must be sent in delivery order"
+            )
         self._seq += 1
         self.log.append(entry)
 

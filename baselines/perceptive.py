@@ -92,34 +92,39 @@ class PerceptiveHPCC(HeuristicPathfinderCC):
     def __init__(self, **params: Any) -> None:
         super().__init__(**params)
         w = self.weight
-        if not (isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w)
-                and w >= 0):
+        if not (
+            isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w) and w >= 0
+        ):
             raise ValueError(f"{self.name}: weight={w!r}; must be a finite number >= 0")
         if isinstance(self.li, Sequence) and not isinstance(self.li, str):
             self._li_seq: tuple[float, ...] | None = tuple(
-                _unit(x, "li entry", self.name) for x in self.li)
+                _unit(x, "li entry", self.name) for x in self.li
+            )
         else:
             self._li_seq = None
             _unit(self.li, "li", self.name)
         if self.low_li is not None:
             _unit(self.low_li, "low_li", self.name)
-        if not (isinstance(self.n_low, int) and not isinstance(self.n_low, bool)
-                and self.n_low >= 0):
+        if not (
+            isinstance(self.n_low, int) and not isinstance(self.n_low, bool) and self.n_low >= 0
+        ):
             raise ValueError(f"{self.name}: n_low={self.n_low!r}; must be an integer >= 0")
 
     def team_li(self, n: int) -> list[float]:
         """The latent inhibition of each of the n robots (ValueError when it cannot apply)."""
         if self._li_seq is not None:
             if len(self._li_seq) != n:
-                raise ValueError(f"{self.name}: li has {len(self._li_seq)} entries for a team "
-                                 f"of {n} robots (one per robot)")
+                raise ValueError(
+                    f"{self.name}: li has {len(self._li_seq)} entries for a team "
+                    f"of {n} robots (one per robot)"
+                )
             out = list(self._li_seq)
         else:
             out = [float(self.li)] * n
         if self.low_li is not None:
             if self.n_low > n:
                 raise ValueError(f"{self.name}: n_low={self.n_low} exceeds the team size {n}")
-            out[:self.n_low] = [float(self.low_li)] * self.n_low
+            out[: self.n_low] = [float(self.low_li)] * self.n_low
         return out
 
     def on_reset(self) -> None:
@@ -200,9 +205,13 @@ class LatentInhibitionMixed(PerceptiveHPCC):
     """LIM: robot 0 with ``li = 0.1`` among robots with ``li = 0.9`` (no perception term)."""
 
     name = "LIM"
-    defaults: dict[str, Any] = {**_PERCEPTIVE_DEFAULTS, "weight": 0.0, "li": 0.9,
-                                "low_li": 0.1, "n_low": 1}
+    defaults: dict[str, Any] = {
+        **_PERCEPTIVE_DEFAULTS,
+        "weight": 0.0,
+        "li": 0.9,
+        "low_li": 0.1,
+        "n_low": 1,
+    }
 
 
-__all__ = ["LatentInhibitionHigh", "LatentInhibitionLow", "LatentInhibitionMixed",
-           "PerceptiveHPCC"]
+__all__ = ["LatentInhibitionHigh", "LatentInhibitionLow", "LatentInhibitionMixed", "PerceptiveHPCC"]

@@ -144,10 +144,10 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         starts = self.view.start_vertex
         if self.origin not in ("pose", "vertex"):
             raise ValueError(f"DTAG: origin={self.origin!r}; one of ('pose', 'vertex')")
-        origins = (self.view.initial_pose if self.origin == "pose"
-                   else [tuple(pos[s]) for s in starts])
-        self._start_term = [self.start_weight * np.hypot(*(pos - np.asarray(o)).T)
-                            for o in origins]
+        origins = (
+            self.view.initial_pose if self.origin == "pose" else [tuple(pos[s]) for s in starts]
+        )
+        self._start_term = [self.start_weight * np.hypot(*(pos - np.asarray(o)).T) for o in origins]
         self.tables = [_Table(self.m, self.initial_idleness) for _ in range(self.n)]
         self.heading = [int(s) for s in starts]  # private: the goal each robot travels to
         self.plan: list[int | None] = [None] * self.n
@@ -174,8 +174,11 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
 
     def utility(self, i: int, cv: int) -> np.ndarray:
         """Robot i's U(cv, v) for every v from its own table (U(cv, cv) = -inf)."""
-        u = (self.idleness_weight * self.tables[i].g - self.cost_weight * self._cost[cv]
-             - self._start_term[i])
+        u = (
+            self.idleness_weight * self.tables[i].g
+            - self.cost_weight * self._cost[cv]
+            - self._start_term[i]
+        )
         u[cv] = -INF
         return u
 
@@ -247,8 +250,9 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         """Deliver ``TABLE(sender, table, goal)`` sent at time t to robot k."""
         tab = self.tables[k]
         np.minimum(tab.age(t, self.growth_rate), table, out=tab.g)
-        waiting = ((t == self.view.time and k in self.view.deciding and k not in self._chosen)
-                   or k in self._undecided)
+        waiting = (
+            t == self.view.time and k in self.view.deciding and k not in self._chosen
+        ) or k in self._undecided
         if waiting and self.plan[k] is None:
             return
         effective = self.plan[k] if self.plan[k] is not None else self.heading[k]

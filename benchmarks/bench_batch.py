@@ -52,8 +52,9 @@ def _masked_random_td():
         def forward(self, mask):
             return (torch.rand(mask.shape) * mask).argmax(-1)
 
-    return TensorDictModule(Pick(), in_keys=[("robot", "action_mask")],
-                            out_keys=[("robot", "action")])
+    return TensorDictModule(
+        Pick(), in_keys=[("robot", "action_mask")], out_keys=[("robot", "action")]
+    )
 
 
 def _collect(env, frames_per_batch: int, seconds: float) -> float:
@@ -62,8 +63,13 @@ def _collect(env, frames_per_batch: int, seconds: float) -> float:
     from torchrl.collectors import Collector
 
     torch.set_num_threads(1)
-    col = Collector(env, _masked_random_td(), frames_per_batch=frames_per_batch,
-                    total_frames=-1, auto_register_policy_transforms=False)
+    col = Collector(
+        env,
+        _masked_random_td(),
+        frames_per_batch=frames_per_batch,
+        total_frames=-1,
+        auto_register_policy_transforms=False,
+    )
     it = iter(col)
     next(it)
     t0 = time.perf_counter()
@@ -79,6 +85,7 @@ def m_batch(B: int, seconds: float):
     import numpy as np
 
     import patrol_env
+
     if not hasattr(patrol_env, "make_batch"):
         return None
     benv = patrol_env.make_batch(CUMBERLAND, B, n_robots=ROBOTS)
@@ -115,8 +122,12 @@ def m_pettingzoo(B: int, seconds: float):
     import patrol_env
 
     def make():
-        return PettingZooWrapper(patrol_env.make(CUMBERLAND, n_robots=ROBOTS), use_mask=True,
-                                 categorical_actions=True, return_state=True)
+        return PettingZooWrapper(
+            patrol_env.make(CUMBERLAND, n_robots=ROBOTS),
+            use_mask=True,
+            categorical_actions=True,
+            return_state=True,
+        )
 
     env = make() if B == 1 else SerialEnv(B, make)
     env.set_seed(0)
@@ -127,6 +138,7 @@ def m_step(episodes: int):
     import numpy as np
 
     import patrol_env
+
     env = patrol_env.make(CUMBERLAND, n_robots=ROBOTS, duration=3600.0)
 
     def episode(seed):
@@ -152,6 +164,7 @@ def m_step(episodes: int):
 def m_scaling(n: int, repeats: int):
     import baselines
     import patrol_env
+
     env = patrol_env.make(BROUGHTON, n_robots=n, duration=600.0)
     pol = baselines.make("RAND")
     patrol_env.rollout(env, pol, seed=10_000)
@@ -165,9 +178,26 @@ def m_mappo(code: str, seconds: float):
 
     ex = Path(code) / "examples/mappo_torchrl.py"
     with tempfile.TemporaryDirectory() as out:
-        cmd = [sys.executable, str(ex), "--map", CUMBERLAND, "--robots", str(ROBOTS),
-               "--minutes", str(seconds / 60.0), "--frames", "2048", "--minibatch", "512",
-               "--eval-seeds", "0", "--duration", "1200", "--out", out]
+        cmd = [
+            sys.executable,
+            str(ex),
+            "--map",
+            CUMBERLAND,
+            "--robots",
+            str(ROBOTS),
+            "--minutes",
+            str(seconds / 60.0),
+            "--frames",
+            "2048",
+            "--minibatch",
+            "512",
+            "--eval-seeds",
+            "0",
+            "--duration",
+            "1200",
+            "--out",
+            out,
+        ]
         env = dict(os.environ, PYTHONPATH=code)
         subprocess.run(cmd, env=env, check=True, capture_output=True, text=True)
         rows = [json.loads(x) for x in (Path(out) / "log.jsonl").read_text().splitlines()]
@@ -179,8 +209,13 @@ def worker(name: str, args: dict) -> None:
     if name == "mappo":
         print(json.dumps(m_mappo(code, **args)))
         return
-    fn = {"batch": m_batch, "torchrl": m_torchrl, "pettingzoo": m_pettingzoo,
-          "step": m_step, "scaling": m_scaling}[name]
+    fn = {
+        "batch": m_batch,
+        "torchrl": m_torchrl,
+        "pettingzoo": m_pettingzoo,
+        "step": m_step,
+        "scaling": m_scaling,
+    }[name]
     print(json.dumps(fn(**args)))
 
 
@@ -188,8 +223,13 @@ def worker(name: str, args: dict) -> None:
 def run_worker(code: str, name: str, **kwargs):
     env = dict(os.environ, PYTHONPATH=code)
     payload = json.dumps({"code": code, **kwargs})
-    r = subprocess.run([sys.executable, str(HERE), "--worker", name, payload], env=env,
-                       capture_output=True, text=True, cwd=code)
+    r = subprocess.run(
+        [sys.executable, str(HERE), "--worker", name, payload],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=code,
+    )
     if r.returncode != 0:
         raise RuntimeError(f"{name} {kwargs} on {code} failed:\n{r.stderr[-2000:]}")
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -203,8 +243,12 @@ def main() -> None:
     ap.add_argument("--envs", default="1,4,16,64")
     ap.add_argument("--episodes", type=int, default=5, help="env.step episodes per repeat")
     ap.add_argument("--mappo-seconds", type=float, default=60.0)
-    ap.add_argument("--only", nargs="*", default=None,
-                    help="subset of batch torchrl pettingzoo mappo step scaling")
+    ap.add_argument(
+        "--only",
+        nargs="*",
+        default=None,
+        help="subset of batch torchrl pettingzoo mappo step scaling",
+    )
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("payload", nargs="?", help=argparse.SUPPRESS)
     a = ap.parse_args()
@@ -230,11 +274,16 @@ def main() -> None:
             for code in order:
                 v = run_worker(code, name, **kw)
                 results.setdefault((label, code), []).append(v)
-                print(f"  repeat {r} {label:<18} {Path(code).name:<10} {v}", file=sys.stderr,
-                      flush=True)
+                print(
+                    f"  repeat {r} {label:<18} {Path(code).name:<10} {v}",
+                    file=sys.stderr,
+                    flush=True,
+                )
     med = {k: (statistics.median(v) if None not in v else None) for k, v in results.items()}
-    print(f"bench_batch {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-          f"median of {a.repeats}, cumberland {ROBOTS} robots unless noted")
+    print(
+        f"bench_batch {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
+        f"median of {a.repeats}, cumberland {ROBOTS} robots unless noted"
+    )
     head = "| measurement | " + " | ".join(Path(c).name for c in codes) + " |"
     print(head)
     print("|" + "---|" * (len(codes) + 1))

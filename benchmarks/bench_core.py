@@ -97,38 +97,55 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=7)
     ap.add_argument("--algorithms", action="store_true", help="also time every baseline")
     ap.add_argument("--fidelity", default="graph", help="preset(s), e.g. graph,ros")
-    ap.add_argument("--info-metrics", default="step", choices=("step", "end"),
-                    help="make(info_metrics=...): team metrics in every step's infos or at the "
-                         "end only")
+    ap.add_argument(
+        "--info-metrics",
+        default="step",
+        choices=("step", "end"),
+        help="make(info_metrics=...): team metrics in every step's infos or at the end only",
+    )
     args = ap.parse_args()
     fids = [f.strip() for f in args.fidelity.split(",") if f.strip()]
     # info_metrics only when not the default, so the script also runs on checkouts older
     # than the option (before/after comparisons with PYTHONPATH=CHECKOUT)
     extra = {"info_metrics": args.info_metrics} if args.info_metrics != "step" else {}
-    envs = {f: patrol_env.make(args.map, n_robots=8, fidelity=f,
-                               anomalies=(30,) if "cumberland" in args.map else None, **extra)
-            for f in fids}
+    envs = {
+        f: patrol_env.make(
+            args.map,
+            n_robots=8,
+            fidelity=f,
+            anomalies=(30,) if "cumberland" in args.map else None,
+            **extra,
+        )
+        for f in fids
+    }
     res = interleaved(envs, args.episodes)
-    print(f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
-          f"info_metrics={args.info_metrics!r}, median of {args.episodes} episodes" + (", presets interleaved" if len(fids) > 1
-                                                   else ""))
+    print(
+        f"map {Path(args.map).stem}, 8 robots, 3600 s, random neighbour, "
+        f"info_metrics={args.info_metrics!r}, median of {args.episodes} episodes"
+        + (", presets interleaved" if len(fids) > 1 else "")
+    )
     for f in fids:
         t_env, d_env, t_core, d_core = res[f]
         r_env, r_core = res[f][0] / res[fids[0]][0], res[f][2] / res[fids[0]][2]
         tag = f"  [{f}]" if len(fids) > 1 else ""
         print(f"{tag}")
-        print(f"  env.step : {t_env * 1000:7.1f} ms/episode  {d_env:9.0f} decisions/s"
-              + (f"  ({r_env:4.2f} x {fids[0]})" if len(fids) > 1 else ""))
-        print(f"  core     : {t_core * 1000:7.1f} ms/episode  {d_core:9.0f} decisions/s"
-              + (f"  ({r_core:4.2f} x {fids[0]})" if len(fids) > 1 else ""))
+        print(
+            f"  env.step : {t_env * 1000:7.1f} ms/episode  {d_env:9.0f} decisions/s"
+            + (f"  ({r_env:4.2f} x {fids[0]})" if len(fids) > 1 else "")
+        )
+        print(
+            f"  core     : {t_core * 1000:7.1f} ms/episode  {d_core:9.0f} decisions/s"
+            + (f"  ({r_core:4.2f} x {fids[0]})" if len(fids) > 1 else "")
+        )
     env = envs[fids[0]]
     tracemalloc.start()
     env_episode(env, 0)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"  peak traced memory of one episode {peak / 2**20:.1f} MiB; process max RSS "
-          f"{rss:.0f} MiB")
+    print(
+        f"  peak traced memory of one episode {peak / 2**20:.1f} MiB; process max RSS {rss:.0f} MiB"
+    )
     if args.algorithms:
         import baselines
 
@@ -136,9 +153,13 @@ def main() -> None:
         base = None
         for name in baselines.ALGORITHMS:
             pol = baselines.make(name)
-            e = patrol_env.make(args.map, n_robots=8, action_mode=pol.action_mode,
-                                fidelity=fids[0],
-                                anomalies=(30,) if "cumberland" in args.map else None)
+            e = patrol_env.make(
+                args.map,
+                n_robots=8,
+                action_mode=pol.action_mode,
+                fidelity=fids[0],
+                anomalies=(30,) if "cumberland" in args.map else None,
+            )
             patrol_env.rollout(e, pol, seed=10_000)
             ts = [patrol_env.rollout(e, pol, seed=s)["wall_time"] for s in range(args.episodes)]
             med = statistics.median(ts)

@@ -75,8 +75,9 @@ def run_vec(venv, episodes: int) -> int:
     k = 0
     while k < target:
         masks = venv.action_masks()
-        acts = np.array([int(nz[rng.integers(len(nz))]) for nz in
-                         (np.flatnonzero(m) for m in masks)])
+        acts = np.array(
+            [int(nz[rng.integers(len(nz))]) for nz in (np.flatnonzero(m) for m in masks)]
+        )
         venv.step(acts)
         k += venv.num_envs
     return k
@@ -84,8 +85,9 @@ def run_vec(venv, episodes: int) -> int:
 
 def _decisions_per_episode(venv) -> int:
     if not hasattr(venv, "_per_episode"):
-        env = agents.PatrolDecisionEnv(venv.envs[0].unwrapped.par.config.map,
-                                       n_robots=venv.envs[0].unwrapped.n)
+        env = agents.PatrolDecisionEnv(
+            venv.envs[0].unwrapped.par.config.map, n_robots=venv.envs[0].unwrapped.n
+        )
         venv._per_episode = run_view(env, 1)
     return venv._per_episode
 
@@ -102,10 +104,18 @@ def main() -> None:
     p.add_argument("map", nargs="?", default=str(DEFAULT_MAP))
     p.add_argument("--robots", type=int, default=8)
     p.add_argument("--episodes", type=int, default=2, help="3600 s episodes per measurement")
-    p.add_argument("--rounds", type=int, default=3,
-                   help="interleaved repetitions; the best rate of each is kept (shared CPU)")
-    p.add_argument("--vec", type=int, default=4,
-                   help="also time agents.vec_env.PatrolVecEnv with this many envs (0: skip)")
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="interleaved repetitions; the best rate of each is kept (shared CPU)",
+    )
+    p.add_argument(
+        "--vec",
+        type=int,
+        default=4,
+        help="also time agents.vec_env.PatrolVecEnv with this many envs (0: skip)",
+    )
     p.add_argument("--profile", action="store_true")
     args = p.parse_args()
     opts = {"n_robots": args.robots}
@@ -124,15 +134,21 @@ def main() -> None:
             if name not in results or res[0] > results[name][0]:
                 results[name] = res
     for name, (r, k, dt) in results.items():
-        print(f"{name:<5} {r:>9,.0f} decisions/s  ({k} decisions in {dt:.2f} s, best of "
-              f"{args.rounds})")
+        print(
+            f"{name:<5} {r:>9,.0f} decisions/s  ({k} decisions in {dt:.2f} s, best of "
+            f"{args.rounds})"
+        )
     core, v = results["core"][0], results["view"][0]
-    print(f"decision-layer share of the view's time: {1 - v / core:.0%} "
-          f"(target 40,000 decisions/s: {'met' if v >= 40_000 else 'not met'})")
+    print(
+        f"decision-layer share of the view's time: {1 - v / core:.0%} "
+        f"(target 40,000 decisions/s: {'met' if v >= 40_000 else 'not met'})"
+    )
     if args.vec:
         vr = results[f"vec{args.vec}"][0]
-        print(f"vec env ({args.vec} envs) per decision: {v / vr:.2f}x the view's time "
-              f"(target <= 1.3x)")
+        print(
+            f"vec env ({args.vec} envs) per decision: {v / vr:.2f}x the view's time "
+            f"(target <= 1.3x)"
+        )
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()

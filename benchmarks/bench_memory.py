@@ -40,15 +40,18 @@ def main() -> None:
     ap.add_argument("--record", action="store_true", help="record_series=True (whole logs)")
     args = ap.parse_args()
     for h in (float(x) for x in args.hours.split(",")):
-        env = patrol_env.make(args.map, n_robots=args.robots, duration=3600.0 * h,
-                              record_series=args.record)
+        env = patrol_env.make(
+            args.map, n_robots=args.robots, duration=3600.0 * h, record_series=args.record
+        )
         episode(env, 1)  # warm-up: route and shape caches
         tracemalloc.start()
         episode(env, 0)
         _, peak = tracemalloc.get_traced_memory()
         tracemalloc.stop()
-        print(f"{Path(args.map).stem}, {args.robots} robots, {h:g} h: peak traced "
-              f"{peak / 2**20:.2f} MiB (visits {env.unwrapped.sim.metrics()['visits']})")
+        print(
+            f"{Path(args.map).stem}, {args.robots} robots, {h:g} h: peak traced "
+            f"{peak / 2**20:.2f} MiB (visits {env.unwrapped.sim.metrics()['visits']})"
+        )
 
 
 if __name__ == "__main__":

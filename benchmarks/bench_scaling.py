@@ -89,8 +89,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--fidelity", default="graph")
     ap.add_argument("--maps", default=",".join(_maps()))
-    ap.add_argument("--code", nargs="*", default=[str(HERE.parents[1])],
-                    help="checkouts to compare (default: this one)")
+    ap.add_argument(
+        "--code",
+        nargs="*",
+        default=[str(HERE.parents[1])],
+        help="checkouts to compare (default: this one)",
+    )
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -100,15 +104,26 @@ def main() -> None:
     for _ in range(args.repeats):
         for code in args.code:
             env = dict(os.environ, PYTHONPATH=code)
-            cmd = [sys.executable, str(HERE), "--child", "--robots", args.robots,
-                   "--duration", str(args.duration), "--fidelity", args.fidelity,
-                   "--maps", args.maps]
-            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True,
-                                 cwd=code)
+            cmd = [
+                sys.executable,
+                str(HERE),
+                "--child",
+                "--robots",
+                args.robots,
+                "--duration",
+                str(args.duration),
+                "--fidelity",
+                args.fidelity,
+                "--maps",
+                args.maps,
+            ]
+            out = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True, cwd=code)
             runs[code].append(json.loads(out.stdout.strip().splitlines()[-1]))
-    print(f"cost per robot-second (us), {args.duration:.0f} s episodes, random neighbour, "
-          f"fidelity {args.fidelity}, median of {args.repeats}"
-          + (", checkouts interleaved" if len(args.code) > 1 else ""))
+    print(
+        f"cost per robot-second (us), {args.duration:.0f} s episodes, random neighbour, "
+        f"fidelity {args.fidelity}, median of {args.repeats}"
+        + (", checkouts interleaved" if len(args.code) > 1 else "")
+    )
     keys = list(runs[args.code[0]][0])
     for code in args.code:
         print(f"[{code}]")
@@ -118,8 +133,10 @@ def main() -> None:
             m, n = k.split("/")
             med = {w: statistics.median(r[k][w] for r in runs[code]) for w in ("core", "step")}
             b = base.setdefault(m, med)
-            print(f"  {m:<10} {n:>6} {med['core']:8.2f} {med['step']:8.2f}   "
-                  f"({med['core'] / b['core']:4.2f}x, {med['step'] / b['step']:4.2f}x)")
+            print(
+                f"  {m:<10} {n:>6} {med['core']:8.2f} {med['step']:8.2f}   "
+                f"({med['core'] / b['core']:4.2f}x, {med['step'] / b['step']:4.2f}x)"
+            )
 
 
 if __name__ == "__main__":

@@ -61,28 +61,41 @@ def main(argv: list[str] | None = None) -> int:
     ran = max(res.ran, 1)
     full = wall * total / ran
     per_alg = df.groupby("algorithm")["wall_time"].mean().round(3).to_dict()
-    out = {"runs": res.ran, "failed": res.failed, "workers": args.workers,
-           "wall_s": round(wall, 2), "runs_per_s": round(res.ran / wall, 2),
-           "episode_mean_s": round(float(df["wall_time"].mean()), 3),
-           "episode_cpu_mean_s": round(float(df["cpu_time"].mean()), 3),
-           "full_study_cpu_bound_s": round(float(df["cpu_time"].mean()) * total / args.workers,
-                                           1),
-           "full_study_runs": total, "full_study_s": round(full, 1),
-           "extrapolated": n < total, "target_s": TARGET_S, "missing_algorithms": missing,
-           "episode_mean_s_by_algorithm": per_alg}
+    out = {
+        "runs": res.ran,
+        "failed": res.failed,
+        "workers": args.workers,
+        "wall_s": round(wall, 2),
+        "runs_per_s": round(res.ran / wall, 2),
+        "episode_mean_s": round(float(df["wall_time"].mean()), 3),
+        "episode_cpu_mean_s": round(float(df["cpu_time"].mean()), 3),
+        "full_study_cpu_bound_s": round(float(df["cpu_time"].mean()) * total / args.workers, 1),
+        "full_study_runs": total,
+        "full_study_s": round(full, 1),
+        "extrapolated": n < total,
+        "target_s": TARGET_S,
+        "missing_algorithms": missing,
+        "episode_mean_s_by_algorithm": per_alg,
+    }
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"reference study: {res.ran} of {total} runs ({res.failed} failed) on "
-          f"{args.workers} workers in {wall:.1f} s = {res.ran / wall:.2f} runs/s; "
-          f"mean episode {out['episode_mean_s']:.3f} s wall, {out['episode_cpu_mean_s']:.3f} s "
-          "CPU")
+    print(
+        f"reference study: {res.ran} of {total} runs ({res.failed} failed) on "
+        f"{args.workers} workers in {wall:.1f} s = {res.ran / wall:.2f} runs/s; "
+        f"mean episode {out['episode_mean_s']:.3f} s wall, {out['episode_cpu_mean_s']:.3f} s "
+        "CPU"
+    )
     verb = "extrapolated" if n < total else "measured"
-    print(f"full study ({total} runs): {full:.0f} s {verb} (target <= {TARGET_S:.0f} s); "
-          f"{out['full_study_cpu_bound_s']:.0f} s if the {args.workers} cores were free "
-          "(CPU time / workers)")
-    print("mean episode wall time by algorithm (s): " +
-          ", ".join(f"{a} {t}" for a, t in per_alg.items()))
+    print(
+        f"full study ({total} runs): {full:.0f} s {verb} (target <= {TARGET_S:.0f} s); "
+        f"{out['full_study_cpu_bound_s']:.0f} s if the {args.workers} cores were free "
+        "(CPU time / workers)"
+    )
+    print(
+        "mean episode wall time by algorithm (s): "
+        + ", ".join(f"{a} {t}" for a, t in per_alg.items())
+    )
     if missing:
         print(f"left out (not importable yet): {', '.join(missing)}")
     return 0

@@ -29,8 +29,16 @@ from patrol_env.study.spec import REFERENCE
 
 MAP = Path(__file__).resolve().parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph"
 CLASSIC = ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG", "DTAP")
-COLS = ("avg_idleness", "interference", "meeting_time_per_robot_hour", "stalls",
-        "narrow_yields", "recoveries", "time_avg_idleness", "vertices_not_revisited")
+COLS = (
+    "avg_idleness",
+    "interference",
+    "meeting_time_per_robot_hour",
+    "stalls",
+    "narrow_yields",
+    "recoveries",
+    "time_avg_idleness",
+    "vertices_not_revisited",
+)
 SWEEP = {
     "before": {"narrow_passages": False, "recovery": False},
     "after": {},
@@ -49,8 +57,10 @@ def run(map_path: str, seeds: int, overrides: dict) -> dict[str, tuple[float, ..
         rows = []
         for s in range(seeds):
             policy = baselines.make(alg)
-            env = patrol_env.make(map_path, **{**REFERENCE, "noise": 0.0, **overrides,
-                                              "action_mode": policy.action_mode})
+            env = patrol_env.make(
+                map_path,
+                **{**REFERENCE, "noise": 0.0, **overrides, "action_mode": policy.action_mode},
+            )
             r = rollout(env, policy, seed=s)
             rows.append([float(r[c]) for c in COLS])
         out[alg] = tuple(statistics.fmean(col) for col in zip(*rows))
@@ -59,12 +69,16 @@ def run(map_path: str, seeds: int, overrides: dict) -> dict[str, tuple[float, ..
 
 def show(tag: str, res: dict) -> None:
     print(f"## {tag}")
-    print("| alg | avg idleness s | interferences/run | lost s/robot-h | stalls/run | "
-          "yields/run | recoveries/run | time-avg idleness s | vertices not revisited |")
+    print(
+        "| alg | avg idleness s | interferences/run | lost s/robot-h | stalls/run | "
+        "yields/run | recoveries/run | time-avg idleness s | vertices not revisited |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for alg, v in res.items():
-        print(f"| {alg} | {v[0]:.1f} | {v[1]:.0f} | {v[2]:.0f} | {v[3]:.1f} | {v[4]:.1f} | "
-              f"{v[5]:.1f} | {v[6]:.1f} | {v[7]:.1f} |")
+        print(
+            f"| {alg} | {v[0]:.1f} | {v[1]:.0f} | {v[2]:.0f} | {v[3]:.1f} | {v[4]:.1f} | "
+            f"{v[5]:.1f} | {v[6]:.1f} | {v[7]:.1f} |"
+        )
 
 
 def main() -> int:

@@ -56,8 +56,18 @@ def one(job: tuple[str, str, str, float, int]) -> dict:
     opts = {**REFERENCE, **VARIANTS[variant]}
     env = patrol_env.make(map_path, noise=noise, action_mode=pol.action_mode, **opts)
     s = patrol_env.rollout(env, pol, seed=seed)
-    out = {k: s[k] for k in ("avg_idleness", "avg_idleness_monitor", "algebraic_connectivity",
-                             "f_score", "consensus_time", "interference", "wall_time")}
+    out = {
+        k: s[k]
+        for k in (
+            "avg_idleness",
+            "avg_idleness_monitor",
+            "algebraic_connectivity",
+            "f_score",
+            "consensus_time",
+            "interference",
+            "wall_time",
+        )
+    }
     out.update(variant=variant, algorithm=alg, noise=noise, seed=seed)
     return out
 
@@ -70,9 +80,10 @@ def tables(rows: list[dict], variants: list[str], algs: list[str]) -> str:
         rs = [r for r in rows if r["variant"] == var]
         seeds = len({r["seed"] for r in rs})
         out.append(f"\n#### `{var}` ({seeds} seeds; {VARIANTS[var]})\n")
-        head = ("| alg | avg idleness (0 %) | distinct (0 %) | monitor idl. | lambda2 | "
-                "interf. | " + " | ".join(f"F {int(p * 100)} %" for p in NOISE)
-                + " | consensus share |")
+        head = (
+            "| alg | avg idleness (0 %) | distinct (0 %) | monitor idl. | lambda2 | "
+            "interf. | " + " | ".join(f"F {int(p * 100)} %" for p in NOISE) + " | consensus share |"
+        )
         out.append(head)
         out.append("|" + "---|" * (head.count("|") - 1))
         for a in algs:
@@ -89,15 +100,21 @@ def tables(rows: list[dict], variants: list[str], algs: list[str]) -> str:
                 f"{statistics.mean(r['avg_idleness_monitor'] for r in r0):.1f} | "
                 f"{statistics.mean(r['algebraic_connectivity'] for r in ra):.2f} | "
                 f"{statistics.mean(r['interference'] for r in ra):.0f} | "
-                + " | ".join(f"{x:.3f}" for x in f) + f" | {share:.2f} |")
+                + " | ".join(f"{x:.3f}" for x in f)
+                + f" | {share:.2f} |"
+            )
         cells = []
         for p in NOISE:
-            pts = [(r["algebraic_connectivity"], r["consensus_time"]) for r in rs
-                   if r["noise"] == p and r["consensus_time"] is not None]
+            pts = [
+                (r["algebraic_connectivity"], r["consensus_time"])
+                for r in rs
+                if r["noise"] == p and r["consensus_time"] is not None
+            ]
             if len(pts) > 2 and len({x for x, _ in pts}) > 1 and len({y for _, y in pts}) > 1:
                 res = pearsonr([x for x, _ in pts], [y for _, y in pts])
-                cells.append(f"{int(p * 100)} %: r = {res[0]:+.3f}, p = {res[1]:.2g} "
-                             f"(n = {len(pts)})")
+                cells.append(
+                    f"{int(p * 100)} %: r = {res[0]:+.3f}, p = {res[1]:.2g} (n = {len(pts)})"
+                )
             else:
                 cells.append(f"{int(p * 100)} %: n = {len(pts)} (too few)")
         out.append("\nPearson consensus time vs lambda2: " + "; ".join(cells))
@@ -116,27 +133,42 @@ def main() -> None:
     ap.add_argument("--variants", default=",".join(VARIANTS))
     args = ap.parse_args()
     if not Path(args.map).is_file():
-        raise SystemExit(f"map {args.map} not found (the patrolling_sim maps live in "
-                         "../shared/maps/patrolling_sim)")
-    algs = (list(baselines.registered()) if args.algorithms == "all"
-            else [a.strip() for a in args.algorithms.split(",")])
+        raise SystemExit(
+            f"map {args.map} not found (the patrolling_sim maps live in "
+            "../shared/maps/patrolling_sim)"
+        )
+    algs = (
+        list(baselines.registered())
+        if args.algorithms == "all"
+        else [a.strip() for a in args.algorithms.split(",")]
+    )
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = sorted(set(variants) - set(VARIANTS))
     if unknown:
         raise SystemExit(f"unknown variant(s) {unknown}; known: {', '.join(VARIANTS)}")
-    jobs = [(args.map, v, a, p, s) for v in variants for a in algs for p in NOISE
-            for s in range(args.ablation_seeds if v in ABLATIONS else args.seeds)]
+    jobs = [
+        (args.map, v, a, p, s)
+        for v in variants
+        for a in algs
+        for p in NOISE
+        for s in range(args.ablation_seeds if v in ABLATIONS else args.seeds)
+    ]
     t0 = time.perf_counter()
     rows = []
     with ProcessPoolExecutor(args.workers) as ex:
         for k, row in enumerate(ex.map(one, jobs, chunksize=4), start=1):
             rows.append(row)
             if k % 200 == 0:
-                print(f"  {k}/{len(jobs)} episodes, {time.perf_counter() - t0:.0f} s",
-                      file=sys.stderr, flush=True)
+                print(
+                    f"  {k}/{len(jobs)} episodes, {time.perf_counter() - t0:.0f} s",
+                    file=sys.stderr,
+                    flush=True,
+                )
     wall = time.perf_counter() - t0
-    print(f"{len(jobs)} episodes on {Path(args.map).stem} in {wall:.0f} s wall "
-          f"({args.workers} workers, shared machine)")
+    print(
+        f"{len(jobs)} episodes on {Path(args.map).stem} in {wall:.0f} s wall "
+        f"({args.workers} workers, shared machine)"
+    )
     print(tables(rows, variants, algs))
 
 

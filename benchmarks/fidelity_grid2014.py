@@ -42,8 +42,17 @@ DATA = ROOT.parent / "shared" / "reference-data" / "patrolling_sim_grid_2014"
 #: the patrolling_sim grid (packaged with patrol_env; not the built-in `grid` map)
 MAP = PACKAGED_MAP_DIR / "grid.graph"
 #: the recorded pairs the project has algorithms for (MSP is not one of them)
-PAIRS = (("CGG", 4), ("CR", 4), ("HCR", 4), ("HPCC", 4), ("GBS", 4), ("SEBS", 4),
-         ("CR", 8), ("HCR", 8), ("HPCC", 8))
+PAIRS = (
+    ("CGG", 4),
+    ("CR", 4),
+    ("HCR", 4),
+    ("HPCC", 4),
+    ("GBS", 4),
+    ("SEBS", 4),
+    ("CR", 8),
+    ("HCR", 8),
+    ("HPCC", 8),
+)
 MIN_CYCLES = 10
 
 
@@ -77,10 +86,15 @@ def recorded_runs(data: Path) -> dict[tuple[str, int], list[dict]]:
 
 def parse_raw(path: Path) -> list[dict]:
     """The blocks of one raw monitor file (tab-separated text despite the .xls name)."""
-    names = {"Worst Avg Graph Idl": "worst_avg_node_idl", "Avg Avg Graph Idl": "avg_graph_idl",
-             "Median Avg Graph Idl": "median_graph_idl", "StdDev Avg Graph Idl": "std_graph_idl",
-             "Worst Idl": "worst_idl", "Interferences": "interferences",
-             "Time Elapsed": "time_elapsed"}
+    names = {
+        "Worst Avg Graph Idl": "worst_avg_node_idl",
+        "Avg Avg Graph Idl": "avg_graph_idl",
+        "Median Avg Graph Idl": "median_graph_idl",
+        "StdDev Avg Graph Idl": "std_graph_idl",
+        "Worst Idl": "worst_idl",
+        "Interferences": "interferences",
+        "Time Elapsed": "time_elapsed",
+    }
     blocks = []
     for part in path.read_text().split("Complete Patrol Cycles:")[1:]:
         lines = part.strip().splitlines()
@@ -118,18 +132,31 @@ def check_data(data: Path, recorded: dict) -> list[str]:
     else:
         out.append("raw/ not present: cycles.csv not checked against the monitor files")
     readme = (data / "README.md").read_text() if (data / "README.md").is_file() else ""
-    table = re.findall(r"^\| (\w+) (\d+) \| (\d+) \| ([\d.]+)[^|]*\| ([\d.]+) \| ([\d.]+) \|$",
-                       readme, flags=re.M)
+    table = re.findall(
+        r"^\| (\w+) (\d+) \| (\d+) \| ([\d.]+)[^|]*\| ([\d.]+) \| ([\d.]+) \|$", readme, flags=re.M
+    )
     for alg, n, runs, avg, med, rate in table:
         finals = recorded.get((alg, int(n)), [])
-        mine = (len(finals), statistics.mean(b["avg_graph_idl"] for b in finals),
+        mine = (
+            (
+                len(finals),
+                statistics.mean(b["avg_graph_idl"] for b in finals),
                 statistics.mean(b["median_graph_idl"] for b in finals),
-                statistics.mean(b["per_minute"] for b in finals)) if finals else None
-        ok = mine is not None and mine[0] == int(runs) and all(
-            round(x, 1) == float(y) for x, y in zip(mine[1:], (avg, med, rate)))
+                statistics.mean(b["per_minute"] for b in finals),
+            )
+            if finals
+            else None
+        )
+        ok = (
+            mine is not None
+            and mine[0] == int(runs)
+            and all(round(x, 1) == float(y) for x, y in zip(mine[1:], (avg, med, rate)))
+        )
         if not ok:
-            out.append(f"README table {alg} {n}: {runs} runs, {avg} / {med} / {rate}; "
-                       f"from cycles.csv: {mine}")
+            out.append(
+                f"README table {alg} {n}: {runs} runs, {avg} / {med} / {rate}; "
+                f"from cycles.csv: {mine}"
+            )
     if table:
         out.append(f"README table: {len(table)} rows checked against cycles.csv")
     return out
@@ -154,8 +181,15 @@ def one(job: tuple) -> dict:
     graph = load_graph(MAP)
     starts = start_vertices_from_poses(graph, read_initial_poses(poses_file, f"grid_{n}"))
     pol = baselines.make(alg)
-    opts = {"fidelity": fidelity, "n_robots": n, "start_vertices": starts, "noise": 0.0,
-            "duration": max_duration, "record_trajectories": True, **sets}
+    opts = {
+        "fidelity": fidelity,
+        "n_robots": n,
+        "start_vertices": starts,
+        "noise": 0.0,
+        "duration": max_duration,
+        "record_trajectories": True,
+        **sets,
+    }
     env = patrol_env.make(str(MAP), action_mode=pol.action_mode, **opts)
     base = env.unwrapped
     obs, infos = env.reset(seed=seed)
@@ -179,11 +213,21 @@ def one(job: tuple) -> dict:
     final = mon.converged_at or (mon.blocks[-1] if mon.blocks else None)
     if intf is None:
         intf = int(sum(base.sim.interference))
-    out = {"alg": alg, "n": n, "seed": seed, "converged": mon.converged,
-           "cycles": mon.cycles, "wall": time.perf_counter() - t0}
+    out = {
+        "alg": alg,
+        "n": n,
+        "seed": seed,
+        "converged": mon.converged,
+        "cycles": mon.cycles,
+        "wall": time.perf_counter() - t0,
+    }
     if final is not None:
-        out.update(avg=final["avg"], median=final["median"], time=final["time"],
-                   per_minute=intf / final["time"] * 60.0)
+        out.update(
+            avg=final["avg"],
+            median=final["median"],
+            time=final["time"],
+            per_minute=intf / final["time"] * 60.0,
+        )
     return out
 
 
@@ -206,15 +250,16 @@ def _cell(sim: list[float], rec: list[float]) -> str:
     s = statistics.mean(sim)
     sd = statistics.stdev(sim) if len(sim) > 1 else 0.0
     spread = f"{min(rec):.1f}-{max(rec):.1f}" if len(rec) > 1 else "1 run"
-    inside = ("n/a" if len(rec) < 2 else
-              "yes" if min(rec) <= s <= max(rec) else "no")
+    inside = "n/a" if len(rec) < 2 else "yes" if min(rec) <= s <= max(rec) else "no"
     return f"{r:.1f} ({spread}) | {s:.1f} ± {sd:.1f} | {s / r:.2f} | {inside}"
 
 
 def table(rows: list[dict], recorded: dict, pairs) -> str:
-    head = ("| pair | runs rec / sim (converged) | avg idl rec (range) | sim | ratio | inside | "
-            "median rec (range) | sim | ratio | inside | interf/min rec (range) | sim | ratio "
-            "| inside | sim cycles, time (s) |")
+    head = (
+        "| pair | runs rec / sim (converged) | avg idl rec (range) | sim | ratio | inside | "
+        "median rec (range) | sim | ratio | inside | interf/min rec (range) | sim | ratio "
+        "| inside | sim cycles, time (s) |"
+    )
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for alg, n in pairs:
         rec = recorded.get((alg, n), [])
@@ -223,12 +268,20 @@ def table(rows: list[dict], recorded: dict, pairs) -> str:
         if not rec or not rs:
             out.append(f"| {alg} {n} | {len(rec)} / {len(rs)} | (no data) |")
             continue
-        cells = [_cell([r[k] for r in rs], [b[c] for b in rec])
-                 for k, c in (("avg", "avg_graph_idl"), ("median", "median_graph_idl"),
-                              ("per_minute", "per_minute"))]
-        out.append(f"| {alg} {n} | {len(rec)} / {len(rs)} ({conv}) | " + " | ".join(cells)
-                   + f" | {statistics.mean(r['cycles'] for r in rs):.1f}, "
-                   f"{statistics.mean(r['time'] for r in rs):.0f} |")
+        cells = [
+            _cell([r[k] for r in rs], [b[c] for b in rec])
+            for k, c in (
+                ("avg", "avg_graph_idl"),
+                ("median", "median_graph_idl"),
+                ("per_minute", "per_minute"),
+            )
+        ]
+        out.append(
+            f"| {alg} {n} | {len(rec)} / {len(rs)} ({conv}) | "
+            + " | ".join(cells)
+            + f" | {statistics.mean(r['cycles'] for r in rs):.1f}, "
+            f"{statistics.mean(r['time'] for r in rs):.0f} |"
+        )
     return "\n".join(out)
 
 
@@ -238,12 +291,20 @@ def summary(results: dict[str, list[dict]], recorded: dict, pairs) -> str:
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for alg, n in pairs:
         rec = recorded.get((alg, n), [])
-        cells = [f"{statistics.mean(b['avg_graph_idl'] for b in rec):.1f} / "
-                 f"{statistics.mean(b['per_minute'] for b in rec):.1f}" if rec else "-"]
+        cells = [
+            f"{statistics.mean(b['avg_graph_idl'] for b in rec):.1f} / "
+            f"{statistics.mean(b['per_minute'] for b in rec):.1f}"
+            if rec
+            else "-"
+        ]
         for rows in results.values():
             rs = [r for r in rows if r["alg"] == alg and r["n"] == n and "avg" in r]
-            cells.append(f"{statistics.mean(r['avg'] for r in rs):.1f} / "
-                         f"{statistics.mean(r['per_minute'] for r in rs):.1f}" if rs else "-")
+            cells.append(
+                f"{statistics.mean(r['avg'] for r in rs):.1f} / "
+                f"{statistics.mean(r['per_minute'] for r in rs):.1f}"
+                if rs
+                else "-"
+            )
         out.append(f"| {alg} {n} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
@@ -253,25 +314,46 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--fidelity", default="ros_2014")
-    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                    help="a PatrolConfig field on top of the preset (repeatable)")
-    ap.add_argument("--pairs", default=",".join(f"{a}:{n}" for a, n in PAIRS),
-                    help="ALG:ROBOTS,... (default: the nine recorded pairs)")
-    ap.add_argument("--max-duration", type=float, default=7200.0,
-                    help="episode cap (s) for runs that do not converge")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="a PatrolConfig field on top of the preset (repeatable)",
+    )
+    ap.add_argument(
+        "--pairs",
+        default=",".join(f"{a}:{n}" for a, n in PAIRS),
+        help="ALG:ROBOTS,... (default: the nine recorded pairs)",
+    )
+    ap.add_argument(
+        "--max-duration",
+        type=float,
+        default=7200.0,
+        help="episode cap (s) for runs that do not converge",
+    )
     ap.add_argument("--data", default=str(DATA))
-    ap.add_argument("--check", action="store_true",
-                    help="check cycles.csv against raw/ and the README's table first")
-    ap.add_argument("--variant", action="append", default=[],
-                    metavar="NAME:FIELD=VALUE[,FIELD=VALUE...]",
-                    help="also run the pairs with these fields on top of --set (repeatable; "
-                         "an ablation: each mechanism alone, all together); prints each "
-                         "variant's table and one summary of all")
+    ap.add_argument(
+        "--check",
+        action="store_true",
+        help="check cycles.csv against raw/ and the README's table first",
+    )
+    ap.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        metavar="NAME:FIELD=VALUE[,FIELD=VALUE...]",
+        help="also run the pairs with these fields on top of --set (repeatable; "
+        "an ablation: each mechanism alone, all together); prints each "
+        "variant's table and one summary of all",
+    )
     args = ap.parse_args()
     data = Path(args.data)
     if not (data / "cycles.csv").is_file():
-        print(f"skipped: the recorded 2014 runs are not at {data / 'cycles.csv'} "
-              f"(../shared/reference-data/patrolling_sim_grid_2014)")
+        print(
+            f"skipped: the recorded 2014 runs are not at {data / 'cycles.csv'} "
+            f"(../shared/reference-data/patrolling_sim_grid_2014)"
+        )
         return
     if not MAP.is_file():
         print(f"skipped: the patrolling_sim grid map is not at {MAP}")
@@ -301,17 +383,23 @@ def main() -> None:
             print(line)
     results = {}
     for name, vs in variants.items():
-        jobs = [(a, n, s, args.fidelity, vs, args.max_duration, poses)
-                for a, n in pairs for s in range(args.seeds)]
+        jobs = [
+            (a, n, s, args.fidelity, vs, args.max_duration, poses)
+            for a, n in pairs
+            for s in range(args.seeds)
+        ]
         t0 = time.perf_counter()
         with ProcessPoolExecutor(args.workers) as ex:
             rows = list(ex.map(one, jobs))
         wall = time.perf_counter() - t0
         results[name] = rows
-        print(f"\n{len(jobs)} runs on grid ({name}), fidelity {args.fidelity}"
-              + (f", set {vs}" if vs else "") + f", {args.seeds} seeds, {wall:.0f} s wall "
-              f"({args.workers} workers, shared machine); not converged within "
-              f"{args.max_duration:g} s: {sum(not r['converged'] for r in rows)}\n")
+        print(
+            f"\n{len(jobs)} runs on grid ({name}), fidelity {args.fidelity}"
+            + (f", set {vs}" if vs else "")
+            + f", {args.seeds} seeds, {wall:.0f} s wall "
+            f"({args.workers} workers, shared machine); not converged within "
+            f"{args.max_duration:g} s: {sum(not r['converged'] for r in rows)}\n"
+        )
         print(table(rows, recorded, pairs))
     if len(results) > 1:
         print("\nsimulated average idleness (s) / interferences per minute\n")

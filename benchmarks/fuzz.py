@@ -67,9 +67,11 @@ class Tally:
 
     def line(self) -> str:
         c = self.counts
-        return (f"{self.surface:8s} cases {sum(c.values()):6d}  accepted {c['accepted']:6d}  "
-                f"own-type errors {c['own']:6d}  foreign-type crashes {c['foreign']:3d}  "
-                f"hangs {c['hang']:3d}  silent coercions {c['coerced']:3d}")
+        return (
+            f"{self.surface:8s} cases {sum(c.values()):6d}  accepted {c['accepted']:6d}  "
+            f"own-type errors {c['own']:6d}  foreign-type crashes {c['foreign']:3d}  "
+            f"hangs {c['hang']:3d}  silent coercions {c['coerced']:3d}"
+        )
 
 
 def run_case(tally: Tally, timeout: float, fn) -> None:
@@ -106,10 +108,48 @@ def random_steps(env, rng: np.random.Generator, steps: int) -> None:
 
 # ---- maps ------------------------------------------------------------------------------------
 HOSTILE_TOKENS = [
-    "-1", "0", "-0", "+5", "1e308", "1e-320", "4.9e-324", "nan", "inf", "-inf", "1_0", "١٢",
-    "１２", "12.0", "3.5", "4294967295", "4294967296", "9" * 400, "abc", "0x10", "1e5", "99999999",
-    "2147483648", ".5", "5.", "1e", "--3", "\u00a012", "12\u2003", "0.0001", "1e-5", "1e10",
-    "0b11", "१", "½", "1,5", "NaN", "Infinity", "1e400", "-1e308", "\x00", "3\u20094",
+    "-1",
+    "0",
+    "-0",
+    "+5",
+    "1e308",
+    "1e-320",
+    "4.9e-324",
+    "nan",
+    "inf",
+    "-inf",
+    "1_0",
+    "١٢",
+    "１２",
+    "12.0",
+    "3.5",
+    "4294967295",
+    "4294967296",
+    "9" * 400,
+    "abc",
+    "0x10",
+    "1e5",
+    "99999999",
+    "2147483648",
+    ".5",
+    "5.",
+    "1e",
+    "--3",
+    "\u00a012",
+    "12\u2003",
+    "0.0001",
+    "1e-5",
+    "1e10",
+    "0b11",
+    "१",
+    "½",
+    "1,5",
+    "NaN",
+    "Infinity",
+    "1e400",
+    "-1e308",
+    "\x00",
+    "3\u20094",
 ]
 UNICODE_WS = ["\u00a0", "\u2003", "\u2009", "\u3000", "\u0085", "\u2028", "\x1c", "\x1f"]
 ASCII_WS = re.compile(r"[ \t\n\v\f\r]+")
@@ -137,18 +177,27 @@ def mutate(text: str, rng: np.random.Generator) -> str:
         elif op == 4:  # change one character to a random digit or symbol
             t = toks[i]
             k = int(rng.integers(len(t)))
-            toks[i] = t[:k] + "0123456789.-+eE_"[int(rng.integers(16))] + t[k + 1:]
+            toks[i] = t[:k] + "0123456789.-+eE_"[int(rng.integers(16))] + t[k + 1 :]
         elif op == 5:  # glue two tokens with Unicode whitespace
             if i + 1 < len(toks):
-                toks[i:i + 2] = [toks[i] + UNICODE_WS[int(rng.integers(len(UNICODE_WS)))]
-                                 + toks[i + 1]]
+                toks[i : i + 2] = [
+                    toks[i] + UNICODE_WS[int(rng.integers(len(UNICODE_WS)))] + toks[i + 1]
+                ]
         elif op == 6:  # huge or off-by-one vertex count
-            toks[0] = str(rng.choice([int(toks[0]) + 1 if toks[0].isdigit() else 3,
-                                      10**9, 4294967295, 10**12, 2]))
+            toks[0] = str(
+                rng.choice(
+                    [int(toks[0]) + 1 if toks[0].isdigit() else 3, 10**9, 4294967295, 10**12, 2]
+                )
+            )
         elif op == 7:  # scale a number by a power of ten
             if REAL.fullmatch(toks[i]):
-                toks[i] = repr(float(f"{toks[i]}e{int(rng.integers(-320, 310))}"
-                                     if "e" not in toks[i].lower() else toks[i]))
+                toks[i] = repr(
+                    float(
+                        f"{toks[i]}e{int(rng.integers(-320, 310))}"
+                        if "e" not in toks[i].lower()
+                        else toks[i]
+                    )
+                )
         elif op == 8:  # truncate
             toks = toks[:i]
         else:
@@ -174,17 +223,18 @@ def graph_oracle(text: str, g) -> str | None:
     i = 6
     pos_px = g.meta["pos_px"]
     for b in range(g.n_vertices):
-        vid, x, y, k = toks[i:i + 4]
-        if not (UINT.fullmatch(vid) and UINT.fullmatch(k) and REAL.fullmatch(x)
-                and REAL.fullmatch(y)):
-            return f"vertex {b}: malformed block head {toks[i:i + 4]}"
+        vid, x, y, k = toks[i : i + 4]
+        if not (
+            UINT.fullmatch(vid) and UINT.fullmatch(k) and REAL.fullmatch(x) and REAL.fullmatch(y)
+        ):
+            return f"vertex {b}: malformed block head {toks[i : i + 4]}"
         if (float(x), float(y)) != tuple(pos_px[b]):
             return f"vertex {b}: position {x} {y} read as {tuple(pos_px[b])}"
         i += 4
         for _ in range(int(k)):
-            w, _d, c = toks[i:i + 3]
+            w, _d, c = toks[i : i + 3]
             if not (UINT.fullmatch(w) and REAL.fullmatch(c)):
-                return f"vertex {b}: malformed neighbour triple {toks[i:i + 3]}"
+                return f"vertex {b}: malformed neighbour triple {toks[i : i + 3]}"
             if not (float(c) > 0 and math.isfinite(float(c))):
                 return f"vertex {b}: cost {c} accepted"
             i += 3
@@ -222,17 +272,87 @@ def fuzz_maps(n: int, rng, timeout: float, maps_dir: Path) -> Tally:
 
 # ---- config ----------------------------------------------------------------------------------
 HOSTILE_VALUES = [
-    None, True, False, 0, 1, -1, 2, 3, 7, 0.0, -0.0, 0.5, 1.0, 1.5, 2.5, 5.0, 30.0, 1e-300,
-    5e-324, 1e-9, 1e-4, 1e-3, 0.999e-3, 1e6, 1e9, 1.1e9, 1e200, 1e308, float("inf"),
-    float("-inf"), float("nan"), 10**400, -(10**400), "", "0", "01", "1.0", "office", "random",
-    "any", "neighbors", "keep", "raise", "idleness", "visit", "none", b"1", [0, 1], [0.1, 0.2],
-    (0, 1, 2), [], {"a": 1}, {0: 0.1}, {0, 1}, 1 + 0j, np.int64(3), np.float64(0.5),
-    np.bool_(True), np.array([0, 1]), np.array(2), np.float32("nan"), [0.0] * 8, list(range(8)),
-    [0] * 8, [0.1] * 8, ["0"] * 8, [True] * 8, [float("nan")] * 8, "0,1,2,3,4,5,6,7",
+    None,
+    True,
+    False,
+    0,
+    1,
+    -1,
+    2,
+    3,
+    7,
+    0.0,
+    -0.0,
+    0.5,
+    1.0,
+    1.5,
+    2.5,
+    5.0,
+    30.0,
+    1e-300,
+    5e-324,
+    1e-9,
+    1e-4,
+    1e-3,
+    0.999e-3,
+    1e6,
+    1e9,
+    1.1e9,
+    1e200,
+    1e308,
+    float("inf"),
+    float("-inf"),
+    float("nan"),
+    10**400,
+    -(10**400),
+    "",
+    "0",
+    "01",
+    "1.0",
+    "office",
+    "random",
+    "any",
+    "neighbors",
+    "keep",
+    "raise",
+    "idleness",
+    "visit",
+    "none",
+    b"1",
+    [0, 1],
+    [0.1, 0.2],
+    (0, 1, 2),
+    [],
+    {"a": 1},
+    {0: 0.1},
+    {0, 1},
+    1 + 0j,
+    np.int64(3),
+    np.float64(0.5),
+    np.bool_(True),
+    np.array([0, 1]),
+    np.array(2),
+    np.float32("nan"),
+    [0.0] * 8,
+    list(range(8)),
+    [0] * 8,
+    [0.1] * 8,
+    ["0"] * 8,
+    [True] * 8,
+    [float("nan")] * 8,
+    "0,1,2,3,4,5,6,7",
 ]
 SEQ_FIELDS = ("start_vertices", "anomalies", "robot_noise", "anomaly_schedule")
-STR_FIELDS = ("map", "action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
-              "blocking", "obs_mode")
+STR_FIELDS = (
+    "map",
+    "action_mode",
+    "reward",
+    "invalid_action",
+    "fidelity",
+    "interference_mode",
+    "blocking",
+    "obs_mode",
+)
 FLAG_FIELDS = ("visit_on_pass", "record_series", "record_trajectories")
 
 
@@ -240,8 +360,11 @@ def _same(stored, given) -> bool:
     if isinstance(given, np.ndarray):
         given = given.tolist()
     if isinstance(given, (list, tuple)):
-        return isinstance(stored, tuple) and len(stored) == len(given) and all(
-            _same(s, g) for s, g in zip(stored, given))
+        return (
+            isinstance(stored, tuple)
+            and len(stored) == len(given)
+            and all(_same(s, g) for s, g in zip(stored, given))
+        )
     if isinstance(given, np.generic):
         given = given.item()
     return type(stored) in (type(given), float) and stored == given
@@ -256,12 +379,15 @@ def config_oracle(cfg: PatrolConfig, kw: dict) -> str | None:
         elif k in STR_FIELDS:
             ok = isinstance(v, str) or (v is None and k in PRESET_FIELDS)
         elif k in SEQ_FIELDS:
-            ok = v is None or (k in ("anomalies", "start_vertices") and isinstance(v, str)
-                               and v == "random") or \
-                isinstance(v, (list, tuple, np.ndarray))
+            ok = (
+                v is None
+                or (k in ("anomalies", "start_vertices") and isinstance(v, str) and v == "random")
+                or isinstance(v, (list, tuple, np.ndarray))
+            )
         else:
             ok = not isinstance(v, (bool, np.bool_, str, bytes)) and not isinstance(
-                v, (list, tuple, dict, set, np.ndarray, complex))
+                v, (list, tuple, dict, set, np.ndarray, complex)
+            )
         if not ok:
             return f"{k}={v!r} accepted as {stored!r}"
         if not (v is None or isinstance(v, str) or _same(stored, v)):
@@ -294,46 +420,90 @@ def fuzz_config(n: int, rng, timeout: float) -> Tally:
                 random_steps(env, rng, 30)
             return note
 
-        case.desc = {k: (v if not isinstance(v, int) or abs(v) < 10**20 else "<huge int>")
-                     for k, v in kw.items()}
+        case.desc = {
+            k: (v if not isinstance(v, int) or abs(v) < 10**20 else "<huge int>")
+            for k, v in kw.items()
+        }
         run_case(tally, timeout, case)
     return tally
 
 
 # ---- actions ---------------------------------------------------------------------------------
 HOSTILE_ACTIONS = [
-    2.7, 3.0, "3", "", True, False, b"1", None, float("inf"), float("nan"), [1], (1,), 1 + 0j,
-    -1, 40, 10**20, 10**400, np.float64(1.0), np.bool_(True), np.array([1]), np.array(1.5),
-    np.array("1"), {"v": 1}, object(), np.uint8(1), np.int8(-1), np.array(3, dtype=np.int16),
+    2.7,
+    3.0,
+    "3",
+    "",
+    True,
+    False,
+    b"1",
+    None,
+    float("inf"),
+    float("nan"),
+    [1],
+    (1,),
+    1 + 0j,
+    -1,
+    40,
+    10**20,
+    10**400,
+    np.float64(1.0),
+    np.bool_(True),
+    np.array([1]),
+    np.array(1.5),
+    np.array("1"),
+    {"v": 1},
+    object(),
+    np.uint8(1),
+    np.int8(-1),
+    np.array(3, dtype=np.int16),
 ]
 
 
 def snapshot(env) -> tuple:
     sim = env.unwrapped.sim
-    return (sim.now, tuple(sim.vertex), tuple(sim.goal), tuple(sim.pending),
-            sim.invalid_actions, tuple(sim.depart), tuple(sim.arrival))
+    return (
+        sim.now,
+        tuple(sim.vertex),
+        tuple(sim.goal),
+        tuple(sim.pending),
+        sim.invalid_actions,
+        tuple(sim.depart),
+        tuple(sim.arrival),
+    )
 
 
 def fuzz_actions(n: int, rng, timeout: float) -> Tally:
     tally = Tally("actions")
-    envs = [patrol_env.make("office", n_robots=4, duration=600.0),
-            patrol_env.make("office", n_robots=4, duration=600.0, invalid_action="keep",
-                            action_mode="any")]
+    envs = [
+        patrol_env.make("office", n_robots=4, duration=600.0),
+        patrol_env.make(
+            "office", n_robots=4, duration=600.0, invalid_action="keep", action_mode="any"
+        ),
+    ]
     for _ in range(n):
         env = envs[int(rng.integers(2))]
         if not env.agents or rng.random() < 0.05:
             env.reset(seed=int(rng.integers(1 << 30)))
         base = env.unwrapped
         deciding = list(base.sim.pending)
-        valid = {f"robot_{i}": int(rng.choice(np.flatnonzero(base.action_mask(i))))
-                 for i in range(base.config.n_robots)}
+        valid = {
+            f"robot_{i}": int(rng.choice(np.flatnonzero(base.action_mask(i))))
+            for i in range(base.config.n_robots)
+        }
         acts: object = dict(valid)
         r = rng.random()
         if r < 0.7:
-            who = f"robot_{deciding[int(rng.integers(len(deciding)))]}" if deciding and \
-                rng.random() < 0.8 else f"robot_{int(rng.integers(4))}"
-            acts[who] = HOSTILE_ACTIONS[int(rng.integers(len(HOSTILE_ACTIONS)))] \
-                if rng.random() < 0.7 else int(rng.integers(-2, 42))
+            who = (
+                f"robot_{deciding[int(rng.integers(len(deciding)))]}"
+                if deciding and rng.random() < 0.8
+                else f"robot_{int(rng.integers(4))}"
+            )
+            acts[who] = (
+                HOSTILE_ACTIONS[int(rng.integers(len(HOSTILE_ACTIONS)))]
+                if rng.random() < 0.7
+                else int(rng.integers(-2, 42))
+            )
         elif r < 0.8:
             acts[["robot_9", "robot-0", 0, "ROBOT_0", None][int(rng.integers(5))]] = 1
         elif r < 0.9 and deciding:
@@ -353,8 +523,13 @@ def fuzz_actions(n: int, rng, timeout: float) -> Tally:
                 env.step(valid)  # the retry with valid actions works
                 raise
             for a, x in acts.items():  # accepted: every action was an integer
-                if not (isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-                        or isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iu"):
+                if not (
+                    isinstance(x, (int, np.integer))
+                    and not isinstance(x, (bool, np.bool_))
+                    or isinstance(x, np.ndarray)
+                    and x.ndim == 0
+                    and x.dtype.kind in "iu"
+                ):
                     return f"{a}={x!r} accepted"
             expected = 0  # invalid integers of deciding robots ("keep" mode replaces them)
             for a, x in acts.items():
@@ -376,9 +551,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=10000, help="cases per surface")
     ap.add_argument("--surface", default="all", choices=("all", "maps", "config", "actions"))
-    ap.add_argument("--maps-dir", type=Path,
-                    default=Path(os.environ.get("PATROL_ENV_MAPS", "").split(os.pathsep)[0]
-                                 or DEFAULT_MAPS))
+    ap.add_argument(
+        "--maps-dir",
+        type=Path,
+        default=Path(os.environ.get("PATROL_ENV_MAPS", "").split(os.pathsep)[0] or DEFAULT_MAPS),
+    )
     ap.add_argument("--timeout", type=float, default=5.0, help="seconds per case")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)

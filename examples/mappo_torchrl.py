@@ -81,16 +81,23 @@ class Keys:
 
     def __init__(self, backend: str) -> None:
         native = backend == "native"
-        self.obs = ("robot", "observation") if native else ("robot", "observation",
-                                                            "observation")
+        self.obs = ("robot", "observation") if native else ("robot", "observation", "observation")
         self.time = ("time",) if native else ("robot", "info", "time")
-        self.tai = ("episode", "time_avg_idleness") if native else ("robot", "info",
-                                                                    "time_avg_idleness")
+        self.tai = (
+            ("episode", "time_avg_idleness") if native else ("robot", "info", "time_avg_idleness")
+        )
         self.native = native
 
 
-def build(map_name: str, robots: int, duration: float, hidden: int, backend: str = "native",
-          envs: int = 16, **options):
+def build(
+    map_name: str,
+    robots: int,
+    duration: float,
+    hidden: int,
+    backend: str = "native",
+    envs: int = 16,
+    **options,
+):
     """(TorchRL env, parallel env for evaluation, actor, critic, keys)."""
     import torch
     from tensordict.nn import TensorDictModule
@@ -104,33 +111,52 @@ def build(map_name: str, robots: int, duration: float, hidden: int, backend: str
     if keys.native:
         from patrol_env.integrations.torchrl import PatrolTorchRLEnv
 
-        env = PatrolTorchRLEnv(map_name, envs, n_robots=robots, duration=duration,
-                               episode_metrics=("time_avg_idleness",), **options)
+        env = PatrolTorchRLEnv(
+            map_name,
+            envs,
+            n_robots=robots,
+            duration=duration,
+            episode_metrics=("time_avg_idleness",),
+            **options,
+        )
     else:
         from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-        env = PettingZooWrapper(lean_infos(par), use_mask=True, categorical_actions=True,
-                                return_state=True)
+        env = PettingZooWrapper(
+            lean_infos(par), use_mask=True, categorical_actions=True, return_state=True
+        )
     obs_dim = par.observation_space("robot_0")["observation"].shape[0]
     n_act = par.action_space("robot_0").n
     state_dim = par.state_space.shape[0]
 
-    actor_net = nn.Sequential(nn.Linear(obs_dim, hidden), nn.Tanh(), nn.Linear(hidden, hidden),
-                              nn.Tanh(), nn.Linear(hidden, n_act))
+    actor_net = nn.Sequential(
+        nn.Linear(obs_dim, hidden),
+        nn.Tanh(),
+        nn.Linear(hidden, hidden),
+        nn.Tanh(),
+        nn.Linear(hidden, n_act),
+    )
     actor = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[keys.obs], out_keys=[("robot", "logits")]),
         in_keys={"logits": ("robot", "logits"), "mask": ("robot", "action_mask")},
-        out_keys=[("robot", "action")], distribution_class=MaskedCategorical,
-        return_log_prob=True, log_prob_key=("robot", "sample_log_prob"))
+        out_keys=[("robot", "action")],
+        distribution_class=MaskedCategorical,
+        return_log_prob=True,
+        log_prob_key=("robot", "sample_log_prob"),
+    )
 
     class Critic(nn.Module):
         """V(state) of each robot: a shared body, one output per robot."""
 
         def __init__(self) -> None:
             super().__init__()
-            self.net = nn.Sequential(nn.Linear(state_dim, hidden), nn.Tanh(),
-                                     nn.Linear(hidden, hidden), nn.Tanh(),
-                                     nn.Linear(hidden, robots))
+            self.net = nn.Sequential(
+                nn.Linear(state_dim, hidden),
+                nn.Tanh(),
+                nn.Linear(hidden, hidden),
+                nn.Tanh(),
+                nn.Linear(hidden, robots),
+            )
 
         def forward(self, state: torch.Tensor) -> torch.Tensor:
             return self.net(state).unsqueeze(-1)
@@ -166,8 +192,19 @@ def policy_summary(par, actor_net, seeds, sample: bool = False):
                     acts[a] = int(valid[np.argmax(logits[mask])])
             obs, _, _, _, infos = par.step(acts)
         s = par.summary()
-        out.append({k: s[k] for k in ("time_avg_idleness", "avg_idleness", "worst_idleness",
-                                      "longest_gap", "vertices_not_revisited", "f_score")})
+        out.append(
+            {
+                k: s[k]
+                for k in (
+                    "time_avg_idleness",
+                    "avg_idleness",
+                    "worst_idleness",
+                    "longest_gap",
+                    "vertices_not_revisited",
+                    "f_score",
+                )
+            }
+        )
     return out
 
 
@@ -189,12 +226,19 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--map", default="office")
     p.add_argument("--robots", type=int, default=4)
-    p.add_argument("--backend", choices=("native", "pettingzoo"), default="native",
-                   help="the batched TorchRL env (default) or PettingZooWrapper over one "
-                        "parallel env")
+    p.add_argument(
+        "--backend",
+        choices=("native", "pettingzoo"),
+        default="native",
+        help="the batched TorchRL env (default) or PettingZooWrapper over one parallel env",
+    )
     p.add_argument("--envs", type=int, default=16, help="episodes stepped together (native)")
-    p.add_argument("--obs", choices=("flat", "graph"), default="flat",
-                   help="native: the actor's observation (flat MLP or the graph policy)")
+    p.add_argument(
+        "--obs",
+        choices=("flat", "graph"),
+        default="flat",
+        help="native: the actor's observation (flat MLP or the graph policy)",
+    )
     p.add_argument("--duration", type=float, default=1200.0, help="episode length (s)")
     p.add_argument("--minutes", type=float, default=3.0, help="wall-time budget")
     p.add_argument("--max-frames", type=int, default=None, help="frame budget (optional)")
@@ -204,11 +248,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=4, help="passes over each batch")
     p.add_argument("--minibatch", type=int, default=1024, help="env steps per gradient step")
     p.add_argument("--gamma", type=float, default=0.99, help="discount per env step (event)")
-    p.add_argument("--no-average-reward", dest="average_reward", action="store_false",
-                   help="plain rewards (default: differential, minus the running reward rate)")
-    p.add_argument("--no-normalize-advantage", dest="normalize_advantage",
-                   action="store_false", help="raw advantages (default: normalised over the "
-                                              "deciding entries)")
+    p.add_argument(
+        "--no-average-reward",
+        dest="average_reward",
+        action="store_false",
+        help="plain rewards (default: differential, minus the running reward rate)",
+    )
+    p.add_argument(
+        "--no-normalize-advantage",
+        dest="normalize_advantage",
+        action="store_false",
+        help="raw advantages (default: normalised over the deciding entries)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--eval-seeds", type=int, nargs="*", default=[0, 1, 2])
     p.add_argument("--out", default="runs/mappo", help="log (JSON lines) and final summary")
@@ -223,25 +274,45 @@ def train_native(args) -> dict:
     from agents import mappo
 
     cfg = mappo.MappoConfig(
-        map=args.map, n_robots=args.robots, env_options={"duration": args.duration},
-        obs=args.obs, num_envs=args.envs, steps=max(1, args.frames // args.envs),
-        epochs=args.epochs, minibatch=args.minibatch, lr=args.lr, gamma=args.gamma,
-        hidden=max(1, args.hidden // 4) if args.obs == "flat" else 32, seed=args.seed,
-        minutes=args.minutes, max_frames=args.max_frames)
+        map=args.map,
+        n_robots=args.robots,
+        env_options={"duration": args.duration},
+        obs=args.obs,
+        num_envs=args.envs,
+        steps=max(1, args.frames // args.envs),
+        epochs=args.epochs,
+        minibatch=args.minibatch,
+        lr=args.lr,
+        gamma=args.gamma,
+        hidden=max(1, args.hidden // 4) if args.obs == "flat" else 32,
+        seed=args.seed,
+        minutes=args.minutes,
+        max_frames=args.max_frames,
+    )
     res = mappo.train_mappo(cfg, args.out, log=lambda row: print(json.dumps(row), flush=True))
     mappo.save_model(cfg, res["actor"], args.out)
     policy = agents.load_policy("ppo", args.out, name="MAPPO")
     env = patrol_env.make(args.map, **mappo._env_options(cfg))
-    keys = ("time_avg_idleness", "avg_idleness", "worst_idleness", "longest_gap",
-            "vertices_not_revisited", "f_score")
+    keys = (
+        "time_avg_idleness",
+        "avg_idleness",
+        "worst_idleness",
+        "longest_gap",
+        "vertices_not_revisited",
+        "f_score",
+    )
     greedy = []
     for seed in args.eval_seeds:
         s = patrol_env.rollout(env, policy, seed=seed)
         greedy.append({k: s[k] for k in keys})
     summary = {"greedy": greedy}
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2))
-    return {"frames": res["frames"], "seconds": res["seconds"], "rows": res["rows"],
-            "summary": summary}
+    return {
+        "frames": res["frames"],
+        "seconds": res["seconds"],
+        "rows": res["rows"],
+        "summary": summary,
+    }
 
 
 def train(args) -> dict:
@@ -254,19 +325,35 @@ def train(args) -> dict:
 
     torch.manual_seed(args.seed)
     torch.set_num_threads(1)
-    env, par, actor, critic, keys = build(args.map, args.robots, args.duration, args.hidden,
-                                          args.backend, args.envs)
+    env, par, actor, critic, keys = build(
+        args.map, args.robots, args.duration, args.hidden, args.backend, args.envs
+    )
     env.set_seed(args.seed)
     frames_per_batch = args.frames
     if keys.native:  # whole rollouts of every episode slot
         frames_per_batch = max(args.envs, frames_per_batch // args.envs * args.envs)
-    collector = Collector(env, actor, frames_per_batch=frames_per_batch, total_frames=-1,
-                          auto_register_policy_transforms=False)
-    loss = ClipPPOLoss(actor_network=actor, critic_network=critic, entropy_coeff=0.01,
-                       normalize_advantage=False, reduction="none")
-    loss.set_keys(reward=("robot", "reward"), action=("robot", "action"),
-                  sample_log_prob=("robot", "sample_log_prob"), value=("robot", "state_value"),
-                  done=("robot", "done"), terminated=("robot", "terminated"))
+    collector = Collector(
+        env,
+        actor,
+        frames_per_batch=frames_per_batch,
+        total_frames=-1,
+        auto_register_policy_transforms=False,
+    )
+    loss = ClipPPOLoss(
+        actor_network=actor,
+        critic_network=critic,
+        entropy_coeff=0.01,
+        normalize_advantage=False,
+        reduction="none",
+    )
+    loss.set_keys(
+        reward=("robot", "reward"),
+        action=("robot", "action"),
+        sample_log_prob=("robot", "sample_log_prob"),
+        value=("robot", "state_value"),
+        done=("robot", "done"),
+        terminated=("robot", "terminated"),
+    )
     loss.make_value_estimator(ValueEstimators.GAE, gamma=args.gamma, lmbda=0.95)
     optim = torch.optim.Adam(loss.parameters(), lr=args.lr)
     out = Path(args.out)
@@ -282,8 +369,10 @@ def train(args) -> dict:
         if not keys.native:  # the team's done flags, expanded to every robot
             for key in ("done", "terminated"):
                 flag = batch.get(("next", key))
-                batch.set(("next", "robot", key),
-                          flag.unsqueeze(-2).expand(*flag.shape[:-1], args.robots, 1))
+                batch.set(
+                    ("next", "robot", key),
+                    flag.unsqueeze(-2).expand(*flag.shape[:-1], args.robots, 1),
+                )
         raw = batch.get(("next", "robot", "reward"))
         team_r = raw[..., 0, 0]  # the same team reward for every robot
         t_next, t_now = batch.get(("next", *keys.time)), batch.get(keys.time)
@@ -294,8 +383,11 @@ def train(args) -> dict:
             sum_r, sum_dt = sum_r + float(team_r.sum()), sum_dt + float(dt.sum())
             rho = sum_r / sum_dt if sum_dt > 0 else 0.0
         with torch.no_grad():
-            loss.value_estimator(batch, params=loss.critic_network_params,
-                                 target_params=loss.target_critic_network_params)
+            loss.value_estimator(
+                batch,
+                params=loss.critic_network_params,
+                target_params=loss.target_critic_network_params,
+            )
         if keys.native:
             deciding = batch.get(("robot", "deciding"))[..., 0]
             exists = batch.get(("robot", "robot_mask"))[..., 0]
@@ -323,14 +415,18 @@ def train(args) -> dict:
         tai = batch.get(("next", *keys.tai))
         tai = tai[..., 0][done]
         seconds = time.perf_counter() - t0
-        row = {"frames": frames, "seconds": round(seconds, 2),
-               "frames_per_s": round(frames / seconds, 1),
-               "reward_per_step": float(team_r.mean()), "reward_rate": rho,
-               "decisions": int(deciding.sum()),
-               "collect_s": round(t_collected - t_batch, 2),
-               "update_s": round(time.perf_counter() - t_collected, 2),
-               "episodes": int(done.sum()),
-               "time_avg_idleness": float(tai.mean()) if tai.numel() else None}
+        row = {
+            "frames": frames,
+            "seconds": round(seconds, 2),
+            "frames_per_s": round(frames / seconds, 1),
+            "reward_per_step": float(team_r.mean()),
+            "reward_rate": rho,
+            "decisions": int(deciding.sum()),
+            "collect_s": round(t_collected - t_batch, 2),
+            "update_s": round(time.perf_counter() - t_collected, 2),
+            "episodes": int(done.sum()),
+            "time_avg_idleness": float(tai.mean()) if tai.numel() else None,
+        }
         rows.append(row)
         print(json.dumps(row), flush=True)
         log.write(json.dumps(row) + "\n")
@@ -340,11 +436,19 @@ def train(args) -> dict:
     collector.shutdown()
     log.close()
     actor_net = actor.module[0].module
-    summary = {"greedy": policy_summary(par, actor_net, args.eval_seeds),
-               "sampled": policy_summary(par, actor_net, args.eval_seeds, sample=True)}
+    summary = {
+        "greedy": policy_summary(par, actor_net, args.eval_seeds),
+        "sampled": policy_summary(par, actor_net, args.eval_seeds, sample=True),
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    return {"frames": frames, "seconds": rows[-1]["seconds"] if rows else 0.0, "rows": rows,
-            "summary": summary, "loss": loss, "batch": batch}
+    return {
+        "frames": frames,
+        "seconds": rows[-1]["seconds"] if rows else 0.0,
+        "rows": rows,
+        "summary": summary,
+        "loss": loss,
+        "batch": batch,
+    }
 
 
 def main() -> None:

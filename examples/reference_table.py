@@ -76,20 +76,29 @@ def main() -> None:
         for (n, _p, _m, _s, noise), rows in zip(jobs, pool.map(episodes, jobs)):
             res.setdefault(n, {})["noise_0" if noise == 0.0 else "noise_f"] = rows
             if a.out:  # as they come
-                Path(a.out).write_text(json.dumps({"seeds": seeds, "f_noise": a.f_noise,
-                                                   "results": res}, indent=1))
-    order = sorted(res, key=lambda n: statistics.fmean(r["time_avg_idleness"]
-                                                       for r in res[n]["noise_0"]))
+                Path(a.out).write_text(
+                    json.dumps({"seeds": seeds, "f_noise": a.f_noise, "results": res}, indent=1)
+                )
+    order = sorted(
+        res, key=lambda n: statistics.fmean(r["time_avg_idleness"] for r in res[n]["noise_0"])
+    )
     print(f"seeds {a.seeds}; F at noise {a.f_noise}")
-    print("| rank | algorithm | time-avg idleness | avg idleness | worst idleness | "
-          f"not revisited | F (noise {a.f_noise:g}) |")
+    print(
+        "| rank | algorithm | time-avg idleness | avg idleness | worst idleness | "
+        f"not revisited | F (noise {a.f_noise:g}) |"
+    )
     print("|---|---|---|---|---|---|---|")
     for k, n in enumerate(order, 1):
         r0, rf = res[n]["noise_0"], res[n]["noise_f"]
         cols = [fmt([r[m] for r in r0]) for m in IDLE[:3]]
         nr = statistics.fmean(r["vertices_not_revisited"] for r in r0)
-        print(f"| {k} | {n} | " + " | ".join(cols) + f" | {nr:g} | "
-              + fmt([r["f_score"] for r in rf]) + " |")
+        print(
+            f"| {k} | {n} | "
+            + " | ".join(cols)
+            + f" | {nr:g} | "
+            + fmt([r["f_score"] for r in rf])
+            + " |"
+        )
 
 
 if __name__ == "__main__":

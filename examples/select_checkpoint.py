@@ -36,8 +36,12 @@ from baselines import CLASSIC
 from patrol_env.cliargs import parse_seeds
 
 #: (metric, lower is better)
-TARGETS = (("time_avg_idleness", True), ("avg_idleness", True), ("worst_idleness", True),
-           ("f_score", False))
+TARGETS = (
+    ("time_avg_idleness", True),
+    ("avg_idleness", True),
+    ("worst_idleness", True),
+    ("f_score", False),
+)
 
 
 def checkpoints(run: Path) -> list[Path]:
@@ -91,8 +95,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--baselines", default=",".join(CLASSIC))
     args = p.parse_args(argv)
     seeds = parse_seeds(args.seeds)
-    over = {k: v for k, v in (("n_robots", args.robots), ("fidelity", args.fidelity),
-                              ("duration", args.duration)) if v is not None}
+    over = {
+        k: v
+        for k, v in (
+            ("n_robots", args.robots),
+            ("fidelity", args.fidelity),
+            ("duration", args.duration),
+        )
+        if v is not None
+    }
     if args.start_vertices:
         over["start_vertices"] = tuple(args.start_vertices)
     if args.anomalies:
@@ -102,8 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     cfg_f = cfg0.replace(noise=args.f_noise)
     base = {}
     for name in [b.strip().upper() for b in args.baselines.split(",") if b.strip()]:
-        base[name] = means(evaluate_baseline(name, the_map, cfg0, seeds),
-                           evaluate_baseline(name, the_map, cfg_f, seeds))
+        base[name] = means(
+            evaluate_baseline(name, the_map, cfg0, seeds),
+            evaluate_baseline(name, the_map, cfg_f, seeds),
+        )
     best = {}
     for name, lower in TARGETS:
         pick = (min if lower else max)(base, key=lambda b: base[b][name])
@@ -111,18 +124,32 @@ def main(argv: list[str] | None = None) -> int:
         print(f"best baseline on {name}: {pick} {best[name]:.4g}")
     rows = []
     for path in models:
-        m = means(run_model(str(path), the_map, cfg0, seeds),
-                  run_model(str(path), the_map, cfg_f, seeds))
+        m = means(
+            run_model(str(path), the_map, cfg0, seeds), run_model(str(path), the_map, cfg_f, seeds)
+        )
         mg = margins(m, best)
         rows.append({"model": str(path), **m, "margins": mg, "min_margin": min(mg.values())})
-        print(f"{path.name:28s} " + "  ".join(f"{k} {m[k]:.4g} ({mg[k]:+.3f})" for k, _ in
-                                                TARGETS) + f"  min {min(mg.values()):+.3f}",
-              flush=True)
+        print(
+            f"{path.name:28s} "
+            + "  ".join(f"{k} {m[k]:.4g} ({mg[k]:+.3f})" for k, _ in TARGETS)
+            + f"  min {min(mg.values()):+.3f}",
+            flush=True,
+        )
     chosen = max(rows, key=lambda r: r["min_margin"])
     print(f"selected: {chosen['model']} (smallest margin {chosen['min_margin']:+.3f})")
-    (args.run / "selection.json").write_text(json.dumps(
-        {"seeds": seeds, "f_noise": args.f_noise, "best_baseline": best,
-         "baselines": base, "checkpoints": rows, "selected": chosen["model"]}, indent=2))
+    (args.run / "selection.json").write_text(
+        json.dumps(
+            {
+                "seeds": seeds,
+                "f_noise": args.f_noise,
+                "best_baseline": best,
+                "baselines": base,
+                "checkpoints": rows,
+                "selected": chosen["model"],
+            },
+            indent=2,
+        )
+    )
     return 0
 
 

@@ -32,17 +32,21 @@ def _mean(summaries: list[dict], key: str) -> float:
 def verdicts(results: dict, noisy: dict) -> list[str]:
     """One line per headline metric: the model against the best baseline on that metric."""
     lines = []
-    for key, res, higher in (("time_avg_idleness", results, False),
-                             ("avg_idleness", results, False),
-                             ("worst_idleness", results, False),
-                             ("f_score", noisy, True)):
+    for key, res, higher in (
+        ("time_avg_idleness", results, False),
+        ("avg_idleness", results, False),
+        ("worst_idleness", results, False),
+        ("f_score", noisy, True),
+    ):
         sign = -1.0 if higher else 1.0
         best = min((k for k in res if k != "PPO"), key=lambda k: sign * _mean(res[k], key))
         a, b = _mean(res["PPO"], key), _mean(res[best], key)
         ok = a >= b if higher else a < b
-        lines.append(f"{key}{' (noise 0.1)' if res is noisy else ''}: PPO {a:.4g} vs best "
-                     f"baseline {best} {b:.4g}: {'beats' if ok else 'does not beat'}"
-                     f"{' (or matches)' if higher and ok else ''}")
+        lines.append(
+            f"{key}{' (noise 0.1)' if res is noisy else ''}: PPO {a:.4g} vs best "
+            f"baseline {best} {b:.4g}: {'beats' if ok else 'does not beat'}"
+            f"{' (or matches)' if higher and ok else ''}"
+        )
     return lines
 
 
@@ -55,18 +59,28 @@ def main() -> None:
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--vec-env", choices=("dummy", "subproc"), default="subproc")
     p.add_argument("--attribution", choices=("robot", "event"), default="robot")
-    p.add_argument("--reward", choices=("idleness", "visit"), default="idleness",
-                   help="env reward (PatrolConfig.reward)")
-    p.add_argument("--no-average-reward", action="store_true",
-                   help="plain rewards (default: differential, minus the running reward rate)")
+    p.add_argument(
+        "--reward",
+        choices=("idleness", "visit"),
+        default="idleness",
+        help="env reward (PatrolConfig.reward)",
+    )
+    p.add_argument(
+        "--no-average-reward",
+        action="store_true",
+        help="plain rewards (default: differential, minus the running reward rate)",
+    )
     p.add_argument("--gamma", type=float, default=0.99, help="PPO discount per decision")
-    p.add_argument("--reward-sq-weight", type=float, default=0.0,
-                   help="experimental decision-view term: minus this weight times the "
-                        "squared-idleness integral (agents.ExperimentalReward sq_weight)")
+    p.add_argument(
+        "--reward-sq-weight",
+        type=float,
+        default=0.0,
+        help="experimental decision-view term: minus this weight times the "
+        "squared-idleness integral (agents.ExperimentalReward sq_weight)",
+    )
     p.add_argument("--baselines", choices=("classic", "all"), default="classic")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=int, nargs="+", default=list(range(20)),
-                   help="evaluation seeds")
+    p.add_argument("--seeds", type=int, nargs="+", default=list(range(20)), help="evaluation seeds")
     p.add_argument("--out", default="runs/cumberland8")
     p.add_argument("--evaluate-only", action="store_true", help="evaluate the model in --out")
     p.add_argument("--no-progress", action="store_true")
@@ -82,15 +96,24 @@ def main() -> None:
     if not args.evaluate_only:
         env_options = {k: v for k, v in ref.items() if k != "n_robots"}
         config = TrainConfig(
-            map=args.map, n_robots=args.robots, timesteps=args.timesteps, seed=args.seed,
-            n_envs=args.n_envs, vec_env=args.vec_env, attribution=args.attribution,
+            map=args.map,
+            n_robots=args.robots,
+            timesteps=args.timesteps,
+            seed=args.seed,
+            n_envs=args.n_envs,
+            vec_env=args.vec_env,
+            attribution=args.attribution,
             env_options={**env_options, "reward": args.reward},
             average_reward=not args.no_average_reward,
-            experimental={"sq_weight": args.reward_sq_weight}, ppo={"gamma": args.gamma},
-            max_seconds=args.minutes * 60.0)
+            experimental={"sq_weight": args.reward_sq_weight},
+            ppo={"gamma": args.gamma},
+            max_seconds=args.minutes * 60.0,
+        )
         res = train(config, args.out, progress=not args.no_progress)
-        print(f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
-              f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}")
+        print(
+            f"trained {res.timesteps} decisions in {res.wall_time / 60:.1f} min "
+            f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}"
+        )
     every = list(baselines.registered() if args.baselines == "all" else baselines.CLASSIC)
     results = compare(args.out, seeds=args.seeds, baselines=every, **ref)
     print(comparison_table(results))

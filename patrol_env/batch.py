@@ -107,8 +107,10 @@ class BatchInfo(Mapping):
     def _metrics(self) -> dict[str, np.ndarray]:
         if self._team is None:
             if self._token != self._owner._token:
-                raise StaleInfoError("team metrics of an earlier step read after the batched "
-                                     "env stepped or reset; read them (or dict(info)) first")
+                raise StaleInfoError(
+                    "team metrics of an earlier step read after the batched "
+                    "env stepped or reset; read them (or dict(info)) first"
+                )
             self._team = self._owner._team_arrays(range(self._owner.num_envs))
         return self._team
 
@@ -172,20 +174,31 @@ class PatrolBatchEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, map: Any = "office", num_envs: int = 1, *, maps: Any = None,
-                 autoreset_mode: str = "same_step", copy: bool = True,
-                 max_robots: int | None = None, **options: Any) -> None:
+    def __init__(
+        self,
+        map: Any = "office",
+        num_envs: int = 1,
+        *,
+        maps: Any = None,
+        autoreset_mode: str = "same_step",
+        copy: bool = True,
+        max_robots: int | None = None,
+        **options: Any,
+    ) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise ValueError(f"make_batch: num_envs={num_envs!r} must be an integer >= 1")
         if autoreset_mode not in AUTORESET_MODES:
-            raise ValueError(f"autoreset_mode={autoreset_mode!r}: must be one of "
-                             f"{AUTORESET_MODES}")
+            raise ValueError(f"autoreset_mode={autoreset_mode!r}: must be one of {AUTORESET_MODES}")
         if "render_mode" in options or "info_metrics" in options:
-            raise TypeError("make_batch: render_mode and info_metrics are options of the "
-                            "parallel env only")
+            raise TypeError(
+                "make_batch: render_mode and info_metrics are options of the parallel env only"
+            )
         self.autoreset_mode = autoreset_mode
-        self.metadata = {"autoreset_mode": AutoresetMode.SAME_STEP if autoreset_mode ==
-                         "same_step" else AutoresetMode.DISABLED}
+        self.metadata = {
+            "autoreset_mode": AutoresetMode.SAME_STEP
+            if autoreset_mode == "same_step"
+            else AutoresetMode.DISABLED
+        }
         self.copy = bool(copy)
         self.num_envs = num_envs
         self._options = dict(options)
@@ -196,8 +209,10 @@ class PatrolBatchEnv(VectorEnv):
         self._maps = maps
         if callable(maps):
             if max_robots is None or options.get("max_vertices") is None:
-                raise ValueError("maps=callable needs max_robots and max_vertices (the padding "
-                                 "must be known before the first draw)")
+                raise ValueError(
+                    "maps=callable needs max_robots and max_vertices (the padding "
+                    "must be known before the first draw)"
+                )
             self._entries: list[Any] = []
             first = maps(np.random.default_rng(0))
             probe = [self._make(first)]
@@ -241,9 +256,11 @@ class PatrolBatchEnv(VectorEnv):
         if slot is None:
             env = self._make(entry)
             if env.config.n_robots > self.N or env.n_vertices > self.V:
-                raise ValueError(f"maps: {entry!r} has {env.config.n_robots} robots and "
-                                 f"{env.n_vertices} vertices, more than the padding "
-                                 f"({self.N} robots, {self.V} vertices)")
+                raise ValueError(
+                    f"maps: {entry!r} has {env.config.n_robots} robots and "
+                    f"{env.n_vertices} vertices, more than the padding "
+                    f"({self.N} robots, {self.V} vertices)"
+                )
             slot = _Slot(env, self.V, key)
             self._share_caches(slot, key)
             self._cache[k][key] = slot
@@ -258,8 +275,7 @@ class PatrolBatchEnv(VectorEnv):
             if other is not None:
                 for name in _ROUTE_CACHES:
                     shared = getattr(other.sim, name, None)
-                    if isinstance(shared, dict) and isinstance(getattr(slot.sim, name, None),
-                                                               dict):
+                    if isinstance(shared, dict) and isinstance(getattr(slot.sim, name, None), dict):
                         setattr(slot.sim, name, shared)
                 return
 
@@ -269,40 +285,50 @@ class PatrolBatchEnv(VectorEnv):
         if self.graph_mode:
             first = next(iter(self._cache[0].values())).env
             g = first._graph_obs.space
-            obs_space = spaces.Dict({key: spaces.Box(np.broadcast_to(s.low, (N, *s.shape)),
-                                                     np.broadcast_to(s.high, (N, *s.shape)),
-                                                     dtype=s.dtype)
-                                     for key, s in g.spaces.items()})
+            obs_space = spaces.Dict(
+                {
+                    key: spaces.Box(
+                        np.broadcast_to(s.low, (N, *s.shape)),
+                        np.broadcast_to(s.high, (N, *s.shape)),
+                        dtype=s.dtype,
+                    )
+                    for key, s in g.spaces.items()
+                }
+            )
         else:
             low = np.zeros((N, 5 * V + 1), dtype=np.float32)
             high = np.ones((N, 5 * V + 1), dtype=np.float32)
-            high[:, 2 * V:3 * V] = inf
-            low[:, 3 * V:4 * V] = -1.0
-            high[:, 4 * V:5 * V] = inf
+            high[:, 2 * V : 3 * V] = inf
+            low[:, 3 * V : 4 * V] = -1.0
+            high[:, 4 * V : 5 * V] = inf
             obs_space = spaces.Box(low, high, dtype=np.float32)
         s_low = np.zeros(self.state_size, dtype=np.float32)
         s_high = np.ones(self.state_size, dtype=np.float32)
         s_high[:V] = inf
-        robots = s_low[V:V + N * (4 * V + 1)].reshape(N, 4 * V + 1)
-        robots[:, 3 * V + 1:] = -1.0
-        return spaces.Dict({
-            "observation": obs_space,
-            "action_mask": spaces.Box(0, 1, (N, V), dtype=np.int8),
-            "deciding": spaces.Box(0, 1, (N,), dtype=np.bool_),
-            "robot_mask": spaces.Box(0, 1, (N,), dtype=np.bool_),
-            "state": spaces.Box(s_low, s_high, dtype=np.float32),
-        })
+        robots = s_low[V : V + N * (4 * V + 1)].reshape(N, 4 * V + 1)
+        robots[:, 3 * V + 1 :] = -1.0
+        return spaces.Dict(
+            {
+                "observation": obs_space,
+                "action_mask": spaces.Box(0, 1, (N, V), dtype=np.int8),
+                "deciding": spaces.Box(0, 1, (N,), dtype=np.bool_),
+                "robot_mask": spaces.Box(0, 1, (N,), dtype=np.bool_),
+                "state": spaces.Box(s_low, s_high, dtype=np.float32),
+            }
+        )
 
     def _build_buffers(self) -> None:
         B, N, V = self.num_envs, self.N, self.V
         if self.graph_mode:
             first = next(iter(self._cache[0].values())).env
             F = len(first._graph_obs.features)
-            self._obs = {"nodes": np.zeros((B, N, V, F), dtype=np.float32),
-                         "edges": np.zeros((B, N, V, V), dtype=np.float32),
-                         "node_mask": np.zeros((B, N, V), dtype=np.int8),
-                         "robot": np.zeros((B, N, 2), dtype=np.float32),
-                         "time": np.zeros((B, N, 1), dtype=np.float32)}
+            self._obs = {
+                "nodes": np.zeros((B, N, V, F), dtype=np.float32),
+                "edges": np.zeros((B, N, V, V), dtype=np.float32),
+                "node_mask": np.zeros((B, N, V), dtype=np.int8),
+                "robot": np.zeros((B, N, 2), dtype=np.float32),
+                "time": np.zeros((B, N, 1), dtype=np.float32),
+            }
         else:
             self._obs = np.zeros((B, N, 5 * V + 1), dtype=np.float32)
         self._mask = np.zeros((B, N, V), dtype=np.int8)
@@ -319,7 +345,7 @@ class PatrolBatchEnv(VectorEnv):
         self._rowbase = (np.arange(B)[:, None] * N + np.arange(N)[None, :]) * D
         self._statebase = np.arange(B)[:, None] * S + V + np.arange(N)[None, :] * R
         self._envbase_m = np.arange(B)[:, None] * V
-        self._robots = self._state[:, V:V + N * (4 * V + 1)].reshape(B, N, 4 * V + 1)
+        self._robots = self._state[:, V : V + N * (4 * V + 1)].reshape(B, N, 4 * V + 1)
 
     # ---- seeds ----------------------------------------------------------------------------
     @staticmethod
@@ -345,16 +371,19 @@ class PatrolBatchEnv(VectorEnv):
         opts = dict(options or {})
         mask = opts.pop("reset_mask", None)
         if opts:
-            raise ValueError(f"reset(options=...): unknown key(s) {sorted(opts)}; known: "
-                             f"['reset_mask']")
+            raise ValueError(
+                f"reset(options=...): unknown key(s) {sorted(opts)}; known: ['reset_mask']"
+            )
         if seed is not None:
             if isinstance(seed, (list, tuple, np.ndarray)):
-                raise ValueError("reset(seed=...): one base seed (int); the episodes' seeds "
-                                 "derive from it (see the module docstring)")
+                raise ValueError(
+                    "reset(seed=...): one base seed (int); the episodes' seeds "
+                    "derive from it (see the module docstring)"
+                )
             self._base_seed = int(seed)
             self._episode[:] = 0
         elif self._base_seed is None:
-            self._base_seed = int(np.random.SeedSequence().entropy % 2 ** 63)
+            self._base_seed = int(np.random.SeedSequence().entropy % 2**63)
         if mask is None:
             which = range(self.num_envs)
         else:
@@ -378,11 +407,15 @@ class PatrolBatchEnv(VectorEnv):
         acts = np.asarray(actions)
         B, N = self.num_envs, self.N
         if acts.shape != (B, N) or acts.dtype.kind not in "iu":
-            raise ActionError(f"step(): actions must be an integer array of shape ({B}, {N}), "
-                              f"got {acts.dtype} {acts.shape}")
+            raise ActionError(
+                f"step(): actions must be an integer array of shape ({B}, {N}), "
+                f"got {acts.dtype} {acts.shape}"
+            )
         if self.autoreset_mode == "disabled" and self._done.any():
-            raise RuntimeError(f"step(): episodes {np.flatnonzero(self._done).tolist()} are "
-                               f"finished; reset them (options={{'reset_mask': ...}})")
+            raise RuntimeError(
+                f"step(): episodes {np.flatnonzero(self._done).tolist()} are "
+                f"finished; reset them (options={{'reset_mask': ...}})"
+            )
         rows = acts.tolist()
         checked = []
         for k, slot in enumerate(self._slots):  # check every episode before applying any
@@ -401,7 +434,7 @@ class PatrolBatchEnv(VectorEnv):
             env = slot.env
             env.apply_checked(checked[k])
             elapsed, rew = env.advance()
-            rewards[k, :slot.n] = rew
+            rewards[k, : slot.n] = rew
             self._elapsed[k] = elapsed
             if not uniform:
                 self._write(k)
@@ -429,8 +462,7 @@ class PatrolBatchEnv(VectorEnv):
                 eager["final_info"] = final_info
                 eager["_final_info"] = truncated.copy()
         eager.update(self._eager_info())
-        return (self._out_obs(), out_rewards, terminated, truncated,
-                BatchInfo(self, eager))
+        return (self._out_obs(), out_rewards, terminated, truncated, BatchInfo(self, eager))
 
     def metrics(self, k: int) -> dict:
         """Episode k's live team metrics (``PatrolEnv.metrics()``, the full dict)."""
@@ -505,12 +537,12 @@ class PatrolBatchEnv(VectorEnv):
         else:
             flat = self._obs_flat[k]
             o = self._obs[k, :n]
-            o[:, :2 * V] = 0.0  # the vertex and goal one-hots
+            o[:, : 2 * V] = 0.0  # the vertex and goal one-hots
             flat[v + slot.base_v] = 1.0
             flat[g + slot.base_g] = 1.0
-            o[:, 2 * V:2 * V + m] = idle * slot.inv_scale
-            o[:, 3 * V:3 * V + m] = sim.beliefs
-            o[:, 4 * V:4 * V + m] = np.bincount(g, minlength=m)
+            o[:, 2 * V : 2 * V + m] = idle * slot.inv_scale
+            o[:, 3 * V : 3 * V + m] = sim.beliefs
+            o[:, 4 * V : 4 * V + m] = np.bincount(g, minlength=m)
             flat[g + slot.base_c] -= 1.0  # minus the robot's own intention
             o[:, 5 * V] = now / slot.duration
         # state (patrol_env.state, padded): positions of the travelling robots from their legs
@@ -525,12 +557,12 @@ class PatrolBatchEnv(VectorEnv):
             for i in moving:
                 starts[i], ends[i], progs[i] = robot_edge(sim, i)
         rb = self._robots[k, :n]
-        rb[:, :3 * V + 1] = 0.0  # the edge and goal one-hots and the progress
+        rb[:, : 3 * V + 1] = 0.0  # the edge and goal one-hots and the progress
         s[starts + slot.sb_start] = 1.0
         s[ends + slot.sb_end] = 1.0
         s[g + slot.sb_goal] = 1.0
         s[slot.sb_prog] = progs
-        rb[:, 3 * V + 1:3 * V + 1 + m] = sim.beliefs
+        rb[:, 3 * V + 1 : 3 * V + 1 + m] = sim.beliefs
         s[-1] = now / slot.duration
 
     def _uniform(self) -> bool:
@@ -580,20 +612,20 @@ class PatrolBatchEnv(VectorEnv):
         o = self._obs
         flat = o.reshape(-1)
         rowbase = self._rowbase
-        o[:, :, :2 * V] = 0.0
+        o[:, :, : 2 * V] = 0.0
         flat[(v + rowbase).ravel()] = 1.0
         flat[(g + rowbase + V).ravel()] = 1.0
-        o[:, :, 2 * V:3 * V] = (idle * inv_scale[:, None])[:, None, :]
-        o[:, :, 3 * V:4 * V] = beliefs
+        o[:, :, 2 * V : 3 * V] = (idle * inv_scale[:, None])[:, None, :]
+        o[:, :, 3 * V : 4 * V] = beliefs
         counts = np.bincount((g + self._envbase_m).ravel(), minlength=B * m).reshape(B, m)
-        o[:, :, 4 * V:5 * V] = counts[:, None, :]
+        o[:, :, 4 * V : 5 * V] = counts[:, None, :]
         flat[(g + rowbase + 4 * V).ravel()] -= 1.0
         o[:, :, 5 * V] = (now / duration)[:, None]
         # state
         st = self._state
         st[:, :m] = np.minimum(idle, duration[:, None]) / scale[:, None]
         rb = self._robots
-        rb[:, :, :3 * V + 1] = 0.0
+        rb[:, :, : 3 * V + 1] = 0.0
         starts, ends = v.copy(), v.copy()
         depart = np.array([sim.depart for sim in sims])
         arrival = np.array([sim.arrival for sim in sims])
@@ -610,11 +642,12 @@ class PatrolBatchEnv(VectorEnv):
         sflat[(starts + sbase).ravel()] = 1.0
         sflat[(ends + sbase + V).ravel()] = 1.0
         sflat[(g + sbase + 2 * V + 1).ravel()] = 1.0
-        rb[:, :, 3 * V + 1:] = beliefs
+        rb[:, :, 3 * V + 1 :] = beliefs
         st[:, -1] = now / duration
 
-    def _write_graph(self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray,
-                     goal: np.ndarray) -> None:
+    def _write_graph(
+        self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray, goal: np.ndarray
+    ) -> None:
         sim = slot.sim
         n, m = slot.n, slot.m
         now = sim.now
@@ -644,11 +677,13 @@ class PatrolBatchEnv(VectorEnv):
             o = {key: (buf.copy() if cp else buf) for key, buf in self._obs.items()}
         else:
             o = self._obs.copy() if cp else self._obs
-        return {"observation": o,
-                "action_mask": self._mask.copy() if cp else self._mask,
-                "deciding": self._deciding.copy() if cp else self._deciding,
-                "robot_mask": self._robot_mask.copy() if cp else self._robot_mask,
-                "state": self._state.copy() if cp else self._state}
+        return {
+            "observation": o,
+            "action_mask": self._mask.copy() if cp else self._mask,
+            "deciding": self._deciding.copy() if cp else self._deciding,
+            "robot_mask": self._robot_mask.copy() if cp else self._robot_mask,
+            "state": self._state.copy() if cp else self._state,
+        }
 
     def _eager_info(self) -> dict[str, np.ndarray]:
         return {"time": self._time.copy(), "elapsed": self._elapsed.copy()}
@@ -666,8 +701,9 @@ class PatrolBatchEnv(VectorEnv):
         return out
 
 
-def make_batch(map: Any = "office", num_envs: int = 1, *,
-               maps: list | Callable | None = None, **options: Any) -> PatrolBatchEnv:
+def make_batch(
+    map: Any = "office", num_envs: int = 1, *, maps: list | Callable | None = None, **options: Any
+) -> PatrolBatchEnv:
     """``num_envs`` patrol episodes stepped together (:class:`PatrolBatchEnv`).
 
     ``map`` and ``options`` as for :func:`patrol_env.make`; ``maps=[...]`` (entries: a map or

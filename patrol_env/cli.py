@@ -40,8 +40,9 @@ def cmd_info(args: argparse.Namespace) -> int:
     lane = 3.0 * cfg.costmap_robot_radius + cfg.robot_radius  # docs/model.md
     narrow = narrow_edges(g, lane)
     if args.json:
-        s["narrow_passages"] = [{"edge": [u, v], "width_m": w, "length_m": L}
-                                for u, v, w, L in narrow]
+        s["narrow_passages"] = [
+            {"edge": [u, v], "width_m": w, "length_m": L} for u, v, w, L in narrow
+        ]
         print(json.dumps({"name": g.name, **s}, default=float))
         return 0
     print(f"map            {g.name}")
@@ -51,8 +52,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     print(f"total length   {s['total_edge_length_m']:.2f} m")
     print(f"diameter       {s['diameter_m']:.2f} m ({s['diameter_hops']} hops)")
     length = sum(r[3] for r in narrow)
-    print(f"narrow passages {len(narrow)} edges ({length:.1f} m) narrower than {lane:.3f} m "
-          f"(single-lane)")
+    print(
+        f"narrow passages {len(narrow)} edges ({length:.1f} m) narrower than {lane:.3f} m "
+        f"(single-lane)"
+    )
     for u, v, w, L in narrow:
         print(f"  {u:>4}-{v:<4} width {w:.2f} m, length {L:.1f} m")
     return 0
@@ -105,9 +108,15 @@ def run_config(args: argparse.Namespace, action_mode: str):
         if saved:
             base = PatrolConfig.from_dict(saved)
             note = f"the model's training config ({model_paths(path)[1]})"
-    flags = {"map": args.map, "n_robots": args.robots, "noise": args.noise,
-             "duration": args.duration, "start_vertices": parse_vertices(args.start_vertices),
-             "anomalies": parse_vertices(args.anomalies), "fidelity": args.fidelity}
+    flags = {
+        "map": args.map,
+        "n_robots": args.robots,
+        "noise": args.noise,
+        "duration": args.duration,
+        "start_vertices": parse_vertices(args.start_vertices),
+        "anomalies": parse_vertices(args.anomalies),
+        "fidelity": args.fidelity,
+    }
     given = {k: v for k, v in flags.items() if v is not None}
     for item in args.set or []:
         if "=" not in item:
@@ -141,16 +150,33 @@ def setup_lines(env, config, algorithm: str, note: str) -> list[tuple[str, str]]
     def ids(vs) -> str:
         return ",".join(str(int(v)) for v in vs)
 
-    lines = [("config", note), ("algorithm", algorithm),
-             ("map", f"{config.map} ({u.n_vertices} vertices)"),
-             ("robots", f"{config.n_robots} (start vertices {ids(sim.start_vertices)})"),
-             ("noise", f"{config.noise:g}"),
-             ("anomalies", f"{ids(sim.anomalies) or 'none'}"
-                           + (" (random)" if config.anomalies == "random" else "")),
-             ("comm_range / comm_timeout", f"{config.comm_range:g} m / {config.comm_timeout:g} s"),
-             ("duration", f"{config.duration:g} s")]
-    usual = {"map", "n_robots", "start_vertices", "anomalies", "noise", "comm_range",
-             "comm_timeout", "duration", "action_mode", "record_series", "record_trajectories"}
+    lines = [
+        ("config", note),
+        ("algorithm", algorithm),
+        ("map", f"{config.map} ({u.n_vertices} vertices)"),
+        ("robots", f"{config.n_robots} (start vertices {ids(sim.start_vertices)})"),
+        ("noise", f"{config.noise:g}"),
+        (
+            "anomalies",
+            f"{ids(sim.anomalies) or 'none'}"
+            + (" (random)" if config.anomalies == "random" else ""),
+        ),
+        ("comm_range / comm_timeout", f"{config.comm_range:g} m / {config.comm_timeout:g} s"),
+        ("duration", f"{config.duration:g} s"),
+    ]
+    usual = {
+        "map",
+        "n_robots",
+        "start_vertices",
+        "anomalies",
+        "noise",
+        "comm_range",
+        "comm_timeout",
+        "duration",
+        "action_mode",
+        "record_series",
+        "record_trajectories",
+    }
     default = PatrolConfig()
     for f in fields(config):
         v = getattr(config, f.name)
@@ -174,9 +200,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.animate:
         from patrol_env.render import record_episode
 
-        summary = record_episode(env, policy, args.seed, args.animate, frames=args.frames,
-                                 fps=args.fps, vertex_ids=args.vertex_ids,
-                                 radio_range=args.radio_range)
+        summary = record_episode(
+            env,
+            policy,
+            args.seed,
+            args.animate,
+            frames=args.frames,
+            fps=args.fps,
+            vertex_ids=args.vertex_ids,
+            radio_range=args.radio_range,
+        )
     else:
         summary = rollout(env, policy, seed=args.seed)
     summary["config"] = env.unwrapped.config.to_dict()
@@ -212,45 +245,77 @@ def build_parser() -> argparse.ArgumentParser:
     p = Parser(prog="patrol-env", description=DESCRIPTION)
     p.add_argument("--version", action="version", version=f"patrol-env {patrol_env.__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    q = sub.add_parser("info", help="print a map's vertices, edges, degree, length, diameter",
-                       description="Print a map's vertices, edges, degree, length, diameter.")
-    q.add_argument("map", help="map name (built-in, or a packaged patrolling_sim map such as "
-                               "cumberland) or path of a .graph file")
+    q = sub.add_parser(
+        "info",
+        help="print a map's vertices, edges, degree, length, diameter",
+        description="Print a map's vertices, edges, degree, length, diameter.",
+    )
+    q.add_argument(
+        "map",
+        help="map name (built-in, or a packaged patrolling_sim map such as "
+        "cumberland) or path of a .graph file",
+    )
     q.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     q.set_defaults(func=cmd_info)
-    r = sub.add_parser("run", help="run one episode of an algorithm and print its summary",
-                       description="Run one episode of an algorithm and print the setup it ran "
-                                   "and its summary.\n\nWith --alg KIND:PATH the model's "
-                                   "training config is used; the flags given override it.")
-    r.add_argument("--alg", default="RAND",
-                   help="baseline name (RAND, CR, ...) or KIND:PATH of a learned model "
-                        "(ppo:runs/x)")
-    r.add_argument("--map", help="map name (e.g. office, cumberland) or .graph path "
-                                 "(default: office, or the "
-                                 "model's training map)")
+    r = sub.add_parser(
+        "run",
+        help="run one episode of an algorithm and print its summary",
+        description="Run one episode of an algorithm and print the setup it ran "
+        "and its summary.\n\nWith --alg KIND:PATH the model's "
+        "training config is used; the flags given override it.",
+    )
+    r.add_argument(
+        "--alg",
+        default="RAND",
+        help="baseline name (RAND, CR, ...) or KIND:PATH of a learned model (ppo:runs/x)",
+    )
+    r.add_argument(
+        "--map",
+        help="map name (e.g. office, cumberland) or .graph path "
+        "(default: office, or the "
+        "model's training map)",
+    )
     r.add_argument("--robots", type=int, help="team size (default: 8, or the model's)")
-    r.add_argument("--noise", type=float, help="sensor flip probability (default: 0, or the "
-                                               "model's)")
+    r.add_argument(
+        "--noise", type=float, help="sensor flip probability (default: 0, or the model's)"
+    )
     r.add_argument("--seed", type=int, default=0, help="episode seed (>= 0)")
-    r.add_argument("--duration", type=float, help="episode length in s (default: 3600, or "
-                                                  "the model's)")
-    r.add_argument("--start-vertices", help="comma-separated, one per robot (default: the "
-                                            "map's rule)")
-    r.add_argument("--anomalies", help="comma-separated anomalous vertices (default: the vertex "
-                                       "farthest from 0)")
-    r.add_argument("--fidelity", choices=tuple(FIDELITY_PRESETS),
-                   help="the simulator preset (default: graph, or the model's)")
-    r.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                   help="any PatrolConfig field (lists as 30,0,12; repeat the flag for more)")
+    r.add_argument(
+        "--duration", type=float, help="episode length in s (default: 3600, or the model's)"
+    )
+    r.add_argument(
+        "--start-vertices", help="comma-separated, one per robot (default: the map's rule)"
+    )
+    r.add_argument(
+        "--anomalies",
+        help="comma-separated anomalous vertices (default: the vertex farthest from 0)",
+    )
+    r.add_argument(
+        "--fidelity",
+        choices=tuple(FIDELITY_PRESETS),
+        help="the simulator preset (default: graph, or the model's)",
+    )
+    r.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="any PatrolConfig field (lists as 30,0,12; repeat the flag for more)",
+    )
     r.add_argument("--json", action="store_true", help="print the full summary as JSON")
     a = r.add_argument_group("animation")
-    a.add_argument("--animate", metavar="FILE",
-                   help="also write the episode as an animation: .gif (Pillow) or .mp4 (ffmpeg)")
+    a.add_argument(
+        "--animate",
+        metavar="FILE",
+        help="also write the episode as an animation: .gif (Pillow) or .mp4 (ffmpeg)",
+    )
     a.add_argument("--frames", type=int, default=120, help="frames, evenly spaced in time")
     a.add_argument("--fps", type=int, default=10, help="frames per second of the animation")
     a.add_argument("--vertex-ids", action="store_true", help="label vertices with their ids")
-    a.add_argument("--radio-range", action="store_true",
-                   help="draw each robot's radio range (comm_range) as a circle")
+    a.add_argument(
+        "--radio-range",
+        action="store_true",
+        help="draw each robot's radio range (comm_range) as a circle",
+    )
     r.set_defaults(func=cmd_run)
     for name in PLUGINS:
         try:

@@ -30,8 +30,14 @@ class HelpFormatter(argparse.HelpFormatter):
             if any(line[:1].isspace() for line in lines):
                 out.append("\n".join(indent + line for line in lines))
             else:
-                out.append(textwrap.fill(" ".join(x.strip() for x in lines), width,
-                                         initial_indent=indent, subsequent_indent=indent))
+                out.append(
+                    textwrap.fill(
+                        " ".join(x.strip() for x in lines),
+                        width,
+                        initial_indent=indent,
+                        subsequent_indent=indent,
+                    )
+                )
         return "\n\n".join(out)
 
     def _get_help_string(self, action: argparse.Action) -> str:
@@ -39,8 +45,13 @@ class HelpFormatter(argparse.HelpFormatter):
         if action.required and action.option_strings:
             text += " (required)"
         default = action.default
-        if ("%(default)" not in text and default is not None and default is not False
-                and default is not argparse.SUPPRESS and default != []):
+        if (
+            "%(default)" not in text
+            and default is not None
+            and default is not False
+            and default is not argparse.SUPPRESS
+            and default != []
+        ):
             shown = ",".join(map(str, default)) if isinstance(default, (list, tuple)) else None
             text += f" (default: {shown})" if shown is not None else " (default: %(default)s)"
         return text
@@ -74,7 +85,7 @@ class Parser(argparse.ArgumentParser):
         return self
 
     def unrecognized_message(self, extras: list[str]) -> str:
-        """"unrecognized arguments: ..." with the close option names of this parser."""
+        """ "unrecognized arguments: ..." with the close option names of this parser."""
         import difflib
 
         options = [o for o in self._option_string_actions if o.startswith("--")]
@@ -83,22 +94,29 @@ class Parser(argparse.ArgumentParser):
             if x.startswith("-"):
                 close = difflib.get_close_matches(x.split("=", 1)[0], options, n=2, cutoff=0.6)
                 if close:
-                    hints.append(f"{x.split('=', 1)[0]}: did you mean "
-                                 f"{' or '.join(close)}?")
+                    hints.append(f"{x.split('=', 1)[0]}: did you mean {' or '.join(close)}?")
         return f"unrecognized arguments: {' '.join(extras)}" + (
-            f" ({'; '.join(hints)})" if hints else "")
+            f" ({'; '.join(hints)})" if hints else ""
+        )
 
     def _check_value(self, action: argparse.Action, value) -> None:
-        if action.choices is not None and value not in action.choices and \
-                isinstance(value, str) and not isinstance(action, argparse._SubParsersAction):
+        if (
+            action.choices is not None
+            and value not in action.choices
+            and isinstance(value, str)
+            and not isinstance(action, argparse._SubParsersAction)
+        ):
             import difflib
 
             close = difflib.get_close_matches(value, [str(c) for c in action.choices], n=2)
             if close:
                 choices = ", ".join(map(repr, action.choices))
-                raise argparse.ArgumentError(action, f"invalid choice: {value!r}; did you mean "
-                                                     f"{' or '.join(map(repr, close))}? "
-                                                     f"(choose from {choices})")
+                raise argparse.ArgumentError(
+                    action,
+                    f"invalid choice: {value!r}; did you mean "
+                    f"{' or '.join(map(repr, close))}? "
+                    f"(choose from {choices})",
+                )
         super()._check_value(action, value)
 
 
@@ -144,8 +162,9 @@ def parse_seeds(text: str, flag: str = "--seeds") -> tuple[int, ...]:
     except ValueError as e:
         if isinstance(e, ArgumentError):
             raise
-        raise ArgumentError(f"{flag}: expected N (seeds 0..N-1), A-B or a comma list, got "
-                            f"{text!r}") from None
+        raise ArgumentError(
+            f"{flag}: expected N (seeds 0..N-1), A-B or a comma list, got {text!r}"
+        ) from None
     if not seeds:
         raise ArgumentError(f"{flag} {text}: no seeds")
     bad = [s for s in seeds if s < 0]

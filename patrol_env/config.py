@@ -48,44 +48,97 @@ FUSIONS = ("clip", "fork")
 #: "The ros_2014 preset"): its move_base parameters (robot_radius 0.16), no message delay, no
 #: resend limit, and its interference rule ("until_apart": counted, no stop).  Every preset
 #: gives every field of ``PRESET_FIELDS``.
-_GRAPH_BELIEFS = {"comm_range": 5.0, "comm_timeout": 30.0, "exchange_timers": "pair",
-                  "sense_at": "arrival", "measurement_update": "fuse", "fusion": "clip",
-                  "anomaly_appear_time": 0.0, "reading_before_appear": "sensor"}
+_GRAPH_BELIEFS = {
+    "comm_range": 5.0,
+    "comm_timeout": 30.0,
+    "exchange_timers": "pair",
+    "sense_at": "arrival",
+    "measurement_update": "fuse",
+    "fusion": "clip",
+    "anomaly_appear_time": 0.0,
+    "reading_before_appear": "sensor",
+}
 #: the motion and timing constants every preset shares (max_vel_x 1.0, acc_lim_x 0.5,
 #: max_rot_vel 1.0; INTERFERENCE_DISTANCE 2 m)
-_COMMON_MOTION = {"speed": 1.0, "accel": 0.5, "turn_rate": 1.0, "start_jitter": 1.0,
-                  "decision_delay": 0.0, "interference_distance": 2.0,
-                  "interference_pause": 0.5, "interference_cooldown": 10.0,
-                  "blocking_resume_delay": 0.2}
-_ROS_MOTION = {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
-               "interference_mode": "ros", "interference_resend_limit": 3,
-               "message_delay": 0.2, "message_channel": "agent_loop", "blocking": "yield",
-               "blocking_clearance": 0.66, "narrow_passages": True, "recovery": True,
-               "costmap_robot_radius": 0.33}
+_COMMON_MOTION = {
+    "speed": 1.0,
+    "accel": 0.5,
+    "turn_rate": 1.0,
+    "start_jitter": 1.0,
+    "decision_delay": 0.0,
+    "interference_distance": 2.0,
+    "interference_pause": 0.5,
+    "interference_cooldown": 10.0,
+    "blocking_resume_delay": 0.2,
+}
+_ROS_MOTION = {
+    **_COMMON_MOTION,
+    "turn_accel": 0.75,
+    "goal_tolerance": 0.40,
+    "interference_mode": "ros",
+    "interference_resend_limit": 3,
+    "message_delay": 0.2,
+    "message_channel": "agent_loop",
+    "blocking": "yield",
+    "blocking_clearance": 0.66,
+    "narrow_passages": True,
+    "recovery": True,
+    "costmap_robot_radius": 0.33,
+}
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
-    "graph": {**_COMMON_MOTION, "turn_accel": 0.0, "goal_tolerance": 0.0,
-              "interference_mode": "pause", "interference_resend_limit": 3,
-              "message_delay": 0.2, "message_channel": "global", "blocking": "none",
-              "blocking_clearance": 0.66, "narrow_passages": False, "recovery": False,
-              "costmap_robot_radius": 0.33, **_GRAPH_BELIEFS},
+    "graph": {
+        **_COMMON_MOTION,
+        "turn_accel": 0.0,
+        "goal_tolerance": 0.0,
+        "interference_mode": "pause",
+        "interference_resend_limit": 3,
+        "message_delay": 0.2,
+        "message_channel": "global",
+        "blocking": "none",
+        "blocking_clearance": 0.66,
+        "narrow_passages": False,
+        "recovery": False,
+        "costmap_robot_radius": 0.33,
+        **_GRAPH_BELIEFS,
+    },
     "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
-    "fork": {**_ROS_MOTION, "comm_range": 4.0, "comm_timeout": 5.0, "exchange_timers": "robot",
-             "sense_at": "next_goal", "measurement_update": "overwrite", "fusion": "fork",
-             "anomaly_appear_time": 50.0, "reading_before_appear": "zero"},
-    "ros_2014": {**_COMMON_MOTION, "turn_accel": 0.75, "goal_tolerance": 0.40,
-                 "interference_mode": "until_apart", "interference_resend_limit": 10**6,
-                 "message_delay": 0.0, "message_channel": "agent_loop", "blocking": "yield",
-                 "blocking_clearance": 0.32, "narrow_passages": True, "recovery": True,
-                 "costmap_robot_radius": 0.16, **_GRAPH_BELIEFS},
+    "fork": {
+        **_ROS_MOTION,
+        "comm_range": 4.0,
+        "comm_timeout": 5.0,
+        "exchange_timers": "robot",
+        "sense_at": "next_goal",
+        "measurement_update": "overwrite",
+        "fusion": "fork",
+        "anomaly_appear_time": 50.0,
+        "reading_before_appear": "zero",
+    },
+    "ros_2014": {
+        **_COMMON_MOTION,
+        "turn_accel": 0.75,
+        "goal_tolerance": 0.40,
+        "interference_mode": "until_apart",
+        "interference_resend_limit": 10**6,
+        "message_delay": 0.0,
+        "message_channel": "agent_loop",
+        "blocking": "yield",
+        "blocking_clearance": 0.32,
+        "narrow_passages": True,
+        "recovery": True,
+        "costmap_robot_radius": 0.16,
+        **_GRAPH_BELIEFS,
+    },
 }
 PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
 assert all(set(p) == set(PRESET_FIELDS) for p in FIDELITY_PRESETS.values())
 #: options of older versions, kept loadable by :meth:`PatrolConfig.from_dict`: ``goal_wait``
 #: was summed with ``decision_delay`` at every departure; ``interference=False`` switched the
 #: interference mechanism off (now ``interference_mode="none"``)
-LEGACY_OPTIONS = {"goal_wait": "merged into decision_delay (the two were summed)",
-                  "interference": 'replaced by interference_mode="none" (False) or any other '
-                                  'interference_mode (True)'}
+LEGACY_OPTIONS = {
+    "goal_wait": "merged into decision_delay (the two were summed)",
+    "interference": 'replaced by interference_mode="none" (False) or any other '
+    "interference_mode (True)",
+}
 
 #: Smallest allowed value (s) of every option that sets how often an event repeats
 #: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
@@ -163,8 +216,9 @@ def _plain(x: Any) -> Any:
     return x.item() if isinstance(x, np.generic) else x
 
 
-def _number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False,
-            zero: bool = False) -> float:
+def _number(
+    name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False, zero: bool = False
+) -> float:
     """A real number (not a bool or string) in [lo, hi] ((lo, hi] when ``lo_open``); ``zero``
     also allows exactly 0 below ``lo`` (e.g. "0 = off")."""
     left = "(" if lo_open else "["
@@ -253,8 +307,14 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "dead_robot_time": (0.0, MAX_TIME, True, False),
 }
 #: Every True/False option.
-_FLAGS = ("narrow_passages", "recovery", "visit_on_pass", "obs_visit_stats", "record_series",
-          "record_trajectories")
+_FLAGS = (
+    "narrow_passages",
+    "recovery",
+    "visit_on_pass",
+    "obs_visit_stats",
+    "record_series",
+    "record_trajectories",
+)
 
 
 @dataclass(frozen=True)
@@ -506,43 +566,70 @@ class PatrolConfig:
         _choice("fusion", self.fusion, FUSIONS)
         _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)
         _choice("stall_mode", self.stall_mode, STALL_MODES)
-        set_(self, "interference_resend_limit", _integer(
-            "interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS))
+        set_(
+            self,
+            "interference_resend_limit",
+            _integer("interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS),
+        )
         _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
         n = _integer("n_robots", self.n_robots, 1, MAX_ROBOTS)
         set_(self, "n_robots", n)
         if isinstance(self.start_vertices, str):
-            _check(self.start_vertices == "random", "start_vertices", self.start_vertices,
-                   'None, "random" or a list or tuple of vertex ids (one per robot)')
+            _check(
+                self.start_vertices == "random",
+                "start_vertices",
+                self.start_vertices,
+                'None, "random" or a list or tuple of vertex ids (one per robot)',
+            )
         elif self.start_vertices is not None:
             sv = _vertex_ids("start_vertices", self.start_vertices)
-            _check(len(sv) == n, "start_vertices", self.start_vertices,
-                   f"one vertex per robot ({n} robots, got {len(sv)})")
+            _check(
+                len(sv) == n,
+                "start_vertices",
+                self.start_vertices,
+                f"one vertex per robot ({n} robots, got {len(sv)})",
+            )
             set_(self, "start_vertices", sv)
         if isinstance(self.anomalies, str):
-            _check(self.anomalies == "random", "anomalies", self.anomalies,
-                   'None, "random" or a tuple of vertex ids')
+            _check(
+                self.anomalies == "random",
+                "anomalies",
+                self.anomalies,
+                'None, "random" or a tuple of vertex ids',
+            )
         elif self.anomalies is not None:
             an = _vertex_ids("anomalies", self.anomalies)
             _check(len(set(an)) == len(an), "anomalies", self.anomalies, "distinct vertices")
             set_(self, "anomalies", an)
         set_(self, "n_anomalies", _integer("n_anomalies", self.n_anomalies, 1, MAX_VERTEX_ID))
         for name, (lo, hi, lo_open, zero) in _NUMBERS.items():
-            set_(self, name, _number(name, getattr(self, name), lo, hi, lo_open=lo_open,
-                                     zero=zero))
+            set_(self, name, _number(name, getattr(self, name), lo, hi, lo_open=lo_open, zero=zero))
         if self.anomaly_on_time > 0:
-            set_(self, "anomaly_off_time", _number(
-                "anomaly_off_time", self.anomaly_off_time, MIN_REPEAT_TIME, MAX_TIME))
+            set_(
+                self,
+                "anomaly_off_time",
+                _number("anomaly_off_time", self.anomaly_off_time, MIN_REPEAT_TIME, MAX_TIME),
+            )
         if self.robot_noise is not None:
             rn = _sequence("robot_noise", self.robot_noise, f"{n} numbers in [0, 1]")
-            _check(len(rn) == n, "robot_noise", self.robot_noise,
-                   f"{n} numbers in [0, 1] (one per robot, got {len(rn)})")
-            set_(self, "robot_noise", tuple(
-                float(_number(f"robot_noise[{r}]", x, 0.0, 1.0)) for r, x in enumerate(rn)))
+            _check(
+                len(rn) == n,
+                "robot_noise",
+                self.robot_noise,
+                f"{n} numbers in [0, 1] (one per robot, got {len(rn)})",
+            )
+            set_(
+                self,
+                "robot_noise",
+                tuple(float(_number(f"robot_noise[{r}]", x, 0.0, 1.0)) for r, x in enumerate(rn)),
+            )
         if self.vertex_noise is not None:
             vn = _sequence("vertex_noise", self.vertex_noise, "numbers in [0, 1] (one per vertex)")
-            set_(self, "vertex_noise", tuple(
-                float(_number(f"vertex_noise[{v}]", x, 0.0, 1.0)) for v, x in enumerate(vn)))
+            set_(
+                self,
+                "vertex_noise",
+                tuple(float(_number(f"vertex_noise[{v}]", x, 0.0, 1.0)) for v, x in enumerate(vn)),
+            )
         for name in _FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
         self._check_repeats()
@@ -552,12 +639,17 @@ class PatrolConfig:
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
         _choice("obs_mode", self.obs_mode, OBS_MODES)
         if self.max_vertices is not None:
-            set_(self, "max_vertices", _integer("max_vertices", self.max_vertices, 1,
-                                                MAX_GRAPH_VERTICES))
+            set_(
+                self,
+                "max_vertices",
+                _integer("max_vertices", self.max_vertices, 1, MAX_GRAPH_VERTICES),
+            )
         if self.obs_visit_stats and self.obs_mode != "graph":
-            raise ConfigError(f"PatrolConfig.obs_visit_stats = True: the visit-statistics "
-                              f"columns belong to the graph observation, but obs_mode = "
-                              f"{self.obs_mode!r} (set obs_mode='graph')")
+            raise ConfigError(
+                f"PatrolConfig.obs_visit_stats = True: the visit-statistics "
+                f"columns belong to the graph observation, but obs_mode = "
+                f"{self.obs_mode!r} (set obs_mode='graph')"
+            )
 
     def _check_repeats(self) -> None:
         """``duration / period`` <= MAX_REPEATS for every repeating event that is in use."""
@@ -572,7 +664,8 @@ class PatrolConfig:
                 raise ConfigError(
                     f"PatrolConfig.{name} = {period!r} with duration = {self.duration!r}: an "
                     f"episode may repeat it at most {MAX_REPEATS:g} times (duration / {name}); "
-                    f"use {name} >= {self.duration / MAX_REPEATS:g} s or a shorter duration")
+                    f"use {name} >= {self.duration / MAX_REPEATS:g} s or a shorter duration"
+                )
 
     def _check_dynamic_anomalies(self) -> None:
         """Validate (and normalise) the dynamic-anomaly fields (sim/anomalies.py): rates per
@@ -582,34 +675,55 @@ class PatrolConfig:
         rates = ("anomaly_appear_rate", "anomaly_vanish_rate", "anomaly_move_rate")
         for name in rates:
             r = _number(name, getattr(self, name), 0.0, MAX_RATE)
-            _check(r * self.duration / 3600.0 <= MAX_ANOMALY_CHANGES, name, r,
-                   f"at most {MAX_ANOMALY_CHANGES:g} expected changes per anomaly in the "
-                   f"episode (rate per hour * duration / 3600 with duration = "
-                   f"{self.duration!r}; each change re-scores every robot's beliefs)")
+            _check(
+                r * self.duration / 3600.0 <= MAX_ANOMALY_CHANGES,
+                name,
+                r,
+                f"at most {MAX_ANOMALY_CHANGES:g} expected changes per anomaly in the "
+                f"episode (rate per hour * duration / 3600 with duration = "
+                f"{self.duration!r}; each change re-scores every robot's beliefs)",
+            )
             set_(self, name, r)
         sch = self.anomaly_schedule
         if sch is not None:
             seq = _sequence("anomaly_schedule", sch, "(time, vertex, on) changes")
-            _check(len(seq) <= MAX_ANOMALY_CHANGES, "anomaly_schedule", sch,
-                   f"at most {MAX_ANOMALY_CHANGES:g} changes")
+            _check(
+                len(seq) <= MAX_ANOMALY_CHANGES,
+                "anomaly_schedule",
+                sch,
+                f"at most {MAX_ANOMALY_CHANGES:g} changes",
+            )
             out = []
             for k, c in enumerate(seq):
                 c = _sequence(f"anomaly_schedule[{k}]", c, "(time, vertex, on)")
                 _check(len(c) == 3, f"anomaly_schedule[{k}]", c, "(time > 0, vertex, on in {0, 1})")
-                out.append((float(_number(f"anomaly_schedule[{k}][0]", c[0], 0.0, MAX_TIME,
-                                          lo_open=True)),
-                            _integer(f"anomaly_schedule[{k}][1]", c[1], 0, MAX_VERTEX_ID),
-                            _integer(f"anomaly_schedule[{k}][2]", c[2], 0, 1)))
+                out.append(
+                    (
+                        float(
+                            _number(f"anomaly_schedule[{k}][0]", c[0], 0.0, MAX_TIME, lo_open=True)
+                        ),
+                        _integer(f"anomaly_schedule[{k}][1]", c[1], 0, MAX_VERTEX_ID),
+                        _integer(f"anomaly_schedule[{k}][2]", c[2], 0, 1),
+                    )
+                )
             sch = tuple(out)  # () = no change (kept as given: no silent coercion to None)
             set_(self, "anomaly_schedule", sch)
         rated = any(getattr(self, r) > 0 for r in rates)
-        _check(not (sch and rated), "anomaly_schedule", sch,
-               "None when a random anomaly rate is set (use one or the other)")
+        _check(
+            not (sch and rated),
+            "anomaly_schedule",
+            sch,
+            "None when a random anomaly rate is set (use one or the other)",
+        )
         if sch or rated:
             for name in ("anomaly_on_time", "anomaly_appear_time"):
-                _check(getattr(self, name) == 0.0, name, getattr(self, name),
-                       "0 with dynamic anomalies (anomaly_schedule or a rate; the fidelity "
-                       "preset \"fork\" sets anomaly_appear_time = 50: pass 0 explicitly)")
+                _check(
+                    getattr(self, name) == 0.0,
+                    name,
+                    getattr(self, name),
+                    "0 with dynamic anomalies (anomaly_schedule or a rate; the fidelity "
+                    'preset "fork" sets anomaly_appear_time = 50: pass 0 explicitly)',
+                )
 
     # ---- derived values -------------------------------------------------------------------
     @property
@@ -628,28 +742,38 @@ class PatrolConfig:
                 if bad:
                     raise ConfigError(
                         f"PatrolConfig.{name} = {vs!r}: vertex {bad[0]} is not a vertex of "
-                        f"{source} (vertices 0..{n_vertices - 1})")
+                        f"{source} (vertices 0..{n_vertices - 1})"
+                    )
         if self.max_vertices is not None and self.max_vertices < n_vertices:
-            raise ConfigError(f"PatrolConfig.max_vertices = {self.max_vertices}: {source} has "
-                              f"{n_vertices} vertices (the graph observation pads up to "
-                              f"max_vertices, so it must be >= {n_vertices})")
+            raise ConfigError(
+                f"PatrolConfig.max_vertices = {self.max_vertices}: {source} has "
+                f"{n_vertices} vertices (the graph observation pads up to "
+                f"max_vertices, so it must be >= {n_vertices})"
+            )
         if self.start_vertices in (None, "random") and self.n_robots > n_vertices:
             raise ConfigError(
                 f"PatrolConfig.n_robots = {self.n_robots}: {source} has only {n_vertices} "
                 f"vertices, so the default (or random) start rule cannot give each robot its "
                 f"own vertex; "
-                f"use at most {n_vertices} robots or pass start_vertices explicitly")
+                f"use at most {n_vertices} robots or pass start_vertices explicitly"
+            )
         if self.vertex_noise is not None and len(self.vertex_noise) != n_vertices:
-            raise ConfigError(f"PatrolConfig.vertex_noise has {len(self.vertex_noise)} values: "
-                              f"{source} has {n_vertices} vertices (give one flip probability "
-                              f"per vertex)")
+            raise ConfigError(
+                f"PatrolConfig.vertex_noise has {len(self.vertex_noise)} values: "
+                f"{source} has {n_vertices} vertices (give one flip probability "
+                f"per vertex)"
+            )
         bad = [c for c in self.anomaly_schedule or () if c[1] >= n_vertices]
         if bad:
-            raise ConfigError(f"PatrolConfig.anomaly_schedule: vertex {bad[0][1]} (change "
-                             f"{bad[0]}) is not a vertex of {source} (vertices 0..{n_vertices - 1})")
+            raise ConfigError(
+                f"PatrolConfig.anomaly_schedule: vertex {bad[0][1]} (change "
+                f"{bad[0]}) is not a vertex of {source} (vertices 0..{n_vertices - 1})"
+            )
         if self.anomalies == "random" and self.n_anomalies > n_vertices:
-            raise ConfigError(f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has "
-                              f"only {n_vertices} vertices")
+            raise ConfigError(
+                f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has "
+                f"only {n_vertices} vertices"
+            )
 
     # ---- overrides and serialisation -------------------------------------------------------
     def replace(self, **changes: Any) -> PatrolConfig:
@@ -661,9 +785,11 @@ class PatrolConfig:
         unknown = sorted(set(changes) - known)
         if unknown:
             old = [f"{k}: {LEGACY_OPTIONS[k]}" for k in unknown if k in LEGACY_OPTIONS]
-            raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}; "
-                                     + (f"{'; '.join(old)}; " if old else "")
-                                     + f"known: {sorted(known)}")
+            raise UnknownOptionError(
+                f"unknown PatrolConfig option(s) {unknown}; "
+                + (f"{'; '.join(old)}; " if old else "")
+                + f"known: {sorted(known)}"
+            )
         if "fidelity" in changes:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         return dataclasses.replace(self, **changes)
@@ -680,8 +806,10 @@ class PatrolConfig:
     def from_dict(cls, data: dict[str, Any]) -> PatrolConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise TypeError naming them."""
         if not isinstance(data, Mapping):
-            raise ConfigError(f"PatrolConfig.from_dict needs a mapping of options, got "
-                              f"{type(data).__name__}: {data!r}"[:300])
+            raise ConfigError(
+                f"PatrolConfig.from_dict needs a mapping of options, got "
+                f"{type(data).__name__}: {data!r}"[:300]
+            )
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
         if unknown:

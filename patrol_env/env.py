@@ -234,8 +234,10 @@ def _as_action(agent: str, act: object, now: float) -> int:
         act = act.item()
     if isinstance(act, (int, np.integer)) and not isinstance(act, (bool, np.bool_)):
         return int(act)
-    raise ActionError(f"{agent} at t={now:.3f}: action {_short(act)} ({type(act).__name__}) "
-                      f"is not an integer vertex id (use a Python or numpy integer)")
+    raise ActionError(
+        f"{agent} at t={now:.3f}: action {_short(act)} ({type(act).__name__}) "
+        f"is not an integer vertex id (use a Python or numpy integer)"
+    )
 
 
 class StaleInfoError(RuntimeError):
@@ -250,8 +252,19 @@ class _StepRecord:
     """What one step's infos read: a snapshot of the per-robot entries, and the team metrics
     converted once, on the first read, while the env is still at that step."""
 
-    __slots__ = ("env", "token", "pending", "vertex", "goal", "time", "elapsed", "with_team",
-                 "_team", "possible", "index")
+    __slots__ = (
+        "env",
+        "token",
+        "pending",
+        "vertex",
+        "goal",
+        "time",
+        "elapsed",
+        "with_team",
+        "_team",
+        "possible",
+        "index",
+    )
 
     def __init__(self, env: PatrolEnv, elapsed: float, with_team: bool) -> None:
         sim = env.sim
@@ -275,7 +288,8 @@ class _StepRecord:
                 raise StaleInfoError(
                     "team metrics of an earlier step's infos read after the env stepped or "
                     "reset: they are computed when first read, so read them (or copy an "
-                    "info with dict(info)) before the next step")
+                    "info with dict(info)) before the next step"
+                )
             self._team = info_scalars(self.env.metrics())
         return self._team
 
@@ -356,6 +370,7 @@ class _LazyDict(dict):
 
     def __deepcopy__(self, memo) -> dict:
         import copy
+
         return {k: copy.deepcopy(v, memo) for k, v in dict.items(self._fill())}
 
     def __or__(self, other):
@@ -417,14 +432,22 @@ class AgentInfo(_LazyDict):
 
     def __deepcopy__(self, memo) -> dict:
         import copy
+
         atomic = (float, int, bool)  # the env's entries; a caller's own ones are copied deeply
-        return {k: v if type(v) in atomic else copy.deepcopy(v, memo)
-                for k, v in dict.items(self._fill())}
+        return {
+            k: v if type(v) in atomic else copy.deepcopy(v, memo)
+            for k, v in dict.items(self._fill())
+        }
 
     def _entries(self) -> dict:
         rec, i = self._rec, self._i
-        out = {"decision": i in rec.pending, "time": rec.time, "elapsed": rec.elapsed,
-               "vertex": rec.vertex[i], "goal": rec.goal[i]}
+        out = {
+            "decision": i in rec.pending,
+            "time": rec.time,
+            "elapsed": rec.elapsed,
+            "vertex": rec.vertex[i],
+            "goal": rec.goal[i],
+        }
         out.update(rec.team())
         return out
 
@@ -510,18 +533,31 @@ class StepObservations(_AgentDict):
 class PatrolEnv(ParallelEnv):
     """Multi-robot patrol with collective perception (see the module docstring)."""
 
-    metadata = {"name": "patrol_v0", "render_modes": ["rgb_array", "human"], "render_fps": 4,
-                "is_parallelizable": True}
+    metadata = {
+        "name": "patrol_v0",
+        "render_modes": ["rgb_array", "human"],
+        "render_fps": 4,
+        "is_parallelizable": True,
+    }
 
-    def __init__(self, graph: PatrolGraph, config: PatrolConfig,
-                 render_mode: str | None = None, info_metrics: str = "step") -> None:
+    def __init__(
+        self,
+        graph: PatrolGraph,
+        config: PatrolConfig,
+        render_mode: str | None = None,
+        info_metrics: str = "step",
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode={render_mode!r}: must be None or one of "
-                             f"{self.metadata['render_modes']}")
+            raise ValueError(
+                f"render_mode={render_mode!r}: must be None or one of "
+                f"{self.metadata['render_modes']}"
+            )
         if info_metrics not in INFO_METRICS:
-            raise ValueError(f"info_metrics={info_metrics!r}: must be one of {INFO_METRICS} "
-                             f"(\"step\": the team metrics in every step's infos; \"end\": "
-                             f"only in the reset's and the last step's)")
+            raise ValueError(
+                f"info_metrics={info_metrics!r}: must be one of {INFO_METRICS} "
+                f'("step": the team metrics in every step\'s infos; "end": '
+                f"only in the reset's and the last step's)"
+            )
         #: "step" (default) or "end": which infos carry the live team metrics
         self.info_metrics = info_metrics
         config.check_against(graph.n_vertices, graph.name)
@@ -532,8 +568,11 @@ class PatrolEnv(ParallelEnv):
         self.n_vertices = m
         fixed = isinstance(config.start_vertices, tuple)
         starts = config.start_vertices if fixed else default_start_vertices(graph, n)
-        anomalies = None if config.anomalies == "random" else (
-            config.anomalies if config.anomalies is not None else default_anomalies(graph))
+        anomalies = (
+            None
+            if config.anomalies == "random"
+            else (config.anomalies if config.anomalies is not None else default_anomalies(graph))
+        )
         #: the config's start vertices and anomalies (None: drawn at reset), restored by every
         #: reset without options
         self._default_starts = starts if config.start_vertices != "random" else None
@@ -545,16 +584,23 @@ class PatrolEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         inf = np.float32(np.inf)
         low = np.concatenate([np.zeros(2 * m), np.zeros(m), -np.ones(m), np.zeros(m), [0.0]])
-        high = np.concatenate([np.ones(2 * m), np.full(m, inf), np.ones(m), np.full(m, n - 1),
-                               [1.0]])
+        high = np.concatenate(
+            [np.ones(2 * m), np.full(m, inf), np.ones(m), np.full(m, n - 1), [1.0]]
+        )
         self._graph_obs = GraphObservation(graph, config) if config.obs_mode == "graph" else None
         n_act = self._graph_obs.V if self._graph_obs is not None else m
-        obs_space = spaces.Dict({
-            "observation": (self._graph_obs.space if self._graph_obs is not None else
-                            spaces.Box(low.astype(np.float32), high.astype(np.float32),
-                                       dtype=np.float32)),
-            "action_mask": spaces.Box(0, 1, (n_act,), dtype=np.int8),
-        })
+        obs_space = spaces.Dict(
+            {
+                "observation": (
+                    self._graph_obs.space
+                    if self._graph_obs is not None
+                    else spaces.Box(
+                        low.astype(np.float32), high.astype(np.float32), dtype=np.float32
+                    )
+                ),
+                "action_mask": spaces.Box(0, 1, (n_act,), dtype=np.int8),
+            }
+        )
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
         self._act_spaces = {a: spaces.Discrete(n_act) for a in self.possible_agents}
         #: the centralised state's space (see :mod:`patrol_env.state`)
@@ -583,8 +629,9 @@ class PatrolEnv(ParallelEnv):
         # the flat observation's buffers: one-hot indices (vertex, goal, own intention) and
         # their row offsets, and the idleness row (float64, as the arithmetic is done)
         self._hot = np.zeros(3 * n, dtype=np.intp)
-        self._hot_base = np.concatenate([self._row_base, self._row_base + m,
-                                         self._row_base + 4 * m])
+        self._hot_base = np.concatenate(
+            [self._row_base, self._row_base + m, self._row_base + 4 * m]
+        )
         self._idle = np.zeros(m)
         self._inv_scale = 1.0 / config.idleness_scale
         self._renderer = None
@@ -628,12 +675,17 @@ class PatrolEnv(ParallelEnv):
             # test passes arbitrary ones) are ignored
             close = difflib.get_close_matches(str(key), RESET_OPTIONS, n=1, cutoff=0.75)
             if close:
-                raise ValueError(f"reset(options=...): unknown key {key!r}; did you mean "
-                                 f"{close[0]!r}? (known: {list(RESET_OPTIONS)})")
+                raise ValueError(
+                    f"reset(options=...): unknown key {key!r}; did you mean "
+                    f"{close[0]!r}? (known: {list(RESET_OPTIONS)})"
+                )
         sim = self.sim
         sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
-        sim.fixed_anomalies = self._reset_anomalies(opts["anomalies"]) if "anomalies" in opts \
+        sim.fixed_anomalies = (
+            self._reset_anomalies(opts["anomalies"])
+            if "anomalies" in opts
             else self._default_anomalies
+        )
         self.sim.reset(self.np_random)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
@@ -654,20 +706,23 @@ class PatrolEnv(ParallelEnv):
             raise RuntimeError("step() called on a finished episode; call reset()")
         sim = self.sim
         if not isinstance(actions, Mapping):
-            raise ActionError(f"step() needs a dict agent -> action, got "
-                              f"{type(actions).__name__}: {_short(actions)}")
+            raise ActionError(
+                f"step() needs a dict agent -> action, got "
+                f"{type(actions).__name__}: {_short(actions)}"
+            )
         # whole-dict checks at C speed; the per-action Python work is the deciding robots'
         if not isinstance(actions, dict) or actions.keys() - self._index.keys():
             unknown = [a for a in actions if a not in self._index]
             if unknown:
-                raise ActionError(f"step(): unknown agent(s) {_short(unknown)}; the agents "
-                                  f"are robot_0 .. robot_{len(self.possible_agents) - 1}")
+                raise ActionError(
+                    f"step(): unknown agent(s) {_short(unknown)}; the agents "
+                    f"are robot_0 .. robot_{len(self.possible_agents) - 1}"
+                )
         now = sim.now  # Python ints pass as they are; anything else is converted or refused
         if set(map(type, actions.values())) <= {int}:
             values = actions
         else:
-            values = {a: x if type(x) is int else _as_action(a, x, now)
-                      for a, x in actions.items()}
+            values = {a: x if type(x) is int else _as_action(a, x, now) for a, x in actions.items()}
         goals = {}
         for i in sim.pending:
             agent = self.possible_agents[i]
@@ -716,17 +771,21 @@ class PatrolEnv(ParallelEnv):
         checked: list[tuple[int, int, bool]] = []
         for i, act in goals.items():
             if i not in pending:
-                raise ActionError(f"robot_{i} is not at a decision point at t={sim.now:.3f} "
-                                  f"(deciding: {sorted(pending)})")
+                raise ActionError(
+                    f"robot_{i} is not at a decision point at t={sim.now:.3f} "
+                    f"(deciding: {sorted(pending)})"
+                )
             act = _as_action(f"robot_{i}", act, sim.now)
             v = sim.vertex[i]
             if 0 <= act < self.n_vertices and self._choice[v, act]:
                 checked.append((i, act, False))
             elif self.config.invalid_action == "raise":
-                raise ActionError(f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
-                                  f"is not valid; valid actions: {list(self._valid[v])} "
-                                  f"(make(..., invalid_action=\"keep\") replaces an invalid "
-                                  f"action by the lowest valid one instead)")
+                raise ActionError(
+                    f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
+                    f"is not valid; valid actions: {list(self._valid[v])} "
+                    f'(make(..., invalid_action="keep") replaces an invalid '
+                    f"action by the lowest valid one instead)"
+                )
             else:
                 checked.append((i, self._valid[v][0], True))
         return checked
@@ -747,13 +806,16 @@ class PatrolEnv(ParallelEnv):
         sim.advance()
         team = 0.0
         if cfg.reward == "idleness":
-            team -= (sim.idleness_integral() - i_prev) / (self.n_vertices * cfg.idleness_scale ** 2)
+            team -= (sim.idleness_integral() - i_prev) / (self.n_vertices * cfg.idleness_scale**2)
         if cfg.reward_f_weight:
             f = sim.tracker.f_score
             team += cfg.reward_f_weight * (f - self._f_prev)
             self._f_prev = f
-        if cfg.reward_consensus_bonus and not self._paid_consensus and \
-                sim.tracker.consensus_time is not None:
+        if (
+            cfg.reward_consensus_bonus
+            and not self._paid_consensus
+            and sim.tracker.consensus_time is not None
+        ):
             team += cfg.reward_consensus_bonus
             self._paid_consensus = True
         rew = np.empty(cfg.n_robots)  # np.full's Python wrapper costs more than this
@@ -773,9 +835,9 @@ class PatrolEnv(ParallelEnv):
         o = np.zeros(self._obs_dim, dtype=np.float32)
         o[sim.vertex[i]] = 1.0
         o[m + sim.goal[i]] = 1.0
-        o[2 * m:3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
-        o[3 * m:4 * m] = sim.beliefs[i]
-        o[4 * m:5 * m] = np.bincount(sim.goal, minlength=m)
+        o[2 * m : 3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
+        o[3 * m : 4 * m] = sim.beliefs[i]
+        o[4 * m : 5 * m] = np.bincount(sim.goal, minlength=m)
         o[4 * m + sim.goal[i]] -= 1.0
         o[-1] = sim.now / self.config.duration
         return o
@@ -798,26 +860,27 @@ class PatrolEnv(ParallelEnv):
         hot = self._hot  # flat indices of the one-hots: vertex, goal, own intention
         n = self.config.n_robots
         hot[:n] = rec.vertex
-        hot[n:2 * n] = rec.goal
-        counts = np.bincount(hot[n:2 * n], minlength=m)
-        hot[2 * n:] = hot[n:2 * n]
+        hot[n : 2 * n] = rec.goal
+        counts = np.bincount(hot[n : 2 * n], minlength=m)
+        hot[2 * n :] = hot[n : 2 * n]
         hot += self._hot_base
         idle = np.subtract(sim.now, sim.last_visit, out=self._idle)
         idle *= self._inv_scale
         o = np.zeros((n, self._obs_dim), dtype=np.float32)
-        o[:, 2 * m:3 * m] = idle
-        o[:, 3 * m:4 * m] = sim.beliefs
-        o[:, 4 * m:5 * m] = counts
+        o[:, 2 * m : 3 * m] = idle
+        o[:, 3 * m : 4 * m] = sim.beliefs
+        o[:, 4 * m : 5 * m] = counts
         o[:, -1] = sim.now / self.config.duration
         flat = o.reshape(-1)
-        flat[hot[:2 * n]] = 1.0
-        flat[hot[2 * n:]] -= 1.0  # minus my own intention
+        flat[hot[: 2 * n]] = 1.0
+        flat[hot[2 * n :]] -= 1.0  # minus my own intention
         return StepObservations(o, self, rec)
 
     def _mask_of(self, rec: _StepRecord, i: int) -> np.ndarray:
         """Robot i's action mask at the step of ``rec`` (a read-only table row)."""
-        return (self._choice_rows[rec.vertex[i]] if i in rec.pending
-                else self._keep_rows[rec.goal[i]])
+        return (
+            self._choice_rows[rec.vertex[i]] if i in rec.pending else self._keep_rows[rec.goal[i]]
+        )
 
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
         """Every agent's info as plain dicts (the step returns the lazy :class:`StepInfos`)."""
@@ -853,16 +916,21 @@ class PatrolEnv(ParallelEnv):
             value = "random"
         if isinstance(value, str):
             if value != "random":
-                raise ValueError(f"reset option start_vertices={value!r}: must be 'random' or "
-                                 f"one vertex id per robot")
+                raise ValueError(
+                    f"reset option start_vertices={value!r}: must be 'random' or "
+                    f"one vertex id per robot"
+                )
             if n > m:
-                raise ValueError(f"reset option start_vertices='random': {n} robots cannot get "
-                                 f"distinct vertices of a map with {m}; give them explicitly")
+                raise ValueError(
+                    f"reset option start_vertices='random': {n} robots cannot get "
+                    f"distinct vertices of a map with {m}; give them explicitly"
+                )
             return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
         sv = tuple(int(v) for v in value)
         if len(sv) != n or any(not 0 <= v < m for v in sv):
-            raise ValueError(f"reset option start_vertices={value!r}: must be {n} vertex ids "
-                             f"in 0..{m - 1}")
+            raise ValueError(
+                f"reset option start_vertices={value!r}: must be {n} vertex ids in 0..{m - 1}"
+            )
         return sv
 
     def _reset_anomalies(self, value) -> tuple[int, ...] | None:
@@ -872,15 +940,17 @@ class PatrolEnv(ParallelEnv):
             return self._default_anomalies
         if isinstance(value, str):
             if value != "random":
-                raise ValueError(f"reset option anomalies={value!r}: must be 'random' or "
-                                 f"vertex ids")
+                raise ValueError(
+                    f"reset option anomalies={value!r}: must be 'random' or vertex ids"
+                )
             if self.config.n_anomalies > m:
                 raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
             return None
         an = tuple(sorted(int(v) for v in value))
         if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
-            raise ValueError(f"reset option anomalies={value!r}: must be distinct vertex ids "
-                             f"in 0..{m - 1}")
+            raise ValueError(
+                f"reset option anomalies={value!r}: must be distinct vertex ids in 0..{m - 1}"
+            )
         return an
 
     def summary(self) -> dict:
@@ -900,15 +970,21 @@ class PatrolEnv(ParallelEnv):
         ``record_trajectories=True``), ``visits`` [(t, robot, vertex)] registered visits, plus
         ``start_vertices`` and ``anomalies``."""
         sim = self.sim
-        return {"series": list(sim.tracker.series), "exchanges": list(sim.exchange_log),
-                "routes": list(sim.route_log), "visits": list(sim.visit_log),
-                "start_vertices": list(sim.start_vertices), "anomalies": list(sim.anomalies)}
+        return {
+            "series": list(sim.tracker.series),
+            "exchanges": list(sim.exchange_log),
+            "routes": list(sim.route_log),
+            "visits": list(sim.visit_log),
+            "start_vertices": list(sim.start_vertices),
+            "anomalies": list(sim.anomalies),
+        }
 
     # ---- rendering ------------------------------------------------------------------------
     def render(self):
         if self.render_mode is None:
             return None
         from patrol_env.render import Renderer
+
         if self._renderer is None:
             self._renderer = Renderer(self.graph, self.config)
         img = self._renderer.draw(self.sim)
@@ -923,8 +999,12 @@ class PatrolEnv(ParallelEnv):
             self._renderer = None
 
 
-def make(map: str | PatrolGraph | object = "office", render_mode: str | None = None,
-         info_metrics: str = "step", **options) -> PatrolEnv:
+def make(
+    map: str | PatrolGraph | object = "office",
+    render_mode: str | None = None,
+    info_metrics: str = "step",
+    **options,
+) -> PatrolEnv:
     """Build the parallel env on ``map`` (built-in name, ``.graph`` path or graph object).
 
     ``options`` are :class:`~patrol_env.config.PatrolConfig` fields; a misspelt option raises
@@ -934,8 +1014,9 @@ def make(map: str | PatrolGraph | object = "office", render_mode: str | None = N
     """
     config = options.pop("config", None)
     graph = resolve_map(map)
-    label = map if isinstance(map, str) else (str(map) if hasattr(map, "__fspath__")
-                                              else graph.name)
+    label = (
+        map if isinstance(map, str) else (str(map) if hasattr(map, "__fspath__") else graph.name)
+    )
     base = config if config is not None else PatrolConfig(map=str(label))
     if config is not None and "map" not in options and isinstance(map, str):
         options["map"] = map
@@ -943,9 +1024,8 @@ def make(map: str | PatrolGraph | object = "office", render_mode: str | None = N
     return PatrolEnv(graph, cfg, render_mode=render_mode, info_metrics=info_metrics)
 
 
-def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None,
-        **options):
+def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None, **options):
     """The AEC form of :func:`make` (PettingZoo's ``parallel_to_aec`` conversion)."""
     from pettingzoo.utils.conversions import parallel_to_aec
-    return parallel_to_aec(make(map, render_mode=render_mode, **options))
 
+    return parallel_to_aec(make(map, render_mode=render_mode, **options))

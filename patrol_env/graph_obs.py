@@ -65,13 +65,15 @@ def graph_observation_space(n_vertices: int, visit_stats: bool = False) -> space
     if visit_stats:
         high[:, 6] = inf
         high[:, 7] = 1.0
-    return spaces.Dict({
-        "nodes": spaces.Box(low, high, dtype=np.float32),
-        "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
-        "node_mask": spaces.Box(0, 1, (V,), dtype=np.int8),
-        "robot": spaces.Box(0.0, inf, (2,), dtype=np.float32),
-        "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
-    })
+    return spaces.Dict(
+        {
+            "nodes": spaces.Box(low, high, dtype=np.float32),
+            "edges": spaces.Box(0.0, inf, (V, V), dtype=np.float32),
+            "node_mask": spaces.Box(0, 1, (V,), dtype=np.int8),
+            "robot": spaces.Box(0.0, inf, (2,), dtype=np.float32),
+            "time": spaces.Box(0.0, 1.0, (1,), dtype=np.float32),
+        }
+    )
 
 
 class GraphObservation:
@@ -114,8 +116,9 @@ class GraphObservation:
 
     def observe(self, sim, i: int, shared=None) -> dict[str, np.ndarray]:
         """Robot i's observation (all fresh arrays: callers may keep or modify them)."""
-        idle, (present, standing), goals, stats = (shared if shared is not None
-                                                   else self._shared(sim))
+        idle, (present, standing), goals, stats = (
+            shared if shared is not None else self._shared(sim)
+        )
         m = self.m
         v, g = sim.vertex[i], sim.goal[i]
         nodes = np.zeros((self.V, len(self.features)), dtype=np.float32)
@@ -130,9 +133,13 @@ class GraphObservation:
         nodes[g, 5] = 1.0
         if stats is not None:
             nodes[:m, 6], nodes[:m, 7] = stats
-        return {"nodes": nodes, "edges": self.edges.copy(), "node_mask": self.node_mask.copy(),
-                "robot": np.array([i, self.n], dtype=np.float32),
-                "time": np.array([sim.now / self.duration], dtype=np.float32)}
+        return {
+            "nodes": nodes,
+            "edges": self.edges.copy(),
+            "node_mask": self.node_mask.copy(),
+            "robot": np.array([i, self.n], dtype=np.float32),
+            "time": np.array([sim.now / self.duration], dtype=np.float32),
+        }
 
     def observe_all(self, sim) -> list[dict[str, np.ndarray]]:
         """Every robot's observation, in id order."""
@@ -140,8 +147,9 @@ class GraphObservation:
         return [self.observe(sim, i, shared) for i in range(self.n)]
 
 
-def patch_graph_intentions(obs: dict[str, np.ndarray], moves: list[tuple[int, int, int]],
-                           own: int) -> None:
+def patch_graph_intentions(
+    obs: dict[str, np.ndarray], moves: list[tuple[int, int, int]], own: int
+) -> None:
     """Update the intention column of ``obs["nodes"]`` in place with goals chosen earlier at
     this instant (``moves``: (robot, old goal, new goal)); robot ``own`` does not count itself."""
     nodes = obs["nodes"]

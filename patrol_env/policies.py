@@ -58,7 +58,10 @@ def available() -> tuple[str, ...]:
 
 #: group name -> the function listing its members (module docstring)
 GROUPS: dict[str, Callable[[], tuple[str, ...]]] = {
-    "classic": _classic, "perceptive": _perceptive, "all": _all, "available": available,
+    "classic": _classic,
+    "perceptive": _perceptive,
+    "all": _all,
+    "available": available,
 }
 
 
@@ -92,10 +95,11 @@ def resolve_policy(spec: str, **params: Any) -> Policy:
 def check_name(spec: str) -> None:
     """ValueError unless ``spec`` is a registered name or a ``KIND:PATH`` spec."""
     if not is_model(spec) and spec.upper() not in baselines.registered():
-        raise ValueError(f"unknown algorithm {spec!r}; known: "
-                         f"{', '.join(baselines.registered())}, the groups "
-                         f"{', '.join(GROUPS)}, or KIND:PATH of a learned model")
+        raise ValueError(
+            f"unknown algorithm {spec!r}; known: "
+            f"{', '.join(baselines.registered())}, the groups "
+            f"{', '.join(GROUPS)}, or KIND:PATH of a learned model"
+        )
 
 
-__all__ = ["GROUPS", "Policy", "available", "check_name", "expand", "is_model",
-           "resolve_policy"]
+__all__ = ["GROUPS", "Policy", "available", "check_name", "expand", "is_model", "resolve_policy"]

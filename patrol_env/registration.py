@@ -18,5 +18,4 @@ def register_envs() -> None:
     import gymnasium
 
     if DECISION_ENV_ID not in gymnasium.registry:
-        gymnasium.register(id=DECISION_ENV_ID,
-                           entry_point="agents.decision_env:PatrolDecisionEnv")
+        gymnasium.register(id=DECISION_ENV_ID, entry_point="agents.decision_env:PatrolDecisionEnv")

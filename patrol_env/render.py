@@ -22,8 +22,16 @@ import numpy as np
 
 #: robot colours: each at least 0.3 (RGB distance) from every colour of the belief map
 #: (coolwarm) and from the undecided grey, so robots never read as vertex beliefs
-ROBOT_COLOURS = ("#000000", "#1b9e77", "#e6ab02", "#ff00ff", "#66a61e", "#762a83", "#ffff33",
-                 "#00ffcc")
+ROBOT_COLOURS = (
+    "#000000",
+    "#1b9e77",
+    "#e6ab02",
+    "#ff00ff",
+    "#66a61e",
+    "#762a83",
+    "#ffff33",
+    "#00ffcc",
+)
 BELIEF_CMAP = "coolwarm"
 UNDECIDED = (0.8, 0.8, 0.8, 1.0)
 LINK = "#2ca02c"
@@ -56,9 +64,16 @@ class Renderer:
     circle; ``algorithm`` and ``seed`` join the map and fidelity in the frame's title.
     """
 
-    def __init__(self, graph, config, size_px: tuple[int, int] = (640, 480),
-                 vertex_ids: bool = False, radio_range: bool = False,
-                 algorithm: str | None = None, seed: int | None = None) -> None:
+    def __init__(
+        self,
+        graph,
+        config,
+        size_px: tuple[int, int] = (640, 480),
+        vertex_ids: bool = False,
+        radio_range: bool = False,
+        algorithm: str | None = None,
+        seed: int | None = None,
+    ) -> None:
         from matplotlib import colormaps
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.cm import ScalarMappable
@@ -96,8 +111,9 @@ class Renderer:
         self.fig = Figure(figsize=(w / self.dpi, h / self.dpi), dpi=self.dpi)
         self.canvas = FigureCanvasAgg(self.fig)
         self.ax = self.fig.add_axes((left / w, bottom / h, mw / w, mh / h))
-        cax = self.fig.add_axes(((left + mw + 22) / w, (bottom + 0.1 * mh) / h, 12 / w,
-                                 0.8 * mh / h))
+        cax = self.fig.add_axes(
+            ((left + mw + 22) / w, (bottom + 0.1 * mh) / h, 12 / w, 0.8 * mh / h)
+        )
         self.cmap = colormaps[BELIEF_CMAP]
         bar = self.fig.colorbar(ScalarMappable(Normalize(0, 1), self.cmap), cax=cax)
         bar.set_ticks([0, 0.5, 1], labels=["all: no\nanomaly", "split", "all:\nanomaly"])
@@ -110,23 +126,64 @@ class Renderer:
     def _legend(self, worst: float) -> None:
         from matplotlib.lines import Line2D
 
-        h = [Line2D([], [], marker="o", ls="", color=UNDECIDED, markeredgecolor="0.4",
-                    label="most robots undecided"),
-             Line2D([], [], marker="o", ls="", markerfacecolor="none", markeredgecolor="k",
-                    mew=2, markersize=11, label="true anomaly"),
-             Line2D([], [], marker="o", ls="", color="0.6", markersize=4,
-                    label=f"size: idleness (largest {worst:.0f} s)"),
-             Line2D([], [], marker="s", ls="", color=ROBOT_COLOURS[1], markeredgecolor="k",
-                    label="robot (id)"),
-             Line2D([], [], color=LINK, lw=2, label="pair in radio range"),
-             Line2D([], [], color="0.8", lw=1.5, label="patrol graph edge")]
+        h = [
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                color=UNDECIDED,
+                markeredgecolor="0.4",
+                label="most robots undecided",
+            ),
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                markerfacecolor="none",
+                markeredgecolor="k",
+                mew=2,
+                markersize=11,
+                label="true anomaly",
+            ),
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                color="0.6",
+                markersize=4,
+                label=f"size: idleness (largest {worst:.0f} s)",
+            ),
+            Line2D(
+                [],
+                [],
+                marker="s",
+                ls="",
+                color=ROBOT_COLOURS[1],
+                markeredgecolor="k",
+                label="robot (id)",
+            ),
+            Line2D([], [], color=LINK, lw=2, label="pair in radio range"),
+            Line2D([], [], color="0.8", lw=1.5, label="patrol graph edge"),
+        ]
         if self.radio_range:
-            h.append(Line2D([], [], color="0.3", ls=":", label=f"radio range "
-                                                              f"{self.config.comm_range:g} m"))
+            h.append(
+                Line2D(
+                    [], [], color="0.3", ls=":", label=f"radio range {self.config.comm_range:g} m"
+                )
+            )
         for old in self.fig.legends:
             old.remove()
-        self.fig.legend(handles=h, loc="lower center", ncol=3, fontsize=7, frameon=False,
-                        bbox_to_anchor=(self._legend_x, 0.0))
+        self.fig.legend(
+            handles=h,
+            loc="lower center",
+            ncol=3,
+            fontsize=7,
+            frameon=False,
+            bbox_to_anchor=(self._legend_x, 0.0),
+        )
 
     def draw(self, sim) -> np.ndarray:
         from matplotlib.collections import LineCollection
@@ -139,38 +196,65 @@ class Renderer:
         ax.set_xlim(*self._limits[0])
         ax.set_ylim(*self._limits[1])
         pos = self.graph.pos
-        ax.add_collection(LineCollection([(pos[u], pos[v]) for u, v in self.graph.edges],
-                                         colors="0.8", linewidths=1.5, zorder=1))
+        ax.add_collection(
+            LineCollection(
+                [(pos[u], pos[v]) for u, v in self.graph.edges],
+                colors="0.8",
+                linewidths=1.5,
+                zorder=1,
+            )
+        )
         score, unsure = belief_scores(sim.beliefs)
         colours = self.cmap(score)
         colours[unsure] = UNDECIDED
         idle = np.maximum(0.0, sim.now - np.asarray(sim.last_visit, dtype=float))
         worst = float(idle.max()) if idle.size else 0.0
         sizes = 15 + 165 * (idle / worst if worst > 0 else np.zeros_like(idle))
-        ax.scatter(pos[:, 0], pos[:, 1], c=colours, s=sizes, zorder=2, edgecolors="0.4",
-                   linewidths=0.6)
+        ax.scatter(
+            pos[:, 0], pos[:, 1], c=colours, s=sizes, zorder=2, edgecolors="0.4", linewidths=0.6
+        )
         an = np.flatnonzero(sim.truth)
         if an.size:
-            ax.scatter(pos[an, 0], pos[an, 1], s=sizes[an] + 120, facecolors="none",
-                       edgecolors="k", lw=2, zorder=3)
+            ax.scatter(
+                pos[an, 0],
+                pos[an, 1],
+                s=sizes[an] + 120,
+                facecolors="none",
+                edgecolors="k",
+                lw=2,
+                zorder=3,
+            )
         if self.vertex_ids:
             for v, (x, y) in enumerate(pos):
-                ax.annotate(str(v), (x, y), xytext=(4, 4), textcoords="offset points",
-                            fontsize=6, color="0.25", zorder=3)
+                ax.annotate(
+                    str(v),
+                    (x, y),
+                    xytext=(4, 4),
+                    textcoords="offset points",
+                    fontsize=6,
+                    color="0.25",
+                    zorder=3,
+                )
         xy = np.array([sim.position(i) for i in range(sim.n)])
         r = self.config.comm_range
-        links = [(xy[i], xy[j]) for i in range(sim.n) for j in range(i + 1, sim.n)
-                 if np.hypot(*(xy[i] - xy[j])) <= r]
+        links = [
+            (xy[i], xy[j])
+            for i in range(sim.n)
+            for j in range(i + 1, sim.n)
+            if np.hypot(*(xy[i] - xy[j])) <= r
+        ]
         if links:
             ax.add_collection(LineCollection(links, colors=LINK, linewidths=2, zorder=4))
         for i in range(sim.n):
             c = robot_colour(i)
             if self.radio_range:
-                ax.add_patch(Circle(xy[i], r, fill=False, ls=":", lw=1, color=c, alpha=0.8,
-                                    zorder=4))
+                ax.add_patch(
+                    Circle(xy[i], r, fill=False, ls=":", lw=1, color=c, alpha=0.8, zorder=4)
+                )
             ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")
-            ax.annotate(str(i), xy[i], fontsize=7, ha="center", va="center",
-                        color=_text_colour(c), zorder=6)
+            ax.annotate(
+                str(i), xy[i], fontsize=7, ha="center", va="center", color=_text_colour(c), zorder=6
+            )
         self._legend(worst)
         m = sim.metrics() if not sim.done else sim.summary()
         ct = m["consensus_time"]
@@ -179,7 +263,11 @@ class Renderer:
             f"t = {sim.now:.1f} s   F-score {m['f_score']:.3f}   system error "
             f"{m['system_error']:.3f}   full consensus "
             f"{'not yet' if ct is None else f'at {ct:.0f} s'}   exchanges {m['exchanges']}",
-            fontsize=9, x=self._legend_x, y=0.995, va="top")
+            fontsize=9,
+            x=self._legend_x,
+            y=0.995,
+            va="top",
+        )
         self.canvas.draw()
         img = np.asarray(self.canvas.buffer_rgba())[:, :, :3].copy()
         self._last = img
@@ -199,6 +287,7 @@ class Renderer:
     def close(self) -> None:
         if self._window is not None:
             import matplotlib.pyplot as plt
+
             plt.close(self._window)
             self._window = None
 
@@ -216,15 +305,25 @@ def animation_writer(path: str | Path, fps: int):
         return animation.PillowWriter(fps=fps)
     if suffix == ".mp4":
         if not animation.writers.is_available("ffmpeg"):
-            raise ValueError(f"animation {str(p)!r}: MP4 needs ffmpeg on PATH (not found); "
-                             f"use a .gif file name instead")
+            raise ValueError(
+                f"animation {str(p)!r}: MP4 needs ffmpeg on PATH (not found); "
+                f"use a .gif file name instead"
+            )
         return animation.FFMpegWriter(fps=fps)
     raise ValueError(f"animation {str(p)!r}: use a .gif or .mp4 file name")
 
 
-def record_episode(env: Any, policy: Any, seed: int | None, path: str | Path,
-                   frames: int = 120, fps: int = 10, size_px: tuple[int, int] = (800, 600),
-                   vertex_ids: bool = False, radio_range: bool = False) -> dict[str, Any]:
+def record_episode(
+    env: Any,
+    policy: Any,
+    seed: int | None,
+    path: str | Path,
+    frames: int = 120,
+    fps: int = 10,
+    size_px: tuple[int, int] = (800, 600),
+    vertex_ids: bool = False,
+    radio_range: bool = False,
+) -> dict[str, Any]:
     """Run one episode like :func:`patrol_env.rollout` and write ``frames`` frames evenly
     spaced in simulated time (t = 0 to the end) to ``path`` (.gif or .mp4).  Drawing only reads
     the simulator, so the summary is the one ``rollout`` gives for the same seed."""
@@ -234,17 +333,22 @@ def record_episode(env: Any, policy: Any, seed: int | None, path: str | Path,
         raise ValueError(f"animation frames = {frames}: must be >= 2")
     writer = animation_writer(path, fps)
     u = env.unwrapped
-    renderer = Renderer(u.graph, u.config, size_px, vertex_ids=vertex_ids,
-                        radio_range=radio_range, algorithm=getattr(policy, "name", None),
-                        seed=seed)
+    renderer = Renderer(
+        u.graph,
+        u.config,
+        size_px,
+        vertex_ids=vertex_ids,
+        radio_range=radio_range,
+        algorithm=getattr(policy, "name", None),
+        seed=seed,
+    )
     times = np.linspace(0.0, float(u.config.duration), int(frames))
     state = {"next": 0}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
 
     def on_step(e: Any) -> None:
         sim = e.unwrapped.sim
-        while state["next"] < len(times) and (sim.now >= times[state["next"]] - 1e-9
-                                              or sim.done):
+        while state["next"] < len(times) and (sim.now >= times[state["next"]] - 1e-9 or sim.done):
             renderer.draw(sim)
             writer.grab_frame()
             state["next"] += 1

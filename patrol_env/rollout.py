@@ -7,8 +7,9 @@ from collections.abc import Callable
 from typing import Any
 
 
-def rollout(env: Any, policy: Any, seed: int | None = None,
-            on_step: Callable[[Any], None] | None = None) -> dict[str, Any]:
+def rollout(
+    env: Any, policy: Any, seed: int | None = None, on_step: Callable[[Any], None] | None = None
+) -> dict[str, Any]:
     """Reset ``env`` and ``policy`` with ``seed``, run to the end, return ``env.summary()``.
 
     ``policy`` follows the :mod:`baselines.base` protocol (``reset(env, seed)`` and

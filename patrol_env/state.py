@@ -47,7 +47,7 @@ def state_space(m: int, n: int, duration: float, idleness_scale: float) -> space
     high[:m] = duration / idleness_scale
     for i in range(n):
         b = m + i * (4 * m + 1)
-        low[b + 3 * m + 1:b + 4 * m + 1] = -1.0
+        low[b + 3 * m + 1 : b + 4 * m + 1] = -1.0
     return spaces.Box(low, high, dtype=np.float32)
 
 
@@ -83,6 +83,6 @@ def build_state(sim, duration: float, idleness_scale: float) -> np.ndarray:
         s[b + m + z] = 1.0
         s[b + 2 * m] = prog
         s[b + 2 * m + 1 + sim.goal[i]] = 1.0
-        s[b + 3 * m + 1:b + 4 * m + 1] = sim.beliefs[i]
+        s[b + 3 * m + 1 : b + 4 * m + 1] = sim.beliefs[i]
     s[-1] = sim.now / duration
     return s

@@ -80,8 +80,10 @@ def _initial_poses(graph, starts) -> tuple[tuple[float, float], ...]:
         return tuple(pos)
     if len(poses) != len(starts):
         return tuple(pos)
-    return tuple((float(p[0]), float(p[1])) if nearest_vertex(graph, p) == int(s) else q
-                 for p, s, q in zip(poses, starts, pos, strict=True))
+    return tuple(
+        (float(p[0]), float(p[1])) if nearest_vertex(graph, p) == int(s) else q
+        for p, s, q in zip(poses, starts, pos, strict=True)
+    )
 
 
 def _ro(a: np.ndarray) -> np.ndarray:
@@ -195,10 +197,12 @@ class CoordinationView:
         sim = self._sim
         base = sim.visit_base
         if k < base:
-            raise ValueError(f"visit_log_since({k}): visits before index {base} are no longer "
-                             f"kept (read the feed every step, or make the env with "
-                             f"record_series=True to keep the whole log)")
-        return sim.visit_log[k - base:]
+            raise ValueError(
+                f"visit_log_since({k}): visits before index {base} are no longer "
+                f"kept (read the feed every step, or make the env with "
+                f"record_series=True to keep the whole log)"
+            )
+        return sim.visit_log[k - base :]
 
     def idleness(self) -> np.ndarray:
         return self._sim.now - self._sim.last_visit
@@ -209,6 +213,7 @@ class CoordinationView:
     def own_belief(self, i: int) -> np.ndarray:
         """Robot i's own belief vector (read-only live view of its row; codes of docs/model.md, Perception)."""
         return _ro(self._sim.beliefs[i])
+
     def leg_abandoned(self, i: int) -> bool:
         """Whether robot i decides because it abandoned its leg (no goal reached)."""
         return self._sim.abandoned[i]

@@ -23,16 +23,28 @@ from patrol_env.policies import resolve_policy  # noqa: E402
 from tests.helpers import line_graph  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-SMALL_PPO = {"n_steps": 512, "batch_size": 128, "n_epochs": 4, "gamma": 0.95,
-             "policy_kwargs": {"net_arch": [64, 64]}}
+SMALL_PPO = {
+    "n_steps": 512,
+    "batch_size": 128,
+    "n_epochs": 4,
+    "gamma": 0.95,
+    "policy_kwargs": {"net_arch": [64, 64]},
+}
 
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     """A 2048-decision run on the built-in ring with 2 robots and 2 envs."""
     out = tmp_path_factory.mktemp("smoke")
-    cfg = TrainConfig(map="ring", n_robots=2, timesteps=2048, n_envs=2,
-                      env_options={"duration": 200.0}, ppo=SMALL_PPO, checkpoint_every=1024)
+    cfg = TrainConfig(
+        map="ring",
+        n_robots=2,
+        timesteps=2048,
+        n_envs=2,
+        env_options={"duration": 200.0},
+        ppo=SMALL_PPO,
+        checkpoint_every=1024,
+    )
     res = train(cfg, out, progress=False)
     return res
 
@@ -76,8 +88,9 @@ def test_idleness_scale_is_rescaled_to_the_training_convention(smoke_run):
     """On an env with another idleness_scale the policy makes the same choices."""
     pol = load_policy("ppo", smoke_run.out_dir)
     a = patrol_env.rollout(patrol_env.make("ring", n_robots=2, duration=200.0), pol, seed=0)
-    b = patrol_env.rollout(patrol_env.make("ring", n_robots=2, duration=200.0,
-                                           idleness_scale=37.0), pol, seed=0)
+    b = patrol_env.rollout(
+        patrol_env.make("ring", n_robots=2, duration=200.0, idleness_scale=37.0), pol, seed=0
+    )
     assert a["distance"] == b["distance"] and a["avg_idleness"] == b["avg_idleness"]
 
 
@@ -100,8 +113,9 @@ def test_deterministic_policy_is_reproducible_and_stochastic_is_seeded(smoke_run
 def test_evaluate_gives_the_baselines_summary_metrics(smoke_run):
     """evaluate rebuilds the training env and returns one rollout summary per seed."""
     out = evaluate(smoke_run.out_dir, seeds=[0, 1])
-    ref = patrol_env.rollout(patrol_env.make("ring", n_robots=2, duration=200.0),
-                             baselines.make("RAND"), seed=0)
+    ref = patrol_env.rollout(
+        patrol_env.make("ring", n_robots=2, duration=200.0), baselines.make("RAND"), seed=0
+    )
     assert [s["seed"] for s in out] == [0, 1]
     assert set(ref) <= set(out[0]) and out[0]["time"] == 200.0
 
@@ -131,9 +145,27 @@ def test_load_policy_rejects_unknown_kind(smoke_run):
 def test_cli_train_and_evaluate(tmp_path, capsys):
     """patrol-env train writes a model; patrol-env evaluate prints the comparison table."""
     out = tmp_path / "cli"
-    assert cli_main(["train", "--map", "ring", "--robots", "2", "--timesteps", "512",
-                     "--duration", "100", "--out", str(out), "--no-progress",
-                     "--checkpoint-every", "0"]) == 0
+    assert (
+        cli_main(
+            [
+                "train",
+                "--map",
+                "ring",
+                "--robots",
+                "2",
+                "--timesteps",
+                "512",
+                "--duration",
+                "100",
+                "--out",
+                str(out),
+                "--no-progress",
+                "--checkpoint-every",
+                "0",
+            ]
+        )
+        == 0
+    )
     assert (out / "model.zip").is_file()
     assert cli_main(["evaluate", str(out), "--seeds", "1", "--baselines", "RAND"]) == 0
     text = capsys.readouterr().out
@@ -148,30 +180,85 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
     from sb3_contrib import MaskablePPO
 
     first, second = tmp_path / "a", tmp_path / "b"
-    common = ["train", "--map", "ring", "--robots", "2", "--timesteps", "256", "--duration",
-              "100", "--no-progress", "--checkpoint-every", "0"]
-    assert cli_main([*common, "--fidelity", "ros", "--reward-sq-weight", "0.5",
-                     "--reward-visit-bonus", "30", "--reward-interval-weight", "0.25",
-                     "--reward-interval-form", "continuous", "--out", str(first)]) == 0
+    common = [
+        "train",
+        "--map",
+        "ring",
+        "--robots",
+        "2",
+        "--timesteps",
+        "256",
+        "--duration",
+        "100",
+        "--no-progress",
+        "--checkpoint-every",
+        "0",
+    ]
+    assert (
+        cli_main(
+            [
+                *common,
+                "--fidelity",
+                "ros",
+                "--reward-sq-weight",
+                "0.5",
+                "--reward-visit-bonus",
+                "30",
+                "--reward-interval-weight",
+                "0.25",
+                "--reward-interval-form",
+                "continuous",
+                "--out",
+                str(first),
+            ]
+        )
+        == 0
+    )
     meta = json.loads((first / "env_config.json").read_text())
     assert meta["patrol_config"]["fidelity"] == "ros"
-    assert meta["view"]["experimental"] == {"sq_weight": 0.5, "visit_bonus": 30.0,
-                                            "interval_form": "continuous"}
+    assert meta["view"]["experimental"] == {
+        "sq_weight": 0.5,
+        "visit_bonus": 30.0,
+        "interval_form": "continuous",
+    }
     assert meta["view"]["reward_interval_weight"] == 0.25
     saved = TrainConfig.load(first)
-    assert saved.experimental == ExperimentalReward(sq_weight=0.5, visit_bonus=30.0,
-                                                    interval_form="continuous")
+    assert saved.experimental == ExperimentalReward(
+        sq_weight=0.5, visit_bonus=30.0, interval_form="continuous"
+    )
     assert (saved.map, saved.n_robots, saved.timesteps, saved.env_options["fidelity"]) == (
-        "ring", 2, 256, "ros")
-    assert cli_main([*common, "--fidelity", "ros", "--init-model", str(first / "model.zip"),
-                     "--seed", "1", "--out", str(second)]) == 0
+        "ring",
+        2,
+        256,
+        "ros",
+    )
+    assert (
+        cli_main(
+            [
+                *common,
+                "--fidelity",
+                "ros",
+                "--init-model",
+                str(first / "model.zip"),
+                "--seed",
+                "1",
+                "--out",
+                str(second),
+            ]
+        )
+        == 0
+    )
     a = MaskablePPO.load(str(first / "model.zip"), device="cpu").policy.state_dict()
     b = MaskablePPO.load(str(second / "model.zip"), device="cpu").policy.state_dict()
     from agents.train import PPO_DEFAULTS
 
-    fresh = MaskablePPO("MlpPolicy", PatrolDecisionEnv("ring", n_robots=2, duration=100.0),
-                        seed=1, device="cpu",
-                        policy_kwargs=PPO_DEFAULTS["policy_kwargs"]).policy.state_dict()
+    fresh = MaskablePPO(
+        "MlpPolicy",
+        PatrolDecisionEnv("ring", n_robots=2, duration=100.0),
+        seed=1,
+        device="cpu",
+        policy_kwargs=PPO_DEFAULTS["policy_kwargs"],
+    ).policy.state_dict()
     key = next(k for k in a if k.endswith("weight"))
     # continued: moved from the first model by a few gradient steps, far less than a fresh
     # initialisation with the second run's seed differs from it
@@ -179,8 +266,7 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
     capsys.readouterr()
     rows = {}
     for fid in ("graph", "ros"):
-        assert cli_main(["evaluate", str(first), "--seeds", "1", "--fidelity", fid,
-                         "--json"]) == 0
+        assert cli_main(["evaluate", str(first), "--seeds", "1", "--fidelity", fid, "--json"]) == 0
         rows[fid] = json.loads(capsys.readouterr().out.splitlines()[0])
         direct = evaluate(str(first), seeds=[0], fidelity=fid)[0]
         assert rows[fid]["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
@@ -199,10 +285,18 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
     by dual_update, in order from the starting weight, and the envs use it (a weight of 0
     makes the interval term vanish; the set-up errors name what is missing)."""
     out = tmp_path / "dual"
-    cfg = TrainConfig(map="office", n_robots=3, timesteps=1200, n_envs=2, checkpoint_every=0,
-                      env_options={"duration": 150.0}, reward_interval_weight=0.5,
-                      experimental=ExperimentalReward(interval_form="continuous",
-                                                      interval_target=20.0, interval_step=0.5))
+    cfg = TrainConfig(
+        map="office",
+        n_robots=3,
+        timesteps=1200,
+        n_envs=2,
+        checkpoint_every=0,
+        env_options={"duration": 150.0},
+        reward_interval_weight=0.5,
+        experimental=ExperimentalReward(
+            interval_form="continuous", interval_target=20.0, interval_step=0.5
+        ),
+    )
     train(cfg, out, progress=False)
     dual = json.loads((out / "env_config.json").read_text())["dual"]
     assert dual["target"] == 20.0 and dual["step"] == 0.5 and len(dual["history"]) >= 4
@@ -213,9 +307,14 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
     assert dual["weight"] == pytest.approx(w, abs=1e-5)
     with pytest.raises(TrainConfigError, match="reward_interval_weight > 0"):
         TrainConfig(map="office", n_robots=3, experimental={"interval_target": 20.0})
-    env = PatrolDecisionEnv("office", n_robots=3, duration=150.0, reward="none",
-                            reward_interval_weight=0.5,
-                            experimental=ExperimentalReward(interval_form="continuous"))
+    env = PatrolDecisionEnv(
+        "office",
+        n_robots=3,
+        duration=150.0,
+        reward="none",
+        reward_interval_weight=0.5,
+        experimental=ExperimentalReward(interval_form="continuous"),
+    )
     env.set_interval_weight(0.0)
     env.reset(seed=0)
     total = 0.0
@@ -236,15 +335,26 @@ def test_maskable_ppo_beats_rand_on_a_line(tmp_path):
 
     path = tmp_path / "line.graph"
     save_graph(g, path)
-    res = train(TrainConfig(map=str(path), n_robots=1, timesteps=8192, seed=0,
-                            env_options={"duration": 600.0}, ppo=SMALL_PPO, checkpoint_every=0),
-                tmp_path / "run", progress=False)
+    res = train(
+        TrainConfig(
+            map=str(path),
+            n_robots=1,
+            timesteps=8192,
+            seed=0,
+            env_options={"duration": 600.0},
+            ppo=SMALL_PPO,
+            checkpoint_every=0,
+        ),
+        tmp_path / "run",
+        progress=False,
+    )
     env = patrol_env.make(g, n_robots=1, duration=2000.0)
     ppo = [patrol_env.rollout(env, load_policy("ppo", res.out_dir), seed=s) for s in range(5)]
     rand = [patrol_env.rollout(env, baselines.make("RAND"), seed=s) for s in range(5)]
     assert all(s["vertices_not_revisited"] == 0 for s in ppo)
     assert np.mean([s["avg_idleness"] for s in ppo]) < 0.95 * np.mean(
-        [s["avg_idleness"] for s in rand])
+        [s["avg_idleness"] for s in rand]
+    )
 
 
 def test_agents_import_without_torch():
@@ -262,8 +372,14 @@ def test_agents_import_without_torch():
         "except ImportError as e:\n"
         "    print('HINT', 'patrol_env[rl]' in str(e))\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
-                       env={"PYTHONPATH": str(REPO), "PATH": ""}, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(REPO), "PATH": ""},
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     assert "HINT True" in r.stdout
 
@@ -272,9 +388,13 @@ def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     """A study with --alg ppo:PATH stores its runs and the report's tables list it."""
     from patrol_env.study import StudySpec, load_results, run_study, write_report
 
-    spec = StudySpec(name="with_ppo", algorithms=("RAND", f"ppo:{smoke_run.out_dir}"),
-                     seeds=(0, 1), grid={"noise": (0.0,)},
-                     config={"map": "ring", "n_robots": 2, "duration": 200.0})
+    spec = StudySpec(
+        name="with_ppo",
+        algorithms=("RAND", f"ppo:{smoke_run.out_dir}"),
+        seeds=(0, 1),
+        grid={"noise": (0.0,)},
+        config={"map": "ring", "n_robots": 2, "duration": 200.0},
+    )
     db = tmp_path / "ppo.sqlite"
     run_study(spec, db, workers=1, quiet=True)
     df = load_results(db)
@@ -303,10 +423,17 @@ def test_train_config_is_frozen_validated_and_round_trips():
     TrainConfigError naming the field (train() refuses anything else)."""
     import dataclasses
 
-    cfg = TrainConfig(map="grid", n_robots=3, timesteps=500, env_options={
-        "duration": 150.0, "start_vertices": (0, 5, 9)}, policy="graph",
-        maps=["ring", ("grid", 4)], reward_interval_weight=0.5,
-        experimental={"interval_form": "linear"}, ppo={"policy_kwargs": {"net_arch": (8,)}})
+    cfg = TrainConfig(
+        map="grid",
+        n_robots=3,
+        timesteps=500,
+        env_options={"duration": 150.0, "start_vertices": (0, 5, 9)},
+        policy="graph",
+        maps=["ring", ("grid", 4)],
+        reward_interval_weight=0.5,
+        experimental={"interval_form": "linear"},
+        ppo={"policy_kwargs": {"net_arch": (8,)}},
+    )
     assert cfg.maps == (("ring", 3), ("grid", 4))  # a bare map gets n_robots
     assert cfg.experimental == ExperimentalReward(interval_form="linear")
     back = TrainConfig.from_json(cfg.to_json())
@@ -317,15 +444,21 @@ def test_train_config_is_frozen_validated_and_round_trips():
     with pytest.raises(TypeError):
         cfg.env_options["duration"] = 10.0  # read-only mapping
     assert cfg.replace(seed=4).seed == 4 and cfg.seed == 0
-    bad = [({"timesteps": 0}, "timesteps"), ({"time_gamma": 0.0}, "time_gamma"),
-           ({"noise": 1.5}, "noise"), ({"vec_env": "threads"}, "vec_env"),
-           ({"maps": ["ring"]}, "maps"), ({"max_vertices": 40}, "max_vertices"),
-           ({"env_options": {"n_robots": 3}}, "set by TrainConfig.n_robots"),
-           ({"env_options": {"durration": 9.0}}, "did you mean 'duration'"),
-           ({"env_options": {"duration": -1.0}}, "duration"),
-           ({"experimental": {"sq_weight": -1}}, "sq_weight"),
-           ({"metric": "speed"}, "metric"), ({"map": ""}, "map"),
-           ({"ppo": {"lr": object()}}, "JSON-serialisable")]
+    bad = [
+        ({"timesteps": 0}, "timesteps"),
+        ({"time_gamma": 0.0}, "time_gamma"),
+        ({"noise": 1.5}, "noise"),
+        ({"vec_env": "threads"}, "vec_env"),
+        ({"maps": ["ring"]}, "maps"),
+        ({"max_vertices": 40}, "max_vertices"),
+        ({"env_options": {"n_robots": 3}}, "set by TrainConfig.n_robots"),
+        ({"env_options": {"durration": 9.0}}, "did you mean 'duration'"),
+        ({"env_options": {"duration": -1.0}}, "duration"),
+        ({"experimental": {"sq_weight": -1}}, "sq_weight"),
+        ({"metric": "speed"}, "metric"),
+        ({"map": ""}, "map"),
+        ({"ppo": {"lr": object()}}, "JSON-serialisable"),
+    ]
     for changes, match in bad:
         with pytest.raises(TrainConfigError, match=match):
             TrainConfig(**changes)
@@ -337,16 +470,24 @@ def test_train_config_is_frozen_validated_and_round_trips():
 
 def test_cli_train_reports_a_bad_config(tmp_path, capsys):
     """patrol-env train checks its TrainConfig before anything runs: exit 2, the field named."""
-    assert cli_main(["train", "--map", "ring", "--timesteps", "0", "--out",
-                     str(tmp_path / "x")]) == 2
+    assert (
+        cli_main(["train", "--map", "ring", "--timesteps", "0", "--out", str(tmp_path / "x")]) == 2
+    )
     assert "TrainConfig.timesteps = 0" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
 
 
 def test_the_config_is_saved_beside_the_model(smoke_run):
     """train_config.json beside the model is the TrainConfig the run was given."""
-    cfg = TrainConfig(map="ring", n_robots=2, timesteps=2048, n_envs=2,
-                      env_options={"duration": 200.0}, ppo=SMALL_PPO, checkpoint_every=1024)
+    cfg = TrainConfig(
+        map="ring",
+        n_robots=2,
+        timesteps=2048,
+        n_envs=2,
+        env_options={"duration": 200.0},
+        ppo=SMALL_PPO,
+        checkpoint_every=1024,
+    )
     assert (Path(smoke_run.out_dir) / "train_config.json").is_file()
     assert TrainConfig.load(smoke_run.out_dir) == cfg
     assert TrainConfig.load(smoke_run.model_path) == cfg
@@ -368,10 +509,14 @@ def test_old_saved_training_configs_load(name):
     if name == "graph_ros":
         assert cfg.maps[0] == ("office", 8) and len(cfg.maps) == len(meta["view"]["maps"])
     assert TrainConfig.from_json(cfg.to_json()) == cfg
-    old = {**meta, "view": {**meta["view"], "reward_sq_weight": 0.5,
-                            "reward_interval_form": "linear"}, "dual": {"target": 60.0,
-                                                                       "step": 0.5}}
-    exp = TrainConfig.from_saved_meta({**old, "view": {**old["view"],
-                                                       "reward_interval_weight": 0.7}})
-    assert exp.experimental == ExperimentalReward(sq_weight=0.5, interval_form="linear",
-                                                  interval_target=60.0, interval_step=0.5)
+    old = {
+        **meta,
+        "view": {**meta["view"], "reward_sq_weight": 0.5, "reward_interval_form": "linear"},
+        "dual": {"target": 60.0, "step": 0.5},
+    }
+    exp = TrainConfig.from_saved_meta(
+        {**old, "view": {**old["view"], "reward_interval_weight": 0.7}}
+    )
+    assert exp.experimental == ExperimentalReward(
+        sq_weight=0.5, interval_form="linear", interval_target=60.0, interval_step=0.5
+    )

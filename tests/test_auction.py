@@ -33,8 +33,14 @@ def test_records_are_sticky_and_forced():
     auctioneer's own bid is forced; records of different robots may differ."""
     pol = DynamicTaskAssignmentAuction()
     start(LINE5, [0, 4], pol)
-    steps = [(5.0, 0, 5.0, 0), (6.0, 1, 5.0, 0), (5.0, 1, 5.0, 1), (0.0, 0, 0.0, 0),
-             (0.0, 1, 0.0, 1), (3.0, 0, 0.0, 1)]  # a record of 0 yields only to another 0
+    steps = [
+        (5.0, 0, 5.0, 0),
+        (6.0, 1, 5.0, 0),
+        (5.0, 1, 5.0, 1),
+        (0.0, 0, 0.0, 0),
+        (0.0, 1, 0.0, 1),
+        (3.0, 0, 0.0, 1),
+    ]  # a record of 0 yields only to another 0
     for b, sender, value, owner in steps:
         pol.record(1, 2, b, sender)
         assert (pol.value[1][2], pol.owner[1][2]) == (value, owner)
@@ -83,8 +89,9 @@ def test_centre_recomputed_on_task_change_and_skips_the_previous():
 def test_first_decisions_by_hand():
     """At t = 0 on LINE5 with robots at 0 and 4 (comments: the hand computation)."""
     pol = DynamicTaskAssignmentAuction()
-    env, obs, infos = start(LINE5, [0, 4], pol, message_delay=0.0,
-                             decision_delay=0.2)  # the arrival times by hand
+    env, obs, infos = start(
+        LINE5, [0, 4], pol, message_delay=0.0, decision_delay=0.2
+    )  # the arrival times by hand
     # Robot 0, G0 = [0, 10, 10, 10, 10].  Auction from 0: U = [., 0, -10, -20, -30].
     #   1: bid 4 (from centre 0); robot 1 bids 12, records (4, 0), no reply -> won; tasks {1},
     #   centre 1 (sums 4, 0).  TABLE [0, 10, 10, 10, 10].
@@ -133,8 +140,9 @@ def test_table_shared_at_departure():
     pol.tables[0][:] = [5.0, 3.0, 7.0, 8.0, 1.25]
     pol.tables[1][:] = [9.0, 9.0, 9.0, 2.0, 0.0]
     sent = []
-    pol.send_table = lambda i: sent.append(pol.tables[i].copy()) or \
-        DynamicTaskAssignmentAuction.send_table(pol, i)
+    pol.send_table = lambda i: (
+        sent.append(pol.tables[i].copy()) or DynamicTaskAssignmentAuction.send_table(pol, i)
+    )
     pol._goal_complete(0)
     assert sent[0].tolist() == [0.0, 3.0, 0.0, 8.0, 1.25]
     assert pol.tables[1].tolist() == [0.0, 3.0, 0.0, 2.0, 0.0]
@@ -143,8 +151,7 @@ def test_table_shared_at_departure():
 
 def test_int16_message_fields():
     """Bids travel as C ints, idleness in tenths; a field above 32767 is sent as 32000."""
-    assert [int16_field(x) for x in (12.9, 32767.5, 32768.0, 45000.7)] == [12, 32767, 32000,
-                                                                             32000]
+    assert [int16_field(x) for x in (12.9, 32767.5, 32768.0, 45000.7)] == [12, 32767, 32000, 32000]
     pol = DynamicTaskAssignmentAuction()
     start(LINE5, [0, 4], pol)
     pol.tables[0][:] = [0.26, 3276.79, 3276.8, 4000.0, 10.0]
@@ -212,8 +219,9 @@ def test_departure_wait_follows_the_reference_timeline():
 def test_goal_stays_valid_over_an_episode():
     """A cumberland episode: every goal is another vertex (the env raises otherwise), the records
     diverge between robots, and every vertex is some robot's task."""
-    env = patrol_env.make(patrolling_sim_map("cumberland"), n_robots=8, action_mode="any",
-                          duration=600.0)
+    env = patrol_env.make(
+        patrolling_sim_map("cumberland"), n_robots=8, action_mode="any", duration=600.0
+    )
     pol = DynamicTaskAssignmentAuction()
     patrol_env.rollout(env, pol, seed=0)
     owned = {v for k in range(8) for v in pol.tasks(k)}
@@ -331,8 +339,13 @@ def test_delivery_follows_the_fidelity():
         assert (pol.timeline is not None) is on
     with pytest.raises(ValueError, match="delivery"):
         start(LINE5, [0], DynamicTaskAssignmentAuction(delivery="instant"))
-    env = patrol_env.make(patrolling_sim_map("cumberland"), n_robots=8, action_mode="any",
-                          duration=300.0, fidelity="ros")
+    env = patrol_env.make(
+        patrolling_sim_map("cumberland"),
+        n_robots=8,
+        action_mode="any",
+        duration=300.0,
+        fidelity="ros",
+    )
     pol = DynamicTaskAssignmentAuction()
     s = patrol_env.rollout(env, pol, seed=0)
     tl = pol.timeline
@@ -343,8 +356,14 @@ def test_delivery_follows_the_fidelity():
 def _dtap_first(seed: int, **cfg):
     """DTAP's t = 0 act on the line 0-1-2-3 (10 m edges), robots at 0 and 2, start jitter on;
     the auctions (global) or forced threads (tables) recorded with the policy's clock."""
-    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2),
-                          action_mode="any", start_jitter=1.0, **cfg)
+    env = patrol_env.make(
+        line_graph([10.0] * 3),
+        n_robots=2,
+        start_vertices=(0, 2),
+        action_mode="any",
+        start_jitter=1.0,
+        **cfg,
+    )
     obs, infos = env.reset(seed=seed)
     pol = DynamicTaskAssignmentAuction()
     pol.reset(env, seed=seed)
@@ -354,8 +373,9 @@ def _dtap_first(seed: int, **cfg):
         pol.auction = lambda i, cv: calls.append((i, round(pol._now(), 4))) or auction(i, cv)
     else:
         force = pol.timeline._force
-        pol.timeline._force = lambda i, *a: calls.append((i, round(pol.timeline.now, 4))) \
-            or force(i, *a)
+        pol.timeline._force = lambda i, *a: (
+            calls.append((i, round(pol.timeline.now, 4))) or force(i, *a)
+        )
     pol.act(obs, infos)
     return env.unwrapped.view.start_wait, pol, calls
 
@@ -378,8 +398,13 @@ def test_dtap_first_decisions_at_the_start_jitter_times():
 
 
 def test_dtap_first_at_jitter_off_decides_all_at_zero_in_id_order():
-    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2),
-                          action_mode="any", start_jitter=1.0)
+    env = patrol_env.make(
+        line_graph([10.0] * 3),
+        n_robots=2,
+        start_vertices=(0, 2),
+        action_mode="any",
+        start_jitter=1.0,
+    )
     obs, infos = env.reset(seed=0)
     pol = DynamicTaskAssignmentAuction(first_at_jitter=False)
     pol.reset(env, seed=0)

@@ -21,8 +21,11 @@ def test_registry_matches_disk():
     on_disk = {p.stem for p in pkg.glob("*.py")} - helpers
     registered = {spec.split(":")[0].split(".")[1] for spec in baselines.registered().values()}
     assert on_disk == registered
-    assert baselines.CLASSIC == ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS",
-                                 "DTAG", "DTAP") == tuple(baselines.ALGORITHMS)
+    assert (
+        baselines.CLASSIC
+        == ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG", "DTAP")
+        == tuple(baselines.ALGORITHMS)
+    )
     assert baselines.PERCEPTIVE == ("PHPCC", "LIH", "LIL", "LIM")
     assert ALGS == list(baselines.CLASSIC + baselines.PERCEPTIVE)
 
@@ -56,9 +59,13 @@ def test_deterministic_and_covers_office(name):
     pol = baselines.make(name)
     runs = []
     for _ in range(2):
-        env = patrol_env.make("office", n_robots=4, noise=0.1,
-                              duration=3600.0 if name == "RAND" else 1200.0,
-                              action_mode=pol.action_mode)
+        env = patrol_env.make(
+            "office",
+            n_robots=4,
+            noise=0.1,
+            duration=3600.0 if name == "RAND" else 1200.0,
+            action_mode=pol.action_mode,
+        )
         s = patrol_env.rollout(env, baselines.make(name), seed=5)
         s.pop("wall_time")
         runs.append(s)
@@ -118,7 +125,8 @@ def test_groups_expand_to_their_members_in_order():
     assert expand(["perceptive"]) == baselines.PERCEPTIVE
     assert expand(["ALL"]) == baselines.CLASSIC + baselines.PERCEPTIVE
     assert expand(["CR", "classic", "ppo:runs/x", "CR"]) == (
-        ("CR",) + tuple(a for a in baselines.CLASSIC if a != "CR") + ("ppo:runs/x",))
+        ("CR",) + tuple(a for a in baselines.CLASSIC if a != "CR") + ("ppo:runs/x",)
+    )
 
 
 def test_resolve_policy_builds_names_and_follows_the_protocol():

@@ -20,7 +20,8 @@ def masked_random(rng, mask):
 
 def same_scalars(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(
-        (math.isnan(x) and math.isnan(b[k])) or x == b[k] for k, x in a.items())
+        (math.isnan(x) and math.isnan(b[k])) or x == b[k] for k, x in a.items()
+    )
 
 
 def check_against_parallel(pars, benv, obs, k, j_seen):
@@ -58,10 +59,14 @@ def test_same_trajectories_as_the_parallel_env(fidelity, obs_mode):
     for _ in range(400):
         for k in range(B):
             check_against_parallel(pars, benv, obs, k, episodes[k])
-            assert same_scalars({key: info[key][k] for key in info
-                                 if key not in ("elapsed",) and not key.startswith(("final",
-                                                                                    "_final"))},
-                                info_scalars(pars[k].metrics()))
+            assert same_scalars(
+                {
+                    key: info[key][k]
+                    for key in info
+                    if key not in ("elapsed",) and not key.startswith(("final", "_final"))
+                },
+                info_scalars(pars[k].metrics()),
+            )
         acts = masked_random(rng, obs["action_mask"])
         obs, rew, term, trunc, info = benv.step(acts)
         assert not term.any()
@@ -113,9 +118,10 @@ def test_mixed_maps_and_team_sizes_are_padded_with_masks():
             for i in range(n):
                 row, ref = obs["observation"][k, i], pobs[f"robot_{i}"]["observation"]
                 for blk in range(5):
-                    np.testing.assert_array_equal(row[blk * V:blk * V + m],
-                                                  ref[blk * m:(blk + 1) * m])
-                    assert not row[blk * V + m:(blk + 1) * V].any()
+                    np.testing.assert_array_equal(
+                        row[blk * V : blk * V + m], ref[blk * m : (blk + 1) * m]
+                    )
+                    assert not row[blk * V + m : (blk + 1) * V].any()
                 assert row[5 * V] == ref[5 * m]
         teams = [env.config.n_robots for env in benv.envs]  # before an automatic reset
         obs, rew, _, _, _ = benv.step(masked_random(rng, obs["action_mask"]))
@@ -158,8 +164,7 @@ def test_disabled_autoreset_waits_for_a_masked_reset():
 def test_team_metrics_of_an_earlier_step_are_not_served_stale():
     benv = patrol_env.make_batch("office", 2, n_robots=2)
     obs, info0 = benv.reset(seed=0)
-    obs, _, _, _, info1 = benv.step(masked_random(np.random.default_rng(0),
-                                                  obs["action_mask"]))
+    obs, _, _, _, info1 = benv.step(masked_random(np.random.default_rng(0), obs["action_mask"]))
     assert info1["time_avg_idleness"].shape == (2,)
     assert (info0["time"] == 0.0).all()  # eager entries stay readable
     with pytest.raises(StaleInfoError):
@@ -176,12 +181,14 @@ def test_callable_maps_draw_from_the_documented_generator():
         drawn.append(n)
         return ("office", n)
 
-    benv = patrol_env.make_batch("office", 3, maps=sampler, max_robots=3,
-                                 max_vertices=m_office, duration=30.0)
+    benv = patrol_env.make_batch(
+        "office", 3, maps=sampler, max_robots=3, max_vertices=m_office, duration=30.0
+    )
     drawn.clear()
     benv.reset(seed=4)
-    expect = [int(np.random.default_rng(benv.episode_seeds(4, k, 0)[1]).integers(1, 4))
-              for k in range(3)]
+    expect = [
+        int(np.random.default_rng(benv.episode_seeds(4, k, 0)[1]).integers(1, 4)) for k in range(3)
+    ]
     assert drawn == expect
     assert [e.config.n_robots for e in benv.envs] == expect
     with pytest.raises(ValueError, match="max_robots"):

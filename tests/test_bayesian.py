@@ -23,8 +23,9 @@ from patrol_env.maps import from_networkx
 from tests.helpers import patrolling_sim_map
 
 
-def graph(edges: dict[tuple[int, int], float], name: str = "hand", upm: float = 1.0,
-          env: bool = False):
+def graph(
+    edges: dict[tuple[int, int], float], name: str = "hand", upm: float = 1.0, env: bool = False
+):
     """A graph with the given edge lengths (metres); vertices on a circle (positions are cosmetic)."""
     G = nx.Graph(name=name, units_per_metre=upm)
     nodes = sorted({u for e in edges for u in e})
@@ -43,8 +44,9 @@ class StubView:
         self.graph, self.n_robots, self.n_vertices = g, len(vertex), g.n_vertices
         self.vertex, self.goal = tuple(vertex), tuple(vertex if goal is None else goal)
         self.time, self.visit_log = float(time), tuple(log)
-        self.config = SimpleNamespace(fidelity="graph", interference_mode="pause",
-                                      message_channel="global", message_delay=0.2)  # exact global table
+        self.config = SimpleNamespace(
+            fidelity="graph", interference_mode="pause", message_channel="global", message_delay=0.2
+        )  # exact global table
 
     @property
     def last_visit(self):
@@ -136,14 +138,18 @@ def test_gbs_other_maps_use_base_constants():
 
 def test_gbs_missing_team_size_fallback():
     """A team size absent from the table gets base G2 ("default") or the nearest size's value."""
-    tables = {"cumberland": {"edge_min": 50, "G2": {1: 152, 2: 100.4, 4: 80.74, 6: 77.0,
-                                                    8: 63.5, 12: 63.5}}}
+    tables = {
+        "cumberland": {
+            "edge_min": 50,
+            "G2": {1: 152, 2: 100.4, 4: 80.74, 6: 77.0, 8: 63.5, 12: 63.5},
+        }
+    }
 
     def res(n, fb):
         return resolve_gbs_constants("cumberland", n, None, None, tables, 100.0, 1.0, fb)
 
     assert res(3, "default") == (100.0, 50.0)
-    assert res(3, "nearest") == (100.4, 50.0)   # 2 and 4 are equally near: the smaller team
+    assert res(3, "nearest") == (100.4, 50.0)  # 2 and 4 are equally near: the smaller team
     assert res(5, "nearest") == (80.74, 50.0)
     assert res(20, "nearest") == (63.5, 50.0)
     with pytest.raises(ValueError, match="table_fallback"):
@@ -226,7 +232,7 @@ def test_cbls_running_mean_from_visit_log():
     """n_v counts the start visit, a_v is the mean interval, A(v) = (a n + I)/(n + 1)."""
     pol = bind(ConcurrentBayesianLearning(), cbls_view())
     np.testing.assert_allclose(pol.n_visits, [1, 2, 1, 0])
-    np.testing.assert_allclose(pol.mean_idleness, [0, 20, 70, 0])   # intervals (10, 30), (70)
+    np.testing.assert_allclose(pol.mean_idleness, [0, 20, 70, 0])  # intervals (10, 30), (70)
     np.testing.assert_allclose(pol.expected_idleness(), [50, 100 / 3, 50, 100])
 
 
@@ -251,7 +257,7 @@ def test_cbls_learning_moves_arc_weights():
     pol = bind(ConcurrentBayesianLearning(), view)
     assert pol.decide(0) == 3
     arrive_at_3(view)
-    assert pol.decide(0) == 0                      # a leaf: |C| = 1
+    assert pol.decide(0) == 0  # a leaf: |C| = 1
     delta = 1 - entropy2(2 / 11, 3 / 11, 6 / 11) / math.log2(3)
     assert delta == pytest.approx(0.094382, abs=1e-6)
     assert pol.arc_weight(0, 0, 1) == pytest.approx(1 + delta)
@@ -327,8 +333,9 @@ def test_cbls_prior_mixes_best_free_neighbour():
 @pytest.mark.parametrize("seed", range(3))
 def test_cbls_start_ties_go_to_the_cheapest_edge(seed):
     """At t = 0 the prior is uniform (A = 0) and the posterior tie goes to the shortest edge (1)."""
-    pol = bind(ConcurrentBayesianLearning(), StubView(graph(STAR3), [0], log=[(0.0, 0, 0)]),
-               seed=seed)
+    pol = bind(
+        ConcurrentBayesianLearning(), StubView(graph(STAR3), [0], log=[(0.0, 0, 0)]), seed=seed
+    )
     np.testing.assert_allclose(pol.posterior(0)[1], [1 / 3] * 3)
     assert pol.decide(0) == 1
 
@@ -376,8 +383,9 @@ def test_cumberland_episode_visits_every_vertex(name, cumberland_runs):
 def test_cbls_weights_stay_clamped_on_cumberland(cumberland_runs):
     """Every learnt arc weight of a whole cumberland episode lies in [0.5, 2.0]."""
     _, _, pol = cumberland_runs["CBLS"]
-    w = [pol.arc_weight(i, u, v) for i in range(8) for u in range(40)
-         for v in pol.graph.neighbors[u]]
+    w = [
+        pol.arc_weight(i, u, v) for i in range(8) for u in range(40) for v in pol.graph.neighbors[u]
+    ]
     assert len(pol.learn_log) > 100
     assert 0.5 <= min(w) and max(w) <= 2.0
     assert any(x != 1.0 for x in w)
@@ -388,16 +396,24 @@ def test_cbls_weights_stay_clamped_on_builtin_office():
     env = patrol_env.make("office", n_robots=4, duration=3600.0)
     pol = ConcurrentBayesianLearning(w_min=0.9, w_max=1.1)
     patrol_env.rollout(env, pol, seed=1)
-    w = [pol.arc_weight(i, u, v) for i in range(4) for u in range(pol.m)
-         for v in pol.graph.neighbors[u]]
+    w = [
+        pol.arc_weight(i, u, v)
+        for i in range(4)
+        for u in range(pol.m)
+        for v in pol.graph.neighbors[u]
+    ]
     assert 0.9 <= min(w) and max(w) <= 1.1
-    assert min(w) == 0.9 or max(w) == 1.1   # the clamp was actually reached
+    assert min(w) == 0.9 or max(w) == 1.1  # the clamp was actually reached
 
 
 # -- the reference's details (docs/baselines.md, As the reference code runs them) -------------
 def two_robot_env(edges, starts):
-    env = patrol_env.make(graph(edges, env=True), n_robots=len(starts),
-                          start_vertices=list(starts), interference_mode="none")
+    env = patrol_env.make(
+        graph(edges, env=True),
+        n_robots=len(starts),
+        start_vertices=list(starts),
+        interference_mode="none",
+    )
     obs, infos = env.reset(seed=0)
     return env, obs, infos
 
@@ -450,8 +466,12 @@ def test_cbls_ties_go_to_the_last_cheapest_in_file_order(tmp_path):
     """Vertex 0 lists its neighbours as 3 (10 px), 1 (10 px), 2 (20 px): at t = 0 the posterior
     is uniform and the tie goes to the last of the cheapest in that order, vertex 1 (id order
     would give 3)."""
-    blocks = {0: (50, 50, [(3, 10), (1, 10), (2, 20)]), 1: (60, 50, [(0, 10)]),
-              2: (50, 70, [(0, 20)]), 3: (40, 50, [(0, 10)])}
+    blocks = {
+        0: (50, 50, [(3, 10), (1, 10), (2, 20)]),
+        1: (60, 50, [(0, 10)]),
+        2: (50, 70, [(0, 20)]),
+        3: (40, 50, [(0, 10)]),
+    }
     lines = ["4", "100", "100", "1.0", "0", "0", ""]
     for v, (x, y, nbrs) in blocks.items():
         lines += [str(v), str(x), str(y), str(len(nbrs))]

@@ -54,8 +54,14 @@ def test_seeds_grammar():
     assert parse_seeds("3") == (0, 1, 2)
     assert parse_seeds("5-7") == (5, 6, 7)
     assert parse_seeds("1,4,7") == (1, 4, 7) and parse_seeds("4,") == (4,)
-    for bad, why in (("0", "N must be >= 1"), ("-1", "N must be >= 1"), ("7-5", "A <= B"),
-                     ("x", "expected N"), ("1,-2", "negative"), ("1,1", "repeated")):
+    for bad, why in (
+        ("0", "N must be >= 1"),
+        ("-1", "N must be >= 1"),
+        ("7-5", "A <= B"),
+        ("x", "expected N"),
+        ("1,-2", "negative"),
+        ("1,1", "repeated"),
+    ):
         with pytest.raises(ArgumentError, match=why):
             parse_seeds(bad)
 
@@ -78,8 +84,10 @@ def test_study_and_evaluate_read_seeds_alike(monkeypatch):
     monkeypatch.setattr(agents.cli, "_rl_missing", lambda command: None)
     monkeypatch.setattr(agents.evaluate, "compare", fake_compare)
     monkeypatch.setattr(agents.evaluate, "comparison_table", lambda r: "")
-    assert main(["evaluate", "m", "--seeds", "3", "--baselines", "RAND,CR",
-                 "--baselines", "SEBS"]) == 0
+    assert (
+        main(["evaluate", "m", "--seeds", "3", "--baselines", "RAND,CR", "--baselines", "SEBS"])
+        == 0
+    )
     assert seen == {"seeds": (0, 1, 2), "baselines": ["RAND", "CR", "SEBS"]}
 
 
@@ -94,8 +102,12 @@ def test_closed_pipe_exits_quietly():
     r, w = os.pipe()
     os.close(r)
     try:
-        proc = subprocess.run([sys.executable, "-m", "patrol_env.cli", "info", "office"],
-                              stdout=w, stderr=subprocess.PIPE, timeout=120)
+        proc = subprocess.run(
+            [sys.executable, "-m", "patrol_env.cli", "info", "office"],
+            stdout=w,
+            stderr=subprocess.PIPE,
+            timeout=120,
+        )
     finally:
         os.close(w)
     assert proc.returncode == 141 and proc.stderr == b""
@@ -110,8 +122,24 @@ def test_negative_seed_is_a_one_line_error(capsys):
 
 def test_run_prints_the_setup_it_ran(capsys):
     """The text output starts with the map, team, noise, anomaly and duration actually run."""
-    assert main(["run", "--alg", "CR", "--robots", "3", "--noise", "0.1", "--duration", "60",
-                 "--anomalies", "5"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--alg",
+                "CR",
+                "--robots",
+                "3",
+                "--noise",
+                "0.1",
+                "--duration",
+                "60",
+                "--anomalies",
+                "5",
+            ]
+        )
+        == 0
+    )
     lines = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines() if line)
     assert lines["map"].startswith("office (") and lines["robots"].startswith("3 (start")
     assert lines["noise"] == "0.1" and lines["anomalies"] == "5"
@@ -120,16 +148,18 @@ def test_run_prints_the_setup_it_ran(capsys):
 
 def test_run_config_of_a_model_comes_from_its_training(tmp_path):
     """--alg KIND:DIR starts from the saved env config; the flags given override it."""
-    cfg = patrol_env.PatrolConfig(map="grid", n_robots=3, noise=0.2, duration=500.0,
-                                  start_vertices=(0, 1, 2))
+    cfg = patrol_env.PatrolConfig(
+        map="grid", n_robots=3, noise=0.2, duration=500.0, start_vertices=(0, 1, 2)
+    )
     (tmp_path / "model.zip").write_bytes(b"")
     (tmp_path / "env_config.json").write_text(json.dumps({"patrol_config": cfg.to_dict()}))
     args = build_parser().parse_args(["run", "--alg", f"ppo:{tmp_path}"])
     got, note = run_config(args, "neighbors")
     assert (got.map, got.n_robots, got.noise, got.duration) == ("grid", 3, 0.2, 500.0)
     assert got.start_vertices == (0, 1, 2) and "training config" in note
-    args = build_parser().parse_args(["run", "--alg", f"ppo:{tmp_path}", "--robots", "2",
-                                      "--noise", "0"])
+    args = build_parser().parse_args(
+        ["run", "--alg", f"ppo:{tmp_path}", "--robots", "2", "--noise", "0"]
+    )
     got, note = run_config(args, "neighbors")
     assert (got.map, got.n_robots, got.noise) == ("grid", 2, 0.0)
     assert got.start_vertices is None and note.endswith("command line: n_robots, noise")
@@ -138,8 +168,26 @@ def test_run_config_of_a_model_comes_from_its_training(tmp_path):
 def test_run_animate_writes_the_file(tmp_path, capsys):
     """`run --animate FILE.gif` writes the animation and still prints setup and summary."""
     out = tmp_path / "ep.gif"
-    assert main(["run", "--alg", "CR", "--robots", "2", "--duration", "30", "--animate",
-                 str(out), "--frames", "3", "--vertex-ids", "--radio-range"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--alg",
+                "CR",
+                "--robots",
+                "2",
+                "--duration",
+                "30",
+                "--animate",
+                str(out),
+                "--frames",
+                "3",
+                "--vertex-ids",
+                "--radio-range",
+            ]
+        )
+        == 0
+    )
     assert out.is_file() and out.stat().st_size > 1000
     assert "avg_idleness" in capsys.readouterr().out
     assert main(["run", "--duration", "30", "--animate", str(tmp_path / "x.avi")]) == 2

@@ -36,14 +36,32 @@ def test_invalid_choice_suggests_the_close_one(capsys):
 
 
 def test_run_takes_fidelity_and_set(capsys):
-    assert main(["run", "--alg", "CR", "--fidelity", "ros", "--set", "duration=50",
-                 "--set", "comm_range=3", "--set", "start_vertices=0,1,2,3,4,5,6,7"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--alg",
+                "CR",
+                "--fidelity",
+                "ros",
+                "--set",
+                "duration=50",
+                "--set",
+                "comm_range=3",
+                "--set",
+                "start_vertices=0,1,2,3,4,5,6,7",
+            ]
+        )
+        == 0
+    )
     lines = [ln.split() for ln in capsys.readouterr().out.splitlines()]
     assert ["fidelity", "ros"] in lines
     assert any(ln[:2] == ["time", "50"] for ln in lines)
     assert any(ln[:3] == ["comm_range", "/", "comm_timeout"] and ln[3] == "3" for ln in lines)
-    assert any(ln[:4] == ["robots", "8", "(start", "vertices"] and ln[4] == "0,1,2,3,4,5,6,7)"
-               for ln in lines)
+    assert any(
+        ln[:4] == ["robots", "8", "(start", "vertices"] and ln[4] == "0,1,2,3,4,5,6,7)"
+        for ln in lines
+    )
 
 
 def test_run_set_errors_name_the_problem(capsys):
@@ -57,8 +75,25 @@ def test_run_set_errors_name_the_problem(capsys):
 
 def test_export_writes_to_out_and_still_accepts_the_positional_file(tmp_path, capsys):
     db = tmp_path / "r.sqlite"
-    assert main(["study", "--alg", "RAND", "--seeds", "1", "--set", "duration=30", "--db",
-                 str(db), "--workers", "1", "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "study",
+                "--alg",
+                "RAND",
+                "--seeds",
+                "1",
+                "--set",
+                "duration=30",
+                "--db",
+                str(db),
+                "--workers",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["export", str(db), "--out", str(tmp_path / "a.csv")]) == 0
     assert (tmp_path / "a.csv").is_file() and "deprecated" not in capsys.readouterr().err
@@ -70,8 +105,7 @@ def test_export_writes_to_out_and_still_accepts_the_positional_file(tmp_path, ca
 
 
 def test_study_alg_classic_is_the_ten(capsys):
-    assert main(["study", "--alg", "classic", "--seeds", "1", "--db", "x.sqlite",
-                 "--dry-run"]) == 0
+    assert main(["study", "--alg", "classic", "--seeds", "1", "--db", "x.sqlite", "--dry-run"]) == 0
     assert "10 jobs" in capsys.readouterr().out
 
 
@@ -79,8 +113,10 @@ def test_evaluate_prints_the_setup_it_ran(tmp_path, monkeypatch, capsys):
     pytest.importorskip("sb3_contrib")
     monkeypatch.chdir(tmp_path)  # a folder with no ../shared: the saved map name resolves
     model = ROOT / "examples" / "models" / "graph_cumberland_vs"
-    assert main(["evaluate", str(model), "--seeds", "1", "--duration", "120", "--baselines",
-                 "RAND"]) == 0
+    assert (
+        main(["evaluate", str(model), "--seeds", "1", "--duration", "120", "--baselines", "RAND"])
+        == 0
+    )
     out = capsys.readouterr().out
     lines = [ln.split() for ln in out.splitlines()]
     assert ["map", "cumberland", "(40", "vertices)"] in lines
@@ -90,8 +126,7 @@ def test_evaluate_prints_the_setup_it_ran(tmp_path, monkeypatch, capsys):
     assert "from the command line: duration" in out and "mean ± sd" in out
 
 
-def test_reference_preset_runs_on_the_packaged_cumberland_by_default(tmp_path, monkeypatch,
-                                                                     capsys):
+def test_reference_preset_runs_on_the_packaged_cumberland_by_default(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert main(["study", "--preset", "reference", "--db", "x.sqlite", "--dry-run"]) == 0
     assert "800 jobs" in capsys.readouterr().out

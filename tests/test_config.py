@@ -13,20 +13,38 @@ def test_defaults_are_the_reference_study_setting():
     """Defaults mirror docs/model.md: 5 m range, 30 s timeout, 3600 s, v=1, a=0.5, 0.2 s per message,
     no plain decision delay, 1 s start jitter, q=7/8; fidelity "graph"."""
     c = PatrolConfig()
-    assert (c.comm_range, c.comm_timeout, c.duration, c.speed, c.accel, c.message_delay,
-            c.decision_delay, c.start_jitter, c.turn_rate, c.visit_on_pass) == \
-        (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, 1.0, False)
+    assert (
+        c.comm_range,
+        c.comm_timeout,
+        c.duration,
+        c.speed,
+        c.accel,
+        c.message_delay,
+        c.decision_delay,
+        c.start_jitter,
+        c.turn_rate,
+        c.visit_on_pass,
+    ) == (5.0, 30.0, 3600.0, 1.0, 0.5, 0.2, 0.0, 1.0, 1.0, False)
     assert c.quorum == 7
-    assert (c.fidelity, c.turn_accel, c.goal_tolerance, c.interference_mode, c.blocking) == \
-        ("graph", 0.0, 0.0, "pause", "none")
+    assert (c.fidelity, c.turn_accel, c.goal_tolerance, c.interference_mode, c.blocking) == (
+        "graph",
+        0.0,
+        0.0,
+        "pause",
+        "none",
+    )
 
 
 def test_fidelity_preset_resolves_and_explicit_fields_win():
-    """"ros" sets the reference constants; an explicit field overrides; JSON keeps the
+    """ "ros" sets the reference constants; an explicit field overrides; JSON keeps the
     resolved values so the config replays exactly; changing fidelity re-applies the preset."""
     r = PatrolConfig(fidelity="ros")
-    assert (r.turn_accel, r.goal_tolerance, r.interference_mode, r.blocking) == \
-        (0.75, 0.40, "ros", "yield")
+    assert (r.turn_accel, r.goal_tolerance, r.interference_mode, r.blocking) == (
+        0.75,
+        0.40,
+        "ros",
+        "yield",
+    )
     o = PatrolConfig(fidelity="ros", turn_accel=2.0)
     assert (o.turn_accel, o.goal_tolerance) == (2.0, 0.40)
     assert PatrolConfig.from_json(o.to_json()) == o
@@ -50,8 +68,13 @@ def test_frozen():
 
 def test_json_round_trip():
     """to_json / from_json give back an equal config, tuples included."""
-    c = PatrolConfig(n_robots=3, start_vertices=(1, 2, 3), anomalies=(4, 5), noise=0.1,
-                     robot_noise=(0.0, 0.1, 0.2))
+    c = PatrolConfig(
+        n_robots=3,
+        start_vertices=(1, 2, 3),
+        anomalies=(4, 5),
+        noise=0.1,
+        robot_noise=(0.0, 0.1, 0.2),
+    )
     assert PatrolConfig.from_json(c.to_json()) == c
 
 
@@ -61,11 +84,22 @@ def test_replace_rejects_unknown_option():
         PatrolConfig().replace(penalise_by_tim=True)
 
 
-@pytest.mark.parametrize("field, value", [
-    ("noise", 1.5), ("noise", -0.01), ("comm_range", -1.0), ("comm_timeout", 0.0),
-    ("duration", 0.0), ("speed", float("inf")), ("n_robots", 1.5), ("visit_on_pass", 1),
-    ("reward", "fun"), ("anomalies", "everywhere"), ("anomalies", (1, 1)),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("noise", 1.5),
+        ("noise", -0.01),
+        ("comm_range", -1.0),
+        ("comm_timeout", 0.0),
+        ("duration", 0.0),
+        ("speed", float("inf")),
+        ("n_robots", 1.5),
+        ("visit_on_pass", 1),
+        ("reward", "fun"),
+        ("anomalies", "everywhere"),
+        ("anomalies", (1, 1)),
+    ],
+)
 def test_invalid_values(field, value):
     """Each out-of-range value raises ValueError naming the field."""
     with pytest.raises(ValueError, match=field):

@@ -34,11 +34,12 @@ def _image_map(tmp_path):
     img = np.where(occ, 0, 255).astype(np.uint8)
     (tmp_path / "occupancy").mkdir()
     (tmp_path / "occupancy" / "hall.pgm").write_bytes(b"P5\n# test\n40 21\n255\n" + img.tobytes())
-    (tmp_path / "hall.yaml").write_text("image: hall.pgm\nresolution: 0.1\n"
-                                        "origin: [0.0, 0.0, 0.0]\noccupied_thresh: 0.65\n")
-    (tmp_path / "hall.graph").write_text("2\n40\n21\n0.1\n0\n0\n\n"
-                                         "0\n5\n10.5\n1\n1\nE\n30\n\n"
-                                         "1\n35\n10.5\n1\n0\nW\n30\n")
+    (tmp_path / "hall.yaml").write_text(
+        "image: hall.pgm\nresolution: 0.1\norigin: [0.0, 0.0, 0.0]\noccupied_thresh: 0.65\n"
+    )
+    (tmp_path / "hall.graph").write_text(
+        "2\n40\n21\n0.1\n0\n0\n\n0\n5\n10.5\n1\n1\nE\n30\n\n1\n35\n10.5\n1\n0\nW\n30\n"
+    )
     return tmp_path / "hall.graph"
 
 
@@ -83,18 +84,30 @@ def test_width_table_and_defaults(tmp_path):
 
     found = image_of(REFERENCE_MAPS / "cumberland.graph")
     if found is None:
-        pytest.skip(f"cumberland's occupancy image is absent ({REFERENCE_MAPS}/occupancy: reference material, not shipped)")
+        pytest.skip(
+            f"cumberland's occupancy image is absent ({REFERENCE_MAPS}/occupancy: reference material, not shipped)"
+        )
     img = widths_from_image(cum, *found)
-    assert all(table[e] == pytest.approx(w, abs=1e-4) or (w == table[e] == math.inf)
-               for e, w in img.items())
+    assert all(
+        table[e] == pytest.approx(w, abs=1e-4) or (w == table[e] == math.inf)
+        for e, w in img.items()
+    )
 
 
 def _lane_sim(lengths, narrow, **kw):
     g = line_graph(lengths)
     g.meta["passage_widths"] = {e: 0.8 for e in narrow}
-    opts = dict(fidelity="ros", n_robots=2, start_jitter=0.0, interference_mode="none",
-                goal_tolerance=0.0, action_mode="any", duration=100.0, anomalies=(0,),
-                record_trajectories=True)
+    opts = dict(
+        fidelity="ros",
+        n_robots=2,
+        start_jitter=0.0,
+        interference_mode="none",
+        goal_tolerance=0.0,
+        action_mode="any",
+        duration=100.0,
+        anomalies=(0,),
+        record_trajectories=True,
+    )
     opts.update(kw)
     env = patrol_env.make(g, **opts)
     sim = env.unwrapped.sim
@@ -177,8 +190,7 @@ def test_recovery_abort_backup_resend_then_abandon():
     # rest for the last 10.66 m); each restart is blocked again at once, so those 12.66 s lie
     # within the next block and count once: the seconds lost are [22, abandon]
     assert sim.metrics()["meeting_time"] == pytest.approx(t_b + 4 * 26.11 - 22.0)
-    sim2 = _lane_sim([10.0, 10.0, 10.0], [], start_vertices=(1, 0), duration=300.0,
-                     recovery=False)
+    sim2 = _lane_sim([10.0, 10.0, 10.0], [], start_vertices=(1, 0), duration=300.0, recovery=False)
     sim2.send(0, 1000)
     sim2.decide(0, 3)
     sim2.decide(1, 2)
@@ -191,8 +203,14 @@ def test_a_collision_stalls_both_robots(mode, hold):
     """Robot 1 is blocked at x = 9.34; robot 0 leaves vertex 1 (x = 10) at t = 20 toward x = 0
     (10 m in 12 s) and comes within 2 x 0.225 m of it at t = 20 + 0.21 * 12/10: with
     stall_probability 1 both stall for the stall time, then abandon their legs."""
-    sim = _lane_sim([10.0, 10.0, 10.0], [], start_vertices=(1, 0), stall_probability=1.0,
-                    stall_mode=mode, dead_robot_time=50.0)
+    sim = _lane_sim(
+        [10.0, 10.0, 10.0],
+        [],
+        start_vertices=(1, 0),
+        stall_probability=1.0,
+        stall_mode=mode,
+        dead_robot_time=50.0,
+    )
     sim.send(0, 100)
     sim.decide(0, 0)
     sim.decide(1, 2)
@@ -211,12 +229,26 @@ def test_the_stall_stream_leaves_every_other_draw_alone():
     g = line_graph([3.0, 4.0, 5.0, 3.0, 6.0])
     out = []
     for p in (0.0, 1e-300):
-        env = patrol_env.make(g, fidelity="ros", n_robots=3, noise=0.2, start_jitter=2.0,
-                              duration=600.0, stall_probability=p)
+        env = patrol_env.make(
+            g,
+            fidelity="ros",
+            n_robots=3,
+            noise=0.2,
+            start_jitter=2.0,
+            duration=600.0,
+            stall_probability=p,
+        )
         sim = random_walk(env, seed=3)
         s = sim.summary()
-        out.append((s["avg_idleness"], s["f_score"], s["interference"], sim.blocks,
-                    json.dumps(sim.beliefs.tolist())))
+        out.append(
+            (
+                s["avg_idleness"],
+                s["f_score"],
+                s["interference"],
+                sim.blocks,
+                json.dumps(sim.beliefs.tolist()),
+            )
+        )
     assert out[0] == out[1]
 
 
@@ -254,14 +286,24 @@ def test_pair_index_matches_full_search_in_narrow_passages(cancel):
     path = patrolling_sim_map("cumberland")
     out = []
     for index in (True, False):
-        env = patrol_env.make(str(path), fidelity="ros", n_robots=20, duration=900.0,
-                              stall_probability=0.3)
+        env = patrol_env.make(
+            str(path), fidelity="ros", n_robots=20, duration=900.0, stall_probability=0.3
+        )
         sim = env.unwrapped.sim
         sim.index_from = 2 if index else 10**9
         random_walk(env, 1, cancel)
         s = sim.summary()
-        out.append((s["avg_idleness"], s["meeting_time"], s["stalls"], s["narrow_yields"],
-                    s["recoveries"], sim.blocks, list(sim.exchange_log)))
+        out.append(
+            (
+                s["avg_idleness"],
+                s["meeting_time"],
+                s["stalls"],
+                s["narrow_yields"],
+                s["recoveries"],
+                sim.blocks,
+                list(sim.exchange_log),
+            )
+        )
     assert out[0] == out[1]
     assert out[0][3] > 0 and out[0][2] > 0
 
@@ -271,8 +313,9 @@ def test_narrow_passage_invariants(seed):
     """Random walks on cumberland under ros: time advances to the end (no deadlock without
     progress), every robot's plan is continuous, nobody yields and is blocked at once, and
     the time lost is within [0, n T]."""
-    env = patrol_env.make("cumberland", fidelity="ros", n_robots=8, duration=1800.0,
-                          stall_probability=0.1)
+    env = patrol_env.make(
+        "cumberland", fidelity="ros", n_robots=8, duration=1800.0, stall_probability=0.1
+    )
     sim = random_walk(env, seed)
     s = sim.summary()
     assert sim.done and s["time"] == 1800.0
@@ -308,10 +351,14 @@ def test_a_stall_after_a_restart_counts_each_second_once():
 
 @settings(max_examples=40, deadline=None, database=None)
 @example(lengths=[1.0, 1.5], narrow=[False] * 5, n=3, p=1.0, seed=1, cancel=True)
-@given(lengths=st.lists(st.floats(1.0, 12.0), min_size=2, max_size=5),
-       narrow=st.lists(st.booleans(), min_size=5, max_size=5),
-       n=st.integers(2, 4), p=st.sampled_from([0.0, 0.5, 1.0]), seed=st.integers(0, 99),
-       cancel=st.booleans())
+@given(
+    lengths=st.lists(st.floats(1.0, 12.0), min_size=2, max_size=5),
+    narrow=st.lists(st.booleans(), min_size=5, max_size=5),
+    n=st.integers(2, 4),
+    p=st.sampled_from([0.0, 0.5, 1.0]),
+    seed=st.integers(0, 99),
+    cancel=st.booleans(),
+)
 def test_lane_episodes_always_finish(lengths, narrow, n, p, seed, cancel):
     """Any line of single-lane and wide edges, any team, stalls or not, cancels or not: the
     episode reaches its end, the time lost is within [0, n T] and each plan is continuous."""
@@ -319,8 +366,9 @@ def test_lane_episodes_always_finish(lengths, narrow, n, p, seed, cancel):
         n = len(lengths) + 1
     g = line_graph(lengths)
     g.meta["passage_widths"] = {(k, k + 1): 0.8 for k in range(len(lengths)) if narrow[k]}
-    env = patrol_env.make(g, fidelity="ros", n_robots=n, duration=400.0, stall_probability=p,
-                          anomalies=(0,))
+    env = patrol_env.make(
+        g, fidelity="ros", n_robots=n, duration=400.0, stall_probability=p, anomalies=(0,)
+    )
     sim = random_walk(env, seed, cancel)
     s = sim.summary()
     assert sim.done and s["time"] == 400.0

@@ -22,8 +22,9 @@ from baselines.conscientious import (
 from tests.helpers import patrolling_sim_map
 
 CUMBERLAND = patrolling_sim_map("cumberland")
-FAMILY = sorted(k for k, v in baselines.ALGORITHMS.items()
-                if v.startswith("baselines.conscientious:"))
+FAMILY = sorted(
+    k for k, v in baselines.ALGORITHMS.items() if v.startswith("baselines.conscientious:")
+)
 PI = math.pi
 
 
@@ -49,8 +50,9 @@ def decisions(env, policy, seed: int = 0) -> list[tuple[float, int, int, int]]:
         acts = policy.act(obs, infos)
         for a, info in infos.items():
             if info["decision"]:
-                out.append((env.unwrapped.view.time, int(a.rsplit("_", 1)[1]), info["vertex"],
-                            acts[a]))
+                out.append(
+                    (env.unwrapped.view.time, int(a.rsplit("_", 1)[1]), info["vertex"], acts[a])
+                )
         obs, _, _, _, infos = env.step(acts)
     return out
 
@@ -62,9 +64,16 @@ def star(lengths: list[float], duration: float = 5.0, **kw):
         a = k * PI / 2
         pos[k + 1] = (L * math.cos(a), L * math.sin(a))
     G = graph(pos, [(0, k + 1) for k in range(len(lengths))])
-    return patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                           n_robots=1, start_vertices=[0], interference_mode="none",
-                           duration=duration, **kw)
+    return patrol_env.make(
+        G,
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=[0],
+        interference_mode="none",
+        duration=duration,
+        **kw,
+    )
 
 
 # ---- registry and parameters ----------------------------------------------------------------
@@ -81,8 +90,9 @@ def test_registry_maps_to_the_three_classes():
     assert baselines.policy_class("HPCC") is HeuristicPathfinderCC
 
 
-@pytest.mark.parametrize("bad", [{"tie_break": "first"}, {"start_last_visit": -1.0},
-                                 {"tie_rtol": math.nan}])
+@pytest.mark.parametrize(
+    "bad", [{"tie_break": "first"}, {"start_last_visit": -1.0}, {"tie_rtol": math.nan}]
+)
 def test_bad_parameter_values_raise(bad):
     """An out-of-range parameter value raises ValueError naming it."""
     with pytest.raises(ValueError, match=next(iter(bad))):
@@ -97,11 +107,19 @@ def test_cr_goes_to_neighbour_stalest_by_its_own_visits():
     reaches 1 at 22.2 s; robot 0 reaches 3 at 12.2 s and 2 at 24.4 s.  Then robot 0's own
     idleness is I(1) = 24.4 > I(3) = 12.2, while the shared idleness is 2.2 at 1 and 12.2 at 3.
     """
-    G = graph({0: (-20.0, 0.0), 1: (0.0, 0.0), 2: (10.0, 0.0), 3: (20.0, 0.0), 4: (30.0, 0.0)},
-              [(0, 1), (1, 2), (2, 3), (3, 4)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=2, start_vertices=[4, 0], interference_mode="none",
-                          duration=30.0)
+    G = graph(
+        {0: (-20.0, 0.0), 1: (0.0, 0.0), 2: (10.0, 0.0), 3: (20.0, 0.0), 4: (30.0, 0.0)},
+        [(0, 1), (1, 2), (2, 3), (3, 4)],
+    )
+    env = patrol_env.make(
+        G,
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=2,
+        start_vertices=[4, 0],
+        interference_mode="none",
+        duration=30.0,
+    )
     policy = baselines.make("CR")
     obs, infos = env.reset(seed=0)
     policy.reset(env, seed=0)
@@ -128,19 +146,28 @@ def test_cr_ties_are_random_but_reproducible():
 def test_cr_lowest_tie_break_takes_the_lowest_id():
     """With tie_break='lowest' the t = 0 tie goes to the lowest-id leaf for every seed."""
     env = star([5.0, 5.0, 5.0, 5.0])
-    assert {decisions(env, baselines.make("CR", tie_break="lowest"), seed=s)[0][3]
-            for s in range(5)} == {1}
+    assert {
+        decisions(env, baselines.make("CR", tie_break="lowest"), seed=s)[0][3] for s in range(5)
+    } == {1}
 
 
 def test_cr_prefers_unvisited_neighbour_over_its_start_vertex():
     """The start vertex's own last visit of 0.1 s makes CR at vertex 1 always go on to 2."""
     G = graph({0: (0.0, 0.0), 1: (5.0, 0.0), 2: (10.0, 0.0)}, [(0, 1), (1, 2)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference_mode="none", duration=8.0)
+    env = patrol_env.make(
+        G,
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=[0],
+        interference_mode="none",
+        duration=8.0,
+    )
     goals = {decisions(env, baselines.make("CR"), seed=s)[1][3] for s in range(8)}
     assert goals == {2}
-    no_offset = {decisions(env, baselines.make("CR", start_last_visit=0.0), seed=s)[1][3]
-                 for s in range(8)}
+    no_offset = {
+        decisions(env, baselines.make("CR", start_last_visit=0.0), seed=s)[1][3] for s in range(8)
+    }
     assert no_offset == {0, 2}
 
 
@@ -179,8 +206,10 @@ def test_hcr_trades_distance_against_idleness():
 # ---- HPCC -----------------------------------------------------------------------------------
 def hpcc_graph() -> nx.Graph:
     """S=0 -(4)- F=1 -(2)- X=2 on a line; F -(2.5)- G=3 -(1)- U=4 -(5, curved)- X."""
-    return graph({0: (-4.0, 0.0), 1: (0.0, 0.0), 2: (2.0, 0.0), 3: (0.0, 2.5), 4: (1.0, 2.5)},
-                 [(0, 1), (1, 2), (1, 3), (3, 4), (2, 4, 5.0)])
+    return graph(
+        {0: (-4.0, 0.0), 1: (0.0, 0.0), 2: (2.0, 0.0), 3: (0.0, 2.5), 4: (1.0, 2.5)},
+        [(0, 1), (1, 2), (1, 3), (3, 4), (2, 4, 5.0)],
+    )
 
 
 def test_hpcc_goal_and_path_match_the_hand_computation():
@@ -192,9 +221,15 @@ def test_hpcc_goal_and_path_match_the_hand_computation():
     (10.4-4.2)/10.4 + 0.25 + 0 + 0.375 = 1.221, via U 0 + 1 + 0 + 0 = 1.0 -> X, U, G although
     X, F, G is the cost-shortest path (4.5 m against 6 m).
     """
-    env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference_mode="none",
-                          duration=30.0)
+    env = patrol_env.make(
+        hpcc_graph(),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=[0],
+        interference_mode="none",
+        duration=30.0,
+    )
     policy = baselines.make("HPCC")
     obs, infos = env.reset(seed=0)
     policy.reset(env, seed=0)
@@ -218,9 +253,15 @@ def test_hpcc_goal_and_path_match_the_hand_computation():
 
 def test_hpcc_stops_and_visits_every_vertex_of_its_path():
     """After planning X, U, G the robot stops at U (a visit, no re-plan) and then at G."""
-    env = patrol_env.make(hpcc_graph(), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference_mode="none",
-                          duration=30.0)
+    env = patrol_env.make(
+        hpcc_graph(),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=[0],
+        interference_mode="none",
+        duration=30.0,
+    )
     policy = baselines.make("HPCC")
     log = decisions(env, policy, seed=0)
     assert [d[2:] for d in log[:4]] == [(0, 1), (1, 2), (2, 4), (4, 3)]
@@ -264,8 +305,9 @@ class RecordingHPCC(HeuristicPathfinderCC):
 
 def test_hpcc_visit_sequence_is_the_concatenation_of_its_plans():
     """On the office map every robot's visits are exactly its planned paths, one after another."""
-    env = patrol_env.make("office", start_jitter=0.0, decision_delay=0.2,
-                          n_robots=4, duration=400.0)
+    env = patrol_env.make(
+        "office", start_jitter=0.0, decision_delay=0.2, n_robots=4, duration=400.0
+    )
     policy = RecordingHPCC()
     patrol_env.rollout(env, policy, seed=3)
     view = env.unwrapped.view
@@ -289,10 +331,17 @@ def test_hpcc_distance_of_a_neighbour_is_its_edge_cost():
     Triangle 0 -(10, curved)- 1, 0 -(3)- 2 -(3)- 1: from 0, D = (0, 10, 3), Dmax = 10, so with
     I = 0 the scores are (0, 0, 0.7) (a shortest-path D = (0, 6, 3) would give (0, 0, 0.5)).
     """
-    G = graph({0: (0.0, 0.0), 1: (4.0, 0.0), 2: (2.0, 2.0)}, [(0, 1, 10.0), (0, 2, 3.0),
-                                                              (1, 2, 3.0)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference_mode="none")
+    G = graph(
+        {0: (0.0, 0.0), 1: (4.0, 0.0), 2: (2.0, 2.0)}, [(0, 1, 10.0), (0, 2, 3.0), (1, 2, 3.0)]
+    )
+    env = patrol_env.make(
+        G,
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=[0],
+        interference_mode="none",
+    )
     env.reset(seed=0)
     policy = baselines.make("HPCC")
     policy.reset(env, seed=0)
@@ -302,10 +351,18 @@ def test_hpcc_distance_of_a_neighbour_is_its_edge_cost():
 
 def test_hpcc_dijkstra_ties_go_to_the_lowest_index_first():
     """On a diamond with equal arc weights the path goes through 1 (expanded before 2)."""
-    G = graph({0: (0.0, 0.0), 1: (1.0, 1.0), 2: (1.0, -1.0), 3: (2.0, 0.0)},
-              [(0, 1), (0, 2), (1, 3), (2, 3)])
-    env = patrol_env.make(G, start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=[0], interference_mode="none")
+    G = graph(
+        {0: (0.0, 0.0), 1: (1.0, 1.0), 2: (1.0, -1.0), 3: (2.0, 0.0)},
+        [(0, 1), (0, 2), (1, 3), (2, 3)],
+    )
+    env = patrol_env.make(
+        G,
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=[0],
+        interference_mode="none",
+    )
     env.reset(seed=0)
     policy = baselines.make("HPCC")
     policy.reset(env, seed=0)
@@ -317,8 +374,9 @@ def test_hpcc_dijkstra_ties_go_to_the_lowest_index_first():
 @pytest.mark.parametrize("name", FAMILY)
 def test_same_seed_gives_identical_summaries(name):
     """Two episodes with the same seed give identical summaries (wall time aside)."""
-    env = patrol_env.make("office", start_jitter=0.0, decision_delay=0.2,
-                          n_robots=4, duration=600.0, noise=0.1)
+    env = patrol_env.make(
+        "office", start_jitter=0.0, decision_delay=0.2, n_robots=4, duration=600.0, noise=0.1
+    )
     a = patrol_env.rollout(env, baselines.make(name), seed=7)
     b = patrol_env.rollout(env, baselines.make(name), seed=7)
     a.pop("wall_time")

@@ -13,8 +13,14 @@ from tests.helpers import line_graph, run
 
 def test_timing_turns_and_idleness_convention():
     """0->1->0->1 on a 10 m edge: arrivals 12.2, 24.4+pi, 36.6+2pi; the start is the first visit."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,), interference_mode="none")
+    env = patrol_env.make(
+        line_graph([10.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=(0,),
+        interference_mode="none",
+    )
     run(env, {"robot_0": [1, 0, 1]})
     times = [t for t, _, _ in env.unwrapped.view.visit_log]
     want = [0.0, 12.2, 24.4 + math.pi, 36.6 + 2 * math.pi]
@@ -29,8 +35,14 @@ def test_timing_turns_and_idleness_convention():
 
 def test_decision_delay_and_short_leg_profile():
     """A 1 m leg takes 2 sqrt(1/0.5) s and departs after decision_delay."""
-    env = patrol_env.make(line_graph([1.0]), start_jitter=0.0, decision_delay=2.2,
-                          n_robots=1, start_vertices=(0,), interference_mode="none")
+    env = patrol_env.make(
+        line_graph([1.0]),
+        start_jitter=0.0,
+        decision_delay=2.2,
+        n_robots=1,
+        start_vertices=(0,),
+        interference_mode="none",
+    )
     run(env, {"robot_0": [1]})
     t = env.unwrapped.view.visit_log[-1][0]
     assert t == pytest.approx(2.2 + 2 * math.sqrt(2.0))
@@ -38,9 +50,16 @@ def test_decision_delay_and_short_leg_profile():
 
 def head_on(**kw):
     g = line_graph([100.0])
-    opts = dict(n_robots=2, start_vertices=(0, 1), speed=10.0, accel=1000.0, decision_delay=0.0,
-                start_jitter=0.0,
-                duration=20.0, anomalies=(0,))
+    opts = dict(
+        n_robots=2,
+        start_vertices=(0, 1),
+        speed=10.0,
+        accel=1000.0,
+        decision_delay=0.0,
+        start_jitter=0.0,
+        duration=20.0,
+        anomalies=(0,),
+    )
     opts.update(kw)
     return patrol_env.make(g, **opts)
 
@@ -74,9 +93,15 @@ def test_interference_pauses_the_higher_id_robot_once():
 
 def test_pair_timeout_repeats_exchanges_while_in_range():
     """Two robots dwelling 3 m apart exchange at t = 0, 30, 60 and 90 (timeout 30 s)."""
-    env = patrol_env.make(line_graph([3.0, 100.0]), start_jitter=0.0, decision_delay=200.2,
-                          n_robots=2, start_vertices=(0, 1), duration=95.0,
-                          interference_mode="none")
+    env = patrol_env.make(
+        line_graph([3.0, 100.0]),
+        start_jitter=0.0,
+        decision_delay=200.2,
+        n_robots=2,
+        start_vertices=(0, 1),
+        duration=95.0,
+        interference_mode="none",
+    )
     run(env, {"robot_0": [1], "robot_1": [2]})
     assert [t for t, _, _ in env.unwrapped.sim.exchange_log] == pytest.approx([0, 30, 60, 90])
     assert env.unwrapped.summary()["algebraic_connectivity"] == pytest.approx(8.0)
@@ -84,9 +109,16 @@ def test_pair_timeout_repeats_exchanges_while_in_range():
 
 def test_consensus_time_at_the_exchange():
     """Each robot measures its start vertex; they agree on S* at the exchange at t = 3.2."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=2, start_vertices=(0, 1), anomalies=(1,),
-                          interference_mode="none", duration=10.0)
+    env = patrol_env.make(
+        line_graph([10.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=2,
+        start_vertices=(0, 1),
+        anomalies=(1,),
+        interference_mode="none",
+        duration=10.0,
+    )
     run(env, {"robot_0": [1], "robot_1": [0]})
     s = env.unwrapped.summary()
     assert env.unwrapped.sim.exchange_log[0][0] == pytest.approx(3.2)
@@ -98,8 +130,14 @@ def test_consensus_time_at_the_exchange():
 
 def test_start_vertex_measured_at_t0():
     """The start vertex is measured at t = 0: belief 1 at the anomaly with no noise."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(1,), anomalies=(1,))
+    env = patrol_env.make(
+        line_graph([10.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=(1,),
+        anomalies=(1,),
+    )
     env.reset(seed=0)
     assert env.unwrapped.sim.beliefs[0].tolist() == [0, 1]
     assert env.unwrapped.summary()["system_error"] == pytest.approx(0.25)
@@ -108,9 +146,15 @@ def test_start_vertex_measured_at_t0():
 @pytest.mark.parametrize("on_pass", [False, True])
 def test_visit_on_pass(on_pass):
     """Passing vertex 1 on the way 0 -> 2 registers a visit only with visit_on_pass."""
-    env = patrol_env.make(line_graph([5.0, 5.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,),
-                          action_mode="any", visit_on_pass=on_pass)
+    env = patrol_env.make(
+        line_graph([5.0, 5.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=(0,),
+        action_mode="any",
+        visit_on_pass=on_pass,
+    )
     run(env, {"robot_0": [2]})
     view = env.unwrapped.view
     assert view.visit_count[1] == (1 if on_pass else 0)
@@ -121,9 +165,16 @@ def test_visit_on_pass(on_pass):
 
 def test_anomaly_appear_time():
     """Before the anomaly appears S* = 0: a reading of the vertex then gives belief 0."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(1,), anomalies=(1,),
-                          anomaly_appear_time=5.0, duration=40.0)
+    env = patrol_env.make(
+        line_graph([10.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=(1,),
+        anomalies=(1,),
+        anomaly_appear_time=5.0,
+        duration=40.0,
+    )
     run(env, {"robot_0": [0, 1]})
     sim = env.unwrapped.sim
     assert sim.truth.tolist() == [0, 1]
@@ -133,8 +184,9 @@ def test_anomaly_appear_time():
 
 def test_decide_rejects_robot_not_at_decision_point():
     """The core refuses a decision for a travelling robot and a goal equal to the vertex."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,))
+    env = patrol_env.make(
+        line_graph([10.0]), start_jitter=0.0, decision_delay=0.2, n_robots=1, start_vertices=(0,)
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     with pytest.raises(SimError, match="not another vertex"):
@@ -146,9 +198,15 @@ def test_decide_rejects_robot_not_at_decision_point():
 
 def test_distance_travelled():
     """Distance is the path length of completed legs plus the covered part of the current one."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,), duration=18.4,
-                          interference_mode="none")
+    env = patrol_env.make(
+        line_graph([10.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=(0,),
+        duration=18.4,
+        interference_mode="none",
+    )
     run(env, {"robot_0": [1, 0]})
     # leg 2 departs at 12.4 + pi ~ 15.54 s; at 18.4 s it has covered (18.4 - 15.54)/12 of 10 m
     covered = (18.4 - (12.4 + math.pi)) / 12.0 * 10.0
@@ -165,9 +223,16 @@ def test_simultaneous_exchanges_in_id_order():
     for v, xy in enumerate([(0, 0), (2, 0), (1, 1.5), (50, 0)]):
         G.add_node(v, pos=xy)
     G.add_edges_from([(0, 3), (1, 3), (2, 3)])
-    env = patrol_env.make(from_networkx(G), start_jitter=0.0, decision_delay=5.2,
-                          n_robots=3, start_vertices=(0, 1, 2),
-                          anomalies=(2,), duration=4.0, interference_mode="none")
+    env = patrol_env.make(
+        from_networkx(G),
+        start_jitter=0.0,
+        decision_delay=5.2,
+        n_robots=3,
+        start_vertices=(0, 1, 2),
+        anomalies=(2,),
+        duration=4.0,
+        interference_mode="none",
+    )
     run(env, {"robot_0": [3], "robot_1": [3], "robot_2": [3]})
     sim = env.unwrapped.sim
     assert [(i, j) for _, i, j in sim.exchange_log] == [(0, 1), (0, 2), (1, 2)]
@@ -177,10 +242,18 @@ def test_simultaneous_exchanges_in_id_order():
 
 def test_intermittent_anomaly_switches_truth():
     """An anomaly on for 10 s, off for 5 s: S* switches at 10, 15, 25, 30 and is on at 40."""
-    env = patrol_env.make(line_graph([10.0]), start_jitter=0.0, decision_delay=0.2,
-                          n_robots=1, start_vertices=(0,), anomalies=(1,),
-                          anomaly_on_time=10.0, anomaly_off_time=5.0, duration=40.0,
-                          record_series=True)
+    env = patrol_env.make(
+        line_graph([10.0]),
+        start_jitter=0.0,
+        decision_delay=0.2,
+        n_robots=1,
+        start_vertices=(0,),
+        anomalies=(1,),
+        anomaly_on_time=10.0,
+        anomaly_off_time=5.0,
+        duration=40.0,
+        record_series=True,
+    )
     run(env, {"robot_0": [1, 0, 1, 0]})
     sim = env.unwrapped.sim
     switch_times = [t for t, _, _ in sim.tracker.series if t in (10.0, 15.0, 25.0, 30.0)]
@@ -192,8 +265,15 @@ def test_intermittent_anomaly_switches_truth():
 
 def _cancel_setup(**kw):
     """Line 0 -10- 1 -100- 2; robot 0 at 0 -> 1 (arrives 12), robot 1 at 2 -> 0 (110 m, 112 s)."""
-    env = patrol_env.make(line_graph([10.0, 100.0]), start_jitter=0.0, decision_delay=0.0,
-                          n_robots=2, start_vertices=(0, 2), interference_mode="none", **kw)
+    env = patrol_env.make(
+        line_graph([10.0, 100.0]),
+        start_jitter=0.0,
+        decision_delay=0.0,
+        n_robots=2,
+        start_vertices=(0, 2),
+        interference_mode="none",
+        **kw,
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     sim.decide(0, 1)
@@ -231,8 +311,14 @@ def test_cancel_brakes_to_rest_and_decides_from_the_rest_point():
 def test_cancel_in_the_departure_wait_decides_again_at_once():
     """Robot 1 waits 20 s before departing; cancelled at t = 12 it decides again at once from
     vertex 2, having moved nowhere."""
-    env = patrol_env.make(line_graph([10.0, 100.0]), start_jitter=0.0, decision_delay=0.0,
-                          n_robots=2, start_vertices=(0, 2), interference_mode="none")
+    env = patrol_env.make(
+        line_graph([10.0, 100.0]),
+        start_jitter=0.0,
+        decision_delay=0.0,
+        n_robots=2,
+        start_vertices=(0, 2),
+        interference_mode="none",
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     sim.decide(0, 1)

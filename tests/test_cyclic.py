@@ -24,13 +24,16 @@ from tests.helpers import GRAPH_FILES, MAPS_DIR
 
 CUMBERLAND = MAPS_DIR / "cumberland.graph"
 CUMBERLAND_STARTS = [30, 0, 12, 22, 33, 4, 26, 6]
-REFERENCE_ROUTE = [int(v) for v in (
-    "0 2 1 2 4 3 4 6 7 5 7 8 7 6 13 11 13 15 14 15 17 18 22 18 21 18 17 27 34 38 34 33 36 33 32 "
-    "33 34 27 28 33 28 24 20 24 32 31 32 37 35 37 39 37 32 24 21 20 19 16 9 16 10 16 12 16 19 23 "
-    "26 23 29 30 29 26 25 26 29 30 29 23 26 23 19 16 12 16 10 16 9 16 19 20 21 24 32 37 39 37 35 "
-    "37 32 31 32 24 20 24 28 33 28 27 34 33 32 33 36 33 34 38 34 27 17 18 21 18 22 18 17 15 14 15 "
-    "13 11 13 6 7 8 7 5 7 6 4 3 4 2 1 2 0"
-).split()]
+REFERENCE_ROUTE = [
+    int(v)
+    for v in (
+        "0 2 1 2 4 3 4 6 7 5 7 8 7 6 13 11 13 15 14 15 17 18 22 18 21 18 17 27 34 38 34 33 36 33 32 "
+        "33 34 27 28 33 28 24 20 24 32 31 32 37 35 37 39 37 32 24 21 20 19 16 9 16 10 16 12 16 19 23 "
+        "26 23 29 30 29 26 25 26 29 30 29 23 26 23 19 16 12 16 10 16 9 16 19 20 21 24 32 37 39 37 35 "
+        "37 32 31 32 24 20 24 28 33 28 27 34 33 32 33 36 33 34 38 34 27 17 18 21 18 22 18 17 15 14 15 "
+        "13 11 13 6 7 8 7 5 7 6 4 3 4 2 1 2 0"
+    ).split()
+]
 
 
 def _graph(edges: list[tuple[int, int, float]], name: str = "hand"):
@@ -60,8 +63,9 @@ def _rot(seq: list[int], k: int) -> list[int]:
 
 
 def _episode(graph, starts, duration: float, seed: int = 0, **params):
-    env = patrol_env.make(graph, n_robots=len(starts), start_vertices=list(starts),
-                          duration=duration)
+    env = patrol_env.make(
+        graph, n_robots=len(starts), start_vertices=list(starts), duration=duration
+    )
     pol = CyclicGenericGraph(**params)
     summary = patrol_env.rollout(env, pol, seed=seed)
     return env, pol, summary
@@ -97,8 +101,9 @@ def test_hamilton_sources_robots_falls_back_to_the_longest_leaf_path():
 
 def test_square_with_pendants_uses_cycle_and_one_edge_detours():
     """Square 0-1-2-3 with leaves 4, 5, 6 on 0, 1, 2: main = the square, K = 1, 11 entries."""
-    g = _graph([(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0), (3, 0, 1.0),
-                (0, 4, 1.0), (1, 5, 1.0), (2, 6, 1.0)])
+    g = _graph(
+        [(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0), (3, 0, 1.0), (0, 4, 1.0), (1, 5, 1.0), (2, 6, 1.0)]
+    )
     plan = plan_route(g, [0], np.random.default_rng(0))
     assert plan.kind == "cycle" and plan.k == 1
     assert sorted(plan.main[:-1]) == [0, 1, 2, 3]
@@ -197,9 +202,11 @@ def test_cumberland_route_versus_the_reference_route():
     build_s = time.perf_counter() - t0
     validate_route(g, plan.route)
     ref_m, our_m = route_cost(g, REFERENCE_ROUTE), route_cost(g, plan.route)
-    print(f"\ncumberland CGG route: ours {len(plan.route)} entries {our_m:.1f} m (K={plan.k}, "
-          f"built in {build_s * 1e3:.1f} ms); reference {len(REFERENCE_ROUTE)} entries "
-          f"{ref_m:.1f} m")
+    print(
+        f"\ncumberland CGG route: ours {len(plan.route)} entries {our_m:.1f} m (K={plan.k}, "
+        f"built in {build_s * 1e3:.1f} ms); reference {len(REFERENCE_ROUTE)} entries "
+        f"{ref_m:.1f} m"
+    )
     assert plan.kind == "path"  # no cycle of >= 20 vertices on cumberland
     assert REFERENCE_ROUTE == REFERENCE_ROUTE[::-1] and plan.route == plan.route[::-1]
     assert g.degree[plan.main[0]] == 1 and g.degree[plan.main[-1]] == 1

@@ -17,15 +17,21 @@ IGNORE = ["wall_time", "cpu_time", "started", "finished", "worker", "summary"]
 @pytest.fixture(scope="module")
 def cluster():
     """Two single-threaded worker processes on 127.0.0.1, no dashboard."""
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host="127.0.0.1", dashboard_address=None) as c:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    ) as c:
         yield c
 
 
 def spec() -> StudySpec:
     algs = ("RAND", *available_algorithms(("CR", "DTAG")))
-    return StudySpec(name="d", algorithms=algs, seeds=(0, 1), grid={"noise": (0.0, 0.2)},
-                     config={"duration": 300.0, "n_robots": 4})
+    return StudySpec(
+        name="d",
+        algorithms=algs,
+        seeds=(0, 1),
+        grid={"noise": (0.0, 0.2)},
+        config={"duration": 300.0, "n_robots": 4},
+    )
 
 
 def metrics(db):
@@ -37,8 +43,13 @@ def test_dask_results_equal_local_results(cluster, tmp_path):
     """Every stored column except timing and worker is identical for Dask and local runs."""
     s = spec()
     local = run_study(s, tmp_path / "local.sqlite", workers=1, quiet=True)
-    remote = run_study(s, tmp_path / "dask.sqlite", executor="dask",
-                       scheduler=cluster.scheduler_address, quiet=True)
+    remote = run_study(
+        s,
+        tmp_path / "dask.sqlite",
+        executor="dask",
+        scheduler=cluster.scheduler_address,
+        quiet=True,
+    )
     assert local.done == remote.done == s.n_jobs
     a, b = metrics(tmp_path / "local.sqlite"), metrics(tmp_path / "dask.sqlite")
     assert a.equals(b)
@@ -58,6 +69,5 @@ def test_dask_executor_resumes_like_the_local_one(cluster, tmp_path):
     """A Dask re-run of a finished study submits nothing."""
     db = tmp_path / "dask.sqlite"
     run_study(spec(), db, workers=1, quiet=True)
-    again = run_study(spec(), db, executor="dask", scheduler=cluster.scheduler_address,
-                      quiet=True)
+    again = run_study(spec(), db, executor="dask", scheduler=cluster.scheduler_address, quiet=True)
     assert again.ran == 0 and again.skipped == spec().n_jobs

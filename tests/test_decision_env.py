@@ -31,8 +31,18 @@ def run_view(env: PatrolDecisionEnv, seed: int = 0, action_seed: int = 1):
         a = int(rng.choice(np.flatnonzero(mask)))
         robot, t = info["robot"], info["time"]
         obs2, r, term, trunc, info = env.step(a)
-        rec.append({"robot": robot, "time": t, "action": a, "reward": r, "obs": obs,
-                    "mask": mask, "term": term, "trunc": trunc})
+        rec.append(
+            {
+                "robot": robot,
+                "time": t,
+                "action": a,
+                "reward": r,
+                "obs": obs,
+                "mask": mask,
+                "term": term,
+                "trunc": trunc,
+            }
+        )
         obs = obs2
         if term or trunc:
             return rec, info
@@ -68,8 +78,9 @@ def replay(graph, opts, seed, rec, gamma=1.0, attribution="robot", rate=0.0):
         for i in deciding:
             d = rec[k]
             assert d["robot"] == i and d["time"] == t_dec
-            seen.append((obs[f"robot_{i}"]["observation"].copy(),
-                         obs[f"robot_{i}"]["action_mask"].copy()))
+            seen.append(
+                (obs[f"robot_{i}"]["observation"].copy(), obs[f"robot_{i}"]["action_mask"].copy())
+            )
             expected.append(acc[i] if attribution == "robot" else 0.0)
             acc[i], tau[i] = 0.0, t_dec
             actions[f"robot_{i}"] = d["action"]
@@ -156,7 +167,7 @@ def test_episode_rewards_sum_to_every_robots_team_return(attribution):
     total = sum(d["reward"] for d in rec)
     assert total == pytest.approx(team_total, rel=1e-12)
     # the env's documented identity: the team return is -duration * time_avg_idleness / scale^2
-    assert total == pytest.approx(-3 * 300.0 * s["time_avg_idleness"] / 100.0 ** 2, rel=1e-9)
+    assert total == pytest.approx(-3 * 300.0 * s["time_avg_idleness"] / 100.0**2, rel=1e-9)
 
 
 def test_average_reward_subtracts_the_previous_episodes_reward_rate():
@@ -165,7 +176,8 @@ def test_average_reward_subtracts_the_previous_episodes_reward_rate():
     first, _ = run_view(env)
     _, _, team_total, _ = replay(star(), OPTS, 0, first)
     assert [d["reward"] for d in first] == pytest.approx(
-        replay(star(), OPTS, 0, first)[0], rel=1e-12, abs=1e-12)  # rho = 0 in episode 1
+        replay(star(), OPTS, 0, first)[0], rel=1e-12, abs=1e-12
+    )  # rho = 0 in episode 1
     rho = team_total / (3 * 300.0)
     assert env.reward_rate == pytest.approx(rho, rel=1e-12)
     second, _ = run_view(env)
@@ -194,7 +206,7 @@ def test_masks_and_observations_pass_through():
     for d, (o, mask) in zip(rec, seen):
         assert d["mask"].dtype == bool
         assert np.array_equal(d["mask"], mask.astype(bool))
-        v = int(np.argmax(o[:graph.n_vertices]))
+        v = int(np.argmax(o[: graph.n_vertices]))
         assert np.flatnonzero(d["mask"]).tolist() == list(graph.neighbors[v])
     first = [k for k, d in enumerate(rec) if k == 0 or d["time"] != rec[k - 1]["time"]]
     for k in first:
@@ -210,8 +222,9 @@ def test_intentions_include_goals_chosen_earlier_at_the_same_instant():
     obs, *_ = env.step(3)  # robot 0: centre -> leaf 3
     assert obs[4 * m + 3] == par_obs[4 * m + 3] + 1
     assert obs[4 * m + 0] == par_obs[4 * m + 0] - 1
-    assert np.array_equal(np.delete(obs, [4 * m, 4 * m + 3]),
-                          np.delete(par_obs, [4 * m, 4 * m + 3]))
+    assert np.array_equal(
+        np.delete(obs, [4 * m, 4 * m + 3]), np.delete(par_obs, [4 * m, 4 * m + 3])
+    )
 
 
 def test_robot_id_option_appends_a_one_hot():
@@ -268,8 +281,13 @@ def test_squared_idleness_term_integrates_the_squared_idleness_of_the_visit_log(
     from agents.decision_env import squared_idleness_integral
 
     w = 2.0
-    env = PatrolDecisionEnv(star(), reward="none", experimental=ExperimentalReward(sq_weight=w),
-                            record_series=True, **OPTS)
+    env = PatrolDecisionEnv(
+        star(),
+        reward="none",
+        experimental=ExperimentalReward(sq_weight=w),
+        record_series=True,
+        **OPTS,
+    )
     rec, _ = run_view(env)
     visits = np.asarray(env.par.record()["visits"], dtype=float).reshape(-1, 3)
     integral = 0.0
@@ -277,10 +295,10 @@ def test_squared_idleness_term_integrates_the_squared_idleness_of_the_visit_log(
         times = np.concatenate([[0.0], np.sort(visits[visits[:, 2] == v, 0]), [300.0]])
         integral += float((np.diff(times) ** 3).sum()) / 3.0
     total = sum(d["reward"] for d in rec)
-    assert total == pytest.approx(-w * 3 * integral / (env.m * 100.0 ** 3), rel=1e-9)
+    assert total == pytest.approx(-w * 3 * integral / (env.m * 100.0**3), rel=1e-9)
     # one step by hand: last visits 0 and 0 at t0 = 10; vertex 1 visited at 15; t1 = 20
     got = squared_idleness_integral(np.zeros(2), np.array([0.0, 15.0]), 10.0, 20.0)
-    assert got == pytest.approx((20 ** 3 - 10 ** 3) / 3 + (15 ** 3 - 10 ** 3) / 3 + 5 ** 3 / 3)
+    assert got == pytest.approx((20**3 - 10**3) / 3 + (15**3 - 10**3) / 3 + 5**3 / 3)
     with pytest.raises(ValueError, match="sq_weight"):
         PatrolDecisionEnv(star(), experimental={"sq_weight": -1.0})
     with pytest.raises(TypeError, match=r"experimental=ExperimentalReward\(sq_weight"):
@@ -293,26 +311,35 @@ def test_visit_bonus_term_pays_b_over_m_scale_squared_per_registered_visit():
     0.005 per visit), reward "none", 35 s: it decides at 0, then at each arrival (a visit;
     about 12.6 s per leg with the graph fidelity's acceleration), so the served rewards are
     0 (first decision), then c per decision (the visit that ended the previous leg)."""
-    env = PatrolDecisionEnv(line_graph([10.0]), reward="none",
-                            experimental=ExperimentalReward(visit_bonus=100.0),
-                            n_robots=1, duration=35.0, start_vertices=[0])
+    env = PatrolDecisionEnv(
+        line_graph([10.0]),
+        reward="none",
+        experimental=ExperimentalReward(visit_bonus=100.0),
+        n_robots=1,
+        duration=35.0,
+        start_vertices=[0],
+    )
     rewards, times = shuttle(env)  # the other end of the edge each time
-    c = 100.0 / (2 * 100.0 ** 2)
+    c = 100.0 / (2 * 100.0**2)
     assert len(times) == 3 and times[0] == 0.0 and 10.0 < times[1] < times[2] < 35.0
     assert env.par.sim.n_visits == 1 + 2  # the start vertex at t = 0, then two arrivals
     assert rewards == pytest.approx([0.0, c, c], abs=1e-12)
     # a random episode with three robots on the star: the rewards sum to n * c * (visits
     # registered after t = 0), counted from the visit log
     b = 250.0
-    env = PatrolDecisionEnv(star(), reward="none",
-                            experimental=ExperimentalReward(visit_bonus=b), record_series=True,
-                            **OPTS)
+    env = PatrolDecisionEnv(
+        star(),
+        reward="none",
+        experimental=ExperimentalReward(visit_bonus=b),
+        record_series=True,
+        **OPTS,
+    )
     rec, _ = run_view(env)
     visits = np.asarray(env.par.record()["visits"], dtype=float).reshape(-1, 3)
     later = int((visits[:, 0] > 0).sum())
     assert later > 10
     total = sum(d["reward"] for d in rec)
-    assert total == pytest.approx(3 * later * b / (env.m * 100.0 ** 2), rel=1e-12)
+    assert total == pytest.approx(3 * later * b / (env.m * 100.0**2), rel=1e-12)
     with pytest.raises(ValueError, match="visit_bonus"):
         PatrolDecisionEnv(star(), experimental=ExperimentalReward(visit_bonus=-1.0))
 
@@ -328,13 +355,19 @@ def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
     t2 -> t4 / 2), 1 at t5 (mean t3 - t1 -> (t5 - t1) / 2), 0 at t6 (mean t4 / 2 -> t6 / 3).
     The reward served at the decision at t_k is the term of the visit at t_k."""
     w, T = 2.0, 95.0
-    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
-                            n_robots=1, duration=T, start_vertices=[0])
+    env = PatrolDecisionEnv(
+        line_graph([10.0]),
+        reward="none",
+        reward_interval_weight=w,
+        n_robots=1,
+        duration=T,
+        start_vertices=[0],
+    )
     rewards, times = shuttle(env)
     assert len(times) == 7 and times[0] == 0.0 and times[6] < T < times[6] + 15.0
     _, t1, t2, t3, t4, t5, t6 = times
     changes = [0.0, 0.0, t2, t3 - t1, t4 / 2 - t2, (t5 - t1) / 2 - (t3 - t1), t6 / 3 - t4 / 2]
-    c = w * T / (2 * 100.0 ** 2)
+    c = w * T / (2 * 100.0**2)
     assert rewards == pytest.approx([-c * d for d in changes], abs=1e-12)
     assert sum(rewards) == pytest.approx(-c * (t6 / 3 + (t5 - t1) / 2), abs=1e-12)
     # a random episode with three robots on the star, every vertex revisited: the rewards sum
@@ -344,8 +377,9 @@ def test_interval_term_pays_the_change_of_each_vertex_mean_revisit_interval():
     s = env.par.summary()
     assert s["vertices_not_revisited"] == 0
     total = sum(d["reward"] for d in rec)
-    assert total == pytest.approx(-3 * 0.5 * env.config.duration * s["avg_idleness"]
-                                  / 100.0 ** 2, rel=1e-9)
+    assert total == pytest.approx(
+        -3 * 0.5 * env.config.duration * s["avg_idleness"] / 100.0**2, rel=1e-9
+    )
     with pytest.raises(ValueError, match="reward_interval_weight"):
         PatrolDecisionEnv(star(), reward_interval_weight=float("nan"))
 
@@ -359,10 +393,15 @@ def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
     t5.  The decision at t_k is served the integral over [t_(k-1), t_k]; the last one also gets
     [t6, T]."""
     w, T = 2.0, 95.0
-    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
-                            experimental=ExperimentalReward(interval_form="continuous"),
-                            n_robots=1, duration=T,
-                            start_vertices=[0])
+    env = PatrolDecisionEnv(
+        line_graph([10.0]),
+        reward="none",
+        reward_interval_weight=w,
+        experimental=ExperimentalReward(interval_form="continuous"),
+        n_robots=1,
+        duration=T,
+        start_vertices=[0],
+    )
     rewards, times = shuttle(env)
     assert len(times) == 7
     _, t1, t2, t3, t4, t5, t6 = times
@@ -370,27 +409,35 @@ def test_continuous_interval_term_integrates_the_mean_interval_if_visited_now():
     def sq(a, b, at=0.0):  # integral of (t - at) over [a, b]
         return ((b - at) ** 2 - (a - at) ** 2) / 2
 
-    steps = [sq(0, t1) * 2,
-             sq(t1, t2) + sq(t1, t2, t1),
-             sq(t2, t3) / 2 + sq(t2, t3, t1),
-             sq(t3, t4) / 2 + sq(t3, t4, t1) / 2,
-             sq(t4, t5) / 3 + sq(t4, t5, t1) / 2,
-             sq(t5, t6) / 3 + sq(t5, t6, t1) / 3,
-             sq(t6, T) / 4 + sq(t6, T, t1) / 3]
-    c = w / (2 * 100.0 ** 2)
+    steps = [
+        sq(0, t1) * 2,
+        sq(t1, t2) + sq(t1, t2, t1),
+        sq(t2, t3) / 2 + sq(t2, t3, t1),
+        sq(t3, t4) / 2 + sq(t3, t4, t1) / 2,
+        sq(t4, t5) / 3 + sq(t4, t5, t1) / 2,
+        sq(t5, t6) / 3 + sq(t5, t6, t1) / 3,
+        sq(t6, T) / 4 + sq(t6, T, t1) / 3,
+    ]
+    c = w / (2 * 100.0**2)
     expected = [0.0, *steps[:5], steps[5] + steps[6]]
     assert rewards == pytest.approx([-c * d for d in expected], abs=1e-12)
     # a steady patrol: the sum is close to -n * w * T / s^2 times the average idleness
-    env = PatrolDecisionEnv(star(), reward="none", reward_interval_weight=0.5,
-                            experimental=ExperimentalReward(interval_form="continuous"), **OPTS)
+    env = PatrolDecisionEnv(
+        star(),
+        reward="none",
+        reward_interval_weight=0.5,
+        experimental=ExperimentalReward(interval_form="continuous"),
+        **OPTS,
+    )
     rec, _ = run_view(env)
     s = env.par.summary()
     total = sum(d["reward"] for d in rec)
-    exact = -3 * 0.5 * env.config.duration * s["avg_idleness"] / 100.0 ** 2
+    exact = -3 * 0.5 * env.config.duration * s["avg_idleness"] / 100.0**2
     assert total == pytest.approx(exact, rel=0.15) and total != pytest.approx(exact, rel=1e-6)
     with pytest.raises(ValueError, match="interval_form"):
-        PatrolDecisionEnv(star(), reward_interval_weight=1.0,
-                          experimental={"interval_form": "uniform"})
+        PatrolDecisionEnv(
+            star(), reward_interval_weight=1.0, experimental={"interval_form": "uniform"}
+        )
     with pytest.raises(ValueError, match="did you mean 'interval_form'"):
         ExperimentalReward.from_dict({"interval_forms": "linear"})
 
@@ -402,11 +449,16 @@ def test_linear_interval_term_pays_the_reference_interval_squared_per_revisit():
     (the shuttle of the tests above: vertex 0 closes 3 intervals, vertex 1 two), and the next
     episodes pay those.  With the same episode again, the average with weight 1/2 keeps it."""
     w, T = 2.0, 95.0
-    env = PatrolDecisionEnv(line_graph([10.0]), reward="none", reward_interval_weight=w,
-                            experimental=ExperimentalReward(interval_form="linear"),
-                            n_robots=1, duration=T,
-                            start_vertices=[0])
-    c = w / (2 * 100.0 ** 2)
+    env = PatrolDecisionEnv(
+        line_graph([10.0]),
+        reward="none",
+        reward_interval_weight=w,
+        experimental=ExperimentalReward(interval_form="linear"),
+        n_robots=1,
+        duration=T,
+        start_vertices=[0],
+    )
+    c = w / (2 * 100.0**2)
     assert env.interval_reference() is None
     for episode in range(3):
         rewards, times = shuttle(env)

@@ -23,8 +23,13 @@ def test_mailbox_applies_the_last_message_of_each_poll():
     the earlier lost; its own message is ignored; a robot that has not decided polls nothing."""
     box = Mailbox(3, message_delay=0.2, poll_period=0.1)
     box.restart(2, 0.0, 0.2)
-    for t, sender, payload in ((0.0, 0, "a"), (0.05, 1, "b"), (0.2, 2, "own"),
-                               (0.31, 0, "c"), (0.33, 1, "d")):
+    for t, sender, payload in (
+        (0.0, 0, "a"),
+        (0.05, 1, "b"),
+        (0.2, 2, "own"),
+        (0.31, 0, "c"),
+        (0.33, 1, "d"),
+    ):
         box.send(t, sender, payload)
     assert box.collect(0, 1.0) == []  # robot 0 has not decided: no polls yet
     got = box.collect(2, 1.0)
@@ -88,8 +93,13 @@ def test_the_ros_mechanisms_set_by_hand_give_the_ros_episode(alg):
 
 def sebs_on_a_line():
     """SEBS with private tables on the line 0-1-2-3-4 (10 m edges), robots at 0, 2, 4."""
-    env = patrol_env.make(line_graph([10.0] * 4), n_robots=3, start_vertices=(0, 2, 4),
-                          interference_mode="none", start_jitter=0.0)
+    env = patrol_env.make(
+        line_graph([10.0] * 4),
+        n_robots=3,
+        start_vertices=(0, 2, 4),
+        interference_mode="none",
+        start_jitter=0.0,
+    )
     pol = baselines.make("SEBS", delivery="tables")
     obs, infos = env.reset(seed=0)
     pol.reset(env, seed=0)
@@ -122,8 +132,13 @@ def test_sebs_tables_are_fed_by_polled_messages():
 def test_global_delivery_reads_the_exact_shared_table():
     """The same start with delivery="global": intentions of the lower ids decided in the
     same instant are known at once, and no mailbox exists."""
-    env = patrol_env.make(line_graph([10.0] * 4), n_robots=3, start_vertices=(0, 2, 4),
-                          interference_mode="none", start_jitter=0.0)
+    env = patrol_env.make(
+        line_graph([10.0] * 4),
+        n_robots=3,
+        start_vertices=(0, 2, 4),
+        interference_mode="none",
+        start_jitter=0.0,
+    )
     pol = baselines.make("SEBS")
     obs, infos = env.reset(seed=0)
     pol.reset(env, seed=0)
@@ -136,8 +151,13 @@ def test_cbls_running_mean_takes_the_previous_updates_idleness():
     """CBLS's table folds a visit with the idleness of its previous update
     (CBLS_Agent.cpp:153-164): robot k's inst at v is 5 (updated at t = 5), a visit of v
     polled at t = 9 gives avg = (0 * 0 + 5) / 1 = 5, not 9; afterwards inst = t - last."""
-    env = patrol_env.make(line_graph([10.0, 10.0]), n_robots=2, start_vertices=(0, 2),
-                          interference_mode="none", start_jitter=0.0)
+    env = patrol_env.make(
+        line_graph([10.0, 10.0]),
+        n_robots=2,
+        start_vertices=(0, 2),
+        interference_mode="none",
+        start_jitter=0.0,
+    )
     pol = baselines.make("CBLS", delivery="tables")
     env.reset(seed=0)
     pol.reset(env, seed=0)

@@ -19,15 +19,21 @@ RING = [[(v - 1) % 10, (v + 1) % 10] for v in range(10)]
 
 # ---- config ----------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("kw, match", [
-    ({"anomaly_move_rate": -1.0}, "anomaly_move_rate"),
-    ({"anomaly_schedule": ((0.0, 1, 1),)}, "anomaly_schedule"),
-    ({"anomaly_schedule": ((5.0, 1, 2),)}, "anomaly_schedule"),
-    ({"anomaly_schedule": ((5.0, 1, 1),), "anomaly_vanish_rate": 1.0}, "one or the other"),
-    ({"anomaly_move_rate": 1.0, "anomaly_on_time": 10.0, "anomaly_off_time": 5.0},
-     "anomaly_on_time"),
-    ({"anomaly_appear_rate": 1.0, "anomaly_appear_time": 10.0}, "anomaly_appear_time"),
-])
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"anomaly_move_rate": -1.0}, "anomaly_move_rate"),
+        ({"anomaly_schedule": ((0.0, 1, 1),)}, "anomaly_schedule"),
+        ({"anomaly_schedule": ((5.0, 1, 2),)}, "anomaly_schedule"),
+        ({"anomaly_schedule": ((5.0, 1, 1),), "anomaly_vanish_rate": 1.0}, "one or the other"),
+        (
+            {"anomaly_move_rate": 1.0, "anomaly_on_time": 10.0, "anomaly_off_time": 5.0},
+            "anomaly_on_time",
+        ),
+        ({"anomaly_appear_rate": 1.0, "anomaly_appear_time": 10.0}, "anomaly_appear_time"),
+    ],
+)
 def test_bad_dynamic_config_is_rejected(kw, match):
     with pytest.raises(ValueError, match=match):
         PatrolConfig(**kw)
@@ -42,6 +48,7 @@ def test_schedule_round_trip_and_map_check():
 
 
 # ---- the random process ------------------------------------------------------------------------
+
 
 def counts(seeds: int, **rates) -> list[list]:
     cfg = PatrolConfig(**rates)
@@ -89,12 +96,18 @@ def test_appear_rate_and_truth_reference():
 
 # ---- the simulator follows the schedule ----------------------------------------------------------
 
+
 def test_truth_follows_the_schedule_and_is_recorded():
     """RAND on office with appear/vanish/move rates: at every step S* equals the reference
     truth of the drawn schedule; the truth log is the initial anomaly plus every change; the
     schedule depends on the seed only (the same for another algorithm)."""
-    kw = dict(n_robots=4, duration=1800.0, anomaly_appear_rate=12.0, anomaly_vanish_rate=6.0,
-              anomaly_move_rate=12.0)
+    kw = dict(
+        n_robots=4,
+        duration=1800.0,
+        anomaly_appear_rate=12.0,
+        anomaly_vanish_rate=6.0,
+        anomaly_move_rate=12.0,
+    )
     env = patrol_env.make("office", **kw)
     pol = baselines.make("RAND")
     obs, infos = env.reset(seed=4)
@@ -123,10 +136,19 @@ def test_truth_follows_the_schedule_and_is_recorded():
 # One robot (q = 1) on a 10 m edge 0-1, going 0 -> 1 -> 0 -> 1 -> 0: arrivals at 12.2,
 # 24.4 + pi, 36.6 + 2 pi, 48.8 + 3 pi (tests/test_core.py).
 
+
 def test_detection_times_by_hand():
-    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), anomalies=(1,),
-                          interference_mode="none", duration=70.0, start_jitter=0.0, decision_delay=0.2,
-                          anomaly_schedule=((20.0, 1, 0), (50.0, 0, 1)))
+    env = patrol_env.make(
+        line_graph([10.0]),
+        n_robots=1,
+        start_vertices=(0,),
+        anomalies=(1,),
+        interference_mode="none",
+        duration=70.0,
+        start_jitter=0.0,
+        decision_delay=0.2,
+        anomaly_schedule=((20.0, 1, 0), (50.0, 0, 1)),
+    )
     run(env, {"robot_0": [1, 0, 1, 0, 1]})
     s = env.unwrapped.summary()
     e1, e2 = s["anomaly_episodes"]
@@ -151,22 +173,39 @@ def test_detection_times_by_hand():
 
 def test_intermittent_anomalies_make_one_episode_per_on_period():
     """on 100 s / off 50 s from t = 0 over 400 s: episodes [0, 100), [150, 250), [300, end)."""
-    env = patrol_env.make("office", n_robots=3, duration=400.0, anomaly_on_time=100.0,
-                          anomaly_off_time=50.0)
+    env = patrol_env.make(
+        "office", n_robots=3, duration=400.0, anomaly_on_time=100.0, anomaly_off_time=50.0
+    )
     s = patrol_env.rollout(env, baselines.make("CR"), seed=0)
     v = s["anomalies"][0]
     assert [(e["vertex"], e["onset"], e["end"]) for e in s["anomaly_episodes"]] == [
-        (v, 0.0, 100.0), (v, 150.0, 250.0), (v, 300.0, None)]
-    assert s["truth_changes"] == [[0.0, v, 1], [100.0, v, 0], [150.0, v, 1], [250.0, v, 0],
-                                  [300.0, v, 1]]
+        (v, 0.0, 100.0),
+        (v, 150.0, 250.0),
+        (v, 300.0, None),
+    ]
+    assert s["truth_changes"] == [
+        [0.0, v, 1],
+        [100.0, v, 0],
+        [150.0, v, 1],
+        [250.0, v, 0],
+        [300.0, v, 1],
+    ]
 
 
 def test_false_alarm_by_hand():
     """Noise 1 (every reading flipped): the start reading of free vertex 0 is a positive belief
     of the only robot, a false-alarm consensus at t = 0; the anomaly at 1 is read as 0."""
-    env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,), anomalies=(1,),
-                          interference_mode="none", duration=1800.0, noise=1.0, start_jitter=0.0,
-                          decision_delay=0.2)
+    env = patrol_env.make(
+        line_graph([10.0]),
+        n_robots=1,
+        start_vertices=(0,),
+        anomalies=(1,),
+        interference_mode="none",
+        duration=1800.0,
+        noise=1.0,
+        start_jitter=0.0,
+        decision_delay=0.2,
+    )
     run(env, {"robot_0": [1]})
     s = env.unwrapped.summary()
     assert s["false_alarm_log"] == [[0.0, 0]]

@@ -36,8 +36,10 @@ def test_aec_api():
 
 def test_render():
     """PettingZoo's render test passes and the frame is an HxWx3 uint8 image."""
+
     def fn(render_mode=None):
         return patrol_env.env("office", n_robots=3, duration=100.0, render_mode=render_mode)
+
     render_test(fn)
     e = small_env(render_mode="rgb_array")
     e.reset(seed=0)
@@ -55,10 +57,16 @@ def random_rollout(env, seed, steps=None):
         acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
         obs, rew, term, trunc, infos = env.step(acts)
         a0 = env.possible_agents[0]
-        trace.append((infos[a0]["time"], tuple(sorted(rew.items())),
-                      tuple(o["observation"].tobytes() for o in obs.values()),
-                      tuple(i["decision"] for i in infos.values()),
-                      infos[a0]["f_score"], infos[a0]["exchanges"]))
+        trace.append(
+            (
+                infos[a0]["time"],
+                tuple(sorted(rew.items())),
+                tuple(o["observation"].tobytes() for o in obs.values()),
+                tuple(i["decision"] for i in infos.values()),
+                infos[a0]["f_score"],
+                infos[a0]["exchanges"],
+            )
+        )
         k += 1
     return trace
 
@@ -104,8 +112,10 @@ def test_invalid_action_error_names_robot_action_and_valid_set():
     """A non-neighbour goal from a deciding robot raises with robot, action and valid set."""
     env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
     env.reset(seed=0)
-    with pytest.raises(ValueError, match=re.escape("robot_0 at vertex 0, t=0.000: action 2 is "
-                                                   "not valid; valid actions: [1]")):
+    with pytest.raises(
+        ValueError,
+        match=re.escape("robot_0 at vertex 0, t=0.000: action 2 is not valid; valid actions: [1]"),
+    ):
         env.step({"robot_0": 2})
 
 
@@ -119,8 +129,9 @@ def test_missing_action_is_an_error():
 
 def test_lenient_mode_replaces_and_counts():
     """invalid_action='keep' replaces an invalid action by the lowest valid one and counts it."""
-    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,),
-                          invalid_action="keep")
+    env = patrol_env.make(
+        line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,), invalid_action="keep"
+    )
     env.reset(seed=0)
     _, _, _, _, infos = env.step({"robot_0": 2})
     assert infos["robot_0"]["goal"] == 1
@@ -132,20 +143,37 @@ def test_infos_carry_live_metrics():
     floats (NaN where undefined); env.metrics() gives the full dict."""
     env = small_env()
     obs, infos = env.reset(seed=0)
-    keys = {"time", "avg_idleness", "worst_idleness", "system_error", "f_score",
-            "f_score_quorum", "consensus_time", "tp_consensus", "fp_consensus",
-            "algebraic_connectivity", "exchanges", "longest_gap"}
+    keys = {
+        "time",
+        "avg_idleness",
+        "worst_idleness",
+        "system_error",
+        "f_score",
+        "f_score_quorum",
+        "consensus_time",
+        "tp_consensus",
+        "fp_consensus",
+        "algebraic_connectivity",
+        "exchanges",
+        "longest_gap",
+    }
     for a in env.possible_agents:
         assert keys <= set(infos[a])
         assert infos[a]["decision"] is True
         assert all(isinstance(v, (bool, int, float)) for v in infos[a].values())
     assert infos["robot_0"]["system_error"] == pytest.approx(
-        0.5 - 0.5 * 3 / (3 * env.unwrapped.n_vertices))
+        0.5 - 0.5 * 3 / (3 * env.unwrapped.n_vertices)
+    )
     assert np.isnan(infos["robot_0"]["avg_idleness"])  # no revisit yet at t = 0
     assert np.isnan(infos["robot_0"]["consensus_time"])
     full = env.unwrapped.metrics()
-    assert full["avg_idleness"] is None and set(full["belief_counts"]) == {"tp", "tn", "fp",
-                                                                           "fn", "u"}
+    assert full["avg_idleness"] is None and set(full["belief_counts"]) == {
+        "tp",
+        "tn",
+        "fp",
+        "fn",
+        "u",
+    }
 
 
 def test_idleness_reward_integrates_to_time_avg_idleness():
@@ -159,22 +187,23 @@ def test_idleness_reward_integrates_to_time_avg_idleness():
         obs, rew, _, _, infos = env.step(acts)
         total += rew["robot_0"]
     m = env.unwrapped.summary()
-    assert total == pytest.approx(-500.0 * m["time_avg_idleness"] / 100.0 ** 2)
+    assert total == pytest.approx(-500.0 * m["time_avg_idleness"] / 100.0**2)
 
 
 def test_observation_layout_matches_docstring():
     """The documented observation fields sit where the docstring says."""
-    env = patrol_env.make(line_graph([10.0, 10.0]), n_robots=2, start_vertices=(0, 2),
-                          anomalies=(2,))
+    env = patrol_env.make(
+        line_graph([10.0, 10.0]), n_robots=2, start_vertices=(0, 2), anomalies=(2,)
+    )
     obs, _ = env.reset(seed=0)
     m = 3
     o = obs["robot_1"]["observation"]
     assert o.shape == (5 * m + 1,) == env.observation_space("robot_1")["observation"].shape
-    assert o[:m].tolist() == [0, 0, 1]           # vertex one-hot
-    assert o[m:2 * m].tolist() == [0, 0, 1]      # goal one-hot (its vertex while deciding)
-    assert o[2 * m:3 * m].tolist() == [0, 0, 0]  # idleness at t = 0
-    assert o[3 * m:4 * m].tolist() == [0, 0, 1]  # own beliefs: measured its start vertex
-    assert o[4 * m:5 * m].tolist() == [1, 0, 0]  # robot 0's intention (its vertex)
+    assert o[:m].tolist() == [0, 0, 1]  # vertex one-hot
+    assert o[m : 2 * m].tolist() == [0, 0, 1]  # goal one-hot (its vertex while deciding)
+    assert o[2 * m : 3 * m].tolist() == [0, 0, 0]  # idleness at t = 0
+    assert o[3 * m : 4 * m].tolist() == [0, 0, 1]  # own beliefs: measured its start vertex
+    assert o[4 * m : 5 * m].tolist() == [1, 0, 0]  # robot 0's intention (its vertex)
     assert o[-1] == 0.0
 
 
@@ -191,15 +220,18 @@ def test_docstring_documents_the_real_spaces():
     assert env.metadata["name"] == "patrol_v0"
 
 
-@pytest.mark.parametrize("kw, msg", [
-    ({"noise": -0.1}, "noise"),
-    ({"comm_range": 0.0}, "comm_range"),
-    ({"n_robots": 0}, "n_robots"),
-    ({"start_vertices": (0, 99, 1)}, "vertex 99"),
-    ({"anomalies": (40,)}, "vertex 40"),
-    ({"action_mode": "teleport"}, "action_mode"),
-    ({"duration": float("nan")}, "duration"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"noise": -0.1}, "noise"),
+        ({"comm_range": 0.0}, "comm_range"),
+        ({"n_robots": 0}, "n_robots"),
+        ({"start_vertices": (0, 99, 1)}, "vertex 99"),
+        ({"anomalies": (40,)}, "vertex 40"),
+        ({"action_mode": "teleport"}, "action_mode"),
+        ({"duration": float("nan")}, "duration"),
+    ],
+)
 def test_bad_config_is_rejected_at_construction(kw, msg):
     """Out-of-range options raise a ValueError naming the option at construction."""
     opts = dict(n_robots=3)

@@ -72,9 +72,19 @@ def test_message_counts_per_algorithm():
     per decision through the view (TABLE and REQUESTs, tests/test_auction.py); the others and
     the belief-aware policies (own information only) send none."""
     counts = {a: baselines.policy_class(a).messages_per_decision for a in baselines.registered()}
-    assert counts == {"RAND": 0, "CR": 0, "HCR": 0, "HPCC": 0, "CGG": 0,
-                      "GBS": 1, "SEBS": 1, "CBLS": 1, "DTAG": 1, "DTAP": 0,
-                      **{a: 0 for a in baselines.PERCEPTIVE}}
+    assert counts == {
+        "RAND": 0,
+        "CR": 0,
+        "HCR": 0,
+        "HPCC": 0,
+        "CGG": 0,
+        "GBS": 1,
+        "SEBS": 1,
+        "CBLS": 1,
+        "DTAG": 1,
+        "DTAP": 0,
+        **{a: 0 for a in baselines.PERCEPTIVE},
+    }
 
 
 def test_message_delay_in_a_cr_and_gbs_run():
@@ -113,8 +123,14 @@ def test_goal_tolerance_reversal_and_straight_on():
 
 
 def head_on(**kw):
-    opts = dict(n_robots=2, start_vertices=(0, 1), start_jitter=0.0, interference_mode="ros",
-                anomalies=(0,), duration=106.0)
+    opts = dict(
+        n_robots=2,
+        start_vertices=(0, 1),
+        start_jitter=0.0,
+        interference_mode="ros",
+        anomalies=(0,),
+        duration=106.0,
+    )
     opts.update(kw)
     return patrol_env.make(line_graph([100.0]), **opts)
 
@@ -177,9 +193,15 @@ def test_monitor_average_counts_unrevisited_vertices_as_zero():
 
 def test_binary_connectivity_ignores_exchange_counts():
     """Two robots dwelling 3 m apart exchange 4 times: weighted lambda2 = 8, binary 2."""
-    env = patrol_env.make(line_graph([3.0, 100.0]), n_robots=2, start_vertices=(0, 1),
-                          decision_delay=200.0, duration=95.0, interference_mode="none",
-                          start_jitter=0.0)
+    env = patrol_env.make(
+        line_graph([3.0, 100.0]),
+        n_robots=2,
+        start_vertices=(0, 1),
+        decision_delay=200.0,
+        duration=95.0,
+        interference_mode="none",
+        start_jitter=0.0,
+    )
     run(env, {"robot_0": [1], "robot_1": [2]})
     s = env.unwrapped.summary()
     assert s["algebraic_connectivity"] == pytest.approx(8.0)
@@ -190,6 +212,7 @@ def test_binary_connectivity_ignores_exchange_counts():
 def test_presets_replicate_and_vary_over_seeds(fidelity):
     """Same seed, same episode; different seeds, different idleness (start jitter), for an
     algorithm that is deterministic given its start (CGG)."""
+
     def once(seed):
         env = patrol_env.make("office", fidelity=fidelity, duration=600.0)
         s = patrol_env.rollout(env, baselines.make("CGG"), seed=seed)
@@ -207,8 +230,10 @@ def test_study_grid_over_fidelity_and_reference_runs_ros():
 
     d = preset("demo")
     d["grid"]["fidelity"] = ("graph", "ros")
-    modes = {(j.config["fidelity"], j.config["interference_mode"], j.config["goal_tolerance"])
-             for j in StudySpec.from_dict(d).jobs()}
+    modes = {
+        (j.config["fidelity"], j.config["interference_mode"], j.config["goal_tolerance"])
+        for j in StudySpec.from_dict(d).jobs()
+    }
     assert modes == {("graph", "pause", 0.0), ("ros", "ros", 0.4)}
     assert REFERENCE["fidelity"] == "ros"
 
@@ -216,9 +241,17 @@ def test_study_grid_over_fidelity_and_reference_runs_ros():
 def yield_line(duration):
     """Robot 0 waits at vertex 1 (x = 10) until t = 20 (100 messages), then goes to x = 30;
     robot 1 goes 0 -> 2 (x = 0 -> 20, through robot 0)."""
-    env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=2, start_vertices=(1, 0),
-                          start_jitter=0.0, interference_mode="none", blocking="yield",
-                          action_mode="any", duration=duration, anomalies=(0,))
+    env = patrol_env.make(
+        line_graph([10.0, 10.0, 10.0]),
+        n_robots=2,
+        start_vertices=(1, 0),
+        start_jitter=0.0,
+        interference_mode="none",
+        blocking="yield",
+        action_mode="any",
+        duration=duration,
+        anomalies=(0,),
+    )
 
     def hold(e):
         v = e.unwrapped.view
@@ -251,9 +284,9 @@ def test_blocking_exit_time_in_closed_form():
     from patrol_env.sim.motion import first_exit
 
     plan = [(-5.0, 5.0, -5.0, 0.0, 1.0, 0.0)]
-    assert first_exit(plan, 0.0, 0.0, -5.0, 5.0, 0.66 ** 2) == -5.0  # outside at the start
-    assert first_exit(plan, 0.0, 0.0, -0.5, 5.0, 0.66 ** 2) == pytest.approx(0.66)
-    assert first_exit([(0.0, 9.0, 0.0, 0.0, 0.0, 0.0)], 0.1, 0.0, 0.0, 9.0, 0.66 ** 2) is None
+    assert first_exit(plan, 0.0, 0.0, -5.0, 5.0, 0.66**2) == -5.0  # outside at the start
+    assert first_exit(plan, 0.0, 0.0, -0.5, 5.0, 0.66**2) == pytest.approx(0.66)
+    assert first_exit([(0.0, 9.0, 0.0, 0.0, 0.0, 0.0)], 0.1, 0.0, 0.0, 9.0, 0.66**2) is None
 
 
 def test_blocking_chain_unwinds():
@@ -261,11 +294,19 @@ def test_blocking_chain_unwinds():
     0.66 m ahead (t = 0.726 + 0.2), then stops 0.66 m behind the stopped robot 1 (x = 8.68);
     when robot 1 goes on at 20.2 it is clear at once, so robot 2 resumes at 20.4 (11.32 m from
     rest, 13.32 s)."""
+
     def chain(duration):
-        env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=3,
-                              start_vertices=(1, 0, 0), start_jitter=0.0, interference_mode="none",
-                              blocking="yield", action_mode="any", duration=duration,
-                              anomalies=(0,))
+        env = patrol_env.make(
+            line_graph([10.0, 10.0, 10.0]),
+            n_robots=3,
+            start_vertices=(1, 0, 0),
+            start_jitter=0.0,
+            interference_mode="none",
+            blocking="yield",
+            action_mode="any",
+            duration=duration,
+            anomalies=(0,),
+        )
 
         def hold(e):
             if e.unwrapped.view.time == 0.0:
@@ -286,10 +327,19 @@ def test_blocking_chain_unwinds():
 def passing_line(comm_timeout):
     """Robot 0 goes x = 0 -> 30 (30 m in 32 s), robot 1 x = 20 -> 0 (20 m in 22 s), both
     leaving at t = 0 at constant arc rates 30/32 and 20/22 m/s; resume delay 2 s."""
-    env = patrol_env.make(line_graph([10.0, 10.0, 10.0]), n_robots=2, start_vertices=(0, 2),
-                          start_jitter=0.0, interference_mode="none", blocking="yield",
-                          blocking_resume_delay=2.0, comm_timeout=comm_timeout,
-                          action_mode="any", duration=60.0, anomalies=(0,))
+    env = patrol_env.make(
+        line_graph([10.0, 10.0, 10.0]),
+        n_robots=2,
+        start_vertices=(0, 2),
+        start_jitter=0.0,
+        interference_mode="none",
+        blocking="yield",
+        blocking_resume_delay=2.0,
+        comm_timeout=comm_timeout,
+        action_mode="any",
+        duration=60.0,
+        anomalies=(0,),
+    )
     run(env, {"robot_0": [3], "robot_1": [0]})
     return env.unwrapped.sim
 
@@ -325,8 +375,14 @@ def test_blocking_routes_do_not_depend_on_the_exchange_schedule(fidelity):
     logs = []
     for timeout in (30.0, 5.0):
         pol = baselines.make("RAND")
-        env = patrol_env.make("office", fidelity=fidelity, interference_mode="none",
-                              comm_timeout=timeout, action_mode=pol.action_mode, duration=1800.0)
+        env = patrol_env.make(
+            "office",
+            fidelity=fidelity,
+            interference_mode="none",
+            comm_timeout=timeout,
+            action_mode=pol.action_mode,
+            duration=1800.0,
+        )
         patrol_env.rollout(env, pol, seed=3)
         sim = env.unwrapped.sim
         logs.append((sim.visit_base, list(sim.visit_log), sim.n_exchanges, sum(sim.blocks)))
@@ -341,8 +397,13 @@ def test_every_baseline_decides_again_after_abandoned_legs(alg):
     """With no resend allowed every interference abandons a leg: each algorithm keeps giving
     valid goals from the rest point (and DTAP re-auctions from its last vertex)."""
     pol = baselines.make(alg)
-    env = patrol_env.make("office", fidelity="ros", interference_resend_limit=0,
-                          action_mode=pol.action_mode, duration=900.0)
+    env = patrol_env.make(
+        "office",
+        fidelity="ros",
+        interference_resend_limit=0,
+        action_mode=pol.action_mode,
+        duration=900.0,
+    )
     s = patrol_env.rollout(env, pol, seed=2)
     # an interference counts when the robot starts to brake; its leg is abandoned after the
     # stop and the pause, which may fall after the end of the episode (at most once per robot)
@@ -364,8 +425,10 @@ def watch_plan_continuity(monkeypatch) -> list[int]:
         for d in self._dirty:
             if d in saved and self.now > 0:
                 old = position(saved[d], self.now)
-                assert position(self.plan[d], self.now) == pytest.approx(old, abs=1e-6), \
-                    (d, self.now)
+                assert position(self.plan[d], self.now) == pytest.approx(old, abs=1e-6), (
+                    d,
+                    self.now,
+                )
                 checked[0] += 1
         orig(self)
         saved.clear()
@@ -381,8 +444,13 @@ def test_no_plan_change_teleports_a_robot(alg, monkeypatch):
     the new plan and the old one give the same position at the instant of the change."""
     checked = watch_plan_continuity(monkeypatch)
     pol = baselines.make(alg)
-    env = patrol_env.make("office", fidelity="ros", interference_resend_limit=1,
-                          action_mode=pol.action_mode, duration=600.0)
+    env = patrol_env.make(
+        "office",
+        fidelity="ros",
+        interference_resend_limit=1,
+        action_mode=pol.action_mode,
+        duration=600.0,
+    )
     s = patrol_env.rollout(env, pol, seed=1)
     assert checked[0] > s["decisions"] // 2
 
@@ -416,9 +484,15 @@ def test_cancel_while_braking_for_a_ros_interference_finishes_the_braking():
     """The head-on run plus robot 2 arriving at vertex 1 from 49 m at t = 51 (49 + 2 s): robot 1
     brakes on [49.98, 51.98] from arc 49 to 50; cancelled at 51 it ends that braking at 50 m
     from vertex 1 (x = 50) at 51.98 and decides there at once (no 0.5 s pause, no resend)."""
-    env = patrol_env.make(line_graph([100.0, 49.0]), n_robots=3, start_vertices=(0, 1, 2),
-                          start_jitter=0.0, interference_mode="ros", anomalies=(0,),
-                          duration=106.0)
+    env = patrol_env.make(
+        line_graph([100.0, 49.0]),
+        n_robots=3,
+        start_vertices=(0, 1, 2),
+        start_jitter=0.0,
+        interference_mode="ros",
+        anomalies=(0,),
+        duration=106.0,
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     for i, g in enumerate((1, 0, 1)):
@@ -430,7 +504,9 @@ def test_cancel_while_braking_for_a_ros_interference_finishes_the_braking():
     sim.decide(2, 2)
     sim.advance()
     assert sim.now == pytest.approx(51.98) and sim.pending == [1]
-    assert sim.position(1) == pytest.approx((50.0, 0.0)) and sim.rest[1] == pytest.approx((1, 0, 50.0))
+    assert sim.position(1) == pytest.approx((50.0, 0.0)) and sim.rest[1] == pytest.approx(
+        (1, 0, 50.0)
+    )
     assert sim.interference == [0, 1, 0] and sim.cancels == [0, 1, 0] and sim.aborted == [0, 0, 0]
 
 
@@ -438,9 +514,17 @@ def test_cancel_of_a_blocked_robot_abandons_at_once():
     """As in yield_line robot 1 stops behind robot 0 at x = 9.34 (t = 10.274); robot 2 arrives
     at vertex 3 from 15 m at t = 17, when robot 1 is cancelled: it decides at once where it
     stands (no visit), no longer blocked."""
-    env = patrol_env.make(line_graph([10.0, 10.0, 10.0, 15.0]), n_robots=3,
-                          start_vertices=(1, 0, 4), start_jitter=0.0, interference_mode="none",
-                          blocking="yield", action_mode="any", duration=60.0, anomalies=(0,))
+    env = patrol_env.make(
+        line_graph([10.0, 10.0, 10.0, 15.0]),
+        n_robots=3,
+        start_vertices=(1, 0, 4),
+        start_jitter=0.0,
+        interference_mode="none",
+        blocking="yield",
+        action_mode="any",
+        duration=60.0,
+        anomalies=(0,),
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     sim.wait(0, 20.0)
@@ -457,8 +541,10 @@ def test_cancel_of_a_blocked_robot_abandons_at_once():
     assert sim.cancels == [0, 1, 0] and [v for _, r, v in sim.visit_log if r == 1] == [0]
 
 
-@pytest.mark.parametrize("options", [dict(fidelity="ros", blocking="yield"),
-                                     dict(fidelity="graph", interference_mode="pause")])
+@pytest.mark.parametrize(
+    "options",
+    [dict(fidelity="ros", blocking="yield"), dict(fidelity="graph", interference_mode="pause")],
+)
 def test_no_cancel_teleports_a_robot(options, monkeypatch):
     """Random walks with a random travelling robot's leg cancelled at every decision instant:
     every plan change (cancel, abandon, the new leg from the rest point) starts where the

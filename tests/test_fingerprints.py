@@ -70,11 +70,18 @@ def test_every_algorithm_is_pinned():
 def test_summary_fingerprint(alg, fidelity):
     """The algorithm's office episode gives exactly the pinned summary figures."""
     pol = baselines.make(alg)
-    env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode,
-                          fidelity=fidelity)
+    env = patrol_env.make(
+        "office", n_robots=8, noise=0.1, action_mode=pol.action_mode, fidelity=fidelity
+    )
     s = patrol_env.rollout(env, pol, seed=3)
-    got = (s["avg_idleness"], s["exchanges"], s["interference"], s["f_score"], s["decisions"],
-           s["algebraic_connectivity"])
+    got = (
+        s["avg_idleness"],
+        s["exchanges"],
+        s["interference"],
+        s["f_score"],
+        s["decisions"],
+        s["algebraic_connectivity"],
+    )
     want = TABLES[fidelity][alg]
     assert got[1:3] == want[1:3] and got[4] == want[4], (alg, got)
     assert got[0] == pytest.approx(want[0], abs=1e-8)

@@ -25,8 +25,8 @@ def test_window_keeps_counts_summaries_and_the_cursor_feed(monkeypatch):
     assert sim_all.n_visits == len(sim_all.visit_log) > 2 * window  # the window was exceeded
     assert window <= len(sim_win.visit_log) <= 2 * window
     assert sim_win.n_visits == sim_all.n_visits
-    assert sim_win.visit_log == sim_all.visit_log[sim_win.visit_base:]
-    assert sim_win.exchange_log == sim_all.exchange_log[sim_win.exchange_base:]
+    assert sim_win.visit_log == sim_all.visit_log[sim_win.visit_base :]
+    assert sim_win.exchange_log == sim_all.exchange_log[sim_win.exchange_base :]
     view = patrol_env.CoordinationView(sim_win)
     assert view.visit_log_since(sim_win.n_visits - 5) == sim_all.visit_log[-5:]
     with pytest.raises(ValueError, match="no longer kept"):

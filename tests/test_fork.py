@@ -25,8 +25,14 @@ from patrol_env.sim.perception import (
 from tests.helpers import line_graph, run
 
 #: the fork's motion is the ros preset's; hand-computed scenes switch it off explicitly
-PLAIN = dict(turn_accel=0.0, goal_tolerance=0.0, interference_mode="none", blocking="none",
-             start_jitter=0.0, message_delay=0.0)
+PLAIN = dict(
+    turn_accel=0.0,
+    goal_tolerance=0.0,
+    interference_mode="none",
+    blocking="none",
+    start_jitter=0.0,
+    message_delay=0.0,
+)
 
 
 def test_fork_preset_values_and_overrides():
@@ -35,16 +41,26 @@ def test_fork_preset_values_and_overrides():
     c = PatrolConfig(fidelity="fork")
     assert (c.comm_range, c.comm_timeout, c.anomaly_appear_time) == (4.0, 5.0, 50.0)
     assert (c.exchange_timers, c.sense_at, c.measurement_update, c.fusion) == (
-        "robot", "next_goal", "overwrite", "fork")
+        "robot",
+        "next_goal",
+        "overwrite",
+        "fork",
+    )
     assert c.reading_before_appear == "zero"
     ros = PatrolConfig(fidelity="ros")
-    assert all(getattr(c, k) == getattr(ros, k)
-               for k in ("turn_accel", "goal_tolerance", "interference_mode", "blocking"))
+    assert all(
+        getattr(c, k) == getattr(ros, k)
+        for k in ("turn_accel", "goal_tolerance", "interference_mode", "blocking")
+    )
     for fid in ("graph", "ros"):
         g = PatrolConfig(fidelity=fid)
         assert (g.comm_range, g.comm_timeout, g.anomaly_appear_time) == (5.0, 30.0, 0.0)
         assert (g.exchange_timers, g.sense_at, g.measurement_update, g.fusion) == (
-            "pair", "arrival", "fuse", "clip")
+            "pair",
+            "arrival",
+            "fuse",
+            "clip",
+        )
     e = PatrolConfig(fidelity="fork", comm_range=5.0, fusion="clip")
     assert (e.comm_range, e.comm_timeout, e.fusion) == (5.0, 5.0, "clip")
     assert PatrolConfig.from_json(e.to_json()) == e
@@ -61,15 +77,26 @@ def test_fork_preset_values_and_overrides():
 def test_fork_fusion_table():
     """three_val_pairwise_comp(own, other), fork:src/PatrolAgent.cpp:1087-1107, by hand
     (codes -1 = 0, 0 = 1/2, +1 = 1): the other's decided value wins."""
-    table = {(-1, -1): -1, (-1, 0): -1, (-1, 1): 1,
-             (0, -1): -1, (0, 0): 0, (0, 1): 1,
-             (1, -1): -1, (1, 0): 1, (1, 1): 1}
+    table = {
+        (-1, -1): -1,
+        (-1, 0): -1,
+        (-1, 1): 1,
+        (0, -1): -1,
+        (0, 0): 0,
+        (0, 1): 1,
+        (1, -1): -1,
+        (1, 0): 1,
+        (1, 1): 1,
+    }
     for (own, other), want in table.items():
         assert fuse_fork(own, other) == want
-    own, other = np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], np.int8), np.array(
-        [-1, 0, 1] * 3, np.int8)
-    assert fuse_vectors_fork(own, other).tolist() == [table[k] for k in zip(own.tolist(),
-                                                                            other.tolist())]
+    own, other = (
+        np.array([-1, -1, -1, 0, 0, 0, 1, 1, 1], np.int8),
+        np.array([-1, 0, 1] * 3, np.int8),
+    )
+    assert fuse_vectors_fork(own, other).tolist() == [
+        table[k] for k in zip(own.tolist(), other.tolist())
+    ]
     assert fuse_vectors_fork(own, other).dtype == np.int8
 
 
@@ -88,8 +115,9 @@ def test_flip_table_and_per_vertex_sensor():
 
 def test_vertex_noise_must_match_the_map():
     with pytest.raises(ConfigError, match="vertex_noise has 3 values"):
-        patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,),
-                        vertex_noise=(0.0, 0.1, 0.2))
+        patrol_env.make(
+            line_graph([10.0]), n_robots=1, start_vertices=(0,), vertex_noise=(0.0, 0.1, 0.2)
+        )
     with pytest.raises(ConfigError, match=r"vertex_noise\[1\]"):
         PatrolConfig(vertex_noise=(0.0, 1.5))
 
@@ -99,9 +127,17 @@ def two_robots(**kw):
     both go to vertex 0; robot 0 always reads wrong (flip 1), robot 1 always right.  Both
     legs start at t = 0 with the same trapezoid, so the gap stays 3 m until robot 0 brakes at
     t = 10 and then shrinks: they stay within 4 m (and 5 m) for the whole 14 s episode."""
-    opts = dict(fidelity="fork", n_robots=2, start_vertices=(1, 2), anomalies=(2,),
-                anomaly_appear_time=0.0, robot_noise=(1.0, 0.0), action_mode="any",
-                duration=14.0, **PLAIN)
+    opts = dict(
+        fidelity="fork",
+        n_robots=2,
+        start_vertices=(1, 2),
+        anomalies=(2,),
+        anomaly_appear_time=0.0,
+        robot_noise=(1.0, 0.0),
+        action_mode="any",
+        duration=14.0,
+        **PLAIN,
+    )
     opts.update(kw)
     env = patrol_env.make(line_graph([10.0, 3.0]), **opts)
     run(env, {"robot_0": [0, 2], "robot_1": [0]})
@@ -126,14 +162,16 @@ def test_graph_rules_on_the_same_scene_by_hand():
     """The graph rules on the same scene: the start vertices are read at t = 0 (robot 0 reads
     vertex 1 as 1, robot 1 reads vertex 2 as 1), the pair exchanges at 0, 5, 10 (one timer:
     3 exchanges) with clip fusion, and robot 0 reads vertex 0 as 1 when it arrives at 12."""
-    sim = two_robots(exchange_timers="pair", sense_at="arrival", measurement_update="fuse",
-                     fusion="clip")
+    sim = two_robots(
+        exchange_timers="pair", sense_at="arrival", measurement_update="fuse", fusion="clip"
+    )
     assert sim.beliefs.tolist() == [[1, 1, 1], [0, 1, 1]]
     assert [t for t, _, _ in sim.exchange_log] == [0.0, 5.0, 10.0]
     # the fork's fusion alone: robot 0 initiates at t = 0 on [0, 1, 0] and [0, 0, 1]: the
     # union; one-sided timers alone: the same beliefs, every exchange twice
-    assert two_robots(exchange_timers="pair", sense_at="arrival",
-                      measurement_update="fuse").beliefs.tolist() == [[1, 1, 1], [0, 1, 1]]
+    assert two_robots(
+        exchange_timers="pair", sense_at="arrival", measurement_update="fuse"
+    ).beliefs.tolist() == [[1, 1, 1], [0, 1, 1]]
     one = two_robots(sense_at="arrival", measurement_update="fuse", fusion="clip")
     assert one.beliefs.tolist() == [[1, 1, 1], [0, 1, 1]] and one.n_exchanges == 6
 
@@ -145,11 +183,23 @@ def test_fork_fusion_lets_the_other_robots_value_win_in_an_exchange():
     t = 4 (2 m: 2 + 2 s) and reads it right (0).  At t = 5 robot 0 is at x = 10 - (5 - 1) = 6,
     4 m from robot 1: robot 0 initiates and robot 1's 0 wins over its 1 (clip would give
     1/2); robot 1's own exchange then changes nothing."""
+
     def scene(fusion):
-        env = patrol_env.make(line_graph([10.0, 2.0]), fidelity="fork", n_robots=2,
-                              start_vertices=(1, 2), anomalies=(2,), anomaly_appear_time=0.0,
-                              robot_noise=(1.0, 0.0), sense_at="arrival", action_mode="any",
-                              comm_range=4.5, fusion=fusion, duration=6.0, **PLAIN)
+        env = patrol_env.make(
+            line_graph([10.0, 2.0]),
+            fidelity="fork",
+            n_robots=2,
+            start_vertices=(1, 2),
+            anomalies=(2,),
+            anomaly_appear_time=0.0,
+            robot_noise=(1.0, 0.0),
+            sense_at="arrival",
+            action_mode="any",
+            comm_range=4.5,
+            fusion=fusion,
+            duration=6.0,
+            **PLAIN,
+        )
         run(env, {"robot_0": [0], "robot_1": [1, 2]})
         return env.unwrapped.sim
 
@@ -164,10 +214,18 @@ def test_overwrite_versus_fuse_from_the_generator_stream():
     then 1, 0, 1 on arrival; the readings are the sensor's first uniforms in order (nothing
     else draws: no jitter, fixed anomaly at 1).  "fuse" clips the sum, "overwrite" keeps the
     last reading of each vertex."""
+
     def beliefs(update):
-        env = patrol_env.make(line_graph([10.0]), n_robots=1, start_vertices=(0,),
-                              anomalies=(1,), noise=0.5, measurement_update=update,
-                              duration=100.0, **PLAIN)
+        env = patrol_env.make(
+            line_graph([10.0]),
+            n_robots=1,
+            start_vertices=(0,),
+            anomalies=(1,),
+            noise=0.5,
+            measurement_update=update,
+            duration=100.0,
+            **PLAIN,
+        )
         run(env, {"robot_0": [1, 0, 1]}, seed=3)
         return env.unwrapped.sim.beliefs[0].tolist()
 
@@ -187,10 +245,18 @@ def test_next_goal_is_not_measured_after_an_abandoned_leg():
     """Head-on on 100 m, robot 1 abandons its leg at 52.48 (no resend allowed) and decides
     again: the fork measures only after a goal reached (or at the start).  Measurements: the
     two start decisions, robot 0's at 102 and robot 1's at 104.48: four sensor draws."""
-    env = patrol_env.make(line_graph([100.0]), n_robots=2, start_vertices=(0, 1),
-                          start_jitter=0.0, interference_mode="ros", anomalies=(0,),
-                          duration=106.0, interference_resend_limit=0, noise=0.5,
-                          sense_at="next_goal")
+    env = patrol_env.make(
+        line_graph([100.0]),
+        n_robots=2,
+        start_vertices=(0, 1),
+        start_jitter=0.0,
+        interference_mode="ros",
+        anomalies=(0,),
+        duration=106.0,
+        interference_resend_limit=0,
+        noise=0.5,
+        sense_at="next_goal",
+    )
     run(env, {"robot_0": [1, 0], "robot_1": [0, 0, 1]})
     sim = env.unwrapped.sim
     assert sim.aborted == [0, 1]
@@ -200,10 +266,19 @@ def test_next_goal_is_not_measured_after_an_abandoned_leg():
 def test_readings_before_the_appearance_are_zero_under_fork():
     """noise 1: at t = 0 the robot measures its goal 1 (truth 0 before 50 s).  "zero" (fork)
     reads 0 without a draw (belief 0, code -1); "sensor" flips it (belief 1)."""
+
     def first(rule):
-        env = patrol_env.make(line_graph([10.0]), fidelity="fork", n_robots=1,
-                              start_vertices=(0,), anomalies=(1,), noise=1.0,
-                              reading_before_appear=rule, duration=1.0, **PLAIN)
+        env = patrol_env.make(
+            line_graph([10.0]),
+            fidelity="fork",
+            n_robots=1,
+            start_vertices=(0,),
+            anomalies=(1,),
+            noise=1.0,
+            reading_before_appear=rule,
+            duration=1.0,
+            **PLAIN,
+        )
         run(env, {"robot_0": [1]})
         return env.unwrapped.sim.beliefs[0].tolist(), env.unwrapped.sim.sensor._k
 
@@ -214,8 +289,14 @@ def test_readings_before_the_appearance_are_zero_under_fork():
 
 
 def test_fork_anomaly_appears_at_50_s():
-    env = patrol_env.make(line_graph([10.0]), fidelity="fork", n_robots=1,
-                          start_vertices=(0,), anomalies=(1,), duration=60.0)
+    env = patrol_env.make(
+        line_graph([10.0]),
+        fidelity="fork",
+        n_robots=1,
+        start_vertices=(0,),
+        anomalies=(1,),
+        duration=60.0,
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     assert sim.truth.tolist() == [0, 0]
@@ -227,15 +308,15 @@ def test_fork_anomaly_appears_at_50_s():
     assert sim.now >= 50.0 and sim.truth.tolist() == [0, 1]
 
 
-@pytest.mark.parametrize("rules", list(itertools.product(("fuse", "overwrite"),
-                                                        ("clip", "fork"))))
+@pytest.mark.parametrize("rules", list(itertools.product(("fuse", "overwrite"), ("clip", "fork"))))
 def test_fork_episode_replicates_per_seed(rules):
     """Each combination of the new rules gives the same episode for the same seed."""
     upd, fus = rules
 
     def once(seed):
-        env = patrol_env.make("office", fidelity="fork", measurement_update=upd, fusion=fus,
-                              noise=0.1, duration=400.0)
+        env = patrol_env.make(
+            "office", fidelity="fork", measurement_update=upd, fusion=fus, noise=0.1, duration=400.0
+        )
         s = patrol_env.rollout(env, baselines.make("CR"), seed=seed)
         return s["avg_idleness"], s["exchanges"], s["f_score"]
 
@@ -266,11 +347,21 @@ def test_study_grid_runs_the_fork_exchanges():
 
     d = preset("demo")
     d["grid"]["fidelity"] = ("graph", "ros", "fork")
-    got = {(j.config["fidelity"], j.config["comm_range"], j.config["comm_timeout"],
-            j.config["exchange_timers"], j.config["anomaly_appear_time"])
-           for j in StudySpec.from_dict(d).jobs()}
-    assert got == {("graph", 5.0, 30.0, "pair", 0.0), ("ros", 5.0, 30.0, "pair", 0.0),
-                   ("fork", 4.0, 5.0, "robot", 50.0)}
+    got = {
+        (
+            j.config["fidelity"],
+            j.config["comm_range"],
+            j.config["comm_timeout"],
+            j.config["exchange_timers"],
+            j.config["anomaly_appear_time"],
+        )
+        for j in StudySpec.from_dict(d).jobs()
+    }
+    assert got == {
+        ("graph", 5.0, 30.0, "pair", 0.0),
+        ("ros", 5.0, 30.0, "pair", 0.0),
+        ("fork", 4.0, 5.0, "robot", 50.0),
+    }
     assert "comm_range" not in REFERENCE and "comm_timeout" not in REFERENCE
 
 

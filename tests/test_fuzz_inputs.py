@@ -25,8 +25,12 @@ from patrol_env.config import (
 from patrol_env.env import ActionError
 from patrol_env.maps import MapError, builtin_map, load_graph, save_graph
 
-SETTINGS = settings(max_examples=150, deadline=None, database=None,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture])
+SETTINGS = settings(
+    max_examples=150,
+    deadline=None,
+    database=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
+)
 UINT = re.compile(r"[0-9]+")
 REAL = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 ASCII_WS = re.compile(r"[ \t\n\v\f\r]+")
@@ -42,9 +46,28 @@ def ring_text(tmp_path_factory):
 
 hostile_token = st.one_of(
     st.text(min_size=1, max_size=12).filter(lambda t: not ASCII_WS.search(t)),
-    st.sampled_from(["-1", "0", "1e308", "1e-320", "nan", "inf", "1_0", "١٢", "12.0", "9" * 400,
-                     "4294967296", "0x1A", "+3", "\u00a03", ".5", "1e", "5."]),
-    st.integers(-10**12, 10**12).map(str),
+    st.sampled_from(
+        [
+            "-1",
+            "0",
+            "1e308",
+            "1e-320",
+            "nan",
+            "inf",
+            "1_0",
+            "١٢",
+            "12.0",
+            "9" * 400,
+            "4294967296",
+            "0x1A",
+            "+3",
+            "\u00a03",
+            ".5",
+            "1e",
+            "5.",
+        ]
+    ),
+    st.integers(-(10**12), 10**12).map(str),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
 )
 
@@ -53,13 +76,15 @@ def _structure_ok(text: str, g) -> bool:
     """The accepted file's numeric tokens follow the strict grammar, in the file's structure."""
     toks = [t for t in ASCII_WS.split(text) if t]
     if not all(UINT.fullmatch(t) for t in toks[:3]) or not all(
-            REAL.fullmatch(t) for t in toks[3:6]):
+        REAL.fullmatch(t) for t in toks[3:6]
+    ):
         return False
     i = 6
     for _ in range(g.n_vertices):
-        vid, x, y, k = toks[i:i + 4]
-        if not (UINT.fullmatch(vid) and UINT.fullmatch(k) and REAL.fullmatch(x)
-                and REAL.fullmatch(y)):
+        vid, x, y, k = toks[i : i + 4]
+        if not (
+            UINT.fullmatch(vid) and UINT.fullmatch(k) and REAL.fullmatch(x) and REAL.fullmatch(y)
+        ):
             return False
         i += 4
         for _ in range(int(k)):
@@ -99,13 +124,21 @@ def test_mutated_graph_files_load_or_raise_map_error(ring_text, tmp_path, data):
 # ---- config values -----------------------------------------------------------------------------
 FIELDS = [f for f in PatrolConfig.__dataclass_fields__ if f != "map"]
 value = st.one_of(
-    st.none(), st.booleans(), st.integers(-10**3, 10**3), st.integers(-10**500, 10**500),
-    st.floats(allow_nan=True, allow_infinity=True), st.floats(1e-320, 1e-2),
-    st.text(max_size=4), st.binary(max_size=3), st.complex_numbers(max_magnitude=10),
-    st.lists(st.integers(0, 50), max_size=9), st.lists(st.floats(0, 1), max_size=9),
+    st.none(),
+    st.booleans(),
+    st.integers(-(10**3), 10**3),
+    st.integers(-(10**500), 10**500),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(1e-320, 1e-2),
+    st.text(max_size=4),
+    st.binary(max_size=3),
+    st.complex_numbers(max_magnitude=10),
+    st.lists(st.integers(0, 50), max_size=9),
+    st.lists(st.floats(0, 1), max_size=9),
     st.dictionaries(st.integers(0, 8), st.floats(0, 1), max_size=3),
     st.sampled_from(["random", "any", "keep", "visit", "0,1", "01"]),
-    st.integers(0, 40).map(np.int64), st.floats(0, 10).map(np.float64),
+    st.integers(0, 40).map(np.int64),
+    st.floats(0, 10).map(np.float64),
 )
 NUMBER_KINDS = (int, float)
 
@@ -117,8 +150,15 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
         return stored is None  # a field whose default is None (e.g. anomaly_schedule)
     if name in ("visit_on_pass", "record_series", "record_trajectories"):
         return isinstance(given, bool) and stored is given
-    if name in ("action_mode", "reward", "invalid_action", "fidelity", "interference_mode",
-                "blocking", "obs_mode"):
+    if name in (
+        "action_mode",
+        "reward",
+        "invalid_action",
+        "fidelity",
+        "interference_mode",
+        "blocking",
+        "obs_mode",
+    ):
         return isinstance(given, str) and stored == given
     if name == "max_vertices" and given is None:
         return stored is None
@@ -141,22 +181,36 @@ def test_config_values_are_taken_exactly_or_raise_config_error(kw):
         assert "PatrolConfig" in str(exc)
         return
     for k, v in kw.items():
-        assert _kind_ok(k, v, getattr(env.config, k), env.config.fidelity), \
-            (k, v, getattr(env.config, k))
+        assert _kind_ok(k, v, getattr(env.config, k), env.config.fidelity), (
+            k,
+            v,
+            getattr(env.config, k),
+        )
     env.reset(seed=0)
     for _ in range(10):  # an accepted config runs (no hang, no crash)
         if not env.agents:
             break
-        env.step({a: int(np.flatnonzero(env.unwrapped.action_mask(i))[0])
-                  for i, a in enumerate(env.possible_agents)})
+        env.step(
+            {
+                a: int(np.flatnonzero(env.unwrapped.action_mask(i))[0])
+                for i, a in enumerate(env.possible_agents)
+            }
+        )
 
 
 # ---- env.step actions --------------------------------------------------------------------------
 action = st.one_of(
-    st.integers(-3, 8), st.integers(-10**40, 10**40), st.floats(allow_nan=True),
-    st.text(max_size=3), st.binary(max_size=2), st.none(), st.booleans(),
-    st.lists(st.integers(0, 5), max_size=2), st.complex_numbers(max_magnitude=5),
-    st.integers(0, 5).map(np.int32), st.integers(0, 5).map(np.array),
+    st.integers(-3, 8),
+    st.integers(-(10**40), 10**40),
+    st.floats(allow_nan=True),
+    st.text(max_size=3),
+    st.binary(max_size=2),
+    st.none(),
+    st.booleans(),
+    st.lists(st.integers(0, 5), max_size=2),
+    st.complex_numbers(max_magnitude=5),
+    st.integers(0, 5).map(np.int32),
+    st.integers(0, 5).map(np.array),
     st.floats(0, 5).map(np.float64),
 )
 
@@ -167,12 +221,16 @@ def ring():
 
 
 @SETTINGS
-@given(acts=st.dictionaries(st.sampled_from(["robot_0", "robot_1", "robot_2", "robot_9", "x"]),
-                            action, max_size=4),
-       mode=st.sampled_from(["raise", "keep"]))
+@given(
+    acts=st.dictionaries(
+        st.sampled_from(["robot_0", "robot_1", "robot_2", "robot_9", "x"]), action, max_size=4
+    ),
+    mode=st.sampled_from(["raise", "keep"]),
+)
 def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, acts, mode):
-    env = patrol_env.make(ring, n_robots=3, start_vertices=(0, 2, 4), invalid_action=mode,
-                          interference_mode="none")
+    env = patrol_env.make(
+        ring, n_robots=3, start_vertices=(0, 2, 4), invalid_action=mode, interference_mode="none"
+    )
     env.reset(seed=0)
     sim = env.unwrapped.sim
     before = (sim.now, tuple(sim.goal), tuple(sim.pending), sim.invalid_actions)
@@ -184,8 +242,13 @@ def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, ac
         return
     for a, x in acts.items():
         assert a in env.possible_agents
-        assert isinstance(x, (int, np.integer)) and not isinstance(x, bool) or \
-            isinstance(x, np.ndarray) and x.ndim == 0 and x.dtype.kind in "iu", (a, x)
+        assert (
+            isinstance(x, (int, np.integer))
+            and not isinstance(x, bool)
+            or isinstance(x, np.ndarray)
+            and x.ndim == 0
+            and x.dtype.kind in "iu"
+        ), (a, x)
 
 
 # ---- the long fuzz script stays runnable -------------------------------------------------------

@@ -34,8 +34,13 @@ def test_extractor_is_equivariant_to_vertex_relabelling():
     o = obs["robot_1"]["observation"]
     ext = GraphExtractor(env.observation_space("robot_1")["observation"], hidden=16, rounds=2)
     perm = np.concatenate([np.random.default_rng(1).permutation(40), np.arange(40, 44)])
-    p = {"nodes": o["nodes"][perm], "edges": o["edges"][np.ix_(perm, perm)],
-         "node_mask": o["node_mask"][perm], "robot": o["robot"], "time": o["time"]}
+    p = {
+        "nodes": o["nodes"][perm],
+        "edges": o["edges"][np.ix_(perm, perm)],
+        "node_mask": o["node_mask"][perm],
+        "robot": o["robot"],
+        "time": o["time"],
+    }
     with torch.no_grad():
         a, b = ext(_tensors(o))[0].numpy(), ext(_tensors(p))[0].numpy()
     np.testing.assert_allclose(b[:44], a[:44][perm], rtol=1e-4, atol=1e-5)
@@ -46,22 +51,34 @@ def test_extractor_is_equivariant_to_vertex_relabelling():
 def graph_run(tmp_path_factory):
     """A brief graph-policy run on two small maps with two team sizes, random starts."""
     out = tmp_path_factory.mktemp("graph")
-    cfg = TrainConfig(map="ring", n_robots=2, timesteps=1024,
-                      env_options={"duration": 150.0, "start_vertices": "random"}, ppo=SMALL,
-                      checkpoint_every=0, policy="graph", maps=[("ring", 2), ("grid", 3)],
-                      max_vertices=30)
+    cfg = TrainConfig(
+        map="ring",
+        n_robots=2,
+        timesteps=1024,
+        env_options={"duration": 150.0, "start_vertices": "random"},
+        ppo=SMALL,
+        checkpoint_every=0,
+        policy="graph",
+        maps=[("ring", 2), ("grid", 3)],
+        max_vertices=30,
+    )
     return train(cfg, out, progress=False)
 
 
 def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
     """Trained on ring/2 and grid/3, the policy drives corridor with 4 robots."""
     pol = load_policy("ppo", graph_run.out_dir)
-    env = patrol_env.make("corridor", n_robots=4, duration=150.0, obs_mode="graph",
-                          max_vertices=30)
+    env = patrol_env.make("corridor", n_robots=4, duration=150.0, obs_mode="graph", max_vertices=30)
     s = patrol_env.rollout(env, pol, seed=0)  # an invalid action would raise
     assert s["decisions"] > 0 and s["invalid_actions"] == 0
-    res = compare(graph_run.out_dir, map="corridor", n_robots=4, start_vertices=None,
-                  seeds=[0], baselines=["CR"])
+    res = compare(
+        graph_run.out_dir,
+        map="corridor",
+        n_robots=4,
+        start_vertices=None,
+        seeds=[0],
+        baselines=["CR"],
+    )
     assert set(res) == {"PPO", "CR"}
     assert res["PPO"][0]["decisions"] == s["decisions"]  # compare runs the same episode
     with pytest.raises(ValueError, match="obs_mode='graph'"):
@@ -99,8 +116,15 @@ def test_a_model_trained_on_small_maps_drives_a_larger_map_for_a_whole_episode(g
     s = env.unwrapped.summary()
     assert checked == s["decisions"] > 50 and s["invalid_actions"] == 0
     assert s["vertices_not_revisited"] < graph.n_vertices  # it moved around the map
-    res = compare(graph_run.out_dir, map="office", n_robots=5, duration=300.0,
-                  start_vertices=None, seeds=[0], baselines=["CR"])
+    res = compare(
+        graph_run.out_dir,
+        map="office",
+        n_robots=5,
+        duration=300.0,
+        start_vertices=None,
+        seeds=[0],
+        baselines=["CR"],
+    )
     assert set(res) == {"PPO", "CR"} and res["PPO"][0]["invalid_actions"] == 0
 
 
@@ -114,8 +138,10 @@ def test_padding_does_not_change_the_policy(graph_run):
 
     model = MaskablePPO.load(graph_run.model_path, device="cpu")
     assert fit_graph_policy(model, 30) is model.policy
-    envs = {V: patrol_env.make("grid", n_robots=3, duration=150.0, obs_mode="graph",
-                               max_vertices=V) for V in (None, 30, 64)}
+    envs = {
+        V: patrol_env.make("grid", n_robots=3, duration=150.0, obs_mode="graph", max_vertices=V)
+        for V in (None, 30, 64)
+    }
     probs = {}
     for V, e in envs.items():
         first = e.reset(seed=2)[0]["robot_1"]
@@ -140,13 +166,43 @@ def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys
 
     from patrol_env.cli import main
 
-    assert main(["run", "--alg", f"ppo:{graph_run.out_dir}", "--map", "corridor", "--robots",
-                 "3", "--duration", "100", "--json"]) == 0
+    assert (
+        main(
+            [
+                "run",
+                "--alg",
+                f"ppo:{graph_run.out_dir}",
+                "--map",
+                "corridor",
+                "--robots",
+                "3",
+                "--duration",
+                "100",
+                "--json",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["config"]["obs_mode"] == "graph" and out["config"]["max_vertices"] is None
     assert out["invalid_actions"] == 0
-    assert main(["run", "--alg", f"ppo:{graph_run.out_dir}", "--map", "office", "--robots",
-                 "3", "--duration", "100", "--json"]) == 0  # more vertices than its padding
+    assert (
+        main(
+            [
+                "run",
+                "--alg",
+                f"ppo:{graph_run.out_dir}",
+                "--map",
+                "office",
+                "--robots",
+                "3",
+                "--duration",
+                "100",
+                "--json",
+            ]
+        )
+        == 0
+    )  # more vertices than its padding
     out = json.loads(capsys.readouterr().out)
     assert out["invalid_actions"] == 0 and out["decisions"] > 0
 
@@ -161,23 +217,32 @@ def test_training_logs_the_headline_metrics(graph_run):
 def _fake(alg_values):
     res = Results()
     for alg, (tai, avg, nr, f) in alg_values.items():
-        res[alg] = [{"time_avg_idleness": tai, "avg_idleness": avg, "worst_idleness": 10.0,
-                     "longest_gap": 20.0, "vertices_not_revisited": nr, "f_score": f}]
+        res[alg] = [
+            {
+                "time_avg_idleness": tai,
+                "avg_idleness": avg,
+                "worst_idleness": 10.0,
+                "longest_gap": 20.0,
+                "vertices_not_revisited": nr,
+                "f_score": f,
+            }
+        ]
     return res
 
 
 def test_table_ranks_by_the_metric_and_flags_neglect():
     """A neglectful policy with the best avg_idleness ranks last on time-averaged idleness."""
-    res = _fake({"PPO": (120.0, 10.0, 16, 0.5), "CR": (60.0, 59.0, 0, 0.9),
-                 "CBLS": (80.0, 54.0, 0, 1.0)})
+    res = _fake(
+        {"PPO": (120.0, 10.0, 16, 0.5), "CR": (60.0, 59.0, 0, 0.9), "CBLS": (80.0, 54.0, 0, 1.0)}
+    )
     rows = [line.split()[:2] for line in comparison_table(res).splitlines()[2:5]]
     assert rows == [["1", "CR"], ["2", "CBLS"], ["3", "PPO"]]
     assert "NEGLECT: 16 vertices never revisited" in comparison_table(res)
-    rows = [line.split()[1] for line in comparison_table(res, metric="avg_idleness")
-            .splitlines()[2:5]]
+    rows = [
+        line.split()[1] for line in comparison_table(res, metric="avg_idleness").splitlines()[2:5]
+    ]
     assert rows == ["PPO", "CBLS", "CR"]
-    rows = [line.split()[1] for line in comparison_table(res, metric="f_score")
-            .splitlines()[2:5]]
+    rows = [line.split()[1] for line in comparison_table(res, metric="f_score").splitlines()[2:5]]
     assert rows == ["CBLS", "CR", "PPO"]  # higher is better
     with pytest.raises(ValueError, match="metric"):
         comparison_table(res, metric="speed")
@@ -198,9 +263,13 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
     from patrol_env.study.report import scenarios
 
     alg = f"ppo:{graph_run.out_dir}"
-    spec = StudySpec(name="graph_ppo", algorithms=("CR", alg), seeds=(0, 1),
-                     grid={"noise": (0.0,)},
-                     config={"map": "corridor", "n_robots": 3, "duration": 150.0})
+    spec = StudySpec(
+        name="graph_ppo",
+        algorithms=("CR", alg),
+        seeds=(0, 1),
+        grid={"noise": (0.0,)},
+        config={"map": "corridor", "n_robots": 3, "duration": 150.0},
+    )
     jobs = spec.jobs()
     by_alg = {j.algorithm: j.config for j in jobs}
     assert (by_alg[alg]["obs_mode"], by_alg[alg]["max_vertices"]) == ("graph", None)
@@ -215,8 +284,13 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
     assert row["decisions"] == direct["decisions"]
     assert row["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
     assert len(scenarios(df)) == 1
-    big = StudySpec(name="bigger", algorithms=(alg,), seeds=(0,), grid={"noise": (0.0,)},
-                    config={"map": "office", "n_robots": 3, "duration": 100.0})
+    big = StudySpec(
+        name="bigger",
+        algorithms=(alg,),
+        seeds=(0,),
+        grid={"noise": (0.0,)},
+        config={"map": "office", "n_robots": 3, "duration": 100.0},
+    )
     run_study(big, tmp_path / "big.sqlite", workers=1, quiet=True)
     df = load_results(tmp_path / "big.sqlite")
     assert list(df["status"]) == ["done"] and df["invalid_actions"].iloc[0] == 0
@@ -231,8 +305,14 @@ def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
 
     opts = {"n_robots": 2, "duration": 150.0, "obs_mode": "graph", "max_vertices": 30}
     venv = make_venv("ring", {**opts, "obs_visit_stats": True}, {}, 1, 0, "dummy")
-    new = _load_init(graph_run.model_path, venv, "graph", 0, 0,
-                     {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS})
+    new = _load_init(
+        graph_run.model_path,
+        venv,
+        "graph",
+        0,
+        0,
+        {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS},
+    )
     old = MaskablePPO.load(graph_run.model_path, device="cpu")
     env = patrol_env.make("ring", **opts, obs_visit_stats=True)
     obs, _ = env.reset(seed=1)
@@ -268,8 +348,12 @@ def test_committed_models_act_the_same_at_their_padding_and_at_none(zip_path):
     pol = load_policy("ppo", zip_path)
     pad = pol.model.observation_space["nodes"].shape[0]
     opts = {**pol.env_options, "n_robots": 8, "fidelity": "ros", "duration": 300.0}
-    runs = [patrol_env.rollout(patrol_env.make("cumberland", **{**opts, "max_vertices": V}),
-                               pol, seed=0) for V in (pad, None, pad + 24)]
+    runs = [
+        patrol_env.rollout(
+            patrol_env.make("cumberland", **{**opts, "max_vertices": V}), pol, seed=0
+        )
+        for V in (pad, None, pad + 24)
+    ]
     assert len({(r["decisions"], r["distance"], r["time_avg_idleness"]) for r in runs}) == 1
     grid = builtin_map("grid", rows=8, cols=8)  # 64 vertices, more than the padding
     assert grid.n_vertices > pad

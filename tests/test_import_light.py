@@ -7,11 +7,14 @@ import sys
 
 
 def test_import_patrol_env_skips_heavy_modules():
-    code = ("import sys, patrol_env\n"
-            "heavy = ('scipy', 'networkx', 'pandas', 'matplotlib', 'torch')\n"
-            "print(','.join(m for m in heavy if m in sys.modules))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True).stdout.strip()
+    code = (
+        "import sys, patrol_env\n"
+        "heavy = ('scipy', 'networkx', 'pandas', 'matplotlib', 'torch')\n"
+        "print(','.join(m for m in heavy if m in sys.modules))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.strip()
     assert out == ""
 
 

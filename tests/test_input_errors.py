@@ -34,21 +34,24 @@ GOOD = """3 100 100 0.1 0 0
 
 
 # ---- the .graph reader -------------------------------------------------------------------------
-@pytest.mark.parametrize("old, new, line, what", [
-    ("3 100", "١٣ 100", 1, "vertex count"),          # Arabic-Indic digits: float() would take them
-    ("3 100", "1_0 100", 1, "vertex count"),         # int() would read 10
-    ("3 100", "3.0 100", 1, "vertex count"),         # a count is %u: no decimal point
-    ("3 100 100", "3 -100 100", 1, "image width"),   # negative image size
-    ("3 100 100", "3 100 100.5", 1, "image height"),
-    ("2 NW 14", "2 NW 1e-320", 3, "subnormal"),      # subnormal cost
-    ("2 NW 14", "2 NW 1e308", 3, "out of range"),    # overflows path sums
-    ("2 NW 14", "2 NW " + "9" * 400, 3, "out of range"),
-    ("1 E 10", "1 E 0.0000001", 2, "out of range"),
-    ("0 10 10 2", "0 10 1e300 2", 2, "y_px"),
-    ("0 10 10 2", "0 10\u00a010 2", 2, "x_px"),      # Unicode whitespace is not a separator
-    ("0.1 0 0", "0.1 0 0x10", 1, "offset_y"),
-    ("0.1 0 0", "0 0 0", 1, "resolution"),
-])
+@pytest.mark.parametrize(
+    "old, new, line, what",
+    [
+        ("3 100", "١٣ 100", 1, "vertex count"),  # Arabic-Indic digits: float() would take them
+        ("3 100", "1_0 100", 1, "vertex count"),  # int() would read 10
+        ("3 100", "3.0 100", 1, "vertex count"),  # a count is %u: no decimal point
+        ("3 100 100", "3 -100 100", 1, "image width"),  # negative image size
+        ("3 100 100", "3 100 100.5", 1, "image height"),
+        ("2 NW 14", "2 NW 1e-320", 3, "subnormal"),  # subnormal cost
+        ("2 NW 14", "2 NW 1e308", 3, "out of range"),  # overflows path sums
+        ("2 NW 14", "2 NW " + "9" * 400, 3, "out of range"),
+        ("1 E 10", "1 E 0.0000001", 2, "out of range"),
+        ("0 10 10 2", "0 10 1e300 2", 2, "y_px"),
+        ("0 10 10 2", "0 10\u00a010 2", 2, "x_px"),  # Unicode whitespace is not a separator
+        ("0.1 0 0", "0.1 0 0x10", 1, "offset_y"),
+        ("0.1 0 0", "0 0 0", 1, "resolution"),
+    ],
+)
 def test_reader_rejects_what_the_reference_reader_rejects(tmp_path, old, new, line, what):
     """Each malformed token raises MapError naming the file, the line and the field."""
     p = tmp_path / "bad.graph"
@@ -71,8 +74,10 @@ def test_huge_vertex_count_is_checked_against_the_file_before_allocating(tmp_pat
 def test_counts_beyond_uint32_are_rejected(tmp_path):
     p = tmp_path / "big.graph"
     p.write_text(GOOD.replace("1 E 10", "4294967296 E 10", 1))
-    with pytest.raises(MapError, match=re.escape("line 2: vertex 0: the id of neighbour 1 of 2 "
-                                                 "must be in [0, 4294967295]")):
+    with pytest.raises(
+        MapError,
+        match=re.escape("line 2: vertex 0: the id of neighbour 1 of 2 must be in [0, 4294967295]"),
+    ):
         load_graph(p)
 
 
@@ -114,28 +119,31 @@ def test_graph_with_absurd_costs_is_a_map_error():
 
 
 # ---- config values -----------------------------------------------------------------------------
-@pytest.mark.parametrize("field, value, must", [
-    ("robot_noise", "01", "a list or tuple"),
-    ("robot_noise", {0: 0.1, 1: 0.2}, "a list or tuple"),
-    ("robot_noise", [0.1, "0.2"], "robot_noise[1]"),
-    ("start_vertices", "01", "a list or tuple"),
-    ("anomalies", {3: 1}, "a list or tuple"),
-    ("anomalies", {3, 4}, "a list or tuple"),
-    ("comm_range", 1e200, "(0, 1e+06]"),
-    ("comm_range", True, "a number"),
-    ("idleness_scale", 1e-200, "[0.001, 1e+09]"),
-    ("comm_timeout", 1e-300, f"[{MIN_REPEAT_TIME:g}, "),
-    ("interference_cooldown", 1e-9, f"[{MIN_REPEAT_TIME:g}, "),
-    ("anomaly_on_time", 1e-9, "or 0"),
-    ("duration", 10**400, "a number"),
-    ("duration", float("nan"), "a number"),
-    ("speed", "1", "a number"),
-    ("n_robots", 3.0, "an integer"),
-    ("n_robots", True, "an integer"),
-    ("n_robots", 10**6, "[1, 1024]"),
-    ("visit_on_pass", 1, "True or False"),
-    ("action_mode", ["any"], "one of"),
-])
+@pytest.mark.parametrize(
+    "field, value, must",
+    [
+        ("robot_noise", "01", "a list or tuple"),
+        ("robot_noise", {0: 0.1, 1: 0.2}, "a list or tuple"),
+        ("robot_noise", [0.1, "0.2"], "robot_noise[1]"),
+        ("start_vertices", "01", "a list or tuple"),
+        ("anomalies", {3: 1}, "a list or tuple"),
+        ("anomalies", {3, 4}, "a list or tuple"),
+        ("comm_range", 1e200, "(0, 1e+06]"),
+        ("comm_range", True, "a number"),
+        ("idleness_scale", 1e-200, "[0.001, 1e+09]"),
+        ("comm_timeout", 1e-300, f"[{MIN_REPEAT_TIME:g}, "),
+        ("interference_cooldown", 1e-9, f"[{MIN_REPEAT_TIME:g}, "),
+        ("anomaly_on_time", 1e-9, "or 0"),
+        ("duration", 10**400, "a number"),
+        ("duration", float("nan"), "a number"),
+        ("speed", "1", "a number"),
+        ("n_robots", 3.0, "an integer"),
+        ("n_robots", True, "an integer"),
+        ("n_robots", 10**6, "[1, 1024]"),
+        ("visit_on_pass", 1, "True or False"),
+        ("action_mode", ["any"], "one of"),
+    ],
+)
 def test_config_rejects_with_field_and_valid_range(field, value, must):
     with pytest.raises(ConfigError) as info:
         PatrolConfig(**{"n_robots": 2, field: value})
@@ -150,8 +158,11 @@ def test_intermittent_off_time_needs_the_minimum():
 
 def test_duration_over_period_is_bounded():
     """At most MAX_REPEATS repeats per episode: the message gives the smallest period."""
-    with pytest.raises(ConfigError, match=r"comm_timeout = 0.001 with duration = 3600.0: .*"
-                                          r"use comm_timeout >= 0.0036 s"):
+    with pytest.raises(
+        ConfigError,
+        match=r"comm_timeout = 0.001 with duration = 3600.0: .*"
+        r"use comm_timeout >= 0.0036 s",
+    ):
         PatrolConfig(comm_timeout=1e-3, duration=3600.0)
     PatrolConfig(comm_timeout=0.0036, duration=3600.0)
     PatrolConfig(interference_mode="none", interference_cooldown=1e-3, duration=3600.0)
@@ -167,10 +178,18 @@ def test_error_types_keep_their_bases():
 
 
 def test_numpy_scalars_and_arrays_are_taken_as_their_values():
-    c = PatrolConfig(n_robots=np.int64(3), noise=np.float64(0.25),
-                     start_vertices=np.array([0, 1, 2]), robot_noise=np.array([0.0, 0.1, 0.2]))
-    assert (c.n_robots, c.noise, c.start_vertices, c.robot_noise) == \
-        (3, 0.25, (0, 1, 2), (0.0, 0.1, 0.2))
+    c = PatrolConfig(
+        n_robots=np.int64(3),
+        noise=np.float64(0.25),
+        start_vertices=np.array([0, 1, 2]),
+        robot_noise=np.array([0.0, 0.1, 0.2]),
+    )
+    assert (c.n_robots, c.noise, c.start_vertices, c.robot_noise) == (
+        3,
+        0.25,
+        (0, 1, 2),
+        (0.0, 0.1, 0.2),
+    )
     assert type(c.n_robots) is int and type(c.noise) is float
     assert PatrolConfig.from_json(c.to_json()) == c
 
@@ -178,10 +197,17 @@ def test_numpy_scalars_and_arrays_are_taken_as_their_values():
 def test_smallest_repeat_times_finish_an_episode():
     """comm_timeout, interference_cooldown and on/off times at the documented minimum: the
     episode (robots start together, in range) ends."""
-    env = patrol_env.make(line_graph([1.0, 1.0, 1.0]), n_robots=2, start_vertices=(0, 1),
-                          duration=5.0, comm_timeout=MIN_REPEAT_TIME,
-                          interference_cooldown=MIN_REPEAT_TIME, anomaly_on_time=MIN_REPEAT_TIME,
-                          anomaly_off_time=MIN_REPEAT_TIME, anomalies=(3,))
+    env = patrol_env.make(
+        line_graph([1.0, 1.0, 1.0]),
+        n_robots=2,
+        start_vertices=(0, 1),
+        duration=5.0,
+        comm_timeout=MIN_REPEAT_TIME,
+        interference_cooldown=MIN_REPEAT_TIME,
+        anomaly_on_time=MIN_REPEAT_TIME,
+        anomaly_off_time=MIN_REPEAT_TIME,
+        anomalies=(3,),
+    )
     s = patrol_env.rollout(env, baselines.make("RAND"), seed=0)
     # the map is 3 m long, so the pair is always within the 5 m range: one exchange every
     # 1e-3 s at t = 0, 0.001, ..., 4.999
@@ -200,8 +226,13 @@ def test_more_robots_than_vertices_needs_explicit_starts():
 
 # ---- env.step actions --------------------------------------------------------------------------
 def _env(**kw):
-    env = patrol_env.make(line_graph([5.0, 5.0, 5.0]), n_robots=2, start_vertices=(1, 2),
-                          interference_mode="none", **kw)
+    env = patrol_env.make(
+        line_graph([5.0, 5.0, 5.0]),
+        n_robots=2,
+        start_vertices=(1, 2),
+        interference_mode="none",
+        **kw,
+    )
     env.reset(seed=0)
     return env
 
@@ -211,8 +242,24 @@ def _state(env):
     return (sim.now, tuple(sim.vertex), tuple(sim.goal), tuple(sim.pending), sim.invalid_actions)
 
 
-@pytest.mark.parametrize("bad", [2.7, 2.0, "3", True, b"1", None, math.inf, [1], 1 + 0j,
-                                 np.float64(2.0), np.bool_(True), np.array([2]), np.array(2.0)])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        2.7,
+        2.0,
+        "3",
+        True,
+        b"1",
+        None,
+        math.inf,
+        [1],
+        1 + 0j,
+        np.float64(2.0),
+        np.bool_(True),
+        np.array([2]),
+        np.array(2.0),
+    ],
+)
 @pytest.mark.parametrize("mode", ["raise", "keep"])
 def test_non_integer_actions_raise_and_change_nothing(bad, mode):
     """robot_0 valid, robot_1 not an integer: ActionError naming robot_1, nothing applied, and a
@@ -306,8 +353,11 @@ def test_near_misses_get_suggestions(map_folder):
 
 
 def test_yaml_points_to_the_graph_beside_it(map_folder):
-    with pytest.raises(MapError, match=r"\.yaml\), not a patrol graph; give the \.graph file "
-                                       r"beside it: .*hexring\.graph'$"):
+    with pytest.raises(
+        MapError,
+        match=r"\.yaml\), not a patrol graph; give the \.graph file "
+        r"beside it: .*hexring\.graph'$",
+    ):
         resolve_map(str(map_folder / "hexring.yaml"))
 
 
@@ -328,4 +378,6 @@ def test_dynamic_anomaly_rates_are_bounded_by_the_change_budget():
     with pytest.raises(ConfigError, match="anomaly_move_rate"):
         PatrolConfig(anomaly_move_rate=2 * MAX_ANOMALY_CHANGES)
     with pytest.raises(ConfigError, match="anomaly_schedule"):
-        PatrolConfig(anomaly_schedule=[(1.0 + k, 0, k % 2) for k in range(int(MAX_ANOMALY_CHANGES) + 1)])
+        PatrolConfig(
+            anomaly_schedule=[(1.0 + k, 0, k % 2) for k in range(int(MAX_ANOMALY_CHANGES) + 1)]
+        )

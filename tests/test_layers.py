@@ -55,11 +55,17 @@ def _loaded_imports(tree: ast.AST) -> set[str]:
         if isinstance(node, ast.Call) and node.args:
             fn = ast.unparse(node.func)
             arg = node.args[0]
-            if (fn.endswith(("import_module", "find_spec")) or fn == "__import__") and \
-                    isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+            if (
+                (fn.endswith(("import_module", "find_spec")) or fn == "__import__")
+                and isinstance(arg, ast.Constant)
+                and isinstance(arg.value, str)
+            ):
                 out.add(arg.value.split(":")[0])
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and \
-                _MODULE_STRING.match(node.value):
+        elif (
+            isinstance(node, ast.Constant)
+            and isinstance(node.value, str)
+            and _MODULE_STRING.match(node.value)
+        ):
             name = node.value.split(":")[0]
             if name in MODULES:
                 out.add(name)
@@ -70,8 +76,11 @@ MODULES = {_module_name(p): p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*
 
 
 def _imports_of(prefix: str) -> dict[str, set[str]]:
-    return {m: _runtime_imports(p) for m, p in MODULES.items()
-            if m == prefix or m.startswith(prefix + ".")}
+    return {
+        m: _runtime_imports(p)
+        for m, p in MODULES.items()
+        if m == prefix or m.startswith(prefix + ".")
+    }
 
 
 def _top(name: str) -> str:
@@ -85,8 +94,9 @@ def test_sim_imports_no_env_layer_pettingzoo_or_gymnasium():
             if _top(name) in ("pettingzoo", "gymnasium", "baselines", "agents"):
                 pytest.fail(f"{mod} imports {name}")
             if _top(name) == "patrol_env":
-                assert name.startswith(("patrol_env.sim", "patrol_env.maps")), \
+                assert name.startswith(("patrol_env.sim", "patrol_env.maps")), (
                     f"{mod} imports {name} (the simulator may import only sim and maps)"
+                )
 
 
 def test_maps_import_nothing_above_them():
@@ -119,9 +129,15 @@ def _layer(mod: str) -> int:
     """The layer of a module (docs/architecture.md), bottom 0 to top 7."""
     if mod.endswith(".cli") or mod == "patrol_env.cliargs":
         return 7
-    for prefix, rank in (("patrol_env.maps", 0), ("patrol_env.sim", 1), ("patrol_env.study", 6),
-                         ("patrol_env.policies", 5), ("agents", 4), ("baselines", 3),
-                         ("patrol_env", 2)):
+    for prefix, rank in (
+        ("patrol_env.maps", 0),
+        ("patrol_env.sim", 1),
+        ("patrol_env.study", 6),
+        ("patrol_env.policies", 5),
+        ("agents", 4),
+        ("baselines", 3),
+        ("patrol_env", 2),
+    ):
         if mod == prefix or mod.startswith(prefix + "."):
             return rank
     raise AssertionError(f"no layer for {mod}")
@@ -143,16 +159,17 @@ def test_every_import_points_down_or_sideways():
             if target is None or (mod, target) in UPWARD_BY_NAME:
                 continue
             if _layer(target) > _layer(mod):
-                bad.append(f"{mod} (layer {_layer(mod)}) imports {target} (layer "
-                           f"{_layer(target)})")
+                bad.append(f"{mod} (layer {_layer(mod)}) imports {target} (layer {_layer(target)})")
     assert not bad, "\n".join(bad)
 
 
 def test_loaded_imports_are_seen():
     """The scanner sees modules loaded by importlib and named in registry strings."""
-    tree = ast.parse("import importlib\n"
-                     "def f():\n    return importlib.import_module('agents')\n"
-                     "T = {'X': 'baselines.cyclic:CyclicGenericGraph'}\n")
+    tree = ast.parse(
+        "import importlib\n"
+        "def f():\n    return importlib.import_module('agents')\n"
+        "T = {'X': 'baselines.cyclic:CyclicGenericGraph'}\n"
+    )
     assert _loaded_imports(tree) == {"agents", "baselines.cyclic"}
 
 

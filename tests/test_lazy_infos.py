@@ -44,8 +44,14 @@ def test_team_metrics_once_per_step_and_only_when_read(fidelity):
     while env.agents:
         before = calls[0]
         # the per-robot entries: no metrics computed
-        acts = {a: (int(rng.choice(np.flatnonzero(obs[a]["action_mask"])))
-                    if infos[a]["decision"] else infos[a]["goal"]) for a in env.agents}
+        acts = {
+            a: (
+                int(rng.choice(np.flatnonzero(obs[a]["action_mask"])))
+                if infos[a]["decision"]
+                else infos[a]["goal"]
+            )
+            for a in env.agents
+        }
         assert calls[0] == before
         if steps % 2:  # every other step, read every agent's team metrics
             expect = info_scalars(env.metrics())
@@ -93,11 +99,13 @@ def test_infos_behave_as_plain_dicts():
     assert type(copy.deepcopy(infos)["robot_0"]) is dict
     back = pickle.loads(pickle.dumps(infos))
     assert type(back) is dict and back.keys() == plain.keys()
-    assert all(back[a].keys() == plain[a].keys() and all(same(back[a][k], v)
-                                                         for k, v in plain[a].items())
-               for a in plain)
-    assert json.loads(json.dumps(infos["robot_2"], allow_nan=True)).keys() == plain[
-        "robot_2"].keys()
+    assert all(
+        back[a].keys() == plain[a].keys() and all(same(back[a][k], v) for k, v in plain[a].items())
+        for a in plain
+    )
+    assert (
+        json.loads(json.dumps(infos["robot_2"], allow_nan=True)).keys() == plain["robot_2"].keys()
+    )
     assert "robot_9" not in infos and infos.get("robot_9") is None
     with pytest.raises(KeyError):
         infos["robot_9"]

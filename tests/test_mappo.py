@@ -12,8 +12,10 @@ import pytest
 import patrol_env
 
 if importlib.util.find_spec("torchrl") is None or importlib.util.find_spec("sb3_contrib") is None:
-    pytest.skip("torchrl / sb3-contrib not installed (pip install 'patrol_env[marl,rl]')",
-                allow_module_level=True)
+    pytest.skip(
+        "torchrl / sb3-contrib not installed (pip install 'patrol_env[marl,rl]')",
+        allow_module_level=True,
+    )
 
 
 @pytest.fixture
@@ -29,9 +31,22 @@ def mappo():
 
 
 def small(mod, obs, **kw):
-    base = dict(map="ring", n_robots=3, env_options={"duration": 120.0}, obs=obs, num_envs=2,
-                steps=48, epochs=2, minibatch=16, hidden=8, rounds=1, critic_hidden=16,
-                minutes=None, max_frames=3 * 2 * 48, seed=1)
+    base = dict(
+        map="ring",
+        n_robots=3,
+        env_options={"duration": 120.0},
+        obs=obs,
+        num_envs=2,
+        steps=48,
+        epochs=2,
+        minibatch=16,
+        hidden=8,
+        rounds=1,
+        critic_hidden=16,
+        minutes=None,
+        max_frames=3 * 2 * 48,
+        seed=1,
+    )
     base.update(kw)
     return mod.MappoConfig(**base)
 
@@ -109,24 +124,36 @@ def test_saved_model_is_the_actor(mappo, tmp_path, obs):
     res = mappo.train_mappo(cfg, tmp_path)
     mappo.save_model(cfg, res["actor"], tmp_path)
     policy = agents.load_policy("ppo", tmp_path, name="MAPPO")
-    env = patrol_env.make("ring", n_robots=3, duration=120.0, obs_mode=obs,
-                          **({"max_vertices": 20} if obs == "graph" else {}))
+    env = patrol_env.make(
+        "ring",
+        n_robots=3,
+        duration=120.0,
+        obs_mode=obs,
+        **({"max_vertices": 20} if obs == "graph" else {}),
+    )
     obs_d, _ = env.reset(seed=3)
     o = obs_d["robot_0"]
     mask = np.asarray(o["action_mask"], dtype=bool)
     p = policy.action_probabilities(o["observation"], mask)
     if obs == "graph":
-        t = {k: torch.as_tensor(np.asarray(v, dtype=np.float32))[None]
-             for k, v in o["observation"].items()}
+        t = {
+            k: torch.as_tensor(np.asarray(v, dtype=np.float32))[None]
+            for k, v in o["observation"].items()
+        }
     else:
         t = torch.as_tensor(np.asarray(o["observation"], dtype=np.float32))[None]
     with torch.no_grad():
-        q = torch.softmax(mappo._masked_logits(res["actor"], t, torch.as_tensor(mask)[None]),
-                          -1)[0].numpy()
+        q = torch.softmax(mappo._masked_logits(res["actor"], t, torch.as_tensor(mask)[None]), -1)[
+            0
+        ].numpy()
     assert np.allclose(p, q, atol=1e-5)
     assert p[~mask].max(initial=0.0) < 1e-6
-    opts = {"n_robots": 3, "duration": 120.0, "obs_mode": obs,
-            **({"max_vertices": 20} if obs == "graph" else {})}
+    opts = {
+        "n_robots": 3,
+        "duration": 120.0,
+        "obs_mode": obs,
+        **({"max_vertices": 20} if obs == "graph" else {}),
+    }
     # invalid_action="raise": a masked goal would raise
     ref = [patrol_env.rollout(env, policy, seed=s) for s in (3, 4)]
     fast = mappo.evaluate_actor(res["actor"], "ring", [3, 4], obs=obs, **opts)

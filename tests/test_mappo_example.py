@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 
 if importlib.util.find_spec("torchrl") is None:
-    pytest.skip("torchrl not installed (optional: pip install 'patrol_env[marl]')",
-                allow_module_level=True)
+    pytest.skip(
+        "torchrl not installed (optional: pip install 'patrol_env[marl]')", allow_module_level=True
+    )
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples/mappo_torchrl.py"
 
@@ -30,10 +31,34 @@ def example():
 def test_trains_briefly_and_evaluates(example, backend, tmp_path):
     import torch
 
-    args = example.parser().parse_args([
-        "--map", "ring", "--robots", "2", "--duration", "60", "--envs", "4",
-        "--frames", "256", "--minibatch", "128", "--epochs", "1", "--max-frames", "512",
-        "--minutes", "5", "--eval-seeds", "0", "--backend", backend, "--out", str(tmp_path)])
+    args = example.parser().parse_args(
+        [
+            "--map",
+            "ring",
+            "--robots",
+            "2",
+            "--duration",
+            "60",
+            "--envs",
+            "4",
+            "--frames",
+            "256",
+            "--minibatch",
+            "128",
+            "--epochs",
+            "1",
+            "--max-frames",
+            "512",
+            "--minutes",
+            "5",
+            "--eval-seeds",
+            "0",
+            "--backend",
+            backend,
+            "--out",
+            str(tmp_path),
+        ]
+    )
     result = example.train(args)
     assert result["frames"] >= 512 and len(result["rows"]) >= 2
     assert all(r["decisions"] > 0 for r in result["rows"])

@@ -37,8 +37,11 @@ def test_pettingzoo_state_test_passes():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # the state test samples actions without masks: the lenient mode keeps it running
-        state_test(patrol_env.env("office", n_robots=3, duration=200.0, invalid_action="keep"),
-                   patrol_env.make("office", n_robots=3, duration=200.0), num_cycles=200)
+        state_test(
+            patrol_env.env("office", n_robots=3, duration=200.0, invalid_action="keep"),
+            patrol_env.make("office", n_robots=3, duration=200.0),
+            num_cycles=200,
+        )
 
 
 def test_state_holds_true_idleness_positions_goals_and_beliefs():
@@ -54,11 +57,11 @@ def test_state_holds_true_idleness_positions_goals_and_beliefs():
         np.testing.assert_allclose(s[:m], (sim.now - sim.last_visit) / 100.0, rtol=1e-6)
         for i in range(n):
             b = m + i * (4 * m + 1)
-            a, z = int(np.argmax(s[b:b + m])), int(np.argmax(s[b + m:b + 2 * m]))
+            a, z = int(np.argmax(s[b : b + m])), int(np.argmax(s[b + m : b + 2 * m]))
             prog = float(s[b + 2 * m])
-            assert s[b:b + m].sum() == 1 and s[b + m:b + 2 * m].sum() == 1
-            assert int(np.argmax(s[b + 2 * m + 1:b + 3 * m + 1])) == sim.goal[i]
-            np.testing.assert_array_equal(s[b + 3 * m + 1:b + 4 * m + 1], sim.beliefs[i])
+            assert s[b : b + m].sum() == 1 and s[b + m : b + 2 * m].sum() == 1
+            assert int(np.argmax(s[b + 2 * m + 1 : b + 3 * m + 1])) == sim.goal[i]
+            np.testing.assert_array_equal(s[b + 3 * m + 1 : b + 4 * m + 1], sim.beliefs[i])
             here = xy[a] + prog * (xy[z] - xy[a])
             # the robot is on that edge where the simulator puts it (to float32 precision;
             # a straight-line edge drawing of the map, as the simulator moves along segments)
@@ -132,8 +135,7 @@ def test_bad_reset_options_raise_naming_the_option():
 def test_infos_are_flat_numbers_and_longest_gap_counts_open_gaps():
     """A robot shuttling between two vertices of a 3-vertex line never revisits vertex 2:
     worst_idleness ignores it, longest_gap does not."""
-    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,),
-                          duration=300.0)
+    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,), duration=300.0)
     obs, infos = env.reset(seed=0)
     while env.agents:
         v = infos["robot_0"]["vertex"]
@@ -167,8 +169,15 @@ def test_registered_after_import_patrol_env():
 # ---- graph observations -------------------------------------------------------------------
 def test_graph_observation_by_hand_on_a_line():
     """Line 0-1-2 (4 m, 6 m), robots at 0 and 2, padded to 5 vertices."""
-    env = patrol_env.make(line_graph([4.0, 6.0]), n_robots=2, start_vertices=(0, 2),
-                          obs_mode="graph", max_vertices=5, speed=2.0, idleness_scale=10.0)
+    env = patrol_env.make(
+        line_graph([4.0, 6.0]),
+        n_robots=2,
+        start_vertices=(0, 2),
+        obs_mode="graph",
+        max_vertices=5,
+        speed=2.0,
+        idleness_scale=10.0,
+    )
     obs, _ = env.reset(seed=0)
     o = obs["robot_0"]["observation"]
     assert env.observation_space("robot_0")["observation"].contains(o)
@@ -199,8 +208,14 @@ def test_graph_observation_by_hand_on_a_line():
 def test_visit_stat_columns_by_hand_on_one_edge():
     """One robot shuttling 0 -> 1 -> 0 -> 1 on one 4 m edge: the mean completed interval and
     the weight 1/(c+1) of each vertex after each arrival (the start at t = 0 is a visit)."""
-    env = patrol_env.make(line_graph([4.0]), n_robots=1, start_vertices=(0,), obs_mode="graph",
-                          obs_visit_stats=True, idleness_scale=10.0)
+    env = patrol_env.make(
+        line_graph([4.0]),
+        n_robots=1,
+        start_vertices=(0,),
+        obs_mode="graph",
+        obs_visit_stats=True,
+        idleness_scale=10.0,
+    )
     col = {f: i for i, f in enumerate(NODE_FEATURES + VISIT_STAT_FEATURES)}
     obs, _ = env.reset(seed=0)
     nodes = obs["robot_0"]["observation"]["nodes"]
@@ -212,16 +227,19 @@ def test_visit_stat_columns_by_hand_on_one_edge():
         obs, _, _, _, infos = env.step({"robot_0": goal})
         times.append(infos["robot_0"]["time"])
         assert env.observation_space("robot_0")["observation"].contains(
-            obs["robot_0"]["observation"])
+            obs["robot_0"]["observation"]
+        )
     t1, t2, t3 = times
     nodes = obs["robot_0"]["observation"]["nodes"]
     # vertex 0: one interval (0 -> t2); vertex 1: one interval (t1 -> t3)
-    np.testing.assert_allclose(nodes[:, col["mean_interval"]], [t2 / 10.0, (t3 - t1) / 10.0],
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        nodes[:, col["mean_interval"]], [t2 / 10.0, (t3 - t1) / 10.0], rtol=1e-6
+    )
     np.testing.assert_array_equal(nodes[:, col["interval_weight"]], [0.5, 0.5])
     # the other columns are those of the plain graph observation
-    plain = patrol_env.make(line_graph([4.0]), n_robots=1, start_vertices=(0,),
-                            obs_mode="graph", idleness_scale=10.0)
+    plain = patrol_env.make(
+        line_graph([4.0]), n_robots=1, start_vertices=(0,), obs_mode="graph", idleness_scale=10.0
+    )
     plain.reset(seed=0)
     for goal in (1, 0, 1):
         p_obs, *_ = plain.step({"robot_0": goal})
@@ -234,13 +252,19 @@ def test_visit_stats_need_the_graph_observation():
 
 
 def test_graph_mode_with_visit_stats_passes_the_parallel_api_test():
-    parallel_api_test(patrol_env.make("office", n_robots=3, duration=200.0, obs_mode="graph",
-                                      obs_visit_stats=True), num_cycles=300)
+    parallel_api_test(
+        patrol_env.make(
+            "office", n_robots=3, duration=200.0, obs_mode="graph", obs_visit_stats=True
+        ),
+        num_cycles=300,
+    )
 
 
 def test_graph_mode_passes_the_parallel_api_test():
-    parallel_api_test(patrol_env.make("office", n_robots=3, duration=200.0, obs_mode="graph",
-                                      max_vertices=48), num_cycles=300)
+    parallel_api_test(
+        patrol_env.make("office", n_robots=3, duration=200.0, obs_mode="graph", max_vertices=48),
+        num_cycles=300,
+    )
 
 
 def test_max_vertices_below_map_size_is_an_error():
@@ -263,8 +287,9 @@ def test_decision_view_graph_mode_patches_intentions_within_an_instant():
 
 
 def test_map_sampler_trains_across_maps_and_team_sizes():
-    view = PatrolDecisionEnv(maps=[("ring", 2), ("grid", 3)], obs_mode="graph", max_vertices=30,
-                             duration=100.0)
+    view = PatrolDecisionEnv(
+        maps=[("ring", 2), ("grid", 3)], obs_mode="graph", max_vertices=30, duration=100.0
+    )
     seen = set()
     for seed in range(8):
         view.reset(seed=seed)
@@ -291,15 +316,19 @@ def test_cli_parses_maps_start_vertices_and_metric():
     from agents import cli
 
     assert cli._maps(["office:8", "../x/cumberland.graph:4", "ring"]) == [
-        ("office", 8), ("../x/cumberland.graph", 4), ("ring", None)]
+        ("office", 8),
+        ("../x/cumberland.graph", 4),
+        ("ring", None),
+    ]
     assert cli._start_vertices(["default"]) is None
     assert cli._start_vertices(["random"]) == "random"
     assert cli._start_vertices(["3", "4"]) == (3, 4)
     assert cli._start_vertices(None) is cli._UNSET
     p = argparse.ArgumentParser()
     cli.add_parsers(p.add_subparsers())
-    args = p.parse_args(["evaluate", "runs/x", "--best", "--start-vertices", "default",
-                         "--anomalies", "30"])
+    args = p.parse_args(
+        ["evaluate", "runs/x", "--best", "--start-vertices", "default", "--anomalies", "30"]
+    )
     assert args.metric == "time_avg_idleness" and args.anomalies == [30]
     with pytest.raises(SystemExit):
         p.parse_args(["evaluate", "runs/x", "--metric", "speed"])
@@ -309,10 +338,19 @@ def test_checkers_accept_the_graph_view():
     """gymnasium's and SB3's env checkers accept the graph-mode decision view."""
     from gymnasium.utils.env_checker import check_env
 
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker",
-                                      reason="stable-baselines3 not installed")
+    sb3_checker = pytest.importorskip(
+        "stable_baselines3.common.env_checker", reason="stable-baselines3 not installed"
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for checker in (check_env, sb3_checker.check_env):
-            checker(PatrolDecisionEnv("ring", n_robots=2, duration=60.0, obs_mode="graph",
-                                      max_vertices=24, invalid_action="keep"))
+            checker(
+                PatrolDecisionEnv(
+                    "ring",
+                    n_robots=2,
+                    duration=60.0,
+                    obs_mode="graph",
+                    max_vertices=24,
+                    invalid_action="keep",
+                )
+            )

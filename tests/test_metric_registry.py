@@ -17,8 +17,9 @@ ROLLOUT_KEYS = {"seed", "algorithm", "wall_time"}
 
 
 def _episode():
-    env = patrol_env.make("office", n_robots=4, duration=400.0, anomaly_appear_rate=0.01,
-                          anomaly_vanish_rate=0.01)
+    env = patrol_env.make(
+        "office", n_robots=4, duration=400.0, anomaly_appear_rate=0.01, anomaly_vanish_rate=0.01
+    )
     summary = patrol_env.rollout(env, baselines.make("CR"), seed=3)
     return env, summary
 
@@ -78,8 +79,10 @@ def test_evaluate_ranks_and_labels_from_the_registry():
     assert set(RANK_METRICS) == {k for k, m in METRICS.items() if m.better}
     assert "f_score" in HIGHER_IS_BETTER and "time_avg_idleness" not in HIGHER_IS_BETTER
     res = Results()
-    res["A"] = [{"time_avg_idleness": 10.0, "f_score": 0.5, "vertices_not_revisited": 0},
-                {"time_avg_idleness": 14.0, "f_score": 0.7, "vertices_not_revisited": 0}]
+    res["A"] = [
+        {"time_avg_idleness": 10.0, "f_score": 0.5, "vertices_not_revisited": 0},
+        {"time_avg_idleness": 14.0, "f_score": 0.7, "vertices_not_revisited": 0},
+    ]
     res["B"] = [{"time_avg_idleness": 9.0, "f_score": 0.9, "vertices_not_revisited": 0}]
     text = comparison_table(res, metrics=("time_avg_idleness", "f_score"))
     head, _, a_or_b, second, *rest = text.splitlines()
@@ -110,13 +113,16 @@ def test_report_palette_and_markers_stay_distinct_for_16_algorithms():
     def lab(c):
         rgb = np.array(to_rgb(c))
         rgb = np.where(rgb > 0.04045, ((rgb + 0.055) / 1.055) ** 2.4, rgb / 12.92)
-        xyz = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722],
-                        [0.0193, 0.1192, 0.9505]]) @ rgb / np.array([0.95047, 1.0, 1.08883])
+        xyz = (
+            np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]])
+            @ rgb
+            / np.array([0.95047, 1.0, 1.08883])
+        )
         f = np.where(xyz > 0.008856, np.cbrt(xyz), 7.787 * xyz + 16 / 116)
         return np.array([116 * f[1] - 16, 500 * (f[0] - f[1]), 200 * (f[1] - f[2])])
 
     cols = [lab(colour(k)) for k in range(16)]
-    gaps = [np.linalg.norm(a - b) for i, a in enumerate(cols) for b in cols[i + 1:]]
+    gaps = [np.linalg.norm(a - b) for i, a in enumerate(cols) for b in cols[i + 1 :]]
     assert min(gaps) >= 25
     assert all(c[0] <= 80 for c in cols)  # none too light on white paper (CIELAB L)
     assert len({marker(k) for k in range(16)}) == 16

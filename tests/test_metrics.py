@@ -10,11 +10,14 @@ from patrol_env.sim import metrics as M
 
 # 3 robots x 4 vertices; anomaly at vertex 1.  Codes: -1 = 0, 0 = 1/2, +1 = 1.
 TRUTH = np.array([0, 1, 0, 0], dtype=np.int8)
-B = np.array([
-    [-1, 1, -1, -1],   # robot 0: all correct
-    [-1, 1, 0, 1],     # robot 1: tn, tp, u, fp
-    [0, -1, -1, -1],   # robot 2: u, fn, tn, tn
-], dtype=np.int8)
+B = np.array(
+    [
+        [-1, 1, -1, -1],  # robot 0: all correct
+        [-1, 1, 0, 1],  # robot 1: tn, tp, u, fp
+        [0, -1, -1, -1],  # robot 2: u, fn, tn, tn
+    ],
+    dtype=np.int8,
+)
 
 
 def test_belief_counts_by_hand():
@@ -121,8 +124,11 @@ def test_tracker_matches_reference(seed):
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.sampled_from(["fuse", "overwrite"]),
-       st.sampled_from(["clip", "fork"]))
+@given(
+    st.integers(0, 2**31 - 1),
+    st.sampled_from(["fuse", "overwrite"]),
+    st.sampled_from(["clip", "fork"]),
+)
 def test_tracker_matches_reference_under_every_belief_rule(seed, update, fusion):
     """The incremental tracker stays exact under the fork's rules too: a measurement that
     overwrites (a jump from 1 to 0 in one step) and the fork's asymmetric fusion (only one
@@ -182,8 +188,10 @@ def test_live_connectivity_matches_reference():
     while env.agents:
         acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
         obs, _, _, _, infos = env.step(acts)
-        ac, acn = infos["robot_0"]["algebraic_connectivity"], \
-            infos["robot_0"]["algebraic_connectivity_normalized"]
+        ac, acn = (
+            infos["robot_0"]["algebraic_connectivity"],
+            infos["robot_0"]["algebraic_connectivity_normalized"],
+        )
         assert abs(ac - M.algebraic_connectivity(sim.W)) < 1e-9
         assert abs(acn - M.algebraic_connectivity(sim.W, normalized=True)) < 1e-9
         checked += ac > 0

@@ -106,8 +106,7 @@ def _random_plan(rng, t_end, n_pieces):
 
 
 @settings(max_examples=150, deadline=None)
-@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.integers(1, 6),
-       st.floats(0.5, 8.0))
+@given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.integers(1, 6), st.floats(0.5, 8.0))
 def test_exact_contact_matches_brute_force(seed, na, nb, r):
     """Against a 1 ms sampled reference: no sampled contact is missed, none is invented."""
     rng = np.random.default_rng(seed)
@@ -140,13 +139,23 @@ def test_env_contacts_match_brute_force_on_random_graphs(seed, speed, comm_range
     rng = np.random.default_rng(seed)
     n = 3
     starts = tuple(int(v) for v in rng.choice(g.n_vertices, n, replace=False))
-    env = patrol_env.make(g, n_robots=n, start_vertices=starts, speed=speed, accel=2.0,
-                          comm_range=comm_range, comm_timeout=1e6, interference_mode="none",
-                          action_mode="any", duration=200.0)
+    env = patrol_env.make(
+        g,
+        n_robots=n,
+        start_vertices=starts,
+        speed=speed,
+        accel=2.0,
+        comm_range=comm_range,
+        comm_timeout=1e6,
+        interference_mode="none",
+        action_mode="any",
+        duration=200.0,
+    )
     env.reset(seed=seed)
     sim = env.unwrapped.sim
-    goals = {i: int(rng.choice([v for v in range(g.n_vertices) if v != starts[i]]))
-             for i in range(n)}
+    goals = {
+        i: int(rng.choice([v for v in range(g.n_vertices) if v != starts[i]])) for i in range(n)
+    }
     env.unwrapped.apply_goals(goals)
     plans = [list(p) for p in sim.plan]
     ends = list(sim.arrival)
@@ -163,4 +172,6 @@ def test_env_contacts_match_brute_force_on_random_graphs(seed, speed, comm_range
                 assert (i, j) in logged and logged[(i, j)] <= ts[inside[0]] + 1e-9
             if (i, j) in logged:
                 tc = logged[(i, j)]
-                assert math.dist(position(plans[i], tc), position(plans[j], tc)) <= comm_range + 1e-6
+                assert (
+                    math.dist(position(plans[i], tc), position(plans[j], tc)) <= comm_range + 1e-6
+                )

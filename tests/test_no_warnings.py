@@ -20,12 +20,41 @@ def test_cli_runs_without_a_warning(tmp_path, monkeypatch, capsys):
     gc.collect()  # objects other tests left behind are not this test's warnings
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert main(["run", "--alg", "SEBS", "--map", "cumberland", "--robots", "8",
-                     "--noise", "0.1", "--duration", "200"]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    "--alg",
+                    "SEBS",
+                    "--map",
+                    "cumberland",
+                    "--robots",
+                    "8",
+                    "--noise",
+                    "0.1",
+                    "--duration",
+                    "200",
+                ]
+            )
+            == 0
+        )
         for name in ("example", "move_base_arena"):  # the two maps with known quirks
             assert main(["info", name]) == 0
-        assert main(["demo", "--out", str(tmp_path / "demo"), "--seeds", "1", "--workers",
-                     "1", "--quiet"]) == 0
+        assert (
+            main(
+                [
+                    "demo",
+                    "--out",
+                    str(tmp_path / "demo"),
+                    "--seeds",
+                    "1",
+                    "--workers",
+                    "1",
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
     capsys.readouterr()
 
 

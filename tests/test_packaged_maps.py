@@ -34,8 +34,17 @@ def elsewhere(tmp_path, monkeypatch):
 
 
 def test_the_nine_patrolling_sim_maps_are_packaged_with_their_licence():
-    assert PACKAGED_MAPS == ("1r5", "DIAG_floor1", "DIAG_labs", "broughton", "ctcv",
-                             "cumberland", "example", "grid", "move_base_arena")
+    assert PACKAGED_MAPS == (
+        "1r5",
+        "DIAG_floor1",
+        "DIAG_labs",
+        "broughton",
+        "ctcv",
+        "cumberland",
+        "example",
+        "grid",
+        "move_base_arena",
+    )
     assert (PACKAGED_MAP_DIR / "params" / "initial_poses.txt").is_file()
     licence = (PACKAGED_MAP_DIR / "LICENSE").read_text()
     assert "Copyright (c) 2014, ISR University of Coimbra." in licence
@@ -50,8 +59,7 @@ def test_make_cumberland_works_from_any_folder(elsewhere):
     assert locate_map("cumberland") == PACKAGED_MAP_DIR / "cumberland.graph"
 
 
-def test_patrol_env_maps_folders_come_before_the_packaged_maps(elsewhere, tmp_path,
-                                                               monkeypatch):
+def test_patrol_env_maps_folders_come_before_the_packaged_maps(elsewhere, tmp_path, monkeypatch):
     own = tmp_path / "mine"
     own.mkdir()
     (own / "cumberland.graph").write_text((PACKAGED_MAP_DIR / "grid.graph").read_text())
@@ -108,8 +116,9 @@ def test_portable_meta_writes_names_and_relative_paths(tmp_path):
     own = model / "own.graph"
     own.write_text((PACKAGED_MAP_DIR / "grid.graph").read_text())
     view = {"maps": [(str(PACKAGED_MAP_DIR / "1r5.graph"), 2), ("office", 4), (str(own), 3)]}
-    meta = portable_meta({"patrol_config": {"map": str(PACKAGED_MAP_DIR / "cumberland.graph")},
-                          "view": view}, model)
+    meta = portable_meta(
+        {"patrol_config": {"map": str(PACKAGED_MAP_DIR / "cumberland.graph")}, "view": view}, model
+    )
     assert meta["patrol_config"]["map"] == "cumberland"
     assert meta["view"]["maps"] == [["1r5", 2], ["office", 4], ["own.graph", 3]]
     assert view["maps"][0][0].endswith("1r5.graph")  # the caller's dict is left as it was
@@ -143,9 +152,14 @@ def test_a_model_saved_with_an_old_shared_path_still_evaluates_anywhere(elsewher
     model.mkdir()
     (model / "model.zip").write_bytes(b"")
     old = "../shared/maps/patrolling_sim/"
-    (model / "env_config.json").write_text(json.dumps({
-        "patrol_config": {"map": old + "cumberland.graph", "n_robots": 8},
-        "view": {"maps": [[old + "ctcv.graph", 4], ["office", 8]]}}))
+    (model / "env_config.json").write_text(
+        json.dumps(
+            {
+                "patrol_config": {"map": old + "cumberland.graph", "n_robots": 8},
+                "view": {"maps": [[old + "ctcv.graph", 4], ["office", 8]]},
+            }
+        )
+    )
     the_map, cfg = eval_config(str(model))
     env = patrol_env.make(the_map, config=cfg)
     assert env.unwrapped.n_vertices == 40

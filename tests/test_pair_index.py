@@ -17,13 +17,16 @@ def _episode(index: bool, seed: int, cancel: bool = False, **options) -> tuple[d
     return sim.summary(), list(sim.exchange_log), sum(sim.blocks) + 1000 * sum(sim.cancels)
 
 
-@pytest.mark.parametrize("options", [
-    dict(fidelity="graph"),
-    dict(fidelity="ros"),
-    dict(fidelity="ros", blocking="yield", comm_range=3.0),
-    dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
-    dict(fidelity="ros_2014"),
-])
+@pytest.mark.parametrize(
+    "options",
+    [
+        dict(fidelity="graph"),
+        dict(fidelity="ros"),
+        dict(fidelity="ros", blocking="yield", comm_range=3.0),
+        dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
+        dict(fidelity="ros_2014"),
+    ],
+)
 def test_index_matches_full_search(options):
     for seed in range(2):
         a = _episode(True, seed, n_robots=24, duration=600.0, **options)
@@ -33,12 +36,15 @@ def test_index_matches_full_search(options):
         assert a[2] > 0 or options.get("blocking") != "yield"
 
 
-@pytest.mark.parametrize("options", [
-    dict(fidelity="graph"),
-    dict(fidelity="ros", blocking="yield", comm_range=3.0),
-    dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
-    dict(fidelity="ros_2014"),
-])
+@pytest.mark.parametrize(
+    "options",
+    [
+        dict(fidelity="graph"),
+        dict(fidelity="ros", blocking="yield", comm_range=3.0),
+        dict(fidelity="graph", interference_mode="pause", comm_timeout=5.0),
+        dict(fidelity="ros_2014"),
+    ],
+)
 def test_index_matches_full_search_with_cancels(options):
     """Legs cancelled at random (sim.cancel: braking, then a new leg from the rest point) keep
     the pair index and the full search in step: the same episode either way."""

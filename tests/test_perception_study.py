@@ -17,8 +17,23 @@ def test_perception_preset_dry_run(capsys):
     --map doubles it."""
     assert cli_main(["study", "--preset", "perception", "--dry-run"]) == 0
     assert "210 jobs" in capsys.readouterr().out
-    assert cli_main(["study", "--preset", "perception", "--map", "office", "--map", "grid",
-                     "--seeds", "2", "--dry-run"]) == 0
+    assert (
+        cli_main(
+            [
+                "study",
+                "--preset",
+                "perception",
+                "--map",
+                "office",
+                "--map",
+                "grid",
+                "--seeds",
+                "2",
+                "--dry-run",
+            ]
+        )
+        == 0
+    )
     assert "168 jobs" in capsys.readouterr().out
     d = preset("perception")
     assert set(d["algorithms"]) == set(PERCEPTION_ALGORITHMS)
@@ -29,9 +44,13 @@ def test_perception_preset_dry_run(capsys):
 def small(tmp_path_factory):
     """HPCC and PHPCC, static and moving anomaly, 2 seeds, 600 s on office; its report."""
     tmp = tmp_path_factory.mktemp("perc")
-    spec = StudySpec(name="p", algorithms=("HPCC", "PHPCC"), seeds=(0, 1),
-                     grid={"noise": (0.0, 0.2), "anomaly_move_rate": (0.0, 12.0)},
-                     config={"duration": 600.0, "n_robots": 4})
+    spec = StudySpec(
+        name="p",
+        algorithms=("HPCC", "PHPCC"),
+        seeds=(0, 1),
+        grid={"noise": (0.0, 0.2), "anomaly_move_rate": (0.0, 12.0)},
+        config={"duration": 600.0, "n_robots": 4},
+    )
     run_study(spec, tmp / "p.sqlite", workers=1, quiet=True)
     return tmp / "p.sqlite", write_report(tmp / "p.sqlite", tmp / "report")
 
@@ -59,11 +78,23 @@ def test_report_has_the_tradeoff_table_and_figure(small):
 def test_frame_pools_episodes_and_skips_old_results():
     """consensus_fraction pools the episodes of all runs; results without the detection
     columns are recognised and left out of the report."""
-    rows = [{"algorithm": "A", "noise": 0.0, "avg_idleness": 10.0, "time_avg_idleness": 9.0,
-             "f_score": 0.5, "detect_reading_time": 1.0, "detect_consensus_time": t,
-             "detect_consensus_fraction": None, "anomaly_onsets": n, "detected_by_consensus": k,
-             "consensus_loss_time": None, "false_alarm_rate": 2.0 * n}
-            for t, n, k in ((10.0, 1, 1), (None, 3, 0))]
+    rows = [
+        {
+            "algorithm": "A",
+            "noise": 0.0,
+            "avg_idleness": 10.0,
+            "time_avg_idleness": 9.0,
+            "f_score": 0.5,
+            "detect_reading_time": 1.0,
+            "detect_consensus_time": t,
+            "detect_consensus_fraction": None,
+            "anomaly_onsets": n,
+            "detected_by_consensus": k,
+            "consensus_loss_time": None,
+            "false_alarm_rate": 2.0 * n,
+        }
+        for t, n, k in ((10.0, 1, 1), (None, 3, 0))
+    ]
     df = pd.DataFrame(rows)
     fr = tradeoff.frame(df, ["A"], [0.0])
     assert fr["consensus_fraction"].iloc[0] == pytest.approx(0.25)

@@ -13,9 +13,15 @@ from tests.helpers import star_graph
 
 def star_env(n_robots: int = 1, **kw):
     """Centre 0, leaves 1, 2, 3 at 1, 2, 3 m; every robot at the centre; anomaly at leaf 3."""
-    return patrol_env.make(star_graph([1.0, 2.0, 3.0]), n_robots=n_robots,
-                           start_vertices=(0,) * n_robots, anomalies=(3,), duration=60.0,
-                           interference_mode="none", **kw)
+    return patrol_env.make(
+        star_graph([1.0, 2.0, 3.0]),
+        n_robots=n_robots,
+        start_vertices=(0,) * n_robots,
+        anomalies=(3,),
+        duration=60.0,
+        interference_mode="none",
+        **kw,
+    )
 
 
 def bound(name: str, beliefs: list[list[int]], n_robots: int = 1, **params):
@@ -31,6 +37,7 @@ def bound(name: str, beliefs: list[list[int]], n_robots: int = 1, **params):
 # ---- hand-computed decisions ---------------------------------------------------------------
 # At t = 0 every idleness is 0, so HPCC's score is the distance term (Dmax - D) / Dmax with
 # D = 1, 2, 3 for leaves 1, 2, 3 (Dmax = 3): 2/3, 1/3, 0.  HPCC goes to leaf 1.
+
 
 def test_hpcc_reference_decision():
     _, pol = bound("HPCC", [[-1, -1, 0, 1]])
@@ -91,6 +98,7 @@ def test_team_li_heterogeneous():
 
 # ---- latent inhibition probabilities by seeded counts ----------------------------------------
 
+
 @pytest.mark.parametrize("li", [0.1, 0.5, 0.9])
 def test_li_candidate_probability(li):
     """Leaf 1 (free, nearest) is the goal exactly when its draw keeps it (probability 1 - li);
@@ -114,10 +122,17 @@ def test_li_per_robot_probabilities():
 
 # ---- reductions to HPCC ----------------------------------------------------------------------
 
+
 def trajectory(alg: str, seed: int = 3, **params):
     pol = baselines.make(alg, **params)
-    env = patrol_env.make("office", n_robots=6, noise=0.1, duration=1200.0,
-                          record_trajectories=True, action_mode=pol.action_mode)
+    env = patrol_env.make(
+        "office",
+        n_robots=6,
+        noise=0.1,
+        duration=1200.0,
+        record_trajectories=True,
+        action_mode=pol.action_mode,
+    )
     s = patrol_env.rollout(env, pol, seed=seed)
     s.pop("wall_time")
     s.pop("algorithm")
@@ -163,8 +178,14 @@ def test_perceptive_fingerprint(alg):
     pol = baselines.make(alg)
     env = patrol_env.make("office", n_robots=8, noise=0.1, action_mode=pol.action_mode)
     s = patrol_env.rollout(env, pol, seed=3)
-    got = (s["avg_idleness"], s["exchanges"], s["interference"], s["f_score"], s["decisions"],
-           s["algebraic_connectivity"])
+    got = (
+        s["avg_idleness"],
+        s["exchanges"],
+        s["interference"],
+        s["f_score"],
+        s["decisions"],
+        s["algebraic_connectivity"],
+    )
     want = FINGERPRINTS[alg]
     assert got[1:3] == want[1:3] and got[4] == want[4], (alg, got)
     assert got[0] == pytest.approx(want[0], abs=1e-8)

@@ -92,8 +92,14 @@ def test_frame_title_names_the_run_and_the_legend_every_symbol():
     assert title.splitlines()[0] == "CR, map office, seed 4, fidelity ros"
     assert "F-score" in title and "system error" in title and "full consensus not yet" in title
     labels = [t.get_text() for t in r.fig.legends[0].get_texts()]
-    for word in ("undecided", "true anomaly", "idleness", "robot", "radio range",
-                 "patrol graph edge"):
+    for word in (
+        "undecided",
+        "true anomaly",
+        "idleness",
+        "robot",
+        "radio range",
+        "patrol graph edge",
+    ):
         assert any(word in lab for lab in labels), word
     plain = Renderer(u.graph, u.config)
     plain.draw(u.sim)

@@ -15,14 +15,26 @@ from patrol_env.study.spec import available_algorithms
 from patrol_env.study.store import ResultStore, encode_array
 from patrol_env.study.tables import best_two
 
-FIGURES = ("idleness", "idleness_over_time", "connectivity_boxplot",
-           "consensus_vs_connectivity", "tp_fp", "tradeoff", "system_error", "trajectory",
-           "network")  # tradeoff: detection metrics (docs/metrics.md, Detection)
-TABLES = ("Study", "Configuration fixed for every run", "Configuration that varies",
-          "Summary: idleness and F-score per noise level",
-          "Consensus on the anomaly per noise level",
-          "Consensus time vs algebraic connectivity (Pearson)",
-          "Detection and the coverage/perception trade-off")
+FIGURES = (
+    "idleness",
+    "idleness_over_time",
+    "connectivity_boxplot",
+    "consensus_vs_connectivity",
+    "tp_fp",
+    "tradeoff",
+    "system_error",
+    "trajectory",
+    "network",
+)  # tradeoff: detection metrics (docs/metrics.md, Detection)
+TABLES = (
+    "Study",
+    "Configuration fixed for every run",
+    "Configuration that varies",
+    "Summary: idleness and F-score per noise level",
+    "Consensus on the anomaly per noise level",
+    "Consensus time vs algebraic connectivity (Pearson)",
+    "Detection and the coverage/perception trade-off",
+)
 
 
 @pytest.fixture(scope="module")
@@ -30,8 +42,13 @@ def study_db(tmp_path_factory):
     """A small real study: RAND (+ CR) x noise 0, 0.1 x 3 seeds, 900 s on the office map."""
     db = tmp_path_factory.mktemp("study") / "r.sqlite"
     algs = ("RAND", *available_algorithms(("CR",)))
-    spec = StudySpec(name="r", algorithms=algs, seeds=(0, 1, 2), grid={"noise": (0.0, 0.1)},
-                     config={"duration": 900.0})
+    spec = StudySpec(
+        name="r",
+        algorithms=algs,
+        seeds=(0, 1, 2),
+        grid={"noise": (0.0, 0.1)},
+        config={"duration": 900.0},
+    )
     run_study(spec, db, workers=2, quiet=True)
     return db
 
@@ -44,11 +61,27 @@ def report(study_db, tmp_path_factory):
 
 def frame(rows):
     """A results-like DataFrame from (algorithm, noise, idleness, f, consensus_time) rows."""
-    return pd.DataFrame([{"job_id": f"j{k}", "status": "done", "algorithm": a, "noise": p,
-                          "seed": k, "avg_idleness": i, "f_score": f, "consensus_time": ct,
-                          "tp_consensus": 1, "fp_consensus": 0, "algebraic_connectivity": 1.0 + k,
-                          "n_robots": 4, "duration": 100.0, "map": "office"}
-                         for k, (a, p, i, f, ct) in enumerate(rows)])
+    return pd.DataFrame(
+        [
+            {
+                "job_id": f"j{k}",
+                "status": "done",
+                "algorithm": a,
+                "noise": p,
+                "seed": k,
+                "avg_idleness": i,
+                "f_score": f,
+                "consensus_time": ct,
+                "tp_consensus": 1,
+                "fp_consensus": 0,
+                "algebraic_connectivity": 1.0 + k,
+                "n_robots": 4,
+                "duration": 100.0,
+                "map": "office",
+            }
+            for k, (a, p, i, f, ct) in enumerate(rows)
+        ]
+    )
 
 
 def test_report_writes_every_figure_as_png_and_svg(report):
@@ -98,8 +131,9 @@ def test_best_two_marks_with_ties():
 def test_summary_table_marks_lowest_idleness_and_highest_f():
     """Idleness 10/20/30 marks A best, B second; F 0.9/0.8/0.95 marks C best, A second; one
     run per cell gives "± n/a" and one precision per column (3 significant digits of 30)."""
-    df = frame([("A", 0.0, 10.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None),
-                ("C", 0.0, 30.0, 0.95, None)])
+    df = frame(
+        [("A", 0.0, 10.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None), ("C", 0.0, 30.0, 0.95, None)]
+    )
     t = summary_table(df, ["A", "B", "C"], [0.0])
     idl, f = t.columns.index("avg idleness (s)"), t.columns.index("F-score")
     assert {(i, j): m for (i, j), m in t.marks.items() if j == idl} == {(0, idl): 1, (1, idl): 2}
@@ -111,13 +145,24 @@ def test_summary_table_marks_lowest_idleness_and_highest_f():
 def test_summary_cells_are_mean_and_t_interval_per_noise_level():
     """Runs 10, 12, 14 of A: mean 12, half-width t(0.975, 2) * 2 / sqrt(3) = 4.97; the rows
     are per noise level and the best two are marked within each level."""
-    df = frame([("A", 0.0, 10.0, 0.9, None), ("A", 0.0, 12.0, 0.9, None),
-                ("A", 0.0, 14.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None),
-                ("A", 0.1, 50.0, 0.5, None), ("B", 0.1, 40.0, 0.6, None)])
+    df = frame(
+        [
+            ("A", 0.0, 10.0, 0.9, None),
+            ("A", 0.0, 12.0, 0.9, None),
+            ("A", 0.0, 14.0, 0.9, None),
+            ("B", 0.0, 20.0, 0.8, None),
+            ("A", 0.1, 50.0, 0.5, None),
+            ("B", 0.1, 40.0, 0.6, None),
+        ]
+    )
     t = summary_table(df, ["A", "B"], [0.0, 0.1])
     idl = t.columns.index("avg idleness (s)")
-    assert [r[:3] for r in t.rows] == [["0", "A", "3"], ["0", "B", "1"], ["0.1", "A", "1"],
-                                       ["0.1", "B", "1"]]
+    assert [r[:3] for r in t.rows] == [
+        ["0", "A", "3"],
+        ["0", "B", "1"],
+        ["0.1", "A", "1"],
+        ["0.1", "B", "1"],
+    ]
     assert t.rows[0][idl] == "12.0 ± 5.0"
     assert t.marks[(0, idl)] == 1 and t.marks[(3, idl)] == 1 and t.marks[(2, idl)] == 2
 
@@ -143,16 +188,16 @@ def test_mean_error_curve_is_the_sample_and_hold_average(tmp_path):
         for job, t1, e1 in ((jobs[0], 10.0, 0.1), (jobs[1], 20.0, 0.3)):
             s = encode_array(np.array([[0.0, 0.5, 0], [t1, e1, 0]]))
             store.write(job, {"status": "done", "summary": {"x": 1}, "series": {"series": s}})
-        df = pd.DataFrame({"job_id": [j.job_id for j in jobs], "algorithm": "RAND",
-                           "noise": 0.0})
+        df = pd.DataFrame({"job_id": [j.job_id for j in jobs], "algorithm": "RAND", "noise": 0.0})
         curves = mean_error_curves(store, df, np.array([5.0, 15.0, 25.0]))
     np.testing.assert_allclose(curves[0.0]["RAND"], [0.5, 0.3, 0.2], rtol=1e-6)
 
 
 def test_report_without_consensus_or_series_says_so(tmp_path):
     """No run reached consensus and no database: the report still renders and says why."""
-    df = frame([("A", 0.0, 10.0, 0.9, None), ("A", 0.0, 11.0, 0.8, None),
-                ("B", 0.1, 12.0, 0.7, None)])
+    df = frame(
+        [("A", 0.0, 10.0, 0.9, None), ("A", 0.0, 11.0, 0.8, None), ("B", 0.1, 12.0, 0.7, None)]
+    )
     out = write_report(df, tmp_path)
     md = out["markdown"].read_text()
     assert "| 0 | A | 2 |" in md and "not reached | 0/2 |" in md

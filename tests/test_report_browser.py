@@ -24,9 +24,18 @@ from tests.test_report import FIGURES  # one list of the report's figures
 
 WIDTH = 1280
 
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         "--hide-scrollbars", "--mute-audio")
+FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+    "--mute-audio",
+)
 #: runs once the page has loaded; writes what it measured into <html data-probe="...">
 PROBE = """<script>
 window.addEventListener('load', function () {
@@ -81,13 +90,23 @@ def demo_page(tmp_path_factory):
 
 
 def _run(exe: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([exe, *FLAGS, f"--user-data-dir={profile}", *args],
-                          capture_output=True, text=True, timeout=180)
+    return subprocess.run(
+        [exe, *FLAGS, f"--user-data-dir={profile}", *args],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
 
 
 def _measure(exe: str, page: Path, profile: Path) -> dict:
-    proc = _run(exe, profile, f"--window-size={WIDTH},900", "--virtual-time-budget=10000",
-                "--dump-dom", page.as_uri())
+    proc = _run(
+        exe,
+        profile,
+        f"--window-size={WIDTH},900",
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+        page.as_uri(),
+    )
     m = re.search(r'data-probe="([^"]*)"', proc.stdout)
     assert m, f"no probe in the DOM (exit {proc.returncode}): {proc.stderr[-2000:]}"
     return json.loads(html.unescape(m.group(1)))
@@ -102,9 +121,10 @@ def measured(browser, demo_page, tmp_path_factory):
 def test_the_probe_sees_overflow_and_broken_images(browser, tmp_path):
     """Control: a 2000 px wide block and an undecodable image are reported."""
     page = tmp_path / "bad.html"
-    page.write_text("<!DOCTYPE html><html><body><div style='width:2000px'>wide</div>"
-                    "<img alt='bad' src='data:image/png;base64,AAAA'/>" + PROBE +
-                    "</body></html>")
+    page.write_text(
+        "<!DOCTYPE html><html><body><div style='width:2000px'>wide</div>"
+        "<img alt='bad' src='data:image/png;base64,AAAA'/>" + PROBE + "</body></html>"
+    )
     got = _measure(browser, page, tmp_path / "profile")
     assert got["scrollWidth"] > got["clientWidth"] and got["wide"]
     assert got["broken"] == ["bad"]
@@ -136,8 +156,14 @@ def test_full_page_screenshot(browser, demo_page, measured, tmp_path):
     _, probe = demo_page
     height = min(16000, int(measured["scrollHeight"]) + 20)
     shot = tmp_path / "report.png"
-    proc = _run(browser, tmp_path / "profile", f"--window-size={WIDTH},{height}",
-                "--virtual-time-budget=10000", f"--screenshot={shot}", probe.as_uri())
+    proc = _run(
+        browser,
+        tmp_path / "profile",
+        f"--window-size={WIDTH},{height}",
+        "--virtual-time-budget=10000",
+        f"--screenshot={shot}",
+        probe.as_uri(),
+    )
     assert shot.is_file(), proc.stderr[-2000:]
     with Image.open(shot) as im:
         assert im.size == (WIDTH, height)

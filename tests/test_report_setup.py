@@ -57,8 +57,15 @@ def test_tp_fp_bars_with_every_run_positive(tmp_path):
     """10 of 10 runs with TP consensus, none with FP: the bars draw (no negative error bar)."""
     from patrol_env.study.analysis import consensus_frame
 
-    df = pd.DataFrame({"algorithm": "A", "noise": 0.0, "tp_consensus": [1] * 10,
-                       "fp_consensus": [0] * 10, "consensus_time": [5.0] * 10})
+    df = pd.DataFrame(
+        {
+            "algorithm": "A",
+            "noise": 0.0,
+            "tp_consensus": [1] * 10,
+            "fp_consensus": [0] * 10,
+            "consensus_time": [5.0] * 10,
+        }
+    )
     cf = consensus_frame(df, ["A"], [0.0])
     out = plots.tp_fp_bars(cf, ["A"], [0.0], tmp_path / "tp_fp")
     assert out["png"].is_file() and cf.loc[("A", 0.0), "tp"] == 1.0
@@ -77,11 +84,25 @@ def _runs(**extra):
     base = PatrolConfig().to_dict()
     rows = []
     for k, (alg, noise) in enumerate((("RAND", 0.0), ("CR", 0.0), ("RAND", 0.1), ("CR", 0.1))):
-        rows.append({**base, "noise": noise, "job_id": f"j{k}", "status": "done",
-                     "algorithm": alg, "seed": k % 2, "params": "{}", "version": "0.1.0",
-                     "avg_idleness": 10.0 + k, "f_score": 0.9, "consensus_time": None,
-                     "tp_consensus": 0, "fp_consensus": 0, "algebraic_connectivity": 1.0,
-                     **extra})
+        rows.append(
+            {
+                **base,
+                "noise": noise,
+                "job_id": f"j{k}",
+                "status": "done",
+                "algorithm": alg,
+                "seed": k % 2,
+                "params": "{}",
+                "version": "0.1.0",
+                "avg_idleness": 10.0 + k,
+                "f_score": 0.9,
+                "consensus_time": None,
+                "tp_consensus": 0,
+                "fp_consensus": 0,
+                "algebraic_connectivity": 1.0,
+                **extra,
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -90,7 +111,7 @@ def test_setup_lists_every_config_field_fixed_or_varied():
     noise is varied with its two values, the version and source are named."""
     df = _runs()
     what, fixed, varied = setup_tables(df, "/x/r.sqlite", None, {})
-    pairs = [r[k:k + 2] for r in fixed.rows for k in range(0, len(r), 2) if r[k]]
+    pairs = [r[k : k + 2] for r in fixed.rows for k in range(0, len(r), 2) if r[k]]
     shown = {p[0] for p in pairs} | {r[0] for r in varied.rows}
     expected = {f.name for f in fields(PatrolConfig)} - {"record_series", "record_trajectories"}
     assert expected <= shown
@@ -110,7 +131,7 @@ def test_setup_shows_a_field_the_config_gains(monkeypatch):
 
     monkeypatch.setattr("patrol_env.config.PatrolConfig", Wider)
     _, fixed, _ = setup_tables(_runs(fidelity="exact"), "db", None, {})
-    assert ["fidelity", "exact"] in [r[k:k + 2] for r in fixed.rows for k in range(0, len(r), 2)]
+    assert ["fidelity", "exact"] in [r[k : k + 2] for r in fixed.rows for k in range(0, len(r), 2)]
 
 
 def test_report_killed_mid_write_keeps_the_previous_one(tmp_path, monkeypatch):
@@ -129,8 +150,12 @@ def test_report_killed_mid_write_keeps_the_previous_one(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError):
         write_report(df.assign(avg_idleness=99.0), out)
     assert (out / "report.html").read_text() == before
-    assert sorted(p.name for p in out.iterdir()) == ["demo.sqlite", "figures", "report.html",
-                                                     "report.md"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "demo.sqlite",
+        "figures",
+        "report.html",
+        "report.md",
+    ]
     with pytest.raises(RuntimeError):
         write_report(df, tmp_path / "new")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]

@@ -30,8 +30,15 @@ MODELS = Path(__file__).resolve().parents[1] / "examples" / "models"
 
 
 def apart_env(lengths, starts, duration, mode="until_apart", **kw):
-    opts = dict(n_robots=len(starts), start_vertices=starts, start_jitter=0.0,
-                interference_mode=mode, action_mode="any", duration=duration, anomalies=(0,))
+    opts = dict(
+        n_robots=len(starts),
+        start_vertices=starts,
+        start_jitter=0.0,
+        interference_mode=mode,
+        action_mode="any",
+        duration=duration,
+        anomalies=(0,),
+    )
     opts.update(kw)
     return patrol_env.make(line_graph(list(lengths)), **opts)
 
@@ -39,11 +46,13 @@ def apart_env(lengths, starts, duration, mode="until_apart", **kw):
 def hold(robots, messages=1000):
     """before_step: the given robots send ``messages`` messages with their first decision,
     so they stand at their start vertex for ``0.2 * messages`` s (with a goal)."""
+
     def f(e):
         v = e.unwrapped.view
         if v.time == 0.0:
             for r in robots:
                 v.send(r, messages)
+
     return f
 
 
@@ -122,8 +131,13 @@ def test_until_apart_leaves_every_trajectory_as_without_interference():
     interference_mode="none", and counts interferences."""
     logs = []
     for mode in ("until_apart", "none"):
-        env = patrol_env.make("office", fidelity="ros_2014", interference_mode=mode,
-                              duration=900.0, record_trajectories=True)
+        env = patrol_env.make(
+            "office",
+            fidelity="ros_2014",
+            interference_mode=mode,
+            duration=900.0,
+            record_trajectories=True,
+        )
         s = patrol_env.rollout(env, baselines.make("CR"), seed=3)
         logs.append((env.unwrapped.view.visit_log, s["interference"]))
     assert logs[0][0] == logs[1][0]
@@ -136,11 +150,20 @@ def test_ros_2014_preset_has_every_field_and_that_versions_settings():
     for p in FIDELITY_PRESETS.values():
         assert set(p) == set(PRESET_FIELDS)
     c = PatrolConfig(fidelity="ros_2014")
-    assert (c.speed, c.accel, c.turn_rate, c.turn_accel, c.goal_tolerance) == \
-        (1.0, 0.5, 1.0, 0.75, 0.40)
+    assert (c.speed, c.accel, c.turn_rate, c.turn_accel, c.goal_tolerance) == (
+        1.0,
+        0.5,
+        1.0,
+        0.75,
+        0.40,
+    )
     assert (c.message_delay, c.decision_delay, c.start_jitter) == (0.0, 0.0, 1.0)
-    assert (c.interference_mode, c.interference_distance, c.blocking, c.blocking_clearance) \
-        == ("until_apart", 2.0, "yield", 0.32)
+    assert (c.interference_mode, c.interference_distance, c.blocking, c.blocking_clearance) == (
+        "until_apart",
+        2.0,
+        "yield",
+        0.32,
+    )
     assert c.interference_resend_limit == 10**6
     assert PatrolConfig.from_json(c.to_json()) == c
     assert c.replace(fidelity="ros").message_delay == 0.2
@@ -167,9 +190,17 @@ def test_old_goal_wait_and_interference_false_load_as_the_merged_fields():
     decision_delay = 2.5 and interference_mode = "none", and replays the same episode as the
     old one: one robot on a 10 m edge, departures 2.5 s after each arrival."""
     old = PatrolConfig(fidelity="ros").to_dict()
-    old.update(goal_wait=2.0, decision_delay=0.5, interference=False, n_robots=1,
-               start_vertices=[0], start_jitter=0.0, duration=40.0, anomalies=[0],
-               goal_tolerance=0.0)
+    old.update(
+        goal_wait=2.0,
+        decision_delay=0.5,
+        interference=False,
+        n_robots=1,
+        start_vertices=[0],
+        start_jitter=0.0,
+        duration=40.0,
+        anomalies=[0],
+        goal_tolerance=0.0,
+    )
     cfg = PatrolConfig.from_json(json.dumps(old))
     assert (cfg.decision_delay, cfg.interference_mode) == (2.5, "none")
     env = patrol_env.make(line_graph([10.0]), config=cfg)
@@ -196,13 +227,28 @@ def test_monitor_blocks_at_each_completed_cycle_with_that_versions_figures():
     blocks = [mon.visit(t, v) for t, v in [(2, 0), (3, 1), (6, 0), (8, 1), (9, 0), (14, 1)]]
     assert [b is not None for b in blocks] == [False, False, False, True, False, True]
     b1, b2 = blocks[3], blocks[5]
-    assert (b1["cycle"], b1["time"], b1["vertex_means"], b1["avg"], b1["median"], b1["worst"]) \
-        == (1, 8.0, [4.0, 5.0], 4.5, 4.5, 5.0)
-    assert (b2["cycle"], b2["vertex_means"], b2["avg"], b2["worst_avg"], b2["worst"]) == \
-        (2, [3.5, 5.5], 4.5, 5.5, 6.0)
+    assert (b1["cycle"], b1["time"], b1["vertex_means"], b1["avg"], b1["median"], b1["worst"]) == (
+        1,
+        8.0,
+        [4.0, 5.0],
+        4.5,
+        4.5,
+        5.0,
+    )
+    assert (b2["cycle"], b2["vertex_means"], b2["avg"], b2["worst_avg"], b2["worst"]) == (
+        2,
+        [3.5, 5.5],
+        4.5,
+        5.5,
+        6.0,
+    )
     assert mon.converged_at is b2  # |4.5 - 4.5| <= 2.5 % of 4.5 at cycle 2 >= min_cycles
-    assert MonitorCycles(2, min_cycles=3).feed(
-        [(2, 0), (3, 1), (6, 0), (8, 1), (9, 0), (14, 1)]).converged is False
+    assert (
+        MonitorCycles(2, min_cycles=3)
+        .feed([(2, 0), (3, 1), (6, 0), (8, 1), (9, 0), (14, 1)])
+        .converged
+        is False
+    )
 
 
 def test_monitor_first_visit_counts_for_worst_and_unrevisited_vertices_count_zero():
@@ -266,9 +312,16 @@ def test_until_apart_matches_a_sampled_reference(seed):
     at the decisions give every position)."""
     from tests.helpers import star_graph
 
-    env = patrol_env.make(star_graph([6.0, 8.0, 10.0, 7.0]), n_robots=3,
-                          start_vertices=(1, 2, 3), interference_mode="until_apart",
-                          start_jitter=0.5, duration=150.0, anomalies=(0,), action_mode="any")
+    env = patrol_env.make(
+        star_graph([6.0, 8.0, 10.0, 7.0]),
+        n_robots=3,
+        start_vertices=(1, 2, 3),
+        interference_mode="until_apart",
+        start_jitter=0.5,
+        duration=150.0,
+        anomalies=(0,),
+        action_mode="any",
+    )
     sim = env.unwrapped.sim
     rng = np.random.default_rng(seed)
     sim.reset(np.random.default_rng(seed))
@@ -305,13 +358,13 @@ def test_grid2014_recorded_runs_start_anew_where_the_cycle_does_not_rise(tmp_pat
     """A file with a one-block run numbered together with the next (cycle 1 twice), a complete
     run of 10 cycles and one stopped at 4: two runs reach 10 cycles; their final blocks give
     the interferences per minute (30 in 600 s = 3.0, 40 in 480 s = 5.0)."""
-    head = ("file,run,cycle,worst_avg_node_idl,avg_graph_idl,median_graph_idl,std_graph_idl,"
-            "worst_idl,interferences,time_elapsed,n_vertices\n")
-    lines = [f"grid_CR_4,1,{c},1,{50 + c},{40 + c},1,1,{3 * c},{60 * c},25" for c in
-             range(1, 11)]
+    head = (
+        "file,run,cycle,worst_avg_node_idl,avg_graph_idl,median_graph_idl,std_graph_idl,"
+        "worst_idl,interferences,time_elapsed,n_vertices\n"
+    )
+    lines = [f"grid_CR_4,1,{c},1,{50 + c},{40 + c},1,1,{3 * c},{60 * c},25" for c in range(1, 11)]
     lines += ["grid_CR_4,2,1,1,70,60,1,1,2,100,25"]  # stopped after one block
-    lines += [f"grid_CR_4,2,{c},1,{60 - c},{50 - c},1,1,{4 * c},{48 * c},25" for c in
-              range(1, 11)]
+    lines += [f"grid_CR_4,2,{c},1,{60 - c},{50 - c},1,1,{4 * c},{48 * c},25" for c in range(1, 11)]
     lines += [f"grid_CR_4,3,{c},1,55,45,1,1,1,{50 * c},25" for c in range(1, 5)]
     (tmp_path / "cycles.csv").write_text(head + "\n".join(lines) + "\n")
     rec = _grid2014().recorded_runs(tmp_path)

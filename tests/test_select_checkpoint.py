@@ -16,10 +16,18 @@ _spec.loader.exec_module(sel)
 
 
 def test_margins_by_hand():
-    best = {"time_avg_idleness": 40.0, "avg_idleness": 60.0, "worst_idleness": 200.0,
-            "f_score": 0.98}
-    model = {"time_avg_idleness": 36.0, "avg_idleness": 61.5, "worst_idleness": 190.0,
-             "f_score": 0.99}
+    best = {
+        "time_avg_idleness": 40.0,
+        "avg_idleness": 60.0,
+        "worst_idleness": 200.0,
+        "f_score": 0.98,
+    }
+    model = {
+        "time_avg_idleness": 36.0,
+        "avg_idleness": 61.5,
+        "worst_idleness": 190.0,
+        "f_score": 0.99,
+    }
     m = sel.margins(model, best)
     assert m["time_avg_idleness"] == pytest.approx(0.1)  # 4 s below 40
     assert m["avg_idleness"] == pytest.approx(-0.025)  # 1.5 s above 60
@@ -38,7 +46,11 @@ def test_checkpoints_in_step_order_then_the_final_model(tmp_path):
     (tmp_path / "checkpoints" / "notes.zip").write_bytes(b"")
     (tmp_path / "model.zip").write_bytes(b"")
     names = [p.name for p in sel.checkpoints(tmp_path)]
-    assert names == ["model_50000_steps.zip", "model_100000_steps.zip",
-                     "model_150000_steps.zip", "model.zip"]
+    assert names == [
+        "model_50000_steps.zip",
+        "model_100000_steps.zip",
+        "model_150000_steps.zip",
+        "model.zip",
+    ]
     with pytest.raises(FileNotFoundError, match="no checkpoints"):
         sel.checkpoints(tmp_path / "empty")

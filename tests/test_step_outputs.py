@@ -24,8 +24,9 @@ def _drive(env, seed):
 
 
 def _same(a, b) -> bool:
-    return a == b or (isinstance(a, float) and isinstance(b, float) and math.isnan(a)
-                      and math.isnan(b))
+    return a == b or (
+        isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b)
+    )
 
 
 def _equal_infos(x: dict, y: dict) -> bool:
@@ -43,8 +44,11 @@ def test_infos_equal_the_metrics_at_the_same_time(fidelity):
     steps = 0
     for _obs, infos in _drive(env, seed=5):
         full = u.metrics()
-        expect = {k: (math.nan if v is None else float(v)) for k, v in full.items()
-                  if v is None or isinstance(v, (int, float))}
+        expect = {
+            k: (math.nan if v is None else float(v))
+            for k, v in full.items()
+            if v is None or isinstance(v, (int, float))
+        }
         assert "longest_gap" in expect and "algebraic_connectivity" in expect
         pending = set(u.sim.pending)
         for i, a in enumerate(u.possible_agents):

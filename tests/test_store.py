@@ -14,11 +14,24 @@ from patrol_env.study.store import ResultStore, decode_array, encode_array, scal
 
 def fake_result(job, status="done", **metrics):
     """A result dict as run_job returns it, without running an episode."""
-    summary = {"avg_idleness": 10.0 + job.seed, "f_score": 0.9, "consensus_time": None,
-               "interference": 3, "blocking": 2, "anomalies": [5], "seed": job.seed,
-               **metrics}
-    out = {"status": status, "started": 1.0, "finished": 2.0, "wall_time": 1.0,
-           "worker": "test:0", "version": "0"}
+    summary = {
+        "avg_idleness": 10.0 + job.seed,
+        "f_score": 0.9,
+        "consensus_time": None,
+        "interference": 3,
+        "blocking": 2,
+        "anomalies": [5],
+        "seed": job.seed,
+        **metrics,
+    }
+    out = {
+        "status": status,
+        "started": 1.0,
+        "finished": 2.0,
+        "wall_time": 1.0,
+        "worker": "test:0",
+        "version": "0",
+    }
     if status == "done":
         series = np.array([[0.0, 0.5, 0], [10.0, 0.25, 2]])
         out.update(summary=summary, series={"series": encode_array(series)})
@@ -30,8 +43,9 @@ def fake_result(job, status="done", **metrics):
 @pytest.fixture
 def jobs():
     """Four jobs of a tiny study (no episode is run in this file)."""
-    return StudySpec(name="t", seeds=(0, 1), grid={"noise": (0.0, 0.2)},
-                     config={"duration": 60.0}).jobs()
+    return StudySpec(
+        name="t", seeds=(0, 1), grid={"noise": (0.0, 0.2)}, config={"duration": 60.0}
+    ).jobs()
 
 
 def test_array_codec_round_trip():
@@ -77,8 +91,9 @@ def test_scalar_metrics_become_columns_and_new_metrics_add_columns(tmp_path, job
 
 def test_scalar_metrics_skip_lists_and_identity_keys():
     """scalar_metrics keeps numbers, bools (as 0/1) and None; drops lists and 'seed'."""
-    got = scalar_metrics({"a": 1.5, "b": None, "c": [1], "d": True, "seed": 3,
-                          "e": np.float64(2.0)})
+    got = scalar_metrics(
+        {"a": 1.5, "b": None, "c": [1], "d": True, "seed": 3, "e": np.float64(2.0)}
+    )
     assert got == {"a": 1.5, "b": None, "d": 1, "e": 2.0}
 
 

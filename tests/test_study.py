@@ -22,8 +22,13 @@ SHORT = {"duration": 300.0, "n_robots": 4}
 
 def small_spec(**kw) -> StudySpec:
     algs = ("RAND", *[a for a in available_algorithms(("CR",))])
-    d = {"name": "small", "algorithms": algs, "seeds": (0, 1), "grid": {"noise": (0.0, 0.1)},
-         "config": dict(SHORT)}
+    d = {
+        "name": "small",
+        "algorithms": algs,
+        "seeds": (0, 1),
+        "grid": {"noise": (0.0, 0.1)},
+        "config": dict(SHORT),
+    }
     d.update(kw)
     return StudySpec(**d)
 
@@ -95,18 +100,21 @@ def test_job_action_mode_comes_from_the_algorithm():
 
 
 # ---- validation ------------------------------------------------------------------------------
-@pytest.mark.parametrize("kw, match", [
-    ({"algorithms": ("NOPE",)}, "unknown algorithm"),
-    ({"grid": {"map": ("no_such_map",)}}, "unknown map"),
-    ({"grid": {"noise": (0.0, 1.5)}}, "noise"),
-    ({"grid": {"noise": (-0.1,)}}, "noise"),
-    ({"config": {"comm_rang": 5.0}}, "unknown config field"),
-    ({"config": {"action_mode": "any"}}, "set by the study runner"),
-    ({"config": {"noise": 0.1}, "grid": {"noise": (0.0,)}}, "both fixed"),
-    ({"params": {"CR": {"x": 1}}, "algorithms": ("RAND",)}, "not in the study"),
-    ({"seeds": (-1,)}, "non-negative"),
-    ({"seeds": ()}, "at least one"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"algorithms": ("NOPE",)}, "unknown algorithm"),
+        ({"grid": {"map": ("no_such_map",)}}, "unknown map"),
+        ({"grid": {"noise": (0.0, 1.5)}}, "noise"),
+        ({"grid": {"noise": (-0.1,)}}, "noise"),
+        ({"config": {"comm_rang": 5.0}}, "unknown config field"),
+        ({"config": {"action_mode": "any"}}, "set by the study runner"),
+        ({"config": {"noise": 0.1}, "grid": {"noise": (0.0,)}}, "both fixed"),
+        ({"params": {"CR": {"x": 1}}, "algorithms": ("RAND",)}, "not in the study"),
+        ({"seeds": (-1,)}, "non-negative"),
+        ({"seeds": ()}, "at least one"),
+    ],
+)
 def test_invalid_studies_are_rejected_at_definition(kw, match):
     """A malformed study raises StudyError naming the problem when it is defined."""
     with pytest.raises(StudyError, match=match):
@@ -234,9 +242,11 @@ def test_compact_series_resamples_long_series_with_sample_and_hold():
 def test_toml_study_file(tmp_path):
     """A TOML file gives the grid, seeds count, fixed config and per-algorithm parameters."""
     f = tmp_path / "s.toml"
-    f.write_text('[study]\nname = "t"\nalgorithms = ["RAND"]\nseeds = 3\n'
-                 '[study.grid]\nnoise = [0.0, 0.2]\nmap = ["office"]\n'
-                 '[study.config]\nduration = 600\nanomalies = [5]\n')
+    f.write_text(
+        '[study]\nname = "t"\nalgorithms = ["RAND"]\nseeds = 3\n'
+        '[study.grid]\nnoise = [0.0, 0.2]\nmap = ["office"]\n'
+        "[study.config]\nduration = 600\nanomalies = [5]\n"
+    )
     spec = load_toml(f)
     assert spec.seeds == (0, 1, 2) and spec.grid["noise"] == (0.0, 0.2)
     assert spec.config == {"duration": 600, "anomalies": (5,)} and spec.n_jobs == 6
@@ -253,8 +263,24 @@ def test_toml_with_unknown_key_is_rejected(tmp_path):
 def test_cli_study_runs_and_rejects_bad_input(tmp_path, capsys):
     """`patrol-env study` stores the grid it is given; an unknown algorithm exits 2 untouched."""
     db = tmp_path / "c.sqlite"
-    args = ["study", "--alg", "RAND", "--noise", "0,0.1", "--seeds", "2", "--duration", "120",
-            "--robots", "3", "--db", str(db), "--workers", "1", "--quiet"]
+    args = [
+        "study",
+        "--alg",
+        "RAND",
+        "--noise",
+        "0,0.1",
+        "--seeds",
+        "2",
+        "--duration",
+        "120",
+        "--robots",
+        "3",
+        "--db",
+        str(db),
+        "--workers",
+        "1",
+        "--quiet",
+    ]
     assert cli_main(args) == 0
     df = load_results(db)
     assert len(df) == 4 and set(df["n_robots"]) == {3} and set(df["duration"]) == {120.0}
@@ -284,8 +310,10 @@ def test_learned_model_is_one_more_algorithm_identified_by_content(tmp_path, mon
     assert set(load_results(tmp_path / "m.sqlite")["algorithm"]) == {"RAND", f"fake:{model}"}
     before = spec.jobs()[1].job_id
     model.write_bytes(b"weights v2")
-    assert spec.jobs()[1].job_id != before and spec.jobs()[0].job_id == StudySpec(
-        algorithms=("RAND",), config=SHORT).jobs()[0].job_id
+    assert (
+        spec.jobs()[1].job_id != before
+        and spec.jobs()[0].job_id == StudySpec(algorithms=("RAND",), config=SHORT).jobs()[0].job_id
+    )
 
 
 def test_baseline_names_are_case_insensitive_and_canonical():

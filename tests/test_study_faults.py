@@ -50,8 +50,7 @@ def rows(db) -> list[tuple[str, str, str, int]]:
 def test_killed_worker_is_replaced_and_its_job_stored_as_failed(tmp_path, killer):
     """A job that kills its worker is retried alone, stored as failed after MAX_WORKER_DEATHS
     deaths; every other run of the study (in flight beside it or queued) completes."""
-    spec = StudySpec(name="kill", algorithms=("RAND", "KILLER"), seeds=(0, 1, 2),
-                     config=SHORT)
+    spec = StudySpec(name="kill", algorithms=("RAND", "KILLER"), seeds=(0, 1, 2), config=SHORT)
     db = tmp_path / "kill.sqlite"
     res = run_study(spec, db, workers=2, quiet=True)
     got = rows(db)
@@ -88,10 +87,17 @@ def test_two_studies_write_one_fresh_database_at_once(tmp_path):
     time: neither crashes, and every run of either study is stored exactly once."""
     db = tmp_path / "shared.sqlite"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    procs = [subprocess.Popen([sys.executable, "-c", _WRITER, name, str(db), algs],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                              cwd=tmp_path)
-             for name, algs in (("a", "RAND,CR"), ("b", "RAND,HCR"))]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _WRITER, name, str(db), algs],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd=tmp_path,
+        )
+        for name, algs in (("a", "RAND,CR"), ("b", "RAND,HCR"))
+    ]
     outs = [p.communicate(timeout=300) for p in procs]
     for p, (_out, err) in zip(procs, outs):
         assert p.returncode == 0, err
@@ -125,8 +131,24 @@ def test_store_rereads_the_schema_when_another_writer_added_columns(tmp_path):
 
 # ---- database path problems --------------------------------------------------------------------
 def _study_cli(db, capsys):
-    rc = cli_main(["study", "--alg", "RAND", "--seeds", "1", "--duration", "60", "--robots", "2",
-                   "--db", str(db), "--quiet", "--workers", "1"])
+    rc = cli_main(
+        [
+            "study",
+            "--alg",
+            "RAND",
+            "--seeds",
+            "1",
+            "--duration",
+            "60",
+            "--robots",
+            "2",
+            "--db",
+            str(db),
+            "--quiet",
+            "--workers",
+            "1",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     return rc, err
 
@@ -146,8 +168,9 @@ def test_database_path_that_is_not_sqlite_gives_one_line_and_exit_2(tmp_path, ca
         ResultStore(bad, readonly=True)
 
 
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0,
-                    reason="file permissions do not bind the root user")
+@pytest.mark.skipif(
+    os.name != "posix" or os.geteuid() == 0, reason="file permissions do not bind the root user"
+)
 def test_read_only_database_gives_one_line_and_exit_2(tmp_path, capsys):
     db = tmp_path / "ro.sqlite"
     ResultStore(db).close()

@@ -26,8 +26,10 @@ def hand_graph(pos: dict[int, tuple[float, float]], edges: dict[tuple[int, int],
 
 def line(xs: list[float]):
     """Vertices 0..k on the x axis at ``xs``, consecutive ones joined by straight edges."""
-    return hand_graph({k: (x, 0.0) for k, x in enumerate(xs)},
-                      {(k, k + 1): xs[k + 1] - xs[k] for k in range(len(xs) - 1)})
+    return hand_graph(
+        {k: (x, 0.0) for k, x in enumerate(xs)},
+        {(k, k + 1): xs[k + 1] - xs[k] for k in range(len(xs) - 1)},
+    )
 
 
 def grid(a: int, b: int, s: float = 5.0):
@@ -45,17 +47,23 @@ def grid(a: int, b: int, s: float = 5.0):
 
 def start(G, starts, policy, **options):
     """Build the env (action_mode="any", no interference), reset env and policy at seed 0."""
-    env = patrol_env.make(G, n_robots=len(starts), start_vertices=tuple(starts),
-                          action_mode="any", interference_mode="none",
-                          **{"start_jitter": 0.0, **options})
+    env = patrol_env.make(
+        G,
+        n_robots=len(starts),
+        start_vertices=tuple(starts),
+        action_mode="any",
+        interference_mode="none",
+        **{"start_jitter": 0.0, **options},
+    )
     obs, infos = env.reset(seed=0)
     policy.reset(env, seed=0)
     return env, obs, infos
 
 
 # ---- registry ------------------------------------------------------------------------------
-@pytest.mark.parametrize("name, cls", [("DTAG", DynamicTaskAssignmentGreedy),
-                                       ("DTAP", DynamicTaskAssignmentAuction)])
+@pytest.mark.parametrize(
+    "name, cls", [("DTAG", DynamicTaskAssignmentGreedy), ("DTAP", DynamicTaskAssignmentAuction)]
+)
 def test_registry_and_action_mode(name, cls):
     """The registry builds the class, and an env with neighbour-only actions is refused."""
     pol = baselines.make(name)
@@ -69,16 +77,20 @@ def test_registry_and_action_mode(name, cls):
 # T graph: 0 (0,0); 1 (4,0) and 2 (0,4) at 4 m from 0; 3 (8,0) behind 1 by a 6 m curved edge.
 # pathcost from 0: 4, 4, 10; |v - start| (start 0): 4, 4, 8.  U = G - 0.75 cost - 5 |v - start|:
 # U1 = G1 - 23, U2 = G2 - 23, U3 = G3 - 47.5.
-T_GRAPH = hand_graph({0: (0, 0), 1: (4, 0), 2: (0, 4), 3: (8, 0)},
-                     {(0, 1): 4.0, (0, 2): 4.0, (1, 3): 6.0})
+T_GRAPH = hand_graph(
+    {0: (0, 0), 1: (4, 0), 2: (0, 4), 3: (8, 0)}, {(0, 1): 4.0, (0, 2): 4.0, (1, 3): 6.0}
+)
 
 
-@pytest.mark.parametrize("table, goal", [
-    (None, 1),  # all 100: U = 77, 77, 52.5 -> tie between 1 and 2, lowest id
-    ([0, 10, 20, 60], 3),  # U = -13, -3, 12.5
-    ([0, 30, 30, 50], 1),  # U = 7, 7, 2.5 -> tie, lowest id
-    ([0, 30, 31, 50], 2),  # U = 7, 8, 2.5
-])
+@pytest.mark.parametrize(
+    "table, goal",
+    [
+        (None, 1),  # all 100: U = 77, 77, 52.5 -> tie between 1 and 2, lowest id
+        ([0, 10, 20, 60], 3),  # U = -13, -3, 12.5
+        ([0, 30, 30, 50], 1),  # U = 7, 7, 2.5 -> tie, lowest id
+        ([0, 30, 31, 50], 2),  # U = 7, 8, 2.5
+    ],
+)
 def test_dtag_utility_argmax(table, goal):
     """DTAG goes to the hand-computed argmax of U (path cost, start distance), ties lowest id."""
     pol = DynamicTaskAssignmentGreedy()
@@ -158,8 +170,14 @@ def test_determinism(name):
     """Two runs with the same seed give identical visit logs and summaries."""
     runs = []
     for _ in range(2):
-        env = patrol_env.make(grid(4, 4), n_robots=3, start_vertices=(0, 15, 5),
-                              action_mode="any", noise=0.1, duration=900.0)
+        env = patrol_env.make(
+            grid(4, 4),
+            n_robots=3,
+            start_vertices=(0, 15, 5),
+            action_mode="any",
+            noise=0.1,
+            duration=900.0,
+        )
         out = patrol_env.rollout(env, baselines.make(name), seed=3)
         out.pop("wall_time")
         runs.append((out, env.unwrapped.view.visit_log))
@@ -219,10 +237,42 @@ def test_dtag_retarget_cancels_the_leg_to_the_contested_vertex(retarget):
 def _posed_corridor(tmp_path, poses: str):
     """A 3-vertex .graph corridor at x = 0, 10, 20 m (1 px = 1 m) with ``params/
     initial_poses.txt`` beside it holding ``poses``."""
-    lines = ["3", "30", "10", "1.0", "0.0", "0.0", "",
-             "0", "0", "0", "1", "1", "E", "10", "",
-             "1", "10", "0", "2", "0", "W", "10", "2", "E", "10", "",
-             "2", "20", "0", "1", "1", "W", "10", ""]
+    lines = [
+        "3",
+        "30",
+        "10",
+        "1.0",
+        "0.0",
+        "0.0",
+        "",
+        "0",
+        "0",
+        "0",
+        "1",
+        "1",
+        "E",
+        "10",
+        "",
+        "1",
+        "10",
+        "0",
+        "2",
+        "0",
+        "W",
+        "10",
+        "2",
+        "E",
+        "10",
+        "",
+        "2",
+        "20",
+        "0",
+        "1",
+        "1",
+        "W",
+        "10",
+        "",
+    ]
     path = tmp_path / "posed.graph"
     path.write_text("\n".join(lines) + "\n")
     (tmp_path / "params").mkdir()
@@ -270,8 +320,14 @@ def _dtag_first_goals(seed: int, **cfg):
     path costs in metres: from 0, U = 100 - 7.5 hops (vertex 1 best); from 2, U(1) = U(3) =
     92.5 (tie: lowest id, 1) unless robot 0's TABLE (G(0) = G(1) = 0) has reached it (then 3);
     symmetrically robot 0 takes 3 once robot 1's TABLE (G(1) = G(2) = 0) has reached it."""
-    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2),
-                          action_mode="any", start_jitter=1.0, **cfg)
+    env = patrol_env.make(
+        line_graph([10.0] * 3),
+        n_robots=2,
+        start_vertices=(0, 2),
+        action_mode="any",
+        start_jitter=1.0,
+        **cfg,
+    )
     obs, infos = env.reset(seed=seed)
     pol = DynamicTaskAssignmentGreedy(start_weight=0.0, native_cost=False)
     pol.reset(env, seed=seed)
@@ -288,13 +344,14 @@ def test_dtag_first_decisions_at_the_start_jitter_times():
     waits, pol, acts = _dtag_first_goals(0)
     assert waits[1] < waits[0]
     assert acts == {"robot_0": 3, "robot_1": 1}
-    assert [(round(t, 3), i, g) for t, i, g in pol.announcements] == [(0.270, 1, 1),
-                                                                     (0.637, 0, 3)]
+    assert [(round(t, 3), i, g) for t, i, g in pol.announcements] == [(0.270, 1, 1), (0.637, 0, 3)]
     assert pol.tables[0].stamp == waits[0]
     assert pol.tables[0].g[3] == pytest.approx(100 + waits[0])
     waits, pol, acts = _dtag_first_goals(1)
     assert waits[0] < waits[1] and acts == {"robot_0": 1, "robot_1": 3}
-    env = patrol_env.make(line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2), action_mode="any")
+    env = patrol_env.make(
+        line_graph([10.0] * 3), n_robots=2, start_vertices=(0, 2), action_mode="any"
+    )
     obs, infos = env.reset(seed=0)
     pol = DynamicTaskAssignmentGreedy(start_weight=0.0, native_cost=False, first_at_jitter=False)
     pol.reset(env, seed=0)
@@ -310,4 +367,3 @@ def test_dtag_first_tables_arrive_message_delay_after_the_jitter():
     waits, pol, acts = _dtag_first_goals(2, interference_mode="ros", message_channel="agent_loop")
     assert waits[0] < waits[1] < waits[0] + 0.2
     assert acts == {"robot_0": 1, "robot_1": 1}
-

@@ -10,8 +10,9 @@ import pytest
 import patrol_env
 
 if importlib.util.find_spec("torchrl") is None:
-    pytest.skip("torchrl not installed (optional: pip install 'patrol_env[marl]')",
-                allow_module_level=True)
+    pytest.skip(
+        "torchrl not installed (optional: pip install 'patrol_env[marl]')", allow_module_level=True
+    )
 
 
 @pytest.fixture
@@ -32,10 +33,16 @@ def test_pettingzoo_wrapper_with_masks_and_state(obs_mode, pettingzoo_lib):
     import torch
     from torchrl.envs.utils import check_env_specs
 
-    par = patrol_env.make("ring", n_robots=2, duration=150.0, obs_mode=obs_mode,
-                          max_vertices=24 if obs_mode == "graph" else None)
-    env = pettingzoo_lib.PettingZooWrapper(par, use_mask=True, categorical_actions=True,
-                                           return_state=True)
+    par = patrol_env.make(
+        "ring",
+        n_robots=2,
+        duration=150.0,
+        obs_mode=obs_mode,
+        max_vertices=24 if obs_mode == "graph" else None,
+    )
+    env = pettingzoo_lib.PettingZooWrapper(
+        par, use_mask=True, categorical_actions=True, return_state=True
+    )
     check_env_specs(env)
     td = env.rollout(30)
     assert td["state"].shape[-1] == par.state_space.shape[0]

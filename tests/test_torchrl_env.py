@@ -11,8 +11,9 @@ import pytest
 import patrol_env
 
 if importlib.util.find_spec("torchrl") is None:
-    pytest.skip("torchrl not installed (optional: pip install 'patrol_env[marl]')",
-                allow_module_level=True)
+    pytest.skip(
+        "torchrl not installed (optional: pip install 'patrol_env[marl]')", allow_module_level=True
+    )
 
 
 @pytest.fixture
@@ -30,8 +31,14 @@ def trl():
 def test_check_env_specs_passes(trl, obs_mode):
     from torchrl.envs.utils import check_env_specs
 
-    env = trl.PatrolTorchRLEnv("ring", 3, n_robots=2, duration=60.0, obs_mode=obs_mode,
-                               episode_metrics=("time_avg_idleness",))
+    env = trl.PatrolTorchRLEnv(
+        "ring",
+        3,
+        n_robots=2,
+        duration=60.0,
+        obs_mode=obs_mode,
+        episode_metrics=("time_avg_idleness",),
+    )
     check_env_specs(env)
     assert env.batch_size == (3,)
     assert env.full_action_spec["robot", "action"].shape == (3, 2)
@@ -56,20 +63,20 @@ def test_rollout_matches_the_batched_env_across_resets(trl):
     assert bool(chosen.all())
     ended = 0
     for t in range(acts.shape[1]):
-        np.testing.assert_array_equal(td["robot", "observation"][:, t].numpy(),
-                                      obs["observation"])
+        np.testing.assert_array_equal(td["robot", "observation"][:, t].numpy(), obs["observation"])
         np.testing.assert_array_equal(td["state"][:, t].numpy(), obs["state"])
-        np.testing.assert_array_equal(td["robot", "deciding"][:, t, :, 0].numpy(),
-                                      obs["deciding"])
+        np.testing.assert_array_equal(td["robot", "deciding"][:, t, :, 0].numpy(), obs["deciding"])
         obs, rew, _, trunc, info = ref.step(acts[:, t])
-        np.testing.assert_array_equal(td["next", "robot", "reward"][:, t, :, 0].numpy(),
-                                      rew.astype(np.float32))
+        np.testing.assert_array_equal(
+            td["next", "robot", "reward"][:, t, :, 0].numpy(), rew.astype(np.float32)
+        )
         assert td["next", "done"][:, t, 0].numpy().tolist() == trunc.tolist()
         tai = td["next", "episode", "time_avg_idleness"][:, t, 0].numpy()
         if trunc.any():
             ended += int(trunc.sum())
             np.testing.assert_array_equal(
-                tai[trunc], info["final_info"]["time_avg_idleness"][trunc].astype(np.float32))
+                tai[trunc], info["final_info"]["time_avg_idleness"][trunc].astype(np.float32)
+            )
         assert np.isnan(tai[~trunc]).all()
     assert ended >= 2
 

@@ -35,8 +35,7 @@ def test_same_transitions_as_dummy_vec_env():
         for a, b in zip(i1, i2):
             assert a.keys() == b.keys() and a["robot"] == b["robot"]
             if "terminal_observation" in a:
-                np.testing.assert_array_equal(a["terminal_observation"],
-                                              b["terminal_observation"])
+                np.testing.assert_array_equal(a["terminal_observation"], b["terminal_observation"])
         dones_seen += int(d1.sum())
     assert dones_seen > 0  # auto-reset was exercised
 
@@ -46,8 +45,9 @@ def test_bad_size_and_maskable_ppo_accepts_it():
         PatrolVecEnv(0, **KW)
     sb3c = pytest.importorskip("sb3_contrib")
     venv = PatrolVecEnv(2, seed=0, **KW)
-    model = sb3c.MaskablePPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1,
-                             seed=0, device="cpu")
+    model = sb3c.MaskablePPO(
+        "MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, seed=0, device="cpu"
+    )
     model.learn(total_timesteps=32)
     obs = venv.reset()
     act, _ = model.predict(obs, action_masks=venv.action_masks())
@@ -69,15 +69,25 @@ def test_train_uses_it_and_learns_what_dummy_vec_env_learns(tmp_path):
     small = {"n_steps": 64, "batch_size": 64, "n_epochs": 2, "policy_kwargs": {"net_arch": [16]}}
     runs = {}
     for kind in ("patrol", "dummy"):
-        cfg = TrainConfig(map="ring", n_robots=2, timesteps=256, n_envs=2, vec_env=kind,
-                          env_options={"duration": 60.0}, ppo=small, checkpoint_every=0)
+        cfg = TrainConfig(
+            map="ring",
+            n_robots=2,
+            timesteps=256,
+            n_envs=2,
+            vec_env=kind,
+            env_options={"duration": 60.0},
+            ppo=small,
+            checkpoint_every=0,
+        )
         res = train(cfg, tmp_path / kind, progress=False, tensorboard=False)
         assert res.timesteps == 256
         runs[kind] = res
     import sb3_contrib
 
-    a, b = (sb3_contrib.MaskablePPO.load(runs[k].model_path, device="cpu").policy.state_dict()
-            for k in ("patrol", "dummy"))
+    a, b = (
+        sb3_contrib.MaskablePPO.load(runs[k].model_path, device="cpu").policy.state_dict()
+        for k in ("patrol", "dummy")
+    )
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     logs = [(tmp_path / k / "logs" / "progress.csv").read_text() for k in ("patrol", "dummy")]
     assert "rollout/ep_rew_mean" in logs[0].splitlines()[0]

@@ -51,8 +51,10 @@ try:
     from torchrl.data import Categorical, Composite, Unbounded
     from torchrl.envs import EnvBase
 except ImportError as exc:  # the optional "marl" extra
-    raise ImportError("patrol_env.integrations.torchrl needs torch, torchrl and tensordict: "
-                      "pip install 'patrol_env[marl]'") from exc
+    raise ImportError(
+        "patrol_env.integrations.torchrl needs torch, torchrl and tensordict: "
+        "pip install 'patrol_env[marl]'"
+    ) from exc
 
 from patrol_env.batch import PatrolBatchEnv
 
@@ -75,11 +77,26 @@ class PatrolTorchRLEnv(EnvBase):
 
     batch_locked = True
 
-    def __init__(self, map: Any = "office", num_envs: int = 1, *, maps: Any = None,
-                 episode_metrics: tuple[str, ...] = (), device: Any = "cpu",
-                 max_robots: int | None = None, **options: Any) -> None:
-        self.batch = PatrolBatchEnv(map, num_envs, maps=maps, autoreset_mode="disabled",
-                                    copy=True, max_robots=max_robots, **options)
+    def __init__(
+        self,
+        map: Any = "office",
+        num_envs: int = 1,
+        *,
+        maps: Any = None,
+        episode_metrics: tuple[str, ...] = (),
+        device: Any = "cpu",
+        max_robots: int | None = None,
+        **options: Any,
+    ) -> None:
+        self.batch = PatrolBatchEnv(
+            map,
+            num_envs,
+            maps=maps,
+            autoreset_mode="disabled",
+            copy=True,
+            max_robots=max_robots,
+            **options,
+        )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.episode_metrics = tuple(episode_metrics)
         self._seed: int | None = None
@@ -92,37 +109,80 @@ class PatrolTorchRLEnv(EnvBase):
         B, N, V = b.num_envs, b.N, b.V
         space = b.single_observation_space
         if b.graph_mode:
-            obs = Composite({key: Unbounded(shape=(B, N, *s.shape[1:]),
-                                            dtype=torch.int8 if s.dtype == np.int8
-                                            else torch.float32)
-                             for key, s in space["observation"].spaces.items()},
-                            shape=(B, N))
+            obs = Composite(
+                {
+                    key: Unbounded(
+                        shape=(B, N, *s.shape[1:]),
+                        dtype=torch.int8 if s.dtype == np.int8 else torch.float32,
+                    )
+                    for key, s in space["observation"].spaces.items()
+                },
+                shape=(B, N),
+            )
         else:
             obs = Unbounded(shape=(B, N, space["observation"].shape[-1]), dtype=torch.float32)
-        self.observation_spec = Composite({
-            GROUP: Composite({"observation": obs,
-                              "action_mask": _bool_spec((B, N, V)),
-                              "deciding": _bool_spec((B, N, 1)),
-                              "robot_mask": _bool_spec((B, N, 1))}, shape=(B, N)),
-            "state": Unbounded(shape=(B, b.state_size), dtype=torch.float32),
-            "time": Unbounded(shape=(B, 1), dtype=torch.float32),
-            "elapsed": Unbounded(shape=(B, 1), dtype=torch.float32),
-            **({"episode": Composite({k: Unbounded(shape=(B, 1), dtype=torch.float32)
-                                      for k in self.episode_metrics}, shape=(B,))}
-               if self.episode_metrics else {}),
-        }, shape=(B,))
-        self.action_spec = Composite({GROUP: Composite(
-            {"action": Categorical(V, shape=(B, N), dtype=torch.int64)}, shape=(B, N))},
-            shape=(B,))
-        self.reward_spec = Composite({GROUP: Composite(
-            {"reward": Unbounded(shape=(B, N, 1), dtype=torch.float32)}, shape=(B, N))},
-            shape=(B,))
-        self.done_spec = Composite({
-            "done": _bool_spec((B, 1)), "terminated": _bool_spec((B, 1)),
-            "truncated": _bool_spec((B, 1)),
-            GROUP: Composite({"done": _bool_spec((B, N, 1)), "terminated": _bool_spec((B, N, 1)),
-                              "truncated": _bool_spec((B, N, 1))}, shape=(B, N)),
-        }, shape=(B,))
+        self.observation_spec = Composite(
+            {
+                GROUP: Composite(
+                    {
+                        "observation": obs,
+                        "action_mask": _bool_spec((B, N, V)),
+                        "deciding": _bool_spec((B, N, 1)),
+                        "robot_mask": _bool_spec((B, N, 1)),
+                    },
+                    shape=(B, N),
+                ),
+                "state": Unbounded(shape=(B, b.state_size), dtype=torch.float32),
+                "time": Unbounded(shape=(B, 1), dtype=torch.float32),
+                "elapsed": Unbounded(shape=(B, 1), dtype=torch.float32),
+                **(
+                    {
+                        "episode": Composite(
+                            {
+                                k: Unbounded(shape=(B, 1), dtype=torch.float32)
+                                for k in self.episode_metrics
+                            },
+                            shape=(B,),
+                        )
+                    }
+                    if self.episode_metrics
+                    else {}
+                ),
+            },
+            shape=(B,),
+        )
+        self.action_spec = Composite(
+            {
+                GROUP: Composite(
+                    {"action": Categorical(V, shape=(B, N), dtype=torch.int64)}, shape=(B, N)
+                )
+            },
+            shape=(B,),
+        )
+        self.reward_spec = Composite(
+            {
+                GROUP: Composite(
+                    {"reward": Unbounded(shape=(B, N, 1), dtype=torch.float32)}, shape=(B, N)
+                )
+            },
+            shape=(B,),
+        )
+        self.done_spec = Composite(
+            {
+                "done": _bool_spec((B, 1)),
+                "terminated": _bool_spec((B, 1)),
+                "truncated": _bool_spec((B, 1)),
+                GROUP: Composite(
+                    {
+                        "done": _bool_spec((B, N, 1)),
+                        "terminated": _bool_spec((B, N, 1)),
+                        "truncated": _bool_spec((B, N, 1)),
+                    },
+                    shape=(B, N),
+                ),
+            },
+            shape=(B,),
+        )
 
     # ---- conversion -----------------------------------------------------------------------
     # TensorDict._new_unsafe: the tensors come with the shapes of the specs (built above), so
@@ -134,31 +194,44 @@ class PatrolTorchRLEnv(EnvBase):
         self.action_spec[GROUP, "action"].update_mask(mask)
         o = obs["observation"]
         if b.graph_mode:
-            ob = TensorDict._new_unsafe({k: torch.from_numpy(v) for k, v in o.items()},
-                                        batch_size=(B, N), device=self._cpu)
+            ob = TensorDict._new_unsafe(
+                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=self._cpu
+            )
         else:
             ob = torch.from_numpy(o)
         d = torch.from_numpy(done if done is not None else np.zeros(B, dtype=bool))[:, None]
         per = d[:, None, :].expand(B, N, 1)
-        group = {"observation": ob, "action_mask": mask,
-                 "deciding": torch.from_numpy(obs["deciding"])[..., None],
-                 "robot_mask": torch.from_numpy(obs["robot_mask"])[..., None],
-                 "done": per.clone(), "terminated": torch.zeros((B, N, 1), dtype=torch.bool),
-                 "truncated": per.clone()}
+        group = {
+            "observation": ob,
+            "action_mask": mask,
+            "deciding": torch.from_numpy(obs["deciding"])[..., None],
+            "robot_mask": torch.from_numpy(obs["robot_mask"])[..., None],
+            "done": per.clone(),
+            "terminated": torch.zeros((B, N, 1), dtype=torch.bool),
+            "truncated": per.clone(),
+        }
         if rew is not None:
             group["reward"] = torch.from_numpy(rew.astype(np.float32))[..., None]
-        out = {GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=self._cpu),
-               "state": torch.from_numpy(obs["state"]),
-               "time": torch.from_numpy(info["time"].astype(np.float32))[:, None],
-               "elapsed": torch.from_numpy(info["elapsed"].astype(np.float32))[:, None],
-               "done": d, "terminated": torch.zeros((B, 1), dtype=torch.bool),
-               "truncated": d.clone()}
+        out = {
+            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=self._cpu),
+            "state": torch.from_numpy(obs["state"]),
+            "time": torch.from_numpy(info["time"].astype(np.float32))[:, None],
+            "elapsed": torch.from_numpy(info["elapsed"].astype(np.float32))[:, None],
+            "done": d,
+            "terminated": torch.zeros((B, 1), dtype=torch.bool),
+            "truncated": d.clone(),
+        }
         if self.episode_metrics:
             final = info.get("final_info", {}) if done is not None and done.any() else {}
             nan = np.full(B, np.nan)
             out["episode"] = TensorDict._new_unsafe(
-                {k: torch.from_numpy(np.asarray(final.get(k, nan), dtype=np.float32))[:, None]
-                 for k in self.episode_metrics}, batch_size=(B,), device=self._cpu)
+                {
+                    k: torch.from_numpy(np.asarray(final.get(k, nan), dtype=np.float32))[:, None]
+                    for k in self.episode_metrics
+                },
+                batch_size=(B,),
+                device=self._cpu,
+            )
         td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self._cpu)
         return td if self.device == self._cpu else td.to(self.device)
 

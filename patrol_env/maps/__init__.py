@@ -140,8 +140,10 @@ def _locate(p: Path, text: str) -> Path:
             found = [d / beside.name for d in map_search_path() if (d / beside.name).is_file()]
             if found:
                 there = f" (found on the map search path: {str(found[0])!r}, or give {p.stem!r})"
-        raise MapError(f"map {text!r} is a map image description (.yaml), not a patrol graph; "
-                       f"give the .graph file beside it: {str(beside)!r}{there}")
+        raise MapError(
+            f"map {text!r} is a map image description (.yaml), not a patrol graph; "
+            f"give the .graph file beside it: {str(beside)!r}{there}"
+        )
     if p.is_file():
         return p
     if p.is_dir():
@@ -156,13 +158,16 @@ def _locate(p: Path, text: str) -> Path:
         if found is not None:
             return found
     known = _known_names()
-    close = difflib.get_close_matches(p.stem if p.suffix == ".graph" else text, known, n=3,
-                                      cutoff=0.6)
+    close = difflib.get_close_matches(
+        p.stem if p.suffix == ".graph" else text, known, n=3, cutoff=0.6
+    )
     hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
     where = ", ".join(str(d) for d in map_search_path())
-    raise MapError(f"map {text!r} is neither a built-in map name ({', '.join(sorted(BUILTIN_MAPS))})"
-                   f", nor an existing .graph file, nor a NAME.graph in the map folders ({where}; "
-                   f"set {MAPS_ENV} to add folders){hint}")
+    raise MapError(
+        f"map {text!r} is neither a built-in map name ({', '.join(sorted(BUILTIN_MAPS))})"
+        f", nor an existing .graph file, nor a NAME.graph in the map folders ({where}; "
+        f"set {MAPS_ENV} to add folders){hint}"
+    )
 
 
 def resolve_map(spec: PatrolGraph | nx.Graph | str | Path) -> PatrolGraph:

@@ -99,8 +99,10 @@ class PatrolGraph:
             raise fail(f"vertex {bad[0]}: non-finite position {tuple(pos[bad[0]])}")
         bad = np.flatnonzero((np.abs(pos) > MAX_MAGNITUDE).any(axis=1))
         if bad.size:
-            raise fail(f"vertex {bad[0]}: position {tuple(pos[bad[0]])} is absurd: coordinates "
-                       f"must be within +-{MAX_MAGNITUDE:g} m")
+            raise fail(
+                f"vertex {bad[0]}: position {tuple(pos[bad[0]])} is absurd: coordinates "
+                f"must be within +-{MAX_MAGNITUDE:g} m"
+            )
         cost = np.array(self.cost, dtype=np.float64)
         if cost.shape != (m, m):
             raise fail(f"cost must have shape ({m}, {m}), got {cost.shape}")
@@ -269,8 +271,10 @@ def _all_pairs(
                     if best is None or key < best:
                         best = key
             if best is None:  # pragma: no cover - cannot happen within the cost bounds
-                raise MapError(f"shortest-path reconstruction failed at {u}->{t}: edge costs "
-                               f"too far apart for float arithmetic")
+                raise MapError(
+                    f"shortest-path reconstruction failed at {u}->{t}: edge costs "
+                    f"too far apart for float arithmetic"
+                )
             hcol[u], ncol[u] = best
         hops[:, t] = hcol
         nh[:, t] = ncol
@@ -296,7 +300,6 @@ def _from_edges(
     return PatrolGraph(
         name, pos, tuple(tuple(sorted(s)) for s in nb), cost, units_per_metre, meta or {}
     )
-
 
 
 # ----------------------------------------------------------------------------------------------
@@ -359,8 +362,10 @@ def from_networkx(G: nx.Graph, name: str = "graph") -> PatrolGraph:
         if w is not None:
             w = float(w) if _is_real(w) else math.nan
             if not w > 0:
-                raise MapError(f"{src}: node {a!r}: edge {a!r}-{b!r} width must be a positive "
-                               f"number of metres, got {data.get('width')!r}")
+                raise MapError(
+                    f"{src}: node {a!r}: edge {a!r}-{b!r} width must be a positive "
+                    f"number of metres, got {data.get('width')!r}"
+                )
             widths[(min(u, v), max(u, v))] = w
     meta: dict = {"origin": "networkx"}  # no "source": that key is a file path when present
     if widths:
@@ -381,4 +386,3 @@ def to_networkx(graph: PatrolGraph) -> nx.Graph:
         c = float(graph.cost[u, v])
         G.add_edge(u, v, length=c, weight=c)
     return G
-

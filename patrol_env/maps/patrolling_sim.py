@@ -74,7 +74,8 @@ class _Tokens:
     def take(self, where: str, what: str) -> str:
         if self.i >= len(self.toks):
             raise self.err(
-                where, f"file is truncated: it ends before {what} ({len(self.toks)} tokens)",
+                where,
+                f"file is truncated: it ends before {what} ({len(self.toks)} tokens)",
                 at=len(self.toks) - 1,
             )
         tok = self.toks[self.i]
@@ -104,8 +105,10 @@ class _Tokens:
         tok = self.take(where, what)
         if not _UINT.fullmatch(tok):
             raise self.err(
-                where, f"{what} is not an unsigned integer: {tok[:40]!r} (expected digits 0-9, "
-                f"a whole number in [{lo}, {hi}])")
+                where,
+                f"{what} is not an unsigned integer: {tok[:40]!r} (expected digits 0-9, "
+                f"a whole number in [{lo}, {hi}])",
+            )
         x = int(tok)
         if not lo <= x <= hi:
             raise self.err(where, f"{what} must be in [{lo}, {hi}], got {tok!r}")
@@ -132,8 +135,11 @@ def load_graph(path: str | Path) -> PatrolGraph:
     n = tk.integer(h, "the vertex count N", lo=2)
     fit = max(0, (len(tk.toks) - 6) // _MIN_BLOCK)
     if n > fit:
-        raise tk.err(h, f"file is truncated or N is wrong: vertex count N = {n} but the file has only {len(tk.toks)} tokens: at "
-                     f"most {fit} vertex blocks fit (each needs >= {_MIN_BLOCK} tokens)")
+        raise tk.err(
+            h,
+            f"file is truncated or N is wrong: vertex count N = {n} but the file has only {len(tk.toks)} tokens: at "
+            f"most {fit} vertex blocks fit (each needs >= {_MIN_BLOCK} tokens)",
+        )
     width = tk.integer(h, "the image width (px)")
     height = tk.integer(h, "the image height (px)")
     res = tk.num(h, "the resolution (m/px)", MIN_RESOLUTION, MAX_RESOLUTION)
@@ -156,8 +162,11 @@ def load_graph(path: str | Path) -> PatrolGraph:
         if k == 0:
             raise tk.err(where, "degree 0: the vertex has no neighbours (k = 0)")
         if 3 * k > tk.left():
-            raise tk.err(where, f"neighbour count k = {k} needs {3 * k} more tokens but the "
-                         f"file has only {tk.left()} left (file truncated or k wrong)")
+            raise tk.err(
+                where,
+                f"neighbour count k = {k} needs {3 * k} more tokens but the "
+                f"file has only {tk.left()} left (file truncated or k wrong)",
+            )
         row: dict[int, float] = {}
         order: list[int] = []
         for j in range(k):
@@ -278,7 +287,6 @@ def save_graph(graph: PatrolGraph, path: str | Path) -> None:
     Path(path).write_text("\n".join(lines) + "\n")
 
 
-
 # ----------------------------------------------------------------------------------------------
 # start vertices
 # ----------------------------------------------------------------------------------------------
@@ -353,4 +361,3 @@ def start_vertices_from_poses(
 ) -> tuple[int, ...]:
     """Start vertex of every robot: :func:`nearest_vertex` of each pose, in robot order."""
     return tuple(nearest_vertex(graph, p) for p in poses)
-

@@ -40,11 +40,13 @@ Change = tuple[float, int, int]
 def is_dynamic(cfg: Any) -> bool:
     """Whether the config asks for dynamic anomalies (a schedule or a positive rate)."""
     return bool(cfg.anomaly_schedule) or any(
-        r > 0 for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate, cfg.anomaly_move_rate))
+        r > 0 for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate, cfg.anomaly_move_rate)
+    )
 
 
-def build_schedule(cfg: Any, neighbors: Sequence[Sequence[int]], initial: Sequence[int],
-                   rng: np.random.Generator) -> list[Change]:
+def build_schedule(
+    cfg: Any, neighbors: Sequence[Sequence[int]], initial: Sequence[int], rng: np.random.Generator
+) -> list[Change]:
     """The episode's changes after t = 0 (see the module docstring); [] for static anomalies."""
     if cfg.anomaly_schedule:
         order = sorted(range(len(cfg.anomaly_schedule)), key=lambda k: cfg.anomaly_schedule[k][0])
@@ -52,8 +54,10 @@ def build_schedule(cfg: Any, neighbors: Sequence[Sequence[int]], initial: Sequen
     if not is_dynamic(cfg):
         return []
     m = len(neighbors)
-    a, v, k = (r / 3600.0 for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate,
-                                    cfg.anomaly_move_rate))
+    a, v, k = (
+        r / 3600.0
+        for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate, cfg.anomaly_move_rate)
+    )
     active = set(int(x) for x in initial)
     out: list[Change] = []
     t = 0.0

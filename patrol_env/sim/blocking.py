@@ -40,21 +40,26 @@ class Blocking:
         """Setup: robots as obstacles, the single-lane edges (passage width below
         ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
         self._blocking = config.blocking == "yield"
-        self._c2 = config.blocking_clearance ** 2
+        self._c2 = config.blocking_clearance**2
         self._block_within_intf = config.blocking_clearance <= config.interference_distance
         lane = 3.0 * config.costmap_robot_radius + config.robot_radius
         self.lane_width = lane
-        self.lane_edges = frozenset(
-            e for e, w in edge_widths(graph).items() if w < lane
-        ) if config.narrow_passages and self._blocking else frozenset()
+        self.lane_edges = (
+            frozenset(e for e, w in edge_widths(graph).items() if w < lane)
+            if config.narrow_passages and self._blocking
+            else frozenset()
+        )
         self._narrow = bool(self.lane_edges)
         self._recovery = config.recovery and self._blocking
         self._abort_after = 5.0 * config.planner_patience + 2.0 * config.recovery_rotate_time
         self._half_turn = turn_time(math.pi, config.turn_rate, config.turn_accel)
         self._stall_p = config.stall_probability if self._blocking else 0.0
         self._stall_d2 = (2.0 * config.robot_radius) ** 2
-        self._stall_for = (config.dead_robot_time if config.stall_mode == "dead_robot"
-                           else self._abort_after + config.backup_time)
+        self._stall_for = (
+            config.dead_robot_time
+            if config.stall_mode == "dead_robot"
+            else self._abort_after + config.backup_time
+        )
 
     def _reset_passages(self, rng) -> None:
         """Episode state of the blocking and narrow-passage mechanisms."""
@@ -231,8 +236,7 @@ class Blocking:
         self.block_fixed[h] = True
         self.block_exit[h] = t + self.cfg.backup_time
         self.block_version[h] += 1
-        self._push(t + self.cfg.backup_time, UNBLOCK, h, self.blocked_by[h],
-                   self.block_version[h])
+        self._push(t + self.cfg.backup_time, UNBLOCK, h, self.blocked_by[h], self.block_version[h])
 
     def _stall(self, i: int, j: int, t: float) -> None:
         """Robot i collides with robot j (blocked by i) at t: with ``stall_probability``

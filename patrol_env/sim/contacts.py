@@ -96,8 +96,11 @@ class ContactSearch:
         if self._apart and (inside or gap <= cfg.interference_distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
-            tc = (first_apart(self.plan[j], self.plan[i], now, hi, self._d2_out) if inside
-                  else first_contact(self.plan[j], self.plan[i], now, hi, self.d2))
+            tc = (
+                first_apart(self.plan[j], self.plan[i], now, hi, self._d2_out)
+                if inside
+                else first_contact(self.plan[j], self.plan[i], now, hi, self.d2)
+            )
             if tc is not None:
                 heappush(self._heap, (tc, APART if inside else INTF, j, i, next(self._seq), pv))
                 pending[j] += 1
@@ -124,18 +127,22 @@ class ContactSearch:
                     lo_block = INF if tc is None else tc
         if yu[i] > lo_block or yu[j] > lo_block:  # no blocks while one yields
             lo_block = max(yu[i], yu[j])
-        if self._blocking and gap <= cfg.blocking_clearance and self.blocked_by[j] < 0 \
-                and lo_block <= hi:
-            tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2,
-                               moving_only=True)
+        if (
+            self._blocking
+            and gap <= cfg.blocking_clearance
+            and self.blocked_by[j] < 0
+            and lo_block <= hi
+        ):
+            tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2, moving_only=True)
             if tc is not None:
                 self._push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
                 self._link(i, j)
         if self._stall_p and self.blocked_by[j] == i and self._stall_drawn[j] != self.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
-            tc = first_contact(self.plan[i], self.plan[j], now, hi, self._stall_d2,
-                               moving_only=True)
+            tc = first_contact(
+                self.plan[i], self.plan[j], now, hi, self._stall_d2, moving_only=True
+            )
             if tc is not None:
                 self._push(tc, STALL, i, j, pv)
                 pending[j] += 1
@@ -234,8 +241,7 @@ class ContactSearch:
             pend, blocked = self._pair_pending, self.blocked_by
             x0, x1, y0, y1 = boxes[d]
             for k, b in enumerate(boxes):  # d's own box always passes the test
-                if (b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach
-                        or y0 - b[3] > reach):
+                if b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach or y0 - b[3] > reach:
                     if k < d:
                         if pend[k][d] or blocked[d] == k or blocked[k] == d:
                             search(k, d, INF)
@@ -352,8 +358,9 @@ class ContactSearch:
         self._dirty.add(h)
 
 
-def _arc_pause(arcs: list[tuple[float, float, float, float]], t: float,
-               pause: float) -> list[tuple[float, float, float, float]]:
+def _arc_pause(
+    arcs: list[tuple[float, float, float, float]], t: float, pause: float
+) -> list[tuple[float, float, float, float]]:
     """Arc pieces with a stop of ``pause`` s inserted at t (everything after shifts)."""
     out = []
     inserted = False

@@ -88,8 +88,13 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
     #: team size from which the pair search visits only the pairs that can change (same result)
     index_from = INDEX_FROM
 
-    def __init__(self, graph, config: PatrolConfig, start_vertices: tuple[int, ...],
-                 anomalies: tuple[int, ...] | None) -> None:
+    def __init__(
+        self,
+        graph,
+        config: PatrolConfig,
+        start_vertices: tuple[int, ...],
+        anomalies: tuple[int, ...] | None,
+    ) -> None:
         self.graph = graph
         self.cfg = config
         self.n = config.n_robots
@@ -102,17 +107,19 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
         self._turns: dict[tuple[int, int, int], float] = {}
         self._shapes: dict[tuple, tuple] = {}
-        self.flip = flip_table(config.noise, config.robot_noise or (0.0,) * self.n,
-                               config.vertex_noise)
+        self.flip = flip_table(
+            config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
+        )
         self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
         self._one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
         self._sense_next = config.sense_at == "next_goal"
-        self._zero_until = (config.anomaly_appear_time
-                            if config.reading_before_appear == "zero" else 0.0)
+        self._zero_until = (
+            config.anomaly_appear_time if config.reading_before_appear == "zero" else 0.0
+        )
         # the reading replaces the belief (the fork's fusion with a decided reading does too)
         self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
-        self.r2 = config.comm_range ** 2
-        self.d2 = config.interference_distance ** 2
+        self.r2 = config.comm_range**2
+        self.d2 = config.interference_distance**2
         # a pair leaving the distance is at it (up to rounding) when it is searched for its
         # next contact: the separation is taken just beyond it, as for the blocking exit
         self._d2_out = self.d2 * (1.0 + 1e-9)
@@ -149,8 +156,9 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         for k, change in enumerate(self.schedule):
             self._push(change[0], TRUTH, 2, k, 0)
         # start jitter: drawn before the sensor's first block (nothing drawn when it is 0)
-        self.start_wait = (rng.uniform(0.0, cfg.start_jitter, n).tolist()
-                           if cfg.start_jitter > 0.0 else [0.0] * n)
+        self.start_wait = (
+            rng.uniform(0.0, cfg.start_jitter, n).tolist() if cfg.start_jitter > 0.0 else [0.0] * n
+        )
         self.sensor = Sensor(self.flip, rng)
         self.beliefs = np.zeros((n, m), dtype=np.int8)
         self.tracker = M.BeliefTracker(self.beliefs, self.truth, self.q, 0.0, cfg.record_series)
@@ -201,8 +209,11 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         # pairs
         self.pair_version = [[0] * n for _ in range(n)]
         self._pair_pending = [[0] * n for _ in range(n)]  # live events of pair (i<j)
-        self._reach = max(cfg.comm_range, cfg.interference_distance if self._intf else 0.0,
-                          cfg.blocking_clearance if self._blocking else 0.0)
+        self._reach = max(
+            cfg.comm_range,
+            cfg.interference_distance if self._intf else 0.0,
+            cfg.blocking_clearance if self._blocking else 0.0,
+        )
         self.last_exchange = [[-INF] * n for _ in range(n)]
         self.W = np.zeros((n, n), dtype=np.int64)
         self._diag = np.diag_indices(n)
@@ -227,7 +238,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self._cycles = 0
         self._routes = cfg.record_trajectories
         self.route_log: list[tuple[float, int, int]] = (
-            [(0.0, i, v) for i, v in enumerate(self.vertex)] if self._routes else [])
+            [(0.0, i, v) for i, v in enumerate(self.vertex)] if self._routes else []
+        )
         self._seen = [False] * m
         self._isum = [0.0] * m
         self._icnt = [0] * m

@@ -82,9 +82,17 @@ class DetectionTracker:
             self.lingering.pop(v, None)  # its previous episode's consensus never ended
             held = v in self.held
             self.open[v] = len(self.episodes)
-            self.episodes.append({"vertex": v, "onset": t, "end": None, "reading": None,
-                                  "consensus": 0.0 if held else None, "lost": None,
-                                  "held_at_end": None})
+            self.episodes.append(
+                {
+                    "vertex": v,
+                    "onset": t,
+                    "end": None,
+                    "reading": None,
+                    "consensus": 0.0 if held else None,
+                    "lost": None,
+                    "held_at_end": None,
+                }
+            )
             self.n_consensus += int(held)
         else:
             k = self.open.pop(v)
@@ -96,9 +104,12 @@ class DetectionTracker:
     # -- read-outs -----------------------------------------------------------------------------
     def live(self) -> dict[str, int]:
         """Cheap counters for the live metrics."""
-        return {"anomaly_onsets": len(self.episodes), "detected_by_reading": self.n_reading,
-                "detected_by_consensus": self.n_consensus,
-                "false_alarms": len(self.false_alarm_log)}
+        return {
+            "anomaly_onsets": len(self.episodes),
+            "detected_by_reading": self.n_reading,
+            "detected_by_consensus": self.n_consensus,
+            "false_alarms": len(self.false_alarm_log),
+        }
 
     def summary(self, duration: float) -> dict[str, Any]:
         """Scalar detection figures plus the per-episode records and the truth log."""
@@ -113,8 +124,7 @@ class DetectionTracker:
         out["stale_consensus_episodes"] = len(ended)
         out["consensus_loss_time"] = float(np.mean(lost)) if lost else None
         out["consensus_loss_pending"] = len(ended) - len(lost)
-        out["false_alarm_rate"] = len(self.false_alarm_log) * 3600.0 / duration if duration \
-            else 0.0
+        out["false_alarm_rate"] = len(self.false_alarm_log) * 3600.0 / duration if duration else 0.0
         out["anomaly_episodes"] = [dict(e) for e in eps]
         out["truth_changes"] = [list(c) for c in self.truth_log]
         out["false_alarm_log"] = [list(c) for c in self.false_alarm_log]

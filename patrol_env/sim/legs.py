@@ -51,8 +51,11 @@ class LegPlanner:
         key = (prev, cur, nxt)
         t = self._turns.get(key)
         if t is None:
-            t = turn_time(turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur],
-                                     self.xy[nxt]), self.cfg.turn_rate, self.cfg.turn_accel)
+            t = turn_time(
+                turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur], self.xy[nxt]),
+                self.cfg.turn_rate,
+                self.cfg.turn_accel,
+            )
             self._turns[key] = t
         return t
 
@@ -136,8 +139,10 @@ class LegPlanner:
         # the pass events (a vertex at the cut point is superseded by the arrival)
         total = cum[-1]
         rel = [tt * (c / total) for c in cum[:-1]] if total > 0 else [0.0] * (len(cum) - 1)
-        segs = [(*xys[k - 1], xys[k][0] - xys[k - 1][0], xys[k][1] - xys[k - 1][1])
-                for k in range(1, len(xys))]
+        segs = [
+            (*xys[k - 1], xys[k][0] - xys[k - 1][0], xys[k][1] - xys[k - 1][1])
+            for k in range(1, len(xys))
+        ]
         passes = [(k, verts[k]) for k in range(1, len(verts) - 1) if cum[k] < end]
         shape = (verts, xys, cum, edge0, turn, box, end, tt, rel, segs, passes)
         self._shapes[key] = shape
@@ -149,8 +154,10 @@ class LegPlanner:
             raise SimError(f"robot_{i} is not at a decision point at t={self.now:.3f}")
         cur = self.vertex[i]
         if not (0 <= goal < self.m) or goal == cur:
-            raise SimError(f"robot_{i}: goal {goal} is not another vertex of the map "
-                           f"(current vertex {cur}, vertices 0..{self.m - 1})")
+            raise SimError(
+                f"robot_{i}: goal {goal} is not another vertex of the map "
+                f"(current vertex {cur}, vertices 0..{self.m - 1})"
+            )
         if self._sense_next and not self.abandoned[i]:  # the fork measures its next goal
             self._measure(i, goal, self.now)
         cfg = self.cfg
@@ -163,8 +170,7 @@ class LegPlanner:
             if turn is None:
                 turn = self._turn_time(self.prev[i], cur, verts[1])
         t = self.now
-        wait = (turn + cfg.decision_delay + cfg.message_delay * self.messages[i]
-                + self.extra_wait[i])
+        wait = turn + cfg.decision_delay + cfg.message_delay * self.messages[i] + self.extra_wait[i]
         if self.decisions[i] == 0:
             wait += self.start_wait[i]
         self.messages_sent[i] += self.messages[i]
@@ -233,8 +239,10 @@ class LegPlanner:
         """
         t = self.now
         if i in self.pending or t >= self.arrival[i]:
-            raise SimError(f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
-                           f"(it is deciding or has reached its goal)")
+            raise SimError(
+                f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
+                f"(it is deciding or has reached its goal)"
+            )
         if self.cancelling[i]:
             return  # already stopping for a cancel
         self.cancelling[i] = True
@@ -297,4 +305,3 @@ class LegPlanner:
         self.travel[i] = 0.0
         self.pending.append(i)
         self.pending.sort()
-

@@ -104,8 +104,9 @@ def _connected(w: np.ndarray) -> bool:
     return len(seen) == n
 
 
-def algebraic_connectivity(weights: np.ndarray, normalized: bool = False,
-                           connected: bool | None = None) -> float:
+def algebraic_connectivity(
+    weights: np.ndarray, normalized: bool = False, connected: bool | None = None
+) -> float:
     """Second-smallest Laplacian eigenvalue of the exchange-count network; 0 when disconnected.
 
     Every robot is a vertex of the network, including one that never exchanged (which makes it
@@ -134,8 +135,9 @@ class BeliefTracker:
     beliefs change).
     """
 
-    def __init__(self, beliefs: np.ndarray, truth: np.ndarray, q: int, t: float,
-                 record: bool = False) -> None:
+    def __init__(
+        self, beliefs: np.ndarray, truth: np.ndarray, q: int, t: float, record: bool = False
+    ) -> None:
         self.b = beliefs
         self.n, self.m = beliefs.shape
         self.q = q
@@ -305,14 +307,21 @@ class BeliefTracker:
         return (self.e_integral + extra) / t
 
 
-def summarize_intervals(sums: list[float], counts: list[int], worst: float, pooled_sum: float,
-                        pooled_sq: float, n_intervals: int) -> dict[str, float | int | None]:
+def summarize_intervals(
+    sums: list[float],
+    counts: list[int],
+    worst: float,
+    pooled_sum: float,
+    pooled_sq: float,
+    n_intervals: int,
+) -> dict[str, float | int | None]:
     """Idleness figures from per-vertex interval sums and counts (patrolling_sim convention)."""
     means = [s / c for s, c in zip(sums, counts) if c > 0]
     missing = sum(1 for c in counts if c == 0)
     pooled_mean = pooled_sum / n_intervals if n_intervals else None
-    pooled_std = (math.sqrt(max(0.0, pooled_sq / n_intervals - pooled_mean ** 2))
-                  if n_intervals else None)
+    pooled_std = (
+        math.sqrt(max(0.0, pooled_sq / n_intervals - pooled_mean**2)) if n_intervals else None
+    )
     return {
         "avg_idleness": (sum(means) / len(means)) if means else None,
         "worst_idleness": worst if n_intervals else None,
@@ -356,8 +365,13 @@ class MonitorCycles:
     never converges (the figures alone).
     """
 
-    def __init__(self, n_vertices: int, min_cycles: int | None = 10, tolerance: float = 0.025,
-                 truncate: bool = True) -> None:
+    def __init__(
+        self,
+        n_vertices: int,
+        min_cycles: int | None = 10,
+        tolerance: float = 0.025,
+        truncate: bool = True,
+    ) -> None:
         self.m = int(n_vertices)
         self.min_cycles = min_cycles
         self.tolerance = float(tolerance)
@@ -399,8 +413,12 @@ class MonitorCycles:
         block = {"cycle": self.cycles, **self.figures()}
         prev = self.blocks[-1]["avg"] if self.blocks else None
         self.blocks.append(block)
-        if (self.converged_at is None and self.min_cycles is not None and prev is not None
-                and self.cycles >= self.min_cycles):
+        if (
+            self.converged_at is None
+            and self.min_cycles is not None
+            and prev is not None
+            and self.cycles >= self.min_cycles
+        ):
             diff = abs(prev - block["avg"])
             if self.truncate:
                 diff = float(math.trunc(diff))
@@ -412,9 +430,12 @@ class MonitorCycles:
         """The monitor's figures now: per-vertex means and their avg, median, worst_avg, std;
         worst (largest single idleness), the time of the last visit."""
         means = [s / c if c > 0 else 0.0 for s, c in zip(self.sums, self.intervals)]
-        return {"time": self.time, "vertex_means": means,
-                "avg": float(np.mean(means)) if means else 0.0,
-                "median": float(np.median(means)) if means else 0.0,
-                "worst_avg": max(means, default=0.0),
-                "std": float(np.std(means)) if means else 0.0,
-                "worst": self.worst}
+        return {
+            "time": self.time,
+            "vertex_means": means,
+            "avg": float(np.mean(means)) if means else 0.0,
+            "median": float(np.median(means)) if means else 0.0,
+            "worst_avg": max(means, default=0.0),
+            "std": float(np.std(means)) if means else 0.0,
+            "worst": self.worst,
+        }

@@ -54,8 +54,9 @@ def speed_at(tau: float, length: float, duration: float, speed: float, accel: fl
     return min(accel * tau, peak, accel * (duration - tau))
 
 
-def arc_plan(arcs: list[tuple[float, float, float, float]], xys: list[tuple[float, float]],
-             cum: list[float]) -> list[Piece]:
+def arc_plan(
+    arcs: list[tuple[float, float, float, float]], xys: list[tuple[float, float]], cum: list[float]
+) -> list[Piece]:
     """Linear pieces of a leg given as *arc pieces* ``(t0, t1, s0, s1)``.
 
     On ``[t0, t1]`` the robot covers path length ``s0 -> s1`` at a constant rate (``s0 == s1``
@@ -113,8 +114,9 @@ def arc_at(arcs: list[tuple[float, float, float, float]], t: float) -> float:
     return arcs[-1][3]
 
 
-def turn_angle(prev_xy: tuple[float, float] | None, cur_xy: tuple[float, float],
-               next_xy: tuple[float, float]) -> float:
+def turn_angle(
+    prev_xy: tuple[float, float] | None, cur_xy: tuple[float, float], next_xy: tuple[float, float]
+) -> float:
     """Absolute heading change in [0, pi] at ``cur`` between the arrival and departure edges.
 
     ``prev_xy`` None (first departure from the start vertex) means no turn.  A reversal onto the
@@ -131,8 +133,9 @@ def turn_angle(prev_xy: tuple[float, float] | None, cur_xy: tuple[float, float],
     return abs(d) if d != -math.pi else math.pi
 
 
-def path_pieces(t_dep: float, duration: float, xys: list[tuple[float, float]],
-                cum: list[float]) -> tuple[list[Piece], list[float]]:
+def path_pieces(
+    t_dep: float, duration: float, xys: list[tuple[float, float]], cum: list[float]
+) -> tuple[list[Piece], list[float]]:
     """Linear pieces of a travel departing at ``t_dep`` along vertex positions ``xys``.
 
     ``cum[k]`` is the path length from the first vertex to vertex ``k`` (cum[0] = 0, cum[-1] = L).
@@ -173,8 +176,9 @@ def bbox(plan: list[Piece]) -> tuple[float, float, float, float]:
     return min(xs), max(xs), min(ys), max(ys)
 
 
-def first_contact(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: float,
-                  moving_only: bool = False) -> float | None:
+def first_contact(
+    pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: float, moving_only: bool = False
+) -> float | None:
     """Earliest t in [lo, hi] with |pa(t) - pb(t)|^2 <= r2, or None.
 
     With ``moving_only`` only the instants where robot A is travelling (non-zero velocity piece)
@@ -229,8 +233,9 @@ def first_contact(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: fl
             b0, b1, bx, by, bvx, bvy = pb[ib]
 
 
-def first_exit(plan: list[Piece], x: float, y: float, lo: float, hi: float,
-               r2: float) -> float | None:
+def first_exit(
+    plan: list[Piece], x: float, y: float, lo: float, hi: float, r2: float
+) -> float | None:
     """Earliest t in [lo, hi] from which the plan is farther than ``sqrt(r2)`` from (x, y)
     (the instant the distance reaches the radius on the way out), or None.  Closed form: the
     larger root of the squared-distance quadratic on each piece."""
@@ -257,8 +262,7 @@ def first_exit(plan: list[Piece], x: float, y: float, lo: float, hi: float,
     return None
 
 
-def first_apart(pa: list[Piece], pb: list[Piece], lo: float, hi: float,
-                r2: float) -> float | None:
+def first_apart(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: float) -> float | None:
     """Earliest t in [lo, hi] from which two plans are farther apart than ``sqrt(r2)`` (the
     instant their distance reaches the radius on the way out, or ``lo`` when they are already
     farther), or None.  Closed form like :func:`first_exit`, on the relative motion of each

@@ -25,8 +25,7 @@ def _one_thread():
             _controller = False
         else:
             _controller = ThreadpoolController()
-    return _controller.limit(limits=1, user_api="blas") if _controller else \
-        contextlib.nullcontext()
+    return _controller.limit(limits=1, user_api="blas") if _controller else contextlib.nullcontext()
 
 
 def eigvalsh(a: np.ndarray) -> np.ndarray:
@@ -111,8 +110,9 @@ class Readout:
             "avg_idleness_monitor": self._mean_sum / self.m,
             "worst_idleness": self._worst if n_int else None,
             "pooled_idleness_mean": pooled,
-            "pooled_idleness_std": (max(0.0, self._psq / n_int - pooled * pooled) ** 0.5
-                                    if n_int else None),
+            "pooled_idleness_std": (
+                max(0.0, self._psq / n_int - pooled * pooled) ** 0.5 if n_int else None
+            ),
             "vertices_not_revisited": self.m - self._n_with,
             "n_intervals": n_int,
         }
@@ -141,8 +141,9 @@ class Readout:
             "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
             "legs_abandoned": int(sum(self.aborted)),
             "meeting_time": self.meeting_time(),
-            "meeting_time_per_robot_hour": (self.meeting_time() * 3600.0 / (self.n * t)
-                                            if t > 0 else 0.0),
+            "meeting_time_per_robot_hour": (
+                self.meeting_time() * 3600.0 / (self.n * t) if t > 0 else 0.0
+            ),
             "narrow_yields": int(sum(self.yields)),
             "recoveries": int(sum(self.recoveries)),
             "stalls": self.stalls,
@@ -172,19 +173,27 @@ class Readout:
     def summary(self) -> dict:
         """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
         out = self.metrics()
-        out.update(M.summarize_intervals(self._isum, self._icnt, self._worst, self._psum,
-                                         self._psq, self._nint))
+        out.update(
+            M.summarize_intervals(
+                self._isum, self._icnt, self._worst, self._psum, self._psq, self._nint
+            )
+        )
         tr = self.tracker
         fpt = tr.first_positive
         out["anomalies"] = list(self.anomalies)
-        out["tp_consensus_time"] = (min((float(fpt[v]) for v in self.anomalies
-                                         if not np.isnan(fpt[v])), default=None))
-        out["fp_consensus_first_times"] = {int(v): float(fpt[v]) for v in range(self.m)
-                                           if self.truth[v] == 0 and not np.isnan(fpt[v])}
+        out["tp_consensus_time"] = min(
+            (float(fpt[v]) for v in self.anomalies if not np.isnan(fpt[v])), default=None
+        )
+        out["fp_consensus_first_times"] = {
+            int(v): float(fpt[v])
+            for v in range(self.m)
+            if self.truth[v] == 0 and not np.isnan(fpt[v])
+        }
         out["interference_per_robot"] = list(self.interference)
         out["decisions_per_robot"] = list(self.decisions)
-        out["vertex_mean_interval"] = [(s / c if c else None) for s, c in
-                                       zip(self._isum, self._icnt)]
+        out["vertex_mean_interval"] = [
+            (s / c if c else None) for s, c in zip(self._isum, self._icnt)
+        ]
         out["quorum"] = self.q
         out.update(self.detection.summary(self.now))  # detection metrics (sim/detection.py)
         return out

@@ -34,8 +34,9 @@ PER_ALGORITHM_FIELDS = ("action_mode", "obs_mode", "max_vertices", "obs_visit_st
 #: fewest points for which a Pearson p-value is reported (r is given from 3 points on)
 MIN_P_POINTS = 10
 #: idleness metrics of the summary table and figures: (column, label)
-IDLENESS = tuple((k, metric(k).heading)
-                 for k in ("avg_idleness", "time_avg_idleness", "worst_idleness"))
+IDLENESS = tuple(
+    (k, metric(k).heading) for k in ("avg_idleness", "time_avg_idleness", "worst_idleness")
+)
 #: field/value pairs per row of the fixed-configuration table (a compact block)
 SETUP_PAIRS_PER_ROW = 3
 #: config fields never shown in the setup (the runner sets them, they do not change a run)
@@ -61,15 +62,23 @@ def pearson(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
     x, y = np.asarray(x, float), np.asarray(y, float)
     n = len(x)
     if n < 3:
-        return {"r": None, "p": None, "n": n, "why": f"n/a: {n} run(s) reached consensus "
-                                                     "(needs at least 3)"}
+        return {
+            "r": None,
+            "p": None,
+            "n": n,
+            "why": f"n/a: {n} run(s) reached consensus (needs at least 3)",
+        }
     for name, v in (("algebraic connectivity", x), ("consensus time", y)):
         if np.ptp(v) == 0:
             return {"r": None, "p": None, "n": n, "why": f"n/a: {name} is constant"}
     r, p = pearsonr(x, y)
     if n < MIN_P_POINTS:
-        return {"r": float(r), "p": None, "n": n,
-                "why": f"p omitted: {n} points (reported from {MIN_P_POINTS})"}
+        return {
+            "r": float(r),
+            "p": None,
+            "n": n,
+            "why": f"p omitted: {n} points (reported from {MIN_P_POINTS})",
+        }
     return {"r": float(r), "p": float(p), "n": n, "why": ""}
 
 
@@ -114,11 +123,20 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
     algs = algorithm_order(df["algorithm"]) if "algorithm" in df else []
     rows.append(["algorithms", ", ".join(algs) or "none"])
     if "params" in df:
-        ps = sorted({(a, p) for a, p in zip(df["algorithm"], df["params"])
-                     if isinstance(p, str) and p not in ("{}", "")})
+        ps = sorted(
+            {
+                (a, p)
+                for a, p in zip(df["algorithm"], df["params"])
+                if isinstance(p, str) and p not in ("{}", "")
+            }
+        )
         for a, p in ps:
-            rows.append([f"parameters of {a}", ", ".join(f"{k}={_text(v)}" for k, v in
-                                                          json.loads(p).items())])
+            rows.append(
+                [
+                    f"parameters of {a}",
+                    ", ".join(f"{k}={_text(v)}" for k, v in json.loads(p).items()),
+                ]
+            )
     if "seed" in df:
         rows.append(["seeds", _seeds_text(df["seed"])])
     rows.append(["runs", str(len(df))])
@@ -136,10 +154,16 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
         vals = sorted({_text(v) for v in df[col]}, key=_natural)
         if name in PER_ALGORITHM_FIELDS and "algorithm" in df and len(vals) > 1:
             per = {a: _text(m) for a, m in zip(df["algorithm"], df[col])}
-            groups = {m: [a for a in algs if per[a] == m] for m in dict.fromkeys(per[a]
-                                                                              for a in algs)}
-            varied.append([name, "per algorithm: " + "; ".join(
-                f"{m} ({', '.join(a)})" for m, a in groups.items())])
+            groups = {
+                m: [a for a in algs if per[a] == m] for m in dict.fromkeys(per[a] for a in algs)
+            }
+            varied.append(
+                [
+                    name,
+                    "per algorithm: "
+                    + "; ".join(f"{m} ({', '.join(a)})" for m, a in groups.items()),
+                ]
+            )
         elif len(vals) == 1:
             fixed.append([name, vals[0]])
         else:
@@ -148,17 +172,30 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
         paths = sorted({str(m) for m in df["map"]})
         fixed = [r if r[0] != "map" else ["map", ", ".join(paths)] for r in fixed]
     per = SETUP_PAIRS_PER_ROW
-    wide = [sum(fixed[k:k + per], []) for k in range(0, len(fixed), per)]
+    wide = [sum(fixed[k : k + per], []) for k in range(0, len(fixed), per)]
     if wide and len(wide[-1]) < 2 * per:
         wide[-1] += [""] * (2 * per - len(wide[-1]))
-    out = [what, Table("Configuration fixed for every run", ["field", "value"] * per, wide,
-                       note="Every PatrolConfig field stored with the runs, read across "
-                            "(docs/model.md explains each); times in s, lengths in m.",
-                       text_columns=tuple(range(2 * per)))]
-    out.append(Table("Configuration that varies", ["field", "values"],
-                     varied or [["(none)", "every run has the same configuration"]],
-                     note="Each combination of the varying fields other than noise and seed "
-                          "is a section of its own below.", text_columns=(0, 1)))
+    out = [
+        what,
+        Table(
+            "Configuration fixed for every run",
+            ["field", "value"] * per,
+            wide,
+            note="Every PatrolConfig field stored with the runs, read across "
+            "(docs/model.md explains each); times in s, lengths in m.",
+            text_columns=tuple(range(2 * per)),
+        ),
+    ]
+    out.append(
+        Table(
+            "Configuration that varies",
+            ["field", "values"],
+            varied or [["(none)", "every run has the same configuration"]],
+            note="Each combination of the varying fields other than noise and seed "
+            "is a section of its own below.",
+            text_columns=(0, 1),
+        )
+    )
     return out
 
 
@@ -188,24 +225,37 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
                 continue
             keys.append((p, a))
             cells.append([t_interval(_cells(s, c)) for c, _ in metrics])
-    places = [decimals([c[k][0] for c in cells] + [c[k][1] for c in cells])
-              for k in range(len(metrics))]
-    rows = [[f"{p:g}", a, str(max(c[k][2] for k in range(len(metrics)))),
-             *[fmt_ci(c[k][0], c[k][1], places[k]) for k in range(len(metrics))]]
-            for (p, a), c in zip(keys, cells)]
+    places = [
+        decimals([c[k][0] for c in cells] + [c[k][1] for c in cells]) for k in range(len(metrics))
+    ]
+    rows = [
+        [
+            f"{p:g}",
+            a,
+            str(max(c[k][2] for k in range(len(metrics)))),
+            *[fmt_ci(c[k][0], c[k][1], places[k]) for k in range(len(metrics))],
+        ]
+        for (p, a), c in zip(keys, cells)
+    ]
     marks: dict[tuple[int, int], int] = {}
     for p in noises:
         idx = [i for i, (q, _) in enumerate(keys) if q == p]
         for k, (col, _) in enumerate(metrics):
             best = best_two([cells[i][k][0] for i in idx], higher=metric(col).higher_is_better)
             marks.update({(idx[i], 3 + k): m for i, m in best.items()})
-    return Table("Summary: idleness and F-score per noise level", cols, rows, marks, note=
-                 "Each cell: mean ± half-width of the 95 % Student-t confidence interval over "
-                 "the runs of the row ('± n/a': a single run). Avg idleness: mean over vertices "
-                 "of each vertex's mean revisit interval; time-avg: time average of the mean "
-                 "instantaneous idleness; worst: longest revisit interval. F-score of the team's "
-                 "beliefs at the end. Best two per noise level and column: bold, italic (lower "
-                 "idleness, higher F is better).", text_columns=(0, 1))
+    return Table(
+        "Summary: idleness and F-score per noise level",
+        cols,
+        rows,
+        marks,
+        note="Each cell: mean ± half-width of the 95 % Student-t confidence interval over "
+        "the runs of the row ('± n/a': a single run). Avg idleness: mean over vertices "
+        "of each vertex's mean revisit interval; time-avg: time average of the mean "
+        "instantaneous idleness; worst: longest revisit interval. F-score of the team's "
+        "beliefs at the end. Best two per noise level and column: bold, italic (lower "
+        "idleness, higher F is better).",
+        text_columns=(0, 1),
+    )
 
 
 def cells(df, algs: list[str], noises: list[float]):
@@ -227,12 +277,35 @@ def consensus_frame(df, algs: list[str], noises: list[float]):
         k = int((s["tp_consensus"] > 0).sum())
         fp, fph, _ = t_interval(_cells(s, "fp_consensus"))
         ct, cth, reached = t_interval(_cells(s, "consensus_time"))
-        recs.append({"algorithm": a, "noise": p, "runs": len(s), "tp_runs": k,
-                     "tp": k / len(s), "fp": fp, "fp_ci": fph, "ct": ct, "ct_ci": cth,
-                     "reached": reached})
-    return pd.DataFrame(recs, columns=["algorithm", "noise", "runs", "tp_runs", "tp", "fp",
-                                       "fp_ci", "ct", "ct_ci", "reached"]
-                        ).set_index(["algorithm", "noise"])
+        recs.append(
+            {
+                "algorithm": a,
+                "noise": p,
+                "runs": len(s),
+                "tp_runs": k,
+                "tp": k / len(s),
+                "fp": fp,
+                "fp_ci": fph,
+                "ct": ct,
+                "ct_ci": cth,
+                "reached": reached,
+            }
+        )
+    return pd.DataFrame(
+        recs,
+        columns=[
+            "algorithm",
+            "noise",
+            "runs",
+            "tp_runs",
+            "tp",
+            "fp",
+            "fp_ci",
+            "ct",
+            "ct_ci",
+            "reached",
+        ],
+    ).set_index(["algorithm", "noise"])
 
 
 def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
@@ -246,29 +319,50 @@ def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
     for (p, a), r in zip(keys, recs):
         lo, hi = wilson(int(r["tp_runs"]), int(r["runs"]))
         reached = int(r["reached"])
-        rows.append([f"{p:g}", a, str(int(r["runs"])),
-                     f"{r['tp']:.2f} [{lo:.2f}, {hi:.2f}]", fmt_ci(r["fp"], r["fp_ci"], dfp),
-                     fmt_ci(r["ct"], r["ct_ci"], dct) if reached else "not reached",
-                     f"{reached}/{int(r['runs'])}"])
+        rows.append(
+            [
+                f"{p:g}",
+                a,
+                str(int(r["runs"])),
+                f"{r['tp']:.2f} [{lo:.2f}, {hi:.2f}]",
+                fmt_ci(r["fp"], r["fp_ci"], dfp),
+                fmt_ci(r["ct"], r["ct_ci"], dct) if reached else "not reached",
+                f"{reached}/{int(r['runs'])}",
+            ]
+        )
     for p in noises:
         idx = [i for i, (q, _) in enumerate(keys) if q == p]
         for j, key, hi in ((3, "tp", True), (4, "fp", False), (5, "ct", False)):
             vals = [recs[i][key] for i in idx]
-            vals = [None if v is None or (isinstance(v, float) and math.isnan(v)) else v
-                    for v in vals]
+            vals = [
+                None if v is None or (isinstance(v, float) and math.isnan(v)) else v for v in vals
+            ]
             marks.update({(idx[i], j): m for i, m in best_two(vals, hi).items()})
-    return [Table("Consensus on the anomaly per noise level",
-                  ["noise", "algorithm", "runs", "TP consensus [95 % CI]", "FP consensus",
-                   metric("consensus_time").heading, "reached"], rows, marks,
-                  "TP consensus: proportion of runs ending with positive consensus (>= q robots "
-                  "hold 1) on an anomalous vertex, with its 95 % Wilson interval. FP consensus: "
-                  "non-anomalous vertices with positive consensus at the end, mean ± 95 % CI "
-                  "per run. Time to full consensus (the first time >= q robots, 85 % of the "
-                  "team by default, hold the true state on every vertex; not the time to TP "
-                  "consensus on the anomaly): mean ± 95 % CI over the runs that reached it "
-                  "('reached' counts them). Best two per noise level: bold, italic (higher TP, "
-                  "lower FP and time).",
-                  text_columns=(0, 1))]
+    return [
+        Table(
+            "Consensus on the anomaly per noise level",
+            [
+                "noise",
+                "algorithm",
+                "runs",
+                "TP consensus [95 % CI]",
+                "FP consensus",
+                metric("consensus_time").heading,
+                "reached",
+            ],
+            rows,
+            marks,
+            "TP consensus: proportion of runs ending with positive consensus (>= q robots "
+            "hold 1) on an anomalous vertex, with its 95 % Wilson interval. FP consensus: "
+            "non-anomalous vertices with positive consensus at the end, mean ± 95 % CI "
+            "per run. Time to full consensus (the first time >= q robots, 85 % of the "
+            "team by default, hold the true state on every vertex; not the time to TP "
+            "consensus on the anomaly): mean ± 95 % CI over the runs that reached it "
+            "('reached' counts them). Best two per noise level: bold, italic (higher TP, "
+            "lower FP and time).",
+            text_columns=(0, 1),
+        )
+    ]
 
 
 def pearson_table(df, noises: list[float]) -> tuple[Table, dict[float, dict]]:
@@ -278,18 +372,30 @@ def pearson_table(df, noises: list[float]) -> tuple[Table, dict[float, dict]]:
         s = df[(df["noise"] == p) & df["consensus_time"].notna()]
         st = pearson(s["algebraic_connectivity"].to_numpy(), s["consensus_time"].to_numpy())
         stats[p] = st
-        rows.append([f"{p:g}", str(st["n"]), fmt_fixed(st["r"], 2),
-                     "n/a" if st["p"] is None else f"{st['p']:.2g}", st["why"] or "-"])
-    return Table("Consensus time vs algebraic connectivity (Pearson)",
-                 ["noise", "runs reaching consensus", "r", "p", "note"], rows, text_columns=(0, 4),
-                 note=f"Over every run of the noise level that reached consensus (all "
-                      f"algorithms pooled). r needs 3 points; p is given only from "
-                      f"{MIN_P_POINTS} points (it assumes bivariate normality, which a few "
-                      f"points cannot support).") , stats
+        rows.append(
+            [
+                f"{p:g}",
+                str(st["n"]),
+                fmt_fixed(st["r"], 2),
+                "n/a" if st["p"] is None else f"{st['p']:.2g}",
+                st["why"] or "-",
+            ]
+        )
+    return Table(
+        "Consensus time vs algebraic connectivity (Pearson)",
+        ["noise", "runs reaching consensus", "r", "p", "note"],
+        rows,
+        text_columns=(0, 4),
+        note=f"Over every run of the noise level that reached consensus (all "
+        f"algorithms pooled). r needs 3 points; p is given only from "
+        f"{MIN_P_POINTS} points (it assumes bivariate normality, which a few "
+        f"points cannot support).",
+    ), stats
 
 
-def curves(store, df, grid: np.ndarray, kind: str, column: int,
-           hold: bool) -> dict[float, dict[str, np.ndarray]]:
+def curves(
+    store, df, grid: np.ndarray, kind: str, column: int, hold: bool
+) -> dict[float, dict[str, np.ndarray]]:
     """Per (noise, algorithm) the runs' values of ``kind`` column ``column`` on ``grid``
     (an (runs, len(grid)) array): sample-and-hold (``hold``) or linear interpolation."""
     acc: dict[tuple[float, str], list[np.ndarray]] = {}
@@ -310,8 +416,10 @@ def curves(store, df, grid: np.ndarray, kind: str, column: int,
 
 def mean_error_curves(store, df, grid: np.ndarray) -> dict[float, dict[str, np.ndarray]]:
     """Mean system error per (noise, algorithm) on ``grid`` (sample-and-hold of each run)."""
-    return {p: {a: r.mean(axis=0) for a, r in d.items()}
-            for p, d in curves(store, df, grid, "series", 1, hold=True).items()}
+    return {
+        p: {a: r.mean(axis=0) for a, r in d.items()}
+        for p, d in curves(store, df, grid, "series", 1, hold=True).items()
+    }
 
 
 def map_label(spec: Any) -> str:

@@ -73,8 +73,12 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
         vary("map", tuple(args.map))
     if args.noise is not None:
         vary("noise", _floats(args.noise))
-    for flag, key in (("robots", "n_robots"), ("duration", "duration"),
-                      ("comm_range", "comm_range"), ("comm_timeout", "comm_timeout")):
+    for flag, key in (
+        ("robots", "n_robots"),
+        ("duration", "duration"),
+        ("comm_range", "comm_range"),
+        ("comm_timeout", "comm_timeout"),
+    ):
         if getattr(args, flag) is not None:
             fix(key, getattr(args, flag))
     for item in args.set or []:
@@ -100,8 +104,10 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
         try:
             d["trajectory_seeds"] = tuple(int(x) for x in args.trajectory_seeds.split(",") if x)
         except ValueError:
-            raise StudyError(f"--trajectory-seeds: expected a comma list of seeds like 0,1, "
-                             f"got {args.trajectory_seeds!r}") from None
+            raise StudyError(
+                f"--trajectory-seeds: expected a comma list of seeds like 0,1, "
+                f"got {args.trajectory_seeds!r}"
+            ) from None
     if args.name:
         d["name"] = args.name
     return StudySpec.from_dict(d)
@@ -111,40 +117,65 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("study definition (flags override the preset / TOML file)")
     g.add_argument("--preset", choices=PRESETS, help="a named study (reference needs --map)")
     g.add_argument("--config", metavar="FILE.toml", help="study definition file")
-    g.add_argument("--name", help="study name stored with the results (default: study, or "
-                                  "the preset's)")
+    g.add_argument(
+        "--name", help="study name stored with the results (default: study, or the preset's)"
+    )
     g.add_argument("--map", action="append", help="map name or .graph path (repeat to vary)")
-    g.add_argument("--alg", action="append", metavar="A[,B...]",
-                   help="algorithms, comma-separated and/or repeated: baseline names, "
-                        "KIND:PATH of learned models (--alg CR,ppo:runs/x), or a group: "
-                        "'classic' (the ten classic algorithms), 'perceptive' (the four "
-                        "belief-aware policies), 'all' (classic + perceptive), 'available' "
-                        "(those that import here) (default: the preset's, else RAND)")
-    g.add_argument("--noise", metavar="P[,P...]",
-                   help="noise levels, e.g. 0,0.05,0.1,0.2 (default: the preset's, else 0)")
-    g.add_argument("--seeds", help="N (seeds 0..N-1), A-B (A..B) or a comma list (default: "
-                                   "the preset's, else 0)")
+    g.add_argument(
+        "--alg",
+        action="append",
+        metavar="A[,B...]",
+        help="algorithms, comma-separated and/or repeated: baseline names, "
+        "KIND:PATH of learned models (--alg CR,ppo:runs/x), or a group: "
+        "'classic' (the ten classic algorithms), 'perceptive' (the four "
+        "belief-aware policies), 'all' (classic + perceptive), 'available' "
+        "(those that import here) (default: the preset's, else RAND)",
+    )
+    g.add_argument(
+        "--noise",
+        metavar="P[,P...]",
+        help="noise levels, e.g. 0,0.05,0.1,0.2 (default: the preset's, else 0)",
+    )
+    g.add_argument(
+        "--seeds",
+        help="N (seeds 0..N-1), A-B (A..B) or a comma list (default: the preset's, else 0)",
+    )
     g.add_argument("--robots", type=int, help="fix n_robots")
     g.add_argument("--duration", type=float, help="fix the episode length (s)")
     g.add_argument("--comm-range", type=float, help="fix comm_range (m)")
     g.add_argument("--comm-timeout", type=float, help="fix comm_timeout (s)")
-    g.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                   help="fix any PatrolConfig field (lists as 30,0,12)")
-    g.add_argument("--grid", action="append", metavar="FIELD=V1,V2",
-                   help="vary any PatrolConfig field over values")
-    g.add_argument("--param", action="append", metavar="ALG.NAME=VALUE",
-                   help="an algorithm parameter")
-    g.add_argument("--trajectory-seeds", metavar="S[,S...]",
-                   help="comma list of the seeds whose runs keep trajectories (default: 0)")
+    g.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="fix any PatrolConfig field (lists as 30,0,12)",
+    )
+    g.add_argument(
+        "--grid",
+        action="append",
+        metavar="FIELD=V1,V2",
+        help="vary any PatrolConfig field over values",
+    )
+    g.add_argument(
+        "--param", action="append", metavar="ALG.NAME=VALUE", help="an algorithm parameter"
+    )
+    g.add_argument(
+        "--trajectory-seeds",
+        metavar="S[,S...]",
+        help="comma list of the seeds whose runs keep trajectories (default: 0)",
+    )
 
 
-def _add_run_flags(p: argparse.ArgumentParser, db_required: bool,
-                   db_help: str = "results database (SQLite)") -> None:
+def _add_run_flags(
+    p: argparse.ArgumentParser, db_required: bool, db_help: str = "results database (SQLite)"
+) -> None:
     p.add_argument("--db", required=db_required, help=db_help)
-    p.add_argument("--workers", type=int, help="local processes (default: all cores; 1 runs "
-                                               "in this process)")
-    p.add_argument("--executor", choices=("local", "dask"), default="local",
-                   help="where the runs execute")
+    p.add_argument(
+        "--workers", type=int, help="local processes (default: all cores; 1 runs in this process)"
+    )
+    p.add_argument(
+        "--executor", choices=("local", "dask"), default="local", help="where the runs execute"
+    )
     p.add_argument("--scheduler", help="Dask scheduler address (with --executor dask)")
     p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -153,8 +184,15 @@ def _add_run_flags(p: argparse.ArgumentParser, db_required: bool,
 def _run(spec: StudySpec, args: argparse.Namespace, db: str) -> int:
     from patrol_env.study.runner import run_study
 
-    res = run_study(spec, db, workers=args.workers, executor=args.executor,
-                    scheduler=args.scheduler, quiet=args.quiet, retry_failed=args.retry_failed)
+    res = run_study(
+        spec,
+        db,
+        workers=args.workers,
+        executor=args.executor,
+        scheduler=args.scheduler,
+        quiet=args.quiet,
+        retry_failed=args.retry_failed,
+    )
     print(res.line(), file=sys.stderr)
     if res.interrupted:
         print("interrupted: re-run the same command to resume", file=sys.stderr)
@@ -167,8 +205,10 @@ def cmd_study(args: argparse.Namespace) -> int:
     spec = spec_from_args(args)
     if args.dry_run:
         jobs = spec.jobs()
-        print(f"study {spec.name!r}: {len(jobs)} jobs ({len(spec.algorithms)} algorithms x "
-              f"{len(spec.combinations())} grid points x {len(spec.seeds)} seeds); valid")
+        print(
+            f"study {spec.name!r}: {len(jobs)} jobs ({len(spec.algorithms)} algorithms x "
+            f"{len(spec.combinations())} grid points x {len(spec.seeds)} seeds); valid"
+        )
         return 0
     rc = _run(spec, args, args.db)
     if rc == 0 and args.report:
@@ -188,14 +228,21 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Write the Markdown/HTML report of a results database or export."""
     from patrol_env.study.report import summary_text, write_report
 
-    out = write_report(args.results, args.out, study=args.study, run=args.run,
-                       window=None if args.window == 0 else args.window)
+    out = write_report(
+        args.results,
+        args.out,
+        study=args.study,
+        run=args.run,
+        window=None if args.window == 0 else args.window,
+    )
     if not args.quiet:
         print(summary_text(args.results, study=args.study))
     for note in out["notes"]:
         print(f"note: {note}", file=sys.stderr)
-    print(f"report: {out['markdown']} and {out['html']} ({len(out['figures'])} figures)",
-          file=sys.stderr)
+    print(
+        f"report: {out['markdown']} and {out['html']} ({len(out['figures'])} figures)",
+        file=sys.stderr,
+    )
     return 0
 
 
@@ -204,13 +251,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     from patrol_env.study.store import export
 
     if args.out and args.old_out:
-        raise StudyError(f"export: give the file once, as --out (got {args.old_out!r} and "
-                         f"--out {args.out!r})")
+        raise StudyError(
+            f"export: give the file once, as --out (got {args.old_out!r} and --out {args.out!r})"
+        )
     if not (args.out or args.old_out):
         raise StudyError("export: give the file to write with --out FILE (.csv or .parquet)")
     if args.old_out:
-        print(f"patrol-env export: note: the positional file is deprecated; use "
-              f"--out {args.old_out}", file=sys.stderr)
+        print(
+            f"patrol-env export: note: the positional file is deprecated; use --out {args.old_out}",
+            file=sys.stderr,
+        )
     path = export(args.db, args.out or args.old_out, study=args.study)
     print(f"wrote {path}", file=sys.stderr)
     return 0
@@ -227,9 +277,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = Path(args.out)
     db = args.db or str(out / "demo.sqlite")
     if not args.quiet:
-        print(f"demo: {', '.join(spec.algorithms)} on {args.map}, noise "
-              f"{', '.join(f'{p:g}' for p in spec.grid['noise'])}, {len(spec.seeds)} seeds, "
-              f"{spec.config['duration']:g} s", file=sys.stderr)
+        print(
+            f"demo: {', '.join(spec.algorithms)} on {args.map}, noise "
+            f"{', '.join(f'{p:g}' for p in spec.grid['noise'])}, {len(spec.seeds)} seeds, "
+            f"{spec.config['duration']:g} s",
+            file=sys.stderr,
+        )
     rc = _run(spec, args, db)
     if rc:
         return rc
@@ -241,43 +294,66 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def add_parsers(sub: Any) -> None:
     """Add ``study``, ``report``, ``export`` and ``demo`` to the ``patrol-env`` subparsers."""
-    s = sub.add_parser("study", help="run or resume a grid of episodes into a results database",
-                       description=cmd_study.__doc__)
+    s = sub.add_parser(
+        "study",
+        help="run or resume a grid of episodes into a results database",
+        description=cmd_study.__doc__,
+    )
     _add_grid_flags(s)
-    _add_run_flags(s, db_required=False,
-                   db_help="results database (SQLite); required unless --dry-run")
+    _add_run_flags(
+        s, db_required=False, db_help="results database (SQLite); required unless --dry-run"
+    )
     s.add_argument("--report", metavar="DIR", help="write the report here when finished")
-    s.add_argument("--export", action="append", metavar="FILE",
-                   help="also export the study's rows (.csv or .parquet; repeatable)")
+    s.add_argument(
+        "--export",
+        action="append",
+        metavar="FILE",
+        help="also export the study's rows (.csv or .parquet; repeatable)",
+    )
     s.add_argument("--dry-run", action="store_true", help="validate and count jobs only")
     s.set_defaults(func=_needs_db(cmd_study))
-    r = sub.add_parser("report", help="Markdown + HTML report with figures of a study",
-                       description=cmd_report.__doc__)
+    r = sub.add_parser(
+        "report",
+        help="Markdown + HTML report with figures of a study",
+        description=cmd_report.__doc__,
+    )
     r.add_argument("results", help="results database (.sqlite) or a .csv/.parquet export")
     r.add_argument("--out", required=True, help="output directory")
     r.add_argument("--study", help="only the runs of this study (default: every run)")
-    r.add_argument("--run", help="job id (prefix) of the trajectory/network run (default: "
-                                 "lowest seed, first algorithm, lowest noise)")
-    r.add_argument("--window", type=float, default=300.0,
-                   help="seconds of trajectory drawn (0: the whole episode)")
+    r.add_argument(
+        "--run",
+        help="job id (prefix) of the trajectory/network run (default: "
+        "lowest seed, first algorithm, lowest noise)",
+    )
+    r.add_argument(
+        "--window",
+        type=float,
+        default=300.0,
+        help="seconds of trajectory drawn (0: the whole episode)",
+    )
     r.add_argument("--quiet", action="store_true", help="do not print the tables")
     r.set_defaults(func=cmd_report)
-    e = sub.add_parser("export", help="export study results to CSV or Parquet",
-                       description=cmd_export.__doc__)
+    e = sub.add_parser(
+        "export", help="export study results to CSV or Parquet", description=cmd_export.__doc__
+    )
     e.add_argument("db", help="results database (.sqlite)")
     e.add_argument("old_out", nargs="?", metavar="FILE", help=argparse.SUPPRESS)
     e.add_argument("--out", help="file to write, ending in .csv or .parquet (required)")
     e.add_argument("--study", help="only the runs of this study (default: every run)")
     e.set_defaults(func=cmd_export)
-    d = sub.add_parser("demo", help="a short study on the default map: table + report",
-                       description=cmd_demo.__doc__)
+    d = sub.add_parser(
+        "demo",
+        help="a short study on the default map: table + report",
+        description=cmd_demo.__doc__,
+    )
     d.add_argument("--out", default="results/demo", help="report directory")
-    d.add_argument("--map", default="office",
-                   help="map name (e.g. office, cumberland) or .graph path")
-    d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, "
-                                   "seeds 0..2)")
-    _add_run_flags(d, db_required=False,
-                   db_help="results database (SQLite) (default: OUT/demo.sqlite)")
+    d.add_argument(
+        "--map", default="office", help="map name (e.g. office, cumberland) or .graph path"
+    )
+    d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, seeds 0..2)")
+    _add_run_flags(
+        d, db_required=False, db_help="results database (SQLite) (default: OUT/demo.sqlite)"
+    )
     d.set_defaults(func=cmd_demo)
 
 

@@ -20,9 +20,24 @@ from patrol_env.sim.registry import metric
 
 #: 16 colours, pairwise at least 25 apart in CIELAB (Delta E 1976), none too light for white paper:
 #: the first ten are matplotlib's tab10 (grey darkened), the other six chosen to stay apart
-PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
-           "#222222", "#bcbd22", "#17becf", "#0000ff", "#ff00ff", "#556b2f", "#a9a9a9",
-           "#ff1493", "#9932cc")
+PALETTE = (
+    "#1f77b4",
+    "#ff7f0e",
+    "#2ca02c",
+    "#d62728",
+    "#9467bd",
+    "#8c564b",
+    "#e377c2",
+    "#222222",
+    "#bcbd22",
+    "#17becf",
+    "#0000ff",
+    "#ff00ff",
+    "#556b2f",
+    "#a9a9a9",
+    "#ff1493",
+    "#9932cc",
+)
 
 
 def colour(k: int) -> str:
@@ -49,8 +64,7 @@ def save(fig: Figure, stem: Path) -> dict[str, Path]:
 
 
 def _empty(ax, text: str) -> None:
-    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=9,
-            wrap=True)
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=9, wrap=True)
     ax.set_xticks([])
     ax.set_yticks([])
 
@@ -86,45 +100,78 @@ def _spread(values: np.ndarray, width: float) -> np.ndarray:
     return off
 
 
-def _box_with_points(ax, data: list[np.ndarray], positions: np.ndarray, width: float,
-                     colours: list[str]) -> None:
+def _box_with_points(
+    ax, data: list[np.ndarray], positions: np.ndarray, width: float, colours: list[str]
+) -> None:
     """Box plots (median, quartiles, 1.5 IQR whiskers) with every run drawn over them;
     "n/a" where a group has no value."""
     have = [k for k, d in enumerate(data) if len(d)]
     if have:
-        bp = ax.boxplot([data[k] for k in have], positions=positions[have], widths=width,
-                        patch_artist=True, showfliers=False, manage_ticks=False,
-                        medianprops={"color": "k"})
+        bp = ax.boxplot(
+            [data[k] for k in have],
+            positions=positions[have],
+            widths=width,
+            patch_artist=True,
+            showfliers=False,
+            manage_ticks=False,
+            medianprops={"color": "k"},
+        )
         for patch, k in zip(bp["boxes"], have):
             patch.set(facecolor=colours[k], alpha=0.25, edgecolor=colours[k])
     for k, d in enumerate(data):
         if len(d):
-            ax.scatter(positions[k] + _spread(d, width * 0.35), d, s=9, color=colours[k],
-                       edgecolor="k", linewidth=0.3, zorder=3)
+            ax.scatter(
+                positions[k] + _spread(d, width * 0.35),
+                d,
+                s=9,
+                color=colours[k],
+                edgecolor="k",
+                linewidth=0.3,
+                zorder=3,
+            )
         else:
-            ax.text(positions[k], 0.02, "n/a", transform=ax.get_xaxis_transform(),
-                    ha="center", fontsize=7, color="0.3")
+            ax.text(
+                positions[k],
+                0.02,
+                "n/a",
+                transform=ax.get_xaxis_transform(),
+                ha="center",
+                fontsize=7,
+                color="0.3",
+            )
 
 
 def _algorithm_axis(ax, algorithms: list[str]) -> None:
-    ax.set_xticks(np.arange(len(algorithms)), algorithms,
-                  rotation=45 if len(algorithms) > 6 else 0,
-                  ha="right" if len(algorithms) > 6 else "center")
+    ax.set_xticks(
+        np.arange(len(algorithms)),
+        algorithms,
+        rotation=45 if len(algorithms) > 6 else 0,
+        ha="right" if len(algorithms) > 6 else "center",
+    )
     ax.set_xlim(-0.6, len(algorithms) - 0.4)
 
 
-def connectivity_boxplot(df, algorithms: list[str], noises: list[float],
-                         stem: Path) -> dict[str, Path]:
+def connectivity_boxplot(
+    df, algorithms: list[str], noises: list[float], stem: Path
+) -> dict[str, Path]:
     """Algebraic connectivity of each run's communication network: a panel per noise level,
     a box per algorithm with every run as a point."""
-    fig, axes = _panels(max(1, len(noises)), width=max(4.0, 0.45 * len(algorithms) + 1.5),
-                        max_width=13.0)
+    fig, axes = _panels(
+        max(1, len(noises)), width=max(4.0, 0.45 * len(algorithms) + 1.5), max_width=13.0
+    )
     for ax, p in zip(axes, noises):
         s = df[df["noise"] == p]
-        data = [s.loc[s["algorithm"] == a, "algebraic_connectivity"].dropna().to_numpy(float)
-                for a in algorithms]
-        _box_with_points(ax, data, np.arange(len(algorithms), dtype=float), 0.6,
-                         [colour(k) for k in range(len(algorithms))])
+        data = [
+            s.loc[s["algorithm"] == a, "algebraic_connectivity"].dropna().to_numpy(float)
+            for a in algorithms
+        ]
+        _box_with_points(
+            ax,
+            data,
+            np.arange(len(algorithms), dtype=float),
+            0.6,
+            [colour(k) for k in range(len(algorithms))],
+        )
         _algorithm_axis(ax, algorithms)
         ax.set_title(f"noise {p:g}", fontsize=10)
         ax.set_ylabel("algebraic connectivity λ2(L)")
@@ -132,8 +179,9 @@ def connectivity_boxplot(df, algorithms: list[str], noises: list[float],
     return save(fig, stem)
 
 
-def idleness_distributions(df, algorithms: list[str], noises: list[float],
-                           metrics: tuple[tuple[str, str], ...], stem: Path) -> dict[str, Path]:
+def idleness_distributions(
+    df, algorithms: list[str], noises: list[float], metrics: tuple[tuple[str, str], ...], stem: Path
+) -> dict[str, Path]:
     """A panel per idleness measure: per algorithm, one box per noise level (colour) with
     every run as a point."""
     nb = len(noises)
@@ -154,16 +202,21 @@ def idleness_distributions(df, algorithms: list[str], noises: list[float],
         ax.set_ylabel(label, fontsize=9)
         ax.set_ylim(0, ax.get_ylim()[1] * 1.04)  # room above the highest whisker
         ax.grid(axis="y", alpha=0.3)
-    handles = [Patch(facecolor=colour(j), alpha=0.5, edgecolor=colour(j), label=f"noise {p:g}")
-               for j, p in enumerate(noises)]
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(6, len(noises)),
-               fontsize=8)
+    handles = [
+        Patch(facecolor=colour(j), alpha=0.5, edgecolor=colour(j), label=f"noise {p:g}")
+        for j, p in enumerate(noises)
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(6, len(noises)), fontsize=8)
     return save(fig, stem)
 
 
-def idleness_over_time(mean: dict[float, dict[str, np.ndarray]],
-                       worst: dict[float, dict[str, np.ndarray]], grid: np.ndarray,
-                       algorithms: list[str], stem: Path) -> dict[str, Path]:
+def idleness_over_time(
+    mean: dict[float, dict[str, np.ndarray]],
+    worst: dict[float, dict[str, np.ndarray]],
+    grid: np.ndarray,
+    algorithms: list[str],
+    stem: Path,
+) -> dict[str, Path]:
     """Mean (top row) and maximum (bottom row) instantaneous idleness over the vertices
     against time: per algorithm the mean over runs, shaded between the 25th and 75th
     percentile of the runs; a column per noise level."""
@@ -208,8 +261,9 @@ def _shared_legend(fig, axes, ncol: int, loc: str = "outside lower center") -> N
         fig.legend(handles, labels, loc=loc, ncol=max(1, ncol), fontsize=8)
 
 
-def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
-                              stats: dict[float, dict], stem: Path) -> dict[str, Path]:
+def consensus_vs_connectivity(
+    df, algorithms: list[str], noises: list[float], stats: dict[float, dict], stem: Path
+) -> dict[str, Path]:
     """Time to full consensus against algebraic connectivity, a panel per noise level (a
     marker and colour per algorithm), with r (and p when reported) in each title and the
     algorithms with no run reaching consensus named in the panel."""
@@ -224,8 +278,11 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
             head = f"r = {st['r']:.2f} (n = {st['n']}, p omitted)"
         else:
             head = f"r = {st['r']:.2f}, p = {st['p']:.2g} (n = {st['n']})"
-        never = [a for a in algorithms if len(at[at["algorithm"] == a])
-                 and not len(sub[sub["algorithm"] == a])]
+        never = [
+            a
+            for a in algorithms
+            if len(at[at["algorithm"] == a]) and not len(sub[sub["algorithm"] == a])
+        ]
         # the omission goes under the title, where it cannot hide a point
         lost = textwrap.fill("never reached consensus: " + ", ".join(never), 48)
         ax.set_title(f"noise {p:g}: {head}" + (f"\n{lost}" if never else ""), fontsize=9)
@@ -235,9 +292,17 @@ def consensus_vs_connectivity(df, algorithms: list[str], noises: list[float],
         for k, a in enumerate(algorithms):
             s = sub[sub["algorithm"] == a]
             if len(s):
-                ax.scatter(s["algebraic_connectivity"], s["consensus_time"], s=22,
-                           color=colour(k), marker=marker(k), label=a, alpha=0.85,
-                           edgecolor="k", linewidth=0.3)
+                ax.scatter(
+                    s["algebraic_connectivity"],
+                    s["consensus_time"],
+                    s=22,
+                    color=colour(k),
+                    marker=marker(k),
+                    label=a,
+                    alpha=0.85,
+                    edgecolor="k",
+                    linewidth=0.3,
+                )
         ax.set_xlabel("algebraic connectivity λ2(L)")
         ax.set_ylabel(metric("consensus_time").heading)
         ax.grid(alpha=0.3)
@@ -251,8 +316,9 @@ def tp_fp_bars(table, algorithms: list[str], noises: list[float], stem: Path) ->
     short dash with "0" above it; a missing bar (no runs) as "n/a"."""
     from patrol_env.study.tables import wilson
 
-    fig = Figure(figsize=(min(14.0, max(7.0, 0.7 * len(algorithms) * 2)), 3.8),
-                 layout="constrained")
+    fig = Figure(
+        figsize=(min(14.0, max(7.0, 0.7 * len(algorithms) * 2)), 3.8), layout="constrained"
+    )
     ax1, ax2 = fig.subplots(1, 2)
     x = np.arange(len(algorithms))
     w = 0.8 / max(1, len(noises))
@@ -278,19 +344,49 @@ def tp_fp_bars(table, algorithms: list[str], noises: list[float], stem: Path) ->
                 lo.append(max(0.0, v - a_lo))  # rounding may put v a hair outside
                 hi.append(max(0.0, a_hi - v))
             vals = np.array(vals)
-            ax.bar(xs, np.nan_to_num(vals), w, color=colour(j), label=f"noise {p:g}",
-                   yerr=[lo, hi], error_kw={"elinewidth": 0.8, "capsize": 2, "ecolor": "0.2"})
+            ax.bar(
+                xs,
+                np.nan_to_num(vals),
+                w,
+                color=colour(j),
+                label=f"noise {p:g}",
+                yerr=[lo, hi],
+                error_kw={"elinewidth": 0.8, "capsize": 2, "ecolor": "0.2"},
+            )
             for xi, v in zip(xs, vals):
                 if np.isnan(v):
-                    ax.text(xi, 0.01, "n/a", transform=ax.get_xaxis_transform(), ha="center",
-                            fontsize=6, color="0.3", rotation=90)
+                    ax.text(
+                        xi,
+                        0.01,
+                        "n/a",
+                        transform=ax.get_xaxis_transform(),
+                        ha="center",
+                        fontsize=6,
+                        color="0.3",
+                        rotation=90,
+                    )
                 elif v == 0:
-                    ax.plot([xi - w / 2.5, xi + w / 2.5], [0, 0], color=colour(j), lw=2.5,
-                            solid_capstyle="butt", clip_on=False)
-                    ax.text(xi, 0.012, "0", transform=ax.get_xaxis_transform(), ha="center",
-                            fontsize=6, color=colour(j))
-    for ax, title in ((ax1, "runs with TP consensus on the anomaly"),
-                      (ax2, "mean FP consensus count per run")):
+                    ax.plot(
+                        [xi - w / 2.5, xi + w / 2.5],
+                        [0, 0],
+                        color=colour(j),
+                        lw=2.5,
+                        solid_capstyle="butt",
+                        clip_on=False,
+                    )
+                    ax.text(
+                        xi,
+                        0.012,
+                        "0",
+                        transform=ax.get_xaxis_transform(),
+                        ha="center",
+                        fontsize=6,
+                        color=colour(j),
+                    )
+    for ax, title in (
+        (ax1, "runs with TP consensus on the anomaly"),
+        (ax2, "mean FP consensus count per run"),
+    ):
         _algorithm_axis(ax, algorithms)
         ax.set_title(title, fontsize=10)
         ax.grid(axis="y", alpha=0.3)
@@ -302,8 +398,9 @@ def tp_fp_bars(table, algorithms: list[str], noises: list[float], stem: Path) ->
     return save(fig, stem)
 
 
-def system_error(curves: dict[float, dict[str, np.ndarray]], grid: np.ndarray,
-                 algorithms: list[str], stem: Path) -> dict[str, Path]:
+def system_error(
+    curves: dict[float, dict[str, np.ndarray]], grid: np.ndarray, algorithms: list[str], stem: Path
+) -> dict[str, Path]:
     """Mean system error E(t) over runs, a line per algorithm, a panel per noise level
     (``curves[noise][algorithm]`` sampled on ``grid``)."""
     noises = sorted(curves)
@@ -341,8 +438,15 @@ def route_vertices(graph, seq: list[int]) -> list[int]:
     return verts
 
 
-def trajectory(graph, routes: np.ndarray, n_robots: int, anomalies: list[int], title: str,
-               stem: Path, window: float | None = None) -> dict[str, Path]:
+def trajectory(
+    graph,
+    routes: np.ndarray,
+    n_robots: int,
+    anomalies: list[int],
+    title: str,
+    stem: Path,
+    window: float | None = None,
+) -> dict[str, Path]:
     """Small multiples: a panel per robot with its route over the first ``window`` seconds
     (None: all) on the map (edges grey), its start vertex as a square and its position at the
     end of the window as a circle, anomalies as stars; one legend below explains the markers."""
@@ -353,8 +457,10 @@ def trajectory(graph, routes: np.ndarray, n_robots: int, anomalies: list[int], t
     span = np.ptp(graph.pos, axis=0)
     aspect = float(span[1] / span[0]) if span[0] > 0 else 1.0
     pw = 12.0 / cols
-    fig = Figure(figsize=(12.0, min(40.0, rows * pw * min(1.5, max(0.4, aspect)) + 0.9)),
-                 layout="constrained")
+    fig = Figure(
+        figsize=(12.0, min(40.0, rows * pw * min(1.5, max(0.4, aspect)) + 0.9)),
+        layout="constrained",
+    )
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     for ax in axes[n_robots:]:
         ax.set_visible(False)
@@ -365,27 +471,45 @@ def trajectory(graph, routes: np.ndarray, n_robots: int, anomalies: list[int], t
         if verts:
             xy = graph.pos[verts]
             ax.plot(xy[:, 0], xy[:, 1], color=colour(r), lw=1.6, alpha=0.85, zorder=3)
-            ax.scatter(*xy[0], marker="s", s=55, color=colour(r), edgecolor="k",
-                       zorder=7)  # above the star: a robot may start on the anomaly
-            ax.scatter(*xy[-1], marker="o", s=28, color="white", edgecolor=colour(r), lw=1.8,
-                       zorder=6)
+            ax.scatter(
+                *xy[0], marker="s", s=55, color=colour(r), edgecolor="k", zorder=7
+            )  # above the star: a robot may start on the anomaly
+            ax.scatter(
+                *xy[-1], marker="o", s=28, color="white", edgecolor=colour(r), lw=1.8, zorder=6
+            )
         else:
             ax.text(0.5, 0.5, "no route stored", transform=ax.transAxes, ha="center")
         if len(an):
-            ax.scatter(an[:, 0], an[:, 1], marker="*", s=160, color="gold", edgecolor="k",
-                       zorder=6)
+            ax.scatter(an[:, 0], an[:, 1], marker="*", s=160, color="gold", edgecolor="k", zorder=6)
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title(f"robot {r}: {len(verts)} vertices passed", fontsize=9, color=colour(r))
-    handles = [Line2D([], [], color="0.3", lw=1.6, label="route (robot's colour)"),
-               Line2D([], [], marker="s", ls="", color="0.6", markeredgecolor="k",
-                      label="start vertex"),
-               Line2D([], [], marker="o", ls="", color="white", markeredgecolor="0.3", mew=2,
-                      label="position at the end of the window"),
-               Line2D([], [], marker="*", ls="", color="gold", markeredgecolor="k",
-                      markersize=12, label="anomalous vertex"),
-               Line2D([], [], color="#cccccc", lw=3, label="map edge")]
+    handles = [
+        Line2D([], [], color="0.3", lw=1.6, label="route (robot's colour)"),
+        Line2D([], [], marker="s", ls="", color="0.6", markeredgecolor="k", label="start vertex"),
+        Line2D(
+            [],
+            [],
+            marker="o",
+            ls="",
+            color="white",
+            markeredgecolor="0.3",
+            mew=2,
+            label="position at the end of the window",
+        ),
+        Line2D(
+            [],
+            [],
+            marker="*",
+            ls="",
+            color="gold",
+            markeredgecolor="k",
+            markersize=12,
+            label="anomalous vertex",
+        ),
+        Line2D([], [], color="#cccccc", lw=3, label="map edge"),
+    ]
     fig.suptitle(title, fontsize=10)
     fig.legend(handles=handles, loc="outside lower center", ncol=5, fontsize=8)
     return save(fig, stem)
@@ -416,8 +540,9 @@ def network(exchanges: np.ndarray, n_robots: int, title: str, stem: Path) -> dic
         ax.text(0, 0, "no exchanges", ha="center", va="center")
     for r in range(n_robots):
         ax.scatter(*xy[r], s=420, color=colour(r), edgecolor="k", zorder=2)
-        ax.text(*xy[r], str(r), ha="center", va="center", fontsize=9, zorder=3,
-                color=_ink(colour(r)))
+        ax.text(
+            *xy[r], str(r), ha="center", va="center", fontsize=9, zorder=3, color=_ink(colour(r))
+        )
     ax.set_xlim(-1.3, 1.3)
     ax.set_ylim(-1.3, 1.3)
     ax.set_aspect("equal")

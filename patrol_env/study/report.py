@@ -51,8 +51,15 @@ from patrol_env.study.analysis import (
 )
 from patrol_env.study.tables import Table, fmt_num, page
 
-__all__ = ["algorithm_order", "mean_error_curves", "pearson", "scenarios", "summary_table",
-           "summary_text", "write_report"]
+__all__ = [
+    "algorithm_order",
+    "mean_error_curves",
+    "pearson",
+    "scenarios",
+    "summary_table",
+    "summary_text",
+    "write_report",
+]
 
 #: seconds of trajectory drawn by default (a whole hour of patrol is an unreadable tangle)
 TRAJECTORY_WINDOW = 300.0
@@ -82,8 +89,14 @@ def scenarios(df) -> list[tuple[str, Any]]:
     out = []
     for key, sub in df.groupby(varying, sort=True, dropna=False):
         key = key if isinstance(key, tuple) else (key,)
-        out.append((", ".join(f"{c}={Path(str(v)).name if c == 'map' else v}"
-                              for c, v in zip(varying, key)), sub))
+        out.append(
+            (
+                ", ".join(
+                    f"{c}={Path(str(v)).name if c == 'map' else v}" for c, v in zip(varying, key)
+                ),
+                sub,
+            )
+        )
     return out
 
 
@@ -99,7 +112,8 @@ def _pick_run(store, df, run: str | None):
     with_routes = df[[("routes" in kinds.get(j, ())) for j in df["job_id"]]]
     order = {a: k for k, a in enumerate(algorithm_order(df["algorithm"]))}
     with_routes = with_routes.assign(_o=with_routes["algorithm"].map(order)).sort_values(
-        ["seed", "_o", "noise"], kind="stable")
+        ["seed", "_o", "noise"], kind="stable"
+    )
     return (with_routes.iloc[0] if len(with_routes) else None), kinds
 
 
@@ -107,13 +121,17 @@ def _figure_runs(store, df, run, add, notes, window) -> None:
     from patrol_env.maps import resolve_map
 
     if store is None:
-        notes.append("Trajectory and network plots need the results database (the time "
-                     "series are not in CSV/Parquet exports).")
+        notes.append(
+            "Trajectory and network plots need the results database (the time "
+            "series are not in CSV/Parquet exports)."
+        )
         return
     row, kinds = _pick_run(store, df, run)
     if row is None:
-        notes.append(f"No run {'matching ' + run if run else 'with stored trajectories'}: "
-                     "trajectory and network plots skipped (set trajectory_seeds).")
+        notes.append(
+            f"No run {'matching ' + run if run else 'with stored trajectories'}: "
+            "trajectory and network plots skipped (set trajectory_seeds)."
+        )
         return
     n = int(row["n_robots"])
     what = f"{row['algorithm']}, noise {row['noise']:g}, seed {row['seed']} ({row['job_id']})"
@@ -126,27 +144,40 @@ def _figure_runs(store, df, run, add, notes, window) -> None:
     if graph is not None and routes is not None:
         anomalies = [int(v) for v in str(row.get("anomalies", "")).split(",") if v.strip()]
         span = f"first {window:g} s" if window else "whole episode"
-        add("trajectory", f"Trajectories ({span}) of one run: {what}",
+        add(
+            "trajectory",
+            f"Trajectories ({span}) of one run: {what}",
             f"A panel per robot: its route over the {span} on the map (grey edges), from its "
             "start vertex (square) to where it is at the end of the window (white circle); "
             "anomalous vertices are gold stars. Look for how the team splits the map (routes "
             "that overlap waste visits), parts of the map no robot reaches in the window, and "
             "whether the anomaly lies on frequently travelled routes. The report options "
             "--run JOB_ID and --window SECONDS pick another run and span.",
-            plots.trajectory(graph, routes, n, anomalies, f"Trajectories ({span}): {what}",
-                             add.stem("trajectory"), window=window))
+            plots.trajectory(
+                graph,
+                routes,
+                n,
+                anomalies,
+                f"Trajectories ({span}): {what}",
+                add.stem("trajectory"),
+                window=window,
+            ),
+        )
     elif graph is not None:
         notes.append(f"Trajectory plot skipped: no trajectory stored for {what}.")
     ex = store.series(row["job_id"], "exchanges")
     if ex is None:
         notes.append(f"Network plot skipped: no exchange log stored for {what}.")
     else:
-        add("network", f"Communication network of the same run: {what}",
+        add(
+            "network",
+            f"Communication network of the same run: {what}",
             f"Robots on a circle; a line joins every pair that exchanged beliefs during the "
             f"episode, its width and shade growing with the number of exchanges "
             f"({len(ex)} in all). Look for isolated robots or separate cliques: beliefs "
             "spread slowly across weak links, which shows as low algebraic connectivity.",
-            plots.network(ex, n, f"Communication network\n{what}", add.stem("network")))
+            plots.network(ex, n, f"Communication network\n{what}", add.stem("network")),
+        )
 
 
 class _Figures:
@@ -173,28 +204,38 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
 
     def absent(col: str) -> dict[float, list[str]]:
         """Per noise level, the algorithms without a single value of ``col``."""
-        return {p: [a for a in algs if col not in df or cell(a, p)[col].notna().sum() == 0]
-                for p in noises}
+        return {
+            p: [a for a in algs if col not in df or cell(a, p)[col].notna().sum() == 0]
+            for p in noises
+        }
 
-    gaps = "; ".join(f"{lab.split(' (')[0]}: {m}" for c, lab in IDLENESS
-                     if (m := _listing(absent(c))))
-    add("idleness", "Idleness per run: average, time-averaged and worst",
+    gaps = "; ".join(
+        f"{lab.split(' (')[0]}: {m}" for c, lab in IDLENESS if (m := _listing(absent(c)))
+    )
+    add(
+        "idleness",
+        "Idleness per run: average, time-averaged and worst",
         "For each algorithm one box per noise level (median, quartiles, whiskers to 1.5 IQR) "
         "with every run drawn as a point. Average: mean over vertices of each vertex's mean "
         "revisit interval; time-averaged: time average of the mean instantaneous idleness; "
         "worst: the longest revisit interval of the run. Lower is better. Look for the "
         "algorithms with low and tight boxes, and whether noise moves them (it should not for "
         "algorithms that ignore beliefs)." + (f" Not shown (no value): {gaps}." if gaps else ""),
-        plots.idleness_distributions(df, algs, noises, IDLENESS, add.stem("idleness")))
+        plots.idleness_distributions(df, algs, noises, IDLENESS, add.stem("idleness")),
+    )
     grid = np.linspace(0.0, float(df["duration"].max()), CURVE_POINTS)
     if store is not None:
         idl_mean = curves(store, df, grid, "idleness", 1, hold=False)
         idl_max = curves(store, df, grid, "idleness", 2, hold=False)
         lacking = {p: [a for a in algs if a not in idl_mean.get(p, {})] for p in noises}
         if not idl_mean:
-            notes.append("Idleness over time: no idleness series stored for these runs (they "
-                         "were stored by a version before the series existed).")
-        add("idleness_over_time", "Instantaneous idleness over time",
+            notes.append(
+                "Idleness over time: no idleness series stored for these runs (they "
+                "were stored by a version before the series existed)."
+            )
+        add(
+            "idleness_over_time",
+            "Instantaneous idleness over time",
             "Top: mean over vertices of the instantaneous idleness (time since the last "
             "visit); bottom: its maximum (the most neglected vertex). Lines: mean over the "
             "runs of each algorithm; shading: 25th to 75th percentile of the runs. A column "
@@ -202,63 +243,97 @@ def _section_figures(df, algs, noises, cf, stats, store, run, window, add, notes
             "quality), how fast it gets there, and saw-teeth in the maximum: the most "
             "neglected vertex waiting for its next visit."
             + (f" No series stored for: {_listing(lacking)}." if _listing(lacking) else ""),
-            plots.idleness_over_time(idl_mean, idl_max, grid, algs,
-                                     add.stem("idleness_over_time")))
+            plots.idleness_over_time(idl_mean, idl_max, grid, algs, add.stem("idleness_over_time")),
+        )
     else:
-        notes.append("Idleness and system error over time: each needs the results database "
-                     "(the time series are not in CSV/Parquet exports).")
+        notes.append(
+            "Idleness and system error over time: each needs the results database "
+            "(the time series are not in CSV/Parquet exports)."
+        )
     conn_gaps = _listing(absent("algebraic_connectivity"))
-    add("connectivity_boxplot", "Algebraic connectivity of the communication network",
+    add(
+        "connectivity_boxplot",
+        "Algebraic connectivity of the communication network",
         "λ2 of the Laplacian of each run's exchange network (pairs weighted by their exchange "
         "counts), a panel per noise level, a box per algorithm with every run as a point (a "
         "row of equal points: runs with the same network). Higher means a better-connected "
         "team, which should spread beliefs faster; 0 means some robots never linked up."
         + (f" Not shown (no value): {conn_gaps}." if conn_gaps else ""),
-        plots.connectivity_boxplot(df, algs, noises, add.stem("connectivity_boxplot")))
-    never = _listing({p: [a for a in algs if len(cell(a, p))
-                          and cell(a, p)["consensus_time"].notna().sum() == 0] for p in noises})
-    add("consensus_vs_connectivity", "Time to full consensus vs algebraic connectivity",
+        plots.connectivity_boxplot(df, algs, noises, add.stem("connectivity_boxplot")),
+    )
+    never = _listing(
+        {
+            p: [
+                a
+                for a in algs
+                if len(cell(a, p)) and cell(a, p)["consensus_time"].notna().sum() == 0
+            ]
+            for p in noises
+        }
+    )
+    add(
+        "consensus_vs_connectivity",
+        "Time to full consensus vs algebraic connectivity",
         "Each point is a run that reached full consensus (>= q robots, quorum_fraction of "
         "the team, with every belief correct), "
         "a marker per algorithm, a panel per noise level; the title gives Pearson r over the "
         f"panel's points, and p only from {MIN_P_POINTS} points. Look for a falling cloud: "
         "better-connected teams should agree sooner. "
-        + (f"Not shown, no run reached consensus: {never} (also named under each panel's "
-           "title)." if never else "Every algorithm reached consensus in some run."),
-        plots.consensus_vs_connectivity(df, algs, noises, stats,
-                                        add.stem("consensus_vs_connectivity")))
-    add("tp_fp", "True- and false-positive consensus",
+        + (
+            f"Not shown, no run reached consensus: {never} (also named under each panel's title)."
+            if never
+            else "Every algorithm reached consensus in some run."
+        ),
+        plots.consensus_vs_connectivity(
+            df, algs, noises, stats, add.stem("consensus_vs_connectivity")
+        ),
+    )
+    add(
+        "tp_fp",
+        "True- and false-positive consensus",
         "Left: proportion of runs ending with positive consensus on the anomaly (error bars: "
         "95 % Wilson interval); right: mean number of non-anomalous vertices with positive "
         "consensus per run (95 % t interval). A short dash with '0' is a measured zero, 'n/a' "
         "a combination with no runs. Look for high bars on the left and low ones on the right, "
         "and how both degrade with noise.",
-        plots.tp_fp_bars(cf, algs, noises, add.stem("tp_fp")))
+        plots.tp_fp_bars(cf, algs, noises, add.stem("tp_fp")),
+    )
     if tradeoff.has_detection(df):  # detection metrics: study/tradeoff.py
-        add("tradeoff", "Coverage/perception trade-off",
+        add(
+            "tradeoff",
+            "Coverage/perception trade-off",
             "Each point is one algorithm at one noise level (mean over its runs): time-averaged "
             "idleness against the F-score (left) and against the time to detect by consensus "
             "(from an anomaly's onset to TP consensus on it; right). Look for the frontier: "
             "algorithms that buy perception "
             "(higher F, faster detection) with idleness, and those that get both.",
-            tradeoff.figure(df, algs, noises, add.stem("tradeoff")))
+            tradeoff.figure(df, algs, noises, add.stem("tradeoff")),
+        )
     if store is not None:
         err = mean_error_curves(store, df, grid)
         if not err:
             notes.append("System error over time: no series stored for these runs.")
         lacking = {p: [a for a in algs if a not in err.get(p, {})] for p in noises}
-        add("system_error", "System error over time",
+        add(
+            "system_error",
+            "System error over time",
             "Mean over runs of the team's belief error E(t) = mean over robots and vertices of "
             "|belief - truth| (0.5 before any measurement; docs/metrics.md), sample-and-hold "
             "between events, a panel per noise level. Look for how fast the error falls (belief "
             "spreading) and where it settles (noise keeps it above 0)."
             + (f" No series stored for: {_listing(lacking)}." if _listing(lacking) else ""),
-            plots.system_error(err, grid, algs, add.stem("system_error")))
+            plots.system_error(err, grid, algs, add.stem("system_error")),
+        )
     _figure_runs(store, df, run, add, notes, window)
 
 
-def write_report(results, out: str | Path, study: str | None = None, run: str | None = None,
-                 window: float | None = TRAJECTORY_WINDOW) -> dict[str, Any]:
+def write_report(
+    results,
+    out: str | Path,
+    study: str | None = None,
+    run: str | None = None,
+    window: float | None = TRAJECTORY_WINDOW,
+) -> dict[str, Any]:
     """Write the report of ``results`` (a database path, CSV/Parquet path or DataFrame) to
     ``out``; ``run`` (a job id prefix) picks the trajectory/network run (default: the first
     run with a stored trajectory: lowest seed, first algorithm, lowest noise) and ``window``
@@ -285,8 +360,12 @@ def write_report(results, out: str | Path, study: str | None = None, run: str | 
         raise NotADirectoryError(f"report folder {str(out)!r} exists and is not a folder")
     fresh = not out.exists()
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-" if fresh else ".partial-",
-                                dir=out.parent if fresh else out))
+    tmp = Path(
+        tempfile.mkdtemp(
+            prefix=f".{out.name}.partial-" if fresh else ".partial-",
+            dir=out.parent if fresh else out,
+        )
+    )
     try:
         res = _render(df_all, tmp, store, run, source, study, window, specs)
         _publish(tmp, out, fresh)
@@ -323,22 +402,27 @@ def _publish(tmp: Path, out: Path, fresh: bool) -> None:
 
 def _figure_html(num: int, fid: str, title: str, caption: str, paths: dict) -> str:
     data = base64.b64encode(paths["png"].read_bytes()).decode()
-    return (f"<figure id='fig-{fid}'><img alt='{html.escape(title)}' "
-            f"src='data:image/png;base64,{data}'/><figcaption><strong>Figure {num}. "
-            f"{html.escape(title)}.</strong> {html.escape(caption)}</figcaption></figure>")
+    return (
+        f"<figure id='fig-{fid}'><img alt='{html.escape(title)}' "
+        f"src='data:image/png;base64,{data}'/><figcaption><strong>Figure {num}. "
+        f"{html.escape(title)}.</strong> {html.escape(caption)}</figcaption></figure>"
+    )
 
 
-def _render(df_all, out: Path, store, run, source: str, study, window,
-            specs: dict) -> dict[str, Any]:
+def _render(
+    df_all, out: Path, store, run, source: str, study, window, specs: dict
+) -> dict[str, Any]:
     (out / "figures").mkdir(parents=True, exist_ok=True)
     done = df_all[df_all["status"] == "done"] if "status" in df_all else df_all
     failed = df_all[df_all["status"] == "failed"] if "status" in df_all else df_all.iloc[:0]
     title = f"Study report{f': {study}' if study else ''}"
     when = time.strftime("%Y-%m-%d %H:%M:%S")
-    intro = (f"{len(done)} finished run(s), {len(failed)} failed; generated {when}. Results: ")
+    intro = f"{len(done)} finished run(s), {len(failed)} failed; generated {when}. Results: "
     md = [f"# {title}", "", f"{intro}`{source}`.", ""]
-    body = [f"<h1>{html.escape(title)}</h1><p>{html.escape(intro)}<code>"
-            f"{html.escape(source)}</code>.</p>"]
+    body = [
+        f"<h1>{html.escape(title)}</h1><p>{html.escape(intro)}<code>"
+        f"{html.escape(source)}</code>.</p>"
+    ]
     toc: list[tuple[str, str]] = [("setup", "Setup")]
     sections: list[str] = []
     tables: list[Table] = []
@@ -346,8 +430,9 @@ def _render(df_all, out: Path, store, run, source: str, study, window,
     notes: list[str] = []
     setup = setup_tables(df_all, source, study, specs) if not df_all.empty else []
     md += ["## Setup", ""] + [t.markdown() for t in setup]
-    sections.append("<section id='setup'><h2>Setup</h2>" + "".join(t.html() for t in setup)
-                    + "</section>")
+    sections.append(
+        "<section id='setup'><h2>Setup</h2>" + "".join(t.html() for t in setup) + "</section>"
+    )
     tables += setup
     if done.empty:
         notes.append("No finished runs: nothing to tabulate or plot.")
@@ -367,25 +452,43 @@ def _render(df_all, out: Path, store, run, source: str, study, window,
         sid = f"results-{k_sc}" if label else "results"
         toc.append((sid, head))
         md += [f"## {head}", ""] + [t.markdown() for t in sec_tables] + ["### Figures", ""]
-        parts = [f"<section id='{sid}'><h2>{html.escape(head)}</h2>",
-                 *[t.html() for t in sec_tables], "<h3>Figures</h3>"]
+        parts = [
+            f"<section id='{sid}'><h2>{html.escape(head)}</h2>",
+            *[t.html() for t in sec_tables],
+            "<h3>Figures</h3>",
+        ]
         for fid, ftitle, cap, paths in add.items:
             num += 1
             rel, svg = paths["png"].relative_to(out), paths["svg"].relative_to(out)
-            md += [f"![{ftitle}]({rel.as_posix()})", "",
-                   f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))", ""]
+            md += [
+                f"![{ftitle}]({rel.as_posix()})",
+                "",
+                f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))",
+                "",
+            ]
             parts.append(_figure_html(num, fid, ftitle, cap, paths))
             figs.append(paths)
         sections.append("".join(parts) + "</section>")
         tables += sec_tables
         notes += sec_notes
     if len(failed):
-        rows = [[r["algorithm"], str(r["seed"]), fmt_num(r.get("noise")), r["job_id"],
-                 (str(r.get("error") or "").strip().splitlines() or ["?"])[-1][:120]]
-                for _, r in failed.iterrows()]
-        ft = Table("Failed runs", ["algorithm", "seed", "noise", "job", "error"], rows,
-                   note="Full tracebacks are in the runs.error column of the database.",
-                   text_columns=(0, 3, 4))
+        rows = [
+            [
+                r["algorithm"],
+                str(r["seed"]),
+                fmt_num(r.get("noise")),
+                r["job_id"],
+                (str(r.get("error") or "").strip().splitlines() or ["?"])[-1][:120],
+            ]
+            for _, r in failed.iterrows()
+        ]
+        ft = Table(
+            "Failed runs",
+            ["algorithm", "seed", "noise", "job", "error"],
+            rows,
+            note="Full tracebacks are in the runs.error column of the database.",
+            text_columns=(0, 3, 4),
+        )
         md += ["## Failed runs", "", ft.markdown()]
         toc.append(("failed", "Failed runs"))
         sections.append(f"<section id='failed'><h2>Failed runs</h2>{ft.html()}</section>")
@@ -393,15 +496,27 @@ def _render(df_all, out: Path, store, run, source: str, study, window,
     if notes:
         md += ["## Notes", ""] + [f"- {n}" for n in notes] + [""]
         toc.append(("notes", "Notes"))
-        sections.append("<section id='notes'><h2>Notes</h2><ul>" + "".join(
-            f"<li>{html.escape(n)}</li>" for n in notes) + "</ul></section>")
-    body.append("<nav><ul>" + "".join(f"<li><a href='#{i}'>{html.escape(t)}</a></li>"
-                                      for i, t in toc) + "</ul></nav>")
+        sections.append(
+            "<section id='notes'><h2>Notes</h2><ul>"
+            + "".join(f"<li>{html.escape(n)}</li>" for n in notes)
+            + "</ul></section>"
+        )
+    body.append(
+        "<nav><ul>"
+        + "".join(f"<li><a href='#{i}'>{html.escape(t)}</a></li>" for i, t in toc)
+        + "</ul></nav>"
+    )
     md_path, html_path = out / "report.md", out / "report.html"
     md_path.write_text("\n".join(md))
     html_path.write_text(page(title, "".join(body + sections)))
-    return {"markdown": md_path, "html": html_path, "figures": figs, "tables": tables,
-            "notes": notes, "sections": [i for i, _ in toc]}
+    return {
+        "markdown": md_path,
+        "html": html_path,
+        "figures": figs,
+        "tables": tables,
+        "notes": notes,
+        "sections": [i for i, _ in toc],
+    }
 
 
 def summary_text(results, study: str | None = None) -> str:
@@ -421,6 +536,7 @@ def summary_text(results, study: str | None = None) -> str:
         if label:
             parts.append(f"## {label}\n")
         parts.append(summary_table(sub, algs, noises).markdown())
-        parts += [t.markdown() for t in consensus_tables(consensus_frame(sub, algs, noises),
-                                                         algs, noises)]
+        parts += [
+            t.markdown() for t in consensus_tables(consensus_frame(sub, algs, noises), algs, noises)
+        ]
     return "\n".join(parts)

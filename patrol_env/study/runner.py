@@ -66,10 +66,13 @@ def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     env = make(job.map, **options)
     summary = rollout(env, policy, seed=job.seed)
     rec = env.unwrapped.record()
-    series = {"series": encode_array(compact_series(rec["series"])),
-              "exchanges": encode_array(np.asarray(rec["exchanges"]).reshape(-1, 3))}
-    series["idleness"] = encode_array(idleness_series(
-        rec["visits"], env.unwrapped.n_vertices, env.unwrapped.config.duration))
+    series = {
+        "series": encode_array(compact_series(rec["series"])),
+        "exchanges": encode_array(np.asarray(rec["exchanges"]).reshape(-1, 3)),
+    }
+    series["idleness"] = encode_array(
+        idleness_series(rec["visits"], env.unwrapped.n_vertices, env.unwrapped.config.duration)
+    )
     if job.record_routes:
         series["routes"] = encode_array(np.asarray(rec["routes"]).reshape(-1, 3))
     env.close()
@@ -81,13 +84,17 @@ def run_job(job: Job) -> dict[str, Any]:
     import patrol_env
 
     started, cpu0 = time.time(), time.process_time()
-    out: dict[str, Any] = {"job_id": job.job_id, "started": started,
-                           "worker": f"{socket.gethostname()}:{os.getpid()}",
-                           "version": patrol_env.__version__}
+    out: dict[str, Any] = {
+        "job_id": job.job_id,
+        "started": started,
+        "worker": f"{socket.gethostname()}:{os.getpid()}",
+        "version": patrol_env.__version__,
+    }
     try:
         summary, series = execute(job)
-        out.update(status="done", summary=summary, series=series,
-                   wall_time=summary.get("wall_time"))
+        out.update(
+            status="done", summary=summary, series=series, wall_time=summary.get("wall_time")
+        )
     except Exception:  # the study goes on; the traceback is stored
         out.update(status="failed", error=traceback.format_exc(), summary=None, series={})
     out["finished"] = time.time()
@@ -114,9 +121,11 @@ class StudyRun:
     def line(self) -> str:
         """A one-line account for the terminal."""
         state = "interrupted" if self.interrupted else "finished"
-        return (f"study {self.name!r} {state}: {self.ran} run(s) this time ({self.done} done, "
-                f"{self.failed} failed) in {self.wall_time:.1f} s; {self.skipped} already "
-                f"stored; {self.total} jobs in all -> {self.db}")
+        return (
+            f"study {self.name!r} {state}: {self.ran} run(s) this time ({self.done} done, "
+            f"{self.failed} failed) in {self.wall_time:.1f} s; {self.skipped} already "
+            f"stored; {self.total} jobs in all -> {self.db}"
+        )
 
 
 def default_workers() -> int:
@@ -154,16 +163,26 @@ def _worker_died(job: Job, deaths: int) -> dict[str, Any]:
     import patrol_env
 
     now = time.time()
-    return {"job_id": job.job_id, "status": "failed", "summary": None, "series": {},
-            "error": f"WorkerDied: the worker process running this job died {deaths} times "
-                     f"while running it alone (killed by a signal, os._exit or out of memory); "
-                     f"stored as failed after MAX_WORKER_DEATHS = {MAX_WORKER_DEATHS}",
-            "started": None, "finished": now, "wall_time": None, "cpu_time": None,
-            "worker": f"{socket.gethostname()}:pool", "version": patrol_env.__version__}
+    return {
+        "job_id": job.job_id,
+        "status": "failed",
+        "summary": None,
+        "series": {},
+        "error": f"WorkerDied: the worker process running this job died {deaths} times "
+        f"while running it alone (killed by a signal, os._exit or out of memory); "
+        f"stored as failed after MAX_WORKER_DEATHS = {MAX_WORKER_DEATHS}",
+        "started": None,
+        "finished": now,
+        "wall_time": None,
+        "cpu_time": None,
+        "worker": f"{socket.gethostname()}:pool",
+        "version": patrol_env.__version__,
+    }
 
 
-def _pool_pass(queue: deque[Job], workers: int,
-               on_result: Callable[[Job, dict], None]) -> list[Job]:
+def _pool_pass(
+    queue: deque[Job], workers: int, on_result: Callable[[Job, dict], None]
+) -> list[Job]:
     """Run jobs from ``queue`` on one process pool until the queue is empty (return []) or a
     worker dies (return the jobs that were in flight without a result; the rest stay queued)."""
     with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
@@ -247,9 +266,16 @@ def _run_dask(jobs: list[Job], scheduler: Any, on_result: Callable[[Job, dict], 
             job = by_key[fut.key]
             if fut.status == "error":  # e.g. the task killed its workers
                 exc = fut.exception()
-                res = {"job_id": job.job_id, "status": "failed", "summary": None, "series": {},
-                       "error": "".join(traceback.format_exception(exc)),
-                       "started": None, "finished": time.time(), "worker": "dask"}
+                res = {
+                    "job_id": job.job_id,
+                    "status": "failed",
+                    "summary": None,
+                    "series": {},
+                    "error": "".join(traceback.format_exception(exc)),
+                    "started": None,
+                    "finished": time.time(),
+                    "worker": "dask",
+                }
             else:
                 res = fut.result()
             on_result(job, res)
@@ -262,8 +288,9 @@ def _run_dask(jobs: list[Job], scheduler: Any, on_result: Callable[[Job, dict], 
             client.close()
 
 
-def pending_jobs(jobs: Iterable[Job], statuses: dict[str, str],
-                 retry_failed: bool = False) -> list[Job]:
+def pending_jobs(
+    jobs: Iterable[Job], statuses: dict[str, str], retry_failed: bool = False
+) -> list[Job]:
     """The jobs with no stored result (failed ones too when ``retry_failed``), deduplicated."""
     keep = ("failed",) if retry_failed else ()
     seen, out = set(), []
@@ -276,9 +303,16 @@ def pending_jobs(jobs: Iterable[Job], statuses: dict[str, str],
     return out
 
 
-def run_study(spec: StudySpec, db: str | Path, workers: int | None = None,
-              executor: str = "local", scheduler: Any = None, quiet: bool = False,
-              retry_failed: bool = False, limit: int | None = None) -> StudyRun:
+def run_study(
+    spec: StudySpec,
+    db: str | Path,
+    workers: int | None = None,
+    executor: str = "local",
+    scheduler: Any = None,
+    quiet: bool = False,
+    retry_failed: bool = False,
+    limit: int | None = None,
+) -> StudyRun:
     """Validate ``spec``, then run every job not yet stored in ``db`` and store each result.
 
     ``workers``: local processes (default all cores; 1 runs in this process).  ``executor``
@@ -303,19 +337,27 @@ def run_study(spec: StudySpec, db: str | Path, workers: int | None = None,
         statuses = store.statuses()
         todo = pending_jobs(jobs, statuses, retry_failed)
         if limit is not None:
-            todo = todo[:max(0, int(limit))]
+            todo = todo[: max(0, int(limit))]
         n_unique = len({j.job_id for j in jobs})
-        n_stored = sum(1 for j in {j.job_id for j in jobs} if j in statuses
-                       and (statuses[j] == "done" or not retry_failed))
+        n_stored = sum(
+            1
+            for j in {j.job_id for j in jobs}
+            if j in statuses and (statuses[j] == "done" or not retry_failed)
+        )
         run = StudyRun(spec.name, Path(db), n_unique, n_stored)
         bar = _progress(len(todo), spec.name, quiet)
         if not quiet:
             where = f"dask {scheduler}" if executor == "dask" else f"{workers} worker(s)"
             old_failed = sum(1 for j in jobs if statuses.get(j.job_id) == "failed")
-            extra = (f"; {old_failed} failed earlier (--retry-failed reruns them)"
-                     if old_failed and not retry_failed else "")
-            bar.write(f"study {spec.name!r}: {n_unique} jobs, {run.skipped} already stored"
-                      f"{extra}; running {len(todo)} on {where}")
+            extra = (
+                f"; {old_failed} failed earlier (--retry-failed reruns them)"
+                if old_failed and not retry_failed
+                else ""
+            )
+            bar.write(
+                f"study {spec.name!r}: {n_unique} jobs, {run.skipped} already stored"
+                f"{extra}; running {len(todo)} on {where}"
+            )
 
         def on_result(job: Job, result: dict) -> None:
             store.write(job, result)
@@ -326,8 +368,10 @@ def run_study(spec: StudySpec, db: str | Path, workers: int | None = None,
                 run.failed += 1
                 if not quiet:
                     last = (result.get("error") or "").strip().splitlines()[-1:]
-                    bar.write(f"run failed: {job.algorithm} seed {job.seed} ({job.job_id}): "
-                              f"{last[0] if last else '?'}")
+                    bar.write(
+                        f"run failed: {job.algorithm} seed {job.seed} ({job.job_id}): "
+                        f"{last[0] if last else '?'}"
+                    )
             bar.update(1)
             bar.set_postfix(failed=run.failed, refresh=False)
 
@@ -350,5 +394,6 @@ def run_study(spec: StudySpec, db: str | Path, workers: int | None = None,
 def _progress(total: int, name: str, quiet: bool):
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=name, unit="run", disable=quiet, dynamic_ncols=True,
-                leave=not quiet)
+    return tqdm(
+        total=total, desc=name, unit="run", disable=quiet, dynamic_ncols=True, leave=not quiet
+    )

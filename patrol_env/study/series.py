@@ -15,8 +15,9 @@ import numpy as np
 IDLENESS_POINTS = 361
 
 
-def idleness_series(visits, n_vertices: int, duration: float,
-                    points: int = IDLENESS_POINTS) -> np.ndarray:
+def idleness_series(
+    visits, n_vertices: int, duration: float, points: int = IDLENESS_POINTS
+) -> np.ndarray:
     """(t, mean instantaneous idleness, max instantaneous idleness) on ``points`` uniform
     times from 0 to ``duration``; ``visits`` is the ``(t, robot, vertex)`` visit log."""
     if n_vertices < 1:

@@ -31,8 +31,9 @@ from patrol_env.maps import BUILTIN_MAPS, MapError, locate_map, resolve_map
 #: fields a study may not set: recording is the runner's job, the action mode the algorithm's
 RESERVED_FIELDS = ("record_series", "record_trajectories", "action_mode")
 CONFIG_FIELDS = tuple(f.name for f in fields(PatrolConfig) if f.name not in RESERVED_FIELDS)
-_FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig)
-                          if f.type in ("float", "float | None"))
+_FLOAT_FIELDS = frozenset(
+    f.name for f in fields(PatrolConfig) if f.type in ("float", "float | None")
+)
 
 #: the reference study of docs/study.md, The reference preset (on the packaged cumberland map
 #: unless a map is given); it runs the mechanisms of the reference ROS simulator
@@ -40,7 +41,10 @@ _FLOAT_FIELDS = frozenset(f.name for f in fields(PatrolConfig)
 #: comm_timeout come from the preset (5 m / 30 s under graph and ros, 4 m / 5 s under fork),
 #: so ``--set fidelity=fork`` runs the fork's exchanges
 REFERENCE = {
-    "fidelity": "ros", "n_robots": 8, "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6), "anomalies": (30,),
+    "fidelity": "ros",
+    "n_robots": 8,
+    "start_vertices": (30, 0, 12, 22, 33, 4, 26, 6),
+    "anomalies": (30,),
     "duration": 3600.0,
 }
 REFERENCE_NOISE = (0.0, 0.05, 0.10, 0.20)
@@ -102,9 +106,13 @@ class Job:
     def key(self) -> dict[str, Any]:
         """The values that identify the episode (the map and a learned model by content)."""
         cfg = {k: v for k, v in self.config.items() if k != "map"}
-        return {"map": self.map_id, "config": cfg,
-                "algorithm": self.algorithm_id or self.algorithm, "params": self.params,
-                "seed": self.seed}
+        return {
+            "map": self.map_id,
+            "config": cfg,
+            "algorithm": self.algorithm_id or self.algorithm,
+            "params": self.params,
+            "seed": self.seed,
+        }
 
     @property
     def job_id(self) -> str:
@@ -154,14 +162,18 @@ def _check_algorithm(alg: str) -> None:
             raise StudyError(f"algorithm {alg!r}: expected KIND:PATH of an existing model file")
         return
     if alg.upper() not in baselines.registered():
-        raise StudyError(f"unknown algorithm {alg!r}; known: {', '.join(baselines.registered())}"
-                         " or KIND:PATH of a learned model")
+        raise StudyError(
+            f"unknown algorithm {alg!r}; known: {', '.join(baselines.registered())}"
+            " or KIND:PATH of a learned model"
+        )
 
 
 def _check_map(spec: Any) -> None:
     if not isinstance(spec, str):
-        raise StudyError(f"unknown map {spec!r}: a map is a built-in name, a .graph path or the "
-                         f"name of a .graph file in the map folders")
+        raise StudyError(
+            f"unknown map {spec!r}: a map is a built-in name, a .graph path or the "
+            f"name of a .graph file in the map folders"
+        )
     if spec not in BUILTIN_MAPS:
         try:
             locate_map(spec)
@@ -198,8 +210,11 @@ class StudySpec:
         for alg in algs:
             _check_algorithm(alg)
         # baselines by their registry name (case-insensitive lookup, one spelling per job id)
-        set_(self, "algorithms", _tuple(tuple(a if _is_model(a) else a.upper() for a in algs),
-                                        "algorithms"))
+        set_(
+            self,
+            "algorithms",
+            _tuple(tuple(a if _is_model(a) else a.upper() for a in algs), "algorithms"),
+        )
         seeds = _tuple(self.seeds, "seeds")
         if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
             raise StudyError(f"seeds {list(seeds)}: must be non-negative integers")
@@ -220,8 +235,10 @@ class StudySpec:
             _check_map(m)
         set_(self, "grid", grid)
         set_(self, "config", config)
-        params = {(str(a) if _is_model(str(a)) else str(a).upper()): dict(p)
-                  for a, p in dict(self.params).items()}
+        params = {
+            (str(a) if _is_model(str(a)) else str(a).upper()): dict(p)
+            for a, p in dict(self.params).items()
+        }
         extra = sorted(set(params) - set(self.algorithms))
         if extra:
             raise StudyError(f"params given for algorithm(s) {extra} not in the study")
@@ -236,14 +253,17 @@ class StudySpec:
     def combinations(self) -> list[dict[str, Any]]:
         """Every grid point as a PatrolConfig keyword dict (fixed config included)."""
         keys = list(self.grid)
-        return [{**self.config, **dict(zip(keys, vals))}
-                for vals in itertools.product(*(self.grid[k] for k in keys))]
+        return [
+            {**self.config, **dict(zip(keys, vals))}
+            for vals in itertools.product(*(self.grid[k] for k in keys))
+        ]
 
     @property
     def n_jobs(self) -> int:
         """Number of episodes: grid points x algorithms x seeds."""
-        return math.prod(len(v) for v in self.grid.values()) * len(self.algorithms) * len(
-            self.seeds)
+        return (
+            math.prod(len(v) for v in self.grid.values()) * len(self.algorithms) * len(self.seeds)
+        )
 
     def jobs(self) -> list[Job]:
         """Every episode, seeds outermost (a partial study covers every algorithm and grid
@@ -258,8 +278,9 @@ class StudySpec:
             try:
                 policy = resolve_policy(alg, **self.params.get(alg, {}))
             except Exception as e:  # import errors, unknown params, unreadable models
-                raise StudyError(f"algorithm {alg!r} cannot be built: "
-                                 f"{type(e).__name__}: {e}") from None
+                raise StudyError(
+                    f"algorithm {alg!r} cannot be built: {type(e).__name__}: {e}"
+                ) from None
             modes[alg] = getattr(policy, "action_mode", "neighbors")
             # PatrolConfig fields the policy needs to run (a graph model: obs_mode="graph" and
             # its max_vertices); observation fields only, so the study's dynamics stay its own
@@ -296,18 +317,27 @@ class StudySpec:
             for k, (m, mid, _, _) in enumerate(points):
                 for alg in self.algorithms:
                     c = _canon_config(configs[k, alg].to_dict())
-                    out.append(Job(map=m, config=c, algorithm=alg,
-                                   params=dict(self.params.get(alg, {})), seed=seed,
-                                   map_id=mid, record_routes=seed in self.trajectory_seeds,
-                                   algorithm_id=ids[alg]))
+                    out.append(
+                        Job(
+                            map=m,
+                            config=c,
+                            algorithm=alg,
+                            params=dict(self.params.get(alg, {})),
+                            seed=seed,
+                            map_id=mid,
+                            record_routes=seed in self.trajectory_seeds,
+                            algorithm_id=ids[alg],
+                        )
+                    )
         return out
 
     # ---- serialisation --------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict; :meth:`from_dict` rebuilds the same spec."""
         d = dataclasses.asdict(self)
-        d["grid"] = {k: [list(x) if isinstance(x, tuple) else x for x in v]
-                     for k, v in self.grid.items()}
+        d["grid"] = {
+            k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in self.grid.items()
+        }
         d["config"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.config.items()}
         return d
 
@@ -327,7 +357,9 @@ class StudySpec:
         for d in (grid, config):
             for k, v in list(d.items()):
                 if k == "map" and base is not None:
-                    d[k] = [_rebase(x, base) for x in v] if isinstance(v, list) else _rebase(v, base)
+                    d[k] = (
+                        [_rebase(x, base) for x in v] if isinstance(v, list) else _rebase(v, base)
+                    )
                 if k != "map" and isinstance(v, list) and d is config:
                     d[k] = tuple(v)
         data["grid"], data["config"] = grid, config
@@ -381,19 +413,33 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
     import baselines
 
     if name == "reference":
-        d = {"name": "reference", "algorithms": tuple(baselines.CLASSIC),
-             "seeds": tuple(range(20)), "grid": {"noise": REFERENCE_NOISE},
-             "config": dict(REFERENCE), "trajectory_seeds": (0,)}
+        d = {
+            "name": "reference",
+            "algorithms": tuple(baselines.CLASSIC),
+            "seeds": tuple(range(20)),
+            "grid": {"noise": REFERENCE_NOISE},
+            "config": dict(REFERENCE),
+            "trajectory_seeds": (0,),
+        }
         overrides.setdefault("map", "cumberland")
     elif name == "demo":
-        d = {"name": "demo", "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
-             "seeds": (0, 1, 2), "grid": {"noise": (0.0, 0.10)},
-             "config": {"n_robots": 8, "duration": 3600.0}, "trajectory_seeds": (0,)}
+        d = {
+            "name": "demo",
+            "algorithms": available_algorithms(DEMO_ALGORITHMS) or ("RAND",),
+            "seeds": (0, 1, 2),
+            "grid": {"noise": (0.0, 0.10)},
+            "config": {"n_robots": 8, "duration": 3600.0},
+            "trajectory_seeds": (0,),
+        }
     elif name == "perception":  # add cumberland with --map office --map PATH (docs/perception.md)
-        d = {"name": "perception", "algorithms": PERCEPTION_ALGORITHMS,
-             "seeds": tuple(range(5)),
-             "grid": dict(PERCEPTION_GRID), "config": {"n_robots": 8, "duration": 3600.0},
-             "trajectory_seeds": (0,)}
+        d = {
+            "name": "perception",
+            "algorithms": PERCEPTION_ALGORITHMS,
+            "seeds": tuple(range(5)),
+            "grid": dict(PERCEPTION_GRID),
+            "config": {"n_robots": 8, "duration": 3600.0},
+            "trajectory_seeds": (0,),
+        }
     else:
         raise StudyError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
     if "map" in overrides:

@@ -41,9 +41,25 @@ import numpy as np
 SCHEMA_VERSION = 1
 #: seconds a writer waits for another process's write lock before giving up
 BUSY_TIMEOUT = 120.0
-FIXED_COLUMNS = ("job_id", "map", "map_id", "algorithm", "params", "seed", "config", "status",
-                 "attempts", "error", "started", "finished", "wall_time", "cpu_time", "worker",
-                 "version", "summary")
+FIXED_COLUMNS = (
+    "job_id",
+    "map",
+    "map_id",
+    "algorithm",
+    "params",
+    "seed",
+    "config",
+    "status",
+    "attempts",
+    "error",
+    "started",
+    "finished",
+    "wall_time",
+    "cpu_time",
+    "worker",
+    "version",
+    "summary",
+)
 SERIES_KINDS = ("series", "exchanges", "routes", "idleness")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SCHEMA = """
@@ -126,8 +142,9 @@ class ResultStore:
             if not self.path.is_file():
                 raise FileNotFoundError(f"no results database at {str(self.path)!r}")
             try:
-                self.db = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True,
-                                          timeout=BUSY_TIMEOUT)
+                self.db = sqlite3.connect(
+                    f"{self.path.resolve().as_uri()}?mode=ro", uri=True, timeout=BUSY_TIMEOUT
+                )
                 self._columns = self._read_columns()
             except sqlite3.Error as exc:
                 raise _store_error(self.path, exc, "read it") from None
@@ -153,8 +170,11 @@ class ResultStore:
                 db.execute("PRAGMA journal_mode=WAL")
                 break
             except sqlite3.OperationalError as exc:
-                if "locked" not in str(exc) and "busy" not in str(exc) or \
-                        time.monotonic() > deadline:
+                if (
+                    "locked" not in str(exc)
+                    and "busy" not in str(exc)
+                    or time.monotonic() > deadline
+                ):
                     raise
                 time.sleep(0.05)
         db.execute("PRAGMA synchronous=NORMAL")
@@ -163,8 +183,9 @@ class ResultStore:
             for stmt in _SCHEMA.split(";"):
                 if stmt.strip():
                     db.execute(stmt)
-            db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
-                       (str(SCHEMA_VERSION),))
+            db.execute(
+                "INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),)
+            )
             db.execute("INSERT OR IGNORE INTO meta VALUES ('created', ?)", (str(time.time()),))
             self._ensure_columns(FIXED_COLUMNS)  # databases written by an older version
 
@@ -200,12 +221,14 @@ class ResultStore:
         ids = list(dict.fromkeys(job_ids))
         try:
             with self._write():
-                self.db.execute("INSERT OR REPLACE INTO studies VALUES (?, ?, ?, ?)",
-                                (name, json.dumps(_jsonable(spec), sort_keys=True), len(ids),
-                                 time.time()))
+                self.db.execute(
+                    "INSERT OR REPLACE INTO studies VALUES (?, ?, ?, ?)",
+                    (name, json.dumps(_jsonable(spec), sort_keys=True), len(ids), time.time()),
+                )
                 self.db.execute("DELETE FROM study_jobs WHERE study = ?", (name,))
-                self.db.executemany("INSERT INTO study_jobs VALUES (?, ?)",
-                                    [(name, i) for i in ids])
+                self.db.executemany(
+                    "INSERT INTO study_jobs VALUES (?, ?)", [(name, i) for i in ids]
+                )
         except sqlite3.Error as exc:
             raise _store_error(self.path, exc, f"register study {name!r}") from None
 
@@ -240,15 +263,25 @@ class ResultStore:
         with its series, and commit (one transaction; safe with concurrent writers)."""
         summary = result.get("summary") or {}
         metrics = scalar_metrics(summary) if result["status"] == "done" else {}
-        row = {"job_id": job.job_id, "map": job.map, "map_id": job.map_id,
-               "algorithm": job.algorithm, "params": json.dumps(job.params, sort_keys=True),
-               "seed": job.seed, "config": json.dumps(job.config, sort_keys=True),
-               "status": result["status"], "attempts": 1,
-               "error": result.get("error"), "started": result.get("started"),
-               "finished": result.get("finished"), "wall_time": result.get("wall_time"),
-               "cpu_time": result.get("cpu_time"),
-               "worker": result.get("worker"), "version": result.get("version"),
-               "summary": json.dumps(_jsonable(summary), sort_keys=True) if summary else None}
+        row = {
+            "job_id": job.job_id,
+            "map": job.map,
+            "map_id": job.map_id,
+            "algorithm": job.algorithm,
+            "params": json.dumps(job.params, sort_keys=True),
+            "seed": job.seed,
+            "config": json.dumps(job.config, sort_keys=True),
+            "status": result["status"],
+            "attempts": 1,
+            "error": result.get("error"),
+            "started": result.get("started"),
+            "finished": result.get("finished"),
+            "wall_time": result.get("wall_time"),
+            "cpu_time": result.get("cpu_time"),
+            "worker": result.get("worker"),
+            "version": result.get("version"),
+            "summary": json.dumps(_jsonable(summary), sort_keys=True) if summary else None,
+        }
         try:
             with self._write():
                 self._ensure_columns(metrics)
@@ -258,11 +291,9 @@ class ResultStore:
                 cols = {**row, **{k: _jsonable(v) for k, v in metrics.items()}}
                 names = ", ".join(f'"{c}"' for c in cols)
                 marks = ", ".join("?" for _ in cols)
-                self.db.execute(f"INSERT INTO runs ({names}) VALUES ({marks})",
-                                list(cols.values()))
+                self.db.execute(f"INSERT INTO runs ({names}) VALUES ({marks})", list(cols.values()))
                 for kind, blob in (result.get("series") or {}).items():
-                    self.db.execute("INSERT INTO series VALUES (?, ?, ?)",
-                                    (job.job_id, kind, blob))
+                    self.db.execute("INSERT INTO series VALUES (?, ?, ?)", (job.job_id, kind, blob))
         except sqlite3.Error as exc:
             raise _store_error(self.path, exc, f"store run {job.job_id}") from None
 
@@ -270,8 +301,9 @@ class ResultStore:
         """A stored array of a run (``series`` (t, error, robots in consensus), ``exchanges``
         (t, i, j), ``routes`` (t, robot, vertex), ``idleness`` (t, mean, max instantaneous
         idleness)), or None when not stored (``idleness``: runs stored before it existed)."""
-        row = self.db.execute("SELECT data FROM series WHERE job_id = ? AND kind = ?",
-                              (job_id, kind)).fetchone()
+        row = self.db.execute(
+            "SELECT data FROM series WHERE job_id = ? AND kind = ?", (job_id, kind)
+        ).fetchone()
         return decode_array(row[0]) if row else None
 
     def series_kinds(self) -> dict[str, set[str]]:
@@ -295,8 +327,7 @@ def load_results(db: str | Path, study: str | None = None, status: str | None = 
     if not path.is_file():
         raise FileNotFoundError(f"no results database at {str(path)!r}")
     try:
-        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True,
-                              timeout=BUSY_TIMEOUT)
+        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=BUSY_TIMEOUT)
     except sqlite3.Error as exc:
         raise _store_error(path, exc, "read it") from None
     try:
@@ -331,12 +362,15 @@ def expand_config(df):
     def cell(v: Any) -> Any:
         return ",".join(str(x) for x in v) if isinstance(v, list) else v
 
-    cols = pd.DataFrame({(f"cfg_{k}" if k in df.columns else k): [cell(c.get(k)) for c in cfgs]
-                         for k in keys}, index=df.index)
+    cols = pd.DataFrame(
+        {(f"cfg_{k}" if k in df.columns else k): [cell(c.get(k)) for c in cfgs] for k in keys},
+        index=df.index,
+    )
     head = [c for c in FIXED_COLUMNS if c in df.columns and c not in ("config", "summary")]
     rest = [c for c in df.columns if c not in FIXED_COLUMNS]
-    metrics = df[rest].apply(lambda col: pd.to_numeric(col, errors="coerce")
-                             if col.dtype == object else col)
+    metrics = df[rest].apply(
+        lambda col: pd.to_numeric(col, errors="coerce") if col.dtype == object else col
+    )
     return pd.concat([df[head], cols, metrics, df[["summary"]]], axis=1)
 
 

@@ -22,8 +22,12 @@ class Table:
 
     def markdown(self) -> str:
         """GitHub-flavoured Markdown (best in bold, second best in italics)."""
-        out = [f"### {self.title}", "", "| " + " | ".join(self.columns) + " |",
-               "|" + "|".join("---" for _ in self.columns) + "|"]
+        out = [
+            f"### {self.title}",
+            "",
+            "| " + " | ".join(self.columns) + " |",
+            "|" + "|".join("---" for _ in self.columns) + "|",
+        ]
         for i, row in enumerate(self.rows):
             cells = []
             for j, c in enumerate(row):
@@ -36,6 +40,7 @@ class Table:
 
     def html(self) -> str:
         """An HTML table (best in bold, second best in italics)."""
+
         def td(j: int, tag: str = "td") -> str:
             return f"<{tag} class='t'>" if j in self.text_columns else f"<{tag}>"
 
@@ -45,12 +50,19 @@ class Table:
             cells = []
             for j, c in enumerate(row):
                 m, t = self.marks.get((i, j)), html.escape(c)
-                cells.append(f"{td(j)}<strong>{t}</strong></td>" if m == 1 else
-                             f"{td(j)}<em>{t}</em></td>" if m == 2 else f"{td(j)}{t}</td>")
+                cells.append(
+                    f"{td(j)}<strong>{t}</strong></td>"
+                    if m == 1
+                    else f"{td(j)}<em>{t}</em></td>"
+                    if m == 2
+                    else f"{td(j)}{t}</td>"
+                )
             body.append("<tr>" + "".join(cells) + "</tr>")
         note = f"<p class='note'>{html.escape(self.note)}</p>" if self.note else ""
-        return (f"<h3>{html.escape(self.title)}</h3><div class='scroll'><table><thead><tr>"
-                f"{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div>{note}")
+        return (
+            f"<h3>{html.escape(self.title)}</h3><div class='scroll'><table><thead><tr>"
+            f"{head}</tr></thead><tbody>{''.join(body)}</tbody></table></div>{note}"
+        )
 
 
 def fmt_num(x: Any, digits: int = 4) -> str:
@@ -91,8 +103,9 @@ def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float] 
 def decimals(values: Any, sig: int = 3) -> int:
     """Decimal places that give the largest finite magnitude among ``values`` ``sig``
     significant digits (0 for values >= 10**(sig-1), at most 6): one precision per column."""
-    mags = [abs(float(v)) for v in values if v is not None and math.isfinite(float(v))
-            and float(v) != 0]
+    mags = [
+        abs(float(v)) for v in values if v is not None and math.isfinite(float(v)) and float(v) != 0
+    ]
     if not mags:
         return 0
     return int(min(6, max(0, sig - 1 - math.floor(math.log10(max(mags))))))
@@ -106,7 +119,7 @@ def fmt_fixed(x: Any, places: int) -> str:
 
 
 def fmt_ci(mean: Any, half: Any, places: int) -> str:
-    """"mean ± half" with ``places`` decimals ("mean ± n/a" with no interval, "n/a" with no
+    """ "mean ± half" with ``places`` decimals ("mean ± n/a" with no interval, "n/a" with no
     mean)."""
     if mean is None or not math.isfinite(float(mean)):
         return "n/a"
@@ -128,21 +141,23 @@ def best_two(values: list[float], higher: bool) -> dict[int, int]:
     return out
 
 
-_CSS = ("body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;"
-        "line-height:1.4}.scroll{overflow-x:auto;max-width:100%}"
-        "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;"
-        "padding:3px 8px;text-align:right;white-space:nowrap}td.t,th.t{text-align:left}"
-        "td.t{white-space:normal;max-width:40em}"
-        "th{background:#f2f2f2;white-space:normal}img{max-width:100%;height:auto}"
-        "figure{margin:1.5em 0}figcaption{font-size:92%;color:#333;max-width:60em}"
-        "code{overflow-wrap:anywhere}p,li{overflow-wrap:anywhere}"
-        ".note{color:#555;font-size:90%;max-width:60em}nav ul{padding:0}nav li{display:inline;"
-        "margin-right:1.5em}")
+_CSS = (
+    "body{font-family:sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;"
+    "line-height:1.4}.scroll{overflow-x:auto;max-width:100%}"
+    "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;"
+    "padding:3px 8px;text-align:right;white-space:nowrap}td.t,th.t{text-align:left}"
+    "td.t{white-space:normal;max-width:40em}"
+    "th{background:#f2f2f2;white-space:normal}img{max-width:100%;height:auto}"
+    "figure{margin:1.5em 0}figcaption{font-size:92%;color:#333;max-width:60em}"
+    "code{overflow-wrap:anywhere}p,li{overflow-wrap:anywhere}"
+    ".note{color:#555;font-size:90%;max-width:60em}nav ul{padding:0}nav li{display:inline;"
+    "margin-right:1.5em}"
+)
 
 
 def page(title: str, body: str) -> str:
     """A complete HTML document (inline CSS, no external resources)."""
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
-            f"</title><style>{_CSS}</style></head><body>{body}</body></html>\n")
-
-
+    return (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}"
+        f"</title><style>{_CSS}</style></head><body>{body}</body></html>\n"
+    )

@@ -25,9 +25,15 @@ from patrol_env.study.plots import colour, save
 from patrol_env.study.tables import Table, best_two, decimals, fmt_fixed
 
 #: the per-run detection columns the trade-off needs
-DETECTION_COLUMNS = ("detect_reading_time", "detect_consensus_time", "detect_consensus_fraction",
-                     "anomaly_onsets", "detected_by_consensus", "consensus_loss_time",
-                     "false_alarm_rate")
+DETECTION_COLUMNS = (
+    "detect_reading_time",
+    "detect_consensus_time",
+    "detect_consensus_fraction",
+    "anomaly_onsets",
+    "detected_by_consensus",
+    "consensus_loss_time",
+    "false_alarm_rate",
+)
 MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
 
 
@@ -48,18 +54,23 @@ def frame(df, algs: list[str], noises: list[float]):
     recs = []
     for a, p, s in cells(df, algs, noises):
         onsets = float(s["anomaly_onsets"].sum())
-        recs.append({
-            "algorithm": a, "noise": p, "runs": len(s),
-            "avg_idleness": _mean(s["avg_idleness"]),
-            "time_avg_idleness": _mean(s["time_avg_idleness"]),
-            "f_score": _mean(s["f_score"]),
-            "reading_time": _mean(s["detect_reading_time"]),
-            "consensus_time": _mean(s["detect_consensus_time"]),
-            "consensus_fraction": (float(s["detected_by_consensus"].sum()) / onsets
-                                   if onsets else None),
-            "loss_time": _mean(s["consensus_loss_time"]),
-            "false_alarm_rate": _mean(s["false_alarm_rate"]),
-        })
+        recs.append(
+            {
+                "algorithm": a,
+                "noise": p,
+                "runs": len(s),
+                "avg_idleness": _mean(s["avg_idleness"]),
+                "time_avg_idleness": _mean(s["time_avg_idleness"]),
+                "f_score": _mean(s["f_score"]),
+                "reading_time": _mean(s["detect_reading_time"]),
+                "consensus_time": _mean(s["detect_consensus_time"]),
+                "consensus_fraction": (
+                    float(s["detected_by_consensus"].sum()) / onsets if onsets else None
+                ),
+                "loss_time": _mean(s["consensus_loss_time"]),
+                "false_alarm_rate": _mean(s["false_alarm_rate"]),
+            }
+        )
     return pd.DataFrame(recs)
 
 
@@ -67,10 +78,15 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
     """One row per algorithm and noise level; best two per column marked."""
     fr = frame(df, algs, noises)
     # (frame column, higher is better, heading): the registry's, by the metric each averages
-    by_metric = {"time_avg_idleness": "time_avg_idleness", "f_score": "f_score",
-                 "reading_time": "detect_reading_time", "consensus_time": "detect_consensus_time",
-                 "consensus_fraction": "detect_consensus_fraction",
-                 "loss_time": "consensus_loss_time", "false_alarm_rate": "false_alarm_rate"}
+    by_metric = {
+        "time_avg_idleness": "time_avg_idleness",
+        "f_score": "f_score",
+        "reading_time": "detect_reading_time",
+        "consensus_time": "detect_consensus_time",
+        "consensus_fraction": "detect_consensus_fraction",
+        "loss_time": "consensus_loss_time",
+        "false_alarm_rate": "false_alarm_rate",
+    }
     keys = [(k, metric(m).higher_is_better, metric(m).heading) for k, m in by_metric.items()]
     cols = ["algorithm", "noise", "runs"] + [k[2] for k in keys]
     rows, marks = [], {}
@@ -81,20 +97,27 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
     # one precision per column: 3 significant digits of its largest value (as the other tables)
     places = {k: decimals([value(r, k) for _, r in fr.iterrows()]) for k, _, _ in keys}
     for _, r in fr.iterrows():
-        rows.append([r["algorithm"], f"{r['noise']:g}", str(int(r["runs"]))] +
-                    [fmt_fixed(value(r, k), places[k]) for k, _, _ in keys])
+        rows.append(
+            [r["algorithm"], f"{r['noise']:g}", str(int(r["runs"]))]
+            + [fmt_fixed(value(r, k), places[k]) for k, _, _ in keys]
+        )
     for p in noises:
         idx = [i for i, q in enumerate(fr["noise"]) if q == p]
         for j, (k, hi, _) in enumerate(keys):
             vals = [fr[k].iloc[i] for i in idx]
             vals = [None if v is None or v != v else float(v) for v in vals]
             marks.update({(idx[i], 3 + j): m for i, m in best_two(vals, hi).items()})
-    return Table("Detection and the coverage/perception trade-off", cols, rows, marks,
-                 "Per algorithm and noise level, means over runs. Detection times are from an "
-                 "anomaly episode's onset (its end for the time to lose stale consensus), over "
-                 "the episodes that reached them; 'episodes detected' (with TP consensus) pools "
-                 "all episodes of the runs. Best two per column within a noise level: bold, "
-                 "italic.")
+    return Table(
+        "Detection and the coverage/perception trade-off",
+        cols,
+        rows,
+        marks,
+        "Per algorithm and noise level, means over runs. Detection times are from an "
+        "anomaly episode's onset (its end for the time to lose stale consensus), over "
+        "the episodes that reached them; 'episodes detected' (with TP consensus) pools "
+        "all episodes of the runs. Best two per column within a noise level: bold, "
+        "italic.",
+    )
 
 
 def figure(df, algs: list[str], noises: list[float], stem: Path) -> dict[str, Path]:
@@ -103,8 +126,10 @@ def figure(df, algs: list[str], noises: list[float], stem: Path) -> dict[str, Pa
     fr = frame(df, algs, noises)
     fig = Figure(figsize=(10.0, 4.0), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, key, label in ((axes[0], "f_score", "F-score (pooled, end of episode)"),
-                           (axes[1], "consensus_time", metric("detect_consensus_time").heading)):
+    for ax, key, label in (
+        (axes[0], "f_score", "F-score (pooled, end of episode)"),
+        (axes[1], "consensus_time", metric("detect_consensus_time").heading),
+    ):
         for k, a in enumerate(algs):
             for q, p in enumerate(noises):
                 r = fr[(fr["algorithm"] == a) & (fr["noise"] == p)]
@@ -113,17 +138,28 @@ def figure(df, algs: list[str], noises: list[float], stem: Path) -> dict[str, Pa
                 x, y = r["time_avg_idleness"].iloc[0], r[key].iloc[0]
                 if x is None or y is None or not np.isfinite([x, y]).all():
                     continue
-                ax.scatter(x, y, color=colour(k), marker=MARKERS[q % len(MARKERS)], s=40,
-                           edgecolor="k", linewidth=0.4,
-                           label=f"{a}, noise {p:g}")
+                ax.scatter(
+                    x,
+                    y,
+                    color=colour(k),
+                    marker=MARKERS[q % len(MARKERS)],
+                    s=40,
+                    edgecolor="k",
+                    linewidth=0.4,
+                    label=f"{a}, noise {p:g}",
+                )
         ax.set_xlabel("time-averaged idleness (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    handles = [axes[0].scatter([], [], color=colour(k), marker="o", label=a)
-               for k, a in enumerate(algs)]
-    handles += [axes[0].scatter([], [], color="w", edgecolor="k",
-                                marker=MARKERS[q % len(MARKERS)], label=f"noise {p:g}")
-                for q, p in enumerate(noises)]
+    handles = [
+        axes[0].scatter([], [], color=colour(k), marker="o", label=a) for k, a in enumerate(algs)
+    ]
+    handles += [
+        axes[0].scatter(
+            [], [], color="w", edgecolor="k", marker=MARKERS[q % len(MARKERS)], label=f"noise {p:g}"
+        )
+        for q, p in enumerate(noises)
+    ]
     fig.legend(handles=handles, loc="outside right upper", fontsize=8)
     fig.suptitle("Coverage / perception trade-off (one point per algorithm and noise level)")
     return save(fig, stem)
