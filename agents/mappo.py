@@ -459,7 +459,8 @@ def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None 
 
     from agents.decision_env import PatrolDecisionEnv
     from agents.graph_policy import GraphPolicy
-    from agents.policy import META_FILE, MODEL_FILE
+    from agents.policy import META_FILE, MODEL_FILE, portable_meta
+    from patrol_env.maps import portable_map_spec
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -487,9 +488,10 @@ def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None 
         "policy": cfg.obs,
         "patrol_config": env.config.to_dict(),
         "view": {"robot_id": False},
-        "mappo": cfg.to_dict(),
+        "mappo": {**cfg.to_dict(), "map": portable_map_spec(cfg.map, out)},
         **(extra or {}),
     }
+    meta = portable_meta(meta, out)  # map names or paths relative to the model, never ../...
     (out / META_FILE).write_text(json.dumps(meta, indent=2, default=str))
     env.close()
     return out / MODEL_FILE
