@@ -143,6 +143,9 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             if self.delivery_used == "tables"
             else None
         )
+        # message loss (docs/baselines.md, "Under message loss"): each REQUEST, BID and TABLE
+        # is drawn per receiver at its publish time on the timeline
+        self._lossy = self.timeline is not None and self.view.message_loss_on
         self._N = float(self.scale_n if self.scale_n is not None else m)
         cost = np.asarray(g.native_dist if self.native_cost else g.dist)
         self._cost = cost
@@ -210,6 +213,11 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         :meth:`age` then ``np.minimum`` per robot, on all rows at once (the same operations;
         a row with nothing to age gets + 0.0; the sender's row is put back)."""
         stamp = self._stamp
+        if self._lossy:
+            got = set(self._reached(i))
+            missed = [k for k in self._others[i] if k not in got]
+            if missed:  # those robots keep their table and stamp as they are
+                kept = self._table_array[missed].copy(), [stamp[k] for k in missed]
         dt = self.growth_rate * (t - np.array(stamp))  # 0.0 where t equals the stamp
         dt[i] = 0.0
         arr = self._table_array
@@ -220,6 +228,16 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         own = stamp[i]
         stamp[:] = [t] * self.n
         stamp[i] = own
+        if self._lossy and missed:
+            arr[missed] = kept[0]
+            for k, s0 in zip(missed, kept[1], strict=True):
+                stamp[k] = s0
+
+    def _reached(self, i: int) -> list[int]:
+        """The other robots that robot i's message published now reaches (the view's draw per
+        receiver, in id order, at the timeline's time)."""
+        t = self.timeline.now
+        return [k for k in self._others[i] if self.view.delivered(i, k, t)]
 
     def _sent(self, kind: str) -> None:
         self.messages[kind] += 1
@@ -305,7 +323,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
         )
         quantize = self.quantize_messages
         replies = []
-        for k in self._others[i]:
+        for k in self._reached(i) if self._lossy else self._others[i]:
             vk, ok, dk = value[k], owner[k], dirty[k]
             x, o = vk[v], ok[v]  # update_tasks changes neither
             if x >= sent:  # record(k, v, sent, i)
@@ -333,7 +351,7 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
     def receive_bid(self, k: int, v: int, r: float) -> None:
         """Every robot but k records ``BID(k, v, r)``."""
         value, owner, dirty, update = self.value, self.owner, self._dirty, self.update_tasks
-        for j in self._others[k]:
+        for j in self._reached(k) if self._lossy else self._others[k]:
             vj, dj = value[j], dirty[j]
             if vj[v] >= r:  # record(j, v, r, k)
                 vj[v] = r

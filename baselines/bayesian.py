@@ -175,7 +175,10 @@ class _NeighbourPolicy(ScriptedPolicy):
         if not self._tables:
             return
         n, m = self.n, self.m
-        self.mailbox = Mailbox(n, cfg.message_delay, self.poll_period)
+        lossy = self.view.message_loss_on  # docs/baselines.md, "Under message loss"
+        self.mailbox = Mailbox(
+            n, cfg.message_delay, self.poll_period, self.view.delivered if lossy else None
+        )
         self.last_seen = np.zeros((n, m))  # robot k's last_visit table
         for k, v in enumerate(self.view.start_vertex):
             self.last_seen[k, v] = START_LAST_VISIT

@@ -25,6 +25,11 @@ The model here, exact and deterministic (no time sampling), computed from the se
   tick does not poll).  Of the messages of one poll, only the last delivered is applied (ties:
   the order they were sent in); the others are lost (``lost`` counts them).
 
+* With message loss (docs/model.md, "Message loss and radio models") each message is drawn
+  per receiver when it is sent (``view.delivered(sender, receiver, t)`` for the receivers in
+  id order; the Mailbox's ``delivered``): a receiver that loses it never sees it (it is not
+  applied and overwrites nothing).  ``dropped`` counts those (message, receiver) pairs.
+
 Not modelled: the goal-handling tick is the sim's arrival instant (the reference notices the
 arrival at its next tick, up to 1/30 s later); ticks missed while the robot sleeps its 0.5 s
 interference stop (PatrolAgent.cpp:760) still poll.
@@ -48,21 +53,45 @@ def reference_agent_loop(config) -> bool:
     return getattr(config, "message_channel", None) == "agent_loop"
 
 
+def lossy_messages(config) -> bool:
+    """Whether ``config`` loses coordination messages on the agent-loop channel (a Bernoulli
+    ``message_loss``, the Gilbert-Elliott model, or a distance-dependent ``comm_model``)."""
+    return reference_agent_loop(config) and (
+        getattr(config, "message_loss", 0.0) > 0.0
+        or getattr(config, "message_loss_model", "bernoulli") != "bernoulli"
+        or getattr(config, "comm_model", "disc") != "disc"
+    )
+
+
 def resolve_delivery(delivery: str | None, config) -> str:
     """``delivery`` as given ("global" or "tables"), or None: "tables" when ``config`` models the
     reference agent's loop (:func:`reference_agent_loop`: every preset but ``graph``, or
-    ``message_channel="agent_loop"`` set by hand), else "global"."""
+    ``message_channel="agent_loop"`` set by hand), else "global".  "global" (the exact
+    instantaneous channel) is refused when the config loses messages (:func:`lossy_messages`):
+    the loss is drawn per message on the tables' timeline."""
     if delivery is None:
         return "tables" if reference_agent_loop(config) else "global"
     if delivery not in ("global", "tables"):
         raise ValueError(f"delivery must be 'global', 'tables' or None, got {delivery!r}")
+    if delivery == "global" and lossy_messages(config):
+        raise ValueError(
+            "delivery='global' is the exact instantaneous channel, but the config loses "
+            "coordination messages (message_loss, message_loss_model or comm_model): use "
+            "delivery='tables' or None"
+        )
     return delivery
 
 
 class Mailbox:
     """The broadcast messages of one team and each robot's polls (module docstring)."""
 
-    def __init__(self, n: int, message_delay: float, poll_period: float = POLL_PERIOD) -> None:
+    def __init__(
+        self,
+        n: int,
+        message_delay: float,
+        poll_period: float = POLL_PERIOD,
+        delivered=None,
+    ) -> None:
         if not (isinstance(poll_period, (int, float)) and 0.0 < poll_period < math.inf):
             raise ValueError(
                 f"poll_period must be a positive number of seconds, got {poll_period!r}"
@@ -76,6 +105,10 @@ class Mailbox:
         self.base: list[float | None] = [None] * n  # k's first poll after its last decision
         self.lost = 0  # messages overwritten before a poll applied them
         self.applied = 0
+        # message loss: ``delivered(sender, receiver, t)`` (the view's draw), None = lossless
+        self.delivered = delivered
+        self.dropped = 0  # (message, receiver) pairs lost on the channel
+        self._drops: dict[int, frozenset[int]] = {}  # seq -> receivers that lost it
 
     def send(self, t: float, sender: int, payload: Any, k: int = 1) -> None:
         """Robot ``sender``'s k-th message of its decision at t (delivered after k delays)."""
@@ -85,6 +118,13 @@ class Mailbox:
                 f"robot_{sender}'s message at t={t} would be delivered before "
                 f"one sent earlier: messages must be sent in delivery order"
             )
+        if self.delivered is not None:
+            lost = frozenset(
+                r for r in range(self.n) if r != sender and not self.delivered(sender, r, t)
+            )
+            if lost:
+                self._drops[self._seq] = lost
+                self.dropped += len(lost)
         self._seq += 1
         self.log.append(entry)
 
@@ -103,8 +143,8 @@ class Mailbox:
         out: list[tuple[float, int, Any]] = []
         log, c = self.log, self.cursor[k]
         while c < len(log):
-            d, _, s, payload = log[c]
-            if s != k:
+            d, seq, s, payload = log[c]
+            if s != k and not (self._drops and k in self._drops.get(seq, ())):
                 p = self.poll_time(k, d)
                 if p is None or p >= t:
                     break

@@ -158,7 +158,9 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.delivery_used = resolve_delivery(self.delivery, self.view.config)
         self._tables = self.delivery_used == "tables"
         self._delay = float(self.view.config.message_delay)
-        self._queue: deque[tuple[float, int, np.ndarray, int]] = deque()  # sent, not delivered
+        # sent, not delivered: (delivery, sender, table, goal, receivers that lost it)
+        self._queue: deque[tuple[float, int, np.ndarray, int, frozenset[int]]] = deque()
+        self._lossy = self._tables and self.view.message_loss_on  # "Under message loss"
         self._first = True  # the next act is the t = 0 one
         self._undecided: set[int] = set()  # robots whose first decision is still to come
 
@@ -207,9 +209,9 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
     def _deliver(self, t: float) -> None:
         """Apply, in time order, every queued TABLE delivered by time t."""
         while self._queue and self._queue[0][0] <= t:
-            d, sender, msg, goal = self._queue.popleft()
+            d, sender, msg, goal, lost = self._queue.popleft()
             for k in range(self.n):
-                if k != sender:
+                if k != sender and k not in lost:
                     self.receive(k, d, sender, msg, goal)
 
     def decide(self, i: int) -> int:
@@ -239,7 +241,12 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.announcements.append((t, i, goal))
         if self._tables:
             if not self.view.leg_abandoned(i):  # no message after an abandoned leg
-                self._queue.append((t + self._delay, i, msg, goal))
+                lost = frozenset(
+                    k
+                    for k in range(self.n)
+                    if self._lossy and k != i and not self.view.delivered(i, k, t)
+                )
+                self._queue.append((t + self._delay, i, msg, goal, lost))
             return goal
         for k in range(self.n):
             if k != i:

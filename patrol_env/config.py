@@ -24,6 +24,10 @@ import numpy as np
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
+LOSS_MODELS = ("bernoulli", "gilbert_elliott")
+COMM_MODELS = ("disc", "exponential")
+#: largest Gilbert-Elliott switching rate (per second)
+MAX_GE_RATE = 1000.0
 OBS_MODES = ("flat", "graph")
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
@@ -454,6 +458,22 @@ class PatrolConfig:
             backup, then abandon their legs) or "dead_robot" (they stay put for
             ``dead_robot_time``, then abandon their legs).
         dead_robot_time: 300 s (the monitor's DEAD_ROBOT_TIME).
+    Message loss and radio (docs/model.md, "Message loss and radio models"; sim/channel.py)
+        message_loss: Bernoulli drop probability in [0, 1] of each coordination message per
+            receiver on ``message_channel="agent_loop"`` (refused under "global").
+        exchange_loss: Bernoulli drop probability in [0, 1] of each belief-exchange attempt (a
+            lost attempt fuses nothing and restarts the pair's timer like an exchange).
+        message_loss_model, exchange_loss_model: "bernoulli" (the probability above) or
+            "gilbert_elliott" (bursty: the matching ``*_gilbert_elliott`` tuple; the Bernoulli
+            probability must then be 0).
+        message_gilbert_elliott, exchange_gilbert_elliott: None, or ``(loss_good, loss_bad,
+            good_to_bad, bad_to_good)``: the loss probability in each state (in [0, 1]) and the
+            switching rates per second (in (0, 1000]); given iff the model is
+            "gilbert_elliott".
+        comm_model: "disc" (delivered iff in range: exchanges within ``comm_range``, messages
+            everywhere) or "exponential" (delivery also needs a draw with probability
+            ``exp(-d / comm_decay_length)``, d the robots' distance).
+        comm_decay_length: metres, in (0, MAX_LENGTH] (10); read only by "exponential".
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
@@ -537,6 +557,14 @@ class PatrolConfig:
     stall_probability: float = 0.0
     stall_mode: str = "recover"
     dead_robot_time: float = 300.0
+    message_loss: float = 0.0
+    exchange_loss: float = 0.0
+    message_loss_model: str = "bernoulli"
+    exchange_loss_model: str = "bernoulli"
+    message_gilbert_elliott: tuple[float, float, float, float] | None = None
+    exchange_gilbert_elliott: tuple[float, float, float, float] | None = None
+    comm_model: str = "disc"
+    comm_decay_length: float = 10.0
     visit_on_pass: bool = False
     action_mode: str = "neighbors"
     invalid_action: str = "raise"
@@ -634,6 +662,7 @@ class PatrolConfig:
             set_(self, name, _flag(name, getattr(self, name)))
         self._check_repeats()
         self._check_dynamic_anomalies()
+        self._check_loss()
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("reward", self.reward, REWARD_MODES)
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
@@ -666,6 +695,52 @@ class PatrolConfig:
                     f"episode may repeat it at most {MAX_REPEATS:g} times (duration / {name}); "
                     f"use {name} >= {self.duration / MAX_REPEATS:g} s or a shorter duration"
                 )
+
+    def _check_loss(self) -> None:
+        """Validate the message-loss and radio fields (docs/model.md, "Message loss and radio
+        models"): probabilities in [0, 1], a Gilbert-Elliott tuple iff its model asks for it,
+        no message loss on the exact global channel."""
+        set_ = object.__setattr__
+        for kind in ("message", "exchange"):
+            p = _number(f"{kind}_loss", getattr(self, f"{kind}_loss"), 0.0, 1.0)
+            set_(self, f"{kind}_loss", p)
+            model = _choice(f"{kind}_loss_model", getattr(self, f"{kind}_loss_model"), LOSS_MODELS)
+            name = f"{kind}_gilbert_elliott"
+            ge = getattr(self, name)
+            if model == "bernoulli":
+                _check(ge is None, name, ge, f'None unless {kind}_loss_model="gilbert_elliott"')
+                continue
+            _check(
+                p == 0.0,
+                f"{kind}_loss",
+                p,
+                f'0 with {kind}_loss_model="gilbert_elliott" (the loss probabilities are '
+                f"{name}'s first two entries)",
+            )
+            must = "(loss_good, loss_bad, good_to_bad, bad_to_good): losses in [0, 1], rates in (0, 1000] per s"
+            seq = _sequence(name, ge, must) if ge is not None else ()
+            _check(len(seq) == 4, name, ge, must)
+            out = tuple(
+                float(
+                    _number(f"{name}[{k}]", x, 0.0, 1.0 if k < 2 else MAX_GE_RATE, lo_open=k >= 2)
+                )
+                for k, x in enumerate(seq)
+            )
+            set_(self, name, out)
+        _choice("comm_model", self.comm_model, COMM_MODELS)
+        set_(
+            self,
+            "comm_decay_length",
+            _number("comm_decay_length", self.comm_decay_length, 0.0, MAX_LENGTH, lo_open=True),
+        )
+        if self.message_channel == "global" and (
+            self.message_loss > 0.0 or self.message_loss_model != "bernoulli"
+        ):
+            raise ConfigError(
+                'PatrolConfig.message_loss: message_channel="global" is the exact instantaneous '
+                "broadcast (every robot reads every message at once), so it has no message "
+                'loss; set message_channel="agent_loop" to lose coordination messages'
+            )
 
     def _check_dynamic_anomalies(self) -> None:
         """Validate (and normalise) the dynamic-anomaly fields (sim/anomalies.py): rates per

@@ -53,6 +53,11 @@ reference blocks before each message it sends, ``PatrolAgent::do_send_message``)
 policies declare a per-decision count with ``ScriptedPolicy.messages_per_decision``.
 ``wait(i, seconds)`` adds a plain extra wait to robot i's pending departure (the policy's own
 processing time: DTAP's auction rounds under ``fidelity="ros"``); both are reset at departure.
+``delivered(sender, receiver, t=None)`` is the message channel's draw (docs/model.md, "Message
+loss and radio models"): whether the coordination message ``sender`` sends at t (default now,
+never later than now) reaches ``receiver``.  Always True without message loss; with it, each
+call draws once from the channel's own stream (so call it once per message and receiver, at
+send time, in a fixed order); ``message_loss_on`` says whether it can be False.
 ``cancel(i)`` stops a *travelling* robot i (not deciding, goal not reached; else an error): it
 brakes at ``accel`` to rest (``v^2 / (2 accel)`` of path), registers no visit and decides again
 from its rest point with ``leg_abandoned(i)`` true (``PatrolSim.cancel``; DTAG's re-target).
@@ -217,6 +222,16 @@ class CoordinationView:
     def leg_abandoned(self, i: int) -> bool:
         """Whether robot i decides because it abandoned its leg (no goal reached)."""
         return self._sim.abandoned[i]
+
+    @property
+    def message_loss_on(self) -> bool:
+        """Whether the message channel can lose messages (:meth:`delivered` may be False)."""
+        return self._sim._mchan is not None
+
+    def delivered(self, sender: int, receiver: int, t: float | None = None) -> bool:
+        """Whether the message ``sender`` sends at t (default now) reaches ``receiver`` (a draw
+        of the message channel; see the module docstring)."""
+        return self._sim.message_delivered(sender, receiver, t)
 
     def cancel(self, i: int) -> None:
         """Travelling robot i cancels its goal: brakes to rest, then decides again (see above)."""

@@ -155,16 +155,21 @@ class ContactSearch:
         fork's ``check_comparison_range``, src/PatrolAgent.cpp:1007-1037): each robot whose own
         clock for the other has run ``comm_timeout`` initiates one exchange (lower id first)
         and restarts only its own clock; both robots end with the fused vector either way.
+        With exchange loss (sim/channel.py) each attempt is drawn first: a lost one fuses
+        nothing and is not counted as an exchange, but restarts the timer as an exchange
+        would (the next attempt is ``comm_timeout`` later).
         """
         le = self.last_exchange
         if self._one_sided:
             to = self.cfg.comm_timeout
             for a, b in ((i, j), (j, i)):
                 if le[a][b] + to <= t:
-                    self._exchange_once(a, b, t)
+                    if self._exchange_delivered(a, b, t):  # sim/channel.py: a lost attempt
+                        self._exchange_once(a, b, t)  # fuses nothing, restarts the clock
                     le[a][b] = t
         else:
-            self._exchange_once(i, j, t)
+            if self._exchange_delivered(i, j, t):
+                self._exchange_once(i, j, t)
             le[i][j] = t
         self._search_pair(i, j)
 

@@ -61,6 +61,7 @@ from patrol_env.sim import metrics as M
 from patrol_env.sim.anomalies import build_schedule
 from patrol_env.sim.apart import UntilApart
 from patrol_env.sim.blocking import BLOCKING_EVENTS, Blocking
+from patrol_env.sim.channel import Channel
 from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
@@ -82,7 +83,7 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 LOG_WINDOW = 1024
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout, Channel):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -126,6 +127,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self._intf = config.interference_mode != "none"
         self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
         self._init_passages(graph, config)  # sim/blocking.py
+        self._init_channels(config)  # sim/channel.py: message and exchange loss
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -258,6 +260,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self.invalid_actions = 0
         for i, v in enumerate(self.vertex):
             self._visit(i, v, 0.0)
+        self._reset_channels(rng)  # sim/channel.py: spawned last, only when a loss is on
 
     # ------------------------------------------------------------------------------------------
     def _push(self, t: float, kind: int, a: int, b: int, ver: int) -> None:

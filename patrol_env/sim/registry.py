@@ -230,6 +230,13 @@ _ENTRIES = (
         "the same with 0/1 weights (a pair exchanged at least once)",
     ),
     _m("exchanges", "exchanges", "", None, "pairwise belief exchanges", brief=True),
+    _m(
+        "exchanges_lost",
+        "exchanges lost",
+        "",
+        "lower",
+        "belief-exchange attempts lost by exchange loss or the radio model (not in exchanges)",
+    ),
     # motion and coordination
     _m("interference", "interference", "", "lower", "interference pauses", brief=True),
     _m(
@@ -278,6 +285,13 @@ _ENTRIES = (
     ),
     _m("stalls", "stalls", "", "lower", "collisions that stalled both robots"),
     _m("messages", "messages", "", None, "coordination messages declared by the policy"),
+    _m(
+        "messages_lost",
+        "messages lost",
+        "",
+        "lower",
+        "coordination-message deliveries (message x receiver) lost on the agent-loop channel",
+    ),
     _m("distance", "distance", "m", None, "path length travelled by the team", brief=True),
     _m("decisions", "decisions", "", None, "goal decisions", brief=True),
     _m("visits", "visits", "", None, "vertex visits"),

@@ -1,0 +1,157 @@
+"""Message loss and radio models (a mixin of PatrolSim; docs/model.md, "Message loss and radio models").
+
+Two loss processes, each drawing from its own child stream of the episode generator:
+
+* the **exchange channel**: every pairwise belief-exchange attempt (a pair in range with its
+  timeout run out, ``sim/contacts.py``) is delivered or lost;
+* the **message channel**: every coordination message a scripted policy sends on the reference
+  agent-loop channel is delivered or lost per receiver, drawn when the policy asks the
+  read-only view (``CoordinationView.delivered``).
+
+A draw on a link at time t with sender-receiver distance d (metres):
+
+* ``"bernoulli"``: one uniform u; delivered iff ``u < (1 - p) q(d)``, ``p`` the loss field
+  (``message_loss`` / ``exchange_loss``).
+* ``"gilbert_elliott"`` with ``(loss_good, loss_bad, good_to_bad, bad_to_good)`` (losses in
+  [0, 1], switching rates per second): each link is a continuous-time two-state Markov chain.
+  Its state at t is drawn exactly from the state at its previous draw t0 (``P(bad at t) =
+  pi_b + (1[bad at t0] - pi_b) exp(-(a + b)(t - t0))``, ``pi_b = a / (a + b)``, a the
+  good-to-bad and b the bad-to-good rate), at the link's first draw from the stationary law
+  ``pi_b``: one uniform u1, bad iff ``u1 < P(bad)``.  Then one uniform u2: delivered iff
+  ``u2 < (1 - loss_state) q(d)``.  Links: the unordered pair (i < j) for exchanges, the
+  directed pair (sender, receiver) for messages.
+* ``q(d)`` is the radio model ``comm_model``: ``"disc"``: 1 (exchanges happen only within
+  ``comm_range``, messages reach every robot); ``"exponential"``: ``exp(-d / comm_decay_length)``
+  (exchanges: d is the pair's distance at the attempt, at most ``comm_range``; messages: the
+  distance between the two robots when the draw is made).
+
+A process that is off (no loss and the disc model) has no stream and draws nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+GOOD, BAD = 0, 1
+
+
+class LossProcess:
+    """One loss process over links (module docstring): its stream, per-link state, counters."""
+
+    def __init__(self, rng, loss: float, ge, decay: float | None) -> None:
+        self.rng = rng
+        self.loss = float(loss)
+        self.ge = None if ge is None else tuple(float(x) for x in ge)
+        self.decay = decay  # None: the disc model (q = 1)
+        self.state: dict = {}  # link -> (state, time of its last draw)
+        self.attempts = 0
+        self.lost = 0
+        if self.ge is not None:
+            a, b = self.ge[2], self.ge[3]
+            self._pi_bad = a / (a + b)
+            self._rate = a + b
+
+    def q(self, d: float) -> float:
+        """The radio model's delivery probability at distance d."""
+        return 1.0 if self.decay is None else math.exp(-d / self.decay)
+
+    def p_bad(self, link, t: float) -> float:
+        """P(link is in the bad state at t) given its last draw (stationary at the first)."""
+        prev = self.state.get(link)
+        if prev is None:
+            return self._pi_bad
+        s, t0 = prev
+        if t < t0:
+            raise ValueError(
+                f"a Gilbert-Elliott link {link} was drawn at t={t0}, then asked at t={t}: "
+                f"each link's draws must come in time order"
+            )
+        return self._pi_bad + (float(s == BAD) - self._pi_bad) * math.exp(-self._rate * (t - t0))
+
+    def draw(self, link, t: float, d: float) -> bool:
+        """Whether one transmission on ``link`` at t over distance d is delivered."""
+        rng = self.rng
+        if self.ge is None:
+            loss = self.loss
+        else:
+            s = BAD if rng.random() < self.p_bad(link, t) else GOOD
+            self.state[link] = (s, t)
+            loss = self.ge[s]
+        ok = rng.random() < (1.0 - loss) * self.q(d)
+        self.attempts += 1
+        if not ok:
+            self.lost += 1
+        return ok
+
+
+class Channel:
+    """The exchange and message channels of one episode (state lives on PatrolSim)."""
+
+    def _init_channels(self, config) -> None:
+        decay = config.comm_decay_length if config.comm_model == "exponential" else None
+        self._decay = decay
+        ge_x = (
+            config.exchange_gilbert_elliott if config.exchange_loss_model != "bernoulli" else None
+        )
+        ge_m = config.message_gilbert_elliott if config.message_loss_model != "bernoulli" else None
+        self._exch_args = (config.exchange_loss, ge_x, decay)
+        self._msg_args = (config.message_loss, ge_m, decay)
+        lossy_x = config.exchange_loss > 0.0 or ge_x is not None or decay is not None
+        # under message_channel="global" the messages are the exact broadcast (no draws)
+        lossy_m = config.message_channel == "agent_loop" and (
+            config.message_loss > 0.0 or ge_m is not None or decay is not None
+        )
+        self._channels_on = (lossy_x, lossy_m)
+
+    def _reset_channels(self, rng) -> None:
+        """Spawn the loss streams (exchanges, then messages: both when either is on, so one
+        turned on leaves the other's draws unchanged; none when both are off)."""
+        self._xchan = self._mchan = None
+        lossy_x, lossy_m = self._channels_on
+        if lossy_x or lossy_m:
+            rx, rm = rng.spawn(2)
+            if lossy_x:
+                self._xchan = LossProcess(rx, *self._exch_args)
+            if lossy_m:
+                self._mchan = LossProcess(rm, *self._msg_args)
+
+    @property
+    def exchanges_lost(self) -> int:
+        return 0 if self._xchan is None else self._xchan.lost
+
+    @property
+    def messages_lost(self) -> int:
+        return 0 if self._mchan is None else self._mchan.lost
+
+    @property
+    def message_draws(self) -> int:
+        """Coordination-message deliveries drawn so far (message x receiver)."""
+        return 0 if self._mchan is None else self._mchan.attempts
+
+    def _distance(self, i: int, j: int) -> float:
+        (xi, yi), (xj, yj) = self.position(i), self.position(j)
+        return math.hypot(xi - xj, yi - yj)
+
+    def _exchange_delivered(self, i: int, j: int, t: float) -> bool:
+        """Draw one exchange attempt of pair (i, j) at t (now); True when no loss is on."""
+        ch = self._xchan
+        if ch is None:
+            return True
+        d = self._distance(i, j) if ch.decay is not None else 0.0
+        return ch.draw((min(i, j), max(i, j)), t, d)
+
+    def message_delivered(self, sender: int, receiver: int, t: float | None = None) -> bool:
+        """Whether a coordination message sent by ``sender`` at t (its send time, default now)
+        reaches ``receiver``; always True when the message channel has no loss.  The radio
+        model's distance is the robots' distance now (the draw is made at the send)."""
+        ch = self._mchan
+        if ch is None:
+            return True
+        n = self.n
+        if not (0 <= sender < n and 0 <= receiver < n and sender != receiver):
+            raise ValueError(
+                f"delivered({sender}, {receiver}): two different robot ids in 0..{n - 1}"
+            )
+        t = self.now if t is None else float(t)
+        d = self._distance(sender, receiver) if ch.decay is not None else 0.0
+        return ch.draw((sender, receiver), t, d)
