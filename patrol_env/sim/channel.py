@@ -38,8 +38,11 @@ GOOD, BAD = 0, 1
 class LossProcess:
     """One loss process over links (module docstring): its stream, per-link state, counters."""
 
-    def __init__(self, rng, loss: float, ge, decay: float | None) -> None:
+    def __init__(self, rng, loss: float, ge, decay: float | None, keep: bool = False) -> None:
         self.rng = rng
+        #: every draw ``(t, link, distance, delivered)`` when the episode keeps its logs
+        #: (``record_series`` or ``record_trajectories``), else None
+        self.log: list[tuple[float, tuple[int, int], float, bool]] | None = [] if keep else None
         self.loss = float(loss)
         self.ge = None if ge is None else tuple(float(x) for x in ge)
         self.decay = decay  # None: the disc model (q = 1)
@@ -81,6 +84,8 @@ class LossProcess:
         self.attempts += 1
         if not ok:
             self.lost += 1
+        if self.log is not None:
+            self.log.append((t, link, d, ok))
         return ok
 
 
@@ -110,10 +115,11 @@ class Channel:
         lossy_x, lossy_m = self._channels_on
         if lossy_x or lossy_m:
             rx, rm = rng.spawn(2)
+            keep = self.cfg.record_series or self.cfg.record_trajectories
             if lossy_x:
-                self._xchan = LossProcess(rx, *self._exch_args)
+                self._xchan = LossProcess(rx, *self._exch_args, keep=keep)
             if lossy_m:
-                self._mchan = LossProcess(rm, *self._msg_args)
+                self._mchan = LossProcess(rm, *self._msg_args, keep=keep)
 
     @property
     def exchanges_lost(self) -> int:
