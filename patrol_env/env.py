@@ -107,6 +107,8 @@ anomalies               None       vertices; None = farthest from vertex 0; "ran
 noise                   0.0        sensor flip probability
 comm_range              5.0        belief exchange range (m)
 comm_timeout            30.0       per-pair time between exchanges (s)
+exchange_loss           0.0        drop probability of each exchange attempt
+message_loss            0.0        drop probability per message and receiver (agent_loop)
 duration                3600.0     episode length (s)
 speed / accel           1.0 / 0.5  trapezoidal profile (m/s, m/s^2)
 turn_rate               1.0        rad/s at each goal

@@ -134,6 +134,18 @@ class Channel:
         """Coordination-message deliveries drawn so far (message x receiver)."""
         return 0 if self._mchan is None else self._mchan.attempts
 
+    @property
+    def exchange_draws(self) -> list | None:
+        """The exchange channel's draws ``(t, (i, j), distance, delivered)`` (kept with
+        ``record_series`` or ``record_trajectories``; None otherwise or when it is off)."""
+        return None if self._xchan is None else self._xchan.log
+
+    @property
+    def message_draws_log(self) -> list | None:
+        """The message channel's draws ``(t, (sender, receiver), distance, delivered)`` (as
+        :attr:`exchange_draws`)."""
+        return None if self._mchan is None else self._mchan.log
+
     def _distance(self, i: int, j: int) -> float:
         (xi, yi), (xj, yj) = self.position(i), self.position(j)
         return math.hypot(xi - xj, yi - yj)
