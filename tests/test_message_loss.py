@@ -164,7 +164,7 @@ def test_lost_attempt_consumes_the_timeout(fidelity):
     kw = dict(fidelity=fidelity, record_series=True)
     env0, _, _ = run("CR", **kw)
     env, _, s = run("CR", exchange_loss=1.0, **kw)
-    log = env.sim._xchan.log
+    log = env.sim.exchange_draws
     assert [(t, i, j) for t, (i, j), _, _ in log] == [
         (t, min(i, j), max(i, j)) for t, i, j in env0.sim.exchange_log
     ]
@@ -204,7 +204,7 @@ def test_exponential_radio_on_exchanges_uses_the_distance_at_the_attempt():
     )
     sim = env.sim
     assert sim._mchan is None  # graph: the global channel carries the messages exactly
-    log = sim._xchan.log
+    log = sim.exchange_draws
     u = child_streams(2)[0].random(len(log))
     assert [ok for *_, ok in log] == [bool(x < math.exp(-d / 3.0)) for x, (*_, d, _) in zip(u, log)]
     ds = np.array([d for _, _, d, _ in log])
