@@ -96,3 +96,31 @@ def test_partial_loss_is_deterministic_and_counted(alg):
     a = run(alg, seed=2, message_loss=0.3)[2]
     b = run(alg, seed=2, message_loss=0.3)[2]
     assert a == b and 0 < a["messages_lost"]
+
+
+@pytest.mark.parametrize("alg", ["GBS", "DTAG", "DTAP"])
+def test_gilbert_elliott_messages_are_drawn_per_directed_link_in_time_order(alg):
+    """Every message is drawn once per (sender, receiver), each link's draws in time order
+    (the exact chain needs it), and the bursts show: a loss is followed by another loss on
+    the same link more often than the mean loss rate."""
+    env, _, s = run(
+        alg,
+        record_series=True,
+        message_loss_model="gilbert_elliott",
+        message_gilbert_elliott=(0.0, 1.0, 0.01, 0.02),
+    )
+    log = env.sim.message_draws_log
+    assert len(log) == env.sim.message_draws and s["messages_lost"] == sum(not ok for *_, ok in log)
+    by_link: dict = {}
+    for t, (a, b), _, ok in log:
+        assert a != b
+        by_link.setdefault((a, b), []).append((t, ok))
+    assert len(by_link) == 30  # 6 robots: every directed pair
+    after_loss = []
+    for draws in by_link.values():
+        ts = [t for t, _ in draws]
+        assert ts == sorted(ts)
+        after_loss += [not ok2 for (_, ok1), (_, ok2) in zip(draws, draws[1:]) if not ok1]
+    rate = s["messages_lost"] / len(log)
+    assert 0.1 < rate < 0.6  # stationary 1/3
+    assert np.mean(after_loss) > rate + 0.2
