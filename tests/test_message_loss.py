@@ -13,6 +13,7 @@ import baselines
 import patrol_env
 from patrol_env.config import ConfigError, PatrolConfig
 from patrol_env.sim.channel import LossProcess
+from patrol_env.sim.streams import EXCHANGES, MESSAGES
 
 GE = (0.0, 1.0, 0.1, 0.2)  # good never loses, bad always: a draw's outcome is its state
 
@@ -28,9 +29,13 @@ def run(alg="CR", seed=3, **kw):
 
 
 def child_streams(seed):
-    """The two loss streams of an episode reset with ``seed`` (no stall stream): the episode
-    generator is PCG64 over SeedSequence(seed); the sim spawns (exchanges, messages)."""
-    return [np.random.Generator(np.random.PCG64(c)) for c in np.random.SeedSequence(seed).spawn(2)]
+    """The two loss streams of an episode reset with ``seed``: the episode generator is PCG64
+    over SeedSequence(seed); each loss stream is its child with a fixed spawn key
+    (sim/streams.py: exchanges, messages)."""
+    return [
+        np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=(key,))))
+        for key in (EXCHANGES, MESSAGES)
+    ]
 
 
 # ---- configuration ------------------------------------------------------------------------
@@ -179,7 +184,7 @@ def test_lost_attempt_consumes_the_timeout(fidelity):
 
 def test_exchange_gilbert_elliott_replays_from_its_own_stream():
     """The exchange draws of an episode are the Gilbert-Elliott process on the pairs, fed by
-    the first spawned child of the episode generator, at the lossless run's attempt times."""
+    the exchange child stream of the episode generator, at the lossless run's attempt times."""
     seed = 11
     env0, _, _ = run("CR", seed=seed, record_series=True)
     env, _, s = run(

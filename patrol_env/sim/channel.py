@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import math
 
+from patrol_env.sim.streams import EXCHANGES, MESSAGES, child_stream
+
 GOOD, BAD = 0, 1
 
 
@@ -109,16 +111,17 @@ class Channel:
         self._channels_on = (lossy_x, lossy_m)
 
     def _reset_channels(self, rng) -> None:
-        """Spawn the loss streams (exchanges, then messages: both when either is on, so one
-        turned on leaves the other's draws unchanged; none when both are off)."""
+        """Make the loss streams, each its own named child of the episode generator
+        (:mod:`patrol_env.sim.streams`), only for the losses that are on."""
         self._xchan = self._mchan = None
         lossy_x, lossy_m = self._channels_on
         if lossy_x or lossy_m:
-            rx, rm = rng.spawn(2)
             keep = self.cfg.record_series or self.cfg.record_trajectories
             if lossy_x:
+                rx = child_stream(rng, EXCHANGES)
                 self._xchan = LossProcess(rx, *self._exch_args, keep=keep)
             if lossy_m:
+                rm = child_stream(rng, MESSAGES)
                 self._mchan = LossProcess(rm, *self._msg_args, keep=keep)
 
     @property
