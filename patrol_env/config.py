@@ -29,6 +29,7 @@ INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
 MESSAGE_CHANNELS = ("global", "agent_loop")
 STALL_MODES = ("recover", "dead_robot")
+FAILURE_MODES = ("stop", "vanish")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
@@ -168,6 +169,8 @@ MAX_RESENDS = 10**6
 #: Dynamic anomalies change the ground truth at most this many times per episode (expected,
 #: per anomaly, for the random rates): each change re-scores every robot's beliefs (O(n m)).
 MAX_ANOMALY_CHANGES = 1e4
+#: Largest number of scheduled robot failures, and of expected random failures per robot.
+MAX_FAILURES = 1e4
 #: Largest magnitude of a reward weight or bonus.
 MAX_WEIGHT = 1e9
 
@@ -455,6 +458,21 @@ class PatrolConfig:
             ``dead_robot_time``, then abandon their legs).
         dead_robot_time: 300 s (the monitor's DEAD_ROBOT_TIME).
         visit_on_pass: vertices passed on the way to a goal register visits (and measurements).
+    Robot failures (docs/model.md, "Robot failures"; all off by default)
+        failures: a schedule of ``(time s, robot id)`` failures, ids 0-based (robot_2 is 2);
+            times finite and >= 0, ids in [0, n_robots); a list of lists (JSON, TOML) is
+            accepted and stored as a sorted tuple of tuples.  A failure of a robot already
+            failed then does nothing.
+        failure_rate: random failures per robot per hour (exponential lifetimes of mean
+            ``3600 / failure_rate`` s, drawn from the failures' own child stream of the episode
+            generator; a recovered robot draws a new lifetime); 0 (default) = none.
+            Scheduled and random failures combine.
+        failure_mode: "stop" (the robot halts where it is and stays an obstacle, but senses,
+            decides and exchanges nothing) or "vanish" (it leaves the world: no obstacle, no
+            contacts).
+        recovery_time: None (default): a failed robot never comes back; else it comes back
+            this many seconds after failing, where it halted, with unknown beliefs, and
+            decides again.
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
             (every other vertex, reached by shortest path).
@@ -538,6 +556,10 @@ class PatrolConfig:
     stall_mode: str = "recover"
     dead_robot_time: float = 300.0
     visit_on_pass: bool = False
+    failures: tuple[tuple[float, int], ...] = ()
+    failure_rate: float = 0.0
+    failure_mode: str = "stop"
+    recovery_time: float | None = None
     action_mode: str = "neighbors"
     invalid_action: str = "raise"
     obs_mode: str = "flat"
@@ -634,6 +656,7 @@ class PatrolConfig:
             set_(self, name, _flag(name, getattr(self, name)))
         self._check_repeats()
         self._check_dynamic_anomalies()
+        self._check_failures()
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("reward", self.reward, REWARD_MODES)
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
@@ -724,6 +747,47 @@ class PatrolConfig:
                     "0 with dynamic anomalies (anomaly_schedule or a rate; the fidelity "
                     'preset "fork" sets anomaly_appear_time = 50: pass 0 explicitly)',
                 )
+
+    def _check_failures(self) -> None:
+        """Validate (and normalise) the robot-failure fields (sim/failures.py): the schedule
+        as a sorted tuple of ``(time, robot)`` with at most MAX_FAILURES entries, the rate per
+        hour with at most MAX_FAILURES expected failures per robot, the recovery time with at
+        most MAX_REPEATS recoveries in an episode."""
+        set_ = object.__setattr__
+        n = self.n_robots
+        seq = _sequence("failures", self.failures, "(time, robot id) failures")
+        _check(len(seq) <= MAX_FAILURES, "failures", self.failures, f"at most {MAX_FAILURES:g}")
+        out = []
+        for k, f in enumerate(seq):
+            f = _sequence(f"failures[{k}]", f, "(time, robot id)")
+            _check(len(f) == 2, f"failures[{k}]", f, f"(time >= 0, robot id in [0, {n}))")
+            out.append(
+                (
+                    float(_number(f"failures[{k}][0]", f[0], 0.0, MAX_TIME)),
+                    _integer(f"failures[{k}][1]", f[1], 0, n - 1),
+                )
+            )
+        set_(self, "failures", tuple(sorted(out)))
+        rate = _number("failure_rate", self.failure_rate, 0.0, MAX_RATE)
+        _check(
+            rate * self.duration / 3600.0 <= MAX_FAILURES,
+            "failure_rate",
+            rate,
+            f"at most {MAX_FAILURES:g} expected failures per robot in the episode (rate per "
+            f"hour * duration / 3600 with duration = {self.duration!r})",
+        )
+        set_(self, "failure_rate", rate)
+        _choice("failure_mode", self.failure_mode, FAILURE_MODES)
+        if self.recovery_time is not None:
+            rt = _number("recovery_time", self.recovery_time, MIN_REPEAT_TIME, MAX_TIME)
+            _check(
+                self.duration / rt <= MAX_REPEATS,
+                "recovery_time",
+                rt,
+                f"None or at least {self.duration / MAX_REPEATS:g} s (at most "
+                f"{MAX_REPEATS:g} recoveries in an episode of duration {self.duration!r})",
+            )
+            set_(self, "recovery_time", float(rt))
 
     # ---- derived values -------------------------------------------------------------------
     @property

@@ -22,7 +22,7 @@ class UntilApart:
         when it gets its goal (:meth:`_apart_leg`).  Then the pair's separation is searched."""
         self._inside[l_][h] = True
         self._near_lower[h] += 1
-        if not self._counted[h] and h not in self.pending:
+        if not self._counted[h] and h not in self.pending and self.alive[h]:
             self._counted[h] = True
             self.interference[h] += 1
         self._search_pair(l_, h)

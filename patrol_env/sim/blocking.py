@@ -84,9 +84,10 @@ class Blocking:
     def _blocking_event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
         """Apply a BLOCK, UNBLOCK, RECOVER or STALL event popped by ``PatrolSim.advance`` (a
         stale one, by its version or the current blocker, is dropped)."""
-        if kind == BLOCK:
-            if ver == self.pair_version[b][a]:
-                self._pair_pending[b][a] -= 1
+        if kind == BLOCK:  # b < a, or a failed robot b > a (sim/failures.py)
+            lo, hi = (b, a) if b < a else (a, b)
+            if ver == self.pair_version[lo][hi]:
+                self._pair_pending[lo][hi] -= 1
                 self._block(a, b, t)
         elif kind == UNBLOCK:
             if ver == self.block_version[a] and self.blocked_by[a] == b:

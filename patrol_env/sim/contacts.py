@@ -50,6 +50,12 @@ class ContactSearch:
         knows the boxes are out of reach).
         """
         cfg = self.cfg
+        dead = self._failing and not (self.alive[i] and self.alive[j])  # sim/failures.py
+        if dead and self._vanish:  # a robot out of the world: the pair has no events
+            if self._pair_pending[i][j]:
+                self.pair_version[i][j] += 1
+                self._pair_pending[i][j] = 0
+            return
         if self.blocked_by[j] == i:
             self._schedule_unblock(j)
         elif self.blocked_by[i] == j:  # a follower in a single-lane passage (Blocking)
@@ -78,7 +84,7 @@ class ContactSearch:
         if hi < now:
             return
         links = self._links
-        if gap <= cfg.comm_range:
+        if gap <= cfg.comm_range and not dead:  # a failed robot exchanges nothing
             le = self.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
             last = min(le[i][j], le[j][i]) if self._one_sided else le[i][j]
             lo = last + cfg.comm_timeout
@@ -131,6 +137,7 @@ class ContactSearch:
             self._blocking
             and gap <= cfg.blocking_clearance
             and self.blocked_by[j] < 0
+            and not dead
             and lo_block <= hi
         ):
             tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2, moving_only=True)
@@ -138,6 +145,8 @@ class ContactSearch:
                 self._push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
                 self._link(i, j)
+        if dead and self._blocking and gap <= cfg.blocking_clearance:
+            self._search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/failures.py)
         if self._stall_p and self.blocked_by[j] == i and self._stall_drawn[j] != self.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
             tc = first_contact(

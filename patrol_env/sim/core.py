@@ -20,7 +20,9 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
    again (``interference_mode="until_apart"``: :meth:`UntilApart._apart_exit`).
 10. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
    and resends its goal (``recovery``; docs/model.md, "Meetings in narrow passages");
-11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn.
+11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn;
+12. ``FAIL``  robot ``a`` fails (``failures``, ``failure_rate``; :mod:`patrol_env.sim.failures`);
+13. ``REVIVE`` failed robot ``a`` comes back (``recovery_time``) and must decide.
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -35,7 +37,7 @@ its pairs are searched again from the current time, so each pair's timeline is c
 once and stale events are dropped by a version number.  The pair search and the interference
 pause live in :mod:`patrol_env.sim.contacts`, robots as obstacles and the meetings in
 narrow passages (their state and their events, kinds 7, 8, 10 and 11) in
-:mod:`patrol_env.sim.blocking`, the live metrics and the summary in
+:mod:`patrol_env.sim.blocking`, robot failures (kinds 12, 13) in :mod:`patrol_env.sim.failures`, the live metrics and the summary in
 :mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
 
 Usage::
@@ -65,6 +67,7 @@ from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
+from patrol_env.sim.failures import FAILURE_EVENTS, Failures
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import INF, bbox, position
 from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
@@ -82,7 +85,7 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 LOG_WINDOW = 1024
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -126,6 +129,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self._intf = config.interference_mode != "none"
         self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
         self._init_passages(graph, config)  # sim/blocking.py
+        self._init_failures(config)  # sim/failures.py
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -189,6 +193,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self.cancels = [0] * n  # legs cancelled by sim.cancel
         self.braking: list[tuple | None] = [None] * n  # the latest braking arc piece
         self._reset_passages(rng)  # sim/blocking.py: blocks, yields, recoveries, stalls
+        self._reset_failures(rng)  # sim/failures.py: who works, the failure events
         self.version = [0] * n
         self.boxes = [bbox(p) for p in self.plan]
         # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
@@ -393,6 +398,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
                     self._apart_exit(a, b, t)
             elif kind in BLOCKING_EVENTS:  # BLOCK, UNBLOCK, RECOVER, STALL (sim/blocking.py)
                 self._blocking_event(kind, a, b, t, ver)
+            elif kind in FAILURE_EVENTS:  # FAIL, REVIVE (sim/failures.py)
+                self._failure_event(kind, a, b, t, ver)
             else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
                 if a == 2:
                     _, v, on = self.schedule[b]

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK, APART, RECOVER, STALL = range(11)
+TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK, APART, RECOVER, STALL, FAIL, REVIVE = range(
+    13
+)
 
 
 class SimError(RuntimeError):

@@ -238,10 +238,10 @@ class LegPlanner:
         cancel it ignores interference; a block on the way abandons at the block's end.
         """
         t = self.now
-        if i in self.pending or t >= self.arrival[i]:
+        if i in self.pending or t >= self.arrival[i] or not self.alive[i]:
             raise SimError(
                 f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
-                f"(it is deciding or has reached its goal)"
+                f"(it is deciding, has reached its goal or has failed)"
             )
         if self.cancelling[i]:
             return  # already stopping for a cancel

@@ -147,6 +147,8 @@ class Readout:
             "narrow_yields": int(sum(self.yields)),
             "recoveries": int(sum(self.recoveries)),
             "stalls": self.stalls,
+            "robots_remaining": self.robots_remaining(),  # sim/failures.py
+            "robot_failures": self.robot_failures,
             "messages": int(sum(self.messages_sent)),
             "distance": self.total_distance(),
             "decisions": int(sum(self.decisions)),

@@ -277,6 +277,21 @@ _ENTRIES = (
         "goals aborted by move_base's recovery behaviours on a long block",
     ),
     _m("stalls", "stalls", "", "lower", "collisions that stalled both robots"),
+    # robot failures (docs/model.md, "Robot failures")
+    _m(
+        "robots_remaining",
+        "robots remaining",
+        "",
+        "higher",
+        "robots working (not failed) now",
+    ),
+    _m(
+        "robot_failures",
+        "robot failures",
+        "",
+        "lower",
+        "robot failures so far (a robot that fails again after a recovery counts again)",
+    ),
     _m("messages", "messages", "", None, "coordination messages declared by the policy"),
     _m("distance", "distance", "m", None, "path length travelled by the team", brief=True),
     _m("decisions", "decisions", "", None, "goal decisions", brief=True),
