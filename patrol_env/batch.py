@@ -28,7 +28,8 @@ entries:
                                             (B, N)
 ``action_mask``     (B, N, V) int8          the parallel env's masks (padding vertices 0); a
                                             padding robot has the one-hot of action 0
-``deciding``        (B, N) bool             the robots whose action this step reads
+``deciding``        (B, N) bool             the robots whose action this step reads (never
+                                            a failed robot)
 ``robot_mask``      (B, N) bool             the robots that exist (False: padding)
 ``state``           (B, V + N(4V+1) + 1)    ``env.state()`` (:mod:`patrol_env.state`) with
                     float32                 every block padded to V and N
@@ -42,7 +43,10 @@ Returns ``obs``, ``rewards`` (B, N) float64 (the parallel env's rewards; 0 for p
 ``info``: ``time`` and ``elapsed`` (B,) float64, and every numeric live team metric of
 ``PatrolEnv.metrics()`` as a (B,) float64 array by name (NaN where undefined), computed for all
 episodes when the first of them is read, once per step; read them before the next ``step`` or
-``reset`` (a later read raises instead of returning another step's values).
+``reset`` (a later read raises instead of returning another step's values); among them
+``robots_remaining`` and ``robot_failures`` (robot failures, docs/model.md "Robot failures": a
+failed robot never decides, and reads in ``observation`` and ``state`` like an absent one, as
+in the parallel env; ``robot_mask`` still marks it as existing).
 
 Autoreset
 ---------
@@ -82,7 +86,14 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from patrol_env.env import ActionError, PatrolEnv, info_scalars, make
+from patrol_env.env import (
+    ActionError,
+    PatrolEnv,
+    failed_robots,
+    hide_failed_intentions,
+    info_scalars,
+    make,
+)
 from patrol_env.state import robot_edge
 
 AUTORESET_MODES = ("same_step", "disabled")
@@ -545,6 +556,9 @@ class PatrolBatchEnv(VectorEnv):
             o[:, 4 * V : 4 * V + m] = np.bincount(g, minlength=m)
             flat[g + slot.base_c] -= 1.0  # minus the robot's own intention
             o[:, 5 * V] = now / slot.duration
+        failed = failed_robots(sim)
+        if failed and not self.graph_mode:  # a failed robot reads like an absent one
+            hide_failed_intentions(self._obs[k, :n], g, failed, 4 * V)
         # state (patrol_env.state, padded): positions of the travelling robots from their legs
         s = self._state[k]
         s[:m] = np.minimum(idle, slot.duration) / slot.scale
@@ -563,6 +577,8 @@ class PatrolBatchEnv(VectorEnv):
         s[g + slot.sb_goal] = 1.0
         s[slot.sb_prog] = progs
         rb[:, 3 * V + 1 : 3 * V + 1 + m] = sim.beliefs
+        if failed:
+            rb[failed] = 0.0
         s[-1] = now / slot.duration
 
     def _uniform(self) -> bool:
@@ -644,6 +660,11 @@ class PatrolBatchEnv(VectorEnv):
         sflat[(g + sbase + 2 * V + 1).ravel()] = 1.0
         rb[:, :, 3 * V + 1 :] = beliefs
         st[:, -1] = now / duration
+        for k, sim in enumerate(sims):  # failed robots read like absent ones
+            failed = failed_robots(sim)
+            if failed:
+                hide_failed_intentions(o[k], g[k], failed, 4 * V)
+                rb[k, failed] = 0.0
 
     def _write_graph(
         self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray, goal: np.ndarray
@@ -657,11 +678,13 @@ class PatrolBatchEnv(VectorEnv):
         nodes[:, :m, 1] = sim.beliefs
         depart, arrival = sim.depart, sim.arrival
         standing = [not (depart[j] <= now < arrival[j]) for j in range(n)]
+        alive = np.asarray(sim.alive)  # a failed robot reads like an absent one
+        standing = np.asarray(standing) & alive
         present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
         nodes[:, :m, 2] = present
-        nodes[rows, vertex, 2] -= np.asarray(standing, dtype=np.float32)
-        nodes[:, :m, 3] = np.bincount(goal, minlength=m).astype(np.float32)
-        nodes[rows, goal, 3] -= 1.0
+        nodes[rows, vertex, 2] -= standing.astype(np.float32)
+        nodes[:, :m, 3] = np.bincount(goal[alive], minlength=m).astype(np.float32)
+        nodes[rows, goal, 3] -= alive.astype(np.float32)
         nodes[:, :, 4:6] = 0.0
         nodes[rows, vertex, 4] = 1.0
         nodes[rows, goal, 5] = 1.0

@@ -90,7 +90,16 @@ other option keys are ignored with a warning (PettingZoo's API test passes one).
 
 Episode End
 -----------
-* Termination: never.
+* Termination: a robot's failure (``failures``, ``failure_rate``; docs/model.md, "Robot
+  failures"): its agent terminates in the step in which the robot fails (``terminations``
+  True, with that step's observation and info as its last) and leaves ``agents``
+  (``possible_agents`` is unchanged); no action is needed for it afterwards (one given is
+  ignored).  With ``recovery_time`` the agent rejoins ``agents`` in the step in which the robot
+  comes back, deciding.  (PettingZoo's ``parallel_api_test`` forbids agents that come back,
+  so it passes with failures but without ``recovery_time``.)  In the other robots'
+  observations, in ``state()`` and in the graph observation a failed robot reads like an
+  absent one: it is not in the intention counts ``[4m, 5m)`` (nor the graph counts), and its
+  state block is all zeros.  When every robot has failed the episode runs on to ``duration``.
 * Truncation: simulated time reaches ``duration`` (default 3600 s); ``agents`` becomes empty.
 
 Arguments
@@ -119,6 +128,10 @@ goal_tolerance          0 / 0.40   goal reached this far before it along the pat
 interference_mode       pause/ros  "none", "pause" in place (2 m, 0.5 s, 10 s), the ROS
                                    cancel-brake-resend, or the 2014 count "until_apart"
 visit_on_pass           False      vertices passed on the way register visits
+failures                ()         scheduled robot failures: (time s, robot id) pairs
+failure_rate            0.0        random failures per robot per hour
+failure_mode            stop       "stop" (halts, stays an obstacle) or "vanish"
+recovery_time           None       a failed robot comes back after this many s (None: never)
 action_mode             neighbors  "neighbors" or "any"
 reward                  idleness   "idleness", "visit", "none"
 obs_mode                flat       "flat" or "graph"
@@ -169,6 +182,11 @@ Version History
   a fraction of the whole edge).
 * v0 (opt-in, no trajectory changes): ``obs_visit_stats`` (two graph-observation
   columns of revisit-interval statistics).
+* v0 (opt-in, no trajectory changes with the defaults): robot failures (``failures``,
+  ``failure_rate``, ``failure_mode``, ``recovery_time``): a failed robot's agent terminates and
+  leaves ``agents``, a recovered one rejoins; failed robots read like absent ones in the
+  observations and the state (same layouts); infos carry ``robots_remaining`` and
+  ``robot_failures``.
 """
 
 from __future__ import annotations
@@ -211,6 +229,24 @@ def info_scalars(metrics: dict) -> dict[str, float]:
         elif isinstance(v, (bool, int, float, np.integer, np.floating)):
             out[k] = float(v)
     return out
+
+
+def failed_robots(sim) -> list[int]:
+    """The robots failed now (``failures``, ``failure_rate``; docs/model.md, "Robot
+    failures"), in id order; [] at once when no robot has failed in the episode."""
+    if not sim.robot_failures:
+        return []
+    return [i for i, ok in enumerate(sim.alive) if not ok]
+
+
+def hide_failed_intentions(rows: np.ndarray, goal, failed: list[int], col: int) -> None:
+    """Take failed robots out of the intention counts ``rows[:, col + v]`` (one row per robot,
+    each counting the OTHER robots heading for v): a failed robot reads like an absent one, in
+    the other rows and in its own (which counts the working robots)."""
+    for k in failed:
+        g = col + goal[k]
+        rows[:, g] -= 1.0
+        rows[k, g] += 1.0
 
 
 class ActionError(ValueError):
@@ -741,13 +777,29 @@ class PatrolEnv(ParallelEnv):
             rec = _StepRecord(self, elapsed, done or self.info_metrics == "step")
             obs = self._observations(rec)
             infos = StepInfos(rec)
-        terms = dict.fromkeys(self.agents, False)
-        truncs = dict.fromkeys(self.agents, done)
+        if sim.robot_failures:  # robot failures: terminate the failed, rejoin the recovered
+            terms, truncs = self._failure_ends(done)
+            rewards = {a: rewards[a] for a in terms}
+        else:
+            terms = dict.fromkeys(self.agents, False)
+            truncs = dict.fromkeys(self.agents, done)
         if done:
             self.agents = []
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terms, truncs, infos
+
+    def _failure_ends(self, done: bool) -> tuple[dict, dict]:
+        """Terminations and truncations of a step under robot failures: an agent whose robot
+        failed in the step terminates (its last observation and info are the step's) and
+        leaves ``agents``; a recovered robot's agent rejoins them (not terminated)."""
+        alive, index = self.sim.alive, self._index
+        terms = {a: not alive[index[a]] for a in self.agents}
+        self.agents = [a for i, a in enumerate(self.possible_agents) if alive[i]]
+        for a in self.agents:
+            terms.setdefault(a, False)
+        truncs = {a: done and not t for a, t in terms.items()}
+        return terms, truncs
 
     @property
     def done(self) -> bool:
@@ -839,6 +891,9 @@ class PatrolEnv(ParallelEnv):
         o[3 * m : 4 * m] = sim.beliefs[i]
         o[4 * m : 5 * m] = np.bincount(sim.goal, minlength=m)
         o[4 * m + sim.goal[i]] -= 1.0
+        for k in failed_robots(sim):  # a failed robot reads like an absent one
+            if k != i:
+                o[4 * m + sim.goal[k]] -= 1.0
         o[-1] = sim.now / self.config.duration
         return o
 
@@ -874,6 +929,9 @@ class PatrolEnv(ParallelEnv):
         flat = o.reshape(-1)
         flat[hot[: 2 * n]] = 1.0
         flat[hot[2 * n :]] -= 1.0  # minus my own intention
+        failed = failed_robots(sim)
+        if failed:  # a failed robot reads like an absent one
+            hide_failed_intentions(o, rec.goal, failed, 4 * m)
         return StepObservations(o, self, rec)
 
     def _mask_of(self, rec: _StepRecord, i: int) -> np.ndarray:

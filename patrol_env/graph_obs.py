@@ -34,6 +34,9 @@ part of a policy: a policy whose weights do not depend on V (``agents.graph_poli
 any padding, and a saved one is re-padded to the env's V when it is bound to an env
 (``agents.policy.fit_graph_policy``), so ``max_vertices=None`` (each map its own m) is the
 right choice outside training.  Built straightforwardly per robot.
+
+A failed robot (``failures``, ``failure_rate``) reads like an absent one: it is in no other
+robot's counts [2] and [3] (its own observation, the last it gets, counts the working robots).
 """
 
 from __future__ import annotations
@@ -106,8 +109,13 @@ class GraphObservation:
         idle = (now - np.asarray(sim.last_visit)) / self.scale
         standing = np.array([not (sim.depart[j] <= now < sim.arrival[j]) for j in range(self.n)])
         vertex = np.asarray(sim.vertex)
+        goal = np.asarray(sim.goal)
+        if sim.robot_failures:  # a failed robot reads like an absent one: not counted
+            alive = np.asarray(sim.alive)
+            standing = standing & alive
+            goal = goal[alive]
         present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
-        goals = np.bincount(np.asarray(sim.goal), minlength=m).astype(np.float32)
+        goals = np.bincount(goal, minlength=m).astype(np.float32)
         stats = None
         if self.visit_stats:
             total, count = sim.interval_stats()
@@ -128,7 +136,8 @@ class GraphObservation:
         if standing[i]:
             nodes[v, 2] -= 1.0
         nodes[:m, 3] = goals
-        nodes[g, 3] -= 1.0
+        if sim.alive[i]:  # a failed robot is not in the counts
+            nodes[g, 3] -= 1.0
         nodes[v, 4] = 1.0
         nodes[g, 5] = 1.0
         if stats is not None:

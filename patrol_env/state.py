@@ -25,6 +25,9 @@ that starts at a rest point on an edge (``goal_tolerance``, an abandoned leg) co
 of that edge first, given as the edge (its end towards the goal) and the fraction from its
 other end; progress is always a fraction of the whole edge (also on a last edge that a goal
 tolerance cuts short).
+
+A failed robot (``failures``, ``failure_rate``; docs/model.md, "Robot failures") reads like an
+absent one: its block is all zeros (no position, goal or beliefs) while it is failed.
 """
 
 from __future__ import annotations
@@ -76,7 +79,10 @@ def build_state(sim, duration: float, idleness_scale: float) -> np.ndarray:
     m, n = sim.m, sim.n
     s = np.zeros(state_size(m, n), dtype=np.float32)
     s[:m] = np.minimum(sim.now - np.asarray(sim.last_visit), duration) / idleness_scale
+    alive = sim.alive
     for i in range(n):
+        if not alive[i]:  # a failed robot reads like an absent one: an all-zero block
+            continue
         b = m + i * (4 * m + 1)
         a, z, prog = robot_edge(sim, i)
         s[b + a] = 1.0

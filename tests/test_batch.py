@@ -47,14 +47,42 @@ def test_same_trajectories_as_the_parallel_env(fidelity, obs_mode):
     """For every preset: each batch row follows the parallel env reset with the documented
     episode seed and stepped with the same actions, across an automatic reset (rewards,
     observations, masks, state, truncation, live and final metrics)."""
-    B, n = 3, 3
-    opts = dict(n_robots=n, duration=120.0, fidelity=fidelity, noise=0.1, obs_mode=obs_mode)
+    _same_trajectories(
+        dict(n_robots=3, duration=120.0, fidelity=fidelity, noise=0.1, obs_mode=obs_mode)
+    )
+
+
+@pytest.mark.parametrize("fidelity", ["graph", "ros"])
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+@pytest.mark.parametrize("mode", ["stop", "vanish"])
+def test_same_trajectories_under_robot_failures(fidelity, obs_mode, mode):
+    """The same with robot failures (scheduled, random, recovering): failed robots never
+    decide and read like absent ones in both envs; ``robots_remaining`` per row."""
+    _same_trajectories(
+        dict(
+            n_robots=3,
+            duration=120.0,
+            fidelity=fidelity,
+            noise=0.1,
+            obs_mode=obs_mode,
+            failures=[(10.0, 1), (30.0, 0)],
+            failure_rate=40.0,
+            failure_mode=mode,
+            recovery_time=25.0,
+        ),
+        faults=True,
+    )
+
+
+def _same_trajectories(opts, faults=False):
+    B = 3
     benv = patrol_env.make_batch("office", B, **opts)
     pars = [patrol_env.make("office", **opts) for _ in range(B)]
     obs, info = benv.reset(seed=7)
     for k in range(B):
         pars[k].reset(seed=benv.episode_seed(k, 0))
     episodes = [0] * B
+    seen_failures = False
     rng = np.random.default_rng(1)
     for _ in range(400):
         for k in range(B):
@@ -76,7 +104,12 @@ def test_same_trajectories_as_the_parallel_env(fidelity, obs_mode):
             _, prew, _, ptrunc, pinfo = par.step(pacts)
             assert rew[k].tolist() == [prew[a] for a in par.possible_agents]
             assert info["elapsed"][k] == pinfo["robot_0"]["elapsed"]
-            assert bool(trunc[k]) == ptrunc["robot_0"]
+            assert bool(trunc[k]) == par.done
+            if faults:
+                seen_failures |= par.sim.robot_failures > 0
+                if not trunc[k]:
+                    assert info["robots_remaining"][k] == sum(par.sim.alive)
+                    assert not obs["deciding"][k][[not a for a in par.sim.alive]].any()
             if trunc[k]:
                 assert info["_final_info"][k] and info["_final_obs"][k]
                 final = {key: v[k] for key, v in info["final_info"].items()}
@@ -85,6 +118,7 @@ def test_same_trajectories_as_the_parallel_env(fidelity, obs_mode):
                 episodes[k] += 1
                 par.reset(seed=benv.episode_seed(k, episodes[k]))
     assert min(episodes) >= 1  # every row went through an automatic reset
+    assert seen_failures or not faults
 
 
 def test_episode_seeds_follow_the_documented_derivation():

@@ -1,0 +1,126 @@
+"""Robot failures through the env layer: terminations and agents, observations and state of
+a failed robot, the decision view, PettingZoo's API test (docs/env.md; patrol_env.env)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pettingzoo.test import parallel_api_test
+
+import patrol_env
+from agents.decision_env import PatrolDecisionEnv
+from patrol_env.state import build_state
+
+
+def small(**kw):
+    opts = dict(n_robots=3, duration=200.0, noise=0.1)
+    opts.update(kw)
+    return patrol_env.make("office", **opts)
+
+
+@pytest.mark.parametrize("mode", ["stop", "vanish"])
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_parallel_api_with_early_failures(mode, obs_mode):
+    parallel_api_test(
+        small(failures=[(5.0, 1), (20.0, 0)], failure_mode=mode, obs_mode=obs_mode),
+        num_cycles=1000,
+    )
+
+
+def _lowest(obs, infos, agents):
+    acts = {}
+    for a in agents:
+        if infos[a]["decision"]:
+            acts[a] = int(np.flatnonzero(obs[a]["action_mask"])[0])
+    return acts
+
+
+def test_failed_agent_terminates_once_and_leaves_agents():
+    env = small(failures=[(5.0, 1)])
+    obs, infos = env.reset(seed=0)
+    ended = []
+    while env.agents:
+        before = list(env.agents)
+        obs, rew, terms, truncs, infos = env.step(_lowest(obs, infos, before))
+        assert set(terms) == set(before)
+        for a, t in terms.items():
+            if t:
+                ended.append((env.sim.now, a))
+                assert a not in env.agents
+                assert infos[a]["decision"] == 0.0
+        if env.agents:
+            assert "robot_1" not in env.agents or env.sim.alive[1]
+            assert infos["robot_0"]["robots_remaining"] == sum(env.sim.alive)
+    assert [a for _, a in ended] == ["robot_1"]
+    assert ended[0][0] >= 5.0
+    s = env.unwrapped.summary()
+    assert (s["robots_remaining"], s["robot_failures"]) == (2, 1)
+    assert env.possible_agents == ["robot_0", "robot_1", "robot_2"]
+
+
+def test_recovered_agent_rejoins_and_decides():
+    env = small(failures=[(5.0, 1)], recovery_time=20.0)
+    obs, infos = env.reset(seed=0)
+    back = None
+    while env.agents:
+        before = list(env.agents)
+        obs, rew, terms, truncs, infos = env.step(_lowest(obs, infos, before))
+        if "robot_1" in env.agents and "robot_1" not in before:
+            back = env.sim.now
+            assert infos["robot_1"]["decision"] == 1.0 and not terms["robot_1"]
+    assert back == pytest.approx(25.0)
+
+
+def test_failed_robot_reads_like_an_absent_one():
+    """Robot 2 fails; the others' intention counts and the state no longer hold it."""
+    env = small(failures=[(5.0, 2)], duration=60.0)
+    obs, infos = env.reset(seed=0)
+    while env.agents:
+        before = list(env.agents)
+        obs, rew, terms, truncs, infos = env.step(_lowest(obs, infos, before))
+        if terms.get("robot_2"):
+            break
+    sim, m = env.sim, env.n_vertices
+    goals = [sim.goal[0], sim.goal[1]]
+    for i in (0, 1):
+        counts = obs[f"robot_{i}"]["observation"][4 * m : 5 * m]
+        want = np.bincount([goals[1 - i]], minlength=m)
+        np.testing.assert_array_equal(counts, want)
+        np.testing.assert_array_equal(env.observe(i)[4 * m : 5 * m], want)
+    np.testing.assert_array_equal(
+        obs["robot_2"]["observation"][4 * m : 5 * m], np.bincount(goals, minlength=m)
+    )
+    s = build_state(sim, 60.0, env.config.idleness_scale)
+    block = s[m + 2 * (4 * m + 1) : m + 3 * (4 * m + 1)]
+    assert not block.any()
+    assert s[m : m + 2 * (4 * m + 1)].any()
+    gobs = small(failures=[(5.0, 2)], duration=60.0, obs_mode="graph")
+    gobs.reset(seed=0)
+    gobs.sim.now = 0.0
+    gobs.sim._fail(2, 0.0)
+    nodes = gobs.observe(0)["nodes"]
+    assert nodes[:, 2].sum() == 1.0  # robot 1 standing; robot 2 not counted
+    assert nodes[:, 3].sum() == 1.0  # robot 1's goal only
+
+
+@pytest.mark.parametrize("mode", ["stop", "vanish"])
+def test_decision_view_runs_on_with_the_team_that_remains(mode):
+    """Failed robots never decide; when every robot has failed the episode runs to its end."""
+    env = PatrolDecisionEnv(
+        "office",
+        n_robots=3,
+        duration=150.0,
+        failures=[(10.0, 0), (20.0, 1), (30.0, 2)],
+        failure_mode=mode,
+    )
+    obs, info = env.reset(seed=0)
+    served = []
+    truncated = False
+    while not truncated:
+        served.append((info["time"], info["robot"]))
+        obs, r, term, truncated, info = env.step(int(np.flatnonzero(info["action_mask"])[0]))
+    for t, i in served:
+        assert t <= (10.0, 20.0, 30.0)[i]
+    assert env.par.sim.now == 150.0
+    assert info["episode_metrics"]["robots_remaining"] == 0
+    assert info["episode_metrics"]["robot_failures"] == 3
