@@ -56,6 +56,9 @@ processing time: DTAP's auction rounds under ``fidelity="ros"``); both are reset
 ``cancel(i)`` stops a *travelling* robot i (not deciding, goal not reached; else an error): it
 brakes at ``accel`` to rest (``v^2 / (2 accel)`` of path), registers no visit and decides again
 from its rest point with ``leg_abandoned(i)`` true (``PatrolSim.cancel``; DTAG's re-target).
+A cancel of a failed robot (robot failures, docs/model.md "Robot failures") is lost: nothing
+happens, as a request sent to a robot whose software is down; the view tells no policy who
+has failed (its ``deciding`` simply never lists a failed robot).
 """
 
 from __future__ import annotations

@@ -235,13 +235,16 @@ class LegPlanner:
         Already at rest (an interference pause or stop, blocked) it decides again at once;
         braking (a "ros" interference stop) it finishes that braking first; still in its
         departure wait it decides again at once from where it stands.  While braking after a
-        cancel it ignores interference; a block on the way abandons at the block's end.
+        cancel it ignores interference; a block on the way abandons at the block's end.  A failed robot ignores
+        it (docs/model.md, "Robot failures": its software is down, the request is lost).
         """
         t = self.now
-        if i in self.pending or t >= self.arrival[i] or not self.alive[i]:
+        if not self.alive[i]:  # a failed robot's software is down: the request is lost
+            return
+        if i in self.pending or t >= self.arrival[i]:
             raise SimError(
                 f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
-                f"(it is deciding, has reached its goal or has failed)"
+                f"(it is deciding or has reached its goal)"
             )
         if self.cancelling[i]:
             return  # already stopping for a cancel
