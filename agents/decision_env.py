@@ -16,7 +16,11 @@ robots that must decide at the current simulated instant (``infos[a]["decision"]
 one after another in id order; their actions are collected and the parallel env's ``step`` is
 called once the last of them has chosen, which advances simulated time to the next instant
 where some robot decides.  So decisions are served exactly once each, in event order, and SB3's
-``make_vec_env`` / ``SubprocVecEnv`` and sb3-contrib ``MaskablePPO`` work unchanged.
+``make_vec_env`` / ``SubprocVecEnv`` and sb3-contrib ``MaskablePPO`` work unchanged.  Under
+robot failures (``failures``, ``failure_rate``; docs/model.md, "Robot failures") a failed robot
+is never served (the simulator never lists it as deciding) and reads like an absent robot in
+the others' observations; the episode goes on with the robots that remain, and when none
+remains it runs to ``duration`` within the step that served the last decision.
 
 Observation Space
 -----------------
