@@ -94,7 +94,8 @@ Episode End
   failures"): its agent terminates in the step in which the robot fails (``terminations``
   True, with that step's observation and info as its last) and leaves ``agents``
   (``possible_agents`` is unchanged); no action is needed for it afterwards (one given is
-  ignored).  With ``recovery_time`` the agent rejoins ``agents`` in the step in which the robot
+  ignored).  Observations, rewards and infos keep an entry for every possible agent, as
+  before (a failed robot's reward is the team reward, or 0 with ``reward="visit"``).  With ``recovery_time`` the agent rejoins ``agents`` in the step in which the robot
   comes back, deciding.  (PettingZoo's ``parallel_api_test`` forbids agents that come back,
   so it passes with failures but without ``recovery_time``.)  In the other robots'
   observations, in ``state()`` and in the graph observation a failed robot reads like an
@@ -779,7 +780,6 @@ class PatrolEnv(ParallelEnv):
             infos = StepInfos(rec)
         if sim.robot_failures:  # robot failures: terminate the failed, rejoin the recovered
             terms, truncs = self._failure_ends(done)
-            rewards = {a: rewards[a] for a in terms}
         else:
             terms = dict.fromkeys(self.agents, False)
             truncs = dict.fromkeys(self.agents, done)

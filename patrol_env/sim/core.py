@@ -37,7 +37,8 @@ its pairs are searched again from the current time, so each pair's timeline is c
 once and stale events are dropped by a version number.  The pair search and the interference
 pause live in :mod:`patrol_env.sim.contacts`, robots as obstacles and the meetings in
 narrow passages (their state and their events, kinds 7, 8, 10 and 11) in
-:mod:`patrol_env.sim.blocking`, robot failures (kinds 12, 13) in :mod:`patrol_env.sim.failures`, the live metrics and the summary in
+:mod:`patrol_env.sim.blocking`, robot failures (kinds 12, 13) in
+:mod:`patrol_env.sim.failures`, the live metrics and the summary in
 :mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
 
 Usage::

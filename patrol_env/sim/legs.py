@@ -235,8 +235,9 @@ class LegPlanner:
         Already at rest (an interference pause or stop, blocked) it decides again at once;
         braking (a "ros" interference stop) it finishes that braking first; still in its
         departure wait it decides again at once from where it stands.  While braking after a
-        cancel it ignores interference; a block on the way abandons at the block's end.  A failed robot ignores
-        it (docs/model.md, "Robot failures": its software is down, the request is lost).
+        cancel it ignores interference; a block on the way abandons at the block's end.  A
+        failed robot ignores it (docs/model.md, "Robot failures": its software is down, the
+        request is lost).
         """
         t = self.now
         if not self.alive[i]:  # a failed robot's software is down: the request is lost
