@@ -158,8 +158,17 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
         "interference_mode",
         "blocking",
         "obs_mode",
+        "failure_mode",
     ):
         return isinstance(given, str) and stored == given
+    if name == "failures":  # (time, robot) pairs, stored sorted as a tuple of tuples
+        return isinstance(given, list) and stored == tuple(
+            sorted((float(t), int(r)) for t, r in given)
+        )
+    if name == "anomaly_schedule":  # (time, vertex, on) changes, stored as a tuple of tuples
+        return isinstance(given, list) and stored == tuple(
+            (float(t), int(v), int(on)) for t, v, on in given
+        )
     if name == "max_vertices" and given is None:
         return stored is None
     if name in ("start_vertices", "anomalies", "robot_noise"):
