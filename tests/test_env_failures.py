@@ -124,3 +124,14 @@ def test_decision_view_runs_on_with_the_team_that_remains(mode):
     assert env.par.sim.now == 150.0
     assert info["episode_metrics"]["robots_remaining"] == 0
     assert info["episode_metrics"]["robot_failures"] == 3
+
+
+def test_parallel_env_runs_to_the_end_when_every_robot_fails():
+    """The step in which the last robot fails advances to ``duration``: agents empty only then."""
+    env = small(failures=[(10.0, 0), (20.0, 1), (30.0, 2)], duration=150.0)
+    obs, infos = env.reset(seed=0)
+    while env.agents:
+        obs, rew, terms, truncs, infos = env.step(_lowest(obs, infos, env.agents))
+    assert env.sim.done and env.sim.now == 150.0
+    s = env.unwrapped.summary()
+    assert s["time"] == 150.0 and s["robots_remaining"] == 0
