@@ -148,6 +148,8 @@ class Readout:
             "narrow_yields": int(sum(self.yields)),
             "recoveries": int(sum(self.recoveries)),
             "stalls": self.stalls,
+            "robots_remaining": self.robots_remaining(),  # sim/failures.py
+            "robot_failures": self.robot_failures,
             "messages": int(sum(self.messages_sent)),
             "messages_lost": self.messages_lost,
             "distance": self.total_distance(),
