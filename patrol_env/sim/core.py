@@ -55,7 +55,7 @@ Usage::
 from __future__ import annotations
 
 import heapq
-import itertools
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -71,9 +71,10 @@ from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
 from patrol_env.sim.failures import FAILURE_EVENTS, Failures
 from patrol_env.sim.legs import LegPlanner
-from patrol_env.sim.motion import INF, bbox, position
+from patrol_env.sim.motion import position
 from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
 from patrol_env.sim.readout import Readout
+from patrol_env.sim.state import Events, Pairs, Robots, Visits, World
 
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
     from patrol_env.config import PatrolConfig
@@ -85,6 +86,109 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 #: add, so a policy reading ``view.visit_log_since`` every step never misses one), so long
 #: episodes run in flat memory; the counters (``n_visits``, ``n_exchanges``) stay exact.
 LOG_WINDOW = 1024
+
+
+#: where the shared episode state lives (sim/state.py): each name read on PatrolSim (by the
+#: env layer, the view, the tests and the parts not yet given their own state) -> its owner
+_STATE = {
+    "events": ("now", "_heap:heap", "_seq:seq"),
+    "world": (
+        "rng",
+        "anomalies",
+        "truth_target",
+        "truth",
+        "schedule",
+        "sensor",
+        "beliefs",
+        "tracker",
+        "detection",
+        "invalid_actions",
+    ),
+    "robots": (
+        "vertex",
+        "prev",
+        "goal",
+        "plan",
+        "start_wait",
+        "arrival",
+        "depart",
+        "travel",
+        "leg",
+        "leg_arcs",
+        "leg_xys",
+        "leg_edge0",
+        "leg_end",
+        "seg",
+        "leg_stops",
+        "rest",
+        "messages",
+        "messages_sent",
+        "extra_wait",
+        "aborted",
+        "abandoned",
+        "cancelling",
+        "cancels",
+        "braking",
+        "version",
+        "boxes",
+        "_box_cols:box_cols",
+        "last_pause",
+        "interference",
+        "distance",
+        "decisions",
+        "pending",
+        "_dirty:dirty",
+    ),
+    "pairs": (
+        "pair_version",
+        "_pair_pending:pair_pending",
+        "_links:links",
+        "last_exchange",
+        "W",
+        "exchange_log",
+        "exchange_base",
+        "n_exchanges",
+        "_comp:comp",
+        "_n_comp:n_comp",
+        "_ac_cache:ac_cache",
+        "_acb_cache:acb_cache",
+    ),
+    "visits": (
+        "last_visit",
+        "_lastv:lastv",
+        "last_visit_by",
+        "visit_count",
+        "visit_count_by",
+        "visit_log",
+        "visit_base",
+        "n_visits",
+        "_cycles_at:cycles_at",
+        "_cycles:cycles",
+        "route_log",
+        "_seen:seen",
+        "_isum:isum",
+        "_icnt:icnt",
+        "_worst:worst",
+        "_psum:psum",
+        "_psq:psq",
+        "_nint:nint",
+        "_mean_sum:mean_sum",
+        "_n_with:n_with",
+        "_slast:slast",
+        "_idle_int:idle_int",
+        "_t_idle:t_idle",
+        "visit_reward",
+    ),
+}
+
+
+def _forward(part: str, name: str) -> property:
+    """A property of PatrolSim reading and writing ``self.<part>.<name>``."""
+
+    def set_(self, value) -> None:
+        setattr(getattr(self, part), name, value)
+
+    return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
 class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Readout, Channel):
@@ -133,208 +237,138 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
         self._init_passages(graph, config)  # sim/blocking.py
         self._init_channels(config)  # sim/channel.py: message and exchange loss
         self._init_failures(config)  # sim/failures.py
+        self._reach = max(
+            config.comm_range,
+            config.interference_distance if self._intf else 0.0,
+            config.blocking_clearance if self._blocking else 0.0,
+        )
+        self._diag = np.diag_indices(self.n)
+        # logs (see _trim): complete with record_series / record_trajectories, else a window
+        self._keep_logs = config.record_series or config.record_trajectories
+        self._log_window = max(LOG_WINDOW, self.n * self.m + self.n)
+        self._routes = config.record_trajectories
         self.done = True
 
-    # ------------------------------------------------------------------------------------------
     # ------------------------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator) -> None:
         """Start a new episode at t = 0 with the episode generator ``rng``."""
         cfg, n, m = self.cfg, self.n, self.m
-        self.rng = rng
-        self.now = 0.0
+        self.events = Events()
         self.done = False
-        self._heap: list = []
-        self._seq = itertools.count()
         if self.fixed_anomalies is None:
             anomalies = tuple(sorted(int(v) for v in rng.choice(m, cfg.n_anomalies, replace=False)))
         else:
             anomalies = self.fixed_anomalies
-        self.anomalies = anomalies
-        self.truth_target = np.zeros(m, dtype=np.int8)
-        self.truth_target[list(anomalies)] = 1
-        self.truth = np.zeros(m, dtype=np.int8)
+        target = np.zeros(m, dtype=np.int8)
+        target[list(anomalies)] = 1
+        self.world = world = World(rng, anomalies, target, np.zeros(m, dtype=np.int8), [])
         if cfg.anomaly_appear_time <= 0.0:
-            self.truth[:] = self.truth_target
+            world.truth[:] = target
             self._schedule_switch(0.0, on=True)
         elif cfg.anomaly_appear_time < cfg.duration:
-            self._push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
+            self.events.push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
         # dynamic anomalies (sim/anomalies.py): one TRUTH event (a = 2, b = index) per change
-        self.schedule = build_schedule(cfg, self.graph.neighbors, anomalies, rng)
-        for k, change in enumerate(self.schedule):
-            self._push(change[0], TRUTH, 2, k, 0)
+        world.schedule = build_schedule(cfg, self.graph.neighbors, anomalies, rng)
+        for k, change in enumerate(world.schedule):
+            self.events.push(change[0], TRUTH, 2, k, 0)
         # start jitter: drawn before the sensor's first block (nothing drawn when it is 0)
-        self.start_wait = (
+        start_wait = (
             rng.uniform(0.0, cfg.start_jitter, n).tolist() if cfg.start_jitter > 0.0 else [0.0] * n
         )
-        self.sensor = Sensor(self.flip, rng)
-        self.beliefs = np.zeros((n, m), dtype=np.int8)
-        self.tracker = M.BeliefTracker(self.beliefs, self.truth, self.q, 0.0, cfg.record_series)
-        self.detection = DetectionTracker(self.truth, 0.0)  # sim/detection.py
-        self.tracker.listener = self.detection.consensus
-        # robots
-        self.vertex = list(self.start_vertices)
-        self.prev: list[int] = [-1] * n
-        self.goal = list(self.start_vertices)
-        self.plan: list[list] = [[(0.0, INF, *self.xy[v], 0.0, 0.0)] for v in self.vertex]
-        self.arrival = [0.0] * n
-        self.depart = [0.0] * n
-        self.travel = [0.0] * n  # path length of the current leg
-        self.leg: list[tuple[list[int], list[float]]] = [([v], [0.0]) for v in self.vertex]
-        self.leg_arcs: list[list[tuple[float, float, float, float]]] = [[] for _ in range(n)]
-        self.leg_xys: list[list] = [[self.xy[v]] for v in self.vertex]
-        self.leg_edge0: list[tuple[int, int, float]] = [(v, v, 0.0) for v in self.vertex]
-        self.leg_end = [0.0] * n  # path length at which the goal counts as reached
-        self.seg = [(0.0, 0.0, 0.0, 0.0)] * n  # current trapezoid: (t, s, length, duration)
-        self.leg_stops = [0] * n  # "ros" interference stops on the current leg
-        self.rest: list[tuple[int, int, float] | None] = [None] * n
-        self.messages = [0] * n  # coordination messages sent with the pending decision
-        self.messages_sent = [0] * n
-        self.extra_wait = [0.0] * n  # plain extra departure wait of the pending decision (s)
-        self.aborted = [0] * n  # legs abandoned
-        self.abandoned = [False] * n  # the pending decision follows an abandoned leg
-        self.cancelling = [False] * n  # cancelled (sim.cancel), braking to rest: ABORT next
-        self.cancels = [0] * n  # legs cancelled by sim.cancel
-        self.braking: list[tuple | None] = [None] * n  # the latest braking arc piece
+        world.sensor = Sensor(self.flip, rng)
+        world.beliefs = np.zeros((n, m), dtype=np.int8)
+        world.tracker = M.BeliefTracker(world.beliefs, world.truth, self.q, 0.0, cfg.record_series)
+        world.detection = DetectionTracker(world.truth, 0.0)  # sim/detection.py
+        world.tracker.listener = world.detection.consensus
+        indexed = n >= self.index_from  # the pair index (sim/contacts.py)
+        self.robots = Robots.start(self.start_vertices, self.xy, start_wait, indexed)
         self._reset_passages(rng)  # sim/blocking.py: blocks, yields, recoveries, stalls
         self._reset_failures(rng)  # sim/failures.py: who works, the failure events
-        self.version = [0] * n
-        self.boxes = [bbox(p) for p in self.plan]
-        # the pair index (sim/contacts.py, from INDEX_FROM robots): box columns, pair links
-        indexed = n >= self.index_from
-        self._box_cols = np.array(self.boxes).T.copy() if indexed else None
-        self._links: list[set[int]] | None = [set() for _ in range(n)] if indexed else None
-        self.last_pause = [-INF] * n
-        self.interference = [0] * n
         # interference_mode="until_apart": pairs (i < j) within the distance, per robot the
         # number of lower-id robots within it, and whether its current leg has counted
         self._inside = [[False] * n for _ in range(n)] if self._apart else None
         self._near_lower = [0] * n
         self._counted = [False] * n
-        self.distance = [0.0] * n
-        self.decisions = [0] * n
-        self.pending: list[int] = list(range(n))
-        self._dirty: set[int] = set()
-        # pairs
-        self.pair_version = [[0] * n for _ in range(n)]
-        self._pair_pending = [[0] * n for _ in range(n)]  # live events of pair (i<j)
-        self._reach = max(
-            cfg.comm_range,
-            cfg.interference_distance if self._intf else 0.0,
-            cfg.blocking_clearance if self._blocking else 0.0,
-        )
-        self.last_exchange = [[-INF] * n for _ in range(n)]
-        self.W = np.zeros((n, n), dtype=np.int64)
-        self._diag = np.diag_indices(n)
-        # logs (see _trim): complete with record_series / record_trajectories, else a window
-        self._keep_logs = cfg.record_series or cfg.record_trajectories
-        self._log_window = max(LOG_WINDOW, n * m + n)
-        self.exchange_log: list[tuple[float, int, int]] = []
-        self.exchange_base = 0  # episode index of exchange_log[0]
-        self.n_exchanges = 0
-        self._ac_cache: tuple[float, float] | None = (0.0, 0.0)
-        self._acb_cache: float | None = None
-        # visits and idleness
-        self.last_visit = np.zeros(m)
-        self._lastv = [0.0] * m  # python mirror of last_visit (fast scalar access)
-        self.last_visit_by = np.zeros((n, m))
-        self.visit_count = np.zeros(m, dtype=np.int64)
-        self.visit_count_by = np.zeros((n, m), dtype=np.int64)
-        self.visit_log: list[tuple[float, int, int]] = []
-        self.visit_base = 0  # episode index of visit_log[0]
-        self.n_visits = 0
-        self._cycles_at = -1
-        self._cycles = 0
-        self._routes = cfg.record_trajectories
-        self.route_log: list[tuple[float, int, int]] = (
-            [(0.0, i, v) for i, v in enumerate(self.vertex)] if self._routes else []
-        )
-        self._seen = [False] * m
-        self._isum = [0.0] * m
-        self._icnt = [0] * m
-        self._worst = 0.0
-        self._psum = 0.0
-        self._psq = 0.0
-        self._nint = 0
-        self._mean_sum = 0.0  # sum over vertices with an interval of their mean interval
-        self._n_with = 0
-        self._comp = list(range(n))  # union-find over the exchange network
-        self._n_comp = n
-        self._slast = 0.0  # sum of last_visit
-        self._idle_int = 0.0
-        self._t_idle = 0.0
-        self.visit_reward = [0.0] * n  # idleness collected by each robot's visits
-        self.invalid_actions = 0
-        for i, v in enumerate(self.vertex):
+        self.pairs = Pairs(n, indexed)
+        self.visits = visits = Visits(n, m, self._routes)
+        if self._routes:
+            visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
+        for i, v in enumerate(self.start_vertices):
             self._visit(i, v, 0.0)
         self._reset_channels(rng)  # sim/channel.py: spawned last, only when a loss is on
 
     # ------------------------------------------------------------------------------------------
     def _push(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
-        heapq.heappush(self._heap, (t, kind, a, b, next(self._seq), ver))
+        heapq.heappush(self.events.heap, (t, kind, a, b, next(self.events.seq), ver))
 
     def _idle_advance(self, t: float) -> None:
-        dt = t - self._t_idle
+        vis = self.visits
+        dt = t - vis.t_idle
         if dt > 0.0:
-            self._idle_int += dt * (self.m * (t + self._t_idle) * 0.5 - self._slast)
-            self._t_idle = t
+            vis.idle_int += dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
+            vis.t_idle = t
 
     def idleness_integral(self, t: float | None = None) -> float:
         """Integral over [0, t] of the summed instantaneous idleness of all vertices."""
-        t = self.now if t is None else t
-        dt = t - self._t_idle
-        return self._idle_int + dt * (self.m * (t + self._t_idle) * 0.5 - self._slast)
+        vis = self.visits
+        t = self.events.now if t is None else t
+        dt = t - vis.t_idle
+        return vis.idle_int + dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
 
     def _visit(self, i: int, v: int, t: float) -> None:
         """Register a visit of robot i to vertex v at time t, and its measurement."""
-        dt = t - self._t_idle  # _idle_advance(t), inlined
+        vis = self.visits
+        dt = t - vis.t_idle  # _idle_advance(t), inlined
         if dt > 0.0:
-            self._idle_int += dt * (self.m * (t + self._t_idle) * 0.5 - self._slast)
-            self._t_idle = t
-        last = self._lastv[v]
-        if self._seen[v]:
+            vis.idle_int += dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
+            vis.t_idle = t
+        last = vis.lastv[v]
+        if vis.seen[v]:
             iv = t - last
-            icnt, isum = self._icnt, self._isum
+            icnt, isum = vis.icnt, vis.isum
             c = icnt[v]
             if c:
-                self._mean_sum -= isum[v] / c
+                vis.mean_sum -= isum[v] / c
             else:
-                self._n_with += 1
+                vis.n_with += 1
             total = isum[v] + iv
             isum[v] = total
             icnt[v] = c + 1
-            self._mean_sum += total / (c + 1)
-            self._psum += iv
-            self._psq += iv * iv
-            self._nint += 1
-            if iv > self._worst:
-                self._worst = iv
+            vis.mean_sum += total / (c + 1)
+            vis.psum += iv
+            vis.psq += iv * iv
+            vis.nint += 1
+            if iv > vis.worst:
+                vis.worst = iv
         else:
-            self._seen[v] = True
+            vis.seen[v] = True
         gain = t - last
-        self.visit_reward[i] += gain
-        self._slast += gain
-        self.last_visit[v] = t
-        self._lastv[v] = t
-        self.last_visit_by[i, v] = t
-        self.visit_count[v] += 1
-        self.visit_count_by[i, v] += 1
-        log = self.visit_log
+        vis.visit_reward[i] += gain
+        vis.slast += gain
+        vis.last_visit[v] = t
+        vis.lastv[v] = t
+        vis.last_visit_by[i, v] = t
+        vis.visit_count[v] += 1
+        vis.visit_count_by[i, v] += 1
+        log = vis.visit_log
         log.append((t, i, v))
-        self.n_visits += 1
+        vis.n_visits += 1
         if len(log) > 2 * self._log_window and not self._keep_logs:
-            self.visit_base += _trim(log, self._log_window)
+            vis.visit_base += _trim(log, self._log_window)
         if not self._sense_next:
             self._measure(i, v, t)
 
     def _measure(self, i: int, v: int, t: float) -> None:
         """Robot i measures vertex v at time t (``sense_at``) and updates its belief."""
+        world = self.world
         if t < self._zero_until:  # the fork's service answers "no" until the appearance
             reading = 0
         else:
-            reading = self.sensor.read(i, int(self.truth[v]), v)
+            reading = world.sensor.read(i, int(world.truth[v]), v)
         if reading:  # a 0 reading opens nothing in the detection tracker
-            self.detection.reading(t, v, reading)
-        old = int(self.beliefs[i, v])
+            world.detection.reading(t, v, reading)
+        beliefs = world.beliefs
+        old = int(beliefs[i, v])
         code = 1 if reading else -1
         if self._overwrite:
             new = code
@@ -342,33 +376,33 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
             s = old + code
             new = 1 if s > 1 else (-1 if s < -1 else s)
         if new != old:
-            self.beliefs[i, v] = new
-            self.tracker.changed_one(i, v, old, t)
+            beliefs[i, v] = new
+            world.tracker.changed_one(i, v, old, t)
 
-    # ------------------------------------------------------------------------------------------
-    # ------------------------------------------------------------------------------------------
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:
         """Run events until some robot must decide (``pending``) or the episode ends (``done``)."""
         if self.done:
             raise SimError("the episode is over; call reset()")
-        if self.pending:
-            raise SimError(f"robots {self.pending} must decide before advance()")
-        heap = self._heap
-        dur = self.cfg.duration
-        dirty, pending, version = self._dirty, self.pending, self.version
-        pair_version, pair_pending = self.pair_version, self._pair_pending
+        rob, pairs, ev = self.robots, self.pairs, self.events
+        if rob.pending:
+            raise SimError(f"robots {rob.pending} must decide before advance()")
+        heap = ev.heap
+        cfg = self.cfg
+        dur = cfg.duration
+        dirty, pending, version = rob.dirty, rob.pending, rob.version
+        pair_version, pair_pending = pairs.pair_version, pairs.pair_pending
         pop = heapq.heappop
         while True:
             if dirty:
                 self._refresh()
-            if pending and (not heap or heap[0][0] > self.now):
+            if pending and (not heap or heap[0][0] > ev.now):
                 return
             if not heap or heap[0][0] > dur:
                 self._finish(dur)
                 return
             t, kind, a, b, _, ver = pop(heap)
-            self.now = t
+            ev.now = t
             if kind == ARRIVE:
                 if ver == version[a]:
                     self._arrive(a, b, t)
@@ -378,23 +412,23 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
                     self._exchange(a, b, t)
             elif kind == PASS:
                 if ver == version[a]:
-                    self.prev[a] = self.vertex[a]
-                    self.vertex[a] = b
+                    rob.prev[a] = rob.vertex[a]
+                    rob.vertex[a] = b
                     if self._routes:
-                        self.route_log.append((t, a, b))
-                    if self.cfg.visit_on_pass:
+                        self.visits.route_log.append((t, a, b))
+                    if cfg.visit_on_pass:
                         self._visit(a, b, t)
             elif kind == INTF:
-                if ver == self.pair_version[b][a]:
-                    self._pair_pending[b][a] -= 1
+                if ver == pair_version[b][a]:
+                    pair_pending[b][a] -= 1
                     if self._apart:
                         self._apart_enter(a, b, t)
-                    elif self.cfg.interference_mode == "ros":
+                    elif cfg.interference_mode == "ros":
                         self._ros_stop(a, t)
                     else:
                         self._pause(a, t)
             elif kind == ABORT:
-                if ver == self.version[a]:
+                if ver == version[a]:
                     self._abort(a, t)
             elif kind == APART:
                 if ver == pair_version[b][a]:
@@ -404,18 +438,23 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
                 self._blocking_event(kind, a, b, t, ver)
             elif kind in FAILURE_EVENTS:  # FAIL, REVIVE (sim/failures.py)
                 self._failure_event(kind, a, b, t, ver)
-            else:  # TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b
-                if a == 2:
-                    _, v, on = self.schedule[b]
-                    self.truth[v] = on
-                else:
-                    self.truth[:] = self.truth_target if a else 0
-                self.tracker.retruth(self.truth, t)
-                self.tracker.consensus_time = None
-                self.tracker._after(t)
-                self.detection.truth(t, self.truth)
-                if a != 2:
-                    self._schedule_switch(t, on=bool(a))
+            else:
+                self._truth_event(a, b, t)
+
+    def _truth_event(self, a: int, b: int, t: float) -> None:
+        """TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b of the schedule."""
+        world = self.world
+        if a == 2:
+            _, v, on = world.schedule[b]
+            world.truth[v] = on
+        else:
+            world.truth[:] = world.truth_target if a else 0
+        world.tracker.retruth(world.truth, t)
+        world.tracker.consensus_time = None
+        world.tracker._after(t)
+        world.detection.truth(t, world.truth)
+        if a != 2:
+            self._schedule_switch(t, on=bool(a))
 
     def _schedule_switch(self, t: float, on: bool) -> None:
         """Intermittent anomalies: the next on/off switch after the one at time t."""
@@ -424,37 +463,45 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
             return
         nxt = t + (cfg.anomaly_on_time if on else cfg.anomaly_off_time)
         if nxt < cfg.duration:
-            self._push(nxt, TRUTH, 0 if on else 1, 0, 0)
+            self.events.push(nxt, TRUTH, 0 if on else 1, 0, 0)
 
     def _arrive(self, i: int, g: int, t: float) -> None:
-        end = self.leg_end[i]
-        self.rest[i] = None
-        self.abandoned[i] = False
+        rob = self.robots
+        end = rob.leg_end[i]
+        rob.rest[i] = None
+        rob.abandoned[i] = False
         if self.cfg.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
             a, b, d = self.rest_at(i, end)
             if d < float(self.graph.cost[a, b]) - 1e-9:
-                self.rest[i] = (a, b, d)
-        self.prev[i] = self.vertex[i]
-        self.vertex[i] = g
-        self.distance[i] += self.travel[i]
-        self.travel[i] = 0.0
+                rob.rest[i] = (a, b, d)
+        rob.prev[i] = rob.vertex[i]
+        rob.vertex[i] = g
+        rob.distance[i] += rob.travel[i]
+        rob.travel[i] = 0.0
         if self._routes:
-            self.route_log.append((t, i, g))
+            self.visits.route_log.append((t, i, g))
         self._visit(i, g, t)
-        self.pending.append(i)
-        self.pending.sort()
+        rob.pending.append(i)
+        rob.pending.sort()
 
     def _finish(self, t: float) -> None:
-        self.now = t
+        self.events.now = t
         self._idle_advance(t)
-        self.tracker._integrate(t)
+        self.world.tracker._integrate(t)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
     def position(self, i: int) -> tuple[float, float]:
         """Robot i's position (metres) now."""
-        return position(self.plan[i], self.now)
+        return position(self.robots.plan[i], self.events.now)
 
     def moving(self, i: int) -> bool:
         """Whether robot i is travelling now (not dwelling at a vertex)."""
-        return self.depart[i] <= self.now < self.arrival[i]
+        rob = self.robots
+        return rob.depart[i] <= self.events.now < rob.arrival[i]
+
+
+for _part, _names in _STATE.items():
+    for _entry in _names:
+        _name, _, _field = _entry.partition(":")
+        setattr(PatrolSim, _name, _forward(_part, _field or _name))
