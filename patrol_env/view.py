@@ -229,7 +229,7 @@ class CoordinationView:
     @property
     def message_loss_on(self) -> bool:
         """Whether the message channel can lose messages (:meth:`delivered` may be False)."""
-        return self._sim._mchan is not None
+        return self._sim.channel.state.mchan is not None
 
     def delivered(self, sender: int, receiver: int, t: float | None = None) -> bool:
         """Whether the message ``sender`` sends at t (default now) reaches ``receiver`` (a draw

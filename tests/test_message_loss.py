@@ -46,7 +46,7 @@ def test_defaults_are_off_and_draw_nothing():
     assert (cfg.message_loss, cfg.exchange_loss, cfg.comm_model) == (0.0, 0.0, "disc")
     assert (cfg.message_loss_model, cfg.exchange_loss_model) == ("bernoulli", "bernoulli")
     env, _, s = run("GBS", fidelity="ros")
-    assert env.sim._xchan is None and env.sim._mchan is None
+    assert env.sim.channel.state.xchan is None and env.sim.channel.state.mchan is None
     assert s["messages_lost"] == 0 and s["exchanges_lost"] == 0
 
 
@@ -208,7 +208,7 @@ def test_exponential_radio_on_exchanges_uses_the_distance_at_the_attempt():
         "CR", seed=2, comm_model="exponential", comm_decay_length=3.0, record_series=True
     )
     sim = env.sim
-    assert sim._mchan is None  # graph: the global channel carries the messages exactly
+    assert sim.channel.state.mchan is None  # graph: the global channel carries the messages exactly
     log = sim.exchange_draws
     u = child_streams(2)[0].random(len(log))
     assert [ok for *_, ok in log] == [bool(x < math.exp(-d / 3.0)) for x, (*_, d, _) in zip(u, log)]
@@ -244,7 +244,7 @@ def test_exchange_loss_only_removes_exchanges(p, seed, one_sided):
 def test_message_loss_off_under_agent_loop_is_identical():
     _, _, s0 = run("SEBS", fidelity="ros")
     env, _, s = run("SEBS", fidelity="ros", message_loss=0.0, exchange_loss=0.0)
-    assert s == s0 and env.sim._mchan is None
+    assert s == s0 and env.sim.channel.state.mchan is None
 
 
 def test_message_draws_are_per_message_and_receiver():

@@ -1,4 +1,4 @@
-"""Message loss and radio models (a mixin of PatrolSim; docs/model.md, "Message loss and radio models").
+"""Message loss and radio models (the ``channel`` part of PatrolSim; docs/model.md, "Message loss and radio models").
 
 Two loss processes, each drawing from its own child stream of the episode generator:
 
@@ -31,7 +31,9 @@ A process that is off (no loss and the disc model) has no stream and draws nothi
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
+from patrol_env.sim.motion import position
 from patrol_env.sim.streams import EXCHANGES, MESSAGES, child_stream
 
 GOOD, BAD = 0, 1
@@ -91,10 +93,20 @@ class LossProcess:
         return ok
 
 
-class Channel:
-    """The exchange and message channels of one episode (state lives on PatrolSim)."""
+@dataclass(eq=False)
+class ChannelState:
+    """The loss processes of one episode (None: that loss is off, nothing is drawn)."""
 
-    def _init_channels(self, config) -> None:
+    xchan: LossProcess | None = None  # the exchange channel
+    mchan: LossProcess | None = None  # the message channel
+
+
+class Channel:
+    """The exchange and message channels of a simulator: set up from the config once, their
+    :class:`ChannelState` made at each reset (:meth:`start`)."""
+
+    def __init__(self, config, n: int) -> None:
+        self.n = n
         decay = config.comm_decay_length if config.comm_model == "exponential" else None
         self._decay = decay
         ge_x = (
@@ -109,53 +121,58 @@ class Channel:
             config.message_loss > 0.0 or ge_m is not None or decay is not None
         )
         self._channels_on = (lossy_x, lossy_m)
+        self._keep = config.record_series or config.record_trajectories
+        self.state = ChannelState()
 
-    def _reset_channels(self, rng) -> None:
-        """Make the loss streams, each its own named child of the episode generator
-        (:mod:`patrol_env.sim.streams`), only for the losses that are on."""
-        self._xchan = self._mchan = None
+    def start(self, rng, events, robots) -> None:
+        """A new episode: make the loss streams, each its own named child of the episode
+        generator (:mod:`patrol_env.sim.streams`), only for the losses that are on."""
+        self.ev, self.rob = events, robots
+        self.state = st = ChannelState()
         lossy_x, lossy_m = self._channels_on
-        if lossy_x or lossy_m:
-            keep = self.cfg.record_series or self.cfg.record_trajectories
-            if lossy_x:
-                rx = child_stream(rng, EXCHANGES)
-                self._xchan = LossProcess(rx, *self._exch_args, keep=keep)
-            if lossy_m:
-                rm = child_stream(rng, MESSAGES)
-                self._mchan = LossProcess(rm, *self._msg_args, keep=keep)
+        if lossy_x:
+            st.xchan = LossProcess(child_stream(rng, EXCHANGES), *self._exch_args, keep=self._keep)
+        if lossy_m:
+            st.mchan = LossProcess(child_stream(rng, MESSAGES), *self._msg_args, keep=self._keep)
 
     @property
     def exchanges_lost(self) -> int:
-        return 0 if self._xchan is None else self._xchan.lost
+        ch = self.state.xchan
+        return 0 if ch is None else ch.lost
 
     @property
     def messages_lost(self) -> int:
-        return 0 if self._mchan is None else self._mchan.lost
+        ch = self.state.mchan
+        return 0 if ch is None else ch.lost
 
     @property
     def message_draws(self) -> int:
         """Coordination-message deliveries drawn so far (message x receiver)."""
-        return 0 if self._mchan is None else self._mchan.attempts
+        ch = self.state.mchan
+        return 0 if ch is None else ch.attempts
 
     @property
     def exchange_draws(self) -> list | None:
         """The exchange channel's draws ``(t, (i, j), distance, delivered)`` (kept with
         ``record_series`` or ``record_trajectories``; None otherwise or when it is off)."""
-        return None if self._xchan is None else self._xchan.log
+        ch = self.state.xchan
+        return None if ch is None else ch.log
 
     @property
     def message_draws_log(self) -> list | None:
         """The message channel's draws ``(t, (sender, receiver), distance, delivered)`` (as
         :attr:`exchange_draws`)."""
-        return None if self._mchan is None else self._mchan.log
+        ch = self.state.mchan
+        return None if ch is None else ch.log
 
     def _distance(self, i: int, j: int) -> float:
-        (xi, yi), (xj, yj) = self.position(i), self.position(j)
+        plan, now = self.rob.plan, self.ev.now
+        (xi, yi), (xj, yj) = position(plan[i], now), position(plan[j], now)
         return math.hypot(xi - xj, yi - yj)
 
-    def _exchange_delivered(self, i: int, j: int, t: float) -> bool:
+    def exchange_delivered(self, i: int, j: int, t: float) -> bool:
         """Draw one exchange attempt of pair (i, j) at t (now); True when no loss is on."""
-        ch = self._xchan
+        ch = self.state.xchan
         if ch is None:
             return True
         d = self._distance(i, j) if ch.decay is not None else 0.0
@@ -165,7 +182,7 @@ class Channel:
         """Whether a coordination message sent by ``sender`` at t (its send time, default now)
         reaches ``receiver``; always True when the message channel has no loss.  The radio
         model's distance is the robots' distance now (the draw is made at the send)."""
-        ch = self._mchan
+        ch = self.state.mchan
         if ch is None:
             return True
         n = self.n
@@ -173,6 +190,6 @@ class Channel:
             raise ValueError(
                 f"delivered({sender}, {receiver}): two different robot ids in 0..{n - 1}"
             )
-        t = self.now if t is None else float(t)
+        t = self.ev.now if t is None else float(t)
         d = self._distance(sender, receiver) if ch.decay is not None else 0.0
         return ch.draw((sender, receiver), t, d)

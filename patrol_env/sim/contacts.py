@@ -173,11 +173,11 @@ class ContactSearch:
             to = self.cfg.comm_timeout
             for a, b in ((i, j), (j, i)):
                 if le[a][b] + to <= t:
-                    if self._exchange_delivered(a, b, t):  # sim/channel.py: a lost attempt
+                    if self.channel.exchange_delivered(a, b, t):  # sim/channel.py: a lost attempt
                         self._exchange_once(a, b, t)  # fuses nothing, restarts the clock
                     le[a][b] = t
         else:
-            if self._exchange_delivered(i, j, t):
+            if self.channel.exchange_delivered(i, j, t):
                 self._exchange_once(i, j, t)
             le[i][j] = t
         self._search_pair(i, j)

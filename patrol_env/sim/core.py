@@ -179,6 +179,18 @@ _STATE = {
         "_t_idle:t_idle",
         "visit_reward",
     ),
+    "channel": (
+        "exchanges_lost",
+        "messages_lost",
+        "message_draws",
+        "exchange_draws",
+        "message_draws_log",
+    ),
+}
+
+#: the public methods of the parts, called on PatrolSim (bound once in ``__init__``)
+_CALLS = {
+    "channel": ("message_delivered",),
 }
 
 
@@ -191,7 +203,7 @@ def _forward(part: str, name: str) -> property:
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Readout, Channel):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -235,8 +247,11 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
         self._intf = config.interference_mode != "none"
         self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
         self._init_passages(graph, config)  # sim/blocking.py
-        self._init_channels(config)  # sim/channel.py: message and exchange loss
+        self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
         self._init_failures(config)  # sim/failures.py
+        for part, names in _CALLS.items():
+            for name in names:
+                setattr(self, name, getattr(getattr(self, part), name))
         self._reach = max(
             config.comm_range,
             config.interference_distance if self._intf else 0.0,
@@ -295,7 +310,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):
             self._visit(i, v, 0.0)
-        self._reset_channels(rng)  # sim/channel.py: spawned last, only when a loss is on
+        self.channel.start(rng, self.events, self.robots)  # spawned last, only for a loss on
 
     # ------------------------------------------------------------------------------------------
     def _push(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
