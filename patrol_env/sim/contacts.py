@@ -50,8 +50,8 @@ class ContactSearch:
         knows the boxes are out of reach).
         """
         cfg = self.cfg
-        dead = self._failing and not (self.alive[i] and self.alive[j])  # sim/failures.py
-        if dead and self._vanish:  # a robot out of the world: the pair has no events
+        dead = self.failures.failing and not (self.alive[i] and self.alive[j])  # sim/failures.py
+        if dead and self.failures.vanish:  # a robot out of the world: the pair has no events
             if self._pair_pending[i][j]:
                 self.pair_version[i][j] += 1
                 self._pair_pending[i][j] = 0
@@ -146,7 +146,9 @@ class ContactSearch:
                 pending[j] += 1
                 self._link(i, j)
         if dead and self._blocking and gap <= cfg.blocking_clearance:
-            self._search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/failures.py)
+            self.failures.search_dead_block(
+                i, j, hi
+            )  # a halted robot blocks any id (sim/failures.py)
         if self._stall_p and self.blocked_by[j] == i and self._stall_drawn[j] != self.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
             tc = first_contact(

@@ -179,6 +179,7 @@ _STATE = {
         "_t_idle:t_idle",
         "visit_reward",
     ),
+    "failures.state": ("alive", "failed_at", "failure_log", "robot_failures"),
     "channel": (
         "exchanges_lost",
         "messages_lost",
@@ -191,19 +192,22 @@ _STATE = {
 #: the public methods of the parts, called on PatrolSim (bound once in ``__init__``)
 _CALLS = {
     "channel": ("message_delivered",),
+    "failures": ("robots_remaining",),
 }
 
 
 def _forward(part: str, name: str) -> property:
     """A property of PatrolSim reading and writing ``self.<part>.<name>``."""
 
+    owner = attrgetter(part)
+
     def set_(self, value) -> None:
-        setattr(getattr(self, part), name, value)
+        setattr(owner(self), name, value)
 
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -248,7 +252,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
         self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
         self._init_passages(graph, config)  # sim/blocking.py
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
-        self._init_failures(config)  # sim/failures.py
+        self.failures = Failures(self, config)  # sim/failures.py
         for part, names in _CALLS.items():
             for name in names:
                 setattr(self, name, getattr(getattr(self, part), name))
@@ -297,15 +301,15 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
         world.tracker.listener = world.detection.consensus
         indexed = n >= self.index_from  # the pair index (sim/contacts.py)
         self.robots = Robots.start(self.start_vertices, self.xy, start_wait, indexed)
+        self.pairs = Pairs(n, indexed)
+        self.visits = visits = Visits(n, m, self._routes)
         self._reset_passages(rng)  # sim/blocking.py: blocks, yields, recoveries, stalls
-        self._reset_failures(rng)  # sim/failures.py: who works, the failure events
+        self.failures.start(rng, self.events, self.world, self.robots, self.pairs)
         # interference_mode="until_apart": pairs (i < j) within the distance, per robot the
         # number of lower-id robots within it, and whether its current leg has counted
         self._inside = [[False] * n for _ in range(n)] if self._apart else None
         self._near_lower = [0] * n
         self._counted = [False] * n
-        self.pairs = Pairs(n, indexed)
-        self.visits = visits = Visits(n, m, self._routes)
         if self._routes:
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):
@@ -452,7 +456,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Failures, Reado
             elif kind in BLOCKING_EVENTS:  # BLOCK, UNBLOCK, RECOVER, STALL (sim/blocking.py)
                 self._blocking_event(kind, a, b, t, ver)
             elif kind in FAILURE_EVENTS:  # FAIL, REVIVE (sim/failures.py)
-                self._failure_event(kind, a, b, t, ver)
+                self.failures.event(kind, a, b, t, ver)
             else:
                 self._truth_event(a, b, t)
 

@@ -1,5 +1,5 @@
-"""Robot failures: the team loses robots, and may get them back (a mixin of PatrolSim;
-docs/model.md, "Robot failures").
+"""Robot failures: the team loses robots, and may get them back (the ``failures`` part of
+PatrolSim; docs/model.md, "Robot failures").
 
 A failure of robot i at time t (``FAIL``: a scheduled ``(t, i)`` of ``failures``, or the end of
 an exponential lifetime of mean ``3600 / failure_rate`` s drawn from the failures' own child
@@ -23,160 +23,180 @@ exchange clocks restart, and it must decide (it joins ``pending``) from where it
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 from patrol_env.sim.events import BLOCK, FAIL, REVIVE, UNBLOCK
 from patrol_env.sim.motion import INF, arc_at, bbox, first_contact, first_exit, position
 from patrol_env.sim.streams import FAILURES, child_stream
 
-#: the event kinds :meth:`Failures._failure_event` applies
+#: the event kinds :meth:`Failures.event` applies
 FAILURE_EVENTS = frozenset((FAIL, REVIVE))
 
 
-class Failures:
-    """Robot failures and recoveries (state lives on PatrolSim; module docstring)."""
+@dataclass(eq=False)
+class FailureState:
+    """Who works, when each failed, and the random lifetimes' stream of one episode."""
 
-    def _init_failures(self, config) -> None:
-        """Setup: whether failures are on, their mode and recovery time."""
-        self._failing = bool(config.failures) or config.failure_rate > 0.0
-        self._vanish = config.failure_mode == "vanish"
+    alive: list[bool]
+    failed_at: list[float]  # INF: working
+    failure_log: list[tuple[float, int, str]] = field(default_factory=list)
+    robot_failures: int = 0
+    life: list[int] = None  # version of each robot's pending random failure
+    rng: object = None  # the failures' child stream (failure_rate > 0), else None
+
+
+class Failures:
+    """Robot failures and recoveries (module docstring): set up from the config once, their
+    :class:`FailureState` made at each reset (:meth:`start`)."""
+
+    def __init__(self, sim, config) -> None:
+        self.sim = sim
+        self.cfg = config
+        self.n = config.n_robots
+        self.failing = bool(config.failures) or config.failure_rate > 0.0
+        self.vanish = config.failure_mode == "vanish"
         self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
         self._revive_after = config.recovery_time
 
-    def _reset_failures(self, rng) -> None:
-        """Episode state: everyone works; the failure events are pushed.  The random lifetimes
+    def start(self, rng, events, world, robots, pairs) -> None:
+        """A new episode: everyone works; the failure events are pushed.  The random lifetimes
         come from their own named child stream (:mod:`patrol_env.sim.streams`, made only when
         ``failure_rate`` > 0), so turning failures on or off changes no other draw."""
+        self.ev, self.world, self.rob, self.pairs = events, world, robots, pairs
         n = self.n
-        self.alive = [True] * n
-        self.failed_at = [INF] * n
-        self.failure_log: list[tuple[float, int, str]] = []
-        self.robot_failures = 0
-        self._life = [0] * n  # version of each robot's pending random failure
-        self._fail_rng = child_stream(rng, FAILURES) if self._fail_scale < INF else None
+        self.state = st = FailureState([True] * n, [INF] * n, life=[0] * n)
+        st.rng = child_stream(rng, FAILURES) if self._fail_scale < INF else None
         for t, i in self.cfg.failures:
-            self._push(float(t), FAIL, i, 0, 0)
-        if self._fail_rng is not None:
-            for i, life in enumerate(self._fail_rng.exponential(self._fail_scale, n).tolist()):
-                self._push(life, FAIL, i, 1, 0)
+            events.push(float(t), FAIL, i, 0, 0)
+        if st.rng is not None:
+            for i, life in enumerate(st.rng.exponential(self._fail_scale, n).tolist()):
+                events.push(life, FAIL, i, 1, 0)
 
     def robots_remaining(self) -> int:
         """Robots working now."""
-        return sum(self.alive)
+        return sum(self.state.alive)
 
-    def _failure_event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
+    def event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
         """Apply a FAIL (``b`` = 0 scheduled, 1 random with lifetime version ``ver``) or a
         REVIVE event popped by ``PatrolSim.advance``."""
         if kind == FAIL:
-            if self.alive[a] and (b == 0 or ver == self._life[a]):
-                self._fail(a, t)
-        elif not self.alive[a]:
+            if self.state.alive[a] and (b == 0 or ver == self.state.life[a]):
+                self.fail(a, t)
+        elif not self.state.alive[a]:
             self._revive(a, t)
 
-    def _fail(self, i: int, t: float) -> None:
+    def fail(self, i: int, t: float) -> None:
         """Robot i fails at t: it halts where it is (module docstring)."""
-        self.alive[i] = False
-        self.failed_at[i] = t
-        self.failure_log.append((t, i, "fail"))
-        self.robot_failures += 1
-        self._life[i] += 1  # its pending random failure is void
-        if i in self.pending:  # at a decision point: it stands where it arrived
-            self.pending.remove(i)
-        elif self.leg_arcs[i]:  # on a leg (travelling, waiting, blocked): it rests there
-            s = arc_at(self.leg_arcs[i], t)
-            if s > 0.0 or self.leg[i][0][0] < 0:  # else still at the vertex it leaves
-                self.rest[i] = self.rest_at(i, s)
-            self.distance[i] += s
-            self.abandoned[i] = True
-        self.travel[i] = 0.0
-        self.messages[i] = 0
-        self.extra_wait[i] = 0.0
-        self.cancelling[i] = False
-        self.braking[i] = None
-        self.yield_until[i] = -INF
-        if self.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking._lose)
-            self._lose(i, self.block_since[i], t)
-            self.blocked_by[i] = -1
-        self.block_version[i] += 1
-        x, y = position(self.plan[i], t)
-        self.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
-        self.leg_arcs[i] = [(t, INF, 0.0, 0.0)]
-        self.leg[i] = ([self.vertex[i]], [0.0])
-        self.leg_xys[i] = [(x, y)]
-        self.depart[i] = INF  # never moving, never blocked, never travelling
-        self.arrival[i] = INF
-        self.boxes[i] = bbox(self.plan[i])
-        if self._box_cols is not None:
-            self._box_cols[:, i] = self.boxes[i]
-        self.version[i] += 1  # its ARRIVE, PASS and ABORT events are void
-        if self._vanish:
+        self.state.alive[i] = False
+        self.state.failed_at[i] = t
+        self.state.failure_log.append((t, i, "fail"))
+        self.state.robot_failures += 1
+        self.state.life[i] += 1  # its pending random failure is void
+        if i in self.rob.pending:  # at a decision point: it stands where it arrived
+            self.rob.pending.remove(i)
+        elif self.rob.leg_arcs[i]:  # on a leg (travelling, waiting, blocked): it rests there
+            s = arc_at(self.rob.leg_arcs[i], t)
+            if s > 0.0 or self.rob.leg[i][0][0] < 0:  # else still at the vertex it leaves
+                self.rob.rest[i] = self.sim.rest_at(i, s)
+            self.rob.distance[i] += s
+            self.rob.abandoned[i] = True
+        self.rob.travel[i] = 0.0
+        self.rob.messages[i] = 0
+        self.rob.extra_wait[i] = 0.0
+        self.rob.cancelling[i] = False
+        self.rob.braking[i] = None
+        self.sim.yield_until[i] = -INF
+        if self.sim.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking._lose)
+            self.sim._lose(i, self.sim.block_since[i], t)
+            self.sim.blocked_by[i] = -1
+        self.sim.block_version[i] += 1
+        x, y = position(self.rob.plan[i], t)
+        self.rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
+        self.rob.leg_arcs[i] = [(t, INF, 0.0, 0.0)]
+        self.rob.leg[i] = ([self.rob.vertex[i]], [0.0])
+        self.rob.leg_xys[i] = [(x, y)]
+        self.rob.depart[i] = INF  # never moving, never blocked, never travelling
+        self.rob.arrival[i] = INF
+        self.rob.boxes[i] = bbox(self.rob.plan[i])
+        if self.rob.box_cols is not None:
+            self.rob.box_cols[:, i] = self.rob.boxes[i]
+        self.rob.version[i] += 1  # its ARRIVE, PASS and ABORT events are void
+        if self.vanish:
             self._leave_world(i, t)
-        self._dirty.add(i)
+        self.rob.dirty.add(i)
         if self._revive_after is not None:
-            self._push(t + self._revive_after, REVIVE, i, 0, 0)
+            self.ev.push(t + self._revive_after, REVIVE, i, 0, 0)
 
-    def _search_dead_block(self, i: int, j: int, hi: float) -> None:
+    def search_dead_block(self, i: int, j: int, hi: float) -> None:
         """Pair i < j, one of them halted (``failure_mode="stop"``): the first time the other,
         moving, comes within ``blocking_clearance`` of the halted one's stop pushes a ``BLOCK``
         of the mover by the halted robot, whatever their ids (a halted robot waits for nobody,
         so no cycle of waits forms).  A mover already within the clearance is blocked only
         while it gets closer: moving away, it is searched again from where it is out."""
-        if self.alive[i] == self.alive[j]:
+        if self.state.alive[i] == self.state.alive[j]:
             return
-        h, d = (i, j) if self.alive[i] else (j, i)
-        if self.blocked_by[h] >= 0:
+        h, d = (i, j) if self.state.alive[i] else (j, i)
+        if self.sim.blocked_by[h] >= 0:
             return
-        now = self.now
-        lo = now if self.yield_until[h] <= now else self.yield_until[h]
+        now = self.ev.now
+        lo = now if self.sim.yield_until[h] <= now else self.sim.yield_until[h]
         if lo > hi:
             return
-        x, y = self.plan[d][0][2], self.plan[d][0][3]
-        tc = _halted_contact(self.plan[h], x, y, lo, hi, self._c2)
+        x, y = self.rob.plan[d][0][2], self.rob.plan[d][0][3]
+        tc = _halted_contact(self.rob.plan[h], x, y, lo, hi, self.sim._c2)
         if tc is not None:
-            self._push(tc, BLOCK, h, d, self.pair_version[i][j])
-            self._pair_pending[i][j] += 1
-            self._link(i, j)
+            self.ev.push(tc, BLOCK, h, d, self.pairs.pair_version[i][j])
+            self.pairs.pair_pending[i][j] += 1
+            self.sim._link(i, j)
 
     def _leave_world(self, i: int, t: float) -> None:
         """``failure_mode="vanish"``: robots waiting for i go on after the resume delay, and
         the 2014 interference count forgets the pairs i was within the distance of."""
         for k in range(self.n):
-            if self.blocked_by[k] == i:
-                self.block_fixed[k] = True
-                self.block_exit[k] = t
-                self.block_version[k] += 1
-                self._push(t + self.cfg.blocking_resume_delay, UNBLOCK, k, i, self.block_version[k])
-            if self._apart:
+            if self.sim.blocked_by[k] == i:
+                self.sim.block_fixed[k] = True
+                self.sim.block_exit[k] = t
+                self.sim.block_version[k] += 1
+                self.ev.push(
+                    t + self.cfg.blocking_resume_delay, UNBLOCK, k, i, self.sim.block_version[k]
+                )
+            if self.sim._apart:
                 lo, hi = (k, i) if k < i else (i, k)
-                if k != i and self._inside[lo][hi]:
-                    self._inside[lo][hi] = False
-                    self._near_lower[hi] -= 1
-                    if self._near_lower[hi] == 0:
-                        self._counted[hi] = False
+                if k != i and self.sim._inside[lo][hi]:
+                    self.sim._inside[lo][hi] = False
+                    self.sim._near_lower[hi] -= 1
+                    if self.sim._near_lower[hi] == 0:
+                        self.sim._counted[hi] = False
 
     def _revive(self, i: int, t: float) -> None:
         """Robot i comes back at t where it halted, restarted: unknown beliefs, fresh exchange
         clocks, and a decision to take (it joins ``pending``)."""
-        self.alive[i] = True
-        self.failed_at[i] = INF
-        self.failure_log.append((t, i, "recover"))
-        old = self.beliefs[i].copy()
+        self.state.alive[i] = True
+        self.state.failed_at[i] = INF
+        self.state.failure_log.append((t, i, "recover"))
+        old = self.world.beliefs[i].copy()
         if old.any():
-            self.beliefs[i] = 0
-            self.tracker.changed(i, old, t)
-        le = self.last_exchange
+            self.world.beliefs[i] = 0
+            self.world.tracker.changed(i, old, t)
+        le = self.pairs.last_exchange
         for k in range(self.n):
-            if self._one_sided:
+            if self.sim._one_sided:
                 le[i][k] = -INF
             else:
                 le[min(i, k)][max(i, k)] = -INF
-        self.depart[i] = t
-        self.arrival[i] = t
-        self.leg_arcs[i] = []
-        self.pending.append(i)
-        self.pending.sort()
-        self._dirty.add(i)
-        if self._fail_rng is not None:  # a new lifetime from now (memoryless)
-            self._push(
-                t + float(self._fail_rng.exponential(self._fail_scale)), FAIL, i, 1, self._life[i]
+        self.rob.depart[i] = t
+        self.rob.arrival[i] = t
+        self.rob.leg_arcs[i] = []
+        self.rob.pending.append(i)
+        self.rob.pending.sort()
+        self.rob.dirty.add(i)
+        if self.state.rng is not None:  # a new lifetime from now (memoryless)
+            self.ev.push(
+                t + float(self.state.rng.exponential(self._fail_scale)),
+                FAIL,
+                i,
+                1,
+                self.state.life[i],
             )
 
 
