@@ -1,4 +1,4 @@
-"""The 2014 interference rule, ``interference_mode="until_apart"`` (a mixin of PatrolSim).
+"""The 2014 interference rule, ``interference_mode="until_apart"`` (the ``apart`` part of PatrolSim).
 
 The pair search (:meth:`ContactSearch._search_pair`) finds when a pair l < h comes within
 ``interference_distance`` (``INTF``) and, once inside, when it is farther apart again
@@ -11,37 +11,67 @@ the 2014 agent waits in its own loop while move_base drives on (docs/model.md, "
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+
+@dataclass(eq=False)
+class ApartState:
+    """The 2014 rule's episode state: pairs (i < j) within the distance, per robot the number
+    of lower-id robots within it, and whether its current leg has counted."""
+
+    inside: list[list[bool]]
+    near_lower: list[int]
+    counted: list[bool]
+
 
 class UntilApart:
-    """Interference counts of the 2014 rule (state lives on PatrolSim)."""
+    """Interference counts of the 2014 rule: its :class:`ApartState` is made at each reset
+    (:meth:`start`; None when the rule is off)."""
 
-    def _apart_enter(self, h: int, l_: int, t: float) -> None:
+    def __init__(self, sim, config) -> None:
+        self.sim = sim
+        self.on = config.interference_mode == "until_apart"  # count until apart, no stop
+        self.n = config.n_robots
+        self.state: ApartState | None = None
+
+    def start(self, robots, failures) -> None:
+        """A new episode: no pair within the distance."""
+        self.rob, self.failures = robots, failures
+        n = self.n
+        self.state = (
+            ApartState([[False] * n for _ in range(n)], [0] * n, [False] * n) if self.on else None
+        )
+
+    def enter(self, h: int, l_: int, t: float) -> None:
         """Robot h comes within the interference distance of lower-id robot l at t.  h counts
         one interference unless its current leg has already counted one that has not ended
         (h still within the distance of some lower-id robot); a robot deciding at t counts
-        when it gets its goal (:meth:`_apart_leg`).  Then the pair's separation is searched."""
-        self._inside[l_][h] = True
-        self._near_lower[h] += 1
-        if not self._counted[h] and h not in self.pending and self.alive[h]:
-            self._counted[h] = True
-            self.interference[h] += 1
-        self._search_pair(l_, h)
+        when it gets its goal (:meth:`new_leg`).  Then the pair's separation is searched."""
+        st = self.state
+        st.inside[l_][h] = True
+        st.near_lower[h] += 1
+        if not st.counted[h] and h not in self.rob.pending and self.failures.state.alive[h]:
+            st.counted[h] = True
+            self.rob.interference[h] += 1
+        self.sim._search_pair(l_, h)
 
-    def _apart_exit(self, h: int, l_: int, t: float) -> None:
+    def exit(self, h: int, l_: int, t: float) -> None:
         """Robots h and l (lower id) are farther than the interference distance again: once h
         is clear of every lower-id robot its interference has ended.  Then the pair's next
         contact is searched."""
-        self._inside[l_][h] = False
-        self._near_lower[h] -= 1
-        if self._near_lower[h] == 0:
-            self._counted[h] = False
-        self._search_pair(l_, h)
+        st = self.state
+        st.inside[l_][h] = False
+        st.near_lower[h] -= 1
+        if st.near_lower[h] == 0:
+            st.counted[h] = False
+        self.sim._search_pair(l_, h)
 
-    def _apart_leg(self, h: int) -> None:
+    def new_leg(self, h: int) -> None:
         """Robot h gets a new goal ("until_apart"): the reference's wait ends with the goal,
         and the new goal's first feedback finds h still within the distance of a lower-id
         robot, if it is: one more interference."""
-        counted = self._near_lower[h] > 0
-        self._counted[h] = counted
+        st = self.state
+        counted = st.near_lower[h] > 0
+        st.counted[h] = counted
         if counted:
-            self.interference[h] += 1
+            self.rob.interference[h] += 1

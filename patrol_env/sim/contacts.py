@@ -65,7 +65,7 @@ class ContactSearch:
             gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
         pending = self._pair_pending[i]
         versions = self.pair_version[i]
-        inside = self._inside is not None and self._inside[i][j]
+        inside = self.apart.on and self.apart.state.inside[i][j]
         if gap > self._reach and not inside:
             if pending[j]:
                 versions[j] += 1
@@ -99,7 +99,7 @@ class ContactSearch:
                         self._link(i, j)
         lo_block = now
         yu = self.yield_until
-        if self._apart and (inside or gap <= cfg.interference_distance):
+        if self.apart.on and (inside or gap <= cfg.interference_distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
             tc = (

@@ -17,7 +17,7 @@ deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal t
 7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
 8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
 9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
-   again (``interference_mode="until_apart"``: :meth:`UntilApart._apart_exit`).
+   again (``interference_mode="until_apart"``: :meth:`UntilApart.exit`).
 10. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
    and resends its goal (``recovery``; docs/model.md, "Meetings in narrow passages");
 11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn;
@@ -207,7 +207,7 @@ def _forward(part: str, name: str) -> property:
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -249,7 +249,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         # next contact: the separation is taken just beyond it, as for the blocking exit
         self._d2_out = self.d2 * (1.0 + 1e-9)
         self._intf = config.interference_mode != "none"
-        self._apart = config.interference_mode == "until_apart"  # count until apart, no stop
+        self.apart = UntilApart(self, config)  # sim/apart.py: interference_mode="until_apart"
         self._init_passages(graph, config)  # sim/blocking.py
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
         self.failures = Failures(self, config)  # sim/failures.py
@@ -305,11 +305,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
         self.visits = visits = Visits(n, m, self._routes)
         self._reset_passages(rng)  # sim/blocking.py: blocks, yields, recoveries, stalls
         self.failures.start(rng, self.events, self.world, self.robots, self.pairs)
-        # interference_mode="until_apart": pairs (i < j) within the distance, per robot the
-        # number of lower-id robots within it, and whether its current leg has counted
-        self._inside = [[False] * n for _ in range(n)] if self._apart else None
-        self._near_lower = [0] * n
-        self._counted = [False] * n
+        self.apart.start(self.robots, self.failures)  # sim/apart.py
         if self._routes:
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):
@@ -440,8 +436,8 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
             elif kind == INTF:
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
-                    if self._apart:
-                        self._apart_enter(a, b, t)
+                    if self.apart.on:
+                        self.apart.enter(a, b, t)
                     elif cfg.interference_mode == "ros":
                         self._ros_stop(a, t)
                     else:
@@ -452,7 +448,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, UntilApart, Readout):
             elif kind == APART:
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
-                    self._apart_exit(a, b, t)
+                    self.apart.exit(a, b, t)
             elif kind in BLOCKING_EVENTS:  # BLOCK, UNBLOCK, RECOVER, STALL (sim/blocking.py)
                 self._blocking_event(kind, a, b, t, ver)
             elif kind in FAILURE_EVENTS:  # FAIL, REVIVE (sim/failures.py)

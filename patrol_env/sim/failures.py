@@ -152,6 +152,7 @@ class Failures:
     def _leave_world(self, i: int, t: float) -> None:
         """``failure_mode="vanish"``: robots waiting for i go on after the resume delay, and
         the 2014 interference count forgets the pairs i was within the distance of."""
+        near = self.sim.apart.state
         for k in range(self.n):
             if self.sim.blocked_by[k] == i:
                 self.sim.block_fixed[k] = True
@@ -160,13 +161,13 @@ class Failures:
                 self.ev.push(
                     t + self.cfg.blocking_resume_delay, UNBLOCK, k, i, self.sim.block_version[k]
                 )
-            if self.sim._apart:
+            if near is not None:
                 lo, hi = (k, i) if k < i else (i, k)
-                if k != i and self.sim._inside[lo][hi]:
-                    self.sim._inside[lo][hi] = False
-                    self.sim._near_lower[hi] -= 1
-                    if self.sim._near_lower[hi] == 0:
-                        self.sim._counted[hi] = False
+                if k != i and near.inside[lo][hi]:
+                    near.inside[lo][hi] = False
+                    near.near_lower[hi] -= 1
+                    if near.near_lower[hi] == 0:
+                        near.counted[hi] = False
 
     def _revive(self, i: int, t: float) -> None:
         """Robot i comes back at t where it halted, restarted: unknown beliefs, fresh exchange

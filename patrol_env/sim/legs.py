@@ -214,8 +214,8 @@ class LegPlanner:
         self.decisions[i] += 1
         self.pending.remove(i)
         self._dirty.add(i)
-        if self._apart:
-            self._apart_leg(i)
+        if self.apart.on:
+            self.apart.new_leg(i)
 
     def rest_at(self, i: int, s: float) -> tuple[int, int, float]:
         """The rest point ``(a, b, d)`` at path length ``s`` of robot i's current leg."""
