@@ -56,10 +56,12 @@ class ContactSearch:
                 self.pair_version[i][j] += 1
                 self._pair_pending[i][j] = 0
             return
-        if self.blocked_by[j] == i:
-            self._schedule_unblock(j)
-        elif self.blocked_by[i] == j:  # a follower in a single-lane passage (Blocking)
-            self._schedule_unblock(i)
+        if self.blocking.state.blocked_by[j] == i:
+            self.blocking.schedule_unblock(j)
+        elif (
+            self.blocking.state.blocked_by[i] == j
+        ):  # a follower in a single-lane passage (Blocking)
+            self.blocking.schedule_unblock(i)
         if gap is None:
             bi, bj = self.boxes[i], self.boxes[j]
             gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
@@ -98,7 +100,7 @@ class ContactSearch:
                     if links is not None:
                         self._link(i, j)
         lo_block = now
-        yu = self.yield_until
+        yu = self.blocking.state.yield_until
         if self.apart.on and (inside or gap <= cfg.interference_distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
@@ -112,7 +114,7 @@ class ContactSearch:
                 pending[j] += 1
                 if links is not None:
                     self._link(i, j)
-            if not inside and self._block_within_intf:  # a moving contact within the
+            if not inside and self.blocking.within_intf:  # a moving contact within the
                 lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
         elif self._intf and gap <= cfg.interference_distance:
             lo = self.last_pause[j] + cfg.interference_cooldown
@@ -127,32 +129,38 @@ class ContactSearch:
                     pending[j] += 1
                     if links is not None:
                         self._link(i, j)
-                if lo == now and self._block_within_intf:
+                if lo == now and self.blocking.within_intf:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
                     lo_block = INF if tc is None else tc
         if yu[i] > lo_block or yu[j] > lo_block:  # no blocks while one yields
             lo_block = max(yu[i], yu[j])
         if (
-            self._blocking
+            self.blocking.on
             and gap <= cfg.blocking_clearance
-            and self.blocked_by[j] < 0
+            and self.blocking.state.blocked_by[j] < 0
             and not dead
             and lo_block <= hi
         ):
-            tc = first_contact(self.plan[j], self.plan[i], lo_block, hi, self._c2, moving_only=True)
+            tc = first_contact(
+                self.plan[j], self.plan[i], lo_block, hi, self.blocking.c2, moving_only=True
+            )
             if tc is not None:
                 self._push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
                 self._link(i, j)
-        if dead and self._blocking and gap <= cfg.blocking_clearance:
+        if dead and self.blocking.on and gap <= cfg.blocking_clearance:
             self.failures.search_dead_block(
                 i, j, hi
             )  # a halted robot blocks any id (sim/failures.py)
-        if self._stall_p and self.blocked_by[j] == i and self._stall_drawn[j] != self.blocks[j]:
+        if (
+            self.blocking.stall_p
+            and self.blocking.state.blocked_by[j] == i
+            and self.blocking.state.stall_drawn[j] != self.blocking.state.blocks[j]
+        ):
             # a collision: i moves closer than the two Stage discs to j, which it blocked
             tc = first_contact(
-                self.plan[i], self.plan[j], now, hi, self._stall_d2, moving_only=True
+                self.plan[i], self.plan[j], now, hi, self.blocking.stall_d2, moving_only=True
             )
             if tc is not None:
                 self._push(tc, STALL, i, j, pv)
@@ -244,7 +252,7 @@ class ContactSearch:
                 for k in self._links[d]:
                     pairs.setdefault((k, d) if k < d else (d, k), INF)
             dirty.clear()
-            links, pend, blocked = self._links, self._pair_pending, self.blocked_by
+            links, pend, blocked = self._links, self._pair_pending, self.blocking.state.blocked_by
             for i, j in sorted(pairs):
                 search(i, j, pairs[i, j])
                 if not pend[i][j] and blocked[j] != i and blocked[i] != j:
@@ -254,7 +262,7 @@ class ContactSearch:
         if len(dirty) == 1:  # the box test of _search_pair inlined: skip its no-op calls
             d = dirty.pop()
             boxes, reach = self.boxes, self._reach
-            pend, blocked = self._pair_pending, self.blocked_by
+            pend, blocked = self._pair_pending, self.blocking.state.blocked_by
             x0, x1, y0, y1 = boxes[d]
             for k, b in enumerate(boxes):  # d's own box always passes the test
                 if b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach or y0 - b[3] > reach:
@@ -296,7 +304,7 @@ class ContactSearch:
         if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
             return
         pause = self.cfg.interference_pause
-        self._lose(h, t, t + pause)
+        self.blocking.lose(h, t, t + pause)
         self.plan[h] = insert_pause(self.plan[h], t, pause)
         self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
         self.arrival[h] += pause
@@ -334,7 +342,7 @@ class ContactSearch:
         if self.leg_stops[h] > cfg.interference_resend_limit:
             kind, reach = ABORT, s_stop
             self.arrival[h] = t2
-            self._lose(h, t, t2)
+            self.blocking.lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
             tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
@@ -342,7 +350,7 @@ class ContactSearch:
                 kept.append((t2, t2 + tt, s_stop, end))
             self.seg[h] = (t2, s_stop, end - s_stop, tt)
             self.arrival[h] = t2 + tt
-            self._lose(h, before, self.arrival[h])
+            self.blocking.lose(h, before, self.arrival[h])
         self.leg_arcs[h] = kept
         xys, cum = self.leg_xys[h], self.leg[h][1]
         plan = arc_plan(kept, xys, cum)

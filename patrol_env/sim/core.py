@@ -179,6 +179,17 @@ _STATE = {
         "_t_idle:t_idle",
         "visit_reward",
     ),
+    "blocking.state": (
+        "blocked_by",
+        "block_since",
+        "blocks",
+        "lost",
+        "yields",
+        "recoveries",
+        "stalls",
+        "stall_draws",
+    ),
+    "blocking": ("lane_edges", "lane_width"),
     "failures.state": ("alive", "failed_at", "failure_log", "robot_failures"),
     "channel": (
         "exchanges_lost",
@@ -207,7 +218,7 @@ def _forward(part: str, name: str) -> property:
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
+class PatrolSim(LegPlanner, ContactSearch, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -250,7 +261,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._d2_out = self.d2 * (1.0 + 1e-9)
         self._intf = config.interference_mode != "none"
         self.apart = UntilApart(self, config)  # sim/apart.py: interference_mode="until_apart"
-        self._init_passages(graph, config)  # sim/blocking.py
+        self.blocking = Blocking(self, graph, config)  # sim/blocking.py
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
         self.failures = Failures(self, config)  # sim/failures.py
         for part, names in _CALLS.items():
@@ -259,7 +270,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self._reach = max(
             config.comm_range,
             config.interference_distance if self._intf else 0.0,
-            config.blocking_clearance if self._blocking else 0.0,
+            config.blocking_clearance if self.blocking.on else 0.0,
         )
         self._diag = np.diag_indices(self.n)
         # logs (see _trim): complete with record_series / record_trajectories, else a window
@@ -303,7 +314,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
         self.robots = Robots.start(self.start_vertices, self.xy, start_wait, indexed)
         self.pairs = Pairs(n, indexed)
         self.visits = visits = Visits(n, m, self._routes)
-        self._reset_passages(rng)  # sim/blocking.py: blocks, yields, recoveries, stalls
+        self.blocking.start(rng, self.events, self.robots, self.pairs)  # sim/blocking.py
         self.failures.start(rng, self.events, self.world, self.robots, self.pairs)
         self.apart.start(self.robots, self.failures)  # sim/apart.py
         if self._routes:
@@ -450,7 +461,7 @@ class PatrolSim(LegPlanner, ContactSearch, Blocking, Readout):
                     pair_pending[b][a] -= 1
                     self.apart.exit(a, b, t)
             elif kind in BLOCKING_EVENTS:  # BLOCK, UNBLOCK, RECOVER, STALL (sim/blocking.py)
-                self._blocking_event(kind, a, b, t, ver)
+                self.blocking.event(kind, a, b, t, ver)
             elif kind in FAILURE_EVENTS:  # FAIL, REVIVE (sim/failures.py)
                 self.failures.event(kind, a, b, t, ver)
             else:

@@ -105,11 +105,13 @@ class Failures:
         self.rob.extra_wait[i] = 0.0
         self.rob.cancelling[i] = False
         self.rob.braking[i] = None
-        self.sim.yield_until[i] = -INF
-        if self.sim.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking._lose)
-            self.sim._lose(i, self.sim.block_since[i], t)
-            self.sim.blocked_by[i] = -1
-        self.sim.block_version[i] += 1
+        self.sim.blocking.state.yield_until[i] = -INF
+        if (
+            self.sim.blocking.state.blocked_by[i] >= 0
+        ):  # its wait so far counts as lost (Blocking._lose)
+            self.sim.blocking.lose(i, self.sim.blocking.state.block_since[i], t)
+            self.sim.blocking.state.blocked_by[i] = -1
+        self.sim.blocking.state.block_version[i] += 1
         x, y = position(self.rob.plan[i], t)
         self.rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
         self.rob.leg_arcs[i] = [(t, INF, 0.0, 0.0)]
@@ -136,14 +138,18 @@ class Failures:
         if self.state.alive[i] == self.state.alive[j]:
             return
         h, d = (i, j) if self.state.alive[i] else (j, i)
-        if self.sim.blocked_by[h] >= 0:
+        if self.sim.blocking.state.blocked_by[h] >= 0:
             return
         now = self.ev.now
-        lo = now if self.sim.yield_until[h] <= now else self.sim.yield_until[h]
+        lo = (
+            now
+            if self.sim.blocking.state.yield_until[h] <= now
+            else self.sim.blocking.state.yield_until[h]
+        )
         if lo > hi:
             return
         x, y = self.rob.plan[d][0][2], self.rob.plan[d][0][3]
-        tc = _halted_contact(self.rob.plan[h], x, y, lo, hi, self.sim._c2)
+        tc = _halted_contact(self.rob.plan[h], x, y, lo, hi, self.sim.blocking.c2)
         if tc is not None:
             self.ev.push(tc, BLOCK, h, d, self.pairs.pair_version[i][j])
             self.pairs.pair_pending[i][j] += 1
@@ -154,12 +160,16 @@ class Failures:
         the 2014 interference count forgets the pairs i was within the distance of."""
         near = self.sim.apart.state
         for k in range(self.n):
-            if self.sim.blocked_by[k] == i:
-                self.sim.block_fixed[k] = True
-                self.sim.block_exit[k] = t
-                self.sim.block_version[k] += 1
+            if self.sim.blocking.state.blocked_by[k] == i:
+                self.sim.blocking.state.block_fixed[k] = True
+                self.sim.blocking.state.block_exit[k] = t
+                self.sim.blocking.state.block_version[k] += 1
                 self.ev.push(
-                    t + self.cfg.blocking_resume_delay, UNBLOCK, k, i, self.sim.block_version[k]
+                    t + self.cfg.blocking_resume_delay,
+                    UNBLOCK,
+                    k,
+                    i,
+                    self.sim.blocking.state.block_version[k],
                 )
             if near is not None:
                 lo, hi = (k, i) if k < i else (i, k)

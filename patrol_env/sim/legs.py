@@ -250,10 +250,12 @@ class LegPlanner:
         if self.cancelling[i]:
             return  # already stopping for a cancel
         self.cancelling[i] = True
-        if self.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
-            self._lose(i, self.block_since[i], t)  # the wait so far (Blocking._lose)
-            self.blocked_by[i] = -1
-            self.block_version[i] += 1
+        if self.blocking.state.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
+            self.blocking.lose(
+                i, self.blocking.state.block_since[i], t
+            )  # the wait so far (Blocking._lose)
+            self.blocking.state.blocked_by[i] = -1
+            self.blocking.state.block_version[i] += 1
         x, y = self.position(i)
         if t < self.depart[i]:  # departure wait: decide again from the same place
             self.leg_arcs[i] = []

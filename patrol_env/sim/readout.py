@@ -145,9 +145,9 @@ class Readout:
             "meeting_time_per_robot_hour": (
                 self.meeting_time() * 3600.0 / (self.n * t) if t > 0 else 0.0
             ),
-            "narrow_yields": int(sum(self.yields)),
-            "recoveries": int(sum(self.recoveries)),
-            "stalls": self.stalls,
+            "narrow_yields": int(sum(self.blocking.state.yields)),
+            "recoveries": int(sum(self.blocking.state.recoveries)),
+            "stalls": self.blocking.state.stalls,
             "robots_remaining": self.robots_remaining(),  # sim/failures.py
             "robot_failures": self.robot_failures,
             "messages": int(sum(self.messages_sent)),
@@ -168,11 +168,11 @@ class Readout:
         now = self.now
         running = 0.0
         for i in range(self.n):  # a running wait counts from where the seconds lost end
-            if self.blocked_by[i] >= 0:
-                since = max(self.block_since[i], self.lost_to[i])
+            if self.blocking.state.blocked_by[i] >= 0:
+                since = max(self.blocking.state.block_since[i], self.blocking.state.lost_to[i])
                 if now > since:
                     running += now - since
-        return float(sum(self.lost) + running)
+        return float(sum(self.blocking.state.lost) + running)
 
     def summary(self) -> dict:
         """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
