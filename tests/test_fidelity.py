@@ -419,22 +419,20 @@ def watch_plan_continuity(monkeypatch) -> list[int]:
 
     saved: dict[int, list] = {}
     checked = [0]
-    orig = ContactSearch._refresh
+    orig = ContactSearch.refresh
 
     def refresh(self):
-        for d in self._dirty:
-            if d in saved and self.now > 0:
-                old = position(saved[d], self.now)
-                assert position(self.plan[d], self.now) == pytest.approx(old, abs=1e-6), (
-                    d,
-                    self.now,
-                )
+        rob, now = self.rob, self.ev.now
+        for d in rob.dirty:
+            if d in saved and now > 0:
+                old = position(saved[d], now)
+                assert position(rob.plan[d], now) == pytest.approx(old, abs=1e-6), (d, now)
                 checked[0] += 1
         orig(self)
         saved.clear()
-        saved.update({i: list(p) for i, p in enumerate(self.plan)})
+        saved.update({i: list(p) for i, p in enumerate(rob.plan)})
 
-    monkeypatch.setattr(ContactSearch, "_refresh", refresh)
+    monkeypatch.setattr(ContactSearch, "refresh", refresh)
     return checked
 
 

@@ -28,15 +28,18 @@ class UntilApart:
     """Interference counts of the 2014 rule: its :class:`ApartState` is made at each reset
     (:meth:`start`; None when the rule is off)."""
 
-    def __init__(self, sim, config) -> None:
-        self.sim = sim
+    def __init__(self, config) -> None:
         self.on = config.interference_mode == "until_apart"  # count until apart, no stop
         self.n = config.n_robots
         self.state: ApartState | None = None
 
-    def start(self, robots, failures) -> None:
+    def connect(self, contacts, failures) -> None:
+        """The parts it calls and reads (set once)."""
+        self.contacts, self.failures = contacts, failures
+
+    def start(self, robots) -> None:
         """A new episode: no pair within the distance."""
-        self.rob, self.failures = robots, failures
+        self.rob = robots
         n = self.n
         self.state = (
             ApartState([[False] * n for _ in range(n)], [0] * n, [False] * n) if self.on else None
@@ -53,7 +56,7 @@ class UntilApart:
         if not st.counted[h] and h not in self.rob.pending and self.failures.state.alive[h]:
             st.counted[h] = True
             self.rob.interference[h] += 1
-        self.sim._search_pair(l_, h)
+        self.contacts.search_pair(l_, h)
 
     def exit(self, h: int, l_: int, t: float) -> None:
         """Robots h and l (lower id) are farther than the interference distance again: once h
@@ -64,7 +67,7 @@ class UntilApart:
         st.near_lower[h] -= 1
         if st.near_lower[h] == 0:
             st.counted[h] = False
-        self.sim._search_pair(l_, h)
+        self.contacts.search_pair(l_, h)
 
     def new_leg(self, h: int) -> None:
         """Robot h gets a new goal ("until_apart"): the reference's wait ends with the goal,

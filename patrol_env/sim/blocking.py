@@ -60,10 +60,9 @@ class Blocking:
     (k waits for h, which waits for l) unwinds through the same searches as h's plan changes.
     """
 
-    def __init__(self, sim, graph, config) -> None:
+    def __init__(self, graph, config) -> None:
         """Setup: robots as obstacles, the single-lane edges (passage width below
         ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
-        self.sim = sim
         self.cfg, self.graph, self.n = config, graph, config.n_robots
         self.on = config.blocking == "yield"
         self.c2 = config.blocking_clearance**2
@@ -86,6 +85,10 @@ class Blocking:
             if config.stall_mode == "dead_robot"
             else self._abort_after + config.backup_time
         )
+
+    def connect(self, legs, contacts) -> None:
+        """The parts it calls (set once)."""
+        self.legs, self.contacts = legs, contacts
 
     def start(self, rng, events, robots, pairs) -> None:
         """A new episode: nobody blocked; the stall stream is spawned when stalls can happen."""
@@ -146,7 +149,7 @@ class Blocking:
         self.state.block_exit[h] = INF  # not known yet: the pair search below finds it
         self.state.block_fixed[h] = False
         self.state.block_since[h] = t
-        self.sim._link(l_, h)
+        self.contacts.link(l_, h)
         self.state.blocks[h] += 1
         self.rob.version[h] += 1
         self.rob.dirty.add(h)
@@ -187,10 +190,10 @@ class Blocking:
         """
         if self.state.yield_until[l_] > t or not self._moving_at(l_, t):
             return False
-        ah, bh, dh = self.sim.rest_at(h, arc_at(self.rob.leg_arcs[h], t))
+        ah, bh, dh = self.legs.rest_at(h, arc_at(self.rob.leg_arcs[h], t))
         if (min(ah, bh), max(ah, bh)) not in self.lane_edges:
             return False
-        al, bl, dl = self.sim.rest_at(l_, arc_at(self.rob.leg_arcs[l_], t))
+        al, bl, dl = self.legs.rest_at(l_, arc_at(self.rob.leg_arcs[l_], t))
         if (al, bl) == (bh, ah):
             if self.state.blocked_by[l_] >= 0:
                 return False
@@ -248,10 +251,10 @@ class Blocking:
         self.state.yield_until[y] = t4
         self.state.yields[y] += 1
         self.lose(y, before, self.rob.arrival[y])
-        self.sim._reissue(y, t, end, ARRIVE)
+        self.contacts.reissue(y, t, end, ARRIVE)
 
     def _edge_len(self, i: int, t: float) -> float:
-        a, b, _ = self.sim.rest_at(i, arc_at(self.rob.leg_arcs[i], t))
+        a, b, _ = self.legs.rest_at(i, arc_at(self.rob.leg_arcs[i], t))
         return float(self.graph.cost[a, b])
 
     def _recover(self, h: int, t: float) -> None:
@@ -293,7 +296,7 @@ class Blocking:
             self.rob.plan[r] = [(t, INF, *position(self.rob.plan[r], t), 0.0, 0.0)]
             self.rob.arrival[r] = until
             self.rob.leg_stops[r] = self.cfg.interference_resend_limit + 1
-            self.sim._reissue(r, t, s, ABORT)
+            self.contacts.reissue(r, t, s, ABORT)
 
     def schedule_unblock(self, h: int) -> None:
         """(Re)compute when blocked robot h may go on, from its blocker's current plan.

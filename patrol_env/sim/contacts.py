@@ -1,4 +1,4 @@
-"""Exact contact search between robot pairs, and the interference pause (a mixin of PatrolSim).
+"""Exact contact search between robot pairs, and the interference pause (the ``contacts`` part of PatrolSim).
 
 For each pair the first belief exchange (distance <= ``comm_range`` after the pair's timeout) and
 the first interference (distance <= ``interference_distance`` while the higher-id robot moves,
@@ -25,8 +25,9 @@ from patrol_env.sim.motion import (
     point_at,
     travel_time,
 )
+from patrol_env.sim.perception import fuse_vectors, fuse_vectors_fork
 
-#: team size from which :meth:`ContactSearch._refresh` visits only the pairs that can change
+#: team size from which :meth:`ContactSearch.refresh` visits only the pairs that can change
 INDEX_FROM = 16
 
 
@@ -38,9 +39,40 @@ def trim_log(log: list, keep: int) -> int:
 
 
 class ContactSearch:
-    """Pair search, refresh of changed plans, interference pauses (state lives on PatrolSim)."""
+    """Pair search, refresh of changed plans, interference pauses: the ``contacts`` part of
+    PatrolSim.  It keeps no state of its own: it reads and writes the robots' plans and the
+    pairs' versions, pending events and exchange clocks (sim/state.py)."""
 
-    def _search_pair(self, i: int, j: int, gap: float | None = None) -> None:
+    def __init__(self, config, keep_logs: bool, log_window: int) -> None:
+        self.cfg = config
+        self.n = config.n_robots
+        self.r2 = config.comm_range**2
+        self.d2 = config.interference_distance**2
+        # a pair leaving the distance is at it (up to rounding) when it is searched for its
+        # next contact: the separation is taken just beyond it, as for the blocking exit
+        self._d2_out = self.d2 * (1.0 + 1e-9)
+        self._intf = config.interference_mode != "none"
+        self.one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
+        self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
+        # the exchange log (see trim_log): complete with record_series / record_trajectories
+        self._keep_logs, self._log_window = keep_logs, log_window
+
+    def connect(self, legs, blocking, apart, failures, channel) -> None:
+        """The parts it calls (set once)."""
+        self.legs, self.blocking, self.apart = legs, blocking, apart
+        self.failures, self.channel = failures, channel
+        # beyond this box gap no pair event can happen
+        self.reach = max(
+            self.cfg.comm_range,
+            self.cfg.interference_distance if self._intf else 0.0,
+            self.cfg.blocking_clearance if blocking.on else 0.0,
+        )
+
+    def start(self, events, world, robots, pairs) -> None:
+        """A new episode's state (sim/state.py)."""
+        self.ev, self.world, self.rob, self.pairs = events, world, robots, pairs
+
+    def search_pair(self, i: int, j: int, gap: float | None = None) -> None:
         """(Re)search the first exchange and interference of pair i < j from now on.
 
         Pending events of the pair are invalidated (version bump).  A pair whose plans' bounding
@@ -49,26 +81,28 @@ class ContactSearch:
         ``gap`` is that box gap when the caller has it (any value above the reach if it only
         knows the boxes are out of reach).
         """
-        cfg = self.cfg
-        dead = self.failures.failing and not (self.alive[i] and self.alive[j])  # sim/failures.py
-        if dead and self.failures.vanish:  # a robot out of the world: the pair has no events
-            if self._pair_pending[i][j]:
-                self.pair_version[i][j] += 1
-                self._pair_pending[i][j] = 0
+        cfg, rob, pairs, blocking = self.cfg, self.rob, self.pairs, self.blocking
+        blk = blocking.state
+        failures = self.failures
+        dead = failures.failing and not (failures.state.alive[i] and failures.state.alive[j])
+        if dead and failures.vanish:  # a robot out of the world: the pair has no events
+            if pairs.pair_pending[i][j]:
+                pairs.pair_version[i][j] += 1
+                pairs.pair_pending[i][j] = 0
             return
-        if self.blocking.state.blocked_by[j] == i:
-            self.blocking.schedule_unblock(j)
-        elif (
-            self.blocking.state.blocked_by[i] == j
-        ):  # a follower in a single-lane passage (Blocking)
-            self.blocking.schedule_unblock(i)
+        blocked_by = blk.blocked_by
+        if blocked_by[j] == i:
+            blocking.schedule_unblock(j)
+        elif blocked_by[i] == j:  # a follower in a single-lane passage (Blocking)
+            blocking.schedule_unblock(i)
         if gap is None:
-            bi, bj = self.boxes[i], self.boxes[j]
+            bi, bj = rob.boxes[i], rob.boxes[j]
             gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
-        pending = self._pair_pending[i]
-        versions = self.pair_version[i]
-        inside = self.apart.on and self.apart.state.inside[i][j]
-        if gap > self._reach and not inside:
+        pending = pairs.pair_pending[i]
+        versions = pairs.pair_version[i]
+        apart = self.apart
+        inside = apart.on and apart.state.inside[i][j]
+        if gap > self.reach and not inside:
             if pending[j]:
                 versions[j] += 1
                 pending[j] = 0
@@ -76,8 +110,9 @@ class ContactSearch:
         pv = versions[j] + 1
         versions[j] = pv
         pending[j] = 0
-        now = self.now
-        arrival = self.arrival
+        ev = self.ev
+        now = ev.now
+        arrival = rob.arrival
         hi = arrival[i]  # min(T_i, T_j, duration)
         if arrival[j] < hi:
             hi = arrival[j]
@@ -85,89 +120,80 @@ class ContactSearch:
             hi = cfg.duration
         if hi < now:
             return
-        links = self._links
+        links = pairs.links
+        plan = rob.plan
         if gap <= cfg.comm_range and not dead:  # a failed robot exchanges nothing
-            le = self.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
-            last = min(le[i][j], le[j][i]) if self._one_sided else le[i][j]
+            le = pairs.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
+            last = min(le[i][j], le[j][i]) if self.one_sided else le[i][j]
             lo = last + cfg.comm_timeout
             if lo < now:
                 lo = now
             if lo <= hi:
-                tc = first_contact(self.plan[i], self.plan[j], lo, hi, self.r2)
+                tc = first_contact(plan[i], plan[j], lo, hi, self.r2)
                 if tc is not None:
-                    heappush(self._heap, (tc, EXCH, i, j, next(self._seq), pv))
+                    heappush(ev.heap, (tc, EXCH, i, j, next(ev.seq), pv))
                     pending[j] += 1
                     if links is not None:
-                        self._link(i, j)
+                        self.link(i, j)
         lo_block = now
-        yu = self.blocking.state.yield_until
-        if self.apart.on and (inside or gap <= cfg.interference_distance):
+        yu = blk.yield_until
+        if apart.on and (inside or gap <= cfg.interference_distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
             tc = (
-                first_apart(self.plan[j], self.plan[i], now, hi, self._d2_out)
+                first_apart(plan[j], plan[i], now, hi, self._d2_out)
                 if inside
-                else first_contact(self.plan[j], self.plan[i], now, hi, self.d2)
+                else first_contact(plan[j], plan[i], now, hi, self.d2)
             )
             if tc is not None:
-                heappush(self._heap, (tc, APART if inside else INTF, j, i, next(self._seq), pv))
+                heappush(ev.heap, (tc, APART if inside else INTF, j, i, next(ev.seq), pv))
                 pending[j] += 1
                 if links is not None:
-                    self._link(i, j)
-            if not inside and self.blocking.within_intf:  # a moving contact within the
+                    self.link(i, j)
+            if not inside and blocking.within_intf:  # a moving contact within the
                 lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
         elif self._intf and gap <= cfg.interference_distance:
-            lo = self.last_pause[j] + cfg.interference_cooldown
+            lo = rob.last_pause[j] + cfg.interference_cooldown
             if lo < now:
                 lo = now
             if yu[j] > lo:  # a robot yielding in a narrow passage ignores interference
                 lo = yu[j]
             if lo <= hi:
-                tc = first_contact(self.plan[j], self.plan[i], lo, hi, self.d2, moving_only=True)
+                tc = first_contact(plan[j], plan[i], lo, hi, self.d2, moving_only=True)
                 if tc is not None:
-                    heappush(self._heap, (tc, INTF, j, i, next(self._seq), pv))
+                    heappush(ev.heap, (tc, INTF, j, i, next(ev.seq), pv))
                     pending[j] += 1
                     if links is not None:
-                        self._link(i, j)
-                if lo == now and self.blocking.within_intf:
+                        self.link(i, j)
+                if lo == now and blocking.within_intf:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
                     lo_block = INF if tc is None else tc
         if yu[i] > lo_block or yu[j] > lo_block:  # no blocks while one yields
             lo_block = max(yu[i], yu[j])
         if (
-            self.blocking.on
+            blocking.on
             and gap <= cfg.blocking_clearance
-            and self.blocking.state.blocked_by[j] < 0
+            and blocked_by[j] < 0
             and not dead
             and lo_block <= hi
         ):
-            tc = first_contact(
-                self.plan[j], self.plan[i], lo_block, hi, self.blocking.c2, moving_only=True
-            )
+            tc = first_contact(plan[j], plan[i], lo_block, hi, blocking.c2, moving_only=True)
             if tc is not None:
-                self._push(tc, BLOCK, j, i, pv)
+                ev.push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
-                self._link(i, j)
-        if dead and self.blocking.on and gap <= cfg.blocking_clearance:
-            self.failures.search_dead_block(
-                i, j, hi
-            )  # a halted robot blocks any id (sim/failures.py)
-        if (
-            self.blocking.stall_p
-            and self.blocking.state.blocked_by[j] == i
-            and self.blocking.state.stall_drawn[j] != self.blocking.state.blocks[j]
-        ):
+                self.link(i, j)
+        if dead and blocking.on and gap <= cfg.blocking_clearance:
+            failures.search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/failures.py)
+        if blocking.stall_p and blocked_by[j] == i and blk.stall_drawn[j] != blk.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
-            tc = first_contact(
-                self.plan[i], self.plan[j], now, hi, self.blocking.stall_d2, moving_only=True
-            )
+            tc = first_contact(plan[i], plan[j], now, hi, blocking.stall_d2, moving_only=True)
             if tc is not None:
-                self._push(tc, STALL, i, j, pv)
+                ev.push(tc, STALL, i, j, pv)
                 pending[j] += 1
-                self._link(i, j)
+                self.link(i, j)
 
-    def _exchange(self, i: int, j: int, t: float) -> None:
+    def exchange(self, i: int, j: int, t: float) -> None:
         """Pair i < j is in range at t with a timer run out: exchange, then search again.
 
         ``exchange_timers="pair"``: one exchange, the pair's timer restarts.  ``"robot"`` (the
@@ -178,8 +204,8 @@ class ContactSearch:
         nothing and is not counted as an exchange, but restarts the timer as an exchange
         would (the next attempt is ``comm_timeout`` later).
         """
-        le = self.last_exchange
-        if self._one_sided:
+        le = self.pairs.last_exchange
+        if self.one_sided:
             to = self.cfg.comm_timeout
             for a, b in ((i, j), (j, i)):
                 if le[a][b] + to <= t:
@@ -190,44 +216,44 @@ class ContactSearch:
             if self.channel.exchange_delivered(i, j, t):
                 self._exchange_once(i, j, t)
             le[i][j] = t
-        self._search_pair(i, j)
+        self.search_pair(i, j)
 
     def _exchange_once(self, a: int, b: int, t: float) -> None:
         """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""
-        bel = self.beliefs
+        bel = self.world.beliefs
         if bel[a].tobytes() != bel[b].tobytes():  # the same int8 rows: equal bytes, equal values
             oa, ob = bel[a].copy(), bel[b].copy()
             fused = self._fuse_vec(oa, ob)
             bel[a] = fused
             bel[b] = fused
             i, j = min(a, b), max(a, b)  # the tracker is told in id order (as before)
-            self.tracker.changed(i, oa if i == a else ob, t)
-            self.tracker.changed(j, ob if j == b else oa, t)
+            self.world.tracker.changed(i, oa if i == a else ob, t)
+            self.world.tracker.changed(j, ob if j == b else oa, t)
         i, j = (a, b) if a < b else (b, a)
-        w = self.W
+        w = self.pairs.W
         c = int(w[i, j]) + 1
         w[i, j] = c
         w[j, i] = c
-        self._ac_cache = None
+        self.pairs.ac_cache = None
         if c == 1:  # a new pair: the 0/1 network changed
-            self._acb_cache = None
+            self.pairs.acb_cache = None
         ri, rj = self._find(i), self._find(j)
         if ri != rj:
-            self._comp[max(ri, rj)] = min(ri, rj)
-            self._n_comp -= 1
-        self.exchange_log.append((t, i, j))
-        self.n_exchanges += 1
-        if not self._keep_logs and len(self.exchange_log) > 2 * self._log_window:
-            self.exchange_base += trim_log(self.exchange_log, self._log_window)
+            self.pairs.comp[max(ri, rj)] = min(ri, rj)
+            self.pairs.n_comp -= 1
+        self.pairs.exchange_log.append((t, i, j))
+        self.pairs.n_exchanges += 1
+        if not self._keep_logs and len(self.pairs.exchange_log) > 2 * self._log_window:
+            self.pairs.exchange_base += trim_log(self.pairs.exchange_log, self._log_window)
 
     def _find(self, i: int) -> int:
-        comp = self._comp
+        comp = self.pairs.comp
         while comp[i] != i:
             comp[i] = comp[comp[i]]
             i = comp[i]
         return i
 
-    def _refresh(self) -> None:
+    def refresh(self) -> None:
         """Search again every pair that involves a robot whose plan changed.
 
         From ``INDEX_FROM`` robots on, only the pairs a search can affect are visited (the
@@ -235,24 +261,28 @@ class ContactSearch:
         plan boxes are within reach of the changed robot's box (a vectorised box test over all
         robots, :meth:`_near`), plus its *linked* partners, i.e. those with pending pair events
         (to invalidate) or in a blocking relation with it (to re-time the unblock).  Any other
-        pair's search is a no-op (see :meth:`_search_pair`).
+        pair's search is a no-op (see :meth:`search_pair`).
         """
-        dirty = self._dirty
+        dirty = self.rob.dirty
         if not dirty:
             return
         n = self.n
-        search = self._search_pair
-        if self._links is not None:
+        search = self.search_pair
+        if self.pairs.links is not None:
             pairs: dict[tuple[int, int], float] = {}  # pair -> its box gap (INF: out of reach)
             for d in dirty:
                 near, gaps = self._near(d)
                 for k, g in zip(near, gaps):
                     if k != d:
                         pairs[(k, d) if k < d else (d, k)] = g
-                for k in self._links[d]:
+                for k in self.pairs.links[d]:
                     pairs.setdefault((k, d) if k < d else (d, k), INF)
             dirty.clear()
-            links, pend, blocked = self._links, self._pair_pending, self.blocking.state.blocked_by
+            links, pend, blocked = (
+                self.pairs.links,
+                self.pairs.pair_pending,
+                self.blocking.state.blocked_by,
+            )
             for i, j in sorted(pairs):
                 search(i, j, pairs[i, j])
                 if not pend[i][j] and blocked[j] != i and blocked[i] != j:
@@ -261,8 +291,8 @@ class ContactSearch:
             return
         if len(dirty) == 1:  # the box test of _search_pair inlined: skip its no-op calls
             d = dirty.pop()
-            boxes, reach = self.boxes, self._reach
-            pend, blocked = self._pair_pending, self.blocking.state.blocked_by
+            boxes, reach = self.rob.boxes, self.reach
+            pend, blocked = self.pairs.pair_pending, self.blocking.state.blocked_by
             x0, x1, y0, y1 = boxes[d]
             for k, b in enumerate(boxes):  # d's own box always passes the test
                 if b[0] - x1 > reach or x0 - b[1] > reach or b[2] - y1 > reach or y0 - b[3] > reach:
@@ -284,36 +314,36 @@ class ContactSearch:
 
     def _near(self, d: int) -> tuple[list[int], list[float]]:
         """Robots whose plan box is within ``_reach`` of robot d's box (d included), and their
-        gaps: the same box gap as :meth:`_search_pair` (the same float operations), for all
+        gaps: the same box gap as :meth:`search_pair` (the same float operations), for all
         robots at once."""
-        x0, x1, y0, y1 = self._box_cols
-        b = self.boxes[d]
+        x0, x1, y0, y1 = self.rob.box_cols
+        b = self.rob.boxes[d]
         gap = np.maximum(np.maximum(x0 - b[1], b[0] - x1), np.maximum(y0 - b[3], b[2] - y1))
-        near = np.flatnonzero(gap <= self._reach)
+        near = np.flatnonzero(gap <= self.reach)
         return near.tolist(), gap[near].tolist()
 
-    def _link(self, i: int, j: int) -> None:
+    def link(self, i: int, j: int) -> None:
         """Pair i, j has pending events or a blocking relation: search it when either changes."""
-        links = self._links
+        links = self.pairs.links
         if links is not None:
             links[i].add(j)
             links[j].add(i)
 
-    def _pause(self, h: int, t: float) -> None:
+    def pause(self, h: int, t: float) -> None:
         """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""
-        if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
+        if t >= self.rob.arrival[h] or t < self.rob.depart[h] or self.rob.cancelling[h]:
             return
         pause = self.cfg.interference_pause
         self.blocking.lose(h, t, t + pause)
-        self.plan[h] = insert_pause(self.plan[h], t, pause)
-        self.leg_arcs[h] = _arc_pause(self.leg_arcs[h], t, pause)
-        self.arrival[h] += pause
-        t_s, s_s, seg_len, seg_t = self.seg[h]
+        self.rob.plan[h] = insert_pause(self.rob.plan[h], t, pause)
+        self.rob.leg_arcs[h] = _arc_pause(self.rob.leg_arcs[h], t, pause)
+        self.rob.arrival[h] += pause
+        t_s, s_s, seg_len, seg_t = self.rob.seg[h]
         if t >= t_s:  # the rest of the trapezoid runs ``pause`` s later (for cancel's speed)
-            self.seg[h] = (t_s + pause, s_s, seg_len, seg_t)
-        self._replanned(h, t, self.leg_end[h], ARRIVE)
+            self.rob.seg[h] = (t_s + pause, s_s, seg_len, seg_t)
+        self._replanned(h, t, self.rob.leg_end[h], ARRIVE)
 
-    def _ros_stop(self, h: int, t: float) -> None:
+    def ros_stop(self, h: int, t: float) -> None:
         """Interference ("ros", PatrolAgent::do_interference_behavior): robot h cancels its
         goal, decelerates to rest at ``accel``, waits ``interference_pause``, then re-accelerates
         toward the same goal from rest (a new trapezoid over the remaining path); after
@@ -322,64 +352,64 @@ class ContactSearch:
         The braking covers ``v^2 / (2 accel)`` of path in ``v / accel`` seconds (``v`` the true
         trapezoid speed at t), at a constant rate like every other piece of motion.
         """
-        if t >= self.arrival[h] or t < self.depart[h] or self.cancelling[h]:
+        if t >= self.rob.arrival[h] or t < self.rob.depart[h] or self.rob.cancelling[h]:
             return
         cfg = self.cfg
-        arcs = self.leg_arcs[h]
+        arcs = self.rob.leg_arcs[h]
         s = arc_at(arcs, t)
-        tb, brake = self._brake(h, t, s)
-        end = self.leg_end[h]
+        tb, brake = self.legs.brake(h, t, s)
+        end = self.rob.leg_end[h]
         kept = []  # the plan and arc pieces only need to cover [t, ...) from now on
         if tb > 0.0:
             kept.append((t, t + tb, s, s + brake))
-            self.braking[h] = kept[0]
+            self.rob.braking[h] = kept[0]
         s_stop = s + brake
         t2 = t + tb + cfg.interference_pause
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
-        self.leg_stops[h] += 1
-        before = self.arrival[h]
-        if self.leg_stops[h] > cfg.interference_resend_limit:
+        self.rob.leg_stops[h] += 1
+        before = self.rob.arrival[h]
+        if self.rob.leg_stops[h] > cfg.interference_resend_limit:
             kind, reach = ABORT, s_stop
-            self.arrival[h] = t2
+            self.rob.arrival[h] = t2
             self.blocking.lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
             tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
             if tt > 0.0:
                 kept.append((t2, t2 + tt, s_stop, end))
-            self.seg[h] = (t2, s_stop, end - s_stop, tt)
-            self.arrival[h] = t2 + tt
-            self.blocking.lose(h, before, self.arrival[h])
-        self.leg_arcs[h] = kept
-        xys, cum = self.leg_xys[h], self.leg[h][1]
+            self.rob.seg[h] = (t2, s_stop, end - s_stop, tt)
+            self.rob.arrival[h] = t2 + tt
+            self.blocking.lose(h, before, self.rob.arrival[h])
+        self.rob.leg_arcs[h] = kept
+        xys, cum = self.rob.leg_xys[h], self.rob.leg[h][1]
         plan = arc_plan(kept, xys, cum)
-        plan.append((self.arrival[h], INF, *point_at(xys, cum, kept[-1][3]), 0.0, 0.0))
-        self.plan[h] = plan
+        plan.append((self.rob.arrival[h], INF, *point_at(xys, cum, kept[-1][3]), 0.0, 0.0))
+        self.rob.plan[h] = plan
         self._replanned(h, t, reach, kind)
 
     def _replanned(self, h: int, t: float, reach: float, kind: int) -> None:
         """Book an interference of robot h at t and re-issue its pass events (path points in
         (arc now, ``reach``)) and its end event (ARRIVE or ABORT) for the new plan."""
-        self.last_pause[h] = t
-        self.interference[h] += 1
-        self._reissue(h, t, reach, kind)
+        self.rob.last_pause[h] = t
+        self.rob.interference[h] += 1
+        self.reissue(h, t, reach, kind)
 
-    def _reissue(self, h: int, t: float, reach: float, kind: int) -> None:
+    def reissue(self, h: int, t: float, reach: float, kind: int) -> None:
         """Re-issue robot h's pass events (path points in (arc now, ``reach``)) and its end
         event (ARRIVE or ABORT) for its new plan."""
-        self.version[h] += 1
-        ver = self.version[h]
-        verts, cum = self.leg[h]
-        arcs = self.leg_arcs[h]
+        self.rob.version[h] += 1
+        ver = self.rob.version[h]
+        verts, cum = self.rob.leg[h]
+        arcs = self.rob.leg_arcs[h]
         s_now = arc_at(arcs, t)  # the arc pieces may start at t: earlier vertices are passed
         for k in range(1, len(verts) - 1):
             if s_now < cum[k] < reach or (kind == ABORT and cum[k] == reach > s_now):
                 tk = arc_time(arcs, cum[k])
                 if tk > t:
-                    self._push(tk, PASS, h, verts[k], ver)
-        self._push(self.arrival[h], kind, h, self.goal[h], ver)
-        self._dirty.add(h)
+                    self.ev.push(tk, PASS, h, verts[k], ver)
+        self.ev.push(self.rob.arrival[h], kind, h, self.rob.goal[h], ver)
+        self.rob.dirty.add(h)
 
 
 def _arc_pause(

@@ -72,7 +72,7 @@ from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH,
 from patrol_env.sim.failures import FAILURE_EVENTS, Failures
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import position
-from patrol_env.sim.perception import Sensor, flip_table, fuse_vectors, fuse_vectors_fork
+from patrol_env.sim.perception import Sensor, flip_table
 from patrol_env.sim.readout import Readout
 from patrol_env.sim.state import Events, Pairs, Robots, Visits, World
 
@@ -218,7 +218,7 @@ def _forward(part: str, name: str) -> property:
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(LegPlanner, ContactSearch, Readout):
+class PatrolSim(LegPlanner, Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -246,37 +246,30 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         self.flip = flip_table(
             config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
         )
-        self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
-        self._one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
         self._sense_next = config.sense_at == "next_goal"
         self._zero_until = (
             config.anomaly_appear_time if config.reading_before_appear == "zero" else 0.0
         )
         # the reading replaces the belief (the fork's fusion with a decided reading does too)
         self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
-        self.r2 = config.comm_range**2
-        self.d2 = config.interference_distance**2
-        # a pair leaving the distance is at it (up to rounding) when it is searched for its
-        # next contact: the separation is taken just beyond it, as for the blocking exit
-        self._d2_out = self.d2 * (1.0 + 1e-9)
-        self._intf = config.interference_mode != "none"
-        self.apart = UntilApart(self, config)  # sim/apart.py: interference_mode="until_apart"
-        self.blocking = Blocking(self, graph, config)  # sim/blocking.py
+        self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
+        self.blocking = Blocking(graph, config)  # sim/blocking.py
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
-        self.failures = Failures(self, config)  # sim/failures.py
+        self.failures = Failures(config)  # sim/failures.py
         for part, names in _CALLS.items():
             for name in names:
                 setattr(self, name, getattr(getattr(self, part), name))
-        self._reach = max(
-            config.comm_range,
-            config.interference_distance if self._intf else 0.0,
-            config.blocking_clearance if self.blocking.on else 0.0,
-        )
         self._diag = np.diag_indices(self.n)
         # logs (see _trim): complete with record_series / record_trajectories, else a window
         self._keep_logs = config.record_series or config.record_trajectories
         self._log_window = max(LOG_WINDOW, self.n * self.m + self.n)
         self._routes = config.record_trajectories
+        self.contacts = ContactSearch(config, self._keep_logs, self._log_window)  # sim/contacts.py
+        # who calls whom (the legs part is still this class)
+        self.contacts.connect(self, self.blocking, self.apart, self.failures, self.channel)
+        self.blocking.connect(self, self.contacts)
+        self.apart.connect(self.contacts, self.failures)
+        self.failures.connect(self, self.contacts, self.blocking, self.apart)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -316,7 +309,8 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         self.visits = visits = Visits(n, m, self._routes)
         self.blocking.start(rng, self.events, self.robots, self.pairs)  # sim/blocking.py
         self.failures.start(rng, self.events, self.world, self.robots, self.pairs)
-        self.apart.start(self.robots, self.failures)  # sim/apart.py
+        self.apart.start(self.robots)  # sim/apart.py
+        self.contacts.start(self.events, self.world, self.robots, self.pairs)
         if self._routes:
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):
@@ -421,7 +415,7 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
         pop = heapq.heappop
         while True:
             if dirty:
-                self._refresh()
+                self.contacts.refresh()
             if pending and (not heap or heap[0][0] > ev.now):
                 return
             if not heap or heap[0][0] > dur:
@@ -435,7 +429,7 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
             elif kind == EXCH:
                 if ver == pair_version[a][b]:
                     pair_pending[a][b] -= 1
-                    self._exchange(a, b, t)
+                    self.contacts.exchange(a, b, t)
             elif kind == PASS:
                 if ver == version[a]:
                     rob.prev[a] = rob.vertex[a]
@@ -450,9 +444,9 @@ class PatrolSim(LegPlanner, ContactSearch, Readout):
                     if self.apart.on:
                         self.apart.enter(a, b, t)
                     elif cfg.interference_mode == "ros":
-                        self._ros_stop(a, t)
+                        self.contacts.ros_stop(a, t)
                     else:
-                        self._pause(a, t)
+                        self.contacts.pause(a, t)
             elif kind == ABORT:
                 if ver == version[a]:
                     self._abort(a, t)

@@ -49,14 +49,17 @@ class Failures:
     """Robot failures and recoveries (module docstring): set up from the config once, their
     :class:`FailureState` made at each reset (:meth:`start`)."""
 
-    def __init__(self, sim, config) -> None:
-        self.sim = sim
+    def __init__(self, config) -> None:
         self.cfg = config
         self.n = config.n_robots
         self.failing = bool(config.failures) or config.failure_rate > 0.0
         self.vanish = config.failure_mode == "vanish"
         self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
         self._revive_after = config.recovery_time
+
+    def connect(self, legs, contacts, blocking, apart) -> None:
+        """The parts it calls (set once)."""
+        self.legs, self.contacts, self.blocking, self.apart = legs, contacts, blocking, apart
 
     def start(self, rng, events, world, robots, pairs) -> None:
         """A new episode: everyone works; the failure events are pushed.  The random lifetimes
@@ -87,6 +90,7 @@ class Failures:
 
     def fail(self, i: int, t: float) -> None:
         """Robot i fails at t: it halts where it is (module docstring)."""
+        blk = self.blocking.state
         self.state.alive[i] = False
         self.state.failed_at[i] = t
         self.state.failure_log.append((t, i, "fail"))
@@ -97,7 +101,7 @@ class Failures:
         elif self.rob.leg_arcs[i]:  # on a leg (travelling, waiting, blocked): it rests there
             s = arc_at(self.rob.leg_arcs[i], t)
             if s > 0.0 or self.rob.leg[i][0][0] < 0:  # else still at the vertex it leaves
-                self.rob.rest[i] = self.sim.rest_at(i, s)
+                self.rob.rest[i] = self.legs.rest_at(i, s)
             self.rob.distance[i] += s
             self.rob.abandoned[i] = True
         self.rob.travel[i] = 0.0
@@ -105,13 +109,11 @@ class Failures:
         self.rob.extra_wait[i] = 0.0
         self.rob.cancelling[i] = False
         self.rob.braking[i] = None
-        self.sim.blocking.state.yield_until[i] = -INF
-        if (
-            self.sim.blocking.state.blocked_by[i] >= 0
-        ):  # its wait so far counts as lost (Blocking._lose)
-            self.sim.blocking.lose(i, self.sim.blocking.state.block_since[i], t)
-            self.sim.blocking.state.blocked_by[i] = -1
-        self.sim.blocking.state.block_version[i] += 1
+        blk.yield_until[i] = -INF
+        if blk.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking._lose)
+            self.blocking.lose(i, blk.block_since[i], t)
+            blk.blocked_by[i] = -1
+        blk.block_version[i] += 1
         x, y = position(self.rob.plan[i], t)
         self.rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
         self.rob.leg_arcs[i] = [(t, INF, 0.0, 0.0)]
@@ -135,41 +137,38 @@ class Failures:
         of the mover by the halted robot, whatever their ids (a halted robot waits for nobody,
         so no cycle of waits forms).  A mover already within the clearance is blocked only
         while it gets closer: moving away, it is searched again from where it is out."""
+        blk = self.blocking.state
         if self.state.alive[i] == self.state.alive[j]:
             return
         h, d = (i, j) if self.state.alive[i] else (j, i)
-        if self.sim.blocking.state.blocked_by[h] >= 0:
+        if blk.blocked_by[h] >= 0:
             return
         now = self.ev.now
-        lo = (
-            now
-            if self.sim.blocking.state.yield_until[h] <= now
-            else self.sim.blocking.state.yield_until[h]
-        )
+        lo = now if blk.yield_until[h] <= now else blk.yield_until[h]
         if lo > hi:
             return
         x, y = self.rob.plan[d][0][2], self.rob.plan[d][0][3]
-        tc = _halted_contact(self.rob.plan[h], x, y, lo, hi, self.sim.blocking.c2)
+        tc = _halted_contact(self.rob.plan[h], x, y, lo, hi, self.blocking.c2)
         if tc is not None:
             self.ev.push(tc, BLOCK, h, d, self.pairs.pair_version[i][j])
             self.pairs.pair_pending[i][j] += 1
-            self.sim._link(i, j)
+            self.contacts.link(i, j)
 
     def _leave_world(self, i: int, t: float) -> None:
         """``failure_mode="vanish"``: robots waiting for i go on after the resume delay, and
         the 2014 interference count forgets the pairs i was within the distance of."""
-        near = self.sim.apart.state
+        near, blk = self.apart.state, self.blocking.state
         for k in range(self.n):
-            if self.sim.blocking.state.blocked_by[k] == i:
-                self.sim.blocking.state.block_fixed[k] = True
-                self.sim.blocking.state.block_exit[k] = t
-                self.sim.blocking.state.block_version[k] += 1
+            if blk.blocked_by[k] == i:
+                blk.block_fixed[k] = True
+                blk.block_exit[k] = t
+                blk.block_version[k] += 1
                 self.ev.push(
                     t + self.cfg.blocking_resume_delay,
                     UNBLOCK,
                     k,
                     i,
-                    self.sim.blocking.state.block_version[k],
+                    blk.block_version[k],
                 )
             if near is not None:
                 lo, hi = (k, i) if k < i else (i, k)
@@ -191,7 +190,7 @@ class Failures:
             self.world.tracker.changed(i, old, t)
         le = self.pairs.last_exchange
         for k in range(self.n):
-            if self.sim._one_sided:
+            if self.contacts.one_sided:
                 le[i][k] = -INF
             else:
                 le[min(i, k)][max(i, k)] = -INF

@@ -261,7 +261,7 @@ class LegPlanner:
             self.leg_arcs[i] = []
             self.arrival[i] = t
             self.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
-            self._reissue(i, t, 0.0, ABORT)
+            self.contacts.reissue(i, t, 0.0, ABORT)
             return
         arcs = self.leg_arcs[i]
         s = arc_at(arcs, t)
@@ -271,7 +271,7 @@ class LegPlanner:
         elif piece == self.braking[i]:
             kept = [(t, piece[1], s, piece[3])]  # already braking: finish it
         else:
-            tb, brake = self._brake(i, t, s)
+            tb, brake = self.brake(i, t, s)
             kept = [(t, t + tb, s, s + brake)] if tb > 0.0 else [(t, t, s, s)]
             self.braking[i] = kept[0]
         s_stop = kept[-1][3]
@@ -281,9 +281,9 @@ class LegPlanner:
         plan = arc_plan(kept, xys, cum)
         plan.append((self.arrival[i], INF, *point_at(xys, cum, s_stop), 0.0, 0.0))
         self.plan[i] = plan
-        self._reissue(i, t, s_stop, ABORT)
+        self.contacts.reissue(i, t, s_stop, ABORT)
 
-    def _brake(self, i: int, t: float, s: float) -> tuple[float, float]:
+    def brake(self, i: int, t: float, s: float) -> tuple[float, float]:
         """Braking of robot i from path length s at time t, at ``accel`` from its true
         trapezoid speed v: (``v / accel`` s, ``v^2 / (2 accel)`` m of path, at most to where
         its goal counts as reached).  Shared by the ros interference stop and the cancel."""
