@@ -284,10 +284,11 @@ class PatrolBatchEnv(VectorEnv):
         for cache in self._cache:
             other = cache.get(key)
             if other is not None:
+                legs, mine = other.sim.legs, slot.sim.legs  # sim/legs.py owns the caches
                 for name in _ROUTE_CACHES:
-                    shared = getattr(other.sim, name, None)
-                    if isinstance(shared, dict) and isinstance(getattr(slot.sim, name, None), dict):
-                        setattr(slot.sim, name, shared)
+                    shared = getattr(legs, name, None)
+                    if isinstance(shared, dict) and isinstance(getattr(mine, name, None), dict):
+                        setattr(mine, name, shared)
                 return
 
     def _single_space(self) -> spaces.Dict:

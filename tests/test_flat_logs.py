@@ -20,7 +20,7 @@ def test_window_keeps_counts_summaries_and_the_cursor_feed(monkeypatch):
     for s in (s_win, s_all):
         s.pop("wall_time")
     assert s_win == s_all
-    window = sim_win._log_window
+    window = sim_win.visiting.log_window
     assert window == max(40, 3 * sim_win.m + 3)
     assert sim_all.n_visits == len(sim_all.visit_log) > 2 * window  # the window was exceeded
     assert window <= len(sim_win.visit_log) <= 2 * window

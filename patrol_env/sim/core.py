@@ -66,7 +66,6 @@ from patrol_env.sim.apart import UntilApart
 from patrol_env.sim.blocking import BLOCKING_EVENTS, Blocking
 from patrol_env.sim.channel import Channel
 from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
-from patrol_env.sim.contacts import trim_log as _trim
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
 from patrol_env.sim.failures import FAILURE_EVENTS, Failures
@@ -75,6 +74,7 @@ from patrol_env.sim.motion import position
 from patrol_env.sim.perception import Sensor, flip_table
 from patrol_env.sim.readout import Readout
 from patrol_env.sim.state import Events, Pairs, Robots, Visits, World
+from patrol_env.sim.visits import Visiting
 
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
     from patrol_env.config import PatrolConfig
@@ -190,6 +190,7 @@ _STATE = {
         "stall_draws",
     ),
     "blocking": ("lane_edges", "lane_width"),
+    "legs": ("xy",),
     "failures.state": ("alive", "failed_at", "failure_log", "robot_failures"),
     "channel": (
         "exchanges_lost",
@@ -202,6 +203,8 @@ _STATE = {
 
 #: the public methods of the parts, called on PatrolSim (bound once in ``__init__``)
 _CALLS = {
+    "legs": ("decide", "cancel", "send", "wait", "route", "rest_at"),
+    "visiting": ("idleness_integral",),
     "channel": ("message_delivered",),
     "failures": ("robots_remaining",),
 }
@@ -218,7 +221,7 @@ def _forward(part: str, name: str) -> property:
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(LegPlanner, Readout):
+class PatrolSim(Readout):
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -238,38 +241,31 @@ class PatrolSim(LegPlanner, Readout):
         self.q = config.quorum
         self.start_vertices = tuple(int(v) for v in start_vertices)
         self.fixed_anomalies = anomalies  # None: drawn at reset ("random")
-        self.xy = [(float(x), float(y)) for x, y in graph.pos]
-        self._paths: dict[tuple[int, int], tuple[list[int], list, list[float], float]] = {}
-        self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
-        self._turns: dict[tuple[int, int, int], float] = {}
-        self._shapes: dict[tuple, tuple] = {}
         self.flip = flip_table(
             config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
         )
-        self._sense_next = config.sense_at == "next_goal"
-        self._zero_until = (
-            config.anomaly_appear_time if config.reading_before_appear == "zero" else 0.0
-        )
-        # the reading replaces the belief (the fork's fusion with a decided reading does too)
-        self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
-        self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
+        self._diag = np.diag_indices(self.n)
+        # logs (trim_log): complete with record_series / record_trajectories, else a window
+        keep_logs = config.record_series or config.record_trajectories
+        log_window = max(LOG_WINDOW, self.n * self.m + self.n)
+        self._routes = config.record_trajectories
+        # the parts (module docstring), then who calls whom, set once
+        self.legs = LegPlanner(graph, config)  # sim/legs.py
+        self.contacts = ContactSearch(config, keep_logs, log_window)  # sim/contacts.py
         self.blocking = Blocking(graph, config)  # sim/blocking.py
-        self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
+        self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
         self.failures = Failures(config)  # sim/failures.py
+        self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
+        self.visiting = Visiting(config, self.m, keep_logs, log_window)  # sim/visits.py
+        legs, contacts, blocking, apart = self.legs, self.contacts, self.blocking, self.apart
+        legs.connect(self.visiting, contacts, blocking, apart, self.failures)
+        contacts.connect(legs, blocking, apart, self.failures, self.channel)
+        blocking.connect(legs, contacts)
+        apart.connect(contacts, self.failures)
+        self.failures.connect(legs, contacts, blocking, apart)
         for part, names in _CALLS.items():
             for name in names:
                 setattr(self, name, getattr(getattr(self, part), name))
-        self._diag = np.diag_indices(self.n)
-        # logs (see _trim): complete with record_series / record_trajectories, else a window
-        self._keep_logs = config.record_series or config.record_trajectories
-        self._log_window = max(LOG_WINDOW, self.n * self.m + self.n)
-        self._routes = config.record_trajectories
-        self.contacts = ContactSearch(config, self._keep_logs, self._log_window)  # sim/contacts.py
-        # who calls whom (the legs part is still this class)
-        self.contacts.connect(self, self.blocking, self.apart, self.failures, self.channel)
-        self.blocking.connect(self, self.contacts)
-        self.apart.connect(self.contacts, self.failures)
-        self.failures.connect(self, self.contacts, self.blocking, self.apart)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -304,100 +300,20 @@ class PatrolSim(LegPlanner, Readout):
         world.detection = DetectionTracker(world.truth, 0.0)  # sim/detection.py
         world.tracker.listener = world.detection.consensus
         indexed = n >= self.index_from  # the pair index (sim/contacts.py)
-        self.robots = Robots.start(self.start_vertices, self.xy, start_wait, indexed)
+        self.robots = Robots.start(self.start_vertices, self.legs.xy, start_wait, indexed)
         self.pairs = Pairs(n, indexed)
         self.visits = visits = Visits(n, m, self._routes)
         self.blocking.start(rng, self.events, self.robots, self.pairs)  # sim/blocking.py
         self.failures.start(rng, self.events, self.world, self.robots, self.pairs)
         self.apart.start(self.robots)  # sim/apart.py
         self.contacts.start(self.events, self.world, self.robots, self.pairs)
+        self.legs.start(self.events, self.robots)
+        self.visiting.start(self.events, self.world, visits)
         if self._routes:
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):
-            self._visit(i, v, 0.0)
+            self.visiting.visit(i, v, 0.0)
         self.channel.start(rng, self.events, self.robots)  # spawned last, only for a loss on
-
-    # ------------------------------------------------------------------------------------------
-    def _push(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
-        heapq.heappush(self.events.heap, (t, kind, a, b, next(self.events.seq), ver))
-
-    def _idle_advance(self, t: float) -> None:
-        vis = self.visits
-        dt = t - vis.t_idle
-        if dt > 0.0:
-            vis.idle_int += dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
-            vis.t_idle = t
-
-    def idleness_integral(self, t: float | None = None) -> float:
-        """Integral over [0, t] of the summed instantaneous idleness of all vertices."""
-        vis = self.visits
-        t = self.events.now if t is None else t
-        dt = t - vis.t_idle
-        return vis.idle_int + dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
-
-    def _visit(self, i: int, v: int, t: float) -> None:
-        """Register a visit of robot i to vertex v at time t, and its measurement."""
-        vis = self.visits
-        dt = t - vis.t_idle  # _idle_advance(t), inlined
-        if dt > 0.0:
-            vis.idle_int += dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
-            vis.t_idle = t
-        last = vis.lastv[v]
-        if vis.seen[v]:
-            iv = t - last
-            icnt, isum = vis.icnt, vis.isum
-            c = icnt[v]
-            if c:
-                vis.mean_sum -= isum[v] / c
-            else:
-                vis.n_with += 1
-            total = isum[v] + iv
-            isum[v] = total
-            icnt[v] = c + 1
-            vis.mean_sum += total / (c + 1)
-            vis.psum += iv
-            vis.psq += iv * iv
-            vis.nint += 1
-            if iv > vis.worst:
-                vis.worst = iv
-        else:
-            vis.seen[v] = True
-        gain = t - last
-        vis.visit_reward[i] += gain
-        vis.slast += gain
-        vis.last_visit[v] = t
-        vis.lastv[v] = t
-        vis.last_visit_by[i, v] = t
-        vis.visit_count[v] += 1
-        vis.visit_count_by[i, v] += 1
-        log = vis.visit_log
-        log.append((t, i, v))
-        vis.n_visits += 1
-        if len(log) > 2 * self._log_window and not self._keep_logs:
-            vis.visit_base += _trim(log, self._log_window)
-        if not self._sense_next:
-            self._measure(i, v, t)
-
-    def _measure(self, i: int, v: int, t: float) -> None:
-        """Robot i measures vertex v at time t (``sense_at``) and updates its belief."""
-        world = self.world
-        if t < self._zero_until:  # the fork's service answers "no" until the appearance
-            reading = 0
-        else:
-            reading = world.sensor.read(i, int(world.truth[v]), v)
-        if reading:  # a 0 reading opens nothing in the detection tracker
-            world.detection.reading(t, v, reading)
-        beliefs = world.beliefs
-        old = int(beliefs[i, v])
-        code = 1 if reading else -1
-        if self._overwrite:
-            new = code
-        else:  # perception.fuse(old, code), inlined
-            s = old + code
-            new = 1 if s > 1 else (-1 if s < -1 else s)
-        if new != old:
-            beliefs[i, v] = new
-            world.tracker.changed_one(i, v, old, t)
 
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:
@@ -437,7 +353,7 @@ class PatrolSim(LegPlanner, Readout):
                     if self._routes:
                         self.visits.route_log.append((t, a, b))
                     if cfg.visit_on_pass:
-                        self._visit(a, b, t)
+                        self.visiting.visit(a, b, t)
             elif kind == INTF:
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
@@ -449,7 +365,7 @@ class PatrolSim(LegPlanner, Readout):
                         self.contacts.pause(a, t)
             elif kind == ABORT:
                 if ver == version[a]:
-                    self._abort(a, t)
+                    self.legs.abort(a, t)
             elif kind == APART:
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
@@ -491,7 +407,7 @@ class PatrolSim(LegPlanner, Readout):
         rob.rest[i] = None
         rob.abandoned[i] = False
         if self.cfg.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
-            a, b, d = self.rest_at(i, end)
+            a, b, d = self.legs.rest_at(i, end)
             if d < float(self.graph.cost[a, b]) - 1e-9:
                 rob.rest[i] = (a, b, d)
         rob.prev[i] = rob.vertex[i]
@@ -500,13 +416,13 @@ class PatrolSim(LegPlanner, Readout):
         rob.travel[i] = 0.0
         if self._routes:
             self.visits.route_log.append((t, i, g))
-        self._visit(i, g, t)
+        self.visiting.visit(i, g, t)
         rob.pending.append(i)
         rob.pending.sort()
 
     def _finish(self, t: float) -> None:
         self.events.now = t
-        self._idle_advance(t)
+        self.visiting.idle_advance(t)
         self.world.tracker._integrate(t)
         self.done = True
 

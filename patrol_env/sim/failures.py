@@ -110,7 +110,7 @@ class Failures:
         self.rob.cancelling[i] = False
         self.rob.braking[i] = None
         blk.yield_until[i] = -INF
-        if blk.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking._lose)
+        if blk.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking.lose)
             self.blocking.lose(i, blk.block_since[i], t)
             blk.blocked_by[i] = -1
         blk.block_version[i] += 1

@@ -1,4 +1,4 @@
-"""Legs of robot motion: routes, turns, departure waits, rest points (a mixin of PatrolSim).
+"""Legs of robot motion: routes, turns, departure waits, rest points (PatrolSim's ``legs``).
 
 A decision gives robot i a *leg*: the shortest path from where it stands (a vertex, or a rest
 point ``(a, b, d)`` on edge (a, b), ``d`` metres from a) to its goal.  The departure waits for
@@ -18,6 +18,7 @@ from patrol_env.sim.motion import (
     arc_at,
     arc_plan,
     point_at,
+    position,
     speed_at,
     travel_time,
     turn_angle,
@@ -26,7 +27,27 @@ from patrol_env.sim.motion import (
 
 
 class LegPlanner:
-    """Routes and legs (state lives on PatrolSim)."""
+    """Routes and legs: the ``legs`` part of PatrolSim.  It owns the route caches (pure
+    functions of the graph and config, kept across episodes) and reads and writes the robots'
+    legs and plans (sim/state.py)."""
+
+    def __init__(self, graph, config) -> None:
+        self.graph, self.cfg, self.m = graph, config, graph.n_vertices
+        self.xy = [(float(x), float(y)) for x, y in graph.pos]
+        self._paths: dict[tuple[int, int], tuple[list[int], list, list[float], float]] = {}
+        self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
+        self._turns: dict[tuple[int, int, int], float] = {}
+        self._shapes: dict[tuple, tuple] = {}
+        self._sense_next = config.sense_at == "next_goal"
+
+    def connect(self, visiting, contacts, blocking, apart, failures) -> None:
+        """The parts it calls (set once)."""
+        self.visiting, self.contacts, self.blocking = visiting, contacts, blocking
+        self.apart, self.failures = apart, failures
+
+    def start(self, events, robots) -> None:
+        """A new episode's state (sim/state.py)."""
+        self.ev, self.rob = events, robots
 
     def route(self, u: int, v: int) -> tuple[list[int], list, list[float], float]:
         """Shortest path u -> v: (vertices, positions, cumulative lengths, travel time)."""
@@ -62,20 +83,22 @@ class LegPlanner:
     def send(self, i: int, count: int = 1) -> None:
         """Robot i (deciding) sends ``count`` coordination messages with its pending decision:
         its departure waits ``message_delay`` per message (the reference blocks before each)."""
-        if i not in self.pending:
-            raise SimError(f"robot_{i} sends a message at t={self.now:.3f} but is not deciding")
+        rob = self.rob
+        if i not in rob.pending:
+            raise SimError(f"robot_{i} sends a message at t={self.ev.now:.3f} but is not deciding")
         if not isinstance(count, int) or count < 0:
             raise SimError(f"robot_{i}: message count {count!r} must be an integer >= 0")
-        self.messages[i] += count
+        rob.messages[i] += count
 
     def wait(self, i: int, seconds: float) -> None:
         """Robot i (deciding) waits ``seconds`` more before departing on its pending decision (a
         policy's own processing time, e.g. DTAP's auction rounds); added to the departure wait."""
-        if i not in self.pending:
-            raise SimError(f"robot_{i} asks to wait at t={self.now:.3f} but is not deciding")
+        rob = self.rob
+        if i not in rob.pending:
+            raise SimError(f"robot_{i} asks to wait at t={self.ev.now:.3f} but is not deciding")
         if not (isinstance(seconds, (int, float)) and 0.0 <= seconds < float("inf")):
             raise SimError(f"robot_{i}: wait {seconds!r} must be a finite number of seconds >= 0")
-        self.extra_wait[i] += float(seconds)
+        rob.extra_wait[i] += float(seconds)
 
     def _route_from_rest(self, rest: tuple[int, int, float], goal: int):
         """The shortest leg from rest point ``(a, b, d)`` to ``goal``: (verts, xys, cum,
@@ -150,32 +173,33 @@ class LegPlanner:
 
     def decide(self, i: int, goal: int) -> None:
         """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
-        if i not in self.pending:
-            raise SimError(f"robot_{i} is not at a decision point at t={self.now:.3f}")
-        cur = self.vertex[i]
+        rob = self.rob
+        if i not in rob.pending:
+            raise SimError(f"robot_{i} is not at a decision point at t={self.ev.now:.3f}")
+        cur = rob.vertex[i]
         if not (0 <= goal < self.m) or goal == cur:
             raise SimError(
                 f"robot_{i}: goal {goal} is not another vertex of the map "
                 f"(current vertex {cur}, vertices 0..{self.m - 1})"
             )
-        if self._sense_next and not self.abandoned[i]:  # the fork measures its next goal
-            self._measure(i, goal, self.now)
+        if self._sense_next and not rob.abandoned[i]:  # the fork measures its next goal
+            self.visiting.measure(i, goal, self.ev.now)
         cfg = self.cfg
-        shape = self._shapes.get((cur, goal) if self.rest[i] is None else (*self.rest[i], goal))
+        shape = self._shapes.get((cur, goal) if rob.rest[i] is None else (*rob.rest[i], goal))
         if shape is None:
-            shape = self._shape(self.rest[i], cur, goal)
+            shape = self._shape(rob.rest[i], cur, goal)
         verts, xys, cum, edge0, turn, box, end, tt, rel, segs, passes = shape
         if turn is None:
-            turn = self._turns.get((self.prev[i], cur, verts[1]))
+            turn = self._turns.get((rob.prev[i], cur, verts[1]))
             if turn is None:
-                turn = self._turn_time(self.prev[i], cur, verts[1])
-        t = self.now
-        wait = turn + cfg.decision_delay + cfg.message_delay * self.messages[i] + self.extra_wait[i]
-        if self.decisions[i] == 0:
-            wait += self.start_wait[i]
-        self.messages_sent[i] += self.messages[i]
-        self.messages[i] = 0
-        self.extra_wait[i] = 0.0
+                turn = self._turn_time(rob.prev[i], cur, verts[1])
+        t = self.ev.now
+        wait = turn + cfg.decision_delay + cfg.message_delay * rob.messages[i] + rob.extra_wait[i]
+        if rob.decisions[i] == 0:
+            wait += rob.start_wait[i]
+        rob.messages_sent[i] += rob.messages[i]
+        rob.messages[i] = 0
+        rob.extra_wait[i] = 0.0
         t_dep = t + wait
         # motion.path_pieces from the cached template (identical floats)
         times = [t_dep + r for r in rel]
@@ -190,40 +214,41 @@ class LegPlanner:
                 plan.append((t0, t1, x0, y0, dx / dt, dy / dt))
             t0 = t1
         plan.append((t_arr, INF, *xys[-1], 0.0, 0.0))
-        self.plan[i] = plan
-        self.boxes[i] = box
-        if self._box_cols is not None:
-            self._box_cols[:, i] = box
-        self.depart[i] = t_dep
-        self.arrival[i] = t_arr
-        self.travel[i] = end
-        self.leg[i] = (verts, cum)
-        self.leg_xys[i] = xys
-        self.leg_edge0[i] = edge0
-        self.leg_end[i] = end
-        self.leg_arcs[i] = [(t_dep, t_arr, 0.0, end)]
-        self.seg[i] = (t_dep, 0.0, end, tt)
-        self.leg_stops[i] = 0
-        self.goal[i] = goal
-        ver = self.version[i] + 1
-        self.version[i] = ver
-        heap, seq = self._heap, self._seq
+        rob.plan[i] = plan
+        rob.boxes[i] = box
+        if rob.box_cols is not None:
+            rob.box_cols[:, i] = box
+        rob.depart[i] = t_dep
+        rob.arrival[i] = t_arr
+        rob.travel[i] = end
+        rob.leg[i] = (verts, cum)
+        rob.leg_xys[i] = xys
+        rob.leg_edge0[i] = edge0
+        rob.leg_end[i] = end
+        rob.leg_arcs[i] = [(t_dep, t_arr, 0.0, end)]
+        rob.seg[i] = (t_dep, 0.0, end, tt)
+        rob.leg_stops[i] = 0
+        rob.goal[i] = goal
+        ver = rob.version[i] + 1
+        rob.version[i] = ver
+        heap, seq = self.ev.heap, self.ev.seq
         for k, v in passes:
             heappush(heap, (times[k], PASS, i, v, next(seq), ver))
         heappush(heap, (t_arr, ARRIVE, i, goal, next(seq), ver))
-        self.decisions[i] += 1
-        self.pending.remove(i)
-        self._dirty.add(i)
+        rob.decisions[i] += 1
+        rob.pending.remove(i)
+        rob.dirty.add(i)
         if self.apart.on:
             self.apart.new_leg(i)
 
     def rest_at(self, i: int, s: float) -> tuple[int, int, float]:
         """The rest point ``(a, b, d)`` at path length ``s`` of robot i's current leg."""
-        verts, cum = self.leg[i]
+        rob = self.rob
+        verts, cum = rob.leg[i]
         k = 0
         while k < len(cum) - 2 and cum[k + 1] <= s:
             k += 1
-        a, b, d0 = self.leg_edge0[i] if k == 0 else (verts[k], verts[k + 1], 0.0)
+        a, b, d0 = rob.leg_edge0[i] if k == 0 else (verts[k], verts[k + 1], 0.0)
         return a, b, d0 + (s - cum[k])
 
     def cancel(self, i: int) -> None:
@@ -239,75 +264,77 @@ class LegPlanner:
         failed robot ignores it (docs/model.md, "Robot failures": its software is down, the
         request is lost).
         """
-        t = self.now
-        if not self.alive[i]:  # a failed robot's software is down: the request is lost
+        blk = self.blocking.state
+        rob = self.rob
+        t = self.ev.now
+        if not self.failures.state.alive[i]:  # its software is down: the request is lost
             return
-        if i in self.pending or t >= self.arrival[i]:
+        if i in rob.pending or t >= rob.arrival[i]:
             raise SimError(
                 f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
                 f"(it is deciding or has reached its goal)"
             )
-        if self.cancelling[i]:
+        if rob.cancelling[i]:
             return  # already stopping for a cancel
-        self.cancelling[i] = True
-        if self.blocking.state.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
-            self.blocking.lose(
-                i, self.blocking.state.block_since[i], t
-            )  # the wait so far (Blocking._lose)
-            self.blocking.state.blocked_by[i] = -1
-            self.blocking.state.block_version[i] += 1
-        x, y = self.position(i)
-        if t < self.depart[i]:  # departure wait: decide again from the same place
-            self.leg_arcs[i] = []
-            self.arrival[i] = t
-            self.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
+        rob.cancelling[i] = True
+        if blk.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
+            self.blocking.lose(i, blk.block_since[i], t)  # the wait so far (Blocking.lose)
+            blk.blocked_by[i] = -1
+            blk.block_version[i] += 1
+        x, y = position(rob.plan[i], t)
+        if t < rob.depart[i]:  # departure wait: decide again from the same place
+            rob.leg_arcs[i] = []
+            rob.arrival[i] = t
+            rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
             self.contacts.reissue(i, t, 0.0, ABORT)
             return
-        arcs = self.leg_arcs[i]
+        arcs = rob.leg_arcs[i]
         s = arc_at(arcs, t)
         piece = next((p for p in arcs if p[0] <= t < p[1]), None)
         if piece is None or piece[2] == piece[3]:
             kept = [(t, t, s, s)]  # at rest
-        elif piece == self.braking[i]:
+        elif piece == rob.braking[i]:
             kept = [(t, piece[1], s, piece[3])]  # already braking: finish it
         else:
             tb, brake = self.brake(i, t, s)
             kept = [(t, t + tb, s, s + brake)] if tb > 0.0 else [(t, t, s, s)]
-            self.braking[i] = kept[0]
+            rob.braking[i] = kept[0]
         s_stop = kept[-1][3]
-        self.leg_arcs[i] = kept
-        self.arrival[i] = kept[-1][1]
-        xys, cum = self.leg_xys[i], self.leg[i][1]
+        rob.leg_arcs[i] = kept
+        rob.arrival[i] = kept[-1][1]
+        xys, cum = rob.leg_xys[i], rob.leg[i][1]
         plan = arc_plan(kept, xys, cum)
-        plan.append((self.arrival[i], INF, *point_at(xys, cum, s_stop), 0.0, 0.0))
-        self.plan[i] = plan
+        plan.append((rob.arrival[i], INF, *point_at(xys, cum, s_stop), 0.0, 0.0))
+        rob.plan[i] = plan
         self.contacts.reissue(i, t, s_stop, ABORT)
 
     def brake(self, i: int, t: float, s: float) -> tuple[float, float]:
         """Braking of robot i from path length s at time t, at ``accel`` from its true
         trapezoid speed v: (``v / accel`` s, ``v^2 / (2 accel)`` m of path, at most to where
         its goal counts as reached).  Shared by the ros interference stop and the cancel."""
+        rob = self.rob
         cfg = self.cfg
-        t_s, _, seg_len, seg_t = self.seg[i]
+        t_s, _, seg_len, seg_t = rob.seg[i]
         v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
-        return v / cfg.accel, min(v * v / (2.0 * cfg.accel), self.leg_end[i] - s)
+        return v / cfg.accel, min(v * v / (2.0 * cfg.accel), rob.leg_end[i] - s)
 
-    def _abort(self, i: int, t: float) -> None:
+    def abort(self, i: int, t: float) -> None:
         """Robot i abandons its leg where it stopped: it decides again, no visit registered."""
-        self.abandoned[i] = True
-        if self.cancelling[i]:
-            self.cancelling[i] = False
-            self.cancels[i] += 1
-            if not self.leg_arcs[i]:  # cancelled in its departure wait: stands where it was
-                self.travel[i] = 0.0
-                self.pending.append(i)
-                self.pending.sort()
+        rob = self.rob
+        rob.abandoned[i] = True
+        if rob.cancelling[i]:
+            rob.cancelling[i] = False
+            rob.cancels[i] += 1
+            if not rob.leg_arcs[i]:  # cancelled in its departure wait: stands where it was
+                rob.travel[i] = 0.0
+                rob.pending.append(i)
+                rob.pending.sort()
                 return
         else:
-            self.aborted[i] += 1
-        s = self.leg_arcs[i][-1][3]
-        self.rest[i] = self.rest_at(i, s)
-        self.distance[i] += s
-        self.travel[i] = 0.0
-        self.pending.append(i)
-        self.pending.sort()
+            rob.aborted[i] += 1
+        s = rob.leg_arcs[i][-1][3]
+        rob.rest[i] = self.rest_at(i, s)
+        rob.distance[i] += s
+        rob.travel[i] = 0.0
+        rob.pending.append(i)
+        rob.pending.sort()
