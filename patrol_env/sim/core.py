@@ -203,6 +203,16 @@ _STATE = {
 
 #: the public methods of the parts, called on PatrolSim (bound once in ``__init__``)
 _CALLS = {
+    "readout": (
+        "metrics",
+        "summary",
+        "algebraic_connectivity",
+        "algebraic_connectivity_binary",
+        "leg_distance_done",
+        "interval_stats",
+        "total_distance",
+        "meeting_time",
+    ),
     "legs": ("decide", "cancel", "send", "wait", "route", "rest_at"),
     "visiting": ("idleness_integral",),
     "channel": ("message_delivered",),
@@ -221,7 +231,7 @@ def _forward(part: str, name: str) -> property:
     return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
 
 
-class PatrolSim(Readout):
+class PatrolSim:
     """One patrol episode at a time on a fixed graph and config (see module docstring)."""
 
     #: team size from which the pair search visits only the pairs that can change (same result)
@@ -244,7 +254,6 @@ class PatrolSim(Readout):
         self.flip = flip_table(
             config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
         )
-        self._diag = np.diag_indices(self.n)
         # logs (trim_log): complete with record_series / record_trajectories, else a window
         keep_logs = config.record_series or config.record_trajectories
         log_window = max(LOG_WINDOW, self.n * self.m + self.n)
@@ -257,6 +266,9 @@ class PatrolSim(Readout):
         self.failures = Failures(config)  # sim/failures.py
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
         self.visiting = Visiting(config, self.m, keep_logs, log_window)  # sim/visits.py
+        self.readout = Readout(
+            self.n, self.m, self.q, self.visiting, self.blocking, self.failures, self.channel
+        )  # sim/readout.py
         legs, contacts, blocking, apart = self.legs, self.contacts, self.blocking, self.apart
         legs.connect(self.visiting, contacts, blocking, apart, self.failures)
         contacts.connect(legs, blocking, apart, self.failures, self.channel)
@@ -309,6 +321,7 @@ class PatrolSim(Readout):
         self.contacts.start(self.events, self.world, self.robots, self.pairs)
         self.legs.start(self.events, self.robots)
         self.visiting.start(self.events, self.world, visits)
+        self.readout.start(self.events, self.world, self.robots, self.pairs, visits)
         if self._routes:
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):

@@ -1,4 +1,4 @@
-"""Live team metrics and the end-of-episode summary of a PatrolSim (a mixin; docs/metrics.md)."""
+"""Live team metrics and the end-of-episode summary of a PatrolSim (its ``readout``; docs/metrics.md)."""
 
 from __future__ import annotations
 
@@ -37,15 +37,27 @@ def eigvalsh(a: np.ndarray) -> np.ndarray:
 
 
 class Readout:
-    """Read-outs of the episode state: connectivity, distance, metrics(), summary()."""
+    """Read-outs of the episode state: connectivity, distance, metrics(), summary(); the
+    ``readout`` part of PatrolSim (it keeps only caches: sim/state.py ``Pairs``)."""
+
+    def __init__(self, n: int, m: int, q: int, visiting, blocking, failures, channel) -> None:
+        self.n, self.m, self.q = n, m, q
+        self._diag = np.diag_indices(n)
+        self.visiting, self.blocking, self.failures = visiting, blocking, failures
+        self.channel = channel
+
+    def start(self, events, world, robots, pairs, visits) -> None:
+        """A new episode's state (sim/state.py)."""
+        self.ev, self.world, self.rob, self.pairs, self.vis = events, world, robots, pairs, visits
 
     def algebraic_connectivity(self) -> tuple[float, float]:
         """(unnormalised, normalised) algebraic connectivity of the exchange network so far."""
-        if self._ac_cache is None and self._n_comp > 1:
-            self._ac_cache = (0.0, 0.0)  # disconnected network
-        if self._ac_cache is None:
+        pairs = self.pairs
+        if pairs.ac_cache is None and pairs.n_comp > 1:
+            pairs.ac_cache = (0.0, 0.0)  # disconnected network
+        if pairs.ac_cache is None:
             # connected (union-find above): both Laplacians directly, no connectivity search
-            w = self.W.astype(np.float64)
+            w = pairs.W.astype(np.float64)
             deg = w.sum(axis=1)
             lap = -w
             lap[self._diag] = deg
@@ -53,67 +65,77 @@ class Readout:
             lap_n = lap * inv[:, None] * inv[None, :]
             ev = eigvalsh(lap)
             ev_n = eigvalsh(lap_n)
-            self._ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
-        return self._ac_cache
+            pairs.ac_cache = (max(0.0, float(ev[1])), max(0.0, float(ev_n[1])))
+        return pairs.ac_cache
 
     def algebraic_connectivity_binary(self) -> float:
         """Algebraic connectivity of the exchange network with 0/1 weights (pair met or not)."""
-        if self._n_comp > 1 or self.n < 2:
+        pairs = self.pairs
+        if pairs.n_comp > 1 or self.n < 2:
             return 0.0
-        if self._acb_cache is None:
-            a = (self.W > 0).astype(np.float64)
+        if pairs.acb_cache is None:
+            a = (pairs.W > 0).astype(np.float64)
             lap = -a
             lap[self._diag] = a.sum(axis=1)
-            self._acb_cache = max(0.0, float(eigvalsh(lap)[1]))
-        return self._acb_cache
+            pairs.acb_cache = max(0.0, float(eigvalsh(lap)[1]))
+        return pairs.acb_cache
 
     def leg_distance_done(self, i: int) -> float:
         """Path length covered so far on robot i's current leg (stops cover none)."""
-        now = self.now
-        if self.travel[i] <= 0 or now <= self.depart[i]:
+        rob = self.rob
+        now = self.ev.now
+        if rob.travel[i] <= 0 or now <= rob.depart[i]:
             return 0.0
-        if now >= self.arrival[i]:
-            return self.travel[i]
-        return arc_at(self.leg_arcs[i], now)
+        if now >= rob.arrival[i]:
+            return rob.travel[i]
+        return arc_at(rob.leg_arcs[i], now)
 
     def interval_stats(self) -> tuple[np.ndarray, np.ndarray]:
         """Per vertex, the sum (s) and the number of the completed revisit intervals so far
         (fresh float arrays; the start vertices' t = 0 counts as a first visit)."""
-        return np.array(self._isum, dtype=float), np.array(self._icnt, dtype=float)
+        vis = self.vis
+        return np.array(vis.isum, dtype=float), np.array(vis.icnt, dtype=float)
 
     def _complete_cycles(self) -> int:
         """min visit count over vertices (recomputed only after new visits)."""
-        k = self.n_visits
-        if self._cycles_at != k:
-            self._cycles = int(self.visit_count.min())
-            self._cycles_at = k
-        return self._cycles
+        vis = self.vis
+        k = vis.n_visits
+        if vis.cycles_at != k:
+            vis.cycles = int(vis.visit_count.min())
+            vis.cycles_at = k
+        return vis.cycles
 
     def total_distance(self) -> float:
         """Path length travelled by the whole team so far (completed legs + covered parts)."""
-        total = sum(self.distance)
-        now = self.now
+        rob = self.rob
+        total = sum(rob.distance)
+        now = self.ev.now
         for i in range(self.n):
-            if self.depart[i] < now < self.arrival[i]:
-                total += arc_at(self.leg_arcs[i], now)
+            if rob.depart[i] < now < rob.arrival[i]:
+                total += arc_at(rob.leg_arcs[i], now)
         return total
 
     def metrics(self) -> dict:
         """Live team metrics (docs/metrics.md) at the current time."""
-        t = self.now
-        tr = self.tracker
-        n_int = self._nint
-        pooled = self._psum / n_int if n_int else None
+        world = self.world
+        pairs = self.pairs
+        blk = self.blocking.state
+        rob = self.rob
+        vis = self.vis
+        t = self.ev.now
+        tr = world.tracker
+        n_int = vis.nint
+        pooled = vis.psum / n_int if n_int else None
         idle = {
-            "avg_idleness": self._mean_sum / self._n_with if self._n_with else None,
+            "avg_idleness": vis.mean_sum / vis.n_with if vis.n_with else None,
             # patrolling_sim monitor.cpp: a vertex never revisited counts 0 in the graph mean
-            "avg_idleness_monitor": self._mean_sum / self.m,
-            "worst_idleness": self._worst if n_int else None,
+            "avg_idleness_monitor": vis.mean_sum / self.m,
+            "worst_idleness": vis.worst if n_int else None,
             "pooled_idleness_mean": pooled,
             "pooled_idleness_std": (
-                max(0.0, self._psq / n_int - pooled * pooled) ** 0.5 if n_int else None
+                max(0.0, vis.psq / n_int - pooled * pooled) ** 0.5 if n_int else None
             ),
-            "vertices_not_revisited": self.m - self._n_with,
+            "vertices_not_revisited": self.m - vis.n_with,
             "n_intervals": n_int,
         }
         ac, acn = self.algebraic_connectivity()
@@ -121,8 +143,10 @@ class Readout:
         out = {
             "time": t,
             **idle,
-            "time_avg_idleness": (self.idleness_integral(t) / (self.m * t)) if t > 0 else 0.0,
-            "instant_idleness": float(t - self._slast / self.m),
+            "time_avg_idleness": (self.visiting.idleness_integral(t) / (self.m * t))
+            if t > 0
+            else 0.0,
+            "instant_idleness": float(t - vis.slast / self.m),
             "complete_cycles": self._complete_cycles(),
             "system_error": tr.system_error,
             "time_avg_system_error": tr.time_avg_error(t),
@@ -136,27 +160,27 @@ class Readout:
             "algebraic_connectivity": ac,
             "algebraic_connectivity_normalized": acn,
             "algebraic_connectivity_binary": self.algebraic_connectivity_binary(),
-            "exchanges": self.n_exchanges,
-            "exchanges_lost": self.exchanges_lost,
-            "interference": int(sum(self.interference)),
-            "interference_rate": sum(self.interference) * 3600.0 / t if t > 0 else 0.0,
-            "legs_abandoned": int(sum(self.aborted)),
+            "exchanges": pairs.n_exchanges,
+            "exchanges_lost": self.channel.exchanges_lost,
+            "interference": int(sum(rob.interference)),
+            "interference_rate": sum(rob.interference) * 3600.0 / t if t > 0 else 0.0,
+            "legs_abandoned": int(sum(rob.aborted)),
             "meeting_time": self.meeting_time(),
             "meeting_time_per_robot_hour": (
                 self.meeting_time() * 3600.0 / (self.n * t) if t > 0 else 0.0
             ),
-            "narrow_yields": int(sum(self.blocking.state.yields)),
-            "recoveries": int(sum(self.blocking.state.recoveries)),
-            "stalls": self.blocking.state.stalls,
-            "robots_remaining": self.robots_remaining(),  # sim/failures.py
-            "robot_failures": self.robot_failures,
-            "messages": int(sum(self.messages_sent)),
-            "messages_lost": self.messages_lost,
+            "narrow_yields": int(sum(blk.yields)),
+            "recoveries": int(sum(blk.recoveries)),
+            "stalls": blk.stalls,
+            "robots_remaining": self.failures.robots_remaining(),  # sim/failures.py
+            "robot_failures": self.failures.state.robot_failures,
+            "messages": int(sum(rob.messages_sent)),
+            "messages_lost": self.channel.messages_lost,
             "distance": self.total_distance(),
-            "decisions": int(sum(self.decisions)),
-            "visits": self.n_visits,
-            "invalid_actions": self.invalid_actions,
-            **self.detection.live(),  # sim/detection.py
+            "decisions": int(sum(rob.decisions)),
+            "visits": vis.n_visits,
+            "invalid_actions": world.invalid_actions,
+            **world.detection.live(),  # sim/detection.py
         }
         return out
 
@@ -165,39 +189,39 @@ class Readout:
         interference stops, the waits behind a blocking robot (a wait still running counts up
         to now), the yields in narrow passages, the recoveries and the stalls (docs/model.md,
         "Meetings in narrow passages")."""
-        now = self.now
+        blk = self.blocking.state
+        now = self.ev.now
         running = 0.0
         for i in range(self.n):  # a running wait counts from where the seconds lost end
-            if self.blocking.state.blocked_by[i] >= 0:
-                since = max(self.blocking.state.block_since[i], self.blocking.state.lost_to[i])
+            if blk.blocked_by[i] >= 0:
+                since = max(blk.block_since[i], blk.lost_to[i])
                 if now > since:
                     running += now - since
-        return float(sum(self.blocking.state.lost) + running)
+        return float(sum(blk.lost) + running)
 
     def summary(self) -> dict:
         """End-of-episode summary: the live metrics plus per-vertex / per-robot detail."""
+        world = self.world
+        rob = self.rob
+        vis = self.vis
         out = self.metrics()
         out.update(
-            M.summarize_intervals(
-                self._isum, self._icnt, self._worst, self._psum, self._psq, self._nint
-            )
+            M.summarize_intervals(vis.isum, vis.icnt, vis.worst, vis.psum, vis.psq, vis.nint)
         )
-        tr = self.tracker
+        tr = world.tracker
         fpt = tr.first_positive
-        out["anomalies"] = list(self.anomalies)
+        out["anomalies"] = list(world.anomalies)
         out["tp_consensus_time"] = min(
-            (float(fpt[v]) for v in self.anomalies if not np.isnan(fpt[v])), default=None
+            (float(fpt[v]) for v in world.anomalies if not np.isnan(fpt[v])), default=None
         )
         out["fp_consensus_first_times"] = {
             int(v): float(fpt[v])
             for v in range(self.m)
-            if self.truth[v] == 0 and not np.isnan(fpt[v])
+            if world.truth[v] == 0 and not np.isnan(fpt[v])
         }
-        out["interference_per_robot"] = list(self.interference)
-        out["decisions_per_robot"] = list(self.decisions)
-        out["vertex_mean_interval"] = [
-            (s / c if c else None) for s, c in zip(self._isum, self._icnt)
-        ]
+        out["interference_per_robot"] = list(rob.interference)
+        out["decisions_per_robot"] = list(rob.decisions)
+        out["vertex_mean_interval"] = [(s / c if c else None) for s, c in zip(vis.isum, vis.icnt)]
         out["quorum"] = self.q
-        out.update(self.detection.summary(self.now))  # detection metrics (sim/detection.py)
+        out.update(world.detection.summary(self.ev.now))  # detection metrics (sim/detection.py)
         return out
