@@ -13,7 +13,7 @@ def _episode(index: bool, seed: int, cancel: bool = False, **options) -> tuple[d
     sim = env.unwrapped.sim
     sim.index_from = 2 if index else 10**9
     random_walk(env, seed, cancel)
-    assert (sim._links is not None) == index
+    assert (sim.pairs.links is not None) == index
     return sim.summary(), list(sim.exchange_log), sum(sim.blocks) + 1000 * sum(sim.cancels)
 
 

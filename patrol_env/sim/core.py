@@ -88,135 +88,33 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 LOG_WINDOW = 1024
 
 
-#: where the shared episode state lives (sim/state.py): each name read on PatrolSim (by the
-#: env layer, the view, the tests and the parts not yet given their own state) -> its owner
+#: the episode state read on PatrolSim (by the env layer, the view, render, batch, the agents
+#: and the tests), by owner: each name is a property reading ``self.<owner>.<name>``
 _STATE = {
-    "events": ("now", "_heap:heap", "_seq:seq"),
-    "world": (
-        "rng",
-        "anomalies",
-        "truth_target",
-        "truth",
-        "schedule",
-        "sensor",
-        "beliefs",
-        "tracker",
-        "detection",
-        "invalid_actions",
-    ),
-    "robots": (
-        "vertex",
-        "prev",
-        "goal",
-        "plan",
-        "start_wait",
-        "arrival",
-        "depart",
-        "travel",
-        "leg",
-        "leg_arcs",
-        "leg_xys",
-        "leg_edge0",
-        "leg_end",
-        "seg",
-        "leg_stops",
-        "rest",
-        "messages",
-        "messages_sent",
-        "extra_wait",
-        "aborted",
-        "abandoned",
-        "cancelling",
-        "cancels",
-        "braking",
-        "version",
-        "boxes",
-        "_box_cols:box_cols",
-        "last_pause",
-        "interference",
-        "distance",
-        "decisions",
-        "pending",
-        "_dirty:dirty",
-    ),
-    "pairs": (
-        "pair_version",
-        "_pair_pending:pair_pending",
-        "_links:links",
-        "last_exchange",
-        "W",
-        "exchange_log",
-        "exchange_base",
-        "n_exchanges",
-        "_comp:comp",
-        "_n_comp:n_comp",
-        "_ac_cache:ac_cache",
-        "_acb_cache:acb_cache",
-    ),
-    "visits": (
-        "last_visit",
-        "_lastv:lastv",
-        "last_visit_by",
-        "visit_count",
-        "visit_count_by",
-        "visit_log",
-        "visit_base",
-        "n_visits",
-        "_cycles_at:cycles_at",
-        "_cycles:cycles",
-        "route_log",
-        "_seen:seen",
-        "_isum:isum",
-        "_icnt:icnt",
-        "_worst:worst",
-        "_psum:psum",
-        "_psq:psq",
-        "_nint:nint",
-        "_mean_sum:mean_sum",
-        "_n_with:n_with",
-        "_slast:slast",
-        "_idle_int:idle_int",
-        "_t_idle:t_idle",
-        "visit_reward",
-    ),
-    "blocking.state": (
-        "blocked_by",
-        "block_since",
-        "blocks",
-        "lost",
-        "yields",
-        "recoveries",
-        "stalls",
-        "stall_draws",
-    ),
-    "blocking": ("lane_edges", "lane_width"),
-    "legs": ("xy",),
-    "failures.state": ("alive", "failed_at", "failure_log", "robot_failures"),
-    "channel": (
-        "exchanges_lost",
-        "messages_lost",
-        "message_draws",
-        "exchange_draws",
-        "message_draws_log",
-    ),
+    "events": "now",
+    "world": "rng anomalies truth_target truth schedule sensor beliefs tracker detection "
+    "invalid_actions",
+    "robots": "vertex prev goal plan start_wait arrival depart travel leg leg_arcs leg_xys "
+    "leg_edge0 leg_end seg leg_stops rest messages messages_sent extra_wait aborted abandoned "
+    "cancelling cancels braking version boxes last_pause interference distance decisions pending",
+    "pairs": "pair_version last_exchange W exchange_log exchange_base n_exchanges",
+    "visits": "last_visit last_visit_by visit_count visit_count_by visit_log visit_base n_visits "
+    "route_log visit_reward",
+    "blocking.state": "blocked_by block_since blocks lost yields recoveries stalls stall_draws",
+    "blocking": "lane_edges lane_width",
+    "legs": "xy",
+    "failures.state": "alive failed_at failure_log robot_failures",
+    "channel": "exchanges_lost messages_lost message_draws exchange_draws message_draws_log",
 }
 
 #: the public methods of the parts, called on PatrolSim (bound once in ``__init__``)
 _CALLS = {
-    "readout": (
-        "metrics",
-        "summary",
-        "algebraic_connectivity",
-        "algebraic_connectivity_binary",
-        "leg_distance_done",
-        "interval_stats",
-        "total_distance",
-        "meeting_time",
-    ),
-    "legs": ("decide", "cancel", "send", "wait", "route", "rest_at"),
-    "visiting": ("idleness_integral",),
-    "channel": ("message_delivered",),
-    "failures": ("robots_remaining",),
+    "legs": "decide cancel send wait route rest_at",
+    "readout": "metrics summary algebraic_connectivity algebraic_connectivity_binary "
+    "leg_distance_done interval_stats total_distance meeting_time",
+    "visiting": "idleness_integral",
+    "channel": "message_delivered",
+    "failures": "robots_remaining",
 }
 
 
@@ -276,7 +174,7 @@ class PatrolSim:
         apart.connect(contacts, self.failures)
         self.failures.connect(legs, contacts, blocking, apart)
         for part, names in _CALLS.items():
-            for name in names:
+            for name in names.split():
                 setattr(self, name, getattr(getattr(self, part), name))
         self.done = True
 
@@ -451,6 +349,5 @@ class PatrolSim:
 
 
 for _part, _names in _STATE.items():
-    for _entry in _names:
-        _name, _, _field = _entry.partition(":")
-        setattr(PatrolSim, _name, _forward(_part, _field or _name))
+    for _name in _names.split():
+        setattr(PatrolSim, _name, _forward(_part, _name))
