@@ -1,8 +1,14 @@
 """The simulator core: plain numpy/python, no PettingZoo or Gymnasium, nothing of the env layer.
 
-- :mod:`~patrol_env.sim.core`: episode state and the event loop (:class:`PatrolSim`);
-- :mod:`~patrol_env.sim.contacts`: exact pair contact search and interference pauses;
+- :mod:`~patrol_env.sim.core`: :class:`PatrolSim`, its parts and the event loop;
+- :mod:`~patrol_env.sim.state`: the shared episode state as dataclasses;
+- :mod:`~patrol_env.sim.legs`: routes, decisions, departure waits, rest points;
+- :mod:`~patrol_env.sim.contacts`: exact pair contact search, exchanges, interference pauses;
+- :mod:`~patrol_env.sim.visits`: visits and measurements;
+- :mod:`~patrol_env.sim.blocking`: robots as obstacles, narrow passages, recovery, stalls;
 - :mod:`~patrol_env.sim.apart`: the 2014 interference count (``"until_apart"``);
+- :mod:`~patrol_env.sim.failures`: robot failures and recoveries;
+- :mod:`~patrol_env.sim.channel`: message and exchange loss, radio models;
 - :mod:`~patrol_env.sim.motion`: travel times, turns, motion plans, closed-form first contact;
 - :mod:`~patrol_env.sim.perception`: ternary beliefs, fusion, the noisy sensor;
 - :mod:`~patrol_env.sim.metrics`: exact metric functions and incremental trackers;

@@ -1,6 +1,6 @@
-"""The 2014 interference rule, ``interference_mode="until_apart"`` (the ``apart`` part of PatrolSim).
+"""The 2014 interference rule, ``interference_mode="until_apart"`` (PatrolSim's ``apart``).
 
-The pair search (:meth:`ContactSearch._search_pair`) finds when a pair l < h comes within
+The pair search (:meth:`ContactSearch.search_pair`) finds when a pair l < h comes within
 ``interference_distance`` (``INTF``) and, once inside, when it is farther apart again
 (``APART``, :func:`~patrol_env.sim.motion.first_apart`); these handlers keep the count.  Robot h
 counts one interference when it has a goal and comes within the distance of a lower-id robot,

@@ -1,4 +1,5 @@
-"""Message loss and radio models (the ``channel`` part of PatrolSim; docs/model.md, "Message loss and radio models").
+"""Message loss and radio models (PatrolSim's ``channel``; docs/model.md, "Message loss and
+radio models").
 
 Two loss processes, each drawing from its own child stream of the episode generator:
 

@@ -1,4 +1,5 @@
-"""Exact contact search between robot pairs, and the interference pause (the ``contacts`` part of PatrolSim).
+"""Exact contact search between robot pairs, and the interference pause (PatrolSim's
+``contacts``).
 
 For each pair the first belief exchange (distance <= ``comm_range`` after the pair's timeout) and
 the first interference (distance <= ``interference_distance`` while the higher-id robot moves,
@@ -289,7 +290,7 @@ class ContactSearch:
                     links[i].discard(j)
                     links[j].discard(i)
             return
-        if len(dirty) == 1:  # the box test of _search_pair inlined: skip its no-op calls
+        if len(dirty) == 1:  # the box test of search_pair inlined: skip its no-op calls
             d = dirty.pop()
             boxes, reach = self.rob.boxes, self.reach
             pend, blocked = self.pairs.pair_pending, self.blocking.state.blocked_by

@@ -1,15 +1,16 @@
 """The event-driven simulator core: plain numpy/python, no PettingZoo.
 
-Time is continuous.  Events sit in a heap of ``(time, kind, a, b, seq, version)``: at equal times events are applied
-by kind, then by the robot ids ``a``, ``b``, and the ``itertools.count`` sequence makes the rest
-deterministic (SimPy's scheme).  Kinds, in the order they are applied at equal times:
+Time is continuous.  Events sit in a heap of ``(time, kind, a, b, seq, version)``: at equal
+times events are applied by kind, then by the robot ids ``a``, ``b``, and the
+``itertools.count`` sequence makes the rest deterministic (SimPy's scheme).  Kinds, in the
+order they are applied at equal times:
 
 1. ``TRUTH``  the ground truth changes (an anomaly appears);
 2. ``ARRIVE`` robot ``a`` reaches its goal: visit, measurement, the robot must decide;
 3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
 4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
    ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
-   initiates one, ``a`` first: :meth:`ContactSearch._exchange`);
+   initiates one, ``a`` first: :meth:`ContactSearch.exchange`);
 5. ``INTF``   robot ``a`` (higher id) comes within ``interference_distance`` of robot ``b``
    (lower id): it pauses, stops (``"ros"``) or counts an interference (``"until_apart"``);
 6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
@@ -30,16 +31,36 @@ a -> b); its next leg starts there and leaves the edge by the nearer end (shorte
 Each leg's motion is kept as *arc pieces* ``(t0, t1, s0, s1)`` (path length s0 -> s1 covered at a
 constant rate on [t0, t1]); the plan's linear pieces are derived from them (motion.arc_plan).
 
-Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.sim.motion`) known up to its next
-arrival ``T_i``.  For each pair the first contact after the pair's timeout is searched exactly on
-``[now, min(T_i, T_j)]``; whenever a robot's plan changes (a decision or an interference pause),
-its pairs are searched again from the current time, so each pair's timeline is covered exactly
-once and stale events are dropped by a version number.  The pair search and the interference
-pause live in :mod:`patrol_env.sim.contacts`, robots as obstacles and the meetings in
-narrow passages (their state and their events, kinds 7, 8, 10 and 11) in
-:mod:`patrol_env.sim.blocking`, robot failures (kinds 12, 13) in
-:mod:`patrol_env.sim.failures`, the live metrics and the summary in
-:mod:`patrol_env.sim.readout`; this module holds the episode state and the event loop.
+Every robot follows a *plan* of linear pieces (see :mod:`patrol_env.sim.motion`) known up to
+its next arrival ``T_i``.  For each pair the first contact after the pair's timeout is searched
+exactly on ``[now, min(T_i, T_j)]``; whenever a robot's plan changes (a decision or an
+interference pause), its pairs are searched again from the current time, so each pair's
+timeline is covered exactly once and stale events are dropped by a version number.
+
+The episode state is data (:mod:`patrol_env.sim.state`, made at each reset): ``events`` (the
+heap and the clock), ``world`` (truth, sensor, beliefs), ``robots`` (legs, plans, counters),
+``pairs`` (search versions, exchange clocks, the exchange network) and ``visits`` (visit logs,
+idleness accumulators).  The simulator's parts are collaborators it owns, each holding the
+state it reads and the parts it calls, set once (docs/architecture.md, "Simulator"):
+
+- ``legs`` (:mod:`~patrol_env.sim.legs`): routes, decisions, departure waits, ``cancel``,
+  ABORT; the route caches;
+- ``contacts`` (:mod:`~patrol_env.sim.contacts`): the pair search, the exchanges (EXCH) and the
+  interference pause or stop (INTF);
+- ``blocking`` (:mod:`~patrol_env.sim.blocking`): robots as obstacles and the meetings in
+  narrow passages (kinds 7, 8, 10 and 11), with its ``BlockingState``;
+- ``apart`` (:mod:`~patrol_env.sim.apart`): the 2014 interference count (INTF, APART), with its
+  ``ApartState``;
+- ``failures`` (:mod:`~patrol_env.sim.failures`): robot failures (kinds 12, 13), with its
+  ``FailureState``;
+- ``channel`` (:mod:`~patrol_env.sim.channel`): message and exchange loss, with its
+  ``ChannelState``;
+- ``visiting`` (:mod:`~patrol_env.sim.visits`): visits and measurements;
+- ``readout`` (:mod:`~patrol_env.sim.readout`): the live metrics and the summary.
+
+This module holds the event loop, which pops each event and hands it to the part that owns it,
+and :class:`PatrolSim`'s public surface: the state its callers read, as properties delegating to
+the state (``_STATE``), and the parts' public methods (``_CALLS``).
 
 Usage::
 
@@ -126,7 +147,7 @@ def _forward(part: str, name: str) -> property:
     def set_(self, value) -> None:
         setattr(owner(self), name, value)
 
-    return property(attrgetter(f"{part}.{name}"), set_, doc=f"``{part}.{name}`` (sim/state.py)")
+    return property(attrgetter(f"{part}.{name}"), set_, doc=f"``self.{part}.{name}``")
 
 
 class PatrolSim:

@@ -1,4 +1,4 @@
-"""Live team metrics and the end-of-episode summary of a PatrolSim (its ``readout``; docs/metrics.md)."""
+"""Live team metrics and the end-of-episode summary (PatrolSim's ``readout``; docs/metrics.md)."""
 
 from __future__ import annotations
 
