@@ -114,25 +114,28 @@ class Blocking:
     def event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
         """Apply a BLOCK, UNBLOCK, RECOVER or STALL event popped by ``PatrolSim.advance`` (a
         stale one, by its version or the current blocker, is dropped)."""
+        st = self.state
         if kind == BLOCK:  # b < a, or a failed robot b > a (sim/failures.py)
             lo, hi = (b, a) if b < a else (a, b)
             if ver == self.pairs.pair_version[lo][hi]:
                 self.pairs.pair_pending[lo][hi] -= 1
                 self._block(a, b, t)
         elif kind == UNBLOCK:
-            if ver == self.state.block_version[a] and self.state.blocked_by[a] == b:
+            if ver == st.block_version[a] and st.blocked_by[a] == b:
                 self._unblock(a, t)
         elif kind == RECOVER:
-            if ver == self.state.blocks[a] and self.state.blocked_by[a] == b:
+            if ver == st.blocks[a] and st.blocked_by[a] == b:
                 self._recover(a, t)
         elif ver == self.pairs.pair_version[a][b]:  # STALL
             self.pairs.pair_pending[a][b] -= 1
             self._stall(a, b, t)
 
     def _block(self, h: int, l_: int, t: float) -> None:
-        if t < self.rob.depart[h] or t >= self.rob.arrival[h]:
+        st = self.state
+        rob = self.rob
+        if t < rob.depart[h] or t >= rob.arrival[h]:
             return
-        if self.state.blocked_by[l_] == h:  # l_ waits behind h in a single-lane passage
+        if st.blocked_by[l_] == h:  # l_ waits behind h in a single-lane passage
             return
         if self._narrow and self._in_lane(h, l_, t):
             return
@@ -140,21 +143,23 @@ class Blocking:
 
     def stop_blocked(self, h: int, l_: int, t: float) -> None:
         """Robot h stops where it is at t, blocked by robot l_ (any id order)."""
-        s = arc_at(self.rob.leg_arcs[h], t)
-        self.rob.leg_arcs[h] = [(t, INF, s, s)]  # pieces from now on suffice
-        self.rob.plan[h] = [(t, INF, *position(self.rob.plan[h], t), 0.0, 0.0)]
-        self.state.arr_before[h] = self.rob.arrival[h]
-        self.rob.arrival[h] = INF
-        self.state.blocked_by[h] = l_
-        self.state.block_exit[h] = INF  # not known yet: the pair search below finds it
-        self.state.block_fixed[h] = False
-        self.state.block_since[h] = t
+        st = self.state
+        rob = self.rob
+        s = arc_at(rob.leg_arcs[h], t)
+        rob.leg_arcs[h] = [(t, INF, s, s)]  # pieces from now on suffice
+        rob.plan[h] = [(t, INF, *position(rob.plan[h], t), 0.0, 0.0)]
+        st.arr_before[h] = rob.arrival[h]
+        rob.arrival[h] = INF
+        st.blocked_by[h] = l_
+        st.block_exit[h] = INF  # not known yet: the pair search below finds it
+        st.block_fixed[h] = False
+        st.block_since[h] = t
         self.contacts.link(l_, h)
-        self.state.blocks[h] += 1
-        self.rob.version[h] += 1
-        self.rob.dirty.add(h)
+        st.blocks[h] += 1
+        rob.version[h] += 1
+        rob.dirty.add(h)
         if self._recovery:
-            self.ev.push(t + self._abort_after, RECOVER, h, l_, self.state.blocks[h])
+            self.ev.push(t + self._abort_after, RECOVER, h, l_, st.blocks[h])
 
     def lose(self, i: int, a: float, b: float) -> None:
         """Robot i loses the seconds [a, b] to a meeting (an arrival that moves from a to b, or
@@ -163,18 +168,20 @@ class Blocking:
         each robot's time lost is a union of disjoint intervals of [0, T] even where mechanisms
         overlap (a blocked robot that stalls, a restart after a recovery that is blocked again,
         a cancel during a stall)."""
-        lo = self.state.lost_to[i]
+        st = self.state
+        lo = st.lost_to[i]
         if a < lo:
             a = lo
         d = self.cfg.duration
         if b > d:
             b = d
         if b > a:
-            self.state.lost[i] += b - a
-            self.state.lost_to[i] = b
+            st.lost[i] += b - a
+            st.lost_to[i] = b
 
     def _moving_at(self, i: int, t: float) -> bool:
-        for p in self.rob.plan[i]:
+        rob = self.rob
+        for p in rob.plan[i]:
             if p[0] <= t < p[1]:
                 return p[4] != 0.0 or p[5] != 0.0
         return False
@@ -188,14 +195,16 @@ class Blocking:
         the yielder is out.  Same direction: the robot behind is blocked by the one ahead,
         whatever their ids (no overtaking); when that is h, the ordinary block applies.
         """
-        if self.state.yield_until[l_] > t or not self._moving_at(l_, t):
+        st = self.state
+        rob = self.rob
+        if st.yield_until[l_] > t or not self._moving_at(l_, t):
             return False
-        ah, bh, dh = self.legs.rest_at(h, arc_at(self.rob.leg_arcs[h], t))
+        ah, bh, dh = self.legs.rest_at(h, arc_at(rob.leg_arcs[h], t))
         if (min(ah, bh), max(ah, bh)) not in self.lane_edges:
             return False
-        al, bl, dl = self.legs.rest_at(l_, arc_at(self.rob.leg_arcs[l_], t))
+        al, bl, dl = self.legs.rest_at(l_, arc_at(rob.leg_arcs[l_], t))
         if (al, bl) == (bh, ah):
-            if self.state.blocked_by[l_] >= 0:
+            if st.blocked_by[l_] >= 0:
                 return False
             if dh <= dl:
                 self._yield(h, l_, t, dh, dl)
@@ -204,7 +213,7 @@ class Blocking:
             return True
         if (al, bl) != (ah, bh) or dh <= dl:
             return False
-        if self.state.blocked_by[l_] < 0:  # l_ follows h: it waits behind h
+        if st.blocked_by[l_] < 0:  # l_ follows h: it waits behind h
             self.stop_blocked(l_, h, t)
         return True
 
@@ -212,45 +221,47 @@ class Blocking:
         """Robot y turns (half a turn), drives back ``dy`` to the passage end behind it,
         waits there until robot o has passed that end by the clearance (plus the resume delay),
         turns again and goes on to its goal; o stops now and goes on once y is out."""
+        st = self.state
+        rob = self.rob
         cfg = self.cfg
-        arcs = self.rob.leg_arcs[y]
+        arcs = rob.leg_arcs[y]
         s = arc_at(arcs, t)
         s_u = s - dy if s - dy > 0.0 else 0.0  # a leg from a rest point backs to its start
         t1 = t + self._half_turn
         t2 = t1 + travel_time(s - s_u, cfg.speed, cfg.accel)
         # o waits, then re-plans from rest (Blocking._unblock) at t_o
         self.stop_blocked(o, y, t)
-        self.state.block_fixed[o] = True
+        st.block_fixed[o] = True
         t_o = t2 + cfg.blocking_resume_delay
-        self.state.block_exit[o] = t2
-        self.state.block_version[o] += 1
-        self.ev.push(t_o, UNBLOCK, o, y, self.state.block_version[o])
-        so = self.rob.leg_arcs[o][0][2]
-        rest_o = self.rob.leg_end[o] - so
+        st.block_exit[o] = t2
+        st.block_version[o] += 1
+        self.ev.push(t_o, UNBLOCK, o, y, st.block_version[o])
+        so = rob.leg_arcs[o][0][2]
+        rest_o = rob.leg_end[o] - so
         ahead = (self._edge_len(o, t) - do) + cfg.blocking_clearance  # to pass y's end
         tt_o = travel_time(rest_o, cfg.speed, cfg.accel)
         t_pass = t_o + (tt_o * min(1.0, ahead / rest_o) if rest_o > 0.0 else 0.0)
         t3 = max(t2, t_pass) + cfg.blocking_resume_delay
         t4 = t3 + self._half_turn
-        end = self.rob.leg_end[y]
+        end = rob.leg_end[y]
         tt = travel_time(end - s_u, cfg.speed, cfg.accel)
-        xys, cum = self.rob.leg_xys[y], self.rob.leg[y][1]
+        xys, cum = rob.leg_xys[y], rob.leg[y][1]
         kept = [(t, t1, s, s), (t1, t2, s, s_u), (t2, t4, s_u, s_u), (t4, t4 + tt, s_u, end)]
         p, pu = point_at(xys, cum, s), point_at(xys, cum, s_u)
         plan = arc_plan(kept[:1], xys, cum)
         if t2 > t1:
             plan.append((t1, t2, *p, (pu[0] - p[0]) / (t2 - t1), (pu[1] - p[1]) / (t2 - t1)))
         plan += arc_plan(kept[2:], xys, cum)
-        before = self.rob.arrival[y]
-        self.rob.arrival[y] = t4 + tt
-        plan.append((self.rob.arrival[y], INF, *point_at(xys, cum, end), 0.0, 0.0))
-        self.rob.plan[y] = plan
-        self.rob.leg_arcs[y] = kept
-        self.rob.seg[y] = (t4, s_u, end - s_u, tt)
-        self.rob.braking[y] = None
-        self.state.yield_until[y] = t4
-        self.state.yields[y] += 1
-        self.lose(y, before, self.rob.arrival[y])
+        before = rob.arrival[y]
+        rob.arrival[y] = t4 + tt
+        plan.append((rob.arrival[y], INF, *point_at(xys, cum, end), 0.0, 0.0))
+        rob.plan[y] = plan
+        rob.leg_arcs[y] = kept
+        rob.seg[y] = (t4, s_u, end - s_u, tt)
+        rob.braking[y] = None
+        st.yield_until[y] = t4
+        st.yields[y] += 1
+        self.lose(y, before, rob.arrival[y])
         self.contacts.reissue(y, t, end, ARRIVE)
 
     def _edge_len(self, i: int, t: float) -> float:
@@ -262,40 +273,43 @@ class Blocking:
         goal is aborted, PatrolAgent backs up (``backup_time``) and resends it, one of the
         leg's ``interference_resend_limit`` resends; past them it abandons the leg
         (Blocking._unblock)."""
-        self.state.recoveries[h] += 1
+        st = self.state
+        st.recoveries[h] += 1
         self.rob.leg_stops[h] += 1
-        self.state.block_fixed[h] = True
-        self.state.block_exit[h] = t + self.cfg.backup_time
-        self.state.block_version[h] += 1
+        st.block_fixed[h] = True
+        st.block_exit[h] = t + self.cfg.backup_time
+        st.block_version[h] += 1
         self.ev.push(
             t + self.cfg.backup_time,
             UNBLOCK,
             h,
-            self.state.blocked_by[h],
-            self.state.block_version[h],
+            st.blocked_by[h],
+            st.block_version[h],
         )
 
     def _stall(self, i: int, j: int, t: float) -> None:
         """Robot i collides with robot j (blocked by i) at t: with ``stall_probability``
         both stall where they are for the stall time, then abandon their legs."""
-        if self.state.blocked_by[j] != i or self.state.stall_drawn[j] == self.state.blocks[j]:
+        st = self.state
+        rob = self.rob
+        if st.blocked_by[j] != i or st.stall_drawn[j] == st.blocks[j]:
             return
-        self.state.stall_drawn[j] = self.state.blocks[j]
-        self.state.stall_draws += 1
-        if self.state.stall_rng.random() >= self.stall_p:
+        st.stall_drawn[j] = st.blocks[j]
+        st.stall_draws += 1
+        if st.stall_rng.random() >= self.stall_p:
             return
-        self.state.stalls += 1
+        st.stalls += 1
         until = t + self._stall_for
-        self.lose(j, self.state.block_since[j], until)
+        self.lose(j, st.block_since[j], until)
         self.lose(i, t, until)
-        self.state.blocked_by[j] = -1
-        self.state.block_version[j] += 1
+        st.blocked_by[j] = -1
+        st.block_version[j] += 1
         for r in (i, j):
-            s = arc_at(self.rob.leg_arcs[r], t)
-            self.rob.leg_arcs[r] = [(t, until, s, s)]
-            self.rob.plan[r] = [(t, INF, *position(self.rob.plan[r], t), 0.0, 0.0)]
-            self.rob.arrival[r] = until
-            self.rob.leg_stops[r] = self.cfg.interference_resend_limit + 1
+            s = arc_at(rob.leg_arcs[r], t)
+            rob.leg_arcs[r] = [(t, until, s, s)]
+            rob.plan[r] = [(t, INF, *position(rob.plan[r], t), 0.0, 0.0)]
+            rob.arrival[r] = until
+            rob.leg_stops[r] = self.cfg.interference_resend_limit + 1
             self.contacts.reissue(r, t, s, ABORT)
 
     def schedule_unblock(self, h: int) -> None:
@@ -305,54 +319,56 @@ class Blocking:
         pending ``UNBLOCK`` stands whatever the blocker does next (a new search from now would
         find a later exit and postpone h's resume).
         """
-        if self.state.block_exit[h] <= self.ev.now or self.state.block_fixed[h]:
+        st = self.state
+        rob = self.rob
+        if st.block_exit[h] <= self.ev.now or st.block_fixed[h]:
             return
         cfg = self.cfg
-        l_ = self.state.blocked_by[h]
-        x, y = self.rob.plan[h][-1][2], self.rob.plan[h][-1][3]
-        hi = min(self.rob.arrival[l_], cfg.duration)
-        self.state.block_version[h] += 1
+        l_ = st.blocked_by[h]
+        x, y = rob.plan[h][-1][2], rob.plan[h][-1][3]
+        hi = min(rob.arrival[l_], cfg.duration)
+        st.block_version[h] += 1
         # the stop is at the clearance (up to rounding): the blocker must get strictly farther
         r2 = self.c2 * (1.0 + 1e-9)
-        te = first_exit(self.rob.plan[l_], x, y, self.ev.now, hi, r2) if hi >= self.ev.now else None
-        self.state.block_exit[h] = INF if te is None else te
+        te = first_exit(rob.plan[l_], x, y, self.ev.now, hi, r2) if hi >= self.ev.now else None
+        st.block_exit[h] = INF if te is None else te
         if te is not None:
-            self.ev.push(
-                te + cfg.blocking_resume_delay, UNBLOCK, h, l_, self.state.block_version[h]
-            )
+            self.ev.push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, st.block_version[h])
 
     def _unblock(self, h: int, t: float) -> None:
+        st = self.state
+        rob = self.rob
         cfg = self.cfg
-        self.state.blocked_by[h] = -1
-        arcs = self.rob.leg_arcs[h]
+        st.blocked_by[h] = -1
+        arcs = rob.leg_arcs[h]
         s = arcs[-1][2]
-        self.state.block_fixed[h] = False
-        if self.rob.leg_stops[h] > cfg.interference_resend_limit or self.rob.cancelling[h]:
+        st.block_fixed[h] = False
+        if rob.leg_stops[h] > cfg.interference_resend_limit or rob.cancelling[h]:
             # blocked while stopping for an interference that abandons the leg, or while
             # braking after a cancel, or past the resends after recoveries: abandon now
-            self.lose(h, self.state.block_since[h], t)
-            self.rob.leg_arcs[h] = [(t, t, s, s)]
-            self.rob.arrival[h] = t
-            self.rob.version[h] += 1
-            self.ev.push(t, ABORT, h, self.rob.goal[h], self.rob.version[h])
-            self.rob.dirty.add(h)
+            self.lose(h, st.block_since[h], t)
+            rob.leg_arcs[h] = [(t, t, s, s)]
+            rob.arrival[h] = t
+            rob.version[h] += 1
+            self.ev.push(t, ABORT, h, rob.goal[h], rob.version[h])
+            rob.dirty.add(h)
             return
-        end = self.rob.leg_end[h]
+        end = rob.leg_end[h]
         tt = travel_time(end - s, cfg.speed, cfg.accel)
         kept = [(t, t + tt, s, end)] if tt > 0.0 else [(t, t, s, s)]
-        self.rob.leg_arcs[h] = kept
-        self.rob.seg[h] = (t, s, end - s, tt)
-        self.rob.arrival[h] = t + tt
-        self.lose(h, self.state.arr_before[h], self.rob.arrival[h])
-        xys, cum = self.rob.leg_xys[h], self.rob.leg[h][1]
+        rob.leg_arcs[h] = kept
+        rob.seg[h] = (t, s, end - s, tt)
+        rob.arrival[h] = t + tt
+        self.lose(h, st.arr_before[h], rob.arrival[h])
+        xys, cum = rob.leg_xys[h], rob.leg[h][1]
         plan = arc_plan(kept, xys, cum)
-        plan.append((self.rob.arrival[h], INF, *point_at(xys, cum, end), 0.0, 0.0))
-        self.rob.plan[h] = plan
-        self.rob.version[h] += 1
-        ver = self.rob.version[h]
-        verts = self.rob.leg[h][0]
+        plan.append((rob.arrival[h], INF, *point_at(xys, cum, end), 0.0, 0.0))
+        rob.plan[h] = plan
+        rob.version[h] += 1
+        ver = rob.version[h]
+        verts = rob.leg[h][0]
         for k in range(1, len(verts) - 1):
             if s < cum[k] < end:
                 self.ev.push(arc_time(kept, cum[k]), PASS, h, verts[k], ver)
-        self.ev.push(self.rob.arrival[h], ARRIVE, h, self.rob.goal[h], ver)
-        self.rob.dirty.add(h)
+        self.ev.push(rob.arrival[h], ARRIVE, h, rob.goal[h], ver)
+        rob.dirty.add(h)

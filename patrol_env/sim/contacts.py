@@ -221,6 +221,7 @@ class ContactSearch:
 
     def _exchange_once(self, a: int, b: int, t: float) -> None:
         """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""
+        pairs = self.pairs
         bel = self.world.beliefs
         if bel[a].tobytes() != bel[b].tobytes():  # the same int8 rows: equal bytes, equal values
             oa, ob = bel[a].copy(), bel[b].copy()
@@ -231,21 +232,21 @@ class ContactSearch:
             self.world.tracker.changed(i, oa if i == a else ob, t)
             self.world.tracker.changed(j, ob if j == b else oa, t)
         i, j = (a, b) if a < b else (b, a)
-        w = self.pairs.W
+        w = pairs.W
         c = int(w[i, j]) + 1
         w[i, j] = c
         w[j, i] = c
-        self.pairs.ac_cache = None
+        pairs.ac_cache = None
         if c == 1:  # a new pair: the 0/1 network changed
-            self.pairs.acb_cache = None
+            pairs.acb_cache = None
         ri, rj = self._find(i), self._find(j)
         if ri != rj:
-            self.pairs.comp[max(ri, rj)] = min(ri, rj)
-            self.pairs.n_comp -= 1
-        self.pairs.exchange_log.append((t, i, j))
-        self.pairs.n_exchanges += 1
-        if not self._keep_logs and len(self.pairs.exchange_log) > 2 * self._log_window:
-            self.pairs.exchange_base += trim_log(self.pairs.exchange_log, self._log_window)
+            pairs.comp[max(ri, rj)] = min(ri, rj)
+            pairs.n_comp -= 1
+        pairs.exchange_log.append((t, i, j))
+        pairs.n_exchanges += 1
+        if not self._keep_logs and len(pairs.exchange_log) > 2 * self._log_window:
+            pairs.exchange_base += trim_log(pairs.exchange_log, self._log_window)
 
     def _find(self, i: int) -> int:
         comp = self.pairs.comp
@@ -279,11 +280,8 @@ class ContactSearch:
                 for k in self.pairs.links[d]:
                     pairs.setdefault((k, d) if k < d else (d, k), INF)
             dirty.clear()
-            links, pend, blocked = (
-                self.pairs.links,
-                self.pairs.pair_pending,
-                self.blocking.state.blocked_by,
-            )
+            links, pend = self.pairs.links, self.pairs.pair_pending
+            blocked = self.blocking.state.blocked_by
             for i, j in sorted(pairs):
                 search(i, j, pairs[i, j])
                 if not pend[i][j] and blocked[j] != i and blocked[i] != j:
@@ -332,17 +330,18 @@ class ContactSearch:
 
     def pause(self, h: int, t: float) -> None:
         """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""
-        if t >= self.rob.arrival[h] or t < self.rob.depart[h] or self.rob.cancelling[h]:
+        rob = self.rob
+        if t >= rob.arrival[h] or t < rob.depart[h] or rob.cancelling[h]:
             return
         pause = self.cfg.interference_pause
         self.blocking.lose(h, t, t + pause)
-        self.rob.plan[h] = insert_pause(self.rob.plan[h], t, pause)
-        self.rob.leg_arcs[h] = _arc_pause(self.rob.leg_arcs[h], t, pause)
-        self.rob.arrival[h] += pause
-        t_s, s_s, seg_len, seg_t = self.rob.seg[h]
+        rob.plan[h] = insert_pause(rob.plan[h], t, pause)
+        rob.leg_arcs[h] = _arc_pause(rob.leg_arcs[h], t, pause)
+        rob.arrival[h] += pause
+        t_s, s_s, seg_len, seg_t = rob.seg[h]
         if t >= t_s:  # the rest of the trapezoid runs ``pause`` s later (for cancel's speed)
-            self.rob.seg[h] = (t_s + pause, s_s, seg_len, seg_t)
-        self._replanned(h, t, self.rob.leg_end[h], ARRIVE)
+            rob.seg[h] = (t_s + pause, s_s, seg_len, seg_t)
+        self._replanned(h, t, rob.leg_end[h], ARRIVE)
 
     def ros_stop(self, h: int, t: float) -> None:
         """Interference ("ros", PatrolAgent::do_interference_behavior): robot h cancels its
@@ -353,64 +352,67 @@ class ContactSearch:
         The braking covers ``v^2 / (2 accel)`` of path in ``v / accel`` seconds (``v`` the true
         trapezoid speed at t), at a constant rate like every other piece of motion.
         """
-        if t >= self.rob.arrival[h] or t < self.rob.depart[h] or self.rob.cancelling[h]:
+        rob = self.rob
+        if t >= rob.arrival[h] or t < rob.depart[h] or rob.cancelling[h]:
             return
         cfg = self.cfg
-        arcs = self.rob.leg_arcs[h]
+        arcs = rob.leg_arcs[h]
         s = arc_at(arcs, t)
         tb, brake = self.legs.brake(h, t, s)
-        end = self.rob.leg_end[h]
+        end = rob.leg_end[h]
         kept = []  # the plan and arc pieces only need to cover [t, ...) from now on
         if tb > 0.0:
             kept.append((t, t + tb, s, s + brake))
-            self.rob.braking[h] = kept[0]
+            rob.braking[h] = kept[0]
         s_stop = s + brake
         t2 = t + tb + cfg.interference_pause
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
-        self.rob.leg_stops[h] += 1
-        before = self.rob.arrival[h]
-        if self.rob.leg_stops[h] > cfg.interference_resend_limit:
+        rob.leg_stops[h] += 1
+        before = rob.arrival[h]
+        if rob.leg_stops[h] > cfg.interference_resend_limit:
             kind, reach = ABORT, s_stop
-            self.rob.arrival[h] = t2
+            rob.arrival[h] = t2
             self.blocking.lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
             tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
             if tt > 0.0:
                 kept.append((t2, t2 + tt, s_stop, end))
-            self.rob.seg[h] = (t2, s_stop, end - s_stop, tt)
-            self.rob.arrival[h] = t2 + tt
-            self.blocking.lose(h, before, self.rob.arrival[h])
-        self.rob.leg_arcs[h] = kept
-        xys, cum = self.rob.leg_xys[h], self.rob.leg[h][1]
+            rob.seg[h] = (t2, s_stop, end - s_stop, tt)
+            rob.arrival[h] = t2 + tt
+            self.blocking.lose(h, before, rob.arrival[h])
+        rob.leg_arcs[h] = kept
+        xys, cum = rob.leg_xys[h], rob.leg[h][1]
         plan = arc_plan(kept, xys, cum)
-        plan.append((self.rob.arrival[h], INF, *point_at(xys, cum, kept[-1][3]), 0.0, 0.0))
-        self.rob.plan[h] = plan
+        plan.append((rob.arrival[h], INF, *point_at(xys, cum, kept[-1][3]), 0.0, 0.0))
+        rob.plan[h] = plan
         self._replanned(h, t, reach, kind)
 
     def _replanned(self, h: int, t: float, reach: float, kind: int) -> None:
         """Book an interference of robot h at t and re-issue its pass events (path points in
         (arc now, ``reach``)) and its end event (ARRIVE or ABORT) for the new plan."""
-        self.rob.last_pause[h] = t
-        self.rob.interference[h] += 1
+        rob = self.rob
+        rob.last_pause[h] = t
+        rob.interference[h] += 1
         self.reissue(h, t, reach, kind)
 
     def reissue(self, h: int, t: float, reach: float, kind: int) -> None:
         """Re-issue robot h's pass events (path points in (arc now, ``reach``)) and its end
         event (ARRIVE or ABORT) for its new plan."""
-        self.rob.version[h] += 1
-        ver = self.rob.version[h]
-        verts, cum = self.rob.leg[h]
-        arcs = self.rob.leg_arcs[h]
+        rob = self.rob
+        rob.version[h] += 1
+        ver = rob.version[h]
+        verts, cum = rob.leg[h]
+        arcs = rob.leg_arcs[h]
         s_now = arc_at(arcs, t)  # the arc pieces may start at t: earlier vertices are passed
         for k in range(1, len(verts) - 1):
             if s_now < cum[k] < reach or (kind == ABORT and cum[k] == reach > s_now):
                 tk = arc_time(arcs, cum[k])
                 if tk > t:
                     self.ev.push(tk, PASS, h, verts[k], ver)
-        self.ev.push(self.rob.arrival[h], kind, h, self.rob.goal[h], ver)
-        self.rob.dirty.add(h)
+        self.ev.push(rob.arrival[h], kind, h, rob.goal[h], ver)
+        rob.dirty.add(h)
 
 
 def _arc_pause(

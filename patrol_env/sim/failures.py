@@ -90,44 +90,45 @@ class Failures:
 
     def fail(self, i: int, t: float) -> None:
         """Robot i fails at t: it halts where it is (module docstring)."""
+        rob = self.rob
         blk = self.blocking.state
         self.state.alive[i] = False
         self.state.failed_at[i] = t
         self.state.failure_log.append((t, i, "fail"))
         self.state.robot_failures += 1
         self.state.life[i] += 1  # its pending random failure is void
-        if i in self.rob.pending:  # at a decision point: it stands where it arrived
-            self.rob.pending.remove(i)
-        elif self.rob.leg_arcs[i]:  # on a leg (travelling, waiting, blocked): it rests there
-            s = arc_at(self.rob.leg_arcs[i], t)
-            if s > 0.0 or self.rob.leg[i][0][0] < 0:  # else still at the vertex it leaves
-                self.rob.rest[i] = self.legs.rest_at(i, s)
-            self.rob.distance[i] += s
-            self.rob.abandoned[i] = True
-        self.rob.travel[i] = 0.0
-        self.rob.messages[i] = 0
-        self.rob.extra_wait[i] = 0.0
-        self.rob.cancelling[i] = False
-        self.rob.braking[i] = None
+        if i in rob.pending:  # at a decision point: it stands where it arrived
+            rob.pending.remove(i)
+        elif rob.leg_arcs[i]:  # on a leg (travelling, waiting, blocked): it rests there
+            s = arc_at(rob.leg_arcs[i], t)
+            if s > 0.0 or rob.leg[i][0][0] < 0:  # else still at the vertex it leaves
+                rob.rest[i] = self.legs.rest_at(i, s)
+            rob.distance[i] += s
+            rob.abandoned[i] = True
+        rob.travel[i] = 0.0
+        rob.messages[i] = 0
+        rob.extra_wait[i] = 0.0
+        rob.cancelling[i] = False
+        rob.braking[i] = None
         blk.yield_until[i] = -INF
         if blk.blocked_by[i] >= 0:  # its wait so far counts as lost (Blocking.lose)
             self.blocking.lose(i, blk.block_since[i], t)
             blk.blocked_by[i] = -1
         blk.block_version[i] += 1
-        x, y = position(self.rob.plan[i], t)
-        self.rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
-        self.rob.leg_arcs[i] = [(t, INF, 0.0, 0.0)]
-        self.rob.leg[i] = ([self.rob.vertex[i]], [0.0])
-        self.rob.leg_xys[i] = [(x, y)]
-        self.rob.depart[i] = INF  # never moving, never blocked, never travelling
-        self.rob.arrival[i] = INF
-        self.rob.boxes[i] = bbox(self.rob.plan[i])
-        if self.rob.box_cols is not None:
-            self.rob.box_cols[:, i] = self.rob.boxes[i]
-        self.rob.version[i] += 1  # its ARRIVE, PASS and ABORT events are void
+        x, y = position(rob.plan[i], t)
+        rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
+        rob.leg_arcs[i] = [(t, INF, 0.0, 0.0)]
+        rob.leg[i] = ([rob.vertex[i]], [0.0])
+        rob.leg_xys[i] = [(x, y)]
+        rob.depart[i] = INF  # never moving, never blocked, never travelling
+        rob.arrival[i] = INF
+        rob.boxes[i] = bbox(rob.plan[i])
+        if rob.box_cols is not None:
+            rob.box_cols[:, i] = rob.boxes[i]
+        rob.version[i] += 1  # its ARRIVE, PASS and ABORT events are void
         if self.vanish:
             self._leave_world(i, t)
-        self.rob.dirty.add(i)
+        rob.dirty.add(i)
         if self._revive_after is not None:
             self.ev.push(t + self._revive_after, REVIVE, i, 0, 0)
 
@@ -181,6 +182,7 @@ class Failures:
     def _revive(self, i: int, t: float) -> None:
         """Robot i comes back at t where it halted, restarted: unknown beliefs, fresh exchange
         clocks, and a decision to take (it joins ``pending``)."""
+        rob = self.rob
         self.state.alive[i] = True
         self.state.failed_at[i] = INF
         self.state.failure_log.append((t, i, "recover"))
@@ -194,12 +196,12 @@ class Failures:
                 le[i][k] = -INF
             else:
                 le[min(i, k)][max(i, k)] = -INF
-        self.rob.depart[i] = t
-        self.rob.arrival[i] = t
-        self.rob.leg_arcs[i] = []
-        self.rob.pending.append(i)
-        self.rob.pending.sort()
-        self.rob.dirty.add(i)
+        rob.depart[i] = t
+        rob.arrival[i] = t
+        rob.leg_arcs[i] = []
+        rob.pending.append(i)
+        rob.pending.sort()
+        rob.dirty.add(i)
         if self.state.rng is not None:  # a new lifetime from now (memoryless)
             self.ev.push(
                 t + float(self.state.rng.exponential(self._fail_scale)),
