@@ -82,22 +82,23 @@ class ContactSearch:
         ``gap`` is that box gap when the caller has it (any value above the reach if it only
         knows the boxes are out of reach).
         """
-        cfg, rob, pairs, blocking = self.cfg, self.rob, self.pairs, self.blocking
-        blk = blocking.state
-        failures = self.failures
+        failures, pairs = self.failures, self.pairs
         dead = failures.failing and not (failures.state.alive[i] and failures.state.alive[j])
         if dead and failures.vanish:  # a robot out of the world: the pair has no events
             if pairs.pair_pending[i][j]:
                 pairs.pair_version[i][j] += 1
                 pairs.pair_pending[i][j] = 0
             return
+        blocking = self.blocking
+        blk = blocking.state
         blocked_by = blk.blocked_by
         if blocked_by[j] == i:
             blocking.schedule_unblock(j)
         elif blocked_by[i] == j:  # a follower in a single-lane passage (Blocking)
             blocking.schedule_unblock(i)
         if gap is None:
-            bi, bj = rob.boxes[i], rob.boxes[j]
+            boxes = self.rob.boxes
+            bi, bj = boxes[i], boxes[j]
             gap = max(bi[0] - bj[1], bj[0] - bi[1], bi[2] - bj[3], bj[2] - bi[3])
         pending = pairs.pair_pending[i]
         versions = pairs.pair_version[i]
@@ -108,6 +109,7 @@ class ContactSearch:
                 versions[j] += 1
                 pending[j] = 0
             return
+        cfg, rob = self.cfg, self.rob
         pv = versions[j] + 1
         versions[j] = pv
         pending[j] = 0
