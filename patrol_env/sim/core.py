@@ -59,8 +59,9 @@ state it reads and the parts it calls, set once (docs/architecture.md, "Simulato
 - ``readout`` (:mod:`~patrol_env.sim.readout`): the live metrics and the summary.
 
 This module holds the event loop, which pops each event and hands it to the part that owns it,
-and :class:`PatrolSim`'s public surface: the state its callers read, as properties delegating to
-the state (``_STATE``), and the parts' public methods (``_CALLS``).
+and :class:`PatrolSim`'s public surface: the state its callers read, the containers bound at
+reset as its attributes (the same objects, ``_SHARED``) and the numbers as properties
+delegating to their owner (``_SCALARS``), and the parts' public methods (``_CALLS``).
 
 Usage::
 
@@ -110,30 +111,38 @@ LOG_WINDOW = 1024
 
 
 #: the episode state read on PatrolSim (by the env layer, the view, render, batch, the agents
-#: and the tests), by owner: each name is a property reading ``self.<owner>.<name>``
-_STATE = {
-    "events": "now",
-    "world": "rng anomalies truth_target truth schedule sensor beliefs tracker detection "
-    "invalid_actions",
+#: and the tests), by owner.  Containers, made at reset and only ever changed in place, are
+#: bound at reset as attributes of PatrolSim: the very objects the parts read and write.
+_SHARED = {
+    "world": "rng anomalies truth_target truth schedule sensor beliefs tracker detection",
     "robots": "vertex prev goal plan start_wait arrival depart travel leg leg_arcs leg_xys "
     "leg_edge0 leg_end seg leg_stops rest messages messages_sent extra_wait aborted abandoned "
     "cancelling cancels braking version boxes last_pause interference distance decisions pending",
-    "pairs": "pair_version last_exchange W exchange_log exchange_base n_exchanges",
-    "visits": "last_visit last_visit_by visit_count visit_count_by visit_log visit_base n_visits "
-    "route_log visit_reward",
-    "blocking.state": "blocked_by block_since blocks lost yields recoveries stalls stall_draws",
-    "blocking": "lane_edges lane_width",
-    "legs": "xy",
-    "failures.state": "alive failed_at failure_log robot_failures",
+    "pairs": "pair_version last_exchange W exchange_log",
+    "visits": "last_visit last_visit_by visit_count visit_count_by visit_log route_log "
+    "visit_reward",
+    "blocking.state": "blocked_by block_since blocks lost yields recoveries",
+    "failures.state": "alive failed_at failure_log",
+}
+
+#: numbers of the episode state: properties of PatrolSim reading (and writing) their owner's
+_SCALARS = {
+    "events": "now",
+    "world": "invalid_actions",
+    "pairs": "exchange_base n_exchanges",
+    "visits": "visit_base n_visits",
+    "blocking.state": "stalls stall_draws",
+    "failures.state": "robot_failures",
     "channel": "exchanges_lost messages_lost message_draws exchange_draws message_draws_log",
 }
 
-#: the public methods of the parts, called on PatrolSim (bound once in ``__init__``)
+#: the parts' public methods and constants, bound once in ``__init__`` as attributes of PatrolSim
 _CALLS = {
-    "legs": "decide cancel send wait route rest_at",
+    "legs": "decide cancel send wait route rest_at xy",
     "readout": "metrics summary algebraic_connectivity algebraic_connectivity_binary "
     "leg_distance_done interval_stats total_distance meeting_time",
     "visiting": "idleness_integral",
+    "blocking": "lane_edges lane_width",
     "channel": "message_delivered",
     "failures": "robots_remaining",
 }
@@ -246,6 +255,10 @@ class PatrolSim:
         for i, v in enumerate(self.start_vertices):
             self.visiting.visit(i, v, 0.0)
         self.channel.start(rng, self.events, self.robots)  # spawned last, only for a loss on
+        for part, names in _SHARED.items():
+            owner = attrgetter(part)(self)
+            for name in names.split():
+                setattr(self, name, getattr(owner, name))
 
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:
@@ -369,6 +382,6 @@ class PatrolSim:
         return rob.depart[i] <= self.events.now < rob.arrival[i]
 
 
-for _part, _names in _STATE.items():
+for _part, _names in _SCALARS.items():
     for _name in _names.split():
         setattr(PatrolSim, _name, _forward(_part, _name))
