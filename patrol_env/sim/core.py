@@ -274,9 +274,11 @@ class PatrolSim:
         dirty, pending, version = rob.dirty, rob.pending, rob.version
         pair_version, pair_pending = pairs.pair_version, pairs.pair_pending
         pop = heapq.heappop
+        contacts = self.contacts
+        refresh, exchange = contacts.refresh, contacts.exchange
         while True:
             if dirty:
-                self.contacts.refresh()
+                refresh()
             if pending and (not heap or heap[0][0] > ev.now):
                 return
             if not heap or heap[0][0] > dur:
@@ -290,7 +292,7 @@ class PatrolSim:
             elif kind == EXCH:
                 if ver == pair_version[a][b]:
                     pair_pending[a][b] -= 1
-                    self.contacts.exchange(a, b, t)
+                    exchange(a, b, t)
             elif kind == PASS:
                 if ver == version[a]:
                     rob.prev[a] = rob.vertex[a]
@@ -305,9 +307,9 @@ class PatrolSim:
                     if self.apart.on:
                         self.apart.enter(a, b, t)
                     elif cfg.interference_mode == "ros":
-                        self.contacts.ros_stop(a, t)
+                        contacts.ros_stop(a, t)
                     else:
-                        self.contacts.pause(a, t)
+                        contacts.pause(a, t)
             elif kind == ABORT:
                 if ver == version[a]:
                     self.legs.abort(a, t)

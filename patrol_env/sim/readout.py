@@ -139,6 +139,7 @@ class Readout:
             "n_intervals": n_int,
         }
         ac, acn = self.algebraic_connectivity()
+        meeting = self.meeting_time()
         tp, tn, fp, fn, u = tr.totals()
         out = {
             "time": t,
@@ -165,10 +166,8 @@ class Readout:
             "interference": int(sum(rob.interference)),
             "interference_rate": sum(rob.interference) * 3600.0 / t if t > 0 else 0.0,
             "legs_abandoned": int(sum(rob.aborted)),
-            "meeting_time": self.meeting_time(),
-            "meeting_time_per_robot_hour": (
-                self.meeting_time() * 3600.0 / (self.n * t) if t > 0 else 0.0
-            ),
+            "meeting_time": meeting,
+            "meeting_time_per_robot_hour": (meeting * 3600.0 / (self.n * t) if t > 0 else 0.0),
             "narrow_yields": int(sum(blk.yields)),
             "recoveries": int(sum(blk.recoveries)),
             "stalls": blk.stalls,
