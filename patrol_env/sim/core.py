@@ -376,12 +376,11 @@ class PatrolSim:
     # ------------------------------------------------------------------------------------------
     def position(self, i: int) -> tuple[float, float]:
         """Robot i's position (metres) now."""
-        return position(self.robots.plan[i], self.events.now)
+        return position(self.plan[i], self.events.now)
 
     def moving(self, i: int) -> bool:
         """Whether robot i is travelling now (not dwelling at a vertex)."""
-        rob = self.robots
-        return rob.depart[i] <= self.events.now < rob.arrival[i]
+        return self.depart[i] <= self.events.now < self.arrival[i]
 
 
 for _part, _names in _SCALARS.items():
