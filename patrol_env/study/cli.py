@@ -115,7 +115,11 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
 
 def _add_grid_flags(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("study definition (flags override the preset / TOML file)")
-    g.add_argument("--preset", choices=PRESETS, help="a named study (reference needs --map)")
+    g.add_argument(
+        "--preset",
+        choices=PRESETS,
+        help="a named study (reference and resilience run on cumberland unless --map is given)",
+    )
     g.add_argument("--config", metavar="FILE.toml", help="study definition file")
     g.add_argument(
         "--name", help="study name stored with the results (default: study, or the preset's)"
@@ -207,7 +211,9 @@ def cmd_study(args: argparse.Namespace) -> int:
         jobs = spec.jobs()
         print(
             f"study {spec.name!r}: {len(jobs)} jobs ({len(spec.algorithms)} algorithms x "
-            f"{len(spec.combinations())} grid points x {len(spec.seeds)} seeds); valid"
+            f"{len(spec.combinations())} grid points"
+            f"{f' (with {len(spec.conditions)} conditions)' if spec.conditions else ''} x "
+            f"{len(spec.seeds)} seeds); valid"
         )
         return 0
     rc = _run(spec, args, args.db)

@@ -54,6 +54,19 @@ DEMO_ALGORITHMS = ("RAND", "CR", "SEBS", "CGG")
 #: policies and latent-inhibition teams, static vs moving anomaly, noise 0-20 %
 PERCEPTION_ALGORITHMS = ("CR", "HPCC", "SEBS", "PHPCC", "LIH", "LIL", "LIM")
 PERCEPTION_GRID = {"noise": (0.0, 0.10, 0.20), "anomaly_move_rate": (0.0, 6.0)}
+#: the resilience study (docs/study.md, The resilience preset): the reference mechanisms
+#: (fidelity "ros": coordination messages on the agent-loop channel) with 6 robots for 30 min
+RESILIENCE = {"fidelity": "ros", "n_robots": 6, "duration": 1800.0}
+#: robot_2 fails at 300 s, robot_4 at 1100 s (0-based robot ids, failure_mode "stop")
+RESILIENCE_FAILURES = ((300.0, 2), (1100.0, 4))
+#: the resilience study's fault conditions: name -> PatrolConfig overrides
+RESILIENCE_CONDITIONS = {
+    "none": {},
+    "failures": {"failures": RESILIENCE_FAILURES},
+    "loss_0.5": {"message_loss": 0.5, "exchange_loss": 0.5},
+    "loss_0.9": {"message_loss": 0.9, "exchange_loss": 0.9},
+    "both": {"failures": RESILIENCE_FAILURES, "message_loss": 0.9, "exchange_loss": 0.9},
+}
 
 
 class StudyError(ValueError):
@@ -101,18 +114,25 @@ class Job:
     map_id: str
     record_routes: bool = False
     algorithm_id: str | None = None
+    #: the name of the study condition the run belongs to (None: the study has no conditions)
+    condition: str | None = None
 
     @property
     def key(self) -> dict[str, Any]:
-        """The values that identify the episode (the map and a learned model by content)."""
+        """The values that identify the episode (the map and a learned model by content; the
+        condition name only when there is one, so runs of studies without conditions keep
+        their ids)."""
         cfg = {k: v for k, v in self.config.items() if k != "map"}
-        return {
+        key = {
             "map": self.map_id,
             "config": cfg,
             "algorithm": self.algorithm_id or self.algorithm,
             "params": self.params,
             "seed": self.seed,
         }
+        if self.condition is not None:
+            key["condition"] = self.condition
+        return key
 
     @property
     def job_id(self) -> str:
@@ -192,6 +212,9 @@ class StudySpec:
     config: PatrolConfig field -> fixed value for every run.
     params: algorithm -> its parameter overrides.
     trajectory_seeds: runs with these seeds keep their trajectories (for the trajectory plot).
+    conditions: condition name -> PatrolConfig overrides, a grid axis of named override sets
+        (every grid point runs under every condition; the name enters the job key and the
+        results' ``condition`` column; docs/study.md, The resilience preset).
     """
 
     name: str = "study"
@@ -201,6 +224,7 @@ class StudySpec:
     config: dict[str, Any] = field(default_factory=dict)
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
     trajectory_seeds: tuple[int, ...] = (0,)
+    conditions: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -235,6 +259,7 @@ class StudySpec:
             _check_map(m)
         set_(self, "grid", grid)
         set_(self, "config", config)
+        set_(self, "conditions", _check_conditions(self.conditions, grid, config))
         params = {
             (str(a) if _is_model(str(a)) else str(a).upper()): dict(p)
             for a, p in dict(self.params).items()
@@ -250,19 +275,30 @@ class StudySpec:
                 raise StudyError(f"invalid configuration {combo}: {e}") from None
 
     # ---- expansion ------------------------------------------------------------------------
-    def combinations(self) -> list[dict[str, Any]]:
-        """Every grid point as a PatrolConfig keyword dict (fixed config included)."""
+    def points(self) -> list[tuple[str | None, dict[str, Any]]]:
+        """Every (condition name, PatrolConfig keyword dict) of the study: each grid point
+        (fixed config included) under each condition's overrides (condition None when the
+        study has no conditions)."""
         keys = list(self.grid)
+        conds = list(self.conditions.items()) or [(None, {})]
         return [
-            {**self.config, **dict(zip(keys, vals))}
+            (name, {**self.config, **dict(zip(keys, vals)), **over})
             for vals in itertools.product(*(self.grid[k] for k in keys))
+            for name, over in conds
         ]
+
+    def combinations(self) -> list[dict[str, Any]]:
+        """Every grid point (under every condition) as a PatrolConfig keyword dict."""
+        return [combo for _, combo in self.points()]
 
     @property
     def n_jobs(self) -> int:
-        """Number of episodes: grid points x algorithms x seeds."""
+        """Number of episodes: grid points x conditions x algorithms x seeds."""
         return (
-            math.prod(len(v) for v in self.grid.values()) * len(self.algorithms) * len(self.seeds)
+            math.prod(len(v) for v in self.grid.values())
+            * max(1, len(self.conditions))
+            * len(self.algorithms)
+            * len(self.seeds)
         )
 
     def jobs(self) -> list[Job]:
@@ -287,7 +323,7 @@ class StudySpec:
             needs[alg] = dict(getattr(policy, "env_options", {}) or {})
         points = []
         graphs: dict[str, Any] = {}
-        for combo in self.combinations():
+        for cond, combo in self.points():
             m = combo["map"]
             if m not in graphs:
                 graphs[m] = (resolve_map(m), map_identity(m))
@@ -301,9 +337,9 @@ class StudySpec:
                 cfg.check_against(g.n_vertices, m)
             except ValueError as e:
                 raise StudyError(str(e)) from None
-            points.append((m, mid, cfg, g.n_vertices))
+            points.append((m, mid, cfg, g.n_vertices, cond))
         configs: dict[tuple[int, str], PatrolConfig] = {}
-        for k, (m, _, cfg, nv) in enumerate(points):
+        for k, (m, _, cfg, nv, _) in enumerate(points):
             for alg in self.algorithms:
                 c = cfg.replace(action_mode=modes[alg], **needs[alg])
                 if needs[alg]:
@@ -314,7 +350,7 @@ class StudySpec:
                 configs[k, alg] = c
         out = []
         for seed in self.seeds:
-            for k, (m, mid, _, _) in enumerate(points):
+            for k, (m, mid, _, _, cond) in enumerate(points):
                 for alg in self.algorithms:
                     c = _canon_config(configs[k, alg].to_dict())
                     out.append(
@@ -327,6 +363,7 @@ class StudySpec:
                             map_id=mid,
                             record_routes=seed in self.trajectory_seeds,
                             algorithm_id=ids[alg],
+                            condition=cond,
                         )
                     )
         return out
@@ -339,6 +376,7 @@ class StudySpec:
             k: [list(x) if isinstance(x, tuple) else x for x in v] for k, v in self.grid.items()
         }
         d["config"] = {k: list(v) if isinstance(v, tuple) else v for k, v in self.config.items()}
+        d["conditions"] = {n: _thaw(o) for n, o in self.conditions.items()}
         return d
 
     @classmethod
@@ -363,10 +401,62 @@ class StudySpec:
                 if k != "map" and isinstance(v, list) and d is config:
                     d[k] = tuple(v)
         data["grid"], data["config"] = grid, config
+        if "conditions" in data:
+            data["conditions"] = {n: _freeze(o) for n, o in dict(data["conditions"]).items()}
         for k in ("algorithms", "seeds", "trajectory_seeds"):
             if k in data and isinstance(data[k], list):
                 data[k] = tuple(data[k])
         return cls(**data)
+
+
+def _freeze(v: Any) -> Any:
+    """Lists (JSON/TOML) as tuples, recursively; dicts by value."""
+    if isinstance(v, dict):
+        return {k: _freeze(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return tuple(_freeze(x) for x in v)
+    return v
+
+
+def _thaw(v: Any) -> Any:
+    """Tuples as lists, recursively (JSON-ready)."""
+    if isinstance(v, dict):
+        return {k: _thaw(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_thaw(x) for x in v]
+    return v
+
+
+def _check_conditions(
+    conditions: Any, grid: dict[str, tuple], config: dict[str, Any]
+) -> dict[str, dict[str, Any]]:
+    """The validated conditions axis: names are non-empty strings, each value a dict of
+    PatrolConfig overrides (checked against the fields of PatrolConfig; the values are checked
+    with the rest of each combination by PatrolConfig itself) that the grid and the fixed
+    config leave alone."""
+    if not isinstance(conditions, dict):
+        raise StudyError(f"conditions {conditions!r}: must be a table of name -> overrides")
+    out = {}
+    for name, over in conditions.items():
+        if not isinstance(name, str) or not name.strip():
+            raise StudyError(f"condition name {name!r}: must be a non-empty string")
+        if not isinstance(over, dict):
+            raise StudyError(f"condition {name!r}: overrides must be a table, got {over!r}")
+        for k in over:
+            if k in RESERVED_FIELDS or k == "map":
+                raise StudyError(f"condition {name!r}: field {k!r} cannot be a condition")
+            if k not in CONFIG_FIELDS:
+                raise StudyError(
+                    f"condition {name!r}: unknown config field {k!r}; known: "
+                    f"{', '.join(CONFIG_FIELDS)}"
+                )
+            if k in grid or k in config:
+                raise StudyError(
+                    f"condition {name!r}: field {k!r} is also "
+                    f"{'varied (grid)' if k in grid else 'fixed (config)'}"
+                )
+        out[name] = {k: _freeze(v) for k, v in over.items()}
+    return out
 
 
 def _rebase(spec: Any, base: Path) -> Any:
@@ -406,7 +496,8 @@ def available_algorithms(names: tuple[str, ...] | None = None) -> tuple[str, ...
 
 
 def preset(name: str, **overrides: Any) -> dict[str, Any]:
-    """The study dict of a named preset (``reference``, ``demo`` or ``perception``), updated
+    """The study dict of a named preset (``reference``, ``demo``, ``perception`` or
+    ``resilience``), updated
     by ``overrides`` (e.g. ``map=PATH`` instead of the reference study's cumberland;
     ``map=("office", PATH)`` adds
     cumberland to the perception study); pass it to :meth:`StudySpec.from_dict`."""
@@ -440,6 +531,17 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
             "config": {"n_robots": 8, "duration": 3600.0},
             "trajectory_seeds": (0,),
         }
+    elif name == "resilience":
+        d = {
+            "name": "resilience",
+            "algorithms": tuple(baselines.CLASSIC),
+            "seeds": tuple(range(20)),
+            "grid": {},
+            "config": dict(RESILIENCE),
+            "conditions": {k: dict(v) for k, v in RESILIENCE_CONDITIONS.items()},
+            "trajectory_seeds": (0,),
+        }
+        overrides.setdefault("map", "cumberland")
     else:
         raise StudyError(f"unknown preset {name!r}; known: {', '.join(PRESETS)}")
     if "map" in overrides:
@@ -449,4 +551,4 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
     return d
 
 
-PRESETS = ("reference", "demo", "perception")
+PRESETS = ("reference", "demo", "perception", "resilience")

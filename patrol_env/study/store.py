@@ -59,8 +59,9 @@ FIXED_COLUMNS = (
     "worker",
     "version",
     "summary",
+    "condition",
 )
-SERIES_KINDS = ("series", "exchanges", "routes", "idleness")
+SERIES_KINDS = ("series", "exchanges", "routes", "idleness", "f_score")
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT);
@@ -281,6 +282,7 @@ class ResultStore:
             "worker": result.get("worker"),
             "version": result.get("version"),
             "summary": json.dumps(_jsonable(summary), sort_keys=True) if summary else None,
+            "condition": getattr(job, "condition", None),
         }
         try:
             with self._write():
@@ -300,7 +302,8 @@ class ResultStore:
     def series(self, job_id: str, kind: str) -> np.ndarray | None:
         """A stored array of a run (``series`` (t, error, robots in consensus), ``exchanges``
         (t, i, j), ``routes`` (t, robot, vertex), ``idleness`` (t, mean, max instantaneous
-        idleness)), or None when not stored (``idleness``: runs stored before it existed)."""
+        idleness), ``f_score`` (t, F-score of the team's beliefs)), or None when not stored
+        (``idleness``, ``f_score``: runs stored before they existed)."""
         row = self.db.execute(
             "SELECT data FROM series WHERE job_id = ? AND kind = ?", (job_id, kind)
         ).fetchone()
