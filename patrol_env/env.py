@@ -965,13 +965,15 @@ class PatrolEnv(ParallelEnv):
 
     def _record(self) -> dict:
         """The episode's logs for plots (copies): ``series`` [(t, system error, robots in
-        consensus)] (needs ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
+        consensus)] and ``f_score`` [(t, F-score of the beliefs)] (both need
+        ``record_series=True``), ``exchanges`` [(t, i, j)], ``routes``
         [(t, robot, vertex)] every vertex reached, passed vertices included (needs
         ``record_trajectories=True``), ``visits`` [(t, robot, vertex)] registered visits, plus
         ``start_vertices`` and ``anomalies``."""
         sim = self.sim
         return {
             "series": list(sim.tracker.series),
+            "f_score": list(sim.tracker.f_series),
             "exchanges": list(sim.exchange_log),
             "routes": list(sim.route_log),
             "visits": list(sim.visit_log),

@@ -143,6 +143,7 @@ class BeliefTracker:
         self.q = q
         self.record = record
         self.series: list[tuple[float, float, int]] = []  # (t, system error, robots in consensus)
+        self.f_series: list[tuple[float, float]] = []  # (t, F-score of the beliefs)
         self.e_integral = 0.0
         self.t_last = t
         self.consensus_time: float | None = None
@@ -188,6 +189,7 @@ class BeliefTracker:
             self.consensus_time = t
         if self.record:
             self.series.append((t, self.system_error, self.n_consensus))
+            self.f_series.append((t, self.f_score))
 
     def _swap_robot(self, i: int, before: list[int]) -> None:
         c = self.cnt[i]

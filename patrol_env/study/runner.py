@@ -39,11 +39,12 @@ MAX_SERIES_POINTS = 5000
 EXECUTORS = ("local", "dask")
 
 
-def compact_series(rows: list, max_points: int = MAX_SERIES_POINTS) -> np.ndarray:
-    """(t, system error, robots in consensus) rows as a (k, 3) array of at most ``max_points``
-    rows: longer series are resampled on a uniform time grid, each sample holding the last
-    value at or before its time (the series is piecewise constant between events)."""
-    a = np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+def compact_series(rows: list, max_points: int = MAX_SERIES_POINTS, width: int = 3) -> np.ndarray:
+    """(t, system error, robots in consensus) rows (or any ``width`` columns led by t) as a
+    (k, width) array of at most ``max_points`` rows: longer series are resampled on a uniform
+    time grid, each sample holding the last value at or before its time (the series is
+    piecewise constant between events)."""
+    a = np.asarray(rows, dtype=np.float64).reshape(-1, width)
     if len(a) <= max_points:
         return a
     ts = np.linspace(a[0, 0], a[-1, 0], max_points)
@@ -68,6 +69,7 @@ def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     rec = env.unwrapped.record()
     series = {
         "series": encode_array(compact_series(rec["series"])),
+        "f_score": encode_array(compact_series(rec["f_score"], width=2)),
         "exchanges": encode_array(np.asarray(rec["exchanges"]).reshape(-1, 3)),
     }
     series["idleness"] = encode_array(
