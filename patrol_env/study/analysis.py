@@ -139,6 +139,8 @@ def setup_tables(df, source: str, study: str | None, specs: dict[str, Any]) -> l
             )
     if "seed" in df:
         rows.append(["seeds", _seeds_text(df["seed"])])
+    if has_conditions(df):
+        rows.append(["conditions", ", ".join(condition_order(df))])
     rows.append(["runs", str(len(df))])
     if "version" in df:
         vs = sorted({str(v) for v in df["version"].dropna()})
@@ -425,3 +427,216 @@ def mean_error_curves(store, df, grid: np.ndarray) -> dict[float, dict[str, np.n
 def map_label(spec: Any) -> str:
     """A map's short name (a file's stem)."""
     return Path(str(spec)).name
+
+
+# ---- resilience: named fault conditions (docs/study.md, The resilience preset) ----------------
+#: the condition every other one is compared with (its runs have no fault)
+BASELINE_CONDITION = "none"
+
+
+def has_conditions(df) -> bool:
+    """True when the runs belong to named conditions (a study with a ``conditions`` axis)."""
+    return "condition" in df and df["condition"].notna().any()
+
+
+def condition_order(df) -> list[str]:
+    """The conditions of the runs: the fault-free baseline first, then in order of appearance
+    (the study's order: runs are stored seeds outermost, conditions within a seed)."""
+    names = [str(c) for c in dict.fromkeys(df["condition"].dropna())]
+    return sorted(names, key=lambda c: c != BASELINE_CONDITION)
+
+
+def failure_times(value: Any) -> tuple[float, ...]:
+    """The sorted distinct times of a ``failures`` schedule ((time, robot id) pairs): a
+    sequence, its JSON text, or the text of a results-table cell (``[300.0, 2],[1100.0, 4]``);
+    () for None, NaN or an empty schedule."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ()
+    if isinstance(value, str):
+        text = value.strip()
+        if not text:
+            return ()
+        value = json.loads(text if text.startswith("[[") or text == "[]" else f"[{text}]")
+    return tuple(sorted({float(t) for t, _ in value}))
+
+
+def condition_failures(df) -> dict[str, tuple[float, ...]]:
+    """Condition -> the failure times of its runs (read from their ``failures`` config column;
+    () when the column is absent: a build without robot failures)."""
+    out = {}
+    for c in condition_order(df):
+        s = df[df["condition"] == c]
+        times: set[float] = set()
+        if "failures" in s:
+            for v in s["failures"]:
+                times.update(failure_times(v))
+        out[c] = tuple(sorted(times))
+    return out
+
+
+def fault_windows(times, duration: float) -> list[tuple[float, float]]:
+    """The windows after each failure: [t_k, t_(k+1)) for consecutive failure times, the last
+    up to ``duration``; the whole episode [0, duration] when there is no failure time within
+    it."""
+    ts = sorted({float(t) for t in times if 0.0 <= float(t) < float(duration)})
+    if not ts:
+        return [(0.0, float(duration))]
+    return list(zip(ts, [*ts[1:], float(duration)]))
+
+
+def window_mean(t: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
+    """Time average over [a, b] of the curve through the samples (t, y), joined linearly
+    (trapezoid rule; the ends interpolated): exact for the stored instantaneous idleness
+    between visits, which grows linearly."""
+    t, y = np.asarray(t, float), np.asarray(y, float)
+    if not b > a:
+        raise ValueError(f"window_mean: empty window [{a}, {b}]")
+    inside = (t > a) & (t < b)
+    ts = np.concatenate([[a], t[inside], [b]])
+    ys = np.concatenate([[np.interp(a, t, y)], y[inside], [np.interp(b, t, y)]])
+    return float(np.sum((ts[1:] - ts[:-1]) * (ys[1:] + ys[:-1]) / 2.0) / (b - a))
+
+
+def value_at(series: np.ndarray, t: float, column: int = 1) -> float:
+    """The value of a piecewise-constant (event) series at time ``t``: the last sample at or
+    before ``t`` (the first sample before the series starts)."""
+    k = int(np.searchsorted(series[:, 0], t, side="right")) - 1
+    return float(series[max(k, 0), column])
+
+
+def window_metrics(store, df, windows: list[tuple[float, float]]):
+    """One row per run and window: condition, algorithm, seed, the window, the time-averaged
+    mean instantaneous idleness over the window (stored ``idleness`` series) and the F-score
+    of the team's beliefs at the window's end (stored ``f_score`` series; NaN when a run has
+    no such series)."""
+    import pandas as pd
+
+    recs = []
+    for jid, a, c, seed in zip(df["job_id"], df["algorithm"], df["condition"], df["seed"]):
+        idl = store.series(jid, "idleness")
+        fs = store.series(jid, "f_score")
+        for lo, hi in windows:
+            recs.append(
+                {
+                    "condition": c,
+                    "algorithm": a,
+                    "seed": int(seed),
+                    "start": lo,
+                    "end": hi,
+                    "idleness": (
+                        window_mean(idl[:, 0], idl[:, 1], lo, hi)
+                        if idl is not None and len(idl)
+                        else math.nan
+                    ),
+                    "f_score": value_at(fs, hi) if fs is not None and len(fs) else math.nan,
+                }
+            )
+    return pd.DataFrame(
+        recs, columns=["condition", "algorithm", "seed", "start", "end", "idleness", "f_score"]
+    )
+
+
+def _change(value, base) -> tuple[float | None, float | None]:
+    """(value - base, the same relative to base in %) of two means (None where undefined)."""
+    if value is None or base is None or not (math.isfinite(value) and math.isfinite(base)):
+        return None, None
+    return value - base, (100.0 * (value - base) / base if base != 0 else None)
+
+
+def degradation_rows(wm, algs: list[str], conditions: list[str], windows) -> list[dict]:
+    """Per window, condition (other than the baseline) and algorithm: the runs, the mean
+    window idleness and F of the condition and of the same algorithm's baseline runs, and the
+    absolute and relative changes (relative to the baseline mean)."""
+    out = []
+    for w in windows:
+        in_w = wm[(wm["start"] == w[0]) & (wm["end"] == w[1])]
+        for c in conditions:
+            if c == BASELINE_CONDITION:
+                continue
+            for a in algs:
+                s = in_w[(in_w["condition"] == c) & (in_w["algorithm"] == a)]
+                if s.empty:
+                    continue
+                b = in_w[(in_w["condition"] == BASELINE_CONDITION) & (in_w["algorithm"] == a)]
+                r = {"window": w, "condition": c, "algorithm": a, "runs": len(s)}
+                for m in ("idleness", "f_score"):
+                    mean, half, _ = t_interval(s[m].tolist())
+                    base, _, _ = t_interval(b[m].tolist())
+                    d, rel = _change(mean, base)
+                    r.update({m: mean, f"{m}_ci": half, f"{m}_base": base})
+                    r.update({f"{m}_change": d, f"{m}_rel": rel})
+                out.append(r)
+    return out
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{x:+.1f} %"
+
+
+def degradation_table(wm, algs: list[str], conditions: list[str], windows) -> Table:
+    """The degradation table: per window after a failure, condition and algorithm, the
+    time-averaged idleness over the window and F at its end against the algorithm's
+    fault-free (``none``) runs, as absolute and relative change."""
+    rows_ = degradation_rows(wm, algs, conditions, windows)
+    di = decimals([r[k] for r in rows_ for k in ("idleness", "idleness_ci", "idleness_base")])
+    rows = []
+    for r in rows_:
+        lo, hi = r["window"]
+        rows.append(
+            [
+                f"[{lo:g}, {hi:g}]",
+                r["condition"],
+                r["algorithm"],
+                str(r["runs"]),
+                fmt_fixed(r["idleness_base"], di),
+                fmt_ci(r["idleness"], r["idleness_ci"], di),
+                "n/a" if r["idleness_change"] is None else f"{r['idleness_change']:+.{di}f}",
+                _pct(r["idleness_rel"]),
+                fmt_fixed(r["f_score_base"], 3),
+                fmt_ci(r["f_score"], r["f_score_ci"], 3),
+                "n/a" if r["f_score_change"] is None else f"{r['f_score_change']:+.3f}",
+                _pct(r["f_score_rel"]),
+            ]
+        )
+    return Table(
+        "Degradation under faults against the fault-free runs",
+        [
+            "window (s)",
+            "condition",
+            "algorithm",
+            "runs",
+            f"idleness, {BASELINE_CONDITION} (s)",
+            "idleness (s)",
+            "Δ idleness (s)",
+            "Δ idleness (%)",
+            f"F, {BASELINE_CONDITION}",
+            "F",
+            "Δ F",
+            "Δ F (%)",
+        ],
+        rows or [["n/a", "(no condition besides none)", "", "", *[""] * 8]],
+        note="Windows: from each failure time of the study's conditions to the next (the "
+        "last to the end of the episode; the whole episode when no condition has a failure). "
+        "Idleness: time average over the window of the mean instantaneous idleness over the "
+        "vertices (trapezoid rule over the stored idleness series), mean ± 95 % CI over the "
+        "runs; F: F-score of the team's beliefs at the end of the window. The "
+        f"'{BASELINE_CONDITION}' columns: the same algorithm's fault-free runs (mean over "
+        "their seeds); Δ = condition mean - fault-free mean, % relative to the fault-free "
+        "mean (idleness up and F down are worse).",
+        text_columns=(0, 1, 2),
+    )
+
+
+def condition_curves(store, df, grid: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
+    """Per condition and algorithm the runs' mean instantaneous idleness on ``grid`` (an
+    (runs, len(grid)) array; linear between the stored samples)."""
+    acc: dict[tuple[str, str], list[np.ndarray]] = {}
+    for jid, a, c in zip(df["job_id"], df["algorithm"], df["condition"]):
+        s = store.series(jid, "idleness")
+        if s is None or len(s) == 0:
+            continue
+        acc.setdefault((str(c), a), []).append(np.interp(grid, s[:, 0], s[:, 1]))
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for (c, a), runs in acc.items():
+        out.setdefault(c, {})[a] = np.asarray(runs, dtype=np.float64)
+    return out

@@ -549,3 +549,53 @@ def network(exchanges: np.ndarray, n_robots: int, title: str, stem: Path) -> dic
     ax.axis("off")
     ax.set_title(title, fontsize=10)
     return save(fig, stem)
+
+
+def resilience_figure(
+    curves: dict[str, dict[str, np.ndarray]],
+    grid: np.ndarray,
+    algorithms: list[str],
+    failures: dict[str, tuple[float, ...]],
+    conditions: list[str],
+) -> Figure:
+    """Mean over runs of the mean instantaneous idleness against time, a line per algorithm,
+    a panel per condition (``curves[condition][algorithm]`` runs x ``grid``), the condition's
+    failure times marked by dashed vertical lines (gid ``failure``)."""
+    fig, axes = _panels(max(1, len(conditions)))
+    if not conditions:
+        _empty(axes[0], "no conditions")
+    for ax, c in zip(axes, conditions):
+        for k, a in enumerate(algorithms):
+            runs = curves.get(c, {}).get(a)
+            if runs is not None:
+                ax.plot(grid, runs.mean(axis=0), color=colour(k), lw=1.2, label=a)
+        for j, t in enumerate(failures.get(c, ())):
+            ax.axvline(
+                t,
+                color="k",
+                ls="--",
+                lw=1.0,
+                gid="failure",
+                label="robot failure" if j == 0 else None,
+            )
+        if not curves.get(c):
+            _empty(ax, "no idleness series stored")
+        ax.set_title(f"condition {c}", fontsize=10)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("mean instantaneous idleness (s)", fontsize=9)
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+    _shared_legend(fig, axes, ncol=min(11, len(algorithms) + 1))
+    return fig
+
+
+def resilience_idleness(
+    curves: dict[str, dict[str, np.ndarray]],
+    grid: np.ndarray,
+    algorithms: list[str],
+    failures: dict[str, tuple[float, ...]],
+    conditions: list[str],
+    stem: Path,
+) -> dict[str, Path]:
+    """:func:`resilience_figure` saved as PNG and SVG."""
+    return save(resilience_figure(curves, grid, algorithms, failures, conditions), stem)

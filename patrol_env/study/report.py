@@ -40,14 +40,21 @@ from patrol_env.study.analysis import (
     MIN_P_POINTS,
     PER_ALGORITHM_FIELDS,
     algorithm_order,
+    condition_curves,
+    condition_failures,
+    condition_order,
     consensus_frame,
     consensus_tables,
     curves,
+    degradation_table,
+    fault_windows,
+    has_conditions,
     mean_error_curves,
     pearson,
     pearson_table,
     setup_tables,
     summary_table,
+    window_metrics,
 )
 from patrol_env.study.tables import Table, fmt_num, page
 
@@ -80,6 +87,10 @@ def scenarios(df) -> list[tuple[str, Any]]:
     cols = [f"cfg_{f}" if f"cfg_{f}" in df.columns else f for f in fields]
     cand = [c for c in cols if c in df.columns and c not in _NOT_SCENARIO]
     varying = [c for c in cand if df[c].astype(str).nunique() > 1]
+    if "condition" in df.columns and df["condition"].astype(str).nunique() > 1:
+        # a named condition stands for its overrides: label the scenario by the name alone
+        rest = [c for c in varying if _groups(df, ["condition", c]) != _groups(df, ["condition"])]
+        varying = ["condition", *rest]
     for c in _DERIVED:  # e.g. default start vertices follow n_robots: not worth a label
         rest = [v for v in varying if v != c]
         if c in varying and rest and _groups(df, rest) == _groups(df, varying):
@@ -471,6 +482,13 @@ def _render(
         sections.append("".join(parts) + "</section>")
         tables += sec_tables
         notes += sec_notes
+    if has_conditions(done) and store is not None:
+        num = _resilience_section(done, out, store, num, md, sections, toc, tables, figs)
+    elif has_conditions(done):
+        notes.append(
+            "Resilience section skipped: it reads the time series, which need the results "
+            "database (they are not in CSV/Parquet exports)."
+        )
     if len(failed):
         rows = [
             [
@@ -517,6 +535,54 @@ def _render(
         "notes": notes,
         "sections": [i for i, _ in toc],
     }
+
+
+def _resilience_section(df, out: Path, store, num, md, sections, toc, tables, figs) -> int:
+    """The section of a study with named conditions (docs/study.md, The resilience preset):
+    the degradation table and the idleness-over-time figure per condition; returns the last
+    figure number."""
+    algs = algorithm_order(df["algorithm"])
+    conds = condition_order(df)
+    fails = condition_failures(df)
+    duration = float(df["duration"].max())
+    windows = fault_windows({t for ts in fails.values() for t in ts}, duration)
+    table = degradation_table(window_metrics(store, df, windows), algs, conds, windows)
+    grid = np.linspace(0.0, duration, CURVE_POINTS)
+    add = _Figures(out, "")
+    marked = "; ".join(f"{c}: {', '.join(f'{t:g} s' for t in ts)}" for c, ts in fails.items() if ts)
+    add(
+        "resilience_idleness",
+        "Idleness over time per fault condition",
+        "A panel per condition: the mean over seeds of the instantaneous average idleness "
+        "(mean over vertices of the time since the last visit), a line per algorithm; dashed "
+        "vertical lines mark the condition's robot failures ("
+        + (marked if marked else "no condition has a failure schedule")
+        + "). Look for the jump after each failure (fewer robots share the map), whether the "
+        "curve settles at a new level or keeps growing, and how message loss alone moves the "
+        "curves against the fault-free panel.",
+        plots.resilience_idleness(
+            condition_curves(store, df, grid), grid, algs, fails, conds, add.stem("resilience_idleness")
+        ),
+    )
+    head = "Resilience: faults against the fault-free runs"
+    toc.append(("resilience", head))
+    md += [f"## {head}", "", table.markdown(), "### Figures", ""]
+    parts = [f"<section id='resilience'><h2>{html.escape(head)}</h2>", table.html()]
+    parts.append("<h3>Figures</h3>")
+    for fid, ftitle, cap, paths in add.items:
+        num += 1
+        rel, svg = paths["png"].relative_to(out), paths["svg"].relative_to(out)
+        md += [
+            f"![{ftitle}]({rel.as_posix()})",
+            "",
+            f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))",
+            "",
+        ]
+        parts.append(_figure_html(num, fid, ftitle, cap, paths))
+        figs.append(paths)
+    sections.append("".join(parts) + "</section>")
+    tables.append(table)
+    return num
 
 
 def summary_text(results, study: str | None = None) -> str:
