@@ -486,14 +486,20 @@ def fault_windows(times, duration: float) -> list[tuple[float, float]]:
 
 def window_mean(t: np.ndarray, y: np.ndarray, a: float, b: float) -> float:
     """Time average over [a, b] of the curve through the samples (t, y), joined linearly
-    (trapezoid rule; the ends interpolated): exact for the stored instantaneous idleness
-    between visits, which grows linearly."""
+    (trapezoid rule; the ends interpolated, a jump sampled twice at an end taken from the
+    window's side): exact for the stored instantaneous idleness between visits, which grows
+    linearly."""
     t, y = np.asarray(t, float), np.asarray(y, float)
     if not b > a:
         raise ValueError(f"window_mean: empty window [{a}, {b}]")
     inside = (t > a) & (t < b)
+    # a jump sampled twice at an end (two samples at one time): the side inside the window
+    k = int(np.searchsorted(t, a, side="right")) - 1
+    ya = y[k] if k >= 0 and t[k] == a else np.interp(a, t, y)
+    k = int(np.searchsorted(t, b, side="left"))
+    yb = y[k] if k < len(t) and t[k] == b else np.interp(b, t, y)
     ts = np.concatenate([[a], t[inside], [b]])
-    ys = np.concatenate([[np.interp(a, t, y)], y[inside], [np.interp(b, t, y)]])
+    ys = np.concatenate([[ya], y[inside], [yb]])
     return float(np.sum((ts[1:] - ts[:-1]) * (ys[1:] + ys[:-1]) / 2.0) / (b - a))
 
 
