@@ -170,12 +170,17 @@ def test_resilience_preset_definition():
     }
 
 
-@pytest.mark.skipif(HAS_FAILURES, reason="robot failures are on this branch")
-def test_resilience_preset_fields_are_validated_through_patrol_config():
-    """Without the fault fields the preset is refused by name (validation goes through the
-    fields of PatrolConfig, so it accepts them once they exist)."""
-    with pytest.raises(StudyError, match="unknown config field 'failures'"):
-        StudySpec.from_dict(preset("resilience"))
+def test_resilience_preset_is_validated_through_patrol_config():
+    """The preset's override fields are checked against PatrolConfig's fields: refused by name
+    while a fault field is missing from this build, accepted (1000 jobs) once all exist."""
+    d = preset("resilience")
+    known = {f.name for f in fields(PatrolConfig)}
+    missing = sorted({k for over in d["conditions"].values() for k in over} - known)
+    if missing:
+        with pytest.raises(StudyError, match="unknown config field '(" + "|".join(missing) + ")'"):
+            StudySpec.from_dict(d)
+    else:
+        assert StudySpec.from_dict(d).n_jobs == 1000
 
 
 @needs_faults
