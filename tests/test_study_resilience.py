@@ -32,8 +32,10 @@ from patrol_env.study.runner import run_job
 from patrol_env.study.spec import Job, canonical_json, preset
 from patrol_env.study.store import ResultStore, encode_array
 
-HAS_FAILURES = "failures" in {f.name for f in fields(PatrolConfig)}
-needs_faults = pytest.mark.skipif(not HAS_FAILURES, reason="robot failures not on this branch")
+HAS_FAULTS = {"failures", "message_loss", "exchange_loss"} <= {f.name for f in fields(PatrolConfig)}
+needs_faults = pytest.mark.skipif(
+    not HAS_FAULTS, reason="robot failures and message loss not on this branch"
+)
 
 SHORT = {"duration": 300.0, "n_robots": 3}
 CONDITIONS = {"none": {}, "short_range": {"comm_range": 2.5}}
