@@ -420,3 +420,25 @@ def test_cli_runs_a_study_with_conditions_from_toml(tmp_path, capsys):
     args = ["study", "--config", str(toml), "--db", str(db), "--report", str(out), "--quiet"]
     assert cli_main(args) == 0
     assert "## Resilience" in (out / "report.md").read_text()
+
+
+def test_resilience_section_per_combination_of_the_other_grid_axes(tmp_path):
+    """Conditions crossed with two noise levels: a resilience section per noise level, each
+    comparing only the runs of its level."""
+    spec = cond_spec(grid={"noise": (0.0, 0.1)}, seeds=(0,), algorithms=("RAND",))
+    db, out = tmp_path / "n.sqlite", tmp_path / "rep"
+    run_study(spec, db, workers=1, quiet=True)
+    res = write_report(db, out)
+    assert [s for s in res["sections"] if s.startswith("resilience")] == [
+        "resilience-0",
+        "resilience-1",
+    ]
+    tabs = [t for t in res["tables"] if t.title.startswith("Degradation")]
+    assert [[r[:4] for r in t.rows] for t in tabs] == [
+        [["[0, 300]", "short_range", "RAND", "1"]]
+    ] * 2
+    md = (out / "report.md").read_text()
+    assert "## Resilience: faults against the fault-free runs (noise=0.0)" in md
+    assert "## Resilience: faults against the fault-free runs (noise=0.1)" in md
+    for k in (0, 1):
+        assert (out / "figures" / f"resilience_idleness_{k}.png").is_file()

@@ -81,6 +81,13 @@ _DERIVED = ("start_vertices", "anomalies", "robot_noise")
 
 def scenarios(df) -> list[tuple[str, Any]]:
     """(label, sub-frame) per combination of the config columns that vary (besides noise)."""
+    return _split(df, scenario_columns(df))
+
+
+def scenario_columns(df) -> list[str]:
+    """The columns whose combinations are the report's scenarios: the config columns that vary
+    (besides noise and seed), a study condition's name instead of the columns it determines,
+    and no column the others determine (``_DERIVED``)."""
     from patrol_env.study.spec import CONFIG_FIELDS
 
     fields = dict.fromkeys(("map", *CONFIG_FIELDS))  # "map" is a config field too: once
@@ -95,6 +102,11 @@ def scenarios(df) -> list[tuple[str, Any]]:
         rest = [v for v in varying if v != c]
         if c in varying and rest and _groups(df, rest) == _groups(df, varying):
             varying = rest
+    return varying
+
+
+def _split(df, varying: list[str]) -> list[tuple[str, Any]]:
+    """(label ``col=value, ...``, sub-frame) per combination of the ``varying`` columns."""
     if not varying:
         return [("", df)]
     out = []
@@ -483,7 +495,24 @@ def _render(
         tables += sec_tables
         notes += sec_notes
     if has_conditions(done) and store is not None:
-        num = _resilience_section(done, out, store, num, md, sections, toc, tables, figs)
+        rest = [c for c in scenario_columns(done) if c != "condition"]
+        if done["noise"].nunique() > 1:
+            rest.append("noise")
+        groups = _split(done, rest)  # one section per combination of the other grid axes
+        for k, (label, sub) in enumerate(groups):
+            num = _resilience_section(
+                sub,
+                label,
+                f"_{k}" if label else "",
+                out,
+                store,
+                num,
+                md,
+                sections,
+                toc,
+                tables,
+                figs,
+            )
     elif has_conditions(done):
         notes.append(
             "Resilience section skipped: it reads the time series, which need the results "
@@ -537,10 +566,13 @@ def _render(
     }
 
 
-def _resilience_section(df, out: Path, store, num, md, sections, toc, tables, figs) -> int:
+def _resilience_section(
+    df, label: str, suffix: str, out: Path, store, num, md, sections, toc, tables, figs
+) -> int:
     """The section of a study with named conditions (docs/study.md, The resilience preset):
-    the degradation table and the idleness-over-time figure per condition; returns the last
-    figure number."""
+    the degradation table and the idleness-over-time figure per condition, for the runs of
+    ``df`` (one combination ``label`` of the other varying fields); returns the last figure
+    number."""
     algs = algorithm_order(df["algorithm"])
     conds = condition_order(df)
     fails = condition_failures(df)
@@ -548,7 +580,7 @@ def _resilience_section(df, out: Path, store, num, md, sections, toc, tables, fi
     windows = fault_windows({t for ts in fails.values() for t in ts}, duration)
     table = degradation_table(window_metrics(store, df, windows), algs, conds, windows)
     grid = np.linspace(0.0, duration, CURVE_POINTS)
-    add = _Figures(out, "")
+    add = _Figures(out, suffix)
     marked = "; ".join(f"{c}: {', '.join(f'{t:g} s' for t in ts)}" for c, ts in fails.items() if ts)
     add(
         "resilience_idleness",
@@ -561,13 +593,19 @@ def _resilience_section(df, out: Path, store, num, md, sections, toc, tables, fi
         "curve settles at a new level or keeps growing, and how message loss alone moves the "
         "curves against the fault-free panel.",
         plots.resilience_idleness(
-            condition_curves(store, df, grid), grid, algs, fails, conds, add.stem("resilience_idleness")
+            condition_curves(store, df, grid),
+            grid,
+            algs,
+            fails,
+            conds,
+            add.stem("resilience_idleness"),
         ),
     )
-    head = "Resilience: faults against the fault-free runs"
-    toc.append(("resilience", head))
+    head = "Resilience: faults against the fault-free runs" + (f" ({label})" if label else "")
+    sid = f"resilience{suffix.replace('_', '-')}"
+    toc.append((sid, head))
     md += [f"## {head}", "", table.markdown(), "### Figures", ""]
-    parts = [f"<section id='resilience'><h2>{html.escape(head)}</h2>", table.html()]
+    parts = [f"<section id='{sid}'><h2>{html.escape(head)}</h2>", table.html()]
     parts.append("<h3>Figures</h3>")
     for fid, ftitle, cap, paths in add.items:
         num += 1
