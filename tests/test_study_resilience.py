@@ -18,6 +18,7 @@ from patrol_env.config import PatrolConfig
 from patrol_env.study import StudyError, StudySpec, load_results, load_toml, run_study
 from patrol_env.study.analysis import (
     condition_failures,
+    condition_order,
     degradation_rows,
     degradation_table,
     failure_times,
@@ -232,6 +233,7 @@ def test_failure_times_and_windows():
         "failures": (300.0, 1100.0),
         "both": (1100.0,),
     }
+    assert condition_order(df) == list(condition_failures(df)) == ["none", "both", "failures"]
 
 
 def test_window_mean_of_known_curves():

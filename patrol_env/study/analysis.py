@@ -440,10 +440,9 @@ def has_conditions(df) -> bool:
 
 
 def condition_order(df) -> list[str]:
-    """The conditions of the runs: the fault-free baseline first, then in order of appearance
-    (the study's order: runs are stored seeds outermost, conditions within a seed)."""
-    names = [str(c) for c in dict.fromkeys(df["condition"].dropna())]
-    return sorted(names, key=lambda c: c != BASELINE_CONDITION)
+    """The conditions of the runs: the fault-free baseline first, then by name."""
+    names = {str(c) for c in df["condition"].dropna()}
+    return sorted(names, key=lambda c: (c != BASELINE_CONDITION, c))
 
 
 def failure_times(value: Any) -> tuple[float, ...]:

@@ -559,13 +559,12 @@ def resilience_figure(
     conditions: list[str],
 ) -> Figure:
     """Mean over runs of the mean instantaneous idleness against time, a line per algorithm,
-    a panel per condition (``curves[condition][algorithm]`` runs x ``grid``; one y scale), the
-    condition's failure times marked by dashed vertical lines (gid ``failure``)."""
+    a panel per condition (``curves[condition][algorithm]`` runs x ``grid``; each panel its own
+    scale: failures can multiply the idleness), the condition's failure times marked by dashed
+    vertical lines (gid ``failure``)."""
     fig, axes = _panels(max(1, len(conditions)))
     if not conditions:
         _empty(axes[0], "no conditions")
-    for ax in axes[1:]:
-        ax.sharey(axes[0])  # one idleness scale: each panel reads against the fault-free one
     for ax, c in zip(axes, conditions):
         for k, a in enumerate(algorithms):
             runs = curves.get(c, {}).get(a)
@@ -580,8 +579,8 @@ def resilience_figure(
                 gid="failure",
                 label="robot failure" if j == 0 else None,
             )
-        if not curves.get(c):  # text only: clearing the ticks would clear the shared axis
-            ax.text(0.5, 0.5, "no idleness series stored", ha="center", transform=ax.transAxes)
+        if not curves.get(c):
+            _empty(ax, "no idleness series stored")
         ax.set_title(f"condition {c}", fontsize=10)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("mean instantaneous idleness (s)", fontsize=9)

@@ -586,7 +586,8 @@ def _resilience_section(
         "resilience_idleness",
         "Idleness over time per fault condition",
         "A panel per condition: the mean over seeds of the instantaneous average idleness "
-        "(mean over vertices of the time since the last visit), a line per algorithm; dashed "
+        "(mean over vertices of the time since the last visit), a line per algorithm, each "
+        "panel on its own scale; dashed "
         "vertical lines mark the condition's robot failures ("
         + (marked if marked else "no condition has a failure schedule")
         + "). Look for the jump after each failure (fewer robots share the map), whether the "
