@@ -33,11 +33,6 @@ from patrol_env.study.runner import run_job
 from patrol_env.study.spec import Job, canonical_json, preset
 from patrol_env.study.store import ResultStore, encode_array
 
-HAS_FAULTS = {"failures", "message_loss", "exchange_loss"} <= {f.name for f in fields(PatrolConfig)}
-needs_faults = pytest.mark.skipif(
-    not HAS_FAULTS, reason="robot failures and message loss not on this branch"
-)
-
 SHORT = {"duration": 300.0, "n_robots": 3}
 CONDITIONS = {"none": {}, "short_range": {"comm_range": 2.5}}
 
@@ -186,7 +181,6 @@ def test_resilience_preset_is_validated_through_patrol_config():
         assert StudySpec.from_dict(d).n_jobs == 1000
 
 
-@needs_faults
 def test_resilience_preset_expands_to_1000_jobs(capsys):
     spec = StudySpec.from_dict(preset("resilience"))
     jobs = spec.jobs()
@@ -199,7 +193,6 @@ def test_resilience_preset_expands_to_1000_jobs(capsys):
     assert "1000 jobs" in capsys.readouterr().out
 
 
-@needs_faults
 def test_resilience_preset_smoke_run_and_report(tmp_path):
     """Two algorithms, one seed, 1200 s: the report's figure marks 300 and 1100 s and the table
     has the windows [300, 1100] and [1100, 1200]."""
