@@ -6,13 +6,14 @@ from __future__ import annotations
 import math
 import re
 
+import networkx as nx
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from patrol_env.config import ConfigError, PatrolConfig
-from patrol_env.maps import resolve_map
+from patrol_env.maps import from_networkx, resolve_map
 from patrol_env.sim.core import PatrolSim
 from tests.helpers import line_graph
 
@@ -72,12 +73,27 @@ def test_failed_robot_halts_senses_and_exchanges_nothing():
     assert ctl.n_exchanges > 0 and (12.0, 1, 1) in ctl.visit_log
 
 
-def _block_case(mode, **kw):
-    sim = _line(
+def _narrow_line(widths=(None, 1.0)):
+    """The 0 - 1 - 2 line of ``_line`` with passage widths (None: wide); 1.0 m is below the
+    single-lane width 3 * 0.33 + 0.225 = 1.215 m."""
+    G = nx.Graph()
+    for k in range(3):
+        G.add_node(k, pos=(10.0 * k, 0.0))
+    for k, w in enumerate(widths):
+        G.add_edge(k, k + 1, length=10.0, **({} if w is None else {"width": w}))
+    return from_networkx(G, name="narrow_line")
+
+
+def _block_case(mode, widths=(None, 1.0), **kw):
+    sim = _sim(
+        _narrow_line(widths),
+        n_robots=2,
+        start_vertices=(0, 2),
         failures=[(3.0, 1)],
         failure_mode=mode,
         blocking="yield",
         blocking_clearance=0.66,
+        narrow_passages=True,
         recovery=False,
         duration=60.0,
         **kw,
@@ -86,10 +102,10 @@ def _block_case(mode, **kw):
     return sim
 
 
-def test_stopped_robot_blocks_any_id_vanished_does_not():
-    """Robot 0 heads 0 -> 2 (20 m in 22 s); robot 1 halts at x = 17.5.  "stop": robot 0 (the
-    lower id) stops 0.66 m short of it, at x = 16.84, t = 16.84 * 22 / 20, and stays there;
-    "vanish": it arrives at 2 at t = 22."""
+def test_stopped_robot_in_a_single_lane_passage_blocks_any_id_vanished_does_not():
+    """Robot 0 heads 0 -> 2 (20 m in 22 s); robot 1 halts at x = 17.5, inside the single-lane
+    edge 1-2.  "stop": robot 0 (the lower id) stops 0.66 m short of it, at x = 16.84,
+    t = 16.84 * 22 / 20, and stays there; "vanish": it arrives at 2 at t = 22."""
     stop = _block_case("stop")
     assert stop.blocked_by == [1, -1]
     assert stop.block_since[0] == pytest.approx(16.84 * 22.0 / 20.0, abs=1e-9)
@@ -101,11 +117,82 @@ def test_stopped_robot_blocks_any_id_vanished_does_not():
     assert gone.visit_count.tolist() == [1, 0, 2]
 
 
+def test_stopped_robot_on_a_wide_edge_is_passed():
+    """The same run with edge 1-2 wide: move_base would plan round the halted robot, so robot
+    0 passes it and reaches 2 at t = 22, as if it had vanished."""
+    wide = _block_case("stop", widths=(None, None))
+    assert wide.blocked_by == [-1, -1] and not wide.alive[1]
+    assert (22.0, 0, 2) in wide.visit_log
+
+
+def test_a_halted_robot_in_a_passage_blocks_only_robots_on_that_edge():
+    """Robot 1 halts inside the single-lane edge 1-2, 2.5 m from vertex 2.  Robot 0 driving
+    0 -> 1 (edge 0-1, wide) and back is never blocked, although its path ends 7.5 m away
+    only; heading for 2 it is blocked where it enters the passage (x = 10: already within the
+    clearance there, and getting closer)."""
+    sim = _sim(
+        _narrow_line((None, 1.0)),
+        n_robots=2,
+        start_vertices=(0, 2),
+        failures=[(3.0, 1)],
+        blocking="yield",
+        blocking_clearance=8.0,  # a clearance reaching robot 0 on the wide edge too
+        narrow_passages=True,
+        recovery=False,
+        interference_distance=8.0,
+        duration=80.0,
+    )
+    _drive(sim, {0: [1, 0, 2], 1: [1]})
+    assert (12.0, 0, 1) in sim.visit_log  # reached 1 though within 8 m of the halted robot
+    assert sim.blocked_by == [1, -1]
+    assert sim.position(0) == pytest.approx((10.0, 0.0), abs=1e-9)
+
+
+def _ring(narrow=(0, 1)):
+    """A square 0 (0,0), 1 (10,0), 2 (10,10), 3 (0,10) of 10 m edges, edge ``narrow`` 1 m wide."""
+    G = nx.Graph()
+    for k, xy in enumerate([(0, 0), (10, 0), (10, 10), (0, 10)]):
+        G.add_node(k, pos=(float(xy[0]), float(xy[1])))
+    for a, b in [(0, 1), (1, 2), (2, 3), (3, 0)]:
+        G.add_edge(a, b, length=10.0, **({"width": 1.0} if (a, b) == narrow else {}))
+    return from_networkx(G, name="ring4")
+
+
+@pytest.mark.parametrize("fails", [True, False])
+def test_routes_go_round_a_passage_closed_by_a_halted_robot(fails):
+    """Robot 1 (1 -> 0) halts inside the single-lane edge 0-1 at t = 3.  Robot 0, at 3 by
+    t = 12, then heads to 1: the two 20 m routes tie and the tie rule takes 3 -> 0 -> 1
+    (through the passage); with the passage closed the route is 3 -> 2 -> 1, unblocked."""
+    sim = _sim(
+        _ring(),
+        n_robots=2,
+        start_vertices=(0, 1),
+        failures=[(3.0, 1)] if fails else [],
+        blocking="yield",
+        blocking_clearance=0.66,
+        narrow_passages=True,
+        recovery=False,
+        record_trajectories=True,
+        duration=80.0,
+    )
+    _drive(sim, {0: [3, 1], 1: [0, 1]} if fails else {0: [3, 1], 1: [2, 3, 2, 3]})
+    route0 = [v for t, i, v in sim.route_log if i == 0 and t > 12.0]
+    assert route0 == ([2, 1] if fails else [0, 1])
+    assert sim.blocked_by == [-1, -1]
+    assert sim.visit_count_by[0, 1] == 1
+    if fails:
+        assert sim._closed == {(0, 1): 1}
+
+
 def test_blocked_by_a_stopped_robot_recovers_then_backs_away():
     """With recovery, robot 0 blocked by the halted robot 1 runs move_base's recovery cycle
     (abort after 5 * 5 + 2 * 0.05 s, back up 1.01 s, resend) until the resends are used up,
     abandons the leg and, heading back to 0, is not held by the robot behind it."""
-    sim = _line(
+    sim = _sim(
+        _narrow_line(),
+        n_robots=2,
+        start_vertices=(0, 2),
+        narrow_passages=True,
         failures=[(3.0, 1)],
         blocking="yield",
         blocking_clearance=0.66,

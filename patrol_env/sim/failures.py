@@ -23,12 +23,19 @@ exchange clocks restart, and it must decide (it joins ``pending``) from where it
 
 from __future__ import annotations
 
+import numpy as np
+
+from patrol_env.maps.graph import _all_pairs
 from patrol_env.sim.events import BLOCK, FAIL, REVIVE, UNBLOCK
 from patrol_env.sim.motion import INF, arc_at, bbox, first_contact, first_exit, position
 from patrol_env.sim.streams import FAILURES, child_stream
 
 #: the event kinds :meth:`Failures._failure_event` applies
 FAILURE_EVENTS = frozenset((FAIL, REVIVE))
+
+#: metres added to a single-lane edge with a halted robot inside when a route is chosen: the
+#: planners go round it wherever the map allows (docs/model.md, "Robot failures")
+BLOCKED_PENALTY = 1.0e6
 
 
 class Failures:
@@ -40,6 +47,8 @@ class Failures:
         self._vanish = config.failure_mode == "vanish"
         self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
         self._revive_after = config.recovery_time
+        self._closed: dict[tuple[int, int], int] = {}  # lane edge -> robots halted inside it
+        self._route_dist, self._route_hop = self.graph.dist, self.graph.next_hop
 
     def _reset_failures(self, rng) -> None:
         """Episode state: everyone works; the failure events are pushed.  The random lifetimes
@@ -51,6 +60,11 @@ class Failures:
         self.failure_log: list[tuple[float, int, str]] = []
         self.robot_failures = 0
         self._life = [0] * n  # version of each robot's pending random failure
+        # the single-lane edge (a < b) a halted robot stands inside (it closes it), else None
+        self._halted_lane: list[tuple[int, int] | None] = [None] * n
+        if self._closed:  # the previous episode closed passages: the plain routes again
+            self._closed.clear()
+            self._reroute()
         self._fail_rng = child_stream(rng, FAILURES) if self._fail_scale < INF else None
         for t, i in self.cfg.failures:
             self._push(float(t), FAIL, i, 0, 0)
@@ -86,6 +100,11 @@ class Failures:
                 self.rest[i] = self.rest_at(i, s)
             self.distance[i] += s
             self.abandoned[i] = True
+        r = self.rest[i]  # None: at a vertex
+        e = None if r is None else ((r[0], r[1]) if r[0] < r[1] else (r[1], r[0]))
+        if e is not None and e in self.lane_edges and 0.0 < r[2] < float(self.graph.cost[e]):
+            self._halted_lane[i] = e
+            self._close(e, +1)
         self.travel[i] = 0.0
         self.messages[i] = 0
         self.extra_wait[i] = 0.0
@@ -114,26 +133,34 @@ class Failures:
             self._push(t + self._revive_after, REVIVE, i, 0, 0)
 
     def _search_dead_block(self, i: int, j: int, hi: float) -> None:
-        """Pair i < j, one of them halted (``failure_mode="stop"``): the first time the other,
-        moving, comes within ``blocking_clearance`` of the halted one's stop pushes a ``BLOCK``
+        """Pair i < j, one of them halted (``failure_mode="stop"``) inside a single-lane
+        passage (elsewhere it is passed, docs/model.md "Robot failures"): the first time the
+        other, moving on that passage's edge, comes within ``blocking_clearance`` of the halted one's stop pushes a ``BLOCK``
         of the mover by the halted robot, whatever their ids (a halted robot waits for nobody,
         so no cycle of waits forms).  A mover already within the clearance is blocked only
         while it gets closer: moving away, it is searched again from where it is out."""
         if self.alive[i] == self.alive[j]:
             return
         h, d = (i, j) if self.alive[i] else (j, i)
-        if self.blocked_by[h] >= 0:
-            return
+        lane = self._halted_lane[d]
+        if lane is None or self.blocked_by[h] >= 0:
+            return  # elsewhere the others pass it, as move_base plans round an obstacle
         now = self.now
         lo = now if self.yield_until[h] <= now else self.yield_until[h]
         if lo > hi:
             return
         x, y = self.plan[d][0][2], self.plan[d][0][3]
-        tc = _halted_contact(self.plan[h], x, y, lo, hi, self._c2)
-        if tc is not None:
-            self._push(tc, BLOCK, h, d, self.pair_version[i][j])
-            self._pair_pending[i][j] += 1
-            self._link(i, j)
+        plan = self.plan[h]
+        tc = _halted_contact(plan, x, y, lo, hi, self._c2)
+        while tc is not None:  # a contact counts only on the halted robot's own lane edge
+            a, b, _ = self.rest_at(h, arc_at(self.leg_arcs[h], tc))
+            if ((a, b) if a < b else (b, a)) == lane:
+                self._push(tc, BLOCK, h, d, self.pair_version[i][j])
+                self._pair_pending[i][j] += 1
+                self._link(i, j)
+                return
+            nxt = next((p[1] for p in plan if p[0] <= tc < p[1]), INF)  # the next piece
+            tc = _halted_contact(plan, x, y, nxt, hi, self._c2) if nxt <= hi else None
 
     def _leave_world(self, i: int, t: float) -> None:
         """``failure_mode="vanish"``: robots waiting for i go on after the resume delay, and
@@ -152,11 +179,43 @@ class Failures:
                     if self._near_lower[hi] == 0:
                         self._counted[hi] = False
 
+    def _close(self, e: tuple[int, int], k: int) -> None:
+        """One more (k = +1) or one fewer (k = -1) halted robot inside lane edge ``e``: the
+        planners' routes avoid the edges with one (``BLOCKED_PENALTY``)."""
+        was = e in self._closed
+        c = self._closed.get(e, 0) + k
+        if c > 0:
+            self._closed[e] = c
+        else:
+            self._closed.pop(e, None)
+        if was != (e in self._closed):
+            self._reroute()
+
+    def _reroute(self) -> None:
+        """The routes every new leg takes (LegPlanner.route): the graph's shortest paths, with
+        ``BLOCKED_PENALTY`` metres added to each closed lane edge for the choice of route only
+        (a leg through one still has its true length); the route caches are emptied."""
+        g = self.graph
+        if self._closed:
+            cost = np.array(g.cost)
+            for a, b in self._closed:
+                cost[a, b] += BLOCKED_PENALTY
+                cost[b, a] += BLOCKED_PENALTY
+            self._route_dist, _, self._route_hop = _all_pairs(cost, list(g.neighbors))
+        else:
+            self._route_dist, self._route_hop = g.dist, g.next_hop
+        self._paths.clear()
+        self._boxes.clear()
+        self._shapes.clear()
+
     def _revive(self, i: int, t: float) -> None:
         """Robot i comes back at t where it halted, restarted: unknown beliefs, fresh exchange
         clocks, and a decision to take (it joins ``pending``)."""
         self.alive[i] = True
         self.failed_at[i] = INF
+        if self._halted_lane[i] is not None:
+            self._close(self._halted_lane[i], -1)
+        self._halted_lane[i] = None
         self.failure_log.append((t, i, "recover"))
         old = self.beliefs[i].copy()
         if old.any():

@@ -33,7 +33,12 @@ class LegPlanner:
         key = (u, v)
         r = self._paths.get(key)
         if r is None:
-            verts = self.graph.path(u, v)
+            hop = self._route_hop  # the graph's next hops, or round closed passages
+            verts = [u]
+            w = u
+            while w != v:
+                w = int(hop[w, v])
+                verts.append(w)
             cum = [0.0]
             for a, b in zip(verts, verts[1:]):
                 cum.append(cum[-1] + float(self.graph.cost[a, b]))
@@ -83,8 +88,9 @@ class LegPlanner:
         a, b, d = rest
         g = self.graph
         c = float(g.cost[a, b])
-        fwd = (c - d) + (float(g.dist[b, goal]) if b != goal else 0.0)
-        back = d + (float(g.dist[a, goal]) if a != goal else 0.0)
+        dist = self._route_dist  # the graph's, or round closed passages (sim/failures.py)
+        fwd = (c - d) + (float(dist[b, goal]) if b != goal else 0.0)
+        back = d + (float(dist[a, goal]) if a != goal else 0.0)
         (xa, ya), (xb, yb) = self.xy[a], self.xy[b]
         f = d / c if c > 0 else 0.0
         p = (xa + f * (xb - xa), ya + f * (yb - ya))
