@@ -407,9 +407,22 @@ class AgentInfo(_LazyDict):
     __slots__ = ("_rec", "_i")
 
     def __init__(self, rec: _StepRecord, i: int) -> None:
-        super().__init__()
+        # dict.__init__ with no arguments does nothing: the slots are all there is to set
+        self._full = False
         self._rec = rec
         self._i = i
+
+    def __getitem__(self, key):
+        if self._full:
+            return dict.__getitem__(self, key)
+        rec = self._rec
+        if key == "decision":
+            return self._i in rec.pending
+        if key == "goal":
+            return rec.goal[self._i]
+        if key == "vertex":
+            return rec.vertex[self._i]
+        return self._get(key)
 
     def _get(self, key):
         rec = self._rec
@@ -497,6 +510,16 @@ class StepInfos(_AgentDict):
         super().__init__(rec.env)
         self._rec = rec
 
+    def __getitem__(self, agent):
+        entry = dict.get(self, agent)
+        if entry is None:
+            i = self._index.get(agent)
+            if i is None:
+                raise KeyError(agent)
+            entry = AgentInfo(self._rec, i)
+            dict.__setitem__(self, agent, entry)
+        return entry
+
     def _make(self, i: int) -> AgentInfo:
         return AgentInfo(self._rec, i)
 
@@ -516,9 +539,68 @@ class StepInfos(_AgentDict):
         return list(self._rec.goal)
 
 
+class _FlatRows:
+    """A step's flat observations, made row by row when first read: the step snapshots what
+    every row shares (the idleness row) and the beliefs (one array copy each); a row adds
+    its robot's one-hots and beliefs to the step's shared row (made on the first read)."""
+
+    __slots__ = ("env", "rec", "idle", "beliefs", "_shared")
+
+    def __init__(self, env: PatrolEnv, rec: _StepRecord) -> None:
+        sim = env.sim
+        self.env, self.rec = env, rec
+        idle = np.subtract(sim.now, sim.last_visit)  # float64, as the arithmetic is done
+        idle *= env._inv_scale
+        self.idle = idle
+        self.beliefs = sim.beliefs.copy()
+        self._shared: np.ndarray | None = None
+
+    def shared(self) -> np.ndarray:
+        """The part every row shares: idleness, goal counts, time (one-hots and beliefs 0)."""
+        o = self._shared
+        if o is None:
+            env, rec = self.env, self.rec
+            m = env.n_vertices
+            o = np.zeros(env._obs_dim, dtype=np.float32)
+            o[2 * m : 3 * m] = self.idle
+            o[4 * m : 5 * m] = np.bincount(rec.goal, minlength=m)
+            o[-1] = rec.time / env.config.duration
+            self._shared = o
+        return o
+
+    def row(self, i: int) -> np.ndarray:
+        """Robot i's observation (a fresh array)."""
+        m = self.env.n_vertices
+        o = self.shared().copy()
+        o[3 * m : 4 * m] = self.beliefs[i]
+        v, g = self.rec.vertex[i], self.rec.goal[i]
+        o[v] = 1.0
+        o[m + g] = 1.0
+        o[4 * m + g] -= 1.0  # minus my own intention
+        return o
+
+    def all_rows(self) -> np.ndarray:
+        """Every robot's observation as one fresh (n, 5m+1) array, filled block by block."""
+        env, rec = self.env, self.rec
+        m, n = env.n_vertices, env.config.n_robots
+        hot = env._hot  # flat indices of the one-hots: vertex, goal, own intention
+        hot[:n] = rec.vertex
+        hot[n : 2 * n] = rec.goal
+        hot[2 * n :] = hot[n : 2 * n]
+        hot += env._hot_base
+        o = np.empty((n, env._obs_dim), dtype=np.float32)
+        o[:] = self.shared()
+        o[:, 3 * m : 4 * m] = self.beliefs
+        flat = o.reshape(-1)
+        flat[hot[: 2 * n]] = 1.0
+        flat[hot[2 * n :]] -= 1.0
+        return o
+
+
 class StepObservations(_AgentDict):
     """A step's observations: a dict agent -> ``{"observation", "action_mask"}`` whose entries
-    are made when first looked up (the arrays are built with the step; see ``_observations``)."""
+    are made when first looked up (flat rows from the step's snapshot, :class:`_FlatRows`;
+    graph observations built with the step; see ``_observations``)."""
 
     __slots__ = ("_rows", "_env", "_rec")
 
@@ -526,8 +608,25 @@ class StepObservations(_AgentDict):
         super().__init__(env)
         self._rows, self._env, self._rec = rows, env, rec
 
+    def __getitem__(self, agent):
+        entry = dict.get(self, agent)
+        return entry if entry is not None else self._get(agent)
+
     def _make(self, i: int) -> dict:
-        return {"observation": self._rows[i], "action_mask": self._env._mask_of(self._rec, i)}
+        rows = self._rows
+        o = rows.row(i) if type(rows) is _FlatRows else rows[i]
+        return {"observation": o, "action_mask": self._env._mask_of(self._rec, i)}
+
+    def _entries(self) -> dict:
+        rows = self._rows
+        if type(rows) is _FlatRows and dict.__len__(self) < len(self._possible) - 1:
+            whole = rows.all_rows()  # the rows not read yet, in one fill
+            env, rec = self._env, self._rec
+            for i, a in enumerate(self._possible):
+                if not dict.__contains__(self, a):
+                    entry = {"observation": whole[i], "action_mask": env._mask_of(rec, i)}
+                    dict.__setitem__(self, a, entry)
+        return {a: self._get(a) for a in self._possible}
 
 
 class PatrolEnv(ParallelEnv):
@@ -627,12 +726,11 @@ class PatrolEnv(ParallelEnv):
         self._rows = np.arange(n)
         self._row_base = self._rows * (5 * m + 1)
         # the flat observation's buffers: one-hot indices (vertex, goal, own intention) and
-        # their row offsets, and the idleness row (float64, as the arithmetic is done)
+        # their row offsets
         self._hot = np.zeros(3 * n, dtype=np.intp)
         self._hot_base = np.concatenate(
             [self._row_base, self._row_base + m, self._row_base + 4 * m]
         )
-        self._idle = np.zeros(m)
         self._inv_scale = 1.0 / config.idleness_scale
         self._renderer = None
         #: "full" (default): every step builds observations and the live metrics dict.
@@ -848,33 +946,16 @@ class PatrolEnv(ParallelEnv):
         return self._choice[sim.vertex[i]] if i in sim.pending else self._keep[sim.goal[i]]
 
     def _observations(self, rec: _StepRecord | None = None) -> dict[AgentID, dict]:
-        """Every robot's observation dict (:class:`StepObservations`): one fresh (n, 5m+1)
-        array per step (its rows are the observations, so a caller may keep them), filled
-        block by block; the masks are rows of the read-only tables built in ``__init__``,
-        picked when an agent's entry is first looked up."""
-        sim, m = self.sim, self.n_vertices
+        """Every robot's observation dict (:class:`StepObservations`).  Flat: each row a fresh
+        array, made on the first lookup of its agent from the step's snapshot
+        (:class:`_FlatRows`: the per-step work does not grow with the rows nobody reads);
+        the masks are rows of the read-only tables built in ``__init__``, picked when an
+        agent's entry is first looked up."""
         if rec is None:
             rec = _StepRecord(self, 0.0, False)
         if self._graph_obs is not None:
-            return StepObservations(self._graph_obs.observe_all(sim), self, rec)
-        hot = self._hot  # flat indices of the one-hots: vertex, goal, own intention
-        n = self.config.n_robots
-        hot[:n] = rec.vertex
-        hot[n : 2 * n] = rec.goal
-        counts = np.bincount(hot[n : 2 * n], minlength=m)
-        hot[2 * n :] = hot[n : 2 * n]
-        hot += self._hot_base
-        idle = np.subtract(sim.now, sim.last_visit, out=self._idle)
-        idle *= self._inv_scale
-        o = np.zeros((n, self._obs_dim), dtype=np.float32)
-        o[:, 2 * m : 3 * m] = idle
-        o[:, 3 * m : 4 * m] = sim.beliefs
-        o[:, 4 * m : 5 * m] = counts
-        o[:, -1] = sim.now / self.config.duration
-        flat = o.reshape(-1)
-        flat[hot[: 2 * n]] = 1.0
-        flat[hot[2 * n :]] -= 1.0  # minus my own intention
-        return StepObservations(o, self, rec)
+            return StepObservations(self._graph_obs.observe_all(self.sim), self, rec)
+        return StepObservations(_FlatRows(self, rec), self, rec)
 
     def _mask_of(self, rec: _StepRecord, i: int) -> np.ndarray:
         """Robot i's action mask at the step of ``rec`` (a read-only table row)."""
