@@ -7,7 +7,8 @@ The graph observation (:mod:`patrol_env.graph_obs`) gives per-vertex features ``
 1. ``h_v = relu(W_in [x_v, t])`` for every vertex (t broadcast);
 2. ``rounds`` residual message-passing layers over the edges:
    ``h_v += relu(W_self h_v + W_nb mean_{u~v} h_u + W_len mean_{u~v} len_uv h_u)``
-   (dense (V, V) batched matmuls; padding vertices have no edges and are masked out);
+   (one sparse product per round with the normalised adjacency, :func:`neighbour_means`;
+   padding vertices have no edges and are masked out);
 3. a readout: ``g`` = mean of ``h`` over the valid vertices, ``h_own`` = ``h`` at the robot's
    vertex (feature ``own_vertex``);
 4. the logit of goal v is ``w . relu(W_v h_v + W_c [h_own, g])`` (an MLP on ``[h_v, h_own,
@@ -27,6 +28,8 @@ them and heads that read those two parts directly (``MaskablePPO(GraphPolicy, en
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
 
 import torch
 from gymnasium import spaces
@@ -48,11 +51,64 @@ class MessagePassing(nn.Module):
         self.nb = nn.Linear(hidden, hidden, bias=False)
         self.len = nn.Linear(hidden, hidden, bias=False)
 
-    def forward(
-        self, h: torch.Tensor, a_mean: torch.Tensor, l_mean: torch.Tensor, valid: torch.Tensor
-    ) -> torch.Tensor:
-        out = self.self_(h) + self.nb(a_mean @ h) + self.len(l_mean @ h)
-        return h + torch.relu(out) * valid
+    def forward(self, h: torch.Tensor, means: Callable, valid: torch.Tensor | None) -> torch.Tensor:
+        """``h`` (V, B, H) vertex-major; ``means(h)`` gives the neighbour mean and the
+        length-weighted neighbour mean, each (V, B, H) (:func:`neighbour_means`); ``valid``
+        (V, B, 1), or None when every vertex is valid."""
+        V, B, H = h.shape
+        a_h, l_h = means(h)
+        h2 = h.reshape(V * B, H)
+        out = torch.addmm(self.self_.bias, h2, self.self_.weight.t())
+        out = torch.addmm(out, a_h.reshape(V * B, H), self.nb.weight.t())
+        out = torch.addmm(out, l_h.reshape(V * B, H), self.len.weight.t())
+        out = torch.relu(out).reshape(V, B, H)
+        return h + (out if valid is None else out * valid)
+
+
+def _stacked_adjacency(
+    row: torch.Tensor, col: torch.Tensor, ln: torch.Tensor, n_rows: int, n_cols: int
+) -> torch.Tensor:
+    """The sparse matrix ``[A / deg; L / deg]`` (2 n_rows, n_cols) of the edges (row, col)
+    (sorted by row, then col) with lengths ``ln``: the adjacency and the edge lengths, every
+    row divided by its number of edges (at least 1)."""
+    inv = 1.0 / torch.bincount(row, minlength=n_rows).clamp(min=1).to(ln.dtype)[row]
+    index = torch.stack([torch.cat([row, row + n_rows]), torch.cat([col, col])])
+    return torch.sparse_coo_tensor(
+        index,
+        torch.cat([inv, ln * inv]),
+        (2 * n_rows, n_cols),
+        is_coalesced=True,  # sorted by row, then column, no duplicates
+        check_invariants=False,
+    )
+
+
+def neighbour_means(lengths: torch.Tensor) -> Callable:
+    """The neighbour means of a batch of graphs as a sparse operator on vertex-major
+    features: for ``lengths`` (B, V, V) (0 = no edge), a function of ``h`` (V, B, H) returning
+    ``(mean_{u~v} h_u, mean_{u~v} len_uv h_u)`` per vertex v (0 for a vertex without edges).
+
+    The normalised adjacency ``[A / deg; L / deg]`` is one sparse matrix: (2V, V) applied to
+    h viewed as (V, B*H) when every graph of the batch has the same edges (one map: the
+    usual case), else (2VB, VB) over the (vertex, graph) pairs applied to h viewed as (VB, H).
+    """
+    B, V, _ = lengths.shape
+    if B >= 1 and (B == 1 or torch.equal(lengths, lengths[:1].expand_as(lengths))):
+        first = lengths[0]
+        u, w = (first > 0).nonzero(as_tuple=True)  # sorted by u, then w
+        S = _stacked_adjacency(u, w, first[u, w], V, V)
+        n_rows, width = V, lambda H: B * H
+    else:
+        # vertex-major order (u, b, w): the flat row u*B + b and column w*B + b come sorted
+        u, b, w = (lengths.transpose(0, 1) > 0).nonzero(as_tuple=True)
+        S = _stacked_adjacency(u * B + b, w * B + b, lengths[b, u, w], V * B, V * B)
+        n_rows, width = V * B, lambda H: H
+
+    def means(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        H = h.shape[-1]
+        r = torch.sparse.mm(S, h.reshape(n_rows, width(H))).reshape(2, V, B, H)
+        return r[0], r[1]
+
+    return means
 
 
 class GraphExtractor(BaseFeaturesExtractor):
@@ -70,21 +126,36 @@ class GraphExtractor(BaseFeaturesExtractor):
         self.value = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU())
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        x, lengths = obs["nodes"], obs["edges"]
-        valid = obs["node_mask"].unsqueeze(-1)  # (B, V, 1)
-        t = obs["time"].unsqueeze(1).expand(-1, x.shape[1], 1)
-        adj = (lengths > 0).to(x.dtype)
-        deg = adj.sum(-1, keepdim=True).clamp(min=1.0)
-        a_mean, l_mean = adj / deg, lengths / deg
-        h = torch.relu(self.inp(torch.cat([x, t], dim=-1))) * valid
-        for layer in self.layers:
-            h = layer(h, a_mean, l_mean, valid)
-        g = h.sum(1) / valid.sum(1).clamp(min=1.0)  # (B, H)
-        own = (h * x[..., OWN_VERTEX : OWN_VERTEX + 1]).sum(1)  # (B, H)
-        ctx = torch.cat([own, g], dim=-1)
-        z = torch.relu(self.score_v(h) + self.score_c(ctx).unsqueeze(1))
-        logits = self.score_out(z).squeeze(-1)
+        logits, ctx = self._trunk(obs)
         return torch.cat([logits, self.value(ctx)], dim=-1)
+
+    def logits(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The V goal logits alone (``forward(obs)[..., :V]``, without the value features)."""
+        return self._trunk(obs)[0]
+
+    def _trunk(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(logits (B, V), context ``[h_own, g]`` (B, 2H)); computed vertex-major, (V, B, .),
+        so that the message passing is one sparse product per round (:func:`neighbour_means`)."""
+        x = obs["nodes"].transpose(0, 1)  # (V, B, F)
+        V, B, F = x.shape
+        node_mask = obs["node_mask"]
+        valid_b = node_mask.transpose(0, 1).unsqueeze(-1).to(x.dtype)  # (V, B, 1)
+        valid = None if bool((node_mask != 0).all()) else valid_b
+        means = neighbour_means(obs["edges"])
+        w, bias = self.inp.weight, self.inp.bias
+        h = torch.addmm(bias, x.reshape(V * B, F), w[:, :F].t()).reshape(V, B, -1)
+        h = h + obs["time"].reshape(1, B, 1) * w[:, F]  # the time input, broadcast
+        h = torch.relu(h)
+        if valid is not None:
+            h = h * valid
+        for layer in self.layers:
+            h = layer(h, means, valid)
+        g = h.sum(0) / valid_b.sum(0).clamp(min=1.0)  # (B, H)
+        own = (h * x[..., OWN_VERTEX : OWN_VERTEX + 1]).sum(0)  # (B, H)
+        ctx = torch.cat([own, g], dim=-1)
+        z = torch.relu(self.score_v(h) + self.score_c(ctx).unsqueeze(0))
+        logits = self.score_out(z).squeeze(-1).t()  # (B, V)
+        return logits, ctx
 
 
 class _Slice(nn.Module):
