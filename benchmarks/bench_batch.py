@@ -11,7 +11,9 @@ Measured on cumberland (8 robots, ``../shared/maps/patrolling_sim``), a random m
 ``pettingzoo``  frames/s of a TorchRL ``Collector`` over ``PettingZooWrapper`` of the parallel
                 env (default infos; B > 1 through TorchRL's in-process ``SerialEnv``)
 ``mappo``       frames/s of ``examples/mappo_torchrl.py`` (collection + updates; its own
-                frames/s at the last batch), the default backend of each checkout
+                frames/s at the last batch), the default backend of each checkout, with
+                the flat actor (``mappo``) and the graph actor (``mappo graph``, ``--obs
+                graph``)
 ``step``        median wall time of one 3600 s ``env.step`` episode (random masked actions,
                 default infos, every agent's ``decision`` read)
 ``scaling``     RAND (``patrol_env.rollout``) wall time per robot-second of simulated time on
@@ -172,8 +174,9 @@ def m_scaling(n: int, repeats: int):
     return statistics.median(ts) / (n * 600.0)
 
 
-def m_mappo(code: str, seconds: float):
-    """frames/s of the checkout's example (its own log), cumberland, 8 robots."""
+def m_mappo(code: str, seconds: float, obs: str = "flat"):
+    """frames/s of the checkout's example (its own log), cumberland, 8 robots, the flat or
+    the graph actor."""
     import tempfile
 
     ex = Path(code) / "examples/mappo_torchrl.py"
@@ -193,6 +196,8 @@ def m_mappo(code: str, seconds: float):
             "512",
             "--eval-seeds",
             "0",
+            "--obs",
+            obs,
             "--duration",
             "1200",
             "--out",
@@ -262,6 +267,7 @@ def main() -> None:
         for name in ("batch", "torchrl", "pettingzoo"):
             jobs.append((f"{name} B={B}", name, {"B": B, "seconds": a.seconds}))
     jobs.append(("mappo", "mappo", {"seconds": a.mappo_seconds}))
+    jobs.append(("mappo graph", "mappo", {"seconds": a.mappo_seconds, "obs": "graph"}))
     jobs.append(("step", "step", {"episodes": a.episodes}))
     for n in (8, 128):
         jobs.append((f"scaling n={n}", "scaling", {"n": n, "repeats": 2}))
