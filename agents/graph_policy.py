@@ -126,16 +126,29 @@ class GraphExtractor(BaseFeaturesExtractor):
         self.value = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU())
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        logits, ctx = self._trunk(obs)
-        return torch.cat([logits, self.value(ctx)], dim=-1)
+        h, ctx = self._trunk(obs)
+        return torch.cat([self._scores(h, ctx), self.value(ctx)], dim=-1)
 
-    def logits(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The V goal logits alone (``forward(obs)[..., :V]``, without the value features)."""
-        return self._trunk(obs)[0]
+    def logits(self, obs: dict[str, torch.Tensor], mask: torch.Tensor | None = None, fill=-1e9):
+        """The V goal logits (``forward(obs)[..., :V]``, without the value features); with a
+        bool ``mask`` (B, V) only the allowed goals are scored, the others get ``fill``."""
+        h, ctx = self._trunk(obs)
+        if mask is None:
+            return self._scores(h, ctx)
+        b, v = mask.nonzero(as_tuple=True)
+        z = torch.relu(self.score_v(h[v, b]) + self.score_c(ctx)[b])
+        out = torch.full(mask.shape, fill, dtype=h.dtype)
+        return out.index_put((b, v), self.score_out(z).squeeze(-1))
+
+    def _scores(self, h: torch.Tensor, ctx: torch.Tensor) -> torch.Tensor:
+        """Every vertex's goal logit (B, V) from ``h`` (V, B, H) and the context."""
+        z = torch.relu(self.score_v(h) + self.score_c(ctx).unsqueeze(0))
+        return self.score_out(z).squeeze(-1).t()
 
     def _trunk(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """(logits (B, V), context ``[h_own, g]`` (B, 2H)); computed vertex-major, (V, B, .),
-        so that the message passing is one sparse product per round (:func:`neighbour_means`)."""
+        """(h (V, B, H) after the message passing, context ``[h_own, g]`` (B, 2H)); computed
+        vertex-major so that the message passing is one sparse product per round
+        (:func:`neighbour_means`)."""
         x = obs["nodes"].transpose(0, 1)  # (V, B, F)
         V, B, F = x.shape
         node_mask = obs["node_mask"]
@@ -152,10 +165,7 @@ class GraphExtractor(BaseFeaturesExtractor):
             h = layer(h, means, valid)
         g = h.sum(0) / valid_b.sum(0).clamp(min=1.0)  # (B, H)
         own = (h * x[..., OWN_VERTEX : OWN_VERTEX + 1]).sum(0)  # (B, H)
-        ctx = torch.cat([own, g], dim=-1)
-        z = torch.relu(self.score_v(h) + self.score_c(ctx).unsqueeze(0))
-        logits = self.score_out(z).squeeze(-1).t()  # (B, V)
-        return logits, ctx
+        return h, torch.cat([own, g], dim=-1)
 
 
 class _Slice(nn.Module):

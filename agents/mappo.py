@@ -133,7 +133,11 @@ def _nets(cfg: MappoConfig, obs_space, state_dim: int, n_act: int):
             self.ext = GraphExtractor(obs_space, hidden=cfg.hidden, rounds=cfg.rounds)
 
         def forward(self, obs: dict) -> torch.Tensor:
-            return self.ext(obs)[..., : self.ext.V]
+            return self.ext.logits(obs)
+
+        def masked_logits(self, obs: dict, mask: torch.Tensor) -> torch.Tensor:
+            """The logits of the allowed goals, :data:`_NEG` elsewhere (only those scored)."""
+            return self.ext.logits(obs, mask, fill=_NEG)
 
     class Critic(nn.Module):
         def __init__(self) -> None:
@@ -211,6 +215,8 @@ def _masked_logits(actor, obs, mask):
 
     if isinstance(obs, dict):
         obs = {**obs, "node_mask": obs["node_mask"].float()}
+        if hasattr(actor, "masked_logits"):
+            return actor.masked_logits(obs, mask)
     return torch.where(mask, actor(obs), torch.full_like(mask, _NEG, dtype=torch.float32))
 
 

@@ -94,6 +94,19 @@ def _check_same(ext: GraphExtractor, obs: dict) -> None:
     gb = torch.autograd.grad((dense * w).sum(), [*ext.parameters(), obs_b["nodes"]])
     for a, b in zip(ga, gb):
         torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+    # scoring only the allowed goals: the same logits there, the fill value elsewhere
+    gen = torch.Generator().manual_seed(0)
+    mask = torch.rand(dense.shape[0], ext.V, generator=gen) < 0.1
+    mask[0] = False  # a row with no allowed goal
+    masked = ext.logits(obs_a, mask, fill=-1e9)
+    expect = torch.where(mask, dense_forward(ext, obs_b)[..., : ext.V], torch.tensor(-1e9))
+    torch.testing.assert_close(masked, expect, rtol=1e-5, atol=1e-5)
+    w = torch.randn_like(masked) * mask
+    wrt = [*ext.parameters(), obs_a["nodes"]]
+    ga = torch.autograd.grad((masked * w).sum(), wrt, allow_unused=True)  # no value head
+    gb = torch.autograd.grad((expect * w).sum(), [*ext.parameters(), obs_b["nodes"]])
+    for x, a, b in zip(wrt, ga, gb):
+        torch.testing.assert_close(torch.zeros_like(x) if a is None else a, b, rtol=1e-4, atol=1e-5)
 
 
 def test_one_map_batch_equals_the_dense_formula():
