@@ -566,9 +566,7 @@ class PatrolBatchEnv(VectorEnv):
         s[-1] = now / slot.duration
 
     def _uniform(self) -> bool:
-        """Whether every position serves a full-size flat episode (one whole-batch write)."""
-        if self.graph_mode:
-            return False
+        """Whether every position serves a full-size episode (one whole-batch write)."""
         N, V = self.N, self.V
         return all(sl.n == N and sl.m == V for sl in self._slots)
 
@@ -609,18 +607,21 @@ class PatrolBatchEnv(VectorEnv):
         inv_scale = np.array([sl.inv_scale for sl in slots])
         scale = np.array([sl.scale for sl in slots])
         duration = np.array([sl.duration for sl in slots])
-        o = self._obs
-        flat = o.reshape(-1)
-        rowbase = self._rowbase
-        o[:, :, : 2 * V] = 0.0
-        flat[(v + rowbase).ravel()] = 1.0
-        flat[(g + rowbase + V).ravel()] = 1.0
-        o[:, :, 2 * V : 3 * V] = (idle * inv_scale[:, None])[:, None, :]
-        o[:, :, 3 * V : 4 * V] = beliefs
         counts = np.bincount((g + self._envbase_m).ravel(), minlength=B * m).reshape(B, m)
-        o[:, :, 4 * V : 5 * V] = counts[:, None, :]
-        flat[(g + rowbase + 4 * V).ravel()] -= 1.0
-        o[:, :, 5 * V] = (now / duration)[:, None]
+        if self.graph_mode:
+            self._write_graph_all(sims, now, idle, beliefs, v, g, counts, scale, duration)
+        else:
+            o = self._obs
+            flat = o.reshape(-1)
+            rowbase = self._rowbase
+            o[:, :, : 2 * V] = 0.0
+            flat[(v + rowbase).ravel()] = 1.0
+            flat[(g + rowbase + V).ravel()] = 1.0
+            o[:, :, 2 * V : 3 * V] = (idle * inv_scale[:, None])[:, None, :]
+            o[:, :, 3 * V : 4 * V] = beliefs
+            o[:, :, 4 * V : 5 * V] = counts[:, None, :]
+            flat[(g + rowbase + 4 * V).ravel()] -= 1.0
+            o[:, :, 5 * V] = (now / duration)[:, None]
         # state
         st = self._state
         st[:, :m] = np.minimum(idle, duration[:, None]) / scale[:, None]
@@ -644,6 +645,33 @@ class PatrolBatchEnv(VectorEnv):
         sflat[(g + sbase + 2 * V + 1).ravel()] = 1.0
         rb[:, :, 3 * V + 1 :] = beliefs
         st[:, -1] = now / duration
+
+    def _write_graph_all(self, sims, now, idle, beliefs, v, g, counts, scale, duration) -> None:
+        """:meth:`_write_graph` for every episode at once (n = N robots on m = V vertices
+        each; the arrays (B, ...) of :meth:`_write_all`): the same values."""
+        B, N, V = self.num_envs, self.N, self.V
+        nodes = self._obs["nodes"]  # (B, N, V, F)
+        nodes[:, :, :, 0] = (idle / scale[:, None])[:, None, :]
+        nodes[:, :, :, 1] = beliefs
+        depart = np.array([sim.depart for sim in sims])
+        arrival = np.array([sim.arrival for sim in sims])
+        standing = ~((depart <= now[:, None]) & (now[:, None] < arrival))  # (B, N)
+        ks = np.repeat(np.arange(B), N).reshape(B, N)
+        rs = np.broadcast_to(np.arange(N), (B, N))
+        present = np.bincount((v + self._envbase_m)[standing], minlength=B * V).reshape(B, V)
+        nodes[:, :, :, 2] = present.astype(np.float32)[:, None, :]
+        nodes[ks, rs, v, 2] -= standing.astype(np.float32)
+        nodes[:, :, :, 3] = counts.astype(np.float32)[:, None, :]
+        nodes[ks, rs, g, 3] -= 1.0
+        nodes[:, :, :, 4:6] = 0.0
+        nodes[ks, rs, v, 4] = 1.0
+        nodes[ks, rs, g, 5] = 1.0
+        for k, slot in enumerate(self._slots):
+            if slot.graph_obs.visit_stats:
+                total, count = sims[k].interval_stats()
+                nodes[k, :, :, 6] = total / np.maximum(count, 1.0) / slot.scale
+                nodes[k, :, :, 7] = 1.0 / (count + 1.0)
+        self._obs["time"][:, :, 0] = (now / duration)[:, None]
 
     def _write_graph(
         self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray, goal: np.ndarray
