@@ -106,7 +106,7 @@ def neighbour_means(lengths: torch.Tensor) -> Callable:
     def means(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         H = h.shape[-1]
         r = torch.sparse.mm(S, h.reshape(n_rows, width(H))).reshape(2, V, B, H)
-        return r[0], r[1]
+        return r.unbind(0)  # (its backward stacks the two gradients, no zero-filling)
 
     return means
 
