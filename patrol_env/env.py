@@ -147,6 +147,9 @@ when a caller reads only the deciding robots (``infos.deciding`` lists them; ``i
 every robot's goal).  Read the team metrics before the next ``step``/``reset``: a later read
 raises :class:`StaleInfoError` instead of returning another step's values (copy an info with
 ``dict(info)`` to keep it; the per-robot entries and the observation arrays stay readable).
+A flat observation row is built on the first lookup of its agent, from a snapshot the step
+takes of what the rows share (the idleness row, the beliefs), so its values are those of its
+step however late it is read.
 ``env.unwrapped.view`` is the read-only coordination view for scripted
 policies (:mod:`patrol_env.view`).  ``env.unwrapped.step_mode = "light"`` (set by
 :func:`patrol_env.rollout` for policies that read only the view) skips the observation vectors
