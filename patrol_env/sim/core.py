@@ -191,7 +191,7 @@ class PatrolSim:
         self.contacts = ContactSearch(config, keep_logs, log_window)  # sim/contacts.py
         self.blocking = Blocking(graph, config)  # sim/blocking.py
         self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
-        self.failures = Failures(config)  # sim/failures.py
+        self.failures = Failures(graph, config)  # sim/failures.py
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
         self.visiting = Visiting(config, self.m, keep_logs, log_window)  # sim/visits.py
         self.readout = Readout(

@@ -43,19 +43,24 @@ class FailureState:
     robot_failures: int = 0
     life: list[int] = None  # version of each robot's pending random failure
     rng: object = None  # the failures' child stream (failure_rate > 0), else None
+    # the single-lane edge (a < b) a halted robot stands inside (it closes it), else None
+    halted_lane: list[tuple[int, int] | None] = None
+    closed: dict[tuple[int, int], int] = field(default_factory=dict)  # lane edge -> halted robots
 
 
 class Failures:
     """Robot failures and recoveries (module docstring): set up from the config once, their
     :class:`FailureState` made at each reset (:meth:`start`)."""
 
-    def __init__(self, config) -> None:
+    def __init__(self, graph, config) -> None:
+        self.graph = graph
         self.cfg = config
         self.n = config.n_robots
         self.failing = bool(config.failures) or config.failure_rate > 0.0
         self.vanish = config.failure_mode == "vanish"
         self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
         self._revive_after = config.recovery_time
+        self.state: FailureState | None = None
 
     def connect(self, legs, contacts, blocking, apart) -> None:
         """The parts it calls (set once)."""
@@ -67,7 +72,9 @@ class Failures:
         ``failure_rate`` > 0), so turning failures on or off changes no other draw."""
         self.ev, self.world, self.rob, self.pairs = events, world, robots, pairs
         n = self.n
-        self.state = st = FailureState([True] * n, [INF] * n, life=[0] * n)
+        if self.state is not None and self.state.closed:  # the plain routes again
+            self.legs.reroute({})
+        self.state = st = FailureState([True] * n, [INF] * n, life=[0] * n, halted_lane=[None] * n)
         st.rng = child_stream(rng, FAILURES) if self._fail_scale < INF else None
         for t, i in self.cfg.failures:
             events.push(float(t), FAIL, i, 0, 0)
@@ -105,6 +112,15 @@ class Failures:
                 rob.rest[i] = self.legs.rest_at(i, s)
             rob.distance[i] += s
             rob.abandoned[i] = True
+        r = rob.rest[i]  # None: at a vertex
+        e = None if r is None else ((r[0], r[1]) if r[0] < r[1] else (r[1], r[0]))
+        if (
+            e is not None
+            and e in self.blocking.lane_edges
+            and 0.0 < r[2] < float(self.graph.cost[e])
+        ):
+            self.state.halted_lane[i] = e
+            self._close(e, +1)
         rob.travel[i] = 0.0
         rob.messages[i] = 0
         rob.extra_wait[i] = 0.0
@@ -133,27 +149,37 @@ class Failures:
             self.ev.push(t + self._revive_after, REVIVE, i, 0, 0)
 
     def search_dead_block(self, i: int, j: int, hi: float) -> None:
-        """Pair i < j, one of them halted (``failure_mode="stop"``): the first time the other,
-        moving, comes within ``blocking_clearance`` of the halted one's stop pushes a ``BLOCK``
-        of the mover by the halted robot, whatever their ids (a halted robot waits for nobody,
-        so no cycle of waits forms).  A mover already within the clearance is blocked only
-        while it gets closer: moving away, it is searched again from where it is out."""
-        blk = self.blocking.state
-        if self.state.alive[i] == self.state.alive[j]:
+        """Pair i < j, one of them halted (``failure_mode="stop"``) inside a single-lane
+        passage (elsewhere it is passed, docs/model.md "Robot failures"): the first time the
+        other, moving on that passage's edge, comes within ``blocking_clearance`` of the halted
+        one's stop pushes a ``BLOCK`` of the mover by the halted robot, whatever their ids (a
+        halted robot waits for nobody, so no cycle of waits forms).  A mover already within
+        the clearance is blocked only while it gets closer: moving away, it is searched again
+        from where it is out."""
+        blk, st, rob = self.blocking.state, self.state, self.rob
+        if st.alive[i] == st.alive[j]:
             return
-        h, d = (i, j) if self.state.alive[i] else (j, i)
-        if blk.blocked_by[h] >= 0:
-            return
+        h, d = (i, j) if st.alive[i] else (j, i)
+        lane = st.halted_lane[d]
+        if lane is None or blk.blocked_by[h] >= 0:
+            return  # elsewhere the others pass it, as move_base plans round an obstacle
         now = self.ev.now
         lo = now if blk.yield_until[h] <= now else blk.yield_until[h]
         if lo > hi:
             return
-        x, y = self.rob.plan[d][0][2], self.rob.plan[d][0][3]
-        tc = _halted_contact(self.rob.plan[h], x, y, lo, hi, self.blocking.c2)
-        if tc is not None:
-            self.ev.push(tc, BLOCK, h, d, self.pairs.pair_version[i][j])
-            self.pairs.pair_pending[i][j] += 1
-            self.contacts.link(i, j)
+        x, y = rob.plan[d][0][2], rob.plan[d][0][3]
+        plan = rob.plan[h]
+        c2 = self.blocking.c2
+        tc = _halted_contact(plan, x, y, lo, hi, c2)
+        while tc is not None:  # a contact counts only on the halted robot's own lane edge
+            a, b, _ = self.legs.rest_at(h, arc_at(rob.leg_arcs[h], tc))
+            if ((a, b) if a < b else (b, a)) == lane:
+                self.ev.push(tc, BLOCK, h, d, self.pairs.pair_version[i][j])
+                self.pairs.pair_pending[i][j] += 1
+                self.contacts.link(i, j)
+                return
+            nxt = next((p[1] for p in plan if p[0] <= tc < p[1]), INF)  # the next piece
+            tc = _halted_contact(plan, x, y, nxt, hi, c2) if nxt <= hi else None
 
     def _leave_world(self, i: int, t: float) -> None:
         """``failure_mode="vanish"``: robots waiting for i go on after the resume delay, and
@@ -179,12 +205,29 @@ class Failures:
                     if near.near_lower[hi] == 0:
                         near.counted[hi] = False
 
+    def _close(self, e: tuple[int, int], k: int) -> None:
+        """One more (k = +1) or one fewer (k = -1) halted robot inside lane edge ``e``: the
+        planners' routes avoid the edges with one (LegPlanner.reroute)."""
+        closed = self.state.closed
+        was = e in closed
+        c = closed.get(e, 0) + k
+        if c > 0:
+            closed[e] = c
+        else:
+            closed.pop(e, None)
+        if was != (e in closed):
+            self.legs.reroute(closed)
+
     def _revive(self, i: int, t: float) -> None:
         """Robot i comes back at t where it halted, restarted: unknown beliefs, fresh exchange
         clocks, and a decision to take (it joins ``pending``)."""
         rob = self.rob
-        self.state.alive[i] = True
-        self.state.failed_at[i] = INF
+        st = self.state
+        st.alive[i] = True
+        st.failed_at[i] = INF
+        if st.halted_lane[i] is not None:
+            self._close(st.halted_lane[i], -1)
+        st.halted_lane[i] = None
         self.state.failure_log.append((t, i, "recover"))
         old = self.world.beliefs[i].copy()
         if old.any():

@@ -12,6 +12,9 @@ from __future__ import annotations
 
 from heapq import heappush
 
+import numpy as np
+
+from patrol_env.maps.graph import _all_pairs
 from patrol_env.sim.events import ABORT, ARRIVE, PASS, SimError
 from patrol_env.sim.motion import (
     INF,
@@ -24,6 +27,10 @@ from patrol_env.sim.motion import (
     turn_angle,
     turn_time,
 )
+
+#: metres added to a single-lane edge with a halted robot inside when a route is chosen: the
+#: planners go round it wherever the map allows (docs/model.md, "Robot failures")
+BLOCKED_PENALTY = 1.0e6
 
 
 class LegPlanner:
@@ -39,6 +46,26 @@ class LegPlanner:
         self._turns: dict[tuple[int, int, int], float] = {}
         self._shapes: dict[tuple, tuple] = {}
         self._sense_next = config.sense_at == "next_goal"
+        # the routes new legs take: the graph's shortest paths, or round closed passages
+        self._route_dist, self._route_hop = graph.dist, graph.next_hop
+
+    def reroute(self, closed) -> None:
+        """The routes every new leg takes (:meth:`route`): the graph's shortest paths, with
+        ``BLOCKED_PENALTY`` metres added to each closed lane edge in ``closed`` (edges with a
+        halted robot inside, sim/failures.py) for the choice of route only (a leg through one
+        still has its true length); the route caches are emptied."""
+        g = self.graph
+        if closed:
+            cost = np.array(g.cost)
+            for a, b in closed:
+                cost[a, b] += BLOCKED_PENALTY
+                cost[b, a] += BLOCKED_PENALTY
+            self._route_dist, _, self._route_hop = _all_pairs(cost, list(g.neighbors))
+        else:
+            self._route_dist, self._route_hop = g.dist, g.next_hop
+        self._paths.clear()
+        self._boxes.clear()
+        self._shapes.clear()
 
     def connect(self, visiting, contacts, blocking, apart, failures) -> None:
         """The parts it calls (set once)."""
@@ -54,7 +81,12 @@ class LegPlanner:
         key = (u, v)
         r = self._paths.get(key)
         if r is None:
-            verts = self.graph.path(u, v)
+            hop = self._route_hop  # the graph's next hops, or round closed passages
+            verts = [u]
+            w = u
+            while w != v:
+                w = int(hop[w, v])
+                verts.append(w)
             cum = [0.0]
             for a, b in zip(verts, verts[1:]):
                 cum.append(cum[-1] + float(self.graph.cost[a, b]))
@@ -106,8 +138,9 @@ class LegPlanner:
         a, b, d = rest
         g = self.graph
         c = float(g.cost[a, b])
-        fwd = (c - d) + (float(g.dist[b, goal]) if b != goal else 0.0)
-        back = d + (float(g.dist[a, goal]) if a != goal else 0.0)
+        dist = self._route_dist  # the graph's, or round closed passages (sim/failures.py)
+        fwd = (c - d) + (float(dist[b, goal]) if b != goal else 0.0)
+        back = d + (float(dist[a, goal]) if a != goal else 0.0)
         (xa, ya), (xb, yb) = self.xy[a], self.xy[b]
         f = d / c if c > 0 else 0.0
         p = (xa + f * (xb - xa), ya + f * (yb - ya))
