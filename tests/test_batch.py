@@ -231,3 +231,33 @@ def test_callable_maps_draw_from_the_documented_generator():
     assert [e.config.n_robots for e in benv.envs] == expect
     with pytest.raises(ValueError, match="max_robots"):
         patrol_env.make_batch("office", 2, maps=sampler)
+
+
+def test_detour_routes_stay_in_their_episode():
+    """Episodes of a batch on one map share the route caches until a halted robot closes a
+    passage in one of them: its detour routes are its own (every cached route of every
+    episode follows that episode's own next hops)."""
+    benv = patrol_env.make_batch(
+        "cumberland",
+        4,
+        n_robots=6,
+        fidelity="ros",
+        duration=900.0,
+        failure_rate=20.0,
+    )
+    obs, info = benv.reset(seed=3)
+    rng = np.random.default_rng(0)
+    closed_seen = False
+    for _ in range(300):
+        obs, rew, term, trunc, info = benv.step(masked_random(rng, obs["action_mask"]))
+        for slot in benv._slots:
+            legs = slot.sim.legs
+            closed_seen |= bool(slot.sim.failures.state.closed)
+            hop = legs._route_hop
+            for (u, v), (verts, *_rest) in legs._paths.items():
+                w, walk = u, [u]
+                while w != v:
+                    w = int(hop[w, v])
+                    walk.append(w)
+                assert verts == walk
+    assert closed_seen

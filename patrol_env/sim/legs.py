@@ -53,7 +53,9 @@ class LegPlanner:
         """The routes every new leg takes (:meth:`route`): the graph's shortest paths, with
         ``BLOCKED_PENALTY`` metres added to each closed lane edge in ``closed`` (edges with a
         halted robot inside, sim/failures.py) for the choice of route only (a leg through one
-        still has its true length); the route caches are emptied."""
+        still has its true length).  The route caches are replaced by empty ones of this
+        simulator's own (the batched env lets episodes on one map share them: their routes
+        must not reach the others)."""
         g = self.graph
         if closed:
             cost = np.array(g.cost)
@@ -63,9 +65,7 @@ class LegPlanner:
             self._route_dist, _, self._route_hop = _all_pairs(cost, list(g.neighbors))
         else:
             self._route_dist, self._route_hop = g.dist, g.next_hop
-        self._paths.clear()
-        self._boxes.clear()
-        self._shapes.clear()
+        self._paths, self._boxes, self._shapes = {}, {}, {}
 
     def connect(self, visiting, contacts, blocking, apart, failures) -> None:
         """The parts it calls (set once)."""
