@@ -39,7 +39,30 @@ def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     sv = _start_vertices(getattr(args, "start_vertices", None))
     if sv is not _UNSET:
         opts["start_vertices"] = sv
+    for item in getattr(args, "set", None) or []:
+        k, v = _set_item(item)
+        if k in opts:
+            raise SystemExit(f"--set {item}: {k} is given twice")
+        opts[k] = v
     return opts
+
+
+def _variants(values: list[str] | None) -> tuple[dict[str, Any], ...] | None:
+    """--variant "FIELD=VALUE FIELD=VALUE" ...: one dict of PatrolConfig fields per flag."""
+    if not values:
+        return None
+    return tuple(dict(_set_item(x) for x in v.split()) for v in values)
+
+
+def _set_item(item: str) -> tuple[str, Any]:
+    """One ``--set FIELD=VALUE`` as (field, value), the value parsed as ``run``/``study`` do
+    (:func:`patrol_env.cliargs.parse_value`)."""
+    from patrol_env.cliargs import parse_value
+
+    if "=" not in item:
+        raise SystemExit(f"--set expects FIELD=VALUE, got {item!r}")
+    k, v = (x.strip() for x in item.split("=", 1))
+    return k, parse_value(v)
 
 
 _UNSET = object()
@@ -118,6 +141,7 @@ def train_config(args: argparse.Namespace):
         experimental=experimental,
         policy=args.policy,
         maps=maps,
+        variants=_variants(getattr(args, "variant", None)),
         max_vertices=args.max_vertices,
         init_model=args.init_model,
         timesteps=args.timesteps,
@@ -370,6 +394,23 @@ def add_parsers(sub: Any) -> None:
         nargs="+",
         metavar="V",
         help="'random' (drawn per episode), 'default' or one vertex id per robot",
+    )
+    t.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="any further PatrolConfig field of the training episodes, e.g. failure_rate=0.67 "
+        "or message_loss=0.5 (lists as 30,0,12; repeat the flag for more); saved in the env "
+        "config, so evaluation replays it",
+    )
+    t.add_argument(
+        "--variant",
+        action="append",
+        metavar='"FIELD=VALUE ..."',
+        help="an episode variant: PatrolConfig fields (space-separated FIELD=VALUE in one "
+        "argument); repeat the flag for more; each training episode draws one uniformly "
+        "(agents.PatrolDecisionEnv variants), e.g. --variant 'message_loss=0.5 "
+        "exchange_loss=0.5' --variant 'message_loss=0 exchange_loss=0'",
     )
     t.set_defaults(func=cmd_train)
 

@@ -139,6 +139,16 @@ episode's map and team size from the view's generator (one cached parallel env p
 one policy trains across maps and team sizes; all of them must give the same observation space
 (graph mode with one ``max_vertices``: pass it as an option).  With ``average_reward`` each
 map entry keeps its own reward rate rho (the rates of different maps and team sizes differ).
+
+Episode variants
+----------------
+``variants=[{field: value, ...}, ...]`` (PatrolConfig fields, e.g. ``{"message_loss": 0.5,
+"exchange_loss": 0.5}``) makes every reset draw one of them, uniformly, from the view's
+generator (after the map draw of ``maps``); the episode runs with those fields on top of the
+options (one cached parallel env per map entry and variant, each with its own reward rate).
+A reset without a seed then draws the episode's seed from the view's generator too, as with
+``maps``.  All variants must give the same observation and action spaces.  Without
+``variants`` nothing is drawn.
 """
 
 from __future__ import annotations
@@ -300,6 +310,20 @@ def scalar_metrics(summary: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _variants(variants: Any) -> tuple[dict[str, Any], ...] | None:
+    """``variants`` as a tuple of dicts of PatrolConfig fields (None: no variants)."""
+    if variants is None:
+        return None
+    if isinstance(variants, (str, Mapping)) or not hasattr(variants, "__iter__"):
+        raise ValueError(f"variants={variants!r}: must be a list of dicts of PatrolConfig fields")
+    out = tuple(variants)
+    if not out or not all(isinstance(v, Mapping) for v in out):
+        raise ValueError(
+            f"variants={variants!r}: must be a non-empty list of dicts of PatrolConfig fields"
+        )
+    return tuple(dict(v) for v in out)
+
+
 class PatrolDecisionEnv(gym.Env):
     """Single-agent Gymnasium view: one step = one robot's decision (see the module docstring).
 
@@ -314,6 +338,8 @@ class PatrolDecisionEnv(gym.Env):
         robot_id: append a one-hot of the robot id to the observation.
         render_mode: passed to the parallel env.
         config: a base :class:`patrol_env.PatrolConfig`; ``options`` override its fields.
+        maps: train across maps (see Graph observations and several maps).
+        variants: PatrolConfig overrides, one drawn per episode (see Episode variants).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 4}
@@ -331,6 +357,7 @@ class PatrolDecisionEnv(gym.Env):
         render_mode: str | None = None,
         config: Any = None,
         maps: Any = None,
+        variants: Any = None,
         **options: Any,
     ) -> None:
         if attribution not in ATTRIBUTIONS:
@@ -351,12 +378,17 @@ class PatrolDecisionEnv(gym.Env):
         self._options = dict(options)
         self._render = render_mode
         self._maps = maps
+        self._variants = _variants(variants)
         self._envs: dict[Any, PatrolEnv] = {}
         if maps is not None and not callable(maps):
             if len(maps) == 0:
                 raise ValueError("maps: give at least one map")
             map = maps[0]
-        self.par: PatrolEnv = self._env_for(map)
+        self._map = map
+        if self._variants is not None:  # every variant must build, with the same spaces
+            for k in range(len(self._variants)):
+                self._env_for(map, k)
+        self.par: PatrolEnv = self._env_for(map, 0 if self._variants is not None else None)
         self.config = self.par.config
         self.render_mode = render_mode
         self.attribution = attribution
@@ -393,14 +425,19 @@ class PatrolDecisionEnv(gym.Env):
         self.action_space = self.par.action_space(self._agents[0])
         self._done = True
 
-    def _env_for(self, entry: Any) -> PatrolEnv:
-        """The (cached) parallel env of a map entry: a map, or (map, n_robots)."""
+    def _env_for(self, entry: Any, variant: int | None = None) -> PatrolEnv:
+        """The (cached) parallel env of a map entry (a map, or (map, n_robots)) and variant
+        (an index into ``variants``, or None)."""
         if isinstance(entry, list):
             entry = tuple(entry)
         key = entry if isinstance(entry, (str, tuple)) else id(entry)
+        if variant is not None:
+            key = (key, "variant", variant)
         env = self._envs.get(key)
         if env is None:
             opts = dict(self._options)
+            if variant is not None:
+                opts.update(self._variants[variant])
             the_map = entry
             if isinstance(entry, tuple):
                 the_map, opts["n_robots"] = entry
@@ -411,9 +448,10 @@ class PatrolDecisionEnv(gym.Env):
                 if env.observation_space(b) != first.observation_space(a) or env.action_space(
                     b
                 ) != first.action_space(a):
+                    what = "" if variant is None else f" with variant {self._variants[variant]}"
                     raise ValueError(
-                        f"maps: {entry!r} gives other observation/action spaces "
-                        f"than the first map (use obs_mode='graph' with one "
+                        f"maps/variants: {entry!r}{what} gives other observation/action "
+                        f"spaces than the first env (use obs_mode='graph' with one "
                         f"max_vertices for maps of different sizes)"
                     )
             self._envs[key] = env
@@ -445,8 +483,12 @@ class PatrolDecisionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Reset the parallel env (same seed, same episode) and serve the first decision."""
         super().reset(seed=seed)
-        if self._maps is not None:
-            self._bind(self._env_for(self._draw_map()))
+        if self._maps is not None or self._variants is not None:
+            entry = self._draw_map() if self._maps is not None else self._map
+            variant = None
+            if self._variants is not None:
+                variant = int(self.np_random.integers(len(self._variants)))
+            self._bind(self._env_for(entry, variant))
             if seed is None:  # a fresh episode seed from the view's generator
                 seed = int(self.np_random.integers(2**31))
         self.par.reset(seed=seed, options=options)

@@ -159,6 +159,7 @@ class LearnedPolicy:
         robot_id: the model was trained with ``robot_id=True`` observations.
         action_mode: the env ``action_mode`` the model was trained with.
         idleness_scale: the training ``idleness_scale`` (None: whatever the env uses).
+        obs_idleness: the training ``obs_idleness`` of a graph model (an env field it needs).
     """
 
     def __init__(
@@ -169,6 +170,7 @@ class LearnedPolicy:
         robot_id: bool = False,
         action_mode: str = "neighbors",
         idleness_scale: float | None = None,
+        obs_idleness: str = "shared",
     ) -> None:
         self.model = model
         self.name = name
@@ -194,6 +196,7 @@ class LearnedPolicy:
                 "obs_mode": "graph",
                 "max_vertices": None,
                 "obs_visit_stats": padding[1],
+                "obs_idleness": obs_idleness,
             }
 
     def reset(self, env: Any, seed: int | None = None) -> None:
@@ -323,4 +326,5 @@ def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
         robot_id=bool(view.get("robot_id", False)),
         action_mode=cfg.get("action_mode", "neighbors"),
         idleness_scale=cfg.get("idleness_scale"),
+        obs_idleness=cfg.get("obs_idleness", "shared"),
     )

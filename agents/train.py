@@ -226,6 +226,10 @@ class TrainConfig:
             :class:`agents.graph_policy.GraphPolicy` on the graph observation, any maps).
         maps: train across maps and team sizes (graph policy): map names or paths, or
             ``(map, n_robots)`` pairs (a bare map gets ``n_robots``), one drawn per episode.
+        variants: PatrolConfig overrides (dicts, e.g. ``{"message_loss": 0.5}``), one drawn
+            per episode on top of ``env_options`` (:class:`agents.PatrolDecisionEnv`
+            ``variants``); saved among the view options of ``env_config.json``, whose
+            ``patrol_config`` holds the first variant.
         max_vertices: the graph observation's training padding (default: the largest map's
             vertex count); a saved graph model runs on any map size.
         ppo: overrides of :data:`PPO_DEFAULTS` (MaskablePPO arguments, JSON values).
@@ -255,6 +259,7 @@ class TrainConfig:
     experimental: ExperimentalReward = field(default_factory=ExperimentalReward)
     policy: str = "mlp"
     maps: tuple[tuple[str, int], ...] | None = None
+    variants: tuple[Mapping[str, Any], ...] | None = None
     max_vertices: int | None = None
     ppo: Mapping[str, Any] = field(default_factory=dict)
     init_model: str | None = None
@@ -292,16 +297,39 @@ class TrainConfig:
                     f"TrainConfig.env_options: {k!r} is not a PatrolConfig "
                     f"field" + (f"; did you mean {near[0]!r}?" if near else "")
                 )
+        obs_mode = "graph" if self.policy == "graph" else "flat"
         try:  # the checks that need no map
-            PatrolConfig(
-                n_robots=self.n_robots,
-                noise=self.noise,
-                obs_mode="graph" if self.policy == "graph" else "flat",
-                **opts,
-            )
+            PatrolConfig(n_robots=self.n_robots, noise=self.noise, obs_mode=obs_mode, **opts)
         except ValueError as e:
             raise TrainConfigError(f"TrainConfig.env_options: {e}") from None
         put("env_options", MappingProxyType(opts))
+        if self.variants is not None:
+            if isinstance(self.variants, (str, Mapping)) or not hasattr(self.variants, "__iter__"):
+                raise _bad("variants", self.variants, "a list of dicts of PatrolConfig fields")
+            vs = []
+            for v in self.variants:
+                if not isinstance(v, Mapping):
+                    raise _bad("variants", v, "a dict of PatrolConfig fields")
+                v = _json_copy("variants", dict(v))
+                for k in v:
+                    if k in _OWN_FIELDS or k not in known:
+                        raise TrainConfigError(
+                            f"TrainConfig.variants: {k!r} is not a PatrolConfig field a "
+                            f"variant may set (not {', '.join(_OWN_FIELDS)})"
+                        )
+                try:
+                    PatrolConfig(
+                        n_robots=self.n_robots,
+                        noise=self.noise,
+                        obs_mode=obs_mode,
+                        **{**opts, **v},
+                    )
+                except ValueError as e:
+                    raise TrainConfigError(f"TrainConfig.variants: {e}") from None
+                vs.append(MappingProxyType(v))
+            if not vs:
+                raise _bad("variants", self.variants, "a non-empty list (or None)")
+            put("variants", tuple(vs))
         if self.attribution not in ATTRIBUTIONS:
             raise _bad("attribution", self.attribution, f"one of {ATTRIBUTIONS}")
         put("time_gamma", _float("time_gamma", self.time_gamma, 0.0, 1.0, low_open=True))
@@ -373,6 +401,7 @@ class TrainConfig:
         out["ppo"] = dict(self.ppo)
         out["experimental"] = self.experimental.to_dict()
         out["maps"] = None if self.maps is None else [list(e) for e in self.maps]
+        out["variants"] = None if self.variants is None else [dict(v) for v in self.variants]
         return _json_copy("config", out)
 
     @classmethod
@@ -444,6 +473,7 @@ class TrainConfig:
                 **{**asdict(exp), "interval_target": dual["target"], "interval_step": dual["step"]}
             )
         maps = view.pop("maps", None)
+        variants = view.pop("variants", None)
         return cls(
             map=saved["map"],
             n_robots=saved["n_robots"],
@@ -452,6 +482,7 @@ class TrainConfig:
             experimental=exp,
             policy=policy,
             maps=None if maps is None else tuple(tuple(e) for e in maps),
+            variants=None if variants is None else tuple(variants),
             max_vertices=saved["max_vertices"] if policy == "graph" else None,
             ppo=dict(meta.get("ppo", {})),
             timesteps=int(meta.get("timesteps", 1)),
@@ -648,6 +679,8 @@ def train(
         saved_view["experimental"] = c.experimental.to_dict()
     if c.maps is not None:
         view_opts["maps"] = saved_view["maps"] = [list(e) for e in c.maps]
+    if c.variants is not None:
+        view_opts["variants"] = saved_view["variants"] = [dict(v) for v in c.variants]
     dual = None
     if c.experimental.interval_target is not None:
         dual = {

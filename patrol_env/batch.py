@@ -674,7 +674,10 @@ class PatrolBatchEnv(VectorEnv):
         now = sim.now
         rows = slot.rows
         nodes = self._obs["nodes"][k, :n]
-        nodes[:, :m, 0] = idle / slot.scale
+        if slot.graph_obs.known:  # obs_idleness="known": each robot's own table
+            nodes[:, :m, 0] = (now - slot.graph_obs.update_known(sim)) / slot.scale
+        else:
+            nodes[:, :m, 0] = idle / slot.scale
         nodes[:, :m, 1] = sim.beliefs
         depart, arrival = sim.depart, sim.arrival
         standing = [not (depart[j] <= now < arrival[j]) for j in range(n)]

@@ -29,6 +29,8 @@ COMM_MODELS = ("disc", "exponential")
 #: largest Gilbert-Elliott switching rate (per second)
 MAX_GE_RATE = 1000.0
 OBS_MODES = ("flat", "graph")
+#: what the idleness column of the graph observation is built from (docs/env.md)
+OBS_IDLENESS = ("shared", "known")
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
 MESSAGE_CHANNELS = ("global", "agent_loop")
@@ -510,6 +512,14 @@ class PatrolConfig:
             1)`` for its c_v completed intervals (the weight of v's next interval in that mean),
             from the broadcast visits; the state that the paper's average idleness (and the
             decision view's ``reward_interval_weight``) depends on.
+        obs_idleness: graph mode only: what the idleness column [0] is built from.
+            "shared" (default): the simulator's team-wide last visits (every robot knows every
+            visit at once, whatever the message channel does).  "known": each robot's own
+            table: its own visits, plus each visit of another robot whose visit message the
+            message channel delivers to it (``sim.message_delivered(sender, receiver, t)``, one
+            draw per visit and working receiver; with no message loss every visit arrives and
+            the two coincide).  Meant for learned policies: the draws come from the message
+            channel's stream, which scripted policies' messages also use.
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
             divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
@@ -593,6 +603,7 @@ class PatrolConfig:
     obs_mode: str = "flat"
     max_vertices: int | None = None
     obs_visit_stats: bool = False
+    obs_idleness: str = "shared"
     reward: str = "idleness"
     reward_f_weight: float = 0.0
     reward_consensus_bonus: float = 0.0
@@ -695,6 +706,13 @@ class PatrolConfig:
                 self,
                 "max_vertices",
                 _integer("max_vertices", self.max_vertices, 1, MAX_GRAPH_VERTICES),
+            )
+        _choice("obs_idleness", self.obs_idleness, OBS_IDLENESS)
+        if self.obs_idleness != "shared" and self.obs_mode != "graph":
+            raise ConfigError(
+                f"PatrolConfig.obs_idleness = {self.obs_idleness!r}: the per-robot idleness "
+                f"tables belong to the graph observation, but obs_mode = {self.obs_mode!r} "
+                f"(set obs_mode='graph')"
             )
         if self.obs_visit_stats and self.obs_mode != "graph":
             raise ConfigError(

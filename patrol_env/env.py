@@ -732,6 +732,8 @@ class PatrolEnv(ParallelEnv):
             else self._default_anomalies
         )
         self.sim.reset(self.np_random)
+        if self._graph_obs is not None:
+            self._graph_obs.start(self.sim)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
         self._f_prev = self.sim.tracker.f_score

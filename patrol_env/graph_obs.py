@@ -35,6 +35,18 @@ any padding, and a saved one is re-padded to the env's V when it is bound to an 
 (``agents.policy.fit_graph_policy``), so ``max_vertices=None`` (each map its own m) is the
 right choice outside training.  Built straightforwardly per robot.
 
+Column [0] is the team-wide idleness by default (``obs_idleness="shared"``): the simulator's last
+visit of each vertex, which every robot knows at once whatever the message channel loses.  With
+``obs_idleness="known"`` robot i reads ``t - known_i(v)`` instead, from its own table: it starts
+as the last visits at reset (the start vertices), robot i's own visits enter it at once, and a
+visit of another robot enters it when the message channel delivers that visit's message to i
+(``sim.message_delivered(sender, i, t)`` at the visit time t; one draw per visit and receiver,
+visits in the order the simulator registered them, receivers in id order, failed receivers
+skipped).  The tables are brought up to date whenever an observation is built, so under a
+distance-dependent radio model the distance is the robots' distance at that update.  Messages
+arrive without delay; the other columns ([2] positions, [3] intentions, and the visit
+statistics) stay team-wide.
+
 A failed robot (``failures``, ``failure_rate``) reads like an absent one: it is in no other
 robot's counts [2] and [3] (its own observation, the last it gets, counts the working robots).
 """
@@ -101,12 +113,47 @@ class GraphObservation:
         mask.flags.writeable = False
         self.edges, self.node_mask = edges, mask
         self.space = graph_observation_space(V, self.visit_stats)
+        self.known = config.obs_idleness == "known"
+        self._known: np.ndarray | None = None  # (n, m) last visit of each vertex robot i knows
+        self._read = 0  # episode index of the next visit the tables have not taken in
+
+    def start(self, sim) -> None:
+        """A new episode of ``sim`` has begun: reset the per-robot tables (``obs_idleness``)."""
+        if self.known:
+            self._known = np.tile(np.asarray(sim.last_visit, dtype=np.float64), (self.n, 1))
+            self._read = sim.visit_base + len(sim.visit_log)
+
+    def update_known(self, sim) -> np.ndarray:
+        """The per-robot tables with every visit registered so far taken in (module doc)."""
+        known = self._known
+        if known is None:
+            raise RuntimeError("obs_idleness='known': start(sim) was not called at reset")
+        base, log = sim.visit_base, sim.visit_log
+        end = base + len(log)
+        if self._read < end:
+            if self._read < base:
+                raise RuntimeError(
+                    f"obs_idleness='known': visits from index {self._read} were trimmed "
+                    f"from the visit log before the tables took them in"
+                )
+            alive, n = sim.alive, self.n
+            for t, r, v in log[self._read - base :]:
+                if t > known[r, v]:
+                    known[r, v] = t
+                for q in range(n):
+                    if q != r and alive[q] and sim.message_delivered(r, q, t) and t > known[q, v]:
+                        known[q, v] = t
+            self._read = end
+        return known
 
     def _shared(self, sim) -> tuple:
         """(idleness, (standing count per vertex, standing flags), goal count per vertex,
         visit-statistics columns or None) of the whole team."""
         m, now = self.m, sim.now
-        idle = (now - np.asarray(sim.last_visit)) / self.scale
+        if self.known:  # (n, m): row i is robot i's own table
+            idle = (now - self.update_known(sim)) / self.scale
+        else:
+            idle = (now - np.asarray(sim.last_visit)) / self.scale
         standing = np.array([not (sim.depart[j] <= now < sim.arrival[j]) for j in range(self.n)])
         vertex = np.asarray(sim.vertex)
         goal = np.asarray(sim.goal)
@@ -130,7 +177,7 @@ class GraphObservation:
         m = self.m
         v, g = sim.vertex[i], sim.goal[i]
         nodes = np.zeros((self.V, len(self.features)), dtype=np.float32)
-        nodes[:m, 0] = idle
+        nodes[:m, 0] = idle[i] if self.known else idle
         nodes[:m, 1] = sim.beliefs[i]
         nodes[:m, 2] = present
         if standing[i]:

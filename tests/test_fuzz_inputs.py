@@ -159,6 +159,7 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
         "blocking",
         "obs_mode",
         "failure_mode",
+        "obs_idleness",
     ):
         return isinstance(given, str) and stored == given
     if name == "failures":  # (time, robot) pairs, stored sorted as a tuple of tuples
