@@ -698,6 +698,8 @@ class PatrolBatchEnv(VectorEnv):
         nodes[ks, rs, v, 4] = 1.0
         nodes[ks, rs, g, 5] = 1.0
         for k, slot in enumerate(self._slots):
+            if slot.graph_obs.known:  # obs_idleness="known": each robot's own table
+                nodes[k, :, :, 0] = (now[k] - slot.graph_obs.update_known(sims[k])) / slot.scale
             if slot.graph_obs.visit_stats:
                 total, count = sims[k].interval_stats()
                 nodes[k, :, :, 6] = total / np.maximum(count, 1.0) / slot.scale

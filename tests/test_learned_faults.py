@@ -217,3 +217,22 @@ def test_train_set_and_variant_flags_build_the_train_config():
         TrainConfig(variants=[{"map": "ring"}])
     with pytest.raises(TrainConfigError, match="message_loss"):
         TrainConfig(env_options={"fidelity": "ros"}, variants=[{"message_loss": -1.0}])
+
+
+def test_batched_env_reads_the_same_known_idleness_as_the_parallel_env():
+    """The batched env writes each robot's own table too: row for row the parallel env's
+    observations under message loss and robot failures, across automatic resets."""
+    from tests.test_batch import _same_trajectories
+
+    _same_trajectories(
+        dict(
+            n_robots=3,
+            duration=120.0,
+            fidelity="ros",
+            obs_mode="graph",
+            obs_idleness="known",
+            message_loss=0.5,
+            failures=[(30.0, 1)],
+        ),
+        faults=True,
+    )
