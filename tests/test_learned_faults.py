@@ -5,6 +5,7 @@ faults")."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -236,3 +237,40 @@ def test_batched_env_reads_the_same_known_idleness_as_the_parallel_env():
         ),
         faults=True,
     )
+
+
+def test_the_committed_fault_model_runs_with_failures_and_loss(tmp_path):
+    """examples/models/graph_resilience loads from another folder and drives a team through
+    failures and message/exchange loss: every deciding robot gets a valid goal."""
+    pytest.importorskip("sb3_contrib", reason="the RL extras (patrol_env[rl]) are not installed")
+    from agents import load_policy
+
+    copy = tmp_path / "elsewhere"
+    shutil.copytree(MODEL, copy)
+    policy = load_policy("ppo", copy)
+    assert policy.env_options["obs_idleness"] == "known"
+    config = PatrolConfig(
+        map="cumberland",
+        n_robots=6,
+        fidelity="ros",
+        duration=600.0,
+        failures=((100.0, 2), (300.0, 4)),
+        message_loss=0.9,
+        exchange_loss=0.9,
+    ).replace(action_mode=policy.action_mode, **policy.env_options)
+    env = patrol_env.make("cumberland", config=config)
+    obs, infos = env.reset(seed=0)
+    policy.reset(env, seed=0)
+    decisions = 0
+    while env.agents:
+        actions = policy.act(obs, infos)
+        for agent, info in infos.items():
+            if info["decision"]:
+                mask = obs[agent]["action_mask"]
+                assert mask[actions[agent]] == 1
+                decisions += 1
+        obs, _, _, _, infos = env.step(actions)
+    summary = env.unwrapped.summary()
+    assert decisions > 50
+    assert summary["robots_remaining"] == 4 and summary["robot_failures"] == 2
+    assert summary["messages_lost"] > 0
