@@ -173,12 +173,14 @@ def test_ros_2014_preset_has_every_field_and_that_versions_settings():
 
 
 def test_saved_models_configs_with_the_old_keys_load():
-    """The shipped models' env_config.json (goal_wait 0, interference true) load: their
-    decision_delay and interference_mode are the saved ones."""
+    """The shipped models saved with the old keys (goal_wait 0, interference true) load: their
+    decision_delay and interference_mode are the saved ones (models saved later have neither
+    key)."""
     files = sorted(MODELS.glob("*/env_config.json"))
-    assert files
-    for f in files:
-        saved = json.loads(f.read_text())["patrol_config"]
+    configs = [json.loads(f.read_text())["patrol_config"] for f in files]
+    old = [c for c in configs if "goal_wait" in c or "interference" in c]
+    assert len(old) >= 6
+    for saved in old:
         assert "goal_wait" in saved and "interference" in saved
         cfg = PatrolConfig.from_dict(saved)
         assert cfg.decision_delay == saved["decision_delay"] + saved["goal_wait"]
