@@ -699,6 +699,8 @@ class PatrolBatchEnv(VectorEnv):
         nodes[ks, rs, v, 4] = 1.0
         nodes[ks, rs, g, 5] = 1.0
         for k, slot in enumerate(self._slots):
+            if slot.graph_obs.known:  # obs_idleness="known": each robot's own table
+                nodes[k, :, :, 0] = (now[k] - slot.graph_obs.update_known(sims[k])) / slot.scale
             if slot.graph_obs.visit_stats:
                 total, count = sims[k].interval_stats()
                 nodes[k, :, :, 6] = total / np.maximum(count, 1.0) / slot.scale
@@ -713,7 +715,10 @@ class PatrolBatchEnv(VectorEnv):
         now = sim.now
         rows = slot.rows
         nodes = self._obs["nodes"][k, :n]
-        nodes[:, :m, 0] = idle / slot.scale
+        if slot.graph_obs.known:  # obs_idleness="known": each robot's own table
+            nodes[:, :m, 0] = (now - slot.graph_obs.update_known(sim)) / slot.scale
+        else:
+            nodes[:, :m, 0] = idle / slot.scale
         nodes[:, :m, 1] = sim.beliefs
         depart, arrival = sim.depart, sim.arrival
         standing = [not (depart[j] <= now < arrival[j]) for j in range(n)]
