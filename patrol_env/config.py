@@ -880,7 +880,7 @@ class PatrolConfig:
                 f"None or at least {self.duration / MAX_REPEATS:g} s (at most "
                 f"{MAX_REPEATS:g} recoveries in an episode of duration {self.duration!r})",
             )
-            set_(self, "recovery_time", float(rt))
+            set_(self, "recovery_time", rt)
 
     # ---- derived values -------------------------------------------------------------------
     @property
