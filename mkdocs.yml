@@ -64,6 +64,7 @@ nav:
   - Results:
       - results/index.md
       - Reference study: results/reference-study.md
+      - Resilience study: results/resilience-study.md
       - Fidelity presets and ablations: results/fidelity-presets.md
       - Baselines as the reference code runs them: results/baselines-reference-code.md
       - Perception study: results/perception-study.md
