@@ -57,9 +57,9 @@ def test_failed_robot_halts_senses_and_exchanges_nothing():
     assert sim.failed_at == [math.inf, 3.0]
     assert sim.failure_log == [(3.0, 1, "fail")]
     assert all(p == pytest.approx((17.5, 0.0)) for t, p in pos if t >= 3.0)
-    assert [(t, i, v) for t, i, v in sim.visit_log if t > 0] == pytest.approx(
-        [(12.0, 0, 1), (24.0, 0, 2), (36.0 + math.pi, 0, 1)]
-    )
+    visits = [(t, i, v) for t, i, v in sim.visit_log if t > 0]
+    assert [(i, v) for _, i, v in visits] == [(0, 1), (0, 2), (0, 1)]
+    assert [t for t, _, _ in visits] == pytest.approx([12.0, 24.0, 36.0 + math.pi])
     assert sim.visit_count.tolist() == [1, 2, 2]
     assert sim.n_exchanges == 0
     s = sim.summary()
