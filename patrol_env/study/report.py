@@ -423,6 +423,23 @@ def _publish(tmp: Path, out: Path, fresh: bool) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _place_figures(items, num: int, out: Path, md: list, parts: list, figs: list) -> int:
+    """Number the figures ``items`` ((id, title, caption, paths)) from ``num`` + 1 and add each
+    to the markdown lines ``md``, the HTML ``parts`` and ``figs``; the last number used."""
+    for fid, ftitle, cap, paths in items:
+        num += 1
+        rel, svg = paths["png"].relative_to(out), paths["svg"].relative_to(out)
+        md += [
+            f"![{ftitle}]({rel.as_posix()})",
+            "",
+            f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))",
+            "",
+        ]
+        parts.append(_figure_html(num, fid, ftitle, cap, paths))
+        figs.append(paths)
+    return num
+
+
 def _figure_html(num: int, fid: str, title: str, caption: str, paths: dict) -> str:
     data = base64.b64encode(paths["png"].read_bytes()).decode()
     return (
@@ -480,17 +497,7 @@ def _render(
             *[t.html() for t in sec_tables],
             "<h3>Figures</h3>",
         ]
-        for fid, ftitle, cap, paths in add.items:
-            num += 1
-            rel, svg = paths["png"].relative_to(out), paths["svg"].relative_to(out)
-            md += [
-                f"![{ftitle}]({rel.as_posix()})",
-                "",
-                f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))",
-                "",
-            ]
-            parts.append(_figure_html(num, fid, ftitle, cap, paths))
-            figs.append(paths)
+        num = _place_figures(add.items, num, out, md, parts, figs)
         sections.append("".join(parts) + "</section>")
         tables += sec_tables
         notes += sec_notes
@@ -608,17 +615,7 @@ def _resilience_section(
     md += [f"## {head}", "", table.markdown(), "### Figures", ""]
     parts = [f"<section id='{sid}'><h2>{html.escape(head)}</h2>", table.html()]
     parts.append("<h3>Figures</h3>")
-    for fid, ftitle, cap, paths in add.items:
-        num += 1
-        rel, svg = paths["png"].relative_to(out), paths["svg"].relative_to(out)
-        md += [
-            f"![{ftitle}]({rel.as_posix()})",
-            "",
-            f"**Figure {num}. {ftitle}.** {cap} ([SVG]({svg.as_posix()}))",
-            "",
-        ]
-        parts.append(_figure_html(num, fid, ftitle, cap, paths))
-        figs.append(paths)
+    num = _place_figures(add.items, num, out, md, parts, figs)
     sections.append("".join(parts) + "</section>")
     tables.append(table)
     return num
