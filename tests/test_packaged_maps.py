@@ -99,7 +99,7 @@ def test_committed_models_store_map_names_and_load_anywhere(path, elsewhere):
     from agents.policy import read_meta
 
     text = path.read_text()
-    assert "shared" not in text and "../" not in text
+    assert "shared/" not in text and "../" not in text  # no path into the reference folder
     meta = read_meta(path.parent)
     the_map, cfg = eval_config(str(path.parent))
     assert resolve_map(the_map).n_vertices > 0
