@@ -126,8 +126,11 @@ Episode End
 * Truncation: when the parallel env truncates (simulated time reaches ``duration``).
 
 ``info``: ``robot`` (id of the robot whose observation is returned), ``time`` (simulated s),
-``action_mask`` (that robot's valid goals, bool; a copy of ``action_masks()``); at
-truncation also ``episode_metrics`` (the scalar entries of ``env.summary()``).
+``action_mask`` (that robot's valid goals, bool; a copy of ``action_masks()``),
+``invalid_actions`` (actions outside the mask so far in the episode: each was replaced by the
+lowest valid one, the parallel env's default ``invalid_action="keep"``; ``"raise"`` makes them
+a ``ValueError`` instead); at truncation also ``episode_metrics`` (the scalar entries of
+``env.summary()``).
 
 Graph observations and several maps
 -----------------------------------
@@ -497,6 +500,7 @@ class PatrolDecisionEnv(gym.Env):
         self.decision_counts[:] = 0
         self._done = False
         self._ep_reward = 0.0
+        self._invalid = 0  # actions outside the mask replaced this episode
         if self._track_intervals:
             self._reset_intervals()
         self._new_instant()
@@ -504,6 +508,7 @@ class PatrolDecisionEnv(gym.Env):
             "robot": self._current,
             "time": self._time,
             "action_mask": self.action_masks(),
+            "invalid_actions": 0,
         }
 
     def step(self, action: Any):
@@ -520,9 +525,11 @@ class PatrolDecisionEnv(gym.Env):
                     f"{self._agents[i]} at t={self._time:.3f}: action {act} is not "
                     f"valid; valid actions: {np.flatnonzero(mask).tolist()} (mask "
                     f"with action_masks() / info['action_mask'], or pass "
-                    f'invalid_action="keep" for tools that sample without masks)'
+                    f'invalid_action="keep", the default, for tools that sample without '
+                    f"masks)"
                 )
             eff = int(np.flatnonzero(mask)[0])
+            self._invalid += 1
         self._goals[i] = act
         self._moves.append((i, self._vertex[i], eff))
         self.decision_counts[i] += 1
@@ -544,6 +551,7 @@ class PatrolDecisionEnv(gym.Env):
         info["robot"] = self._current
         info["time"] = self._time
         info["action_mask"] = self.action_masks()
+        info["invalid_actions"] = self._invalid
         return self._observation(), reward, False, truncated, info
 
     def set_interval_weight(self, weight: float) -> None:

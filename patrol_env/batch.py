@@ -41,7 +41,8 @@ Returns ``obs``, ``rewards`` (B, N) float64 (the parallel env's rewards; 0 for p
 ``terminated`` (B,) (always False), ``truncated`` (B,) (time reached ``duration``) and ``info``.
 
 ``info``: ``time`` and ``elapsed`` (B,) float64, and every numeric live team metric of
-``PatrolEnv.metrics()`` as a (B,) float64 array by name (NaN where undefined), computed for all
+``PatrolEnv.metrics()`` as a (B,) float64 array by name (``UNDEFINED`` = -1.0 where not defined
+yet, as in the parallel env's infos: docs/env.md), computed for all
 episodes when the first of them is read, once per step; read them before the next ``step`` or
 ``reset`` (a later read raises instead of returning another step's values); among them
 ``robots_remaining`` and ``robot_failures`` (robot failures, docs/model.md "Robot failures": a
@@ -53,7 +54,7 @@ Autoreset
 ``autoreset_mode="same_step"`` (default; Gymnasium's ``AutoresetMode.SAME_STEP``): an episode
 that ends in a step is reset within that step; the returned ``obs`` and ``info`` rows are the
 new episode's first (its ``rewards`` row and ``truncated`` are the finished episode's), and ``info["final_obs"]`` (the same dict layout, rows valid where
-``info["_final_obs"]``) and ``info["final_info"]`` (team metrics by name, (B,) arrays, NaN
+``info["_final_obs"]``) and ``info["final_info"]`` (team metrics by name, (B,) arrays, -1.0
 elsewhere; mask ``info["_final_info"]``) keep the finished episodes' last observation and final
 metrics.  ``autoreset_mode="disabled"``: finished episodes stay finished (their rows are frozen,
 stepping them raises) until ``reset(options={"reset_mask": mask})`` resets the masked ones.
@@ -87,6 +88,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from patrol_env.env import (
+    UNDEFINED,
     ActionError,
     PatrolEnv,
     failed_robots,
@@ -435,9 +437,9 @@ class PatrolBatchEnv(VectorEnv):
             row = rows[k]
             if len(pending) == 1:
                 i = pending[0]
-                checked.append(slot.env.check_goals({i: row[i]}))
+                checked.append(slot.env.check_goals({i: row[i]}, "make_batch"))
             else:
-                checked.append(slot.env.check_goals({i: row[i] for i in pending}))
+                checked.append(slot.env.check_goals({i: row[i] for i in pending}, "make_batch"))
         self._token += 1
         rewards = self._rewards
         done_any = False
@@ -756,14 +758,15 @@ class PatrolBatchEnv(VectorEnv):
         return {"time": self._time.copy(), "elapsed": self._elapsed.copy()}
 
     def _team_arrays(self, which, fill: bool = False) -> dict[str, np.ndarray]:
-        """The numeric team metrics of the episodes ``which`` as (B,) arrays (NaN elsewhere)."""
+        """The numeric team metrics of the episodes ``which`` as (B,) arrays (``UNDEFINED``
+        elsewhere)."""
         out: dict[str, np.ndarray] = {}
         B = self.num_envs
         for k in which:
             for key, v in info_scalars(self._slots[k].env.metrics()).items():
                 arr = out.get(key)
                 if arr is None:
-                    arr = out[key] = np.full(B, np.nan)
+                    arr = out[key] = np.full(B, UNDEFINED)
                 arr[k] = v
         return out
 

@@ -599,7 +599,7 @@ class PatrolConfig:
     failure_mode: str = "stop"
     recovery_time: float | None = None
     action_mode: str = "neighbors"
-    invalid_action: str = "raise"
+    invalid_action: str = "keep"
     obs_mode: str = "flat"
     max_vertices: int | None = None
     obs_visit_stats: bool = False

@@ -218,11 +218,16 @@ AgentID = str
 RESET_OPTIONS = ("start_vertices", "anomalies")
 #: values of ``make(..., info_metrics=...)``: when the infos carry the live team metrics
 INFO_METRICS = ("step", "end")
+#: the value of a team metric in the infos (and the batched env's arrays) while it is not
+#: defined (``None`` in ``metrics()``): every such metric is >= 0 once defined, and -1.0
+#: equals itself, so checkers that compare infos (PettingZoo's seed tests) can, and stacked
+#: arrays stay finite
+UNDEFINED = -1.0
 
 
 def info_scalars(metrics: dict) -> dict[str, float]:
-    """The numeric entries of a metrics dict as floats (None becomes NaN; nested dicts and
-    lists are left out: the full dict comes from ``env.metrics()``)."""
+    """The numeric entries of a metrics dict as floats (None becomes :data:`UNDEFINED`;
+    nested dicts and lists are left out: the full dict comes from ``env.metrics()``)."""
     out = {}
     for k, v in metrics.items():
         t = type(v)
@@ -231,7 +236,7 @@ def info_scalars(metrics: dict) -> dict[str, float]:
         elif t is int:
             out[k] = float(v)
         elif v is None:
-            out[k] = float("nan")
+            out[k] = UNDEFINED
         elif isinstance(v, (bool, int, float, np.integer, np.floating)):
             out[k] = float(v)
     return out
@@ -539,12 +544,6 @@ class _AgentDict(_LazyDict):
 
     def _entries(self) -> dict:
         return {a: self._get(a) for a in self._possible}
-
-    def only(self, agents: list) -> _AgentDict:
-        """Keep the entries of ``agents`` only (robot failures: the agents of the step)."""
-        self._possible = agents
-        self._index = {a: self._index[a] for a in agents}
-        return self
 
 
 class StepInfos(_AgentDict):
@@ -900,14 +899,9 @@ class PatrolEnv(ParallelEnv):
             infos = StepInfos(rec)
         if sim.robot_failures:  # robot failures: terminate the failed, rejoin the recovered
             terms, truncs = self._failure_ends(done)
-            if len(terms) < len(rewards):  # the step's dicts hold the step's agents only
-                step_agents = list(terms)
-                rewards = {a: rewards[a] for a in step_agents}
-                obs = dict.fromkeys(step_agents) if type(obs) is dict else obs.only(step_agents)
-                infos = infos.only(step_agents)
         else:
-            terms = dict.fromkeys(self.agents, False)
-            truncs = dict.fromkeys(self.agents, done)
+            terms = dict.fromkeys(self.possible_agents, False)
+            truncs = dict.fromkeys(self.possible_agents, done)
         if done:
             self.agents = []
         if self.render_mode == "human":
@@ -915,14 +909,12 @@ class PatrolEnv(ParallelEnv):
         return obs, rewards, terms, truncs, infos
 
     def _failure_ends(self, done: bool) -> tuple[dict, dict]:
-        """Terminations and truncations of a step under robot failures: an agent whose robot
-        failed in the step terminates (its last observation and info are the step's) and
-        leaves ``agents``; a recovered robot's agent rejoins them (not terminated)."""
-        alive, index = self.sim.alive, self._index
-        terms = {a: not alive[index[a]] for a in self.agents}
+        """Terminations and truncations of a step under robot failures, for every possible
+        agent: an agent whose robot is failed is terminated (from the step in which it fails
+        on) and leaves ``agents``; a recovered robot's agent rejoins them (not terminated)."""
+        alive = self.sim.alive
         self.agents = [a for i, a in enumerate(self.possible_agents) if alive[i]]
-        for a in self.agents:
-            terms.setdefault(a, False)
+        terms = {a: not alive[i] for i, a in enumerate(self.possible_agents)}
         truncs = {a: done and not t for a, t in terms.items()}
         return terms, truncs
 
@@ -940,9 +932,12 @@ class PatrolEnv(ParallelEnv):
         valid one and counted; a non-integer always raises."""
         self.apply_checked(self.check_goals(goals))
 
-    def check_goals(self, goals: dict[int, int]) -> list[tuple[int, int, bool]]:
+    def check_goals(
+        self, goals: dict[int, int], builder: str = "make"
+    ) -> list[tuple[int, int, bool]]:
         """The checks of :meth:`apply_goals`, changing nothing: (robot, goal, replaced) per
-        goal, for :meth:`apply_checked` (the batched env checks every episode first)."""
+        goal, for :meth:`apply_checked` (the batched env checks every episode first; its
+        errors name ``builder``, the function the user called)."""
         sim = self.sim
         pending = sim.pending if len(goals) < 2 else set(sim.pending)
         checked: list[tuple[int, int, bool]] = []
@@ -960,8 +955,8 @@ class PatrolEnv(ParallelEnv):
                 raise ActionError(
                     f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
                     f"is not valid; valid actions: {list(self._valid[v])} "
-                    f'(make(..., invalid_action="keep") replaces an invalid '
-                    f"action by the lowest valid one instead)"
+                    f'({builder}(..., invalid_action="keep"), the default, replaces an '
+                    f"invalid action by the lowest valid one instead)"
                 )
             else:
                 checked.append((i, self._valid[v][0], True))
@@ -1190,7 +1185,8 @@ def make(
 
 
 def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None, **options):
-    """The AEC form of :func:`make` (PettingZoo's ``parallel_to_aec`` conversion)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    """The AEC form of :func:`make` (:class:`patrol_env.aec.PatrolAECEnv`: PettingZoo's
+    ``parallel_to_aec`` conversion, failed robots leaving after their last ``step(None)``)."""
+    from patrol_env.aec import PatrolAECEnv
 
-    return parallel_to_aec(make(map, render_mode=render_mode, **options))
+    return PatrolAECEnv(make(map, render_mode=render_mode, **options))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -169,14 +170,14 @@ def test_mixed_maps_and_team_sizes_are_padded_with_masks():
 
 
 def test_rejected_step_changes_nothing():
-    benv = patrol_env.make_batch("office", 2, n_robots=2)
+    benv = patrol_env.make_batch("office", 2, n_robots=2, invalid_action="raise")
     obs, _ = benv.reset(seed=0)
     acts = masked_random(np.random.default_rng(0), obs["action_mask"])
     bad = acts.copy()
     k, i = 1, int(np.flatnonzero(obs["deciding"][1])[0])
     bad[k, i] = int(np.flatnonzero(obs["action_mask"][k, i] == 0)[0])
     before = [e.sim.now for e in benv.envs], [list(e.sim.goal) for e in benv.envs]
-    with pytest.raises(ActionError):
+    with pytest.raises(ActionError, match=re.escape('make_batch(..., invalid_action="keep")')):
         benv.step(bad)
     with pytest.raises(ActionError):
         benv.step(acts.astype(float))

@@ -239,7 +239,9 @@ def test_robot_id_option_appends_a_one_hot():
 
 def test_invalid_action_names_robot_and_valid_set():
     """A masked-out action raises ValueError naming the robot and the valid actions."""
-    env = PatrolDecisionEnv(star(), n_robots=1, start_vertices=(1,), duration=50.0)
+    env = PatrolDecisionEnv(
+        star(), n_robots=1, start_vertices=(1,), duration=50.0, invalid_action="raise"
+    )
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"robot_0 .*action 2 .*valid actions: \[0\]"):
         env.step(2)

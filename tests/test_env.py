@@ -109,8 +109,11 @@ def test_masks_never_empty_and_single_for_travellers():
 
 
 def test_invalid_action_error_names_robot_action_and_valid_set():
-    """A non-neighbour goal from a deciding robot raises with robot, action and valid set."""
-    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
+    """With invalid_action="raise" a non-neighbour goal from a deciding robot raises with
+    robot, action and valid set."""
+    env = patrol_env.make(
+        line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,), invalid_action="raise"
+    )
     env.reset(seed=0)
     with pytest.raises(
         ValueError,
@@ -128,10 +131,10 @@ def test_missing_action_is_an_error():
 
 
 def test_lenient_mode_replaces_and_counts():
-    """invalid_action='keep' replaces an invalid action by the lowest valid one and counts it."""
-    env = patrol_env.make(
-        line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,), invalid_action="keep"
-    )
+    """invalid_action='keep' (the default) replaces an invalid action by the lowest valid one
+    and counts it."""
+    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
+    assert env.config.invalid_action == "keep"
     env.reset(seed=0)
     _, _, _, _, infos = env.step({"robot_0": 2})
     assert infos["robot_0"]["goal"] == 1
@@ -164,8 +167,8 @@ def test_infos_carry_live_metrics():
     assert infos["robot_0"]["system_error"] == pytest.approx(
         0.5 - 0.5 * 3 / (3 * env.unwrapped.n_vertices)
     )
-    assert np.isnan(infos["robot_0"]["avg_idleness"])  # no revisit yet at t = 0
-    assert np.isnan(infos["robot_0"]["consensus_time"])
+    assert infos["robot_0"]["avg_idleness"] == -1.0  # undefined: no revisit yet at t = 0
+    assert infos["robot_0"]["consensus_time"] == -1.0
     full = env.unwrapped.metrics()
     assert full["avg_idleness"] is None and set(full["belief_counts"]) == {
         "tp",

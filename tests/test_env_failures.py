@@ -1,13 +1,15 @@
-"""Robot failures through the env layer: terminations and agents, observations and state of
-a failed robot, the decision view, PettingZoo's API test (docs/env.md; patrol_env.env)."""
+"""Robot failures through the env layer: terminations and agents, the failed-robot rule (every
+possible agent in every step dict), observations and state of a failed robot, the AEC form,
+the decision view, PettingZoo's API tests (docs/env.md; patrol_env.env)."""
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import api_test, parallel_api_test
 
 import patrol_env
 from agents.decision_env import PatrolDecisionEnv
@@ -23,38 +25,82 @@ def small(**kw):
 @pytest.mark.parametrize("mode", ["stop", "vanish"])
 @pytest.mark.parametrize("obs_mode", ["flat", "graph"])
 def test_parallel_api_with_early_failures(mode, obs_mode):
+    """PettingZoo's parallel API test passes; failed agents stay in the dicts (the env's
+    rule), which it reports only as warnings that a dead agent was given entries."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         parallel_api_test(
             small(failures=[(5.0, 1), (20.0, 0)], failure_mode=mode, obs_mode=obs_mode),
             num_cycles=1000,
         )
-    dead = [str(w.message) for w in caught if "dead" in str(w.message)]
-    assert not dead, dead  # no entries for agents that left in an earlier step
+    msgs = {str(w.message) for w in caught}
+    assert not [m for m in msgs if "Live agent was not given" in m], msgs
+    assert "Agent was given observation but was dead last turn" in msgs
 
 
 @pytest.mark.parametrize("step_mode", ["full", "light"])
-def test_step_dicts_hold_the_step_agents_only(step_mode):
-    """PettingZoo's convention: a step's dicts hold the agents live at its start (those that
-    terminate in it included) and those that rejoin in it, nobody else."""
-    env = small(failures=[(5.0, 1), (30.0, 2)], recovery_time=60.0)
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_step_dicts_hold_every_possible_agent(step_mode, obs_mode):
+    """The failed-robot rule: every step's five dicts hold every possible agent; a failed
+    robot's observation is finite, its mask has exactly one valid action, its reward is the
+    team reward, it is terminated and not in ``agents``; a recovered one rejoins."""
+    env = small(failures=[(5.0, 1), (30.0, 2)], recovery_time=60.0, obs_mode=obs_mode)
     env.unwrapped.step_mode = step_mode
     obs, infos = env.reset(seed=0)
-    saw_short = False
+    possible = set(env.possible_agents)
+    saw_failed = saw_back = False
     while env.agents:
         before = list(env.agents)
         acts = {a: int(env.sim.goal[env._index[a]]) for a in before}
         for i in env.sim.pending:
             acts[env.possible_agents[i]] = int(np.flatnonzero(env.action_mask(i))[0])
         obs, rew, terms, truncs, infos = env.step(acts)
-        keys = set(terms)
-        assert set(rew) == set(obs) == set(infos) == set(truncs) == keys
-        assert set(before) <= keys and set(env.agents) <= keys
-        assert len(list(infos)) == len(infos) == len(keys)
-        saw_short |= len(keys) < 3
-        for a in keys:
-            assert rew[a] == rew[a] and "decision" in infos[a]
-    assert saw_short
+        assert set(rew) == set(obs) == set(infos) == set(truncs) == set(terms) == possible
+        assert len(list(infos)) == len(infos) == len(possible)
+        team = rew["robot_0"]
+        for a in env.possible_agents:
+            i = env._index[a]
+            live = env.sim.alive[i] and not env.sim.done
+            assert terms[a] is (not env.sim.alive[i]) and (a in env.agents) is live
+            assert rew[a] == team and math.isfinite(rew[a]) and "decision" in infos[a]
+            if not env.sim.alive[i]:
+                saw_failed = True
+                assert infos[a]["decision"] is False and not truncs[a]
+                if step_mode == "full":
+                    o = obs[a]
+                    assert int(o["action_mask"].sum()) == 1
+                    leaves = (
+                        o["observation"].values() if obs_mode == "graph" else [o["observation"]]
+                    )
+                    assert all(np.isfinite(np.asarray(x, dtype=float)).all() for x in leaves)
+            elif a not in before:
+                saw_back = True
+    assert saw_failed and saw_back
+
+
+def test_aec_failed_agent_leaves_after_its_last_step():
+    """The AEC form: a failed agent is selected once, terminated, takes step(None) and does
+    not come back in later cycles (PettingZoo's api_test passes with failures too)."""
+    env = patrol_env.env("office", n_robots=3, duration=200.0, failures=[(5.0, 1)])
+    env.reset(seed=0)
+    dead_steps = 0
+    for agent in env.agent_iter(3000):
+        obs, rew, term, trunc, info = env.last()
+        assert np.isfinite(obs["observation"]).all()
+        if term or trunc:
+            dead_steps += agent == "robot_1" and term
+            env.step(None)
+            continue
+        env.step(int(np.flatnonzero(obs["action_mask"])[0]))
+        if "robot_1" not in env.agents:
+            assert "robot_1" not in env.rewards and "robot_1" not in env.terminations
+    assert dead_steps == 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        api_test(
+            patrol_env.env("office", n_robots=3, duration=200.0, failures=[(5.0, 1), (20.0, 0)]),
+            num_cycles=1000,
+        )
 
 
 def _lowest(obs, infos, agents):
@@ -72,9 +118,9 @@ def test_failed_agent_terminates_once_and_leaves_agents():
     while env.agents:
         before = list(env.agents)
         obs, rew, terms, truncs, infos = env.step(_lowest(obs, infos, before))
-        assert set(terms) == set(before)
+        assert set(terms) == set(env.possible_agents)
         for a, t in terms.items():
-            if t:
+            if t and a in before:  # terminates in this step (it stays terminated after)
                 ended.append((env.sim.now, a))
                 assert a not in env.agents
                 assert infos[a]["decision"] == 0.0

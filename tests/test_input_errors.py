@@ -275,7 +275,7 @@ def test_non_integer_actions_raise_and_change_nothing(bad, mode):
 
 def test_invalid_integer_rejects_the_whole_step():
     """The old bug: robot_0's goal was applied before robot_1's action failed."""
-    env = _env()
+    env = _env(invalid_action="raise")
     before = _state(env)
     with pytest.raises(ActionError, match=re.escape('invalid_action="keep"')):
         env.step({"robot_0": 0, "robot_1": 0})  # 0 is not a neighbour of vertex 2

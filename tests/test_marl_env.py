@@ -149,11 +149,12 @@ def test_infos_are_flat_numbers_and_longest_gap_counts_open_gaps():
 
 
 def test_invalid_action_error_names_the_lenient_mode():
-    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
+    opts = dict(n_robots=1, start_vertices=(0,), invalid_action="raise")
+    env = patrol_env.make(line_graph([5.0, 5.0]), **opts)
     env.reset(seed=0)
     with pytest.raises(ValueError, match='invalid_action="keep"'):
         env.step({"robot_0": 2})
-    view = PatrolDecisionEnv(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
+    view = PatrolDecisionEnv(line_graph([5.0, 5.0]), **opts)
     view.reset(seed=0)
     with pytest.raises(ValueError, match='invalid_action="keep"'):
         view.step(2)

@@ -37,7 +37,7 @@ def _equal_infos(x: dict, y: dict) -> bool:
 @pytest.mark.parametrize("fidelity", ["graph", "ros"])
 def test_infos_equal_the_metrics_at_the_same_time(fidelity):
     """At the reset and after every step, every agent's info holds exactly the numeric entries
-    of env.metrics() read at that moment (None as NaN), plus its own decision flag, vertex and
+    of env.metrics() read at that moment (None as -1.0), plus its own decision flag, vertex and
     goal; exchanges, visits and consensus changes happen during the episode."""
     env = patrol_env.make("office", n_robots=4, noise=0.1, duration=900.0, fidelity=fidelity)
     u = env.unwrapped
@@ -45,7 +45,7 @@ def test_infos_equal_the_metrics_at_the_same_time(fidelity):
     for _obs, infos in _drive(env, seed=5):
         full = u.metrics()
         expect = {
-            k: (math.nan if v is None else float(v))
+            k: (-1.0 if v is None else float(v))
             for k, v in full.items()
             if v is None or isinstance(v, (int, float))
         }

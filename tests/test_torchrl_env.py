@@ -77,7 +77,7 @@ def test_rollout_matches_the_batched_env_across_resets(trl):
             np.testing.assert_array_equal(
                 tai[trunc], info["final_info"]["time_avg_idleness"][trunc].astype(np.float32)
             )
-        assert np.isnan(tai[~trunc]).all()
+        assert (tai[~trunc] == -1.0).all()
     assert ended >= 2
 
 

@@ -30,7 +30,8 @@ key                                 shape               content
                                                         by the group)
 ``("episode", name)``               (B, 1) float32      with ``episode_metrics=(name, ...)``:
                                                         the team metric at the last step of
-                                                        an episode ending now, NaN elsewhere
+                                                        an episode ending now, -1.0 elsewhere
+                                                        (and where undefined)
 ==================================  ==================  ======================================
 
 TorchRL drives the resets (the batched env runs with ``autoreset_mode="disabled"``): a done
@@ -57,6 +58,7 @@ except ImportError as exc:  # the optional "marl" extra
     ) from exc
 
 from patrol_env.batch import PatrolBatchEnv
+from patrol_env.env import UNDEFINED
 
 GROUP = "robot"
 
@@ -223,10 +225,10 @@ class PatrolTorchRLEnv(EnvBase):
         }
         if self.episode_metrics:
             final = info.get("final_info", {}) if done is not None and done.any() else {}
-            nan = np.full(B, np.nan)
+            none = np.full(B, UNDEFINED)
             out["episode"] = TensorDict._new_unsafe(
                 {
-                    k: torch.from_numpy(np.asarray(final.get(k, nan), dtype=np.float32))[:, None]
+                    k: torch.from_numpy(np.asarray(final.get(k, none), dtype=np.float32))[:, None]
                     for k in self.episode_metrics
                 },
                 batch_size=(B,),
