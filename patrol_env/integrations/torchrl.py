@@ -22,7 +22,12 @@ key                                 shape               content
 ``"state"``                         (B, S) float32      the centralised state
 ``"time"``, ``"elapsed"``           (B, 1) float32      simulated time and the step's seconds
 ``("robot", "action")``             (B, N) int64        input: the goal vertex (Categorical V,
-                                                        its mask updated every step)
+                                                        its mask updated every step, shared
+                                                        with the spec's clones, so that
+                                                        ``rollout`` without a policy,
+                                                        ``rand_step``, ``RandomPolicy`` and a
+                                                        policy-less collector sample valid
+                                                        goals: :class:`LiveMaskCategorical`)
 ``("robot", "reward")``             (B, N, 1) float32   the parallel env's rewards
 ``"done"``, ``"terminated"``,       (B, 1) bool         the episode ended (truncation at
 ``"truncated"``                                         ``duration``; never terminated)
@@ -65,6 +70,30 @@ GROUP = "robot"
 
 def _bool_spec(shape) -> Categorical:
     return Categorical(2, shape=torch.Size(shape), dtype=torch.bool)
+
+
+class LiveMaskCategorical(Categorical):
+    """The action spec: a masked ``Categorical`` whose mask the env updates in place every
+    step, shared by its clones.  TorchRL's ``RandomPolicy`` and a policy-less collector
+    sample from a clone of the env's action spec taken when they are built
+    (``torchrl/envs/utils.py``, ``RandomPolicy.__init__``; ``torchrl/collectors/_single.py``),
+    so with a plain ``Categorical`` they would keep the mask of that moment."""
+
+    def update_mask(self, mask) -> None:
+        cur = getattr(self, "mask", None)  # unset while Categorical.__init__ runs
+        if mask is None or cur is None or cur.shape != torch.Size(mask.shape):
+            super().update_mask(mask)
+            if self.mask is not None:
+                self.mask = self.mask.clone()  # our own tensor, written in place from now on
+        else:
+            cur.copy_(mask)
+
+    def clone(self) -> LiveMaskCategorical:
+        twin = LiveMaskCategorical(
+            n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype
+        )
+        twin.mask = self.mask  # the same tensor: the clone sees every later update
+        return twin
 
 
 class PatrolTorchRLEnv(EnvBase):
@@ -156,7 +185,15 @@ class PatrolTorchRLEnv(EnvBase):
         self.action_spec = Composite(
             {
                 GROUP: Composite(
-                    {"action": Categorical(V, shape=(B, N), dtype=torch.int64)}, shape=(B, N)
+                    {
+                        "action": LiveMaskCategorical(
+                            V,
+                            shape=(B, N),
+                            dtype=torch.int64,
+                            mask=torch.ones((B, N, V), dtype=torch.bool),
+                        )
+                    },
+                    shape=(B, N),
                 )
             },
             shape=(B,),
