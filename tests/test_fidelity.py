@@ -405,10 +405,65 @@ def test_every_baseline_decides_again_after_abandoned_legs(alg):
         duration=900.0,
     )
     s = patrol_env.rollout(env, pol, seed=2)
-    # an interference counts when the robot starts to brake; its leg is abandoned after the
-    # stop and the pause, which may fall after the end of the episode (at most once per robot)
-    assert 0 <= s["interference"] - s["legs_abandoned"] <= env.unwrapped.sim.n
+    check_abandoned_legs(env, s)
     assert s["visits"] > 8
+
+
+def check_abandoned_legs(env, s: dict) -> None:
+    """What bounds ``legs_abandoned``.  A leg is abandoned only after a stop: an interference
+    stop (``interference_mode="ros"``; the other modes pause or only count) or a move_base
+    recovery, which share the leg's ``interference_resend_limit`` resends, or a stall, which
+    abandons both robots' legs; a leg is abandoned once, whatever stops it had.  So abandons
+    never exceed those stops.  With no resend allowed every ros interference (counted while
+    moving, so on a leg not yet doomed) dooms its leg, abandoned at the end of its stop unless
+    the episode ends first (one leg per robot) or the robot fails: interference - abandons
+    <= n + failures.  (Recovery and stall abandons make abandons exceed interference: the
+    bound 0 <= interference - abandons held only without them.)"""
+    cfg = env.unwrapped.config
+    ros = cfg.interference_mode == "ros"
+    stops = (s["interference"] if ros else 0) + s["recoveries"] + 2 * s["stalls"]
+    assert 0 <= s["legs_abandoned"] <= stops, s
+    if ros and cfg.interference_resend_limit == 0:
+        slack = env.unwrapped.sim.n + s["robot_failures"]
+        assert s["interference"] - s["legs_abandoned"] <= slack, s
+
+
+@pytest.mark.parametrize("fidelity", ["ros", "ros_2014", "fork"])
+def test_abandoned_legs_over_presets_and_options(fidelity):
+    """The bounds of :func:`check_abandoned_legs` over the presets and the options that change
+    abandons: the resend limit, the exchange timeout (it changes the routes: the old bound
+    failed with comm_timeout=25, PHPCC, seed 2, whose one recovery gave 254 interferences and
+    255 abandons), stalls and failures."""
+    options = [
+        dict(interference_resend_limit=0, comm_timeout=25.0),
+        dict(interference_resend_limit=0, stall_probability=0.5),
+        dict(interference_resend_limit=3, stall_probability=0.5),
+        dict(interference_resend_limit=0, failure_rate=4.0, recovery_time=60.0),
+    ]
+    seen = {"recoveries": 0, "stalls": 0, "legs_abandoned": 0}
+    for alg in ("PHPCC", "CR"):
+        pol = baselines.make(alg)
+        for opts in options:
+            env = patrol_env.make(
+                "office", fidelity=fidelity, action_mode=pol.action_mode, duration=900.0, **opts
+            )
+            s = patrol_env.rollout(env, pol, seed=2)
+            check_abandoned_legs(env, s)
+            for k in seen:
+                seen[k] += s[k]
+    assert all(seen.values()), seen  # every kind of abandon happened
+    if fidelity == "ros":
+        pol = baselines.make("PHPCC")
+        env = patrol_env.make(
+            "office",
+            fidelity="ros",
+            interference_resend_limit=0,
+            action_mode=pol.action_mode,
+            duration=900.0,
+            comm_timeout=25.0,
+        )
+        s = patrol_env.rollout(env, pol, seed=2)
+        assert s["recoveries"] >= 1 and s["legs_abandoned"] > s["interference"]
 
 
 def watch_plan_continuity(monkeypatch) -> list[int]:

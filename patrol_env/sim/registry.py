@@ -251,7 +251,7 @@ _ENTRIES = (
         "legs abandoned",
         "",
         "lower",
-        "legs abandoned after the interference resends",
+        "legs abandoned after the resends (interference stops and recoveries) or a stall",
     ),
     # meetings in narrow passages (docs/model.md, "Meetings in narrow passages")
     _m(
