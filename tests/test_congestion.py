@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +19,11 @@ from patrol_env.maps import builtin_map, load_graph
 from patrol_env.maps.passages import edge_widths, narrow_edges, widths_from_image
 from tests.helpers import line_graph, patrolling_sim_map, random_walk
 
-#: the reference material beside the repository (occupancy images are not shipped)
-REFERENCE_MAPS = Path(__file__).resolve().parents[2] / "shared" / "maps" / "patrolling_sim"
+#: the reference material beside the repository (``../shared``; occupancy images are not
+#: shipped): CI has a copy of it beside the clone, so the tests that read it run there;
+#: ``PATROL_SHARED=DIR`` points elsewhere (a worktree, say)
+SHARED = Path(os.environ.get("PATROL_SHARED") or Path(__file__).resolve().parents[2] / "shared")
+REFERENCE_MAPS = SHARED / "maps" / "patrolling_sim"
 
 HALF_TURN = math.pi / 1.0 + 1.0 / 0.75  # pi rad at 1 rad/s, 0.75 rad/s^2 (the ros preset)
 
@@ -85,7 +89,8 @@ def test_width_table_and_defaults(tmp_path):
     found = image_of(REFERENCE_MAPS / "cumberland.graph")
     if found is None:
         pytest.skip(
-            f"cumberland's occupancy image is absent ({REFERENCE_MAPS}/occupancy: reference material, not shipped)"
+            f"cumberland's occupancy image is absent ({REFERENCE_MAPS}/occupancy: reference "
+            f"material beside the clone, not shipped; CI has it; PATROL_SHARED=DIR)"
         )
     img = widths_from_image(cum, *found)
     assert all(

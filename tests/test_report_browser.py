@@ -2,8 +2,8 @@
 checks every section and figure, no broken image and no horizontal overflow; it also takes a
 full-page screenshot.
 
-Optional: the test skips (with the reason) when no Chromium is installed (``apt-get install
-chromium``); CI does not need it.  ``CHROMIUM=/path/to/binary`` picks the browser and
+CI installs Chromium (``.ci/run``: ``apt-get install chromium``), so the tests run there; on a
+machine without it they skip with the reason.  ``CHROMIUM=/path/to/binary`` picks the browser and
 ``PATROL_SCREENSHOTS=DIR`` keeps the screenshot there for a human look.
 """
 

@@ -168,16 +168,32 @@ def test_database_path_that_is_not_sqlite_gives_one_line_and_exit_2(tmp_path, ca
         ResultStore(bad, readonly=True)
 
 
-@pytest.mark.skipif(
-    os.name != "posix" or os.geteuid() == 0, reason="file permissions do not bind the root user"
-)
-def test_read_only_database_gives_one_line_and_exit_2(tmp_path, capsys):
+def test_read_only_database_gives_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    """A database the study cannot write.  File permissions make it read-only for a user;
+    they do not bind root (as CI runs), for whom SQLite opens the file read-only instead
+    (``file:...?mode=ro``, what a read-only mount gives): the same refusal, "attempt to
+    write a readonly database", reaches the store either way."""
     db = tmp_path / "ro.sqlite"
     ResultStore(db).close()
-    db.chmod(0o444)
-    tmp_path.chmod(0o555)
+    as_root = os.name != "posix" or os.geteuid() == 0
+    if as_root:
+        import patrol_env.study.store as store_module
+
+        real = sqlite3.connect
+
+        def read_only(target, *args, **kwargs):
+            if str(target) == str(db):
+                kwargs["uri"] = True
+                target = f"{db.resolve().as_uri()}?mode=ro"
+            return real(target, *args, **kwargs)
+
+        monkeypatch.setattr(store_module.sqlite3, "connect", read_only)
+    else:
+        db.chmod(0o444)
+        tmp_path.chmod(0o555)
     try:
         rc, err = _study_cli(db, capsys)
     finally:
         tmp_path.chmod(0o755)
     assert rc == 2 and len(err) == 1 and "ro.sqlite" in err[0]
+    assert "readonly" in err[0] or "read-only" in err[0] or "ermission" in err[0], err[0]
