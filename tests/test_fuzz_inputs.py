@@ -6,6 +6,7 @@ type -- never another exception, never a silent coercion.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 
@@ -141,6 +142,8 @@ value = st.one_of(
     st.floats(0, 10).map(np.float64),
 )
 NUMBER_KINDS = (int, float)
+# every boolean field, read off the dataclass (a hand list missed narrow_passages and recovery)
+BOOL_FIELDS = {f.name for f in dataclasses.fields(PatrolConfig) if "bool" in str(f.type)}
 
 
 def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
@@ -148,7 +151,7 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
         return stored == FIDELITY_PRESETS[fidelity][name]
     if given is None and PatrolConfig.__dataclass_fields__[name].default is None:
         return stored is None  # a field whose default is None (e.g. anomaly_schedule)
-    if name in ("visit_on_pass", "record_series", "record_trajectories"):
+    if name in BOOL_FIELDS:
         return isinstance(given, bool) and stored is given
     if name in (
         "action_mode",
