@@ -22,7 +22,12 @@ key                                 shape               content
 ``"state"``                         (B, S) float32      the centralised state
 ``"time"``, ``"elapsed"``           (B, 1) float32      simulated time and the step's seconds
 ``("robot", "action")``             (B, N) int64        input: the goal vertex (Categorical V,
-                                                        its mask updated every step)
+                                                        its mask updated every step, shared
+                                                        with the spec's clones, so that
+                                                        ``rollout`` without a policy,
+                                                        ``rand_step``, ``RandomPolicy`` and a
+                                                        policy-less collector sample valid
+                                                        goals: :class:`LiveMaskCategorical`)
 ``("robot", "reward")``             (B, N, 1) float32   the parallel env's rewards
 ``"done"``, ``"terminated"``,       (B, 1) bool         the episode ended (truncation at
 ``"truncated"``                                         ``duration``; never terminated)
@@ -30,7 +35,8 @@ key                                 shape               content
                                                         by the group)
 ``("episode", name)``               (B, 1) float32      with ``episode_metrics=(name, ...)``:
                                                         the team metric at the last step of
-                                                        an episode ending now, NaN elsewhere
+                                                        an episode ending now, -1.0 elsewhere
+                                                        (and where undefined)
 ==================================  ==================  ======================================
 
 TorchRL drives the resets (the batched env runs with ``autoreset_mode="disabled"``): a done
@@ -57,12 +63,37 @@ except ImportError as exc:  # the optional "marl" extra
     ) from exc
 
 from patrol_env.batch import PatrolBatchEnv
+from patrol_env.env import UNDEFINED
 
 GROUP = "robot"
 
 
 def _bool_spec(shape) -> Categorical:
     return Categorical(2, shape=torch.Size(shape), dtype=torch.bool)
+
+
+class LiveMaskCategorical(Categorical):
+    """The action spec: a masked ``Categorical`` whose mask the env updates in place every
+    step, shared by its clones.  TorchRL's ``RandomPolicy`` and a policy-less collector
+    sample from a clone of the env's action spec taken when they are built
+    (``torchrl/envs/utils.py``, ``RandomPolicy.__init__``; ``torchrl/collectors/_single.py``),
+    so with a plain ``Categorical`` they would keep the mask of that moment."""
+
+    def update_mask(self, mask) -> None:
+        cur = getattr(self, "mask", None)  # unset while Categorical.__init__ runs
+        if mask is None or cur is None or cur.shape != torch.Size(mask.shape):
+            super().update_mask(mask)
+            if self.mask is not None:
+                self.mask = self.mask.clone()  # our own tensor, written in place from now on
+        else:
+            cur.copy_(mask)
+
+    def clone(self) -> LiveMaskCategorical:
+        twin = LiveMaskCategorical(
+            n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype
+        )
+        twin.mask = self.mask  # the same tensor: the clone sees every later update
+        return twin
 
 
 class PatrolTorchRLEnv(EnvBase):
@@ -154,7 +185,15 @@ class PatrolTorchRLEnv(EnvBase):
         self.action_spec = Composite(
             {
                 GROUP: Composite(
-                    {"action": Categorical(V, shape=(B, N), dtype=torch.int64)}, shape=(B, N)
+                    {
+                        "action": LiveMaskCategorical(
+                            V,
+                            shape=(B, N),
+                            dtype=torch.int64,
+                            mask=torch.ones((B, N, V), dtype=torch.bool),
+                        )
+                    },
+                    shape=(B, N),
                 )
             },
             shape=(B,),
@@ -223,10 +262,10 @@ class PatrolTorchRLEnv(EnvBase):
         }
         if self.episode_metrics:
             final = info.get("final_info", {}) if done is not None and done.any() else {}
-            nan = np.full(B, np.nan)
+            none = np.full(B, UNDEFINED)
             out["episode"] = TensorDict._new_unsafe(
                 {
-                    k: torch.from_numpy(np.asarray(final.get(k, nan), dtype=np.float32))[:, None]
+                    k: torch.from_numpy(np.asarray(final.get(k, none), dtype=np.float32))[:, None]
                     for k in self.episode_metrics
                 },
                 batch_size=(B,),
