@@ -14,9 +14,11 @@ order, so a resumed or distributed study gives the same numbers as a fresh local
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 import traceback
@@ -81,6 +83,10 @@ def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
     return summary, series
 
 
+#: the id of the job this process is running (None between jobs); read by the stall watchdog
+_RUNNING: list[str | None] = [None]
+
+
 def run_job(job: Job) -> dict[str, Any]:
     """Run ``job`` and return a result dict (``status`` "done" or "failed" with ``error``)."""
     import patrol_env
@@ -92,6 +98,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "version": patrol_env.__version__,
     }
+    _RUNNING[0] = job.job_id
     try:
         summary, series = execute(job)
         out.update(
@@ -99,6 +106,8 @@ def run_job(job: Job) -> dict[str, Any]:
         )
     except Exception:  # the study goes on; the traceback is stored
         out.update(status="failed", error=traceback.format_exc(), summary=None, series={})
+    finally:
+        _RUNNING[0] = None
     out["finished"] = time.time()
     out["cpu_time"] = time.process_time() - cpu0
     if out.get("wall_time") is None:
@@ -138,10 +147,66 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
-def _worker_init() -> None:
-    """Pool worker setup: Ctrl-C is the parent's business, and a worker whose parent died
-    (kill -9) exits instead of lingering (its siblings keep the task pipe open)."""
+def _single_threaded_torch() -> None:
+    """Run torch on one thread in this (forked) worker before it runs any torch operation.
+
+    A worker is forked from the study process, which may already have run torch on several
+    OpenMP threads (building each learned policy to validate the study does).  GNU OpenMP's
+    thread team does not survive ``fork``: the child keeps the team's bookkeeping without its
+    threads, so its first parallel region (e.g. the orthogonal initialisation inside
+    ``MaskablePPO.load``) waits at a barrier for ever.  With one thread torch enters no
+    parallel region (torch's own DataLoader workers do the same), and one thread per worker
+    process is also the right share of the cores."""
+    torch = sys.modules.get("torch")  # not imported in the parent: the child starts fresh
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
+#: A pool worker whose job runs no CPU time on the worker's main thread for this many seconds
+#: has stopped making progress (a deadlock, a wait that never ends): the worker reports where
+#: the job is stuck and exits, and the job is handled like one whose worker died (rerun alone,
+#: stored as failed after MAX_WORKER_DEATHS; docs/robustness.md).  An episode is CPU-bound:
+#: a live one always runs.
+STALL_SECONDS = 120.0
+#: exit status of a worker ended by its stall watchdog
+STALL_EXIT = 75
+
+
+def _watch_stalls(seconds: float, reports: Any) -> None:
+    """Start this worker's stall watchdog: a thread that samples the main thread's CPU clock
+    and, when a job has run none for ``seconds``, puts ``(job id, seconds, stack)`` on
+    ``reports`` and ends the process (the pool then sees a dead worker)."""
+    main = threading.get_ident()
+    clock = time.pthread_getcpuclockid(main)
+    tick = min(1.0, seconds / 4)
+
+    def watch() -> None:
+        job, cpu, since = None, time.clock_gettime(clock), time.monotonic()
+        while True:
+            time.sleep(tick)
+            now_cpu, now, current = time.clock_gettime(clock), time.monotonic(), _RUNNING[0]
+            if current is None or current != job or now_cpu != cpu:
+                job, cpu, since = current, now_cpu, now
+                continue
+            if now - since >= seconds:
+                frame = sys._current_frames().get(main)
+                where = "".join(traceback.format_stack(frame)[-8:]) if frame else "?\n"
+                if reports is not None:
+                    reports.put((job, seconds, where))
+                os._exit(STALL_EXIT)
+
+    threading.Thread(target=watch, name="stall-watch", daemon=True).start()
+
+
+def _worker_init(stall_seconds: float | None = None, stalls: Any = None) -> None:
+    """Pool worker setup: Ctrl-C is the parent's business, a worker whose parent died
+    (kill -9) exits instead of lingering (its siblings keep the task pipe open), torch runs on
+    one thread (:func:`_single_threaded_torch`), and with ``stall_seconds`` a watchdog ends a
+    worker whose job stopped making progress (:func:`_watch_stalls`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _single_threaded_torch()
+    if stall_seconds is not None:
+        _watch_stalls(float(stall_seconds), stalls)
     parent = os.getppid()
 
     def watch() -> None:
@@ -160,19 +225,29 @@ def _worker_init() -> None:
 MAX_WORKER_DEATHS = 2
 
 
-def _worker_died(job: Job, deaths: int) -> dict[str, Any]:
-    """The stored result of a job whose worker process kept dying (signal, os._exit, OOM)."""
+def _worker_died(job: Job, deaths: int, stall: str | None = None) -> dict[str, Any]:
+    """The stored result of a job whose worker process kept dying (signal, os._exit, OOM) or
+    stalling (``stall``: the watchdog's account of the last stall)."""
     import patrol_env
 
     now = time.time()
+    if stall is not None:
+        error = (
+            f"WorkerStalled: the job stopped making progress {deaths} times while running "
+            f"alone ({stall}); stored as failed after MAX_WORKER_DEATHS = {MAX_WORKER_DEATHS}"
+        )
+    else:
+        error = (
+            f"WorkerDied: the worker process running this job died {deaths} times "
+            f"while running it alone (killed by a signal, os._exit or out of memory); "
+            f"stored as failed after MAX_WORKER_DEATHS = {MAX_WORKER_DEATHS}"
+        )
     return {
         "job_id": job.job_id,
         "status": "failed",
         "summary": None,
         "series": {},
-        "error": f"WorkerDied: the worker process running this job died {deaths} times "
-        f"while running it alone (killed by a signal, os._exit or out of memory); "
-        f"stored as failed after MAX_WORKER_DEATHS = {MAX_WORKER_DEATHS}",
+        "error": error,
         "started": None,
         "finished": now,
         "wall_time": None,
@@ -183,11 +258,23 @@ def _worker_died(job: Job, deaths: int) -> dict[str, Any]:
 
 
 def _pool_pass(
-    queue: deque[Job], workers: int, on_result: Callable[[Job, dict], None]
+    queue: deque[Job],
+    workers: int,
+    on_result: Callable[[Job, dict], None],
+    stall_seconds: float | None = STALL_SECONDS,
+    stalled: dict[str, str] | None = None,
 ) -> list[Job]:
     """Run jobs from ``queue`` on one process pool until the queue is empty (return []) or a
-    worker dies (return the jobs that were in flight without a result; the rest stay queued)."""
-    with ProcessPoolExecutor(max_workers=workers, initializer=_worker_init) as pool:
+    worker dies or stalls (return the jobs that were in flight without a result; the rest stay
+    queued; ``stalled`` gets job id -> the watchdog's account for each stalled job)."""
+    ctx = multiprocessing.get_context()
+    reports = ctx.SimpleQueue()
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=ctx,
+        initializer=_worker_init,
+        initargs=(stall_seconds, reports),
+    ) as pool:
         inflight: dict[Any, Job] = {}
 
         def fill() -> None:
@@ -214,6 +301,13 @@ def _pool_pass(
                     on_result(job, fut.result())  # finished before the pool broke
                 else:
                     suspects.append(job)
+            while not reports.empty():
+                jid, secs, where = reports.get()
+                if stalled is not None:
+                    stalled[jid] = (
+                        f"its process ran no CPU time for {secs:g} s "
+                        f"(STALL_SECONDS), stuck at:\n{where.rstrip()}"
+                    )
             return suspects
         except KeyboardInterrupt:
             # drop the jobs not started; keep the ones running (a second Ctrl-C abandons them)
@@ -232,23 +326,29 @@ def _pool_pass(
     return []
 
 
-def _run_local(jobs: list[Job], workers: int, on_result: Callable[[Job, dict], None]) -> None:
+def _run_local(
+    jobs: list[Job],
+    workers: int,
+    on_result: Callable[[Job, dict], None],
+    stall_seconds: float | None = STALL_SECONDS,
+) -> None:
     """Run ``jobs`` with ``workers`` processes (1: in this process, no protection against a
-    job that kills its process).  When a worker dies the pool is replaced; the jobs that were
-    in flight are rerun one at a time on a one-worker pool, and a job whose worker dies
-    ``MAX_WORKER_DEATHS`` times there is stored as failed while the other runs go on."""
+    job that kills or blocks its process).  When a worker dies, or stalls (no progress for
+    ``stall_seconds``), the pool is replaced; the jobs that were in flight are rerun one at a
+    time on a one-worker pool, and a job whose worker dies or stalls ``MAX_WORKER_DEATHS``
+    times there is stored as failed while the other runs go on."""
     if workers <= 1:
         for job in jobs:
             on_result(job, run_job(job))
         return
     queue = deque(jobs)
     while queue:
-        for job in _pool_pass(queue, workers, on_result):
-            deaths = 0
-            while _pool_pass(deque([job]), 1, on_result):
+        for job in _pool_pass(queue, workers, on_result, stall_seconds):
+            deaths, stalled = 0, {}
+            while _pool_pass(deque([job]), 1, on_result, stall_seconds, stalled):
                 deaths += 1
                 if deaths >= MAX_WORKER_DEATHS:
-                    on_result(job, _worker_died(job, deaths))
+                    on_result(job, _worker_died(job, deaths, stalled.get(job.job_id)))
                     break
 
 
@@ -314,6 +414,7 @@ def run_study(
     quiet: bool = False,
     retry_failed: bool = False,
     limit: int | None = None,
+    stall_seconds: float | None = STALL_SECONDS,
 ) -> StudyRun:
     """Validate ``spec``, then run every job not yet stored in ``db`` and store each result.
 
@@ -323,7 +424,9 @@ def run_study(
     outermost, so a prefix covers every algorithm and grid point; for benchmarks and smoke
     tests).  A KeyboardInterrupt stops the study after storing what has finished (the
     returned :class:`StudyRun` has ``interrupted=True``); re-running resumes.  A local worker
-    process that dies is replaced and its job retried (:data:`MAX_WORKER_DEATHS`).
+    process that dies is replaced and its job retried (:data:`MAX_WORKER_DEATHS`); so is one
+    whose job runs no CPU time for ``stall_seconds`` (:data:`STALL_SECONDS`; None: no
+    watchdog).
     """
     if executor not in EXECUTORS:
         raise ValueError(f"executor {executor!r}: must be one of {EXECUTORS}")
@@ -333,6 +436,12 @@ def run_study(
     workers = default_workers() if workers is None else int(workers)
     if workers < 1:
         raise ValueError(f"workers = {workers}: must be >= 1")
+    if stall_seconds is not None and not (
+        isinstance(stall_seconds, (int, float))
+        and not isinstance(stall_seconds, bool)
+        and 0 < stall_seconds < float("inf")
+    ):
+        raise ValueError(f"stall_seconds = {stall_seconds!r}: must be None or a number > 0")
     store = ResultStore(db)
     try:
         store.register_study(spec.name, spec.to_dict(), [j.job_id for j in jobs])
@@ -382,7 +491,7 @@ def run_study(
             if executor == "dask":
                 _run_dask(todo, scheduler, on_result)
             else:
-                _run_local(todo, workers, on_result)
+                _run_local(todo, workers, on_result, stall_seconds)
         except KeyboardInterrupt:
             run.interrupted = True
         finally:
