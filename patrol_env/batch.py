@@ -86,6 +86,8 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from patrol_env import validate
+from patrol_env.config import MAX_ROBOTS
 from patrol_env.env import (
     ActionError,
     PatrolEnv,
@@ -196,36 +198,35 @@ class PatrolBatchEnv(VectorEnv):
         max_robots: int | None = None,
         **options: Any,
     ) -> None:
-        if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
-            raise ValueError(f"make_batch: num_envs={num_envs!r} must be an integer >= 1")
-        if autoreset_mode not in AUTORESET_MODES:
-            raise ValueError(f"autoreset_mode={autoreset_mode!r}: must be one of {AUTORESET_MODES}")
+        num_envs = validate.count(num_envs, "make_batch: num_envs", 1, validate.MAX_NUM_ENVS)
+        if not (isinstance(autoreset_mode, str) and autoreset_mode in AUTORESET_MODES):
+            raise validate.fail("make_batch: autoreset_mode", autoreset_mode, AUTORESET_MODES)
+        copy = validate.flag(copy, "make_batch: copy")
+        if max_robots is not None:
+            max_robots = validate.count(max_robots, "make_batch: max_robots", 1, MAX_ROBOTS)
         if "render_mode" in options or "info_metrics" in options:
             raise TypeError(
                 "make_batch: render_mode and info_metrics are options of the parallel env only"
             )
+        maps = validate.map_specs([map] if maps is None else maps, "make_batch: maps")
         self.autoreset_mode = autoreset_mode
         self.metadata = {
             "autoreset_mode": AutoresetMode.SAME_STEP
             if autoreset_mode == "same_step"
             else AutoresetMode.DISABLED
         }
-        self.copy = bool(copy)
+        self.copy = copy
         self.num_envs = num_envs
         self._options = dict(options)
-        if maps is None:
-            maps = [map]
-        if not callable(maps) and len(maps) == 0:
-            raise ValueError("maps: give at least one map")
         self._maps = maps
         if callable(maps):
             if max_robots is None or options.get("max_vertices") is None:
-                raise ValueError(
-                    "maps=callable needs max_robots and max_vertices (the padding "
+                raise validate.InputError(
+                    "make_batch: maps=callable needs max_robots and max_vertices (the padding "
                     "must be known before the first draw)"
                 )
             self._entries: list[Any] = []
-            first = maps(np.random.default_rng(0))
+            first = validate.map_entry(maps(np.random.default_rng(0)), "make_batch: maps(rng)")
             probe = [self._make(first)]
         else:
             self._entries = list(maps)
@@ -235,8 +236,14 @@ class PatrolBatchEnv(VectorEnv):
         N = max_robots if max_robots is not None else max(e.config.n_robots for e in probe)
         V = options.get("max_vertices") or max(e.n_vertices for e in probe)
         self.N, self.V = int(N), int(V)
+        for entry, env in zip([first] if callable(maps) else self._entries, probe):
+            self._check_fits(entry, env)
+        self._check_size(num_envs, len(probe[0]._graph_obs.features) if self.graph_mode else 0)
         if self.graph_mode:  # every entry's graph observation padded to the same V
             self._options["max_vertices"] = self.V
+        #: env k -> (base seed, episode index, its planned (seed, slot)): the next episode of a
+        #: sampled-maps batch, drawn and checked before a step advances anything
+        self._upcoming: dict[int, tuple[int, int, tuple[int, _Slot]]] = {}
         self._cache: list[dict[Any, _Slot]] = [{} for _ in range(num_envs)]
         # every position serves the first entry until its first reset
         self._slots: list[_Slot] = [self._slot(k, first) for k in range(num_envs)]
@@ -261,17 +268,33 @@ class PatrolBatchEnv(VectorEnv):
             the_map, opts["n_robots"] = entry
         return make(the_map, **opts)
 
+    def _check_fits(self, entry: Any, env: PatrolEnv) -> None:
+        if env.config.n_robots > self.N or env.n_vertices > self.V:
+            raise validate.InputError(
+                f"make_batch: maps: {validate.show(entry)} has {env.config.n_robots} robots "
+                f"and {env.n_vertices} vertices, more than the padding ({self.N} robots, "
+                f"{self.V} vertices; max_robots and max_vertices set it)"
+            )
+
+    def _check_size(self, B: int, F: int) -> None:
+        """Refuse, before allocating, buffers larger than ``validate.MAX_BATCH_BYTES``."""
+        N, V = self.N, self.V
+        per_robot = (V * F + V * V + V + 3) * 4 if F else (5 * V + 1) * 4
+        total = B * (N * (per_robot + V + 2 + 8) + 4 * (V + N * (4 * V + 1) + 1) + 32)
+        if total > validate.MAX_BATCH_BYTES:
+            raise validate.InputError(
+                f"make_batch: {B} envs x {N} robots x {V} vertices need "
+                f"{total / 2**30:.1f} GiB of buffers, more than MAX_BATCH_BYTES "
+                f"({validate.MAX_BATCH_BYTES / 2**30:g} GiB): use fewer envs (num_envs), "
+                f"robots (max_robots) or vertices (max_vertices)"
+            )
+
     def _slot(self, k: int, entry: Any) -> _Slot:
         key = _entry_key(entry)
         slot = self._cache[k].get(key)
         if slot is None:
             env = self._make(entry)
-            if env.config.n_robots > self.N or env.n_vertices > self.V:
-                raise ValueError(
-                    f"maps: {entry!r} has {env.config.n_robots} robots and "
-                    f"{env.n_vertices} vertices, more than the padding "
-                    f"({self.N} robots, {self.V} vertices)"
-                )
+            self._check_fits(entry, env)
             slot = _Slot(env, self.V, key)
             self._share_caches(slot, key)
             self._cache[k][key] = slot
@@ -379,37 +402,43 @@ class PatrolBatchEnv(VectorEnv):
         return [s.env for s in self._slots]
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """Reset every episode (or those of ``options["reset_mask"]``, shape (B,))."""
-        opts = dict(options or {})
-        mask = opts.pop("reset_mask", None)
-        if opts:
-            raise ValueError(
-                f"reset(options=...): unknown key(s) {sorted(opts)}; known: ['reset_mask']"
-            )
+        """Reset every episode (or those of ``options["reset_mask"]``, shape (B,)).
+
+        Everything is checked (the seed, the options, the mask, each episode's drawn map
+        against the padding) before anything changes: a rejected reset leaves the base seed,
+        the episode counters and the episodes as they were."""
+        opts = validate.options(options, "reset(options=...)", ("reset_mask",))
+        mask = opts.get("reset_mask")
         if seed is not None:
             if isinstance(seed, (list, tuple, np.ndarray)):
-                raise ValueError(
+                raise validate.InputError(
                     "reset(seed=...): one base seed (int); the episodes' seeds "
                     "derive from it (see the module docstring)"
                 )
-            self._base_seed = int(seed)
-            self._episode[:] = 0
-        elif self._base_seed is None:
-            self._base_seed = int(np.random.SeedSequence().entropy % 2**63)
-        if mask is None:
-            which = range(self.num_envs)
+            base = validate.seed(seed, "reset(seed=...)")
+            episodes = np.zeros_like(self._episode)
         else:
-            mask = np.asarray(mask, dtype=bool)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"reset_mask: shape {mask.shape}, expected ({self.num_envs},)")
-            if not self._started and not mask.all():
-                raise ValueError("the first reset must reset every episode")
-            which = np.flatnonzero(mask).tolist()
+            base = self._base_seed
+            if base is None:
+                base = int(np.random.SeedSequence().entropy % 2**63)
+            episodes = self._episode.copy()
+        if mask is None:
+            which = list(range(self.num_envs))
+        else:
+            m = validate.mask(mask, "reset(options={'reset_mask': ...})", self.num_envs)
+            if not self._started and not m.all():
+                raise validate.InputError(
+                    "reset(options={'reset_mask': ...}): the first reset must reset every episode"
+                )
+            which = np.flatnonzero(m).tolist()
+        plans = {k: self._plan(base, k, int(episodes[k])) for k in which}
+        self._base_seed = base
+        self._episode[:] = episodes
         self._token += 1
         for k in which:
-            self._start(k)
+            self._start(k, plans[k])
         self._started = True
-        self._elapsed[list(which)] = 0.0
+        self._elapsed[which] = 0.0
         return self._out_obs(), BatchInfo(self, self._eager_info())
 
     def step(self, actions):
@@ -428,6 +457,9 @@ class PatrolBatchEnv(VectorEnv):
                 f"step(): episodes {np.flatnonzero(self._done).tolist()} are "
                 f"finished; reset them (options={{'reset_mask': ...}})"
             )
+        if self.autoreset_mode == "same_step" and callable(self._maps):
+            for k in range(B):  # a finished episode's next map, drawn and checked now
+                self._upcoming_plan(k)
         rows = acts.tolist()
         checked = []
         for k, slot in enumerate(self._slots):  # check every episode before applying any
@@ -490,18 +522,35 @@ class PatrolBatchEnv(VectorEnv):
                 slot.env.close()
 
     # ---- internals ------------------------------------------------------------------------
-    def _start(self, k: int) -> None:
-        """Start env k's next episode (its seed and map from the base seed)."""
-        j = int(self._episode[k])
-        seed, draw = self.episode_seeds(self._base_seed, k, j)
-        self._episode[k] = j + 1
+    def _plan(self, base: int, k: int, j: int) -> tuple[int, _Slot]:
+        """(parallel env seed, slot) of episode j of env k under base seed ``base``: its map
+        drawn and checked against the padding (raises before anything changes)."""
+        up = self._upcoming.get(k)
+        if up is not None and up[:2] == (base, j):
+            return up[2]
+        seed, draw = self.episode_seeds(base, k, j)
         if callable(self._maps):
-            entry = self._maps(np.random.default_rng(draw))
+            entry = validate.map_entry(
+                self._maps(np.random.default_rng(draw)), "make_batch: maps(rng)"
+            )
         elif len(self._entries) > 1:
             entry = self._entries[int(np.random.default_rng(draw).integers(len(self._entries)))]
         else:
             entry = self._entries[0]
-        slot = self._slot(k, entry)
+        plan = (seed, self._slot(k, entry))
+        if callable(self._maps):
+            self._upcoming[k] = (base, j, plan)
+        return plan
+
+    def _upcoming_plan(self, k: int) -> tuple[int, _Slot]:
+        """The plan of env k's next episode (the one an autoreset would start)."""
+        return self._plan(self._base_seed, k, int(self._episode[k]))
+
+    def _start(self, k: int, plan: tuple[int, _Slot] | None = None) -> None:
+        """Start env k's next episode (its seed and map from the base seed)."""
+        j = int(self._episode[k])
+        seed, slot = plan if plan is not None else self._upcoming_plan(k)
+        self._episode[k] = j + 1
         self._slots[k] = slot
         slot.env.start_episode(seed)
         self._done[k] = False

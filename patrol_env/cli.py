@@ -126,6 +126,12 @@ def run_config(args: argparse.Namespace, action_mode: str):
             raise ArgumentError(f"--set {item}: {k} is given twice")
         given[k] = parse_value(v)
         flags[k] = given[k]
+    if "action_mode" in given:  # the algorithm's, not a choice of the command line
+        if given.pop("action_mode") != action_mode:
+            raise ArgumentError(
+                f"--set action_mode={flags['action_mode']}: {args.alg} chooses goals with "
+                f"action_mode={action_mode!r} (the algorithm sets it); drop this --set"
+            )
     if ("map" in given or "n_robots" in given) and "start_vertices" not in given:
         given["start_vertices"] = None  # the saved ones belong to the saved map and team
     if "map" in given and "anomalies" not in given and base.anomalies != "random":

@@ -144,7 +144,11 @@ class ArgumentError(ValueError):
 
 
 def parse_seeds(text: str, flag: str = "--seeds") -> tuple[int, ...]:
-    """``20`` (seeds 0..19), ``5-9`` (5..9) or ``1,4,7``: non-negative, at least one."""
+    """``20`` (seeds 0..19), ``5-9`` (5..9) or ``1,4,7``: non-negative, at least one, at most
+    ``MAX_SEEDS`` (checked before the seeds are listed)."""
+    from patrol_env.validate import MAX_SEEDS
+
+    too_many = f"{flag} {text}: more than MAX_SEEDS = {MAX_SEEDS} seeds"
     t = str(text).strip()
     try:
         if "," in t:
@@ -153,11 +157,15 @@ def parse_seeds(text: str, flag: str = "--seeds") -> tuple[int, ...]:
             a, b = t.rsplit("-", 1) if t.startswith("-") else t.split("-", 1)
             if int(b) < int(a):
                 raise ArgumentError(f"{flag} {text}: the range A-B needs A <= B")
+            if int(b) - int(a) + 1 > MAX_SEEDS:
+                raise ArgumentError(too_many)
             seeds = tuple(range(int(a), int(b) + 1))
         else:
             n = int(t)
             if n < 1:
                 raise ArgumentError(f"{flag} {text}: N must be >= 1 (seeds 0..N-1)")
+            if n > MAX_SEEDS:
+                raise ArgumentError(too_many)
             seeds = tuple(range(n))
     except ValueError as e:
         if isinstance(e, ArgumentError):
@@ -167,6 +175,8 @@ def parse_seeds(text: str, flag: str = "--seeds") -> tuple[int, ...]:
         ) from None
     if not seeds:
         raise ArgumentError(f"{flag} {text}: no seeds")
+    if len(seeds) > MAX_SEEDS:
+        raise ArgumentError(too_many)
     bad = [s for s in seeds if s < 0]
     if bad:
         raise ArgumentError(f"{flag} {text}: seed {bad[0]} is negative (seeds are >= 0)")

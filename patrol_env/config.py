@@ -442,8 +442,10 @@ class PatrolConfig:
             ``3 costmap_robot_radius + robot_radius`` is single-lane; on a head-on meeting there
             the robot nearer the passage end behind it (ties: the higher id) turns, drives back
             to that end, waits until the other has passed it, turns and goes on; the other
-            waits where it met it until the yielder is out.  Needs ``blocking="yield"``.
-            Preset: graph False, ros True.
+            waits where it met it until the yielder is out.  Needs ``blocking="yield"``:
+            True with another blocking mode is a ConfigError naming the fix; not given, it is
+            the preset's value when blocking is "yield", else False (also after
+            ``replace(blocking=...)``).  Preset: graph False, ros True.
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
@@ -615,10 +617,13 @@ class PatrolConfig:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         _choice("fidelity", self.fidelity, tuple(FIDELITY_PRESETS))
+        narrow_given = self.narrow_passages is not None
         for name, value in FIDELITY_PRESETS[self.fidelity].items():
             if getattr(self, name) is None:
                 set_(self, name, value)
         _choice("blocking", self.blocking, BLOCKING_MODES)
+        if not narrow_given and self.blocking != "yield":
+            set_(self, "narrow_passages", False)  # a preset's narrow passages need its blocking
         _choice("message_channel", self.message_channel, MESSAGE_CHANNELS)
         _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)
         _choice("sense_at", self.sense_at, SENSE_AT)
@@ -693,6 +698,12 @@ class PatrolConfig:
             )
         for name in _FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
+        if self.narrow_passages and self.blocking != "yield":
+            raise ConfigError(
+                f"PatrolConfig.narrow_passages = True needs blocking='yield' (robots as "
+                f"obstacles), but blocking = {self.blocking!r}: pass blocking='yield' too, or "
+                f"narrow_passages=False"
+            )
         self._check_repeats()
         self._check_dynamic_anomalies()
         self._check_loss()
@@ -949,6 +960,8 @@ class PatrolConfig:
             )
         if "fidelity" in changes:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
+        elif "blocking" in changes and "narrow_passages" not in changes:
+            changes = {**changes, "narrow_passages": None}  # follows the new blocking mode
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

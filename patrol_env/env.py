@@ -205,6 +205,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from patrol_env import validate
 from patrol_env.config import PatrolConfig
 from patrol_env.graph_obs import GraphObservation
 from patrol_env.maps import PatrolGraph, resolve_map
@@ -820,10 +821,10 @@ class PatrolEnv(ParallelEnv):
 
     def start_episode(self, seed: int | None = None, options: dict | None = None) -> None:
         """``reset`` without building observations and infos (the batched env's reset)."""
-        self._step_token += 1
-        if seed is not None or not hasattr(self, "_seeded"):
-            self.np_random, _ = seeding.np_random(seed)
-            self._seeded = True
+        if seed is not None:
+            seed = validate.seed(seed, "reset(seed=...)")
+        if options is not None and not isinstance(options, Mapping):
+            raise validate.fail("reset(options=...)", options, "None or a dict")
         opts = dict(options or {})
         for key in set(opts) - set(RESET_OPTIONS):
             # a near miss of a known key is a typo: an error; other keys (PettingZoo's API
@@ -835,12 +836,20 @@ class PatrolEnv(ParallelEnv):
                     f"{close[0]!r}? (known: {list(RESET_OPTIONS)})"
                 )
         sim = self.sim
-        sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
-        sim.fixed_anomalies = (
+        starts = self._reset_starts(opts.get("start_vertices"), draw=False)
+        anomalies = (
             self._reset_anomalies(opts["anomalies"])
             if "anomalies" in opts
             else self._default_anomalies
         )
+        # every argument checked: from here on the reset changes the env
+        self._step_token += 1
+        if seed is not None or not hasattr(self, "_seeded"):
+            self.np_random, _ = seeding.np_random(seed)
+            self._seeded = True
+        if starts is None:  # drawn from the episode generator
+            starts = self._reset_starts(opts.get("start_vertices"))
+        sim.start_vertices, sim.fixed_anomalies = starts, anomalies
         self.sim.reset(self.np_random)
         if self._graph_obs is not None:
             self._graph_obs.start(self.sim)
@@ -1070,8 +1079,9 @@ class PatrolEnv(ParallelEnv):
             raise RuntimeError("state() needs an episode: call reset() first")
         return build_state(self.sim, self.config.duration, self.config.idleness_scale)
 
-    def _reset_starts(self, value) -> tuple[int, ...]:
-        """The start vertices of the next episode (option, config value or default)."""
+    def _reset_starts(self, value, draw: bool = True) -> tuple[int, ...] | None:
+        """The start vertices of the next episode (option, config value or default); with
+        ``draw`` False, random ones are checked but not drawn (None)."""
         n, m = self.config.n_robots, self.n_vertices
         if value is None:
             if self._default_starts is not None:
@@ -1088,6 +1098,8 @@ class PatrolEnv(ParallelEnv):
                     f"reset option start_vertices='random': {n} robots cannot get "
                     f"distinct vertices of a map with {m}; give them explicitly"
                 )
+            if not draw:
+                return None
             return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
         sv = tuple(int(v) for v in value)
         if len(sv) != n or any(not 0 <= v < m for v in sv):

@@ -57,6 +57,8 @@ except ImportError as exc:  # the optional "marl" extra
     ) from exc
 
 from patrol_env.batch import PatrolBatchEnv
+from patrol_env.validate import InputError, metric_names
+from patrol_env.validate import seed as validate_seed
 
 GROUP = "robot"
 
@@ -70,8 +72,10 @@ class PatrolTorchRLEnv(EnvBase):
 
     Args:
         map, num_envs, maps, max_robots, **options: as for :func:`patrol_env.make_batch`.
-        episode_metrics: team metric names reported as ``("episode", name)`` when an episode
-            ends (e.g. ``("time_avg_idleness",)``).
+        episode_metrics: live team metric names (the metrics registry, docs/metrics.md)
+            reported as ``("episode", name)`` when an episode ends (e.g.
+            ``("time_avg_idleness",)``; one name, a sequence or None; an unknown name is an
+            ``InputError`` with the close names).
         device: torch device of the outputs (default CPU).
     """
 
@@ -88,6 +92,13 @@ class PatrolTorchRLEnv(EnvBase):
         max_robots: int | None = None,
         **options: Any,
     ) -> None:
+        for name in ("autoreset_mode", "copy"):
+            if name in options:
+                raise InputError(
+                    f"PatrolTorchRLEnv: {name} is not an option here: TorchRL drives the "
+                    f"resets (the batched env runs with autoreset_mode='disabled', copy=True)"
+                )
+        episode_metrics = metric_names(episode_metrics, "PatrolTorchRLEnv: episode_metrics")
         self.batch = PatrolBatchEnv(
             map,
             num_envs,
@@ -98,7 +109,7 @@ class PatrolTorchRLEnv(EnvBase):
             **options,
         )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
-        self.episode_metrics = tuple(episode_metrics)
+        self.episode_metrics = episode_metrics
         self._seed: int | None = None
         self._cpu = torch.device("cpu")
         self._make_specs()
@@ -262,4 +273,4 @@ class PatrolTorchRLEnv(EnvBase):
         return self._obs_td(obs, info, rew, trunc | term)
 
     def _set_seed(self, seed: int | None) -> None:
-        self._seed = None if seed is None else int(seed)
+        self._seed = None if seed is None else validate_seed(seed, "set_seed(seed)")

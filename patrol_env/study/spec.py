@@ -21,10 +21,12 @@ import hashlib
 import itertools
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from patrol_env import validate
 from patrol_env.config import PatrolConfig
 from patrol_env.maps import BUILTIN_MAPS, MapError, locate_map, resolve_map
 
@@ -167,6 +169,28 @@ def _tuple(values: Any, what: str) -> tuple:
     return out
 
 
+MAX_SEEDS, MAX_JOBS = validate.MAX_SEEDS, validate.MAX_JOBS
+_show = validate.show
+
+
+def _table(value: Any, what: str) -> dict:
+    """A study file's table (a dict), else StudyError naming the key."""
+    if not isinstance(value, Mapping):
+        raise StudyError(f"{what} = {_show(value)}: must be a table (key = value pairs)")
+    return dict(value)
+
+
+def _seeds(values: Any, what: str) -> tuple[int, ...]:
+    """Seeds by the one seed rule (patrol_env.validate.seed), at most MAX_SEEDS."""
+    if isinstance(values, (list, tuple)) and len(values) > MAX_SEEDS:
+        raise StudyError(f"{what}: {len(values)} seeds, more than MAX_SEEDS = {MAX_SEEDS}")
+    seeds = _tuple(values, what)
+    try:
+        return tuple(validate.seed(s, f"{what} entry") for s in seeds)
+    except validate.InputError as e:
+        raise StudyError(str(e)) from None
+
+
 def _is_model(alg: str) -> bool:
     return ":" in alg
 
@@ -239,14 +263,13 @@ class StudySpec:
             "algorithms",
             _tuple(tuple(a if _is_model(a) else a.upper() for a in algs), "algorithms"),
         )
-        seeds = _tuple(self.seeds, "seeds")
-        if not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
-            raise StudyError(f"seeds {list(seeds)}: must be non-negative integers")
-        set_(self, "seeds", seeds)
-        set_(self, "trajectory_seeds", tuple(self.trajectory_seeds or ()))
-        grid = {k: _tuple(v, f"grid.{k}") for k, v in dict(self.grid).items()}
-        grid.setdefault("map", (self.config.get("map", "office"),))
-        config = {k: v for k, v in dict(self.config).items() if k != "map"}
+        set_(self, "seeds", _seeds(self.seeds, "seeds"))
+        traj = self.trajectory_seeds
+        set_(self, "trajectory_seeds", _seeds(traj, "trajectory_seeds") if traj else ())
+        grid = {k: _tuple(v, f"grid.{k}") for k, v in _table(self.grid, "grid").items()}
+        given = _table(self.config, "config")
+        grid.setdefault("map", (given.get("map", "office"),))
+        config = {k: v for k, v in given.items() if k != "map"}
         for k in list(grid) + list(config):
             if k in RESERVED_FIELDS:
                 raise StudyError(f"config field {k!r} is set by the study runner, not the study")
@@ -261,13 +284,18 @@ class StudySpec:
         set_(self, "config", config)
         set_(self, "conditions", _check_conditions(self.conditions, grid, config))
         params = {
-            (str(a) if _is_model(str(a)) else str(a).upper()): dict(p)
-            for a, p in dict(self.params).items()
+            (str(a) if _is_model(str(a)) else str(a).upper()): _table(p, f"params.{a}")
+            for a, p in _table(self.params, "params").items()
         }
         extra = sorted(set(params) - set(self.algorithms))
         if extra:
             raise StudyError(f"params given for algorithm(s) {extra} not in the study")
         set_(self, "params", params)
+        if self.n_jobs > MAX_JOBS:
+            raise StudyError(
+                f"the study has {self.n_jobs} jobs, more than MAX_JOBS = {MAX_JOBS}: use "
+                f"fewer seeds, grid values or algorithms"
+            )
         for combo in self.combinations():
             try:
                 PatrolConfig(**combo)
@@ -308,7 +336,7 @@ class StudySpec:
         from patrol_env.policies import resolve_policy
         from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
-        modes, ids, needs = {}, {}, {}
+        modes, ids, needs, policies = {}, {}, {}, {}
         for alg in self.algorithms:
             ids[alg] = model_identity(alg) if _is_model(alg) else None
             try:
@@ -317,6 +345,7 @@ class StudySpec:
                 raise StudyError(
                     f"algorithm {alg!r} cannot be built: {type(e).__name__}: {e}"
                 ) from None
+            policies[alg] = policy
             modes[alg] = getattr(policy, "action_mode", "neighbors")
             # PatrolConfig fields the policy needs to run (a graph model: obs_mode="graph" and
             # its max_vertices); observation fields only, so the study's dynamics stay its own
@@ -348,6 +377,12 @@ class StudySpec:
                     except ValueError as e:
                         raise StudyError(f"algorithm {alg!r} on map {m!r}: {e}") from None
                 configs[k, alg] = c
+        probed = set()
+        for k, (m, _, cfg, _, _) in enumerate(points):
+            for alg in self.algorithms:
+                if (alg, m, cfg.n_robots) not in probed:
+                    probed.add((alg, m, cfg.n_robots))
+                    self._probe(alg, policies[alg], m, configs[k, alg])
         out = []
         for seed in self.seeds:
             for k, (m, mid, _, _, cond) in enumerate(points):
@@ -368,6 +403,26 @@ class StudySpec:
                     )
         return out
 
+    def _probe(self, alg: str, policy: Any, m: str, cfg: PatrolConfig) -> None:
+        """Bind ``policy`` to the env of ``cfg`` as a run does (env and policy reset with the
+        study's first seed, one decision, one step): a parameter the policy only checks
+        against the map or team (e.g. ``SEBS.G2``) raises StudyError here, not in every run."""
+        from patrol_env.env import make
+
+        params = self.params.get(alg, {})
+        try:
+            env = make(m, **{k: v for k, v in cfg.to_dict().items() if k != "map"})
+            obs, infos = env.reset(seed=self.seeds[0])
+            policy.reset(env, seed=self.seeds[0])
+            env.step(policy.act(obs, infos))
+            env.close()
+        except Exception as e:  # what a run would store as failed
+            with_params = f" with parameters {params}" if params else ""
+            raise StudyError(
+                f"algorithm {alg!r}{with_params} cannot run on map {m!r} with "
+                f"{cfg.n_robots} robots: {type(e).__name__}: {e}"
+            ) from None
+
     # ---- serialisation --------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict; :meth:`from_dict` rebuilds the same spec."""
@@ -383,15 +438,19 @@ class StudySpec:
     def from_dict(cls, data: dict[str, Any], base: Path | None = None) -> StudySpec:
         """Build from a plain dict (TOML or JSON); ``seeds`` may be a count; relative map paths
         are resolved against ``base`` when given.  Unknown keys raise :class:`StudyError`."""
-        data = dict(data.get("study", data))
+        data = _table(data, "the study")
+        data = _table(data.get("study", data), "study")
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise StudyError(f"unknown study key(s) {unknown}; known: {sorted(known)}")
-        if isinstance(data.get("seeds"), int):
-            data["seeds"] = tuple(range(data["seeds"]))
-        grid = {k: v for k, v in dict(data.get("grid", {})).items()}
-        config = dict(data.get("config", {}))
+        n = data.get("seeds")
+        if validate.is_integer(n):
+            if not 1 <= n <= MAX_SEEDS:
+                raise StudyError(f"seeds = {n}: a count of seeds must be in [1, {MAX_SEEDS}]")
+            data["seeds"] = tuple(range(n))
+        grid = _table(data.get("grid", {}), "grid")
+        config = _table(data.get("config", {}), "config")
         for d in (grid, config):
             for k, v in list(d.items()):
                 if k == "map" and base is not None:
@@ -402,7 +461,8 @@ class StudySpec:
                     d[k] = tuple(v)
         data["grid"], data["config"] = grid, config
         if "conditions" in data:
-            data["conditions"] = {n: _freeze(o) for n, o in dict(data["conditions"]).items()}
+            conditions = _table(data["conditions"], "conditions")
+            data["conditions"] = {n: _freeze(o) for n, o in conditions.items()}
         for k in ("algorithms", "seeds", "trajectory_seeds"):
             if k in data and isinstance(data[k], list):
                 data[k] = tuple(data[k])
