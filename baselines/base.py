@@ -26,6 +26,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from patrol_env.validate import policy_params
+
 AgentID = str
 
 
@@ -103,6 +105,7 @@ class ScriptedPolicy:
             raise TypeError(
                 f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.defaults)}"
             )
+        policy_params(self.name, self.defaults, params)  # each of its default's kind
         self.params = {**self.defaults, **params}
         for k, v in self.params.items():
             setattr(self, k, v)

@@ -38,16 +38,24 @@ from pathlib import Path
 import numpy as np
 
 import patrol_env
+from patrol_env.cliargs import ArgumentError
 from patrol_env.config import PRESET_FIELDS, ConfigError, PatrolConfig, UnknownOptionError
 from patrol_env.env import ActionError
 from patrol_env.maps import PACKAGED_MAP_DIR, MapError, builtin_map, load_graph
+from patrol_env.study.spec import StudyError
+from patrol_env.validate import InputError
 
-OWN = (MapError, ConfigError, UnknownOptionError, ActionError)
+OWN = (MapError, ConfigError, UnknownOptionError, ActionError, InputError, StudyError)
+# (CliRefused, the CLI's one-line refusal, joins OWN below its definition)
 DEFAULT_MAPS = PACKAGED_MAP_DIR
 
 
 class Hang(Exception):
     """Raised by the alarm when a case runs past its time limit."""
+
+
+class Partial(Exception):
+    """A rejected call that changed the object it was called on."""
 
 
 def _alarm(signum, frame):
@@ -62,7 +70,7 @@ class Tally:
 
     def add(self, kind: str, note: str = "") -> None:
         self.counts[kind] += 1
-        if kind in ("foreign", "hang", "coerced") and len(self.samples[kind]) < 5:
+        if kind in BAD and len(self.samples[kind]) < 5:
             self.samples[kind].append(note[:300])
 
     def line(self) -> str:
@@ -70,8 +78,13 @@ class Tally:
         return (
             f"{self.surface:8s} cases {sum(c.values()):6d}  accepted {c['accepted']:6d}  "
             f"own-type errors {c['own']:6d}  foreign-type crashes {c['foreign']:3d}  "
-            f"hangs {c['hang']:3d}  silent coercions {c['coerced']:3d}"
+            f"hangs {c['hang']:3d}  silent coercions {c['coerced']:3d}  "
+            f"partial effects {c['partial']:3d}"
         )
+
+
+#: the outcomes that are bugs
+BAD = ("foreign", "hang", "coerced", "partial")
 
 
 def run_case(tally: Tally, timeout: float, fn) -> None:
@@ -81,6 +94,9 @@ def run_case(tally: Tally, timeout: float, fn) -> None:
         note = fn()
     except Hang:
         tally.add("hang", repr(getattr(fn, "desc", "")))
+        return
+    except Partial as exc:
+        tally.add("partial", f"{exc} <- {getattr(fn, 'desc', '')!r}")
         return
     except OWN:
         tally.add("own")
@@ -547,10 +563,452 @@ def fuzz_actions(n: int, rng, timeout: float) -> Tally:
     return tally
 
 
+# ---- the batched env -------------------------------------------------------------------------
+#: values for make_batch's own arguments and reset's seed, options and mask
+BATCH_VALUES = [
+    *HOSTILE_VALUES,
+    np.int64(2),
+    np.int64(-1),
+    np.uint8(3),
+    np.float64(2.0),
+    4096,
+    4097,
+    10**6,
+    "same_step",
+    "disabled",
+    "ring",
+    "nomap",
+    ("ring", 2),
+    ("ring", 2.0),
+    ("ring", "2"),
+    ("ring",),
+    ("ring", 2, 3),
+    [("ring", 2)],
+    [("ring", 0)],
+    [("ring", 9)],
+    ["ring", "office"],
+    ["ring", ("office", 3)],
+    {"office": 3},
+    [None],
+    [5],
+    np.array([1, 0]),
+    np.array([True, False]),
+    np.array([1.0, 0.0]),
+    [2, 0],
+    [1, 0.5],
+    ["a", ""],
+    [True, False],
+    [[True, False]],
+    "10",
+]
+BATCH_ARGS = ("num_envs", "max_robots", "copy", "autoreset_mode", "maps")
+
+
+def batch_snapshot(benv) -> tuple:
+    """What a rejected reset or step must leave as it was."""
+    return (
+        benv._base_seed,
+        tuple(benv._episode.tolist()),
+        tuple(benv._done.tolist()),
+        benv._token,
+        tuple((s.sim.now, tuple(s.sim.vertex), tuple(s.sim.goal)) for s in benv._slots),
+        benv._state.tobytes(),
+        benv._mask.tobytes(),
+    )
+
+
+def _is_int(x) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _rejected(obj, snap, call) -> None:
+    """Run ``call``; an own-type error must leave ``obj`` as ``snap`` (else Partial)."""
+    before = snap(obj)
+    try:
+        call()
+    except OWN:
+        if snap(obj) != before:
+            raise Partial("a rejected call changed the env") from None
+        raise
+
+
+class SampledMaps:
+    """A maps callable: office with 2 or 3 robots, sometimes an entry too large for the
+    padding (4 robots) or not a map entry at all."""
+
+    def __init__(self, rng, bad: float) -> None:
+        self.rng, self.bad = rng, bad
+
+    def __call__(self, draw):
+        n = int(draw.integers(2, 4))
+        if self.rng.random() < self.bad:
+            return [("office", 4), 5, ("office", "3"), None, {"office": 2}][
+                int(self.rng.integers(5))
+            ]
+        return ("office", n)
+
+
+def _batch_construct(kw: dict) -> str | None:
+    n = kw.get("num_envs", 2)
+    benv = patrol_env.make_batch(
+        "office", n, duration=300.0, **{k: v for k, v in kw.items() if k != "num_envs"}
+    )
+    if not (_is_int(n) and benv.num_envs == n):
+        return f"num_envs={n!r} taken as {benv.num_envs}"
+    if "max_robots" in kw and not (_is_int(kw["max_robots"]) and benv.N == kw["max_robots"]):
+        return f"max_robots={kw['max_robots']!r} taken as {benv.N}"
+    if "copy" in kw and not isinstance(kw["copy"], (bool, np.bool_)):
+        return f"copy={kw['copy']!r} accepted"
+    maps = kw.get("maps")
+    if isinstance(maps, str) and any(s.env.graph.name != maps for s in benv._slots):
+        return f"maps={maps!r} not read as one map"
+    benv.reset(seed=0)
+    acts = benv._mask.argmax(-1)
+    benv.step(acts)
+    return None
+
+
+def _batch_reset(benv, seed, options) -> str | None:
+    _rejected(benv, batch_snapshot, lambda: benv.reset(seed=seed, options=options))
+    if seed is not None and not (_is_int(seed) and seed >= 0 and benv._base_seed == seed):
+        return f"seed={seed!r} taken as {benv._base_seed}"
+    mask = (options or {}).get("reset_mask") if isinstance(options, dict) else None
+    if mask is not None:
+        arr = np.asarray(mask)
+        if not (arr.dtype == np.bool_ or arr.dtype.kind in "iu" and np.isin(arr, (0, 1)).all()):
+            return f"reset_mask={mask!r} accepted"
+    return None
+
+
+def fuzz_batch(n: int, rng, timeout: float) -> Tally:
+    """make_batch arguments, reset seeds/options/masks and steps of a sampled-maps batch; a
+    rejected reset or step must change nothing."""
+    tally = Tally("batch")
+    V = patrol_env.make("office").n_vertices
+
+    def fresh_sampled():
+        return patrol_env.make_batch(
+            "office",
+            3,
+            maps=SampledMaps(rng, 0.02),
+            max_robots=3,
+            max_vertices=V,
+            duration=float(rng.choice([20.0, 300.0])),
+        )
+
+    plain = patrol_env.make_batch("office", 3, duration=300.0, autoreset_mode="disabled")
+    plain.reset(seed=1)
+    sampled, drop = None, []
+    for _ in range(n):
+        r = rng.random()
+        pick = lambda: BATCH_VALUES[int(rng.integers(len(BATCH_VALUES)))]  # noqa: E731
+        if r < 0.35:
+            kw = {
+                BATCH_ARGS[int(i)]: pick()
+                for i in rng.choice(len(BATCH_ARGS), int(rng.integers(1, 3)), replace=False)
+            }
+
+            def case(kw=kw):
+                return _batch_construct(kw)
+
+            case.desc = kw
+        elif r < 0.7:
+            seed = pick() if rng.random() < 0.6 else None
+            options = pick() if rng.random() < 0.3 else None
+            if rng.random() < 0.4:
+                options = {"reset_mask": pick()}
+
+            def case(seed=seed, options=options):
+                return _batch_reset(plain, seed, options)
+
+            case.desc = {"seed": seed, "options": options}
+        else:
+            if sampled is None or rng.random() < 0.05:
+                try:
+                    sampled = fresh_sampled()
+                    sampled.reset(seed=int(rng.integers(1 << 30)))
+                except OWN:  # the first draws were bad entries
+                    sampled = None
+                    continue
+
+            def case(benv=sampled):
+                acts = benv._mask.argmax(-1)
+                try:
+                    _rejected(benv, batch_snapshot, lambda: benv.step(acts))
+                except OWN:
+                    drop.append(True)  # its next map is bad: every step is refused
+                    raise
+                return None
+
+            case.desc = "step of a sampled-maps batch"
+        run_case(tally, timeout, case)
+        if drop:
+            sampled, drop[:] = None, []
+    return tally
+
+
+# ---- the TorchRL env -------------------------------------------------------------------------
+METRIC_VALUES = [
+    None,
+    "time_avg_idleness",
+    "time_avg_idlness",
+    "avg_idleness",
+    ("avg_idleness", "worst_idleness"),
+    ["f_score", "f_score"],
+    ("quorum",),
+    ("false_alarm_rate",),
+    "",
+    "x",
+    5,
+    [1],
+    (None,),
+    b"avg_idleness",
+    {"avg_idleness": 1},
+    {"avg_idleness"},
+    ("AVG_IDLENESS",),
+]
+
+
+def fuzz_torchrl(n: int, rng, timeout: float) -> Tally:
+    """PatrolTorchRLEnv constructor arguments (episode_metrics, autoreset_mode, copy,
+    num_envs, max_robots) and set_seed; an accepted env runs a short rollout whose episode
+    entries are the names given."""
+    tally = Tally("torchrl")
+    import torch
+
+    from patrol_env.integrations.torchrl import PatrolTorchRLEnv
+    from patrol_env.sim.registry import METRICS
+
+    pick = lambda pool: pool[int(rng.integers(len(pool)))]  # noqa: E731
+    for _ in range(n):
+        kw = {"episode_metrics": pick(METRIC_VALUES)}
+        for name in ("autoreset_mode", "copy", "num_envs", "max_robots"):
+            if rng.random() < 0.15:
+                kw[name] = pick(BATCH_VALUES)
+        seed = pick(BATCH_VALUES) if rng.random() < 0.4 else 0
+
+        def case(kw=kw, seed=seed):
+            n_envs = kw.pop("num_envs", 2)
+            env = PatrolTorchRLEnv("office", n_envs, duration=30.0, **kw)
+            given = kw.get("episode_metrics")
+            names = (given,) if isinstance(given, str) else tuple(given or ())
+            if env.episode_metrics != names or any(m not in METRICS for m in names):
+                return f"episode_metrics={given!r} taken as {env.episode_metrics}"
+            env.set_seed(seed)
+            if not (_is_int(seed) and seed >= 0):
+                return f"set_seed({seed!r}) accepted"
+            td = env.reset()
+            for _ in range(3):
+                mask = td["robot", "action_mask"]
+                td["robot", "action"] = torch.argmax(mask.int(), dim=-1)
+                td = env.step(td)["next"]
+            for m in names:
+                if ("episode", m) not in td.keys(True):
+                    return f"episode metric {m!r} missing"
+            return None
+
+        case.desc = {**kw, "seed": seed}
+        run_case(tally, timeout, case)
+    return tally
+
+
+# ---- the command line ------------------------------------------------------------------------
+CLI_VALUES = [
+    "0",
+    "1",
+    "-1",
+    "2.7",
+    "abc",
+    "",
+    "nan",
+    "inf",
+    "1e400",
+    "99999999999",
+    "0-99999999999",
+    "3-1",
+    "1,1",
+    "1,2",
+    "true",
+    "none",
+    "10**6",
+    "0x10",
+    "1_0",
+    "office",
+    "any",
+    "yield",
+    "30,0,12",
+    "1,a",
+    " ",
+    "\u00a0",
+    "٣",
+]
+CLI_FIELDS = [
+    "noise",
+    "n_robots",
+    "comm_range",
+    "action_mode",
+    "blocking",
+    "narrow_passages",
+    "obs_mode",
+    "fidelity",
+    "start_vertices",
+    "nosuchfield",
+    "map",
+    "invalid_action",
+]
+TOML_VALUES = [
+    "5",
+    '"x"',
+    "[1, 2]",
+    "{a = 1}",
+    "-1",
+    "1.5",
+    "true",
+    "[]",
+    "99999999999",
+    '["RAND"]',
+    '["RAND", "NOPE"]',
+    '{map = "office"}',
+    "{noise = [0, 0.1]}",
+    "{none = {}}",
+    "{a = {noise = 0.1}}",
+    "{RAND = {x = 1}}",
+    "[0.5]",
+    '"office"',
+    "{duration = 30}",
+]
+TOML_KEYS = [
+    "name",
+    "algorithms",
+    "seeds",
+    "grid",
+    "config",
+    "params",
+    "trajectory_seeds",
+    "conditions",
+    "study",
+    "nosuchkey",
+]
+
+
+def _cli(argv: list[str]) -> int:
+    """Parse ``argv`` and run the subcommand in this process, as ``patrol-env`` does but with
+    the exception itself raised (the CLI prints an own-type error as one line, exit code 2):
+    an argparse usage error is :class:`CliRefused`."""
+    import contextlib
+    import io
+
+    from patrol_env.cli import build_parser
+
+    err, out = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as e:
+            if e.code == 2:
+                raise CliRefused(err.getvalue()) from None
+            raise
+        return int(args.func(args) or 0)
+
+
+PROJECT_DIRS = tuple(
+    str(Path(patrol_env.__file__).resolve().parents[1] / d) for d in ("patrol_env", "baselines")
+)
+
+
+def _raised_by_project(exc: BaseException) -> bool:
+    """Whether the innermost frame of ``exc`` is the project's code (a ``raise`` with its own
+    message), not numpy's, json's or the standard library's."""
+    tb = exc.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    return tb is not None and tb.tb_frame.f_code.co_filename.startswith(PROJECT_DIRS)
+
+
+class CliRefused(Exception):
+    """The CLI refused the input with one line (exit code 2)."""
+
+
+OWN = (*OWN, CliRefused, ArgumentError)
+
+
+def fuzz_cli(n: int, rng, timeout: float) -> Tally:
+    """``run`` with hostile --set/--seed, ``study --dry-run`` with hostile --seeds, --param,
+    --set, --grid and study files.  Exit 2 with one error line and no traceback is the own
+    outcome; a dry run that says valid must be followed by a first run that is done."""
+    tally = Tally("cli")
+    import baselines
+    from patrol_env.cli import build_parser
+    from patrol_env.study.cli import spec_from_args
+    from patrol_env.study.runner import run_job
+
+    algs = ["RAND", "CR", "SEBS", "GBS", "DTAG", "CBLS", "nope", "rand"]
+    tmp = Path(tempfile.mkdtemp(prefix="fuzz-cli-"))
+    pick = lambda pool: pool[int(rng.integers(len(pool)))]  # noqa: E731
+    for i in range(n):
+        r = rng.random()
+        alg = pick(algs)
+        if r < 0.3:
+            argv = ["run", "--alg", alg, "--duration", "20"]
+            if rng.random() < 0.5:
+                argv += ["--seed", pick(CLI_VALUES)]
+            for _ in range(int(rng.integers(0, 3))):
+                argv += ["--set", f"{pick(CLI_FIELDS)}={pick(CLI_VALUES)}"]
+        else:
+            argv = ["study", "--dry-run", "--alg", alg, "--duration", "20"]
+            if rng.random() < 0.5:
+                argv += ["--seeds", pick(CLI_VALUES)]
+            if rng.random() < 0.5:
+                cls = baselines.policy_class(alg) if alg.upper() in baselines.registered() else None
+                names = sorted(getattr(cls, "defaults", {})) + ["nosuch"]
+                argv += ["--param", f"{alg}.{pick(names)}={pick(CLI_VALUES)}"]
+            if rng.random() < 0.3:
+                argv += ["--set", f"{pick(CLI_FIELDS)}={pick(CLI_VALUES)}"]
+            if rng.random() < 0.2:
+                argv += ["--grid", f"{pick(CLI_FIELDS)}={pick(CLI_VALUES)},{pick(CLI_VALUES)}"]
+            if rng.random() < 0.3:
+                f = tmp / f"s{i}.toml"
+                lines = [f"{pick(TOML_KEYS)} = {pick(TOML_VALUES)}" for _ in range(3)]
+                f.write_text("\n".join(dict.fromkeys(lines)) + "\n")
+                argv += ["--config", str(f)]
+
+        def case(argv=argv):
+            try:
+                rc = _cli(argv)
+            except (ValueError, FileNotFoundError) as exc:
+                if not _raised_by_project(exc):
+                    raise
+                raise CliRefused(str(exc)) from None  # printed as one line, exit code 2
+            if rc != 0:
+                raise RuntimeError(f"exit {rc}")
+            if argv[0] == "study":  # valid at dry run: the first run must not fail
+                args = build_parser().parse_args(argv)
+                job = spec_from_args(args).jobs()[0]
+                res = run_job(job)
+                if res["status"] != "done":
+                    return "dry run valid, first run failed: " + res["error"].strip()[-90:]
+            return None
+
+        case.desc = argv
+        run_case(tally, timeout, case)
+    return tally
+
+
+#: surface name -> fuzzer (maps takes the maps folder too)
+SURFACES = {
+    "maps": fuzz_maps,
+    "config": fuzz_config,
+    "actions": fuzz_actions,
+    "batch": fuzz_batch,
+    "torchrl": fuzz_torchrl,
+    "cli": fuzz_cli,
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=10000, help="cases per surface")
-    ap.add_argument("--surface", default="all", choices=("all", "maps", "config", "actions"))
+    ap.add_argument("--surface", default="all", choices=("all", *SURFACES))
     ap.add_argument(
         "--maps-dir",
         type=Path,
@@ -561,21 +1019,19 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     signal.signal(signal.SIGALRM, _alarm)
     rng = np.random.default_rng(args.seed)
-    surfaces = ("maps", "config", "actions") if args.surface == "all" else (args.surface,)
+    surfaces = tuple(SURFACES) if args.surface == "all" else (args.surface,)
     failures = 0
     for s in surfaces:
         t0 = time.perf_counter()
         if s == "maps":
             tally = fuzz_maps(args.cases, rng, args.timeout, args.maps_dir)
-        elif s == "config":
-            tally = fuzz_config(args.cases, rng, args.timeout)
         else:
-            tally = fuzz_actions(args.cases, rng, args.timeout)
+            tally = SURFACES[s](args.cases, rng, args.timeout)
         print(f"{tally.line()}  ({time.perf_counter() - t0:.0f} s)", flush=True)
         for kind, notes in tally.samples.items():
             for note in notes:
                 print(f"    {kind}: {note}")
-        failures += tally.counts["foreign"] + tally.counts["hang"] + tally.counts["coerced"]
+        failures += sum(tally.counts[k] for k in BAD)
     return 1 if failures else 0
 
 

@@ -170,6 +170,8 @@ def _tuple(values: Any, what: str) -> tuple:
 
 
 MAX_SEEDS, MAX_JOBS = validate.MAX_SEEDS, validate.MAX_JOBS
+#: steps of the first episode that a study's validation runs per algorithm, map and team size
+PROBE_STEPS = 25
 _show = validate.show
 
 
@@ -290,6 +292,15 @@ class StudySpec:
         extra = sorted(set(params) - set(self.algorithms))
         if extra:
             raise StudyError(f"params given for algorithm(s) {extra} not in the study")
+        for alg, p in params.items():  # stored with every run, as JSON
+            for k, v in p.items():
+                try:
+                    canonical_json(v)
+                except (ValueError, TypeError):
+                    raise StudyError(
+                        f"params.{alg}.{k} = {_show(v)}: a study stores its parameters as "
+                        f"JSON (numbers without inf or nan, strings, booleans, lists, tables)"
+                    ) from None
         set_(self, "params", params)
         if self.n_jobs > MAX_JOBS:
             raise StudyError(
@@ -405,8 +416,9 @@ class StudySpec:
 
     def _probe(self, alg: str, policy: Any, m: str, cfg: PatrolConfig) -> None:
         """Bind ``policy`` to the env of ``cfg`` as a run does (env and policy reset with the
-        study's first seed, one decision, one step): a parameter the policy only checks
-        against the map or team (e.g. ``SEBS.G2``) raises StudyError here, not in every run."""
+        study's first seed, then up to ``PROBE_STEPS`` steps): a parameter the policy only
+        checks against the map or team (e.g. ``SEBS.G2``) or first uses in a decision raises
+        StudyError here, not in every run."""
         from patrol_env.env import make
 
         params = self.params.get(alg, {})
@@ -414,7 +426,10 @@ class StudySpec:
             env = make(m, **{k: v for k, v in cfg.to_dict().items() if k != "map"})
             obs, infos = env.reset(seed=self.seeds[0])
             policy.reset(env, seed=self.seeds[0])
-            env.step(policy.act(obs, infos))
+            for _ in range(PROBE_STEPS):
+                if not env.agents:
+                    break
+                obs, _, _, _, infos = env.step(policy.act(obs, infos))
             env.close()
         except Exception as e:  # what a run would store as failed
             with_params = f" with parameters {params}" if params else ""
