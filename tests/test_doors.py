@@ -246,8 +246,12 @@ def test_cli_refuses_too_many_seeds_before_listing_them(capsys, seeds):
 def test_dry_run_checks_parameters_as_a_run_would(capsys):
     argv = ["study", "--dry-run", "--alg", "SEBS", "--set", "duration=100", "--param"]
     err = one_line_error(capsys, [*argv, "SEBS.G2=abc"])
-    assert "'SEBS' with parameters {'G2': 'abc'} cannot run on map 'office'" in err
+    assert "SEBS: parameter G2 = 'abc': must be a number" in err  # its default's kind
     assert cli_main([*argv, "SEBS.G2=50"]) == 0
+    # the right kind, a value its first decisions refuse: the dry run plays them
+    gbs = ["study", "--dry-run", "--alg", "GBS", "--set", "duration=100", "--param", "GBS.G1=-1"]
+    err = one_line_error(capsys, gbs)
+    assert "'GBS' with parameters {'G1': -1} cannot run on map 'office' with 8 robots" in err
 
 
 @pytest.mark.parametrize(

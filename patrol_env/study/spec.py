@@ -388,9 +388,11 @@ class StudySpec:
                     except ValueError as e:
                         raise StudyError(f"algorithm {alg!r} on map {m!r}: {e}") from None
                 configs[k, alg] = c
-        probed = set()
+        probed = set()  # given parameters and learned models: checked against each env
         for k, (m, _, cfg, _, _) in enumerate(points):
             for alg in self.algorithms:
+                if not (self.params.get(alg) or _is_model(alg)):
+                    continue
                 if (alg, m, cfg.n_robots) not in probed:
                     probed.add((alg, m, cfg.n_robots))
                     self._probe(alg, policies[alg], m, configs[k, alg])
@@ -416,9 +418,11 @@ class StudySpec:
 
     def _probe(self, alg: str, policy: Any, m: str, cfg: PatrolConfig) -> None:
         """Bind ``policy`` to the env of ``cfg`` as a run does (env and policy reset with the
-        study's first seed, then up to ``PROBE_STEPS`` steps): a parameter the policy only
-        checks against the map or team (e.g. ``SEBS.G2``) or first uses in a decision raises
-        StudyError here, not in every run."""
+        study's first seed, then up to ``PROBE_STEPS`` steps): a given parameter the policy
+        only checks against the map or team (e.g. ``SEBS.G2``) or first uses in a decision,
+        or a learned model that does not fit the env, raises StudyError here, not in every
+        run.  (An algorithm with its default parameters is not probed: should it fail, its runs
+        are stored as failed, as any run that fails.)"""
         from patrol_env.env import make
 
         params = self.params.get(alg, {})
