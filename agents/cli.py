@@ -39,10 +39,11 @@ def _env_options(args: argparse.Namespace) -> dict[str, Any]:
     sv = _start_vertices(getattr(args, "start_vertices", None))
     if sv is not _UNSET:
         opts["start_vertices"] = sv
-    for item in getattr(args, "set", None) or []:
-        k, v = _set_item(item)
+    from patrol_env.cliargs import ArgumentError, parse_set
+
+    for k, v in parse_set(getattr(args, "set", None)).items():
         if k in opts:
-            raise SystemExit(f"--set {item}: {k} is given twice")
+            raise ArgumentError(f"--set {k}=...: {k} is given twice")
         opts[k] = v
     return opts
 
@@ -51,45 +52,33 @@ def _variants(values: list[str] | None) -> tuple[dict[str, Any], ...] | None:
     """--variant "FIELD=VALUE FIELD=VALUE" ...: one dict of PatrolConfig fields per flag."""
     if not values:
         return None
-    return tuple(dict(_set_item(x) for x in v.split()) for v in values)
+    from patrol_env.cliargs import parse_set
 
-
-def _set_item(item: str) -> tuple[str, Any]:
-    """One ``--set FIELD=VALUE`` as (field, value), the value parsed as ``run``/``study`` do
-    (:func:`patrol_env.cliargs.parse_value`)."""
-    from patrol_env.cliargs import parse_value
-
-    if "=" not in item:
-        raise SystemExit(f"--set expects FIELD=VALUE, got {item!r}")
-    k, v = (x.strip() for x in item.split("=", 1))
-    return k, parse_value(v)
+    return tuple(parse_set(v.split(), "--variant") for v in values)
 
 
 _UNSET = object()
 
 
-def _start_vertices(values: list[str] | None) -> Any:
-    """--start-vertices: ``default`` (None: the map's rule), ``random`` or vertex ids."""
-    if not values:
+def _start_vertices(text: str | None) -> Any:
+    """--start-vertices: ``default`` (None: the map's rule), ``random`` or comma-separated
+    vertex ids."""
+    from patrol_env.cliargs import parse_ids
+
+    sv = parse_ids(text, "--start-vertices", ("default", "random"))
+    if sv is None:
         return _UNSET
-    if values == ["default"]:
-        return None
-    if values == ["random"]:
-        return "random"
-    try:
-        return tuple(int(v) for v in values)
-    except ValueError:
-        raise SystemExit(
-            f"--start-vertices {' '.join(values)}: give 'default', 'random' or vertex ids"
-        ) from None
+    return None if sv == "default" else sv
 
 
-def _maps(values: list[str] | None) -> list[tuple[str, int]] | None:
-    """--maps MAP[:N] ...: maps with optional team sizes (default --robots)."""
+def _maps(values: str | None) -> list[tuple[str, int]] | None:
+    """--maps MAP[:N],MAP[:N]: maps with optional team sizes (default --robots)."""
+    from patrol_env.cliargs import split_names
+
     if not values:
         return None
     out = []
-    for v in values:
+    for v in split_names(values):
         head, sep, tail = v.rpartition(":")
         if sep and tail.isdigit():
             out.append((head, int(tail)))
@@ -164,7 +153,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     except TrainConfigError as e:
         print(f"patrol-env train: error: {e}", file=sys.stderr)
         return 2
-    res = train(config, args.out, progress=not args.no_progress)
+    res = train(config, args.out, progress=not args.quiet)
     print(
         f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
         f" env config {res.config_path}"
@@ -184,13 +173,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_evaluate(args: argparse.Namespace) -> int:
-    if (rc := _rl_missing("evaluate")) is not None:
-        return rc
-    from agents.evaluate import compare, comparison_table, evaluate
-    from patrol_env.cliargs import parse_seeds, split_names
+def evaluate_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The PatrolConfig fields ``patrol-env evaluate``'s flags set (``--set`` included)."""
+    from patrol_env.cliargs import ArgumentError, parse_ids, parse_set
 
-    seeds = parse_seeds(args.seeds)
     overrides = {
         k: v
         for k, v in (
@@ -201,14 +187,73 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         )
         if v is not None
     }
-    sv = _start_vertices(args.start_vertices)
-    if sv is not _UNSET:
-        overrides["start_vertices"] = sv
-    if args.anomalies:
-        overrides["anomalies"] = tuple(args.anomalies)
+    sv = parse_ids(args.start_vertices, "--start-vertices", ("default", "random"))
+    if sv is not None:
+        overrides["start_vertices"] = None if sv == "default" else sv
+    an = parse_ids(args.anomalies, "--anomalies", ("default", "random"))
+    if an is not None:
+        overrides["anomalies"] = None if an == "default" else an
+    for k, v in parse_set(args.set).items():
+        if k in overrides or (k == "map" and args.map):
+            raise ArgumentError(f"--set {k}=...: {k} is given twice")
+        overrides[k] = v
+    return overrides
+
+
+def deterministic_note(results) -> str | None:
+    """A note when the model's deterministic episodes left vertices never revisited, or its
+    time-averaged idleness is over twice that of its latest training episode (stochastic
+    actions): a deterministic policy can loop where the sampled one patrols; ``--stochastic``
+    evaluates as it trained.  None otherwise (or for stochastic results)."""
+    from agents.evaluate import neglect
+    from agents.policy import read_meta
+
+    if not getattr(results, "deterministic", False) or not results:
+        return None
+    name = next(iter(results))
+    model = results[name]
+    k = neglect(model)
+    vals = [s["time_avg_idleness"] for s in model if s.get("time_avg_idleness") is not None]
+    mean = sum(vals) / len(vals) if vals else None
+    trained = None
+    path = getattr(results, "model_path", None)
+    if path is not None:
+        last = read_meta(path).get("last_episode_metrics") or {}
+        trained = last.get("time_avg_idleness")
+    worse = mean is not None and trained is not None and mean > 2.0 * float(trained)
+    if not (k or worse):
+        return None
+    why = []
+    if worse:
+        why.append(
+            f"time-averaged idleness {mean:.4g} s against {float(trained):.4g} s in its latest "
+            "training episode (sampled actions)"
+        )
+    if k:
+        why.append(f"{k} vertices never revisited in some episode")
+    return (
+        f"note: {name} with deterministic actions: {'; '.join(why)}. A deterministic policy "
+        "can loop where the sampled one patrols: try --stochastic (seeded sampling, as in "
+        "training)."
+    )
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    if (rc := _rl_missing("evaluate")) is not None:
+        return rc
+    from agents.evaluate import compare, comparison_table, evaluate, evaluation_setup
+    from patrol_env.cliargs import parse_seeds, split_names
+
+    seeds = parse_seeds(args.seeds)
+    overrides = evaluate_overrides(args)
     if args.json:
         summaries = evaluate(
-            args.model, args.map, seeds, deterministic=not args.stochastic, **overrides
+            args.model,
+            args.map,
+            seeds,
+            deterministic=not args.stochastic,
+            training_faults=args.training_faults,
+            **overrides,
         )
         for s in summaries:
             print(json.dumps(s, default=float))
@@ -221,20 +266,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         best=args.best,
         metric=args.metric,
         deterministic=not args.stochastic,
+        training_faults=args.training_faults,
+        progress=not args.quiet,
         **overrides,
     )
-    if getattr(results, "config", None) is not None:
-        from agents.evaluate import evaluation_setup
-
-        given = ", ".join(k for k in ("map", *overrides) if k != "map" or args.map)
-        print(
-            f"{'config':<16} the model's training config"
-            + (f"; from the command line: {given}" if given else "")
-        )
-        for label, value in evaluation_setup(results):
-            print(f"{label:<16} {value}")
-        print()
+    print(
+        "evaluation setup: every algorithm below ran it (source: model = the model's saved "
+        "env_config.json)"
+    )
+    for label, value, source in evaluation_setup(results):
+        print(f"  {label:<15} {value:<34} {source}".rstrip())
+    print()
     print(comparison_table(results), file=sys.stdout)
+    note = deterministic_note(results)
+    if note:
+        print(note)
     return 0
 
 
@@ -362,12 +408,13 @@ def add_parsers(sub: Any) -> None:
     )
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
     t.add_argument("--max-minutes", type=float, help="stop after this much wall time")
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", "--no-progress", action="store_true", help="no progress bar")
     t.add_argument(
         "--metric",
         default="time_avg_idleness",
         choices=RANK_METRICS,
-        help="episode metric shown while training (default time_avg_idleness)",
+        metavar="METRIC",
+        help="episode metric shown while training: any metric with a direction (docs/metrics.md)",
     )
     t.add_argument(
         "--policy",
@@ -377,9 +424,9 @@ def add_parsers(sub: Any) -> None:
     )
     t.add_argument(
         "--maps",
-        nargs="+",
-        metavar="MAP[:N]",
-        help="train across these maps (team size N, default --robots); --policy graph",
+        metavar="MAP[:N][,MAP[:N]...]",
+        help="train across these maps, comma-separated (team size N, default --robots); "
+        "--policy graph",
     )
     t.add_argument("--max-vertices", type=int, help="graph padding size (default: largest map)")
     t.add_argument(
@@ -391,9 +438,8 @@ def add_parsers(sub: Any) -> None:
     )
     t.add_argument(
         "--start-vertices",
-        nargs="+",
-        metavar="V",
-        help="'random' (drawn per episode), 'default' or one vertex id per robot",
+        metavar="V[,V...]",
+        help="'random' (drawn per episode), 'default' or one vertex id per robot, comma-separated",
     )
     t.add_argument(
         "--set",
@@ -446,20 +492,41 @@ def add_parsers(sub: Any) -> None:
         "--metric",
         default="time_avg_idleness",
         choices=RANK_METRICS,
-        help="ranks the table and picks --best (default time_avg_idleness)",
+        metavar="METRIC",
+        help="ranks the table and picks --best: any metric with a direction "
+        "(docs/metrics.md), e.g. avg_idleness, worst_idleness, f_score",
     )
     e.add_argument(
         "--start-vertices",
-        nargs="+",
-        metavar="V",
-        help="'default' (the map's rule), 'random' or one vertex id per robot",
+        metavar="V[,V...]",
+        help="'default' (the map's rule), 'random' or one vertex id per robot, comma-separated "
+        "(default: the model's, or the map's rule on another map or team size)",
     )
     e.add_argument(
         "--fidelity",
         choices=tuple(FIDELITY_PRESETS),
         help="PatrolConfig.fidelity (default: the training one)",
     )
-    e.add_argument("--anomalies", type=int, nargs="+", metavar="V", help="anomalous vertices")
+    e.add_argument(
+        "--anomalies",
+        metavar="V[,V...]",
+        help="anomalous vertices, comma-separated, or 'default' (the map's rule) (default: "
+        "the model's, or the map's rule on another map)",
+    )
+    e.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="any PatrolConfig field, as in run and study (lists as 30,0,12; pairs as "
+        "failures=300:2,1100:4; repeat the flag for more)",
+    )
+    e.add_argument(
+        "--training-faults",
+        action="store_true",
+        help="also apply the model's training faults (failures, failure_rate, message and "
+        "exchange loss, stalls); without it the evaluation is fault-free unless --set gives them",
+    )
     e.add_argument("--stochastic", action="store_true", help="sample actions (seeded)")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.add_argument("--json", action="store_true", help="the model's summaries as JSON lines")
     e.set_defaults(func=cmd_evaluate)

@@ -22,6 +22,7 @@ import patrol_env
 from agents.policy import load_policy, read_meta
 from patrol_env.config import PatrolConfig
 from patrol_env.sim.registry import METRICS, RANKABLE, heading
+from patrol_env.study.tables import t_interval
 
 #: the headline metrics of learned policies, in table order (names, units and directions from
 #: the metrics registry, :mod:`patrol_env.sim.registry`).  ``time_avg_idleness`` (mean over
@@ -78,6 +79,87 @@ class Results(dict):
         self.map: Any = None
         self.config: PatrolConfig | None = None
         self.seeds: tuple[int, ...] = ()
+        #: where each setting came from (:class:`EvalSetup`), set by :func:`compare`
+        self.setup: EvalSetup | None = None
+        #: the model's episodes used deterministic (argmax) actions
+        self.deterministic = True
+        #: the evaluated model (its directory or .zip)
+        self.model_path: str | None = None
+
+
+#: PatrolConfig fields that inject faults (robot failures, stalls, lost messages): a model
+#: trained under them is evaluated without them unless they are asked for
+#: (:func:`evaluation_config`)
+FAULT_FIELDS = (
+    "failures",
+    "failure_rate",
+    "stall_probability",
+    "message_loss",
+    "exchange_loss",
+    "message_gilbert_elliott",
+    "exchange_gilbert_elliott",
+)
+
+
+class EvalSetup:
+    """What :func:`evaluation_config` resolved: ``map`` and ``config``, ``sources`` (field ->
+    "model", "command line" or "the map's rule"), ``held_back`` (the model's training faults
+    that were not applied: field -> value) and ``training_map`` (the map in the model's saved
+    config)."""
+
+    def __init__(self, map, config, sources, held_back, training_map) -> None:
+        self.map, self.config, self.sources = map, config, sources
+        self.held_back, self.training_map = held_back, training_map
+
+
+def evaluation_config(
+    model_path: str, map: Any = None, training_faults: bool = False, **overrides: Any
+) -> EvalSetup:
+    """The setup an evaluation of ``model_path`` runs: the model's saved config
+    (:func:`eval_config`) with ``overrides`` on top, except that
+
+    * on another map or team size, start vertices (and, on another map, anomalies) follow the
+      new map's rule unless given (the saved ones belong to the training map and team);
+    * the model's training faults (:data:`FAULT_FIELDS`) are not applied unless
+      ``training_faults`` or given in ``overrides``: they are listed in ``held_back``.
+    """
+    _, saved = eval_config(model_path)
+    given = dict(overrides)
+    if map is not None and isinstance(map, str):
+        given.setdefault("map", map)
+    new_map = "map" in given and str(given["map"]) != str(saved.map)
+    rule: set[str] = set()
+    if (new_map or given.get("n_robots", saved.n_robots) != saved.n_robots) and (
+        "start_vertices" not in given and saved.start_vertices is not None
+    ):
+        if not isinstance(saved.start_vertices, str):  # "random" stays random
+            given["start_vertices"] = None
+            rule.add("start_vertices")
+    if new_map and "anomalies" not in given and saved.anomalies is not None:
+        if not isinstance(saved.anomalies, str):
+            given["anomalies"] = None
+            rule.add("anomalies")
+    default = PatrolConfig()
+    held_back = {}
+    if not training_faults:
+        for k in FAULT_FIELDS:
+            if k not in given and getattr(saved, k) != getattr(default, k):
+                held_back[k] = getattr(saved, k)
+                given[k] = getattr(default, k)
+    given.pop("map", None)  # eval_config takes it as ``map``
+    the_map, cfg = eval_config(model_path, map, **given)
+    sources = {}
+    for f in ("map", "n_robots", "fidelity", "duration", "start_vertices", "anomalies", "noise"):
+        sources[f] = (
+            "the map's rule"
+            if f in rule
+            else "command line"
+            if f in overrides or (f == "map" and map is not None)
+            else "model"
+        )
+    for k in FAULT_FIELDS:
+        sources[k] = "command line" if k in overrides else "default" if k in held_back else "model"
+    return EvalSetup(the_map, cfg, sources, held_back, saved.map)
 
 
 def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any, PatrolConfig]:
@@ -106,14 +188,18 @@ def evaluate(
     seeds: list[int] | tuple[int, ...] = (0,),
     deterministic: bool = True,
     name: str = "PPO",
+    training_faults: bool = False,
     **overrides: Any,
 ) -> list[dict[str, Any]]:
-    """Run the model on the training env (or ``map`` / ``overrides``) once per seed.
+    """Run the model on the training env (or ``map`` / ``overrides``, as resolved by
+    :func:`evaluation_config`) once per seed.
 
     Returns one :func:`patrol_env.rollout` summary per seed (the baselines' metrics).
     """
-    the_map, cfg = eval_config(model_path, map, **overrides)
-    return run_model(model_path, the_map, cfg, seeds, deterministic=deterministic, name=name)
+    setup = evaluation_config(model_path, map, training_faults=training_faults, **overrides)
+    return run_model(
+        model_path, setup.map, setup.config, seeds, deterministic=deterministic, name=name
+    )
 
 
 def run_model(
@@ -123,24 +209,37 @@ def run_model(
     seeds: list[int] | tuple[int, ...],
     deterministic: bool = True,
     name: str = "PPO",
+    bar: Any = None,
 ) -> list[dict[str, Any]]:
-    """Summaries of the model on ``map`` with ``config``, one per seed."""
+    """Summaries of the model on ``map`` with ``config``, one per seed (``bar``: a tqdm bar
+    advanced once per episode)."""
     policy = load_policy("ppo", model_path, name=name, deterministic=deterministic)
     env = patrol_env.make(
         map, config=config.replace(action_mode=policy.action_mode, **policy.env_options)
     )
-    return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
+    return _episodes(env, policy, seeds, bar)
 
 
 def evaluate_baseline(
-    name: str, map: Any, config: PatrolConfig, seeds: list[int] | tuple[int, ...]
+    name: str, map: Any, config: PatrolConfig, seeds: list[int] | tuple[int, ...], bar: Any = None
 ) -> list[dict[str, Any]]:
     """Summaries of baseline ``name`` on ``map`` with ``config`` (its own action mode)."""
     import baselines
 
     policy = baselines.make(name)
     env = patrol_env.make(map, config=config.replace(action_mode=policy.action_mode))
-    return [patrol_env.rollout(env, policy, seed=int(s)) for s in seeds]
+    return _episodes(env, policy, seeds, bar)
+
+
+def _episodes(env, policy, seeds, bar) -> list[dict[str, Any]]:
+    out = []
+    for s in seeds:
+        if bar is not None:
+            bar.set_postfix_str(f"{getattr(policy, 'name', '')} seed {int(s)}", refresh=False)
+        out.append(patrol_env.rollout(env, policy, seed=int(s)))
+        if bar is not None:
+            bar.update(1)
+    return out
 
 
 def compare(
@@ -152,32 +251,51 @@ def compare(
     metric: str = DEFAULT_METRIC,
     name: str = "PPO",
     deterministic: bool = True,
+    training_faults: bool = False,
+    progress: bool = False,
     **overrides: Any,
 ) -> Results:
     """The model and the named baselines on the same env and seeds.
 
-    ``best=True`` also runs the other classic algorithms (``baselines.ALGORITHMS``) and keeps
-    the best one by mean ``metric`` (default time-averaged idleness; its name is
-    ``results.best``).  Baselines that
-    cannot be imported are skipped and listed in ``results.missing`` with the reason.
+    The setup is :func:`evaluation_config`'s (``results.setup`` says where each setting came
+    from): the model's training faults apply only with ``training_faults=True`` or when given
+    in ``overrides``.  ``best=True`` also runs the other classic algorithms
+    (``baselines.ALGORITHMS``) and keeps the best one by mean ``metric`` (default
+    time-averaged idleness; its name is ``results.best``).  Baselines that cannot be imported
+    are skipped and listed in ``results.missing`` with the reason.  ``progress``: a tqdm bar
+    (stderr) over the episodes.
     """
     import baselines as B
 
     check_metric(metric)
-    the_map, cfg = eval_config(model_path, map, **overrides)
+    setup = evaluation_config(model_path, map, training_faults=training_faults, **overrides)
+    the_map, cfg = setup.map, setup.config
     out = Results()
     out.map, out.config, out.seeds = the_map, cfg, tuple(int(s) for s in seeds)
-    out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic, name=name)
+    out.setup, out.deterministic, out.model_path = setup, deterministic, model_path
     names = list(dict.fromkeys(n.upper() for n in baselines))
     others = [n for n in B.ALGORITHMS if n not in names] if best else []
-    extra: dict[str, list[dict[str, Any]]] = {}
-    for n in names + others:
-        try:
-            res = evaluate_baseline(n, the_map, cfg, seeds)
-        except (ImportError, AttributeError) as e:  # a baseline module not written yet
-            out.missing[n] = f"{type(e).__name__}: {e}"
-            continue
-        (out if n in names else extra)[n] = res
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        total = (1 + len(dict.fromkeys(names + others))) * len(seeds)
+        bar = tqdm(total=total, desc="evaluating", unit="episode", dynamic_ncols=True)
+    try:
+        out[name] = run_model(
+            model_path, the_map, cfg, seeds, deterministic=deterministic, name=name, bar=bar
+        )
+        extra: dict[str, list[dict[str, Any]]] = {}
+        for n in names + others:
+            try:
+                res = evaluate_baseline(n, the_map, cfg, seeds, bar=bar)
+            except (ImportError, AttributeError) as e:  # a baseline module not written yet
+                out.missing[n] = f"{type(e).__name__}: {e}"
+                continue
+            (out if n in names else extra)[n] = res
+    finally:
+        if bar is not None:
+            bar.close()
     out.best, out.metric = None, metric
     pool = {**{n: out[n] for n in names if n in out}, **extra}
     if best and pool:
@@ -188,20 +306,30 @@ def compare(
     return out
 
 
-def evaluation_setup(results: Results) -> list[tuple[str, str]]:
-    """(label, value) lines of the setup every algorithm of ``results`` ran: map, robots,
-    fidelity, duration, start vertices, anomalies, noise and seeds (start vertices and anomalies
+def evaluation_setup(results: Results) -> list[tuple[str, str, str]]:
+    """(label, value, source) lines of the setup every algorithm of ``results`` ran: map,
+    robots, fidelity, duration, start vertices, anomalies, noise, faults, seeds and the model's
+    actions; the source says whether a setting is the model's saved config ("model"), the
+    caller's ("command line"), the map's rule or a default (start vertices and anomalies are
     resolved when the config leaves them to the map's rule)."""
     from patrol_env.maps import resolve_map
     from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
-    cfg = results.config
+    cfg = getattr(results, "config", None)
     if cfg is None:
         return []
+    setup = results.setup
+    src = dict(setup.sources) if setup is not None else {}
     graph = resolve_map(results.map)
 
     def ids(vs) -> str:
         return ",".join(str(int(v)) for v in vs)
+
+    def origin(field: str) -> str:
+        s = src.get(field, "")
+        if s == "the map's rule" and setup is not None:
+            return f"the map's rule (the model's were for {setup.training_map}, {field} not given)"
+        return s
 
     if cfg.start_vertices is None:
         starts = f"{ids(default_start_vertices(graph, cfg.n_robots))} (the map's rule)"
@@ -215,31 +343,61 @@ def evaluation_setup(results: Results) -> list[tuple[str, str]]:
         anomalies = f"{cfg.anomalies} (drawn per episode)"
     else:
         anomalies = ids(cfg.anomalies) or "none"
-    seeds = results.seeds
-    return [
-        ("map", f"{cfg.map} ({graph.n_vertices} vertices)"),
-        ("robots", str(cfg.n_robots)),
-        ("fidelity", cfg.fidelity),
-        ("duration", f"{cfg.duration:g} s"),
-        ("start vertices", starts),
-        ("anomalies", anomalies),
-        ("noise", f"{cfg.noise:g}"),
-        ("seeds", f"{ids(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})"),
+    default = PatrolConfig()
+    faults = [
+        f"{k}={_short(getattr(cfg, k))}"
+        for k in FAULT_FIELDS
+        if getattr(cfg, k) != getattr(default, k)
     ]
+    fault_src = sorted(
+        {src.get(k, "model") for k in FAULT_FIELDS if getattr(cfg, k) != getattr(default, k)}
+    )
+    held = setup.held_back if setup is not None else {}
+    if held:
+        kept = ", ".join(f"{k}={_short(v)}" for k, v in held.items())
+        held_note = (
+            f"the model's training faults ({kept}) not applied: --training-faults applies them"
+        )
+    else:
+        held_note = ""
+    seeds = results.seeds
+    lines = [
+        ("map", f"{cfg.map} ({graph.n_vertices} vertices)", origin("map")),
+        ("robots", str(cfg.n_robots), origin("n_robots")),
+        ("fidelity", cfg.fidelity, origin("fidelity")),
+        ("duration", f"{cfg.duration:g} s", origin("duration")),
+        ("start vertices", starts, origin("start_vertices")),
+        ("anomalies", anomalies, origin("anomalies")),
+        ("noise", f"{cfg.noise:g}", origin("noise")),
+        (
+            "faults",
+            ", ".join(faults) if faults else "none (fault-free)",
+            "; ".join(x for x in (", ".join(fault_src), held_note) if x),
+        ),
+        ("seeds", f"{ids(seeds)} ({len(seeds)} seed{'s' if len(seeds) != 1 else ''})", ""),
+        (
+            "model actions",
+            "deterministic (the most probable action)"
+            if results.deterministic
+            else "stochastic (sampled, seeded)",
+            "",
+        ),
+    ]
+    return lines
+
+
+def _short(v: Any) -> str:
+    if isinstance(v, tuple):
+        inner = ",".join(
+            ":".join(f"{x:g}" for x in t) if isinstance(t, tuple) else f"{t:g}" for t in v
+        )
+        return inner or "()"
+    return f"{v:g}" if isinstance(v, float) else str(v)
 
 
 def _mean(values: list[Any]) -> float:
     vals = [float(v) for v in values if v is not None]
     return sum(vals) / len(vals) if vals else math.inf
-
-
-def _std(values: list[Any]) -> float:
-    vals = [float(v) for v in values if v is not None]
-    if len(vals) < 2:
-        return 0.0
-    mu = sum(vals) / len(vals)
-    sd = math.sqrt(sum((v - mu) ** 2 for v in vals) / (len(vals) - 1))
-    return 0.0 if sd <= 1e-9 * max(1.0, abs(mu)) else sd  # equal values up to rounding
 
 
 def comparison_table(
@@ -248,8 +406,9 @@ def comparison_table(
     metric: str | None = None,
 ) -> str:
     """A plain-text table: one row per algorithm, ranked by mean ``metric`` (default: the
-    results' own, else time-averaged idleness), with the mean ± sd over seeds of each metric
-    (headings with units from the metrics registry).
+    results' own, else time-averaged idleness), with the mean ± the half-width of its 95 %
+    Student-t interval over seeds of each metric (:func:`patrol_env.study.tables.t_interval`,
+    the study reports' intervals; headings with units from the metrics registry).
 
     When a policy left some vertex without a revisit in some episode, a ``warning`` column
     says so on its row: its ``avg_idleness`` and ``worst_idleness`` ignore those vertices.
@@ -267,8 +426,10 @@ def comparison_table(
         cells = [str(rank), alg, str(len(summaries))]
         for k in metrics:
             vals = [s.get(k) for s in summaries]
-            mu = _mean(vals)
-            cells.append("-" if math.isinf(mu) else f"{mu:.4g} ± {_std(vals):.2g}")
+            mu, half, _ = t_interval(vals)
+            cells.append(
+                "-" if mu is None else f"{mu:.4g} ± {'n/a' if half is None else f'{half:.2g}'}"
+            )
         if any(warned.values()):
             k = warned[alg]
             cells.append(f"NEGLECT: {k} vertices never revisited" if k else "")
@@ -277,7 +438,10 @@ def comparison_table(
     lines = ["  ".join(h.ljust(w) for h, w in zip(head, widths))]
     lines.append("  ".join("-" * w for w in widths))
     lines += ["  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-    lines.append("cells: mean ± sd over the seeds (sample standard deviation; 0 for one seed)")
+    lines.append(
+        "cells: mean ± half-width of its 95 % Student-t interval over the seeds, as in study "
+        "reports (n/a for one seed)"
+    )
     lines.append(
         f"ranked by {metric} ({'higher' if metric in HIGHER_IS_BETTER else 'lower'} is better)"
     )

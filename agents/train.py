@@ -585,7 +585,7 @@ def _callbacks(
                 unit="%",
                 dynamic_ncols=True,
                 mininterval=2.0,
-                bar_format="{l_bar}{bar}| {n:.1f}/100% [{elapsed}<{remaining}]{postfix}",
+                bar_format="{l_bar}{bar}| [{elapsed}<{remaining}]{postfix}",
                 desc="training",
             )
             self._shown = 0.0
@@ -598,7 +598,7 @@ def _callbacks(
             if pct - self._shown >= 0.1:
                 self.bar.update(pct - self._shown)
                 self._shown = pct
-                post = {"steps": self.num_timesteps}
+                post = {"steps": f"{self.num_timesteps:,}"}  # not tqdm's 1e+05
                 if metric in episodes.last:
                     post[metric] = f"{episodes.last[metric]:.4g}"
                 if "vertices_not_revisited" in episodes.last:

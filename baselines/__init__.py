@@ -50,12 +50,22 @@ def registered() -> dict[str, str]:
     return {**ALGORITHMS, **PERCEPTIVE_ALGORITHMS}
 
 
+def did_you_mean(name: str) -> str:
+    """ "; did you mean 'SEBS'?" for a misspelt algorithm name (case-insensitive), else ""."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name).upper(), list(registered()), n=1, cutoff=0.5)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
 def policy_class(name: str) -> type[ScriptedPolicy]:
     """The class registered under ``name`` (case-insensitive); ValueError listing the names."""
     key = name.upper()
     table = registered()
     if key not in table:
-        raise ValueError(f"unknown algorithm {name!r}; known: {', '.join(table)}")
+        raise ValueError(
+            f"unknown algorithm {name!r}{did_you_mean(name)} (known: {', '.join(table)})"
+        )
     mod, cls = table[key].split(":")
     return getattr(importlib.import_module(mod), cls)
 

@@ -16,7 +16,7 @@ import os
 import sys
 from typing import Any
 
-from patrol_env.cliargs import ArgumentError, Parser, parse_value
+from patrol_env.cliargs import ArgumentError, Parser, parse_ids, parse_set
 
 PLUGINS = ("patrol_env.study.cli", "agents.cli")
 
@@ -84,13 +84,9 @@ def print_summary(summary: dict[str, Any], file=None) -> None:
             print(f"{k:<34} {_fmt(summary[k])}{shown}", file=file)
 
 
-def parse_vertices(text: str | None) -> tuple[int, ...] | None:
-    if text is None:
-        return None
-    try:
-        return tuple(int(x) for x in text.replace(",", " ").split())
-    except ValueError:
-        raise ArgumentError(f"expected vertex ids like '30,0,12', got {text!r}") from None
+def parse_vertices(text: str | None, flag: str = "--start-vertices") -> tuple[int, ...] | None:
+    """A comma list of vertex ids (:func:`patrol_env.cliargs.parse_ids`)."""
+    return parse_ids(text, flag)
 
 
 def run_config(args: argparse.Namespace, action_mode: str):
@@ -114,18 +110,14 @@ def run_config(args: argparse.Namespace, action_mode: str):
         "noise": args.noise,
         "duration": args.duration,
         "start_vertices": parse_vertices(args.start_vertices),
-        "anomalies": parse_vertices(args.anomalies),
+        "anomalies": parse_vertices(args.anomalies, "--anomalies"),
         "fidelity": args.fidelity,
     }
     given = {k: v for k, v in flags.items() if v is not None}
-    for item in args.set or []:
-        if "=" not in item:
-            raise ArgumentError(f"--set expects FIELD=VALUE, got {item!r}")
-        k, v = (x.strip() for x in item.split("=", 1))
+    for k, v in parse_set(args.set).items():
         if k in given:
-            raise ArgumentError(f"--set {item}: {k} is given twice")
-        given[k] = parse_value(v)
-        flags[k] = given[k]
+            raise ArgumentError(f"--set {k}=...: {k} is given twice")
+        given[k] = flags[k] = v
     if ("map" in given or "n_robots" in given) and "start_vertices" not in given:
         given["start_vertices"] = None  # the saved ones belong to the saved map and team
     if "map" in given and "anomalies" not in given and base.anomalies != "random":

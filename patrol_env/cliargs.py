@@ -4,7 +4,9 @@
   the required ones; descriptions keep their line breaks.
 * :func:`parse_seeds`: the one meaning of ``--seeds``: ``N`` (seeds 0..N-1), ``A-B`` (A..B
   inclusive) or a comma list ``1,4,7``.
-* :func:`parse_value`: the value of a ``--set FIELD=VALUE`` flag (``run`` and ``study``).
+* :func:`parse_set` / :func:`parse_value`: ``--set FIELD=VALUE`` flags, the same on every
+  command that runs episodes (``run``, ``study``, ``demo``, ``train``, ``evaluate``).
+* :func:`parse_ids`: comma lists of vertex ids (``--start-vertices 30,0,12``).
 * :func:`split_names`: comma lists of algorithm names that may mix baselines and learned
   models (``--alg CR,ppo:runs/x``), repeated flags concatenated.
 """
@@ -122,13 +124,17 @@ class Parser(argparse.ArgumentParser):
 
 def parse_value(text: str):
     """A ``--set FIELD=VALUE`` value: none, true/false, an int, a float, a comma list (a tuple)
-    or text."""
+    or text.  Numbers joined by colons are one tuple of a list of tuples:
+    ``300:2,1100:4`` is ``((300, 2), (1100, 4))`` and ``300:2`` is ``((300, 2),)`` (a
+    ``failures`` schedule; ``anomaly_schedule`` as ``T:V:ON``)."""
     t = text.strip()
     low = t.lower()
     if low in ("none", "null"):
         return None
     if low in ("true", "false"):
         return low == "true"
+    if ":" in t and _colon_numbers(t):
+        return tuple(tuple(parse_value(y) for y in x.split(":")) for x in t.split(",") if x.strip())
     if "," in t:
         return tuple(parse_value(x) for x in t.split(",") if x.strip())
     for conv in (int, float):
@@ -139,8 +145,58 @@ def parse_value(text: str):
     return t
 
 
+def _colon_numbers(text: str) -> bool:
+    """True when every comma item of ``text`` is numbers joined by colons (``300:2``)."""
+    for item in (x.strip() for x in text.split(",")):
+        if not item:
+            continue
+        try:
+            [float(y) for y in item.split(":")]
+        except ValueError:
+            return False
+    return True
+
+
 class ArgumentError(ValueError):
     """A command-line value that cannot be parsed (reported as one line, exit code 2)."""
+
+
+def parse_set(items: Iterable[str] | None, flag: str = "--set") -> dict:
+    """``--set FIELD=VALUE`` flags as ``{field: value}`` (values by :func:`parse_value`): each
+    field a PatrolConfig field (an unknown one gets "did you mean"), none given twice."""
+    from dataclasses import fields
+
+    from patrol_env.config import PatrolConfig, unknown_options_message
+
+    known = {f.name for f in fields(PatrolConfig)}
+    out: dict = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ArgumentError(f"{flag} expects FIELD=VALUE, got {item!r}")
+        k, v = (x.strip() for x in item.split("=", 1))
+        if k not in known:
+            raise ArgumentError(f"{flag} {item}: {unknown_options_message([k], known)}")
+        if k in out:
+            raise ArgumentError(f"{flag} {item}: {k} is given twice")
+        out[k] = parse_value(v)
+    return out
+
+
+def parse_ids(text: str | None, flag: str, words: tuple[str, ...] = ()):
+    """A comma list of vertex ids (``30,0,12``) as a tuple, or one of ``words`` (such as
+    ``default``, ``random``) as given; None when the flag is absent."""
+    if text is None:
+        return None
+    t = str(text).strip()
+    if t.lower() in words:
+        return t.lower()
+    try:
+        return tuple(int(x) for x in t.replace(",", " ").split())
+    except ValueError:
+        alts = "".join(f"'{w}', " for w in words)
+        raise ArgumentError(
+            f"{flag}: expected {alts}or vertex ids like '30,0,12', got {text!r}"
+        ) from None
 
 
 def parse_seeds(text: str, flag: str = "--seeds") -> tuple[int, ...]:

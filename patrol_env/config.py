@@ -941,12 +941,7 @@ class PatrolConfig:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
-            old = [f"{k}: {LEGACY_OPTIONS[k]}" for k in unknown if k in LEGACY_OPTIONS]
-            raise UnknownOptionError(
-                f"unknown PatrolConfig option(s) {unknown}; "
-                + (f"{'; '.join(old)}; " if old else "")
-                + f"known: {sorted(known)}"
-            )
+            raise UnknownOptionError(unknown_options_message(unknown, known))
         if "fidelity" in changes:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         return dataclasses.replace(self, **changes)
@@ -970,7 +965,7 @@ class PatrolConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
         if unknown:
-            raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}")
+            raise UnknownOptionError(unknown_options_message(unknown, known))
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
         return cls(**_from_legacy(kw))
 
@@ -984,6 +979,45 @@ class PatrolConfig:
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"PatrolConfig.from_json: not a JSON object: {exc}") from None
         return cls.from_dict(data)
+
+
+def unknown_options_message(unknown, known) -> str:
+    """One short line naming each unknown option with its closest known ones ("did you
+    mean"), or what replaced it for an option of an older version (``LEGACY_OPTIONS``); the
+    full list of fields is left to the docs, not printed."""
+    import difflib
+
+    parts = []
+    for k in sorted(map(str, unknown)):
+        if k in LEGACY_OPTIONS:
+            parts.append(f"{k!r} ({LEGACY_OPTIONS[k]})")
+            continue
+        close = difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.6)
+        parts.append(f"{k!r} (did you mean {close[0]!r}?)" if close else repr(k))
+    noun = "option" if len(parts) == 1 else "options"
+    return (
+        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {len(known)} fields are in "
+        "help(patrol_env.PatrolConfig) and docs/env.md"
+    )
+
+
+def _checked_init(init):
+    """``PatrolConfig.__init__`` that names an unknown keyword with "did you mean" (an
+    :class:`UnknownOptionError`, a TypeError) instead of Python's bare message."""
+    import functools
+
+    @functools.wraps(init)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        known = {f.name for f in fields(PatrolConfig)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise UnknownOptionError(unknown_options_message(unknown, known))
+        init(self, *args, **kwargs)
+
+    return __init__
+
+
+PatrolConfig.__init__ = _checked_init(PatrolConfig.__init__)  # type: ignore[method-assign]
 
 
 def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:

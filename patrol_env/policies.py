@@ -96,9 +96,9 @@ def check_name(spec: str) -> None:
     """ValueError unless ``spec`` is a registered name or a ``KIND:PATH`` spec."""
     if not is_model(spec) and spec.upper() not in baselines.registered():
         raise ValueError(
-            f"unknown algorithm {spec!r}; known: "
+            f"unknown algorithm {spec!r}{baselines.did_you_mean(spec)} (known: "
             f"{', '.join(baselines.registered())}, the groups "
-            f"{', '.join(GROUPS)}, or KIND:PATH of a learned model"
+            f"{', '.join(GROUPS)}, or KIND:PATH of a learned model)"
         )
 
 

@@ -119,11 +119,13 @@ def test_evaluate_prints_the_setup_it_ran(tmp_path, monkeypatch, capsys):
     )
     out = capsys.readouterr().out
     lines = [ln.split() for ln in out.splitlines()]
-    assert ["map", "cumberland", "(40", "vertices)"] in lines
-    assert ["fidelity", "ros"] in lines and ["duration", "120", "s"] in lines
-    assert ["start", "vertices", "30,0,12,22,33,4,26,6"] in lines
+    assert ["map", "cumberland", "(40", "vertices)", "model"] in lines
+    assert ["fidelity", "ros", "model"] in lines
+    assert ["duration", "120", "s", "command", "line"] in lines
+    assert ["start", "vertices", "30,0,12,22,33,4,26,6", "model"] in lines
     assert ["seeds", "0", "(1", "seed)"] in lines
-    assert "from the command line: duration" in out and "mean ± sd" in out
+    assert ["faults", "none", "(fault-free)"] in lines
+    assert "95 % Student-t interval" in out
 
 
 def test_reference_preset_runs_on_the_packaged_cumberland_by_default(tmp_path, monkeypatch, capsys):

@@ -315,21 +315,21 @@ def test_cli_parses_maps_start_vertices_and_metric():
 
     from agents import cli
 
-    assert cli._maps(["office:8", "../x/cumberland.graph:4", "ring"]) == [
+    assert cli._maps("office:8,../x/cumberland.graph:4,ring") == [
         ("office", 8),
         ("../x/cumberland.graph", 4),
         ("ring", None),
     ]
-    assert cli._start_vertices(["default"]) is None
-    assert cli._start_vertices(["random"]) == "random"
-    assert cli._start_vertices(["3", "4"]) == (3, 4)
+    assert cli._start_vertices("default") is None
+    assert cli._start_vertices("random") == "random"
+    assert cli._start_vertices("3,4") == (3, 4)
     assert cli._start_vertices(None) is cli._UNSET
     p = argparse.ArgumentParser()
     cli.add_parsers(p.add_subparsers())
     args = p.parse_args(
         ["evaluate", "runs/x", "--best", "--start-vertices", "default", "--anomalies", "30"]
     )
-    assert args.metric == "time_avg_idleness" and args.anomalies == [30]
+    assert args.metric == "time_avg_idleness" and args.anomalies == "30"
     with pytest.raises(SystemExit):
         p.parse_args(["evaluate", "runs/x", "--metric", "speed"])
 

@@ -90,8 +90,9 @@ def test_evaluate_ranks_and_labels_from_the_registry():
     assert "warning" not in head and "flag" not in head  # nobody neglected a vertex
     assert a_or_b.split()[1] == "B" and second.split()[1] == "A"
     sd = math.sqrt(((10 - 12) ** 2 + (14 - 12) ** 2) / 1)
-    assert f"12 ± {sd:.2g}" in second
-    assert any("mean ± sd" in ln for ln in rest)
+    half = 12.706204736174707 * sd / math.sqrt(2)  # t(0.975, 1 degree of freedom)
+    assert f"12 ± {half:.2g}" in second and "9 ± n/a" in a_or_b
+    assert any("95 % Student-t interval" in ln for ln in rest)
     res["C"] = [{"time_avg_idleness": 1.0, "vertices_not_revisited": 3}]
     text = comparison_table(res, metrics=("time_avg_idleness",))
     assert "warning" in text.splitlines()[0] and "NEGLECT: 3 vertices" in text

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from patrol_env.cliargs import parse_seeds, parse_value, split_names
+from patrol_env.cliargs import parse_seeds, parse_set, parse_value, split_names
 from patrol_env.study.spec import PRESETS, StudyError, StudySpec, preset
 
 __all__ = ["add_parsers", "parse_seeds", "parse_value", "spec_from_args"]
@@ -70,7 +70,7 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
         grid[k] = vs
 
     if args.map and not args.preset:
-        vary("map", tuple(args.map))
+        vary("map", tuple(split_names(args.map)))
     if args.noise is not None:
         vary("noise", _floats(args.noise))
     for flag, key in (
@@ -81,12 +81,9 @@ def spec_from_args(args: argparse.Namespace) -> StudySpec:
     ):
         if getattr(args, flag) is not None:
             fix(key, getattr(args, flag))
-    for item in args.set or []:
-        k, v = _pair(item, "--set")
-        fix(k, parse_value(v))
-    for item in args.grid or []:
-        k, v = _pair(item, "--grid")
-        vals = parse_value(v)
+    for k, v in parse_set(args.set).items():
+        fix(k, v)
+    for k, vals in parse_set(args.grid, "--grid").items():
         vary(k, vals if isinstance(vals, tuple) else (vals,))
     d["grid"], d["config"] = grid, config
     if args.alg:
@@ -124,7 +121,12 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--name", help="study name stored with the results (default: study, or the preset's)"
     )
-    g.add_argument("--map", action="append", help="map name or .graph path (repeat to vary)")
+    g.add_argument(
+        "--map",
+        action="append",
+        metavar="MAP[,MAP...]",
+        help="map names or .graph paths, comma-separated and/or repeated, to vary",
+    )
     g.add_argument(
         "--alg",
         action="append",
@@ -152,7 +154,8 @@ def _add_grid_flags(p: argparse.ArgumentParser) -> None:
         "--set",
         action="append",
         metavar="FIELD=VALUE",
-        help="fix any PatrolConfig field (lists as 30,0,12)",
+        help="fix any PatrolConfig field (lists as 30,0,12; pairs as failures=300:2,1100:4; "
+        "repeat the flag for more)",
     )
     g.add_argument(
         "--grid",
@@ -279,6 +282,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     d = preset("demo", map=args.map)
     if args.seeds:
         d["seeds"] = parse_seeds(args.seeds)
+    for k, v in parse_set(args.set).items():
+        d.setdefault("grid", {}).pop(k, None)
+        d.setdefault("config", {})[k] = v
     spec = StudySpec.from_dict(d)
     out = Path(args.out)
     db = args.db or str(out / "demo.sqlite")
@@ -357,6 +363,12 @@ def add_parsers(sub: Any) -> None:
         "--map", default="office", help="map name (e.g. office, cumberland) or .graph path"
     )
     d.add_argument("--seeds", help="N (seeds 0..N-1), A-B or a comma list (default: 3, seeds 0..2)")
+    d.add_argument(
+        "--set",
+        action="append",
+        metavar="FIELD=VALUE",
+        help="fix any PatrolConfig field, as in study (repeat the flag for more)",
+    )
     _add_run_flags(
         d, db_required=False, db_help="results database (SQLite) (default: OUT/demo.sqlite)"
     )

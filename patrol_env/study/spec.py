@@ -183,8 +183,8 @@ def _check_algorithm(alg: str) -> None:
         return
     if alg.upper() not in baselines.registered():
         raise StudyError(
-            f"unknown algorithm {alg!r}; known: {', '.join(baselines.registered())}"
-            " or KIND:PATH of a learned model"
+            f"unknown algorithm {alg!r}{baselines.did_you_mean(alg)} (known: "
+            f"{', '.join(baselines.registered())} or KIND:PATH of a learned model)"
         )
 
 
