@@ -129,22 +129,24 @@ def test_best_two_marks_with_ties():
 
 
 def test_summary_table_marks_lowest_idleness_and_highest_f():
-    """Idleness 10/20/30 marks A best, B second; F 0.9/0.8/0.95 marks C best, A second; one
-    run per cell gives "± n/a" and one precision per column (3 significant digits of 30)."""
+    """Idleness 10/20/30 and F 0.9/0.8/0.95, one run per cell ("± n/a", no interval): the best
+    means (A's idleness, C's F) are in italics, none in bold (nothing is best beyond an
+    interval); one precision per column (3 significant digits of 30)."""
     df = frame(
         [("A", 0.0, 10.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None), ("C", 0.0, 30.0, 0.95, None)]
     )
     t = summary_table(df, ["A", "B", "C"], [0.0])
     idl, f = t.columns.index("avg idleness (s)"), t.columns.index("F-score")
-    assert {(i, j): m for (i, j), m in t.marks.items() if j == idl} == {(0, idl): 1, (1, idl): 2}
-    assert {(i, j): m for (i, j), m in t.marks.items() if j == f} == {(2, f): 1, (0, f): 2}
+    assert {(i, j): m for (i, j), m in t.marks.items() if j == idl} == {(0, idl): 2}
+    assert {(i, j): m for (i, j), m in t.marks.items() if j == f} == {(2, f): 2}
     assert t.rows[0][idl] == "10.0 ± n/a" and t.rows[1][f] == "0.800 ± n/a"
-    assert "**10.0 ± n/a**" in t.markdown() and "_20.0 ± n/a_" in t.markdown()
+    assert "_10.0 ± n/a_" in t.markdown() and "**" not in t.markdown()
 
 
 def test_summary_cells_are_mean_and_t_interval_per_noise_level():
     """Runs 10, 12, 14 of A: mean 12, half-width t(0.975, 2) * 2 / sqrt(3) = 4.97; the rows
-    are per noise level and the best two are marked within each level."""
+    are per noise level and marked within each level: at noise 0 A's [7.0, 17.0] lies below
+    B's single 20 (bold); at noise 0.1 the best, B's 40, is one run (italics)."""
     df = frame(
         [
             ("A", 0.0, 10.0, 0.9, None),
@@ -164,7 +166,7 @@ def test_summary_cells_are_mean_and_t_interval_per_noise_level():
         ["0.1", "B", "1"],
     ]
     assert t.rows[0][idl] == "12.0 ± 5.0"
-    assert t.marks[(0, idl)] == 1 and t.marks[(3, idl)] == 1 and t.marks[(2, idl)] == 2
+    assert t.marks[(0, idl)] == 1 and t.marks[(3, idl)] == 2 and (2, idl) not in t.marks
 
 
 def test_pearson_known_answer_and_degenerate_inputs():

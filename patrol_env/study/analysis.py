@@ -18,12 +18,14 @@ import numpy as np
 
 from patrol_env.sim.registry import metric
 from patrol_env.study.tables import (
+    MARK_RULE,
     Table,
-    best_two,
     decimals,
     fmt_ci,
     fmt_fixed,
+    interval_marks,
     t_interval,
+    t_stats,
     wilson,
 )
 
@@ -214,6 +216,10 @@ def _natural(s: str):
         return (1, 0.0, s)
 
 
+def _finite(v: Any) -> float | None:
+    return None if v is None or not math.isfinite(float(v)) else float(v)
+
+
 def _cells(df, col: str) -> list[float]:
     return df[col].dropna().astype(float).tolist() if col in df else []
 
@@ -249,7 +255,10 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
     for p in noises:
         idx = [i for i, (q, _) in enumerate(keys) if q == p]
         for k, (col, _) in enumerate(metrics):
-            best = best_two([cells[i][k][0] for i in idx], higher=metric(col).higher_is_better)
+            best = interval_marks(
+                [t_stats(cells[i][k][0], cells[i][k][1]) for i in idx],
+                higher=metric(col).higher_is_better,
+            )
             marks.update({(idx[i], 3 + k): m for i, m in best.items()})
     return Table(
         "Summary: idleness and F-score per noise level",
@@ -260,8 +269,8 @@ def summary_table(df, algs: list[str], noises: list[float]) -> Table:
         "the runs of the row ('± n/a': a single run). Avg idleness: mean over vertices "
         "of each vertex's mean revisit interval; time-avg: time average of the mean "
         "instantaneous idleness; worst: longest revisit interval. F-score of the team's "
-        "beliefs at the end. Best two per noise level and column: bold, italic (lower "
-        "idleness, higher F is better).",
+        "beliefs at the end. Lower idleness, higher F is better; per noise level and "
+        "column: " + MARK_RULE,
         text_columns=(0, 1),
     )
 
@@ -341,11 +350,17 @@ def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
     for p in noises:
         idx = [i for i, (q, _) in enumerate(keys) if q == p]
         for j, key, hi in ((3, "tp", True), (4, "fp", False), (5, "ct", False)):
-            vals = [recs[i][key] for i in idx]
-            vals = [
-                None if v is None or (isinstance(v, float) and math.isnan(v)) else v for v in vals
-            ]
-            marks.update({(idx[i], j): m for i, m in best_two(vals, hi).items()})
+            stats = []
+            for i in idx:
+                r = recs[i]
+                if key == "tp":
+                    lo_w, hi_w = wilson(int(r["tp_runs"]), int(r["runs"]))
+                    stats.append((float(r["tp"]), lo_w, hi_w))
+                elif key == "ct" and not int(r["reached"]):
+                    stats.append(None)
+                else:
+                    stats.append(t_stats(_finite(r[key]), _finite(r[f"{key}_ci"])))
+            marks.update({(idx[i], j): m for i, m in interval_marks(stats, hi).items()})
     return [
         Table(
             "Consensus on the anomaly per noise level",
@@ -366,8 +381,8 @@ def consensus_tables(cf, algs: list[str], noises: list[float]) -> list[Table]:
             "per run. Time to full consensus (the first time >= q robots, 85 % of the "
             "team by default, hold the true state on every vertex; not the time to TP "
             "consensus on the anomaly): mean ± 95 % CI over the runs that reached it "
-            "('reached' counts them). Best two per noise level: bold, italic (higher TP, "
-            "lower FP and time).",
+            "('reached' counts them). Higher TP, lower FP and time are better; per noise "
+            "level: " + MARK_RULE,
             text_columns=(0, 1),
         )
     ]

@@ -1,4 +1,10 @@
-"""Report tables rendered as Markdown and HTML, with the best two values of a column marked."""
+"""Report tables rendered as Markdown and HTML, with the best value of a column marked.
+
+The mark follows a 95 % interval overlap rule (:func:`interval_marks`): a value is **bold**
+only when it is the best mean and its 95 % interval lies clear of every other row's interval
+(or mean, for a row without one), so the difference is beyond the spread of the runs; a best
+mean whose interval overlaps another row's is in *italics* (best mean, not distinguishable).
+"""
 
 from __future__ import annotations
 
@@ -10,7 +16,8 @@ from typing import Any
 
 @dataclass
 class Table:
-    """A report table: header, rows of cells, and per-cell marks (1 best, 2 second best)."""
+    """A report table: header, rows of cells, and per-cell marks (1 best beyond its interval:
+    bold; 2 best mean within another's interval: italics; :func:`interval_marks`)."""
 
     title: str
     columns: list[str]
@@ -21,7 +28,7 @@ class Table:
     text_columns: tuple[int, ...] = (0,)
 
     def markdown(self) -> str:
-        """GitHub-flavoured Markdown (best in bold, second best in italics)."""
+        """GitHub-flavoured Markdown (mark 1 in bold, mark 2 in italics)."""
         out = [
             f"### {self.title}",
             "",
@@ -39,7 +46,7 @@ class Table:
         return "\n".join(out) + "\n"
 
     def html(self) -> str:
-        """An HTML table (best in bold, second best in italics)."""
+        """An HTML table (mark 1 in bold, mark 2 in italics)."""
 
         def td(j: int, tag: str = "td") -> str:
             return f"<{tag} class='t'>" if j in self.text_columns else f"<{tag}>"
@@ -139,6 +146,57 @@ def best_two(values: list[float], higher: bool) -> dict[int, int]:
         if rank <= 2:
             out[i] = rank
     return out
+
+
+#: how the tables mark the best value (said in each table's note)
+MARK_RULE = (
+    "Bold: the best mean whose 95 % interval lies clear of every other row's (best beyond "
+    "its interval); italics: the best mean when its interval overlaps another's (or it has "
+    "none), so the runs do not tell it apart."
+)
+
+
+def interval_marks(stats: list, higher: bool) -> dict[int, int]:
+    """Row -> mark by the 95 % interval overlap rule: ``stats`` holds, per row, ``(mean, lo,
+    hi)`` (``lo``/``hi`` None without an interval) or None.  The row with the best mean gets 1
+    (bold) when it is the only one and its interval is clear of every other row's (``hi <
+    lo`` of each other for lower-is-better; a row without an interval counts as its mean);
+    otherwise every row at the best mean gets 2 (italics)."""
+    rows = [
+        (i, float(m), lo, hi)
+        for i, st in enumerate(stats)
+        if st is not None
+        for m, lo, hi in [st]
+        if m is not None and math.isfinite(float(m))
+    ]
+    if not rows:
+        return {}
+    sign = -1.0 if higher else 1.0
+    best = min(sign * m for _, m, _, _ in rows)
+    top = [r for r in rows if sign * r[1] == best]
+    if len(top) == 1 and top[0][2] is not None and top[0][3] is not None:
+        i, m, lo, hi = top[0]
+        clear = True
+        for j, mj, loj, hij in rows:
+            if j == i:
+                continue
+            if higher:  # the other's upper end must lie below the best's lower end
+                clear &= (hij if hij is not None else mj) < lo
+            else:
+                clear &= (loj if loj is not None else mj) > hi
+        if clear:
+            return {i: 1}
+    return {r[0]: 2 for r in top}
+
+
+def t_stats(mean: Any, half: Any) -> tuple | None:
+    """``(mean, lo, hi)`` of a mean and a half-width (either may be None), for
+    :func:`interval_marks`."""
+    if mean is None or not math.isfinite(float(mean)):
+        return None
+    if half is None or not math.isfinite(float(half)):
+        return (float(mean), None, None)
+    return (float(mean), float(mean) - float(half), float(mean) + float(half))
 
 
 _CSS = (

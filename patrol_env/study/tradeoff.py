@@ -22,7 +22,7 @@ from matplotlib.figure import Figure
 from patrol_env.sim.registry import metric
 from patrol_env.study.analysis import cells
 from patrol_env.study.plots import colour, save
-from patrol_env.study.tables import Table, best_two, decimals, fmt_fixed
+from patrol_env.study.tables import Table, decimals, fmt_fixed, interval_marks
 
 #: the per-run detection columns the trade-off needs
 DETECTION_COLUMNS = (
@@ -105,8 +105,8 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
         idx = [i for i, q in enumerate(fr["noise"]) if q == p]
         for j, (k, hi, _) in enumerate(keys):
             vals = [fr[k].iloc[i] for i in idx]
-            vals = [None if v is None or v != v else float(v) for v in vals]
-            marks.update({(idx[i], 3 + j): m for i, m in best_two(vals, hi).items()})
+            stats = [None if v is None or v != v else (float(v), None, None) for v in vals]
+            marks.update({(idx[i], 3 + j): m for i, m in interval_marks(stats, hi).items()})
     return Table(
         "Detection and the coverage/perception trade-off",
         cols,
@@ -115,8 +115,9 @@ def detection_table(df, algs: list[str], noises: list[float]) -> Table:
         "Per algorithm and noise level, means over runs. Detection times are from an "
         "anomaly episode's onset (its end for the time to lose stale consensus), over "
         "the episodes that reached them; 'episodes detected' (with TP consensus) pools "
-        "all episodes of the runs. Best two per column within a noise level: bold, "
-        "italic.",
+        "all episodes of the runs. The best mean per column within a noise level is in "
+        "italics: this table has no intervals, so no value is marked best beyond its "
+        "interval (bold, as in the other tables).",
     )
 
 
