@@ -201,6 +201,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             fps=args.fps,
             vertex_ids=args.vertex_ids,
             radio_range=args.radio_range,
+            progress=not args.quiet,
         )
     else:
         summary = rollout(env, policy, seed=args.seed)
@@ -213,7 +214,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         print()
         print_summary(summary)
     if args.animate:
-        print(f"animation: {args.animate}", file=sys.stderr)
+        print(
+            f"animation: {args.animate} ({summary['render_time']:.1f} s of drawing and "
+            "writing, not in wall_time)",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -294,6 +299,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="any PatrolConfig field (lists as 30,0,12; repeat the flag for more)",
     )
     r.add_argument("--json", action="store_true", help="print the full summary as JSON")
+    r.add_argument("--quiet", action="store_true", help="no progress bar (with --animate)")
     a = r.add_argument_group("animation")
     a.add_argument(
         "--animate",

@@ -323,10 +323,15 @@ def record_episode(
     size_px: tuple[int, int] = (800, 600),
     vertex_ids: bool = False,
     radio_range: bool = False,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Run one episode like :func:`patrol_env.rollout` and write ``frames`` frames evenly
     spaced in simulated time (t = 0 to the end) to ``path`` (.gif or .mp4).  Drawing only reads
-    the simulator, so the summary is the one ``rollout`` gives for the same seed."""
+    the simulator, so the summary is the one ``rollout`` gives for the same seed; its
+    ``wall_time`` is the episode's alone, the drawing and writing are ``render_time``
+    (seconds).  ``progress``: a tqdm bar (stderr) over the frames."""
+    import time
+
     from patrol_env.rollout import rollout
 
     if frames < 2:
@@ -343,17 +348,35 @@ def record_episode(
         seed=seed,
     )
     times = np.linspace(0.0, float(u.config.duration), int(frames))
-    state = {"next": 0}
+    state = {"next": 0, "drawing": 0.0}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(times), desc="animation", unit="frame", dynamic_ncols=True)
 
     def on_step(e: Any) -> None:
         sim = e.unwrapped.sim
+        t0 = time.perf_counter()
         while state["next"] < len(times) and (sim.now >= times[state["next"]] - 1e-9 or sim.done):
             renderer.draw(sim)
             writer.grab_frame()
             state["next"] += 1
+            if bar is not None:
+                bar.update(1)
+        state["drawing"] += time.perf_counter() - t0
 
-    with writer.saving(renderer.fig, str(path), renderer.dpi):
-        summary = rollout(env, policy, seed=seed, on_step=on_step)
+    t_all = time.perf_counter()
+    try:
+        with writer.saving(renderer.fig, str(path), renderer.dpi):
+            summary = rollout(env, policy, seed=seed, on_step=on_step)
+            if bar is not None:
+                bar.set_postfix_str(f"writing {Path(path).name}")
+    finally:
+        if bar is not None:
+            bar.close()
+    summary["wall_time"] -= state["drawing"]  # the episode alone
+    summary["render_time"] = time.perf_counter() - t_all - summary["wall_time"]
     summary["animation"] = {"path": str(path), "frames": state["next"], "fps": fps}
     return summary

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from matplotlib import colormaps
@@ -59,8 +61,13 @@ def test_record_episode_writes_a_gif_of_the_same_episode(tmp_path):
 
     plain = patrol_env.rollout(episode(), baselines.make("CR"), seed=2)
     out = tmp_path / "a" / "ep.gif"
+    t0 = time.perf_counter()
     drawn = record_episode(episode(), baselines.make("CR"), 2, out, frames=5, fps=5)
+    elapsed = time.perf_counter() - t0
     assert drawn["animation"]["frames"] == 5
+    # wall_time is the episode alone; drawing and writing the frames are render_time
+    assert 0 < drawn["wall_time"] and 0 < drawn["render_time"]
+    assert drawn["wall_time"] + drawn["render_time"] <= elapsed
     with Image.open(out) as im:
         assert im.n_frames == 5
     for k in ("avg_idleness", "f_score", "exchanges", "decisions", "time_avg_idleness"):

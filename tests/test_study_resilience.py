@@ -352,6 +352,8 @@ def test_figure_marks_each_conditions_failure_times():
         algo = {ln.get_label(): ln for ln in ax.get_lines() if ln.get_gid() != "failure"}
         np.testing.assert_allclose(algo["CR"].get_ydata(), grid + 5.0)  # mean over the runs
         np.testing.assert_allclose(algo["RAND"].get_ydata(), 2 * grid + 10.0)
+    # one y-scale for every panel: the highest mean curve (RAND, 2 * 1800 + 10) and 5 % room
+    assert {ax.get_ylim() for ax in axes} == {(0.0, 1.05 * 3610.0)}
 
 
 # ---- end to end --------------------------------------------------------------------------------
@@ -363,7 +365,7 @@ def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     db, out = tmp_path / "t.sqlite", tmp_path / "rep"
     assert run_study(spec, db, workers=1, quiet=True).done == 8
     res = write_report(db, out, study="cond")
-    assert res["sections"][-1] == "resilience"
+    assert res["sections"][:3] == ["setup", "resilience", "results-0"]  # the summary leads
     df = load_results(db)
     assert [label for label, _ in scenarios(df)] == [
         "condition=none",
@@ -389,6 +391,9 @@ def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     assert "## Resilience: faults against the fault-free runs" in md
     assert "### Degradation under faults against the fault-free runs" in md
     assert "figures/resilience_idleness.png" in md
+    assert "**Figure 1. Change under faults against the fault-free runs, in %.**" in md
+    assert md.index("## Resilience") < md.index("## Scenario: condition=none")
+    assert (out / "figures" / "resilience_change.svg").is_file()
     assert "<section id='resilience'>" in page and "Idleness over time per fault condition" in page
     assert (out / "figures" / "resilience_idleness.svg").is_file()
 

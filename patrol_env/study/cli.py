@@ -185,7 +185,9 @@ def _add_run_flags(
     )
     p.add_argument("--scheduler", help="Dask scheduler address (with --executor dask)")
     p.add_argument("--retry-failed", action="store_true", help="rerun runs stored as failed")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--quiet", action="store_true", help="no progress bars (and study: no summary table)"
+    )
 
 
 def _run(spec: StudySpec, args: argparse.Namespace, db: str) -> int:
@@ -220,17 +222,31 @@ def cmd_study(args: argparse.Namespace) -> int:
         )
         return 0
     rc = _run(spec, args, args.db)
+    if rc == 0 and not args.quiet:
+        from patrol_env.study.report import summary_text
+
+        print(summary_text(args.db, study=spec.name))
     if rc == 0 and args.report:
         from patrol_env.study.report import write_report
 
-        out = write_report(args.db, args.report, study=spec.name)
+        out = write_report(args.db, args.report, study=spec.name, progress=not args.quiet)
         print(f"report: {out['html']}", file=sys.stderr)
     if rc == 0:
         from patrol_env.study.store import export
 
         for path in args.export or []:
             print(f"exported {export(args.db, path, study=spec.name)}", file=sys.stderr)
+    _tidy(args.db)
     return rc
+
+
+def _tidy(db: str) -> None:
+    """Close the database from a writing connection, so that SQLite removes the ``-wal`` and
+    ``-shm`` files the report's read-only connection left beside it."""
+    from patrol_env.study.store import ResultStore
+
+    if Path(db).is_file():
+        ResultStore(db).close()
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -243,6 +259,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         study=args.study,
         run=args.run,
         window=None if args.window == 0 else args.window,
+        progress=not args.quiet,
     )
     if not args.quiet:
         print(summary_text(args.results, study=args.study))
@@ -299,7 +316,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if rc:
         return rc
     print(summary_text(db, study=spec.name))
-    rep = write_report(db, out, study=spec.name)
+    rep = write_report(db, out, study=spec.name, progress=not args.quiet)
+    _tidy(db)
     print(f"report: {rep['html']}", file=sys.stderr)
     return 0
 
@@ -343,7 +361,7 @@ def add_parsers(sub: Any) -> None:
         default=300.0,
         help="seconds of trajectory drawn (0: the whole episode)",
     )
-    r.add_argument("--quiet", action="store_true", help="do not print the tables")
+    r.add_argument("--quiet", action="store_true", help="do not print the tables; no progress bar")
     r.set_defaults(func=cmd_report)
     e = sub.add_parser(
         "export", help="export study results to CSV or Parquet", description=cmd_export.__doc__

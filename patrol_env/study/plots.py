@@ -219,11 +219,12 @@ def idleness_over_time(
 ) -> dict[str, Path]:
     """Mean (top row) and maximum (bottom row) instantaneous idleness over the vertices
     against time: per algorithm the mean over runs, shaded between the 25th and 75th
-    percentile of the runs; a column per noise level."""
+    percentile of the runs; a column per noise level, the panels of a row on one y-scale
+    (so that levels compare across noise)."""
     noises = sorted(mean)
     nc = max(1, len(noises))
     fig = Figure(figsize=(min(16.0, 3.6 * nc + 1.0), 5.8), layout="constrained")
-    axes = fig.subplots(2, nc, squeeze=False, sharex=True)
+    axes = fig.subplots(2, nc, squeeze=False, sharex=True, sharey="row")
     if not noises:
         _empty(axes[0, 0], "no idleness series stored")
         _empty(axes[1, 0], "no idleness series stored")
@@ -559,12 +560,21 @@ def resilience_figure(
     conditions: list[str],
 ) -> Figure:
     """Mean over runs of the mean instantaneous idleness against time, a line per algorithm,
-    a panel per condition (``curves[condition][algorithm]`` runs x ``grid``; each panel its own
-    scale: failures can multiply the idleness), the condition's failure times marked by dashed
-    vertical lines (gid ``failure``)."""
+    a panel per condition (``curves[condition][algorithm]`` runs x ``grid``), every panel on
+    the same y-scale (so the degradation against the fault-free panel shows as height), the
+    condition's failure times marked by dashed vertical lines (gid ``failure``)."""
     fig, axes = _panels(max(1, len(conditions)))
     if not conditions:
         _empty(axes[0], "no conditions")
+    top = max(
+        (
+            float(np.nanmax(runs.mean(axis=0)))
+            for c in conditions
+            for runs in curves.get(c, {}).values()
+            if runs is not None and np.size(runs) and np.isfinite(runs).any()
+        ),
+        default=0.0,
+    )
     for ax, c in zip(axes, conditions):
         for k, a in enumerate(algorithms):
             runs = curves.get(c, {}).get(a)
@@ -584,10 +594,55 @@ def resilience_figure(
         ax.set_title(f"condition {c}", fontsize=10)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("mean instantaneous idleness (s)", fontsize=9)
-        ax.set_ylim(bottom=0)
+        ax.set_ylim(0, 1.05 * top if top > 0 else None)
         ax.grid(alpha=0.3)
     _shared_legend(fig, axes, ncol=min(11, len(algorithms) + 1))
     return fig
+
+
+def degradation_chart(rows: list[dict], algorithms: list[str], stem: Path) -> dict[str, Path]:
+    """The change in % of each algorithm's window idleness (top row) and final F-score
+    (bottom row) against its own fault-free runs: a column per window, a group of bars per
+    condition, a bar per algorithm (``rows``: :func:`patrol_env.study.analysis.degradation_rows`).
+    A bar above 0 is more idleness (worse) on top and a better F below; missing changes are
+    left out."""
+    windows = list(dict.fromkeys(r["window"] for r in rows))
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    nc = max(1, len(windows))
+    width = max(4.0, 0.35 * len(algorithms) * max(1, len(conds)) + 1.5)
+    fig = Figure(figsize=(min(16.0, width * nc), 6.0), layout="constrained")
+    axes = fig.subplots(2, nc, squeeze=False, sharey="row")
+    if not rows:
+        for ax in axes[:, 0]:
+            _empty(ax, "no condition besides the fault-free one")
+    n = max(1, len(algorithms))
+    bar = 0.8 / n
+    for c, w in enumerate(windows):
+        for r, (key, label) in enumerate(
+            (("idleness_rel", "Δ time-avg idleness (%)"), ("f_score_rel", "Δ F-score (%)"))
+        ):
+            ax = axes[r, c]
+            for k, a in enumerate(algorithms):
+                xs, ys = [], []
+                for g, cond in enumerate(conds):
+                    hit = [
+                        x
+                        for x in rows
+                        if x["window"] == w and x["condition"] == cond and x["algorithm"] == a
+                    ]
+                    if hit and hit[0][key] is not None:
+                        xs.append(g - 0.4 + bar * (k + 0.5))
+                        ys.append(float(hit[0][key]))
+                ax.bar(xs, ys, width=bar, color=colour(k), label=a)
+            ax.axhline(0.0, color="k", lw=0.8)
+            ax.set_xticks(range(len(conds)), conds, fontsize=8)
+            ax.grid(alpha=0.3, axis="y")
+            if r == 0:
+                ax.set_title(f"window [{w[0]:g}, {w[1]:g}] s", fontsize=10)
+            if c == 0:
+                ax.set_ylabel(label, fontsize=9)
+    _shared_legend(fig, axes.ravel(), ncol=min(10, len(algorithms)))
+    return save(fig, stem)
 
 
 def resilience_idleness(

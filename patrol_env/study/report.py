@@ -46,6 +46,7 @@ from patrol_env.study.analysis import (
     consensus_frame,
     consensus_tables,
     curves,
+    degradation_rows,
     degradation_table,
     fault_windows,
     has_conditions,
@@ -204,10 +205,11 @@ def _figure_runs(store, df, run, add, notes, window) -> None:
 
 
 class _Figures:
-    """Collects a section's figures: (name, title, caption, paths)."""
+    """Collects a section's figures: (name, title, caption, paths); ``bar`` (a tqdm bar or
+    None) advances by one per figure drawn."""
 
-    def __init__(self, out: Path, suffix: str) -> None:
-        self.out, self.suffix = out, suffix
+    def __init__(self, out: Path, suffix: str, bar: Any = None) -> None:
+        self.out, self.suffix, self.bar = out, suffix, bar
         self.items: list[tuple[str, str, str, dict]] = []
 
     def stem(self, name: str) -> Path:
@@ -215,6 +217,39 @@ class _Figures:
 
     def __call__(self, name: str, title: str, caption: str, paths: dict) -> None:
         self.items.append((name + self.suffix, title, caption, paths))
+        if self.bar is not None:
+            self.bar.update(1)
+
+
+#: what each preset is for: the report opens with it (a study named after a preset)
+PURPOSES = {
+    "reference": "Reproduces the reference study (Madin, Lawry and Hunt, SAC 2024): the ten "
+    "classic patrol algorithms at four sensor-noise levels. Read the summary table first "
+    "(idleness and F-score per noise level), then the consensus table and the Pearson r of "
+    "consensus time against algebraic connectivity.",
+    "demo": "A short study on the built-in map that checks the installation and shows what a "
+    "report holds: the summary table comes first, then consensus and the figures.",
+    "perception": "Compares the belief-aware patrollers with the classic ones on how fast "
+    "and how reliably the team perceives the anomaly: read the consensus table and the "
+    "coverage/perception trade-off.",
+    "resilience": "How the patrol algorithms degrade when robots fail and messages are lost: "
+    "the resilience summary comes first (each algorithm's change in idleness and F-score "
+    "against its own fault-free runs, as a chart and a table, and the idleness over time per "
+    "condition), then a section per condition, the fault-free one first.",
+}
+
+
+def _purpose(study: str | None, specs: dict) -> str:
+    """The purpose of the report's preset (by study name; the only study of the database
+    when none is named), or ""."""
+    name = study if study is not None else (next(iter(specs)) if len(specs) == 1 else None)
+    return PURPOSES.get(str(name), "")
+
+
+def _figure_count(scenario_count: int, resilience_groups: int, store) -> int:
+    """An upper estimate of the figures a report draws (for the progress bar's total)."""
+    per = 6 + (4 if store is not None else 0)  # + over time, system error, trajectory, network
+    return scenario_count * per + 3 * resilience_groups
 
 
 def _listing(missing: dict[float, list[str]]) -> str:
@@ -356,12 +391,14 @@ def write_report(
     study: str | None = None,
     run: str | None = None,
     window: float | None = TRAJECTORY_WINDOW,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Write the report of ``results`` (a database path, CSV/Parquet path or DataFrame) to
     ``out``; ``run`` (a job id prefix) picks the trajectory/network run (default: the first
     run with a stored trajectory: lowest seed, first algorithm, lowest noise) and ``window``
-    the seconds of trajectory drawn (None: all).  Returns the paths (``markdown``, ``html``,
-    ``figures``), the tables and the notes on missing data."""
+    the seconds of trajectory drawn (None: all); ``progress``: a tqdm bar (stderr) over the
+    figures.  Returns the paths (``markdown``, ``html``, ``figures``), the tables and the
+    notes on missing data."""
     import pandas as pd
 
     from patrol_env.study.store import ResultStore, load_results, read_table
@@ -390,7 +427,7 @@ def write_report(
         )
     )
     try:
-        res = _render(df_all, tmp, store, run, source, study, window, specs)
+        res = _render(df_all, tmp, store, run, source, study, window, specs, progress)
         _publish(tmp, out, fresh)
     finally:
         if store is not None:
@@ -449,8 +486,24 @@ def _figure_html(num: int, fid: str, title: str, caption: str, paths: dict) -> s
     )
 
 
+def _ordered_scenarios(done) -> list[tuple[str, Any]]:
+    """:func:`scenarios` with a study's conditions in :func:`condition_order` (the fault-free
+    one first) rather than by name."""
+    sc = scenarios(done)
+    if "condition" not in scenario_columns(done):
+        return sc
+    rank = {c: k for k, c in enumerate(condition_order(done))}
+
+    def key(item):
+        label, sub = item
+        conds = sub["condition"].dropna().astype(str).unique()
+        return rank.get(conds[0], len(rank)) if len(conds) else len(rank)
+
+    return sorted(sc, key=key)  # stable: the other columns keep their order
+
+
 def _render(
-    df_all, out: Path, store, run, source: str, study, window, specs: dict
+    df_all, out: Path, store, run, source: str, study, window, specs: dict, progress=False
 ) -> dict[str, Any]:
     (out / "figures").mkdir(parents=True, exist_ok=True)
     done = df_all[df_all["status"] == "done"] if "status" in df_all else df_all
@@ -463,6 +516,28 @@ def _render(
         f"<h1>{html.escape(title)}</h1><p>{html.escape(intro)}<code>"
         f"{html.escape(source)}</code>.</p>"
     ]
+    purpose = _purpose(study, specs)
+    if purpose:
+        md += [f"**Purpose.** {purpose}", ""]
+        body.append(f"<p><strong>Purpose.</strong> {html.escape(purpose)}</p>")
+    resilience = has_conditions(done) and store is not None
+    groups = []
+    if resilience:
+        rest = [c for c in scenario_columns(done) if c != "condition"]
+        if done["noise"].nunique() > 1:
+            rest.append("noise")
+        groups = _split(done, rest)  # one section per combination of the other grid axes
+    sc_list = _ordered_scenarios(done) if not done.empty else []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=_figure_count(len(sc_list), len(groups), store),
+            desc="report figures",
+            unit="figure",
+            dynamic_ncols=True,
+        )
     toc: list[tuple[str, str]] = [("setup", "Setup")]
     sections: list[str] = []
     tables: list[Table] = []
@@ -477,10 +552,30 @@ def _render(
     if done.empty:
         notes.append("No finished runs: nothing to tabulate or plot.")
     num = 0
-    for k_sc, (label, df) in enumerate(scenarios(done) if not done.empty else []):
+    for k, (label, sub) in enumerate(groups):  # the resilience summary leads
+        num = _resilience_section(
+            sub,
+            label,
+            f"_{k}" if label else "",
+            out,
+            store,
+            num,
+            md,
+            sections,
+            toc,
+            tables,
+            figs,
+            bar,
+        )
+    if has_conditions(done) and store is None:
+        notes.append(
+            "Resilience section skipped: it reads the time series, which need the results "
+            "database (they are not in CSV/Parquet exports)."
+        )
+    for k_sc, (label, df) in enumerate(sc_list):
         algs = algorithm_order(df["algorithm"])
         noises = sorted(df["noise"].unique())
-        add = _Figures(out, f"_{k_sc}" if label else "")
+        add = _Figures(out, f"_{k_sc}" if label else "", bar)
         sec_notes: list[str] = []
         cf = consensus_frame(df, algs, noises)
         ptab, stats = pearson_table(df, noises)
@@ -501,30 +596,6 @@ def _render(
         sections.append("".join(parts) + "</section>")
         tables += sec_tables
         notes += sec_notes
-    if has_conditions(done) and store is not None:
-        rest = [c for c in scenario_columns(done) if c != "condition"]
-        if done["noise"].nunique() > 1:
-            rest.append("noise")
-        groups = _split(done, rest)  # one section per combination of the other grid axes
-        for k, (label, sub) in enumerate(groups):
-            num = _resilience_section(
-                sub,
-                label,
-                f"_{k}" if label else "",
-                out,
-                store,
-                num,
-                md,
-                sections,
-                toc,
-                tables,
-                figs,
-            )
-    elif has_conditions(done):
-        notes.append(
-            "Resilience section skipped: it reads the time series, which need the results "
-            "database (they are not in CSV/Parquet exports)."
-        )
     if len(failed):
         rows = [
             [
@@ -560,6 +631,9 @@ def _render(
         + "".join(f"<li><a href='#{i}'>{html.escape(t)}</a></li>" for i, t in toc)
         + "</ul></nav>"
     )
+    if bar is not None:  # a bar left open by an error closes when it is collected
+        bar.total = bar.n  # the estimate was an upper bound
+        bar.close()
     md_path, html_path = out / "report.md", out / "report.html"
     md_path.write_text("\n".join(md))
     html_path.write_text(page(title, "".join(body + sections)))
@@ -574,27 +648,42 @@ def _render(
 
 
 def _resilience_section(
-    df, label: str, suffix: str, out: Path, store, num, md, sections, toc, tables, figs
+    df, label: str, suffix: str, out: Path, store, num, md, sections, toc, tables, figs, bar=None
 ) -> int:
     """The section of a study with named conditions (docs/study.md, The resilience preset):
-    the degradation table and the idleness-over-time figure per condition, for the runs of
-    ``df`` (one combination ``label`` of the other varying fields); returns the last figure
-    number."""
+    the change-in-% chart, the degradation table and the idleness-over-time figure per
+    condition, for the runs of ``df`` (one combination ``label`` of the other varying
+    fields); returns the last figure number."""
     algs = algorithm_order(df["algorithm"])
     conds = condition_order(df)
     fails = condition_failures(df)
     duration = float(df["duration"].max())
     windows = fault_windows({t for ts in fails.values() for t in ts}, duration)
-    table = degradation_table(window_metrics(store, df, windows), algs, conds, windows)
+    wm = window_metrics(store, df, windows)
+    table = degradation_table(wm, algs, conds, windows)
     grid = np.linspace(0.0, duration, CURVE_POINTS)
-    add = _Figures(out, suffix)
+    add = _Figures(out, suffix, bar)
+    add(
+        "resilience_change",
+        "Change under faults against the fault-free runs, in %",
+        "Top: the change of each algorithm's time-averaged idleness over the window against "
+        "its own fault-free runs (mean over seeds, in % of the fault-free mean; above 0 is "
+        "worse); bottom: the change of the F-score at the window's end (above 0 is better). "
+        "A column per window after a failure, a group of bars per condition, a bar per "
+        "algorithm; the table below gives the values with their 95 % intervals. Look for the "
+        "algorithms whose bars stay short: they lose least when robots fail and messages are "
+        "lost.",
+        plots.degradation_chart(
+            degradation_rows(wm, algs, conds, windows), algs, add.stem("resilience_change")
+        ),
+    )
     marked = "; ".join(f"{c}: {', '.join(f'{t:g} s' for t in ts)}" for c, ts in fails.items() if ts)
     add(
         "resilience_idleness",
         "Idleness over time per fault condition",
         "A panel per condition: the mean over seeds of the instantaneous average idleness "
-        "(mean over vertices of the time since the last visit), a line per algorithm, each "
-        "panel on its own scale; dashed "
+        "(mean over vertices of the time since the last visit), a line per algorithm, every "
+        "panel on the same scale; dashed "
         "vertical lines mark the condition's robot failures ("
         + (marked if marked else "no condition has a failure schedule")
         + "). Look for the jump after each failure (fewer robots share the map), whether the "

@@ -150,8 +150,8 @@ def best_two(values: list[float], higher: bool) -> dict[int, int]:
 
 #: how the tables mark the best value (said in each table's note)
 MARK_RULE = (
-    "Bold: the best mean whose 95 % interval lies clear of every other row's (best beyond "
-    "its interval); italics: the best mean when its interval overlaps another's (or it has "
+    "bold marks the best mean whose 95 % interval lies clear of every other row's (best beyond "
+    "its interval); italics mark the best mean when its interval overlaps another's (or it has "
     "none), so the runs do not tell it apart."
 )
 
