@@ -181,7 +181,8 @@ def _entry_key(entry: Any) -> Any:
 
 
 class PatrolBatchEnv(VectorEnv):
-    """``num_envs`` patrol episodes stepped together (see the module docstring)."""
+    """``num_envs`` patrol episodes stepped together, a Gymnasium vector env (see the module
+    docstring; the guide: docs/env.md, "Batched and TorchRL envs")."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 

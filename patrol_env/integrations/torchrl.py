@@ -69,10 +69,15 @@ class PatrolTorchRLEnv(EnvBase):
     """TorchRL env of ``num_envs`` patrol episodes (see the module docstring).
 
     Args:
-        map, num_envs, maps, max_robots, **options: as for :func:`patrol_env.make_batch`.
+        map: the map, as for :func:`patrol_env.make_batch`.
+        num_envs: episodes stepped together (the batch size B).
+        maps: map entries drawn per episode, as for :func:`patrol_env.make_batch`.
         episode_metrics: team metric names reported as ``("episode", name)`` when an episode
             ends (e.g. ``("time_avg_idleness",)``).
         device: torch device of the outputs (default CPU).
+        max_robots: pad the robot axis to this many robots.
+        **options: :class:`~patrol_env.config.PatrolConfig` fields, as for
+            :func:`patrol_env.make`.
     """
 
     batch_locked = True
