@@ -21,7 +21,8 @@ importing this package, :mod:`agents.cli` and the decision view works without th
 from __future__ import annotations
 
 from agents.decision_env import ATTRIBUTIONS, ExperimentalReward, PatrolDecisionEnv
-from agents.policy import LearnedPolicy, load_policy
+from agents.model_files import ModelError
+from agents.policy import LearnedPolicy, load_policy, save_env_config
 from patrol_env.registration import DECISION_ENV_ID as ENV_ID
 from patrol_env.registration import register_envs
 
@@ -33,6 +34,8 @@ __all__ = [
     "ENV_ID",
     "ExperimentalReward",
     "LearnedPolicy",
+    "ModelError",
     "PatrolDecisionEnv",
     "load_policy",
+    "save_env_config",
 ]

@@ -164,7 +164,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     except TrainConfigError as e:
         print(f"patrol-env train: error: {e}", file=sys.stderr)
         return 2
-    res = train(config, args.out, progress=not args.no_progress)
+    res = train(config, args.out, progress=not args.no_progress, trust_model=args.trust_model)
     print(
         f"trained {res.timesteps} decisions in {res.wall_time:.1f} s; model {res.model_path};"
         f" env config {res.config_path}"
@@ -358,7 +358,14 @@ def add_parsers(sub: Any) -> None:
     t.add_argument(
         "--init-model",
         metavar="ZIP",
-        help="continue training this saved model (same observation space)",
+        help="continue training this saved model (same observation space; needs "
+        "--trust-model) or widen a graph model's weights (safe)",
+    )
+    t.add_argument(
+        "--trust-model",
+        action="store_true",
+        help="allow --init-model to unpickle the model's optimizer state and schedules "
+        "(code runs on load: only for a model you made or trust)",
     )
     t.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps (0: none)")
     t.add_argument("--max-minutes", type=float, help="stop after this much wall time")

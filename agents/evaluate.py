@@ -19,7 +19,8 @@ import math
 from typing import Any
 
 import patrol_env
-from agents.policy import load_policy, read_meta
+from agents.model_files import read_meta_file
+from agents.policy import load_policy, model_label, model_paths, read_meta
 from patrol_env.config import PatrolConfig
 from patrol_env.sim.registry import METRICS, RANKABLE, heading
 
@@ -87,10 +88,8 @@ def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any
     a graph model fits any map size (:func:`agents.policy.fit_graph_policy`), and the
     baselines compared with it run on the same config."""
     meta = read_meta(model_path)
-    if "patrol_config" not in meta:
-        raise FileNotFoundError(
-            f"no env_config.json beside {model_path}: cannot rebuild the training env"
-        )
+    if not meta:  # the env config is missing: ModelError naming the file it looked for
+        read_meta_file(model_paths(model_path)[1])
     cfg = PatrolConfig.from_dict(meta["patrol_config"])
     if map is not None and isinstance(map, str):
         overrides.setdefault("map", map)
@@ -105,10 +104,11 @@ def evaluate(
     map: Any = None,
     seeds: list[int] | tuple[int, ...] = (0,),
     deterministic: bool = True,
-    name: str = "PPO",
+    name: str | None = None,
     **overrides: Any,
 ) -> list[dict[str, Any]]:
-    """Run the model on the training env (or ``map`` / ``overrides``) once per seed.
+    """Run the model on the training env (or ``map`` / ``overrides``) once per seed (``name``:
+    the summaries' algorithm name, default :func:`agents.policy.model_label`).
 
     Returns one :func:`patrol_env.rollout` summary per seed (the baselines' metrics).
     """
@@ -122,7 +122,7 @@ def run_model(
     config: PatrolConfig,
     seeds: list[int] | tuple[int, ...],
     deterministic: bool = True,
-    name: str = "PPO",
+    name: str | None = None,
 ) -> list[dict[str, Any]]:
     """Summaries of the model on ``map`` with ``config``, one per seed."""
     policy = load_policy("ppo", model_path, name=name, deterministic=deterministic)
@@ -150,7 +150,7 @@ def compare(
     baselines: list[str] | tuple[str, ...] = ("RAND", "CR"),
     best: bool = False,
     metric: str = DEFAULT_METRIC,
-    name: str = "PPO",
+    name: str | None = None,
     deterministic: bool = True,
     **overrides: Any,
 ) -> Results:
@@ -158,7 +158,8 @@ def compare(
 
     ``best=True`` also runs the other classic algorithms (``baselines.ALGORITHMS``) and keeps
     the best one by mean ``metric`` (default time-averaged idleness; its name is
-    ``results.best``).  Baselines that
+    ``results.best``).  The model's row is ``name`` (default :func:`agents.policy.model_label`,
+    e.g. ``"MAPPO mappo_cumberland"``).  Baselines that
     cannot be imported are skipped and listed in ``results.missing`` with the reason.
     """
     import baselines as B
@@ -167,6 +168,8 @@ def compare(
     the_map, cfg = eval_config(model_path, map, **overrides)
     out = Results()
     out.map, out.config, out.seeds = the_map, cfg, tuple(int(s) for s in seeds)
+    if name is None:
+        name = model_label(model_path, read_meta(model_path))
     out[name] = run_model(model_path, the_map, cfg, seeds, deterministic=deterministic, name=name)
     names = list(dict.fromkeys(n.upper() for n in baselines))
     others = [n for n in B.ALGORITHMS if n not in names] if best else []

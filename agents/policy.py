@@ -26,6 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.decision_env import patch_intentions
+from agents.model_files import META_FILE, MODEL_FILE, ModelError, load_model, read_meta_file
 from baselines.base import keep_going, policy_rng
 from patrol_env.graph_obs import (
     NODE_FEATURES,
@@ -36,8 +37,6 @@ from patrol_env.graph_obs import (
 from patrol_env.maps import portable_map_spec, saved_map_spec
 
 AgentID = str
-MODEL_FILE = "model.zip"
-META_FILE = "env_config.json"
 RL_HINT = (
     "install the RL extras: pip install 'patrol_env[rl]' (torch, stable-baselines3, sb3-contrib)"
 )
@@ -60,8 +59,9 @@ def model_paths(path: str | Path) -> tuple[Path, Path]:
     elif p.suffix != ".zip" and not p.exists() and p.with_suffix(".zip").exists():
         p = p.with_suffix(".zip")
     if not p.is_file():
-        raise FileNotFoundError(
-            f"no trained model at {path} (expected a directory with {MODEL_FILE} or a .zip file)"
+        raise ModelError(
+            f"{path}: no trained model here; a model is a folder with {MODEL_FILE} and "
+            f"{META_FILE}, or a .zip file with {META_FILE} beside it or in the folder above"
         )
     meta = p.with_name(META_FILE)
     if not meta.is_file():  # a checkpoint: the JSON sits in the training directory above
@@ -113,13 +113,82 @@ def fit_graph_policy(model: Any, n_vertices: int) -> Any:
 
 
 def read_meta(path: str | Path) -> dict[str, Any]:
-    """The training metadata saved beside a model (``{}`` when there is none); map paths saved
-    relative to the model's folder come back as paths from the working folder."""
+    """The training metadata saved beside a model (``{}`` when there is none), checked
+    (:func:`agents.model_files.check_meta`: :class:`~agents.model_files.ModelError` naming the
+    file and the field); map paths saved relative to the model's folder come back as paths from
+    the working folder."""
     _, meta = model_paths(path)
     if not meta.is_file():
         return {}
-    data = json.loads(meta.read_text())
-    return _with_maps(data, lambda spec: saved_map_spec(spec, meta.parent))
+    return _read_meta(meta)
+
+
+def _read_meta(meta: Path) -> dict[str, Any]:
+    data = read_meta_file(meta)
+    try:
+        return _with_maps(data, lambda spec: saved_map_spec(spec, meta.parent))
+    except (ValueError, OSError) as exc:  # e.g. a NUL byte in a map path
+        raise ModelError(
+            f"{meta}: patrol_config.map / view.maps: not a usable map name or path ({exc}); "
+            f"a valid file names maps as built-in names or .graph paths"
+        ) from None
+
+
+def save_env_config(
+    model_dir: str | Path,
+    env_or_config: Any,
+    *,
+    robot_id: bool | None = None,
+    policy_kwargs: dict[str, Any] | None = None,
+) -> Path:
+    """Write the ``env_config.json`` that :func:`load_policy`, ``patrol-env evaluate``, ``run
+    --alg ppo:DIR`` and the study need beside a ``model.zip`` trained with plain MaskablePPO on
+    the decision view.
+
+    ``env_or_config``: the :class:`~agents.decision_env.PatrolDecisionEnv` the model was trained
+    on (``gymnasium.make("patrol_env/PatrolDecision-v0", ...)`` works too), or its
+    :class:`~patrol_env.config.PatrolConfig`.  ``robot_id``: the view's ``robot_id`` (default:
+    the env's, False for a config).  ``policy_kwargs``: the ``policy_kwargs`` given to
+    MaskablePPO, as JSON (``activation_fn`` as a torch.nn class name); None reads them from the
+    model's zip when they are plain JSON.  The policy is ``"graph"`` for a graph observation
+    (:class:`~agents.graph_policy.GraphPolicy`), else ``"mlp"`` (``"MlpPolicy"``).  When
+    ``model.zip`` is already in ``model_dir`` it is loaded to check that the two files fit
+    (:class:`~agents.model_files.ModelError` if not, and nothing is written).  Returns the
+    path written."""
+    from patrol_env.config import PatrolConfig
+
+    out = Path(model_dir)
+    if isinstance(env_or_config, PatrolConfig):
+        cfg, rid = env_or_config, False
+    else:
+        u = getattr(env_or_config, "unwrapped", env_or_config)
+        cfg, rid = getattr(u, "config", None), getattr(u, "robot_id", None)
+        if not isinstance(cfg, PatrolConfig) or not isinstance(rid, bool):
+            raise TypeError(
+                f"save_env_config: env_or_config must be a PatrolDecisionEnv or a "
+                f"PatrolConfig, got {type(env_or_config).__name__}"
+            )
+    if robot_id is not None:
+        rid = robot_id
+    meta: dict[str, Any] = {
+        "algorithm": "MaskablePPO",
+        "policy": "graph" if cfg.obs_mode == "graph" else "mlp",
+        "patrol_config": cfg.to_dict(),
+        "view": {"robot_id": bool(rid)},
+    }
+    if policy_kwargs is not None:
+        meta["ppo"] = {"policy_kwargs": dict(policy_kwargs)}
+    meta = json.loads(json.dumps(portable_meta(meta, out), default=str))
+    path = out / META_FILE
+    from agents.model_files import check_meta
+
+    check_meta(meta, path)
+    if (out / MODEL_FILE).is_file():
+        require_rl()
+        load_model(out / MODEL_FILE, path, _with_maps(meta, lambda s: saved_map_spec(s, out)))
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(meta, indent=2))
+    return path
 
 
 def portable_meta(meta: dict[str, Any], base: str | Path) -> dict[str, Any]:
@@ -153,7 +222,9 @@ class LearnedPolicy:
     """A MaskablePPO model as a team policy (``name``, ``action_mode``, ``reset``, ``act``).
 
     Args:
-        model: a loaded sb3-contrib ``MaskablePPO`` (or any SB3 model with a categorical policy).
+        model: a model rebuilt from its folder (:class:`agents.model_files.SavedModel`), or a
+            loaded sb3-contrib ``MaskablePPO`` (any object with ``policy``,
+            ``observation_space`` and ``policy_kwargs``).
         name: the algorithm name shown in summaries and tables.
         deterministic: pick the most probable action (ties: lowest id) instead of sampling.
         robot_id: the model was trained with ``robot_id=True`` observations.
@@ -289,39 +360,87 @@ class LearnedPolicy:
         return int(self.rng.choice(len(p), p=p))
 
 
-_MODELS: dict[tuple[str, int], Any] = {}
+_MODELS: dict[tuple[str, int, int], Any] = {}
+#: learned-model kinds of ``KIND:PATH`` specs (either reads either format: the folder says
+#: which algorithm trained it)
+MODEL_KINDS = ("ppo", "maskable_ppo", "mappo")
+
+
+def model_kind(meta: dict[str, Any]) -> str:
+    """The algorithm that trained a model, as shown in tables: "MAPPO" or "PPO"."""
+    return "MAPPO" if str(meta.get("algorithm", "")).upper() == "MAPPO" else "PPO"
+
+
+def model_label(path: str | Path, meta: dict[str, Any] | None = None, depth: int = 1) -> str:
+    """A short name for the model at ``path``: its kind and the last ``depth`` parts of its
+    folder (``"MAPPO mappo_cumberland"``, ``"PPO graph_ros"``); a checkpoint ``.zip`` other
+    than ``model.zip`` is named by its file stem."""
+    p = Path(path)
+    if p.suffix == ".zip" and p.name != MODEL_FILE:
+        p = p.with_suffix("")
+    elif p.name == MODEL_FILE:
+        p = p.parent
+    parts = p.resolve().parts[-depth:] if depth > 1 else (p.resolve().name or str(p),)
+    if meta is None:
+        try:
+            meta = read_meta(path)
+        except ModelError:
+            meta = {}
+    return f"{model_kind(meta)} {'/'.join(parts)}"
+
+
+def model_labels(paths: list[str | Path]) -> list[str]:
+    """:func:`model_label` of each path, with more of the folder path where two would collide
+    (the same path given twice keeps one label)."""
+    resolved = [str(Path(p).resolve()) for p in paths]
+    depth = [1] * len(paths)
+    labels = [model_label(p) for p in paths]
+    for _ in range(32):
+        seen: dict[str, set[str]] = {}
+        for lab, r in zip(labels, resolved):
+            seen.setdefault(lab, set()).add(r)
+        clash = [i for i, lab in enumerate(labels) if len(seen[lab]) > 1]
+        if not clash:
+            break
+        for i in clash:
+            depth[i] += 1
+            labels[i] = model_label(paths[i], depth=depth[i])
+    return labels
 
 
 def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
-    """A saved model as a team policy: ``kind`` "ppo" / "maskable_ppo" (sb3-contrib MaskablePPO).
+    """A saved model as a team policy: ``kind`` "ppo" / "maskable_ppo" / "mappo" (a MaskablePPO
+    ``model.zip``, as :func:`agents.train.train` and :mod:`agents.mappo` save it).
 
     ``path`` is a training directory (``model.zip`` + ``env_config.json``) or a model ``.zip``
-    (checkpoints find the JSON in the training directory).  ``params``: ``name``,
+    (checkpoints find the JSON in the training directory).  Nothing in the files is unpickled
+    (:func:`agents.model_files.load_model`): the network is rebuilt from ``env_config.json``
+    and only its weights are read.  ``params``: ``name`` (default :func:`model_label`),
     ``deterministic``.
     """
-    key = kind.lower().replace("-", "_")
-    if key not in ("ppo", "maskable_ppo", "maskableppo"):
-        raise ValueError(f"unknown learned-model kind {kind!r}; known: ppo, maskable_ppo")
+    key = str(kind).lower().replace("-", "_")
+    if key not in MODEL_KINDS + ("maskableppo",):
+        raise ValueError(f"unknown learned-model kind {kind!r}; known: {', '.join(MODEL_KINDS)}")
     unknown = sorted(set(params) - {"name", "deterministic"})
     if unknown:
         raise TypeError(f"load_policy: unknown parameter(s) {unknown}; known: name, deterministic")
     require_rl()
-    from sb3_contrib import MaskablePPO
-
-    zip_path, _ = model_paths(path)
-    meta = read_meta(zip_path)
+    zip_path, meta_path = model_paths(path)
+    meta = _read_meta(meta_path) if meta_path.is_file() else read_meta_file(meta_path)
     view = meta.get("view", {})
-    cfg = meta.get("patrol_config", {})
-    key = (str(zip_path.resolve()), zip_path.stat().st_mtime_ns)
+    cfg = meta["patrol_config"]
+    st = zip_path.stat()
+    key = (str(zip_path.resolve()), st.st_mtime_ns, st.st_size)
     model = _MODELS.get(key)
     if model is None:  # a study loads the same model for every episode: once per process
-        model = MaskablePPO.load(str(zip_path), device="cpu")
+        model = load_model(zip_path, meta_path, meta)
         if len(_MODELS) >= 4:
             _MODELS.pop(next(iter(_MODELS)))
         _MODELS[key] = model
+    name = params.get("name")
     return LearnedPolicy(
         model,
-        name=params.get("name", "PPO"),
+        name=model_label(path, meta) if name is None else name,
         deterministic=params.get("deterministic", True),
         robot_id=bool(view.get("robot_id", False)),
         action_mode=cfg.get("action_mode", "neighbors"),

@@ -632,6 +632,7 @@ def train(
     progress: bool = True,
     tensorboard: bool | None = None,
     verbose: int = 0,
+    trust_model: bool = False,
 ) -> TrainResult:
     """Train MaskablePPO as ``config`` says (:class:`TrainConfig`) into ``out_dir``.
 
@@ -639,7 +640,11 @@ def train(
     ``env_config.json`` (the resolved env and view options), checkpoints and logs (module
     doc).  ``progress``: show a tqdm bar; ``tensorboard``: also write TensorBoard logs (None:
     when the package is installed); ``verbose``: SB3's verbosity.  None of them changes what
-    is trained.
+    is trained.  ``trust_model``: allow continuing ``init_model`` with its saved optimizer
+    state and schedules, which SB3 stores as pickle (code that runs when it is loaded: only for
+    a model you made or trust); without it an ``init_model`` whose observation space is the
+    env's is refused with :class:`~agents.model_files.ModelError` (widening a graph model
+    reads its weights alone, safely).
     """
     if not isinstance(config, TrainConfig):
         raise TypeError(
@@ -693,6 +698,13 @@ def train(
     if c.maps is not None:  # every map must build (and give the same spaces)
         for e in c.maps:
             probe._env_for(tuple(e))
+    init = None
+    if c.init_model:  # refused here, before anything is written
+        try:
+            init = _check_init(c.init_model, probe.observation_space, c.policy, trust_model)
+        finally:
+            if init is None:
+                probe.close()
     ppo = {**PPO_DEFAULTS, **c.ppo}
     if c.policy == "graph" and "policy_kwargs" not in c.ppo:
         ppo["policy_kwargs"] = GRAPH_POLICY_KWARGS
@@ -727,7 +739,7 @@ def train(
         c.seed,
         "dummy" if c.vec_env == "patrol" and c.policy == "graph" else c.vec_env,
     )
-    model = _load_init(c.init_model, venv, c.policy, c.seed, verbose, ppo) if c.init_model else None
+    model = _load_init(init, venv, c.seed, verbose, ppo) if init else None
     if model is None:
         if c.policy == "graph":
             from agents.graph_policy import GraphPolicy
@@ -771,17 +783,24 @@ def train(
     )
 
 
-def _load_init(path: str, venv, policy: str, seed: int, verbose: int, ppo: dict[str, Any]):
-    """The model of ``init_model``: loaded as saved when its observation space is the env's;
-    a graph model whose ``nodes`` have fewer columns (e.g. trained without
-    ``obs_visit_stats``) is widened into a fresh model with ``ppo`` (new columns start at 0:
-    :func:`agents.graph_policy.widen_input`)."""
-    from sb3_contrib import MaskablePPO
+def _check_init(path: str, space, policy: str, trust_model: bool):
+    """(zip path, the model rebuilt without unpickling, whether it continues as saved) of
+    ``init_model`` for an env with observation ``space``; :class:`ModelError` / ValueError
+    before anything is written when it cannot be used."""
+    from agents.model_files import ModelError, load_model
+    from agents.policy import model_paths, read_meta
 
-    saved = MaskablePPO.load(path, device="cpu")
-    space = venv.observation_space
+    zip_path, meta_path = model_paths(path)
+    saved = load_model(zip_path, meta_path, read_meta(zip_path) or None)
     if saved.observation_space == space:
-        return MaskablePPO.load(path, env=venv, device="cpu")
+        if not trust_model:
+            raise ModelError(
+                f"{zip_path}: continuing training loads the model's optimizer state and "
+                f"schedules, which stable-baselines3 stores as pickle, and unpickling runs "
+                f"whatever code the file holds; pass --trust-model (train(..., "
+                f"trust_model=True)) only for a model you made or trust"
+            )
+        return zip_path, saved, True
     old_nodes = getattr(saved.observation_space, "spaces", {}).get("nodes")
     new_nodes = getattr(space, "spaces", {}).get("nodes")
     if (
@@ -796,10 +815,24 @@ def _load_init(path: str, venv, policy: str, seed: int, verbose: int, ppo: dict[
             f"is not the env's {space} (only a graph model with fewer node "
             f"feature columns can be widened)"
         )
+    return zip_path, saved, False
+
+
+def _load_init(init, venv, seed: int, verbose: int, ppo: dict[str, Any]):
+    """The model of ``init_model`` (:func:`_check_init`): loaded as saved (SB3's loader, which
+    unpickles: only reached with ``trust_model``), or a graph model whose ``nodes`` have fewer
+    columns (e.g. trained without ``obs_visit_stats``) widened into a fresh model with ``ppo``
+    from its weights alone (new columns start at 0: :func:`agents.graph_policy.widen_input`)."""
+    from sb3_contrib import MaskablePPO
+
+    zip_path, saved, as_saved = init
+    if as_saved:
+        return MaskablePPO.load(str(zip_path), env=venv, device="cpu")
     from agents.graph_policy import GraphPolicy, widen_input
 
     model = MaskablePPO(GraphPolicy, venv, seed=seed, device="cpu", verbose=verbose, **ppo)
-    widen_input(saved.policy.state_dict(), model.policy, old_nodes.shape[1])
+    old_columns = saved.observation_space["nodes"].shape[1]
+    widen_input(saved.policy.state_dict(), model.policy, old_columns)
     return model
 
 

@@ -115,9 +115,9 @@ def main() -> None:
             f"({res.timesteps / res.wall_time:.0f} decisions/s); model {res.model_path}"
         )
     every = list(baselines.registered() if args.baselines == "all" else baselines.CLASSIC)
-    results = compare(args.out, seeds=args.seeds, baselines=every, **ref)
+    results = compare(args.out, seeds=args.seeds, baselines=every, name="PPO", **ref)
     print(comparison_table(results))
-    noisy = compare(args.out, seeds=args.seeds, baselines=every, noise=0.1, **ref)
+    noisy = compare(args.out, seeds=args.seeds, baselines=every, noise=0.1, name="PPO", **ref)
     print("noise 0.1:")
     print(comparison_table(noisy))
     for line in verdicts(results, noisy):

@@ -80,12 +80,22 @@ def expand(specs: Iterable[str]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(out))
 
 
+def model_labels(specs: Iterable[str]) -> list[str]:
+    """The short names results show for ``KIND:PATH`` model specs: the algorithm that trained
+    each model (``PPO``, ``MAPPO``, from its ``env_config.json``) and its folder name, with more
+    of the folder path where two folder names collide (:func:`agents.policy.model_labels`)."""
+    from agents.policy import model_labels as labels
+
+    return labels([spec.split(":", 1)[1] for spec in specs])
+
+
 def resolve_policy(spec: str, **params: Any) -> Policy:
     """A policy from its spec: a registered name (``"CR"``, ``"PHPCC"``; parameters ``params``)
-    or ``"KIND:PATH"`` of a saved model (``params``: ``name``, ``deterministic``).  The command
-    line and the study runner both resolve policies here."""
+    or ``"KIND:PATH"`` of a saved model (``KIND`` ``ppo`` or ``mappo``, either format; ``params``:
+    ``name``, ``deterministic``), read without unpickling anything (docs/agents.md, Sharing
+    models).  The command line and the study runner both resolve policies here."""
     if is_model(spec):
-        import agents  # the saved-model loader (it checks the kind: ppo, maskable_ppo)
+        import agents  # the saved-model loader (it checks the kind: ppo, maskable_ppo, mappo)
 
         kind, path = spec.split(":", 1)
         return agents.load_policy(kind, path, **params)
@@ -102,4 +112,13 @@ def check_name(spec: str) -> None:
         )
 
 
-__all__ = ["GROUPS", "Policy", "available", "check_name", "expand", "is_model", "resolve_policy"]
+__all__ = [
+    "GROUPS",
+    "Policy",
+    "available",
+    "check_name",
+    "expand",
+    "is_model",
+    "model_labels",
+    "resolve_policy",
+]

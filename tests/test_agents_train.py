@@ -66,7 +66,8 @@ def test_loaded_model_is_a_policy_for_rollout(smoke_run):
     assert isinstance(pol, LearnedPolicy) and pol.action_mode == "neighbors"
     env = patrol_env.make("ring", n_robots=2, duration=200.0)  # invalid actions would raise
     s = patrol_env.rollout(env, pol, seed=0)
-    assert s["algorithm"] == "PPO" and s["decisions"] > 0 and s["invalid_actions"] == 0
+    label = f"PPO {Path(smoke_run.out_dir).name}"  # the model's kind and folder
+    assert s["algorithm"] == label and s["decisions"] > 0 and s["invalid_actions"] == 0
 
 
 def test_policy_sees_what_the_decision_view_gives(smoke_run):
@@ -97,7 +98,9 @@ def test_idleness_scale_is_rescaled_to_the_training_convention(smoke_run):
 def test_resolve_policy_accepts_ppo_path(smoke_run):
     """The registry's resolve_policy turns ppo:PATH (dir or zip) into the learned policy."""
     assert isinstance(resolve_policy(f"ppo:{smoke_run.out_dir}"), LearnedPolicy)
-    assert resolve_policy(f"maskable_ppo:{smoke_run.model_path}").name == "PPO"
+    label = f"PPO {Path(smoke_run.out_dir).name}"
+    assert resolve_policy(f"maskable_ppo:{smoke_run.model_path}").name == label
+    assert resolve_policy(f"mappo:{smoke_run.out_dir}", name="mine").name == "mine"
 
 
 def test_deterministic_policy_is_reproducible_and_stochastic_is_seeded(smoke_run):
@@ -124,7 +127,8 @@ def test_compare_skips_baselines_that_cannot_be_imported(smoke_run, monkeypatch)
     """A registered but unimportable baseline is listed as missing, the others run."""
     monkeypatch.setitem(baselines.ALGORITHMS, "NOTYET", "baselines.not_written_yet:Nope")
     res = compare(smoke_run.out_dir, seeds=[0], baselines=["RAND", "NOTYET"])
-    assert list(res) == ["PPO", "RAND"] and "NOTYET" in res.missing
+    assert list(res) == [f"PPO {Path(smoke_run.out_dir).name}", "RAND"]
+    assert "NOTYET" in res.missing
     table = comparison_table(res)
     assert "RAND" in table and "skipped NOTYET" in table
 
@@ -240,6 +244,7 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
                 "ros",
                 "--init-model",
                 str(first / "model.zip"),
+                "--trust-model",
                 "--seed",
                 "1",
                 "--out",
@@ -401,7 +406,7 @@ def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     assert len(df) == 4 and set(df["status"]) == {"done"}
     out = write_report(db, tmp_path / "report")
     md = Path(out["markdown"]).read_text()
-    assert f"| ppo:{smoke_run.out_dir} |" in md and "| RAND |" in md
+    assert f"| PPO {Path(smoke_run.out_dir).name} |" in md and "| RAND |" in md  # short label
 
 
 def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):

@@ -79,8 +79,9 @@ def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
         seeds=[0],
         baselines=["CR"],
     )
-    assert set(res) == {"PPO", "CR"}
-    assert res["PPO"][0]["decisions"] == s["decisions"]  # compare runs the same episode
+    label = f"PPO {Path(graph_run.out_dir).name}"
+    assert set(res) == {label, "CR"}
+    assert res[label][0]["decisions"] == s["decisions"]  # compare runs the same episode
     with pytest.raises(ValueError, match="obs_mode='graph'"):
         pol.reset(patrol_env.make("corridor"), seed=0)
     with pytest.raises(ValueError, match="obs_visit_stats=False"):
@@ -125,7 +126,8 @@ def test_a_model_trained_on_small_maps_drives_a_larger_map_for_a_whole_episode(g
         seeds=[0],
         baselines=["CR"],
     )
-    assert set(res) == {"PPO", "CR"} and res["PPO"][0]["invalid_actions"] == 0
+    label = f"PPO {Path(graph_run.out_dir).name}"
+    assert set(res) == {label, "CR"} and res[label][0]["invalid_actions"] == 0
 
 
 def test_padding_does_not_change_the_policy(graph_run):
@@ -280,7 +282,7 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
     assert len(df) == 4 and set(df["status"]) == {"done"}
     env = patrol_env.make("corridor", n_robots=3, duration=150.0, obs_mode="graph")
     direct = patrol_env.rollout(env, load_policy("ppo", graph_run.out_dir), seed=1)
-    row = df[(df["algorithm"] == alg) & (df["seed"] == 1)].iloc[0]
+    row = df[(df["algorithm"] == f"PPO {Path(graph_run.out_dir).name}") & (df["seed"] == 1)].iloc[0]
     assert row["decisions"] == direct["decisions"]
     assert row["time_avg_idleness"] == pytest.approx(direct["time_avg_idleness"])
     assert len(scenarios(df)) == 1

@@ -116,6 +116,9 @@ class Job:
     algorithm_id: str | None = None
     #: the name of the study condition the run belongs to (None: the study has no conditions)
     condition: str | None = None
+    #: the name the results show for the algorithm (a learned model's short name,
+    #: :func:`patrol_env.policies.model_labels`; None: ``algorithm``); not part of the key
+    label: str | None = None
 
     @property
     def key(self) -> dict[str, Any]:
@@ -305,10 +308,11 @@ class StudySpec:
         """Every episode, seeds outermost (a partial study covers every algorithm and grid
         point).  Loads each map and builds each policy once, so a bad vertex id, an algorithm
         that does not import or a bad parameter raises :class:`StudyError` here."""
-        from patrol_env.policies import resolve_policy
+        from patrol_env.policies import model_labels, resolve_policy
         from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
         modes, ids, needs = {}, {}, {}
+        labels: dict[str, str] = {}
         for alg in self.algorithms:
             ids[alg] = model_identity(alg) if _is_model(alg) else None
             try:
@@ -318,9 +322,13 @@ class StudySpec:
                     f"algorithm {alg!r} cannot be built: {type(e).__name__}: {e}"
                 ) from None
             modes[alg] = getattr(policy, "action_mode", "neighbors")
+            if _is_model(alg) and "name" in self.params.get(alg, {}):
+                labels[alg] = str(policy.name)
             # PatrolConfig fields the policy needs to run (a graph model: obs_mode="graph" and
             # its max_vertices); observation fields only, so the study's dynamics stay its own
             needs[alg] = dict(getattr(policy, "env_options", {}) or {})
+        models = [a for a in self.algorithms if _is_model(a) and a not in labels]
+        labels.update(zip(models, model_labels(models)))
         points = []
         graphs: dict[str, Any] = {}
         for cond, combo in self.points():
@@ -364,6 +372,7 @@ class StudySpec:
                             record_routes=seed in self.trajectory_seeds,
                             algorithm_id=ids[alg],
                             condition=cond,
+                            label=labels.get(alg),
                         )
                     )
         return out

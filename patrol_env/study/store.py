@@ -268,7 +268,7 @@ class ResultStore:
             "job_id": job.job_id,
             "map": job.map,
             "map_id": job.map_id,
-            "algorithm": job.algorithm,
+            "algorithm": getattr(job, "label", None) or job.algorithm,
             "params": json.dumps(job.params, sort_keys=True),
             "seed": job.seed,
             "config": json.dumps(job.config, sort_keys=True),
