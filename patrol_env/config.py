@@ -442,8 +442,10 @@ class PatrolConfig:
             ``3 costmap_robot_radius + robot_radius`` is single-lane; on a head-on meeting there
             the robot nearer the passage end behind it (ties: the higher id) turns, drives back
             to that end, waits until the other has passed it, turns and goes on; the other
-            waits where it met it until the yielder is out.  Needs ``blocking="yield"``.
-            Preset: graph False, ros True.
+            waits where it met it until the yielder is out.  Needs ``blocking="yield"``:
+            True with another blocking mode is a ConfigError naming the fix; not given, it is
+            the preset's value when blocking is "yield", else False (also after
+            ``replace(blocking=...)``).  Preset: graph False, ros True.
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
@@ -615,10 +617,13 @@ class PatrolConfig:
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         _choice("fidelity", self.fidelity, tuple(FIDELITY_PRESETS))
+        narrow_given = self.narrow_passages is not None
         for name, value in FIDELITY_PRESETS[self.fidelity].items():
             if getattr(self, name) is None:
                 set_(self, name, value)
         _choice("blocking", self.blocking, BLOCKING_MODES)
+        if not narrow_given and self.blocking != "yield":
+            set_(self, "narrow_passages", False)  # a preset's narrow passages need its blocking
         _choice("message_channel", self.message_channel, MESSAGE_CHANNELS)
         _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)
         _choice("sense_at", self.sense_at, SENSE_AT)
@@ -693,6 +698,12 @@ class PatrolConfig:
             )
         for name in _FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
+        if self.narrow_passages and self.blocking != "yield":
+            raise ConfigError(
+                f"PatrolConfig.narrow_passages = True needs blocking='yield' (robots as "
+                f"obstacles), but blocking = {self.blocking!r}: pass blocking='yield' too, or "
+                f"narrow_passages=False"
+            )
         self._check_repeats()
         self._check_dynamic_anomalies()
         self._check_loss()
@@ -941,14 +952,11 @@ class PatrolConfig:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
-            old = [f"{k}: {LEGACY_OPTIONS[k]}" for k in unknown if k in LEGACY_OPTIONS]
-            raise UnknownOptionError(
-                f"unknown PatrolConfig option(s) {unknown}; "
-                + (f"{'; '.join(old)}; " if old else "")
-                + f"known: {sorted(known)}"
-            )
+            raise UnknownOptionError(unknown_options_message(unknown, known))
         if "fidelity" in changes:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
+        elif "blocking" in changes and "narrow_passages" not in changes:
+            changes = {**changes, "narrow_passages": None}  # follows the new blocking mode
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -970,7 +978,7 @@ class PatrolConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
         if unknown:
-            raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}")
+            raise UnknownOptionError(unknown_options_message(unknown, known))
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
         return cls(**_from_legacy(kw))
 
@@ -984,6 +992,45 @@ class PatrolConfig:
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"PatrolConfig.from_json: not a JSON object: {exc}") from None
         return cls.from_dict(data)
+
+
+def unknown_options_message(unknown, known) -> str:
+    """One short line naming each unknown option with its closest known ones ("did you
+    mean"), or what replaced it for an option of an older version (``LEGACY_OPTIONS``); the
+    full list of fields is left to the docs, not printed."""
+    import difflib
+
+    parts = []
+    for k in sorted(map(str, unknown)):
+        if k in LEGACY_OPTIONS:
+            parts.append(f"{k!r} ({LEGACY_OPTIONS[k]})")
+            continue
+        close = difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.6)
+        parts.append(f"{k!r} (did you mean {close[0]!r}?)" if close else repr(k))
+    noun = "option" if len(parts) == 1 else "options"
+    return (
+        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {len(known)} fields are in "
+        "help(patrol_env.PatrolConfig) and docs/env.md"
+    )
+
+
+def _checked_init(init):
+    """``PatrolConfig.__init__`` that names an unknown keyword with "did you mean" (an
+    :class:`UnknownOptionError`, a TypeError) instead of Python's bare message."""
+    import functools
+
+    @functools.wraps(init)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        known = {f.name for f in fields(PatrolConfig)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise UnknownOptionError(unknown_options_message(unknown, known))
+        init(self, *args, **kwargs)
+
+    return __init__
+
+
+PatrolConfig.__init__ = _checked_init(PatrolConfig.__init__)  # type: ignore[method-assign]
 
 
 def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:
