@@ -30,11 +30,14 @@ Action Space
 ``Discrete(m)``: the goal vertex, reached along the shortest path without stopping in between.
 A deciding robot's ``action_mask`` allows the neighbours of its vertex (``action_mode="neighbors"``,
 the default) or every other vertex (``action_mode="any"``).  A robot that is not deciding has
-exactly one valid action, its current goal ("keep going"); its action is ignored.  An invalid
-action of a deciding robot raises :class:`ActionError` (a ``ValueError``) naming the robot, the
-action and the valid set (``invalid_action="keep"`` instead replaces an invalid integer by the
-lowest valid action and counts it); non-integers and unknown agent names always raise, and a
-rejected step changes nothing (``docs/robustness.md``).
+exactly one valid action, its current goal ("keep going"); its action is ignored.  An integer
+action of a deciding robot outside its mask is replaced by the lowest valid action and counted
+(``invalid_actions`` in the infos; ``invalid_action="keep"``, the default, so that every
+action of the action space is accepted, as Gymnasium's and PettingZoo's checkers and samplers
+that ignore masks expect); ``invalid_action="raise"`` makes it an :class:`ActionError` (a
+``ValueError``) naming the robot, the action and the valid set, for debugging a policy.
+Non-integers and unknown agent names always raise, and a rejected step changes nothing
+(``docs/robustness.md``).
 
 Observation Space
 -----------------
@@ -91,13 +94,20 @@ other option keys are ignored with a warning (PettingZoo's API test passes one).
 Episode End
 -----------
 * Termination: a robot's failure (``failures``, ``failure_rate``; docs/model.md, "Robot
-  failures"): its agent terminates in the step in which the robot fails (``terminations``
-  True, with that step's observation and info as its last) and leaves ``agents``
-  (``possible_agents`` is unchanged); no action is needed for it afterwards (one given is
-  ignored).  Observations, rewards and infos keep an entry for every possible agent, as
-  before (a failed robot's reward is the team reward, or 0 with ``reward="visit"``).  With ``recovery_time`` the agent rejoins ``agents`` in the step in which the robot
-  comes back, deciding.  (PettingZoo's ``parallel_api_test`` forbids agents that come back,
-  so it passes with failures but without ``recovery_time``.)  In the other robots'
+  failures"): its agent terminates in the step in which the robot fails and leaves
+  ``agents`` (``possible_agents`` is unchanged); no action is needed for it afterwards (one
+  given is ignored).  Every step's five dicts (observations, rewards, terminations,
+  truncations, infos) hold every possible agent, failed ones included, so that no library
+  fills a missing entry (with NaN): a failed robot's observation is finite (it reads its
+  frozen beliefs and the team's idleness), its mask has exactly one valid action (its last
+  goal), its reward is the team reward (0 with ``reward="visit"``), its ``terminations``
+  entry is True from the step in which it fails on and its ``truncations`` entry False.
+  PettingZoo's ``parallel_api_test`` accepts this (it warns that a dead agent was given
+  entries); the AEC form (:mod:`patrol_env.aec`) drops the agent after its final
+  ``step(None)``, as its API test requires.  With ``recovery_time`` the agent rejoins
+  ``agents`` in the step in which the robot comes back, deciding.  (PettingZoo's
+  ``parallel_api_test`` forbids agents that come back, so it passes with failures but
+  without ``recovery_time``.)  In the other robots'
   observations, in ``state()`` and in the graph observation a failed robot reads like an
   absent one: it is not in the intention counts ``[4m, 5m)`` (nor the graph counts), and its
   state block is all zeros.  When every robot has failed the episode runs on to ``duration``.
@@ -143,12 +153,17 @@ max_vertices            None       graph padding size (>= m; None = m)
 
 ``infos[agent]`` holds flat numbers only (so that TorchRL and other wrappers can stack them):
 ``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this step), ``vertex``,
-``goal``, and every numeric live team metric as a float, NaN where undefined (``avg_idleness``,
+``goal``, and every numeric live team metric as a float, :data:`UNDEFINED` (-1.0) where not
+defined yet (``avg_idleness``,
 ``worst_idleness``, ``time_avg_idleness``, ``longest_gap``, ``vertices_not_revisited``,
 ``system_error``, ``f_score``, ``f_score_quorum``, ``consensus_time``, ``tp_consensus``,
 ``fp_consensus``, ``algebraic_connectivity``, ``exchanges``, ... see ``docs/metrics.md``).
 ``env.unwrapped.metrics()`` returns the full dict (None where undefined, nested entries such as
-``belief_counts``).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
+``belief_counts``).  -1.0 rather than NaN because NaN is not equal to itself, so checkers that
+compare two runs' infos (PettingZoo's seed tests) fail on it, and stacked arrays and tensors
+stay finite; every metric that can be undefined is >= 0 once defined (``avg_idleness``,
+``worst_idleness``, ``pooled_idleness_mean``, ``pooled_idleness_std`` before the first revisit,
+``consensus_time`` before consensus).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
 metrics only in the infos of ``reset`` and of the episode's last step; the other steps' infos
 hold the five per-robot entries (their keys differ, so stacking wrappers such as TorchRL's
 need the default).  Observations and trajectories are the same; the metrics stay exact
@@ -193,6 +208,10 @@ Version History
   leaves ``agents``, a recovered one rejoins; failed robots read like absent ones in the
   observations and the state (same layouts); infos carry ``robots_remaining`` and
   ``robot_failures``.
+* v0 (no trajectory changes for valid actions): ``invalid_action="keep"`` is the default (an
+  action outside the mask is replaced by the lowest valid one and counted; ``"raise"``
+  before); undefined team metrics are -1.0 in the infos (NaN before); failed robots stay in
+  every step dict (they left them before).
 """
 
 from __future__ import annotations

@@ -22,6 +22,9 @@ import pytest
 from patrol_env.cli import main as cli_main
 from tests.test_report import FIGURES  # one list of the report's figures
 
+#: the report is built and loaded in a real browser: tens of seconds
+pytestmark = pytest.mark.slow
+
 WIDTH = 1280
 
 FLAGS = (
