@@ -179,3 +179,52 @@ def test_torchrl_action_spec_clones_share_the_live_mask(trl):
         assert (clone.mask == td["robot", "action_mask"]).all()
         td = env.step_mdp(env.rand_step(td))
     assert env.full_action_spec["robot", "action"].is_in(clone.rand())
+
+
+# ---- the failed-robot rule in the batched and TorchRL envs -------------------------------------
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_batched_env_keeps_failed_robots_finite_with_one_action(obs_mode):
+    benv = patrol_env.make_batch(
+        "office", 2, n_robots=3, duration=200.0, failures=[(5.0, 1)], obs_mode=obs_mode
+    )
+    obs, info = benv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    failed_seen = 0
+    for _ in range(300):
+        acts = rng.integers(0, benv.V, size=(2, benv.N))  # unmasked: replaced and counted
+        obs, rew, term, trunc, info = benv.step(acts)
+        leaves = obs["observation"].values() if obs_mode == "graph" else [obs["observation"]]
+        assert all(np.isfinite(np.asarray(x, dtype=float)).all() for x in leaves)
+        assert np.isfinite(obs["state"]).all() and np.isfinite(rew).all()
+        assert all(np.isfinite(info[k]).all() for k in info if not k.startswith(("_", "final")))
+        for k, env in enumerate(benv.envs):
+            if not env.sim.alive[1]:
+                failed_seen += 1
+                assert not obs["deciding"][k, 1] and obs["robot_mask"][k, 1]
+                assert int(obs["action_mask"][k, 1].sum()) == 1
+                assert rew[k, 1] == rew[k, 0]  # the team reward
+        if trunc.any():
+            break
+    assert failed_seen > 0
+
+
+def test_torchrl_env_keeps_failed_robots_finite_with_one_action(trl):
+    env = trl.PatrolTorchRLEnv(
+        "office",
+        num_envs=2,
+        n_robots=3,
+        duration=200.0,
+        failures=[(5.0, 1)],
+        episode_metrics=("avg_idleness", "consensus_time"),
+    )
+    env.set_seed(0)
+    td = env.rollout(150, break_when_any_done=False)
+    for key in td.keys(include_nested=True, leaves_only=True):
+        value = td[key]
+        if value.is_floating_point():
+            assert value.isfinite().all(), key
+    late = td[:, -1]
+    assert (late["robot", "action_mask"][:, 1].sum(-1) == 1).all()
+    assert not late["robot", "deciding"][:, 1].any()
