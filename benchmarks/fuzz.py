@@ -655,7 +655,9 @@ def _batch_construct(kw: dict) -> str | None:
     )
     if not (_is_int(n) and benv.num_envs == n):
         return f"num_envs={n!r} taken as {benv.num_envs}"
-    if "max_robots" in kw and not (_is_int(kw["max_robots"]) and benv.N == kw["max_robots"]):
+    if kw.get("max_robots") is not None and not (
+        _is_int(kw["max_robots"]) and benv.N == kw["max_robots"]
+    ):
         return f"max_robots={kw['max_robots']!r} taken as {benv.N}"
     if "copy" in kw and not isinstance(kw["copy"], (bool, np.bool_)):
         return f"copy={kw['copy']!r} accepted"
