@@ -1,12 +1,25 @@
-"""Mutation fuzzing of the three input surfaces (docs/robustness.md, Fuzzing): ``.graph`` files, config values and
-``env.step`` actions.  Every case ends in exactly one class:
+"""Mutation fuzzing of the input surfaces (docs/robustness.md, Fuzzing): ``.graph`` files, config values,
+``env.step`` actions, the batched env, the TorchRL env and the command line.  Every case ends in
+exactly one class:
 
 ``accepted``   the input was taken and an independent oracle found it well-formed
 ``own``        the package's own error type (MapError, ConfigError, UnknownOptionError,
-               ActionError) -- the wanted outcome for bad input
+               ActionError, InputError, StudyError, ArgumentError; on the command line also an
+               argparse usage error or a ValueError raised by the project's own code, which
+               the CLI prints as one line) -- the wanted outcome for bad input
 ``foreign``    any other exception (a bug: counted with its type and a sample message)
-``hang``       the case did not finish within ``--timeout`` seconds (SIGALRM)
+``hang``       the case did not finish within ``--timeout`` seconds (SIGALRM; building a
+               batch of B > 256 envs gets B / 256 times that)
 ``coerced``    the input was taken although the oracle says it is malformed (a bug)
+``partial``    a rejected call changed the object it was called on (a bug)
+
+Batch: make_batch arguments (num_envs, max_robots, copy, autoreset_mode, maps) from a hostile
+pool, reset seeds, options and masks on a live batch, and steps of a batch whose maps callable
+sometimes draws an entry too large for the padding or no entry at all.  TorchRL:
+PatrolTorchRLEnv's episode_metrics, autoreset_mode, copy, num_envs, max_robots and set_seed; an
+accepted env resets and takes 3 steps.  CLI: ``run`` with hostile ``--seed``/``--set`` and
+``study --dry-run`` with hostile ``--seeds``, ``--param``, ``--set``, ``--grid`` and study
+files; a dry run that says valid is followed by its first job, which must end "done".
 
 Maps: random mutations (token replaced by a hostile token, deleted, duplicated, swapped, digits
 changed, Unicode whitespace, truncation, huge counts, ...) of the real patrolling_sim maps; an
@@ -17,7 +30,7 @@ Actions: a dict of hostile or valid actions per step (unknown keys, missing keys
 numpy scalars and 0-d arrays, out-of-range ints) in both ``invalid_action`` modes; a rejected
 step must leave the state unchanged and a retry with valid actions must work.
 
-    python benchmarks/fuzz.py [--cases 10000] [--surface all|maps|config|actions]
+    python benchmarks/fuzz.py [--cases 10000] [--surface all|maps|config|actions|batch|torchrl|cli]
                               [--maps-dir DIR] [--timeout 5] [--seed 0]
 """
 
@@ -89,7 +102,7 @@ BAD = ("foreign", "hang", "coerced", "partial")
 
 def run_case(tally: Tally, timeout: float, fn) -> None:
     """Run one case under the alarm and classify it (``fn`` returns None or a coercion note)."""
-    signal.setitimer(signal.ITIMER_REAL, timeout)
+    signal.setitimer(signal.ITIMER_REAL, getattr(fn, "timeout", timeout))
     try:
         note = fn()
     except Hang:
@@ -714,6 +727,9 @@ def fuzz_batch(n: int, rng, timeout: float) -> Tally:
                 return _batch_construct(kw)
 
             case.desc = kw
+            n_envs = kw.get("num_envs", 2)
+            if _is_int(n_envs) and n_envs > 256:  # building B envs takes time linear in B
+                case.timeout = timeout * n_envs / 256
         elif r < 0.7:
             seed = pick() if rng.random() < 0.6 else None
             options = pick() if rng.random() < 0.3 else None

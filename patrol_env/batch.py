@@ -825,6 +825,9 @@ def make_batch(
     ``map`` and ``options`` as for :func:`patrol_env.make`; ``maps=[...]`` (entries: a map or
     ``(map, n_robots)``) draws each episode's map and team size (module docstring);
     ``autoreset_mode`` ("same_step" or "disabled"), ``copy`` (False: the returned arrays are
-    the env's buffers, overwritten by the next step) and ``max_robots``.
+    the env's buffers, overwritten by the next step) and ``max_robots``.  Each argument is
+    checked by its rule in :mod:`patrol_env.validate` (``num_envs`` in [1, MAX_NUM_ENVS],
+    ``max_robots`` in [1, MAX_ROBOTS], ``copy`` True or False, the buffers at most
+    MAX_BATCH_BYTES) and refused with an ``InputError`` naming it.
     """
     return PatrolBatchEnv(map, num_envs, maps=maps, **options)
