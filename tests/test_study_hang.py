@@ -4,6 +4,7 @@ detected, retried alone and stored as failed (docs/robustness.md, Study runner f
 from __future__ import annotations
 
 import os
+import signal
 import sqlite3
 import time
 from pathlib import Path
@@ -29,6 +30,18 @@ class Sleeper(ScriptedPolicy):
         if os.getpid() != _TEST_PID:
             time.sleep(3600)
         raise RuntimeError("Sleeper ran in the test process")
+
+
+class Freezer(ScriptedPolicy):
+    """A policy whose first decision stops its whole worker process (SIGSTOP: no thread of it
+    runs, its watchdog neither); in the test process it raises."""
+
+    name = "FREEZER"
+
+    def decide(self, i: int) -> int:
+        if os.getpid() != _TEST_PID:
+            os.kill(os.getpid(), signal.SIGSTOP)
+        raise RuntimeError("Freezer ran in the test process")
 
 
 def rows(db) -> list[tuple[str, str, str | None]]:
@@ -67,7 +80,6 @@ def test_two_workers_finish_a_study_of_five_learned_models(tmp_path):
     assert sorted(r[0] for r in got) == sorted(algs)
 
 
-@pytest.mark.slow
 def test_a_stalled_job_is_retried_alone_then_stored_as_failed(tmp_path, monkeypatch):
     """A job whose worker runs no CPU time for stall_seconds is ended, rerun alone, and after
     MAX_WORKER_DEATHS stalls stored as failed naming where it was stuck; the other runs of the
@@ -89,6 +101,31 @@ def test_a_stalled_job_is_retried_alone_then_stored_as_failed(tmp_path, monkeypa
     assert status == "failed"
     assert error.startswith("WorkerStalled: the job stopped making progress 2 times")
     assert "test_study_hang.py" in error and "time.sleep(3600)" in error
+    assert (res.done, res.failed) == (1, 1)
+
+
+def test_a_frozen_worker_is_killed_by_the_parent_and_its_job_stored_as_failed(
+    tmp_path, monkeypatch
+):
+    """A worker that stops altogether (its watchdog thread too) misses its heartbeats: the
+    parent kills it, the job is rerun alone, then stored as failed; the other runs complete."""
+    monkeypatch.setitem(baselines.ALGORITHMS, "FREEZER", "tests.test_study_hang:Freezer")
+    spec = StudySpec(
+        name="freeze",
+        algorithms=("RAND", "FREEZER"),
+        seeds=(0,),
+        config={"duration": 60.0, "n_robots": 2},
+    )
+    db = tmp_path / "freeze.sqlite"
+    t0 = time.monotonic()
+    res = run_study(spec, db, workers=2, quiet=True, stall_seconds=0.5)
+    assert time.monotonic() - t0 < 60
+    by_alg = {alg: (status, error) for alg, status, error in rows(db)}
+    assert by_alg["RAND"][0] == "done"
+    status, error = by_alg["FREEZER"]
+    assert status == "failed"
+    assert error.startswith("WorkerStalled: the job stopped making progress 2 times")
+    assert "stopped altogether (no heartbeat for 0.5 s" in error
     assert (res.done, res.failed) == (1, 1)
 
 

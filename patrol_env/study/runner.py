@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from patrol_env import validate
 from patrol_env.study.series import idleness_series
 from patrol_env.study.spec import Job, StudySpec
 from patrol_env.study.store import ResultStore, encode_array
@@ -85,6 +86,19 @@ def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
 
 #: the id of the job this process is running (None between jobs); read by the stall watchdog
 _RUNNING: list[str | None] = [None]
+#: a pool worker's (shared job-id array, slot): where the parent reads the job it is running
+_SHARED: list[Any] = [None]
+JOB_ID_BYTES = 20
+
+
+def _mark(job_id: str | None) -> None:
+    """Record the job this process runs (None: none), here and for the parent."""
+    _RUNNING[0] = job_id
+    shared = _SHARED[0]
+    if shared is not None:
+        current, slot = shared
+        at = slot * JOB_ID_BYTES
+        current[at : at + JOB_ID_BYTES] = (job_id or "").encode().ljust(JOB_ID_BYTES, b"\0")
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -98,7 +112,7 @@ def run_job(job: Job) -> dict[str, Any]:
         "worker": f"{socket.gethostname()}:{os.getpid()}",
         "version": patrol_env.__version__,
     }
-    _RUNNING[0] = job.job_id
+    _mark(job.job_id)
     try:
         summary, series = execute(job)
         out.update(
@@ -107,7 +121,7 @@ def run_job(job: Job) -> dict[str, Any]:
     except Exception:  # the study goes on; the traceback is stored
         out.update(status="failed", error=traceback.format_exc(), summary=None, series={})
     finally:
-        _RUNNING[0] = None
+        _mark(None)
     out["finished"] = time.time()
     out["cpu_time"] = time.process_time() - cpu0
     if out.get("wall_time") is None:
@@ -172,18 +186,20 @@ STALL_SECONDS = 120.0
 STALL_EXIT = 75
 
 
-def _watch_stalls(seconds: float, reports: Any) -> None:
-    """Start this worker's stall watchdog: a thread that samples the main thread's CPU clock
-    and, when a job has run none for ``seconds``, puts ``(job id, seconds, stack)`` on
-    ``reports`` and ends the process (the pool then sees a dead worker)."""
+def _watch_stalls(seconds: float, reports: Any, beat: Callable[[], None]) -> None:
+    """Start this worker's stall watchdog: a thread that calls ``beat`` (the heartbeat the
+    parent watches) and samples the main thread's CPU clock every tick and, when a job has run
+    none for ``seconds``, puts ``(job id, seconds, stack)`` on ``reports`` and ends the process
+    (the pool then sees a dead worker)."""
     main = threading.get_ident()
     clock = time.pthread_getcpuclockid(main)
-    tick = min(1.0, seconds / 4)
+    tick = _tick(seconds)
 
     def watch() -> None:
         job, cpu, since = None, time.clock_gettime(clock), time.monotonic()
         while True:
             time.sleep(tick)
+            beat()
             now_cpu, now, current = time.clock_gettime(clock), time.monotonic(), _RUNNING[0]
             if current is None or current != job or now_cpu != cpu:
                 job, cpu, since = current, now_cpu, now
@@ -198,15 +214,24 @@ def _watch_stalls(seconds: float, reports: Any) -> None:
     threading.Thread(target=watch, name="stall-watch", daemon=True).start()
 
 
-def _worker_init(stall_seconds: float | None = None, stalls: Any = None) -> None:
+def _tick(stall_seconds: float) -> float:
+    """The watchdog's sampling period (and the parent's heartbeat check period)."""
+    return min(1.0, stall_seconds / 4)
+
+
+def _worker_init(stall_seconds: float | None = None, watch: Any = None) -> None:
     """Pool worker setup: Ctrl-C is the parent's business, a worker whose parent died
     (kill -9) exits instead of lingering (its siblings keep the task pipe open), torch runs on
     one thread (:func:`_single_threaded_torch`), and with ``stall_seconds`` a watchdog ends a
-    worker whose job stopped making progress (:func:`_watch_stalls`)."""
+    worker whose job stopped making progress (:func:`_watch_stalls`) and beats a heartbeat
+    that the parent checks (:class:`_Heartbeats`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _single_threaded_torch()
-    if stall_seconds is not None:
-        _watch_stalls(float(stall_seconds), stalls)
+    if stall_seconds is not None and watch is not None:
+        reports, hearts = watch
+        slot = hearts.join()
+        _SHARED[0] = (hearts.current, slot)
+        _watch_stalls(float(stall_seconds), reports, lambda: hearts.beat(slot))
     parent = os.getppid()
 
     def watch() -> None:
@@ -257,6 +282,50 @@ def _worker_died(job: Job, deaths: int, stall: str | None = None) -> dict[str, A
     }
 
 
+class _Heartbeats:
+    """Shared memory between a pool and its parent: per worker slot the pid, the time of the
+    watchdog's last beat (``time.monotonic``, system-wide on Linux) and the id of the job it
+    runs.  A worker whose beats stop (stopped by a signal, or blocked holding the GIL, so that
+    its own watchdog cannot run) is killed by the parent."""
+
+    def __init__(self, ctx: Any, workers: int) -> None:
+        self.next = ctx.Value("i", 0)
+        self.pids = ctx.Array("q", workers, lock=False)
+        self.beats = ctx.Array("d", workers, lock=False)
+        self.current = ctx.Array("c", workers * JOB_ID_BYTES, lock=False)
+
+    def join(self) -> int:
+        """A worker's slot (called once in each worker)."""
+        with self.next.get_lock():
+            slot = self.next.value
+            self.next.value += 1
+        if slot < len(self.pids):
+            self.pids[slot] = os.getpid()
+            self.beats[slot] = time.monotonic()
+        return slot
+
+    def beat(self, slot: int) -> None:
+        if slot < len(self.beats):
+            self.beats[slot] = time.monotonic()
+
+    def kill_silent(self, seconds: float) -> list[str]:
+        """Kill every worker whose last beat is older than ``seconds``; the ids of the jobs
+        they were running."""
+        now, jobs = time.monotonic(), []
+        for slot, pid in enumerate(self.pids):
+            if pid and now - self.beats[slot] > seconds:
+                at = slot * JOB_ID_BYTES
+                jid = bytes(self.current[at : at + JOB_ID_BYTES]).rstrip(b"\0").decode()
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                self.pids[slot] = 0
+                if jid:
+                    jobs.append(jid)
+        return jobs
+
+
 def _pool_pass(
     queue: deque[Job],
     workers: int,
@@ -269,11 +338,14 @@ def _pool_pass(
     queued; ``stalled`` gets job id -> the watchdog's account for each stalled job)."""
     ctx = multiprocessing.get_context()
     reports = ctx.SimpleQueue()
+    hearts = _Heartbeats(ctx, workers)
+    frozen: list[str] = []
+    tick = None if stall_seconds is None else _tick(stall_seconds)
     with ProcessPoolExecutor(
         max_workers=workers,
         mp_context=ctx,
         initializer=_worker_init,
-        initargs=(stall_seconds, reports),
+        initargs=(stall_seconds, (reports, hearts)),
     ) as pool:
         inflight: dict[Any, Job] = {}
 
@@ -289,7 +361,9 @@ def _pool_pass(
         try:
             fill()
             while inflight:
-                finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+                finished, _ = wait(list(inflight), timeout=tick, return_when=FIRST_COMPLETED)
+                if stall_seconds is not None:
+                    frozen += hearts.kill_silent(stall_seconds)
                 for fut in finished:
                     result = fut.result()  # BrokenProcessPool when a worker died
                     on_result(inflight.pop(fut), result)
@@ -306,7 +380,14 @@ def _pool_pass(
                 if stalled is not None:
                     stalled[jid] = (
                         f"its process ran no CPU time for {secs:g} s "
-                        f"(STALL_SECONDS), stuck at:\n{where.rstrip()}"
+                        f"(stall_seconds), stuck at:\n{where.rstrip()}"
+                    )
+            for jid in frozen:
+                if stalled is not None:
+                    stalled[jid] = (
+                        f"its worker process stopped altogether (no heartbeat for "
+                        f"{stall_seconds:g} s: stopped by a signal, or blocked holding the "
+                        f"GIL) and was killed"
                     )
             return suspects
         except KeyboardInterrupt:
@@ -433,9 +514,9 @@ def run_study(
     if executor == "dask" and scheduler is None:
         raise ValueError("the dask executor needs a scheduler address (--scheduler tcp://...)")
     jobs = spec.jobs()  # raises StudyError before anything runs
-    workers = default_workers() if workers is None else int(workers)
-    if workers < 1:
-        raise ValueError(f"workers = {workers}: must be >= 1")
+    workers = default_workers() if workers is None else validate.count(workers, "workers", 1, 1024)
+    if limit is not None:
+        limit = validate.count(limit, "limit", 0, validate.MAX_JOBS)
     if stall_seconds is not None and not (
         isinstance(stall_seconds, (int, float))
         and not isinstance(stall_seconds, bool)
@@ -448,7 +529,7 @@ def run_study(
         statuses = store.statuses()
         todo = pending_jobs(jobs, statuses, retry_failed)
         if limit is not None:
-            todo = todo[: max(0, int(limit))]
+            todo = todo[:limit]
         n_unique = len({j.job_id for j in jobs})
         n_stored = sum(
             1
