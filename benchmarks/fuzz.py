@@ -56,7 +56,7 @@ from patrol_env.config import PRESET_FIELDS, ConfigError, PatrolConfig, UnknownO
 from patrol_env.env import ActionError
 from patrol_env.maps import PACKAGED_MAP_DIR, MapError, builtin_map, load_graph
 from patrol_env.study.spec import StudyError
-from patrol_env.validate import InputError
+from patrol_env.validate import MAX_NUM_ENVS, InputError
 
 OWN = (MapError, ConfigError, UnknownOptionError, ActionError, InputError, StudyError)
 # (CliRefused, the CLI's one-line refusal, joins OWN below its definition)
@@ -728,7 +728,7 @@ def fuzz_batch(n: int, rng, timeout: float) -> Tally:
 
             case.desc = kw
             n_envs = kw.get("num_envs", 2)
-            if _is_int(n_envs) and n_envs > 256:  # building B envs takes time linear in B
+            if _is_int(n_envs) and 256 < n_envs <= MAX_NUM_ENVS:  # time linear in B
                 case.timeout = timeout * n_envs / 256
         elif r < 0.7:
             seed = pick() if rng.random() < 0.6 else None
@@ -801,9 +801,9 @@ def fuzz_torchrl(n: int, rng, timeout: float) -> Tally:
     for _ in range(n):
         kw = {"episode_metrics": pick(METRIC_VALUES)}
         for name in ("autoreset_mode", "copy", "num_envs", "max_robots"):
-            if rng.random() < 0.15:
+            if rng.random() < 0.1:
                 kw[name] = pick(BATCH_VALUES)
-        seed = pick(BATCH_VALUES) if rng.random() < 0.4 else 0
+        seed = pick(BATCH_VALUES) if rng.random() < 0.25 else 0
 
         def case(kw=kw, seed=seed):
             n_envs = kw.pop("num_envs", 2)
