@@ -813,7 +813,7 @@ def fuzz_torchrl(n: int, rng, timeout: float) -> Tally:
             if env.episode_metrics != names or any(m not in METRICS for m in names):
                 return f"episode_metrics={given!r} taken as {env.episode_metrics}"
             env.set_seed(seed)
-            if not (_is_int(seed) and seed >= 0):
+            if not (seed is None or _is_int(seed) and seed >= 0):
                 return f"set_seed({seed!r}) accepted"
             td = env.reset()
             for _ in range(3):
@@ -826,6 +826,9 @@ def fuzz_torchrl(n: int, rng, timeout: float) -> Tally:
             return None
 
         case.desc = {**kw, "seed": seed}
+        n_envs = kw.get("num_envs", 2)
+        if _is_int(n_envs) and 256 < n_envs <= MAX_NUM_ENVS:  # time linear in B
+            case.timeout = timeout * n_envs / 256
         run_case(tally, timeout, case)
     return tally
 

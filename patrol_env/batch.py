@@ -208,7 +208,10 @@ class PatrolBatchEnv(VectorEnv):
             raise TypeError(
                 "make_batch: render_mode and info_metrics are options of the parallel env only"
             )
-        maps = validate.map_specs([map] if maps is None else maps, "make_batch: maps")
+        if maps is None:
+            maps = [validate.map_entry(map, "make_batch: map")]
+        else:
+            maps = validate.map_specs(maps, "make_batch: maps")
         self.autoreset_mode = autoreset_mode
         self.metadata = {
             "autoreset_mode": AutoresetMode.SAME_STEP
