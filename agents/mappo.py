@@ -489,11 +489,13 @@ def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None 
                 dst.weight.copy_(src.weight)
                 dst.bias.copy_(src.bias)
     model.save(str(out / MODEL_FILE))
+    json_kw = {**kw, "activation_fn": "Tanh"} if cfg.obs != "graph" else kw
     meta = {
         "algorithm": "MAPPO",
-        "policy": cfg.obs,
+        "policy": "graph" if cfg.obs == "graph" else "mlp",
         "patrol_config": env.config.to_dict(),
         "view": {"robot_id": False},
+        "ppo": {"policy_kwargs": json_kw},  # the network, as JSON (agents.model_files)
         "mappo": {**cfg.to_dict(), "map": portable_map_spec(cfg.map, out)},
         **(extra or {}),
     }

@@ -31,8 +31,9 @@ DATA_MEMBER = "data"
 WEIGHTS_MEMBER = "policy.pth"
 #: the largest ``data`` / ``policy.pth`` member read (bytes, uncompressed)
 MAX_MEMBER_BYTES = 1 << 30
-#: ``env_config.json`` "policy" -> the observation it was trained on
-POLICY_KINDS = {"mlp": "flat", "graph": "graph"}
+#: ``env_config.json`` "policy" -> the observation it was trained on ("flat": the name MAPPO's
+#: flat actor was saved under)
+POLICY_KINDS = {"mlp": "flat", "graph": "graph", "flat": "flat"}
 #: activation functions ``policy_kwargs.activation_fn`` may name (torch.nn class names)
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid", "Identity")
 _VALID_META = (
@@ -210,6 +211,12 @@ def policy_kwargs(meta: dict[str, Any], data: dict[str, Any], meta_path, zip_pat
 
     given = meta.get("ppo", {}).get("policy_kwargs")
     saved = data.get("policy_kwargs", {})
+    mappo = meta.get("mappo", {})
+    if given is None and meta.get("policy") in ("mlp", "flat") and "hidden" in mappo:
+        h = mappo["hidden"]  # MAPPO's flat actor: two Tanh layers of 4 * hidden
+        if not isinstance(h, int) or isinstance(h, bool) or not 1 <= h <= 4096:
+            raise _bad(meta_path, "mappo.hidden", f"{_short(h)}", "an integer in [1, 4096]")
+        given = {"net_arch": {"pi": [4 * h, 4 * h], "vf": [4 * h, 4 * h]}, "activation_fn": "Tanh"}
     if given is None:
         given, where, path = saved, f"{DATA_MEMBER}.policy_kwargs", zip_path
         if not isinstance(saved, dict) or _has_serialized(saved):

@@ -64,8 +64,9 @@ def model_paths(path: str | Path) -> tuple[Path, Path]:
             f"{META_FILE}, or a .zip file with {META_FILE} beside it or in the folder above"
         )
     meta = p.with_name(META_FILE)
-    if not meta.is_file():  # a checkpoint: the JSON sits in the training directory above
-        meta = p.parent.parent / META_FILE
+    above = p.parent.parent / META_FILE
+    if not meta.is_file() and p.name != MODEL_FILE and above.is_file():
+        meta = above  # a checkpoint: the JSON sits in the training directory above
     return p, meta
 
 

@@ -38,11 +38,12 @@ from pathlib import Path
 import numpy as np
 
 import patrol_env
+from agents.model_files import ModelError
 from patrol_env.config import PRESET_FIELDS, ConfigError, PatrolConfig, UnknownOptionError
 from patrol_env.env import ActionError
 from patrol_env.maps import PACKAGED_MAP_DIR, MapError, builtin_map, load_graph
 
-OWN = (MapError, ConfigError, UnknownOptionError, ActionError)
+OWN = (MapError, ConfigError, UnknownOptionError, ActionError, ModelError)
 DEFAULT_MAPS = PACKAGED_MAP_DIR
 
 
@@ -547,10 +548,186 @@ def fuzz_actions(n: int, rng, timeout: float) -> Tally:
     return tally
 
 
+# ---- saved models --------------------------------------------------------------------------
+MODEL_DIR = Path(__file__).resolve().parent.parent / "examples" / "models" / "graph_ros"
+#: env_config.json fields the saved-models surface sets to hostile values (() is the whole file)
+MODEL_FIELDS = (
+    (),
+    ("policy",),
+    ("algorithm",),
+    ("view",),
+    ("view", "robot_id"),
+    ("view", "maps"),
+    ("ppo",),
+    ("ppo", "policy_kwargs"),
+    ("ppo", "policy_kwargs", "features_extractor_kwargs"),
+    ("ppo", "policy_kwargs", "features_extractor_kwargs", "hidden"),
+    ("ppo", "policy_kwargs", "features_extractor_kwargs", "rounds"),
+    ("ppo", "policy_kwargs", "net_arch"),
+    ("ppo", "policy_kwargs", "activation_fn"),
+    ("patrol_config",),
+    ("patrol_config", "map"),
+    ("patrol_config", "n_robots"),
+    ("patrol_config", "max_vertices"),
+    ("patrol_config", "obs_mode"),
+    ("patrol_config", "obs_visit_stats"),
+    ("patrol_config", "action_mode"),
+    ("patrol_config", "idleness_scale"),
+    ("patrol_config", "start_vertices"),
+)
+MODEL_VALUES = (
+    None,
+    True,
+    0,
+    1,
+    -1,
+    8,
+    40,
+    10**20,
+    1.5,
+    float("nan"),
+    float("inf"),
+    "",
+    "graph",
+    "mlp",
+    "flat",
+    "office",
+    "no_such_map",
+    "ReLU",
+    "os.system",
+    "\x00",
+    [],
+    [1, 2],
+    [1],
+    [[1]],
+    {},
+    {"a": 1},
+    {":serialized:": "gAR9lC4="},
+    "MAPPO",
+    [16, 16],
+)
+
+
+def _mutate_model(d: Path, rng: np.random.Generator) -> str:
+    """Damage the model folder ``d`` one random way; returns what was done."""
+    import json
+    import zipfile
+
+    meta_path, zpath = d / "env_config.json", d / "model.zip"
+    kind = int(rng.integers(0, 6))
+    if kind <= 1:  # 1-3 hostile field values, maybe the text cut
+        meta = json.loads(meta_path.read_text())
+        done = []
+        for _ in range(int(rng.integers(1, 4))):
+            path = MODEL_FIELDS[int(rng.integers(len(MODEL_FIELDS)))]
+            value = MODEL_VALUES[int(rng.integers(len(MODEL_VALUES)))]
+            done.append(f"{'.'.join(path) or '<file>'}={value!r}")
+            if not path:
+                meta = value
+                continue
+            node = meta
+            for k in path[:-1]:
+                node = node.get(k) if isinstance(node, dict) else None
+            if isinstance(node, dict):
+                node[path[-1]] = value
+        text = json.dumps(meta)
+        if kind == 1:
+            text = text[: int(rng.integers(0, len(text) + 1))]
+            done.append(f"cut to {len(text)}")
+        meta_path.write_text(text)
+        return "env_config " + ", ".join(done)
+    if kind == 2:  # a file gone
+        victim = meta_path if rng.random() < 0.5 else zpath
+        victim.unlink()
+        return f"{victim.name} removed"
+    if kind == 3:  # the archive's bytes cut or flipped
+        raw = bytearray(zpath.read_bytes())
+        at = int(rng.integers(0, len(raw)))
+        if rng.random() < 0.5:
+            raw = raw[:at]
+        else:
+            raw[at] ^= int(rng.integers(1, 256))
+        zpath.write_bytes(bytes(raw))
+        return f"model.zip bytes damaged at {at}"
+    with zipfile.ZipFile(zpath) as z:  # a member dropped, cut, flipped or replaced
+        members = {n: z.read(n) for n in z.namelist()}
+    name = ("data", "policy.pth")[int(rng.integers(2))]
+    how = ("drop", "cut", "flip", "json")[int(rng.integers(4))]
+    blob = bytearray(members[name])
+    if how == "drop":
+        del members[name]
+    elif how == "cut":
+        members[name] = bytes(blob[: int(rng.integers(0, len(blob)))])
+    elif how == "flip":
+        blob[int(rng.integers(len(blob)))] ^= int(rng.integers(1, 256))
+        members[name] = bytes(blob)
+    else:
+        members[name] = json.dumps(MODEL_VALUES[int(rng.integers(len(MODEL_VALUES)))]).encode()
+    with zipfile.ZipFile(zpath, "w") as z:
+        for n, b in members.items():
+            z.writestr(n, b)
+    return f"model.zip member {name}: {how}"
+
+
+def fuzz_models(n: int, rng, timeout: float) -> Tally:
+    """Saved models: a copy of a shipped model folder damaged one way per case (hostile
+    env_config.json values, truncated JSON, missing files, a damaged archive or member) is
+    loaded through the policy registry (``ppo:DIR``) and, when accepted, runs 20 env steps.
+    Own type: ``agents.ModelError`` (one line naming a file of the folder; anything else is
+    counted as foreign).  Oracle for an accepted case: the config's ``view.robot_id`` is a real
+    bool and the policy's action mode and robot_id are the file's values, unchanged."""
+    import json
+    import shutil
+
+    from patrol_env.policies import resolve_policy
+
+    tally = Tally("models")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(n):
+            d = Path(tmp) / f"m{k}"
+            shutil.copytree(MODEL_DIR, d)
+            desc = _mutate_model(d, rng)
+
+            def case(d=d):
+                try:
+                    pol = resolve_policy(f"ppo:{d}")
+                except ModelError as exc:
+                    msg = str(exc)
+                    if "\n" in msg or str(d) not in msg:
+                        raise RuntimeError(
+                            f"ModelError not one line naming the folder: {msg}"
+                        ) from None
+                    raise
+                meta = json.loads((d / "env_config.json").read_text())
+                view = meta.get("view", {})
+                if type(view.get("robot_id", False)) is not bool:
+                    return f"robot_id {view.get('robot_id')!r} accepted"
+                if pol.robot_id != view.get("robot_id", False):
+                    return "robot_id changed"
+                if pol.action_mode != meta["patrol_config"].get("action_mode", "neighbors"):
+                    return "action_mode changed"
+                env = patrol_env.make("office", n_robots=3, duration=60.0, **pol.env_options)
+                env.reset(seed=0)
+                obs, infos = env.reset(seed=0)
+                pol.reset(env, seed=0)
+                for _ in range(20):
+                    if not env.agents:
+                        break
+                    obs, _, _, _, infos = env.step(pol.act(obs, infos))
+                return None
+
+            case.desc = desc
+            run_case(tally, timeout, case)
+            shutil.rmtree(d, ignore_errors=True)
+    return tally
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=10000, help="cases per surface")
-    ap.add_argument("--surface", default="all", choices=("all", "maps", "config", "actions"))
+    ap.add_argument(
+        "--surface", default="all", choices=("all", "maps", "config", "actions", "models")
+    )
     ap.add_argument(
         "--maps-dir",
         type=Path,
@@ -561,7 +738,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     signal.signal(signal.SIGALRM, _alarm)
     rng = np.random.default_rng(args.seed)
-    surfaces = ("maps", "config", "actions") if args.surface == "all" else (args.surface,)
+    surfaces = ("maps", "config", "actions", "models") if args.surface == "all" else (args.surface,)
     failures = 0
     for s in surfaces:
         t0 = time.perf_counter()
@@ -569,6 +746,8 @@ def main(argv: list[str] | None = None) -> int:
             tally = fuzz_maps(args.cases, rng, args.timeout, args.maps_dir)
         elif s == "config":
             tally = fuzz_config(args.cases, rng, args.timeout)
+        elif s == "models":
+            tally = fuzz_models(args.cases, rng, args.timeout)
         else:
             tally = fuzz_actions(args.cases, rng, args.timeout)
         print(f"{tally.line()}  ({time.perf_counter() - t0:.0f} s)", flush=True)

@@ -307,7 +307,8 @@ def test_learned_model_is_one_more_algorithm_identified_by_content(tmp_path, mon
     spec = StudySpec(algorithms=("RAND", f"fake:{model}"), config=SHORT)
     res = run_study(spec, tmp_path / "m.sqlite", workers=1, quiet=True)
     assert res.done == 2
-    assert set(load_results(tmp_path / "m.sqlite")["algorithm"]) == {"RAND", f"fake:{model}"}
+    # results label a model by its kind and file (no env config here: PPO) and not its path
+    assert set(load_results(tmp_path / "m.sqlite")["algorithm"]) == {"RAND", "PPO m"}
     before = spec.jobs()[1].job_id
     model.write_bytes(b"weights v2")
     assert (
