@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import copy
 import math
 import os
 import re
@@ -620,7 +621,7 @@ def _mutate_model(d: Path, rng: np.random.Generator) -> str:
         done = []
         for _ in range(int(rng.integers(1, 4))):
             path = MODEL_FIELDS[int(rng.integers(len(MODEL_FIELDS)))]
-            value = MODEL_VALUES[int(rng.integers(len(MODEL_VALUES)))]
+            value = copy.deepcopy(MODEL_VALUES[int(rng.integers(len(MODEL_VALUES)))])
             done.append(f"{'.'.join(path) or '<file>'}={value!r}")
             if not path:
                 meta = value
