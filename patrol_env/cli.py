@@ -16,7 +16,7 @@ import os
 import sys
 from typing import Any
 
-from patrol_env.cliargs import ArgumentError, Parser, parse_value
+from patrol_env.cliargs import ArgumentError, Parser, parse_ids, parse_set
 
 PLUGINS = ("patrol_env.study.cli", "agents.cli")
 
@@ -84,13 +84,9 @@ def print_summary(summary: dict[str, Any], file=None) -> None:
             print(f"{k:<34} {_fmt(summary[k])}{shown}", file=file)
 
 
-def parse_vertices(text: str | None) -> tuple[int, ...] | None:
-    if text is None:
-        return None
-    try:
-        return tuple(int(x) for x in text.replace(",", " ").split())
-    except ValueError:
-        raise ArgumentError(f"expected vertex ids like '30,0,12', got {text!r}") from None
+def parse_vertices(text: str | None, flag: str = "--start-vertices") -> tuple[int, ...] | None:
+    """A comma list of vertex ids (:func:`patrol_env.cliargs.parse_ids`)."""
+    return parse_ids(text, flag)
 
 
 def run_config(args: argparse.Namespace, action_mode: str):
@@ -114,18 +110,20 @@ def run_config(args: argparse.Namespace, action_mode: str):
         "noise": args.noise,
         "duration": args.duration,
         "start_vertices": parse_vertices(args.start_vertices),
-        "anomalies": parse_vertices(args.anomalies),
+        "anomalies": parse_vertices(args.anomalies, "--anomalies"),
         "fidelity": args.fidelity,
     }
     given = {k: v for k, v in flags.items() if v is not None}
-    for item in args.set or []:
-        if "=" not in item:
-            raise ArgumentError(f"--set expects FIELD=VALUE, got {item!r}")
-        k, v = (x.strip() for x in item.split("=", 1))
+    for k, v in parse_set(args.set).items():
         if k in given:
-            raise ArgumentError(f"--set {item}: {k} is given twice")
-        given[k] = parse_value(v)
-        flags[k] = given[k]
+            raise ArgumentError(f"--set {k}=...: {k} is given twice")
+        given[k] = flags[k] = v
+    if "action_mode" in given:  # the algorithm's, not a choice of the command line
+        if given.pop("action_mode") != action_mode:
+            raise ArgumentError(
+                f"--set action_mode={flags['action_mode']}: {args.alg} chooses goals with "
+                f"action_mode={action_mode!r} (the algorithm sets it); drop this --set"
+            )
     if ("map" in given or "n_robots" in given) and "start_vertices" not in given:
         given["start_vertices"] = None  # the saved ones belong to the saved map and team
     if "map" in given and "anomalies" not in given and base.anomalies != "random":
@@ -209,6 +207,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             fps=args.fps,
             vertex_ids=args.vertex_ids,
             radio_range=args.radio_range,
+            progress=not args.quiet,
         )
     else:
         summary = rollout(env, policy, seed=args.seed)
@@ -221,7 +220,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         print()
         print_summary(summary)
     if args.animate:
-        print(f"animation: {args.animate}", file=sys.stderr)
+        print(
+            f"animation: {args.animate} ({summary['render_time']:.1f} s of drawing and "
+            "writing, not in wall_time)",
+            file=sys.stderr,
+        )
     return 0
 
 
@@ -302,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="any PatrolConfig field (lists as 30,0,12; repeat the flag for more)",
     )
     r.add_argument("--json", action="store_true", help="print the full summary as JSON")
+    r.add_argument("--quiet", action="store_true", help="no progress bar (with --animate)")
     a = r.add_argument_group("animation")
     a.add_argument(
         "--animate",

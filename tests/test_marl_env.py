@@ -149,11 +149,12 @@ def test_infos_are_flat_numbers_and_longest_gap_counts_open_gaps():
 
 
 def test_invalid_action_error_names_the_lenient_mode():
-    env = patrol_env.make(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
+    opts = dict(n_robots=1, start_vertices=(0,), invalid_action="raise")
+    env = patrol_env.make(line_graph([5.0, 5.0]), **opts)
     env.reset(seed=0)
     with pytest.raises(ValueError, match='invalid_action="keep"'):
         env.step({"robot_0": 2})
-    view = PatrolDecisionEnv(line_graph([5.0, 5.0]), n_robots=1, start_vertices=(0,))
+    view = PatrolDecisionEnv(line_graph([5.0, 5.0]), **opts)
     view.reset(seed=0)
     with pytest.raises(ValueError, match='invalid_action="keep"'):
         view.step(2)
@@ -315,21 +316,21 @@ def test_cli_parses_maps_start_vertices_and_metric():
 
     from agents import cli
 
-    assert cli._maps(["office:8", "../x/cumberland.graph:4", "ring"]) == [
+    assert cli._maps("office:8,../x/cumberland.graph:4,ring") == [
         ("office", 8),
         ("../x/cumberland.graph", 4),
         ("ring", None),
     ]
-    assert cli._start_vertices(["default"]) is None
-    assert cli._start_vertices(["random"]) == "random"
-    assert cli._start_vertices(["3", "4"]) == (3, 4)
+    assert cli._start_vertices("default") is None
+    assert cli._start_vertices("random") == "random"
+    assert cli._start_vertices("3,4") == (3, 4)
     assert cli._start_vertices(None) is cli._UNSET
     p = argparse.ArgumentParser()
     cli.add_parsers(p.add_subparsers())
     args = p.parse_args(
         ["evaluate", "runs/x", "--best", "--start-vertices", "default", "--anomalies", "30"]
     )
-    assert args.metric == "time_avg_idleness" and args.anomalies == [30]
+    assert args.metric == "time_avg_idleness" and args.anomalies == "30"
     with pytest.raises(SystemExit):
         p.parse_args(["evaluate", "runs/x", "--metric", "speed"])
 

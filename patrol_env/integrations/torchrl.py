@@ -22,7 +22,12 @@ key                                 shape               content
 ``"state"``                         (B, S) float32      the centralised state
 ``"time"``, ``"elapsed"``           (B, 1) float32      simulated time and the step's seconds
 ``("robot", "action")``             (B, N) int64        input: the goal vertex (Categorical V,
-                                                        its mask updated every step)
+                                                        its mask updated every step, shared
+                                                        with the spec's clones, so that
+                                                        ``rollout`` without a policy,
+                                                        ``rand_step``, ``RandomPolicy`` and a
+                                                        policy-less collector sample valid
+                                                        goals: :class:`LiveMaskCategorical`)
 ``("robot", "reward")``             (B, N, 1) float32   the parallel env's rewards
 ``"done"``, ``"terminated"``,       (B, 1) bool         the episode ended (truncation at
 ``"truncated"``                                         ``duration``; never terminated)
@@ -30,7 +35,8 @@ key                                 shape               content
                                                         by the group)
 ``("episode", name)``               (B, 1) float32      with ``episode_metrics=(name, ...)``:
                                                         the team metric at the last step of
-                                                        an episode ending now, NaN elsewhere
+                                                        an episode ending now, -1.0 elsewhere
+                                                        (and where undefined)
 ==================================  ==================  ======================================
 
 TorchRL drives the resets (the batched env runs with ``autoreset_mode="disabled"``): a done
@@ -57,6 +63,9 @@ except ImportError as exc:  # the optional "marl" extra
     ) from exc
 
 from patrol_env.batch import PatrolBatchEnv
+from patrol_env.env import UNDEFINED
+from patrol_env.validate import InputError, metric_names
+from patrol_env.validate import seed as validate_seed
 
 GROUP = "robot"
 
@@ -65,14 +74,45 @@ def _bool_spec(shape) -> Categorical:
     return Categorical(2, shape=torch.Size(shape), dtype=torch.bool)
 
 
+class LiveMaskCategorical(Categorical):
+    """The action spec: a masked ``Categorical`` whose mask the env updates in place every
+    step, shared by its clones.  TorchRL's ``RandomPolicy`` and a policy-less collector
+    sample from a clone of the env's action spec taken when they are built
+    (``torchrl/envs/utils.py``, ``RandomPolicy.__init__``; ``torchrl/collectors/_single.py``),
+    so with a plain ``Categorical`` they would keep the mask of that moment."""
+
+    def update_mask(self, mask) -> None:
+        cur = getattr(self, "mask", None)  # unset while Categorical.__init__ runs
+        if mask is None or cur is None or cur.shape != torch.Size(mask.shape):
+            super().update_mask(mask)
+            if self.mask is not None:
+                self.mask = self.mask.clone()  # our own tensor, written in place from now on
+        else:
+            cur.copy_(mask)
+
+    def clone(self) -> LiveMaskCategorical:
+        twin = LiveMaskCategorical(
+            n=self.space.n, shape=self.shape, device=self.device, dtype=self.dtype
+        )
+        twin.mask = self.mask  # the same tensor: the clone sees every later update
+        return twin
+
+
 class PatrolTorchRLEnv(EnvBase):
     """TorchRL env of ``num_envs`` patrol episodes (see the module docstring).
 
     Args:
-        map, num_envs, maps, max_robots, **options: as for :func:`patrol_env.make_batch`.
-        episode_metrics: team metric names reported as ``("episode", name)`` when an episode
-            ends (e.g. ``("time_avg_idleness",)``).
+        map: the map, as for :func:`patrol_env.make_batch`.
+        num_envs: episodes stepped together (the batch size B).
+        maps: map entries drawn per episode, as for :func:`patrol_env.make_batch`.
+        episode_metrics: live team metric names (the metrics registry, docs/metrics.md)
+            reported as ``("episode", name)`` when an episode ends (e.g.
+            ``("time_avg_idleness",)``; one name, a sequence or None; an unknown name is an
+            ``InputError`` with the close names).
         device: torch device of the outputs (default CPU).
+        max_robots: pad the robot axis to this many robots.
+        **options: :class:`~patrol_env.config.PatrolConfig` fields, as for
+            :func:`patrol_env.make`.
     """
 
     batch_locked = True
@@ -88,6 +128,13 @@ class PatrolTorchRLEnv(EnvBase):
         max_robots: int | None = None,
         **options: Any,
     ) -> None:
+        for name in ("autoreset_mode", "copy"):
+            if name in options:
+                raise InputError(
+                    f"PatrolTorchRLEnv: {name} is not an option here: TorchRL drives the "
+                    f"resets (the batched env runs with autoreset_mode='disabled', copy=True)"
+                )
+        episode_metrics = metric_names(episode_metrics, "PatrolTorchRLEnv: episode_metrics")
         self.batch = PatrolBatchEnv(
             map,
             num_envs,
@@ -98,7 +145,7 @@ class PatrolTorchRLEnv(EnvBase):
             **options,
         )
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
-        self.episode_metrics = tuple(episode_metrics)
+        self.episode_metrics = episode_metrics
         self._seed: int | None = None
         self._cpu = torch.device("cpu")
         self._make_specs()
@@ -154,7 +201,15 @@ class PatrolTorchRLEnv(EnvBase):
         self.action_spec = Composite(
             {
                 GROUP: Composite(
-                    {"action": Categorical(V, shape=(B, N), dtype=torch.int64)}, shape=(B, N)
+                    {
+                        "action": LiveMaskCategorical(
+                            V,
+                            shape=(B, N),
+                            dtype=torch.int64,
+                            mask=torch.ones((B, N, V), dtype=torch.bool),
+                        )
+                    },
+                    shape=(B, N),
                 )
             },
             shape=(B,),
@@ -223,10 +278,10 @@ class PatrolTorchRLEnv(EnvBase):
         }
         if self.episode_metrics:
             final = info.get("final_info", {}) if done is not None and done.any() else {}
-            nan = np.full(B, np.nan)
+            none = np.full(B, UNDEFINED)
             out["episode"] = TensorDict._new_unsafe(
                 {
-                    k: torch.from_numpy(np.asarray(final.get(k, nan), dtype=np.float32))[:, None]
+                    k: torch.from_numpy(np.asarray(final.get(k, none), dtype=np.float32))[:, None]
                     for k in self.episode_metrics
                 },
                 batch_size=(B,),
@@ -262,4 +317,4 @@ class PatrolTorchRLEnv(EnvBase):
         return self._obs_td(obs, info, rew, trunc | term)
 
     def _set_seed(self, seed: int | None) -> None:
-        self._seed = None if seed is None else int(seed)
+        self._seed = None if seed is None else validate_seed(seed, "set_seed(seed)")
