@@ -1129,6 +1129,7 @@ def fuzz_models(n: int, rng, timeout: float) -> Tally:
 
     from patrol_env.policies import resolve_policy
 
+    resolve_policy(f"ppo:{MODEL_DIR}")  # imports torch and SB3 outside the cases' time limit
     tally = Tally("models")
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(n):
