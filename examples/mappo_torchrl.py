@@ -36,9 +36,11 @@ the discount is per event.  Three choices (docs/agents.md, "MAPPO with TorchRL")
   becomes r - rho * dt, rho the mean team reward per simulated second of the previous batches.
 * **One value head per robot** on a shared critic body (the state already holds every robot).
 
-Needs ``pip install 'patrol_env[marl]'`` (torch, torchrl, tensordict).  Prints one line per
-batch (frames, frames/s, mean reward per step, time-averaged idleness of the finished
-episodes) and, at the end, the policy's summaries on the evaluation seeds (greedy and sampled).
+Needs ``pip install 'patrol_env[marl]'`` (torch, torchrl, tensordict; in ``all``).  Shows a
+progress bar (frames, frames/s, time-averaged idleness of the finished episodes; ``--quiet``:
+none), writes one JSON line per batch to ``OUT/log.jsonl`` and, at the end, prints the
+policy's summaries on the evaluation seeds (greedy and sampled) and writes them to
+``OUT/summary.json``.
 """
 
 from __future__ import annotations
@@ -222,15 +224,58 @@ def weighted_losses(loss, mb):
     return obj, ent, crit
 
 
+class BatchProgress:
+    """A tqdm bar (stderr) over the budget in force, advanced once per batch: the larger of
+    the wall-time and frame fractions, as ``patrol-env train``'s bar; the postfix shows the
+    frames, frames/s and the finished episodes' time-averaged idleness.  Every batch's row
+    also goes to ``OUT/log.jsonl``."""
+
+    def __init__(self, minutes: float | None, max_frames: int | None, quiet: bool) -> None:
+        from tqdm import tqdm
+
+        self.seconds = minutes * 60.0 if minutes else None
+        self.max_frames = max_frames
+        self.bar = None
+        if not quiet:
+            self.bar = tqdm(
+                total=100.0,
+                desc="MAPPO",
+                dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| [{elapsed}<{remaining}]{postfix}",
+            )
+        self.shown = 0.0
+
+    def __call__(self, row: dict) -> None:
+        if self.bar is None:
+            return
+        from agents.train import budget_fraction
+
+        frac = budget_fraction(
+            int(row["frames"]), int(self.max_frames or 0), float(row["seconds"]), self.seconds
+        )
+        self.bar.update(100.0 * frac - self.shown)
+        self.shown = 100.0 * frac
+        post = {"frames": f"{int(row['frames']):,}", "frames/s": f"{row['frames_per_s']:,.0f}"}
+        if row.get("time_avg_idleness") is not None:
+            post["time_avg_idleness"] = f"{row['time_avg_idleness']:.4g} s"
+        self.bar.set_postfix(post)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--map", default="office")
-    p.add_argument("--robots", type=int, default=4)
+    from patrol_env.cliargs import Parser
+
+    p = Parser(description=" ".join(__doc__.split("\n\n")[0].split()))
+    p.add_argument("--map", default="office", help="map name or .graph path")
+    p.add_argument("--robots", type=int, default=4, help="team size")
     p.add_argument(
         "--backend",
         choices=("native", "pettingzoo"),
         default="native",
-        help="the batched TorchRL env (default) or PettingZooWrapper over one parallel env",
+        help="native: the batched TorchRL env; pettingzoo: PettingZooWrapper over one parallel env",
     )
     p.add_argument("--envs", type=int, default=16, help="episodes stepped together (native)")
     p.add_argument(
@@ -239,12 +284,17 @@ def parser() -> argparse.ArgumentParser:
         default="flat",
         help="native: the actor's observation (flat MLP or the graph policy)",
     )
-    p.add_argument("--duration", type=float, default=1200.0, help="episode length (s)")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=3600.0,
+        help="episode length (s): PatrolConfig's, the length evaluate and the studies use",
+    )
     p.add_argument("--minutes", type=float, default=3.0, help="wall-time budget")
     p.add_argument("--max-frames", type=int, default=None, help="frame budget (optional)")
     p.add_argument("--frames", type=int, default=4096, help="env steps per batch")
-    p.add_argument("--hidden", type=int, default=128)
-    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--hidden", type=int, default=128, help="hidden width of the networks")
+    p.add_argument("--lr", type=float, default=3e-4, help="learning rate")
     p.add_argument("--epochs", type=int, default=4, help="passes over each batch")
     p.add_argument("--minibatch", type=int, default=1024, help="env steps per gradient step")
     p.add_argument("--gamma", type=float, default=0.99, help="discount per env step (event)")
@@ -260,9 +310,18 @@ def parser() -> argparse.ArgumentParser:
         action="store_false",
         help="raw advantages (default: normalised over the deciding entries)",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--eval-seeds", type=int, nargs="*", default=[0, 1, 2])
-    p.add_argument("--out", default="runs/mappo", help="log (JSON lines) and final summary")
+    p.add_argument("--seed", type=int, default=0, help="training seed")
+    p.add_argument(
+        "--eval-seeds",
+        default="3",
+        help="seeds of the final evaluation: N (0..N-1), A-B or a comma list, as in patrol-env",
+    )
+    p.add_argument(
+        "--out",
+        default="runs/mappo",
+        help="the model, its env config, the per-batch log (log.jsonl) and summary.json",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -289,7 +348,11 @@ def train_native(args) -> dict:
         minutes=args.minutes,
         max_frames=args.max_frames,
     )
-    res = mappo.train_mappo(cfg, args.out, log=lambda row: print(json.dumps(row), flush=True))
+    bar = BatchProgress(args.minutes, args.max_frames, getattr(args, "quiet", False))
+    try:
+        res = mappo.train_mappo(cfg, args.out, log=bar)
+    finally:
+        bar.close()
     mappo.save_model(cfg, res["actor"], args.out)
     policy = agents.load_policy("ppo", args.out, name="MAPPO")
     env = patrol_env.make(args.map, **mappo._env_options(cfg))
@@ -302,7 +365,7 @@ def train_native(args) -> dict:
         "f_score",
     )
     greedy = []
-    for seed in args.eval_seeds:
+    for seed in eval_seeds(args):
         s = patrol_env.rollout(env, policy, seed=seed)
         greedy.append({k: s[k] for k in keys})
     summary = {"greedy": greedy}
@@ -359,6 +422,7 @@ def train(args) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     log = (out / "log.jsonl").open("w")
+    bar = BatchProgress(args.minutes, args.max_frames, getattr(args, "quiet", False))
     t0 = time.perf_counter()
     frames = 0
     rows = []
@@ -428,17 +492,18 @@ def train(args) -> dict:
             "time_avg_idleness": float(tai.mean()) if tai.numel() else None,
         }
         rows.append(row)
-        print(json.dumps(row), flush=True)
+        bar(row)
         log.write(json.dumps(row) + "\n")
         if seconds > args.minutes * 60.0 or (args.max_frames and frames >= args.max_frames):
             break
         t_batch = time.perf_counter()
     collector.shutdown()
+    bar.close()
     log.close()
     actor_net = actor.module[0].module
     summary = {
-        "greedy": policy_summary(par, actor_net, args.eval_seeds),
-        "sampled": policy_summary(par, actor_net, args.eval_seeds, sample=True),
+        "greedy": policy_summary(par, actor_net, eval_seeds(args)),
+        "sampled": policy_summary(par, actor_net, eval_seeds(args), sample=True),
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     return {
@@ -451,12 +516,37 @@ def train(args) -> dict:
     }
 
 
+def eval_seeds(args) -> tuple[int, ...]:
+    """``--eval-seeds`` as seeds (:func:`patrol_env.cliargs.parse_seeds`)."""
+    from patrol_env.cliargs import parse_seeds
+
+    seeds = args.eval_seeds
+    if isinstance(seeds, (list, tuple)):
+        return tuple(int(s) for s in seeds)
+    return parse_seeds(seeds, "--eval-seeds")
+
+
+def summary_lines(result: dict) -> list[str]:
+    """Readable lines of a training result: frames and time, then per mode (greedy, sampled)
+    and seed the evaluation metrics."""
+    lines = [f"trained {int(result['frames']):,} frames in {float(result['seconds']):.1f} s"]
+    for mode, rows in result["summary"].items():
+        for k, s in enumerate(rows):
+            parts = [
+                f"{key} {v:.4g}" if isinstance(v, float) else f"{key} {v}"
+                for key, v in s.items()
+                if key != "seed"
+            ]
+            lines.append(f"{mode:<8} seed {s.get('seed', k)}: " + ", ".join(parts))
+    return lines
+
+
 def main() -> None:
     args = parser().parse_args()
     result = train(args)
-    for mode, rows in result["summary"].items():
-        for s in rows:
-            print(mode, json.dumps(s))
+    for line in summary_lines(result):
+        print(line)
+    print(f"log: {Path(args.out) / 'log.jsonl'}; summaries: {Path(args.out) / 'summary.json'}")
 
 
 if __name__ == "__main__":

@@ -57,7 +57,13 @@ def cmd_info(args: argparse.Namespace) -> int:
         f"(single-lane)"
     )
     for u, v, w, L in narrow:
-        print(f"  {u:>4}-{v:<4} width {w:.2f} m, length {L:.1f} m")
+        why = " (the straight line crosses a wall: a curved corridor)" if w == 0 else ""
+        print(f"  {u:>4}-{v:<4} width {w:.2f} m, length {L:.1f} m{why}")
+    if narrow:
+        print(
+            "  width: the free width along the straight line between the vertices in the map's "
+            "occupancy image (docs/model.md, meetings in narrow passages)"
+        )
     return 0
 
 

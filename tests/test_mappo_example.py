@@ -29,6 +29,7 @@ def example():
 
 @pytest.mark.parametrize("backend", ["native", "pettingzoo"])
 def test_trains_briefly_and_evaluates(example, backend, tmp_path):
+    assert example.parser().get_default("duration") == 3600.0  # PatrolConfig's, as evaluate
     import torch
 
     args = example.parser().parse_args(
@@ -52,7 +53,7 @@ def test_trains_briefly_and_evaluates(example, backend, tmp_path):
             "--minutes",
             "5",
             "--eval-seeds",
-            "0",
+            "1",  # seed 0 (N seeds, as patrol-env's --seeds)
             "--backend",
             backend,
             "--out",
@@ -63,6 +64,9 @@ def test_trains_briefly_and_evaluates(example, backend, tmp_path):
     assert result["frames"] >= 512 and len(result["rows"]) >= 2
     assert all(r["decisions"] > 0 for r in result["rows"])
     assert (tmp_path / "log.jsonl").exists() and (tmp_path / "summary.json").exists()
+    lines = example.summary_lines(result)  # what main() prints: readable, not JSON
+    assert lines[0] == f"trained {result['frames']:,} frames in {result['seconds']:.1f} s"
+    assert lines[1].startswith("greedy   seed 0: time_avg_idleness ") and "{" not in lines[1]
     if backend == "native":  # agents.mappo (its mechanics: tests/test_mappo.py); saved model
         (s,) = result["summary"]["greedy"]
         assert s["time_avg_idleness"] > 0 and (tmp_path / "model.zip").exists()
