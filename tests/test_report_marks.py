@@ -37,3 +37,30 @@ def test_marks_from_runs_by_hand():
     a, b = t_interval([10, 11, 12]), t_interval([20, 21, 22])
     assert abs(a[1] - 4.302652729911275 / 3**0.5) < 1e-9
     assert interval_marks([t_stats(*a[:2]), t_stats(*b[:2])], higher=False) == {0: 1}
+
+
+def test_long_model_names_do_not_collapse_the_panels(tmp_path):
+    """Tick labels of model specs are the kind and the model's folder name (at most
+    TICK_CHARS characters), so matplotlib's constrained layout still fits the panels."""
+    import warnings
+
+    import pandas as pd
+
+    from patrol_env.study import plots
+
+    long = "ppo:/a/very/long/path/to/examples/models/graph_cumberland_ft"
+    assert plots.tick_label(long) == "ppo:graph_cumberland_ft"
+    assert plots.tick_label("ppo:runs/x/model.zip") == "ppo:x"
+    cut = plots.tick_label("mappo:examples/models/mappo_cumberland_3m")
+    assert len(cut) == plots.TICK_CHARS and "…" in cut and cut.startswith("mappo:")
+    algs = [long, long.replace("_ft", "_vs"), "CR", "SEBS", "DTAG", "CBLS", "RAND", "HCR"]
+    df = pd.DataFrame(
+        [
+            {"algorithm": a, "noise": 0.0, "algebraic_connectivity": s + 1.0}
+            for a in algs
+            for s in (0, 1)
+        ]
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # "constrained_layout not applied" is a UserWarning
+        plots.connectivity_boxplot(df, algs, [0.0], tmp_path / "c")

@@ -141,10 +141,30 @@ def _box_with_points(
             )
 
 
+#: longest algorithm tick label (characters); longer ones are shortened by :func:`tick_label`
+TICK_CHARS = 24
+
+
+def tick_label(name: str, limit: int = TICK_CHARS) -> str:
+    """An algorithm's axis label: a model spec ``KIND:PATH`` as ``KIND:`` and the model's
+    folder (or file) name, and anything still longer than ``limit`` characters cut in the
+    middle with an ellipsis, so long names cannot squeeze the panels to nothing."""
+    text = str(name)
+    if ":" in text and not text.startswith(":"):
+        kind, path = text.split(":", 1)
+        p = Path(path)
+        last = p.parent.name if p.suffix == ".zip" and p.stem == "model" else p.name
+        text = f"{kind}:{last or path}"
+    if len(text) > limit:
+        keep = limit - 1
+        text = text[: (keep + 1) // 2] + "…" + text[len(text) - keep // 2 :]
+    return text
+
+
 def _algorithm_axis(ax, algorithms: list[str]) -> None:
     ax.set_xticks(
         np.arange(len(algorithms)),
-        algorithms,
+        [tick_label(a) for a in algorithms],
         rotation=45 if len(algorithms) > 6 else 0,
         ha="right" if len(algorithms) > 6 else "center",
     )
