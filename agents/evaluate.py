@@ -22,8 +22,8 @@ import patrol_env
 from agents.model_files import read_meta_file
 from agents.policy import load_policy, model_label, model_paths, read_meta
 from patrol_env.config import PatrolConfig
+from patrol_env.intervals import t_interval
 from patrol_env.sim.registry import METRICS, RANKABLE, heading
-from patrol_env.study.tables import t_interval
 
 #: the headline metrics of learned policies, in table order (names, units and directions from
 #: the metrics registry, :mod:`patrol_env.sim.registry`).  ``time_avg_idleness`` (mean over
@@ -410,7 +410,7 @@ def comparison_table(
 ) -> str:
     """A plain-text table: one row per algorithm, ranked by mean ``metric`` (default: the
     results' own, else time-averaged idleness), with the mean ± the half-width of its 95 %
-    Student-t interval over seeds of each metric (:func:`patrol_env.study.tables.t_interval`,
+    Student-t interval over seeds of each metric (:func:`patrol_env.intervals.t_interval`,
     the study reports' intervals; headings with units from the metrics registry).
 
     When a policy left some vertex without a revisit in some episode, a ``warning`` column
