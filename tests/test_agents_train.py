@@ -49,6 +49,7 @@ def smoke_run(tmp_path_factory):
     return res
 
 
+@pytest.mark.slow
 def test_training_writes_model_config_checkpoints_and_csv_log(smoke_run):
     """A smoke run saves model.zip, env_config.json, checkpoints and a CSV progress log."""
     out = Path(smoke_run.out_dir)
@@ -146,6 +147,7 @@ def test_load_policy_rejects_unknown_kind(smoke_run):
         load_policy("dqn", smoke_run.out_dir)
 
 
+@pytest.mark.slow
 def test_cli_train_and_evaluate(tmp_path, capsys):
     """patrol-env train writes a model; patrol-env evaluate prints the comparison table."""
     out = tmp_path / "cli"
@@ -176,6 +178,7 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
     assert "PPO" in text and "RAND" in text and "avg_idleness" in text
 
 
+@pytest.mark.slow
 def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
     """--fidelity, --reward-sq-weight, --reward-visit-bonus and --reward-interval-weight reach the saved env config;
     --init-model continues the saved model (its weights, not a fresh network); evaluate
@@ -285,6 +288,7 @@ def test_dual_update_by_hand():
     assert dual_update(0.05, 30.0, 60.0, 1.0) == 0.0
 
 
+@pytest.mark.slow
 def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
     """train(..., interval_target=T): each finished episode's average idleness moves the weight
     by dual_update, in order from the starting weight, and the envs use it (a weight of 0
@@ -333,6 +337,7 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
         PatrolDecisionEnv("office", n_robots=3).set_interval_weight(1.0)
 
 
+@pytest.mark.slow
 def test_maskable_ppo_beats_rand_on_a_line(tmp_path):
     """On a 7-vertex line with dead ends, a short MaskablePPO run beats RAND's avg idleness."""
     g = line_graph([5.0] * 6)
@@ -389,6 +394,7 @@ def test_agents_import_without_torch():
     assert "HINT True" in r.stdout
 
 
+@pytest.mark.slow
 def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     """A study with --alg ppo:PATH stores its runs and the report's tables list it."""
     from patrol_env.study import StudySpec, load_results, run_study, write_report

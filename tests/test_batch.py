@@ -44,6 +44,7 @@ def check_against_parallel(pars, benv, obs, k, j_seen):
 
 @pytest.mark.parametrize("fidelity", sorted(FIDELITY_PRESETS))
 @pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+@pytest.mark.slow
 def test_same_trajectories_as_the_parallel_env(fidelity, obs_mode):
     """For every preset: each batch row follows the parallel env reset with the documented
     episode seed and stepped with the same actions, across an automatic reset (rewards,
@@ -56,6 +57,7 @@ def test_same_trajectories_as_the_parallel_env(fidelity, obs_mode):
 @pytest.mark.parametrize("fidelity", ["graph", "ros"])
 @pytest.mark.parametrize("obs_mode", ["flat", "graph"])
 @pytest.mark.parametrize("mode", ["stop", "vanish"])
+@pytest.mark.slow
 def test_same_trajectories_under_robot_failures(fidelity, obs_mode, mode):
     """The same with robot failures (scheduled, random, recovering): failed robots never
     decide and read like absent ones in both envs; ``robots_remaining`` per row."""

@@ -165,6 +165,7 @@ def test_run_config_of_a_model_comes_from_its_training(tmp_path):
     assert got.start_vertices is None and note.endswith("command line: n_robots, noise")
 
 
+@pytest.mark.slow
 def test_run_animate_writes_the_file(tmp_path, capsys):
     """`run --animate FILE.gif` writes the animation and still prints setup and summary."""
     out = tmp_path / "ep.gif"

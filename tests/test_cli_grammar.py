@@ -163,6 +163,7 @@ def _setup(results) -> dict[str, tuple[str, str]]:
     return {label: (value, source) for label, value, source in evaluation_setup(results)}
 
 
+@pytest.mark.slow
 def test_evaluate_holds_back_the_training_faults_and_says_so():
     pytest.importorskip("sb3_contrib")
     from agents.evaluate import compare
@@ -208,6 +209,7 @@ def test_evaluate_on_another_map_takes_that_maps_rule():
     assert len(default_start_vertices(office, 4)) == 4 and default_anomalies(office)
 
 
+@pytest.mark.slow
 def test_evaluate_prints_every_setting_with_its_source(tmp_path, monkeypatch, capsys):
     pytest.importorskip("sb3_contrib")
     monkeypatch.chdir(tmp_path)

@@ -279,6 +279,7 @@ def test_info_lists_the_narrow_passages(capsys):
 
 
 @pytest.mark.parametrize("cancel", [False, True])
+@pytest.mark.slow
 def test_pair_index_matches_full_search_in_narrow_passages(cancel):
     """cumberland (12 single-lane edges) with 20 robots, stalls on: the pair index (sim/
     contacts.py) and the full search give the same episode, with yields, follower blocks,

@@ -39,6 +39,7 @@ def metrics(db):
     return df.reset_index(drop=True)
 
 
+@pytest.mark.slow
 def test_dask_results_equal_local_results(cluster, tmp_path):
     """Every stored column except timing and worker is identical for Dask and local runs."""
     s = spec()
@@ -65,6 +66,7 @@ def test_dask_runs_happen_on_the_cluster_workers(cluster, tmp_path):
     assert workers <= pids and workers
 
 
+@pytest.mark.slow
 def test_dask_executor_resumes_like_the_local_one(cluster, tmp_path):
     """A Dask re-run of a finished study submits nothing."""
     db = tmp_path / "dask.sqlite"

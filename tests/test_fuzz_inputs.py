@@ -97,6 +97,7 @@ def _structure_ok(text: str, g) -> bool:
 
 @SETTINGS
 @given(data=st.data())
+@pytest.mark.slow
 def test_mutated_graph_files_load_or_raise_map_error(ring_text, tmp_path, data):
     toks = [t for t in ASCII_WS.split(ring_text) if t]
     for _ in range(data.draw(st.integers(1, 3))):
@@ -186,6 +187,7 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
 
 @SETTINGS
 @given(kw=st.dictionaries(st.sampled_from(FIELDS), value, min_size=1, max_size=3))
+@pytest.mark.slow
 def test_config_values_are_taken_exactly_or_raise_config_error(kw):
     try:
         cfg = PatrolConfig(n_robots=3).replace(**kw)
@@ -240,6 +242,7 @@ def ring():
     ),
     mode=st.sampled_from(["raise", "keep"]),
 )
+@pytest.mark.slow
 def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, acts, mode):
     env = patrol_env.make(
         ring, n_robots=3, start_vertices=(0, 2, 4), invalid_action=mode, interference_mode="none"

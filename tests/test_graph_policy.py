@@ -65,6 +65,7 @@ def graph_run(tmp_path_factory):
     return train(cfg, out, progress=False)
 
 
+@pytest.mark.slow
 def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
     """Trained on ring/2 and grid/3, the policy drives corridor with 4 robots."""
     pol = load_policy("ppo", graph_run.out_dir)
@@ -88,6 +89,7 @@ def test_graph_policy_runs_on_a_map_and_team_size_it_never_saw(graph_run):
         pol.reset(patrol_env.make("corridor", obs_mode="graph", obs_visit_stats=True), seed=0)
 
 
+@pytest.mark.slow
 def test_a_model_trained_on_small_maps_drives_a_larger_map_for_a_whole_episode(graph_run):
     """Trained only on maps of at most 30 vertices (padding 30), the saved model drives
     office (40 vertices) for a whole episode, re-padded at load time without retraining:
@@ -257,6 +259,7 @@ def test_budget_fraction_follows_whichever_budget_binds():
     assert budget_fraction(2000, 1000, 0.0, None) == 1.0
 
 
+@pytest.mark.slow
 def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
     """The study gives a graph model's jobs the graph observation at no padding (the
     baselines' jobs keep the flat default), its episodes are those of a direct rollout, the
@@ -341,6 +344,7 @@ MODELS = sorted((Path(__file__).resolve().parents[1] / "examples" / "models").gl
 
 
 @pytest.mark.parametrize("zip_path", MODELS, ids=lambda p: p.parent.name)
+@pytest.mark.slow
 def test_committed_models_act_the_same_at_their_padding_and_at_none(zip_path):
     """Every committed graph model drives cumberland the same way with the env padded to its
     training padding (its own network) and with the env unpadded (the re-padded network)

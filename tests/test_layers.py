@@ -148,6 +148,7 @@ def _layer(mod: str) -> int:
 UPWARD_BY_NAME = {("patrol_env.registration", "agents.decision_env")}
 
 
+@pytest.mark.slow
 def test_every_import_points_down_or_sideways():
     """No module imports (statically, through importlib, or by a registry string) a module of
     a higher layer: maps < sim < env layer < baselines < agents < policy registry < study <

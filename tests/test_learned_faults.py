@@ -220,6 +220,7 @@ def test_train_set_and_variant_flags_build_the_train_config():
         TrainConfig(env_options={"fidelity": "ros"}, variants=[{"message_loss": -1.0}])
 
 
+@pytest.mark.slow
 def test_batched_env_reads_the_same_known_idleness_as_the_parallel_env():
     """The batched env writes each robot's own table too: row for row the parallel env's
     observations under message loss and robot failures, across automatic resets."""

@@ -28,6 +28,7 @@ def example():
 
 
 @pytest.mark.parametrize("backend", ["native", "pettingzoo"])
+@pytest.mark.slow
 def test_trains_briefly_and_evaluates(example, backend, tmp_path):
     assert example.parser().get_default("duration") == 3600.0  # PatrolConfig's, as evaluate
     import torch

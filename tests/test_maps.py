@@ -292,6 +292,7 @@ def connected_graphs(draw):
 
 @settings(max_examples=80, deadline=None)
 @given(connected_graphs())
+@pytest.mark.slow
 def test_shortest_paths_property(G):
     """dist matches networkx; next_hop paths have length dist, hops edges and obey the tie rule."""
     g = from_networkx(G)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -107,6 +108,7 @@ def _random_plan(rng, t_end, n_pieces):
 
 @settings(max_examples=150, deadline=None)
 @given(st.integers(0, 2**31 - 1), st.integers(1, 6), st.integers(1, 6), st.floats(0.5, 8.0))
+@pytest.mark.slow
 def test_exact_contact_matches_brute_force(seed, na, nb, r):
     """Against a 1 ms sampled reference: no sampled contact is missed, none is invented."""
     rng = np.random.default_rng(seed)
@@ -130,6 +132,7 @@ def test_exact_contact_matches_brute_force(seed, na, nb, r):
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000), st.floats(0.3, 10.0), st.floats(1.0, 6.0))
+@pytest.mark.slow
 def test_env_contacts_match_brute_force_on_random_graphs(seed, speed, comm_range):
     """On random geometric graphs, the env's first exchange of each pair matches sampling."""
     import patrol_env

@@ -15,6 +15,7 @@ from patrol_env.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_cli_runs_without_a_warning(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     gc.collect()  # objects other tests left behind are not this test's warnings

@@ -27,6 +27,7 @@ def _episode(index: bool, seed: int, cancel: bool = False, **options) -> tuple[d
         dict(fidelity="ros_2014"),
     ],
 )
+@pytest.mark.slow
 def test_index_matches_full_search(options):
     for seed in range(2):
         a = _episode(True, seed, n_robots=24, duration=600.0, **options)
@@ -45,6 +46,7 @@ def test_index_matches_full_search(options):
         dict(fidelity="ros_2014"),
     ],
 )
+@pytest.mark.slow
 def test_index_matches_full_search_with_cancels(options):
     """Legs cancelled at random (sim.cancel: braking, then a new leg from the rest point) keep
     the pair index and the full search in step: the same episode either way."""

@@ -55,6 +55,7 @@ def small(tmp_path_factory):
     return tmp / "p.sqlite", write_report(tmp / "p.sqlite", tmp / "report")
 
 
+@pytest.mark.slow
 def test_detection_metrics_are_database_columns(small):
     db, _ = small
     df = load_results(db)

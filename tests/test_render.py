@@ -52,6 +52,7 @@ def test_frame_with_ids_and_radio_range_fits_the_map():
     assert (img < 250).any(axis=2).mean() > 0.05  # something is drawn
 
 
+@pytest.mark.slow
 def test_record_episode_writes_a_gif_of_the_same_episode(tmp_path):
     """A 5-frame GIF of a short episode; drawing does not change the summary."""
     from PIL import Image

@@ -84,6 +84,7 @@ def frame(rows):
     )
 
 
+@pytest.mark.slow
 def test_report_writes_every_figure_as_png_and_svg(report):
     """Each of the six figures exists as a non-empty PNG and SVG file."""
     out = report["markdown"].parent
@@ -195,6 +196,7 @@ def test_mean_error_curve_is_the_sample_and_hold_average(tmp_path):
     np.testing.assert_allclose(curves[0.0]["RAND"], [0.5, 0.3, 0.2], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_report_without_consensus_or_series_says_so(tmp_path):
     """No run reached consensus and no database: the report still renders and says why."""
     df = frame(
@@ -208,6 +210,7 @@ def test_report_without_consensus_or_series_says_so(tmp_path):
     assert (tmp_path / "figures" / "consensus_vs_connectivity.png").is_file()
 
 
+@pytest.mark.slow
 def test_report_lists_failed_runs(tmp_path):
     """Failed runs appear in their own table with the last line of their traceback."""
     df = frame([("A", 0.0, 10.0, 0.9, 50.0)])
@@ -217,6 +220,7 @@ def test_report_lists_failed_runs(tmp_path):
     assert "### Failed runs" in md and "ValueError: bad" in md and "1 failed" in md
 
 
+@pytest.mark.slow
 def test_report_command_on_a_csv_export(study_db, tmp_path, capsys):
     """`patrol-env report X.csv --out DIR` renders the tables and the figures without series."""
     csv = export(study_db, tmp_path / "r.csv")
@@ -226,6 +230,7 @@ def test_report_command_on_a_csv_export(study_db, tmp_path, capsys):
     assert "needs the results database" in (tmp_path / "rep" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_demo_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     """`patrol-env demo` (1 seed here) prints the summary table and writes report.html."""
     rc = cli_main(["demo", "--out", str(tmp_path / "demo"), "--seeds", "1", "--quiet"])
@@ -247,6 +252,7 @@ def test_every_run_stores_its_idleness_series(study_db, report):
     assert not any("idleness series" in n for n in report["notes"])
 
 
+@pytest.mark.slow
 def test_report_of_runs_stored_without_idleness_series(study_db, tmp_path):
     """Runs stored before the idleness series existed: the figure says "no idleness series
     stored" and the Notes explain why; everything else is drawn."""

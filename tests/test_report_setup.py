@@ -134,6 +134,7 @@ def test_setup_shows_a_field_the_config_gains(monkeypatch):
     assert ["fidelity", "exact"] in [r[k : k + 2] for r in fixed.rows for k in range(0, len(r), 2)]
 
 
+@pytest.mark.slow
 def test_report_killed_mid_write_keeps_the_previous_one(tmp_path, monkeypatch):
     """A failure while drawing leaves the previous report as it was and no partial folder;
     a first report that fails leaves no folder at all."""
@@ -161,6 +162,7 @@ def test_report_killed_mid_write_keeps_the_previous_one(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep"]
 
 
+@pytest.mark.slow
 def test_report_replaces_an_older_one_in_place(tmp_path):
     """A second report into the same folder replaces report and figures, keeps other files."""
     df = _runs().assign(n_robots=8, duration=100.0, map="office")

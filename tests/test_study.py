@@ -134,6 +134,7 @@ def test_map_dependent_errors_are_rejected_before_any_run(tmp_path):
 
 
 # ---- running, resume, failures -----------------------------------------------------------------
+@pytest.mark.slow
 def test_small_study_stores_one_done_row_per_job(tmp_path):
     """Every job of a small study ends as one 'done' row with its metrics and series."""
     db = tmp_path / "s.sqlite"
@@ -150,6 +151,7 @@ def test_small_study_stores_one_done_row_per_job(tmp_path):
     assert counts["routes"] == spec.n_jobs // 2  # trajectory_seeds = (0,), half the runs
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_jobs_and_resumes_missing_ones(tmp_path):
     """A second run executes nothing; after deleting one row exactly that job runs again."""
     db = tmp_path / "r.sqlite"

@@ -47,6 +47,7 @@ def rows(db) -> list[tuple[str, str, str, int]]:
 
 
 # ---- dying workers -----------------------------------------------------------------------------
+@pytest.mark.slow
 def test_killed_worker_is_replaced_and_its_job_stored_as_failed(tmp_path, killer):
     """A job that kills its worker is retried alone, stored as failed after MAX_WORKER_DEATHS
     deaths; every other run of the study (in flight beside it or queued) completes."""
@@ -82,6 +83,7 @@ _WRITER = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_studies_write_one_fresh_database_at_once(tmp_path):
     """Two processes start two studies (sharing RAND's runs) on one fresh database at the same
     time: neither crashes, and every run of either study is stored exactly once."""

@@ -193,6 +193,7 @@ def test_resilience_preset_expands_to_1000_jobs(capsys):
     assert "1000 jobs" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_resilience_preset_smoke_run_and_report(tmp_path):
     """Two algorithms, one seed, 1200 s: the report's figure marks 300 and 1100 s and the table
     has the windows [300, 1100] and [1100, 1200]."""
@@ -357,6 +358,7 @@ def test_figure_marks_each_conditions_failure_times():
 
 
 # ---- end to end --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     """2 algorithms x 2 seeds x 2 conditions (an existing field): the report has one scenario
     per condition and the resilience section, whose fault-free columns are the none runs'
@@ -398,6 +400,7 @@ def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     assert (out / "figures" / "resilience_idleness.svg").is_file()
 
 
+@pytest.mark.slow
 def test_report_without_conditions_has_no_resilience_section(tmp_path):
     spec = cond_spec(conditions={}, seeds=(0,), algorithms=("RAND",))
     db = tmp_path / "p.sqlite"
@@ -407,6 +410,7 @@ def test_report_without_conditions_has_no_resilience_section(tmp_path):
     assert "Resilience" not in (tmp_path / "rep" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_cli_runs_a_study_with_conditions_from_toml(tmp_path, capsys):
     toml = tmp_path / "c.toml"
     toml.write_text(
@@ -422,6 +426,7 @@ def test_cli_runs_a_study_with_conditions_from_toml(tmp_path, capsys):
     assert "## Resilience" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_resilience_section_per_combination_of_the_other_grid_axes(tmp_path):
     """Conditions crossed with two noise levels: a resilience section per noise level, each
     comparing only the runs of its level."""

@@ -185,6 +185,7 @@ def test_determinism(name):
 
 
 @pytest.mark.parametrize("name", ["DTAG", "DTAP"])
+@pytest.mark.slow
 def test_cumberland_episode_visits_every_vertex(name):
     """A 3600 s cumberland episode with 8 robots visits every vertex at least twice."""
     env = patrol_env.make(patrolling_sim_map("cumberland"), n_robots=8, action_mode="any")

@@ -28,6 +28,7 @@ def pettingzoo_lib():
 
 
 @pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+@pytest.mark.slow
 def test_pettingzoo_wrapper_with_masks_and_state(obs_mode, pettingzoo_lib):
     """check_env_specs passes and a rollout keeps masked actions, flat infos and the state."""
     import torch

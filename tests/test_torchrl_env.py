@@ -44,6 +44,7 @@ def test_check_env_specs_passes(trl, obs_mode):
     assert env.full_action_spec["robot", "action"].shape == (3, 2)
 
 
+@pytest.mark.slow
 def test_rollout_matches_the_batched_env_across_resets(trl):
     """A random masked rollout with TorchRL's own partial resets gives, step by step, the
     rewards, observations, state and deciding flags of the batched env stepped with the same

@@ -14,6 +14,7 @@ from agents.vec_env import PatrolVecEnv  # noqa: E402
 KW = dict(map="office", n_robots=3, duration=120.0)
 
 
+@pytest.mark.slow
 def test_same_transitions_as_dummy_vec_env():
     ours = PatrolVecEnv(3, seed=5, **KW)
     ref = DummyVecEnv([lambda: PatrolDecisionEnv(**KW) for _ in range(3)])
@@ -54,6 +55,7 @@ def test_bad_size_and_maskable_ppo_accepts_it():
     assert all(venv.action_masks()[k, a] for k, a in enumerate(act))
 
 
+@pytest.mark.slow
 def test_train_uses_it_and_learns_what_dummy_vec_env_learns(tmp_path):
     """train(n_envs=2) runs MaskablePPO through PatrolVecEnv (the default vec env) for a few
     hundred decisions on a small map: the same transitions and seeds as SB3's DummyVecEnv give
