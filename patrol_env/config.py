@@ -36,6 +36,10 @@ BLOCKING_MODES = ("none", "yield")
 MESSAGE_CHANNELS = ("global", "agent_loop")
 STALL_MODES = ("recover", "dead_robot")
 FAILURE_MODES = ("stop", "vanish")
+#: the motion backends: the exact event simulator, or bodies moved by navground (optional extra)
+BACKENDS = ("events", "navground")
+#: navground's local behaviours the body backend can drive its robots with
+LOCAL_PLANNERS = ("ORCA", "HL", "HRVO", "SocialForce")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
@@ -336,6 +340,17 @@ class PatrolConfig:
             and sensing options; fields left None take the preset's value, explicit values
             win).  The resolved values are stored, so a config replays exactly from JSON.
             docs/model.md tabulates the presets.
+        backend: "events" (the exact event simulator, the default) or "navground" (robots as
+            discs moved by navground's world through the map's walls, stepped at the 0.2 s
+            control period; needs the optional extra ``nav`` and a map with a floor plan;
+            docs/model.md, "The navground backend").  Under "navground" the bodies replace the
+            event model's motion, interference and blocking options (speed and acceleration
+            come from ``speed``, ``accel``, ``turn_rate``, ``turn_accel``; the goal counts as
+            reached within ``goal_tolerance``; a leg without progress for
+            ``planner_patience`` s is abandoned); perception, exchanges, visits, anomalies,
+            message loss and metrics are shared.
+        local_planner: the navground behaviour driving each body under ``backend="navground"``:
+            "ORCA" (default), "HL", "HRVO" or "SocialForce".
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -535,6 +550,8 @@ class PatrolConfig:
     """
 
     fidelity: str = "graph"
+    backend: str = "events"
+    local_planner: str = "ORCA"
     map: str = "office"
     n_robots: int = 8
     start_vertices: tuple[int, ...] | str | None = None
@@ -618,6 +635,8 @@ class PatrolConfig:
         for name, value in FIDELITY_PRESETS[self.fidelity].items():
             if getattr(self, name) is None:
                 set_(self, name, value)
+        _choice("backend", self.backend, BACKENDS)
+        _choice("local_planner", self.local_planner, LOCAL_PLANNERS)
         _choice("blocking", self.blocking, BLOCKING_MODES)
         _choice("message_channel", self.message_channel, MESSAGE_CHANNELS)
         _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)

@@ -76,6 +76,27 @@ def inflated_costs(
     return cost, dist
 
 
+def mask_from_walls(
+    segments, res: float, margin: float = 1.0
+) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """An occupied mask of the cells (``res`` m) that wall segments cross, framed with
+    ``margin`` metres round them: (mask, res, origin of its bottom-left corner), the frame of
+    :func:`plan_edges` (row 0 the top).  Each segment is sampled every ``res / 4`` metres."""
+    w = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+    x0, y0 = w[:, 0::2].min() - margin, w[:, 1::2].min() - margin
+    x1, y1 = w[:, 0::2].max() + margin, w[:, 1::2].max() + margin
+    cols, rows = int(math.ceil((x1 - x0) / res)), int(math.ceil((y1 - y0) / res))
+    occ = np.zeros((rows, cols), dtype=bool)
+    for ax, ay, bx, by in w:
+        k = max(2, int(math.ceil(math.hypot(bx - ax, by - ay) / (res / 4.0))) + 1)
+        f = np.linspace(0.0, 1.0, k)
+        c = np.floor((ax + f * (bx - ax) - x0) / res).astype(int)
+        r = rows - 1 - np.floor((ay + f * (by - ay) - y0) / res).astype(int)
+        ok = (c >= 0) & (c < cols) & (r >= 0) & (r < rows)
+        occ[r[ok], c[ok]] = True
+    return occ, res, (x0, y0)
+
+
 class GridPlanner:
     """Dijkstra over the navfn costs of one costmap; one search per start cell."""
 

@@ -207,6 +207,12 @@ class ContactSearch:
         nothing and is not counted as an exchange, but restarts the timer as an exchange
         would (the next attempt is ``comm_timeout`` later).
         """
+        self.exchange_now(i, j, t)
+        self.search_pair(i, j)
+
+    def exchange_now(self, i: int, j: int, t: float) -> None:
+        """The exchange of :meth:`exchange` without the search that follows it (the
+        navground backend reads contacts from positions instead)."""
         le = self.pairs.last_exchange
         if self.one_sided:
             to = self.cfg.comm_timeout
@@ -219,7 +225,6 @@ class ContactSearch:
             if self.channel.exchange_delivered(i, j, t):
                 self._exchange_once(i, j, t)
             le[i][j] = t
-        self.search_pair(i, j)
 
     def _exchange_once(self, a: int, b: int, t: float) -> None:
         """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""

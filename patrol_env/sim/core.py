@@ -206,6 +206,14 @@ class PatrolSim:
         for part, names in _CALLS.items():
             for name in names.split():
                 setattr(self, name, getattr(getattr(self, part), name))
+        # the motion backend seam: under backend="navground" bodies replace the event model's
+        # motion and contact search (sim/navground_backend.py; docs/architecture.md)
+        self.bodies = None
+        if config.backend == "navground":
+            from patrol_env.sim.navground_backend import NavgroundMotion
+
+            self.bodies = NavgroundMotion(self)
+            self.decide, self.cancel = self.bodies.decide, self.bodies.cancel
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -259,10 +267,14 @@ class PatrolSim:
             owner = attrgetter(part)(self)
             for name in names.split():
                 setattr(self, name, getattr(owner, name))
+        if self.bodies is not None:
+            self.bodies.start(rng)
 
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:
         """Run events until some robot must decide (``pending``) or the episode ends (``done``)."""
+        if self.bodies is not None:
+            return self.bodies.advance()
         if self.done:
             raise SimError("the episode is over; call reset()")
         rob, pairs, ev = self.robots, self.pairs, self.events

@@ -1,0 +1,409 @@
+"""The navground backend: robots as discs moved by navground through the map's walls.
+
+Under ``backend="navground"`` this part replaces the event simulator's motion and contact
+search (:mod:`~patrol_env.sim.legs` timing, :mod:`~patrol_env.sim.contacts` closed-form
+search, :mod:`~patrol_env.sim.blocking`, the interference rules); the episode state, the
+visits, perception, belief exchanges and their loss, anomalies, failures and the metrics are
+the event simulator's own (docs/architecture.md, "The motion backend seam").
+
+The world (navground 0.7, ``navground.sim.World``): the map's walls
+(:func:`patrol_env.maps.walls.walls_of`) as line obstacles, one agent per robot: a disc of
+``robot_radius`` (Stage's 0.225 m robot), the costmap's extra ``costmap_robot_radius -
+robot_radius`` as the behaviour's safety margin, two-wheel differential drive with torque
+limits (``2WDiffDyn``: ``speed`` m/s forward, ``turn_rate`` rad/s, ``accel`` m/s^2 and, when
+``turn_accel`` > 0, that angular acceleration), the local behaviour ``local_planner`` and
+the other robots sensed within ``SENSING_RANGE`` (the costmap's obstacle_range).
+
+A decision gives the robot the graph's shortest route (:meth:`LegPlanner.route`) and, as its
+global plan, the planned paths of the route's edges (:func:`patrol_env.maps.plans.edge_plans`,
+straight edges for a map without an occupancy image).  The robot departs after the event
+simulator's departure wait without the turn (bodies turn by themselves): ``decision_delay``,
+``message_delay`` per message, its extra wait, the start jitter at the first decision.  It
+steers for one waypoint at a time and takes the next one within ``WAYPOINT_SWITCH`` metres or
+once past it (along the segment to it); a
+vertex of the route is passed with its waypoint.
+
+:meth:`NavgroundMotion.advance` steps the world at ``CONTROL_PERIOD`` (move_base's 5 Hz
+controller) and after each step reads the positions: a robot within ``goal_tolerance`` of its
+goal arrives (a visit; it must decide); pairs within ``comm_range`` whose exchange timer has
+run out exchange beliefs (:meth:`ContactSearch.exchange_now`); a pair coming within
+``interference_distance`` counts one interference for the higher id if it moves (the
+reference monitor's count); a travelling robot that has not moved ``PROGRESS`` metres for
+``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) gets a new global plan from where it
+stands (move_base's recovery: the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as
+the global costmap, :mod:`patrol_env.maps.plans`); stuck again on the same leg, it abandons
+it (the reference's abort: no visit, it decides again where it stands).  The simulator's events (anomalies, failures) are applied
+in time order between the steps.  Deterministic: the world is a pure function of the walls,
+the start poses and the decisions; the episode generator draws only what the event simulator
+draws (start jitter, sensor, losses, failures).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from patrol_env.sim.events import ABORT, TRUTH, SimError
+from patrol_env.sim.failures import FAILURE_EVENTS
+from patrol_env.sim.motion import INF
+from patrol_env.sim.navground_bodies import (
+    CONTROL_PERIOD,
+    MIN_GOAL_TOLERANCE,
+    PROGRESS,
+    TURN_PROGRESS,
+    WAYPOINT_SWITCH,
+    Replanner,
+    make_agent,
+    make_world,
+    navground,
+)
+
+
+def _angle(a: float) -> float:
+    """An angle in [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _beyond(p, a, b) -> bool:
+    """Whether point p is past waypoint b, seen along the segment a -> b."""
+    return (p[0] - b[0]) * (b[0] - a[0]) + (p[1] - b[1]) * (b[1] - a[1]) > 0.0
+
+
+class NavgroundMotion:
+    """The motion and contact part of PatrolSim under ``backend="navground"``."""
+
+    def __init__(self, sim) -> None:
+        from patrol_env.maps.graph import MapError
+        from patrol_env.maps.plans import edge_plans
+        from patrol_env.maps.walls import walls_of
+
+        self.core, self.nsim = navground()
+        self.sim = sim
+        graph, cfg = sim.graph, sim.cfg
+        self.cfg, self.graph, self.n = cfg, graph, sim.n
+        self.walls = walls_of(graph)  # MapError when the map has no floor plan
+        try:
+            plans = edge_plans(graph)
+        except MapError:
+            plans = {}
+        self.edge_points: dict[tuple[int, int], list[tuple[float, float]]] = {}
+        for u in range(graph.n_vertices):
+            for v in graph.neighbors[u]:
+                p = plans.get((u, int(v)))
+                pts = p["points"] if p is not None and p["points"] else None
+                if pts is None:
+                    pts = [tuple(graph.pos[u]), tuple(graph.pos[v])]
+                self.edge_points[(u, int(v))] = [(float(x), float(y)) for x, y in pts]
+        self.tol = max(cfg.goal_tolerance, MIN_GOAL_TOLERANCE)
+        self.r2 = cfg.comm_range**2
+        self.d2 = cfg.interference_distance**2
+        self.world = None
+        self.replanner = Replanner(self.walls, graph.pos)
+
+    # ------------------------------------------------------------------------------------------
+    def start(self, rng) -> None:
+        """A new episode: a new world with every robot at rest on its start vertex."""
+        sim = self.sim
+        self.rob, self.ev, self.pairs = sim.robots, sim.events, sim.pairs
+        self.agents = [
+            make_agent(self.core, self.nsim, self.cfg, i, *(float(c) for c in self.graph.pos[v]))
+            for i, v in enumerate(sim.start_vertices)
+        ]
+        self.world = make_world(self.nsim, self.walls, self.agents)
+        n = self.n
+        self.pos = np.array([[float(c) for c in self.graph.pos[v]] for v in sim.start_vertices])
+        self.way: list[list[tuple[float, float]]] = [[] for _ in range(n)]
+        self.way_vertex: list[dict[int, int]] = [{} for _ in range(n)]
+        self.way_k = [0] * n
+        self.targeted = [False] * n  # the behaviour has the current waypoint as its target
+        self.odometer = [0.0] * n
+        self.mark = [(0.0, 0.0, 0.0, 0.0)] * n  # (time, x, y, heading) of the last progress
+        self.near = np.zeros((n, n), dtype=bool)  # pairs within interference_distance
+        self.halted = [False] * n
+        self.replanned = [False] * n  # the current leg has been planned again once
+
+    # ------------------------------------------------------------------------------------------
+    def decide(self, i: int, goal: int) -> None:
+        """Robot i (at a decision point) heads for ``goal`` by the graph's shortest route."""
+        sim, rob, cfg = self.sim, self.rob, self.cfg
+        if i not in rob.pending:
+            raise SimError(f"robot_{i} is not at a decision point at t={self.ev.now:.3f}")
+        cur = rob.vertex[i]
+        if not (0 <= goal < sim.m) or goal == cur:
+            raise SimError(
+                f"robot_{i}: goal {goal} is not another vertex of the map "
+                f"(current vertex {cur}, vertices 0..{sim.m - 1})"
+            )
+        if cfg.sense_at == "next_goal" and not rob.abandoned[i]:
+            sim.visiting.measure(i, goal, self.ev.now)
+        verts, _, cum, _ = sim.legs.route(cur, goal)
+        pts: list[tuple[float, float]] = []
+        at_vertex: dict[int, int] = {}
+        for a, b in zip(verts, verts[1:]):
+            seg = self.edge_points[(a, b)]
+            pts.extend(seg if not pts else seg[1:])
+            at_vertex[len(pts) - 1] = b
+        # steer first for the waypoint after the one nearest to where the body is (on the
+        # route's first edge: a body stands at its vertex, or on the edge it abandoned)
+        x, y = self.pos[i]
+        first = len(self.edge_points[(verts[0], verts[1])])
+        k0 = min(range(first), key=lambda k: (math.dist((x, y), pts[k]), -k))
+        k0 = min(k0 + 1, len(pts) - 1)
+        t = self.ev.now
+        wait = cfg.decision_delay + cfg.message_delay * rob.messages[i] + rob.extra_wait[i]
+        if rob.decisions[i] == 0:
+            wait += rob.start_wait[i]
+        rob.messages_sent[i] += rob.messages[i]
+        rob.messages[i] = 0
+        rob.extra_wait[i] = 0.0
+        self.way[i] = pts
+        self.way_vertex[i] = at_vertex
+        self.way_k[i] = k0
+        self.targeted[i] = False
+        self.replanned[i] = False
+        self.odometer[i] = 0.0
+        rob.depart[i] = t + wait
+        rob.arrival[i] = INF
+        rob.travel[i] = cum[-1]
+        rob.leg[i] = (verts, cum)
+        rob.leg_xys[i] = [tuple(self.graph.pos[w]) for w in verts]
+        rob.leg_edge0[i] = (cur, verts[1], 0.0)
+        rob.leg_end[i] = cum[-1]
+        rob.leg_arcs[i] = [(t + wait, t + wait, 0.0, 0.0)]
+        rob.goal[i] = goal
+        rob.rest[i] = None
+        rob.version[i] += 1
+        rob.decisions[i] += 1
+        rob.pending.remove(i)
+        self.mark[i] = (t + wait, x, y, float(self.agents[i].orientation))
+
+    def cancel(self, i: int) -> None:
+        """Robot i (travelling) cancels its goal: it stops and decides again where it stands
+        (an abandoned leg, no visit; a failed robot ignores it)."""
+        rob, t = self.rob, self.ev.now
+        if not self.sim.failures.state.alive[i]:
+            return
+        if i in rob.pending or t >= rob.arrival[i]:
+            raise SimError(
+                f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
+                f"(it is deciding or has reached its goal)"
+            )
+        rob.cancelling[i] = True
+
+    # ------------------------------------------------------------------------------------------
+    def advance(self) -> None:
+        """Step the world until some robot must decide or the episode ends (module docstring)."""
+        sim, rob, ev = self.sim, self.rob, self.ev
+        if sim.done:
+            raise SimError("the episode is over; call reset()")
+        if rob.pending:
+            raise SimError(f"robots {rob.pending} must decide before advance()")
+        dur = self.cfg.duration
+        heap = ev.heap
+        while True:
+            t_next = ev.now + CONTROL_PERIOD
+            end = t_next >= dur
+            if end:
+                t_next = dur
+            while heap and heap[0][0] <= t_next:  # the simulator's events, in time order
+                self._event(*self._pop())
+            rob.dirty.clear()
+            self._step(t_next)
+            if end:
+                sim._finish(dur)
+                return
+            if rob.pending:
+                return
+
+    def _pop(self):
+        import heapq
+
+        t, kind, a, b, _, ver = heapq.heappop(self.ev.heap)
+        self.ev.now = max(self.ev.now, t)
+        return t, kind, a, b, ver
+
+    def _event(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
+        sim = self.sim
+        if kind == TRUTH:
+            sim._truth_event(a, b, t)
+        elif kind in FAILURE_EVENTS:
+            sim.failures.event(kind, a, b, t, ver)
+            self._sync_failure(a)
+        elif kind == ABORT:  # not scheduled by this backend
+            return
+
+    def _sync_failure(self, i: int) -> None:
+        """After a FAIL or REVIVE of robot i: a failed body stops where it is (``stop``) or
+        leaves the world (``vanish``); a revived one is back, deciding."""
+        agent = self.agents[i]
+        alive = self.sim.failures.state.alive[i]
+        if not alive:
+            self.halted[i] = True
+            agent.behavior.target = self.core.Target.Stop()
+            if self.cfg.failure_mode == "vanish":
+                agent.enabled = False
+        else:
+            self.halted[i] = False
+            agent.enabled = True
+            self.way[i] = []
+
+    def _step(self, t: float) -> None:
+        """One control period of the world to time t, then arrivals, contacts and patience."""
+        rob = self.rob
+        agents = self.agents
+        core = self.core
+        now0 = self.ev.now
+        n = self.n
+        for i in range(n):  # targets: departing robots get theirs, cancelled ones stop
+            if self.halted[i] or i in rob.pending or not self.way[i]:
+                continue
+            if rob.cancelling[i]:
+                agents[i].behavior.target = core.Target.Stop()
+                continue
+            if not self.targeted[i] and rob.depart[i] <= now0:
+                k = self.way_k[i]
+                last = k == len(self.way[i]) - 1
+                agents[i].behavior.target = core.Target.Point(
+                    self.way[i][k], self.tol if last else 0.0
+                )
+                self.targeted[i] = True
+        self.world.update(t - now0)
+        self.ev.now = t
+        pos = self.pos
+        for i, a in enumerate(agents):
+            x, y = (float(c) for c in a.position)
+            if self.way[i]:
+                self.odometer[i] += math.hypot(x - pos[i, 0], y - pos[i, 1])
+            pos[i, 0], pos[i, 1] = x, y
+            rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
+        for i in range(n):
+            if self.halted[i] or i in rob.pending or not self.way[i] or rob.depart[i] > t:
+                continue
+            self._follow(i, t)
+        self._contacts(t)
+
+    def _follow(self, i: int, t: float) -> None:
+        """Robot i's waypoints, arrival, cancel and patience after a step."""
+        rob = self.rob
+        x, y = self.pos[i]
+        s = min(self.odometer[i], rob.leg_end[i])
+        rob.leg_arcs[i] = [(rob.depart[i], t, 0.0, s)]
+        g = rob.goal[i]
+        gx, gy = self.graph.pos[g]
+        if rob.cancelling[i]:
+            if math.hypot(*self.agents[i].velocity) < 1e-3:
+                rob.cancelling[i] = False
+                rob.cancels[i] += 1
+                self._abandon(i, t)
+            return
+        if (x - gx) ** 2 + (y - gy) ** 2 <= self.tol * self.tol:
+            self._arrive(i, g, t)
+            return
+        way, k = self.way[i], self.way_k[i]
+        moved = False
+        while k < len(way) - 1 and (
+            math.dist((x, y), way[k]) <= WAYPOINT_SWITCH or _beyond((x, y), way[k - 1], way[k])
+        ):
+            v = self.way_vertex[i].get(k)
+            if v is not None:
+                self._pass(i, v, t)
+            k += 1
+            moved = True
+        if moved:
+            self.way_k[i] = k
+            last = k == len(way) - 1
+            self.agents[i].behavior.target = self.core.Target.Point(
+                way[k], self.tol if last else 0.0
+            )
+        t0, x0, y0, h0 = self.mark[i]
+        h = float(self.agents[i].orientation)
+        if math.hypot(x - x0, y - y0) >= PROGRESS or abs(_angle(h - h0)) >= TURN_PROGRESS:
+            self.mark[i] = (t, x, y, h)
+        elif t - t0 >= self.cfg.planner_patience:
+            if self.replanned[i] or not self._replan(i, t):
+                rob.aborted[i] += 1
+                self._abandon(i, t)
+
+    def _replan(self, i: int, t: float) -> bool:
+        """move_base's recovery for robot i, stuck on its leg: a new global plan from where it
+        stands to its goal through the costmap (one per leg).  False when there is none."""
+        x, y = (float(c) for c in self.pos[i])
+        way = self.replanner.way(x, y, self.rob.goal[i])
+        if way is None:
+            return False
+        self.way[i] = way
+        self.way_vertex[i] = {}
+        self.way_k[i] = 1
+        last = len(way) == 2
+        self.agents[i].behavior.target = self.core.Target.Point(way[1], self.tol if last else 0.0)
+        self.replanned[i] = True
+        self.sim.blocking.state.recoveries[i] += 1
+        self.mark[i] = (t, x, y, float(self.agents[i].orientation))
+        return True
+
+    def _pass(self, i: int, v: int, t: float) -> None:
+        rob, sim = self.rob, self.sim
+        if v == rob.goal[i]:
+            return
+        rob.prev[i] = rob.vertex[i]
+        rob.vertex[i] = v
+        if sim._routes:
+            sim.visits.route_log.append((t, i, v))
+        if self.cfg.visit_on_pass:
+            sim.visiting.visit(i, v, t)
+
+    def _stop(self, i: int, t: float) -> None:
+        self.agents[i].behavior.target = self.core.Target.Stop()
+        self.way[i] = []
+        self.targeted[i] = False
+        rob = self.rob
+        rob.distance[i] += self.odometer[i]
+        rob.travel[i] = 0.0
+        rob.arrival[i] = t
+        rob.pending.append(i)
+        rob.pending.sort()
+
+    def _arrive(self, i: int, g: int, t: float) -> None:
+        """Robot i reaches its goal within the tolerance: the local planner's zero command,
+        which Stage applies at once (its robot model has no acceleration bounds), so the body
+        stands where it reached the goal, as in the event model."""
+        rob, sim = self.rob, self.sim
+        self.agents[i].twist = self.core.Twist2((0.0, 0.0), 0.0)
+        rob.abandoned[i] = False
+        rob.prev[i] = rob.vertex[i]
+        rob.vertex[i] = g
+        if sim._routes:
+            sim.visits.route_log.append((t, i, g))
+        sim.visiting.visit(i, g, t)
+        self._stop(i, t)
+
+    def _abandon(self, i: int, t: float) -> None:
+        """Robot i abandons its leg where it stands: it decides again, no visit."""
+        self.rob.abandoned[i] = True
+        self._stop(i, t)
+
+    def _contacts(self, t: float) -> None:
+        """Belief exchanges and the interference count from the positions at t."""
+        pos, rob = self.pos, self.rob
+        diff = pos[:, None, :] - pos[None, :, :]
+        d2 = (diff * diff).sum(-1)
+        alive = self.sim.failures.state.alive
+        contacts = self.sim.contacts
+        le = self.pairs.last_exchange
+        to = self.cfg.comm_timeout
+        one_sided = contacts.one_sided
+        ii, jj = np.nonzero(np.triu(d2 <= self.r2, 1))
+        for i, j in zip(ii.tolist(), jj.tolist()):
+            if not (alive[i] and alive[j]):
+                continue
+            due = (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t
+            if due:
+                contacts.exchange_now(i, j, t)
+        near = np.triu(d2 <= self.d2, 1)
+        new = near & ~self.near
+        self.near = near
+        if new.any():
+            for h in np.nonzero(new)[1].tolist():
+                if self.way[h] and rob.depart[h] <= t and alive[h]:
+                    rob.interference[h] += 1
