@@ -59,15 +59,13 @@ from patrol_env.sim.navground_bodies import (
     navground,
 )
 
+#: the squared waypoint switch distance
+SWITCH2 = WAYPOINT_SWITCH * WAYPOINT_SWITCH
+
 
 def _angle(a: float) -> float:
     """An angle in [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-def _beyond(p, a, b) -> bool:
-    """Whether point p is past waypoint b, seen along the segment a -> b."""
-    return (p[0] - b[0]) * (b[0] - a[0]) + (p[1] - b[1]) * (b[1] - a[1]) > 0.0
 
 
 class NavgroundMotion:
@@ -96,6 +94,7 @@ class NavgroundMotion:
                     pts = [tuple(graph.pos[u]), tuple(graph.pos[v])]
                 self.edge_points[(u, int(v))] = [(float(x), float(y)) for x, y in pts]
         self.tol = max(cfg.goal_tolerance, MIN_GOAL_TOLERANCE)
+        self.tol2 = self.tol * self.tol
         self.r2 = cfg.comm_range**2
         self.d2 = cfg.interference_distance**2
         self.world = None
@@ -112,14 +111,19 @@ class NavgroundMotion:
         ]
         self.world = make_world(self.nsim, self.walls, self.agents)
         n = self.n
-        self.pos = np.array([[float(c) for c in self.graph.pos[v]] for v in sim.start_vertices])
+        self.xs = [float(self.graph.pos[v][0]) for v in sim.start_vertices]
+        self.ys = [float(self.graph.pos[v][1]) for v in sim.start_vertices]
+        self.goal_xy = list(zip(self.xs, self.ys))
         self.way: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self.way_vertex: list[dict[int, int]] = [{} for _ in range(n)]
         self.way_k = [0] * n
         self.targeted = [False] * n  # the behaviour has the current waypoint as its target
         self.odometer = [0.0] * n
         self.mark = [(0.0, 0.0, 0.0, 0.0)] * n  # (time, x, y, heading) of the last progress
-        self.near = np.zeros((n, n), dtype=bool)  # pairs within interference_distance
+        pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+        self.pair_list = ([p[0] for p in pairs], [p[1] for p in pairs])
+        self.pair_i, self.pair_j = (np.array(c, dtype=np.intp) for c in self.pair_list)
+        self.near = np.zeros(len(pairs), dtype=bool)  # pairs within interference_distance
         self.halted = [False] * n
         self.replanned = [False] * n  # the current leg has been planned again once
 
@@ -146,7 +150,7 @@ class NavgroundMotion:
             at_vertex[len(pts) - 1] = b
         # steer first for the waypoint after the one nearest to where the body is (on the
         # route's first edge: a body stands at its vertex, or on the edge it abandoned)
-        x, y = self.pos[i]
+        x, y = self.xs[i], self.ys[i]
         first = len(self.edge_points[(verts[0], verts[1])])
         k0 = min(range(first), key=lambda k: (math.dist((x, y), pts[k]), -k))
         k0 = min(k0 + 1, len(pts) - 1)
@@ -172,6 +176,7 @@ class NavgroundMotion:
         rob.leg_end[i] = cum[-1]
         rob.leg_arcs[i] = [(t + wait, t + wait, 0.0, 0.0)]
         rob.goal[i] = goal
+        self.goal_xy[i] = (float(self.graph.pos[goal][0]), float(self.graph.pos[goal][1]))
         rob.rest[i] = None
         rob.version[i] += 1
         rob.decisions[i] += 1
@@ -210,10 +215,10 @@ class NavgroundMotion:
                 self._event(*self._pop())
             rob.dirty.clear()
             self._step(t_next)
-            if end:
-                sim._finish(dur)
-                return
-            if rob.pending:
+            if end or rob.pending:
+                self.publish()
+                if end:
+                    sim._finish(dur)
                 return
 
     def _pop(self):
@@ -228,6 +233,7 @@ class NavgroundMotion:
         if kind == TRUTH:
             sim._truth_event(a, b, t)
         elif kind in FAILURE_EVENTS:
+            self.publish()  # the failure reads where the robot is
             sim.failures.event(kind, a, b, t, ver)
             self._sync_failure(a)
         elif kind == ABORT:  # not scheduled by this backend
@@ -251,84 +257,92 @@ class NavgroundMotion:
     def _step(self, t: float) -> None:
         """One control period of the world to time t, then arrivals, contacts and patience."""
         rob = self.rob
-        agents = self.agents
+        agents, way, halted, pending = self.agents, self.way, self.halted, rob.pending
         core = self.core
         now0 = self.ev.now
         n = self.n
         for i in range(n):  # targets: departing robots get theirs, cancelled ones stop
-            if self.halted[i] or i in rob.pending or not self.way[i]:
+            if halted[i] or not way[i] or i in pending:
                 continue
             if rob.cancelling[i]:
                 agents[i].behavior.target = core.Target.Stop()
-                continue
-            if not self.targeted[i] and rob.depart[i] <= now0:
+            elif not self.targeted[i] and rob.depart[i] <= now0:
                 k = self.way_k[i]
-                last = k == len(self.way[i]) - 1
-                agents[i].behavior.target = core.Target.Point(
-                    self.way[i][k], self.tol if last else 0.0
-                )
+                last = k == len(way[i]) - 1
+                agents[i].behavior.target = core.Target.Point(way[i][k], self.tol if last else 0.0)
                 self.targeted[i] = True
         self.world.update(t - now0)
         self.ev.now = t
-        pos = self.pos
+        xs, ys, odo = self.xs, self.ys, self.odometer
+        hypot = math.hypot
         for i, a in enumerate(agents):
-            x, y = (float(c) for c in a.position)
-            if self.way[i]:
-                self.odometer[i] += math.hypot(x - pos[i, 0], y - pos[i, 1])
-            pos[i, 0], pos[i, 1] = x, y
-            rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
+            x, y = a.position.tolist()
+            if way[i]:
+                odo[i] += hypot(x - xs[i], y - ys[i])
+            xs[i] = x
+            ys[i] = y
+        depart = rob.depart
         for i in range(n):
-            if self.halted[i] or i in rob.pending or not self.way[i] or rob.depart[i] > t:
-                continue
-            self._follow(i, t)
+            if way[i] and not halted[i] and depart[i] <= t and i not in pending:
+                self._follow(i, t)
         self._contacts(t)
+
+    def publish(self) -> None:
+        """Write the bodies' positions (and legs' progress) into the episode state, where the
+        env layer, the channel and the failures read them (``sim.position``)."""
+        rob, t = self.rob, self.ev.now
+        for i in range(self.n):
+            rob.plan[i] = [(t, INF, self.xs[i], self.ys[i], 0.0, 0.0)]
+            if self.way[i] and rob.depart[i] <= t:
+                rob.leg_arcs[i] = [(rob.depart[i], t, 0.0, min(self.odometer[i], rob.leg_end[i]))]
 
     def _follow(self, i: int, t: float) -> None:
         """Robot i's waypoints, arrival, cancel and patience after a step."""
         rob = self.rob
-        x, y = self.pos[i]
-        s = min(self.odometer[i], rob.leg_end[i])
-        rob.leg_arcs[i] = [(rob.depart[i], t, 0.0, s)]
-        g = rob.goal[i]
-        gx, gy = self.graph.pos[g]
+        x, y = self.xs[i], self.ys[i]
         if rob.cancelling[i]:
-            if math.hypot(*self.agents[i].velocity) < 1e-3:
+            if math.hypot(*self.agents[i].velocity.tolist()) < 1e-3:
                 rob.cancelling[i] = False
                 rob.cancels[i] += 1
                 self._abandon(i, t)
             return
-        if (x - gx) ** 2 + (y - gy) ** 2 <= self.tol * self.tol:
-            self._arrive(i, g, t)
+        gx, gy = self.goal_xy[i]
+        if (x - gx) ** 2 + (y - gy) ** 2 <= self.tol2:
+            self._arrive(i, rob.goal[i], t)
             return
         way, k = self.way[i], self.way_k[i]
-        moved = False
-        while k < len(way) - 1 and (
-            math.dist((x, y), way[k]) <= WAYPOINT_SWITCH or _beyond((x, y), way[k - 1], way[k])
-        ):
+        last = len(way) - 1
+        k0 = k
+        while k < last:
+            (ax, ay), (bx, by) = way[k - 1], way[k]
+            if (x - bx) ** 2 + (y - by) ** 2 > SWITCH2 and (x - bx) * (bx - ax) + (y - by) * (
+                by - ay
+            ) <= 0.0:
+                break
             v = self.way_vertex[i].get(k)
             if v is not None:
                 self._pass(i, v, t)
             k += 1
-            moved = True
-        if moved:
+        if k != k0:
             self.way_k[i] = k
-            last = k == len(way) - 1
             self.agents[i].behavior.target = self.core.Target.Point(
-                way[k], self.tol if last else 0.0
+                way[k], self.tol if k == last else 0.0
             )
         t0, x0, y0, h0 = self.mark[i]
-        h = float(self.agents[i].orientation)
-        if math.hypot(x - x0, y - y0) >= PROGRESS or abs(_angle(h - h0)) >= TURN_PROGRESS:
-            self.mark[i] = (t, x, y, h)
+        if (x - x0) ** 2 + (y - y0) ** 2 >= PROGRESS * PROGRESS:
+            self.mark[i] = (t, x, y, h0)
         elif t - t0 >= self.cfg.planner_patience:
-            if self.replanned[i] or not self._replan(i, t):
+            h = float(self.agents[i].orientation)
+            if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
+                self.mark[i] = (t, x, y, h)
+            elif self.replanned[i] or not self._replan(i, t):
                 rob.aborted[i] += 1
                 self._abandon(i, t)
 
     def _replan(self, i: int, t: float) -> bool:
         """move_base's recovery for robot i, stuck on its leg: a new global plan from where it
         stands to its goal through the costmap (one per leg).  False when there is none."""
-        x, y = (float(c) for c in self.pos[i])
+        x, y = self.xs[i], self.ys[i]
         way = self.replanner.way(x, y, self.rob.goal[i])
         if way is None:
             return False
@@ -385,25 +399,33 @@ class NavgroundMotion:
 
     def _contacts(self, t: float) -> None:
         """Belief exchanges and the interference count from the positions at t."""
-        pos, rob = self.pos, self.rob
-        diff = pos[:, None, :] - pos[None, :, :]
-        d2 = (diff * diff).sum(-1)
+        rob = self.rob
+        xs, ys = np.array(self.xs), np.array(self.ys)
+        pi, pj = self.pair_i, self.pair_j
+        dx = xs[pi] - xs[pj]
+        dy = ys[pi] - ys[pj]
+        d2 = dx * dx + dy * dy
         alive = self.sim.failures.state.alive
-        contacts = self.sim.contacts
-        le = self.pairs.last_exchange
-        to = self.cfg.comm_timeout
-        one_sided = contacts.one_sided
-        ii, jj = np.nonzero(np.triu(d2 <= self.r2, 1))
-        for i, j in zip(ii.tolist(), jj.tolist()):
-            if not (alive[i] and alive[j]):
-                continue
-            due = (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t
-            if due:
-                contacts.exchange_now(i, j, t)
-        near = np.triu(d2 <= self.d2, 1)
-        new = near & ~self.near
+        inside = np.flatnonzero(d2 <= self.r2)
+        if inside.size:
+            contacts = self.sim.contacts
+            le = self.pairs.last_exchange
+            to = self.cfg.comm_timeout
+            one_sided = contacts.one_sided
+            li, lj = self.pair_list
+            for k in inside.tolist():
+                i, j = li[k], lj[k]
+                if not (alive[i] and alive[j]):
+                    continue
+                if (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t:
+                    self.publish()  # a distance-dependent loss reads the positions
+                    contacts.exchange_now(i, j, t)
+        near = d2 <= self.d2
+        new = np.flatnonzero(near & ~self.near)
         self.near = near
-        if new.any():
-            for h in np.nonzero(new)[1].tolist():
+        if new.size:
+            lj = self.pair_list[1]
+            for k in new.tolist():
+                h = lj[k]
                 if self.way[h] and rob.depart[h] <= t and alive[h]:
                     rob.interference[h] += 1
