@@ -5,7 +5,8 @@ share of robots holding "anomaly" minus the share holding "no anomaly", from blu
 says no anomaly) to red (every robot says anomaly); grey where most robots are undecided.  Its
 size grows with its instantaneous idleness (time since the last visit; the largest vertex is
 the most neglected one, its idleness in the legend).  True anomalies get a black ring.  Robots
-are squares with their id, in a palette chosen away from the belief colours (no robot looks
+are squares with their id (under the navground backend: discs of the robot radius to scale,
+with the map's walls drawn), in a palette chosen away from the belief colours (no robot looks
 like a vertex belief); a green line joins every pair currently within ``comm_range``; the
 patrol graph's edges are light grey.  The title names the run (algorithm, map, seed, fidelity)
 and gives the time and the team's figures; the legend explains every symbol.
@@ -196,6 +197,16 @@ class Renderer:
         ax.set_xlim(*self._limits[0])
         ax.set_ylim(*self._limits[1])
         pos = self.graph.pos
+        bodies = getattr(sim, "bodies", None)  # the navground backend: walls and robot discs
+        if bodies is not None:
+            ax.add_collection(
+                LineCollection(
+                    [((x0, y0), (x1, y1)) for x0, y0, x1, y1 in bodies.walls],
+                    colors="0.15",
+                    linewidths=0.8,
+                    zorder=1,
+                )
+            )
         ax.add_collection(
             LineCollection(
                 [(pos[u], pos[v]) for u, v in self.graph.edges],
@@ -251,7 +262,12 @@ class Renderer:
                 ax.add_patch(
                     Circle(xy[i], r, fill=False, ls=":", lw=1, color=c, alpha=0.8, zorder=4)
                 )
-            ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")
+            if bodies is not None:  # the body to scale, its id at its centre
+                ax.add_patch(
+                    Circle(xy[i], self.config.robot_radius, color=c, ec="k", lw=0.8, zorder=5)
+                )
+            else:
+                ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")
             ax.annotate(
                 str(i), xy[i], fontsize=7, ha="center", va="center", color=_text_colour(c), zorder=6
             )

@@ -120,3 +120,20 @@ def test_navground_missing_is_a_clear_error(monkeypatch):
 
     with pytest.raises(SimError, match=r"needs the navground package \(the optional extra 'nav'"):
         patrol_env.make("cumberland", n_robots=2, backend="navground")
+
+
+@needs_navground
+def test_render_draws_walls_and_discs():
+    env = patrol_env.make(
+        "cumberland", n_robots=2, backend="navground", duration=30.0, render_mode="rgb_array"
+    )
+    env.reset(seed=0)
+    img = env.render()
+    plain = patrol_env.make("cumberland", n_robots=2, duration=30.0, render_mode="rgb_array")
+    plain.reset(seed=0)
+    other = plain.render()
+    assert img.ndim == 3 and img.shape == other.shape
+    # the walls are drawn: thousands more grey pixels than in the graph-only frame
+    grey = (img.max(-1) - img.min(-1) < 10) & (img.max(-1) < 200)
+    grey_plain = (other.max(-1) - other.min(-1) < 10) & (other.max(-1) < 200)
+    assert grey.sum() > grey_plain.sum() + 2000
