@@ -95,8 +95,10 @@ class NavgroundMotion:
                 self.edge_points[(u, int(v))] = [(float(x), float(y)) for x, y in pts]
         self.tol = max(cfg.goal_tolerance, MIN_GOAL_TOLERANCE)
         self.tol2 = self.tol * self.tol
+        self.intf = cfg.interference_mode  # the controller rule on a meeting
         self.r2 = cfg.comm_range**2
         self.d2 = cfg.interference_distance**2
+        self.touch2 = (2.0 * cfg.robot_radius) ** 2
         self.world = None
         self.replanner = Replanner(self.walls, graph.pos)
 
@@ -124,8 +126,14 @@ class NavgroundMotion:
         self.pair_list = ([p[0] for p in pairs], [p[1] for p in pairs])
         self.pair_i, self.pair_j = (np.array(c, dtype=np.intp) for c in self.pair_list)
         self.near = np.zeros(len(pairs), dtype=bool)  # pairs within interference_distance
+        self.touching = np.zeros(len(pairs), dtype=bool)  # pairs closer than two radii
+        #: times a pair of bodies came closer than two robot radii (a near-contact)
+        self.near_contacts = 0
         self.halted = [False] * n
         self.replanned = [False] * n  # the current leg has been planned again once
+        self.hold_until = [-INF] * n  # an interference stop: standing still until then
+        self.stopping = [False] * n  # braking for a "ros" interference stop
+        self.stop_from = [0.0] * n  # when that interference stop began
 
     # ------------------------------------------------------------------------------------------
     def decide(self, i: int, goal: int) -> None:
@@ -166,6 +174,9 @@ class NavgroundMotion:
         self.way_k[i] = k0
         self.targeted[i] = False
         self.replanned[i] = False
+        self.hold_until[i] = -INF
+        self.stopping[i] = False
+        rob.leg_stops[i] = 0
         self.odometer[i] = 0.0
         rob.depart[i] = t + wait
         rob.arrival[i] = INF
@@ -266,7 +277,12 @@ class NavgroundMotion:
                 continue
             if rob.cancelling[i]:
                 agents[i].behavior.target = core.Target.Stop()
-            elif not self.targeted[i] and rob.depart[i] <= now0:
+            elif (
+                not self.targeted[i]
+                and rob.depart[i] <= now0
+                and not self.stopping[i]
+                and self.hold_until[i] == -INF
+            ):
                 k = self.way_k[i]
                 last = k == len(way[i]) - 1
                 agents[i].behavior.target = core.Target.Point(way[i][k], self.tol if last else 0.0)
@@ -325,9 +341,13 @@ class NavgroundMotion:
             k += 1
         if k != k0:
             self.way_k[i] = k
-            self.agents[i].behavior.target = self.core.Target.Point(
-                way[k], self.tol if k == last else 0.0
-            )
+            if self.targeted[i]:
+                self.agents[i].behavior.target = self.core.Target.Point(
+                    way[k], self.tol if k == last else 0.0
+                )
+        if self.stopping[i] or self.hold_until[i] > -INF:
+            self._interference_stop(i, t)
+            return
         t0, x0, y0, h0 = self.mark[i]
         if (x - x0) ** 2 + (y - y0) ** 2 >= PROGRESS * PROGRESS:
             self.mark[i] = (t, x, y, h0)
@@ -338,6 +358,43 @@ class NavgroundMotion:
             elif self.replanned[i] or not self._replan(i, t):
                 rob.aborted[i] += 1
                 self._abandon(i, t)
+
+    def _meet(self, h: int, t: float) -> None:
+        """Robot h (travelling) comes within ``interference_distance`` of a lower-id robot after
+        its cooldown: one interference; under "pause" it stops at once for
+        ``interference_pause`` s, under "ros" it cancels (brakes to rest under its
+        acceleration limit), waits ``interference_pause`` s and resends its goal, abandoning
+        the leg after ``interference_resend_limit`` resends (contacts.py, ``ros_stop``)."""
+        rob = self.rob
+        rob.last_pause[h] = t
+        rob.interference[h] += 1
+        self.agents[h].behavior.target = self.core.Target.Stop()
+        self.targeted[h] = False
+        self.stop_from[h] = t
+        if self.intf == "pause":
+            self.agents[h].twist = self.core.Twist2((0.0, 0.0), 0.0)
+            self.hold_until[h] = t + self.cfg.interference_pause
+        else:
+            self.stopping[h] = True
+
+    def _interference_stop(self, i: int, t: float) -> None:
+        """Robot i's interference stop after a step: braking, then waiting, then on."""
+        rob = self.rob
+        if self.stopping[i]:
+            if math.hypot(*self.agents[i].velocity.tolist()) >= 1e-3:
+                return
+            self.stopping[i] = False
+            rob.leg_stops[i] += 1
+            if rob.leg_stops[i] > self.cfg.interference_resend_limit:
+                self.sim.blocking.lose(i, self.stop_from[i], t)
+                rob.aborted[i] += 1
+                self._abandon(i, t)
+                return
+            self.hold_until[i] = t + self.cfg.interference_pause
+        if t >= self.hold_until[i]:
+            self.sim.blocking.lose(i, self.stop_from[i], t)
+            self.hold_until[i] = -INF
+            self.mark[i] = (t, self.xs[i], self.ys[i], self.mark[i][3])
 
     def _replan(self, i: int, t: float) -> bool:
         """move_base's recovery for robot i, stuck on its leg: a new global plan from where it
@@ -420,10 +477,31 @@ class NavgroundMotion:
                 if (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t:
                     self.publish()  # a distance-dependent loss reads the positions
                     contacts.exchange_now(i, j, t)
+        touch = d2 < self.touch2
+        self.near_contacts += int(np.count_nonzero(touch & ~self.touching))
+        self.touching = touch
         near = d2 <= self.d2
         new = np.flatnonzero(near & ~self.near)
         self.near = near
-        if new.size:
+        if self.intf in ("pause", "ros"):
+            hits = np.flatnonzero(near)
+            if hits.size:
+                lj = self.pair_list[1]
+                cool = self.cfg.interference_cooldown
+                for k in hits.tolist():
+                    h = lj[k]
+                    if (
+                        self.way[h]
+                        and alive[h]
+                        and rob.depart[h] <= t
+                        and not rob.cancelling[h]
+                        and not self.stopping[h]
+                        and self.hold_until[h] == -INF
+                        and t >= rob.last_pause[h] + cool
+                        and h not in rob.pending
+                    ):
+                        self._meet(h, t)
+        elif self.intf == "until_apart" and new.size:
             lj = self.pair_list[1]
             for k in new.tolist():
                 h = lj[k]
