@@ -2,6 +2,7 @@
 2014 recorded runs").
 
     python benchmarks/fidelity_grid2014.py [--seeds 20] [--workers 2] [--fidelity ros_2014]
+                                           [--backend events|navground]
                                            [--set FIELD=VALUE ...] [--pairs CR:4,HCR:8]
                                            [--variant NAME:FIELD=VALUE[,FIELD=VALUE] ...]
                                            [--max-duration 7200] [--data DIR] [--check]
@@ -18,8 +19,9 @@ and whether the simulated mean lies inside the recorded runs' range.
 The recorded runs are read at run time from ``../shared/reference-data/
 patrolling_sim_grid_2014/cycles.csv`` (never copied into the repository); without it the
 benchmark says so and stops.  ``--check`` compares cycles.csv with the raw monitor files in
-``raw/`` and the README's table first.  ``--set`` changes any PatrolConfig field on top of the
-preset (repeatable); ``--variant`` runs the pairs again with more fields (repeatable) and
+``raw/`` and the README's table first.  ``--backend navground`` runs the
+pairs on bodies (the optional extra ``nav``; the same as ``--set backend=navground``).
+``--set`` changes any PatrolConfig field on top of the preset (repeatable); ``--variant`` runs the pairs again with more fields (repeatable) and
 prints a summary of all, e.g. an ablation: ``--variant no-block:blocking=none --variant
 ros-rule:interference_mode=ros``.
 """
@@ -314,6 +316,7 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--fidelity", default="ros_2014")
+    ap.add_argument("--backend", default=None, help='"events" (default) or "navground"')
     ap.add_argument(
         "--set",
         action="append",
@@ -367,6 +370,8 @@ def main() -> None:
         a, n = item.strip().split(":")
         pairs.append((a, int(n)))
     sets = parse_sets(args.set)
+    if args.backend is not None:
+        sets["backend"] = args.backend
     variants = {args.fidelity: sets}
     for v in args.variant:
         name, _, body = v.partition(":")
