@@ -137,3 +137,28 @@ def test_render_draws_walls_and_discs():
     grey = (img.max(-1) - img.min(-1) < 10) & (img.max(-1) < 200)
     grey_plain = (other.max(-1) - other.min(-1) < 10) & (other.max(-1) < 200)
     assert grey.sum() > grey_plain.sum() + 2000
+
+
+@needs_navground
+def test_aec_api_under_navground():
+    from pettingzoo.test import api_test
+
+    api_test(patrol_env.env("cumberland", n_robots=3, backend="navground", duration=200.0), 100)
+
+
+@needs_navground
+def test_robots_sharing_a_start_vertex_stand_apart():
+    env = patrol_env.make(
+        "cumberland", n_robots=3, start_vertices=(5, 5, 5), backend="navground", duration=60.0
+    )
+    env.reset(seed=0)
+    sim = env.sim
+    p = np.array([sim.position(i) for i in range(3)])
+    assert tuple(p[0]) == tuple(sim.graph.pos[5])
+    r = 4.0 * sim.cfg.robot_radius  # the others on a circle of two diameters round it
+    assert np.hypot(*(p[1:] - p[0]).T) == pytest.approx([r, r])
+    from baselines import make
+    from patrol_env.rollout import rollout
+
+    out = rollout(env, make("CR"), seed=0)
+    assert np.isfinite(out["avg_idleness"])

@@ -107,14 +107,14 @@ class NavgroundMotion:
         """A new episode: a new world with every robot at rest on its start vertex."""
         sim = self.sim
         self.rob, self.ev, self.pairs = sim.robots, sim.events, sim.pairs
+        starts = self._start_points(sim.start_vertices)
         self.agents = [
-            make_agent(self.core, self.nsim, self.cfg, i, *(float(c) for c in self.graph.pos[v]))
-            for i, v in enumerate(sim.start_vertices)
+            make_agent(self.core, self.nsim, self.cfg, i, x, y) for i, (x, y) in enumerate(starts)
         ]
         self.world = make_world(self.nsim, self.walls, self.agents)
         n = self.n
-        self.xs = [float(self.graph.pos[v][0]) for v in sim.start_vertices]
-        self.ys = [float(self.graph.pos[v][1]) for v in sim.start_vertices]
+        self.xs = [x for x, _ in starts]
+        self.ys = [y for _, y in starts]
         self.goal_xy = list(zip(self.xs, self.ys))
         self.way: list[list[tuple[float, float]]] = [[] for _ in range(n)]
         self.way_vertex: list[dict[int, int]] = [{} for _ in range(n)]
@@ -134,6 +134,24 @@ class NavgroundMotion:
         self.hold_until = [-INF] * n  # an interference stop: standing still until then
         self.stopping = [False] * n  # braking for a "ros" interference stop
         self.stop_from = [0.0] * n  # when that interference stop began
+        self.publish()
+
+    def _start_points(self, vertices) -> list[tuple[float, float]]:
+        """Each robot's start position: its start vertex; robots that share one (two bodies
+        cannot stand in one place) after the first, in id order, on a circle of two diameters
+        round it, evenly spaced."""
+        out, seen = [], {}
+        for v in vertices:
+            x, y = (float(c) for c in self.graph.pos[v])
+            k = seen.get(v, 0)
+            seen[v] = k + 1
+            if k:
+                share = sum(1 for w in vertices if w == v) - 1
+                a = 2.0 * math.pi * (k - 1) / share
+                r = 4.0 * self.cfg.robot_radius
+                x, y = x + r * math.cos(a), y + r * math.sin(a)
+            out.append((x, y))
+        return out
 
     # ------------------------------------------------------------------------------------------
     def decide(self, i: int, goal: int) -> None:
@@ -293,6 +311,8 @@ class NavgroundMotion:
         hypot = math.hypot
         for i, a in enumerate(agents):
             x, y = a.position.tolist()
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise SimError(f"navground moved robot_{i} to ({x}, {y}) at t={t:.1f}")
             if way[i]:
                 odo[i] += hypot(x - xs[i], y - ys[i])
             xs[i] = x
