@@ -58,6 +58,7 @@ from patrol_env.sim.navground_bodies import (
     make_world,
     navground,
 )
+from patrol_env.sim.navground_contacts import contacts, interference_stop, meet
 
 #: the squared waypoint switch distance
 SWITCH2 = WAYPOINT_SWITCH * WAYPOINT_SWITCH
@@ -70,6 +71,9 @@ def _angle(a: float) -> float:
 
 class NavgroundMotion:
     """The motion and contact part of PatrolSim under ``backend="navground"``."""
+
+    # contacts and meetings from positions (sim/navground_contacts.py)
+    _contacts, _meet, _interference_stop = contacts, meet, interference_stop
 
     def __init__(self, sim) -> None:
         from patrol_env.maps.graph import MapError
@@ -379,43 +383,6 @@ class NavgroundMotion:
                 rob.aborted[i] += 1
                 self._abandon(i, t)
 
-    def _meet(self, h: int, t: float) -> None:
-        """Robot h (travelling) comes within ``interference_distance`` of a lower-id robot after
-        its cooldown: one interference; under "pause" it stops at once for
-        ``interference_pause`` s, under "ros" it cancels (brakes to rest under its
-        acceleration limit), waits ``interference_pause`` s and resends its goal, abandoning
-        the leg after ``interference_resend_limit`` resends (contacts.py, ``ros_stop``)."""
-        rob = self.rob
-        rob.last_pause[h] = t
-        rob.interference[h] += 1
-        self.agents[h].behavior.target = self.core.Target.Stop()
-        self.targeted[h] = False
-        self.stop_from[h] = t
-        if self.intf == "pause":
-            self.agents[h].twist = self.core.Twist2((0.0, 0.0), 0.0)
-            self.hold_until[h] = t + self.cfg.interference_pause
-        else:
-            self.stopping[h] = True
-
-    def _interference_stop(self, i: int, t: float) -> None:
-        """Robot i's interference stop after a step: braking, then waiting, then on."""
-        rob = self.rob
-        if self.stopping[i]:
-            if math.hypot(*self.agents[i].velocity.tolist()) >= 1e-3:
-                return
-            self.stopping[i] = False
-            rob.leg_stops[i] += 1
-            if rob.leg_stops[i] > self.cfg.interference_resend_limit:
-                self.sim.blocking.lose(i, self.stop_from[i], t)
-                rob.aborted[i] += 1
-                self._abandon(i, t)
-                return
-            self.hold_until[i] = t + self.cfg.interference_pause
-        if t >= self.hold_until[i]:
-            self.sim.blocking.lose(i, self.stop_from[i], t)
-            self.hold_until[i] = -INF
-            self.mark[i] = (t, self.xs[i], self.ys[i], self.mark[i][3])
-
     def _replan(self, i: int, t: float) -> bool:
         """move_base's recovery for robot i, stuck on its leg: a new global plan from where it
         stands to its goal through the costmap (one per leg).  False when there is none."""
@@ -473,57 +440,3 @@ class NavgroundMotion:
         """Robot i abandons its leg where it stands: it decides again, no visit."""
         self.rob.abandoned[i] = True
         self._stop(i, t)
-
-    def _contacts(self, t: float) -> None:
-        """Belief exchanges and the interference count from the positions at t."""
-        rob = self.rob
-        xs, ys = np.array(self.xs), np.array(self.ys)
-        pi, pj = self.pair_i, self.pair_j
-        dx = xs[pi] - xs[pj]
-        dy = ys[pi] - ys[pj]
-        d2 = dx * dx + dy * dy
-        alive = self.sim.failures.state.alive
-        inside = np.flatnonzero(d2 <= self.r2)
-        if inside.size:
-            contacts = self.sim.contacts
-            le = self.pairs.last_exchange
-            to = self.cfg.comm_timeout
-            one_sided = contacts.one_sided
-            li, lj = self.pair_list
-            for k in inside.tolist():
-                i, j = li[k], lj[k]
-                if not (alive[i] and alive[j]):
-                    continue
-                if (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t:
-                    self.publish()  # a distance-dependent loss reads the positions
-                    contacts.exchange_now(i, j, t)
-        touch = d2 < self.touch2
-        self.near_contacts += int(np.count_nonzero(touch & ~self.touching))
-        self.touching = touch
-        near = d2 <= self.d2
-        new = np.flatnonzero(near & ~self.near)
-        self.near = near
-        if self.intf in ("pause", "ros"):
-            hits = np.flatnonzero(near)
-            if hits.size:
-                lj = self.pair_list[1]
-                cool = self.cfg.interference_cooldown
-                for k in hits.tolist():
-                    h = lj[k]
-                    if (
-                        self.way[h]
-                        and alive[h]
-                        and rob.depart[h] <= t
-                        and not rob.cancelling[h]
-                        and not self.stopping[h]
-                        and self.hold_until[h] == -INF
-                        and t >= rob.last_pause[h] + cool
-                        and h not in rob.pending
-                    ):
-                        self._meet(h, t)
-        elif self.intf == "until_apart" and new.size:
-            lj = self.pair_list[1]
-            for k in new.tolist():
-                h = lj[k]
-                if self.way[h] and rob.depart[h] <= t and alive[h]:
-                    rob.interference[h] += 1
