@@ -63,6 +63,7 @@ nav:
       - Performance: performance.md
   - Results:
       - results/index.md
+      - The navground backend: results/navground-backend.md
       - Reference study: results/reference-study.md
       - Resilience study: results/resilience-study.md
       - Fidelity presets and ablations: results/fidelity-presets.md
