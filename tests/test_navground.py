@@ -162,3 +162,31 @@ def test_robots_sharing_a_start_vertex_stand_apart():
 
     out = rollout(env, make("CR"), seed=0)
     assert np.isfinite(out["avg_idleness"])
+
+
+@needs_navground
+@pytest.mark.parametrize("mode", ["stop", "vanish"])
+def test_a_failed_body_stays_where_it_failed(mode):
+    from baselines import make
+
+    env = patrol_env.make(
+        "cumberland",
+        n_robots=3,
+        fidelity="ros",
+        backend="navground",
+        duration=120.0,
+        failures=((20.0, 1),),
+        failure_mode=mode,
+    )
+    obs, infos = env.reset(seed=0)
+    pol = make("CR")
+    pol.reset(env, seed=0)
+    sim = env.sim
+    at = None
+    while env.agents:
+        obs, _, _, _, infos = env.step(pol.act(obs, infos))
+        if at is None and sim.now > 25.0:
+            at = sim.position(1)
+    assert sim.failure_log == [(20.0, 1, "fail")]
+    assert sim.position(1) == pytest.approx(at, abs=1e-3)  # halted (braked) before 25 s
+    assert sim.decisions[1] < sim.decisions[0]
