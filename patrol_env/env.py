@@ -218,6 +218,8 @@ AgentID = str
 RESET_OPTIONS = ("start_vertices", "anomalies")
 #: values of ``make(..., info_metrics=...)``: when the infos carry the live team metrics
 INFO_METRICS = ("step", "end")
+#: values of ``make(..., api=...)``: the conventions the parallel env is given in
+APIS = ("pettingzoo", "agilerl")
 
 
 def info_scalars(metrics: dict) -> dict[str, float]:
@@ -1168,6 +1170,7 @@ def make(
     map: str | PatrolGraph | object = "office",
     render_mode: str | None = None,
     info_metrics: str = "step",
+    api: str = "pettingzoo",
     **options,
 ) -> PatrolEnv:
     """Build the parallel env on ``map`` (built-in name, ``.graph`` path or graph object).
@@ -1176,7 +1179,12 @@ def make(
     ``TypeError`` naming it and an out-of-range value raises ``ValueError``.
     ``info_metrics`` ("step" or "end") says which infos carry the live team metrics (see the
     module docstring); it is not a config field because it does not change the episode.
+    ``api="agilerl"`` returns the same env in AgileRL's convention (plain ``Box``
+    observations, the mask and ``env_defined_actions`` in the infos:
+    :mod:`patrol_env.integrations.agilerl`).
     """
+    if api not in APIS:
+        raise ValueError(f"api={api!r}: must be one of {APIS}")
     config = options.pop("config", None)
     graph = resolve_map(map)
     label = (
@@ -1186,7 +1194,12 @@ def make(
     if config is not None and "map" not in options and isinstance(map, str):
         options["map"] = map
     cfg = base.replace(**options)
-    return PatrolEnv(graph, cfg, render_mode=render_mode, info_metrics=info_metrics)
+    env = PatrolEnv(graph, cfg, render_mode=render_mode, info_metrics=info_metrics)
+    if api == "agilerl":
+        from patrol_env.integrations.agilerl import AgileRLParallelEnv
+
+        return AgileRLParallelEnv(env)
+    return env
 
 
 def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None, **options):
