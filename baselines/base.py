@@ -98,6 +98,8 @@ class ScriptedPolicy:
     messages_per_decision = 0
     #: documented, overridable parameters and their defaults
     defaults: dict[str, Any] = {}
+    #: parameters that take None besides a value of their default's kind
+    nullable: frozenset[str] = frozenset()
 
     def __init__(self, **params: Any) -> None:
         unknown = sorted(set(params) - set(self.defaults))
@@ -105,7 +107,7 @@ class ScriptedPolicy:
             raise TypeError(
                 f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.defaults)}"
             )
-        policy_params(self.name, self.defaults, params)  # each of its default's kind
+        policy_params(self.name, self.defaults, params, self.nullable)  # its default's kind
         self.params = {**self.defaults, **params}
         for k, v in self.params.items():
             setattr(self, k, v)

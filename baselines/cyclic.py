@@ -356,6 +356,7 @@ class CyclicGenericGraph(ScriptedPolicy):
         "shared_start": "same",
         "route_seed": 1000,
     }
+    nullable = frozenset({"route_seed"})  # None: the route drawn from the episode's rng
 
     def on_reset(self) -> None:
         if self.shared_start not in SHARED_START:

@@ -17,7 +17,7 @@ one kind of value has one meaning everywhere.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Iterable, Mapping
+from collections.abc import Collection, Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -149,14 +149,21 @@ def metric_names(value: Any, where: str = "episode_metrics", live: bool = True) 
     return tuple(out)
 
 
-def policy_params(policy: str, defaults: Mapping[str, Any], params: Mapping[str, Any]) -> None:
+def policy_params(
+    policy: str,
+    defaults: Mapping[str, Any],
+    params: Mapping[str, Any],
+    nullable: Collection[str] = (),
+) -> None:
     """A policy's parameters are of the kind of their defaults: a bool default takes True or
     False, an int default an integer, a float default a real number (not nan), a str default a
-    string, a dict default a mapping; a None default any value (the policy checks it).  The
-    policy constructor applies this, so a study's dry run refuses what its runs would."""
+    string, a dict default a mapping; a None default any value (the policy checks it); the
+    ``nullable`` parameters take None as well (a documented meaning of None, such as CGG's
+    ``route_seed=None``: a route per episode seed).  The policy constructor applies this, so a
+    study's dry run refuses what its runs would."""
     for name, value in params.items():
         default = defaults.get(name)
-        if default is None:
+        if default is None or (value is None and name in nullable):
             continue
         if isinstance(default, bool):
             ok, must = isinstance(value, (bool, np.bool_)), "True or False"
