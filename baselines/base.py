@@ -22,13 +22,67 @@ goals chosen earlier in the same call (the broadcast is instantaneous).
 
 from __future__ import annotations
 
+from collections.abc import Collection, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from patrol_env.validate import policy_params
-
 AgentID = str
+
+
+class ParameterError(ValueError):
+    """A scripted policy's parameter of the wrong kind: names the policy, the parameter, the
+    value and the kind it must have."""
+
+
+def _integer(x: Any) -> bool:
+    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
+
+
+def _of_kind(default: Any, value: Any) -> tuple[bool, str]:
+    """Whether ``value`` is of ``default``'s kind, and the kind in words."""
+    if isinstance(default, bool):
+        return isinstance(value, (bool, np.bool_)), "True or False"
+    if isinstance(default, int):
+        return _integer(value), "an integer"
+    if isinstance(default, float):
+        number = _integer(value) or isinstance(value, (float, np.floating))
+        return number and value == value, "a number (not nan)"
+    if isinstance(default, str):
+        return isinstance(value, str), "a string"
+    if isinstance(default, Mapping):
+        return isinstance(value, Mapping), "a table (dict)"
+    return True, "any value"
+
+
+def check_params(
+    policy: str,
+    defaults: Mapping[str, Any],
+    params: Mapping[str, Any],
+    nullable: Collection[str] = (),
+    per_robot: Collection[str] = (),
+) -> None:
+    """A policy's parameters are of the kind of their defaults: a bool default takes True or
+    False, an int default an integer, a float default a real number (not nan), a str default a
+    string, a dict default a mapping; a None default any value (the policy checks it).  The
+    ``nullable`` parameters take None as well (a documented meaning of None, such as CGG's
+    ``route_seed=None``: a route per episode seed), the ``per_robot`` ones a sequence of values
+    of that kind, one per robot.  Raises :class:`ParameterError`.  The policy constructor
+    applies this, so a study's dry run refuses what its runs would."""
+    for name, value in params.items():
+        default = defaults.get(name)
+        if default is None or (value is None and name in nullable):
+            continue
+        if name in per_robot and isinstance(value, Sequence) and not isinstance(value, str):
+            checks = [_of_kind(default, x) for x in value]
+            ok = bool(checks) and all(c[0] for c in checks)
+            must = f"{_of_kind(default, default)[1]} or a non-empty list of them, one per robot"
+        else:
+            ok, must = _of_kind(default, value)
+        if not ok:
+            raise ParameterError(
+                f"{policy}: parameter {name} = {value!r}: must be {must} (default {default!r})"
+            )
 
 
 @runtime_checkable
@@ -100,6 +154,8 @@ class ScriptedPolicy:
     defaults: dict[str, Any] = {}
     #: parameters that take None besides a value of their default's kind
     nullable: frozenset[str] = frozenset()
+    #: parameters that take one value per robot (a sequence) besides one for the team
+    per_robot: frozenset[str] = frozenset()
 
     def __init__(self, **params: Any) -> None:
         unknown = sorted(set(params) - set(self.defaults))
@@ -107,7 +163,7 @@ class ScriptedPolicy:
             raise TypeError(
                 f"{self.name}: unknown parameter(s) {unknown}; known: {sorted(self.defaults)}"
             )
-        policy_params(self.name, self.defaults, params, self.nullable)  # its default's kind
+        check_params(self.name, self.defaults, params, self.nullable, self.per_robot)
         self.params = {**self.defaults, **params}
         for k, v in self.params.items():
             setattr(self, k, v)

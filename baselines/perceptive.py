@@ -88,6 +88,7 @@ class PerceptiveHPCC(HeuristicPathfinderCC):
 
     name = "PHPCC"
     defaults: dict[str, Any] = dict(_PERCEPTIVE_DEFAULTS)
+    per_robot = frozenset({"li"})
 
     def __init__(self, **params: Any) -> None:
         super().__init__(**params)

@@ -17,7 +17,7 @@ one kind of value has one meaning everywhere.
 from __future__ import annotations
 
 import difflib
-from collections.abc import Collection, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -149,39 +149,6 @@ def metric_names(value: Any, where: str = "episode_metrics", live: bool = True) 
     return tuple(out)
 
 
-def policy_params(
-    policy: str,
-    defaults: Mapping[str, Any],
-    params: Mapping[str, Any],
-    nullable: Collection[str] = (),
-) -> None:
-    """A policy's parameters are of the kind of their defaults: a bool default takes True or
-    False, an int default an integer, a float default a real number (not nan), a str default a
-    string, a dict default a mapping; a None default any value (the policy checks it); the
-    ``nullable`` parameters take None as well (a documented meaning of None, such as CGG's
-    ``route_seed=None``: a route per episode seed).  The policy constructor applies this, so a
-    study's dry run refuses what its runs would."""
-    for name, value in params.items():
-        default = defaults.get(name)
-        if default is None or (value is None and name in nullable):
-            continue
-        if isinstance(default, bool):
-            ok, must = isinstance(value, (bool, np.bool_)), "True or False"
-        elif isinstance(default, int):
-            ok, must = is_integer(value), "an integer"
-        elif isinstance(default, float):
-            ok = (is_integer(value) or isinstance(value, (float, np.floating))) and value == value
-            must = "a number (not nan)"
-        elif isinstance(default, str):
-            ok, must = isinstance(value, str), "a string"
-        elif isinstance(default, Mapping):
-            ok, must = isinstance(value, Mapping), "a table (dict)"
-        else:
-            continue
-        if not ok:
-            raise fail(f"{policy}: parameter {name}", value, f"{must} (default {default!r})")
-
-
 def is_map(value: Any) -> bool:
     """A map as :func:`patrol_env.maps.resolve_map` takes it: a name or path, a PatrolGraph
     or a networkx graph (whether the name exists is the map loader's check)."""
@@ -255,7 +222,6 @@ __all__ = [
     "mask",
     "metric_names",
     "options",
-    "policy_params",
     "seed",
     "show",
 ]
