@@ -82,11 +82,16 @@ def canonical_json(obj: Any) -> str:
 
 def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
     """Normalise numbers so ``3600`` and ``3600.0`` give the same job (float-typed fields);
-    drop the recording flags (the runner sets them; they do not change the episode)."""
+    drop the recording flags (the runner sets them; they do not change the episode);
+    ``invalid_action`` enters as one fixed value, its former default "raise", whatever it is
+    (it changes no episode whose actions are valid), so the jobs stored under that default
+    keep their ids."""
     out = {}
     for k, v in cfg.items():
         if k in ("record_series", "record_trajectories"):
             continue
+        if k == "invalid_action":
+            v = "raise"
         if k in _FLOAT_FIELDS and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
         out[k] = list(v) if isinstance(v, tuple) else v
