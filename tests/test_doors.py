@@ -283,3 +283,18 @@ def test_too_many_jobs_are_refused_before_the_job_list_is_built():
             seeds=tuple(range(100_000)),
             grid={"noise": tuple(i / 100 for i in range(10))},
         )
+
+
+def test_make_batch_names_the_single_map_when_it_is_refused():
+    with pytest.raises(InputError, match="make_batch: map = 5"):
+        patrol_env.make_batch(5, 2)
+
+
+@pytest.mark.parametrize("kw", [{"workers": 0}, {"workers": 2.7}, {"workers": "2"}, {"limit": -1}])
+def test_run_study_counts_are_checked_before_anything_runs(tmp_path, kw):
+    from patrol_env.study import run_study
+
+    db = tmp_path / "x.sqlite"
+    with pytest.raises(InputError, match=next(iter(kw))):
+        run_study(StudySpec(config=SHORT), db, quiet=True, **{"workers": 1, **kw})
+    assert not db.exists()
