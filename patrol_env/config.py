@@ -36,6 +36,10 @@ BLOCKING_MODES = ("none", "yield")
 MESSAGE_CHANNELS = ("global", "agent_loop")
 STALL_MODES = ("recover", "dead_robot")
 FAILURE_MODES = ("stop", "vanish")
+#: the motion backends: the exact event simulator, or bodies moved by navground (optional extra)
+BACKENDS = ("events", "navground")
+#: navground's local behaviours the body backend can drive its robots with
+LOCAL_PLANNERS = ("ORCA", "HL", "HRVO", "SocialForce")
 
 EXCHANGE_TIMERS = ("pair", "robot")
 SENSE_AT = ("arrival", "next_goal")
@@ -336,6 +340,17 @@ class PatrolConfig:
             and sensing options; fields left None take the preset's value, explicit values
             win).  The resolved values are stored, so a config replays exactly from JSON.
             docs/model.md tabulates the presets.
+        backend: "events" (the exact event simulator, the default) or "navground" (robots as
+            discs moved by navground's world through the map's walls, stepped at the 0.2 s
+            control period; needs the optional extra ``nav`` and a map with a floor plan;
+            docs/model.md, "The navground backend").  Under "navground" the bodies replace the
+            event model's motion, interference and blocking options (speed and acceleration
+            come from ``speed``, ``accel``, ``turn_rate``, ``turn_accel``; the goal counts as
+            reached within ``goal_tolerance``; a leg without progress for
+            ``planner_patience`` s is abandoned); perception, exchanges, visits, anomalies,
+            message loss and metrics are shared.
+        local_planner: the navground behaviour driving each body under ``backend="navground"``:
+            "ORCA" (default), "HL", "HRVO" or "SocialForce".
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
@@ -537,6 +552,8 @@ class PatrolConfig:
     """
 
     fidelity: str = "graph"
+    backend: str = "events"
+    local_planner: str = "ORCA"
     map: str = "office"
     n_robots: int = 8
     start_vertices: tuple[int, ...] | str | None = None
@@ -601,7 +618,7 @@ class PatrolConfig:
     failure_mode: str = "stop"
     recovery_time: float | None = None
     action_mode: str = "neighbors"
-    invalid_action: str = "raise"
+    invalid_action: str = "keep"
     obs_mode: str = "flat"
     max_vertices: int | None = None
     obs_visit_stats: bool = False
@@ -621,6 +638,8 @@ class PatrolConfig:
         for name, value in FIDELITY_PRESETS[self.fidelity].items():
             if getattr(self, name) is None:
                 set_(self, name, value)
+        _choice("backend", self.backend, BACKENDS)
+        _choice("local_planner", self.local_planner, LOCAL_PLANNERS)
         _choice("blocking", self.blocking, BLOCKING_MODES)
         if not narrow_given and self.blocking != "yield":
             set_(self, "narrow_passages", False)  # a preset's narrow passages need its blocking
@@ -952,12 +971,7 @@ class PatrolConfig:
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
-            old = [f"{k}: {LEGACY_OPTIONS[k]}" for k in unknown if k in LEGACY_OPTIONS]
-            raise UnknownOptionError(
-                f"unknown PatrolConfig option(s) {unknown}; "
-                + (f"{'; '.join(old)}; " if old else "")
-                + f"known: {sorted(known)}"
-            )
+            raise UnknownOptionError(unknown_options_message(unknown, known))
         if "fidelity" in changes:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         elif "blocking" in changes and "narrow_passages" not in changes:
@@ -983,7 +997,7 @@ class PatrolConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
         if unknown:
-            raise UnknownOptionError(f"unknown PatrolConfig option(s) {unknown}")
+            raise UnknownOptionError(unknown_options_message(unknown, known))
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
         return cls(**_from_legacy(kw))
 
@@ -997,6 +1011,45 @@ class PatrolConfig:
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"PatrolConfig.from_json: not a JSON object: {exc}") from None
         return cls.from_dict(data)
+
+
+def unknown_options_message(unknown, known) -> str:
+    """One short line naming each unknown option with its closest known ones ("did you
+    mean"), or what replaced it for an option of an older version (``LEGACY_OPTIONS``); the
+    full list of fields is left to the docs, not printed."""
+    import difflib
+
+    parts = []
+    for k in sorted(map(str, unknown)):
+        if k in LEGACY_OPTIONS:
+            parts.append(f"{k!r} ({LEGACY_OPTIONS[k]})")
+            continue
+        close = difflib.get_close_matches(k, sorted(known), n=1, cutoff=0.6)
+        parts.append(f"{k!r} (did you mean {close[0]!r}?)" if close else repr(k))
+    noun = "option" if len(parts) == 1 else "options"
+    return (
+        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {len(known)} fields are in "
+        "help(patrol_env.PatrolConfig) and docs/env.md"
+    )
+
+
+def _checked_init(init):
+    """``PatrolConfig.__init__`` that names an unknown keyword with "did you mean" (an
+    :class:`UnknownOptionError`, a TypeError) instead of Python's bare message."""
+    import functools
+
+    @functools.wraps(init)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        known = {f.name for f in fields(PatrolConfig)}
+        unknown = set(kwargs) - known
+        if unknown:
+            raise UnknownOptionError(unknown_options_message(unknown, known))
+        init(self, *args, **kwargs)
+
+    return __init__
+
+
+PatrolConfig.__init__ = _checked_init(PatrolConfig.__init__)  # type: ignore[method-assign]
 
 
 def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:

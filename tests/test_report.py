@@ -84,6 +84,7 @@ def frame(rows):
     )
 
 
+@pytest.mark.slow
 def test_report_writes_every_figure_as_png_and_svg(report):
     """Each of the six figures exists as a non-empty PNG and SVG file."""
     out = report["markdown"].parent
@@ -129,22 +130,24 @@ def test_best_two_marks_with_ties():
 
 
 def test_summary_table_marks_lowest_idleness_and_highest_f():
-    """Idleness 10/20/30 marks A best, B second; F 0.9/0.8/0.95 marks C best, A second; one
-    run per cell gives "± n/a" and one precision per column (3 significant digits of 30)."""
+    """Idleness 10/20/30 and F 0.9/0.8/0.95, one run per cell ("± n/a", no interval): the best
+    means (A's idleness, C's F) are in italics, none in bold (nothing is best beyond an
+    interval); one precision per column (3 significant digits of 30)."""
     df = frame(
         [("A", 0.0, 10.0, 0.9, None), ("B", 0.0, 20.0, 0.8, None), ("C", 0.0, 30.0, 0.95, None)]
     )
     t = summary_table(df, ["A", "B", "C"], [0.0])
     idl, f = t.columns.index("avg idleness (s)"), t.columns.index("F-score")
-    assert {(i, j): m for (i, j), m in t.marks.items() if j == idl} == {(0, idl): 1, (1, idl): 2}
-    assert {(i, j): m for (i, j), m in t.marks.items() if j == f} == {(2, f): 1, (0, f): 2}
+    assert {(i, j): m for (i, j), m in t.marks.items() if j == idl} == {(0, idl): 2}
+    assert {(i, j): m for (i, j), m in t.marks.items() if j == f} == {(2, f): 2}
     assert t.rows[0][idl] == "10.0 ± n/a" and t.rows[1][f] == "0.800 ± n/a"
-    assert "**10.0 ± n/a**" in t.markdown() and "_20.0 ± n/a_" in t.markdown()
+    assert "_10.0 ± n/a_" in t.markdown() and "**" not in t.markdown()
 
 
 def test_summary_cells_are_mean_and_t_interval_per_noise_level():
     """Runs 10, 12, 14 of A: mean 12, half-width t(0.975, 2) * 2 / sqrt(3) = 4.97; the rows
-    are per noise level and the best two are marked within each level."""
+    are per noise level and marked within each level: at noise 0 A's [7.0, 17.0] lies below
+    B's single 20 (bold); at noise 0.1 the best, B's 40, is one run (italics)."""
     df = frame(
         [
             ("A", 0.0, 10.0, 0.9, None),
@@ -164,7 +167,7 @@ def test_summary_cells_are_mean_and_t_interval_per_noise_level():
         ["0.1", "B", "1"],
     ]
     assert t.rows[0][idl] == "12.0 ± 5.0"
-    assert t.marks[(0, idl)] == 1 and t.marks[(3, idl)] == 1 and t.marks[(2, idl)] == 2
+    assert t.marks[(0, idl)] == 1 and t.marks[(3, idl)] == 2 and (2, idl) not in t.marks
 
 
 def test_pearson_known_answer_and_degenerate_inputs():
@@ -193,6 +196,7 @@ def test_mean_error_curve_is_the_sample_and_hold_average(tmp_path):
     np.testing.assert_allclose(curves[0.0]["RAND"], [0.5, 0.3, 0.2], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_report_without_consensus_or_series_says_so(tmp_path):
     """No run reached consensus and no database: the report still renders and says why."""
     df = frame(
@@ -206,6 +210,7 @@ def test_report_without_consensus_or_series_says_so(tmp_path):
     assert (tmp_path / "figures" / "consensus_vs_connectivity.png").is_file()
 
 
+@pytest.mark.slow
 def test_report_lists_failed_runs(tmp_path):
     """Failed runs appear in their own table with the last line of their traceback."""
     df = frame([("A", 0.0, 10.0, 0.9, 50.0)])
@@ -215,6 +220,7 @@ def test_report_lists_failed_runs(tmp_path):
     assert "### Failed runs" in md and "ValueError: bad" in md and "1 failed" in md
 
 
+@pytest.mark.slow
 def test_report_command_on_a_csv_export(study_db, tmp_path, capsys):
     """`patrol-env report X.csv --out DIR` renders the tables and the figures without series."""
     csv = export(study_db, tmp_path / "r.csv")
@@ -224,6 +230,7 @@ def test_report_command_on_a_csv_export(study_db, tmp_path, capsys):
     assert "needs the results database" in (tmp_path / "rep" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_demo_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     """`patrol-env demo` (1 seed here) prints the summary table and writes report.html."""
     rc = cli_main(["demo", "--out", str(tmp_path / "demo"), "--seeds", "1", "--quiet"])
@@ -245,6 +252,7 @@ def test_every_run_stores_its_idleness_series(study_db, report):
     assert not any("idleness series" in n for n in report["notes"])
 
 
+@pytest.mark.slow
 def test_report_of_runs_stored_without_idleness_series(study_db, tmp_path):
     """Runs stored before the idleness series existed: the figure says "no idleness series
     stored" and the Notes explain why; everything else is drawn."""

@@ -2,8 +2,8 @@
 checks every section and figure, no broken image and no horizontal overflow; it also takes a
 full-page screenshot.
 
-Optional: the test skips (with the reason) when no Chromium is installed (``apt-get install
-chromium``); CI does not need it.  ``CHROMIUM=/path/to/binary`` picks the browser and
+CI installs Chromium (``.ci/run``: ``apt-get install chromium``), so the tests run there; on a
+machine without it they skip with the reason.  ``CHROMIUM=/path/to/binary`` picks the browser and
 ``PATROL_SCREENSHOTS=DIR`` keeps the screenshot there for a human look.
 """
 
@@ -21,6 +21,9 @@ import pytest
 
 from patrol_env.cli import main as cli_main
 from tests.test_report import FIGURES  # one list of the report's figures
+
+#: the report is built and loaded in a real browser: tens of seconds
+pytestmark = pytest.mark.slow
 
 WIDTH = 1280
 
