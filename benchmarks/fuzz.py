@@ -8,8 +8,8 @@ exactly one class:
                argparse usage error or a ValueError raised by the project's own code, which
                the CLI prints as one line) -- the wanted outcome for bad input
 ``foreign``    any other exception (a bug: counted with its type and a sample message)
-``hang``       the case did not finish within ``--timeout`` seconds (SIGALRM; building a
-               batch of B > 256 envs gets B / 256 times that)
+``hang``       the case did not finish within ``--timeout`` seconds (SIGALRM; a batch of
+               B > 64 envs gets B / 64 times that: building one env takes about 25 ms)
 ``coerced``    the input was taken although the oracle says it is malformed (a bug)
 ``partial``    a rejected call changed the object it was called on (a bug)
 
@@ -586,8 +586,8 @@ BATCH_VALUES = [
     np.int64(-1),
     np.uint8(3),
     np.float64(2.0),
-    4096,
-    4097,
+    1024,
+    1025,
     10**6,
     "same_step",
     "disabled",
@@ -730,8 +730,8 @@ def fuzz_batch(n: int, rng, timeout: float) -> Tally:
 
             case.desc = kw
             n_envs = kw.get("num_envs", 2)
-            if _is_int(n_envs) and 256 < n_envs <= MAX_NUM_ENVS:  # time linear in B
-                case.timeout = timeout * n_envs / 256
+            if _is_int(n_envs) and 64 < n_envs <= MAX_NUM_ENVS:  # time linear in B
+                case.timeout = timeout * n_envs / 64
         elif r < 0.7:
             seed = pick() if rng.random() < 0.6 else None
             options = pick() if rng.random() < 0.3 else None
@@ -829,8 +829,8 @@ def fuzz_torchrl(n: int, rng, timeout: float) -> Tally:
 
         case.desc = {**kw, "seed": seed}
         n_envs = kw.get("num_envs", 2)
-        if _is_int(n_envs) and 256 < n_envs <= MAX_NUM_ENVS:  # time linear in B
-            case.timeout = timeout * n_envs / 256
+        if _is_int(n_envs) and 64 < n_envs <= MAX_NUM_ENVS:  # time linear in B
+            case.timeout = timeout * n_envs / 64
         run_case(tally, timeout, case)
     return tally
 

@@ -22,8 +22,9 @@ from typing import Any
 
 import numpy as np
 
-#: largest ``num_envs`` of a batched env
-MAX_NUM_ENVS = 4096
+#: largest ``num_envs`` of a batched env (each env is a parallel env built in Python: about
+#: 25 ms each, so 1024 envs take about half a minute to build)
+MAX_NUM_ENVS = 1024
 #: largest number of seeds in a study (``--seeds N``)
 MAX_SEEDS = 100_000
 #: largest number of episodes in a study (checked before the job list is built)
