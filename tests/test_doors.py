@@ -243,6 +243,7 @@ def test_cli_refuses_too_many_seeds_before_listing_them(capsys, seeds):
     assert "MAX_SEEDS" in err
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered in power:RuntimeWarning")
 def test_dry_run_checks_parameters_as_a_run_would(capsys):
     argv = ["study", "--dry-run", "--alg", "SEBS", "--set", "duration=100", "--param"]
     err = one_line_error(capsys, [*argv, "SEBS.G2=abc"])
