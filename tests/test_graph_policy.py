@@ -303,17 +303,14 @@ def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     the new columns start with zero weights, so every logit and value is the old model's."""
     from sb3_contrib import MaskablePPO
 
-    from agents.train import GRAPH_POLICY_KWARGS, PPO_DEFAULTS, _load_init, make_venv
+    from agents.train import GRAPH_POLICY_KWARGS, PPO_DEFAULTS, _check_init, _load_init, make_venv
 
     opts = {"n_robots": 2, "duration": 150.0, "obs_mode": "graph", "max_vertices": 30}
     venv = make_venv("ring", {**opts, "obs_visit_stats": True}, {}, 1, 0, "dummy")
+    init = _check_init(graph_run.model_path, venv.observation_space, "graph", trust_model=False)
+    assert init[2] is False  # widened from the weights alone: no trust needed
     new = _load_init(
-        graph_run.model_path,
-        venv,
-        "graph",
-        0,
-        0,
-        {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS},
+        init, venv, 0, 0, {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS}
     )
     old = MaskablePPO.load(graph_run.model_path, device="cpu")
     env = patrol_env.make("ring", **opts, obs_visit_stats=True)
@@ -333,7 +330,7 @@ def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     venv.close()
     flat = make_venv("ring", {"n_robots": 2, "duration": 150.0}, {}, 1, 0, "dummy")
     with pytest.raises(ValueError, match="observation space"):
-        _load_init(graph_run.model_path, flat, "mlp", 0, 0, dict(PPO_DEFAULTS))
+        _check_init(graph_run.model_path, flat.observation_space, "mlp", trust_model=True)
     flat.close()
 
 

@@ -150,7 +150,7 @@ def test_each_defect_is_one_model_error_line_everywhere(broken, capsys):
     _one_line(str(e.value), file, field)
     for argv in (
         ["run", "--alg", f"ppo:{d}", "--duration", "30"],
-        ["evaluate", str(d), "--seeds", "1", "--duration", "30", "--baselines", "RAND"],
+        ["evaluate", str(d), "--seeds", "1", "--duration", "30", "--baselines", "RAND", "--quiet"],
     ):
         capsys.readouterr()
         assert cli_main(argv) == 2
