@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 MODEL_FILE = "model.zip"
 META_FILE = "env_config.json"
 #: the members of ``model.zip`` the safe loader reads
@@ -191,6 +193,11 @@ def read_archive(zip_path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
         isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in state.items()
     ):
         raise _bad(zip_path, WEIGHTS_MEMBER, "not a mapping of names to tensors", _VALID_ZIP)
+    for k, v in state.items():
+        if v.is_floating_point() and not bool(torch.isfinite(v).all()):
+            raise _bad(
+                zip_path, f"{WEIGHTS_MEMBER}: {k}", "holds NaN or infinite values", _VALID_ZIP
+            )
     return data, state
 
 
@@ -326,14 +333,25 @@ def load_model(zip_path: Path, meta_path: Path, meta: dict[str, Any] | None = No
     obs_space, act_space = training_spaces(meta, meta_path)
     kwargs = policy_kwargs(meta, data, meta_path, zip_path)
     cls = policy_class(meta)
+    held = sum(int(v.numel()) for v in state.values())
+    least = _least_parameters(meta, kwargs, obs_space)
+    if least > held:  # refused before a network larger than the weights is allocated
+        raise _bad(
+            zip_path,
+            WEIGHTS_MEMBER,
+            f"holds {held} weights, but the network {meta_path.name} describes has at least "
+            f"{least} ({_short(kwargs)})",
+            "the weights of the network its env_config.json describes",
+        )
     try:
         policy = cls(obs_space, act_space, lambda _: 0.0, **kwargs)
     except Exception as exc:  # an unknown keyword or a bad value for the network
+        first = (str(exc).strip().splitlines() or [""])[0]
         raise _bad(
             meta_path,
             "ppo.policy_kwargs",
             f"{_short(meta.get('ppo', {}).get('policy_kwargs', data.get('policy_kwargs')))} "
-            f"does not build a {cls.__name__} ({type(exc).__name__}: {exc})"[:400],
+            f"does not build a {cls.__name__} ({type(exc).__name__}: {first})"[:400],
             _VALID_META,
         ) from None
     wrong = _mismatch(policy.state_dict(), state)
@@ -349,6 +367,32 @@ def load_model(zip_path: Path, meta_path: Path, meta: dict[str, Any] | None = No
     policy.load_state_dict(state, strict=True)
     policy.set_training_mode(False)
     return SavedModel(policy, obs_space, act_space, kwargs, meta, zip_path)
+
+
+def _int(value: Any) -> int:
+    """``value`` if it is a plain positive int, else 0 (the constructor judges it)."""
+    return value if isinstance(value, int) and not isinstance(value, bool) and value > 0 else 0
+
+
+def _least_parameters(meta: dict[str, Any], kwargs: dict[str, Any], obs_space) -> int:
+    """A lower bound on the parameter count of the network ``kwargs`` describe (its square
+    and chained layers), to refuse a config that describes a network larger than its weights
+    before building it."""
+    if meta.get("policy", "mlp") == "graph":
+        ext = kwargs.get("features_extractor_kwargs", {})
+        ext = ext if isinstance(ext, dict) else {}
+        h, rounds = _int(ext.get("hidden", 32)), _int(ext.get("rounds", 3))
+        return 3 * rounds * h * h + 3 * h * h
+    arch = kwargs.get("net_arch", [64, 64])
+    nets = list(arch.values()) if isinstance(arch, dict) else [arch]
+    prev0 = int(np.prod(getattr(obs_space, "shape", None) or (0,)))
+    total = 0
+    for net in nets:
+        prev = prev0
+        for w in net if isinstance(net, list) else []:
+            total += prev * _int(w)
+            prev = _int(w)
+    return total
 
 
 def _space_text(space) -> str:

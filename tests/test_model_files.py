@@ -49,6 +49,21 @@ def edit_meta(d: Path, fn) -> None:
     set_meta(d, json.dumps(meta))
 
 
+def nan_weights(d: Path) -> bytes:
+    """The folder's weights with one value NaN, as torch.save writes them."""
+    import io
+
+    import torch
+
+    with zipfile.ZipFile(d / "model.zip") as z:
+        state = torch.load(io.BytesIO(z.read("policy.pth")), weights_only=True)
+    k = next(iter(state))
+    state[k].view(-1)[0] = float("nan")
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    return buf.getvalue()
+
+
 #: defect name -> (how to make it in a copy of graph_ros, the file, the field named)
 DEFECTS = {
     "list": (lambda d: set_meta(d, "[1, 2]"), META, "top level"),
@@ -89,6 +104,14 @@ DEFECTS = {
         "model.zip",
         "policy.pth: the weights do not fit",
     ),
+    "kwargs_huge": (
+        lambda d: edit_meta(
+            d, lambda m: m["ppo"]["policy_kwargs"]["features_extractor_kwargs"].update(hidden=10**6)
+        ),
+        "model.zip",
+        "policy.pth: holds \\d+ weights, but the network env_config.json describes has at least",
+    ),
+    "nan_weights": (lambda d: rezip(d, replace={"policy.pth": nan_weights(d)}), "model.zip", "NaN"),
     "kwargs_unknown": (
         lambda d: edit_meta(d, lambda m: m["ppo"]["policy_kwargs"].update(colour="red")),
         META,
