@@ -231,6 +231,31 @@ def evaluate_baseline(
     return _episodes(env, policy, seeds, bar)
 
 
+class _LazyBar:
+    """A tqdm bar over the episodes (stderr) that appears at its first use, once the model has
+    loaded and its env is built, so that a model that fails to load prints its error alone."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.bar = total, None
+
+    def _get(self):
+        if self.bar is None:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, desc="evaluating", unit="episode", dynamic_ncols=True)
+        return self.bar
+
+    def set_postfix_str(self, text: str, refresh: bool = True) -> None:
+        self._get().set_postfix_str(text, refresh=refresh)
+
+    def update(self, n: int = 1) -> None:
+        self._get().update(n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
 def _episodes(env, policy, seeds, bar) -> list[dict[str, Any]]:
     out = []
     for s in seeds:
@@ -280,10 +305,7 @@ def compare(
     others = [n for n in B.ALGORITHMS if n not in names] if best else []
     bar = None
     if progress:
-        from tqdm import tqdm
-
-        total = (1 + len(dict.fromkeys(names + others))) * len(seeds)
-        bar = tqdm(total=total, desc="evaluating", unit="episode", dynamic_ncols=True)
+        bar = _LazyBar((1 + len(dict.fromkeys(names + others))) * len(seeds))
     try:
         out[name] = run_model(
             model_path, the_map, cfg, seeds, deterministic=deterministic, name=name, bar=bar
