@@ -61,6 +61,7 @@ def test_training_writes_model_config_checkpoints_and_csv_log(smoke_run):
     assert "time/total_timesteps" in (out / "logs" / "progress.csv").read_text()
 
 
+@pytest.mark.slow
 def test_loaded_model_is_a_policy_for_rollout(smoke_run):
     """load_policy gives a baselines-protocol policy that rollout runs with valid actions."""
     pol = load_policy("ppo", smoke_run.out_dir)
@@ -71,6 +72,7 @@ def test_loaded_model_is_a_policy_for_rollout(smoke_run):
     assert s["algorithm"] == label and s["decisions"] > 0 and s["invalid_actions"] == 0
 
 
+@pytest.mark.slow
 def test_policy_sees_what_the_decision_view_gives(smoke_run):
     """Driving the view with the model's choices and rolling out the policy give one episode."""
     pol = load_policy("ppo", smoke_run.out_dir)
@@ -86,6 +88,7 @@ def test_policy_sees_what_the_decision_view_gives(smoke_run):
     assert a["avg_idleness"] == b["avg_idleness"]
 
 
+@pytest.mark.slow
 def test_idleness_scale_is_rescaled_to_the_training_convention(smoke_run):
     """On an env with another idleness_scale the policy makes the same choices."""
     pol = load_policy("ppo", smoke_run.out_dir)
@@ -96,6 +99,7 @@ def test_idleness_scale_is_rescaled_to_the_training_convention(smoke_run):
     assert a["distance"] == b["distance"] and a["avg_idleness"] == b["avg_idleness"]
 
 
+@pytest.mark.slow
 def test_resolve_policy_accepts_ppo_path(smoke_run):
     """The registry's resolve_policy turns ppo:PATH (dir or zip) into the learned policy."""
     assert isinstance(resolve_policy(f"ppo:{smoke_run.out_dir}"), LearnedPolicy)
@@ -104,6 +108,7 @@ def test_resolve_policy_accepts_ppo_path(smoke_run):
     assert resolve_policy(f"mappo:{smoke_run.out_dir}", name="mine").name == "mine"
 
 
+@pytest.mark.slow
 def test_deterministic_policy_is_reproducible_and_stochastic_is_seeded(smoke_run):
     """Same seed, same summary; stochastic choices come from the per-episode generator."""
     env = patrol_env.make("ring", n_robots=2, duration=200.0)
@@ -114,6 +119,7 @@ def test_deterministic_policy_is_reproducible_and_stochastic_is_seeded(smoke_run
         assert a["avg_idleness"] == b["avg_idleness"] and a["distance"] == b["distance"]
 
 
+@pytest.mark.slow
 def test_evaluate_gives_the_baselines_summary_metrics(smoke_run):
     """evaluate rebuilds the training env and returns one rollout summary per seed."""
     out = evaluate(smoke_run.out_dir, seeds=[0, 1])
@@ -124,6 +130,7 @@ def test_evaluate_gives_the_baselines_summary_metrics(smoke_run):
     assert set(ref) <= set(out[0]) and out[0]["time"] == 200.0
 
 
+@pytest.mark.slow
 def test_compare_skips_baselines_that_cannot_be_imported(smoke_run, monkeypatch):
     """A registered but unimportable baseline is listed as missing, the others run."""
     monkeypatch.setitem(baselines.ALGORITHMS, "NOTYET", "baselines.not_written_yet:Nope")
@@ -134,6 +141,7 @@ def test_compare_skips_baselines_that_cannot_be_imported(smoke_run, monkeypatch)
     assert "RAND" in table and "skipped NOTYET" in table
 
 
+@pytest.mark.slow
 def test_policy_rejects_a_map_of_another_size(smoke_run):
     """Evaluating on a map whose observation size differs is a clear error."""
     pol = load_policy("ppo", smoke_run.out_dir)
@@ -141,6 +149,7 @@ def test_policy_rejects_a_map_of_another_size(smoke_run):
         pol.reset(patrol_env.make("office", n_robots=2), seed=0)
 
 
+@pytest.mark.slow
 def test_load_policy_rejects_unknown_kind(smoke_run):
     """An unknown model kind raises ValueError listing the known ones."""
     with pytest.raises(ValueError, match="known: ppo"):
@@ -415,6 +424,7 @@ def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     assert f"| PPO {Path(smoke_run.out_dir).name} |" in md and "| RAND |" in md  # short label
 
 
+@pytest.mark.slow
 def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):
     """`patrol-env run --alg ppo:DIR` runs the training env (ring, 2 robots, 200 s) without
     any flag; a flag overrides one field and the setup says so."""
@@ -488,6 +498,7 @@ def test_cli_train_reports_a_bad_config(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
+@pytest.mark.slow
 def test_the_config_is_saved_beside_the_model(smoke_run):
     """train_config.json beside the model is the TrainConfig the run was given."""
     cfg = TrainConfig(

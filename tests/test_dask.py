@@ -56,6 +56,7 @@ def test_dask_results_equal_local_results(cluster, tmp_path):
     assert a.equals(b)
 
 
+@pytest.mark.slow
 def test_dask_runs_happen_on_the_cluster_workers(cluster, tmp_path):
     """The stored worker of each Dask run is one of the cluster's worker processes."""
     db = tmp_path / "dask.sqlite"

@@ -34,6 +34,7 @@ def test_aec_api():
     api_test(patrol_env.env("office", n_robots=3, duration=200.0), num_cycles=300)
 
 
+@pytest.mark.slow
 def test_render():
     """PettingZoo's render test passes and the frame is an HxWx3 uint8 image."""
 

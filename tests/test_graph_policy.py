@@ -132,6 +132,7 @@ def test_a_model_trained_on_small_maps_drives_a_larger_map_for_a_whole_episode(g
     assert set(res) == {label, "CR"} and res[label][0]["invalid_actions"] == 0
 
 
+@pytest.mark.slow
 def test_padding_does_not_change_the_policy(graph_run):
     """The same episode at three paddings (none, 30 and 64 rows on a 25-vertex map): the
     re-padded network gives the same action probabilities on the map's vertices, so the
@@ -164,6 +165,7 @@ def test_padding_does_not_change_the_policy(graph_run):
     assert len({(r["decisions"], r["distance"], r["time_avg_idleness"]) for r in runs}) == 1
 
 
+@pytest.mark.slow
 def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys):
     """``patrol-env run --alg ppo:DIR`` applies the model's env options (graph observation)."""
     import json
@@ -211,6 +213,7 @@ def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys
     assert out["invalid_actions"] == 0 and out["decisions"] > 0
 
 
+@pytest.mark.slow
 def test_training_logs_the_headline_metrics(graph_run):
     text = (__import__("pathlib").Path(graph_run.out_dir) / "logs" / "progress.csv").read_text()
     for k in ("time_avg_idleness", "longest_gap", "vertices_not_revisited"):
@@ -301,6 +304,7 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
     assert list(df["status"]) == ["done"] and df["invalid_actions"].iloc[0] == 0
 
 
+@pytest.mark.slow
 def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     """--init-model of a graph model trained without obs_visit_stats, into an env with them:
     the new columns start with zero weights, so every logit and value is the old model's."""

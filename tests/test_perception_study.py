@@ -67,6 +67,7 @@ def test_detection_metrics_are_database_columns(small):
     assert (df[df["anomaly_move_rate"] == 0.0]["anomaly_onsets"] == 1).all()
 
 
+@pytest.mark.slow
 def test_report_has_the_tradeoff_table_and_figure(small):
     _, rep = small
     md = rep["markdown"].read_text()

@@ -94,6 +94,7 @@ def test_report_writes_every_figure_as_png_and_svg(report):
             assert f.is_file() and f.stat().st_size > 1000, f
 
 
+@pytest.mark.slow
 def test_markdown_mentions_every_table_and_figure(report):
     """The Markdown report has each table heading and links each figure file."""
     md = report["markdown"].read_text()
@@ -103,6 +104,7 @@ def test_markdown_mentions_every_table_and_figure(report):
         assert f"(figures/{name}.png)" in md and f"(figures/{name}.svg)" in md
 
 
+@pytest.mark.slow
 def test_html_is_self_contained_with_every_table_and_figure(report):
     """The HTML page has each table and embeds every figure as base64, no external files."""
     page = report["html"].read_text()
@@ -112,6 +114,7 @@ def test_html_is_self_contained_with_every_table_and_figure(report):
     assert not re.search(r"src=['\"](?!data:)", page)
 
 
+@pytest.mark.slow
 def test_summary_table_has_a_row_per_noise_and_algorithm(report, study_db):
     """The summary table has one row per (noise, algorithm) with its run count (3 seeds)."""
     table = next(t for t in report["tables"] if t.title.startswith("Summary"))
@@ -240,6 +243,7 @@ def test_demo_command_prints_the_table_and_writes_the_report(tmp_path, capsys):
     assert (tmp_path / "demo" / "demo.sqlite").is_file()
 
 
+@pytest.mark.slow
 def test_every_run_stores_its_idleness_series(study_db, report):
     """Each run of a study has an `idleness` series: 361 samples from 0 to the duration, the
     last one the run's final mean instantaneous idleness; the report draws it without a note."""

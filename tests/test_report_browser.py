@@ -121,6 +121,7 @@ def measured(browser, demo_page, tmp_path_factory):
     return _measure(browser, probe, tmp_path_factory.mktemp("chromium-profile"))
 
 
+@pytest.mark.slow
 def test_the_probe_sees_overflow_and_broken_images(browser, tmp_path):
     """Control: a 2000 px wide block and an undecodable image are reported."""
     page = tmp_path / "bad.html"
@@ -133,6 +134,7 @@ def test_the_probe_sees_overflow_and_broken_images(browser, tmp_path):
     assert got["broken"] == ["bad"]
 
 
+@pytest.mark.slow
 def test_every_section_and_figure_is_on_the_page(measured):
     """Setup and results sections; the eight figures, each with a real caption."""
     assert measured["sections"][:2] == ["setup", "results"]
@@ -140,11 +142,13 @@ def test_every_section_and_figure_is_on_the_page(measured):
     assert len(measured["captions"]) == len(FIGURES) and min(measured["captions"]) > 150
 
 
+@pytest.mark.slow
 def test_no_broken_image(measured):
     """Every embedded figure decodes (complete, with a natural width)."""
     assert measured["images"] == len(FIGURES) and measured["broken"] == []
 
 
+@pytest.mark.slow
 def test_no_horizontal_overflow_at_1280_px(measured):
     """Nothing is wider than a 1280 px window, and no table needs its own scroll bar."""
     assert measured["clientWidth"] <= WIDTH
@@ -152,6 +156,7 @@ def test_no_horizontal_overflow_at_1280_px(measured):
     assert measured["wide"] == [] and measured["scrollingTables"] == 0
 
 
+@pytest.mark.slow
 def test_full_page_screenshot(browser, demo_page, measured, tmp_path):
     """A full-page screenshot at 1280 px is a real image (kept in $PATROL_SCREENSHOTS)."""
     from PIL import Image

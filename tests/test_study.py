@@ -211,6 +211,7 @@ def test_interrupt_keeps_finished_runs_and_resume_completes(tmp_path, monkeypatc
     assert n_rows(db) == spec.n_jobs
 
 
+@pytest.mark.slow
 def test_same_job_same_metrics_in_process_and_in_a_pool(tmp_path):
     """The metrics of every job are identical whether run in-process or on 2 worker processes."""
     spec = small_spec()
