@@ -201,10 +201,11 @@ def evaluate_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def deterministic_note(results) -> str | None:
-    """A note when the model's deterministic episodes left vertices never revisited, or its
-    time-averaged idleness is over twice that of its latest training episode (stochastic
-    actions): a deterministic policy can loop where the sampled one patrols; ``--stochastic``
-    evaluates as it trained.  None otherwise (or for stochastic results)."""
+    """A note when the model's deterministic episodes left vertices never revisited (more
+    than its latest training episode did, when that is saved), or its time-averaged idleness
+    is over twice that of its latest training episode (stochastic actions): a deterministic
+    policy can loop where the sampled one patrols; ``--stochastic`` evaluates as it trained.
+    None otherwise (or for stochastic results)."""
     from agents.evaluate import neglect
     from agents.policy import read_meta
 
@@ -215,12 +216,14 @@ def deterministic_note(results) -> str | None:
     k = neglect(model)
     vals = [s["time_avg_idleness"] for s in model if s.get("time_avg_idleness") is not None]
     mean = sum(vals) / len(vals) if vals else None
-    trained = None
+    trained = trained_k = None
     path = getattr(results, "model_path", None)
     if path is not None:
         last = read_meta(path).get("last_episode_metrics") or {}
-        trained = last.get("time_avg_idleness")
+        trained, trained_k = last.get("time_avg_idleness"), last.get("vertices_not_revisited")
     worse = mean is not None and trained is not None and mean > 2.0 * float(trained)
+    if trained_k is not None and k <= int(trained_k):
+        k = 0  # no more neglect than in training: not the deterministic policy's doing
     if not (k or worse):
         return None
     why = []

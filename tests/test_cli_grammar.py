@@ -244,6 +244,10 @@ def test_deterministic_loops_get_a_note_suggesting_stochastic(tmp_path):
     assert "--stochastic" in note
     res["PPO"] = [{"time_avg_idleness": 190.0, "vertices_not_revisited": 0}]
     assert deterministic_note(res) is None  # as in training: nothing to say
+    meta["last_episode_metrics"]["vertices_not_revisited"] = 24
+    (tmp_path / "env_config.json").write_text(json.dumps(meta))
+    res["PPO"] = [{"time_avg_idleness": 190.0, "vertices_not_revisited": 24}]
+    assert deterministic_note(res) is None  # the same neglect as in training
     res["PPO"] = [{"time_avg_idleness": 997.0, "vertices_not_revisited": 24}]
     res.deterministic = False
     assert deterministic_note(res) is None  # already sampling
