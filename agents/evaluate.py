@@ -9,7 +9,8 @@
 
 The env is rebuilt from the ``env_config.json`` saved beside the model (same map, team,
 duration, sensing, action mode...); keyword overrides change PatrolConfig fields (e.g.
-``duration=3600.0``).  A baseline that cannot be imported (not written yet) is skipped and
+``duration=3600.0``).  :func:`evaluation_config` resolves the setup: on another map the map's
+own start vertices and anomalies, and the model's training faults only when asked for.  A baseline that cannot be imported (not written yet) is skipped and
 listed under ``results.missing``; results are computed, never hard-coded.
 """
 
