@@ -350,7 +350,8 @@ class PatrolConfig:
             ``planner_patience`` s is abandoned); perception, exchanges, visits, anomalies,
             message loss and metrics are shared.
         local_planner: the navground behaviour driving each body under ``backend="navground"``:
-            "ORCA" (default), "HL", "HRVO" or "SocialForce".
+            "ORCA" (default), "HL", "HRVO" or "SocialForce" (docs/model.md: HL is several times
+            slower than ORCA, SocialForce some hundred times).
     Team and map
         map: built-in map name or path of a ``.graph`` file (informational when a graph object
             is passed to :func:`patrol_env.make`; replay needs a name or path).
