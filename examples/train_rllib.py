@@ -48,6 +48,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="measure sampling through the env runners only (no learning)",
     )
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch threads per process (driver/learner and each env runner)",
+    )
     p.add_argument("--address", default=None, help='Ray cluster address ("auto": the running one)')
     p.add_argument("--out", default=None, help="save the module and log.csv here")
     p.add_argument("--evaluate", default=None, metavar="DIR", help="evaluate a saved run")
@@ -75,7 +81,17 @@ def train(args: argparse.Namespace) -> None:
 
     from patrol_env.integrations.rllib import masked_ppo_config
 
-    ray.init(address=args.address, include_dashboard=False, log_to_driver=False)
+    import torch
+
+    # small networks: more threads only add synchronisation, worse on a busy machine
+    torch.set_num_threads(args.torch_threads)
+    threads = str(args.torch_threads)
+    ray.init(
+        address=args.address,
+        include_dashboard=False,
+        log_to_driver=False,
+        runtime_env={"env_vars": {"OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}},
+    )
     config = (
         masked_ppo_config(
             env_config(args),

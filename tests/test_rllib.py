@@ -71,7 +71,7 @@ def test_observation_layout_is_the_masking_modules():
     obs, _ = env.reset(seed=0)
     space = env.observation_spaces["robot_0"]
     assert set(space.spaces) == {"observations", "action_mask"}
-    for a, o in obs.items():
+    for o in obs.values():
         assert space.contains(o)
         assert o["action_mask"].dtype == np.float32
         assert o["action_mask"].sum() >= 1

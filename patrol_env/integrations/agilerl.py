@@ -19,6 +19,13 @@ decides from ``infos[agent]["env_defined_actions"]``.  So, per agent:
 plus the parallel env's own per-robot infos (``decision``, ``time``, ``elapsed``, ``vertex``,
 ``goal``) and, when the env is made with ``info_metrics="step"``, the team metrics.
 
+``AgileRLParallelEnv(patrol_env.make(...), env_defined_actions=False)`` leaves that key out:
+a travelling robot's mask allows its current goal only, so a masked policy picks it anyway.
+AgileRL 2.58's MADDPG and MATD3 need this: with ``env_defined_actions`` they return the
+replaced integer actions as the raw actions they store (``agilerl/algorithms/maddpg.py``
+line 644, ``matd3.py`` line 692), and their critics then fail on the shape
+(docs/training-libraries.md).
+
 Everything else (agents, rewards, terminations, truncations, ``state()``, ``render()``,
 ``env.unwrapped``) is the parallel env's.  No AgileRL import is needed here.
 """
@@ -36,12 +43,14 @@ NAN = float("nan")
 class AgileRLParallelEnv(ParallelEnv):
     """A :class:`~patrol_env.env.PatrolEnv` with the mask in the infos (module docstring)."""
 
-    def __init__(self, env) -> None:
+    def __init__(self, env, env_defined_actions: bool = True) -> None:
         if env.config.obs_mode != "flat":
             raise ValueError(
                 f'api="agilerl" needs the flat observation, not obs_mode={env.config.obs_mode!r}'
             )
         self.env = env
+        #: whether the infos carry ``env_defined_actions`` (MADDPG and MATD3 need False)
+        self.env_defined_actions = env_defined_actions
         self.metadata = env.metadata
         self.possible_agents = env.possible_agents
         self.render_mode = env.render_mode
@@ -68,7 +77,8 @@ class AgileRLParallelEnv(ParallelEnv):
             o = obs[a]
             info = dict(infos[a])
             info["action_mask"] = o["action_mask"]
-            info["env_defined_actions"] = NAN if info["decision"] else float(info["goal"])
+            if self.env_defined_actions:
+                info["env_defined_actions"] = NAN if info["decision"] else float(info["goal"])
             out_obs[a] = o["observation"]
             out_infos[a] = info
         return out_obs, out_infos
