@@ -30,11 +30,14 @@ Action Space
 ``Discrete(m)``: the goal vertex, reached along the shortest path without stopping in between.
 A deciding robot's ``action_mask`` allows the neighbours of its vertex (``action_mode="neighbors"``,
 the default) or every other vertex (``action_mode="any"``).  A robot that is not deciding has
-exactly one valid action, its current goal ("keep going"); its action is ignored.  An invalid
-action of a deciding robot raises :class:`ActionError` (a ``ValueError``) naming the robot, the
-action and the valid set (``invalid_action="keep"`` instead replaces an invalid integer by the
-lowest valid action and counts it); non-integers and unknown agent names always raise, and a
-rejected step changes nothing (``docs/robustness.md``).
+exactly one valid action, its current goal ("keep going"); its action is ignored.  An integer
+action of a deciding robot outside its mask is replaced by the lowest valid action and counted
+(``invalid_actions`` in the infos; ``invalid_action="keep"``, the default, so that every
+action of the action space is accepted, as Gymnasium's and PettingZoo's checkers and samplers
+that ignore masks expect); ``invalid_action="raise"`` makes it an :class:`ActionError` (a
+``ValueError``) naming the robot, the action and the valid set, for debugging a policy.
+Non-integers and unknown agent names always raise, and a rejected step changes nothing
+(``docs/robustness.md``).
 
 Observation Space
 -----------------
@@ -91,13 +94,20 @@ other option keys are ignored with a warning (PettingZoo's API test passes one).
 Episode End
 -----------
 * Termination: a robot's failure (``failures``, ``failure_rate``; docs/model.md, "Robot
-  failures"): its agent terminates in the step in which the robot fails (``terminations``
-  True, with that step's observation and info as its last) and leaves ``agents``
-  (``possible_agents`` is unchanged); no action is needed for it afterwards (one given is
-  ignored).  Observations, rewards and infos keep an entry for every possible agent, as
-  before (a failed robot's reward is the team reward, or 0 with ``reward="visit"``).  With ``recovery_time`` the agent rejoins ``agents`` in the step in which the robot
-  comes back, deciding.  (PettingZoo's ``parallel_api_test`` forbids agents that come back,
-  so it passes with failures but without ``recovery_time``.)  In the other robots'
+  failures"): its agent terminates in the step in which the robot fails and leaves
+  ``agents`` (``possible_agents`` is unchanged); no action is needed for it afterwards (one
+  given is ignored).  Every step's five dicts (observations, rewards, terminations,
+  truncations, infos) hold every possible agent, failed ones included, so that no library
+  fills a missing entry (with NaN): a failed robot's observation is finite (it reads its
+  frozen beliefs and the team's idleness), its mask has exactly one valid action (its last
+  goal), its reward is the team reward (0 with ``reward="visit"``), its ``terminations``
+  entry is True from the step in which it fails on and its ``truncations`` entry False.
+  PettingZoo's ``parallel_api_test`` accepts this (it warns that a dead agent was given
+  entries); the AEC form (:mod:`patrol_env.aec`) drops the agent after its final
+  ``step(None)``, as its API test requires.  With ``recovery_time`` the agent rejoins
+  ``agents`` in the step in which the robot comes back, deciding.  (PettingZoo's
+  ``parallel_api_test`` forbids agents that come back, so it passes with failures but
+  without ``recovery_time``.)  In the other robots'
   observations, in ``state()`` and in the graph observation a failed robot reads like an
   absent one: it is not in the intention counts ``[4m, 5m)`` (nor the graph counts), and its
   state block is all zeros.  When every robot has failed the episode runs on to ``duration``.
@@ -143,12 +153,17 @@ max_vertices            None       graph padding size (>= m; None = m)
 
 ``infos[agent]`` holds flat numbers only (so that TorchRL and other wrappers can stack them):
 ``decision`` (must choose now), ``time``, ``elapsed`` (simulated seconds this step), ``vertex``,
-``goal``, and every numeric live team metric as a float, NaN where undefined (``avg_idleness``,
+``goal``, and every numeric live team metric as a float, :data:`UNDEFINED` (-1.0) where not
+defined yet (``avg_idleness``,
 ``worst_idleness``, ``time_avg_idleness``, ``longest_gap``, ``vertices_not_revisited``,
 ``system_error``, ``f_score``, ``f_score_quorum``, ``consensus_time``, ``tp_consensus``,
 ``fp_consensus``, ``algebraic_connectivity``, ``exchanges``, ... see ``docs/metrics.md``).
 ``env.unwrapped.metrics()`` returns the full dict (None where undefined, nested entries such as
-``belief_counts``).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
+``belief_counts``).  -1.0 rather than NaN because NaN is not equal to itself, so checkers that
+compare two runs' infos (PettingZoo's seed tests) fail on it, and stacked arrays and tensors
+stay finite; every metric that can be undefined is >= 0 once defined (``avg_idleness``,
+``worst_idleness``, ``pooled_idleness_mean``, ``pooled_idleness_std`` before the first revisit,
+``consensus_time`` before consensus).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
 metrics only in the infos of ``reset`` and of the episode's last step; the other steps' infos
 hold the five per-robot entries (their keys differ, so stacking wrappers such as TorchRL's
 need the default).  Observations and trajectories are the same; the metrics stay exact
@@ -193,6 +208,10 @@ Version History
   leaves ``agents``, a recovered one rejoins; failed robots read like absent ones in the
   observations and the state (same layouts); infos carry ``robots_remaining`` and
   ``robot_failures``.
+* v0 (no trajectory changes for valid actions): ``invalid_action="keep"`` is the default (an
+  action outside the mask is replaced by the lowest valid one and counted; ``"raise"``
+  before); undefined team metrics are -1.0 in the infos (NaN before); failed robots stay in
+  every step dict (they left them before).
 """
 
 from __future__ import annotations
@@ -205,6 +224,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from patrol_env import validate
 from patrol_env.config import PatrolConfig
 from patrol_env.graph_obs import GraphObservation
 from patrol_env.maps import PatrolGraph, resolve_map
@@ -218,13 +238,18 @@ AgentID = str
 RESET_OPTIONS = ("start_vertices", "anomalies")
 #: values of ``make(..., info_metrics=...)``: when the infos carry the live team metrics
 INFO_METRICS = ("step", "end")
+#: the value of a team metric in the infos (and the batched env's arrays) while it is not
+#: defined (``None`` in ``metrics()``): every such metric is >= 0 once defined, and -1.0
+#: equals itself, so checkers that compare infos (PettingZoo's seed tests) can, and stacked
+#: arrays stay finite
+UNDEFINED = -1.0
 #: values of ``make(..., api=...)``: the conventions the parallel env is given in
 APIS = ("pettingzoo", "agilerl")
 
 
 def info_scalars(metrics: dict) -> dict[str, float]:
-    """The numeric entries of a metrics dict as floats (None becomes NaN; nested dicts and
-    lists are left out: the full dict comes from ``env.metrics()``)."""
+    """The numeric entries of a metrics dict as floats (None becomes :data:`UNDEFINED`;
+    nested dicts and lists are left out: the full dict comes from ``env.metrics()``)."""
     out = {}
     for k, v in metrics.items():
         t = type(v)
@@ -233,7 +258,7 @@ def info_scalars(metrics: dict) -> dict[str, float]:
         elif t is int:
             out[k] = float(v)
         elif v is None:
-            out[k] = float("nan")
+            out[k] = UNDEFINED
         elif isinstance(v, (bool, int, float, np.integer, np.floating)):
             out[k] = float(v)
     return out
@@ -542,12 +567,6 @@ class _AgentDict(_LazyDict):
     def _entries(self) -> dict:
         return {a: self._get(a) for a in self._possible}
 
-    def only(self, agents: list) -> _AgentDict:
-        """Keep the entries of ``agents`` only (robot failures: the agents of the step)."""
-        self._possible = agents
-        self._index = {a: self._index[a] for a in agents}
-        return self
-
 
 class StepInfos(_AgentDict):
     """A step's ``infos``: a dict agent -> :class:`AgentInfo` whose entries are made when first
@@ -822,10 +841,10 @@ class PatrolEnv(ParallelEnv):
 
     def start_episode(self, seed: int | None = None, options: dict | None = None) -> None:
         """``reset`` without building observations and infos (the batched env's reset)."""
-        self._step_token += 1
-        if seed is not None or not hasattr(self, "_seeded"):
-            self.np_random, _ = seeding.np_random(seed)
-            self._seeded = True
+        if seed is not None:
+            seed = validate.seed(seed, "reset(seed=...)")
+        if options is not None and not isinstance(options, Mapping):
+            raise validate.fail("reset(options=...)", options, "None or a dict")
         opts = dict(options or {})
         for key in set(opts) - set(RESET_OPTIONS):
             # a near miss of a known key is a typo: an error; other keys (PettingZoo's API
@@ -837,12 +856,20 @@ class PatrolEnv(ParallelEnv):
                     f"{close[0]!r}? (known: {list(RESET_OPTIONS)})"
                 )
         sim = self.sim
-        sim.start_vertices = self._reset_starts(opts.get("start_vertices"))
-        sim.fixed_anomalies = (
+        starts = self._reset_starts(opts.get("start_vertices"), draw=False)
+        anomalies = (
             self._reset_anomalies(opts["anomalies"])
             if "anomalies" in opts
             else self._default_anomalies
         )
+        # every argument checked: from here on the reset changes the env
+        self._step_token += 1
+        if seed is not None or not hasattr(self, "_seeded"):
+            self.np_random, _ = seeding.np_random(seed)
+            self._seeded = True
+        if starts is None:  # drawn from the episode generator
+            starts = self._reset_starts(opts.get("start_vertices"))
+        sim.start_vertices, sim.fixed_anomalies = starts, anomalies
         self.sim.reset(self.np_random)
         if self._graph_obs is not None:
             self._graph_obs.start(self.sim)
@@ -902,14 +929,9 @@ class PatrolEnv(ParallelEnv):
             infos = StepInfos(rec)
         if sim.robot_failures:  # robot failures: terminate the failed, rejoin the recovered
             terms, truncs = self._failure_ends(done)
-            if len(terms) < len(rewards):  # the step's dicts hold the step's agents only
-                step_agents = list(terms)
-                rewards = {a: rewards[a] for a in step_agents}
-                obs = dict.fromkeys(step_agents) if type(obs) is dict else obs.only(step_agents)
-                infos = infos.only(step_agents)
         else:
-            terms = dict.fromkeys(self.agents, False)
-            truncs = dict.fromkeys(self.agents, done)
+            terms = dict.fromkeys(self.possible_agents, False)
+            truncs = dict.fromkeys(self.possible_agents, done)
         if done:
             self.agents = []
         if self.render_mode == "human":
@@ -917,14 +939,12 @@ class PatrolEnv(ParallelEnv):
         return obs, rewards, terms, truncs, infos
 
     def _failure_ends(self, done: bool) -> tuple[dict, dict]:
-        """Terminations and truncations of a step under robot failures: an agent whose robot
-        failed in the step terminates (its last observation and info are the step's) and
-        leaves ``agents``; a recovered robot's agent rejoins them (not terminated)."""
-        alive, index = self.sim.alive, self._index
-        terms = {a: not alive[index[a]] for a in self.agents}
+        """Terminations and truncations of a step under robot failures, for every possible
+        agent: an agent whose robot is failed is terminated (from the step in which it fails
+        on) and leaves ``agents``; a recovered robot's agent rejoins them (not terminated)."""
+        alive = self.sim.alive
         self.agents = [a for i, a in enumerate(self.possible_agents) if alive[i]]
-        for a in self.agents:
-            terms.setdefault(a, False)
+        terms = {a: not alive[i] for i, a in enumerate(self.possible_agents)}
         truncs = {a: done and not t for a, t in terms.items()}
         return terms, truncs
 
@@ -942,9 +962,12 @@ class PatrolEnv(ParallelEnv):
         valid one and counted; a non-integer always raises."""
         self.apply_checked(self.check_goals(goals))
 
-    def check_goals(self, goals: dict[int, int]) -> list[tuple[int, int, bool]]:
+    def check_goals(
+        self, goals: dict[int, int], builder: str = "make"
+    ) -> list[tuple[int, int, bool]]:
         """The checks of :meth:`apply_goals`, changing nothing: (robot, goal, replaced) per
-        goal, for :meth:`apply_checked` (the batched env checks every episode first)."""
+        goal, for :meth:`apply_checked` (the batched env checks every episode first; its
+        errors name ``builder``, the function the user called)."""
         sim = self.sim
         pending = sim.pending if len(goals) < 2 else set(sim.pending)
         checked: list[tuple[int, int, bool]] = []
@@ -962,8 +985,8 @@ class PatrolEnv(ParallelEnv):
                 raise ActionError(
                     f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
                     f"is not valid; valid actions: {list(self._valid[v])} "
-                    f'(make(..., invalid_action="keep") replaces an invalid '
-                    f"action by the lowest valid one instead)"
+                    f'({builder}(..., invalid_action="keep"), the default, replaces an '
+                    f"invalid action by the lowest valid one instead)"
                 )
             else:
                 checked.append((i, self._valid[v][0], True))
@@ -1072,8 +1095,9 @@ class PatrolEnv(ParallelEnv):
             raise RuntimeError("state() needs an episode: call reset() first")
         return build_state(self.sim, self.config.duration, self.config.idleness_scale)
 
-    def _reset_starts(self, value) -> tuple[int, ...]:
-        """The start vertices of the next episode (option, config value or default)."""
+    def _reset_starts(self, value, draw: bool = True) -> tuple[int, ...] | None:
+        """The start vertices of the next episode (option, config value or default); with
+        ``draw`` False, random ones are checked but not drawn (None)."""
         n, m = self.config.n_robots, self.n_vertices
         if value is None:
             if self._default_starts is not None:
@@ -1090,6 +1114,8 @@ class PatrolEnv(ParallelEnv):
                     f"reset option start_vertices='random': {n} robots cannot get "
                     f"distinct vertices of a map with {m}; give them explicitly"
                 )
+            if not draw:
+                return None
             return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
         sv = tuple(int(v) for v in value)
         if len(sv) != n or any(not 0 <= v < m for v in sv):
@@ -1203,7 +1229,8 @@ def make(
 
 
 def env(map: str | PatrolGraph | object = "office", render_mode: str | None = None, **options):
-    """The AEC form of :func:`make` (PettingZoo's ``parallel_to_aec`` conversion)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    """The AEC form of :func:`make` (:class:`patrol_env.aec.PatrolAECEnv`: PettingZoo's
+    ``parallel_to_aec`` conversion, failed robots leaving after their last ``step(None)``)."""
+    from patrol_env.aec import PatrolAECEnv
 
-    return parallel_to_aec(make(map, render_mode=render_mode, **options))
+    return PatrolAECEnv(make(map, render_mode=render_mode, **options))

@@ -5,7 +5,8 @@ share of robots holding "anomaly" minus the share holding "no anomaly", from blu
 says no anomaly) to red (every robot says anomaly); grey where most robots are undecided.  Its
 size grows with its instantaneous idleness (time since the last visit; the largest vertex is
 the most neglected one, its idleness in the legend).  True anomalies get a black ring.  Robots
-are squares with their id, in a palette chosen away from the belief colours (no robot looks
+are squares with their id (under the navground backend: discs of the robot radius to scale,
+with the map's walls drawn), in a palette chosen away from the belief colours (no robot looks
 like a vertex belief); a green line joins every pair currently within ``comm_range``; the
 patrol graph's edges are light grey.  The title names the run (algorithm, map, seed, fidelity)
 and gives the time and the team's figures; the legend explains every symbol.
@@ -196,6 +197,16 @@ class Renderer:
         ax.set_xlim(*self._limits[0])
         ax.set_ylim(*self._limits[1])
         pos = self.graph.pos
+        bodies = getattr(sim, "bodies", None)  # the navground backend: walls and robot discs
+        if bodies is not None:
+            ax.add_collection(
+                LineCollection(
+                    [((x0, y0), (x1, y1)) for x0, y0, x1, y1 in bodies.walls],
+                    colors="0.15",
+                    linewidths=0.8,
+                    zorder=1,
+                )
+            )
         ax.add_collection(
             LineCollection(
                 [(pos[u], pos[v]) for u, v in self.graph.edges],
@@ -251,7 +262,12 @@ class Renderer:
                 ax.add_patch(
                     Circle(xy[i], r, fill=False, ls=":", lw=1, color=c, alpha=0.8, zorder=4)
                 )
-            ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")
+            if bodies is not None:  # the body to scale, its id at its centre
+                ax.add_patch(
+                    Circle(xy[i], self.config.robot_radius, color=c, ec="k", lw=0.8, zorder=5)
+                )
+            else:
+                ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")
             ax.annotate(
                 str(i), xy[i], fontsize=7, ha="center", va="center", color=_text_colour(c), zorder=6
             )
@@ -323,10 +339,15 @@ def record_episode(
     size_px: tuple[int, int] = (800, 600),
     vertex_ids: bool = False,
     radio_range: bool = False,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Run one episode like :func:`patrol_env.rollout` and write ``frames`` frames evenly
     spaced in simulated time (t = 0 to the end) to ``path`` (.gif or .mp4).  Drawing only reads
-    the simulator, so the summary is the one ``rollout`` gives for the same seed."""
+    the simulator, so the summary is the one ``rollout`` gives for the same seed; its
+    ``wall_time`` is the episode's alone, the drawing and writing are ``render_time``
+    (seconds).  ``progress``: a tqdm bar (stderr) over the frames."""
+    import time
+
     from patrol_env.rollout import rollout
 
     if frames < 2:
@@ -343,17 +364,35 @@ def record_episode(
         seed=seed,
     )
     times = np.linspace(0.0, float(u.config.duration), int(frames))
-    state = {"next": 0}
+    state = {"next": 0, "drawing": 0.0}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(times), desc="animation", unit="frame", dynamic_ncols=True)
 
     def on_step(e: Any) -> None:
         sim = e.unwrapped.sim
+        t0 = time.perf_counter()
         while state["next"] < len(times) and (sim.now >= times[state["next"]] - 1e-9 or sim.done):
             renderer.draw(sim)
             writer.grab_frame()
             state["next"] += 1
+            if bar is not None:
+                bar.update(1)
+        state["drawing"] += time.perf_counter() - t0
 
-    with writer.saving(renderer.fig, str(path), renderer.dpi):
-        summary = rollout(env, policy, seed=seed, on_step=on_step)
+    t_all = time.perf_counter()
+    try:
+        with writer.saving(renderer.fig, str(path), renderer.dpi):
+            summary = rollout(env, policy, seed=seed, on_step=on_step)
+            if bar is not None:
+                bar.set_postfix_str(f"writing {Path(path).name}")
+    finally:
+        if bar is not None:
+            bar.close()
+    summary["wall_time"] -= state["drawing"]  # the episode alone
+    summary["render_time"] = time.perf_counter() - t_all - summary["wall_time"]
     summary["animation"] = {"path": str(path), "frames": state["next"], "fps": fps}
     return summary

@@ -49,6 +49,7 @@ def smoke_run(tmp_path_factory):
     return res
 
 
+@pytest.mark.slow
 def test_training_writes_model_config_checkpoints_and_csv_log(smoke_run):
     """A smoke run saves model.zip, env_config.json, checkpoints and a CSV progress log."""
     out = Path(smoke_run.out_dir)
@@ -66,7 +67,8 @@ def test_loaded_model_is_a_policy_for_rollout(smoke_run):
     assert isinstance(pol, LearnedPolicy) and pol.action_mode == "neighbors"
     env = patrol_env.make("ring", n_robots=2, duration=200.0)  # invalid actions would raise
     s = patrol_env.rollout(env, pol, seed=0)
-    assert s["algorithm"] == "PPO" and s["decisions"] > 0 and s["invalid_actions"] == 0
+    label = f"PPO {Path(smoke_run.out_dir).name}"  # the model's kind and folder
+    assert s["algorithm"] == label and s["decisions"] > 0 and s["invalid_actions"] == 0
 
 
 def test_policy_sees_what_the_decision_view_gives(smoke_run):
@@ -97,7 +99,9 @@ def test_idleness_scale_is_rescaled_to_the_training_convention(smoke_run):
 def test_resolve_policy_accepts_ppo_path(smoke_run):
     """The registry's resolve_policy turns ppo:PATH (dir or zip) into the learned policy."""
     assert isinstance(resolve_policy(f"ppo:{smoke_run.out_dir}"), LearnedPolicy)
-    assert resolve_policy(f"maskable_ppo:{smoke_run.model_path}").name == "PPO"
+    label = f"PPO {Path(smoke_run.out_dir).name}"
+    assert resolve_policy(f"maskable_ppo:{smoke_run.model_path}").name == label
+    assert resolve_policy(f"mappo:{smoke_run.out_dir}", name="mine").name == "mine"
 
 
 def test_deterministic_policy_is_reproducible_and_stochastic_is_seeded(smoke_run):
@@ -124,7 +128,8 @@ def test_compare_skips_baselines_that_cannot_be_imported(smoke_run, monkeypatch)
     """A registered but unimportable baseline is listed as missing, the others run."""
     monkeypatch.setitem(baselines.ALGORITHMS, "NOTYET", "baselines.not_written_yet:Nope")
     res = compare(smoke_run.out_dir, seeds=[0], baselines=["RAND", "NOTYET"])
-    assert list(res) == ["PPO", "RAND"] and "NOTYET" in res.missing
+    assert list(res) == [f"PPO {Path(smoke_run.out_dir).name}", "RAND"]
+    assert "NOTYET" in res.missing
     table = comparison_table(res)
     assert "RAND" in table and "skipped NOTYET" in table
 
@@ -142,6 +147,7 @@ def test_load_policy_rejects_unknown_kind(smoke_run):
         load_policy("dqn", smoke_run.out_dir)
 
 
+@pytest.mark.slow
 def test_cli_train_and_evaluate(tmp_path, capsys):
     """patrol-env train writes a model; patrol-env evaluate prints the comparison table."""
     out = tmp_path / "cli"
@@ -172,6 +178,7 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
     assert "PPO" in text and "RAND" in text and "avg_idleness" in text
 
 
+@pytest.mark.slow
 def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
     """--fidelity, --reward-sq-weight, --reward-visit-bonus and --reward-interval-weight reach the saved env config;
     --init-model continues the saved model (its weights, not a fresh network); evaluate
@@ -240,6 +247,7 @@ def test_cli_train_fidelity_squared_weight_and_init_model(tmp_path, capsys):
                 "ros",
                 "--init-model",
                 str(first / "model.zip"),
+                "--trust-model",
                 "--seed",
                 "1",
                 "--out",
@@ -280,6 +288,7 @@ def test_dual_update_by_hand():
     assert dual_update(0.05, 30.0, 60.0, 1.0) == 0.0
 
 
+@pytest.mark.slow
 def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
     """train(..., interval_target=T): each finished episode's average idleness moves the weight
     by dual_update, in order from the starting weight, and the envs use it (a weight of 0
@@ -328,6 +337,7 @@ def test_interval_target_updates_the_weight_after_every_episode(tmp_path):
         PatrolDecisionEnv("office", n_robots=3).set_interval_weight(1.0)
 
 
+@pytest.mark.slow
 def test_maskable_ppo_beats_rand_on_a_line(tmp_path):
     """On a 7-vertex line with dead ends, a short MaskablePPO run beats RAND's avg idleness."""
     g = line_graph([5.0] * 6)
@@ -384,6 +394,7 @@ def test_agents_import_without_torch():
     assert "HINT True" in r.stdout
 
 
+@pytest.mark.slow
 def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     """A study with --alg ppo:PATH stores its runs and the report's tables list it."""
     from patrol_env.study import StudySpec, load_results, run_study, write_report
@@ -401,7 +412,7 @@ def test_learned_model_is_one_more_algorithm_in_a_study(smoke_run, tmp_path):
     assert len(df) == 4 and set(df["status"]) == {"done"}
     out = write_report(db, tmp_path / "report")
     md = Path(out["markdown"]).read_text()
-    assert f"| ppo:{smoke_run.out_dir} |" in md and "| RAND |" in md
+    assert f"| PPO {Path(smoke_run.out_dir).name} |" in md and "| RAND |" in md  # short label
 
 
 def test_run_with_a_model_uses_its_training_config(smoke_run, capsys):

@@ -6,6 +6,7 @@ type -- never another exception, never a silent coercion.
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import warnings
 
@@ -96,6 +97,7 @@ def _structure_ok(text: str, g) -> bool:
 
 @SETTINGS
 @given(data=st.data())
+@pytest.mark.slow
 def test_mutated_graph_files_load_or_raise_map_error(ring_text, tmp_path, data):
     toks = [t for t in ASCII_WS.split(ring_text) if t]
     for _ in range(data.draw(st.integers(1, 3))):
@@ -141,6 +143,8 @@ value = st.one_of(
     st.floats(0, 10).map(np.float64),
 )
 NUMBER_KINDS = (int, float)
+# every boolean field, read off the dataclass (a hand list missed narrow_passages and recovery)
+BOOL_FIELDS = {f.name for f in dataclasses.fields(PatrolConfig) if "bool" in str(f.type)}
 
 
 def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
@@ -148,7 +152,7 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
         return stored == FIDELITY_PRESETS[fidelity][name]
     if given is None and PatrolConfig.__dataclass_fields__[name].default is None:
         return stored is None  # a field whose default is None (e.g. anomaly_schedule)
-    if name in ("visit_on_pass", "record_series", "record_trajectories"):
+    if name in BOOL_FIELDS:
         return isinstance(given, bool) and stored is given
     if name in (
         "action_mode",
@@ -183,6 +187,7 @@ def _kind_ok(name: str, given, stored, fidelity: str = "graph") -> bool:
 
 @SETTINGS
 @given(kw=st.dictionaries(st.sampled_from(FIELDS), value, min_size=1, max_size=3))
+@pytest.mark.slow
 def test_config_values_are_taken_exactly_or_raise_config_error(kw):
     try:
         cfg = PatrolConfig(n_robots=3).replace(**kw)
@@ -237,6 +242,7 @@ def ring():
     ),
     mode=st.sampled_from(["raise", "keep"]),
 )
+@pytest.mark.slow
 def test_step_takes_integers_or_raises_action_error_and_changes_nothing(ring, acts, mode):
     env = patrol_env.make(
         ring, n_robots=3, start_vertices=(0, 2, 4), invalid_action=mode, interference_mode="none"

@@ -193,6 +193,7 @@ def test_resilience_preset_expands_to_1000_jobs(capsys):
     assert "1000 jobs" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_resilience_preset_smoke_run_and_report(tmp_path):
     """Two algorithms, one seed, 1200 s: the report's figure marks 300 and 1100 s and the table
     has the windows [300, 1100] and [1100, 1200]."""
@@ -352,9 +353,12 @@ def test_figure_marks_each_conditions_failure_times():
         algo = {ln.get_label(): ln for ln in ax.get_lines() if ln.get_gid() != "failure"}
         np.testing.assert_allclose(algo["CR"].get_ydata(), grid + 5.0)  # mean over the runs
         np.testing.assert_allclose(algo["RAND"].get_ydata(), 2 * grid + 10.0)
+    # one y-scale for every panel: the highest mean curve (RAND, 2 * 1800 + 10) and 5 % room
+    assert {ax.get_ylim() for ax in axes} == {(0.0, 1.05 * 3610.0)}
 
 
 # ---- end to end --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     """2 algorithms x 2 seeds x 2 conditions (an existing field): the report has one scenario
     per condition and the resilience section, whose fault-free columns are the none runs'
@@ -363,7 +367,7 @@ def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     db, out = tmp_path / "t.sqlite", tmp_path / "rep"
     assert run_study(spec, db, workers=1, quiet=True).done == 8
     res = write_report(db, out, study="cond")
-    assert res["sections"][-1] == "resilience"
+    assert res["sections"][:3] == ["setup", "resilience", "results-0"]  # the summary leads
     df = load_results(db)
     assert [label for label, _ in scenarios(df)] == [
         "condition=none",
@@ -389,10 +393,14 @@ def test_tiny_study_with_conditions_writes_the_resilience_section(tmp_path):
     assert "## Resilience: faults against the fault-free runs" in md
     assert "### Degradation under faults against the fault-free runs" in md
     assert "figures/resilience_idleness.png" in md
+    assert "**Figure 1. Change under faults against the fault-free runs, in %.**" in md
+    assert md.index("## Resilience") < md.index("## Scenario: condition=none")
+    assert (out / "figures" / "resilience_change.svg").is_file()
     assert "<section id='resilience'>" in page and "Idleness over time per fault condition" in page
     assert (out / "figures" / "resilience_idleness.svg").is_file()
 
 
+@pytest.mark.slow
 def test_report_without_conditions_has_no_resilience_section(tmp_path):
     spec = cond_spec(conditions={}, seeds=(0,), algorithms=("RAND",))
     db = tmp_path / "p.sqlite"
@@ -402,6 +410,7 @@ def test_report_without_conditions_has_no_resilience_section(tmp_path):
     assert "Resilience" not in (tmp_path / "rep" / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_cli_runs_a_study_with_conditions_from_toml(tmp_path, capsys):
     toml = tmp_path / "c.toml"
     toml.write_text(
@@ -417,6 +426,7 @@ def test_cli_runs_a_study_with_conditions_from_toml(tmp_path, capsys):
     assert "## Resilience" in (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_resilience_section_per_combination_of_the_other_grid_axes(tmp_path):
     """Conditions crossed with two noise levels: a resilience section per noise level, each
     comparing only the runs of its level."""
