@@ -13,6 +13,7 @@ import pytest
 
 import baselines
 from baselines.base import ScriptedPolicy
+from patrol_env.policies import model_labels
 from patrol_env.study import StudySpec, run_study
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -77,7 +78,8 @@ def test_two_workers_finish_a_study_of_five_learned_models(tmp_path):
         torch.set_num_threads(threads)
     got = rows(db)
     assert res.done == len(algs) and res.failed == 0, [r for r in got if r[1] != "done"]
-    assert sorted(r[0] for r in got) == sorted(algs)
+    # results name each model by its kind and folder (patrol_env.policies.model_labels)
+    assert sorted(r[0] for r in got) == sorted(model_labels(algs))
 
 
 def test_a_stalled_job_is_retried_alone_then_stored_as_failed(tmp_path, monkeypatch):
