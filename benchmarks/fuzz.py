@@ -54,7 +54,7 @@ import numpy as np
 import patrol_env
 from agents.model_files import ModelError
 from patrol_env.cliargs import ArgumentError
-from patrol_env.config import PRESET_FIELDS, ConfigError, PatrolConfig, UnknownOptionError
+from patrol_env.config import _FLAGS, PRESET_FIELDS, ConfigError, PatrolConfig, UnknownOptionError
 from patrol_env.env import ActionError
 from patrol_env.maps import PACKAGED_MAP_DIR, MapError, builtin_map, load_graph
 from patrol_env.study.spec import StudyError
@@ -384,7 +384,7 @@ STR_FIELDS = (
     "blocking",
     "obs_mode",
 )
-FLAG_FIELDS = ("visit_on_pass", "record_series", "record_trajectories")
+FLAG_FIELDS = _FLAGS  # every True/False option of PatrolConfig
 
 
 def _same(stored, given) -> bool:

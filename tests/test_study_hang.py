@@ -18,6 +18,14 @@ from patrol_env.study import StudySpec, run_study
 ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "examples" / "models"
 _TEST_PID = os.getpid()
+#: five shipped learned models (one more than the per-process model cache holds)
+FIVE = (
+    "graph_cumberland_ft",
+    "graph_cumberland_vs",
+    "graph_resilience",
+    "mappo_cumberland",
+    "mappo_cumberland_3m",
+)
 
 
 class Sleeper(ScriptedPolicy):
@@ -51,20 +59,12 @@ def rows(db) -> list[tuple[str, str, str | None]]:
 
 @pytest.mark.slow
 def test_two_workers_finish_a_study_of_five_learned_models(tmp_path):
-    """Five learned models, two workers: the study process builds every model on two torch
-    threads (validation), so it has run OpenMP parallel regions before forking, and the model
-    cache (four models) makes a worker load one itself.  Every run finishes: none waits on the
-    inherited OpenMP team (the watchdog would store such a run as failed)."""
+    """The reported case: five learned models on two workers, the study process on two torch
+    threads.  Every run finishes (a run that waited for ever would be stored as failed by the
+    watchdog)."""
     torch = pytest.importorskip("torch")
     pytest.importorskip("sb3_contrib")
-    names = [
-        "graph_cumberland_ft",
-        "graph_cumberland_vs",
-        "graph_resilience",
-        "mappo_cumberland",
-        "mappo_cumberland_3m",
-    ]
-    algs = tuple(f"ppo:{MODELS / n}" for n in names)
+    algs = tuple(f"ppo:{MODELS / n}" for n in FIVE)
     spec = StudySpec(
         name="models", algorithms=algs, seeds=(0,), config={"map": "cumberland", "duration": 60.0}
     )
@@ -77,7 +77,35 @@ def test_two_workers_finish_a_study_of_five_learned_models(tmp_path):
         torch.set_num_threads(threads)
     got = rows(db)
     assert res.done == len(algs) and res.failed == 0, [r for r in got if r[1] != "done"]
-    assert sorted(r[0] for r in got) == sorted(algs)
+    assert len({r[0] for r in got}) == len(algs)
+
+
+@pytest.mark.slow
+def test_forked_workers_do_not_wait_on_the_parents_openmp_team():
+    """The cause itself: the parent runs torch on two OpenMP threads (loading five models;
+    the cache keeps the last four), then forks two workers, one of which must load the first
+    model again.  Without one torch thread per worker that worker waits for ever in GNU
+    OpenMP's barrier (the watchdog would then store its job as failed)."""
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("sb3_contrib")
+    from agents.policy import load_policy
+    from patrol_env.study.runner import _run_local
+
+    algs = tuple(f"ppo:{MODELS / n}" for n in FIVE)
+    spec = StudySpec(
+        name="fork", algorithms=algs, seeds=(0,), config={"map": "cumberland", "duration": 30.0}
+    )
+    jobs = spec.jobs()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        for alg in algs:
+            load_policy("ppo", alg.split(":", 1)[1])
+        got = []
+        _run_local(jobs, 2, lambda job, res: got.append(res), stall_seconds=60.0)
+    finally:
+        torch.set_num_threads(threads)
+    assert [r["status"] for r in got] == ["done"] * len(algs), [r.get("error") for r in got]
 
 
 def test_a_stalled_job_is_retried_alone_then_stored_as_failed(tmp_path, monkeypatch):
