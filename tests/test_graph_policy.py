@@ -132,6 +132,7 @@ def test_a_model_trained_on_small_maps_drives_a_larger_map_for_a_whole_episode(g
     assert set(res) == {label, "CR"} and res[label][0]["invalid_actions"] == 0
 
 
+@pytest.mark.slow
 def test_padding_does_not_change_the_policy(graph_run):
     """The same episode at three paddings (none, 30 and 64 rows on a 25-vertex map): the
     re-padded network gives the same action probabilities on the map's vertices, so the
@@ -164,6 +165,7 @@ def test_padding_does_not_change_the_policy(graph_run):
     assert len({(r["decisions"], r["distance"], r["time_avg_idleness"]) for r in runs}) == 1
 
 
+@pytest.mark.slow
 def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys):
     """``patrol-env run --alg ppo:DIR`` applies the model's env options (graph observation)."""
     import json
@@ -211,6 +213,7 @@ def test_patrol_env_run_builds_the_graph_env_for_a_graph_model(graph_run, capsys
     assert out["invalid_actions"] == 0 and out["decisions"] > 0
 
 
+@pytest.mark.slow
 def test_training_logs_the_headline_metrics(graph_run):
     text = (__import__("pathlib").Path(graph_run.out_dir) / "logs" / "progress.csv").read_text()
     for k in ("time_avg_idleness", "longest_gap", "vertices_not_revisited"):
@@ -301,22 +304,20 @@ def test_study_runs_a_graph_model_with_the_env_it_needs(graph_run, tmp_path):
     assert list(df["status"]) == ["done"] and df["invalid_actions"].iloc[0] == 0
 
 
+@pytest.mark.slow
 def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     """--init-model of a graph model trained without obs_visit_stats, into an env with them:
     the new columns start with zero weights, so every logit and value is the old model's."""
     from sb3_contrib import MaskablePPO
 
-    from agents.train import GRAPH_POLICY_KWARGS, PPO_DEFAULTS, _load_init, make_venv
+    from agents.train import GRAPH_POLICY_KWARGS, PPO_DEFAULTS, _check_init, _load_init, make_venv
 
     opts = {"n_robots": 2, "duration": 150.0, "obs_mode": "graph", "max_vertices": 30}
     venv = make_venv("ring", {**opts, "obs_visit_stats": True}, {}, 1, 0, "dummy")
+    init = _check_init(graph_run.model_path, venv.observation_space, "graph", trust_model=False)
+    assert init[2] is False  # widened from the weights alone: no trust needed
     new = _load_init(
-        graph_run.model_path,
-        venv,
-        "graph",
-        0,
-        0,
-        {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS},
+        init, venv, 0, 0, {**PPO_DEFAULTS, **SMALL, "policy_kwargs": GRAPH_POLICY_KWARGS}
     )
     old = MaskablePPO.load(graph_run.model_path, device="cpu")
     env = patrol_env.make("ring", **opts, obs_visit_stats=True)
@@ -336,7 +337,7 @@ def test_a_model_without_visit_stats_is_widened_exactly(graph_run):
     venv.close()
     flat = make_venv("ring", {"n_robots": 2, "duration": 150.0}, {}, 1, 0, "dummy")
     with pytest.raises(ValueError, match="observation space"):
-        _load_init(graph_run.model_path, flat, "mlp", 0, 0, dict(PPO_DEFAULTS))
+        _check_init(graph_run.model_path, flat.observation_space, "mlp", trust_model=True)
     flat.close()
 
 

@@ -211,6 +211,7 @@ def test_interrupt_keeps_finished_runs_and_resume_completes(tmp_path, monkeypatc
     assert n_rows(db) == spec.n_jobs
 
 
+@pytest.mark.slow
 def test_same_job_same_metrics_in_process_and_in_a_pool(tmp_path):
     """The metrics of every job are identical whether run in-process or on 2 worker processes."""
     spec = small_spec()
@@ -323,3 +324,15 @@ def test_baseline_names_are_case_insensitive_and_canonical():
     """'rand' and 'RAND' name the same algorithm and the same jobs."""
     assert StudySpec(algorithms=("rand",)).algorithms == ("RAND",)
     assert StudySpec(algorithms=("rand",)).jobs()[0].job_id == StudySpec().jobs()[0].job_id
+
+
+def test_job_ids_do_not_depend_on_invalid_action():
+    """The invalid-action default changed from "raise" to "keep" and changes no episode whose
+    actions are valid: a job's id is the same under either mode (so a study stored under the
+    old default is not run again for it)."""
+    kw = dict(algorithms=("RAND", "CR"), seeds=(0, 1), grid={"noise": (0.0, 0.1)})
+    spec = StudySpec(name="small", config={"duration": 600.0}, **kw)
+    ids = [j.job_id for j in spec.jobs()]
+    for mode in ("raise", "keep"):
+        other = StudySpec(name="small", config={"duration": 600.0, "invalid_action": mode}, **kw)
+        assert [j.job_id for j in other.jobs()] == ids
