@@ -336,3 +336,23 @@ def test_job_ids_do_not_depend_on_invalid_action():
     for mode in ("raise", "keep"):
         other = StudySpec(name="small", config={"duration": 600.0, "invalid_action": mode}, **kw)
         assert [j.job_id for j in other.jobs()] == ids
+
+
+def test_stored_job_ids_survive_new_config_fields():
+    """Job ids of event-simulator runs are those the store held before the body backend's
+    fields existed (ids computed with the code of commit cee2edb), so a resumed study re-runs
+    nothing; under backend="navground" the same job is another one."""
+    assert StudySpec().jobs()[0].job_id == "d4aab9b6d948109c2ef3"
+    spec = StudySpec(
+        algorithms=("SEBS", "CBLS"),
+        seeds=(0, 1),
+        config={"map": "cumberland", "fidelity": "ros", "noise": 0.1},
+    )
+    assert [j.job_id for j in spec.jobs()] == [
+        "40f7bc7736ff7a7afcfd",
+        "86d1563c71d8308cf151",
+        "7efc49a4fc0edf203a45",
+        "42d2009312415df78f4a",
+    ]
+    bodies = StudySpec(config={"backend": "navground"}).jobs()[0]
+    assert bodies.job_id != StudySpec().jobs()[0].job_id

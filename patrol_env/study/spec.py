@@ -80,15 +80,24 @@ def canonical_json(obj: Any) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
 
 
+#: fields that only the navground body backend reads (left out of event-simulator job keys)
+_BODY_FIELDS = ("backend", "local_planner")
+
+
 def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
     """Normalise numbers so ``3600`` and ``3600.0`` give the same job (float-typed fields);
     drop the recording flags (the runner sets them; they do not change the episode);
     ``invalid_action`` enters as one fixed value, its former default "raise", whatever it is
     (it changes no episode whose actions are valid), so the jobs stored under that default
-    keep their ids."""
+    keep their ids; likewise the body backend's fields (:data:`_BODY_FIELDS`) enter only under
+    ``backend="navground"``, so event-simulator jobs keep the ids they had before those fields
+    existed."""
     out = {}
+    events = cfg.get("backend", "events") == "events"
     for k, v in cfg.items():
         if k in ("record_series", "record_trajectories"):
+            continue
+        if events and k in _BODY_FIELDS:  # the event simulator's episodes, as stored before
             continue
         if k == "invalid_action":
             v = "raise"
