@@ -77,7 +77,8 @@ def test_two_workers_finish_a_study_of_five_learned_models(tmp_path):
         torch.set_num_threads(threads)
     got = rows(db)
     assert res.done == len(algs) and res.failed == 0, [r for r in got if r[1] != "done"]
-    assert sorted(r[0] for r in got) == sorted(algs)
+    labels = [f"{'MAPPO' if n.startswith('mappo') else 'PPO'} {n}" for n in names]
+    assert sorted(r[0] for r in got) == sorted(labels)  # results name models by kind and folder
 
 
 def test_a_stalled_job_is_retried_alone_then_stored_as_failed(tmp_path, monkeypatch):
