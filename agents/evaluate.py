@@ -385,7 +385,7 @@ def evaluation_setup(results: Results) -> list[tuple[str, str, str]]:
             f"the model's training faults ({kept}) not applied: --training-faults applies them"
         )
     else:
-        held_note = ""
+        held_note = "" if faults else "none in the model's config or given"
     seeds = results.seeds
     lines = [
         ("map", f"{cfg.map} ({graph.n_vertices} vertices)", origin("map")),

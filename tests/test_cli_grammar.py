@@ -225,7 +225,10 @@ def test_evaluate_prints_every_setting_with_its_source(tmp_path, monkeypatch, ca
     assert rows["fidelity"].split()[1:] == ["ros", "model"]
     assert rows["duration"].split()[1:] == ["60", "s", "command", "line"]
     assert "the map's rule (the model's were for cumberland" in rows["start"]
-    assert rows["faults"].split()[1:] == ["none", "(fault-free)"]
+    assert (
+        rows["faults"].split()[1:]
+        == "none (fault-free) none in the model's config or given".split()
+    )
     assert "95 % Student-t interval" in out
 
 

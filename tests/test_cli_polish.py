@@ -124,7 +124,18 @@ def test_evaluate_prints_the_setup_it_ran(tmp_path, monkeypatch, capsys):
     assert ["duration", "120", "s", "command", "line"] in lines
     assert ["start", "vertices", "30,0,12,22,33,4,26,6", "model"] in lines
     assert ["seeds", "0", "(1", "seed)"] in lines
-    assert ["faults", "none", "(fault-free)"] in lines
+    assert [
+        "faults",
+        "none",
+        "(fault-free)",
+        "none",
+        "in",
+        "the",
+        "model's",
+        "config",
+        "or",
+        "given",
+    ] in lines
     assert "95 % Student-t interval" in out
 
 
