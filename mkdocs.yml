@@ -58,6 +58,7 @@ nav:
       - Perception: perception.md
       - Studies: study.md
       - Learned patrollers: agents.md
+      - Training with other libraries: training-libraries.md
       - Robustness: robustness.md
       - Architecture: architecture.md
       - Performance: performance.md

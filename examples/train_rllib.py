@@ -78,10 +78,9 @@ def env_config(args: argparse.Namespace) -> dict:
 
 def train(args: argparse.Namespace) -> None:
     import ray
+    import torch
 
     from patrol_env.integrations.rllib import masked_ppo_config
-
-    import torch
 
     # small networks: more threads only add synchronisation, worse on a busy machine
     torch.set_num_threads(args.torch_threads)
@@ -104,6 +103,9 @@ def train(args: argparse.Namespace) -> None:
             num_epochs=args.epochs,
             lr=args.lr,
         )
+        # a busy machine can take longer than RLlib's default 60 s for one batch; an iteration
+        # that times out trains on nothing
+        .env_runners(sample_timeout_s=600.0)
         .debugging(seed=args.seed)
     )
     algo = config.build_algo()

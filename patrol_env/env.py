@@ -163,7 +163,7 @@ defined yet (``avg_idleness``,
 compare two runs' infos (PettingZoo's seed tests) fail on it, and stacked arrays and tensors
 stay finite; every metric that can be undefined is >= 0 once defined (``avg_idleness``,
 ``worst_idleness``, ``pooled_idleness_mean``, ``pooled_idleness_std`` before the first revisit,
-``consensus_time`` before consensus).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
+``consensus_time`` before consensus).  ``make(..., info_metrics="end")`` (default ``"step"``; ``"end"`` with ``api="agilerl"``) puts the team
 metrics only in the infos of ``reset`` and of the episode's last step; the other steps' infos
 hold the five per-robot entries (their keys differ, so stacking wrappers such as TorchRL's
 need the default).  Observations and trajectories are the same; the metrics stay exact
@@ -1195,7 +1195,7 @@ class PatrolEnv(ParallelEnv):
 def make(
     map: str | PatrolGraph | object = "office",
     render_mode: str | None = None,
-    info_metrics: str = "step",
+    info_metrics: str | None = None,
     api: str = "pettingzoo",
     **options,
 ) -> PatrolEnv:
@@ -1207,10 +1207,15 @@ def make(
     module docstring); it is not a config field because it does not change the episode.
     ``api="agilerl"`` returns the same env in AgileRL's convention (plain ``Box``
     observations, the mask and ``env_defined_actions`` in the infos:
-    :mod:`patrol_env.integrations.agilerl`).
+    :mod:`patrol_env.integrations.agilerl`), whose ``info_metrics`` default is ``"end"``:
+    AgileRL's vectorised env pickles every info of every step, so per-step team metrics
+    halve its loop's speed (docs/env.md, "Infos and metrics"); the PettingZoo form's default
+    is ``"step"`` (its infos are made when read, so they cost nothing unread).
     """
     if api not in APIS:
         raise ValueError(f"api={api!r}: must be one of {APIS}")
+    if info_metrics is None:
+        info_metrics = "end" if api == "agilerl" else "step"
     config = options.pop("config", None)
     graph = resolve_map(map)
     label = (

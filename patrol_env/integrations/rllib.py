@@ -24,11 +24,11 @@ observation (with the default team reward: minus the idleness integral over that
 with its next observation; so the returns are the parallel env's, and a policy's value is not
 spread over the steps in which it did not act.
 
-The env runs with ``invalid_action="keep"`` unless told otherwise (an action outside the mask
-becomes the lowest valid one and is counted in ``invalid_actions``), so that RLlib's env check,
-which samples the action spaces without the mask, passes.  The per-step infos are empty; the
-infos of the episode's last step hold the live team metrics (numeric entries of
-``env.metrics()``, NaN where undefined), so callbacks can log them once per episode.
+With the parallel env's default ``invalid_action="keep"`` an action outside the mask becomes
+the lowest valid one and is counted in ``invalid_actions``, so RLlib's env check, which samples
+the action spaces without the mask, passes.  The per-step infos are empty; the infos of the
+episode's last step hold the live team metrics (the numeric entries of ``env.metrics()``, as
+the parallel env's infos hold them), so callbacks can log them once per episode.
 
 Failed robots (``failures``) are not at a decision point, so they are not observed until they
 recover (and decide) or the episode ends.  Only the flat observation is supported
@@ -68,7 +68,6 @@ class PatrolRLlibEnv(MultiAgentEnv):
         super().__init__()
         options = dict(config or {})
         map_ = options.pop("map", "office")
-        options.setdefault("invalid_action", "keep")
         if options.get("obs_mode", "flat") != "flat":
             raise ValueError(
                 f"PatrolRLlibEnv: obs_mode={options['obs_mode']!r} is not supported; "
