@@ -11,8 +11,8 @@ One line per training iteration::
 
 env_steps/s: parallel-env steps sampled per wall-clock second of the iteration; decisions/s:
 robot decisions (RLlib's agent steps) per second; return: RLlib's mean episode return (the sum
-over robots of their team rewards) of the episodes finished recently.  ``--minutes`` stops
-training after that wall time; ``--out DIR`` saves the shared RLModule (``DIR/module``) and
+over robots of their team rewards) of the episodes finished recently.  ``--minutes`` is the wall-time
+budget of training (no iteration starts that would overrun it at the last one's pace); ``--out DIR`` saves the shared RLModule (``DIR/module``) and
 the per-iteration log (``DIR/log.csv``) for ``--evaluate``, which runs the saved policy and the
 classic baselines on the same env with :func:`patrol_env.rollout` (one episode per seed).
 Needs the ``rllib`` extra (``pip install 'patrol_env[rllib]'``).
@@ -59,6 +59,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--evaluate", default=None, metavar="DIR", help="evaluate a saved run")
     p.add_argument("--seeds", type=int, default=10, help="evaluation seeds")
     p.add_argument(
+        "--stochastic",
+        action="store_true",
+        help="evaluate by sampling the masked policy (default: its most probable goal)",
+    )
+    p.add_argument(
         "--baselines",
         default=",".join(
             ("RAND", "CR", "HCR", "HPCC", "CGG", "GBS", "SEBS", "CBLS", "DTAG", "DTAP")
@@ -103,9 +108,6 @@ def train(args: argparse.Namespace) -> None:
             num_epochs=args.epochs,
             lr=args.lr,
         )
-        # a busy machine can take longer than RLlib's default 60 s for one batch; an iteration
-        # that times out trains on nothing
-        .env_runners(sample_timeout_s=600.0)
         .debugging(seed=args.seed)
     )
     algo = config.build_algo()
@@ -142,7 +144,8 @@ def train(args: argparse.Namespace) -> None:
         )
         if args.out:
             _save(algo, args, log)
-        if args.minutes is not None and time.perf_counter() - t_start > 60 * args.minutes:
+        # stop before an iteration as long as the last one would overrun the budget
+        if args.minutes is not None and time.perf_counter() - t_start + dt > 60 * args.minutes:
             break
     algo.stop()
     ray.shutdown()
@@ -197,13 +200,19 @@ class RLlibPolicy:
     name = "RLlib-PPO"
     action_mode = "neighbors"
 
-    def __init__(self, path: str) -> None:
+    def __init__(self, path: str, stochastic: bool = False) -> None:
         from ray.rllib.core.rl_module.rl_module import RLModule
 
         self.module = RLModule.from_checkpoint(path)
+        self.stochastic = stochastic
+        if stochastic:
+            self.name = "RLlib-PPO-sampled"
 
     def reset(self, env, seed=None) -> None:
+        import torch
+
         self.env = env.unwrapped
+        self.gen = torch.Generator().manual_seed(0 if seed is None else int(seed))
 
     def act(self, observations, infos):
         import numpy as np
@@ -221,7 +230,12 @@ class RLlibPolicy:
         }
         with torch.no_grad():
             logits = self.module.forward_inference(batch)["action_dist_inputs"]
-        for i, g in zip(deciding, logits.argmax(-1).tolist()):
+        if self.stochastic:  # masked logits: invalid goals have probability ~0
+            probs = torch.softmax(logits, -1)
+            goals = torch.multinomial(probs, 1, generator=self.gen).squeeze(-1).tolist()
+        else:
+            goals = logits.argmax(-1).tolist()
+        for i, g in zip(deciding, goals):
             actions[base.possible_agents[i]] = int(g)
         return actions
 
@@ -247,10 +261,10 @@ def evaluate(args: argparse.Namespace) -> None:
     the_map = cfg.pop("map")
     config = PatrolConfig(map=the_map, **cfg)
     seeds = list(range(1000, 1000 + args.seeds))
-    policy = RLlibPolicy(os.path.join(args.evaluate, "module"))
+    policy = RLlibPolicy(os.path.join(args.evaluate, "module"), stochastic=args.stochastic)
     env = patrol_env.make(the_map, config=config)
     rows = {policy.name: [patrol_env.rollout(env, policy, seed=s) for s in seeds]}
-    for name in args.baselines.split(","):
+    for name in filter(None, args.baselines.split(",")):
         rows[name] = evaluate_baseline(name, the_map, config, seeds)
     print(f"{len(seeds)} seeds; time-averaged idleness (s), mean +- 95 % CI")
     for name, summaries in sorted(

@@ -159,7 +159,7 @@ def masked_ppo_config(
     """A PPO config on :class:`PatrolRLlibEnv` with one policy shared by every robot and
     RLlib's action-masking RLModule (invalid goals get zero probability).
 
-    The rest is RLlib's PPO defaults; set training parameters on the returned
+    The rest is RLlib's PPO defaults (sampling may take up to 600 s per batch); set training parameters on the returned
     ``PPOConfig`` (``.training(...)``)."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
@@ -171,7 +171,13 @@ def masked_ppo_config(
     return (
         PPOConfig()
         .environment(PatrolRLlibEnv, env_config=dict(env_config or {}))
-        .env_runners(num_env_runners=env_runners, num_envs_per_env_runner=envs_per_runner)
+        .env_runners(
+            num_env_runners=env_runners,
+            num_envs_per_env_runner=envs_per_runner,
+            # RLlib's default 60 s is short for a batch on a busy machine: an iteration whose
+            # sampling times out trains on nothing
+            sample_timeout_s=600.0,
+        )
         .multi_agent(
             policies={"shared"},
             count_steps_by="agent_steps",  # batch sizes count decisions
