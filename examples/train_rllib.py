@@ -167,7 +167,7 @@ def sample_only(algo, args: argparse.Namespace) -> None:
         flat = [e for eps in episodes for e in eps]
         env_steps = sum(e.env_steps() for e in flat)
         decisions = sum(e.agent_steps() for e in flat)
-        done = [e.get_return() for e in flat if e.is_done]
+        done = [e.get_return() for e in flat if e.is_done and e.env_t_started == 0]
         ret = statistics.mean(done) if done else math.nan
         print(
             f"iter {it}  env_steps/s {env_steps / dt:.0f}  decisions/s {decisions / dt:.0f}  "
