@@ -133,3 +133,20 @@ def test_train_rllib_example_two_iterations_two_runners(tmp_path):
         assert f[0:2] == ["iter", str(n)] and f[2] == "env_steps/s" and f[4] == "decisions/s"
         assert float(f[3]) > 0 and float(f[5]) > 0 and f[6] == "return"
     assert (tmp_path / "run" / "module").is_dir()
+
+
+def test_a_failed_robot_is_not_observed_until_the_end_and_nothing_is_nan():
+    env = PatrolRLlibEnv({**SMALL, "failures": ((60.0, 1),)})
+    obs, _ = env.reset(seed=2)
+    after = []
+    while True:
+        obs, rew, _, truncs, _ = env.step({a: _lowest_valid(a, o) for a, o in obs.items()})
+        for o in obs.values():
+            assert np.isfinite(o["observations"]).all() and o["action_mask"].sum() >= 1
+        assert all(np.isfinite(r) for r in rew.values())
+        if truncs["__all__"]:
+            break
+        if env.env.sim.now > 60.0:
+            after.append(set(obs))
+    assert after and all("robot_1" not in s for s in after)
+    assert "robot_1" in obs  # its last observation, at the episode's end
