@@ -88,3 +88,21 @@ def test_refusals():
         patrol_env.make("office", api="rllib")
     with pytest.raises(ValueError, match="flat observation"):
         patrol_env.make("office", api="agilerl", obs_mode="graph")
+
+
+def test_a_failed_robot_keeps_finite_entries_and_env_defines_its_action():
+    env = patrol_env.make("office", api="agilerl", failures=((60.0, 1),), **SMALL)
+    obs, infos = env.reset(seed=2)
+    failed_seen = False
+    while env.agents:
+        obs, rew, terms, _, infos = env.step(
+            {a: _lowest(infos[a]["action_mask"]) for a in env.agents}
+        )
+        assert set(obs) == set(env.possible_agents)
+        assert all(np.isfinite(o).all() for o in obs.values())
+        if terms["robot_1"]:
+            failed_seen = True
+            info = infos["robot_1"]
+            assert info["action_mask"].sum() == 1
+            assert info["env_defined_actions"] == float(np.flatnonzero(info["action_mask"])[0])
+    assert failed_seen
