@@ -247,6 +247,22 @@ UNDEFINED = -1.0
 APIS = ("pettingzoo", "agilerl")
 
 
+def _vertex_ids(value: object, option: str, m: int) -> tuple[int, ...]:
+    """A reset option's vertex ids: a sequence of integers (Python or numpy; not bools,
+    floats or strings), else a ValueError naming the option."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        ok = False
+    else:
+        value = list(value)
+        ok = all(validate.is_integer(v) for v in value)
+    if not ok:
+        raise ValueError(
+            f"reset option {option}={value!r}: must be 'random' or a list of vertex ids "
+            f"(integers in 0..{m - 1})"
+        )
+    return tuple(int(v) for v in value)
+
+
 def info_scalars(metrics: dict) -> dict[str, float]:
     """The numeric entries of a metrics dict as floats (None becomes :data:`UNDEFINED`;
     nested dicts and lists are left out: the full dict comes from ``env.metrics()``)."""
@@ -1117,7 +1133,7 @@ class PatrolEnv(ParallelEnv):
             if not draw:
                 return None
             return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
-        sv = tuple(int(v) for v in value)
+        sv = _vertex_ids(value, "start_vertices", m)
         if len(sv) != n or any(not 0 <= v < m for v in sv):
             raise ValueError(
                 f"reset option start_vertices={value!r}: must be {n} vertex ids in 0..{m - 1}"
@@ -1137,7 +1153,7 @@ class PatrolEnv(ParallelEnv):
             if self.config.n_anomalies > m:
                 raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
             return None
-        an = tuple(sorted(int(v) for v in value))
+        an = tuple(sorted(_vertex_ids(value, "anomalies", m)))
         if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
             raise ValueError(
                 f"reset option anomalies={value!r}: must be distinct vertex ids in 0..{m - 1}"

@@ -381,3 +381,17 @@ def test_dynamic_anomaly_rates_are_bounded_by_the_change_budget():
         PatrolConfig(
             anomaly_schedule=[(1.0 + k, 0, k % 2) for k in range(int(MAX_ANOMALY_CHANGES) + 1)]
         )
+
+
+@pytest.mark.parametrize("bad", [[2.7, 1], [True, 0], 5, ["1", "2"]])
+@pytest.mark.parametrize("option", ["start_vertices", "anomalies"])
+def test_reset_vertex_options_are_integers_not_coerced(option, bad):
+    """A reset option's vertex ids are integers: 2.7 is refused, not read as vertex 2."""
+    env = patrol_env.make("office", n_robots=2)
+    env.reset(seed=0)
+    before = env.unwrapped.sim.start_vertices
+    with pytest.raises(ValueError, match=f"reset option {option}="):
+        env.reset(seed=1, options={option: bad})
+    assert env.unwrapped.sim.start_vertices == before
+    obs, _ = env.reset(seed=1, options={option: [np.int64(3), 1]})  # numpy integers are ids
+    assert obs
