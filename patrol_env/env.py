@@ -163,7 +163,7 @@ defined yet (``avg_idleness``,
 compare two runs' infos (PettingZoo's seed tests) fail on it, and stacked arrays and tensors
 stay finite; every metric that can be undefined is >= 0 once defined (``avg_idleness``,
 ``worst_idleness``, ``pooled_idleness_mean``, ``pooled_idleness_std`` before the first revisit,
-``consensus_time`` before consensus).  ``make(..., info_metrics="end")`` (default ``"step"``) puts the team
+``consensus_time`` before consensus).  ``make(..., info_metrics="end")`` (default ``"step"``; ``"end"`` with ``api="agilerl"``) puts the team
 metrics only in the infos of ``reset`` and of the episode's last step; the other steps' infos
 hold the five per-robot entries (their keys differ, so stacking wrappers such as TorchRL's
 need the default).  Observations and trajectories are the same; the metrics stay exact
@@ -245,6 +245,22 @@ INFO_METRICS = ("step", "end")
 UNDEFINED = -1.0
 #: values of ``make(..., api=...)``: the conventions the parallel env is given in
 APIS = ("pettingzoo", "agilerl")
+
+
+def _vertex_ids(value: object, option: str, m: int) -> tuple[int, ...]:
+    """A reset option's vertex ids: a sequence of integers (Python or numpy; not bools,
+    floats or strings), else a ValueError naming the option."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        ok = False
+    else:
+        value = list(value)
+        ok = all(validate.is_integer(v) for v in value)
+    if not ok:
+        raise ValueError(
+            f"reset option {option}={value!r}: must be 'random' or a list of vertex ids "
+            f"(integers in 0..{m - 1})"
+        )
+    return tuple(int(v) for v in value)
 
 
 def info_scalars(metrics: dict) -> dict[str, float]:
@@ -1117,7 +1133,7 @@ class PatrolEnv(ParallelEnv):
             if not draw:
                 return None
             return tuple(int(v) for v in self.np_random.choice(m, n, replace=False))
-        sv = tuple(int(v) for v in value)
+        sv = _vertex_ids(value, "start_vertices", m)
         if len(sv) != n or any(not 0 <= v < m for v in sv):
             raise ValueError(
                 f"reset option start_vertices={value!r}: must be {n} vertex ids in 0..{m - 1}"
@@ -1137,7 +1153,7 @@ class PatrolEnv(ParallelEnv):
             if self.config.n_anomalies > m:
                 raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
             return None
-        an = tuple(sorted(int(v) for v in value))
+        an = tuple(sorted(_vertex_ids(value, "anomalies", m)))
         if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):
             raise ValueError(
                 f"reset option anomalies={value!r}: must be distinct vertex ids in 0..{m - 1}"
@@ -1195,7 +1211,7 @@ class PatrolEnv(ParallelEnv):
 def make(
     map: str | PatrolGraph | object = "office",
     render_mode: str | None = None,
-    info_metrics: str = "step",
+    info_metrics: str | None = None,
     api: str = "pettingzoo",
     **options,
 ) -> PatrolEnv:
@@ -1207,10 +1223,15 @@ def make(
     module docstring); it is not a config field because it does not change the episode.
     ``api="agilerl"`` returns the same env in AgileRL's convention (plain ``Box``
     observations, the mask and ``env_defined_actions`` in the infos:
-    :mod:`patrol_env.integrations.agilerl`).
+    :mod:`patrol_env.integrations.agilerl`), whose ``info_metrics`` default is ``"end"``:
+    AgileRL's vectorised env pickles every info of every step, so per-step team metrics
+    halve its loop's speed (docs/env.md, "Infos and metrics"); the PettingZoo form's default
+    is ``"step"`` (its infos are made when read, so they cost nothing unread).
     """
     if api not in APIS:
         raise ValueError(f"api={api!r}: must be one of {APIS}")
+    if info_metrics is None:
+        info_metrics = "end" if api == "agilerl" else "step"
     config = options.pop("config", None)
     graph = resolve_map(map)
     label = (

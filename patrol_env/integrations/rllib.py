@@ -24,11 +24,11 @@ observation (with the default team reward: minus the idleness integral over that
 with its next observation; so the returns are the parallel env's, and a policy's value is not
 spread over the steps in which it did not act.
 
-The env runs with ``invalid_action="keep"`` unless told otherwise (an action outside the mask
-becomes the lowest valid one and is counted in ``invalid_actions``), so that RLlib's env check,
-which samples the action spaces without the mask, passes.  The per-step infos are empty; the
-infos of the episode's last step hold the live team metrics (numeric entries of
-``env.metrics()``, NaN where undefined), so callbacks can log them once per episode.
+With the parallel env's default ``invalid_action="keep"`` an action outside the mask becomes
+the lowest valid one and is counted in ``invalid_actions``, so RLlib's env check, which samples
+the action spaces without the mask, passes.  The per-step infos are empty; the infos of the
+episode's last step hold the live team metrics (the numeric entries of ``env.metrics()``, as
+the parallel env's infos hold them), so callbacks can log them once per episode.
 
 Failed robots (``failures``) are not at a decision point, so they are not observed until they
 recover (and decide) or the episode ends.  Only the flat observation is supported
@@ -68,7 +68,6 @@ class PatrolRLlibEnv(MultiAgentEnv):
         super().__init__()
         options = dict(config or {})
         map_ = options.pop("map", "office")
-        options.setdefault("invalid_action", "keep")
         if options.get("obs_mode", "flat") != "flat":
             raise ValueError(
                 f"PatrolRLlibEnv: obs_mode={options['obs_mode']!r} is not supported; "
@@ -160,7 +159,7 @@ def masked_ppo_config(
     """A PPO config on :class:`PatrolRLlibEnv` with one policy shared by every robot and
     RLlib's action-masking RLModule (invalid goals get zero probability).
 
-    The rest is RLlib's PPO defaults; set training parameters on the returned
+    The rest is RLlib's PPO defaults (sampling may take up to 600 s per batch); set training parameters on the returned
     ``PPOConfig`` (``.training(...)``)."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
@@ -172,7 +171,13 @@ def masked_ppo_config(
     return (
         PPOConfig()
         .environment(PatrolRLlibEnv, env_config=dict(env_config or {}))
-        .env_runners(num_env_runners=env_runners, num_envs_per_env_runner=envs_per_runner)
+        .env_runners(
+            num_env_runners=env_runners,
+            num_envs_per_env_runner=envs_per_runner,
+            # RLlib's default 60 s is short for a batch on a busy machine: an iteration whose
+            # sampling times out trains on nothing
+            sample_timeout_s=600.0,
+        )
         .multi_agent(
             policies={"shared"},
             count_steps_by="agent_steps",  # batch sizes count decisions
