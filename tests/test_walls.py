@@ -10,6 +10,7 @@ import pytest
 
 from patrol_env.maps import PACKAGED_MAP_DIR, MapError, load_graph
 from patrol_env.maps import walls as W
+from patrol_env.maps.derived import sha256
 
 SHARED = Path(__file__).resolve().parents[1] / ".." / ".." / "shared" / "maps" / "patrolling_sim"
 if not SHARED.is_dir():
@@ -172,4 +173,4 @@ def test_shipped_table_is_what_the_images_give():
     gp = SHARED / "cumberland.graph"
     segs = W.walls_from_image(SHARED / "occupancy" / "cumberland.pgm", SHARED / "cumberland.yaml")
     assert [[round(x, 6) for x in s] for s in segs] == table["maps"]["cumberland"]["segments"]
-    assert table["maps"]["cumberland"]["graph_sha256"] == W._sha(gp)
+    assert table["maps"]["cumberland"]["graph_sha256"] == sha256(gp)

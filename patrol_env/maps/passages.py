@@ -17,20 +17,20 @@ widths.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from patrol_env.maps.derived import DerivedTable, build_entries
+
 #: metres of each edge end (around the vertex) left out of the minimum
 END_EXCLUSION = 0.5
 #: samples per pixel along the segment
 SAMPLES_PER_PX = 2
 TABLE = Path(__file__).with_name("data") / "passage_widths.json"
-
-_table_cache: dict | None = None
+SHIPPED = DerivedTable(TABLE)
 
 
 def _read_pgm(path: Path) -> np.ndarray:
@@ -104,17 +104,6 @@ def widths_from_image(graph, pgm: Path, yaml: Path) -> dict[tuple[int, int], flo
     return out
 
 
-def _sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _table() -> dict:
-    global _table_cache
-    if _table_cache is None:
-        _table_cache = json.loads(TABLE.read_text()) if TABLE.is_file() else {"maps": {}}
-    return _table_cache
-
-
 def edge_widths(graph) -> dict[tuple[int, int], float]:
     """Width (m) of the edges (u < v) of ``graph`` that have one; edges not listed are wide.
 
@@ -128,12 +117,8 @@ def edge_widths(graph) -> dict[tuple[int, int], float]:
     if src is None:
         return {}
     path = Path(src)
-    try:
-        digest = _sha(path)
-    except OSError:
-        return {}
-    entry = _table()["maps"].get(path.stem)
-    if entry is not None and entry["graph_sha256"] == digest:
+    entry = SHIPPED.entry(path)
+    if entry is not None:
         return {
             (int(a), int(b)): math.inf if w is None else float(w) for a, b, w in entry["widths"]
         }
@@ -154,20 +139,14 @@ def build_table(map_dir: Path) -> dict:
     """The width table of every map in ``map_dir`` that has an occupancy image."""
     from patrol_env.maps.patrolling_sim import load_graph
 
-    maps = {}
-    for gp in sorted(map_dir.glob("*.graph")):
-        found = image_of(gp)
-        if found is None:
-            continue
-        g = load_graph(gp)
-        w = widths_from_image(g, *found)
-        maps[gp.stem] = {
-            "graph_sha256": _sha(gp),
-            "image_sha256": _sha(found[0]),
-            "widths": [
-                [u, v, round(x, 4) if math.isfinite(x) else None] for (u, v), x in sorted(w.items())
-            ],
-        }
+    def make(gp: Path, found: tuple[Path, Path]) -> dict:
+        w = widths_from_image(load_graph(gp), *found)
+        rows = [
+            [u, v, round(x, 4) if math.isfinite(x) else None] for (u, v), x in sorted(w.items())
+        ]
+        return {"widths": rows}
+
+    maps = build_entries(map_dir, image_of, make)
     return {
         "provenance": (
             "free width of each edge: twice the distance from the edge's segment to the nearest "

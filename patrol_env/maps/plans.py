@@ -32,14 +32,14 @@ occupancy image on the fly).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
+from patrol_env.maps.derived import DerivedTable, build_entries
 from patrol_env.maps.graph import MapError
-from patrol_env.maps.passages import END_EXCLUSION, _sha, image_of
+from patrol_env.maps.passages import END_EXCLUSION, image_of
 from patrol_env.maps.walls import _simplify, occupancy_mask, write_json
 
 #: costmap_2d cell costs
@@ -53,8 +53,7 @@ INSCRIBED_RADIUS, INFLATION_RADIUS, COST_SCALING = 0.33, 0.66, 10.0
 #: Douglas-Peucker tolerance of the waypoints, in cells
 TOLERANCE_PX = 1.0
 TABLE = Path(__file__).with_name("data") / "edge_plans.json"
-
-_table_cache: dict | None = None
+SHIPPED = DerivedTable(TABLE)
 
 
 def inflated_costs(
@@ -205,13 +204,6 @@ def plan_edges(graph, occ: np.ndarray, res: float, origin: tuple[float, float]) 
     return out
 
 
-def _table() -> dict:
-    global _table_cache
-    if _table_cache is None:
-        _table_cache = json.loads(TABLE.read_text()) if TABLE.is_file() else {"maps": {}}
-    return _table_cache
-
-
 def _decode(entry: dict) -> dict:
     out = {}
     for u, v, pts, length, width in entry["edges"]:
@@ -232,12 +224,8 @@ def edge_plans(graph) -> dict:
     src = graph.meta.get("source")
     if src is not None:
         path = Path(src)
-        try:
-            digest = _sha(path)
-        except OSError:
-            digest = None
-        entry = _table()["maps"].get(path.stem)
-        if entry is not None and entry["graph_sha256"] == digest:
+        entry = SHIPPED.entry(path)
+        if entry is not None:
             return _decode(entry)
         found = image_of(path)
         if found is not None:
@@ -249,21 +237,16 @@ def build_table(map_dir: Path, names: list[str] | None = None) -> dict:
     """The plans of every map in ``map_dir`` with an occupancy image (or those in ``names``)."""
     from patrol_env.maps.patrolling_sim import load_graph
 
-    maps = {}
-    for gp in sorted(map_dir.glob("*.graph")):
-        found = image_of(gp)
-        if found is None or (names and gp.stem not in names):
-            continue
-        g = load_graph(gp)
-        plans = plan_edges(g, *occupancy_mask(*found))
-        maps[gp.stem] = {
-            "graph_sha256": _sha(gp),
-            "image_sha256": _sha(found[0]),
+    def make(gp: Path, found: tuple[Path, Path]) -> dict:
+        plans = plan_edges(load_graph(gp), *occupancy_mask(*found))
+        return {
             "edges": [
                 [u, v, p["points"], _num(p["length"]), _num(p["width"])]
                 for (u, v), p in sorted(plans.items())
-            ],
+            ]
         }
+
+    maps = build_entries(map_dir, image_of, make, names)
     return {
         "provenance": (
             "per directed edge u -> v: waypoints (metres, the map frame), path length and passage "

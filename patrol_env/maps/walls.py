@@ -33,14 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
+from patrol_env.maps.derived import DerivedTable, build_entries
 from patrol_env.maps.graph import MapError
-from patrol_env.maps.passages import _read_pgm, _read_yaml, _sha, image_of
+from patrol_env.maps.passages import _read_pgm, _read_yaml, image_of
 
 #: Douglas-Peucker tolerance of the simplification, in pixels
 TOLERANCE_PX = 1.0
 TABLE = Path(__file__).with_name("data") / "walls.json"
-
-_table_cache: dict | None = None
+SHIPPED = DerivedTable(TABLE)
 
 
 def occupancy_mask(pgm: Path, yaml: Path) -> tuple[np.ndarray, float, tuple[float, float]]:
@@ -177,13 +177,6 @@ def read_walls_file(path: Path) -> list[tuple[float, float, float, float]]:
     return segs
 
 
-def _table() -> dict:
-    global _table_cache
-    if _table_cache is None:
-        _table_cache = json.loads(TABLE.read_text()) if TABLE.is_file() else {"maps": {}}
-    return _table_cache
-
-
 def walls_of(graph) -> list[tuple[float, float, float, float]]:
     """The wall segments of ``graph`` (metres, its frame); the sources in the module docstring.
 
@@ -194,12 +187,8 @@ def walls_of(graph) -> list[tuple[float, float, float, float]]:
     src = graph.meta.get("source")
     if src is not None:
         path = Path(src)
-        try:
-            digest = _sha(path)
-        except OSError:
-            digest = None
-        entry = _table()["maps"].get(path.stem)
-        if entry is not None and entry["graph_sha256"] == digest:
+        entry = SHIPPED.entry(path)
+        if entry is not None:
             return [tuple(s) for s in entry["segments"]]
         walls_file = path.with_suffix(".walls")
         if walls_file.is_file():
@@ -217,17 +206,11 @@ def walls_of(graph) -> list[tuple[float, float, float, float]]:
 
 def build_table(map_dir: Path) -> dict:
     """The walls of every map in ``map_dir`` that has an occupancy image."""
-    maps = {}
-    for gp in sorted(map_dir.glob("*.graph")):
-        found = image_of(gp)
-        if found is None:
-            continue
-        segs = walls_from_image(*found)
-        maps[gp.stem] = {
-            "graph_sha256": _sha(gp),
-            "image_sha256": _sha(found[0]),
-            "segments": [[round(x, 6) for x in s] for s in segs],
-        }
+
+    def make(gp: Path, found: tuple[Path, Path]) -> dict:
+        return {"segments": [[round(x, 6) for x in s] for s in walls_from_image(*found)]}
+
+    maps = build_entries(map_dir, image_of, make)
     return {
         "provenance": (
             "wall segments (x0, y0, x1, y1 in metres, the map frame) of the boundary of the "
