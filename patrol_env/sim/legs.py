@@ -33,6 +33,20 @@ from patrol_env.sim.motion import (
 BLOCKED_PENALTY = 1.0e6
 
 
+def check_goal(rob, i: int, goal: int, m: int, now: float) -> int:
+    """Robot i's current vertex, once it is at a decision point and ``goal`` is another
+    vertex of the map; else a :class:`SimError` saying which (every motion backend's rule)."""
+    if i not in rob.pending:
+        raise SimError(f"robot_{i} is not at a decision point at t={now:.3f}")
+    cur = rob.vertex[i]
+    if not (0 <= goal < m) or goal == cur:
+        raise SimError(
+            f"robot_{i}: goal {goal} is not another vertex of the map "
+            f"(current vertex {cur}, vertices 0..{m - 1})"
+        )
+    return cur
+
+
 class LegPlanner:
     """Routes and legs: the ``legs`` part of PatrolSim.  It owns the route caches (pure
     functions of the graph and config, kept across episodes) and reads and writes the robots'
@@ -207,14 +221,7 @@ class LegPlanner:
     def decide(self, i: int, goal: int) -> None:
         """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
         rob = self.rob
-        if i not in rob.pending:
-            raise SimError(f"robot_{i} is not at a decision point at t={self.ev.now:.3f}")
-        cur = rob.vertex[i]
-        if not (0 <= goal < self.m) or goal == cur:
-            raise SimError(
-                f"robot_{i}: goal {goal} is not another vertex of the map "
-                f"(current vertex {cur}, vertices 0..{self.m - 1})"
-            )
+        cur = check_goal(rob, i, goal, self.m, self.ev.now)
         if self._sense_next and not rob.abandoned[i]:  # the fork measures its next goal
             self.visiting.measure(i, goal, self.ev.now)
         cfg = self.cfg

@@ -46,6 +46,7 @@ import numpy as np
 
 from patrol_env.sim.events import ABORT, TRUTH, SimError
 from patrol_env.sim.failures import FAILURE_EVENTS
+from patrol_env.sim.legs import check_goal
 from patrol_env.sim.motion import INF
 from patrol_env.sim.navground_bodies import (
     CONTROL_PERIOD,
@@ -161,14 +162,7 @@ class NavgroundMotion:
     def decide(self, i: int, goal: int) -> None:
         """Robot i (at a decision point) heads for ``goal`` by the graph's shortest route."""
         sim, rob, cfg = self.sim, self.rob, self.cfg
-        if i not in rob.pending:
-            raise SimError(f"robot_{i} is not at a decision point at t={self.ev.now:.3f}")
-        cur = rob.vertex[i]
-        if not (0 <= goal < sim.m) or goal == cur:
-            raise SimError(
-                f"robot_{i}: goal {goal} is not another vertex of the map "
-                f"(current vertex {cur}, vertices 0..{sim.m - 1})"
-            )
+        cur = check_goal(rob, i, goal, sim.m, self.ev.now)
         if cfg.sense_at == "next_goal" and not rob.abandoned[i]:
             sim.visiting.measure(i, goal, self.ev.now)
         verts, _, cum, _ = sim.legs.route(cur, goal)
