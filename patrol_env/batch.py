@@ -89,16 +89,16 @@ from gymnasium.vector.utils import batch_space
 
 from patrol_env import validate
 from patrol_env.config import MAX_ROBOTS
-from patrol_env.env import (
-    UNDEFINED,
-    ActionError,
-    PatrolEnv,
-    failed_robots,
-    hide_failed_intentions,
-    info_scalars,
-    make,
+from patrol_env.encode import (
+    Constants,
+    FlatLayout,
+    Snapshot,
+    StateLayout,
+    write_flat,
+    write_nodes,
+    write_state,
 )
-from patrol_env.state import robot_edge
+from patrol_env.env import UNDEFINED, ActionError, PatrolEnv, info_scalars, make
 
 AUTORESET_MODES = ("same_step", "disabled")
 #: the simulator's per-map route caches (path, bounding box, turn and leg-shape tables)
@@ -164,18 +164,20 @@ class _Slot:
         keep[:k, :k] = env._keep
         self.choice, self.keep = choice, keep
         self.rows = np.arange(n)
-        self.inv_scale = 1.0 / env.config.idleness_scale
-        self.scale = float(env.config.idleness_scale)
         self.duration = float(env.config.duration)
         self.graph_obs = env._graph_obs
-        # flat indices of the one-hots: observation rows (D = 5V+1), state robot blocks
-        D, R = 5 * V + 1, 4 * V + 1
-        rows = self.rows.astype(np.intp)
-        self.base_v, self.base_g, self.base_c = rows * D, rows * D + V, rows * D + 4 * V
-        self.sb_start = V + rows * R
-        self.sb_end = self.sb_start + V
-        self.sb_prog = self.sb_start + 2 * V
-        self.sb_goal = self.sb_start + 2 * V + 1
+        self.consts = Constants.of_configs([env.config])
+        g = self.graph_obs
+        #: what the encoder's snapshot of this episode takes (graph mode: known idleness,
+        #: visit statistics)
+        self.known = [g] if g is not None and g.known else None
+        self.visit_stats = g is not None and g.visit_stats
+
+    def snapshot(self) -> Snapshot:
+        """The encoder's snapshot of this episode now (positions included, for the state)."""
+        return Snapshot.take(
+            [self.sim], self.consts, motion=True, known=self.known, visit_stats=self.visit_stats
+        )
 
 
 def _entry_key(entry: Any) -> Any:
@@ -254,7 +256,10 @@ class PatrolBatchEnv(VectorEnv):
         # every position serves the first entry until its first reset
         self._slots: list[_Slot] = [self._slot(k, first) for k in range(num_envs)]
         B, N, V = num_envs, self.N, self.V
-        self.state_size = V + N * (4 * V + 1) + 1
+        #: the padded layouts of ``observation`` (flat mode) and ``state``
+        self.flat_layout = FlatLayout(V)
+        self.state_layout = StateLayout(V, N)
+        self.state_size = self.state_layout.size
         self._build_buffers()
         self.single_action_space = spaces.MultiDiscrete(np.full(N, V))
         self.action_space = spaces.MultiDiscrete(np.full((B, N), V))
@@ -322,7 +327,6 @@ class PatrolBatchEnv(VectorEnv):
 
     def _single_space(self) -> spaces.Dict:
         N, V = self.N, self.V
-        inf = np.inf
         if self.graph_mode:
             first = next(iter(self._cache[0].values())).env
             g = first._graph_obs.space
@@ -337,17 +341,12 @@ class PatrolBatchEnv(VectorEnv):
                 }
             )
         else:
-            low = np.zeros((N, 5 * V + 1), dtype=np.float32)
-            high = np.ones((N, 5 * V + 1), dtype=np.float32)
-            high[:, 2 * V : 3 * V] = inf
-            low[:, 3 * V : 4 * V] = -1.0
-            high[:, 4 * V : 5 * V] = inf
-            obs_space = spaces.Box(low, high, dtype=np.float32)
-        s_low = np.zeros(self.state_size, dtype=np.float32)
-        s_high = np.ones(self.state_size, dtype=np.float32)
-        s_high[:V] = inf
-        robots = s_low[V : V + N * (4 * V + 1)].reshape(N, 4 * V + 1)
-        robots[:, 3 * V + 1 :] = -1.0
+            low, high = self.flat_layout.bounds()
+            shape = (N, self.flat_layout.size)
+            obs_space = spaces.Box(
+                np.broadcast_to(low, shape), np.broadcast_to(high, shape), dtype=np.float32
+            )
+        s_low, s_high = self.state_layout.bounds()
         return spaces.Dict(
             {
                 "observation": obs_space,
@@ -371,7 +370,7 @@ class PatrolBatchEnv(VectorEnv):
                 "time": np.zeros((B, N, 1), dtype=np.float32),
             }
         else:
-            self._obs = np.zeros((B, N, 5 * V + 1), dtype=np.float32)
+            self._obs = np.zeros((B, N, self.flat_layout.size), dtype=np.float32)
         self._mask = np.zeros((B, N, V), dtype=np.int8)
         self._deciding = np.zeros((B, N), dtype=bool)
         self._robot_mask = np.zeros((B, N), dtype=bool)
@@ -379,14 +378,7 @@ class PatrolBatchEnv(VectorEnv):
         self._rewards = np.zeros((B, N))
         self._time = np.zeros(B)
         self._elapsed = np.zeros(B)
-        if not self.graph_mode:
-            self._obs_flat = self._obs.reshape(B, -1)
-        # whole-batch flat offsets: observation rows, state robot blocks, per-env vertex ranges
-        D, R, S = 5 * V + 1, 4 * V + 1, self.state_size
-        self._rowbase = (np.arange(B)[:, None] * N + np.arange(N)[None, :]) * D
-        self._statebase = np.arange(B)[:, None] * S + V + np.arange(N)[None, :] * R
-        self._envbase_m = np.arange(B)[:, None] * V
-        self._robots = self._state[:, V : V + N * (4 * V + 1)].reshape(B, N, 4 * V + 1)
+        self._consts: tuple[tuple[int, ...], Constants] | None = None
 
     # ---- seeds ----------------------------------------------------------------------------
     @staticmethod
@@ -582,15 +574,14 @@ class PatrolBatchEnv(VectorEnv):
 
     def _write(self, k: int) -> None:
         """Write episode k's observations, masks, deciding flags and state into the buffers
-        (one-hot blocks cleared, then set through flat indices)."""
+        (B = 1 of the encoder, into the episode's rows)."""
         slot = self._slots[k]
         sim = slot.sim
-        n, m, V = slot.n, slot.m, self.V
-        now = sim.now
+        n = slot.n
         pending = sim.pending
-        v = np.array(sim.vertex, dtype=np.intp)
-        g = np.array(sim.goal, dtype=np.intp)
-        self._time[k] = now
+        self._time[k] = sim.now
+        snap = slot.snapshot()
+        v, g = snap.vertex[0], snap.goal[0]
         mk = self._mask[k, :n]
         np.take(slot.keep, g, axis=0, out=mk)
         dk = self._deciding[k]
@@ -598,44 +589,12 @@ class PatrolBatchEnv(VectorEnv):
         if pending:
             mk[pending] = slot.choice[v[pending]]
             dk[pending] = True
-        idle = np.subtract(now, sim.last_visit)
         if self.graph_mode:
-            self._write_graph(k, slot, idle, v, g)
+            write_nodes(self._obs["nodes"][k : k + 1, :n], snap)
+            self._obs["time"][k, :n, 0] = sim.now / slot.duration
         else:
-            flat = self._obs_flat[k]
-            o = self._obs[k, :n]
-            o[:, : 2 * V] = 0.0  # the vertex and goal one-hots
-            flat[v + slot.base_v] = 1.0
-            flat[g + slot.base_g] = 1.0
-            o[:, 2 * V : 2 * V + m] = idle * slot.inv_scale
-            o[:, 3 * V : 3 * V + m] = sim.beliefs
-            o[:, 4 * V : 4 * V + m] = np.bincount(g, minlength=m)
-            flat[g + slot.base_c] -= 1.0  # minus the robot's own intention
-            o[:, 5 * V] = now / slot.duration
-        failed = failed_robots(sim)
-        if failed and not self.graph_mode:  # a failed robot reads like an absent one
-            hide_failed_intentions(self._obs[k, :n], g, failed, 4 * V)
-        # state (patrol_env.state, padded): positions of the travelling robots from their legs
-        s = self._state[k]
-        s[:m] = np.minimum(idle, slot.duration) / slot.scale
-        depart, arrival, travel = sim.depart, sim.arrival, sim.travel
-        moving = [i for i in range(n) if depart[i] <= now < arrival[i] and travel[i] > 0]
-        starts, ends = v, v
-        progs = 0.0
-        if moving:
-            starts, ends, progs = v.copy(), v.copy(), np.zeros(n)
-            for i in moving:
-                starts[i], ends[i], progs[i] = robot_edge(sim, i)
-        rb = self._robots[k, :n]
-        rb[:, : 3 * V + 1] = 0.0  # the edge and goal one-hots and the progress
-        s[starts + slot.sb_start] = 1.0
-        s[ends + slot.sb_end] = 1.0
-        s[g + slot.sb_goal] = 1.0
-        s[slot.sb_prog] = progs
-        rb[:, 3 * V + 1 : 3 * V + 1 + m] = sim.beliefs
-        if failed:
-            rb[failed] = 0.0
-        s[-1] = now / slot.duration
+            write_flat(self._obs[k : k + 1, :n], self.flat_layout, snap)
+        write_state(self._state[k : k + 1], self.state_layout, snap)
 
     def _uniform(self) -> bool:
         """Whether every position serves a full-size episode (one whole-batch write)."""
@@ -644,17 +603,21 @@ class PatrolBatchEnv(VectorEnv):
 
     def _write_all(self) -> None:
         """:meth:`_write` for every episode at once (all of them n = N robots on m = V
-        vertices): the same values, a fixed number of whole-batch numpy operations."""
+        vertices): the same values, one snapshot and one write of the whole batch."""
         slots = self._slots
         sims = [sl.sim for sl in slots]
-        B, N, V = self.num_envs, self.N, self.V
-        m = V
-        now = np.array([sim.now for sim in sims])
-        v = np.array([sim.vertex for sim in sims], dtype=np.intp)  # (B, N)
-        g = np.array([sim.goal for sim in sims], dtype=np.intp)
-        self._time[:] = now
-        keep, choice = slots[0].keep, slots[0].choice
-        uniform_tables = all(sl.key == slots[0].key for sl in slots)  # one map entry
+        first = slots[0]
+        snap = Snapshot.take(
+            sims,
+            self._batch_constants(),
+            motion=True,
+            known=[sl.graph_obs for sl in slots] if first.known else None,
+            visit_stats=first.visit_stats,
+        )
+        v, g = snap.vertex, snap.goal
+        self._time[:] = snap.now
+        keep, choice = first.keep, first.choice
+        uniform_tables = all(sl.key == first.key for sl in slots)  # one map entry
         ks, rs = [], []
         for k, sim in enumerate(sims):  # the deciding robots
             for i in sim.pending:
@@ -673,125 +636,20 @@ class PatrolBatchEnv(VectorEnv):
         self._deciding[:] = False
         if ks:
             self._deciding[ks, rs] = True
-        last = np.array([sim.last_visit for sim in sims])  # (B, m)
-        idle = now[:, None] - last
-        beliefs = np.array([sim.beliefs for sim in sims])  # (B, N, m)
-        inv_scale = np.array([sl.inv_scale for sl in slots])
-        scale = np.array([sl.scale for sl in slots])
-        duration = np.array([sl.duration for sl in slots])
-        counts = np.bincount((g + self._envbase_m).ravel(), minlength=B * m).reshape(B, m)
         if self.graph_mode:
-            self._write_graph_all(sims, now, idle, beliefs, v, g, counts, scale, duration)
+            write_nodes(self._obs["nodes"], snap)
+            self._obs["time"][:, :, 0] = (snap.now / snap.duration)[:, None]
         else:
-            o = self._obs
-            flat = o.reshape(-1)
-            rowbase = self._rowbase
-            o[:, :, : 2 * V] = 0.0
-            flat[(v + rowbase).ravel()] = 1.0
-            flat[(g + rowbase + V).ravel()] = 1.0
-            o[:, :, 2 * V : 3 * V] = (idle * inv_scale[:, None])[:, None, :]
-            o[:, :, 3 * V : 4 * V] = beliefs
-            o[:, :, 4 * V : 5 * V] = counts[:, None, :]
-            flat[(g + rowbase + 4 * V).ravel()] -= 1.0
-            o[:, :, 5 * V] = (now / duration)[:, None]
-        # state
-        st = self._state
-        st[:, :m] = np.minimum(idle, duration[:, None]) / scale[:, None]
-        rb = self._robots
-        rb[:, :, : 3 * V + 1] = 0.0
-        starts, ends = v.copy(), v.copy()
-        depart = np.array([sim.depart for sim in sims])
-        arrival = np.array([sim.arrival for sim in sims])
-        travel = np.array([sim.travel for sim in sims])
-        moving = (depart <= now[:, None]) & (now[:, None] < arrival) & (travel > 0)
-        mk, mi = np.nonzero(moving)
-        if len(mk):
-            progs = np.zeros((B, N))
-            for k, i in zip(mk.tolist(), mi.tolist()):
-                starts[k, i], ends[k, i], progs[k, i] = robot_edge(sims[k], i)
-            rb[:, :, 2 * V] = progs
-        sflat = st.reshape(-1)
-        sbase = self._statebase
-        sflat[(starts + sbase).ravel()] = 1.0
-        sflat[(ends + sbase + V).ravel()] = 1.0
-        sflat[(g + sbase + 2 * V + 1).ravel()] = 1.0
-        rb[:, :, 3 * V + 1 :] = beliefs
-        st[:, -1] = now / duration
-        for k, sim in enumerate(sims):  # failed robots read like absent ones
-            failed = failed_robots(sim)
-            if failed:
-                if not self.graph_mode:  # (the graph write leaves them out itself)
-                    hide_failed_intentions(self._obs[k], g[k], failed, 4 * V)
-                rb[k, failed] = 0.0
+            write_flat(self._obs, self.flat_layout, snap)
+        write_state(self._state, self.state_layout, snap)
 
-    def _write_graph_all(self, sims, now, idle, beliefs, v, g, counts, scale, duration) -> None:
-        """:meth:`_write_graph` for every episode at once (n = N robots on m = V vertices
-        each; the arrays (B, ...) of :meth:`_write_all`): the same values."""
-        B, N, V = self.num_envs, self.N, self.V
-        nodes = self._obs["nodes"]  # (B, N, V, F)
-        nodes[:, :, :, 0] = (idle / scale[:, None])[:, None, :]
-        nodes[:, :, :, 1] = beliefs
-        depart = np.array([sim.depart for sim in sims])
-        arrival = np.array([sim.arrival for sim in sims])
-        standing = ~((depart <= now[:, None]) & (now[:, None] < arrival))  # (B, N)
-        ks = np.repeat(np.arange(B), N).reshape(B, N)
-        rs = np.broadcast_to(np.arange(N), (B, N))
-        own = 1.0
-        if any(sim.robot_failures for sim in sims):  # a failed robot reads like an absent one
-            alive = np.array([sim.alive for sim in sims])  # (B, N)
-            standing &= alive
-            gone = ~alive
-            counts = counts - np.bincount((g + self._envbase_m)[gone], minlength=B * V).reshape(
-                B, V
-            )
-            own = alive.astype(np.float32)
-        present = np.bincount((v + self._envbase_m)[standing], minlength=B * V).reshape(B, V)
-        nodes[:, :, :, 2] = present.astype(np.float32)[:, None, :]
-        nodes[ks, rs, v, 2] -= standing.astype(np.float32)
-        nodes[:, :, :, 3] = counts.astype(np.float32)[:, None, :]
-        nodes[ks, rs, g, 3] -= own
-        nodes[:, :, :, 4:6] = 0.0
-        nodes[ks, rs, v, 4] = 1.0
-        nodes[ks, rs, g, 5] = 1.0
-        for k, slot in enumerate(self._slots):
-            if slot.graph_obs.known:  # obs_idleness="known": each robot's own table
-                nodes[k, :, :, 0] = (now[k] - slot.graph_obs.update_known(sims[k])) / slot.scale
-            if slot.graph_obs.visit_stats:
-                total, count = sims[k].interval_stats()
-                nodes[k, :, :, 6] = total / np.maximum(count, 1.0) / slot.scale
-                nodes[k, :, :, 7] = 1.0 / (count + 1.0)
-        self._obs["time"][:, :, 0] = (now / duration)[:, None]
-
-    def _write_graph(
-        self, k: int, slot: _Slot, idle: np.ndarray, vertex: np.ndarray, goal: np.ndarray
-    ) -> None:
-        sim = slot.sim
-        n, m = slot.n, slot.m
-        now = sim.now
-        rows = slot.rows
-        nodes = self._obs["nodes"][k, :n]
-        if slot.graph_obs.known:  # obs_idleness="known": each robot's own table
-            nodes[:, :m, 0] = (now - slot.graph_obs.update_known(sim)) / slot.scale
-        else:
-            nodes[:, :m, 0] = idle / slot.scale
-        nodes[:, :m, 1] = sim.beliefs
-        depart, arrival = sim.depart, sim.arrival
-        standing = [not (depart[j] <= now < arrival[j]) for j in range(n)]
-        alive = np.asarray(sim.alive)  # a failed robot reads like an absent one
-        standing = np.asarray(standing) & alive
-        present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
-        nodes[:, :m, 2] = present
-        nodes[rows, vertex, 2] -= standing.astype(np.float32)
-        nodes[:, :m, 3] = np.bincount(goal[alive], minlength=m).astype(np.float32)
-        nodes[rows, goal, 3] -= alive.astype(np.float32)
-        nodes[:, :, 4:6] = 0.0
-        nodes[rows, vertex, 4] = 1.0
-        nodes[rows, goal, 5] = 1.0
-        if slot.graph_obs.visit_stats:
-            total, count = sim.interval_stats()
-            nodes[:, :m, 6] = total / np.maximum(count, 1.0) / slot.scale
-            nodes[:, :m, 7] = 1.0 / (count + 1.0)
-        self._obs["time"][k, :n, 0] = now / slot.duration
+    def _batch_constants(self) -> Constants:
+        """The encoder's constants of the episodes now served (remade when a slot changes)."""
+        key = tuple(id(sl) for sl in self._slots)
+        if self._consts is None or self._consts[0] != key:
+            configs = [sl.env.config for sl in self._slots]
+            self._consts = (key, Constants.of_configs(configs))
+        return self._consts[1]
 
     def _out_obs(self, force_copy: bool = False) -> dict:
         cp = self.copy or force_copy

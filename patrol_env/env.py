@@ -226,6 +226,18 @@ from pettingzoo import ParallelEnv
 
 from patrol_env import validate
 from patrol_env.config import PatrolConfig
+from patrol_env.encode import Constants, FlatLayout, Snapshot
+from patrol_env.env_views import (  # noqa: F401 - ROBOT_INFO_KEYS, UNDEFINED, StaleInfoError
+    ROBOT_INFO_KEYS,  # and info_scalars are imported from here by the batched env and others
+    UNDEFINED,
+    AgentInfo,
+    FlatRows,
+    StaleInfoError,
+    StepInfos,
+    StepObservations,
+    StepRecord,
+    info_scalars,
+)
 from patrol_env.graph_obs import GraphObservation
 from patrol_env.maps import PatrolGraph, resolve_map
 from patrol_env.sim.core import PatrolSim
@@ -238,11 +250,6 @@ AgentID = str
 RESET_OPTIONS = ("start_vertices", "anomalies")
 #: values of ``make(..., info_metrics=...)``: when the infos carry the live team metrics
 INFO_METRICS = ("step", "end")
-#: the value of a team metric in the infos (and the batched env's arrays) while it is not
-#: defined (``None`` in ``metrics()``): every such metric is >= 0 once defined, and -1.0
-#: equals itself, so checkers that compare infos (PettingZoo's seed tests) can, and stacked
-#: arrays stay finite
-UNDEFINED = -1.0
 #: values of ``make(..., api=...)``: the conventions the parallel env is given in
 APIS = ("pettingzoo", "agilerl")
 
@@ -263,39 +270,12 @@ def _vertex_ids(value: object, option: str, m: int) -> tuple[int, ...]:
     return tuple(int(v) for v in value)
 
 
-def info_scalars(metrics: dict) -> dict[str, float]:
-    """The numeric entries of a metrics dict as floats (None becomes :data:`UNDEFINED`;
-    nested dicts and lists are left out: the full dict comes from ``env.metrics()``)."""
-    out = {}
-    for k, v in metrics.items():
-        t = type(v)
-        if t is float:  # the common cases first (exact types; bool is not int here)
-            out[k] = v
-        elif t is int:
-            out[k] = float(v)
-        elif v is None:
-            out[k] = UNDEFINED
-        elif isinstance(v, (bool, int, float, np.integer, np.floating)):
-            out[k] = float(v)
-    return out
-
-
 def failed_robots(sim) -> list[int]:
     """The robots failed now (``failures``, ``failure_rate``; docs/model.md, "Robot
     failures"), in id order; [] at once when no robot has failed in the episode."""
     if not sim.robot_failures:
         return []
     return [i for i, ok in enumerate(sim.alive) if not ok]
-
-
-def hide_failed_intentions(rows: np.ndarray, goal, failed: list[int], col: int) -> None:
-    """Take failed robots out of the intention counts ``rows[:, col + v]`` (one row per robot,
-    each counting the OTHER robots heading for v): a failed robot reads like an absent one, in
-    the other rows and in its own (which counts the working robots)."""
-    for k in failed:
-        g = col + goal[k]
-        rows[:, g] -= 1.0
-        rows[k, g] += 1.0
 
 
 class ActionError(ValueError):
@@ -323,404 +303,6 @@ def _as_action(agent: str, act: object, now: float) -> int:
         f"{agent} at t={now:.3f}: action {_short(act)} ({type(act).__name__}) "
         f"is not an integer vertex id (use a Python or numpy integer)"
     )
-
-
-class StaleInfoError(RuntimeError):
-    """Team metrics of an earlier step's infos read after the env stepped or reset again."""
-
-
-#: the per-robot entries of every agent's info (the team metrics follow them)
-ROBOT_INFO_KEYS = ("decision", "time", "elapsed", "vertex", "goal")
-
-
-class _StepRecord:
-    """What one step's infos read: a snapshot of the per-robot entries, and the team metrics
-    converted once, on the first read, while the env is still at that step."""
-
-    __slots__ = (
-        "env",
-        "token",
-        "pending",
-        "vertex",
-        "goal",
-        "time",
-        "elapsed",
-        "with_team",
-        "_team",
-        "possible",
-        "index",
-    )
-
-    def __init__(self, env: PatrolEnv, elapsed: float, with_team: bool) -> None:
-        sim = env.sim
-        self.env = env
-        self.token = env._step_token
-        self.pending = frozenset(sim.pending)
-        self.vertex = list(sim.vertex)
-        self.goal = list(sim.goal)
-        self.time = sim.now
-        self.elapsed = elapsed
-        self.with_team = with_team
-        self._team: dict[str, float] | None = None
-        self.possible = env.possible_agents
-        self.index = env._index
-
-    def team(self) -> dict[str, float]:
-        if not self.with_team:
-            return {}
-        if self._team is None:
-            if self.token != self.env._step_token:
-                raise StaleInfoError(
-                    "team metrics of an earlier step's infos read after the env stepped or "
-                    "reset: they are computed when first read, so read them (or copy an "
-                    "info with dict(info)) before the next step"
-                )
-            self._team = info_scalars(self.env.metrics())
-        return self._team
-
-
-class _LazyDict(dict):
-    """A dict whose entries are made when first needed: a lookup of one key goes through
-    :meth:`_get` (the fast path); any other use fills every entry first (:meth:`_fill`),
-    after which it is a plain dict (mutations included)."""
-
-    __slots__ = ("_full",)
-
-    def __init__(self) -> None:
-        super().__init__()
-        self._full = False
-
-    def _entries(self):  # pragma: no cover - every subclass defines it
-        raise NotImplementedError
-
-    def _get(self, key):
-        """The value of ``key`` without filling (KeyError when there is none)."""
-        raise NotImplementedError  # pragma: no cover
-
-    def _fill(self) -> _LazyDict:
-        if not self._full:
-            entries = self._entries()  # may raise (StaleInfoError): then stay lazy
-            dict.update(self, entries)
-            self._full = True
-        return self
-
-    def __getitem__(self, key):
-        if self._full:
-            return dict.__getitem__(self, key)
-        return self._get(key)
-
-    def get(self, key, default=None):
-        try:
-            return self[key]
-        except KeyError:
-            return default
-
-    def __iter__(self):
-        return dict.__iter__(self._fill())
-
-    def __reversed__(self):
-        return dict.__reversed__(self._fill())
-
-    def __len__(self) -> int:
-        return dict.__len__(self._fill())
-
-    def __contains__(self, key: object) -> bool:
-        return dict.__contains__(self._fill(), key)
-
-    def keys(self):
-        return dict.keys(self._fill())
-
-    def items(self):
-        return dict.items(self._fill())
-
-    def values(self):
-        return dict.values(self._fill())
-
-    def copy(self) -> dict:
-        return dict(dict.items(self._fill()))
-
-    def __eq__(self, other) -> bool:
-        return dict.__eq__(self._fill(), other)
-
-    def __ne__(self, other) -> bool:
-        return dict.__ne__(self._fill(), other)
-
-    __hash__ = None
-
-    def __repr__(self) -> str:
-        return dict.__repr__(self._fill())
-
-    def __reduce__(self):
-        return (dict, (self.copy(),))
-
-    def __deepcopy__(self, memo) -> dict:
-        import copy
-
-        return {k: copy.deepcopy(v, memo) for k, v in dict.items(self._fill())}
-
-    def __or__(self, other):
-        return self.copy() | other
-
-    def __ror__(self, other):
-        return other | self.copy()
-
-    def _mutating(name):  # noqa: N805 - a helper building the methods below
-        base = getattr(dict, name)
-
-        def method(self, *args, **kwargs):
-            return base(self._fill(), *args, **kwargs)
-
-        method.__name__ = name
-        return method
-
-    __setitem__ = _mutating("__setitem__")
-    __delitem__ = _mutating("__delitem__")
-    __ior__ = _mutating("__ior__")
-    pop = _mutating("pop")
-    popitem = _mutating("popitem")
-    setdefault = _mutating("setdefault")
-    update = _mutating("update")
-    clear = _mutating("clear")
-    del _mutating
-
-
-class AgentInfo(_LazyDict):
-    """One agent's info of one step (a dict): ``decision``, ``time``, ``elapsed``, ``vertex``,
-    ``goal`` (snapshots), then the team metrics' numeric entries, shared by the step's infos
-    and converted on the first read of one of them (see the module docstring)."""
-
-    __slots__ = ("_rec", "_i")
-
-    def __init__(self, rec: _StepRecord, i: int) -> None:
-        # dict.__init__ with no arguments does nothing: the slots are all there is to set
-        self._full = False
-        self._rec = rec
-        self._i = i
-
-    def __getitem__(self, key):
-        if self._full:
-            return dict.__getitem__(self, key)
-        rec = self._rec
-        if key == "decision":
-            return self._i in rec.pending
-        if key == "goal":
-            return rec.goal[self._i]
-        if key == "vertex":
-            return rec.vertex[self._i]
-        return self._get(key)
-
-    def _get(self, key):
-        rec = self._rec
-        if key == "decision":
-            return self._i in rec.pending
-        if key == "vertex":
-            return rec.vertex[self._i]
-        if key == "goal":
-            return rec.goal[self._i]
-        if key == "time":
-            return rec.time
-        if key == "elapsed":
-            return rec.elapsed
-        return rec.team()[key]
-
-    def __contains__(self, key: object) -> bool:
-        if not self._full and key in ROBOT_INFO_KEYS:
-            return True
-        return dict.__contains__(self._fill(), key)
-
-    def __deepcopy__(self, memo) -> dict:
-        import copy
-
-        atomic = (float, int, bool)  # the env's entries; a caller's own ones are copied deeply
-        return {
-            k: v if type(v) in atomic else copy.deepcopy(v, memo)
-            for k, v in dict.items(self._fill())
-        }
-
-    def _entries(self) -> dict:
-        rec, i = self._rec, self._i
-        out = {
-            "decision": i in rec.pending,
-            "time": rec.time,
-            "elapsed": rec.elapsed,
-            "vertex": rec.vertex[i],
-            "goal": rec.goal[i],
-        }
-        out.update(rec.team())
-        return out
-
-
-class _AgentDict(_LazyDict):
-    """A dict agent -> entry whose entries are made when first looked up."""
-
-    __slots__ = ("_index", "_possible")
-
-    def __init__(self, env: PatrolEnv) -> None:
-        super().__init__()
-        self._index, self._possible = env._index, env.possible_agents
-
-    def _make(self, i: int):  # pragma: no cover - subclasses
-        raise NotImplementedError
-
-    def _get(self, agent):
-        if dict.__contains__(self, agent):
-            return dict.__getitem__(self, agent)
-        i = self._index.get(agent)
-        if i is None:
-            raise KeyError(agent)
-        entry = self._make(i)
-        dict.__setitem__(self, agent, entry)
-        return entry
-
-    def __contains__(self, agent: object) -> bool:
-        if not self._full:
-            return agent in self._index
-        return dict.__contains__(self, agent)
-
-    def __len__(self) -> int:
-        return len(self._possible) if not self._full else dict.__len__(self)
-
-    def _entries(self) -> dict:
-        return {a: self._get(a) for a in self._possible}
-
-
-class StepInfos(_AgentDict):
-    """A step's ``infos``: a dict agent -> :class:`AgentInfo` whose entries are made when first
-    looked up, so a step costs the same whatever the team size (iteration and the views cover
-    every agent)."""
-
-    __slots__ = ("_rec",)
-
-    def __init__(self, rec: _StepRecord) -> None:
-        super().__init__(rec.env)
-        self._rec = rec
-
-    def __getitem__(self, agent):
-        entry = dict.get(self, agent)
-        if entry is None:
-            i = self._index.get(agent)
-            if i is None:
-                raise KeyError(agent)
-            entry = AgentInfo(self._rec, i)
-            dict.__setitem__(self, agent, entry)
-        return entry
-
-    def _make(self, i: int) -> AgentInfo:
-        return AgentInfo(self._rec, i)
-
-    @property
-    def deciding(self) -> list[int]:
-        """The deciding robots' ids, ascending (no per-agent lookups)."""
-        return sorted(self._rec.pending)
-
-    @property
-    def agents(self) -> list[str]:
-        """Every agent's name, by robot id (the keys, without making entries)."""
-        return self._rec.possible
-
-    @property
-    def goals(self) -> list[int]:
-        """Every robot's goal at this step, by id (a copy)."""
-        return list(self._rec.goal)
-
-
-class _FlatRows:
-    """A step's flat observations, made row by row when first read: the step snapshots what
-    every row shares (the idleness row) and the beliefs (one array copy each); a row adds
-    its robot's one-hots and beliefs to the step's shared row (made on the first read)."""
-
-    __slots__ = ("env", "rec", "idle", "beliefs", "_shared", "failed")
-
-    def __init__(self, env: PatrolEnv, rec: _StepRecord) -> None:
-        sim = env.sim
-        self.env, self.rec = env, rec
-        self.failed = failed_robots(sim)  # read like absent robots: in no intention count
-        idle = np.subtract(sim.now, sim.last_visit)  # float64, as the arithmetic is done
-        idle *= env._inv_scale
-        self.idle = idle
-        self.beliefs = sim.beliefs.copy()
-        self._shared: np.ndarray | None = None
-
-    def shared(self) -> np.ndarray:
-        """The part every row shares: idleness, goal counts, time (one-hots and beliefs 0)."""
-        o = self._shared
-        if o is None:
-            env, rec = self.env, self.rec
-            m = env.n_vertices
-            o = np.zeros(env._obs_dim, dtype=np.float32)
-            o[2 * m : 3 * m] = self.idle
-            goals = rec.goal
-            if self.failed:
-                goals = [g for k, g in enumerate(goals) if k not in self.failed]
-            o[4 * m : 5 * m] = np.bincount(goals, minlength=m)
-            o[-1] = rec.time / env.config.duration
-            self._shared = o
-        return o
-
-    def row(self, i: int) -> np.ndarray:
-        """Robot i's observation (a fresh array)."""
-        m = self.env.n_vertices
-        o = self.shared().copy()
-        o[3 * m : 4 * m] = self.beliefs[i]
-        v, g = self.rec.vertex[i], self.rec.goal[i]
-        o[v] = 1.0
-        o[m + g] = 1.0
-        if not self.failed or i not in self.failed:
-            o[4 * m + g] -= 1.0  # minus my own intention (a failed robot's is not counted)
-        return o
-
-    def all_rows(self) -> np.ndarray:
-        """Every robot's observation as one fresh (n, 5m+1) array, filled block by block."""
-        env, rec = self.env, self.rec
-        m, n = env.n_vertices, env.config.n_robots
-        hot = env._hot  # flat indices of the one-hots: vertex, goal, own intention
-        hot[:n] = rec.vertex
-        hot[n : 2 * n] = rec.goal
-        hot[2 * n :] = hot[n : 2 * n]
-        hot += env._hot_base
-        o = np.empty((n, env._obs_dim), dtype=np.float32)
-        o[:] = self.shared()
-        o[:, 3 * m : 4 * m] = self.beliefs
-        flat = o.reshape(-1)
-        flat[hot[: 2 * n]] = 1.0
-        flat[hot[2 * n :]] -= 1.0
-        for k in self.failed:  # its own intention was never counted
-            o[k, 4 * m + rec.goal[k]] += 1.0
-        return o
-
-
-class StepObservations(_AgentDict):
-    """A step's observations: a dict agent -> ``{"observation", "action_mask"}`` whose entries
-    are made when first looked up (flat rows from the step's snapshot, :class:`_FlatRows`;
-    graph observations built with the step; see ``_observations``)."""
-
-    __slots__ = ("_rows", "_env", "_rec")
-
-    def __init__(self, rows, env: PatrolEnv, rec: _StepRecord) -> None:
-        super().__init__(env)
-        self._rows, self._env, self._rec = rows, env, rec
-
-    def __getitem__(self, agent):
-        entry = dict.get(self, agent)
-        return entry if entry is not None else self._get(agent)
-
-    def _make(self, i: int) -> dict:
-        rows = self._rows
-        o = rows.row(i) if type(rows) is _FlatRows else rows[i]
-        return {"observation": o, "action_mask": self._env._mask_of(self._rec, i)}
-
-    def _entries(self) -> dict:
-        rows = self._rows
-        if type(rows) is _FlatRows and dict.__len__(self) < len(self._possible) - 1:
-            whole = rows.all_rows()  # the rows not read yet, in one fill
-            env, rec = self._env, self._rec
-            index = self._index  # agent -> robot id (the step's agents may be fewer)
-            for a in self._possible:
-                if not dict.__contains__(self, a):
-                    i = index[a]
-                    entry = {"observation": whole[i], "action_mask": env._mask_of(rec, i)}
-                    dict.__setitem__(self, a, entry)
-        return {a: self._get(a) for a in self._possible}
 
 
 class PatrolEnv(ParallelEnv):
@@ -775,11 +357,10 @@ class PatrolEnv(ParallelEnv):
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[AgentID] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        inf = np.float32(np.inf)
-        low = np.concatenate([np.zeros(2 * m), np.zeros(m), -np.ones(m), np.zeros(m), [0.0]])
-        high = np.concatenate(
-            [np.ones(2 * m), np.full(m, inf), np.ones(m), np.full(m, n - 1), [1.0]]
-        )
+        #: the flat observation's named slices (:class:`patrol_env.encode.FlatLayout`)
+        self.flat_layout = FlatLayout(m)
+        self._consts = Constants.of_configs([config])
+        low, high = self.flat_layout.bounds(n)
         self._graph_obs = GraphObservation(graph, config) if config.obs_mode == "graph" else None
         n_act = self._graph_obs.V if self._graph_obs is not None else m
         obs_space = spaces.Dict(
@@ -787,9 +368,7 @@ class PatrolEnv(ParallelEnv):
                 "observation": (
                     self._graph_obs.space
                     if self._graph_obs is not None
-                    else spaces.Box(
-                        low.astype(np.float32), high.astype(np.float32), dtype=np.float32
-                    )
+                    else spaces.Box(low, high, dtype=np.float32)
                 ),
                 "action_mask": spaces.Box(0, 1, (n_act,), dtype=np.int8),
             }
@@ -816,16 +395,7 @@ class PatrolEnv(ParallelEnv):
         self._valid = [tuple(int(x) for x in np.flatnonzero(row)) for row in choice]
         self._choice_rows = list(choice)  # row views, indexed by vertex without numpy calls
         self._keep_rows = list(eye)
-        self._obs_dim = 5 * m + 1
-        self._rows = np.arange(n)
-        self._row_base = self._rows * (5 * m + 1)
-        # the flat observation's buffers: one-hot indices (vertex, goal, own intention) and
-        # their row offsets
-        self._hot = np.zeros(3 * n, dtype=np.intp)
-        self._hot_base = np.concatenate(
-            [self._row_base, self._row_base + m, self._row_base + 4 * m]
-        )
-        self._inv_scale = 1.0 / config.idleness_scale
+        self._obs_dim = self.flat_layout.size
         self._renderer = None
         #: "full" (default): every step builds observations and the live metrics dict.
         #: "light": observations are None and infos carry ``metrics`` only at the last step;
@@ -852,7 +422,7 @@ class PatrolEnv(ParallelEnv):
         one of these (a typo) is a ValueError; other keys are ignored.
         """
         self.start_episode(seed, options)
-        rec = _StepRecord(self, 0.0, True)
+        rec = StepRecord(self, 0.0, True)
         return self._observations(rec), StepInfos(rec)
 
     def start_episode(self, seed: int | None = None, options: dict | None = None) -> None:
@@ -938,9 +508,9 @@ class PatrolEnv(ParallelEnv):
         rewards = dict(zip(self.possible_agents, rew.tolist()))
         if self.step_mode == "light":
             obs = dict.fromkeys(self.possible_agents)
-            infos = StepInfos(_StepRecord(self, elapsed, done))
+            infos = StepInfos(StepRecord(self, elapsed, done))
         else:
-            rec = _StepRecord(self, elapsed, done or self.info_metrics == "step")
+            rec = StepRecord(self, elapsed, done or self.info_metrics == "step")
             obs = self._observations(rec)
             infos = StepInfos(rec)
         if sim.robot_failures:  # robot failures: terminate the failed, rejoin the recovered
@@ -1049,38 +619,31 @@ class PatrolEnv(ParallelEnv):
         mode the dict of :mod:`patrol_env.graph_obs`."""
         if self._graph_obs is not None:
             return self._graph_obs.observe(self.sim, i)
-        sim, m = self.sim, self.n_vertices
-        o = np.zeros(self._obs_dim, dtype=np.float32)
-        o[sim.vertex[i]] = 1.0
-        o[m + sim.goal[i]] = 1.0
-        o[2 * m : 3 * m] = (sim.now - sim.last_visit) / self.config.idleness_scale
-        o[3 * m : 4 * m] = sim.beliefs[i]
-        o[4 * m : 5 * m] = np.bincount(sim.goal, minlength=m)
-        o[4 * m + sim.goal[i]] -= 1.0
-        for k in failed_robots(sim):  # a failed robot reads like an absent one
-            if k != i:
-                o[4 * m + sim.goal[k]] -= 1.0
-        o[-1] = sim.now / self.config.duration
-        return o
+        return self._flat_rows().row(i).copy()
 
     def action_mask(self, i: int) -> np.ndarray:
         """Robot i's int8 action mask (read-only)."""
         sim = self.sim
         return self._choice[sim.vertex[i]] if i in sim.pending else self._keep[sim.goal[i]]
 
-    def _observations(self, rec: _StepRecord | None = None) -> dict[AgentID, dict]:
+    def _observations(self, rec: StepRecord | None = None) -> dict[AgentID, dict]:
         """Every robot's observation dict (:class:`StepObservations`).  Flat: each row a fresh
         array, made on the first lookup of its agent from the step's snapshot
-        (:class:`_FlatRows`: the per-step work does not grow with the rows nobody reads);
+        (:class:`FlatRows`: the per-step work does not grow with the rows nobody reads);
         the masks are rows of the read-only tables built in ``__init__``, picked when an
         agent's entry is first looked up."""
         if rec is None:
-            rec = _StepRecord(self, 0.0, False)
+            rec = StepRecord(self, 0.0, False)
         if self._graph_obs is not None:
             return StepObservations(self._graph_obs.observe_all(self.sim), self, rec)
-        return StepObservations(_FlatRows(self, rec), self, rec)
+        return StepObservations(self._flat_rows(), self, rec)
 
-    def _mask_of(self, rec: _StepRecord, i: int) -> np.ndarray:
+    def _flat_rows(self) -> FlatRows:
+        """The flat rows of the current step (the encoder's snapshot now, rows written when
+        first read)."""
+        return FlatRows(self.flat_layout, Snapshot.take([self.sim], self._consts))
+
+    def _mask_of(self, rec: StepRecord, i: int) -> np.ndarray:
         """Robot i's action mask at the step of ``rec`` (a read-only table row)."""
         return (
             self._choice_rows[rec.vertex[i]] if i in rec.pending else self._keep_rows[rec.goal[i]]
@@ -1088,7 +651,7 @@ class PatrolEnv(ParallelEnv):
 
     def _infos(self, metrics: dict | None, elapsed: float) -> dict[AgentID, dict]:
         """Every agent's info as plain dicts (the step returns the lazy :class:`StepInfos`)."""
-        rec = _StepRecord(self, elapsed, metrics is not None)
+        rec = StepRecord(self, elapsed, metrics is not None)
         return {a: AgentInfo(rec, i).copy() for i, a in enumerate(self.possible_agents)}
 
     def _with_coverage(self, out: dict) -> dict:

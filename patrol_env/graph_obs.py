@@ -56,11 +56,25 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-NODE_FEATURES = ("idleness", "belief", "robots_present", "intentions", "own_vertex", "own_goal")
-#: the two further columns of ``obs_visit_stats=True`` (after NODE_FEATURES)
-VISIT_STAT_FEATURES = ("mean_interval", "interval_weight")
-#: column of the intention counts in ``nodes`` (the decision view patches it within an instant)
-INTENTION_COL = 3
+from patrol_env.encode import (
+    INTENTION_COL,
+    NODE_FEATURES,
+    VISIT_STAT_FEATURES,
+    Constants,
+    Snapshot,
+    node_bounds,
+    patch_graph_intentions,
+    write_nodes,
+)
+
+__all__ = [
+    "INTENTION_COL",
+    "NODE_FEATURES",
+    "VISIT_STAT_FEATURES",
+    "GraphObservation",
+    "graph_observation_space",
+    "patch_graph_intentions",
+]
 
 
 def graph_observation_space(n_vertices: int, visit_stats: bool = False) -> spaces.Dict:
@@ -68,18 +82,8 @@ def graph_observation_space(n_vertices: int, visit_stats: bool = False) -> space
     ``obs_visit_stats`` columns): the only thing in it that depends on the map is the padding,
     so a policy that fits one padding fits any other (``agents.policy.fit_graph_policy``)."""
     V = int(n_vertices)
-    F = len(NODE_FEATURES) + (len(VISIT_STAT_FEATURES) if visit_stats else 0)
+    low, high = node_bounds(V, visit_stats)
     inf = np.inf
-    low = np.zeros((V, F), dtype=np.float32)
-    high = np.zeros((V, F), dtype=np.float32)
-    low[:, 1] = -1.0
-    high[:, 0] = inf
-    high[:, 1] = 1.0
-    high[:, 2:4] = inf  # robot counts: unbounded so the space is the same for every n
-    high[:, 4:6] = 1.0
-    if visit_stats:
-        high[:, 6] = inf
-        high[:, 7] = 1.0
     return spaces.Dict(
         {
             "nodes": spaces.Box(low, high, dtype=np.float32),
@@ -100,6 +104,7 @@ class GraphObservation:
         self.m, self.n, self.V = m, n, V
         self.scale = float(config.idleness_scale)
         self.duration = float(config.duration)
+        self.consts = Constants([self.scale], [self.duration])
         self.visit_stats = bool(config.obs_visit_stats)
         self.features = NODE_FEATURES + (VISIT_STAT_FEATURES if self.visit_stats else ())
         edges = np.zeros((V, V), dtype=np.float32)
@@ -146,70 +151,33 @@ class GraphObservation:
             self._read = end
         return known
 
-    def _shared(self, sim) -> tuple:
-        """(idleness, (standing count per vertex, standing flags), goal count per vertex,
-        visit-statistics columns or None) of the whole team."""
-        m, now = self.m, sim.now
-        if self.known:  # (n, m): row i is robot i's own table
-            idle = (now - self.update_known(sim)) / self.scale
-        else:
-            idle = (now - np.asarray(sim.last_visit)) / self.scale
-        standing = np.array([not (sim.depart[j] <= now < sim.arrival[j]) for j in range(self.n)])
-        vertex = np.asarray(sim.vertex)
-        goal = np.asarray(sim.goal)
-        if sim.robot_failures:  # a failed robot reads like an absent one: not counted
-            alive = np.asarray(sim.alive)
-            standing = standing & alive
-            goal = goal[alive]
-        present = np.bincount(vertex[standing], minlength=m).astype(np.float32)
-        goals = np.bincount(goal, minlength=m).astype(np.float32)
-        stats = None
-        if self.visit_stats:
-            total, count = sim.interval_stats()
-            stats = (total / np.maximum(count, 1.0) / self.scale, 1.0 / (count + 1.0))
-        return idle, (present, standing), goals, stats
-
-    def observe(self, sim, i: int, shared=None) -> dict[str, np.ndarray]:
-        """Robot i's observation (all fresh arrays: callers may keep or modify them)."""
-        idle, (present, standing), goals, stats = (
-            shared if shared is not None else self._shared(sim)
+    def snapshot(self, sim) -> Snapshot:
+        """The encoder's snapshot of ``sim`` now, with what these observations read."""
+        return Snapshot.take(
+            [sim],
+            self.consts,
+            motion=True,
+            known=[self] if self.known else None,
+            visit_stats=self.visit_stats,
         )
-        m = self.m
-        v, g = sim.vertex[i], sim.goal[i]
-        nodes = np.zeros((self.V, len(self.features)), dtype=np.float32)
-        nodes[:m, 0] = idle[i] if self.known else idle
-        nodes[:m, 1] = sim.beliefs[i]
-        nodes[:m, 2] = present
-        if standing[i]:
-            nodes[v, 2] -= 1.0
-        nodes[:m, 3] = goals
-        if sim.alive[i]:  # a failed robot is not in the counts
-            nodes[g, 3] -= 1.0
-        nodes[v, 4] = 1.0
-        nodes[g, 5] = 1.0
-        if stats is not None:
-            nodes[:m, 6], nodes[:m, 7] = stats
-        return {
-            "nodes": nodes,
-            "edges": self.edges.copy(),
-            "node_mask": self.node_mask.copy(),
-            "robot": np.array([i, self.n], dtype=np.float32),
-            "time": np.array([sim.now / self.duration], dtype=np.float32),
-        }
+
+    def observe(self, sim, i: int) -> dict[str, np.ndarray]:
+        """Robot i's observation (all fresh arrays: callers may keep or modify them)."""
+        return self.observe_all(sim)[i]
 
     def observe_all(self, sim) -> list[dict[str, np.ndarray]]:
-        """Every robot's observation, in id order."""
-        shared = self._shared(sim)
-        return [self.observe(sim, i, shared) for i in range(self.n)]
-
-
-def patch_graph_intentions(
-    obs: dict[str, np.ndarray], moves: list[tuple[int, int, int]], own: int
-) -> None:
-    """Update the intention column of ``obs["nodes"]`` in place with goals chosen earlier at
-    this instant (``moves``: (robot, old goal, new goal)); robot ``own`` does not count itself."""
-    nodes = obs["nodes"]
-    for r, old, new in moves:
-        if r != own:
-            nodes[old, INTENTION_COL] -= 1.0
-            nodes[new, INTENTION_COL] += 1.0
+        """Every robot's observation, in id order (the node features of all robots written
+        at once by :func:`patrol_env.encode.write_nodes`; each robot's arrays its own)."""
+        nodes = np.zeros((1, self.n, self.V, len(self.features)), dtype=np.float32)
+        write_nodes(nodes, self.snapshot(sim))
+        t = sim.now / self.duration
+        return [
+            {
+                "nodes": nodes[0, i],
+                "edges": self.edges.copy(),
+                "node_mask": self.node_mask.copy(),
+                "robot": np.array([i, self.n], dtype=np.float32),
+                "time": np.array([t], dtype=np.float32),
+            }
+            for i in range(self.n)
+        ]
