@@ -166,6 +166,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from patrol_env.encode import flat_layout
 from patrol_env.env import PatrolEnv, make
 from patrol_env.graph_obs import patch_graph_intentions
 
@@ -281,15 +282,13 @@ class ExperimentalReward:
 
 
 def patch_intentions(vec: np.ndarray, m: int, moves: list[tuple[int, int, int]], own: int) -> None:
-    """Update the intention counts ``vec[4m:5m]`` in place with goals chosen at this instant.
+    """Update the intention counts (the ``intentions`` slice of the m-vertex flat layout,
+    :class:`patrol_env.encode.FlatLayout`) in place with goals chosen at this instant.
 
     ``moves`` lists ``(robot, old_goal, new_goal)`` of robots served earlier at the same instant;
     the robot ``own`` does not count itself.
     """
-    for r, old, new in moves:
-        if r != own:
-            vec[4 * m + old] -= 1.0
-            vec[4 * m + new] += 1.0
+    flat_layout(m).patch_intentions(vec, moves, own)
 
 
 def squared_idleness_integral(lv0: np.ndarray, lv1: np.ndarray, t0: float, t1: float) -> float:

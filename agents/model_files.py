@@ -36,11 +36,16 @@ MAX_MEMBER_BYTES = 1 << 30
 #: ``env_config.json`` "policy" -> the observation it was trained on ("flat": the name MAPPO's
 #: flat actor was saved under)
 POLICY_KINDS = {"mlp": "flat", "graph": "graph", "flat": "flat"}
+#: the ``env_config.json`` key of the observation layout version the model was trained on
+#: (``patrol_env.encode.LAYOUT_VERSION``); a file without it was written before versions were
+#: recorded, with the layout of version 1
+LAYOUT_KEY = "observation_layout"
 #: activation functions ``policy_kwargs.activation_fn`` may name (torch.nn class names)
 ACTIVATIONS = ("ReLU", "Tanh", "ELU", "LeakyReLU", "GELU", "SiLU", "Sigmoid", "Identity")
 _VALID_META = (
     'a JSON object {"policy": "mlp" or "graph", "patrol_config": {PatrolConfig fields}, '
-    '"view": {"robot_id": bool, ...}, "ppo": {"policy_kwargs": {...}}}, as '
+    '"view": {"robot_id": bool, ...}, "ppo": {"policy_kwargs": {...}}, '
+    '"observation_layout": int}, as '
     "agents.save_env_config writes it"
 )
 _VALID_ZIP = (
@@ -76,6 +81,7 @@ def check_meta(data: Any, path: Path | str) -> dict[str, Any]:
             raise _bad(path, key, f"is {type(data[key]).__name__} {_short(data[key])}", _VALID_META)
     if "patrol_config" not in data:
         raise _bad(path, "patrol_config", "missing", _VALID_META)
+    check_layout(data.get(LAYOUT_KEY, 1), path)
     for key in ("policy", "algorithm"):
         if key in data and not isinstance(data[key], str):
             raise _bad(path, key, f"is {_short(data[key])}, not a string", _VALID_META)
@@ -111,6 +117,26 @@ def check_meta(data: Any, path: Path | str) -> dict[str, Any]:
     if not isinstance(kwargs, dict):
         raise _bad(path, "ppo.policy_kwargs", f"is {_short(kwargs)}, not an object", _VALID_META)
     return data
+
+
+def check_layout(version: Any, path: Path | str) -> None:
+    """A :class:`ModelError` unless ``version`` (``env_config.json``'s
+    ``observation_layout``) is the observation layout this patrol_env writes: a model trained
+    on another layout would read its inputs in the wrong places."""
+    from patrol_env.encode import LAYOUT_VERSION
+
+    if type(version) is not int:
+        raise _bad(path, LAYOUT_KEY, f"is {_short(version)}, not an integer version", _VALID_META)
+    if version != LAYOUT_VERSION:
+        raise _bad(
+            path,
+            LAYOUT_KEY,
+            f"the model was trained on observation layout version {version}, but this "
+            f"patrol_env writes version {LAYOUT_VERSION} (patrol_env.encode): its inputs would "
+            f"be read in the wrong places; use the patrol_env release it was trained with, or "
+            f"retrain it",
+            f"{LAYOUT_KEY}: {LAYOUT_VERSION}",
+        )
 
 
 def read_meta_file(path: Path) -> dict[str, Any]:

@@ -26,8 +26,16 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.decision_env import patch_intentions
-from agents.model_files import META_FILE, MODEL_FILE, ModelError, load_model, read_meta_file
+from agents.model_files import (
+    LAYOUT_KEY,
+    META_FILE,
+    MODEL_FILE,
+    ModelError,
+    load_model,
+    read_meta_file,
+)
 from baselines.base import keep_going, policy_rng
+from patrol_env.encode import LAYOUT_VERSION, flat_layout
 from patrol_env.graph_obs import (
     NODE_FEATURES,
     VISIT_STAT_FEATURES,
@@ -193,10 +201,13 @@ def save_env_config(
 
 
 def portable_meta(meta: dict[str, Any], base: str | Path) -> dict[str, Any]:
-    """``meta`` with its map specs (``patrol_config.map``, ``view.maps``) in the form to save
-    beside a model in folder ``base``: map names, or paths relative to ``base``
-    (:func:`patrol_env.maps.portable_map_spec`), so the model works from any folder."""
-    return _with_maps(meta, lambda spec: portable_map_spec(spec, base))
+    """``meta`` in the form to save beside a model in folder ``base``: its map specs
+    (``patrol_config.map``, ``view.maps``) as map names or paths relative to ``base``
+    (:func:`patrol_env.maps.portable_map_spec`), so the model works from any folder, and the
+    observation layout version it is trained on (``observation_layout``, checked on load)."""
+    out = _with_maps(meta, lambda spec: portable_map_spec(spec, base))
+    out.setdefault(LAYOUT_KEY, LAYOUT_VERSION)
+    return out
 
 
 def _with_maps(meta: dict[str, Any], fn) -> dict[str, Any]:
@@ -303,7 +314,8 @@ class LearnedPolicy:
                 self._fitted[V] = fit_graph_policy(self.model, V)
             self.policy = self._fitted[V]
             return
-        dim = 5 * self.m + 1 + (self.n if self.robot_id else 0)
+        self._layout = flat_layout(self.m)
+        dim = self._layout.size + (self.n if self.robot_id else 0)
         shape = self.model.observation_space.shape
         if shape != (dim,):
             raise ValueError(
@@ -332,7 +344,7 @@ class LearnedPolicy:
                 vec = np.array(observations[agent]["observation"], dtype=np.float32)
                 patch_intentions(vec, self.m, moves, i)
                 if self._rescale != 1.0:
-                    vec[2 * self.m : 3 * self.m] *= self._rescale
+                    vec[self._layout.idleness] *= self._rescale
                 if self.robot_id:
                     vec = np.concatenate([vec, self._eye[i]])
             mask = np.asarray(observations[agent]["action_mask"], dtype=bool)

@@ -33,6 +33,7 @@ B = 1 of :func:`write_nodes`.  Every rule of the observations is written here on
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -316,6 +317,12 @@ class FlatLayout:
             if r != own:
                 vec[col + old] -= 1.0
                 vec[col + new] += 1.0
+
+
+@functools.lru_cache(maxsize=64)
+def flat_layout(V: int) -> FlatLayout:
+    """The (shared, read-only) :class:`FlatLayout` of V vertices."""
+    return FlatLayout(V)
 
 
 def write_flat(out: np.ndarray, layout: FlatLayout, snap: Snapshot) -> None:

@@ -22,6 +22,7 @@ from agents import ModelError, PatrolDecisionEnv, load_policy, save_env_config  
 from agents.evaluate import compare, eval_config  # noqa: E402
 from agents.policy import LearnedPolicy  # noqa: E402
 from patrol_env.cli import main as cli_main  # noqa: E402
+from patrol_env.encode import LAYOUT_VERSION  # noqa: E402
 from patrol_env.policies import resolve_policy  # noqa: E402
 from patrol_env.study import StudyError, StudySpec  # noqa: E402
 
@@ -80,6 +81,16 @@ DEFECTS = {
         lambda d: edit_meta(d, lambda m: m["view"].update(robot_id=1)),
         META,
         "view.robot_id",
+    ),
+    "layout_version": (
+        lambda d: edit_meta(d, lambda m: m.update(observation_layout=99)),
+        META,
+        "observation_layout: the model was trained on observation layout version 99",
+    ),
+    "layout_not_int": (
+        lambda d: edit_meta(d, lambda m: m.update(observation_layout="1")),
+        META,
+        "observation_layout: is '1', not an integer",
     ),
     "policy_kind": (lambda d: edit_meta(d, lambda m: m.update(policy="cnn")), META, "policy"),
     "bad_config": (
@@ -218,7 +229,9 @@ def test_save_env_config_makes_a_plain_maskableppo_model_evaluable(plain):
         save_env_config(d, env)
     assert not (d / META).exists()
     path = save_env_config(d, env, policy_kwargs={"net_arch": [16], "activation_fn": "ReLU"})
-    assert path == d / META and json.loads(path.read_text())["policy"] == "mlp"
+    written = json.loads(path.read_text())
+    assert path == d / META and written["policy"] == "mlp"
+    assert written["observation_layout"] == LAYOUT_VERSION  # checked when loaded
     out = compare(str(d), seeds=[0], baselines=["RAND"], duration=100.0, name="M")
     assert out["M"][0]["decisions"] > 0
     safe = load_policy("ppo", d)
