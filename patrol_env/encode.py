@@ -52,18 +52,27 @@ def robot_edge(sim, i: int) -> tuple[int, int, float]:
     v = sim.vertex[i]
     if not (sim.depart[i] <= now < sim.arrival[i]) or sim.travel[i] <= 0:
         return v, v, 0.0
-    verts, cum = sim.leg[i]
-    d = sim.leg_distance_done(i)
-    k = min(max(bisect.bisect_right(cum, d) - 1, 0), len(verts) - 2)
+    return _on_leg(sim.leg[i], sim.leg_distance_done(i), sim.leg_edge0[i], sim.graph.cost)
+
+
+def _on_leg(leg, d: float, edge0, cost: np.ndarray) -> tuple[int, int, float]:
+    """(edge start, edge end, progress) of a robot that has covered ``d`` of its leg
+    ``(vertices, cumulative lengths)`` (``edge0``: the leg's first edge when it starts from a
+    rest point on an edge, marked by a negative first vertex)."""
+    verts, cum = leg
+    k = bisect.bisect_right(cum, d) - 1
+    last = len(verts) - 2
+    k = 0 if k < 0 else (last if k > last else k)
     if k == 0 and verts[0] < 0:  # a leg from a rest point: its first stretch is on edge0
-        a, b, d0 = sim.leg_edge0[i]
-        c = float(sim.graph.cost[a, b])
+        a, b, d0 = edge0
+        c = cost.item(a, b)
         prog = (d0 + d - cum[0]) / c if c > 0 else 0.0
-        return int(a), int(b), float(min(1.0, max(0.0, prog)))
-    a, b = int(verts[k]), int(verts[k + 1])
-    seg = float(sim.graph.cost[a, b])  # the edge (a goal tolerance cuts the last stretch)
-    prog = (d - cum[k]) / seg if seg > 0 else 0.0
-    return a, b, float(min(1.0, max(0.0, prog)))
+    else:
+        a, b = verts[k], verts[k + 1]
+        c = cost.item(a, b)  # the edge (a goal tolerance cuts the last stretch)
+        prog = (d - cum[k]) / c if c > 0 else 0.0
+    prog = float(prog)
+    return int(a), int(b), (1.0 if prog > 1.0 else prog) if prog > 0.0 else 0.0
 
 
 # ---- the per-step snapshot ------------------------------------------------------------------
@@ -102,9 +111,9 @@ class Snapshot:
         "B",
         "n",
         "m",
-        "now",
-        "vertex",
-        "goal",
+        "_now",
+        "_vertex",
+        "_goal",
         "idle",
         "beliefs",
         "alive",
@@ -115,7 +124,6 @@ class Snapshot:
         "edge",
         "known_idle",
         "stats",
-        "_grid",
     )
 
     @classmethod
@@ -135,63 +143,114 @@ class Snapshot:
         B = len(sims)
         first = sims[0]
         s.B, s.n, s.m = B, first.n, first.m
-        if B == 1:
-            now = np.array([first.now])
-            s.vertex = np.array([first.vertex], dtype=np.intp)
-            s.goal = np.array([first.goal], dtype=np.intp)
+        if B == 1:  # the parallel env's step: plain copies, arrays made when first written
+            s._now = first.now
+            s._vertex = list(first.vertex)
+            s._goal = list(first.goal)
             s.idle = np.subtract(first.now, first.last_visit)[None, :]
             s.beliefs = first.beliefs[None, :, :].copy()
+            failed = first.robot_failures
         else:
-            now = np.array([sim.now for sim in sims])
-            s.vertex = np.array([sim.vertex for sim in sims], dtype=np.intp)
-            s.goal = np.array([sim.goal for sim in sims], dtype=np.intp)
-            s.idle = now[:, None] - np.array([sim.last_visit for sim in sims])
+            s._now = np.array([sim.now for sim in sims])
+            s._vertex = np.array([sim.vertex for sim in sims], dtype=np.intp)
+            s._goal = np.array([sim.goal for sim in sims], dtype=np.intp)
+            s.idle = s._now[:, None] - np.array([sim.last_visit for sim in sims])
             s.beliefs = np.array([sim.beliefs for sim in sims])
-        s.now = now
-        s.alive = None
-        if any(sim.robot_failures for sim in sims):
-            s.alive = np.array([sim.alive for sim in sims], dtype=bool)
+            failed = any(sim.robot_failures for sim in sims)
+        s.alive = np.array([sim.alive for sim in sims], dtype=bool) if failed else None
         s.scale, s.inv_scale, s.duration = consts.scale, consts.inv_scale, consts.duration
         s.standing = s.edge = s.known_idle = s.stats = None
         if motion:
+            now = s.now[:, None]
             depart = np.array([sim.depart for sim in sims])
             arrival = np.array([sim.arrival for sim in sims])
             travel = np.array([sim.travel for sim in sims])
-            on_leg = (depart <= now[:, None]) & (now[:, None] < arrival)
+            on_leg = (depart <= now) & (now < arrival)
             s.standing = ~on_leg
-            starts, ends = s.vertex, s.vertex
+            starts = ends = s.vertex
             progress = np.zeros((B, s.n))
-            moving = np.nonzero(on_leg & (travel > 0))
-            if len(moving[0]):
-                starts, ends = s.vertex.copy(), s.vertex.copy()
-                for k, i in zip(moving[0].tolist(), moving[1].tolist()):
-                    starts[k, i], ends[k, i], progress[k, i] = robot_edge(sims[k], i)
+            ks, rs = np.nonzero(on_leg & (travel > 0))  # robot_edge's travelling robots
+            if len(ks):
+                starts, ends = starts.copy(), ends.copy()
+                edges = []
+                for k, i in zip(ks.tolist(), rs.tolist()):
+                    sim = sims[k]
+                    d = sim.leg_distance_done(i)
+                    edges.append(_on_leg(sim.leg[i], d, sim.leg_edge0[i], sim.graph.cost))
+                a, b, p = zip(*edges)
+                starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             s.edge = (starts, ends, progress)
         if known is not None:
             tables = np.array([g.update_known(sim) for g, sim in zip(known, sims)])
-            s.known_idle = now[:, None, None] - tables
+            s.known_idle = s.now[:, None, None] - tables
         if visit_stats:
             total, count = (np.array(x) for x in zip(*(sim.interval_stats() for sim in sims)))
             s.stats = (
                 total / np.maximum(count, 1.0) / s.scale[:, None],
                 1.0 / (count + 1.0),
             )
-        s._grid = None
         return s
 
-    def grid(self) -> tuple[np.ndarray, np.ndarray]:
-        """Index arrays (episode, robot) of shape (B, n), for one entry per robot row."""
-        if self._grid is None:
-            B, n = self.B, self.n
-            self._grid = (
-                np.repeat(np.arange(B), n).reshape(B, n),
-                np.broadcast_to(np.arange(n), (B, n)),
-            )
-        return self._grid
+    @property
+    def now(self) -> np.ndarray:
+        """(B,) float64 the episodes' time."""
+        now = self._now
+        if type(now) is float:
+            now = self._now = np.array([now])
+        return now
 
-    def present(self) -> np.ndarray | None:
-        """(B, n) the robots that count in the others' observations (None: all of them)."""
-        return self.alive
+    @property
+    def vertex(self) -> np.ndarray:
+        """(B, n) intp each robot's vertex (the last it reached)."""
+        v = self._vertex
+        if type(v) is list:
+            v = self._vertex = np.array([v], dtype=np.intp)
+        return v
+
+    @property
+    def goal(self) -> np.ndarray:
+        """(B, n) intp each robot's goal."""
+        g = self._goal
+        if type(g) is list:
+            g = self._goal = np.array([g], dtype=np.intp)
+        return g
+
+
+class Block:
+    """One field's entries in every robot row of a C-contiguous output array: ``view``
+    (B, n, width) for whole-block writes, and :meth:`put` / :meth:`add` at one vertex per
+    robot row through flat indices (``base`` (B, n): each row's flat offset of the field's
+    first entry; ``step``: the flat distance of two vertices)."""
+
+    __slots__ = ("view", "flat", "base", "step")
+
+    def __init__(self, view: np.ndarray, flat: np.ndarray, base: np.ndarray, step: int) -> None:
+        self.view, self.flat, self.base, self.step = view, flat, base, step
+
+    def put(self, idx: np.ndarray, value) -> None:
+        """Set entry ``idx[b, r]`` of every row (b, r) to ``value``."""
+        self.flat[self.base + idx * self.step if self.step != 1 else self.base + idx] = value
+
+    def add(self, idx: np.ndarray, value) -> None:
+        """Add ``value`` to entry ``idx[b, r]`` of every row (b, r) (one entry per row)."""
+        at = self.base + idx * self.step if self.step != 1 else self.base + idx
+        self.flat[at] += value
+
+
+@functools.lru_cache(maxsize=256)
+def _row_base(B: int, n: int, row: int, start: int) -> np.ndarray:
+    """(B, n) flat offsets ``(b * n + r) * row + start`` (read-only, shared)."""
+    base = np.arange(B * n, dtype=np.intp).reshape(B, n) * row + start
+    base.flags.writeable = False
+    return base
+
+
+def _flat_of(out: np.ndarray, what: str) -> np.ndarray:
+    if not out.flags.c_contiguous:
+        raise ValueError(
+            f"{what}: the output array must be C-contiguous (got strides {out.strides})"
+        )
+    return out.reshape(-1)
 
 
 # ---- the rules, each once -------------------------------------------------------------------
@@ -199,28 +258,27 @@ def _counts(snap: Snapshot, where: str, who: np.ndarray | None) -> np.ndarray:
     """(B, m) float32: per episode and vertex, the robots of ``who`` (None: every robot)
     whose ``where`` ("vertex" or "goal") is that vertex."""
     B, m = snap.B, snap.m
-    idx = getattr(snap, where) + (np.arange(B)[:, None] * m)
+    idx = getattr(snap, where)
+    if B > 1:
+        idx = idx + _row_base(B, 1, m, 0)
     idx = idx.ravel() if who is None else idx[who]
     return np.bincount(idx, minlength=B * m).reshape(B, m).astype(np.float32)
 
 
-def _minus_own(block: np.ndarray, snap: Snapshot, where: str, who: np.ndarray | None) -> None:
+def _minus_own(block: Block, snap: Snapshot, where: str, who: np.ndarray | None) -> None:
     """Take each robot's own ``where`` out of its row's counts (only where it is counted)."""
-    bi, ri = snap.grid()
-    own = 1.0 if who is None else who.astype(np.float32)
-    block[bi, ri, getattr(snap, where)] -= own
+    block.add(getattr(snap, where), -1.0 if who is None else -who.astype(np.float32))
 
 
-def _others(block: np.ndarray, snap: Snapshot, where: str, who: np.ndarray | None) -> None:
-    """``block`` (B, n, >= m): per robot, the OTHER robots of ``who`` at each vertex."""
-    block[:, :, : snap.m] = _counts(snap, where, who)[:, None, :]
+def _others(block: Block, snap: Snapshot, where: str, who: np.ndarray | None) -> None:
+    """Per robot row, the OTHER robots of ``who`` whose ``where`` is each vertex."""
+    block.view[:, :, : snap.m] = _counts(snap, where, who)[:, None, :]
     _minus_own(block, snap, where, who)
 
 
-def _one_hot(block: np.ndarray, snap: Snapshot, where: str) -> None:
-    block[...] = 0.0
-    bi, ri = snap.grid()
-    block[bi, ri, getattr(snap, where)] = 1.0
+def _one_hot(block: Block, snap: Snapshot, where: str) -> None:
+    block.view[...] = 0.0
+    block.put(getattr(snap, where), 1.0)
 
 
 def _standing(snap: Snapshot) -> np.ndarray:
@@ -247,16 +305,16 @@ class Field:
     doc: str = ""
 
 
-def _flat_idleness(block: np.ndarray, snap: Snapshot) -> None:
-    block[:, :, : snap.m] = (snap.idle * snap.inv_scale[:, None])[:, None, :]
+def _flat_idleness(block: Block, snap: Snapshot) -> None:
+    block.view[:, :, : snap.m] = (snap.idle * snap.inv_scale[:, None])[:, None, :]
 
 
-def _beliefs(block: np.ndarray, snap: Snapshot) -> None:
-    block[:, :, : snap.m] = snap.beliefs
+def _beliefs(block: Block, snap: Snapshot) -> None:
+    block.view[:, :, : snap.m] = snap.beliefs
 
 
-def _flat_time(block: np.ndarray, snap: Snapshot) -> None:
-    block[:, :, 0] = (snap.now / snap.duration)[:, None]
+def _flat_time(block: Block, snap: Snapshot) -> None:
+    block.view[:, :, 0] = (snap.now / snap.duration)[:, None]
 
 
 #: the flat row, in order: ``observation`` of ``obs_mode="flat"`` (5V + 1 entries)
@@ -329,22 +387,25 @@ def write_flat(out: np.ndarray, layout: FlatLayout, snap: Snapshot) -> None:
     """Fill ``out`` (B, n, layout.size) float32 with every robot's flat row; entries of the
     padding vertices (m..V-1) outside the one-hot blocks are left as they are (zero them
     once)."""
+    flat = _flat_of(out, "write_flat")
+    B, n, size = out.shape
     for f in FLAT_FIELDS:
-        f.write(out[:, :, layout.slices[f.name]], snap)
+        sl = layout.slices[f.name]
+        f.write(Block(out[:, :, sl], flat, _row_base(B, n, size, sl.start), 1), snap)
 
 
 # ---- the graph observation's node columns ---------------------------------------------------
-def _node_idleness(col: np.ndarray, snap: Snapshot) -> None:
+def _node_idleness(col: Block, snap: Snapshot) -> None:
     m = snap.m
     if snap.known_idle is not None:  # obs_idleness="known": each robot's own table
-        col[:, :, :m] = snap.known_idle / snap.scale[:, None, None]
+        col.view[:, :, :m] = snap.known_idle / snap.scale[:, None, None]
     else:
-        col[:, :, :m] = (snap.idle / snap.scale[:, None])[:, None, :]
+        col.view[:, :, :m] = (snap.idle / snap.scale[:, None])[:, None, :]
 
 
 def _stat(j: int):
-    def write(col: np.ndarray, snap: Snapshot) -> None:
-        col[:, :, : snap.m] = snap.stats[j][:, None, :]
+    def write(col: Block, snap: Snapshot) -> None:
+        col.view[:, :, : snap.m] = snap.stats[j][:, None, :]
 
     return write
 
@@ -396,8 +457,10 @@ def node_bounds(V: int, visit_stats: bool) -> tuple[np.ndarray, np.ndarray]:
 def write_nodes(nodes: np.ndarray, snap: Snapshot) -> None:
     """Fill ``nodes`` (B, n, V, F) float32 (F columns of :func:`node_fields`); the padding
     rows (m..V-1) are left as they are (zero them once)."""
-    for c, f in enumerate(node_fields(nodes.shape[-1] > len(NODE_FIELDS))):
-        f.write(nodes[:, :, :, c], snap)
+    flat = _flat_of(nodes, "write_nodes")
+    B, n, V, F = nodes.shape
+    for c, f in enumerate(node_fields(F > len(NODE_FIELDS))):
+        f.write(Block(nodes[:, :, :, c], flat, _row_base(B, n, V * F, c), F), snap)
 
 
 def patch_graph_intentions(obs: dict[str, np.ndarray], moves, own: int) -> None:
@@ -446,20 +509,21 @@ class StateLayout:
 
 
 def write_state(out: np.ndarray, layout: StateLayout, snap: Snapshot) -> None:
-    """Fill ``out`` (B, layout.size) float32 with the state (needs ``motion``); the blocks
-    of padding robots and the entries of padding vertices are left as they are (zero them
-    once); a failed robot's block is all zeros."""
-    m, n, V = snap.m, snap.n, layout.V
-    duration = snap.duration[:, None]
-    out[:, :m] = np.minimum(snap.idle, duration) / snap.scale[:, None]
+    """Fill ``out`` (B, layout.size) float32, C-contiguous, with the state (needs
+    ``motion``); the blocks of padding robots and the entries of padding vertices are left as
+    they are (zero them once); a failed robot's block is all zeros."""
+    flat = _flat_of(out, "write_state")
+    m, n, V, B = snap.m, snap.n, layout.V, snap.B
+    out[:, :m] = np.minimum(snap.idle, snap.duration[:, None]) / snap.scale[:, None]
     rb = layout.robot_blocks(out)[:, :n]
     rb[:, :, : layout.beliefs.start] = 0.0  # the edge and goal one-hots and the progress
-    bi, ri = snap.grid()
+    base = _row_base(B, 1, layout.size, layout.robots)
+    base = base + _row_base(1, n, layout.block, 0)  # (B, n): each robot block's offset
     starts, ends, progress = snap.edge
-    rb[bi, ri, starts] = 1.0
-    rb[bi, ri, V + ends] = 1.0
+    flat[base + starts] = 1.0
+    flat[base + (V + ends)] = 1.0
     rb[:, :, layout.progress] = progress
-    rb[bi, ri, layout.goal.start + snap.goal] = 1.0
+    flat[base + (layout.goal.start + snap.goal)] = 1.0
     rb[:, :, layout.beliefs.start : layout.beliefs.start + m] = snap.beliefs
     if snap.alive is not None:
         rb[~snap.alive] = 0.0
