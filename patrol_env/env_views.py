@@ -302,7 +302,13 @@ class _AgentDict(_LazyDict):
         return len(self._possible) if not self._full else dict.__len__(self)
 
     def _entries(self) -> dict:
-        return {a: self._get(a) for a in self._possible}
+        """Every agent's entry in the order of the possible agents (made where missing)."""
+        out = {}
+        make = self._make
+        for i, a in enumerate(self._possible):  # robot i is possible agent i
+            e = dict.get(self, a)
+            out[a] = make(i) if e is None else e
+        return out
 
 
 class StepInfos(_AgentDict):
