@@ -290,8 +290,8 @@ class PatrolBatchEnv(VectorEnv):
     def _check_size(self, B: int, F: int) -> None:
         """Refuse, before allocating, buffers larger than ``validate.MAX_BATCH_BYTES``."""
         N, V = self.N, self.V
-        per_robot = (V * F + V * V + V + 3) * 4 if F else (5 * V + 1) * 4
-        total = B * (N * (per_robot + V + 2 + 8) + 4 * (V + N * (4 * V + 1) + 1) + 32)
+        per_robot = (V * F + V * V + V + 3) * 4 if F else FlatLayout(V).size * 4
+        total = B * (N * (per_robot + V + 2 + 8) + 4 * StateLayout(V, N).size + 32)
         if total > validate.MAX_BATCH_BYTES:
             raise validate.InputError(
                 f"make_batch: {B} envs x {N} robots x {V} vertices need "
