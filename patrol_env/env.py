@@ -270,14 +270,6 @@ def _vertex_ids(value: object, option: str, m: int) -> tuple[int, ...]:
     return tuple(int(v) for v in value)
 
 
-def failed_robots(sim) -> list[int]:
-    """The robots failed now (``failures``, ``failure_rate``; docs/model.md, "Robot
-    failures"), in id order; [] at once when no robot has failed in the episode."""
-    if not sim.robot_failures:
-        return []
-    return [i for i, ok in enumerate(sim.alive) if not ok]
-
-
 class ActionError(ValueError):
     """An action ``step`` cannot use: names the robot, the action and what would be valid."""
 

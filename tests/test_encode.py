@@ -1,4 +1,4 @@
-"""The observation encoder (patrol_env/encode.py): the named layouts, rows computed by hand,
+"""The observation encoder (patrol_env/encode/): the named layouts, rows computed by hand,
 and invariants of the writers over random team states (B episodes at once equal B single
 writes; padding stays zero; the intention counts leave out failed robots and the row's own)."""
 

@@ -1,5 +1,5 @@
 """Every model in ``examples/models`` loads and gives the same actions as before the observation
-encoder (``patrol_env/encode.py``) replaced the five observation writers.
+encoder (``patrol_env/encode/``) replaced the five observation writers.
 
 The expected actions in ``tests/data/saved_model_actions.json`` are a regression pin, recorded
 ONCE by running this file as a script with the code of main at commit 5a62635 (before the

@@ -1,0 +1,180 @@
+"""The encoder's per-step snapshot: what the writers read from B simulators of one shape, as
+arrays with a leading B (:class:`Snapshot`), the per-episode constants (:class:`Constants`) and
+the robots' positions on their edges (:func:`robot_edge`)."""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def robot_edge(sim, i: int) -> tuple[int, int, float]:
+    """(edge start, edge end, progress in [0, 1]) of robot i now; (v, v, 0) while standing."""
+    now = sim.now
+    v = sim.vertex[i]
+    if not (sim.depart[i] <= now < sim.arrival[i]) or sim.travel[i] <= 0:
+        return v, v, 0.0
+    return _on_leg(sim.leg[i], sim.leg_distance_done(i), sim.leg_edge0[i], sim.graph.cost)
+
+
+def _on_leg(leg, d: float, edge0, cost: np.ndarray) -> tuple[int, int, float]:
+    """(edge start, edge end, progress) of a robot that has covered ``d`` of its leg
+    ``(vertices, cumulative lengths)`` (``edge0``: the leg's first edge when it starts from a
+    rest point on an edge, marked by a negative first vertex)."""
+    verts, cum = leg
+    k = bisect.bisect_right(cum, d) - 1
+    last = len(verts) - 2
+    k = 0 if k < 0 else (last if k > last else k)
+    if k == 0 and verts[0] < 0:  # a leg from a rest point: its first stretch is on edge0
+        a, b, d0 = edge0
+        c = cost.item(a, b)
+        prog = (d0 + d - cum[0]) / c if c > 0 else 0.0
+    else:
+        a, b = verts[k], verts[k + 1]
+        c = cost.item(a, b)  # the edge (a goal tolerance cuts the last stretch)
+        prog = (d - cum[k]) / c if c > 0 else 0.0
+    prog = float(prog)
+    return int(a), int(b), (1.0 if prog > 1.0 else prog) if prog > 0.0 else 0.0
+
+
+# ---- the per-step snapshot ------------------------------------------------------------------
+class Constants:
+    """The per-episode constants the writers read, as (B,) float64 arrays: ``scale``
+    (``idleness_scale``), ``inv_scale`` (its inverse) and ``duration`` (made once per
+    env, not per step)."""
+
+    __slots__ = ("scale", "inv_scale", "duration")
+
+    def __init__(self, scales: Sequence[float], durations: Sequence[float]) -> None:
+        self.scale = np.array([float(x) for x in scales])
+        self.inv_scale = np.array([1.0 / float(x) for x in scales])
+        self.duration = np.array([float(x) for x in durations])
+
+    @classmethod
+    def of_configs(cls, configs: Sequence) -> Constants:
+        """The constants of the episodes run with ``configs`` (PatrolConfig)."""
+        return cls([c.idleness_scale for c in configs], [c.duration for c in configs])
+
+
+class Snapshot:
+    """What the writers read at one step of B episodes with n robots on m vertices each (all
+    arrays copies, so a row written later from the snapshot has the values of its step).
+
+    ``now`` (B,) time; ``vertex``, ``goal`` (B, n) intp; ``idle`` (B, m) float64, the shared
+    idleness ``now - last_visit``; ``beliefs`` (B, n, m) int8 codes; ``alive`` (B, n) bool or
+    None when no robot of any episode has failed; ``scale``, ``inv_scale``, ``duration`` (B,)
+    the episodes' ``idleness_scale``, its inverse and ``duration``.  Taken with ``motion``:
+    ``standing`` (B, n) (not on a leg) and ``edge`` = (starts, ends, progress) (B, n) of
+    :func:`robot_edge`; with ``known``: ``known_idle`` (B, n, m), robot i's
+    idleness from its own table; with ``visit_stats``: ``stats`` = (mean interval / scale,
+    1 / (count + 1)) (B, m)."""
+
+    __slots__ = (
+        "B",
+        "n",
+        "m",
+        "_now",
+        "_vertex",
+        "_goal",
+        "idle",
+        "beliefs",
+        "alive",
+        "scale",
+        "inv_scale",
+        "duration",
+        "standing",
+        "edge",
+        "known_idle",
+        "stats",
+    )
+
+    @classmethod
+    def take(
+        cls,
+        sims: Sequence,
+        consts: Constants,
+        *,
+        motion: bool = False,
+        known: Sequence | None = None,
+        visit_stats: bool = False,
+    ) -> Snapshot:
+        """The snapshot of ``sims`` (B simulators of one shape) now, with the episodes'
+        :class:`Constants`; ``known``: the episodes'
+        :class:`~patrol_env.graph_obs.GraphObservation` (``obs_idleness="known"``)."""
+        s = cls()
+        B = len(sims)
+        first = sims[0]
+        s.B, s.n, s.m = B, first.n, first.m
+        if B == 1:  # the parallel env's step: plain copies, arrays made when first written
+            s._now = first.now
+            s._vertex = list(first.vertex)
+            s._goal = list(first.goal)
+            s.idle = np.subtract(first.now, first.last_visit)[None, :]
+            s.beliefs = first.beliefs[None, :, :].copy()
+            failed = first.robot_failures
+        else:
+            s._now = np.array([sim.now for sim in sims])
+            s._vertex = np.array([sim.vertex for sim in sims], dtype=np.intp)
+            s._goal = np.array([sim.goal for sim in sims], dtype=np.intp)
+            s.idle = s._now[:, None] - np.array([sim.last_visit for sim in sims])
+            s.beliefs = np.array([sim.beliefs for sim in sims])
+            failed = any(sim.robot_failures for sim in sims)
+        s.alive = np.array([sim.alive for sim in sims], dtype=bool) if failed else None
+        s.scale, s.inv_scale, s.duration = consts.scale, consts.inv_scale, consts.duration
+        s.standing = s.edge = s.known_idle = s.stats = None
+        if motion:
+            now = s.now[:, None]
+            depart = np.array([sim.depart for sim in sims])
+            arrival = np.array([sim.arrival for sim in sims])
+            travel = np.array([sim.travel for sim in sims])
+            on_leg = (depart <= now) & (now < arrival)
+            s.standing = ~on_leg
+            starts = ends = s.vertex
+            progress = np.zeros((B, s.n))
+            ks, rs = np.nonzero(on_leg & (travel > 0))  # robot_edge's travelling robots
+            if len(ks):
+                starts, ends = starts.copy(), ends.copy()
+                edges = []
+                for k, i in zip(ks.tolist(), rs.tolist()):
+                    sim = sims[k]
+                    d = sim.leg_distance_done(i)
+                    edges.append(_on_leg(sim.leg[i], d, sim.leg_edge0[i], sim.graph.cost))
+                a, b, p = zip(*edges)
+                starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
+            s.edge = (starts, ends, progress)
+        if known is not None:
+            tables = np.array([g.update_known(sim) for g, sim in zip(known, sims)])
+            s.known_idle = s.now[:, None, None] - tables
+        if visit_stats:
+            total, count = (np.array(x) for x in zip(*(sim.interval_stats() for sim in sims)))
+            s.stats = (
+                total / np.maximum(count, 1.0) / s.scale[:, None],
+                1.0 / (count + 1.0),
+            )
+        return s
+
+    @property
+    def now(self) -> np.ndarray:
+        """(B,) float64 the episodes' time."""
+        now = self._now
+        if type(now) is float:
+            now = self._now = np.array([now])
+        return now
+
+    @property
+    def vertex(self) -> np.ndarray:
+        """(B, n) intp each robot's vertex (the last it reached)."""
+        v = self._vertex
+        if type(v) is list:
+            v = self._vertex = np.array([v], dtype=np.intp)
+        return v
+
+    @property
+    def goal(self) -> np.ndarray:
+        """(B, n) intp each robot's goal."""
+        g = self._goal
+        if type(g) is list:
+            g = self._goal = np.array([g], dtype=np.intp)
+        return g
