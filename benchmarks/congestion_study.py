@@ -10,7 +10,7 @@ Per algorithm: average idleness (s), interferences per run, time lost to meeting
 robot-hour), stalls per run, narrow-passage yields per run, recoveries per run, the
 time-averaged idleness (s) and the vertices never revisited (the average idleness counts only
 revisited vertices, so it can fall when robots stall).  "before"
-switches the passage mechanisms off (``narrow_passages=False, recovery=False``), which is the
+switches the passage mechanisms off (``narrow_passages=False, planner_recovery=False``), which is the
 ``ros`` preset's episode without them.
 """
 
@@ -40,9 +40,9 @@ COLS = (
     "vertices_not_revisited",
 )
 SWEEP = {
-    "before": {"narrow_passages": False, "recovery": False},
+    "before": {"narrow_passages": False, "planner_recovery": False},
     "after": {},
-    "no recovery": {"recovery": False},
+    "no recovery": {"planner_recovery": False},
     "stall_p=0.05": {"stall_probability": 0.05},
     "stall_p=0.2": {"stall_probability": 0.2},
     "stall_p=1": {"stall_probability": 1.0},

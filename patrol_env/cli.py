@@ -37,7 +37,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     g = resolve_map(args.map)
     s = g.summary()
     cfg = PatrolConfig()
-    lane = 3.0 * cfg.costmap_robot_radius + cfg.robot_radius  # docs/model.md
+    lane = 3.0 * cfg.costmap_robot_radius + cfg.stage_radius  # docs/model.md
     narrow = narrow_edges(g, lane)
     if args.json:
         s["narrow_passages"] = [

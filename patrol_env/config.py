@@ -17,9 +17,16 @@ import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from patrol_env.config_layers import RENAMED, env_of, world_of
+
+if TYPE_CHECKING:
+    from patrol_env.config_layers import EnvConfig
+    from patrol_env.sim.world_config import WorldConfig
 
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
@@ -93,7 +100,7 @@ _ROS_MOTION = {
     "blocking": "yield",
     "blocking_clearance": 0.66,
     "narrow_passages": True,
-    "recovery": True,
+    "planner_recovery": True,
     "costmap_robot_radius": 0.33,
 }
 FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
@@ -108,7 +115,7 @@ FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
         "blocking": "none",
         "blocking_clearance": 0.66,
         "narrow_passages": False,
-        "recovery": False,
+        "planner_recovery": False,
         "costmap_robot_radius": 0.33,
         **_GRAPH_BELIEFS,
     },
@@ -135,7 +142,7 @@ FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
         "blocking": "yield",
         "blocking_clearance": 0.32,
         "narrow_passages": True,
-        "recovery": True,
+        "planner_recovery": True,
         "costmap_robot_radius": 0.16,
         **_GRAPH_BELIEFS,
     },
@@ -150,6 +157,10 @@ LEGACY_OPTIONS = {
     "interference": 'replaced by interference_mode="none" (False) or any other '
     "interference_mode (True)",
 }
+#: options of older versions loaded under a new name (``config_layers.RENAMED``): accepted by
+#: the constructor, :meth:`PatrolConfig.replace`, :meth:`PatrolConfig.from_dict`, ``make`` and
+#: ``--set``; an error about one names the option as written
+RENAMED_OPTIONS = RENAMED
 
 #: Smallest allowed value (s) of every option that sets how often an event repeats
 #: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
@@ -312,7 +323,7 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "blocking_clearance": (0.0, MAX_LENGTH, True, False),
     "blocking_resume_delay": (0.0, MAX_TIME, False, False),
     "costmap_robot_radius": (0.0, MAX_LENGTH, True, False),
-    "robot_radius": (0.0, MAX_LENGTH, True, False),
+    "stage_radius": (0.0, MAX_LENGTH, True, False),
     "planner_patience": (0.0, MAX_TIME, False, False),
     "recovery_rotate_time": (0.0, MAX_TIME, False, False),
     "backup_time": (0.0, MAX_TIME, False, False),
@@ -322,7 +333,7 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
 #: Every True/False option.
 _FLAGS = (
     "narrow_passages",
-    "recovery",
+    "planner_recovery",
     "visit_on_pass",
     "obs_visit_stats",
     "record_series",
@@ -455,7 +466,7 @@ class PatrolConfig:
         narrow_passages: robots as obstacles in single-lane passages (docs/model.md,
             "Meetings in narrow passages"): an edge whose passage width (from the map's
             occupancy image, :mod:`patrol_env.maps.passages`; wide when unknown) is below
-            ``3 costmap_robot_radius + robot_radius`` is single-lane; on a head-on meeting there
+            ``3 costmap_robot_radius + stage_radius`` is single-lane; on a head-on meeting there
             the robot nearer the passage end behind it (ties: the higher id) turns, drives back
             to that end, waits until the other has passed it, turns and goes on; the other
             waits where it met it until the yielder is out.  Needs ``blocking="yield"``:
@@ -465,17 +476,19 @@ class PatrolConfig:
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
-        robot_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this.
-        recovery: move_base's recovery on a blocked path: a robot blocked for
+        stage_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this
+            (a saved config's ``robot_radius``).
+        planner_recovery: move_base's recovery on a blocked path: a robot blocked for
             ``5 planner_patience + 2 recovery_rotate_time`` (four recovery behaviours, each
             after the planner's patience, then the abort) backs up for ``backup_time`` and
             resends its goal (one of ``interference_resend_limit`` resends on the leg; after
-            them it abandons the leg and decides again).  Preset: graph False, ros True.
+            them it abandons the leg and decides again).  Preset: graph False, ros True
+            (a saved config's ``recovery``).
         planner_patience: 5 s (move_base default).  recovery_rotate_time: 0.05 s (one 20 Hz
             cycle of rotate_recovery, which stops at once under yaw_goal_tolerance 6.28).
         backup_time: 1.01 s (PatrolAgent::backup(): 101 cycles at 100 Hz).
         stall_probability: chance that a collision (a robot moving closer than
-            ``2 robot_radius`` to one it blocked) stalls both, drawn from the episode's own
+            ``2 stage_radius`` to one it blocked) stalls both, drawn from the episode's own
             stall stream; 0 (default) = never.  No reference pins it.
         stall_mode: "recover" (both robots stay put for one recovery cycle, the abort and the
             backup, then abandon their legs) or "dead_robot" (they stay put for
@@ -510,9 +523,9 @@ class PatrolConfig:
         failure_mode: "stop" (the robot halts where it is and stays an obstacle, but senses,
             decides and exchanges nothing) or "vanish" (it leaves the world: no obstacle, no
             contacts).
-        recovery_time: None (default): a failed robot never comes back; else it comes back
-            this many seconds after failing, where it halted, with unknown beliefs, and
-            decides again.
+        failure_recovery_time: None (default): a failed robot never comes back; else it comes
+            back this many seconds after failing, where it halted, with unknown beliefs, and
+            decides again (a saved config's ``recovery_time``).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
             (every other vertex, reached by shortest path).
@@ -597,8 +610,8 @@ class PatrolConfig:
     interference_cooldown: float | None = None
     narrow_passages: bool | None = None
     costmap_robot_radius: float | None = None
-    robot_radius: float = 0.225
-    recovery: bool | None = None
+    stage_radius: float = 0.225
+    planner_recovery: bool | None = None
     planner_patience: float = 5.0
     recovery_rotate_time: float = 0.05
     backup_time: float = 1.01
@@ -617,7 +630,7 @@ class PatrolConfig:
     failures: tuple[tuple[float, int], ...] = ()
     failure_rate: float = 0.0
     failure_mode: str = "stop"
-    recovery_time: float | None = None
+    failure_recovery_time: float | None = None
     action_mode: str = "neighbors"
     invalid_action: str = "keep"
     obs_mode: str = "flat"
@@ -902,22 +915,35 @@ class PatrolConfig:
         )
         set_(self, "failure_rate", rate)
         _choice("failure_mode", self.failure_mode, FAILURE_MODES)
-        if self.recovery_time is not None:
-            rt = _number("recovery_time", self.recovery_time, MIN_REPEAT_TIME, MAX_TIME)
+        if self.failure_recovery_time is not None:
+            name = "failure_recovery_time"
+            rt = _number(name, self.failure_recovery_time, MIN_REPEAT_TIME, MAX_TIME)
             _check(
                 self.duration / rt <= MAX_REPEATS,
-                "recovery_time",
+                name,
                 rt,
                 f"None or at least {self.duration / MAX_REPEATS:g} s (at most "
                 f"{MAX_REPEATS:g} recoveries in an episode of duration {self.duration!r})",
             )
-            set_(self, "recovery_time", rt)
+            set_(self, name, rt)
 
     # ---- derived values -------------------------------------------------------------------
     @property
     def quorum(self) -> int:
         """q = ceil(quorum_fraction * n_robots), at least 1 (7 of 8 robots by default)."""
-        return max(1, math.ceil(self.quorum_fraction * self.n_robots - 1e-9))
+        return self.world.quorum
+
+    @cached_property
+    def world(self) -> WorldConfig:
+        """What the simulator reads, grouped by mechanism
+        (:class:`patrol_env.sim.world_config.WorldConfig`; docs/env.md, "Config layers")."""
+        return world_of(self)
+
+    @cached_property
+    def env(self) -> EnvConfig:
+        """What only the env layer reads: observation, action, reward, recording
+        (:class:`patrol_env.config_layers.EnvConfig`)."""
+        return env_of(self)
 
     def check_against(self, n_vertices: int, source: str = "map") -> None:
         """Raise ConfigError when a vertex id in the config is not a vertex of the map, or when
@@ -969,6 +995,7 @@ class PatrolConfig:
 
         Changing ``fidelity`` re-applies the preset to every preset field not in ``changes``.
         """
+        changes, renamed = _modern_names(changes)
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
@@ -977,7 +1004,8 @@ class PatrolConfig:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         elif "blocking" in changes and "narrow_passages" not in changes:
             changes = {**changes, "narrow_passages": None}  # follows the new blocking mode
-        return dataclasses.replace(self, **changes)
+        with _as_written(renamed):
+            return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists)."""
@@ -996,7 +1024,7 @@ class PatrolConfig:
                 f"{type(data).__name__}: {data!r}"[:300]
             )
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
+        unknown = sorted(set(data) - known - set(LEGACY_OPTIONS) - set(RENAMED))
         if unknown:
             raise UnknownOptionError(unknown_options_message(unknown, known))
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
@@ -1021,6 +1049,8 @@ def unknown_options_message(unknown, known) -> str:
     import difflib
 
     parts = []
+    n_known = len(known)
+    known = set(known) | set(RENAMED)
     for k in sorted(map(str, unknown)):
         if k in LEGACY_OPTIONS:
             parts.append(f"{k!r} ({LEGACY_OPTIONS[k]})")
@@ -1029,7 +1059,7 @@ def unknown_options_message(unknown, known) -> str:
         parts.append(f"{k!r} (did you mean {close[0]!r}?)" if close else repr(k))
     noun = "option" if len(parts) == 1 else "options"
     return (
-        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {len(known)} fields are in "
+        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {n_known} fields are in "
         "help(patrol_env.PatrolConfig) and docs/env.md"
     )
 
@@ -1041,11 +1071,13 @@ def _checked_init(init):
 
     @functools.wraps(init)
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs, renamed = _modern_names(kwargs)
         known = {f.name for f in fields(PatrolConfig)}
         unknown = set(kwargs) - known
         if unknown:
             raise UnknownOptionError(unknown_options_message(unknown, known))
-        init(self, *args, **kwargs)
+        with _as_written(renamed):
+            init(self, *args, **kwargs)
 
     return __init__
 
@@ -1073,3 +1105,38 @@ def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:
     if not on:
         kw["interference_mode"] = "none"
     return kw
+
+
+def _modern_names(kw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str]]:
+    """``kw`` with the options of ``RENAMED_OPTIONS`` under today's names, and the renames
+    made (new -> old); an option given under both names raises ConfigError."""
+    renamed = {new: old for old, new in RENAMED.items() if old in kw}
+    if not renamed:
+        return kw, renamed
+    for new, old in renamed.items():
+        if new in kw:
+            raise ConfigError(
+                f"PatrolConfig.{old} and PatrolConfig.{new} are both given: {old} is the "
+                f"former name of {new}; give only {new}"
+            )
+    return {RENAMED.get(k, k): v for k, v in kw.items()}, renamed
+
+
+class _as_written:
+    """Re-raise a ConfigError about a renamed option under the name the user wrote."""
+
+    def __init__(self, renamed: dict[str, str]) -> None:
+        self.renamed = renamed
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if exc is None or not self.renamed or not isinstance(exc, ConfigError):
+            return False
+        msg = str(exc)
+        for new, old in self.renamed.items():
+            msg = msg.replace(f"PatrolConfig.{new}", f"PatrolConfig.{old} (now {new})")
+        if msg == str(exc):
+            return False
+        raise ConfigError(msg) from None

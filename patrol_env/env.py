@@ -770,8 +770,15 @@ class PatrolEnv(ParallelEnv):
         #: reset without options
         self._default_starts = starts if config.start_vertices != "random" else None
         self._default_anomalies = anomalies
-        self.sim = PatrolSim(graph, config, starts, anomalies)
-        self.view = CoordinationView(self.sim)
+        self.sim = PatrolSim(
+            graph,
+            config.world,
+            starts,
+            anomalies,
+            record_series=config.record_series,
+            record_trajectories=config.record_trajectories,
+        )
+        self.view = CoordinationView(self.sim, config)
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[AgentID] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}

@@ -264,7 +264,7 @@ class Renderer:
                 )
             if bodies is not None:  # the body to scale, its id at its centre
                 ax.add_patch(
-                    Circle(xy[i], self.config.robot_radius, color=c, ec="k", lw=0.8, zorder=5)
+                    Circle(xy[i], self.config.stage_radius, color=c, ec="k", lw=0.8, zorder=5)
                 )
             else:
                 ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")

@@ -68,6 +68,8 @@ has failed (its ``deciding`` simply never lists a failed robot).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from patrol_env.sim.core import PatrolSim
@@ -103,8 +105,9 @@ def _ro(a: np.ndarray) -> np.ndarray:
 class CoordinationView:
     """Read-only window on a :class:`~patrol_env.sim.core.PatrolSim` (see the module docstring)."""
 
-    def __init__(self, sim: PatrolSim) -> None:
+    def __init__(self, sim: PatrolSim, config: Any = None) -> None:
         self._sim = sim
+        self._config = config
         self._poses: tuple[tuple, tuple[tuple[float, float], ...]] | None = None
 
     @property
@@ -125,7 +128,9 @@ class CoordinationView:
 
     @property
     def config(self):
-        return self._sim.cfg
+        """The env's flat :class:`~patrol_env.config.PatrolConfig` (the simulator's
+        :class:`~patrol_env.sim.world_config.WorldConfig` when the view was made without it)."""
+        return self._config if self._config is not None else self._sim.cfg
 
     @property
     def deciding(self) -> tuple[int, ...]:

@@ -71,7 +71,7 @@ def test_same_trajectories_under_robot_failures(fidelity, obs_mode, mode):
             failures=[(10.0, 1), (30.0, 0)],
             failure_rate=40.0,
             failure_mode=mode,
-            recovery_time=25.0,
+            failure_recovery_time=25.0,
         ),
         faults=True,
     )

@@ -195,7 +195,9 @@ def test_recovery_abort_backup_resend_then_abandon():
     # rest for the last 10.66 m); each restart is blocked again at once, so those 12.66 s lie
     # within the next block and count once: the seconds lost are [22, abandon]
     assert sim.metrics()["meeting_time"] == pytest.approx(t_b + 4 * 26.11 - 22.0)
-    sim2 = _lane_sim([10.0, 10.0, 10.0], [], start_vertices=(1, 0), duration=300.0, recovery=False)
+    sim2 = _lane_sim(
+        [10.0, 10.0, 10.0], [], start_vertices=(1, 0), duration=300.0, planner_recovery=False
+    )
     sim2.send(0, 1000)
     sim2.decide(0, 3)
     sim2.decide(1, 2)
@@ -260,7 +262,7 @@ def test_the_stall_stream_leaves_every_other_draw_alone():
 def test_config_fields_and_presets():
     assert PatrolConfig(fidelity="graph").narrow_passages is False
     assert PatrolConfig(fidelity="ros").narrow_passages is True
-    assert PatrolConfig(fidelity="fork").recovery is True
+    assert PatrolConfig(fidelity="fork").planner_recovery is True
     c = PatrolConfig(fidelity="ros", costmap_robot_radius=0.16, stall_probability=0.5)
     assert PatrolConfig.from_json(c.to_json()) == c
     with pytest.raises(ConfigError, match="stall_mode"):
@@ -270,7 +272,7 @@ def test_config_fields_and_presets():
     with pytest.raises(ConfigError, match="planner_patience"):
         PatrolConfig(planner_patience=-1.0)
     old = PatrolConfig(fidelity="ros").to_dict()
-    for k in ("narrow_passages", "recovery", "stall_probability", "stall_mode"):
+    for k in ("narrow_passages", "planner_recovery", "stall_probability", "stall_mode"):
         del old[k]
     assert PatrolConfig.from_dict(old).narrow_passages is True  # old saved configs load
 

@@ -44,7 +44,7 @@ def test_step_dicts_hold_every_possible_agent(step_mode, obs_mode):
     """The failed-robot rule: every step's five dicts hold every possible agent; a failed
     robot's observation is finite, its mask has exactly one valid action, its reward is the
     team reward, it is terminated and not in ``agents``; a recovered one rejoins."""
-    env = small(failures=[(5.0, 1), (30.0, 2)], recovery_time=60.0, obs_mode=obs_mode)
+    env = small(failures=[(5.0, 1), (30.0, 2)], failure_recovery_time=60.0, obs_mode=obs_mode)
     env.unwrapped.step_mode = step_mode
     obs, infos = env.reset(seed=0)
     possible = set(env.possible_agents)
@@ -135,7 +135,7 @@ def test_failed_agent_terminates_once_and_leaves_agents():
 
 
 def test_recovered_agent_rejoins_and_decides():
-    env = small(failures=[(5.0, 1)], recovery_time=20.0)
+    env = small(failures=[(5.0, 1)], failure_recovery_time=20.0)
     obs, infos = env.reset(seed=0)
     back = None
     while env.agents:

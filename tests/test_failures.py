@@ -22,7 +22,15 @@ EXACT = dict(start_jitter=0.0, decision_delay=0.0, interference_mode="none", ano
 
 def _sim(graph, seed=0, **kw):
     cfg = PatrolConfig(**{**EXACT, **kw})
-    sim = PatrolSim(graph, cfg, cfg.start_vertices, cfg.anomalies)
+    rec = cfg.env.recording
+    sim = PatrolSim(
+        graph,
+        cfg.world,
+        cfg.start_vertices,
+        cfg.anomalies,
+        record_series=rec.series,
+        record_trajectories=rec.trajectories,
+    )
     sim.reset(np.random.default_rng(seed))
     return sim
 
@@ -94,7 +102,7 @@ def _block_case(mode, widths=(None, 1.0), **kw):
         blocking="yield",
         blocking_clearance=0.66,
         narrow_passages=True,
-        recovery=False,
+        planner_recovery=False,
         duration=60.0,
         **kw,
     )
@@ -138,7 +146,7 @@ def test_a_halted_robot_in_a_passage_blocks_only_robots_on_that_edge():
         blocking="yield",
         blocking_clearance=8.0,  # a clearance reaching robot 0 on the wide edge too
         narrow_passages=True,
-        recovery=False,
+        planner_recovery=False,
         interference_distance=8.0,
         duration=80.0,
     )
@@ -171,7 +179,7 @@ def test_routes_go_round_a_passage_closed_by_a_halted_robot(fails):
         blocking="yield",
         blocking_clearance=0.66,
         narrow_passages=True,
-        recovery=False,
+        planner_recovery=False,
         record_trajectories=True,
         duration=80.0,
     )
@@ -196,7 +204,7 @@ def test_blocked_by_a_stopped_robot_recovers_then_backs_away():
         failures=[(3.0, 1)],
         blocking="yield",
         blocking_clearance=0.66,
-        recovery=True,
+        planner_recovery=True,
         duration=300.0,
     )
     _drive(sim, {0: [2, 0], 1: [1]})
@@ -211,9 +219,9 @@ def test_blocked_by_a_stopped_robot_recovers_then_backs_away():
 
 
 def test_recovery_brings_the_robot_back_where_it_stopped():
-    """recovery_time = 10: robot 1 comes back at t = 13 at its rest point 2.5 m from 2 with
+    """failure_recovery_time = 10: robot 1 comes back at t = 13 at its rest point 2.5 m from 2 with
     unknown beliefs, decides, and reaches 1 (7.5 m: 7.5 + 2 s) at t = 22.5."""
-    sim = _line(failures=[(3.0, 1)], recovery_time=10.0, duration=40.0)
+    sim = _line(failures=[(3.0, 1)], failure_recovery_time=10.0, duration=40.0)
     _drive(sim, {0: [1, 0, 1], 1: [1, 1]})
     assert sim.failure_log == [(3.0, 1, "fail"), (13.0, 1, "recover")]
     assert (22.5, 1, 1) in sim.visit_log
@@ -221,7 +229,7 @@ def test_recovery_brings_the_robot_back_where_it_stopped():
 
 
 def test_revived_robot_forgets_its_beliefs():
-    sim = _line(failures=[(3.0, 1)], recovery_time=10.0, duration=14.0)
+    sim = _line(failures=[(3.0, 1)], failure_recovery_time=10.0, duration=14.0)
     seen = {}
 
     def trace(s):
@@ -237,7 +245,7 @@ def test_revived_robot_forgets_its_beliefs():
 def _office(seed, **kw):
     g = resolve_map("office")
     cfg = PatrolConfig(map="office", n_robots=6, duration=900.0, noise=0.1, **kw)
-    sim = PatrolSim(g, cfg, tuple(range(6)), (3,))
+    sim = PatrolSim(g, cfg.world, tuple(range(6)), (3,))
     sim.reset(np.random.default_rng(seed))
     pol = np.random.default_rng(seed + 100)
     log = []
@@ -253,7 +261,7 @@ def _office(seed, **kw):
 
 @pytest.mark.parametrize("fidelity", ["graph", "ros"])
 def test_random_failures_are_deterministic_per_seed(fidelity):
-    kw = dict(fidelity=fidelity, failure_rate=3.0, recovery_time=60.0)
+    kw = dict(fidelity=fidelity, failure_rate=3.0, failure_recovery_time=60.0)
     a, _ = _office(1, **kw)
     b, _ = _office(1, **kw)
     c, _ = _office(2, **kw)
@@ -280,7 +288,7 @@ def test_the_failure_stream_changes_no_other_draw():
 )
 def test_a_failed_robot_never_visits_exchanges_or_moves(schedule, mode, rec, fidelity):
     sim, log = _office(
-        0, failures=schedule, failure_mode=mode, recovery_time=rec, fidelity=fidelity
+        0, failures=schedule, failure_mode=mode, failure_recovery_time=rec, fidelity=fidelity
     )
     # the failure intervals of each robot from the log
     down: dict[int, list[list[float]]] = {i: [] for i in range(6)}
@@ -307,11 +315,11 @@ def test_a_failed_robot_never_visits_exchanges_or_moves(schedule, mode, rec, fid
 
 
 def test_config_validates_and_round_trips():
-    cfg = PatrolConfig(failures=[[5, 1], [2.5, 0]], failure_rate=0.5, recovery_time=30)
+    cfg = PatrolConfig(failures=[[5, 1], [2.5, 0]], failure_rate=0.5, failure_recovery_time=30)
     assert cfg.failures == ((2.5, 0), (5.0, 1))
     assert PatrolConfig.from_json(cfg.to_json()) == cfg
     old = cfg.to_dict()
-    for k in ("failures", "failure_rate", "failure_mode", "recovery_time"):
+    for k in ("failures", "failure_rate", "failure_mode", "failure_recovery_time"):
         old.pop(k)
     assert PatrolConfig.from_dict(old) == PatrolConfig()
     bad = [
@@ -322,7 +330,7 @@ def test_config_validates_and_round_trips():
         ({"failures": "01"}, "failures"),
         ({"failure_rate": -1.0}, "failure_rate"),
         ({"failure_mode": "melt"}, "failure_mode"),
-        ({"recovery_time": 0.0}, "recovery_time"),
+        ({"failure_recovery_time": 0.0}, "failure_recovery_time"),
     ]
     for kw, name in bad:
         with pytest.raises(ConfigError, match="PatrolConfig." + re.escape(name) + " = "):

@@ -438,7 +438,7 @@ def test_abandoned_legs_over_presets_and_options(fidelity):
         dict(interference_resend_limit=0, comm_timeout=25.0),
         dict(interference_resend_limit=0, stall_probability=0.5),
         dict(interference_resend_limit=3, stall_probability=0.5),
-        dict(interference_resend_limit=0, failure_rate=4.0, recovery_time=60.0),
+        dict(interference_resend_limit=0, failure_rate=4.0, failure_recovery_time=60.0),
     ]
     seen = {"recoveries": 0, "stalls": 0, "legs_abandoned": 0}
     for alg in ("PHPCC", "CR"):

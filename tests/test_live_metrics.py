@@ -208,7 +208,13 @@ def test_a_failed_robot_by_hand():
         ("office", dict(n_robots=4, noise=0.0, duration=600.0, failures=[(60.0, 1), (200.0, 3)])),
         (
             "office",
-            dict(n_robots=3, noise=0.0, duration=600.0, failures=[(50.0, 0)], recovery_time=100.0),
+            dict(
+                n_robots=3,
+                noise=0.0,
+                duration=600.0,
+                failures=[(50.0, 0)],
+                failure_recovery_time=100.0,
+            ),
         ),
         ("office", dict(n_robots=4, noise=0.2, duration=600.0, fidelity="ros")),
         ("office", dict(n_robots=3, noise=0.0, duration=600.0, exchange_loss=0.5)),
@@ -255,7 +261,7 @@ def test_hypothesis_maps_seeds_and_failures(
     if fail:
         opts.update(failure_rate=6.0)
     if fail == "recover":
-        opts.update(recovery_time=60.0)
+        opts.update(failure_recovery_time=60.0)
     env = patrol_env.make(map_name, **opts)
     rec = drive(env, seed=seed)
     check_episode(env, rec, noiseless=noise == 0.0)

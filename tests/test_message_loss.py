@@ -178,7 +178,7 @@ def test_lost_attempt_consumes_the_timeout(fidelity):
         last: dict = {}
         for t, link, *_ in log:
             if link in last:
-                assert t - last[link] >= env.sim.cfg.comm_timeout - 1e-9
+                assert t - last[link] >= env.sim.cfg.comm.timeout - 1e-9
             last[link] = t
 
 
@@ -213,8 +213,8 @@ def test_exponential_radio_on_exchanges_uses_the_distance_at_the_attempt():
     u = child_streams(2)[0].random(len(log))
     assert [ok for *_, ok in log] == [bool(x < math.exp(-d / 3.0)) for x, (*_, d, _) in zip(u, log)]
     ds = np.array([d for _, _, d, _ in log])
-    assert (ds <= sim.cfg.comm_range + 1e-6).all()
-    assert np.isclose(ds, sim.cfg.comm_range).mean() > 0.5  # mostly first contacts
+    assert (ds <= sim.cfg.comm.range + 1e-6).all()
+    assert np.isclose(ds, sim.cfg.comm.range).mean() > 0.5  # mostly first contacts
     assert 0 < s["exchanges_lost"] < len(log) and s["exchanges"] + s["exchanges_lost"] == len(log)
 
 

@@ -69,7 +69,7 @@ def test_short_episode_per_preset(preset):
     for i in range(sim.n):
         p = np.array(sim.position(i))
         f = np.clip(((p - a) * d).sum(1) / (d**2).sum(1), 0.0, 1.0)
-        assert np.hypot(*(a + f[:, None] * d - p).T).min() > 0.5 * sim.cfg.robot_radius
+        assert np.hypot(*(a + f[:, None] * d - p).T).min() > 0.5 * sim.cfg.motion.stage_radius
     # every visit is a real arrival: the robot was within the goal tolerance of the vertex
     assert all(0 <= v < sim.m for _, _, v in sim.visit_log)
 
@@ -94,7 +94,7 @@ def test_arrivals_are_within_the_goal_tolerance():
                 seen.append(
                     float(np.hypot(*(np.array(sim.position(i)) - sim.graph.pos[sim.vertex[i]])))
                 )
-    assert seen and max(seen) <= max(sim.cfg.goal_tolerance, nb.MIN_GOAL_TOLERANCE) + 1e-6
+    assert seen and max(seen) <= max(sim.cfg.motion.goal_tolerance, nb.MIN_GOAL_TOLERANCE) + 1e-6
 
 
 @needs_navground
@@ -155,7 +155,7 @@ def test_robots_sharing_a_start_vertex_stand_apart():
     sim = env.sim
     p = np.array([sim.position(i) for i in range(3)])
     assert tuple(p[0]) == tuple(sim.graph.pos[5])
-    r = 4.0 * sim.cfg.robot_radius  # the others on a circle of two diameters round it
+    r = 4.0 * sim.cfg.motion.stage_radius  # the others on a circle of two diameters round it
     assert np.hypot(*(p[1:] - p[0]).T) == pytest.approx([r, r])
     from baselines import make
     from patrol_env.rollout import rollout

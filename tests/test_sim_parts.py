@@ -40,7 +40,9 @@ def _owner(sim, part: str):
 @pytest.mark.parametrize(
     "kw",
     [
-        dict(fidelity="ros", failure_rate=20.0, recovery_time=30.0, record_trajectories=True),
+        dict(
+            fidelity="ros", failure_rate=20.0, failure_recovery_time=30.0, record_trajectories=True
+        ),
         dict(fidelity="ros_2014", failures=[(40.0, 1)], failure_mode="vanish"),
         dict(fidelity="fork", exchange_loss=0.3, message_channel="agent_loop", message_loss=0.2),
     ],

@@ -39,8 +39,9 @@ Change = tuple[float, int, int]
 
 def is_dynamic(cfg: Any) -> bool:
     """Whether the config asks for dynamic anomalies (a schedule or a positive rate)."""
-    return bool(cfg.anomaly_schedule) or any(
-        r > 0 for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate, cfg.anomaly_move_rate)
+    return bool(cfg.anomalies.schedule) or any(
+        r > 0
+        for r in (cfg.anomalies.appear_rate, cfg.anomalies.vanish_rate, cfg.anomalies.move_rate)
     )
 
 
@@ -48,15 +49,17 @@ def build_schedule(
     cfg: Any, neighbors: Sequence[Sequence[int]], initial: Sequence[int], rng: np.random.Generator
 ) -> list[Change]:
     """The episode's changes after t = 0 (see the module docstring); [] for static anomalies."""
-    if cfg.anomaly_schedule:
-        order = sorted(range(len(cfg.anomaly_schedule)), key=lambda k: cfg.anomaly_schedule[k][0])
-        return [tuple(cfg.anomaly_schedule[k]) for k in order]
+    if cfg.anomalies.schedule:
+        order = sorted(
+            range(len(cfg.anomalies.schedule)), key=lambda k: cfg.anomalies.schedule[k][0]
+        )
+        return [tuple(cfg.anomalies.schedule[k]) for k in order]
     if not is_dynamic(cfg):
         return []
     m = len(neighbors)
     a, v, k = (
         r / 3600.0
-        for r in (cfg.anomaly_appear_rate, cfg.anomaly_vanish_rate, cfg.anomaly_move_rate)
+        for r in (cfg.anomalies.appear_rate, cfg.anomalies.vanish_rate, cfg.anomalies.move_rate)
     )
     active = set(int(x) for x in initial)
     out: list[Change] = []

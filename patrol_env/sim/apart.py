@@ -29,7 +29,7 @@ class UntilApart:
     (:meth:`start`; None when the rule is off)."""
 
     def __init__(self, config) -> None:
-        self.on = config.interference_mode == "until_apart"  # count until apart, no stop
+        self.on = config.interference.mode == "until_apart"  # count until apart, no stop
         self.n = config.n_robots
         self.state: ApartState | None = None
 

@@ -64,26 +64,29 @@ class Blocking:
         """Setup: robots as obstacles, the single-lane edges (passage width below
         ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
         self.cfg, self.graph, self.n = config, graph, config.n_robots
-        self.on = config.blocking == "yield"
-        self.c2 = config.blocking_clearance**2
-        self.within_intf = config.blocking_clearance <= config.interference_distance
-        lane = 3.0 * config.costmap_robot_radius + config.robot_radius
+        self.on = config.interference.blocking == "yield"
+        self.c2 = config.interference.blocking_clearance**2
+        self.within_intf = config.interference.blocking_clearance <= config.interference.distance
+        lane = 3.0 * config.interference.costmap_robot_radius + config.motion.stage_radius
         self.lane_width = lane
         self.lane_edges = (
             frozenset(e for e, w in edge_widths(graph).items() if w < lane)
-            if config.narrow_passages and self.on
+            if config.interference.narrow_passages and self.on
             else frozenset()
         )
         self._narrow = bool(self.lane_edges)
-        self._recovery = config.recovery and self.on
-        self._abort_after = 5.0 * config.planner_patience + 2.0 * config.recovery_rotate_time
-        self._half_turn = turn_time(math.pi, config.turn_rate, config.turn_accel)
-        self.stall_p = config.stall_probability if self.on else 0.0
-        self.stall_d2 = (2.0 * config.robot_radius) ** 2
+        self._recovery = config.interference.planner_recovery and self.on
+        self._abort_after = (
+            5.0 * config.interference.planner_patience
+            + 2.0 * config.interference.recovery_rotate_time
+        )
+        self._half_turn = turn_time(math.pi, config.motion.turn_rate, config.motion.turn_accel)
+        self.stall_p = config.interference.stall_probability if self.on else 0.0
+        self.stall_d2 = (2.0 * config.motion.stage_radius) ** 2
         self._stall_for = (
-            config.dead_robot_time
-            if config.stall_mode == "dead_robot"
-            else self._abort_after + config.backup_time
+            config.interference.dead_robot_time
+            if config.interference.stall_mode == "dead_robot"
+            else self._abort_after + config.interference.backup_time
         )
 
     def connect(self, legs, contacts) -> None:
@@ -228,23 +231,23 @@ class Blocking:
         s = arc_at(arcs, t)
         s_u = s - dy if s - dy > 0.0 else 0.0  # a leg from a rest point backs to its start
         t1 = t + self._half_turn
-        t2 = t1 + travel_time(s - s_u, cfg.speed, cfg.accel)
+        t2 = t1 + travel_time(s - s_u, cfg.motion.speed, cfg.motion.accel)
         # o waits, then re-plans from rest (Blocking._unblock) at t_o
         self.stop_blocked(o, y, t)
         st.block_fixed[o] = True
-        t_o = t2 + cfg.blocking_resume_delay
+        t_o = t2 + cfg.interference.blocking_resume_delay
         st.block_exit[o] = t2
         st.block_version[o] += 1
         self.ev.push(t_o, UNBLOCK, o, y, st.block_version[o])
         so = rob.leg_arcs[o][0][2]
         rest_o = rob.leg_end[o] - so
-        ahead = (self._edge_len(o, t) - do) + cfg.blocking_clearance  # to pass y's end
-        tt_o = travel_time(rest_o, cfg.speed, cfg.accel)
+        ahead = (self._edge_len(o, t) - do) + cfg.interference.blocking_clearance  # to pass y's end
+        tt_o = travel_time(rest_o, cfg.motion.speed, cfg.motion.accel)
         t_pass = t_o + (tt_o * min(1.0, ahead / rest_o) if rest_o > 0.0 else 0.0)
-        t3 = max(t2, t_pass) + cfg.blocking_resume_delay
+        t3 = max(t2, t_pass) + cfg.interference.blocking_resume_delay
         t4 = t3 + self._half_turn
         end = rob.leg_end[y]
-        tt = travel_time(end - s_u, cfg.speed, cfg.accel)
+        tt = travel_time(end - s_u, cfg.motion.speed, cfg.motion.accel)
         xys, cum = rob.leg_xys[y], rob.leg[y][1]
         kept = [(t, t1, s, s), (t1, t2, s, s_u), (t2, t4, s_u, s_u), (t4, t4 + tt, s_u, end)]
         p, pu = point_at(xys, cum, s), point_at(xys, cum, s_u)
@@ -277,10 +280,10 @@ class Blocking:
         st.recoveries[h] += 1
         self.rob.leg_stops[h] += 1
         st.block_fixed[h] = True
-        st.block_exit[h] = t + self.cfg.backup_time
+        st.block_exit[h] = t + self.cfg.interference.backup_time
         st.block_version[h] += 1
         self.ev.push(
-            t + self.cfg.backup_time,
+            t + self.cfg.interference.backup_time,
             UNBLOCK,
             h,
             st.blocked_by[h],
@@ -309,7 +312,7 @@ class Blocking:
             rob.leg_arcs[r] = [(t, until, s, s)]
             rob.plan[r] = [(t, INF, *position(rob.plan[r], t), 0.0, 0.0)]
             rob.arrival[r] = until
-            rob.leg_stops[r] = self.cfg.interference_resend_limit + 1
+            rob.leg_stops[r] = self.cfg.interference.resend_limit + 1
             self.contacts.reissue(r, t, s, ABORT)
 
     def schedule_unblock(self, h: int) -> None:
@@ -333,7 +336,9 @@ class Blocking:
         te = first_exit(rob.plan[l_], x, y, self.ev.now, hi, r2) if hi >= self.ev.now else None
         st.block_exit[h] = INF if te is None else te
         if te is not None:
-            self.ev.push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, st.block_version[h])
+            self.ev.push(
+                te + cfg.interference.blocking_resume_delay, UNBLOCK, h, l_, st.block_version[h]
+            )
 
     def _unblock(self, h: int, t: float) -> None:
         st = self.state
@@ -343,7 +348,7 @@ class Blocking:
         arcs = rob.leg_arcs[h]
         s = arcs[-1][2]
         st.block_fixed[h] = False
-        if rob.leg_stops[h] > cfg.interference_resend_limit or rob.cancelling[h]:
+        if rob.leg_stops[h] > cfg.interference.resend_limit or rob.cancelling[h]:
             # blocked while stopping for an interference that abandons the leg, or while
             # braking after a cancel, or past the resends after recoveries: abandon now
             self.lose(h, st.block_since[h], t)
@@ -354,7 +359,7 @@ class Blocking:
             rob.dirty.add(h)
             return
         end = rob.leg_end[h]
-        tt = travel_time(end - s, cfg.speed, cfg.accel)
+        tt = travel_time(end - s, cfg.motion.speed, cfg.motion.accel)
         kept = [(t, t + tt, s, end)] if tt > 0.0 else [(t, t, s, s)]
         rob.leg_arcs[h] = kept
         rob.seg[h] = (t, s, end - s, tt)

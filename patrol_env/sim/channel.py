@@ -106,23 +106,24 @@ class Channel:
     """The exchange and message channels of a simulator: set up from the config once, their
     :class:`ChannelState` made at each reset (:meth:`start`)."""
 
-    def __init__(self, config, n: int) -> None:
+    def __init__(self, config, n: int, keep: bool = False) -> None:
         self.n = n
-        decay = config.comm_decay_length if config.comm_model == "exponential" else None
+        comm = config.comm
+        decay = comm.decay_length if comm.model == "exponential" else None
         self._decay = decay
-        ge_x = (
-            config.exchange_gilbert_elliott if config.exchange_loss_model != "bernoulli" else None
-        )
-        ge_m = config.message_gilbert_elliott if config.message_loss_model != "bernoulli" else None
-        self._exch_args = (config.exchange_loss, ge_x, decay)
-        self._msg_args = (config.message_loss, ge_m, decay)
-        lossy_x = config.exchange_loss > 0.0 or ge_x is not None or decay is not None
+        xl, ml = comm.exchange_loss, comm.message_loss  # sim/world_config.py LossModel
+        ge_x = xl.gilbert_elliott if xl.kind != "bernoulli" else None
+        ge_m = ml.gilbert_elliott if ml.kind != "bernoulli" else None
+        self._exch_args = (xl.p, ge_x, decay)
+        self._msg_args = (ml.p, ge_m, decay)
+        lossy_x = xl.p > 0.0 or ge_x is not None or decay is not None
         # under message_channel="global" the messages are the exact broadcast (no draws)
-        lossy_m = config.message_channel == "agent_loop" and (
-            config.message_loss > 0.0 or ge_m is not None or decay is not None
+        lossy_m = comm.message_channel == "agent_loop" and (
+            ml.p > 0.0 or ge_m is not None or decay is not None
         )
         self._channels_on = (lossy_x, lossy_m)
-        self._keep = config.record_series or config.record_trajectories
+        #: keep every draw (the episode records series or trajectories)
+        self._keep = keep
         self.state = ChannelState()
 
     def start(self, rng, events, robots) -> None:

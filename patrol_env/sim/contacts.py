@@ -47,14 +47,14 @@ class ContactSearch:
     def __init__(self, config, keep_logs: bool, log_window: int) -> None:
         self.cfg = config
         self.n = config.n_robots
-        self.r2 = config.comm_range**2
-        self.d2 = config.interference_distance**2
+        self.r2 = config.comm.range**2
+        self.d2 = config.interference.distance**2
         # a pair leaving the distance is at it (up to rounding) when it is searched for its
         # next contact: the separation is taken just beyond it, as for the blocking exit
         self._d2_out = self.d2 * (1.0 + 1e-9)
-        self._intf = config.interference_mode != "none"
-        self.one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
-        self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
+        self._intf = config.interference.mode != "none"
+        self.one_sided = config.comm.exchange_timers == "robot"  # the fork's per-robot clocks
+        self._fuse_vec = fuse_vectors_fork if config.perception.fusion == "fork" else fuse_vectors
         # the exchange log (see trim_log): complete with record_series / record_trajectories
         self._keep_logs, self._log_window = keep_logs, log_window
 
@@ -64,9 +64,9 @@ class ContactSearch:
         self.failures, self.channel = failures, channel
         # beyond this box gap no pair event can happen
         self.reach = max(
-            self.cfg.comm_range,
-            self.cfg.interference_distance if self._intf else 0.0,
-            self.cfg.blocking_clearance if blocking.on else 0.0,
+            self.cfg.comm.range,
+            self.cfg.interference.distance if self._intf else 0.0,
+            self.cfg.interference.blocking_clearance if blocking.on else 0.0,
         )
 
     def start(self, events, world, robots, pairs) -> None:
@@ -125,10 +125,10 @@ class ContactSearch:
             return
         links = pairs.links
         plan = rob.plan
-        if gap <= cfg.comm_range and not dead:  # a failed robot exchanges nothing
+        if gap <= cfg.comm.range and not dead:  # a failed robot exchanges nothing
             le = pairs.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
             last = min(le[i][j], le[j][i]) if self.one_sided else le[i][j]
-            lo = last + cfg.comm_timeout
+            lo = last + cfg.comm.timeout
             if lo < now:
                 lo = now
             if lo <= hi:
@@ -140,7 +140,7 @@ class ContactSearch:
                         self.link(i, j)
         lo_block = now
         yu = blk.yield_until
-        if apart.on and (inside or gap <= cfg.interference_distance):
+        if apart.on and (inside or gap <= cfg.interference.distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
             tc = (
@@ -155,8 +155,8 @@ class ContactSearch:
                     self.link(i, j)
             if not inside and blocking.within_intf:  # a moving contact within the
                 lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
-        elif self._intf and gap <= cfg.interference_distance:
-            lo = rob.last_pause[j] + cfg.interference_cooldown
+        elif self._intf and gap <= cfg.interference.distance:
+            lo = rob.last_pause[j] + cfg.interference.cooldown
             if lo < now:
                 lo = now
             if yu[j] > lo:  # a robot yielding in a narrow passage ignores interference
@@ -176,7 +176,7 @@ class ContactSearch:
             lo_block = max(yu[i], yu[j])
         if (
             blocking.on
-            and gap <= cfg.blocking_clearance
+            and gap <= cfg.interference.blocking_clearance
             and blocked_by[j] < 0
             and not dead
             and lo_block <= hi
@@ -186,7 +186,7 @@ class ContactSearch:
                 ev.push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
                 self.link(i, j)
-        if dead and blocking.on and gap <= cfg.blocking_clearance:
+        if dead and blocking.on and gap <= cfg.interference.blocking_clearance:
             failures.search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/failures.py)
         if blocking.stall_p and blocked_by[j] == i and blk.stall_drawn[j] != blk.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
@@ -215,7 +215,7 @@ class ContactSearch:
         navground backend reads contacts from positions instead)."""
         le = self.pairs.last_exchange
         if self.one_sided:
-            to = self.cfg.comm_timeout
+            to = self.cfg.comm.timeout
             for a, b in ((i, j), (j, i)):
                 if le[a][b] + to <= t:
                     if self.channel.exchange_delivered(a, b, t):  # sim/channel.py: a lost attempt
@@ -340,7 +340,7 @@ class ContactSearch:
         rob = self.rob
         if t >= rob.arrival[h] or t < rob.depart[h] or rob.cancelling[h]:
             return
-        pause = self.cfg.interference_pause
+        pause = self.cfg.interference.pause
         self.blocking.lose(h, t, t + pause)
         rob.plan[h] = insert_pause(rob.plan[h], t, pause)
         rob.leg_arcs[h] = _arc_pause(rob.leg_arcs[h], t, pause)
@@ -372,18 +372,18 @@ class ContactSearch:
             kept.append((t, t + tb, s, s + brake))
             rob.braking[h] = kept[0]
         s_stop = s + brake
-        t2 = t + tb + cfg.interference_pause
+        t2 = t + tb + cfg.interference.pause
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
         rob.leg_stops[h] += 1
         before = rob.arrival[h]
-        if rob.leg_stops[h] > cfg.interference_resend_limit:
+        if rob.leg_stops[h] > cfg.interference.resend_limit:
             kind, reach = ABORT, s_stop
             rob.arrival[h] = t2
             self.blocking.lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
-            tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
+            tt = travel_time(end - s_stop, cfg.motion.speed, cfg.motion.accel)
             if tt > 0.0:
                 kept.append((t2, t2 + tt, s_stop, end))
             rob.seg[h] = (t2, s_stop, end - s_stop, tt)

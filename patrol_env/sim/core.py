@@ -65,7 +65,7 @@ delegating to their owner (``_SCALARS``), and the parts' public methods (``_CALL
 
 Usage::
 
-    sim = PatrolSim(graph, config)
+    sim = PatrolSim(graph, config.world, starts, anomalies)   # a WorldConfig only
     sim.reset(seed=0)
     while not sim.done:
         for i in sim.pending:              # robots at a decision point
@@ -78,7 +78,6 @@ from __future__ import annotations
 
 import heapq
 from operator import attrgetter
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -97,9 +96,7 @@ from patrol_env.sim.perception import Sensor, flip_table
 from patrol_env.sim.readout import Readout
 from patrol_env.sim.state import Events, Pairs, Robots, Visits, World
 from patrol_env.sim.visits import Visiting
-
-if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
-    from patrol_env.config import PatrolConfig
+from patrol_env.sim.world_config import WorldConfig
 
 __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 
@@ -168,31 +165,45 @@ class PatrolSim:
     def __init__(
         self,
         graph,
-        config: PatrolConfig,
+        config: WorldConfig,
         start_vertices: tuple[int, ...],
         anomalies: tuple[int, ...] | None,
+        *,
+        record_series: bool = False,
+        record_trajectories: bool = False,
     ) -> None:
+        if not isinstance(config, WorldConfig):
+            raise TypeError(
+                f"PatrolSim needs a WorldConfig (PatrolConfig.world), got {type(config).__name__}"
+            )
         self.graph = graph
+        #: the world config (sim/world_config.py): nothing of the env layer is in it
         self.cfg = config
+        #: keep the system-error and consensus series (the env's recording option)
+        self.record_series = bool(record_series)
         self.n = config.n_robots
         self.m = graph.n_vertices
         self.q = config.quorum
         self.start_vertices = tuple(int(v) for v in start_vertices)
         self.fixed_anomalies = anomalies  # None: drawn at reset ("random")
         self.flip = flip_table(
-            config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
+            config.perception.noise,
+            config.perception.robot_noise or (0.0,) * self.n,
+            config.perception.vertex_noise,
         )
         # logs (trim_log): complete with record_series / record_trajectories, else a window
-        keep_logs = config.record_series or config.record_trajectories
+        keep_logs = record_series or record_trajectories
         log_window = max(LOG_WINDOW, self.n * self.m + self.n)
-        self._routes = config.record_trajectories
+        self._routes = bool(record_trajectories)
         # the parts (module docstring), then who calls whom, set once
         self.legs = LegPlanner(graph, config)  # sim/legs.py
         self.contacts = ContactSearch(config, keep_logs, log_window)  # sim/contacts.py
         self.blocking = Blocking(graph, config)  # sim/blocking.py
         self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
         self.failures = Failures(graph, config)  # sim/failures.py
-        self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
+        self.channel = Channel(
+            config, self.n, keep_logs
+        )  # sim/channel.py: message and exchange loss
         self.visiting = Visiting(config, self.m, keep_logs, log_window)  # sim/visits.py
         self.readout = Readout(
             self.n, self.m, self.q, self.visiting, self.blocking, self.failures, self.channel
@@ -223,28 +234,32 @@ class PatrolSim:
         self.events = Events()
         self.done = False
         if self.fixed_anomalies is None:
-            anomalies = tuple(sorted(int(v) for v in rng.choice(m, cfg.n_anomalies, replace=False)))
+            anomalies = tuple(
+                sorted(int(v) for v in rng.choice(m, cfg.anomalies.count, replace=False))
+            )
         else:
             anomalies = self.fixed_anomalies
         target = np.zeros(m, dtype=np.int8)
         target[list(anomalies)] = 1
         self.world = world = World(rng, anomalies, target, np.zeros(m, dtype=np.int8), [])
-        if cfg.anomaly_appear_time <= 0.0:
+        if cfg.anomalies.appear_time <= 0.0:
             world.truth[:] = target
             self._schedule_switch(0.0, on=True)
-        elif cfg.anomaly_appear_time < cfg.duration:
-            self.events.push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
+        elif cfg.anomalies.appear_time < cfg.duration:
+            self.events.push(cfg.anomalies.appear_time, TRUTH, 1, 0, 0)
         # dynamic anomalies (sim/anomalies.py): one TRUTH event (a = 2, b = index) per change
         world.schedule = build_schedule(cfg, self.graph.neighbors, anomalies, rng)
         for k, change in enumerate(world.schedule):
             self.events.push(change[0], TRUTH, 2, k, 0)
         # start jitter: drawn before the sensor's first block (nothing drawn when it is 0)
         start_wait = (
-            rng.uniform(0.0, cfg.start_jitter, n).tolist() if cfg.start_jitter > 0.0 else [0.0] * n
+            rng.uniform(0.0, cfg.motion.start_jitter, n).tolist()
+            if cfg.motion.start_jitter > 0.0
+            else [0.0] * n
         )
         world.sensor = Sensor(self.flip, rng)
         world.beliefs = np.zeros((n, m), dtype=np.int8)
-        world.tracker = M.BeliefTracker(world.beliefs, world.truth, self.q, 0.0, cfg.record_series)
+        world.tracker = M.BeliefTracker(world.beliefs, world.truth, self.q, 0.0, self.record_series)
         world.detection = DetectionTracker(world.truth, 0.0)  # sim/detection.py
         world.tracker.listener = world.detection.consensus
         indexed = n >= self.index_from  # the pair index (sim/contacts.py)
@@ -311,14 +326,14 @@ class PatrolSim:
                     rob.vertex[a] = b
                     if self._routes:
                         self.visits.route_log.append((t, a, b))
-                    if cfg.visit_on_pass:
+                    if cfg.perception.visit_on_pass:
                         self.visiting.visit(a, b, t)
             elif kind == INTF:
                 if ver == pair_version[b][a]:
                     pair_pending[b][a] -= 1
                     if self.apart.on:
                         self.apart.enter(a, b, t)
-                    elif cfg.interference_mode == "ros":
+                    elif cfg.interference.mode == "ros":
                         contacts.ros_stop(a, t)
                     else:
                         contacts.pause(a, t)
@@ -354,9 +369,9 @@ class PatrolSim:
     def _schedule_switch(self, t: float, on: bool) -> None:
         """Intermittent anomalies: the next on/off switch after the one at time t."""
         cfg = self.cfg
-        if cfg.anomaly_on_time <= 0.0:
+        if cfg.anomalies.on_time <= 0.0:
             return
-        nxt = t + (cfg.anomaly_on_time if on else cfg.anomaly_off_time)
+        nxt = t + (cfg.anomalies.on_time if on else cfg.anomalies.off_time)
         if nxt < cfg.duration:
             self.events.push(nxt, TRUTH, 0 if on else 1, 0, 0)
 
@@ -365,7 +380,7 @@ class PatrolSim:
         end = rob.leg_end[i]
         rob.rest[i] = None
         rob.abandoned[i] = False
-        if self.cfg.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
+        if self.cfg.motion.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
             a, b, d = self.legs.rest_at(i, end)
             if d < float(self.graph.cost[a, b]) - 1e-9:
                 rob.rest[i] = (a, b, d)

@@ -56,10 +56,10 @@ class Failures:
         self.graph = graph
         self.cfg = config
         self.n = config.n_robots
-        self.failing = bool(config.failures) or config.failure_rate > 0.0
-        self.vanish = config.failure_mode == "vanish"
-        self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
-        self._revive_after = config.recovery_time
+        self.failing = bool(config.faults.schedule) or config.faults.rate > 0.0
+        self.vanish = config.faults.mode == "vanish"
+        self._fail_scale = 3600.0 / config.faults.rate if config.faults.rate > 0.0 else INF
+        self._revive_after = config.faults.recovery_time
         self.state: FailureState | None = None
 
     def connect(self, legs, contacts, blocking, apart) -> None:
@@ -76,7 +76,7 @@ class Failures:
             self.legs.reroute({})
         self.state = st = FailureState([True] * n, [INF] * n, life=[0] * n, halted_lane=[None] * n)
         st.rng = child_stream(rng, FAILURES) if self._fail_scale < INF else None
-        for t, i in self.cfg.failures:
+        for t, i in self.cfg.faults.schedule:
             events.push(float(t), FAIL, i, 0, 0)
         if st.rng is not None:
             for i, life in enumerate(st.rng.exponential(self._fail_scale, n).tolist()):
@@ -191,7 +191,7 @@ class Failures:
                 blk.block_exit[k] = t
                 blk.block_version[k] += 1
                 self.ev.push(
-                    t + self.cfg.blocking_resume_delay,
+                    t + self.cfg.interference.blocking_resume_delay,
                     UNBLOCK,
                     k,
                     i,

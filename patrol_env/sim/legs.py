@@ -59,7 +59,7 @@ class LegPlanner:
         self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
         self._turns: dict[tuple[int, int, int], float] = {}
         self._shapes: dict[tuple, tuple] = {}
-        self._sense_next = config.sense_at == "next_goal"
+        self._sense_next = config.perception.sense_at == "next_goal"
         # the routes new legs take: the graph's shortest paths, or round closed passages
         self._route_dist, self._route_hop = graph.dist, graph.next_hop
 
@@ -104,7 +104,7 @@ class LegPlanner:
             cum = [0.0]
             for a, b in zip(verts, verts[1:]):
                 cum.append(cum[-1] + float(self.graph.cost[a, b]))
-            tt = travel_time(cum[-1], self.cfg.speed, self.cfg.accel)
+            tt = travel_time(cum[-1], self.cfg.motion.speed, self.cfg.motion.accel)
             xys = [self.xy[w] for w in verts]
             r = (verts, xys, cum, tt)
             self._paths[key] = r
@@ -120,8 +120,8 @@ class LegPlanner:
         if t is None:
             t = turn_time(
                 turn_angle(self.xy[prev] if prev >= 0 else None, self.xy[cur], self.xy[nxt]),
-                self.cfg.turn_rate,
-                self.cfg.turn_accel,
+                self.cfg.motion.turn_rate,
+                self.cfg.motion.turn_accel,
             )
             self._turns[key] = t
         return t
@@ -196,14 +196,14 @@ class LegPlanner:
             xs = [q[0] for q in xys]
             ys = [q[1] for q in xys]
             box = (min(xs), max(xs), min(ys), max(ys))
-            tt = travel_time(cum[-1], cfg.speed, cfg.accel)
+            tt = travel_time(cum[-1], cfg.motion.speed, cfg.motion.accel)
         end = cum[-1]
-        if cfg.goal_tolerance > 0.0:
-            end = max(cum[-1] - cfg.goal_tolerance, cum[-2])
+        if cfg.motion.goal_tolerance > 0.0:
+            end = max(cum[-1] - cfg.motion.goal_tolerance, cum[-2])
             if end < cum[-1]:
                 xys = [*xys[:-1], point_at(xys, cum, end)]
                 cum = [*cum[:-1], end]
-                tt = travel_time(end, cfg.speed, cfg.accel)
+                tt = travel_time(end, cfg.motion.speed, cfg.motion.accel)
         # the departure-independent parts of motion.path_pieces: offsets of the vertex times
         # (the same floats: t_dep + tt * (c / L)), each segment's start and displacement, and
         # the pass events (a vertex at the cut point is superseded by the arrival)
@@ -234,7 +234,12 @@ class LegPlanner:
             if turn is None:
                 turn = self._turn_time(rob.prev[i], cur, verts[1])
         t = self.ev.now
-        wait = turn + cfg.decision_delay + cfg.message_delay * rob.messages[i] + rob.extra_wait[i]
+        wait = (
+            turn
+            + cfg.motion.decision_delay
+            + cfg.comm.message_delay * rob.messages[i]
+            + rob.extra_wait[i]
+        )
         if rob.decisions[i] == 0:
             wait += rob.start_wait[i]
         rob.messages_sent[i] += rob.messages[i]
@@ -355,8 +360,8 @@ class LegPlanner:
         rob = self.rob
         cfg = self.cfg
         t_s, _, seg_len, seg_t = rob.seg[i]
-        v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
-        return v / cfg.accel, min(v * v / (2.0 * cfg.accel), rob.leg_end[i] - s)
+        v = speed_at(t - t_s, seg_len, seg_t, cfg.motion.speed, cfg.motion.accel)
+        return v / cfg.motion.accel, min(v * v / (2.0 * cfg.motion.accel), rob.leg_end[i] - s)
 
     def abort(self, i: int, t: float) -> None:
         """Robot i abandons its leg where it stopped: it decides again, no visit registered."""

@@ -98,12 +98,12 @@ class NavgroundMotion:
                 if pts is None:
                     pts = [tuple(graph.pos[u]), tuple(graph.pos[v])]
                 self.edge_points[(u, int(v))] = [(float(x), float(y)) for x, y in pts]
-        self.tol = max(cfg.goal_tolerance, MIN_GOAL_TOLERANCE)
+        self.tol = max(cfg.motion.goal_tolerance, MIN_GOAL_TOLERANCE)
         self.tol2 = self.tol * self.tol
-        self.intf = cfg.interference_mode  # the controller rule on a meeting
-        self.r2 = cfg.comm_range**2
-        self.d2 = cfg.interference_distance**2
-        self.touch2 = (2.0 * cfg.robot_radius) ** 2
+        self.intf = cfg.interference.mode  # the controller rule on a meeting
+        self.r2 = cfg.comm.range**2
+        self.d2 = cfg.interference.distance**2
+        self.touch2 = (2.0 * cfg.motion.stage_radius) ** 2
         self.world = None
         self.replanner = Replanner(self.walls, graph.pos)
 
@@ -153,7 +153,7 @@ class NavgroundMotion:
             if k:
                 share = sum(1 for w in vertices if w == v) - 1
                 a = 2.0 * math.pi * (k - 1) / share
-                r = 4.0 * self.cfg.robot_radius
+                r = 4.0 * self.cfg.motion.stage_radius
                 x, y = x + r * math.cos(a), y + r * math.sin(a)
             out.append((x, y))
         return out
@@ -163,7 +163,7 @@ class NavgroundMotion:
         """Robot i (at a decision point) heads for ``goal`` by the graph's shortest route."""
         sim, rob, cfg = self.sim, self.rob, self.cfg
         cur = check_goal(rob, i, goal, sim.m, self.ev.now)
-        if cfg.sense_at == "next_goal" and not rob.abandoned[i]:
+        if cfg.perception.sense_at == "next_goal" and not rob.abandoned[i]:
             sim.visiting.measure(i, goal, self.ev.now)
         verts, _, cum, _ = sim.legs.route(cur, goal)
         pts: list[tuple[float, float]] = []
@@ -179,7 +179,9 @@ class NavgroundMotion:
         k0 = min(range(first), key=lambda k: (math.dist((x, y), pts[k]), -k))
         k0 = min(k0 + 1, len(pts) - 1)
         t = self.ev.now
-        wait = cfg.decision_delay + cfg.message_delay * rob.messages[i] + rob.extra_wait[i]
+        wait = (
+            cfg.motion.decision_delay + cfg.comm.message_delay * rob.messages[i] + rob.extra_wait[i]
+        )
         if rob.decisions[i] == 0:
             wait += rob.start_wait[i]
         rob.messages_sent[i] += rob.messages[i]
@@ -274,7 +276,7 @@ class NavgroundMotion:
         if not alive:
             self.halted[i] = True
             agent.behavior.target = self.core.Target.Stop()
-            if self.cfg.failure_mode == "vanish":
+            if self.cfg.faults.mode == "vanish":
                 agent.enabled = False
         else:
             self.halted[i] = False
@@ -369,7 +371,7 @@ class NavgroundMotion:
         t0, x0, y0, h0 = self.mark[i]
         if (x - x0) ** 2 + (y - y0) ** 2 >= PROGRESS * PROGRESS:
             self.mark[i] = (t, x, y, h0)
-        elif t - t0 >= self.cfg.planner_patience:
+        elif t - t0 >= self.cfg.interference.planner_patience:
             h = float(self.agents[i].orientation)
             if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
                 self.mark[i] = (t, x, y, h)
@@ -402,7 +404,7 @@ class NavgroundMotion:
         rob.vertex[i] = v
         if sim._routes:
             sim.visits.route_log.append((t, i, v))
-        if self.cfg.visit_on_pass:
+        if self.cfg.perception.visit_on_pass:
             sim.visiting.visit(i, v, t)
 
     def _stop(self, i: int, t: float) -> None:

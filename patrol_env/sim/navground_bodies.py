@@ -55,28 +55,28 @@ def navground():
 def make_agent(core, nsim, cfg, i: int, x: float, y: float):
     """Robot i's body at rest at (x, y) heading 0 (the navground backend's module docstring)."""
     kin = core.kinematics.DynamicTwoWheelsDifferentialDriveKinematics(
-        max_speed=cfg.speed + 0.5 * WHEEL_AXIS * cfg.turn_rate,
+        max_speed=cfg.motion.speed + 0.5 * WHEEL_AXIS * cfg.motion.turn_rate,
         wheel_axis=WHEEL_AXIS,
-        max_angular_speed=cfg.turn_rate,
-        max_forward_speed=cfg.speed,
+        max_angular_speed=cfg.motion.turn_rate,
+        max_forward_speed=cfg.motion.speed,
         max_backward_speed=0.0,
-        max_acceleration=cfg.accel,
+        max_acceleration=cfg.motion.accel,
     )
-    if cfg.turn_accel > 0.0:
-        kin.max_angular_acceleration = cfg.turn_accel
-    beh = core.Behavior.make_type(cfg.local_planner)
-    beh.optimal_speed = cfg.speed
-    beh.safety_margin = max(0.0, cfg.costmap_robot_radius - cfg.robot_radius)
-    if cfg.turn_accel > 0.0:  # no overshoot of the heading under the angular limit
-        beh.rotation_tau = max(beh.rotation_tau, 0.5 / cfg.turn_accel)
-    if cfg.local_planner in ("ORCA", "HRVO") and beh.has("time_horizon"):
+    if cfg.motion.turn_accel > 0.0:
+        kin.max_angular_acceleration = cfg.motion.turn_accel
+    beh = core.Behavior.make_type(cfg.motion.local_planner)
+    beh.optimal_speed = cfg.motion.speed
+    beh.safety_margin = max(0.0, cfg.interference.costmap_robot_radius - cfg.motion.stage_radius)
+    if cfg.motion.turn_accel > 0.0:  # no overshoot of the heading under the angular limit
+        beh.rotation_tau = max(beh.rotation_tau, 0.5 / cfg.motion.turn_accel)
+    if cfg.motion.local_planner in ("ORCA", "HRVO") and beh.has("time_horizon"):
         beh.set("time_horizon", SIM_TIME)
-    if cfg.local_planner == "ORCA":
+    if cfg.motion.local_planner == "ORCA":
         beh.set("static_time_horizon", SIM_TIME)
     sensing = nsim.state_estimations.BoundedStateEstimation(range=SENSING_RANGE)
     sensing.update_static_obstacles = True
     agent = nsim.Agent(
-        radius=cfg.robot_radius,
+        radius=cfg.motion.stage_radius,
         behavior=beh,
         kinematics=kin,
         state_estimations=[sensing],

@@ -29,7 +29,7 @@ def contacts(self, t: float) -> None:
     if inside.size:
         contacts = self.sim.contacts
         le = self.pairs.last_exchange
-        to = self.cfg.comm_timeout
+        to = self.cfg.comm.timeout
         one_sided = contacts.one_sided
         li, lj = self.pair_list
         for k in inside.tolist():
@@ -49,7 +49,7 @@ def contacts(self, t: float) -> None:
         hits = np.flatnonzero(near)
         if hits.size:
             lj = self.pair_list[1]
-            cool = self.cfg.interference_cooldown
+            cool = self.cfg.interference.cooldown
             for k in hits.tolist():
                 h = lj[k]
                 if (
@@ -85,7 +85,7 @@ def meet(self, h: int, t: float) -> None:
     self.stop_from[h] = t
     if self.intf == "pause":
         self.agents[h].twist = self.core.Twist2((0.0, 0.0), 0.0)
-        self.hold_until[h] = t + self.cfg.interference_pause
+        self.hold_until[h] = t + self.cfg.interference.pause
     else:
         self.stopping[h] = True
 
@@ -98,12 +98,12 @@ def interference_stop(self, i: int, t: float) -> None:
             return
         self.stopping[i] = False
         rob.leg_stops[i] += 1
-        if rob.leg_stops[i] > self.cfg.interference_resend_limit:
+        if rob.leg_stops[i] > self.cfg.interference.resend_limit:
             self.sim.blocking.lose(i, self.stop_from[i], t)
             rob.aborted[i] += 1
             self._abandon(i, t)
             return
-        self.hold_until[i] = t + self.cfg.interference_pause
+        self.hold_until[i] = t + self.cfg.interference.pause
     if t >= self.hold_until[i]:
         self.sim.blocking.lose(i, self.stop_from[i], t)
         self.hold_until[i] = -INF

@@ -17,12 +17,17 @@ class Visiting:
     def __init__(self, config, m: int, keep_logs: bool, log_window: int) -> None:
         self.m = m
         self._keep_logs, self.log_window = keep_logs, log_window
-        self._sense_next = config.sense_at == "next_goal"
+        self._sense_next = config.perception.sense_at == "next_goal"
         self._zero_until = (
-            config.anomaly_appear_time if config.reading_before_appear == "zero" else 0.0
+            config.anomalies.appear_time
+            if config.perception.reading_before_appear == "zero"
+            else 0.0
         )
         # the reading replaces the belief (the fork's fusion with a decided reading does too)
-        self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
+        self._overwrite = (
+            config.perception.measurement_update == "overwrite"
+            or config.perception.fusion == "fork"
+        )
 
     def start(self, events, world, visits) -> None:
         """A new episode's state (sim/state.py)."""

@@ -28,6 +28,7 @@ from typing import Any
 
 from patrol_env import validate
 from patrol_env.config import PatrolConfig
+from patrol_env.config_layers import RENAMED
 from patrol_env.maps import BUILTIN_MAPS, MapError, locate_map, resolve_map
 
 #: fields a study may not set: recording is the runner's job, the action mode the algorithm's
@@ -82,6 +83,8 @@ def canonical_json(obj: Any) -> str:
 
 #: fields that only the navground body backend reads (left out of event-simulator job keys)
 _BODY_FIELDS = ("backend", "local_planner")
+#: today's name -> the name a job's id was computed with (the renamed options)
+_STORED_NAMES = {new: old for old, new in RENAMED.items()}
 
 
 def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -141,7 +144,9 @@ class Job:
         """The values that identify the episode (the map and a learned model by content; the
         condition name only when there is one, so runs of studies without conditions keep
         their ids)."""
-        cfg = {k: v for k, v in self.config.items() if k != "map"}
+        # options renamed since (config_layers.RENAMED) enter under the name they were
+        # stored with, so the ids of stored jobs do not change
+        cfg = {_STORED_NAMES.get(k, k): v for k, v in self.config.items() if k != "map"}
         key = {
             "map": self.map_id,
             "config": cfg,
@@ -285,8 +290,10 @@ class StudySpec:
         set_(self, "seeds", _seeds(self.seeds, "seeds"))
         traj = self.trajectory_seeds
         set_(self, "trajectory_seeds", _seeds(traj, "trajectory_seeds") if traj else ())
-        grid = {k: _tuple(v, f"grid.{k}") for k, v in _table(self.grid, "grid").items()}
-        given = _table(self.config, "config")
+        grid = {
+            RENAMED.get(k, k): _tuple(v, f"grid.{k}") for k, v in _table(self.grid, "grid").items()
+        }
+        given = {RENAMED.get(k, k): v for k, v in _table(self.config, "config").items()}
         grid.setdefault("map", (given.get("map", "office"),))
         config = {k: v for k, v in given.items() if k != "map"}
         for k in list(grid) + list(config):
@@ -544,7 +551,7 @@ def _check_conditions(
             raise StudyError(f"condition name {name!r}: must be a non-empty string")
         if not isinstance(over, dict):
             raise StudyError(f"condition {name!r}: overrides must be a table, got {over!r}")
-        for k in over:
+        for k in [RENAMED.get(o, o) for o in over]:
             if k in RESERVED_FIELDS or k == "map":
                 raise StudyError(f"condition {name!r}: field {k!r} cannot be a condition")
             if k not in CONFIG_FIELDS:
@@ -557,7 +564,7 @@ def _check_conditions(
                     f"condition {name!r}: field {k!r} is also "
                     f"{'varied (grid)' if k in grid else 'fixed (config)'}"
                 )
-        out[name] = {k: _freeze(v) for k, v in over.items()}
+        out[name] = {RENAMED.get(k, k): _freeze(v) for k, v in over.items()}
     return out
 
 

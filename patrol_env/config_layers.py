@@ -1,0 +1,152 @@
+"""The two layers of a :class:`~patrol_env.config.PatrolConfig` (docs/architecture.md, "Config
+layers").
+
+A ``PatrolConfig`` is the flat, validated object users write (``make(map, **options)``,
+``--set key=value``, saved JSON).  It derives:
+
+* ``cfg.world``: a :class:`~patrol_env.sim.world_config.WorldConfig`, everything the simulator
+  reads, in six sub-configs (motion, interference and blocking, perception, communication,
+  faults, anomalies);
+* ``cfg.env``: an :class:`EnvConfig`, what only the env layer reads: the observation, the
+  action, the reward and the recording; the simulator never sees it.
+
+:data:`FLAT_TO_LAYER` maps every flat option to its place (``"world.comm.range"``);
+:data:`RENAMED` lists the flat options of older versions that are loaded under a new name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from patrol_env.sim.world_config import GROUPS, LossModel, WorldConfig, flat_names
+
+#: flat options of older versions loaded under today's name (PatrolConfig, from_dict, make,
+#: ``--set``): the move_base recovery behaviours, the failed robots' return, the Stage disc
+RENAMED = {
+    "recovery": "planner_recovery",
+    "recovery_time": "failure_recovery_time",
+    "robot_radius": "stage_radius",
+}
+
+
+def _from(flat: str) -> Any:
+    return field(metadata={"flat": flat})
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a robot observes (patrol_env/env.py, graph_obs.py)."""
+
+    mode: str = _from("obs_mode")
+    max_vertices: int | None = _from("max_vertices")
+    visit_stats: bool = _from("obs_visit_stats")
+    idleness: str = _from("obs_idleness")
+
+
+@dataclass(frozen=True)
+class Action:
+    """Which actions a robot may take and what an invalid one does."""
+
+    mode: str = _from("action_mode")
+    invalid: str = _from("invalid_action")
+
+
+@dataclass(frozen=True)
+class Reward:
+    """The parallel env's reward (docs/env.md, "Reward knobs", lists every reward knob of
+    the env, the decision view and the trainers)."""
+
+    kind: str = _from("reward")
+    f_weight: float = _from("reward_f_weight")
+    consensus_bonus: float = _from("reward_consensus_bonus")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """What an episode keeps for plots (passed to the simulator as constructor keywords)."""
+
+    series: bool = _from("record_series")
+    trajectories: bool = _from("record_trajectories")
+
+
+ENV_GROUPS = {
+    "observation": Observation,
+    "action": Action,
+    "reward": Reward,
+    "recording": Recording,
+}
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """What only the env layer reads (module docstring)."""
+
+    #: seconds per unit of idleness in observations and rewards
+    idleness_scale: float = _from("idleness_scale")
+    observation: Observation = _from("")
+    action: Action = _from("")
+    reward: Reward = _from("")
+    recording: Recording = _from("")
+
+
+_LOSS_PARTS = ("loss", "loss_model", "gilbert_elliott")
+
+
+def _table() -> dict[str, str]:
+    out = {}
+    for layer, top, groups in (("world", WorldConfig, GROUPS), ("env", EnvConfig, ENV_GROUPS)):
+        for name, flat in flat_names(top).items():
+            out[flat] = f"{layer}.{name}"
+        for group, cls in groups.items():
+            for name, flat in flat_names(cls).items():
+                if cls.__dataclass_fields__[name].type == "LossModel":
+                    kind = flat.split("_")[0]
+                    attrs = ("p", "kind", "gilbert_elliott")
+                    for part, attr in zip(_LOSS_PARTS, attrs, strict=True):
+                        out[f"{kind}_{part}"] = f"{layer}.{group}.{name}.{attr}"
+                else:
+                    out[flat] = f"{layer}.{group}.{name}"
+    return out
+
+
+#: every flat PatrolConfig option -> its place in the layers (docs/env.md, "Config layers")
+FLAT_TO_LAYER: dict[str, str] = _table()
+
+
+def _group(cls: type, cfg: Any) -> Any:
+    kw = {}
+    for name, flat in flat_names(cls).items():
+        if cls.__dataclass_fields__[name].type == "LossModel":
+            kind = flat.split("_")[0]
+            kw[name] = LossModel(
+                getattr(cfg, f"{kind}_loss_model"),
+                getattr(cfg, f"{kind}_loss"),
+                getattr(cfg, f"{kind}_gilbert_elliott"),
+            )
+        else:
+            kw[name] = getattr(cfg, flat)
+    return cls(**kw)
+
+
+def world_of(cfg: Any) -> WorldConfig:
+    """The world config of a validated PatrolConfig."""
+    kw = {name: getattr(cfg, flat) for name, flat in flat_names(WorldConfig).items()}
+    kw.update({name: _group(cls, cfg) for name, cls in GROUPS.items()})
+    return WorldConfig(**kw)
+
+
+def env_of(cfg: Any) -> EnvConfig:
+    """The env config of a validated PatrolConfig."""
+    kw = {name: getattr(cfg, flat) for name, flat in flat_names(EnvConfig).items()}
+    kw.update({name: _group(cls, cfg) for name, cls in ENV_GROUPS.items()})
+    return EnvConfig(**kw)
+
+
+def layer_fields() -> tuple[str, ...]:
+    """Every flat option placed in a layer, in table order."""
+    return tuple(FLAT_TO_LAYER)
+
+
+assert not set(RENAMED) & set(FLAT_TO_LAYER)
+assert all(fields(c) for c in (*GROUPS.values(), *ENV_GROUPS.values()))
