@@ -166,15 +166,16 @@ def parse_set(items: Iterable[str] | None, flag: str = "--set") -> dict:
     field a PatrolConfig field (an unknown one gets "did you mean"), none given twice."""
     from dataclasses import fields
 
-    from patrol_env.config import PatrolConfig, unknown_options_message
+    from patrol_env.config import RENAMED_OPTIONS, PatrolConfig, unknown_options_message
 
     known = {f.name for f in fields(PatrolConfig)}
+    accepted = known | set(RENAMED_OPTIONS)  # a saved command line's former names still load
     out: dict = {}
     for item in items or []:
         if "=" not in item:
             raise ArgumentError(f"{flag} expects FIELD=VALUE, got {item!r}")
         k, v = (x.strip() for x in item.split("=", 1))
-        if k not in known:
+        if k not in accepted:
             raise ArgumentError(f"{flag} {item}: {unknown_options_message([k], known)}")
         if k in out:
             raise ArgumentError(f"{flag} {item}: {k} is given twice")

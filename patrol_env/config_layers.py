@@ -16,7 +16,7 @@ A ``PatrolConfig`` is the flat, validated object users write (``make(map, **opti
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 from patrol_env.sim.world_config import GROUPS, LossModel, WorldConfig, flat_names
@@ -141,12 +141,3 @@ def env_of(cfg: Any) -> EnvConfig:
     kw = {name: getattr(cfg, flat) for name, flat in flat_names(EnvConfig).items()}
     kw.update({name: _group(cls, cfg) for name, cls in ENV_GROUPS.items()})
     return EnvConfig(**kw)
-
-
-def layer_fields() -> tuple[str, ...]:
-    """Every flat option placed in a layer, in table order."""
-    return tuple(FLAT_TO_LAYER)
-
-
-assert not set(RENAMED) & set(FLAT_TO_LAYER)
-assert all(fields(c) for c in (*GROUPS.values(), *ENV_GROUPS.values()))

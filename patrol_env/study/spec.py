@@ -291,9 +291,9 @@ class StudySpec:
         traj = self.trajectory_seeds
         set_(self, "trajectory_seeds", _seeds(traj, "trajectory_seeds") if traj else ())
         grid = {
-            RENAMED.get(k, k): _tuple(v, f"grid.{k}") for k, v in _table(self.grid, "grid").items()
+            k: _tuple(v, f"grid.{k}") for k, v in _modern(_table(self.grid, "grid"), "grid").items()
         }
-        given = {RENAMED.get(k, k): v for k, v in _table(self.config, "config").items()}
+        given = _modern(_table(self.config, "config"))
         grid.setdefault("map", (given.get("map", "office"),))
         config = {k: v for k, v in given.items() if k != "map"}
         for k in list(grid) + list(config):
@@ -551,7 +551,8 @@ def _check_conditions(
             raise StudyError(f"condition name {name!r}: must be a non-empty string")
         if not isinstance(over, dict):
             raise StudyError(f"condition {name!r}: overrides must be a table, got {over!r}")
-        for k in [RENAMED.get(o, o) for o in over]:
+        over = _modern(over, f"condition {name!r}")
+        for k in over:
             if k in RESERVED_FIELDS or k == "map":
                 raise StudyError(f"condition {name!r}: field {k!r} cannot be a condition")
             if k not in CONFIG_FIELDS:
@@ -564,8 +565,17 @@ def _check_conditions(
                     f"condition {name!r}: field {k!r} is also "
                     f"{'varied (grid)' if k in grid else 'fixed (config)'}"
                 )
-        out[name] = {RENAMED.get(k, k): _freeze(v) for k, v in over.items()}
+        out[name] = {k: _freeze(v) for k, v in over.items()}
     return out
+
+
+def _modern(table: dict[str, Any], where: str = "config") -> dict[str, Any]:
+    """``table`` with the options of older versions under today's names
+    (``config_layers.RENAMED``); an option given under both names raises StudyError."""
+    for old, new in RENAMED.items():
+        if old in table and new in table:
+            raise StudyError(f"{where}: {old!r} is the former name of {new!r}: give only {new!r}")
+    return {RENAMED.get(k, k): v for k, v in table.items()}
 
 
 def _rebase(spec: Any, base: Path) -> Any:

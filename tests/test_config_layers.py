@@ -1,0 +1,174 @@
+"""The config layers (docs/architecture.md, "Config layers"): the flat PatrolConfig derives a
+WorldConfig, all the simulator reads, and an EnvConfig it never sees; renamed options load
+under their former names, and errors name the option as written."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import patrol_env
+from patrol_env.cliargs import parse_set
+from patrol_env.config import ConfigError, PatrolConfig
+from patrol_env.config_layers import ENV_GROUPS, FLAT_TO_LAYER, RENAMED, EnvConfig
+from patrol_env.sim.core import PatrolSim
+from patrol_env.sim.world_config import GROUPS, LossModel, WorldConfig
+from patrol_env.study.spec import StudySpec
+
+MODELS = sorted(Path(__file__).parents[1].glob("examples/models/*/env_config.json"))
+#: a value of each renamed option that differs from its default, valid with fidelity "ros"
+RENAMED_VALUES = {"recovery": False, "recovery_time": 60.0, "robot_radius": 0.2}
+
+
+def _at(cfg: PatrolConfig, place: str):
+    obj = cfg
+    for part in place.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def _flat_names(cls) -> set[str]:
+    """Every flat option a layer class holds, through its sub-configs."""
+    out = set()
+    for f in dataclasses.fields(cls):
+        sub = {**GROUPS, **ENV_GROUPS}.get(f.name)
+        if sub is not None and f.type in (sub.__name__, sub):
+            out |= _flat_names(sub)
+        elif f.type == "LossModel":
+            kind = f.metadata["flat"].split("_")[0]
+            out |= {f"{kind}_loss", f"{kind}_loss_model", f"{kind}_gilbert_elliott"}
+        else:
+            out.add(f.metadata["flat"])
+    return out
+
+
+def test_every_flat_option_has_one_place_in_one_layer():
+    flat = {f.name for f in dataclasses.fields(PatrolConfig)}
+    assert set(FLAT_TO_LAYER) == flat
+    world, env = _flat_names(WorldConfig), _flat_names(EnvConfig)
+    assert world | env == flat and not world & env
+    assert {"obs_mode", "action_mode", "reward", "record_series", "idleness_scale"} <= env
+
+
+@pytest.mark.parametrize("fidelity", ["graph", "ros", "fork", "ros_2014"])
+def test_each_place_holds_the_flat_value(fidelity):
+    cfg = PatrolConfig(
+        fidelity=fidelity,
+        noise=0.1,
+        failures=[(5.0, 1)],
+        failure_recovery_time=30.0,
+        exchange_loss=0.25,
+        message_channel="agent_loop",
+        message_loss_model="gilbert_elliott",
+        message_gilbert_elliott=(0.1, 0.9, 0.5, 2.0),
+        obs_mode="graph",
+        reward="visit",
+    )
+    for flat, place in FLAT_TO_LAYER.items():
+        assert _at(cfg, place) == getattr(cfg, flat), (flat, place)
+    comm = cfg.world.comm
+    assert comm.exchange_loss == LossModel("bernoulli", 0.25, None)
+    assert comm.message_loss == LossModel("gilbert_elliott", 0.0, (0.1, 0.9, 0.5, 2.0))
+    assert type(comm.message_loss) is type(comm.exchange_loss)  # one value type, used twice
+    assert cfg.world.quorum == cfg.quorum == 7
+
+
+def test_the_simulator_is_built_from_the_world_config_only():
+    """PatrolSim refuses the flat config; the env hands it ``cfg.world``, which is the same for
+    two configs that differ only in env options, and the episodes are the same."""
+    g = patrol_env.resolve_map("office")
+    cfg = PatrolConfig(n_robots=3, duration=300.0)
+    with pytest.raises(TypeError, match="WorldConfig"):
+        PatrolSim(g, cfg, (0, 1, 2), None)
+    other = cfg.replace(
+        obs_mode="graph", reward="visit", reward_f_weight=2.0, invalid_action="raise"
+    )
+    assert other.world == cfg.world and other.env != cfg.env
+    envs = [patrol_env.make("office", config=c) for c in (cfg, other)]
+    assert all(isinstance(e.sim.cfg, WorldConfig) for e in envs)
+    assert envs[0].sim.cfg == envs[1].sim.cfg
+    logs = []
+    for env in envs:
+        obs, _ = env.reset(seed=3)
+        rng = np.random.default_rng(0)
+        while env.agents:
+            acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+            obs, *_ = env.step(acts)
+        logs.append(list(env.sim.visit_log))
+    assert logs[0] == logs[1] and len(logs[0]) > 10
+
+
+@pytest.mark.parametrize("old", sorted(RENAMED))
+def test_a_renamed_option_loads_under_its_former_name(old):
+    new, v = RENAMED[old], RENAMED_VALUES[old]
+    want = PatrolConfig(fidelity="ros", **{new: v})
+    assert getattr(want, new) == v != getattr(PatrolConfig(fidelity="ros"), new)
+    assert PatrolConfig(fidelity="ros", **{old: v}) == want
+    assert PatrolConfig(fidelity="ros").replace(**{old: v}) == want
+    saved = {**want.to_dict()}
+    saved[old] = saved.pop(new)
+    assert PatrolConfig.from_dict(saved) == want
+    assert PatrolConfig.from_json(json.dumps(saved)) == want
+    opts = parse_set(["fidelity=ros", f"{old}={json.dumps(v)}"])
+    assert patrol_env.make("office", **opts).config == want
+    assert new in want.to_dict() and old not in want.to_dict()  # written under today's name
+
+
+@pytest.mark.parametrize(
+    ("old", "bad"), [("recovery", 1), ("recovery_time", 0.0), ("robot_radius", -1.0)]
+)
+def test_an_error_names_the_option_as_written(old, bad):
+    new = RENAMED[old]
+    with pytest.raises(ConfigError, match=rf"^PatrolConfig\.{old} \(now {new}\) = "):
+        patrol_env.make("office", **{old: bad})
+    with pytest.raises(ConfigError, match=rf"^PatrolConfig\.{old} \(now {new}\) = "):
+        PatrolConfig.from_dict({old: bad})
+    with pytest.raises(ConfigError, match=rf"^PatrolConfig\.{new} = "):
+        PatrolConfig(**{new: bad})
+    with pytest.raises(ConfigError, match=f"{old} is the former name of {new}"):
+        PatrolConfig(**{old: RENAMED_VALUES[old], new: RENAMED_VALUES[old]})
+
+
+def test_errors_of_grouped_options_name_the_flat_option():
+    for kw, name in (
+        ({"comm_range": -1.0}, "comm_range"),
+        ({"exchange_loss": 2.0}, "exchange_loss"),
+        ({"anomaly_appear_rate": -1.0}, "anomaly_appear_rate"),
+        ({"interference_distance": 0.0}, "interference_distance"),
+    ):
+        with pytest.raises(ConfigError, match=rf"^PatrolConfig\.{name} = "):
+            PatrolConfig(**kw)
+
+
+@pytest.mark.parametrize("path", MODELS, ids=[p.parent.name for p in MODELS])
+def test_every_saved_model_config_loads_and_round_trips(path):
+    saved = json.loads(path.read_text())["patrol_config"]
+    cfg = PatrolConfig.from_dict(saved)
+    for old, new in RENAMED.items():
+        if old in saved:
+            assert getattr(cfg, new) == saved[old]
+    assert PatrolConfig.from_json(cfg.to_json()) == cfg
+    assert PatrolConfig.from_dict(json.loads(cfg.to_json())).world == cfg.world
+
+
+def test_job_ids_of_stored_studies_do_not_move_with_the_renames():
+    """The id was computed by the code before the renames (main at 5a62635), with the
+    options under their former names; today's names give the same job."""
+    old = {
+        "fidelity": "ros",
+        "recovery": False,
+        "recovery_time": 60.0,
+        "failure_rate": 1.0,
+        "robot_radius": 0.2,
+        "duration": 600.0,
+    }
+    new = {RENAMED.get(k, k): v for k, v in old.items()}
+    for config in (old, new):
+        spec = StudySpec(algorithms=("CR",), seeds=(0,), config=config)
+        assert spec.jobs()[0].job_id == "0dbfd7aa6a29e81bc15d"
+    grid = StudySpec(algorithms=("CR",), seeds=(0,), grid={"recovery_time": (60.0,)})
+    assert grid.grid == {"failure_recovery_time": (60.0,), "map": ("office",)}
