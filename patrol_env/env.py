@@ -104,10 +104,10 @@ Episode End
   entry is True from the step in which it fails on and its ``truncations`` entry False.
   PettingZoo's ``parallel_api_test`` accepts this (it warns that a dead agent was given
   entries); the AEC form (:mod:`patrol_env.aec`) drops the agent after its final
-  ``step(None)``, as its API test requires.  With ``recovery_time`` the agent rejoins
+  ``step(None)``, as its API test requires.  With ``failure_recovery_time`` the agent rejoins
   ``agents`` in the step in which the robot comes back, deciding.  (PettingZoo's
   ``parallel_api_test`` forbids agents that come back, so it passes with failures but
-  without ``recovery_time``.)  In the other robots'
+  without ``failure_recovery_time``.)  In the other robots'
   observations, in ``state()`` and in the graph observation a failed robot reads like an
   absent one: it is not in the intention counts ``[4m, 5m)`` (nor the graph counts), and its
   state block is all zeros.  When every robot has failed the episode runs on to ``duration``.
@@ -144,7 +144,7 @@ visit_on_pass           False      vertices passed on the way register visits
 failures                ()         scheduled robot failures: (time s, robot id) pairs
 failure_rate            0.0        random failures per robot per hour
 failure_mode            stop       "stop" (halts, stays an obstacle) or "vanish"
-recovery_time           None       a failed robot comes back after this many s (None: never)
+failure_recovery_time   None       a failed robot comes back after this many s (None: never)
 action_mode             neighbors  "neighbors" or "any"
 reward                  idleness   "idleness", "visit", "none"
 obs_mode                flat       "flat" or "graph"

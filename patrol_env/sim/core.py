@@ -20,10 +20,10 @@ order they are applied at equal times:
 9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
    again (``interference_mode="until_apart"``: :meth:`UntilApart.exit`).
 10. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
-   and resends its goal (``recovery``; docs/model.md, "Meetings in narrow passages");
+   and resends its goal (``planner_recovery``; docs/model.md, "Meetings in narrow passages");
 11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn;
 12. ``FAIL``  robot ``a`` fails (``failures``, ``failure_rate``; :mod:`patrol_env.sim.failures`);
-13. ``REVIVE`` failed robot ``a`` comes back (``recovery_time``) and must decide.
+13. ``REVIVE`` failed robot ``a`` comes back (``failure_recovery_time``) and must decide.
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading

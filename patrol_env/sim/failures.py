@@ -12,11 +12,11 @@ again while failed.  Its beliefs freeze and keep counting in the belief metrics.
 that comes within ``blocking_clearance`` (whatever the ids: it waits for nobody, so no cycle of
 waits can form), in a narrow passage too, and lower-id contacts still count interference for a
 higher-id robot that comes within ``interference_distance`` of it.  Robots already blocked by it
-stay blocked (with ``recovery`` they run move_base's recovery behaviours as usual).
+stay blocked (with ``planner_recovery`` they run move_base's recovery behaviours as usual).
 ``failure_mode="vanish"``: the robot leaves the world: its pairs are no longer searched at all,
 and robots waiting for it go on after ``blocking_resume_delay``.
 
-With ``recovery_time`` the robot comes back (``REVIVE``) ``recovery_time`` s after failing,
+With ``failure_recovery_time`` the robot comes back (``REVIVE``) that many s after failing,
 where it halted, with its software restarted: its beliefs reset to unknown (0), its own
 exchange clocks restart, and it must decide (it joins ``pending``) from where it stands.
 """

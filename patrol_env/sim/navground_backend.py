@@ -8,8 +8,8 @@ the event simulator's own (docs/architecture.md, "The motion backend seam").
 
 The world (navground 0.7, ``navground.sim.World``): the map's walls
 (:func:`patrol_env.maps.walls.walls_of`) as line obstacles, one agent per robot: a disc of
-``robot_radius`` (Stage's 0.225 m robot), the costmap's extra ``costmap_robot_radius -
-robot_radius`` as the behaviour's safety margin, two-wheel differential drive with torque
+``stage_radius`` (Stage's 0.225 m robot), the costmap's extra ``costmap_robot_radius -
+stage_radius`` as the behaviour's safety margin, two-wheel differential drive with torque
 limits (``2WDiffDyn``: ``speed`` m/s forward, ``turn_rate`` rad/s, ``accel`` m/s^2 and, when
 ``turn_accel`` > 0, that angular acceleration), the local behaviour ``local_planner`` and
 the other robots sensed within ``SENSING_RANGE`` (the costmap's obstacle_range).
