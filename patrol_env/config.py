@@ -8,6 +8,11 @@ through :meth:`PatrolConfig.replace`, so a misspelt option raises instead of pas
     cfg = PatrolConfig(n_robots=8, noise=0.1)
     cfg2 = cfg.replace(comm_range=3.0)
     PatrolConfig.from_dict(cfg2.to_dict()) == cfg2   # True: every run can be replayed
+
+It stays flat (what users write and files store) and derives the two layers
+(:mod:`patrol_env.config_layers`): ``cfg.world``, what the simulator reads, and ``cfg.env``,
+what only the env reads.  Options renamed since earlier versions (``RENAMED_OPTIONS``) load
+under their former names, and an error about one names it as written.
 """
 
 from __future__ import annotations

@@ -172,3 +172,20 @@ def test_job_ids_of_stored_studies_do_not_move_with_the_renames():
         assert spec.jobs()[0].job_id == "0dbfd7aa6a29e81bc15d"
     grid = StudySpec(algorithms=("CR",), seeds=(0,), grid={"recovery_time": (60.0,)})
     assert grid.grid == {"failure_recovery_time": (60.0,), "map": ("office",)}
+
+
+def test_the_docs_table_places_every_option_where_the_code_does():
+    """docs/env.md, "Config layers and former option names": one row per layer group, each
+    option listed with its name in the layer."""
+    text = (Path(__file__).parents[1] / "docs" / "env.md").read_text()
+    rows = {}
+    for line in text.splitlines():
+        if line.startswith("| `cfg."):
+            group, opts = line.strip("|").split("|", 1)
+            rows[group.strip().strip("`")[len("cfg.") :]] = opts
+    for flat, place in FLAT_TO_LAYER.items():
+        group, name = place.rsplit(".", 1)
+        if group.endswith("_loss"):  # a LossModel: message_loss.p
+            group, name = group.rsplit(".", 1)[0], place.split(".", 2)[2]
+        short = f"`{flat}`" if name == flat else f"`{flat}` → `{name}`"
+        assert short in rows.get(group, ""), (flat, place)
