@@ -284,6 +284,8 @@ class TrainConfig:
         if not isinstance(self.env_options, Mapping):
             raise _bad("env_options", self.env_options, "a mapping of PatrolConfig fields")
         opts = _json_copy("env_options", dict(self.env_options))
+        from patrol_env.config import RENAMED_OPTIONS
+
         known = {f.name for f in fields(PatrolConfig)}
         for k in opts:
             if k in _OWN_FIELDS:
@@ -291,7 +293,7 @@ class TrainConfig:
                     f"TrainConfig.env_options: {k!r} is set by "
                     f"TrainConfig.{_OWN_FIELDS[k]}, not in env_options"
                 )
-            if k not in known:
+            if k not in known and k not in RENAMED_OPTIONS:  # former names load as today's
                 near = difflib.get_close_matches(str(k), sorted(known), n=1)
                 raise TrainConfigError(
                     f"TrainConfig.env_options: {k!r} is not a PatrolConfig "

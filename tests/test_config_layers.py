@@ -189,3 +189,14 @@ def test_the_docs_table_places_every_option_where_the_code_does():
             group, name = group.rsplit(".", 1)[0], place.split(".", 2)[2]
         short = f"`{flat}`" if name == flat else f"`{flat}` → `{name}`"
         assert short in rows.get(group, ""), (flat, place)
+
+
+def test_a_stored_study_column_under_a_former_name_is_read_as_todays_option():
+    pd = pytest.importorskip("pandas")
+    from patrol_env.study.analysis import config_columns
+
+    df = pd.DataFrame({"cfg_recovery_time": [60.0], "cfg_noise": [0.1]})
+    assert dict(config_columns(df)) == {
+        "noise": "cfg_noise",
+        "failure_recovery_time": "cfg_recovery_time",
+    }

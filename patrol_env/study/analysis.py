@@ -92,14 +92,19 @@ def pearson(x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
 
 def config_columns(df) -> list[tuple[str, str]]:
     """(PatrolConfig field, its column in ``df``) for every field present as a column."""
-    from patrol_env.config import PatrolConfig
+    from patrol_env.config import RENAMED_OPTIONS, PatrolConfig
 
+    former = {new: old for old, new in RENAMED_OPTIONS.items()}  # runs stored before a rename
     out = []
     for f in fields(PatrolConfig):
         if f.name in _HIDDEN:
             continue
-        col = f"cfg_{f.name}" if f"cfg_{f.name}" in df.columns else f.name
-        if col in df.columns:
+        names = (f.name, former[f.name]) if f.name in former else (f.name,)
+        col = next(
+            (c for n in names for c in (f"cfg_{n}", n) if c in df.columns),
+            None,
+        )
+        if col is not None:
             out.append((f.name, col))
     return out
 
