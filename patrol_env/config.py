@@ -19,15 +19,46 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
-from patrol_env.config_layers import RENAMED, env_of, world_of
+from patrol_env.config_checks import (
+    MAX_ANOMALY_CHANGES,
+    MAX_FAILURES,
+    MAX_GRAPH_VERTICES,
+    MAX_LENGTH,
+    MAX_RATE,
+    MAX_REPEATS,
+    MAX_RESENDS,
+    MAX_ROBOTS,
+    MAX_SCALE,
+    MAX_TIME,
+    MAX_VERTEX_ID,
+    MAX_WEIGHT,
+    MIN_RATE,
+    MIN_REPEAT_TIME,
+    MIN_SCALE,
+    ConfigError,
+    UnknownOptionError,
+    _check,
+    _choice,
+    _flag,
+    _integer,
+    _number,
+    _sequence,
+    _vertex_ids,
+)
+from patrol_env.config_layers import env_of, world_of
+from patrol_env.config_legacy import (
+    LEGACY_OPTIONS,
+    RENAMED,
+    as_written,
+    from_legacy,
+    modern_names,
+)
+from patrol_env.config_presets import FIDELITY_PRESETS, PRESET_FIELDS
 
 if TYPE_CHECKING:
     from patrol_env.config_layers import EnvConfig
@@ -58,248 +89,6 @@ SENSE_AT = ("arrival", "next_goal")
 READINGS_BEFORE_APPEAR = ("sensor", "zero")
 MEASUREMENT_UPDATES = ("fuse", "overwrite")
 FUSIONS = ("clip", "fork")
-
-#: the fidelity presets (docs/model.md, "Fidelity"): the values they give to the fields below
-#: when those are not set explicitly.  "graph" is the graph-level model; "ros" adds the
-#: mechanisms of the reference ROS/Stage simulator with its constants (patrolling_sim
-#: params/move_base/base_local_planner_params.yaml: acc_lim_th 0.75, xy_goal_tolerance 0.40;
-#: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference); "fork" is "ros" plus
-#: the belief and sensing code of the study authors' fork (Morphdust/patrolling_sim d643153:
-#: 4 m / 5 s exchanges with one-sided per-robot timers, the next goal measured, a measurement
-#: overwrites, its fusion, the anomaly from 50 s; docs/model.md cites file:line for each);
-#: "ros_2014" is the 2014 version of the reference (patrolling_sim 5eb6f95, docs/model.md
-#: "The ros_2014 preset"): its move_base parameters (robot_radius 0.16), no message delay, no
-#: resend limit, and its interference rule ("until_apart": counted, no stop).  Every preset
-#: gives every field of ``PRESET_FIELDS``.
-_GRAPH_BELIEFS = {
-    "comm_range": 5.0,
-    "comm_timeout": 30.0,
-    "exchange_timers": "pair",
-    "sense_at": "arrival",
-    "measurement_update": "fuse",
-    "fusion": "clip",
-    "anomaly_appear_time": 0.0,
-    "reading_before_appear": "sensor",
-}
-#: the motion and timing constants every preset shares (max_vel_x 1.0, acc_lim_x 0.5,
-#: max_rot_vel 1.0; INTERFERENCE_DISTANCE 2 m)
-_COMMON_MOTION = {
-    "speed": 1.0,
-    "accel": 0.5,
-    "turn_rate": 1.0,
-    "start_jitter": 1.0,
-    "decision_delay": 0.0,
-    "interference_distance": 2.0,
-    "interference_pause": 0.5,
-    "interference_cooldown": 10.0,
-    "blocking_resume_delay": 0.2,
-}
-_ROS_MOTION = {
-    **_COMMON_MOTION,
-    "turn_accel": 0.75,
-    "goal_tolerance": 0.40,
-    "interference_mode": "ros",
-    "interference_resend_limit": 3,
-    "message_delay": 0.2,
-    "message_channel": "agent_loop",
-    "blocking": "yield",
-    "blocking_clearance": 0.66,
-    "narrow_passages": True,
-    "planner_recovery": True,
-    "costmap_robot_radius": 0.33,
-}
-FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
-    "graph": {
-        **_COMMON_MOTION,
-        "turn_accel": 0.0,
-        "goal_tolerance": 0.0,
-        "interference_mode": "pause",
-        "interference_resend_limit": 3,
-        "message_delay": 0.2,
-        "message_channel": "global",
-        "blocking": "none",
-        "blocking_clearance": 0.66,
-        "narrow_passages": False,
-        "planner_recovery": False,
-        "costmap_robot_radius": 0.33,
-        **_GRAPH_BELIEFS,
-    },
-    "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
-    "fork": {
-        **_ROS_MOTION,
-        "comm_range": 4.0,
-        "comm_timeout": 5.0,
-        "exchange_timers": "robot",
-        "sense_at": "next_goal",
-        "measurement_update": "overwrite",
-        "fusion": "fork",
-        "anomaly_appear_time": 50.0,
-        "reading_before_appear": "zero",
-    },
-    "ros_2014": {
-        **_COMMON_MOTION,
-        "turn_accel": 0.75,
-        "goal_tolerance": 0.40,
-        "interference_mode": "until_apart",
-        "interference_resend_limit": 10**6,
-        "message_delay": 0.0,
-        "message_channel": "agent_loop",
-        "blocking": "yield",
-        "blocking_clearance": 0.32,
-        "narrow_passages": True,
-        "planner_recovery": True,
-        "costmap_robot_radius": 0.16,
-        **_GRAPH_BELIEFS,
-    },
-}
-PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
-assert all(set(p) == set(PRESET_FIELDS) for p in FIDELITY_PRESETS.values())
-#: options of older versions, kept loadable by :meth:`PatrolConfig.from_dict`: ``goal_wait``
-#: was summed with ``decision_delay`` at every departure; ``interference=False`` switched the
-#: interference mechanism off (now ``interference_mode="none"``)
-LEGACY_OPTIONS = {
-    "goal_wait": "merged into decision_delay (the two were summed)",
-    "interference": 'replaced by interference_mode="none" (False) or any other '
-    "interference_mode (True)",
-}
-#: options of older versions loaded under a new name (``config_layers.RENAMED``): accepted by
-#: the constructor, :meth:`PatrolConfig.replace`, :meth:`PatrolConfig.from_dict`, ``make`` and
-#: ``--set``; an error about one names the option as written
-RENAMED_OPTIONS = RENAMED
-
-#: Smallest allowed value (s) of every option that sets how often an event repeats
-#: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
-#: ``anomaly_off_time``): a smaller one would let events pile up without simulated time
-#: advancing.  Documented in docs/robustness.md.
-MIN_REPEAT_TIME = 1e-3
-#: Largest time (s) of any option (duration, timeouts, waits): 1e9 s is about 31 years.
-MAX_TIME = 1e9
-#: Largest ``duration / period`` of each repeating event (``comm_timeout``,
-#: ``interference_cooldown`` under "pause" and "ros", the anomaly on/off times when
-#: intermittent): at most a million exchanges per pair in an episode, so an accepted config
-#: cannot ask for an episode that runs for hours of CPU time.
-MAX_REPEATS = 1e6
-#: Largest length (m) of any option (comm_range, interference_distance).
-MAX_LENGTH = 1e6
-#: Speed, acceleration and turn rate lie in [MIN_RATE, MAX_RATE] (m/s, m/s^2, rad/s).
-MIN_RATE, MAX_RATE = 1e-6, 1e6
-#: idleness_scale lies in [MIN_SCALE, MAX_SCALE] s (its square divides the idleness reward).
-MIN_SCALE, MAX_SCALE = 1e-3, 1e9
-#: Largest team and largest vertex id or anomaly count a config may name.
-MAX_ROBOTS = 1024
-MAX_VERTEX_ID = 2**31 - 1
-#: Largest padding size of the graph observation (its (V, V) edge matrix is built per robot).
-MAX_GRAPH_VERTICES = 4096
-#: interference_resend_limit lies in [0, MAX_RESENDS].
-MAX_RESENDS = 10**6
-#: Dynamic anomalies change the ground truth at most this many times per episode (expected,
-#: per anomaly, for the random rates): each change re-scores every robot's beliefs (O(n m)).
-MAX_ANOMALY_CHANGES = 1e4
-#: Largest number of scheduled robot failures, and of expected random failures per robot.
-MAX_FAILURES = 1e4
-#: Largest magnitude of a reward weight or bonus.
-MAX_WEIGHT = 1e9
-
-
-class ConfigError(ValueError):
-    """A PatrolConfig value of the wrong type or out of range: names the field, the value and
-    what would be valid."""
-
-
-class UnknownOptionError(TypeError):
-    """A config option that does not exist (a typo): names the option and the known ones."""
-
-
-# ---- small reusable checks: each returns the clean value or raises ConfigError ----------------
-
-
-def _show(value: Any, limit: int = 80) -> str:
-    """repr() cut to ``limit`` characters (and safe for ints beyond Python's str limit)."""
-    try:
-        r = repr(value)
-    except ValueError:  # an int with more than sys.get_int_max_str_digits() digits
-        return f"<{type(value).__name__} of {value.bit_length()} bits>"
-    return r if len(r) <= limit else r[:limit] + "..."
-
-
-def _fail(name: str, value: Any, must: str) -> ConfigError:
-    return ConfigError(f"PatrolConfig.{name} = {_show(value)}: must be {must}")
-
-
-def _check(cond: bool, name: str, value: Any, must: str) -> None:
-    if not cond:
-        raise _fail(name, value, must)
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
-def _finite(x: Any) -> bool:
-    """A real number that is not inf or nan (ints of any size count: they compare exactly)."""
-    return _is_int(x) or (isinstance(x, (float, np.floating)) and math.isfinite(x))
-
-
-def _plain(x: Any) -> Any:
-    """numpy scalars as the equal Python int / float (JSON-ready); others unchanged."""
-    return x.item() if isinstance(x, np.generic) else x
-
-
-def _number(
-    name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False, zero: bool = False
-) -> float:
-    """A real number (not a bool or string) in [lo, hi] ((lo, hi] when ``lo_open``); ``zero``
-    also allows exactly 0 below ``lo`` (e.g. "0 = off")."""
-    left = "(" if lo_open else "["
-    must = f"a number in {left}{lo:g}, {hi:g}]" + (" or 0" if zero else "")
-    if not _finite(value):
-        raise _fail(name, value, must)
-    if zero and value == 0:
-        return _plain(value)
-    if not ((value > lo if lo_open else value >= lo) and value <= hi):
-        raise _fail(name, value, must)
-    return _plain(value)
-
-
-def _integer(name: str, value: Any, lo: int, hi: int) -> int:
-    """An integer (Python or numpy, not a bool, not a float) in [lo, hi]."""
-    if not (_is_int(value) and lo <= value <= hi):
-        raise _fail(name, value, f"an integer in [{lo}, {hi}]")
-    return int(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    """True or False (numpy bools accepted; 0, 1 and strings are not)."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise _fail(name, value, "True or False")
-    return bool(value)
-
-
-def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
-    """One of the strings ``options``."""
-    if not (isinstance(value, str) and value in options):
-        raise _fail(name, value, f"one of {options}")
-    return value
-
-
-def _sequence(name: str, value: Any, what: str) -> tuple:
-    """A list, tuple or 1-d array as a tuple; strings, bytes, mappings, sets and scalars raise
-    (``'01'`` is not a sequence of two numbers)."""
-    if isinstance(value, np.ndarray) and value.ndim == 1:
-        return tuple(value.tolist())
-    if not isinstance(value, (list, tuple)):
-        raise _fail(name, value, f"a list or tuple of {what}")
-    return tuple(value)
-
-
-def _vertex_ids(name: str, value: Any) -> tuple[int, ...]:
-    """A sequence of vertex ids (integers in [0, MAX_VERTEX_ID])."""
-    seq = _sequence(name, value, "vertex ids")
-    for v in seq:
-        if not (_is_int(v) and 0 <= v <= MAX_VERTEX_ID):
-            raise _fail(name, value, f"vertex ids (integers >= 0), not {_show(v)}")
-    return tuple(int(v) for v in seq)
-
 
 #: Every plain number option: name -> (lo, hi, lo_open, zero allowed); see docs/robustness.md.
 _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
@@ -1000,7 +789,7 @@ class PatrolConfig:
 
         Changing ``fidelity`` re-applies the preset to every preset field not in ``changes``.
         """
-        changes, renamed = _modern_names(changes)
+        changes, renamed = modern_names(changes)
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
@@ -1009,7 +798,7 @@ class PatrolConfig:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         elif "blocking" in changes and "narrow_passages" not in changes:
             changes = {**changes, "narrow_passages": None}  # follows the new blocking mode
-        with _as_written(renamed):
+        with as_written(renamed):
             return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
@@ -1033,7 +822,7 @@ class PatrolConfig:
         if unknown:
             raise UnknownOptionError(unknown_options_message(unknown, known))
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
-        return cls(**_from_legacy(kw))
+        return cls(**from_legacy(kw))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -1076,12 +865,12 @@ def _checked_init(init):
 
     @functools.wraps(init)
     def __init__(self, *args: Any, **kwargs: Any) -> None:
-        kwargs, renamed = _modern_names(kwargs)
+        kwargs, renamed = modern_names(kwargs)
         known = {f.name for f in fields(PatrolConfig)}
         unknown = set(kwargs) - known
         if unknown:
             raise UnknownOptionError(unknown_options_message(unknown, known))
-        with _as_written(renamed):
+        with as_written(renamed):
             init(self, *args, **kwargs)
 
     return __init__
@@ -1089,59 +878,5 @@ def _checked_init(init):
 
 PatrolConfig.__init__ = _checked_init(PatrolConfig.__init__)  # type: ignore[method-assign]
 
-
-def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:
-    """Options of a config saved by an older version in today's fields (``LEGACY_OPTIONS``):
-    ``goal_wait`` is added to ``decision_delay``; ``interference=False`` becomes
-    ``interference_mode="none"`` (``True`` keeps the saved mode).  Others pass unchanged."""
-    if "goal_wait" not in kw and "interference" not in kw:
-        return kw
-    kw = dict(kw)
-    gw = kw.pop("goal_wait", 0.0)
-    if gw is None:
-        gw = 0.0
-    on = kw.pop("interference", True)
-    _flag("interference", on)
-    if gw != 0.0:
-        _number("goal_wait", gw, 0.0, MAX_TIME)
-        dd = kw.get("decision_delay")
-        # the departure summed goal_wait + decision_delay; a preset's 0 counts when unset
-        kw["decision_delay"] = gw + (0.0 if dd is None else dd)
-    if not on:
-        kw["interference_mode"] = "none"
-    return kw
-
-
-def _modern_names(kw: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str]]:
-    """``kw`` with the options of ``RENAMED_OPTIONS`` under today's names, and the renames
-    made (new -> old); an option given under both names raises ConfigError."""
-    renamed = {new: old for old, new in RENAMED.items() if old in kw}
-    if not renamed:
-        return kw, renamed
-    for new, old in renamed.items():
-        if new in kw:
-            raise ConfigError(
-                f"PatrolConfig.{old} and PatrolConfig.{new} are both given: {old} is the "
-                f"former name of {new}; give only {new}"
-            )
-    return {RENAMED.get(k, k): v for k, v in kw.items()}, renamed
-
-
-class _as_written:
-    """Re-raise a ConfigError about a renamed option under the name the user wrote."""
-
-    def __init__(self, renamed: dict[str, str]) -> None:
-        self.renamed = renamed
-
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, kind, exc, tb) -> bool:
-        if exc is None or not self.renamed or not isinstance(exc, ConfigError):
-            return False
-        msg = str(exc)
-        for new, old in self.renamed.items():
-            msg = msg.replace(f"PatrolConfig.{new}", f"PatrolConfig.{old} (now {new})")
-        if msg == str(exc):
-            return False
-        raise ConfigError(msg) from None
+#: the renamed options (:data:`patrol_env.config_legacy.RENAMED`)
+RENAMED_OPTIONS = RENAMED

@@ -10,8 +10,8 @@ A ``PatrolConfig`` is the flat, validated object users write (``make(map, **opti
 * ``cfg.env``: an :class:`EnvConfig`, what only the env layer reads: the observation, the
   action, the reward and the recording; the simulator never sees it.
 
-:data:`FLAT_TO_LAYER` maps every flat option to its place (``"world.comm.range"``);
-:data:`RENAMED` lists the flat options of older versions that are loaded under a new name.
+:data:`FLAT_TO_LAYER` maps every flat option to its place (``"world.comm.range"``); the
+options of older versions are mapped to today's by :mod:`patrol_env.config_legacy`.
 """
 
 from __future__ import annotations
@@ -20,14 +20,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from patrol_env.sim.world_config import GROUPS, LossModel, WorldConfig, flat_names
-
-#: flat options of older versions loaded under today's name (PatrolConfig, from_dict, make,
-#: ``--set``): the move_base recovery behaviours, the failed robots' return, the Stage disc
-RENAMED = {
-    "recovery": "planner_recovery",
-    "recovery_time": "failure_recovery_time",
-    "robot_radius": "stage_radius",
-}
 
 
 def _from(flat: str) -> Any:

@@ -14,7 +14,8 @@ import pytest
 import patrol_env
 from patrol_env.cliargs import parse_set
 from patrol_env.config import ConfigError, PatrolConfig
-from patrol_env.config_layers import ENV_GROUPS, FLAT_TO_LAYER, RENAMED, EnvConfig
+from patrol_env.config_layers import ENV_GROUPS, FLAT_TO_LAYER, EnvConfig
+from patrol_env.config_legacy import RENAMED
 from patrol_env.sim.core import PatrolSim
 from patrol_env.sim.world_config import GROUPS, LossModel, WorldConfig
 from patrol_env.study.spec import StudySpec

@@ -52,13 +52,13 @@ def test_schedule_round_trip_and_map_check():
 
 def counts(seeds: int, **rates) -> list[list]:
     cfg = PatrolConfig(**rates)
-    return [build_schedule(cfg, RING, (0,), np.random.default_rng(s)) for s in range(seeds)]
+    return [build_schedule(cfg.world, RING, (0,), np.random.default_rng(s)) for s in range(seeds)]
 
 
 def test_static_config_draws_nothing():
     rng = np.random.default_rng(1)
     state = rng.bit_generator.state
-    assert build_schedule(PatrolConfig(), RING, (0,), rng) == []
+    assert build_schedule(PatrolConfig().world, RING, (0,), rng) == []
     assert rng.bit_generator.state == state
 
 

@@ -136,13 +136,6 @@ class Anomalies:
     vanish_rate: float = _from("anomaly_vanish_rate")
     move_rate: float = _from("anomaly_move_rate")
 
-    @property
-    def dynamic(self) -> bool:
-        """Whether the ground truth changes by a schedule or a positive rate."""
-        return bool(self.schedule) or any(
-            r > 0 for r in (self.appear_rate, self.vanish_rate, self.move_rate)
-        )
-
 
 #: the sub-configs of a WorldConfig: attribute name -> type
 GROUPS = {

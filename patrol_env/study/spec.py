@@ -28,7 +28,7 @@ from typing import Any
 
 from patrol_env import validate
 from patrol_env.config import PatrolConfig
-from patrol_env.config_layers import RENAMED
+from patrol_env.config_legacy import RENAMED
 from patrol_env.maps import BUILTIN_MAPS, MapError, locate_map, resolve_map
 
 #: fields a study may not set: recording is the runner's job, the action mode the algorithm's
@@ -144,7 +144,7 @@ class Job:
         """The values that identify the episode (the map and a learned model by content; the
         condition name only when there is one, so runs of studies without conditions keep
         their ids)."""
-        # options renamed since (config_layers.RENAMED) enter under the name they were
+        # options renamed since (config_legacy.RENAMED) enter under the name they were
         # stored with, so the ids of stored jobs do not change
         cfg = {_STORED_NAMES.get(k, k): v for k, v in self.config.items() if k != "map"}
         key = {
@@ -571,7 +571,7 @@ def _check_conditions(
 
 def _modern(table: dict[str, Any], where: str = "config") -> dict[str, Any]:
     """``table`` with the options of older versions under today's names
-    (``config_layers.RENAMED``); an option given under both names raises StudyError."""
+    (``config_legacy.RENAMED``); an option given under both names raises StudyError."""
     for old, new in RENAMED.items():
         if old in table and new in table:
             raise StudyError(f"{where}: {old!r} is the former name of {new!r}: give only {new!r}")
