@@ -4,6 +4,7 @@ under their former names, and errors name the option as written."""
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import json
 from pathlib import Path
@@ -201,3 +202,30 @@ def test_a_stored_study_column_under_a_former_name_is_read_as_todays_option():
         "noise": "cfg_noise",
         "failure_recovery_time": "cfg_recovery_time",
     }
+
+
+def _config_reads(tree):
+    """(line, attribute) of every ``cfg.X``, ``config.X``, ``self.cfg.X``, ``sim.cfg.X``."""
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Attribute):
+            continue
+        v = node.value
+        if (isinstance(v, ast.Name) and v.id in ("cfg", "config")) or (
+            isinstance(v, ast.Attribute) and v.attr == "cfg"
+        ):
+            yield node.lineno, node.attr
+
+
+def test_the_simulator_reads_its_config_through_the_layers():
+    """Every ``cfg.<name>`` / ``config.<name>`` read in patrol_env/sim is a WorldConfig field
+    (a flat option name there would be an AttributeError only when that line runs, e.g. only
+    under backend="navground")."""
+    allowed = {f.name for f in dataclasses.fields(WorldConfig)} | {"quorum"}
+    bad, seen = [], 0
+    for path in sorted((Path(__file__).parents[1] / "patrol_env" / "sim").glob("*.py")):
+        for line, name in _config_reads(ast.parse(path.read_text())):
+            seen += 1
+            if name not in allowed:
+                bad.append(f"{path.name}:{line}: .{name}")
+    assert not bad, "flat option names read on the world config:\n" + "\n".join(bad)
+    assert seen > 100  # the scan sees the simulator's reads
