@@ -189,29 +189,49 @@ trajectories are identical.
 
 Version History
 ---------------
-* v0: initial release.
-* v0 (no trajectory changes): infos hold flat numeric scalars instead of a nested
-  ``metrics`` dict (``env.metrics()`` gives the dict), ``longest_gap`` metric, ``state()`` /
-  ``state_space``, ``reset(options=...)`` and ``start_vertices="random"``, ``obs_mode="graph"``
-  with ``max_vertices``; the invalid-action error names ``invalid_action="keep"``.
-* v0 (no trajectory or value changes): ``make(..., info_metrics="step"|"end")``;
-  the full step builds each agent's info by copying one converted metrics template and the
-  flat observations with fewer array operations (same values, tests/test_step_outputs.py).
-* v0 (no trajectory or value changes): infos and observations made when read (lazy dicts,
-  team metrics converted once per step on first read; :class:`StaleInfoError` for a read after
-  the next step); ``state()`` positions on legs from rest points fixed (no vertex -1, progress
-  a fraction of the whole edge).
-* v0 (opt-in, no trajectory changes): ``obs_visit_stats`` (two graph-observation
-  columns of revisit-interval statistics).
-* v0 (opt-in, no trajectory changes with the defaults): robot failures (``failures``,
-  ``failure_rate``, ``failure_mode``, ``recovery_time``): a failed robot's agent terminates and
-  leaves ``agents``, a recovered one rejoins; failed robots read like absent ones in the
-  observations and the state (same layouts); infos carry ``robots_remaining`` and
-  ``robot_failures``.
-* v0 (no trajectory changes for valid actions): ``invalid_action="keep"`` is the default (an
-  action outside the mask is replaced by the lowest valid one and counted; ``"raise"``
-  before); undefined team metrics are -1.0 in the infos (NaN before); failed robots stay in
-  every step dict (they left them before).
+The env's id is ``patrol_v0`` (``metadata["name"]``; the single-agent decision view registered
+with Gymnasium is ``patrol_env/PatrolDecision-v0``).  No change so far has bumped it, so every
+entry below is ``v0``, dated by the day it reached the main branch.  From here on ``patrol_v0``
+is the env as of 2026-12-25 with all of the entries below; a change that gives other
+observation values or layouts, actions, rewards or info keys for the same config and seed
+raises the number (``patrol_v1``, ...), and an entry says what it changed.  Options that are
+off by default and leave every default trajectory and value as it was (the fingerprints of
+``tests/test_fingerprints.py``) are listed without a bump.
+
+* v0, 2026-12-13, first release.  Observation: the flat ``(5m+1,)`` vector of the table above
+  and the ``(m,)`` int8 ``action_mask``.  Action: ``Discrete(m)``, the goal vertex, masked to
+  the neighbours (``action_mode="neighbors"``) or every other vertex (``"any"``); an action
+  outside the mask raised ``ValueError`` (``invalid_action="keep"`` replaced and counted it).
+  Reward: ``"idleness"``, ``"visit"``, ``"none"`` and the ``reward_f_weight`` /
+  ``reward_consensus_bonus`` team terms, as in "Rewards" above (unchanged since).  Infos: a
+  nested ``metrics`` dict per agent.  ``step_mode = "light"`` for scripted rollouts.
+* v0, 2026-12-15.  Infos: flat numeric scalars (NaN where a metric is undefined) instead of
+  the nested dict, which ``env.metrics()`` returns; the ``longest_gap`` metric.  New:
+  ``state()`` / ``state_space``, ``reset(options=...)`` with ``start_vertices`` /
+  ``anomalies`` and ``start_vertices="random"``, ``obs_mode="graph"`` (``nodes`` (V, 6),
+  ``edges``, ``node_mask``, ``robot``, ``time``) with ``max_vertices``.  Flat observation,
+  actions and rewards unchanged, no trajectory changed.
+* v0, 2026-12-17.  ``make(..., info_metrics="step"|"end")`` (default ``"step"``: infos as
+  before).  Opt-in ``obs_visit_stats``: two more graph ``nodes`` columns (mean completed
+  revisit interval, ``1/(c+1)``).  Same values and trajectories with the defaults.
+* v0, 2026-12-19.  Infos and observations are dicts whose per-agent entries are made when
+  read, with the same values (:class:`StaleInfoError` for team metrics read after the next
+  step); ``state()`` positions on legs from rest points fixed (no vertex -1; progress a
+  fraction of the whole edge).  Robot failures (``failures``, ``failure_rate``,
+  ``failure_mode``, ``recovery_time``, off by default): a failed robot's agent terminates,
+  it counts in no other robot's intention column (flat ``[4m, 5m)``, graph ``nodes[:, 3]``)
+  and its state block is zeros; infos ``robots_remaining``, ``robot_failures``.  Message and
+  exchange loss (off by default): infos ``exchanges_lost``, ``messages_lost``.  The meeting
+  mechanisms of the ``ros`` presets: infos ``meeting_time``, ``meeting_time_per_robot_hour``,
+  ``narrow_yields``, ``recoveries``, ``stalls`` (the ``ros`` and ``fork`` trajectories on maps
+  with single-lane passages changed; ``graph`` and the office fingerprints did not).  Opt-in
+  ``obs_idleness="known"`` (graph ``nodes[:, 0]`` from each robot's own table).
+* v0, 2026-12-25.  Action: ``invalid_action="keep"`` is the default (an action outside the
+  mask is replaced by the lowest valid one and counted in ``invalid_actions``; ``"raise"``
+  before).  Infos: undefined team metrics are -1.0 (:data:`UNDEFINED`), not NaN.  Agents: a
+  failed robot stays in every step dict (it left them before); the AEC form drops it after its
+  last ``step(None)``.  ``reset`` options take integer vertex ids only.  ``make(...,
+  api="agilerl")``.  Same trajectories for valid actions.
 """
 
 from __future__ import annotations
