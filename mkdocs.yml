@@ -64,19 +64,26 @@ nav:
       - Performance: performance.md
   - Results:
       - results/index.md
+      - The 2014 recorded runs on grid: results/grid-2014.md
       - The navground backend: results/navground-backend.md
       - Reference study: results/reference-study.md
+      - Meetings in narrow passages: results/meetings-in-passages.md
       - Resilience study: results/resilience-study.md
       - Fidelity presets and ablations: results/fidelity-presets.md
       - Baselines as the reference code runs them: results/baselines-reference-code.md
+      - The classics under failures and message loss: results/classics-under-faults.md
       - Perception study: results/perception-study.md
       - Learned patrollers at the reference settings: results/learned-reference.md
       - Reward designs for average idleness: results/reward-designs.md
+      - MAPPO at the reference settings: results/mappo-reference.md
+      - Learned patrollers under faults: results/learned-faults.md
       - MAPPO with TorchRL: results/mappo-ring.md
       - "Performance: first pass": results/perf-first-pass.md
       - "Performance: env layer pass": results/perf-env-layer.md
       - "Performance: simulator core pass": results/perf-core-pass.md
       - "Performance: before and after in one sitting": results/perf-before-after.md
+      - "Performance: the current figures' sitting": results/perf-sitting-2026-12-17.md
+      - "Performance: the MARL path": results/perf-marl-path.md
   - API reference:
       - patrol_env: api/patrol_env.md
       - Simulator: api/sim.md
