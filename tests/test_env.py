@@ -224,6 +224,21 @@ def test_docstring_documents_the_real_spaces():
     assert env.metadata["name"] == "patrol_v0"
 
 
+def test_version_history_ends_the_docstring_and_names_the_current_version():
+    """The docstring's last section is the Version History, and its newest entry is the
+    version in ``metadata["name"]`` (a bump without an entry, or an entry without a bump, fails)."""
+    import re
+
+    doc = importlib.import_module("patrol_env.env").__doc__
+    sections = re.findall(r"^(\S[^\n]*)\n-{3,}$", doc, flags=re.M)
+    assert sections[-1] == "Version History"
+    history = doc.split("Version History\n---------------\n", 1)[1]
+    versions = [int(v) for v in re.findall(r"^\* v(\d+),", history, flags=re.M)]
+    assert versions and versions == sorted(versions)
+    name = small_env().metadata["name"]
+    assert name == f"patrol_v{versions[-1]}"
+
+
 @pytest.mark.parametrize(
     "kw, msg",
     [
