@@ -82,7 +82,7 @@ nav:
       - "Performance: env layer pass": results/perf-env-layer.md
       - "Performance: simulator core pass": results/perf-core-pass.md
       - "Performance: before and after in one sitting": results/perf-before-after.md
-      - "Performance: the current figures' sitting": results/perf-sitting-2026-12-17.md
+      - "Performance: the sitting of 2026-12-17": results/perf-sitting-2026-12-17.md
       - "Performance: the MARL path": results/perf-marl-path.md
   - API reference:
       - patrol_env: api/patrol_env.md
