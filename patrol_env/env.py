@@ -169,7 +169,7 @@ hold the five per-robot entries (their keys differ, so stacking wrappers such as
 need the default).  Observations and trajectories are the same; the metrics stay exact
 whenever ``env.unwrapped.metrics()`` is read.
 
-The infos and observations are made when read (``docs/performance.md``, "Batched env"): both
+The infos and observations are made when read (``docs/results/perf-marl-path.md``): both
 are dicts (:class:`StepInfos`, :class:`StepObservations`) whose per-agent entries are created
 on first lookup, each agent's info a dict (:class:`AgentInfo`) whose five per-robot entries are
 snapshots taken with the step and whose team metrics are converted once per step, for all
