@@ -376,10 +376,44 @@ class FlatRows:
         return self.all_rows()[i]
 
 
+#: the keys of one agent's observation entry
+OBSERVATION_KEYS = ("observation", "action_mask")
+
+
+class AgentObservation(_LazyDict):
+    """One agent's flat observation of one step, a dict ``{"observation", "action_mask"}``:
+    the mask is a row of the env's read-only tables; the observation row is written (with the
+    step's other rows, :class:`FlatRows`) on the first read of it, so a caller that reads
+    only the masks writes no rows."""
+
+    __slots__ = ("_rows", "_i", "_mask")
+
+    def __init__(self, rows: FlatRows, i: int, mask: np.ndarray) -> None:
+        self._full = False
+        self._rows, self._i, self._mask = rows, i, mask
+
+    def __getitem__(self, key):
+        if not self._full and key == "action_mask":
+            return self._mask
+        return dict.__getitem__(self._fill(), key)
+
+    def _get(self, key):
+        return self[key]
+
+    def __contains__(self, key: object) -> bool:
+        if not self._full:
+            return key in OBSERVATION_KEYS
+        return dict.__contains__(self, key)
+
+    def _entries(self) -> dict:
+        return {"observation": self._rows.row(self._i), "action_mask": self._mask}
+
+
 class StepObservations(_AgentDict):
     """A step's observations: a dict agent -> ``{"observation", "action_mask"}`` whose entries
-    are made when first looked up (flat rows from the step's snapshot, :class:`FlatRows`;
-    graph observations built with the step; see ``_observations``)."""
+    are made when first looked up (flat mode: an :class:`AgentObservation` over the step's
+    snapshot, :class:`FlatRows`; graph observations built with the step; see
+    ``_observations``)."""
 
     __slots__ = ("_rows", "_env", "_rec")
 
@@ -392,19 +426,7 @@ class StepObservations(_AgentDict):
         return entry if entry is not None else self._get(agent)
 
     def _make(self, i: int) -> dict:
-        rows = self._rows
-        o = rows.row(i) if type(rows) is FlatRows else rows[i]
-        return {"observation": o, "action_mask": self._env._mask_of(self._rec, i)}
-
-    def _entries(self) -> dict:
-        rows = self._rows
-        if type(rows) is FlatRows and dict.__len__(self) < len(self._possible) - 1:
-            whole = rows.all_rows()  # the rows not read yet, in one fill
-            env, rec = self._env, self._rec
-            index = self._index  # agent -> robot id (the step's agents may be fewer)
-            for a in self._possible:
-                if not dict.__contains__(self, a):
-                    i = index[a]
-                    entry = {"observation": whole[i], "action_mask": env._mask_of(rec, i)}
-                    dict.__setitem__(self, a, entry)
-        return {a: self._get(a) for a in self._possible}
+        rows, mask = self._rows, self._env._mask_of(self._rec, i)
+        if type(rows) is FlatRows:
+            return AgentObservation(rows, i, mask)
+        return {"observation": rows[i], "action_mask": mask}

@@ -68,3 +68,25 @@ def test_lazy_rows_equal_a_from_scratch_build_at_every_step(
         for a, snapshot in kept.items():  # rows read before the step are not changed by it
             np.testing.assert_array_equal(prev[0][a]["observation"], snapshot)
     assert steps > 5
+
+
+def test_a_mask_read_writes_no_row_and_the_row_read_later_is_its_steps():
+    """Reading only the masks leaves the step's rows unwritten; an entry whose mask was read
+    at its step gives, read after the next step, that step's observation."""
+    env = patrol_env.make("office", n_robots=4, noise=0.2, duration=300.0)
+    u = env.unwrapped
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=3)
+    checked = 0
+    while env.agents:
+        refs = [u.observe(i) for i in range(4)]
+        entries = [obs[a] for a in u.possible_agents]
+        masks = [e["action_mask"] for e in entries]
+        assert "observation" in entries[0] and entries[0]._rows._rows is None  # none written
+        acts = {a: int(rng.choice(np.flatnonzero(m))) for a, m in zip(u.possible_agents, masks)}
+        obs, *_ = env.step(acts)
+        for e, ref in zip(entries, refs):
+            np.testing.assert_array_equal(e["observation"], ref)
+            assert set(e) == {"observation", "action_mask"}
+        checked += 1
+    assert checked > 10
