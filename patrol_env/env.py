@@ -885,7 +885,7 @@ class PatrolEnv(ParallelEnv):
             self._seeded = True
         if starts is None:  # drawn from the episode generator
             starts = self._reset_starts(opts.get("start_vertices"))
-        sim.start_vertices, sim.fixed_anomalies = starts, anomalies
+        sim.place(starts, anomalies)
         self.sim.reset(self.np_random)
         if self._graph_obs is not None:
             self._graph_obs.start(self.sim)
@@ -1013,7 +1013,7 @@ class PatrolEnv(ParallelEnv):
         sim = self.sim
         for i, act, replaced in checked:
             if replaced:
-                sim.invalid_actions += 1
+                sim.count_invalid_action()
             sim.decide(i, act)
 
     def advance(self) -> tuple[float, np.ndarray]:

@@ -172,7 +172,7 @@ def test_failed_robot_reads_like_an_absent_one():
     assert s[m : m + 2 * (4 * m + 1)].any()
     gobs = small(failures=[(5.0, 2)], duration=60.0, obs_mode="graph")
     gobs.reset(seed=0)
-    gobs.sim.now = 0.0
+    gobs.sim.events.now = 0.0
     gobs.sim.failures.fail(2, 0.0)
     nodes = gobs.observe(0)["nodes"]
     assert nodes[:, 2].sum() == 1.0  # robot 1 standing; robot 2 not counted

@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from patrol_env.sim.events import TRUTH
+
 Change = tuple[float, int, int]
 
 
@@ -104,4 +106,57 @@ def truth_at(initial: Sequence[int], changes: Sequence[Change], m: int, t: float
     return s
 
 
-__all__ = ["Change", "build_schedule", "is_dynamic", "truth_at"]
+class GroundTruth:
+    """The ground truth over an episode (PatrolSim's ``ground``): it pushes the ``TRUTH``
+    events at reset (the appearance ``anomaly_appear_time``, the intermittent switches
+    ``anomaly_on_time`` / ``anomaly_off_time``, the dynamic schedule) and handles them."""
+
+    def __init__(self, config, neighbors) -> None:
+        self.cfg, self.neighbors = config, neighbors
+
+    def handles(self) -> dict:
+        return {TRUTH: self.on_truth}
+
+    def listens(self) -> dict:
+        return {}
+
+    def start(self, rng: np.random.Generator, events, world) -> None:
+        """A new episode: the truth at t = 0 and its changes (``world.schedule`` drawn here)."""
+        cfg = self.cfg
+        self.ev, self.world = events, world
+        if cfg.anomaly_appear_time <= 0.0:
+            world.truth[:] = world.truth_target
+            self._schedule_switch(0.0, on=True)
+        elif cfg.anomaly_appear_time < cfg.duration:
+            events.push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
+        # dynamic anomalies: one TRUTH event (a = 2, b = index) per change
+        world.schedule = build_schedule(cfg, self.neighbors, world.anomalies, rng)
+        for k, change in enumerate(world.schedule):
+            events.push(change[0], TRUTH, 2, k, 0)
+
+    def on_truth(self, a: int, b: int, t: float, ver: int) -> None:
+        """TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b of the schedule."""
+        world = self.world
+        if a == 2:
+            _, v, on = world.schedule[b]
+            world.truth[v] = on
+        else:
+            world.truth[:] = world.truth_target if a else 0
+        world.tracker.retruth(world.truth, t)
+        world.tracker.consensus_time = None
+        world.tracker._after(t)
+        world.detection.truth(t, world.truth)
+        if a != 2:
+            self._schedule_switch(t, on=bool(a))
+
+    def _schedule_switch(self, t: float, on: bool) -> None:
+        """Intermittent anomalies: the next on/off switch after the one at time t."""
+        cfg = self.cfg
+        if cfg.anomaly_on_time <= 0.0:
+            return
+        nxt = t + (cfg.anomaly_on_time if on else cfg.anomaly_off_time)
+        if nxt < cfg.duration:
+            self.ev.push(nxt, TRUTH, 0 if on else 1, 0, 0)
+
+
+__all__ = ["Change", "GroundTruth", "build_schedule", "is_dynamic", "truth_at"]

@@ -1,6 +1,13 @@
 """Robots as obstacles (``blocking="yield"``) and meetings in narrow passages: the single-lane
 rules, move_base's recovery loop on a long block and stalls (the ``blocking`` part of
-PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages")."""
+PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages").
+
+The part handles ``BLOCK``, ``UNBLOCK``, ``RECOVER`` and ``STALL``; the pair search
+(:mod:`~patrol_env.sim.contacts`) asks it for the resume times and for the blocks by a halted
+robot.  It sends ``replanned`` when a yield or a stall changes a plan, and listens to
+``cancelled`` (a blocked robot abandons at once) and ``failed`` (a failed robot waits for
+nobody; under ``failure_mode="vanish"`` the robots waiting for it go on).
+"""
 
 from __future__ import annotations
 
@@ -8,21 +15,20 @@ import math
 from dataclasses import dataclass
 
 from patrol_env.maps.passages import edge_widths
-from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK
+from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK, Signals
+from patrol_env.sim.legs import rest_at
 from patrol_env.sim.motion import (
     INF,
     arc_at,
     arc_plan,
     arc_time,
+    first_contact,
     first_exit,
     point_at,
     position,
     travel_time,
     turn_time,
 )
-
-#: the event kinds :meth:`Blocking.event` applies
-BLOCKING_EVENTS = frozenset((BLOCK, UNBLOCK, RECOVER, STALL))
 
 
 @dataclass(eq=False)
@@ -60,10 +66,12 @@ class Blocking:
     (k waits for h, which waits for l) unwinds through the same searches as h's plan changes.
     """
 
-    def __init__(self, graph, config) -> None:
+    def __init__(self, graph, config, signals: Signals) -> None:
         """Setup: robots as obstacles, the single-lane edges (passage width below
         ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
         self.cfg, self.graph, self.n = config, graph, config.n_robots
+        self._replanned = signals.replanned
+        self._vanish = config.failure_mode == "vanish"
         self.on = config.blocking == "yield"
         self.c2 = config.blocking_clearance**2
         self.within_intf = config.blocking_clearance <= config.interference_distance
@@ -86,13 +94,23 @@ class Blocking:
             else self._abort_after + config.backup_time
         )
 
-    def connect(self, legs, contacts) -> None:
-        """The parts it calls (set once)."""
-        self.legs, self.contacts = legs, contacts
+    def handles(self) -> dict:
+        """The event kinds it applies."""
+        return {
+            BLOCK: self.on_block,
+            UNBLOCK: self.on_unblock,
+            RECOVER: self.on_recover,
+            STALL: self.on_stall,
+        }
 
-    def start(self, rng, events, robots, pairs) -> None:
-        """A new episode: nobody blocked; the stall stream is spawned when stalls can happen."""
-        self.ev, self.rob, self.pairs = events, robots, pairs
+    def listens(self) -> dict:
+        """The signals it follows."""
+        return {"cancelled": self.release, "failed": self.on_failed}
+
+    def start(self, rng, events, robots, pairs, failures) -> None:
+        """A new episode: nobody blocked; the stall stream is spawned when stalls can happen;
+        the failures' state (who has halted where)."""
+        self.ev, self.rob, self.pairs, self.fst = events, robots, pairs, failures
         n = self.n
         self.state = BlockingState(
             blocked_by=[-1] * n,
@@ -111,24 +129,60 @@ class Blocking:
             stall_rng=rng.spawn(1)[0] if self.stall_p > 0.0 else None,
         )
 
-    def event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
-        """Apply a BLOCK, UNBLOCK, RECOVER or STALL event popped by ``PatrolSim.advance`` (a
-        stale one, by its version or the current blocker, is dropped)."""
+    # the events (a stale one, by its version or the current blocker, is dropped)
+    def on_block(self, a: int, b: int, t: float, ver: int) -> None:
+        """BLOCK: robot a stops, b (lower id, or a halted robot of any id) within the clearance."""
+        lo, hi = (b, a) if b < a else (a, b)
+        if ver == self.pairs.pair_version[lo][hi]:
+            self.pairs.pair_pending[lo][hi] -= 1
+            self._block(a, b, t)
+
+    def on_unblock(self, a: int, b: int, t: float, ver: int) -> None:
+        """UNBLOCK: robot a goes on, b clear for ``blocking_resume_delay``."""
         st = self.state
-        if kind == BLOCK:  # b < a, or a failed robot b > a (sim/failures.py)
-            lo, hi = (b, a) if b < a else (a, b)
-            if ver == self.pairs.pair_version[lo][hi]:
-                self.pairs.pair_pending[lo][hi] -= 1
-                self._block(a, b, t)
-        elif kind == UNBLOCK:
-            if ver == st.block_version[a] and st.blocked_by[a] == b:
-                self._unblock(a, t)
-        elif kind == RECOVER:
-            if ver == st.blocks[a] and st.blocked_by[a] == b:
-                self._recover(a, t)
-        elif ver == self.pairs.pair_version[a][b]:  # STALL
+        if ver == st.block_version[a] and st.blocked_by[a] == b:
+            self._unblock(a, t)
+
+    def on_recover(self, a: int, b: int, t: float, ver: int) -> None:
+        """RECOVER: robot a, blocked by b, has run move_base's recovery behaviours."""
+        st = self.state
+        if ver == st.blocks[a] and st.blocked_by[a] == b:
+            self._recover(a, t)
+
+    def on_stall(self, a: int, b: int, t: float, ver: int) -> None:
+        """STALL: robot a collides with robot b, which it blocked."""
+        if ver == self.pairs.pair_version[a][b]:
             self.pairs.pair_pending[a][b] -= 1
             self._stall(a, b, t)
+
+    # the signals
+    def release(self, i: int, t: float) -> None:
+        """Robot i's goal is cancelled: resting behind a blocker, it abandons now (its wait so
+        far counts as lost)."""
+        st = self.state
+        if st.blocked_by[i] >= 0:
+            self.lose(i, st.block_since[i], t)
+            st.blocked_by[i] = -1
+            st.block_version[i] += 1
+
+    def on_failed(self, i: int, t: float) -> None:
+        """Robot i has failed at t: it yields to nobody and waits for nobody (its wait so far
+        counts as lost); under ``failure_mode="vanish"`` the robots waiting for it go on after
+        the resume delay."""
+        st = self.state
+        st.yield_until[i] = -INF
+        if st.blocked_by[i] >= 0:
+            self.lose(i, st.block_since[i], t)
+            st.blocked_by[i] = -1
+        st.block_version[i] += 1
+        if not self._vanish:
+            return
+        for k in range(self.n):
+            if st.blocked_by[k] == i:
+                st.block_fixed[k] = True
+                st.block_exit[k] = t
+                st.block_version[k] += 1
+                self.ev.push(t + self.cfg.blocking_resume_delay, UNBLOCK, k, i, st.block_version[k])
 
     def _block(self, h: int, l_: int, t: float) -> None:
         st = self.state
@@ -154,7 +208,7 @@ class Blocking:
         st.block_exit[h] = INF  # not known yet: the pair search below finds it
         st.block_fixed[h] = False
         st.block_since[h] = t
-        self.contacts.link(l_, h)
+        self.pairs.link(l_, h)
         st.blocks[h] += 1
         rob.version[h] += 1
         rob.dirty.add(h)
@@ -199,10 +253,10 @@ class Blocking:
         rob = self.rob
         if st.yield_until[l_] > t or not self._moving_at(l_, t):
             return False
-        ah, bh, dh = self.legs.rest_at(h, arc_at(rob.leg_arcs[h], t))
+        ah, bh, dh = rest_at(rob, h, arc_at(rob.leg_arcs[h], t))
         if (min(ah, bh), max(ah, bh)) not in self.lane_edges:
             return False
-        al, bl, dl = self.legs.rest_at(l_, arc_at(rob.leg_arcs[l_], t))
+        al, bl, dl = rest_at(rob, l_, arc_at(rob.leg_arcs[l_], t))
         if (al, bl) == (bh, ah):
             if st.blocked_by[l_] >= 0:
                 return False
@@ -262,10 +316,10 @@ class Blocking:
         st.yield_until[y] = t4
         st.yields[y] += 1
         self.lose(y, before, rob.arrival[y])
-        self.contacts.reissue(y, t, end, ARRIVE)
+        self._replanned.send(y, t, end, ARRIVE)
 
     def _edge_len(self, i: int, t: float) -> float:
-        a, b, _ = self.legs.rest_at(i, arc_at(self.rob.leg_arcs[i], t))
+        a, b, _ = rest_at(self.rob, i, arc_at(self.rob.leg_arcs[i], t))
         return float(self.graph.cost[a, b])
 
     def _recover(self, h: int, t: float) -> None:
@@ -310,7 +364,7 @@ class Blocking:
             rob.plan[r] = [(t, INF, *position(rob.plan[r], t), 0.0, 0.0)]
             rob.arrival[r] = until
             rob.leg_stops[r] = self.cfg.interference_resend_limit + 1
-            self.contacts.reissue(r, t, s, ABORT)
+            self._replanned.send(r, t, s, ABORT)
 
     def schedule_unblock(self, h: int) -> None:
         """(Re)compute when blocked robot h may go on, from its blocker's current plan.
@@ -372,3 +426,63 @@ class Blocking:
                 self.ev.push(arc_time(kept, cum[k]), PASS, h, verts[k], ver)
         self.ev.push(rob.arrival[h], ARRIVE, h, rob.goal[h], ver)
         rob.dirty.add(h)
+
+    def search_dead_block(self, i: int, j: int, hi: float) -> None:
+        """Pair i < j, one of them halted (``failure_mode="stop"``) inside a single-lane
+        passage (elsewhere it is passed, docs/model.md "Robot failures"): the first time the
+        other, moving on that passage's edge, comes within ``blocking_clearance`` of the halted
+        one's stop pushes a ``BLOCK`` of the mover by the halted robot, whatever their ids (a
+        halted robot waits for nobody, so no cycle of waits forms).  A mover already within
+        the clearance is blocked only while it gets closer: moving away, it is searched again
+        from where it is out."""
+        blk, fst, rob = self.state, self.fst, self.rob
+        if fst.alive[i] == fst.alive[j]:
+            return
+        h, d = (i, j) if fst.alive[i] else (j, i)
+        lane = fst.halted_lane[d]
+        if lane is None or blk.blocked_by[h] >= 0:
+            return  # elsewhere the others pass it, as move_base plans round an obstacle
+        now = self.ev.now
+        lo = now if blk.yield_until[h] <= now else blk.yield_until[h]
+        if lo > hi:
+            return
+        x, y = rob.plan[d][0][2], rob.plan[d][0][3]
+        plan = rob.plan[h]
+        c2 = self.c2
+        tc = _halted_contact(plan, x, y, lo, hi, c2)
+        while tc is not None:  # a contact counts only on the halted robot's own lane edge
+            a, b, _ = rest_at(rob, h, arc_at(rob.leg_arcs[h], tc))
+            if ((a, b) if a < b else (b, a)) == lane:
+                self.ev.push(tc, BLOCK, h, d, self.pairs.pair_version[i][j])
+                self.pairs.pair_pending[i][j] += 1
+                self.pairs.link(i, j)
+                return
+            nxt = next((p[1] for p in plan if p[0] <= tc < p[1]), INF)  # the next piece
+            tc = _halted_contact(plan, x, y, nxt, hi, c2) if nxt <= hi else None
+
+
+def _halted_contact(plan: list, x: float, y: float, lo: float, hi: float, r2: float):
+    """Earliest t in [lo, hi] at which ``plan``, moving, is within ``sqrt(r2)`` of the point
+    (x, y) and not moving away from it, or None.  Outside the radius it is the first contact;
+    inside it (up to rounding), a piece that gets closer blocks at its start and one that moves
+    away is followed until it is out, from where the first contact is searched."""
+    r2_out = r2 * (1.0 + 1e-9)
+    stop = [(lo, INF, x, y, 0.0, 0.0)]
+    for p in plan:
+        t0, t1, x0, y0, vx, vy = p
+        if t1 < lo:
+            continue
+        s = t0 if t0 > lo else lo
+        if s > hi:
+            return None
+        dx = x0 + vx * (s - t0) - x
+        dy = y0 + vy * (s - t0) - y
+        if dx * dx + dy * dy > r2_out:  # outside: the ordinary first contact from here
+            return first_contact(plan, stop, s, hi, r2, moving_only=True)
+        if vx != 0.0 or vy != 0.0:
+            if dx * vx + dy * vy < 0.0:  # getting closer
+                return s
+            te = first_exit([p], x, y, s, t1 if t1 < hi else hi, r2_out)
+            if te is not None:
+                return first_contact(plan, stop, te, hi, r2, moving_only=True)
+    return None

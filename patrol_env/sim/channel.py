@@ -101,6 +101,14 @@ class ChannelState:
     xchan: LossProcess | None = None  # the exchange channel
     mchan: LossProcess | None = None  # the message channel
 
+    @property
+    def exchanges_lost(self) -> int:
+        return 0 if self.xchan is None else self.xchan.lost
+
+    @property
+    def messages_lost(self) -> int:
+        return 0 if self.mchan is None else self.mchan.lost
+
 
 class Channel:
     """The exchange and message channels of a simulator: set up from the config once, their
@@ -138,13 +146,11 @@ class Channel:
 
     @property
     def exchanges_lost(self) -> int:
-        ch = self.state.xchan
-        return 0 if ch is None else ch.lost
+        return self.state.exchanges_lost
 
     @property
     def messages_lost(self) -> int:
-        ch = self.state.mchan
-        return 0 if ch is None else ch.lost
+        return self.state.messages_lost
 
     @property
     def message_draws(self) -> int:

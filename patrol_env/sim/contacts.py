@@ -6,6 +6,12 @@ the first interference (distance <= ``interference_distance`` while the higher-i
 after its cooldown) are searched in closed form on ``[now, min(T_i, T_j)]`` with
 :func:`~patrol_env.sim.motion.first_contact`.  A pair is searched again whenever one of its plans
 changes; pending events of the pair are invalidated by a version number.
+
+The part handles ``EXCH`` (the exchange itself is :class:`~patrol_env.sim.exchanges.Exchanges`')
+and ``INTF`` (a pause or a "ros" stop; under ``interference_mode="until_apart"`` also ``APART``,
+counted by :class:`~patrol_env.sim.apart.UntilApart`).  It consults the event model's contact
+rules, :class:`~patrol_env.sim.blocking.Blocking` and :class:`~patrol_env.sim.apart.UntilApart`,
+during the search, and sends ``replanned`` after an interference changed a plan.
 """
 
 from __future__ import annotations
@@ -14,38 +20,35 @@ from heapq import heappush
 
 import numpy as np
 
-from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, PASS, STALL
+from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, STALL, Signals
+from patrol_env.sim.legs import brake
 from patrol_env.sim.motion import (
     INF,
     arc_at,
     arc_plan,
-    arc_time,
     first_apart,
     first_contact,
     insert_pause,
     point_at,
     travel_time,
 )
-from patrol_env.sim.perception import fuse_vectors, fuse_vectors_fork
 
 #: team size from which :meth:`ContactSearch.refresh` visits only the pairs that can change
 INDEX_FROM = 16
 
 
-def trim_log(log: list, keep: int) -> int:
-    """Drop all but the last ``keep`` entries of ``log`` (in place); the number dropped."""
-    drop = len(log) - keep
-    del log[:drop]
-    return drop
-
-
 class ContactSearch:
     """Pair search, refresh of changed plans, interference pauses: the ``contacts`` part of
     PatrolSim.  It keeps no state of its own: it reads and writes the robots' plans and the
-    pairs' versions, pending events and exchange clocks (sim/state.py)."""
+    pairs' versions, pending events and exchange clocks (sim/state.py), and reads the robot
+    failures' state."""
 
-    def __init__(self, config, keep_logs: bool, log_window: int) -> None:
+    def __init__(self, config, blocking, apart, exchanges, signals: Signals) -> None:
         self.cfg = config
+        self.blocking, self.apart, self.exchanges = blocking, apart, exchanges
+        self._replanned_sig = signals.replanned
+        self._failing = bool(config.failures) or config.failure_rate > 0.0
+        self._vanish = config.failure_mode == "vanish"
         self.n = config.n_robots
         self.r2 = config.comm_range**2
         self.d2 = config.interference_distance**2
@@ -54,24 +57,58 @@ class ContactSearch:
         self._d2_out = self.d2 * (1.0 + 1e-9)
         self._intf = config.interference_mode != "none"
         self.one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
-        self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
-        # the exchange log (see trim_log): complete with record_series / record_trajectories
-        self._keep_logs, self._log_window = keep_logs, log_window
-
-    def connect(self, legs, blocking, apart, failures, channel) -> None:
-        """The parts it calls (set once)."""
-        self.legs, self.blocking, self.apart = legs, blocking, apart
-        self.failures, self.channel = failures, channel
+        self._ros = config.interference_mode == "ros"
         # beyond this box gap no pair event can happen
         self.reach = max(
-            self.cfg.comm_range,
-            self.cfg.interference_distance if self._intf else 0.0,
-            self.cfg.blocking_clearance if blocking.on else 0.0,
+            config.comm_range,
+            config.interference_distance if self._intf else 0.0,
+            config.blocking_clearance if blocking.on else 0.0,
         )
 
-    def start(self, events, world, robots, pairs) -> None:
-        """A new episode's state (sim/state.py)."""
+    def handles(self) -> dict:
+        """The event kinds it applies: exchanges and, with interference on, INTF (and APART)."""
+        out = {EXCH: self.on_exchange}
+        if self._intf:
+            out[INTF] = self.on_interference
+        if self.apart.on:
+            out[APART] = self.on_apart
+        return out
+
+    def listens(self) -> dict:
+        return {}
+
+    def start(self, events, world, robots, pairs, failures) -> None:
+        """A new episode's state (sim/state.py) and the failures' state (who works)."""
         self.ev, self.world, self.rob, self.pairs = events, world, robots, pairs
+        self._alive = failures.alive
+
+    def on_exchange(self, i: int, j: int, t: float, ver: int) -> None:
+        """EXCH: pair i < j is in range with a timer run out (:meth:`exchange`)."""
+        pairs = self.pairs
+        if ver == pairs.pair_version[i][j]:
+            pairs.pair_pending[i][j] -= 1
+            self.exchange(i, j, t)
+
+    def on_interference(self, h: int, l_: int, t: float, ver: int) -> None:
+        """INTF: robot h (higher id) comes within the interference distance of robot l."""
+        pairs = self.pairs
+        if ver == pairs.pair_version[l_][h]:
+            pairs.pair_pending[l_][h] -= 1
+            if self.apart.on:
+                self.apart.enter(h, l_, t)
+                self.search_pair(l_, h)
+            elif self._ros:
+                self.ros_stop(h, t)
+            else:
+                self.pause(h, t)
+
+    def on_apart(self, h: int, l_: int, t: float, ver: int) -> None:
+        """APART: robots h and l (lower id) are farther than the interference distance again."""
+        pairs = self.pairs
+        if ver == pairs.pair_version[l_][h]:
+            pairs.pair_pending[l_][h] -= 1
+            self.apart.exit(h, l_, t)
+            self.search_pair(l_, h)
 
     def search_pair(self, i: int, j: int, gap: float | None = None) -> None:
         """(Re)search the first exchange and interference of pair i < j from now on.
@@ -82,9 +119,9 @@ class ContactSearch:
         ``gap`` is that box gap when the caller has it (any value above the reach if it only
         knows the boxes are out of reach).
         """
-        failures, pairs = self.failures, self.pairs
-        dead = failures.failing and not (failures.state.alive[i] and failures.state.alive[j])
-        if dead and failures.vanish:  # a robot out of the world: the pair has no events
+        pairs = self.pairs
+        dead = self._failing and not (self._alive[i] and self._alive[j])
+        if dead and self._vanish:  # a robot out of the world: the pair has no events
             if pairs.pair_pending[i][j]:
                 pairs.pair_version[i][j] += 1
                 pairs.pair_pending[i][j] = 0
@@ -137,7 +174,7 @@ class ContactSearch:
                     heappush(ev.heap, (tc, EXCH, i, j, next(ev.seq), pv))
                     pending[j] += 1
                     if links is not None:
-                        self.link(i, j)
+                        pairs.link(i, j)
         lo_block = now
         yu = blk.yield_until
         if apart.on and (inside or gap <= cfg.interference_distance):
@@ -152,7 +189,7 @@ class ContactSearch:
                 heappush(ev.heap, (tc, APART if inside else INTF, j, i, next(ev.seq), pv))
                 pending[j] += 1
                 if links is not None:
-                    self.link(i, j)
+                    pairs.link(i, j)
             if not inside and blocking.within_intf:  # a moving contact within the
                 lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
         elif self._intf and gap <= cfg.interference_distance:
@@ -167,7 +204,7 @@ class ContactSearch:
                     heappush(ev.heap, (tc, INTF, j, i, next(ev.seq), pv))
                     pending[j] += 1
                     if links is not None:
-                        self.link(i, j)
+                        pairs.link(i, j)
                 if lo == now and blocking.within_intf:
                     # the first moving contact within the clearance is no earlier than the
                     # first within the (larger) interference distance
@@ -185,82 +222,22 @@ class ContactSearch:
             if tc is not None:
                 ev.push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
-                self.link(i, j)
+                pairs.link(i, j)
         if dead and blocking.on and gap <= cfg.blocking_clearance:
-            failures.search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/failures.py)
+            blocking.search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/blocking.py)
         if blocking.stall_p and blocked_by[j] == i and blk.stall_drawn[j] != blk.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
             tc = first_contact(plan[i], plan[j], now, hi, blocking.stall_d2, moving_only=True)
             if tc is not None:
                 ev.push(tc, STALL, i, j, pv)
                 pending[j] += 1
-                self.link(i, j)
+                pairs.link(i, j)
 
     def exchange(self, i: int, j: int, t: float) -> None:
-        """Pair i < j is in range at t with a timer run out: exchange, then search again.
-
-        ``exchange_timers="pair"``: one exchange, the pair's timer restarts.  ``"robot"`` (the
-        fork's ``check_comparison_range``, src/PatrolAgent.cpp:1007-1037): each robot whose own
-        clock for the other has run ``comm_timeout`` initiates one exchange (lower id first)
-        and restarts only its own clock; both robots end with the fused vector either way.
-        With exchange loss (sim/channel.py) each attempt is drawn first: a lost one fuses
-        nothing and is not counted as an exchange, but restarts the timer as an exchange
-        would (the next attempt is ``comm_timeout`` later).
-        """
-        self.exchange_now(i, j, t)
+        """Pair i < j is in range at t with a timer run out: exchange
+        (:meth:`Exchanges.exchange`), then search again."""
+        self.exchanges.exchange(i, j, t)
         self.search_pair(i, j)
-
-    def exchange_now(self, i: int, j: int, t: float) -> None:
-        """The exchange of :meth:`exchange` without the search that follows it (the
-        navground backend reads contacts from positions instead)."""
-        le = self.pairs.last_exchange
-        if self.one_sided:
-            to = self.cfg.comm_timeout
-            for a, b in ((i, j), (j, i)):
-                if le[a][b] + to <= t:
-                    if self.channel.exchange_delivered(a, b, t):  # sim/channel.py: a lost attempt
-                        self._exchange_once(a, b, t)  # fuses nothing, restarts the clock
-                    le[a][b] = t
-        else:
-            if self.channel.exchange_delivered(i, j, t):
-                self._exchange_once(i, j, t)
-            le[i][j] = t
-
-    def _exchange_once(self, a: int, b: int, t: float) -> None:
-        """Robot a initiates an exchange with robot b: both get ``fusion(b_a, b_b)``."""
-        pairs = self.pairs
-        bel = self.world.beliefs
-        if bel[a].tobytes() != bel[b].tobytes():  # the same int8 rows: equal bytes, equal values
-            oa, ob = bel[a].copy(), bel[b].copy()
-            fused = self._fuse_vec(oa, ob)
-            bel[a] = fused
-            bel[b] = fused
-            i, j = min(a, b), max(a, b)  # the tracker is told in id order (as before)
-            self.world.tracker.changed(i, oa if i == a else ob, t)
-            self.world.tracker.changed(j, ob if j == b else oa, t)
-        i, j = (a, b) if a < b else (b, a)
-        w = pairs.W
-        c = int(w[i, j]) + 1
-        w[i, j] = c
-        w[j, i] = c
-        pairs.ac_cache = None
-        if c == 1:  # a new pair: the 0/1 network changed
-            pairs.acb_cache = None
-        ri, rj = self._find(i), self._find(j)
-        if ri != rj:
-            pairs.comp[max(ri, rj)] = min(ri, rj)
-            pairs.n_comp -= 1
-        pairs.exchange_log.append((t, i, j))
-        pairs.n_exchanges += 1
-        if not self._keep_logs and len(pairs.exchange_log) > 2 * self._log_window:
-            pairs.exchange_base += trim_log(pairs.exchange_log, self._log_window)
-
-    def _find(self, i: int) -> int:
-        comp = self.pairs.comp
-        while comp[i] != i:
-            comp[i] = comp[comp[i]]
-            i = comp[i]
-        return i
 
     def refresh(self) -> None:
         """Search again every pair that involves a robot whose plan changed.
@@ -328,13 +305,6 @@ class ContactSearch:
         near = np.flatnonzero(gap <= self.reach)
         return near.tolist(), gap[near].tolist()
 
-    def link(self, i: int, j: int) -> None:
-        """Pair i, j has pending events or a blocking relation: search it when either changes."""
-        links = self.pairs.links
-        if links is not None:
-            links[i].add(j)
-            links[j].add(i)
-
     def pause(self, h: int, t: float) -> None:
         """Interference ("pause"): robot h stops for ``interference_pause`` seconds at time t."""
         rob = self.rob
@@ -365,13 +335,13 @@ class ContactSearch:
         cfg = self.cfg
         arcs = rob.leg_arcs[h]
         s = arc_at(arcs, t)
-        tb, brake = self.legs.brake(h, t, s)
+        tb, brake_len = brake(rob, cfg, h, t, s)
         end = rob.leg_end[h]
         kept = []  # the plan and arc pieces only need to cover [t, ...) from now on
         if tb > 0.0:
-            kept.append((t, t + tb, s, s + brake))
+            kept.append((t, t + tb, s, s + brake_len))
             rob.braking[h] = kept[0]
-        s_stop = s + brake
+        s_stop = s + brake_len
         t2 = t + tb + cfg.interference_pause
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
@@ -402,24 +372,7 @@ class ContactSearch:
         rob = self.rob
         rob.last_pause[h] = t
         rob.interference[h] += 1
-        self.reissue(h, t, reach, kind)
-
-    def reissue(self, h: int, t: float, reach: float, kind: int) -> None:
-        """Re-issue robot h's pass events (path points in (arc now, ``reach``)) and its end
-        event (ARRIVE or ABORT) for its new plan."""
-        rob = self.rob
-        rob.version[h] += 1
-        ver = rob.version[h]
-        verts, cum = rob.leg[h]
-        arcs = rob.leg_arcs[h]
-        s_now = arc_at(arcs, t)  # the arc pieces may start at t: earlier vertices are passed
-        for k in range(1, len(verts) - 1):
-            if s_now < cum[k] < reach or (kind == ABORT and cum[k] == reach > s_now):
-                tk = arc_time(arcs, cum[k])
-                if tk > t:
-                    self.ev.push(tk, PASS, h, verts[k], ver)
-        self.ev.push(rob.arrival[h], kind, h, rob.goal[h], ver)
-        rob.dirty.add(h)
+        self._replanned_sig.send(h, t, reach, kind)
 
 
 def _arc_pause(

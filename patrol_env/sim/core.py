@@ -40,28 +40,40 @@ timeline is covered exactly once and stale events are dropped by a version numbe
 The episode state is data (:mod:`patrol_env.sim.state`, made at each reset): ``events`` (the
 heap and the clock), ``world`` (truth, sensor, beliefs), ``robots`` (legs, plans, counters),
 ``pairs`` (search versions, exchange clocks, the exchange network) and ``visits`` (visit logs,
-idleness accumulators).  The simulator's parts are collaborators it owns, each holding the
-state it reads and the parts it calls, set once (docs/architecture.md, "Simulator"):
+idleness accumulators); each mechanism keeps its own state next to its code.
 
-- ``legs`` (:mod:`~patrol_env.sim.legs`): routes, decisions, departure waits, ``cancel``,
-  ABORT; the route caches;
-- ``contacts`` (:mod:`~patrol_env.sim.contacts`): the pair search, the exchanges (EXCH) and the
-  interference pause or stop (INTF);
-- ``blocking`` (:mod:`~patrol_env.sim.blocking`): robots as obstacles and the meetings in
-  narrow passages (kinds 7, 8, 10 and 11), with its ``BlockingState``;
-- ``apart`` (:mod:`~patrol_env.sim.apart`): the 2014 interference count (INTF, APART), with its
-  ``ApartState``;
-- ``failures`` (:mod:`~patrol_env.sim.failures`): robot failures (kinds 12, 13), with its
-  ``FailureState``;
-- ``channel`` (:mod:`~patrol_env.sim.channel`): message and exchange loss, with its
-  ``ChannelState``;
+The simulator's parts (docs/architecture.md, "Simulator") each declare the event kinds they
+handle (``handles()``: kind -> handler ``(a, b, t, version)``, which drops a stale event itself)
+and the named signals they listen to (``listens()``; :class:`~patrol_env.sim.events.Signals`:
+``decided``, ``arrived``, ``passed``, ``replanned``, ``cancelled``, ``failed``,
+``lanes_changed``).  :class:`PatrolSim` builds its dispatch table (one handler per kind; two
+parts declaring one kind is an error) and connects the listeners, in the order of
+:attr:`PatrolSim.parts`, from these declarations.  A part sends a signal instead of calling the
+parts that react to it; it reads other mechanisms' *state* (handed to its ``start``), never
+their code.  The parts every motion backend shares:
+
+- ``ground`` (:mod:`~patrol_env.sim.anomalies`): the ground truth over time (TRUTH);
+- ``legs`` (:mod:`~patrol_env.sim.legs`): the routes and their caches, and the event model's
+  legs: decisions, departure waits, ``cancel``, ARRIVE, PASS, ABORT;
+- ``failures`` (:mod:`~patrol_env.sim.failures`): robot failures (FAIL, REVIVE);
 - ``visiting`` (:mod:`~patrol_env.sim.visits`): visits and measurements;
-- ``readout`` (:mod:`~patrol_env.sim.readout`): the live metrics and the summary.
+- ``exchanges`` (:mod:`~patrol_env.sim.exchanges`) and ``channel``
+  (:mod:`~patrol_env.sim.channel`): belief exchanges, message and exchange loss;
+- ``readout`` (:mod:`~patrol_env.sim.readout`): the live metrics and the summary;
+- ``blocking``'s state (:mod:`~patrol_env.sim.blocking`): the meeting counters.
 
-This module holds the event loop, which pops each event and hands it to the part that owns it,
-and :class:`PatrolSim`'s public surface: the state its callers read, the containers bound at
-reset as its attributes (the same objects, ``_SHARED``) and the numbers as properties
-delegating to their owner (``_SCALARS``), and the parts' public methods (``_CALLS``).
+The motion seam (:meth:`PatrolSim._motion_parts`, the one place that chooses) adds the parts
+that move the robots and find their contacts.  ``backend="event"``: this module's event loop
+with ``contacts`` (:mod:`~patrol_env.sim.contacts`: the exact pair search, EXCH, INTF, APART),
+``blocking`` (kinds 7, 8, 10, 11) and ``apart`` (:mod:`~patrol_env.sim.apart`, the 2014
+interference count); ``backend="navground"``: ``bodies``
+(:mod:`~patrol_env.sim.navground_backend`), which steps the bodies and applies the shared
+parts' events through the same dispatch table.
+
+:class:`PatrolSim`'s public surface is explicit: the containers its callers read are plain
+attributes bound at reset to their owners' objects (changed only in place), the numbers are
+read-only properties, and the methods delegate to their part (:meth:`count_invalid_action` and
+:meth:`place` are the two writes from outside).
 
 Usage::
 
@@ -77,20 +89,20 @@ Usage::
 from __future__ import annotations
 
 import heapq
-from operator import attrgetter
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from patrol_env.sim import metrics as M
-from patrol_env.sim.anomalies import build_schedule
+from patrol_env.sim.anomalies import GroundTruth
 from patrol_env.sim.apart import UntilApart
-from patrol_env.sim.blocking import BLOCKING_EVENTS, Blocking
+from patrol_env.sim.blocking import Blocking
 from patrol_env.sim.channel import Channel
 from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.detection import DetectionTracker
-from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
-from patrol_env.sim.failures import FAILURE_EVENTS, Failures
+from patrol_env.sim.events import KIND_NAMES, Signals, SimError
+from patrol_env.sim.exchanges import Exchanges
+from patrol_env.sim.failures import Failures
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import position
 from patrol_env.sim.perception import Sensor, flip_table
@@ -101,7 +113,7 @@ from patrol_env.sim.visits import Visiting
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
     from patrol_env.config import PatrolConfig
 
-__all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
+__all__ = ["LOG_WINDOW", "PatrolSim", "SimError", "dispatch_table"]
 
 #: Without ``record_series`` or ``record_trajectories`` the visit and exchange logs keep only
 #: their latest entries (at least this many, and at least n * (m + 1): more than one step can
@@ -110,53 +122,38 @@ __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 LOG_WINDOW = 1024
 
 
-#: the episode state read on PatrolSim (by the env layer, the view, render, batch, the agents
-#: and the tests), by owner.  Containers, made at reset and only ever changed in place, are
-#: bound at reset as attributes of PatrolSim: the very objects the parts read and write.
-_SHARED = {
-    "world": "rng anomalies truth_target truth schedule sensor beliefs tracker detection",
-    "robots": "vertex prev goal plan start_wait arrival depart travel leg leg_arcs leg_xys "
-    "leg_edge0 leg_end seg leg_stops rest messages messages_sent extra_wait aborted abandoned "
-    "cancelling cancels braking version boxes last_pause interference distance decisions pending",
-    "pairs": "pair_version last_exchange W exchange_log",
-    "visits": "last_visit last_visit_by visit_count visit_count_by visit_log route_log "
-    "visit_reward",
-    "blocking.state": "blocked_by block_since blocks lost yields recoveries",
-    "failures.state": "alive failed_at failure_log",
-}
-
-#: numbers of the episode state: properties of PatrolSim reading (and writing) their owner's
-_SCALARS = {
-    "events": "now",
-    "world": "invalid_actions",
-    "pairs": "exchange_base n_exchanges",
-    "visits": "visit_base n_visits",
-    "blocking.state": "stalls stall_draws",
-    "failures.state": "robot_failures",
-    "channel": "exchanges_lost messages_lost message_draws exchange_draws message_draws_log",
-}
-
-#: the parts' public methods and constants, bound once in ``__init__`` as attributes of PatrolSim
-_CALLS = {
-    "legs": "decide cancel send wait route rest_at xy",
-    "readout": "metrics summary algebraic_connectivity algebraic_connectivity_binary "
-    "leg_distance_done interval_stats total_distance meeting_time",
-    "visiting": "idleness_integral",
-    "blocking": "lane_edges lane_width",
-    "channel": "message_delivered",
-    "failures": "robots_remaining",
-}
+def dispatch_table(parts) -> list:
+    """The handler of each event kind (indexed by kind) from the parts' ``handles()``; a kind
+    no part handles gets a handler raising :class:`SimError`, a kind two parts declare is a
+    :class:`SimError` here."""
+    table: list = [None] * len(KIND_NAMES)
+    owner: list = [None] * len(KIND_NAMES)
+    for part in parts:
+        for kind, handler in part.handles().items():
+            if table[kind] is not None:
+                raise SimError(
+                    f"two parts handle {KIND_NAMES[kind]} events: "
+                    f"{type(owner[kind]).__name__} and {type(part).__name__}"
+                )
+            table[kind], owner[kind] = handler, part
+    for kind, handler in enumerate(table):
+        if handler is None:
+            table[kind] = _unhandled(KIND_NAMES[kind])
+    return table
 
 
-def _forward(part: str, name: str) -> property:
-    """A property of PatrolSim reading and writing ``self.<part>.<name>``."""
+def _unhandled(name: str):
+    def handler(a: int, b: int, t: float, ver: int) -> None:
+        raise SimError(f"a {name} event at t={t:.3f} ({a}, {b}): no part handles {name}")
 
-    owner = attrgetter(part)
+    return handler
 
-    def set_(self, value) -> None:
-        setattr(owner(self), name, value)
 
-    return property(attrgetter(f"{part}.{name}"), set_, doc=f"``self.{part}.{name}``")
+def connect_signals(parts, signals: Signals) -> None:
+    """Connect every part's ``listens()`` to the signals, in the order of ``parts``."""
+    for part in parts:
+        for name, listener in part.listens().items():
+            signals.connect(name, listener)
 
 
 class PatrolSim:
@@ -177,8 +174,7 @@ class PatrolSim:
         self.n = config.n_robots
         self.m = graph.n_vertices
         self.q = config.quorum
-        self.start_vertices = tuple(int(v) for v in start_vertices)
-        self.fixed_anomalies = anomalies  # None: drawn at reset ("random")
+        self.place(start_vertices, anomalies)
         self.flip = flip_table(
             config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
         )
@@ -186,41 +182,53 @@ class PatrolSim:
         keep_logs = config.record_series or config.record_trajectories
         log_window = max(LOG_WINDOW, self.n * self.m + self.n)
         self._routes = config.record_trajectories
-        # the parts (module docstring), then who calls whom, set once
-        self.legs = LegPlanner(graph, config)  # sim/legs.py
-        self.contacts = ContactSearch(config, keep_logs, log_window)  # sim/contacts.py
-        self.blocking = Blocking(graph, config)  # sim/blocking.py
-        self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
-        self.failures = Failures(graph, config)  # sim/failures.py
+        self.signals = signals = Signals()
+        # the parts every motion backend shares (module docstring)
+        self.ground = GroundTruth(config, graph.neighbors)  # sim/anomalies.py
+        self.legs = LegPlanner(graph, config, signals)  # sim/legs.py
+        self.blocking = Blocking(graph, config, signals)  # sim/blocking.py
+        self.failures = Failures(graph, config, self.blocking.lane_edges, signals)
         self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
+        self.exchanges = Exchanges(config, self.channel, keep_logs, log_window)
         self.visiting = Visiting(config, self.m, keep_logs, log_window)  # sim/visits.py
-        self.readout = Readout(
-            self.n, self.m, self.q, self.visiting, self.blocking, self.failures, self.channel
-        )  # sim/readout.py
-        legs, contacts, blocking, apart = self.legs, self.contacts, self.blocking, self.apart
-        legs.connect(self.visiting, contacts, blocking, apart, self.failures)
-        contacts.connect(legs, blocking, apart, self.failures, self.channel)
-        blocking.connect(legs, contacts)
-        apart.connect(contacts, self.failures)
-        self.failures.connect(legs, contacts, blocking, apart)
-        for part, names in _CALLS.items():
-            for name in names.split():
-                setattr(self, name, getattr(getattr(self, part), name))
-        # the motion backend seam: under backend="navground" bodies replace the event model's
-        # motion and contact search (sim/navground_backend.py; docs/architecture.md)
-        self.bodies = None
+        self.readout = Readout(self.n, self.m, self.q)  # sim/readout.py
+        shared = (self.ground, self.legs, self.failures, self.visiting, self.readout)
+        #: the parts whose declarations make the dispatch table and the signals' listeners
+        self.parts = shared + self._motion_parts(config)
+        self.handlers = dispatch_table(self.parts)
+        connect_signals(self.parts, signals)
+        self.done = True
+
+    def _motion_parts(self, config) -> tuple:
+        """The motion seam: the parts that move the robots and find their contacts, chosen by
+        ``backend``; sets the motion's ``decide``, ``cancel`` and ``advance``."""
         if config.backend == "navground":
             from patrol_env.sim.navground_backend import NavgroundMotion
 
-            self.bodies = NavgroundMotion(self)
-            self.decide, self.cancel = self.bodies.decide, self.bodies.cancel
-        self.done = True
+            self.bodies = bodies = NavgroundMotion(self)  # sim/navground_backend.py
+            self.contacts = self.apart = None
+            self._decide, self._cancel, self._advance = bodies.decide, bodies.cancel, bodies.advance
+            return ()
+        self.bodies = None
+        self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
+        self.contacts = ContactSearch(
+            config, self.blocking, self.apart, self.exchanges, self.signals
+        )  # sim/contacts.py
+        legs = self.legs
+        self._decide, self._cancel, self._advance = legs.decide, legs.cancel, self._run_events
+        return (self.contacts, self.blocking, self.apart)
 
     # ------------------------------------------------------------------------------------------
+    def place(self, start_vertices: tuple[int, ...], anomalies: tuple[int, ...] | None) -> None:
+        """The start vertices and the anomalies (None: drawn at each reset) of the next
+        episodes."""
+        self.start_vertices = tuple(int(v) for v in start_vertices)
+        self.fixed_anomalies = anomalies
+
     def reset(self, rng: np.random.Generator) -> None:
         """Start a new episode at t = 0 with the episode generator ``rng``."""
         cfg, n, m = self.cfg, self.n, self.m
-        self.events = Events()
+        self.events = events = Events()
         self.done = False
         if self.fixed_anomalies is None:
             anomalies = tuple(sorted(int(v) for v in rng.choice(m, cfg.n_anomalies, replace=False)))
@@ -229,15 +237,7 @@ class PatrolSim:
         target = np.zeros(m, dtype=np.int8)
         target[list(anomalies)] = 1
         self.world = world = World(rng, anomalies, target, np.zeros(m, dtype=np.int8), [])
-        if cfg.anomaly_appear_time <= 0.0:
-            world.truth[:] = target
-            self._schedule_switch(0.0, on=True)
-        elif cfg.anomaly_appear_time < cfg.duration:
-            self.events.push(cfg.anomaly_appear_time, TRUTH, 1, 0, 0)
-        # dynamic anomalies (sim/anomalies.py): one TRUTH event (a = 2, b = index) per change
-        world.schedule = build_schedule(cfg, self.graph.neighbors, anomalies, rng)
-        for k, change in enumerate(world.schedule):
-            self.events.push(change[0], TRUTH, 2, k, 0)
+        self.ground.start(rng, events, world)  # the truth's changes (sim/anomalies.py)
         # start jitter: drawn before the sensor's first block (nothing drawn when it is 0)
         start_wait = (
             rng.uniform(0.0, cfg.start_jitter, n).tolist() if cfg.start_jitter > 0.0 else [0.0] * n
@@ -248,46 +248,226 @@ class PatrolSim:
         world.detection = DetectionTracker(world.truth, 0.0)  # sim/detection.py
         world.tracker.listener = world.detection.consensus
         indexed = n >= self.index_from  # the pair index (sim/contacts.py)
-        self.robots = Robots.start(self.start_vertices, self.legs.xy, start_wait, indexed)
-        self.pairs = Pairs(n, indexed)
+        self.robots = robots = Robots.start(self.start_vertices, self.legs.xy, start_wait, indexed)
+        self.pairs = pairs = Pairs(n, indexed)
         self.visits = visits = Visits(n, m, self._routes)
-        self.blocking.start(rng, self.events, self.robots, self.pairs)  # sim/blocking.py
-        self.failures.start(rng, self.events, self.world, self.robots, self.pairs)
-        self.apart.start(self.robots)  # sim/apart.py
-        self.contacts.start(self.events, self.world, self.robots, self.pairs)
-        self.legs.start(self.events, self.robots)
-        self.visiting.start(self.events, self.world, visits)
-        self.readout.start(self.events, self.world, self.robots, self.pairs, visits)
+        # each part's episode state; a part reads the states of the parts started before it
+        self.failures.start(rng, events, world, robots, pairs)  # sim/failures.py
+        failed = self.failures.state
+        self.blocking.start(rng, events, robots, pairs, failed)  # sim/blocking.py
+        if self.contacts is not None:  # the event backend's contact parts
+            self.apart.start(robots, failed)  # sim/apart.py
+            self.contacts.start(events, world, robots, pairs, failed)
+        self.legs.start(events, robots)
+        self.exchanges.start(world, pairs)
+        self.visiting.start(events, world, visits, robots)
         if self._routes:
             visits.route_log = [(0.0, i, v) for i, v in enumerate(self.start_vertices)]
         for i, v in enumerate(self.start_vertices):
             self.visiting.visit(i, v, 0.0)
-        self.channel.start(rng, self.events, self.robots)  # spawned last, only for a loss on
-        for part, names in _SHARED.items():
-            owner = attrgetter(part)(self)
-            for name in names.split():
-                setattr(self, name, getattr(owner, name))
+        self.channel.start(rng, events, robots)  # spawned last, only for a loss on
+        self.readout.start(
+            events, world, robots, pairs, visits, self.blocking.state, failed, self.channel.state
+        )
+        self._bind()
         if self.bodies is not None:
             self.bodies.start(rng)
 
+    def _bind(self) -> None:
+        """The episode containers callers read on the simulator: their owners' very objects."""
+        world, rob, pairs, vis = self.world, self.robots, self.pairs, self.visits
+        blk, failed = self.blocking.state, self.failures.state
+        # the world (sim/state.py World)
+        self.anomalies, self.truth, self.schedule = world.anomalies, world.truth, world.schedule
+        self.sensor, self.beliefs = world.sensor, world.beliefs
+        self.tracker, self.detection = world.tracker, world.detection
+        # the robots (sim/state.py Robots)
+        self.vertex, self.prev, self.goal, self.plan = rob.vertex, rob.prev, rob.goal, rob.plan
+        self.start_wait, self.pending, self.rest = rob.start_wait, rob.pending, rob.rest
+        self.arrival, self.depart, self.travel = rob.arrival, rob.depart, rob.travel
+        self.leg, self.leg_edge0 = rob.leg, rob.leg_edge0
+        self.aborted, self.abandoned = rob.aborted, rob.abandoned
+        self.cancelling, self.cancels = rob.cancelling, rob.cancels
+        self.interference, self.distance, self.decisions = (
+            rob.interference,
+            rob.distance,
+            rob.decisions,
+        )
+        # the pairs (sim/state.py Pairs)
+        self.W, self.last_exchange, self.exchange_log = (
+            pairs.W,
+            pairs.last_exchange,
+            pairs.exchange_log,
+        )
+        # the visits (sim/state.py Visits)
+        self.last_visit, self.last_visit_by = vis.last_visit, vis.last_visit_by
+        self.visit_count, self.visit_count_by = vis.visit_count, vis.visit_count_by
+        self.visit_log, self.route_log, self.visit_reward = (
+            vis.visit_log,
+            vis.route_log,
+            vis.visit_reward,
+        )
+        # the meetings (sim/blocking.py BlockingState)
+        self.blocked_by, self.block_since, self.blocks = blk.blocked_by, blk.block_since, blk.blocks
+        self.lost, self.yields, self.recoveries = blk.lost, blk.yields, blk.recoveries
+        # the failures (sim/failures.py FailureState)
+        self.alive, self.failed_at, self.failure_log = (
+            failed.alive,
+            failed.failed_at,
+            failed.failure_log,
+        )
+
     # ------------------------------------------------------------------------------------------
+    # numbers of the episode state, read-only (their owners count them)
+    @property
+    def now(self) -> float:
+        """The clock (``events.now``)."""
+        return self.events.now
+
+    @property
+    def invalid_actions(self) -> int:
+        """Actions the env layer replaced as invalid (``world.invalid_actions``)."""
+        return self.world.invalid_actions
+
+    @property
+    def n_exchanges(self) -> int:
+        """Belief exchanges so far (``pairs.n_exchanges``)."""
+        return self.pairs.n_exchanges
+
+    @property
+    def exchange_base(self) -> int:
+        """Episode index of ``exchange_log[0]`` (``pairs.exchange_base``)."""
+        return self.pairs.exchange_base
+
+    @property
+    def n_visits(self) -> int:
+        """Visits so far (``visits.n_visits``)."""
+        return self.visits.n_visits
+
+    @property
+    def visit_base(self) -> int:
+        """Episode index of ``visit_log[0]`` (``visits.visit_base``)."""
+        return self.visits.visit_base
+
+    @property
+    def stalls(self) -> int:
+        """Collisions that stalled both robots (``blocking.state.stalls``)."""
+        return self.blocking.state.stalls
+
+    @property
+    def stall_draws(self) -> int:
+        """Stall draws made (``blocking.state.stall_draws``)."""
+        return self.blocking.state.stall_draws
+
+    @property
+    def robot_failures(self) -> int:
+        """Robot failures so far (``failures.state.robot_failures``)."""
+        return self.failures.state.robot_failures
+
+    @property
+    def exchanges_lost(self) -> int:
+        """Exchange attempts lost (``channel.exchanges_lost``)."""
+        return self.channel.exchanges_lost
+
+    @property
+    def messages_lost(self) -> int:
+        """Coordination-message deliveries lost (``channel.messages_lost``)."""
+        return self.channel.messages_lost
+
+    @property
+    def message_draws(self) -> int:
+        """Coordination-message deliveries drawn (``channel.message_draws``)."""
+        return self.channel.message_draws
+
+    @property
+    def exchange_draws(self) -> list | None:
+        """The exchange channel's draws, when logged (``channel.exchange_draws``)."""
+        return self.channel.exchange_draws
+
+    @property
+    def message_draws_log(self) -> list | None:
+        """The message channel's draws, when logged (``channel.message_draws_log``)."""
+        return self.channel.message_draws_log
+
+    # ------------------------------------------------------------------------------------------
+    # the calls: each delegates to its part
+    def decide(self, i: int, goal: int) -> None:
+        """Robot i (at a decision point) heads for ``goal`` (the motion backend's ``decide``)."""
+        self._decide(i, goal)
+
+    def cancel(self, i: int) -> None:
+        """Robot i (travelling) cancels its goal (the motion backend's ``cancel``); a failed
+        robot ignores it (its software is down: the request is lost)."""
+        if self.failures.state.alive[i]:
+            self._cancel(i)
+
     def advance(self) -> None:
-        """Run events until some robot must decide (``pending``) or the episode ends (``done``)."""
-        if self.bodies is not None:
-            return self.bodies.advance()
+        """Run until some robot must decide (``pending``) or the episode ends (``done``)."""
+        self._advance()
+
+    def send(self, i: int, count: int = 1) -> None:
+        """Robot i (deciding) sends ``count`` coordination messages (:meth:`LegPlanner.send`)."""
+        self.legs.send(i, count)
+
+    def wait(self, i: int, seconds: float) -> None:
+        """Robot i (deciding) waits ``seconds`` more before departing (:meth:`LegPlanner.wait`)."""
+        self.legs.wait(i, seconds)
+
+    def count_invalid_action(self) -> None:
+        """The env layer replaced one action as invalid (``invalid_actions``)."""
+        self.world.invalid_actions += 1
+
+    def metrics(self) -> dict:
+        """Live team metrics (:meth:`Readout.metrics`)."""
+        return self.readout.metrics()
+
+    def summary(self) -> dict:
+        """End-of-episode summary (:meth:`Readout.summary`)."""
+        return self.readout.summary()
+
+    def leg_distance_done(self, i: int) -> float:
+        """Path length covered so far on robot i's current leg (:meth:`Readout.leg_distance_done`)."""
+        return self.readout.leg_distance_done(i)
+
+    def interval_stats(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per vertex, the sum and number of completed revisit intervals (:meth:`Readout.interval_stats`)."""
+        return self.readout.interval_stats()
+
+    def idleness_integral(self, t: float | None = None) -> float:
+        """Integral over [0, t] of the summed instantaneous idleness (:meth:`Visits.idleness_integral`)."""
+        return self.visits.idleness_integral(self.events.now if t is None else t)
+
+    def message_delivered(self, sender: int, receiver: int, t: float | None = None) -> bool:
+        """Whether a coordination message reaches ``receiver`` (:meth:`Channel.message_delivered`)."""
+        return self.channel.message_delivered(sender, receiver, t)
+
+    def robots_remaining(self) -> int:
+        """Robots working now."""
+        return sum(self.failures.state.alive)
+
+    def position(self, i: int) -> tuple[float, float]:
+        """Robot i's position (metres) now."""
+        return position(self.plan[i], self.events.now)
+
+    def moving(self, i: int) -> bool:
+        """Whether robot i is travelling now (not dwelling at a vertex)."""
+        return self.depart[i] <= self.events.now < self.arrival[i]
+
+    # ------------------------------------------------------------------------------------------
+    def _run_events(self) -> None:
+        """The event backend's loop: pop each event and hand it to the part that handles its
+        kind (the dispatch table), searching changed plans' pairs before each."""
         if self.done:
             raise SimError("the episode is over; call reset()")
-        rob, pairs, ev = self.robots, self.pairs, self.events
+        rob, ev = self.robots, self.events
         if rob.pending:
             raise SimError(f"robots {rob.pending} must decide before advance()")
         heap = ev.heap
-        cfg = self.cfg
-        dur = cfg.duration
-        dirty, pending, version = rob.dirty, rob.pending, rob.version
-        pair_version, pair_pending = pairs.pair_version, pairs.pair_pending
+        dur = self.cfg.duration
+        dirty, pending = rob.dirty, rob.pending
         pop = heapq.heappop
-        contacts = self.contacts
-        refresh, exchange = contacts.refresh, contacts.exchange
+        refresh = self.contacts.refresh
+        handlers = self.handlers
         while True:
             if dirty:
                 refresh()
@@ -298,103 +478,10 @@ class PatrolSim:
                 return
             t, kind, a, b, _, ver = pop(heap)
             ev.now = t
-            if kind == ARRIVE:
-                if ver == version[a]:
-                    self._arrive(a, b, t)
-            elif kind == EXCH:
-                if ver == pair_version[a][b]:
-                    pair_pending[a][b] -= 1
-                    exchange(a, b, t)
-            elif kind == PASS:
-                if ver == version[a]:
-                    rob.prev[a] = rob.vertex[a]
-                    rob.vertex[a] = b
-                    if self._routes:
-                        self.visits.route_log.append((t, a, b))
-                    if cfg.visit_on_pass:
-                        self.visiting.visit(a, b, t)
-            elif kind == INTF:
-                if ver == pair_version[b][a]:
-                    pair_pending[b][a] -= 1
-                    if self.apart.on:
-                        self.apart.enter(a, b, t)
-                    elif cfg.interference_mode == "ros":
-                        contacts.ros_stop(a, t)
-                    else:
-                        contacts.pause(a, t)
-            elif kind == ABORT:
-                if ver == version[a]:
-                    self.legs.abort(a, t)
-            elif kind == APART:
-                if ver == pair_version[b][a]:
-                    pair_pending[b][a] -= 1
-                    self.apart.exit(a, b, t)
-            elif kind in BLOCKING_EVENTS:  # BLOCK, UNBLOCK, RECOVER, STALL (sim/blocking.py)
-                self.blocking.event(kind, a, b, t, ver)
-            elif kind in FAILURE_EVENTS:  # FAIL, REVIVE (sim/failures.py)
-                self.failures.event(kind, a, b, t, ver)
-            else:
-                self._truth_event(a, b, t)
-
-    def _truth_event(self, a: int, b: int, t: float) -> None:
-        """TRUTH: a = 1 switches the anomalies on, 0 off, 2 applies change b of the schedule."""
-        world = self.world
-        if a == 2:
-            _, v, on = world.schedule[b]
-            world.truth[v] = on
-        else:
-            world.truth[:] = world.truth_target if a else 0
-        world.tracker.retruth(world.truth, t)
-        world.tracker.consensus_time = None
-        world.tracker._after(t)
-        world.detection.truth(t, world.truth)
-        if a != 2:
-            self._schedule_switch(t, on=bool(a))
-
-    def _schedule_switch(self, t: float, on: bool) -> None:
-        """Intermittent anomalies: the next on/off switch after the one at time t."""
-        cfg = self.cfg
-        if cfg.anomaly_on_time <= 0.0:
-            return
-        nxt = t + (cfg.anomaly_on_time if on else cfg.anomaly_off_time)
-        if nxt < cfg.duration:
-            self.events.push(nxt, TRUTH, 0 if on else 1, 0, 0)
-
-    def _arrive(self, i: int, g: int, t: float) -> None:
-        rob = self.robots
-        end = rob.leg_end[i]
-        rob.rest[i] = None
-        rob.abandoned[i] = False
-        if self.cfg.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
-            a, b, d = self.legs.rest_at(i, end)
-            if d < float(self.graph.cost[a, b]) - 1e-9:
-                rob.rest[i] = (a, b, d)
-        rob.prev[i] = rob.vertex[i]
-        rob.vertex[i] = g
-        rob.distance[i] += rob.travel[i]
-        rob.travel[i] = 0.0
-        if self._routes:
-            self.visits.route_log.append((t, i, g))
-        self.visiting.visit(i, g, t)
-        rob.pending.append(i)
-        rob.pending.sort()
+            handlers[kind](a, b, t, ver)
 
     def _finish(self, t: float) -> None:
         self.events.now = t
         self.visiting.idle_advance(t)
         self.world.tracker._integrate(t)
         self.done = True
-
-    # ------------------------------------------------------------------------------------------
-    def position(self, i: int) -> tuple[float, float]:
-        """Robot i's position (metres) now."""
-        return position(self.plan[i], self.events.now)
-
-    def moving(self, i: int) -> bool:
-        """Whether robot i is travelling now (not dwelling at a vertex)."""
-        return self.depart[i] <= self.events.now < self.arrival[i]
-
-
-for _part, _names in _SCALARS.items():
-    for _name in _names.split():
-        setattr(PatrolSim, _name, _forward(_part, _name))

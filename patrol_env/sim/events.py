@@ -1,4 +1,11 @@
-"""Event kinds of the simulator's heap, in the order they are applied at equal times."""
+"""Event kinds of the simulator's heap, and the named signals its parts send each other.
+
+The kinds are numbered in the order they are applied at equal times (the heap orders
+``(time, kind, ...)``).  Each part of :class:`~patrol_env.sim.core.PatrolSim` declares the kinds
+it handles (``handles()``: kind -> handler ``(a, b, t, version)``) and the signals it listens to
+(``listens()``: signal name -> listener); the core builds its dispatch table and connects the
+listeners from these declarations (docs/architecture.md, "Simulator").
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,85 @@ TRUTH, ARRIVE, PASS, EXCH, INTF, ABORT, BLOCK, UNBLOCK, APART, RECOVER, STALL, F
     13
 )
 
+#: the kinds' names, by number
+KIND_NAMES = (
+    "TRUTH ARRIVE PASS EXCH INTF ABORT BLOCK UNBLOCK APART RECOVER STALL FAIL REVIVE".split()
+)
+
 
 class SimError(RuntimeError):
     """Misuse of the simulator (deciding for a robot that is not at a decision point, ...)."""
+
+
+class Signal:
+    """One named signal: ``send(*args)`` calls its listeners in the order they were connected
+    (bound to the listener itself when there is one, a no-op when there is none)."""
+
+    __slots__ = ("name", "listeners", "send")
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.listeners: list = []
+        self.send = _nobody
+
+    def connect(self, listener) -> None:
+        """Call ``listener`` on every ``send``, after the listeners connected before it."""
+        self.listeners.append(listener)
+        if len(self.listeners) == 1:
+            self.send = listener
+        else:
+            listeners = tuple(self.listeners)
+
+            def send(*args) -> None:
+                for fn in listeners:
+                    fn(*args)
+
+            self.send = send
+
+    def __repr__(self) -> str:
+        return f"Signal({self.name!r}, {len(self.listeners)} listeners)"
+
+
+def _nobody(*args) -> None:
+    """The ``send`` of a signal nobody listens to."""
+
+
+class Signals:
+    """The named signals of one simulator (the arguments each listener gets):
+
+    - ``decided(i, goal, t)``: robot i, at a decision point, takes ``goal`` at t (sent before
+      its leg is planned);
+    - ``arrived(i, v, t)``: robot i reaches its goal v at t (its vertex is set);
+    - ``passed(i, v, t)``: robot i passes vertex v of its route at t (its vertex is set);
+    - ``replanned(i, t, reach, kind)``: robot i's plan changed at t: its pass events up to path
+      length ``reach`` and its end event (``ARRIVE`` or ``ABORT``) are to be issued again;
+    - ``cancelled(i, t)``: robot i's goal is cancelled at t (it brakes to rest);
+    - ``failed(i, t)``: robot i fails at t (it has halted where it stood);
+    - ``lanes_changed(closed)``: the single-lane edges with a halted robot inside changed
+      (``closed``: edge -> halted robots); new routes go round them.
+    """
+
+    __slots__ = (
+        "decided",
+        "arrived",
+        "passed",
+        "replanned",
+        "cancelled",
+        "failed",
+        "lanes_changed",
+    )
+
+    def __init__(self) -> None:
+        self.decided = Signal("decided")
+        self.arrived = Signal("arrived")
+        self.passed = Signal("passed")
+        self.replanned = Signal("replanned")
+        self.cancelled = Signal("cancelled")
+        self.failed = Signal("failed")
+        self.lanes_changed = Signal("lanes_changed")
+
+    def connect(self, name: str, listener) -> None:
+        """Call ``listener`` whenever signal ``name`` is sent; a clear error for an unknown name."""
+        if name not in self.__slots__:
+            raise SimError(f"no signal {name!r}; the signals are {', '.join(self.__slots__)}")
+        getattr(self, name).connect(listener)

@@ -6,6 +6,10 @@ the turn (``turn_rate`` / ``turn_accel``), ``decision_delay``, ``message_delay``
 per coordination message sent with the decision, and, at the first decision, the robot's start
 jitter.  With ``goal_tolerance`` > 0 the goal counts as reached ``goal_tolerance`` metres of path
 before it (never before the last vertex passed): the robot stops there, on the last edge.
+
+The part handles the leg events ``ARRIVE``, ``PASS`` and ``ABORT`` and sends ``decided``,
+``arrived`` and ``passed``; it listens to ``replanned`` (it issues the leg's events again) and
+``lanes_changed`` (new routes go round closed lanes).
 """
 
 from __future__ import annotations
@@ -15,11 +19,12 @@ from heapq import heappush
 import numpy as np
 
 from patrol_env.maps.graph import _all_pairs
-from patrol_env.sim.events import ABORT, ARRIVE, PASS, SimError
+from patrol_env.sim.events import ABORT, ARRIVE, PASS, Signals, SimError
 from patrol_env.sim.motion import (
     INF,
     arc_at,
     arc_plan,
+    arc_time,
     point_at,
     position,
     speed_at,
@@ -47,13 +52,34 @@ def check_goal(rob, i: int, goal: int, m: int, now: float) -> int:
     return cur
 
 
+def rest_at(rob, i: int, s: float) -> tuple[int, int, float]:
+    """The rest point ``(a, b, d)`` at path length ``s`` of robot i's current leg."""
+    verts, cum = rob.leg[i]
+    k = 0
+    while k < len(cum) - 2 and cum[k + 1] <= s:
+        k += 1
+    a, b, d0 = rob.leg_edge0[i] if k == 0 else (verts[k], verts[k + 1], 0.0)
+    return a, b, d0 + (s - cum[k])
+
+
+def brake(rob, cfg, i: int, t: float, s: float) -> tuple[float, float]:
+    """Braking of robot i from path length s at time t, at ``accel`` from its true trapezoid
+    speed v: (``v / accel`` s, ``v^2 / (2 accel)`` m of path, at most to where its goal counts
+    as reached).  Shared by the ros interference stop and the cancel."""
+    t_s, _, seg_len, seg_t = rob.seg[i]
+    v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
+    return v / cfg.accel, min(v * v / (2.0 * cfg.accel), rob.leg_end[i] - s)
+
+
 class LegPlanner:
     """Routes and legs: the ``legs`` part of PatrolSim.  It owns the route caches (pure
     functions of the graph and config, kept across episodes) and reads and writes the robots'
     legs and plans (sim/state.py)."""
 
-    def __init__(self, graph, config) -> None:
+    def __init__(self, graph, config, signals: Signals) -> None:
         self.graph, self.cfg, self.m = graph, config, graph.n_vertices
+        self._decided, self._arrived = signals.decided, signals.arrived
+        self._passed, self._cancelled = signals.passed, signals.cancelled
         self.xy = [(float(x), float(y)) for x, y in graph.pos]
         self._paths: dict[tuple[int, int], tuple[list[int], list, list[float], float]] = {}
         self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
@@ -81,10 +107,13 @@ class LegPlanner:
             self._route_dist, self._route_hop = g.dist, g.next_hop
         self._paths, self._boxes, self._shapes = {}, {}, {}
 
-    def connect(self, visiting, contacts, blocking, apart, failures) -> None:
-        """The parts it calls (set once)."""
-        self.visiting, self.contacts, self.blocking = visiting, contacts, blocking
-        self.apart, self.failures = apart, failures
+    def handles(self) -> dict:
+        """The event kinds it applies: the leg events."""
+        return {ARRIVE: self.on_arrive, PASS: self.on_pass, ABORT: self.on_abort}
+
+    def listens(self) -> dict:
+        """The signals it follows."""
+        return {"replanned": self.reissue, "lanes_changed": self.reroute}
 
     def start(self, events, robots) -> None:
         """A new episode's state (sim/state.py)."""
@@ -222,8 +251,7 @@ class LegPlanner:
         """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
         rob = self.rob
         cur = check_goal(rob, i, goal, self.m, self.ev.now)
-        if self._sense_next and not rob.abandoned[i]:  # the fork measures its next goal
-            self.visiting.measure(i, goal, self.ev.now)
+        self._decided.send(i, goal, self.ev.now)
         cfg = self.cfg
         shape = self._shapes.get((cur, goal) if rob.rest[i] is None else (*rob.rest[i], goal))
         if shape is None:
@@ -278,18 +306,10 @@ class LegPlanner:
         rob.decisions[i] += 1
         rob.pending.remove(i)
         rob.dirty.add(i)
-        if self.apart.on:
-            self.apart.new_leg(i)
 
     def rest_at(self, i: int, s: float) -> tuple[int, int, float]:
         """The rest point ``(a, b, d)`` at path length ``s`` of robot i's current leg."""
-        rob = self.rob
-        verts, cum = rob.leg[i]
-        k = 0
-        while k < len(cum) - 2 and cum[k + 1] <= s:
-            k += 1
-        a, b, d0 = rob.leg_edge0[i] if k == 0 else (verts[k], verts[k + 1], 0.0)
-        return a, b, d0 + (s - cum[k])
+        return rest_at(self.rob, i, s)
 
     def cancel(self, i: int) -> None:
         """Robot i (travelling) cancels its goal: it brakes at ``accel`` to rest (``v^2 / (2
@@ -302,13 +322,10 @@ class LegPlanner:
         departure wait it decides again at once from where it stands.  While braking after a
         cancel it ignores interference; a block on the way abandons at the block's end.  A
         failed robot ignores it (docs/model.md, "Robot failures": its software is down, the
-        request is lost).
+        request is lost; :meth:`PatrolSim.cancel` drops it).
         """
-        blk = self.blocking.state
         rob = self.rob
         t = self.ev.now
-        if not self.failures.state.alive[i]:  # its software is down: the request is lost
-            return
         if i in rob.pending or t >= rob.arrival[i]:
             raise SimError(
                 f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
@@ -317,16 +334,13 @@ class LegPlanner:
         if rob.cancelling[i]:
             return  # already stopping for a cancel
         rob.cancelling[i] = True
-        if blk.blocked_by[i] >= 0:  # resting behind a blocker: abandon now
-            self.blocking.lose(i, blk.block_since[i], t)  # the wait so far (Blocking.lose)
-            blk.blocked_by[i] = -1
-            blk.block_version[i] += 1
+        self._cancelled.send(i, t)  # resting behind a blocker: it abandons now (Blocking)
         x, y = position(rob.plan[i], t)
         if t < rob.depart[i]:  # departure wait: decide again from the same place
             rob.leg_arcs[i] = []
             rob.arrival[i] = t
             rob.plan[i] = [(t, INF, x, y, 0.0, 0.0)]
-            self.contacts.reissue(i, t, 0.0, ABORT)
+            self.reissue(i, t, 0.0, ABORT)
             return
         arcs = rob.leg_arcs[i]
         s = arc_at(arcs, t)
@@ -346,17 +360,61 @@ class LegPlanner:
         plan = arc_plan(kept, xys, cum)
         plan.append((rob.arrival[i], INF, *point_at(xys, cum, s_stop), 0.0, 0.0))
         rob.plan[i] = plan
-        self.contacts.reissue(i, t, s_stop, ABORT)
+        self.reissue(i, t, s_stop, ABORT)
 
     def brake(self, i: int, t: float, s: float) -> tuple[float, float]:
-        """Braking of robot i from path length s at time t, at ``accel`` from its true
-        trapezoid speed v: (``v / accel`` s, ``v^2 / (2 accel)`` m of path, at most to where
-        its goal counts as reached).  Shared by the ros interference stop and the cancel."""
+        """Braking of robot i from path length s at time t (:func:`brake`)."""
+        return brake(self.rob, self.cfg, i, t, s)
+
+    def reissue(self, h: int, t: float, reach: float, kind: int) -> None:
+        """Re-issue robot h's pass events (path points in (arc now, ``reach``)) and its end
+        event (ARRIVE or ABORT) for its new plan (the ``replanned`` signal)."""
         rob = self.rob
-        cfg = self.cfg
-        t_s, _, seg_len, seg_t = rob.seg[i]
-        v = speed_at(t - t_s, seg_len, seg_t, cfg.speed, cfg.accel)
-        return v / cfg.accel, min(v * v / (2.0 * cfg.accel), rob.leg_end[i] - s)
+        rob.version[h] += 1
+        ver = rob.version[h]
+        verts, cum = rob.leg[h]
+        arcs = rob.leg_arcs[h]
+        s_now = arc_at(arcs, t)  # the arc pieces may start at t: earlier vertices are passed
+        for k in range(1, len(verts) - 1):
+            if s_now < cum[k] < reach or (kind == ABORT and cum[k] == reach > s_now):
+                tk = arc_time(arcs, cum[k])
+                if tk > t:
+                    self.ev.push(tk, PASS, h, verts[k], ver)
+        self.ev.push(rob.arrival[h], kind, h, rob.goal[h], ver)
+        rob.dirty.add(h)
+
+    def on_arrive(self, i: int, g: int, t: float, ver: int) -> None:
+        """ARRIVE: robot i reaches its goal g (visit, measurement): it must decide."""
+        rob = self.rob
+        if ver != rob.version[i]:
+            return
+        end = rob.leg_end[i]
+        rob.rest[i] = None
+        rob.abandoned[i] = False
+        if self.cfg.goal_tolerance > 0.0:  # reached within the tolerance: on the last edge?
+            a, b, d = rest_at(rob, i, end)
+            if d < float(self.graph.cost[a, b]) - 1e-9:
+                rob.rest[i] = (a, b, d)
+        rob.prev[i] = rob.vertex[i]
+        rob.vertex[i] = g
+        rob.distance[i] += rob.travel[i]
+        rob.travel[i] = 0.0
+        self._arrived.send(i, g, t)
+        rob.pending.append(i)
+        rob.pending.sort()
+
+    def on_pass(self, i: int, v: int, t: float, ver: int) -> None:
+        """PASS: robot i passes vertex v on a multi-edge path."""
+        rob = self.rob
+        if ver == rob.version[i]:
+            rob.prev[i] = rob.vertex[i]
+            rob.vertex[i] = v
+            self._passed.send(i, v, t)
+
+    def on_abort(self, i: int, g: int, t: float, ver: int) -> None:
+        """ABORT: robot i abandons its leg (:meth:`abort`)."""
+        if ver == self.rob.version[i]:
+            self.abort(i, t)
 
     def abort(self, i: int, t: float) -> None:
         """Robot i abandons its leg where it stopped: it decides again, no visit registered."""
@@ -373,7 +431,7 @@ class LegPlanner:
         else:
             rob.aborted[i] += 1
         s = rob.leg_arcs[i][-1][3]
-        rob.rest[i] = self.rest_at(i, s)
+        rob.rest[i] = rest_at(rob, i, s)
         rob.distance[i] += s
         rob.travel[i] = 0.0
         rob.pending.append(i)

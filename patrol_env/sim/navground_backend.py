@@ -26,14 +26,14 @@ vertex of the route is passed with its waypoint.
 :meth:`NavgroundMotion.advance` steps the world at ``CONTROL_PERIOD`` (move_base's 5 Hz
 controller) and after each step reads the positions: a robot within ``goal_tolerance`` of its
 goal arrives (a visit; it must decide); pairs within ``comm_range`` whose exchange timer has
-run out exchange beliefs (:meth:`ContactSearch.exchange_now`); a pair coming within
+run out exchange beliefs (:meth:`Exchanges.exchange`); a pair coming within
 ``interference_distance`` counts one interference for the higher id if it moves (the
 reference monitor's count); a travelling robot that has not moved ``PROGRESS`` metres for
 ``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) gets a new global plan from where it
 stands (move_base's recovery: the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as
 the global costmap, :mod:`patrol_env.maps.plans`); stuck again on the same leg, it abandons
 it (the reference's abort: no visit, it decides again where it stands).  The simulator's events (anomalies, failures) are applied
-in time order between the steps.  Deterministic: the world is a pure function of the walls,
+in time order between the steps, through the simulator's dispatch table.  Deterministic: the world is a pure function of the walls,
 the start poses and the decisions; the episode generator draws only what the event simulator
 draws (start jitter, sensor, losses, failures).
 """
@@ -163,8 +163,7 @@ class NavgroundMotion:
         """Robot i (at a decision point) heads for ``goal`` by the graph's shortest route."""
         sim, rob, cfg = self.sim, self.rob, self.cfg
         cur = check_goal(rob, i, goal, sim.m, self.ev.now)
-        if cfg.sense_at == "next_goal" and not rob.abandoned[i]:
-            sim.visiting.measure(i, goal, self.ev.now)
+        sim.signals.decided.send(i, goal, self.ev.now)  # sense_at="next_goal": a measurement
         verts, _, cum, _ = sim.legs.route(cur, goal)
         pts: list[tuple[float, float]] = []
         at_vertex: dict[int, int] = {}
@@ -212,10 +211,8 @@ class NavgroundMotion:
 
     def cancel(self, i: int) -> None:
         """Robot i (travelling) cancels its goal: it stops and decides again where it stands
-        (an abandoned leg, no visit; a failed robot ignores it)."""
+        (an abandoned leg, no visit; :meth:`PatrolSim.cancel` drops it for a failed robot)."""
         rob, t = self.rob, self.ev.now
-        if not self.sim.failures.state.alive[i]:
-            return
         if i in rob.pending or t >= rob.arrival[i]:
             raise SimError(
                 f"robot_{i} cannot cancel at t={t:.3f}: it is not travelling "
@@ -258,10 +255,10 @@ class NavgroundMotion:
     def _event(self, t: float, kind: int, a: int, b: int, ver: int) -> None:
         sim = self.sim
         if kind == TRUTH:
-            sim._truth_event(a, b, t)
+            sim.handlers[kind](a, b, t, ver)
         elif kind in FAILURE_EVENTS:
             self.publish()  # the failure reads where the robot is
-            sim.failures.event(kind, a, b, t, ver)
+            sim.handlers[kind](a, b, t, ver)
             self._sync_failure(a)
         elif kind == ABORT:  # not scheduled by this backend
             return
@@ -400,10 +397,7 @@ class NavgroundMotion:
             return
         rob.prev[i] = rob.vertex[i]
         rob.vertex[i] = v
-        if sim._routes:
-            sim.visits.route_log.append((t, i, v))
-        if self.cfg.visit_on_pass:
-            sim.visiting.visit(i, v, t)
+        sim.signals.passed.send(i, v, t)
 
     def _stop(self, i: int, t: float) -> None:
         self.agents[i].behavior.target = self.core.Target.Stop()
@@ -425,9 +419,7 @@ class NavgroundMotion:
         rob.abandoned[i] = False
         rob.prev[i] = rob.vertex[i]
         rob.vertex[i] = g
-        if sim._routes:
-            sim.visits.route_log.append((t, i, g))
-        sim.visiting.visit(i, g, t)
+        sim.signals.arrived.send(i, g, t)
         self._stop(i, t)
 
     def _abandon(self, i: int, t: float) -> None:

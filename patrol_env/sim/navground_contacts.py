@@ -27,10 +27,10 @@ def contacts(self, t: float) -> None:
     alive = self.sim.failures.state.alive
     inside = np.flatnonzero(d2 <= self.r2)
     if inside.size:
-        contacts = self.sim.contacts
+        exchanges = self.sim.exchanges
         le = self.pairs.last_exchange
         to = self.cfg.comm_timeout
-        one_sided = contacts.one_sided
+        one_sided = exchanges.one_sided
         li, lj = self.pair_list
         for k in inside.tolist():
             i, j = li[k], lj[k]
@@ -38,7 +38,7 @@ def contacts(self, t: float) -> None:
                 continue
             if (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t:
                 self.publish()  # a distance-dependent loss reads the positions
-                contacts.exchange_now(i, j, t)
+                exchanges.exchange(i, j, t)
     touch = d2 < self.touch2
     self.near_contacts += int(np.count_nonzero(touch & ~self.touching))
     self.touching = touch

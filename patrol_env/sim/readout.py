@@ -40,15 +40,21 @@ class Readout:
     """Read-outs of the episode state: connectivity, distance, metrics(), summary(); the
     ``readout`` part of PatrolSim (it keeps only caches: sim/state.py ``Pairs``)."""
 
-    def __init__(self, n: int, m: int, q: int, visiting, blocking, failures, channel) -> None:
+    def __init__(self, n: int, m: int, q: int) -> None:
         self.n, self.m, self.q = n, m, q
         self._diag = np.diag_indices(n)
-        self.visiting, self.blocking, self.failures = visiting, blocking, failures
-        self.channel = channel
 
-    def start(self, events, world, robots, pairs, visits) -> None:
-        """A new episode's state (sim/state.py)."""
+    def handles(self) -> dict:
+        return {}
+
+    def listens(self) -> dict:
+        return {}
+
+    def start(self, events, world, robots, pairs, visits, blocking, failures, channel) -> None:
+        """A new episode's state (sim/state.py) and the mechanisms' states it reads (blocking,
+        failures, channel)."""
         self.ev, self.world, self.rob, self.pairs, self.vis = events, world, robots, pairs, visits
+        self.blk, self.fst, self.chan = blocking, failures, channel
 
     def algebraic_connectivity(self) -> tuple[float, float]:
         """(unnormalised, normalised) algebraic connectivity of the exchange network so far."""
@@ -119,7 +125,7 @@ class Readout:
         """Live team metrics (docs/metrics.md) at the current time."""
         world = self.world
         pairs = self.pairs
-        blk = self.blocking.state
+        blk = self.blk
         rob = self.rob
         vis = self.vis
         t = self.ev.now
@@ -144,9 +150,7 @@ class Readout:
         out = {
             "time": t,
             **idle,
-            "time_avg_idleness": (self.visiting.idleness_integral(t) / (self.m * t))
-            if t > 0
-            else 0.0,
+            "time_avg_idleness": (vis.idleness_integral(t) / (self.m * t)) if t > 0 else 0.0,
             "instant_idleness": float(t - vis.slast / self.m),
             "complete_cycles": self._complete_cycles(),
             "system_error": tr.system_error,
@@ -162,7 +166,7 @@ class Readout:
             "algebraic_connectivity_normalized": acn,
             "algebraic_connectivity_binary": self.algebraic_connectivity_binary(),
             "exchanges": pairs.n_exchanges,
-            "exchanges_lost": self.channel.exchanges_lost,
+            "exchanges_lost": self.chan.exchanges_lost,
             "interference": int(sum(rob.interference)),
             "interference_rate": sum(rob.interference) * 3600.0 / t if t > 0 else 0.0,
             "legs_abandoned": int(sum(rob.aborted)),
@@ -171,10 +175,10 @@ class Readout:
             "narrow_yields": int(sum(blk.yields)),
             "recoveries": int(sum(blk.recoveries)),
             "stalls": blk.stalls,
-            "robots_remaining": self.failures.robots_remaining(),  # sim/failures.py
-            "robot_failures": self.failures.state.robot_failures,
+            "robots_remaining": sum(self.fst.alive),  # sim/failures.py
+            "robot_failures": self.fst.robot_failures,
             "messages": int(sum(rob.messages_sent)),
-            "messages_lost": self.channel.messages_lost,
+            "messages_lost": self.chan.messages_lost,
             "distance": self.total_distance(),
             "decisions": int(sum(rob.decisions)),
             "visits": vis.n_visits,
@@ -188,7 +192,7 @@ class Readout:
         interference stops, the waits behind a blocking robot (a wait still running counts up
         to now), the yields in narrow passages, the recoveries and the stalls (docs/model.md,
         "Meetings in narrow passages")."""
-        blk = self.blocking.state
+        blk = self.blk
         now = self.ev.now
         running = 0.0
         for i in range(self.n):  # a running wait counts from where the seconds lost end

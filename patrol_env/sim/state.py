@@ -27,6 +27,13 @@ import numpy as np
 from patrol_env.sim.motion import INF, bbox
 
 
+def trim_log(log: list, keep: int) -> int:
+    """Drop all but the last ``keep`` entries of ``log`` (in place); the number dropped."""
+    drop = len(log) - keep
+    del log[:drop]
+    return drop
+
+
 @dataclass(eq=False)
 class Events:
     """The event heap of ``(time, kind, a, b, seq, version)`` and the clock."""
@@ -165,6 +172,14 @@ class Pairs:
         self.comp = list(range(n))
         self.n_comp = n
 
+    def link(self, i: int, j: int) -> None:
+        """Pair i, j has pending events or a blocking relation: the pair index (sim/contacts.py)
+        searches it again when either robot's plan changes."""
+        links = self.links
+        if links is not None:
+            links[i].add(j)
+            links[j].add(i)
+
 
 @dataclass(eq=False)
 class Visits:
@@ -197,6 +212,11 @@ class Visits:
     idle_int: float = 0.0  # idleness integral up to t_idle
     t_idle: float = 0.0
     visit_reward: list[float] = None  # idleness collected by each robot's visits
+
+    def idleness_integral(self, t: float) -> float:
+        """Integral over [0, t] of the summed instantaneous idleness of all vertices."""
+        dt = t - self.t_idle
+        return self.idle_int + dt * (self.m * (t + self.t_idle) * 0.5 - self.slast)
 
     def __post_init__(self) -> None:
         n, m = self.n, self.m

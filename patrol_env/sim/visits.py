@@ -3,12 +3,14 @@
 A visit of robot i to vertex v at time t closes v's revisit interval (the idleness accumulators
 of :class:`~patrol_env.sim.state.Visits`), is logged, and, unless the robot senses its next goal
 at its decision (``sense_at="next_goal"``), is followed by the robot's measurement of v, which
-updates its belief (``measurement_update``).
+updates its belief (``measurement_update``).  The part listens to ``arrived`` and ``passed`` (a
+visit; every vertex reached goes into the route log with ``record_trajectories``) and to
+``decided`` (``sense_at="next_goal"``: the measurement of the next goal).
 """
 
 from __future__ import annotations
 
-from patrol_env.sim.contacts import trim_log
+from patrol_env.sim.state import trim_log
 
 
 class Visiting:
@@ -16,6 +18,8 @@ class Visiting:
 
     def __init__(self, config, m: int, keep_logs: bool, log_window: int) -> None:
         self.m = m
+        self._on_pass = config.visit_on_pass
+        self._routes = config.record_trajectories
         self._keep_logs, self.log_window = keep_logs, log_window
         self._sense_next = config.sense_at == "next_goal"
         self._zero_until = (
@@ -24,9 +28,42 @@ class Visiting:
         # the reading replaces the belief (the fork's fusion with a decided reading does too)
         self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
 
-    def start(self, events, world, visits) -> None:
+    def handles(self) -> dict:
+        return {}
+
+    def listens(self) -> dict:
+        """The signals it follows."""
+        if self._routes:
+            out = {"arrived": self.arrived, "passed": self.passed}
+        else:  # the visit itself (no route log)
+            out = {"arrived": self.visit, "passed": self.visit} if self._on_pass else {}
+            out.setdefault("arrived", self.visit)
+        if self._sense_next:
+            out["decided"] = self.decided
+        return out
+
+    def start(self, events, world, visits, robots) -> None:
         """A new episode's state (sim/state.py)."""
-        self.ev, self.world, self.vis = events, world, visits
+        self.ev, self.world, self.vis, self.rob = events, world, visits, robots
+
+    def arrived(self, i: int, v: int, t: float) -> None:
+        """Robot i reaches its goal v: a visit."""
+        if self._routes:
+            self.vis.route_log.append((t, i, v))
+        self.visit(i, v, t)
+
+    def passed(self, i: int, v: int, t: float) -> None:
+        """Robot i passes vertex v: a visit with ``visit_on_pass``."""
+        if self._routes:
+            self.vis.route_log.append((t, i, v))
+        if self._on_pass:
+            self.visit(i, v, t)
+
+    def decided(self, i: int, goal: int, t: float) -> None:
+        """``sense_at="next_goal"``: a robot measures its next goal when it takes it (not
+        after an abandoned leg: the fork decides again without a reading)."""
+        if not self.rob.abandoned[i]:
+            self.measure(i, goal, t)
 
     def idle_advance(self, t: float) -> None:
         vis = self.vis
@@ -37,10 +74,7 @@ class Visiting:
 
     def idleness_integral(self, t: float | None = None) -> float:
         """Integral over [0, t] of the summed instantaneous idleness of all vertices."""
-        vis = self.vis
-        t = self.ev.now if t is None else t
-        dt = t - vis.t_idle
-        return vis.idle_int + dt * (self.m * (t + vis.t_idle) * 0.5 - vis.slast)
+        return self.vis.idleness_integral(self.ev.now if t is None else t)
 
     def visit(self, i: int, v: int, t: float) -> None:
         """Register a visit of robot i to vertex v at time t, and its measurement."""
