@@ -101,8 +101,6 @@ from patrol_env.env import (
 from patrol_env.state import robot_edge
 
 AUTORESET_MODES = ("same_step", "disabled")
-#: the simulator's per-map route caches (path, bounding box, turn and leg-shape tables)
-_ROUTE_CACHES = ("_paths", "_boxes", "_turns", "_shapes")
 
 
 class StaleInfoError(RuntimeError):
@@ -313,11 +311,7 @@ class PatrolBatchEnv(VectorEnv):
         for cache in self._cache:
             other = cache.get(key)
             if other is not None:
-                legs, mine = other.sim.legs, slot.sim.legs  # sim/legs.py owns the caches
-                for name in _ROUTE_CACHES:
-                    shared = getattr(legs, name, None)
-                    if isinstance(shared, dict) and isinstance(getattr(mine, name, None), dict):
-                        setattr(mine, name, shared)
+                slot.sim.legs.share_caches(other.sim.legs)  # sim/legs.py owns the caches
                 return
 
     def _single_space(self) -> spaces.Dict:

@@ -4,6 +4,8 @@ and every name callers read on the simulator is its owner's own state."""
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,7 @@ from patrol_env.sim.apart import UntilApart
 from patrol_env.sim.blocking import Blocking
 from patrol_env.sim.channel import Channel
 from patrol_env.sim.contacts import ContactSearch
-from patrol_env.sim.core import PatrolSim, dispatch_table
+from patrol_env.sim.core import PatrolSim
 from patrol_env.sim.events import (
     ABORT,
     APART,
@@ -32,6 +34,7 @@ from patrol_env.sim.events import (
     UNBLOCK,
     Signals,
     SimError,
+    dispatch_table,
 )
 from patrol_env.sim.exchanges import Exchanges
 from patrol_env.sim.failures import Failures
@@ -240,3 +243,29 @@ def test_no_name_is_bound_by_setattr():
     import inspect
 
     assert "setattr" not in inspect.getsource(core)
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("navground") is None, reason="navground is not installed"
+)
+def test_the_motion_seam_swaps_the_motion_and_contact_parts():
+    """Under navground the bodies replace the event model's motion and contact parts; the
+    shared parts and their events (TRUTH, FAIL, REVIVE) are the same."""
+    sim = patrol_env.make(
+        "cumberland", n_robots=2, backend="navground", failures=[(5.0, 1)]
+    ).unwrapped.sim
+    assert sim.contacts is None and sim.apart is None and sim.bodies is not None
+    assert {type(p).__name__ for p in sim.parts} == {
+        "GroundTruth",
+        "LegPlanner",
+        "Failures",
+        "Visiting",
+        "Readout",
+    }
+    assert sim.handlers[TRUTH].__self__ is sim.ground
+    assert sim.handlers[FAIL].__self__ is sim.handlers[REVIVE].__self__ is sim.failures
+    for kind in (EXCH, INTF, APART, BLOCK, UNBLOCK, RECOVER, STALL):
+        with pytest.raises(SimError, match=f"no part handles {KIND_NAMES[kind]}"):
+            sim.handlers[kind](1, 0, 1.0, 0)
+    sim.reset(np.random.default_rng(0))
+    assert sim.decide.__func__ is PatrolSim.decide and sim._decide == sim.bodies.decide

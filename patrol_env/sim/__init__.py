@@ -1,9 +1,12 @@
 """The simulator core: plain numpy/python, no PettingZoo or Gymnasium, nothing of the env layer.
 
-- :mod:`~patrol_env.sim.core`: :class:`PatrolSim`, its parts and the event loop;
+- :mod:`~patrol_env.sim.core`: :class:`PatrolSim`, its parts, the motion seam and the event loop;
+- :mod:`~patrol_env.sim.events`: the event kinds, the named signals, the dispatch table;
 - :mod:`~patrol_env.sim.state`: the shared episode state as dataclasses;
+- :mod:`~patrol_env.sim.anomalies`: the ground truth over time (static, intermittent, dynamic);
 - :mod:`~patrol_env.sim.legs`: routes, decisions, departure waits, rest points;
-- :mod:`~patrol_env.sim.contacts`: exact pair contact search, exchanges, interference pauses;
+- :mod:`~patrol_env.sim.contacts`: exact pair contact search, interference pauses;
+- :mod:`~patrol_env.sim.exchanges`: belief exchanges, their network and log;
 - :mod:`~patrol_env.sim.visits`: visits and measurements;
 - :mod:`~patrol_env.sim.blocking`: robots as obstacles, narrow passages, recovery, stalls;
 - :mod:`~patrol_env.sim.apart`: the 2014 interference count (``"until_apart"``);

@@ -2,11 +2,9 @@
 rules, move_base's recovery loop on a long block and stalls (the ``blocking`` part of
 PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages").
 
-The part handles ``BLOCK``, ``UNBLOCK``, ``RECOVER`` and ``STALL``; the pair search
-(:mod:`~patrol_env.sim.contacts`) asks it for the resume times and for the blocks by a halted
-robot.  It sends ``replanned`` when a yield or a stall changes a plan, and listens to
-``cancelled`` (a blocked robot abandons at once) and ``failed`` (a failed robot waits for
-nobody; under ``failure_mode="vanish"`` the robots waiting for it go on).
+It handles ``BLOCK``, ``UNBLOCK``, ``RECOVER`` and ``STALL``, gives the pair search
+(:mod:`~patrol_env.sim.contacts`) the resume times and the blocks by a halted robot, sends
+``replanned`` (a yield, a stall) and listens to ``cancelled`` and ``failed``.
 """
 
 from __future__ import annotations
@@ -22,7 +20,7 @@ from patrol_env.sim.motion import (
     arc_at,
     arc_plan,
     arc_time,
-    first_contact,
+    first_approach,
     first_exit,
     point_at,
     position,
@@ -155,7 +153,6 @@ class Blocking:
             self.pairs.pair_pending[a][b] -= 1
             self._stall(a, b, t)
 
-    # the signals
     def release(self, i: int, t: float) -> None:
         """Robot i's goal is cancelled: resting behind a blocker, it abandons now (its wait so
         far counts as lost)."""
@@ -449,7 +446,7 @@ class Blocking:
         x, y = rob.plan[d][0][2], rob.plan[d][0][3]
         plan = rob.plan[h]
         c2 = self.c2
-        tc = _halted_contact(plan, x, y, lo, hi, c2)
+        tc = first_approach(plan, x, y, lo, hi, c2)
         while tc is not None:  # a contact counts only on the halted robot's own lane edge
             a, b, _ = rest_at(rob, h, arc_at(rob.leg_arcs[h], tc))
             if ((a, b) if a < b else (b, a)) == lane:
@@ -458,31 +455,4 @@ class Blocking:
                 self.pairs.link(i, j)
                 return
             nxt = next((p[1] for p in plan if p[0] <= tc < p[1]), INF)  # the next piece
-            tc = _halted_contact(plan, x, y, nxt, hi, c2) if nxt <= hi else None
-
-
-def _halted_contact(plan: list, x: float, y: float, lo: float, hi: float, r2: float):
-    """Earliest t in [lo, hi] at which ``plan``, moving, is within ``sqrt(r2)`` of the point
-    (x, y) and not moving away from it, or None.  Outside the radius it is the first contact;
-    inside it (up to rounding), a piece that gets closer blocks at its start and one that moves
-    away is followed until it is out, from where the first contact is searched."""
-    r2_out = r2 * (1.0 + 1e-9)
-    stop = [(lo, INF, x, y, 0.0, 0.0)]
-    for p in plan:
-        t0, t1, x0, y0, vx, vy = p
-        if t1 < lo:
-            continue
-        s = t0 if t0 > lo else lo
-        if s > hi:
-            return None
-        dx = x0 + vx * (s - t0) - x
-        dy = y0 + vy * (s - t0) - y
-        if dx * dx + dy * dy > r2_out:  # outside: the ordinary first contact from here
-            return first_contact(plan, stop, s, hi, r2, moving_only=True)
-        if vx != 0.0 or vy != 0.0:
-            if dx * vx + dy * vy < 0.0:  # getting closer
-                return s
-            te = first_exit([p], x, y, s, t1 if t1 < hi else hi, r2_out)
-            if te is not None:
-                return first_contact(plan, stop, te, hi, r2, moving_only=True)
-    return None
+            tc = first_approach(plan, x, y, nxt, hi, c2) if nxt <= hi else None

@@ -100,7 +100,7 @@ from patrol_env.sim.blocking import Blocking
 from patrol_env.sim.channel import Channel
 from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.detection import DetectionTracker
-from patrol_env.sim.events import KIND_NAMES, Signals, SimError
+from patrol_env.sim.events import Signals, SimError, connect_signals, dispatch_table
 from patrol_env.sim.exchanges import Exchanges
 from patrol_env.sim.failures import Failures
 from patrol_env.sim.legs import LegPlanner
@@ -113,47 +113,13 @@ from patrol_env.sim.visits import Visiting
 if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
     from patrol_env.config import PatrolConfig
 
-__all__ = ["LOG_WINDOW", "PatrolSim", "SimError", "dispatch_table"]
+__all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 
 #: Without ``record_series`` or ``record_trajectories`` the visit and exchange logs keep only
 #: their latest entries (at least this many, and at least n * (m + 1): more than one step can
 #: add, so a policy reading ``view.visit_log_since`` every step never misses one), so long
 #: episodes run in flat memory; the counters (``n_visits``, ``n_exchanges``) stay exact.
 LOG_WINDOW = 1024
-
-
-def dispatch_table(parts) -> list:
-    """The handler of each event kind (indexed by kind) from the parts' ``handles()``; a kind
-    no part handles gets a handler raising :class:`SimError`, a kind two parts declare is a
-    :class:`SimError` here."""
-    table: list = [None] * len(KIND_NAMES)
-    owner: list = [None] * len(KIND_NAMES)
-    for part in parts:
-        for kind, handler in part.handles().items():
-            if table[kind] is not None:
-                raise SimError(
-                    f"two parts handle {KIND_NAMES[kind]} events: "
-                    f"{type(owner[kind]).__name__} and {type(part).__name__}"
-                )
-            table[kind], owner[kind] = handler, part
-    for kind, handler in enumerate(table):
-        if handler is None:
-            table[kind] = _unhandled(KIND_NAMES[kind])
-    return table
-
-
-def _unhandled(name: str):
-    def handler(a: int, b: int, t: float, ver: int) -> None:
-        raise SimError(f"a {name} event at t={t:.3f} ({a}, {b}): no part handles {name}")
-
-    return handler
-
-
-def connect_signals(parts, signals: Signals) -> None:
-    """Connect every part's ``listens()`` to the signals, in the order of ``parts``."""
-    for part in parts:
-        for name, listener in part.listens().items():
-            signals.connect(name, listener)
 
 
 class PatrolSim:
@@ -434,16 +400,16 @@ class PatrolSim:
         return self.readout.interval_stats()
 
     def idleness_integral(self, t: float | None = None) -> float:
-        """Integral over [0, t] of the summed instantaneous idleness (:meth:`Visits.idleness_integral`)."""
-        return self.visits.idleness_integral(self.events.now if t is None else t)
+        """Integral over [0, t] of the summed instantaneous idleness (:meth:`Visiting.idleness_integral`)."""
+        return self.visiting.idleness_integral(t)
 
     def message_delivered(self, sender: int, receiver: int, t: float | None = None) -> bool:
         """Whether a coordination message reaches ``receiver`` (:meth:`Channel.message_delivered`)."""
         return self.channel.message_delivered(sender, receiver, t)
 
     def robots_remaining(self) -> int:
-        """Robots working now."""
-        return sum(self.failures.state.alive)
+        """Robots working now (:meth:`Failures.robots_remaining`)."""
+        return self.failures.robots_remaining()
 
     def position(self, i: int) -> tuple[float, float]:
         """Robot i's position (metres) now."""

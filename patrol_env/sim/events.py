@@ -3,8 +3,9 @@
 The kinds are numbered in the order they are applied at equal times (the heap orders
 ``(time, kind, ...)``).  Each part of :class:`~patrol_env.sim.core.PatrolSim` declares the kinds
 it handles (``handles()``: kind -> handler ``(a, b, t, version)``) and the signals it listens to
-(``listens()``: signal name -> listener); the core builds its dispatch table and connects the
-listeners from these declarations (docs/architecture.md, "Simulator").
+(``listens()``: signal name -> listener); the core builds its dispatch table
+(:func:`dispatch_table`) and connects the listeners (:func:`connect_signals`) from these
+declarations (docs/architecture.md, "Simulator").
 """
 
 from __future__ import annotations
@@ -95,3 +96,37 @@ class Signals:
         if name not in self.__slots__:
             raise SimError(f"no signal {name!r}; the signals are {', '.join(self.__slots__)}")
         getattr(self, name).connect(listener)
+
+
+def dispatch_table(parts) -> list:
+    """The handler of each event kind (indexed by kind) from the parts' ``handles()``; a kind
+    no part handles gets a handler raising :class:`SimError`, a kind two parts declare is a
+    :class:`SimError` here."""
+    table: list = [None] * len(KIND_NAMES)
+    owner: list = [None] * len(KIND_NAMES)
+    for part in parts:
+        for kind, handler in part.handles().items():
+            if table[kind] is not None:
+                raise SimError(
+                    f"two parts handle {KIND_NAMES[kind]} events: "
+                    f"{type(owner[kind]).__name__} and {type(part).__name__}"
+                )
+            table[kind], owner[kind] = handler, part
+    for kind, handler in enumerate(table):
+        if handler is None:
+            table[kind] = _unhandled(KIND_NAMES[kind])
+    return table
+
+
+def _unhandled(name: str):
+    def handler(a: int, b: int, t: float, ver: int) -> None:
+        raise SimError(f"a {name} event at t={t:.3f} ({a}, {b}): no part handles {name}")
+
+    return handler
+
+
+def connect_signals(parts, signals: Signals) -> None:
+    """Connect every part's ``listens()`` to the signals, in the order of ``parts``."""
+    for part in parts:
+        for name, listener in part.listens().items():
+            signals.connect(name, listener)

@@ -89,6 +89,13 @@ class LegPlanner:
         # the routes new legs take: the graph's shortest paths, or round closed passages
         self._route_dist, self._route_hop = graph.dist, graph.next_hop
 
+    def share_caches(self, other: LegPlanner) -> None:
+        """Use the route caches of ``other``, a planner on the same graph and config (the
+        batched env lets the episodes on one map warm them once); :meth:`reroute` gives this
+        planner its own again."""
+        self._paths, self._boxes = other._paths, other._boxes
+        self._turns, self._shapes = other._turns, other._shapes
+
     def reroute(self, closed) -> None:
         """The routes every new leg takes (:meth:`route`): the graph's shortest paths, with
         ``BLOCKED_PENALTY`` metres added to each closed lane edge in ``closed`` (edges with a

@@ -312,6 +312,33 @@ def first_apart(pa: list[Piece], pb: list[Piece], lo: float, hi: float, r2: floa
             b0, b1, bx, by, bvx, bvy = pb[ib]
 
 
+def first_approach(plan: list, x: float, y: float, lo: float, hi: float, r2: float):
+    """Earliest t in [lo, hi] at which ``plan``, moving, is within ``sqrt(r2)`` of the point
+    (x, y) and not moving away from it, or None.  Outside the radius it is the first contact;
+    inside it (up to rounding), a piece that gets closer blocks at its start and one that moves
+    away is followed until it is out, from where the first contact is searched."""
+    r2_out = r2 * (1.0 + 1e-9)
+    stop = [(lo, INF, x, y, 0.0, 0.0)]
+    for p in plan:
+        t0, t1, x0, y0, vx, vy = p
+        if t1 < lo:
+            continue
+        s = t0 if t0 > lo else lo
+        if s > hi:
+            return None
+        dx = x0 + vx * (s - t0) - x
+        dy = y0 + vy * (s - t0) - y
+        if dx * dx + dy * dy > r2_out:  # outside: the ordinary first contact from here
+            return first_contact(plan, stop, s, hi, r2, moving_only=True)
+        if vx != 0.0 or vy != 0.0:
+            if dx * vx + dy * vy < 0.0:  # getting closer
+                return s
+            te = first_exit([p], x, y, s, t1 if t1 < hi else hi, r2_out)
+            if te is not None:
+                return first_contact(plan, stop, te, hi, r2, moving_only=True)
+    return None
+
+
 def insert_pause(plan: list[Piece], t: float, pause: float) -> list[Piece]:
     """The plan with a stop of ``pause`` seconds inserted at ``t`` (everything after shifts)."""
     out: list[Piece] = []
