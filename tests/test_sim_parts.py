@@ -268,4 +268,4 @@ def test_the_motion_seam_swaps_the_motion_and_contact_parts():
         with pytest.raises(SimError, match=f"no part handles {KIND_NAMES[kind]}"):
             sim.handlers[kind](1, 0, 1.0, 0)
     sim.reset(np.random.default_rng(0))
-    assert sim.decide.__func__ is PatrolSim.decide and sim._decide == sim.bodies.decide
+    assert sim.decide == sim.bodies.decide and sim.advance == sim.bodies.advance

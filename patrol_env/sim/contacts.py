@@ -77,9 +77,9 @@ class ContactSearch:
     def listens(self) -> dict:
         return {}
 
-    def start(self, events, world, robots, pairs, failures) -> None:
+    def start(self, events, robots, pairs, failures) -> None:
         """A new episode's state (sim/state.py) and the failures' state (who works)."""
-        self.ev, self.world, self.rob, self.pairs = events, world, robots, pairs
+        self.ev, self.rob, self.pairs = events, robots, pairs
         self._alive = failures.alive
 
     def on_exchange(self, i: int, j: int, t: float, ver: int) -> None:

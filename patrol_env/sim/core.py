@@ -89,6 +89,7 @@ Usage::
 from __future__ import annotations
 
 import heapq
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -127,6 +128,12 @@ class PatrolSim:
 
     #: team size from which the pair search visits only the pairs that can change (same result)
     index_from = INDEX_FROM
+    #: ``decide(i, goal)``: robot i (at a decision point) heads for ``goal``; the motion
+    #: backend's own method (:meth:`LegPlanner.decide` or the bodies'), set by the seam
+    decide: Callable[[int, int], None]
+    #: ``advance()``: run until some robot must decide (``pending``) or the episode ends
+    #: (``done``); the event loop or the bodies' steps, set by the seam
+    advance: Callable[[], None]
 
     def __init__(
         self,
@@ -173,7 +180,8 @@ class PatrolSim:
 
             self.bodies = bodies = NavgroundMotion(self)  # sim/navground_backend.py
             self.contacts = self.apart = None
-            self._decide, self._cancel, self._advance = bodies.decide, bodies.cancel, bodies.advance
+            # decide and advance: the motion's own methods (hot: no call in between)
+            self.decide, self._cancel, self.advance = bodies.decide, bodies.cancel, bodies.advance
             return ()
         self.bodies = None
         self.apart = UntilApart(config)  # sim/apart.py: interference_mode="until_apart"
@@ -181,7 +189,7 @@ class PatrolSim:
             config, self.blocking, self.apart, self.exchanges, self.signals
         )  # sim/contacts.py
         legs = self.legs
-        self._decide, self._cancel, self._advance = legs.decide, legs.cancel, self._run_events
+        self.decide, self._cancel, self.advance = legs.decide, legs.cancel, self._run_events
         return (self.contacts, self.blocking, self.apart)
 
     # ------------------------------------------------------------------------------------------
@@ -223,7 +231,7 @@ class PatrolSim:
         self.blocking.start(rng, events, robots, pairs, failed)  # sim/blocking.py
         if self.contacts is not None:  # the event backend's contact parts
             self.apart.start(robots, failed)  # sim/apart.py
-            self.contacts.start(events, world, robots, pairs, failed)
+            self.contacts.start(events, robots, pairs, failed)
         self.legs.start(events, robots)
         self.exchanges.start(world, pairs)
         self.visiting.start(events, world, visits, robots)
@@ -357,19 +365,11 @@ class PatrolSim:
 
     # ------------------------------------------------------------------------------------------
     # the calls: each delegates to its part
-    def decide(self, i: int, goal: int) -> None:
-        """Robot i (at a decision point) heads for ``goal`` (the motion backend's ``decide``)."""
-        self._decide(i, goal)
-
     def cancel(self, i: int) -> None:
         """Robot i (travelling) cancels its goal (the motion backend's ``cancel``); a failed
         robot ignores it (its software is down: the request is lost)."""
         if self.failures.state.alive[i]:
             self._cancel(i)
-
-    def advance(self) -> None:
-        """Run until some robot must decide (``pending``) or the episode ends (``done``)."""
-        self._advance()
 
     def send(self, i: int, count: int = 1) -> None:
         """Robot i (deciding) sends ``count`` coordination messages (:meth:`LegPlanner.send`)."""

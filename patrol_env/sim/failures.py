@@ -66,8 +66,6 @@ class Failures:
         self.lane_edges = lane_edges
         self._failed, self._lanes_changed = signals.failed, signals.lanes_changed
         self._one_sided = config.exchange_timers == "robot"  # per-robot exchange clocks
-        self.failing = bool(config.failures) or config.failure_rate > 0.0
-        self.vanish = config.failure_mode == "vanish"
         self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
         self._revive_after = config.recovery_time
         self.state: FailureState | None = None

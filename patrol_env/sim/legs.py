@@ -85,7 +85,6 @@ class LegPlanner:
         self._boxes: dict[tuple[int, int], tuple[float, float, float, float]] = {}
         self._turns: dict[tuple[int, int, int], float] = {}
         self._shapes: dict[tuple, tuple] = {}
-        self._sense_next = config.sense_at == "next_goal"
         # the routes new legs take: the graph's shortest paths, or round closed passages
         self._route_dist, self._route_hop = graph.dist, graph.next_hop
 
@@ -258,7 +257,8 @@ class LegPlanner:
         """Robot i (at a decision point) heads for ``goal`` by the shortest path."""
         rob = self.rob
         cur = check_goal(rob, i, goal, self.m, self.ev.now)
-        self._decided.send(i, goal, self.ev.now)
+        if self._decided.listeners:
+            self._decided.send(i, goal, self.ev.now)
         cfg = self.cfg
         shape = self._shapes.get((cur, goal) if rob.rest[i] is None else (*rob.rest[i], goal))
         if shape is None:
@@ -416,7 +416,8 @@ class LegPlanner:
         if ver == rob.version[i]:
             rob.prev[i] = rob.vertex[i]
             rob.vertex[i] = v
-            self._passed.send(i, v, t)
+            if self._passed.listeners:
+                self._passed.send(i, v, t)
 
     def on_abort(self, i: int, g: int, t: float, ver: int) -> None:
         """ABORT: robot i abandons its leg (:meth:`abort`)."""
