@@ -9,6 +9,7 @@
 - :mod:`~patrol_env.sim.exchanges`: belief exchanges, their network and log;
 - :mod:`~patrol_env.sim.visits`: visits and measurements;
 - :mod:`~patrol_env.sim.blocking`: robots as obstacles, narrow passages, recovery, stalls;
+- :mod:`~patrol_env.sim.halted`: blocks by a halted robot in a single-lane passage;
 - :mod:`~patrol_env.sim.apart`: the 2014 interference count (``"until_apart"``);
 - :mod:`~patrol_env.sim.failures`: robot failures and recoveries;
 - :mod:`~patrol_env.sim.channel`: message and exchange loss, radio models;

@@ -31,9 +31,9 @@ class UntilApart:
     (:meth:`start`; None when the rule is off)."""
 
     def __init__(self, config) -> None:
-        self.on = config.interference_mode == "until_apart"  # count until apart, no stop
+        self.on = config.interference.mode == "until_apart"  # count until apart, no stop
         self.n = config.n_robots
-        self._vanish = config.failure_mode == "vanish"
+        self._vanish = config.faults.mode == "vanish"
         self.state: ApartState | None = None
 
     def handles(self) -> dict:

@@ -21,6 +21,7 @@ from heapq import heappush
 import numpy as np
 
 from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, STALL, Signals
+from patrol_env.sim.halted import search_dead_block
 from patrol_env.sim.legs import brake
 from patrol_env.sim.motion import (
     INF,
@@ -47,22 +48,22 @@ class ContactSearch:
         self.cfg = config
         self.blocking, self.apart, self.exchanges = blocking, apart, exchanges
         self._replanned_sig = signals.replanned
-        self._failing = bool(config.failures) or config.failure_rate > 0.0
-        self._vanish = config.failure_mode == "vanish"
+        self._failing = bool(config.faults.schedule) or config.faults.rate > 0.0
+        self._vanish = config.faults.mode == "vanish"
         self.n = config.n_robots
-        self.r2 = config.comm_range**2
-        self.d2 = config.interference_distance**2
+        self.r2 = config.comm.range**2
+        self.d2 = config.interference.distance**2
         # a pair leaving the distance is at it (up to rounding) when it is searched for its
         # next contact: the separation is taken just beyond it, as for the blocking exit
         self._d2_out = self.d2 * (1.0 + 1e-9)
-        self._intf = config.interference_mode != "none"
-        self.one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
-        self._ros = config.interference_mode == "ros"
+        self._intf = config.interference.mode != "none"
+        self.one_sided = config.comm.exchange_timers == "robot"  # the fork's per-robot clocks
+        self._ros = config.interference.mode == "ros"
         # beyond this box gap no pair event can happen
         self.reach = max(
-            config.comm_range,
-            config.interference_distance if self._intf else 0.0,
-            config.blocking_clearance if blocking.on else 0.0,
+            config.comm.range,
+            config.interference.distance if self._intf else 0.0,
+            config.interference.blocking_clearance if blocking.on else 0.0,
         )
 
     def handles(self) -> dict:
@@ -162,10 +163,10 @@ class ContactSearch:
             return
         links = pairs.links
         plan = rob.plan
-        if gap <= cfg.comm_range and not dead:  # a failed robot exchanges nothing
+        if gap <= cfg.comm.range and not dead:  # a failed robot exchanges nothing
             le = pairs.last_exchange  # one-sided: le[a][b] is robot a's clock for robot b
             last = min(le[i][j], le[j][i]) if self.one_sided else le[i][j]
-            lo = last + cfg.comm_timeout
+            lo = last + cfg.comm.timeout
             if lo < now:
                 lo = now
             if lo <= hi:
@@ -177,7 +178,7 @@ class ContactSearch:
                         pairs.link(i, j)
         lo_block = now
         yu = blk.yield_until
-        if apart.on and (inside or gap <= cfg.interference_distance):
+        if apart.on and (inside or gap <= cfg.interference.distance):
             # "until_apart" (sim/apart.py): inside, when the pair separates; else its first
             # contact, moving or not (the reference checks whenever the robot has a goal)
             tc = (
@@ -192,8 +193,8 @@ class ContactSearch:
                     pairs.link(i, j)
             if not inside and blocking.within_intf:  # a moving contact within the
                 lo_block = INF if tc is None else tc  # (smaller) clearance is no earlier
-        elif self._intf and gap <= cfg.interference_distance:
-            lo = rob.last_pause[j] + cfg.interference_cooldown
+        elif self._intf and gap <= cfg.interference.distance:
+            lo = rob.last_pause[j] + cfg.interference.cooldown
             if lo < now:
                 lo = now
             if yu[j] > lo:  # a robot yielding in a narrow passage ignores interference
@@ -213,7 +214,7 @@ class ContactSearch:
             lo_block = max(yu[i], yu[j])
         if (
             blocking.on
-            and gap <= cfg.blocking_clearance
+            and gap <= cfg.interference.blocking_clearance
             and blocked_by[j] < 0
             and not dead
             and lo_block <= hi
@@ -223,8 +224,8 @@ class ContactSearch:
                 ev.push(tc, BLOCK, j, i, pv)
                 pending[j] += 1
                 pairs.link(i, j)
-        if dead and blocking.on and gap <= cfg.blocking_clearance:
-            blocking.search_dead_block(i, j, hi)  # a halted robot blocks any id (sim/blocking.py)
+        if dead and blocking.on and gap <= cfg.interference.blocking_clearance:
+            search_dead_block(blocking, i, j, hi)  # a halted robot blocks any id (sim/halted.py)
         if blocking.stall_p and blocked_by[j] == i and blk.stall_drawn[j] != blk.blocks[j]:
             # a collision: i moves closer than the two Stage discs to j, which it blocked
             tc = first_contact(plan[i], plan[j], now, hi, blocking.stall_d2, moving_only=True)
@@ -310,7 +311,7 @@ class ContactSearch:
         rob = self.rob
         if t >= rob.arrival[h] or t < rob.depart[h] or rob.cancelling[h]:
             return
-        pause = self.cfg.interference_pause
+        pause = self.cfg.interference.pause
         self.blocking.lose(h, t, t + pause)
         rob.plan[h] = insert_pause(rob.plan[h], t, pause)
         rob.leg_arcs[h] = _arc_pause(rob.leg_arcs[h], t, pause)
@@ -342,18 +343,18 @@ class ContactSearch:
             kept.append((t, t + tb, s, s + brake_len))
             rob.braking[h] = kept[0]
         s_stop = s + brake_len
-        t2 = t + tb + cfg.interference_pause
+        t2 = t + tb + cfg.interference.pause
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
         rob.leg_stops[h] += 1
         before = rob.arrival[h]
-        if rob.leg_stops[h] > cfg.interference_resend_limit:
+        if rob.leg_stops[h] > cfg.interference.resend_limit:
             kind, reach = ABORT, s_stop
             rob.arrival[h] = t2
             self.blocking.lose(h, t, t2)
         else:
             kind, reach = ARRIVE, end
-            tt = travel_time(end - s_stop, cfg.speed, cfg.accel)
+            tt = travel_time(end - s_stop, cfg.motion.speed, cfg.motion.accel)
             if tt > 0.0:
                 kept.append((t2, t2 + tt, s_stop, end))
             rob.seg[h] = (t2, s_stop, end - s_stop, tt)

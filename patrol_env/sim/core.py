@@ -1,29 +1,9 @@
 """The event-driven simulator core: plain numpy/python, no PettingZoo.
 
 Time is continuous.  Events sit in a heap of ``(time, kind, a, b, seq, version)``: at equal
-times events are applied by kind, then by the robot ids ``a``, ``b``, and the
-``itertools.count`` sequence makes the rest deterministic (SimPy's scheme).  Kinds, in the
-order they are applied at equal times:
-
-1. ``TRUTH``  the ground truth changes (an anomaly appears);
-2. ``ARRIVE`` robot ``a`` reaches its goal: visit, measurement, the robot must decide;
-3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
-4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
-   ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
-   initiates one, ``a`` first: :meth:`ContactSearch.exchange`);
-5. ``INTF``   robot ``a`` (higher id) comes within ``interference_distance`` of robot ``b``
-   (lower id): it pauses, stops (``"ros"``) or counts an interference (``"until_apart"``);
-6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
-   at rest after :meth:`LegPlanner.cancel`) and must decide again, no visit registered;
-7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
-8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
-9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
-   again (``interference_mode="until_apart"``: :meth:`UntilApart.exit`).
-10. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
-   and resends its goal (``recovery``; docs/model.md, "Meetings in narrow passages");
-11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn;
-12. ``FAIL``  robot ``a`` fails (``failures``, ``failure_rate``; :mod:`patrol_env.sim.failures`);
-13. ``REVIVE`` failed robot ``a`` comes back (``recovery_time``) and must decide.
+times events are applied by kind (the 13 kinds and their order: :mod:`patrol_env.sim.events`),
+then by the robot ids ``a``, ``b``, and the ``itertools.count`` sequence makes the rest
+deterministic (SimPy's scheme).
 
 A robot stands either at a vertex or, after a goal reached within ``goal_tolerance`` or an
 abandoned leg, at a *rest point* ``(a, b, d)`` on edge (a, b), ``d`` metres from a (heading
@@ -77,7 +57,7 @@ read-only properties, and the methods delegate to their part (:meth:`count_inval
 
 Usage::
 
-    sim = PatrolSim(graph, config)
+    sim = PatrolSim(graph, config.world, starts, anomalies)   # a WorldConfig only
     sim.reset(seed=0)
     while not sim.done:
         for i in sim.pending:              # robots at a decision point
@@ -90,7 +70,6 @@ from __future__ import annotations
 
 import heapq
 from collections.abc import Callable
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -110,9 +89,7 @@ from patrol_env.sim.perception import Sensor, flip_table
 from patrol_env.sim.readout import Readout
 from patrol_env.sim.state import Events, Pairs, Robots, Visits, World
 from patrol_env.sim.visits import Visiting
-
-if TYPE_CHECKING:  # the config type only; the simulator imports nothing of the env layer
-    from patrol_env.config import PatrolConfig
+from patrol_env.sim.world_config import WorldConfig
 
 __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 
@@ -138,32 +115,44 @@ class PatrolSim:
     def __init__(
         self,
         graph,
-        config: PatrolConfig,
+        config: WorldConfig,
         start_vertices: tuple[int, ...],
         anomalies: tuple[int, ...] | None,
+        *,
+        record_series: bool = False,
+        record_trajectories: bool = False,
     ) -> None:
+        if not isinstance(config, WorldConfig):
+            raise TypeError(
+                f"PatrolSim needs a WorldConfig (PatrolConfig.world), got {type(config).__name__}"
+            )
         self.graph = graph
+        #: the world config (sim/world_config.py): nothing of the env layer is in it
         self.cfg = config
+        #: keep the system-error and consensus series (the env's recording option)
+        self.record_series = bool(record_series)
         self.n = config.n_robots
         self.m = graph.n_vertices
         self.q = config.quorum
         self.place(start_vertices, anomalies)
         self.flip = flip_table(
-            config.noise, config.robot_noise or (0.0,) * self.n, config.vertex_noise
+            config.perception.noise,
+            config.perception.robot_noise or (0.0,) * self.n,
+            config.perception.vertex_noise,
         )
         # logs (trim_log): complete with record_series / record_trajectories, else a window
-        keep_logs = config.record_series or config.record_trajectories
+        keep_logs = record_series or record_trajectories
         log_window = max(LOG_WINDOW, self.n * self.m + self.n)
-        self._routes = config.record_trajectories
+        self._routes = bool(record_trajectories)
         self.signals = signals = Signals()
         # the parts every motion backend shares (module docstring)
         self.ground = GroundTruth(config, graph.neighbors)  # sim/anomalies.py
         self.legs = LegPlanner(graph, config, signals)  # sim/legs.py
         self.blocking = Blocking(graph, config, signals)  # sim/blocking.py
         self.failures = Failures(graph, config, self.blocking.lane_edges, signals)
-        self.channel = Channel(config, self.n)  # sim/channel.py: message and exchange loss
+        self.channel = Channel(config, self.n, keep_logs)  # sim/channel.py: messages, exchanges
         self.exchanges = Exchanges(config, self.channel, keep_logs, log_window)
-        self.visiting = Visiting(config, self.m, keep_logs, log_window)  # sim/visits.py
+        self.visiting = Visiting(config, self.m, keep_logs, log_window, self._routes)
         self.readout = Readout(self.n, self.m, self.q)  # sim/readout.py
         shared = (self.ground, self.legs, self.failures, self.visiting, self.readout)
         #: the parts whose declarations make the dispatch table and the signals' listeners
@@ -205,7 +194,9 @@ class PatrolSim:
         self.events = events = Events()
         self.done = False
         if self.fixed_anomalies is None:
-            anomalies = tuple(sorted(int(v) for v in rng.choice(m, cfg.n_anomalies, replace=False)))
+            anomalies = tuple(
+                sorted(int(v) for v in rng.choice(m, cfg.anomalies.count, replace=False))
+            )
         else:
             anomalies = self.fixed_anomalies
         target = np.zeros(m, dtype=np.int8)
@@ -214,11 +205,13 @@ class PatrolSim:
         self.ground.start(rng, events, world)  # the truth's changes (sim/anomalies.py)
         # start jitter: drawn before the sensor's first block (nothing drawn when it is 0)
         start_wait = (
-            rng.uniform(0.0, cfg.start_jitter, n).tolist() if cfg.start_jitter > 0.0 else [0.0] * n
+            rng.uniform(0.0, cfg.motion.start_jitter, n).tolist()
+            if cfg.motion.start_jitter > 0.0
+            else [0.0] * n
         )
         world.sensor = Sensor(self.flip, rng)
         world.beliefs = np.zeros((n, m), dtype=np.int8)
-        world.tracker = M.BeliefTracker(world.beliefs, world.truth, self.q, 0.0, cfg.record_series)
+        world.tracker = M.BeliefTracker(world.beliefs, world.truth, self.q, 0.0, self.record_series)
         world.detection = DetectionTracker(world.truth, 0.0)  # sim/detection.py
         world.tracker.listener = world.detection.consensus
         indexed = n >= self.index_from  # the pair index (sim/contacts.py)

@@ -1,9 +1,33 @@
 """Event kinds of the simulator's heap, and the named signals its parts send each other.
 
-The kinds are numbered in the order they are applied at equal times (the heap orders
-``(time, kind, ...)``).  Each part of :class:`~patrol_env.sim.core.PatrolSim` declares the kinds
-it handles (``handles()``: kind -> handler ``(a, b, t, version)``) and the signals it listens to
-(``listens()``: signal name -> listener); the core builds its dispatch table
+Time is continuous.  Events sit in a heap of ``(time, kind, a, b, seq, version)``: at equal
+times events are applied by kind, then by the robot ids ``a``, ``b``, and the
+``itertools.count`` sequence makes the rest deterministic (SimPy's scheme).  Kinds, in the
+order they are applied at equal times:
+
+1. ``TRUTH``  the ground truth changes (an anomaly appears);
+2. ``ARRIVE`` robot ``a`` reaches its goal: visit, measurement, the robot must decide;
+3. ``PASS``   robot ``a`` passes vertex ``b`` on a multi-edge path (a visit if ``visit_on_pass``);
+4. ``EXCH``   robots ``a < b`` exchange beliefs (equal-time exchanges: lower ``a``, then lower
+   ``b`` first; with ``exchange_timers="robot"`` each robot whose own clock ran out
+   initiates one, ``a`` first: :meth:`ContactSearch.exchange`);
+5. ``INTF``   robot ``a`` (higher id) comes within ``interference_distance`` of robot ``b``
+   (lower id): it pauses, stops (``"ros"``) or counts an interference (``"until_apart"``);
+6. ``ABORT``  robot ``a`` abandons its leg (``interference_mode="ros"``, resends used up, or
+   at rest after :meth:`LegPlanner.cancel`) and must decide again, no visit registered;
+7. ``BLOCK``  robot ``a`` stops: robot ``b`` (lower id) is within ``blocking_clearance``;
+8. ``UNBLOCK`` robot ``a`` goes on: ``b`` has been clear for ``blocking_resume_delay``;
+9. ``APART``  robots ``a`` (higher id) and ``b`` are farther than ``interference_distance``
+   again (``interference_mode="until_apart"``: :meth:`UntilApart.exit`).
+10. ``RECOVER`` blocked robot ``a`` has run move_base's recovery behaviours: it aborts, backs up
+   and resends its goal (``planner_recovery``; docs/model.md, "Meetings in narrow passages");
+11. ``STALL`` robot ``a`` collides with robot ``b``, which it blocked: a stall is drawn;
+12. ``FAIL``  robot ``a`` fails (``failures``, ``failure_rate``; :mod:`patrol_env.sim.failures`);
+13. ``REVIVE`` failed robot ``a`` comes back (``failure_recovery_time``) and must decide.
+
+The kinds are numbered in this order.  Each part of :class:`~patrol_env.sim.core.PatrolSim`
+declares the kinds it handles (``handles()``: kind -> handler ``(a, b, t, version)``) and the
+signals it listens to (``listens()``: signal name -> listener); the core builds its dispatch table
 (:func:`dispatch_table`) and connects the listeners (:func:`connect_signals`) from these
 declarations (docs/architecture.md, "Simulator").
 """

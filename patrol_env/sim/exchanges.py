@@ -25,8 +25,8 @@ class Exchanges:
     def __init__(self, config, channel, keep_logs: bool, log_window: int) -> None:
         self.cfg = config
         self.channel = channel
-        self.one_sided = config.exchange_timers == "robot"  # the fork's per-robot clocks
-        self._fuse_vec = fuse_vectors_fork if config.fusion == "fork" else fuse_vectors
+        self.one_sided = config.comm.exchange_timers == "robot"  # the fork's per-robot clocks
+        self._fuse_vec = fuse_vectors_fork if config.perception.fusion == "fork" else fuse_vectors
         # the exchange log (see trim_log): complete with record_series / record_trajectories
         self._keep_logs, self._log_window = keep_logs, log_window
 
@@ -38,7 +38,7 @@ class Exchanges:
         """Pair i < j is in range at t with a timer run out: the attempts (module docstring)."""
         le = self.pairs.last_exchange
         if self.one_sided:
-            to = self.cfg.comm_timeout
+            to = self.cfg.comm.timeout
             for a, b in ((i, j), (j, i)):
                 if le[a][b] + to <= t:
                     if self.channel.exchange_delivered(a, b, t):  # sim/channel.py: a lost attempt

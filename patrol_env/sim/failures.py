@@ -12,11 +12,11 @@ again while failed.  Its beliefs freeze and keep counting in the belief metrics.
 that comes within ``blocking_clearance`` (whatever the ids: it waits for nobody, so no cycle of
 waits can form), in a narrow passage too, and lower-id contacts still count interference for a
 higher-id robot that comes within ``interference_distance`` of it.  Robots already blocked by it
-stay blocked (with ``recovery`` they run move_base's recovery behaviours as usual).
+stay blocked (with ``planner_recovery`` they run move_base's recovery behaviours as usual).
 ``failure_mode="vanish"``: the robot leaves the world: its pairs are no longer searched at all,
 and robots waiting for it go on after ``blocking_resume_delay``.
 
-With ``recovery_time`` the robot comes back (``REVIVE``) ``recovery_time`` s after failing,
+With ``failure_recovery_time`` the robot comes back (``REVIVE``) that many s after failing,
 where it halted, with its software restarted: its beliefs reset to unknown (0), its own
 exchange clocks restart, and it must decide (it joins ``pending``) from where it stands.
 
@@ -65,9 +65,9 @@ class Failures:
         self.n = config.n_robots
         self.lane_edges = lane_edges
         self._failed, self._lanes_changed = signals.failed, signals.lanes_changed
-        self._one_sided = config.exchange_timers == "robot"  # per-robot exchange clocks
-        self._fail_scale = 3600.0 / config.failure_rate if config.failure_rate > 0.0 else INF
-        self._revive_after = config.recovery_time
+        self._one_sided = config.comm.exchange_timers == "robot"  # per-robot exchange clocks
+        self._fail_scale = 3600.0 / config.faults.rate if config.faults.rate > 0.0 else INF
+        self._revive_after = config.faults.recovery_time
         self.state: FailureState | None = None
 
     def handles(self) -> dict:
@@ -87,7 +87,7 @@ class Failures:
             self._lanes_changed.send({})
         self.state = st = FailureState([True] * n, [INF] * n, life=[0] * n, halted_lane=[None] * n)
         st.rng = child_stream(rng, FAILURES) if self._fail_scale < INF else None
-        for t, i in self.cfg.failures:
+        for t, i in self.cfg.faults.schedule:
             events.push(float(t), FAIL, i, 0, 0)
         if st.rng is not None:
             for i, life in enumerate(st.rng.exponential(self._fail_scale, n).tolist()):

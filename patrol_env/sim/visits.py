@@ -16,17 +16,23 @@ from patrol_env.sim.state import trim_log
 class Visiting:
     """Registers visits and measurements in the episode's visits and beliefs (sim/state.py)."""
 
-    def __init__(self, config, m: int, keep_logs: bool, log_window: int) -> None:
+    def __init__(self, config, m: int, keep_logs: bool, log_window: int, routes: bool) -> None:
+        """``routes``: every vertex reached goes into the route log (``record_trajectories``)."""
         self.m = m
-        self._on_pass = config.visit_on_pass
-        self._routes = config.record_trajectories
+        self._on_pass = config.perception.visit_on_pass
+        self._routes = routes
         self._keep_logs, self.log_window = keep_logs, log_window
-        self._sense_next = config.sense_at == "next_goal"
+        self._sense_next = config.perception.sense_at == "next_goal"
         self._zero_until = (
-            config.anomaly_appear_time if config.reading_before_appear == "zero" else 0.0
+            config.anomalies.appear_time
+            if config.perception.reading_before_appear == "zero"
+            else 0.0
         )
         # the reading replaces the belief (the fork's fusion with a decided reading does too)
-        self._overwrite = config.measurement_update == "overwrite" or config.fusion == "fork"
+        self._overwrite = (
+            config.perception.measurement_update == "overwrite"
+            or config.perception.fusion == "fork"
+        )
 
     def handles(self) -> dict:
         return {}
