@@ -237,6 +237,10 @@ off by default and leave every default trajectory and value as it was (the finge
   columns, the state), whose layout is ``LAYOUT_VERSION`` 1; saved models record it in
   ``env_config.json`` (``observation_layout``) and a model of another layout is refused on
   load.  The lazy per-agent dicts moved to :mod:`patrol_env.env_views` (same entries).
+* v0, 2026-12-25.  Options: ``recovery`` is ``planner_recovery``, ``recovery_time`` is
+  ``failure_recovery_time`` and ``robot_radius`` is ``stage_radius``; the former names still
+  load (``make``, ``--set``, ``from_dict``, saved configs) and an error names the option as
+  written.  Observation, actions, rewards, infos and trajectories unchanged.
 """
 
 from __future__ import annotations
