@@ -237,6 +237,10 @@ off by default and leave every default trajectory and value as it was (the finge
   columns, the state), whose layout is ``LAYOUT_VERSION`` 1; saved models record it in
   ``env_config.json`` (``observation_layout``) and a model of another layout is refused on
   load.  The lazy per-agent dicts moved to :mod:`patrol_env.env_views` (same entries).
+* v0, 2026-12-25.  Options: ``recovery`` is ``planner_recovery``, ``recovery_time`` is
+  ``failure_recovery_time`` and ``robot_radius`` is ``stage_radius``; the former names still
+  load (``make``, ``--set``, ``from_dict``, saved configs) and an error names the option as
+  written.  Observation, actions, rewards, infos and trajectories unchanged.
 """
 
 from __future__ import annotations
@@ -479,7 +483,7 @@ class PatrolEnv(ParallelEnv):
             self._seeded = True
         if starts is None:  # drawn from the episode generator
             starts = self._reset_starts(opts.get("start_vertices"))
-        sim.start_vertices, sim.fixed_anomalies = starts, anomalies
+        sim.place(starts, anomalies)
         self.sim.reset(self.np_random)
         if self._graph_obs is not None:
             self._graph_obs.start(self.sim)
@@ -607,7 +611,7 @@ class PatrolEnv(ParallelEnv):
         sim = self.sim
         for i, act, replaced in checked:
             if replaced:
-                sim.invalid_actions += 1
+                sim.count_invalid_action()
             sim.decide(i, act)
 
     def advance(self) -> tuple[float, np.ndarray]:

@@ -1,6 +1,12 @@
 """Robots as obstacles (``blocking="yield"``) and meetings in narrow passages: the single-lane
 rules, move_base's recovery loop on a long block and stalls (the ``blocking`` part of
-PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages")."""
+PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages").
+
+It handles ``BLOCK``, ``UNBLOCK``, ``RECOVER`` and ``STALL``, gives the pair search
+(:mod:`~patrol_env.sim.contacts`) the resume times (the blocks by a halted robot:
+:mod:`~patrol_env.sim.halted`), sends ``replanned`` (a yield, a stall) and listens to
+``cancelled`` and ``failed``.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,8 @@ import math
 from dataclasses import dataclass
 
 from patrol_env.maps.passages import edge_widths
-from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK
+from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK, Signals
+from patrol_env.sim.legs import rest_at
 from patrol_env.sim.motion import (
     INF,
     arc_at,
@@ -20,9 +27,6 @@ from patrol_env.sim.motion import (
     travel_time,
     turn_time,
 )
-
-#: the event kinds :meth:`Blocking.event` applies
-BLOCKING_EVENTS = frozenset((BLOCK, UNBLOCK, RECOVER, STALL))
 
 
 @dataclass(eq=False)
@@ -60,10 +64,12 @@ class Blocking:
     (k waits for h, which waits for l) unwinds through the same searches as h's plan changes.
     """
 
-    def __init__(self, graph, config) -> None:
+    def __init__(self, graph, config, signals: Signals) -> None:
         """Setup: robots as obstacles, the single-lane edges (passage width below
         ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
         self.cfg, self.graph, self.n = config, graph, config.n_robots
+        self._replanned = signals.replanned
+        self._vanish = config.faults.mode == "vanish"
         self.on = config.interference.blocking == "yield"
         self.c2 = config.interference.blocking_clearance**2
         self.within_intf = config.interference.blocking_clearance <= config.interference.distance
@@ -89,13 +95,23 @@ class Blocking:
             else self._abort_after + config.interference.backup_time
         )
 
-    def connect(self, legs, contacts) -> None:
-        """The parts it calls (set once)."""
-        self.legs, self.contacts = legs, contacts
+    def handles(self) -> dict:
+        """The event kinds it applies."""
+        return {
+            BLOCK: self.on_block,
+            UNBLOCK: self.on_unblock,
+            RECOVER: self.on_recover,
+            STALL: self.on_stall,
+        }
 
-    def start(self, rng, events, robots, pairs) -> None:
-        """A new episode: nobody blocked; the stall stream is spawned when stalls can happen."""
-        self.ev, self.rob, self.pairs = events, robots, pairs
+    def listens(self) -> dict:
+        """The signals it follows."""
+        return {"cancelled": self.release, "failed": self.on_failed}
+
+    def start(self, rng, events, robots, pairs, failures) -> None:
+        """A new episode: nobody blocked; the stall stream is spawned when stalls can happen;
+        the failures' state (who has halted where)."""
+        self.ev, self.rob, self.pairs, self.fst = events, robots, pairs, failures
         n = self.n
         self.state = BlockingState(
             blocked_by=[-1] * n,
@@ -114,24 +130,65 @@ class Blocking:
             stall_rng=rng.spawn(1)[0] if self.stall_p > 0.0 else None,
         )
 
-    def event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
-        """Apply a BLOCK, UNBLOCK, RECOVER or STALL event popped by ``PatrolSim.advance`` (a
-        stale one, by its version or the current blocker, is dropped)."""
+    # the events (a stale one, by its version or the current blocker, is dropped)
+    def on_block(self, a: int, b: int, t: float, ver: int) -> None:
+        """BLOCK: robot a stops, b (lower id, or a halted robot of any id) within the clearance."""
+        lo, hi = (b, a) if b < a else (a, b)
+        if ver == self.pairs.pair_version[lo][hi]:
+            self.pairs.pair_pending[lo][hi] -= 1
+            self._block(a, b, t)
+
+    def on_unblock(self, a: int, b: int, t: float, ver: int) -> None:
+        """UNBLOCK: robot a goes on, b clear for ``blocking_resume_delay``."""
         st = self.state
-        if kind == BLOCK:  # b < a, or a failed robot b > a (sim/failures.py)
-            lo, hi = (b, a) if b < a else (a, b)
-            if ver == self.pairs.pair_version[lo][hi]:
-                self.pairs.pair_pending[lo][hi] -= 1
-                self._block(a, b, t)
-        elif kind == UNBLOCK:
-            if ver == st.block_version[a] and st.blocked_by[a] == b:
-                self._unblock(a, t)
-        elif kind == RECOVER:
-            if ver == st.blocks[a] and st.blocked_by[a] == b:
-                self._recover(a, t)
-        elif ver == self.pairs.pair_version[a][b]:  # STALL
+        if ver == st.block_version[a] and st.blocked_by[a] == b:
+            self._unblock(a, t)
+
+    def on_recover(self, a: int, b: int, t: float, ver: int) -> None:
+        """RECOVER: robot a, blocked by b, has run move_base's recovery behaviours."""
+        st = self.state
+        if ver == st.blocks[a] and st.blocked_by[a] == b:
+            self._recover(a, t)
+
+    def on_stall(self, a: int, b: int, t: float, ver: int) -> None:
+        """STALL: robot a collides with robot b, which it blocked."""
+        if ver == self.pairs.pair_version[a][b]:
             self.pairs.pair_pending[a][b] -= 1
             self._stall(a, b, t)
+
+    def release(self, i: int, t: float) -> None:
+        """Robot i's goal is cancelled: resting behind a blocker, it abandons now (its wait so
+        far counts as lost)."""
+        st = self.state
+        if st.blocked_by[i] >= 0:
+            self.lose(i, st.block_since[i], t)
+            st.blocked_by[i] = -1
+            st.block_version[i] += 1
+
+    def on_failed(self, i: int, t: float) -> None:
+        """Robot i has failed at t: it yields to nobody and waits for nobody (its wait so far
+        counts as lost); under ``failure_mode="vanish"`` the robots waiting for it go on after
+        the resume delay."""
+        st = self.state
+        st.yield_until[i] = -INF
+        if st.blocked_by[i] >= 0:
+            self.lose(i, st.block_since[i], t)
+            st.blocked_by[i] = -1
+        st.block_version[i] += 1
+        if not self._vanish:
+            return
+        for k in range(self.n):
+            if st.blocked_by[k] == i:
+                st.block_fixed[k] = True
+                st.block_exit[k] = t
+                st.block_version[k] += 1
+                self.ev.push(
+                    t + self.cfg.interference.blocking_resume_delay,
+                    UNBLOCK,
+                    k,
+                    i,
+                    st.block_version[k],
+                )
 
     def _block(self, h: int, l_: int, t: float) -> None:
         st = self.state
@@ -157,7 +214,7 @@ class Blocking:
         st.block_exit[h] = INF  # not known yet: the pair search below finds it
         st.block_fixed[h] = False
         st.block_since[h] = t
-        self.contacts.link(l_, h)
+        self.pairs.link(l_, h)
         st.blocks[h] += 1
         rob.version[h] += 1
         rob.dirty.add(h)
@@ -202,10 +259,10 @@ class Blocking:
         rob = self.rob
         if st.yield_until[l_] > t or not self._moving_at(l_, t):
             return False
-        ah, bh, dh = self.legs.rest_at(h, arc_at(rob.leg_arcs[h], t))
+        ah, bh, dh = rest_at(rob, h, arc_at(rob.leg_arcs[h], t))
         if (min(ah, bh), max(ah, bh)) not in self.lane_edges:
             return False
-        al, bl, dl = self.legs.rest_at(l_, arc_at(rob.leg_arcs[l_], t))
+        al, bl, dl = rest_at(rob, l_, arc_at(rob.leg_arcs[l_], t))
         if (al, bl) == (bh, ah):
             if st.blocked_by[l_] >= 0:
                 return False
@@ -265,10 +322,10 @@ class Blocking:
         st.yield_until[y] = t4
         st.yields[y] += 1
         self.lose(y, before, rob.arrival[y])
-        self.contacts.reissue(y, t, end, ARRIVE)
+        self._replanned.send(y, t, end, ARRIVE)
 
     def _edge_len(self, i: int, t: float) -> float:
-        a, b, _ = self.legs.rest_at(i, arc_at(self.rob.leg_arcs[i], t))
+        a, b, _ = rest_at(self.rob, i, arc_at(self.rob.leg_arcs[i], t))
         return float(self.graph.cost[a, b])
 
     def _recover(self, h: int, t: float) -> None:
@@ -313,7 +370,7 @@ class Blocking:
             rob.plan[r] = [(t, INF, *position(rob.plan[r], t), 0.0, 0.0)]
             rob.arrival[r] = until
             rob.leg_stops[r] = self.cfg.interference.resend_limit + 1
-            self.contacts.reissue(r, t, s, ABORT)
+            self._replanned.send(r, t, s, ABORT)
 
     def schedule_unblock(self, h: int) -> None:
         """(Re)compute when blocked robot h may go on, from its blocker's current plan.
