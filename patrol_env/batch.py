@@ -98,6 +98,7 @@ from patrol_env.encode import (
     write_nodes,
     write_state,
 )
+from patrol_env.encode.leg_table import LegTable
 from patrol_env.env import UNDEFINED, ActionError, PatrolEnv, info_scalars, make
 
 AUTORESET_MODES = ("same_step", "disabled")
@@ -372,6 +373,7 @@ class PatrolBatchEnv(VectorEnv):
         self._rewards = np.zeros((B, N))
         self._time = np.zeros(B)
         self._elapsed = np.zeros(B)
+        self._legs = LegTable()  # the travelling robots' legs, refreshed per step
         self._consts: tuple[tuple[int, ...], Constants] | None = None
 
     # ---- seeds ----------------------------------------------------------------------------
@@ -607,6 +609,7 @@ class PatrolBatchEnv(VectorEnv):
             motion=True,
             known=[sl.graph_obs for sl in slots] if first.known else None,
             visit_stats=first.visit_stats,
+            legs=self._legs,
         )
         v, g = snap.vertex, snap.goal
         self._time[:] = snap.now

@@ -9,6 +9,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from patrol_env.encode.leg_table import LegTable
+
 
 def robot_edge(sim, i: int) -> tuple[int, int, float]:
     """(edge start, edge end, progress in [0, 1]) of robot i now; (v, v, 0) while standing."""
@@ -99,10 +101,13 @@ class Snapshot:
         motion: bool = False,
         known: Sequence | None = None,
         visit_stats: bool = False,
+        legs: LegTable | None = None,
     ) -> Snapshot:
         """The snapshot of ``sims`` (B simulators of one shape) now, with the episodes'
         :class:`Constants`; ``known``: the episodes'
-        :class:`~patrol_env.graph_obs.GraphObservation` (``obs_idleness="known"``)."""
+        :class:`~patrol_env.graph_obs.GraphObservation` (``obs_idleness="known"``); ``legs``: a
+        :class:`LegTable` kept by the caller across steps, which locates the travelling robots
+        in whole-array operations (the same values as without it)."""
         s = cls()
         B = len(sims)
         first = sims[0]
@@ -134,7 +139,17 @@ class Snapshot:
             starts = ends = s.vertex
             progress = np.zeros((B, s.n))
             ks, rs = np.nonzero(on_leg & (travel > 0))  # robot_edge's travelling robots
-            if len(ks):
+            if len(ks) and legs is not None:
+                legs.refresh(sims)
+                a, b, p, slow = legs.locate(sims, s.now, depart, ks, rs)
+                for j in slow:
+                    k, i = int(ks[j]), int(rs[j])
+                    sim = sims[k]
+                    d = sim.leg_distance_done(i)
+                    a[j], b[j], p[j] = _on_leg(sim.leg[i], d, sim.leg_edge0[i], sim.graph.cost)
+                starts, ends = starts.copy(), ends.copy()
+                starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
+            elif len(ks):
                 starts, ends = starts.copy(), ends.copy()
                 edges = []
                 for k, i in zip(ks.tolist(), rs.tolist()):
