@@ -12,7 +12,6 @@ operations in the same order, on arrays.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from operator import is_not
 
 import numpy as np
 
@@ -98,27 +97,26 @@ class LegTable:
         B, n = len(sims), sims[0].n
         if self._shape != (B, n) or self._rows > MAX_ROUTES:
             self._clear(B, n)
+        robots = range(n)
         for k, sim in enumerate(sims):
             legs, seen = sim.leg, self._legs[k]
-            if any(map(is_not, legs, seen)):
-                cost, edge0 = sim.graph.cost, sim.leg_edge0
-                for i in range(n):
+            changed = [i for i, x, y in zip(robots, legs, seen) if x is not y]
+            if changed:
+                seen[:] = legs
+                cost, edge0, row = sim.graph.cost, sim.leg_edge0, self.row[k]
+                for i in changed:
                     leg = legs[i]
-                    if leg is not seen[i]:
-                        seen[i] = leg
-                        if len(leg[0]) >= 2:
-                            self.row[k, i] = self._route_row(leg, edge0[i], cost)
-                        else:
-                            self.row[k, i] = -1
+                    row[i] = self._route_row(leg, edge0[i], cost) if len(leg[0]) >= 2 else -1
             arcs, seen = sim.robots.leg_arcs, self._arcs[k]
-            if any(map(is_not, arcs, seen)):
-                for i in range(n):
-                    arc = arcs[i]
-                    if arc is not seen[i]:
-                        seen[i] = arc
-                        self.pieces[k, i] = len(arc)
-                        if len(arc) == 1:
-                            self.arc[k, i] = arc[0]
+            changed = [i for i, x, y in zip(robots, arcs, seen) if x is not y]
+            if changed:
+                seen[:] = arcs
+                pieces, arc = self.pieces[k], self.arc[k]
+                for i in changed:
+                    a = arcs[i]
+                    pieces[i] = len(a)
+                    if len(a) == 1:
+                        arc[i] = a[0]
 
     def locate(
         self, sims: Sequence, now: np.ndarray, depart: np.ndarray, ks: np.ndarray, rs: np.ndarray
