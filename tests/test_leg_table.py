@@ -1,0 +1,48 @@
+"""The batch's vectorised edge location (patrol_env/encode/leg_table.py): over random masked
+episodes of several fidelities, the travelling robots' (edge start, edge end, progress) with a
+:class:`LegTable` are byte for byte those of the per-robot path (``robot_edge``), including
+legs from a rest point on an edge and legs with several covered-path pieces."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import patrol_env
+from patrol_env.encode import Snapshot, robot_edge
+from patrol_env.encode.leg_table import LegTable
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"fidelity": "ros"},
+        {"fidelity": "ros", "failure_rate": 30.0},
+    ],
+    ids=["graph", "ros", "ros-failures"],
+)
+def test_leg_table_locates_robots_as_robot_edge(options):
+    benv = patrol_env.make_batch("office", 3, n_robots=4, **options)
+    obs, _ = benv.reset(seed=5)
+    rng = np.random.default_rng(1)
+    table = LegTable()
+    travelling = from_rest = pieces = 0
+    for _ in range(300):
+        m = obs["action_mask"]
+        obs, *_ = benv.step((rng.random(m.shape) * m).argmax(-1))
+        sims = [sl.sim for sl in benv._slots]
+        snap = Snapshot.take(sims, benv._batch_constants(), motion=True, legs=table)
+        starts, ends, progress = snap.edge
+        for k, sim in enumerate(sims):
+            for i in range(sim.n):
+                a, b, p = robot_edge(sim, i)
+                assert (starts[k, i], ends[k, i]) == (a, b)
+                assert progress[k, i].tobytes() == np.float64(p).tobytes()
+                if sim.depart[i] <= sim.now < sim.arrival[i] and sim.travel[i] > 0:
+                    travelling += 1
+                    from_rest += sim.leg[i][0][0] < 0
+                    pieces += len(sim.robots.leg_arcs[i]) != 1
+    assert travelling > 500
+    if options:  # the ros presets stop robots on their legs and leave them at rest points
+        assert from_rest > 0 and pieces > 0
