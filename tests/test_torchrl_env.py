@@ -97,3 +97,57 @@ def test_missing_extra_gives_a_clear_error(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_torchrl)
     with pytest.raises(ImportError, match=r"patrol_env\[marl\]"):
         importlib.import_module("patrol_env.integrations.torchrl")
+
+
+def _ring_env(trl):
+    """Three ring episodes of two robots, 60 s each: about 15 steps per episode."""
+    env = trl.PatrolTorchRLEnv("ring", 3, n_robots=2, duration=60.0)
+    env.set_seed(1)
+    return env
+
+
+def _valid(td) -> bool:
+    """Every chosen action is allowed by the mask it was chosen under."""
+    act = td["robot", "action"].unsqueeze(-1)
+    return bool(td["robot", "action_mask"].gather(-1, act).all())
+
+
+def test_random_policy_built_before_the_first_reset_follows_the_live_mask(trl):
+    """TorchRL's RandomPolicy samples from a clone of the action spec taken when it is built;
+    the env updates the clone's mask every step, so a policy built before any reset still
+    draws only valid goals over whole episodes (an invalid goal raises ActionError)."""
+    from torchrl.envs.utils import RandomPolicy
+
+    env = _ring_env(trl)
+    policy = RandomPolicy(env.action_spec)
+    td = env.rollout(60, policy, break_when_any_done=False)
+    assert td["next", "done"].any(-2).all()  # every episode ended at least once
+    assert _valid(td)
+
+
+def test_rand_step_runs_a_full_episode(trl):
+    env = trl.PatrolTorchRLEnv("ring", 1, n_robots=2, duration=60.0)
+    env.set_seed(1)
+    td = env.reset()
+    for steps in range(1, 200):  # noqa: B007
+        td = env.rand_step(td)
+        assert _valid(td)
+        if td["next", "done"].all():
+            break
+        td = env.step_mdp(td)
+    assert td["next", "done"].all() and steps > 5
+
+
+def test_policy_less_collector_respects_the_masks(trl):
+    """A Collector without a policy (TorchRL's RandomPolicy over the env's action spec)
+    collects across episode ends and TorchRL's partial resets."""
+    from torchrl.collectors import Collector
+
+    env = _ring_env(trl)
+    col = Collector(env, None, frames_per_batch=90, total_frames=180)
+    batches = list(col)
+    col.shutdown()
+    assert len(batches) == 2
+    for td in batches:
+        assert _valid(td)
+    assert sum(int(td["next", "done"].sum()) for td in batches) >= 3
