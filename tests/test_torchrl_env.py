@@ -151,3 +151,26 @@ def test_policy_less_collector_respects_the_masks(trl):
     for td in batches:
         assert _valid(td)
     assert sum(int(td["next", "done"].sum()) for td in batches) >= 3
+
+
+def test_step_output_needs_no_completion_by_torchrl(trl):
+    """The env skips EnvBase._step_proc_data (without run_type_checks): on its step outputs,
+    before and at episode ends, TorchRL's own processing would change nothing."""
+    import torch
+    from torchrl.envs import EnvBase
+
+    env = _ring_env(trl)
+    torch.manual_seed(0)
+    td = env.reset()
+    ends = 0
+    for _ in range(40):
+        td = env.rand_action(td)
+        out = env._step(td)
+        ref = EnvBase._step_proc_data(env, out.clone())
+        assert set(ref.keys(True, True)) == set(out.keys(True, True))
+        for key in ref.keys(True, True):
+            assert ref[key].shape == out[key].shape and ref[key].dtype == out[key].dtype, key
+            assert torch.equal(ref[key], out[key]), key
+        ends += int(out["done"].sum())
+        td = env.maybe_reset(env.step_mdp(td.set("next", out)))
+    assert ends >= 2

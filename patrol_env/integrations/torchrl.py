@@ -241,40 +241,49 @@ class PatrolTorchRLEnv(EnvBase):
 
     # ---- conversion -----------------------------------------------------------------------
     # TensorDict._new_unsafe: the tensors come with the shapes of the specs (built above), so
-    # the per-step validation of the public constructor is skipped
+    # the per-step validation of the public constructor is skipped.  Every output is a fresh
+    # tensor (a collector keeps a step's tensordict until it stacks the batch), most of them
+    # torch.from_numpy views of the batched env's copies.
     def _obs_td(self, obs: dict, info, rew=None, done=None) -> TensorDict:
         b = self.batch
         B, N = b.num_envs, b.N
+        cpu = self._cpu
         mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
         self.action_spec[GROUP, "action"].update_mask(mask)
         o = obs["observation"]
         if b.graph_mode:
             ob = TensorDict._new_unsafe(
-                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=self._cpu
+                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=cpu
             )
         else:
             ob = torch.from_numpy(o)
-        d = torch.from_numpy(done if done is not None else np.zeros(B, dtype=bool))[:, None]
-        per = d[:, None, :].expand(B, N, 1)
+        # done, truncated and their per-robot copies: one array, four disjoint views
+        flags = np.empty((2, B, N + 1), dtype=bool)
+        flags[...] = False if done is None else done[:, None]
+        f = torch.from_numpy(flags)
         group = {
             "observation": ob,
             "action_mask": mask,
-            "deciding": torch.from_numpy(obs["deciding"])[..., None],
-            "robot_mask": torch.from_numpy(obs["robot_mask"])[..., None],
-            "done": per.clone(),
+            "deciding": torch.from_numpy(obs["deciding"]).unsqueeze(-1),
+            "robot_mask": torch.from_numpy(obs["robot_mask"]).unsqueeze(-1),
+            "done": f[0, :, 1:, None],
             "terminated": torch.zeros((B, N, 1), dtype=torch.bool),
-            "truncated": per.clone(),
+            "truncated": f[1, :, 1:, None],
         }
         if rew is not None:
-            group["reward"] = torch.from_numpy(rew.astype(np.float32))[..., None]
+            group["reward"] = torch.from_numpy(rew.astype(np.float32)).unsqueeze(-1)
+        clock = np.empty((B, 2), dtype=np.float32)
+        clock[:, 0] = info["time"]
+        clock[:, 1] = info["elapsed"]
+        c = torch.from_numpy(clock)
         out = {
-            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=self._cpu),
+            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=cpu),
             "state": torch.from_numpy(obs["state"]),
-            "time": torch.from_numpy(info["time"].astype(np.float32))[:, None],
-            "elapsed": torch.from_numpy(info["elapsed"].astype(np.float32))[:, None],
-            "done": d,
+            "time": c[:, 0:1],
+            "elapsed": c[:, 1:2],
+            "done": f[0, :, :1],
             "terminated": torch.zeros((B, 1), dtype=torch.bool),
-            "truncated": d.clone(),
+            "truncated": f[1, :, :1],
         }
         if self.episode_metrics:
             final = info.get("final_info", {}) if done is not None and done.any() else {}
@@ -285,10 +294,19 @@ class PatrolTorchRLEnv(EnvBase):
                     for k in self.episode_metrics
                 },
                 batch_size=(B,),
-                device=self._cpu,
+                device=cpu,
             )
-        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=self._cpu)
-        return td if self.device == self._cpu else td.to(self.device)
+        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
+        return td if self.device == cpu else td.to(self.device)
+
+    def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
+        """TorchRL's per-step completion of a step's output (reshape rewards and done flags
+        to their specs' shapes, add missing done keys), with type checks when
+        ``run_type_checks`` is set.  :meth:`_obs_td` writes every reward and done key at its
+        spec's shape already, so without type checks there is nothing to do."""
+        if self.run_type_checks:
+            return super()._step_proc_data(next_tensordict_out)
+        return next_tensordict_out
 
     # ---- EnvBase --------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
