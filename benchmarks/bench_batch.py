@@ -195,7 +195,7 @@ def m_mappo(code: str, seconds: float, obs: str = "flat"):
             "--minibatch",
             "512",
             "--eval-seeds",
-            "0",
+            "0-0",  # one greedy episode after training (not in the frames/s)
             "--obs",
             obs,
             "--duration",
@@ -252,7 +252,8 @@ def main() -> None:
         "--only",
         nargs="*",
         default=None,
-        help="subset of batch torchrl pettingzoo mappo step scaling",
+        help="subset of batch torchrl pettingzoo mappo step scaling, or a row's label "
+        "(e.g. 'mappo graph', 'torchrl B=16')",
     )
     ap.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     ap.add_argument("payload", nargs="?", help=argparse.SUPPRESS)
@@ -272,7 +273,7 @@ def main() -> None:
     for n in (8, 128):
         jobs.append((f"scaling n={n}", "scaling", {"n": n, "repeats": 2}))
     if a.only:
-        jobs = [j for j in jobs if j[1] in a.only]
+        jobs = [j for j in jobs if j[1] in a.only or j[0] in a.only]
     results: dict[tuple[str, str], list] = {}
     for r in range(a.repeats):
         for label, name, kw in jobs:
@@ -306,7 +307,7 @@ def main() -> None:
             else:
                 cells.append(f"{v:,.0f} frames/s")
         print(f"| {label} | " + " | ".join(cells) + " |")
-    if not a.only or "scaling" in a.only:
+    if all((f"scaling n={n}", codes[0]) in med for n in (8, 128)):
         for c in codes:
             r8, r128 = med[("scaling n=8", c)], med[("scaling n=128", c)]
             print(f"scaling ratio 128/8 robots, {Path(c).name}: {r128 / r8:.2f}x")
