@@ -286,15 +286,16 @@ class PatrolTorchRLEnv(EnvBase):
             "truncated": f[1, :, :1],
         }
         if self.episode_metrics:
-            final = info.get("final_info", {}) if done is not None and done.any() else {}
-            none = np.full(B, UNDEFINED)
+            names = self.episode_metrics
+            metrics = np.full((B, len(names)), UNDEFINED, dtype=np.float32)
+            if done is not None and done.any():
+                final = info.get("final_info", {})
+                for j, k in enumerate(names):
+                    if k in final:
+                        metrics[:, j] = final[k]
+            m = torch.from_numpy(metrics)
             out["episode"] = TensorDict._new_unsafe(
-                {
-                    k: torch.from_numpy(np.asarray(final.get(k, none), dtype=np.float32))[:, None]
-                    for k in self.episode_metrics
-                },
-                batch_size=(B,),
-                device=cpu,
+                {k: m[:, j : j + 1] for j, k in enumerate(names)}, batch_size=(B,), device=cpu
             )
         td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
         return td if self.device == cpu else td.to(self.device)
