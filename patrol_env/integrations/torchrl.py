@@ -149,6 +149,7 @@ class PatrolTorchRLEnv(EnvBase):
         self._seed: int | None = None
         self._cpu = torch.device("cpu")
         self._make_specs()
+        self._action_leaf = self.action_spec[GROUP, "action"]
 
     # ---- specs ----------------------------------------------------------------------------
     def _make_specs(self) -> None:
@@ -249,7 +250,7 @@ class PatrolTorchRLEnv(EnvBase):
         B, N = b.num_envs, b.N
         cpu = self._cpu
         mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
-        self.action_spec[GROUP, "action"].update_mask(mask)
+        self._action_leaf.update_mask(mask)
         o = obs["observation"]
         if b.graph_mode:
             ob = TensorDict._new_unsafe(
@@ -257,9 +258,11 @@ class PatrolTorchRLEnv(EnvBase):
             )
         else:
             ob = torch.from_numpy(o)
-        # done, truncated and their per-robot copies: one array, four disjoint views
-        flags = np.empty((2, B, N + 1), dtype=bool)
-        flags[...] = False if done is None else done[:, None]
+        # done, truncated, terminated (never) and their per-robot copies: disjoint views of
+        # one array
+        flags = np.zeros((3, B, N + 1), dtype=bool)
+        if done is not None:
+            flags[:2] = done[:, None]
         f = torch.from_numpy(flags)
         group = {
             "observation": ob,
@@ -267,7 +270,7 @@ class PatrolTorchRLEnv(EnvBase):
             "deciding": torch.from_numpy(obs["deciding"]).unsqueeze(-1),
             "robot_mask": torch.from_numpy(obs["robot_mask"]).unsqueeze(-1),
             "done": f[0, :, 1:, None],
-            "terminated": torch.zeros((B, N, 1), dtype=torch.bool),
+            "terminated": f[2, :, 1:, None],
             "truncated": f[1, :, 1:, None],
         }
         if rew is not None:
@@ -282,7 +285,7 @@ class PatrolTorchRLEnv(EnvBase):
             "time": c[:, 0:1],
             "elapsed": c[:, 1:2],
             "done": f[0, :, :1],
-            "terminated": torch.zeros((B, 1), dtype=torch.bool),
+            "terminated": f[2, :, :1],
             "truncated": f[1, :, :1],
         }
         if self.episode_metrics:
@@ -323,6 +326,8 @@ class PatrolTorchRLEnv(EnvBase):
                 mask = g if mask is None else mask | g
         if mask is not None and not b._started:
             mask = None
+        # the action spec whose mask each step writes, looked up once per reset
+        self._action_leaf = self.action_spec[GROUP, "action"]
         if mask is None or bool(mask.all()):
             obs, info = b.reset(seed=self._seed)
             self._seed = None
