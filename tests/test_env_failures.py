@@ -44,7 +44,7 @@ def test_step_dicts_hold_every_possible_agent(step_mode, obs_mode):
     """The failed-robot rule: every step's five dicts hold every possible agent; a failed
     robot's observation is finite, its mask has exactly one valid action, its reward is the
     team reward, it is terminated and not in ``agents``; a recovered one rejoins."""
-    env = small(failures=[(5.0, 1), (30.0, 2)], recovery_time=60.0, obs_mode=obs_mode)
+    env = small(failures=[(5.0, 1), (30.0, 2)], failure_recovery_time=60.0, obs_mode=obs_mode)
     env.unwrapped.step_mode = step_mode
     obs, infos = env.reset(seed=0)
     possible = set(env.possible_agents)
@@ -135,7 +135,7 @@ def test_failed_agent_terminates_once_and_leaves_agents():
 
 
 def test_recovered_agent_rejoins_and_decides():
-    env = small(failures=[(5.0, 1)], recovery_time=20.0)
+    env = small(failures=[(5.0, 1)], failure_recovery_time=20.0)
     obs, infos = env.reset(seed=0)
     back = None
     while env.agents:
@@ -172,7 +172,7 @@ def test_failed_robot_reads_like_an_absent_one():
     assert s[m : m + 2 * (4 * m + 1)].any()
     gobs = small(failures=[(5.0, 2)], duration=60.0, obs_mode="graph")
     gobs.reset(seed=0)
-    gobs.sim.now = 0.0
+    gobs.sim.events.now = 0.0
     gobs.sim.failures.fail(2, 0.0)
     nodes = gobs.observe(0)["nodes"]
     assert nodes[:, 2].sum() == 1.0  # robot 1 standing; robot 2 not counted

@@ -1,6 +1,12 @@
 """Robots as obstacles (``blocking="yield"``) and meetings in narrow passages: the single-lane
 rules, move_base's recovery loop on a long block and stalls (the ``blocking`` part of
-PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages")."""
+PatrolSim; docs/model.md, "Fidelity" and "Meetings in narrow passages").
+
+It handles ``BLOCK``, ``UNBLOCK``, ``RECOVER`` and ``STALL``, gives the pair search
+(:mod:`~patrol_env.sim.contacts`) the resume times (the blocks by a halted robot:
+:mod:`~patrol_env.sim.halted`), sends ``replanned`` (a yield, a stall) and listens to
+``cancelled`` and ``failed``.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,8 @@ import math
 from dataclasses import dataclass
 
 from patrol_env.maps.passages import edge_widths
-from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK
+from patrol_env.sim.events import ABORT, ARRIVE, BLOCK, PASS, RECOVER, STALL, UNBLOCK, Signals
+from patrol_env.sim.legs import rest_at
 from patrol_env.sim.motion import (
     INF,
     arc_at,
@@ -20,9 +27,6 @@ from patrol_env.sim.motion import (
     travel_time,
     turn_time,
 )
-
-#: the event kinds :meth:`Blocking.event` applies
-BLOCKING_EVENTS = frozenset((BLOCK, UNBLOCK, RECOVER, STALL))
 
 
 @dataclass(eq=False)
@@ -60,39 +64,54 @@ class Blocking:
     (k waits for h, which waits for l) unwinds through the same searches as h's plan changes.
     """
 
-    def __init__(self, graph, config) -> None:
+    def __init__(self, graph, config, signals: Signals) -> None:
         """Setup: robots as obstacles, the single-lane edges (passage width below
         ``3 costmap_robot_radius + robot_radius``), the recovery cycle and the stall constants."""
         self.cfg, self.graph, self.n = config, graph, config.n_robots
-        self.on = config.blocking == "yield"
-        self.c2 = config.blocking_clearance**2
-        self.within_intf = config.blocking_clearance <= config.interference_distance
-        lane = 3.0 * config.costmap_robot_radius + config.robot_radius
+        self._replanned = signals.replanned
+        self._vanish = config.faults.mode == "vanish"
+        self.on = config.interference.blocking == "yield"
+        self.c2 = config.interference.blocking_clearance**2
+        self.within_intf = config.interference.blocking_clearance <= config.interference.distance
+        lane = 3.0 * config.interference.costmap_robot_radius + config.motion.stage_radius
         self.lane_width = lane
         self.lane_edges = (
             frozenset(e for e, w in edge_widths(graph).items() if w < lane)
-            if config.narrow_passages and self.on
+            if config.interference.narrow_passages and self.on
             else frozenset()
         )
         self._narrow = bool(self.lane_edges)
-        self._recovery = config.recovery and self.on
-        self._abort_after = 5.0 * config.planner_patience + 2.0 * config.recovery_rotate_time
-        self._half_turn = turn_time(math.pi, config.turn_rate, config.turn_accel)
-        self.stall_p = config.stall_probability if self.on else 0.0
-        self.stall_d2 = (2.0 * config.robot_radius) ** 2
+        self._recovery = config.interference.planner_recovery and self.on
+        self._abort_after = (
+            5.0 * config.interference.planner_patience
+            + 2.0 * config.interference.recovery_rotate_time
+        )
+        self._half_turn = turn_time(math.pi, config.motion.turn_rate, config.motion.turn_accel)
+        self.stall_p = config.interference.stall_probability if self.on else 0.0
+        self.stall_d2 = (2.0 * config.motion.stage_radius) ** 2
         self._stall_for = (
-            config.dead_robot_time
-            if config.stall_mode == "dead_robot"
-            else self._abort_after + config.backup_time
+            config.interference.dead_robot_time
+            if config.interference.stall_mode == "dead_robot"
+            else self._abort_after + config.interference.backup_time
         )
 
-    def connect(self, legs, contacts) -> None:
-        """The parts it calls (set once)."""
-        self.legs, self.contacts = legs, contacts
+    def handles(self) -> dict:
+        """The event kinds it applies."""
+        return {
+            BLOCK: self.on_block,
+            UNBLOCK: self.on_unblock,
+            RECOVER: self.on_recover,
+            STALL: self.on_stall,
+        }
 
-    def start(self, rng, events, robots, pairs) -> None:
-        """A new episode: nobody blocked; the stall stream is spawned when stalls can happen."""
-        self.ev, self.rob, self.pairs = events, robots, pairs
+    def listens(self) -> dict:
+        """The signals it follows."""
+        return {"cancelled": self.release, "failed": self.on_failed}
+
+    def start(self, rng, events, robots, pairs, failures) -> None:
+        """A new episode: nobody blocked; the stall stream is spawned when stalls can happen;
+        the failures' state (who has halted where)."""
+        self.ev, self.rob, self.pairs, self.fst = events, robots, pairs, failures
         n = self.n
         self.state = BlockingState(
             blocked_by=[-1] * n,
@@ -111,24 +130,65 @@ class Blocking:
             stall_rng=rng.spawn(1)[0] if self.stall_p > 0.0 else None,
         )
 
-    def event(self, kind: int, a: int, b: int, t: float, ver: int) -> None:
-        """Apply a BLOCK, UNBLOCK, RECOVER or STALL event popped by ``PatrolSim.advance`` (a
-        stale one, by its version or the current blocker, is dropped)."""
+    # the events (a stale one, by its version or the current blocker, is dropped)
+    def on_block(self, a: int, b: int, t: float, ver: int) -> None:
+        """BLOCK: robot a stops, b (lower id, or a halted robot of any id) within the clearance."""
+        lo, hi = (b, a) if b < a else (a, b)
+        if ver == self.pairs.pair_version[lo][hi]:
+            self.pairs.pair_pending[lo][hi] -= 1
+            self._block(a, b, t)
+
+    def on_unblock(self, a: int, b: int, t: float, ver: int) -> None:
+        """UNBLOCK: robot a goes on, b clear for ``blocking_resume_delay``."""
         st = self.state
-        if kind == BLOCK:  # b < a, or a failed robot b > a (sim/failures.py)
-            lo, hi = (b, a) if b < a else (a, b)
-            if ver == self.pairs.pair_version[lo][hi]:
-                self.pairs.pair_pending[lo][hi] -= 1
-                self._block(a, b, t)
-        elif kind == UNBLOCK:
-            if ver == st.block_version[a] and st.blocked_by[a] == b:
-                self._unblock(a, t)
-        elif kind == RECOVER:
-            if ver == st.blocks[a] and st.blocked_by[a] == b:
-                self._recover(a, t)
-        elif ver == self.pairs.pair_version[a][b]:  # STALL
+        if ver == st.block_version[a] and st.blocked_by[a] == b:
+            self._unblock(a, t)
+
+    def on_recover(self, a: int, b: int, t: float, ver: int) -> None:
+        """RECOVER: robot a, blocked by b, has run move_base's recovery behaviours."""
+        st = self.state
+        if ver == st.blocks[a] and st.blocked_by[a] == b:
+            self._recover(a, t)
+
+    def on_stall(self, a: int, b: int, t: float, ver: int) -> None:
+        """STALL: robot a collides with robot b, which it blocked."""
+        if ver == self.pairs.pair_version[a][b]:
             self.pairs.pair_pending[a][b] -= 1
             self._stall(a, b, t)
+
+    def release(self, i: int, t: float) -> None:
+        """Robot i's goal is cancelled: resting behind a blocker, it abandons now (its wait so
+        far counts as lost)."""
+        st = self.state
+        if st.blocked_by[i] >= 0:
+            self.lose(i, st.block_since[i], t)
+            st.blocked_by[i] = -1
+            st.block_version[i] += 1
+
+    def on_failed(self, i: int, t: float) -> None:
+        """Robot i has failed at t: it yields to nobody and waits for nobody (its wait so far
+        counts as lost); under ``failure_mode="vanish"`` the robots waiting for it go on after
+        the resume delay."""
+        st = self.state
+        st.yield_until[i] = -INF
+        if st.blocked_by[i] >= 0:
+            self.lose(i, st.block_since[i], t)
+            st.blocked_by[i] = -1
+        st.block_version[i] += 1
+        if not self._vanish:
+            return
+        for k in range(self.n):
+            if st.blocked_by[k] == i:
+                st.block_fixed[k] = True
+                st.block_exit[k] = t
+                st.block_version[k] += 1
+                self.ev.push(
+                    t + self.cfg.interference.blocking_resume_delay,
+                    UNBLOCK,
+                    k,
+                    i,
+                    st.block_version[k],
+                )
 
     def _block(self, h: int, l_: int, t: float) -> None:
         st = self.state
@@ -154,7 +214,7 @@ class Blocking:
         st.block_exit[h] = INF  # not known yet: the pair search below finds it
         st.block_fixed[h] = False
         st.block_since[h] = t
-        self.contacts.link(l_, h)
+        self.pairs.link(l_, h)
         st.blocks[h] += 1
         rob.version[h] += 1
         rob.dirty.add(h)
@@ -199,10 +259,10 @@ class Blocking:
         rob = self.rob
         if st.yield_until[l_] > t or not self._moving_at(l_, t):
             return False
-        ah, bh, dh = self.legs.rest_at(h, arc_at(rob.leg_arcs[h], t))
+        ah, bh, dh = rest_at(rob, h, arc_at(rob.leg_arcs[h], t))
         if (min(ah, bh), max(ah, bh)) not in self.lane_edges:
             return False
-        al, bl, dl = self.legs.rest_at(l_, arc_at(rob.leg_arcs[l_], t))
+        al, bl, dl = rest_at(rob, l_, arc_at(rob.leg_arcs[l_], t))
         if (al, bl) == (bh, ah):
             if st.blocked_by[l_] >= 0:
                 return False
@@ -228,23 +288,23 @@ class Blocking:
         s = arc_at(arcs, t)
         s_u = s - dy if s - dy > 0.0 else 0.0  # a leg from a rest point backs to its start
         t1 = t + self._half_turn
-        t2 = t1 + travel_time(s - s_u, cfg.speed, cfg.accel)
+        t2 = t1 + travel_time(s - s_u, cfg.motion.speed, cfg.motion.accel)
         # o waits, then re-plans from rest (Blocking._unblock) at t_o
         self.stop_blocked(o, y, t)
         st.block_fixed[o] = True
-        t_o = t2 + cfg.blocking_resume_delay
+        t_o = t2 + cfg.interference.blocking_resume_delay
         st.block_exit[o] = t2
         st.block_version[o] += 1
         self.ev.push(t_o, UNBLOCK, o, y, st.block_version[o])
         so = rob.leg_arcs[o][0][2]
         rest_o = rob.leg_end[o] - so
-        ahead = (self._edge_len(o, t) - do) + cfg.blocking_clearance  # to pass y's end
-        tt_o = travel_time(rest_o, cfg.speed, cfg.accel)
+        ahead = (self._edge_len(o, t) - do) + cfg.interference.blocking_clearance  # to pass y's end
+        tt_o = travel_time(rest_o, cfg.motion.speed, cfg.motion.accel)
         t_pass = t_o + (tt_o * min(1.0, ahead / rest_o) if rest_o > 0.0 else 0.0)
-        t3 = max(t2, t_pass) + cfg.blocking_resume_delay
+        t3 = max(t2, t_pass) + cfg.interference.blocking_resume_delay
         t4 = t3 + self._half_turn
         end = rob.leg_end[y]
-        tt = travel_time(end - s_u, cfg.speed, cfg.accel)
+        tt = travel_time(end - s_u, cfg.motion.speed, cfg.motion.accel)
         xys, cum = rob.leg_xys[y], rob.leg[y][1]
         kept = [(t, t1, s, s), (t1, t2, s, s_u), (t2, t4, s_u, s_u), (t4, t4 + tt, s_u, end)]
         p, pu = point_at(xys, cum, s), point_at(xys, cum, s_u)
@@ -262,10 +322,10 @@ class Blocking:
         st.yield_until[y] = t4
         st.yields[y] += 1
         self.lose(y, before, rob.arrival[y])
-        self.contacts.reissue(y, t, end, ARRIVE)
+        self._replanned.send(y, t, end, ARRIVE)
 
     def _edge_len(self, i: int, t: float) -> float:
-        a, b, _ = self.legs.rest_at(i, arc_at(self.rob.leg_arcs[i], t))
+        a, b, _ = rest_at(self.rob, i, arc_at(self.rob.leg_arcs[i], t))
         return float(self.graph.cost[a, b])
 
     def _recover(self, h: int, t: float) -> None:
@@ -277,10 +337,10 @@ class Blocking:
         st.recoveries[h] += 1
         self.rob.leg_stops[h] += 1
         st.block_fixed[h] = True
-        st.block_exit[h] = t + self.cfg.backup_time
+        st.block_exit[h] = t + self.cfg.interference.backup_time
         st.block_version[h] += 1
         self.ev.push(
-            t + self.cfg.backup_time,
+            t + self.cfg.interference.backup_time,
             UNBLOCK,
             h,
             st.blocked_by[h],
@@ -309,8 +369,8 @@ class Blocking:
             rob.leg_arcs[r] = [(t, until, s, s)]
             rob.plan[r] = [(t, INF, *position(rob.plan[r], t), 0.0, 0.0)]
             rob.arrival[r] = until
-            rob.leg_stops[r] = self.cfg.interference_resend_limit + 1
-            self.contacts.reissue(r, t, s, ABORT)
+            rob.leg_stops[r] = self.cfg.interference.resend_limit + 1
+            self._replanned.send(r, t, s, ABORT)
 
     def schedule_unblock(self, h: int) -> None:
         """(Re)compute when blocked robot h may go on, from its blocker's current plan.
@@ -333,7 +393,9 @@ class Blocking:
         te = first_exit(rob.plan[l_], x, y, self.ev.now, hi, r2) if hi >= self.ev.now else None
         st.block_exit[h] = INF if te is None else te
         if te is not None:
-            self.ev.push(te + cfg.blocking_resume_delay, UNBLOCK, h, l_, st.block_version[h])
+            self.ev.push(
+                te + cfg.interference.blocking_resume_delay, UNBLOCK, h, l_, st.block_version[h]
+            )
 
     def _unblock(self, h: int, t: float) -> None:
         st = self.state
@@ -343,7 +405,7 @@ class Blocking:
         arcs = rob.leg_arcs[h]
         s = arcs[-1][2]
         st.block_fixed[h] = False
-        if rob.leg_stops[h] > cfg.interference_resend_limit or rob.cancelling[h]:
+        if rob.leg_stops[h] > cfg.interference.resend_limit or rob.cancelling[h]:
             # blocked while stopping for an interference that abandons the leg, or while
             # braking after a cancel, or past the resends after recoveries: abandon now
             self.lose(h, st.block_since[h], t)
@@ -354,7 +416,7 @@ class Blocking:
             rob.dirty.add(h)
             return
         end = rob.leg_end[h]
-        tt = travel_time(end - s, cfg.speed, cfg.accel)
+        tt = travel_time(end - s, cfg.motion.speed, cfg.motion.accel)
         kept = [(t, t + tt, s, end)] if tt > 0.0 else [(t, t, s, s)]
         rob.leg_arcs[h] = kept
         rob.seg[h] = (t, s, end - s, tt)
