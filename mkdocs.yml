@@ -84,6 +84,7 @@ nav:
       - "Performance: before and after in one sitting": results/perf-before-after.md
       - "Performance: the sitting of 2026-12-17": results/perf-sitting-2026-12-17.md
       - "Performance: the MARL path": results/perf-marl-path.md
+      - "Performance: the TorchRL layer and its masks": results/perf-torchrl.md
   - API reference:
       - patrol_env: api/patrol_env.md
       - Simulator: api/sim.md

@@ -44,7 +44,8 @@ episode is reset by ``env.reset`` with a ``"_reset"`` mask, as collectors do.  E
 outputs are fresh tensors (a collector keeps every step's tensordict until it stacks the
 batch), ``torch.from_numpy`` views of the batched env's per-step copies (no second copy).
 With TorchRL's ``Collector``, pass ``device=env.device``: without it the collector's carrier
-has no device and is cast to the env's device every step (about 7 % of a collection here).  ``set_seed(s)``
+has no device and is cast to the env's device every step (7 % of a B = 16 collection in
+a profile, docs/results/perf-torchrl.md).  ``set_seed(s)``
 sets the base seed of the next full reset; episode seeds derive from it as documented in
 :mod:`patrol_env.batch`.
 """
