@@ -15,7 +15,9 @@ the centralised state (``env.state()``).  This package holds
 
 Modules: ``layout.py`` (the flat and node columns, their rules and writers, and
 :data:`LAYOUT_VERSION`: a new column is one :class:`Field` entry there), ``snapshot.py``
-(:class:`Snapshot`, :class:`Constants`, :func:`robot_edge`) and ``state_vector.py``
+(:class:`Snapshot`, :class:`Constants`, :func:`robot_edge`), ``leg_table.py`` (:class:`LegTable`:
+the travelling robots' edges for B simulators in whole-array operations, kept by the batched
+env across steps) and ``state_vector.py``
 (:class:`StateLayout`, :func:`write_state`); this package re-exports their public names.
 
 The parallel env (:mod:`patrol_env.env`) is B = 1 of these writers, the batched env
