@@ -26,7 +26,7 @@ def test_leg_table_locates_robots_as_robot_edge(options):
     benv = patrol_env.make_batch("office", 3, n_robots=4, **options)
     obs, _ = benv.reset(seed=5)
     rng = np.random.default_rng(1)
-    table = LegTable()
+    table = LegTable(min_robots=0)  # every step through the table
     travelling = from_rest = pieces = 0
     for _ in range(300):
         m = obs["action_mask"]
@@ -46,3 +46,17 @@ def test_leg_table_locates_robots_as_robot_edge(options):
     assert travelling > 500
     if options:  # the ros presets stop robots on their legs and leave them at rest points
         assert from_rest > 0 and pieces > 0
+
+
+def test_few_travelling_robots_skip_the_table():
+    benv = patrol_env.make_batch("office", 2, n_robots=2)
+    obs, _ = benv.reset(seed=0)
+    m = obs["action_mask"]
+    benv.step(m.argmax(-1))
+    sims = [sl.sim for sl in benv._slots]
+    table = LegTable(min_robots=100)
+    loop = Snapshot.take(sims, benv._batch_constants(), motion=True).edge
+    skipped = Snapshot.take(sims, benv._batch_constants(), motion=True, legs=table).edge
+    assert table._shape is None  # never refreshed
+    for x, y in zip(loop, skipped):
+        assert x.tobytes() == y.tobytes()

@@ -20,9 +20,16 @@ MAX_ROUTES = 4096
 
 
 class LegTable:
-    """Per-robot leg rows of B simulators with n robots each (made once per env)."""
+    """Per-robot leg rows of B simulators with n robots each (made once per env).
 
-    def __init__(self) -> None:
+    ``min_robots``: the fewest travelling robots for which :class:`~patrol_env.encode.Snapshot`
+    uses the table; with fewer, a Python loop over them costs less than the table's fixed
+    numpy work (measured on cumberland: about even at 100 robots, the table 25-30 % less of
+    the snapshot's time at 380).  The rows are compared by identity when used, so the steps
+    that skip the table need no bookkeeping."""
+
+    def __init__(self, min_robots: int = 200) -> None:
+        self.min_robots = min_robots
         self._shape: tuple[int, int] | None = None
 
     def _clear(self, B: int, n: int) -> None:

@@ -139,7 +139,7 @@ class Snapshot:
             starts = ends = s.vertex
             progress = np.zeros((B, s.n))
             ks, rs = np.nonzero(on_leg & (travel > 0))  # robot_edge's travelling robots
-            if len(ks) and legs is not None:
+            if legs is not None and len(ks) >= max(legs.min_robots, 1):
                 legs.refresh(sims)
                 a, b, p, slow = legs.locate(sims, s.now, depart, ks, rs)
                 for j in slow:
