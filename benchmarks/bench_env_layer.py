@@ -2,13 +2,13 @@
 
     python benchmarks/bench_env_layer.py [--code PATH ...] [--rounds 6] [--only batch|step]
 
-``batch``  frames/s of :func:`patrol_env.make_batch` (B = 16, cumberland, 8 robots, random
+``batch``, ``batch64``  frames/s of :func:`patrol_env.make_batch` (B = 16, 64; cumberland, 8 robots, random
            masked actions), 1,000 steps after 200 warm-up steps, per CPU second and per wall
            second (one frame is one episode's step)
 ``snapshot``  per batched step (B = 16 and 64), the encoder's snapshot with the robots'
-           positions (``Snapshot.take(..., motion=True)``) robot by robot and with a
-           ``LegTable``, timed in one process on the same states (300 steps into the run),
-           microseconds of CPU (a checkout without ``LegTable`` reports nothing)
+           positions (``Snapshot.take(..., motion=True)``) robot by robot and through a
+           ``LegTable`` refreshed every step, both taken at every step of one run (after 300
+           steps), microseconds of CPU (a checkout without ``LegTable`` reports nothing)
 ``step``   one 3600 s ``env.step`` episode (cumberland, 8 robots, default infos, random masked
            actions, every agent's ``decision`` read), CPU and wall seconds, two episodes
            after one warm-up episode
@@ -33,12 +33,11 @@ HERE = Path(__file__).resolve()
 CUMBERLAND = str(HERE.parents[1].parent / "shared/maps/patrolling_sim/cumberland.graph")
 
 
-def m_batch(reps: int) -> list[tuple[float, float]]:
+def m_batch(reps: int, B: int = 16) -> list[tuple[float, float]]:
     import numpy as np
 
     import patrol_env
 
-    B = 16
     benv = patrol_env.make_batch(CUMBERLAND, B, n_robots=8)
     obs, _ = benv.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -83,8 +82,6 @@ def m_step(reps: int) -> list[tuple[float, float]]:
 
 
 def m_snapshot(reps: int) -> list[tuple[float, float]]:
-    import timeit
-
     import numpy as np
 
     import patrol_env
@@ -99,18 +96,21 @@ def m_snapshot(reps: int) -> list[tuple[float, float]]:
         benv = patrol_env.make_batch(CUMBERLAND, B, n_robots=8)
         obs, _ = benv.reset(seed=0)
         rng = np.random.default_rng(0)
-        for _ in range(300):
+        table = LegTable(min_robots=0)  # every step through the table
+        loop = vec = 0.0
+        for step in range(300 + 500 * reps):
             m = obs["action_mask"]
             obs, *_ = benv.step((rng.random(m.shape) * m).argmax(-1))
-        sims, consts = [sl.sim for sl in benv._slots], benv._batch_constants()
-        table = LegTable()
-
-        def time_us(f, number=500):
-            return min(timeit.repeat(f, timer=time.process_time, number=number, repeat=reps))
-
-        loop = time_us(lambda s=sims, c=consts: Snapshot.take(s, c, motion=True))
-        vec = time_us(lambda s=sims, c=consts, t=table: Snapshot.take(s, c, motion=True, legs=t))
-        out.append((loop / 500 * 1e6, vec / 500 * 1e6))
+            sims, consts = [sl.sim for sl in benv._slots], benv._batch_constants()
+            c0 = time.process_time()
+            Snapshot.take(sims, consts, motion=True, legs=table)
+            c1 = time.process_time()
+            Snapshot.take(sims, consts, motion=True)
+            c2 = time.process_time()
+            if step >= 300:
+                vec, loop = vec + c1 - c0, loop + c2 - c1
+        steps = 500 * reps
+        out.append((loop / steps * 1e6, vec / steps * 1e6))
     return out
 
 
@@ -119,13 +119,21 @@ def main() -> None:
     ap.add_argument("--code", nargs="+", default=[str(HERE.parents[1])])
     ap.add_argument("--rounds", type=int, default=6)
     ap.add_argument(
-        "--only", choices=("batch", "step", "snapshot"), nargs="+", default=["batch", "step"]
+        "--only",
+        choices=("batch", "batch64", "step", "snapshot"),
+        nargs="+",
+        default=["batch", "step"],
     )
     ap.add_argument("--worker", nargs=2, metavar=("WHAT", "REPS"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
         what, reps = args.worker
-        fn = {"batch": m_batch, "step": m_step, "snapshot": m_snapshot}[what]
+        fn = {
+            "batch": m_batch,
+            "batch64": lambda reps: m_batch(reps, 64),
+            "step": m_step,
+            "snapshot": m_snapshot,
+        }[what]
         print(json.dumps(fn(int(reps))))
         return
     results: dict[tuple[str, str], list] = {}
@@ -149,7 +157,7 @@ def main() -> None:
             continue
         cpu = statistics.median(r[0] for r in runs)
         wall = statistics.median(r[1] for r in runs)
-        unit = "frames/s" if what == "batch" else "s per episode"
+        unit = "s per episode" if what == "step" else "frames/s"
         print(f"{what:5s} {code}: CPU {cpu:.4g}, wall {wall:.4g} {unit} (median of {len(runs)})")
 
 
