@@ -143,6 +143,9 @@ class ScriptedPolicy:
     name = "BASE"
     #: the env ``action_mode`` the algorithm needs ("any" for goals reached by shortest path)
     action_mode = "neighbors"
+    #: with ``action_mode = "any"``: only the reference's abandon handling needs goals that are
+    #: not neighbours (an env with "neighbors" is accepted under ``abandon="decide"``)
+    any_for_abandons = False
     #: scripted policies read the view, not the observation vectors (see patrol_env.rollout)
     needs_observations = False
     #: coordination messages the algorithm sends with each decision (each delays the robot's
@@ -157,6 +160,13 @@ class ScriptedPolicy:
     #: parameters that take one value per robot (a sequence) besides one for the team
     per_robot: frozenset[str] = frozenset()
 
+    #: the values of the ``abandon`` parameter of the policies that have one: None follows the
+    #: env's config (the reference agent's loop: "reference", else "decide")
+    ABANDON_RULES = ("reference", "decide")
+    #: PatrolAgent::onGoalNotComplete's draws of a random neighbour while the new goal is the
+    #: abandoned one (PatrolAgent.cpp:373-380: ``random_cnt++ < 10``)
+    ABANDON_DRAWS = 10
+
     def __init__(self, **params: Any) -> None:
         unknown = sorted(set(params) - set(self.defaults))
         if unknown:
@@ -167,6 +177,11 @@ class ScriptedPolicy:
         self.params = {**self.defaults, **params}
         for k, v in self.params.items():
             setattr(self, k, v)
+        if self.params.get("abandon") not in (None, *self.ABANDON_RULES):
+            raise ParameterError(
+                f"{self.name}: parameter abandon = {self.params['abandon']!r}: must be None, "
+                f"'reference' or 'decide'"
+            )
         self.view = None
         self.rng = policy_rng(None)
 
@@ -174,11 +189,21 @@ class ScriptedPolicy:
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` (a PatrolEnv or a wrapper of one) for a new episode."""
         mode = env.unwrapped.config.action_mode
+        rule = self._abandon_rule(getattr(env.unwrapped.view, "config", None))
         if self.action_mode == "any" and mode != "any":
-            raise ValueError(
-                f"{self.name} chooses goals anywhere on the graph: build the env "
-                f"with action_mode='any' (it has action_mode={mode!r})"
-            )
+            if not self.any_for_abandons:
+                raise ValueError(
+                    f"{self.name} chooses goals anywhere on the graph: build the env "
+                    f"with action_mode='any' (it has action_mode={mode!r})"
+                )
+            if rule == "reference":
+                raise ValueError(
+                    f"{self.name} handles abandoned legs as the reference does "
+                    f"(abandon='reference', the default under the reference agent's loop), "
+                    f"which can send a robot to a vertex that is not a neighbour: build the "
+                    f"env with action_mode='any' (it has action_mode={mode!r}), or pass "
+                    f"abandon='decide'"
+                )
         self.env = env
         self.view = env.unwrapped.view
         self.graph = self.view.graph
@@ -186,6 +211,9 @@ class ScriptedPolicy:
         self.m = self.view.n_vertices
         self.rng = policy_rng(seed)
         self._chosen: dict[int, int] = {}
+        self.reference_abandon = rule == "reference"
+        self.last_goal = [-1] * self.n  # the goal each robot was last sent to
+        self.abandon_redraws = 0  # decisions after an abandon changed by the neighbour draws
         self.on_reset()
 
     def act(
@@ -196,11 +224,50 @@ class ScriptedPolicy:
         actions, deciding = keep_going(infos)
         for i in deciding:
             g = int(self.decide(i))
-            if self.messages_per_decision and not self.view.leg_abandoned(i):
+            abandoned = self.view.leg_abandoned(i)
+            if abandoned and self.reference_abandon:
+                g = self.not_the_abandoned_goal(i, g)
+            elif self.messages_per_decision and not abandoned:
                 self.view.send(i, self.messages_per_decision)
             self._chosen[i] = g
+            self.last_goal[i] = g
             actions[f"robot_{i}"] = g
         return actions
+
+    # -- abandoned legs ------------------------------------------------------------------------
+    def _abandon_rule(self, config) -> str:
+        """The ``abandon`` parameter resolved against the env's config: "reference" (the
+        reference's ``onGoalNotComplete``) or "decide" (an ordinary decision from the vertex
+        the robot left).  None: "reference" when the config models the reference agent's loop
+        (``baselines.delivery.reference_agent_loop``: the ros, fork and ros_2014 presets), else
+        "decide".  A policy without the parameter always decides."""
+        if "abandon" not in self.params:
+            return "decide"
+        rule = self.params["abandon"]
+        if rule is None:
+            from baselines.delivery import reference_agent_loop
+
+            return "reference" if reference_agent_loop(config) else "decide"
+        return rule
+
+    def not_the_abandoned_goal(self, i: int, goal: int) -> int:
+        """``PatrolAgent::onGoalNotComplete`` after robot i abandoned its leg (PatrolAgent.cpp:
+        363-395): while the new goal is the abandoned one, a random neighbour of the current
+        vertex (the vertex the robot left, ``view.vertex``), at most ``ABANDON_DRAWS`` draws
+        (``rand() % num_neigh``; here ``self.rng``).  The reference's second loop (any random
+        vertex while the goal is both the abandoned one and the current vertex) cannot run:
+        the abandoned goal is never the vertex the robot left."""
+        prev = self.last_goal[i]
+        if goal != prev:
+            return goal
+        nb = self.graph.neighbors[self.view.vertex[i]]
+        draws = 0
+        while goal == prev and draws < self.ABANDON_DRAWS:
+            goal = int(nb[int(self.rng.integers(len(nb)))])
+            draws += 1
+        if goal != prev:
+            self.abandon_redraws += 1
+        return goal
 
     # -- for subclasses ------------------------------------------------------------------------
     def on_reset(self) -> None:

@@ -265,6 +265,7 @@ class GreedyBayesian(_NeighbourPolicy):
         "map_tables": {"cumberland": CUMBERLAND_TABLE},
         "table_fallback": "default",
         **DELIVERY_DEFAULTS,
+        "abandon": None,  # docs/baselines.md, "Abandoned legs as the reference handles them"
     }
 
     def __init__(self, **params: Any) -> None:
@@ -318,6 +319,7 @@ class StateExchangeBayesian(GreedyBayesian):
         "edge_min": 1.0,
         "factor_base": 2.0,
         **DELIVERY_DEFAULTS,
+        "abandon": None,  # docs/baselines.md, "Abandoned legs as the reference handles them"
     }
 
     def _constants(self) -> tuple[float, float]:
@@ -358,6 +360,7 @@ class ConcurrentBayesianLearning(_NeighbourPolicy):
         "w_min": 0.5,
         "w_max": 2.0,
         **DELIVERY_DEFAULTS,
+        "abandon": None,  # docs/baselines.md, "Abandoned legs as the reference handles them"
     }
 
     def on_reset(self) -> None:

@@ -62,6 +62,18 @@ class ConscientiousBase(ScriptedPolicy):
         if self._tables_for is not self.graph:
             self._build_tables()
             self._tables_for = self.graph
+        self._updated = [0.0] * self.n  # when each robot's idleness table was last updated
+
+    def table_time(self, i: int) -> float:
+        """The time robot i's idleness table holds.  The reference updates
+        ``instantaneous_idleness`` only when a goal is reached (``update_idleness``,
+        PatrolAgent.cpp:339-345, 402-414), so after an abandoned leg (``abandon="reference"``)
+        the robot decides with the table of its last goal; otherwise the table is now."""
+        if self.reference_abandon and self.view.leg_abandoned(i):
+            return self._updated[i]
+        t = self.view.time
+        self._updated[i] = t
+        return t
 
     def _build_tables(self) -> None:
         g = self.graph
@@ -71,9 +83,10 @@ class ConscientiousBase(ScriptedPolicy):
         self._all = list(range(self.m))
 
     # -- helpers -------------------------------------------------------------------------------
-    def own_idleness(self, i: int) -> np.ndarray:
-        """Robot i's own idleness (s) of every vertex, as a new (m,) array."""
-        t = self.view.time
+    def own_idleness(self, i: int, t: float | None = None) -> np.ndarray:
+        """Robot i's own idleness (s) of every vertex at time t (default now), a new (m,) array."""
+        if t is None:
+            t = self.view.time
         lv = self.view.last_visit_by[i]
         idle = t - lv
         s = self.view.start_vertex[i]
@@ -81,9 +94,8 @@ class ConscientiousBase(ScriptedPolicy):
         np.maximum(idle, 0.0, out=idle)
         return idle
 
-    def _own_idleness_at(self, i: int, verts: list[int]) -> list[float]:
-        """:meth:`own_idleness` of the few vertices ``verts`` only (a list, same values)."""
-        t = self.view.time
+    def _own_idleness_at(self, i: int, verts: list[int], t: float) -> list[float]:
+        """:meth:`own_idleness` at t of the few vertices ``verts`` only (a list, same values)."""
         lv = self.view.last_visit_by[i]
         s = self.view.start_vertex[i]
         out = []
@@ -109,16 +121,20 @@ class ConscientiousReactive(ConscientiousBase):
     """CR (docs/baselines.md): go to the neighbour with the largest own idleness (ties per ``tie_break``).
 
     Parameters: ``tie_break`` ("random"), ``tie_rtol`` (1e-12), ``start_last_visit`` (0.1 s);
-    see the module docstring.
+    see the module docstring.  ``abandon`` (None: "reference" under the reference agent's
+    loop, else "decide"): after an abandoned leg the reference decides again from the vertex
+    left with the idleness table of its last goal (:meth:`ConscientiousBase.table_time`),
+    which gives the abandoned goal again unless idleness ties, and then draws random
+    neighbours (:meth:`~baselines.base.ScriptedPolicy.not_the_abandoned_goal`).
     """
 
     name = "CR"
-    defaults: dict[str, Any] = dict(_COMMON_DEFAULTS)
+    defaults: dict[str, Any] = {**_COMMON_DEFAULTS, "abandon": None}
 
     def decide(self, i: int) -> int:
         """The stalest neighbour of robot i's vertex by its own visits."""
         nb = self._nbr[self.view.vertex[i]]
-        return self.pick(self._own_idleness_at(i, nb), nb)
+        return self.pick(self._own_idleness_at(i, nb, self.table_time(i)), nb)
 
 
 class HeuristicConscientiousReactive(ConscientiousBase):
@@ -135,7 +151,7 @@ class HeuristicConscientiousReactive(ConscientiousBase):
     """
 
     name = "HCR"
-    defaults: dict[str, Any] = dict(_COMMON_DEFAULTS)
+    defaults: dict[str, Any] = {**_COMMON_DEFAULTS, "abandon": None}
 
     def _build_tables(self) -> None:
         super()._build_tables()
@@ -156,7 +172,7 @@ class HeuristicConscientiousReactive(ConscientiousBase):
         """The neighbour with the best distance + idleness score."""
         cur = self.view.vertex[i]
         nb = self._nbr[cur]
-        return self.pick(self.scores(cur, self._own_idleness_at(i, nb)), nb)
+        return self.pick(self.scores(cur, self._own_idleness_at(i, nb, self.table_time(i))), nb)
 
 
 class HeuristicPathfinderCC(ConscientiousBase):
@@ -179,15 +195,20 @@ class HeuristicPathfinderCC(ConscientiousBase):
        expanded first; neighbours are relaxed in increasing id order and only on a strict
        improvement (the first predecessor reaching the best distance is kept).
     3. Walk.  Every vertex of the path is a goal in turn (a stop and a registered visit, so each
-       is a neighbour of the previous one: the default ``action_mode="neighbors"`` works); the
-       robot re-plans only when the path is used up (or, defensively, when it finds itself
-       somewhere other than where its path had sent it).
+       is a neighbour of the previous one); the robot re-plans only when the path is used up
+       (or, with ``abandon="decide"``, when it finds itself somewhere other than where its
+       path had sent it: after an abandoned leg).  With ``abandon="reference"`` an abandoned
+       leg is handled as the reference does (:meth:`_decide_reference`), which can send the
+       robot to a vertex that is not a neighbour: ``action_mode="any"``.
 
     Parameters as :class:`ConscientiousReactive`.  ``plans`` counts the re-plans per robot.
     """
 
     name = "HPCC"
-    defaults: dict[str, Any] = dict(_COMMON_DEFAULTS)
+    #: goals anywhere: after an abandoned leg the reference's goal need not be a neighbour
+    action_mode = "any"
+    any_for_abandons = True
+    defaults: dict[str, Any] = {**_COMMON_DEFAULTS, "abandon": None}
 
     def _build_tables(self) -> None:
         super()._build_tables()
@@ -215,6 +236,17 @@ class HeuristicPathfinderCC(ConscientiousBase):
         self._todo: list[list[int]] = [[] for _ in range(self.n)]  # remaining path, reversed
         self._expect: list[int] = [-1] * self.n
         self.plans = [0] * self.n
+        # the reference's path state (abandon="reference"): the path array ``path``, its
+        # length ``elem_s_path`` and the index ``i_path`` (Conscientious_Cognitive_Agent.cpp)
+        self._path = [[0] * self.m for _ in range(self.n)]
+        self._elems = [0] * self.n
+        self._at = [0] * self.n
+        #: abandons after which the robot was sent to the vertex numbered by the new path's
+        #: length; abandons where that number is no other vertex (the new path walked instead)
+        self.length_goals = 0
+        self.abandon_fallbacks = 0
+        #: path entries skipped because the robot stands on them (a zero-length leg)
+        self.skipped = 0
 
     # -- the two steps of a plan ---------------------------------------------------------------
     def goal_scores(self, cur: int, idleness: np.ndarray) -> np.ndarray:
@@ -256,21 +288,66 @@ class HeuristicPathfinderCC(ConscientiousBase):
         path.reverse()
         return path
 
+    def new_path(self, i: int, cur: int, idle: np.ndarray) -> list[int]:
+        """Steps 1 and 2 from ``cur`` with robot i's idleness ``idle``: ``[cur, ..., goal]``."""
+        s = self.goal_scores(cur, idle)
+        s[cur] = -math.inf
+        goal = self.pick(s, self._all)
+        self.plans[i] += 1
+        return self.plan_path(cur, goal, idle)
+
     def decide(self, i: int) -> int:
         """The next vertex of robot i's planned path, re-planning when the path is used up."""
         cur = self.view.vertex[i]
+        if self.reference_abandon:
+            return self._decide_reference(i, cur)
         todo = self._todo[i]
         if not todo or self._expect[i] != cur:
-            idle = self.own_idleness(i)
-            s = self.goal_scores(cur, idle)
-            s[cur] = -math.inf
-            goal = self.pick(s, self._all)
-            path = self.plan_path(cur, goal, idle)
+            path = self.new_path(i, cur, self.own_idleness(i))
             todo[:] = path[:0:-1]
-            self.plans[i] += 1
         nxt = todo.pop()
         self._expect[i] = nxt
         return nxt
+
+    def _decide_reference(self, i: int, cur: int) -> int:
+        """HPCC as the reference agent runs it, abandoned legs included (docs/baselines.md,
+        "Abandoned legs as the reference handles them").
+
+        A goal reached (``onGoalComplete``, Conscientious_Cognitive_Agent.cpp:77-132): the next
+        entry of the path array while ``i_path < elem_s_path``, else a new path.  A leg
+        abandoned (``PatrolAgent::onGoalNotComplete``, PatrolAgent.cpp:363-395):
+        ``next_vertex = compute_next_vertex()``, which for this agent writes a new path from
+        the vertex left into the path array and returns its LENGTH
+        (``heuristic_pathfinder_conscientious_cognitive``, algorithms.cpp); ``elem_s_path`` and
+        ``i_path`` stay, so the robot heads for the vertex whose id is that length and, on
+        reaching it, goes on with the entry after the abandoned one of the overwritten array.
+        Here a goal must be another vertex of the map: a length that is the vertex left or no
+        vertex id (the reference reads past its vertex table) walks the new path instead
+        (``abandon_fallbacks``); an entry the robot stands on is skipped (``skipped``: the
+        reference reaches it at once)."""
+        path, t = self._path[i], self.table_time(i)
+        if self.view.leg_abandoned(i) and self._elems[i]:
+            new = self.new_path(i, cur, self.own_idleness(i, t))
+            path[: len(new)] = new
+            if len(new) < self.m and len(new) != cur:
+                self.length_goals += 1
+                return len(new)
+            self.abandon_fallbacks += 1
+            self._elems[i], self._at[i] = len(new), 1
+            return new[1]
+        elems = self._elems[i]
+        if elems:
+            k = self._at[i] + 1
+            while k < elems and path[k] == cur:
+                k += 1
+                self.skipped += 1
+            if k < elems:
+                self._at[i] = k
+                return path[k]
+        new = self.new_path(i, cur, self.own_idleness(i, t))
+        path[: len(new)] = new
+        self._elems[i], self._at[i] = len(new), 1
+        return new[1]
 
 
 __all__ = [

@@ -343,10 +343,18 @@ class CyclicGenericGraph(ScriptedPolicy):
     search draws from its own generator ``default_rng(route_seed)``, so every run on a map and
     team gets the same route, as the reference's ``srand(1000)`` does; None: from the episode's
     ``self.rng``, a route per seed).  The route is built at every reset, kept in ``self.plan``.
+    ``abandon`` (None: "reference" under the reference agent's loop, else "decide"): after an
+    abandoned leg the reference skips the abandoned goal and heads for the route's entry after
+    it (reached by the shortest path; ``action_mode="any"``); "decide" resumes the route at the
+    next occurrence of the vertex left.
     """
 
     name = "CGG"
+    #: goals anywhere: after an abandoned leg the route's next entry need not be a neighbour
+    action_mode = "any"
+    any_for_abandons = True
     defaults = {
+        "abandon": None,
         "route": "reference",
         "hamilton_sources": "vertices",
         "hamilton_walks": 1,
@@ -378,7 +386,7 @@ class CyclicGenericGraph(ScriptedPolicy):
             build = {
                 k: v
                 for k, v in self.params.items()
-                if k not in ("shared_start", "route_seed", "route")
+                if k not in ("shared_start", "route_seed", "route", "abandon")
             }
             rng = self.rng if self.route_seed is None else np.random.default_rng(self.route_seed)
             self.plan = plan_route(self.graph, self.view.start_vertex, rng, **build)
@@ -393,6 +401,9 @@ class CyclicGenericGraph(ScriptedPolicy):
             taken[s] = k + 1
             self._ptr.append(occ[s][k % len(occ[s])])
         self._start = tuple(self._ptr)
+        #: abandons after which the entry after the abandoned goal was the vertex left (the
+        #: robot heads for the entry after that one instead)
+        self.skipped = 0
 
     def start_index(self, i: int) -> int:
         """Index in ``self.plan.route`` where robot i's rotation starts (valid after reset)."""
@@ -402,6 +413,15 @@ class CyclicGenericGraph(ScriptedPolicy):
         cyc = self._cycle
         p = self._ptr[i]
         v = self.view.vertex[i]
+        if self.reference_abandon and self.view.leg_abandoned(i):
+            # Cyclic_Agent::compute_next_vertex (Cyclic_Agent.cpp:84-88) from
+            # PatrolAgent::onGoalNotComplete: the entry after the abandoned goal
+            p = (p + 1) % len(cyc)
+            if cyc[p] == v:  # a goal must be another vertex: the entry after it
+                p = (p + 1) % len(cyc)
+                self.skipped += 1
+            self._ptr[i] = p
+            return cyc[p]
         if cyc[p] != v:  # not where the route put it (cannot happen with valid goals): resync
             n = len(cyc)
             p = next(q % n for q in range(p, p + n) if cyc[q % n] == v)

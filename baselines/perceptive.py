@@ -87,6 +87,9 @@ class PerceptiveHPCC(HeuristicPathfinderCC):
     """
 
     name = "PHPCC"
+    #: no abandon handling of the reference (the reference has no perceptive agent): every
+    #: goal is a neighbour
+    action_mode = "neighbors"
     defaults: dict[str, Any] = dict(_PERCEPTIVE_DEFAULTS)
     per_robot = frozenset({"li"})
 

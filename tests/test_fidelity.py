@@ -214,8 +214,11 @@ def test_presets_replicate_and_vary_over_seeds(fidelity):
     algorithm that is deterministic given its start (CGG)."""
 
     def once(seed):
-        env = patrol_env.make("office", fidelity=fidelity, duration=600.0)
-        s = patrol_env.rollout(env, baselines.make("CGG"), seed=seed)
+        pol = baselines.make("CGG")
+        env = patrol_env.make(
+            "office", fidelity=fidelity, duration=600.0, action_mode=pol.action_mode
+        )
+        s = patrol_env.rollout(env, pol, seed=seed)
         return s["avg_idleness"], s["exchanges"], s["interference"]
 
     assert once(4) == once(4)
