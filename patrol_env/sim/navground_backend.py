@@ -63,6 +63,9 @@ from patrol_env.sim.navground_contacts import contacts, interference_stop, meet
 
 #: the squared waypoint switch distance
 SWITCH2 = WAYPOINT_SWITCH * WAYPOINT_SWITCH
+#: move_base's default recovery behaviours before an abort (conservative reset, rotate,
+#: aggressive reset, rotate; nav:move_base/src/move_base.cpp:1105-1137)
+RECOVERY_BEHAVIOURS = 4
 
 
 def _angle(a: float) -> float:
@@ -104,6 +107,7 @@ class NavgroundMotion:
         self.r2 = cfg.comm_range**2
         self.d2 = cfg.interference_distance**2
         self.touch2 = (2.0 * cfg.robot_radius) ** 2
+        self.recover = cfg.recovery  # move_base's recovery cycle, the abort and the back-up
         self.world = None
         self.replanner = Replanner(self.walls, graph.pos)
 
@@ -139,6 +143,18 @@ class NavgroundMotion:
         self.hold_until = [-INF] * n  # an interference stop: standing still until then
         self.stopping = [False] * n  # braking for a "ros" interference stop
         self.stop_from = [0.0] * n  # when that interference stop began
+        # the controller layer with ``recovery`` (module docstring): the recovery behaviours
+        # run so far in the current stuck spell, when the next is due, the back-up after an
+        # abort and a stall (standing still until then)
+        self.stage = [0] * n
+        self.due = [INF] * n
+        self.backup_until = [-INF] * n
+        self.stall_until = [-INF] * n
+        blk = sim.blocking
+        self.stall_rng = blk.state.stall_rng  # the event model's stall stream (or None)
+        self.stall_for = blk._stall_for
+        self.agent_ids = {id(a): i for i, a in enumerate(self.agents)}
+        self.colliding: set[tuple[int, int]] = set()  # pairs in collision at the last step
         self.publish()
 
     def _start_points(self, vertices) -> list[tuple[float, float]]:
@@ -193,6 +209,10 @@ class NavgroundMotion:
         self.hold_until[i] = -INF
         self.stopping[i] = False
         rob.leg_stops[i] = 0
+        self.stage[i] = 0
+        self.due[i] = t + wait + cfg.planner_patience
+        self.backup_until[i] = -INF
+        self.stall_until[i] = -INF
         self.odometer[i] = 0.0
         rob.depart[i] = t + wait
         rob.arrival[i] = INF
@@ -298,6 +318,8 @@ class NavgroundMotion:
                 and rob.depart[i] <= now0
                 and not self.stopping[i]
                 and self.hold_until[i] == -INF
+                and self.backup_until[i] == -INF
+                and self.stall_until[i] == -INF
             ):
                 k = self.way_k[i]
                 last = k == len(way[i]) - 1
@@ -363,12 +385,29 @@ class NavgroundMotion:
                 self.agents[i].behavior.target = self.core.Target.Point(
                     way[k], self.tol if k == last else 0.0
                 )
+        if self.stall_until[i] > -INF:
+            self._stalled(i, t)
+            return
+        if self.backup_until[i] > -INF:
+            self._backed_up(i, t)
+            return
         if self.stopping[i] or self.hold_until[i] > -INF:
             self._interference_stop(i, t)
             return
         t0, x0, y0, h0 = self.mark[i]
         if (x - x0) ** 2 + (y - y0) ** 2 >= PROGRESS * PROGRESS:
             self.mark[i] = (t, x, y, h0)
+            self.stage[i] = 0
+            self.due[i] = t + self.cfg.planner_patience
+        elif self.recover:
+            if t >= self.due[i]:
+                h = float(self.agents[i].orientation)
+                if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
+                    self.mark[i] = (t, x, y, h)
+                    self.stage[i] = 0
+                    self.due[i] = t + self.cfg.planner_patience
+                else:
+                    self._recovery_step(i, t)
         elif t - t0 >= self.cfg.planner_patience:
             h = float(self.agents[i].orientation)
             if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
@@ -377,9 +416,84 @@ class NavgroundMotion:
                 rob.aborted[i] += 1
                 self._abandon(i, t)
 
-    def _replan(self, i: int, t: float) -> bool:
-        """move_base's recovery for robot i, stuck on its leg: a new global plan from where it
-        stands to its goal through the costmap (one per leg).  False when there is none."""
+    def _recovery_step(self, i: int, t: float) -> None:
+        """Robot i has made no progress for ``planner_patience`` s (again): move_base's next
+        recovery behaviour (conservative reset, rotate, aggressive reset, rotate: each a new
+        global plan from where it stands, the rotations ``recovery_rotate_time`` s), or, after
+        the four, the abort: PatrolAgent's back-up (``backup_time`` s standing), one of the
+        leg's ``interference_resend_limit`` resends (docs/model.md, "Meetings in narrow
+        passages"; :meth:`_backed_up`)."""
+        cfg = self.cfg
+        k = self.stage[i]
+        due = self.due[i]  # the times run on from the stuck spell's start, not the steps
+        if k < RECOVERY_BEHAVIOURS:
+            self._new_plan(i, t)
+            self.stage[i] = k + 1
+            rotate = cfg.recovery_rotate_time if k % 2 else 0.0
+            self.due[i] = due + cfg.planner_patience + rotate
+            return
+        blk = self.sim.blocking.state
+        blk.recoveries[i] += 1
+        self.rob.leg_stops[i] += 1
+        self.agents[i].behavior.target = self.core.Target.Stop()
+        self.agents[i].twist = self.core.Twist2((0.0, 0.0), 0.0)
+        self.targeted[i] = False
+        self.backup_until[i] = due + cfg.backup_time
+        self.stop_from[i] = self.mark[i][0]  # the stuck spell and the back-up are time lost
+        self._backed_up(i, t)
+
+    def _backed_up(self, i: int, t: float) -> None:
+        """Robot i backing up after an abort: at the end it resends its goal (a new plan from
+        where it stands, the recovery cycle from the start), or past the leg's resends it
+        abandons the leg."""
+        end = self.backup_until[i]
+        if t < end:
+            return
+        self.backup_until[i] = -INF
+        self.sim.blocking.lose(i, self.stop_from[i], end)
+        rob = self.rob
+        if rob.leg_stops[i] > self.cfg.interference_resend_limit:
+            rob.aborted[i] += 1
+            self._abandon(i, t)
+            return
+        self._new_plan(i, t)
+        self.mark[i] = (end, self.xs[i], self.ys[i], float(self.agents[i].orientation))
+        self.stage[i] = 0
+        self.due[i] = end + self.cfg.planner_patience
+
+    def collide(self, i: int, j: int, t: float) -> None:
+        """Bodies i and j collided in the step to t (navground's ``World.collisions``): with
+        ``stall_probability`` (one draw of the event model's stall stream) both stall where
+        they are for the stall time (``stall_mode``: one recovery cycle and the back-up, or
+        ``dead_robot_time``), then abandon their legs."""
+        blk = self.sim.blocking.state
+        blk.stall_draws += 1
+        if self.stall_rng.random() >= self.cfg.stall_probability:
+            return
+        blk.stalls += 1
+        until = t + self.stall_for
+        for r in (i, j):
+            self.agents[r].behavior.target = self.core.Target.Stop()
+            self.agents[r].twist = self.core.Twist2((0.0, 0.0), 0.0)
+            self.targeted[r] = False
+            self.stopping[r] = False
+            self.hold_until[r] = -INF
+            self.backup_until[r] = -INF
+            self.stall_until[r] = until
+            self.sim.blocking.lose(r, t, until)
+
+    def _stalled(self, i: int, t: float) -> None:
+        """Robot i stalled by a collision: at the end of the stall it abandons its leg."""
+        if t < self.stall_until[i]:
+            return
+        self.stall_until[i] = -INF
+        self.rob.aborted[i] += 1
+        self._abandon(i, t)
+
+    def _new_plan(self, i: int, t: float) -> bool:
+        """A new global plan for robot i from where it stands to its goal through the
+        costmap (move_base after a recovery behaviour, or a resent goal); False (the plan
+        kept) when there is none."""
         x, y = self.xs[i], self.ys[i]
         way = self.replanner.way(x, y, self.rob.goal[i])
         if way is None:
@@ -389,9 +503,17 @@ class NavgroundMotion:
         self.way_k[i] = 1
         last = len(way) == 2
         self.agents[i].behavior.target = self.core.Target.Point(way[1], self.tol if last else 0.0)
+        self.targeted[i] = True
+        return True
+
+    def _replan(self, i: int, t: float) -> bool:
+        """Without ``recovery``: robot i, stuck on its leg, gets one new global plan from where
+        it stands to its goal through the costmap (one per leg).  False when there is none."""
+        if not self._new_plan(i, t):
+            return False
         self.replanned[i] = True
         self.sim.blocking.state.recoveries[i] += 1
-        self.mark[i] = (t, x, y, float(self.agents[i].orientation))
+        self.mark[i] = (t, self.xs[i], self.ys[i], float(self.agents[i].orientation))
         return True
 
     def _pass(self, i: int, v: int, t: float) -> None:

@@ -3,7 +3,9 @@
 After every control step :func:`contacts` finds the pairs of robots within ``comm_range``
 (belief exchanges whose timer has run out), closer than two robot radii (near-contacts) and
 within ``interference_distance`` (the controller rule of ``interference_mode``: :func:`meet`
-and :func:`interference_stop`).  These are methods of
+and :func:`interference_stop`); a pair that collided during the step (navground's
+``World.collisions``: the two discs overlapped, and the world separated them) stalls both
+with ``stall_probability``, one draw per collision (``NavgroundMotion.collide``).  These are methods of
 :class:`~patrol_env.sim.navground_backend.NavgroundMotion`, kept in their own module.
 """
 
@@ -42,6 +44,19 @@ def contacts(self, t: float) -> None:
     touch = d2 < self.touch2
     self.near_contacts += int(np.count_nonzero(touch & ~self.touching))
     self.touching = touch
+    if self.stall_rng is not None:  # collisions: stalls (NavgroundMotion.collide)
+        ids = self.agent_ids
+        now = sorted(
+            (min(ids[id(a)], ids[id(b)]), max(ids[id(a)], ids[id(b)]))
+            for a, b in self.world.collisions
+            if id(a) in ids and id(b) in ids
+        )
+        for i, j in now:
+            if (i, j) in self.colliding or not (alive[i] and alive[j]):
+                continue
+            if self.stall_until[i] == self.stall_until[j] == -INF:
+                self.collide(i, j, t)
+        self.colliding = set(now)
     near = d2 <= self.d2
     new = np.flatnonzero(near & ~self.near)
     self.near = near
@@ -59,6 +74,8 @@ def contacts(self, t: float) -> None:
                     and not rob.cancelling[h]
                     and not self.stopping[h]
                     and self.hold_until[h] == -INF
+                    and self.backup_until[h] == -INF
+                    and self.stall_until[h] == -INF
                     and t >= rob.last_pause[h] + cool
                     and h not in rob.pending
                 ):
@@ -108,3 +125,5 @@ def interference_stop(self, i: int, t: float) -> None:
         self.sim.blocking.lose(i, self.stop_from[i], t)
         self.hold_until[i] = -INF
         self.mark[i] = (t, self.xs[i], self.ys[i], self.mark[i][3])
+        self.stage[i] = 0  # the goal is resent: move_base's recovery cycle starts again
+        self.due[i] = t + self.cfg.planner_patience
