@@ -347,8 +347,9 @@ class PatrolConfig:
             event model's motion, interference and blocking options (speed and acceleration
             come from ``speed``, ``accel``, ``turn_rate``, ``turn_accel``; the goal counts as
             reached within ``goal_tolerance``; a leg without progress for
-            ``planner_patience`` s is abandoned); perception, exchanges, visits, anomalies,
-            message loss and metrics are shared.
+            ``planner_patience`` s runs move_base's recovery cycle under ``recovery``, then
+            the back-up and the resends; stalls follow ``stall_probability``); perception,
+            exchanges, visits, anomalies, message loss and metrics are shared.
         local_planner: the navground behaviour driving each body under ``backend="navground"``:
             "ORCA" (default), "HL", "HRVO" or "SocialForce" (docs/model.md: HL is several times
             slower than ORCA, SocialForce some hundred times).

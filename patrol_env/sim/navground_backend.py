@@ -29,13 +29,20 @@ goal arrives (a visit; it must decide); pairs within ``comm_range`` whose exchan
 run out exchange beliefs (:meth:`ContactSearch.exchange_now`); a pair coming within
 ``interference_distance`` counts one interference for the higher id if it moves (the
 reference monitor's count); a travelling robot that has not moved ``PROGRESS`` metres for
-``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) gets a new global plan from where it
-stands (move_base's recovery: the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as
-the global costmap, :mod:`patrol_env.maps.plans`); stuck again on the same leg, it abandons
-it (the reference's abort: no visit, it decides again where it stands).  The simulator's events (anomalies, failures) are applied
-in time order between the steps.  Deterministic: the world is a pure function of the walls,
-the start poses and the decisions; the episode generator draws only what the event simulator
-draws (start jitter, sensor, losses, failures).
+``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) is stuck.  With ``recovery`` (the
+ros presets) the controller layer runs as the event model's (docs/model.md, "The navground
+backend"): move_base's ``RECOVERY_BEHAVIOURS`` recovery behaviours, each after another
+``planner_patience`` without progress and each a new global plan from where the robot stands
+(the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as the global costmap,
+:mod:`patrol_env.maps.plans`), then the abort, PatrolAgent's back-up (``backup_time``
+standing) and the goal resent, one of the leg's ``interference_resend_limit`` resends; past
+them the leg is abandoned (no visit, it decides again where it stands).  Without ``recovery``
+a stuck robot gets one new plan and, stuck again on the same leg, abandons it.  A collision
+(two discs that overlapped in a step) stalls both robots with ``stall_probability``, for the
+stall time of ``stall_mode``, then both abandon.  The simulator's events (anomalies,
+failures) are applied in time order between the steps.  Deterministic: the world is a pure
+function of the walls, the start poses and the decisions; the episode generator draws only
+what the event simulator draws (start jitter, sensor, losses, failures, stalls).
 """
 
 from __future__ import annotations
