@@ -31,7 +31,7 @@ run out exchange beliefs (:meth:`ContactSearch.exchange_now`); a pair coming wit
 reference monitor's count); a travelling robot that has not moved ``PROGRESS`` metres for
 ``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) is stuck.  With ``recovery`` (the
 ros presets) the controller layer runs as the event model's (docs/model.md, "The navground
-backend"): move_base's ``RECOVERY_BEHAVIOURS`` recovery behaviours, each after another
+backend"): move_base's four recovery behaviours, each after another
 ``planner_patience`` without progress and each a new global plan from where the robot stands
 (the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as the global costmap,
 :mod:`patrol_env.maps.plans`), then the abort, PatrolAgent's back-up (``backup_time``
@@ -65,14 +65,20 @@ from patrol_env.sim.navground_bodies import (
     make_agent,
     make_world,
     navground,
+    start_points,
 )
 from patrol_env.sim.navground_contacts import contacts, interference_stop, meet
+from patrol_env.sim.navground_controller import (
+    backed_up,
+    collide,
+    new_plan,
+    recovery_step,
+    replan,
+    stalled,
+)
 
 #: the squared waypoint switch distance
 SWITCH2 = WAYPOINT_SWITCH * WAYPOINT_SWITCH
-#: move_base's default recovery behaviours before an abort (conservative reset, rotate,
-#: aggressive reset, rotate; nav:move_base/src/move_base.cpp:1105-1137)
-RECOVERY_BEHAVIOURS = 4
 
 
 def _angle(a: float) -> float:
@@ -85,6 +91,9 @@ class NavgroundMotion:
 
     # contacts and meetings from positions (sim/navground_contacts.py)
     _contacts, _meet, _interference_stop = contacts, meet, interference_stop
+    # the controller layer: recovery, back-up, resends, stalls (sim/navground_controller.py)
+    _recovery_step, _backed_up, collide, _stalled = recovery_step, backed_up, collide, stalled
+    _new_plan, _replan = new_plan, replan
 
     def __init__(self, sim) -> None:
         from patrol_env.maps.graph import MapError
@@ -123,7 +132,7 @@ class NavgroundMotion:
         """A new episode: a new world with every robot at rest on its start vertex."""
         sim = self.sim
         self.rob, self.ev, self.pairs = sim.robots, sim.events, sim.pairs
-        starts = self._start_points(sim.start_vertices)
+        starts = start_points(self.graph.pos, sim.start_vertices, self.cfg.robot_radius)
         self.agents = [
             make_agent(self.core, self.nsim, self.cfg, i, x, y) for i, (x, y) in enumerate(starts)
         ]
@@ -163,23 +172,6 @@ class NavgroundMotion:
         self.agent_ids = {id(a): i for i, a in enumerate(self.agents)}
         self.colliding: set[tuple[int, int]] = set()  # pairs in collision at the last step
         self.publish()
-
-    def _start_points(self, vertices) -> list[tuple[float, float]]:
-        """Each robot's start position: its start vertex; robots that share one (two bodies
-        cannot stand in one place) after the first, in id order, on a circle of two diameters
-        round it, evenly spaced."""
-        out, seen = [], {}
-        for v in vertices:
-            x, y = (float(c) for c in self.graph.pos[v])
-            k = seen.get(v, 0)
-            seen[v] = k + 1
-            if k:
-                share = sum(1 for w in vertices if w == v) - 1
-                a = 2.0 * math.pi * (k - 1) / share
-                r = 4.0 * self.cfg.robot_radius
-                x, y = x + r * math.cos(a), y + r * math.sin(a)
-            out.append((x, y))
-        return out
 
     # ------------------------------------------------------------------------------------------
     def decide(self, i: int, goal: int) -> None:
@@ -422,106 +414,6 @@ class NavgroundMotion:
             elif self.replanned[i] or not self._replan(i, t):
                 rob.aborted[i] += 1
                 self._abandon(i, t)
-
-    def _recovery_step(self, i: int, t: float) -> None:
-        """Robot i has made no progress for ``planner_patience`` s (again): move_base's next
-        recovery behaviour (conservative reset, rotate, aggressive reset, rotate: each a new
-        global plan from where it stands, the rotations ``recovery_rotate_time`` s), or, after
-        the four, the abort: PatrolAgent's back-up (``backup_time`` s standing), one of the
-        leg's ``interference_resend_limit`` resends (docs/model.md, "Meetings in narrow
-        passages"; :meth:`_backed_up`)."""
-        cfg = self.cfg
-        k = self.stage[i]
-        due = self.due[i]  # the times run on from the stuck spell's start, not the steps
-        if k < RECOVERY_BEHAVIOURS:
-            self._new_plan(i, t)
-            self.stage[i] = k + 1
-            rotate = cfg.recovery_rotate_time if k % 2 else 0.0
-            self.due[i] = due + cfg.planner_patience + rotate
-            return
-        blk = self.sim.blocking.state
-        blk.recoveries[i] += 1
-        self.rob.leg_stops[i] += 1
-        self.agents[i].behavior.target = self.core.Target.Stop()
-        self.agents[i].twist = self.core.Twist2((0.0, 0.0), 0.0)
-        self.targeted[i] = False
-        self.backup_until[i] = due + cfg.backup_time
-        self.stop_from[i] = self.mark[i][0]  # the stuck spell and the back-up are time lost
-        self._backed_up(i, t)
-
-    def _backed_up(self, i: int, t: float) -> None:
-        """Robot i backing up after an abort: at the end it resends its goal (a new plan from
-        where it stands, the recovery cycle from the start), or past the leg's resends it
-        abandons the leg."""
-        end = self.backup_until[i]
-        if t < end:
-            return
-        self.backup_until[i] = -INF
-        self.sim.blocking.lose(i, self.stop_from[i], end)
-        rob = self.rob
-        if rob.leg_stops[i] > self.cfg.interference_resend_limit:
-            rob.aborted[i] += 1
-            self._abandon(i, t)
-            return
-        self._new_plan(i, t)
-        self.mark[i] = (end, self.xs[i], self.ys[i], float(self.agents[i].orientation))
-        self.stage[i] = 0
-        self.due[i] = end + self.cfg.planner_patience
-
-    def collide(self, i: int, j: int, t: float) -> None:
-        """Bodies i and j collided in the step to t (navground's ``World.collisions``): with
-        ``stall_probability`` (one draw of the event model's stall stream) both stall where
-        they are for the stall time (``stall_mode``: one recovery cycle and the back-up, or
-        ``dead_robot_time``), then abandon their legs."""
-        blk = self.sim.blocking.state
-        blk.stall_draws += 1
-        if self.stall_rng.random() >= self.cfg.stall_probability:
-            return
-        blk.stalls += 1
-        until = t + self.stall_for
-        for r in (i, j):
-            self.agents[r].behavior.target = self.core.Target.Stop()
-            self.agents[r].twist = self.core.Twist2((0.0, 0.0), 0.0)
-            self.targeted[r] = False
-            self.stopping[r] = False
-            self.hold_until[r] = -INF
-            self.backup_until[r] = -INF
-            self.stall_until[r] = until
-            self.sim.blocking.lose(r, t, until)
-
-    def _stalled(self, i: int, t: float) -> None:
-        """Robot i stalled by a collision: at the end of the stall it abandons its leg."""
-        if t < self.stall_until[i]:
-            return
-        self.stall_until[i] = -INF
-        self.rob.aborted[i] += 1
-        self._abandon(i, t)
-
-    def _new_plan(self, i: int, t: float) -> bool:
-        """A new global plan for robot i from where it stands to its goal through the
-        costmap (move_base after a recovery behaviour, or a resent goal); False (the plan
-        kept) when there is none."""
-        x, y = self.xs[i], self.ys[i]
-        way = self.replanner.way(x, y, self.rob.goal[i])
-        if way is None:
-            return False
-        self.way[i] = way
-        self.way_vertex[i] = {}
-        self.way_k[i] = 1
-        last = len(way) == 2
-        self.agents[i].behavior.target = self.core.Target.Point(way[1], self.tol if last else 0.0)
-        self.targeted[i] = True
-        return True
-
-    def _replan(self, i: int, t: float) -> bool:
-        """Without ``recovery``: robot i, stuck on its leg, gets one new global plan from where
-        it stands to its goal through the costmap (one per leg).  False when there is none."""
-        if not self._new_plan(i, t):
-            return False
-        self.replanned[i] = True
-        self.sim.blocking.state.recoveries[i] += 1
-        self.mark[i] = (t, self.xs[i], self.ys[i], float(self.agents[i].orientation))
-        return True
 
     def _pass(self, i: int, v: int, t: float) -> None:
         rob, sim = self.rob, self.sim

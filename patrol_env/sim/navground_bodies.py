@@ -97,6 +97,24 @@ def make_world(nsim, walls, agents):
     return world
 
 
+def start_points(pos, vertices, radius: float) -> list[tuple[float, float]]:
+    """Each robot's start position: its start vertex; robots that share one (two bodies
+    cannot stand in one place) after the first, in id order, on a circle of two diameters
+    round it, evenly spaced."""
+    out, seen = [], {}
+    for v in vertices:
+        x, y = (float(c) for c in pos[v])
+        k = seen.get(v, 0)
+        seen[v] = k + 1
+        if k:
+            share = sum(1 for w in vertices if w == v) - 1
+            a = 2.0 * math.pi * (k - 1) / share
+            r = 4.0 * radius
+            x, y = x + r * math.cos(a), y + r * math.sin(a)
+        out.append((x, y))
+    return out
+
+
 class Replanner:
     """Global plans from anywhere to a vertex on the walls rasterised at ``REPLAN_RESOLUTION``
     and inflated like the global costmap; the grid is built at the first call, one search per
