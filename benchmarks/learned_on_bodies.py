@@ -83,7 +83,9 @@ def _cell(vals: list[float], digits: int = 1) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--models", default=None, help="comma list (default: examples/models/*)")
+    ap.add_argument(
+        "--models", default=None, help="comma list, or none (default: examples/models/*)"
+    )
     ap.add_argument("--classics", default=",".join(CLASSICS), help="comma list, or none")
     ap.add_argument("--duration", type=float, default=3600.0)
     ap.add_argument("--backend", default="navground")
@@ -96,7 +98,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     seeds = list(range(args.seeds))
     here = Path(__file__).resolve().parent.parent / "examples" / "models"
-    models = args.models.split(",") if args.models else sorted(str(p) for p in here.iterdir())
+    if args.models is None:
+        models = sorted(str(p) for p in here.iterdir())
+    else:
+        models = [m for m in args.models.split(",") if m and m != "none"]
     rows = []
     jobs = [("model", m) for m in models if m] + [
         ("classic", c) for c in args.classics.split(",") if c and c != "none"

@@ -8,18 +8,61 @@ through :meth:`PatrolConfig.replace`, so a misspelt option raises instead of pas
     cfg = PatrolConfig(n_robots=8, noise=0.1)
     cfg2 = cfg.replace(comm_range=3.0)
     PatrolConfig.from_dict(cfg2.to_dict()) == cfg2   # True: every run can be replayed
+
+It stays flat (what users write and files store) and derives the two layers
+(:mod:`patrol_env.config_layers`): ``cfg.world``, what the simulator reads, and ``cfg.env``,
+what only the env reads.  Options renamed since earlier versions (``RENAMED_OPTIONS``) load
+under their former names, and an error about one names it as written.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from patrol_env.config_checks import (
+    MAX_ANOMALY_CHANGES,
+    MAX_FAILURES,
+    MAX_GRAPH_VERTICES,
+    MAX_LENGTH,
+    MAX_RATE,
+    MAX_REPEATS,
+    MAX_RESENDS,
+    MAX_ROBOTS,
+    MAX_SCALE,
+    MAX_TIME,
+    MAX_VERTEX_ID,
+    MAX_WEIGHT,
+    MIN_RATE,
+    MIN_REPEAT_TIME,
+    MIN_SCALE,
+    ConfigError,
+    UnknownOptionError,
+    _check,
+    _choice,
+    _flag,
+    _integer,
+    _number,
+    _sequence,
+    _vertex_ids,
+)
+from patrol_env.config_layers import env_of, world_of
+from patrol_env.config_legacy import (
+    LEGACY_OPTIONS,
+    RENAMED,
+    as_written,
+    from_legacy,
+    modern_names,
+)
+from patrol_env.config_presets import FIDELITY_PRESETS, PRESET_FIELDS
+
+if TYPE_CHECKING:
+    from patrol_env.config_layers import EnvConfig
+    from patrol_env.sim.world_config import WorldConfig
 
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
@@ -46,244 +89,6 @@ SENSE_AT = ("arrival", "next_goal")
 READINGS_BEFORE_APPEAR = ("sensor", "zero")
 MEASUREMENT_UPDATES = ("fuse", "overwrite")
 FUSIONS = ("clip", "fork")
-
-#: the fidelity presets (docs/model.md, "Fidelity"): the values they give to the fields below
-#: when those are not set explicitly.  "graph" is the graph-level model; "ros" adds the
-#: mechanisms of the reference ROS/Stage simulator with its constants (patrolling_sim
-#: params/move_base/base_local_planner_params.yaml: acc_lim_th 0.75, xy_goal_tolerance 0.40;
-#: src/PatrolAgent.cpp: cancel, wait, resend the goal on interference); "fork" is "ros" plus
-#: the belief and sensing code of the study authors' fork (Morphdust/patrolling_sim d643153:
-#: 4 m / 5 s exchanges with one-sided per-robot timers, the next goal measured, a measurement
-#: overwrites, its fusion, the anomaly from 50 s; docs/model.md cites file:line for each);
-#: "ros_2014" is the 2014 version of the reference (patrolling_sim 5eb6f95, docs/model.md
-#: "The ros_2014 preset"): its move_base parameters (robot_radius 0.16), no message delay, no
-#: resend limit, and its interference rule ("until_apart": counted, no stop).  Every preset
-#: gives every field of ``PRESET_FIELDS``.
-_GRAPH_BELIEFS = {
-    "comm_range": 5.0,
-    "comm_timeout": 30.0,
-    "exchange_timers": "pair",
-    "sense_at": "arrival",
-    "measurement_update": "fuse",
-    "fusion": "clip",
-    "anomaly_appear_time": 0.0,
-    "reading_before_appear": "sensor",
-}
-#: the motion and timing constants every preset shares (max_vel_x 1.0, acc_lim_x 0.5,
-#: max_rot_vel 1.0; INTERFERENCE_DISTANCE 2 m)
-_COMMON_MOTION = {
-    "speed": 1.0,
-    "accel": 0.5,
-    "turn_rate": 1.0,
-    "start_jitter": 1.0,
-    "decision_delay": 0.0,
-    "interference_distance": 2.0,
-    "interference_pause": 0.5,
-    "interference_cooldown": 10.0,
-    "blocking_resume_delay": 0.2,
-}
-_ROS_MOTION = {
-    **_COMMON_MOTION,
-    "turn_accel": 0.75,
-    "goal_tolerance": 0.40,
-    "interference_mode": "ros",
-    "interference_resend_limit": 3,
-    "message_delay": 0.2,
-    "message_channel": "agent_loop",
-    "blocking": "yield",
-    "blocking_clearance": 0.66,
-    "narrow_passages": True,
-    "recovery": True,
-    "costmap_robot_radius": 0.33,
-}
-FIDELITY_PRESETS: dict[str, dict[str, Any]] = {
-    "graph": {
-        **_COMMON_MOTION,
-        "turn_accel": 0.0,
-        "goal_tolerance": 0.0,
-        "interference_mode": "pause",
-        "interference_resend_limit": 3,
-        "message_delay": 0.2,
-        "message_channel": "global",
-        "blocking": "none",
-        "blocking_clearance": 0.66,
-        "narrow_passages": False,
-        "recovery": False,
-        "costmap_robot_radius": 0.33,
-        **_GRAPH_BELIEFS,
-    },
-    "ros": {**_ROS_MOTION, **_GRAPH_BELIEFS},
-    "fork": {
-        **_ROS_MOTION,
-        "comm_range": 4.0,
-        "comm_timeout": 5.0,
-        "exchange_timers": "robot",
-        "sense_at": "next_goal",
-        "measurement_update": "overwrite",
-        "fusion": "fork",
-        "anomaly_appear_time": 50.0,
-        "reading_before_appear": "zero",
-    },
-    "ros_2014": {
-        **_COMMON_MOTION,
-        "turn_accel": 0.75,
-        "goal_tolerance": 0.40,
-        "interference_mode": "until_apart",
-        "interference_resend_limit": 10**6,
-        "message_delay": 0.0,
-        "message_channel": "agent_loop",
-        "blocking": "yield",
-        "blocking_clearance": 0.32,
-        "narrow_passages": True,
-        "recovery": True,
-        "costmap_robot_radius": 0.16,
-        **_GRAPH_BELIEFS,
-    },
-}
-PRESET_FIELDS = tuple(FIDELITY_PRESETS["graph"])
-assert all(set(p) == set(PRESET_FIELDS) for p in FIDELITY_PRESETS.values())
-#: options of older versions, kept loadable by :meth:`PatrolConfig.from_dict`: ``goal_wait``
-#: was summed with ``decision_delay`` at every departure; ``interference=False`` switched the
-#: interference mechanism off (now ``interference_mode="none"``)
-LEGACY_OPTIONS = {
-    "goal_wait": "merged into decision_delay (the two were summed)",
-    "interference": 'replaced by interference_mode="none" (False) or any other '
-    "interference_mode (True)",
-}
-
-#: Smallest allowed value (s) of every option that sets how often an event repeats
-#: (``comm_timeout``, ``interference_cooldown``, a positive ``anomaly_on_time`` and its
-#: ``anomaly_off_time``): a smaller one would let events pile up without simulated time
-#: advancing.  Documented in docs/robustness.md.
-MIN_REPEAT_TIME = 1e-3
-#: Largest time (s) of any option (duration, timeouts, waits): 1e9 s is about 31 years.
-MAX_TIME = 1e9
-#: Largest ``duration / period`` of each repeating event (``comm_timeout``,
-#: ``interference_cooldown`` under "pause" and "ros", the anomaly on/off times when
-#: intermittent): at most a million exchanges per pair in an episode, so an accepted config
-#: cannot ask for an episode that runs for hours of CPU time.
-MAX_REPEATS = 1e6
-#: Largest length (m) of any option (comm_range, interference_distance).
-MAX_LENGTH = 1e6
-#: Speed, acceleration and turn rate lie in [MIN_RATE, MAX_RATE] (m/s, m/s^2, rad/s).
-MIN_RATE, MAX_RATE = 1e-6, 1e6
-#: idleness_scale lies in [MIN_SCALE, MAX_SCALE] s (its square divides the idleness reward).
-MIN_SCALE, MAX_SCALE = 1e-3, 1e9
-#: Largest team and largest vertex id or anomaly count a config may name.
-MAX_ROBOTS = 1024
-MAX_VERTEX_ID = 2**31 - 1
-#: Largest padding size of the graph observation (its (V, V) edge matrix is built per robot).
-MAX_GRAPH_VERTICES = 4096
-#: interference_resend_limit lies in [0, MAX_RESENDS].
-MAX_RESENDS = 10**6
-#: Dynamic anomalies change the ground truth at most this many times per episode (expected,
-#: per anomaly, for the random rates): each change re-scores every robot's beliefs (O(n m)).
-MAX_ANOMALY_CHANGES = 1e4
-#: Largest number of scheduled robot failures, and of expected random failures per robot.
-MAX_FAILURES = 1e4
-#: Largest magnitude of a reward weight or bonus.
-MAX_WEIGHT = 1e9
-
-
-class ConfigError(ValueError):
-    """A PatrolConfig value of the wrong type or out of range: names the field, the value and
-    what would be valid."""
-
-
-class UnknownOptionError(TypeError):
-    """A config option that does not exist (a typo): names the option and the known ones."""
-
-
-# ---- small reusable checks: each returns the clean value or raises ConfigError ----------------
-
-
-def _show(value: Any, limit: int = 80) -> str:
-    """repr() cut to ``limit`` characters (and safe for ints beyond Python's str limit)."""
-    try:
-        r = repr(value)
-    except ValueError:  # an int with more than sys.get_int_max_str_digits() digits
-        return f"<{type(value).__name__} of {value.bit_length()} bits>"
-    return r if len(r) <= limit else r[:limit] + "..."
-
-
-def _fail(name: str, value: Any, must: str) -> ConfigError:
-    return ConfigError(f"PatrolConfig.{name} = {_show(value)}: must be {must}")
-
-
-def _check(cond: bool, name: str, value: Any, must: str) -> None:
-    if not cond:
-        raise _fail(name, value, must)
-
-
-def _is_int(x: Any) -> bool:
-    return isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_))
-
-
-def _finite(x: Any) -> bool:
-    """A real number that is not inf or nan (ints of any size count: they compare exactly)."""
-    return _is_int(x) or (isinstance(x, (float, np.floating)) and math.isfinite(x))
-
-
-def _plain(x: Any) -> Any:
-    """numpy scalars as the equal Python int / float (JSON-ready); others unchanged."""
-    return x.item() if isinstance(x, np.generic) else x
-
-
-def _number(
-    name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False, zero: bool = False
-) -> float:
-    """A real number (not a bool or string) in [lo, hi] ((lo, hi] when ``lo_open``); ``zero``
-    also allows exactly 0 below ``lo`` (e.g. "0 = off")."""
-    left = "(" if lo_open else "["
-    must = f"a number in {left}{lo:g}, {hi:g}]" + (" or 0" if zero else "")
-    if not _finite(value):
-        raise _fail(name, value, must)
-    if zero and value == 0:
-        return _plain(value)
-    if not ((value > lo if lo_open else value >= lo) and value <= hi):
-        raise _fail(name, value, must)
-    return _plain(value)
-
-
-def _integer(name: str, value: Any, lo: int, hi: int) -> int:
-    """An integer (Python or numpy, not a bool, not a float) in [lo, hi]."""
-    if not (_is_int(value) and lo <= value <= hi):
-        raise _fail(name, value, f"an integer in [{lo}, {hi}]")
-    return int(value)
-
-
-def _flag(name: str, value: Any) -> bool:
-    """True or False (numpy bools accepted; 0, 1 and strings are not)."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise _fail(name, value, "True or False")
-    return bool(value)
-
-
-def _choice(name: str, value: Any, options: tuple[str, ...]) -> str:
-    """One of the strings ``options``."""
-    if not (isinstance(value, str) and value in options):
-        raise _fail(name, value, f"one of {options}")
-    return value
-
-
-def _sequence(name: str, value: Any, what: str) -> tuple:
-    """A list, tuple or 1-d array as a tuple; strings, bytes, mappings, sets and scalars raise
-    (``'01'`` is not a sequence of two numbers)."""
-    if isinstance(value, np.ndarray) and value.ndim == 1:
-        return tuple(value.tolist())
-    if not isinstance(value, (list, tuple)):
-        raise _fail(name, value, f"a list or tuple of {what}")
-    return tuple(value)
-
-
-def _vertex_ids(name: str, value: Any) -> tuple[int, ...]:
-    """A sequence of vertex ids (integers in [0, MAX_VERTEX_ID])."""
-    seq = _sequence(name, value, "vertex ids")
-    for v in seq:
-        if not (_is_int(v) and 0 <= v <= MAX_VERTEX_ID):
-            raise _fail(name, value, f"vertex ids (integers >= 0), not {_show(v)}")
-    return tuple(int(v) for v in seq)
-
 
 #: Every plain number option: name -> (lo, hi, lo_open, zero allowed); see docs/robustness.md.
 _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
@@ -312,7 +117,7 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "blocking_clearance": (0.0, MAX_LENGTH, True, False),
     "blocking_resume_delay": (0.0, MAX_TIME, False, False),
     "costmap_robot_radius": (0.0, MAX_LENGTH, True, False),
-    "robot_radius": (0.0, MAX_LENGTH, True, False),
+    "stage_radius": (0.0, MAX_LENGTH, True, False),
     "planner_patience": (0.0, MAX_TIME, False, False),
     "recovery_rotate_time": (0.0, MAX_TIME, False, False),
     "backup_time": (0.0, MAX_TIME, False, False),
@@ -322,7 +127,7 @@ _NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
 #: Every True/False option.
 _FLAGS = (
     "narrow_passages",
-    "recovery",
+    "planner_recovery",
     "visit_on_pass",
     "obs_visit_stats",
     "record_series",
@@ -347,7 +152,7 @@ class PatrolConfig:
             event model's motion, interference and blocking options (speed and acceleration
             come from ``speed``, ``accel``, ``turn_rate``, ``turn_accel``; the goal counts as
             reached within ``goal_tolerance``; a leg without progress for
-            ``planner_patience`` s runs move_base's recovery cycle under ``recovery``, then
+            ``planner_patience`` s runs move_base's recovery cycle under ``planner_recovery``, then
             the back-up and the resends; stalls follow ``stall_probability``); perception,
             exchanges, visits, anomalies, message loss and metrics are shared.
         local_planner: the navground behaviour driving each body under ``backend="navground"``:
@@ -456,7 +261,7 @@ class PatrolConfig:
         narrow_passages: robots as obstacles in single-lane passages (docs/model.md,
             "Meetings in narrow passages"): an edge whose passage width (from the map's
             occupancy image, :mod:`patrol_env.maps.passages`; wide when unknown) is below
-            ``3 costmap_robot_radius + robot_radius`` is single-lane; on a head-on meeting there
+            ``3 costmap_robot_radius + stage_radius`` is single-lane; on a head-on meeting there
             the robot nearer the passage end behind it (ties: the higher id) turns, drives back
             to that end, waits until the other has passed it, turns and goes on; the other
             waits where it met it until the yielder is out.  Needs ``blocking="yield"``:
@@ -466,17 +271,19 @@ class PatrolConfig:
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
-        robot_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this.
-        recovery: move_base's recovery on a blocked path: a robot blocked for
+        stage_radius: 0.225 m, the Stage robot's disc (crobot.inc); stalls below 2x this
+            (a saved config's ``robot_radius``).
+        planner_recovery: move_base's recovery on a blocked path: a robot blocked for
             ``5 planner_patience + 2 recovery_rotate_time`` (four recovery behaviours, each
             after the planner's patience, then the abort) backs up for ``backup_time`` and
             resends its goal (one of ``interference_resend_limit`` resends on the leg; after
-            them it abandons the leg and decides again).  Preset: graph False, ros True.
+            them it abandons the leg and decides again).  Preset: graph False, ros True
+            (a saved config's ``recovery``).
         planner_patience: 5 s (move_base default).  recovery_rotate_time: 0.05 s (one 20 Hz
             cycle of rotate_recovery, which stops at once under yaw_goal_tolerance 6.28).
         backup_time: 1.01 s (PatrolAgent::backup(): 101 cycles at 100 Hz).
         stall_probability: chance that a collision (a robot moving closer than
-            ``2 robot_radius`` to one it blocked) stalls both, drawn from the episode's own
+            ``2 stage_radius`` to one it blocked) stalls both, drawn from the episode's own
             stall stream; 0 (default) = never.  No reference pins it.
         stall_mode: "recover" (both robots stay put for one recovery cycle, the abort and the
             backup, then abandon their legs) or "dead_robot" (they stay put for
@@ -511,9 +318,9 @@ class PatrolConfig:
         failure_mode: "stop" (the robot halts where it is and stays an obstacle, but senses,
             decides and exchanges nothing) or "vanish" (it leaves the world: no obstacle, no
             contacts).
-        recovery_time: None (default): a failed robot never comes back; else it comes back
-            this many seconds after failing, where it halted, with unknown beliefs, and
-            decides again.
+        failure_recovery_time: None (default): a failed robot never comes back; else it comes
+            back this many seconds after failing, where it halted, with unknown beliefs, and
+            decides again (a saved config's ``recovery_time``).
     Environment
         action_mode: "neighbors" (the mask allows the current vertex's neighbours) or "any"
             (every other vertex, reached by shortest path).
@@ -598,8 +405,8 @@ class PatrolConfig:
     interference_cooldown: float | None = None
     narrow_passages: bool | None = None
     costmap_robot_radius: float | None = None
-    robot_radius: float = 0.225
-    recovery: bool | None = None
+    stage_radius: float = 0.225
+    planner_recovery: bool | None = None
     planner_patience: float = 5.0
     recovery_rotate_time: float = 0.05
     backup_time: float = 1.01
@@ -618,7 +425,7 @@ class PatrolConfig:
     failures: tuple[tuple[float, int], ...] = ()
     failure_rate: float = 0.0
     failure_mode: str = "stop"
-    recovery_time: float | None = None
+    failure_recovery_time: float | None = None
     action_mode: str = "neighbors"
     invalid_action: str = "keep"
     obs_mode: str = "flat"
@@ -903,22 +710,35 @@ class PatrolConfig:
         )
         set_(self, "failure_rate", rate)
         _choice("failure_mode", self.failure_mode, FAILURE_MODES)
-        if self.recovery_time is not None:
-            rt = _number("recovery_time", self.recovery_time, MIN_REPEAT_TIME, MAX_TIME)
+        if self.failure_recovery_time is not None:
+            name = "failure_recovery_time"
+            rt = _number(name, self.failure_recovery_time, MIN_REPEAT_TIME, MAX_TIME)
             _check(
                 self.duration / rt <= MAX_REPEATS,
-                "recovery_time",
+                name,
                 rt,
                 f"None or at least {self.duration / MAX_REPEATS:g} s (at most "
                 f"{MAX_REPEATS:g} recoveries in an episode of duration {self.duration!r})",
             )
-            set_(self, "recovery_time", rt)
+            set_(self, name, rt)
 
     # ---- derived values -------------------------------------------------------------------
     @property
     def quorum(self) -> int:
         """q = ceil(quorum_fraction * n_robots), at least 1 (7 of 8 robots by default)."""
-        return max(1, math.ceil(self.quorum_fraction * self.n_robots - 1e-9))
+        return self.world.quorum
+
+    @cached_property
+    def world(self) -> WorldConfig:
+        """What the simulator reads, grouped by mechanism
+        (:class:`patrol_env.sim.world_config.WorldConfig`; docs/env.md, "Config layers")."""
+        return world_of(self)
+
+    @cached_property
+    def env(self) -> EnvConfig:
+        """What only the env layer reads: observation, action, reward, recording
+        (:class:`patrol_env.config_layers.EnvConfig`)."""
+        return env_of(self)
 
     def check_against(self, n_vertices: int, source: str = "map") -> None:
         """Raise ConfigError when a vertex id in the config is not a vertex of the map, or when
@@ -970,6 +790,7 @@ class PatrolConfig:
 
         Changing ``fidelity`` re-applies the preset to every preset field not in ``changes``.
         """
+        changes, renamed = modern_names(changes)
         known = {f.name for f in fields(self)}
         unknown = sorted(set(changes) - known)
         if unknown:
@@ -978,7 +799,8 @@ class PatrolConfig:
             changes = {**{k: None for k in PRESET_FIELDS}, **changes}
         elif "blocking" in changes and "narrow_passages" not in changes:
             changes = {**changes, "narrow_passages": None}  # follows the new blocking mode
-        return dataclasses.replace(self, **changes)
+        with as_written(renamed):
+            return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-ready dict (tuples become lists)."""
@@ -997,11 +819,11 @@ class PatrolConfig:
                 f"{type(data).__name__}: {data!r}"[:300]
             )
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known - set(LEGACY_OPTIONS))
+        unknown = sorted(set(data) - known - set(LEGACY_OPTIONS) - set(RENAMED))
         if unknown:
             raise UnknownOptionError(unknown_options_message(unknown, known))
         kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
-        return cls(**_from_legacy(kw))
+        return cls(**from_legacy(kw))
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -1022,6 +844,8 @@ def unknown_options_message(unknown, known) -> str:
     import difflib
 
     parts = []
+    n_known = len(known)
+    known = set(known) | set(RENAMED)
     for k in sorted(map(str, unknown)):
         if k in LEGACY_OPTIONS:
             parts.append(f"{k!r} ({LEGACY_OPTIONS[k]})")
@@ -1030,7 +854,7 @@ def unknown_options_message(unknown, known) -> str:
         parts.append(f"{k!r} (did you mean {close[0]!r}?)" if close else repr(k))
     noun = "option" if len(parts) == 1 else "options"
     return (
-        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {len(known)} fields are in "
+        f"unknown PatrolConfig {noun} {', '.join(parts)}; the {n_known} fields are in "
         "help(patrol_env.PatrolConfig) and docs/env.md"
     )
 
@@ -1042,35 +866,18 @@ def _checked_init(init):
 
     @functools.wraps(init)
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs, renamed = modern_names(kwargs)
         known = {f.name for f in fields(PatrolConfig)}
         unknown = set(kwargs) - known
         if unknown:
             raise UnknownOptionError(unknown_options_message(unknown, known))
-        init(self, *args, **kwargs)
+        with as_written(renamed):
+            init(self, *args, **kwargs)
 
     return __init__
 
 
 PatrolConfig.__init__ = _checked_init(PatrolConfig.__init__)  # type: ignore[method-assign]
 
-
-def _from_legacy(kw: dict[str, Any]) -> dict[str, Any]:
-    """Options of a config saved by an older version in today's fields (``LEGACY_OPTIONS``):
-    ``goal_wait`` is added to ``decision_delay``; ``interference=False`` becomes
-    ``interference_mode="none"`` (``True`` keeps the saved mode).  Others pass unchanged."""
-    if "goal_wait" not in kw and "interference" not in kw:
-        return kw
-    kw = dict(kw)
-    gw = kw.pop("goal_wait", 0.0)
-    if gw is None:
-        gw = 0.0
-    on = kw.pop("interference", True)
-    _flag("interference", on)
-    if gw != 0.0:
-        _number("goal_wait", gw, 0.0, MAX_TIME)
-        dd = kw.get("decision_delay")
-        # the departure summed goal_wait + decision_delay; a preset's 0 counts when unset
-        kw["decision_delay"] = gw + (0.0 if dd is None else dd)
-    if not on:
-        kw["interference_mode"] = "none"
-    return kw
+#: the renamed options (:data:`patrol_env.config_legacy.RENAMED`)
+RENAMED_OPTIONS = RENAMED

@@ -76,10 +76,10 @@ def test_recovery_cycles_backups_and_resends_then_abandon(opts, cycle, aborts):
 
 
 def test_without_recovery_no_plan_abandons_after_the_patience():
-    """``recovery=False``: the backend's own rule, one new plan after 5 s without progress and
+    """``planner_recovery=False``: the backend's own rule, one new plan after 5 s without progress and
     the abandon when stuck again; behind the wall there is no plan, so the abandon comes after
     the 5 s (no back-up, no resend)."""
-    env = closed_corridor(recovery=False, duration=60.0)
+    env = closed_corridor(planner_recovery=False, duration=60.0)
     seen = decisions(env, [1, 1, 1])
     (t1, a1, _), (t2, a2, _) = seen[1], seen[2]
     assert a1 and a2

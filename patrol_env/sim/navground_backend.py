@@ -8,8 +8,8 @@ the event simulator's own (docs/architecture.md, "The motion backend seam").
 
 The world (navground 0.7, ``navground.sim.World``): the map's walls
 (:func:`patrol_env.maps.walls.walls_of`) as line obstacles, one agent per robot: a disc of
-``robot_radius`` (Stage's 0.225 m robot), the costmap's extra ``costmap_robot_radius -
-robot_radius`` as the behaviour's safety margin, two-wheel differential drive with torque
+``stage_radius`` (Stage's 0.225 m robot), the costmap's extra ``costmap_robot_radius -
+stage_radius`` as the behaviour's safety margin, two-wheel differential drive with torque
 limits (``2WDiffDyn``: ``speed`` m/s forward, ``turn_rate`` rad/s, ``accel`` m/s^2 and, when
 ``turn_accel`` > 0, that angular acceleration), the local behaviour ``local_planner`` and
 the other robots sensed within ``SENSING_RANGE`` (the costmap's obstacle_range).
@@ -117,13 +117,15 @@ class NavgroundMotion:
                 if pts is None:
                     pts = [tuple(graph.pos[u]), tuple(graph.pos[v])]
                 self.edge_points[(u, int(v))] = [(float(x), float(y)) for x, y in pts]
-        self.tol = max(cfg.goal_tolerance, MIN_GOAL_TOLERANCE)
+        self.tol = max(cfg.motion.goal_tolerance, MIN_GOAL_TOLERANCE)
         self.tol2 = self.tol * self.tol
-        self.intf = cfg.interference_mode  # the controller rule on a meeting
-        self.r2 = cfg.comm_range**2
-        self.d2 = cfg.interference_distance**2
-        self.touch2 = (2.0 * cfg.robot_radius) ** 2
-        self.recover = cfg.recovery  # move_base's recovery cycle, the abort and the back-up
+        self.intf = cfg.interference.mode  # the controller rule on a meeting
+        self.r2 = cfg.comm.range**2
+        self.d2 = cfg.interference.distance**2
+        self.touch2 = (2.0 * cfg.motion.stage_radius) ** 2
+        self.recover = (
+            cfg.interference.planner_recovery
+        )  # move_base's recovery cycle, the abort and the back-up
         self.world = None
         self.replanner = Replanner(self.walls, graph.pos)
 
@@ -132,7 +134,7 @@ class NavgroundMotion:
         """A new episode: a new world with every robot at rest on its start vertex."""
         sim = self.sim
         self.rob, self.ev, self.pairs = sim.robots, sim.events, sim.pairs
-        starts = start_points(self.graph.pos, sim.start_vertices, self.cfg.robot_radius)
+        starts = start_points(self.graph.pos, sim.start_vertices, self.cfg.motion.stage_radius)
         self.agents = [
             make_agent(self.core, self.nsim, self.cfg, i, x, y) for i, (x, y) in enumerate(starts)
         ]
@@ -159,9 +161,8 @@ class NavgroundMotion:
         self.hold_until = [-INF] * n  # an interference stop: standing still until then
         self.stopping = [False] * n  # braking for a "ros" interference stop
         self.stop_from = [0.0] * n  # when that interference stop began
-        # the controller layer with ``recovery`` (module docstring): the recovery behaviours
-        # run so far in the current stuck spell, when the next is due, the back-up after an
-        # abort and a stall (standing still until then)
+        # the controller layer (module docstring): recovery behaviours run in this stuck
+        # spell, when the next is due, the back-up and a stall (standing still until then)
         self.stage = [0] * n
         self.due = [INF] * n
         self.backup_until = [-INF] * n
@@ -178,7 +179,7 @@ class NavgroundMotion:
         """Robot i (at a decision point) heads for ``goal`` by the graph's shortest route."""
         sim, rob, cfg = self.sim, self.rob, self.cfg
         cur = check_goal(rob, i, goal, sim.m, self.ev.now)
-        if cfg.sense_at == "next_goal" and not rob.abandoned[i]:
+        if cfg.perception.sense_at == "next_goal" and not rob.abandoned[i]:
             sim.visiting.measure(i, goal, self.ev.now)
         verts, _, cum, _ = sim.legs.route(cur, goal)
         pts: list[tuple[float, float]] = []
@@ -194,7 +195,9 @@ class NavgroundMotion:
         k0 = min(range(first), key=lambda k: (math.dist((x, y), pts[k]), -k))
         k0 = min(k0 + 1, len(pts) - 1)
         t = self.ev.now
-        wait = cfg.decision_delay + cfg.message_delay * rob.messages[i] + rob.extra_wait[i]
+        wait = (
+            cfg.motion.decision_delay + cfg.comm.message_delay * rob.messages[i] + rob.extra_wait[i]
+        )
         if rob.decisions[i] == 0:
             wait += rob.start_wait[i]
         rob.messages_sent[i] += rob.messages[i]
@@ -209,7 +212,7 @@ class NavgroundMotion:
         self.stopping[i] = False
         rob.leg_stops[i] = 0
         self.stage[i] = 0
-        self.due[i] = t + wait + cfg.planner_patience
+        self.due[i] = t + wait + cfg.interference.planner_patience
         self.backup_until[i] = -INF
         self.stall_until[i] = -INF
         self.odometer[i] = 0.0
@@ -293,7 +296,7 @@ class NavgroundMotion:
         if not alive:
             self.halted[i] = True
             agent.behavior.target = self.core.Target.Stop()
-            if self.cfg.failure_mode == "vanish":
+            if self.cfg.faults.mode == "vanish":
                 agent.enabled = False
         else:
             self.halted[i] = False
@@ -397,17 +400,17 @@ class NavgroundMotion:
         if (x - x0) ** 2 + (y - y0) ** 2 >= PROGRESS * PROGRESS:
             self.mark[i] = (t, x, y, h0)
             self.stage[i] = 0
-            self.due[i] = t + self.cfg.planner_patience
+            self.due[i] = t + self.cfg.interference.planner_patience
         elif self.recover:
             if t >= self.due[i]:
                 h = float(self.agents[i].orientation)
                 if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
                     self.mark[i] = (t, x, y, h)
                     self.stage[i] = 0
-                    self.due[i] = t + self.cfg.planner_patience
+                    self.due[i] = t + self.cfg.interference.planner_patience
                 else:
                     self._recovery_step(i, t)
-        elif t - t0 >= self.cfg.planner_patience:
+        elif t - t0 >= self.cfg.interference.planner_patience:
             h = float(self.agents[i].orientation)
             if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
                 self.mark[i] = (t, x, y, h)
@@ -423,7 +426,7 @@ class NavgroundMotion:
         rob.vertex[i] = v
         if sim._routes:
             sim.visits.route_log.append((t, i, v))
-        if self.cfg.visit_on_pass:
+        if self.cfg.perception.visit_on_pass:
             sim.visiting.visit(i, v, t)
 
     def _stop(self, i: int, t: float) -> None:

@@ -33,8 +33,8 @@ def recovery_step(self, i: int, t: float) -> None:
     if k < RECOVERY_BEHAVIOURS:
         self._new_plan(i, t)
         self.stage[i] = k + 1
-        rotate = cfg.recovery_rotate_time if k % 2 else 0.0
-        self.due[i] = due + cfg.planner_patience + rotate
+        rotate = cfg.interference.recovery_rotate_time if k % 2 else 0.0
+        self.due[i] = due + cfg.interference.planner_patience + rotate
         return
     blk = self.sim.blocking.state
     blk.recoveries[i] += 1
@@ -42,7 +42,7 @@ def recovery_step(self, i: int, t: float) -> None:
     self.agents[i].behavior.target = self.core.Target.Stop()
     self.agents[i].twist = self.core.Twist2((0.0, 0.0), 0.0)
     self.targeted[i] = False
-    self.backup_until[i] = due + cfg.backup_time
+    self.backup_until[i] = due + cfg.interference.backup_time
     self.stop_from[i] = self.mark[i][0]  # the stuck spell and the back-up are time lost
     self._backed_up(i, t)
 
@@ -57,14 +57,14 @@ def backed_up(self, i: int, t: float) -> None:
     self.backup_until[i] = -INF
     self.sim.blocking.lose(i, self.stop_from[i], end)
     rob = self.rob
-    if rob.leg_stops[i] > self.cfg.interference_resend_limit:
+    if rob.leg_stops[i] > self.cfg.interference.resend_limit:
         rob.aborted[i] += 1
         self._abandon(i, t)
         return
     self._new_plan(i, t)
     self.mark[i] = (end, self.xs[i], self.ys[i], float(self.agents[i].orientation))
     self.stage[i] = 0
-    self.due[i] = end + self.cfg.planner_patience
+    self.due[i] = end + self.cfg.interference.planner_patience
 
 
 def collide(self, i: int, j: int, t: float) -> None:
@@ -74,7 +74,7 @@ def collide(self, i: int, j: int, t: float) -> None:
     ``dead_robot_time``), then abandon their legs."""
     blk = self.sim.blocking.state
     blk.stall_draws += 1
-    if self.stall_rng.random() >= self.cfg.stall_probability:
+    if self.stall_rng.random() >= self.cfg.interference.stall_probability:
         return
     blk.stalls += 1
     until = t + self.stall_for
