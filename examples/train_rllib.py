@@ -7,11 +7,14 @@ invalid goals masked, only deciding robots sampled (:mod:`patrol_env.integration
 
 One line per training iteration::
 
-    iter N  env_steps/s X  decisions/s Y  return Z
+    iter N  env_steps/s X  decisions/s Y  return Z  idleness W
 
 env_steps/s: parallel-env steps sampled per wall-clock second of the iteration; decisions/s:
 robot decisions (RLlib's agent steps) per second; return: RLlib's mean episode return (the sum
-over robots of their team rewards) of the episodes finished recently.  ``--minutes`` is the wall-time
+over robots of their rewards: differential ones, see :func:`masked_ppo_config`, so measured
+against a moving reward rate) of the episodes finished recently; idleness: their mean
+time-averaged idleness in seconds (the patrol's yardstick).  The PPO settings are those of
+:func:`~patrol_env.integrations.rllib.masked_ppo_config` (the project's MaskablePPO trainer's).  ``--minutes`` is the wall-time
 budget of training (no iteration starts that would overrun it at the last one's pace); ``--out DIR`` saves the shared RLModule (``DIR/module``) and
 the per-iteration log (``DIR/log.csv``) for ``--evaluate``, which runs the saved policy and the
 classic baselines on the same env with :func:`patrol_env.rollout` (one episode per seed).
@@ -41,7 +44,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--minutes", type=float, default=None, help="stop after this wall time")
     p.add_argument("--batch", type=int, default=4000, help="decisions per training batch")
     p.add_argument("--lr", type=float, default=3e-4)
-    p.add_argument("--epochs", type=int, default=10, help="PPO epochs per batch")
+    p.add_argument("--epochs", type=int, default=5, help="PPO epochs per batch")
+    p.add_argument(
+        "--no-average-reward",
+        action="store_true",
+        help="train on the plain rewards instead of the differential ones",
+    )
     p.add_argument(
         "--sample-only",
         action="store_true",
@@ -101,10 +109,11 @@ def train(args: argparse.Namespace) -> None:
             env_config(args),
             env_runners=args.env_runners,
             envs_per_runner=args.envs_per_runner,
+            average_reward=not args.no_average_reward,
         )
         .training(
             train_batch_size_per_learner=args.batch,
-            minibatch_size=min(512, args.batch),
+            minibatch_size=min(256, args.batch),
             num_epochs=args.epochs,
             lr=args.lr,
         )
@@ -127,19 +136,23 @@ def train(args: argparse.Namespace) -> None:
         env_steps = runners["num_env_steps_sampled_lifetime"]
         agent_steps = _total(runners["num_agent_steps_sampled_lifetime"])
         ret = runners.get("episode_return_mean", math.nan)
+        idleness = runners.get("patrol", {}).get("time_avg_idleness", math.nan)
         row = {
             "iter": it,
             "wall": time.perf_counter() - t_start,
             "env_steps_per_s": (env_steps - env_prev) / dt,
             "decisions_per_s": (agent_steps - agent_prev) / dt,
             "return": ret,
+            "time_avg_idleness": idleness,
             "env_steps": env_steps,
+            "decisions": agent_steps,
         }
         env_prev, agent_prev = env_steps, agent_steps
         log.append(row)
         print(
             f"iter {it}  env_steps/s {row['env_steps_per_s']:.0f}  "
-            f"decisions/s {row['decisions_per_s']:.0f}  return {ret:.4g}",
+            f"decisions/s {row['decisions_per_s']:.0f}  return {ret:.4g}  "
+            f"idleness {idleness:.4g}",
             flush=True,
         )
         if args.out:

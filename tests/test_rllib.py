@@ -150,3 +150,31 @@ def test_a_failed_robot_is_not_observed_until_the_end_and_nothing_is_nan():
             after.append(set(obs))
     assert after and all("robot_1" not in s for s in after)
     assert "robot_1" in obs  # its last observation, at the episode's end
+
+
+def test_differential_reward_subtracts_the_previous_episodes_rate_per_second():
+    """average_reward: the first episode's rewards are the plain ones, the rate is then the
+    mean reward per robot per simulated second, and every robot's next-episode return is its
+    plain return minus that rate times the duration (its observation times telescope)."""
+    plain = PatrolRLlibEnv(SMALL)
+    diff = PatrolRLlibEnv({**SMALL, "average_reward": True})
+    _, ret1, _, _, _ = _run(plain, 4, _lowest_valid)
+    _, dret1, _, _, _ = _run(diff, 4, _lowest_valid)
+    assert dret1 == pytest.approx(ret1, rel=1e-12)
+    duration, n = SMALL["duration"], SMALL["n_robots"]
+    rho = sum(ret1.values()) / (n * duration)
+    assert rho < 0 and diff.reward_rate == pytest.approx(rho, rel=1e-12)
+    _, ret2, _, _, _ = _run(plain, 5, _lowest_valid)
+    _, dret2, _, _, _ = _run(diff, 5, _lowest_valid)
+    for a in plain.possible_agents:
+        assert dret2[a] == pytest.approx(ret2[a] - rho * duration, rel=1e-9, abs=1e-12)
+    # the rate then averages the two episodes' rates with weight 1/2
+    rho2 = sum(ret2.values()) / (n * duration)
+    assert diff.reward_rate == pytest.approx(0.5 * (rho + rho2), rel=1e-12)
+
+
+def test_env_options_reach_the_parallel_env_and_bad_keys_are_refused():
+    env = PatrolRLlibEnv({**SMALL, "noise": 0.2, "obs_idleness": "shared"})
+    assert env.env.config.noise == 0.2 and env.env.config.n_robots == 3
+    with pytest.raises(ValueError, match="average_reward"):
+        PatrolRLlibEnv({**SMALL, "average_reward": "yes"})

@@ -24,6 +24,16 @@ observation (with the default team reward: minus the idleness integral over that
 with its next observation; so the returns are the parallel env's, and a policy's value is not
 spread over the steps in which it did not act.
 
+``average_reward=True`` (an env-config key, default False; :func:`masked_ppo_config` turns it
+on) makes the rewards differential, as ``agents.PatrolDecisionEnv``'s option of that name does:
+a robot's reward becomes that sum minus ``rho`` times the simulated seconds since its previous
+observation, ``rho`` the mean reward per robot per simulated second of this env's previous
+episodes (an exponential average with weight 1/2; 0 during the first episode; ``reward_rate``
+reads it).  RLlib discounts per step of a robot's own episode, i.e. per decision, while the
+idleness cost accrues per simulated second: with the plain reward a short move makes the next
+decision come sooner and costs less, so a discount below 1 favours frequent short moves
+(docs/agents.md, "Choosing the reward and the discount"); the differential reward removes that.
+
 With the parallel env's default ``invalid_action="keep"`` an action outside the mask becomes
 the lowest valid one and is counted in ``invalid_actions``, so RLlib's env check, which samples
 the action spaces without the mask, passes.  The per-step infos are empty; the infos of the
@@ -52,7 +62,7 @@ except ImportError as exc:  # the optional "rllib" extra
 from patrol_env.env import info_scalars, make
 
 #: the config keys that are not PatrolConfig fields
-ENV_KEYS = ("map",)
+ENV_KEYS = ("map", "average_reward")
 
 
 class PatrolRLlibEnv(MultiAgentEnv):
@@ -61,13 +71,25 @@ class PatrolRLlibEnv(MultiAgentEnv):
     Args:
         config: RLlib's env config (a dict): ``map`` (default ``"office"``) and any
             :class:`~patrol_env.config.PatrolConfig` field (``n_robots``, ``fidelity``,
-            ``duration``, ...).
+            ``duration``, ...), and ``average_reward`` (bool, default False: the differential
+            reward of the module docstring).  Every PatrolConfig field reaches
+            :func:`patrol_env.make` as it is.
     """
 
     def __init__(self, config: dict | None = None) -> None:
         super().__init__()
         options = dict(config or {})
         map_ = options.pop("map", "office")
+        average = options.pop("average_reward", False)
+        if not isinstance(average, bool):
+            raise ValueError(
+                f"PatrolRLlibEnv: average_reward must be True or False, got {average!r}"
+            )
+        self.average_reward = average
+        #: rho of the differential reward (mean reward per robot per simulated second)
+        self.reward_rate = 0.0
+        self._episodes = 0
+        self._ep_reward = 0.0
         if options.get("obs_mode", "flat") != "flat":
             raise ValueError(
                 f"PatrolRLlibEnv: obs_mode={options['obs_mode']!r} is not supported; "
@@ -88,6 +110,7 @@ class PatrolRLlibEnv(MultiAgentEnv):
         self.observation_spaces = {a: agent_space for a in self.possible_agents}
         self.action_spaces = {a: spaces.Discrete(m) for a in self.possible_agents}
         self._acc = np.zeros(len(self.possible_agents))
+        self._t_obs = np.zeros(len(self.possible_agents))  # time of each robot's last observation
 
     # ---- helpers -------------------------------------------------------------------------
     def _obs(self, i: int) -> dict[str, np.ndarray]:
@@ -105,6 +128,8 @@ class PatrolRLlibEnv(MultiAgentEnv):
         core.start_episode(seed, options)
         self.agents = list(self.possible_agents)
         self._acc[:] = 0.0
+        self._t_obs[:] = 0.0
+        self._ep_reward = 0.0
         names = self.possible_agents
         pending = sorted(core.sim.pending)
         return {names[i]: self._obs(i) for i in pending}, {names[i]: {} for i in pending}
@@ -121,14 +146,24 @@ class PatrolRLlibEnv(MultiAgentEnv):
         acc += rew
         names = self.possible_agents
         done = sim.done
+        now = float(sim.now)
+        rate = self.reward_rate if self.average_reward else 0.0
+        if self.average_reward:
+            self._ep_reward += float(rew.sum())
         who = range(len(names)) if done else sorted(sim.pending)
         obs, rewards = {}, {}
+        t_obs = self._t_obs
         for i in who:
             a = names[i]
             obs[a] = self._obs(i)
-            rewards[a] = float(acc[i])
+            rewards[a] = float(acc[i]) - rate * (now - t_obs[i])
             acc[i] = 0.0
+            t_obs[i] = now
         if done:
+            if self.average_reward:
+                rho = self._ep_reward / (len(names) * now) if now > 0 else 0.0
+                self.reward_rate = rho if self._episodes == 0 else 0.5 * (self.reward_rate + rho)
+                self._episodes += 1
             team = info_scalars(core.metrics())
             infos = {a: dict(team) for a in obs}
             truncs = dict.fromkeys(obs, True)
@@ -149,18 +184,53 @@ def register(name: str = "patrol_env") -> str:
     return name
 
 
+#: the episode metrics :class:`PatrolMetricsCallback` logs (``env_runners/patrol/<name>``)
+LOGGED_METRICS = ("time_avg_idleness", "avg_idleness", "worst_idleness")
+
+
+def metrics_callback():
+    """An RLlib callback class logging, for every finished episode, the team metrics of
+    :data:`LOGGED_METRICS` from its last step's infos (the mean over the iteration's episodes
+    lands in ``result["env_runners"]["patrol"]``): with the differential reward RLlib's episode
+    return is measured against a moving reward rate, so it is not the patrol's yardstick."""
+    from ray.rllib.callbacks.callbacks import RLlibCallback
+
+    class PatrolMetricsCallback(RLlibCallback):
+        def on_episode_end(self, *, episode, metrics_logger=None, **kwargs) -> None:
+            if metrics_logger is None:
+                return
+            infos = episode.get_infos(-1)
+            team = next((i for i in infos.values() if i), None)
+            if not team:
+                return
+            for key in LOGGED_METRICS:
+                if key in team:
+                    metrics_logger.log_value(("patrol", key), float(team[key]), reduce="mean")
+
+    return PatrolMetricsCallback
+
+
 def masked_ppo_config(
     env_config: dict | None = None,
     *,
     env_runners: int = 0,
     envs_per_runner: int = 1,
     fcnet_hiddens: tuple[int, ...] = (128, 128),
+    average_reward: bool = True,
 ):
     """A PPO config on :class:`PatrolRLlibEnv` with one policy shared by every robot and
     RLlib's action-masking RLModule (invalid goals get zero probability).
 
-    The rest is RLlib's PPO defaults (sampling may take up to 600 s per batch); set training parameters on the returned
-    ``PPOConfig`` (``.training(...)``)."""
+    The training settings are those of the project's MaskablePPO trainer
+    (``agents.train.PPO_DEFAULTS``): learning rate 3e-4, minibatches of 256, 5 epochs, GAE
+    lambda 0.95, entropy coefficient 0.01, clip 0.2, gradient norm clipped at 0.5, no KL term,
+    separate policy and value MLPs (``fcnet_hiddens``, tanh),
+    the differential reward (``average_reward``, on as ``agents.train`` turns it on) and the
+    same discount per simulated second: that trainer discounts by 0.99 per decision of the
+    team, a robot's own decisions are about ``n_robots`` team decisions apart, so here, where
+    a robot's episode advances only when it decides, gamma is ``0.99 ** n_robots``.  Set
+    others on the returned ``PPOConfig`` (``.training(...)``).  Sampling may take up to 600 s
+    per batch; :func:`metrics_callback` logs the episodes' idleness."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
     from ray.rllib.core.rl_module.rl_module import RLModuleSpec
@@ -168,15 +238,32 @@ def masked_ppo_config(
         ActionMaskingTorchRLModule,
     )
 
+    from patrol_env.config import PatrolConfig
+
+    env_config = dict(env_config or {})
+    env_config.setdefault("average_reward", average_reward)
+    n_robots = env_config.get("n_robots", PatrolConfig.__dataclass_fields__["n_robots"].default)
     return (
         PPOConfig()
-        .environment(PatrolRLlibEnv, env_config=dict(env_config or {}))
+        .environment(PatrolRLlibEnv, env_config=env_config)
         .env_runners(
             num_env_runners=env_runners,
             num_envs_per_env_runner=envs_per_runner,
             # RLlib's default 60 s is short for a batch on a busy machine: an iteration whose
             # sampling times out trains on nothing
             sample_timeout_s=600.0,
+        )
+        .callbacks(metrics_callback())
+        .training(
+            lr=3e-4,
+            minibatch_size=256,
+            num_epochs=5,
+            gamma=0.99 ** int(n_robots),
+            lambda_=0.95,
+            entropy_coeff=0.01,
+            clip_param=0.2,
+            use_kl_loss=False,
+            grad_clip=0.5,
         )
         .multi_agent(
             policies={"shared"},
@@ -188,7 +275,14 @@ def masked_ppo_config(
                 rl_module_specs={
                     "shared": RLModuleSpec(
                         module_class=ActionMaskingTorchRLModule,
-                        model_config={"head_fcnet_hiddens": list(fcnet_hiddens)},
+                        # as SB3's MlpPolicy with net_arch [128, 128]: separate policy and
+                        # value networks of tanh layers, a linear output each
+                        model_config={
+                            "fcnet_hiddens": list(fcnet_hiddens),
+                            "fcnet_activation": "tanh",
+                            "head_fcnet_hiddens": [],
+                            "vf_share_layers": False,
+                        },
                     )
                 }
             )
