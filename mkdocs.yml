@@ -73,6 +73,7 @@ nav:
       - Learned patrollers at the reference settings: results/learned-reference.md
       - Reward designs for average idleness: results/reward-designs.md
       - MAPPO with TorchRL: results/mappo-ring.md
+      - "RLlib PPO on cumberland": results/rllib-training.md
       - "Performance: first pass": results/perf-first-pass.md
       - "Performance: env layer pass": results/perf-env-layer.md
       - "Performance: simulator core pass": results/perf-core-pass.md
