@@ -27,10 +27,10 @@ def contacts(self, t: float) -> None:
     alive = self.sim.failures.state.alive
     inside = np.flatnonzero(d2 <= self.r2)
     if inside.size:
-        contacts = self.sim.contacts
+        exchanges = self.sim.exchanges
         le = self.pairs.last_exchange
-        to = self.cfg.comm_timeout
-        one_sided = contacts.one_sided
+        to = self.cfg.comm.timeout
+        one_sided = exchanges.one_sided
         li, lj = self.pair_list
         for k in inside.tolist():
             i, j = li[k], lj[k]
@@ -38,7 +38,7 @@ def contacts(self, t: float) -> None:
                 continue
             if (le[i][j] + to <= t or le[j][i] + to <= t) if one_sided else le[i][j] + to <= t:
                 self.publish()  # a distance-dependent loss reads the positions
-                contacts.exchange_now(i, j, t)
+                exchanges.exchange(i, j, t)
     touch = d2 < self.touch2
     self.near_contacts += int(np.count_nonzero(touch & ~self.touching))
     self.touching = touch
@@ -49,7 +49,7 @@ def contacts(self, t: float) -> None:
         hits = np.flatnonzero(near)
         if hits.size:
             lj = self.pair_list[1]
-            cool = self.cfg.interference_cooldown
+            cool = self.cfg.interference.cooldown
             for k in hits.tolist():
                 h = lj[k]
                 if (
@@ -85,7 +85,7 @@ def meet(self, h: int, t: float) -> None:
     self.stop_from[h] = t
     if self.intf == "pause":
         self.agents[h].twist = self.core.Twist2((0.0, 0.0), 0.0)
-        self.hold_until[h] = t + self.cfg.interference_pause
+        self.hold_until[h] = t + self.cfg.interference.pause
     else:
         self.stopping[h] = True
 
@@ -98,12 +98,12 @@ def interference_stop(self, i: int, t: float) -> None:
             return
         self.stopping[i] = False
         rob.leg_stops[i] += 1
-        if rob.leg_stops[i] > self.cfg.interference_resend_limit:
+        if rob.leg_stops[i] > self.cfg.interference.resend_limit:
             self.sim.blocking.lose(i, self.stop_from[i], t)
             rob.aborted[i] += 1
             self._abandon(i, t)
             return
-        self.hold_until[i] = t + self.cfg.interference_pause
+        self.hold_until[i] = t + self.cfg.interference.pause
     if t >= self.hold_until[i]:
         self.sim.blocking.lose(i, self.stop_from[i], t)
         self.hold_until[i] = -INF
