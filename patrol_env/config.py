@@ -31,6 +31,9 @@ MAX_GE_RATE = 1000.0
 OBS_MODES = ("flat", "graph")
 #: what the idleness column of the graph observation is built from (docs/env.md)
 OBS_IDLENESS = ("shared", "known")
+#: where the observation's team columns come from: the simulator ("team", the oracle) or what
+#: each robot learnt over the coordination channel and its own sensing ("channels", honest)
+OBS_KNOWLEDGE = ("team", "channels")
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
 MESSAGE_CHANNELS = ("global", "agent_loop")
@@ -538,6 +541,16 @@ class PatrolConfig:
             draw per visit and working receiver; with no message loss every visit arrives and
             the two coincide).  Meant for learned policies: the draws come from the message
             channel's stream, which scripted policies' messages also use.
+        obs_knowledge: where the observation's columns about the team come from (flat and
+            graph modes, the batched env; :mod:`patrol_env.sim.knowledge`).  "team"
+            (default, the oracle observation): the simulator's idleness, every robot's goal
+            and position, a failure known at once.  "channels" (the honest observation):
+            robot i's own tables, fed only by the coordination messages the classics use
+            (each visit and each decision is a message to every other robot, delivered
+            ``message_delay`` later under ``message_channel="agent_loop"``, at once under
+            "global", each delivery drawn with the message channel's loss and radio model
+            from its own stream), and by seeing the robots within ``comm_range``; a failed
+            robot is only silent.  ``state()`` keeps the full state either way.
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
             divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
@@ -624,6 +637,7 @@ class PatrolConfig:
     max_vertices: int | None = None
     obs_visit_stats: bool = False
     obs_idleness: str = "shared"
+    obs_knowledge: str = "team"
     reward: str = "idleness"
     reward_f_weight: float = 0.0
     reward_consensus_bonus: float = 0.0
@@ -744,6 +758,19 @@ class PatrolConfig:
                 f"PatrolConfig.obs_idleness = {self.obs_idleness!r}: the per-robot idleness "
                 f"tables belong to the graph observation, but obs_mode = {self.obs_mode!r} "
                 f"(set obs_mode='graph')"
+            )
+        _choice("obs_knowledge", self.obs_knowledge, OBS_KNOWLEDGE)
+        if self.obs_knowledge == "channels" and self.obs_idleness != "shared":
+            raise ConfigError(
+                f"PatrolConfig.obs_idleness = {self.obs_idleness!r}: obs_knowledge = "
+                f"'channels' already builds every idleness column from each robot's own "
+                f"messages (leave obs_idleness at 'shared')"
+            )
+        if self.obs_knowledge == "channels" and self.obs_visit_stats:
+            raise ConfigError(
+                "PatrolConfig.obs_visit_stats = True: the visit-statistics columns are built "
+                "from the team-wide visits, which obs_knowledge = 'channels' does not give a "
+                "robot (set obs_visit_stats=False or obs_knowledge='team')"
             )
         if self.obs_visit_stats and self.obs_mode != "graph":
             raise ConfigError(

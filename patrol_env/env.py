@@ -887,8 +887,6 @@ class PatrolEnv(ParallelEnv):
             starts = self._reset_starts(opts.get("start_vertices"))
         sim.start_vertices, sim.fixed_anomalies = starts, anomalies
         self.sim.reset(self.np_random)
-        if self._graph_obs is not None:
-            self._graph_obs.start(self.sim)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
         self._f_prev = self.sim.tracker.f_score

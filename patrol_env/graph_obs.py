@@ -114,37 +114,12 @@ class GraphObservation:
         self.edges, self.node_mask = edges, mask
         self.space = graph_observation_space(V, self.visit_stats)
         self.known = config.obs_idleness == "known"
-        self._known: np.ndarray | None = None  # (n, m) last visit of each vertex robot i knows
-        self._read = 0  # episode index of the next visit the tables have not taken in
 
-    def start(self, sim) -> None:
-        """A new episode of ``sim`` has begun: reset the per-robot tables (``obs_idleness``)."""
-        if self.known:
-            self._known = np.tile(np.asarray(sim.last_visit, dtype=np.float64), (self.n, 1))
-            self._read = sim.visit_base + len(sim.visit_log)
-
-    def update_known(self, sim) -> np.ndarray:
-        """The per-robot tables with every visit registered so far taken in (module doc)."""
-        known = self._known
-        if known is None:
-            raise RuntimeError("obs_idleness='known': start(sim) was not called at reset")
-        base, log = sim.visit_base, sim.visit_log
-        end = base + len(log)
-        if self._read < end:
-            if self._read < base:
-                raise RuntimeError(
-                    f"obs_idleness='known': visits from index {self._read} were trimmed "
-                    f"from the visit log before the tables took them in"
-                )
-            alive, n = sim.alive, self.n
-            for t, r, v in log[self._read - base :]:
-                if t > known[r, v]:
-                    known[r, v] = t
-                for q in range(n):
-                    if q != r and alive[q] and sim.message_delivered(r, q, t) and t > known[q, v]:
-                        known[q, v] = t
-            self._read = end
-        return known
+    @staticmethod
+    def update_known(sim) -> np.ndarray:
+        """The per-robot last-visit tables (n, m), brought up to now (sim/knowledge.py)."""
+        sim.knowledge.update()
+        return sim.knowledge.last_visit
 
     def _shared(self, sim) -> tuple:
         """(idleness, (standing count per vertex, standing flags), goal count per vertex,

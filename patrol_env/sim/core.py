@@ -91,6 +91,7 @@ from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
 from patrol_env.sim.failures import FAILURE_EVENTS, Failures
+from patrol_env.sim.knowledge import Knowledge, knowledge_mode
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import position
 from patrol_env.sim.perception import Sensor, flip_table
@@ -214,6 +215,13 @@ class PatrolSim:
 
             self.bodies = NavgroundMotion(self)
             self.decide, self.cancel = self.bodies.decide, self.bodies.cancel
+        # what each robot knows of the team, for the observation (sim/knowledge.py), else None
+        mode = knowledge_mode(config)
+        self.knowledge = (
+            None if mode is None else Knowledge(config, self.n, self.m, mode, keep_logs)
+        )
+        if self.knowledge is not None:
+            self.decide = self.knowledge.announcing(self.decide)
         self.done = True
 
     # ------------------------------------------------------------------------------------------
@@ -269,6 +277,8 @@ class PatrolSim:
                 setattr(self, name, getattr(owner, name))
         if self.bodies is not None:
             self.bodies.start(rng)
+        if self.knowledge is not None:
+            self.knowledge.start(self, rng)
 
     # ------------------------------------------------------------------------------------------
     def advance(self) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 FAILURES = 1 << 20
 EXCHANGES = FAILURES + 1
 MESSAGES = FAILURES + 2
+KNOWLEDGE = FAILURES + 3  # the honest observation's message draws (sim/knowledge.py)
 
 
 def child_stream(rng: np.random.Generator, key: int) -> np.random.Generator:

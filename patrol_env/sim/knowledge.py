@@ -1,0 +1,237 @@
+"""What each robot knows about the team: the ``knowledge`` part of PatrolSim (docs/env.md,
+"The honest observation").
+
+Kept only when the observation asks for it (``obs_knowledge="channels"``, or
+``obs_idleness="known"`` for the idleness table alone), as tables with one row per robot:
+
+* ``last_visit[i, v]``: the latest visit of vertex v that robot i knows of;
+* ``goal[i, j]``: robot j's goal (its announced intention) as robot i last heard it;
+* ``heard[i, j]``: the send time of the last message of robot j that reached robot i (-inf:
+  none yet);
+* ``near[i, j]``: robot j is within ``comm_range`` of robot i now (robot i sees it), and
+  ``at_vertex[j]``: the vertex robot j stands at now, -1 while it is travelling (or halted
+  on an edge after a failure).
+
+They are fed only by the channels the classic baselines use:
+
+* every registered visit ``(t, j, v)`` (``PatrolSim.visit_log``) is a message of robot j, and
+  every decision of robot j at t (its new goal g, ``PatrolSim.decide``) is a message carrying
+  that intention (what SEBS, CBLS and DTAG broadcast with each decision);
+* robot j's own rows take its own messages at once; to each other robot k the message is
+  delivered or lost by one draw ``delivered(j, k, t)`` of the message channel's model (loss,
+  Gilbert-Elliott states, radio model: :mod:`patrol_env.sim.channel`), and a delivered one
+  arrives ``delay`` later: ``message_delay`` under ``message_channel="agent_loop"``, 0 under
+  "global" (the exact broadcast: no loss, no delay);
+* positions only by sight: robot i sees the robots within ``comm_range`` of it (walls do not
+  block, as for the belief exchange).  Out of sight a robot is known only by its messages.
+
+:meth:`update` brings the tables up to now; the observation calls it whenever it is read.  It
+draws for the messages registered since the last update, in time order (visits before
+decisions at equal times, else as registered), receivers in id order, skipping receivers
+that are failed at the update; then it applies, in arrival order, every message that has
+arrived by now (a visit raises ``last_visit`` to its time, an intention replaces ``goal``).
+Under a distance-dependent radio model the distance of a draw is the robots' distance at the
+update.
+
+At reset every robot knows the last visits (the start vertices, at t = 0) and every robot's
+start vertex as its goal: the start vertices are part of the configuration every robot has.
+
+A failure is known only as silence: a failed robot visits and decides no more, so it sends
+nothing, and the others keep its last goal and the time they last heard from it; the
+messages it sent before failing still arrive.  A failed robot takes in no message while
+failed (after a recovery it takes in the messages sent from then on).  Seen within range, a
+failed robot halted at a vertex is standing there.
+
+The draws of ``obs_knowledge="channels"`` come from the knowledge's own child stream of the
+episode generator (:mod:`patrol_env.sim.streams`), with the message channel's parameters, so
+building observations never changes a scripted policy's draws.  ``obs_idleness="known"``
+draws from the message channel itself (``PatrolSim.message_delivered``), without delay and
+without intentions, as it always has.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from patrol_env.sim.channel import LossProcess
+from patrol_env.sim.motion import position
+from patrol_env.sim.streams import KNOWLEDGE, child_stream
+
+VISIT, INTENT = 0, 1
+
+
+def knowledge_mode(config) -> str | None:
+    """ "channels", "known" (the idleness table only) or None (no knowledge kept)."""
+    if getattr(config, "obs_knowledge", "team") == "channels":
+        return "channels"
+    if config.obs_idleness == "known" and config.obs_mode == "graph":
+        return "known"
+    return None
+
+
+class Knowledge:
+    """The per-robot team knowledge of one simulator (module docstring)."""
+
+    def __init__(self, config, n: int, m: int, mode: str, keep_logs: bool) -> None:
+        self.n, self.m, self.mode = n, m, mode
+        self.intentions = mode == "channels"
+        self.delay = (
+            float(config.message_delay)
+            if mode == "channels" and config.message_channel == "agent_loop"
+            else 0.0
+        )
+        self.range2 = float(config.comm_range) ** 2
+        self.vanish = config.failure_mode == "vanish"
+        self._keep = keep_logs
+        decay = config.comm_decay_length if config.comm_model == "exponential" else None
+        ge = config.message_gilbert_elliott if config.message_loss_model != "bernoulli" else None
+        self._loss_args = (config.message_loss, ge, decay)
+        self._lossy = config.message_channel == "agent_loop" and (
+            config.message_loss > 0.0 or ge is not None or decay is not None
+        )
+        #: the loss process of the knowledge's own stream (mode "channels" with a loss on)
+        self.loss: LossProcess | None = None
+
+    def start(self, sim, rng) -> None:
+        """A new episode of ``sim`` (after its start visits): fresh tables (module doc)."""
+        n = self.n
+        self.sim = sim
+        self.now = 0.0
+        self.last_visit = np.tile(np.asarray(sim.last_visit, dtype=np.float64), (n, 1))
+        self.goal = np.tile(np.asarray(sim.start_vertices, dtype=np.int64), (n, 1))
+        self.heard = np.full((n, n), -np.inf)
+        np.fill_diagonal(self.heard, 0.0)
+        self.near = np.zeros((n, n), dtype=bool)
+        self.at_vertex = np.full(n, -1, dtype=np.int64)
+        #: the decisions announced so far and not yet drawn: ``(t, robot, goal)`` (all of them
+        #: when the episode keeps its logs)
+        self.intent_log: list[tuple[float, int, int]] = []
+        self._intent_read = 0
+        self._visit_read = sim.visit_base + len(sim.visit_log)
+        #: messages drawn as delivered, not arrived yet: (arrival, receiver, kind, sender, vertex,
+        #: send time)
+        self._inbox: deque = deque()
+        self.loss = None
+        if self.mode == "channels":
+            self._delivered = None
+            if self._lossy:
+                self.loss = LossProcess(
+                    child_stream(rng, KNOWLEDGE), *self._loss_args, keep=self._keep
+                )
+                self._delivered = self._draw
+        else:
+            self._delivered = sim.message_delivered
+
+    def announcing(self, decide):
+        """``decide`` that also announces the robot's new goal (the intention message)."""
+
+        def decide_and_announce(i: int, goal: int) -> None:
+            decide(i, goal)
+            self.intent_log.append((self.sim.now, i, int(self.sim.goal[i])))
+
+        return decide_and_announce
+
+    def _draw(self, sender: int, receiver: int, t: float) -> bool:
+        loss = self.loss
+        d = 0.0
+        if loss.decay is not None:
+            sim = self.sim
+            (xs, ys), (xr, yr) = sim.position(sender), sim.position(receiver)
+            d = float(np.hypot(xs - xr, ys - yr))
+        return loss.draw((sender, receiver), t, d)
+
+    def _new_messages(self) -> list[tuple[float, int, int, int]]:
+        """The messages registered since the last update, ``(t, kind, sender, vertex)`` in
+        order (vertex: the one visited, or the goal announced)."""
+        sim = self.sim
+        base, log = sim.visit_base, sim.visit_log
+        end = base + len(log)
+        if self._visit_read < base:
+            raise RuntimeError(
+                f"the robots' knowledge tables: visits from index {self._visit_read} were "
+                f"trimmed from the visit log before the tables took them in"
+            )
+        msgs = [(t, VISIT, r, v) for t, r, v in log[self._visit_read - base :]]
+        self._visit_read = end
+        if self.intentions:
+            new = self.intent_log[self._intent_read :]
+            if new:
+                msgs.extend((t, INTENT, r, g) for t, r, g in new)
+                msgs.sort(key=lambda e: (e[0], e[1]))  # stable: registration order kept
+            if self._keep:
+                self._intent_read = len(self.intent_log)
+            else:
+                self.intent_log.clear()
+        return msgs
+
+    def update(self) -> None:
+        """Bring the tables up to the simulator's time (module docstring)."""
+        sim = self.sim
+        now = sim.now
+        last, goal, heard = self.last_visit, self.goal, self.heard
+        alive, n = sim.alive, self.n
+        delivered, delay, inbox = self._delivered, self.delay, self._inbox
+        for t, kind, r, a in self._new_messages():
+            if kind == VISIT:
+                if t > last[r, a]:
+                    last[r, a] = t
+            else:
+                goal[r, r] = a
+            heard[r, r] = t
+            for q in range(n):
+                if q != r and alive[q] and (delivered is None or delivered(r, q, t)):
+                    inbox.append((t + delay, q, kind, r, a, t))
+        while inbox and inbox[0][0] <= now:
+            _, q, kind, r, a, t = inbox.popleft()
+            if kind == VISIT:
+                if t > last[q, a]:
+                    last[q, a] = t
+            else:
+                goal[q, r] = a
+            if t > heard[q, r]:
+                heard[q, r] = t
+        self.now = now
+        if self.intentions:
+            self._sight(sim, now)
+
+    def _sight(self, sim, now: float) -> None:
+        """``near`` and ``at_vertex`` now."""
+        n = self.n
+        xy = np.array([position(sim.plan[j], now) for j in range(n)])
+        diff = xy[:, None, :] - xy[None, :, :]
+        near = np.einsum("ijk,ijk->ij", diff, diff) <= self.range2
+        np.fill_diagonal(near, False)
+        alive, rest = sim.alive, sim.rest
+        at = self.at_vertex
+        for j in range(n):
+            if alive[j]:
+                standing = not (sim.depart[j] <= now < sim.arrival[j])
+            else:  # halted: at a vertex unless it stopped on an edge; gone under "vanish"
+                standing = rest[j] is None
+                if self.vanish:
+                    near[:, j] = near[j, :] = False
+            at[j] = sim.vertex[j] if standing else -1
+        self.near = near
+
+    # -- what the observation reads --------------------------------------------------------
+    def intention_counts(self) -> np.ndarray:
+        """(n, m) float32: row i counts, per vertex, the OTHER robots whose goal robot i knows
+        to be that vertex (a silent robot keeps its last goal)."""
+        n, m = self.n, self.m
+        out = np.zeros((n, m), dtype=np.float32)
+        rows = np.repeat(np.arange(n), n)
+        np.add.at(out, (rows, self.goal.ravel()), 1.0)
+        out[np.arange(n), self.goal[np.arange(n), np.arange(n)]] -= 1.0
+        return out
+
+    def presence_counts(self) -> np.ndarray:
+        """(n, m) float32: row i counts, per vertex, the OTHER robots robot i sees standing
+        there (within ``comm_range``)."""
+        n, m = self.n, self.m
+        out = np.zeros((n, m), dtype=np.float32)
+        at = self.at_vertex
+        i, j = np.nonzero(self.near & (at >= 0)[None, :])
+        np.add.at(out, (i, at[j]), 1.0)
+        return out
