@@ -1,0 +1,271 @@
+"""The honest observation (``obs_knowledge="channels"``; docs/env.md, "The honest
+observation"): each robot's team knowledge (patrol_env/sim/knowledge.py) rebuilt by hand from
+the simulator's message log, its invariants, and the observation built from it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import patrol_env
+from patrol_env.config import ConfigError, PatrolConfig
+from patrol_env.policies import resolve_policy
+
+
+def _run(env, seed: int, on_step) -> None:
+    """Run ``env`` with RAND (it reads no observation, so the observation option cannot change
+    its trajectory), calling ``on_step(obs)`` after the reset and after every step."""
+    policy = resolve_policy("RAND")
+    obs, infos = env.reset(seed=seed)
+    policy.reset(env, seed=seed)
+    on_step(obs)
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy.act(obs, infos))
+        on_step(obs)
+
+
+def _lossy(**extra):
+    opts = dict(
+        n_robots=4,
+        duration=300.0,
+        message_channel="agent_loop",
+        message_loss=0.4,
+        obs_knowledge="channels",
+        record_series=True,
+    )
+    return {**opts, **extra}
+
+
+def _alive_at(failure_log, n: int, t: float) -> list[bool]:
+    alive = [True] * n
+    for tf, r, what in failure_log:
+        if tf <= t:
+            alive[r] = what != "fail"
+    return alive
+
+
+def _rebuild(sim, updates: list[float], now: float):
+    """Every robot's (last visit, goal) tables at ``now``, by hand from the logs (the visit
+    log, the announced decisions, the knowledge's loss draws), and the per-receiver records
+    ``(t, sender, receiver, kind, vertex, delivered)``.  A message registered at t is drawn at
+    the first update at or after t, for every other robot alive then, in id order; a
+    delivered one arrives ``message_delay`` later and counts once it has arrived.  A visit at t
+    is registered before the step's observation at t (it is drawn at that update), a decision
+    at t in the step after it (drawn at the next update)."""
+    kn = sim.knowledge
+    n, m = sim.n, sim.m
+    delay = sim.cfg.message_delay
+    draws = list(kn.loss.log) if kn.loss is not None else None
+    last = np.zeros((n, m))
+    goal = np.tile(np.array(sim.start_vertices), (n, 1))
+    msgs = [(t, 0, r, v) for t, r, v in sim.visit_log if t > 0.0]
+    msgs += [(t, 1, r, g) for t, r, g in kn.intent_log]
+    msgs.sort(key=lambda e: (e[0], e[1]))
+    k = 0
+    records = []
+    for t, kind, r, x in msgs:
+        # a visit at t is registered before the observation at t, a decision after it
+        j = next(j for j, u in enumerate(updates) if u >= t) + kind
+        if j >= len(updates):
+            break
+        drawn_at = updates[j]
+        if drawn_at > now:
+            break
+        if kind == 0:
+            last[r, x] = max(last[r, x], t)
+        else:
+            goal[r, r] = x
+        alive = _alive_at(sim.failure_log, n, drawn_at)
+        for q in range(n):
+            if q == r or not alive[q]:
+                continue
+            ok = True
+            if draws is not None:
+                dt, link, _, ok = draws[k]
+                k += 1
+                assert (dt, link) == (t, (r, q))
+            records.append((t, r, q, kind, x, ok))
+    for t, r, q, kind, x, ok in records:  # in send order, which is arrival order
+        if ok and t + delay <= now:
+            if kind == 0:
+                last[q, x] = max(last[q, x], t)
+            else:
+                goal[q, r] = x
+    return last, goal, records
+
+
+def test_knowledge_rebuilds_by_hand_with_loss_delay_and_a_failure():
+    """Under 40 % message loss, the 0.2 s delay and robot 1 failing at 60 s, every robot's
+    tables at every step equal the hand rebuild from the message log; a lost visit message
+    leaves its receiver behind the team at that vertex; the failed robot stays at its last
+    goal heard in the others' tables (silence: no flag) for the rest of the episode."""
+    env = patrol_env.make("office", **_lossy(failures=((60.0, 1),)))
+    sim = env.unwrapped.sim
+    snaps = []
+
+    def on_step(obs) -> None:
+        sim.knowledge.update()
+        kn = sim.knowledge
+        snaps.append((sim.now, kn.last_visit.copy(), kn.goal.copy(), kn.intention_counts()))
+
+    _run(env, 3, on_step)
+    updates = [s[0] for s in snaps]
+    kn = sim.knowledge
+    assert kn.loss is not None and 0 < kn.loss.lost < kn.loss.attempts
+    for now, last, goal, _ in snaps:
+        want_last, want_goal, _ = _rebuild(sim, updates, now)
+        np.testing.assert_array_equal(last, want_last)
+        np.testing.assert_array_equal(goal, want_goal)
+    _, _, records = _rebuild(sim, updates, sim.now)
+    # a lost visit message: its receiver, at the next step after it would have arrived, does
+    # not know that visit (it knows an older one of that vertex) while the team does
+    missed = 0
+    for t, _, q, kind, v, ok in records:
+        if kind == 0 and not ok:
+            after = next((s for s in snaps if s[0] >= t + 0.2), None)
+            if after is not None and after[1][q, v] < t:
+                missed += 1
+    assert missed > 0
+    t_fail = 60.0
+    assert (t_fail, 1, "fail") in [(t, r, w) for t, r, w in sim.failure_log]
+    assert all(t <= t_fail for t, r, _ in kn.intent_log if r == 1)  # silent after failing
+    late = [s for s in snaps if s[0] > t_fail + 0.2]
+    assert len(late) > 5
+    frozen = late[0][2][:, 1]
+    for _, _, goal, counts in late:
+        np.testing.assert_array_equal(goal[:, 1], frozen)
+        for q in (0, 2, 3):  # still counted at its last goal heard
+            assert counts[q, goal[q, 1]] >= 1.0
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 10**6),
+    loss=st.sampled_from([0.0, 0.3, 0.9]),
+    delay=st.sampled_from([0.0, 0.2, 3.0]),
+    comm_range=st.sampled_from([2.0, 5.0, 50.0]),
+    fail=st.booleans(),
+)
+def test_honest_idleness_is_never_below_the_team_idleness(seed, loss, delay, comm_range, fail):
+    """Whatever the loss, delay, range and failures: every robot knows no visit the team has
+    not made (honest idleness >= team idleness per vertex), knows its own visits exactly, and
+    sees only robots within comm_range."""
+    env = patrol_env.make(
+        "office",
+        **_lossy(
+            duration=120.0,
+            message_loss=loss,
+            message_delay=delay,
+            comm_range=comm_range,
+            failures=((30.0, 2),) if fail else (),
+            record_series=False,
+        ),
+    )
+    sim = env.unwrapped.sim
+
+    def on_step(obs) -> None:
+        kn = sim.knowledge
+        kn.update()
+        team = np.asarray(sim.last_visit)
+        assert (kn.last_visit <= team[None, :]).all()
+        for i in range(sim.n):
+            own = np.asarray(sim.last_visit_by[i])
+            assert (kn.last_visit[i] >= own).all()
+            for j in range(sim.n):
+                if kn.near[i, j]:
+                    (xi, yi), (xj, yj) = sim.position(i), sim.position(j)
+                    assert np.hypot(xi - xj, yi - yj) <= comm_range + 1e-9
+
+    _run(env, seed, on_step)
+
+
+def _oracle_counts(sim) -> tuple[np.ndarray, np.ndarray]:
+    """Per robot (n, m): the other robots' goals and the other robots standing, team-wide."""
+    n, m, now = sim.n, sim.m, sim.now
+    goals = np.zeros((n, m))
+    present = np.zeros((n, m))
+    for i in range(n):
+        for j in range(n):
+            if j != i:
+                goals[i, sim.goal[j]] += 1
+                if not (sim.depart[j] <= now < sim.arrival[j]):
+                    present[i, sim.vertex[j]] += 1
+    return goals, present
+
+
+@pytest.mark.parametrize("channel", ["global", "agent_loop"])
+def test_honest_knowledge_is_the_team_state_without_delay_loss_range_or_failures(channel):
+    """With no delay, no loss, a range that covers the map and no failures, each robot's
+    tables are the simulator's: the honest observation is then the oracle one."""
+    env = patrol_env.make(
+        "office",
+        n_robots=4,
+        duration=300.0,
+        message_channel=channel,
+        message_delay=0.0,
+        comm_range=1000.0,
+        obs_knowledge="channels",
+    )
+    sim = env.unwrapped.sim
+    checked = []
+
+    def on_step(obs) -> None:
+        kn = sim.knowledge
+        kn.update()
+        goals, present = _oracle_counts(sim)
+        np.testing.assert_array_equal(kn.last_visit, np.tile(sim.last_visit, (sim.n, 1)))
+        np.testing.assert_array_equal(kn.goal, np.tile(sim.goal, (sim.n, 1)))
+        np.testing.assert_array_equal(kn.intention_counts(), goals)
+        np.testing.assert_array_equal(kn.presence_counts(), present)
+        checked.append(sim.now)
+
+    _run(env, 5, on_step)
+    assert len(checked) > 20
+
+
+def test_the_message_delay_is_the_arrival_time():
+    """Under "agent_loop" a visit reaches the others message_delay after it; under "global"
+    (the exact broadcast) at once, whatever message_delay says."""
+    for channel, lag in (("agent_loop", 0.2), ("global", 0.0)):
+        env = patrol_env.make(
+            "office", n_robots=3, duration=200.0, message_channel=channel, obs_knowledge="channels"
+        )
+        sim = env.unwrapped.sim
+        seen = []
+
+        def on_step(obs, sim=sim, seen=seen) -> None:
+            sim.knowledge.update()
+            seen.append((sim.now, sim.knowledge.last_visit.copy()))
+
+        _run(env, 2, on_step)
+        assert sim.knowledge.delay == lag
+        own = {
+            (r, v): [t for t, r2, v2 in sim.visit_log if (r2, v2) == (r, v)]
+            for r in range(3)
+            for v in range(sim.m)
+        }
+        early = 0
+        for t, r, v in sim.visit_log:
+            for now, last in seen:
+                if now < t:
+                    continue
+                for q in range(3):
+                    if q == r:
+                        continue
+                    if now >= t + lag:
+                        assert last[q, v] >= t
+                    elif not any(t <= u <= now for u in own[q, v]):
+                        assert last[q, v] < t  # on its way: not known yet
+                        early += 1
+        assert (early > 0) == (lag > 0)
+
+
+def test_config_refuses_mixing_the_honest_mode_with_team_wide_columns():
+    with pytest.raises(ConfigError, match="obs_idleness"):
+        PatrolConfig(obs_mode="graph", obs_idleness="known", obs_knowledge="channels")
+    with pytest.raises(ConfigError, match="obs_visit_stats"):
+        PatrolConfig(obs_mode="graph", obs_visit_stats=True, obs_knowledge="channels")
+    with pytest.raises(ConfigError, match="obs_knowledge"):
+        PatrolConfig(obs_knowledge="honest")
