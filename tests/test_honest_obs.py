@@ -249,7 +249,7 @@ def test_the_message_delay_is_the_arrival_time():
         early = 0
         for t, r, v in sim.visit_log:
             for now, last in seen:
-                if now < t:
+                if now < t or t == 0.0:  # the start vertices are known at reset
                     continue
                 for q in range(3):
                     if q == r:
