@@ -168,6 +168,7 @@ from gymnasium import spaces
 
 from patrol_env.env import PatrolEnv, make
 from patrol_env.graph_obs import patch_graph_intentions
+from patrol_env.sim.knowledge import intentions_at_once
 
 INTERVAL_FORMS = ("exact", "continuous", "linear")
 ATTRIBUTIONS = ("robot", "event")
@@ -531,7 +532,8 @@ class PatrolDecisionEnv(gym.Env):
             eff = int(np.flatnonzero(mask)[0])
             self._invalid += 1
         self._goals[i] = act
-        self._moves.append((i, self._vertex[i], eff))
+        if intentions_at_once(self.par.sim):  # else the goal reaches the others later
+            self._moves.append((i, self._vertex[i], eff))
         self.decision_counts[i] += 1
         reward = 0.0
         if self.attribution == "robot":

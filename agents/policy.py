@@ -35,6 +35,7 @@ from patrol_env.graph_obs import (
     patch_graph_intentions,
 )
 from patrol_env.maps import portable_map_spec, saved_map_spec
+from patrol_env.sim.knowledge import intentions_at_once
 
 AgentID = str
 RL_HINT = (
@@ -288,6 +289,7 @@ class LearnedPolicy:
         scale = self.idleness_scale
         self._rescale = 1.0 if scale is None else cfg.idleness_scale / scale
         self.rng = policy_rng(seed)
+        self._at_once = intentions_at_once(u.sim)
         if self.graph:  # any map, team size and padding: re-pad the network to the env's
             env_space = u.observation_space(u.possible_agents[0])["observation"]
             stats = self.env_options["obs_visit_stats"]
@@ -337,7 +339,8 @@ class LearnedPolicy:
                     vec = np.concatenate([vec, self._eye[i]])
             mask = np.asarray(observations[agent]["action_mask"], dtype=bool)
             g = self.choose(vec, mask)
-            moves.append((i, int(infos[agent]["vertex"]), g))
+            if self._at_once:  # else the goal reaches the others later (sim/knowledge.py)
+                moves.append((i, int(infos[agent]["vertex"]), g))
             actions[agent] = g
         return actions
 

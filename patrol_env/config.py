@@ -550,7 +550,9 @@ class PatrolConfig:
             ``message_delay`` later under ``message_channel="agent_loop"``, at once under
             "global", each delivery drawn with the message channel's loss and radio model
             from its own stream), and by seeing the robots within ``comm_range``; a failed
-            robot is only silent.  ``state()`` keeps the full state either way.
+            robot is only silent.  ``state()`` keeps the full state either way.  It includes
+            what ``obs_idleness="known"`` does (the idleness column is then the same either
+            way).
         reward: "idleness" (team: minus the time integral of the mean instantaneous idleness,
             divided by ``idleness_scale**2``), "visit" (own: idleness of each vertex the robot
             visits, divided by ``idleness_scale``) or "none".
@@ -760,12 +762,6 @@ class PatrolConfig:
                 f"(set obs_mode='graph')"
             )
         _choice("obs_knowledge", self.obs_knowledge, OBS_KNOWLEDGE)
-        if self.obs_knowledge == "channels" and self.obs_idleness != "shared":
-            raise ConfigError(
-                f"PatrolConfig.obs_idleness = {self.obs_idleness!r}: obs_knowledge = "
-                f"'channels' already builds every idleness column from each robot's own "
-                f"messages (leave obs_idleness at 'shared')"
-            )
         if self.obs_knowledge == "channels" and self.obs_visit_stats:
             raise ConfigError(
                 "PatrolConfig.obs_visit_stats = True: the visit-statistics columns are built "

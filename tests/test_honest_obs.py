@@ -262,9 +262,7 @@ def test_the_message_delay_is_the_arrival_time():
         assert (early > 0) == (lag > 0)
 
 
-def test_config_refuses_mixing_the_honest_mode_with_team_wide_columns():
-    with pytest.raises(ConfigError, match="obs_idleness"):
-        PatrolConfig(obs_mode="graph", obs_idleness="known", obs_knowledge="channels")
+def test_config_refuses_the_honest_mode_with_team_wide_columns():
     with pytest.raises(ConfigError, match="obs_visit_stats"):
         PatrolConfig(obs_mode="graph", obs_visit_stats=True, obs_knowledge="channels")
     with pytest.raises(ConfigError, match="obs_knowledge"):

@@ -64,11 +64,22 @@ VISIT, INTENT = 0, 1
 
 def knowledge_mode(config) -> str | None:
     """ "channels", "known" (the idleness table only) or None (no knowledge kept)."""
-    if getattr(config, "obs_knowledge", "team") == "channels":
+    if config.obs_knowledge == "channels":
         return "channels"
     if config.obs_idleness == "known" and config.obs_mode == "graph":
         return "known"
     return None
+
+
+def intentions_at_once(sim) -> bool:
+    """Whether a goal chosen at an instant is in the other robots' intention counts at that
+    same instant (the policies that serve the robots deciding together one after another
+    patch it in): always in the oracle observation, and in the honest one only when the
+    intention messages arrive at once and are never lost (no ``message_delay`` under
+    "agent_loop", or the "global" broadcast); otherwise the goal reaches the others' tables
+    as every message does, at a later update."""
+    kn = sim.knowledge
+    return kn is None or not kn.intentions or (kn.delay == 0.0 and not kn.lossy)
 
 
 class Knowledge:
@@ -88,7 +99,7 @@ class Knowledge:
         decay = config.comm_decay_length if config.comm_model == "exponential" else None
         ge = config.message_gilbert_elliott if config.message_loss_model != "bernoulli" else None
         self._loss_args = (config.message_loss, ge, decay)
-        self._lossy = config.message_channel == "agent_loop" and (
+        self.lossy = config.message_channel == "agent_loop" and (
             config.message_loss > 0.0 or ge is not None or decay is not None
         )
         #: the loss process of the knowledge's own stream (mode "channels" with a loss on)
@@ -116,7 +127,7 @@ class Knowledge:
         self.loss = None
         if self.mode == "channels":
             self._delivered = None
-            if self._lossy:
+            if self.lossy:
                 self.loss = LossProcess(
                     child_stream(rng, KNOWLEDGE), *self._loss_args, keep=self._keep
                 )
