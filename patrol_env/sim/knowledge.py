@@ -6,11 +6,9 @@ Kept only when the observation asks for it (``obs_knowledge="channels"``, or
 
 * ``last_visit[i, v]``: the latest visit of vertex v that robot i knows of;
 * ``goal[i, j]``: robot j's goal (its announced intention) as robot i last heard it;
-* ``heard[i, j]``: the send time of the last message of robot j that reached robot i (-inf:
-  none yet);
-* ``near[i, j]``: robot j is within ``comm_range`` of robot i now (robot i sees it), and
-  ``at_vertex[j]``: the vertex robot j stands at now, -1 while it is travelling (or halted
-  on an edge after a failure).
+
+and, computed when asked (:meth:`sight`), who robot i sees now: the robots within
+``comm_range`` of it, and the vertex each stands at.
 
 They are fed only by the channels the classic baselines use:
 
@@ -37,7 +35,7 @@ At reset every robot knows the last visits (the start vertices, at t = 0) and ev
 start vertex as its goal: the start vertices are part of the configuration every robot has.
 
 A failure is known only as silence: a failed robot visits and decides no more, so it sends
-nothing, and the others keep its last goal and the time they last heard from it; the
+nothing, and the others keep its last goal; the
 messages it sent before failing still arrive.  A failed robot takes in no message while
 failed (after a recovery it takes in the messages sent from then on).  Seen within range, a
 failed robot halted at a vertex is standing there.
@@ -112,17 +110,13 @@ class Knowledge:
         self.now = 0.0
         self.last_visit = np.tile(np.asarray(sim.last_visit, dtype=np.float64), (n, 1))
         self.goal = np.tile(np.asarray(sim.start_vertices, dtype=np.int64), (n, 1))
-        self.heard = np.full((n, n), -np.inf)
-        np.fill_diagonal(self.heard, 0.0)
-        self.near = np.zeros((n, n), dtype=bool)
-        self.at_vertex = np.full(n, -1, dtype=np.int64)
         #: the decisions announced so far and not yet drawn: ``(t, robot, goal)`` (all of them
         #: when the episode keeps its logs)
         self.intent_log: list[tuple[float, int, int]] = []
         self._intent_read = 0
         self._visit_read = sim.visit_base + len(sim.visit_log)
-        #: messages drawn as delivered, not arrived yet: (arrival, receiver, kind, sender, vertex,
-        #: send time)
+        #: messages drawn, not arrived yet: (arrival, kind, sender, vertex, send time, the
+        #: receivers it is delivered to)
         self._inbox: deque = deque()
         self.loss = None
         if self.mode == "channels":
@@ -181,50 +175,52 @@ class Knowledge:
         """Bring the tables up to the simulator's time (module docstring)."""
         sim = self.sim
         now = sim.now
-        last, goal, heard = self.last_visit, self.goal, self.heard
-        alive, n = sim.alive, self.n
-        delivered, delay, inbox = self._delivered, self.delay, self._inbox
-        for t, kind, r, a in self._new_messages():
-            if kind == VISIT:
-                if t > last[r, a]:
-                    last[r, a] = t
-            else:
-                goal[r, r] = a
-            heard[r, r] = t
-            for q in range(n):
-                if q != r and alive[q] and (delivered is None or delivered(r, q, t)):
-                    inbox.append((t + delay, q, kind, r, a, t))
+        last, goal, inbox = self.last_visit, self.goal, self._inbox
+        msgs = self._new_messages()
+        if msgs:
+            n, delay, delivered = self.n, self.delay, self._delivered
+            alive = sim.alive
+            working = np.flatnonzero(alive) if delivered is None else None
+            for t, kind, r, a in msgs:
+                if kind == VISIT:
+                    if t > last[r, a]:
+                        last[r, a] = t
+                else:
+                    goal[r, r] = a
+                if delivered is None:
+                    rcv = working[working != r]
+                else:
+                    rcv = [q for q in range(n) if q != r and alive[q] and delivered(r, q, t)]
+                if len(rcv):
+                    inbox.append((t + delay, kind, r, a, t, rcv))
         while inbox and inbox[0][0] <= now:
-            _, q, kind, r, a, t = inbox.popleft()
+            _, kind, r, a, t, rcv = inbox.popleft()
             if kind == VISIT:
-                if t > last[q, a]:
-                    last[q, a] = t
+                last[rcv, a] = np.maximum(last[rcv, a], t)
             else:
-                goal[q, r] = a
-            if t > heard[q, r]:
-                heard[q, r] = t
+                goal[rcv, r] = a
         self.now = now
-        if self.intentions:
-            self._sight(sim, now)
 
-    def _sight(self, sim, now: float) -> None:
-        """``near`` and ``at_vertex`` now."""
-        n = self.n
+    def sight(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(near, at_vertex)`` now: ``near[i, j]`` robot j is within ``comm_range`` of robot
+        i (i != j; a failed robot that vanished is nowhere), ``at_vertex[j]`` the vertex robot
+        j stands at, -1 while it travels (or after it halted on an edge)."""
+        sim, n = self.sim, self.n
+        now = sim.now
         xy = np.array([position(sim.plan[j], now) for j in range(n)])
         diff = xy[:, None, :] - xy[None, :, :]
         near = np.einsum("ijk,ijk->ij", diff, diff) <= self.range2
         np.fill_diagonal(near, False)
-        alive, rest = sim.alive, sim.rest
-        at = self.at_vertex
-        for j in range(n):
-            if alive[j]:
-                standing = not (sim.depart[j] <= now < sim.arrival[j])
-            else:  # halted: at a vertex unless it stopped on an edge; gone under "vanish"
-                standing = rest[j] is None
+        alive = np.asarray(sim.alive, dtype=bool)
+        depart, arrival = np.asarray(sim.depart), np.asarray(sim.arrival)
+        standing = ~((depart <= now) & (now < arrival))
+        if not alive.all():  # halted: at a vertex unless it stopped on an edge
+            for j in np.flatnonzero(~alive):
+                standing[j] = sim.rest[j] is None
                 if self.vanish:
                     near[:, j] = near[j, :] = False
-            at[j] = sim.vertex[j] if standing else -1
-        self.near = near
+        at = np.where(standing, np.asarray(sim.vertex), -1)
+        return near, at
 
     # -- what the observation reads --------------------------------------------------------
     def intention_counts(self) -> np.ndarray:
@@ -239,10 +235,9 @@ class Knowledge:
 
     def presence_counts(self) -> np.ndarray:
         """(n, m) float32: row i counts, per vertex, the OTHER robots robot i sees standing
-        there (within ``comm_range``)."""
-        n, m = self.n, self.m
-        out = np.zeros((n, m), dtype=np.float32)
-        at = self.at_vertex
-        i, j = np.nonzero(self.near & (at >= 0)[None, :])
+        there (within ``comm_range`` now: :meth:`sight`)."""
+        near, at = self.sight()
+        out = np.zeros((self.n, self.m), dtype=np.float32)
+        i, j = np.nonzero(near & (at >= 0)[None, :])
         np.add.at(out, (i, at[j]), 1.0)
         return out
