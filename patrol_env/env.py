@@ -263,6 +263,17 @@ def _vertex_ids(value: object, option: str, m: int) -> tuple[int, ...]:
     return tuple(int(v) for v in value)
 
 
+def knowledge_mode(config) -> str | None:
+    """What the simulator keeps of each robot's team knowledge for this observation
+    (:mod:`patrol_env.sim.knowledge`): "channels" (``obs_knowledge="channels"``), "known"
+    (``obs_idleness="known"``: the idleness table alone) or None."""
+    if config.obs_knowledge == "channels":
+        return "channels"
+    if config.obs_idleness == "known" and config.obs_mode == "graph":
+        return "known"
+    return None
+
+
 def info_scalars(metrics: dict) -> dict[str, float]:
     """The numeric entries of a metrics dict as floats (None becomes :data:`UNDEFINED`;
     nested dicts and lists are left out: the full dict comes from ``env.metrics()``)."""
@@ -770,7 +781,7 @@ class PatrolEnv(ParallelEnv):
         #: reset without options
         self._default_starts = starts if config.start_vertices != "random" else None
         self._default_anomalies = anomalies
-        self.sim = PatrolSim(graph, config, starts, anomalies)
+        self.sim = PatrolSim(graph, config, starts, anomalies, knowledge=knowledge_mode(config))
         self.view = CoordinationView(self.sim)
         self.possible_agents = [f"robot_{i}" for i in range(n)]
         self.agents: list[AgentID] = []

@@ -91,7 +91,7 @@ from patrol_env.sim.contacts import INDEX_FROM, ContactSearch
 from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import ABORT, APART, ARRIVE, EXCH, INTF, PASS, TRUTH, SimError
 from patrol_env.sim.failures import FAILURE_EVENTS, Failures
-from patrol_env.sim.knowledge import Knowledge, knowledge_mode
+from patrol_env.sim.knowledge import Knowledge
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import position
 from patrol_env.sim.perception import Sensor, flip_table
@@ -172,6 +172,7 @@ class PatrolSim:
         config: PatrolConfig,
         start_vertices: tuple[int, ...],
         anomalies: tuple[int, ...] | None,
+        knowledge: str | None = None,
     ) -> None:
         self.graph = graph
         self.cfg = config
@@ -215,10 +216,10 @@ class PatrolSim:
 
             self.bodies = NavgroundMotion(self)
             self.decide, self.cancel = self.bodies.decide, self.bodies.cancel
-        # what each robot knows of the team, for the observation (sim/knowledge.py), else None
-        mode = knowledge_mode(config)
+        # what each robot knows of the team (sim/knowledge.py): kept when the env layer's
+        # observation asks for it ("channels" or "known"), else None
         self.knowledge = (
-            None if mode is None else Knowledge(config, self.n, self.m, mode, keep_logs)
+            None if knowledge is None else Knowledge(config, self.n, self.m, knowledge, keep_logs)
         )
         if self.knowledge is not None:
             self.decide = self.knowledge.announcing(self.decide)

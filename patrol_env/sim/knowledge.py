@@ -1,8 +1,9 @@
 """What each robot knows about the team: the ``knowledge`` part of PatrolSim (docs/env.md,
 "The honest observation").
 
-Kept only when the observation asks for it (``obs_knowledge="channels"``, or
-``obs_idleness="known"`` for the idleness table alone), as tables with one row per robot:
+Kept only when the env layer's observation asks for it (``PatrolSim(..., knowledge=mode)``:
+"channels" for ``obs_knowledge="channels"``, "known" for ``obs_idleness="known"``, the
+idleness table alone), as tables with one row per robot:
 
 * ``last_visit[i, v]``: the latest visit of vertex v that robot i knows of;
 * ``goal[i, j]``: robot j's goal (its announced intention) as robot i last heard it;
@@ -58,15 +59,6 @@ from patrol_env.sim.motion import position
 from patrol_env.sim.streams import KNOWLEDGE, child_stream
 
 VISIT, INTENT = 0, 1
-
-
-def knowledge_mode(config) -> str | None:
-    """ "channels", "known" (the idleness table only) or None (no knowledge kept)."""
-    if config.obs_knowledge == "channels":
-        return "channels"
-    if config.obs_idleness == "known" and config.obs_mode == "graph":
-        return "known"
-    return None
 
 
 def intentions_at_once(sim) -> bool:
