@@ -168,15 +168,20 @@ class _Slot:
         self.graph_obs = env._graph_obs
         self.consts = Constants.of_configs([env.config])
         g = self.graph_obs
-        #: what the encoder's snapshot of this episode takes (graph mode: known idleness,
-        #: visit statistics)
-        self.known = [g] if g is not None and g.known else None
+        #: what the encoder's snapshot of this episode takes (the robots' knowledge, whom
+        #: they see in graph mode, the visit statistics)
+        self.sight = g is not None
         self.visit_stats = g is not None and g.visit_stats
 
     def snapshot(self) -> Snapshot:
         """The encoder's snapshot of this episode now (positions included, for the state)."""
         return Snapshot.take(
-            [self.sim], self.consts, motion=True, known=self.known, visit_stats=self.visit_stats
+            [self.sim],
+            self.consts,
+            motion=True,
+            knowledge=True,
+            sight=self.sight,
+            visit_stats=self.visit_stats,
         )
 
 
@@ -611,7 +616,8 @@ class PatrolBatchEnv(VectorEnv):
             sims,
             self._batch_constants(),
             motion=True,
-            known=[sl.graph_obs for sl in slots] if first.known else None,
+            knowledge=True,
+            sight=first.sight,
             visit_stats=first.visit_stats,
         )
         v, g = snap.vertex, snap.goal

@@ -22,8 +22,12 @@ B = 1 of :func:`write_nodes`.  Every rule of the observations is written here on
   working robots, and its state block is all zeros;
 * a robot's own intention and position are not in its counts (:func:`_minus_own`);
 * robots standing at a vertex are those not on a leg (``Snapshot.standing``);
-* ``obs_idleness="known"``: each robot's idleness column from its own table
-  (``Snapshot.known_idle``, taken from :meth:`patrol_env.graph_obs.GraphObservation.update_known`);
+* the honest observation (``obs_knowledge="channels"``): each robot's idleness, intention
+  counts and (graph) robots present from what it knows (``Snapshot.known_idle``,
+  ``known_goals``, ``known_present``, taken from the simulator's
+  :mod:`~patrol_env.sim.knowledge`): a failed robot is then counted at the last goal heard
+  from it, and a robot only where it is seen; ``obs_idleness="known"``: the idleness column
+  alone from each robot's own table;
 * the visit statistics (``obs_visit_stats``) from the broadcast visits.
 
 :data:`LAYOUT_VERSION` names the flat and graph layouts; a saved model records it
@@ -103,9 +107,13 @@ class Snapshot:
     None when no robot of any episode has failed; ``scale``, ``inv_scale``, ``duration`` (B,)
     the episodes' ``idleness_scale``, its inverse and ``duration``.  Taken with ``motion``:
     ``standing`` (B, n) (not on a leg) and ``edge`` = (starts, ends, progress) (B, n) of
-    :func:`robot_edge`; with ``known``: ``known_idle`` (B, n, m), robot i's
-    idleness from its own table; with ``visit_stats``: ``stats`` = (mean interval / scale,
-    1 / (count + 1)) (B, m)."""
+    :func:`robot_edge`; with ``knowledge`` and a simulator that keeps its robots' knowledge
+    (:mod:`patrol_env.sim.knowledge`, brought up to now): ``known_idle`` (B, n, m) float64,
+    robot i's idleness from its own table, and under ``obs_knowledge="channels"`` also
+    ``known_goals`` (B, n, m) float32, robot i's counts of the other robots' goals as it heard
+    them, and with ``sight`` ``known_present`` (B, n, m) float32, the other robots it sees
+    standing at each vertex (None otherwise); with ``visit_stats``: ``stats`` = (mean
+    interval / scale, 1 / (count + 1)) (B, m)."""
 
     __slots__ = (
         "B",
@@ -123,6 +131,8 @@ class Snapshot:
         "standing",
         "edge",
         "known_idle",
+        "known_goals",
+        "known_present",
         "stats",
     )
 
@@ -133,12 +143,13 @@ class Snapshot:
         consts: Constants,
         *,
         motion: bool = False,
-        known: Sequence | None = None,
+        knowledge: bool = False,
+        sight: bool = False,
         visit_stats: bool = False,
     ) -> Snapshot:
-        """The snapshot of ``sims`` (B simulators of one shape) now, with the episodes'
-        :class:`Constants`; ``known``: the episodes'
-        :class:`~patrol_env.graph_obs.GraphObservation` (``obs_idleness="known"``)."""
+        """The snapshot of ``sims`` (B simulators of one shape, all keeping their robots'
+        knowledge or none) now, with the episodes' :class:`Constants`; ``knowledge``: take
+        what each robot knows (an observation's snapshot; ``sight``: also whom it sees)."""
         s = cls()
         B = len(sims)
         first = sims[0]
@@ -159,7 +170,7 @@ class Snapshot:
             failed = any(sim.robot_failures for sim in sims)
         s.alive = np.array([sim.alive for sim in sims], dtype=bool) if failed else None
         s.scale, s.inv_scale, s.duration = consts.scale, consts.inv_scale, consts.duration
-        s.standing = s.edge = s.known_idle = s.stats = None
+        s.standing = s.edge = s.known_idle = s.known_goals = s.known_present = s.stats = None
         if motion:
             now = s.now[:, None]
             depart = np.array([sim.depart for sim in sims])
@@ -180,9 +191,15 @@ class Snapshot:
                 a, b, p = zip(*edges)
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             s.edge = (starts, ends, progress)
-        if known is not None:
-            tables = np.array([g.update_known(sim) for g, sim in zip(known, sims)])
-            s.known_idle = s.now[:, None, None] - tables
+        if knowledge and first.knowledge is not None:
+            kns = [sim.knowledge for sim in sims]
+            for kn in kns:
+                kn.update()
+            s.known_idle = s.now[:, None, None] - np.array([kn.last_visit for kn in kns])
+            if first.knowledge.intentions:
+                s.known_goals = np.array([kn.intention_counts() for kn in kns])
+                if sight:
+                    s.known_present = np.array([kn.presence_counts() for kn in kns])
         if visit_stats:
             total, count = (np.array(x) for x in zip(*(sim.interval_stats() for sim in sims)))
             s.stats = (
@@ -306,11 +323,34 @@ class Field:
 
 
 def _flat_idleness(block: Block, snap: Snapshot) -> None:
+    if snap.known_idle is not None:  # the honest observation: each robot's own table
+        block.view[:, :, : snap.m] = snap.known_idle * snap.inv_scale[:, None, None]
+        return
     block.view[:, :, : snap.m] = (snap.idle * snap.inv_scale[:, None])[:, None, :]
 
 
 def _beliefs(block: Block, snap: Snapshot) -> None:
     block.view[:, :, : snap.m] = snap.beliefs
+
+
+def _intentions(block: Block, snap: Snapshot) -> None:
+    """The other robots' goals at each vertex: as each robot heard them (the honest
+    observation: a silent robot at its last goal heard), else the team's working robots."""
+    if snap.known_goals is not None:
+        block.view[:, :, : snap.m] = snap.known_goals
+    else:
+        _others(block, snap, "goal", snap.alive)
+
+
+def _present(block: Block, snap: Snapshot) -> None:
+    """The other robots standing at each vertex: those each robot sees (the honest
+    observation), else the team's working robots."""
+    if snap.known_present is not None:
+        block.view[:, :, : snap.m] = snap.known_present
+    elif snap.known_goals is not None:
+        raise ValueError("Snapshot.take(..., sight=True) is needed for the honest position counts")
+    else:
+        _others(block, snap, "vertex", _standing(snap))
 
 
 def _flat_time(block: Block, snap: Snapshot) -> None:
@@ -323,7 +363,7 @@ FLAT_FIELDS = (
     Field("goal", True, 0.0, 1.0, lambda b, s: _one_hot(b, s, "goal"), "one-hot"),
     Field("idleness", True, 0.0, math.inf, _flat_idleness, "t - last_visit / scale"),
     Field("beliefs", True, -1.0, 1.0, _beliefs, "own belief codes"),
-    Field("intentions", True, 0.0, None, lambda b, s: _others(b, s, "goal", s.alive), "others"),
+    Field("intentions", True, 0.0, None, _intentions, "others"),
     Field("time", False, 0.0, 1.0, _flat_time, "t / duration"),
 )
 
@@ -397,7 +437,7 @@ def write_flat(out: np.ndarray, layout: FlatLayout, snap: Snapshot) -> None:
 # ---- the graph observation's node columns ---------------------------------------------------
 def _node_idleness(col: Block, snap: Snapshot) -> None:
     m = snap.m
-    if snap.known_idle is not None:  # obs_idleness="known": each robot's own table
+    if snap.known_idle is not None:  # each robot's own table (obs_knowledge, obs_idleness)
         col.view[:, :, :m] = snap.known_idle / snap.scale[:, None, None]
     else:
         col.view[:, :, :m] = (snap.idle / snap.scale[:, None])[:, None, :]
@@ -419,10 +459,10 @@ NODE_FIELDS = (
         True,
         0.0,
         math.inf,
-        lambda c, s: _others(c, s, "vertex", _standing(s)),
+        _present,
         "other robots standing there",
     ),
-    Field("intentions", True, 0.0, math.inf, lambda c, s: _others(c, s, "goal", s.alive), "others"),
+    Field("intentions", True, 0.0, math.inf, _intentions, "others"),
     Field("own_vertex", True, 0.0, 1.0, lambda c, s: _one_hot(c, s, "vertex"), "one-hot"),
     Field("own_goal", True, 0.0, 1.0, lambda c, s: _one_hot(c, s, "goal"), "one-hot"),
 )

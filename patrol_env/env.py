@@ -650,7 +650,7 @@ class PatrolEnv(ParallelEnv):
     def _flat_rows(self) -> FlatRows:
         """The flat rows of the current step (the encoder's snapshot now, rows written when
         first read)."""
-        return FlatRows(self.flat_layout, Snapshot.take([self.sim], self._consts))
+        return FlatRows(self.flat_layout, Snapshot.take([self.sim], self._consts, knowledge=True))
 
     def _mask_of(self, rec: StepRecord, i: int) -> np.ndarray:
         """Robot i's action mask at the step of ``rec`` (a read-only table row)."""

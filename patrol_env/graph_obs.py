@@ -118,13 +118,6 @@ class GraphObservation:
         mask.flags.writeable = False
         self.edges, self.node_mask = edges, mask
         self.space = graph_observation_space(V, self.visit_stats)
-        self.known = config.obs_idleness == "known"
-
-    @staticmethod
-    def update_known(sim) -> np.ndarray:
-        """The per-robot last-visit tables (n, m), brought up to now (sim/knowledge.py)."""
-        sim.knowledge.update()
-        return sim.knowledge.last_visit
 
     def snapshot(self, sim) -> Snapshot:
         """The encoder's snapshot of ``sim`` now, with what these observations read."""
@@ -132,7 +125,8 @@ class GraphObservation:
             [sim],
             self.consts,
             motion=True,
-            known=[self] if self.known else None,
+            knowledge=True,
+            sight=True,
             visit_stats=self.visit_stats,
         )
 

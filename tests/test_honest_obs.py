@@ -268,3 +268,208 @@ def test_config_refuses_the_honest_mode_with_team_wide_columns():
         PatrolConfig(obs_mode="graph", obs_visit_stats=True, obs_knowledge="channels")
     with pytest.raises(ConfigError, match="obs_knowledge"):
         PatrolConfig(obs_knowledge="honest")
+
+
+# ---- the observation built from the knowledge ----------------------------------------------
+def _hand_counts(goal_row: np.ndarray, i: int, m: int) -> np.ndarray:
+    """Robot i's intention counts from its goal table row: every other robot's goal heard."""
+    out = np.zeros(m)
+    for j, g in enumerate(goal_row):
+        if j != i:
+            out[g] += 1.0
+    return out
+
+
+def _hand_present(sim, i: int) -> np.ndarray:
+    """The other robots robot i sees (within comm_range now) standing at each vertex."""
+    out = np.zeros(sim.m)
+    xi, yi = sim.position(i)
+    for j in range(sim.n):
+        xj, yj = sim.position(j)
+        if j == i or np.hypot(xi - xj, yi - yj) > sim.cfg.comm_range:
+            continue
+        if sim.alive[j]:
+            standing = not (sim.depart[j] <= sim.now < sim.arrival[j])
+        else:
+            standing = sim.rest[j] is None
+        if standing:
+            out[sim.vertex[j]] += 1.0
+    return out
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_observation_rebuilt_by_hand_from_the_message_log(obs_mode):
+    """Robot i's honest observation, at every step, from the hand rebuild of its tables (loss,
+    delay, robot 1 failing at 60 s): idleness from its last-visit table, intentions from the
+    goals it heard (the failed robot still counted), robots present from sight only; its own
+    vertex, goal and beliefs as in the oracle observation."""
+    env = patrol_env.make("office", **_lossy(obs_mode=obs_mode, failures=((60.0, 1),)))
+    u = env.unwrapped
+    sim, m, scale = u.sim, u.n_vertices, u.config.idleness_scale
+    seen = []
+    _run(env, 4, lambda obs: seen.append((sim.now, obs, [_hand_present(sim, i) for i in range(4)])))
+    updates = [s[0] for s in seen]
+    counted_failed = 0
+    for now, obs, present in seen:
+        last, goal, _ = _rebuild(sim, updates, now)
+        for i in range(4):
+            o = obs[f"robot_{i}"]["observation"]
+            idle = (now - last[i]) / scale
+            intents = _hand_counts(goal[i], i, m)
+            if obs_mode == "flat":
+                np.testing.assert_allclose(o[2 * m : 3 * m], idle, rtol=1e-6, atol=1e-5)
+                np.testing.assert_array_equal(o[4 * m : 5 * m], intents)
+            else:
+                nodes = o["nodes"]
+                np.testing.assert_allclose(nodes[:m, 0], idle, rtol=1e-6, atol=1e-5)
+                np.testing.assert_array_equal(nodes[:m, 2], present[i])
+                np.testing.assert_array_equal(nodes[:m, 3], intents)
+            if now > 61.0 and i != 1:
+                counted_failed += 1
+    assert counted_failed > 10
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_honest_observation_is_the_oracle_one_without_delay_loss_range_or_failures(obs_mode):
+    """Two envs, one per observation, stepped alike: identical observations and states when
+    messages arrive at once, never lost, and every robot sees every other."""
+    opts = dict(n_robots=4, duration=200.0, obs_mode=obs_mode, comm_range=1000.0)
+    oracle = patrol_env.make("office", **opts)
+    honest = patrol_env.make("office", obs_knowledge="channels", **opts)
+    pol_a, pol_b = resolve_policy("RAND"), resolve_policy("RAND")
+    (oa, ia), (ob, ib) = oracle.reset(seed=2), honest.reset(seed=2)
+    pol_a.reset(oracle, seed=2)
+    pol_b.reset(honest, seed=2)
+    steps = 0
+    while oracle.agents:
+        for a in oracle.possible_agents:
+            x, y = oa[a]["observation"], ob[a]["observation"]
+            if obs_mode == "graph":
+                for key in x:
+                    np.testing.assert_array_equal(x[key], y[key], err_msg=key)
+            else:
+                np.testing.assert_array_equal(x, y)
+        np.testing.assert_array_equal(oracle.state(), honest.state())
+        oa, _, _, _, ia = oracle.step(pol_a.act(oa, ia))
+        ob, _, _, _, ib = honest.step(pol_b.act(ob, ib))
+        steps += 1
+    assert steps > 20 and not honest.agents
+
+
+def test_state_is_the_full_state_under_the_honest_observation():
+    """state() (the centralised critic's input) does not change with the observation, under
+    loss and a failure too."""
+    opts = _lossy(failures=((60.0, 1),))
+    a = patrol_env.make("office", **{**opts, "obs_knowledge": "team"})
+    b = patrol_env.make("office", **opts)
+    states_a, states_b = [], []
+    _run(a, 1, lambda obs: states_a.append(a.state()))
+    _run(b, 1, lambda obs: states_b.append(b.state()))
+    assert len(states_a) == len(states_b) > 20
+    for x, y in zip(states_a, states_b):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_pettingzoo_api_under_the_honest_observation(obs_mode):
+    from pettingzoo.test import parallel_api_test
+
+    env = patrol_env.make("office", **_lossy(obs_mode=obs_mode, duration=200.0))
+    parallel_api_test(env, num_cycles=200)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_batched_env_reads_the_same_honest_observation(obs_mode):
+    """The batched env's rows equal the parallel env's under the honest observation, with
+    loss, delay and failures (observations, masks, state, metrics, across an autoreset)."""
+    from tests.test_batch import _same_trajectories
+
+    _same_trajectories(
+        dict(
+            n_robots=3,
+            duration=120.0,
+            fidelity="ros",
+            obs_mode=obs_mode,
+            obs_knowledge="channels",
+            message_loss=0.3,
+            failures=[(10.0, 1)],
+        ),
+        faults=True,
+    )
+
+
+# ---- the learning libraries' envs see it too -------------------------------------------------
+def _check_flat_row(sim, i: int, row, checks: list) -> None:
+    """Robot i's flat row is its honest one: idleness and intentions from its own tables."""
+    kn, m = sim.knowledge, sim.m
+    kn.update()
+    row = np.asarray(row, dtype=np.float64)
+    scale = sim.cfg.idleness_scale
+    np.testing.assert_allclose(
+        row[2 * m : 3 * m], (sim.now - kn.last_visit[i]) / scale, rtol=1e-6, atol=1e-5
+    )
+    np.testing.assert_array_equal(row[4 * m : 5 * m], kn.intention_counts()[i])
+    checks.append(bool((kn.last_visit[i] < np.asarray(sim.last_visit)).any()))
+
+
+_WRAPPED = _lossy(duration=200.0, failures=((40.0, 1),), record_series=False)
+
+
+def test_rllib_env_observes_the_honest_observation():
+    pytest.importorskip("ray.rllib")
+    from patrol_env.integrations.rllib import PatrolRLlibEnv
+
+    env = PatrolRLlibEnv({"map": "office", **_WRAPPED})
+    sim = env.env.sim
+    assert env.env.config.obs_knowledge == "channels"
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=1)
+    checks: list[bool] = []
+    while True:
+        acts = {}
+        for a, o in obs.items():
+            i = int(a.split("_")[1])
+            _check_flat_row(sim, i, o["observations"], checks)
+            acts[a] = int(rng.choice(np.flatnonzero(o["action_mask"])))
+        obs, _, _, truncs, _ = env.step(acts)
+        if truncs["__all__"]:
+            break
+    assert len(checks) > 20 and any(checks)  # rows behind the team: the honest tables
+
+
+def test_agilerl_env_observes_the_honest_observation():
+    env = patrol_env.make("office", api="agilerl", **_WRAPPED)
+    sim = env.unwrapped.sim
+    rng = np.random.default_rng(0)
+    obs, infos = env.reset(seed=1)
+    checks: list[bool] = []
+    while env.agents:
+        acts = {}
+        for a in env.agents:
+            i = int(a.split("_")[1])
+            _check_flat_row(sim, i, obs[a], checks)
+            acts[a] = int(rng.choice(np.flatnonzero(infos[a]["action_mask"])))
+        obs, _, _, _, infos = env.step(acts)
+    assert len(checks) > 20 and any(checks)
+
+
+@pytest.mark.slow
+def test_torchrl_env_observes_the_honest_observation():
+    pytest.importorskip("torchrl")
+    from torchrl.envs.utils import step_mdp
+
+    from patrol_env.integrations.torchrl import PatrolTorchRLEnv
+
+    env = PatrolTorchRLEnv("office", num_envs=2, **_WRAPPED)
+    env.set_seed(3)
+    td = env.reset()
+    checks: list[bool] = []
+    for _ in range(30):
+        rows = td["robot", "observation"].numpy()
+        for k in range(2):
+            sim = env.batch._slots[k].sim
+            for i in range(sim.n):
+                _check_flat_row(sim, i, rows[k, i], checks)
+        td = step_mdp(env.rand_step(td))
+    assert any(checks)
