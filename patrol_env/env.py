@@ -54,6 +54,11 @@ Slice          Range       Field
 5m             [0, 1]        episode time / ``duration``
 =============  ==========  ================================================================
 
+``obs_knowledge="channels"`` (the honest observation; default ``"team"``, the oracle one) builds
+the idleness ``[2m, 3m)`` and the intentions ``[4m, 5m)`` (graph mode also the robots present)
+from what each robot knows through the coordination messages and its sight
+(:mod:`patrol_env.sim.knowledge`; docs/env.md, "The honest observation").
+
 ``obs_mode="graph"`` (default ``"flat"``): ``observation`` is instead a dict of ``Box`` spaces,
 padded to ``max_vertices`` (default m) with a validity mask so that one policy fits several maps
 (:mod:`patrol_env.graph_obs`): ``nodes`` (V, 6) per-vertex features (shared idleness, own belief,
@@ -66,8 +71,9 @@ vertices are never valid.
 
 State
 -----
-``env.state()`` (a float32 vector in ``env.state_space``, finite bounds) holds what no robot
-sees: every vertex's true idleness, every robot's position as (edge start, edge end, progress)
+``env.state()`` (a float32 vector in ``env.state_space``, finite bounds; the same under the
+honest observation: a centralised critic may keep the full state) holds what no robot sees:
+every vertex's true idleness, every robot's position as (edge start, edge end, progress)
 one-hots and fraction (start = end while standing), its goal and its beliefs, and the time
 (:mod:`patrol_env.state`).  TorchRL's ``PettingZooWrapper(..., return_state=True)`` reads it.
 
@@ -678,7 +684,9 @@ class PatrolEnv(ParallelEnv):
         return self._with_coverage(self.sim.metrics())
 
     def state(self) -> np.ndarray:
-        """The centralised state now (see :mod:`patrol_env.state`); needs an episode."""
+        """The centralised state now (see :mod:`patrol_env.state`); needs an episode.  It is
+        the full state whatever ``obs_knowledge`` says: a centralised critic may keep it while
+        the actors read the honest observation."""
         if not hasattr(self.sim, "tracker"):
             raise RuntimeError("state() needs an episode: call reset() first")
         return build_state(self.sim, self.config.duration, self.config.idleness_scale)

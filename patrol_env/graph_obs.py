@@ -49,6 +49,11 @@ statistics) stay team-wide.
 
 A failed robot (``failures``, ``failure_rate``) reads like an absent one: it is in no other
 robot's counts [2] and [3] (its own observation, the last it gets, counts the working robots).
+
+With ``obs_knowledge="channels"`` (the honest observation, :mod:`patrol_env.sim.knowledge`)
+the team columns are robot i's own: [0] from its own table (as ``"known"``, with the message
+delay of ``message_channel="agent_loop"``), [3] the goals it heard (a failed robot stays at
+the last one), [2] the robots it sees within ``comm_range``.
 """
 
 from __future__ import annotations

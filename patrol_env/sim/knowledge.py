@@ -24,7 +24,8 @@ They are fed only by the channels the classic baselines use:
 * positions only by sight: robot i sees the robots within ``comm_range`` of it (walls do not
   block, as for the belief exchange).  Out of sight a robot is known only by its messages.
 
-:meth:`update` brings the tables up to now; the observation calls it whenever it is read.  It
+:meth:`update` brings the tables up to now; the observation encoder's snapshot calls it at
+every step (:mod:`patrol_env.encode`, the parallel and the batched env).  It
 draws for the messages registered since the last update, in time order (visits before
 decisions at equal times, else as registered), receivers in id order, skipping receivers
 that are failed at the update; then it applies, in arrival order, every message that has
