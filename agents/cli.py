@@ -17,7 +17,7 @@ import sys
 from typing import Any
 
 from agents.evaluate import RANK_METRICS  # no RL extras needed to import it
-from patrol_env.config import FIDELITY_PRESETS
+from patrol_env.config import FIDELITY_PRESETS, OBS_KNOWLEDGE
 
 
 def _env_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -41,10 +41,15 @@ def _env_options(args: argparse.Namespace) -> dict[str, Any]:
         opts["start_vertices"] = sv
     from patrol_env.cliargs import ArgumentError, parse_set
 
+    knowledge = getattr(args, "obs_knowledge", None)
+    if knowledge is not None:
+        opts["obs_knowledge"] = knowledge
     for k, v in parse_set(getattr(args, "set", None)).items():
         if k in opts:
             raise ArgumentError(f"--set {k}=...: {k} is given twice")
         opts[k] = v
+    # where learned and scripted policies are compared, the honest observation by default
+    opts.setdefault("obs_knowledge", "channels")
     return opts
 
 
@@ -184,6 +189,7 @@ def evaluate_overrides(args: argparse.Namespace) -> dict[str, Any]:
             ("noise", args.noise),
             ("n_robots", args.robots),
             ("fidelity", args.fidelity),
+            ("obs_knowledge", args.obs_knowledge),
         )
         if v is not None
     }
@@ -447,6 +453,14 @@ def add_parsers(sub: Any) -> None:
         "without them is widened",
     )
     t.add_argument(
+        "--obs-knowledge",
+        choices=OBS_KNOWLEDGE,
+        help="what a robot's observation knows of the team (PatrolConfig.obs_knowledge): "
+        "'channels' (default: the honest observation, only what the coordination messages "
+        "and sight within comm_range tell it) or 'team' (the oracle: the simulator's idleness, "
+        "goals and positions)",
+    )
+    t.add_argument(
         "--start-vertices",
         metavar="V[,V...]",
         help="'random' (drawn per episode), 'default' or one vertex id per robot, comma-separated",
@@ -529,6 +543,14 @@ def add_parsers(sub: Any) -> None:
         metavar="FIELD=VALUE",
         help="any PatrolConfig field, as in run and study (lists as 30,0,12; pairs as "
         "failures=300:2,1100:4; repeat the flag for more)",
+    )
+    e.add_argument(
+        "--obs-knowledge",
+        choices=OBS_KNOWLEDGE,
+        help="the model's observation of the team (PatrolConfig.obs_knowledge): 'channels' "
+        "(default: the honest observation; 'team' for a model that reads the visit "
+        "statistics, which it does not give) or 'team' (the oracle observation, as the "
+        "shipped models were trained and evaluated)",
     )
     e.add_argument(
         "--training-faults",

@@ -10,7 +10,9 @@
 The env is rebuilt from the ``env_config.json`` saved beside the model (same map, team,
 duration, sensing, action mode...); keyword overrides change PatrolConfig fields (e.g.
 ``duration=3600.0``).  :func:`evaluation_config` resolves the setup: on another map the map's
-own start vertices and anomalies, and the model's training faults only when asked for.  A baseline that cannot be imported (not written yet) is skipped and
+own start vertices and anomalies, and the model's training faults only when asked for; the
+model reads the honest observation (``obs_knowledge="channels"``) unless ``obs_knowledge`` is
+given, or the model reads the visit statistics (which only the oracle observation has).  A baseline that cannot be imported (not written yet) is skipped and
 listed under ``results.missing``; results are computed, never hard-coded.
 """
 
@@ -148,6 +150,9 @@ def evaluation_config(
             if k not in given and getattr(saved, k) != getattr(default, k):
                 held_back[k] = getattr(saved, k)
                 given[k] = getattr(default, k)
+    # the honest observation by default, where the model can read it (module docstring)
+    if "obs_knowledge" not in given:
+        given["obs_knowledge"] = "team" if saved.obs_visit_stats else "channels"
     given.pop("map", None)  # eval_config takes it as ``map``
     the_map, cfg = eval_config(model_path, map, **given)
     sources = {}
@@ -161,6 +166,13 @@ def evaluation_config(
         )
     for k in FAULT_FIELDS:
         sources[k] = "command line" if k in overrides else "default" if k in held_back else "model"
+    sources["obs_knowledge"] = (
+        "command line"
+        if "obs_knowledge" in overrides
+        else "default (the model reads visit statistics: no honest form)"
+        if saved.obs_visit_stats
+        else "default"
+    )
     return EvalSetup(the_map, cfg, sources, held_back, saved.map)
 
 
@@ -395,6 +407,13 @@ def evaluation_setup(results: Results) -> list[tuple[str, str, str]]:
         ("start vertices", starts, origin("start_vertices")),
         ("anomalies", anomalies, origin("anomalies")),
         ("noise", f"{cfg.noise:g}", origin("noise")),
+        (
+            "observation",
+            "honest (obs_knowledge=channels: what the messages and sight tell a robot)"
+            if cfg.obs_knowledge == "channels"
+            else "oracle (obs_knowledge=team: the simulator's team-wide state)",
+            origin("obs_knowledge"),
+        ),
         (
             "faults",
             ", ".join(faults) if faults else "none (fault-free)",

@@ -519,11 +519,13 @@ def evaluate_actor(actor, map: Any, seeds, obs: str = "graph", **options: Any) -
     from agents.decision_env import patch_intentions
     from baselines.base import keep_going
     from patrol_env.graph_obs import patch_graph_intentions
+    from patrol_env.sim.knowledge import intentions_at_once
 
     graph = obs == "graph"
     envs = [patrol_env.make(map, **options) for _ in seeds]
     m = envs[0].unwrapped.n_vertices
     cur = [env.reset(seed=int(s)) for env, s in zip(envs, seeds)]
+    at_once = [intentions_at_once(env.unwrapped.sim) for env in envs]
     out: list[dict | None] = [None] * len(envs)
     live = list(range(len(envs)))
     torch.set_num_threads(1)
@@ -556,7 +558,8 @@ def evaluate_actor(actor, map: Any, seeds, obs: str = "graph", **options: Any) -
             for (e, i, _, _), g in zip(rows, goals):
                 acts, _, moves = todo[e]
                 agent = f"robot_{i}"
-                moves.append((i, int(cur[e][1][agent]["vertex"]), g))
+                if at_once[e]:  # else the goal reaches the others later (sim/knowledge.py)
+                    moves.append((i, int(cur[e][1][agent]["vertex"]), g))
                 acts[agent] = g
         for e in list(live):
             o, _, _, _, infos = envs[e].step(todo[e][0])
@@ -624,6 +627,14 @@ def parser():
     p.add_argument("--robots", type=int, default=d.n_robots)
     p.add_argument("--obs", choices=OBS_MODES, default=d.obs)
     p.add_argument("--max-vertices", type=int, default=None)
+    p.add_argument(
+        "--obs-knowledge",
+        choices=("channels", "team"),
+        default="channels",
+        help="the actor's observation of the team (PatrolConfig.obs_knowledge): 'channels' "
+        "(default, the honest observation) or 'team' (the oracle); the critic reads the full "
+        "state() either way",
+    )
     p.add_argument("--fidelity", default=None)
     p.add_argument("--start-vertices", type=int, nargs="+", default=None)
     p.add_argument("--anomalies", type=int, nargs="+", default=None)
@@ -660,6 +671,7 @@ def config_from_args(a) -> MappoConfig:
         v = getattr(a, name)
         if v is not None:
             opts[name] = tuple(v) if isinstance(v, list) else v
+    opts["obs_knowledge"] = a.obs_knowledge
     return MappoConfig(
         map=a.map,
         n_robots=a.robots,

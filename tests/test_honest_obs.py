@@ -4,6 +4,8 @@ the simulator's message log, its invariants, and the observation built from it."
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -473,3 +475,38 @@ def test_torchrl_env_observes_the_honest_observation():
                 _check_flat_row(sim, i, rows[k, i], checks)
         td = step_mdp(env.rand_step(td))
     assert any(checks)
+
+
+# ---- the default wherever learned and scripted policies are compared ------------------------
+def test_training_and_evaluation_clis_default_to_the_honest_observation():
+    from agents.cli import evaluate_overrides, train_config
+    from agents.evaluate import evaluation_config
+    from agents.mappo import config_from_args, parser
+    from patrol_env.cli import build_parser
+    from patrol_env.cliargs import ArgumentError
+
+    p = build_parser()
+    assert train_config(p.parse_args(["train", "--out", "x"])).env_options["obs_knowledge"] == (
+        "channels"
+    )
+    team = p.parse_args(["train", "--out", "x", "--obs-knowledge", "team"])
+    assert train_config(team).env_options["obs_knowledge"] == "team"
+    via_set = p.parse_args(["train", "--out", "x", "--set", "obs_knowledge=team"])
+    assert train_config(via_set).env_options["obs_knowledge"] == "team"
+    both = p.parse_args(
+        ["train", "--out", "x", "--obs-knowledge", "team", "--set", "obs_knowledge=team"]
+    )
+    with pytest.raises(ArgumentError, match="given twice"):
+        train_config(both)
+    assert config_from_args(parser().parse_args([])).env_options["obs_knowledge"] == "channels"
+    # evaluation: honest unless asked, or unless the model reads the visit statistics
+    models = str(Path(__file__).resolve().parents[1] / "examples" / "models") + "/"
+    ev = p.parse_args(["evaluate", models + "graph_ros"])
+    setup = evaluation_config(models + "graph_ros", None, **evaluate_overrides(ev))
+    assert setup.config.obs_knowledge == "channels"
+    assert setup.sources["obs_knowledge"] == "default"
+    ev = p.parse_args(["evaluate", models + "graph_ros", "--obs-knowledge", "team"])
+    setup = evaluation_config(models + "graph_ros", None, **evaluate_overrides(ev))
+    assert (setup.config.obs_knowledge, setup.sources["obs_knowledge"]) == ("team", "command line")
+    vs = evaluation_config(models + "graph_cumberland_vs", None)
+    assert vs.config.obs_knowledge == "team" and "visit statistics" in vs.sources["obs_knowledge"]
