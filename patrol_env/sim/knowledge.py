@@ -85,6 +85,11 @@ class Knowledge:
             else 0.0
         )
         self.range2 = float(config.comm_range) ** 2
+        off = ~np.eye(n, dtype=bool)
+        #: each sender's receivers when every robot works; the (i, j != i) entries' row offsets
+        self._receivers = [np.flatnonzero(off[r]) for r in range(n)]
+        self._off = off.ravel()
+        self._row_offset = np.repeat(np.arange(n) * m, n)
         self.vanish = config.failure_mode == "vanish"
         self._keep = keep_logs
         decay = config.comm_decay_length if config.comm_model == "exponential" else None
@@ -173,7 +178,9 @@ class Knowledge:
         if msgs:
             n, delay, delivered = self.n, self.delay, self._delivered
             alive = sim.alive
-            working = np.flatnonzero(alive) if delivered is None else None
+            working = None
+            if delivered is None and not all(alive):
+                working = np.flatnonzero(alive)
             for t, kind, r, a in msgs:
                 if kind == VISIT:
                     if t > last[r, a]:
@@ -181,7 +188,7 @@ class Knowledge:
                 else:
                     goal[r, r] = a
                 if delivered is None:
-                    rcv = working[working != r]
+                    rcv = self._receivers[r] if working is None else working[working != r]
                 else:
                     rcv = [q for q in range(n) if q != r and alive[q] and delivered(r, q, t)]
                 if len(rcv):
@@ -204,11 +211,10 @@ class Knowledge:
         diff = xy[:, None, :] - xy[None, :, :]
         near = np.einsum("ijk,ijk->ij", diff, diff) <= self.range2
         np.fill_diagonal(near, False)
-        alive = np.asarray(sim.alive, dtype=bool)
         depart, arrival = np.asarray(sim.depart), np.asarray(sim.arrival)
         standing = ~((depart <= now) & (now < arrival))
-        if not alive.all():  # halted: at a vertex unless it stopped on an edge
-            for j in np.flatnonzero(~alive):
+        if sim.robot_failures and not all(sim.alive):  # halted: at a vertex unless on an edge
+            for j in np.flatnonzero(~np.asarray(sim.alive, dtype=bool)):
                 standing[j] = sim.rest[j] is None
                 if self.vanish:
                     near[:, j] = near[j, :] = False
@@ -220,17 +226,13 @@ class Knowledge:
         """(n, m) float32: row i counts, per vertex, the OTHER robots whose goal robot i knows
         to be that vertex (a silent robot keeps its last goal)."""
         n, m = self.n, self.m
-        out = np.zeros((n, m), dtype=np.float32)
-        rows = np.repeat(np.arange(n), n)
-        np.add.at(out, (rows, self.goal.ravel()), 1.0)
-        out[np.arange(n), self.goal[np.arange(n), np.arange(n)]] -= 1.0
-        return out
+        idx = (self._row_offset + self.goal.ravel())[self._off]
+        return np.bincount(idx, minlength=n * m).reshape(n, m).astype(np.float32)
 
     def presence_counts(self) -> np.ndarray:
         """(n, m) float32: row i counts, per vertex, the OTHER robots robot i sees standing
         there (within ``comm_range`` now: :meth:`sight`)."""
         near, at = self.sight()
-        out = np.zeros((self.n, self.m), dtype=np.float32)
+        n, m = self.n, self.m
         i, j = np.nonzero(near & (at >= 0)[None, :])
-        np.add.at(out, (i, at[j]), 1.0)
-        return out
+        return np.bincount(i * m + at[j], minlength=n * m).reshape(n, m).astype(np.float32)
