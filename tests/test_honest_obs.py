@@ -58,7 +58,7 @@ def _rebuild(sim, updates: list[float], now: float):
     at t in the step after it (drawn at the next update)."""
     kn = sim.knowledge
     n, m = sim.n, sim.m
-    delay = sim.cfg.message_delay
+    delay = sim.cfg.comm.message_delay
     draws = list(kn.loss.log) if kn.loss is not None else None
     last = np.zeros((n, m))
     goal = np.tile(np.array(sim.start_vertices), (n, 1))
@@ -288,7 +288,7 @@ def _hand_present(sim, i: int) -> np.ndarray:
     xi, yi = sim.position(i)
     for j in range(sim.n):
         xj, yj = sim.position(j)
-        if j == i or np.hypot(xi - xj, yi - yj) > sim.cfg.comm_range:
+        if j == i or np.hypot(xi - xj, yi - yj) > sim.cfg.comm.range:
             continue
         if sim.alive[j]:
             standing = not (sim.depart[j] <= sim.now < sim.arrival[j])
@@ -407,7 +407,7 @@ def _check_flat_row(sim, i: int, row, checks: list) -> None:
     kn, m = sim.knowledge, sim.m
     kn.update()
     row = np.asarray(row, dtype=np.float64)
-    scale = sim.cfg.idleness_scale
+    scale = PatrolConfig().idleness_scale  # the wrapped envs keep the default
     np.testing.assert_allclose(
         row[2 * m : 3 * m], (sim.now - kn.last_visit[i]) / scale, rtol=1e-6, atol=1e-5
     )

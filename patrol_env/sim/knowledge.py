@@ -77,26 +77,29 @@ class Knowledge:
     """The per-robot team knowledge of one simulator (module docstring)."""
 
     def __init__(self, config, n: int, m: int, mode: str, keep_logs: bool) -> None:
+        """``config``: the simulator's world config (:mod:`patrol_env.sim.world_config`)."""
         self.n, self.m, self.mode = n, m, mode
+        comm = config.comm
         self.intentions = mode == "channels"
         self.delay = (
-            float(config.message_delay)
-            if mode == "channels" and config.message_channel == "agent_loop"
+            float(comm.message_delay)
+            if mode == "channels" and comm.message_channel == "agent_loop"
             else 0.0
         )
-        self.range2 = float(config.comm_range) ** 2
+        self.range2 = float(comm.range) ** 2
         off = ~np.eye(n, dtype=bool)
         #: each sender's receivers when every robot works; the (i, j != i) entries' row offsets
         self._receivers = [np.flatnonzero(off[r]) for r in range(n)]
         self._off = off.ravel()
         self._row_offset = np.repeat(np.arange(n) * m, n)
-        self.vanish = config.failure_mode == "vanish"
+        self.vanish = config.faults.mode == "vanish"
         self._keep = keep_logs
-        decay = config.comm_decay_length if config.comm_model == "exponential" else None
-        ge = config.message_gilbert_elliott if config.message_loss_model != "bernoulli" else None
-        self._loss_args = (config.message_loss, ge, decay)
-        self.lossy = config.message_channel == "agent_loop" and (
-            config.message_loss > 0.0 or ge is not None or decay is not None
+        decay = comm.decay_length if comm.model == "exponential" else None
+        ml = comm.message_loss  # a LossModel
+        ge = ml.gilbert_elliott if ml.kind != "bernoulli" else None
+        self._loss_args = (ml.p, ge, decay)
+        self.lossy = comm.message_channel == "agent_loop" and (
+            ml.p > 0.0 or ge is not None or decay is not None
         )
         #: the loss process of the knowledge's own stream (mode "channels" with a loss on)
         self.loss: LossProcess | None = None
