@@ -142,28 +142,40 @@ def test_knowledge_rebuilds_by_hand_with_loss_delay_and_a_failure():
             assert counts[q, goal[q, 1]] >= 1.0
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+_LOSS_MODELS = {
+    "none": dict(message_loss=0.0),
+    "bernoulli": dict(message_loss=0.3),
+    "heavy": dict(message_loss=0.9),
+    "gilbert_elliott": dict(
+        message_loss=0.0,
+        message_loss_model="gilbert_elliott",
+        message_gilbert_elliott=(0.05, 0.9, 0.05, 0.2),
+    ),
+    "exponential_radio": dict(message_loss=0.0, comm_model="exponential", comm_decay_length=20.0),
+}
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     seed=st.integers(0, 10**6),
-    loss=st.sampled_from([0.0, 0.3, 0.9]),
+    loss=st.sampled_from(sorted(_LOSS_MODELS)),
     delay=st.sampled_from([0.0, 0.2, 3.0]),
     comm_range=st.sampled_from([2.0, 5.0, 50.0]),
     fail=st.booleans(),
 )
 def test_honest_idleness_is_never_below_the_team_idleness(seed, loss, delay, comm_range, fail):
-    """Whatever the loss, delay, range and failures: every robot knows no visit the team has
-    not made (honest idleness >= team idleness per vertex), knows its own visits exactly, and
-    sees only robots within comm_range."""
+    """Whatever the loss model, delay, range and failures: every robot knows no visit the
+    team has not made (honest idleness >= team idleness per vertex), knows its own visits
+    exactly, and sees only robots within comm_range."""
+    opts = {**_lossy(duration=120.0, record_series=False), **_LOSS_MODELS[loss]}
     env = patrol_env.make(
         "office",
-        **_lossy(
-            duration=120.0,
-            message_loss=loss,
-            message_delay=delay,
-            comm_range=comm_range,
-            failures=((30.0, 2),) if fail else (),
-            record_series=False,
-        ),
+        **{
+            **opts,
+            "message_delay": delay,
+            "comm_range": comm_range,
+            "failures": ((30.0, 2),) if fail else (),
+        },
     )
     sim = env.unwrapped.sim
 
@@ -510,3 +522,28 @@ def test_training_and_evaluation_clis_default_to_the_honest_observation():
     assert (setup.config.obs_knowledge, setup.sources["obs_knowledge"]) == ("team", "command line")
     vs = evaluation_config(models + "graph_cumberland_vs", None)
     assert vs.config.obs_knowledge == "team" and "visit statistics" in vs.sources["obs_knowledge"]
+
+
+@pytest.mark.parametrize("alg", ["SEBS", "CBLS"])
+def test_the_honest_observation_changes_no_scripted_episode(alg):
+    """Its draws come from a stream of its own: a classic that sends messages on a lossy
+    channel runs the same episode whichever observation the env builds (every step's
+    observations read, so that the honest one draws)."""
+    import baselines
+
+    opts = dict(n_robots=4, duration=300.0, fidelity="ros", message_loss=0.4, record_series=True)
+    out = []
+    for mode in ("team", "channels"):
+        env = patrol_env.make("office", obs_knowledge=mode, **opts)
+        policy = baselines.make(alg)
+        obs, infos = env.reset(seed=5)
+        policy.reset(env, seed=5)
+        while env.agents:
+            for o in obs.values():
+                o["observation"]
+            obs, _, _, _, infos = env.step(policy.act(obs, infos))
+        out.append((env.unwrapped.summary(), list(env.unwrapped.sim.visit_log)))
+    assert out[0][1] == out[1][1]
+    assert out[0][0]["time_avg_idleness"] == out[1][0]["time_avg_idleness"]
+    sim = env.unwrapped.sim
+    assert sim.messages_lost > 0 and sim.knowledge.loss.attempts > 0  # both channels drew

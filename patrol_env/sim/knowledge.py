@@ -24,8 +24,10 @@ They are fed only by the channels the classic baselines use:
 * positions only by sight: robot i sees the robots within ``comm_range`` of it (walls do not
   block, as for the belief exchange).  Out of sight a robot is known only by its messages.
 
-:meth:`update` brings the tables up to now; the observation encoder's snapshot calls it at
-every step (:mod:`patrol_env.encode`, the parallel and the batched env).  It
+:meth:`update` brings the tables up to now; the observation encoder's snapshot calls it
+whenever observations are built (:mod:`patrol_env.encode`: every ``reset`` and ``step`` of the
+parallel and the batched env, ``observe``); a run that builds none (``patrol_env.rollout`` of
+a scripted policy) draws nothing.  It
 draws for the messages registered since the last update, in time order (visits before
 decisions at equal times, else as registered), receivers in id order, skipping receivers
 that are failed at the update; then it applies, in arrival order, every message that has
