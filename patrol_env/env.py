@@ -243,6 +243,12 @@ off by default and leave every default trajectory and value as it was (the finge
   columns, the state), whose layout is ``LAYOUT_VERSION`` 1; saved models record it in
   ``env_config.json`` (``observation_layout``) and a model of another layout is refused on
   load.  The lazy per-agent dicts moved to :mod:`patrol_env.env_views` (same entries).
+* v0, 2026-12-25.  Opt-in ``obs_knowledge="channels"``, the honest observation (flat and
+  graph, the batched env and the library wrappers): the idleness, intention and (graph)
+  robots-present columns from what each robot learnt through the coordination messages and
+  its sight (:mod:`patrol_env.sim.knowledge`); same layouts, and with the default ``"team"``
+  the same values and trajectories.  ``patrol-env train``, ``evaluate`` and ``python -m
+  agents.mappo`` default to it.
 """
 
 from __future__ import annotations
