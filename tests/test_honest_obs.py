@@ -142,6 +142,37 @@ def test_knowledge_rebuilds_by_hand_with_loss_delay_and_a_failure():
             assert counts[q, goal[q, 1]] >= 1.0
 
 
+def test_a_recovered_robot_is_heard_again_and_hears_again():
+    """Robot 1 fails at 40 s and comes back 60 s later: the tables still equal the hand
+    rebuild (no message taken in while failed), and after its recovery its new goals reach
+    the others and the others' visits reach it."""
+    env = patrol_env.make(
+        "office", **_lossy(failures=((40.0, 1),), failure_recovery_time=60.0, duration=400.0)
+    )
+    sim = env.unwrapped.sim
+    snaps = []
+
+    def on_step(obs) -> None:
+        sim.knowledge.update()
+        snaps.append((sim.now, sim.knowledge.last_visit.copy(), sim.knowledge.goal.copy()))
+
+    _run(env, 2, on_step)
+    assert [w for _, r, w in sim.failure_log if r == 1][:2] == ["fail", "recover"]
+    updates = [s[0] for s in snaps]
+    for now, last, goal in snaps:
+        want_last, want_goal, _ = _rebuild(sim, updates, now)
+        np.testing.assert_array_equal(last, want_last)
+        np.testing.assert_array_equal(goal, want_goal)
+    during = [s for s in snaps if 40.0 < s[0] < 100.0]
+    after = [s for s in snaps if s[0] > 150.0]
+    assert during and after
+    assert any(t > 100.0 for t, r, _ in sim.knowledge.intent_log if r == 1)  # it decides again
+    # while failed its row took in nothing; after recovery it learns of others' visits again
+    assert (during[-1][1][1] == during[0][1][1]).all()
+    others_after = [t for t, r, _ in sim.visit_log if r != 1 and t > 100.0]
+    assert others_after and after[-1][1][1].max() > 100.0
+
+
 _LOSS_MODELS = {
     "none": dict(message_loss=0.0),
     "bernoulli": dict(message_loss=0.3),

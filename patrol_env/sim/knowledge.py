@@ -39,10 +39,11 @@ At reset every robot knows the last visits (the start vertices, at t = 0) and ev
 start vertex as its goal: the start vertices are part of the configuration every robot has.
 
 A failure is known only as silence: a failed robot visits and decides no more, so it sends
-nothing, and the others keep its last goal; the
-messages it sent before failing still arrive.  A failed robot takes in no message while
-failed (after a recovery it takes in the messages sent from then on).  Seen within range, a
-failed robot halted at a vertex is standing there.
+nothing, and the others keep its last goal; the messages it sent before failing still
+arrive.  No message is drawn for a receiver that is failed at the update (the messages drawn
+for it before it failed still arrive in its tables; after a recovery it takes in the messages
+drawn from then on).  Seen within range, a failed robot halted at a vertex is standing
+there.
 
 The draws of ``obs_knowledge="channels"`` come from the knowledge's own child stream of the
 episode generator (:mod:`patrol_env.sim.streams`), with the message channel's parameters, so
