@@ -243,6 +243,10 @@ off by default and leave every default trajectory and value as it was (the finge
   columns, the state), whose layout is ``LAYOUT_VERSION`` 1; saved models record it in
   ``env_config.json`` (``observation_layout``) and a model of another layout is refused on
   load.  The lazy per-agent dicts moved to :mod:`patrol_env.env_views` (same entries).
+* v0, 2026-12-25.  Options: ``recovery`` is ``planner_recovery``, ``recovery_time`` is
+  ``failure_recovery_time`` and ``robot_radius`` is ``stage_radius``; the former names still
+  load (``make``, ``--set``, ``from_dict``, saved configs) and an error names the option as
+  written.  Observation, actions, rewards, infos and trajectories unchanged.
 * v0, 2026-12-25.  Opt-in ``obs_knowledge="channels"``, the honest observation (flat and
   graph, the batched env and the library wrappers): the idleness, intention and (graph)
   robots-present columns from what each robot learnt through the coordination messages and
@@ -316,14 +320,6 @@ def knowledge_mode(config) -> str | None:
     if config.obs_idleness == "known" and config.obs_mode == "graph":
         return "known"
     return None
-
-
-def failed_robots(sim) -> list[int]:
-    """The robots failed now (``failures``, ``failure_rate``; docs/model.md, "Robot
-    failures"), in id order; [] at once when no robot has failed in the episode."""
-    if not sim.robot_failures:
-        return []
-    return [i for i, ok in enumerate(sim.alive) if not ok]
 
 
 class ActionError(ValueError):
@@ -511,7 +507,7 @@ class PatrolEnv(ParallelEnv):
             self._seeded = True
         if starts is None:  # drawn from the episode generator
             starts = self._reset_starts(opts.get("start_vertices"))
-        sim.start_vertices, sim.fixed_anomalies = starts, anomalies
+        sim.place(starts, anomalies)
         self.sim.reset(self.np_random)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
@@ -637,7 +633,7 @@ class PatrolEnv(ParallelEnv):
         sim = self.sim
         for i, act, replaced in checked:
             if replaced:
-                sim.invalid_actions += 1
+                sim.count_invalid_action()
             sim.decide(i, act)
 
     def advance(self) -> tuple[float, np.ndarray]:

@@ -14,7 +14,7 @@ and, computed when asked (:meth:`sight`), who robot i sees now: the robots withi
 They are fed only by the channels the classic baselines use:
 
 * every registered visit ``(t, j, v)`` (``PatrolSim.visit_log``) is a message of robot j, and
-  every decision of robot j at t (its new goal g, ``PatrolSim.decide``) is a message carrying
+  every decision of robot j at t (its new goal g, the ``decided`` signal) is a message carrying
   that intention (what SEBS, CBLS and DTAG broadcast with each decision);
 * robot j's own rows take its own messages at once; to each other robot k the message is
   delivered or lost by one draw ``delivered(j, k, t)`` of the message channel's model (loss,
@@ -133,14 +133,16 @@ class Knowledge:
         else:
             self._delivered = sim.message_delivered
 
-    def announcing(self, decide):
-        """``decide`` that also announces the robot's new goal (the intention message)."""
+    def handles(self) -> dict:
+        return {}
 
-        def decide_and_announce(i: int, goal: int) -> None:
-            decide(i, goal)
-            self.intent_log.append((self.sim.now, i, int(self.sim.goal[i])))
+    def listens(self) -> dict:
+        """The signals it follows: every decision is an intention message."""
+        return {"decided": self.announce} if self.intentions else {}
 
-        return decide_and_announce
+    def announce(self, i: int, goal: int, t: float) -> None:
+        """Robot i decided ``goal`` at t: its intention message (drawn at the next update)."""
+        self.intent_log.append((t, i, int(goal)))
 
     def _draw(self, sender: int, receiver: int, t: float) -> bool:
         loss = self.loss
