@@ -594,6 +594,11 @@ def actor_from_model(path: str | Path, obs: str = "graph"):
         raise ValueError("actor_from_model reads graph MaskablePPO models or MAPPO runs")
     ext = meta["ppo"].get("policy_kwargs", {}).get("features_extractor_kwargs", {})
     pc = meta["patrol_config"]
+    if pc.get("obs_visit_stats"):
+        raise ValueError(
+            f"{p}: the model reads the visit-statistics columns (obs_visit_stats=True), which "
+            f"the MAPPO actor does not build; evaluate it with `patrol-env evaluate {p}`"
+        )
     cfg = MappoConfig(
         map=pc["map"],
         n_robots=pc["n_robots"],

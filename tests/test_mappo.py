@@ -160,3 +160,14 @@ def test_saved_model_is_the_actor(mappo, tmp_path, obs):
     for a, b in zip(ref, fast):
         for k in ("time_avg_idleness", "avg_idleness", "worst_idleness", "f_score"):
             assert a[k] == b[k] or (math.isnan(a[k]) and math.isnan(b[k]))
+
+
+def test_actor_from_model_refuses_a_visit_statistics_model(mappo):
+    """A graph MaskablePPO model that reads the visit-statistics columns cannot become a MAPPO
+    actor (the actor builds the columns without them): a clear error naming the way to evaluate
+    it, not a shape mismatch deep in torch."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "models" / "graph_cumberland_vs"
+    with pytest.raises(ValueError, match="obs_visit_stats=True.*patrol-env evaluate"):
+        mappo.actor_from_model(path)
