@@ -54,6 +54,11 @@ Slice          Range       Field
 5m             [0, 1]        episode time / ``duration``
 =============  ==========  ================================================================
 
+``obs_knowledge="channels"`` (the honest observation; default ``"team"``, the oracle one) builds
+the idleness ``[2m, 3m)`` and the intentions ``[4m, 5m)`` (graph mode also the robots present)
+from what each robot knows through the coordination messages and its sight
+(:mod:`patrol_env.sim.knowledge`; docs/env.md, "The honest observation").
+
 ``obs_mode="graph"`` (default ``"flat"``): ``observation`` is instead a dict of ``Box`` spaces,
 padded to ``max_vertices`` (default m) with a validity mask so that one policy fits several maps
 (:mod:`patrol_env.graph_obs`): ``nodes`` (V, 6) per-vertex features (shared idleness, own belief,
@@ -66,8 +71,9 @@ vertices are never valid.
 
 State
 -----
-``env.state()`` (a float32 vector in ``env.state_space``, finite bounds) holds what no robot
-sees: every vertex's true idleness, every robot's position as (edge start, edge end, progress)
+``env.state()`` (a float32 vector in ``env.state_space``, finite bounds; the same under the
+honest observation: a centralised critic may keep the full state) holds what no robot sees:
+every vertex's true idleness, every robot's position as (edge start, edge end, progress)
 one-hots and fraction (start = end while standing), its goal and its beliefs, and the time
 (:mod:`patrol_env.state`).  TorchRL's ``PettingZooWrapper(..., return_state=True)`` reads it.
 
@@ -241,6 +247,12 @@ off by default and leave every default trajectory and value as it was (the finge
   ``failure_recovery_time`` and ``robot_radius`` is ``stage_radius``; the former names still
   load (``make``, ``--set``, ``from_dict``, saved configs) and an error names the option as
   written.  Observation, actions, rewards, infos and trajectories unchanged.
+* v0, 2026-12-25.  Opt-in ``obs_knowledge="channels"``, the honest observation (flat and
+  graph, the batched env and the library wrappers): the idleness, intention and (graph)
+  robots-present columns from what each robot learnt through the coordination messages and
+  its sight (:mod:`patrol_env.sim.knowledge`); same layouts, and with the default ``"team"``
+  the same values and trajectories.  ``patrol-env train``, ``evaluate`` and ``python -m
+  agents.mappo`` default to it.
 """
 
 from __future__ import annotations
@@ -297,6 +309,17 @@ def _vertex_ids(value: object, option: str, m: int) -> tuple[int, ...]:
             f"(integers in 0..{m - 1})"
         )
     return tuple(int(v) for v in value)
+
+
+def knowledge_mode(config) -> str | None:
+    """What the simulator keeps of each robot's team knowledge for this observation
+    (:mod:`patrol_env.sim.knowledge`): "channels" (``obs_knowledge="channels"``), "known"
+    (``obs_idleness="known"``: the idleness table alone) or None."""
+    if config.obs_knowledge == "channels":
+        return "channels"
+    if config.obs_idleness == "known" and config.obs_mode == "graph":
+        return "known"
+    return None
 
 
 class ActionError(ValueError):
@@ -380,6 +403,7 @@ class PatrolEnv(ParallelEnv):
             anomalies,
             record_series=config.record_series,
             record_trajectories=config.record_trajectories,
+            knowledge=knowledge_mode(config),
         )
         self.view = CoordinationView(self.sim, config)
         self.possible_agents = [f"robot_{i}" for i in range(n)]
@@ -485,8 +509,6 @@ class PatrolEnv(ParallelEnv):
             starts = self._reset_starts(opts.get("start_vertices"))
         sim.place(starts, anomalies)
         self.sim.reset(self.np_random)
-        if self._graph_obs is not None:
-            self._graph_obs.start(self.sim)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
         self._f_prev = self.sim.tracker.f_score
@@ -669,7 +691,7 @@ class PatrolEnv(ParallelEnv):
     def _flat_rows(self) -> FlatRows:
         """The flat rows of the current step (the encoder's snapshot now, rows written when
         first read)."""
-        return FlatRows(self.flat_layout, Snapshot.take([self.sim], self._consts))
+        return FlatRows(self.flat_layout, Snapshot.take([self.sim], self._consts, knowledge=True))
 
     def _mask_of(self, rec: StepRecord, i: int) -> np.ndarray:
         """Robot i's action mask at the step of ``rec`` (a read-only table row)."""
@@ -697,7 +719,9 @@ class PatrolEnv(ParallelEnv):
         return self._with_coverage(self.sim.metrics())
 
     def state(self) -> np.ndarray:
-        """The centralised state now (see :mod:`patrol_env.state`); needs an episode."""
+        """The centralised state now (see :mod:`patrol_env.state`); needs an episode.  It is
+        the full state whatever ``obs_knowledge`` says: a centralised critic may keep it while
+        the actors read the honest observation."""
         if not hasattr(self.sim, "tracker"):
             raise RuntimeError("state() needs an episode: call reset() first")
         return build_state(self.sim, self.config.duration, self.config.idleness_scale)

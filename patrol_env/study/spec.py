@@ -94,11 +94,15 @@ def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
     (it changes no episode whose actions are valid), so the jobs stored under that default
     keep their ids; likewise the body backend's fields (:data:`_BODY_FIELDS`) enter only under
     ``backend="navground"``, so event-simulator jobs keep the ids they had before those fields
-    existed."""
+    existed; ``obs_knowledge`` enters only when it is not "team", the observation there was
+    before the field existed (the honest observation changes a learned policy's episode, never
+    a scripted one's)."""
     out = {}
     events = cfg.get("backend", "events") == "events"
     for k, v in cfg.items():
         if k in ("record_series", "record_trajectories"):
+            continue
+        if k == "obs_knowledge" and v == "team":
             continue
         if events and k in _BODY_FIELDS:  # the event simulator's episodes, as stored before
             continue
