@@ -22,6 +22,7 @@ goals chosen earlier in the same call (the broadcast is instantaneous).
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Collection, Mapping, Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -196,10 +197,20 @@ class ScriptedPolicy:
                     f"{self.name} chooses goals anywhere on the graph: build the env "
                     f"with action_mode='any' (it has action_mode={mode!r})"
                 )
-            if rule == "reference":
+            if rule == "reference" and self.params.get("abandon") is None:
+                # the default follows the env: an env whose goals must be neighbours cannot
+                # take the reference's goal after an abandon, so the robot decides again
+                warnings.warn(
+                    f"{self.name}: the env has action_mode={mode!r}, so an abandoned leg is "
+                    f"followed by a new decision (abandon='decide'); build the env with "
+                    f"action_mode='any' for the reference's handling (docs/baselines.md)",
+                    stacklevel=2,
+                )
+                rule = "decide"
+            elif rule == "reference":
                 raise ValueError(
                     f"{self.name} handles abandoned legs as the reference does "
-                    f"(abandon='reference', the default under the reference agent's loop), "
+                    f"(abandon='reference'), "
                     f"which can send a robot to a vertex that is not a neighbour: build the "
                     f"env with action_mode='any' (it has action_mode={mode!r}), or pass "
                     f"abandon='decide'"

@@ -237,3 +237,17 @@ def test_abandoned_goal_is_not_taken_again_on_cumberland(alg):
                 assert goal != last[i] or len(g.neighbors[view.vertex[i]]) == 1
         obs, _, _, _, infos = env.step(actions)
     assert 0 < seen <= env.unwrapped.summary()["legs_abandoned"]
+
+
+@pytest.mark.parametrize("alg", ["HPCC", "CGG"])
+def test_default_rule_on_a_neighbours_env_decides_again_with_a_warning(alg):
+    """The first try - a reference-preset env built with the default action mode and a policy
+    left at its defaults - runs (the rule falls back to a new decision, and says so); asking
+    for the reference rule there is a clear error; the fallback is the "decide" episode."""
+    env = patrol_env.make("office", n_robots=4, fidelity="ros", duration=300.0)
+    with pytest.warns(UserWarning, match="abandon='decide'"):
+        fallback = patrol_env.rollout(env, baselines.make(alg), seed=1)
+    decided = patrol_env.rollout(env, baselines.make(alg, abandon="decide"), seed=1)
+    assert fallback["avg_idleness"] == decided["avg_idleness"]
+    with pytest.raises(ValueError, match="action_mode='any'"):
+        patrol_env.rollout(env, baselines.make(alg, abandon="reference"), seed=1)
