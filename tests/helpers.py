@@ -87,3 +87,17 @@ def random_walk(env, seed: int, cancel: bool = False):
             sim.decide(i, n[int(rng.integers(len(n)))])
         sim.advance()
     return sim
+
+
+def run_rand(env, seed: int, on_step) -> None:
+    """Run ``env`` with RAND (it reads no observation, so an observation option cannot change
+    its trajectory), calling ``on_step(obs)`` after the reset and after every step."""
+    from patrol_env.policies import resolve_policy
+
+    policy = resolve_policy("RAND")
+    obs, infos = env.reset(seed=seed)
+    policy.reset(env, seed=seed)
+    on_step(obs)
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy.act(obs, infos))
+        on_step(obs)

@@ -14,18 +14,7 @@ from hypothesis import strategies as st
 import patrol_env
 from patrol_env.config import ConfigError, PatrolConfig
 from patrol_env.policies import resolve_policy
-
-
-def _run(env, seed: int, on_step) -> None:
-    """Run ``env`` with RAND (it reads no observation, so the observation option cannot change
-    its trajectory), calling ``on_step(obs)`` after the reset and after every step."""
-    policy = resolve_policy("RAND")
-    obs, infos = env.reset(seed=seed)
-    policy.reset(env, seed=seed)
-    on_step(obs)
-    while env.agents:
-        obs, _, _, _, infos = env.step(policy.act(obs, infos))
-        on_step(obs)
+from tests.helpers import run_rand
 
 
 def _lossy(**extra):
@@ -112,7 +101,7 @@ def test_knowledge_rebuilds_by_hand_with_loss_delay_and_a_failure():
         kn = sim.knowledge
         snaps.append((sim.now, kn.last_visit.copy(), kn.goal.copy(), kn.intention_counts()))
 
-    _run(env, 3, on_step)
+    run_rand(env, 3, on_step)
     updates = [s[0] for s in snaps]
     kn = sim.knowledge
     assert kn.loss is not None and 0 < kn.loss.lost < kn.loss.attempts
@@ -156,7 +145,7 @@ def test_a_recovered_robot_is_heard_again_and_hears_again():
         sim.knowledge.update()
         snaps.append((sim.now, sim.knowledge.last_visit.copy(), sim.knowledge.goal.copy()))
 
-    _run(env, 2, on_step)
+    run_rand(env, 2, on_step)
     assert [w for _, r, w in sim.failure_log if r == 1][:2] == ["fail", "recover"]
     updates = [s[0] for s in snaps]
     for now, last, goal in snaps:
@@ -224,7 +213,7 @@ def test_honest_idleness_is_never_below_the_team_idleness(seed, loss, delay, com
                     (xi, yi), (xj, yj) = sim.position(i), sim.position(j)
                     assert np.hypot(xi - xj, yi - yj) <= comm_range + 1e-9
 
-    _run(env, seed, on_step)
+    run_rand(env, seed, on_step)
 
 
 def _oracle_counts(sim) -> tuple[np.ndarray, np.ndarray]:
@@ -267,7 +256,7 @@ def test_honest_knowledge_is_the_team_state_without_delay_loss_range_or_failures
         np.testing.assert_array_equal(kn.presence_counts(), present)
         checked.append(sim.now)
 
-    _run(env, 5, on_step)
+    run_rand(env, 5, on_step)
     assert len(checked) > 20
 
 
@@ -285,7 +274,7 @@ def test_the_message_delay_is_the_arrival_time():
             sim.knowledge.update()
             seen.append((sim.now, sim.knowledge.last_visit.copy()))
 
-        _run(env, 2, on_step)
+        run_rand(env, 2, on_step)
         assert sim.knowledge.delay == lag
         own = {
             (r, v): [t for t, r2, v2 in sim.visit_log if (r2, v2) == (r, v)]
@@ -352,7 +341,9 @@ def test_observation_rebuilt_by_hand_from_the_message_log(obs_mode):
     u = env.unwrapped
     sim, m, scale = u.sim, u.n_vertices, u.config.idleness_scale
     seen = []
-    _run(env, 4, lambda obs: seen.append((sim.now, obs, [_hand_present(sim, i) for i in range(4)])))
+    run_rand(
+        env, 4, lambda obs: seen.append((sim.now, obs, [_hand_present(sim, i) for i in range(4)]))
+    )
     updates = [s[0] for s in seen]
     counted_failed = 0
     for now, obs, present in seen:
@@ -408,8 +399,8 @@ def test_state_is_the_full_state_under_the_honest_observation():
     a = patrol_env.make("office", **{**opts, "obs_knowledge": "team"})
     b = patrol_env.make("office", **opts)
     states_a, states_b = [], []
-    _run(a, 1, lambda obs: states_a.append(a.state()))
-    _run(b, 1, lambda obs: states_b.append(b.state()))
+    run_rand(a, 1, lambda obs: states_a.append(a.state()))
+    run_rand(b, 1, lambda obs: states_b.append(b.state()))
     assert len(states_a) == len(states_b) > 20
     for x, y in zip(states_a, states_b):
         np.testing.assert_array_equal(x, y)

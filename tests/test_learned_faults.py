@@ -14,22 +14,10 @@ import pytest
 import patrol_env
 from agents.decision_env import PatrolDecisionEnv
 from patrol_env.config import ConfigError, PatrolConfig
-from patrol_env.policies import resolve_policy
+from tests.helpers import run_rand
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "examples" / "models" / "graph_resilience"
-
-
-def _run(env, seed: int, on_step) -> None:
-    """Run ``env`` with RAND (which reads no observation, so the observation option cannot
-    change its trajectory), calling ``on_step(obs)`` after every step."""
-    policy = resolve_policy("RAND")
-    obs, infos = env.reset(seed=seed)
-    policy.reset(env, seed=seed)
-    on_step(obs)
-    while env.agents:
-        obs, _, _, _, infos = env.step(policy.act(obs, infos))
-        on_step(obs)
 
 
 def _options(**extra):
@@ -49,8 +37,8 @@ def test_known_idleness_is_the_shared_one_without_message_loss():
     known = patrol_env.make("office", **_options(obs_idleness="known"))
     shared = patrol_env.make("office", **_options())
     a, b = [], []
-    _run(known, 5, lambda o: a.append(_idleness_columns(known, o)))
-    _run(shared, 5, lambda o: b.append(_idleness_columns(shared, o)))
+    run_rand(known, 5, lambda o: a.append(_idleness_columns(known, o)))
+    run_rand(shared, 5, lambda o: b.append(_idleness_columns(shared, o)))
     assert len(a) == len(b) > 10
     for x, y in zip(a, b):
         assert x.keys() == y.keys()
@@ -75,7 +63,7 @@ def test_known_idleness_under_total_loss_is_each_robots_own_visits():
             assert (col >= shared - 1e-5).all()
             checked.append(i)
 
-    _run(env, 2, check)
+    run_rand(env, 2, check)
     assert len(checked) > 20
     assert sim.messages_lost == sim.message_draws > 0
 
@@ -90,7 +78,7 @@ def test_known_idleness_rebuilds_from_the_visit_and_message_logs():
     sim = env.unwrapped.sim
     n = env.unwrapped.config.n_robots
     last = []
-    _run(env, 3, lambda o: last.append((sim.now, _idleness_columns(env, o))))
+    run_rand(env, 3, lambda o: last.append((sim.now, _idleness_columns(env, o))))
     draws = sim.message_draws_log
     visits = sim.visit_log
     start = sum(1 for t, _, _ in visits if t == 0.0)  # the start vertices, before the tables
@@ -130,7 +118,7 @@ def test_known_idleness_skips_failed_receivers():
             obs_idleness="known", message_loss=0.5, failures=((0.0, 1),), record_series=True
         ),
     )
-    _run(env, 1, lambda o: None)
+    run_rand(env, 1, lambda o: None)
     receivers = {link[1] for _, link, _, _ in env.unwrapped.sim.message_draws_log}
     assert receivers and 1 not in receivers
 
