@@ -78,6 +78,7 @@ nav:
       - MAPPO at the reference settings: results/mappo-reference.md
       - Learned patrollers under faults: results/learned-faults.md
       - MAPPO with TorchRL: results/mappo-ring.md
+      - "RLlib PPO on cumberland": results/rllib-training.md
       - "Performance: first pass": results/perf-first-pass.md
       - "Performance: env layer pass": results/perf-env-layer.md
       - "Performance: simulator core pass": results/perf-core-pass.md

@@ -34,6 +34,7 @@ class Observation:
     max_vertices: int | None = _from("max_vertices")
     visit_stats: bool = _from("obs_visit_stats")
     idleness: str = _from("obs_idleness")
+    knowledge: str = _from("obs_knowledge")
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,11 @@ statistics) stay team-wide.
 
 A failed robot (``failures``, ``failure_rate``) reads like an absent one: it is in no other
 robot's counts [2] and [3] (its own observation, the last it gets, counts the working robots).
+
+With ``obs_knowledge="channels"`` (the honest observation, :mod:`patrol_env.sim.knowledge`)
+the team columns are robot i's own: [0] from its own table (as ``"known"``, with the message
+delay of ``message_channel="agent_loop"``), [3] the goals it heard (a failed robot stays at
+the last one), [2] the robots it sees within ``comm_range``.
 """
 
 from __future__ import annotations
@@ -118,38 +123,6 @@ class GraphObservation:
         mask.flags.writeable = False
         self.edges, self.node_mask = edges, mask
         self.space = graph_observation_space(V, self.visit_stats)
-        self.known = config.obs_idleness == "known"
-        self._known: np.ndarray | None = None  # (n, m) last visit of each vertex robot i knows
-        self._read = 0  # episode index of the next visit the tables have not taken in
-
-    def start(self, sim) -> None:
-        """A new episode of ``sim`` has begun: reset the per-robot tables (``obs_idleness``)."""
-        if self.known:
-            self._known = np.tile(np.asarray(sim.last_visit, dtype=np.float64), (self.n, 1))
-            self._read = sim.visit_base + len(sim.visit_log)
-
-    def update_known(self, sim) -> np.ndarray:
-        """The per-robot tables with every visit registered so far taken in (module doc)."""
-        known = self._known
-        if known is None:
-            raise RuntimeError("obs_idleness='known': start(sim) was not called at reset")
-        base, log = sim.visit_base, sim.visit_log
-        end = base + len(log)
-        if self._read < end:
-            if self._read < base:
-                raise RuntimeError(
-                    f"obs_idleness='known': visits from index {self._read} were trimmed "
-                    f"from the visit log before the tables took them in"
-                )
-            alive, n = sim.alive, self.n
-            for t, r, v in log[self._read - base :]:
-                if t > known[r, v]:
-                    known[r, v] = t
-                for q in range(n):
-                    if q != r and alive[q] and sim.message_delivered(r, q, t) and t > known[q, v]:
-                        known[q, v] = t
-            self._read = end
-        return known
 
     def snapshot(self, sim) -> Snapshot:
         """The encoder's snapshot of ``sim`` now, with what these observations read."""
@@ -157,7 +130,8 @@ class GraphObservation:
             [sim],
             self.consts,
             motion=True,
-            known=[self] if self.known else None,
+            knowledge=True,
+            sight=True,
             visit_stats=self.visit_stats,
         )
 

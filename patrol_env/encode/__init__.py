@@ -29,8 +29,12 @@ B = 1 of :func:`write_nodes`.  Every rule of the observations is written here on
   working robots, and its state block is all zeros;
 * a robot's own intention and position are not in its counts (:func:`_minus_own`);
 * robots standing at a vertex are those not on a leg (``Snapshot.standing``);
-* ``obs_idleness="known"``: each robot's idleness column from its own table
-  (``Snapshot.known_idle``, taken from :meth:`patrol_env.graph_obs.GraphObservation.update_known`);
+* the honest observation (``obs_knowledge="channels"``): each robot's idleness, intention
+  counts and (graph) robots present from what it knows (``Snapshot.known_idle``,
+  ``known_goals``, ``known_present``, taken from the simulator's
+  :mod:`~patrol_env.sim.knowledge`): a failed robot is then counted at the last goal heard
+  from it, and a robot only where it is seen; ``obs_idleness="known"``: the idleness column
+  alone from each robot's own table;
 * the visit statistics (``obs_visit_stats``) from the broadcast visits.
 
 :data:`LAYOUT_VERSION` names the flat and graph layouts; a saved model records it

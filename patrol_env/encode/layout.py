@@ -109,11 +109,34 @@ class Field:
 
 
 def _flat_idleness(block: Block, snap: Snapshot) -> None:
+    if snap.known_idle is not None:  # the honest observation: each robot's own table
+        block.view[:, :, : snap.m] = snap.known_idle * snap.inv_scale[:, None, None]
+        return
     block.view[:, :, : snap.m] = (snap.idle * snap.inv_scale[:, None])[:, None, :]
 
 
 def _beliefs(block: Block, snap: Snapshot) -> None:
     block.view[:, :, : snap.m] = snap.beliefs
+
+
+def _intentions(block: Block, snap: Snapshot) -> None:
+    """The other robots' goals at each vertex: as each robot heard them (the honest
+    observation: a silent robot at its last goal heard), else the team's working robots."""
+    if snap.known_goals is not None:
+        block.view[:, :, : snap.m] = snap.known_goals
+    else:
+        _others(block, snap, "goal", snap.alive)
+
+
+def _present(block: Block, snap: Snapshot) -> None:
+    """The other robots standing at each vertex: those each robot sees (the honest
+    observation), else the team's working robots."""
+    if snap.known_present is not None:
+        block.view[:, :, : snap.m] = snap.known_present
+    elif snap.known_goals is not None:
+        raise ValueError("Snapshot.take(..., sight=True) is needed for the honest position counts")
+    else:
+        _others(block, snap, "vertex", _standing(snap))
 
 
 def _flat_time(block: Block, snap: Snapshot) -> None:
@@ -126,7 +149,7 @@ FLAT_FIELDS = (
     Field("goal", True, 0.0, 1.0, lambda b, s: _one_hot(b, s, "goal"), "one-hot"),
     Field("idleness", True, 0.0, math.inf, _flat_idleness, "t - last_visit / scale"),
     Field("beliefs", True, -1.0, 1.0, _beliefs, "own belief codes"),
-    Field("intentions", True, 0.0, None, lambda b, s: _others(b, s, "goal", s.alive), "others"),
+    Field("intentions", True, 0.0, None, _intentions, "others"),
     Field("time", False, 0.0, 1.0, _flat_time, "t / duration"),
 )
 
@@ -200,7 +223,7 @@ def write_flat(out: np.ndarray, layout: FlatLayout, snap: Snapshot) -> None:
 # ---- the graph observation's node columns ---------------------------------------------------
 def _node_idleness(col: Block, snap: Snapshot) -> None:
     m = snap.m
-    if snap.known_idle is not None:  # obs_idleness="known": each robot's own table
+    if snap.known_idle is not None:  # each robot's own table (obs_knowledge, obs_idleness)
         col.view[:, :, :m] = snap.known_idle / snap.scale[:, None, None]
     else:
         col.view[:, :, :m] = (snap.idle / snap.scale[:, None])[:, None, :]
@@ -222,10 +245,10 @@ NODE_FIELDS = (
         True,
         0.0,
         math.inf,
-        lambda c, s: _others(c, s, "vertex", _standing(s)),
+        _present,
         "other robots standing there",
     ),
-    Field("intentions", True, 0.0, math.inf, lambda c, s: _others(c, s, "goal", s.alive), "others"),
+    Field("intentions", True, 0.0, math.inf, _intentions, "others"),
     Field("own_vertex", True, 0.0, 1.0, lambda c, s: _one_hot(c, s, "vertex"), "one-hot"),
     Field("own_goal", True, 0.0, 1.0, lambda c, s: _one_hot(c, s, "goal"), "one-hot"),
 )

@@ -69,9 +69,13 @@ class Snapshot:
     None when no robot of any episode has failed; ``scale``, ``inv_scale``, ``duration`` (B,)
     the episodes' ``idleness_scale``, its inverse and ``duration``.  Taken with ``motion``:
     ``standing`` (B, n) (not on a leg) and ``edge`` = (starts, ends, progress) (B, n) of
-    :func:`robot_edge`; with ``known``: ``known_idle`` (B, n, m), robot i's
-    idleness from its own table; with ``visit_stats``: ``stats`` = (mean interval / scale,
-    1 / (count + 1)) (B, m)."""
+    :func:`robot_edge`; with ``knowledge`` and a simulator that keeps its robots' knowledge
+    (:mod:`patrol_env.sim.knowledge`, brought up to now): ``known_idle`` (B, n, m) float64,
+    robot i's idleness from its own table, and under ``obs_knowledge="channels"`` also
+    ``known_goals`` (B, n, m) float32, robot i's counts of the other robots' goals as it heard
+    them, and with ``sight`` ``known_present`` (B, n, m) float32, the other robots it sees
+    standing at each vertex (None otherwise); with ``visit_stats``: ``stats`` = (mean
+    interval / scale, 1 / (count + 1)) (B, m)."""
 
     __slots__ = (
         "B",
@@ -89,6 +93,8 @@ class Snapshot:
         "standing",
         "edge",
         "known_idle",
+        "known_goals",
+        "known_present",
         "stats",
     )
 
@@ -99,15 +105,16 @@ class Snapshot:
         consts: Constants,
         *,
         motion: bool = False,
-        known: Sequence | None = None,
+        knowledge: bool = False,
+        sight: bool = False,
         visit_stats: bool = False,
         legs: LegTable | None = None,
     ) -> Snapshot:
-        """The snapshot of ``sims`` (B simulators of one shape) now, with the episodes'
-        :class:`Constants`; ``known``: the episodes'
-        :class:`~patrol_env.graph_obs.GraphObservation` (``obs_idleness="known"``); ``legs``: a
-        :class:`LegTable` kept by the caller across steps, which locates the travelling robots
-        in whole-array operations (the same values as without it)."""
+        """The snapshot of ``sims`` (B simulators of one shape, all keeping their robots'
+        knowledge or none) now, with the episodes' :class:`Constants`; ``knowledge``: take
+        what each robot knows (an observation's snapshot; ``sight``: also whom it sees);
+        ``legs``: a :class:`LegTable` kept by the caller across steps, which locates the
+        travelling robots in whole-array operations (the same values as without it)."""
         s = cls()
         B = len(sims)
         first = sims[0]
@@ -128,7 +135,7 @@ class Snapshot:
             failed = any(sim.robot_failures for sim in sims)
         s.alive = np.array([sim.alive for sim in sims], dtype=bool) if failed else None
         s.scale, s.inv_scale, s.duration = consts.scale, consts.inv_scale, consts.duration
-        s.standing = s.edge = s.known_idle = s.stats = None
+        s.standing = s.edge = s.known_idle = s.known_goals = s.known_present = s.stats = None
         if motion:
             now = s.now[:, None]
             depart = np.array([sim.depart for sim in sims])
@@ -159,9 +166,15 @@ class Snapshot:
                 a, b, p = zip(*edges)
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             s.edge = (starts, ends, progress)
-        if known is not None:
-            tables = np.array([g.update_known(sim) for g, sim in zip(known, sims)])
-            s.known_idle = s.now[:, None, None] - tables
+        if knowledge and first.knowledge is not None:
+            kns = [sim.knowledge for sim in sims]
+            for kn in kns:
+                kn.update()
+            s.known_idle = s.now[:, None, None] - np.array([kn.last_visit for kn in kns])
+            if first.knowledge.intentions:
+                s.known_goals = np.array([kn.intention_counts() for kn in kns])
+                if sight:
+                    s.known_present = np.array([kn.presence_counts() for kn in kns])
         if visit_stats:
             total, count = (np.array(x) for x in zip(*(sim.interval_stats() for sim in sims)))
             s.stats = (

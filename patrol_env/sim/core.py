@@ -83,6 +83,7 @@ from patrol_env.sim.detection import DetectionTracker
 from patrol_env.sim.events import Signals, SimError, connect_signals, dispatch_table
 from patrol_env.sim.exchanges import Exchanges
 from patrol_env.sim.failures import Failures
+from patrol_env.sim.knowledge import Knowledge
 from patrol_env.sim.legs import LegPlanner
 from patrol_env.sim.motion import position
 from patrol_env.sim.perception import Sensor, flip_table
@@ -121,6 +122,7 @@ class PatrolSim:
         *,
         record_series: bool = False,
         record_trajectories: bool = False,
+        knowledge: str | None = None,
     ) -> None:
         if not isinstance(config, WorldConfig):
             raise TypeError(
@@ -155,8 +157,14 @@ class PatrolSim:
         self.visiting = Visiting(config, self.m, keep_logs, log_window, self._routes)
         self.readout = Readout(self.n, self.m, self.q)  # sim/readout.py
         shared = (self.ground, self.legs, self.failures, self.visiting, self.readout)
+        # what each robot knows of the team (sim/knowledge.py): kept when the env layer's
+        # observation asks for it ("channels" or "known"), else None
+        self.knowledge = (
+            None if knowledge is None else Knowledge(config, self.n, self.m, knowledge, keep_logs)
+        )
+        kept = () if self.knowledge is None else (self.knowledge,)
         #: the parts whose declarations make the dispatch table and the signals' listeners
-        self.parts = shared + self._motion_parts(config)
+        self.parts = shared + self._motion_parts(config) + kept
         self.handlers = dispatch_table(self.parts)
         connect_signals(self.parts, signals)
         self.done = True
@@ -239,6 +247,8 @@ class PatrolSim:
         self._bind()
         if self.bodies is not None:
             self.bodies.start(rng)
+        if self.knowledge is not None:
+            self.knowledge.start(self, rng)
 
     def _bind(self) -> None:
         """The episode containers callers read on the simulator: their owners' very objects."""

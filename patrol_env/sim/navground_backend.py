@@ -29,13 +29,20 @@ goal arrives (a visit; it must decide); pairs within ``comm_range`` whose exchan
 run out exchange beliefs (:meth:`Exchanges.exchange`); a pair coming within
 ``interference_distance`` counts one interference for the higher id if it moves (the
 reference monitor's count); a travelling robot that has not moved ``PROGRESS`` metres for
-``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) gets a new global plan from where it
-stands (move_base's recovery: the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as
-the global costmap, :mod:`patrol_env.maps.plans`); stuck again on the same leg, it abandons
-it (the reference's abort: no visit, it decides again where it stands).  The simulator's events (anomalies, failures) are applied
-in time order between the steps, through the simulator's dispatch table.  Deterministic: the world is a pure function of the walls,
-the start poses and the decisions; the episode generator draws only what the event simulator
-draws (start jitter, sensor, losses, failures).
+``planner_patience`` s (nor turned ``TURN_PROGRESS`` rad) is stuck.  With ``recovery`` (the
+ros presets) the controller layer runs as the event model's (docs/model.md, "The navground
+backend"): move_base's four recovery behaviours, each after another
+``planner_patience`` without progress and each a new global plan from where the robot stands
+(the walls rasterised at ``REPLAN_RESOLUTION`` and inflated as the global costmap,
+:mod:`patrol_env.maps.plans`), then the abort, PatrolAgent's back-up (``backup_time``
+standing) and the goal resent, one of the leg's ``interference_resend_limit`` resends; past
+them the leg is abandoned (no visit, it decides again where it stands).  Without ``recovery``
+a stuck robot gets one new plan and, stuck again on the same leg, abandons it.  A collision
+(two discs that overlapped in a step) stalls both robots with ``stall_probability``, for the
+stall time of ``stall_mode``, then both abandon.  The simulator's events (anomalies,
+failures) are applied in time order between the steps, through the simulator's dispatch table.  Deterministic: the world is a pure
+function of the walls, the start poses and the decisions; the episode generator draws only
+what the event simulator draws (start jitter, sensor, losses, failures, stalls).
 """
 
 from __future__ import annotations
@@ -58,8 +65,17 @@ from patrol_env.sim.navground_bodies import (
     make_agent,
     make_world,
     navground,
+    start_points,
 )
 from patrol_env.sim.navground_contacts import contacts, interference_stop, meet
+from patrol_env.sim.navground_controller import (
+    backed_up,
+    collide,
+    new_plan,
+    recovery_step,
+    replan,
+    stalled,
+)
 
 #: the squared waypoint switch distance
 SWITCH2 = WAYPOINT_SWITCH * WAYPOINT_SWITCH
@@ -75,6 +91,9 @@ class NavgroundMotion:
 
     # contacts and meetings from positions (sim/navground_contacts.py)
     _contacts, _meet, _interference_stop = contacts, meet, interference_stop
+    # the controller layer: recovery, back-up, resends, stalls (sim/navground_controller.py)
+    _recovery_step, _backed_up, collide, _stalled = recovery_step, backed_up, collide, stalled
+    _new_plan, _replan = new_plan, replan
 
     def __init__(self, sim) -> None:
         from patrol_env.maps.graph import MapError
@@ -104,6 +123,9 @@ class NavgroundMotion:
         self.r2 = cfg.comm.range**2
         self.d2 = cfg.interference.distance**2
         self.touch2 = (2.0 * cfg.motion.stage_radius) ** 2
+        self.recover = (
+            cfg.interference.planner_recovery
+        )  # move_base's recovery cycle, the abort and the back-up
         self.world = None
         self.replanner = Replanner(self.walls, graph.pos)
 
@@ -112,7 +134,7 @@ class NavgroundMotion:
         """A new episode: a new world with every robot at rest on its start vertex."""
         sim = self.sim
         self.rob, self.ev, self.pairs = sim.robots, sim.events, sim.pairs
-        starts = self._start_points(sim.start_vertices)
+        starts = start_points(self.graph.pos, sim.start_vertices, self.cfg.motion.stage_radius)
         self.agents = [
             make_agent(self.core, self.nsim, self.cfg, i, x, y) for i, (x, y) in enumerate(starts)
         ]
@@ -139,24 +161,18 @@ class NavgroundMotion:
         self.hold_until = [-INF] * n  # an interference stop: standing still until then
         self.stopping = [False] * n  # braking for a "ros" interference stop
         self.stop_from = [0.0] * n  # when that interference stop began
+        # the controller layer (module docstring): recovery behaviours run in this stuck
+        # spell, when the next is due, the back-up and a stall (standing still until then)
+        self.stage = [0] * n
+        self.due = [INF] * n
+        self.backup_until = [-INF] * n
+        self.stall_until = [-INF] * n
+        blk = sim.blocking
+        self.stall_rng = blk.state.stall_rng  # the event model's stall stream (or None)
+        self.stall_for = blk._stall_for
+        self.agent_ids = {id(a): i for i, a in enumerate(self.agents)}
+        self.colliding: set[tuple[int, int]] = set()  # pairs in collision at the last step
         self.publish()
-
-    def _start_points(self, vertices) -> list[tuple[float, float]]:
-        """Each robot's start position: its start vertex; robots that share one (two bodies
-        cannot stand in one place) after the first, in id order, on a circle of two diameters
-        round it, evenly spaced."""
-        out, seen = [], {}
-        for v in vertices:
-            x, y = (float(c) for c in self.graph.pos[v])
-            k = seen.get(v, 0)
-            seen[v] = k + 1
-            if k:
-                share = sum(1 for w in vertices if w == v) - 1
-                a = 2.0 * math.pi * (k - 1) / share
-                r = 4.0 * self.cfg.motion.stage_radius
-                x, y = x + r * math.cos(a), y + r * math.sin(a)
-            out.append((x, y))
-        return out
 
     # ------------------------------------------------------------------------------------------
     def decide(self, i: int, goal: int) -> None:
@@ -194,6 +210,10 @@ class NavgroundMotion:
         self.hold_until[i] = -INF
         self.stopping[i] = False
         rob.leg_stops[i] = 0
+        self.stage[i] = 0
+        self.due[i] = t + wait + cfg.interference.planner_patience
+        self.backup_until[i] = -INF
+        self.stall_until[i] = -INF
         self.odometer[i] = 0.0
         rob.depart[i] = t + wait
         rob.arrival[i] = INF
@@ -297,6 +317,8 @@ class NavgroundMotion:
                 and rob.depart[i] <= now0
                 and not self.stopping[i]
                 and self.hold_until[i] == -INF
+                and self.backup_until[i] == -INF
+                and self.stall_until[i] == -INF
             ):
                 k = self.way_k[i]
                 last = k == len(way[i]) - 1
@@ -362,12 +384,29 @@ class NavgroundMotion:
                 self.agents[i].behavior.target = self.core.Target.Point(
                     way[k], self.tol if k == last else 0.0
                 )
+        if self.stall_until[i] > -INF:
+            self._stalled(i, t)
+            return
+        if self.backup_until[i] > -INF:
+            self._backed_up(i, t)
+            return
         if self.stopping[i] or self.hold_until[i] > -INF:
             self._interference_stop(i, t)
             return
         t0, x0, y0, h0 = self.mark[i]
         if (x - x0) ** 2 + (y - y0) ** 2 >= PROGRESS * PROGRESS:
             self.mark[i] = (t, x, y, h0)
+            self.stage[i] = 0
+            self.due[i] = t + self.cfg.interference.planner_patience
+        elif self.recover:
+            if t >= self.due[i]:
+                h = float(self.agents[i].orientation)
+                if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
+                    self.mark[i] = (t, x, y, h)
+                    self.stage[i] = 0
+                    self.due[i] = t + self.cfg.interference.planner_patience
+                else:
+                    self._recovery_step(i, t)
         elif t - t0 >= self.cfg.interference.planner_patience:
             h = float(self.agents[i].orientation)
             if abs(_angle(h - h0)) >= TURN_PROGRESS:  # turning in place is progress
@@ -375,23 +414,6 @@ class NavgroundMotion:
             elif self.replanned[i] or not self._replan(i, t):
                 rob.aborted[i] += 1
                 self._abandon(i, t)
-
-    def _replan(self, i: int, t: float) -> bool:
-        """move_base's recovery for robot i, stuck on its leg: a new global plan from where it
-        stands to its goal through the costmap (one per leg).  False when there is none."""
-        x, y = self.xs[i], self.ys[i]
-        way = self.replanner.way(x, y, self.rob.goal[i])
-        if way is None:
-            return False
-        self.way[i] = way
-        self.way_vertex[i] = {}
-        self.way_k[i] = 1
-        last = len(way) == 2
-        self.agents[i].behavior.target = self.core.Target.Point(way[1], self.tol if last else 0.0)
-        self.replanned[i] = True
-        self.sim.blocking.state.recoveries[i] += 1
-        self.mark[i] = (t, x, y, float(self.agents[i].orientation))
-        return True
 
     def _pass(self, i: int, v: int, t: float) -> None:
         rob, sim = self.rob, self.sim
