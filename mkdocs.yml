@@ -86,6 +86,7 @@ nav:
       - "Performance: the sitting of 2026-12-17": results/perf-sitting-2026-12-17.md
       - "Performance: the MARL path": results/perf-marl-path.md
       - "Performance: the TorchRL layer and its masks": results/perf-torchrl.md
+      - "Performance after the encoder and simulator parts": results/perf-2026-12-25.md
   - API reference:
       - patrol_env: api/patrol_env.md
       - Simulator: api/sim.md
