@@ -244,6 +244,9 @@ class LearnedPolicy:
         action_mode: the env ``action_mode`` the model was trained with.
         idleness_scale: the training ``idleness_scale`` (None: whatever the env uses).
         obs_idleness: the training ``obs_idleness`` of a graph model (an env field it needs).
+        obs_knowledge: the training ``obs_knowledge`` (the observation of the team the model
+            read: "channels", the honest one, or "team", the oracle one; models saved before
+            that field existed read "team").
     """
 
     def __init__(
@@ -255,6 +258,7 @@ class LearnedPolicy:
         action_mode: str = "neighbors",
         idleness_scale: float | None = None,
         obs_idleness: str = "shared",
+        obs_knowledge: str = "team",
     ) -> None:
         self.model = model
         self.name = name
@@ -282,6 +286,10 @@ class LearnedPolicy:
                 "obs_visit_stats": padding[1],
                 "obs_idleness": obs_idleness,
             }
+        #: PatrolConfig fields of the observation the model was trained on, which the study
+        #: applies unless it sets them itself (``obs_knowledge``): a model is compared on the
+        #: observation it learned from, or on the one the study asks for
+        self.trained_options: dict[str, Any] = {"obs_knowledge": obs_knowledge}
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` for a new episode (checks that the model fits the map)."""
@@ -462,4 +470,5 @@ def load_policy(kind: str, path: str | Path, **params: Any) -> LearnedPolicy:
         action_mode=cfg.get("action_mode", "neighbors"),
         idleness_scale=cfg.get("idleness_scale"),
         obs_idleness=cfg.get("obs_idleness", "shared"),
+        obs_knowledge=cfg.get("obs_knowledge", "team"),
     )

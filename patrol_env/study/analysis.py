@@ -30,13 +30,15 @@ from patrol_env.study.tables import (
 )
 
 #: config fields set per algorithm, not per scenario: the action mode and a graph model's
-#: observation fields (``LearnedPolicy.env_options``; study/spec.py applies them per job)
+#: observation fields (``LearnedPolicy.env_options``) and its training observation of the team
+#: (``LearnedPolicy.trained_options``); study/spec.py applies them per job
 PER_ALGORITHM_FIELDS = (
     "action_mode",
     "obs_mode",
     "max_vertices",
     "obs_visit_stats",
     "obs_idleness",
+    "obs_knowledge",
 )
 
 #: fewest points for which a Pearson p-value is reported (r is given from 3 points on)

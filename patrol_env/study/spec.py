@@ -94,15 +94,12 @@ def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
     (it changes no episode whose actions are valid), so the jobs stored under that default
     keep their ids; likewise the body backend's fields (:data:`_BODY_FIELDS`) enter only under
     ``backend="navground"``, so event-simulator jobs keep the ids they had before those fields
-    existed; ``obs_knowledge`` enters only when it is not "team", the observation there was
-    before the field existed (the honest observation changes a learned policy's episode, never
-    a scripted one's)."""
+    existed.  ``obs_knowledge`` stays in the stored config, so the results say which
+    observation a learned model read (:attr:`Job.key` leaves out its value "team")."""
     out = {}
     events = cfg.get("backend", "events") == "events"
     for k, v in cfg.items():
         if k in ("record_series", "record_trajectories"):
-            continue
-        if k == "obs_knowledge" and v == "team":
             continue
         if events and k in _BODY_FIELDS:  # the event simulator's episodes, as stored before
             continue
@@ -149,8 +146,14 @@ class Job:
         condition name only when there is one, so runs of studies without conditions keep
         their ids)."""
         # options renamed since (config_legacy.RENAMED) enter under the name they were
-        # stored with, so the ids of stored jobs do not change
-        cfg = {_STORED_NAMES.get(k, k): v for k, v in self.config.items() if k != "map"}
+        # stored with, so the ids of stored jobs do not change; ``obs_knowledge`` enters only
+        # when it is not "team", the observation there was before the field existed (the
+        # honest observation changes a learned policy's episode, never a scripted one's)
+        cfg = {
+            _STORED_NAMES.get(k, k): v
+            for k, v in self.config.items()
+            if k != "map" and not (k == "obs_knowledge" and v == "team")
+        }
         key = {
             "map": self.map_id,
             "config": cfg,
@@ -375,7 +378,7 @@ class StudySpec:
         from patrol_env.policies import model_labels, resolve_policy
         from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
-        modes, ids, needs, policies = {}, {}, {}, {}
+        modes, ids, needs, trained, policies = {}, {}, {}, {}, {}
         labels: dict[str, str] = {}
         for alg in self.algorithms:
             ids[alg] = model_identity(alg) if _is_model(alg) else None
@@ -392,6 +395,9 @@ class StudySpec:
             # PatrolConfig fields the policy needs to run (a graph model: obs_mode="graph" and
             # its max_vertices); observation fields only, so the study's dynamics stay its own
             needs[alg] = dict(getattr(policy, "env_options", {}) or {})
+            # a learned model's training observation (obs_knowledge), where the study does not
+            # ask for one itself
+            trained[alg] = dict(getattr(policy, "trained_options", {}) or {})
         models = [a for a in self.algorithms if _is_model(a) and a not in labels]
         labels.update(zip(models, model_labels(models)))
         points = []
@@ -410,19 +416,20 @@ class StudySpec:
                 cfg.check_against(g.n_vertices, m)
             except ValueError as e:
                 raise StudyError(str(e)) from None
-            points.append((m, mid, cfg, g.n_vertices, cond))
+            points.append((m, mid, cfg, g.n_vertices, cond, set(combo)))
         configs: dict[tuple[int, str], PatrolConfig] = {}
-        for k, (m, _, cfg, nv, _) in enumerate(points):
+        for k, (m, _, cfg, nv, _, asked) in enumerate(points):
             for alg in self.algorithms:
-                c = cfg.replace(action_mode=modes[alg], **needs[alg])
-                if needs[alg]:
-                    try:
+                own = {f: v for f, v in trained[alg].items() if f not in asked}
+                try:
+                    c = cfg.replace(action_mode=modes[alg], **own, **needs[alg])
+                    if needs[alg] or own:
                         c.check_against(nv, m)
-                    except ValueError as e:
-                        raise StudyError(f"algorithm {alg!r} on map {m!r}: {e}") from None
+                except ValueError as e:
+                    raise StudyError(f"algorithm {alg!r} on map {m!r}: {e}") from None
                 configs[k, alg] = c
         probed = set()  # given parameters and learned models: checked against each env
-        for k, (m, _, cfg, _, _) in enumerate(points):
+        for k, (m, _, cfg, _, _, _) in enumerate(points):
             for alg in self.algorithms:
                 if not (self.params.get(alg) or _is_model(alg)):
                     continue
@@ -431,7 +438,7 @@ class StudySpec:
                     self._probe(alg, policies[alg], m, configs[k, alg])
         out = []
         for seed in self.seeds:
-            for k, (m, mid, _, _, cond) in enumerate(points):
+            for k, (m, mid, _, _, cond, _) in enumerate(points):
                 for alg in self.algorithms:
                     c = _canon_config(configs[k, alg].to_dict())
                     out.append(
