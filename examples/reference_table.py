@@ -1,27 +1,45 @@
 """The decision-view table at the reference settings: saved models beside the ten classics.
 
-    python examples/reference_table.py cumberland --seeds 0-19 \\
+    python examples/reference_table.py cumberland --seeds 0-19 --obs-knowledge channels \\
         --models MAPPO=examples/models/mappo_cumberland \\
                  graph_ft=examples/models/graph_cumberland_ft --out runs/reference_table.json
 
 Every algorithm runs the reference preset (``patrol_env.study.spec.REFERENCE``: ``fidelity
 "ros"``, 8 robots, starts 30 0 12 22 33 4 26 6, anomaly at 30, 3600 s) on each seed at noise
-0 (time-averaged, average and worst idleness, vertices not revisited) and at ``--f-noise``
-(F-score).  A model runs with the fields it needs (``obs_mode``, ``max_vertices``; its
-``LearnedPolicy.env_options``), greedy, through ``agents.mappo.evaluate_actor`` (all seeds
-in lockstep; the same actions as ``agents.load_policy``, tested in ``tests/test_mappo.py``).  Prints a markdown table, mean (std) over the seeds,
-ranked by time-averaged idleness, and writes every summary to ``--out``.
+0 (time-averaged, average and worst idleness, vertices not revisited), at ``--f-noise``
+(F-score) and at any further ``--noise`` levels (F-score and the time to true-positive
+consensus, ``tp_consensus_time``).  A model runs with the fields it needs (``obs_mode``,
+``max_vertices``; its ``LearnedPolicy.env_options``) on the observation ``--obs-knowledge``
+names (default "channels", the honest one; "team" is the oracle one), greedy, through
+``agents.mappo.evaluate_actor`` (all seeds in lockstep; the same actions as
+``agents.load_policy``, tested in ``tests/test_mappo.py``).  The scripted policies
+(``--baselines``: the ten classics by default, ``classic,PHPCC`` adds the perception policy)
+read the coordination view, which ``obs_knowledge`` does not change.  Prints markdown tables,
+mean and 95 % Student-t half-width over the seeds, ranked by time-averaged idleness; per model,
+its paired difference (same seeds) with the best classic on each headline metric; and writes
+every summary to ``--out``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from patrol_env.intervals import t_interval
+
 IDLE = ("time_avg_idleness", "avg_idleness", "worst_idleness", "vertices_not_revisited")
+KEEP = (*IDLE, "f_score", "tp_consensus_time")
+#: the headline metrics: (name, noise key, lower is better)
+HEADLINE = (
+    ("time_avg_idleness", "0", True),
+    ("avg_idleness", "0", True),
+    ("worst_idleness", "0", True),
+    ("f_score", "f", False),
+)
 
 
 def episodes(job):
@@ -31,65 +49,132 @@ def episodes(job):
     import patrol_env
     from patrol_env.study.spec import REFERENCE
 
-    name, path, map_, seeds, noise = job
+    name, path, map_, seeds, noise, knowledge = job
     cfg = dict(REFERENCE, noise=noise)
-    keep = (*IDLE, "f_score")
     if path is None:
         policy = baselines.make(name)
         env = patrol_env.make(map_, **cfg, action_mode=policy.action_mode)
-        return [{k: patrol_env.rollout(env, policy, seed=s)[k] for k in keep} for s in seeds]
+        return [{k: patrol_env.rollout(env, policy, seed=s)[k] for k in KEEP} for s in seeds]
     from agents.mappo import actor_from_model, evaluate_actor
 
     opts = agents.load_policy("ppo", path, name=name).env_options
     obs = opts.get("obs_mode", "flat")
     actor = actor_from_model(path, obs=obs)
-    out = evaluate_actor(actor, map_, seeds, obs=obs, **cfg, **opts)
-    return [{k: s[k] for k in keep} for s in out]
+    out = evaluate_actor(actor, map_, seeds, obs=obs, **cfg, **opts, obs_knowledge=knowledge)
+    return [{k: s[k] for k in KEEP} for s in out]
+
+
+def stored_runs(db, names, seeds, noises):
+    """``{name: {noise: [summary per seed]}}`` of the finished runs of a reference study
+    (the same config and seeds as :func:`episodes`; ValueError for a run that is missing)."""
+    from patrol_env.study.store import load_results
+
+    df = load_results(db)
+    df = df[df["status"] == "done"]
+    out = {}
+    for n in names:
+        for p in noises:
+            rows = []
+            for s in seeds:
+                r = df[
+                    (df["algorithm"] == n) & (df["seed"] == s) & ((df["noise"] - p).abs() < 1e-9)
+                ]
+                if len(r) != 1:
+                    raise ValueError(f"{db}: {len(r)} finished runs of {n}, seed {s}, noise {p}")
+                rows.append({k: _number(r.iloc[0][k]) for k in KEEP})
+            out.setdefault(n, {})[f"{p:g}"] = rows
+    return out
+
+
+def _number(v):
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+
+def finite(values):
+    return [float(v) for v in values if v is not None and math.isfinite(float(v))]
 
 
 def fmt(values, digits=4):
-    mu = statistics.fmean(values)
-    sd = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{mu:.{digits}g} ({sd:.2g})"
+    """Mean ± the 95 % Student-t half-width of the finite values ("n/a" for none)."""
+    mu, hw, _ = t_interval(finite(values))
+    if mu is None:
+        return "n/a"
+    return f"{mu:.{digits}g} ± {hw or 0.0:.2g}"
+
+
+def paired(a, b):
+    """Mean and 95 % half-width of ``a - b`` paired by seed."""
+    mu, hw, _ = t_interval([x - y for x, y in zip(a, b)])
+    return mu, hw or 0.0
+
+
+def verdict(mu, hw, lower_better):
+    if abs(mu) <= hw:
+        return "level"
+    return "ahead" if (mu < 0) == lower_better else "behind"
 
 
 def main() -> None:
     from baselines import CLASSIC
     from patrol_env.cliargs import parse_seeds
+    from patrol_env.policies import expand
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("map")
     ap.add_argument("--seeds", default="0-19")
     ap.add_argument("--models", nargs="*", default=[], help="NAME=DIR of saved models")
     ap.add_argument("--no-baselines", action="store_true")
+    ap.add_argument("--baselines", default="classic", help="scripted policies (default: classic)")
     ap.add_argument("--f-noise", type=float, default=0.1)
+    ap.add_argument("--noise", default="", help="further noise levels (F, TP consensus time)")
+    ap.add_argument(
+        "--obs-knowledge",
+        choices=("channels", "team"),
+        default="channels",
+        help="the models' observation of the team: channels (honest, default) or team (oracle)",
+    )
+    ap.add_argument(
+        "--baselines-from",
+        default=None,
+        metavar="DB",
+        help="read the scripted policies' runs from a reference study's database "
+        "(patrol-env study --preset reference --alg classic,PHPCC --db DB) instead of running them",
+    )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
     seeds = list(parse_seeds(a.seeds))
+    extra = [float(x) for x in a.noise.split(",") if x.strip()]
+    noises = list(dict.fromkeys([0.0, a.f_noise, *extra]))
     algs = [tuple(m.split("=", 1)) for m in a.models]
-    if not a.no_baselines:
-        algs += [(b, None) for b in CLASSIC]
-    jobs = [(n, p, a.map, seeds, noise) for n, p in algs for noise in (0.0, a.f_noise)]
+    scripted = [] if a.no_baselines else list(expand(a.baselines.split(",")))
     res = {}
+    if a.baselines_from:
+        res = stored_runs(a.baselines_from, scripted, seeds, noises)
+    else:
+        algs += [(b, None) for b in scripted]
+    jobs = [(n, p, a.map, seeds, noise, a.obs_knowledge) for n, p in algs for noise in noises]
+    head = {"seeds": seeds, "f_noise": a.f_noise, "noises": noises}
+    head["obs_knowledge"] = a.obs_knowledge
+    head["baselines_from"] = a.baselines_from
     with ProcessPoolExecutor(a.workers) as pool:
-        for (n, _p, _m, _s, noise), rows in zip(jobs, pool.map(episodes, jobs)):
-            res.setdefault(n, {})["noise_0" if noise == 0.0 else "noise_f"] = rows
+        for (n, *_r, noise, _k), rows in zip(jobs, pool.map(episodes, jobs)):
+            res.setdefault(n, {})[f"{noise:g}"] = rows
             if a.out:  # as they come
-                Path(a.out).write_text(
-                    json.dumps({"seeds": seeds, "f_noise": a.f_noise, "results": res}, indent=1)
-                )
-    order = sorted(
-        res, key=lambda n: statistics.fmean(r["time_avg_idleness"] for r in res[n]["noise_0"])
+                Path(a.out).write_text(json.dumps({**head, "results": res}, indent=1))
+    f = f"{a.f_noise:g}"
+    order = sorted(res, key=lambda n: statistics.fmean(r["time_avg_idleness"] for r in res[n]["0"]))
+    print(
+        f"seeds {a.seeds}; F at noise {a.f_noise}; models on obs_knowledge={a.obs_knowledge}; "
+        "mean ± 95 % half-width"
     )
-    print(f"seeds {a.seeds}; F at noise {a.f_noise}")
     print(
         "| rank | algorithm | time-avg idleness | avg idleness | worst idleness | "
         f"not revisited | F (noise {a.f_noise:g}) |"
     )
     print("|---|---|---|---|---|---|---|")
     for k, n in enumerate(order, 1):
-        r0, rf = res[n]["noise_0"], res[n]["noise_f"]
+        r0, rf = res[n]["0"], res[n][f]
         cols = [fmt([r[m] for r in r0]) for m in IDLE[:3]]
         nr = statistics.fmean(r["vertices_not_revisited"] for r in r0)
         print(
@@ -99,6 +184,39 @@ def main() -> None:
             + fmt([r["f_score"] for r in rf])
             + " |"
         )
+    if len(noises) > 2:
+        levels = [f"{p:g}" for p in noises]
+        print("\n| algorithm | " + " | ".join(f"F ({p})" for p in levels), end=" | ")
+        print(" | ".join(f"TP consensus time (s) ({p}), reached" for p in levels) + " |")
+        print("|---|" + "---|" * (2 * len(levels)))
+        for n in order:
+            fs = [fmt([r["f_score"] for r in res[n][p]]) for p in levels]
+            ts = []
+            for p in levels:
+                t = [r["tp_consensus_time"] for r in res[n][p]]
+                ts.append(f"{fmt(t)}, {len(finite(t))}/{len(t)}")
+            print(f"| {n} | " + " | ".join(fs + ts) + " |")
+    classics = [n for n in res if n in CLASSIC]
+    models = [n for n, p in algs if p is not None]
+    if classics and models:
+        print("\n| model | metric | best classic | model - best classic (paired) | verdict |")
+        print("|---|---|---|---|---|")
+        for n in models:
+            for metric, key, low in HEADLINE:
+                key = f if key == "f" else key
+                sign = 1.0 if low else -1.0
+
+                def mean(c, metric=metric, key=key):
+                    return statistics.fmean(r[metric] for r in res[c][key])
+
+                best = min(classics, key=lambda c: sign * mean(c))
+                mu, hw = paired(
+                    [r[metric] for r in res[n][key]], [r[metric] for r in res[best][key]]
+                )
+                print(
+                    f"| {n} | {metric} | {best} {mean(best):.4g} | {mu:+.4g} ± {hw:.2g} "
+                    f"| {verdict(mu, hw, low)} |"
+                )
 
 
 if __name__ == "__main__":

@@ -38,6 +38,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--robots", type=int, default=8)
     p.add_argument("--fidelity", default="ros", help='"graph", "ros" or "fork"')
     p.add_argument("--duration", type=float, default=600.0, help="episode length (s)")
+    p.add_argument(
+        "--obs-knowledge",
+        choices=("channels", "team"),
+        default="channels",
+        help="what a robot's observation knows of the team (PatrolConfig.obs_knowledge): "
+        "'channels', the honest one (default), or 'team', the oracle one; saved with the run, "
+        "so --evaluate compares the policy with the classics on the observation it learned from",
+    )
     p.add_argument("--env-runners", type=int, default=2)
     p.add_argument("--envs-per-runner", type=int, default=1)
     p.add_argument("--iterations", type=int, default=10)
@@ -86,7 +94,20 @@ def env_config(args: argparse.Namespace) -> dict:
         "n_robots": args.robots,
         "fidelity": args.fidelity,
         "duration": args.duration,
+        "obs_knowledge": args.obs_knowledge,
     }
+
+
+def saved_config(run_dir: str):
+    """(map, PatrolConfig) of a saved run's ``env_config.json``: the env the policy and the
+    classics are evaluated on (a run saved without ``obs_knowledge`` learned from the oracle
+    observation, the PatrolConfig default)."""
+    from patrol_env.config import PatrolConfig
+
+    with open(os.path.join(run_dir, "env_config.json")) as f:
+        cfg = json.load(f)
+    the_map = cfg.pop("map")
+    return the_map, PatrolConfig(map=the_map, **cfg)
 
 
 def train(args: argparse.Namespace) -> None:
@@ -267,19 +288,18 @@ def _ci(values: list[float]) -> tuple[float, float]:
 def evaluate(args: argparse.Namespace) -> None:
     import patrol_env
     from agents.evaluate import evaluate_baseline
-    from patrol_env.config import PatrolConfig
 
-    with open(os.path.join(args.evaluate, "env_config.json")) as f:
-        cfg = json.load(f)
-    the_map = cfg.pop("map")
-    config = PatrolConfig(map=the_map, **cfg)
+    the_map, config = saved_config(args.evaluate)
     seeds = list(range(1000, 1000 + args.seeds))
     policy = RLlibPolicy(os.path.join(args.evaluate, "module"), stochastic=args.stochastic)
     env = patrol_env.make(the_map, config=config)
     rows = {policy.name: [patrol_env.rollout(env, policy, seed=s) for s in seeds]}
     for name in filter(None, args.baselines.split(",")):
         rows[name] = evaluate_baseline(name, the_map, config, seeds)
-    print(f"{len(seeds)} seeds; time-averaged idleness (s), mean +- 95 % CI")
+    print(
+        f"{len(seeds)} seeds; obs_knowledge={config.obs_knowledge}; time-averaged idleness (s), "
+        "mean +- 95 % CI"
+    )
     for name, summaries in sorted(
         rows.items(), key=lambda kv: statistics.mean(s["time_avg_idleness"] for s in kv[1])
     ):
