@@ -12,7 +12,10 @@ s, the time average of the stored ``idleness`` series: patrol_env.study.analysis
 and the final F-score, mean (sample std) over the seeds (and the window's median: a few
 seeds where the failures trap robots dominate the mean); then, per learned model, the classics
 it beats in each condition and its gap to the best classic without faults
-(docs/agents.md, "Learned patrollers under faults").
+(docs/agents.md, "Learned patrollers under faults").  ``--intervals`` shows mean ± the 95 %
+Student-t half-width instead of the sample std, and adds per learned model and condition its
+difference with the best classic of each column (whole run, window), paired by seed, with the
+verdict: "ahead" or "behind" when the 95 % interval of the difference excludes 0, else "level".
 """
 
 from __future__ import annotations
@@ -22,22 +25,41 @@ import math
 
 import numpy as np
 
+from patrol_env.intervals import t_interval
 from patrol_env.study.analysis import condition_order, window_metrics
 from patrol_env.study.store import ResultStore, load_results
 
 
-def _ms(values) -> str:
+def _ms(values, intervals: bool = False) -> str:
     v = np.asarray([x for x in values if x is not None and math.isfinite(x)], dtype=float)
     if not len(v):
         return "n/a"
+    if intervals:
+        mu, hw, _ = t_interval(v)
+        return f"{mu:.4g} ± {hw or 0.0:.2g}"
     sd = v.std(ddof=1) if len(v) > 1 else 0.0
     return f"{v.mean():.4g} ({sd:.2g})"
+
+
+def _paired(mine, best) -> str:
+    """``mine - best`` (two seed -> value maps) over their common seeds: mean ± 95 % half-width
+    and the verdict (lower is better)."""
+    seeds = sorted(set(mine) & set(best))
+    mu, hw, n = t_interval([mine[s] - best[s] for s in seeds])
+    if mu is None:
+        return "n/a"
+    hw = hw or 0.0
+    verdict = "level" if abs(mu) <= hw else ("ahead" if mu < 0 else "behind")
+    return f"{mu:+.4g} ± {hw:.2g} ({verdict}, {n} seeds)"
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("db", help="the study's results database")
     ap.add_argument("--window", default="1100,1800", help="START,END (s) (default 1100,1800)")
+    ap.add_argument(
+        "--intervals", action="store_true", help="95 %% intervals and paired differences"
+    )
     args = ap.parse_args(argv)
     lo, hi = (float(x) for x in args.window.split(","))
     df = load_results(args.db)
@@ -49,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     classics = [a for a in algs if ":" not in a]
     conds = condition_order(df)
     means: dict[tuple[str, str], tuple[float, float]] = {}
+    per_seed: dict[tuple[str, str], tuple[dict, dict]] = {}
+    ci = args.intervals
     print(
         f"| condition | algorithm | runs | TAI whole run (s) | TAI [{lo:g}, {hi:g}] (s) "
         f"| its median | F |"
@@ -62,11 +86,16 @@ def main(argv: list[str] | None = None) -> int:
             if s.empty:
                 continue
             means[c, a] = (float(s["time_avg_idleness"].mean()), float(w["idleness"].mean()))
+            per_seed[c, a] = (
+                dict(zip(s["seed"], s["time_avg_idleness"])),
+                dict(zip(w["seed"], w["idleness"])),
+            )
             rows.append(
                 (
                     means[c, a][1],
-                    f"| {c} | {a} | {len(s)} | {_ms(s['time_avg_idleness'])} "
-                    f"| {_ms(w['idleness'])} | {w['idleness'].median():.4g} | {_ms(s['f_score'])} |",
+                    f"| {c} | {a} | {len(s)} | {_ms(s['time_avg_idleness'], ci)} "
+                    f"| {_ms(w['idleness'], ci)} | {w['idleness'].median():.4g} "
+                    f"| {_ms(s['f_score'], ci)} |",
                 )
             )
         for _, line in sorted(rows):
@@ -85,6 +114,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"{len(beaten) + len(lost)} classics"
                 + (f" (not: {', '.join(lost)})" if lost else "")
             )
+            here = [a for a in classics if (c, a) in means]
+            if ci and here:
+                for k, what in ((0, "whole run"), (1, "window")):
+                    best = min(here, key=lambda a, k=k: means[c, a][k])
+                    diff = _paired(per_seed[c, m][k], per_seed[c, best][k])
+                    print(f"    {what}: minus best classic {best}: {diff}")
         if ("none", m) in means:
             best = min((means["none", a][0], a) for a in classics if ("none", a) in means)
             gap = 100.0 * (means["none", m][0] - best[0]) / best[0]
