@@ -101,6 +101,13 @@ def main() -> None:
     ap.add_argument("--seeds", default="0-9")
     ap.add_argument("--f-noise", type=float, default=0.1)
     ap.add_argument("--obs-knowledge", choices=("channels", "team"), default="channels")
+    ap.add_argument(
+        "--baselines-from",
+        default=None,
+        metavar="JSON",
+        help="take the classics' episodes from an earlier --out of this script (same maps, "
+        "seeds and noise) instead of running them again",
+    )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
@@ -110,15 +117,23 @@ def main() -> None:
     if bad:
         ap.error(f"--maps: {bad} not in the held-out split {HELDOUT_MAPS}")
     models = [tuple(m.split("=", 1)) for m in a.models]
-    algs = models + [(c, None) for c in CLASSIC]
+    algs = list(models)
     noises = {"0": 0.0, "f": a.f_noise}
+    res: dict = {}
+    if a.baselines_from:
+        old = json.loads(Path(a.baselines_from).read_text())
+        if old["seeds"] != seeds or old["f_noise"] != a.f_noise:
+            ap.error(f"--baselines-from {a.baselines_from}: other seeds or F noise")
+        for m in maps:
+            res[m] = {c: old["results"][m][c] for c in CLASSIC}
+    else:
+        algs += [(c, None) for c in CLASSIC]
     jobs = [
         (n, p, m, seeds, noise, a.obs_knowledge)
         for m in maps
         for n, p in algs
         for noise in noises.values()
     ]
-    res: dict = {}
     head = {"seeds": seeds, "f_noise": a.f_noise, "obs_knowledge": a.obs_knowledge}
     with ProcessPoolExecutor(a.workers) as pool:
         for (n, _p, m, _s, noise, _k), rows in zip(jobs, pool.map(episodes, jobs)):
