@@ -185,7 +185,7 @@ def main() -> None:
             + " |"
         )
     if len(noises) > 2:
-        levels = [f"{p:g}" for p in noises]
+        levels = [f"{p:g}" for p in sorted(noises)]
         print("\n| algorithm | " + " | ".join(f"F ({p})" for p in levels), end=" | ")
         print(" | ".join(f"TP consensus time (s) ({p}), reached" for p in levels) + " |")
         print("|---|" + "---|" * (2 * len(levels)))
