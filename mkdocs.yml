@@ -77,6 +77,7 @@ nav:
       - Reward designs for average idleness: results/reward-designs.md
       - MAPPO at the reference settings: results/mappo-reference.md
       - Learned patrollers under faults: results/learned-faults.md
+      - Learned patrollers on the honest observation: results/learned-honest.md
       - MAPPO with TorchRL: results/mappo-ring.md
       - "RLlib PPO on cumberland": results/rllib-training.md
       - "Performance: first pass": results/perf-first-pass.md
