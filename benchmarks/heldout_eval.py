@@ -110,7 +110,23 @@ def main() -> None:
     )
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=None)
+    ap.add_argument(
+        "--report",
+        default=None,
+        metavar="JSON",
+        help="only print the tables of an earlier --out (its maps that hold every algorithm)",
+    )
     a = ap.parse_args()
+    if a.report:
+        saved = json.loads(Path(a.report).read_text())
+        names = [m.split("=", 1)[0] for m in a.models]
+        done = [
+            m
+            for m, r in saved["results"].items()
+            if all(len(r.get(n, {})) == 2 for n in [*names, *CLASSIC])
+        ]
+        report(saved, done, names)
+        return
     seeds = list(parse_seeds(a.seeds))
     maps = [m for m in a.maps.split(",") if m]
     bad = sorted(set(maps) - set(HELDOUT_MAPS))
@@ -140,12 +156,21 @@ def main() -> None:
             res.setdefault(m, {}).setdefault(n, {})["0" if noise == 0.0 else "f"] = rows
             if a.out:  # as they come
                 Path(a.out).write_text(json.dumps({**head, "results": res}, indent=1))
+    report({**head, "results": res}, maps, [n for n, _ in models])
+
+
+def report(saved: dict, maps: list[str], models: list[str]) -> None:
+    """Print the tables of ``saved`` (an ``--out`` file's content) for ``maps``."""
+    from baselines import CLASSIC
+
+    seeds = saved["seeds"]
     print(
-        f"seeds {a.seeds}; idleness at noise 0, F at noise {a.f_noise:g}; models on "
-        f"obs_knowledge={a.obs_knowledge}; mean ± 95 % half-width"
+        f"seeds {seeds[0]}-{seeds[-1]} ({len(seeds)}); idleness at noise 0, F at noise "
+        f"{saved['f_noise']:g}; models on obs_knowledge={saved['obs_knowledge']}; "
+        "mean ± 95 % half-width"
     )
     for m in maps:
-        r = res[m]
+        r = saved["results"][m]
         order = sorted(r, key=lambda n: statistics.fmean(x["time_avg_idleness"] for x in r[n]["0"]))
         print(f"\n### {m}\n")
         print("| algorithm | time-avg idleness | avg idleness | worst idleness | F |")
@@ -155,7 +180,7 @@ def main() -> None:
             print(f"| {n} | " + " | ".join(cols) + " |")
         print("\n| model | metric | best classic | model - best (paired) | verdict |")
         print("|---|---|---|---|---|")
-        for n, _ in models:
+        for n in models:
             for metric, best, bm, mu, hw, v in verdicts(r, n, list(CLASSIC)):
                 print(f"| {n} | {metric} | {best} {bm:.4g} | {mu:+.4g} ± {hw:.2g} | {v} |")
 
