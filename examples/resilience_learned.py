@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from baselines import CLASSIC
 from patrol_env.intervals import t_interval
 from patrol_env.study.analysis import condition_order, window_metrics
 from patrol_env.study.store import ResultStore, load_results
@@ -67,8 +68,8 @@ def main(argv: list[str] | None = None) -> int:
     store = ResultStore(args.db, readonly=True)
     wm = window_metrics(store, df, [(lo, hi)])
     algs = list(dict.fromkeys(df["algorithm"]))
-    learned = [a for a in algs if ":" in a]
-    classics = [a for a in algs if ":" not in a]
+    classics = [a for a in algs if a in CLASSIC]  # learned models show by their labels
+    learned = [a for a in algs if a not in CLASSIC]
     conds = condition_order(df)
     means: dict[tuple[str, str], tuple[float, float]] = {}
     per_seed: dict[tuple[str, str], tuple[dict, dict]] = {}
