@@ -37,6 +37,7 @@ def by_algorithm(jobs) -> dict[str, str | None]:
     return {j.algorithm: j.config.get("obs_knowledge") for j in jobs}
 
 
+@pytest.mark.slow
 def test_a_model_reads_its_training_observation_unless_the_study_asks(tmp_path):
     honest = f"ppo:{honest_copy(tmp_path)}"
     oracle = f"ppo:{MODELS / 'mappo_cumberland_3m'}"
