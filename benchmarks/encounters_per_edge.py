@@ -2,6 +2,7 @@
 
     python benchmarks/encounters_per_edge.py [--maps cumberland,broughton] [--seeds 5]
         [--fidelity ros] [--kinds head_on,following] [--edges 0-2,4-6] [--json rows.jsonl]
+        [--events-set lane_widths=plans] [--backends events,navground]
     python benchmarks/encounters_per_edge.py --table rows.jsonl
 
 Per undirected edge (u, v) of each map, two scripted encounters of two robots, each run under
@@ -32,7 +33,10 @@ a robot that has not arrived ``HORIZON`` s after the start (the reference monito
 ``DEAD_ROBOT_TIME``) is counted as deadlocked, with the delay up to the horizon.  The table
 per map gives per edge and kind the mean ± one standard deviation over the seeds under both
 backends and whether they differ beyond the seeds' spread (the two seeds' ranges, min to max,
-do not overlap).  Needs the optional extra ``nav``.
+do not overlap).  ``--events-set name=value,...`` runs the event simulator with those
+options on top of the preset (e.g. ``lane_widths=plans``); ``--backends events`` runs only it
+(the table then needs the navground rows of an earlier run: ``--table a.jsonl,b.jsonl``).
+Needs the optional extra ``nav``.
 """
 
 from __future__ import annotations
@@ -225,15 +229,31 @@ def edge_classes(graph, fidelity: str = "ros") -> dict[tuple[int, int], tuple[fl
     return out
 
 
-def run_map(name: str, seeds: int, kinds, fidelity: str, edges=None, out=None) -> list[dict]:
-    """Every edge and kind of map ``name`` under both backends; rows (one per edge, kind,
-    backend and seed) are written to ``out`` (a file) as they come."""
+def run_map(
+    name: str,
+    seeds: int,
+    kinds,
+    fidelity: str,
+    edges=None,
+    out=None,
+    events_set: dict | None = None,
+    backends=("events", "navground"),
+) -> list[dict]:
+    """Every edge and kind of map ``name`` under the backends (``events_set``: options of the
+    event simulator's runs); rows (one per edge, kind, backend and seed) are written to
+    ``out`` (a file) as they come."""
     from patrol_env.maps import resolve_map
 
     graph = resolve_map(name)
     classes = edge_classes(graph, fidelity)
-    runners = {b: Runner(graph, b, fidelity) for b in ("events", "navground")}
-    lane = runners["events"].pair.blocking.lane_width
+    events_set = dict(events_set or {})
+    runners = {
+        b: Runner(graph, b, fidelity, **(events_set if b == "events" else {})) for b in backends
+    }
+    from patrol_env.config import PatrolConfig
+
+    preset = PatrolConfig(fidelity=fidelity)
+    lane = 3.0 * preset.costmap_robot_radius + preset.stage_radius  # the single-lane threshold
     rows = []
     for e in edges or sorted(classes):
         chord, planned = classes[e]
@@ -253,6 +273,7 @@ def run_map(name: str, seeds: int, kinds, fidelity: str, edges=None, out=None) -
                         "kind": kind,
                         "seed": seed,
                         "backend": b,
+                        "options": events_set if b == "events" else {},
                         "starts": list(sc.starts),
                         "goals": list(sc.goals),
                         **runner.encounter(sc),
@@ -270,11 +291,14 @@ def _stats(vals: list[float]) -> tuple[float, float, float, float]:
     return m, sd, min(vals), max(vals)
 
 
-def summarise(rows: list[dict]) -> list[dict]:
-    """Per map, edge and kind: both backends' delays over the seeds and whether they differ
-    beyond the seeds' spread (the ranges do not overlap)."""
+def summarise(rows: list[dict], events_set: dict | None = None) -> list[dict]:
+    """Per map, edge and kind: both backends' delays over the seeds (the event simulator's
+    runs with the options ``events_set``) and whether they differ beyond the seeds' spread
+    (the ranges do not overlap)."""
     groups: dict[tuple, dict[str, list[dict]]] = {}
     for r in rows:
+        if r["backend"] == "events" and r.get("options", {}) != (events_set or {}):
+            continue
         key = (r["map"], tuple(r["edge"]), r["kind"])
         groups.setdefault(key, {}).setdefault(r["backend"], []).append(r)
     out = []
@@ -331,6 +355,18 @@ def table(summary: list[dict], name: str) -> str:
     return "\n".join(lines)
 
 
+def _options(text: str) -> dict:
+    """``name=value,...`` as options (a value is read as JSON where it parses, else a string)."""
+    out = {}
+    for item in (t for t in text.split(",") if t):
+        name, _, value = item.partition("=")
+        try:
+            out[name] = json.loads(value)
+        except ValueError:
+            out[name] = value
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--maps", default="cumberland,broughton")
@@ -339,11 +375,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--kinds", default=",".join(KINDS))
     ap.add_argument("--edges", default="", help="u-v,... (default: every edge)")
     ap.add_argument("--json", help="write one row per run to this file (JSON lines)")
-    ap.add_argument("--table", help="print the tables of the rows in this file and exit")
+    ap.add_argument("--events-set", default="", help="name=value,... for the event simulator")
+    ap.add_argument("--backends", default="events,navground")
+    ap.add_argument("--table", help="print the tables of the rows in these files (comma list)")
     args = ap.parse_args(argv)
     if args.table:
-        with open(args.table) as f:
-            rows = [json.loads(line) for line in f if line.strip()]
+        rows = []
+        for path in args.table.split(","):
+            with open(path) as f:
+                rows += [json.loads(line) for line in f if line.strip()]
     else:
         kinds = [k for k in args.kinds.split(",") if k]
         edges = [
@@ -353,11 +393,20 @@ def main(argv: list[str] | None = None) -> int:
         out = open(args.json, "a") if args.json else None
         try:
             for name in args.maps.split(","):
-                rows += run_map(name, args.seeds, kinds, args.fidelity, edges, out)
+                rows += run_map(
+                    name,
+                    args.seeds,
+                    kinds,
+                    args.fidelity,
+                    edges,
+                    out,
+                    _options(args.events_set),
+                    tuple(b for b in args.backends.split(",") if b),
+                )
         finally:
             if out is not None:
                 out.close()
-    summary = summarise(rows)
+    summary = summarise(rows, _options(args.events_set))
     for name in dict.fromkeys(r["map"] for r in rows):
         print(f"\n### {name}\n")
         print(table(summary, name))

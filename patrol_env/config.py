@@ -79,6 +79,8 @@ OBS_IDLENESS = ("shared", "known")
 OBS_KNOWLEDGE = ("team", "channels")
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
+#: which passage widths make an edge single-lane: the straight chord's or the planned path's
+LANE_WIDTHS = ("chord", "plans")
 MESSAGE_CHANNELS = ("global", "agent_loop")
 STALL_MODES = ("recover", "dead_robot")
 FAILURE_MODES = ("stop", "vanish")
@@ -271,6 +273,13 @@ class PatrolConfig:
             True with another blocking mode is a ConfigError naming the fix; not given, it is
             the preset's value when blocking is "yield", else False (also after
             ``replace(blocking=...)``).  Preset: graph False, ros True.
+        lane_widths: the widths that decide which edges are single-lane under
+            ``narrow_passages``: "chord" (default, every preset), the width table of the
+            straight segment (:func:`patrol_env.maps.passages.edge_widths`), or "plans", the
+            width along the edge's global plan through the costmap, the narrower of its two
+            directions (:func:`patrol_env.maps.plans.plan_widths`; a map without an occupancy
+            image is a MapError).  Bodies meeting head-on pass each other where the planned
+            width admits two (docs/model.md, "Scripted encounters per edge").
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
@@ -419,6 +428,7 @@ class PatrolConfig:
     interference_pause: float | None = None
     interference_cooldown: float | None = None
     narrow_passages: bool | None = None
+    lane_widths: str = "chord"
     costmap_robot_radius: float | None = None
     stage_radius: float = 0.225
     planner_recovery: bool | None = None
@@ -466,6 +476,7 @@ class PatrolConfig:
         _choice("backend", self.backend, BACKENDS)
         _choice("local_planner", self.local_planner, LOCAL_PLANNERS)
         _choice("blocking", self.blocking, BLOCKING_MODES)
+        _choice("lane_widths", self.lane_widths, LANE_WIDTHS)
         if not narrow_given and self.blocking != "yield":
             set_(self, "narrow_passages", False)  # a preset's narrow passages need its blocking
         _choice("message_channel", self.message_channel, MESSAGE_CHANNELS)

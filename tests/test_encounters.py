@@ -142,3 +142,47 @@ def test_bodies_head_on_in_a_corridor_is_deterministic_and_passes():
     assert a == b
     assert a["deadlocked"] == 0 and a["abandoned"] == 0
     assert 0.0 < a["delay"] < 60.0
+
+
+# ---- the rule derived from the encounters: single-lane classes from the planned widths -------
+
+
+def test_lane_widths_option_default_and_errors():
+    from patrol_env.config import ConfigError, PatrolConfig
+
+    assert PatrolConfig().lane_widths == "chord"
+    assert PatrolConfig(fidelity="ros").world.interference.lane_widths == "chord"
+    with pytest.raises(ConfigError, match=r"PatrolConfig.lane_widths = 'road'"):
+        PatrolConfig(lane_widths="road")
+
+
+def test_planned_widths_make_the_lanes():
+    """cumberland: 12 single-lane edges by the chord width table, none along the planned paths
+    (every planned width is at least 1.334 m, above 3 x 0.33 + 0.225 = 1.215 m); a map with no
+    occupancy image cannot give planned widths."""
+    import patrol_env
+    from patrol_env.maps.graph import MapError
+    from patrol_env.maps.plans import plan_widths
+
+    chord = patrol_env.make("cumberland", fidelity="ros").unwrapped.sim.blocking
+    plans = patrol_env.make("cumberland", fidelity="ros", lane_widths="plans").unwrapped.sim
+    widths = plan_widths(plans.graph)
+    assert len(widths) == plans.graph.n_edges and min(widths.values()) >= 1.334 - 1e-3
+    assert len(chord.lane_edges) == 12 and plans.blocking.lane_edges == frozenset()
+    with pytest.raises(MapError, match="lane_widths='plans'"):
+        patrol_env.make("office", fidelity="ros", lane_widths="plans")
+
+
+def test_head_on_through_a_doorway_under_planned_widths_is_the_wide_rule():
+    """cumberland's edge 0-2 (its chord crosses a wall, width 0; the planned path's doorway
+    1.34 m): under the chord classes the head-on meeting makes one robot back out (tens of
+    seconds); with lane_widths="plans" it is the ordinary meeting of a wide edge."""
+    from patrol_env.maps import resolve_map
+
+    g = resolve_map("cumberland")
+    sc = E.scenario(g, (0, 2), "head_on", 0)
+    lane = E.Runner(g, "events").encounter(sc)
+    planned = E.Runner(g, "events", lane_widths="plans").encounter(sc)
+    wide = E.Runner(g, "events", narrow_passages=False).encounter(sc)
+    assert planned == wide
+    assert lane["delay"] > 20.0 + planned["delay"]

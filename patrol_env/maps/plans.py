@@ -267,6 +267,17 @@ def _num(x: float):
     return None if not math.isfinite(x) else x
 
 
+def plan_widths(graph) -> dict[tuple[int, int], float]:
+    """Per edge (u < v), the passage width (m) along its global plan, the narrower of its two
+    directions (:func:`edge_plans`; :class:`MapError` for a map without an occupancy image)."""
+    plans = edge_plans(graph)
+    out = {}
+    for u, v in plans:
+        if u < v:
+            out[(u, v)] = min(plans[(u, v)]["width"], plans[(v, u)]["width"])
+    return out
+
+
 def class_changes(graph, plans: dict, lane: float) -> list[tuple[int, int, float, float]]:
     """(u, v, chord width, path width) of the edges (u < v) whose single-lane class (width below
     ``lane``) differs between the straight-chord width table and the planned paths (the

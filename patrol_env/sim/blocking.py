@@ -75,11 +75,23 @@ class Blocking:
         self.within_intf = config.interference.blocking_clearance <= config.interference.distance
         lane = 3.0 * config.interference.costmap_robot_radius + config.motion.stage_radius
         self.lane_width = lane
-        self.lane_edges = (
-            frozenset(e for e, w in edge_widths(graph).items() if w < lane)
-            if config.interference.narrow_passages and self.on
-            else frozenset()
-        )
+        if config.interference.narrow_passages and self.on:
+            if config.interference.lane_widths == "plans":
+                from patrol_env.maps.graph import MapError
+                from patrol_env.maps.plans import plan_widths
+
+                try:
+                    widths = plan_widths(graph)
+                except MapError as e:
+                    raise MapError(
+                        f"{e}: lane_widths='plans' reads the single-lane edges from the planned "
+                        f"paths' widths; use lane_widths='chord' for this map"
+                    ) from None
+            else:
+                widths = edge_widths(graph)
+            self.lane_edges = frozenset(e for e, w in widths.items() if w < lane)
+        else:
+            self.lane_edges = frozenset()
         self._narrow = bool(self.lane_edges)
         self._recovery = config.interference.planner_recovery and self.on
         self._abort_after = (

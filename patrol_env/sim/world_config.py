@@ -71,6 +71,7 @@ class Interference:
     blocking_clearance: float = _from("blocking_clearance")
     blocking_resume_delay: float = _from("blocking_resume_delay")
     narrow_passages: bool = _from("narrow_passages")
+    lane_widths: str = _from("lane_widths")
     costmap_robot_radius: float = _from("costmap_robot_radius")
     planner_recovery: bool = _from("planner_recovery")
     planner_patience: float = _from("planner_patience")

@@ -96,13 +96,16 @@ def _canon_config(cfg: dict[str, Any]) -> dict[str, Any]:
     ``backend="navground"``, so event-simulator jobs keep the ids they had before those fields
     existed; ``obs_knowledge`` enters only when it is not "team", the observation there was
     before the field existed (the honest observation changes a learned policy's episode, never
-    a scripted one's)."""
+    a scripted one's); ``lane_widths`` enters only when it is not "chord", the single-lane
+    classes there were before the field existed."""
     out = {}
     events = cfg.get("backend", "events") == "events"
     for k, v in cfg.items():
         if k in ("record_series", "record_trajectories"):
             continue
         if k == "obs_knowledge" and v == "team":
+            continue
+        if k == "lane_widths" and v == "chord":
             continue
         if events and k in _BODY_FIELDS:  # the event simulator's episodes, as stored before
             continue
