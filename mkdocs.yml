@@ -66,6 +66,7 @@ nav:
       - results/index.md
       - The 2014 recorded runs on grid: results/grid-2014.md
       - The navground backend: results/navground-backend.md
+      - Scripted encounters per edge: results/encounters-per-edge.md
       - Reference study: results/reference-study.md
       - Meetings in narrow passages: results/meetings-in-passages.md
       - Resilience study: results/resilience-study.md
