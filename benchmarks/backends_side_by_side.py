@@ -2,6 +2,7 @@
 
     python benchmarks/backends_side_by_side.py [--seeds 5] [--fidelity ros] [--noise 0.1]
         [--duration 3600] [--algorithms CR,HCR] [--workers 1]
+        [--backends events,navground] [--set lane_widths=plans]
 
 Per algorithm and backend (``events``, ``navground``), the mean over the seeds (and the
 spread, one standard deviation) of: average and worst idleness, time lost to meetings (the
@@ -10,7 +11,8 @@ near-contacts (a pair of bodies closer than two robot radii; measured by the nav
 backend only), lambda2 (the algebraic connectivity of the exchange network) and the F-score
 at the given noise (the idleness does not depend on it: the classics ignore beliefs).  Prints
 the Markdown table of docs/model.md, "The navground backend".  Needs the optional extra
-``nav``.
+``nav``.  ``--set name=value,...`` adds options to every run (e.g. ``lane_widths=plans``, the
+event simulator's single-lane classes from the planned paths).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ def one(job: tuple) -> dict:
     import baselines
     import patrol_env
 
-    alg, backend, seed, fidelity, noise, duration = job
+    alg, backend, seed, fidelity, noise, duration, extra = job
     pol = baselines.make(alg)
     env = patrol_env.make(
         "cumberland",
@@ -37,6 +39,7 @@ def one(job: tuple) -> dict:
         duration=duration,
         action_mode=pol.action_mode,
         anomalies=(30,),
+        **extra,
     )
     s = patrol_env.rollout(env, pol, seed=seed)
     sim = env.sim
@@ -74,12 +77,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=3600.0)
     ap.add_argument("--algorithms", default=",".join(baselines.ALGORITHMS))
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--backends", default="events,navground")
+    ap.add_argument("--set", default="", help="name=value,... added to every run's options")
     args = ap.parse_args(argv)
     algs = [a for a in args.algorithms.split(",") if a]
+    backends = [b for b in args.backends.split(",") if b]
+    extra = dict(item.split("=", 1) for item in args.set.split(",") if item)
     jobs = [
-        (a, b, s, args.fidelity, args.noise, args.duration)
+        (a, b, s, args.fidelity, args.noise, args.duration, extra)
         for a in algs
-        for b in ("events", "navground")
+        for b in backends
         for s in range(args.seeds)
     ]
     if args.workers > 1:
@@ -95,12 +102,13 @@ def main(argv: list[str] | None = None) -> int:
     print(head)
     print("|" + "---|" * 9)
     for a in algs:
-        for b in ("events", "navground"):
+        for b in backends:
             sel = [r for r in rows if r["algorithm"] == a and r["backend"] == b]
             print(f"| {a} | {b} | " + " | ".join(_cell(sel, k) for k in COLUMNS) + " |")
     print(
         f"\ncumberland, 8 robots, fidelity {args.fidelity}, {args.duration:g} s, seeds "
-        f"0..{args.seeds - 1}, anomaly at vertex 30; mean ± one standard deviation"
+        f"0..{args.seeds - 1}, anomaly at vertex 30{', ' + args.set if args.set else ''}; "
+        "mean ± one standard deviation"
     )
     return 0
 
