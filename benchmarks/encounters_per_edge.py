@@ -16,7 +16,7 @@ rule, ``blocking="yield"``, the single-lane rules and move_base's recovery cycle
 - **following**: robot 0 (the leader) starts at u and is sent on through v to x (a neighbour
   of v whose shortest route from u passes v, the straightest), robot 1 (the follower) starts
   at w (a neighbour of u whose shortest route to v passes u, the straightest) and is sent to v.
-  The leader departs ``L(w, u) / speed - FOLLOW_GAP`` seconds after the follower, so that the
+  The leader departs ``(L(w, u) - FOLLOW_GAP) / speed`` seconds after the follower, so that the
   follower, at full speed when the leader sets off from rest, comes up behind it (the leader is
   slower while it accelerates; the interference rule then stops the follower); an edge with a
   dead end at u or v in both directions has no following encounter.
@@ -110,7 +110,7 @@ def scenario(graph, edge: tuple[int, int], kind: str, seed: int, speed: float = 
         ends = follow_ends(graph, a, b)
         if ends is not None:
             w, x = ends
-            hold = max(0.0, float(graph.cost[w, a]) / speed - FOLLOW_GAP)
+            hold = max(0.0, (float(graph.cost[w, a]) - FOLLOW_GAP) / speed)
             return Scenario(kind, edge, (a, w), (x, b), (hold + float(jitter[0]), float(jitter[1])))
     return None
 

@@ -90,7 +90,7 @@ def test_scenario_builder_is_deterministic_per_seed():
 
 def test_following_ends_and_the_leaders_hold():
     """On 0 - 1 - 2 - 3, edge 1 - 2: the follower starts at 0 for 2, the leader at 1 for 3 and
-    departs 10 m / 1 m/s - FOLLOW_GAP (plus its jitter) after; an end edge uses the other
+    departs (10 m - FOLLOW_GAP) / 1 m/s (plus its jitter) after; an end edge uses the other
     direction where it has room; a two-vertex line has no following encounter."""
     g = _lane_line()
     sc = E.scenario(g, (1, 2), "following", 0)
