@@ -25,30 +25,16 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Any
 
 from patrol_env.config_checks import (
-    MAX_ANOMALY_CHANGES,
-    MAX_FAILURES,
     MAX_GRAPH_VERTICES,
-    MAX_LENGTH,
-    MAX_RATE,
-    MAX_REPEATS,
-    MAX_RESENDS,
-    MAX_ROBOTS,
     MAX_SCALE,
-    MAX_TIME,
-    MAX_VERTEX_ID,
     MAX_WEIGHT,
-    MIN_RATE,
-    MIN_REPEAT_TIME,
     MIN_SCALE,
     ConfigError,
     UnknownOptionError,
-    _check,
     _choice,
     _flag,
     _integer,
     _number,
-    _sequence,
-    _vertex_ids,
 )
 from patrol_env.config_layers import env_of, world_of
 from patrol_env.config_legacy import (
@@ -59,6 +45,39 @@ from patrol_env.config_legacy import (
     modern_names,
 )
 from patrol_env.config_presets import FIDELITY_PRESETS, PRESET_FIELDS
+from patrol_env.sim.world_checks import (  # noqa: F401  (the world's choices, re-exported)
+    BACKENDS,
+    BLOCKING_MODES,
+    COMM_MODELS,
+    EXCHANGE_TIMERS,
+    FAILURE_MODES,
+    FUSIONS,
+    INTERFERENCE_MODES,
+    LOCAL_PLANNERS,
+    LOSS_MODELS,
+    MAX_ANOMALY_CHANGES,
+    MAX_FAILURES,
+    MAX_GE_RATE,
+    MAX_LENGTH,
+    MAX_RATE,
+    MAX_REPEATS,
+    MAX_RESENDS,
+    MAX_ROBOTS,
+    MAX_TIME,
+    MAX_VERTEX_ID,
+    MEASUREMENT_UPDATES,
+    MESSAGE_CHANNELS,
+    MIN_RATE,
+    MIN_REPEAT_TIME,
+    READINGS_BEFORE_APPEAR,
+    SENSE_AT,
+    STALL_MODES,
+    WORLD_FLAGS,
+    WORLD_NUMBERS,
+    check_on_map,
+    check_world,
+)
+from patrol_env.sim.world_config import WORLD_PLACES
 
 if TYPE_CHECKING:
     from patrol_env.config_layers import EnvConfig
@@ -67,75 +86,25 @@ if TYPE_CHECKING:
 ACTION_MODES = ("neighbors", "any")
 REWARD_MODES = ("idleness", "visit", "none")
 INVALID_ACTION_MODES = ("raise", "keep")
-LOSS_MODELS = ("bernoulli", "gilbert_elliott")
-COMM_MODELS = ("disc", "exponential")
-#: largest Gilbert-Elliott switching rate (per second)
-MAX_GE_RATE = 1000.0
 OBS_MODES = ("flat", "graph")
 #: what the idleness column of the graph observation is built from (docs/env.md)
 OBS_IDLENESS = ("shared", "known")
 #: where the observation's team columns come from: the simulator ("team", the oracle) or what
 #: each robot learnt over the coordination channel and its own sensing ("channels", honest)
 OBS_KNOWLEDGE = ("team", "channels")
-INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
-BLOCKING_MODES = ("none", "yield")
-MESSAGE_CHANNELS = ("global", "agent_loop")
-STALL_MODES = ("recover", "dead_robot")
-FAILURE_MODES = ("stop", "vanish")
-#: the motion backends: the exact event simulator, or bodies moved by navground (optional extra)
-BACKENDS = ("events", "navground")
-#: navground's local behaviours the body backend can drive its robots with
-LOCAL_PLANNERS = ("ORCA", "HL", "HRVO", "SocialForce")
 
-EXCHANGE_TIMERS = ("pair", "robot")
-SENSE_AT = ("arrival", "next_goal")
-READINGS_BEFORE_APPEAR = ("sensor", "zero")
-MEASUREMENT_UPDATES = ("fuse", "overwrite")
-FUSIONS = ("clip", "fork")
-
-#: Every plain number option: name -> (lo, hi, lo_open, zero allowed); see docs/robustness.md.
-_NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
-    "anomaly_appear_time": (0.0, MAX_TIME, False, False),
-    "anomaly_on_time": (MIN_REPEAT_TIME, MAX_TIME, False, True),  # 0 = static
-    "anomaly_off_time": (0.0, MAX_TIME, False, False),  # >= MIN_REPEAT_TIME when on_time > 0
-    "noise": (0.0, 1.0, False, False),
-    "comm_range": (0.0, MAX_LENGTH, True, False),
-    "comm_timeout": (MIN_REPEAT_TIME, MAX_TIME, False, False),
-    "duration": (0.0, MAX_TIME, True, False),
-    "speed": (MIN_RATE, MAX_RATE, False, False),
-    "accel": (MIN_RATE, MAX_RATE, False, False),
-    "turn_rate": (MIN_RATE, MAX_RATE, False, False),
-    "decision_delay": (0.0, MAX_TIME, False, False),
-    "interference_distance": (0.0, MAX_LENGTH, True, False),
-    "interference_pause": (0.0, MAX_TIME, False, False),
-    "interference_cooldown": (MIN_REPEAT_TIME, MAX_TIME, False, False),
+#: Every plain number option of the env layer: name -> (lo, hi, lo_open, zero allowed); the
+#: world's are :data:`patrol_env.sim.world_checks.WORLD_NUMBERS` (docs/robustness.md).
+_ENV_NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "reward_f_weight": (-MAX_WEIGHT, MAX_WEIGHT, False, False),
     "reward_consensus_bonus": (0.0, MAX_WEIGHT, False, False),
     "idleness_scale": (MIN_SCALE, MAX_SCALE, False, False),
-    "quorum_fraction": (0.0, 1.0, True, False),
-    "turn_accel": (MIN_RATE, MAX_RATE, False, True),  # 0 = no angular acceleration limit
-    "goal_tolerance": (0.0, MAX_LENGTH, False, False),
-    "start_jitter": (0.0, MAX_TIME, False, False),
-    "message_delay": (0.0, MAX_TIME, False, False),
-    "blocking_clearance": (0.0, MAX_LENGTH, True, False),
-    "blocking_resume_delay": (0.0, MAX_TIME, False, False),
-    "costmap_robot_radius": (0.0, MAX_LENGTH, True, False),
-    "stage_radius": (0.0, MAX_LENGTH, True, False),
-    "planner_patience": (0.0, MAX_TIME, False, False),
-    "recovery_rotate_time": (0.0, MAX_TIME, False, False),
-    "backup_time": (0.0, MAX_TIME, False, False),
-    "stall_probability": (0.0, 1.0, False, False),
-    "dead_robot_time": (0.0, MAX_TIME, True, False),
 }
+#: Every plain number option: world and env.
+_NUMBERS = {**WORLD_NUMBERS, **_ENV_NUMBERS}
+_ENV_FLAGS = ("obs_visit_stats", "record_series", "record_trajectories")
 #: Every True/False option.
-_FLAGS = (
-    "narrow_passages",
-    "planner_recovery",
-    "visit_on_pass",
-    "obs_visit_stats",
-    "record_series",
-    "record_trajectories",
-)
+_FLAGS = WORLD_FLAGS + _ENV_FLAGS
 
 
 @dataclass(frozen=True)
@@ -463,95 +432,13 @@ class PatrolConfig:
         for name, value in FIDELITY_PRESETS[self.fidelity].items():
             if getattr(self, name) is None:
                 set_(self, name, value)
-        _choice("backend", self.backend, BACKENDS)
-        _choice("local_planner", self.local_planner, LOCAL_PLANNERS)
-        _choice("blocking", self.blocking, BLOCKING_MODES)
         if not narrow_given and self.blocking != "yield":
             set_(self, "narrow_passages", False)  # a preset's narrow passages need its blocking
-        _choice("message_channel", self.message_channel, MESSAGE_CHANNELS)
-        _choice("exchange_timers", self.exchange_timers, EXCHANGE_TIMERS)
-        _choice("sense_at", self.sense_at, SENSE_AT)
-        _choice("reading_before_appear", self.reading_before_appear, READINGS_BEFORE_APPEAR)
-        _choice("measurement_update", self.measurement_update, MEASUREMENT_UPDATES)
-        _choice("fusion", self.fusion, FUSIONS)
-        _choice("interference_mode", self.interference_mode, INTERFERENCE_MODES)
-        _choice("stall_mode", self.stall_mode, STALL_MODES)
-        set_(
-            self,
-            "interference_resend_limit",
-            _integer("interference_resend_limit", self.interference_resend_limit, 0, MAX_RESENDS),
-        )
-        _check(isinstance(self.map, str) and self.map != "", "map", self.map, "a non-empty string")
-        n = _integer("n_robots", self.n_robots, 1, MAX_ROBOTS)
-        set_(self, "n_robots", n)
-        if isinstance(self.start_vertices, str):
-            _check(
-                self.start_vertices == "random",
-                "start_vertices",
-                self.start_vertices,
-                'None, "random" or a list or tuple of vertex ids (one per robot)',
-            )
-        elif self.start_vertices is not None:
-            sv = _vertex_ids("start_vertices", self.start_vertices)
-            _check(
-                len(sv) == n,
-                "start_vertices",
-                self.start_vertices,
-                f"one vertex per robot ({n} robots, got {len(sv)})",
-            )
-            set_(self, "start_vertices", sv)
-        if isinstance(self.anomalies, str):
-            _check(
-                self.anomalies == "random",
-                "anomalies",
-                self.anomalies,
-                'None, "random" or a tuple of vertex ids',
-            )
-        elif self.anomalies is not None:
-            an = _vertex_ids("anomalies", self.anomalies)
-            _check(len(set(an)) == len(an), "anomalies", self.anomalies, "distinct vertices")
-            set_(self, "anomalies", an)
-        set_(self, "n_anomalies", _integer("n_anomalies", self.n_anomalies, 1, MAX_VERTEX_ID))
-        for name, (lo, hi, lo_open, zero) in _NUMBERS.items():
+        check_world(self, WORLD_PLACES, set_)  # the world's rules (sim/world_checks.py)
+        for name, (lo, hi, lo_open, zero) in _ENV_NUMBERS.items():
             set_(self, name, _number(name, getattr(self, name), lo, hi, lo_open=lo_open, zero=zero))
-        if self.anomaly_on_time > 0:
-            set_(
-                self,
-                "anomaly_off_time",
-                _number("anomaly_off_time", self.anomaly_off_time, MIN_REPEAT_TIME, MAX_TIME),
-            )
-        if self.robot_noise is not None:
-            rn = _sequence("robot_noise", self.robot_noise, f"{n} numbers in [0, 1]")
-            _check(
-                len(rn) == n,
-                "robot_noise",
-                self.robot_noise,
-                f"{n} numbers in [0, 1] (one per robot, got {len(rn)})",
-            )
-            set_(
-                self,
-                "robot_noise",
-                tuple(float(_number(f"robot_noise[{r}]", x, 0.0, 1.0)) for r, x in enumerate(rn)),
-            )
-        if self.vertex_noise is not None:
-            vn = _sequence("vertex_noise", self.vertex_noise, "numbers in [0, 1] (one per vertex)")
-            set_(
-                self,
-                "vertex_noise",
-                tuple(float(_number(f"vertex_noise[{v}]", x, 0.0, 1.0)) for v, x in enumerate(vn)),
-            )
-        for name in _FLAGS:
+        for name in _ENV_FLAGS:
             set_(self, name, _flag(name, getattr(self, name)))
-        if self.narrow_passages and self.blocking != "yield":
-            raise ConfigError(
-                f"PatrolConfig.narrow_passages = True needs blocking='yield' (robots as "
-                f"obstacles), but blocking = {self.blocking!r}: pass blocking='yield' too, or "
-                f"narrow_passages=False"
-            )
-        self._check_repeats()
-        self._check_dynamic_anomalies()
-        self._check_loss()
-        self._check_failures()
         _choice("action_mode", self.action_mode, ACTION_MODES)
         _choice("reward", self.reward, REWARD_MODES)
         _choice("invalid_action", self.invalid_action, INVALID_ACTION_MODES)
@@ -583,168 +470,6 @@ class PatrolConfig:
                 f"{self.obs_mode!r} (set obs_mode='graph')"
             )
 
-    def _check_repeats(self) -> None:
-        """``duration / period`` <= MAX_REPEATS for every repeating event that is in use."""
-        periods = ["comm_timeout"]
-        if self.interference_mode in ("pause", "ros"):  # the modes with a cooldown
-            periods.append("interference_cooldown")
-        if self.anomaly_on_time > 0:
-            periods += ["anomaly_on_time", "anomaly_off_time"]
-        for name in periods:
-            period = getattr(self, name)
-            if self.duration / period > MAX_REPEATS:
-                raise ConfigError(
-                    f"PatrolConfig.{name} = {period!r} with duration = {self.duration!r}: an "
-                    f"episode may repeat it at most {MAX_REPEATS:g} times (duration / {name}); "
-                    f"use {name} >= {self.duration / MAX_REPEATS:g} s or a shorter duration"
-                )
-
-    def _check_loss(self) -> None:
-        """Validate the message-loss and radio fields (docs/model.md, "Message loss and radio
-        models"): probabilities in [0, 1], a Gilbert-Elliott tuple iff its model asks for it,
-        no message loss on the exact global channel."""
-        set_ = object.__setattr__
-        for kind in ("message", "exchange"):
-            p = _number(f"{kind}_loss", getattr(self, f"{kind}_loss"), 0.0, 1.0)
-            set_(self, f"{kind}_loss", p)
-            model = _choice(f"{kind}_loss_model", getattr(self, f"{kind}_loss_model"), LOSS_MODELS)
-            name = f"{kind}_gilbert_elliott"
-            ge = getattr(self, name)
-            if model == "bernoulli":
-                _check(ge is None, name, ge, f'None unless {kind}_loss_model="gilbert_elliott"')
-                continue
-            _check(
-                p == 0.0,
-                f"{kind}_loss",
-                p,
-                f'0 with {kind}_loss_model="gilbert_elliott" (the loss probabilities are '
-                f"{name}'s first two entries)",
-            )
-            must = "(loss_good, loss_bad, good_to_bad, bad_to_good): losses in [0, 1], rates in (0, 1000] per s"
-            seq = _sequence(name, ge, must) if ge is not None else ()
-            _check(len(seq) == 4, name, ge, must)
-            out = tuple(
-                float(
-                    _number(f"{name}[{k}]", x, 0.0, 1.0 if k < 2 else MAX_GE_RATE, lo_open=k >= 2)
-                )
-                for k, x in enumerate(seq)
-            )
-            set_(self, name, out)
-        _choice("comm_model", self.comm_model, COMM_MODELS)
-        set_(
-            self,
-            "comm_decay_length",
-            _number("comm_decay_length", self.comm_decay_length, 0.0, MAX_LENGTH, lo_open=True),
-        )
-        if self.message_channel == "global" and (
-            self.message_loss > 0.0 or self.message_loss_model != "bernoulli"
-        ):
-            raise ConfigError(
-                'PatrolConfig.message_loss: message_channel="global" is the exact instantaneous '
-                "broadcast (every robot reads every message at once), so it has no message "
-                'loss; set message_channel="agent_loop" to lose coordination messages'
-            )
-
-    def _check_dynamic_anomalies(self) -> None:
-        """Validate (and normalise) the dynamic-anomaly fields (sim/anomalies.py): rates per
-        hour in [0, MAX_RATE] with at most MAX_ANOMALY_CHANGES expected changes per anomaly in an
-        episode; a schedule of at most MAX_ANOMALY_CHANGES ``(time, vertex, on)`` changes."""
-        set_ = object.__setattr__
-        rates = ("anomaly_appear_rate", "anomaly_vanish_rate", "anomaly_move_rate")
-        for name in rates:
-            r = _number(name, getattr(self, name), 0.0, MAX_RATE)
-            _check(
-                r * self.duration / 3600.0 <= MAX_ANOMALY_CHANGES,
-                name,
-                r,
-                f"at most {MAX_ANOMALY_CHANGES:g} expected changes per anomaly in the "
-                f"episode (rate per hour * duration / 3600 with duration = "
-                f"{self.duration!r}; each change re-scores every robot's beliefs)",
-            )
-            set_(self, name, r)
-        sch = self.anomaly_schedule
-        if sch is not None:
-            seq = _sequence("anomaly_schedule", sch, "(time, vertex, on) changes")
-            _check(
-                len(seq) <= MAX_ANOMALY_CHANGES,
-                "anomaly_schedule",
-                sch,
-                f"at most {MAX_ANOMALY_CHANGES:g} changes",
-            )
-            out = []
-            for k, c in enumerate(seq):
-                c = _sequence(f"anomaly_schedule[{k}]", c, "(time, vertex, on)")
-                _check(len(c) == 3, f"anomaly_schedule[{k}]", c, "(time > 0, vertex, on in {0, 1})")
-                out.append(
-                    (
-                        float(
-                            _number(f"anomaly_schedule[{k}][0]", c[0], 0.0, MAX_TIME, lo_open=True)
-                        ),
-                        _integer(f"anomaly_schedule[{k}][1]", c[1], 0, MAX_VERTEX_ID),
-                        _integer(f"anomaly_schedule[{k}][2]", c[2], 0, 1),
-                    )
-                )
-            sch = tuple(out)  # () = no change (kept as given: no silent coercion to None)
-            set_(self, "anomaly_schedule", sch)
-        rated = any(getattr(self, r) > 0 for r in rates)
-        _check(
-            not (sch and rated),
-            "anomaly_schedule",
-            sch,
-            "None when a random anomaly rate is set (use one or the other)",
-        )
-        if sch or rated:
-            for name in ("anomaly_on_time", "anomaly_appear_time"):
-                _check(
-                    getattr(self, name) == 0.0,
-                    name,
-                    getattr(self, name),
-                    "0 with dynamic anomalies (anomaly_schedule or a rate; the fidelity "
-                    'preset "fork" sets anomaly_appear_time = 50: pass 0 explicitly)',
-                )
-
-    def _check_failures(self) -> None:
-        """Validate (and normalise) the robot-failure fields (sim/failures.py): the schedule
-        as a sorted tuple of ``(time, robot)`` with at most MAX_FAILURES entries, the rate per
-        hour with at most MAX_FAILURES expected failures per robot, the recovery time with at
-        most MAX_REPEATS recoveries in an episode."""
-        set_ = object.__setattr__
-        n = self.n_robots
-        seq = _sequence("failures", self.failures, "(time, robot id) failures")
-        _check(len(seq) <= MAX_FAILURES, "failures", self.failures, f"at most {MAX_FAILURES:g}")
-        out = []
-        for k, f in enumerate(seq):
-            f = _sequence(f"failures[{k}]", f, "(time, robot id)")
-            _check(len(f) == 2, f"failures[{k}]", f, f"(time >= 0, robot id in [0, {n}))")
-            out.append(
-                (
-                    float(_number(f"failures[{k}][0]", f[0], 0.0, MAX_TIME)),
-                    _integer(f"failures[{k}][1]", f[1], 0, n - 1),
-                )
-            )
-        set_(self, "failures", tuple(sorted(out)))
-        rate = _number("failure_rate", self.failure_rate, 0.0, MAX_RATE)
-        _check(
-            rate * self.duration / 3600.0 <= MAX_FAILURES,
-            "failure_rate",
-            rate,
-            f"at most {MAX_FAILURES:g} expected failures per robot in the episode (rate per "
-            f"hour * duration / 3600 with duration = {self.duration!r})",
-        )
-        set_(self, "failure_rate", rate)
-        _choice("failure_mode", self.failure_mode, FAILURE_MODES)
-        if self.failure_recovery_time is not None:
-            name = "failure_recovery_time"
-            rt = _number(name, self.failure_recovery_time, MIN_REPEAT_TIME, MAX_TIME)
-            _check(
-                self.duration / rt <= MAX_REPEATS,
-                name,
-                rt,
-                f"None or at least {self.duration / MAX_REPEATS:g} s (at most "
-                f"{MAX_REPEATS:g} recoveries in an episode of duration {self.duration!r})",
-            )
-            set_(self, name, rt)
-
     # ---- derived values -------------------------------------------------------------------
     @property
     def quorum(self) -> int:
@@ -767,44 +492,12 @@ class PatrolConfig:
         """Raise ConfigError when a vertex id in the config is not a vertex of the map, or when
         the default start rule would have to stack robots (``n_robots`` > vertices and no
         ``start_vertices``: give them explicitly to share vertices on purpose)."""
-        for name in ("start_vertices", "anomalies"):
-            vs = getattr(self, name)
-            if isinstance(vs, tuple):
-                bad = [v for v in vs if v >= n_vertices]
-                if bad:
-                    raise ConfigError(
-                        f"PatrolConfig.{name} = {vs!r}: vertex {bad[0]} is not a vertex of "
-                        f"{source} (vertices 0..{n_vertices - 1})"
-                    )
+        check_on_map(self, n_vertices, source)  # the world's (sim/world_checks.py)
         if self.max_vertices is not None and self.max_vertices < n_vertices:
             raise ConfigError(
                 f"PatrolConfig.max_vertices = {self.max_vertices}: {source} has "
                 f"{n_vertices} vertices (the graph observation pads up to "
                 f"max_vertices, so it must be >= {n_vertices})"
-            )
-        if self.start_vertices in (None, "random") and self.n_robots > n_vertices:
-            raise ConfigError(
-                f"PatrolConfig.n_robots = {self.n_robots}: {source} has only {n_vertices} "
-                f"vertices, so the default (or random) start rule cannot give each robot its "
-                f"own vertex; "
-                f"use at most {n_vertices} robots or pass start_vertices explicitly"
-            )
-        if self.vertex_noise is not None and len(self.vertex_noise) != n_vertices:
-            raise ConfigError(
-                f"PatrolConfig.vertex_noise has {len(self.vertex_noise)} values: "
-                f"{source} has {n_vertices} vertices (give one flip probability "
-                f"per vertex)"
-            )
-        bad = [c for c in self.anomaly_schedule or () if c[1] >= n_vertices]
-        if bad:
-            raise ConfigError(
-                f"PatrolConfig.anomaly_schedule: vertex {bad[0][1]} (change "
-                f"{bad[0]}) is not a vertex of {source} (vertices 0..{n_vertices - 1})"
-            )
-        if self.anomalies == "random" and self.n_anomalies > n_vertices:
-            raise ConfigError(
-                f"PatrolConfig.n_anomalies = {self.n_anomalies}: {source} has "
-                f"only {n_vertices} vertices"
             )
 
     # ---- overrides and serialisation -------------------------------------------------------

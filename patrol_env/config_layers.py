@@ -19,7 +19,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from patrol_env.sim.world_config import GROUPS, LossModel, WorldConfig, flat_names
+from patrol_env.sim.world_config import (
+    GROUPS,
+    LOSS_PARTS,
+    WORLD_PLACES,
+    LossModel,
+    WorldConfig,
+    flat_names,
+)
 
 
 def _from(flat: str) -> Any:
@@ -83,23 +90,11 @@ class EnvConfig:
     recording: Recording = _from("")
 
 
-_LOSS_PARTS = ("loss", "loss_model", "gilbert_elliott")
-
-
 def _table() -> dict[str, str]:
-    out = {}
-    for layer, top, groups in (("world", WorldConfig, GROUPS), ("env", EnvConfig, ENV_GROUPS)):
-        for name, flat in flat_names(top).items():
-            out[flat] = f"{layer}.{name}"
-        for group, cls in groups.items():
-            for name, flat in flat_names(cls).items():
-                if cls.__dataclass_fields__[name].type == "LossModel":
-                    kind = flat.split("_")[0]
-                    attrs = ("p", "kind", "gilbert_elliott")
-                    for part, attr in zip(_LOSS_PARTS, attrs, strict=True):
-                        out[f"{kind}_{part}"] = f"{layer}.{group}.{name}.{attr}"
-                else:
-                    out[flat] = f"{layer}.{group}.{name}"
+    out = {flat: f"world.{place}" for flat, place in WORLD_PLACES.items()}
+    out.update({flat: f"env.{name}" for name, flat in flat_names(EnvConfig).items()})
+    for group, cls in ENV_GROUPS.items():
+        out.update({flat: f"env.{group}.{name}" for name, flat in flat_names(cls).items()})
     return out
 
 
@@ -113,9 +108,7 @@ def _group(cls: type, cfg: Any) -> Any:
         if cls.__dataclass_fields__[name].type == "LossModel":
             kind = flat.split("_")[0]
             kw[name] = LossModel(
-                getattr(cfg, f"{kind}_loss_model"),
-                getattr(cfg, f"{kind}_loss"),
-                getattr(cfg, f"{kind}_gilbert_elliott"),
+                **{attr: getattr(cfg, f"{kind}_{part}") for part, attr in LOSS_PARTS.items()}
             )
         else:
             kw[name] = getattr(cfg, flat)

@@ -90,7 +90,7 @@ from patrol_env.sim.perception import Sensor, flip_table
 from patrol_env.sim.readout import Readout
 from patrol_env.sim.state import Events, Pairs, Robots, Visits, World
 from patrol_env.sim.visits import Visiting
-from patrol_env.sim.world_config import WorldConfig
+from patrol_env.sim.world_config import WorldConfig, check_on_graph
 
 __all__ = ["LOG_WINDOW", "PatrolSim", "SimError"]
 
@@ -128,6 +128,7 @@ class PatrolSim:
             raise TypeError(
                 f"PatrolSim needs a WorldConfig (PatrolConfig.world), got {type(config).__name__}"
             )
+        check_on_graph(config, graph, start_vertices, anomalies)  # the rules needing the map
         self.graph = graph
         #: the world config (sim/world_config.py): nothing of the env layer is in it
         self.cfg = config
