@@ -409,7 +409,7 @@ class PatrolDecisionEnv(gym.Env):
         self._rates: dict[int, tuple[float, int]] = {}  # per parallel env: (rho, episodes)
         self._ep_reward = 0.0
         self.robot_id = bool(robot_id)
-        self.graph_mode = self.config.obs_mode == "graph"
+        self.graph_mode = self.config.env.observation.mode == "graph"
         if self.graph_mode and self.robot_id:
             raise ValueError(
                 "robot_id=True is for the flat observation; the graph observation "
@@ -467,10 +467,10 @@ class PatrolDecisionEnv(gym.Env):
             self.reward_rate, self._episodes = self._rates.get(id(par), (0.0, 0))
         self.par = par
         self.config = par.config
-        self.n = par.config.n_robots
+        self.n = par.config.world.n_robots
         self.m = par.n_vertices
         self._agents = list(par.possible_agents)
-        self._raise = par.config.invalid_action == "raise"
+        self._raise = par.config.env.action.invalid == "raise"
         self._eye = np.eye(self.n, dtype=np.float32)
         self._acc = np.zeros(self.n)
         self._tau = np.zeros(self.n)
@@ -610,10 +610,10 @@ class PatrolDecisionEnv(gym.Env):
         if self._sq_weight:
             r = r - self._sq_weight * squared_idleness_integral(
                 lv0, np.asarray(par.sim.last_visit, dtype=float), t0, float(par.sim.now)
-            ) / (self.m * self.config.idleness_scale**3)
+            ) / (self.m * self.config.env.idleness_scale**3)
         if self._visit_bonus:
             r = r + self._visit_bonus * (par.sim.n_visits - visits0) / (
-                self.m * self.config.idleness_scale**2
+                self.m * self.config.env.idleness_scale**2
             )
         if self._track_intervals:
             r = r + self._interval_term(par.sim.n_visits - visits0, float(par.sim.now))
@@ -657,13 +657,13 @@ class PatrolDecisionEnv(gym.Env):
     def _interval_term(self, k: int, t1: float) -> float:
         """The average-idleness team term of a step that registered ``k`` visits and ended at
         ``t1``, in the experimental ``interval_form`` (see Rewards)."""
-        scale = self.reward_interval_weight / (self.m * self.config.idleness_scale**2)
+        scale = self.reward_interval_weight / (self.m * self.config.env.idleness_scale**2)
         form = self._interval_form
         if form == "linear":
             return scale * self._linear_bonus(k)
         if form == "continuous":
             return -scale * self._interval_integral(k, t1)
-        return -scale * self.config.duration * self._interval_change(k)
+        return -scale * self.config.world.duration * self._interval_change(k)
 
     def _new_visits(self, k: int) -> list:
         """The last ``k`` entries ``(t, robot, vertex)`` of the simulator's visit log (the

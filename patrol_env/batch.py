@@ -154,7 +154,7 @@ class _Slot:
         self.env = env
         self.key = key  # the map entry (slots of one entry have equal tables)
         self.sim = env.sim
-        m, n = env.n_vertices, env.config.n_robots
+        m, n = env.n_vertices, env.config.world.n_robots
         self.m, self.n = m, n
         choice = np.zeros((V, V), dtype=np.int8)
         keep = np.zeros((V, V), dtype=np.int8)
@@ -163,7 +163,7 @@ class _Slot:
         keep[:k, :k] = env._keep
         self.choice, self.keep = choice, keep
         self.rows = np.arange(n)
-        self.duration = float(env.config.duration)
+        self.duration = float(env.config.world.duration)
         self.graph_obs = env._graph_obs
         self.consts = Constants.of_configs([env.config])
         g = self.graph_obs
@@ -244,8 +244,8 @@ class PatrolBatchEnv(VectorEnv):
             self._entries = list(maps)
             first = self._entries[0]
             probe = [self._make(e) for e in self._entries]
-        self.graph_mode = probe[0].config.obs_mode == "graph"
-        N = max_robots if max_robots is not None else max(e.config.n_robots for e in probe)
+        self.graph_mode = probe[0].config.env.observation.mode == "graph"
+        N = max_robots if max_robots is not None else max(e.config.world.n_robots for e in probe)
         V = options.get("max_vertices") or max(e.n_vertices for e in probe)
         self.N, self.V = int(N), int(V)
         for entry, env in zip([first] if callable(maps) else self._entries, probe):
@@ -284,9 +284,10 @@ class PatrolBatchEnv(VectorEnv):
         return make(the_map, **opts)
 
     def _check_fits(self, entry: Any, env: PatrolEnv) -> None:
-        if env.config.n_robots > self.N or env.n_vertices > self.V:
+        n = env.config.world.n_robots
+        if n > self.N or env.n_vertices > self.V:
             raise validate.InputError(
-                f"make_batch: maps: {validate.show(entry)} has {env.config.n_robots} robots "
+                f"make_batch: maps: {validate.show(entry)} has {n} robots "
                 f"and {env.n_vertices} vertices, more than the padding ({self.N} robots, "
                 f"{self.V} vertices; max_robots and max_vertices set it)"
             )

@@ -281,6 +281,7 @@ from patrol_env.env_views import (  # noqa: F401 - ROBOT_INFO_KEYS, UNDEFINED, S
 )
 from patrol_env.graph_obs import GraphObservation
 from patrol_env.maps import PatrolGraph, resolve_map
+from patrol_env.reward import EpisodeReward
 from patrol_env.sim.core import PatrolSim
 from patrol_env.sim.placement import default_anomalies, default_start_vertices
 from patrol_env.state import build_state, state_space
@@ -315,9 +316,10 @@ def knowledge_mode(config) -> str | None:
     """What the simulator keeps of each robot's team knowledge for this observation
     (:mod:`patrol_env.sim.knowledge`): "channels" (``obs_knowledge="channels"``), "known"
     (``obs_idleness="known"``: the idleness table alone) or None."""
-    if config.obs_knowledge == "channels":
+    obs = config.env.observation
+    if obs.knowledge == "channels":
         return "channels"
-    if config.obs_idleness == "known" and config.obs_mode == "graph":
+    if obs.idleness == "known" and obs.mode == "graph":
         return "known"
     return None
 
@@ -383,26 +385,29 @@ class PatrolEnv(ParallelEnv):
         self.graph = graph
         self.config = config
         self.render_mode = render_mode
-        n, m = config.n_robots, graph.n_vertices
+        # the env layer reads its own layer, the simulator only the world (docs/architecture.md)
+        world, layer = config.world, config.env
+        n, m = world.n_robots, graph.n_vertices
         self.n_vertices = m
-        fixed = isinstance(config.start_vertices, tuple)
-        starts = config.start_vertices if fixed else default_start_vertices(graph, n)
+        fixed = isinstance(world.start_vertices, tuple)
+        starts = world.start_vertices if fixed else default_start_vertices(graph, n)
+        given = world.anomalies.vertices
         anomalies = (
             None
-            if config.anomalies == "random"
-            else (config.anomalies if config.anomalies is not None else default_anomalies(graph))
+            if given == "random"
+            else (given if given is not None else default_anomalies(graph))
         )
         #: the config's start vertices and anomalies (None: drawn at reset), restored by every
         #: reset without options
-        self._default_starts = starts if config.start_vertices != "random" else None
+        self._default_starts = starts if world.start_vertices != "random" else None
         self._default_anomalies = anomalies
         self.sim = PatrolSim(
             graph,
-            config.world,
+            world,
             starts,
             anomalies,
-            record_series=config.record_series,
-            record_trajectories=config.record_trajectories,
+            record_series=layer.recording.series,
+            record_trajectories=layer.recording.trajectories,
             knowledge=knowledge_mode(config),
         )
         self.view = CoordinationView(self.sim, config)
@@ -413,7 +418,9 @@ class PatrolEnv(ParallelEnv):
         self.flat_layout = FlatLayout(m)
         self._consts = Constants.of_configs([config])
         low, high = self.flat_layout.bounds(n)
-        self._graph_obs = GraphObservation(graph, config) if config.obs_mode == "graph" else None
+        self._graph_obs = (
+            GraphObservation(graph, config) if layer.observation.mode == "graph" else None
+        )
         n_act = self._graph_obs.V if self._graph_obs is not None else m
         obs_space = spaces.Dict(
             {
@@ -428,10 +435,12 @@ class PatrolEnv(ParallelEnv):
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
         self._act_spaces = {a: spaces.Discrete(n_act) for a in self.possible_agents}
         #: the centralised state's space (see :mod:`patrol_env.state`)
-        self.state_space = state_space(m, n, config.duration, config.idleness_scale)
+        self.state_space = state_space(m, n, world.duration, layer.idleness_scale)
+        #: the reward (patrol_env/reward.py), from the env config's reward layer
+        self._reward = EpisodeReward(layer, n, m)
         # masks, built once, read-only: choice masks per vertex and "keep going" one-hots
         eye = np.eye(m, dtype=np.int8)
-        if config.action_mode == "neighbors":
+        if layer.action.mode == "neighbors":
             choice = np.zeros((m, m), dtype=np.int8)
             for v, nb in enumerate(graph.neighbors):
                 choice[v, list(nb)] = 1
@@ -511,9 +520,7 @@ class PatrolEnv(ParallelEnv):
         self.sim.reset(self.np_random)
         self.agents = list(self.possible_agents)
         self._t_prev = 0.0
-        self._f_prev = self.sim.tracker.f_score
-        self._paid_consensus = self.sim.tracker.consensus_time is not None
-        self._visit_prev = np.asarray(self.sim.visit_reward)
+        self._reward.start(self.sim)
 
     def step(self, actions: dict[AgentID, int]):
         """Apply the deciding robots' goals, then advance to the next decision point.
@@ -617,7 +624,7 @@ class PatrolEnv(ParallelEnv):
             v = sim.vertex[i]
             if 0 <= act < self.n_vertices and self._choice[v, act]:
                 checked.append((i, act, False))
-            elif self.config.invalid_action == "raise":
+            elif self.config.env.action.invalid == "raise":
                 raise ActionError(
                     f"robot_{i} at vertex {v}, t={sim.now:.3f}: action {_short(act)} "
                     f"is not valid; valid actions: {list(self._valid[v])} "
@@ -638,31 +645,11 @@ class PatrolEnv(ParallelEnv):
 
     def advance(self) -> tuple[float, np.ndarray]:
         """Advance the core to the next decision point; (elapsed seconds, rewards (n,))."""
-        cfg, sim = self.config, self.sim
+        sim = self.sim
         t_prev = sim.now
         i_prev = sim.idleness_integral()
         sim.advance()
-        team = 0.0
-        if cfg.reward == "idleness":
-            team -= (sim.idleness_integral() - i_prev) / (self.n_vertices * cfg.idleness_scale**2)
-        if cfg.reward_f_weight:
-            f = sim.tracker.f_score
-            team += cfg.reward_f_weight * (f - self._f_prev)
-            self._f_prev = f
-        if (
-            cfg.reward_consensus_bonus
-            and not self._paid_consensus
-            and sim.tracker.consensus_time is not None
-        ):
-            team += cfg.reward_consensus_bonus
-            self._paid_consensus = True
-        rew = np.empty(cfg.n_robots)  # np.full's Python wrapper costs more than this
-        rew.fill(team)
-        if cfg.reward == "visit":
-            vr = np.asarray(sim.visit_reward)
-            rew += (vr - self._visit_prev) / cfg.idleness_scale
-            self._visit_prev = vr
-        return sim.now - t_prev, rew
+        return sim.now - t_prev, self._reward.step(sim, i_prev)
 
     def observe(self, i: int):
         """Robot i's ``observation``: the vector of the module docstring's table, or in graph
@@ -724,12 +711,13 @@ class PatrolEnv(ParallelEnv):
         the actors read the honest observation."""
         if not hasattr(self.sim, "tracker"):
             raise RuntimeError("state() needs an episode: call reset() first")
-        return build_state(self.sim, self.config.duration, self.config.idleness_scale)
+        cfg = self.config
+        return build_state(self.sim, cfg.world.duration, cfg.env.idleness_scale)
 
     def _reset_starts(self, value, draw: bool = True) -> tuple[int, ...] | None:
         """The start vertices of the next episode (option, config value or default); with
         ``draw`` False, random ones are checked but not drawn (None)."""
-        n, m = self.config.n_robots, self.n_vertices
+        n, m = self.config.world.n_robots, self.n_vertices
         if value is None:
             if self._default_starts is not None:
                 return self._default_starts
@@ -765,8 +753,9 @@ class PatrolEnv(ParallelEnv):
                 raise ValueError(
                     f"reset option anomalies={value!r}: must be 'random' or vertex ids"
                 )
-            if self.config.n_anomalies > m:
-                raise ValueError(f"n_anomalies = {self.config.n_anomalies} > {m} vertices")
+            count = self.config.world.anomalies.count
+            if count > m:
+                raise ValueError(f"n_anomalies = {count} > {m} vertices")
             return None
         an = tuple(sorted(_vertex_ids(value, "anomalies", m)))
         if len(set(an)) != len(an) or any(not 0 <= v < m for v in an):

@@ -104,19 +104,20 @@ class GraphObservation:
     """Builds graph observations of one env (its graph and config are fixed)."""
 
     def __init__(self, graph, config) -> None:
-        m, n = graph.n_vertices, config.n_robots
-        V = config.max_vertices or m
+        world, obs = config.world, config.env.observation
+        m, n = graph.n_vertices, world.n_robots
+        V = obs.max_vertices or m
         self.m, self.n, self.V = m, n, V
-        self.scale = float(config.idleness_scale)
-        self.duration = float(config.duration)
+        self.scale = float(config.env.idleness_scale)
+        self.duration = float(world.duration)
         self.consts = Constants([self.scale], [self.duration])
-        self.visit_stats = bool(config.obs_visit_stats)
+        self.visit_stats = bool(obs.visit_stats)
         self.features = NODE_FEATURES + (VISIT_STAT_FEATURES if self.visit_stats else ())
         edges = np.zeros((V, V), dtype=np.float32)
         cost = np.asarray(graph.cost, dtype=np.float64)
         for v, nb in enumerate(graph.neighbors):
             for u in nb:
-                edges[v, u] = cost[v, u] / (config.speed * config.idleness_scale)
+                edges[v, u] = cost[v, u] / (world.motion.speed * self.scale)
         mask = np.zeros(V, dtype=np.int8)
         mask[:m] = 1
         edges.flags.writeable = False

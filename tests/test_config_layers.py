@@ -229,3 +229,64 @@ def test_the_simulator_reads_its_config_through_the_layers():
                 bad.append(f"{path.name}:{line}: .{name}")
     assert not bad, "flat option names read on the world config:\n" + "\n".join(bad)
     assert seen > 100  # the scan sees the simulator's reads
+
+
+#: the env-layer modules that read a PatrolConfig: the parallel env, its reward, the batched env,
+#: the observation writers and the decision view
+ENV_LAYER_FILES = (
+    "patrol_env/env.py",
+    "patrol_env/reward.py",
+    "patrol_env/batch.py",
+    "patrol_env/graph_obs.py",
+    "patrol_env/encode/snapshot.py",
+    "agents/decision_env.py",
+)
+
+
+def _flat_reads(tree):
+    """(line, source) of every read of a flat option on a config: ``cfg.X``, ``config.X`` or
+    ``<anything>.config.X`` / ``.cfg.X`` with X a PatrolConfig field."""
+    flat = {f.name for f in dataclasses.fields(PatrolConfig)}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr in flat:
+            v = node.value
+            if (isinstance(v, ast.Name) and v.id in ("cfg", "config")) or (
+                isinstance(v, ast.Attribute) and v.attr in ("cfg", "config")
+            ):
+                yield node.lineno, ast.unparse(node)
+
+
+def test_the_env_layer_reads_its_config_through_the_layers():
+    """The env, its reward, the batched env, the observation writers and the decision view
+    read ``cfg.env`` and ``cfg.world``, never a flat option (which would make the layering a
+    facade over the flat object)."""
+    root = Path(__file__).parents[1]
+    bad = [
+        f"{name}:{line}: {src}"
+        for name in ENV_LAYER_FILES
+        for line, src in _flat_reads(ast.parse((root / name).read_text()))
+    ]
+    assert not bad, "flat options read in the env layer:\n" + "\n".join(bad)
+    # the scan finds such a read where there is one
+    assert list(_flat_reads(ast.parse("x = env.config.duration + cfg.reward_f_weight"))) == [
+        (1, "env.config.duration"),
+        (1, "cfg.reward_f_weight"),
+    ]
+
+
+def test_the_simulator_never_touches_an_env_layer_field():
+    """No module of patrol_env/sim names an option of the env layer as an attribute (the
+    recording flags reach the simulator as its constructor's keywords), and a world config
+    has none of them, so a read would fail on the first run."""
+    env_only = set(_flat_names(EnvConfig)) - {"record_series", "record_trajectories"}
+    env_only |= {f.name for f in dataclasses.fields(EnvConfig)}
+    assert {"obs_mode", "reward", "reward_f_weight", "idleness_scale", "observation"} <= env_only
+    world = PatrolConfig().world
+    for name in env_only:
+        assert not hasattr(world, name), name
+    found = []
+    for path in sorted((Path(__file__).parents[1] / "patrol_env" / "sim").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Attribute) and node.attr in env_only:
+                found.append(f"{path.name}:{node.lineno}: {ast.unparse(node)}")
+    assert not found, "env-layer fields named in the simulator:\n" + "\n".join(found)

@@ -56,8 +56,9 @@ class Constants:
 
     @classmethod
     def of_configs(cls, configs: Sequence) -> Constants:
-        """The constants of the episodes run with ``configs`` (PatrolConfig)."""
-        return cls([c.idleness_scale for c in configs], [c.duration for c in configs])
+        """The constants of the episodes run with ``configs`` (PatrolConfig): the env layer's
+        idleness unit and the world's duration."""
+        return cls([c.env.idleness_scale for c in configs], [c.world.duration for c in configs])
 
 
 class Snapshot:
