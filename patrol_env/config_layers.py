@@ -54,8 +54,9 @@ class Action:
 
 @dataclass(frozen=True)
 class Reward:
-    """The parallel env's reward (docs/env.md, "Reward knobs", lists every reward knob of
-    the env, the decision view and the trainers)."""
+    """The parallel env's reward parameters, with the idleness unit ``EnvConfig.idleness_scale``
+    the one config its reward is computed from (patrol_env/reward.py; docs/env.md, "Reward
+    knobs", lists them and the terms the decision view and the trainers add)."""
 
     kind: str = _from("reward")
     f_weight: float = _from("reward_f_weight")
