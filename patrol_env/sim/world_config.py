@@ -16,7 +16,7 @@ rules of :mod:`patrol_env.sim.world_checks`, the same rules a PatrolConfig appli
 sub-config checks each of its values when it is built, a :class:`WorldConfig` the relations
 between them (a failure's robot id and ``n_robots``, a period and ``duration``, ...), and
 :class:`patrol_env.sim.core.PatrolSim` the values that need the map.  An error is a
-:class:`~patrol_env.sim.world_checks.ConfigError` naming the field and its flat option
+:class:`~patrol_env.sim.value_checks.ConfigError` naming the field and its flat option
 (``WorldConfig.motion.speed (flat option speed) = -1.0: must be ...``).
 """
 
@@ -60,9 +60,6 @@ class LossModel:
 class Motion:
     """How a robot moves between vertices (sim/motion.py, sim/legs.py) and its body."""
 
-    def __post_init__(self) -> None:
-        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
-
     speed: float = _from("speed")
     accel: float = _from("accel")
     turn_rate: float = _from("turn_rate")
@@ -74,13 +71,13 @@ class Motion:
     stage_radius: float = _from("stage_radius")
     local_planner: str = _from("local_planner")
 
+    def __post_init__(self) -> None:
+        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
+
 
 @dataclass(frozen=True)
 class Interference:
     """Robots in each other's way (sim/contacts.py, sim/apart.py, sim/blocking.py)."""
-
-    def __post_init__(self) -> None:
-        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
 
     mode: str = _from("interference_mode")
     distance: float = _from("interference_distance")
@@ -100,13 +97,13 @@ class Interference:
     stall_mode: str = _from("stall_mode")
     dead_robot_time: float = _from("dead_robot_time")
 
+    def __post_init__(self) -> None:
+        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
+
 
 @dataclass(frozen=True)
 class Perception:
     """Sensing and beliefs (sim/perception.py, sim/visits.py)."""
-
-    def __post_init__(self) -> None:
-        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
 
     noise: float = _from("noise")
     robot_noise: tuple[float, ...] | None = _from("robot_noise")
@@ -117,13 +114,13 @@ class Perception:
     fusion: str = _from("fusion")
     visit_on_pass: bool = _from("visit_on_pass")
 
+    def __post_init__(self) -> None:
+        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
+
 
 @dataclass(frozen=True)
 class Communication:
     """Belief exchanges and coordination messages (sim/contacts.py, sim/channel.py)."""
-
-    def __post_init__(self) -> None:
-        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
 
     range: float = _from("comm_range")
     timeout: float = _from("comm_timeout")
@@ -137,26 +134,26 @@ class Communication:
     #: from exchange_loss, exchange_loss_model, exchange_gilbert_elliott
     exchange_loss: LossModel = _from("exchange_loss")
 
+    def __post_init__(self) -> None:
+        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
+
 
 @dataclass(frozen=True)
 class Faults:
     """Robot failures (sim/failures.py)."""
-
-    def __post_init__(self) -> None:
-        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
 
     schedule: tuple[tuple[float, int], ...] = _from("failures")
     rate: float = _from("failure_rate")
     mode: str = _from("failure_mode")
     recovery_time: float | None = _from("failure_recovery_time")
 
+    def __post_init__(self) -> None:
+        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
+
 
 @dataclass(frozen=True)
 class Anomalies:
     """The ground truth and its timing (sim/core.py, sim/anomalies.py)."""
-
-    def __post_init__(self) -> None:
-        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
 
     vertices: tuple[int, ...] | str | None = _from("anomalies")
     count: int = _from("n_anomalies")
@@ -167,6 +164,9 @@ class Anomalies:
     appear_rate: float = _from("anomaly_appear_rate")
     vanish_rate: float = _from("anomaly_vanish_rate")
     move_rate: float = _from("anomaly_move_rate")
+
+    def __post_init__(self) -> None:
+        _checked(self, _SUB_PLACES[type(self)], type(self).__name__)
 
 
 #: the sub-configs of a WorldConfig: attribute name -> type
