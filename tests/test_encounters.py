@@ -186,3 +186,18 @@ def test_head_on_through_a_doorway_under_planned_widths_is_the_wide_rule():
     wide = E.Runner(g, "events", narrow_passages=False).encounter(sc)
     assert planned == wide
     assert lane["delay"] > 20.0 + planned["delay"]
+
+
+def test_lane_widths_enters_a_job_id_only_when_not_the_default():
+    """Stored studies keep their job ids (the default "chord" is left out of the key); the
+    opt-in value is another job."""
+    from patrol_env.study.spec import StudySpec
+
+    def job(**cfg):
+        return StudySpec(algorithms=("CR",), seeds=(0,), config={"fidelity": "ros", **cfg}).jobs()[
+            0
+        ]
+
+    assert job().job_id == job(lane_widths="chord").job_id
+    assert job(lane_widths="plans").job_id != job().job_id
+    assert "lane_widths" not in job().key["config"]
