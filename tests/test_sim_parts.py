@@ -77,7 +77,7 @@ def _run(env, seed: int, stop_at: float | None = None):
 #: the containers read on PatrolSim, by owner (a path from the simulator)
 OWNED = {
     "world": "anomalies truth schedule sensor beliefs tracker detection",
-    "robots": "vertex prev goal plan start_wait pending rest arrival depart travel leg leg_edge0 "
+    "robots": "vertex prev goal plan start_wait pending rest arrival depart travel leg leg_edge0 leg_arcs "
     "aborted abandoned cancelling cancels interference distance decisions",
     "pairs": "W last_exchange exchange_log",
     "visits": "last_visit last_visit_by visit_count visit_count_by visit_log route_log "

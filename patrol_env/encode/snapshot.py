@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from patrol_env.encode.leg_table import LegTable
+from patrol_env.sim.motion import arc_at
 
 
 def robot_edge(sim, i: int) -> tuple[int, int, float]:
@@ -158,10 +159,12 @@ class Snapshot:
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             elif len(ks):
                 starts, ends = starts.copy(), ends.copy()
+                nows, deps = s.now.tolist(), depart[ks, rs].tolist()
                 edges = []
-                for k, i in zip(ks.tolist(), rs.tolist()):
+                for j, (k, i) in enumerate(zip(ks.tolist(), rs.tolist())):
                     sim = sims[k]
-                    d = sim.leg_distance_done(i)
+                    t = nows[k]  # leg_distance_done of a robot on its leg (depart <= t < arrival)
+                    d = 0.0 if t <= deps[j] else arc_at(sim.leg_arcs[i], t)
                     edges.append(_on_leg(sim.leg[i], d, sim.leg_edge0[i], sim.graph.cost))
                 a, b, p = zip(*edges)
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p

@@ -262,7 +262,7 @@ class PatrolSim:
         self.vertex, self.prev, self.goal, self.plan = rob.vertex, rob.prev, rob.goal, rob.plan
         self.start_wait, self.pending, self.rest = rob.start_wait, rob.pending, rob.rest
         self.arrival, self.depart, self.travel = rob.arrival, rob.depart, rob.travel
-        self.leg, self.leg_edge0 = rob.leg, rob.leg_edge0
+        self.leg, self.leg_edge0, self.leg_arcs = rob.leg, rob.leg_edge0, rob.leg_arcs
         self.aborted, self.abandoned = rob.aborted, rob.abandoned
         self.cancelling, self.cancels = rob.cancelling, rob.cancels
         self.interference, self.distance, self.decisions = (
