@@ -174,3 +174,93 @@ def test_step_output_needs_no_completion_by_torchrl(trl):
         ends += int(out["done"].sum())
         td = env.maybe_reset(env.step_mdp(td.set("next", out)))
     assert ends >= 2
+
+
+def _twin_collections(trl, obs_mode: str):
+    """Collector batches over the env and over a twin that takes TorchRL's own step,
+    ``step_mdp`` and ``maybe_reset`` (EnvBase._step_and_maybe_reset), with the same seeds
+    and the same seeded random masked policy; episodes of 3 robots on office that end at
+    different steps (TorchRL's partial resets)."""
+    import torch
+    from tensordict.nn import TensorDictModule
+    from torchrl.collectors import Collector
+    from torchrl.envs import EnvBase
+
+    class Pick(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.gen = torch.Generator().manual_seed(5)
+
+        def forward(self, mask):
+            return (torch.rand(mask.shape, generator=self.gen) * mask).argmax(-1)
+
+    class TorchRLStep(trl.PatrolTorchRLEnv):
+        _step_and_maybe_reset = EnvBase._step_and_maybe_reset
+
+    out = []
+    for cls in (trl.PatrolTorchRLEnv, TorchRLStep):
+        env = cls(
+            "office",
+            3,
+            n_robots=3,
+            duration=90.0,
+            obs_mode=obs_mode,
+            episode_metrics=("time_avg_idleness",),
+        )
+        env.set_seed(2)
+        policy = TensorDictModule(
+            Pick(), in_keys=[("robot", "action_mask")], out_keys=[("robot", "action")]
+        )
+        col = Collector(
+            env,
+            policy,
+            frames_per_batch=3 * 40,
+            total_frames=3 * 40 * 3,
+            auto_register_policy_transforms=False,
+        )
+        out.append([td.clone() for td in col])
+        col.shutdown()
+    return out
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_one_pass_step_gives_torchrls_step_mdp_and_resets(trl, obs_mode):
+    """The env's own step_and_maybe_reset (the step, step_mdp and maybe_reset in one pass)
+    gives a Collector the very batches TorchRL's generic path gives: every key, shape, dtype
+    and value, across episode ends and partial resets."""
+    import torch
+
+    ours, ref = _twin_collections(trl, obs_mode)
+    ends = 0
+    for a, b in zip(ours, ref, strict=True):
+        keys = set(b.keys(True, True))
+        assert set(a.keys(True, True)) == keys
+        for key in keys:
+            assert a[key].shape == b[key].shape and a[key].dtype == b[key].dtype, key
+            assert torch.equal(a[key], b[key]), key
+        done = b["next", "done"][..., 0]
+        ends += int(done.sum())
+        assert not bool(done.all(0).any())  # the episodes end at different steps
+    assert ends >= 4
+
+
+def test_next_root_is_new_containers_over_the_steps_tensors(trl):
+    """The next root of step_and_maybe_reset shares the step's tensors but none of its
+    tensordicts (so a reset writing into the root's containers cannot reach the step kept by
+    a collector), and carries no reward, done-reset or "next" entries of the step before."""
+    import torch
+
+    env = _ring_env(trl)
+    torch.manual_seed(0)
+    td = env.reset()
+    for _ in range(30):
+        td = env.rand_action(td)
+        step, root = env.step_and_maybe_reset(td)
+        nxt = step["next"]
+        assert root is not step and root["robot"] is not nxt["robot"]
+        assert root["robot"] is not step["robot"]
+        assert "next" not in root.keys() and ("robot", "reward") not in root.keys(True)
+        if not bool(nxt["done"].any()):
+            assert root["robot", "observation"] is nxt["robot", "observation"]
+            assert root["state"] is nxt["state"]
+        td = root

@@ -43,6 +43,9 @@ TorchRL drives the resets (the batched env runs with ``autoreset_mode="disabled"
 episode is reset by ``env.reset`` with a ``"_reset"`` mask, as collectors do.  Each step's
 outputs are fresh tensors (a collector keeps every step's tensordict until it stacks the
 batch), ``torch.from_numpy`` views of the batched env's per-step copies (no second copy).
+``step_and_maybe_reset`` (what a collector calls every frame) is the env's own: the step,
+TorchRL's ``step_mdp`` and ``maybe_reset`` in one pass, with the same output (new containers
+over the step's tensors, as ``step_mdp`` makes them).
 With TorchRL's ``Collector``, pass ``device=env.device``: without it the collector's carrier
 has no device and is cast to the env's device every step (7 % of a B = 16 collection in
 a profile, docs/results/perf-torchrl.md).  ``set_seed(s)``
@@ -58,7 +61,7 @@ import numpy as np
 
 try:
     import torch
-    from tensordict import TensorDict, TensorDictBase
+    from tensordict import TensorDict, TensorDictBase, is_tensor_collection
     from torchrl.data import Categorical, Composite, Unbounded
     from torchrl.envs import EnvBase
 except ImportError as exc:  # the optional "marl" extra
@@ -73,6 +76,11 @@ from patrol_env.validate import InputError, metric_names
 from patrol_env.validate import seed as validate_seed
 
 GROUP = "robot"
+#: the entries TorchRL's ``step_mdp`` leaves out of the next root (the reward, done and reset
+#: keys of the root and of the robot group; the root's ``"next"``)
+_DONE_KEYS = ("done", "terminated", "truncated", "_reset")
+_ROOT_DROP = frozenset((*_DONE_KEYS, "next"))
+_GROUP_DROP = frozenset((*_DONE_KEYS, "reward"))
 
 
 def _bool_spec(shape) -> Categorical:
@@ -153,6 +161,7 @@ class PatrolTorchRLEnv(EnvBase):
         self.episode_metrics = episode_metrics
         self._seed: int | None = None
         self._cpu = torch.device("cpu")
+        self._group_size = torch.Size([num_envs, self.batch.N])
         self._make_specs()
         self._action_leaf = self.action_spec[GROUP, "action"]
 
@@ -344,6 +353,60 @@ class PatrolTorchRLEnv(EnvBase):
         acts = tensordict.get((GROUP, "action")).cpu().numpy()
         obs, rew, term, trunc, info = self.batch.step(acts)
         return self._obs_td(obs, info, rew, trunc | term)
+
+    def _step_and_maybe_reset(
+        self, tensordict: TensorDictBase
+    ) -> tuple[TensorDictBase, TensorDictBase]:
+        """TorchRL's step, ``step_mdp`` and ``maybe_reset`` in one pass (what collectors call
+        every frame): the step's output goes under ``"next"`` of ``tensordict`` as in
+        ``EnvBase.step``, and the next root is ``step_mdp``'s (new containers at every level,
+        the same leaf tensors: the root's entries but the done, reset and reward keys, then
+        the step's observation and done entries), built without TorchRL's key-tree walks;
+        the episodes that ended are reset as ``maybe_reset`` does.  Inputs this shortcut
+        does not cover (type checks, post-step hooks, partial steps, a preset ``"next"``,
+        another device or batch size) take TorchRL's own path."""
+        if (
+            self.run_type_checks
+            or self._post_step_mdp_hooks is not None
+            or self.device != self._cpu
+            or tensordict.device != self._cpu
+            or tensordict.batch_size != self.batch_size
+            or "_step" in tensordict.keys()
+            or "next" in tensordict.keys()
+        ):
+            return super()._step_and_maybe_reset(tensordict)
+        acts = tensordict.get((GROUP, "action")).cpu().numpy()
+        obs, rew, term, trunc, info = self.batch.step(acts)
+        done = trunc | term
+        nxt = self._obs_td(obs, info, rew, done)
+        tensordict.set("next", nxt)
+        root = self._next_root(tensordict, nxt)
+        if done.any():
+            root = self.maybe_reset(root)
+        return tensordict, root
+
+    def _next_root(self, td: TensorDictBase, nxt: TensorDictBase) -> TensorDictBase:
+        """``step_mdp(td)`` of TorchRL's env base (``_StepMDP(env, exclude_action=False)``)
+        for this env's keys: every entry of ``nxt`` is an observation, a done flag or the
+        reward."""
+        out, group = {}, {}
+        for k, v in td.items():
+            if k == GROUP:
+                for kg, vg in v.items():
+                    if kg not in _GROUP_DROP:
+                        group[kg] = vg.copy() if is_tensor_collection(vg) else vg
+            elif k not in _ROOT_DROP:
+                out[k] = v.copy() if is_tensor_collection(v) else v
+        for k, v in nxt.items():
+            if k == GROUP:
+                for kg, vg in v.items():
+                    if kg != "reward":
+                        group[kg] = vg.copy() if is_tensor_collection(vg) else vg
+            else:
+                out[k] = v.copy() if is_tensor_collection(v) else v
+        cpu = self._cpu
+        out[GROUP] = TensorDict._new_unsafe(group, batch_size=self._group_size, device=cpu)
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
 
     def _set_seed(self, seed: int | None) -> None:
         self._seed = None if seed is None else validate_seed(seed, "set_seed(seed)")
