@@ -277,7 +277,8 @@ class _AgentDict(_LazyDict):
     __slots__ = ("_index", "_possible")
 
     def __init__(self, env: PatrolEnv) -> None:
-        super().__init__()
+        # dict.__init__ with no arguments does nothing: the slots are all there is to set
+        self._full = False
         self._index, self._possible = env._index, env.possible_agents
 
     def _make(self, i: int):  # pragma: no cover - subclasses
@@ -319,7 +320,8 @@ class StepInfos(_AgentDict):
     __slots__ = ("_rec",)
 
     def __init__(self, rec: StepRecord) -> None:
-        super().__init__(rec.env)
+        self._full = False  # _AgentDict.__init__, flattened (made every step)
+        self._index, self._possible = rec.index, rec.possible
         self._rec = rec
 
     def __getitem__(self, agent):
@@ -418,7 +420,8 @@ class StepObservations(_AgentDict):
     __slots__ = ("_rows", "_env", "_rec")
 
     def __init__(self, rows, env: PatrolEnv, rec: StepRecord) -> None:
-        super().__init__(env)
+        self._full = False  # _AgentDict.__init__, flattened (made every step)
+        self._index, self._possible = env._index, env.possible_agents
         self._rows, self._env, self._rec = rows, env, rec
 
     def __getitem__(self, agent):

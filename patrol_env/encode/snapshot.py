@@ -85,7 +85,8 @@ class Snapshot:
         "_now",
         "_vertex",
         "_goal",
-        "idle",
+        "_idle",
+        "_last_visit",
         "beliefs",
         "alive",
         "scale",
@@ -124,14 +125,14 @@ class Snapshot:
             s._now = first.now
             s._vertex = list(first.vertex)
             s._goal = list(first.goal)
-            s.idle = np.subtract(first.now, first.last_visit)[None, :]
+            s._idle, s._last_visit = None, first.last_visit.copy()  # idle made when read
             s.beliefs = first.beliefs[None, :, :].copy()
             failed = first.robot_failures
         else:
             s._now = np.array([sim.now for sim in sims])
             s._vertex = np.array([sim.vertex for sim in sims], dtype=np.intp)
             s._goal = np.array([sim.goal for sim in sims], dtype=np.intp)
-            s.idle = s._now[:, None] - np.array([sim.last_visit for sim in sims])
+            s._idle = s._now[:, None] - np.array([sim.last_visit for sim in sims])
             s.beliefs = np.array([sim.beliefs for sim in sims])
             failed = any(sim.robot_failures for sim in sims)
         s.alive = np.array([sim.alive for sim in sims], dtype=bool) if failed else None
@@ -193,6 +194,14 @@ class Snapshot:
         if type(now) is float:
             now = self._now = np.array([now])
         return now
+
+    @property
+    def idle(self) -> np.ndarray:
+        """(B, m) float64 the shared idleness ``now - last_visit``."""
+        idle = self._idle
+        if idle is None:
+            idle = self._idle = np.subtract(self._now, self._last_visit)[None, :]
+        return idle
 
     @property
     def vertex(self) -> np.ndarray:
