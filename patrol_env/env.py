@@ -540,7 +540,7 @@ class PatrolEnv(ParallelEnv):
                 f"{type(actions).__name__}: {_short(actions)}"
             )
         # whole-dict checks at C speed; the per-action Python work is the deciding robots'
-        if not isinstance(actions, dict) or actions.keys() - self._index.keys():
+        if not isinstance(actions, dict) or not actions.keys() <= self._index.keys():
             unknown = [a for a in actions if a not in self._index]
             if unknown:
                 raise ActionError(
