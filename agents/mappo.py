@@ -25,7 +25,11 @@ The update (docs/agents.md, "MAPPO on the batched TorchRL env"):
 * **actor**: the clipped PPO objective and an entropy bonus averaged over the deciding
   entries only, each with the advantage of its step (normalised over those entries); masked
   goals get probability 0 (logits filled with a large negative number);
-* ``critic_warmup`` first batches update the critic only (useful with ``init_model``).
+* ``critic_warmup`` first batches update the critic only (useful with ``init_model``);
+* ``reward_interval_weight`` w > 0 adds :class:`agents.mappo_reward.IntervalBonus` to the team
+  reward before the differential step: the first-order change of ``-w * T / s^2`` times the
+  average idleness, paid per visit that closes a revisit interval (the env's idleness reward
+  sums to ``-T / s^2`` times the time-averaged idleness).
 
 Actors: ``obs="graph"``: :class:`agents.graph_policy.GraphExtractor`'s goal scores (the
 decision view's graph policy; ``init_model`` loads a saved graph model's weights);
@@ -83,6 +87,7 @@ class MappoConfig:
     rounds: int = 3
     critic_hidden: int = 256
     critic_warmup: int = 0
+    reward_interval_weight: float = 0.0  # agents.mappo_reward.IntervalBonus (0: off)
     init_model: str | None = None
     seed: int = 0
     minutes: float | None = 5.0
@@ -107,6 +112,9 @@ class MappoConfig:
         for name in ("lr", "critic_lr", "clip", "reward_scale"):
             if not float(getattr(self, name)) > 0:
                 raise ValueError(f"{name} must be > 0 (got {getattr(self, name)!r})")
+        w = self.reward_interval_weight
+        if not (isinstance(w, (int, float)) and np.isfinite(w) and w >= 0):
+            raise ValueError(f"reward_interval_weight must be a finite number >= 0 (got {w!r})")
         if not (0 <= self.gamma <= 1 and 0 <= self.lam <= 1):
             raise ValueError(f"gamma and lam must be in [0, 1] (got {self.gamma}, {self.lam})")
         if self.minutes is None and self.max_frames is None:
@@ -305,6 +313,11 @@ def train_mappo(
     logf = (out / "log.jsonl").open("w")
     env.set_seed(cfg.seed)
     td = env.reset()
+    bonus = None
+    if cfg.reward_interval_weight > 0:
+        from agents.mappo_reward import IntervalBonus
+
+        bonus = IntervalBonus(env.batch, cfg.reward_interval_weight)
     rho = None
     frames, batch_no, rows = 0, 0, []
     t0 = time.perf_counter()
@@ -341,13 +354,18 @@ def train_mappo(
                 r.set("action", action)
                 step, td = env.step_and_maybe_reset(td)
                 nxt = step.get("next")
-                rewards.append(nxt.get((GROUP, "reward"))[:, 0, 0])
-                dts.append(nxt.get("elapsed")[:, 0])
                 done = nxt.get("done")[:, 0]
+                rew_t = nxt.get((GROUP, "reward"))[:, 0, 0].double()
+                if bonus is not None:
+                    rew_t = rew_t + torch.from_numpy(bonus.step(done.numpy()))
+                rewards.append(rew_t)
+                dts.append(nxt.get("elapsed")[:, 0])
                 dones.append(done)
                 if done.any():
                     for k in EPISODE_METRICS:
                         finished[k].extend(nxt.get(("episode", k))[done, 0].tolist())
+        if bonus is not None:
+            bonus.end_batch()
         t_collected = time.perf_counter()
         frames += cfg.steps * B
         # ---- advantages ----
@@ -661,6 +679,13 @@ def parser():
         default=d.critic_warmup,
         help="first batches that train the critic only",
     )
+    p.add_argument(
+        "--reward-interval-weight",
+        type=float,
+        default=d.reward_interval_weight,
+        help="weight w of the average-idleness term (agents.mappo_reward.IntervalBonus; "
+        "w = 1: a second of average idleness weighs as much as one of time-averaged idleness)",
+    )
     p.add_argument("--init-model", default=None, help="a saved graph model to start the actor")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-time budget")
@@ -694,6 +719,7 @@ def config_from_args(a) -> MappoConfig:
         ent_coef=a.ent_coef,
         hidden=a.hidden,
         critic_warmup=a.critic_warmup,
+        reward_interval_weight=a.reward_interval_weight,
         init_model=a.init_model,
         seed=a.seed,
         minutes=a.minutes,
