@@ -76,6 +76,7 @@ nav:
       - Learned patrollers at the reference settings: results/learned-reference.md
       - Reward designs for average idleness: results/reward-designs.md
       - MAPPO at the reference settings: results/mappo-reference.md
+      - MAPPO on the honest observation: results/mappo-honest.md
       - Learned patrollers under faults: results/learned-faults.md
       - MAPPO with TorchRL: results/mappo-ring.md
       - "RLlib PPO on cumberland": results/rllib-training.md
