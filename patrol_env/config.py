@@ -240,6 +240,13 @@ class PatrolConfig:
             True with another blocking mode is a ConfigError naming the fix; not given, it is
             the preset's value when blocking is "yield", else False (also after
             ``replace(blocking=...)``).  Preset: graph False, ros True.
+        lane_widths: the widths that decide which edges are single-lane under
+            ``narrow_passages``: "chord" (default, every preset), the width table of the
+            straight segment (:func:`patrol_env.maps.passages.edge_widths`), or "plans", the
+            width along the edge's global plan through the costmap, the narrower of its two
+            directions (:func:`patrol_env.maps.plans.plan_widths`; a map without an occupancy
+            image is a MapError).  Bodies meeting head-on pass each other where the planned
+            width admits two (docs/model.md, "Scripted encounters per edge").
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
@@ -388,6 +395,7 @@ class PatrolConfig:
     interference_pause: float | None = None
     interference_cooldown: float | None = None
     narrow_passages: bool | None = None
+    lane_widths: str = "chord"
     costmap_robot_radius: float | None = None
     stage_radius: float = 0.225
     planner_recovery: bool | None = None

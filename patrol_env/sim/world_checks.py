@@ -48,6 +48,8 @@ COMM_MODELS = ("disc", "exponential")
 MAX_GE_RATE = 1000.0
 INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
+#: which passage widths make an edge single-lane: the straight chord's or the planned path's
+LANE_WIDTHS = ("chord", "plans")
 MESSAGE_CHANNELS = ("global", "agent_loop")
 STALL_MODES = ("recover", "dead_robot")
 FAILURE_MODES = ("stop", "vanish")
@@ -107,6 +109,7 @@ WORLD_CHOICES: dict[str, tuple[str, ...]] = {
     "backend": BACKENDS,
     "local_planner": LOCAL_PLANNERS,
     "blocking": BLOCKING_MODES,
+    "lane_widths": LANE_WIDTHS,
     "message_channel": MESSAGE_CHANNELS,
     "exchange_timers": EXCHANGE_TIMERS,
     "sense_at": SENSE_AT,

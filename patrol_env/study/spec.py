@@ -83,6 +83,9 @@ def canonical_json(obj: Any) -> str:
 
 #: fields that only the navground body backend reads (left out of event-simulator job keys)
 _BODY_FIELDS = ("backend", "local_planner")
+#: options at the value they had before the field existed: left out of a job's key, so the
+#: ids of stored jobs do not change
+_NEW_AT_FORMER = (("obs_knowledge", "team"), ("lane_widths", "chord"))
 #: today's name -> the name a job's id was computed with (the renamed options)
 _STORED_NAMES = {new: old for old, new in RENAMED.items()}
 
@@ -148,11 +151,12 @@ class Job:
         # options renamed since (config_legacy.RENAMED) enter under the name they were
         # stored with, so the ids of stored jobs do not change; ``obs_knowledge`` enters only
         # when it is not "team", the observation there was before the field existed (the
-        # honest observation changes a learned policy's episode, never a scripted one's)
+        # honest observation changes a learned policy's episode, never a scripted one's), and
+        # ``lane_widths`` only when it is not "chord", the single-lane classes there were
         cfg = {
             _STORED_NAMES.get(k, k): v
             for k, v in self.config.items()
-            if k != "map" and not (k == "obs_knowledge" and v == "team")
+            if k != "map" and (k, v) not in _NEW_AT_FORMER
         }
         key = {
             "map": self.map_id,
