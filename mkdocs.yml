@@ -77,6 +77,7 @@ nav:
       - Learned patrollers at the reference settings: results/learned-reference.md
       - Reward designs for average idleness: results/reward-designs.md
       - MAPPO at the reference settings: results/mappo-reference.md
+      - MAPPO on the honest observation: results/mappo-honest.md
       - Learned patrollers under faults: results/learned-faults.md
       - Learned patrollers on the honest observation: results/learned-honest.md
       - MAPPO with TorchRL: results/mappo-ring.md
