@@ -46,6 +46,9 @@ def test_a_model_reads_its_training_observation_unless_the_study_asks(tmp_path):
     # the saved config's observation (a model saved before the field existed: the oracle one);
     # a classic runs on the study's (the default), which changes none of its episodes
     assert by_algorithm(jobs) == {"CR": "team", honest: "channels", oracle: "team"}
+    shipped = f"ppo:{MODELS / 'mappo_cumberland_honest'}"  # trained on the honest observation
+    one = StudySpec(name="s", algorithms=(shipped,), seeds=(0,), config=SHORT).jobs()
+    assert by_algorithm(one) == {shipped: "channels"}
     for asked in ("team", "channels"):
         spec = StudySpec(
             name="s", algorithms=algs, seeds=(0,), config={**SHORT, "obs_knowledge": asked}
