@@ -247,6 +247,11 @@ class PatrolConfig:
             directions (:func:`patrol_env.maps.plans.plan_widths`; a map without an occupancy
             image is a MapError).  Bodies meeting head-on pass each other where the planned
             width admits two (docs/model.md, "Scripted encounters per edge").
+        head_on_avoidance: a head-on meeting on a wide edge under ``interference_mode="ros"``:
+            "none" (default, every preset), the interference stop alone, or "orca", the stop
+            plus ``10.2 s m / L`` (L the edge's length) of extra wait for the robot that stops,
+            the time two bodies under ORCA lose beyond the stop by turning aside and slowing
+            (:mod:`patrol_env.sim.head_on`; docs/model.md, "Head-on meetings on wide edges").
         costmap_robot_radius: move_base's costmap robot_radius (costmap_common_params): the
             single-lane threshold above.  Preset: 0.33 m; ros_2014 0.16 (that version's
             costmap_common_params).
@@ -396,6 +401,7 @@ class PatrolConfig:
     interference_cooldown: float | None = None
     narrow_passages: bool | None = None
     lane_widths: str = "chord"
+    head_on_avoidance: str = "none"
     costmap_robot_radius: float | None = None
     stage_radius: float = 0.225
     planner_recovery: bool | None = None

@@ -46,6 +46,9 @@ class BlockingState:
     lost: list[float]  # seconds of arrival delay from meetings
     lost_to: list[float]  # the seconds lost are counted up to here (Blocking.lose)
     stall_drawn: list[int]  # the block (blocks[j]) whose collision was drawn
+    # head_on_avoidance="orca": (other robot, extra wait s, leg departure) of the latest
+    # head-on stop, owed again when that robot blocks the stopped one on the same leg
+    head_on_owed: list[tuple[int, float, float] | None] = None
     stalls: int = 0
     stall_draws: int = 0
     stall_rng: object = None  # spawned from the episode generator when stalls can happen
@@ -139,6 +142,7 @@ class Blocking:
             lost=[0.0] * n,
             lost_to=[0.0] * n,
             stall_drawn=[-1] * n,
+            head_on_owed=[None] * n,
             stall_rng=rng.spawn(1)[0] if self.stall_p > 0.0 else None,
         )
 
@@ -405,8 +409,14 @@ class Blocking:
         te = first_exit(rob.plan[l_], x, y, self.ev.now, hi, r2) if hi >= self.ev.now else None
         st.block_exit[h] = INF if te is None else te
         if te is not None:
+            owed = st.head_on_owed[h]
+            extra = owed[1] if owed and owed[0] == l_ and owed[2] == rob.depart[h] else 0.0
             self.ev.push(
-                te + cfg.interference.blocking_resume_delay, UNBLOCK, h, l_, st.block_version[h]
+                te + cfg.interference.blocking_resume_delay + extra,
+                UNBLOCK,
+                h,
+                l_,
+                st.block_version[h],
             )
 
     def _unblock(self, h: int, t: float) -> None:
@@ -414,6 +424,7 @@ class Blocking:
         rob = self.rob
         cfg = self.cfg
         st.blocked_by[h] = -1
+        st.head_on_owed[h] = None
         arcs = rob.leg_arcs[h]
         s = arcs[-1][2]
         st.block_fixed[h] = False

@@ -22,6 +22,7 @@ import numpy as np
 
 from patrol_env.sim.events import ABORT, APART, ARRIVE, BLOCK, EXCH, INTF, STALL, Signals
 from patrol_env.sim.halted import search_dead_block
+from patrol_env.sim.head_on import head_on_extra
 from patrol_env.sim.legs import brake
 from patrol_env.sim.motion import (
     INF,
@@ -59,6 +60,7 @@ class ContactSearch:
         self._intf = config.interference.mode != "none"
         self.one_sided = config.comm.exchange_timers == "robot"  # the fork's per-robot clocks
         self._ros = config.interference.mode == "ros"
+        self._head_on = config.interference.head_on_avoidance == "orca"
         # beyond this box gap no pair event can happen
         self.reach = max(
             config.comm.range,
@@ -99,7 +101,7 @@ class ContactSearch:
                 self.apart.enter(h, l_, t)
                 self.search_pair(l_, h)
             elif self._ros:
-                self.ros_stop(h, t)
+                self.ros_stop(h, t, l_)
             else:
                 self.pause(h, t)
 
@@ -321,9 +323,11 @@ class ContactSearch:
             rob.seg[h] = (t_s + pause, s_s, seg_len, seg_t)
         self._replanned(h, t, rob.leg_end[h], ARRIVE)
 
-    def ros_stop(self, h: int, t: float) -> None:
+    def ros_stop(self, h: int, t: float, l_: int | None = None) -> None:
         """Interference ("ros", PatrolAgent::do_interference_behavior): robot h cancels its
-        goal, decelerates to rest at ``accel``, waits ``interference_pause``, then re-accelerates
+        goal, decelerates to rest at ``accel``, waits ``interference_pause`` (plus, under
+        ``head_on_avoidance="orca"``, :func:`~patrol_env.sim.head_on.head_on_extra` against
+        robot ``l_``), then re-accelerates
         toward the same goal from rest (a new trapezoid over the remaining path); after
         ``interference_resend_limit`` resends on this leg it abandons the leg instead (ABORT).
 
@@ -344,6 +348,13 @@ class ContactSearch:
             rob.braking[h] = kept[0]
         s_stop = s + brake_len
         t2 = t + tb + cfg.interference.pause
+        if self._head_on and l_ is not None:
+            blocking = self.blocking
+            extra = head_on_extra(rob, blocking.graph.cost, blocking.lane_edges, h, l_, t)
+            if extra > 0.0:  # after the stop, or after the wait for l if l then blocks h
+                t2 += extra
+                if blocking.on:
+                    blocking.state.head_on_owed[h] = (l_, extra, rob.depart[h])
         if t2 > t + tb:
             kept.append((t + tb, t2, s_stop, s_stop))
         rob.leg_stops[h] += 1

@@ -50,6 +50,8 @@ INTERFERENCE_MODES = ("none", "pause", "ros", "until_apart")
 BLOCKING_MODES = ("none", "yield")
 #: which passage widths make an edge single-lane: the straight chord's or the planned path's
 LANE_WIDTHS = ("chord", "plans")
+#: a head-on meeting on a wide edge: the interference stop alone, or plus the bodies' extra
+HEAD_ON_AVOIDANCE = ("none", "orca")
 MESSAGE_CHANNELS = ("global", "agent_loop")
 STALL_MODES = ("recover", "dead_robot")
 FAILURE_MODES = ("stop", "vanish")
@@ -110,6 +112,7 @@ WORLD_CHOICES: dict[str, tuple[str, ...]] = {
     "local_planner": LOCAL_PLANNERS,
     "blocking": BLOCKING_MODES,
     "lane_widths": LANE_WIDTHS,
+    "head_on_avoidance": HEAD_ON_AVOIDANCE,
     "message_channel": MESSAGE_CHANNELS,
     "exchange_timers": EXCHANGE_TIMERS,
     "sense_at": SENSE_AT,

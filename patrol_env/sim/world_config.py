@@ -89,6 +89,7 @@ class Interference:
     blocking_resume_delay: float = _from("blocking_resume_delay")
     narrow_passages: bool = _from("narrow_passages")
     lane_widths: str = _from("lane_widths")
+    head_on_avoidance: str = _from("head_on_avoidance")
     costmap_robot_radius: float = _from("costmap_robot_radius")
     planner_recovery: bool = _from("planner_recovery")
     planner_patience: float = _from("planner_patience")

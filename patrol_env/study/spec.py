@@ -85,7 +85,11 @@ def canonical_json(obj: Any) -> str:
 _BODY_FIELDS = ("backend", "local_planner")
 #: options at the value they had before the field existed: left out of a job's key, so the
 #: ids of stored jobs do not change
-_NEW_AT_FORMER = (("obs_knowledge", "team"), ("lane_widths", "chord"))
+_NEW_AT_FORMER = (
+    ("obs_knowledge", "team"),
+    ("lane_widths", "chord"),
+    ("head_on_avoidance", "none"),
+)
 #: today's name -> the name a job's id was computed with (the renamed options)
 _STORED_NAMES = {new: old for old, new in RENAMED.items()}
 
@@ -152,7 +156,8 @@ class Job:
         # stored with, so the ids of stored jobs do not change; ``obs_knowledge`` enters only
         # when it is not "team", the observation there was before the field existed (the
         # honest observation changes a learned policy's episode, never a scripted one's), and
-        # ``lane_widths`` only when it is not "chord", the single-lane classes there were
+        # ``lane_widths`` only when it is not "chord", the single-lane classes there were;
+        # ``head_on_avoidance`` only when it is not "none", the meeting rule there was
         cfg = {
             _STORED_NAMES.get(k, k): v
             for k, v in self.config.items()
