@@ -201,3 +201,59 @@ def test_lane_widths_enters_a_job_id_only_when_not_the_default():
     assert job().job_id == job(lane_widths="chord").job_id
     assert job(lane_widths="plans").job_id != job().job_id
     assert "lane_widths" not in job().key["config"]
+
+
+# ---- the extra delay of a head-on meeting on a wide edge: head_on_avoidance="orca" ----------
+
+
+@pytest.mark.parametrize("blocking", ["none", "yield"])
+def test_head_on_extra_on_a_wide_edge_by_hand(blocking):
+    """One wide 10 m edge, robots 0 (0 -> 1) and 1 (1 -> 0) sent together under the ros
+    preset: the interference stop of robot 1; with head_on_avoidance="orca" it waits
+    10.2 s m / 10 m = 1.02 s more, after its pause or, when robot 0 then blocks it, after that
+    wait; robot 0 drives on as before, so the summed delay grows by exactly 1.02 s."""
+    from patrol_env.sim.head_on import HEAD_ON_SECOND_METRES
+
+    g = line_graph([10.0])
+    sc = E.Scenario("head_on", (0, 1), (0, 1), (1, 0), (0.0, 0.0))
+    kw = dict(blocking=blocking, goal_tolerance=0.0)
+    stop = E.Runner(g, "events", **kw).encounter(sc)
+    orca = E.Runner(g, "events", head_on_avoidance="orca", **kw).encounter(sc)
+    assert HEAD_ON_SECOND_METRES == 10.2
+    assert stop["delay"] > 2.0  # the stop itself: brake, pause, restart
+    assert orca["delay"] == pytest.approx(stop["delay"] + 1.02)
+    assert orca["abandoned"] == stop["abandoned"] == 0
+
+
+def test_head_on_extra_leaves_the_single_lane_rule_and_following_alone():
+    """In a single-lane passage the lane's rule decides (a back-out, no extra); a following
+    meeting (same direction) has no extra either."""
+    g = _lane_line()
+    sc = E.Scenario("head_on", (1, 2), (1, 2), (2, 1), (0.0, 0.0))
+    kw = dict(goal_tolerance=0.0)
+    assert E.Runner(g, "events", head_on_avoidance="orca", **kw).encounter(sc) == E.Runner(
+        g, "events", **kw
+    ).encounter(sc)
+    wide = line_graph([10.0, 10.0, 10.0])
+    fol = E.scenario(wide, (1, 2), "following", 0)
+    assert E.Runner(wide, "events", head_on_avoidance="orca", **kw).encounter(fol) == E.Runner(
+        wide, "events", **kw
+    ).encounter(fol)
+
+
+def test_head_on_avoidance_option_default_and_errors():
+    from patrol_env.config import ConfigError, PatrolConfig
+    from patrol_env.study.spec import StudySpec
+
+    assert PatrolConfig().head_on_avoidance == "none"
+    assert PatrolConfig(fidelity="ros").world.interference.head_on_avoidance == "none"
+    with pytest.raises(ConfigError, match=r"PatrolConfig.head_on_avoidance = 'hl'"):
+        PatrolConfig(head_on_avoidance="hl")
+
+    def job(**cfg):
+        spec = StudySpec(algorithms=("CR",), seeds=(0,), config={"fidelity": "ros", **cfg})
+        return spec.jobs()[0]
+
+    assert job().job_id == job(head_on_avoidance="none").job_id
+    assert job(head_on_avoidance="orca").job_id != job().job_id
+    assert "head_on_avoidance" not in job().key["config"]
