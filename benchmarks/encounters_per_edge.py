@@ -3,7 +3,7 @@
     python benchmarks/encounters_per_edge.py [--maps cumberland,broughton] [--seeds 5]
         [--fidelity ros] [--kinds head_on,following] [--edges 0-2,4-6] [--json rows.jsonl]
         [--events-set lane_widths=plans] [--backends events,navground]
-    python benchmarks/encounters_per_edge.py --table rows.jsonl
+    python benchmarks/encounters_per_edge.py --table rows.jsonl [--excess]
 
 Per undirected edge (u, v) of each map, two scripted encounters of two robots, each run under
 ``backend="events"`` (the event simulator's meeting rules of the preset: the interference
@@ -355,6 +355,53 @@ def table(summary: list[dict], name: str) -> str:
     return "\n".join(lines)
 
 
+#: edge length classes (m) of the head-on excess
+LENGTH_CLASSES = (
+    (0.0, 3.0, "< 3 m"),
+    (3.0, 6.0, "3-6 m"),
+    (6.0, 10.0, "6-10 m"),
+    (10.0, math.inf, ">= 10 m"),
+)
+
+
+def head_on_fit(summary: list[dict], name: str) -> float:
+    """b (s m) of the excess ``b / L`` that fits map ``name``'s head-on edges (navground mean
+    minus events mean per edge) by least absolute deviations: the median of ``excess * L``
+    weighted by ``1 / L``."""
+    pts = sorted(
+        ((s["navground"][0] - s["events"][0]) * s["length"], 1.0 / s["length"])
+        for s in summary
+        if s["map"] == name and s["kind"] == "head_on"
+    )
+    half, acc = sum(w for _, w in pts) / 2.0, 0.0
+    for xl, w in pts:
+        acc += w
+        if acc >= half:
+            return xl
+    raise ValueError(f"no head-on edges of {name} in the rows")
+
+
+def excess_table(summary: list[dict], name: str) -> str:
+    """Map ``name``'s head-on edges per length class: edges, medians over the edges of the
+    navground delay, the events delay and their difference, and the edges that differ."""
+    lines = [
+        "| edge length | edges | navground s | events s | excess s | differ |",
+        "|---|---|---|---|---|---|",
+    ]
+    rows = [s for s in summary if s["map"] == name and s["kind"] == "head_on"]
+    for lo, hi, label in LENGTH_CLASSES:
+        sel = [s for s in rows if lo <= s["length"] < hi]
+        if sel:
+            nav = statistics.median(s["navground"][0] for s in sel)
+            ev = statistics.median(s["events"][0] for s in sel)
+            ex = statistics.median(s["navground"][0] - s["events"][0] for s in sel)
+            dif = sum(s["differs"] for s in sel)
+            lines.append(f"| {label} | {len(sel)} | {nav:.1f} | {ev:.1f} | {ex:+.1f} | {dif} |")
+    dif = sum(s["differs"] for s in rows)
+    lines.append(f"| all | {len(rows)} | | | | {dif} |")
+    return "\n".join(lines)
+
+
 def _options(text: str) -> dict:
     """``name=value,...`` as options (a value is read as JSON where it parses, else a string)."""
     out = {}
@@ -378,6 +425,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--events-set", default="", help="name=value,... for the event simulator")
     ap.add_argument("--backends", default="events,navground")
     ap.add_argument("--table", help="print the tables of the rows in these files (comma list)")
+    ap.add_argument(
+        "--excess",
+        action="store_true",
+        help="with --table: the head-on excess per edge length and its fit b / L, per map",
+    )
     args = ap.parse_args(argv)
     if args.table:
         rows = []
@@ -407,6 +459,12 @@ def main(argv: list[str] | None = None) -> int:
             if out is not None:
                 out.close()
     summary = summarise(rows, _options(args.events_set))
+    if args.excess:
+        for name in dict.fromkeys(r["map"] for r in rows):
+            print(f"\n### {name}: head-on excess, fit b / L with b = ", end="")
+            print(f"{head_on_fit(summary, name):.2f} s m\n")
+            print(excess_table(summary, name))
+        return 0
     for name in dict.fromkeys(r["map"] for r in rows):
         print(f"\n### {name}\n")
         print(table(summary, name))
