@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from patrol_env.encode.leg_table import LegTable
+from patrol_env.sim.motion import arc_at
 
 
 def robot_edge(sim, i: int) -> tuple[int, int, float]:
@@ -85,7 +86,8 @@ class Snapshot:
         "_now",
         "_vertex",
         "_goal",
-        "idle",
+        "_idle",
+        "_last_visit",
         "beliefs",
         "alive",
         "scale",
@@ -124,14 +126,14 @@ class Snapshot:
             s._now = first.now
             s._vertex = list(first.vertex)
             s._goal = list(first.goal)
-            s.idle = np.subtract(first.now, first.last_visit)[None, :]
+            s._idle, s._last_visit = None, first.last_visit.copy()  # idle made when read
             s.beliefs = first.beliefs[None, :, :].copy()
             failed = first.robot_failures
         else:
             s._now = np.array([sim.now for sim in sims])
             s._vertex = np.array([sim.vertex for sim in sims], dtype=np.intp)
             s._goal = np.array([sim.goal for sim in sims], dtype=np.intp)
-            s.idle = s._now[:, None] - np.array([sim.last_visit for sim in sims])
+            s._idle = s._now[:, None] - np.array([sim.last_visit for sim in sims])
             s.beliefs = np.array([sim.beliefs for sim in sims])
             failed = any(sim.robot_failures for sim in sims)
         s.alive = np.array([sim.alive for sim in sims], dtype=bool) if failed else None
@@ -159,10 +161,12 @@ class Snapshot:
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             elif len(ks):
                 starts, ends = starts.copy(), ends.copy()
+                nows, deps = s.now.tolist(), depart[ks, rs].tolist()
                 edges = []
-                for k, i in zip(ks.tolist(), rs.tolist()):
+                for j, (k, i) in enumerate(zip(ks.tolist(), rs.tolist())):
                     sim = sims[k]
-                    d = sim.leg_distance_done(i)
+                    t = nows[k]  # leg_distance_done of a robot on its leg (depart <= t < arrival)
+                    d = 0.0 if t <= deps[j] else arc_at(sim.leg_arcs[i], t)
                     edges.append(_on_leg(sim.leg[i], d, sim.leg_edge0[i], sim.graph.cost))
                 a, b, p = zip(*edges)
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
@@ -191,6 +195,14 @@ class Snapshot:
         if type(now) is float:
             now = self._now = np.array([now])
         return now
+
+    @property
+    def idle(self) -> np.ndarray:
+        """(B, m) float64 the shared idleness ``now - last_visit``."""
+        idle = self._idle
+        if idle is None:
+            idle = self._idle = np.subtract(self._now, self._last_visit)[None, :]
+        return idle
 
     @property
     def vertex(self) -> np.ndarray:
