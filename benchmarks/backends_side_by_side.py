@@ -6,7 +6,8 @@
 
 Per algorithm and backend (``events``, ``navground``), the mean over the seeds (and the
 spread, one standard deviation) of: average and worst idleness, time lost to meetings (the
-event model's blocked time; bodies have none of that bookkeeping), legs abandoned,
+event model's blocked and stopped time; under navground the time stopped by the interference
+rule and the controller layer, not the slowing of bodies that pass without stopping), legs abandoned,
 near-contacts (a pair of bodies closer than two robot radii; measured by the navground
 backend only), lambda2 (the algebraic connectivity of the exchange network) and the F-score
 at the given noise (the idleness does not depend on it: the classics ignore beliefs).  Prints
