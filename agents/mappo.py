@@ -588,6 +588,19 @@ def evaluate_actor(actor, map: Any, seeds, obs: str = "graph", **options: Any) -
     return out
 
 
+def evaluate_model(path: str | Path, map: Any, seeds, name: str | None = None, **options: Any):
+    """:func:`evaluate_actor` of a saved model (a MAPPO run's directory or a saved graph
+    MaskablePPO model), with the env options the model was saved with (its ``obs_mode``,
+    ``max_vertices``, ...) beside ``options`` (other PatrolConfig fields, e.g. ``obs_knowledge``;
+    naming a saved one again is a TypeError)."""
+    import agents
+
+    saved = agents.load_policy("ppo", path, name=name).env_options
+    obs = saved.get("obs_mode", "flat")
+    actor = actor_from_model(path, obs=obs)
+    return evaluate_actor(actor, map, seeds, obs=obs, **options, **saved)
+
+
 def actor_from_model(path: str | Path, obs: str = "graph"):
     """The actor of a saved model: a MAPPO run's directory (``mappo.pt``, or for a graph actor
     the ``model.zip`` alone) or any saved graph MaskablePPO model (its extractor's goal

@@ -23,7 +23,7 @@ import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from patrol_env.intervals import t_interval
+from patrol_env.intervals import paired_verdict, t_interval
 
 #: the four headline metrics: (summary key, noise key "0" or "f", lower is better)
 HEADLINE = (
@@ -45,7 +45,6 @@ def settings(noise: float) -> dict:
 
 def episodes(job) -> list[dict]:
     """Summaries of one algorithm (a classic, or a model when ``path``) on one map and noise."""
-    import agents
     import baselines
     import patrol_env
     from patrol_env.maps.heldout import heldout_map
@@ -57,19 +56,18 @@ def episodes(job) -> list[dict]:
         policy = baselines.make(name)
         env = patrol_env.make(the_map, **cfg, action_mode=policy.action_mode)
         return [{k: patrol_env.rollout(env, policy, seed=s)[k] for k in KEEP} for s in seeds]
-    from agents.mappo import actor_from_model, evaluate_actor
+    from agents.mappo import evaluate_model
 
-    opts = agents.load_policy("ppo", path, name=name).env_options
-    obs = opts.get("obs_mode", "flat")
-    actor = actor_from_model(path, obs=obs)
-    out = evaluate_actor(actor, the_map, seeds, obs=obs, **cfg, **opts, obs_knowledge=knowledge)
+    out = evaluate_model(path, the_map, seeds, name=name, **cfg, obs_knowledge=knowledge)
     return [{k: s[k] for k in KEEP} for s in out]
 
 
 def fmt(values, digits=4) -> str:
     x = [float(v) for v in values if v is not None and math.isfinite(float(v))]
     mu, hw, _ = t_interval(x)
-    return "n/a" if mu is None else f"{mu:.{digits}g} ± {hw or 0.0:.2g}"
+    return (
+        "n/a" if mu is None else f"{mu:.{digits}g} ± {'n/a' if hw is None else format(hw, '.2g')}"
+    )
 
 
 def verdicts(res: dict, model: str, classics: list[str]) -> list[tuple]:
@@ -82,10 +80,9 @@ def verdicts(res: dict, model: str, classics: list[str]) -> list[tuple]:
             return statistics.fmean(r[metric] for r in res[c][key])
 
         best = min(classics, key=lambda c: sign * mean(c))
-        diff = [a[metric] - b[metric] for a, b in zip(res[model][key], res[best][key])]
-        mu, hw, _ = t_interval(diff)
-        hw = hw or 0.0
-        v = "level" if abs(mu) <= hw else ("ahead" if (mu < 0) == low else "behind")
+        mu, hw, _, v = paired_verdict(
+            [r[metric] for r in res[model][key]], [r[metric] for r in res[best][key]], low
+        )
         out.append((metric, best, mean(best), mu, hw, v))
     return out
 
@@ -182,7 +179,9 @@ def report(saved: dict, maps: list[str], models: list[str]) -> None:
         print("|---|---|---|---|---|")
         for n in models:
             for metric, best, bm, mu, hw, v in verdicts(r, n, list(CLASSIC)):
-                print(f"| {n} | {metric} | {best} {bm:.4g} | {mu:+.4g} ± {hw:.2g} | {v} |")
+                half = "n/a" if hw is None else f"{hw:.2g}"
+                diff = "n/a" if mu is None else f"{mu:+.4g} ± {half}"
+                print(f"| {n} | {metric} | {best} {bm:.4g} | {diff} | {v} |")
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ import statistics
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from patrol_env.intervals import t_interval
+from patrol_env.intervals import paired_verdict, t_interval
 
 IDLE = ("time_avg_idleness", "avg_idleness", "worst_idleness", "vertices_not_revisited")
 KEEP = (*IDLE, "f_score", "tp_consensus_time")
@@ -44,7 +44,6 @@ HEADLINE = (
 
 def episodes(job):
     """Summaries of one algorithm on the seeds at one noise level."""
-    import agents
     import baselines
     import patrol_env
     from patrol_env.study.spec import REFERENCE
@@ -55,12 +54,9 @@ def episodes(job):
         policy = baselines.make(name)
         env = patrol_env.make(map_, **cfg, action_mode=policy.action_mode)
         return [{k: patrol_env.rollout(env, policy, seed=s)[k] for k in KEEP} for s in seeds]
-    from agents.mappo import actor_from_model, evaluate_actor
+    from agents.mappo import evaluate_model
 
-    opts = agents.load_policy("ppo", path, name=name).env_options
-    obs = opts.get("obs_mode", "flat")
-    actor = actor_from_model(path, obs=obs)
-    out = evaluate_actor(actor, map_, seeds, obs=obs, **cfg, **opts, obs_knowledge=knowledge)
+    out = evaluate_model(path, map_, seeds, name=name, **cfg, obs_knowledge=knowledge)
     return [{k: s[k] for k in KEEP} for s in out]
 
 
@@ -99,19 +95,7 @@ def fmt(values, digits=4):
     mu, hw, _ = t_interval(finite(values))
     if mu is None:
         return "n/a"
-    return f"{mu:.{digits}g} ± {hw or 0.0:.2g}"
-
-
-def paired(a, b):
-    """Mean and 95 % half-width of ``a - b`` paired by seed."""
-    mu, hw, _ = t_interval([x - y for x, y in zip(a, b)])
-    return mu, hw or 0.0
-
-
-def verdict(mu, hw, lower_better):
-    if abs(mu) <= hw:
-        return "level"
-    return "ahead" if (mu < 0) == lower_better else "behind"
+    return f"{mu:.{digits}g} ± {'n/a' if hw is None else format(hw, '.2g')}"
 
 
 def main() -> None:
@@ -210,13 +194,15 @@ def main() -> None:
                     return statistics.fmean(r[metric] for r in res[c][key])
 
                 best = min(classics, key=lambda c: sign * mean(c))
-                mu, hw = paired(
-                    [r[metric] for r in res[n][key]], [r[metric] for r in res[best][key]]
+                mu, hw, _, v = paired_verdict(
+                    [r[metric] for r in res[n][key]], [r[metric] for r in res[best][key]], low
                 )
-                print(
-                    f"| {n} | {metric} | {best} {mean(best):.4g} | {mu:+.4g} ± {hw:.2g} "
-                    f"| {verdict(mu, hw, low)} |"
+                diff = (
+                    "n/a"
+                    if mu is None
+                    else f"{mu:+.4g} ± " + ("n/a" if hw is None else f"{hw:.2g}")
                 )
+                print(f"| {n} | {metric} | {best} {mean(best):.4g} | {diff} | {v} |")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from baselines import CLASSIC
-from patrol_env.intervals import t_interval
+from patrol_env.intervals import paired_verdict, t_interval
 from patrol_env.study.analysis import condition_order, window_metrics
 from patrol_env.study.store import ResultStore, load_results
 
@@ -37,7 +37,7 @@ def _ms(values, intervals: bool = False) -> str:
         return "n/a"
     if intervals:
         mu, hw, _ = t_interval(v)
-        return f"{mu:.4g} ± {hw or 0.0:.2g}"
+        return f"{mu:.4g} ± {'n/a' if hw is None else format(hw, '.2g')}"
     sd = v.std(ddof=1) if len(v) > 1 else 0.0
     return f"{v.mean():.4g} ({sd:.2g})"
 
@@ -46,12 +46,11 @@ def _paired(mine, best) -> str:
     """``mine - best`` (two seed -> value maps) over their common seeds: mean ± 95 % half-width
     and the verdict (lower is better)."""
     seeds = sorted(set(mine) & set(best))
-    mu, hw, n = t_interval([mine[s] - best[s] for s in seeds])
+    mu, hw, n, verdict = paired_verdict([mine[s] for s in seeds], [best[s] for s in seeds])
     if mu is None:
         return "n/a"
-    hw = hw or 0.0
-    verdict = "level" if abs(mu) <= hw else ("ahead" if mu < 0 else "behind")
-    return f"{mu:+.4g} ± {hw:.2g} ({verdict}, {n} seeds)"
+    half = "n/a" if hw is None else f"{hw:.2g}"
+    return f"{mu:+.4g} ± {half} ({verdict}, {n} seeds)"
 
 
 def main(argv: list[str] | None = None) -> int:

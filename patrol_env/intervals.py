@@ -24,6 +24,26 @@ def t_interval(values: Any, level: float = 0.95) -> tuple[float | None, float | 
     return mean, float(student.ppf(0.5 + level / 2, n - 1)) * sd / math.sqrt(n), n
 
 
+def paired_verdict(
+    a: Any, b: Any, lower_is_better: bool = True, level: float = 0.95
+) -> tuple[float | None, float | None, int, str]:
+    """(mean, half-width, n, verdict) of ``a - b`` paired by position (per seed), pairs with a
+    non-finite side left out.  The verdict is "ahead" or "behind" when the ``level`` Student-t
+    interval of the mean difference excludes 0 (ahead: ``a`` better), "level" when it contains
+    0, and "n/a" with fewer than 2 pairs, where there is no interval to decide by."""
+    diff = [
+        float(x) - float(y)
+        for x, y in zip(a, b)
+        if x is not None and y is not None and math.isfinite(float(x)) and math.isfinite(float(y))
+    ]
+    mu, hw, n = t_interval(diff, level)
+    if mu is None or hw is None:
+        return mu, hw, n, "n/a"
+    if abs(mu) <= hw:
+        return mu, hw, n, "level"
+    return mu, hw, n, "ahead" if (mu < 0) == lower_is_better else "behind"
+
+
 def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float] | None:
     """The Wilson score interval of a proportion k/n (95 % by default); None when n = 0."""
     if n <= 0:
