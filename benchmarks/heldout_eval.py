@@ -89,7 +89,7 @@ def verdicts(res: dict, model: str, classics: list[str]) -> list[tuple]:
 
 def main() -> None:
     from baselines import CLASSIC
-    from patrol_env.cliargs import parse_seeds
+    from patrol_env.cliargs import ArgumentError, parse_seeds
     from patrol_env.maps.heldout import HELDOUT_MAPS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -124,7 +124,10 @@ def main() -> None:
         ]
         report(saved, done, names)
         return
-    seeds = list(parse_seeds(a.seeds))
+    try:
+        seeds = list(parse_seeds(a.seeds))
+    except ArgumentError as e:
+        ap.error(str(e))
     maps = [m for m in a.maps.split(",") if m]
     bad = sorted(set(maps) - set(HELDOUT_MAPS))
     if bad:

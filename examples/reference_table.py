@@ -100,7 +100,7 @@ def fmt(values, digits=4):
 
 def main() -> None:
     from baselines import CLASSIC
-    from patrol_env.cliargs import parse_seeds
+    from patrol_env.cliargs import ArgumentError, parse_seeds
     from patrol_env.policies import expand
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -127,7 +127,10 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=None)
     a = ap.parse_args()
-    seeds = list(parse_seeds(a.seeds))
+    try:
+        seeds = list(parse_seeds(a.seeds))
+    except ArgumentError as e:
+        ap.error(str(e))
     extra = [float(x) for x in a.noise.split(",") if x.strip()]
     noises = list(dict.fromkeys([0.0, a.f_noise, *extra]))
     algs = [tuple(m.split("=", 1)) for m in a.models]

@@ -33,7 +33,7 @@ from pathlib import Path
 
 from agents.evaluate import eval_config, evaluate_baseline, run_model
 from baselines import CLASSIC
-from patrol_env.cliargs import parse_seeds
+from patrol_env.cliargs import ArgumentError, parse_seeds
 
 #: (metric, lower is better)
 TARGETS = (
@@ -94,7 +94,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--f-noise", type=float, default=0.1)
     p.add_argument("--baselines", default=",".join(CLASSIC))
     args = p.parse_args(argv)
-    seeds = parse_seeds(args.seeds)
+    try:
+        seeds = parse_seeds(args.seeds)
+    except ArgumentError as e:
+        p.error(str(e))
     over = {
         k: v
         for k, v in (
