@@ -93,6 +93,10 @@ class MappoConfig:
     minutes: float | None = 5.0
     max_frames: int | None = None
     checkpoint_minutes: float | None = None
+    #: train across maps and fault conditions (agents.mappo_envs): map entries and
+    #: PatrolConfig overrides; None: ``map`` alone, fault-free
+    maps: tuple | None = None
+    variants: tuple | None = None
 
     def __post_init__(self) -> None:
         if self.obs not in OBS_MODES:
@@ -121,6 +125,28 @@ class MappoConfig:
             raise ValueError("give a budget: minutes and/or max_frames")
         if self.init_model is not None and self.obs != "graph":
             raise ValueError("init_model loads a graph model: needs obs='graph'")
+        from agents import mappo_envs
+
+        if self.maps is not None:
+            object.__setattr__(self, "maps", mappo_envs.normalise_maps(self.maps))
+            if self.obs != "graph":
+                raise ValueError(
+                    "MappoConfig.maps: several maps need the graph actor (obs='graph')"
+                )
+            mappo_envs.primary_entry(self)
+            if self.max_vertices is not None:
+                from patrol_env.maps import resolve_map
+
+                for k, e in enumerate(self.maps):
+                    if resolve_map(e["map"]).n_vertices > self.max_vertices:
+                        raise ValueError(
+                            f"MappoConfig.maps[{k}].map: {e['map']!r} has more vertices than "
+                            f"max_vertices={self.max_vertices}"
+                        )
+        if self.variants is not None:
+            object.__setattr__(self, "variants", mappo_envs.normalise_variants(self.variants))
+        if self.maps is not None or self.variants is not None:
+            mappo_envs.check_envs(self)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -147,6 +173,21 @@ def _nets(cfg: MappoConfig, obs_space, state_dim: int, n_act: int):
             """The logits of the allowed goals, :data:`_NEG` elsewhere (only those scored)."""
             return self.ext.logits(obs, mask, fill=_NEG)
 
+    if cfg.obs == "graph":
+        actor = GraphActor()
+    else:
+        d, h = obs_space.shape[0], 4 * cfg.hidden
+        actor = nn.Sequential(
+            nn.Linear(d, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(), nn.Linear(h, n_act)
+        )
+    return actor, _critic(cfg, state_dim)
+
+
+def _critic(cfg: MappoConfig, state_dim: int):
+    """The centralised critic: an MLP (two tanh layers) on the state."""
+    import torch
+    from torch import nn
+
     class Critic(nn.Module):
         def __init__(self) -> None:
             super().__init__()
@@ -158,23 +199,26 @@ def _nets(cfg: MappoConfig, obs_space, state_dim: int, n_act: int):
         def forward(self, state: torch.Tensor) -> torch.Tensor:
             return self.net(state).squeeze(-1)
 
-    if cfg.obs == "graph":
-        actor = GraphActor()
+    return Critic()
+
+
+def _env_options(cfg: MappoConfig, train_env=None) -> dict[str, Any]:
+    """The env options of ``train_env`` (an :class:`agents.mappo_envs.TrainEnv`; default the
+    env the model is saved with: ``cfg.map``, fault-free)."""
+    from agents.mappo_envs import primary_entry
+
+    if train_env is None:
+        the_map, n, env_opts = cfg.map, cfg.n_robots, cfg.env_options
+        if cfg.maps is not None:
+            env_opts = {**env_opts, **primary_entry(cfg)["env_options"]}
     else:
-        d, h = obs_space.shape[0], 4 * cfg.hidden
-        actor = nn.Sequential(
-            nn.Linear(d, h), nn.Tanh(), nn.Linear(h, h), nn.Tanh(), nn.Linear(h, n_act)
-        )
-    return actor, Critic()
-
-
-def _env_options(cfg: MappoConfig) -> dict[str, Any]:
-    opts = {"n_robots": cfg.n_robots, **cfg.env_options, "obs_mode": cfg.obs}
+        the_map, n, env_opts = train_env.map, train_env.n_robots, train_env.options
+    opts = {"n_robots": n, **env_opts, "obs_mode": cfg.obs}
     if cfg.obs == "graph":
         if cfg.max_vertices is None:
             from patrol_env.maps import resolve_map
 
-            opts["max_vertices"] = int(resolve_map(cfg.map).n_vertices)
+            opts["max_vertices"] = int(resolve_map(the_map).n_vertices)
         else:
             opts["max_vertices"] = int(cfg.max_vertices)
     return opts
@@ -246,12 +290,14 @@ def gae(rewards, values, last_value, dones, gamma: float, lam: float):
 
 
 # ---- training -------------------------------------------------------------------------------
-def make_env(cfg: MappoConfig):
-    """The TorchRL env ``cfg`` trains on."""
+def make_env(cfg: MappoConfig, train_env=None):
+    """The TorchRL env ``cfg`` trains on (``train_env``: one of
+    :func:`agents.mappo_envs.train_envs`; default ``cfg.map``)."""
     from patrol_env.integrations.torchrl import PatrolTorchRLEnv
 
+    the_map = cfg.map if train_env is None else train_env.map
     return PatrolTorchRLEnv(
-        cfg.map, cfg.num_envs, episode_metrics=EPISODE_METRICS, **_env_options(cfg)
+        the_map, cfg.num_envs, episode_metrics=EPISODE_METRICS, **_env_options(cfg, train_env)
     )
 
 
@@ -283,7 +329,9 @@ def train_mappo(
     critic=None,
 ) -> dict[str, Any]:
     """Train as ``cfg`` says (``actor`` / ``critic``: networks to continue, default new ones
-    from :func:`build_nets`); write ``mappo_config.json``, ``log.jsonl`` and ``mappo.pt`` (both
+    from :func:`build_nets`; across maps or variants (``cfg.maps`` / ``cfg.variants``,
+    :mod:`agents.mappo_envs`) ``critic`` is an ``nn.ModuleList``, one critic per map entry,
+    each reading the state and the variant's one-hot when there are several); write ``mappo_config.json``, ``log.jsonl`` and ``mappo.pt`` (both
     networks' weights) in ``out_dir`` and return ``{"frames", "seconds", "rows", "actor",
     "critic", "last_batch"}``; ``last_batch`` holds the final batch's actor entries
     (``mask``, ``action``, ``logp``, ``step``, ``env``, ``robot``) and ``deciding`` (T, B, N),
@@ -295,11 +343,23 @@ def train_mappo(
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(1)
     graph = cfg.obs == "graph"
-    env = make_env(cfg)
+    from agents.mappo_envs import rotation, train_envs
+
+    tes, cycle = train_envs(cfg), rotation(cfg)
+    envs = [make_env(cfg, te) for te in tes]
+    env = envs[0]
     B = cfg.num_envs
+    n_var = 1 if cfg.variants is None else len(cfg.variants)
+    several = len(tes) > 1
     if actor is None or critic is None:
         a0, c0 = build_nets(cfg, env)
         actor = a0 if actor is None else actor
+        if critic is None and several:  # one per map entry, state (+ variant one-hot)
+            first = {te.m: k for k, te in reversed(list(enumerate(tes)))}
+            dims = [envs[first[m]].batch.state_size for m in sorted(first)]
+            critic = torch.nn.ModuleList(
+                [_critic(cfg, d + (n_var if n_var > 1 else 0)) for d in dims]
+            )
         critic = c0 if critic is None else critic
     optim = torch.optim.Adam(
         [
@@ -307,23 +367,37 @@ def train_mappo(
             {"params": critic.parameters(), "lr": cfg.critic_lr},
         ]
     )
+    critics = critic
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     (out / "mappo_config.json").write_text(json.dumps(cfg.to_dict(), indent=2))
     logf = (out / "log.jsonl").open("w")
-    env.set_seed(cfg.seed)
-    td = env.reset()
-    bonus = None
-    if cfg.reward_interval_weight > 0:
-        from agents.mappo_reward import IntervalBonus
+    tds, bonuses = [], []
+    for k, e in enumerate(envs):  # each env its episodes, reward rate and reference
+        e.set_seed(cfg.seed + k)
+        tds.append(e.reset())
+        bonus = None
+        if cfg.reward_interval_weight > 0:
+            from agents.mappo_reward import IntervalBonus
 
-        bonus = IntervalBonus(env.batch, cfg.reward_interval_weight)
-    rho = None
+            bonus = IntervalBonus(e.batch, cfg.reward_interval_weight)
+        bonuses.append(bonus)
+    rhos: list = [None] * len(envs)
     frames, batch_no, rows = 0, 0, []
     t0 = time.perf_counter()
     next_ckpt = cfg.checkpoint_minutes
     while True:
         tb = time.perf_counter()
+        slot = cycle[batch_no % len(cycle)]
+        env, td, bonus, rho = envs[slot], tds[slot], bonuses[slot], rhos[slot]
+        critic = critics[tes[slot].m] if several else critics
+        hot = None
+        if several and n_var > 1:
+            hot = torch.nn.functional.one_hot(torch.tensor(tes[slot].v), n_var).float()
+
+        def critic_input(state, hot=hot):
+            return state if hot is None else torch.cat([state, hot.expand(len(state), -1)], -1)
+
         # ---- collect ----
         obs_parts, mask_parts, act_parts, logp_parts, where_parts = [], [], [], [], []
         robot_parts, dec_steps = [], []
@@ -350,7 +424,7 @@ def train_mappo(
                     logp_parts.append(dist.log_prob(a))
                     where_parts.append(t * B + b)
                     robot_parts.append(i)
-                states.append(td.get("state"))
+                states.append(critic_input(td.get("state")))
                 r.set("action", action)
                 step, td = env.step_and_maybe_reset(td)
                 nxt = step.get("next")
@@ -375,10 +449,11 @@ def train_mappo(
         done_t = torch.stack(dones)
         rate = float(rew.sum() / dt.sum().clamp(min=1e-9))
         rho = rate if rho is None else 0.5 * rho + 0.5 * rate
+        tds[slot], rhos[slot] = td, rho
         r_diff = ((rew - rho * dt) * cfg.reward_scale).float()
         with torch.no_grad():
             values = critic(states_t)
-            last_value = critic(td.get("state"))
+            last_value = critic(critic_input(td.get("state")))
         adv, ret = gae(r_diff, values, last_value, done_t, cfg.gamma, cfg.lam)
         obs_a = _cat_obs(obs_parts, graph) if obs_parts else None
         n_dec = int(sum(len(a) for a in act_parts))
@@ -425,6 +500,7 @@ def train_mappo(
         seconds = time.perf_counter() - t0
         row = {
             "batch": batch_no,
+            **({"env": tes[slot].label} if several else {}),
             "frames": frames,
             "seconds": round(seconds, 2),
             "frames_per_s": round(frames / seconds, 1),
@@ -450,7 +526,8 @@ def train_mappo(
         ):
             break
     logf.close()
-    env.close()
+    for e in envs:
+        e.close()
     last = {"deciding": torch.stack(dec_steps)}
     if n_dec:
         last.update(
@@ -461,13 +538,13 @@ def train_mappo(
             env=where % B,
             robot=torch.cat(robot_parts),
         )
-    torch.save({"actor": actor.state_dict(), "critic": critic.state_dict()}, out / "mappo.pt")
+    torch.save({"actor": actor.state_dict(), "critic": critics.state_dict()}, out / "mappo.pt")
     return {
         "frames": frames,
         "seconds": rows[-1]["seconds"],
         "rows": rows,
         "actor": actor,
-        "critic": critic,
+        "critic": critics,
         "last_batch": last,
     }
 
@@ -514,7 +591,13 @@ def save_model(cfg: MappoConfig, actor, out_dir: str | Path, extra: dict | None 
         "patrol_config": env.config.to_dict(),
         "view": {"robot_id": False},
         "ppo": {"policy_kwargs": json_kw},  # the network, as JSON (agents.model_files)
-        "mappo": {**cfg.to_dict(), "map": portable_map_spec(cfg.map, out)},
+        "mappo": {
+            **cfg.to_dict(),
+            "map": portable_map_spec(cfg.map, out),
+            "maps": None
+            if cfg.maps is None
+            else [{**e, "map": portable_map_spec(e["map"], out)} for e in cfg.maps],
+        },
         **(extra or {}),
     }
     meta = portable_meta(meta, out)  # map names or paths relative to the model, never ../...
@@ -601,6 +684,17 @@ def evaluate_model(path: str | Path, map: Any, seeds, name: str | None = None, *
     return evaluate_actor(actor, map, seeds, obs=obs, **options, **saved)
 
 
+def saved_mappo_config(saved: dict, base: str | Path) -> dict[str, Any]:
+    """The ``mappo`` section of a saved model's ``env_config.json`` (in folder ``base``) as
+    :class:`MappoConfig` fields: its map paths found beside the model, no warm start."""
+    from patrol_env.maps import saved_map_spec
+
+    out = {**saved, "init_model": None, "map": saved_map_spec(saved["map"], base)}
+    if saved.get("maps") is not None:
+        out["maps"] = [{**e, "map": saved_map_spec(e["map"], base)} for e in saved["maps"]]
+    return out
+
+
 def actor_from_model(path: str | Path, obs: str = "graph"):
     """The actor of a saved model: a MAPPO run's directory (``mappo.pt``, or for a graph actor
     the ``model.zip`` alone) or any saved graph MaskablePPO model (its extractor's goal
@@ -610,7 +704,7 @@ def actor_from_model(path: str | Path, obs: str = "graph"):
     p = Path(path)
     meta = json.loads((p / "env_config.json").read_text())
     if "mappo" in meta:  # a MAPPO run: its actor (mappo.pt, else the graph model.zip)
-        cfg = MappoConfig(**{**meta["mappo"], "num_envs": 1, "init_model": None})
+        cfg = MappoConfig(**{**saved_mappo_config(meta["mappo"], p), "num_envs": 1})
         env = make_env(cfg)
         actor, _ = build_nets(cfg, env)
         env.close()
@@ -704,8 +798,35 @@ def parser():
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-time budget")
     p.add_argument("--max-frames", type=int, default=None)
     p.add_argument("--checkpoint-minutes", type=float, default=None)
+    p.add_argument(
+        "--maps",
+        type=_json_arg,
+        default=None,
+        help="train across maps (agents.mappo_envs): a JSON list of map entries "
+        '[{"map": ..., "n_robots": ..., "weight": 1, "env_options": {...}}, ...], or @FILE; '
+        "--map/--robots must be one of them (the env the model is saved with)",
+    )
+    p.add_argument(
+        "--variants",
+        type=_json_arg,
+        default=None,
+        help="fault conditions to train under: a JSON list of PatrolConfig overrides, e.g. "
+        '[{}, {"message_loss": 0.5, "exchange_loss": 0.5}], or @FILE',
+    )
     p.add_argument("--out", default="runs/mappo")
     return p
+
+
+def _json_arg(text: str):
+    """A JSON value given inline or as ``@FILE``."""
+    import argparse
+
+    try:
+        if text.startswith("@"):
+            text = Path(text[1:]).read_text()
+        return json.loads(text)
+    except (OSError, ValueError) as e:
+        raise argparse.ArgumentTypeError(f"not JSON or a readable @FILE: {e}") from None
 
 
 def config_from_args(a) -> MappoConfig:
@@ -738,6 +859,8 @@ def config_from_args(a) -> MappoConfig:
         minutes=a.minutes,
         max_frames=a.max_frames,
         checkpoint_minutes=a.checkpoint_minutes,
+        maps=a.maps,
+        variants=a.variants,
     )
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from patrol_env.maps import PACKAGED_MAPS, resolve_map
+from patrol_env.maps import PACKAGED_MAPS, resolve_map, saved_map_spec
 from patrol_env.maps.heldout import (
     HELDOUT_GENERATED,
     HELDOUT_MAPS,
@@ -23,7 +23,7 @@ MODELS = ROOT / "examples" / "models"
 
 def training_maps(model: Path, seen: set[Path] | None = None) -> set[str]:
     """Every map spec a model's folder names: its training map, the maps of a multi-map view,
-    the MAPPO run's map, and those of its warm-start model and of the run it is a checkpoint
+    the MAPPO run's map and maps, and those of its warm-start model and of the run it is a checkpoint
     of (followed recursively)."""
     seen = set() if seen is None else seen
     if model in seen:
@@ -35,6 +35,8 @@ def training_maps(model: Path, seen: set[Path] | None = None) -> set[str]:
     mappo = meta.get("mappo", {})
     if "map" in mappo:
         out.add(mappo["map"])
+    for e in mappo.get("maps") or []:  # a run across maps: each found beside the model
+        out.add(saved_map_spec(e["map"], model))
     for ref in (mappo.get("init_model"), meta.get("checkpoint_of")):
         if ref:
             out |= training_maps((ROOT / ref).resolve(), seen)
