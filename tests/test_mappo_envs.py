@@ -219,3 +219,20 @@ def test_a_saved_map_path_is_found_beside_the_model(mappo, tmp_path):
     saved["maps"][1]["map"] = "maps/rg.graph"
     again = mappo.MappoConfig(**mappo.saved_mappo_config(saved, tmp_path))
     assert again.maps[1]["map"] == str(path)
+
+
+def test_the_command_line_reads_maps_and_variants(mappo, tmp_path):
+    maps = [{"map": "ring", "n_robots": 3, "weight": 2}, ["corridor", 2]]
+    (tmp_path / "v.json").write_text(json.dumps([{}, {"message_loss": 0.5}]))
+    args = ["--map", "ring", "--robots", "3", "--fidelity", "ros"]
+    a = mappo.parser().parse_args(
+        [*args, "--maps", json.dumps(maps), "--variants", "@" + str(tmp_path / "v.json")]
+    )
+    cfg = mappo.config_from_args(a)
+    assert [(e["map"], e["n_robots"], e["weight"]) for e in cfg.maps] == [
+        ("ring", 3, 2),
+        ("corridor", 2, 1),
+    ]
+    assert cfg.variants == ({}, {"message_loss": 0.5})
+    with pytest.raises(SystemExit):
+        mappo.parser().parse_args([*args, "--maps", "[{not json"])
