@@ -31,6 +31,10 @@ The update (docs/agents.md, "MAPPO on the batched TorchRL env"):
   average idleness, paid per visit that closes a revisit interval (the env's idleness reward
   sums to ``-T / s^2`` times the time-averaged idleness).
 
+``maps`` / ``variants`` train one actor across maps and fault conditions: one batched env per
+(map entry, variant), one batch from each in a fixed rotation, one critic per map entry
+(:mod:`agents.mappo_envs`).
+
 Actors: ``obs="graph"``: :class:`agents.graph_policy.GraphExtractor`'s goal scores (the
 decision view's graph policy; ``init_model`` loads a saved graph model's weights);
 ``obs="flat"``: an MLP (two tanh layers) on the flat observation.  :func:`save_model` writes
