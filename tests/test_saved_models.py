@@ -13,7 +13,8 @@ They are not computed from any rule of the code under test: they are what the mo
 on the fixed seeds below when the observations came from the old writers, so an encoder that
 changes any observation entry a model reads changes some action.  ``mappo_cumberland_honest``, trained
 after the encoder on the honest observation (``obs_knowledge="channels"``), was added with the
-actions it chose with the code of the commit that added it (``drive`` below, the same way).  Do not re-record them to
+actions it chose with the code of the commit that added it (``drive`` below, the same way), and
+so was ``mappo_general_honest`` (trained across maps and fault conditions, honest observation).  Do not re-record them to
 make this test pass; re-record only when the observation layout changes on purpose (and then
 bump ``patrol_env.encode.LAYOUT_VERSION``).
 """
