@@ -127,6 +127,7 @@ def evaluation_config(
     * the model's training faults (:data:`FAULT_FIELDS`) are not applied unless
       ``training_faults`` or given in ``overrides``: they are listed in ``held_back``.
     """
+    # flat options: the saved config and the overrides are merged in the user's option names
     _, saved = eval_config(model_path)
     given = dict(overrides)
     if map is not None and isinstance(map, str):
@@ -188,10 +189,10 @@ def eval_config(model_path: str, map: Any = None, **overrides: Any) -> tuple[Any
     cfg = PatrolConfig.from_dict(meta["patrol_config"])
     if map is not None and isinstance(map, str):
         overrides.setdefault("map", map)
-    if cfg.obs_mode == "graph":
+    if cfg.env.observation.mode == "graph":
         overrides.setdefault("max_vertices", None)
     cfg = cfg.replace(**overrides)
-    return (map if map is not None else cfg.map), cfg
+    return (map if map is not None else cfg.world.map), cfg
 
 
 def evaluate(
@@ -353,6 +354,7 @@ def evaluation_setup(results: Results) -> list[tuple[str, str, str]]:
     from patrol_env.maps import resolve_map
     from patrol_env.sim.placement import default_anomalies, default_start_vertices
 
+    # flat options: the lines show the config as the user wrote it, each by its option name
     cfg = getattr(results, "config", None)
     if cfg is None:
         return []

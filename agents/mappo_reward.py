@@ -57,7 +57,7 @@ class IntervalBonus:
         """``w / (m s^2)`` per episode."""
         return np.array(
             [
-                self.weight / (env.n_vertices * env.config.idleness_scale**2)
+                self.weight / (env.n_vertices * env.config.env.idleness_scale**2)
                 for env in self.batch.envs
             ]
         )

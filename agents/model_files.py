@@ -92,15 +92,15 @@ def check_meta(data: Any, path: Path | str) -> dict[str, Any]:
         cfg = PatrolConfig.from_dict(data["patrol_config"])
     except (ValueError, TypeError) as exc:  # ConfigError, UnknownOptionError, MapError
         raise _bad(path, "patrol_config", str(exc), _VALID_META) from None
-    if cfg.obs_mode != POLICY_KINDS[policy]:
+    if cfg.env.observation.mode != POLICY_KINDS[policy]:
         raise _bad(
             path,
             "patrol_config.obs_mode",
-            f"{cfg.obs_mode!r} does not match policy={policy!r} "
+            f"{cfg.env.observation.mode!r} does not match policy={policy!r} "
             f"(which is trained on obs_mode={POLICY_KINDS[policy]!r})",
             _VALID_META,
         )
-    if policy == "graph" and cfg.max_vertices is None:
+    if policy == "graph" and cfg.env.observation.max_vertices is None:
         raise _bad(
             path,
             "patrol_config.max_vertices",
@@ -304,15 +304,15 @@ def training_spaces(meta: dict[str, Any], meta_path: Path):
 
     cfg = PatrolConfig.from_dict(meta["patrol_config"])
     try:
-        env = patrol_env.make(cfg.map, config=cfg)
+        env = patrol_env.make(cfg.world.map, config=cfg)
     except (ValueError, TypeError) as exc:  # MapError, ConfigError: the map or a vertex id
         raise _bad(meta_path, "patrol_config", str(exc), _VALID_META) from None
     agent = env.possible_agents[0]
     obs = env.observation_space(agent)["observation"]
     act = env.action_space(agent)
     env.close()
-    if cfg.obs_mode != "graph" and meta.get("view", {}).get("robot_id", False):
-        n = cfg.n_robots
+    if cfg.env.observation.mode != "graph" and meta.get("view", {}).get("robot_id", False):
+        n = cfg.world.n_robots
         obs = spaces.Box(
             np.concatenate([obs.low, np.zeros(n, np.float32)]),
             np.concatenate([obs.high, np.ones(n, np.float32)]),

@@ -182,7 +182,7 @@ def save_env_config(
         rid = robot_id
     meta: dict[str, Any] = {
         "algorithm": "MaskablePPO",
-        "policy": "graph" if cfg.obs_mode == "graph" else "mlp",
+        "policy": "graph" if cfg.env.observation.mode == "graph" else "mlp",
         "patrol_config": cfg.to_dict(),
         "view": {"robot_id": bool(rid)},
     }
@@ -297,27 +297,28 @@ class LearnedPolicy:
 
         torch.set_num_threads(1)
         u = env.unwrapped
-        cfg = u.config
-        if cfg.action_mode != self.action_mode:
+        env_cfg = u.config.env
+        obs = env_cfg.observation
+        if env_cfg.action.mode != self.action_mode:
             raise ValueError(
                 f"{self.name} was trained with action_mode={self.action_mode!r}; "
-                f"the env has action_mode={cfg.action_mode!r}"
+                f"the env has action_mode={env_cfg.action.mode!r}"
             )
         self.m = u.n_vertices
-        self.n = cfg.n_robots
+        self.n = u.config.world.n_robots
         scale = self.idleness_scale
-        self._rescale = 1.0 if scale is None else cfg.idleness_scale / scale
+        self._rescale = 1.0 if scale is None else env_cfg.idleness_scale / scale
         self.rng = policy_rng(seed)
         self._at_once = intentions_at_once(u.sim)
         if self.graph:  # any map, team size and padding: re-pad the network to the env's
             env_space = u.observation_space(u.possible_agents[0])["observation"]
             stats = self.env_options["obs_visit_stats"]
-            V = env_space["nodes"].shape[0] if cfg.obs_mode == "graph" else 0
-            if cfg.obs_mode != "graph" or env_space != graph_observation_space(V, stats):
+            V = env_space["nodes"].shape[0] if obs.mode == "graph" else 0
+            if obs.mode != "graph" or env_space != graph_observation_space(V, stats):
                 raise ValueError(
                     f"{self.name}: a graph policy needs the env's obs_mode='graph' with "
-                    f"obs_visit_stats={stats} (the env has obs_mode={cfg.obs_mode!r}, "
-                    f"obs_visit_stats={cfg.obs_visit_stats}); any max_vertices >= the map's "
+                    f"obs_visit_stats={stats} (the env has obs_mode={obs.mode!r}, "
+                    f"obs_visit_stats={obs.visit_stats}); any max_vertices >= the map's "
                     f"vertex count fits it"
                 )
             if V not in self._fitted:

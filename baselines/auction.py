@@ -133,13 +133,13 @@ class DynamicTaskAssignmentAuction(ScriptedPolicy):
             raise ValueError(f"DTAP: max_passes must be an integer >= 1, got {self.max_passes!r}")
         n, m, g = self.n, self.m, self.graph
         self._apply_waits = (
-            reference_agent_loop(self.view.config)
+            reference_agent_loop(self.view.world)
             if self.apply_waits is None
             else bool(self.apply_waits)
         )
-        self.delivery_used = resolve_delivery(self.delivery, self.view.config)
+        self.delivery_used = resolve_delivery(self.delivery, self.view.world)
         self.timeline = (
-            AuctionTimeline(self, self.view.config.message_delay)
+            AuctionTimeline(self, self.view.world.comm.message_delay)
             if self.delivery_used == "tables"
             else None
         )

@@ -189,8 +189,8 @@ class ScriptedPolicy:
     # -- protocol ------------------------------------------------------------------------------
     def reset(self, env: Any, seed: int | None = None) -> None:
         """Bind to ``env`` (a PatrolEnv or a wrapper of one) for a new episode."""
-        mode = env.unwrapped.config.action_mode
-        rule = self._abandon_rule(getattr(env.unwrapped.view, "config", None))
+        mode = env.unwrapped.config.env.action.mode
+        rule = self._abandon_rule(getattr(env.unwrapped.view, "world", None))
         if self.action_mode == "any" and mode != "any":
             if not self.any_for_abandons:
                 raise ValueError(
@@ -247,7 +247,7 @@ class ScriptedPolicy:
 
     # -- abandoned legs ------------------------------------------------------------------------
     def _abandon_rule(self, config) -> str:
-        """The ``abandon`` parameter resolved against the env's config: "reference" (the
+        """The ``abandon`` parameter resolved against the env's world config: "reference" (the
         reference's ``onGoalNotComplete``) or "decide" (an ordinary decision from the vertex
         the robot left).  None: "reference" when the config models the reference agent's loop
         (``baselines.delivery.reference_agent_loop``: the ros, fork and ros_2014 presets), else

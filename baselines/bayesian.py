@@ -168,8 +168,8 @@ class _NeighbourPolicy(ScriptedPolicy):
 
     def _setup_delivery(self) -> None:
         """``delivery`` resolved against the env's config; the private tables when "tables"."""
-        cfg = self.view.config
-        self.delivery_used = resolve_delivery(self.delivery, cfg)
+        comm = self.view.world.comm
+        self.delivery_used = resolve_delivery(self.delivery, self.view.world)
         self._tables = self.delivery_used == "tables"
         self.mailbox = None
         if not self._tables:
@@ -177,7 +177,7 @@ class _NeighbourPolicy(ScriptedPolicy):
         n, m = self.n, self.m
         lossy = self.view.message_loss_on  # docs/baselines.md, "Under message loss"
         self.mailbox = Mailbox(
-            n, cfg.message_delay, self.poll_period, self.view.delivered if lossy else None
+            n, comm.message_delay, self.poll_period, self.view.delivered if lossy else None
         )
         self.last_seen = np.zeros((n, m))  # robot k's last_visit table
         for k, v in enumerate(self.view.start_vertex):
@@ -215,7 +215,7 @@ class _NeighbourPolicy(ScriptedPolicy):
         sends = 0 if abandoned else self.messages_per_decision
         if sends:
             self.mailbox.send(t, i, (int(self.view.vertex[i]), goal))
-        self.mailbox.restart(i, t, self.view.config.message_delay * sends)
+        self.mailbox.restart(i, t, self.view.world.comm.message_delay * sends)
         self._decided[i] = True
         return goal
 

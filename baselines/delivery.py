@@ -44,23 +44,29 @@ from typing import Any
 POLL_PERIOD = 1.0 / 30.0
 
 
+def _comm(config) -> Any:
+    """The communication sub-config of ``config``: a world config (the coordination view's
+    ``world``) or a flat PatrolConfig (its ``world``); None for None."""
+    return getattr(getattr(config, "world", config), "comm", None)
+
+
 def reference_agent_loop(config) -> bool:
-    """Whether ``config`` (a PatrolConfig) sends the coordination messages through the reference
-    agent's loop (``message_channel="agent_loop"``: per-robot tables, polled by
-    ``PatrolAgent::run``, PatrolAgent.cpp:359-397).  The policies' message delivery and DTAP's
-    auction waits follow this field, never the preset's name (docs/baselines.md "Mechanisms,
-    not preset names")."""
-    return getattr(config, "message_channel", None) == "agent_loop"
+    """Whether ``config`` (the view's world config, or a PatrolConfig) sends the coordination
+    messages through the reference agent's loop (``message_channel="agent_loop"``: per-robot
+    tables, polled by ``PatrolAgent::run``, PatrolAgent.cpp:359-397).  The policies' message
+    delivery and DTAP's auction waits follow this field, never the preset's name
+    (docs/baselines.md "Mechanisms, not preset names")."""
+    comm = _comm(config)
+    return comm is not None and comm.message_channel == "agent_loop"
 
 
 def lossy_messages(config) -> bool:
     """Whether ``config`` loses coordination messages on the agent-loop channel (a Bernoulli
     ``message_loss``, the Gilbert-Elliott model, or a distance-dependent ``comm_model``)."""
-    return reference_agent_loop(config) and (
-        getattr(config, "message_loss", 0.0) > 0.0
-        or getattr(config, "message_loss_model", "bernoulli") != "bernoulli"
-        or getattr(config, "comm_model", "disc") != "disc"
-    )
+    if not reference_agent_loop(config):
+        return False
+    comm = _comm(config)
+    return not comm.message_loss.lossless or comm.model != "disc"
 
 
 def resolve_delivery(delivery: str | None, config) -> str:

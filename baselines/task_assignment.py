@@ -155,9 +155,9 @@ class DynamicTaskAssignmentGreedy(ScriptedPolicy):
         self.redecisions = 0
         self.retargets = 0  # legs cancelled on a conflict (retarget)
         self._cancelled = [False] * self.n  # cancelled: the next decision takes the plan
-        self.delivery_used = resolve_delivery(self.delivery, self.view.config)
+        self.delivery_used = resolve_delivery(self.delivery, self.view.world)
         self._tables = self.delivery_used == "tables"
-        self._delay = float(self.view.config.message_delay)
+        self._delay = float(self.view.world.comm.message_delay)
         # sent, not delivered: (delivery, sender, table, goal, receivers that lost it)
         self._queue: deque[tuple[float, int, np.ndarray, int, frozenset[int]]] = deque()
         self._lossy = self._tables and self.view.message_loss_on  # "Under message loss"

@@ -86,7 +86,7 @@ def run_vec(venv, episodes: int) -> int:
 def _decisions_per_episode(venv) -> int:
     if not hasattr(venv, "_per_episode"):
         env = agents.PatrolDecisionEnv(
-            venv.envs[0].unwrapped.par.config.map, n_robots=venv.envs[0].unwrapped.n
+            venv.envs[0].unwrapped.par.config.world.map, n_robots=venv.envs[0].unwrapped.n
         )
         venv._per_episode = run_view(env, 1)
     return venv._per_episode

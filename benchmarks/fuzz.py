@@ -520,7 +520,7 @@ def fuzz_actions(n: int, rng, timeout: float) -> Tally:
         deciding = list(base.sim.pending)
         valid = {
             f"robot_{i}": int(rng.choice(np.flatnonzero(base.action_mask(i))))
-            for i in range(base.config.n_robots)
+            for i in range(base.config.world.n_robots)
         }
         acts: object = dict(valid)
         r = rng.random()

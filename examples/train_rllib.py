@@ -297,7 +297,7 @@ def evaluate(args: argparse.Namespace) -> None:
     for name in filter(None, args.baselines.split(",")):
         rows[name] = evaluate_baseline(name, the_map, config, seeds)
     print(
-        f"{len(seeds)} seeds; obs_knowledge={config.obs_knowledge}; time-averaged idleness (s), "
+        f"{len(seeds)} seeds; obs_knowledge={config.env.observation.knowledge}; time-averaged idleness (s), "
         "mean +- 95 % CI"
     )
     for name, summaries in sorted(

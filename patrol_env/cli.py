@@ -36,8 +36,8 @@ def cmd_info(args: argparse.Namespace) -> int:
 
     g = resolve_map(args.map)
     s = g.summary()
-    cfg = PatrolConfig()
-    lane = 3.0 * cfg.costmap_robot_radius + cfg.stage_radius  # docs/model.md
+    cfg = PatrolConfig().world
+    lane = 3.0 * cfg.interference.costmap_robot_radius + cfg.motion.stage_radius  # docs/model.md
     narrow = narrow_edges(g, lane)
     if args.json:
         s["narrow_passages"] = [
@@ -101,6 +101,7 @@ def run_config(args: argparse.Namespace, action_mode: str):
     config and a note on where it came from."""
     from patrol_env.config import PatrolConfig
 
+    # flat options: the flags are merged into the saved config in the user's option names
     base, note = PatrolConfig(), "PatrolConfig defaults"
     if ":" in args.alg:
         from agents.policy import model_paths, read_meta
@@ -147,6 +148,8 @@ def setup_lines(env, config, algorithm: str, note: str) -> list[tuple[str, str]]
     from dataclasses import fields
 
     from patrol_env.config import PatrolConfig
+
+    # flat options: the lines show the config as the user wrote it, each by its option name
 
     u = env.unwrapped
     sim = u.sim
@@ -200,7 +203,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     policy = resolve_policy(args.alg)
     config, note = run_config(args, getattr(policy, "action_mode", "neighbors"))
     config = config.replace(**getattr(policy, "env_options", {}))  # e.g. a graph model's
-    env = make(config.map, config=config)
+    env = make(config.world.map, config=config)
     if args.animate:
         from patrol_env.render import record_episode
 

@@ -61,6 +61,8 @@ def belief_scores(beliefs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class Renderer:
     """Draws a :class:`~patrol_env.sim.core.PatrolSim` to an HxWx3 uint8 array.
 
+    ``config`` is the env's :class:`~patrol_env.config.PatrolConfig` or the simulator's
+    :class:`~patrol_env.sim.world_config.WorldConfig`; the drawing reads its world layer.
     ``vertex_ids`` labels the vertices; ``radio_range`` draws each robot's ``comm_range``
     circle; ``algorithm`` and ``seed`` join the map and fidelity in the frame's title.
     """
@@ -83,13 +85,15 @@ class Renderer:
 
         self.graph = graph
         self.config = config
+        #: the world config drawn from (a PatrolConfig's ``world``, or the one given)
+        self.world = world = getattr(config, "world", config)
         self.vertex_ids = bool(vertex_ids)
         self.radio_range = bool(radio_range)
         run = [algorithm] if algorithm else []
         run.append(f"map {graph.name}")
         if seed is not None:
             run.append(f"seed {seed}")
-        run.append(f"fidelity {config.fidelity}")
+        run.append(f"fidelity {world.fidelity}")
         #: the first title line: what ran
         self.title = ", ".join(run)
         self.dpi = 80
@@ -97,7 +101,7 @@ class Renderer:
         lo, hi = pos.min(axis=0), pos.max(axis=0)
         pad = 0.05 * max(float((hi - lo).max()), 1.0)
         if self.radio_range:
-            pad = max(pad, float(config.comm_range))
+            pad = max(pad, float(world.comm.range))
         self._limits = ((lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad))
         # tight layout: the map box takes the map's aspect inside size_px, bands (in pixels)
         # for the title above, the legend below and the colour bar on the right
@@ -172,7 +176,7 @@ class Renderer:
         if self.radio_range:
             h.append(
                 Line2D(
-                    [], [], color="0.3", ls=":", label=f"radio range {self.config.comm_range:g} m"
+                    [], [], color="0.3", ls=":", label=f"radio range {self.world.comm.range:g} m"
                 )
             )
         for old in self.fig.legends:
@@ -247,7 +251,7 @@ class Renderer:
                     zorder=3,
                 )
         xy = np.array([sim.position(i) for i in range(sim.n)])
-        r = self.config.comm_range
+        r = self.world.comm.range
         links = [
             (xy[i], xy[j])
             for i in range(sim.n)
@@ -264,7 +268,7 @@ class Renderer:
                 )
             if bodies is not None:  # the body to scale, its id at its centre
                 ax.add_patch(
-                    Circle(xy[i], self.config.stage_radius, color=c, ec="k", lw=0.8, zorder=5)
+                    Circle(xy[i], self.world.motion.stage_radius, color=c, ec="k", lw=0.8, zorder=5)
                 )
             else:
                 ax.scatter(*xy[i], color=c, s=110, marker="s", zorder=5, edgecolors="k")
@@ -363,7 +367,7 @@ def record_episode(
         algorithm=getattr(policy, "name", None),
         seed=seed,
     )
-    times = np.linspace(0.0, float(u.config.duration), int(frames))
+    times = np.linspace(0.0, float(u.config.world.duration), int(frames))
     state = {"next": 0, "drawing": 0.0}
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     bar = None

@@ -10,6 +10,8 @@ copy it to keep a snapshot).
 
 =====================  ==========================================================================
 ``time``               current simulated time (s)
+``world``              the world config the simulator runs (``world.comm.message_delay``, ...);
+                       ``config`` is the env's flat config as the user wrote it
 ``n_robots``           team size n
 ``graph``              the :class:`~patrol_env.maps.PatrolGraph`: ``pos``, ``neighbors``, ``cost``
                        (metres), ``dist`` / ``hops`` / ``next_hop`` (all-pairs shortest paths),
@@ -128,9 +130,17 @@ class CoordinationView:
 
     @property
     def config(self):
-        """The env's flat :class:`~patrol_env.config.PatrolConfig` (the simulator's
-        :class:`~patrol_env.sim.world_config.WorldConfig` when the view was made without it)."""
+        """The env's flat :class:`~patrol_env.config.PatrolConfig` as the user wrote it, for
+        printing and saving (the simulator's :class:`~patrol_env.sim.world_config.WorldConfig`
+        when the view was made without it); policies read :attr:`world`."""
         return self._config if self._config is not None else self._sim.cfg
+
+    @property
+    def world(self):
+        """The :class:`~patrol_env.sim.world_config.WorldConfig` the simulator runs (e.g.
+        ``world.comm.message_channel``, ``world.comm.message_delay``), with or without a flat
+        config."""
+        return self._sim.cfg
 
     @property
     def deciding(self) -> tuple[int, ...]:

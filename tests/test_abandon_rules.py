@@ -16,7 +16,7 @@ from tests.helpers import line_graph, star_graph
 
 class AbandonView:
     """A hand-set coordination view for one robot: its vertex, the time, its own visits, and
-    whether it decides after an abandoned leg; ``config`` models the reference agent's loop."""
+    whether it decides after an abandoned leg; ``world`` models the reference agent's loop."""
 
     def __init__(self, g, start: int, channel: str = "agent_loop"):
         self.graph, self.n_robots, self.n_vertices = g, 1, g.n_vertices
@@ -24,7 +24,7 @@ class AbandonView:
         self.time = 0.0
         self.last_visit_by = np.zeros((1, g.n_vertices))
         self.abandoned = False
-        self.config = SimpleNamespace(message_channel=channel, message_delay=0.2)
+        self.world = patrol_env.PatrolConfig(message_channel=channel, message_delay=0.2).world
 
     def leg_abandoned(self, i: int) -> bool:
         return self.abandoned
@@ -40,7 +40,7 @@ class AbandonView:
 
 
 def bind(policy, view, seed=0):
-    env = SimpleNamespace(view=view, config=SimpleNamespace(action_mode="any"))
+    env = SimpleNamespace(view=view, config=patrol_env.PatrolConfig(action_mode="any"))
     env.unwrapped = env
     policy.reset(env, seed=seed)
     return policy

@@ -44,9 +44,9 @@ class StubView:
         self.graph, self.n_robots, self.n_vertices = g, len(vertex), g.n_vertices
         self.vertex, self.goal = tuple(vertex), tuple(vertex if goal is None else goal)
         self.time, self.visit_log = float(time), tuple(log)
-        self.config = SimpleNamespace(
+        self.world = patrol_env.PatrolConfig(
             fidelity="graph", interference_mode="pause", message_channel="global", message_delay=0.2
-        )  # exact global table
+        ).world  # exact global table
 
     @property
     def last_visit(self):
@@ -68,7 +68,7 @@ class StubView:
 
 def bind(policy, view, seed=0):
     """Reset ``policy`` on a stub env that exposes ``view``; return the policy."""
-    env = SimpleNamespace(view=view, config=SimpleNamespace(action_mode="neighbors"))
+    env = SimpleNamespace(view=view, config=patrol_env.PatrolConfig(action_mode="neighbors"))
     env.unwrapped = env
     policy.reset(env, seed=seed)
     return policy

@@ -274,6 +274,108 @@ def test_the_env_layer_reads_its_config_through_the_layers():
     ]
 
 
+#: where the package's other modules may read flat options: a function that says why in a
+#: comment starting with this marker (it builds or prints the config in the user's option names)
+FLAT_MARKER = "# flat options:"
+
+
+def _package_flat_reads(tree, source: str):
+    """(line, function, source) of every flat-option read on a PatrolConfig outside a function
+    marked with :data:`FLAT_MARKER`: on ``cfg`` / ``config`` / ``<anything>.cfg`` /
+    ``<anything>.config``, or on a name the function assigns a ``PatrolConfig(...)`` /
+    ``PatrolConfig.from_dict(...)`` to; a parameter annotated with another type (a
+    ``MappoConfig`` named ``cfg``) is not one."""
+    flat = {f.name for f in dataclasses.fields(PatrolConfig)}
+
+    def made_here(fn) -> set[str]:
+        out = set()
+        for node in ast.walk(fn):
+            if not isinstance(node, ast.Assign):
+                continue
+            for target in node.targets:
+                pairs = [(target, node.value)]
+                if isinstance(target, ast.Tuple) and isinstance(node.value, ast.Tuple):
+                    pairs = list(zip(target.elts, node.value.elts))
+                for t, v in pairs:
+                    if (
+                        isinstance(t, ast.Name)
+                        and isinstance(v, ast.Call)
+                        and ast.unparse(v.func).split(".")[0] == "PatrolConfig"
+                    ):
+                        out.add(t.id)
+        return out
+
+    def other_types(fn) -> set[str]:
+        args = fn.args.posonlyargs + fn.args.args + fn.args.kwonlyargs
+        return {
+            a.arg
+            for a in args
+            if a.annotation is not None and "PatrolConfig" not in ast.unparse(a.annotation)
+        }
+
+    def scan(node, configs: set[str], where: str):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if FLAT_MARKER in (ast.get_source_segment(source, child) or ""):
+                    continue
+                yield from scan(
+                    child, (configs | made_here(child)) - other_types(child), child.name
+                )
+                continue
+            if isinstance(child, ast.Attribute) and child.attr in flat:
+                v = child.value
+                if (isinstance(v, ast.Name) and v.id in configs) or (
+                    isinstance(v, ast.Attribute) and v.attr in ("cfg", "config")
+                ):
+                    yield child.lineno, where, ast.unparse(child)
+            yield from scan(child, configs, where)
+
+    yield from scan(tree, {"cfg", "config"}, "<module>")
+
+
+def _package_modules():
+    root = Path(__file__).parents[1]
+    for top in ("patrol_env", "baselines", "agents"):
+        for path in sorted((root / top).rglob("*.py")):
+            rel = path.relative_to(root).as_posix()
+            if rel.startswith("patrol_env/sim/") or rel.startswith("patrol_env/config"):
+                continue  # the simulator has its own scan; config*.py builds the layers
+            yield rel, path.read_text()
+
+
+def test_the_package_reads_its_config_through_the_layers():
+    """Every module of patrol_env (but the config modules and the simulator, scanned above),
+    baselines and agents reads ``cfg.world`` / ``cfg.env`` (the coordination view's
+    ``world``), never a flat option, except in a function whose comment says why it needs
+    the option as the user wrote it (:data:`FLAT_MARKER`)."""
+    bad, marked = [], 0
+    for rel, text in _package_modules():
+        marked += text.count(FLAT_MARKER)
+        for line, fn, src in _package_flat_reads(ast.parse(text), text):
+            bad.append(f"{rel}:{line} ({fn}): {src}")
+    assert not bad, "flat options read outside the config modules:\n" + "\n".join(bad)
+    assert marked == 4  # cli.run_config, cli.setup_lines, evaluation_config, evaluation_setup
+    # the scan finds such reads where there are some, and skips what is not a PatrolConfig
+    probe = """
+def f(env, cfg: MappoConfig):
+    base = PatrolConfig(noise=0.1)
+    return env.unwrapped.config.action_mode, base.noise, cfg.map, base.world.duration
+
+def g(config):
+    return config.duration
+
+def h(cfg):
+    # flat options: printed as written
+    return cfg.noise
+"""
+    found = [(fn, src) for _, fn, src in _package_flat_reads(ast.parse(probe), probe)]
+    assert found == [
+        ("f", "env.unwrapped.config.action_mode"),
+        ("f", "base.noise"),
+        ("g", "config.duration"),
+    ]
+
+
 def test_the_simulator_never_touches_an_env_layer_field():
     """No module of patrol_env/sim names an option of the env layer as an attribute (the
     recording flags reach the simulator as its constructor's keywords), and a world config

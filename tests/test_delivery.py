@@ -76,6 +76,26 @@ def test_delivery_default_follows_the_mechanism_not_the_preset_name():
             assert pol.delivery_used == used
 
 
+def test_delivery_reads_the_world_config_of_any_view():
+    """The policies resolve delivery from the coordination view's ``world`` (the world config
+    the simulator runs), so a view made on the simulator alone, whose ``config`` is that world
+    config and has no flat ``message_channel``, decides as the env's own view does; a lossy
+    channel makes "global" an error through either."""
+    cfg = PatrolConfig(fidelity="ros", message_loss=0.25)
+    env = patrol_env.make(line_graph([10.0, 10.0]), n_robots=2, config=cfg)
+    env.reset(seed=0)
+    bare = patrol_env.CoordinationView(env.sim)
+    assert bare.config is bare.world is env.view.world is env.sim.cfg
+    for config in (cfg, cfg.world, env.view.world, bare.world):
+        assert reference_agent_loop(config)
+        assert resolve_delivery(None, config) == "tables"
+        with pytest.raises(ValueError, match="loses coordination messages"):
+            resolve_delivery("global", config)
+    lossless = PatrolConfig(fidelity="ros").world
+    assert resolve_delivery("global", lossless) == "global"
+    assert not reference_agent_loop(None)
+
+
 @pytest.mark.parametrize("alg", ["GBS", "SEBS", "CBLS", "DTAG", "DTAP"])
 def test_the_ros_mechanisms_set_by_hand_give_the_ros_episode(alg):
     """A user who sets the ros preset's fields by hand under fidelity="graph" gets exactly the

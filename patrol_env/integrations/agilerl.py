@@ -44,10 +44,9 @@ class AgileRLParallelEnv(ParallelEnv):
     """A :class:`~patrol_env.env.PatrolEnv` with the mask in the infos (module docstring)."""
 
     def __init__(self, env, env_defined_actions: bool = True) -> None:
-        if env.config.obs_mode != "flat":
-            raise ValueError(
-                f'api="agilerl" needs the flat observation, not obs_mode={env.config.obs_mode!r}'
-            )
+        mode = env.config.env.observation.mode
+        if mode != "flat":
+            raise ValueError(f'api="agilerl" needs the flat observation, not obs_mode={mode!r}')
         self.env = env
         #: whether the infos carry ``env_defined_actions`` (MADDPG and MATD3 need False)
         self.env_defined_actions = env_defined_actions

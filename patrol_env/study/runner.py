@@ -76,7 +76,9 @@ def execute(job: Job) -> tuple[dict[str, Any], dict[str, bytes]]:
         "exchanges": encode_array(np.asarray(rec["exchanges"]).reshape(-1, 3)),
     }
     series["idleness"] = encode_array(
-        idleness_series(rec["visits"], env.unwrapped.n_vertices, env.unwrapped.config.duration)
+        idleness_series(
+            rec["visits"], env.unwrapped.n_vertices, env.unwrapped.config.world.duration
+        )
     )
     if job.record_routes:
         series["routes"] = encode_array(np.asarray(rec["routes"]).reshape(-1, 3))

@@ -417,9 +417,10 @@ class StudySpec:
                 graphs[m] = (resolve_map(m), map_identity(m))
             g, mid = graphs[m]
             cfg = PatrolConfig(**combo)
-            if cfg.start_vertices is None:
-                cfg = cfg.replace(start_vertices=default_start_vertices(g, cfg.n_robots))
-            if cfg.anomalies is None:
+            world = cfg.world
+            if world.start_vertices is None:
+                cfg = cfg.replace(start_vertices=default_start_vertices(g, world.n_robots))
+            if world.anomalies.vertices is None:
                 cfg = cfg.replace(anomalies=default_anomalies(g))
             try:
                 cfg.check_against(g.n_vertices, m)
@@ -442,8 +443,9 @@ class StudySpec:
             for alg in self.algorithms:
                 if not (self.params.get(alg) or _is_model(alg)):
                     continue
-                if (alg, m, cfg.n_robots) not in probed:
-                    probed.add((alg, m, cfg.n_robots))
+                n_robots = cfg.world.n_robots
+                if (alg, m, n_robots) not in probed:
+                    probed.add((alg, m, n_robots))
                     self._probe(alg, policies[alg], m, configs[k, alg])
         out = []
         for seed in self.seeds:
@@ -489,7 +491,7 @@ class StudySpec:
             with_params = f" with parameters {params}" if params else ""
             raise StudyError(
                 f"algorithm {alg!r}{with_params} cannot run on map {m!r} with "
-                f"{cfg.n_robots} robots: {type(e).__name__}: {e}"
+                f"{cfg.world.n_robots} robots: {type(e).__name__}: {e}"
             ) from None
 
     # ---- serialisation --------------------------------------------------------------------
