@@ -62,21 +62,25 @@ average with weight 1/2; rho = 0 during the first episode).  Without it a per-de
 makes decisions that come sooner cost less (docs/agents.md, Choosing the reward and the discount); with it a step's expected
 reward no longer scales with its duration.  ``reward_rate`` reads rho.
 
-``reward_interval_weight=w`` (default 0; dimensionless) adds a team term of the view, before
-the reward rate and the attribution, whose episode sum is exactly ``-w * T / s^2`` times the
-code's average idleness (T = ``duration``, s = ``idleness_scale``; ``summarize_intervals``: the
-mean over vertices of each vertex's mean revisit interval, a vertex with no interval yet
-counting 0 instead of being left out), the same scale as the plain term, whose episode sum is
-``-T / s^2`` times the time-averaged idleness.  Each visit of v that closes an interval ``iv``
+``reward_interval_weight=w`` (default 0; dimensionless) is the env's average-idleness reward
+term (the ``PatrolConfig`` option ``reward_interval_weight``, computed in
+:mod:`patrol_env.reward`): the view passes it to its parallel envs (giving it both ways with
+two values is an error), so the term is in the parallel env's rewards, before the reward rate
+and the attribution.  Its episode sum is exactly ``-w * T / s^2`` times the code's average
+idleness (T = ``duration``, s = ``idleness_scale``; ``summarize_intervals``: the mean over
+vertices of each vertex's mean revisit interval, a vertex with no interval yet counting 0
+instead of being left out), the same scale as the plain term, whose episode sum is ``-T /
+s^2`` times the time-averaged idleness.  Each visit of v that closes an interval ``iv``
 changes v's running mean interval ``g_v = S_v / c_v`` (S_v the sum of its c_v intervals) by
-``(iv - g_v) / (c_v + 1)`` (by ``iv`` for its first interval), and the term pays
-``-w * T / (m s^2)`` times that change: a visit that comes before v's mean interval has elapsed
-earns, a late one costs, and the changes telescope to the final per-vertex means.  The return
-is then ``-(T / s^2) * (TAI + w * AI)`` up to a constant, so a 1 % change of AI weighs as much
-as a 1 % change of TAI when ``w = TAI / AI`` (docs/agents.md, "Choosing the reward and the
-discount").  Exact for the visits the simulator registers (each step reads them from
-``sim.visit_log``).  The term depends on each vertex's interval count and mean, which the
-plain observations do not show; ``obs_visit_stats=True`` (graph mode) adds them.
+``(iv - g_v) / (c_v + 1)`` (by ``iv`` for its first interval), and the term pays ``-w * T /
+(m s^2)`` times that change: a visit that comes before v's mean interval has elapsed earns, a
+late one costs, and the changes telescope to the final per-vertex means.  The return is then
+``-(T / s^2) * (TAI + w * AI)`` up to a constant, so a 1 % change of AI weighs as much as a 1 %
+change of TAI when ``w = TAI / AI`` (docs/agents.md, "Choosing the reward and the discount").
+Exact for the visits the simulator registers.  The term depends on each vertex's interval
+count and mean, which the plain observations do not show; ``obs_visit_stats=True`` (graph
+mode) adds them.  :meth:`PatrolDecisionEnv.set_interval_weight` changes the weight between
+steps (a training loop's dual ascent).
 
 Experimental reward terms
 -------------------------
@@ -101,8 +105,9 @@ the average idleness earns as much as a 1 % drop of the time-averaged idleness. 
 the same for every visit, while the metric's gain from a visit to v grows with v's mean
 interval squared.
 
-``interval_form`` (default ``"exact"``: as above) changes how ``reward_interval_weight`` is paid.
-``"continuous"`` pays the same target as a cost per second: minus ``w / (m s^2)`` times the time
+``interval_form`` (default ``"exact"``: as above, the env's term) changes how
+``reward_interval_weight`` is paid: the two other forms are the view's own terms (the env
+option must then stay 0).  ``"continuous"`` pays the same target as a cost per second: minus ``w / (m s^2)`` times the time
 integral over the step of ``sum_v h_v(t)``, with ``h_v(t) = (S_v + t - last_v) / (c_v + 1)`` the
 mean revisit interval v would have if it were visited now (its idleness for a vertex with no
 interval yet).  A vertex revisited steadily every g s has ``h_v`` about g, so the episode sum is
@@ -335,7 +340,8 @@ class PatrolDecisionEnv(gym.Env):
         attribution: ``"robot"`` or ``"event"`` (see Rewards and attribution).
         time_gamma: discount per simulated second applied inside a returned reward (0 < g <= 1).
         average_reward: subtract the running reward rate times the step duration.
-        reward_interval_weight: weight of the average-idleness team term (see Rewards).
+        reward_interval_weight: weight of the average-idleness team term, passed to the
+            env's ``reward_interval_weight`` (see Rewards).
         experimental: an :class:`ExperimentalReward` (or a mapping of its fields): research
             terms no shipped model uses (see Experimental reward terms).
         robot_id: append a one-hot of the robot id to the observation.
@@ -376,6 +382,24 @@ class PatrolDecisionEnv(gym.Env):
                     f"options: ExperimentalReward.split_legacy)"
                 )
         exp = ExperimentalReward.from_dict(experimental)
+        in_env = options.get("reward_interval_weight")
+        if in_env is None and config is not None:
+            in_env = config.env.reward.interval_weight
+        #: the exact form is the env's own reward term (patrol_env/reward.py): passed through
+        self._env_interval = exp.interval_form == "exact"
+        if self._env_interval and reward_interval_weight:
+            if in_env and in_env != reward_interval_weight:
+                raise ValueError(
+                    f"reward_interval_weight={reward_interval_weight!r} and the env option "
+                    f"reward_interval_weight={in_env!r}: give it once"
+                )
+            options["reward_interval_weight"] = reward_interval_weight
+        elif not self._env_interval and in_env:
+            raise ValueError(
+                f"the env option reward_interval_weight={in_env!r} pays the exact form; "
+                f"interval_form={exp.interval_form!r} pays the view's own: pass the weight as "
+                f"PatrolDecisionEnv(reward_interval_weight=...) only"
+            )
         if config is not None:
             options["config"] = config
         self._options = dict(options)
@@ -401,8 +425,12 @@ class PatrolDecisionEnv(gym.Env):
         self._sq_weight = exp.sq_weight
         self._visit_bonus = exp.visit_bonus
         self._interval_form = exp.interval_form
-        self.reward_interval_weight = reward_interval_weight
-        self._track_intervals = self.reward_interval_weight > 0
+        if self._env_interval:
+            self.reward_interval_weight = self.par.config.env.reward.interval_weight
+        else:
+            self.reward_interval_weight = reward_interval_weight
+        #: the view's own interval sums: the experimental forms only
+        self._track_intervals = not self._env_interval and self.reward_interval_weight > 0
         self._reference: dict[int, np.ndarray] = {}  # linear form: per parallel env
         self.reward_rate = 0.0
         self._episodes = 0
@@ -445,6 +473,9 @@ class PatrolDecisionEnv(gym.Env):
             if isinstance(entry, tuple):
                 the_map, opts["n_robots"] = entry
             env = make(the_map, render_mode=self._render, **opts)
+            weight = getattr(self, "reward_interval_weight", None)
+            if self._env_interval and weight is not None:  # after set_interval_weight
+                env.episode_reward.set_interval_weight(weight)
             if self._envs:
                 first = next(iter(self._envs.values()))
                 a, b = first.possible_agents[0], env.possible_agents[0]
@@ -559,6 +590,11 @@ class PatrolDecisionEnv(gym.Env):
         """Change ``reward_interval_weight`` from the next step on (a training loop's dual
         update, :func:`agents.train.train` ``interval_target``); the env must have been built
         with a weight > 0, so that it keeps the interval sums the term reads."""
+        if self._env_interval:  # the env's term, in every cached parallel env
+            for env in self._envs.values():
+                env.episode_reward.set_interval_weight(weight)
+            self.reward_interval_weight = float(weight)
+            return
         if not self._track_intervals:
             raise ValueError(
                 "set_interval_weight: build the env with reward_interval_weight > 0 "
@@ -656,14 +692,12 @@ class PatrolDecisionEnv(gym.Env):
 
     def _interval_term(self, k: int, t1: float) -> float:
         """The average-idleness team term of a step that registered ``k`` visits and ended at
-        ``t1``, in the experimental ``interval_form`` (see Rewards)."""
+        ``t1``, in the experimental ``interval_form`` "linear" or "continuous" (see
+        Experimental reward terms; the exact form is the env's reward term)."""
         scale = self.reward_interval_weight / (self.m * self.config.env.idleness_scale**2)
-        form = self._interval_form
-        if form == "linear":
+        if self._interval_form == "linear":
             return scale * self._linear_bonus(k)
-        if form == "continuous":
-            return -scale * self._interval_integral(k, t1)
-        return -scale * self.config.world.duration * self._interval_change(k)
+        return -scale * self._interval_integral(k, t1)
 
     def _new_visits(self, k: int) -> list:
         """The last ``k`` entries ``(t, robot, vertex)`` of the simulator's visit log (the
@@ -676,23 +710,6 @@ class PatrolDecisionEnv(gym.Env):
                 f"reward_interval_weight: {k} visits in one step but the visit log keeps {len(log)}"
             )
         return log[len(log) - k :]
-
-    def _interval_change(self, k: int) -> float:
-        """Change of the sum over vertices of the mean revisit interval (0 for a vertex with
-        no interval) over the last ``k`` registered visits (see Rewards)."""
-        last, seen, isum, icnt = self._iv_last, self._iv_seen, self._iv_sum, self._iv_cnt
-        change = 0.0
-        for t, _, v in self._new_visits(k):
-            if seen[v]:
-                c = icnt[v]
-                total = isum[v] + (t - last[v])
-                change += total / (c + 1) - (isum[v] / c if c else 0.0)
-                isum[v] = total
-                icnt[v] = c + 1
-            else:
-                seen[v] = True
-            last[v] = t
-        return change
 
     def _linear_bonus(self, k: int) -> float:
         """Sum of ``g_v^2`` over the last ``k`` registered visits that close an interval, with

@@ -469,6 +469,10 @@ class TrainConfig:
         policy = meta.get("policy", "mlp")
         opts = {k: v for k, v in saved.items() if k not in _OWN_FIELDS and v != default.get(k)}
         view, exp = ExperimentalReward.split_legacy(meta.get("view", {}))
+        if "reward_interval_weight" in opts and opts["reward_interval_weight"] == view.get(
+            "reward_interval_weight"
+        ):  # the view's keyword, which passed it to the env
+            del opts["reward_interval_weight"]
         dual = meta.get("dual")
         if dual:
             exp = ExperimentalReward(

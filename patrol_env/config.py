@@ -98,6 +98,7 @@ OBS_KNOWLEDGE = ("team", "channels")
 _ENV_NUMBERS: dict[str, tuple[float, float, bool, bool]] = {
     "reward_f_weight": (-MAX_WEIGHT, MAX_WEIGHT, False, False),
     "reward_consensus_bonus": (0.0, MAX_WEIGHT, False, False),
+    "reward_interval_weight": (0.0, MAX_WEIGHT, False, False),
     "idleness_scale": (MIN_SCALE, MAX_SCALE, False, False),
 }
 #: Every plain number option: world and env.
@@ -321,7 +322,7 @@ class PatrolConfig:
             revisit intervals so far / ``idleness_scale`` (0 before the first) and ``1 / (c_v +
             1)`` for its c_v completed intervals (the weight of v's next interval in that mean),
             from the broadcast visits; the state that the paper's average idleness (and the
-            decision view's ``reward_interval_weight``) depends on.
+            ``reward_interval_weight`` term) depends on.
         obs_idleness: graph mode only: what the idleness column [0] is built from.
             "shared" (default): the simulator's team-wide last visits (every robot knows every
             visit at once, whatever the message channel does).  "known": each robot's own
@@ -347,6 +348,11 @@ class PatrolConfig:
             visits, divided by ``idleness_scale``) or "none".
         reward_f_weight: added team term ``w * (F(t) - F(t_prev))`` (pooled F-score change).
         reward_consensus_bonus: added team term, paid once when consensus is first reached.
+        reward_interval_weight: w >= 0, added team term: per registered visit that closes a
+            revisit interval, ``-w * duration / (m * idleness_scale**2)`` times the change of
+            the sum over vertices of the mean revisit interval, so an episode's terms sum to
+            ``-w * duration / idleness_scale**2`` times the average idleness (a vertex with no
+            interval yet counting 0); patrol_env/reward.py.
         idleness_scale: seconds per unit of idleness in observations and rewards.
         quorum_fraction: q = ceil(quorum_fraction * n) robots make a quorum (0.85 -> 7 of 8).
     Recording (for plots; off keeps episodes fast)
@@ -434,6 +440,7 @@ class PatrolConfig:
     reward: str = "idleness"
     reward_f_weight: float = 0.0
     reward_consensus_bonus: float = 0.0
+    reward_interval_weight: float = 0.0
     idleness_scale: float = 100.0
     quorum_fraction: float = 0.85
     record_series: bool = False

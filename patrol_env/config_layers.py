@@ -56,11 +56,12 @@ class Action:
 class Reward:
     """The parallel env's reward parameters, with the idleness unit ``EnvConfig.idleness_scale``
     the one config its reward is computed from (patrol_env/reward.py; docs/env.md, "Reward
-    knobs", lists them and the terms the decision view and the trainers add)."""
+    knobs", lists them and the learners' own hyper-parameters)."""
 
     kind: str = _from("reward")
     f_weight: float = _from("reward_f_weight")
     consensus_bonus: float = _from("reward_consensus_bonus")
+    interval_weight: float = _from("reward_interval_weight")
 
 
 @dataclass(frozen=True)

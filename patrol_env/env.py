@@ -83,8 +83,11 @@ Rewards
 the step of the mean instantaneous idleness, divided by ``idleness_scale**2`` (so the episode
 return is ``-duration * time_avg_idleness / idleness_scale**2``).  ``reward="visit"``: each robot
 gets the idleness (/ ``idleness_scale``) of every vertex it visits.  ``"none"``: 0.  Optional
-team terms: ``reward_f_weight * (F(t) - F(t_prev))`` and ``reward_consensus_bonus`` once, when
-consensus is first reached.
+team terms: ``reward_f_weight * (F(t) - F(t_prev))``, ``reward_consensus_bonus`` once, when
+consensus is first reached, and the average-idleness term of ``reward_interval_weight`` w:
+each visit that closes a revisit interval pays ``-w * duration / (m * idleness_scale**2)``
+times the change of the sum of the vertices' mean intervals, so the episode's terms sum to
+``-w * duration / idleness_scale**2 * avg_idleness`` (:mod:`patrol_env.reward`).
 
 Starting State
 --------------
@@ -253,6 +256,9 @@ off by default and leave every default trajectory and value as it was (the finge
   its sight (:mod:`patrol_env.sim.knowledge`); same layouts, and with the default ``"team"``
   the same values and trajectories.  ``patrol-env train``, ``evaluate`` and ``python -m
   agents.mappo`` default to it.
+* v0, 2026-12-25.  Opt-in reward term ``reward_interval_weight`` (the average-idleness term
+  the decision view paid as its own, now the env's: the view passes its keyword through,
+  with the same rewards); with the default 0 the same rewards.
 """
 
 from __future__ import annotations
@@ -437,7 +443,7 @@ class PatrolEnv(ParallelEnv):
         #: the centralised state's space (see :mod:`patrol_env.state`)
         self.state_space = state_space(m, n, world.duration, layer.idleness_scale)
         #: the reward (patrol_env/reward.py), from the env config's reward layer
-        self._reward = EpisodeReward(layer, n, m)
+        self._reward = EpisodeReward(layer, n, m, world.duration)
         # masks, built once, read-only: choice masks per vertex and "keep going" one-hots
         eye = np.eye(m, dtype=np.int8)
         if layer.action.mode == "neighbors":
@@ -595,6 +601,13 @@ class PatrolEnv(ParallelEnv):
     def done(self) -> bool:
         """Whether the episode has reached its end (truncation at ``duration``)."""
         return self.sim.done
+
+    @property
+    def episode_reward(self) -> EpisodeReward:
+        """The reward computation of this env (:mod:`patrol_env.reward`, built from
+        ``config.env.reward``); a learner may change its average-idleness weight between steps
+        (``episode_reward.set_interval_weight``)."""
+        return self._reward
 
     # ---- the thin layer over the core (also used by agents.PatrolDecisionEnv) ---------------
     def apply_goals(self, goals: dict[int, int]) -> None:

@@ -89,6 +89,7 @@ _NEW_AT_FORMER = (
     ("obs_knowledge", "team"),
     ("lane_widths", "chord"),
     ("head_on_avoidance", "none"),
+    ("reward_interval_weight", 0.0),
 )
 #: today's name -> the name a job's id was computed with (the renamed options)
 _STORED_NAMES = {new: old for old, new in RENAMED.items()}
@@ -157,7 +158,8 @@ class Job:
         # when it is not "team", the observation there was before the field existed (the
         # honest observation changes a learned policy's episode, never a scripted one's), and
         # ``lane_widths`` only when it is not "chord", the single-lane classes there were;
-        # ``head_on_avoidance`` only when it is not "none", the meeting rule there was
+        # ``head_on_avoidance`` only when it is not "none", the meeting rule there was, and
+        # ``reward_interval_weight`` only when it is not 0, the reward there was
         cfg = {
             _STORED_NAMES.get(k, k): v
             for k, v in self.config.items()
