@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import math
+from pathlib import Path
 
 import pytest
 
@@ -39,6 +40,14 @@ def test_every_computed_scalar_metric_has_exactly_one_entry():
     assert at_end == {k for k, m in METRICS.items() if m.where == "summary"}
     infos = env.unwrapped._infos(env.unwrapped.metrics(), 0.0)["robot_0"]
     assert live <= set(infos)  # the infos carry every live metric as a float
+
+
+def test_every_metric_is_defined_in_the_docs():
+    """docs/metrics.md defines every registered key (a new metric's definition is written
+    there, docs/architecture.md "What a change touches")."""
+    text = (Path(__file__).parents[1] / "docs" / "metrics.md").read_text()
+    missing = [key for key in METRICS if f"`{key}`" not in text]
+    assert not missing, f"registered metrics not defined in docs/metrics.md: {missing}"
 
 
 def test_entries_are_well_formed():
