@@ -42,6 +42,56 @@ def _on_leg(leg, d: float, edge0, cost: np.ndarray) -> tuple[int, int, float]:
     return int(a), int(b), (1.0 if prog > 1.0 else prog) if prog > 0.0 else 0.0
 
 
+def _travelling_edges(
+    sims: Sequence, nows: list[float], ks: np.ndarray, rs: np.ndarray, deps: np.ndarray
+) -> tuple[list[int], list[int], list[float]]:
+    """(edge starts, edge ends, progresses) of the travelling robots ``(ks, rs)`` (on a leg
+    of positive length, ``depart <= now < arrival``; ``deps`` their departures), robot by
+    robot: :func:`robot_edge`'s values.  A robot with one covered-path piece on a leg that
+    starts at a vertex (the common case) is located inline, with the operations of
+    ``arc_at`` and :func:`_on_leg` in their order; any other through those functions."""
+    starts: list[int] = []
+    ends: list[int] = []
+    progress: list[float] = []
+    k_prev = -1
+    bisect_right = bisect.bisect_right
+    for k, i, dep in zip(ks.tolist(), rs.tolist(), deps.tolist()):
+        if k != k_prev:
+            k_prev = k
+            sim = sims[k]
+            t = nows[k]
+            legs, arcs_of, item = sim.leg, sim.leg_arcs, sim.graph.cost.item
+        arcs = arcs_of[i]
+        verts, cum = legs[i]
+        if len(arcs) != 1 or verts[0] < 0:
+            d = 0.0 if t <= dep else arc_at(arcs, t)
+            a, b, pr = _on_leg(legs[i], d, sim.leg_edge0[i], sim.graph.cost)
+            starts.append(a)
+            ends.append(b)
+            progress.append(pr)
+            continue
+        if t <= dep:
+            d = 0.0
+        else:  # arc_at of one piece
+            t0, t1, s0, s1 = arcs[0]
+            if t <= t0:
+                d = s0
+            elif t <= t1:
+                d = s0 + (s1 - s0) * ((t - t0) / (t1 - t0) if t1 > t0 else 1.0)
+            else:
+                d = s1
+        j = bisect_right(cum, d) - 1
+        last = len(verts) - 2
+        j = 0 if j < 0 else (last if j > last else j)
+        a, b = verts[j], verts[j + 1]
+        c = item(a, b)
+        pr = float((d - cum[j]) / c if c > 0 else 0.0)
+        starts.append(a)
+        ends.append(b)
+        progress.append((1.0 if pr > 1.0 else pr) if pr > 0.0 else 0.0)
+    return starts, ends, progress
+
+
 # ---- the per-step snapshot ------------------------------------------------------------------
 class Constants:
     """The per-episode constants the writers read, as (B,) float64 arrays: ``scale``
@@ -161,14 +211,7 @@ class Snapshot:
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             elif len(ks):
                 starts, ends = starts.copy(), ends.copy()
-                nows, deps = s.now.tolist(), depart[ks, rs].tolist()
-                edges = []
-                for j, (k, i) in enumerate(zip(ks.tolist(), rs.tolist())):
-                    sim = sims[k]
-                    t = nows[k]  # leg_distance_done of a robot on its leg (depart <= t < arrival)
-                    d = 0.0 if t <= deps[j] else arc_at(sim.leg_arcs[i], t)
-                    edges.append(_on_leg(sim.leg[i], d, sim.leg_edge0[i], sim.graph.cost))
-                a, b, p = zip(*edges)
+                a, b, p = _travelling_edges(sims, s.now.tolist(), ks, rs, depart[ks, rs])
                 starts[ks, rs], ends[ks, rs], progress[ks, rs] = a, b, p
             s.edge = (starts, ends, progress)
         if knowledge and first.knowledge is not None:
