@@ -176,11 +176,12 @@ def test_step_output_needs_no_completion_by_torchrl(trl):
     assert ends >= 2
 
 
-def _twin_collections(trl, obs_mode: str):
+def _twin_collections(trl, obs_mode: str, devices=None):
     """Collector batches over the env and over a twin that takes TorchRL's own step,
     ``step_mdp`` and ``maybe_reset`` (EnvBase._step_and_maybe_reset), with the same seeds
     and the same seeded random masked policy; episodes of 3 robots on office that end at
-    different steps (TorchRL's partial resets)."""
+    different steps (TorchRL's partial resets).  ``devices``: instead, the env built with
+    each of these two ``device`` arguments."""
     import torch
     from tensordict.nn import TensorDictModule
     from torchrl.collectors import Collector
@@ -198,7 +199,11 @@ def _twin_collections(trl, obs_mode: str):
         _step_and_maybe_reset = EnvBase._step_and_maybe_reset
 
     out = []
-    for cls in (trl.PatrolTorchRLEnv, TorchRLStep):
+    if devices is None:
+        twins = [(trl.PatrolTorchRLEnv, {}), (TorchRLStep, {})]
+    else:
+        twins = [(trl.PatrolTorchRLEnv, {"device": d}) for d in devices]
+    for cls, kw in twins:
         env = cls(
             "office",
             3,
@@ -206,6 +211,7 @@ def _twin_collections(trl, obs_mode: str):
             duration=90.0,
             obs_mode=obs_mode,
             episode_metrics=("time_avg_idleness",),
+            **kw,
         )
         env.set_seed(2)
         policy = TensorDictModule(
@@ -242,6 +248,26 @@ def test_one_pass_step_gives_torchrls_step_mdp_and_resets(trl, obs_mode):
         ends += int(done.sum())
         assert not bool(done.all(0).any())  # the episodes end at different steps
     assert ends >= 4
+
+
+@pytest.mark.parametrize("obs_mode", ["flat", "graph"])
+def test_device_less_default_collects_what_a_cpu_env_collects(trl, obs_mode):
+    """The env has no device by default (so that a Collector built without ``device=`` does
+    not cast its carrier to the env's device every step): its tensors are CPU tensors, and a
+    Collector gives the batches of the env built with ``device="cpu"``, every key, dtype and
+    value, across partial resets."""
+    import torch
+
+    assert trl.PatrolTorchRLEnv("ring", 2, n_robots=2).device is None
+    bare, cpu = _twin_collections(trl, obs_mode, devices=(None, "cpu"))
+    for a, b in zip(bare, cpu, strict=True):
+        keys = set(b.keys(True, True))
+        assert set(a.keys(True, True)) == keys
+        for key in keys:
+            assert a[key].device == torch.device("cpu"), key
+            assert a[key].shape == b[key].shape and a[key].dtype == b[key].dtype, key
+            assert torch.equal(a[key], b[key]), key
+    assert sum(int(td["next", "done"].sum()) for td in bare) >= 4
 
 
 def test_next_root_is_new_containers_over_the_steps_tensors(trl):

@@ -46,9 +46,11 @@ batch), ``torch.from_numpy`` views of the batched env's per-step copies (no seco
 ``step_and_maybe_reset`` (what a collector calls every frame) is the env's own: the step,
 TorchRL's ``step_mdp`` and ``maybe_reset`` in one pass, with the same output (new containers
 over the step's tensors, as ``step_mdp`` makes them).
-With TorchRL's ``Collector``, pass ``device=env.device``: without it the collector's carrier
-has no device and is cast to the env's device every step (7 % of a B = 16 collection in
-a profile, docs/results/perf-torchrl.md).  ``set_seed(s)``
+The env has no device by default (``device=None``; its tensors are CPU tensors): a
+``Collector`` built without ``device=`` then keeps its carrier as it is, where over an env
+with a device it casts the carrier to that device every step (``Collector.rollout``,
+torchrl/collectors/_single.py; about 8 % of a B = 16 collection, docs/results/perf-2026-12-25.md).
+``set_seed(s)``
 sets the base seed of the next full reset; episode seeds derive from it as documented in
 :mod:`patrol_env.batch`.
 """
@@ -122,7 +124,7 @@ class PatrolTorchRLEnv(EnvBase):
             reported as ``("episode", name)`` when an episode ends (e.g.
             ``("time_avg_idleness",)``; one name, a sequence or None; an unknown name is an
             ``InputError`` with the close names).
-        device: torch device of the outputs (default CPU).
+        device: torch device of the outputs; None (default): no device, CPU tensors.
         max_robots: pad the robot axis to this many robots.
         **options: :class:`~patrol_env.config.PatrolConfig` fields, as for
             :func:`patrol_env.make`.
@@ -137,7 +139,7 @@ class PatrolTorchRLEnv(EnvBase):
         *,
         maps: Any = None,
         episode_metrics: tuple[str, ...] = (),
-        device: Any = "cpu",
+        device: Any = None,
         max_robots: int | None = None,
         **options: Any,
     ) -> None:
@@ -161,6 +163,8 @@ class PatrolTorchRLEnv(EnvBase):
         self.episode_metrics = episode_metrics
         self._seed: int | None = None
         self._cpu = torch.device("cpu")
+        #: the device of the tensordicts built here (None: a device-less env, CPU tensors)
+        self._td_device = None if self.device is None else self._cpu
         self._group_size = torch.Size([num_envs, self.batch.N])
         self._make_specs()
         self._action_leaf = self.action_spec[GROUP, "action"]
@@ -262,13 +266,13 @@ class PatrolTorchRLEnv(EnvBase):
     def _obs_td(self, obs: dict, info, rew=None, done=None) -> TensorDict:
         b = self.batch
         B, N = b.num_envs, b.N
-        cpu = self._cpu
+        dev = self._td_device
         mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
         self._action_leaf.update_mask(mask)
         o = obs["observation"]
         if b.graph_mode:
             ob = TensorDict._new_unsafe(
-                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=cpu
+                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=dev
             )
         else:
             ob = torch.from_numpy(o)
@@ -294,7 +298,7 @@ class PatrolTorchRLEnv(EnvBase):
         clock[:, 1] = info["elapsed"]
         c = torch.from_numpy(clock)
         out = {
-            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=cpu),
+            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=dev),
             "state": torch.from_numpy(obs["state"]),
             "time": c[:, 0:1],
             "elapsed": c[:, 1:2],
@@ -312,10 +316,10 @@ class PatrolTorchRLEnv(EnvBase):
                         metrics[:, j] = final[k]
             m = torch.from_numpy(metrics)
             out["episode"] = TensorDict._new_unsafe(
-                {k: m[:, j : j + 1] for j, k in enumerate(names)}, batch_size=(B,), device=cpu
+                {k: m[:, j : j + 1] for j, k in enumerate(names)}, batch_size=(B,), device=dev
             )
-        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
-        return td if self.device == cpu else td.to(self.device)
+        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
+        return td if self.device in (None, self._cpu) else td.to(self.device)
 
     def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
         """TorchRL's per-step completion of a step's output (reshape rewards and done flags
@@ -368,8 +372,8 @@ class PatrolTorchRLEnv(EnvBase):
         if (
             self.run_type_checks
             or self._post_step_mdp_hooks is not None
-            or self.device != self._cpu
-            or tensordict.device != self._cpu
+            or self.device not in (None, self._cpu)
+            or tensordict.device not in (None, self._cpu)
             or tensordict.batch_size != self.batch_size
             or "_step" in tensordict.keys()
             or "next" in tensordict.keys()
@@ -404,9 +408,9 @@ class PatrolTorchRLEnv(EnvBase):
                         group[kg] = vg.copy() if is_tensor_collection(vg) else vg
             else:
                 out[k] = v.copy() if is_tensor_collection(v) else v
-        cpu = self._cpu
-        out[GROUP] = TensorDict._new_unsafe(group, batch_size=self._group_size, device=cpu)
-        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
+        dev = self._td_device
+        out[GROUP] = TensorDict._new_unsafe(group, batch_size=self._group_size, device=dev)
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
 
     def _set_seed(self, seed: int | None) -> None:
         self._seed = None if seed is None else validate_seed(seed, "set_seed(seed)")
