@@ -349,9 +349,9 @@ def add_parsers(sub: Any) -> None:
         "--reward-interval-weight",
         type=float,
         default=0.0,
-        help="decision-view term: minus this weight times T/s^2 times the average "
-        "idleness, paid per visit as the change of the vertex's mean interval "
-        "(agents.PatrolDecisionEnv reward_interval_weight)",
+        help="average-idleness term: minus this weight times T/s^2 times the average "
+        "idleness, paid per visit as the change of the vertex's mean interval (the env's "
+        "reward_interval_weight, passed by agents.PatrolDecisionEnv)",
     )
     t.add_argument(
         "--reward-sq-weight",
