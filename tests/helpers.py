@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import networkx as nx
+import numpy as np
 
 from patrol_env.maps import PACKAGED_MAP_DIR, from_networkx
 
@@ -101,3 +102,13 @@ def run_rand(env, seed: int, on_step) -> None:
     while env.agents:
         obs, _, _, _, infos = env.step(policy.act(obs, infos))
         on_step(obs)
+
+
+def random_masked_actions(mask, rng):
+    """One uniformly drawn valid action per episode and robot of a batched ``action_mask``
+    (B, n, A), in the generator's order (episode by episode, robot by robot)."""
+    acts = np.zeros(mask.shape[:2], dtype=np.int64)
+    for k in range(mask.shape[0]):
+        for i in range(mask.shape[1]):
+            acts[k, i] = rng.choice(np.flatnonzero(mask[k, i]))
+    return acts

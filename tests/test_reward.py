@@ -10,7 +10,7 @@ import pytest
 
 import patrol_env
 from patrol_env.config import ConfigError, PatrolConfig
-from tests.helpers import line_graph
+from tests.helpers import line_graph, random_masked_actions
 
 
 def shuttle(env) -> tuple[list[float], list[float]]:
@@ -93,12 +93,7 @@ def test_every_env_pays_the_interval_term():
     obs, _ = benv.reset(seed=5)
     sums = np.zeros(2)
     while True:
-        mask = obs["action_mask"]
-        acts = np.zeros(mask.shape[:2], dtype=np.int64)
-        for k in range(mask.shape[0]):
-            for i in range(mask.shape[1]):
-                acts[k, i] = rng.choice(np.flatnonzero(mask[k, i]))
-        obs, rew, _, trunc, _ = benv.step(acts)
+        obs, rew, _, trunc, _ = benv.step(random_masked_actions(obs["action_mask"], rng))
         sums += rew[:, 0]
         if trunc.any():  # the other episode is mid-way: its terms so far, the same rule
             break

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import patrol_env
+from tests.helpers import random_masked_actions
 
 CASES = {
     "idleness": dict(n_robots=3, duration=600.0),
@@ -78,12 +79,7 @@ def batch_sums(opts, seed):
     rng = np.random.default_rng(seed)
     tot = np.zeros(2)
     while True:
-        mask = obs["action_mask"]
-        acts = np.zeros(mask.shape[:2], dtype=np.int64)
-        for k in range(mask.shape[0]):
-            for i in range(mask.shape[1]):
-                acts[k, i] = rng.choice(np.flatnonzero(mask[k, i]))
-        obs, rew, _, trunc, _ = benv.step(acts)
+        obs, rew, _, trunc, _ = benv.step(random_masked_actions(obs["action_mask"], rng))
         tot += rew.sum(axis=1)
         if trunc.any():
             return tot.tolist()
