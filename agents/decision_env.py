@@ -106,21 +106,22 @@ the same for every visit, while the metric's gain from a visit to v grows with v
 interval squared.
 
 ``interval_form`` (default ``"exact"``: as above, the env's term) changes how
-``reward_interval_weight`` is paid: the two other forms are the view's own terms (the env
-option must then stay 0).  ``"continuous"`` pays the same target as a cost per second: minus ``w / (m s^2)`` times the time
-integral over the step of ``sum_v h_v(t)``, with ``h_v(t) = (S_v + t - last_v) / (c_v + 1)`` the
-mean revisit interval v would have if it were visited now (its idleness for a vertex with no
-interval yet).  A vertex revisited steadily every g s has ``h_v`` about g, so the episode sum is
-about ``-w * T / s^2`` times the average idleness (``h_v`` rises between visits and drops at
-each).  Computed exactly, piecewise between the visits of the step.  ``"linear"`` pays the
-first-order change of the target, evenly over the episode: each visit that closes an interval of
-v pays ``+ w / (m s^2) * g_v^2``, with ``g_v`` a reference mean interval frozen within an
-episode: the per-vertex ``t / max(c_v, 1)`` at the end of the previous episodes of the same map
-entry (an average with weight 1/2, like the reward rate; ``interval_reference()`` reads it);
-during the first episode, ``t / c_v`` at the visit.  (Using the policy's *current* mean interval
-would reward longer intervals: a steady revisit every g s would collect ``(T / g) g^2``.)  At a
-fixed point the bonuses are the gradient of ``w`` times the average idleness in the visit
-counts, so a policy maximising the return is a stationary point of ``TAI + w * AI``.
+``reward_interval_weight`` is paid: the two other forms are the view's own terms (the env option
+must then stay 0). ``"continuous"`` pays the same target as a cost per second: minus ``w / (m
+s^2)`` times the time integral over the step of ``sum_v h_v(t)``, with ``h_v(t) = (S_v + t -
+last_v) / (c_v + 1)`` the mean revisit interval v would have if it were visited now (its
+idleness for a vertex with no interval yet). A vertex revisited steadily every g s has ``h_v``
+about g, so the episode sum is about ``-w * T / s^2`` times the average idleness (``h_v`` rises
+between visits and drops at each). Computed exactly, piecewise between the visits of the step.
+``"linear"`` pays the first-order change of the target, evenly over the episode: each visit that
+closes an interval of v pays ``+ w / (m s^2) * g_v^2``, with ``g_v`` a reference mean interval
+frozen within an episode: the per-vertex ``t / max(c_v, 1)`` at the end of the previous episodes
+of the same map entry (an average with weight 1/2, like the reward rate;
+``interval_reference()`` reads it); during the first episode, ``t / c_v`` at the visit. (Using
+the policy's *current* mean interval would reward longer intervals: a steady revisit every g s
+would collect ``(T / g) g^2``.) At a fixed point the bonuses are the gradient of ``w`` times the
+average idleness in the visit counts, so a policy maximising the return is a stationary point of
+``TAI + w * AI``.
 
 ``interval_target`` / ``interval_step`` are read by :func:`agents.train.train` only (dual ascent
 on ``reward_interval_weight``, see :class:`agents.train.TrainConfig`); the view ignores them.
