@@ -262,49 +262,49 @@ class PatrolTorchRLEnv(EnvBase):
     # TensorDict._new_unsafe: the tensors come with the shapes of the specs (built above), so
     # the per-step validation of the public constructor is skipped.  Every output is a fresh
     # tensor (a collector keeps a step's tensordict until it stacks the batch), most of them
-    # torch.from_numpy views of the batched env's copies.
+    # torch.from_numpy views of the batched env's copies.  Views are cut in numpy, each leaf
+    # then one torch.from_numpy: a torch slice or unsqueeze costs several times a numpy one.
     def _obs_td(self, obs: dict, info, rew=None, done=None) -> TensorDict:
         b = self.batch
         B, N = b.num_envs, b.N
         dev = self._td_device
-        mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
+        from_numpy = torch.from_numpy
+        mask = from_numpy(obs["action_mask"].view(np.bool_))
         self._action_leaf.update_mask(mask)
         o = obs["observation"]
         if b.graph_mode:
             ob = TensorDict._new_unsafe(
-                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=dev
+                {k: from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=dev
             )
         else:
-            ob = torch.from_numpy(o)
-        # done, truncated, terminated (never) and their per-robot copies: disjoint views of
-        # one array
-        flags = np.zeros((3, B, N + 1), dtype=bool)
+            ob = from_numpy(o)
+        # done, truncated, terminated (never), each as the root's (B, 1) column 0 and the
+        # robots' (B, N, 1) columns 1..N: disjoint views of one array
+        flags = np.zeros((3, B, N + 1, 1), dtype=bool)
         if done is not None:
-            flags[:2] = done[:, None]
-        f = torch.from_numpy(flags)
+            flags[:2] = done[:, None, None]
         group = {
             "observation": ob,
             "action_mask": mask,
-            "deciding": torch.from_numpy(obs["deciding"]).unsqueeze(-1),
-            "robot_mask": torch.from_numpy(obs["robot_mask"]).unsqueeze(-1),
-            "done": f[0, :, 1:, None],
-            "terminated": f[2, :, 1:, None],
-            "truncated": f[1, :, 1:, None],
+            "deciding": from_numpy(obs["deciding"].reshape(B, N, 1)),
+            "robot_mask": from_numpy(obs["robot_mask"].reshape(B, N, 1)),
+            "done": from_numpy(flags[0, :, 1:]),
+            "terminated": from_numpy(flags[2, :, 1:]),
+            "truncated": from_numpy(flags[1, :, 1:]),
         }
         if rew is not None:
-            group["reward"] = torch.from_numpy(rew.astype(np.float32)).unsqueeze(-1)
+            group["reward"] = from_numpy(rew.astype(np.float32).reshape(B, N, 1))
         clock = np.empty((B, 2), dtype=np.float32)
         clock[:, 0] = info["time"]
         clock[:, 1] = info["elapsed"]
-        c = torch.from_numpy(clock)
         out = {
             GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=dev),
-            "state": torch.from_numpy(obs["state"]),
-            "time": c[:, 0:1],
-            "elapsed": c[:, 1:2],
-            "done": f[0, :, :1],
-            "terminated": f[2, :, :1],
-            "truncated": f[1, :, :1],
+            "state": from_numpy(obs["state"]),
+            "time": from_numpy(clock[:, 0:1]),
+            "elapsed": from_numpy(clock[:, 1:2]),
+            "done": from_numpy(flags[0, :, 0]),
+            "terminated": from_numpy(flags[2, :, 0]),
+            "truncated": from_numpy(flags[1, :, 0]),
         }
         if self.episode_metrics:
             names = self.episode_metrics
@@ -314,9 +314,10 @@ class PatrolTorchRLEnv(EnvBase):
                 for j, k in enumerate(names):
                     if k in final:
                         metrics[:, j] = final[k]
-            m = torch.from_numpy(metrics)
             out["episode"] = TensorDict._new_unsafe(
-                {k: m[:, j : j + 1] for j, k in enumerate(names)}, batch_size=(B,), device=dev
+                {k: from_numpy(metrics[:, j : j + 1]) for j, k in enumerate(names)},
+                batch_size=(B,),
+                device=dev,
             )
         td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
         return td if self.device in (None, self._cpu) else td.to(self.device)
