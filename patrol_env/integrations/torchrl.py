@@ -46,9 +46,11 @@ batch), ``torch.from_numpy`` views of the batched env's per-step copies (no seco
 ``step_and_maybe_reset`` (what a collector calls every frame) is the env's own: the step,
 TorchRL's ``step_mdp`` and ``maybe_reset`` in one pass, with the same output (new containers
 over the step's tensors, as ``step_mdp`` makes them).
-With TorchRL's ``Collector``, pass ``device=env.device``: without it the collector's carrier
-has no device and is cast to the env's device every step (7 % of a B = 16 collection in
-a profile, docs/results/perf-torchrl.md).  ``set_seed(s)``
+The env has no device by default (``device=None``; its tensors are CPU tensors): a
+``Collector`` built without ``device=`` then keeps its carrier as it is, where over an env
+with a device it casts the carrier to that device every step (``Collector.rollout``,
+torchrl/collectors/_single.py; about 8 % of a B = 16 collection, docs/results/perf-2026-12-25.md).
+``set_seed(s)``
 sets the base seed of the next full reset; episode seeds derive from it as documented in
 :mod:`patrol_env.batch`.
 """
@@ -122,7 +124,7 @@ class PatrolTorchRLEnv(EnvBase):
             reported as ``("episode", name)`` when an episode ends (e.g.
             ``("time_avg_idleness",)``; one name, a sequence or None; an unknown name is an
             ``InputError`` with the close names).
-        device: torch device of the outputs (default CPU).
+        device: torch device of the outputs; None (default): no device, CPU tensors.
         max_robots: pad the robot axis to this many robots.
         **options: :class:`~patrol_env.config.PatrolConfig` fields, as for
             :func:`patrol_env.make`.
@@ -137,7 +139,7 @@ class PatrolTorchRLEnv(EnvBase):
         *,
         maps: Any = None,
         episode_metrics: tuple[str, ...] = (),
-        device: Any = "cpu",
+        device: Any = None,
         max_robots: int | None = None,
         **options: Any,
     ) -> None:
@@ -161,6 +163,8 @@ class PatrolTorchRLEnv(EnvBase):
         self.episode_metrics = episode_metrics
         self._seed: int | None = None
         self._cpu = torch.device("cpu")
+        #: the device of the tensordicts built here (None: a device-less env, CPU tensors)
+        self._td_device = None if self.device is None else self._cpu
         self._group_size = torch.Size([num_envs, self.batch.N])
         self._make_specs()
         self._action_leaf = self.action_spec[GROUP, "action"]
@@ -258,49 +262,49 @@ class PatrolTorchRLEnv(EnvBase):
     # TensorDict._new_unsafe: the tensors come with the shapes of the specs (built above), so
     # the per-step validation of the public constructor is skipped.  Every output is a fresh
     # tensor (a collector keeps a step's tensordict until it stacks the batch), most of them
-    # torch.from_numpy views of the batched env's copies.
+    # torch.from_numpy views of the batched env's copies.  Views are cut in numpy, each leaf
+    # then one torch.from_numpy: a torch slice or unsqueeze costs several times a numpy one.
     def _obs_td(self, obs: dict, info, rew=None, done=None) -> TensorDict:
         b = self.batch
         B, N = b.num_envs, b.N
-        cpu = self._cpu
-        mask = torch.from_numpy(obs["action_mask"].view(np.bool_))
+        dev = self._td_device
+        from_numpy = torch.from_numpy
+        mask = from_numpy(obs["action_mask"].view(np.bool_))
         self._action_leaf.update_mask(mask)
         o = obs["observation"]
         if b.graph_mode:
             ob = TensorDict._new_unsafe(
-                {k: torch.from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=cpu
+                {k: from_numpy(v) for k, v in o.items()}, batch_size=(B, N), device=dev
             )
         else:
-            ob = torch.from_numpy(o)
-        # done, truncated, terminated (never) and their per-robot copies: disjoint views of
-        # one array
-        flags = np.zeros((3, B, N + 1), dtype=bool)
+            ob = from_numpy(o)
+        # done, truncated, terminated (never), each as the root's (B, 1) column 0 and the
+        # robots' (B, N, 1) columns 1..N: disjoint views of one array
+        flags = np.zeros((3, B, N + 1, 1), dtype=bool)
         if done is not None:
-            flags[:2] = done[:, None]
-        f = torch.from_numpy(flags)
+            flags[:2] = done[:, None, None]
         group = {
             "observation": ob,
             "action_mask": mask,
-            "deciding": torch.from_numpy(obs["deciding"]).unsqueeze(-1),
-            "robot_mask": torch.from_numpy(obs["robot_mask"]).unsqueeze(-1),
-            "done": f[0, :, 1:, None],
-            "terminated": f[2, :, 1:, None],
-            "truncated": f[1, :, 1:, None],
+            "deciding": from_numpy(obs["deciding"].reshape(B, N, 1)),
+            "robot_mask": from_numpy(obs["robot_mask"].reshape(B, N, 1)),
+            "done": from_numpy(flags[0, :, 1:]),
+            "terminated": from_numpy(flags[2, :, 1:]),
+            "truncated": from_numpy(flags[1, :, 1:]),
         }
         if rew is not None:
-            group["reward"] = torch.from_numpy(rew.astype(np.float32)).unsqueeze(-1)
+            group["reward"] = from_numpy(rew.astype(np.float32).reshape(B, N, 1))
         clock = np.empty((B, 2), dtype=np.float32)
         clock[:, 0] = info["time"]
         clock[:, 1] = info["elapsed"]
-        c = torch.from_numpy(clock)
         out = {
-            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=cpu),
-            "state": torch.from_numpy(obs["state"]),
-            "time": c[:, 0:1],
-            "elapsed": c[:, 1:2],
-            "done": f[0, :, :1],
-            "terminated": f[2, :, :1],
-            "truncated": f[1, :, :1],
+            GROUP: TensorDict._new_unsafe(group, batch_size=(B, N), device=dev),
+            "state": from_numpy(obs["state"]),
+            "time": from_numpy(clock[:, 0:1]),
+            "elapsed": from_numpy(clock[:, 1:2]),
+            "done": from_numpy(flags[0, :, 0]),
+            "terminated": from_numpy(flags[2, :, 0]),
+            "truncated": from_numpy(flags[1, :, 0]),
         }
         if self.episode_metrics:
             names = self.episode_metrics
@@ -310,12 +314,13 @@ class PatrolTorchRLEnv(EnvBase):
                 for j, k in enumerate(names):
                     if k in final:
                         metrics[:, j] = final[k]
-            m = torch.from_numpy(metrics)
             out["episode"] = TensorDict._new_unsafe(
-                {k: m[:, j : j + 1] for j, k in enumerate(names)}, batch_size=(B,), device=cpu
+                {k: from_numpy(metrics[:, j : j + 1]) for j, k in enumerate(names)},
+                batch_size=(B,),
+                device=dev,
             )
-        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
-        return td if self.device == cpu else td.to(self.device)
+        td = TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
+        return td if self.device in (None, self._cpu) else td.to(self.device)
 
     def _step_proc_data(self, next_tensordict_out: TensorDictBase) -> TensorDictBase:
         """TorchRL's per-step completion of a step's output (reshape rewards and done flags
@@ -368,8 +373,8 @@ class PatrolTorchRLEnv(EnvBase):
         if (
             self.run_type_checks
             or self._post_step_mdp_hooks is not None
-            or self.device != self._cpu
-            or tensordict.device != self._cpu
+            or self.device not in (None, self._cpu)
+            or tensordict.device not in (None, self._cpu)
             or tensordict.batch_size != self.batch_size
             or "_step" in tensordict.keys()
             or "next" in tensordict.keys()
@@ -404,9 +409,9 @@ class PatrolTorchRLEnv(EnvBase):
                         group[kg] = vg.copy() if is_tensor_collection(vg) else vg
             else:
                 out[k] = v.copy() if is_tensor_collection(v) else v
-        cpu = self._cpu
-        out[GROUP] = TensorDict._new_unsafe(group, batch_size=self._group_size, device=cpu)
-        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=cpu)
+        dev = self._td_device
+        out[GROUP] = TensorDict._new_unsafe(group, batch_size=self._group_size, device=dev)
+        return TensorDict._new_unsafe(out, batch_size=self.batch_size, device=dev)
 
     def _set_seed(self, seed: int | None) -> None:
         self._seed = None if seed is None else validate_seed(seed, "set_seed(seed)")
