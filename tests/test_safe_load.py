@@ -86,7 +86,7 @@ def poisoned(tmp_path_factory):
 
 def test_the_shipped_models_hold_the_pickled_entries_this_file_poisons():
     """The poisoned keys are the ones SB3 writes (read from the zips, not typed in)."""
-    assert len(SHIPPED) == 9
+    assert len(SHIPPED) == 10
     assert {
         "policy_class",
         "observation_space",
