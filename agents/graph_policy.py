@@ -7,7 +7,7 @@ The graph observation (:mod:`patrol_env.graph_obs`) gives per-vertex features ``
 1. ``h_v = relu(W_in [x_v, t])`` for every vertex (t broadcast);
 2. ``rounds`` residual message-passing layers over the edges:
    ``h_v += relu(W_self h_v + W_nb mean_{u~v} h_u + W_len mean_{u~v} len_uv h_u)``
-   (one sparse product per round with the normalised adjacency, :func:`neighbour_means`;
+   (sparse products with the normalised adjacency, built once per map, :func:`neighbour_means`;
    padding vertices have no edges and are masked out);
 3. a readout: ``g`` = mean of ``h`` over the valid vertices, ``h_own`` = ``h`` at the robot's
    vertex (feature ``own_vertex``);
@@ -57,29 +57,66 @@ class MessagePassing(nn.Module):
         (V, B, 1), or None when every vertex is valid."""
         V, B, H = h.shape
         a_h, l_h = means(h)
-        h2 = h.reshape(V * B, H)
-        out = torch.addmm(self.self_.bias, h2, self.self_.weight.t())
-        out = torch.addmm(out, a_h.reshape(V * B, H), self.nb.weight.t())
-        out = torch.addmm(out, l_h.reshape(V * B, H), self.len.weight.t())
-        out = torch.relu(out).reshape(V, B, H)
+        out = torch.addmm(self.self_.bias, h.reshape(V * B, H), self.self_.weight.t())
+        # accumulated in place: addmm's backward keeps its two factors, not its sum
+        out.addmm_(a_h.reshape(V * B, H), self.nb.weight.t())
+        out.addmm_(l_h.reshape(V * B, H), self.len.weight.t())
+        out = torch.relu_(out).reshape(V, B, H)
         return h + (out if valid is None else out * valid)
 
 
-def _stacked_adjacency(
-    row: torch.Tensor, col: torch.Tensor, ln: torch.Tensor, n_rows: int, n_cols: int
-) -> torch.Tensor:
-    """The sparse matrix ``[A / deg; L / deg]`` (2 n_rows, n_cols) of the edges (row, col)
-    (sorted by row, then col) with lengths ``ln``: the adjacency and the edge lengths, every
-    row divided by its number of edges (at least 1)."""
-    inv = 1.0 / torch.bincount(row, minlength=n_rows).clamp(min=1).to(ln.dtype)[row]
-    index = torch.stack([torch.cat([row, row + n_rows]), torch.cat([col, col])])
-    return torch.sparse_coo_tensor(
-        index,
-        torch.cat([inv, ln * inv]),
-        (2 * n_rows, n_cols),
-        is_coalesced=True,  # sorted by row, then column, no duplicates
-        check_invariants=False,
-    )
+class _ConstantSparse(torch.autograd.Function):
+    """``(A @ x, L @ x)`` for two constant sparse (n, n) matrices, with their transposes
+    ``AT``, ``LT`` built once beside them: the backward is ``AT @ ga + LT @ gl``, with no
+    transposing, coalescing or stacking per call."""
+
+    @staticmethod
+    def forward(ctx, x, A, L, AT, LT):
+        ctx.transposes = (AT, LT)
+        return torch.sparse.mm(A, x), torch.sparse.mm(L, x)
+
+    @staticmethod
+    def backward(ctx, ga, gl):
+        AT, LT = ctx.transposes  # (an unused output's gradient comes as zeros)
+        gx = torch.sparse.mm(AT, ga)
+        gx.addmm_(LT, gl)
+        return gx, None, None, None, None
+
+
+def _normalised_adjacency(
+    row: torch.Tensor, col: torch.Tensor, ln: torch.Tensor, n: int
+) -> tuple[torch.Tensor, ...]:
+    """The sparse (n, n) matrices ``A / deg`` and ``L / deg`` of the edges (row, col) (sorted
+    by row, then col) with lengths ``ln``, every row divided by its number of edges (at least
+    1), and their transposes: ``(A, L, AT, LT)``."""
+    inv = 1.0 / torch.bincount(row, minlength=n).clamp(min=1).to(ln.dtype)[row]
+    index = torch.stack([row, col])
+
+    def sparse(values: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        M = torch.sparse_coo_tensor(
+            index,
+            values,
+            (n, n),
+            is_coalesced=True,  # sorted by row, then column, no duplicates
+            check_invariants=False,
+        )
+        return M, M.t().coalesce()
+
+    A, AT = sparse(inv)
+    L, LT = sparse(ln * inv)
+    return A, L, AT, LT
+
+
+class _NeighbourMeans:
+    """``h`` (V, B, H) -> ``(A @ h, L @ h)`` for the sparse operators ``ops`` of
+    :func:`_normalised_adjacency` over ``rows`` rows (h viewed as (rows, -1))."""
+
+    def __init__(self, ops: tuple[torch.Tensor, ...], rows: int) -> None:
+        self.ops, self.rows = ops, rows
+
+    def __call__(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        a, ln = _ConstantSparse.apply(h.reshape(self.rows, -1), *self.ops)
+        return a.view_as(h), ln.view_as(h)
 
 
 def neighbour_means(lengths: torch.Tensor) -> Callable:
@@ -87,28 +124,25 @@ def neighbour_means(lengths: torch.Tensor) -> Callable:
     features: for ``lengths`` (B, V, V) (0 = no edge), a function of ``h`` (V, B, H) returning
     ``(mean_{u~v} h_u, mean_{u~v} len_uv h_u)`` per vertex v (0 for a vertex without edges).
 
-    The normalised adjacency ``[A / deg; L / deg]`` is one sparse matrix: (2V, V) applied to
-    h viewed as (V, B*H) when every graph of the batch has the same edges (one map: the
-    usual case), else (2VB, VB) over the (vertex, graph) pairs applied to h viewed as (VB, H).
+    The normalised adjacency ``A / deg`` and the lengths ``L / deg`` are sparse matrices:
+    (V, V) applied to h viewed as (V, B*H) when every graph of the batch has the same edges
+    (one map: the usual case, :func:`shared_neighbour_means`), else (VB, VB) over the
+    (vertex, graph) pairs applied to h viewed as (VB, H).
     """
     B, V, _ = lengths.shape
     if B >= 1 and (B == 1 or torch.equal(lengths, lengths[:1].expand_as(lengths))):
-        first = lengths[0]
-        u, w = (first > 0).nonzero(as_tuple=True)  # sorted by u, then w
-        S = _stacked_adjacency(u, w, first[u, w], V, V)
-        n_rows, width = V, lambda H: B * H
-    else:
-        # vertex-major order (u, b, w): the flat row u*B + b and column w*B + b come sorted
-        u, b, w = (lengths.transpose(0, 1) > 0).nonzero(as_tuple=True)
-        S = _stacked_adjacency(u * B + b, w * B + b, lengths[b, u, w], V * B, V * B)
-        n_rows, width = V * B, lambda H: H
+        return shared_neighbour_means(lengths[0])
+    # vertex-major order (u, b, w): the flat row u*B + b and column w*B + b come sorted
+    u, b, w = (lengths.transpose(0, 1) > 0).nonzero(as_tuple=True)
+    ops = _normalised_adjacency(u * B + b, w * B + b, lengths[b, u, w], V * B)
+    return _NeighbourMeans(ops, V * B)
 
-    def means(h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        H = h.shape[-1]
-        r = torch.sparse.mm(S, h.reshape(n_rows, width(H))).reshape(2, V, B, H)
-        return r.unbind(0)  # (its backward stacks the two gradients, no zero-filling)
 
-    return means
+def shared_neighbour_means(graph: torch.Tensor) -> Callable:
+    """:func:`neighbour_means` of a batch whose graphs all have the edge lengths ``graph``
+    (V, V): the (V, V) operators, applied to h (V, B, H) viewed as (V, B*H) for any B."""
+    u, w = (graph > 0).nonzero(as_tuple=True)  # sorted by u, then w
+    return _NeighbourMeans(_normalised_adjacency(u, w, graph[u, w], graph.shape[0]), graph.shape[0])
 
 
 class GraphExtractor(BaseFeaturesExtractor):
@@ -124,6 +158,24 @@ class GraphExtractor(BaseFeaturesExtractor):
         self.score_c = nn.Linear(2 * hidden, hidden, bias=False)
         self.score_out = nn.Linear(hidden, 1)
         self.value = nn.Sequential(nn.Linear(2 * hidden, hidden), nn.ReLU())
+        self._shared = None  # (edge lengths (V, V), their shared_neighbour_means), see _means
+
+    def _means(self, lengths: torch.Tensor) -> Callable:
+        """:func:`neighbour_means` of ``lengths`` (B, V, V), the operator of the last batch
+        whose graphs were all one graph kept and reused while the batches show that graph
+        (one map: built once per map, not once per call)."""
+        kept = self._shared
+        if (
+            kept is not None
+            and kept[0].dtype == lengths.dtype
+            and kept[0].shape == lengths.shape[1:]
+            and torch.equal(lengths, kept[0].expand_as(lengths))
+        ):
+            return kept[1]
+        means = neighbour_means(lengths)
+        if means.rows == lengths.shape[1]:  # the batch's graphs are one graph
+            self._shared = (lengths[0].detach().clone(), means)
+        return means
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         h, ctx = self._trunk(obs)
@@ -147,18 +199,17 @@ class GraphExtractor(BaseFeaturesExtractor):
 
     def _trunk(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """(h (V, B, H) after the message passing, context ``[h_own, g]`` (B, 2H)); computed
-        vertex-major so that the message passing is one sparse product per round
+        vertex-major so that the message passing is two sparse products per round
         (:func:`neighbour_means`)."""
         x = obs["nodes"].transpose(0, 1)  # (V, B, F)
         V, B, F = x.shape
         node_mask = obs["node_mask"]
         valid_b = node_mask.transpose(0, 1).unsqueeze(-1).to(x.dtype)  # (V, B, 1)
         valid = None if bool((node_mask != 0).all()) else valid_b
-        means = neighbour_means(obs["edges"])
+        means = self._means(obs["edges"])
         w, bias = self.inp.weight, self.inp.bias
         h = torch.addmm(bias, x.reshape(V * B, F), w[:, :F].t()).reshape(V, B, -1)
-        h = h + obs["time"].reshape(1, B, 1) * w[:, F]  # the time input, broadcast
-        h = torch.relu(h)
+        h = torch.relu_(h.add_(obs["time"].reshape(1, B, 1) * w[:, F]))  # time, broadcast
         if valid is not None:
             h = h * valid
         for layer in self.layers:

@@ -228,6 +228,17 @@ def _masked_logits(actor, obs, mask):
     return torch.where(mask, actor(obs), torch.full_like(mask, _NEG, dtype=torch.float32))
 
 
+def _sample(logits):
+    """(a goal per row drawn from ``softmax(logits)``, its log-probability): the draws and
+    values of ``torch.distributions.Categorical(logits=logits)``'s ``sample`` and
+    ``log_prob`` (the same generator calls), without its per-call argument checks."""
+    import torch
+
+    logp_all = logits - logits.logsumexp(dim=-1, keepdim=True)
+    a = torch.multinomial(torch.softmax(logp_all, dim=-1), 1, True)
+    return a[:, 0], logp_all.gather(-1, a)[:, 0]
+
+
 def gae(rewards, values, last_value, dones, gamma: float, lam: float):
     """Advantages and returns, (T, B) tensors; ``dones[t]`` ends the episode after step t
     (no bootstrap through it)."""
@@ -340,14 +351,12 @@ def train_mappo(
                 if b.numel():
                     o = _select(r.get("observation"), b, i, graph)
                     m = mask[b, i]
-                    logits = _masked_logits(actor, o, m)
-                    dist = torch.distributions.Categorical(logits=logits)
-                    a = dist.sample()
+                    a, logp = _sample(_masked_logits(actor, o, m))
                     action[b, i] = a
                     obs_parts.append(o)
                     mask_parts.append(m)
                     act_parts.append(a)
-                    logp_parts.append(dist.log_prob(a))
+                    logp_parts.append(logp)
                     where_parts.append(t * B + b)
                     robot_parts.append(i)
                 states.append(td.get("state"))

@@ -156,6 +156,65 @@ def test_neighbour_means_by_hand():
     assert not a2[:, 2].any()
 
 
+def _random_graphs(gen, n: int, V: int, m: int) -> torch.Tensor:
+    """``n`` random undirected graphs on the first ``m`` of ``V`` vertices (the others are
+    padding), positive edge lengths, (n, V, V)."""
+    out = torch.zeros(n, V, V)
+    for k in range(n):
+        w = torch.rand(m, m, generator=gen) * 5.0 + 0.5
+        keep = torch.rand(m, m, generator=gen) < 0.3
+        upper = torch.triu(w * keep, diagonal=1)
+        out[k, :m, :m] = upper + upper.t()
+    return out
+
+
+def _random_obs(gen, edges: torch.Tensor, m: int, F: int) -> dict:
+    """Random node features on the valid vertices, a one-hot own vertex, random times."""
+    n, V, _ = edges.shape
+    nodes = torch.zeros(n, V, F)
+    nodes[:, :m] = torch.rand(n, m, F, generator=gen)
+    nodes[..., OWN_VERTEX] = 0.0
+    own = torch.randint(0, m, (n,), generator=gen)
+    nodes[torch.arange(n), own, OWN_VERTEX] = 1.0
+    node_mask = torch.zeros(n, V)
+    node_mask[:, :m] = 1.0
+    return {
+        "nodes": nodes,
+        "edges": edges,
+        "node_mask": node_mask,
+        "time": torch.rand(n, 1, generator=gen),
+    }
+
+
+def test_random_inputs_in_any_call_order_equal_the_dense_formula():
+    """Random graphs and features, one graph shared by the batch (the operator kept between
+    calls) or several graphs (the per-graph operator), with and without padding, in an order
+    that switches between them: every call gives the dense formula's outputs and gradients,
+    and changing the caller's edge tensor after a call changes nothing kept."""
+    gen = torch.Generator().manual_seed(5)
+    V, F = 12, 6
+    ext = _extractor(V, F, seed=4)
+    one, other = _random_graphs(gen, 2, V, V)
+    padded = _random_graphs(gen, 1, V, 9)[0]
+    batches = [
+        (one.expand(20, V, V).clone(), V),
+        (other.expand(7, V, V).clone(), V),
+        (one.expand(1, V, V).clone(), V),
+        (_random_graphs(gen, 6, V, V), V),  # six graphs
+        (one.expand(33, V, V).clone(), V),
+        (padded.expand(5, V, V).clone(), 9),
+        (torch.cat([one.expand(3, V, V), padded.expand(3, V, V)]), 9),
+    ]
+    for edges, m in batches:
+        _check_same(ext, _random_obs(gen, edges, m, F))
+    obs = _random_obs(gen, one.expand(4, V, V).clone(), V, F)
+    before = ext(obs).detach()
+    obs["edges"].mul_(2.0)  # the caller reuses its buffer for another graph
+    torch.testing.assert_close(ext(obs), dense_forward(ext, obs), rtol=1e-5, atol=1e-5)
+    obs["edges"].div_(2.0)
+    torch.testing.assert_close(ext(obs).detach(), before, rtol=0, atol=0)
+
+
 def _graph_models():
     out = []
     for d in sorted(MODELS.iterdir()):

@@ -68,6 +68,26 @@ def test_gae_by_hand(mappo):
     assert ret[:, 0].tolist() == pytest.approx([2.125, 2.0, 3.9])
 
 
+def test_sample_draws_as_the_categorical_distribution(mappo):
+    """The collection's draw: the same goals and log-probabilities as
+    ``Categorical(logits=...).sample()`` / ``log_prob`` from the same generator state, masked
+    goals (logit -1e9) never drawn."""
+    import torch
+
+    gen = torch.Generator().manual_seed(3)
+    logits = torch.randn(200, 9, generator=gen) * 3.0
+    logits[torch.rand(200, 9, generator=gen) < 0.5] = -1e9
+    logits[:, 4] = 0.5  # every row has an allowed goal
+    torch.manual_seed(11)
+    a, logp = mappo._sample(logits)
+    torch.manual_seed(11)
+    dist = torch.distributions.Categorical(logits=logits)
+    expect = dist.sample()
+    assert torch.equal(a, expect)
+    assert torch.equal(logp, dist.log_prob(expect))
+    assert (logits.gather(-1, a[:, None]) > -1e8).all()
+
+
 @pytest.mark.parametrize("obs", ["graph", "flat"])
 def test_training_mechanics(mappo, tmp_path, obs):
     import torch
