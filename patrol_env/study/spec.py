@@ -89,6 +89,7 @@ _NEW_AT_FORMER = (
     ("obs_knowledge", "team"),
     ("lane_widths", "chord"),
     ("head_on_avoidance", "none"),
+    ("reward_interval_weight", 0.0),
 )
 #: today's name -> the name a job's id was computed with (the renamed options)
 _STORED_NAMES = {new: old for old, new in RENAMED.items()}
@@ -157,7 +158,8 @@ class Job:
         # when it is not "team", the observation there was before the field existed (the
         # honest observation changes a learned policy's episode, never a scripted one's), and
         # ``lane_widths`` only when it is not "chord", the single-lane classes there were;
-        # ``head_on_avoidance`` only when it is not "none", the meeting rule there was
+        # ``head_on_avoidance`` only when it is not "none", the meeting rule there was, and
+        # ``reward_interval_weight`` only when it is not 0, the reward there was
         cfg = {
             _STORED_NAMES.get(k, k): v
             for k, v in self.config.items()
@@ -417,9 +419,10 @@ class StudySpec:
                 graphs[m] = (resolve_map(m), map_identity(m))
             g, mid = graphs[m]
             cfg = PatrolConfig(**combo)
-            if cfg.start_vertices is None:
-                cfg = cfg.replace(start_vertices=default_start_vertices(g, cfg.n_robots))
-            if cfg.anomalies is None:
+            world = cfg.world
+            if world.start_vertices is None:
+                cfg = cfg.replace(start_vertices=default_start_vertices(g, world.n_robots))
+            if world.anomalies.vertices is None:
                 cfg = cfg.replace(anomalies=default_anomalies(g))
             try:
                 cfg.check_against(g.n_vertices, m)
@@ -442,8 +445,9 @@ class StudySpec:
             for alg in self.algorithms:
                 if not (self.params.get(alg) or _is_model(alg)):
                     continue
-                if (alg, m, cfg.n_robots) not in probed:
-                    probed.add((alg, m, cfg.n_robots))
+                n_robots = cfg.world.n_robots
+                if (alg, m, n_robots) not in probed:
+                    probed.add((alg, m, n_robots))
                     self._probe(alg, policies[alg], m, configs[k, alg])
         out = []
         for seed in self.seeds:
@@ -489,7 +493,7 @@ class StudySpec:
             with_params = f" with parameters {params}" if params else ""
             raise StudyError(
                 f"algorithm {alg!r}{with_params} cannot run on map {m!r} with "
-                f"{cfg.n_robots} robots: {type(e).__name__}: {e}"
+                f"{cfg.world.n_robots} robots: {type(e).__name__}: {e}"
             ) from None
 
     # ---- serialisation --------------------------------------------------------------------
