@@ -130,7 +130,14 @@ def neighbour_means(lengths: torch.Tensor) -> Callable:
     (vertex, graph) pairs applied to h viewed as (VB, H).
     """
     B, V, _ = lengths.shape
-    if B >= 1 and (B == 1 or torch.equal(lengths, lengths[:1].expand_as(lengths))):
+    if (
+        B >= 1
+        and (
+            B == 1
+            or lengths.stride(0) == 0  # one graph expanded
+            or torch.equal(lengths, lengths[:1].expand_as(lengths))
+        )
+    ):
         return shared_neighbour_means(lengths[0])
     # vertex-major order (u, b, w): the flat row u*B + b and column w*B + b come sorted
     u, b, w = (lengths.transpose(0, 1) > 0).nonzero(as_tuple=True)
@@ -169,7 +176,12 @@ class GraphExtractor(BaseFeaturesExtractor):
             kept is not None
             and kept[0].dtype == lengths.dtype
             and kept[0].shape == lengths.shape[1:]
-            and torch.equal(lengths, kept[0].expand_as(lengths))
+            and len(lengths)
+            and (
+                torch.equal(lengths[0], kept[0])  # an expanded graph: its one (V, V)
+                if lengths.stride(0) == 0
+                else torch.equal(lengths, kept[0].expand_as(lengths))
+            )
         ):
             return kept[1]
         means = neighbour_means(lengths)

@@ -253,16 +253,29 @@ def _select(obs, b, i, graph: bool):
 
 
 def _cat_obs(parts: list, graph: bool):
+    """The observations of a batch's deciding entries, concatenated; graph edges that are one
+    graph for every entry (one map) are that graph expanded (a view, no copy per entry)."""
     import torch
 
-    if graph:
-        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
-    return torch.cat(parts)
+    if not graph:
+        return torch.cat(parts)
+    out = {k: torch.cat([p[k] for p in parts]) for k in parts[0] if k != "edges"}
+    first = parts[0]["edges"][:1]
+    if all(torch.equal(p["edges"], first.expand_as(p["edges"])) for p in parts):
+        out["edges"] = first.expand(len(out["time"]), *first.shape[1:])
+    else:
+        out["edges"] = torch.cat([p["edges"] for p in parts])
+    return out
 
 
 def _index_obs(obs, idx, graph: bool):
+    """Entries ``idx`` (an index tensor) of :func:`_cat_obs`'s observations (an expanded
+    graph stays expanded)."""
     if graph:
-        return {k: v[idx] for k, v in obs.items()}
+        return {
+            k: v[idx] if v.stride(0) else v[:1].expand(len(idx), *v.shape[1:])
+            for k, v in obs.items()
+        }
     return obs[idx]
 
 

@@ -202,6 +202,8 @@ def test_random_inputs_in_any_call_order_equal_the_dense_formula():
         (one.expand(1, V, V).clone(), V),
         (_random_graphs(gen, 6, V, V), V),  # six graphs
         (one.expand(33, V, V).clone(), V),
+        (other.expand(9, V, V), V),  # an expanded view (stride 0), as the MAPPO buffer keeps
+        (one.expand(9, V, V), V),
         (padded.expand(5, V, V).clone(), 9),
         (torch.cat([one.expand(3, V, V), padded.expand(3, V, V)]), 9),
     ]
