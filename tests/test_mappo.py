@@ -88,6 +88,34 @@ def test_sample_draws_as_the_categorical_distribution(mappo):
     assert (logits.gather(-1, a[:, None]) > -1e8).all()
 
 
+def test_buffer_keeps_one_graph_once_and_indexes_as_a_copy_would(mappo):
+    """The rollout's graph entries: one map's edges kept as one graph expanded, a batch of
+    several graphs concatenated; indexing either gives what indexing the concatenation
+    gives."""
+    import torch
+
+    gen = torch.Generator().manual_seed(0)
+    g1, g2 = torch.rand(2, 5, 5, generator=gen)
+
+    def part(n, graph):
+        return {
+            "nodes": torch.rand(n, 5, 3, generator=gen),
+            "edges": graph.expand(n, 5, 5).clone(),
+            "node_mask": torch.ones(n, 5, dtype=torch.int8),
+            "time": torch.rand(n, 1, generator=gen),
+        }
+
+    idx = torch.tensor([4, 0, 2, 2])
+    for graphs in ((g1, g1, g1), (g1, g2, g1)):
+        parts = [part(n, g) for n, g in zip((2, 1, 3), graphs)]
+        plain = {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
+        kept = mappo._cat_obs(parts, True)
+        assert (kept["edges"].stride(0) == 0) == (graphs[1] is g1)
+        for k in plain:
+            assert torch.equal(kept[k], plain[k])
+            assert torch.equal(mappo._index_obs(kept, idx, True)[k], plain[k][idx])
+
+
 @pytest.mark.parametrize("obs", ["graph", "flat"])
 def test_training_mechanics(mappo, tmp_path, obs):
     import torch
