@@ -262,7 +262,7 @@ def _cat_obs(parts: list, graph: bool):
     out = {k: torch.cat([p[k] for p in parts]) for k in parts[0] if k != "edges"}
     first = parts[0]["edges"][:1]
     if all(torch.equal(p["edges"], first.expand_as(p["edges"])) for p in parts):
-        out["edges"] = first.expand(len(out["time"]), *first.shape[1:])
+        out["edges"] = first.expand(sum(len(p["edges"]) for p in parts), *first.shape[1:])
     else:
         out["edges"] = torch.cat([p["edges"] for p in parts])
     return out
