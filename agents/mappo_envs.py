@@ -25,7 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from agents.mappo import MappoConfig
 
 #: the fields of a map entry and their defaults (``map`` and ``n_robots`` are required)
 MAP_ENTRY_DEFAULTS: dict[str, Any] = {"weight": 1, "env_options": {}}
@@ -120,14 +123,14 @@ def normalise_variants(variants: Any) -> tuple[dict, ...]:
     return out
 
 
-def map_entries(cfg) -> tuple[dict, ...]:
+def map_entries(cfg: MappoConfig) -> tuple[dict, ...]:
     """The config's map entries: ``cfg.maps``, or its one map."""
     if cfg.maps is None:
         return ({"map": cfg.map, "n_robots": cfg.n_robots, **MAP_ENTRY_DEFAULTS},)
     return cfg.maps
 
 
-def primary_entry(cfg) -> dict:
+def primary_entry(cfg: MappoConfig) -> dict:
     """The map entry of ``cfg.map`` / ``cfg.n_robots`` (the env the model is saved with)."""
     for e in map_entries(cfg):
         if (e["map"], e["n_robots"]) == (cfg.map, cfg.n_robots):
@@ -138,7 +141,7 @@ def primary_entry(cfg) -> dict:
     )
 
 
-def train_envs(cfg) -> list[TrainEnv]:
+def train_envs(cfg: MappoConfig) -> list[TrainEnv]:
     """Every training env, map entries in order and within each every variant in order; the
     options are the config's ``env_options``, the entry's, then the variant's."""
     variants = cfg.variants if cfg.variants is not None else ({},)
@@ -153,7 +156,7 @@ def train_envs(cfg) -> list[TrainEnv]:
     return out
 
 
-def check_envs(cfg) -> None:
+def check_envs(cfg: MappoConfig) -> None:
     """``ValueError`` naming the map entry and the variant whose options PatrolConfig refuses
     (e.g. message loss on the instantaneous ``global`` channel)."""
     from patrol_env.config import PatrolConfig
@@ -169,7 +172,7 @@ def check_envs(cfg) -> None:
             raise ValueError(f"MappoConfig: {where}: {e}") from None
 
 
-def rotation(cfg) -> list[int]:
+def rotation(cfg: MappoConfig) -> list[int]:
     """One cycle of the rotation: indices into :func:`train_envs`, each map entry's envs
     ``weight`` times in a row; batch k is collected from env ``rotation[k % len(rotation)]``."""
     n_var = 1 if cfg.variants is None else len(cfg.variants)
