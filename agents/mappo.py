@@ -253,16 +253,29 @@ def _select(obs, b, i, graph: bool):
 
 
 def _cat_obs(parts: list, graph: bool):
+    """The observations of a batch's deciding entries, concatenated; graph edges that are one
+    graph for every entry (one map) are that graph expanded (a view, no copy per entry)."""
     import torch
 
-    if graph:
-        return {k: torch.cat([p[k] for p in parts]) for k in parts[0]}
-    return torch.cat(parts)
+    if not graph:
+        return torch.cat(parts)
+    out = {k: torch.cat([p[k] for p in parts]) for k in parts[0] if k != "edges"}
+    first = parts[0]["edges"][:1]
+    if all(torch.equal(p["edges"], first.expand_as(p["edges"])) for p in parts):
+        out["edges"] = first.expand(len(out["time"]), *first.shape[1:])
+    else:
+        out["edges"] = torch.cat([p["edges"] for p in parts])
+    return out
 
 
 def _index_obs(obs, idx, graph: bool):
+    """Entries ``idx`` (an index tensor) of :func:`_cat_obs`'s observations (an expanded
+    graph stays expanded)."""
     if graph:
-        return {k: v[idx] for k, v in obs.items()}
+        return {
+            k: v[idx] if v.stride(0) else v[:1].expand(len(idx), *v.shape[1:])
+            for k, v in obs.items()
+        }
     return obs[idx]
 
 
@@ -274,6 +287,17 @@ def _masked_logits(actor, obs, mask):
         if hasattr(actor, "masked_logits"):
             return actor.masked_logits(obs, mask)
     return torch.where(mask, actor(obs), torch.full_like(mask, _NEG, dtype=torch.float32))
+
+
+def _sample(logits):
+    """(a goal per row drawn from ``softmax(logits)``, its log-probability): the draws and
+    values of ``torch.distributions.Categorical(logits=logits)``'s ``sample`` and
+    ``log_prob`` (the same generator calls), without its per-call argument checks."""
+    import torch
+
+    logp_all = logits - logits.logsumexp(dim=-1, keepdim=True)
+    a = torch.multinomial(torch.softmax(logp_all, dim=-1), 1, True)
+    return a[:, 0], logp_all.gather(-1, a)[:, 0]
 
 
 def gae(rewards, values, last_value, dones, gamma: float, lam: float):
@@ -418,14 +442,12 @@ def train_mappo(
                 if b.numel():
                     o = _select(r.get("observation"), b, i, graph)
                     m = mask[b, i]
-                    logits = _masked_logits(actor, o, m)
-                    dist = torch.distributions.Categorical(logits=logits)
-                    a = dist.sample()
+                    a, logp = _sample(_masked_logits(actor, o, m))
                     action[b, i] = a
                     obs_parts.append(o)
                     mask_parts.append(m)
                     act_parts.append(a)
-                    logp_parts.append(dist.log_prob(a))
+                    logp_parts.append(logp)
                     where_parts.append(t * B + b)
                     robot_parts.append(i)
                 states.append(critic_input(td.get("state")))
