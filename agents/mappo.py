@@ -30,6 +30,10 @@ The update (docs/agents.md, "MAPPO on the batched TorchRL env"):
   reward before the differential step: the first-order change of ``-w * T / s^2`` times the
   average idleness, paid per visit that closes a revisit interval (the env's idleness reward
   sums to ``-T / s^2`` times the time-averaged idleness).
+  It replaces the env's own ``reward_interval_weight`` term: a config that sets both is
+  refused (the average-idleness term would be paid twice);
+* the env's other reward terms come from ``env_options``, e.g. ``reward_f_weight`` (the pooled
+  F-score change, ``--reward-f-weight``), paid by the env at every step.
 
 ``maps`` / ``variants`` train one actor across maps and fault conditions: one batched env per
 (map entry, variant), one batch from each in a fixed rotation, one critic per map entry
@@ -151,6 +155,8 @@ class MappoConfig:
             object.__setattr__(self, "variants", mappo_envs.normalise_variants(self.variants))
         if self.maps is not None or self.variants is not None:
             mappo_envs.check_envs(self)
+        if w > 0:
+            mappo_envs.check_one_interval_term(self)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -797,6 +803,13 @@ def parser():
         help="weight w of the average-idleness term (agents.mappo_reward.IntervalBonus; "
         "w = 1: a second of average idleness weighs as much as one of time-averaged idleness)",
     )
+    p.add_argument(
+        "--reward-f-weight",
+        type=float,
+        default=None,
+        help="weight w of the env's F-score term, w * (F(t) - F(t_prev)) per step "
+        "(PatrolConfig.reward_f_weight; default 0)",
+    )
     p.add_argument("--init-model", default=None, help="a saved graph model to start the actor")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--minutes", type=float, default=d.minutes, help="wall-time budget")
@@ -839,6 +852,8 @@ def config_from_args(a) -> MappoConfig:
         v = getattr(a, name)
         if v is not None:
             opts[name] = tuple(v) if isinstance(v, list) else v
+    if a.reward_f_weight is not None:
+        opts["reward_f_weight"] = a.reward_f_weight
     opts["obs_knowledge"] = a.obs_knowledge
     return MappoConfig(
         map=a.map,

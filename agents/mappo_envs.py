@@ -178,3 +178,19 @@ def rotation(cfg) -> list[int]:
         for v in range(n_var):
             out.extend([m * n_var + v] * e["weight"])
     return out
+
+
+def check_one_interval_term(cfg) -> None:
+    """``ValueError`` if the env options of a training env also set ``reward_interval_weight``
+    while ``cfg.reward_interval_weight`` (:class:`agents.mappo_reward.IntervalBonus`) is on:
+    the average-idleness term would be paid twice."""
+    for te in train_envs(cfg):
+        if te.options.get("reward_interval_weight", 0):
+            where = f"maps[{te.m}]" if cfg.maps is not None else f"map={cfg.map!r}"
+            if cfg.variants is not None:
+                where += f" with variants[{te.v}]"
+            raise ValueError(
+                f"MappoConfig: {where}: env option reward_interval_weight="
+                f"{te.options['reward_interval_weight']!r} and reward_interval_weight="
+                f"{cfg.reward_interval_weight!r} both pay the average-idleness term; set one"
+            )
