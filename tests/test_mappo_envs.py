@@ -236,3 +236,112 @@ def test_the_command_line_reads_maps_and_variants(mappo, tmp_path):
     assert cfg.variants == ({}, {"message_loss": 0.5})
     with pytest.raises(SystemExit):
         mappo.parser().parse_args([*args, "--maps", "[{not json"])
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"env_options": {"reward_interval_weight": 0.5}}, r"map='ring': env option"),
+        (
+            {"variants": [{}, {"noise": 0.1, "reward_interval_weight": 0.2}]},
+            r"map='ring' with variants\[1\]: env option",
+        ),
+        (
+            {
+                "maps": [
+                    {"map": "ring", "n_robots": 3, "env_options": {"reward_interval_weight": 1}}
+                ]
+            },
+            r"maps\[0\]: env option",
+        ),
+    ],
+)
+def test_the_average_idleness_term_is_not_paid_twice(mappo, kw, match):
+    """IntervalBonus (reward_interval_weight of the config) and the env's own interval term
+    (the env option) pay the same term: a config with both is refused, one alone is not."""
+    with pytest.raises(ValueError, match=match + ".*both pay the average-idleness term"):
+        small(mappo, reward_interval_weight=0.55, **kw)
+    small(mappo, **kw)  # the env's term alone
+    small(mappo, reward_interval_weight=0.55)  # IntervalBonus alone
+
+
+def test_the_torchrl_env_pays_the_f_term_by_hand(mappo):
+    """Each step's team reward of the env MAPPO trains on is the idleness integral's change
+    plus ``w`` times the pooled F-score's change, both read from the episodes' simulators."""
+    import torch
+
+    from agents.mappo_envs import train_envs
+    from patrol_env.integrations.torchrl import GROUP
+
+    w, s = 5.0, 100.0
+    cfg = small(mappo, env_options={"duration": 300.0, "message_channel": "agent_loop"})
+    cfg = mappo.dataclasses.replace(
+        cfg, variants=({"noise": 0.2, "reward_f_weight": w},), num_envs=3
+    )
+    env = mappo.make_env(cfg, train_envs(cfg)[0])
+    env.set_seed(4)
+    td = env.reset()
+    gen = torch.Generator().manual_seed(0)
+    f_changed = 0
+    for _ in range(150):
+        r = td.get(GROUP)
+        mask = r.get("action_mask").float()
+        act = torch.multinomial(mask.reshape(-1, mask.shape[-1]), 1, generator=gen)
+        r.set("action", act.reshape(mask.shape[:2]))
+        envs = env.batch.envs
+        sims = [e.sim for e in envs]
+        f0 = [x.tracker.f_score for x in sims]
+        i0 = [x.idleness_integral() for x in sims]
+        step, td = env.step_and_maybe_reset(td)
+        nxt = step.get("next")
+        rew = nxt.get((GROUP, "reward"))[:, 0, 0].double().numpy()
+        for k, x in enumerate(sims):
+            if nxt.get("done")[k, 0]:
+                continue  # that episode was reset in the step
+            m = envs[k].n_vertices
+            want = -(x.idleness_integral() - i0[k]) / (m * s**2) + w * (x.tracker.f_score - f0[k])
+            assert rew[k] == pytest.approx(want, rel=1e-5, abs=1e-6)
+            f_changed += x.tracker.f_score != f0[k]
+    env.close()
+    assert f_changed > 10  # the term was exercised
+
+
+def test_the_f_term_from_the_command_line_trains_saves_and_loads(mappo, tmp_path):
+    """``--reward-f-weight`` with two noise variants: the config carries the F term, one batch
+    of each variant trains, and the saved model's env config holds the term."""
+    import torch
+
+    a = mappo.parser().parse_args(
+        [
+            "--map", "ring", "--robots", "3", "--duration", "120",
+            "--reward-f-weight", "2.5", "--reward-interval-weight", "0.55",
+            "--variants", json.dumps([{"noise": 0.0}, {"noise": 0.1}]),
+        ]
+    )  # fmt: skip
+    cfg = mappo.config_from_args(a)
+    assert cfg.env_options["reward_f_weight"] == 2.5
+    assert cfg.variants == ({"noise": 0.0}, {"noise": 0.1})
+    cfg = mappo.dataclasses.replace(
+        cfg,
+        env_options={**cfg.env_options, "message_channel": "agent_loop"},
+        num_envs=2,
+        steps=24,
+        epochs=1,
+        minibatch=16,
+        hidden=8,
+        rounds=1,
+        critic_hidden=16,
+        minutes=None,
+        max_frames=2 * 2 * 24,
+    )
+    res = mappo.train_mappo(cfg, tmp_path)
+    assert [r["env"] for r in res["rows"]] == ["ring/3/v0", "ring/3/v1"]
+    mappo.save_model(cfg, res["actor"], tmp_path)
+    meta = json.loads((tmp_path / "env_config.json").read_text())
+    assert meta["patrol_config"]["reward_f_weight"] == 2.5
+    assert meta["mappo"]["variants"] == [{"noise": 0.0}, {"noise": 0.1}]
+    again = mappo.MappoConfig(**mappo.saved_mappo_config(meta["mappo"], tmp_path))
+    assert again == cfg
+    loaded = mappo.actor_from_model(tmp_path)
+    sa, sb = res["actor"].state_dict(), loaded.state_dict()
+    assert all(torch.equal(sa[k], sb[k]) for k in sa)
