@@ -183,7 +183,7 @@ def rotation(cfg: MappoConfig) -> list[int]:
     return out
 
 
-def check_one_interval_term(cfg) -> None:
+def check_one_interval_term(cfg: MappoConfig) -> None:
     """``ValueError`` if the env options of a training env also set ``reward_interval_weight``
     while ``cfg.reward_interval_weight`` (:class:`agents.mappo_reward.IntervalBonus`) is on:
     the average-idleness term would be paid twice."""
