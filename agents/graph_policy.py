@@ -218,9 +218,12 @@ class GraphExtractor(BaseFeaturesExtractor):
         node_mask = obs["node_mask"]
         valid_b = node_mask.transpose(0, 1).unsqueeze(-1).to(x.dtype)  # (V, B, 1)
         valid = None if bool((node_mask != 0).all()) else valid_b
-        means = self._means(obs["edges"])
         w, bias = self.inp.weight, self.inp.bias
-        h = torch.addmm(bias, x.reshape(V * B, F), w[:, :F].t()).reshape(V, B, -1)
+        if B == 0:  # no entries: empty outputs, still connected to the weights for autograd
+            zero = w.sum() * 0.0
+            return x.new_zeros(V, 0, w.shape[0]) + zero, x.new_zeros(0, 2 * w.shape[0]) + zero
+        means = self._means(obs["edges"])
+        h = torch.addmm(bias, x.reshape(V * B, F), w[:, :F].t()).reshape(V, B, w.shape[0])
         h = torch.relu_(h.add_(obs["time"].reshape(1, B, 1) * w[:, F]))  # time, broadcast
         if valid is not None:
             h = h * valid

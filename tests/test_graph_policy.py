@@ -47,6 +47,31 @@ def test_extractor_is_equivariant_to_vertex_relabelling():
     np.testing.assert_allclose(b[44:], a[44:], rtol=1e-4, atol=1e-5)
 
 
+def test_extractor_on_no_entries_gives_empty_outputs_that_backpropagate():
+    """A batch of 0 entries (e.g. a minibatch where no robot decided) gives (0, V) logits and
+    (0, V + value) features, masked or not, and a loss over them backpropagates (zero
+    gradients, or none for weights it does not reach) instead of failing in the message
+    passing."""
+    torch.manual_seed(0)
+    env = patrol_env.make("office", n_robots=3, obs_mode="graph", max_vertices=44)
+    obs, _ = env.reset(seed=0)
+    ext = GraphExtractor(env.observation_space("robot_1")["observation"], hidden=16, rounds=2)
+    one = _tensors(obs["robot_1"]["observation"])
+    empty = {k: v[:0] for k, v in one.items()}
+    full = ext(one)
+    out = ext(empty)
+    assert out.shape == (0, full.shape[1])
+    assert ext.logits(empty).shape == (0, 44)
+    masked = ext.logits(empty, torch.zeros(0, 44, dtype=torch.bool))
+    assert masked.shape == (0, 44)
+    (out.sum() + masked.sum()).backward()
+    grads = [p.grad for p in ext.parameters()]
+    assert any(g is not None for g in grads)
+    assert all(g is None or not g.any() for g in grads)
+    # and a non-empty batch after it is unchanged by the empty call
+    torch.testing.assert_close(ext(one), full)
+
+
 @pytest.fixture(scope="module")
 def graph_run(tmp_path_factory):
     """A brief graph-policy run on two small maps with two team sizes, random starts."""
